@@ -1,0 +1,31 @@
+"""Physical constants and the paper's fixed definitions, in one place.
+
+Everything here is a fact of physics or of the paper's problem statement; tunable
+hyperparameters live in ``conf/``.
+"""
+
+from __future__ import annotations
+
+#: Specific heat of water, J/(kg K) (paper, appendix "Metrics computation").
+WATER_CP = 4180.0
+
+#: Seconds in the control step (the paper's hourly step), s.
+STEP_SECONDS = 3600.0
+
+#: Hours in one simulated heating season (paper: 83 days, 2002 hours).
+SEASON_HOURS = 2002
+#: Warm-up hours under the baseline water curve (the surrogate window fills: t-119..t).
+WARMUP_HOURS = 119
+#: Controlled hours per episode (paper: 1883 time steps after 119 warm-up steps).
+CONTROL_HOURS = SEASON_HOURS - WARMUP_HOURS
+#: Surrogate input window, hours (paper: t-119 .. t).
+SURROGATE_WINDOW = WARMUP_HOURS + 1
+
+#: Facade order used for every facade-resolved tensor (irradiance, windows).
+FACADES = ("E", "S", "W", "N")
+
+#: CO2 estimate (paper, appendix): g CO2 per kWh of extra electricity, primary heat per m2
+#: and season (kWh/m2), and the CHP heat-to-power slope |(350-234)/(0-382)|.
+CO2_G_PER_KWH_ELECTRICITY = 930.0
+PRIMARY_HEAT_KWH_PER_M2 = 80.0
+CHP_POWER_PER_HEAT = abs((350.0 - 234.0) / (0.0 - 382.0))
