@@ -1,0 +1,270 @@
+"""The LSTM surrogate of the building (paper, section 2.2): two LSTM layers of 32 units.
+
+Inputs are the detailed model's inputs (see :mod:`torchdh.surrogate.features`); outputs are
+the ``n_rooms`` indoor temperatures (C, end of hour t) and the mixed return temperature (C,
+mean over hour t). Two ways to run it:
+
+- windowed (the paper's): :meth:`Surrogate.predict_window` reads hours t-119..t from a fresh
+  (zero) LSTM state and predicts hour t;
+- streaming (what an environment wants): :meth:`Surrogate.initial_state` then
+  :meth:`Surrogate.step` once per hour, carrying the LSTM state. Started from a fresh state
+  at hour t-119, the streaming prediction at hour t equals the windowed one (tested);
+  carried further it keeps all past hours, not only the last 120.
+
+The normalisation of inputs and outputs (fitted on the training split) lives inside the
+module as buffers, so one checkpoint file (:meth:`Surrogate.save`, :func:`load_surrogate`)
+holds everything needed to use the model: weights, normalisation, input/output names and
+the config that trained it.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModule
+from torch import nn
+
+from torchdh.constants import SURROGATE_WINDOW
+from torchdh.surrogate.features import (
+    OUTPUT_KEYS,
+    Normalizer,
+    build_features,
+    feature_names_for,
+    input_keys_for,
+    output_names_for,
+)
+
+CHECKPOINT_FORMAT = "torchdh.surrogate"
+CHECKPOINT_VERSION = 1
+
+State = tuple[torch.Tensor, torch.Tensor]
+
+
+class Surrogate(nn.Module):
+    """LSTM surrogate: ``num_layers`` LSTM layers of ``hidden_size`` units and a linear head.
+
+    Args:
+        n_rooms: number of indoor temperatures predicted (11 for the default building).
+        input_keys: dataset keys read, in order (default: all weather keys incl. facade
+            irradiance, then ``supply_temp``, ``mass_flow``).
+        hidden_size, num_layers: LSTM size (paper: 32 units, 2 layers).
+        window: input window of the windowed mode, hours (paper: 120, t-119..t).
+        room_names: optional names of the rooms (for per-output metrics).
+        config: the resolved config that built it (stored in the checkpoint).
+    """
+
+    output_keys: tuple[str, str] = OUTPUT_KEYS
+
+    def __init__(
+        self,
+        n_rooms: int,
+        input_keys: Sequence[str] | None = None,
+        hidden_size: int = 32,
+        num_layers: int = 2,
+        window: int = SURROGATE_WINDOW,
+        room_names: Sequence[str] | None = None,
+        config: Mapping[str, Any] | None = None,
+    ) -> None:
+        super().__init__()
+        self.n_rooms = int(n_rooms)
+        self.input_keys = tuple(input_keys) if input_keys is not None else input_keys_for(True)
+        self.feature_names = feature_names_for(self.input_keys)
+        self.room_names = tuple(room_names) if room_names is not None else None
+        self.output_names = output_names_for(self.n_rooms, self.room_names)
+        self.hidden_size = int(hidden_size)
+        self.num_layers = int(num_layers)
+        self.window = int(window)
+        self.config: dict[str, Any] = dict(config or {})
+        self.metrics: dict[str, Any] = {}
+        n_features, n_outputs = len(self.feature_names), self.n_rooms + 1
+        self.input_norm = Normalizer(n_features)
+        self.output_norm = Normalizer(n_outputs)
+        self.lstm = nn.LSTM(n_features, self.hidden_size, self.num_layers, batch_first=True)
+        self.head = nn.Linear(self.hidden_size, n_outputs)
+
+    # ----------------------------------------------------------------- core tensors
+    @property
+    def n_features(self) -> int:
+        return len(self.feature_names)
+
+    def features(self, inputs: TensorDictBase | Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """Raw (physical-unit) feature tensor ``[*batch, F]`` from the input keys."""
+        return build_features(inputs, self.input_keys)
+
+    def forward_normalized(self, z: torch.Tensor, state: State | None = None) -> tuple[torch.Tensor, State]:
+        """Normalised features ``[B, T, F]`` -> normalised outputs ``[B, T, n_rooms+1]``."""
+        hidden, state = self.lstm(z, state)
+        return self.head(hidden), state
+
+    def forward(self, features: torch.Tensor, state: State | None = None) -> tuple[torch.Tensor, State]:
+        """Raw features ``[B, T, F]`` -> (outputs ``[B, T, n_rooms+1]`` in C, final state).
+
+        ``state=None`` starts from a fresh (zero) state.
+        """
+        y, state = self.forward_normalized(self.input_norm.normalize(features), state)
+        return self.output_norm.denormalize(y), state
+
+    def _split_outputs(self, y: torch.Tensor, batch_size: Sequence[int]) -> TensorDict:
+        return TensorDict(
+            {"indoor_temp": y[..., : self.n_rooms], "return_temp": y[..., self.n_rooms]},
+            batch_size=list(batch_size),
+        )
+
+    # ----------------------------------------------------------------- windowed mode
+    def predict_window(self, inputs: TensorDictBase) -> TensorDict:
+        """Paper's windowed prediction: ``inputs`` [B, window] (hours t-119..t) -> TensorDict [B].
+
+        Starts from a fresh state; returns ``indoor_temp`` [B, n_rooms] and ``return_temp``
+        [B] (C) at the window's last hour.
+        """
+        if inputs.batch_dims != 2 or inputs.batch_size[1] != self.window:
+            raise ValueError(
+                f"predict_window needs a TensorDict of batch_size [B, {self.window}] "
+                f"(hours t-{self.window - 1}..t), got {list(inputs.batch_size)}; "
+                "use predict_sequence for other lengths"
+            )
+        y, _ = self(self.features(inputs))
+        return self._split_outputs(y[:, -1], inputs.batch_size[:1])
+
+    def predict_sequence(self, inputs: TensorDictBase, state: State | None = None) -> tuple[TensorDict, State]:
+        """Streaming over a known input sequence ``[B, T]`` in one call (same as T :meth:`step` s).
+
+        Returns outputs [B, T] and the state after the last hour.
+        """
+        if inputs.batch_dims != 2:
+            raise ValueError(f"predict_sequence needs batch_size [B, T], got {list(inputs.batch_size)}")
+        y, state = self(self.features(inputs), state)
+        return self._split_outputs(y, inputs.batch_size), state
+
+    # ----------------------------------------------------------------- streaming mode
+    def initial_state(self, batch: int) -> State:
+        """Fresh LSTM state ``(h, c)``, each ``[num_layers, batch, hidden_size]`` (zeros)."""
+        p = self.head.weight
+        zeros = torch.zeros(self.num_layers, batch, self.hidden_size, dtype=p.dtype, device=p.device)
+        return zeros, zeros.clone()
+
+    def step(self, inputs_t: TensorDictBase | Mapping[str, torch.Tensor], state: State) -> tuple[TensorDict, State]:
+        """One hour: ``inputs_t`` [B] (the input keys at hour t) and the state after hour t-1.
+
+        Returns (TensorDict [B] with ``indoor_temp`` [B, n_rooms] and ``return_temp`` [B] in C,
+        the state after hour t).
+        """
+        x = self.features(inputs_t)
+        if x.dim() != 2:
+            raise ValueError(f"step needs inputs of batch shape [B], got features of shape {list(x.shape)}")
+        y, state = self(x[:, None, :], state)
+        return self._split_outputs(y[:, 0], x.shape[:1]), state
+
+    # ----------------------------------------------------------------- TensorDict modules
+    def as_module(self, mode: str = "step") -> TensorDictModule:
+        """A :class:`tensordict.nn.TensorDictModule` around this surrogate.
+
+        - ``mode="step"``: reads the input keys [B] and ``surrogate_h``/``surrogate_c``
+          [B, num_layers, hidden] (zeros for a fresh state) and writes ``indoor_temp``,
+          ``return_temp`` and the updated ``surrogate_h``/``surrogate_c``.
+        - ``mode="window"``: reads the input keys as windows [B, window, ...] from a
+          TensorDict of batch size [B] and writes ``indoor_temp`` [B, n_rooms], ``return_temp`` [B].
+        """
+        if mode == "step":
+            return TensorDictModule(
+                _StepAdapter(self),
+                in_keys=[*self.input_keys, "surrogate_h", "surrogate_c"],
+                out_keys=[*self.output_keys, "surrogate_h", "surrogate_c"],
+            )
+        if mode == "window":
+            return TensorDictModule(_WindowAdapter(self), in_keys=list(self.input_keys), out_keys=list(self.output_keys))
+        raise ValueError(f"mode must be 'step' or 'window', got {mode!r}")
+
+    # ----------------------------------------------------------------- checkpoint
+    def checkpoint(self) -> dict[str, Any]:
+        """Everything needed to rebuild the model, as plain containers and tensors."""
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "version": CHECKPOINT_VERSION,
+            "kwargs": {
+                "n_rooms": self.n_rooms,
+                "input_keys": list(self.input_keys),
+                "hidden_size": self.hidden_size,
+                "num_layers": self.num_layers,
+                "window": self.window,
+                "room_names": list(self.room_names) if self.room_names is not None else None,
+            },
+            "feature_names": list(self.feature_names),
+            "output_names": list(self.output_names),
+            "state_dict": {k: v.detach().cpu().clone() for k, v in self.state_dict().items()},
+            "config": self.config,
+            "metrics": self.metrics,
+        }
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the checkpoint to ``path`` atomically (temporary file, then rename)."""
+        return atomic_torch_save(self.checkpoint(), path)
+
+    @classmethod
+    def from_checkpoint(cls, ckpt: Mapping[str, Any]) -> Surrogate:
+        if ckpt.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(f"not a torchdh surrogate checkpoint (format={ckpt.get('format')!r})")
+        if ckpt.get("version") != CHECKPOINT_VERSION:
+            raise ValueError(f"surrogate checkpoint version {ckpt.get('version')} != {CHECKPOINT_VERSION}; refit it")
+        model = cls(**ckpt["kwargs"], config=ckpt.get("config"))
+        model.load_state_dict(ckpt["state_dict"])
+        model.metrics = dict(ckpt.get("metrics") or {})
+        return model.eval()
+
+
+class _StepAdapter(nn.Module):
+    """Tensor-in/tensor-out view of :meth:`Surrogate.step` for a TensorDictModule."""
+
+    def __init__(self, surrogate: Surrogate) -> None:
+        super().__init__()
+        self.surrogate = surrogate
+
+    def forward(self, *tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        *inputs, h, c = tensors
+        s = self.surrogate
+        state = (h.transpose(0, 1).contiguous(), c.transpose(0, 1).contiguous())
+        out, (h, c) = s.step(dict(zip(s.input_keys, inputs)), state)
+        return out["indoor_temp"], out["return_temp"], h.transpose(0, 1), c.transpose(0, 1)
+
+
+class _WindowAdapter(nn.Module):
+    """Tensor-in/tensor-out view of :meth:`Surrogate.predict_window` for a TensorDictModule."""
+
+    def __init__(self, surrogate: Surrogate) -> None:
+        super().__init__()
+        self.surrogate = surrogate
+
+    def forward(self, *tensors: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        s = self.surrogate
+        y, _ = s(s.features(dict(zip(s.input_keys, tensors))))
+        return y[:, -1, : s.n_rooms], y[:, -1, s.n_rooms]
+
+
+def atomic_torch_save(obj: Any, path: str | os.PathLike) -> Path:
+    """``torch.save`` through a temporary file in the same folder and an atomic rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_surrogate(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> Surrogate:
+    """Load a surrogate saved by :meth:`Surrogate.save` (one file), in eval mode."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no surrogate checkpoint at {path}; fit one with `python fit_surrogate.py`")
+    ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    return Surrogate.from_checkpoint(ckpt)

@@ -1,0 +1,123 @@
+"""Hourly sequences (simulated seasons or measured segments) as the surrogate trains on them.
+
+All sequences are concatenated along time into one feature tensor ``x`` [R, F] and one target
+tensor ``y`` [R, n_rooms+1] (physical units), with ``starts``/``lengths`` per sequence and a
+``split`` label (0 train, 1 val, 2 test). Training windows and evaluation windows are row
+indices into the concatenation that never cross a sequence boundary.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+
+from torchdh.surrogate.features import build_features, build_targets, feature_names_for
+
+SPLITS = {"train": 0, "val": 1, "test": 2}
+
+
+@dataclass
+class SequenceData:
+    """Concatenated hourly sequences with split labels.
+
+    Attributes:
+        x: features [R, F], float32, physical units (see :mod:`torchdh.surrogate.features`).
+        y: targets [R, n_rooms+1], float32, C (indoor temperatures, then return temperature).
+        starts, lengths: [S] int64, row of each sequence's first hour and its number of hours.
+        split: [S] int64, 0 train / 1 val / 2 test.
+    """
+
+    x: torch.Tensor
+    y: torch.Tensor
+    starts: torch.Tensor
+    lengths: torch.Tensor
+    split: torch.Tensor
+
+    @classmethod
+    def from_tensordict(
+        cls, td: TensorDictBase, input_keys: Sequence[str], split: torch.Tensor | None = None, chunk: int = 128
+    ) -> SequenceData:
+        """From a dataset TensorDict ``[N]`` whose entries are ``[N, T, ...]`` (docs/ARCHITECTURE.md).
+
+        ``split`` defaults to ``td["split"]``. Features are built ``chunk`` seasons at a time
+        (the dataset may be memory-mapped).
+        """
+        n = td.batch_size[0]
+        split = td["split"] if split is None else split
+        xs, ys = [], []
+        for i in range(0, n, chunk):
+            part = td[i : i + chunk]
+            tdt = hourly_view(part, [*input_keys, "indoor_temp", "return_temp"])
+            xs.append(build_features(tdt, input_keys).reshape(-1, len(feature_names_for(input_keys))))
+            ys.append(build_targets(tdt).reshape(-1, tdt["indoor_temp"].shape[-1] + 1))
+        t = int(td["return_temp"].shape[1])
+        return cls(
+            x=torch.cat(xs),
+            y=torch.cat(ys),
+            starts=torch.arange(n, dtype=torch.int64) * t,
+            lengths=torch.full((n,), t, dtype=torch.int64),
+            split=torch.as_tensor(split, dtype=torch.int64).reshape(n).clone(),
+        )
+
+    @classmethod
+    def from_segments(cls, segments: Sequence[TensorDictBase], splits: Sequence[int], input_keys: Sequence[str]) -> SequenceData:
+        """From a list of TensorDicts of batch size [T_i] (e.g. measured segments)."""
+        xs = [build_features(s, input_keys) for s in segments]
+        ys = [build_targets(s) for s in segments]
+        lengths = torch.tensor([len(x) for x in xs], dtype=torch.int64)
+        starts = torch.cumsum(lengths, 0) - lengths
+        return cls(torch.cat(xs), torch.cat(ys), starts, lengths, torch.as_tensor(list(splits), dtype=torch.int64))
+
+    @property
+    def n_outputs(self) -> int:
+        return self.y.shape[-1]
+
+    def sequence_ids(self, split: int | str) -> torch.Tensor:
+        split = SPLITS[split] if isinstance(split, str) else split
+        return torch.nonzero(self.split == split).flatten()
+
+    def rows(self, split: int | str) -> torch.Tensor:
+        """All row indices of the sequences in ``split``."""
+        ids = self.sequence_ids(split)
+        return torch.cat([torch.arange(int(self.starts[i]), int(self.starts[i] + self.lengths[i])) for i in ids]) if len(ids) else torch.zeros(0, dtype=torch.int64)
+
+    def window_starts(self, split: int | str, length: int) -> torch.Tensor:
+        """Rows where a window of ``length`` hours may start inside one sequence of ``split``."""
+        ids = self.sequence_ids(split)
+        parts = [
+            torch.arange(int(self.starts[i]), int(self.starts[i] + self.lengths[i]) - length + 1)
+            for i in ids
+            if int(self.lengths[i]) >= length
+        ]
+        return torch.cat(parts) if parts else torch.zeros(0, dtype=torch.int64)
+
+    def window_ends(self, split: int | str, window: int, stride: int = 1) -> torch.Tensor:
+        """Rows of the last hour of every ``window``-hour window in ``split`` (every ``stride`` h)."""
+        return self.window_starts(split, window)[::stride] + (window - 1)
+
+    def concat(self, other: SequenceData) -> SequenceData:
+        return SequenceData(
+            torch.cat([self.x, other.x]),
+            torch.cat([self.y, other.y]),
+            torch.cat([self.starts, other.starts + len(self.x)]),
+            torch.cat([self.lengths, other.lengths]),
+            torch.cat([self.split, other.split]),
+        )
+
+
+
+def hourly_view(td: TensorDictBase, keys: Sequence[str] | None = None) -> TensorDictBase:
+    """The hourly entries of a dataset TensorDict ``[N]`` as a TensorDict of batch size ``[N, T]``.
+
+    ``keys`` default to every entry whose second dim is the season's hours (per-season entries
+    such as ``split`` or ``seed`` are dropped).
+    """
+    hours = int(td["supply_temp"].shape[1]) if "supply_temp" in td.keys() else int(td["outdoor_temp"].shape[1])
+    if keys is None:
+        keys = [k for k, v in td.items() if v.dim() >= 2 and v.shape[1] == hours]
+    out = td.select(*keys)
+    out.batch_size = [td.batch_size[0], hours]
+    return out

@@ -1,0 +1,313 @@
+"""Training and evaluation of the LSTM surrogate.
+
+Training design (budget: the full 1,373-season fit in < 20 min on 2 CPU cores):
+
+- each batch holds ``batch_size`` sequences of ``seq_len`` hours drawn uniformly at random
+  from the training sequences (any start hour), each from a fresh LSTM state;
+- the loss (MSE on normalised outputs) covers every hour after a ``burn_in`` of 119 h, so
+  the first scored hour is exactly the paper's windowed case (hours t-119..t from a fresh
+  state) and the later ones train the carried state that streaming uses;
+- Adam with a cosine learning-rate decay, gradient clipping; an "epoch" is
+  ``steps_per_epoch`` batches, after which the validation split is scored in both modes
+  (windowed on a fixed sample of windows, streaming over whole validation sequences) for
+  early stopping and model selection (``select_on``);
+- every epoch writes a resumable checkpoint (model, optimizer, scheduler, epoch, sampler
+  and torch RNG, best weights, history) and the CSV log; ``resume`` continues identically.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import logging
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+from tqdm.auto import tqdm
+
+from torchdh.surrogate.model import Surrogate, atomic_torch_save
+from torchdh.surrogate.sequences import SequenceData
+from torchdh.utils.io import atomic_write_text, config_hash, to_plain
+
+log = logging.getLogger(__name__)
+
+#: Defaults of the ``surrogate.fit`` config (conf/surrogate/lstm.yaml mirrors them).
+FIT_DEFAULTS: dict[str, Any] = {
+    "seed": 0,
+    "batch_size": 128,
+    "seq_len": 360,
+    "burn_in": 119,
+    "lr": 3e-3,
+    "lr_final_fraction": 0.03,
+    "weight_decay": 0.0,
+    "grad_clip": 1.0,
+    "loss": "mse",
+    "max_epochs": 40,
+    "steps_per_epoch": 200,
+    "patience": 8,
+    "val_windows": 4096,
+    "select_on": "mean",
+    "max_train_seconds": None,
+    "fit_normalization": True,
+}
+
+CSV_COLUMNS = ("epoch", "steps", "lr", "train_loss", "val_mae_window", "val_mae_stream", "val_metric", "is_best", "seconds")
+
+
+class TrainingInterrupted(RuntimeError):
+    """Raised by :func:`fit` when ``stop_after_epochs`` is reached (tests of ``resume``)."""
+
+
+@dataclass
+class ErrorStats:
+    """Absolute-error statistics over (hour, output) pairs, in C."""
+
+    mae: float
+    std: float
+    per_output: dict[str, float]
+    n_predictions: int
+
+    def as_dict(self, prefix: str = "") -> dict[str, Any]:
+        return {f"{prefix}mae": self.mae, f"{prefix}std": self.std, f"{prefix}per_output_mae": self.per_output, f"{prefix}n_predictions": self.n_predictions}
+
+
+class _ErrorAccumulator:
+    def __init__(self, names: tuple[str, ...]) -> None:
+        self.names = names
+        self.sum = torch.zeros(len(names), dtype=torch.float64)
+        self.sq = torch.zeros((), dtype=torch.float64)
+        self.n = 0
+
+    def add(self, abs_err: torch.Tensor) -> None:
+        flat = abs_err.reshape(-1, len(self.names)).to(torch.float64)
+        self.sum += flat.sum(0)
+        self.sq += (flat**2).sum()
+        self.n += flat.shape[0]
+
+    def result(self) -> ErrorStats:
+        if self.n == 0:
+            raise ValueError("no predictions to score (split empty or sequences shorter than the window)")
+        count = self.n * len(self.names)
+        mae = float(self.sum.sum() / count)
+        var = max(float(self.sq / count) - mae**2, 0.0) * count / max(count - 1, 1)
+        per = {name: float(s / self.n) for name, s in zip(self.names, self.sum)}
+        return ErrorStats(mae=mae, std=math.sqrt(var), per_output=per, n_predictions=self.n)
+
+
+@torch.no_grad()
+def evaluate_windowed(
+    model: Surrogate, data: SequenceData, split: int | str, stride: int = 1, chunk: int = 4096, ends: torch.Tensor | None = None
+) -> ErrorStats:
+    """Paper's windowed error: every ``window``-hour window of ``split`` (or the rows ``ends``)."""
+    model.eval()
+    w = model.window
+    ends = data.window_ends(split, w, stride) if ends is None else ends
+    offsets = torch.arange(-w + 1, 1)
+    acc = _ErrorAccumulator(model.output_names)
+    for i in range(0, len(ends), chunk):
+        e = ends[i : i + chunk]
+        y, _ = model(data.x[e[:, None] + offsets])
+        acc.add((y[:, -1] - data.y[e]).abs())
+    return acc.result()
+
+
+@torch.no_grad()
+def evaluate_streaming(model: Surrogate, data: SequenceData, split: int | str, burn_in: int | None = None, chunk: int = 256) -> ErrorStats:
+    """Streaming error: each sequence of ``split`` run from a fresh state at its first hour,
+    scored on hours ``>= burn_in`` (default ``window - 1`` = 119, the same hours as windowed)."""
+    model.eval()
+    burn_in = model.window - 1 if burn_in is None else burn_in
+    acc = _ErrorAccumulator(model.output_names)
+    ids = data.sequence_ids(split)
+    ids = ids[data.lengths[ids] > burn_in]
+    for length in torch.unique(data.lengths[ids]).tolist():
+        same = ids[data.lengths[ids] == length]
+        for j in range(0, len(same), chunk):
+            rows = data.starts[same[j : j + chunk], None] + torch.arange(length)
+            y, _ = model(data.x[rows])
+            acc.add((y[:, burn_in:] - data.y[rows[:, burn_in:]]).abs())
+    return acc.result()
+
+
+@dataclass
+class FitResult:
+    model: Surrogate
+    history: list[dict[str, Any]]
+    best_epoch: int
+    best_metric: float
+    train_seconds: float
+    stop_reason: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _loss_fn(name: str) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
+    if name == "mse":
+        return nn.functional.mse_loss
+    if name == "l1":
+        return nn.functional.l1_loss
+    if name == "huber":
+        return lambda a, b: nn.functional.huber_loss(a, b, delta=0.1)
+    raise ValueError(f"surrogate.fit.loss must be mse, l1 or huber, got {name!r}")
+
+
+def _write_csv(path: Path, history: list[dict[str, Any]]) -> None:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, extrasaction="ignore")
+    writer.writeheader()
+    writer.writerows(history)
+    atomic_write_text(path, buf.getvalue())
+
+
+def fit(
+    model: Surrogate,
+    data: SequenceData,
+    fit_cfg: Mapping[str, Any],
+    work_dir: str | Path,
+    resume: bool = True,
+    progress: bool = True,
+    stop_after_epochs: int | None = None,
+) -> FitResult:
+    """Train ``model`` on ``data`` (train split), selecting on the val split.
+
+    Args:
+        model: a fresh or pre-trained surrogate (fine-tuning: pass ``fit_normalization=False``
+            to keep its normalisation).
+        fit_cfg: the ``surrogate.fit`` config (keys of :data:`FIT_DEFAULTS`).
+        work_dir: holds ``checkpoint.pt`` (resumable state, every epoch) and ``losses.csv``.
+        resume: continue from ``work_dir/checkpoint.pt`` when it exists (it must come from
+            the same fit config and data, else an error says so).
+        stop_after_epochs: raise :class:`TrainingInterrupted` after this many epochs in this
+            call (simulates an interruption; the checkpoint is already written).
+
+    Returns the model loaded with the best validation weights, and the history.
+    """
+    cfg = {**FIT_DEFAULTS, **to_plain(dict(fit_cfg))}
+    work_dir = Path(work_dir)
+    work_dir.mkdir(parents=True, exist_ok=True)
+    ckpt_path, csv_path = work_dir / "checkpoint.pt", work_dir / "losses.csv"
+    seq_len, burn_in, batch_size = int(cfg["seq_len"]), int(cfg["burn_in"]), int(cfg["batch_size"])
+    if not 0 <= burn_in < seq_len:
+        raise ValueError(f"surrogate.fit.burn_in ({burn_in}) must be in [0, seq_len={seq_len})")
+
+    train_starts = data.window_starts("train", seq_len)
+    if len(train_starts) == 0:
+        longest = int(data.lengths[data.sequence_ids("train")].max()) if len(data.sequence_ids("train")) else 0
+        raise ValueError(f"no training sequence is >= seq_len={seq_len} h (longest: {longest} h); lower surrogate.fit.seq_len")
+
+    if cfg["fit_normalization"]:
+        rows = data.rows("train")
+        model.input_norm.fit(data.x[rows])
+        model.output_norm.fit(data.y[rows])
+    xn = model.input_norm.normalize(data.x)
+    yn = model.output_norm.normalize(data.y)
+
+    # Fixed validation sample of windows (same for every epoch and across resumes).
+    val_gen = torch.Generator().manual_seed(int(cfg["seed"]) + 1)
+    val_ends_all = data.window_ends("val", model.window)
+    if len(val_ends_all) == 0:
+        raise ValueError("the validation split holds no sequence of >= 120 h; check the data split")
+    n_val = min(int(cfg["val_windows"]), len(val_ends_all))
+    val_ends = val_ends_all[torch.randperm(len(val_ends_all), generator=val_gen)[:n_val]].sort().values
+
+    torch.manual_seed(int(cfg["seed"]))
+    gen = torch.Generator().manual_seed(int(cfg["seed"]))
+    optimizer = torch.optim.Adam(model.parameters(), lr=float(cfg["lr"]), weight_decay=float(cfg["weight_decay"]))
+    total_steps = int(cfg["max_epochs"]) * int(cfg["steps_per_epoch"])
+    final = float(cfg["lr_final_fraction"])
+    scheduler = torch.optim.lr_scheduler.LambdaLR(
+        optimizer, lambda s: final + (1 - final) * 0.5 * (1 + math.cos(math.pi * min(s, total_steps) / total_steps))
+    )
+    loss_fn = _loss_fn(str(cfg["loss"]))
+
+    fingerprint = config_hash({k: v for k, v in cfg.items() if k != "max_train_seconds"}, int(data.x.shape[0]), float(data.y[:1000].sum()))
+    state: dict[str, Any] = {"epoch": 0, "history": [], "best_metric": math.inf, "best_epoch": 0, "best_state": None, "bad_epochs": 0, "elapsed": 0.0}
+    if resume and ckpt_path.exists():
+        ck = torch.load(ckpt_path, weights_only=True)
+        if ck["fingerprint"] != fingerprint:
+            raise ValueError(
+                f"{ckpt_path} was written by another fit config or dataset; delete it or set resume=false"
+            )
+        model.load_state_dict(ck["model"])
+        optimizer.load_state_dict(ck["optimizer"])
+        scheduler.load_state_dict(ck["scheduler"])
+        gen.set_state(ck["generator"])
+        torch.set_rng_state(ck["torch_rng"])
+        state = ck["state"]
+        log.info("resumed surrogate fit from %s at epoch %d", ckpt_path, state["epoch"])
+
+    stop_reason = "max_epochs"
+    if state.get("done"):
+        stop_reason = state["stop_reason"]
+    max_seconds = cfg["max_train_seconds"]
+    steps_per_epoch = int(cfg["steps_per_epoch"])
+    offsets = torch.arange(seq_len)
+    bar = tqdm(total=total_steps, initial=state["epoch"] * steps_per_epoch, desc="fit surrogate", disable=not progress, dynamic_ncols=True)
+    epochs_this_call = 0
+    try:
+        while not state.get("done") and state["epoch"] < int(cfg["max_epochs"]):
+            t0 = time.perf_counter()
+            model.train()
+            running = 0.0
+            for _ in range(steps_per_epoch):
+                pick = torch.randint(len(train_starts), (batch_size,), generator=gen)
+                rows = train_starts[pick][:, None] + offsets
+                pred, _ = model.forward_normalized(xn[rows])
+                loss = loss_fn(pred[:, burn_in:], yn[rows[:, burn_in:]])
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                if cfg["grad_clip"]:
+                    nn.utils.clip_grad_norm_(model.parameters(), float(cfg["grad_clip"]))
+                optimizer.step()
+                scheduler.step()
+                running += loss.item()
+                bar.update(1)
+            val_w = evaluate_windowed(model, data, "val", ends=val_ends).mae
+            val_s = evaluate_streaming(model, data, "val").mae
+            metric = {"window": val_w, "stream": val_s, "mean": 0.5 * (val_w + val_s), "max": max(val_w, val_s)}[str(cfg["select_on"])]
+            state["epoch"] += 1
+            is_best = metric < state["best_metric"]
+            if is_best:
+                state.update(best_metric=metric, best_epoch=state["epoch"], bad_epochs=0)
+                state["best_state"] = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            else:
+                state["bad_epochs"] += 1
+            state["elapsed"] += time.perf_counter() - t0
+            state["history"].append({
+                "epoch": state["epoch"], "steps": state["epoch"] * steps_per_epoch, "lr": scheduler.get_last_lr()[0],
+                "train_loss": running / steps_per_epoch, "val_mae_window": val_w, "val_mae_stream": val_s,
+                "val_metric": metric, "is_best": int(is_best), "seconds": round(state["elapsed"], 2),
+            })
+            bar.set_postfix(loss=f"{running / steps_per_epoch:.4f}", val_w=f"{val_w:.4f}", val_s=f"{val_s:.4f}")
+            if state["bad_epochs"] >= int(cfg["patience"]):
+                state.update(done=True, stop_reason="early_stopping")
+            elif max_seconds is not None and state["elapsed"] >= float(max_seconds):
+                state.update(done=True, stop_reason="max_train_seconds")
+            elif state["epoch"] >= int(cfg["max_epochs"]):
+                state.update(done=True, stop_reason="max_epochs")
+            atomic_torch_save(
+                {
+                    "fingerprint": fingerprint, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+                    "scheduler": scheduler.state_dict(), "generator": gen.get_state(), "torch_rng": torch.get_rng_state(),
+                    "state": state,
+                },
+                ckpt_path,
+            )
+            _write_csv(csv_path, state["history"])
+            epochs_this_call += 1
+            if stop_after_epochs is not None and epochs_this_call >= stop_after_epochs and not state.get("done"):
+                raise TrainingInterrupted(f"stopped after {epochs_this_call} epoch(s) as asked; resume continues")
+    finally:
+        bar.close()
+    stop_reason = state.get("stop_reason", stop_reason)
+    if state["best_state"] is not None:
+        model.load_state_dict(state["best_state"])
+    model.eval()
+    log.info("surrogate fit: %s after %d epochs, best epoch %d (val %.4f C), %.0f s",
+             stop_reason, state["epoch"], state["best_epoch"], state["best_metric"], state["elapsed"])
+    return FitResult(model, state["history"], state["best_epoch"], state["best_metric"], state["elapsed"], stop_reason)
