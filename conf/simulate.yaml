@@ -1,0 +1,10 @@
+# python simulate.py: build (or reuse) the simulated dataset and write dataset_summary.json.
+defaults:
+  - building: multi_apartment
+  - weather: synthetic
+  - dataset: default
+  - paths: default
+  - _self_
+
+progress: true
+force: false                # rebuild even when the cached dataset exists
