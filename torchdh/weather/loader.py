@@ -1,0 +1,77 @@
+"""``load_weather``: build the weather of a batch of seasons from the ``weather`` config group.
+
+``conf/weather/synthetic.yaml`` (default) -> :func:`generate_seasons` (one season per
+(city, seed) pair). ``conf/weather/epw.yaml`` -> :func:`read_epw_season` on the file mapped
+to each city; a file holds one season, so **seeds are ignored** for EPW weather and a city
+that appears several times in ``cities`` gets the same season each time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDict
+
+from torchdh.constants import SEASON_HOURS
+from torchdh.utils.io import to_plain
+
+from .cities import validate_cities
+from .epw import read_epw_season
+from .geometry import DEFAULT_ALBEDO
+from .synthetic import SyntheticWeatherConfig, _generate
+
+__all__ = ["load_weather"]
+
+_EPW_KEYS = {"kind", "start", "n_hours", "year", "files", "albedo"}
+
+
+def load_weather(weather_cfg: Mapping[str, Any], cities: Sequence[str], seeds: Sequence[int]) -> TensorDict:
+    """Weather TensorDict [B, T] for ``cities[b]`` (and ``seeds[b]``, synthetic only).
+
+    Args:
+        weather_cfg: the ``cfg.weather`` node (``kind: synthetic`` or ``kind: epw``).
+        cities: one registry city name per season.
+        seeds: one integer per season (ignored by ``kind: epw``, but must match in length).
+    """
+    cfg = to_plain(weather_cfg)
+    if not isinstance(cfg, Mapping) or "kind" not in cfg:
+        raise ValueError(f"weather config needs a 'kind' (synthetic or epw), got {cfg!r}")
+    names = validate_cities(cities)
+    seeds = list(seeds)
+    if len(seeds) != len(names):
+        raise ValueError(f"need one seed per season: got {len(names)} cities and {len(seeds)} seeds")
+    kind = cfg["kind"]
+    if kind == "synthetic":
+        return _generate(names, seeds, SyntheticWeatherConfig.from_mapping(cfg))
+    if kind == "epw":
+        return _load_epw(cfg, names)
+    raise ValueError(f"unknown weather kind {kind!r}; choose 'synthetic' or 'epw' (conf/weather/)")
+
+
+def _load_epw(cfg: Mapping[str, Any], names: Sequence[str]) -> TensorDict:
+    unknown = sorted(set(cfg) - _EPW_KEYS)
+    if unknown:
+        raise TypeError(f"unknown epw weather option(s) {unknown}; valid: {sorted(_EPW_KEYS)}")
+    files = cfg.get("files") or {}
+    if not isinstance(files, Mapping):
+        raise TypeError(f"weather.files must map city -> EPW path, got {files!r}")
+    validate_cities(list(files))
+    kwargs = dict(
+        start=str(cfg.get("start", SyntheticWeatherConfig.start)),
+        n_hours=int(cfg.get("n_hours", SEASON_HOURS)),
+        year=cfg.get("year"),
+        albedo=float(cfg.get("albedo", DEFAULT_ALBEDO)),
+    )
+    seasons: dict[str, TensorDict] = {}
+    for name in dict.fromkeys(names):  # one read per distinct city
+        path = files.get(name)
+        if path is None:
+            raise KeyError(f"weather.files has no EPW file for city {name!r} (mapped: {sorted(files)})")
+        path = Path(str(path)).expanduser()
+        if not path.is_file():
+            raise FileNotFoundError(f"EPW file for {name} not found: {str(path)!r} (set weather.files.{name})")
+        seasons[name] = read_epw_season(path, **kwargs)
+    return torch.cat([seasons[n] for n in names], dim=0)

@@ -1,0 +1,447 @@
+"""Synthetic hourly heating seasons, calibrated to the paper's Table 2 (batched, seeded).
+
+Model (per season; all seasons of a batch in one vectorised pass, cities may differ):
+
+* Daily clearness ``k_d`` (the clear-sky index, GHI / clear-sky GHI): a Beta marginal on
+  ``[0, clearness_max]`` through a Gaussian copula whose latent variable is a stationary
+  AR(1) over days (``clearness_ar``). ``clearness_max > 1`` lets the clearest days exceed
+  pvlib's Ineichen clear sky, whose climatological Linke turbidity is a monthly average.
+* Hourly GHI = ``k_d`` x Ineichen clear-sky GHI at mid-hour (zero when the sun is down),
+  split into DNI / DHI with pvlib's Erbs model, transposed onto the E, S, W, N facades with
+  pvlib's isotropic model (see :mod:`torchdh.weather.geometry`).
+* Outdoor temperature ``To = mu_c + lambda_c * X`` with
+  ``X = A_c * s(t) + anomaly_std * a(t) + (diurnal_base + diurnal_clear * k(t)) * f(t)``:
+  ``s(t) = -cos(2 pi (doy - coldest_day) / 365.25)`` the annual cycle (``A_c`` the city's
+  ``annual_temp_amplitude`` prior), ``a(t)`` a stationary unit AR(1) over days
+  (``anomaly_ar``), ``f`` a zero-mean diurnal shape in local solar time (minimum 06:00,
+  maximum 14:30, half-cosine pieces), its amplitude growing with the day's clearness. Daily
+  values sit at local noon and are interpolated linearly to the hours, so nothing jumps at
+  midnight.
+
+Calibration (per city, from the targets in :data:`torchdh.weather.CITIES` only): the
+clearness mean is analytic (mean daily max GHI = E[k] x mean daily max of the clear sky);
+its spread is fitted by a few Monte Carlo fixed-point steps on daily values (fixed
+calibration seeds, disjoint from user seeds by construction of the random streams);
+``lambda_c`` is exact from one Monte Carlo pass (``To``'s std is linear in it) and ``mu_c``
+is analytic (the anomaly has zero mean). Fitting takes well under a second and is done at
+first use and cached per configuration (:func:`calibrate`). Seasons shorter than the
+paper's 2002 hours are calibrated on the 2002-hour season from the same start, so a short
+season is exactly the prefix of the long one with the same seed.
+
+Randomness: counter-based (splitmix64 of (city, seed, stream, day)), so season ``b`` is a
+pure function of ``(cities[b], seeds[b], config)`` whatever else is in the batch, and two
+cities given the same seed get independent weather.
+
+Statistics definitions (:func:`season_statistics`, used for calibration and tests): over a
+season's full calendar days (the trailing partial day of a 2002-hour season is left out of
+the solar statistics and kept in the temperature ones); std with Bessel's correction; the
+"std To" is the std over the hours of one season, and all four numbers are then averaged
+over seasons (seeds).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+import zlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+import torch
+from scipy import special
+from tensordict import TensorDict
+
+from torchdh.constants import SEASON_HOURS
+
+from .cities import CITIES, CITY_NAMES, validate_cities
+from .geometry import DEFAULT_ALBEDO, CityGeometry, check_n_hours, city_geometry, erbs_split, parse_start
+
+__all__ = [
+    "SyntheticWeatherConfig",
+    "CityParams",
+    "generate_seasons",
+    "calibrate",
+    "season_statistics",
+    "WEATHER_KEYS",
+]
+
+#: Keys of a weather TensorDict (docs/ARCHITECTURE.md).
+WEATHER_KEYS = ("hour_of_day", "outdoor_temp", "ghi", "solar_altitude", "solar_azimuth", "facade_irradiance")
+
+
+@dataclass(frozen=True)
+class SyntheticWeatherConfig:
+    """Knobs of the synthetic generator (defaults mirror ``conf/weather/synthetic.yaml``).
+
+    Attributes:
+        start: season start, ``"MM-DD"`` at 00:00 local time. Default Feb 1 (see README:
+            the paper's Table 2 is only reachable with a late-winter/spring sun).
+        n_hours: season length, h (paper: 2002).
+        year: calendar year used for solar geometry (non-leap default).
+        anomaly_std: std of the daily temperature anomaly before the per-city scale, K.
+        anomaly_ar: day-to-day autocorrelation of that anomaly.
+        diurnal_base: diurnal half-range on a fully overcast day, before scaling, K.
+        diurnal_clear: added diurnal half-range per unit clearness, before scaling, K.
+        coldest_day: day of year of the annual temperature minimum (northern China: ~Jan 20).
+        clearness_ar: day-to-day autocorrelation of the clearness copula.
+        clearness_max: upper bound of the daily clear-sky index.
+        albedo: ground reflectance for the facades' ground-reflected irradiance.
+        calibration_seeds: Monte Carlo seasons per city used to calibrate.
+    """
+
+    start: str = "02-01"
+    n_hours: int = SEASON_HOURS
+    year: int = 2019
+    anomaly_std: float = 3.0
+    anomaly_ar: float = 0.6
+    diurnal_base: float = 1.5
+    diurnal_clear: float = 4.5
+    coldest_day: float = 20.0
+    clearness_ar: float = 0.4
+    clearness_max: float = 1.15
+    albedo: float = DEFAULT_ALBEDO
+    calibration_seeds: int = 256
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "n_hours", check_n_hours(self.n_hours))
+        object.__setattr__(self, "start", str(self.start).strip())
+        parse_start(self.start, int(self.year))
+        for name in ("anomaly_ar", "clearness_ar"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ValueError(f"{name} must be in [0, 1), got {getattr(self, name)}")
+        if self.clearness_max <= 0 or self.anomaly_std < 0 or self.calibration_seeds < 8:
+            raise ValueError(f"invalid synthetic weather config: {self}")
+
+    @classmethod
+    def from_mapping(cls, cfg: Mapping[str, Any]) -> "SyntheticWeatherConfig":
+        """Build from a (Hydra) mapping; ``kind`` is ignored, unknown keys are an error."""
+        fields = {f.name for f in dataclasses.fields(cls)}
+        items = {k: v for k, v in dict(cfg).items() if k != "kind"}
+        unknown = sorted(set(items) - fields)
+        if unknown:
+            raise TypeError(f"unknown synthetic weather option(s) {unknown}; valid: {sorted(fields)}")
+        return cls(**items)
+
+    def calibration_calendar(self) -> "SyntheticWeatherConfig":
+        """The config calibration runs on: at least the paper's 2002-hour season."""
+        return dataclasses.replace(self, n_hours=max(self.n_hours, SEASON_HOURS))
+
+
+@dataclass(frozen=True)
+class CityParams:
+    """Fitted per-city generator parameters (see module docstring)."""
+
+    temp_offset: float  # mu_c, C
+    temp_scale: float  # lambda_c
+    clearness_mean: float  # E[k]
+    clearness_std: float  # std of k
+    beta_a: float
+    beta_b: float
+    clearness_clipped: bool  # True when the table's mean GHI is not reachable for this season
+
+
+# --------------------------------------------------------------------------- random streams
+_MASK64 = (1 << 64) - 1
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_STREAM_TEMP, _STREAM_CLEAR = 1, 2
+_CALIBRATION_SEED0 = 1 << 62  # calibration seasons use seeds far from any user's
+
+
+def _splitmix64(x: np.ndarray) -> np.ndarray:
+    """splitmix64 finaliser on uint64 arrays (wrapping arithmetic)."""
+    with np.errstate(over="ignore"):
+        z = x + _GOLDEN
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        return z ^ (z >> np.uint64(31))
+
+
+def _season_keys(cities: Sequence[str], seeds: Sequence[int]) -> np.ndarray:
+    """One 64-bit key per season from (city name, seed); uint64 [B]."""
+    seed_arr = np.array([int(s) & _MASK64 for s in seeds], dtype=np.uint64)
+    city_arr = np.array([zlib.crc32(c.encode()) for c in cities], dtype=np.uint64)
+    return _splitmix64(_splitmix64(seed_arr) ^ (city_arr << np.uint64(20)))
+
+
+def _standard_normals(keys: np.ndarray, stream: int, n: int) -> np.ndarray:
+    """Independent N(0, 1) draws [B, n], a pure function of (key, stream, index)."""
+    counters = (np.uint64(stream) << np.uint64(32)) | np.arange(n, dtype=np.uint64)
+    bits = _splitmix64(keys[:, None] ^ _splitmix64(counters)[None, :])
+    u = ((bits >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
+    return special.ndtri(u)
+
+
+def _ar1(eps: np.ndarray, phi: float) -> np.ndarray:
+    """Stationary unit-variance AR(1) along the last axis (loop over days, not seasons)."""
+    out = np.empty_like(eps)
+    out[..., 0] = eps[..., 0]
+    innov = math.sqrt(1.0 - phi * phi)
+    for j in range(1, eps.shape[-1]):
+        out[..., j] = phi * out[..., j - 1] + innov * eps[..., j]
+    return out
+
+
+def _beta_from_moments(mean: np.ndarray, std: np.ndarray, upper: float) -> tuple[np.ndarray, np.ndarray]:
+    m, s = mean / upper, std / upper
+    nu = m * (1.0 - m) / (s * s) - 1.0
+    return m * nu, (1.0 - m) * nu
+
+
+def _daily_clearness(keys: np.ndarray, n_days: int, a: np.ndarray, b: np.ndarray, cfg: SyntheticWeatherConfig) -> np.ndarray:
+    """Daily clear-sky index [B, n_days] (Beta marginal, AR(1) Gaussian copula)."""
+    z = _ar1(_standard_normals(keys, _STREAM_CLEAR, n_days), cfg.clearness_ar)
+    return cfg.clearness_max * special.betaincinv(a[:, None], b[:, None], special.ndtr(z))
+
+
+def _daily_anomaly(keys: np.ndarray, n_days: int, cfg: SyntheticWeatherConfig) -> np.ndarray:
+    return _ar1(_standard_normals(keys, _STREAM_TEMP, n_days), cfg.anomaly_ar)
+
+
+# ----------------------------------------------------------------------- deterministic shapes
+def _diurnal_shape(solar_hour: np.ndarray, t_min: float = 6.0, t_max: float = 14.5) -> np.ndarray:
+    """Zero-mean diurnal temperature shape in [-1, 1]: -1 at ``t_min``, +1 at ``t_max`` (solar h)."""
+    h = np.mod(solar_hour - t_min, 24.0)  # hours since the minimum
+    rise = t_max - t_min
+    return np.where(h < rise, -np.cos(np.pi * h / rise), np.cos(np.pi * (h - rise) / (24.0 - rise)))
+
+
+def _trend_shape(geo: CityGeometry, cfg: SyntheticWeatherConfig) -> np.ndarray:
+    return -np.cos(2.0 * np.pi * (geo.day_of_year - cfg.coldest_day) / 365.25)
+
+
+def _noon_interpolation(n_hours: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Indices (into daily arrays whose entry j is calendar day j-1) and weights that
+    interpolate noon-anchored daily values linearly to mid-hours."""
+    p = (np.arange(n_hours) + 0.5) / 24.0 - 0.5  # days since the first noon
+    lo = np.floor(p)
+    return (lo + 1).astype(np.int64), (lo + 2).astype(np.int64), p - lo
+
+
+def _n_daily(n_hours: int) -> int:
+    """Daily values needed: calendar days -1 .. ceil(T/24)."""
+    return math.ceil(n_hours / 24) + 2
+
+
+def _full_days(n_hours: int) -> int:
+    return n_hours // 24
+
+
+# ------------------------------------------------------------------------------ calibration
+def _daily_max_stats(daily_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(mean over days, std over days with Bessel) for [..., D] arrays."""
+    return daily_max.mean(-1), daily_max.std(-1, ddof=1) if daily_max.shape[-1] > 1 else np.zeros(daily_max.shape[:-1])
+
+
+def calibrate(cfg: SyntheticWeatherConfig = SyntheticWeatherConfig()) -> dict[str, CityParams]:
+    """Fit every city's generator parameters to its Table 2 targets (cached per config).
+
+    Warns (and clips) where the configured season's sun cannot deliver the table's mean
+    daily maximum GHI (e.g. a mid-December start for Beijing, Harbin, Shenyang). Only the
+    calibration calendar matters: configs differing in ``n_hours`` below 2002 share a fit.
+    """
+    return _calibrate(cfg.calibration_calendar())
+
+
+@lru_cache(maxsize=16)
+def _calibrate(cfg: SyntheticWeatherConfig) -> dict[str, CityParams]:
+    cal = cfg
+    T, n_days, n_full = cal.n_hours, _n_daily(cal.n_hours), _full_days(cal.n_hours)
+    names = list(CITY_NAMES)
+    geos = [city_geometry(n, cal.start, T, cal.year, cal.albedo) for n in names]
+    n_seeds = cal.calibration_seeds
+    seeds = [_CALIBRATION_SEED0 + i for i in range(n_seeds)]
+    keys = np.stack([_season_keys([n] * n_seeds, seeds) for n in names])  # [C, S]
+
+    # --- clearness: analytic mean, Monte Carlo fixed point on the std of the daily max.
+    cs_daily_max = np.stack([g.clearsky_ghi[: n_full * 24].reshape(n_full, 24).max(1) for g in geos])  # [C, D]
+    target_mean = np.array([CITIES[n].mean_daily_max_ghi for n in names])
+    target_std = np.array([CITIES[n].std_daily_max_ghi for n in names])
+    k_mean = target_mean / cs_daily_max.mean(1)
+    k_cap = 0.97 * cfg.clearness_max
+    clipped = k_mean > k_cap
+    if clipped.any():
+        bad = [f"{n} (needs mean clear-sky index {k:.2f})" for n, k, c in zip(names, k_mean, clipped) if c]
+        warnings.warn(
+            f"season from {cal.start} ({T} h): the table's mean daily max GHI is not reachable for "
+            f"{', '.join(bad)} with clearness_max={cfg.clearness_max}; clipping. A season starting "
+            f"near Feb 1 makes the table reachable.",
+            stacklevel=2,
+        )
+        k_mean = np.minimum(k_mean, k_cap)
+    k_mean_hi = k_mean / cfg.clearness_max
+
+    def max_std(m: np.ndarray) -> np.ndarray:  # widest Beta we allow (nu >= 0.1)
+        return cfg.clearness_max * np.sqrt(m * (1 - m) / 1.1)
+
+    var_cs = cs_daily_max.var(1)
+    k_std = np.sqrt(np.clip(target_std**2 - k_mean**2 * var_cs, 1e-4, None) / (cs_daily_max**2).mean(1))
+    k_std = np.minimum(np.maximum(k_std, 0.01), max_std(k_mean_hi))
+    flat_keys = keys.reshape(-1)
+    for _ in range(10):  # fixed point on common random numbers; converges in a few steps
+        a, b = _beta_from_moments(k_mean, k_std, cfg.clearness_max)
+        kc = _daily_clearness(flat_keys, n_days, np.repeat(a, n_seeds), np.repeat(b, n_seeds), cfg)
+        kc = kc.reshape(len(names), n_seeds, n_days)[:, :, 1 : n_full + 1]
+        ratio = target_std / _daily_max_stats(kc * cs_daily_max[:, None, :])[1].mean(1)
+        new_std = np.minimum(k_std * ratio, max_std(k_mean_hi))
+        converged = np.all(np.abs(new_std / k_std - 1.0) < 2e-3)
+        k_std = new_std
+        if converged:
+            break
+    a, b = _beta_from_moments(k_mean, k_std, cfg.clearness_max)
+
+    # --- temperature: one pass at scale 1 gives lambda exactly; the offset is analytic.
+    unit = {
+        n: CityParams(0.0, 1.0, float(k_mean[c]), float(k_std[c]), float(a[c]), float(b[c]), bool(clipped[c]))
+        for c, n in enumerate(names)
+    }
+    x = _simulate([n for n in names for _ in range(n_seeds)], flat_keys, cal, unit, temperature_only=True)
+    std_x = x["outdoor_temp"].std(1, ddof=1).reshape(len(names), n_seeds).mean(1)
+    params: dict[str, CityParams] = {}
+    for c, name in enumerate(names):
+        city, geo = CITIES[name], geos[c]
+        mean_x = city.annual_temp_amplitude * _trend_shape(geo, cal).mean() + (
+            cal.diurnal_base + cal.diurnal_clear * k_mean[c]
+        ) * _diurnal_shape(geo.solar_hour_of_day).mean()
+        scale = city.std_temp / std_x[c]
+        params[name] = dataclasses.replace(
+            unit[name], temp_scale=float(scale), temp_offset=float(city.mean_temp - scale * mean_x)
+        )
+    return params
+
+
+# ------------------------------------------------------------------------------- generation
+def _simulate(
+    names: Sequence[str], keys: np.ndarray, cfg: SyntheticWeatherConfig, params: Mapping[str, CityParams],
+    *, temperature_only: bool = False,
+) -> dict[str, np.ndarray]:
+    """Core batched generator on numpy float64: every array is [B, T] (facades [B, T, 4]).
+
+    Loops run over days and distinct cities only; per-season values are gathered from
+    per-city arrays by the season's city index.
+    """
+    T = cfg.n_hours
+    n_days = _n_daily(T)
+    distinct, cidx = np.unique(np.asarray(names), return_inverse=True)
+    geos = [city_geometry(str(n), cfg.start, T, cfg.year, cfg.albedo) for n in distinct]
+
+    def per_city(fn) -> np.ndarray:  # noqa: ANN001 - small local helper
+        return np.array([fn(str(n)) for n in distinct], dtype=np.float64)[cidx]
+
+    def per_hour(arrays: list[np.ndarray]) -> np.ndarray:
+        return np.stack(arrays)[cidx]
+
+    beta_a = per_city(lambda n: params[n].beta_a)
+    beta_b = per_city(lambda n: params[n].beta_b)
+    kc = _daily_clearness(keys, n_days, beta_a, beta_b, cfg)  # [B, n_days], entry j = day j-1
+    anomaly = _daily_anomaly(keys, n_days, cfg)
+    lo, hi, w = _noon_interpolation(T)
+    anom_h = (1.0 - w) * anomaly[:, lo] + w * anomaly[:, hi]
+    kc_h = (1.0 - w) * kc[:, lo] + w * kc[:, hi]
+    x = (
+        per_city(lambda n: CITIES[n].annual_temp_amplitude)[:, None] * per_hour([_trend_shape(g, cfg) for g in geos])
+        + cfg.anomaly_std * anom_h
+        + (cfg.diurnal_base + cfg.diurnal_clear * kc_h) * per_hour([_diurnal_shape(g.solar_hour_of_day) for g in geos])
+    )
+    temp = per_city(lambda n: params[n].temp_offset)[:, None] + per_city(lambda n: params[n].temp_scale)[:, None] * x
+    out = {"outdoor_temp": temp}
+    if temperature_only:
+        return out
+    day = geos[0].day_index + 1
+    ghi = kc[:, day] * per_hour([g.clearsky_ghi for g in geos])
+    zenith = per_hour([g.apparent_zenith for g in geos])
+    dni, dhi = erbs_split(ghi, zenith, per_hour([g.day_of_year for g in geos]))
+    coef = np.stack([g.facade_coef for g in geos])  # [C, T, 4, 3]
+    facade = np.empty(ghi.shape + (coef.shape[2],))
+    for c in range(len(geos)):  # distinct cities, not seasons
+        rows = cidx == c
+        facade[rows] = (
+            dni[rows, :, None] * coef[c, :, :, 0] + dhi[rows, :, None] * coef[c, :, :, 1] + ghi[rows, :, None] * coef[c, :, :, 2]
+        )
+    out.update(
+        ghi=ghi, dni=dni, dhi=dhi, facade_irradiance=facade, clearness=kc[:, day],
+        hour_of_day=per_hour([g.hour_of_day for g in geos]),
+        solar_altitude=per_hour([g.solar_altitude for g in geos]),
+        solar_azimuth=per_hour([g.solar_azimuth for g in geos]),
+    )
+    return out
+
+
+def generate_seasons(
+    cities: Sequence[str],
+    seeds: Sequence[int],
+    *,
+    start: str = SyntheticWeatherConfig.start,
+    n_hours: int = SyntheticWeatherConfig.n_hours,
+    year: int = SyntheticWeatherConfig.year,
+    **model: Any,
+) -> TensorDict:
+    """Generate one synthetic hourly season per (city, seed) pair, batched.
+
+    Args:
+        cities: city names (registry keys, may repeat and differ across the batch).
+        seeds: one integer seed per season; season b depends only on (cities[b], seeds[b],
+            config).
+        start: ``"MM-DD"`` season start at 00:00 local time.
+        n_hours: season length, h.
+        year: calendar year for the solar geometry.
+        **model: other :class:`SyntheticWeatherConfig` fields.
+
+    Returns:
+        ``TensorDict(batch_size=[B, n_hours])``, float32, keys ``hour_of_day`` (h),
+        ``outdoor_temp`` (C), ``ghi`` (W/m2), ``solar_altitude`` (deg), ``solar_azimuth``
+        (deg from North, clockwise), ``facade_irradiance`` ([B, T, 4] W/m2, E S W N).
+    """
+    cfg = SyntheticWeatherConfig.from_mapping(dict(start=start, n_hours=n_hours, year=year, **model))
+    return _generate(cities, seeds, cfg)
+
+
+def _check_batch(cities: Sequence[str], seeds: Sequence[int]) -> tuple[tuple[str, ...], list[int]]:
+    names = validate_cities(cities)
+    seed_list = list(seeds)
+    for s in seed_list:
+        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) and not (torch.is_tensor(s) and s.numel() == 1):
+            raise TypeError(f"seeds must be integers, got {s!r}")
+    seed_list = [int(s) for s in seed_list]
+    if len(seed_list) != len(names):
+        raise ValueError(f"need one seed per season: got {len(names)} cities and {len(seed_list)} seeds")
+    if not names:
+        raise ValueError("need at least one season (cities is empty)")
+    return names, seed_list
+
+
+def _generate(cities: Sequence[str], seeds: Sequence[int], cfg: SyntheticWeatherConfig) -> TensorDict:
+    names, seed_list = _check_batch(cities, seeds)
+    arrays = _simulate(names, _season_keys(names, seed_list), cfg, calibrate(cfg))
+    return _to_tensordict(arrays)
+
+
+def _to_tensordict(arrays: Mapping[str, np.ndarray]) -> TensorDict:
+    """Pack the contract's keys (float32) into a TensorDict [B, T]."""
+    tensors = {k: torch.from_numpy(np.ascontiguousarray(arrays[k], dtype=np.float32)) for k in WEATHER_KEYS}
+    return TensorDict(tensors, batch_size=tensors["ghi"].shape[:2])
+
+
+def season_statistics(weather: TensorDict) -> TensorDict:
+    """Per-season Table 2 statistics of a weather TensorDict [B, T] (definitions above).
+
+    Returns a TensorDict [B] with ``mean_temp``, ``std_temp`` (C, over the season's hours),
+    ``mean_daily_max_ghi``, ``std_daily_max_ghi`` (Wh/m2, over its full calendar days).
+    """
+    hod = weather["hour_of_day"]
+    if not torch.all(hod[:, 0] == 0):
+        raise ValueError("season_statistics needs seasons that start at 00:00 (hour_of_day[:, 0] == 0)")
+    temp = weather["outdoor_temp"].double()
+    ghi = weather["ghi"].double()
+    n_full = ghi.shape[1] // 24
+    if n_full < 2:
+        raise ValueError("season_statistics needs at least two full days")
+    daily_max = ghi[:, : n_full * 24].reshape(ghi.shape[0], n_full, 24).amax(-1)
+    return TensorDict(
+        mean_temp=temp.mean(1), std_temp=temp.std(1, correction=1),
+        mean_daily_max_ghi=daily_max.mean(1), std_daily_max_ghi=daily_max.std(1, correction=1),
+        batch_size=[ghi.shape[0]],
+    )
