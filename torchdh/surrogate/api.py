@@ -1,0 +1,184 @@
+"""Config-level entry points: the data a surrogate config trains on, and the cached checkpoint.
+
+``load_or_fit_surrogate(cfg)`` is what the environment and the agents' training call: it
+returns the path of the checkpoint for ``cfg`` (its ``building``/``weather``/``dataset`` or
+``data`` groups and its ``surrogate`` group) from ``<cache>/surrogates/<hash>/surrogate.pt``,
+fitting it first when missing. The fit works in ``<cache>/surrogates/<hash>.work/``
+(resumable checkpoint, CSV log), so an interrupted fit resumes on the next call; the final
+folder appears atomically once the fit and its evaluation are done.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import shutil
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from torchdh.surrogate.features import input_keys_for
+from torchdh.surrogate.measured import Site, load_measured_csv, split_by_time
+from torchdh.surrogate.model import Surrogate, load_surrogate
+from torchdh.surrogate.sequences import SequenceData
+from torchdh.surrogate.train import FIT_DEFAULTS, evaluate_streaming, evaluate_windowed, fit
+from torchdh.utils.io import atomic_dir, atomic_write_json, cache_root, config_hash, to_plain
+
+log = logging.getLogger(__name__)
+
+#: Bump when a change to the training code should invalidate cached surrogates.
+SURROGATE_CODE_VERSION = 1
+#: Config groups recorded inside the checkpoint (``paths`` is machine-specific and left out).
+RECORDED_GROUPS = ("building", "weather", "dataset", "data", "surrogate", "init_from")
+
+
+def _get(cfg: Mapping[str, Any], dotted: str, default: Any = None) -> Any:
+    node: Any = cfg
+    for part in dotted.split("."):
+        if node is None or part not in node:
+            return default
+        node = node[part]
+    return node
+
+
+def _data_cfg(cfg: Mapping[str, Any]) -> dict[str, Any]:
+    data = to_plain(_get(cfg, "data")) or {"kind": "simulated"}
+    if data.get("kind") not in ("simulated", "measured"):
+        raise ValueError(f"data.kind must be 'simulated' or 'measured', got {data.get('kind')!r}")
+    return data
+
+
+def _file_digest(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()[:16]
+
+
+def surrogate_key(cfg: Mapping[str, Any]) -> str:
+    """Cache key of the surrogate made by ``cfg``: its data, ``surrogate`` group and ``init_from``."""
+    data = _data_cfg(cfg)
+    if data["kind"] == "simulated":
+        from torchdh.data import dataset_key
+
+        data_id: Any = {"dataset": dataset_key(cfg)}
+    else:
+        data_id = {**data, "path": None, "file_sha256": _file_digest(data["path"])}
+    init_from = _get(cfg, "init_from")
+    init_id = _file_digest(init_from) if init_from else None
+    return config_hash(data_id, to_plain(cfg["surrogate"]), init_id, SURROGATE_CODE_VERSION)
+
+
+def surrogate_dir(cfg: Mapping[str, Any]) -> Path:
+    return cache_root(_get(cfg, "paths")) / "surrogates" / surrogate_key(cfg)
+
+
+def build_sequence_data(cfg: Mapping[str, Any], input_keys: tuple[str, ...], n_rooms: int | None = None, progress: bool = True) -> tuple[SequenceData, tuple[str, ...] | None]:
+    """The training/val/test sequences of ``cfg`` and the room names (when known)."""
+    data = _data_cfg(cfg)
+    if data["kind"] == "simulated":
+        from torchdh.building import BuildingModel
+        from torchdh.data import load_or_build
+
+        dataset = load_or_build(cfg, progress=progress)
+        rooms = tuple(BuildingModel.from_config(cfg["building"]).room_names)
+        return SequenceData.from_tensordict(dataset, input_keys), rooms
+    if not data.get("path"):
+        raise ValueError("data=measured needs data.path=<csv file> (schema: docs/measured-data.md)")
+    measured = load_measured_csv(
+        data["path"], Site.from_mapping(data["site"]), n_rooms=n_rooms,
+        on_gap=data.get("on_gap", "split"), min_segment_hours=int(data.get("min_segment_hours", 120)),
+    )
+    pieces, labels = split_by_time(measured, data.get("split", [0.4, 0.1, 0.5]))
+    return SequenceData.from_segments(pieces, labels, input_keys), measured.room_names
+
+
+def new_surrogate(scfg: Mapping[str, Any], n_rooms: int, room_names: tuple[str, ...] | None, config: Mapping[str, Any]) -> Surrogate:
+    return Surrogate(
+        n_rooms=n_rooms,
+        input_keys=input_keys_for(bool(scfg.get("use_facade_irradiance", True))),
+        hidden_size=int(scfg.get("hidden_size", 32)),
+        num_layers=int(scfg.get("num_layers", 2)),
+        window=int(scfg.get("window", 120)),
+        room_names=room_names,
+        config=config,
+    )
+
+
+def evaluation_metrics(model: Surrogate, data: SequenceData, stride: int = 1) -> dict[str, Any]:
+    """Test and validation errors (C) of ``model``, windowed and streaming."""
+    t0 = time.perf_counter()
+    test_w = evaluate_windowed(model, data, "test", stride=stride)
+    test_s = evaluate_streaming(model, data, "test")
+    val_w = evaluate_windowed(model, data, "val", stride=stride)
+    val_s = evaluate_streaming(model, data, "val")
+    return {
+        "test_mae": test_w.mae, "test_std": test_w.std, "test_mae_stream": test_s.mae, "test_std_stream": test_s.std,
+        "val_mae": val_w.mae, "val_mae_stream": val_s.mae,
+        "per_output_mae": test_w.per_output, "per_output_mae_stream": test_s.per_output,
+        "n_test_predictions": test_w.n_predictions, "test_window_stride": stride,
+        "eval_seconds": round(time.perf_counter() - t0, 2),
+    }
+
+
+def fit_from_config(cfg: Mapping[str, Any], work_dir: Path, progress: bool = True, stop_after_epochs: int | None = None) -> Surrogate:
+    """Fit (or resume fitting) the surrogate of ``cfg`` in ``work_dir``; return it with metrics."""
+    scfg = to_plain(cfg["surrogate"])
+    fit_cfg = {**FIT_DEFAULTS, **scfg.get("fit", {})}
+    init_from = _get(cfg, "init_from")
+    plain_cfg = {k: to_plain(cfg[k]) for k in RECORDED_GROUPS if k in cfg}
+    init_metrics: dict[str, Any] = {}
+    if init_from:
+        model = load_surrogate(init_from)
+        model.config = {"fit": plain_cfg, "init_from": str(init_from), "pretrain": model.config}
+        data, rooms = build_sequence_data(cfg, model.input_keys, n_rooms=model.n_rooms, progress=progress)
+        fit_cfg["fit_normalization"] = False  # keep the pre-trained normalisation
+        pre = evaluation_metrics(model, data, int(_get(cfg, "surrogate.eval.test_window_stride", 1)))
+        init_metrics = {"init_test_mae": pre["test_mae"], "init_test_mae_stream": pre["test_mae_stream"], "init_val_mae": pre["val_mae"]}
+        log.info("init_from %s: test MAE %.4f C before fine-tuning", init_from, pre["test_mae"])
+    else:
+        keys = input_keys_for(bool(scfg.get("use_facade_irradiance", True)))
+        data, rooms = build_sequence_data(cfg, keys, progress=progress)
+        torch.manual_seed(int(fit_cfg["seed"]))
+        model = new_surrogate(scfg, n_rooms=data.n_outputs - 1, room_names=rooms, config=plain_cfg)
+    result = fit(model, data, fit_cfg, work_dir, resume=bool(_get(cfg, "resume", True)), progress=progress, stop_after_epochs=stop_after_epochs)
+    model = result.model
+    metrics = evaluation_metrics(model, data, int(_get(cfg, "surrogate.eval.test_window_stride", 1)))
+    metrics.update(init_metrics)
+    metrics.update({
+        "train_seconds": round(result.train_seconds, 2), "stop_reason": result.stop_reason,
+        "best_epoch": result.best_epoch, "epochs": len(result.history), "best_val_metric": result.best_metric,
+        "n_train_sequences": int((data.split == 0).sum()), "n_train_hours": int(data.lengths[data.split == 0].sum()),
+        "num_threads": torch.get_num_threads(),
+    })
+    model.metrics = metrics
+    return model
+
+
+def load_or_fit_surrogate(cfg: Mapping[str, Any], progress: bool = True, force: bool = False) -> Path:
+    """Path of the cached surrogate checkpoint for ``cfg``, fitting it first when missing.
+
+    ``cfg`` needs the ``surrogate`` group and either the ``building``/``weather``/``dataset``
+    groups (default, simulated data) or ``data`` (``kind: measured``, ``path``, ``site``), and
+    optionally ``init_from`` (a checkpoint to fine-tune) and ``paths`` (the cache root).
+    """
+    final = surrogate_dir(cfg)
+    ckpt = final / "surrogate.pt"
+    if force and final.exists():
+        shutil.rmtree(final)
+    if ckpt.exists():
+        return ckpt
+    work = final.with_name(final.name + ".work")
+    model = fit_from_config(cfg, work, progress=progress)
+    with atomic_dir(final) as tmp:
+        model.save(tmp / "surrogate.pt")
+        atomic_write_json(tmp / "metrics.json", model.metrics)
+        if (work / "losses.csv").exists():
+            shutil.copy2(work / "losses.csv", tmp / "losses.csv")
+    shutil.rmtree(work, ignore_errors=True)
+    log.info("surrogate cached at %s (test MAE %.4f C)", ckpt, model.metrics["test_mae"])
+    return ckpt

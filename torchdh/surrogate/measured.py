@@ -1,0 +1,332 @@
+"""Measured substation data: the CSV schema (docs/measured-data.md), its loader and an exporter.
+
+The loader turns one hourly CSV into the dataset keys of docs/ARCHITECTURE.md, so a trained
+surrogate can be fine-tuned on a real building. Every problem is either an error naming the
+file, the column and the CSV line, or an explicit, logged rule:
+
+- missing columns, unparsable or non-hourly timestamps, duplicates or time going backwards,
+  NaN / empty cells, values outside the physical ranges below: errors (never a silent fill);
+- a gap in the hourly timestamps (a jump of more than one hour): with ``on_gap="split"``
+  (default) the data are cut into contiguous segments there, each gap logged; with
+  ``on_gap="error"`` it is an error. Segments shorter than ``min_segment_hours`` are dropped
+  (logged), since the surrogate needs 120 h of history;
+- small negative GHI values (down to ``-GHI_NIGHT_TOLERANCE`` W/m2, a pyranometer's night
+  offset) are set to 0, and the count logged; anything lower is an error.
+
+Solar angles are computed from the timestamps and the site location with pvlib (the same
+calls as :mod:`torchdh.weather.geometry`); facade irradiance, unless given as columns, from
+GHI with the Erbs split and isotropic transposition (as the synthetic weather does).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+from tensordict import TensorDict, TensorDictBase
+
+from torchdh.constants import FACADES, SURROGATE_WINDOW
+from torchdh.utils.io import atomic_write_text
+
+log = logging.getLogger(__name__)
+
+#: Required columns -> (unit, lowest, highest accepted value). Indoor columns are all
+#: columns named ``indoor_temp_<room>`` (at least one).
+COLUMNS: dict[str, tuple[str, float, float]] = {
+    "outdoor_temp": ("C", -50.0, 50.0),
+    "ghi": ("W/m2", 0.0, 1400.0),
+    "supply_temp": ("C", 5.0, 100.0),
+    "mass_flow": ("kg/s", 1e-6, 500.0),
+    "return_temp": ("C", 5.0, 100.0),
+}
+INDOOR_PREFIX = "indoor_temp_"
+INDOOR_RANGE = ("C", 0.0, 40.0)
+#: Optional facade irradiance columns (W/m2), all four or none.
+FACADE_COLUMNS = tuple(f"facade_irradiance_{f}" for f in FACADES)
+FACADE_RANGE = ("W/m2", 0.0, 1400.0)
+#: Negative GHI down to this (W/m2) is a sensor's night offset and is set to 0 (logged).
+GHI_NIGHT_TOLERANCE = 10.0
+
+
+class MeasuredDataError(ValueError):
+    """A measured-data CSV breaks the schema; the message names file, column and line."""
+
+
+@dataclass(frozen=True)
+class Site:
+    """Where the building stands: degrees North/East, metres, hours east of UTC (whole)."""
+
+    latitude: float
+    longitude: float
+    elevation: float = 0.0
+    utc_offset: int = 8
+
+    @property
+    def tz(self) -> str:
+        return f"Etc/GMT{-int(self.utc_offset):+d}" if self.utc_offset else "UTC"
+
+    @classmethod
+    def from_mapping(cls, cfg: Mapping[str, Any]) -> Site:
+        try:
+            return cls(float(cfg["latitude"]), float(cfg["longitude"]), float(cfg.get("elevation", 0.0)), int(cfg.get("utc_offset", 8)))
+        except KeyError as err:
+            raise KeyError(f"data.site needs latitude and longitude (deg), got {dict(cfg)}") from err
+
+
+@dataclass
+class MeasuredData:
+    """Contiguous hourly segments of one CSV, each a TensorDict ``[T_i]`` with dataset keys."""
+
+    path: Path
+    segments: list[TensorDict]
+    timestamps: list[pd.DatetimeIndex]
+    room_names: tuple[str, ...]
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def n_rooms(self) -> int:
+        return len(self.room_names)
+
+    @property
+    def hours(self) -> int:
+        return sum(len(t) for t in self.timestamps)
+
+
+def _fail(path: Path, msg: str) -> MeasuredDataError:
+    return MeasuredDataError(f"{path}: {msg} (schema: docs/measured-data.md)")
+
+
+def _line(i: int) -> int:
+    """CSV line number of data row ``i`` (line 1 is the header)."""
+    return int(i) + 2
+
+
+def _check_values(path: Path, df: pd.DataFrame, col: str, unit: str, lo: float, hi: float) -> np.ndarray:
+    raw = df[col]
+    values = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=np.float64)
+    bad_text = np.isnan(values) & raw.notna().to_numpy()
+    if bad_text.any():
+        i = int(np.flatnonzero(bad_text)[0])
+        raise _fail(path, f"column '{col}', line {_line(i)}: {raw.iloc[i]!r} is not a number ({bad_text.sum()} such cells)")
+    nan = np.isnan(values)
+    if nan.any():
+        i = int(np.flatnonzero(nan)[0])
+        raise _fail(path, f"column '{col}', line {_line(i)}: empty/NaN value ({nan.sum()} in the column); "
+                    "fill or drop those hours yourself (rows removed make a gap, see on_gap)")
+    out = (values < lo) | (values > hi)
+    if out.any():
+        i = int(np.flatnonzero(out)[0])
+        hint = " (kelvin? the schema wants C)" if unit == "C" and values[i] > 200 else ""
+        raise _fail(path, f"column '{col}', line {_line(i)}: {values[i]:g} {unit} is outside [{lo:g}, {hi:g}] {unit}{hint} "
+                    f"({out.sum()} values out of range)")
+    return values
+
+
+def _parse_timestamps(path: Path, df: pd.DataFrame, site: Site) -> pd.DatetimeIndex:
+    raw = df["timestamp"].astype(str)
+    try:
+        ts = pd.to_datetime(raw, format="ISO8601")
+    except (ValueError, TypeError):
+        bad = pd.to_datetime(raw, format="ISO8601", errors="coerce").isna().to_numpy()
+        i = int(np.flatnonzero(bad)[0]) if bad.any() else 0
+        raise _fail(path, f"column 'timestamp', line {_line(i)}: {raw.iloc[i]!r} is not an ISO 8601 time "
+                    "(e.g. 2021-02-01 00:00 or 2021-02-01T00:00+08:00)") from None
+    except Exception as err:  # mixed offsets and the like
+        raise _fail(path, f"column 'timestamp': cannot parse ({err})") from None
+    idx = pd.DatetimeIndex(ts)
+    idx = idx.tz_localize(site.tz) if idx.tz is None else idx.tz_convert(site.tz)
+    off_hour = (idx.minute != 0) | (idx.second != 0)
+    if off_hour.any():
+        i = int(np.flatnonzero(off_hour)[0])
+        raise _fail(path, f"column 'timestamp', line {_line(i)}: {raw.iloc[i]!r} is not on the hour; "
+                    "rows are hour starts (resample hour means first)")
+    step = np.diff(_epoch_seconds(idx))
+    back = step <= 0
+    if back.any():
+        i = int(np.flatnonzero(back)[0]) + 1
+        kind = "repeats" if step[i - 1] == 0 else "goes back in time from"
+        raise _fail(path, f"column 'timestamp', line {_line(i)}: {raw.iloc[i]!r} {kind} the previous row "
+                    f"{raw.iloc[i - 1]!r}; timestamps must increase by one hour")
+    return idx
+
+
+def _epoch_seconds(idx: pd.DatetimeIndex) -> np.ndarray:
+    """Seconds since 1970 (int64), whatever the index's resolution."""
+    return idx.tz_convert("UTC").tz_localize(None).to_numpy().astype("datetime64[s]").astype(np.int64)
+
+
+def facade_from_ghi(ghi: np.ndarray, apparent_zenith: np.ndarray, azimuth: np.ndarray, day_of_year: np.ndarray) -> np.ndarray:
+    """Facade irradiance [T, 4] (E, S, W, N; W/m2) from GHI: Erbs split + isotropic transposition."""
+    from torchdh.weather.geometry import erbs_split, facade_coefficients
+
+    dni, dhi = erbs_split(ghi, apparent_zenith, day_of_year)
+    coef = facade_coefficients(apparent_zenith, azimuth)
+    return dni[:, None] * coef[..., 0] + dhi[:, None] * coef[..., 1] + ghi[:, None] * coef[..., 2]
+
+
+def load_measured_csv(
+    path: str | os.PathLike,
+    site: Site | Mapping[str, Any],
+    n_rooms: int | None = None,
+    on_gap: str = "split",
+    min_segment_hours: int = SURROGATE_WINDOW,
+) -> MeasuredData:
+    """Read and validate a measured-data CSV (docs/measured-data.md).
+
+    Args:
+        path: the CSV file.
+        site: the building's location (solar angles are computed from it).
+        n_rooms: expected number of ``indoor_temp_*`` columns (the surrogate's ``n_rooms``).
+        on_gap: ``"split"`` (cut into contiguous segments at gaps, logged) or ``"error"``.
+        min_segment_hours: shorter segments are dropped (logged).
+    """
+    from torchdh.weather.geometry import solar_geometry
+
+    path = Path(path)
+    site = site if isinstance(site, Site) else Site.from_mapping(site)
+    if on_gap not in ("split", "error"):
+        raise ValueError(f"on_gap must be 'split' or 'error', got {on_gap!r}")
+    if not path.is_file():
+        raise FileNotFoundError(f"measured data file {path} not found")
+    df = pd.read_csv(path, dtype=str, keep_default_na=True, skipinitialspace=True)
+    df.columns = [c.strip() for c in df.columns]
+    indoor_cols = [c for c in df.columns if c.startswith(INDOOR_PREFIX)]
+    missing = [c for c in ("timestamp", *COLUMNS) if c not in df.columns]
+    if missing or not indoor_cols:
+        need = missing + ([] if indoor_cols else [f"{INDOOR_PREFIX}<room> (one or more)"])
+        raise _fail(path, f"missing column(s) {need}; found {list(df.columns)}")
+    if n_rooms is not None and len(indoor_cols) != n_rooms:
+        raise _fail(path, f"{len(indoor_cols)} indoor temperature columns {indoor_cols}, but the surrogate predicts "
+                    f"{n_rooms} rooms; give one '{INDOOR_PREFIX}<room>' column per modelled room")
+    facade_present = [c for c in FACADE_COLUMNS if c in df.columns]
+    if facade_present and len(facade_present) != len(FACADE_COLUMNS):
+        raise _fail(path, f"facade columns must be all of {list(FACADE_COLUMNS)} or none; found {facade_present}")
+    if len(df) == 0:
+        raise _fail(path, "no data rows")
+    notes: list[str] = []
+
+    times = _parse_timestamps(path, df, site)
+    ghi_raw = pd.to_numeric(df["ghi"], errors="coerce")
+    night = (ghi_raw < 0) & (ghi_raw >= -GHI_NIGHT_TOLERANCE)
+    if night.any():
+        df.loc[night, "ghi"] = "0"
+        notes.append(f"ghi: {int(night.sum())} values in [-{GHI_NIGHT_TOLERANCE:g}, 0) W/m2 set to 0 (night offset)")
+    values = {col: _check_values(path, df, col, *spec) for col, spec in COLUMNS.items()}
+    indoor = np.stack([_check_values(path, df, c, *INDOOR_RANGE) for c in indoor_cols], -1)
+    facade = np.stack([_check_values(path, df, c, *FACADE_RANGE) for c in FACADE_COLUMNS], -1) if facade_present else None
+
+    geo = solar_geometry(times, site.latitude, site.longitude, site.elevation)
+    zen = geo["apparent_zenith"].to_numpy(np.float64)
+    azi = geo["azimuth"].to_numpy(np.float64)
+    if facade is None:
+        mid = times + pd.Timedelta(minutes=30)
+        doy = (mid.day_of_year + (mid.hour + mid.minute / 60.0) / 24.0).to_numpy(np.float64)
+        facade = facade_from_ghi(values["ghi"], zen, azi, doy)
+        notes.append("facade_irradiance computed from ghi (Erbs split, isotropic sky)")
+
+    # contiguous segments
+    step_h = np.diff(_epoch_seconds(times)) // 3600
+    gaps = np.flatnonzero(step_h > 1)
+    if len(gaps) and on_gap == "error":
+        i = int(gaps[0]) + 1
+        raise _fail(path, f"column 'timestamp', line {_line(i)}: gap of {int(step_h[i - 1]) - 1} h after "
+                    f"{times[i - 1]} ({len(gaps)} gaps); use on_gap=split to cut the data there")
+    bounds = [0, *(gaps + 1).tolist(), len(times)]
+    for g in gaps:
+        msg = f"gap: {int(step_h[g]) - 1} missing hour(s) between line {_line(g)} ({times[g]}) and line {_line(g + 1)} ({times[g + 1]}); new segment"
+        notes.append(msg)
+    room_names = tuple(c[len(INDOOR_PREFIX):] for c in indoor_cols)
+    segments, stamps = [], []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        if b - a < min_segment_hours:
+            notes.append(f"segment lines {_line(a)}-{_line(b - 1)} ({b - a} h) dropped: shorter than {min_segment_hours} h")
+            continue
+        sl = slice(a, b)
+        segments.append(TensorDict(
+            {
+                "hour_of_day": torch.tensor(times.hour[sl].to_numpy(np.float64), dtype=torch.float32),
+                "outdoor_temp": torch.tensor(values["outdoor_temp"][sl], dtype=torch.float32),
+                "ghi": torch.tensor(values["ghi"][sl], dtype=torch.float32),
+                "solar_altitude": torch.tensor(geo["apparent_elevation"].to_numpy(np.float64)[sl], dtype=torch.float32),
+                "solar_azimuth": torch.tensor(azi[sl], dtype=torch.float32),
+                "facade_irradiance": torch.tensor(facade[sl], dtype=torch.float32),
+                "supply_temp": torch.tensor(values["supply_temp"][sl], dtype=torch.float32),
+                "mass_flow": torch.tensor(values["mass_flow"][sl], dtype=torch.float32),
+                "indoor_temp": torch.tensor(indoor[sl], dtype=torch.float32),
+                "return_temp": torch.tensor(values["return_temp"][sl], dtype=torch.float32),
+            },
+            batch_size=[b - a],
+        ))
+        stamps.append(times[sl])
+    for note in notes:
+        log.warning("%s: %s", path, note)
+    if not segments:
+        raise _fail(path, f"no contiguous stretch of >= {min_segment_hours} hours")
+    return MeasuredData(path, segments, stamps, room_names, notes)
+
+
+def split_by_time(data: MeasuredData, fractions: Sequence[float]) -> tuple[list[TensorDict], list[int]]:
+    """Cut the segments, in time order, into train / val / test pieces by fractions of hours.
+
+    Returns (pieces, split labels 0/1/2). A piece keeps its own hours only (a model scored on
+    it starts from a fresh state at its first hour). Pieces shorter than 1 h are skipped.
+    """
+    if len(fractions) != 3 or any(f < 0 for f in fractions) or abs(sum(fractions) - 1) > 1e-6:
+        raise ValueError(f"data.split fractions must be three non-negative numbers summing to 1, got {list(fractions)}")
+    total = data.hours
+    cuts = np.round(np.cumsum([0.0, *fractions]) * total).astype(int)
+    pieces, labels = [], []
+    pos = 0
+    for seg in data.segments:
+        n = seg.batch_size[0]
+        for label in range(3):
+            a, b = max(cuts[label], pos) - pos, min(cuts[label + 1], pos + n) - pos
+            if b > a:
+                pieces.append(seg[a:b])
+                labels.append(label)
+        pos += n
+    return pieces, labels
+
+
+def export_measured_csv(
+    path: str | os.PathLike,
+    seasons: TensorDictBase,
+    start_times: Sequence[pd.Timestamp | str],
+    site: Site | Mapping[str, Any],
+    room_names: Sequence[str] | None = None,
+    include_facade: bool = False,
+) -> Path:
+    """Write simulated seasons ``[N, T]`` (dataset keys) as one measured-data CSV.
+
+    ``start_times[i]`` is the local time of season i's first hour; seasons that do not follow
+    each other hour by hour leave a gap (the loader cuts there). Facade columns are written
+    only with ``include_facade`` (a real substation rarely measures them).
+    """
+    site = site if isinstance(site, Site) else Site.from_mapping(site)
+    n, hours = seasons.batch_size[:2]
+    n_rooms = seasons["indoor_temp"].shape[-1]
+    room_names = list(room_names) if room_names is not None else [f"{i + 1:02d}" for i in range(n_rooms)]
+    frames = []
+    for i in range(n):
+        t0 = pd.Timestamp(start_times[i])
+        t0 = t0.tz_localize(site.tz) if t0.tz is None else t0.tz_convert(site.tz)
+        s = seasons[i]
+        cols: dict[str, Any] = {"timestamp": pd.date_range(t0, periods=hours, freq="h").strftime("%Y-%m-%dT%H:%M%z").str.replace(r"(\d\d)(\d\d)$", r"\1:\2", regex=True)}
+        for key in COLUMNS:
+            cols[key] = s[key].double().numpy()
+        for r, name in enumerate(room_names):
+            cols[f"{INDOOR_PREFIX}{name}"] = s["indoor_temp"][:, r].double().numpy()
+        if include_facade:
+            for f, col in enumerate(FACADE_COLUMNS):
+                cols[col] = s["facade_irradiance"][:, f].double().numpy()
+        frames.append(pd.DataFrame(cols))
+    df = pd.concat(frames, ignore_index=True)
+    df["ghi"] = df["ghi"].clip(lower=0.0)
+    return atomic_write_text(path, df.to_csv(index=False, float_format="%.4f"))
