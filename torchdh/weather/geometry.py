@@ -163,7 +163,7 @@ def city_geometry(name: str, start: str, n_hours: int, year: int, albedo: float 
     ghi_cs = np.clip(np.asarray(cs["ghi"], dtype=np.float64), 0.0, None)
     ghi_cs[np.asarray(geo["apparent_elevation"]) <= 0] = 0.0
     t = np.arange(n_hours)
-    doy0 = float(times[0].dayofyear)
+    doy0 = float(times[0].day_of_year)
     arrays = dict(
         hour_of_day=np.asarray(times.hour, dtype=np.float64),
         day_index=(t // 24).astype(np.int64),

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 import warnings
 import zlib
 from collections.abc import Mapping, Sequence
@@ -263,13 +264,15 @@ def _calibrate(cfg: SyntheticWeatherConfig) -> dict[str, CityParams]:
     k_mean = target_mean / cs_daily_max.mean(1)
     k_cap = 0.97 * cfg.clearness_max
     clipped = k_mean > k_cap
-    if clipped.any():
-        bad = [f"{n} (needs mean clear-sky index {k:.2f})" for n, k, c in zip(names, k_mean, clipped) if c]
+    beyond_clear_sky = k_mean > 1.0
+    if beyond_clear_sky.any():
+        bad = [f"{n} (mean clear-sky index {k:.2f})" for n, k, c in zip(names, k_mean, beyond_clear_sky) if c]
         warnings.warn(
-            f"season from {cal.start} ({T} h): the table's mean daily max GHI is not reachable for "
-            f"{', '.join(bad)} with clearness_max={cfg.clearness_max}; clipping. A season starting "
-            f"near Feb 1 makes the table reachable.",
-            stacklevel=2,
+            f"season from {cal.start} ({T} h): the table's mean daily max GHI exceeds the clear-sky "
+            f"maximum on average for {', '.join(bad)}"
+            + (f"; clipped to {k_cap:.2f} (clearness_max={cfg.clearness_max})" if clipped.any() else "")
+            + ". A season starting near Feb 1 makes the table physically reachable.",
+            stacklevel=3,
         )
         k_mean = np.minimum(k_mean, k_cap)
     k_mean_hi = k_mean / cfg.clearness_max
@@ -401,11 +404,10 @@ def generate_seasons(
 
 def _check_batch(cities: Sequence[str], seeds: Sequence[int]) -> tuple[tuple[str, ...], list[int]]:
     names = validate_cities(cities)
-    seed_list = list(seeds)
-    for s in seed_list:
-        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) and not (torch.is_tensor(s) and s.numel() == 1):
-            raise TypeError(f"seeds must be integers, got {s!r}")
-    seed_list = [int(s) for s in seed_list]
+    try:
+        seed_list = [operator.index(s) for s in seeds]
+    except TypeError:
+        raise TypeError(f"seeds must be a sequence of integers, got {seeds!r}") from None
     if len(seed_list) != len(names):
         raise ValueError(f"need one seed per season: got {len(names)} cities and {len(seed_list)} seeds")
     if not names:

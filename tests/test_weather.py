@@ -1,0 +1,338 @@
+"""Tests of torchdh.weather: registry, calibrated synthetic seasons, EPW reader, loader."""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pvlib
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from torchdh.constants import FACADES, SEASON_HOURS
+from torchdh.weather import (
+    CITIES,
+    CITY_NAMES,
+    TEST_CITY,
+    TRAIN_CITIES,
+    WEATHER_KEYS,
+    SyntheticWeatherConfig,
+    generate_seasons,
+    load_weather,
+    read_epw_season,
+    season_statistics,
+)
+from torchdh.weather.epw import EPWError
+
+CONF = Path(__file__).resolve().parents[1] / "conf" / "weather"
+N_CAL_SEEDS = 50
+
+
+# ----------------------------------------------------------------------------- registry
+def test_registry_contents() -> None:
+    assert CITY_NAMES == tuple(sorted(CITY_NAMES)) and len(CITY_NAMES) == 8
+    assert TEST_CITY == "Yuncheng" and CITIES[TEST_CITY].test_only
+    assert TRAIN_CITIES == tuple(n for n in CITY_NAMES if n != TEST_CITY)
+    assert all(c.utc_offset == 8.0 and c.tz == "Etc/GMT-8" for c in CITIES.values())
+    shenyang = CITIES["Shenyang"]
+    assert shenyang.std_temp_paper == 1.87 and 7.0 < shenyang.std_temp < 9.0
+    assert CITIES["Beijing"].std_temp_paper == CITIES["Beijing"].std_temp == 7.58
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        CITIES["Beijing"].mean_temp = 0.0  # type: ignore[misc]
+
+
+def test_yaml_defaults_match_config_dataclass() -> None:
+    yaml = OmegaConf.to_container(OmegaConf.load(CONF / "synthetic.yaml"))
+    assert yaml.pop("kind") == "synthetic"
+    defaults = dataclasses.asdict(SyntheticWeatherConfig())
+    assert yaml == defaults
+    epw = OmegaConf.load(CONF / "epw.yaml")
+    assert epw.kind == "epw" and epw.start == yaml["start"] and "files" in epw
+
+
+# --------------------------------------------------------------------------- calibration
+@pytest.fixture(scope="module")
+def calibration_batch():
+    names = [n for n in CITY_NAMES for _ in range(N_CAL_SEEDS)]
+    seeds = [s for _ in CITY_NAMES for s in range(N_CAL_SEEDS)]
+    return names, generate_seasons(names, seeds)
+
+
+def test_calibration_matches_table_over_50_seeds(calibration_batch) -> None:
+    """Mean To within 0.3 K, std To within 10 %, mean daily max GHI within 5 %, its std within 20 %."""
+    _, weather = calibration_batch
+    per_season = season_statistics(weather).reshape(len(CITY_NAMES), N_CAL_SEEDS)
+    stats = {k: v.mean(1) for k, v in per_season.items()}
+    failures = []
+    for i, name in enumerate(CITY_NAMES):
+        c = CITIES[name]
+        got = {k: float(v[i]) for k, v in stats.items()}
+        print(f"{name:13s} To {c.mean_temp:6.2f}/{got['mean_temp']:6.2f}  std {c.std_temp:5.2f}/{got['std_temp']:5.2f}"
+              f"  maxGHI {c.mean_daily_max_ghi:4.0f}/{got['mean_daily_max_ghi']:5.0f}"
+              f"  std {c.std_daily_max_ghi:4.0f}/{got['std_daily_max_ghi']:5.0f}")
+        if abs(got["mean_temp"] - c.mean_temp) > 0.3:
+            failures.append(f"{name} mean To {got['mean_temp']:.2f} vs {c.mean_temp}")
+        if abs(got["std_temp"] / c.std_temp - 1) > 0.10:
+            failures.append(f"{name} std To {got['std_temp']:.2f} vs {c.std_temp}")
+        if abs(got["mean_daily_max_ghi"] / c.mean_daily_max_ghi - 1) > 0.05:
+            failures.append(f"{name} max GHI {got['mean_daily_max_ghi']:.0f} vs {c.mean_daily_max_ghi}")
+        if abs(got["std_daily_max_ghi"] / c.std_daily_max_ghi - 1) > 0.20:
+            failures.append(f"{name} std max GHI {got['std_daily_max_ghi']:.0f} vs {c.std_daily_max_ghi}")
+    assert not failures, failures
+
+
+def test_shapes_dtypes_keys(calibration_batch) -> None:
+    names, w = calibration_batch
+    B = len(names)
+    assert set(w.keys()) == set(WEATHER_KEYS)
+    assert tuple(w.batch_size) == (B, SEASON_HOURS)
+    for k in WEATHER_KEYS:
+        assert w[k].dtype == torch.float32, k
+        assert torch.isfinite(w[k]).all(), k
+    assert w["facade_irradiance"].shape == (B, SEASON_HOURS, len(FACADES))
+    expected_hours = torch.arange(SEASON_HOURS) % 24
+    assert torch.equal(w["hour_of_day"], expected_hours.float().expand(B, -1))
+
+
+# -------------------------------------------------------------------- seeding / batching
+def test_same_seed_same_season_whatever_the_batch() -> None:
+    alone = generate_seasons(["Beijing"], [3], n_hours=24 * 20)
+    mixed = generate_seasons(["Harbin", "Beijing", "Beijing", "Yuncheng"], [1, 3, 4, 3], n_hours=24 * 20)
+    for k in WEATHER_KEYS:
+        assert torch.equal(alone[k][0], mixed[k][1]), k
+    assert not torch.equal(mixed["outdoor_temp"][1], mixed["outdoor_temp"][2])  # other seed
+    # another city with the same seed gets independent weather, not a rescaled copy
+    a = mixed["outdoor_temp"][1].double()
+    b = mixed["outdoor_temp"][3].double()
+    daily_a = a.reshape(20, 24).mean(1).diff()
+    daily_b = b.reshape(20, 24).mean(1).diff()
+    assert abs(torch.corrcoef(torch.stack([daily_a, daily_b]))[0, 1]) < 0.8
+    # a short season is the prefix of the long one (same calibration, same streams)
+    full = generate_seasons(["Beijing"], [3])
+    for k in WEATHER_KEYS:
+        assert torch.equal(full[k][0, : 24 * 20], alone[k][0]), k
+
+
+# ----------------------------------------------------------------------- physical sanity
+def test_physical_sanity(calibration_batch) -> None:
+    names, w = calibration_batch
+    ghi, alt, fac = w["ghi"], w["solar_altitude"], w["facade_irradiance"]
+    assert (ghi >= 0).all() and (fac >= 0).all()
+    assert (ghi[alt <= 0] == 0).all()
+    assert (ghi[alt > 20] > 0).all()
+    assert (alt > 0).any(1).all() and (alt < -30).any(1).all()
+    # facades at the hour containing solar noon of clear days: South beats North
+    B, T = ghi.shape
+    days = T // 24
+    daily = ghi[:, : days * 24].reshape(B, days, 24)
+    noon = daily.argmax(-1, keepdim=True)
+    clear = daily.amax(-1) > 0.8 * daily.amax(-1).amax(-1, keepdim=True)
+    f_day = fac[:, : days * 24].reshape(B, days, 24, 4)
+    s_noon = torch.gather(f_day[..., 1], 2, noon).squeeze(-1)
+    n_noon = torch.gather(f_day[..., 3], 2, noon).squeeze(-1)
+    assert clear.sum() > 1000
+    assert (s_noon[clear] > n_noon[clear] + 50).all()
+    assert s_noon[clear].mean() > 2.5 * n_noon[clear].mean()
+    # morning sun on East, afternoon on West
+    e_w = f_day[..., 0] - f_day[..., 2]
+    hours = torch.arange(24)
+    assert (e_w[..., (hours >= 8) & (hours <= 10)].mean() > 50) and (e_w[..., (hours >= 14) & (hours <= 16)].mean() < -50)
+    # warmest in the afternoon, coldest around dawn; spring warms up
+    temp = w["outdoor_temp"][:, : days * 24].reshape(B, days, 24)
+    assert (temp[..., 14].mean(1) > temp[..., 5].mean(1) + 3).all()
+    warming = temp[:, -14:].mean((1, 2)) - temp[:, :14].mean((1, 2))  # last vs first fortnight
+    assert (warming > 0).all() and warming.mean() > 8
+
+
+def test_solar_geometry_matches_pvlib() -> None:
+    w = generate_seasons(["Harbin"], [0], n_hours=24 * 40)
+    city = CITIES["Harbin"]
+    t = 24 * 37 + 11  # 2019-03-10, hour 11:00-12:00, angles at 11:30 UTC+8
+    when = pd.DatetimeIndex([pd.Timestamp("2019-03-10 11:30", tz="Etc/GMT-8")])
+    ref = pvlib.solarposition.get_solarposition(when, city.latitude, city.longitude, altitude=city.elevation)
+    assert float(w["solar_altitude"][0, t]) == pytest.approx(float(ref["apparent_elevation"].iloc[0]), abs=0.05)
+    assert float(w["solar_azimuth"][0, t]) == pytest.approx(float(ref["azimuth"].iloc[0]), abs=0.05)
+
+
+def test_unreachable_december_season_warns() -> None:
+    with pytest.warns(UserWarning, match="Beijing"):
+        generate_seasons(["Beijing"], [0], start="12-15", n_hours=48, calibration_seeds=32)
+
+
+# ----------------------------------------------------------------------------- validation
+def test_boundary_validation() -> None:
+    with pytest.raises(KeyError, match="Beijing.*Zhengzhou"):
+        generate_seasons(["Bejing"], [0])
+    with pytest.raises(ValueError, match="n_hours"):
+        generate_seasons(["Beijing"], [0], n_hours=0)
+    with pytest.raises(ValueError, match="n_hours"):
+        generate_seasons(["Beijing"], [0], n_hours=100_000)
+    with pytest.raises(ValueError, match="MM-DD|valid date"):
+        generate_seasons(["Beijing"], [0], start="02-30")
+    with pytest.raises(ValueError, match="one seed per season"):
+        generate_seasons(["Beijing", "Harbin"], [0])
+    with pytest.raises(TypeError, match="seeds must be"):
+        generate_seasons(["Beijing"], [0.5])
+    with pytest.raises(TypeError, match="unknown synthetic weather option"):
+        generate_seasons(["Beijing"], [0], nhours=48)
+
+
+# ------------------------------------------------------------------------------------ EPW
+def _write_epw(path: Path, city: str, weather, start: pd.Timestamp, *, year_of=None, order=None,
+               edit=None) -> None:
+    """Write a real-format EPW file (8 header lines + 35-field hourly rows) from synthetic
+    weather: row for our hour [t, t+1) is EPW hour t.hour + 1 of that date. DNI/DHI come
+    from pvlib's Erbs split of the GHI."""
+    c = CITIES[city]
+    T = weather.batch_size[1]
+    hours = pd.date_range(start, periods=T, freq="h")
+    ghi = weather["ghi"][0].double().numpy()
+    zen = 90.0 - weather["solar_altitude"][0].double().numpy()
+    split = pvlib.irradiance.erbs(ghi, zen, hours.dayofyear.to_numpy())
+    dni = np.where(ghi > 0, split["dni"], 0.0)
+    dhi = np.where(ghi > 0, split["dhi"], 0.0)
+    temp = weather["outdoor_temp"][0].double().numpy()
+    header = [
+        f"LOCATION,{city},N/A,CHN,torchdh-test,000000,{c.latitude},{c.longitude},{c.utc_offset},{c.elevation}",
+        "DESIGN CONDITIONS,0", "TYPICAL/EXTREME PERIODS,0", "GROUND TEMPERATURES,0",
+        "HOLIDAYS/DAYLIGHT SAVINGS,No,0,0,0", "COMMENTS 1,written by tests/test_weather.py", "COMMENTS 2,",
+        f"DATA PERIODS,1,1,Data,Sunday,{hours[0].month}/{hours[0].day},{hours[-1].month}/{hours[-1].day}",
+    ]
+    rows = []
+    for i, h in enumerate(hours):
+        yr = year_of(h) if year_of else h.year
+        fields = [yr, h.month, h.day, h.hour + 1, 60, "?9?9?9?9E0?9?9?9?9?9?9?9?9?9?9?9?9?9?9?9*9*9?9?9?9",
+                  f"{temp[i]:.1f}", f"{temp[i] - 5:.1f}", 60, 101325, 9999, 9999, 9999,
+                  f"{ghi[i]:.1f}", f"{dni[i]:.1f}", f"{dhi[i]:.1f}", 999999, 999999, 999999, 9999,
+                  180, 2.0, 5, 5, 9999, 99999, 9, 999999999, 999, 0.999, 999, 99, 999, 999, 99]
+        rows.append(",".join(str(f) for f in fields))
+    if order is not None:
+        rows = [rows[i] for i in order]
+    if edit is not None:
+        rows = edit(rows)
+    path.write_text("\n".join(header + rows) + "\n")
+
+
+@pytest.fixture(scope="module")
+def epw_file(tmp_path_factory):
+    w = generate_seasons(["Beijing"], [7], n_hours=24 * 10)
+    path = tmp_path_factory.mktemp("epw") / "beijing.epw"
+    _write_epw(path, "Beijing", w, pd.Timestamp("2019-02-01"))
+    return path, w
+
+
+def test_epw_round_trip(epw_file) -> None:
+    path, w = epw_file
+    r = read_epw_season(path, start="02-01", n_hours=24 * 10)
+    assert set(r.keys()) == set(WEATHER_KEYS) and tuple(r.batch_size) == (1, 240)
+    assert all(r[k].dtype == torch.float32 for k in WEATHER_KEYS)
+    assert torch.equal(r["hour_of_day"], w["hour_of_day"])
+    torch.testing.assert_close(r["outdoor_temp"], w["outdoor_temp"], atol=0.051, rtol=0)
+    torch.testing.assert_close(r["ghi"], w["ghi"], atol=0.051, rtol=0)
+    torch.testing.assert_close(r["solar_altitude"], w["solar_altitude"], atol=1e-3, rtol=0)
+    torch.testing.assert_close(r["solar_azimuth"], w["solar_azimuth"], atol=1e-3, rtol=0)
+    # the reader transposes the file's GHI/DNI/DHI with pvlib directly; the generator uses
+    # cached linear coefficients: both must agree (up to the file's 0.1 W/m2 rounding)
+    torch.testing.assert_close(r["facade_irradiance"], w["facade_irradiance"], atol=0.3, rtol=1e-3)
+    later = read_epw_season(path, start="02-03", n_hours=24)
+    torch.testing.assert_close(later["outdoor_temp"][0], r["outdoor_temp"][0, 48:72])
+
+
+def test_epw_season_wraps_the_year_end(tmp_path) -> None:
+    with warnings.catch_warnings():  # December sun can hardly meet Table 2 (see README)
+        warnings.simplefilter("ignore", UserWarning)
+        w = generate_seasons(["Harbin"], [2], start="12-30", year=2019, n_hours=24 * 4, calibration_seeds=32)
+    path = tmp_path / "typical.epw"
+    # a typical-year file: January rows first (labelled with another year), December last
+    _write_epw(path, "Harbin", w, pd.Timestamp("2019-12-30"), year_of=lambda h: 2007 if h.month == 1 else 2019,
+               order=list(range(48, 96)) + list(range(48)))
+    r = read_epw_season(path, start="12-30", n_hours=24 * 4, year=2019)
+    torch.testing.assert_close(r["outdoor_temp"], w["outdoor_temp"], atol=0.051, rtol=0)
+    torch.testing.assert_close(r["solar_altitude"], w["solar_altitude"], atol=1e-3, rtol=0)
+    r2 = read_epw_season(path, start="12-30", n_hours=24 * 4)  # year from the start row (2019)
+    torch.testing.assert_close(r2["solar_azimuth"], w["solar_azimuth"], atol=1e-3, rtol=0)
+
+
+def _broken(tmp_path, name: str, edit) -> Path:
+    w = generate_seasons(["Beijing"], [1], n_hours=48)
+    path = tmp_path / f"{name}.epw"
+    _write_epw(path, "Beijing", w, pd.Timestamp("2019-02-01"), edit=edit)
+    return path
+
+
+def _set_field(rows, row, field, value):
+    parts = rows[row].split(",")
+    parts[field] = value
+    rows[row] = ",".join(parts)
+    return rows
+
+
+def test_epw_errors(tmp_path, epw_file) -> None:
+    good, _ = epw_file
+    with pytest.raises(FileNotFoundError, match="nowhere.epw"):
+        read_epw_season(tmp_path / "nowhere.epw")
+    bad = tmp_path / "not_epw.epw"
+    bad.write_text("year,month,day\n2019,1,1\n")
+    with pytest.raises(EPWError, match="not_epw.epw.*malformed"):
+        read_epw_season(bad, n_hours=24)
+    truncated = tmp_path / "truncated.epw"
+    truncated.write_text("\n".join(good.read_text().splitlines()[:3]) + "\n")
+    with pytest.raises(EPWError, match="truncated.epw"):
+        read_epw_season(truncated, n_hours=24)
+    # a row cut short: the ghi/dni/dhi columns are absent
+    path = _broken(tmp_path, "short_row", lambda r: [*r[:5], ",".join(r[5].split(",")[:10]), *r[6:]])
+    with pytest.raises(EPWError, match="short_row.epw.*'ghi'.*missing or not a number"):
+        read_epw_season(path, n_hours=48)
+    path = _broken(tmp_path, "text", lambda r: _set_field(r, 30, 13, "bright"))
+    with pytest.raises(EPWError, match="text.epw.*'ghi'.*not a number"):
+        read_epw_season(path, n_hours=48)
+    path = _broken(tmp_path, "code_ghi", lambda r: _set_field(r, 12, 13, "9999"))
+    with pytest.raises(EPWError, match="code_ghi.epw.*'ghi'.*missing-value code.*02-01 12:00"):
+        read_epw_season(path, n_hours=48)
+    path = _broken(tmp_path, "code_temp", lambda r: _set_field(r, 40, 6, "99.9"))
+    with pytest.raises(EPWError, match="code_temp.epw.*'temp_air'.*missing-value code"):
+        read_epw_season(path, n_hours=48)
+    path = _broken(tmp_path, "nan_dhi", lambda r: _set_field(r, 3, 15, "NaN"))
+    with pytest.raises(EPWError, match="nan_dhi.epw.*'dhi'"):
+        read_epw_season(path, n_hours=48)
+    # the season must lie inside the file (10 days from Feb 1)
+    with pytest.raises(EPWError, match="beijing.epw.*outside the file's dates"):
+        read_epw_season(good, start="02-05", n_hours=24 * 7)
+    with pytest.raises(EPWError, match="beijing.epw.*not in the file"):
+        read_epw_season(good, start="03-01", n_hours=24)
+    with pytest.raises(ValueError, match="n_hours"):
+        read_epw_season(good, n_hours=-5)
+
+
+# ---------------------------------------------------------------------------------- loader
+def test_load_weather_synthetic_matches_generate() -> None:
+    cfg = OmegaConf.load(CONF / "synthetic.yaml")
+    cfg.n_hours = 72
+    got = load_weather(cfg, ["Chengdu", "Yuncheng"], [5, 6])
+    want = generate_seasons(["Chengdu", "Yuncheng"], [5, 6], n_hours=72)
+    for k in WEATHER_KEYS:
+        assert torch.equal(got[k], want[k]), k
+    with pytest.raises(ValueError, match="unknown weather kind"):
+        load_weather({"kind": "netcdf"}, ["Beijing"], [0])
+    with pytest.raises(KeyError, match="valid names"):
+        load_weather(cfg, ["Paris"], [0])
+
+
+def test_load_weather_epw(epw_file, tmp_path) -> None:
+    path, w = epw_file
+    cfg = OmegaConf.load(CONF / "epw.yaml")
+    cfg.n_hours = 240
+    cfg.files = {"Beijing": str(path)}
+    got = load_weather(cfg, ["Beijing", "Beijing"], [0, 99])  # seeds are ignored for EPW
+    assert tuple(got.batch_size) == (2, 240)
+    assert torch.equal(got["outdoor_temp"][0], got["outdoor_temp"][1])
+    torch.testing.assert_close(got["ghi"][:1], w["ghi"], atol=0.051, rtol=0)
+    with pytest.raises(KeyError, match="no EPW file for city 'Harbin'"):
+        load_weather(cfg, ["Harbin"], [0])
+    cfg.files = {"Beijing": str(tmp_path / "gone.epw")}
+    with pytest.raises(FileNotFoundError, match="gone.epw"):
+        load_weather(cfg, ["Beijing"], [0])
