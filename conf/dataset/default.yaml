@@ -3,7 +3,7 @@ n_series: 1373              # seasons (paper: 1,373)
 seed: 0                     # seeds the cities, the commands and the split
 weather_seed_base: 0        # season i uses weather seed weather_seed_base + i (must stay < 1e9:
                             # evaluation seasons use seeds >= 1e9, see conf/env)
-cities: [Beijing, Chengdu, Harbin, Shenyang, Shijiazhuang, "Xi'an", Yuncheng, Zhengzhou]
+cities: all                 # "all" (the eight of torchdh.weather.CITY_NAMES) or a list of names
 split: {train: 0.8, val: 0.1, test: 0.1}
 chunk_size: 128             # seasons simulated (and checkpointed) together
 command:

@@ -1,0 +1,113 @@
+"""The simulated dataset: commands, the simulate.py app, caching, resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from torchdh.config import compose
+from torchdh.data import dataset_dir, draw_commands, load_or_build, supply_commands
+from torchdh.data import dataset as dataset_module
+from torchdh.weather import CITY_NAMES
+
+REPO = Path(__file__).resolve().parents[1]
+SMALL = ["dataset.n_series=6", "dataset.chunk_size=2", "weather.n_hours=240"]
+
+
+def test_commands_cover_the_range_with_realistic_dynamics() -> None:
+    cfg = compose("simulate").dataset.command
+    n, hours = 64, 2002
+    draws = draw_commands(cfg, n, hours, torch.Generator().manual_seed(0))
+    t = torch.arange(hours)
+    outdoor = 2 + 8 * torch.sin(2 * torch.pi * t / 400) + 4 * torch.randn(n, 1, generator=torch.Generator().manual_seed(1))
+    supply = supply_commands(cfg, draws, outdoor)
+    lo, hi = cfg.supply_range
+    assert supply.min() >= lo and supply.max() <= hi
+    assert supply.min() < lo + 1 and supply.max() > hi - 1  # the whole range is visited
+    # every part of the range is visited, not only the ends
+    hist = torch.histc(supply, bins=6, min=lo, max=hi) / supply.numel()
+    assert (hist > 0.03).all()
+    assert (supply.diff(dim=1).abs() <= cfg.max_ramp + 1e-5).all()
+    # realistic dynamics: strongly autocorrelated hour to hour, not white noise
+    centred = supply - supply.mean(1, keepdim=True)
+    lag1 = (centred[:, 1:] * centred[:, :-1]).sum(1) / (centred**2).sum(1)
+    assert lag1.min() > 0.9
+    assert ((draws.mass_flow >= cfg.mass_flow_range[0]) & (draws.mass_flow <= cfg.mass_flow_range[1])).all()
+
+
+def test_simulate_app_writes_summary(tmp_path: Path) -> None:
+    run_dir = tmp_path / "run"
+    cmd = [sys.executable, "simulate.py", *SMALL, f"hydra.run.dir={run_dir}", "progress=false"]
+    subprocess.run(cmd, cwd=REPO, check=True, env=os.environ.copy(), capture_output=True)
+    summary = json.loads((run_dir / "dataset_summary.json").read_text())
+    assert summary["n_series"] == 6 and summary["n_hours"] == 240 and summary["n_rooms"] == 11
+    assert sum(summary["split"].values()) == 6 and all(v >= 1 for v in summary["split"].values())
+    assert summary["energy_balance_max_rel_error"] < 1e-3
+    assert summary["seconds"] > 0
+    assert sum(c["n_series"] for c in summary["cities"].values()) == 6
+    for name, stats in summary["cities"].items():
+        assert name in CITY_NAMES
+        assert set(stats) == {"n_series", "mean_To", "std_To", "max_phi_mean", "max_phi_std"}
+    # the dataset itself: memory-mapped, with inputs, outputs, city, seed and its config
+    folder = Path(summary["dataset_path"])
+    assert json.loads((folder / "config.json").read_text())["dataset"]["n_series"] == 6
+    data = load_or_build(compose("simulate", SMALL), progress=False)
+    assert data.batch_size == torch.Size([6])
+    assert data["indoor_temp"].shape == (6, 240, 11)
+    assert data["facade_irradiance"].shape == (6, 240, 4)
+    for key in ("supply_temp", "mass_flow", "return_temp", "outdoor_temp", "ghi", "city_index", "seed", "split"):
+        assert key in data.keys()
+    assert data["seed"].max() < dataset_module.EVALUATION_SEED_BASE
+    assert torch.isfinite(data["indoor_temp"]).all()
+    assert (data["return_temp"] < data["supply_temp"]).float().mean() > 0.95
+
+
+def test_interrupted_build_resumes_and_matches_a_fresh_build(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    overrides = ["dataset.n_series=5", "dataset.chunk_size=2", "weather.n_hours=120", "dataset.seed=3"]
+    cfg = compose("simulate", overrides)
+    real = dataset_module._simulate_chunk
+    calls: list[int] = []
+
+    def failing(cfg_, model, plan, sl):
+        calls.append(sl.start)
+        if sl.start == 2:
+            raise KeyboardInterrupt("simulated interruption")
+        return real(cfg_, model, plan, sl)
+
+    monkeypatch.setattr(dataset_module, "_simulate_chunk", failing)
+    with pytest.raises(KeyboardInterrupt):
+        dataset_module.build_dataset(cfg, progress=False)
+    final = dataset_dir(cfg)
+    partial = final.with_name(final.name + ".partial")
+    assert not final.exists()  # no half-written dataset
+    assert sorted(p.name for p in partial.glob("chunk_*.pt")) == ["chunk_0000000.pt"]
+    calls.clear()
+    monkeypatch.setattr(dataset_module, "_simulate_chunk", lambda *a: (calls.append(a[3].start), real(*a))[1])
+    resumed = dataset_module.load_dataset(dataset_module.build_dataset(cfg, progress=False))
+    assert calls == [2, 4]  # the finished chunk was not simulated again
+    assert not partial.exists()
+    # a fresh build elsewhere gives the same data: the dataset is a pure function of its config
+    monkeypatch.setenv("TORCHDH_CACHE", str(tmp_path / "fresh"))
+    fresh = dataset_module.load_dataset(dataset_module.build_dataset(cfg, progress=False))
+    assert torch.equal(resumed["indoor_temp"], fresh["indoor_temp"])
+    assert torch.equal(resumed["supply_temp"], fresh["supply_temp"])
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("dataset.n_series=0", "n_series"),
+        ("dataset.split.train=0.95", "split"),
+        ("dataset.weather_seed_base=999999999", "seeds"),
+    ],
+)
+def test_bad_dataset_config_fails_loudly(override: str, message: str) -> None:
+    cfg = compose("simulate", ["weather.n_hours=48", override])
+    with pytest.raises(ValueError, match=message):
+        dataset_module.build_dataset(cfg, progress=False)

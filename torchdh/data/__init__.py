@@ -1,0 +1,19 @@
+"""Simulated datasets of the detailed building (the surrogate's training data)."""
+
+from torchdh.data.commands import CommandDraws, draw_commands, supply_commands
+from torchdh.data.dataset import (
+    EVALUATION_SEED_BASE,
+    SPLITS,
+    build_dataset,
+    dataset_dir,
+    dataset_key,
+    load_dataset,
+    load_or_build,
+    read_summary,
+    summarize,
+)
+
+__all__ = [
+    "CommandDraws", "EVALUATION_SEED_BASE", "SPLITS", "build_dataset", "dataset_dir", "dataset_key",
+    "draw_commands", "load_dataset", "load_or_build", "read_summary", "summarize", "supply_commands",
+]
