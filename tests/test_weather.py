@@ -257,6 +257,30 @@ def test_epw_season_wraps_the_year_end(tmp_path) -> None:
     torch.testing.assert_close(r2["solar_azimuth"], w["solar_azimuth"], atol=1e-3, rtol=0)
 
 
+def test_epw_multi_year_file_reads_calendar_dates(tmp_path) -> None:
+    w = generate_seasons(["Beijing"], [7], n_hours=48)
+    path = tmp_path / "two_years.epw"
+    other = generate_seasons(["Beijing"], [8], n_hours=48)
+    _write_epw(path, "Beijing", other, pd.Timestamp("2018-02-01"),
+               edit=lambda rows: rows + [r.replace("2018,", "2019,", 1) for r in _rows_of(w)])
+    first = read_epw_season(path, n_hours=48)  # year=None: the first year holding the start
+    torch.testing.assert_close(first["outdoor_temp"], other["outdoor_temp"], atol=0.051, rtol=0)
+    second = read_epw_season(path, n_hours=48, year=2019)
+    torch.testing.assert_close(second["outdoor_temp"], w["outdoor_temp"], atol=0.051, rtol=0)
+    with pytest.raises(EPWError, match="two_years.epw.*outside the file's dates.*2018-02-01"):
+        read_epw_season(path, n_hours=48, year=2020)
+
+
+def _rows_of(weather) -> list[str]:
+    """The data rows _write_epw writes for a Feb 1 2018 season."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "x.epw"
+        _write_epw(p, "Beijing", weather, pd.Timestamp("2018-02-01"))
+        return p.read_text().splitlines()[8:]
+
+
 def _broken(tmp_path, name: str, edit) -> Path:
     w = generate_seasons(["Beijing"], [1], n_hours=48)
     path = tmp_path / f"{name}.epw"

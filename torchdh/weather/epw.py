@@ -178,6 +178,7 @@ def read_epw_season(
 
 
 def _coverage(data: pd.DataFrame) -> str:
-    first, last = data.iloc[0], data.iloc[-1]
-    return (f"file covers {int(first['month']):02d}-{int(first['day']):02d} hour {int(first['hour'])} to "
-            f"{int(last['month']):02d}-{int(last['day']):02d} hour {int(last['hour'])}, {len(data)} rows")
+    def label(row: pd.Series) -> str:
+        return f"{row['year']}-{int(row['month']):02d}-{int(row['day']):02d} hour {int(row['hour'])}"
+
+    return f"file covers {label(data.iloc[0])} to {label(data.iloc[-1])}, {len(data)} rows"

@@ -243,8 +243,9 @@ def calibrate(cfg: SyntheticWeatherConfig = SyntheticWeatherConfig()) -> dict[st
     Warns (and clips) where the configured season's sun cannot deliver the table's mean
     daily maximum GHI (e.g. a mid-December start for Beijing, Harbin, Shenyang). Only the
     calibration calendar matters: configs differing in ``n_hours`` below 2002 share a fit.
+    The fit is cached per process, so the warning appears once per configuration.
     """
-    return _calibrate(cfg.calibration_calendar())
+    return dict(_calibrate(cfg.calibration_calendar()))
 
 
 @lru_cache(maxsize=16)
