@@ -1,0 +1,71 @@
+"""Metrics over rollouts: the paper's CO2 formula (Table 1) and hand-computed cases."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from torchdh import constants, metrics
+
+
+def make_rollout(indoor, target, supply, ret) -> TensorDict:
+    """A rollout-shaped TensorDict [B, T] from arrays [B, T, R], [B, T], [B, T], [B, T]."""
+    indoor = torch.as_tensor(indoor, dtype=torch.float32)
+    B, T, _ = indoor.shape
+    nxt = TensorDict(
+        indoor_temp=indoor,
+        target_temp=torch.as_tensor(target, dtype=torch.float32).reshape(B, T, 1),
+        supply_temp=torch.as_tensor(supply, dtype=torch.float32).reshape(B, T, 1),
+        return_temp=torch.as_tensor(ret, dtype=torch.float32).reshape(B, T, 1),
+        batch_size=[B, T],
+    )
+    return TensorDict(next=nxt, batch_size=[B, T])
+
+
+@pytest.mark.parametrize("gain_pct, table", [(2.19, 495), (0.95, 215), (2.15, 486), (0.0, 0)])
+def test_co2_matches_paper_table1(gain_pct, table):
+    assert round(float(metrics.co2_saved_g_m2(gain_pct))) == table
+
+
+def test_co2_formula_constants():
+    # 930 x |(350-234)/(0-382)| x 80 x p, p a fraction
+    expected = 930.0 * abs((350 - 234) / (0 - 382)) * 80 * 0.0219
+    assert float(metrics.co2_saved_g_m2(2.19)) == pytest.approx(expected, rel=1e-12)
+    assert constants.CHP_POWER_PER_HEAT == pytest.approx(116 / 382)
+
+
+def test_mae_std_and_discomfort_by_hand():
+    rng = np.random.default_rng(0)
+    indoor = 18 + rng.normal(0, 1.2, size=(2, 30, 4))
+    target = np.where(np.arange(30) % 24 < 6, 17.0, 18.0)[None].repeat(2, 0)
+    roll = make_rollout(indoor, target, np.full((2, 30), 40.0), np.full((2, 30), 30.0))
+    err = indoor.astype(np.float32).astype(np.float64) - target[..., None]
+    np.testing.assert_allclose(metrics.mae(roll).numpy(), np.abs(err).mean(axis=(1, 2)), rtol=1e-6)
+    np.testing.assert_allclose(metrics.error_std(roll).numpy(), err.reshape(2, -1).std(axis=1), rtol=1e-6)
+    below, above = 0.5, 1.0
+    outside = np.clip(-below - err, 0, None) + np.clip(err - above, 0, None)
+    np.testing.assert_allclose(
+        metrics.thermal_discomfort_kh(roll, below, above).numpy(), outside.sum(1).mean(-1), rtol=1e-6
+    )
+    # inside the band everywhere -> no discomfort
+    calm = make_rollout(np.full((1, 5, 3), 18.2), np.full((1, 5), 18.0), np.full((1, 5), 40.0), np.full((1, 5), 30.0))
+    assert float(metrics.thermal_discomfort_kh(calm, 0.5, 0.5)) == 0.0
+    with pytest.raises(ValueError):
+        metrics.thermal_discomfort_kh(calm, -1.0, 1.0)
+
+
+def test_energy_kwh_and_gain():
+    T = 10
+    supply = np.full((1, T), 40.0)
+    ret = np.full((1, T), 32.0)
+    roll = make_rollout(np.full((1, T, 2), 18.0), np.full((1, T), 18.0), supply, ret)
+    flow = 1.5  # kg/s
+    expected = flow * 4180.0 * 8.0 * T / 1000.0  # W * h -> kWh
+    assert float(metrics.energy_kwh(roll, flow)) == pytest.approx(expected, rel=1e-9)
+    # per-season flows broadcast over [B]
+    roll2 = torch.cat([roll, roll], 0)
+    np.testing.assert_allclose(metrics.energy_kwh(roll2, torch.tensor([1.0, 2.0])).numpy(), [expected / 1.5, expected / 0.75])
+    assert float(metrics.energy_gain_pct(97.81, 100.0)) == pytest.approx(2.19)
+    assert float(metrics.energy_gain_pct(110.0, 100.0)) == pytest.approx(-10.0)

@@ -1,0 +1,102 @@
+"""Evaluation metrics of a control policy, over a rollout (paper, Table 1 and appendix).
+
+A *rollout* is the TensorDict that ``env.rollout(...)`` returns for a
+:class:`torchdh.envs.DistrictHeatingEnv` with its reward transform: ``batch_size=[*B, T]``
+(T controlled hours, the warm-up is not part of it) holding under ``"next"``:
+
+- ``indoor_temp`` [*B, T, n_rooms] C, the indoor temperatures at the end of each hour;
+- ``target_temp`` [*B, T, 1] C, the reward's target for them;
+- ``supply_temp`` [*B, T, 1] C, the supply temperature applied during the hour;
+- ``return_temp`` [*B, T, 1] C, the (hour-mean) return temperature from the backend that ran.
+
+Every function reduces the time (and room) dimensions and returns one value per season,
+a tensor of shape ``[*B]`` (float64), except the two scalar conversions at the end.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+
+from torchdh import constants
+
+__all__ = [
+    "indoor_error",
+    "mae",
+    "error_std",
+    "energy_kwh",
+    "energy_gain_pct",
+    "co2_saved_g_m2",
+    "thermal_discomfort_kh",
+]
+
+
+def indoor_error(rollout: TensorDictBase) -> torch.Tensor:
+    """Tin - target, [*B, T, n_rooms] in K (float64)."""
+    nxt = rollout["next"]
+    return nxt["indoor_temp"].double() - nxt["target_temp"].double()
+
+
+def mae(rollout: TensorDictBase) -> torch.Tensor:
+    """Mean absolute error of Tin vs the target over rooms and hours, C, shape [*B]."""
+    return indoor_error(rollout).abs().mean(dim=(-2, -1))
+
+
+def error_std(rollout: TensorDictBase) -> torch.Tensor:
+    """Standard deviation of Tin - target over rooms and hours (pooled), C, shape [*B]."""
+    err = indoor_error(rollout)
+    return err.flatten(-2).std(dim=-1, correction=0)
+
+
+def energy_kwh(rollout: TensorDictBase, mass_flow: float | torch.Tensor) -> torch.Tensor:
+    """Heat delivered over the rollout, sum_t m_dot cp (Ts_t - Tr_t) * 1 h, in kWh, shape [*B].
+
+    ``mass_flow`` (kg/s) is a scalar or a tensor broadcastable to ``[*B]`` (constant flow).
+    """
+    nxt = rollout["next"]
+    dt = (nxt["supply_temp"].double() - nxt["return_temp"].double()).squeeze(-1)  # [*B, T]
+    flow = torch.as_tensor(mass_flow, dtype=torch.float64)
+    watts_hours = (flow.unsqueeze(-1) * constants.WATER_CP * dt).sum(-1)  # W * h
+    return watts_hours * (constants.STEP_SECONDS / 3600.0) / 1000.0
+
+
+def energy_gain_pct(
+    energy: float | torch.Tensor, baseline_energy: float | torch.Tensor
+) -> torch.Tensor:
+    """Energy saved vs the baseline water curve, % of the baseline's energy (positive = saves)."""
+    energy = torch.as_tensor(energy, dtype=torch.float64)
+    baseline_energy = torch.as_tensor(baseline_energy, dtype=torch.float64)
+    return 100.0 * (baseline_energy - energy) / baseline_energy
+
+
+def co2_saved_g_m2(gain_pct: float | torch.Tensor) -> torch.Tensor:
+    """CO2 saved per m2 of heated floor and season, g/m2 (paper, appendix).
+
+    ``930 x |(350-234)/(0-382)| x 80 x p`` with p the energy gain as a fraction
+    (``gain_pct / 100``): saved primary heat (80 kWh/m2 x p) lets a coal-fired CHP plant
+    make ``Delta`` kWh more electricity per kWh of heat, each saving 930 g CO2.
+    """
+    fraction = torch.as_tensor(gain_pct, dtype=torch.float64) / 100.0
+    return (
+        constants.CO2_G_PER_KWH_ELECTRICITY
+        * constants.CHP_POWER_PER_HEAT
+        * constants.PRIMARY_HEAT_KWH_PER_M2
+        * fraction
+    )
+
+
+def thermal_discomfort_kh(
+    rollout: TensorDictBase, below: float = 1.0, above: float = 1.0
+) -> torch.Tensor:
+    """Thermal discomfort, K h per zone, shape [*B] (as BOPTEST's ``tdis_tot`` reports it).
+
+    Each zone (occupied apartment) accumulates, hour by hour, how far its temperature lies
+    outside the comfort band ``[target - below, target + above]`` (K x 1 h); the result is
+    the sum over zones divided by the number of zones.
+    """
+    if below < 0 or above < 0:
+        raise ValueError(f"comfort band widths must be >= 0 K, got below={below}, above={above}")
+    err = indoor_error(rollout)  # [*B, T, R]
+    outside = (-below - err).clamp(min=0.0) + (err - above).clamp(min=0.0)
+    hours = constants.STEP_SECONDS / 3600.0
+    return outside.sum(dim=-2).mean(dim=-1) * hours
