@@ -15,7 +15,7 @@ Encodings (chosen so that every feature is continuous in time):
 | `supply_temp` | `supply_temp` (C) | as is |
 | `mass_flow` | `mass_flow` (kg/s) | as is |
 
-All features are then standardised with a mean/std fitted on the training split
+Column order: see :func:`feature_names_for`. All features are then standardised with a mean/std fitted on the training split
 (:class:`Normalizer`), stored inside the surrogate's checkpoint.
 """
 
@@ -42,19 +42,21 @@ def input_keys_for(use_facade_irradiance: bool) -> tuple[str, ...]:
     return BASE_INPUT_KEYS + facade + COMMAND_KEYS
 
 
+TRIG_KEYS = {"hour_of_day": "hour", "solar_azimuth": "azimuth"}
+#: angle = value * scale + offset (rad): mid-hour phase of the day; azimuth in radians.
+_TRIG = {"hour_of_day": (2.0 * math.pi / 24.0, math.pi / 24.0), "solar_azimuth": (math.pi / 180.0, 0.0)}
+
+
 def feature_names_for(input_keys: Sequence[str]) -> tuple[str, ...]:
-    """Names of the feature columns built from ``input_keys`` (see module docstring)."""
-    names: list[str] = []
-    for key in input_keys:
-        if key == "hour_of_day":
-            names += ["hour_sin", "hour_cos"]
-        elif key == "solar_azimuth":
-            names += ["azimuth_sin", "azimuth_cos"]
-        elif key == "facade_irradiance":
-            names += [f"facade_{f}" for f in FACADES]
-        else:
-            names.append(key)
-    return tuple(names)
+    """Names of the feature columns built from ``input_keys``, in column order.
+
+    Order: the sines then the cosines of the periodic keys, the scalar keys in input order,
+    then the four facade irradiances (the order makes :func:`build_features` a few fused ops).
+    """
+    trig = [TRIG_KEYS[k] for k in input_keys if k in TRIG_KEYS]
+    scalars = [k for k in input_keys if k not in TRIG_KEYS and k != "facade_irradiance"]
+    facade = [f"facade_{f}" for f in FACADES] if "facade_irradiance" in input_keys else []
+    return tuple([f"{t}_sin" for t in trig] + [f"{t}_cos" for t in trig] + scalars + facade)
 
 
 def output_names_for(n_rooms: int, room_names: Sequence[str] | None = None) -> tuple[str, ...]:
@@ -72,24 +74,30 @@ def build_features(td: TensorDictBase, input_keys: Sequence[str]) -> torch.Tenso
     ``td`` holds the keys in ``input_keys`` with the TensorDict's batch shape (e.g. [B, T] or
     [B]); ``facade_irradiance`` carries one more trailing dim of 4.
     """
-    missing = [k for k in input_keys if k not in td.keys()]
-    if missing:
-        raise KeyError(f"surrogate inputs missing keys {missing}; it reads {list(input_keys)}")
+    try:
+        values = {key: td[key] for key in input_keys}
+    except KeyError:
+        missing = [k for k in input_keys if k not in td.keys()]
+        raise KeyError(f"surrogate inputs missing keys {missing}; it reads {list(input_keys)}") from None
+    trig = [k for k in input_keys if k in TRIG_KEYS]
+    scalars = [k for k in input_keys if k not in TRIG_KEYS and k != "facade_irradiance"]
+    shapes = {v.shape for k, v in values.items() if k != "facade_irradiance"}
+    if "facade_irradiance" in values:
+        shapes.add(values["facade_irradiance"].shape[:-1])
+    if len(shapes) > 1:  # e.g. a per-season mass flow [B, 1] beside hourly [B, T] inputs
+        shape = torch.broadcast_shapes(*shapes)
+        values = {k: v.expand(*shape, 4) if k == "facade_irradiance" else v.expand(shape) for k, v in values.items()}
     columns: list[torch.Tensor] = []
-    for key in input_keys:
-        value = td[key].to(torch.float32)
-        if key == "hour_of_day":
-            angle = 2.0 * math.pi * (value + 0.5) / 24.0
-            columns += [torch.sin(angle), torch.cos(angle)]
-        elif key == "solar_azimuth":
-            angle = torch.deg2rad(value)
-            columns += [torch.sin(angle), torch.cos(angle)]
-        elif key == "facade_irradiance":
-            columns += list(value.unbind(-1))
-        else:
-            columns.append(value)
-    shape = torch.broadcast_shapes(*(c.shape for c in columns))
-    return torch.stack([c.expand(shape) for c in columns], dim=-1)
+    if trig:
+        scale = torch.tensor([_TRIG[k][0] for k in trig])
+        offset = torch.tensor([_TRIG[k][1] for k in trig])
+        angle = torch.stack([values[k].to(torch.float32) for k in trig], -1) * scale + offset
+        columns += [torch.sin(angle), torch.cos(angle)]
+    if scalars:
+        columns.append(torch.stack([values[k].to(torch.float32) for k in scalars], -1))
+    if "facade_irradiance" in values:
+        columns.append(values["facade_irradiance"].to(torch.float32))
+    return torch.cat(columns, dim=-1)
 
 
 def build_targets(td: TensorDictBase) -> torch.Tensor:

@@ -158,8 +158,22 @@ class Surrogate(nn.Module):
         x = self.features(inputs_t)
         if x.dim() != 2:
             raise ValueError(f"step needs inputs of batch shape [B], got features of shape {list(x.shape)}")
-        y, state = self(x[:, None, :], state)
-        return self._split_outputs(y[:, 0], x.shape[:1]), state
+        # One fused LSTM cell call per layer: the same arithmetic as nn.LSTM over one hour
+        # (tested equal), without nn.LSTM's per-call overhead.
+        h, c = state
+        layer_in = self.input_norm.normalize(x)
+        hs, cs = [], []
+        for k in range(self.num_layers):
+            hk, ck = torch._VF.lstm_cell(
+                layer_in, (h[k], c[k]),
+                getattr(self.lstm, f"weight_ih_l{k}"), getattr(self.lstm, f"weight_hh_l{k}"),
+                getattr(self.lstm, f"bias_ih_l{k}"), getattr(self.lstm, f"bias_hh_l{k}"),
+            )
+            hs.append(hk)
+            cs.append(ck)
+            layer_in = hk
+        y = self.output_norm.denormalize(self.head(layer_in))
+        return self._split_outputs(y, x.shape[:1]), (torch.stack(hs), torch.stack(cs))
 
     # ----------------------------------------------------------------- TensorDict modules
     def as_module(self, mode: str = "step") -> TensorDictModule:

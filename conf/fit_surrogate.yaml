@@ -1,0 +1,19 @@
+# python fit_surrogate.py: fit (or reuse the cached) LSTM surrogate, write surrogate.json.
+defaults:
+  - building: multi_apartment
+  - weather: synthetic
+  - dataset: default
+  - paths: default
+  - surrogate: lstm
+  - data: simulated
+  - _self_
+
+progress: true
+num_threads: 2              # measured ~1.5x faster than 1 thread for batch 128 x 360 h (README)
+resume: true                # continue an interrupted fit of the same config from its checkpoint
+force: false                # refit even when the cached surrogate exists
+init_from: null             # a surrogate.pt to fine-tune (keeps its normalisation)
+benchmark:
+  enabled: true             # speed vs the detailed model, reported in surrogate.json
+  batch_sizes: [1, 64]
+  repeats: 3
