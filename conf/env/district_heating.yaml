@@ -1,0 +1,34 @@
+# The district-heating environment (torchdh.envs.make_env). Units: C, K, kg/s, hours.
+name: district_heating
+backend: surrogate          # surrogate (fast, for training) | physics (the detailed building)
+action_mode: incremental    # incremental (Agent 1: Ts = Ts_prev + a) | residual (Agent 2: Ts = Tb(To) + a)
+                            # | absolute (no action transform: baselines write supply_temp_setpoint)
+batch_size: 1               # B seasons stepping together
+seed: 0                     # seed of the per-episode season draws
+warmup_hours: 119           # reset runs these under the baseline curve (the surrogate's window fills)
+control_hours: 1883         # controlled steps per episode (paper: 2002 - 119); the last is `truncated`
+# The supply-temperature range and the agent's action grid: the ONE place they are defined.
+supply_temp_min: 20.0
+supply_temp_max: 50.0
+action_offsets: [-3.0, -2.5, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
+mass_flow: ${building.nominal_mass_flow}   # constant substation flow (paper: flow kept constant)
+# Water curve of the warm-up hours and of the residual agent's Tb(To): "fitted" (the cached
+# PSO curve, torchdh.baselines.load_or_fit_baseline(cfg, "water_curve")) or [alpha, beta].
+baseline_curve: fitted
+seasons:
+  cities: train             # train (the 7 training cities) | test (Yuncheng) | a city | a list
+  # Seed ranges (one season = city + seed): simulate.py's dataset uses seeds < 1e9;
+  # the environment's training pool 1_000_000_000 + i; baseline fits reuse that pool's first
+  # seed; evaluation (conf/evaluate.yaml) uses 2_000_000_000 +.
+  seed_start: 1000000000
+  seeds_per_city: 8
+  sampling: random          # random: a pool season drawn per reset | cycle: row b runs season b % N
+history:
+  hours: 24                 # the state holds the present and the past 24 hours (paper)
+  keys: [outdoor_temp_scaled, supply_temp_scaled, hour_sin, hour_cos, indoor_temp_scaled]
+# Fixed physical scaling for the network, (x - loc) / scale.
+scaling:
+  outdoor_temp: {loc: 0.0, scale: 10.0}
+  supply_temp: {loc: 35.0, scale: 10.0}
+  indoor_temp: {loc: 18.0, scale: 2.0}
+  return_temp: {loc: 28.0, scale: 5.0}

@@ -1,0 +1,251 @@
+"""The district-heating environment: specs, physics consistency, episodes, resets, transforms.
+
+Short seasons (48 controlled hours after the paper's 119 warm-up hours, 240-hour weather)
+keep the suite fast; the surrogate backend uses a tiny surrogate fitted on a tiny dataset
+(its quality does not matter here, only the plumbing).
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from torchdh.baselines import WaterCurvePolicy
+from torchdh.envs import SETPOINT_KEY, make_env
+from torchdh.envs.config import compose_config
+
+CONTROL = 48
+WARMUP = 119
+CURVE = (38.0, -0.6)
+SHORT = [
+    "weather.n_hours=240",
+    f"env.control_hours={CONTROL}",
+    f"env.warmup_hours={WARMUP}",
+    f"env.baseline_curve=[{CURVE[0]},{CURVE[1]}]",
+    "env.seasons.seeds_per_city=1",
+]
+TINY_SURROGATE = [
+    "dataset.n_series=6",
+    "dataset.chunk_size=6",
+    "surrogate.fit.max_epochs=1",
+    "surrogate.fit.steps_per_epoch=5",
+    "surrogate.fit.seq_len=160",
+    "surrogate.fit.batch_size=8",
+    "surrogate.fit.val_windows=32",
+]
+
+
+def config(*extra: str):
+    return compose_config([*SHORT, *TINY_SURROGATE, *extra])
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return config()
+
+
+@pytest.mark.parametrize("backend", ["physics", "surrogate"])
+@pytest.mark.parametrize("mode", ["incremental", "residual", "absolute"])
+@pytest.mark.parametrize("reward", ["constant", "two_level"])
+@pytest.mark.parametrize("building", ["multi_apartment", "single_apartment"])
+def test_check_env_specs_every_combination(building, reward, mode, backend):
+    extra = [] if building == "multi_apartment" else ["dataset.command.mass_flow_range=[0.08,0.16]"]
+    cfg = config(f"building={building}", f"reward={reward}", *extra)
+    env = make_env(cfg, backend=backend, action_mode=mode, batch_size=2)
+    check_env_specs(env, seed=0)
+    n_rooms = 11 if building == "multi_apartment" else 1
+    assert env.observation_spec["indoor_temp"].shape == (2, n_rooms)
+    frame = 1 + 1 + 2 + n_rooms  # To, Ts, hour sin/cos, Tin
+    assert env.observation_spec["observation"].shape == (2, 25 * frame)
+    if mode == "absolute":
+        assert env.action_key == SETPOINT_KEY
+    else:
+        assert env.action_spec.shape == (2, len(cfg.env.action_offsets)) == (2, 13)
+
+
+def test_physics_env_reproduces_building_simulation(cfg):
+    """Stepping the env hour by hour equals BuildingModel.simulate on the applied Ts series."""
+    env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=2, sampling="cycle")
+    roll = env.rollout(CONTROL, break_when_any_done=False)  # random offsets
+    base = env.base_env
+    weather = base.weather_pool[base.season_index]  # [2, T]
+    to = weather["outdoor_temp"][:, :WARMUP]
+    warm_ts = (CURVE[0] + CURVE[1] * to).clamp(20.0, 50.0)
+    ts = torch.cat([warm_ts, roll["next", "supply_temp"][..., 0]], 1)
+    model = base.backend.model
+    sim = model.simulate(weather, ts, base.mass_flow)
+    torch.testing.assert_close(roll["next", "indoor_temp"], sim["indoor_temp"][:, WARMUP:], atol=2e-4, rtol=0)
+    torch.testing.assert_close(roll["next", "return_temp"][..., 0], sim["return_temp"][:, WARMUP:], atol=2e-4, rtol=0)
+    # the observed outdoor temperature is the controlled hour's
+    torch.testing.assert_close(roll["outdoor_temp"][..., 0], weather["outdoor_temp"][:, WARMUP:])
+
+
+@pytest.mark.parametrize("backend", ["physics", "surrogate"])
+def test_episode_is_one_season_and_ends_truncated(cfg, backend):
+    env = make_env(cfg, backend=backend, action_mode="absolute", batch_size=2, history=False)
+    policy = WaterCurvePolicy(*CURVE, 20.0, 50.0)
+    roll = env.rollout(2 * CONTROL, policy, break_when_any_done=False)
+    truncated = roll["next", "truncated"][..., 0]
+    assert truncated[:, CONTROL - 1].all() and truncated[:, -1].all()
+    assert truncated.sum() == 2 * 2
+    assert not roll["next", "terminated"].any()
+    assert torch.equal(roll["next", "done"], roll["next", "truncated"])
+    hours = roll["season_hour"][..., 0]
+    assert (hours[:, 0] == WARMUP).all() and (hours[:, CONTROL] == WARMUP).all()  # auto-reset
+    assert (hours[:, CONTROL - 1] == WARMUP + CONTROL - 1).all()
+    # stepping past the end without a reset is an error that says what to do
+    td = env.reset()
+    for _ in range(CONTROL):
+        td = env.step(policy(td))
+        td = env.step_mdp(td)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(policy(td))
+
+
+def test_partial_reset_keeps_other_rows(cfg):
+    env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=3, seed=3)
+    td = env.reset()
+    for _ in range(5):
+        td = env.step_mdp(env.step(env.rand_action(td)))
+    before = td.clone()
+    reset = torch.tensor([[False], [True], [False]])
+    td.set("_reset", reset)
+    after = env.reset(td)
+    keep = torch.tensor([0, 2])
+    for key in ("indoor_temp", "supply_temp", "observation", "season_hour"):
+        torch.testing.assert_close(after[key][keep], before[key][keep])
+    assert int(after["season_hour"][1]) == WARMUP
+    assert int(after["season_hour"][0]) == WARMUP + 5
+    # the reset row's history is its own warm-up, not a copy of the reset frame
+    frames = after["observation"][1].reshape(25, -1)
+    assert not torch.allclose(frames[0], frames[-1])
+    # and the next step still works for every row
+    nxt = env.step(env.rand_action(after))["next"]
+    assert nxt["season_hour"][:, 0].tolist() == [WARMUP + 6, WARMUP + 1, WARMUP + 6]
+
+
+def test_incremental_and_residual_actions(cfg):
+    offsets = torch.tensor(list(cfg.env.action_offsets))
+    eye = torch.eye(13, dtype=torch.int64)
+    env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=2)
+    td = env.reset()
+    for k in [12, 0, 6, 9]:
+        prev = td["supply_temp"].clone()
+        td.set("action", eye[[k, 3]])
+        out = env.step(td)
+        expected = (prev + offsets[[k, 3]].unsqueeze(-1)).clamp(20, 50)
+        torch.testing.assert_close(out["next", "supply_temp"], expected)
+        assert torch.equal(out["action"], eye[[k, 3]])  # stored data keeps the agent's action
+        td = env.step_mdp(out)
+    for _ in range(12):  # +3 K per hour saturates at the upper bound
+        td.set("action", eye[[12, 12]])
+        td = env.step_mdp(env.step(td))
+    assert torch.equal(td["supply_temp"], torch.full((2, 1), 50.0))
+
+    env = make_env(cfg, backend="physics", action_mode="residual", batch_size=2)
+    td = env.reset()
+    for k in [0, 12, 5]:
+        td.set("action", eye[[k, k]])
+        out = env.step(td)
+        expected = (CURVE[0] + CURVE[1] * td["outdoor_temp"] + offsets[k]).clamp(20, 50)
+        torch.testing.assert_close(out["next", "supply_temp"], expected)
+        td = env.step_mdp(out)
+
+
+def test_history_holds_present_and_past_24_hours(cfg):
+    env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=2)
+    td = env.reset()
+    scaling = cfg.env.scaling
+
+    def frame(d):
+        ang = d["hour_of_day"] * 2 * math.pi / 24
+        return torch.cat([
+            (d["outdoor_temp"] - scaling.outdoor_temp.loc) / scaling.outdoor_temp.scale,
+            (d["supply_temp"] - scaling.supply_temp.loc) / scaling.supply_temp.scale,
+            torch.sin(ang), torch.cos(ang),
+            (d["indoor_temp"] - scaling.indoor_temp.loc) / scaling.indoor_temp.scale,
+        ], -1)
+
+    F = frame(td).shape[-1]
+    obs = td["observation"].reshape(2, 25, F)
+    torch.testing.assert_close(obs[:, -1], frame(td))
+    warm = env.base_env.warmup_observations  # [2, 119], last = reset observation
+    for lag in range(1, 25):
+        torch.testing.assert_close(obs[:, -1 - lag], frame(warm[:, -1 - lag]))
+    for _ in range(3):
+        out = env.step(env.rand_action(td))
+        new = out["next", "observation"].reshape(2, 25, F)
+        torch.testing.assert_close(new[:, :-1], obs[:, 1:])
+        torch.testing.assert_close(new[:, -1], frame(out["next"]))
+        td, obs = env.step_mdp(out), new
+
+
+def test_two_level_reward(cfg):
+    cfg2 = config("reward=two_level")
+    env = make_env(cfg2, backend="physics", action_mode="absolute", batch_size=1, history=False)
+    roll = env.rollout(CONTROL, WaterCurvePolicy(*CURVE, 20.0, 50.0), break_when_any_done=False)
+    nxt = roll["next"]
+    hour = nxt["hour_of_day"][..., 0]
+    target = nxt["target_temp"][..., 0]
+    day = (hour >= cfg2.reward.day_start_hour) & (hour < cfg2.reward.day_end_hour)
+    assert torch.equal(target, torch.where(day, torch.tensor(18.0), torch.tensor(17.0)))
+    assert day.any() and (~day).any()
+    expected = -(nxt["indoor_temp"] - target.unsqueeze(-1)).abs().sum(-1)
+    torch.testing.assert_close(nxt["reward"][..., 0], expected)
+
+
+def test_weather_pool_cities_and_sampling(cfg):
+    from torchdh.weather import TRAIN_CITIES
+
+    env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=4, history=False, seed=7)
+    assert env.base_env.weather_pool.batch_size[0] == len(TRAIN_CITIES)  # one seed per city here
+    draws = []
+    for _ in range(3):
+        env.reset()
+        draws.append(env.base_env.season_index)
+    env2 = make_env(cfg, backend="physics", action_mode="absolute", batch_size=4, history=False, seed=7)
+    draws2 = []
+    for _ in range(3):
+        env2.reset()
+        draws2.append(env2.base_env.season_index)
+    assert all(torch.equal(a, b) for a, b in zip(draws, draws2))  # seeded
+    assert len({tuple(d.tolist()) for d in draws}) > 1  # redrawn per episode
+    cyc = make_env(cfg, backend="physics", action_mode="absolute", batch_size=9, history=False, sampling="cycle")
+    cyc.reset()
+    assert cyc.base_env.season_index.tolist() == [b % 7 for b in range(9)]
+    test = make_env(cfg, backend="physics", action_mode="absolute", batch_size=1, history=False,
+                    cities="test", seeds=[2_000_000_000])
+    assert test.base_env.weather_pool.batch_size[0] == 1
+
+
+def test_config_errors_say_what_to_do(cfg):
+    with pytest.raises(ValueError, match="control_hours"):
+        make_env(config("env.control_hours=500"), backend="physics")
+    with pytest.raises(ValueError, match="action_mode"):
+        make_env(cfg, backend="physics", action_mode="sideways")
+    with pytest.raises(ValueError, match="unknown cities"):
+        make_env(cfg, backend="physics", cities=["Atlantis"])
+
+
+def test_gymnasium_adapter_passes_env_checker():
+    import gymnasium
+    from gymnasium.utils.env_checker import check_env
+
+    from torchdh.envs import GYM_ID
+
+    overrides = [*SHORT, "env.backend=physics", "env.action_mode=residual"]
+    env = gymnasium.make(GYM_ID, overrides=overrides)
+    check_env(env.unwrapped, skip_render_check=True)
+    assert env.action_space == gymnasium.spaces.Discrete(13)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == env.observation_space.shape == (25 * 15,) and obs.dtype.name == "float32"
+    steps, truncated, total = 0, False, 0.0
+    while not truncated:
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert not terminated
+        total += reward
+        steps += 1
+    assert steps == CONTROL and total < 0 and 20.0 <= info["supply_temp"] <= 50.0

@@ -1,0 +1,69 @@
+"""The district-heating environment, its backends and transforms (see docs/ARCHITECTURE.md)."""
+
+from torchdh.envs.backends import BACKENDS, PhysicsBackend, SurrogateBackend
+from torchdh.envs.district_heating import RAW_OBSERVATION_KEYS, DistrictHeatingEnv
+from torchdh.envs.factory import (
+    ACTION_MODES,
+    action_offsets,
+    make_backend,
+    make_env,
+    make_weather_pool,
+    resolve_baseline_curve,
+    resolve_cities,
+    supply_temp_bounds,
+    targets_by_hour,
+)
+from torchdh.envs.transforms import (
+    SETPOINT_KEY,
+    FixedScaling,
+    History,
+    HourEncoding,
+    OffsetAction,
+    TargetReward,
+    target_schedule,
+    water_curve,
+)
+
+#: Gymnasium id of the adapter (:class:`torchdh.envs.gym.DistrictHeatingGymEnv`).
+GYM_ID = "torchdh/DistrictHeating-v0"
+
+
+def register_gym() -> None:
+    """Register :data:`GYM_ID` with gymnasium (done on import when gymnasium is installed)."""
+    import gymnasium
+
+    if GYM_ID not in gymnasium.registry:
+        gymnasium.register(id=GYM_ID, entry_point="torchdh.envs.gym:DistrictHeatingGymEnv")
+
+
+try:  # gymnasium is an optional dependency
+    register_gym()
+except ImportError:  # pragma: no cover
+    pass
+
+__all__ = [
+    "ACTION_MODES",
+    "BACKENDS",
+    "GYM_ID",
+    "RAW_OBSERVATION_KEYS",
+    "SETPOINT_KEY",
+    "DistrictHeatingEnv",
+    "FixedScaling",
+    "History",
+    "HourEncoding",
+    "OffsetAction",
+    "PhysicsBackend",
+    "SurrogateBackend",
+    "TargetReward",
+    "action_offsets",
+    "make_backend",
+    "make_env",
+    "make_weather_pool",
+    "register_gym",
+    "resolve_baseline_curve",
+    "resolve_cities",
+    "supply_temp_bounds",
+    "target_schedule",
+    "targets_by_hour",
+    "water_curve",
+]

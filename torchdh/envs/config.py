@@ -1,0 +1,32 @@
+"""Compose the project's Hydra config from Python (tests, notebooks, the Gymnasium adapter)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+__all__ = ["CONF_DIR", "compose_config"]
+
+#: The repository's ``conf/`` folder (``$TORCHDH_CONF_DIR`` overrides it).
+CONF_DIR = Path(os.environ.get("TORCHDH_CONF_DIR", Path(__file__).resolve().parents[2] / "conf"))
+
+
+def compose_config(overrides: Sequence[str] = (), config_name: str = "evaluate") -> DictConfig:
+    """The composed primary config ``config_name`` (default ``conf/evaluate.yaml``, which holds
+    every group the environment needs) with Hydra command-line style ``overrides``.
+
+    Outside a Hydra run ``${hydra:runtime.cwd}`` cannot resolve, so unless ``$TORCHDH_CACHE`` or a
+    ``paths.cache_dir=...`` override is given, the cache is ``./.cache/torchdh``.
+    """
+    from hydra import compose, initialize_config_dir
+
+    if not (CONF_DIR / f"{config_name}.yaml").is_file():
+        raise FileNotFoundError(f"no {config_name}.yaml in {CONF_DIR} (set $TORCHDH_CONF_DIR to the repo's conf/)")
+    overrides = list(overrides)
+    if "TORCHDH_CACHE" not in os.environ and not any(o.lstrip("+").startswith("paths.cache_dir=") for o in overrides):
+        overrides.append(f"paths.cache_dir={Path.cwd() / '.cache' / 'torchdh'}")
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name, overrides=overrides)

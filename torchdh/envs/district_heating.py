@@ -1,0 +1,293 @@
+"""The district-heating substation as a batched TorchRL environment.
+
+``DistrictHeatingEnv`` steps B heating seasons together, one hour per step. The raw
+observation at decision time t (start of hour t) is
+
+| key | shape | unit | meaning |
+|---|---|---|---|
+| ``outdoor_temp`` | [B, 1] | C | To of hour t (the hour about to be controlled) |
+| ``hour_of_day`` | [B, 1] | h | clock hour of t, 0..23 |
+| ``supply_temp`` | [B, 1] | C | Ts applied during hour t-1 |
+| ``indoor_temp`` | [B, n_rooms] | C | Tin at the end of hour t-1 (= now) |
+| ``return_temp`` | [B, 1] | C | Tr, mean of hour t-1 |
+| ``season_hour`` | [B, 1] | h | t, hour of the season (int64) |
+
+The action ``supply_temp_setpoint`` [B, 1] C is clipped to ``[supply_temp_min, supply_temp_max]``
+and held over hour t. An episode is one season: ``reset`` runs the first ``warmup_hours``
+under the baseline water curve (the surrogate's memory fills), then ``control_hours`` steps
+follow; the last one is flagged ``truncated`` (a time limit, never ``terminated``).
+
+The reward is left at 0 here: :class:`~torchdh.envs.transforms.TargetReward` supplies it
+(compose with :func:`torchdh.envs.make_env`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from torchdh.envs.backends import Backend
+from torchdh.envs.transforms import SETPOINT_KEY, water_curve
+
+__all__ = ["DistrictHeatingEnv", "RAW_OBSERVATION_KEYS", "SAMPLING"]
+
+RAW_OBSERVATION_KEYS = ("outdoor_temp", "hour_of_day", "supply_temp", "indoor_temp", "return_temp", "season_hour")
+SAMPLING = ("random", "cycle")
+#: Hours of weather and planned supply temperature the backend's initial state averages.
+_INIT_HOURS = 24
+
+
+class DistrictHeatingEnv(EnvBase):
+    """Batched hourly district-heating environment (see the module docstring for keys).
+
+    Args:
+        backend: a :class:`~torchdh.envs.backends.Backend` (``physics`` or ``surrogate``).
+        weather_pool: TensorDict [N, T] of N seasons (``torchdh.weather`` keys), T >=
+            ``warmup_hours + control_hours``; each reset draws one per reset row.
+        batch_size: B, the seasons stepping together.
+        mass_flow: substation flow, kg/s, constant (scalar or [B]).
+        supply_temp_min, supply_temp_max: bounds of the supply temperature, C.
+        warmup_hours: hours under the baseline curve inside ``reset`` (>= 1).
+        control_hours: controlled steps per episode.
+        baseline_curve: (alpha, beta) of the warm-up water curve, or a [B, 2] tensor (one
+            curve per row; the PSO fit gives every particle its own).
+        sampling: ``"random"`` (a uniform draw from the pool at every reset, from the env's
+            seeded generator) or ``"cycle"`` (row b always runs season ``b % N``).
+        seed: seed of the season draws.
+    """
+
+    batch_locked = True
+
+    def __init__(
+        self,
+        backend: Backend,
+        weather_pool: TensorDictBase,
+        *,
+        batch_size: int,
+        mass_flow: float | torch.Tensor,
+        supply_temp_min: float,
+        supply_temp_max: float,
+        warmup_hours: int,
+        control_hours: int,
+        baseline_curve: tuple[float, float] | torch.Tensor,
+        sampling: str = "random",
+        seed: int | None = None,
+    ):
+        super().__init__(batch_size=torch.Size([int(batch_size)]), device=torch.device("cpu"))
+        if weather_pool.batch_dims != 2:
+            raise ValueError(f"weather_pool must have batch_size [N, T], got {list(weather_pool.batch_size)}")
+        if warmup_hours < 1:
+            raise ValueError(f"warmup_hours must be >= 1 (the first observation needs an hour), got {warmup_hours}")
+        if control_hours < 1:
+            raise ValueError(f"control_hours must be >= 1, got {control_hours}")
+        n_hours = warmup_hours + control_hours
+        if weather_pool.batch_size[1] < n_hours:
+            raise ValueError(
+                f"the weather seasons have {weather_pool.batch_size[1]} hours, fewer than "
+                f"warmup_hours + control_hours = {n_hours}; lengthen the season or shorten env.control_hours"
+            )
+        if sampling not in SAMPLING:
+            raise ValueError(f"sampling must be one of {SAMPLING}, got {sampling!r}")
+        if not supply_temp_min < supply_temp_max:
+            raise ValueError(f"need supply_temp_min < supply_temp_max, got {supply_temp_min}, {supply_temp_max}")
+        self.backend = backend
+        self.n_rooms = backend.n_rooms
+        self.weather_pool = weather_pool[:, :n_hours].clone()
+        self._pool_to = self.weather_pool["outdoor_temp"].float()
+        self._pool_hour = self.weather_pool["hour_of_day"].float()
+        keys = getattr(backend, "weather_keys", None) or tuple(self.weather_pool.keys())
+        missing = [k for k in keys if k not in self.weather_pool.keys()]
+        if missing:
+            raise KeyError(f"the {backend.name} backend reads weather keys {missing} that the weather lacks")
+        #: dense [N, T, ...] tensors of the weather keys the backend reads
+        self._pool_keys = {k: self.weather_pool[k] for k in keys}
+        self.warmup_hours = int(warmup_hours)
+        self.control_hours = int(control_hours)
+        self.n_hours = n_hours
+        self.supply_temp_min = float(supply_temp_min)
+        self.supply_temp_max = float(supply_temp_max)
+        self.sampling = sampling
+        B = self.batch_size[0]
+        self.mass_flow = torch.as_tensor(mass_flow, dtype=torch.float64).reshape(-1).expand(B).clone()
+        self.baseline_curve = baseline_curve
+        self._rng = torch.Generator()
+        self._rng.manual_seed(0 if seed is None else int(seed))
+        # per-row episode state
+        self._season = torch.zeros(B, dtype=torch.long)
+        self._t = torch.full((B,), n_hours, dtype=torch.long)  # "ended": step before reset fails
+        self._state: TensorDictBase | None = None
+        self._obs = self._empty_obs()
+        #: Raw observations of the warm-up hours 1..warmup_hours (the last one is the reset
+        #: observation), [B, warmup_hours]; the History transform reads its past from here.
+        self.warmup_observations = self._empty_obs().unsqueeze(1).expand(B, self.warmup_hours).clone()
+        self._make_specs()
+
+    # ------------------------------------------------------------------ configuration
+    @property
+    def baseline_curve(self) -> torch.Tensor:
+        """The warm-up water curves, [B, 2] (alpha C, beta K/K)."""
+        return self._baseline_curve
+
+    @baseline_curve.setter
+    def baseline_curve(self, curve: tuple[float, float] | torch.Tensor) -> None:
+        curve = torch.as_tensor(curve, dtype=torch.float32)
+        B = self.batch_size[0]
+        if curve.shape == (2,):
+            curve = curve.expand(B, 2)
+        if curve.shape != (B, 2):
+            raise ValueError(f"baseline_curve must be (alpha, beta) or [B={B}, 2], got shape {tuple(curve.shape)}")
+        self._baseline_curve = curve.clone()
+
+    def _make_specs(self) -> None:
+        B = self.batch_size
+        f32 = torch.float32
+        self.observation_spec = Composite(
+            outdoor_temp=Unbounded(shape=(*B, 1), dtype=f32),
+            hour_of_day=Bounded(low=0.0, high=23.0, shape=(*B, 1), dtype=f32),
+            supply_temp=Bounded(low=self.supply_temp_min, high=self.supply_temp_max, shape=(*B, 1), dtype=f32),
+            indoor_temp=Unbounded(shape=(*B, self.n_rooms), dtype=f32),
+            return_temp=Unbounded(shape=(*B, 1), dtype=f32),
+            season_hour=Bounded(low=0, high=self.n_hours, shape=(*B, 1), dtype=torch.int64),
+            shape=B,
+        )
+        self.action_spec = Composite(
+            {SETPOINT_KEY: Bounded(low=self.supply_temp_min, high=self.supply_temp_max, shape=(*B, 1), dtype=f32)},
+            shape=B,
+        )
+        self.reward_spec = Unbounded(shape=(*B, 1), dtype=f32)
+        self.done_spec = Composite(
+            done=Bounded(low=0, high=1, shape=(*B, 1), dtype=torch.bool),
+            terminated=Bounded(low=0, high=1, shape=(*B, 1), dtype=torch.bool),
+            truncated=Bounded(low=0, high=1, shape=(*B, 1), dtype=torch.bool),
+            shape=B,
+        )
+
+    def _empty_obs(self) -> TensorDictBase:
+        B = self.batch_size[0]
+        return TensorDict(
+            outdoor_temp=torch.zeros(B, 1),
+            hour_of_day=torch.zeros(B, 1),
+            supply_temp=torch.full((B, 1), self.supply_temp_min),
+            indoor_temp=torch.zeros(B, self.n_rooms),
+            return_temp=torch.zeros(B, 1),
+            season_hour=torch.zeros(B, 1, dtype=torch.long),
+            batch_size=[B],
+            device=self.device,
+        )
+
+    # ------------------------------------------------------------------ helpers
+    def _weather_at(self, season: torch.Tensor, hour: torch.Tensor) -> TensorDictBase:
+        """Weather of hour ``hour`` [n] of pool seasons ``season`` [n], TensorDict [n]."""
+        return TensorDict._new_unsafe(
+            {k: v[season, hour] for k, v in self._pool_keys.items()},
+            batch_size=season.shape,
+            device=self.device,
+        )
+
+    def _observe(
+        self,
+        season: torch.Tensor,
+        hour: torch.Tensor,
+        supply: torch.Tensor,
+        out: TensorDictBase,
+    ) -> TensorDictBase:
+        """Raw observation at decision time ``hour`` [n] after an hour with ``supply`` [n]."""
+        h = hour.clamp(max=self.n_hours - 1)  # after the last hour: repeat its weather
+        return TensorDict._new_unsafe(
+            outdoor_temp=self._pool_to[season, h].unsqueeze(-1),
+            hour_of_day=self._pool_hour[season, h].unsqueeze(-1),
+            supply_temp=supply.to(torch.float32).unsqueeze(-1),
+            indoor_temp=out["indoor_temp"].to(torch.float32),
+            return_temp=out["return_temp"].to(torch.float32).unsqueeze(-1),
+            season_hour=hour.unsqueeze(-1),
+            batch_size=season.shape,
+            device=self.device,
+        )
+
+    def _curve(self, rows: torch.Tensor, outdoor_temp: torch.Tensor) -> torch.Tensor:
+        curve = self._baseline_curve[rows]
+        return water_curve(outdoor_temp, curve[:, :1], curve[:, 1:], self.supply_temp_min, self.supply_temp_max)
+
+    # ------------------------------------------------------------------ EnvBase API
+    def _set_seed(self, seed: int | None) -> None:
+        self._rng.manual_seed(0 if seed is None else int(seed))
+
+    def _draw_seasons(self, rows: torch.Tensor) -> torch.Tensor:
+        n_pool = self.weather_pool.batch_size[0]
+        if self.sampling == "cycle":
+            return rows % n_pool
+        return torch.randint(n_pool, (rows.numel(),), generator=self._rng)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        B = self.batch_size[0]
+        reset = None if tensordict is None else tensordict.get("_reset", None)
+        rows = torch.arange(B) if reset is None else reset.reshape(B).nonzero().squeeze(-1)
+        if rows.numel():
+            self._warm_up(rows)
+        out = self._obs.clone()
+        zeros = torch.zeros(B, 1, dtype=torch.bool)
+        out.update({"done": zeros, "terminated": zeros.clone(), "truncated": zeros.clone()})
+        return out
+
+    def _warm_up(self, rows: torch.Tensor) -> None:
+        """Start new seasons in ``rows`` and run their warm-up hours under the baseline curve."""
+        season = self._draw_seasons(rows)
+        n = rows.numel()
+        flow = self.mass_flow[rows]
+        first = self.weather_pool[season, : _INIT_HOURS]
+        planned = self._curve(rows, self._pool_to[season, : _INIT_HOURS])
+        state = self.backend.initial_state(first, planned, flow)
+        frames = []
+        supply = None
+        out = None
+        for t in range(self.warmup_hours):
+            supply = self._curve(rows, self._pool_to[season, t : t + 1]).squeeze(-1)
+            hour = torch.full((n,), t, dtype=torch.long)
+            state, out = self.backend.step(state, self._weather_at(season, hour), supply, flow)
+            frames.append(self._observe(season, hour + 1, supply, out))
+        self._season[rows] = season
+        self._t[rows] = self.warmup_hours
+        if self._state is None:
+            if n != self.batch_size[0]:
+                raise RuntimeError("the first reset must reset every row")
+            self._state = state.clone()
+        else:
+            self._state[rows] = state
+        self.warmup_observations[rows] = torch.stack(frames, dim=1)
+        self._obs[rows] = frames[-1]
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        B = self.batch_size[0]
+        if (self._t >= self.n_hours).any():
+            ended = (self._t >= self.n_hours).nonzero().squeeze(-1).tolist()
+            raise RuntimeError(f"rows {ended} have finished their season (or were never reset): reset them first")
+        supply = tensordict[SETPOINT_KEY].reshape(B).clamp(self.supply_temp_min, self.supply_temp_max)
+        weather_t = self._weather_at(self._season, self._t)
+        self._state, out = self.backend.step(self._state, weather_t, supply, self.mass_flow)
+        self._t = self._t + 1
+        obs = self._observe(self._season, self._t, supply, out)
+        self._obs = obs
+        truncated = (self._t >= self.n_hours).unsqueeze(-1)
+        obs = obs.clone(recurse=False)
+        obs.update(
+            {
+                "reward": torch.zeros(B, 1),
+                "done": truncated.clone(),
+                "terminated": torch.zeros(B, 1, dtype=torch.bool),
+                "truncated": truncated,
+            }
+        )
+        return obs
+
+    # ------------------------------------------------------------------ introspection
+    @property
+    def season_index(self) -> torch.Tensor:
+        """Pool index of the season each row runs, [B]."""
+        return self._season.clone()
+
+    def pool_seasons(self) -> Sequence[int]:
+        return range(self.weather_pool.batch_size[0])

@@ -1,0 +1,223 @@
+"""Build the environment from the config: backend, weather pool, transforms.
+
+``make_env(cfg)`` reads the composed root config: ``cfg.env`` (conf/env), ``cfg.reward``
+(conf/reward), ``cfg.building`` and ``cfg.weather`` (shared groups), ``cfg.surrogate`` (for the
+surrogate backend), ``cfg.baselines.water_curve`` (when ``env.baseline_curve: fitted``).
+Keyword arguments override single config values (the PSO fit and the evaluation use them).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs import Compose, TransformedEnv
+
+from torchdh.envs.backends import BACKENDS, PhysicsBackend, SurrogateBackend
+from torchdh.envs.district_heating import DistrictHeatingEnv
+from torchdh.envs.transforms import FixedScaling, History, HourEncoding, OffsetAction, TargetReward, target_schedule
+from torchdh.utils.io import config_hash, to_plain
+
+__all__ = [
+    "ACTION_MODES",
+    "make_env",
+    "make_backend",
+    "make_weather_pool",
+    "resolve_cities",
+    "resolve_baseline_curve",
+    "action_offsets",
+    "supply_temp_bounds",
+    "targets_by_hour",
+]
+
+#: ``absolute``: no action transform, the policy writes ``supply_temp_setpoint`` (baselines).
+ACTION_MODES = ("incremental", "residual", "absolute")
+
+_BACKEND_CACHE: dict[str, Any] = {}
+_WEATHER_CACHE: dict[str, TensorDictBase] = {}
+
+
+def _get(cfg: Any, path: str) -> Any:
+    node = cfg
+    for part in path.split("."):
+        if node is None or part not in node:
+            raise KeyError(f"the config has no '{path}'; add it (see conf/env/district_heating.yaml)")
+        node = node[part]
+    return node
+
+
+def action_offsets(env_cfg: Mapping[str, Any]) -> list[float]:
+    """The agent's action grid (K), from ``env.action_offsets`` (the one place it lives)."""
+    offsets = [float(a) for a in env_cfg["action_offsets"]]
+    if len(set(offsets)) != len(offsets):
+        raise ValueError(f"env.action_offsets has duplicates: {offsets}")
+    return offsets
+
+
+def supply_temp_bounds(env_cfg: Mapping[str, Any]) -> tuple[float, float]:
+    """``(supply_temp_min, supply_temp_max)``, C, from ``env``."""
+    return float(env_cfg["supply_temp_min"]), float(env_cfg["supply_temp_max"])
+
+
+def targets_by_hour(reward_cfg: Mapping[str, Any]) -> torch.Tensor:
+    """The reward target by clock hour [24] C, from a ``conf/reward`` node."""
+    return target_schedule(
+        float(reward_cfg["day_target"]),
+        float(reward_cfg["night_target"]),
+        int(reward_cfg["day_start_hour"]),
+        int(reward_cfg["day_end_hour"]),
+    )
+
+
+def resolve_cities(cities: str | Sequence[str]) -> list[str]:
+    """``"train"`` -> the 7 training cities, ``"test"`` -> [Yuncheng], a name or a list as is."""
+    from torchdh.weather import CITIES, TEST_CITY, TRAIN_CITIES
+
+    if isinstance(cities, str):
+        names = {"train": list(TRAIN_CITIES), "test": [TEST_CITY]}.get(cities, [cities])
+    else:
+        names = [str(c) for c in cities]
+    unknown = [c for c in names if c not in CITIES]
+    if unknown:
+        raise ValueError(f"unknown cities {unknown}; known: {sorted(CITIES)} (or 'train' / 'test')")
+    return names
+
+
+def make_weather_pool(cfg: Any, cities: Sequence[str], seeds: Sequence[int]) -> TensorDictBase:
+    """Seasons ``(cities[i], seeds[i])`` from the ``weather`` config group, TensorDict [N, T] (cached)."""
+    from torchdh.weather import load_weather
+
+    if len(cities) != len(seeds):
+        raise ValueError(f"need one seed per city, got {len(cities)} cities and {len(seeds)} seeds")
+    key = config_hash(cfg.weather, list(cities), [int(s) for s in seeds])
+    if key not in _WEATHER_CACHE:
+        _WEATHER_CACHE[key] = load_weather(cfg.weather, list(cities), [int(s) for s in seeds])
+    return _WEATHER_CACHE[key]
+
+
+def make_backend(cfg: Any, name: str) -> PhysicsBackend | SurrogateBackend:
+    """The ``physics`` (cfg.building) or ``surrogate`` (cfg.surrogate) backend, cached per config."""
+    if name not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {name!r}")
+    if name == "physics":
+        key = "physics-" + config_hash(cfg.building)
+        if key not in _BACKEND_CACHE:
+            from torchdh.building import BuildingModel
+
+            _BACKEND_CACHE[key] = PhysicsBackend(BuildingModel.from_config(to_plain(cfg.building)))
+        return _BACKEND_CACHE[key]
+    from torchdh.surrogate import load_surrogate
+
+    try:
+        from torchdh.surrogate import load_or_fit_surrogate
+    except ImportError:  # older layout: only in the api module
+        from torchdh.surrogate.api import load_or_fit_surrogate
+
+    path = load_or_fit_surrogate(cfg)
+    key = f"surrogate-{path}"
+    if key not in _BACKEND_CACHE:
+        _BACKEND_CACHE[key] = SurrogateBackend(load_surrogate(path))
+    return _BACKEND_CACHE[key]
+
+
+def resolve_baseline_curve(cfg: Any) -> tuple[float, float]:
+    """``env.baseline_curve``: ``fitted`` (the cached PSO water curve) or ``[alpha, beta]``."""
+    spec = _get(cfg, "env.baseline_curve")
+    if isinstance(spec, str):
+        if spec != "fitted":
+            raise ValueError(f"env.baseline_curve must be 'fitted' or [alpha, beta], got {spec!r}")
+        from torchdh.baselines import load_or_fit_baseline
+
+        fit = load_or_fit_baseline(cfg, "water_curve")
+        return float(fit["alpha"]), float(fit["beta"])
+    alpha, beta = (float(v) for v in to_plain(spec))
+    return alpha, beta
+
+
+def _season_list(seasons_cfg: Mapping[str, Any], cities: str | Sequence[str] | None, seeds: Sequence[int] | None):
+    names = resolve_cities(cities if cities is not None else seasons_cfg["cities"])
+    if seeds is not None:
+        seeds = [int(s) for s in seeds]
+        if len(seeds) == len(names):
+            return names, seeds
+        # every city with every given seed
+        return [c for c in names for _ in seeds], [s for _ in names for s in seeds]
+    per_city = int(seasons_cfg["seeds_per_city"])
+    start = int(seasons_cfg["seed_start"])
+    return [c for c in names for _ in range(per_city)], [start + i for _ in names for i in range(per_city)]
+
+
+def make_env(
+    cfg: Any,
+    *,
+    backend: str | None = None,
+    action_mode: str | None = None,
+    batch_size: int | None = None,
+    cities: str | Sequence[str] | None = None,
+    seeds: Sequence[int] | None = None,
+    sampling: str | None = None,
+    baseline_curve: tuple[float, float] | torch.Tensor | None = None,
+    history: bool = True,
+    seed: int | None = None,
+) -> TransformedEnv:
+    """The environment with its transforms, from the config.
+
+    Args:
+        cfg: the composed root config (see the module docstring).
+        backend: ``surrogate`` | ``physics`` (default ``env.backend``).
+        action_mode: ``incremental`` (Agent 1) | ``residual`` (Agent 2) | ``absolute``
+            (no action transform; baselines write ``supply_temp_setpoint``). Default ``env.action_mode``.
+        batch_size: B (default ``env.batch_size``).
+        cities, seeds: the weather pool, default ``env.seasons`` (``cities`` may be
+            ``"train"``, ``"test"``, a name or a list). With seeds of the same length as the
+            city list, season i is ``(cities[i], seeds[i])``; otherwise every city gets every seed.
+        sampling: ``random`` | ``cycle`` (default ``env.seasons.sampling``).
+        baseline_curve: the warm-up (and residual) water curve, overriding ``env.baseline_curve``;
+            a [B, 2] tensor gives each row its own warm-up curve.
+        history: add the 24-hour ``observation`` (HourEncoding, FixedScaling, History).
+        seed: seed of the season draws (default ``env.seed``).
+    """
+    env_cfg = _get(cfg, "env")
+    backend = backend or str(env_cfg["backend"])
+    action_mode = action_mode or str(env_cfg["action_mode"])
+    if action_mode not in ACTION_MODES:
+        raise ValueError(f"env.action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
+    batch = int(batch_size if batch_size is not None else env_cfg["batch_size"])
+    seasons_cfg = env_cfg["seasons"]
+    names, season_seeds = _season_list(seasons_cfg, cities, seeds)
+    pool = make_weather_pool(cfg, names, season_seeds)
+    if baseline_curve is None:
+        baseline_curve = resolve_baseline_curve(cfg)
+    low, high = supply_temp_bounds(env_cfg)
+    base = DistrictHeatingEnv(
+        make_backend(cfg, backend),
+        pool,
+        batch_size=batch,
+        mass_flow=float(env_cfg["mass_flow"]),
+        supply_temp_min=low,
+        supply_temp_max=high,
+        warmup_hours=int(env_cfg["warmup_hours"]),
+        control_hours=int(env_cfg["control_hours"]),
+        baseline_curve=baseline_curve,
+        sampling=str(sampling or seasons_cfg["sampling"]),
+        seed=int(seed if seed is not None else env_cfg["seed"]),
+    )
+    transforms = [TargetReward(targets_by_hour(_get(cfg, "reward")))]
+    if history:
+        hist_cfg = env_cfg["history"]
+        transforms += [
+            HourEncoding(),
+            FixedScaling(to_plain(env_cfg["scaling"])),
+            History(list(hist_cfg["keys"]), hours=int(hist_cfg["hours"])),
+        ]
+    if action_mode != "absolute":
+        curve = baseline_curve
+        if isinstance(curve, torch.Tensor) and curve.ndim > 1:
+            if not torch.equal(curve, curve[:1].expand_as(curve)):
+                raise ValueError("a residual agent needs one baseline curve for all rows")
+            curve = curve[0]
+        curve = tuple(float(v) for v in torch.as_tensor(curve).reshape(2))
+        transforms.append(OffsetAction(action_mode, action_offsets(env_cfg), low, high, curve=curve))
+    return TransformedEnv(base, Compose(*transforms))

@@ -1,0 +1,95 @@
+"""Gymnasium adapter: the same environment for stable-baselines3 / CleanRL users.
+
+    import gymnasium as gym
+    import torchdh.envs  # registers the id
+    env = gym.make("torchdh/DistrictHeating-v0", overrides=["env.action_mode=residual"])
+
+One episode = one heating season (warm-up inside ``reset``, then ``env.control_hours``
+steps, the last one ``truncated``). Observation: the flattened 24-hour history
+``observation`` of the TorchRL environment (float32, ``(25 * F,)``); action:
+``Discrete(len(env.action_offsets))`` = 13, the index into ``env.action_offsets``
+(incremental or residual per ``env.action_mode``). ``info`` carries the raw
+``supply_temp``, ``indoor_temp``, ``outdoor_temp`` and ``return_temp`` of the new hour.
+
+The TorchRL environment underneath is stepped directly (``env.step`` + ``step_mdp``), with
+batch size 1; the config is composed from ``conf/evaluate.yaml`` with ``overrides``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium
+import numpy as np
+import torch
+from gymnasium import spaces
+
+from torchdh.envs.config import compose_config
+from torchdh.envs.factory import action_offsets, make_env
+
+__all__ = ["DistrictHeatingGymEnv"]
+
+
+class DistrictHeatingGymEnv(gymnasium.Env):
+    """Gymnasium view of :class:`~torchdh.envs.DistrictHeatingEnv` (B = 1, discrete actions).
+
+    Args:
+        overrides: Hydra overrides of ``conf/evaluate.yaml`` (e.g. ``["env.backend=physics"]``).
+        cfg: a composed config instead of ``overrides``.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, overrides: Sequence[str] = (), cfg: Any = None):
+        super().__init__()
+        torch.set_num_threads(1)
+        self.cfg = cfg if cfg is not None else compose_config(overrides)
+        mode = str(self.cfg.env.action_mode)
+        if mode == "absolute":
+            raise ValueError("the Gymnasium adapter exposes the discrete agent actions: use "
+                             "env.action_mode=incremental or residual")
+        self.env = make_env(self.cfg, batch_size=1)
+        self.n_actions = len(action_offsets(self.cfg.env))
+        obs_dim = int(self.env.observation_spec["observation"].shape[-1])
+        self.action_space = spaces.Discrete(self.n_actions)
+        # scaled features are O(1); the bound only keeps checkers happy (|x| = 100 is e.g. Tin = 218 C)
+        self.observation_space = spaces.Box(-100.0, 100.0, shape=(obs_dim,), dtype=np.float32)
+        self._eye = torch.eye(self.n_actions, dtype=torch.int64)
+        self._td = None
+
+    def _obs(self, td) -> np.ndarray:
+        return td["observation"][0].numpy().astype(np.float32, copy=True)
+
+    @staticmethod
+    def _info(td) -> dict[str, Any]:
+        return {
+            "supply_temp": float(td["supply_temp"][0, 0]),
+            "outdoor_temp": float(td["outdoor_temp"][0, 0]),
+            "return_temp": float(td["return_temp"][0, 0]),
+            "indoor_temp": td["indoor_temp"][0].numpy().copy(),
+            "season_hour": int(td["season_hour"][0, 0]),
+        }
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.env.set_seed(int(seed))
+        self._td = self.env.reset()
+        return self._obs(self._td), self._info(self._td)
+
+    def step(self, action: int):
+        if self._td is None:
+            raise RuntimeError("call reset() before step()")
+        index = int(action)
+        if not 0 <= index < self.n_actions:
+            raise ValueError(f"action must be in 0..{self.n_actions - 1}, got {action}")
+        self._td.set("action", self._eye[index].unsqueeze(0))
+        td = self.env.step(self._td)
+        nxt = td["next"]
+        reward = float(nxt["reward"][0, 0])
+        terminated = bool(nxt["terminated"][0, 0])
+        truncated = bool(nxt["truncated"][0, 0])
+        obs, info = self._obs(nxt), self._info(nxt)
+        self._td = self.env.step_mdp(td) if not (terminated or truncated) else None
+        return obs, reward, terminated, truncated, info

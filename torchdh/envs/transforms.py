@@ -1,0 +1,331 @@
+"""The environment's transforms: reward target, hour encoding, fixed scaling, history, actions.
+
+Each is a small :class:`torchrl.envs.Transform` with its spec; :func:`torchdh.envs.make_env`
+composes them from the config (``conf/env``, ``conf/reward``). Order in the Compose:
+
+1. :class:`TargetReward` - ``reward = -sum_j |Tin_j - target|`` and ``target_temp``.
+2. :class:`HourEncoding` - ``hour_sin``, ``hour_cos`` from ``hour_of_day``.
+3. :class:`FixedScaling` - ``<key>_scaled = (x - loc) / scale`` (fixed physical scaling).
+4. :class:`History` - ``observation`` = the present and the past ``hours`` frames, flattened.
+5. :class:`OffsetAction` - the agent's discrete action (one-hot) -> ``supply_temp_setpoint``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Bounded, Composite, OneHot, Unbounded
+from torchrl.envs import Transform
+
+__all__ = [
+    "SETPOINT_KEY",
+    "TargetReward",
+    "HourEncoding",
+    "FixedScaling",
+    "History",
+    "OffsetAction",
+    "target_schedule",
+    "water_curve",
+]
+
+#: Key the base environment reads: the supply temperature to apply this hour, C.
+SETPOINT_KEY = "supply_temp_setpoint"
+
+
+def target_schedule(
+    day_target: float, night_target: float, day_start_hour: int, day_end_hour: int
+) -> torch.Tensor:
+    """Target indoor temperature by clock hour, [24] C: ``day_target`` for hours in
+    ``[day_start_hour, day_end_hour)``, ``night_target`` otherwise."""
+    if not (0 <= day_start_hour <= 24 and 0 <= day_end_hour <= 24):
+        raise ValueError(
+            f"day hours must lie in 0..24, got start={day_start_hour}, end={day_end_hour}"
+        )
+    hours = torch.arange(24)
+    if day_start_hour <= day_end_hour:
+        day = (hours >= day_start_hour) & (hours < day_end_hour)
+    else:  # a day window across midnight
+        day = (hours >= day_start_hour) | (hours < day_end_hour)
+    return torch.where(day, torch.tensor(float(day_target)), torch.tensor(float(night_target)))
+
+
+def water_curve(
+    outdoor_temp: torch.Tensor,
+    alpha: float | torch.Tensor,
+    beta: float | torch.Tensor,
+    low: float,
+    high: float,
+) -> torch.Tensor:
+    """The linear water curve ``clip(alpha + beta * To, low, high)``, C."""
+    return (alpha + beta * outdoor_temp).clamp(low, high)
+
+
+class TargetReward(Transform):
+    """Reward ``r = -sum_j |Tin_j - target|`` (paper, eq. 1), target by clock hour.
+
+    ``indoor_temp`` at step t is the value at the end of hour t, i.e. at the clock hour of
+    the next observation's ``hour_of_day``; the target is looked up at that hour. The target
+    is also written as the observation ``target_temp`` [*B, 1] (metrics and PID read it).
+    """
+
+    def __init__(self, targets_by_hour: torch.Tensor | Sequence[float]):
+        super().__init__(
+            in_keys=["indoor_temp", "hour_of_day"], out_keys=["reward", "target_temp"]
+        )
+        targets = torch.as_tensor(targets_by_hour, dtype=torch.float32)
+        if targets.shape != (24,):
+            raise ValueError(f"targets_by_hour must have 24 values, got shape {tuple(targets.shape)}")
+        self.register_buffer("targets_by_hour", targets)
+
+    def _target(self, hour_of_day: torch.Tensor) -> torch.Tensor:
+        return self.targets_by_hour[hour_of_day.long().clamp(0, 23)]
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        next_tensordict.set("target_temp", self._target(next_tensordict["hour_of_day"]))
+        return next_tensordict
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        target = self._target(next_tensordict["hour_of_day"])
+        err = next_tensordict["indoor_temp"] - target
+        next_tensordict.set("target_temp", target)
+        next_tensordict.set("reward", -err.abs().sum(-1, keepdim=True))
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        ref = observation_spec["hour_of_day"]
+        observation_spec["target_temp"] = Unbounded(
+            shape=ref.shape, dtype=torch.float32, device=ref.device
+        )
+        return observation_spec
+
+
+class HourEncoding(Transform):
+    """``hour_sin``, ``hour_cos`` = sin/cos(2 pi h / 24) of ``hour_of_day`` (no jump at midnight)."""
+
+    def __init__(self, in_key: str = "hour_of_day", out_keys: Sequence[str] = ("hour_sin", "hour_cos")):
+        super().__init__(in_keys=[in_key], out_keys=list(out_keys))
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        angle = next_tensordict[self.in_keys[0]] * (2.0 * math.pi / 24.0)
+        next_tensordict.set(self.out_keys[0], torch.sin(angle))
+        next_tensordict.set(self.out_keys[1], torch.cos(angle))
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        ref = observation_spec[self.in_keys[0]]
+        for key in self.out_keys:
+            observation_spec[key] = Bounded(
+                low=-1.0, high=1.0, shape=ref.shape, dtype=torch.float32, device=ref.device
+            )
+        return observation_spec
+
+
+class FixedScaling(Transform):
+    """``<key>_scaled = (x - loc) / scale`` with fixed physical constants from the config.
+
+    Reproducible (no statistics gathered) and the same for every backend and city.
+    ``scaling`` maps a key to ``{"loc": C, "scale": K}``.
+    """
+
+    def __init__(self, scaling: Mapping[str, Mapping[str, float]], suffix: str = "_scaled"):
+        keys = list(scaling)
+        for key in keys:
+            if float(scaling[key]["scale"]) <= 0:
+                raise ValueError(f"scaling.{key}.scale must be > 0, got {scaling[key]['scale']}")
+        super().__init__(in_keys=keys, out_keys=[k + suffix for k in keys])
+        self.loc = {k: float(scaling[k]["loc"]) for k in keys}
+        self.scale = {k: float(scaling[k]["scale"]) for k in keys}
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        for key, out in zip(self.in_keys, self.out_keys):
+            next_tensordict.set(out, (next_tensordict[key] - self.loc[key]) / self.scale[key])
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        for key, out in zip(self.in_keys, self.out_keys):
+            ref = observation_spec[key]
+            observation_spec[out] = Unbounded(shape=ref.shape, dtype=torch.float32, device=ref.device)
+        return observation_spec
+
+
+class History(Transform):
+    """``observation`` [*B, (hours + 1) * F]: the present and the past ``hours`` frames.
+
+    A frame is the concatenation of ``in_keys`` (each [*B, k], in the given order, no
+    sorting); frames are stacked oldest first, the present in the last F features.
+
+    At reset the past frames are the real warm-up hours when the base environment provides
+    them (:attr:`DistrictHeatingEnv.warmup_observations`, passed through the transforms that
+    precede this one), otherwise the reset frame is repeated. On a step the history is
+    shifted from the ``observation`` of time t in the input TensorDict (stateless: partial
+    resets, collectors and replay need no hidden buffer).
+    """
+
+    def __init__(self, in_keys: Sequence[str], hours: int = 24, out_key: str = "observation"):
+        if hours < 0:
+            raise ValueError(f"history hours must be >= 0, got {hours}")
+        super().__init__(in_keys=list(in_keys), out_keys=[out_key])
+        self.hours = int(hours)
+        self._frame_dim: int | None = None
+
+    @property
+    def n_frames(self) -> int:
+        return self.hours + 1
+
+    def _frame(self, td: TensorDictBase) -> torch.Tensor:
+        return torch.cat([td[k] for k in self.in_keys], dim=-1)
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        prev = tensordict.get(self.out_keys[0], None)
+        if prev is None:
+            raise KeyError(
+                f"History needs the current '{self.out_keys[0]}' in the TensorDict passed to "
+                "step(); pass the TensorDict returned by reset()/step_mdp (env.rollout and "
+                "collectors do)."
+            )
+        frame = self._frame(next_tensordict)
+        next_tensordict.set(self.out_keys[0], torch.cat([prev[..., frame.shape[-1]:], frame], -1))
+        return next_tensordict
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        # Outside a step (e.g. a replay-buffer forward): repeat the frame.
+        frame = self._frame(next_tensordict)
+        next_tensordict.set(self.out_keys[0], frame.repeat_interleave(1, -1).repeat(
+            *([1] * (frame.ndim - 1)), self.n_frames))
+        return next_tensordict
+
+    def _past_frames(self, tensordict_reset: TensorDictBase, rows: torch.Tensor) -> torch.Tensor | None:
+        """Past frames [n_rows, hours, F] from the base env's warm-up, or None."""
+        parent = self.parent
+        if parent is None or self.hours == 0:
+            return None
+        base = parent.base_env
+        warm = getattr(base, "warmup_observations", None)
+        if warm is None or warm.shape[-1] < 2:
+            return None
+        past = warm[rows][:, -(self.hours + 1):-1]  # the last frame is the reset observation
+        if past.shape[-1] == 0:
+            return None
+        past = past.clone()
+        transform = parent.transform
+        if transform is not None and len(getattr(transform, "transforms", [transform])) > 0:
+            past = transform._call(past)
+        return self._frame(past)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        frame = self._frame(tensordict_reset)  # [*B, F]
+        obs = frame.repeat(*([1] * (frame.ndim - 1)), self.n_frames)
+        reset = tensordict.get("_reset", None) if tensordict is not None else None
+        if reset is None:
+            rows = torch.arange(frame.shape[0]) if frame.ndim > 1 else None
+        else:
+            rows = reset.reshape(frame.shape[:-1]).nonzero().squeeze(-1)
+        if rows is not None and frame.ndim == 2:
+            past = self._past_frames(tensordict_reset, rows)
+            if past is not None:
+                n_past = past.shape[1]
+                if n_past < self.hours:  # pad with the oldest available frame
+                    past = torch.cat([past[:, :1].expand(-1, self.hours - n_past, -1), past], 1)
+                full = torch.cat([past, frame[rows].unsqueeze(1)], 1).flatten(1)
+                obs = obs.clone()
+                obs[rows] = full.to(obs.dtype)
+        tensordict_reset.set(self.out_keys[0], obs)
+        return tensordict_reset
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        width = 0
+        for key in self.in_keys:
+            width += observation_spec[key].shape[-1]
+        self._frame_dim = width
+        ref = observation_spec[self.in_keys[0]]
+        observation_spec[self.out_keys[0]] = Unbounded(
+            shape=(*ref.shape[:-1], width * self.n_frames), dtype=torch.float32, device=ref.device
+        )
+        return observation_spec
+
+
+class OffsetAction(Transform):
+    """The agent's discrete action: an offset ``a`` from a grid (paper: 0, +-0.5, ..., +-3 K).
+
+    - ``mode="incremental"`` (Agent 1): ``Ts_t = Ts_{t-1} + a`` (``supply_temp`` observation);
+    - ``mode="residual"`` (Agent 2): ``Ts_t = Tb(To_t) + a``, ``Tb = alpha + beta * To``
+      the baseline water curve (``outdoor_temp`` observation).
+
+    ``Ts`` is clipped to ``[low, high]`` and written to ``supply_temp_setpoint`` for the
+    base env. The agent writes ``action`` as a one-hot vector (int64, what TorchRL's
+    ``QValueActor``/``DQNLoss`` use by default); the stored rollout keeps it unchanged.
+    """
+
+    MODES = ("incremental", "residual")
+
+    def __init__(
+        self,
+        mode: str,
+        offsets: Sequence[float],
+        low: float,
+        high: float,
+        curve: tuple[float, float] | None = None,
+        action_key: str = "action",
+    ):
+        if mode not in self.MODES:
+            raise ValueError(f"action mode must be one of {self.MODES}, got {mode!r}")
+        if mode == "residual" and curve is None:
+            raise ValueError("mode='residual' needs the baseline water curve (alpha, beta)")
+        if len(offsets) < 2:
+            raise ValueError(f"need at least two action offsets, got {list(offsets)}")
+        super().__init__(in_keys_inv=[SETPOINT_KEY], out_keys_inv=[action_key])
+        self.mode = mode
+        self.low, self.high = float(low), float(high)
+        self.register_buffer("offsets", torch.as_tensor(list(offsets), dtype=torch.float32))
+        alpha, beta = curve if curve is not None else (float("nan"), float("nan"))
+        self.alpha, self.beta = float(alpha), float(beta)
+
+    @property
+    def n_actions(self) -> int:
+        return int(self.offsets.numel())
+
+    def offset(self, action: torch.Tensor) -> torch.Tensor:
+        """Offsets [*B, 1] K of a one-hot action [*B, n]."""
+        return self.offsets[action.argmax(-1)].unsqueeze(-1)
+
+    def setpoint(self, tensordict: TensorDictBase, action: torch.Tensor) -> torch.Tensor:
+        """Supply temperature [*B, 1] C that ``action`` asks for in the state ``tensordict``."""
+        if self.mode == "incremental":
+            base = tensordict["supply_temp"]
+        else:
+            base = self.alpha + self.beta * tensordict["outdoor_temp"]
+        return (base + self.offset(action)).clamp(self.low, self.high)
+
+    def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get(self.out_keys_inv[0], None)
+        if action is None:
+            if self.missing_tolerance:
+                return tensordict
+            raise KeyError(f"OffsetAction: the policy wrote no '{self.out_keys_inv[0]}'")
+        tensordict.set(self.in_keys_inv[0], self.setpoint(tensordict, action))
+        return tensordict
+
+    def transform_input_spec(self, input_spec: Composite) -> Composite:
+        action_spec = input_spec["full_action_spec"]
+        ref = action_spec[self.in_keys_inv[0]]
+        del action_spec[self.in_keys_inv[0]]
+        action_spec[self.out_keys_inv[0]] = OneHot(
+            self.n_actions,
+            shape=(*ref.shape[:-1], self.n_actions),
+            dtype=torch.int64,
+            device=ref.device,
+        )
+        input_spec["full_action_spec"] = action_spec
+        return input_spec
