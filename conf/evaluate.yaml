@@ -1,0 +1,26 @@
+# python evaluate.py: roll out the baselines (and any agents) on the test city's season,
+# on either backend, and write results.json and results.md (Table 1's layout).
+defaults:
+  - env: district_heating
+  - reward: constant
+  - building: multi_apartment
+  - weather: synthetic
+  - surrogate: lstm
+  - dataset: default
+  - paths: default
+  - baseline@baselines.water_curve: water_curve
+  - baseline@baselines.pid: pid
+  - _self_
+
+backend: physics            # physics | surrogate | both
+policies: [water_curve, pid]  # baselines to evaluate (the energy gain is relative to water_curve)
+# Agents: NAME -> {loader: "package.module:function", checkpoint: PATH, action_mode: incremental|residual}.
+# The loader is called as loader(checkpoint, env=env, cfg=cfg) and returns a TorchRL policy
+# (a TensorDict module that writes "action" for the env it is given). Example:
+#   python evaluate.py +agents.agent.loader=torchdh.agents:load_policy +agents.agent.checkpoint=runs/x/agent.pt
+agents: {}
+evaluation:
+  city: Yuncheng            # the test city (never seen in training)
+  seed: 2000000000          # its season's seed; seeds >= 2e9 are reserved for evaluation
+  comfort_band: {below: 1.0, above: 1.0}   # K around the target, for the discomfort metric
+progress: true

@@ -1,0 +1,166 @@
+"""Baselines: the batched PSO, the water-curve and PID policies, fitting and caching."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from torchdh.baselines import (
+    PIDPolicy,
+    WaterCurvePolicy,
+    baseline_cache_path,
+    episode_cost,
+    fit_water_curve,
+    load_or_fit_baseline,
+    make_baseline_policy,
+    particle_swarm,
+)
+from torchdh.envs import SETPOINT_KEY, make_env
+from torchdh.envs.config import compose_config
+
+CONTROL = 48
+CURVE = (38.0, -0.6)
+SHORT = [
+    "weather.n_hours=240",
+    f"env.control_hours={CONTROL}",
+    f"env.baseline_curve=[{CURVE[0]},{CURVE[1]}]",
+    "env.seasons.seeds_per_city=1",
+    "baselines.water_curve.seasons.cities=[Beijing,Harbin,Chengdu]",
+    "baselines.water_curve.pso.n_particles=6",
+    "baselines.water_curve.pso.n_iterations=4",
+    "baselines.pid.seasons.cities=[Beijing,Harbin,Chengdu]",
+    "baselines.pid.pso.n_particles=5",
+    "baselines.pid.pso.n_iterations=3",
+]
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return compose_config(SHORT)
+
+
+def test_pso_minimises_a_batched_function_reproducibly():
+    target = torch.tensor([1.5, -0.7], dtype=torch.float64)
+    calls = []
+
+    def cost(x):  # a shifted Rosenbrock-like valley, evaluated for the whole swarm at once
+        calls.append(x.shape[0])
+        return ((x - target) ** 2).sum(-1) + 5 * ((x[:, 1] - target[1]) - (x[:, 0] - target[0]) ** 2) ** 2
+
+    kw = dict(n_particles=24, n_iterations=60, seed=3, progress=False)
+    res = particle_swarm(cost, [-5.0, -5.0], [5.0, 5.0], **kw)
+    torch.testing.assert_close(res.best_position, target, atol=2e-2, rtol=0)
+    assert res.best_cost < 1e-3
+    assert all(b <= a for a, b in zip(res.history, res.history[1:]))  # best never worsens
+    assert len(res.history) == 61 and set(calls) == {24}
+    again = particle_swarm(cost, [-5.0, -5.0], [5.0, 5.0], **kw)
+    assert torch.equal(again.best_position, res.best_position)
+    # bounds are respected even when the optimum lies outside the box
+    boxed = particle_swarm(cost, [2.0, -5.0], [5.0, 5.0], **kw)
+    assert boxed.best_position[0] >= 2.0 and abs(boxed.best_position[0] - 2.0) < 0.05
+    with pytest.raises(ValueError, match="upper > lower"):
+        particle_swarm(cost, [1.0, 0.0], [0.0, 1.0], n_particles=4, n_iterations=1, progress=False)
+
+
+def test_water_curve_policy_clips_and_batches():
+    td = TensorDict(outdoor_temp=torch.tensor([[-30.0], [0.0], [10.0], [40.0]]), batch_size=[4])
+    out = WaterCurvePolicy(35.0, -1.0, 20.0, 50.0)(td.clone())[SETPOINT_KEY]
+    assert out[:, 0].tolist() == [50.0, 35.0, 25.0, 20.0]
+    per_row = WaterCurvePolicy(torch.tensor([30.0, 30.0, 40.0, 40.0]), torch.zeros(4), 20.0, 50.0)(td.clone())
+    assert per_row[SETPOINT_KEY][:, 0].tolist() == [30.0, 30.0, 40.0, 40.0]
+
+
+def test_pid_anti_windup_and_derivative():
+    pid = PIDPolicy(2.0, 0.5, 1.0, low=20.0, high=50.0, curve=(45.0, 0.0))
+    td = TensorDict(
+        indoor_temp=torch.full((2, 3), 15.0),  # 3 K too cold
+        target_temp=torch.full((2, 1), 18.0),
+        outdoor_temp=torch.zeros(2, 1),
+        pid_integral=torch.tensor([[0.0], [10.0]]),
+        pid_prev_error=torch.zeros(2, 1),
+        pid_started=torch.tensor([[0.0], [1.0]]),
+        batch_size=[2],
+    )
+    out = pid(td.clone())
+    # row 0: 45 + 2*3 + 0.5*3 (+ no derivative on the first step) = 52.5 -> saturated, integral frozen
+    assert out["pid_integral"][0, 0] == 0.0 and out[SETPOINT_KEY][0, 0] == 50.0
+    assert out["pid_integral"][1, 0] == 10.0  # also saturated with a positive error: frozen
+    # a negative error while saturated high unwinds the integral
+    td2 = td.clone()
+    td2["indoor_temp"] = torch.full((2, 3), 19.0)
+    td2["pid_started"] = torch.ones(2, 1)
+    td2["pid_prev_error"] = torch.full((2, 1), -1.0)
+    out2 = pid(td2)
+    assert out2["pid_integral"][:, 0].tolist() == [-1.0, 9.0]
+    # 45 + 2*(-1) + 0.5*9 + 1*(0) = 47.5
+    assert out2[SETPOINT_KEY][1, 0] == pytest.approx(47.5)
+    with pytest.raises(ValueError, match="feed-forward"):
+        PIDPolicy(1.0, 0.0, 0.0, low=20.0, high=50.0)
+
+
+def test_zero_gain_pid_is_the_water_curve(cfg):
+    """The PID state travels through the env (primer, partial resets) and zero gains = the curve."""
+    curve_env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=2, history=False, sampling="cycle")
+    curve_roll = curve_env.rollout(CONTROL, WaterCurvePolicy(*CURVE, 20.0, 50.0), break_when_any_done=False)
+    pid_env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=2, history=False, sampling="cycle")
+    pid_env.append_transform(PIDPolicy.primer())
+    zero = PIDPolicy(0.0, 0.0, 0.0, low=20.0, high=50.0, curve=CURVE)
+    pid_roll = pid_env.rollout(CONTROL, zero, break_when_any_done=False)
+    torch.testing.assert_close(pid_roll["next", "supply_temp"], curve_roll["next", "supply_temp"])
+    # the policy writes its updated state in place: after the first hour the integral is the
+    # first error alone (zeroed at reset)
+    err0 = pid_roll["target_temp"][:, 0] - pid_roll["indoor_temp"][:, 0].mean(-1, keepdim=True)
+    torch.testing.assert_close(pid_roll["pid_integral"][:, 0], err0)
+    # with gains the integral accumulates the error of the mean room temperature
+    kp_env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=2, history=False, sampling="cycle")
+    kp_env.append_transform(PIDPolicy.primer())
+    roll = kp_env.rollout(CONTROL, PIDPolicy(1.0, 0.1, 0.0, low=20.0, high=50.0, curve=CURVE), break_when_any_done=False)
+    err = roll["target_temp"] - roll["indoor_temp"].mean(-1, keepdim=True)
+    torch.testing.assert_close(roll["pid_integral"], err.cumsum(1), atol=1e-4, rtol=0)
+    assert (roll["next", "supply_temp"] != curve_roll["next", "supply_temp"]).any()
+
+
+def test_fit_water_curve_is_batched_cached_and_consistent(cfg):
+    path = baseline_cache_path(cfg, "water_curve")
+    assert not path.exists()
+    fit = load_or_fit_baseline(cfg, "water_curve", progress=False)
+    assert path.exists() and json.loads(path.read_text())["alpha"] == fit["alpha"]
+    b = cfg.baselines.water_curve.bounds
+    assert b.alpha[0] <= fit["alpha"] <= b.alpha[1] and b.beta[0] <= fit["beta"] <= b.beta[1]
+    hist = fit["cost_history"]
+    assert len(hist) == 5 and all(y <= x for x, y in zip(hist, hist[1:]))
+    # the reported cost is the cost of the reported curve, re-evaluated on its own
+    env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=3, history=False,
+                   cities=["Beijing", "Harbin", "Chengdu"], seeds=[int(cfg.baselines.water_curve.seasons.seeds[0])],
+                   sampling="cycle", baseline_curve=(fit["alpha"], fit["beta"]))
+    policy, _ = make_baseline_policy(cfg, "water_curve", fit)
+    assert float(episode_cost(env, policy).mean()) == pytest.approx(fit["cost"], rel=1e-5)
+    # a far worse curve costs more
+    bad = WaterCurvePolicy(50.0, 0.0, 20.0, 50.0)
+    assert float(episode_cost(env, bad).mean()) > fit["cost"]
+    # cached: the second call reads the file (same record, no refit)
+    mtime = path.stat().st_mtime_ns
+    assert load_or_fit_baseline(cfg, "water_curve") == json.loads(path.read_text())
+    assert path.stat().st_mtime_ns == mtime
+    # the fitted curve is what env.baseline_curve=fitted resolves to
+    fitted_env = make_env(compose_config([*SHORT, "env.baseline_curve=fitted"]), backend="physics", batch_size=1)
+    assert fitted_env.base_env.baseline_curve[0].tolist() == pytest.approx([fit["alpha"], fit["beta"]], rel=1e-6)
+
+
+def test_fit_water_curve_is_seeded(cfg):
+    a = fit_water_curve(compose_config([*SHORT, "baselines.water_curve.pso.n_iterations=1"]), progress=False)
+    b = fit_water_curve(compose_config([*SHORT, "baselines.water_curve.pso.n_iterations=1"]), progress=False)
+    assert (a["alpha"], a["beta"], a["cost"]) == (b["alpha"], b["beta"], b["cost"])
+
+
+def test_fitted_pid_is_not_worse_than_its_curve(cfg):
+    curve = load_or_fit_baseline(cfg, "water_curve", progress=False)
+    pid = load_or_fit_baseline(cfg, "pid", progress=False)
+    assert (pid["alpha"], pid["beta"]) == (curve["alpha"], curve["beta"])
+    assert pid["cost"] <= curve["cost"] + 1e-6  # the zero-gain particle is the curve itself
+    assert pid["measurement"] == "mean"
+    policy, transforms = make_baseline_policy(cfg, "pid", pid)
+    assert isinstance(policy, PIDPolicy) and len(transforms) == 1

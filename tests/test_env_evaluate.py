@@ -1,0 +1,85 @@
+"""evaluate.py: baselines (and an agent through the hook) on the test city, both backends."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import torch
+from tensordict.nn import TensorDictModuleBase
+
+from torchdh.envs.config import compose_config
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = [
+    "weather.n_hours=240",
+    "env.control_hours=48",
+    "env.seasons.seeds_per_city=1",
+    "baselines.water_curve.seasons.cities=[Beijing,Harbin]",
+    "baselines.water_curve.pso.n_particles=4",
+    "baselines.water_curve.pso.n_iterations=2",
+    "baselines.pid.seasons.cities=[Beijing,Harbin]",
+    "baselines.pid.pso.n_particles=4",
+    "baselines.pid.pso.n_iterations=2",
+    "dataset.n_series=6",
+    "dataset.chunk_size=6",
+    "surrogate.fit.max_epochs=1",
+    "surrogate.fit.steps_per_epoch=5",
+    "surrogate.fit.seq_len=160",
+    "surrogate.fit.batch_size=8",
+    "surrogate.fit.val_windows=32",
+    "progress=false",
+]
+METRICS = {"mae", "std", "energy_kwh", "energy_gain_pct", "co2_saved_g_m2", "discomfort_kh"}
+
+
+class HoldSupply(TensorDictModuleBase):
+    """An 'agent' for the incremental action space that always picks the 0 K offset."""
+
+    def __init__(self, n_actions: int, zero_index: int):
+        super().__init__()
+        self.in_keys, self.out_keys = ["observation"], ["action"]
+        self.action = torch.nn.functional.one_hot(torch.tensor(zero_index), n_actions).long()
+
+    def forward(self, td):
+        td.set("action", self.action.expand(*td.batch_size, -1).clone())
+        return td
+
+
+def test_evaluate_cli_writes_results_for_both_backends(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, str(ROOT / "evaluate.py"), "backend=both", f"hydra.run.dir={out}", *TINY]
+    proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    results = json.loads((out / "results.json").read_text())
+    assert set(results["policies"]) == {"water_curve", "pid"}
+    for name, per in results["policies"].items():
+        assert set(per) == {"surrogate", "physics"}
+        for backend, row in per.items():
+            assert set(row) == METRICS and all(isinstance(v, float) for v in row.values())
+            assert 0 < row["mae"] < 10 and row["energy_kwh"] > 0
+    assert all(r["energy_gain_pct"] == 0.0 for r in results["policies"]["water_curve"].values())
+    table = (out / "results.md").read_text()
+    assert "| PID |" in table and "MAE Tin" in table and "CO2 saved" in table
+    assert (out / "rollouts" / "pid-physics.pt").exists()
+
+
+def test_agent_hook_in_process():
+    spec = importlib.util.spec_from_file_location("torchdh_evaluate", ROOT / "evaluate.py")
+    evaluate = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = evaluate  # dataclasses resolve annotations through sys.modules
+    spec.loader.exec_module(evaluate)
+    cfg = compose_config([*TINY, "backend=physics", "policies=[water_curve]"])
+    offsets = list(cfg.env.action_offsets)
+    agent = evaluate.AgentSpec("incremental", lambda env: HoldSupply(len(offsets), offsets.index(0.0)))
+    results = evaluate.run_evaluation(cfg, extra={"hold": agent})
+    assert set(results["policies"]) == {"water_curve", "hold"}
+    hold, curve = results["policies"]["hold"]["physics"], results["policies"]["water_curve"]["physics"]
+    assert set(hold) == METRICS
+    assert hold["energy_kwh"] != curve["energy_kwh"]  # a different policy did run
+    expected_gain = 100 * (curve["energy_kwh"] - hold["energy_kwh"]) / curve["energy_kwh"]
+    assert abs(hold["energy_gain_pct"] - expected_gain) < 1e-9

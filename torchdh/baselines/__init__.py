@@ -1,0 +1,29 @@
+"""Baseline controllers: the PSO-fitted water curve and a PID, as TorchRL policies."""
+
+from torchdh.baselines.fit import (
+    BASELINES,
+    baseline_cache_path,
+    episode_cost,
+    fit_pid,
+    fit_water_curve,
+    load_or_fit_baseline,
+    make_baseline_policy,
+)
+from torchdh.baselines.policies import MEASUREMENTS, PID_STATE_KEYS, PIDPolicy, WaterCurvePolicy
+from torchdh.baselines.pso import PSOResult, particle_swarm
+
+__all__ = [
+    "BASELINES",
+    "MEASUREMENTS",
+    "PID_STATE_KEYS",
+    "PIDPolicy",
+    "PSOResult",
+    "WaterCurvePolicy",
+    "baseline_cache_path",
+    "episode_cost",
+    "fit_pid",
+    "fit_water_curve",
+    "load_or_fit_baseline",
+    "make_baseline_policy",
+    "particle_swarm",
+]
