@@ -1,0 +1,21 @@
+# DQN hyperparameters (paper, appendix "DQN hyperparameters"); the agent=* options extend this.
+name: dqn
+action_mode: incremental    # incremental (Agent 1: Ts = Ts_prev + a) | residual (Agent 2: Ts = Tb(To) + a)
+lr: 1.0e-3                  # Adam learning rate (paper)
+buffer_size: 1000000        # replay capacity, transitions (paper); capped at the run's frames
+batch_size: 32              # transitions per gradient update (paper)
+gamma: 0.9                  # discount (paper: ~30 h horizon)
+target_update_interval: 200 # gradient updates between hard copies to the target network (paper)
+learning_starts: 1000       # frames collected before the first update (stable-baselines' default;
+                            # the paper's hyperparameter names are stable-baselines DQN's)
+loss_function: l2           # l2 | smooth_l1 (Huber) | l1
+double_dqn: false
+grad_clip: null             # max gradient norm, null = none
+replay_dtype: float32       # frames in the replay storage: float32 (exact) | bfloat16 | float16
+exploration:                # epsilon-greedy: eps_init -> eps_end, linear over `fraction` of the frames
+  eps_init: 1.0
+  eps_end: 0.1
+  fraction: 0.8
+network:
+  num_cells: [64, 64]       # two hidden layers of 64 (paper)
+  activation: relu

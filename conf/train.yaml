@@ -1,0 +1,33 @@
+# python train.py: train a DQN agent on the surrogate, then evaluate it with the baselines on
+# the test city (surrogate and detailed building) -> results.json, results.md, figures.
+#   python train.py agent=incremental|residual reward=constant|two_level seed=N hydra.run.dir=DIR
+#   python train.py -m agent=incremental,residual seed=0,1,2        (joblib, in parallel here)
+#   python train.py -m hydra/launcher=slurm agent=... seed=...      (SLURM via submitit)
+# Everything evaluate.py composes (env, reward, building, weather, surrogate, dataset,
+# paths, baselines, evaluation) comes from conf/evaluate.yaml.
+defaults:
+  - evaluate
+  - agent: incremental
+  - override hydra/launcher: local
+  - _self_
+
+seed: 0                     # seeds the network, the exploration, the replay and the season draws
+resume: false               # continue an interrupted run from DIR/checkpoint.pt
+backend: both               # evaluation backends: surrogate, physics (the detailed building) or both
+figures: true               # PNG figures in the run folder
+train:
+  backend: surrogate        # the environment the agent learns in (paper: the LSTM surrogate)
+  episodes: 300             # training seasons (paper); rounded up to whole rounds of num_envs
+  num_envs: 10              # B seasons stepping together (300 = 30 rounds of 10)
+  steps_per_batch: 1        # collector batch = num_envs x steps_per_batch frames
+  updates_per_frame: 1      # gradient updates per collected frame (paper: 1)
+  checkpoint_every_rounds: 1  # a checkpoint at every round end (num_envs x control_hours frames)
+  num_threads: 1
+evaluate: true              # evaluate the agent and the baselines at the end of training
+
+hydra:
+  run:
+    dir: outputs/train/${agent.name}-${reward.name}-seed${seed}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: outputs/sweeps/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${agent.name}-${reward.name}-seed${seed}

@@ -1,0 +1,168 @@
+"""DQN agent pieces: replay re-stacking, epsilon schedule, target updates, loss decrease, policy file."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from torchdh.agents import DQNAgent, FrameReplayBuffer, load_policy, save_agent
+from torchdh.config import compose
+
+SMALL = [
+    "train.backend=physics",
+    "env.baseline_curve=[40.0,-1.0]",  # a fixed warm-up curve: no PSO fit in these tests
+    "env.control_hours=30",
+    "env.warmup_hours=30",
+    "train.num_envs=3",
+    "train.episodes=3",
+]
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return compose("train", SMALL)
+
+
+@pytest.fixture(scope="module")
+def rollout(cfg):
+    """Two consecutive episodes of 3 envs under a random policy, as the collector yields them."""
+    from torchrl.collectors import Collector
+
+    from torchdh.agents import make_train_env
+
+    env = make_train_env(cfg)
+    n = 2 * 30 * 3
+    collector = Collector(env, None, frames_per_batch=3, total_frames=n, auto_register_policy_transforms=False)
+    batches = [b.clone() for b in collector]
+    collector.shutdown()
+    return env, torch.cat(batches, dim=1)  # [B, T]
+
+
+def _buffer(env, capacity: int) -> FrameReplayBuffer:
+    from torchdh.agents import history_shape
+
+    H, F = history_shape(env)
+    K = env.full_action_spec["action"].shape[-1]
+    return FrameReplayBuffer(capacity, n_envs=3, frame_dim=F, history=H, n_actions=K, min_episode_steps=30)
+
+
+def _extend(buf, env, data):
+    step = data["season_hour"] - env.base_env.warmup_hours
+    for t in range(data.shape[1]):  # one collector batch at a time, as in training
+        buf.extend(data[:, t : t + 1], step[:, t : t + 1])
+
+
+def test_replay_restacks_the_exact_observations(rollout):
+    env, data = rollout
+    buf = _buffer(env, 10_000)
+    _extend(buf, env, data)
+    assert len(buf) == data.numel()
+    # global write order is time-major: index t * B + b
+    g = torch.arange(data.numel())
+    out = buf.gather(g)
+    flat = data.transpose(0, 1).reshape(-1)
+    torch.testing.assert_close(out["observation"], flat["observation"], rtol=0, atol=0)
+    torch.testing.assert_close(out["next", "observation"], flat["next", "observation"], rtol=0, atol=0)
+    torch.testing.assert_close(out["action"], flat["action"].long())
+    torch.testing.assert_close(out["next", "reward"], flat["next", "reward"])
+    assert torch.equal(out["next", "done"], flat["next", "done"])
+    # the history really spans warm-up frames and previous steps (not a repeated frame)
+    obs = out["observation"][5].reshape(25, -1)
+    assert not torch.allclose(obs[0], obs[-1])
+
+
+def test_replay_ring_never_samples_a_lost_history(rollout):
+    env, data = rollout
+    buf = _buffer(env, 100)  # smaller than the 180 transitions: the ring wraps
+    _extend(buf, env, data)
+    g = buf.sample_indices(4000)
+    assert g.min() >= buf.written - buf.capacity
+    flat = data.transpose(0, 1).reshape(-1)
+    out = buf.gather(g)
+    torch.testing.assert_close(out["observation"], flat["observation"][g], rtol=0, atol=0)
+    # the transitions whose 24-hour history was overwritten are never drawn
+    s = (flat["season_hour"][g, 0] - env.base_env.warmup_hours)
+    assert ((g - s.clamp(max=24) * 3) >= buf.written - buf.capacity).all()
+    # and state_dict round-trips
+    other = _buffer(env, 100)
+    other.load_state_dict(buf.state_dict())
+    torch.testing.assert_close(other.gather(g)["observation"], out["observation"])
+
+
+def _agent(cfg, total_frames=1000, **over):
+    acfg = dict(cfg.agent)
+    acfg.update(over)
+    return DQNAgent.build(acfg, obs_dim=8, n_actions=4, total_frames=total_frames)
+
+
+def _fixed_batch(n=32, obs_dim=8, n_actions=4, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    obs = torch.randn(n, obs_dim, generator=g)
+    return TensorDict(
+        {
+            "observation": obs,
+            "action": torch.nn.functional.one_hot(torch.randint(n_actions, (n,), generator=g), n_actions),
+            "next": {
+                "observation": torch.randn(n, obs_dim, generator=g),
+                "reward": -obs[:, :1].abs(),
+                "done": torch.zeros(n, 1, dtype=torch.bool),
+                "terminated": torch.zeros(n, 1, dtype=torch.bool),
+            },
+        },
+        [n],
+    )
+
+
+def test_epsilon_schedule_is_linear_over_80_percent(cfg):
+    torch.manual_seed(0)
+    agent = _agent(cfg, total_frames=1000)
+    assert agent.epsilon == pytest.approx(1.0)
+    agent.exploration.step(400)  # half of the 800 annealing frames
+    assert agent.epsilon == pytest.approx(0.55, abs=1e-5)
+    agent.exploration.step(400)
+    assert agent.epsilon == pytest.approx(0.1, abs=1e-5)
+    agent.exploration.step(200)
+    assert agent.epsilon == pytest.approx(0.1, abs=1e-6)
+
+
+def test_target_network_is_copied_every_interval(cfg):
+    torch.manual_seed(0)
+    agent = _agent(cfg, target_update_interval=5)
+    batch = _fixed_batch()
+    params = agent.loss.value_network_params
+    target = agent.loss.target_value_network_params
+    copies = []
+    for u in range(1, 13):
+        agent.update(batch)
+        same = all(torch.equal(a, b) for a, b in zip(params.values(True, True), target.values(True, True)))
+        copies.append(same)
+    assert [u for u, c in enumerate(copies, 1) if c] == [5, 10]
+
+
+def test_loss_decreases_on_a_fixed_batch(cfg):
+    torch.manual_seed(0)
+    agent = _agent(cfg, target_update_interval=10_000)
+    batch = _fixed_batch()
+    losses = [float(agent.update(batch)) for _ in range(200)]
+    assert losses[-1] < 0.1 * losses[0]
+
+
+def test_greedy_policy_file_round_trip(cfg, tmp_path, rollout):
+    env, data = rollout
+    from torchdh.agents import history_shape
+
+    H, F = history_shape(env)
+    K = env.full_action_spec["action"].shape[-1]
+    torch.manual_seed(0)
+    agent = DQNAgent.build(cfg.agent, (H + 1) * F, K, 1000)
+    path = save_agent(agent, tmp_path / "agent.pt", cfg.agent, (H + 1) * F, K)
+    policy = load_policy(path, env=env)
+    obs = data[:, :4].reshape(-1).select("observation")
+    expect = agent.actor(obs.clone())["action"]
+    assert torch.equal(policy(obs.clone())["action"], expect)
+    with pytest.raises(ValueError, match="expects observation"):
+        small = compose("train", SMALL + ["env.history.hours=4"])
+        from torchdh.agents import make_train_env
+
+        load_policy(path, env=make_train_env(small))

@@ -1,0 +1,26 @@
+"""DQN agents (paper: Agent 1 ``incremental``, Agent 2 ``residual``), training and reporting.
+
+- :class:`DQNAgent`: QValueActor over a 2 x 64 MLP, EGreedyModule, DQNLoss, HardUpdate, Adam.
+- :class:`FrameReplayBuffer`: single frames stored, 24-hour observations re-stacked at sample time.
+- :func:`train`: the collector loop with checkpoints / resume (``python train.py``).
+- :func:`load_policy`: a saved ``agent.pt`` as a greedy TorchRL policy (evaluate.py's loader).
+- :mod:`torchdh.agents.report`: results.md, figures; :mod:`torchdh.agents.summary`: sweeps.
+"""
+
+from torchdh.agents.dqn import DQNAgent, make_q_network
+from torchdh.agents.policy import load_agent_file, load_policy, save_agent
+from torchdh.agents.replay import FrameReplayBuffer
+from torchdh.agents.trainer import TrainResult, history_shape, make_train_env, train
+
+__all__ = [
+    "DQNAgent",
+    "FrameReplayBuffer",
+    "TrainResult",
+    "history_shape",
+    "load_agent_file",
+    "load_policy",
+    "make_q_network",
+    "make_train_env",
+    "save_agent",
+    "train",
+]

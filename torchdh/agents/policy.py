@@ -1,0 +1,70 @@
+"""Saved agents: ``agent.pt`` (the greedy Q-network and what it needs) and its loader.
+
+``load_policy(path, env=..., cfg=...)`` is the loader ``evaluate.py`` calls
+(``+agents.agent.loader=torchdh.agents:load_policy +agents.agent.checkpoint=RUN/agent.pt``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+from torchrl.data import OneHot
+from torchrl.modules import QValueActor
+
+from torchdh.agents.dqn import DQNAgent, make_q_network
+from torchdh.utils.io import to_plain
+
+__all__ = ["save_agent", "load_policy", "load_agent_file"]
+
+
+def save_agent(agent: DQNAgent, path: str | os.PathLike, agent_cfg: Any, obs_dim: int, n_actions: int) -> Path:
+    from torchdh.agents.trainer import atomic_torch_save
+
+    plain = to_plain(agent_cfg)
+    return atomic_torch_save(
+        {
+            "format": "torchdh-dqn-1",
+            "actor": agent.actor.state_dict(),
+            "obs_dim": int(obs_dim),
+            "n_actions": int(n_actions),
+            "action_mode": str(plain["action_mode"]),
+            "network": plain["network"],
+            "agent": plain,
+        },
+        path,
+    )
+
+
+def load_agent_file(path: str | os.PathLike) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no saved agent at {path} (train.py writes RUN_DIR/agent.pt)")
+    blob = torch.load(path, weights_only=False, map_location="cpu")
+    if blob.get("format") != "torchdh-dqn-1":
+        raise ValueError(f"{path} is not a torchdh DQN agent file (format {blob.get('format')!r})")
+    return blob
+
+
+def load_policy(path: str | os.PathLike, env: Any = None, cfg: Any = None) -> QValueActor:
+    """The greedy policy (``QValueActor``: ``observation`` -> one-hot ``action``) saved at ``path``.
+
+    With ``env``, checks that its observation and action sizes match the network's.
+    """
+    blob = load_agent_file(path)
+    mlp = make_q_network(blob["obs_dim"], blob["n_actions"], tuple(blob["network"]["num_cells"]),
+                         str(blob["network"]["activation"]))
+    actor = QValueActor(mlp, in_keys=["observation"], spec=OneHot(blob["n_actions"]))
+    actor.load_state_dict(blob["actor"])
+    actor.eval()
+    if env is not None:
+        obs = int(env.observation_spec["observation"].shape[-1])
+        act = int(env.full_action_spec["action"].shape[-1])
+        if (obs, act) != (blob["obs_dim"], blob["n_actions"]):
+            raise ValueError(
+                f"agent {path} expects observation {blob['obs_dim']} / {blob['n_actions']} actions, the env has "
+                f"{obs} / {act}: evaluate with the env config the agent was trained with"
+            )
+    return actor

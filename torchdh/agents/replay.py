@@ -1,0 +1,217 @@
+"""A compact replay buffer for history observations: single frames in, 24-hour stacks out.
+
+The environment's ``observation`` is ``H + 1`` frames of ``F`` features (History transform,
+oldest first; paper: H = 24 past hours). Storing it per transition costs
+``2 (H + 1) F`` floats (375 x 2 x 4 B = 3 kB for the multi-apartment state), 3 GB for the
+paper's 1e6-transition buffer. :class:`FrameReplayBuffer` stores instead, per transition,
+
+- the newest frame of ``observation`` and of ``("next", "observation")`` (``F`` floats each),
+- the action index (uint8), the reward (float32), ``done`` / ``terminated`` (bool),
+- the step of the episode ``s`` and the episode's slot in a small *prefix* store holding the
+  ``H`` frames that precede step 0 (the warm-up hours, copied from the reset observation),
+
+and re-stacks the ``H + 1`` frames at sample time. This relies on the collector writing the
+``B`` environments in lock step: transitions are laid out time-major (env ``b`` at step
+``t`` at position ``t * B + b``), so the frame of step ``s - k`` of the same env is ``k * B``
+positions back. When the ring overwrites the oldest frames, the transitions whose history
+reached into them are never sampled (see :meth:`FrameReplayBuffer._valid`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F_
+from tensordict import TensorDict, TensorDictBase
+
+__all__ = ["FrameReplayBuffer"]
+
+
+class FrameReplayBuffer:
+    """Uniform replay of DQN transitions with history observations re-stacked at sample time.
+
+    Args:
+        capacity: transitions kept (paper: 1e6), FIFO.
+        n_envs: B, the environments the collector steps together (rows of every extend).
+        frame_dim: F, features per frame.
+        history: H, past frames in an observation (``observation`` has ``(H + 1) * F`` features).
+        n_actions: K, size of the one-hot action.
+        min_episode_steps: the shortest episode (sizes the prefix store), >= 1.
+        frame_dtype: storage dtype of the frames (float32 exact; bfloat16/float16 halve it).
+        seed: seed of the sampling generator.
+    """
+
+    def __init__(
+        self,
+        capacity: int,
+        *,
+        n_envs: int,
+        frame_dim: int,
+        history: int,
+        n_actions: int,
+        min_episode_steps: int,
+        frame_dtype: torch.dtype = torch.float32,
+        seed: int = 0,
+    ):
+        if capacity < n_envs:
+            raise ValueError(f"replay capacity {capacity} is smaller than one batch of {n_envs} environments")
+        if n_actions > 255:
+            raise ValueError(f"at most 255 actions fit the uint8 action store, got {n_actions}")
+        self.capacity = int(capacity)
+        self.n_envs = int(n_envs)
+        self.frame_dim = int(frame_dim)
+        self.history = int(history)
+        self.n_actions = int(n_actions)
+        self.frame_dtype = frame_dtype
+        # the episodes that can hold stored transitions, plus one in progress per env
+        self.n_slots = math.ceil(self.capacity / max(1, int(min_episode_steps))) + 2 * self.n_envs + 1
+        C, Fd = self.capacity, self.frame_dim
+        self.frame = torch.zeros(C, Fd, dtype=frame_dtype)
+        self.next_frame = torch.zeros(C, Fd, dtype=frame_dtype)
+        self.action = torch.zeros(C, dtype=torch.uint8)
+        self.reward = torch.zeros(C, dtype=torch.float32)
+        self.done = torch.zeros(C, dtype=torch.bool)
+        self.terminated = torch.zeros(C, dtype=torch.bool)
+        self.step = torch.zeros(C, dtype=torch.int32)
+        self.slot = torch.zeros(C, dtype=torch.int32)
+        self.prefix = torch.zeros(self.n_slots, self.history, Fd, dtype=frame_dtype)
+        self.env_slot = torch.full((self.n_envs,), -1, dtype=torch.int64)  # slot of each env's episode
+        self.written = 0  # transitions ever written (the ring's write head is written % capacity)
+        self.episodes = 0  # episodes ever started (slot = episodes % n_slots)
+        self.generator = torch.Generator().manual_seed(int(seed))
+        self._k = torch.arange(self.history + 1)  # window position, 0 = oldest
+
+    # ------------------------------------------------------------------ size
+    def __len__(self) -> int:
+        return min(self.written, self.capacity)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the storage (allocated up front)."""
+        tensors = (self.frame, self.next_frame, self.action, self.reward, self.done, self.terminated,
+                   self.step, self.slot, self.prefix)
+        return sum(t.numel() * t.element_size() for t in tensors)
+
+    # ------------------------------------------------------------------ write
+    def extend(self, data: TensorDictBase, step: torch.Tensor) -> None:
+        """Add a collector batch ``data`` [B, T] (or [B]); ``step`` [B, T] is each row's step
+        in its episode (0 at the reset observation)."""
+        if data.batch_dims == 1:
+            data, step = data.unsqueeze(1), step.reshape(-1, 1)
+        B, T = data.batch_size
+        if B != self.n_envs:
+            raise ValueError(f"the replay buffer was built for {self.n_envs} environments, got a batch of {B}")
+        Fd, W = self.frame_dim, (self.history + 1) * self.frame_dim
+        obs = data["observation"]
+        if obs.shape[-1] != W:
+            raise ValueError(f"observation has {obs.shape[-1]} features, expected (H+1) x F = {W}")
+        step = step.reshape(B, T).to(torch.int64)
+        for t in range(T):  # T is the steps per collector batch (1 by default): a short loop
+            s = step[:, t]
+            starts = (s == 0).nonzero().squeeze(-1)
+            if starts.numel():
+                slots = (self.episodes + torch.arange(starts.numel())) % self.n_slots
+                self.episodes += int(starts.numel())
+                self.env_slot[starts] = slots
+                past = obs[starts, t, : W - Fd].reshape(-1, self.history, Fd)
+                self.prefix[slots] = past.to(self.frame_dtype)
+            if (self.env_slot < 0).any():
+                raise ValueError("the first transition of every environment must be an episode start (step 0)")
+            pos = (self.written + torch.arange(B)) % self.capacity
+            self.frame[pos] = obs[:, t, W - Fd:].to(self.frame_dtype)
+            self.next_frame[pos] = data["next", "observation"][:, t, W - Fd:].to(self.frame_dtype)
+            self.action[pos] = data["action"][:, t].argmax(-1).to(torch.uint8)
+            self.reward[pos] = data["next", "reward"][:, t].reshape(B)
+            self.done[pos] = data["next", "done"][:, t].reshape(B)
+            self.terminated[pos] = data["next", "terminated"][:, t].reshape(B)
+            self.step[pos] = s.to(torch.int32)
+            self.slot[pos] = self.env_slot.to(torch.int32)
+            self.written += B
+
+    # ------------------------------------------------------------------ read
+    def _valid(self, g: torch.Tensor) -> torch.Tensor:
+        """Transitions (global write indices ``g``) whose whole history is still stored."""
+        s = self.step[g % self.capacity].to(torch.int64)
+        oldest = g - s.clamp(max=self.history) * self.n_envs
+        return oldest >= self.written - self.capacity
+
+    def sample_indices(self, n: int) -> torch.Tensor:
+        """``n`` global write indices drawn uniformly among the sampleable transitions."""
+        if self.written == 0:
+            raise RuntimeError("the replay buffer is empty")
+        low = max(0, self.written - self.capacity)
+        span = self.written - low
+        out = torch.empty(0, dtype=torch.int64)
+        while out.numel() < n:  # rejection of the few oldest transitions that lost their history
+            g = low + torch.randint(span, (2 * n,), generator=self.generator)
+            if self.written > self.capacity:
+                g = g[self._valid(g)]
+            out = torch.cat([out, g])
+        return out[:n]
+
+    def gather(self, g: torch.Tensor) -> TensorDict:
+        """The DQN transitions at global indices ``g`` [n], as DQNLoss reads them."""
+        H, Fd = self.history, self.frame_dim
+        i = g % self.capacity
+        s = self.step[i].to(torch.int64)
+        v = s.unsqueeze(1) - H + self._k  # step of each window frame [n, H+1]
+        in_episode = v >= 0
+        frame_pos = (g.unsqueeze(1) - (H - self._k) * self.n_envs) % self.capacity
+        frames = self.frame[frame_pos]  # [n, H+1, F] (garbage where v < 0)
+        prefix = self.prefix[self.slot[i].to(torch.int64).unsqueeze(1), (v + H).clamp(min=0, max=H - 1)]
+        window = torch.where(in_episode.unsqueeze(-1), frames, prefix)
+        nxt = torch.cat([window[:, 1:], self.next_frame[i].unsqueeze(1)], 1)
+        n = g.numel()
+        return TensorDict(
+            {
+                "observation": window.reshape(n, -1).to(torch.float32),
+                "action": F_.one_hot(self.action[i].to(torch.int64), self.n_actions),
+                "next": TensorDict(
+                    {
+                        "observation": nxt.reshape(n, -1).to(torch.float32),
+                        "reward": self.reward[i].unsqueeze(-1),
+                        "done": self.done[i].unsqueeze(-1),
+                        "terminated": self.terminated[i].unsqueeze(-1),
+                    },
+                    batch_size=[n],
+                ),
+            },
+            batch_size=[n],
+        )
+
+    def sample(self, n: int) -> TensorDict:
+        """``n`` transitions drawn uniformly (with replacement)."""
+        return self.gather(self.sample_indices(n))
+
+    # ------------------------------------------------------------------ checkpoint
+    def state_dict(self) -> dict:
+        """The filled part of the storage, the counters and the sampling RNG."""
+        n = len(self)
+        return {
+            "config": {"capacity": self.capacity, "n_envs": self.n_envs, "frame_dim": self.frame_dim,
+                       "history": self.history, "n_actions": self.n_actions, "n_slots": self.n_slots},
+            "written": self.written,
+            "episodes": self.episodes,
+            "env_slot": self.env_slot.clone(),
+            "generator": self.generator.get_state(),
+            "prefix": self.prefix.clone(),
+            **{k: getattr(self, k)[:n].clone() for k in _COLUMNS},
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        mine = {"capacity": self.capacity, "n_envs": self.n_envs, "frame_dim": self.frame_dim,
+                "history": self.history, "n_actions": self.n_actions, "n_slots": self.n_slots}
+        if state["config"] != mine:
+            raise ValueError(f"replay buffer checkpoint is for {state['config']}, this buffer is {mine}")
+        self.written = int(state["written"])
+        self.episodes = int(state["episodes"])
+        self.env_slot.copy_(state["env_slot"])
+        self.generator.set_state(state["generator"])
+        self.prefix.copy_(state["prefix"])
+        n = len(self)
+        for k in _COLUMNS:
+            getattr(self, k)[:n] = state[k]
+
+
+_COLUMNS = ("frame", "next_frame", "action", "reward", "done", "terminated", "step", "slot")

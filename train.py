@@ -1,0 +1,84 @@
+"""Train a DQN agent (paper: Agent 1 / Agent 2) and evaluate it against the baselines.
+
+    python train.py                                             # Agent 1, constant target, seed 0
+    python train.py agent=residual reward=two_level seed=1 hydra.run.dir=DIR
+    python train.py agent=incremental hydra.run.dir=DIR resume=true   # continue an interrupted run
+    python train.py -m agent=incremental,residual seed=0,1,2    # sweep (joblib, local cores)
+    python summarize.py outputs/sweeps/<date>                   # table with 95 % intervals
+
+Builds whatever is missing first (dataset, surrogate, fitted baselines: cached, keyed by
+their configs). Writes into the run folder: ``checkpoint.pt`` (the whole training state),
+``agent.pt`` (the greedy network), ``train_log.csv``, ``results.json`` (evaluation schema
+plus ``train_frames``, ``train_seconds``, ``frames_per_second``), ``results.md`` and PNG figures.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import hydra
+import torch
+from omegaconf import DictConfig
+
+
+def run(cfg: DictConfig, run_dir: Path) -> dict:
+    """Train, save the agent, evaluate, report; returns the results mapping."""
+    from evaluate import AgentSpec, run_evaluation
+
+    from torchdh.agents import load_policy, save_agent, train
+    from torchdh.agents.report import agent_label, results_table, write_figures
+    from torchdh.utils.io import atomic_write_json, atomic_write_text, to_plain
+
+    torch.set_num_threads(int(cfg.train.num_threads))
+    wall_start = time.perf_counter()
+    progress = bool(cfg.get("progress", True))
+    result = train(cfg, run_dir, resume=bool(cfg.resume), progress=progress,
+                   max_rounds=cfg.train.get("max_rounds"))
+    agent_path = run_dir / "agent.pt"
+    save_agent(result.agent, agent_path, cfg.agent, result.obs_dim, result.n_actions)
+    summary = {
+        "train_frames": result.frames,
+        "train_seconds": round(result.seconds, 2),
+        "frames_per_second": round(result.frames_per_second, 1),
+        "train_episodes": len(result.log),
+        "agent": to_plain(cfg.agent),
+        "reward": str(cfg.reward.name),
+        "seed": int(cfg.seed),
+    }
+    if cfg.train.get("max_rounds") is not None:
+        # an intentionally time-boxed session: report how far it got, no evaluation
+        atomic_write_json(run_dir / "train_summary.json", summary)
+        return summary
+    results: dict = {}
+    if bool(cfg.evaluate):
+        mode = str(cfg.agent.action_mode)
+        spec = AgentSpec(action_mode=mode, make_policy=lambda env: load_policy(agent_path, env=env, cfg=cfg))
+        results = run_evaluation(cfg, extra={"agent": spec}, out_dir=run_dir)
+    results.update(summary)
+    results["wall_seconds"] = round(time.perf_counter() - wall_start, 2)
+    atomic_write_json(run_dir / "results.json", results)
+    labels = {"agent": agent_label(str(cfg.agent.action_mode))}
+    if results.get("policies"):
+        title = (f"# {labels['agent']}, reward={cfg.reward.name}, seed={cfg.seed}\n\n"
+                 f"Trained {result.frames:,} frames in {result.seconds:.0f} s ({result.frames_per_second:.0f} frames/s).\n\n")
+        atomic_write_text(run_dir / "results.md", title + results_table(results, labels))
+    if bool(cfg.figures):
+        band = cfg.evaluation.comfort_band
+        write_figures(run_dir, result.log, labels=labels, comfort_band=(float(band.below), float(band.above)))
+    return results
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="train")
+def main(cfg: DictConfig) -> None:
+    from hydra.core.hydra_config import HydraConfig
+
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    results = run(cfg, run_dir)
+    if results.get("policies"):
+        print((run_dir / "results.md").read_text())
+    print(f"run folder: {run_dir}")
+
+
+if __name__ == "__main__":
+    main()
