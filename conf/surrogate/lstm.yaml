@@ -5,7 +5,7 @@ window: 120                 # h: windowed mode reads hours t-119..t (torchdh.con
 use_facade_irradiance: true # also read the 4 facade irradiances (weather key facade_irradiance)
 fit:
   seed: 0
-  batch_size: 128           # sequences per step
+  batch_size: 64            # sequences per step
   seq_len: 360              # h per training sequence, each from a fresh LSTM state ...
   burn_in: 119              # ... scored on hours >= 119 (the first scored hour = the windowed case)
   lr: 3.0e-3                # Adam, cosine decay to lr * lr_final_fraction over max_epochs
@@ -13,12 +13,12 @@ fit:
   weight_decay: 0.0
   grad_clip: 1.0
   loss: mse                 # on normalised outputs: mse | l1 | huber
-  max_epochs: 40
-  steps_per_epoch: 200      # an "epoch" = this many batches, then validation + checkpoint
+  max_epochs: 30
+  steps_per_epoch: 250      # an "epoch" = this many batches, then validation + checkpoint
   patience: 8               # epochs without a better validation metric before stopping
   val_windows: 4096         # windowed validation on this fixed sample of val windows
   select_on: mean           # model selection on val MAE: window | stream | mean | max
-  max_train_seconds: 1000   # safety stop (the default fit must finish < 20 min)
+  max_train_seconds: 1020   # safety stop (the default fit must finish < 20 min)
   fit_normalization: true   # fit input/output normalisation on the train split (fine-tuning keeps the pre-trained one)
 eval:
   test_window_stride: 1     # score every test window (1) or every k-th

@@ -40,7 +40,7 @@ log = logging.getLogger(__name__)
 #: Defaults of the ``surrogate.fit`` config (conf/surrogate/lstm.yaml mirrors them).
 FIT_DEFAULTS: dict[str, Any] = {
     "seed": 0,
-    "batch_size": 128,
+    "batch_size": 64,
     "seq_len": 360,
     "burn_in": 119,
     "lr": 3e-3,
@@ -48,8 +48,8 @@ FIT_DEFAULTS: dict[str, Any] = {
     "weight_decay": 0.0,
     "grad_clip": 1.0,
     "loss": "mse",
-    "max_epochs": 40,
-    "steps_per_epoch": 200,
+    "max_epochs": 30,
+    "steps_per_epoch": 250,
     "patience": 8,
     "val_windows": 4096,
     "select_on": "mean",
