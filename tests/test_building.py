@@ -244,3 +244,12 @@ def test_bad_inputs_fail_loudly(model: BuildingModel) -> None:
         model.simulate(weather, bad, torch.tensor([1.32]))
     with pytest.raises(KeyError, match="outdoor_temp"):
         model.simulate(weather.exclude("outdoor_temp"), supply, torch.tensor([1.32]))
+
+
+def test_shared_flows_build_their_operators_once_and_identically(model: BuildingModel) -> None:
+    flows = torch.tensor([1.32, 1.1, 1.32, 1.32])
+    shared = model.operators(flows)
+    model._ops_cache = None
+    single = model._build_operators(flows)
+    assert torch.allclose(shared.phi, single.phi, atol=1e-12)
+    assert torch.allclose(shared.mean_floor_u, single.mean_floor_u, atol=1e-9)

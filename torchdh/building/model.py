@@ -140,6 +140,18 @@ class BuildingModel:
         cached = self._ops_cache
         if cached is not None and cached.mass_flow.shape == mass_flow.shape and torch.equal(cached.mass_flow, mass_flow):
             return cached
+        # environments usually share one flow: build each distinct flow's operators once
+        unique, inverse = torch.unique(mass_flow, return_inverse=True)
+        if unique.numel() < mass_flow.numel():
+            ops = self._build_operators(unique)
+            fields = {f: getattr(ops, f)[inverse] for f in Operators.__dataclass_fields__}
+            ops = Operators(**fields)
+        else:
+            ops = self._build_operators(mass_flow)
+        self._ops_cache = ops
+        return ops
+
+    def _build_operators(self, mass_flow: torch.Tensor) -> Operators:
         a, b, bypass = self.continuous(mass_flow)
         batch, n, nu = b.shape
         h = STEP_SECONDS
@@ -160,7 +172,6 @@ class BuildingModel:
             a_inv=a_inv,
             b=b,
         )
-        self._ops_cache = ops
         return ops
 
     # ------------------------------------------------------------------ inputs
