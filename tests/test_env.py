@@ -249,3 +249,19 @@ def test_gymnasium_adapter_passes_env_checker():
         total += reward
         steps += 1
     assert steps == CONTROL and total < 0 and 20.0 <= info["supply_temp"] <= 50.0
+
+
+def test_gymnasium_fast_path_equals_torchrl_step():
+    from torchdh.envs.gym import DistrictHeatingGymEnv
+
+    overrides = [*SHORT, "env.backend=physics", "env.action_mode=incremental"]
+    fast, slow = DistrictHeatingGymEnv(overrides, fast=True), DistrictHeatingGymEnv(overrides, fast=False)
+    a, _ = fast.reset(seed=5)
+    b, _ = slow.reset(seed=5)
+    assert (a == b).all()
+    actions = torch.randint(13, (CONTROL,), generator=torch.Generator().manual_seed(0)).tolist()
+    for k in actions:
+        ra, rb = fast.step(k), slow.step(k)
+        assert (ra[0] == rb[0]).all() and ra[1:4] == rb[1:4]
+        assert ra[4]["supply_temp"] == rb[4]["supply_temp"]
+    assert ra[3]  # truncated at the season end on both paths

@@ -11,8 +11,11 @@ steps, the last one ``truncated``). Observation: the flattened 24-hour history
 (incremental or residual per ``env.action_mode``). ``info`` carries the raw
 ``supply_temp``, ``indoor_temp``, ``outdoor_temp`` and ``return_temp`` of the new hour.
 
-The TorchRL environment underneath is stepped directly (``env.step`` + ``step_mdp``), with
-batch size 1; the config is composed from ``conf/evaluate.yaml`` with ``overrides``.
+The TorchRL environment underneath has batch size 1; the config is composed from
+``conf/evaluate.yaml`` with ``overrides``. For speed a step calls the same transform chain
+and base-env step that ``TransformedEnv.step`` calls (``transform.inv`` -> ``base_env._step``
+-> ``transform._step``) without the generic TorchRL bookkeeping around them (spec checks,
+``step_mdp``); ``fast=False`` goes through ``env.step`` instead (a test checks both agree).
 """
 
 from __future__ import annotations
@@ -37,11 +40,12 @@ class DistrictHeatingGymEnv(gymnasium.Env):
     Args:
         overrides: Hydra overrides of ``conf/evaluate.yaml`` (e.g. ``["env.backend=physics"]``).
         cfg: a composed config instead of ``overrides``.
+        fast: step the transforms and the base env directly (default) or via ``env.step``.
     """
 
     metadata = {"render_modes": []}
 
-    def __init__(self, overrides: Sequence[str] = (), cfg: Any = None):
+    def __init__(self, overrides: Sequence[str] = (), cfg: Any = None, fast: bool = True):
         super().__init__()
         torch.set_num_threads(1)
         self.cfg = cfg if cfg is not None else compose_config(overrides)
@@ -57,6 +61,7 @@ class DistrictHeatingGymEnv(gymnasium.Env):
         self.observation_space = spaces.Box(-100.0, 100.0, shape=(obs_dim,), dtype=np.float32)
         self._eye = torch.eye(self.n_actions, dtype=torch.int64)
         self._td = None
+        self.fast = bool(fast)
 
     def _obs(self, td) -> np.ndarray:
         return td["observation"][0].numpy().astype(np.float32, copy=True)
@@ -85,11 +90,15 @@ class DistrictHeatingGymEnv(gymnasium.Env):
         if not 0 <= index < self.n_actions:
             raise ValueError(f"action must be in 0..{self.n_actions - 1}, got {action}")
         self._td.set("action", self._eye[index].unsqueeze(0))
-        td = self.env.step(self._td)
-        nxt = td["next"]
+        if self.fast:
+            td_in = self.env.transform.inv(self._td)
+            nxt = self.env.base_env._step(td_in)
+            nxt = self.env.transform._step(td_in, nxt)
+        else:
+            nxt = self.env.step(self._td)["next"]
         reward = float(nxt["reward"][0, 0])
         terminated = bool(nxt["terminated"][0, 0])
         truncated = bool(nxt["truncated"][0, 0])
         obs, info = self._obs(nxt), self._info(nxt)
-        self._td = self.env.step_mdp(td) if not (terminated or truncated) else None
+        self._td = nxt if not (terminated or truncated) else None
         return obs, reward, terminated, truncated, info

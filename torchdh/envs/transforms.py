@@ -202,8 +202,7 @@ class History(Transform):
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         # Outside a step (e.g. a replay-buffer forward): repeat the frame.
         frame = self._frame(next_tensordict)
-        next_tensordict.set(self.out_keys[0], frame.repeat_interleave(1, -1).repeat(
-            *([1] * (frame.ndim - 1)), self.n_frames))
+        next_tensordict.set(self.out_keys[0], frame.repeat(*([1] * (frame.ndim - 1)), self.n_frames))
         return next_tensordict
 
     def _past_frames(self, tensordict_reset: TensorDictBase, rows: torch.Tensor) -> torch.Tensor | None:
