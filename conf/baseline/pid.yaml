@@ -11,7 +11,7 @@ seasons:
 bounds:
   kp: [0.0, 50.0]           # K of Ts per K of error
   ki: [0.0, 5.0]            # K of Ts per K h of integrated error
-  kd: [0.0, 50.0]           # K of Ts per K of error change in one hour
+  kd: [0.0, 100.0]          # K of Ts per K of error change in one hour
   bias: [20.0, 50.0]        # C (feedforward: constant only)
 pso:
   n_particles: 16
