@@ -96,6 +96,8 @@ def test_episode_is_one_season_and_ends_truncated(cfg, backend):
     hours = roll["season_hour"][..., 0]
     assert (hours[:, 0] == WARMUP).all() and (hours[:, CONTROL] == WARMUP).all()  # auto-reset
     assert (hours[:, CONTROL - 1] == WARMUP + CONTROL - 1).all()
+    clock = roll["next", "hour_of_day"][:, :CONTROL, 0]  # the clock runs on at the season's end
+    assert torch.equal(clock[:, 1:], (clock[:, :-1] + 1) % 24)
     # stepping past the end without a reset is an error that says what to do
     td = env.reset()
     for _ in range(CONTROL):

@@ -196,10 +196,11 @@ class DistrictHeatingEnv(EnvBase):
         out: TensorDictBase,
     ) -> TensorDictBase:
         """Raw observation at decision time ``hour`` [n] after an hour with ``supply`` [n]."""
-        h = hour.clamp(max=self.n_hours - 1)  # after the last hour: repeat its weather
+        h = hour.clamp(max=self.n_hours - 1)  # after the last hour: repeat its weather ...
+        clock = (self._pool_hour[season, h] + (hour - h)) % 24  # ... but let the clock run on
         return TensorDict._new_unsafe(
             outdoor_temp=self._pool_to[season, h].unsqueeze(-1),
-            hour_of_day=self._pool_hour[season, h].unsqueeze(-1),
+            hour_of_day=clock.unsqueeze(-1),
             supply_temp=supply.to(torch.float32).unsqueeze(-1),
             indoor_temp=out["indoor_temp"].to(torch.float32),
             return_temp=out["return_temp"].to(torch.float32).unsqueeze(-1),
