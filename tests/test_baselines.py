@@ -164,3 +164,16 @@ def test_fitted_pid_is_not_worse_than_its_curve(cfg):
     assert pid["measurement"] == "mean"
     policy, transforms = make_baseline_policy(cfg, "pid", pid)
     assert isinstance(policy, PIDPolicy) and len(transforms) == 1
+
+
+def test_water_curve_can_be_fitted_on_the_surrogate():
+    tiny_surrogate = [
+        "dataset.n_series=6", "dataset.chunk_size=6", "surrogate.fit.max_epochs=1", "surrogate.fit.steps_per_epoch=5",
+        "surrogate.fit.seq_len=160", "surrogate.fit.batch_size=8", "surrogate.fit.val_windows=32",
+    ]
+    cfg = compose_config([*SHORT, *tiny_surrogate, "baselines.water_curve.backend=surrogate",
+                          "baselines.water_curve.pso.n_iterations=1"])
+    fit = load_or_fit_baseline(cfg, "water_curve", progress=False)
+    assert fit["backend"] == "surrogate" and len(fit["cost_history"]) == 2
+    physics = compose_config([*SHORT, *tiny_surrogate, "baselines.water_curve.pso.n_iterations=1"])
+    assert baseline_cache_path(cfg, "water_curve") != baseline_cache_path(physics, "water_curve")
