@@ -44,6 +44,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         "train_episodes": len(result.log),
         "agent": to_plain(cfg.agent),
         "reward": str(cfg.reward.name),
+        "building": str(cfg.building.name),
         "seed": int(cfg.seed),
     }
     if cfg.train.get("max_rounds") is not None:

@@ -7,7 +7,11 @@ import torch
 from tensordict import TensorDict
 
 from torchdh.agents import DQNAgent, FrameReplayBuffer, load_policy, save_agent
-from torchdh.config import compose
+from torchdh.envs.config import compose_config
+
+
+def compose(name, overrides):
+    return compose_config(overrides, config_name=name)
 
 SMALL = [
     "train.backend=physics",
@@ -166,3 +170,37 @@ def test_greedy_policy_file_round_trip(cfg, tmp_path, rollout):
         from torchdh.agents import make_train_env
 
         load_policy(path, env=make_train_env(small))
+
+
+@pytest.mark.parametrize("loss_function,double", [("smooth_l1", False), ("l2", True)])
+def test_lean_loss_equals_dqnloss(cfg, loss_function, double):
+    torch.manual_seed(0)
+    agent = _agent(cfg, loss_function=loss_function, double_dqn=double, target_update_interval=3)
+    batch = _fixed_batch()
+    batch["next", "terminated"][:5] = True  # terminal transitions do not bootstrap
+    for _ in range(4):  # target != online after a few updates
+        agent.update(batch)
+    params = [p for g in agent.optimizer.param_groups for p in g["params"]]
+    reference = agent.loss(batch.clone())["loss"]
+    ref_grads = torch.autograd.grad(reference, params)
+    from torchdh.agents.dqn import _td_to_tensors
+
+    lean = agent.lean_loss(*_td_to_tensors(batch))
+    lean_grads = torch.autograd.grad(lean, params)
+    torch.testing.assert_close(lean, reference)
+    for a, b in zip(lean_grads, ref_grads):
+        torch.testing.assert_close(a, b)
+
+
+def test_gradient_clipping_matches_torch():
+    from torchdh.agents.dqn import _clip_grad_norm
+
+    torch.manual_seed(0)
+    a = [torch.randn(5, 3, requires_grad=True), torch.randn(4, requires_grad=True)]
+    b = [t.detach().clone().requires_grad_() for t in a]
+    for params in (a, b):
+        (sum((p * 3).pow(2).sum() for p in params)).backward()
+    _clip_grad_norm(a, 1.5)
+    torch.nn.utils.clip_grad_norm_(b, 1.5)
+    for x, y in zip(a, b):
+        torch.testing.assert_close(x.grad, y.grad)

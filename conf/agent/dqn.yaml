@@ -8,9 +8,9 @@ gamma: 0.9                  # discount (paper: ~30 h horizon)
 target_update_interval: 200 # gradient updates between hard copies to the target network (paper)
 learning_starts: 1000       # frames collected before the first update (stable-baselines' default;
                             # the paper's hyperparameter names are stable-baselines DQN's)
-loss_function: l2           # l2 | smooth_l1 (Huber) | l1
+loss_function: smooth_l1    # Huber (stable-baselines DQN, whose parameter names the paper uses) | l2 | l1
 double_dqn: false
-grad_clip: null             # max gradient norm, null = none
+grad_clip: 10.0              # max gradient norm (stable-baselines default), null = none
 replay_dtype: float32       # frames in the replay storage: float32 (exact) | bfloat16 | float16
 exploration:                # epsilon-greedy: eps_init -> eps_end, linear over `fraction` of the frames
   eps_init: 1.0
@@ -19,3 +19,4 @@ exploration:                # epsilon-greedy: eps_init -> eps_end, linear over `
 network:
   num_cells: [64, 64]       # two hidden layers of 64 (paper)
   activation: relu
+loss_impl: lean             # lean: DQNLoss's loss on the sample's tensors (fast) | torchrl: DQNLoss.forward

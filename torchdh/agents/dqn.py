@@ -8,6 +8,15 @@
   ``gamma``; the target is copied from the online network every ``target_update_interval``
   gradient updates by ``HardUpdate``.
 - Optimiser: Adam (``lr``), optional gradient-norm clipping.
+
+Two implementations of the update, selected by ``agent.loss_impl``:
+
+- ``torchrl``: ``DQNLoss.forward`` on a TensorDict sample and ``HardUpdate``, as is.
+- ``lean`` (default): the same loss, computed directly on the tensors of the sample with the
+  very parameters ``DQNLoss`` owns (online ``value_network_params`` and the target
+  ``target_value_network_params``): no TensorDict bookkeeping and no parameter swapping per
+  update, which are ~2/3 of the torchrl path's time for this small network. A test checks
+  that both give the same loss and gradients. The target copy is ``HardUpdate``'s.
 """
 
 from __future__ import annotations
@@ -17,6 +26,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torch import nn
@@ -27,6 +37,9 @@ from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 __all__ = ["DQNAgent", "make_q_network", "ACTIVATIONS"]
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
+_ACTIVATION_FN = {"relu": torch.relu, "tanh": torch.tanh, "elu": F.elu}
+_DISTANCES = {"l2": F.mse_loss, "l1": F.l1_loss, "smooth_l1": F.smooth_l1_loss}
+LOSS_IMPLS = ("lean", "torchrl")
 
 
 def make_q_network(obs_dim: int, n_actions: int, num_cells: tuple[int, ...] = (64, 64), activation: str = "relu") -> MLP:
@@ -48,6 +61,10 @@ class DQNAgent:
     target_updater: HardUpdate
     optimizer: torch.optim.Optimizer
     grad_clip: float | None
+    gamma: float
+    loss_impl: str = "lean"
+    activation: str = "relu"
+    target_update_interval: int = 200
     updates: int = 0
 
     @classmethod
@@ -68,27 +85,87 @@ class DQNAgent:
         interval = int(agent_cfg["target_update_interval"])
         if interval < 1:
             raise ValueError(f"agent.target_update_interval must be >= 1 update, got {interval}")
-        # HardUpdate copies on the (k+1)-th step() after the last copy: k = interval - 1
-        target_updater = HardUpdate(loss, value_network_update_interval=interval - 1)
-        optimizer = torch.optim.Adam(loss.parameters(), lr=float(agent_cfg["lr"]))
+        # interval 0: every step() copies; the agent calls it every `interval` updates
+        target_updater = HardUpdate(loss, value_network_update_interval=0)
+        # fused: one kernel for all parameters (the default on CPU is a per-tensor Python loop)
+        optimizer = torch.optim.Adam(loss.parameters(), lr=float(agent_cfg["lr"]), fused=True)
         clip = agent_cfg.get("grad_clip")
-        return cls(actor, exploration, policy, loss, target_updater, optimizer, None if clip in (None, 0) else float(clip))
+        impl = str(agent_cfg.get("loss_impl", "lean"))
+        if impl not in LOSS_IMPLS:
+            raise ValueError(f"agent.loss_impl must be one of {LOSS_IMPLS}, got {impl!r}")
+        if str(agent_cfg["loss_function"]) not in _DISTANCES:
+            raise ValueError(f"agent.loss_function must be one of {sorted(_DISTANCES)}, got {agent_cfg['loss_function']!r}")
+        agent = cls(actor, exploration, policy, loss, target_updater, optimizer, None if clip in (None, 0) else float(clip),
+                    gamma=float(agent_cfg["gamma"]), loss_impl=impl, activation=str(net_cfg["activation"]),
+                    target_update_interval=interval)
+        agent._bind_parameters()
+        return agent
+
+    def _bind_parameters(self) -> None:
+        """The online and target tensors of DQNLoss, in layer order, for the lean path."""
+        names = [n for n, _ in self.actor.named_parameters()]
+        online = self.loss.value_network_params.flatten_keys(".")
+        target = self.loss.target_value_network_params.flatten_keys(".")
+        self._online = [online[n] for n in names]
+        self._target = [target[n] for n in names]
+        self._act = _ACTIVATION_FN[self.activation]
+        self._distance = _DISTANCES[self.loss.loss_function]
+
+    def _q(self, x: torch.Tensor, params: list[torch.Tensor]) -> torch.Tensor:
+        last = len(params) - 2
+        for i in range(0, len(params), 2):
+            x = F.linear(x, params[i], params[i + 1])
+            if i < last:
+                x = self._act(x)
+        return x
+
+    def lean_loss(self, observation: torch.Tensor, action: torch.Tensor, reward: torch.Tensor,
+                  next_observation: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
+        """DQNLoss's loss (TD(0) target from the target network) on plain tensors.
+
+        ``observation``/``next_observation`` [n, obs_dim], ``action`` [n, 1] int64 index,
+        ``reward`` [n, 1], ``terminated`` [n, 1] bool.
+        """
+        pred = self._q(observation, self._online).gather(-1, action).squeeze(-1)
+        with torch.no_grad():
+            next_q = self._q(next_observation, self._target)
+            if self.loss.double_dqn:
+                best = self._q(next_observation, self._online).argmax(-1, keepdim=True)
+                next_value = next_q.gather(-1, best)
+            else:
+                next_value = next_q.max(-1, keepdim=True).values
+            target = (reward + self.gamma * (~terminated).to(reward.dtype) * next_value).squeeze(-1)
+        return self._distance(pred, target, reduction="mean")
 
     @property
     def epsilon(self) -> float:
         return float(self.exploration.eps)
 
-    def update(self, batch: TensorDictBase) -> torch.Tensor:
-        """One gradient step on ``batch`` (DQNLoss keys) and the target-network schedule; the loss."""
-        loss = self.loss(batch)["loss"]
+    def update(self, batch: TensorDictBase | tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """One gradient step and the target-network schedule; returns the loss.
+
+        ``batch``: a TensorDict with DQNLoss's keys, or (lean path) the tuple
+        ``(observation, action_index [n,1], reward, next_observation, terminated)``.
+        """
+        if isinstance(batch, tuple):
+            loss = self.lean_loss(*batch)
+        elif self.loss_impl == "lean":
+            loss = self.lean_loss(*_td_to_tensors(batch))
+        else:
+            loss = self.loss(batch)["loss"]
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if self.grad_clip is not None:
-            torch.nn.utils.clip_grad_norm_(self._params, self.grad_clip)
+            _clip_grad_norm(self._online, self.grad_clip)
         self.optimizer.step()
-        self.target_updater.step()
         self.updates += 1
+        if self.updates % self.target_update_interval == 0:
+            self.target_updater.step()  # HardUpdate with interval 0: copy now
         return loss.detach()
+
+    @property
+    def n_actions(self) -> int:
+        return int(self.actor.spec.shape[-1])
 
     @property
     def _params(self) -> list[torch.Tensor]:
@@ -110,3 +187,18 @@ class DQNAgent:
         self.exploration.load_state_dict(state["exploration"])
         self.target_updater.load_state_dict(state["target_updater"])
         self.updates = int(state["updates"])
+        self._bind_parameters()
+
+
+def _clip_grad_norm(params: list[torch.Tensor], max_norm: float) -> None:
+    """``torch.nn.utils.clip_grad_norm_`` (2-norm over all gradients), without its per-call overhead."""
+    grads = [p.grad for p in params if p.grad is not None]
+    total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads)))
+    torch._foreach_mul_(grads, (max_norm / (total + 1e-6)).clamp(max=1.0))
+
+
+def _td_to_tensors(td: TensorDictBase) -> tuple[torch.Tensor, ...]:
+    nxt = td["next"]
+    index = td["action"].argmax(-1, keepdim=True)  # one-hot -> index
+    return td["observation"], index, nxt["reward"], nxt["observation"], nxt["terminated"]
+

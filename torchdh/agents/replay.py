@@ -150,8 +150,9 @@ class FrameReplayBuffer:
             out = torch.cat([out, g])
         return out[:n]
 
-    def gather(self, g: torch.Tensor) -> TensorDict:
-        """The DQN transitions at global indices ``g`` [n], as DQNLoss reads them."""
+    def gather_tensors(self, g: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """``(observation, action_index [n,1], reward [n,1], next_observation, terminated [n,1],
+        done [n,1])`` of the transitions at global indices ``g`` [n]."""
         H, Fd = self.history, self.frame_dim
         i = g % self.capacity
         s = self.step[i].to(torch.int64)
@@ -163,17 +164,25 @@ class FrameReplayBuffer:
         window = torch.where(in_episode.unsqueeze(-1), frames, prefix)
         nxt = torch.cat([window[:, 1:], self.next_frame[i].unsqueeze(1)], 1)
         n = g.numel()
+        return (
+            window.reshape(n, -1).to(torch.float32),
+            self.action[i].to(torch.int64).unsqueeze(-1),
+            self.reward[i].unsqueeze(-1),
+            nxt.reshape(n, -1).to(torch.float32),
+            self.terminated[i].unsqueeze(-1),
+            self.done[i].unsqueeze(-1),
+        )
+
+    def gather(self, g: torch.Tensor) -> TensorDict:
+        """The DQN transitions at global indices ``g`` [n] as a TensorDict with DQNLoss's keys."""
+        obs, action, reward, next_obs, terminated, done = self.gather_tensors(g)
+        n = g.numel()
         return TensorDict(
             {
-                "observation": window.reshape(n, -1).to(torch.float32),
-                "action": F_.one_hot(self.action[i].to(torch.int64), self.n_actions),
+                "observation": obs,
+                "action": F_.one_hot(action.squeeze(-1), self.n_actions),
                 "next": TensorDict(
-                    {
-                        "observation": nxt.reshape(n, -1).to(torch.float32),
-                        "reward": self.reward[i].unsqueeze(-1),
-                        "done": self.done[i].unsqueeze(-1),
-                        "terminated": self.terminated[i].unsqueeze(-1),
-                    },
+                    {"observation": next_obs, "reward": reward, "done": done, "terminated": terminated},
                     batch_size=[n],
                 ),
             },
@@ -181,8 +190,12 @@ class FrameReplayBuffer:
         )
 
     def sample(self, n: int) -> TensorDict:
-        """``n`` transitions drawn uniformly (with replacement)."""
+        """``n`` transitions drawn uniformly (with replacement), as a TensorDict."""
         return self.gather(self.sample_indices(n))
+
+    def sample_tensors(self, n: int) -> tuple[torch.Tensor, ...]:
+        """``n`` transitions drawn uniformly (with replacement), as :meth:`gather_tensors`."""
+        return self.gather_tensors(self.sample_indices(n))
 
     # ------------------------------------------------------------------ checkpoint
     def state_dict(self) -> dict:

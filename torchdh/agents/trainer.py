@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from omegaconf import OmegaConf
 from tqdm.auto import tqdm
 
 from torchdh.agents.dqn import DQNAgent
@@ -152,8 +153,8 @@ def train(cfg: Any, run_dir: str | os.PathLike, *, resume: bool = False, progres
     run_dir.mkdir(parents=True, exist_ok=True)
     tcfg = cfg.train
     seed = int(cfg.seed)
+    env = make_train_env(cfg, seed)  # may first fit/cache artifacts (which draw random numbers)
     torch.manual_seed(seed)
-    env = make_train_env(cfg, seed)
     base = env.base_env
     B = int(tcfg.num_envs)
     steps_per_batch = int(tcfg.steps_per_batch)
@@ -187,9 +188,8 @@ def train(cfg: Any, run_dir: str | os.PathLike, *, resume: bool = False, progres
         state = ckpt["state"]
         if state["env_rng"] is not None and _env_rng(env) is not None:
             _env_rng(env).set_state(state["env_rng"])
-        if progress:
-            print(f"resuming {run_dir} at frame {state['frames']:,} (round {state['round']}/{rounds})")
-    elif resume and progress:
+        print(f"resuming {run_dir} at frame {state['frames']:,} (round {state['round']}/{rounds})", flush=True)
+    elif resume:
         print(f"resume=true but no {ckpt_path}: starting afresh")
     log = _Log(run_dir, state["log"])
     remaining = total_frames - state["frames"]
@@ -198,7 +198,7 @@ def train(cfg: Any, run_dir: str | os.PathLike, *, resume: bool = False, progres
 
     env_rng = _env_rng(env)
     collector = Collector(env, agent.policy, frames_per_batch=B * steps_per_batch, total_frames=remaining,
-                          device="cpu", storing_device="cpu")
+                          device="cpu", storing_device="cpu", auto_register_policy_transforms=False)
     if "torch_rng" in state:  # after the collector's reset: the same draws as the uninterrupted run
         torch.set_rng_state(state["torch_rng"])
     warmup = int(base.warmup_hours)
@@ -220,9 +220,14 @@ def train(cfg: Any, run_dir: str | os.PathLike, *, resume: bool = False, progres
         episode_return += data["next", "reward"].sum(dim=(1, 2)).double()
         if frames >= learning_starts:
             n_updates = n * updates_per_frame
-            sample = replay.sample(n_updates * batch_size)
-            for u in range(n_updates):
-                round_losses.append(agent.update(sample[u * batch_size:(u + 1) * batch_size]))
+            if agent.loss_impl == "lean":  # one draw for the batch's updates, split into minibatches
+                parts = [t.split(batch_size) for t in replay.sample_tensors(n_updates * batch_size)[:5]]
+                for u in range(n_updates):
+                    round_losses.append(agent.update(tuple(p[u] for p in parts)))
+            else:
+                sample = replay.sample(n_updates * batch_size)
+                for u in range(n_updates):
+                    round_losses.append(agent.update(sample[u * batch_size:(u + 1) * batch_size]))
         bar.update(n)
         done = data["next", "done"][:, -1, 0]
         if bool(done.any()):
@@ -253,7 +258,7 @@ def train(cfg: Any, run_dir: str | os.PathLike, *, resume: bool = False, progres
                 state.update(frames=frames, seconds=elapsed, log=log.rows, env_rng=rng_before,
                              torch_rng=torch.get_rng_state())
                 atomic_torch_save({"agent": agent.state_dict(), "replay": replay.state_dict(), "state": state,
-                                   "total_frames": total_frames, "config": to_plain(cfg)}, ckpt_path)
+                                   "total_frames": total_frames, "config": OmegaConf.to_container(cfg, resolve=False)}, ckpt_path)
             if stop and not last:
                 break
         rng_before = env_rng.get_state() if env_rng is not None else None

@@ -1,0 +1,25 @@
+"""Summarise a sweep of ``train.py -m`` runs: one table, mean and 95 % interval across seeds.
+
+    python summarize.py outputs/sweeps/2026-01-01_12-00-00      # prints; writes summary.md/.json there
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from torchdh.agents.summary import summarize_sweep
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("sweep_dir", help="a folder holding runs (each with a results.json), searched recursively")
+    parser.add_argument("--no-write", action="store_true", help="only print, do not write summary.md/summary.json")
+    args = parser.parse_args(argv)
+    _, text = summarize_sweep(args.sweep_dir, write=not args.no_write)
+    print(text)
+    if not args.no_write:
+        print(f"wrote {args.sweep_dir}/summary.md and summary.json")
+
+
+if __name__ == "__main__":
+    main()

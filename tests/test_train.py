@@ -1,0 +1,158 @@
+"""train.py end to end: results.json / results.md / figures, resume after a kill, sweeps + summarize."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from torchdh.envs.config import compose_config
+
+ROOT = Path(__file__).resolve().parents[1]
+# the same tiny data / surrogate / baseline configs as tests/test_env_evaluate.py (shared cache)
+TINY = [
+    "weather.n_hours=240",
+    "env.control_hours=48",
+    "env.seasons.seeds_per_city=1",
+    "baselines.water_curve.seasons.cities=[Beijing,Harbin]",
+    "baselines.water_curve.pso.n_particles=4",
+    "baselines.water_curve.pso.n_iterations=2",
+    "baselines.pid.seasons.cities=[Beijing,Harbin]",
+    "baselines.pid.pso.n_particles=4",
+    "baselines.pid.pso.n_iterations=2",
+    "dataset.n_series=6",
+    "dataset.chunk_size=6",
+    "surrogate.fit.max_epochs=1",
+    "surrogate.fit.steps_per_epoch=5",
+    "surrogate.fit.seq_len=160",
+    "surrogate.fit.batch_size=8",
+    "surrogate.fit.val_windows=32",
+    "progress=false",
+]
+SMALL_TRAIN = ["train.num_envs=2", "train.episodes=4", "agent.learning_starts=20", "agent.target_update_interval=20"]
+METRICS = {"mae", "std", "energy_kwh", "energy_gain_pct", "co2_saved_g_m2", "discomfort_kh"}
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def _train_py(*args: str, timeout: int = 600) -> subprocess.CompletedProcess:
+    flags = [a for a in args if a.startswith("-")]  # Hydra flags (-m) before the overrides
+    cmd = [sys.executable, str(ROOT / "train.py"), *flags, *TINY, *[a for a in args if not a.startswith("-")]]
+    proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=timeout)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
+    return proc
+
+
+def test_train_py_writes_results_table_and_figures(tmp_path):
+    out = tmp_path / "run"
+    _train_py(*SMALL_TRAIN, "agent=residual", f"hydra.run.dir={out}")
+    results = json.loads((out / "results.json").read_text())
+    assert set(results["policies"]) == {"agent", "water_curve", "pid"}
+    for name, per in results["policies"].items():
+        assert set(per) == {"surrogate", "physics"}
+        for row in per.values():
+            assert set(row) >= METRICS and all(isinstance(row[k], float) for k in METRICS)
+            assert 0 < row["mae"] < 10 and row["energy_kwh"] > 0
+    assert results["train_frames"] == 4 * 48
+    assert results["train_seconds"] > 0 and results["frames_per_second"] > 0
+    assert results["agent"]["action_mode"] == "residual"
+    table = (out / "results.md").read_text()
+    assert "Agent 2 (residual)" in table and "| PID |" in table and "Energy gain" in table
+    figures = sorted(p.name for p in out.glob("*.png"))
+    assert {"fig_training_reward.png", "fig_supply_vs_outdoor_physics.png", "fig_indoor_physics.png"} <= set(figures)
+    for name in figures:
+        assert (out / name).read_bytes()[:8] == PNG and (out / name).stat().st_size > 5000
+    log = (out / "train_log.csv").read_text().splitlines()
+    assert log[0].startswith("episode,round,frames,reward,loss,epsilon") and len(log) == 1 + 4
+    # the saved agent is evaluated again through evaluate.py's loader hook
+    ev = tmp_path / "eval"
+    cmd = [sys.executable, str(ROOT / "evaluate.py"), *TINY, "backend=physics", "policies=[water_curve]",
+           "env.action_mode=residual", "+agents.agent.loader=torchdh.agents:load_policy",
+           f"+agents.agent.checkpoint={out / 'agent.pt'}", f"hydra.run.dir={ev}"]
+    proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    again = json.loads((ev / "results.json").read_text())["policies"]["agent"]["physics"]
+    assert again["mae"] == pytest.approx(results["policies"]["agent"]["physics"]["mae"], rel=1e-9)
+
+
+def _small_cfg(*extra: str):
+    return compose_config([*TINY, "train.num_envs=2", "train.episodes=6", "agent.learning_starts=20",
+                           "agent.target_update_interval=25", *extra], config_name="train")
+
+
+def test_resume_continues_the_same_computation(tmp_path):
+    from torchdh.agents import train
+
+    cfg = _small_cfg()
+    full = train(cfg, tmp_path / "full", progress=False)
+    part = train(cfg, tmp_path / "part", progress=False, max_rounds=1)
+    assert part.frames == 2 * 48 and not part.complete
+    ckpt = torch.load(tmp_path / "part" / "checkpoint.pt", weights_only=False)
+    assert ckpt["state"]["frames"] == 2 * 48
+    resumed = train(cfg, tmp_path / "part", progress=False, resume=True)
+    assert resumed.complete and resumed.frames == full.frames == 3 * 2 * 48
+    assert resumed.agent.updates == full.agent.updates
+    for a, b in zip(full.agent.loss.parameters(), resumed.agent.loss.parameters()):
+        assert torch.equal(a, b)
+    for a, b in zip(full.agent.loss.target_value_network_params.values(True, True),
+                    resumed.agent.loss.target_value_network_params.values(True, True)):
+        assert torch.equal(a, b)
+    assert resumed.agent.epsilon == full.agent.epsilon
+    assert [r["reward"] for r in resumed.log] == [r["reward"] for r in full.log]
+
+
+def test_killed_run_resumes_from_its_checkpoint(tmp_path):
+    out = tmp_path / "run"
+    args = [*TINY, "train.num_envs=2", "train.episodes=12", "agent.learning_starts=20", "evaluate=false",
+            "figures=false", f"hydra.run.dir={out}"]
+    proc = subprocess.Popen([sys.executable, str(ROOT / "train.py"), *args], cwd=ROOT, env=dict(os.environ),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ckpt = out / "checkpoint.pt"
+    deadline = time.time() + 300
+    while not ckpt.exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert ckpt.exists(), "no checkpoint was written before the kill"
+    saved = torch.load(ckpt, weights_only=False)["state"]["frames"]
+    assert 0 < saved < 12 * 48, "the run finished before it could be killed: make it longer"
+    done = _train_py(*args[len(TINY):], "resume=true")
+    assert f"resuming {out} at frame {saved:,}" in done.stdout
+    summary = json.loads((out / "results.json").read_text())
+    assert summary["train_frames"] == 12 * 48
+    rows = (out / "train_log.csv").read_text().splitlines()[1:]
+    assert [int(r.split(",")[0]) for r in rows] == list(range(1, 13))  # every episode once
+
+
+def test_sweep_with_joblib_then_summarize(tmp_path):
+    sweep = tmp_path / "sweep"
+    _train_py("-m", *SMALL_TRAIN, "seed=0,1", f"hydra.sweep.dir={sweep}")
+    runs = sorted(p.parent.name for p in sweep.rglob("results.json"))
+    assert runs == ["incremental-constant-seed0", "incremental-constant-seed1"]
+    proc = subprocess.run([sys.executable, str(ROOT / "summarize.py"), str(sweep)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((sweep / "summary.json").read_text())
+    group = summary["incremental, reward=constant, building=multi_apartment"]
+    assert sorted(group["seeds"]) == [0, 1]
+    mae = group["policies"]["agent"]["physics"]["mae"]
+    assert mae["n"] == 2 and len(mae["values"]) == 2
+    assert mae["mean"] == pytest.approx(sum(mae["values"]) / 2)
+    assert mae["ci95"] == pytest.approx(12.706 * abs(mae["values"][0] - mae["values"][1]) / 2, rel=1e-3)
+    assert group["policies"]["water_curve"]["physics"]["energy_gain_pct"]["mean"] == 0.0
+    assert "+-" in proc.stdout and "Baseline (water curve)" in (sweep / "summary.md").read_text()
+
+
+def test_submitit_local_launcher_runs_the_sweep(tmp_path):
+    sweep = tmp_path / "sweep"
+    _train_py("-m", "hydra/launcher=slurm_local", *SMALL_TRAIN, "train.episodes=2", "evaluate=false", "figures=false",
+              "seed=3", f"hydra.sweep.dir={sweep}")
+    summary = json.loads((sweep / "incremental-constant-seed3" / "results.json").read_text())
+    assert summary["train_frames"] == 2 * 48 and summary["seed"] == 3
+    assert (sweep / "incremental-constant-seed3" / "agent.pt").exists()
