@@ -6,15 +6,17 @@ use_facade_irradiance: true # also read the 4 facade irradiances (weather key fa
 fit:
   seed: 0
   batch_size: 64            # sequences per step
-  seq_len: 360              # h per training sequence, each from a fresh LSTM state ...
+  seq_len: 240              # h per training sequence, each from a fresh LSTM state ...
   burn_in: 119              # ... scored on hours >= 119 (the first scored hour = the windowed case)
+  early_weight: 3.0         # hour k after the burn-in weighs 1 + early_weight * exp(-k / early_hours):
+  early_hours: 24.0         #   short-context hours (the windowed case) count more
   lr: 3.0e-3                # Adam, cosine decay to lr * lr_final_fraction over max_epochs
   lr_final_fraction: 0.03
   weight_decay: 0.0
   grad_clip: 1.0
   loss: mse                 # on normalised outputs: mse | l1 | huber
   max_epochs: 30
-  steps_per_epoch: 250      # an "epoch" = this many batches, then validation + checkpoint
+  steps_per_epoch: 350      # an "epoch" = this many batches, then validation + checkpoint
   patience: 8               # epochs without a better validation metric before stopping
   val_windows: 4096         # windowed validation on this fixed sample of val windows
   select_on: mean           # model selection on val MAE: window | stream | mean | max

@@ -6,7 +6,9 @@ Training design (budget: the full 1,373-season fit in < 20 min on 2 CPU cores):
   from the training sequences (any start hour), each from a fresh LSTM state;
 - the loss (MSE on normalised outputs) covers every hour after a ``burn_in`` of 119 h, so
   the first scored hour is exactly the paper's windowed case (hours t-119..t from a fresh
-  state) and the later ones train the carried state that streaming uses;
+  state) and the later ones train the carried state that streaming uses; hour k after the
+  burn-in is weighted ``1 + early_weight * exp(-k / early_hours)`` (weights normalised to mean
+  1): with ``early_weight > 0`` the short-context hours, i.e. the windowed case, count more;
 - Adam with a cosine learning-rate decay, gradient clipping; an "epoch" is
   ``steps_per_epoch`` batches, after which the validation split is scored in both modes
   (windowed on a fixed sample of windows, streaming over whole validation sequences) for
@@ -41,15 +43,17 @@ log = logging.getLogger(__name__)
 FIT_DEFAULTS: dict[str, Any] = {
     "seed": 0,
     "batch_size": 64,
-    "seq_len": 360,
+    "seq_len": 240,
     "burn_in": 119,
     "lr": 3e-3,
     "lr_final_fraction": 0.03,
     "weight_decay": 0.0,
     "grad_clip": 1.0,
     "loss": "mse",
+    "early_weight": 3.0,
+    "early_hours": 24.0,
     "max_epochs": 30,
-    "steps_per_epoch": 250,
+    "steps_per_epoch": 350,
     "patience": 8,
     "val_windows": 4096,
     "select_on": "mean",
@@ -146,13 +150,14 @@ class FitResult:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def _loss_fn(name: str) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
+def _loss_fn(name: str) -> Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]:
+    """Hour-weighted loss ``(pred, target, weight [1, H, 1]) -> scalar`` on normalised outputs."""
     if name == "mse":
-        return nn.functional.mse_loss
+        return lambda a, b, w: ((a - b) ** 2 * w).mean()
     if name == "l1":
-        return nn.functional.l1_loss
+        return lambda a, b, w: ((a - b).abs() * w).mean()
     if name == "huber":
-        return lambda a, b: nn.functional.huber_loss(a, b, delta=0.1)
+        return lambda a, b, w: (nn.functional.huber_loss(a, b, delta=0.1, reduction="none") * w).mean()
     raise ValueError(f"surrogate.fit.loss must be mse, l1 or huber, got {name!r}")
 
 
@@ -224,6 +229,8 @@ def fit(
         optimizer, lambda s: final + (1 - final) * 0.5 * (1 + math.cos(math.pi * min(s, total_steps) / total_steps))
     )
     loss_fn = _loss_fn(str(cfg["loss"]))
+    hour_weight = 1.0 + float(cfg["early_weight"]) * torch.exp(-torch.arange(seq_len - burn_in) / float(cfg["early_hours"]))
+    hour_weight = (hour_weight / hour_weight.mean())[None, :, None]
 
     fingerprint = config_hash({k: v for k, v in cfg.items() if k != "max_train_seconds"}, int(data.x.shape[0]), float(data.y[:1000].sum()))
     state: dict[str, Any] = {"epoch": 0, "history": [], "best_metric": math.inf, "best_epoch": 0, "best_state": None, "bad_epochs": 0, "elapsed": 0.0}
@@ -258,7 +265,7 @@ def fit(
                 pick = torch.randint(len(train_starts), (batch_size,), generator=gen)
                 rows = train_starts[pick][:, None] + offsets
                 pred, _ = model.forward_normalized(xn[rows])
-                loss = loss_fn(pred[:, burn_in:], yn[rows[:, burn_in:]])
+                loss = loss_fn(pred[:, burn_in:], yn[rows[:, burn_in:]], hour_weight)
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 if cfg["grad_clip"]:
