@@ -10,6 +10,7 @@ folder appears atomically once the fit and its evaluation are done.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import logging
 import shutil
@@ -172,13 +173,24 @@ def load_or_fit_surrogate(cfg: Mapping[str, Any], progress: bool = True, force: 
         shutil.rmtree(final)
     if ckpt.exists():
         return ckpt
-    work = final.with_name(final.name + ".work")
-    model = fit_from_config(cfg, work, progress=progress)
-    with atomic_dir(final) as tmp:
-        model.save(tmp / "surrogate.pt")
-        atomic_write_json(tmp / "metrics.json", model.metrics)
-        if (work / "losses.csv").exists():
-            shutil.copy2(work / "losses.csv", tmp / "losses.csv")
-    shutil.rmtree(work, ignore_errors=True)
+    # One fitter per config: a second process asking for the same surrogate waits for the
+    # first one (an exclusive lock beside the cache entry), then finds its checkpoint.
+    final.parent.mkdir(parents=True, exist_ok=True)
+    with open(final.with_name(final.name + ".lock"), "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            log.warning("another process is fitting the surrogate %s; waiting for it", final.name)
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        if ckpt.exists():
+            return ckpt
+        work = final.with_name(final.name + ".work")
+        model = fit_from_config(cfg, work, progress=progress)
+        with atomic_dir(final) as tmp:
+            model.save(tmp / "surrogate.pt")
+            atomic_write_json(tmp / "metrics.json", model.metrics)
+            if (work / "losses.csv").exists():
+                shutil.copy2(work / "losses.csv", tmp / "losses.csv")
+        shutil.rmtree(work, ignore_errors=True)
     log.info("surrogate cached at %s (test MAE %.4f C)", ckpt, model.metrics["test_mae"])
     return ckpt
