@@ -14,6 +14,7 @@ plus ``train_frames``, ``train_seconds``, ``frames_per_second``), ``results.md``
 
 from __future__ import annotations
 
+import resource
 import time
 from pathlib import Path
 
@@ -42,6 +43,8 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         "train_seconds": round(result.seconds, 2),
         "frames_per_second": round(result.frames_per_second, 1),
         "train_episodes": len(result.log),
+        "replay_mb": round(result.replay_bytes / 2**20, 1),
+        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
         "agent": to_plain(cfg.agent),
         "reward": str(cfg.reward.name),
         "building": str(cfg.building.name),

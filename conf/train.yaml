@@ -18,7 +18,7 @@ figures: true               # PNG figures in the run folder
 train:
   backend: surrogate        # the environment the agent learns in (paper: the LSTM surrogate)
   episodes: 300             # training seasons (paper); rounded up to whole rounds of num_envs
-  num_envs: 10              # B seasons stepping together (300 = 30 rounds of 10)
+  num_envs: 20              # B seasons stepping together (300 episodes = 15 rounds of 20)
   steps_per_batch: 1        # collector batch = num_envs x steps_per_batch frames
   updates_per_frame: 1      # gradient updates per collected frame (paper: 1)
   checkpoint_every_rounds: 1  # a checkpoint at every round end (num_envs x control_hours frames)

@@ -204,3 +204,17 @@ def test_gradient_clipping_matches_torch():
     torch.nn.utils.clip_grad_norm_(b, 1.5)
     for x, y in zip(a, b):
         torch.testing.assert_close(x.grad, y.grad)
+
+
+def test_fast_adam_step_equals_optimizer_step(cfg):
+    batch = _fixed_batch()
+    torch.manual_seed(0)
+    fast = _agent(cfg)
+    torch.manual_seed(0)
+    slow = _agent(cfg)
+    slow._adam_step = slow.optimizer.step  # the reference: torch.optim.Adam.step
+    for _ in range(5):
+        fast.update(batch)
+        slow.update(batch)
+    for a, b in zip(fast._online, slow._online):
+        assert torch.equal(a, b)

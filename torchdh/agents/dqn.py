@@ -30,6 +30,7 @@ import torch.nn.functional as F
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torch import nn
+from torch.optim.adam import adam as _adam_functional
 from torchrl.data import OneHot
 from torchrl.modules import MLP, EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
@@ -153,15 +154,32 @@ class DQNAgent:
             loss = self.lean_loss(*_td_to_tensors(batch))
         else:
             loss = self.loss(batch)["loss"]
-        self.optimizer.zero_grad(set_to_none=True)
+        for p in self._online:
+            p.grad = None
         loss.backward()
         if self.grad_clip is not None:
             _clip_grad_norm(self._online, self.grad_clip)
-        self.optimizer.step()
+        self._adam_step()
         self.updates += 1
         if self.updates % self.target_update_interval == 0:
             self.target_updater.step()  # HardUpdate with interval 0: copy now
         return loss.detach()
+
+    def _adam_step(self) -> None:
+        """``optimizer.step()`` through Adam's functional form (the same fused kernel), without
+        the per-call hooks and state lookups of ``Optimizer.step`` (~1/3 of an update here)."""
+        state = self.optimizer.state
+        group = self.optimizer.param_groups[0]
+        if len(self.optimizer.param_groups) != 1 or any(p not in state for p in self._online):
+            self.optimizer.step()  # first step: Adam creates its state
+            return
+        grads = [p.grad for p in self._online]
+        _adam_functional(
+            self._online, grads, [state[p]["exp_avg"] for p in self._online], [state[p]["exp_avg_sq"] for p in self._online],
+            [], [state[p]["step"] for p in self._online], foreach=False, fused=True, amsgrad=group["amsgrad"],
+            beta1=group["betas"][0], beta2=group["betas"][1], lr=group["lr"], weight_decay=group["weight_decay"],
+            eps=group["eps"], maximize=group["maximize"],
+        )
 
     @property
     def n_actions(self) -> int:

@@ -50,6 +50,7 @@ class TrainResult:
     obs_dim: int = 0
     n_actions: int = 0
     complete: bool = True
+    replay_bytes: int = 0
 
     @property
     def frames_per_second(self) -> float:
@@ -194,7 +195,7 @@ def train(cfg: Any, run_dir: str | os.PathLike, *, resume: bool = False, progres
     log = _Log(run_dir, state["log"])
     remaining = total_frames - state["frames"]
     if remaining <= 0:
-        return TrainResult(agent, state["frames"], state["seconds"], log.rows, (H + 1) * Fd, n_actions)
+        return TrainResult(agent, state["frames"], state["seconds"], log.rows, (H + 1) * Fd, n_actions, True, replay.nbytes)
 
     env_rng = _env_rng(env)
     collector = Collector(env, agent.policy, frames_per_batch=B * steps_per_batch, total_frames=remaining,
@@ -265,4 +266,4 @@ def train(cfg: Any, run_dir: str | os.PathLike, *, resume: bool = False, progres
     bar.close()
     collector.shutdown()
     seconds = seconds_before + time.perf_counter() - session_start
-    return TrainResult(agent, frames, seconds, log.rows, (H + 1) * Fd, n_actions, frames >= total_frames)
+    return TrainResult(agent, frames, seconds, log.rows, (H + 1) * Fd, n_actions, frames >= total_frames, replay.nbytes)

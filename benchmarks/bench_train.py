@@ -1,0 +1,110 @@
+"""Training speed, side by side: torchdh's DQN loop vs stable-baselines3 DQN on the same env.
+
+    pip install --no-deps stable-baselines3      # the `bench` extra, without replacing torch
+    python benchmarks/bench_train.py             # default config (surrogate backend, cached artifacts)
+    python benchmarks/bench_train.py --sb3-frames 6000 --repeats 2 env.backend=surrogate
+
+Both run one gradient update per collected frame (SB3: ``train_freq=1, gradient_steps=1``)
+with the paper's hyperparameters (lr 1e-3, batch 32, gamma 0.9, target copy every 200
+updates, epsilon 1 -> 0.1 over 80 %, 2 x 64 ReLU MLP) and SB3's loss (Huber) and gradient
+clipping (10), on the surrogate-backed environment: ours with ``train.num_envs`` seasons
+stepping together (one round of episodes), SB3 through the Gymnasium adapter (one season).
+Runs alternate (ours, SB3, ours, SB3, ...) so that a busy machine slows both alike; the
+medians are reported with the ratio and the implied time of the paper's 564,900 frames.
+Writes ``outputs/bench_train.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import torch
+
+PAPER_FRAMES = 300 * 1883
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def ours(overrides: list[str], num_envs: int, learning_starts: int, loss_impl: str) -> dict:
+    import tempfile
+
+    from torchdh.agents import train
+    from torchdh.envs.config import compose_config
+
+    cfg = compose_config([*overrides, f"train.num_envs={num_envs}", f"train.episodes={num_envs}",
+                          f"agent.learning_starts={learning_starts}", f"agent.loss_impl={loss_impl}", "progress=false"],
+                         config_name="train")
+    with tempfile.TemporaryDirectory() as tmp:
+        result = train(cfg, tmp, progress=False)
+    return {"frames": result.frames, "seconds": result.seconds, "fps": result.frames_per_second,
+            "updates": result.agent.updates}
+
+
+def sb3(overrides: list[str], frames: int, learning_starts: int, seed: int = 0) -> dict:
+    from stable_baselines3 import DQN
+
+    from torchdh.envs.config import compose_config
+    from torchdh.envs.gym import DistrictHeatingGymEnv
+
+    cfg = compose_config([*overrides, "progress=false"], config_name="train")
+    cfg.env.action_mode = str(cfg.agent.action_mode)
+    env = DistrictHeatingGymEnv(cfg=cfg)
+    a = cfg.agent
+    model = DQN(
+        "MlpPolicy", env, learning_rate=float(a.lr), buffer_size=frames + 1, batch_size=int(a.batch_size),
+        gamma=float(a.gamma), train_freq=1, gradient_steps=1, target_update_interval=int(a.target_update_interval),
+        exploration_fraction=float(a.exploration.fraction), exploration_initial_eps=float(a.exploration.eps_init),
+        exploration_final_eps=float(a.exploration.eps_end), learning_starts=learning_starts, max_grad_norm=10.0,
+        policy_kwargs={"net_arch": list(a.network.num_cells), "activation_fn": torch.nn.ReLU},
+        seed=seed, device="cpu", verbose=0,
+    )
+    start = time.perf_counter()
+    model.learn(total_timesteps=frames)
+    seconds = time.perf_counter() - start
+    return {"frames": frames, "seconds": seconds, "fps": frames / seconds}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("overrides", nargs="*", help="Hydra overrides of conf/train.yaml")
+    parser.add_argument("--num-envs", type=int, default=10, help="ours: seasons stepping together (one round)")
+    parser.add_argument("--sb3-frames", type=int, default=6000)
+    parser.add_argument("--learning-starts", type=int, default=1000)
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--torchrl-loss", action="store_true", help="also time agent.loss_impl=torchrl")
+    parser.add_argument("--out", default=str(ROOT / "outputs" / "bench_train.json"))
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    overrides = list(args.overrides)
+    ours(overrides, 2, 10, "lean")  # warm the caches (surrogate, baselines, weather) outside the timings
+    runs: dict[str, list[dict]] = {"torchdh": [], "sb3": [], "torchdh_torchrl_loss": []}
+    for r in range(args.repeats):
+        runs["torchdh"].append(ours(overrides, args.num_envs, args.learning_starts, "lean"))
+        print(f"[{r}] torchdh: {runs['torchdh'][-1]['fps']:.0f} frames/s", flush=True)
+        runs["sb3"].append(sb3(overrides, args.sb3_frames, args.learning_starts))
+        print(f"[{r}] sb3:     {runs['sb3'][-1]['fps']:.0f} frames/s", flush=True)
+        if args.torchrl_loss:
+            runs["torchdh_torchrl_loss"].append(ours(overrides, args.num_envs, args.learning_starts, "torchrl"))
+            print(f"[{r}] torchdh (DQNLoss.forward): {runs['torchdh_torchrl_loss'][-1]['fps']:.0f} frames/s", flush=True)
+    med = {k: statistics.median(x["fps"] for x in v) for k, v in runs.items() if v}
+    report = {
+        "machine": f"{platform.processor() or platform.machine()}, {torch.get_num_threads()} torch thread(s)",
+        "num_envs": args.num_envs, "overrides": overrides,
+        "median_fps": med, "ratio_torchdh_over_sb3": med["torchdh"] / med["sb3"],
+        "paper_schedule_minutes": {k: PAPER_FRAMES / v / 60 for k, v in med.items()},
+        "runs": runs,
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(report, indent=2) + "\n")
+    print(f"\n| | frames/s (median of {args.repeats}) | paper schedule (564,900 frames) |\n|---|---|---|")
+    for k, v in med.items():
+        print(f"| {k} | {v:.0f} | {PAPER_FRAMES / v / 60:.1f} min |")
+    print(f"\nratio torchdh / sb3: {report['ratio_torchdh_over_sb3']:.2f}x   (written to {args.out})")
+
+
+if __name__ == "__main__":
+    main()
