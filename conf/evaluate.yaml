@@ -1,9 +1,9 @@
 # python evaluate.py: roll out the baselines (and any agents) on the test city's season,
 # on either backend, and write results.json and results.md (Table 1's layout).
 defaults:
-  - env: district_heating
+  - building: multi_apartment  # before env: env=single_apartment overrides it
+  - env: multi_apartment
   - reward: constant
-  - building: multi_apartment
   - weather: synthetic
   - surrogate: lstm
   - dataset: default

@@ -23,7 +23,7 @@ SMALL = ["dataset.n_series=6", "dataset.chunk_size=2", "weather.n_hours=240"]
 def test_commands_cover_the_range_with_realistic_dynamics() -> None:
     cfg = compose("simulate").dataset.command
     n, hours = 64, 2002
-    draws = draw_commands(cfg, n, hours, torch.Generator().manual_seed(0))
+    draws = draw_commands(cfg, n, hours, torch.Generator().manual_seed(0), nominal_mass_flow=1.32)
     t = torch.arange(hours)
     outdoor = 2 + 8 * torch.sin(2 * torch.pi * t / 400) + 4 * torch.randn(n, 1, generator=torch.Generator().manual_seed(1))
     supply = supply_commands(cfg, draws, outdoor)
@@ -38,7 +38,8 @@ def test_commands_cover_the_range_with_realistic_dynamics() -> None:
     centred = supply - supply.mean(1, keepdim=True)
     lag1 = (centred[:, 1:] * centred[:, :-1]).sum(1) / (centred**2).sum(1)
     assert lag1.min() > 0.9
-    assert ((draws.mass_flow >= cfg.mass_flow_range[0]) & (draws.mass_flow <= cfg.mass_flow_range[1])).all()
+    lo, hi = (1.32 * f for f in cfg.mass_flow_factor)
+    assert ((draws.mass_flow >= lo - 1e-6) & (draws.mass_flow <= hi + 1e-6)).all()
 
 
 def test_simulate_app_writes_summary(tmp_path: Path) -> None:

@@ -52,7 +52,7 @@ def cfg():
 @pytest.mark.parametrize("reward", ["constant", "two_level"])
 @pytest.mark.parametrize("building", ["multi_apartment", "single_apartment"])
 def test_check_env_specs_every_combination(building, reward, mode, backend):
-    extra = [] if building == "multi_apartment" else ["dataset.command.mass_flow_range=[0.08,0.16]"]
+    extra: list[str] = []
     cfg = config(f"building={building}", f"reward={reward}", *extra)
     env = make_env(cfg, backend=backend, action_mode=mode, batch_size=2)
     check_env_specs(env, seed=0)

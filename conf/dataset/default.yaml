@@ -15,4 +15,4 @@ command:
   step_every_hours: 72.0            # h: mean time between random set-point steps
   step_std: 4.0                     # K: size of those steps
   max_ramp: 4.0                     # K/h: supply temperature ramp limit of the substation
-  mass_flow_range: [1.0, 1.65]      # kg/s: constant per season, drawn uniformly
+  mass_flow_factor: [0.75, 1.25]    # x building.nominal_mass_flow: constant per season, drawn uniformly

@@ -136,10 +136,11 @@ class BuildingModel:
 
     def operators(self, mass_flow: torch.Tensor) -> Operators:
         """Exact hourly operators for flows [B] (cached for the last flows seen)."""
-        mass_flow = self.check_mass_flow(mass_flow)
+        mass_flow = torch.as_tensor(mass_flow, dtype=torch.float64)
         cached = self._ops_cache
         if cached is not None and cached.mass_flow.shape == mass_flow.shape and torch.equal(cached.mass_flow, mass_flow):
-            return cached
+            return cached  # already validated
+        mass_flow = self.check_mass_flow(mass_flow)
         # environments usually share one flow: build each distinct flow's operators once
         unique, inverse = torch.unique(mass_flow, return_inverse=True)
         if unique.numel() < mass_flow.numel():

@@ -40,12 +40,18 @@ def _range(cfg: Mapping[str, Any], key: str) -> tuple[float, float]:
     return lo, hi
 
 
-def draw_commands(cfg: Mapping[str, Any], n_series: int, n_hours: int, generator: torch.Generator) -> CommandDraws:
-    """Draw the random parts of ``n_series`` commands from ``dataset.command`` config."""
+def draw_commands(
+    cfg: Mapping[str, Any], n_series: int, n_hours: int, generator: torch.Generator, nominal_mass_flow: float
+) -> CommandDraws:
+    """Draw the random parts of ``n_series`` commands from ``dataset.command`` config.
+
+    The season flows are ``dataset.command.mass_flow_factor`` times the building's nominal
+    flow (kg/s), so one dataset config serves every building.
+    """
     cfg = to_plain(cfg)
     lo, hi = _range(cfg, "curve_level")
     slo, shi = _range(cfg, "curve_slope")
-    flo, fhi = _range(cfg, "mass_flow_range")
+    flo, fhi = (f * float(nominal_mass_flow) for f in _range(cfg, "mass_flow_factor"))
     rate = 1.0 / float(cfg["step_every_hours"])
     u = lambda n, a, b: a + (b - a) * torch.rand(n, generator=generator)  # noqa: E731
     return CommandDraws(

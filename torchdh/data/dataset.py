@@ -94,7 +94,7 @@ def _plan(cfg: Mapping[str, Any]) -> dict[str, Any]:
     city_index = torch.tensor(pool)[torch.randint(len(pool), (n,), generator=gen)]
     seeds = int(dcfg["weather_seed_base"]) + torch.arange(n)
     split = split_assignment(n, dcfg["split"], gen)
-    draws = draw_commands(dcfg["command"], n, hours, gen)
+    draws = draw_commands(dcfg["command"], n, hours, gen, float(cfg["building"]["nominal_mass_flow"]))
     return {"city_index": city_index, "seed": seeds, "split": split, "draws": draws, "n": n, "hours": hours}
 
 

@@ -43,7 +43,7 @@ def _get(cfg: Any, path: str) -> Any:
     node = cfg
     for part in path.split("."):
         if node is None or part not in node:
-            raise KeyError(f"the config has no '{path}'; add it (see conf/env/district_heating.yaml)")
+            raise KeyError(f"the config has no '{path}'; add it (see conf/env/multi_apartment.yaml)")
         node = node[part]
     return node
 

@@ -41,7 +41,9 @@ def benchmark_inputs(cfg: Mapping[str, Any], batch: int, seed: int = 0) -> tuple
     cities = [TRAIN_CITIES[i % len(TRAIN_CITIES)] for i in range(batch)]
     weather = load_weather(cfg["weather"], cities, [EVALUATION_SEED_BASE + 500_000 + seed + i for i in range(batch)])
     gen = torch.Generator().manual_seed(seed)
-    draws = draw_commands(cfg["dataset"]["command"], batch, int(weather.batch_size[1]), gen)
+    draws = draw_commands(
+        cfg["dataset"]["command"], batch, int(weather.batch_size[1]), gen, float(cfg["building"]["nominal_mass_flow"])
+    )
     supply = supply_commands(cfg["dataset"]["command"], draws, weather["outdoor_temp"])
     return weather, supply, draws.mass_flow
 

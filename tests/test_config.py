@@ -1,0 +1,37 @@
+"""Hydra composition: every app config and every config-group option compose."""
+
+from __future__ import annotations
+
+import pytest
+
+from torchdh.config import CONF_DIR, compose
+
+APPS = ["simulate", "fit_surrogate", "evaluate", "train"]
+GROUPS = {
+    # agent/dqn.yaml is the shared base the agent options include, not an option itself
+    group: sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml") if (group, p.stem) != ("agent", "dqn"))
+    for group in ("building", "weather", "env", "reward", "agent")
+}
+
+
+@pytest.mark.parametrize("app", APPS)
+def test_app_configs_compose(app: str) -> None:
+    cfg = compose(app)
+    assert cfg.building.name == "multi_apartment"
+    assert cfg.weather.kind == "synthetic"
+
+
+@pytest.mark.parametrize("group, option", [(g, o) for g, opts in GROUPS.items() for o in opts])
+def test_every_group_option_composes_into_train(group: str, option: str) -> None:
+    cfg = compose("train", [f"{group}={option}"])
+    assert group in cfg
+
+
+def test_env_single_apartment_selects_the_single_apartment_building() -> None:
+    cfg = compose("train", ["env=single_apartment"])
+    assert cfg.building.name == "single_apartment" and cfg.env.name == "single_apartment"
+    assert cfg.env.mass_flow == cfg.building.nominal_mass_flow == 0.12
+    # the action grid and supply range are the same one definition
+    base = compose("train")
+    assert list(cfg.env.action_offsets) == list(base.env.action_offsets)
+    assert len(base.env.action_offsets) == 13 and base.env.supply_temp_min == 20 and base.env.supply_temp_max == 50
