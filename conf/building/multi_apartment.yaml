@@ -1,6 +1,6 @@
 # Six-storey building, three apartments per storey (E, S, W), 7 empty: the paper's building.
 # Calibration: with these values the best linear water curve (grid search, Yuncheng, synthetic
-# weather) holds the 11 apartments at 18 C with MAE ~0.83 C, std ~1.0 C (paper's curve: 0.60 /
+# weather) holds the 11 apartments at 18 C with MAE ~0.79 C, std ~0.97 C (paper's curve: 0.60 /
 # 0.755); season-mean apartment temperatures spread over ~2 K: the variety the paper asks for.
 # Units: areas m2, U values W/(m2 K), conductances W/K, capacities J/K, flows kg/s, temps C.
 name: multi_apartment
@@ -16,7 +16,9 @@ ground_temp: 8.0            # unheated basement / soil under the ground floor
 neighbour_temp: 18.0        # heated neighbour building parts (only where *_highest/lowest = neighbour)
 
 floor_area: 90.0
-capacity: {air: 1.5e6, mass: 38.0e6, floor: 8.0e6}
+# mass 25 MJ/K = 280 kJ/(m2 K), ISO 13790's "heavy" class; the slowest time constant is then
+# ~48 h, so the paper's 120-h surrogate window sees the building's memory (38 MJ/K: ~70 h).
+capacity: {air: 1.5e6, mass: 25.0e6, floor: 8.0e6}
 conductance:
   air_mass: 2000.0          # air <-> envelope and internal mass
   floor_air: 800.0          # floor surface <-> room (convective + radiative)
@@ -32,7 +34,7 @@ windows:
   E: {E: 10.0, S: 4.0, W: 0.0, N: 3.0}
   S: {E: 0.0, S: 14.0, W: 0.0, N: 4.0}
   W: {E: 0.0, S: 4.0, W: 10.0, N: 3.0}
-solar_transmittance: 0.3    # effective g value (glass x frame x curtains and shading)
+solar_transmittance: 0.25   # effective g value (glass x frame x curtains and shading)
 solar_split: {air: 0.1, mass: 0.5, floor: 0.4}  # sun lands on floor and walls, little on air
 internal_gains: 3.8         # W per m2 of floor, times the daily profile below (occupied only)
 internal_profile: [0.6, 0.6, 0.6, 0.6, 0.6, 0.6, 0.8, 1.2, 1.0, 0.8, 0.8, 0.8,
