@@ -22,7 +22,7 @@ from tqdm.auto import tqdm
 
 from torchdh.building import BuildingModel
 from torchdh.data.commands import draw_commands, supply_commands
-from torchdh.utils.io import atomic_dir, atomic_write_json, cache_root, config_hash, to_plain
+from torchdh.utils.io import atomic_dir, atomic_torch_save, atomic_write_json, cache_root, config_hash, to_plain
 from torchdh.weather import CITY_NAMES, load_weather, season_statistics
 
 SPLITS = ("train", "val", "test")
@@ -139,10 +139,7 @@ def build_dataset(cfg: Mapping[str, Any], *, progress: bool = True) -> Path:
         name = f"chunk_{start:07d}.pt"
         stop = min(start + chunk, plan["n"])
         if name not in done:
-            td = _simulate_chunk(cfg, model, plan, slice(start, stop))
-            tmp = partial / (name + ".tmp")
-            torch.save(td, tmp)
-            tmp.replace(partial / name)
+            atomic_torch_save(_simulate_chunk(cfg, model, plan, slice(start, stop)), partial / name)
         bar.update(stop - start)
     bar.close()
     pieces = [torch.load(partial / f"chunk_{s:07d}.pt", weights_only=False) for s in starts]

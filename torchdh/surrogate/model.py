@@ -20,7 +20,6 @@ the config that trained it.
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -31,6 +30,7 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 
 from torchdh.constants import SURROGATE_WINDOW
+from torchdh.utils.io import atomic_torch_save
 from torchdh.surrogate.features import (
     OUTPUT_KEYS,
     Normalizer,
@@ -258,21 +258,6 @@ class _WindowAdapter(nn.Module):
         s = self.surrogate
         y, _ = s(s.features(dict(zip(s.input_keys, tensors))))
         return y[:, -1, : s.n_rooms], y[:, -1, s.n_rooms]
-
-
-def atomic_torch_save(obj: Any, path: str | os.PathLike) -> Path:
-    """``torch.save`` through a temporary file in the same folder and an atomic rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        torch.save(obj, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def load_surrogate(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> Surrogate:

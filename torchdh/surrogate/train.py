@@ -33,7 +33,8 @@ import torch
 from torch import nn
 from tqdm.auto import tqdm
 
-from torchdh.surrogate.model import Surrogate, atomic_torch_save
+from torchdh.surrogate.model import Surrogate
+from torchdh.utils.io import atomic_torch_save
 from torchdh.surrogate.sequences import SequenceData
 from torchdh.utils.io import atomic_write_text, config_hash, to_plain
 
