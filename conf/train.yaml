@@ -27,7 +27,7 @@ evaluate: true              # evaluate the agent and the baselines at the end of
 
 hydra:
   run:
-    dir: outputs/train/${agent.name}-${reward.name}-seed${seed}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: outputs/train/${agent.name}-${reward.name}-${env.name}-seed${seed}/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
     dir: outputs/sweeps/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${agent.name}-${reward.name}-seed${seed}
+    subdir: ${agent.name}-${reward.name}-${env.name}-seed${seed}

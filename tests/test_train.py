@@ -134,7 +134,7 @@ def test_sweep_with_joblib_then_summarize(tmp_path):
     sweep = tmp_path / "sweep"
     _train_py("-m", *SMALL_TRAIN, "seed=0,1", f"hydra.sweep.dir={sweep}")
     runs = sorted(p.parent.name for p in sweep.rglob("results.json"))
-    assert runs == ["incremental-constant-seed0", "incremental-constant-seed1"]
+    assert runs == ["incremental-constant-multi_apartment-seed0", "incremental-constant-multi_apartment-seed1"]
     proc = subprocess.run([sys.executable, str(ROOT / "summarize.py"), str(sweep)], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
@@ -153,6 +153,6 @@ def test_submitit_local_launcher_runs_the_sweep(tmp_path):
     sweep = tmp_path / "sweep"
     _train_py("-m", "hydra/launcher=slurm_local", *SMALL_TRAIN, "train.episodes=2", "evaluate=false", "figures=false",
               "seed=3", f"hydra.sweep.dir={sweep}")
-    summary = json.loads((sweep / "incremental-constant-seed3" / "results.json").read_text())
+    summary = json.loads((sweep / "incremental-constant-multi_apartment-seed3" / "results.json").read_text())
     assert summary["train_frames"] == 2 * 48 and summary["seed"] == 3
-    assert (sweep / "incremental-constant-seed3" / "agent.pt").exists()
+    assert (sweep / "incremental-constant-multi_apartment-seed3" / "agent.pt").exists()

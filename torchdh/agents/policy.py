@@ -15,14 +15,12 @@ from torchrl.data import OneHot
 from torchrl.modules import QValueActor
 
 from torchdh.agents.dqn import DQNAgent, make_q_network
-from torchdh.utils.io import to_plain
+from torchdh.utils.io import atomic_torch_save, to_plain
 
 __all__ = ["save_agent", "load_policy", "load_agent_file"]
 
 
 def save_agent(agent: DQNAgent, path: str | os.PathLike, agent_cfg: Any, obs_dim: int, n_actions: int) -> Path:
-    from torchdh.agents.trainer import atomic_torch_save
-
     plain = to_plain(agent_cfg)
     return atomic_torch_save(
         {

@@ -18,9 +18,7 @@ from __future__ import annotations
 import csv
 import math
 import os
-import tempfile
 import time
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,9 +29,9 @@ from tqdm.auto import tqdm
 
 from torchdh.agents.dqn import DQNAgent
 from torchdh.agents.replay import FrameReplayBuffer
-from torchdh.utils.io import to_plain
+from torchdh.utils.io import atomic_torch_save, to_plain
 
-__all__ = ["TrainResult", "train", "history_shape", "make_train_env", "atomic_torch_save", "CHECKPOINT", "AGENT_FILE"]
+__all__ = ["TrainResult", "train", "history_shape", "make_train_env", "CHECKPOINT", "AGENT_FILE"]
 
 CHECKPOINT = "checkpoint.pt"
 AGENT_FILE = "agent.pt"
@@ -55,21 +53,6 @@ class TrainResult:
     @property
     def frames_per_second(self) -> float:
         return self.frames / self.seconds if self.seconds > 0 else float("nan")
-
-
-def atomic_torch_save(obj: Any, path: str | os.PathLike) -> Path:
-    """``torch.save`` through a temporary file and an atomic rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        torch.save(obj, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def history_shape(env: Any) -> tuple[int, int]:
