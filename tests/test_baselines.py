@@ -21,6 +21,8 @@ from torchdh.baselines import (
 from torchdh.envs import SETPOINT_KEY, make_env
 from torchdh.envs.config import compose_config
 
+from tiny import TINY_SURROGATE
+
 CONTROL = 48
 CURVE = (38.0, -0.6)
 SHORT = [
@@ -167,13 +169,27 @@ def test_fitted_pid_is_not_worse_than_its_curve(cfg):
 
 
 def test_water_curve_can_be_fitted_on_the_surrogate():
-    tiny_surrogate = [
-        "dataset.n_series=6", "dataset.chunk_size=6", "surrogate.fit.max_epochs=1", "surrogate.fit.steps_per_epoch=5",
-        "surrogate.fit.seq_len=160", "surrogate.fit.batch_size=8", "surrogate.fit.val_windows=32",
-    ]
-    cfg = compose_config([*SHORT, *tiny_surrogate, "baselines.water_curve.backend=surrogate",
+    cfg = compose_config([*SHORT, *TINY_SURROGATE, "baselines.water_curve.backend=surrogate",
                           "baselines.water_curve.pso.n_iterations=1"])
     fit = load_or_fit_baseline(cfg, "water_curve", progress=False)
     assert fit["backend"] == "surrogate" and len(fit["cost_history"]) == 2
-    physics = compose_config([*SHORT, *tiny_surrogate, "baselines.water_curve.pso.n_iterations=1"])
+    physics = compose_config([*SHORT, *TINY_SURROGATE, "baselines.water_curve.pso.n_iterations=1"])
     assert baseline_cache_path(cfg, "water_curve") != baseline_cache_path(physics, "water_curve")
+
+
+def test_pid_without_feedforward_fits_its_bias_and_runs():
+    cfg = compose_config([*SHORT, "baselines.pid.feedforward=constant"])
+    fit = load_or_fit_baseline(cfg, "pid", progress=False)
+    assert fit["feedforward"] == "constant" and "bias" in fit and "alpha" not in fit
+    lo, hi = cfg.baselines.pid.bounds.bias
+    assert lo <= fit["bias"] <= hi
+    policy, transforms = make_baseline_policy(cfg, "pid", fit)
+    env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=2)
+    for t in transforms:
+        env.append_transform(t)
+    rollout = env.rollout(CONTROL, policy, break_when_any_done=False)
+    supply = rollout["next", "supply_temp"]
+    assert torch.isfinite(rollout["next", "reward"]).all()
+    assert (supply >= 20).all() and (supply <= 50).all()
+    # it feeds back on the indoor error: not a constant supply temperature
+    assert supply.std() > 0

@@ -17,6 +17,8 @@ from torchdh.baselines import WaterCurvePolicy
 from torchdh.envs import SETPOINT_KEY, make_env
 from torchdh.envs.config import compose_config
 
+from tiny import TINY_SURROGATE
+
 CONTROL = 48
 WARMUP = 119
 CURVE = (38.0, -0.6)
@@ -26,15 +28,6 @@ SHORT = [
     f"env.warmup_hours={WARMUP}",
     f"env.baseline_curve=[{CURVE[0]},{CURVE[1]}]",
     "env.seasons.seeds_per_city=1",
-]
-TINY_SURROGATE = [
-    "dataset.n_series=6",
-    "dataset.chunk_size=6",
-    "surrogate.fit.max_epochs=1",
-    "surrogate.fit.steps_per_epoch=5",
-    "surrogate.fit.seq_len=160",
-    "surrogate.fit.batch_size=8",
-    "surrogate.fit.val_windows=32",
 ]
 
 

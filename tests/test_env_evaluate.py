@@ -14,6 +14,8 @@ from tensordict.nn import TensorDictModuleBase
 
 from torchdh.envs.config import compose_config
 
+from tiny import TINY_SURROGATE
+
 ROOT = Path(__file__).resolve().parents[1]
 TINY = [
     "weather.n_hours=240",
@@ -25,13 +27,7 @@ TINY = [
     "baselines.pid.seasons.cities=[Beijing,Harbin]",
     "baselines.pid.pso.n_particles=4",
     "baselines.pid.pso.n_iterations=2",
-    "dataset.n_series=6",
-    "dataset.chunk_size=6",
-    "surrogate.fit.max_epochs=1",
-    "surrogate.fit.steps_per_epoch=5",
-    "surrogate.fit.seq_len=160",
-    "surrogate.fit.batch_size=8",
-    "surrogate.fit.val_windows=32",
+    *TINY_SURROGATE,
     "progress=false",
 ]
 METRICS = {"mae", "std", "energy_kwh", "energy_gain_pct", "co2_saved_g_m2", "discomfort_kh"}
