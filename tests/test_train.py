@@ -13,6 +13,8 @@ from pathlib import Path
 import pytest
 import torch
 
+from tiny import TINY_SURROGATE
+
 from torchdh.envs.config import compose_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,13 +29,7 @@ TINY = [
     "baselines.pid.seasons.cities=[Beijing,Harbin]",
     "baselines.pid.pso.n_particles=4",
     "baselines.pid.pso.n_iterations=2",
-    "dataset.n_series=6",
-    "dataset.chunk_size=6",
-    "surrogate.fit.max_epochs=1",
-    "surrogate.fit.steps_per_epoch=5",
-    "surrogate.fit.seq_len=160",
-    "surrogate.fit.batch_size=8",
-    "surrogate.fit.val_windows=32",
+    *TINY_SURROGATE,
     "progress=false",
 ]
 SMALL_TRAIN = ["train.num_envs=2", "train.episodes=4", "agent.learning_starts=20", "agent.target_update_interval=20"]
