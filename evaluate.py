@@ -31,6 +31,7 @@ from omegaconf import DictConfig
 from torchdh import metrics
 from torchdh.baselines import make_baseline_policy
 from torchdh.envs import BACKENDS, make_env
+from torchdh.tables import results_table
 from torchdh.utils.io import atomic_write_json, atomic_write_text, to_plain
 
 METRIC_KEYS = ("mae", "std", "energy_kwh", "energy_gain_pct", "co2_saved_g_m2", "discomfort_kh")
@@ -167,34 +168,6 @@ def run_evaluation(
     return results
 
 
-_LABELS = {"water_curve": "Baseline (water curve)", "pid": "PID"}
-
-
-def results_markdown(results: Mapping[str, Any]) -> str:
-    """Table 1's layout (MAE, std, energy gain, CO2 saved), one table per backend."""
-    lines = []
-    ev = results.get("evaluation", {})
-    backends = sorted({b for per in results["policies"].values() for b in per}, key=lambda b: BACKENDS.index(b))
-    for backend in backends:
-        what = "detailed building (physics)" if backend == "physics" else "LSTM surrogate"
-        lines += [
-            f"### {ev.get('city', 'test city')}, seed {ev.get('seed', '?')}: {what}",
-            "",
-            "| | MAE Tin (C) | std Tin (C) | Energy gain (%) | CO2 saved (g/m2) | Energy (kWh) | Discomfort (K h/zone) |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for name, per in results["policies"].items():
-            if backend not in per:
-                continue
-            r = per[backend]
-            lines.append(
-                f"| {_LABELS.get(name, name)} | {r['mae']:.3f} | {r['std']:.3f} | {r['energy_gain_pct']:.2f} | "
-                f"{r['co2_saved_g_m2']:.0f} | {r['energy_kwh']:.0f} | {r['discomfort_kh']:.1f} |"
-            )
-        lines.append("")
-    return "\n".join(lines)
-
-
 @hydra.main(version_base="1.3", config_path="conf", config_name="evaluate")
 def main(cfg: DictConfig) -> None:
     torch.set_num_threads(1)
@@ -203,7 +176,7 @@ def main(cfg: DictConfig) -> None:
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     results = run_evaluation(cfg, out_dir=out_dir)
     atomic_write_json(out_dir / "results.json", results)
-    atomic_write_text(out_dir / "results.md", results_markdown(results))
+    atomic_write_text(out_dir / "results.md", results_table(results))
     print(f"wrote {out_dir / 'results.json'} and {out_dir / 'results.md'}")
 
 

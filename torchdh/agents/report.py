@@ -18,40 +18,15 @@ from typing import Any
 
 import torch
 
+from torchdh.tables import POLICY_LABELS, results_table
+
 __all__ = ["POLICY_LABELS", "results_table", "write_figures", "agent_label"]
 
-POLICY_LABELS = {"water_curve": "Baseline (water curve)", "pid": "PID", "agent": "Agent"}
 _AGENT_NAMES = {"incremental": "Agent 1 (incremental)", "residual": "Agent 2 (residual)"}
 
 
 def agent_label(action_mode: str) -> str:
     return _AGENT_NAMES.get(action_mode, f"Agent ({action_mode})")
-
-
-def results_table(results: Mapping[str, Any], labels: Mapping[str, str] | None = None) -> str:
-    """Markdown tables in Table 1's layout (one per backend), physics first."""
-    labels = {**POLICY_LABELS, **(labels or {})}
-    order = ("physics", "surrogate")
-    backends = sorted({b for per in results["policies"].values() for b in per}, key=lambda b: order.index(b) if b in order else 9)
-    ev = results.get("evaluation", {})
-    lines = []
-    for backend in backends:
-        what = "detailed building (physics)" if backend == "physics" else "LSTM surrogate"
-        lines += [
-            f"### {ev.get('city', 'test city')}, seed {ev.get('seed', '?')}: evaluated on the {what}",
-            "",
-            "| | MAE Tin (C) | std Tin (C) | Energy gain (%) | CO2 saved (g/m2) | Energy (kWh) | Discomfort (K h/zone) |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for name, per in results["policies"].items():
-            if backend in per:
-                r = per[backend]
-                lines.append(
-                    f"| {labels.get(name, name)} | {r['mae']:.3f} | {r['std']:.3f} | {r['energy_gain_pct']:.2f} | "
-                    f"{r['co2_saved_g_m2']:.0f} | {r['energy_kwh']:.0f} | {r['discomfort_kh']:.1f} |"
-                )
-        lines.append("")
-    return "\n".join(lines)
 
 
 def _load_series(run_dir: Path, name: str, backend: str) -> dict[str, torch.Tensor] | None:
