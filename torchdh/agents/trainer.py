@@ -90,7 +90,7 @@ def make_train_env(cfg: Any, seed: int | None = None) -> Any:
 
 
 def _env_rng(env: Any) -> torch.Generator | None:
-    return getattr(env.base_env, "_rng", None)
+    return getattr(env.base_env, "season_generator", None)
 
 
 class _Log:

@@ -214,6 +214,11 @@ class DistrictHeatingEnv(EnvBase):
         return water_curve(outdoor_temp, curve[:, :1], curve[:, 1:], self.supply_temp_min, self.supply_temp_max)
 
     # ------------------------------------------------------------------ EnvBase API
+    @property
+    def season_generator(self) -> torch.Generator:
+        """The generator of the per-reset season draws (its state is part of a training checkpoint)."""
+        return self._rng
+
     def _set_seed(self, seed: int | None) -> None:
         self._rng.manual_seed(0 if seed is None else int(seed))
 
