@@ -14,23 +14,10 @@ from tensordict.nn import TensorDictModuleBase
 
 from torchdh.envs.config import compose_config
 
-from tiny import TINY_SURROGATE
+from tiny import METRICS, TINY_RUN
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = [
-    "weather.n_hours=240",
-    "env.control_hours=48",
-    "env.seasons.seeds_per_city=1",
-    "baselines.water_curve.seasons.cities=[Beijing,Harbin]",
-    "baselines.water_curve.pso.n_particles=4",
-    "baselines.water_curve.pso.n_iterations=2",
-    "baselines.pid.seasons.cities=[Beijing,Harbin]",
-    "baselines.pid.pso.n_particles=4",
-    "baselines.pid.pso.n_iterations=2",
-    *TINY_SURROGATE,
-    "progress=false",
-]
-METRICS = {"mae", "std", "energy_kwh", "energy_gain_pct", "co2_saved_g_m2", "discomfort_kh"}
+TINY = TINY_RUN
 
 
 class HoldSupply(TensorDictModuleBase):

@@ -13,27 +13,13 @@ from pathlib import Path
 import pytest
 import torch
 
-from tiny import TINY_SURROGATE
+from tiny import METRICS, TINY_RUN
 
 from torchdh.envs.config import compose_config
 
 ROOT = Path(__file__).resolve().parents[1]
-# the same tiny data / surrogate / baseline configs as tests/test_env_evaluate.py (shared cache)
-TINY = [
-    "weather.n_hours=240",
-    "env.control_hours=48",
-    "env.seasons.seeds_per_city=1",
-    "baselines.water_curve.seasons.cities=[Beijing,Harbin]",
-    "baselines.water_curve.pso.n_particles=4",
-    "baselines.water_curve.pso.n_iterations=2",
-    "baselines.pid.seasons.cities=[Beijing,Harbin]",
-    "baselines.pid.pso.n_particles=4",
-    "baselines.pid.pso.n_iterations=2",
-    *TINY_SURROGATE,
-    "progress=false",
-]
+TINY = TINY_RUN
 SMALL_TRAIN = ["train.num_envs=2", "train.episodes=4", "agent.learning_starts=20", "agent.target_update_interval=20"]
-METRICS = {"mae", "std", "energy_kwh", "energy_gain_pct", "co2_saved_g_m2", "discomfort_kh"}
 PNG = b"\x89PNG\r\n\x1a\n"
 
 

@@ -15,3 +15,21 @@ TINY_SURROGATE = [
     "surrogate.fit.batch_size=8",
     "surrogate.fit.val_windows=32",
 ]
+
+#: Short seasons and small swarms for whole evaluation / training runs (evaluate.py, train.py).
+TINY_RUN = [
+    "weather.n_hours=240",
+    "env.control_hours=48",
+    "env.seasons.seeds_per_city=1",
+    "baselines.water_curve.seasons.cities=[Beijing,Harbin]",
+    "baselines.water_curve.pso.n_particles=4",
+    "baselines.water_curve.pso.n_iterations=2",
+    "baselines.pid.seasons.cities=[Beijing,Harbin]",
+    "baselines.pid.pso.n_particles=4",
+    "baselines.pid.pso.n_iterations=2",
+    *TINY_SURROGATE,
+    "progress=false",
+]
+
+#: The six metrics of every (policy, backend) entry of results.json.
+METRICS = {"mae", "std", "energy_kwh", "energy_gain_pct", "co2_saved_g_m2", "discomfort_kh"}
