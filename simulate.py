@@ -25,7 +25,6 @@ def main(cfg: DictConfig) -> dict:
     load_or_build(cfg, progress=bool(cfg.progress), force=bool(cfg.force))
     folder = dataset_dir(cfg)
     summary = {k: v for k, v in read_summary(folder).items() if k != "build_seconds"}
-    summary["energy_balance_max_rel_error"] = float(summary["energy_balance_max_rel_error"])
     summary["seconds"] = round(time.perf_counter() - t0, 2)
     summary["dataset_path"] = str(folder)
     out = Path(HydraConfig.get().runtime.output_dir) / "dataset_summary.json"

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -169,8 +170,6 @@ def load_or_build(cfg: Mapping[str, Any], *, progress: bool = True, force: bool 
     """The dataset of ``cfg`` from the cache, built first when missing (or when ``force``)."""
     final = dataset_dir(cfg)
     if force and final.exists():
-        import shutil
-
         shutil.rmtree(final)
     if not (final / "summary.json").exists():
         build_dataset(cfg, progress=progress)
