@@ -76,15 +76,25 @@ def _backends(cfg: Any) -> list[str]:
     return [choice]
 
 
-def _test_env(cfg: Any, backend: str, action_mode: str, history: bool):
+def evaluation_seeds(cfg: Any) -> list[int]:
+    """The test seasons' weather seeds: ``evaluation.seed`` + 0 .. ``evaluation.num_seasons`` - 1."""
     ev = cfg.evaluation
+    count = int(ev.get("num_seasons", 1))
+    if count < 1:
+        raise ValueError(f"evaluation.num_seasons must be >= 1, got {count}")
+    return [int(ev.seed) + i for i in range(count)]
+
+
+def _test_env(cfg: Any, backend: str, action_mode: str, history: bool):
+    """The test city's seasons stepping together, one per batch row (row b: seed + b)."""
+    seeds = evaluation_seeds(cfg)
     return make_env(
         cfg,
         backend=backend,
         action_mode=action_mode,
-        batch_size=1,
-        cities=[str(ev.city)],
-        seeds=[int(ev.seed)],
+        batch_size=len(seeds),
+        cities=[str(cfg.evaluation.city)] * len(seeds),
+        seeds=seeds,
         sampling="cycle",
         history=history,
     )
@@ -95,29 +105,36 @@ def _rollout(env: Any, policy: Any):
         return env.rollout(env.base_env.control_hours, policy, break_when_any_done=False, auto_reset=True)
 
 
-def _series(rollout: Any) -> dict[str, torch.Tensor]:
+def _series(rollout: Any, row: int = 0) -> dict[str, torch.Tensor]:
+    """The hourly series of one test season (batch row ``row``), as the figures read them."""
     nxt = rollout["next"]
     return {
-        "outdoor_temp": rollout["outdoor_temp"][0, :, 0],
-        "supply_temp": nxt["supply_temp"][0, :, 0],
-        "return_temp": nxt["return_temp"][0, :, 0],
-        "indoor_temp": nxt["indoor_temp"][0],
-        "target_temp": nxt["target_temp"][0, :, 0],
-        "hour_of_day": rollout["hour_of_day"][0, :, 0],
-        "reward": nxt["reward"][0, :, 0],
+        "outdoor_temp": rollout["outdoor_temp"][row, :, 0],
+        "supply_temp": nxt["supply_temp"][row, :, 0],
+        "return_temp": nxt["return_temp"][row, :, 0],
+        "indoor_temp": nxt["indoor_temp"][row],
+        "target_temp": nxt["target_temp"][row, :, 0],
+        "hour_of_day": rollout["hour_of_day"][row, :, 0],
+        "reward": nxt["reward"][row, :, 0],
     }
 
 
 def run_evaluation(
     cfg: Any, extra: Mapping[str, AgentSpec] | None = None, out_dir: str | Path | None = None
 ) -> dict[str, Any]:
-    """Roll out the baselines and agents on the test season; returns the results mapping."""
+    """Roll out the baselines and agents on the test seasons; returns the results mapping.
+
+    With ``evaluation.num_seasons`` = n > 1 the n seasons run as one batch; each metric is
+    the mean over them (the energy gain is taken season by season, then averaged) and
+    ``results["per_season"][policy][backend][metric]`` lists the n values.
+    """
     names = [str(n) for n in cfg.policies]
     if REFERENCE not in names:
         names.insert(0, REFERENCE)  # the energy gain's reference
     agents = {**agents_from_config(cfg), **(extra or {})}
     band = cfg.evaluation.comfort_band
-    results: dict[str, Any] = {"policies": {}, "baselines": {}, "evaluation": to_plain(cfg.evaluation)}
+    results: dict[str, Any] = {"policies": {}, "baselines": {}, "per_season": {},
+                               "evaluation": {**to_plain(cfg.evaluation), "seeds": evaluation_seeds(cfg)}}
     fits = {}
     for name in names:
         policy, transforms = make_baseline_policy(cfg, name)
@@ -156,6 +173,7 @@ def run_evaluation(
                 "discomfort_kh": metrics.thermal_discomfort_kh(rollout, float(band.below), float(band.above)),
             }
             results["policies"].setdefault(name, {})[backend] = {k: float(v.mean()) for k, v in row.items()}
+            results["per_season"].setdefault(name, {})[backend] = {k: v.reshape(-1).tolist() for k, v in row.items()}
             if out_dir is not None:
                 path = Path(out_dir) / "rollouts" / f"{name}-{backend}.pt"
                 path.parent.mkdir(parents=True, exist_ok=True)

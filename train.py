@@ -69,7 +69,8 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         atomic_write_text(run_dir / "results.md", title + results_table(results, labels))
     if bool(cfg.figures):
         band = cfg.evaluation.comfort_band
-        write_figures(run_dir, result.log, labels=labels, comfort_band=(float(band.below), float(band.above)))
+        write_figures(run_dir, result.log, labels=labels, comfort_band=(float(band.below), float(band.above)),
+                      results=results)
     return results
 
 

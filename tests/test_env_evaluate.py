@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 from tensordict.nn import TensorDictModuleBase
 
@@ -66,3 +67,42 @@ def test_agent_hook_in_process():
     assert hold["energy_kwh"] != curve["energy_kwh"]  # a different policy did run
     expected_gain = 100 * (curve["energy_kwh"] - hold["energy_kwh"]) / curve["energy_kwh"]
     assert abs(hold["energy_gain_pct"] - expected_gain) < 1e-9
+
+
+def _load_evaluate():
+    spec = importlib.util.spec_from_file_location("torchdh_evaluate_seasons", ROOT / "evaluate.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_several_test_seasons_batch_to_the_single_season_results():
+    """num_seasons=3 runs seeds s, s+1, s+2 as one batch: each row equals its own one-season run."""
+    evaluate = _load_evaluate()
+    base = [*TINY, "backend=physics", "policies=[water_curve,pid]"]
+    cfg = compose_config([*base, "evaluation.num_seasons=3"])
+    offsets = list(cfg.env.action_offsets)
+    hold = {"hold": evaluate.AgentSpec("incremental", lambda env: HoldSupply(len(offsets), offsets.index(0.0)))}
+    batched = evaluate.run_evaluation(cfg, extra=hold)
+    seed = int(cfg.evaluation.seed)
+    assert batched["evaluation"]["seeds"] == [seed, seed + 1, seed + 2]
+    for i in (0, 2):
+        single = evaluate.run_evaluation(compose_config([*base, f"evaluation.seed={seed + i}"]), extra=hold)
+        for name in ("water_curve", "pid", "hold"):
+            per_season = batched["per_season"][name]["physics"]
+            for metric in METRICS:
+                assert len(per_season[metric]) == 3
+                assert per_season[metric][i] == pytest.approx(single["policies"][name]["physics"][metric], rel=1e-6, abs=1e-6)
+    for name, per in batched["policies"].items():
+        for metric, value in per["physics"].items():
+            assert value == pytest.approx(sum(batched["per_season"][name]["physics"][metric]) / 3, rel=1e-9, abs=1e-9)
+    maes = batched["per_season"]["water_curve"]["physics"]["mae"]
+    assert len(set(maes)) == 3  # three different weather seasons did run
+    assert "mean of 3 seasons" in evaluate.results_table(batched)
+
+
+def test_num_seasons_must_be_positive():
+    evaluate = _load_evaluate()
+    with pytest.raises(ValueError, match="num_seasons"):
+        evaluate.evaluation_seeds(compose_config([*TINY, "evaluation.num_seasons=0"]))

@@ -47,7 +47,9 @@ def test_train_py_writes_results_table_and_figures(tmp_path):
     table = (out / "results.md").read_text()
     assert "Agent 2 (residual)" in table and "| PID |" in table and "Energy gain" in table
     figures = sorted(p.name for p in out.glob("*.png"))
-    assert {"fig_training_reward.png", "fig_supply_vs_outdoor_physics.png", "fig_indoor_physics.png"} <= set(figures)
+    assert {"fig_training_reward.png", "fig_supply_vs_outdoor_physics.png", "fig_indoor_physics.png",
+            "fig_test_seasons.png"} <= set(figures)
+    assert len(results["per_season"]["agent"]["physics"]["mae"]) == results["evaluation"]["num_seasons"] == 5
     for name in figures:
         assert (out / name).read_bytes()[:8] == PNG and (out / name).stat().st_size > 5000
     log = (out / "train_log.csv").read_text().splitlines()

@@ -16,11 +16,13 @@ def results_table(results: Mapping[str, Any], labels: Mapping[str, str] | None =
     order = ("physics", "surrogate")
     backends = sorted({b for per in results["policies"].values() for b in per}, key=lambda b: order.index(b) if b in order else 9)
     ev = results.get("evaluation", {})
+    seeds = ev.get("seeds") or [ev.get("seed", "?")]
+    seasons = f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {seeds[0]}..{seeds[-1]} (mean of {len(seeds)} seasons)"
     lines = []
     for backend in backends:
         what = "detailed building (physics)" if backend == "physics" else "LSTM surrogate"
         lines += [
-            f"### {ev.get('city', 'test city')}, seed {ev.get('seed', '?')}: evaluated on the {what}",
+            f"### {ev.get('city', 'test city')}, {seasons}: evaluated on the {what}",
             "",
             "| | MAE Tin (C) | std Tin (C) | Energy gain (%) | CO2 saved (g/m2) | Energy (kWh) | Discomfort (K h/zone) |",
             "|---|---|---|---|---|---|---|",

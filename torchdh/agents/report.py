@@ -6,7 +6,8 @@ and the training log:
 - ``fig_supply_vs_outdoor.png``: Ts vs To of the agent and the water curve (paper, Fig. 2/5 left);
 - ``fig_indoor_<backend>.png``: Tin of every apartment over the test season with the target
   band, one panel per policy (paper, Fig. 2/5 right);
-- ``fig_training_reward.png``: the reward of every training episode (paper, Fig. 4).
+- ``fig_training_reward.png``: the reward of every training episode (paper, Fig. 4);
+- ``fig_test_seasons.png``: MAE and energy gain per test season (``evaluation.num_seasons`` > 1).
 """
 
 from __future__ import annotations
@@ -36,8 +37,14 @@ def _load_series(run_dir: Path, name: str, backend: str) -> dict[str, torch.Tens
 
 def write_figures(run_dir: str | os.PathLike, log_rows: Sequence[Mapping[str, float]], *,
                   policies: Sequence[str] = ("agent", "water_curve", "pid"), backends: Sequence[str] = ("physics", "surrogate"),
-                  labels: Mapping[str, str] | None = None, comfort_band: tuple[float, float] = (1.0, 1.0)) -> list[Path]:
-    """Write the PNG figures into ``run_dir``; returns their paths."""
+                  labels: Mapping[str, str] | None = None, comfort_band: tuple[float, float] = (1.0, 1.0),
+                  results: Mapping[str, Any] | None = None) -> list[Path]:
+    """Write the PNG figures into ``run_dir``; returns their paths.
+
+    The trajectories are the first test season's (``rollouts/``); with ``results`` holding
+    several test seasons (``per_season``), ``fig_test_seasons.png`` shows MAE and energy gain
+    season by season on the detailed building.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -99,5 +106,28 @@ def write_figures(run_dir: str | os.PathLike, log_rows: Sequence[Mapping[str, fl
         fig.tight_layout()
         written.append(run_dir / f"fig_indoor_{backend}.png")
         fig.savefig(written[-1], dpi=110)
+        plt.close(fig)
+    per_season = (results or {}).get("per_season") or {}
+    seeds = ((results or {}).get("evaluation") or {}).get("seeds") or []
+    backend = next((b for b in backends if any(b in per for per in per_season.values())), None)
+    if len(seeds) > 1 and backend is not None:
+        names = [p for p in policies if backend in per_season.get(p, {})]
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+        width = 0.8 / max(1, len(names))
+        for k, p in enumerate(names):
+            rows = per_season[p][backend]
+            xs = [i + (k - (len(names) - 1) / 2) * width for i in range(len(seeds))]
+            axes[0].bar(xs, rows["mae"], width, label=labels.get(p, p))
+            axes[1].bar(xs, rows["energy_gain_pct"], width, label=labels.get(p, p))
+        for ax, ylabel in zip(axes, ("MAE Tin (C)", "energy gain vs water curve (%)")):
+            ax.set_xticks(range(len(seeds)), [str(s) for s in seeds], rotation=20, fontsize=7)
+            ax.set_xlabel("test season (weather seed)")
+            ax.set_ylabel(ylabel)
+        axes[1].axhline(0.0, color="k", lw=0.8)
+        axes[0].legend(fontsize=8)
+        fig.suptitle(f"Test seasons, {backend}", fontsize=10)
+        fig.tight_layout()
+        written.append(run_dir / "fig_test_seasons.png")
+        fig.savefig(written[-1], dpi=120)
         plt.close(fig)
     return written
