@@ -65,8 +65,12 @@ def test_agent_hook_in_process():
     hold, curve = results["policies"]["hold"]["physics"], results["policies"]["water_curve"]["physics"]
     assert set(hold) == METRICS
     assert hold["energy_kwh"] != curve["energy_kwh"]  # a different policy did run
-    expected_gain = 100 * (curve["energy_kwh"] - hold["energy_kwh"]) / curve["energy_kwh"]
-    assert abs(hold["energy_gain_pct"] - expected_gain) < 1e-9
+    # the gain is taken season by season against the curve's energy of the same season, then averaged
+    seasons = results["per_season"]
+    curve_e, hold_e = seasons["water_curve"]["physics"]["energy_kwh"], seasons["hold"]["physics"]["energy_kwh"]
+    gains = [100 * (c - h) / c for c, h in zip(curve_e, hold_e)]
+    assert len(gains) == cfg.evaluation.num_seasons
+    assert abs(hold["energy_gain_pct"] - sum(gains) / len(gains)) < 1e-9
 
 
 def _load_evaluate():
@@ -88,7 +92,8 @@ def test_several_test_seasons_batch_to_the_single_season_results():
     seed = int(cfg.evaluation.seed)
     assert batched["evaluation"]["seeds"] == [seed, seed + 1, seed + 2]
     for i in (0, 2):
-        single = evaluate.run_evaluation(compose_config([*base, f"evaluation.seed={seed + i}"]), extra=hold)
+        single = evaluate.run_evaluation(
+            compose_config([*base, f"evaluation.seed={seed + i}", "evaluation.num_seasons=1"]), extra=hold)
         for name in ("water_curve", "pid", "hold"):
             per_season = batched["per_season"][name]["physics"]
             for metric in METRICS:
