@@ -63,6 +63,14 @@ def test_train_py_writes_results_table_and_figures(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     again = json.loads((ev / "results.json").read_text())["policies"]["agent"]["physics"]
     assert again["mae"] == pytest.approx(results["policies"]["agent"]["physics"]["mae"], rel=1e-9)
+    # a finished run re-evaluated with other evaluation settings: resume=true skips the training
+    proc = _train_py(*SMALL_TRAIN, "agent=residual", f"hydra.run.dir={out}", "resume=true",
+                     "evaluation.num_seasons=2", "backend=physics")
+    assert f"resuming {out} at frame {4 * 48:,}" in proc.stdout
+    redone = json.loads((out / "results.json").read_text())
+    assert redone["train_seconds"] == results["train_seconds"] and redone["evaluation"]["num_seasons"] == 2
+    first = results["per_season"]["agent"]["physics"]["mae"][0]
+    assert redone["per_season"]["agent"]["physics"]["mae"][0] == pytest.approx(first, rel=1e-9)
 
 
 def _small_cfg(*extra: str):

@@ -248,5 +248,8 @@ def train(cfg: Any, run_dir: str | os.PathLike, *, resume: bool = False, progres
         rng_before = env_rng.get_state() if env_rng is not None else None
     bar.close()
     collector.shutdown()
-    seconds = seconds_before + time.perf_counter() - session_start
-    return TrainResult(agent, frames, seconds, log.rows, (H + 1) * Fd, n_actions, frames >= total_frames, replay.nbytes)
+    complete = frames >= total_frames
+    # a complete run reports the time to the end of its last round, as its checkpoint records it
+    # (so that re-evaluating it with resume=true reports the same training time)
+    seconds = float(state["seconds"]) if complete else seconds_before + time.perf_counter() - session_start
+    return TrainResult(agent, frames, seconds, log.rows, (H + 1) * Fd, n_actions, complete, replay.nbytes)
