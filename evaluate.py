@@ -1,4 +1,7 @@
-"""Evaluate control policies on the test city's season (paper, Table 1).
+"""Evaluate control policies on the test city's seasons (paper, Table 1).
+
+The paper uses one Yuncheng season; here ``evaluation.num_seasons`` (default 5) seasons run
+as one batch and the metrics are their means (``evaluation.num_seasons=1``: the paper's protocol).
 
     python evaluate.py                                  # baselines on the detailed building
     python evaluate.py backend=both hydra.run.dir=DIR   # ... on the surrogate and the building
