@@ -193,3 +193,13 @@ def test_pid_without_feedforward_fits_its_bias_and_runs():
     assert (supply >= 20).all() and (supply <= 50).all()
     # it feeds back on the indoor error: not a constant supply temperature
     assert supply.std() > 0
+
+
+@pytest.mark.parametrize("progress", [False, True])
+def test_fit_progress_bar_follows_the_config(progress, capsys):
+    """The PSO bar of a fit follows the root config's ``progress`` (train.py / evaluate.py flag)."""
+    cfg = compose_config([*SHORT, "baselines.water_curve.pso.n_iterations=1",
+                          f"baselines.water_curve.pso.n_particles={3 + int(progress)}", f"progress={str(progress).lower()}"])
+    assert not baseline_cache_path(cfg, "water_curve").exists()
+    load_or_fit_baseline(cfg, "water_curve")
+    assert ("PSO water curve" in capsys.readouterr().err) is progress

@@ -224,8 +224,10 @@ def fit_pid(cfg: Any, progress: bool = True) -> dict[str, Any]:
     return _result("pid", params, pso, bcfg, seconds, env.base_env.n_rooms, env.base_env.control_hours)
 
 
-def load_or_fit_baseline(cfg: Any, name: str, progress: bool = True) -> dict[str, Any]:
+def load_or_fit_baseline(cfg: Any, name: str, progress: bool | None = None) -> dict[str, Any]:
     """The fitted baseline ``name`` (``water_curve`` | ``pid``) for this config, fitted once.
+
+    ``progress`` (the PSO's progress bar) defaults to the root config's ``progress`` (true).
 
     Returns the fit record: the parameters (``alpha``, ``beta``; or ``kp``, ``ki``, ``kd``
     and the feed-forward curve), ``cost`` and ``cost_history`` (K h per season),
@@ -235,6 +237,8 @@ def load_or_fit_baseline(cfg: Any, name: str, progress: bool = True) -> dict[str
     path = baseline_cache_path(cfg, name)
     if path.exists():
         return json.loads(path.read_text())
+    if progress is None:
+        progress = bool(cfg.get("progress", True)) if hasattr(cfg, "get") else True
     record = fit_water_curve(cfg, progress) if name == "water_curve" else fit_pid(cfg, progress)
     record["config"] = _fit_key(cfg, name)
     atomic_write_json(path, record)
