@@ -82,7 +82,7 @@ def _backends(cfg: Any) -> list[str]:
 def evaluation_seeds(cfg: Any) -> list[int]:
     """The test seasons' weather seeds: ``evaluation.seed`` + 0 .. ``evaluation.num_seasons`` - 1."""
     ev = cfg.evaluation
-    count = int(ev.get("num_seasons", 1))
+    count = int(ev.num_seasons)
     if count < 1:
         raise ValueError(f"evaluation.num_seasons must be >= 1, got {count}")
     return [int(ev.seed) + i for i in range(count)]
@@ -108,17 +108,17 @@ def _rollout(env: Any, policy: Any):
         return env.rollout(env.base_env.control_hours, policy, break_when_any_done=False, auto_reset=True)
 
 
-def _series(rollout: Any, row: int = 0) -> dict[str, torch.Tensor]:
-    """The hourly series of one test season (batch row ``row``), as the figures read them."""
+def _series(rollout: Any) -> dict[str, torch.Tensor]:
+    """The hourly series of the first test season (batch row 0), as the figures read them."""
     nxt = rollout["next"]
     return {
-        "outdoor_temp": rollout["outdoor_temp"][row, :, 0],
-        "supply_temp": nxt["supply_temp"][row, :, 0],
-        "return_temp": nxt["return_temp"][row, :, 0],
-        "indoor_temp": nxt["indoor_temp"][row],
-        "target_temp": nxt["target_temp"][row, :, 0],
-        "hour_of_day": rollout["hour_of_day"][row, :, 0],
-        "reward": nxt["reward"][row, :, 0],
+        "outdoor_temp": rollout["outdoor_temp"][0, :, 0],
+        "supply_temp": nxt["supply_temp"][0, :, 0],
+        "return_temp": nxt["return_temp"][0, :, 0],
+        "indoor_temp": nxt["indoor_temp"][0],
+        "target_temp": nxt["target_temp"][0, :, 0],
+        "hour_of_day": rollout["hour_of_day"][0, :, 0],
+        "reward": nxt["reward"][0, :, 0],
     }
 
 

@@ -198,6 +198,7 @@ def test_pid_without_feedforward_fits_its_bias_and_runs():
 @pytest.mark.parametrize("progress", [False, True])
 def test_fit_progress_bar_follows_the_config(progress, capsys):
     """The PSO bar of a fit follows the root config's ``progress`` (train.py / evaluate.py flag)."""
+    # progress is not part of the fit's cache key: each case gets its own swarm size, so both fit afresh
     cfg = compose_config([*SHORT, "baselines.water_curve.pso.n_iterations=1",
                           f"baselines.water_curve.pso.n_particles={3 + int(progress)}", f"progress={str(progress).lower()}"])
     assert not baseline_cache_path(cfg, "water_curve").exists()

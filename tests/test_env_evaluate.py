@@ -52,11 +52,17 @@ def test_evaluate_cli_writes_results_for_both_backends(tmp_path):
     assert (out / "rollouts" / "pid-physics.pt").exists()
 
 
-def test_agent_hook_in_process():
+def _load_evaluate():
+    """evaluate.py (a script, not a package module) imported under its own name."""
     spec = importlib.util.spec_from_file_location("torchdh_evaluate", ROOT / "evaluate.py")
-    evaluate = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = evaluate  # dataclasses resolve annotations through sys.modules
-    spec.loader.exec_module(evaluate)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses resolve annotations through sys.modules
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_agent_hook_in_process():
+    evaluate = _load_evaluate()
     cfg = compose_config([*TINY, "backend=physics", "policies=[water_curve]"])
     offsets = list(cfg.env.action_offsets)
     agent = evaluate.AgentSpec("incremental", lambda env: HoldSupply(len(offsets), offsets.index(0.0)))
@@ -71,14 +77,6 @@ def test_agent_hook_in_process():
     gains = [100 * (c - h) / c for c, h in zip(curve_e, hold_e)]
     assert len(gains) == cfg.evaluation.num_seasons
     assert abs(hold["energy_gain_pct"] - sum(gains) / len(gains)) < 1e-9
-
-
-def _load_evaluate():
-    spec = importlib.util.spec_from_file_location("torchdh_evaluate_seasons", ROOT / "evaluate.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_several_test_seasons_batch_to_the_single_season_results():

@@ -307,22 +307,17 @@ def test_epw_errors(tmp_path, epw_file) -> None:
     truncated.write_text("\n".join(good.read_text().splitlines()[:3]) + "\n")
     with pytest.raises(EPWError, match="truncated.epw"):
         read_epw_season(truncated, n_hours=24)
-    # a row cut short: the ghi/dni/dhi columns are absent
-    path = _broken(tmp_path, "short_row", lambda r: [*r[:5], ",".join(r[5].split(",")[:10]), *r[6:]])
-    with pytest.raises(EPWError, match="short_row.epw.*'ghi'.*missing or not a number"):
-        read_epw_season(path, n_hours=48)
-    path = _broken(tmp_path, "text", lambda r: _set_field(r, 30, 13, "bright"))
-    with pytest.raises(EPWError, match="text.epw.*'ghi'.*not a number"):
-        read_epw_season(path, n_hours=48)
-    path = _broken(tmp_path, "code_ghi", lambda r: _set_field(r, 12, 13, "9999"))
-    with pytest.raises(EPWError, match="code_ghi.epw.*'ghi'.*missing-value code.*02-01 12:00"):
-        read_epw_season(path, n_hours=48)
-    path = _broken(tmp_path, "code_temp", lambda r: _set_field(r, 40, 6, "99.9"))
-    with pytest.raises(EPWError, match="code_temp.epw.*'temp_air'.*missing-value code"):
-        read_epw_season(path, n_hours=48)
-    path = _broken(tmp_path, "nan_dhi", lambda r: _set_field(r, 3, 15, "NaN"))
-    with pytest.raises(EPWError, match="nan_dhi.epw.*'dhi'"):
-        read_epw_season(path, n_hours=48)
+    # malformed rows: (file name, how the rows are broken, what the error must say)
+    cases = [
+        ("short_row", lambda r: [*r[:5], ",".join(r[5].split(",")[:10]), *r[6:]], "'ghi'.*missing or not a number"),
+        ("text", lambda r: _set_field(r, 30, 13, "bright"), "'ghi'.*not a number"),
+        ("code_ghi", lambda r: _set_field(r, 12, 13, "9999"), "'ghi'.*missing-value code.*02-01 12:00"),
+        ("code_temp", lambda r: _set_field(r, 40, 6, "99.9"), "'temp_air'.*missing-value code"),
+        ("nan_dhi", lambda r: _set_field(r, 3, 15, "NaN"), "'dhi'"),
+    ]
+    for name, edit, message in cases:
+        with pytest.raises(EPWError, match=f"{name}.epw.*{message}"):
+            read_epw_season(_broken(tmp_path, name, edit), n_hours=48)
     # the season must lie inside the file (10 days from Feb 1)
     with pytest.raises(EPWError, match="beijing.epw.*outside the file's dates"):
         read_epw_season(good, start="02-05", n_hours=24 * 7)

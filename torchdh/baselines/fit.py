@@ -238,7 +238,7 @@ def load_or_fit_baseline(cfg: Any, name: str, progress: bool | None = None) -> d
     if path.exists():
         return json.loads(path.read_text())
     if progress is None:
-        progress = bool(cfg.get("progress", True)) if hasattr(cfg, "get") else True
+        progress = bool(cfg.get("progress", True))
     record = fit_water_curve(cfg, progress) if name == "water_curve" else fit_pid(cfg, progress)
     record["config"] = _fit_key(cfg, name)
     atomic_write_json(path, record)
