@@ -223,6 +223,19 @@ def test_config_errors_say_what_to_do(cfg):
         make_env(cfg, backend="physics", action_mode="sideways")
     with pytest.raises(ValueError, match="unknown cities"):
         make_env(cfg, backend="physics", cities=["Atlantis"])
+    with pytest.raises(ValueError, match="scaling.supply_temp.scale must be > 0"):
+        make_env(config("env.scaling.supply_temp.scale=0"), backend="physics")
+
+
+def test_fixed_scaling_scales_values_and_bounds(cfg):
+    """FixedScaling (torchrl ObservationNorm per key): (x - loc) / scale, bounds included."""
+    env = make_env(cfg, backend="physics", batch_size=1)
+    s = cfg.env.scaling.supply_temp
+    spec = env.observation_spec["supply_temp_scaled"]
+    low, high = (cfg.env.supply_temp_min - s.loc) / s.scale, (cfg.env.supply_temp_max - s.loc) / s.scale
+    assert spec.space.low.item() == pytest.approx(low) and spec.space.high.item() == pytest.approx(high)
+    td = env.reset()
+    torch.testing.assert_close(td["supply_temp_scaled"], (td["supply_temp"] - s.loc) / s.scale)
 
 
 def test_gymnasium_adapter_passes_env_checker():

@@ -18,7 +18,7 @@ from collections.abc import Mapping, Sequence
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite, OneHot, Unbounded
-from torchrl.envs import Transform
+from torchrl.envs import Compose, ObservationNorm, Transform
 
 __all__ = [
     "SETPOINT_KEY",
@@ -129,35 +129,23 @@ class HourEncoding(Transform):
         return observation_spec
 
 
-class FixedScaling(Transform):
+class FixedScaling(Compose):
     """``<key>_scaled = (x - loc) / scale`` with fixed physical constants from the config.
 
-    Reproducible (no statistics gathered) and the same for every backend and city.
-    ``scaling`` maps a key to ``{"loc": C, "scale": K}``.
+    One torchrl :class:`~torchrl.envs.ObservationNorm` (``standard_normal=True``) per key, so
+    specs (bounds included) are transformed by torchrl. Reproducible (no statistics gathered)
+    and the same for every backend and city. ``scaling`` maps a key to ``{"loc": C, "scale": K}``.
     """
 
     def __init__(self, scaling: Mapping[str, Mapping[str, float]], suffix: str = "_scaled"):
-        keys = list(scaling)
-        for key in keys:
-            if float(scaling[key]["scale"]) <= 0:
-                raise ValueError(f"scaling.{key}.scale must be > 0, got {scaling[key]['scale']}")
-        super().__init__(in_keys=keys, out_keys=[k + suffix for k in keys])
-        self.loc = {k: float(scaling[k]["loc"]) for k in keys}
-        self.scale = {k: float(scaling[k]["scale"]) for k in keys}
-
-    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        for key, out in zip(self.in_keys, self.out_keys):
-            next_tensordict.set(out, (next_tensordict[key] - self.loc[key]) / self.scale[key])
-        return next_tensordict
-
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._call(tensordict_reset)
-
-    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        for key, out in zip(self.in_keys, self.out_keys):
-            ref = observation_spec[key]
-            observation_spec[out] = Unbounded(shape=ref.shape, dtype=torch.float32, device=ref.device)
-        return observation_spec
+        norms = []
+        for key, values in scaling.items():
+            loc, scale = float(values["loc"]), float(values["scale"])
+            if scale <= 0:
+                raise ValueError(f"scaling.{key}.scale must be > 0, got {scale}")
+            norms.append(ObservationNorm(loc=torch.tensor(loc), scale=torch.tensor(scale), in_keys=[key],
+                                         out_keys=[key + suffix], standard_normal=True))
+        super().__init__(*norms)
 
 
 class History(Transform):
