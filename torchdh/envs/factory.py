@@ -109,11 +109,7 @@ def make_backend(cfg: Any, name: str) -> PhysicsBackend | SurrogateBackend:
             _BACKEND_CACHE[key] = PhysicsBackend(BuildingModel.from_config(to_plain(cfg.building)))
         return _BACKEND_CACHE[key]
     from torchdh.surrogate import load_surrogate
-
-    try:
-        from torchdh.surrogate import load_or_fit_surrogate
-    except ImportError:  # older layout: only in the api module
-        from torchdh.surrogate.api import load_or_fit_surrogate
+    from torchdh.surrogate.api import load_or_fit_surrogate
 
     path = load_or_fit_surrogate(cfg)
     key = f"surrogate-{path}"

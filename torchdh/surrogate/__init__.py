@@ -4,7 +4,7 @@
   windowed (:meth:`Surrogate.predict_window`) and streaming (:meth:`Surrogate.step`) modes,
   :meth:`Surrogate.as_module` for a ``tensordict.nn.TensorDictModule``.
 - :func:`fit` / :func:`evaluate_windowed` / :func:`evaluate_streaming`: training and scoring.
-- :func:`load_or_fit_surrogate`: the cached checkpoint for a config (fits it when missing).
+- :func:`torchdh.surrogate.api.load_or_fit_surrogate`: the cached checkpoint for a config (fits it when missing).
 - :mod:`torchdh.surrogate.measured`: CSV schema and loader for measured substation data.
 """
 
