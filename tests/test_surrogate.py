@@ -165,3 +165,15 @@ def test_resume_after_interruption_continues_identically(toy, tmp_path):
     # a checkpoint from another config is refused, not silently reused
     with pytest.raises(ValueError, match="another fit config"):
         fit(Surrogate(N_ROOMS), data, {**SMALL_FIT, "lr": 1e-4}, tmp_path / "cut", progress=False)
+
+
+def test_fit_defaults_are_the_default_config():
+    """fit()'s defaults for missing keys are the composed default config's surrogate.fit, key for key."""
+    from omegaconf import OmegaConf
+
+    from torchdh.config import compose
+    from torchdh.surrogate.train import fit_defaults
+
+    assert fit_defaults() == OmegaConf.to_container(compose("fit_surrogate").surrogate.fit)
+    fit_defaults()["lr"] = -1.0  # callers get a copy
+    assert fit_defaults()["lr"] > 0

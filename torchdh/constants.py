@@ -14,12 +14,9 @@ STEP_SECONDS = 3600.0
 
 #: Hours in one simulated heating season (paper: 83 days, 2002 hours).
 SEASON_HOURS = 2002
-#: Warm-up hours under the baseline water curve (the surrogate window fills: t-119..t).
-WARMUP_HOURS = 119
-#: Controlled hours per episode (paper: 1883 time steps after 119 warm-up steps).
-CONTROL_HOURS = SEASON_HOURS - WARMUP_HOURS
-#: Surrogate input window, hours (paper: t-119 .. t).
-SURROGATE_WINDOW = WARMUP_HOURS + 1
+#: Surrogate input window, hours (paper: t-119 .. t). The episode's warm-up and controlled
+#: hours (119 + 1883) are environment settings: conf/env (warmup_hours, control_hours).
+SURROGATE_WINDOW = 120
 
 #: Facade order used for every facade-resolved tensor (irradiance, windows).
 FACADES = ("E", "S", "W", "N")

@@ -25,7 +25,7 @@ from torchdh.surrogate.features import input_keys_for
 from torchdh.surrogate.measured import Site, load_measured_csv, split_by_time
 from torchdh.surrogate.model import Surrogate, load_surrogate
 from torchdh.surrogate.sequences import SequenceData
-from torchdh.surrogate.train import FIT_DEFAULTS, evaluate_streaming, evaluate_windowed, fit
+from torchdh.surrogate.train import evaluate_streaming, evaluate_windowed, fit, fit_defaults
 from torchdh.utils.io import atomic_dir, atomic_write_json, cache_root, config_hash, to_plain
 
 log = logging.getLogger(__name__)
@@ -129,7 +129,7 @@ def evaluation_metrics(model: Surrogate, data: SequenceData, stride: int = 1) ->
 def fit_from_config(cfg: Mapping[str, Any], work_dir: Path, progress: bool = True, stop_after_epochs: int | None = None) -> Surrogate:
     """Fit (or resume fitting) the surrogate of ``cfg`` in ``work_dir``; return it with metrics."""
     scfg = to_plain(cfg["surrogate"])
-    fit_cfg = {**FIT_DEFAULTS, **scfg.get("fit", {})}
+    fit_cfg = {**fit_defaults(), **scfg.get("fit", {})}
     init_from = _get(cfg, "init_from")
     plain_cfg = {k: to_plain(cfg[k]) for k in RECORDED_GROUPS if k in cfg}
     init_metrics: dict[str, Any] = {}

@@ -20,6 +20,7 @@ Training design (budget: the full 1,373-season fit in < 20 min on 2 CPU cores):
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import logging
 import math
@@ -40,27 +41,19 @@ from torchdh.utils.io import atomic_write_text, config_hash, to_plain
 
 log = logging.getLogger(__name__)
 
-#: Defaults of the ``surrogate.fit`` config (conf/surrogate/lstm.yaml mirrors them).
-FIT_DEFAULTS: dict[str, Any] = {
-    "seed": 0,
-    "batch_size": 64,
-    "seq_len": 240,
-    "burn_in": 119,
-    "lr": 3e-3,
-    "lr_final_fraction": 0.03,
-    "weight_decay": 0.0,
-    "grad_clip": 1.0,
-    "loss": "mse",
-    "early_weight": 3.0,
-    "early_hours": 24.0,
-    "max_epochs": 30,
-    "steps_per_epoch": 350,
-    "patience": 8,
-    "val_windows": 4096,
-    "select_on": "mean",
-    "max_train_seconds": None,
-    "fit_normalization": True,
-}
+@functools.lru_cache(maxsize=1)
+def _fit_defaults() -> dict[str, Any]:
+    from omegaconf import OmegaConf
+
+    from torchdh.config import CONF_DIR
+
+    return OmegaConf.to_container(OmegaConf.load(CONF_DIR / "surrogate" / "lstm.yaml").fit)
+
+
+def fit_defaults() -> dict[str, Any]:
+    """Defaults of every ``surrogate.fit`` key: the ``fit`` block of conf/surrogate/lstm.yaml."""
+    return dict(_fit_defaults())
+
 
 CSV_COLUMNS = ("epoch", "steps", "lr", "train_loss", "val_mae_window", "val_mae_stream", "val_metric", "is_best", "seconds")
 
@@ -184,7 +177,7 @@ def fit(
     Args:
         model: a fresh or pre-trained surrogate (fine-tuning: pass ``fit_normalization=False``
             to keep its normalisation).
-        fit_cfg: the ``surrogate.fit`` config (keys of :data:`FIT_DEFAULTS`).
+        fit_cfg: the ``surrogate.fit`` config (missing keys: :func:`fit_defaults`).
         work_dir: holds ``checkpoint.pt`` (resumable state, every epoch) and ``losses.csv``.
         resume: continue from ``work_dir/checkpoint.pt`` when it exists (it must come from
             the same fit config and data, else an error says so).
@@ -193,7 +186,7 @@ def fit(
 
     Returns the model loaded with the best validation weights, and the history.
     """
-    cfg = {**FIT_DEFAULTS, **to_plain(dict(fit_cfg))}
+    cfg = {**fit_defaults(), **to_plain(dict(fit_cfg))}
     work_dir = Path(work_dir)
     work_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path, csv_path = work_dir / "checkpoint.pt", work_dir / "losses.csv"
