@@ -81,7 +81,7 @@ class DQNAgent:
                                     annealing_num_steps=anneal)
         policy = TensorDictSequential(actor, exploration)
         loss = DQNLoss(actor, loss_function=str(agent_cfg["loss_function"]), delay_value=True,
-                       double_dqn=bool(agent_cfg.get("double_dqn", False)))
+                       double_dqn=bool(agent_cfg["double_dqn"]))
         loss.make_value_estimator(ValueEstimators.TD0, gamma=float(agent_cfg["gamma"]))
         interval = int(agent_cfg["target_update_interval"])
         if interval < 1:
@@ -91,7 +91,7 @@ class DQNAgent:
         # fused: one kernel for all parameters (the default on CPU is a per-tensor Python loop)
         optimizer = torch.optim.Adam(loss.parameters(), lr=float(agent_cfg["lr"]), fused=True)
         clip = agent_cfg.get("grad_clip")
-        impl = str(agent_cfg.get("loss_impl", "lean"))
+        impl = str(agent_cfg["loss_impl"])
         if impl not in LOSS_IMPLS:
             raise ValueError(f"agent.loss_impl must be one of {LOSS_IMPLS}, got {impl!r}")
         if str(agent_cfg["loss_function"]) not in _DISTANCES:

@@ -154,7 +154,7 @@ def train(cfg: Any, run_dir: str | os.PathLike, *, resume: bool = False, progres
     capacity = min(int(acfg.buffer_size), total_frames)  # never more than the run can fill
     replay = FrameReplayBuffer(
         capacity, n_envs=B, frame_dim=Fd, history=H, n_actions=n_actions, min_episode_steps=episode_steps,
-        frame_dtype=getattr(torch, str(acfg.get("replay_dtype", "float32"))), seed=seed,
+        frame_dtype=getattr(torch, str(acfg["replay_dtype"])), seed=seed,
     )
     batch_size = int(acfg.batch_size)
     learning_starts = int(acfg.learning_starts)

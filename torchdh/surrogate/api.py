@@ -92,19 +92,20 @@ def build_sequence_data(cfg: Mapping[str, Any], input_keys: tuple[str, ...], n_r
         raise ValueError("data=measured needs data.path=<csv file> (schema: docs/measured-data.md)")
     measured = load_measured_csv(
         data["path"], Site.from_mapping(data["site"]), n_rooms=n_rooms,
-        on_gap=data.get("on_gap", "split"), min_segment_hours=int(data.get("min_segment_hours", 120)),
+        on_gap=data["on_gap"], min_segment_hours=int(data["min_segment_hours"]),
     )
-    pieces, labels = split_by_time(measured, data.get("split", [0.4, 0.1, 0.5]))
+    pieces, labels = split_by_time(measured, data["split"])
     return SequenceData.from_segments(pieces, labels, input_keys), measured.room_names
 
 
 def new_surrogate(scfg: Mapping[str, Any], n_rooms: int, room_names: tuple[str, ...] | None, config: Mapping[str, Any]) -> Surrogate:
+    """A fresh surrogate from the ``surrogate`` config group (conf/surrogate/*.yaml)."""
     return Surrogate(
         n_rooms=n_rooms,
-        input_keys=input_keys_for(bool(scfg.get("use_facade_irradiance", True))),
-        hidden_size=int(scfg.get("hidden_size", 32)),
-        num_layers=int(scfg.get("num_layers", 2)),
-        window=int(scfg.get("window", 120)),
+        input_keys=input_keys_for(bool(scfg["use_facade_irradiance"])),
+        hidden_size=int(scfg["hidden_size"]),
+        num_layers=int(scfg["num_layers"]),
+        window=int(scfg["window"]),
         room_names=room_names,
         config=config,
     )
@@ -142,7 +143,7 @@ def fit_from_config(cfg: Mapping[str, Any], work_dir: Path, progress: bool = Tru
         init_metrics = {"init_test_mae": pre["test_mae"], "init_test_mae_stream": pre["test_mae_stream"], "init_val_mae": pre["val_mae"]}
         log.info("init_from %s: test MAE %.4f C before fine-tuning", init_from, pre["test_mae"])
     else:
-        keys = input_keys_for(bool(scfg.get("use_facade_irradiance", True)))
+        keys = input_keys_for(bool(scfg["use_facade_irradiance"]))
         data, rooms = build_sequence_data(cfg, keys, progress=progress)
         torch.manual_seed(int(fit_cfg["seed"]))
         model = new_surrogate(scfg, n_rooms=data.n_outputs - 1, room_names=rooms, config=plain_cfg)

@@ -56,8 +56,8 @@ def export_simulated_building(
     data = load_or_build(plain, progress=progress)
     c = get_city(city)
     site = Site(c.latitude, c.longitude, c.elevation, int(c.utc_offset))
-    start = str(plain["weather"].get("start", "02-01"))
-    year = int(plain["weather"].get("year", 2019))
+    start = str(plain["weather"]["start"])
+    year = int(plain["weather"]["year"])
     starts = [pd.Timestamp(f"{year + i}-{start} 00:00") for i in range(n_seasons)]
     from torchdh.building import BuildingModel
 
