@@ -26,3 +26,21 @@ FACADES = ("E", "S", "W", "N")
 CO2_G_PER_KWH_ELECTRICITY = 930.0
 PRIMARY_HEAT_KWH_PER_M2 = 80.0
 CHP_POWER_PER_HEAT = abs((350.0 - 234.0) / (0.0 - 382.0))
+
+#: Weather-seed ranges (one season = city + seed), disjoint by construction: the surrogate's
+#: dataset uses seeds in [0, TRAINING_POOL_SEED_BASE); the environment's training pool and the
+#: baseline fits start at TRAINING_POOL_SEED_BASE (conf/env seasons.seed_start); evaluation
+#: seasons start at EVALUATION_SEED_BASE (conf/evaluate.yaml evaluation.seed).
+TRAINING_POOL_SEED_BASE = 1_000_000_000
+EVALUATION_SEED_BASE = 2_000_000_000
+
+
+def fixed_offset_zone(utc_offset_hours: float) -> str:
+    """IANA fixed-offset zone name for pandas/pvlib: ``8`` -> ``"Etc/GMT-8"`` (UTC+8), ``0`` -> ``"UTC"``.
+
+    POSIX ``Etc/GMT`` names carry the inverted sign; only whole hours exist.
+    """
+    hours = int(round(float(utc_offset_hours)))
+    if abs(float(utc_offset_hours) - hours) > 1e-9:
+        raise ValueError(f"only whole-hour UTC offsets are supported, got {utc_offset_hours}")
+    return f"Etc/GMT{-hours:+d}" if hours else "UTC"
