@@ -6,8 +6,8 @@
     python train.py -m agent=incremental,residual seed=0,1,2    # sweep (joblib, local cores)
     python summarize.py outputs/sweeps/<date>                   # table with 95 % intervals
 
-Builds whatever is missing first (dataset, surrogate, fitted baselines: cached, keyed by
-their configs). Writes into the run folder: ``checkpoint.pt`` (the whole training state),
+Reads top to bottom: the artifact stage (dataset -> surrogate -> fitted baselines, each
+cached by the hash of what it is computed from), training, evaluation, reports. Writes into the run folder: ``checkpoint.pt`` (the whole training state),
 ``agent.pt`` (the greedy network), ``train_log.csv``, ``results.json`` (evaluation schema
 plus ``train_frames``, ``train_seconds``, ``frames_per_second``), ``results.md`` and PNG figures.
 """
@@ -22,19 +22,22 @@ import hydra
 import torch
 from omegaconf import DictConfig
 
+from torchdh.agents import load_policy, save_agent, train
+from torchdh.agents.report import agent_label, results_table, write_figures
+from torchdh.artifacts import prepare
+from torchdh.evaluation import AgentSpec, evaluation_backends, evaluation_policies, run_evaluation
+from torchdh.utils.io import atomic_write_json, atomic_write_text, to_plain
+
 
 def run(cfg: DictConfig, run_dir: Path) -> dict:
-    """Train, save the agent, evaluate, report; returns the results mapping."""
-    from evaluate import AgentSpec, run_evaluation
-
-    from torchdh.agents import load_policy, save_agent, train
-    from torchdh.agents.report import agent_label, results_table, write_figures
-    from torchdh.utils.io import atomic_write_json, atomic_write_text, to_plain
-
+    """Prepare the artifacts, train, save the agent, evaluate, report; returns the results mapping."""
     torch.set_num_threads(int(cfg.train.num_threads))
     wall_start = time.perf_counter()
     progress = bool(cfg.get("progress", True))
-    result = train(cfg, run_dir, resume=bool(cfg.resume), progress=progress,
+    evaluate = bool(cfg.evaluate) and cfg.train.get("max_rounds") is None
+    backends = {str(cfg.train.backend), *(evaluation_backends(cfg) if evaluate else [])}
+    artifacts = prepare(cfg, backends=sorted(backends), baselines=evaluation_policies(cfg) if evaluate else ())
+    result = train(cfg, run_dir, artifacts.env, resume=bool(cfg.resume), progress=progress,
                    max_rounds=cfg.train.get("max_rounds"))
     agent_path = run_dir / "agent.pt"
     save_agent(result.agent, agent_path, cfg.agent, result.obs_dim, result.n_actions)
@@ -55,10 +58,10 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         atomic_write_json(run_dir / "train_summary.json", summary)
         return summary
     results: dict = {}
-    if bool(cfg.evaluate):
+    if evaluate:
         mode = str(cfg.agent.action_mode)
         spec = AgentSpec(action_mode=mode, make_policy=lambda env: load_policy(agent_path, env=env, cfg=cfg))
-        results = run_evaluation(cfg, extra={"agent": spec}, out_dir=run_dir)
+        results = run_evaluation(cfg, artifacts, extra={"agent": spec}, out_dir=run_dir)
     results.update(summary)
     results["wall_seconds"] = round(time.perf_counter() - wall_start, 2)
     atomic_write_json(run_dir / "results.json", results)

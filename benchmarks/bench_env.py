@@ -107,7 +107,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     os.environ.setdefault("TORCHDH_CACHE", tempfile.mkdtemp(prefix="torchdh-bench-"))
-    from torchdh.envs.config import compose_config
+    from torchdh.config import compose_config
 
     base_over = ["env.baseline_curve=[38.0,-0.6]", "env.seasons.seeds_per_city=1", f"env.control_hours={args.steps + 8}"]
     if not 1 <= args.steps <= 1800:

@@ -16,7 +16,7 @@ import time
 import torch
 
 from torchdh.building import BuildingModel
-from torchdh.config import compose
+from torchdh.config import compose_config
 from torchdh.data import build_dataset, draw_commands, supply_commands
 from torchdh.weather import CITY_NAMES, load_weather
 
@@ -43,7 +43,7 @@ def main() -> None:
     parser.add_argument("--full", action="store_true", help="also time the full default dataset build")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    cfg = compose("simulate")
+    cfg = compose_config(config_name="simulate")
     model = BuildingModel.from_config(cfg.building)
     print(f"detailed model: {model.n_states} states, {model.n_rooms} rooms, {cfg.weather.n_hours} h per season")
     print(f"{'batch':>6} {'s/call':>8} {'seasons/s':>10} {'x batch 1':>10}")
@@ -56,7 +56,7 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             os.environ["TORCHDH_CACHE"] = tmp
             t0 = time.perf_counter()
-            build_dataset(compose("simulate", [f"paths.cache_dir={tmp}"]), progress=True)
+            build_dataset(compose_config(config_name="simulate", overrides=[f"paths.cache_dir={tmp}"]), progress=True)
             seconds = time.perf_counter() - t0
         print(f"full default dataset ({cfg.dataset.n_series} seasons), cold: {seconds:.1f} s")
 

@@ -22,13 +22,13 @@ import torch
 def main(argv: list[str]) -> dict:
     args = dict(a.split("=", 1) for a in argv)
     torch.set_num_threads(int(args.get("threads", 1)))
-    from torchdh.config import compose
+    from torchdh.config import compose_config
     from torchdh.surrogate import load_surrogate
     from torchdh.surrogate.api import load_or_fit_surrogate
     from torchdh.surrogate.bench import speed_comparison
 
     cache = os.environ.get("TORCHDH_CACHE", str(Path.cwd() / ".cache" / "torchdh"))
-    cfg = compose("fit_surrogate", [f"paths.cache_dir={cache}"])
+    cfg = compose_config(config_name="fit_surrogate", overrides=[f"paths.cache_dir={cache}"])
     path = args.get("checkpoint") or load_or_fit_surrogate(cfg)
     batch_sizes = [int(b) for b in args.get("batch_sizes", "1,64").split(",")]
     result = {"checkpoint": str(path), **speed_comparison(load_surrogate(path), cfg, batch_sizes, int(args.get("repeats", 3)))}

@@ -33,7 +33,7 @@ def ours(overrides: list[str], num_envs: int, learning_starts: int, loss_impl: s
     import tempfile
 
     from torchdh.agents import train
-    from torchdh.envs.config import compose_config
+    from torchdh.config import compose_config
 
     cfg = compose_config([*overrides, f"train.num_envs={num_envs}", f"train.episodes={num_envs}",
                           f"agent.learning_starts={learning_starts}", f"agent.loss_impl={loss_impl}", "progress=false"],
@@ -47,8 +47,8 @@ def ours(overrides: list[str], num_envs: int, learning_starts: int, loss_impl: s
 def sb3(overrides: list[str], frames: int, learning_starts: int, seed: int = 0) -> dict:
     from stable_baselines3 import DQN
 
-    from torchdh.envs.config import compose_config
-    from torchdh.envs.gym import DistrictHeatingGymEnv
+    from torchdh.config import compose_config
+    from torchdh.gym import DistrictHeatingGymEnv
 
     cfg = compose_config([*overrides, "progress=false"], config_name="train")
     cfg.env.action_mode = str(cfg.agent.action_mode)

@@ -7,7 +7,7 @@ import torch
 from tensordict import TensorDict
 
 from torchdh.agents import DQNAgent, FrameReplayBuffer, load_policy, save_agent
-from torchdh.envs.config import compose_config
+from torchdh.config import compose_config
 
 
 def compose(name, overrides):

@@ -11,18 +11,18 @@ from tensordict import TensorDict
 from torchdh.baselines import (
     PIDPolicy,
     WaterCurvePolicy,
-    baseline_cache_path,
     episode_cost,
     fit_water_curve,
-    load_or_fit_baseline,
     make_baseline_policy,
     particle_swarm,
 )
-from torchdh.envs import SETPOINT_KEY, make_env
-from torchdh.envs.config import compose_config
+from torchdh.artifacts import baseline_cache_path, load_or_fit_baseline, prepare
+from torchdh.envs import SETPOINT_KEY, EnvArtifacts, MissingArtifactError, make_env
+from torchdh.config import compose_config
 
 from tiny import TINY_SURROGATE
 
+NONE = EnvArtifacts()  # no surrogate, no fitted curve: these tests run on the physics backend
 CONTROL = 48
 CURVE = (38.0, -0.6)
 SHORT = [
@@ -126,9 +126,9 @@ def test_zero_gain_pid_is_the_water_curve(cfg):
 
 
 def test_fit_water_curve_is_batched_cached_and_consistent(cfg):
-    path = baseline_cache_path(cfg, "water_curve")
+    path = baseline_cache_path(cfg, "water_curve", NONE)
     assert not path.exists()
-    fit = load_or_fit_baseline(cfg, "water_curve", progress=False)
+    fit = load_or_fit_baseline(cfg, "water_curve", NONE, progress=False)
     assert path.exists() and json.loads(path.read_text())["alpha"] == fit["alpha"]
     b = cfg.baselines.water_curve.bounds
     assert b.alpha[0] <= fit["alpha"] <= b.alpha[1] and b.beta[0] <= fit["beta"] <= b.beta[1]
@@ -145,22 +145,27 @@ def test_fit_water_curve_is_batched_cached_and_consistent(cfg):
     assert float(episode_cost(env, bad).mean()) > fit["cost"]
     # cached: the second call reads the file (same record, no refit)
     mtime = path.stat().st_mtime_ns
-    assert load_or_fit_baseline(cfg, "water_curve") == json.loads(path.read_text())
+    assert load_or_fit_baseline(cfg, "water_curve", NONE) == json.loads(path.read_text())
     assert path.stat().st_mtime_ns == mtime
-    # the fitted curve is what env.baseline_curve=fitted resolves to
-    fitted_env = make_env(compose_config([*SHORT, "env.baseline_curve=fitted"]), backend="physics", batch_size=1)
+    # the fitted curve is what env.baseline_curve=fitted resolves to, once the artifact stage gave it
+    fitted_cfg = compose_config([*SHORT, "env.baseline_curve=fitted"])
+    with pytest.raises(MissingArtifactError, match="torchdh.artifacts.prepare"):
+        make_env(fitted_cfg, backend="physics", batch_size=1)  # never fits on its own
+    artifacts = prepare(fitted_cfg, backends=["physics"], progress=False)
+    assert artifacts.env.water_curve == (fit["alpha"], fit["beta"])
+    fitted_env = make_env(fitted_cfg, artifacts.env, backend="physics", batch_size=1)
     assert fitted_env.base_env.baseline_curve[0].tolist() == pytest.approx([fit["alpha"], fit["beta"]], rel=1e-6)
 
 
 def test_fit_water_curve_is_seeded(cfg):
-    a = fit_water_curve(compose_config([*SHORT, "baselines.water_curve.pso.n_iterations=1"]), progress=False)
-    b = fit_water_curve(compose_config([*SHORT, "baselines.water_curve.pso.n_iterations=1"]), progress=False)
+    a = fit_water_curve(compose_config([*SHORT, "baselines.water_curve.pso.n_iterations=1"]), NONE, progress=False)
+    b = fit_water_curve(compose_config([*SHORT, "baselines.water_curve.pso.n_iterations=1"]), NONE, progress=False)
     assert (a["alpha"], a["beta"], a["cost"]) == (b["alpha"], b["beta"], b["cost"])
 
 
 def test_fitted_pid_is_not_worse_than_its_curve(cfg):
-    curve = load_or_fit_baseline(cfg, "water_curve", progress=False)
-    pid = load_or_fit_baseline(cfg, "pid", progress=False)
+    curve = load_or_fit_baseline(cfg, "water_curve", NONE, progress=False)
+    pid = prepare(cfg, backends=["physics"], baselines=["pid"], progress=False).baselines["pid"]
     assert (pid["alpha"], pid["beta"]) == (curve["alpha"], curve["beta"])
     assert pid["cost"] <= curve["cost"] + 1e-6  # the zero-gain particle is the curve itself
     assert pid["measurement"] == "mean"
@@ -171,20 +176,39 @@ def test_fitted_pid_is_not_worse_than_its_curve(cfg):
 def test_water_curve_can_be_fitted_on_the_surrogate():
     cfg = compose_config([*SHORT, *TINY_SURROGATE, "baselines.water_curve.backend=surrogate",
                           "baselines.water_curve.pso.n_iterations=1"])
-    fit = load_or_fit_baseline(cfg, "water_curve", progress=False)
+    with pytest.raises(MissingArtifactError, match="surrogate"):
+        load_or_fit_baseline(cfg, "water_curve", NONE, progress=False)  # the surrogate is not fitted here
+    artifacts = prepare(cfg, backends=[], baselines=["water_curve"], progress=False)
+    assert artifacts.surrogate_path is not None and artifacts.surrogate_path.is_file()
+    fit = artifacts.baselines["water_curve"]
     assert fit["backend"] == "surrogate" and len(fit["cost_history"]) == 2
     physics = compose_config([*SHORT, *TINY_SURROGATE, "baselines.water_curve.pso.n_iterations=1"])
-    assert baseline_cache_path(cfg, "water_curve") != baseline_cache_path(physics, "water_curve")
+    assert baseline_cache_path(cfg, "water_curve", NONE) != baseline_cache_path(physics, "water_curve", NONE)
+    # regression: the key covers the dataset the surrogate was fitted on (not only cfg.surrogate)
+    other_data = compose_config([*SHORT, *TINY_SURROGATE, "baselines.water_curve.backend=surrogate",
+                                 "baselines.water_curve.pso.n_iterations=1", "dataset.seed=1"])
+    assert baseline_cache_path(cfg, "water_curve", NONE) != baseline_cache_path(other_data, "water_curve", NONE)
+
+
+def test_pid_key_covers_the_warmup_curve_it_runs_under():
+    """Regression: a PID with feedforward=constant was not keyed on the warm-up curve of its seasons."""
+    a = compose_config([*SHORT, "baselines.pid.feedforward=constant"])
+    b = compose_config([*SHORT, "baselines.pid.feedforward=constant", "env.baseline_curve=[42.0,-0.8]"])
+    assert baseline_cache_path(a, "pid", NONE) != baseline_cache_path(b, "pid", NONE)
+    # feedforward=water_curve: keyed on the fitted curve it trims
+    c = compose_config(SHORT)
+    assert baseline_cache_path(c, "pid", EnvArtifacts(water_curve=(40.0, -1.0))) != baseline_cache_path(
+        c, "pid", EnvArtifacts(water_curve=(41.0, -1.0)))
 
 
 def test_pid_without_feedforward_fits_its_bias_and_runs():
     cfg = compose_config([*SHORT, "baselines.pid.feedforward=constant"])
-    fit = load_or_fit_baseline(cfg, "pid", progress=False)
+    fit = prepare(cfg, backends=["physics"], baselines=["pid"], progress=False).baselines["pid"]
     assert fit["feedforward"] == "constant" and "bias" in fit and "alpha" not in fit
     lo, hi = cfg.baselines.pid.bounds.bias
     assert lo <= fit["bias"] <= hi
     policy, transforms = make_baseline_policy(cfg, "pid", fit)
-    env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=2)
+    env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=2)  # SHORT's fixed warm-up curve
     for t in transforms:
         env.append_transform(t)
     rollout = env.rollout(CONTROL, policy, break_when_any_done=False)
@@ -201,6 +225,6 @@ def test_fit_progress_bar_follows_the_config(progress, capsys):
     # progress is not part of the fit's cache key: each case gets its own swarm size, so both fit afresh
     cfg = compose_config([*SHORT, "baselines.water_curve.pso.n_iterations=1",
                           f"baselines.water_curve.pso.n_particles={3 + int(progress)}", f"progress={str(progress).lower()}"])
-    assert not baseline_cache_path(cfg, "water_curve").exists()
-    load_or_fit_baseline(cfg, "water_curve")
+    assert not baseline_cache_path(cfg, "water_curve", NONE).exists()
+    load_or_fit_baseline(cfg, "water_curve", NONE)
     assert ("PSO water curve" in capsys.readouterr().err) is progress

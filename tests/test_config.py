@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from torchdh.config import CONF_DIR, compose
+from torchdh.config import CONF_DIR, compose_config
 
 APPS = ["simulate", "fit_surrogate", "evaluate", "train"]
 GROUPS = {
@@ -16,22 +16,22 @@ GROUPS = {
 
 @pytest.mark.parametrize("app", APPS)
 def test_app_configs_compose(app: str) -> None:
-    cfg = compose(app)
+    cfg = compose_config(config_name=app)
     assert cfg.building.name == "multi_apartment"
     assert cfg.weather.kind == "synthetic"
 
 
 @pytest.mark.parametrize("group, option", [(g, o) for g, opts in GROUPS.items() for o in opts])
 def test_every_group_option_composes_into_train(group: str, option: str) -> None:
-    cfg = compose("train", [f"{group}={option}"])
+    cfg = compose_config(config_name="train", overrides=[f"{group}={option}"])
     assert group in cfg
 
 
 def test_env_single_apartment_selects_the_single_apartment_building() -> None:
-    cfg = compose("train", ["env=single_apartment"])
+    cfg = compose_config(config_name="train", overrides=["env=single_apartment"])
     assert cfg.building.name == "single_apartment" and cfg.env.name == "single_apartment"
     assert cfg.env.mass_flow == cfg.building.nominal_mass_flow == 0.12
     # the action grid and supply range are the same one definition
-    base = compose("train")
+    base = compose_config(config_name="train")
     assert list(cfg.env.action_offsets) == list(base.env.action_offsets)
     assert len(base.env.action_offsets) == 13 and base.env.supply_temp_min == 20 and base.env.supply_temp_max == 50

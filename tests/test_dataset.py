@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from torchdh.config import compose
+from torchdh.config import compose_config
 from torchdh.data import dataset_dir, draw_commands, load_or_build, supply_commands
 from torchdh.data import dataset as dataset_module
 from torchdh.weather import CITY_NAMES
@@ -21,7 +21,7 @@ SMALL = ["dataset.n_series=6", "dataset.chunk_size=2", "weather.n_hours=240"]
 
 
 def test_commands_cover_the_range_with_realistic_dynamics() -> None:
-    cfg = compose("simulate").dataset.command
+    cfg = compose_config(config_name="simulate").dataset.command
     n, hours = 64, 2002
     draws = draw_commands(cfg, n, hours, torch.Generator().manual_seed(0), nominal_mass_flow=1.32)
     t = torch.arange(hours)
@@ -58,7 +58,7 @@ def test_simulate_app_writes_summary(tmp_path: Path) -> None:
     # the dataset itself: memory-mapped, with inputs, outputs, city, seed and its config
     folder = Path(summary["dataset_path"])
     assert json.loads((folder / "config.json").read_text())["dataset"]["n_series"] == 6
-    data = load_or_build(compose("simulate", SMALL), progress=False)
+    data = load_or_build(compose_config(config_name="simulate", overrides=SMALL), progress=False)
     assert data.batch_size == torch.Size([6])
     assert data["indoor_temp"].shape == (6, 240, 11)
     assert data["facade_irradiance"].shape == (6, 240, 4)
@@ -71,7 +71,7 @@ def test_simulate_app_writes_summary(tmp_path: Path) -> None:
 
 def test_interrupted_build_resumes_and_matches_a_fresh_build(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     overrides = ["dataset.n_series=5", "dataset.chunk_size=2", "weather.n_hours=120", "dataset.seed=3"]
-    cfg = compose("simulate", overrides)
+    cfg = compose_config(config_name="simulate", overrides=overrides)
     real = dataset_module._simulate_chunk
     calls: list[int] = []
 
@@ -109,6 +109,6 @@ def test_interrupted_build_resumes_and_matches_a_fresh_build(monkeypatch: pytest
     ],
 )
 def test_bad_dataset_config_fails_loudly(override: str, message: str) -> None:
-    cfg = compose("simulate", ["weather.n_hours=48", override])
+    cfg = compose_config(config_name="simulate", overrides=["weather.n_hours=48", override])
     with pytest.raises(ValueError, match=message):
         dataset_module.build_dataset(cfg, progress=False)

@@ -14,8 +14,9 @@ import torch
 from torchrl.envs.utils import check_env_specs
 
 from torchdh.baselines import WaterCurvePolicy
-from torchdh.envs import SETPOINT_KEY, make_env
-from torchdh.envs.config import compose_config
+from torchdh.artifacts import prepare
+from torchdh.envs import SETPOINT_KEY, MissingArtifactError, make_env
+from torchdh.config import compose_config
 
 from tiny import TINY_SURROGATE
 
@@ -35,6 +36,11 @@ def config(*extra: str):
     return compose_config([*SHORT, *TINY_SURROGATE, *extra])
 
 
+def artifacts(cfg, backend: str):
+    """The artifact stage for ``backend`` (the tiny surrogate, fitted once per session)."""
+    return prepare(cfg, backends=[backend], progress=False).env
+
+
 @pytest.fixture(scope="module")
 def cfg():
     return config()
@@ -47,7 +53,7 @@ def cfg():
 def test_check_env_specs_every_combination(building, reward, mode, backend):
     extra: list[str] = []
     cfg = config(f"building={building}", f"reward={reward}", *extra)
-    env = make_env(cfg, backend=backend, action_mode=mode, batch_size=2)
+    env = make_env(cfg, artifacts(cfg, backend), backend=backend, action_mode=mode, batch_size=2)
     check_env_specs(env, seed=0)
     n_rooms = 11 if building == "multi_apartment" else 1
     assert env.observation_spec["indoor_temp"].shape == (2, n_rooms)
@@ -78,7 +84,7 @@ def test_physics_env_reproduces_building_simulation(cfg):
 
 @pytest.mark.parametrize("backend", ["physics", "surrogate"])
 def test_episode_is_one_season_and_ends_truncated(cfg, backend):
-    env = make_env(cfg, backend=backend, action_mode="absolute", batch_size=2, history=False)
+    env = make_env(cfg, artifacts(cfg, backend), backend=backend, action_mode="absolute", batch_size=2, history=False)
     policy = WaterCurvePolicy(*CURVE, 20.0, 50.0)
     roll = env.rollout(2 * CONTROL, policy, break_when_any_done=False)
     truncated = roll["next", "truncated"][..., 0]
@@ -244,7 +250,7 @@ def test_gymnasium_adapter_passes_env_checker():
 
     from torchdh.envs import GYM_ID
 
-    overrides = [*SHORT, "env.backend=physics", "env.action_mode=residual"]
+    overrides = [*SHORT, "env.backend=physics", "agent=residual"]
     env = gymnasium.make(GYM_ID, overrides=overrides)
     check_env(env.unwrapped, skip_render_check=True)
     assert env.action_space == gymnasium.spaces.Discrete(13)
@@ -260,9 +266,9 @@ def test_gymnasium_adapter_passes_env_checker():
 
 
 def test_gymnasium_fast_path_equals_torchrl_step():
-    from torchdh.envs.gym import DistrictHeatingGymEnv
+    from torchdh.gym import DistrictHeatingGymEnv
 
-    overrides = [*SHORT, "env.backend=physics", "env.action_mode=incremental"]
+    overrides = [*SHORT, "env.backend=physics", "agent=incremental"]
     fast, slow = DistrictHeatingGymEnv(overrides, fast=True), DistrictHeatingGymEnv(overrides, fast=False)
     a, _ = fast.reset(seed=5)
     b, _ = slow.reset(seed=5)
@@ -273,3 +279,20 @@ def test_gymnasium_fast_path_equals_torchrl_step():
         assert (ra[0] == rb[0]).all() and ra[1:4] == rb[1:4]
         assert ra[4]["supply_temp"] == rb[4]["supply_temp"]
     assert ra[3]  # truncated at the season end on both paths
+
+
+def test_make_env_never_fits_an_artifact(cfg):
+    """An unresolved artifact raises an error naming the stage to call, instead of fitting."""
+    with pytest.raises(MissingArtifactError, match=r"torchdh\.artifacts\.prepare"):
+        make_env(cfg, backend="surrogate", action_mode="absolute", batch_size=1)
+    with pytest.raises(MissingArtifactError, match="water curve"):
+        make_env(config("env.baseline_curve=fitted"), backend="physics", batch_size=1)
+
+
+def test_action_mode_comes_from_the_composed_agent():
+    """One place for the action mode: agent.action_mode (conf/agent); no agent -> absolute."""
+    train_cfg = compose_config([*SHORT, "agent=residual"], config_name="train")
+    assert "action_mode" not in train_cfg.env
+    env = make_env(train_cfg, backend="physics", batch_size=1)
+    assert env.transform[-1].mode == "residual"
+    assert make_env(config(), backend="physics", batch_size=1).action_key == SETPOINT_KEY

@@ -1,8 +1,7 @@
-"""evaluate.py: baselines (and an agent through the hook) on the test city, both backends."""
+"""The evaluation protocol (torchdh.evaluation) and evaluate.py: baselines and agents on the test city."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -13,7 +12,10 @@ import pytest
 import torch
 from tensordict.nn import TensorDictModuleBase
 
-from torchdh.envs.config import compose_config
+from torchdh import evaluation
+from torchdh.artifacts import prepare
+from torchdh.config import compose_config
+from torchdh.tables import results_table
 
 from tiny import METRICS, TINY_RUN
 
@@ -52,21 +54,17 @@ def test_evaluate_cli_writes_results_for_both_backends(tmp_path):
     assert (out / "rollouts" / "pid-physics.pt").exists()
 
 
-def _load_evaluate():
-    """evaluate.py (a script, not a package module) imported under its own name."""
-    spec = importlib.util.spec_from_file_location("torchdh_evaluate", ROOT / "evaluate.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses resolve annotations through sys.modules
-    spec.loader.exec_module(module)
-    return module
+def _evaluate(cfg, extra=None):
+    """The artifact stage, then the protocol, as evaluate.py runs them."""
+    artifacts = prepare(cfg, backends=evaluation.evaluation_backends(cfg), baselines=evaluation.evaluation_policies(cfg))
+    return evaluation.run_evaluation(cfg, artifacts, extra=extra)
 
 
 def test_agent_hook_in_process():
-    evaluate = _load_evaluate()
     cfg = compose_config([*TINY, "backend=physics", "policies=[water_curve]"])
     offsets = list(cfg.env.action_offsets)
-    agent = evaluate.AgentSpec("incremental", lambda env: HoldSupply(len(offsets), offsets.index(0.0)))
-    results = evaluate.run_evaluation(cfg, extra={"hold": agent})
+    agent = evaluation.AgentSpec("incremental", lambda env: HoldSupply(len(offsets), offsets.index(0.0)))
+    results = _evaluate(cfg, extra={"hold": agent})
     assert set(results["policies"]) == {"water_curve", "hold"}
     hold, curve = results["policies"]["hold"]["physics"], results["policies"]["water_curve"]["physics"]
     assert set(hold) == METRICS
@@ -81,16 +79,15 @@ def test_agent_hook_in_process():
 
 def test_several_test_seasons_batch_to_the_single_season_results():
     """num_seasons=3 runs seeds s, s+1, s+2 as one batch: each row equals its own one-season run."""
-    evaluate = _load_evaluate()
     base = [*TINY, "backend=physics", "policies=[water_curve,pid]"]
     cfg = compose_config([*base, "evaluation.num_seasons=3"])
     offsets = list(cfg.env.action_offsets)
-    hold = {"hold": evaluate.AgentSpec("incremental", lambda env: HoldSupply(len(offsets), offsets.index(0.0)))}
-    batched = evaluate.run_evaluation(cfg, extra=hold)
+    hold = {"hold": evaluation.AgentSpec("incremental", lambda env: HoldSupply(len(offsets), offsets.index(0.0)))}
+    batched = _evaluate(cfg, extra=hold)
     seed = int(cfg.evaluation.seed)
     assert batched["evaluation"]["seeds"] == [seed, seed + 1, seed + 2]
     for i in (0, 2):
-        single = evaluate.run_evaluation(
+        single = _evaluate(
             compose_config([*base, f"evaluation.seed={seed + i}", "evaluation.num_seasons=1"]), extra=hold)
         for name in ("water_curve", "pid", "hold"):
             per_season = batched["per_season"][name]["physics"]
@@ -102,10 +99,28 @@ def test_several_test_seasons_batch_to_the_single_season_results():
             assert value == pytest.approx(sum(batched["per_season"][name]["physics"][metric]) / 3, rel=1e-9, abs=1e-9)
     maes = batched["per_season"]["water_curve"]["physics"]["mae"]
     assert len(set(maes)) == 3  # three different weather seasons did run
-    assert "mean of 3 seasons" in evaluate.results_table(batched)
+    assert "mean of 3 seasons" in results_table(batched)
 
 
 def test_num_seasons_must_be_positive():
-    evaluate = _load_evaluate()
     with pytest.raises(ValueError, match="num_seasons"):
-        evaluate.evaluation_seeds(compose_config([*TINY, "evaluation.num_seasons=0"]))
+        evaluation.evaluation_seeds(compose_config([*TINY, "evaluation.num_seasons=0"]))
+
+
+def test_the_reference_does_not_depend_on_the_order_of_policies():
+    """Regression: policies=[pid,water_curve] crashed (energy_gain_pct(x, None)); the gain is always vs the curve."""
+    base = [*TINY, "backend=physics", "evaluation.num_seasons=1"]
+    listed_last = _evaluate(compose_config([*base, "policies=[pid,water_curve]"]))
+    listed_first = _evaluate(compose_config([*base, "policies=[water_curve,pid]"]))
+    for name in ("pid", "water_curve"):
+        assert listed_last["policies"][name] == listed_first["policies"][name]
+    assert listed_last["policies"]["water_curve"]["physics"]["energy_gain_pct"] == 0.0
+    assert listed_last["policies"]["pid"]["physics"]["energy_gain_pct"] != 0.0
+    # the reference runs even when not listed
+    assert set(_evaluate(compose_config([*base, "policies=[pid]"]))["policies"]) == {"pid", "water_curve"}
+
+
+def test_run_evaluation_refuses_artifacts_without_the_baselines_fits():
+    cfg = compose_config([*TINY, "backend=physics", "env.baseline_curve=[40.0,-1.0]"])
+    with pytest.raises(ValueError, match="prepare"):
+        evaluation.run_evaluation(cfg, prepare(cfg, backends=["physics"]))

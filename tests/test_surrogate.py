@@ -171,9 +171,9 @@ def test_fit_defaults_are_the_default_config():
     """fit()'s defaults for missing keys are the composed default config's surrogate.fit, key for key."""
     from omegaconf import OmegaConf
 
-    from torchdh.config import compose
+    from torchdh.config import compose_config
     from torchdh.surrogate.train import fit_defaults
 
-    assert fit_defaults() == OmegaConf.to_container(compose("fit_surrogate").surrogate.fit)
+    assert fit_defaults() == OmegaConf.to_container(compose_config(config_name="fit_surrogate").surrogate.fit)
     fit_defaults()["lr"] = -1.0  # callers get a copy
     assert fit_defaults()["lr"] > 0

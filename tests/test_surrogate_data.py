@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from torchdh.config import compose
+from torchdh.config import compose_config
 from torchdh.surrogate import Surrogate, evaluate_windowed, load_surrogate
 from torchdh.surrogate.api import fit_from_config, load_or_fit_surrogate, surrogate_dir
 from torchdh.surrogate.measured import load_measured_csv
@@ -38,7 +38,7 @@ TINY = [
 
 @pytest.fixture(scope="module")
 def tiny_cfg():
-    return compose("fit_surrogate", TINY)
+    return compose_config(config_name="fit_surrogate", overrides=TINY)
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +60,7 @@ def test_load_or_fit_caches_one_file_with_metrics(tiny_cfg, tiny_surrogate):
         assert model.metrics[key] > 0
     assert (path.parent / "losses.csv").read_text().startswith("epoch,")
     # another surrogate config is another cache entry
-    other = compose("fit_surrogate", [*TINY, "surrogate.fit.seed=1"])
+    other = compose_config(config_name="fit_surrogate", overrides=[*TINY, "surrogate.fit.seed=1"])
     assert surrogate_dir(other) != surrogate_dir(tiny_cfg)
 
 
@@ -81,7 +81,7 @@ def test_streaming_equals_windowed_on_dataset(tiny_cfg, tiny_surrogate):
 
 
 def test_interrupted_fit_resumes_through_the_cache(tmp_path):
-    cfg = compose("fit_surrogate", [*TINY, "surrogate.fit.seed=7", "surrogate.fit.max_epochs=3", "surrogate.fit.steps_per_epoch=10"])
+    cfg = compose_config(config_name="fit_surrogate", overrides=[*TINY, "surrogate.fit.seed=7", "surrogate.fit.max_epochs=3", "surrogate.fit.steps_per_epoch=10"])
     work = surrogate_dir(cfg).with_name(surrogate_dir(cfg).name + ".work")
     with pytest.raises(TrainingInterrupted):
         fit_from_config(cfg, work, progress=False, stop_after_epochs=1)
@@ -118,14 +118,14 @@ def test_fine_tuning_on_another_building_lowers_its_error(tiny_cfg, tiny_surroga
     from torchdh.data import load_or_build
     from torchdh.surrogate.transfer import DEFAULT_TARGET_SCALE, EXPORT_SEED_BASE
 
-    plain = compose("fit_surrogate", [*TINY, "dataset.n_series=2", "dataset.cities=[Beijing]", f"dataset.weather_seed_base={EXPORT_SEED_BASE}",
+    plain = compose_config(config_name="fit_surrogate", overrides=[*TINY, "dataset.n_series=2", "dataset.cities=[Beijing]", f"dataset.weather_seed_base={EXPORT_SEED_BASE}",
                                       *(f"building.scale.{k}={v}" for k, v in DEFAULT_TARGET_SCALE.items())])
     sim = load_or_build(plain, progress=False)
     torch.testing.assert_close(measured.segments[0]["solar_altitude"], sim["solar_altitude"][0].float(), atol=0.05, rtol=0)
     torch.testing.assert_close(measured.segments[0]["facade_irradiance"], sim["facade_irradiance"][0].float(), atol=0.5, rtol=0)
     torch.testing.assert_close(measured.segments[1]["indoor_temp"], sim["indoor_temp"][1].float(), atol=1e-3, rtol=0)
 
-    cfg = compose("fit_surrogate", [*TINY, "data=measured", f"data.path={csv}", "surrogate.fit.max_epochs=3",
+    cfg = compose_config(config_name="fit_surrogate", overrides=[*TINY, "data=measured", f"data.path={csv}", "surrogate.fit.max_epochs=3",
                                     "surrogate.fit.steps_per_epoch=15", "surrogate.fit.lr=2e-3", "surrogate.fit.batch_size=16",
                                     "surrogate.fit.seq_len=240"])
     result = transfer_experiment(cfg, tiny_surrogate, csv, site)

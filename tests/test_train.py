@@ -15,7 +15,7 @@ import torch
 
 from tiny import METRICS, TINY_RUN
 
-from torchdh.envs.config import compose_config
+from torchdh.config import compose_config
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = TINY_RUN
@@ -57,7 +57,7 @@ def test_train_py_writes_results_table_and_figures(tmp_path):
     # the saved agent is evaluated again through evaluate.py's loader hook
     ev = tmp_path / "eval"
     cmd = [sys.executable, str(ROOT / "evaluate.py"), *TINY, "backend=physics", "policies=[water_curve]",
-           "env.action_mode=residual", "+agents.agent.loader=torchdh.agents:load_policy",
+           "+agents.agent.loader=torchdh.agents:load_policy",
            f"+agents.agent.checkpoint={out / 'agent.pt'}", f"hydra.run.dir={ev}"]
     proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -80,14 +80,16 @@ def _small_cfg(*extra: str):
 
 def test_resume_continues_the_same_computation(tmp_path):
     from torchdh.agents import train
+    from torchdh.artifacts import prepare
 
     cfg = _small_cfg()
-    full = train(cfg, tmp_path / "full", progress=False)
-    part = train(cfg, tmp_path / "part", progress=False, max_rounds=1)
+    artifacts = prepare(cfg, backends=[str(cfg.train.backend)], progress=False).env
+    full = train(cfg, tmp_path / "full", artifacts, progress=False)
+    part = train(cfg, tmp_path / "part", artifacts, progress=False, max_rounds=1)
     assert part.frames == 2 * 48 and not part.complete
     ckpt = torch.load(tmp_path / "part" / "checkpoint.pt", weights_only=False)
     assert ckpt["state"]["frames"] == 2 * 48
-    resumed = train(cfg, tmp_path / "part", progress=False, resume=True)
+    resumed = train(cfg, tmp_path / "part", artifacts, progress=False, resume=True)
     assert resumed.complete and resumed.frames == full.frames == 3 * 2 * 48
     assert resumed.agent.updates == full.agent.updates
     for a, b in zip(full.agent.loss.parameters(), resumed.agent.loss.parameters()):

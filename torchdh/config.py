@@ -1,32 +1,47 @@
-"""Hydra config access for library code and tests (the apps use ``@hydra.main``)."""
+"""Compose the project's Hydra config from Python (tests, notebooks, the Gymnasium adapter).
+
+The apps use ``@hydra.main``; everything else composes through :func:`compose_config`, the one
+composer of the package.
+"""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from hydra import compose as hydra_compose
-from hydra import initialize_config_dir
 from omegaconf import DictConfig
 
-#: The repository's ``conf/`` folder (the package is installed editable from the repo).
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+__all__ = ["CONF_DIR", "compose_config", "group_option"]
+
+#: The repository's ``conf/`` folder (the package is installed editable from the repo;
+#: ``$TORCHDH_CONF_DIR`` overrides it).
+CONF_DIR = Path(os.environ.get("TORCHDH_CONF_DIR", Path(__file__).resolve().parents[1] / "conf"))
 
 
-def compose(config_name: str, overrides: Sequence[str] = ()) -> DictConfig:
-    """Compose ``conf/<config_name>.yaml`` with command-line style ``overrides``."""
-    if not CONF_DIR.is_dir():
+def compose_config(overrides: Sequence[str] = (), config_name: str = "evaluate") -> DictConfig:
+    """The composed primary config ``conf/<config_name>.yaml`` with command-line style ``overrides``.
+
+    Outside a Hydra run ``${hydra:runtime.cwd}`` cannot resolve, so unless ``$TORCHDH_CACHE`` or a
+    ``paths.cache_dir=...`` override is given, the cache is ``./.cache/torchdh``.
+    """
+    from hydra import compose, initialize_config_dir
+
+    if not (CONF_DIR / f"{config_name}.yaml").is_file():
         raise FileNotFoundError(
-            f"torchdh's config folder {CONF_DIR} is missing: install the package editable from a "
-            "clone of the repository (pip install -e .)"
+            f"no {config_name}.yaml in {CONF_DIR}: install torchdh editable from a clone of the repository "
+            "(pip install -e .) or set $TORCHDH_CONF_DIR to the repository's conf/"
         )
+    overrides = list(overrides)
+    if "TORCHDH_CACHE" not in os.environ and not any(o.lstrip("+").startswith("paths.cache_dir=") for o in overrides):
+        overrides.append(f"paths.cache_dir={Path.cwd() / '.cache' / 'torchdh'}")
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return hydra_compose(config_name=config_name, overrides=list(overrides))
+        return compose(config_name, overrides=overrides)
 
 
 def group_option(group: str, option: str) -> DictConfig:
     """One option of a config group, e.g. ``group_option("building", "single_apartment")``."""
-    cfg = compose("simulate", [f"{group}={option}"])
+    cfg = compose_config([f"{group}={option}"], config_name="simulate")
     if group not in cfg:
         raise KeyError(f"config group '{group}' is not part of conf/simulate.yaml")
     return cfg[group]

@@ -70,14 +70,16 @@ def history_shape(env: Any) -> tuple[int, int]:
     return n_frames - 1, width // n_frames
 
 
-def make_train_env(cfg: Any, seed: int | None = None) -> Any:
+def make_train_env(cfg: Any, artifacts: Any = None, seed: int | None = None) -> Any:
     """The training environment: ``train.backend``, the agent's action mode, ``train.num_envs``
-    rows, the training cities (``env.seasons``: never the test city)."""
-    from torchdh.envs import make_env
+    rows, the training cities (``env.seasons``: never the test city). ``artifacts``: the
+    :class:`torchdh.envs.EnvArtifacts` the artifact stage prepared (surrogate, water curve)."""
+    from torchdh.envs import EnvArtifacts, make_env
     from torchdh.weather import TEST_CITY
 
     env = make_env(
         cfg,
+        artifacts if artifacts is not None else EnvArtifacts(),
         backend=str(cfg.train.backend),
         action_mode=str(cfg.agent.action_mode),
         batch_size=int(cfg.train.num_envs),
@@ -122,7 +124,7 @@ class _Log:
             self.tb.flush()
 
 
-def train(cfg: Any, run_dir: str | os.PathLike, *, resume: bool = False, progress: bool = True,
+def train(cfg: Any, run_dir: str | os.PathLike, artifacts: Any = None, *, resume: bool = False, progress: bool = True,
           max_rounds: int | None = None) -> TrainResult:
     """Train a DQN agent from the composed ``cfg`` (conf/train.yaml) in ``run_dir``.
 
@@ -137,7 +139,7 @@ def train(cfg: Any, run_dir: str | os.PathLike, *, resume: bool = False, progres
     run_dir.mkdir(parents=True, exist_ok=True)
     tcfg = cfg.train
     seed = int(cfg.seed)
-    env = make_train_env(cfg, seed)  # may first fit/cache artifacts (which draw random numbers)
+    env = make_train_env(cfg, artifacts, seed)
     torch.manual_seed(seed)
     base = env.base_env
     B = int(tcfg.num_envs)

@@ -2,11 +2,11 @@
 
 from torchdh.baselines.fit import (
     BASELINES,
-    baseline_cache_path,
+    baseline_config,
     episode_cost,
+    fit_baseline,
     fit_pid,
     fit_water_curve,
-    load_or_fit_baseline,
     make_baseline_policy,
 )
 from torchdh.baselines.policies import MEASUREMENTS, PID_STATE_KEYS, PIDPolicy, WaterCurvePolicy
@@ -19,11 +19,11 @@ __all__ = [
     "PIDPolicy",
     "PSOResult",
     "WaterCurvePolicy",
-    "baseline_cache_path",
+    "baseline_config",
     "episode_cost",
+    "fit_baseline",
     "fit_pid",
     "fit_water_curve",
-    "load_or_fit_baseline",
     "make_baseline_policy",
     "particle_swarm",
 ]

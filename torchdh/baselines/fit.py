@@ -1,4 +1,4 @@
-"""Fit the baselines with the batched PSO, cache them, and turn them into policies.
+"""Fit the baselines with the batched PSO and turn the fits into policies.
 
 Cost of a candidate (paper, section 2.3): ``sum_t -r_t`` over the controlled hours of the
 training-city seasons (mean over seasons), ``r_t = -sum_j |Tin_j - target|``, K h.
@@ -7,15 +7,14 @@ particle p on season s (``sampling="cycle"``), and every row warms up under its 
 
 Configs: ``conf/baseline/water_curve.yaml``, ``conf/baseline/pid.yaml``, composed as
 ``baselines.water_curve`` and ``baselines.pid`` (``- baseline@baselines.water_curve: water_curve``
-in a primary config's defaults). Results are cached as JSON under
-``<cache>/baselines/<name>/<config hash>.json`` (:func:`load_or_fit_baseline`).
+in a primary config's defaults). The fits are pure functions of the config and the resolved
+artifacts they run on (:class:`torchdh.envs.EnvArtifacts`); caching them is the artifact
+stage's job (:func:`torchdh.artifacts.load_or_fit_baseline`).
 """
 
 from __future__ import annotations
 
-import json
 import time
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -23,14 +22,15 @@ from torchrl.envs import TransformedEnv
 
 from torchdh.baselines.policies import PIDPolicy, WaterCurvePolicy
 from torchdh.baselines.pso import PSOResult, particle_swarm
-from torchdh.utils.io import atomic_write_json, cache_root, config_hash, to_plain
+from torchdh.envs import EnvArtifacts, make_env, resolve_baseline_curve, resolve_cities, supply_temp_bounds
+from torchdh.utils.io import to_plain
 
 __all__ = [
     "BASELINES",
+    "baseline_config",
+    "fit_baseline",
     "fit_water_curve",
     "fit_pid",
-    "load_or_fit_baseline",
-    "baseline_cache_path",
     "make_baseline_policy",
     "episode_cost",
 ]
@@ -38,7 +38,8 @@ __all__ = [
 BASELINES = ("water_curve", "pid")
 
 
-def _bcfg(cfg: Any, name: str) -> Any:
+def baseline_config(cfg: Any, name: str) -> Any:
+    """The ``baselines.<name>`` node of the config (conf/baseline/<name>.yaml)."""
     if name not in BASELINES:
         raise ValueError(f"unknown baseline {name!r}; known: {BASELINES}")
     node = cfg.get("baselines", None)
@@ -50,41 +51,9 @@ def _bcfg(cfg: Any, name: str) -> Any:
     return node[name]
 
 
-def _fit_key(cfg: Any, name: str) -> dict[str, Any]:
-    """Everything a fit depends on (its cache key)."""
-    from torchdh.envs.factory import supply_temp_bounds
-
-    bcfg = _bcfg(cfg, name)
-    env = cfg.env
-    key = {
-        "baseline": to_plain(bcfg),
-        "env": {
-            "warmup_hours": int(env.warmup_hours),
-            "control_hours": int(env.control_hours),
-            "supply_temp_bounds": supply_temp_bounds(env),
-            "mass_flow": float(env.mass_flow),
-        },
-        "reward": to_plain(cfg.reward),
-        "weather": to_plain(cfg.weather),
-        "building": to_plain(cfg.building),
-    }
-    if str(bcfg.backend) == "surrogate":
-        key["surrogate"] = to_plain(cfg.surrogate)
-    if name == "pid" and str(bcfg.feedforward) == "water_curve":
-        curve = load_or_fit_baseline(cfg, "water_curve")
-        key["water_curve"] = [curve["alpha"], curve["beta"]]
-    return key
-
-
-def baseline_cache_path(cfg: Any, name: str) -> Path:
-    """Where the fitted ``name`` for this config is cached."""
-    paths = cfg.get("paths", None)
-    return cache_root(paths) / "baselines" / name / f"{config_hash(_fit_key(cfg, name))}.json"
-
-
-def _swarm_env(cfg: Any, bcfg: Any, n_particles: int, curve: torch.Tensor | tuple[float, float]) -> TransformedEnv:
-    from torchdh.envs.factory import make_env, resolve_cities
-
+def _swarm_env(
+    cfg: Any, artifacts: EnvArtifacts, bcfg: Any, n_particles: int, curve: torch.Tensor | tuple[float, float]
+) -> TransformedEnv:
     cities = resolve_cities(bcfg.seasons.cities)
     seeds = [int(s) for s in bcfg.seasons.seeds]
     n_seasons = len(cities) * len(seeds) if len(seeds) != len(cities) else len(cities)
@@ -92,6 +61,7 @@ def _swarm_env(cfg: Any, bcfg: Any, n_particles: int, curve: torch.Tensor | tupl
         curve = curve.repeat_interleave(n_seasons, 0)
     return make_env(
         cfg,
+        artifacts,
         backend=str(bcfg.backend),
         action_mode="absolute",
         batch_size=n_particles * n_seasons,
@@ -139,18 +109,20 @@ def _pso_kwargs(bcfg: Any) -> dict[str, Any]:
     )
 
 
-def fit_water_curve(cfg: Any, progress: bool = True) -> dict[str, Any]:
-    """PSO over (alpha, beta) of ``Ts = clip(alpha + beta To)``; returns the fit record."""
-    from torchdh.envs.factory import supply_temp_bounds
+def fit_water_curve(cfg: Any, artifacts: EnvArtifacts, progress: bool = True) -> dict[str, Any]:
+    """PSO over (alpha, beta) of ``Ts = clip(alpha + beta To)``; returns the fit record.
 
-    bcfg = _bcfg(cfg, "water_curve")
+    ``artifacts.surrogate`` is needed when ``baselines.water_curve.backend`` is ``surrogate``;
+    every particle warms up under its own curve, so no fitted curve is needed.
+    """
+    bcfg = baseline_config(cfg, "water_curve")
     low, high = supply_temp_bounds(cfg.env)
     kw = _pso_kwargs(bcfg)
     P = kw["n_particles"]
     names = ["alpha", "beta"]
     lower = [float(bcfg.bounds[n][0]) for n in names]
     upper = [float(bcfg.bounds[n][1]) for n in names]
-    env = _swarm_env(cfg, bcfg, P, torch.zeros(P, 2))
+    env = _swarm_env(cfg, artifacts, bcfg, P, torch.zeros(P, 2))
     S = env.batch_size[0] // P
 
     def cost_fn(x: torch.Tensor) -> torch.Tensor:
@@ -168,28 +140,27 @@ def fit_water_curve(cfg: Any, progress: bool = True) -> dict[str, Any]:
     return _result("water_curve", params, pso, bcfg, seconds, env.base_env.n_rooms, env.base_env.control_hours)
 
 
-def fit_pid(cfg: Any, progress: bool = True) -> dict[str, Any]:
+def fit_pid(cfg: Any, artifacts: EnvArtifacts, progress: bool = True) -> dict[str, Any]:
     """PSO over the PID gains (and the bias without feed-forward); returns the fit record.
 
-    With ``feedforward: water_curve`` the PID trims the fitted water curve and the swarm
-    starts with the all-zero gains (the curve itself) as one particle, so on the fit
-    seasons the tuned PID is never worse than the curve.
+    With ``feedforward: water_curve`` the PID trims the fitted water curve
+    (``artifacts.water_curve``) and the swarm starts with the all-zero gains (the curve
+    itself) as one particle, so on the fit seasons the tuned PID is never worse than the
+    curve. With ``feedforward: constant`` the seasons still warm up under ``env.baseline_curve``.
     """
-    from torchdh.envs.factory import supply_temp_bounds
-
-    bcfg = _bcfg(cfg, "pid")
+    bcfg = baseline_config(cfg, "pid")
     low, high = supply_temp_bounds(cfg.env)
     kw = _pso_kwargs(bcfg)
     P = kw["n_particles"]
     feedforward = str(bcfg.feedforward)
     if feedforward == "water_curve":
-        fit = load_or_fit_baseline(cfg, "water_curve")
-        curve = (float(fit["alpha"]), float(fit["beta"]))
+        if artifacts.water_curve is None:
+            raise ValueError("baselines.pid.feedforward=water_curve needs the fitted water curve: "
+                             "pass EnvArtifacts(water_curve=(alpha, beta)) (torchdh.artifacts.prepare does)")
+        curve = tuple(float(v) for v in artifacts.water_curve)
         names = ["kp", "ki", "kd"]
         initial = torch.zeros(1, 3)
     elif feedforward == "constant":
-        from torchdh.envs.factory import resolve_baseline_curve
-
         curve = None
         names = ["kp", "ki", "kd", "bias"]
         initial = None
@@ -199,8 +170,8 @@ def fit_pid(cfg: Any, progress: bool = True) -> dict[str, Any]:
     upper = [float(bcfg.bounds[n][1]) for n in names]
     if initial is not None:
         initial = torch.maximum(initial, torch.tensor(lower))
-    warm_curve = curve if curve is not None else resolve_baseline_curve(cfg)
-    env = _swarm_env(cfg, bcfg, P, warm_curve)
+    warm_curve = curve if curve is not None else resolve_baseline_curve(cfg, artifacts)
+    env = _swarm_env(cfg, artifacts, bcfg, P, warm_curve)
     env.append_transform(PIDPolicy.primer())
     S = env.batch_size[0] // P
 
@@ -224,36 +195,21 @@ def fit_pid(cfg: Any, progress: bool = True) -> dict[str, Any]:
     return _result("pid", params, pso, bcfg, seconds, env.base_env.n_rooms, env.base_env.control_hours)
 
 
-def load_or_fit_baseline(cfg: Any, name: str, progress: bool | None = None) -> dict[str, Any]:
-    """The fitted baseline ``name`` (``water_curve`` | ``pid``) for this config, fitted once.
-
-    ``progress`` (the PSO's progress bar) defaults to the root config's ``progress`` (true).
-
-    Returns the fit record: the parameters (``alpha``, ``beta``; or ``kp``, ``ki``, ``kd``
-    and the feed-forward curve), ``cost`` and ``cost_history`` (K h per season),
-    ``fit_seconds``. Cached under :func:`baseline_cache_path`, keyed by the hash of every
-    config value the fit depends on.
-    """
-    path = baseline_cache_path(cfg, name)
-    if path.exists():
-        return json.loads(path.read_text())
-    if progress is None:
-        progress = bool(cfg.get("progress", True))
-    record = fit_water_curve(cfg, progress) if name == "water_curve" else fit_pid(cfg, progress)
-    record["config"] = _fit_key(cfg, name)
-    atomic_write_json(path, record)
-    return record
+def fit_baseline(cfg: Any, name: str, artifacts: EnvArtifacts, progress: bool = True) -> dict[str, Any]:
+    """Fit the baseline ``name`` (``water_curve`` | ``pid``): :func:`fit_water_curve` or :func:`fit_pid`."""
+    if name == "water_curve":
+        return fit_water_curve(cfg, artifacts, progress)
+    if name == "pid":
+        return fit_pid(cfg, artifacts, progress)
+    raise ValueError(f"unknown baseline {name!r}; known: {BASELINES}")
 
 
-def make_baseline_policy(cfg: Any, name: str, fit: dict[str, Any] | None = None):
-    """The fitted baseline as a policy, and the transforms its environment needs.
+def make_baseline_policy(cfg: Any, name: str, fit: dict[str, Any]):
+    """The fitted baseline (its fit record) as a policy, and the transforms its environment needs.
 
-    Returns ``(policy, transforms)``: run it on ``make_env(cfg, action_mode="absolute")``
+    Returns ``(policy, transforms)``: run it on ``make_env(cfg, artifacts, action_mode="absolute")``
     with every transform of the list appended (the PID's state primer).
     """
-    from torchdh.envs.factory import supply_temp_bounds
-
-    fit = fit if fit is not None else load_or_fit_baseline(cfg, name)
     low, high = supply_temp_bounds(cfg.env)
     if name == "water_curve":
         return WaterCurvePolicy(fit["alpha"], fit["beta"], low, high), []

@@ -14,7 +14,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import TensorDictPrimer
 
-from torchdh.envs.transforms import SETPOINT_KEY, water_curve
+from torchdh.supply import SETPOINT_KEY, water_curve
 
 __all__ = ["WaterCurvePolicy", "PIDPolicy", "PID_STATE_KEYS", "MEASUREMENTS"]
 

@@ -4,6 +4,9 @@ from torchdh.envs.backends import BACKENDS, PhysicsBackend, SurrogateBackend
 from torchdh.envs.district_heating import RAW_OBSERVATION_KEYS, DistrictHeatingEnv
 from torchdh.envs.factory import (
     ACTION_MODES,
+    EnvArtifacts,
+    MissingArtifactError,
+    resolve_action_mode,
     action_offsets,
     make_backend,
     make_env,
@@ -14,17 +17,16 @@ from torchdh.envs.factory import (
     targets_by_hour,
 )
 from torchdh.envs.transforms import (
-    SETPOINT_KEY,
     FixedScaling,
     History,
     HourEncoding,
     OffsetAction,
     TargetReward,
     target_schedule,
-    water_curve,
 )
+from torchdh.supply import SETPOINT_KEY, water_curve
 
-#: Gymnasium id of the adapter (:class:`torchdh.envs.gym.DistrictHeatingGymEnv`).
+#: Gymnasium id of the adapter (:class:`torchdh.gym.DistrictHeatingGymEnv`).
 GYM_ID = "torchdh/DistrictHeating-v0"
 
 
@@ -33,7 +35,7 @@ def register_gym() -> None:
     import gymnasium
 
     if GYM_ID not in gymnasium.registry:
-        gymnasium.register(id=GYM_ID, entry_point="torchdh.envs.gym:DistrictHeatingGymEnv")
+        gymnasium.register(id=GYM_ID, entry_point="torchdh.gym:DistrictHeatingGymEnv")
 
 
 try:  # gymnasium is an optional dependency
@@ -48,6 +50,8 @@ __all__ = [
     "RAW_OBSERVATION_KEYS",
     "SETPOINT_KEY",
     "DistrictHeatingEnv",
+    "EnvArtifacts",
+    "MissingArtifactError",
     "FixedScaling",
     "History",
     "HourEncoding",
@@ -60,6 +64,7 @@ __all__ = [
     "make_env",
     "make_weather_pool",
     "register_gym",
+    "resolve_action_mode",
     "resolve_baseline_curve",
     "resolve_cities",
     "supply_temp_bounds",

@@ -31,7 +31,7 @@ from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from torchdh.envs.backends import Backend
-from torchdh.envs.transforms import SETPOINT_KEY, water_curve
+from torchdh.supply import SETPOINT_KEY, water_curve
 
 __all__ = ["DistrictHeatingEnv", "RAW_OBSERVATION_KEYS", "SAMPLING"]
 

@@ -1,14 +1,18 @@
-"""Build the environment from the config: backend, weather pool, transforms.
+"""Build the environment from the config and the resolved artifacts: backend, weather pool, transforms.
 
-``make_env(cfg)`` reads the composed root config: ``cfg.env`` (conf/env), ``cfg.reward``
-(conf/reward), ``cfg.building`` and ``cfg.weather`` (shared groups), ``cfg.surrogate`` (for the
-surrogate backend), ``cfg.baselines.water_curve`` (when ``env.baseline_curve: fitted``).
+``make_env(cfg, artifacts)`` is pure: it reads the composed root config (``cfg.env``,
+``cfg.reward``, ``cfg.building``, ``cfg.weather``, and ``cfg.agent.action_mode`` when an agent
+is composed) and the artifacts it is given (:class:`EnvArtifacts`: the fitted surrogate, the
+fitted water curve). It never fits anything: an artifact it needs and was not given raises
+:class:`MissingArtifactError` naming the stage to call (:func:`torchdh.artifacts.prepare`).
 Keyword arguments override single config values (the PSO fit and the evaluation use them).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -22,6 +26,9 @@ from torchdh.utils.io import config_hash, to_plain
 
 __all__ = [
     "ACTION_MODES",
+    "EnvArtifacts",
+    "MissingArtifactError",
+    "resolve_action_mode",
     "make_env",
     "make_backend",
     "make_weather_pool",
@@ -36,6 +43,28 @@ __all__ = [
 ACTION_MODES = ("incremental", "residual", "absolute")
 
 _BACKEND_CACHE: dict[str, Any] = {}
+
+
+class MissingArtifactError(RuntimeError):
+    """An environment needs an artifact (the surrogate, the fitted water curve) it was not given."""
+
+
+@dataclass(frozen=True)
+class EnvArtifacts:
+    """What :func:`make_env` needs already built (the artifact stage, :mod:`torchdh.artifacts`).
+
+    Attributes:
+        surrogate: the fitted surrogate for ``backend="surrogate"``: a checkpoint path or a
+            :class:`torchdh.surrogate.Surrogate`; None when only the physics backend is used.
+        water_curve: the fitted water curve ``(alpha, beta)`` (C, K/K) for
+            ``env.baseline_curve: fitted``; None when the config gives ``[alpha, beta]``.
+    """
+
+    surrogate: Any = None
+    water_curve: tuple[float, float] | None = None
+
+
+_NO_ARTIFACTS = EnvArtifacts()
 _WEATHER_CACHE: dict[str, TensorDictBase] = {}
 
 
@@ -97,8 +126,8 @@ def make_weather_pool(cfg: Any, cities: Sequence[str], seeds: Sequence[int]) -> 
     return _WEATHER_CACHE[key]
 
 
-def make_backend(cfg: Any, name: str) -> PhysicsBackend | SurrogateBackend:
-    """The ``physics`` (cfg.building) or ``surrogate`` (cfg.surrogate) backend, cached per config."""
+def make_backend(cfg: Any, name: str, artifacts: EnvArtifacts = _NO_ARTIFACTS) -> PhysicsBackend | SurrogateBackend:
+    """The ``physics`` (from cfg.building) or ``surrogate`` (``artifacts.surrogate``) backend, cached."""
     if name not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {name!r}")
     if name == "physics":
@@ -108,28 +137,52 @@ def make_backend(cfg: Any, name: str) -> PhysicsBackend | SurrogateBackend:
 
             _BACKEND_CACHE[key] = PhysicsBackend(BuildingModel.from_config(to_plain(cfg.building)))
         return _BACKEND_CACHE[key]
-    from torchdh.surrogate import load_surrogate
-    from torchdh.surrogate.api import load_or_fit_surrogate
+    surrogate = artifacts.surrogate
+    if surrogate is None:
+        raise MissingArtifactError(
+            "the surrogate backend needs a fitted surrogate and none was given: run the artifact stage "
+            "first, artifacts = torchdh.artifacts.prepare(cfg, backends=['surrogate']), and pass "
+            "make_env(cfg, artifacts.env) (or fit it with `python fit_surrogate.py`)"
+        )
+    if isinstance(surrogate, (str, Path)):
+        from torchdh.surrogate import load_surrogate
 
-    path = load_or_fit_surrogate(cfg)
-    key = f"surrogate-{path}"
-    if key not in _BACKEND_CACHE:
-        _BACKEND_CACHE[key] = SurrogateBackend(load_surrogate(path))
-    return _BACKEND_CACHE[key]
+        key = f"surrogate-{Path(surrogate).resolve()}"
+        if key not in _BACKEND_CACHE:
+            _BACKEND_CACHE[key] = SurrogateBackend(load_surrogate(surrogate))
+        return _BACKEND_CACHE[key]
+    return SurrogateBackend(surrogate)
 
 
-def resolve_baseline_curve(cfg: Any) -> tuple[float, float]:
-    """``env.baseline_curve``: ``fitted`` (the cached PSO water curve) or ``[alpha, beta]``."""
+def resolve_baseline_curve(cfg: Any, artifacts: EnvArtifacts = _NO_ARTIFACTS) -> tuple[float, float]:
+    """``env.baseline_curve``: ``fitted`` (``artifacts.water_curve``) or ``[alpha, beta]``, (C, K/K)."""
     spec = _get(cfg, "env.baseline_curve")
     if isinstance(spec, str):
         if spec != "fitted":
             raise ValueError(f"env.baseline_curve must be 'fitted' or [alpha, beta], got {spec!r}")
-        from torchdh.baselines import load_or_fit_baseline
-
-        fit = load_or_fit_baseline(cfg, "water_curve")
-        return float(fit["alpha"]), float(fit["beta"])
+        if artifacts.water_curve is None:
+            raise MissingArtifactError(
+                "env.baseline_curve=fitted needs the fitted water curve and none was given: run the artifact "
+                "stage first, artifacts = torchdh.artifacts.prepare(cfg), and pass make_env(cfg, artifacts.env) "
+                "(or set env.baseline_curve=[alpha,beta])"
+            )
+        alpha, beta = artifacts.water_curve
+        return float(alpha), float(beta)
     alpha, beta = (float(v) for v in to_plain(spec))
     return alpha, beta
+
+
+def resolve_action_mode(cfg: Any) -> str:
+    """The composed agent's ``agent.action_mode`` (the one place it is stated), else ``absolute``.
+
+    Without an agent in the config the policies are baselines that write the supply
+    temperature themselves (no action transform).
+    """
+    agent = cfg.get("agent", None) if hasattr(cfg, "get") else None
+    mode = str(agent["action_mode"]) if agent is not None and "action_mode" in agent else "absolute"
+    if mode not in ACTION_MODES:
+        raise ValueError(f"agent.action_mode must be one of {ACTION_MODES}, got {mode!r}")
+    return mode
 
 
 def _season_list(seasons_cfg: Mapping[str, Any], cities: str | Sequence[str] | None, seeds: Sequence[int] | None):
@@ -147,6 +200,7 @@ def _season_list(seasons_cfg: Mapping[str, Any], cities: str | Sequence[str] | N
 
 def make_env(
     cfg: Any,
+    artifacts: EnvArtifacts = _NO_ARTIFACTS,
     *,
     backend: str | None = None,
     action_mode: str | None = None,
@@ -162,9 +216,12 @@ def make_env(
 
     Args:
         cfg: the composed root config (see the module docstring).
+        artifacts: the resolved artifacts (:func:`torchdh.artifacts.prepare` returns them as
+            ``.env``); needed for the surrogate backend and ``env.baseline_curve: fitted``.
         backend: ``surrogate`` | ``physics`` (default ``env.backend``).
         action_mode: ``incremental`` (Agent 1) | ``residual`` (Agent 2) | ``absolute``
-            (no action transform; baselines write ``supply_temp_setpoint``). Default ``env.action_mode``.
+            (no action transform; baselines write ``supply_temp_setpoint``). Default: the
+            composed agent's ``agent.action_mode``, ``absolute`` without an agent.
         batch_size: B (default ``env.batch_size``).
         cities, seeds: the weather pool, default ``env.seasons`` (``cities`` may be
             ``"train"``, ``"test"``, a name or a list). With seeds of the same length as the
@@ -177,18 +234,18 @@ def make_env(
     """
     env_cfg = _get(cfg, "env")
     backend = backend or str(env_cfg["backend"])
-    action_mode = action_mode or str(env_cfg["action_mode"])
+    action_mode = action_mode or resolve_action_mode(cfg)
     if action_mode not in ACTION_MODES:
-        raise ValueError(f"env.action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
+        raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
     batch = int(batch_size if batch_size is not None else env_cfg["batch_size"])
     seasons_cfg = env_cfg["seasons"]
     names, season_seeds = _season_list(seasons_cfg, cities, seeds)
     pool = make_weather_pool(cfg, names, season_seeds)
     if baseline_curve is None:
-        baseline_curve = resolve_baseline_curve(cfg)
+        baseline_curve = resolve_baseline_curve(cfg, artifacts)
     low, high = supply_temp_bounds(env_cfg)
     base = DistrictHeatingEnv(
-        make_backend(cfg, backend),
+        make_backend(cfg, backend, artifacts),
         pool,
         batch_size=batch,
         mass_flow=float(env_cfg["mass_flow"]),

@@ -20,20 +20,16 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite, OneHot, Unbounded
 from torchrl.envs import Compose, ObservationNorm, Transform
 
+from torchdh.supply import SETPOINT_KEY
+
 __all__ = [
-    "SETPOINT_KEY",
     "TargetReward",
     "HourEncoding",
     "FixedScaling",
     "History",
     "OffsetAction",
     "target_schedule",
-    "water_curve",
 ]
-
-#: Key the base environment reads: the supply temperature to apply this hour, C.
-SETPOINT_KEY = "supply_temp_setpoint"
-
 
 def target_schedule(
     day_target: float, night_target: float, day_start_hour: int, day_end_hour: int
@@ -50,17 +46,6 @@ def target_schedule(
     else:  # a day window across midnight
         day = (hours >= day_start_hour) | (hours < day_end_hour)
     return torch.where(day, torch.tensor(float(day_target)), torch.tensor(float(night_target)))
-
-
-def water_curve(
-    outdoor_temp: torch.Tensor,
-    alpha: float | torch.Tensor,
-    beta: float | torch.Tensor,
-    low: float,
-    high: float,
-) -> torch.Tensor:
-    """The linear water curve ``clip(alpha + beta * To, low, high)``, C."""
-    return (alpha + beta * outdoor_temp).clamp(low, high)
 
 
 class TargetReward(Transform):

@@ -89,16 +89,16 @@ def transfer_experiment(cfg: DictConfig, init_from: str | Path, csv_path: str | 
 
 
 def main(argv: Sequence[str]) -> dict[str, Any]:
-    from torchdh.config import compose
+    from torchdh.config import compose_config
 
     args = dict(a.split("=", 1) for a in argv if a.split("=", 1)[0] in ("init_from", "out", "n_seasons"))
     overrides = [a for a in argv if a.split("=", 1)[0] not in ("init_from", "out", "n_seasons")]
     if not any(o.startswith("paths.cache_dir=") for o in overrides):  # no Hydra run here to resolve the default
         overrides.insert(0, f"paths.cache_dir={os.environ.get('TORCHDH_CACHE', Path.cwd() / '.cache' / 'torchdh')}")
-    base = compose("fit_surrogate", overrides)
+    base = compose_config(config_name="fit_surrogate", overrides=overrides)
     csv_dir = Path(args.get("out", "transfer.json")).resolve().parent
     csv_path, site = export_simulated_building(base, csv_dir / "target_building.csv", n_seasons=int(args.get("n_seasons", 2)))
-    cfg = compose("fit_surrogate", ["data=measured", f"data.path={csv_path}", *overrides])
+    cfg = compose_config(config_name="fit_surrogate", overrides=["data=measured", f"data.path={csv_path}", *overrides])
     results = transfer_experiment(cfg, args["init_from"], csv_path, site, progress=True)
     atomic_write_json(args.get("out", "transfer.json"), results)
     print(results)

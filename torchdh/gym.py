@@ -2,17 +2,19 @@
 
     import gymnasium as gym
     import torchdh.envs  # registers the id
-    env = gym.make("torchdh/DistrictHeating-v0", overrides=["env.action_mode=residual"])
+    env = gym.make("torchdh/DistrictHeating-v0", overrides=["agent=residual"])
 
 One episode = one heating season (warm-up inside ``reset``, then ``env.control_hours``
 steps, the last one ``truncated``). Observation: the flattened 24-hour history
 ``observation`` of the TorchRL environment (float32, ``(25 * F,)``); action:
 ``Discrete(len(env.action_offsets))`` = 13, the index into ``env.action_offsets``
-(incremental or residual per ``env.action_mode``). ``info`` carries the raw
+(incremental or residual per ``agent.action_mode``). ``info`` carries the raw
 ``supply_temp``, ``indoor_temp``, ``outdoor_temp`` and ``return_temp`` of the new hour.
 
 The TorchRL environment underneath has batch size 1; the config is composed from
-``conf/evaluate.yaml`` with ``overrides``. For speed a step calls the same transform chain
+``conf/train.yaml`` with ``overrides``, and the artifacts it needs (the surrogate for
+``env.backend=surrogate``, the fitted water curve) are prepared on construction, as an app
+would (:func:`torchdh.artifacts.prepare`), unless ``artifacts`` are given. For speed a step calls the same transform chain
 and base-env step that ``TransformedEnv.step`` calls (``transform.inv`` -> ``base_env._step``
 -> ``transform._step``) without the generic TorchRL bookkeeping around them (spec checks,
 ``step_mdp``); ``fast=False`` goes through ``env.step`` instead (a test checks both agree).
@@ -28,8 +30,9 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from torchdh.envs.config import compose_config
-from torchdh.envs.factory import action_offsets, make_env
+from torchdh.artifacts import prepare
+from torchdh.config import compose_config
+from torchdh.envs import EnvArtifacts, action_offsets, make_env, resolve_action_mode
 
 __all__ = ["DistrictHeatingGymEnv"]
 
@@ -38,22 +41,26 @@ class DistrictHeatingGymEnv(gymnasium.Env):
     """Gymnasium view of :class:`~torchdh.envs.DistrictHeatingEnv` (B = 1, discrete actions).
 
     Args:
-        overrides: Hydra overrides of ``conf/evaluate.yaml`` (e.g. ``["env.backend=physics"]``).
+        overrides: Hydra overrides of ``conf/train.yaml`` (e.g. ``["env.backend=physics", "agent=residual"]``).
         cfg: a composed config instead of ``overrides``.
+        artifacts: the resolved artifacts (default: prepared from the config).
         fast: step the transforms and the base env directly (default) or via ``env.step``.
     """
 
     metadata = {"render_modes": []}
 
-    def __init__(self, overrides: Sequence[str] = (), cfg: Any = None, fast: bool = True):
+    def __init__(self, overrides: Sequence[str] = (), cfg: Any = None, artifacts: EnvArtifacts | None = None,
+                 fast: bool = True):
         super().__init__()
         torch.set_num_threads(1)
-        self.cfg = cfg if cfg is not None else compose_config(overrides)
-        mode = str(self.cfg.env.action_mode)
+        self.cfg = cfg if cfg is not None else compose_config(overrides, config_name="train")
+        mode = resolve_action_mode(self.cfg)
         if mode == "absolute":
-            raise ValueError("the Gymnasium adapter exposes the discrete agent actions: use "
-                             "env.action_mode=incremental or residual")
-        self.env = make_env(self.cfg, batch_size=1)
+            raise ValueError("the Gymnasium adapter exposes the discrete agent actions: compose an agent "
+                             "(agent=incremental or agent=residual)")
+        if artifacts is None:
+            artifacts = prepare(self.cfg, backends=[str(self.cfg.env.backend)]).env
+        self.env = make_env(self.cfg, artifacts, batch_size=1)
         self.n_actions = len(action_offsets(self.cfg.env))
         obs_dim = int(self.env.observation_spec["observation"].shape[-1])
         self.action_space = spaces.Discrete(self.n_actions)

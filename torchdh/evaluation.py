@@ -1,0 +1,237 @@
+"""The evaluation protocol (paper, Table 1): policies on the test city's seasons, on each backend.
+
+``evaluation.num_seasons`` (default 5) test seasons (city ``evaluation.city``, weather seeds
+``evaluation.seed`` + 0, 1, ...) run as one batch; each metric is the mean over them and
+``results["per_season"]`` keeps the values (``num_seasons=1``: the paper's protocol). The
+energy gain is relative to the water curve, season by season, on the same backend, whatever
+the order of ``policies``.
+
+Results schema: ``{"policies": {NAME: {BACKEND: {mae, std, energy_kwh, energy_gain_pct,
+co2_saved_g_m2, discomfort_kh}}}, "per_season": {same, lists}, "baselines": {NAME: fit record},
+"evaluation": {the evaluation config, "seeds": [...]}}``. Rollouts of the first season go to
+``OUT/rollouts/NAME-BACKEND.pt``.
+
+Extra policies come as :class:`AgentSpec` (``run_evaluation(cfg, artifacts, extra={...})``) or
+from the config (``agents.NAME.{loader, checkpoint, action_mode}``, :func:`agents_from_config`).
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from torchdh import metrics
+from torchdh.artifacts import Artifacts
+from torchdh.baselines import BASELINES, make_baseline_policy
+from torchdh.envs import BACKENDS, make_env
+from torchdh.utils.io import to_plain
+
+__all__ = [
+    "REFERENCE",
+    "AgentSpec",
+    "agents_from_config",
+    "evaluation_backends",
+    "evaluation_policies",
+    "evaluation_seeds",
+    "run_evaluation",
+]
+
+#: The policy every energy gain is relative to.
+REFERENCE = "water_curve"
+#: The loader of torchdh's own agent files, whose action mode is read from the file.
+TORCHDH_LOADER = "torchdh.agents:load_policy"
+
+
+@dataclass
+class AgentSpec:
+    """A policy to evaluate besides the baselines: its action mode and a factory ``env -> policy``."""
+
+    action_mode: str
+    make_policy: Callable[[Any], Any]
+
+
+def _load_callable(path: str) -> Callable[..., Any]:
+    module, _, name = path.replace(":", ".").rpartition(".")
+    if not module:
+        raise ValueError(f"agent loader must be 'package.module:function', got {path!r}")
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as err:
+        raise ValueError(f"cannot load the agent loader {path!r}: {err}") from err
+
+
+def agents_from_config(cfg: Any) -> dict[str, AgentSpec]:
+    """``cfg.agents``: NAME -> {loader, checkpoint, action_mode} as :class:`AgentSpec`.
+
+    For torchdh's own loader the action mode is read from the agent file (an explicit
+    ``action_mode`` that disagrees with it is refused); a custom loader must state it.
+    """
+    specs: dict[str, AgentSpec] = {}
+    for name, node in (cfg.get("agents") or {}).items():
+        missing = [k for k in ("loader", "checkpoint") if k not in node]
+        if missing:
+            raise KeyError(f"agents.{name} needs {missing} (loader: 'pkg.module:function', checkpoint: PATH)")
+        loader = _load_callable(str(node.loader))
+        checkpoint = str(node.checkpoint)
+        stated = node.get("action_mode", None)
+        if str(node.loader).replace(".load_policy", ":load_policy") == TORCHDH_LOADER:
+            from torchdh.agents import load_agent_file
+
+            saved = str(load_agent_file(checkpoint)["action_mode"])
+            if stated is not None and str(stated) != saved:
+                raise ValueError(
+                    f"agents.{name}.action_mode={stated} but {checkpoint} was trained as {saved!r}: "
+                    "drop the override (the mode is read from the file)"
+                )
+            mode = saved
+        elif stated is None:
+            raise KeyError(f"agents.{name} uses the custom loader {node.loader}: state agents.{name}.action_mode")
+        else:
+            mode = str(stated)
+        specs[str(name)] = AgentSpec(mode, lambda env, _l=loader, _c=checkpoint: _l(_c, env=env, cfg=cfg))
+    return specs
+
+
+def evaluation_backends(cfg: Any) -> list[str]:
+    """``backend``: ``physics`` | ``surrogate`` | ``both`` as a list of backends."""
+    choice = str(cfg.backend)
+    if choice == "both":
+        return list(BACKENDS)
+    if choice not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS} or 'both', got {choice!r}")
+    return [choice]
+
+
+def evaluation_seeds(cfg: Any) -> list[int]:
+    """The test seasons' weather seeds: ``evaluation.seed`` + 0 .. ``evaluation.num_seasons`` - 1."""
+    ev = cfg.evaluation
+    count = int(ev.num_seasons)
+    if count < 1:
+        raise ValueError(f"evaluation.num_seasons must be >= 1, got {count}")
+    return [int(ev.seed) + i for i in range(count)]
+
+
+def evaluation_policies(cfg: Any) -> list[str]:
+    """The baselines to evaluate (``policies``), the reference among them whether listed or not."""
+    names = [str(n) for n in cfg.policies]
+    unknown = [n for n in names if n not in BASELINES]
+    if unknown:
+        raise ValueError(f"policies {unknown} are not baselines ({BASELINES}); agents go in agents.NAME")
+    return names if REFERENCE in names else [REFERENCE, *names]
+
+
+def _test_env(cfg: Any, artifacts: Artifacts, backend: str, action_mode: str, history: bool):
+    """The test city's seasons stepping together, one per batch row (row b: seed + b)."""
+    seeds = evaluation_seeds(cfg)
+    return make_env(
+        cfg,
+        artifacts.env,
+        backend=backend,
+        action_mode=action_mode,
+        batch_size=len(seeds),
+        cities=[str(cfg.evaluation.city)] * len(seeds),
+        seeds=seeds,
+        sampling="cycle",
+        history=history,
+    )
+
+
+def _rollout(env: Any, policy: Any):
+    with torch.no_grad():
+        return env.rollout(env.base_env.control_hours, policy, break_when_any_done=False, auto_reset=True)
+
+
+def _series(rollout: Any) -> dict[str, torch.Tensor]:
+    """The hourly series of the first test season (batch row 0), as the figures read them."""
+    nxt = rollout["next"]
+    return {
+        "outdoor_temp": rollout["outdoor_temp"][0, :, 0],
+        "supply_temp": nxt["supply_temp"][0, :, 0],
+        "return_temp": nxt["return_temp"][0, :, 0],
+        "indoor_temp": nxt["indoor_temp"][0],
+        "target_temp": nxt["target_temp"][0, :, 0],
+        "hour_of_day": rollout["hour_of_day"][0, :, 0],
+        "reward": nxt["reward"][0, :, 0],
+    }
+
+
+def _policy_runs(cfg: Any, artifacts: Artifacts, backend: str, baselines: list[str],
+                 agents: Mapping[str, AgentSpec]) -> list[tuple[str, Any, Any]]:
+    """``(name, env, policy)`` for every baseline and agent on ``backend``."""
+    runs: list[tuple[str, Any, Any]] = []
+    for name in baselines:
+        env = _test_env(cfg, artifacts, backend, "absolute", history=False)
+        policy, transforms = make_baseline_policy(cfg, name, artifacts.baselines[name])
+        for transform in transforms:
+            env.append_transform(transform)
+        runs.append((name, env, policy))
+    for name, spec in agents.items():
+        env = _test_env(cfg, artifacts, backend, spec.action_mode, history=True)
+        runs.append((name, env, spec.make_policy(env)))
+    return runs
+
+
+def _season_metrics(cfg: Any, rollout: Any, energy: torch.Tensor, reference: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The six metrics of one policy, one value per test season."""
+    band = cfg.evaluation.comfort_band
+    gain = metrics.energy_gain_pct(energy, reference)
+    return {
+        "mae": metrics.mae(rollout),
+        "std": metrics.error_std(rollout),
+        "energy_kwh": energy,
+        "energy_gain_pct": gain,
+        "co2_saved_g_m2": metrics.co2_saved_g_m2(gain),
+        "discomfort_kh": metrics.thermal_discomfort_kh(rollout, float(band.below), float(band.above)),
+    }
+
+
+def run_evaluation(
+    cfg: Any,
+    artifacts: Artifacts,
+    extra: Mapping[str, AgentSpec] | None = None,
+    out_dir: str | Path | None = None,
+) -> dict[str, Any]:
+    """Roll out the baselines and agents on the test seasons; returns the results mapping.
+
+    ``artifacts`` come from :func:`torchdh.artifacts.prepare` with the evaluation backends and
+    the baselines of :func:`evaluation_policies`.
+    """
+    baselines = evaluation_policies(cfg)
+    missing = [n for n in baselines if n not in artifacts.baselines]
+    if missing:
+        raise ValueError(f"the artifacts hold no fit of {missing}: prepare(cfg, baselines={baselines}) first")
+    agents = {**agents_from_config(cfg), **(extra or {})}
+    results: dict[str, Any] = {
+        "policies": {},
+        "baselines": {n: {k: v for k, v in artifacts.baselines[n].items() if k != "config"} for n in baselines},
+        "per_season": {},
+        "evaluation": {**to_plain(cfg.evaluation), "seeds": evaluation_seeds(cfg)},
+    }
+    for backend in evaluation_backends(cfg):
+        rollouts = {}
+        for name, env, policy in _policy_runs(cfg, artifacts, backend, baselines, agents):
+            start = time.perf_counter()
+            rollout = _rollout(env, policy)
+            energy = metrics.energy_kwh(rollout, env.base_env.mass_flow)
+            rollouts[name] = (rollout, energy, time.perf_counter() - start)
+            if out_dir is not None:
+                path = Path(out_dir) / "rollouts" / f"{name}-{backend}.pt"
+                path.parent.mkdir(parents=True, exist_ok=True)
+                torch.save(_series(rollout), path)
+        reference = rollouts[REFERENCE][1]
+        for name, (rollout, energy, seconds) in rollouts.items():
+            row = _season_metrics(cfg, rollout, energy, reference)
+            results["policies"].setdefault(name, {})[backend] = {k: float(v.mean()) for k, v in row.items()}
+            results["per_season"].setdefault(name, {})[backend] = {k: v.reshape(-1).tolist() for k, v in row.items()}
+            if bool(cfg.get("progress", True)):
+                r = results["policies"][name][backend]
+                print(f"[{backend}] {name}: MAE {r['mae']:.3f} C, std {r['std']:.3f} C, "
+                      f"energy {r['energy_kwh']:.0f} kWh ({r['energy_gain_pct']:+.2f} %), {seconds:.1f} s")
+    return results
+
