@@ -8,6 +8,7 @@ defaults:
   - surrogate: lstm
   - dataset: default
   - paths: default
+  - substation: default
   - baseline@baselines.water_curve: water_curve
   - baseline@baselines.pid: pid
   - _self_

@@ -4,6 +4,7 @@ defaults:
   - weather: synthetic
   - dataset: default
   - paths: default
+  - substation: default
   - surrogate: lstm
   - data: simulated
   - _self_

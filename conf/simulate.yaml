@@ -4,6 +4,7 @@ defaults:
   - weather: synthetic
   - dataset: default
   - paths: default
+  - substation: default
   - _self_
 
 progress: true

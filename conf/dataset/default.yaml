@@ -7,12 +7,12 @@ cities: all                 # "all" (the eight of torchdh.weather.CITY_NAMES) or
 split: {train: 0.8, val: 0.1, test: 0.1}
 chunk_size: 128             # seasons simulated (and checkpointed) together
 command:
-  supply_range: [20.0, 50.0]        # C: the commands cover the agent's whole action range
+  supply_range: ["${substation.supply_temp_min}", "${substation.supply_temp_max}"]  # C: the agent's whole action range
   curve_level: [24.0, 46.0]         # C: Ts of the random water curve at To = 0
   curve_slope: [-1.6, -0.2]         # K/K: its slope vs the (6-h smoothed) outdoor temperature
   excursion_std: 3.0                # K: slow random excursion (AR(1)) around the curve
   excursion_hours: 36.0             # h: its time constant
   step_every_hours: 72.0            # h: mean time between random set-point steps
   step_std: 4.0                     # K: size of those steps
-  max_ramp: 4.0                     # K/h: supply temperature ramp limit of the substation
+  max_ramp: ${substation.max_ramp}  # K/h: supply temperature ramp limit of the substation
   mass_flow_factor: [0.75, 1.25]    # x building.nominal_mass_flow: constant per season, drawn uniformly

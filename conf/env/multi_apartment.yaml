@@ -5,9 +5,9 @@ batch_size: 1               # B seasons stepping together
 seed: 0                     # seed of the per-episode season draws
 warmup_hours: 119           # reset runs these under the baseline curve (the surrogate's window fills)
 control_hours: 1883         # controlled steps per episode (paper: 2002 - 119); the last is `truncated`
-# The supply-temperature range and the agent's action grid: the ONE place they are defined.
-supply_temp_min: 20.0
-supply_temp_max: 50.0
+# The supply-temperature range (from conf/substation) and the agent's action grid (the ONE place it is defined).
+supply_temp_min: ${substation.supply_temp_min}
+supply_temp_max: ${substation.supply_temp_max}
 action_offsets: [-3.0, -2.5, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
 mass_flow: ${building.nominal_mass_flow}   # constant substation flow (paper: flow kept constant)
 # Water curve of the warm-up hours and of the residual agent's Tb(To): "fitted" (the cached
@@ -15,9 +15,9 @@ mass_flow: ${building.nominal_mass_flow}   # constant substation flow (paper: fl
 baseline_curve: fitted
 seasons:
   cities: train             # train (the 7 training cities) | test (Yuncheng) | a city | a list
-  # Seed ranges (one season = city + seed): simulate.py's dataset uses seeds < 1e9;
-  # the environment's training pool 1_000_000_000 + i; baseline fits reuse that pool's first
-  # seed; evaluation (conf/evaluate.yaml) uses 2_000_000_000 +.
+  # Seed ranges (one season = city + seed; torchdh.constants): the dataset uses seeds < 1e9;
+  # the training pool starts here (TRAINING_POOL_SEED_BASE) and the baseline fits reuse its
+  # first seed (${env.seasons.seed_start}); evaluation starts at 2e9 (conf/evaluate.yaml).
   seed_start: 1000000000
   seeds_per_city: 8
   sampling: random          # random: a pool season drawn per reset | cycle: row b runs season b % N
