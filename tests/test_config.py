@@ -35,3 +35,18 @@ def test_env_single_apartment_selects_the_single_apartment_building() -> None:
     base = compose_config(config_name="train")
     assert list(cfg.env.action_offsets) == list(base.env.action_offsets)
     assert len(base.env.action_offsets) == 13 and base.env.supply_temp_min == 20 and base.env.supply_temp_max == 50
+
+
+def test_default_launcher_is_installed_by_the_core_dependencies():
+    """Regression: `pip install -e . && python train.py` stopped at "Could not load
+    'hydra/launcher/joblib'": the default launcher came only with an extra."""
+    import tomllib
+
+    from omegaconf import OmegaConf
+
+    project = tomllib.loads((CONF_DIR.parent / "pyproject.toml").read_text())["project"]
+    core = {dep.split(">")[0].split("=")[0].split("<")[0].strip() for dep in project["dependencies"]}
+    train_defaults = OmegaConf.load(CONF_DIR / "train.yaml").defaults
+    launcher = next(d["override hydra/launcher"] for d in train_defaults if "override hydra/launcher" in d)
+    plugin = OmegaConf.load(CONF_DIR / "hydra" / "launcher" / f"{launcher}.yaml").defaults[0]
+    assert plugin == "joblib" and "hydra-joblib-launcher" in core
