@@ -296,3 +296,28 @@ def test_action_mode_comes_from_the_composed_agent():
     env = make_env(train_cfg, backend="physics", batch_size=1)
     assert env.transform[-1].mode == "residual"
     assert make_env(config(), backend="physics", batch_size=1).action_key == SETPOINT_KEY
+
+
+def test_history_takes_the_warmup_from_the_reset_data_not_from_its_parent():
+    """History owns its state: the warm-up frames come in the reset TensorDict, and it consumes them."""
+    from tensordict import TensorDict
+
+    from torchdh.envs import History
+
+    hist = History(["x"], hours=3)  # no parent, no frame transform
+    reset = TensorDict({"x": torch.tensor([[5.0], [6.0]]),
+                        "warmup": TensorDict({"x": torch.arange(8.0).reshape(2, 4, 1)}, batch_size=[2, 4])},
+                       batch_size=[2])
+    out = hist._reset(TensorDict({}, batch_size=[2]), reset)
+    assert "warmup" not in out.keys()
+    assert out["observation"].tolist() == [[1.0, 2.0, 3.0, 5.0], [5.0, 6.0, 7.0, 6.0]]
+    # without warm-up data the reset frame is repeated
+    plain = hist._reset(TensorDict({}, batch_size=[2]), TensorDict({"x": torch.tensor([[5.0], [6.0]])}, batch_size=[2]))
+    assert plain["observation"].tolist() == [[5.0] * 4, [6.0] * 4]
+
+
+def test_reset_output_carries_no_warmup_entry(cfg):
+    env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=2)
+    assert env.base_env.warmup_history == 24
+    assert "warmup" not in env.reset().keys()
+    assert make_env(cfg, backend="physics", batch_size=1, history=False).base_env.warmup_history == 0

@@ -33,10 +33,12 @@ from torchrl.envs import EnvBase
 from torchdh.envs.backends import Backend
 from torchdh.supply import SETPOINT_KEY, water_curve
 
-__all__ = ["DistrictHeatingEnv", "RAW_OBSERVATION_KEYS", "SAMPLING"]
+__all__ = ["DistrictHeatingEnv", "RAW_OBSERVATION_KEYS", "SAMPLING", "WARMUP_KEY"]
 
 RAW_OBSERVATION_KEYS = ("outdoor_temp", "hour_of_day", "supply_temp", "indoor_temp", "return_temp", "season_hour")
 SAMPLING = ("random", "cycle")
+#: Key of the warm-up observations in the reset TensorDict (see ``warmup_history``).
+WARMUP_KEY = "warmup"
 #: Hours of weather and planned supply temperature the backend's initial state averages.
 _INIT_HOURS = 24
 
@@ -58,6 +60,10 @@ class DistrictHeatingEnv(EnvBase):
         sampling: ``"random"`` (a uniform draw from the pool at every reset, from the env's
             seeded generator) or ``"cycle"`` (row b always runs season ``b % N``).
         seed: seed of the season draws.
+        warmup_history: the last ``warmup_history`` warm-up observations before the reset one
+            travel in the reset TensorDict under :data:`WARMUP_KEY` ([B, n] raw observations,
+            oldest first; rows not reset hold their previous values), for the ``History``
+            transform to consume; 0 puts none there.
     """
 
     batch_locked = True
@@ -76,6 +82,7 @@ class DistrictHeatingEnv(EnvBase):
         baseline_curve: tuple[float, float] | torch.Tensor,
         sampling: str = "random",
         seed: int | None = None,
+        warmup_history: int = 0,
     ):
         super().__init__(batch_size=torch.Size([int(batch_size)]), device=torch.device("cpu"))
         if weather_pool.batch_dims != 2:
@@ -121,8 +128,11 @@ class DistrictHeatingEnv(EnvBase):
         self._t = torch.full((B,), n_hours, dtype=torch.long)  # "ended": step before reset fails
         self._state: TensorDictBase | None = None
         self._obs = self._empty_obs()
+        if not 0 <= int(warmup_history) < self.warmup_hours:
+            raise ValueError(f"warmup_history must lie in [0, warmup_hours={self.warmup_hours}), got {warmup_history}")
+        self.warmup_history = int(warmup_history)
         #: Raw observations of the warm-up hours 1..warmup_hours (the last one is the reset
-        #: observation), [B, warmup_hours]; the History transform reads its past from here.
+        #: observation), [B, warmup_hours]: the env's own record of each row's warm-up.
         self.warmup_observations = self._empty_obs().unsqueeze(1).expand(B, self.warmup_hours).clone()
         self._make_specs()
 
@@ -237,6 +247,9 @@ class DistrictHeatingEnv(EnvBase):
         out = self._obs.clone()
         zeros = torch.zeros(B, 1, dtype=torch.bool)
         out.update({"done": zeros, "terminated": zeros.clone(), "truncated": zeros.clone()})
+        if self.warmup_history:
+            n = self.warmup_history
+            out.set(WARMUP_KEY, self.warmup_observations[:, -(n + 1):-1].clone())
         return out
 
     def _warm_up(self, rows: torch.Tensor) -> None:

@@ -20,7 +20,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import Compose, TransformedEnv
 
 from torchdh.envs.backends import BACKENDS, PhysicsBackend, SurrogateBackend
-from torchdh.envs.district_heating import DistrictHeatingEnv
+from torchdh.envs.district_heating import WARMUP_KEY, DistrictHeatingEnv
 from torchdh.envs.transforms import FixedScaling, History, HourEncoding, OffsetAction, TargetReward, target_schedule
 from torchdh.utils.io import config_hash, to_plain
 
@@ -198,6 +198,11 @@ def _season_list(seasons_cfg: Mapping[str, Any], cities: str | Sequence[str] | N
     return [c for c in names for _ in range(per_city)], [start + i for _ in names for i in range(per_city)]
 
 
+def _frame_transforms(env_cfg: Mapping[str, Any]) -> list[Any]:
+    """The per-hour features the History frames are made of: hour encoding and fixed scaling."""
+    return [HourEncoding(), FixedScaling(to_plain(env_cfg["scaling"]))]
+
+
 def make_env(
     cfg: Any,
     artifacts: EnvArtifacts = _NO_ARTIFACTS,
@@ -256,15 +261,15 @@ def make_env(
         baseline_curve=baseline_curve,
         sampling=str(sampling or seasons_cfg["sampling"]),
         seed=int(seed if seed is not None else env_cfg["seed"]),
+        warmup_history=min(int(env_cfg["history"]["hours"]), int(env_cfg["warmup_hours"]) - 1) if history else 0,
     )
     transforms = [TargetReward(targets_by_hour(_get(cfg, "reward")))]
     if history:
         hist_cfg = env_cfg["history"]
-        transforms += [
-            HourEncoding(),
-            FixedScaling(to_plain(env_cfg["scaling"])),
-            History(list(hist_cfg["keys"]), hours=int(hist_cfg["hours"])),
-        ]
+        # the frame features; History gets its own copy for the warm-up frames of the reset data
+        transforms += [*_frame_transforms(env_cfg), History(
+            list(hist_cfg["keys"]), hours=int(hist_cfg["hours"]), frame_transform=Compose(*_frame_transforms(env_cfg)),
+            warmup_key=WARMUP_KEY)]
     if action_mode != "absolute":
         curve = baseline_curve
         if isinstance(curve, torch.Tensor) and curve.ndim > 1:

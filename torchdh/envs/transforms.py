@@ -139,19 +139,30 @@ class History(Transform):
     A frame is the concatenation of ``in_keys`` (each [*B, k], in the given order, no
     sorting); frames are stacked oldest first, the present in the last F features.
 
-    At reset the past frames are the real warm-up hours when the base environment provides
-    them (:attr:`DistrictHeatingEnv.warmup_observations`, passed through the transforms that
-    precede this one), otherwise the reset frame is repeated. On a step the history is
-    shifted from the ``observation`` of time t in the input TensorDict (stateless: partial
-    resets, collectors and replay need no hidden buffer).
+    At reset the past frames are the real warm-up hours when the reset TensorDict carries
+    them (``warmup_key``: [*B, n] raw observations, which the base env puts there with
+    ``warmup_history=hours``); this transform consumes that entry (it never reaches the
+    caller) and turns it into frames with its own ``frame_transform`` (the same feature
+    transforms as the chain before it, e.g. HourEncoding + FixedScaling, built by
+    :func:`torchdh.envs.make_env` from the same config). Without it the reset frame is
+    repeated. On a step the history is shifted from the ``observation`` of time t in the
+    input TensorDict (stateless: partial resets, collectors and replay need no hidden buffer).
     """
 
-    def __init__(self, in_keys: Sequence[str], hours: int = 24, out_key: str = "observation"):
+    def __init__(
+        self,
+        in_keys: Sequence[str],
+        hours: int = 24,
+        out_key: str = "observation",
+        frame_transform: Transform | None = None,
+        warmup_key: str = "warmup",
+    ):
         if hours < 0:
             raise ValueError(f"history hours must be >= 0, got {hours}")
         super().__init__(in_keys=list(in_keys), out_keys=[out_key])
         self.hours = int(hours)
-        self._frame_dim: int | None = None
+        self.warmup_key = warmup_key
+        self.frame_transform = frame_transform
 
     @property
     def n_frames(self) -> int:
@@ -178,25 +189,17 @@ class History(Transform):
         next_tensordict.set(self.out_keys[0], frame.repeat(*([1] * (frame.ndim - 1)), self.n_frames))
         return next_tensordict
 
-    def _past_frames(self, tensordict_reset: TensorDictBase, rows: torch.Tensor) -> torch.Tensor | None:
-        """Past frames [n_rows, hours, F] from the base env's warm-up, or None."""
-        parent = self.parent
-        if parent is None or self.hours == 0:
+    def _past_frames(self, warmup: TensorDictBase | None, rows: torch.Tensor) -> torch.Tensor | None:
+        """Past frames [n_rows, n, F] from the reset data's warm-up observations, or None."""
+        if warmup is None or self.hours == 0 or warmup.batch_dims < 2 or warmup.shape[-1] == 0:
             return None
-        base = parent.base_env
-        warm = getattr(base, "warmup_observations", None)
-        if warm is None or warm.shape[-1] < 2:
-            return None
-        past = warm[rows][:, -(self.hours + 1):-1]  # the last frame is the reset observation
-        if past.shape[-1] == 0:
-            return None
-        past = past.clone()
-        transform = parent.transform
-        if transform is not None and len(getattr(transform, "transforms", [transform])) > 0:
-            past = transform._call(past)
+        past = warmup[rows][:, -self.hours:].clone()
+        if self.frame_transform is not None:  # its own child: _call is TorchRL's out-of-env entry
+            past = self.frame_transform._call(past)
         return self._frame(past)
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        warmup = tensordict_reset.pop(self.warmup_key, None)
         frame = self._frame(tensordict_reset)  # [*B, F]
         obs = frame.repeat(*([1] * (frame.ndim - 1)), self.n_frames)
         reset = tensordict.get("_reset", None) if tensordict is not None else None
@@ -205,7 +208,7 @@ class History(Transform):
         else:
             rows = reset.reshape(frame.shape[:-1]).nonzero().squeeze(-1)
         if rows is not None and frame.ndim == 2:
-            past = self._past_frames(tensordict_reset, rows)
+            past = self._past_frames(warmup, rows)
             if past is not None:
                 n_past = past.shape[1]
                 if n_past < self.hours:  # pad with the oldest available frame
@@ -217,10 +220,7 @@ class History(Transform):
         return tensordict_reset
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        width = 0
-        for key in self.in_keys:
-            width += observation_spec[key].shape[-1]
-        self._frame_dim = width
+        width = sum(observation_spec[key].shape[-1] for key in self.in_keys)
         ref = observation_spec[self.in_keys[0]]
         observation_spec[self.out_keys[0]] = Unbounded(
             shape=(*ref.shape[:-1], width * self.n_frames), dtype=torch.float32, device=ref.device
