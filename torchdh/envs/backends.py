@@ -10,8 +10,11 @@ Both expose the same three-call contract, with the recurrent state held in a Ten
   ``outputs["return_temp"]`` [B] C (hour mean), float32.
 
 ``physics``: the detailed building (:class:`torchdh.building.BuildingModel`), the "true"
-building for evaluation. ``surrogate``: the LSTM surrogate (:mod:`torchdh.surrogate`), fast,
-for training (paper: ~30x faster than the physical model).
+building for evaluation. ``surrogate``: the LSTM surrogate (:mod:`torchdh.surrogate`), the
+paper's training backend and the one a site's measured data can fine-tune. Measured here
+(benchmarks/bench_surrogate.py, docs/results.md), stepped hour by hour it is about as fast as
+our detailed model at B = 1 (0.9x) and 1.6x faster at B = 64: the paper's "30x" was against a
+Dymola model, not this exactly discretised RC network.
 """
 
 from __future__ import annotations

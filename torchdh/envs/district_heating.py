@@ -307,6 +307,3 @@ class DistrictHeatingEnv(EnvBase):
     def season_index(self) -> torch.Tensor:
         """Pool index of the season each row runs, [B]."""
         return self._season.clone()
-
-    def pool_seasons(self) -> Sequence[int]:
-        return range(self.weather_pool.batch_size[0])
