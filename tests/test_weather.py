@@ -257,6 +257,32 @@ def test_epw_season_wraps_the_year_end(tmp_path) -> None:
     torch.testing.assert_close(r2["solar_azimuth"], w["solar_azimuth"], atol=1e-3, rtol=0)
 
 
+def test_typical_year_file_skips_feb_29_of_a_leap_calendar(tmp_path) -> None:
+    """Regression: a typical-year file has no Feb 29; the paper's window (Dec 15 + 2002 h)
+    read in a calendar whose next February is a leap one used to fail ("no row for 02-29")."""
+    with warnings.catch_warnings():  # December sun can hardly meet Table 2 (see README)
+        warnings.simplefilter("ignore", UserWarning)
+        w = generate_seasons(["Harbin"], [4], start="12-15", year=2018, calibration_seeds=32)
+    path = tmp_path / "typical_leap_february.epw"
+    labels = {12: 2003, 1: 2009, 2: 2004, 3: 2010}  # months from different years, February's a leap one
+    n_december = 17 * 24
+    _write_epw(path, "Harbin", w, pd.Timestamp("2018-12-15"), year_of=lambda h: labels[h.month],
+               order=list(range(n_december, SEASON_HOURS)) + list(range(n_december)))
+    for year in (None, 2003):  # None: the start row's year, 2003: Feb 2004 is a leap February
+        r = read_epw_season(path, start="12-15", n_hours=SEASON_HOURS, year=year)
+        torch.testing.assert_close(r["outdoor_temp"], w["outdoor_temp"], atol=0.051, rtol=0)
+        torch.testing.assert_close(r["ghi"], w["ghi"], atol=0.051, rtol=0)
+        assert torch.equal(r["hour_of_day"], w["hour_of_day"])
+        # Feb 29 is skipped, not filled: the row after Feb 28 23:00 is the file's Mar 1 00:00
+        # and its sun is that of 2004-03-01 (one day of the calendar, not of the file, left out)
+        mar1 = (31 - 15 + 1 + 31 + 28) * 24
+        when = pd.DatetimeIndex([pd.Timestamp("2004-03-01 12:30", tz="Etc/GMT-8")])
+        ref = pvlib.solarposition.get_solarposition(when, CITIES["Harbin"].latitude, CITIES["Harbin"].longitude,
+                                                    altitude=CITIES["Harbin"].elevation)
+        expected = float(ref["apparent_elevation"].iloc[0])
+        assert float(r["solar_altitude"][0, mar1 + 12]) == pytest.approx(expected, abs=0.01)
+
+
 def test_epw_multi_year_file_reads_calendar_dates(tmp_path) -> None:
     w = generate_seasons(["Beijing"], [7], n_hours=48)
     path = tmp_path / "two_years.epw"

@@ -11,13 +11,14 @@ GHI / DNI / DHI (same model and albedo as the synthetic generator).
 
 Typical-year files (each (month, day, hour) at most once, e.g. TMY/IWEC/CSWD files, whose
 months come from different years) are read by calendar position, so a season may wrap the
-year end (``start="12-15"`` continues with the file's January). Files holding several years
-are read by their actual timestamps.
+year end (``start="12-15"`` continues with the file's January); a typical year has no Feb 29,
+so a season whose calendar crosses one skips it (the hour after Feb 28 23:00 is Mar 1 00:00,
+whatever the years written on the rows). Files holding several years are read by their
+actual timestamps.
 """
 
 from __future__ import annotations
 
-import calendar
 import os
 from pathlib import Path
 
@@ -26,7 +27,7 @@ import pandas as pd
 import pvlib
 from tensordict import TensorDict
 
-from torchdh.constants import SEASON_HOURS
+from torchdh.constants import SEASON_HOURS, fixed_offset_zone
 
 from .geometry import DEFAULT_ALBEDO, FACADE_AZIMUTHS, check_n_hours, parse_start, solar_geometry
 from .synthetic import _to_tensordict
@@ -102,11 +103,12 @@ def read_epw_season(
         path: the ``.epw`` file.
         start: ``"MM-DD"`` season start, 00:00 local standard time.
         n_hours: season length, h.
-        year: calendar year of the season start. ``None``: for a typical-year file, the
-            year written on the start row (moved to a neighbouring year of the file's
-            leap-ness if needed: only solar geometry uses it); for a multi-year file, the
-            first year holding the start date.
+        year: calendar year of the season start. ``None``: the year written on the file's
+            first row of the start date (for a typical-year file only solar geometry uses it).
         albedo: ground reflectance for the facades.
+
+    A typical-year file is read by calendar position; its season skips Feb 29 when the file
+    holds no Feb 29 (the hour after Feb 28 23:00 is Mar 1 00:00).
 
     Raises:
         FileNotFoundError: no such file. EPWError (a ValueError): malformed file, a missing
@@ -116,47 +118,83 @@ def read_epw_season(
     path = Path(path)
     n_hours = check_n_hours(n_hours)
     data, meta = _read(path)
+    calendar_keys = _calendar_keys(path, data)
+    typical_year = calendar_keys.is_unique
+    parse_start(start, 2000)  # validates the format (2000 is leap: allows 02-29)
+    if year is None:
+        year = _start_row_year(path, data, start)
+    hour_starts = _season_hour_starts(start, n_hours, year, skip_feb_29=typical_year and not _has_feb_29(data))
+    season = f"{start} + {n_hours} h (year {year})"
+    rows = data.iloc[_season_rows(path, data, calendar_keys, hour_starts, typical_year, season)]
+    values = _check_columns(path, rows)
+    return _to_tensordict(_weather_arrays(values, hour_starts.tz_localize(_zone(path, meta)), meta, albedo))
+
+
+def _calendar_keys(path: Path, data: pd.DataFrame) -> pd.MultiIndex:
+    """(month, day, hour start 0..23) of every row: a typical-year file holds each at most once."""
     for col in _NEEDED:
         if col not in data.columns:
             raise _fail(path, f"column {col!r} is missing")
     month, day, hour = (pd.to_numeric(data[c], errors="coerce") for c in ("month", "day", "hour"))
     if month.isna().any() or day.isna().any() or hour.isna().any() or not hour.between(1, 24).all():
         raise _fail(path, "malformed: month/day/hour columns must be integers (hour 1..24)")
-    keys = pd.MultiIndex.from_arrays([month.astype(int), day.astype(int), hour.astype(int) - 1])
-    has_leap_day = bool(((month == 2) & (day == 29)).any())
-    typical_year = keys.is_unique
-    parse_start(start, 2000)  # validates the format (2000 is leap: allows 02-29)
-    m0, d0 = (int(x) for x in start.strip().split("-"))
+    return pd.MultiIndex.from_arrays([month.astype(int), day.astype(int), hour.astype(int) - 1])
 
-    if year is None:
-        at_start = np.flatnonzero((month == m0).to_numpy() & (day == d0).to_numpy())
-        if len(at_start) == 0:
-            raise _fail(path, f"season start {start} is not in the file ({_coverage(data)})")
-        year = int(pd.to_numeric(data["year"].iloc[at_start[0]], errors="coerce"))
-        if typical_year:
-            while calendar.isleap(year) != has_leap_day and not (m0, d0) == (2, 29):
-                year -= 1
-    tz = f"Etc/GMT{-int(round(meta['TZ'])):+d}" if round(meta["TZ"]) else "UTC"
-    if abs(meta["TZ"] - round(meta["TZ"])) > 1e-9:
-        raise _fail(path, f"only whole-hour time zones are supported (TZ={meta['TZ']})")
-    wanted = pd.date_range(parse_start(start, year), periods=n_hours, freq="h")
 
+def _has_feb_29(data: pd.DataFrame) -> bool:
+    return bool(((pd.to_numeric(data["month"]) == 2) & (pd.to_numeric(data["day"]) == 29)).any())
+
+
+def _start_row_year(path: Path, data: pd.DataFrame, start: str) -> int:
+    """The year written on the first row of the start date ``"MM-DD"``."""
+    month, day = (int(x) for x in start.strip().split("-"))
+    on_start_date = (pd.to_numeric(data["month"]) == month) & (pd.to_numeric(data["day"]) == day)
+    at_start = np.flatnonzero(on_start_date.to_numpy())
+    if len(at_start) == 0:
+        raise _fail(path, f"season start {start} is not in the file ({_coverage(data)})")
+    return int(pd.to_numeric(data["year"].iloc[at_start[0]], errors="coerce"))
+
+
+def _season_hour_starts(start: str, n_hours: int, year: int, *, skip_feb_29: bool) -> pd.DatetimeIndex:
+    """Naive local hour starts of the season; with ``skip_feb_29`` a Feb 29 is left out
+    (the season then runs one day further, so it still has ``n_hours`` hours)."""
+    first = parse_start(start, year)
+    if not skip_feb_29:
+        return pd.date_range(first, periods=n_hours, freq="h")
+    span = pd.date_range(first, periods=n_hours + 2 * 24, freq="h")  # at most two Feb 29 in 8784 + 48 h
+    return span[~((span.month == 2) & (span.day == 29))][:n_hours]
+
+
+def _season_rows(path: Path, data: pd.DataFrame, calendar_keys: pd.MultiIndex, hour_starts: pd.DatetimeIndex,
+                 typical_year: bool, season: str) -> np.ndarray:
+    """Row positions of the season's hours: by calendar position in a typical-year file, by
+    timestamp in a multi-year one."""
     if typical_year:
-        wanted_keys = pd.MultiIndex.from_arrays([wanted.month, wanted.day, wanted.hour])
-        pos = keys.get_indexer(wanted_keys)
+        wanted = pd.MultiIndex.from_arrays([hour_starts.month, hour_starts.day, hour_starts.hour])
+        pos = calendar_keys.get_indexer(wanted)
     else:
         index = data.index.tz_localize(None)
-        pos = index.get_indexer(wanted) if index.is_unique else np.full(n_hours, -1)
         if not index.is_unique:
             raise _fail(path, "malformed: duplicate timestamps")
+        pos = index.get_indexer(hour_starts)
     if (pos < 0).any():
-        first = wanted[int(np.argmax(pos < 0))]
-        raise _fail(path, f"season {start} + {n_hours} h (year {year}) is outside the file's dates: "
+        first = hour_starts[int(np.argmax(pos < 0))]
+        raise _fail(path, f"season {season} is outside the file's dates: "
                           f"no row for {first:%m-%d %H:00} ({_coverage(data)})")
-    rows = data.iloc[pos]
-    values = _check_columns(path, rows)
+    return pos
 
-    hour_starts = wanted.tz_localize(tz)
+
+def _zone(path: Path, meta: dict) -> str:
+    try:
+        return fixed_offset_zone(meta["TZ"])
+    except ValueError as err:
+        raise _fail(path, f"LOCATION header time zone TZ={meta['TZ']}: {err}") from None
+
+
+def _weather_arrays(values: dict[str, np.ndarray], hour_starts: pd.DatetimeIndex, meta: dict,
+                    albedo: float) -> dict[str, np.ndarray]:
+    """Weather keys [1, T] from the season's temperature and GHI/DNI/DHI: solar angles at
+    mid-hour (pvlib) and the facades' isotropic transposition of the file's own irradiance."""
     geo = solar_geometry(hour_starts, meta["latitude"], meta["longitude"], meta["altitude"])
     zen, azi = geo["apparent_zenith"].to_numpy(), geo["azimuth"].to_numpy()
     facade = np.stack([
@@ -166,15 +204,14 @@ def read_epw_season(
         )["poa_global"], dtype=np.float64)
         for surface_azimuth in FACADE_AZIMUTHS.values()
     ], axis=-1)
-    arrays = {
-        "hour_of_day": np.asarray(wanted.hour, dtype=np.float64)[None],
+    return {
+        "hour_of_day": np.asarray(hour_starts.hour, dtype=np.float64)[None],
         "outdoor_temp": values["temp_air"][None],
         "ghi": values["ghi"][None],
         "solar_altitude": geo["apparent_elevation"].to_numpy()[None],
         "solar_azimuth": azi[None],
         "facade_irradiance": facade[None],
     }
-    return _to_tensordict(arrays)
 
 
 def _coverage(data: pd.DataFrame) -> str:
