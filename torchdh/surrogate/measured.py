@@ -32,7 +32,7 @@ import pandas as pd
 import torch
 from tensordict import TensorDict, TensorDictBase
 
-from torchdh.constants import FACADES, SURROGATE_WINDOW
+from torchdh.constants import FACADES, SURROGATE_WINDOW, fixed_offset_zone
 from torchdh.utils.io import atomic_write_text
 
 log = logging.getLogger(__name__)
@@ -68,14 +68,20 @@ class Site:
     elevation: float = 0.0
     utc_offset: int = 8
 
+    def __post_init__(self) -> None:
+        fixed_offset_zone(self.utc_offset)  # whole hours only (raises ValueError otherwise)
+        object.__setattr__(self, "utc_offset", int(round(float(self.utc_offset))))
+
     @property
     def tz(self) -> str:
-        return f"Etc/GMT{-int(self.utc_offset):+d}" if self.utc_offset else "UTC"
+        """Fixed-offset zone name of ``utc_offset`` for pandas (``Etc/GMT-8`` = UTC+8)."""
+        return fixed_offset_zone(self.utc_offset)
 
     @classmethod
     def from_mapping(cls, cfg: Mapping[str, Any]) -> Site:
         try:
-            return cls(float(cfg["latitude"]), float(cfg["longitude"]), float(cfg.get("elevation", 0.0)), int(cfg.get("utc_offset", 8)))
+            return cls(float(cfg["latitude"]), float(cfg["longitude"]), float(cfg.get("elevation", 0.0)),
+                       float(cfg.get("utc_offset", 8)))
         except KeyError as err:
             raise KeyError(f"data.site needs latitude and longitude (deg), got {dict(cfg)}") from err
 

@@ -16,9 +16,11 @@ continentality are), keeping the printed value in ``std_temp_paper``.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Mapping
+
+from torchdh.constants import fixed_offset_zone
 
 __all__ = ["City", "CITIES", "CITY_NAMES", "TRAIN_CITIES", "TEST_CITY", "get_city", "validate_cities"]
 
@@ -63,10 +65,7 @@ class City:
     @property
     def tz(self) -> str:
         """POSIX-style fixed-offset zone name for pandas/pvlib (``Etc/GMT-8`` = UTC+8)."""
-        hours = int(round(self.utc_offset))
-        if abs(self.utc_offset - hours) > 1e-9:
-            raise ValueError(f"{self.name}: only whole-hour UTC offsets are supported")
-        return f"Etc/GMT{-hours:+d}" if hours else "UTC"
+        return fixed_offset_zone(self.utc_offset)
 
 
 _CITY_LIST = (
