@@ -45,11 +45,16 @@ def test_registry_contents() -> None:
         CITIES["Beijing"].mean_temp = 0.0  # type: ignore[misc]
 
 
-def test_yaml_defaults_match_config_dataclass() -> None:
+def test_synthetic_config_comes_from_the_yaml_only() -> None:
     yaml = OmegaConf.to_container(OmegaConf.load(CONF / "synthetic.yaml"))
     assert yaml.pop("kind") == "synthetic"
-    defaults = dataclasses.asdict(SyntheticWeatherConfig())
-    assert yaml == defaults
+    assert dataclasses.asdict(SyntheticWeatherConfig.default()) == yaml
+    assert all(f.default is dataclasses.MISSING for f in dataclasses.fields(SyntheticWeatherConfig))
+    assert SyntheticWeatherConfig.with_options(n_hours=48).n_hours == 48
+    with pytest.raises(TypeError, match=r"lacks \['coldest_day'\].*synthetic.yaml"):
+        SyntheticWeatherConfig.from_mapping({k: v for k, v in yaml.items() if k != "coldest_day"})
+    with pytest.raises(TypeError, match="lacks.*synthetic.yaml"):
+        load_weather({"kind": "synthetic", "n_hours": 48}, ["Beijing"], [0])
     epw = OmegaConf.load(CONF / "epw.yaml")
     assert epw.kind == "epw" and epw.start == yaml["start"] and "files" in epw
 

@@ -1,5 +1,6 @@
 # Synthetic hourly heating seasons calibrated to the paper's Table 2 (torchdh.weather.synthetic).
-# Defaults mirror torchdh.weather.SyntheticWeatherConfig (a test checks they agree).
+# The one place for the generator's defaults: SyntheticWeatherConfig.default() reads this file, and a
+# weather node must hold every field below (SyntheticWeatherConfig has no defaults of its own).
 kind: synthetic
 start: "02-01"          # MM-DD, 00:00 local (UTC+8). Feb 1: the table's solar statistics need a
                         # late-winter/spring sun (see README "Weather"); "12-15" is the paper's text.

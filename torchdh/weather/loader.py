@@ -15,12 +15,10 @@ from typing import Any
 import torch
 from tensordict import TensorDict
 
-from torchdh.constants import SEASON_HOURS
 from torchdh.utils.io import to_plain
 
 from .cities import validate_cities
 from .epw import read_epw_season
-from .geometry import DEFAULT_ALBEDO
 from .synthetic import SyntheticWeatherConfig, _generate
 
 __all__ = ["load_weather"]
@@ -59,12 +57,8 @@ def _load_epw(cfg: Mapping[str, Any], names: Sequence[str]) -> TensorDict:
     if not isinstance(files, Mapping):
         raise TypeError(f"weather.files must map city -> EPW path, got {files!r}")
     validate_cities(list(files))
-    kwargs = dict(
-        start=str(cfg.get("start", SyntheticWeatherConfig.start)),
-        n_hours=int(cfg.get("n_hours", SEASON_HOURS)),
-        year=cfg.get("year"),
-        albedo=float(cfg.get("albedo", DEFAULT_ALBEDO)),
-    )
+    # options the node leaves out keep read_epw_season's defaults
+    kwargs = {key: cfg[key] for key in ("start", "n_hours", "year", "albedo") if key in cfg}
     seasons: dict[str, TensorDict] = {}
     for name in dict.fromkeys(names):  # one read per distinct city
         path = files.get(name)

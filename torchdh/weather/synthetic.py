@@ -49,17 +49,20 @@ import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 import torch
+from omegaconf import OmegaConf
 from scipy import special
 from tensordict import TensorDict
 
+from torchdh.config import CONF_DIR
 from torchdh.constants import SEASON_HOURS
 
 from .cities import CITIES, CITY_NAMES, validate_cities
-from .geometry import DEFAULT_ALBEDO, CityGeometry, check_n_hours, city_geometry, erbs_split, parse_start
+from .geometry import CityGeometry, check_n_hours, city_geometry, erbs_split, parse_start
 
 __all__ = [
     "SyntheticWeatherConfig",
@@ -74,15 +77,21 @@ __all__ = [
 WEATHER_KEYS = ("hour_of_day", "outdoor_temp", "ghi", "solar_altitude", "solar_azimuth", "facade_irradiance")
 
 
+#: The one place for the generator's defaults (read by :meth:`SyntheticWeatherConfig.default`).
+DEFAULTS_YAML = CONF_DIR / "weather" / "synthetic.yaml"
+
+
 @dataclass(frozen=True)
 class SyntheticWeatherConfig:
-    """Knobs of the synthetic generator (defaults mirror ``conf/weather/synthetic.yaml``).
+    """Knobs of the synthetic generator; every field is required. The defaults live in
+    ``conf/weather/synthetic.yaml`` only: :meth:`default` reads them, :meth:`from_mapping`
+    builds from a (Hydra) ``weather`` node, :meth:`with_options` overrides some of the defaults.
 
     Attributes:
-        start: season start, ``"MM-DD"`` at 00:00 local time. Default Feb 1 (see README:
+        start: season start, ``"MM-DD"`` at 00:00 local time (the YAML's Feb 1: see README,
             the paper's Table 2 is only reachable with a late-winter/spring sun).
         n_hours: season length, h (paper: 2002).
-        year: calendar year used for solar geometry (non-leap default).
+        year: calendar year used for solar geometry.
         anomaly_std: std of the daily temperature anomaly before the per-city scale, K.
         anomaly_ar: day-to-day autocorrelation of that anomaly.
         diurnal_base: diurnal half-range on a fully overcast day, before scaling, K.
@@ -94,18 +103,18 @@ class SyntheticWeatherConfig:
         calibration_seeds: Monte Carlo seasons per city used to calibrate.
     """
 
-    start: str = "02-01"
-    n_hours: int = SEASON_HOURS
-    year: int = 2019
-    anomaly_std: float = 3.0
-    anomaly_ar: float = 0.6
-    diurnal_base: float = 1.5
-    diurnal_clear: float = 4.5
-    coldest_day: float = 20.0
-    clearness_ar: float = 0.4
-    clearness_max: float = 1.15
-    albedo: float = DEFAULT_ALBEDO
-    calibration_seeds: int = 256
+    start: str
+    n_hours: int
+    year: int
+    anomaly_std: float
+    anomaly_ar: float
+    diurnal_base: float
+    diurnal_clear: float
+    coldest_day: float
+    clearness_ar: float
+    clearness_max: float
+    albedo: float
+    calibration_seeds: int
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "n_hours", check_n_hours(self.n_hours))
@@ -118,18 +127,41 @@ class SyntheticWeatherConfig:
             raise ValueError(f"invalid synthetic weather config: {self}")
 
     @classmethod
-    def from_mapping(cls, cfg: Mapping[str, Any]) -> "SyntheticWeatherConfig":
-        """Build from a (Hydra) mapping; ``kind`` is ignored, unknown keys are an error."""
-        fields = {f.name for f in dataclasses.fields(cls)}
+    def from_mapping(cls, cfg: Mapping[str, Any]) -> SyntheticWeatherConfig:
+        """Build from a (Hydra) mapping holding every field; ``kind`` is ignored, unknown or
+        missing keys are an error."""
+        fields = [f.name for f in dataclasses.fields(cls)]
         items = {k: v for k, v in dict(cfg).items() if k != "kind"}
-        unknown = sorted(set(items) - fields)
+        unknown = sorted(set(items) - set(fields))
         if unknown:
             raise TypeError(f"unknown synthetic weather option(s) {unknown}; valid: {sorted(fields)}")
+        missing = [name for name in fields if name not in items]
+        if missing:
+            raise TypeError(f"synthetic weather config lacks {missing}: a weather node needs every field of "
+                            f"{DEFAULTS_YAML} (compose it from conf/, or use SyntheticWeatherConfig.with_options)")
         return cls(**items)
 
-    def calibration_calendar(self) -> "SyntheticWeatherConfig":
+    @classmethod
+    def default(cls) -> SyntheticWeatherConfig:
+        """The defaults: ``conf/weather/synthetic.yaml``."""
+        return cls.from_mapping(_yaml_defaults())
+
+    @classmethod
+    def with_options(cls, **options: Any) -> SyntheticWeatherConfig:
+        """The YAML defaults with some fields replaced (unknown names are an error)."""
+        return cls.from_mapping({**_yaml_defaults(), **options})
+
+    def calibration_calendar(self) -> SyntheticWeatherConfig:
         """The config calibration runs on: at least the paper's 2002-hour season."""
         return dataclasses.replace(self, n_hours=max(self.n_hours, SEASON_HOURS))
+
+
+@lru_cache(maxsize=1)
+def _yaml_defaults() -> MappingProxyType:
+    if not DEFAULTS_YAML.is_file():
+        raise FileNotFoundError(f"the synthetic weather defaults {DEFAULTS_YAML} are missing: install torchdh "
+                                "editable from a clone of the repository (pip install -e .)")
+    return MappingProxyType(OmegaConf.to_container(OmegaConf.load(DEFAULTS_YAML), resolve=True))
 
 
 @dataclass(frozen=True)
@@ -237,14 +269,16 @@ def _daily_max_stats(daily_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return daily_max.mean(-1), daily_max.std(-1, ddof=1) if daily_max.shape[-1] > 1 else np.zeros(daily_max.shape[:-1])
 
 
-def calibrate(cfg: SyntheticWeatherConfig = SyntheticWeatherConfig()) -> dict[str, CityParams]:
-    """Fit every city's generator parameters to its Table 2 targets (cached per config).
+def calibrate(cfg: SyntheticWeatherConfig | None = None) -> dict[str, CityParams]:
+    """Fit every city's generator parameters to its Table 2 targets (cached per config;
+    ``None``: :meth:`SyntheticWeatherConfig.default`).
 
     Warns (and clips) where the configured season's sun cannot deliver the table's mean
     daily maximum GHI (e.g. a mid-December start for Beijing, Harbin, Shenyang). Only the
     calibration calendar matters: configs differing in ``n_hours`` below 2002 share a fit.
     The fit is cached per process, so the warning appears once per configuration.
     """
+    cfg = SyntheticWeatherConfig.default() if cfg is None else cfg
     return dict(_calibrate(cfg.calibration_calendar()))
 
 
@@ -377,11 +411,7 @@ def _simulate(
 def generate_seasons(
     cities: Sequence[str],
     seeds: Sequence[int],
-    *,
-    start: str = SyntheticWeatherConfig.start,
-    n_hours: int = SyntheticWeatherConfig.n_hours,
-    year: int = SyntheticWeatherConfig.year,
-    **model: Any,
+    **options: Any,
 ) -> TensorDict:
     """Generate one synthetic hourly season per (city, seed) pair, batched.
 
@@ -389,18 +419,16 @@ def generate_seasons(
         cities: city names (registry keys, may repeat and differ across the batch).
         seeds: one integer seed per season; season b depends only on (cities[b], seeds[b],
             config).
-        start: ``"MM-DD"`` season start at 00:00 local time.
-        n_hours: season length, h.
-        year: calendar year for the solar geometry.
-        **model: other :class:`SyntheticWeatherConfig` fields.
+        **options: :class:`SyntheticWeatherConfig` fields replacing the defaults of
+            ``conf/weather/synthetic.yaml``, e.g. ``start="12-15"`` (``"MM-DD"``, 00:00
+            local), ``n_hours`` (h), ``year`` (calendar year of the solar geometry).
 
     Returns:
         ``TensorDict(batch_size=[B, n_hours])``, float32, keys ``hour_of_day`` (h),
         ``outdoor_temp`` (C), ``ghi`` (W/m2), ``solar_altitude`` (deg), ``solar_azimuth``
         (deg from North, clockwise), ``facade_irradiance`` ([B, T, 4] W/m2, E S W N).
     """
-    cfg = SyntheticWeatherConfig.from_mapping(dict(start=start, n_hours=n_hours, year=year, **model))
-    return _generate(cities, seeds, cfg)
+    return _generate(cities, seeds, SyntheticWeatherConfig.with_options(**options))
 
 
 def _check_batch(cities: Sequence[str], seeds: Sequence[int]) -> tuple[tuple[str, ...], list[int]]:
