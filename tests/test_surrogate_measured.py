@@ -8,8 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
-
 from surrogate_toy import toy_dataset
+
 from torchdh.surrogate.measured import MeasuredDataError, Site, export_measured_csv, load_measured_csv, split_by_time
 from torchdh.surrogate.sequences import hourly_view
 
@@ -111,3 +111,26 @@ def test_facade_columns_used_when_given(seasons, tmp_path):
     data = load_measured_csv(path, SITE)
     np.testing.assert_allclose(data.segments[0]["facade_irradiance"].numpy(), seasons[0]["facade_irradiance"].numpy(), atol=1e-3)
     assert not any("computed from ghi" in n for n in data.notes)
+
+
+def test_summer_time_offsets_load_and_broken_files_name_themselves(seasons, csv_path, tmp_path):
+    """Regression: a file whose clock switches to UTC+9 with correct offsets (same instants) was
+    refused with a bare pandas ValueError; empty and non-text files raised pandas' own errors."""
+    reference = load_measured_csv(csv_path, SITE)
+
+    def summer_time(df):  # from the 101st row on, local summer time written with its offset
+        later = np.arange(len(df)) >= 100
+        shifted = pd.to_datetime(df["timestamp"]).dt.tz_convert("Etc/GMT-9").dt.strftime("%Y-%m-%dT%H:%M%z")
+        return df.assign(timestamp=df["timestamp"].where(~later, shifted.str.replace(r"00$", ":00", regex=True)))
+
+    rewrite(csv_path, summer_time)
+    assert "+09:00" in csv_path.read_text()
+    data = load_measured_csv(csv_path, SITE)
+    assert [list(t) for t in data.timestamps] == [list(t) for t in reference.timestamps]
+    for got, want in zip(data.segments, reference.segments):
+        assert torch.equal(got["outdoor_temp"], want["outdoor_temp"])
+    for name, content in [("empty.csv", b""), ("binary.csv", b"\x80\x81\xfe junk"), ("nul.csv", b"timestamp\x00,ghi\n")]:
+        path = tmp_path / name
+        path.write_bytes(content)
+        with pytest.raises(MeasuredDataError, match=name):
+            load_measured_csv(path, SITE)

@@ -340,11 +340,13 @@ def test_epw_errors(tmp_path, epw_file) -> None:
         read_epw_season(truncated, n_hours=24)
     # malformed rows: (file name, how the rows are broken, what the error must say)
     cases = [
-        ("short_row", lambda r: [*r[:5], ",".join(r[5].split(",")[:10]), *r[6:]], "'ghi'.*missing or not a number"),
+        ("short_row", lambda r: [*r[:5], ",".join(r[5].split(",")[:10]), *r[6:]], "line 14 has 10 fields, an EPW data row has 35"),
         ("text", lambda r: _set_field(r, 30, 13, "bright"), "'ghi'.*not a number"),
         ("code_ghi", lambda r: _set_field(r, 12, 13, "9999"), "'ghi'.*missing-value code.*02-01 12:00"),
         ("code_temp", lambda r: _set_field(r, 40, 6, "99.9"), "'temp_air'.*missing-value code"),
         ("nan_dhi", lambda r: _set_field(r, 3, 15, "NaN"), "'dhi'"),
+        ("cold", lambda r: _set_field(r, 7, 6, "-1e30"), r"'temp_air': -1e\+30 at 2019-02-01 07:00 is outside \[-70, 70\]"),
+        ("bad_date", lambda r: _set_field(r, 9, 2, "30"), "line 18: 2019-02-30 is not a date"),
     ]
     for name, edit, message in cases:
         with pytest.raises(EPWError, match=f"{name}.epw.*{message}"):

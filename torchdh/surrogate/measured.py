@@ -4,8 +4,12 @@ The loader turns one hourly CSV into the dataset keys of docs/ARCHITECTURE.md, s
 surrogate can be fine-tuned on a real building. Every problem is either an error naming the
 file, the column and the CSV line, or an explicit, logged rule:
 
-- missing columns, unparsable or non-hourly timestamps, duplicates or time going backwards,
-  NaN / empty cells, values outside the physical ranges below: errors (never a silent fill);
+- a file that is not UTF-8 text, a row whose field count differs from the header's (a
+  truncated row, a stray or missing separator; a blank line inside the data counts),
+  repeated column names, missing columns, unparsable, offset-mixing or non-hourly
+  timestamps (an ISO 8601 date *and* time; with a UTC offset on every row or on none),
+  duplicates or time going backwards, NaN / empty cells, values outside the physical ranges
+  below: errors (never a silent fill), all :class:`MeasuredDataError`;
 - a gap in the hourly timestamps (a jump of more than one hour): with ``on_gap="split"``
   (default) the data are cut into contiguous segments there, each gap logged; with
   ``on_gap="error"`` it is an error. Segments shorter than ``min_segment_hours`` are dropped
@@ -20,8 +24,11 @@ GHI with the Erbs split and isotropic transposition (as the synthetic weather do
 
 from __future__ import annotations
 
+import csv
+import io
 import logging
 import os
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,6 +60,10 @@ FACADE_COLUMNS = tuple(f"facade_irradiance_{f}" for f in FACADES)
 FACADE_RANGE = ("W/m2", 0.0, 1400.0)
 #: Negative GHI down to this (W/m2) is a sensor's night offset and is set to 0 (logged).
 GHI_NIGHT_TOLERANCE = 10.0
+#: Cells read as empty (missing) rather than as text that is not a number.
+EMPTY_CELLS = ("", "NA", "N/A", "n/a", "NaN", "nan", "-NaN", "-nan", "null", "NULL", "None", "#N/A", "#NA", "<NA>")
+_TIMESTAMP_RE = re.compile(r"\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(?::\d{2}(?:\.\d+)?)?(?:Z|[+-]\d{2}(?::?\d{2})?)?")
+_OFFSET_RE = re.compile(r"(?:Z|[+-]\d{2}(?::?\d{2})?)$")
 
 
 class MeasuredDataError(ValueError):
@@ -109,56 +120,102 @@ def _fail(path: Path, msg: str) -> MeasuredDataError:
     return MeasuredDataError(f"{path}: {msg} (schema: docs/measured-data.md)")
 
 
-def _line(i: int) -> int:
-    """CSV line number of data row ``i`` (line 1 is the header)."""
-    return int(i) + 2
+def _line(df: pd.DataFrame, i: int) -> int:
+    """File line number of data row ``i`` (line 1 is the header; the table's index)."""
+    return int(df.index[int(i)])
+
+
+def _read_table(path: Path) -> pd.DataFrame:
+    """The CSV as text cells, indexed by file line; every row must have the header's fields."""
+    raw = path.read_bytes()
+    if b"\x00" in raw:
+        raise _fail(path, "not a text file (it holds NUL bytes)")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        raise _fail(path, f"not UTF-8 text (byte {err.start}); save the CSV as UTF-8") from None
+    reader = csv.reader(io.StringIO(text, newline=""), skipinitialspace=True, strict=True)
+    try:
+        rows, lines = [], []
+        for row in reader:
+            rows.append(row)
+            lines.append(reader.line_num)
+    except csv.Error as err:
+        raise _fail(path, f"line {reader.line_num + 1}: not valid CSV ({err})") from None
+    while rows and not rows[-1]:  # trailing blank lines
+        rows.pop()
+        lines.pop()
+    if not rows:
+        raise _fail(path, "empty file: no header line")
+    header = [c.strip() for c in rows[0]]
+    repeated = sorted({c for c in header if header.count(c) > 1})
+    if repeated:
+        raise _fail(path, f"column(s) {repeated} appear more than once in the header")
+    n_fields = np.array([len(r) for r in rows[1:]], dtype=np.int64)
+    wrong = np.flatnonzero(n_fields != len(header))
+    if len(wrong):
+        i = int(wrong[0])
+        raise _fail(path, f"line {lines[i + 1]}: {n_fields[i]} fields, the header has {len(header)} "
+                    f"({len(wrong)} such line(s)); a truncated row or a stray/missing separator?")
+    return pd.DataFrame(rows[1:], columns=header, index=pd.Index(lines[1:], name="line"), dtype=str)
 
 
 def _check_values(path: Path, df: pd.DataFrame, col: str, unit: str, lo: float, hi: float) -> np.ndarray:
     raw = df[col]
-    values = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=np.float64)
-    bad_text = np.isnan(values) & raw.notna().to_numpy()
+    text = raw.str.strip()
+    values = pd.to_numeric(text, errors="coerce").to_numpy(dtype=np.float64)
+    empty = text.isin(EMPTY_CELLS).to_numpy()
+    bad_text = np.isnan(values) & ~empty
     if bad_text.any():
         i = int(np.flatnonzero(bad_text)[0])
-        raise _fail(path, f"column '{col}', line {_line(i)}: {raw.iloc[i]!r} is not a number ({bad_text.sum()} such cells)")
+        raise _fail(path, f"column '{col}', line {_line(df, i)}: {raw.iloc[i]!r} is not a number "
+                    f"({bad_text.sum()} such cells)")
     nan = np.isnan(values)
     if nan.any():
         i = int(np.flatnonzero(nan)[0])
-        raise _fail(path, f"column '{col}', line {_line(i)}: empty/NaN value ({nan.sum()} in the column); "
+        raise _fail(path, f"column '{col}', line {_line(df, i)}: empty/NaN value ({nan.sum()} in the column); "
                     "fill or drop those hours yourself (rows removed make a gap, see on_gap)")
     out = (values < lo) | (values > hi)
     if out.any():
         i = int(np.flatnonzero(out)[0])
-        hint = " (kelvin? the schema wants C)" if unit == "C" and values[i] > 200 else ""
-        raise _fail(path, f"column '{col}', line {_line(i)}: {values[i]:g} {unit} is outside [{lo:g}, {hi:g}] {unit}{hint} "
-                    f"({out.sum()} values out of range)")
+        hint = " (kelvin? the schema wants C)" if unit == "C" and 200 < values[i] < 400 else ""
+        raise _fail(path, f"column '{col}', line {_line(df, i)}: {values[i]:g} {unit} is outside [{lo:g}, {hi:g}] "
+                    f"{unit}{hint} ({out.sum()} values out of range)")
     return values
 
 
 def _parse_timestamps(path: Path, df: pd.DataFrame, site: Site) -> pd.DatetimeIndex:
-    raw = df["timestamp"].astype(str)
+    raw = df["timestamp"].str.strip()
+    form = raw.str.fullmatch(_TIMESTAMP_RE).to_numpy(dtype=bool)
+    if not form.all():
+        i = int(np.argmin(form))
+        raise _fail(path, f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} is not an ISO 8601 date and time "
+                    "(e.g. 2021-02-01 00:00 or 2021-02-01T00:00+08:00)")
+    has_offset = raw.str.contains(_OFFSET_RE).to_numpy(dtype=bool)
+    if has_offset.any() and not has_offset.all():
+        i = int(np.argmax(has_offset != has_offset[0]))
+        raise _fail(path, f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} mixes timestamps with and "
+                    "without a UTC offset; give every row an offset or none")
     try:
-        ts = pd.to_datetime(raw, format="ISO8601")
-    except (ValueError, TypeError):
-        bad = pd.to_datetime(raw, format="ISO8601", errors="coerce").isna().to_numpy()
+        ts = pd.to_datetime(raw, format="ISO8601", utc=bool(has_offset[0]))
+    except (ValueError, OverflowError):
+        bad = pd.to_datetime(raw, format="ISO8601", utc=bool(has_offset[0]), errors="coerce").isna().to_numpy()
         i = int(np.flatnonzero(bad)[0]) if bad.any() else 0
-        raise _fail(path, f"column 'timestamp', line {_line(i)}: {raw.iloc[i]!r} is not an ISO 8601 time "
+        raise _fail(path, f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} is not a valid time "
                     "(e.g. 2021-02-01 00:00 or 2021-02-01T00:00+08:00)") from None
-    except Exception as err:  # mixed offsets and the like
-        raise _fail(path, f"column 'timestamp': cannot parse ({err})") from None
     idx = pd.DatetimeIndex(ts)
     idx = idx.tz_localize(site.tz) if idx.tz is None else idx.tz_convert(site.tz)
     off_hour = (idx.minute != 0) | (idx.second != 0)
     if off_hour.any():
         i = int(np.flatnonzero(off_hour)[0])
-        raise _fail(path, f"column 'timestamp', line {_line(i)}: {raw.iloc[i]!r} is not on the hour; "
+        raise _fail(path, f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} is not on the hour; "
                     "rows are hour starts (resample hour means first)")
     step = np.diff(_epoch_seconds(idx))
     back = step <= 0
     if back.any():
         i = int(np.flatnonzero(back)[0]) + 1
         kind = "repeats" if step[i - 1] == 0 else "goes back in time from"
-        raise _fail(path, f"column 'timestamp', line {_line(i)}: {raw.iloc[i]!r} {kind} the previous row "
+        raise _fail(path, f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} {kind} the previous row "
                     f"{raw.iloc[i - 1]!r}; timestamps must increase by one hour")
     return idx
 
@@ -192,6 +249,12 @@ def load_measured_csv(
         n_rooms: expected number of ``indoor_temp_*`` columns (the surrogate's ``n_rooms``).
         on_gap: ``"split"`` (cut into contiguous segments at gaps, logged) or ``"error"``.
         min_segment_hours: shorter segments are dropped (logged).
+
+    Raises:
+        FileNotFoundError: no such file.
+        MeasuredDataError: (a ValueError) the file breaks the schema (module docstring); the
+            message names the file, and the column and line where one is at fault.
+        ValueError: a bad ``on_gap`` or ``site``.
     """
     from torchdh.weather.geometry import solar_geometry
 
@@ -201,8 +264,7 @@ def load_measured_csv(
         raise ValueError(f"on_gap must be 'split' or 'error', got {on_gap!r}")
     if not path.is_file():
         raise FileNotFoundError(f"measured data file {path} not found")
-    df = pd.read_csv(path, dtype=str, keep_default_na=True, skipinitialspace=True)
-    df.columns = [c.strip() for c in df.columns]
+    df = _read_table(path)
     indoor_cols = [c for c in df.columns if c.startswith(INDOOR_PREFIX)]
     missing = [c for c in ("timestamp", *COLUMNS) if c not in df.columns]
     if missing or not indoor_cols:
@@ -219,7 +281,7 @@ def load_measured_csv(
     notes: list[str] = []
 
     times = _parse_timestamps(path, df, site)
-    ghi_raw = pd.to_numeric(df["ghi"], errors="coerce")
+    ghi_raw = pd.to_numeric(df["ghi"].str.strip(), errors="coerce")
     night = (ghi_raw < 0) & (ghi_raw >= -GHI_NIGHT_TOLERANCE)
     if night.any():
         df.loc[night, "ghi"] = "0"
@@ -242,17 +304,17 @@ def load_measured_csv(
     gaps = np.flatnonzero(step_h > 1)
     if len(gaps) and on_gap == "error":
         i = int(gaps[0]) + 1
-        raise _fail(path, f"column 'timestamp', line {_line(i)}: gap of {int(step_h[i - 1]) - 1} h after "
+        raise _fail(path, f"column 'timestamp', line {_line(df, i)}: gap of {int(step_h[i - 1]) - 1} h after "
                     f"{times[i - 1]} ({len(gaps)} gaps); use on_gap=split to cut the data there")
     bounds = [0, *(gaps + 1).tolist(), len(times)]
     for g in gaps:
-        msg = f"gap: {int(step_h[g]) - 1} missing hour(s) between line {_line(g)} ({times[g]}) and line {_line(g + 1)} ({times[g + 1]}); new segment"
+        msg = f"gap: {int(step_h[g]) - 1} missing hour(s) between line {_line(df, g)} ({times[g]}) and line {_line(df, g + 1)} ({times[g + 1]}); new segment"
         notes.append(msg)
     room_names = tuple(c[len(INDOOR_PREFIX):] for c in indoor_cols)
     segments, stamps = [], []
     for a, b in zip(bounds[:-1], bounds[1:]):
         if b - a < min_segment_hours:
-            notes.append(f"segment lines {_line(a)}-{_line(b - 1)} ({b - a} h) dropped: shorter than {min_segment_hours} h")
+            notes.append(f"segment lines {_line(df, a)}-{_line(df, b - 1)} ({b - a} h) dropped: shorter than {min_segment_hours} h")
             continue
         sl = slice(a, b)
         segments.append(TensorDict(

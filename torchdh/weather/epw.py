@@ -2,12 +2,20 @@
 
 EPW rows are hour-ending: the row labelled hour ``k`` (1..24) of a day covers
 ``[k-1, k)`` local standard time, and its irradiances are sums over that hour (Wh/m2, i.e.
-the hour-mean W/m2). ``pvlib.iotools.read_epw`` labels that row with the hour *start*
-(``k-1``:00), which is exactly our row convention (row ``t`` covers ``[t, t+1)``). The
+the hour-mean W/m2). We label that row with the hour *start* (``k-1``:00, as
+``pvlib.iotools.read_epw`` does), which is exactly our row convention (row ``t`` covers
+``[t, t+1)``). The
 dry-bulb temperature of an EPW row is the value at the end of the hour; we use it as the
 hour's value (no interpolation). Solar angles are computed with pvlib at mid-hour from the
 file's location; the facade irradiance is pvlib's isotropic transposition of the file's own
 GHI / DNI / DHI (same model and albedo as the synthetic generator).
+
+The file is parsed here, not by pvlib, so that every break is an :class:`EPWError` naming the
+file and the problem: the LOCATION header must hold a latitude, longitude, whole-hour TZ and
+elevation in range; every data row must have the format's 35 fields and a valid date (any
+row); the temperature and irradiance of the season's rows must be numbers, not the format's
+missing-value codes, and in range (:data:`EPW_RANGE`). Rows are found by their date labels,
+so their order in the file does not matter. Nothing is filled or interpolated.
 
 Typical-year files (each (month, day, hour) at most once, e.g. TMY/IWEC/CSWD files, whose
 months come from different years) are read by calendar position, so a season may wrap the
@@ -32,16 +40,34 @@ from torchdh.constants import SEASON_HOURS, fixed_offset_zone
 from .geometry import DEFAULT_ALBEDO, FACADE_AZIMUTHS, check_n_hours, parse_start, solar_geometry
 from .synthetic import _to_tensordict
 
-__all__ = ["read_epw_season", "EPWError", "EPW_MISSING"]
+__all__ = ["read_epw_season", "EPWError", "EPW_MISSING", "EPW_RANGE", "EPW_FIELDS"]
 
 #: EPW missing-value codes (EnergyPlus Auxiliary Programs) of the columns we need: a value
 #: at or above the code means "missing".
 EPW_MISSING = {"temp_air": 99.9, "ghi": 9999.0, "dni": 9999.0, "dhi": 9999.0}
-_NEEDED = ("year", "month", "day", "hour", "temp_air", "ghi", "dni", "dhi")
+#: Accepted values of those columns (the format's dry-bulb range, C; irradiance, W/m2, up to
+#: what no hour on Earth reaches).
+EPW_RANGE = {"temp_air": (-70.0, 70.0), "ghi": (0.0, 2000.0), "dni": (0.0, 2000.0), "dhi": (0.0, 2000.0)}
+#: The 35 fields of an EPW data row, named as pvlib.iotools.read_epw names them.
+EPW_FIELDS = (
+    "year", "month", "day", "hour", "minute", "data_source_unct", "temp_air", "temp_dew", "relative_humidity",
+    "atmospheric_pressure", "etr", "etrn", "ghi_infrared", "ghi", "dni", "dhi", "global_hor_illum",
+    "direct_normal_illum", "diffuse_horizontal_illum", "zenith_luminance", "wind_direction", "wind_speed",
+    "total_sky_cover", "opaque_sky_cover", "visibility", "ceiling_height", "present_weather_observation",
+    "present_weather_codes", "precipitable_water", "aerosol_optical_depth", "snow_depth",
+    "days_since_last_snowfall", "albedo", "liquid_precipitation_depth", "liquid_precipitation_quantity",
+)
+_HEADER_LINES = 8
+#: LOCATION header fields we use -> (field index, lowest, highest accepted value).
+_LOCATION = {"latitude": (6, -90.0, 90.0), "longitude": (7, -180.0, 180.0), "TZ": (8, -12.0, 14.0),
+             "altitude": (9, -1000.0, 9000.0)}
+#: Years a row may carry (pandas' nanosecond timestamps).
+_YEARS = (pd.Timestamp.min.year + 1, pd.Timestamp.max.year - 1)
 
 
 class EPWError(ValueError):
-    """An EPW file that cannot give the requested season (the message names the file)."""
+    """An EPW file that cannot give the requested season; the message names the file and the
+    problem (with the line, where one line is at fault)."""
 
 
 def _fail(path: Path, problem: str) -> EPWError:
@@ -49,26 +75,80 @@ def _fail(path: Path, problem: str) -> EPWError:
 
 
 def _read(path: Path) -> tuple[pd.DataFrame, dict]:
+    """Parse and check the file's structure: the LOCATION header and 35 fields per data row
+    with valid dates. Values are checked later, for the season's rows only."""
     if not path.is_file():
         raise FileNotFoundError(f"EPW file {str(path)!r} does not exist (check the weather config's path)")
-    with open(path, "r", errors="replace") as fh:
-        first = fh.readline()
-    if not first.upper().startswith("LOCATION"):
+    lines = _text_lines(path)
+    if not lines or not lines[0].upper().startswith("LOCATION"):
         raise _fail(path, "malformed: the first line must be the 'LOCATION,...' header of an EPW file")
-    try:
-        data, meta = pvlib.iotools.read_epw(str(path))
-    except Exception as exc:  # pandas/pvlib raise many types on malformed input
-        raise _fail(path, f"malformed, pvlib.iotools.read_epw failed: {type(exc).__name__}: {exc}") from exc
-    for key in ("latitude", "longitude", "TZ", "altitude"):
-        if not np.isfinite(meta.get(key, np.nan)):
-            raise _fail(path, f"malformed LOCATION header: {key} is not a number")
-    if len(data) == 0:
-        raise _fail(path, "malformed: no hourly data rows after the 8 header lines")
+    meta = _location(path, lines[0])
+    rows = lines[_HEADER_LINES:]
+    while rows and not rows[-1].strip():
+        rows.pop()  # trailing blank lines
+    if not rows:
+        raise _fail(path, f"malformed: no hourly data rows after the {_HEADER_LINES} header lines")
+    n_fields = np.char.count(np.array(rows, dtype=str), ",") + 1
+    wrong = np.flatnonzero(n_fields != len(EPW_FIELDS))
+    if len(wrong):
+        i = int(wrong[0])
+        raise _fail(path, f"malformed: line {_HEADER_LINES + i + 1} has {n_fields[i]} fields, an EPW data row has "
+                          f"{len(EPW_FIELDS)} ({len(wrong)} such line(s)); is the file truncated or edited?")
+    data = pd.DataFrame([row.split(",") for row in rows], columns=list(EPW_FIELDS))
+    data.index = _row_timestamps(path, data)
     return data, meta
 
 
+def _text_lines(path: Path) -> list[str]:
+    raw = path.read_bytes()
+    if b"\x00" in raw:
+        raise _fail(path, "not a text file (it holds NUL bytes)")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        text = raw.decode("latin-1")  # old files' station names; the numbers are ASCII either way
+    return [line.removesuffix("\r") for line in text.split("\n")]
+
+
+def _location(path: Path, line: str) -> dict:
+    fields = line.split(",")
+    if len(fields) != 10:
+        raise _fail(path, f"malformed LOCATION header: {len(fields)} fields, expected 10 "
+                          "(LOCATION,city,state,country,source,WMO,latitude,longitude,TZ,elevation)")
+    meta = {"city": fields[1].strip()}
+    for key, (i, lo, hi) in _LOCATION.items():
+        value = pd.to_numeric(fields[i], errors="coerce")
+        if not np.isfinite(value) or not lo <= value <= hi:
+            raise _fail(path, f"malformed LOCATION header: {key} is {fields[i]!r}, expected a number in [{lo:g}, {hi:g}]")
+        meta[key] = float(value)
+    if meta["TZ"] != round(meta["TZ"]):
+        raise _fail(path, f"LOCATION header time zone TZ={meta['TZ']}: only whole-hour time zones are supported")
+    return meta
+
+
+def _row_timestamps(path: Path, data: pd.DataFrame) -> pd.DatetimeIndex:
+    """Naive hour-start timestamps of the rows from their year, month, day and hour (1..24)."""
+    ymdh = {}
+    for col, (lo, hi) in {"year": _YEARS, "month": (1, 12), "day": (1, 31), "hour": (1, 24)}.items():
+        values = pd.to_numeric(data[col], errors="coerce").to_numpy(dtype=np.float64)
+        bad = ~(np.isfinite(values) & (values == np.round(values)) & (values >= lo) & (values <= hi))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise _fail(path, f"malformed: line {_HEADER_LINES + i + 1}: {col} {data[col].iloc[i]!r} is not an integer "
+                              f"in {lo}..{hi} ({int(bad.sum())} such row(s))")
+        ymdh[col] = values.astype(np.int64)
+    month_days = pd.to_datetime(pd.DataFrame({"year": ymdh["year"], "month": ymdh["month"], "day": 1})).dt.days_in_month
+    bad = ymdh["day"] > month_days.to_numpy()
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise _fail(path, f"malformed: line {_HEADER_LINES + i + 1}: {ymdh['year'][i]}-{ymdh['month'][i]:02d}-"
+                          f"{ymdh['day'][i]:02d} is not a date")
+    return pd.DatetimeIndex(pd.to_datetime(pd.DataFrame(
+        {"year": ymdh["year"], "month": ymdh["month"], "day": ymdh["day"], "hour": ymdh["hour"] - 1})))
+
+
 def _check_columns(path: Path, rows: pd.DataFrame) -> dict[str, np.ndarray]:
-    """Numeric, complete, not-missing values of the needed columns of the season's rows."""
+    """Numeric, not-missing, in-range values of the needed columns of the season's rows."""
     out = {}
     for col in ("temp_air", "ghi", "dni", "dhi"):
         values = pd.to_numeric(rows[col], errors="coerce")
@@ -83,8 +163,12 @@ def _check_columns(path: Path, rows: pd.DataFrame) -> dict[str, np.ndarray]:
             raise _fail(path, f"column {col!r} holds the EPW missing-value code (>= {EPW_MISSING[col]}) in "
                               f"{int(missing.sum())} season row(s), first at {first:%Y-%m-%d %H:00}; "
                               f"fill the gaps or choose another season")
-        if col != "temp_air" and (values < 0).any():
-            raise _fail(path, f"column {col!r} has negative irradiance")
+        lo, hi = EPW_RANGE[col]
+        outside = (values < lo) | (values > hi)
+        if outside.any():
+            i = int(np.argmax(outside.to_numpy()))
+            raise _fail(path, f"column {col!r}: {values.iloc[i]:g} at {rows.index[i]:%Y-%m-%d %H:00} is outside "
+                              f"[{lo:g}, {hi:g}] ({int(outside.sum())} season row(s))")
         out[col] = values.to_numpy(dtype=np.float64)
     return out
 
@@ -111,14 +195,18 @@ def read_epw_season(
     holds no Feb 29 (the hour after Feb 28 23:00 is Mar 1 00:00).
 
     Raises:
-        FileNotFoundError: no such file. EPWError (a ValueError): malformed file, a missing
-        or non-numeric needed column, missing-value codes in the season, or a season the
-        file does not cover.
+        FileNotFoundError: no such file.
+        EPWError: (a ValueError, the message names the file and the problem) a malformed
+            file (not text, a bad LOCATION header, a row without 35 fields or a valid date,
+            a repeated hour in a file that is not a typical year), a season value that is not
+            a number, holds a missing-value code or is out of :data:`EPW_RANGE`, or a season
+            the file does not cover.
+        ValueError / TypeError: bad ``start`` / ``n_hours`` arguments.
     """
     path = Path(path)
     n_hours = check_n_hours(n_hours)
     data, meta = _read(path)
-    calendar_keys = _calendar_keys(path, data)
+    calendar_keys = _calendar_keys(data)
     typical_year = calendar_keys.is_unique
     parse_start(start, 2000)  # validates the format (2000 is leap: allows 02-29)
     if year is None:
@@ -127,32 +215,25 @@ def read_epw_season(
     season = f"{start} + {n_hours} h (year {year})"
     rows = data.iloc[_season_rows(path, data, calendar_keys, hour_starts, typical_year, season)]
     values = _check_columns(path, rows)
-    return _to_tensordict(_weather_arrays(values, hour_starts.tz_localize(_zone(path, meta)), meta, albedo))
+    return _to_tensordict(_weather_arrays(values, hour_starts.tz_localize(fixed_offset_zone(meta["TZ"])), meta, albedo))
 
 
-def _calendar_keys(path: Path, data: pd.DataFrame) -> pd.MultiIndex:
+def _calendar_keys(data: pd.DataFrame) -> pd.MultiIndex:
     """(month, day, hour start 0..23) of every row: a typical-year file holds each at most once."""
-    for col in _NEEDED:
-        if col not in data.columns:
-            raise _fail(path, f"column {col!r} is missing")
-    month, day, hour = (pd.to_numeric(data[c], errors="coerce") for c in ("month", "day", "hour"))
-    if month.isna().any() or day.isna().any() or hour.isna().any() or not hour.between(1, 24).all():
-        raise _fail(path, "malformed: month/day/hour columns must be integers (hour 1..24)")
-    return pd.MultiIndex.from_arrays([month.astype(int), day.astype(int), hour.astype(int) - 1])
+    return pd.MultiIndex.from_arrays([data.index.month, data.index.day, data.index.hour])
 
 
 def _has_feb_29(data: pd.DataFrame) -> bool:
-    return bool(((pd.to_numeric(data["month"]) == 2) & (pd.to_numeric(data["day"]) == 29)).any())
+    return bool(((data.index.month == 2) & (data.index.day == 29)).any())
 
 
 def _start_row_year(path: Path, data: pd.DataFrame, start: str) -> int:
     """The year written on the first row of the start date ``"MM-DD"``."""
     month, day = (int(x) for x in start.strip().split("-"))
-    on_start_date = (pd.to_numeric(data["month"]) == month) & (pd.to_numeric(data["day"]) == day)
-    at_start = np.flatnonzero(on_start_date.to_numpy())
+    at_start = np.flatnonzero((data.index.month == month) & (data.index.day == day))
     if len(at_start) == 0:
         raise _fail(path, f"season start {start} is not in the file ({_coverage(data)})")
-    return int(pd.to_numeric(data["year"].iloc[at_start[0]], errors="coerce"))
+    return int(data.index.year[at_start[0]])
 
 
 def _season_hour_starts(start: str, n_hours: int, year: int, *, skip_feb_29: bool) -> pd.DatetimeIndex:
@@ -173,22 +254,16 @@ def _season_rows(path: Path, data: pd.DataFrame, calendar_keys: pd.MultiIndex, h
         wanted = pd.MultiIndex.from_arrays([hour_starts.month, hour_starts.day, hour_starts.hour])
         pos = calendar_keys.get_indexer(wanted)
     else:
-        index = data.index.tz_localize(None)
-        if not index.is_unique:
-            raise _fail(path, "malformed: duplicate timestamps")
-        pos = index.get_indexer(hour_starts)
+        if not data.index.is_unique:
+            first = data.index[data.index.duplicated()][0]
+            raise _fail(path, f"malformed: two rows for {first:%Y-%m-%d %H:00} (hour start) and the file is not a "
+                              "typical year (some (month, day, hour) repeats); a duplicated or shifted hour?")
+        pos = data.index.get_indexer(hour_starts)
     if (pos < 0).any():
         first = hour_starts[int(np.argmax(pos < 0))]
         raise _fail(path, f"season {season} is outside the file's dates: "
                           f"no row for {first:%m-%d %H:00} ({_coverage(data)})")
     return pos
-
-
-def _zone(path: Path, meta: dict) -> str:
-    try:
-        return fixed_offset_zone(meta["TZ"])
-    except ValueError as err:
-        raise _fail(path, f"LOCATION header time zone TZ={meta['TZ']}: {err}") from None
 
 
 def _weather_arrays(values: dict[str, np.ndarray], hour_starts: pd.DatetimeIndex, meta: dict,
@@ -215,7 +290,4 @@ def _weather_arrays(values: dict[str, np.ndarray], hour_starts: pd.DatetimeIndex
 
 
 def _coverage(data: pd.DataFrame) -> str:
-    def label(row: pd.Series) -> str:
-        return f"{row['year']}-{int(row['month']):02d}-{int(row['day']):02d} hour {int(row['hour'])}"
-
-    return f"file covers {label(data.iloc[0])} to {label(data.iloc[-1])}, {len(data)} rows"
+    return f"file rows run from {data.index[0]:%Y-%m-%d %H:00} to {data.index[-1]:%Y-%m-%d %H:00}, {len(data)} rows"
