@@ -23,7 +23,8 @@ def seasons():
 
 @pytest.fixture()
 def csv_path(seasons, tmp_path):
-    return export_measured_csv(tmp_path / "substation.csv", seasons, ["2021-02-01 00:00", "2022-02-01 00:00"], SITE, room_names=["a", "b", "c"])
+    starts = ["2021-02-01 00:00", "2022-02-01 00:00"]
+    return export_measured_csv(tmp_path / "substation.csv", seasons, starts, SITE, room_names=["a", "b", "c"])
 
 
 def rewrite(path, edit):
@@ -78,14 +79,35 @@ def test_gap_error_policy_and_short_segments(csv_path, caplog):
     [
         (lambda df: df.drop(columns=["supply_temp"]), r"missing column\(s\) \['supply_temp'\]"),
         (lambda df: df.drop(columns=[c for c in df.columns if c.startswith("indoor")]), "indoor_temp_<room>"),
-        (lambda df: df.assign(mass_flow=df["mass_flow"].where(df.index != 7, None)), r"column 'mass_flow', line 9: empty/NaN"),
-        (lambda df: df.assign(outdoor_temp=df["outdoor_temp"].where(df.index != 3, "warm")), r"column 'outdoor_temp', line 5: 'warm' is not a number"),
-        (lambda df: df.assign(return_temp=df["return_temp"].where(df.index != 10, "303.1")), r"column 'return_temp', line 12: 303.1 C is outside .*kelvin"),
-        (lambda df: df.assign(indoor_temp_b=df["indoor_temp_b"].where(df.index != 4, "55")), r"column 'indoor_temp_b', line 6: 55 C is outside"),
+        (
+            lambda df: df.assign(mass_flow=df["mass_flow"].where(df.index != 7, None)),
+            r"column 'mass_flow', line 9: empty/NaN",
+        ),
+        (
+            lambda df: df.assign(outdoor_temp=df["outdoor_temp"].where(df.index != 3, "warm")),
+            r"column 'outdoor_temp', line 5: 'warm' is not a number",
+        ),
+        (
+            lambda df: df.assign(return_temp=df["return_temp"].where(df.index != 10, "303.1")),
+            r"column 'return_temp', line 12: 303.1 C is outside .*kelvin",
+        ),
+        (
+            lambda df: df.assign(indoor_temp_b=df["indoor_temp_b"].where(df.index != 4, "55")),
+            r"column 'indoor_temp_b', line 6: 55 C is outside",
+        ),
         (lambda df: df.assign(ghi=df["ghi"].where(df.index != 2, "-50")), r"column 'ghi', line 4: -50 W/m2 is outside"),
-        (lambda df: df.assign(mass_flow=df["mass_flow"].where(df.index != 0, "0")), r"column 'mass_flow', line 2: 0 kg/s"),
-        (lambda df: df.assign(timestamp=df["timestamp"].where(df.index != 5, df["timestamp"][4])), r"line 7: .* repeats the previous row"),
-        (lambda df: df.assign(timestamp=df["timestamp"].where(df.index != 5, "2021-02-01T05:30+08:00")), r"line 7: .* not on the hour"),
+        (
+            lambda df: df.assign(mass_flow=df["mass_flow"].where(df.index != 0, "0")),
+            r"column 'mass_flow', line 2: 0 kg/s",
+        ),
+        (
+            lambda df: df.assign(timestamp=df["timestamp"].where(df.index != 5, df["timestamp"][4])),
+            r"line 7: .* repeats the previous row",
+        ),
+        (
+            lambda df: df.assign(timestamp=df["timestamp"].where(df.index != 5, "2021-02-01T05:30+08:00")),
+            r"line 7: .* not on the hour",
+        ),
         (lambda df: df.assign(timestamp=df["timestamp"].where(df.index != 5, "yesterday")), r"column 'timestamp'"),
     ],
 )
@@ -109,7 +131,8 @@ def test_room_count_mismatch_and_night_offset(csv_path, caplog):
 def test_facade_columns_used_when_given(seasons, tmp_path):
     path = export_measured_csv(tmp_path / "f.csv", seasons[:1], ["2021-02-01"], SITE, include_facade=True)
     data = load_measured_csv(path, SITE)
-    np.testing.assert_allclose(data.segments[0]["facade_irradiance"].numpy(), seasons[0]["facade_irradiance"].numpy(), atol=1e-3)
+    np.testing.assert_allclose(data.segments[0]["facade_irradiance"].numpy(), seasons[0]["facade_irradiance"].numpy(),
+                               atol=1e-3)
     assert not any("computed from ghi" in n for n in data.notes)
 
 
@@ -129,7 +152,8 @@ def test_summer_time_offsets_load_and_broken_files_name_themselves(seasons, csv_
     assert [list(t) for t in data.timestamps] == [list(t) for t in reference.timestamps]
     for got, want in zip(data.segments, reference.segments):
         assert torch.equal(got["outdoor_temp"], want["outdoor_temp"])
-    for name, content in [("empty.csv", b""), ("binary.csv", b"\x80\x81\xfe junk"), ("nul.csv", b"timestamp\x00,ghi\n")]:
+    broken = [("empty.csv", b""), ("binary.csv", b"\x80\x81\xfe junk"), ("nul.csv", b"timestamp\x00,ghi\n")]
+    for name, content in broken:
         path = tmp_path / name
         path.write_bytes(content)
         with pytest.raises(MeasuredDataError, match=name):

@@ -145,7 +145,8 @@ def test_physical_sanity(calibration_batch) -> None:
     # morning sun on East, afternoon on West
     e_w = f_day[..., 0] - f_day[..., 2]
     hours = torch.arange(24)
-    assert (e_w[..., (hours >= 8) & (hours <= 10)].mean() > 50) and (e_w[..., (hours >= 14) & (hours <= 16)].mean() < -50)
+    assert e_w[..., (hours >= 8) & (hours <= 10)].mean() > 50
+    assert e_w[..., (hours >= 14) & (hours <= 16)].mean() < -50
     # warmest in the afternoon, coldest around dawn; spring warms up
     temp = w["outdoor_temp"][:, : days * 24].reshape(B, days, 24)
     assert (temp[..., 14].mean(1) > temp[..., 5].mean(1) + 3).all()
@@ -340,12 +341,14 @@ def test_epw_errors(tmp_path, epw_file) -> None:
         read_epw_season(truncated, n_hours=24)
     # malformed rows: (file name, how the rows are broken, what the error must say)
     cases = [
-        ("short_row", lambda r: [*r[:5], ",".join(r[5].split(",")[:10]), *r[6:]], "line 14 has 10 fields, an EPW data row has 35"),
+        ("short_row", lambda r: [*r[:5], ",".join(r[5].split(",")[:10]), *r[6:]],
+         "line 14 has 10 fields, an EPW data row has 35"),
         ("text", lambda r: _set_field(r, 30, 13, "bright"), "'ghi'.*not a number"),
         ("code_ghi", lambda r: _set_field(r, 12, 13, "9999"), "'ghi'.*missing-value code.*02-01 12:00"),
         ("code_temp", lambda r: _set_field(r, 40, 6, "99.9"), "'temp_air'.*missing-value code"),
         ("nan_dhi", lambda r: _set_field(r, 3, 15, "NaN"), "'dhi'"),
-        ("cold", lambda r: _set_field(r, 7, 6, "-1e30"), r"'temp_air': -1e\+30 at 2019-02-01 07:00 is outside \[-70, 70\]"),
+        ("cold", lambda r: _set_field(r, 7, 6, "-1e30"),
+         r"'temp_air': -1e\+30 at 2019-02-01 07:00 is outside \[-70, 70\]"),
         ("bad_date", lambda r: _set_field(r, 9, 2, "30"), "line 18: 2019-02-30 is not a date"),
     ]
     for name, edit, message in cases:

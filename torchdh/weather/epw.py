@@ -119,7 +119,8 @@ def _location(path: Path, line: str) -> dict:
     for key, (i, lo, hi) in _LOCATION.items():
         value = pd.to_numeric(fields[i], errors="coerce")
         if not np.isfinite(value) or not lo <= value <= hi:
-            raise _fail(path, f"malformed LOCATION header: {key} is {fields[i]!r}, expected a number in [{lo:g}, {hi:g}]")
+            raise _fail(path, f"malformed LOCATION header: {key} is {fields[i]!r}, "
+                              f"expected a number in [{lo:g}, {hi:g}]")
         meta[key] = float(value)
     if meta["TZ"] != round(meta["TZ"]):
         raise _fail(path, f"LOCATION header time zone TZ={meta['TZ']}: only whole-hour time zones are supported")

@@ -168,7 +168,9 @@ def city_geometry(name: str, start: str, n_hours: int, year: int, albedo: float 
         hour_of_day=np.asarray(times.hour, dtype=np.float64),
         day_index=(t // 24).astype(np.int64),
         day_of_year=doy0 + (t + 0.5) / 24.0,
-        solar_hour_of_day=np.mod(np.asarray(times.hour, dtype=np.float64) + 0.5 + (city.longitude - 15.0 * city.utc_offset) / 15.0, 24.0),
+        solar_hour_of_day=np.mod(
+            np.asarray(times.hour, dtype=np.float64) + 0.5 + (city.longitude - 15.0 * city.utc_offset) / 15.0, 24.0
+        ),
         apparent_zenith=np.asarray(geo["apparent_zenith"], dtype=np.float64),
         solar_altitude=np.asarray(geo["apparent_elevation"], dtype=np.float64),
         solar_azimuth=np.asarray(geo["azimuth"], dtype=np.float64),

@@ -224,7 +224,9 @@ def _beta_from_moments(mean: np.ndarray, std: np.ndarray, upper: float) -> tuple
     return m * nu, (1.0 - m) * nu
 
 
-def _daily_clearness(keys: np.ndarray, n_days: int, a: np.ndarray, b: np.ndarray, cfg: SyntheticWeatherConfig) -> np.ndarray:
+def _daily_clearness(
+    keys: np.ndarray, n_days: int, a: np.ndarray, b: np.ndarray, cfg: SyntheticWeatherConfig
+) -> np.ndarray:
     """Daily clear-sky index [B, n_days] (Beta marginal, AR(1) Gaussian copula)."""
     z = _ar1(_standard_normals(keys, _STREAM_CLEAR, n_days), cfg.clearness_ar)
     return cfg.clearness_max * special.betaincinv(a[:, None], b[:, None], special.ndtr(z))
@@ -397,7 +399,9 @@ def _simulate(
     for c in range(len(geos)):  # distinct cities, not seasons
         rows = cidx == c
         facade[rows] = (
-            dni[rows, :, None] * coef[c, :, :, 0] + dhi[rows, :, None] * coef[c, :, :, 1] + ghi[rows, :, None] * coef[c, :, :, 2]
+            dni[rows, :, None] * coef[c, :, :, 0]
+            + dhi[rows, :, None] * coef[c, :, :, 1]
+            + ghi[rows, :, None] * coef[c, :, :, 2]
         )
     out.update(
         ghi=ghi, dni=dni, dhi=dhi, facade_irradiance=facade, clearness=kc[:, day],
