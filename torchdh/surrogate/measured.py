@@ -225,7 +225,9 @@ def _epoch_seconds(idx: pd.DatetimeIndex) -> np.ndarray:
     return idx.tz_convert("UTC").tz_localize(None).to_numpy().astype("datetime64[s]").astype(np.int64)
 
 
-def facade_from_ghi(ghi: np.ndarray, apparent_zenith: np.ndarray, azimuth: np.ndarray, day_of_year: np.ndarray) -> np.ndarray:
+def facade_from_ghi(
+    ghi: np.ndarray, apparent_zenith: np.ndarray, azimuth: np.ndarray, day_of_year: np.ndarray
+) -> np.ndarray:
     """Facade irradiance [T, 4] (E, S, W, N; W/m2) from GHI: Erbs split + isotropic transposition."""
     from torchdh.weather.geometry import erbs_split, facade_coefficients
 
@@ -288,7 +290,9 @@ def load_measured_csv(
         notes.append(f"ghi: {int(night.sum())} values in [-{GHI_NIGHT_TOLERANCE:g}, 0) W/m2 set to 0 (night offset)")
     values = {col: _check_values(path, df, col, *spec) for col, spec in COLUMNS.items()}
     indoor = np.stack([_check_values(path, df, c, *INDOOR_RANGE) for c in indoor_cols], -1)
-    facade = np.stack([_check_values(path, df, c, *FACADE_RANGE) for c in FACADE_COLUMNS], -1) if facade_present else None
+    facade = None
+    if facade_present:
+        facade = np.stack([_check_values(path, df, c, *FACADE_RANGE) for c in FACADE_COLUMNS], -1)
 
     geo = solar_geometry(times, site.latitude, site.longitude, site.elevation)
     zen = geo["apparent_zenith"].to_numpy(np.float64)
@@ -308,13 +312,15 @@ def load_measured_csv(
                     f"{times[i - 1]} ({len(gaps)} gaps); use on_gap=split to cut the data there")
     bounds = [0, *(gaps + 1).tolist(), len(times)]
     for g in gaps:
-        msg = f"gap: {int(step_h[g]) - 1} missing hour(s) between line {_line(df, g)} ({times[g]}) and line {_line(df, g + 1)} ({times[g + 1]}); new segment"
+        msg = (f"gap: {int(step_h[g]) - 1} missing hour(s) between line {_line(df, g)} ({times[g]}) and "
+               f"line {_line(df, g + 1)} ({times[g + 1]}); new segment")
         notes.append(msg)
     room_names = tuple(c[len(INDOOR_PREFIX):] for c in indoor_cols)
     segments, stamps = [], []
     for a, b in zip(bounds[:-1], bounds[1:]):
         if b - a < min_segment_hours:
-            notes.append(f"segment lines {_line(df, a)}-{_line(df, b - 1)} ({b - a} h) dropped: shorter than {min_segment_hours} h")
+            notes.append(f"segment lines {_line(df, a)}-{_line(df, b - 1)} ({b - a} h) dropped: "
+                         f"shorter than {min_segment_hours} h")
             continue
         sl = slice(a, b)
         segments.append(TensorDict(
@@ -386,7 +392,8 @@ def export_measured_csv(
         t0 = pd.Timestamp(start_times[i])
         t0 = t0.tz_localize(site.tz) if t0.tz is None else t0.tz_convert(site.tz)
         s = seasons[i]
-        cols: dict[str, Any] = {"timestamp": pd.date_range(t0, periods=hours, freq="h").strftime("%Y-%m-%dT%H:%M%z").str.replace(r"(\d\d)(\d\d)$", r"\1:\2", regex=True)}
+        stamps = pd.date_range(t0, periods=hours, freq="h").strftime("%Y-%m-%dT%H:%M%z")
+        cols: dict[str, Any] = {"timestamp": stamps.str.replace(r"(\d\d)(\d\d)$", r"\1:\2", regex=True)}
         for key in COLUMNS:
             cols[key] = s[key].double().numpy()
         for r, name in enumerate(room_names):
