@@ -45,11 +45,16 @@ def test_registry_contents() -> None:
         CITIES["Beijing"].mean_temp = 0.0  # type: ignore[misc]
 
 
-def test_yaml_defaults_match_config_dataclass() -> None:
+def test_synthetic_config_comes_from_the_yaml_only() -> None:
     yaml = OmegaConf.to_container(OmegaConf.load(CONF / "synthetic.yaml"))
     assert yaml.pop("kind") == "synthetic"
-    defaults = dataclasses.asdict(SyntheticWeatherConfig())
-    assert yaml == defaults
+    assert dataclasses.asdict(SyntheticWeatherConfig.default()) == yaml
+    assert all(f.default is dataclasses.MISSING for f in dataclasses.fields(SyntheticWeatherConfig))
+    assert SyntheticWeatherConfig.with_options(n_hours=48).n_hours == 48
+    with pytest.raises(TypeError, match=r"lacks \['coldest_day'\].*synthetic.yaml"):
+        SyntheticWeatherConfig.from_mapping({k: v for k, v in yaml.items() if k != "coldest_day"})
+    with pytest.raises(TypeError, match="lacks.*synthetic.yaml"):
+        load_weather({"kind": "synthetic", "n_hours": 48}, ["Beijing"], [0])
     epw = OmegaConf.load(CONF / "epw.yaml")
     assert epw.kind == "epw" and epw.start == yaml["start"] and "files" in epw
 
@@ -140,7 +145,8 @@ def test_physical_sanity(calibration_batch) -> None:
     # morning sun on East, afternoon on West
     e_w = f_day[..., 0] - f_day[..., 2]
     hours = torch.arange(24)
-    assert (e_w[..., (hours >= 8) & (hours <= 10)].mean() > 50) and (e_w[..., (hours >= 14) & (hours <= 16)].mean() < -50)
+    assert e_w[..., (hours >= 8) & (hours <= 10)].mean() > 50
+    assert e_w[..., (hours >= 14) & (hours <= 16)].mean() < -50
     # warmest in the afternoon, coldest around dawn; spring warms up
     temp = w["outdoor_temp"][:, : days * 24].reshape(B, days, 24)
     assert (temp[..., 14].mean(1) > temp[..., 5].mean(1) + 3).all()
@@ -257,6 +263,32 @@ def test_epw_season_wraps_the_year_end(tmp_path) -> None:
     torch.testing.assert_close(r2["solar_azimuth"], w["solar_azimuth"], atol=1e-3, rtol=0)
 
 
+def test_typical_year_file_skips_feb_29_of_a_leap_calendar(tmp_path) -> None:
+    """Regression: a typical-year file has no Feb 29; the paper's window (Dec 15 + 2002 h)
+    read in a calendar whose next February is a leap one used to fail ("no row for 02-29")."""
+    with warnings.catch_warnings():  # December sun can hardly meet Table 2 (see README)
+        warnings.simplefilter("ignore", UserWarning)
+        w = generate_seasons(["Harbin"], [4], start="12-15", year=2018, calibration_seeds=32)
+    path = tmp_path / "typical_leap_february.epw"
+    labels = {12: 2003, 1: 2009, 2: 2004, 3: 2010}  # months from different years, February's a leap one
+    n_december = 17 * 24
+    _write_epw(path, "Harbin", w, pd.Timestamp("2018-12-15"), year_of=lambda h: labels[h.month],
+               order=list(range(n_december, SEASON_HOURS)) + list(range(n_december)))
+    for year in (None, 2003):  # None: the start row's year, 2003: Feb 2004 is a leap February
+        r = read_epw_season(path, start="12-15", n_hours=SEASON_HOURS, year=year)
+        torch.testing.assert_close(r["outdoor_temp"], w["outdoor_temp"], atol=0.051, rtol=0)
+        torch.testing.assert_close(r["ghi"], w["ghi"], atol=0.051, rtol=0)
+        assert torch.equal(r["hour_of_day"], w["hour_of_day"])
+        # Feb 29 is skipped, not filled: the row after Feb 28 23:00 is the file's Mar 1 00:00
+        # and its sun is that of 2004-03-01 (one day of the calendar, not of the file, left out)
+        mar1 = (31 - 15 + 1 + 31 + 28) * 24
+        when = pd.DatetimeIndex([pd.Timestamp("2004-03-01 12:30", tz="Etc/GMT-8")])
+        ref = pvlib.solarposition.get_solarposition(when, CITIES["Harbin"].latitude, CITIES["Harbin"].longitude,
+                                                    altitude=CITIES["Harbin"].elevation)
+        expected = float(ref["apparent_elevation"].iloc[0])
+        assert float(r["solar_altitude"][0, mar1 + 12]) == pytest.approx(expected, abs=0.01)
+
+
 def test_epw_multi_year_file_reads_calendar_dates(tmp_path) -> None:
     w = generate_seasons(["Beijing"], [7], n_hours=48)
     path = tmp_path / "two_years.epw"
@@ -309,11 +341,15 @@ def test_epw_errors(tmp_path, epw_file) -> None:
         read_epw_season(truncated, n_hours=24)
     # malformed rows: (file name, how the rows are broken, what the error must say)
     cases = [
-        ("short_row", lambda r: [*r[:5], ",".join(r[5].split(",")[:10]), *r[6:]], "'ghi'.*missing or not a number"),
+        ("short_row", lambda r: [*r[:5], ",".join(r[5].split(",")[:10]), *r[6:]],
+         "line 14 has 10 fields, an EPW data row has 35"),
         ("text", lambda r: _set_field(r, 30, 13, "bright"), "'ghi'.*not a number"),
         ("code_ghi", lambda r: _set_field(r, 12, 13, "9999"), "'ghi'.*missing-value code.*02-01 12:00"),
         ("code_temp", lambda r: _set_field(r, 40, 6, "99.9"), "'temp_air'.*missing-value code"),
         ("nan_dhi", lambda r: _set_field(r, 3, 15, "NaN"), "'dhi'"),
+        ("cold", lambda r: _set_field(r, 7, 6, "-1e30"),
+         r"'temp_air': -1e\+30 at 2019-02-01 07:00 is outside \[-70, 70\]"),
+        ("bad_date", lambda r: _set_field(r, 9, 2, "30"), "line 18: 2019-02-30 is not a date"),
     ]
     for name, edit, message in cases:
         with pytest.raises(EPWError, match=f"{name}.epw.*{message}"):
