@@ -88,8 +88,8 @@ def main(argv: list[str] | None = None) -> dict:
         return {k: round(float(v[i]), 4) for k, v in rows.items()}
 
     best_mae, best_cost = int(mae.argmin()), int(cost.argmin())
-    edge = [float(curves[best_mae, 0]) in (float(alphas[0]), float(alphas[-1])),
-            float(curves[best_mae, 1]) in (float(betas[0]), float(betas[-1]))]
+    edge = [len(axis) > 1 and float(curves[best_mae, i]) in (float(axis[0]), float(axis[-1]))
+            for i, axis in enumerate((alphas, betas))]
     out = {
         "city": args.city, "seed": args.seed, "backend": args.backend, "n_curves": n, "seconds": round(seconds, 1),
         "best_by_mae": row(best_mae), "best_by_cost": row(best_cost), "best_on_grid_edge": any(edge), "grid": rows,
