@@ -35,11 +35,11 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from torchdh.surrogate.model import Surrogate
-from torchdh.utils.io import atomic_torch_save
 from torchdh.surrogate.sequences import SequenceData
-from torchdh.utils.io import atomic_write_text, config_hash, to_plain
+from torchdh.utils.io import atomic_torch_save, atomic_write_text, config_hash, to_plain
 
 log = logging.getLogger(__name__)
+
 
 @functools.lru_cache(maxsize=1)
 def _fit_defaults() -> dict[str, Any]:
@@ -163,6 +163,163 @@ def _write_csv(path: Path, history: list[dict[str, Any]]) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
+def _fit_config(fit_cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """The complete ``surrogate.fit`` config (defaults filled in), checked."""
+    cfg = {**fit_defaults(), **to_plain(dict(fit_cfg))}
+    seq_len, burn_in = int(cfg["seq_len"]), int(cfg["burn_in"])
+    if not 0 <= burn_in < seq_len:
+        raise ValueError(f"surrogate.fit.burn_in ({burn_in}) must be in [0, seq_len={seq_len})")
+    return cfg
+
+
+def _training_window_starts(data: SequenceData, seq_len: int) -> torch.Tensor:
+    """Rows where a ``seq_len``-hour training sequence may start; an error when none exists."""
+    starts = data.window_starts("train", seq_len)
+    if len(starts) == 0:
+        ids = data.sequence_ids("train")
+        longest = int(data.lengths[ids].max()) if len(ids) else 0
+        raise ValueError(f"no training sequence is >= seq_len={seq_len} h (longest: {longest} h); lower surrogate.fit.seq_len")
+    return starts
+
+
+def _normalized_data(model: Surrogate, data: SequenceData, fit_normalization: bool) -> tuple[torch.Tensor, torch.Tensor]:
+    """Features and targets in the model's normalised units (fitting the normalisation on the train split first)."""
+    if fit_normalization:
+        rows = data.rows("train")
+        model.input_norm.fit(data.x[rows])
+        model.output_norm.fit(data.y[rows])
+    return model.input_norm.normalize(data.x), model.output_norm.normalize(data.y)
+
+
+def _validation_window_ends(data: SequenceData, window: int, n_windows: int, seed: int) -> torch.Tensor:
+    """A fixed, sorted sample of ``n_windows`` validation window ends (the same every epoch and across resumes)."""
+    ends = data.window_ends("val", window)
+    if len(ends) == 0:
+        raise ValueError(f"the validation split holds no sequence of >= {window} h; check the data split")
+    n = min(n_windows, len(ends))
+    return ends[torch.randperm(len(ends), generator=torch.Generator().manual_seed(seed))[:n]].sort().values
+
+
+def _hour_weights(cfg: Mapping[str, Any]) -> torch.Tensor:
+    """Loss weight [1, seq_len - burn_in, 1] of each scored hour: ``1 + early_weight * exp(-k / early_hours)``, mean 1."""
+    scored = int(cfg["seq_len"]) - int(cfg["burn_in"])
+    weight = 1.0 + float(cfg["early_weight"]) * torch.exp(-torch.arange(scored) / float(cfg["early_hours"]))
+    return (weight / weight.mean())[None, :, None]
+
+
+@dataclass
+class _Optimization:
+    """What one training step changes: the optimizer, its cosine schedule and the batch sampler's generator."""
+
+    optimizer: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.LambdaLR
+    sampler: torch.Generator
+
+    @classmethod
+    def create(cls, model: Surrogate, cfg: Mapping[str, Any]) -> _Optimization:
+        optimizer = torch.optim.Adam(model.parameters(), lr=float(cfg["lr"]), weight_decay=float(cfg["weight_decay"]))
+        total = int(cfg["max_epochs"]) * int(cfg["steps_per_epoch"])
+        final = float(cfg["lr_final_fraction"])
+        scheduler = torch.optim.lr_scheduler.LambdaLR(
+            optimizer, lambda s: final + (1 - final) * 0.5 * (1 + math.cos(math.pi * min(s, total) / total))
+        )
+        return cls(optimizer, scheduler, torch.Generator().manual_seed(int(cfg["seed"])))
+
+
+def _fingerprint(cfg: Mapping[str, Any], data: SequenceData) -> str:
+    """Identity of a fit (its config, except the time budget, and its data) that a checkpoint must match to resume."""
+    return config_hash({k: v for k, v in cfg.items() if k != "max_train_seconds"}, int(data.x.shape[0]), float(data.y[:1000].sum()))
+
+
+def _fresh_state() -> dict[str, Any]:
+    return {"epoch": 0, "history": [], "best_metric": math.inf, "best_epoch": 0, "best_state": None, "bad_epochs": 0, "elapsed": 0.0}
+
+
+def _save_checkpoint(path: Path, fingerprint: str, model: Surrogate, opt: _Optimization, state: dict[str, Any]) -> None:
+    atomic_torch_save(
+        {
+            "fingerprint": fingerprint, "model": model.state_dict(), "optimizer": opt.optimizer.state_dict(),
+            "scheduler": opt.scheduler.state_dict(), "generator": opt.sampler.get_state(), "torch_rng": torch.get_rng_state(),
+            "state": state,
+        },
+        path,
+    )
+
+
+def _load_checkpoint(path: Path, fingerprint: str, model: Surrogate, opt: _Optimization) -> dict[str, Any]:
+    """Restore model, optimizer, schedule and RNGs from ``path``; return the fit state."""
+    ck = torch.load(path, weights_only=True)
+    if ck["fingerprint"] != fingerprint:
+        raise ValueError(f"{path} was written by another fit config or dataset; delete it or set resume=false")
+    model.load_state_dict(ck["model"])
+    opt.optimizer.load_state_dict(ck["optimizer"])
+    opt.scheduler.load_state_dict(ck["scheduler"])
+    opt.sampler.set_state(ck["generator"])
+    torch.set_rng_state(ck["torch_rng"])
+    log.info("resumed surrogate fit from %s at epoch %d", path, ck["state"]["epoch"])
+    return ck["state"]
+
+
+def _train_epoch(
+    model: Surrogate, opt: _Optimization, xn: torch.Tensor, yn: torch.Tensor, train_starts: torch.Tensor,
+    cfg: Mapping[str, Any], loss_fn: Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor],
+    hour_weight: torch.Tensor, bar: tqdm,
+) -> float:
+    """``steps_per_epoch`` optimizer steps on random training sequences; returns the mean loss (normalised units)."""
+    seq_len, burn_in, batch_size = int(cfg["seq_len"]), int(cfg["burn_in"]), int(cfg["batch_size"])
+    steps = int(cfg["steps_per_epoch"])
+    offsets = torch.arange(seq_len)
+    model.train()
+    running = 0.0
+    for _ in range(steps):
+        pick = torch.randint(len(train_starts), (batch_size,), generator=opt.sampler)
+        rows = train_starts[pick][:, None] + offsets
+        pred, _ = model.forward_normalized(xn[rows])
+        loss = loss_fn(pred[:, burn_in:], yn[rows[:, burn_in:]], hour_weight)
+        opt.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg["grad_clip"]:
+            nn.utils.clip_grad_norm_(model.parameters(), float(cfg["grad_clip"]))
+        opt.optimizer.step()
+        opt.scheduler.step()
+        running += loss.item()
+        bar.update(1)
+    return running / steps
+
+
+def _validation_errors(model: Surrogate, data: SequenceData, val_ends: torch.Tensor, select_on: str) -> tuple[float, float, float]:
+    """(windowed val MAE, streaming val MAE, the selection metric ``select_on`` of the two), C."""
+    val_w = evaluate_windowed(model, data, "val", ends=val_ends).mae
+    val_s = evaluate_streaming(model, data, "val").mae
+    metrics = {"window": val_w, "stream": val_s, "mean": 0.5 * (val_w + val_s), "max": max(val_w, val_s)}
+    if select_on not in metrics:
+        raise ValueError(f"surrogate.fit.select_on must be one of {list(metrics)}, got {select_on!r}")
+    return val_w, val_s, metrics[select_on]
+
+
+def _record_epoch(state: dict[str, Any], model: Surrogate, metric: float) -> bool:
+    """Count the finished epoch and keep the model's weights when ``metric`` is the best so far; True if it is."""
+    state["epoch"] += 1
+    is_best = metric < state["best_metric"]
+    if is_best:
+        state.update(best_metric=metric, best_epoch=state["epoch"], bad_epochs=0)
+        state["best_state"] = {k: v.detach().clone() for k, v in model.state_dict().items()}
+    else:
+        state["bad_epochs"] += 1
+    return is_best
+
+
+def _check_stop(state: dict[str, Any], cfg: Mapping[str, Any]) -> None:
+    """Mark the fit done (with its reason) on early stopping, the time budget or the last epoch."""
+    max_seconds = cfg["max_train_seconds"]
+    if state["bad_epochs"] >= int(cfg["patience"]):
+        state.update(done=True, stop_reason="early_stopping")
+    elif max_seconds is not None and state["elapsed"] >= float(max_seconds):
+        state.update(done=True, stop_reason="max_train_seconds")
+    elif state["epoch"] >= int(cfg["max_epochs"]):
+        state.update(done=True, stop_reason="max_epochs")
+
+
 def fit(
     model: Surrogate,
     data: SequenceData,
@@ -186,126 +343,52 @@ def fit(
 
     Returns the model loaded with the best validation weights, and the history.
     """
-    cfg = {**fit_defaults(), **to_plain(dict(fit_cfg))}
+    cfg = _fit_config(fit_cfg)
     work_dir = Path(work_dir)
     work_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path, csv_path = work_dir / "checkpoint.pt", work_dir / "losses.csv"
-    seq_len, burn_in, batch_size = int(cfg["seq_len"]), int(cfg["burn_in"]), int(cfg["batch_size"])
-    if not 0 <= burn_in < seq_len:
-        raise ValueError(f"surrogate.fit.burn_in ({burn_in}) must be in [0, seq_len={seq_len})")
 
-    train_starts = data.window_starts("train", seq_len)
-    if len(train_starts) == 0:
-        longest = int(data.lengths[data.sequence_ids("train")].max()) if len(data.sequence_ids("train")) else 0
-        raise ValueError(f"no training sequence is >= seq_len={seq_len} h (longest: {longest} h); lower surrogate.fit.seq_len")
+    # 1. the data: training sequence starts, normalised tensors, a fixed validation sample
+    train_starts = _training_window_starts(data, int(cfg["seq_len"]))
+    xn, yn = _normalized_data(model, data, bool(cfg["fit_normalization"]))
+    val_ends = _validation_window_ends(data, model.window, int(cfg["val_windows"]), int(cfg["seed"]) + 1)
 
-    if cfg["fit_normalization"]:
-        rows = data.rows("train")
-        model.input_norm.fit(data.x[rows])
-        model.output_norm.fit(data.y[rows])
-    xn = model.input_norm.normalize(data.x)
-    yn = model.output_norm.normalize(data.y)
-
-    # Fixed validation sample of windows (same for every epoch and across resumes).
-    val_gen = torch.Generator().manual_seed(int(cfg["seed"]) + 1)
-    val_ends_all = data.window_ends("val", model.window)
-    if len(val_ends_all) == 0:
-        raise ValueError("the validation split holds no sequence of >= 120 h; check the data split")
-    n_val = min(int(cfg["val_windows"]), len(val_ends_all))
-    val_ends = val_ends_all[torch.randperm(len(val_ends_all), generator=val_gen)[:n_val]].sort().values
-
+    # 2. the optimisation, fresh or restored from the last epoch's checkpoint
     torch.manual_seed(int(cfg["seed"]))
-    gen = torch.Generator().manual_seed(int(cfg["seed"]))
-    optimizer = torch.optim.Adam(model.parameters(), lr=float(cfg["lr"]), weight_decay=float(cfg["weight_decay"]))
-    total_steps = int(cfg["max_epochs"]) * int(cfg["steps_per_epoch"])
-    final = float(cfg["lr_final_fraction"])
-    scheduler = torch.optim.lr_scheduler.LambdaLR(
-        optimizer, lambda s: final + (1 - final) * 0.5 * (1 + math.cos(math.pi * min(s, total_steps) / total_steps))
-    )
-    loss_fn = _loss_fn(str(cfg["loss"]))
-    hour_weight = 1.0 + float(cfg["early_weight"]) * torch.exp(-torch.arange(seq_len - burn_in) / float(cfg["early_hours"]))
-    hour_weight = (hour_weight / hour_weight.mean())[None, :, None]
+    opt = _Optimization.create(model, cfg)
+    loss_fn, hour_weight = _loss_fn(str(cfg["loss"])), _hour_weights(cfg)
+    fingerprint = _fingerprint(cfg, data)
+    state = _load_checkpoint(ckpt_path, fingerprint, model, opt) if resume and ckpt_path.exists() else _fresh_state()
 
-    fingerprint = config_hash({k: v for k, v in cfg.items() if k != "max_train_seconds"}, int(data.x.shape[0]), float(data.y[:1000].sum()))
-    state: dict[str, Any] = {"epoch": 0, "history": [], "best_metric": math.inf, "best_epoch": 0, "best_state": None, "bad_epochs": 0, "elapsed": 0.0}
-    if resume and ckpt_path.exists():
-        ck = torch.load(ckpt_path, weights_only=True)
-        if ck["fingerprint"] != fingerprint:
-            raise ValueError(
-                f"{ckpt_path} was written by another fit config or dataset; delete it or set resume=false"
-            )
-        model.load_state_dict(ck["model"])
-        optimizer.load_state_dict(ck["optimizer"])
-        scheduler.load_state_dict(ck["scheduler"])
-        gen.set_state(ck["generator"])
-        torch.set_rng_state(ck["torch_rng"])
-        state = ck["state"]
-        log.info("resumed surrogate fit from %s at epoch %d", ckpt_path, state["epoch"])
-
-    stop_reason = "max_epochs"
-    if state.get("done"):
-        stop_reason = state["stop_reason"]
-    max_seconds = cfg["max_train_seconds"]
+    # 3. epochs: train, validate, keep the best weights, checkpoint, until a stop rule fires
     steps_per_epoch = int(cfg["steps_per_epoch"])
-    offsets = torch.arange(seq_len)
-    bar = tqdm(total=total_steps, initial=state["epoch"] * steps_per_epoch, desc="fit surrogate", disable=not progress, dynamic_ncols=True)
+    bar = tqdm(total=int(cfg["max_epochs"]) * steps_per_epoch, initial=state["epoch"] * steps_per_epoch,
+               desc="fit surrogate", disable=not progress, dynamic_ncols=True)
     epochs_this_call = 0
     try:
         while not state.get("done") and state["epoch"] < int(cfg["max_epochs"]):
             t0 = time.perf_counter()
-            model.train()
-            running = 0.0
-            for _ in range(steps_per_epoch):
-                pick = torch.randint(len(train_starts), (batch_size,), generator=gen)
-                rows = train_starts[pick][:, None] + offsets
-                pred, _ = model.forward_normalized(xn[rows])
-                loss = loss_fn(pred[:, burn_in:], yn[rows[:, burn_in:]], hour_weight)
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                if cfg["grad_clip"]:
-                    nn.utils.clip_grad_norm_(model.parameters(), float(cfg["grad_clip"]))
-                optimizer.step()
-                scheduler.step()
-                running += loss.item()
-                bar.update(1)
-            val_w = evaluate_windowed(model, data, "val", ends=val_ends).mae
-            val_s = evaluate_streaming(model, data, "val").mae
-            metric = {"window": val_w, "stream": val_s, "mean": 0.5 * (val_w + val_s), "max": max(val_w, val_s)}[str(cfg["select_on"])]
-            state["epoch"] += 1
-            is_best = metric < state["best_metric"]
-            if is_best:
-                state.update(best_metric=metric, best_epoch=state["epoch"], bad_epochs=0)
-                state["best_state"] = {k: v.detach().clone() for k, v in model.state_dict().items()}
-            else:
-                state["bad_epochs"] += 1
+            train_loss = _train_epoch(model, opt, xn, yn, train_starts, cfg, loss_fn, hour_weight, bar)
+            val_w, val_s, metric = _validation_errors(model, data, val_ends, str(cfg["select_on"]))
+            is_best = _record_epoch(state, model, metric)
             state["elapsed"] += time.perf_counter() - t0
             state["history"].append({
-                "epoch": state["epoch"], "steps": state["epoch"] * steps_per_epoch, "lr": scheduler.get_last_lr()[0],
-                "train_loss": running / steps_per_epoch, "val_mae_window": val_w, "val_mae_stream": val_s,
+                "epoch": state["epoch"], "steps": state["epoch"] * steps_per_epoch, "lr": opt.scheduler.get_last_lr()[0],
+                "train_loss": train_loss, "val_mae_window": val_w, "val_mae_stream": val_s,
                 "val_metric": metric, "is_best": int(is_best), "seconds": round(state["elapsed"], 2),
             })
-            bar.set_postfix(loss=f"{running / steps_per_epoch:.4f}", val_w=f"{val_w:.4f}", val_s=f"{val_s:.4f}")
-            if state["bad_epochs"] >= int(cfg["patience"]):
-                state.update(done=True, stop_reason="early_stopping")
-            elif max_seconds is not None and state["elapsed"] >= float(max_seconds):
-                state.update(done=True, stop_reason="max_train_seconds")
-            elif state["epoch"] >= int(cfg["max_epochs"]):
-                state.update(done=True, stop_reason="max_epochs")
-            atomic_torch_save(
-                {
-                    "fingerprint": fingerprint, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
-                    "scheduler": scheduler.state_dict(), "generator": gen.get_state(), "torch_rng": torch.get_rng_state(),
-                    "state": state,
-                },
-                ckpt_path,
-            )
+            bar.set_postfix(loss=f"{train_loss:.4f}", val_w=f"{val_w:.4f}", val_s=f"{val_s:.4f}")
+            _check_stop(state, cfg)
+            _save_checkpoint(ckpt_path, fingerprint, model, opt, state)
             _write_csv(csv_path, state["history"])
             epochs_this_call += 1
             if stop_after_epochs is not None and epochs_this_call >= stop_after_epochs and not state.get("done"):
                 raise TrainingInterrupted(f"stopped after {epochs_this_call} epoch(s) as asked; resume continues")
     finally:
         bar.close()
-    stop_reason = state.get("stop_reason", stop_reason)
+
+    # 4. the result: the best validation weights
+    stop_reason = state.get("stop_reason", "max_epochs")
     if state["best_state"] is not None:
         model.load_state_dict(state["best_state"])
     model.eval()
