@@ -12,9 +12,10 @@ import pytest
 import torch
 
 from torchdh.config import compose
-from torchdh.data import dataset_dir, draw_commands, load_or_build, supply_commands
+from torchdh.constants import TRAINING_POOL_SEED_BASE
+from torchdh.data import dataset_dir, draw_commands, load_or_build, read_summary, supply_commands
 from torchdh.data import dataset as dataset_module
-from torchdh.weather import CITY_NAMES
+from torchdh.weather import CITY_NAMES, TEST_CITY, TRAIN_CITIES
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL = ["dataset.n_series=6", "dataset.chunk_size=2", "weather.n_hours=240"]
@@ -64,9 +65,25 @@ def test_simulate_app_writes_summary(tmp_path: Path) -> None:
     assert data["facade_irradiance"].shape == (6, 240, 4)
     for key in ("supply_temp", "mass_flow", "return_temp", "outdoor_temp", "ghi", "city_index", "seed", "split"):
         assert key in data.keys()
-    assert data["seed"].max() < dataset_module.EVALUATION_SEED_BASE
+    assert data["seed"].max() < TRAINING_POOL_SEED_BASE  # below the env's training pool and evaluation seeds
     assert torch.isfinite(data["indoor_temp"]).all()
     assert (data["return_temp"] < data["supply_temp"]).float().mean() > 0.95
+
+
+def _cities_of(data) -> set[str]:
+    return {CITY_NAMES[i] for i in data["city_index"].tolist()}
+
+
+def test_default_dataset_leaves_the_test_city_out() -> None:
+    """Regression: the dataset drew seasons from all eight cities, the test city Yuncheng included."""
+    small = ["dataset.n_series=24", "dataset.chunk_size=24", "weather.n_hours=48"]
+    default = load_or_build(compose("simulate", small), progress=False)
+    assert TEST_CITY not in _cities_of(default) and _cities_of(default) == set(TRAIN_CITIES)
+    assert TEST_CITY not in read_summary(dataset_dir(compose("simulate", small)))["cities"]
+    # the eight cities stay an option (the same draw gives Yuncheng seasons), and so does a list of names
+    assert TEST_CITY in _cities_of(load_or_build(compose("simulate", [*small, "dataset.cities=all"]), progress=False))
+    two = load_or_build(compose("simulate", [*small, "dataset.cities=[Harbin,Yuncheng]"]), progress=False)
+    assert _cities_of(two) == {"Harbin", "Yuncheng"}
 
 
 def test_interrupted_build_resumes_and_matches_a_fresh_build(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
@@ -106,6 +123,8 @@ def test_interrupted_build_resumes_and_matches_a_fresh_build(monkeypatch: pytest
         ("dataset.n_series=0", "n_series"),
         ("dataset.split.train=0.95", "split"),
         ("dataset.weather_seed_base=999999999", "seeds"),
+        ("dataset.cities=everywhere", "dataset.cities"),
+        ("dataset.cities=[Beijing,Atlantis]", "unknown"),
     ],
 )
 def test_bad_dataset_config_fails_loudly(override: str, message: str) -> None:

@@ -18,6 +18,9 @@ SEASON_HOURS = 2002
 #: hours (119 + 1883) are environment settings: conf/env (warmup_hours, control_hours).
 SURROGATE_WINDOW = 120
 
+#: Data split names; a season's or a measured segment's ``split`` label is the index here.
+SPLITS = ("train", "val", "test")
+
 #: Facade order used for every facade-resolved tensor (irradiance, windows).
 FACADES = ("E", "S", "W", "N")
 

@@ -1,9 +1,10 @@
 # The surrogate's training data (paper, section 2.2): simulated seasons with random commands.
 n_series: 1373              # seasons (paper: 1,373)
 seed: 0                     # seeds the cities, the commands and the split
-weather_seed_base: 0        # season i uses weather seed weather_seed_base + i (must stay < 1e9:
-                            # evaluation seasons use seeds >= 1e9, see conf/env)
-cities: all                 # "all" (the eight of torchdh.weather.CITY_NAMES) or a list of names
+weather_seed_base: 0        # season i uses weather seed weather_seed_base + i; must stay below 1e9
+                            # (torchdh.constants: the env's training pool starts at 1e9, evaluation at 2e9)
+cities: train               # train: the seven training cities (Yuncheng, the test city, is left out, as in
+                            # the paper) | all: the eight of torchdh.weather.CITY_NAMES | a list of names
 split: {train: 0.8, val: 0.1, test: 0.1}
 chunk_size: 128             # seasons simulated (and checkpointed) together
 command:

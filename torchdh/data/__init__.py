@@ -2,7 +2,6 @@
 
 from torchdh.data.commands import CommandDraws, draw_commands, supply_commands
 from torchdh.data.dataset import (
-    EVALUATION_SEED_BASE,
     SPLITS,
     build_dataset,
     dataset_dir,
@@ -14,6 +13,6 @@ from torchdh.data.dataset import (
 )
 
 __all__ = [
-    "CommandDraws", "EVALUATION_SEED_BASE", "SPLITS", "build_dataset", "dataset_dir", "dataset_key",
+    "CommandDraws", "SPLITS", "build_dataset", "dataset_dir", "dataset_key",
     "draw_commands", "load_dataset", "load_or_build", "read_summary", "summarize", "supply_commands",
 ]

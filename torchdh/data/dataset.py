@@ -22,13 +22,11 @@ from tensordict import TensorDict
 from tqdm.auto import tqdm
 
 from torchdh.building import BuildingModel
+from torchdh.constants import SPLITS, TRAINING_POOL_SEED_BASE
 from torchdh.data.commands import draw_commands, supply_commands
 from torchdh.utils.io import atomic_dir, atomic_torch_save, atomic_write_json, cache_root, config_hash, to_plain
-from torchdh.weather import CITY_NAMES, load_weather, season_statistics
+from torchdh.weather import CITY_NAMES, TRAIN_CITIES, load_weather, season_statistics
 
-SPLITS = ("train", "val", "test")
-#: Evaluation seasons (environment tests, Yuncheng) use weather seeds from here up.
-EVALUATION_SEED_BASE = 1_000_000_000
 OUTPUT_KEYS = ("indoor_temp", "return_temp", "heat_delivered")
 
 
@@ -45,10 +43,10 @@ def _validate(dcfg: Mapping[str, Any]) -> None:
     n = int(dcfg["n_series"])
     if n < 1:
         raise ValueError(f"dataset.n_series must be >= 1, got {n}")
-    if int(dcfg["weather_seed_base"]) < 0 or int(dcfg["weather_seed_base"]) + n > EVALUATION_SEED_BASE:
+    if int(dcfg["weather_seed_base"]) < 0 or int(dcfg["weather_seed_base"]) + n > TRAINING_POOL_SEED_BASE:
         raise ValueError(
-            f"dataset weather seeds must lie in [0, {EVALUATION_SEED_BASE}) (evaluation seasons use the "
-            "seeds above); lower dataset.weather_seed_base or n_series"
+            f"dataset weather seeds must lie in [0, {TRAINING_POOL_SEED_BASE}) (the environment's training pool "
+            "and the evaluation seasons use the seeds above); lower dataset.weather_seed_base or n_series"
         )
     split = dict(dcfg["split"])
     if set(split) != set(SPLITS) or any(v < 0 for v in split.values()) or not math.isclose(sum(split.values()), 1.0):
@@ -61,12 +59,13 @@ def _validate(dcfg: Mapping[str, Any]) -> None:
 
 
 def dataset_cities(dcfg: Mapping[str, Any]) -> list[str]:
-    """The city pool of ``dataset.cities`` ("all" or a list of names)."""
+    """The city pool of ``dataset.cities``: ``"train"`` (the seven training cities), ``"all"`` (the eight), or names."""
     cities = dcfg["cities"]
     if isinstance(cities, str):
-        if cities != "all":
-            raise ValueError(f'dataset.cities must be "all" or a list of city names, got {cities!r}')
-        return list(CITY_NAMES)
+        pools = {"train": list(TRAIN_CITIES), "all": list(CITY_NAMES)}
+        if cities not in pools:
+            raise ValueError(f'dataset.cities must be "train", "all" or a list of city names, got {cities!r}')
+        return pools[cities]
     return [str(c) for c in cities]
 
 

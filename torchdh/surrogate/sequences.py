@@ -14,9 +14,11 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 
+from torchdh.constants import SPLITS
 from torchdh.surrogate.features import build_features, build_targets, feature_names_for
 
-SPLITS = {"train": 0, "val": 1, "test": 2}
+#: Split name -> the ``split`` label of its sequences (torchdh.constants.SPLITS).
+SPLIT_LABELS = {name: label for label, name in enumerate(SPLITS)}
 
 
 @dataclass
@@ -76,7 +78,7 @@ class SequenceData:
         return self.y.shape[-1]
 
     def sequence_ids(self, split: int | str) -> torch.Tensor:
-        split = SPLITS[split] if isinstance(split, str) else split
+        split = SPLIT_LABELS[split] if isinstance(split, str) else split
         return torch.nonzero(self.split == split).flatten()
 
     def rows(self, split: int | str) -> torch.Tensor:
@@ -97,16 +99,6 @@ class SequenceData:
     def window_ends(self, split: int | str, window: int, stride: int = 1) -> torch.Tensor:
         """Rows of the last hour of every ``window``-hour window in ``split`` (every ``stride`` h)."""
         return self.window_starts(split, window)[::stride] + (window - 1)
-
-    def concat(self, other: SequenceData) -> SequenceData:
-        return SequenceData(
-            torch.cat([self.x, other.x]),
-            torch.cat([self.y, other.y]),
-            torch.cat([self.starts, other.starts + len(self.x)]),
-            torch.cat([self.lengths, other.lengths]),
-            torch.cat([self.split, other.split]),
-        )
-
 
 
 def hourly_view(td: TensorDictBase, keys: Sequence[str] | None = None) -> TensorDictBase:
