@@ -1,4 +1,5 @@
 # python fit_surrogate.py: fit (or reuse the cached) LSTM surrogate, write surrogate.json.
+# Speed vs the detailed model: python benchmarks/bench_surrogate.py.
 defaults:
   - building: multi_apartment
   - weather: synthetic
@@ -13,7 +14,3 @@ num_threads: 1              # 2 threads: 1.5x faster on an idle machine, 10-30x 
 resume: true                # continue an interrupted fit of the same config from its checkpoint
 force: false                # refit even when the cached surrogate exists
 init_from: null             # a surrogate.pt to fine-tune (keeps its normalisation)
-benchmark:
-  enabled: true             # speed vs the detailed model, reported in surrogate.json
-  batch_sizes: [1, 64]
-  repeats: 3

@@ -1,4 +1,4 @@
-"""The surrogate on the real (tiny) simulated dataset: cached fit, modes, app, transfer.
+"""The surrogate on the real (tiny) simulated dataset: cached fit, modes, holdout city, apps, transfer, benchmark.
 
 Datasets are built by torchdh.data.load_or_build into the test session's cache
 ($TORCHDH_CACHE, tests/conftest.py); fits are a few dozen steps.
@@ -16,12 +16,15 @@ import pytest
 import torch
 
 from torchdh.config import compose
-from torchdh.surrogate import Surrogate, evaluate_windowed, load_surrogate
+from torchdh.constants import TRAINING_POOL_SEED_BASE
+from torchdh.data import load_or_build
+from torchdh.surrogate import load_surrogate
 from torchdh.surrogate.api import fit_from_config, load_or_fit_surrogate, surrogate_dir
-from torchdh.surrogate.measured import load_measured_csv
+from torchdh.surrogate.holdout import holdout_plan
+from torchdh.surrogate.measured import Site, load_measured_csv
 from torchdh.surrogate.sequences import hourly_view
 from torchdh.surrogate.train import TrainingInterrupted
-from torchdh.surrogate.transfer import export_simulated_building, transfer_experiment
+from torchdh.weather import CITY_NAMES, TEST_CITY, get_city
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = [
@@ -34,6 +37,10 @@ TINY = [
     "surrogate.eval.test_window_stride=4",
     "progress=false",
 ]
+
+#: A tiny pre-training that learns enough for fine-tuning to help (measured: target test MAE 0.99 C as is,
+#: 0.58 C fine-tuned, 1.80 C from scratch).
+PRETRAIN = ["surrogate.fit.max_epochs=8", "surrogate.fit.steps_per_epoch=30", "surrogate.fit.lr=1e-2", "surrogate.eval.holdout.seasons=0"]
 
 
 @pytest.fixture(scope="module")
@@ -65,8 +72,6 @@ def test_load_or_fit_caches_one_file_with_metrics(tiny_cfg, tiny_surrogate):
 
 
 def test_streaming_equals_windowed_on_dataset(tiny_cfg, tiny_surrogate):
-    from torchdh.data import load_or_build
-
     model = load_surrogate(tiny_surrogate)
     seasons = hourly_view(load_or_build(tiny_cfg, progress=False))
     window = seasons[:3, 500:620]
@@ -93,42 +98,91 @@ def test_interrupted_fit_resumes_through_the_cache(tmp_path):
     assert load_surrogate(path).metrics["epochs"] == 3
 
 
+def test_holdout_city_is_scored_on_unseen_seasons(tiny_cfg, tiny_surrogate):
+    """The fit's metrics hold the error on Yuncheng seasons the surrogate never saw (default dataset: 7 cities)."""
+    m = load_surrogate(tiny_surrogate).metrics
+    hold = tiny_cfg.surrogate.eval.holdout
+    assert m["holdout_city"] == TEST_CITY == hold.city and m["holdout_in_distribution"] is False
+    assert m["holdout_n_seasons"] == hold.seasons == 8
+    for key in ("holdout_mae", "holdout_std", "holdout_mae_stream", "holdout_std_stream"):
+        assert 0 < m[key] < 20
+    # every window of every holdout season, at the configured stride (seasons of 2002 h, 120-h windows)
+    assert m["holdout_n_predictions"] == -(-8 * (2002 - 119) // tiny_cfg.surrogate.eval.test_window_stride)
+    # the scored seasons are Yuncheng's, with seeds that the training dataset does not use
+    plan = holdout_plan(tiny_cfg)
+    seasons = load_or_build(plan.dataset_config(tiny_cfg), progress=False)
+    assert (seasons["city_index"] == CITY_NAMES.index(TEST_CITY)).all()
+    training = load_or_build(tiny_cfg, progress=False)
+    assert TEST_CITY not in {CITY_NAMES[i] for i in training["city_index"].tolist()}
+    assert set(seasons["seed"].tolist()).isdisjoint(training["seed"].tolist())
+    assert seasons["seed"].max() < TRAINING_POOL_SEED_BASE
+
+
+def test_holdout_config_is_checked_before_the_fit():
+    with_test_city = holdout_plan(compose("fit_surrogate", [*TINY, "dataset.cities=all"]))
+    assert with_test_city is not None and with_test_city.in_distribution  # still scored, labelled in-distribution
+    assert holdout_plan(compose("fit_surrogate", [*TINY, "surrogate.eval.holdout.seasons=0"])) is None
+    overlap = compose("fit_surrogate", [*TINY, "dataset.weather_seed_base=799999998"])
+    with pytest.raises(ValueError, match="overlap the dataset"):
+        fit_from_config(overlap, Path("unused"), progress=False)
+    with pytest.raises(ValueError, match="training pool"):
+        holdout_plan(compose("fit_surrogate", [*TINY, f"surrogate.eval.holdout.weather_seed_base={TRAINING_POOL_SEED_BASE - 4}"]))
+    with pytest.raises(ValueError, match="unknown"):
+        holdout_plan(compose("fit_surrogate", [*TINY, "surrogate.eval.holdout.city=Atlantis"]))
+
+
 def test_fit_surrogate_app_writes_report(tiny_surrogate, tmp_path):
     run_dir = tmp_path / "run"
-    cmd = [sys.executable, "fit_surrogate.py", *TINY, "benchmark.batch_sizes=[1,4]", "benchmark.repeats=1", f"hydra.run.dir={run_dir}"]
+    cmd = [sys.executable, "fit_surrogate.py", *TINY, f"hydra.run.dir={run_dir}"]
     proc = subprocess.run(cmd, cwd=REPO, env={**os.environ}, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads((run_dir / "surrogate.json").read_text())
     assert report["checkpoint"] == str(tiny_surrogate)  # found the cached fit
-    for key in ("test_mae", "test_std", "val_mae", "test_mae_stream", "train_seconds"):
+    for key in ("test_mae", "test_std", "val_mae", "test_mae_stream", "train_seconds", "holdout_mae", "holdout_mae_stream"):
         assert isinstance(report[key], float)
+    assert report["holdout_city"] == TEST_CITY and report["holdout_in_distribution"] is False
     assert len(report["per_output_mae"]) == 12 and "return_temp" in report["per_output_mae"]
-    for b in ("B1", "B4"):
-        speed = report["speed"][b]
-        assert speed["surrogate_step_s"] > 0 and speed["detailed_simulate_s"] > 0
-        assert speed["ratio_simulate_vs_surrogate_step"] == pytest.approx(speed["detailed_simulate_s"] / speed["surrogate_step_s"], rel=0.01)
+    assert "speed" not in report  # benchmarks/bench_surrogate.py measures it
     assert (run_dir / "losses.csv").exists()
 
 
-def test_fine_tuning_on_another_building_lowers_its_error(tiny_cfg, tiny_surrogate, tmp_path):
-    csv, site = export_simulated_building(tiny_cfg, tmp_path / "target.csv", n_seasons=2)
-    measured = load_measured_csv(csv, site, n_rooms=11)
-    assert len(measured.segments) == 2 and measured.segments[0].batch_size[0] == 2002
-    # angles recomputed from the timestamps match the simulated weather of season 1
-    from torchdh.data import load_or_build
-    from torchdh.surrogate.transfer import DEFAULT_TARGET_SCALE, EXPORT_SEED_BASE
+def test_surrogate_speed_benchmark(tiny_surrogate, tmp_path):
+    out = tmp_path / "bench.json"
+    cmd = [sys.executable, "benchmarks/bench_surrogate.py", "--checkpoint", str(tiny_surrogate), "--batch-sizes", "1", "4",
+           "--repeats", "1", "--out", str(out), "weather.n_hours=240"]
+    proc = subprocess.run(cmd, cwd=REPO, env={**os.environ}, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads(out.read_text())
+    assert result["checkpoint"] == str(tiny_surrogate)
+    for b in ("B1", "B4"):
+        speed = result[b]
+        assert speed["hours"] == 240 and speed["surrogate_step_s"] > 0 and speed["detailed_simulate_s"] > 0
+        assert speed["ratio_simulate_vs_surrogate_step"] == pytest.approx(speed["detailed_simulate_s"] / speed["surrogate_step_s"], rel=0.01)
 
-    plain = compose("fit_surrogate", [*TINY, "dataset.n_series=2", "dataset.cities=[Beijing]", f"dataset.weather_seed_base={EXPORT_SEED_BASE}",
-                                      *(f"building.scale.{k}={v}" for k, v in DEFAULT_TARGET_SCALE.items())])
+
+def test_transfer_experiment_app_fine_tunes_to_another_building(tmp_path):
+    # a pre-trained surrogate that has learnt something (240 steps; the 50-step tiny one has not)
+    pretrained = load_or_fit_surrogate(compose("fit_surrogate", [*TINY, *PRETRAIN]), progress=False)
+    run_dir = tmp_path / "transfer"
+    fit = ["surrogate.fit.max_epochs=3", "surrogate.fit.steps_per_epoch=15", "surrogate.fit.lr=2e-3"]
+    cmd = [sys.executable, "experiments/transfer.py", f"init_from={pretrained}", *TINY, *fit, f"hydra.run.dir={run_dir}"]
+    proc = subprocess.run(cmd, cwd=REPO, env={**os.environ}, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads((run_dir / "transfer.json").read_text())
+    assert result["finetune"]["test_mae"] < result["before"]["test_mae"]
+    assert result["finetune"]["test_mae"] < result["scratch"]["test_mae"]  # the pre-training helps on little data
+    assert result["finetune"]["n_train_hours"] == round(0.4 * 4004)
+    assert result["scratch"]["test_mae"] > 0
+
+    # the exported CSV is the simulated target building: angles recomputed from its timestamps match
+    transfer = compose("transfer", ["init_from=x"]).transfer
+    c = get_city(transfer.city)
+    measured = load_measured_csv(run_dir / "target_building.csv", Site(c.latitude, c.longitude, c.elevation, int(c.utc_offset)), n_rooms=11)
+    assert len(measured.segments) == 2 and measured.segments[0].batch_size[0] == 2002
+    plain = compose("fit_surrogate", [*TINY, "dataset.n_series=2", f"dataset.cities=[{transfer.city}]",
+                                      f"dataset.weather_seed_base={transfer.weather_seed_base}",
+                                      *(f"building.scale.{k}={v}" for k, v in transfer.scale.items())])
     sim = load_or_build(plain, progress=False)
     torch.testing.assert_close(measured.segments[0]["solar_altitude"], sim["solar_altitude"][0].float(), atol=0.05, rtol=0)
     torch.testing.assert_close(measured.segments[0]["facade_irradiance"], sim["facade_irradiance"][0].float(), atol=0.5, rtol=0)
     torch.testing.assert_close(measured.segments[1]["indoor_temp"], sim["indoor_temp"][1].float(), atol=1e-3, rtol=0)
-
-    cfg = compose("fit_surrogate", [*TINY, "data=measured", f"data.path={csv}", "surrogate.fit.max_epochs=3",
-                                    "surrogate.fit.steps_per_epoch=15", "surrogate.fit.lr=2e-3", "surrogate.fit.batch_size=16",
-                                    "surrogate.fit.seq_len=240"])
-    result = transfer_experiment(cfg, tiny_surrogate, csv, site)
-    assert result["finetune"]["test_mae"] < result["before"]["test_mae"]
-    assert result["finetune"]["n_train_hours"] == round(0.4 * 4004)
-    assert result["scratch"]["test_mae"] > 0

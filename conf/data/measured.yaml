@@ -21,5 +21,3 @@ surrogate:
     steps_per_epoch: 40
     patience: 6
     max_train_seconds: 600
-benchmark:
-  enabled: false

@@ -23,4 +23,9 @@ fit:
   max_train_seconds: 1020   # safety stop (the default fit must finish < 20 min)
   fit_normalization: true   # fit input/output normalisation on the train split (fine-tuning keeps the pre-trained one)
 eval:
-  test_window_stride: 1     # score every test window (1) or every k-th
+  test_window_stride: 1     # score every test (and holdout) window (1) or every k-th
+  holdout:                  # after the fit, score the surrogate on simulated seasons of one city (metrics holdout_*)
+    city: Yuncheng          #   the paper's test city: unseen with dataset.cities=train, in-distribution with all
+    seasons: 8              #   seasons scored whole, windowed and streaming (0: off)
+    weather_seed_base: 800000000  # seeds 8e8 + i: below the env's training pool (1e9), far from the dataset's
+                                  # [0, n_series) and from experiments/transfer.py's 9e8 + i

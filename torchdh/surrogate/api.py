@@ -22,6 +22,7 @@ from typing import Any
 import torch
 
 from torchdh.surrogate.features import input_keys_for
+from torchdh.surrogate.holdout import holdout_metrics, holdout_plan
 from torchdh.surrogate.measured import Site, load_measured_csv, split_by_time
 from torchdh.surrogate.model import Surrogate, load_surrogate
 from torchdh.surrogate.sequences import SequenceData
@@ -133,13 +134,16 @@ def fit_from_config(cfg: Mapping[str, Any], work_dir: Path, progress: bool = Tru
     fit_cfg = {**fit_defaults(), **scfg.get("fit", {})}
     init_from = _get(cfg, "init_from")
     plain_cfg = {k: to_plain(cfg[k]) for k in RECORDED_GROUPS if k in cfg}
+    stride = int(_get(cfg, "surrogate.eval.test_window_stride", 1))
+    # checked before the fit: a bad holdout config must not fail after a long training
+    holdout = holdout_plan(cfg) if _data_cfg(cfg)["kind"] == "simulated" else None
     init_metrics: dict[str, Any] = {}
     if init_from:
         model = load_surrogate(init_from)
         model.config = {"fit": plain_cfg, "init_from": str(init_from), "pretrain": model.config}
         data, rooms = build_sequence_data(cfg, model.input_keys, n_rooms=model.n_rooms, progress=progress)
         fit_cfg["fit_normalization"] = False  # keep the pre-trained normalisation
-        pre = evaluation_metrics(model, data, int(_get(cfg, "surrogate.eval.test_window_stride", 1)))
+        pre = evaluation_metrics(model, data, stride)
         init_metrics = {"init_test_mae": pre["test_mae"], "init_test_mae_stream": pre["test_mae_stream"], "init_val_mae": pre["val_mae"]}
         log.info("init_from %s: test MAE %.4f C before fine-tuning", init_from, pre["test_mae"])
     else:
@@ -149,8 +153,10 @@ def fit_from_config(cfg: Mapping[str, Any], work_dir: Path, progress: bool = Tru
         model = new_surrogate(scfg, n_rooms=data.n_outputs - 1, room_names=rooms, config=plain_cfg)
     result = fit(model, data, fit_cfg, work_dir, resume=bool(_get(cfg, "resume", True)), progress=progress, stop_after_epochs=stop_after_epochs)
     model = result.model
-    metrics = evaluation_metrics(model, data, int(_get(cfg, "surrogate.eval.test_window_stride", 1)))
+    metrics = evaluation_metrics(model, data, stride)
     metrics.update(init_metrics)
+    if holdout is not None:
+        metrics.update(holdout_metrics(model, cfg, holdout, stride=stride, progress=progress))
     metrics.update({
         "train_seconds": round(result.train_seconds, 2), "stop_reason": result.stop_reason,
         "best_epoch": result.best_epoch, "epochs": len(result.history), "best_val_metric": result.best_metric,
