@@ -1,6 +1,6 @@
 """Fit (or reuse) the LSTM surrogate and write ``surrogate.json`` in the run folder.
 
-    python fit_surrogate.py                                   # default: 1,373 simulated seasons of the 7 training cities
+    python fit_surrogate.py                                   # default: 1,373 seasons of the 7 training cities
     python fit_surrogate.py dataset.n_series=30 surrogate.fit.max_epochs=2
     python fit_surrogate.py data=measured data.path=substation.csv init_from=/path/surrogate.pt
 
@@ -57,10 +57,14 @@ def main(cfg: DictConfig) -> dict:
     if losses.exists():
         shutil.copy2(losses, run_dir / "losses.csv")
     atomic_write_json(run_dir / "surrogate.json", report)
-    log.info("test MAE %.4f C (std %.4f) windowed, %.4f C streaming; val %.4f C; train %.0f s -> %s",
-             report["test_mae"], report["test_std"], report["test_mae_stream"], report["val_mae"], report["train_seconds"], path)
+    log.info(
+        "test MAE %.4f C (std %.4f) windowed, %.4f C streaming; val %.4f C; train %.0f s -> %s",
+        report["test_mae"], report["test_std"], report["test_mae_stream"], report["val_mae"], report["train_seconds"],
+        path,
+    )
     if "holdout_mae" in report:
-        label = "in-distribution: the dataset draws from it" if report["holdout_in_distribution"] else "a city never seen"
+        seen = report["holdout_in_distribution"]
+        label = "in-distribution: the dataset draws from it" if seen else "a city never seen"
         log.info("%d %s seasons (%s): MAE %.4f C windowed, %.4f C streaming", report["holdout_n_seasons"],
                  report["holdout_city"], label, report["holdout_mae"], report["holdout_mae_stream"])
     return report

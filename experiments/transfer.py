@@ -38,7 +38,9 @@ from torchdh.weather import get_city
 log = logging.getLogger("transfer")
 
 #: Metrics of each fit copied into transfer.json.
-FIT_METRICS = ("test_mae", "test_std", "test_mae_stream", "val_mae", "train_seconds", "epochs", "best_epoch", "n_train_hours")
+FIT_METRICS = (
+    "test_mae", "test_std", "test_mae_stream", "val_mae", "train_seconds", "epochs", "best_epoch", "n_train_hours",
+)
 
 
 def export_simulated_building(
@@ -72,7 +74,9 @@ def export_simulated_building(
     return export_measured_csv(path, hourly_view(data), starts, site, room_names=rooms), site
 
 
-def transfer_experiment(cfg: DictConfig, init_from: str | Path, csv_path: str | Path, site: Site, progress: bool = False) -> dict[str, Any]:
+def transfer_experiment(
+    cfg: DictConfig, init_from: str | Path, csv_path: str | Path, site: Site, progress: bool = False
+) -> dict[str, Any]:
     """Test MAE (C) on the exported building: pre-trained (before), fine-tuned (after), from scratch.
 
     ``cfg`` is composed with ``data=measured`` (conf/transfer.yaml); its ``data.path``,
@@ -83,12 +87,18 @@ def transfer_experiment(cfg: DictConfig, init_from: str | Path, csv_path: str | 
     for name, init in (("finetune", str(init_from)), ("scratch", None)):
         run = OmegaConf.create(copy.deepcopy(base))
         run.data.path = str(csv_path)
-        run.data.site = {"latitude": site.latitude, "longitude": site.longitude, "elevation": site.elevation, "utc_offset": site.utc_offset}
+        run.data.site = {
+            "latitude": site.latitude, "longitude": site.longitude, "elevation": site.elevation,
+            "utc_offset": site.utc_offset,
+        }
         run.init_from = init
         m = load_surrogate(load_or_fit_surrogate(run, progress=progress)).metrics
         results[name] = {k: m[k] for k in FIT_METRICS}
         if init:
-            results["before"] = {"test_mae": m["init_test_mae"], "test_mae_stream": m["init_test_mae_stream"], "val_mae": m["init_val_mae"]}
+            results["before"] = {
+                "test_mae": m["init_test_mae"], "test_mae_stream": m["init_test_mae_stream"],
+                "val_mae": m["init_val_mae"],
+            }
     return results
 
 
@@ -101,10 +111,14 @@ def main(cfg: DictConfig) -> dict[str, Any]:
         cfg, run_dir / "target_building.csv", n_seasons=int(t.n_seasons), scale=t.scale, city=str(t.city),
         weather_seed_base=int(t.weather_seed_base), progress=bool(cfg.progress),
     )
-    results = {"transfer": to_plain(t), **transfer_experiment(cfg, cfg.init_from, csv_path, site, progress=bool(cfg.progress))}
+    comparison = transfer_experiment(cfg, cfg.init_from, csv_path, site, progress=bool(cfg.progress))
+    results = {"transfer": to_plain(t), **comparison}
     atomic_write_json(run_dir / "transfer.json", results)
-    log.info("test MAE on the target building: %.4f C as is, %.4f C fine-tuned, %.4f C from scratch -> %s",
-             results["before"]["test_mae"], results["finetune"]["test_mae"], results["scratch"]["test_mae"], run_dir / "transfer.json")
+    log.info(
+        "test MAE on the target building: %.4f C as is, %.4f C fine-tuned, %.4f C from scratch -> %s",
+        results["before"]["test_mae"], results["finetune"]["test_mae"], results["scratch"]["test_mae"],
+        run_dir / "transfer.json",
+    )
     return results
 
 

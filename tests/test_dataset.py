@@ -13,8 +13,8 @@ import torch
 
 from torchdh.config import compose
 from torchdh.constants import TRAINING_POOL_SEED_BASE
-from torchdh.data import dataset_dir, draw_commands, load_or_build, read_summary, supply_commands
 from torchdh.data import dataset as dataset_module
+from torchdh.data import dataset_dir, draw_commands, load_or_build, read_summary, supply_commands
 from torchdh.weather import CITY_NAMES, TEST_CITY, TRAIN_CITIES
 
 REPO = Path(__file__).resolve().parents[1]
@@ -26,7 +26,8 @@ def test_commands_cover_the_range_with_realistic_dynamics() -> None:
     n, hours = 64, 2002
     draws = draw_commands(cfg, n, hours, torch.Generator().manual_seed(0), nominal_mass_flow=1.32)
     t = torch.arange(hours)
-    outdoor = 2 + 8 * torch.sin(2 * torch.pi * t / 400) + 4 * torch.randn(n, 1, generator=torch.Generator().manual_seed(1))
+    offset = 4 * torch.randn(n, 1, generator=torch.Generator().manual_seed(1))
+    outdoor = 2 + 8 * torch.sin(2 * torch.pi * t / 400) + offset
     supply = supply_commands(cfg, draws, outdoor)
     lo, hi = cfg.supply_range
     assert supply.min() >= lo and supply.max() <= hi

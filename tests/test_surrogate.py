@@ -6,11 +6,11 @@ modules, one-file checkpoints, training (error falls) and identical resume.
 
 from __future__ import annotations
 
-import torch
-from tensordict import TensorDict
 import pytest
-
+import torch
 from surrogate_toy import toy_dataset
+from tensordict import TensorDict
+
 from torchdh.surrogate import (
     Normalizer,
     SequenceData,

@@ -40,7 +40,10 @@ TINY = [
 
 #: A tiny pre-training that learns enough for fine-tuning to help (measured: target test MAE 0.99 C as is,
 #: 0.58 C fine-tuned, 1.80 C from scratch).
-PRETRAIN = ["surrogate.fit.max_epochs=8", "surrogate.fit.steps_per_epoch=30", "surrogate.fit.lr=1e-2", "surrogate.eval.holdout.seasons=0"]
+PRETRAIN = [
+    "surrogate.fit.max_epochs=8", "surrogate.fit.steps_per_epoch=30", "surrogate.fit.lr=1e-2",
+    "surrogate.eval.holdout.seasons=0",
+]
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +64,8 @@ def test_load_or_fit_caches_one_file_with_metrics(tiny_cfg, tiny_surrogate):
     assert load_or_fit_surrogate(tiny_cfg, progress=False) == path and path.stat().st_mtime_ns == mtime  # reused
     model = load_surrogate(path)
     assert model.n_rooms == 11 and model.output_names[-1] == "return_temp"
-    assert len(model.metrics["per_output_mae"]) == 12 and all(n.startswith("indoor_temp[") for n in model.output_names[:11])
+    assert len(model.metrics["per_output_mae"]) == 12
+    assert all(n.startswith("indoor_temp[") for n in model.output_names[:11])
     assert model.config["dataset"]["n_series"] == 6  # the config that made it travels with it
     for key in ("test_mae", "test_std", "val_mae", "test_mae_stream", "train_seconds"):
         assert model.metrics[key] > 0
@@ -86,7 +90,8 @@ def test_streaming_equals_windowed_on_dataset(tiny_cfg, tiny_surrogate):
 
 
 def test_interrupted_fit_resumes_through_the_cache(tmp_path):
-    cfg = compose("fit_surrogate", [*TINY, "surrogate.fit.seed=7", "surrogate.fit.max_epochs=3", "surrogate.fit.steps_per_epoch=10"])
+    short = ["surrogate.fit.seed=7", "surrogate.fit.max_epochs=3", "surrogate.fit.steps_per_epoch=10"]
+    cfg = compose("fit_surrogate", [*TINY, *short])
     work = surrogate_dir(cfg).with_name(surrogate_dir(cfg).name + ".work")
     with pytest.raises(TrainingInterrupted):
         fit_from_config(cfg, work, progress=False, stop_after_epochs=1)
@@ -126,7 +131,8 @@ def test_holdout_config_is_checked_before_the_fit():
     with pytest.raises(ValueError, match="overlap the dataset"):
         fit_from_config(overlap, Path("unused"), progress=False)
     with pytest.raises(ValueError, match="training pool"):
-        holdout_plan(compose("fit_surrogate", [*TINY, f"surrogate.eval.holdout.weather_seed_base={TRAINING_POOL_SEED_BASE - 4}"]))
+        too_high = f"surrogate.eval.holdout.weather_seed_base={TRAINING_POOL_SEED_BASE - 4}"
+        holdout_plan(compose("fit_surrogate", [*TINY, too_high]))
     with pytest.raises(ValueError, match="unknown"):
         holdout_plan(compose("fit_surrogate", [*TINY, "surrogate.eval.holdout.city=Atlantis"]))
 
@@ -138,7 +144,9 @@ def test_fit_surrogate_app_writes_report(tiny_surrogate, tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads((run_dir / "surrogate.json").read_text())
     assert report["checkpoint"] == str(tiny_surrogate)  # found the cached fit
-    for key in ("test_mae", "test_std", "val_mae", "test_mae_stream", "train_seconds", "holdout_mae", "holdout_mae_stream"):
+    numbers = ("test_mae", "test_std", "val_mae", "test_mae_stream", "train_seconds", "holdout_mae",
+               "holdout_mae_stream")
+    for key in numbers:
         assert isinstance(report[key], float)
     assert report["holdout_city"] == TEST_CITY and report["holdout_in_distribution"] is False
     assert len(report["per_output_mae"]) == 12 and "return_temp" in report["per_output_mae"]
@@ -148,8 +156,10 @@ def test_fit_surrogate_app_writes_report(tiny_surrogate, tmp_path):
 
 def test_surrogate_speed_benchmark(tiny_surrogate, tmp_path):
     out = tmp_path / "bench.json"
-    cmd = [sys.executable, "benchmarks/bench_surrogate.py", "--checkpoint", str(tiny_surrogate), "--batch-sizes", "1", "4",
-           "--repeats", "1", "--out", str(out), "weather.n_hours=240"]
+    cmd = [
+        sys.executable, "benchmarks/bench_surrogate.py", "--checkpoint", str(tiny_surrogate), "--batch-sizes", "1", "4",
+        "--repeats", "1", "--out", str(out), "weather.n_hours=240",
+    ]
     proc = subprocess.run(cmd, cwd=REPO, env={**os.environ}, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads(out.read_text())
@@ -157,7 +167,8 @@ def test_surrogate_speed_benchmark(tiny_surrogate, tmp_path):
     for b in ("B1", "B4"):
         speed = result[b]
         assert speed["hours"] == 240 and speed["surrogate_step_s"] > 0 and speed["detailed_simulate_s"] > 0
-        assert speed["ratio_simulate_vs_surrogate_step"] == pytest.approx(speed["detailed_simulate_s"] / speed["surrogate_step_s"], rel=0.01)
+        ratio = speed["detailed_simulate_s"] / speed["surrogate_step_s"]
+        assert speed["ratio_simulate_vs_surrogate_step"] == pytest.approx(ratio, rel=0.01)
 
 
 def test_transfer_experiment_app_fine_tunes_to_another_building(tmp_path):
@@ -165,7 +176,8 @@ def test_transfer_experiment_app_fine_tunes_to_another_building(tmp_path):
     pretrained = load_or_fit_surrogate(compose("fit_surrogate", [*TINY, *PRETRAIN]), progress=False)
     run_dir = tmp_path / "transfer"
     fit = ["surrogate.fit.max_epochs=3", "surrogate.fit.steps_per_epoch=15", "surrogate.fit.lr=2e-3"]
-    cmd = [sys.executable, "experiments/transfer.py", f"init_from={pretrained}", *TINY, *fit, f"hydra.run.dir={run_dir}"]
+    cmd = [sys.executable, "experiments/transfer.py", f"init_from={pretrained}",
+           *TINY, *fit, f"hydra.run.dir={run_dir}"]
     proc = subprocess.run(cmd, cwd=REPO, env={**os.environ}, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads((run_dir / "transfer.json").read_text())
@@ -177,12 +189,14 @@ def test_transfer_experiment_app_fine_tunes_to_another_building(tmp_path):
     # the exported CSV is the simulated target building: angles recomputed from its timestamps match
     transfer = compose("transfer", ["init_from=x"]).transfer
     c = get_city(transfer.city)
-    measured = load_measured_csv(run_dir / "target_building.csv", Site(c.latitude, c.longitude, c.elevation, int(c.utc_offset)), n_rooms=11)
+    site = Site(c.latitude, c.longitude, c.elevation, int(c.utc_offset))
+    measured = load_measured_csv(run_dir / "target_building.csv", site, n_rooms=11)
     assert len(measured.segments) == 2 and measured.segments[0].batch_size[0] == 2002
     plain = compose("fit_surrogate", [*TINY, "dataset.n_series=2", f"dataset.cities=[{transfer.city}]",
                                       f"dataset.weather_seed_base={transfer.weather_seed_base}",
                                       *(f"building.scale.{k}={v}" for k, v in transfer.scale.items())])
     sim = load_or_build(plain, progress=False)
-    torch.testing.assert_close(measured.segments[0]["solar_altitude"], sim["solar_altitude"][0].float(), atol=0.05, rtol=0)
-    torch.testing.assert_close(measured.segments[0]["facade_irradiance"], sim["facade_irradiance"][0].float(), atol=0.5, rtol=0)
-    torch.testing.assert_close(measured.segments[1]["indoor_temp"], sim["indoor_temp"][1].float(), atol=1e-3, rtol=0)
+    first, second = measured.segments
+    torch.testing.assert_close(first["solar_altitude"], sim["solar_altitude"][0].float(), atol=0.05, rtol=0)
+    torch.testing.assert_close(first["facade_irradiance"], sim["facade_irradiance"][0].float(), atol=0.5, rtol=0)
+    torch.testing.assert_close(second["indoor_temp"], sim["indoor_temp"][1].float(), atol=1e-3, rtol=0)

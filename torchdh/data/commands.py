@@ -29,7 +29,7 @@ class CommandDraws:
     step_sizes: torch.Tensor  # [N, T] K
     mass_flow: torch.Tensor  # [N] kg/s
 
-    def __getitem__(self, index: slice) -> "CommandDraws":
+    def __getitem__(self, index: slice) -> CommandDraws:
         return CommandDraws(*(getattr(self, f)[index] for f in self.__dataclass_fields__))
 
 

@@ -5,6 +5,7 @@
   :meth:`Surrogate.as_module` for a ``tensordict.nn.TensorDictModule``.
 - :func:`fit` / :func:`evaluate_windowed` / :func:`evaluate_streaming`: training and scoring.
 - :func:`torchdh.surrogate.api.load_or_fit_surrogate`: the cached checkpoint for a config (fits it when missing).
+- :mod:`torchdh.surrogate.holdout`: the fit's error on simulated seasons of a held-out city (Yuncheng).
 - :mod:`torchdh.surrogate.measured`: CSV schema and loader for measured substation data.
 """
 

@@ -79,7 +79,9 @@ def surrogate_dir(cfg: Mapping[str, Any]) -> Path:
     return cache_root(_get(cfg, "paths")) / "surrogates" / surrogate_key(cfg)
 
 
-def build_sequence_data(cfg: Mapping[str, Any], input_keys: tuple[str, ...], n_rooms: int | None = None, progress: bool = True) -> tuple[SequenceData, tuple[str, ...] | None]:
+def build_sequence_data(
+    cfg: Mapping[str, Any], input_keys: tuple[str, ...], n_rooms: int | None = None, progress: bool = True
+) -> tuple[SequenceData, tuple[str, ...] | None]:
     """The training/val/test sequences of ``cfg`` and the room names (when known)."""
     data = _data_cfg(cfg)
     if data["kind"] == "simulated":
@@ -99,7 +101,9 @@ def build_sequence_data(cfg: Mapping[str, Any], input_keys: tuple[str, ...], n_r
     return SequenceData.from_segments(pieces, labels, input_keys), measured.room_names
 
 
-def new_surrogate(scfg: Mapping[str, Any], n_rooms: int, room_names: tuple[str, ...] | None, config: Mapping[str, Any]) -> Surrogate:
+def new_surrogate(
+    scfg: Mapping[str, Any], n_rooms: int, room_names: tuple[str, ...] | None, config: Mapping[str, Any]
+) -> Surrogate:
     """A fresh surrogate from the ``surrogate`` config group (conf/surrogate/*.yaml)."""
     return Surrogate(
         n_rooms=n_rooms,
@@ -128,7 +132,9 @@ def evaluation_metrics(model: Surrogate, data: SequenceData, stride: int = 1) ->
     }
 
 
-def fit_from_config(cfg: Mapping[str, Any], work_dir: Path, progress: bool = True, stop_after_epochs: int | None = None) -> Surrogate:
+def fit_from_config(
+    cfg: Mapping[str, Any], work_dir: Path, progress: bool = True, stop_after_epochs: int | None = None
+) -> Surrogate:
     """Fit (or resume fitting) the surrogate of ``cfg`` in ``work_dir``; return it with metrics."""
     scfg = to_plain(cfg["surrogate"])
     fit_cfg = {**fit_defaults(), **scfg.get("fit", {})}
@@ -144,14 +150,18 @@ def fit_from_config(cfg: Mapping[str, Any], work_dir: Path, progress: bool = Tru
         data, rooms = build_sequence_data(cfg, model.input_keys, n_rooms=model.n_rooms, progress=progress)
         fit_cfg["fit_normalization"] = False  # keep the pre-trained normalisation
         pre = evaluation_metrics(model, data, stride)
-        init_metrics = {"init_test_mae": pre["test_mae"], "init_test_mae_stream": pre["test_mae_stream"], "init_val_mae": pre["val_mae"]}
+        init_metrics = {
+            "init_test_mae": pre["test_mae"], "init_test_mae_stream": pre["test_mae_stream"],
+            "init_val_mae": pre["val_mae"],
+        }
         log.info("init_from %s: test MAE %.4f C before fine-tuning", init_from, pre["test_mae"])
     else:
         keys = input_keys_for(bool(scfg["use_facade_irradiance"]))
         data, rooms = build_sequence_data(cfg, keys, progress=progress)
         torch.manual_seed(int(fit_cfg["seed"]))
         model = new_surrogate(scfg, n_rooms=data.n_outputs - 1, room_names=rooms, config=plain_cfg)
-    result = fit(model, data, fit_cfg, work_dir, resume=bool(_get(cfg, "resume", True)), progress=progress, stop_after_epochs=stop_after_epochs)
+    resume = bool(_get(cfg, "resume", True))
+    result = fit(model, data, fit_cfg, work_dir, resume=resume, progress=progress, stop_after_epochs=stop_after_epochs)
     model = result.model
     metrics = evaluation_metrics(model, data, stride)
     metrics.update(init_metrics)

@@ -15,8 +15,8 @@ Encodings (chosen so that every feature is continuous in time):
 | `supply_temp` | `supply_temp` (C) | as is |
 | `mass_flow` | `mass_flow` (kg/s) | as is |
 
-Column order: see :func:`feature_names_for`. All features are then standardised with a mean/std fitted on the training split
-(:class:`Normalizer`), stored inside the surrogate's checkpoint.
+Column order: see :func:`feature_names_for`. All features are then standardised with a mean/std fitted on the
+training split (:class:`Normalizer`), stored inside the surrogate's checkpoint.
 """
 
 from __future__ import annotations

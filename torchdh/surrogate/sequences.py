@@ -65,7 +65,9 @@ class SequenceData:
         )
 
     @classmethod
-    def from_segments(cls, segments: Sequence[TensorDictBase], splits: Sequence[int], input_keys: Sequence[str]) -> SequenceData:
+    def from_segments(
+        cls, segments: Sequence[TensorDictBase], splits: Sequence[int], input_keys: Sequence[str]
+    ) -> SequenceData:
         """From a list of TensorDicts of batch size [T_i] (e.g. measured segments)."""
         xs = [build_features(s, input_keys) for s in segments]
         ys = [build_targets(s) for s in segments]
@@ -84,7 +86,9 @@ class SequenceData:
     def rows(self, split: int | str) -> torch.Tensor:
         """All row indices of the sequences in ``split``."""
         ids = self.sequence_ids(split)
-        return torch.cat([torch.arange(int(self.starts[i]), int(self.starts[i] + self.lengths[i])) for i in ids]) if len(ids) else torch.zeros(0, dtype=torch.int64)
+        if len(ids) == 0:
+            return torch.zeros(0, dtype=torch.int64)
+        return torch.cat([torch.arange(int(self.starts[i]), int(self.starts[i] + self.lengths[i])) for i in ids])
 
     def window_starts(self, split: int | str, length: int) -> torch.Tensor:
         """Rows where a window of ``length`` hours may start inside one sequence of ``split``."""

@@ -55,7 +55,9 @@ def fit_defaults() -> dict[str, Any]:
     return dict(_fit_defaults())
 
 
-CSV_COLUMNS = ("epoch", "steps", "lr", "train_loss", "val_mae_window", "val_mae_stream", "val_metric", "is_best", "seconds")
+CSV_COLUMNS = (
+    "epoch", "steps", "lr", "train_loss", "val_mae_window", "val_mae_stream", "val_metric", "is_best", "seconds",
+)
 
 
 class TrainingInterrupted(RuntimeError):
@@ -72,7 +74,10 @@ class ErrorStats:
     n_predictions: int
 
     def as_dict(self, prefix: str = "") -> dict[str, Any]:
-        return {f"{prefix}mae": self.mae, f"{prefix}std": self.std, f"{prefix}per_output_mae": self.per_output, f"{prefix}n_predictions": self.n_predictions}
+        return {
+            f"{prefix}mae": self.mae, f"{prefix}std": self.std, f"{prefix}per_output_mae": self.per_output,
+            f"{prefix}n_predictions": self.n_predictions,
+        }
 
 
 class _ErrorAccumulator:
@@ -100,7 +105,8 @@ class _ErrorAccumulator:
 
 @torch.no_grad()
 def evaluate_windowed(
-    model: Surrogate, data: SequenceData, split: int | str, stride: int = 1, chunk: int = 4096, ends: torch.Tensor | None = None
+    model: Surrogate, data: SequenceData, split: int | str, stride: int = 1, chunk: int = 4096,
+    ends: torch.Tensor | None = None,
 ) -> ErrorStats:
     """Paper's windowed error: every ``window``-hour window of ``split`` (or the rows ``ends``)."""
     model.eval()
@@ -116,7 +122,9 @@ def evaluate_windowed(
 
 
 @torch.no_grad()
-def evaluate_streaming(model: Surrogate, data: SequenceData, split: int | str, burn_in: int | None = None, chunk: int = 256) -> ErrorStats:
+def evaluate_streaming(
+    model: Surrogate, data: SequenceData, split: int | str, burn_in: int | None = None, chunk: int = 256
+) -> ErrorStats:
     """Streaming error: each sequence of ``split`` run from a fresh state at its first hour,
     scored on hours ``>= burn_in`` (default ``window - 1`` = 119, the same hours as windowed)."""
     model.eval()
@@ -178,12 +186,16 @@ def _training_window_starts(data: SequenceData, seq_len: int) -> torch.Tensor:
     if len(starts) == 0:
         ids = data.sequence_ids("train")
         longest = int(data.lengths[ids].max()) if len(ids) else 0
-        raise ValueError(f"no training sequence is >= seq_len={seq_len} h (longest: {longest} h); lower surrogate.fit.seq_len")
+        raise ValueError(
+            f"no training sequence is >= seq_len={seq_len} h (longest: {longest} h); lower surrogate.fit.seq_len"
+        )
     return starts
 
 
-def _normalized_data(model: Surrogate, data: SequenceData, fit_normalization: bool) -> tuple[torch.Tensor, torch.Tensor]:
-    """Features and targets in the model's normalised units (fitting the normalisation on the train split first)."""
+def _normalized_data(
+    model: Surrogate, data: SequenceData, fit_normalization: bool
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Features and targets in the model's normalised units (the normalisation fitted on the train split first)."""
     if fit_normalization:
         rows = data.rows("train")
         model.input_norm.fit(data.x[rows])
@@ -201,7 +213,7 @@ def _validation_window_ends(data: SequenceData, window: int, n_windows: int, see
 
 
 def _hour_weights(cfg: Mapping[str, Any]) -> torch.Tensor:
-    """Loss weight [1, seq_len - burn_in, 1] of each scored hour: ``1 + early_weight * exp(-k / early_hours)``, mean 1."""
+    """Loss weight [1, seq_len - burn_in, 1] of scored hour k: ``1 + early_weight * exp(-k / early_hours)``, mean 1."""
     scored = int(cfg["seq_len"]) - int(cfg["burn_in"])
     weight = 1.0 + float(cfg["early_weight"]) * torch.exp(-torch.arange(scored) / float(cfg["early_hours"]))
     return (weight / weight.mean())[None, :, None]
@@ -228,19 +240,23 @@ class _Optimization:
 
 def _fingerprint(cfg: Mapping[str, Any], data: SequenceData) -> str:
     """Identity of a fit (its config, except the time budget, and its data) that a checkpoint must match to resume."""
-    return config_hash({k: v for k, v in cfg.items() if k != "max_train_seconds"}, int(data.x.shape[0]), float(data.y[:1000].sum()))
+    fit_settings = {k: v for k, v in cfg.items() if k != "max_train_seconds"}
+    return config_hash(fit_settings, int(data.x.shape[0]), float(data.y[:1000].sum()))
 
 
 def _fresh_state() -> dict[str, Any]:
-    return {"epoch": 0, "history": [], "best_metric": math.inf, "best_epoch": 0, "best_state": None, "bad_epochs": 0, "elapsed": 0.0}
+    return {
+        "epoch": 0, "history": [], "best_metric": math.inf, "best_epoch": 0, "best_state": None, "bad_epochs": 0,
+        "elapsed": 0.0,
+    }
 
 
 def _save_checkpoint(path: Path, fingerprint: str, model: Surrogate, opt: _Optimization, state: dict[str, Any]) -> None:
     atomic_torch_save(
         {
             "fingerprint": fingerprint, "model": model.state_dict(), "optimizer": opt.optimizer.state_dict(),
-            "scheduler": opt.scheduler.state_dict(), "generator": opt.sampler.get_state(), "torch_rng": torch.get_rng_state(),
-            "state": state,
+            "scheduler": opt.scheduler.state_dict(), "generator": opt.sampler.get_state(),
+            "torch_rng": torch.get_rng_state(), "state": state,
         },
         path,
     )
@@ -287,7 +303,9 @@ def _train_epoch(
     return running / steps
 
 
-def _validation_errors(model: Surrogate, data: SequenceData, val_ends: torch.Tensor, select_on: str) -> tuple[float, float, float]:
+def _validation_errors(
+    model: Surrogate, data: SequenceData, val_ends: torch.Tensor, select_on: str
+) -> tuple[float, float, float]:
     """(windowed val MAE, streaming val MAE, the selection metric ``select_on`` of the two), C."""
     val_w = evaluate_windowed(model, data, "val", ends=val_ends).mae
     val_s = evaluate_streaming(model, data, "val").mae
@@ -373,7 +391,8 @@ def fit(
             is_best = _record_epoch(state, model, metric)
             state["elapsed"] += time.perf_counter() - t0
             state["history"].append({
-                "epoch": state["epoch"], "steps": state["epoch"] * steps_per_epoch, "lr": opt.scheduler.get_last_lr()[0],
+                "epoch": state["epoch"], "steps": state["epoch"] * steps_per_epoch,
+                "lr": opt.scheduler.get_last_lr()[0],
                 "train_loss": train_loss, "val_mae_window": val_w, "val_mae_stream": val_s,
                 "val_metric": metric, "is_best": int(is_best), "seconds": round(state["elapsed"], 2),
             })
