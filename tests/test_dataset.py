@@ -85,6 +85,8 @@ def test_default_dataset_leaves_the_test_city_out() -> None:
     assert TEST_CITY in _cities_of(load_or_build(compose("simulate", [*small, "dataset.cities=all"]), progress=False))
     two = load_or_build(compose("simulate", [*small, "dataset.cities=[Harbin,Yuncheng]"]), progress=False)
     assert _cities_of(two) == {"Harbin", "Yuncheng"}
+    assert dataset_module.dataset_cities({"cities": "Harbin"}) == ["Harbin"]
+    assert dataset_module.dataset_cities({"cities": "test"}) == [TEST_CITY]
 
 
 def test_interrupted_build_resumes_and_matches_a_fresh_build(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:

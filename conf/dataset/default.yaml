@@ -4,7 +4,7 @@ seed: 0                     # seeds the cities, the commands and the split
 weather_seed_base: 0        # season i uses weather seed weather_seed_base + i; must stay below 1e9
                             # (torchdh.constants: the env's training pool starts at 1e9, evaluation at 2e9)
 cities: train               # train: the seven training cities (Yuncheng, the test city, is left out, as in
-                            # the paper) | all: the eight of torchdh.weather.CITY_NAMES | a list of names
+                            # the paper) | all: the eight of torchdh.weather.CITY_NAMES | test | a city | a list
 split: {train: 0.8, val: 0.1, test: 0.1}
 chunk_size: 128             # seasons simulated (and checkpointed) together
 command:

@@ -25,7 +25,7 @@ from torchdh.building import BuildingModel
 from torchdh.constants import SPLITS, TRAINING_POOL_SEED_BASE
 from torchdh.data.commands import draw_commands, supply_commands
 from torchdh.utils.io import atomic_dir, atomic_torch_save, atomic_write_json, cache_root, config_hash, to_plain
-from torchdh.weather import CITY_NAMES, TRAIN_CITIES, load_weather, season_statistics
+from torchdh.weather import CITY_NAMES, TEST_CITY, TRAIN_CITIES, load_weather, season_statistics
 
 OUTPUT_KEYS = ("indoor_temp", "return_temp", "heat_delivered")
 
@@ -59,12 +59,18 @@ def _validate(dcfg: Mapping[str, Any]) -> None:
 
 
 def dataset_cities(dcfg: Mapping[str, Any]) -> list[str]:
-    """The city pool of ``dataset.cities``: ``"train"`` (the seven training cities), ``"all"`` (the eight), or names."""
+    """The city pool of ``dataset.cities``: ``"train"`` (the seven training cities), ``"test"`` (Yuncheng),
+    ``"all"`` (the eight), one city name or a list of names (as ``env.seasons.cities``)."""
     cities = dcfg["cities"]
     if isinstance(cities, str):
-        pools = {"train": list(TRAIN_CITIES), "all": list(CITY_NAMES)}
+        pools = {"train": list(TRAIN_CITIES), "test": [TEST_CITY], "all": list(CITY_NAMES)}
+        if cities in CITY_NAMES:
+            return [cities]
         if cities not in pools:
-            raise ValueError(f'dataset.cities must be "train", "all" or a list of city names, got {cities!r}')
+            raise ValueError(
+                f'dataset.cities must be "train", "test", "all", a city name or a list of them, got {cities!r}; '
+                f"cities: {list(CITY_NAMES)}"
+            )
         return pools[cities]
     return [str(c) for c in cities]
 
