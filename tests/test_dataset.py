@@ -11,10 +11,16 @@ from pathlib import Path
 import pytest
 import torch
 
+<<<<<<< HEAD
 from torchdh.config import compose_config
 from torchdh.data import dataset_dir, draw_commands, load_or_build, supply_commands
+=======
+from torchdh.config import compose_config
+from torchdh.constants import TRAINING_POOL_SEED_BASE
+>>>>>>> data
 from torchdh.data import dataset as dataset_module
-from torchdh.weather import CITY_NAMES
+from torchdh.data import dataset_dir, draw_commands, load_or_build, read_summary, supply_commands
+from torchdh.weather import CITY_NAMES, TEST_CITY, TRAIN_CITIES
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL = ["dataset.n_series=6", "dataset.chunk_size=2", "weather.n_hours=240"]
@@ -25,7 +31,8 @@ def test_commands_cover_the_range_with_realistic_dynamics() -> None:
     n, hours = 64, 2002
     draws = draw_commands(cfg, n, hours, torch.Generator().manual_seed(0), nominal_mass_flow=1.32)
     t = torch.arange(hours)
-    outdoor = 2 + 8 * torch.sin(2 * torch.pi * t / 400) + 4 * torch.randn(n, 1, generator=torch.Generator().manual_seed(1))
+    offset = 4 * torch.randn(n, 1, generator=torch.Generator().manual_seed(1))
+    outdoor = 2 + 8 * torch.sin(2 * torch.pi * t / 400) + offset
     supply = supply_commands(cfg, draws, outdoor)
     lo, hi = cfg.supply_range
     assert supply.min() >= lo and supply.max() <= hi
@@ -64,9 +71,27 @@ def test_simulate_app_writes_summary(tmp_path: Path) -> None:
     assert data["facade_irradiance"].shape == (6, 240, 4)
     for key in ("supply_temp", "mass_flow", "return_temp", "outdoor_temp", "ghi", "city_index", "seed", "split"):
         assert key in data.keys()
-    assert data["seed"].max() < dataset_module.EVALUATION_SEED_BASE
+    assert data["seed"].max() < TRAINING_POOL_SEED_BASE  # below the env's training pool and evaluation seeds
     assert torch.isfinite(data["indoor_temp"]).all()
     assert (data["return_temp"] < data["supply_temp"]).float().mean() > 0.95
+
+
+def _cities_of(data) -> set[str]:
+    return {CITY_NAMES[i] for i in data["city_index"].tolist()}
+
+
+def test_default_dataset_leaves_the_test_city_out() -> None:
+    """Regression: the dataset drew seasons from all eight cities, the test city Yuncheng included."""
+    small = ["dataset.n_series=24", "dataset.chunk_size=24", "weather.n_hours=48"]
+    default = load_or_build(compose_config(config_name="simulate", overrides=small), progress=False)
+    assert TEST_CITY not in _cities_of(default) and _cities_of(default) == set(TRAIN_CITIES)
+    assert TEST_CITY not in read_summary(dataset_dir(compose_config(config_name="simulate", overrides=small)))["cities"]
+    # the eight cities stay an option (the same draw gives Yuncheng seasons), and so does a list of names
+    assert TEST_CITY in _cities_of(load_or_build(compose_config(config_name="simulate", overrides=[*small, "dataset.cities=all"]), progress=False))
+    two = load_or_build(compose_config(config_name="simulate", overrides=[*small, "dataset.cities=[Harbin,Yuncheng]"]), progress=False)
+    assert _cities_of(two) == {"Harbin", "Yuncheng"}
+    assert dataset_module.dataset_cities({"cities": "Harbin"}) == ["Harbin"]
+    assert dataset_module.dataset_cities({"cities": "test"}) == [TEST_CITY]
 
 
 def test_interrupted_build_resumes_and_matches_a_fresh_build(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
@@ -106,6 +131,8 @@ def test_interrupted_build_resumes_and_matches_a_fresh_build(monkeypatch: pytest
         ("dataset.n_series=0", "n_series"),
         ("dataset.split.train=0.95", "split"),
         ("dataset.weather_seed_base=999999999", "seeds"),
+        ("dataset.cities=everywhere", "dataset.cities"),
+        ("dataset.cities=[Beijing,Atlantis]", "unknown"),
     ],
 )
 def test_bad_dataset_config_fails_loudly(override: str, message: str) -> None:

@@ -14,9 +14,11 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 
+from torchdh.constants import SPLITS
 from torchdh.surrogate.features import build_features, build_targets, feature_names_for
 
-SPLITS = {"train": 0, "val": 1, "test": 2}
+#: Split name -> the ``split`` label of its sequences (torchdh.constants.SPLITS).
+SPLIT_LABELS = {name: label for label, name in enumerate(SPLITS)}
 
 
 @dataclass
@@ -63,7 +65,9 @@ class SequenceData:
         )
 
     @classmethod
-    def from_segments(cls, segments: Sequence[TensorDictBase], splits: Sequence[int], input_keys: Sequence[str]) -> SequenceData:
+    def from_segments(
+        cls, segments: Sequence[TensorDictBase], splits: Sequence[int], input_keys: Sequence[str]
+    ) -> SequenceData:
         """From a list of TensorDicts of batch size [T_i] (e.g. measured segments)."""
         xs = [build_features(s, input_keys) for s in segments]
         ys = [build_targets(s) for s in segments]
@@ -76,13 +80,15 @@ class SequenceData:
         return self.y.shape[-1]
 
     def sequence_ids(self, split: int | str) -> torch.Tensor:
-        split = SPLITS[split] if isinstance(split, str) else split
+        split = SPLIT_LABELS[split] if isinstance(split, str) else split
         return torch.nonzero(self.split == split).flatten()
 
     def rows(self, split: int | str) -> torch.Tensor:
         """All row indices of the sequences in ``split``."""
         ids = self.sequence_ids(split)
-        return torch.cat([torch.arange(int(self.starts[i]), int(self.starts[i] + self.lengths[i])) for i in ids]) if len(ids) else torch.zeros(0, dtype=torch.int64)
+        if len(ids) == 0:
+            return torch.zeros(0, dtype=torch.int64)
+        return torch.cat([torch.arange(int(self.starts[i]), int(self.starts[i] + self.lengths[i])) for i in ids])
 
     def window_starts(self, split: int | str, length: int) -> torch.Tensor:
         """Rows where a window of ``length`` hours may start inside one sequence of ``split``."""
@@ -97,16 +103,6 @@ class SequenceData:
     def window_ends(self, split: int | str, window: int, stride: int = 1) -> torch.Tensor:
         """Rows of the last hour of every ``window``-hour window in ``split`` (every ``stride`` h)."""
         return self.window_starts(split, window)[::stride] + (window - 1)
-
-    def concat(self, other: SequenceData) -> SequenceData:
-        return SequenceData(
-            torch.cat([self.x, other.x]),
-            torch.cat([self.y, other.y]),
-            torch.cat([self.starts, other.starts + len(self.x)]),
-            torch.cat([self.lengths, other.lengths]),
-            torch.cat([self.split, other.split]),
-        )
-
 
 
 def hourly_view(td: TensorDictBase, keys: Sequence[str] | None = None) -> TensorDictBase:
