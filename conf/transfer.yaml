@@ -8,6 +8,7 @@ defaults:
   - weather: synthetic
   - dataset: default          # its command settings make the exported seasons' commands
   - paths: default
+  - substation: default
   - surrogate: lstm
   - data: measured            # the fine-tuning / from-scratch fits (its surrogate.fit block: small-data settings)
   - _self_

@@ -11,13 +11,8 @@ from pathlib import Path
 import pytest
 import torch
 
-<<<<<<< HEAD
-from torchdh.config import compose_config
-from torchdh.data import dataset_dir, draw_commands, load_or_build, supply_commands
-=======
 from torchdh.config import compose_config
 from torchdh.constants import TRAINING_POOL_SEED_BASE
->>>>>>> data
 from torchdh.data import dataset as dataset_module
 from torchdh.data import dataset_dir, draw_commands, load_or_build, read_summary, supply_commands
 from torchdh.weather import CITY_NAMES, TEST_CITY, TRAIN_CITIES

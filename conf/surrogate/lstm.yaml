@@ -20,7 +20,7 @@ fit:
   patience: 8               # epochs without a better validation metric before stopping
   val_windows: 4096         # windowed validation on this fixed sample of val windows
   select_on: mean           # model selection on val MAE: window | stream | mean | max
-  max_train_seconds: 1020   # safety stop (the default fit must finish < 20 min)
+  max_train_seconds: null   # s, optional wall-clock cap; null: the fit stops on epochs alone, so it does not depend on machine load (1020 stopped a loaded-machine fit at 24 of 30 epochs)
   fit_normalization: true   # fit input/output normalisation on the train split (fine-tuning keeps the pre-trained one)
 eval:
   test_window_stride: 1     # score every test (and holdout) window (1) or every k-th
