@@ -192,20 +192,6 @@ def test_lean_loss_equals_dqnloss(cfg, loss_function, double):
         torch.testing.assert_close(a, b)
 
 
-def test_gradient_clipping_matches_torch():
-    from torchdh.agents.dqn import _clip_grad_norm
-
-    torch.manual_seed(0)
-    a = [torch.randn(5, 3, requires_grad=True), torch.randn(4, requires_grad=True)]
-    b = [t.detach().clone().requires_grad_() for t in a]
-    for params in (a, b):
-        (sum((p * 3).pow(2).sum() for p in params)).backward()
-    _clip_grad_norm(a, 1.5)
-    torch.nn.utils.clip_grad_norm_(b, 1.5)
-    for x, y in zip(a, b):
-        torch.testing.assert_close(x.grad, y.grad)
-
-
 def test_fast_adam_step_equals_optimizer_step(cfg):
     batch = _fixed_batch()
     torch.manual_seed(0)

@@ -30,10 +30,11 @@ import torch.nn.functional as F
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torch import nn
-from torch.optim.adam import adam as _adam_functional
 from torchrl.data import OneHot
 from torchrl.modules import MLP, EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
+
+from torchdh import fastpaths
 
 __all__ = ["DQNAgent", "make_q_network", "ACTIVATIONS"]
 
@@ -43,7 +44,8 @@ _DISTANCES = {"l2": F.mse_loss, "l1": F.l1_loss, "smooth_l1": F.smooth_l1_loss}
 LOSS_IMPLS = ("lean", "torchrl")
 
 
-def make_q_network(obs_dim: int, n_actions: int, num_cells: tuple[int, ...] = (64, 64), activation: str = "relu") -> MLP:
+def make_q_network(obs_dim: int, n_actions: int, num_cells: tuple[int, ...] = (64, 64),
+                   activation: str = "relu") -> MLP:
     """MLP ``obs_dim -> num_cells -> n_actions`` (action values, one per discrete action)."""
     if activation not in ACTIVATIONS:
         raise ValueError(f"agent.network.activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
@@ -95,8 +97,10 @@ class DQNAgent:
         if impl not in LOSS_IMPLS:
             raise ValueError(f"agent.loss_impl must be one of {LOSS_IMPLS}, got {impl!r}")
         if str(agent_cfg["loss_function"]) not in _DISTANCES:
-            raise ValueError(f"agent.loss_function must be one of {sorted(_DISTANCES)}, got {agent_cfg['loss_function']!r}")
-        agent = cls(actor, exploration, policy, loss, target_updater, optimizer, None if clip in (None, 0) else float(clip),
+            raise ValueError(f"agent.loss_function must be one of {sorted(_DISTANCES)}, "
+                             f"got {agent_cfg['loss_function']!r}")
+        grad_clip = None if clip in (None, 0) else float(clip)
+        agent = cls(actor, exploration, policy, loss, target_updater, optimizer, grad_clip,
                     gamma=float(agent_cfg["gamma"]), loss_impl=impl, activation=str(net_cfg["activation"]),
                     target_update_interval=interval)
         agent._bind_parameters()
@@ -158,7 +162,7 @@ class DQNAgent:
             p.grad = None
         loss.backward()
         if self.grad_clip is not None:
-            _clip_grad_norm(self._online, self.grad_clip)
+            fastpaths.clip_grad_norm_(self._online, self.grad_clip)
         self._adam_step()
         self.updates += 1
         if self.updates % self.target_update_interval == 0:
@@ -166,28 +170,12 @@ class DQNAgent:
         return loss.detach()
 
     def _adam_step(self) -> None:
-        """``optimizer.step()`` through Adam's functional form (the same fused kernel), without
-        the per-call hooks and state lookups of ``Optimizer.step`` (~1/3 of an update here)."""
-        state = self.optimizer.state
-        group = self.optimizer.param_groups[0]
-        if len(self.optimizer.param_groups) != 1 or any(p not in state for p in self._online):
-            self.optimizer.step()  # first step: Adam creates its state
-            return
-        grads = [p.grad for p in self._online]
-        _adam_functional(
-            self._online, grads, [state[p]["exp_avg"] for p in self._online], [state[p]["exp_avg_sq"] for p in self._online],
-            [], [state[p]["step"] for p in self._online], foreach=False, fused=True, amsgrad=group["amsgrad"],
-            beta1=group["betas"][0], beta2=group["betas"][1], lr=group["lr"], weight_decay=group["weight_decay"],
-            eps=group["eps"], maximize=group["maximize"],
-        )
+        """``optimizer.step()``, through :func:`torchdh.fastpaths.adam_step` (~1/3 of an update faster)."""
+        fastpaths.adam_step(self.optimizer, self._online)
 
     @property
     def n_actions(self) -> int:
         return int(self.actor.spec.shape[-1])
-
-    @property
-    def _params(self) -> list[torch.Tensor]:
-        return [p for g in self.optimizer.param_groups for p in g["params"]]
 
     # ------------------------------------------------------------------ checkpoint
     def state_dict(self) -> dict[str, Any]:
@@ -206,13 +194,6 @@ class DQNAgent:
         self.target_updater.load_state_dict(state["target_updater"])
         self.updates = int(state["updates"])
         self._bind_parameters()
-
-
-def _clip_grad_norm(params: list[torch.Tensor], max_norm: float) -> None:
-    """``torch.nn.utils.clip_grad_norm_`` (2-norm over all gradients), without its per-call overhead."""
-    grads = [p.grad for p in params if p.grad is not None]
-    total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads)))
-    torch._foreach_mul_(grads, (max_norm / (total + 1e-6)).clamp(max=1.0))
 
 
 def _td_to_tensors(td: TensorDictBase) -> tuple[torch.Tensor, ...]:

@@ -29,6 +29,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
 from torch import nn
 
+from torchdh import fastpaths
 from torchdh.constants import SURROGATE_WINDOW
 from torchdh.utils.io import atomic_torch_save
 from torchdh.surrogate.features import (
@@ -159,12 +160,12 @@ class Surrogate(nn.Module):
         if x.dim() != 2:
             raise ValueError(f"step needs inputs of batch shape [B], got features of shape {list(x.shape)}")
         # One fused LSTM cell call per layer: the same arithmetic as nn.LSTM over one hour
-        # (tested equal), without nn.LSTM's per-call overhead.
+        # (tested equal), without nn.LSTM's per-call overhead (torchdh.fastpaths: guarded private call).
         h, c = state
         layer_in = self.input_norm.normalize(x)
         hs, cs = [], []
         for k in range(self.num_layers):
-            hk, ck = torch._VF.lstm_cell(
+            hk, ck = fastpaths.lstm_cell(
                 layer_in, (h[k], c[k]),
                 getattr(self.lstm, f"weight_ih_l{k}"), getattr(self.lstm, f"weight_hh_l{k}"),
                 getattr(self.lstm, f"bias_ih_l{k}"), getattr(self.lstm, f"bias_hh_l{k}"),

@@ -1,0 +1,176 @@
+"""Private-API fast paths, each with a guarded fallback to the public call (one place).
+
+Three hot calls of the training and the surrogate's streaming step go through private
+PyTorch symbols because the public call costs a large share of the time for these small
+tensors (a 2 x 64 DQN and a one-hour LSTM step):
+
+- :func:`adam_step`: ``torch.optim.adam.adam`` (Adam's functional form, the same fused
+  kernel) instead of ``Optimizer.step()`` and its per-call hooks and state lookups;
+- :func:`clip_grad_norm_`: ``torch._foreach_norm`` / ``torch._foreach_mul_`` instead of
+  ``torch.nn.utils.clip_grad_norm_`` and its device/dtype grouping;
+- :func:`lstm_cell`: ``torch._VF.lstm_cell`` (the fused cell ``nn.LSTM`` runs) instead of
+  the cell's gate arithmetic written out in public ops.
+
+Each fast path is checked once per process, on first use, against its public fallback on
+small tensors: if the private symbol is missing, its signature changed (the call raises) or
+its result differs, the public call is used from then on and a warning says so. Set
+``TORCHDH_FAST_PATHS=0`` to always use the public calls. ``tests/test_fastpaths.py`` checks
+fast path and fallback give equal results (bitwise for Adam and clipping, float tolerance
+for the LSTM cell).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import warnings
+from collections.abc import Callable, Sequence
+
+import torch
+
+__all__ = ["adam_step", "clip_grad_norm_", "lstm_cell", "fast_path_enabled", "public_lstm_cell"]
+
+_DISABLED = os.environ.get("TORCHDH_FAST_PATHS", "1") == "0"
+
+
+# ----------------------------------------------------------------------------- Adam
+def _adam_functional() -> Callable[..., None]:
+    """The private functional Adam (``Adam.step`` calls it too, after its hooks and state lookups)."""
+    import torch.optim.adam as adam_module
+
+    return adam_module.adam
+
+
+def _private_adam(optimizer: torch.optim.Adam, params: Sequence[torch.Tensor]) -> None:
+    group = optimizer.param_groups[0]
+    state = optimizer.state
+    max_exp_avg_sqs = [state[p]["max_exp_avg_sq"] for p in params] if group["amsgrad"] else []
+    _adam_functional()(
+        list(params), [p.grad for p in params], [state[p]["exp_avg"] for p in params],
+        [state[p]["exp_avg_sq"] for p in params], max_exp_avg_sqs,
+        [state[p]["step"] for p in params], foreach=False, fused=bool(group.get("fused")), amsgrad=group["amsgrad"],
+        beta1=group["betas"][0], beta2=group["betas"][1], lr=group["lr"], weight_decay=group["weight_decay"],
+        eps=group["eps"], maximize=group["maximize"],
+    )
+
+
+def _probe_adam() -> bool:
+    def make() -> tuple[list[torch.Tensor], torch.optim.Adam]:
+        g = torch.Generator().manual_seed(0)
+        params = [torch.randn(3, 2, generator=g).requires_grad_(), torch.randn(2, generator=g).requires_grad_()]
+        return params, torch.optim.Adam(params, lr=1e-2, fused=True)
+
+    (fast, fast_opt), (ref, ref_opt) = make(), make()
+    for k in range(3):
+        for ps in (fast, ref):
+            for p in ps:
+                p.grad = torch.full_like(p, 0.1 * (k + 1))
+        ref_opt.step()
+        if k == 0:
+            fast_opt.step()  # the first step creates Adam's state
+        else:
+            _private_adam(fast_opt, fast)
+    return all(torch.equal(a, b) for a, b in zip(fast, ref))
+
+
+def adam_step(optimizer: torch.optim.Adam, params: Sequence[torch.Tensor]) -> None:
+    """``optimizer.step()`` for an Adam over exactly ``params`` (one parameter group).
+
+    Fast path: Adam's functional form on the optimiser's own state (bitwise the same step).
+    Falls back to ``optimizer.step()`` on the first step (Adam creates its state there), with
+    several parameter groups, or when the private call is unavailable.
+    """
+    state = optimizer.state
+    if (len(optimizer.param_groups) != 1 or not _fast("adam", _probe_adam)
+            or any(p not in state for p in params)):
+        optimizer.step()
+        return
+    _private_adam(optimizer, params)
+
+
+# ----------------------------------------------------------------------------- gradient clipping
+def _private_clip(grads: list[torch.Tensor], max_norm: float) -> None:
+    total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads)))
+    torch._foreach_mul_(grads, (max_norm / (total + 1e-6)).clamp(max=1.0))
+
+
+def _probe_clip() -> bool:
+    g = torch.Generator().manual_seed(0)
+    a = [torch.randn(4, 3, generator=g) * 5, torch.randn(3, generator=g) * 5]
+    b = [t.clone() for t in a]
+    _private_clip(a, 1.0)
+    params = [torch.zeros_like(t, requires_grad=True) for t in b]
+    for p, t in zip(params, b):
+        p.grad = t
+    torch.nn.utils.clip_grad_norm_(params, 1.0, foreach=False)
+    return all(torch.equal(x, p.grad) for x, p in zip(a, params))
+
+
+def clip_grad_norm_(params: Sequence[torch.Tensor], max_norm: float) -> None:
+    """``torch.nn.utils.clip_grad_norm_(params, max_norm)`` (2-norm over all gradients, in place)."""
+    grads = [p.grad for p in params if p.grad is not None]
+    if not grads:
+        return
+    if _fast("clip", _probe_clip):
+        _private_clip(grads, max_norm)
+    else:
+        # foreach=False: per-tensor norms, no private call (bitwise the same result here)
+        torch.nn.utils.clip_grad_norm_([p for p in params if p.grad is not None], max_norm, foreach=False)
+
+
+# ----------------------------------------------------------------------------- LSTM cell
+def public_lstm_cell(x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor], w_ih: torch.Tensor,
+                     w_hh: torch.Tensor, b_ih: torch.Tensor, b_hh: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """One LSTM cell step in public ops (PyTorch's gate order i, f, g, o); ``x`` [B, in], ``h``/``c`` [B, hidden]."""
+    h, c = state
+    gates = torch.nn.functional.linear(x, w_ih, b_ih) + torch.nn.functional.linear(h, w_hh, b_hh)
+    i, f, g, o = gates.chunk(4, dim=-1)
+    c_next = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+    return torch.sigmoid(o) * torch.tanh(c_next), c_next
+
+
+def _private_lstm_cell(x, state, w_ih, w_hh, b_ih, b_hh):
+    return torch._VF.lstm_cell(x, state, w_ih, w_hh, b_ih, b_hh)
+
+
+def _probe_lstm_cell() -> bool:
+    g = torch.Generator().manual_seed(0)
+    x, h, c = (torch.randn(2, n, generator=g) for n in (3, 4, 4))
+    weights = (torch.randn(16, 3, generator=g), torch.randn(16, 4, generator=g), torch.randn(16, generator=g),
+               torch.randn(16, generator=g))
+    fast = _private_lstm_cell(x, (h, c), *weights)
+    ref = public_lstm_cell(x, (h, c), *weights)
+    return all(torch.allclose(a, b, rtol=1e-5, atol=1e-6) for a, b in zip(fast, ref))
+
+
+def lstm_cell(x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor], w_ih: torch.Tensor, w_hh: torch.Tensor,
+              b_ih: torch.Tensor, b_hh: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """One LSTM cell step ``(h', c')``: the fused cell ``nn.LSTM`` runs, or :func:`public_lstm_cell`."""
+    if _fast("lstm_cell", _probe_lstm_cell):
+        return _private_lstm_cell(x, state, w_ih, w_hh, b_ih, b_hh)
+    return public_lstm_cell(x, state, w_ih, w_hh, b_ih, b_hh)
+
+
+# ----------------------------------------------------------------------------- the guard
+def fast_path_enabled(name: str) -> bool:
+    """Whether the fast path ``name`` (``adam``, ``clip`` or ``lstm_cell``) is in use in this process."""
+    return _fast(name, _PROBES[name])
+
+
+@functools.cache
+def _fast(name: str, probe: Callable[[], bool]) -> bool:
+    if _DISABLED:
+        return False
+    try:
+        with torch.no_grad():
+            ok = probe()
+        reason = "its result differs from the public call"
+    except (AttributeError, TypeError, RuntimeError, KeyError) as err:  # missing symbol / changed signature
+        ok, reason = False, f"{type(err).__name__}: {err}"
+    if not ok:
+        warnings.warn(f"torchdh.fastpaths: the private fast path {name!r} is unavailable ({reason}); "
+                      "using the public call (slower, same result)", RuntimeWarning, stacklevel=3)
+    return ok
+
+
+_PROBES: dict[str, Callable[[], bool]] = {"adam": _probe_adam, "clip": _probe_clip, "lstm_cell": _probe_lstm_cell}
