@@ -204,3 +204,24 @@ def test_fast_adam_step_equals_optimizer_step(cfg):
         slow.update(batch)
     for a, b in zip(fast._online, slow._online):
         assert torch.equal(a, b)
+
+
+def test_load_policy_refuses_an_env_of_another_action_mode(cfg, tmp_path, rollout):
+    """Regression: a residual agent loaded for an incremental env used to run silently as incremental."""
+    from torchdh.agents import env_action_mode, history_shape, make_train_env, saved_action_mode
+
+    env, _ = rollout
+    assert env_action_mode(env) == "incremental"
+    H, F = history_shape(env)
+    K = env.full_action_spec["action"].shape[-1]
+    residual = compose("train", SMALL + ["agent=residual"])
+    agent = DQNAgent.build(residual.agent, (H + 1) * F, K, 1000)
+    path = save_agent(agent, tmp_path / "agent.pt", residual.agent, (H + 1) * F, K)
+    assert saved_action_mode(path) == "residual"
+    with pytest.raises(ValueError, match="action_mode='residual'.*action_mode='incremental'"):
+        load_policy(path, env=env)
+    residual_env = make_train_env(residual)
+    assert env_action_mode(residual_env) == "residual"
+    policy = load_policy(path, env=residual_env)
+    obs = residual_env.reset().select("observation")
+    assert torch.equal(policy(obs.clone())["action"], agent.actor(obs.clone())["action"])

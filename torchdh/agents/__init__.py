@@ -8,7 +8,7 @@
 """
 
 from torchdh.agents.dqn import DQNAgent, make_q_network
-from torchdh.agents.policy import load_agent_file, load_policy, save_agent
+from torchdh.agents.policy import env_action_mode, load_agent_file, load_policy, save_agent, saved_action_mode
 from torchdh.agents.replay import FrameReplayBuffer
 from torchdh.agents.trainer import TrainResult, history_shape, make_train_env, train
 
@@ -16,11 +16,13 @@ __all__ = [
     "DQNAgent",
     "FrameReplayBuffer",
     "TrainResult",
+    "env_action_mode",
     "history_shape",
     "load_agent_file",
     "load_policy",
     "make_q_network",
     "make_train_env",
     "save_agent",
+    "saved_action_mode",
     "train",
 ]

@@ -2,6 +2,9 @@
 
 ``load_policy(path, env=..., cfg=...)`` is the loader ``evaluate.py`` calls
 (``+agents.agent.loader=torchdh.agents:load_policy +agents.agent.checkpoint=RUN/agent.pt``).
+The file records the agent's action mode (:func:`saved_action_mode`); ``load_policy`` refuses
+an environment built for another mode (a residual network's actions read as increments would
+silently control something else).
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from torchrl.modules import QValueActor
 from torchdh.agents.dqn import DQNAgent, make_q_network
 from torchdh.utils.io import atomic_torch_save, to_plain
 
-__all__ = ["save_agent", "load_policy", "load_agent_file"]
+__all__ = ["save_agent", "load_policy", "load_agent_file", "saved_action_mode", "env_action_mode"]
 
 
 def save_agent(agent: DQNAgent, path: str | os.PathLike, agent_cfg: Any, obs_dim: int, n_actions: int) -> Path:
@@ -46,10 +49,27 @@ def load_agent_file(path: str | os.PathLike) -> dict[str, Any]:
     return blob
 
 
+def saved_action_mode(path: str | os.PathLike) -> str:
+    """The action mode (``incremental`` | ``residual``) the agent saved at ``path`` was trained with."""
+    return str(load_agent_file(path)["action_mode"])
+
+
+def env_action_mode(env: Any) -> str:
+    """The action mode of a torchdh env: its ``OffsetAction``'s mode, or ``absolute`` without one."""
+    from torchdh.envs.transforms import OffsetAction
+
+    transform = getattr(env, "transform", None)
+    transforms = getattr(transform, "transforms", [transform] if transform is not None else [])
+    modes = [t.mode for t in transforms if isinstance(t, OffsetAction)]
+    return modes[0] if modes else "absolute"
+
+
 def load_policy(path: str | os.PathLike, env: Any = None, cfg: Any = None) -> QValueActor:
     """The greedy policy (``QValueActor``: ``observation`` -> one-hot ``action``) saved at ``path``.
 
-    With ``env``, checks that its observation and action sizes match the network's.
+    With ``env``, checks that it runs the action mode the agent was trained with (the one saved
+    in the file) and that its observation and action sizes match the network's; raises
+    ``ValueError`` otherwise. ``cfg`` is accepted for evaluate.py's loader protocol and unused.
     """
     blob = load_agent_file(path)
     mlp = make_q_network(blob["obs_dim"], blob["n_actions"], tuple(blob["network"]["num_cells"]),
@@ -58,6 +78,13 @@ def load_policy(path: str | os.PathLike, env: Any = None, cfg: Any = None) -> QV
     actor.load_state_dict(blob["actor"])
     actor.eval()
     if env is not None:
+        saved, given = str(blob["action_mode"]), env_action_mode(env)
+        if saved != given:
+            raise ValueError(
+                f"agent {path} was trained with action_mode={saved!r}, the env it is evaluated in runs "
+                f"action_mode={given!r}: build the env with action_mode={saved!r} (evaluate.py: "
+                f"+agents.<name>.action_mode={saved}, or torchdh.agents.saved_action_mode(path))"
+            )
         obs = int(env.observation_spec["observation"].shape[-1])
         act = int(env.full_action_spec["action"].shape[-1])
         if (obs, act) != (blob["obs_dim"], blob["n_actions"]):
