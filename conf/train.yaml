@@ -8,6 +8,7 @@
 defaults:
   - evaluate
   - agent: incremental
+  - logger: csv
   - override hydra/launcher: local
   - _self_
 
