@@ -47,12 +47,16 @@ def ours(overrides: list[str], num_envs: int, learning_starts: int, loss_impl: s
 def sb3(overrides: list[str], frames: int, learning_starts: int, seed: int = 0) -> dict:
     from stable_baselines3 import DQN
 
+    from torchdh.agents import env_action_mode
     from torchdh.envs.config import compose_config
     from torchdh.envs.gym import DistrictHeatingGymEnv
 
     cfg = compose_config([*overrides, "progress=false"], config_name="train")
-    cfg.env.action_mode = str(cfg.agent.action_mode)
+    mode = str(cfg.agent.action_mode)  # the one place the action mode is stated
     env = DistrictHeatingGymEnv(cfg=cfg)
+    if env_action_mode(env.env) != mode:
+        raise ValueError(f"the Gymnasium env runs action_mode={env_action_mode(env.env)!r}, "
+                         f"agent.action_mode={mode!r}: it must derive its mode from agent.action_mode")
     a = cfg.agent
     model = DQN(
         "MlpPolicy", env, learning_rate=float(a.lr), buffer_size=frames + 1, batch_size=int(a.batch_size),
@@ -89,7 +93,8 @@ def main() -> None:
         print(f"[{r}] sb3:     {runs['sb3'][-1]['fps']:.0f} frames/s", flush=True)
         if args.torchrl_loss:
             runs["torchdh_torchrl_loss"].append(ours(overrides, args.num_envs, args.learning_starts, "torchrl"))
-            print(f"[{r}] torchdh (DQNLoss.forward): {runs['torchdh_torchrl_loss'][-1]['fps']:.0f} frames/s", flush=True)
+            fps = runs["torchdh_torchrl_loss"][-1]["fps"]
+            print(f"[{r}] torchdh (DQNLoss.forward): {fps:.0f} frames/s", flush=True)
     med = {k: statistics.median(x["fps"] for x in v) for k, v in runs.items() if v}
     report = {
         "machine": f"{platform.processor() or platform.machine()}, {torch.get_num_threads()} torch thread(s)",

@@ -137,7 +137,7 @@ def test_target_network_is_copied_every_interval(cfg):
     params = agent.loss.value_network_params
     target = agent.loss.target_value_network_params
     copies = []
-    for u in range(1, 13):
+    for _ in range(1, 13):
         agent.update(batch)
         same = all(torch.equal(a, b) for a, b in zip(params.values(True, True), target.values(True, True)))
         copies.append(same)
@@ -225,3 +225,15 @@ def test_load_policy_refuses_an_env_of_another_action_mode(cfg, tmp_path, rollou
     policy = load_policy(path, env=residual_env)
     obs = residual_env.reset().select("observation")
     assert torch.equal(policy(obs.clone())["action"], agent.actor(obs.clone())["action"])
+
+
+def test_train_env_counts_steps_and_sums_rewards_with_torchrl_transforms(rollout):
+    """StepCounter / RewardSum in the lock-step batch: the replay's step and the logged returns."""
+    env, data = rollout  # two 30-step episodes of 3 envs
+    step = (data["season_hour"] - env.base_env.warmup_hours).reshape(3, -1)
+    assert torch.equal(data["step_count"].reshape(3, -1), step)
+    assert step[:, 0].eq(0).all() and step[:, 30].eq(0).all()
+    reward = data["next", "reward"].reshape(3, -1).double()
+    returns = data["next", "episode_reward"].reshape(3, -1)
+    torch.testing.assert_close(returns[:, 29].double(), reward[:, :30].sum(1), rtol=1e-6, atol=1e-4)
+    torch.testing.assert_close(returns[:, 59].double(), reward[:, 30:].sum(1), rtol=1e-6, atol=1e-4)

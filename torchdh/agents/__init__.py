@@ -2,7 +2,8 @@
 
 - :class:`DQNAgent`: QValueActor over a 2 x 64 MLP, EGreedyModule, DQNLoss, HardUpdate, Adam.
 - :class:`FrameReplayBuffer`: single frames stored, 24-hour observations re-stacked at sample time.
-- :func:`train`: the collector loop with checkpoints / resume (``python train.py``).
+- :func:`train`: the collector loop with checkpoints / resume (``python train.py``);
+  :func:`make_logger`: the ``logger`` config group's ``torchrl.record.loggers`` logger.
 - :func:`load_policy`: a saved ``agent.pt`` as a greedy TorchRL policy (evaluate.py's loader).
 - :mod:`torchdh.agents.report`: results.md, figures; :mod:`torchdh.agents.summary`: sweeps.
 """
@@ -10,7 +11,7 @@
 from torchdh.agents.dqn import DQNAgent, make_q_network
 from torchdh.agents.policy import env_action_mode, load_agent_file, load_policy, save_agent, saved_action_mode
 from torchdh.agents.replay import FrameReplayBuffer
-from torchdh.agents.trainer import TrainResult, history_shape, make_train_env, train
+from torchdh.agents.trainer import TrainResult, history_shape, make_logger, make_train_env, train
 
 __all__ = [
     "DQNAgent",
@@ -20,6 +21,7 @@ __all__ = [
     "history_shape",
     "load_agent_file",
     "load_policy",
+    "make_logger",
     "make_q_network",
     "make_train_env",
     "save_agent",

@@ -153,7 +153,7 @@ class FrameReplayBuffer:
     def gather_tensors(self, g: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """``(observation, action_index [n,1], reward [n,1], next_observation, terminated [n,1],
         done [n,1])`` of the transitions at global indices ``g`` [n]."""
-        H, Fd = self.history, self.frame_dim
+        H = self.history
         i = g % self.capacity
         s = self.step[i].to(torch.int64)
         v = s.unsqueeze(1) - H + self._k  # step of each window frame [n, H+1]

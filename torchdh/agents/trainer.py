@@ -11,14 +11,28 @@ Checkpoints (``<run>/checkpoint.pt``, atomic) are written at round ends, every
 target, optimiser, epsilon, target-update counter, replay buffer, RNG states (global,
 replay, the environment's season draws) and the logs. ``resume=true`` continues from it;
 the continuation is the same computation as an uninterrupted run.
+
+Episode returns and steps come from TorchRL's ``RewardSum`` (``episode_reward``) and
+``StepCounter`` (``step_count``), appended to the training env. Metrics go to the
+``logger`` config group (``torchrl.record.loggers``: csv, tensorboard, wandb, mlflow; one
+value per round, x = frames); ``train_log.csv`` (one row per episode, read by the figures
+and restored from the checkpoint on resume) is written whatever the logger.
+
+``train`` reads as its steps: build the env (:func:`make_train_env`), size the run
+(:class:`_Plan`), build the agent and the replay, restore a checkpoint, then collect ->
+store -> learn, and close each round (log, checkpoint).
 """
 
 from __future__ import annotations
 
+import copy
 import csv
+import importlib.util
+import io
 import math
 import os
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,14 +43,17 @@ from tqdm.auto import tqdm
 
 from torchdh.agents.dqn import DQNAgent
 from torchdh.agents.replay import FrameReplayBuffer
-from torchdh.utils.io import atomic_torch_save, to_plain
+from torchdh.utils.io import atomic_torch_save, atomic_write_text, to_plain
 
-__all__ = ["TrainResult", "train", "history_shape", "make_train_env", "CHECKPOINT", "AGENT_FILE"]
+__all__ = ["TrainResult", "train", "history_shape", "make_train_env", "make_logger", "CHECKPOINT", "AGENT_FILE",
+           "LOG_FILE", "LOG_COLUMNS"]
 
 CHECKPOINT = "checkpoint.pt"
 AGENT_FILE = "agent.pt"
 LOG_FILE = "train_log.csv"
 LOG_COLUMNS = ("episode", "round", "frames", "reward", "loss", "epsilon", "frames_per_second", "elapsed_s")
+#: logger.backend -> the package it needs beyond torchrl (None: none)
+LOGGER_PACKAGES = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow": "mlflow"}
 
 
 @dataclass
@@ -72,10 +89,19 @@ def history_shape(env: Any) -> tuple[int, int]:
 
 def make_train_env(cfg: Any, seed: int | None = None) -> Any:
     """The training environment: ``train.backend``, the agent's action mode, ``train.num_envs``
-    rows, the training cities (``env.seasons``: never the test city)."""
+    rows, the training cities (``env.seasons``: never the test city), with ``StepCounter``
+    (``step_count``: steps since the reset) and ``RewardSum`` (``episode_reward``) appended.
+
+    The one place the trainer builds an env (``make_env``'s signature is changing)."""
+    from torchrl.envs import RewardSum, StepCounter
+
     from torchdh.envs import make_env
     from torchdh.weather import TEST_CITY
 
+    pool_cities = to_plain(cfg.env.seasons.cities)
+    cities = pool_cities if isinstance(pool_cities, list) else [pool_cities]
+    if "test" in cities or TEST_CITY in cities:
+        raise ValueError(f"env.seasons.cities={pool_cities!r} includes the test city {TEST_CITY}: train on 'train'")
     env = make_env(
         cfg,
         backend=str(cfg.train.backend),
@@ -83,45 +109,193 @@ def make_train_env(cfg: Any, seed: int | None = None) -> Any:
         batch_size=int(cfg.train.num_envs),
         seed=int(cfg.seed if seed is None else seed),
     )
-    pool_cities = to_plain(cfg.env.seasons.cities)
-    if pool_cities == "test" or pool_cities == TEST_CITY or (isinstance(pool_cities, list) and TEST_CITY in pool_cities):
-        raise ValueError(f"env.seasons.cities={pool_cities!r} includes the test city {TEST_CITY}: train on 'train'")
+    env.append_transform(StepCounter())
+    env.append_transform(RewardSum())
     return env
+
+
+# ----------------------------------------------------------------------------- logging
+def make_logger(logger_cfg: Mapping[str, Any] | None, run_dir: str | os.PathLike,
+                saved_state: Mapping[str, Any] | None = None) -> Any:
+    """The ``torchrl.record.loggers`` logger that ``cfg.logger`` (conf/logger/*.yaml) selects, or
+    None without a ``logger`` node. ``saved_state`` (a checkpoint's ``logger.state_dict()``)
+    continues the same run: CSV files cut back to the checkpoint, the same W&B run."""
+    if logger_cfg is None:
+        return None
+    backend = str(logger_cfg["backend"])
+    if backend not in LOGGER_PACKAGES:
+        raise ValueError(f"logger.backend must be one of {sorted(LOGGER_PACKAGES)}, got {backend!r}")
+    package = LOGGER_PACKAGES[backend]
+    if package is not None and importlib.util.find_spec(package) is None:
+        raise ModuleNotFoundError(f"logger={backend} needs the {package!r} package, which is not installed: "
+                                  f"pip install {package} (or train with the default logger=csv)")
+    run_dir = Path(run_dir)
+    exp_name = str(logger_cfg["exp_name"])
+    log_dir = str(run_dir / str(logger_cfg["log_dir"]))
+    if backend == "csv":
+        from torchrl.record.loggers import CSVLogger
+
+        logger = CSVLogger(exp_name, log_dir=log_dir)
+    elif backend == "tensorboard":
+        from torchrl.record.loggers import TensorboardLogger
+
+        logger = TensorboardLogger(exp_name, log_dir=log_dir)
+    elif backend == "wandb":
+        from torchrl.record.loggers import WandbLogger
+
+        resume = {} if saved_state is None else {"id": saved_state.get("local", {}).get("id"), "resume": "must"}
+        logger = WandbLogger(exp_name, save_dir=log_dir, project=logger_cfg.get("project"),
+                             offline=bool(logger_cfg.get("offline", False)), **resume)
+    else:
+        from torchrl.record.loggers import MLFlowLogger
+
+        uri = logger_cfg.get("tracking_uri") or f"sqlite:///{(run_dir / 'mlflow.db').resolve()}"
+        logger = MLFlowLogger(exp_name, tracking_uri=str(uri))
+    if saved_state is not None and backend in ("csv", "wandb"):
+        logger.load_state_dict(saved_state)
+        if backend == "csv":
+            _rewrite_csv_scalars(logger)
+    return logger
+
+
+def _rewrite_csv_scalars(logger: Any) -> None:
+    """Cut CSVLogger's per-scalar files (appended to) back to its restored in-memory rows."""
+    experiment = logger.experiment
+    for name, rows in experiment.scalars.items():
+        text = "".join(f"{step},{value}\n" for step, value in rows)
+        atomic_write_text(Path(experiment.log_dir) / "scalars" / f"{name}.csv", text)
+
+
+class _TrainLog:
+    """``train_log.csv`` (one row per episode, rewritten whole and atomically) and the logger's scalars."""
+
+    def __init__(self, run_dir: Path, rows: list[dict[str, float]], logger: Any):
+        self.path = run_dir / LOG_FILE
+        self.rows = list(rows)
+        self.logger = logger
+        self._write()  # the checkpoint's rows: drop what came after it
+
+    def _write(self) -> None:
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=LOG_COLUMNS, lineterminator="\r\n")
+        writer.writeheader()
+        writer.writerows(self.rows)
+        atomic_write_text(self.path, buffer.getvalue())
+
+    def add_round(self, rows: list[dict[str, float]]) -> None:
+        self.rows += rows
+        self._write()
+        if self.logger is None:
+            return
+        last = rows[-1]
+        rewards = torch.tensor([r["reward"] for r in rows])
+        metrics = {"train/reward_mean": float(rewards.mean()), "train/reward_min": float(rewards.min()),
+                   "train/reward_max": float(rewards.max()), "train/epsilon": last["epsilon"],
+                   "train/frames_per_second": last["frames_per_second"], "train/episodes": last["episode"]}
+        if math.isfinite(last["loss"]):
+            metrics["train/loss"] = last["loss"]
+        self.logger.log_metrics(metrics, step=int(last["frames"]))
+
+    def close(self) -> None:
+        if self.logger is not None:
+            self.logger.flush()
+
+
+# ----------------------------------------------------------------------------- the run's pieces
+@dataclass(frozen=True)
+class _Plan:
+    """The run's sizes: B envs in lock step, whole rounds of B episodes, the frame layout."""
+
+    num_envs: int
+    steps_per_batch: int
+    episode_steps: int
+    rounds: int
+    history: int
+    frame_dim: int
+    n_actions: int
+
+    @classmethod
+    def from_env(cls, cfg: Any, env: Any) -> _Plan:
+        num_envs, steps_per_batch = int(cfg.train.num_envs), int(cfg.train.steps_per_batch)
+        episode_steps = int(env.base_env.control_hours)
+        if episode_steps % steps_per_batch:
+            raise ValueError(f"train.steps_per_batch={steps_per_batch} must divide the episode's {episode_steps} steps")
+        H, F = history_shape(env)
+        return cls(num_envs, steps_per_batch, episode_steps, math.ceil(int(cfg.train.episodes) / num_envs), H, F,
+                   int(env.full_action_spec["action"].shape[-1]))
+
+    @property
+    def total_frames(self) -> int:
+        return self.rounds * self.num_envs * self.episode_steps
+
+    @property
+    def obs_dim(self) -> int:
+        return (self.history + 1) * self.frame_dim
+
+
+def _build_learner(cfg: Any, plan: _Plan, seed: int) -> tuple[DQNAgent, FrameReplayBuffer]:
+    acfg = cfg.agent
+    agent = DQNAgent.build(acfg, plan.obs_dim, plan.n_actions, plan.total_frames)
+    capacity = min(int(acfg.buffer_size), plan.total_frames)  # never more than the run can fill
+    replay = FrameReplayBuffer(
+        capacity, n_envs=plan.num_envs, frame_dim=plan.frame_dim, history=plan.history, n_actions=plan.n_actions,
+        min_episode_steps=plan.episode_steps, frame_dtype=getattr(torch, str(acfg["replay_dtype"])), seed=seed,
+    )
+    return agent, replay
 
 
 def _env_rng(env: Any) -> torch.Generator | None:
     return getattr(env.base_env, "season_generator", None)
 
 
-class _Log:
-    """Per-episode CSV (and TensorBoard when installed) log, rewritten consistently on resume."""
-
-    def __init__(self, run_dir: Path, rows: list[dict[str, float]]):
-        self.path = run_dir / LOG_FILE
-        self.rows = list(rows)
-        with open(self.path, "w", newline="") as fh:  # the checkpoint's rows: drop what came after it
-            writer = csv.DictWriter(fh, fieldnames=LOG_COLUMNS)
-            writer.writeheader()
-            writer.writerows(self.rows)
-        self.tb = None
-        try:
-            from torch.utils.tensorboard import SummaryWriter
-
-            self.tb = SummaryWriter(log_dir=str(run_dir / "tensorboard"))
-        except Exception:  # tensorboard not installed
-            self.tb = None
-
-    def add(self, rows: list[dict[str, float]]) -> None:
-        self.rows += rows
-        with open(self.path, "a", newline="") as fh:
-            csv.DictWriter(fh, fieldnames=LOG_COLUMNS).writerows(rows)
-        if self.tb is not None:
-            for row in rows:
-                for key in ("reward", "loss", "epsilon", "frames_per_second"):
-                    self.tb.add_scalar(f"train/{key}", row[key], int(row["frames"]))
-            self.tb.flush()
+def _restore(ckpt_path: Path, resume: bool, plan: _Plan, agent: DQNAgent, replay: FrameReplayBuffer,
+             env: Any) -> dict[str, Any]:
+    """The training state: a fresh one, or the checkpoint's (agent, replay and env RNG restored in place)."""
+    fresh = {"frames": 0, "round": 0, "seconds": 0.0, "log": [], "env_rng": None}
+    if not resume:
+        return fresh
+    if not ckpt_path.exists():
+        print(f"resume=true but no {ckpt_path}: starting afresh")
+        return fresh
+    ckpt = torch.load(ckpt_path, weights_only=False)
+    if ckpt["total_frames"] != plan.total_frames:
+        raise ValueError(f"{ckpt_path} is for a run of {ckpt['total_frames']} frames, this config has "
+                         f"{plan.total_frames}: resume with the same config")
+    agent.load_state_dict(ckpt["agent"])
+    replay.load_state_dict(ckpt["replay"])
+    state = ckpt["state"]
+    if state["env_rng"] is not None and _env_rng(env) is not None:
+        _env_rng(env).set_state(state["env_rng"])
+    print(f"resuming {ckpt_path.parent} at frame {state['frames']:,} (round {state['round']}/{plan.rounds})",
+          flush=True)
+    return state
 
 
+def _learn(agent: DQNAgent, replay: FrameReplayBuffer, n_updates: int, batch_size: int) -> list[torch.Tensor]:
+    """``n_updates`` gradient steps on minibatches of one replay draw; their losses."""
+    if agent.loss_impl == "lean":  # plain tensors, split into minibatches
+        parts = [t.split(batch_size) for t in replay.sample_tensors(n_updates * batch_size)[:5]]
+        return [agent.update(tuple(p[u] for p in parts)) for u in range(n_updates)]
+    sample = replay.sample(n_updates * batch_size)
+    return [agent.update(sample[u * batch_size:(u + 1) * batch_size]) for u in range(n_updates)]
+
+
+def _episode_rows(state: Mapping[str, Any], returns: torch.Tensor, frames: int, loss: float, epsilon: float,
+                  fps: float, elapsed: float) -> list[dict[str, float]]:
+    """``train_log.csv``'s rows for the round ``state["round"]`` just finished (one per env)."""
+    first_episode = (state["round"] - 1) * returns.numel()
+    return [{"episode": first_episode + b + 1, "round": state["round"], "frames": frames, "reward": float(r),
+             "loss": loss, "epsilon": epsilon, "frames_per_second": fps, "elapsed_s": elapsed}
+            for b, r in enumerate(returns.tolist())]
+
+
+def _save_checkpoint(path: Path, cfg: Any, plan: _Plan, agent: DQNAgent, replay: FrameReplayBuffer,
+                     state: Mapping[str, Any]) -> None:
+    atomic_torch_save({"agent": agent.state_dict(), "replay": replay.state_dict(), "state": dict(state),
+                       "total_frames": plan.total_frames, "config": OmegaConf.to_container(cfg, resolve=False)}, path)
+
+
+# ----------------------------------------------------------------------------- the loop
 def train(cfg: Any, run_dir: str | os.PathLike, *, resume: bool = False, progress: bool = True,
           max_rounds: int | None = None) -> TrainResult:
     """Train a DQN agent from the composed ``cfg`` (conf/train.yaml) in ``run_dir``.
@@ -135,121 +309,82 @@ def train(cfg: Any, run_dir: str | os.PathLike, *, resume: bool = False, progres
 
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    tcfg = cfg.train
     seed = int(cfg.seed)
     env = make_train_env(cfg, seed)  # may first fit/cache artifacts (which draw random numbers)
     torch.manual_seed(seed)
-    base = env.base_env
-    B = int(tcfg.num_envs)
-    steps_per_batch = int(tcfg.steps_per_batch)
-    episode_steps = int(base.control_hours)
-    if episode_steps % steps_per_batch:
-        raise ValueError(f"train.steps_per_batch={steps_per_batch} must divide the episode's {episode_steps} steps")
-    rounds = math.ceil(int(tcfg.episodes) / B)
-    total_frames = rounds * B * episode_steps
-    H, Fd = history_shape(env)
-    n_actions = int(env.full_action_spec["action"].shape[-1])
-    agent = DQNAgent.build(cfg.agent, (H + 1) * Fd, n_actions, total_frames)
-    acfg = cfg.agent
-    capacity = min(int(acfg.buffer_size), total_frames)  # never more than the run can fill
-    replay = FrameReplayBuffer(
-        capacity, n_envs=B, frame_dim=Fd, history=H, n_actions=n_actions, min_episode_steps=episode_steps,
-        frame_dtype=getattr(torch, str(acfg["replay_dtype"])), seed=seed,
-    )
-    batch_size = int(acfg.batch_size)
-    learning_starts = int(acfg.learning_starts)
-    updates_per_frame = int(tcfg.updates_per_frame)
-
-    state = {"frames": 0, "round": 0, "seconds": 0.0, "log": [], "env_rng": None}
+    plan = _Plan.from_env(cfg, env)
+    agent, replay = _build_learner(cfg, plan, seed)
     ckpt_path = run_dir / CHECKPOINT
-    if resume and ckpt_path.exists():
-        ckpt = torch.load(ckpt_path, weights_only=False)
-        if ckpt["total_frames"] != total_frames:
-            raise ValueError(f"{ckpt_path} is for a run of {ckpt['total_frames']} frames, this config has "
-                             f"{total_frames}: resume with the same config")
-        agent.load_state_dict(ckpt["agent"])
-        replay.load_state_dict(ckpt["replay"])
-        state = ckpt["state"]
-        if state["env_rng"] is not None and _env_rng(env) is not None:
-            _env_rng(env).set_state(state["env_rng"])
-        print(f"resuming {run_dir} at frame {state['frames']:,} (round {state['round']}/{rounds})", flush=True)
-    elif resume:
-        print(f"resume=true but no {ckpt_path}: starting afresh")
-    log = _Log(run_dir, state["log"])
-    remaining = total_frames - state["frames"]
+    state = _restore(ckpt_path, resume, plan, agent, replay, env)
+    log = _TrainLog(run_dir, state["log"], make_logger(cfg.get("logger"), run_dir, state.get("logger")))
+
+    def result(frames: int, seconds: float, complete: bool) -> TrainResult:
+        log.close()
+        return TrainResult(agent, frames, seconds, log.rows, plan.obs_dim, plan.n_actions, complete, replay.nbytes)
+
+    remaining = plan.total_frames - state["frames"]
     if remaining <= 0:
-        return TrainResult(agent, state["frames"], state["seconds"], log.rows, (H + 1) * Fd, n_actions, True, replay.nbytes)
+        return result(state["frames"], state["seconds"], True)
 
     env_rng = _env_rng(env)
-    collector = Collector(env, agent.policy, frames_per_batch=B * steps_per_batch, total_frames=remaining,
-                          device="cpu", storing_device="cpu", auto_register_policy_transforms=False)
+    collector = Collector(env, agent.policy, frames_per_batch=plan.num_envs * plan.steps_per_batch,
+                          total_frames=remaining, device="cpu", storing_device="cpu",
+                          auto_register_policy_transforms=False)
     if "torch_rng" in state:  # after the collector's reset: the same draws as the uninterrupted run
         torch.set_rng_state(state["torch_rng"])
-    warmup = int(base.warmup_hours)
+    batch_size, learning_starts = int(cfg.agent.batch_size), int(cfg.agent.learning_starts)
+    updates_per_frame, checkpoint_every = int(cfg.train.updates_per_frame), int(cfg.train.checkpoint_every_rounds)
     frames = state["frames"]
-    episode_return = torch.zeros(B, dtype=torch.float64)
     round_losses: list[torch.Tensor] = []
     session_start = time.perf_counter()
     seconds_before = float(state["seconds"])
     round_start, round_frames0 = session_start, frames
-    bar = tqdm(total=total_frames, initial=frames, unit="frame", disable=not progress, desc="train", smoothing=0.05)
+    bar = tqdm(total=plan.total_frames, initial=frames, unit="frame", disable=not progress, desc="train",
+               smoothing=0.05)
     rounds_this_session = 0
+    # the season RNG before each batch: the last batch of a round already drew the next round's
+    # seasons (auto-reset), and a resumed collector's first reset must draw them again
     rng_before = env_rng.get_state() if env_rng is not None else None
     for data in collector:
-        step = data["season_hour"] - warmup
-        replay.extend(data, step)
+        # collect -> store -> learn
+        replay.extend(data, data["step_count"])
         n = data.numel()
         frames += n
         agent.exploration.step(n)
-        episode_return += data["next", "reward"].sum(dim=(1, 2)).double()
         if frames >= learning_starts:
-            n_updates = n * updates_per_frame
-            if agent.loss_impl == "lean":  # one draw for the batch's updates, split into minibatches
-                parts = [t.split(batch_size) for t in replay.sample_tensors(n_updates * batch_size)[:5]]
-                for u in range(n_updates):
-                    round_losses.append(agent.update(tuple(p[u] for p in parts)))
-            else:
-                sample = replay.sample(n_updates * batch_size)
-                for u in range(n_updates):
-                    round_losses.append(agent.update(sample[u * batch_size:(u + 1) * batch_size]))
+            round_losses += _learn(agent, replay, n * updates_per_frame, batch_size)
         bar.update(n)
         done = data["next", "done"][:, -1, 0]
         if bool(done.any()):
+            # close the round: log its episodes, checkpoint
             if not bool(done.all()):
                 raise RuntimeError("the environments fell out of lock step (episodes of unequal length)")
             state["round"] += 1
             rounds_this_session += 1
             now = time.perf_counter()
-            fps = (frames - round_frames0) / max(now - round_start, 1e-9)
+            returns = data["next", "episode_reward"][:, -1, 0].double()
             loss = float(torch.stack(round_losses).mean()) if round_losses else float("nan")
             elapsed = seconds_before + now - session_start
-            first_episode = (state["round"] - 1) * B
-            rows = [
-                {"episode": first_episode + b + 1, "round": state["round"], "frames": frames,
-                 "reward": float(episode_return[b]), "loss": loss, "epsilon": agent.epsilon,
-                 "frames_per_second": fps, "elapsed_s": elapsed}
-                for b in range(B)
-            ]
-            log.add(rows)
-            bar.set_postfix(episode=first_episode + B, reward=f"{episode_return.mean():.0f}", eps=f"{agent.epsilon:.2f}",
-                            loss=f"{loss:.3g}")
-            episode_return.zero_()
+            fps = (frames - round_frames0) / max(now - round_start, 1e-9)
+            log.add_round(_episode_rows(state, returns, frames, loss, agent.epsilon, fps, elapsed))
+            bar.set_postfix(episode=state["round"] * plan.num_envs, reward=f"{returns.mean():.0f}",
+                            eps=f"{agent.epsilon:.2f}", loss=f"{loss:.3g}")
             round_losses = []
             round_start, round_frames0 = now, frames
-            last = frames >= total_frames
+            last = frames >= plan.total_frames
             stop = max_rounds is not None and rounds_this_session >= max_rounds
-            if last or stop or state["round"] % int(tcfg.checkpoint_every_rounds) == 0:
+            if last or stop or state["round"] % checkpoint_every == 0:
                 state.update(frames=frames, seconds=elapsed, log=log.rows, env_rng=rng_before,
-                             torch_rng=torch.get_rng_state())
-                atomic_torch_save({"agent": agent.state_dict(), "replay": replay.state_dict(), "state": state,
-                                   "total_frames": total_frames, "config": OmegaConf.to_container(cfg, resolve=False)}, ckpt_path)
+                             torch_rng=torch.get_rng_state(),
+                             logger=None if log.logger is None else copy.deepcopy(log.logger.state_dict()))
+                _save_checkpoint(ckpt_path, cfg, plan, agent, replay, state)
             if stop and not last:
                 break
         rng_before = env_rng.get_state() if env_rng is not None else None
     bar.close()
     collector.shutdown()
-    complete = frames >= total_frames
+    complete = frames >= plan.total_frames
     # a complete run reports the time to the end of its last round, as its checkpoint records it
     # (so that re-evaluating it with resume=true reports the same training time)
     seconds = float(state["seconds"]) if complete else seconds_before + time.perf_counter() - session_start
-    return TrainResult(agent, frames, seconds, log.rows, (H + 1) * Fd, n_actions, complete, replay.nbytes)
+    return result(frames, seconds, complete)
