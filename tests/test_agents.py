@@ -237,3 +237,21 @@ def test_train_env_counts_steps_and_sums_rewards_with_torchrl_transforms(rollout
     returns = data["next", "episode_reward"].reshape(3, -1)
     torch.testing.assert_close(returns[:, 29].double(), reward[:, :30].sum(1), rtol=1e-6, atol=1e-4)
     torch.testing.assert_close(returns[:, 59].double(), reward[:, 30:].sum(1), rtol=1e-6, atol=1e-4)
+
+
+def test_replay_in_bfloat16_stores_the_rounded_frames(rollout):
+    env, data = rollout
+    from torchdh.agents import history_shape
+
+    H, F = history_shape(env)
+    K = env.full_action_spec["action"].shape[-1]
+    buf = FrameReplayBuffer(100, n_envs=3, frame_dim=F, history=H, n_actions=K, min_episode_steps=30,
+                            frame_dtype=torch.bfloat16)  # wraps: 180 transitions
+    _extend(buf, env, data)
+    g = buf.sample_indices(500)
+    obs, _, _, next_obs, _, _ = buf.gather_tensors(g)
+    flat = data.transpose(0, 1).reshape(-1)
+    assert obs.dtype == torch.float32
+    assert torch.equal(obs, flat["observation"][g].to(torch.bfloat16).float())
+    assert torch.equal(next_obs, flat["next", "observation"][g].to(torch.bfloat16).float())
+    assert buf.nbytes < 100 * (2 * F * 2 + 16) + buf.n_slots * H * F * 2

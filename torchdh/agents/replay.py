@@ -66,21 +66,25 @@ class FrameReplayBuffer:
         self.frame_dtype = frame_dtype
         # the episodes that can hold stored transitions, plus one in progress per env
         self.n_slots = math.ceil(self.capacity / max(1, int(min_episode_steps))) + 2 * self.n_envs + 1
-        C, Fd = self.capacity, self.frame_dim
-        self.frame = torch.zeros(C, Fd, dtype=frame_dtype)
-        self.next_frame = torch.zeros(C, Fd, dtype=frame_dtype)
+        C, Fd, H = self.capacity, self.frame_dim, self.history
+        # one frame store, so that a sample is one gather: frame ring | next-frame ring | prefixes
+        self._frames = torch.zeros(2 * C + self.n_slots * H, Fd, dtype=frame_dtype)
+        self.frame = self._frames[:C]
+        self.next_frame = self._frames[C:2 * C]
         self.action = torch.zeros(C, dtype=torch.uint8)
         self.reward = torch.zeros(C, dtype=torch.float32)
         self.done = torch.zeros(C, dtype=torch.bool)
         self.terminated = torch.zeros(C, dtype=torch.bool)
         self.step = torch.zeros(C, dtype=torch.int32)
         self.slot = torch.zeros(C, dtype=torch.int32)
-        self.prefix = torch.zeros(self.n_slots, self.history, Fd, dtype=frame_dtype)
+        self.prefix = self._frames[2 * C:].view(self.n_slots, H, Fd)
         self.env_slot = torch.full((self.n_envs,), -1, dtype=torch.int64)  # slot of each env's episode
         self.written = 0  # transitions ever written (the ring's write head is written % capacity)
         self.episodes = 0  # episodes ever started (slot = episodes % n_slots)
         self.generator = torch.Generator().manual_seed(int(seed))
-        self._k = torch.arange(self.history + 1)  # window position, 0 = oldest
+        k = torch.arange(H + 1)  # window position, 0 = oldest
+        self._step_offset = k - H  # step of window frame k = s - H + k
+        self._ring_lag = (H - k) * self.n_envs  # its write index = g - (H - k) B (lock step)
 
     # ------------------------------------------------------------------ size
     def __len__(self) -> int:
@@ -89,8 +93,7 @@ class FrameReplayBuffer:
     @property
     def nbytes(self) -> int:
         """Bytes held by the storage (allocated up front)."""
-        tensors = (self.frame, self.next_frame, self.action, self.reward, self.done, self.terminated,
-                   self.step, self.slot, self.prefix)
+        tensors = (self._frames, self.action, self.reward, self.done, self.terminated, self.step, self.slot)
         return sum(t.numel() * t.element_size() for t in tensors)
 
     # ------------------------------------------------------------------ write
@@ -142,33 +145,39 @@ class FrameReplayBuffer:
             raise RuntimeError("the replay buffer is empty")
         low = max(0, self.written - self.capacity)
         span = self.written - low
-        out = torch.empty(0, dtype=torch.int64)
-        while out.numel() < n:  # rejection of the few oldest transitions that lost their history
+        drawn: list[torch.Tensor] = []
+        kept = 0
+        while kept < n:  # rejection of the few oldest transitions that lost their history
             g = low + torch.randint(span, (2 * n,), generator=self.generator)
             if self.written > self.capacity:
                 g = g[self._valid(g)]
-            out = torch.cat([out, g])
-        return out[:n]
+            drawn.append(g)
+            kept += g.numel()
+        return (drawn[0] if len(drawn) == 1 else torch.cat(drawn))[:n]
 
     def gather_tensors(self, g: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """``(observation, action_index [n,1], reward [n,1], next_observation, terminated [n,1],
-        done [n,1])`` of the transitions at global indices ``g`` [n]."""
-        H = self.history
-        i = g % self.capacity
-        s = self.step[i].to(torch.int64)
-        v = s.unsqueeze(1) - H + self._k  # step of each window frame [n, H+1]
-        in_episode = v >= 0
-        frame_pos = (g.unsqueeze(1) - (H - self._k) * self.n_envs) % self.capacity
-        frames = self.frame[frame_pos]  # [n, H+1, F] (garbage where v < 0)
-        prefix = self.prefix[self.slot[i].to(torch.int64).unsqueeze(1), (v + H).clamp(min=0, max=H - 1)]
-        window = torch.where(in_episode.unsqueeze(-1), frames, prefix)
-        nxt = torch.cat([window[:, 1:], self.next_frame[i].unsqueeze(1)], 1)
+        done [n,1])`` of the transitions at global indices ``g`` [n].
+
+        One gather of ``H + 2`` frames per transition from the frame store: the window's frames
+        from the ring (or, before step ``H``, from the episode's prefix) and the next frame;
+        ``observation`` is frames ``0..H``, ``next_observation`` frames ``1..H+1``.
+        """
+        H, C = self.history, self.capacity
+        i = g % C
+        v = self.step[i].to(torch.int64).unsqueeze(1) + self._step_offset  # step of each window frame [n, H+1]
+        ring = (g.unsqueeze(1) - self._ring_lag) % C
+        prefix = (2 * C + H + self.slot[i].to(torch.int64) * H).unsqueeze(1) + v  # slot's row v + H (v < 0)
+        index = torch.cat([torch.where(v >= 0, ring, prefix), (C + i).unsqueeze(1)], 1)  # [n, H+2]
         n = g.numel()
+        frames = self._frames.index_select(0, index.view(-1)).view(n, H + 2, self.frame_dim)
+        if frames.dtype != torch.float32:
+            frames = frames.to(torch.float32)
         return (
-            window.reshape(n, -1).to(torch.float32),
+            frames[:, :H + 1].reshape(n, -1),
             self.action[i].to(torch.int64).unsqueeze(-1),
             self.reward[i].unsqueeze(-1),
-            nxt.reshape(n, -1).to(torch.float32),
+            frames[:, 1:].reshape(n, -1),
             self.terminated[i].unsqueeze(-1),
             self.done[i].unsqueeze(-1),
         )
