@@ -19,8 +19,9 @@ value per round, x = frames); ``train_log.csv`` (one row per episode, read by th
 and restored from the checkpoint on resume) is written whatever the logger.
 
 ``train`` reads as its steps: build the env (:func:`make_train_env`), size the run
-(:class:`_Plan`), build the agent and the replay, restore a checkpoint, then collect ->
-store -> learn, and close each round (log, checkpoint).
+(:class:`_Plan`), build the agent and the replay, restore a checkpoint, then for each
+collector batch :meth:`_Session.store_and_learn` and, at a round's end,
+:meth:`_Session.close_round` (log the episodes, checkpoint).
 """
 
 from __future__ import annotations
@@ -280,19 +281,79 @@ def _learn(agent: DQNAgent, replay: FrameReplayBuffer, n_updates: int, batch_siz
     return [agent.update(sample[u * batch_size:(u + 1) * batch_size]) for u in range(n_updates)]
 
 
-def _episode_rows(state: Mapping[str, Any], returns: torch.Tensor, frames: int, loss: float, epsilon: float,
-                  fps: float, elapsed: float) -> list[dict[str, float]]:
-    """``train_log.csv``'s rows for the round ``state["round"]`` just finished (one per env)."""
-    first_episode = (state["round"] - 1) * returns.numel()
-    return [{"episode": first_episode + b + 1, "round": state["round"], "frames": frames, "reward": float(r),
-             "loss": loss, "epsilon": epsilon, "frames_per_second": fps, "elapsed_s": elapsed}
-            for b, r in enumerate(returns.tolist())]
-
-
 def _save_checkpoint(path: Path, cfg: Any, plan: _Plan, agent: DQNAgent, replay: FrameReplayBuffer,
                      state: Mapping[str, Any]) -> None:
     atomic_torch_save({"agent": agent.state_dict(), "replay": replay.state_dict(), "state": dict(state),
                        "total_frames": plan.total_frames, "config": OmegaConf.to_container(cfg, resolve=False)}, path)
+
+
+class _Session:
+    """One training session's loop body: store and learn from each batch, close each round."""
+
+    def __init__(self, cfg: Any, plan: _Plan, agent: DQNAgent, replay: FrameReplayBuffer, log: _TrainLog,
+                 state: dict[str, Any], ckpt_path: Path, max_rounds: int | None):
+        self.cfg, self.plan, self.agent, self.replay, self.log = cfg, plan, agent, replay, log
+        self.state, self.ckpt_path, self.max_rounds = state, ckpt_path, max_rounds
+        self.batch_size, self.learning_starts = int(cfg.agent.batch_size), int(cfg.agent.learning_starts)
+        self.updates_per_frame = int(cfg.train.updates_per_frame)
+        self.checkpoint_every = int(cfg.train.checkpoint_every_rounds)
+        self.frames = int(state["frames"])
+        self.rounds = 0  # rounds closed in this session
+        self.losses: list[torch.Tensor] = []  # of the round in progress
+        self.start = time.perf_counter()
+        self.seconds_before = float(state["seconds"])  # earlier sessions
+        self.round_start, self.round_frames0 = self.start, self.frames
+        self.postfix: dict[str, Any] = {}  # the progress bar's summary of the last round
+
+    def elapsed(self) -> float:
+        """Training seconds over all sessions, up to now."""
+        return self.seconds_before + time.perf_counter() - self.start
+
+    def store_and_learn(self, data: Any) -> None:
+        """Add the collector batch [B, T] to the replay, advance epsilon, run its updates."""
+        self.replay.extend(data, data["step_count"])
+        n = data.numel()
+        self.frames += n
+        self.agent.exploration.step(n)
+        if self.frames >= self.learning_starts:
+            self.losses += _learn(self.agent, self.replay, n * self.updates_per_frame, self.batch_size)
+
+    def close_round(self, data: Any, env_rng_state: torch.Tensor | None) -> bool:
+        """The batch that ended the round's B episodes: log them, checkpoint; True to stop here.
+
+        ``env_rng_state``: the season RNG before this batch (its auto-reset already drew the
+        next round's seasons, and a resumed collector's first reset must draw them again).
+        """
+        done = data["next", "done"][:, -1, 0]
+        if not bool(done.all()):
+            raise RuntimeError("the environments fell out of lock step (episodes of unequal length)")
+        state, plan = self.state, self.plan
+        state["round"] += 1
+        self.rounds += 1
+        now = time.perf_counter()
+        returns = data["next", "episode_reward"][:, -1, 0].double()  # RewardSum
+        loss = float(torch.stack(self.losses).mean()) if self.losses else float("nan")
+        elapsed = self.elapsed()
+        fps = (self.frames - self.round_frames0) / max(now - self.round_start, 1e-9)
+        first_episode = (state["round"] - 1) * plan.num_envs
+        self.log.add_round([
+            {"episode": first_episode + b + 1, "round": state["round"], "frames": self.frames, "reward": float(r),
+             "loss": loss, "epsilon": self.agent.epsilon, "frames_per_second": fps, "elapsed_s": elapsed}
+            for b, r in enumerate(returns.tolist())
+        ])
+        self.postfix = {"episode": first_episode + plan.num_envs, "reward": f"{returns.mean():.0f}",
+                        "eps": f"{self.agent.epsilon:.2f}", "loss": f"{loss:.3g}"}
+        self.losses = []
+        self.round_start, self.round_frames0 = now, self.frames
+        last = self.frames >= plan.total_frames
+        stop = self.max_rounds is not None and self.rounds >= self.max_rounds
+        if last or stop or state["round"] % self.checkpoint_every == 0:
+            logger = self.log.logger
+            state.update(frames=self.frames, seconds=elapsed, log=self.log.rows, env_rng=env_rng_state,
+                         torch_rng=torch.get_rng_state(),
+                         logger=None if logger is None else copy.deepcopy(logger.state_dict()))
+            _save_checkpoint(self.ckpt_path, self.cfg, plan, self.agent, self.replay, state)
+        return stop and not last
 
 
 # ----------------------------------------------------------------------------- the loop
@@ -325,66 +386,29 @@ def train(cfg: Any, run_dir: str | os.PathLike, *, resume: bool = False, progres
     remaining = plan.total_frames - state["frames"]
     if remaining <= 0:
         return result(state["frames"], state["seconds"], True)
-
-    env_rng = _env_rng(env)
     collector = Collector(env, agent.policy, frames_per_batch=plan.num_envs * plan.steps_per_batch,
                           total_frames=remaining, device="cpu", storing_device="cpu",
                           auto_register_policy_transforms=False)
     if "torch_rng" in state:  # after the collector's reset: the same draws as the uninterrupted run
         torch.set_rng_state(state["torch_rng"])
-    batch_size, learning_starts = int(cfg.agent.batch_size), int(cfg.agent.learning_starts)
-    updates_per_frame, checkpoint_every = int(cfg.train.updates_per_frame), int(cfg.train.checkpoint_every_rounds)
-    frames = state["frames"]
-    round_losses: list[torch.Tensor] = []
-    session_start = time.perf_counter()
-    seconds_before = float(state["seconds"])
-    round_start, round_frames0 = session_start, frames
-    bar = tqdm(total=plan.total_frames, initial=frames, unit="frame", disable=not progress, desc="train",
+    session = _Session(cfg, plan, agent, replay, log, state, ckpt_path, max_rounds)
+    bar = tqdm(total=plan.total_frames, initial=session.frames, unit="frame", disable=not progress, desc="train",
                smoothing=0.05)
-    rounds_this_session = 0
-    # the season RNG before each batch: the last batch of a round already drew the next round's
-    # seasons (auto-reset), and a resumed collector's first reset must draw them again
-    rng_before = env_rng.get_state() if env_rng is not None else None
+    env_rng = _env_rng(env)
+    rng_before = env_rng.get_state() if env_rng is not None else None  # the season RNG before each batch
     for data in collector:
-        # collect -> store -> learn
-        replay.extend(data, data["step_count"])
-        n = data.numel()
-        frames += n
-        agent.exploration.step(n)
-        if frames >= learning_starts:
-            round_losses += _learn(agent, replay, n * updates_per_frame, batch_size)
-        bar.update(n)
-        done = data["next", "done"][:, -1, 0]
-        if bool(done.any()):
-            # close the round: log its episodes, checkpoint
-            if not bool(done.all()):
-                raise RuntimeError("the environments fell out of lock step (episodes of unequal length)")
-            state["round"] += 1
-            rounds_this_session += 1
-            now = time.perf_counter()
-            returns = data["next", "episode_reward"][:, -1, 0].double()
-            loss = float(torch.stack(round_losses).mean()) if round_losses else float("nan")
-            elapsed = seconds_before + now - session_start
-            fps = (frames - round_frames0) / max(now - round_start, 1e-9)
-            log.add_round(_episode_rows(state, returns, frames, loss, agent.epsilon, fps, elapsed))
-            bar.set_postfix(episode=state["round"] * plan.num_envs, reward=f"{returns.mean():.0f}",
-                            eps=f"{agent.epsilon:.2f}", loss=f"{loss:.3g}")
-            round_losses = []
-            round_start, round_frames0 = now, frames
-            last = frames >= plan.total_frames
-            stop = max_rounds is not None and rounds_this_session >= max_rounds
-            if last or stop or state["round"] % checkpoint_every == 0:
-                state.update(frames=frames, seconds=elapsed, log=log.rows, env_rng=rng_before,
-                             torch_rng=torch.get_rng_state(),
-                             logger=None if log.logger is None else copy.deepcopy(log.logger.state_dict()))
-                _save_checkpoint(ckpt_path, cfg, plan, agent, replay, state)
-            if stop and not last:
+        session.store_and_learn(data)
+        bar.update(data.numel())
+        if bool(data["next", "done"][:, -1, 0].any()):
+            stop = session.close_round(data, rng_before)
+            bar.set_postfix(session.postfix)
+            if stop:
                 break
         rng_before = env_rng.get_state() if env_rng is not None else None
     bar.close()
     collector.shutdown()
-    complete = frames >= plan.total_frames
+    complete = session.frames >= plan.total_frames
     # a complete run reports the time to the end of its last round, as its checkpoint records it
     # (so that re-evaluating it with resume=true reports the same training time)
-    seconds = float(state["seconds"]) if complete else seconds_before + time.perf_counter() - session_start
-    return result(frames, seconds, complete)
+    seconds = float(state["seconds"]) if complete else session.elapsed()
+    return result(session.frames, seconds, complete)
