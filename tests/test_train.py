@@ -12,7 +12,6 @@ from pathlib import Path
 
 import pytest
 import torch
-
 from tiny import METRICS, TINY_RUN
 
 from torchdh.envs.config import compose_config
@@ -36,7 +35,7 @@ def test_train_py_writes_results_table_and_figures(tmp_path):
     _train_py(*SMALL_TRAIN, "agent=residual", f"hydra.run.dir={out}")
     results = json.loads((out / "results.json").read_text())
     assert set(results["policies"]) == {"agent", "water_curve", "pid"}
-    for name, per in results["policies"].items():
+    for per in results["policies"].values():
         assert set(per) == {"surrogate", "physics"}
         for row in per.values():
             assert set(row) >= METRICS and all(isinstance(row[k], float) for k in METRICS)
