@@ -22,7 +22,7 @@ import hydra
 import torch
 from omegaconf import DictConfig
 
-from torchdh.agents import load_policy, save_agent, train
+from torchdh.agents import load_policy, save_agent, saved_action_mode, train
 from torchdh.agents.report import agent_label, results_table, write_figures
 from torchdh.artifacts import prepare
 from torchdh.evaluation import AgentSpec, evaluation_backends, evaluation_policies, run_evaluation
@@ -59,8 +59,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         return summary
     results: dict = {}
     if evaluate:
-        mode = str(cfg.agent.action_mode)
-        spec = AgentSpec(action_mode=mode, make_policy=lambda env: load_policy(agent_path, env=env, cfg=cfg))
+        spec = AgentSpec(action_mode=saved_action_mode(agent_path), make_policy=lambda env: load_policy(agent_path, env=env, cfg=cfg))
         results = run_evaluation(cfg, artifacts, extra={"agent": spec}, out_dir=run_dir)
     results.update(summary)
     results["wall_seconds"] = round(time.perf_counter() - wall_start, 2)

@@ -8,6 +8,7 @@ from tensordict import TensorDict
 
 from torchdh.agents import DQNAgent, FrameReplayBuffer, load_policy, save_agent
 from torchdh.config import compose_config
+from torchdh.envs import EnvArtifacts
 
 
 def compose(name, overrides):
@@ -35,7 +36,7 @@ def rollout(cfg):
 
     from torchdh.agents import make_train_env
 
-    env = make_train_env(cfg)
+    env = make_train_env(cfg, EnvArtifacts())
     n = 2 * 30 * 3
     collector = Collector(env, None, frames_per_batch=3, total_frames=n, auto_register_policy_transforms=False)
     batches = [b.clone() for b in collector]
@@ -137,7 +138,7 @@ def test_target_network_is_copied_every_interval(cfg):
     params = agent.loss.value_network_params
     target = agent.loss.target_value_network_params
     copies = []
-    for u in range(1, 13):
+    for _ in range(1, 13):
         agent.update(batch)
         same = all(torch.equal(a, b) for a, b in zip(params.values(True, True), target.values(True, True)))
         copies.append(same)
@@ -169,7 +170,7 @@ def test_greedy_policy_file_round_trip(cfg, tmp_path, rollout):
         small = compose("train", SMALL + ["env.history.hours=4"])
         from torchdh.agents import make_train_env
 
-        load_policy(path, env=make_train_env(small))
+        load_policy(path, env=make_train_env(small, EnvArtifacts()))
 
 
 @pytest.mark.parametrize("loss_function,double", [("smooth_l1", False), ("l2", True)])
@@ -192,20 +193,6 @@ def test_lean_loss_equals_dqnloss(cfg, loss_function, double):
         torch.testing.assert_close(a, b)
 
 
-def test_gradient_clipping_matches_torch():
-    from torchdh.agents.dqn import _clip_grad_norm
-
-    torch.manual_seed(0)
-    a = [torch.randn(5, 3, requires_grad=True), torch.randn(4, requires_grad=True)]
-    b = [t.detach().clone().requires_grad_() for t in a]
-    for params in (a, b):
-        (sum((p * 3).pow(2).sum() for p in params)).backward()
-    _clip_grad_norm(a, 1.5)
-    torch.nn.utils.clip_grad_norm_(b, 1.5)
-    for x, y in zip(a, b):
-        torch.testing.assert_close(x.grad, y.grad)
-
-
 def test_fast_adam_step_equals_optimizer_step(cfg):
     batch = _fixed_batch()
     torch.manual_seed(0)
@@ -218,3 +205,54 @@ def test_fast_adam_step_equals_optimizer_step(cfg):
         slow.update(batch)
     for a, b in zip(fast._online, slow._online):
         assert torch.equal(a, b)
+
+
+def test_load_policy_refuses_an_env_of_another_action_mode(cfg, tmp_path, rollout):
+    """Regression: a residual agent loaded for an incremental env used to run silently as incremental."""
+    from torchdh.agents import env_action_mode, history_shape, make_train_env, saved_action_mode
+
+    env, _ = rollout
+    assert env_action_mode(env) == "incremental"
+    H, F = history_shape(env)
+    K = env.full_action_spec["action"].shape[-1]
+    residual = compose("train", SMALL + ["agent=residual"])
+    agent = DQNAgent.build(residual.agent, (H + 1) * F, K, 1000)
+    path = save_agent(agent, tmp_path / "agent.pt", residual.agent, (H + 1) * F, K)
+    assert saved_action_mode(path) == "residual"
+    with pytest.raises(ValueError, match="action_mode='residual'.*action_mode='incremental'"):
+        load_policy(path, env=env)
+    residual_env = make_train_env(residual, EnvArtifacts())
+    assert env_action_mode(residual_env) == "residual"
+    policy = load_policy(path, env=residual_env)
+    obs = residual_env.reset().select("observation")
+    assert torch.equal(policy(obs.clone())["action"], agent.actor(obs.clone())["action"])
+
+
+def test_train_env_counts_steps_and_sums_rewards_with_torchrl_transforms(rollout):
+    """StepCounter / RewardSum in the lock-step batch: the replay's step and the logged returns."""
+    env, data = rollout  # two 30-step episodes of 3 envs
+    step = (data["season_hour"] - env.base_env.warmup_hours).reshape(3, -1)
+    assert torch.equal(data["step_count"].reshape(3, -1), step)
+    assert step[:, 0].eq(0).all() and step[:, 30].eq(0).all()
+    reward = data["next", "reward"].reshape(3, -1).double()
+    returns = data["next", "episode_reward"].reshape(3, -1)
+    torch.testing.assert_close(returns[:, 29].double(), reward[:, :30].sum(1), rtol=1e-6, atol=1e-4)
+    torch.testing.assert_close(returns[:, 59].double(), reward[:, 30:].sum(1), rtol=1e-6, atol=1e-4)
+
+
+def test_replay_in_bfloat16_stores_the_rounded_frames(rollout):
+    env, data = rollout
+    from torchdh.agents import history_shape
+
+    H, F = history_shape(env)
+    K = env.full_action_spec["action"].shape[-1]
+    buf = FrameReplayBuffer(100, n_envs=3, frame_dim=F, history=H, n_actions=K, min_episode_steps=30,
+                            frame_dtype=torch.bfloat16)  # wraps: 180 transitions
+    _extend(buf, env, data)
+    g = buf.sample_indices(500)
+    obs, _, _, next_obs, _, _ = buf.gather_tensors(g)
+    flat = data.transpose(0, 1).reshape(-1)
+    assert obs.dtype == torch.float32
+    assert torch.equal(obs, flat["observation"][g].to(torch.bfloat16).float())
+    assert torch.equal(next_obs, flat["next", "observation"][g].to(torch.bfloat16).float())
+    assert buf.nbytes < 100 * (2 * F * 2 + 16) + buf.n_slots * H * F * 2

@@ -81,9 +81,9 @@ def agents_from_config(cfg: Any) -> dict[str, AgentSpec]:
         checkpoint = str(node.checkpoint)
         stated = node.get("action_mode", None)
         if str(node.loader).replace(".load_policy", ":load_policy") == TORCHDH_LOADER:
-            from torchdh.agents import load_agent_file
+            from torchdh.agents import saved_action_mode
 
-            saved = str(load_agent_file(checkpoint)["action_mode"])
+            saved = saved_action_mode(checkpoint)
             if stated is not None and str(stated) != saved:
                 raise ValueError(
                     f"agents.{name}.action_mode={stated} but {checkpoint} was trained as {saved!r}: "
