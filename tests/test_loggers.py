@@ -9,6 +9,7 @@ import torch
 
 from torchdh.agents import make_logger
 from torchdh.config import compose_config
+from torchdh.envs import EnvArtifacts
 
 PHYSICS_SMALL = [  # no surrogate, no PSO: a 2-round run in seconds
     "train.backend=physics",
@@ -32,7 +33,7 @@ def test_training_logs_through_torchrl_csv_logger_and_keeps_train_log(tmp_path):
 
     cfg = compose_config(PHYSICS_SMALL, config_name="train")
     assert cfg.logger.backend == "csv"
-    result = train(cfg, tmp_path, progress=False)
+    result = train(cfg, tmp_path, EnvArtifacts(), progress=False)  # physics backend, fixed warm-up curve
     table = (tmp_path / "train_log.csv").read_text().splitlines()
     assert table[0] == "episode,round,frames,reward,loss,epsilon,frames_per_second,elapsed_s" and len(table) == 1 + 6
     rewards = _scalar_rows(tmp_path, "reward_mean")
