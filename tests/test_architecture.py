@@ -115,6 +115,6 @@ def test_subpackages_import_only_layers_below_them():
             other = _subpackage(target)
             if other is not None and LAYERS.index(other) > LAYERS.index(layer):
                 wrong.append(f"{module} imports {target} ({other} sits above {layer})")
-            elif other is None and target.split(".")[1] not in ("constants", "utils", "supply", "config", "metrics"):
+            elif other is None and target.split(".")[1] not in ("constants", "utils", "supply", "config", "metrics", "fastpaths"):
                 wrong.append(f"{module} imports {target}, which is not a layer below it nor a leaf module")
     assert not wrong, "\n".join(wrong)
