@@ -14,6 +14,7 @@ TINY_SURROGATE = [
     "surrogate.fit.seq_len=160",
     "surrogate.fit.batch_size=8",
     "surrogate.fit.val_windows=32",
+    "surrogate.eval.holdout.seasons=1",  # the unseen-city score on one season (its plumbing, not its value)
 ]
 
 #: Short seasons and small swarms for whole evaluation / training runs (evaluate.py, train.py).
