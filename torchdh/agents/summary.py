@@ -16,12 +16,12 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from torchdh.tables import METRIC_COLUMNS, ordered_backends, policy_labels, table_header
+
 __all__ = ["collect_runs", "summarize_runs", "summary_markdown", "summarize_sweep", "t_quantile_975"]
 
-METRICS = ("mae", "std", "energy_gain_pct", "co2_saved_g_m2", "energy_kwh", "discomfort_kh")
-_HEAD = {"mae": "MAE Tin (C)", "std": "std Tin (C)", "energy_gain_pct": "Energy gain (%)",
-         "co2_saved_g_m2": "CO2 saved (g/m2)", "energy_kwh": "Energy (kWh)", "discomfort_kh": "Discomfort (K h/zone)"}
-_DIGITS = {"mae": 3, "std": 3, "energy_gain_pct": 2, "co2_saved_g_m2": 0, "energy_kwh": 0, "discomfort_kh": 1}
+#: The metrics summarised, in column order (torchdh.tables.METRIC_COLUMNS).
+METRICS = tuple(METRIC_COLUMNS)
 
 
 def t_quantile_975(dof: int) -> float:
@@ -87,23 +87,17 @@ def summarize_runs(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 
 def summary_markdown(summary: Mapping[str, Any], labels: Mapping[str, str] | None = None) -> str:
     """One table per (group, backend): mean +- 95 % half-width over seeds."""
-    labels = {"water_curve": "Baseline (water curve)", "pid": "PID", "agent": "Agent", **(labels or {})}
-    order = ("physics", "surrogate")
+    labels = policy_labels(labels)
     lines: list[str] = []
     for group, data in summary.items():
-        backends = sorted({b for per in data["policies"].values() for b in per},
-                          key=lambda b: order.index(b) if b in order else 9)
-        for backend in backends:
-            lines += [f"### {group}: {backend} (mean +- 95 % CI over seeds {data['seeds']})", "",
-                      "| | " + " | ".join(_HEAD[m] for m in METRICS) + " | n |",
-                      "|---|" + "---|" * (len(METRICS) + 1)]
+        for backend in ordered_backends(data["policies"].values()):
+            lines += [f"### {group}: {backend} (mean +- 95 % CI over seeds {data['seeds']})", "", *table_header(("n",))]
             for policy, per in data["policies"].items():
                 if backend not in per:
                     continue
                 cells = []
-                for m in METRICS:
+                for m, (_, d) in METRIC_COLUMNS.items():
                     s = per[backend].get(m)
-                    d = _DIGITS[m]
                     cells.append("" if s is None else f"{s['mean']:.{d}f} +- {s['ci95']:.{d}f}")
                 n = max(s["n"] for s in per[backend].values())
                 lines.append(f"| {labels.get(policy, policy)} | " + " | ".join(cells) + f" | {n} |")
