@@ -80,7 +80,7 @@ class BuildingModel:
         self._ops_cache: Operators | None = None
 
     @classmethod
-    def from_config(cls, cfg: Mapping[str, Any]) -> "BuildingModel":
+    def from_config(cls, cfg: Mapping[str, Any]) -> BuildingModel:
         """Build from a ``conf/building/*.yaml`` node."""
         return cls(build_network(cfg), name=str(cfg.get("name", "building")))
 
@@ -138,7 +138,8 @@ class BuildingModel:
         """Exact hourly operators for flows [B] (cached for the last flows seen)."""
         mass_flow = torch.as_tensor(mass_flow, dtype=torch.float64)
         cached = self._ops_cache
-        if cached is not None and cached.mass_flow.shape == mass_flow.shape and torch.equal(cached.mass_flow, mass_flow):
+        if (cached is not None and cached.mass_flow.shape == mass_flow.shape
+                and torch.equal(cached.mass_flow, mass_flow)):
             return cached  # already validated
         mass_flow = self.check_mass_flow(mass_flow)
         # environments usually share one flow: build each distinct flow's operators once
@@ -230,7 +231,8 @@ class BuildingModel:
             floor_mean = (ops.mean_floor @ dx[..., None]).squeeze(-1) + (ops.mean_floor_u @ u[..., None]).squeeze(-1)
             bypass = ops.bypass
         else:
-            floor_mean = torch.einsum("brn,btn->btr", ops.mean_floor, dx) + torch.einsum("brn,btn->btr", ops.mean_floor_u, u)
+            floor_mean = (torch.einsum("brn,btn->btr", ops.mean_floor, dx)
+                          + torch.einsum("brn,btn->btr", ops.mean_floor_u, u))
             bypass = ops.bypass[:, None, :]
         supply = u[..., _SUPPLY]
         loop_out = floor_mean + (supply[..., None] - floor_mean) * bypass
@@ -324,7 +326,8 @@ class BuildingModel:
         balance = TensorDict({k: torch.cat([b[k] for b in balances]) for k in balances[0]}, batch_size=[batch])
         return result, balance
 
-    def _balance(self, ops: Operators, states: torch.Tensor, u: torch.Tensor, heat: torch.Tensor) -> dict[str, torch.Tensor]:
+    def _balance(self, ops: Operators, states: torch.Tensor, u: torch.Tensor,
+                 heat: torch.Tensor) -> dict[str, torch.Tensor]:
         """Season energy balance (J) of every node of the network, float64."""
         h = STEP_SECONDS
         net = self.network

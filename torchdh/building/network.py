@@ -18,7 +18,7 @@ gains. The water coupling ``G_w(m)`` depends on the mass flow and is added in ``
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -99,15 +99,64 @@ def _positive(name: str, value: float) -> float:
     return value
 
 
-def build_network(cfg: Mapping[str, Any]) -> BuildingNetwork:
-    """Assemble the RC network described by a ``conf/building/*.yaml`` config.
+@dataclass(frozen=True)
+class _Layout:
+    """Which apartments the building has and what lies around it (validated)."""
 
-    The seeded spread (``seed``, ``spread``, ``emitter_spread``, ``ventilation_spread``,
-    ``hydraulic_sigma``) is drawn here, so one config always gives one building.
-    """
-    cfg = to_plain(cfg)
+    storeys: int
+    facades: tuple[str, ...]
+    names: tuple[str, ...]
+    occupied: torch.Tensor  # bool [n]
+    below_lowest: str  # "ground" | "neighbour"
+    above_highest: str  # "roof" | "neighbour"
+    gable_ends: bool
+
+    @property
+    def per_storey(self) -> int:
+        return len(self.facades)
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+    @property
+    def storey_of(self) -> torch.Tensor:
+        return torch.arange(self.n) // self.per_storey
+
+    @property
+    def is_end(self) -> torch.Tensor:
+        """Apartments at either end of their storey (bool [n])."""
+        position = torch.arange(self.n) % self.per_storey
+        return (position == 0) | (position == self.per_storey - 1)
+
+    def n_side_walls(self) -> torch.Tensor:
+        """Side walls of each apartment to outside its storey's row: 2 on a one-facade storey, else 1 at the ends."""
+        return torch.where(torch.tensor(self.per_storey == 1), 2, self.is_end.to(torch.int64))
+
+
+@dataclass(frozen=True)
+class _Elements:
+    """Per-apartment capacities (J/K), conductances (W/K) and window areas (m2) after the seeded spread."""
+
+    c_air: torch.Tensor
+    c_mass: torch.Tensor
+    c_floor: torch.Tensor
+    h_air_mass: torch.Tensor
+    h_floor_air: torch.Tensor
+    h_vent: torch.Tensor
+    window_area: torch.Tensor  # [n, 4] by facade E, S, W, N
+    h_window: torch.Tensor
+    h_wall: torch.Tensor
+    h_roof: torch.Tensor
+    h_party: float
+    h_slab: float
+    h_ground: torch.Tensor
+
+
+def _layout(cfg: Mapping[str, Any]) -> _Layout:
+    """Storeys x facades of apartments, the empty ones, and what is below / above the building."""
     storeys = int(_require(cfg, "storeys"))
-    facades = [str(f) for f in _require(cfg, "facades")]
+    facades = tuple(str(f) for f in _require(cfg, "facades"))
     if storeys < 1 or not facades:
         raise ValueError("building config: need storeys >= 1 and at least one facade")
     bad = [f for f in facades if f not in ("E", "S", "W")]
@@ -130,16 +179,24 @@ def build_network(cfg: Mapping[str, Any]) -> BuildingNetwork:
     above = str(_require(cfg, "above_highest"))
     if below not in ("ground", "neighbour") or above not in ("roof", "neighbour"):
         raise ValueError("building config: below_lowest in {ground, neighbour}, above_highest in {roof, neighbour}")
+    return _Layout(storeys, facades, names, occupied, below, above, bool(cfg["gable_ends"]))
 
-    gen = torch.Generator().manual_seed(int(_require(cfg, "seed")))
-    spread = float(_require(cfg, "spread"))
-    if not 0 <= spread < 1:
-        raise ValueError(f"building config: spread must be in [0, 1), got {spread}")
+
+def _jitter(n: int, gen: torch.Generator) -> Callable[[float], torch.Tensor]:
+    """``jitter(width)``: n factors uniform in [1 - width, 1 + width] (float64), drawn from ``gen`` in call order."""
 
     def jitter(width: float) -> torch.Tensor:
         return 1.0 + width * (2.0 * torch.rand(n, generator=gen, dtype=torch.float64) - 1.0)
 
-    scale = {"envelope": 1.0, "emitter": 1.0, "capacity": 1.0, **dict(cfg.get("scale") or {})}
+    return jitter
+
+
+def _elements(cfg: Mapping[str, Any], layout: _Layout, jitter: Callable[[float], torch.Tensor],
+              scale: Mapping[str, float]) -> _Elements:
+    """The RC elements of every apartment; the draws' order is part of the seeded building."""
+    spread = float(_require(cfg, "spread"))
+    if not 0 <= spread < 1:
+        raise ValueError(f"building config: spread must be in [0, 1), got {spread}")
     area = _positive("floor_area", cfg["floor_area"])
     cap = _require(cfg, "capacity")
     cond = _require(cfg, "conductance")
@@ -154,105 +211,162 @@ def build_network(cfg: Mapping[str, Any]) -> BuildingNetwork:
     h_vent = (_positive("conductance.ventilation", cond["ventilation"])
               * jitter(float(cfg["ventilation_spread"])) * env_scale)
     windows_cfg = _require(cfg, "windows")
+    facade_of = [layout.facades[k % layout.per_storey] for k in range(layout.n)]
     window_area = torch.tensor(
-        [[float(windows_cfg[facades[k % per_storey]].get(f, 0.0)) for f in FACADES] for k in range(n)],
-        dtype=torch.float64,
+        [[float(windows_cfg[facade].get(f, 0.0)) for f in FACADES] for facade in facade_of], dtype=torch.float64,
     ) * jitter(spread)[:, None]
     h_window = window_area.sum(1) * _positive("u_value.window", uval["window"]) * env_scale
-    storey_of = torch.arange(n) // per_storey
-    pos_of = torch.arange(n) % per_storey
-    is_end = (pos_of == 0) | (pos_of == per_storey - 1)
-    gable = bool(cfg["gable_ends"])
-    wall_area = torch.full((n,), float(cfg["opaque_wall_area"]), dtype=torch.float64)
-    if gable:
-        # a single-facade storey has two gable walls
-        n_gables = torch.where(torch.tensor(per_storey == 1), 2, is_end.to(torch.int64))
-        wall_area = wall_area + n_gables * float(cfg["gable_wall_area"])
+    wall_area = torch.full((layout.n,), float(cfg["opaque_wall_area"]), dtype=torch.float64)
+    if layout.gable_ends:  # a single-facade storey has two gable walls
+        wall_area = wall_area + layout.n_side_walls() * float(cfg["gable_wall_area"])
     h_wall = wall_area * _positive("u_value.wall", uval["wall"]) * jitter(spread) * env_scale
     h_roof = area * _positive("u_value.roof", uval["roof"]) * jitter(spread) * env_scale
     h_party = _positive("conductance.party_wall", cond["party_wall"])
     h_slab = _positive("conductance.slab", cond["slab"])
     h_ground = _positive("conductance.ground", cond["ground"]) * jitter(spread) * env_scale
+    return _Elements(c_air, c_mass, c_floor, h_air_mass, h_floor_air, h_vent, window_area, h_window, h_wall,
+                     h_roof, h_party, h_slab, h_ground)
 
-    ns = 3 * n
-    air, mass, floor = torch.arange(n), torch.arange(n) + n, torch.arange(n) + 2 * n
-    coupling = torch.zeros(ns, ns, dtype=torch.float64)
+
+def _node_indices(n: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """State indices of the air, mass and floor nodes of the n apartments."""
+    return torch.arange(n), torch.arange(n) + n, torch.arange(n) + 2 * n
+
+
+def _node_coupling(layout: _Layout, el: _Elements) -> torch.Tensor:
+    """Symmetric node-node conductances, [3n, 3n] W/K (zero diagonal)."""
+    n, per_storey = layout.n, layout.per_storey
+    air, mass, floor = _node_indices(n)
+    coupling = torch.zeros(3 * n, 3 * n, dtype=torch.float64)
 
     def connect(i: torch.Tensor, j: torch.Tensor, h: torch.Tensor | float) -> None:
         h = torch.as_tensor(h, dtype=torch.float64).expand(i.shape)
         coupling.index_put_((i, j), h, accumulate=True)
         coupling.index_put_((j, i), h, accumulate=True)
 
-    connect(air, mass, h_air_mass)
-    connect(floor, air, h_floor_air)
+    connect(air, mass, el.h_air_mass)
+    connect(floor, air, el.h_floor_air)
     # party walls between neighbours on one storey (air to air)
     left = torch.tensor([k for k in range(n) if (k % per_storey) < per_storey - 1], dtype=torch.long)
     if len(left):
-        connect(air[left], air[left + 1], h_party)
+        connect(air[left], air[left + 1], el.h_party)
     # slab: floor screed of storey s+1 sits on the ceiling mass of storey s
     lower = torch.arange(n - per_storey)
     if len(lower):
-        connect(floor[lower + per_storey], mass[lower], h_slab)
+        connect(floor[lower + per_storey], mass[lower], el.h_slab)
+    return coupling
 
-    boundary = torch.zeros(ns, len(BOUNDARIES), dtype=torch.float64)
-    out, gnd, nbr = 0, 1, 2
-    boundary[air, out] += h_vent + h_window
-    boundary[mass, out] += h_wall
-    top = storey_of == storeys - 1
-    bottom = storey_of == 0
-    if above == "roof":
-        boundary[mass[top], out] += h_roof[top]
+
+def _boundary_conductances(layout: _Layout, el: _Elements) -> torch.Tensor:
+    """Conductances of every node to (outdoor, ground, neighbour), [3n, 3] W/K."""
+    air, mass, floor = _node_indices(layout.n)
+    boundary = torch.zeros(3 * layout.n, len(BOUNDARIES), dtype=torch.float64)
+    out, gnd, nbr = (BOUNDARIES.index(b) for b in ("outdoor", "ground", "neighbour"))
+    boundary[air, out] += el.h_vent + el.h_window
+    boundary[mass, out] += el.h_wall
+    top = layout.storey_of == layout.storeys - 1
+    bottom = layout.storey_of == 0
+    if layout.above_highest == "roof":
+        boundary[mass[top], out] += el.h_roof[top]
     else:  # the ceiling slab of the top modelled storey is the floor of a heated neighbour
-        boundary[mass[top], nbr] += h_slab
-    if below == "ground":
-        boundary[floor[bottom], gnd] += h_ground[bottom]
+        boundary[mass[top], nbr] += el.h_slab
+    if layout.below_lowest == "ground":
+        boundary[floor[bottom], gnd] += el.h_ground[bottom]
     else:
-        boundary[floor[bottom], nbr] += h_slab
-    if not gable:
-        n_sides = torch.where(torch.tensor(per_storey == 1), 2, is_end.to(torch.int64))
-        boundary[air, nbr] += n_sides * h_party
+        boundary[floor[bottom], nbr] += el.h_slab
+    if not layout.gable_ends:  # the end apartments share a party wall with a heated neighbour
+        boundary[air, nbr] += layout.n_side_walls() * el.h_party
+    return boundary
 
-    laplacian = torch.diag(coupling.sum(1) + boundary.sum(1)) - coupling
 
+def _flux_gains(cfg: Mapping[str, Any], layout: _Layout, el: _Elements) -> torch.Tensor:
+    """Solar (W per W/m2 of facade irradiance) and internal (W per unit profile) gains, [3n, 5]."""
     g_value = float(cfg["solar_transmittance"])
     solar_split = cfg["solar_split"]
     internal_split = cfg["internal_split"]
     if abs(sum(solar_split.values()) - 1) > 1e-9 or abs(sum(internal_split.values()) - 1) > 1e-9:
         raise ValueError("building config: solar_split and internal_split must each sum to 1")
-    flux_gain = torch.zeros(ns, len(FLUXES), dtype=torch.float64)
-    solar = window_area * g_value  # [n, 4] W per W/m2
-    for kind, idx in (("air", air), ("mass", mass), ("floor", floor)):
+    air, mass, floor = _node_indices(layout.n)
+    flux_gain = torch.zeros(3 * layout.n, len(FLUXES), dtype=torch.float64)
+    solar = el.window_area * g_value  # [n, 4] W per W/m2
+    for kind, idx in zip(NODE_KINDS, (air, mass, floor)):
         flux_gain[idx, :4] = solar * float(solar_split.get(kind, 0.0))
-    internal_w = float(cfg["internal_gains"]) * area * occupied.to(torch.float64)
+    internal_w = float(cfg["internal_gains"]) * float(cfg["floor_area"]) * layout.occupied.to(torch.float64)
     flux_gain[air, 4] = internal_w * float(internal_split.get("air", 0.0))
     flux_gain[mass, 4] = internal_w * float(internal_split.get("mass", 0.0))
+    return flux_gain
 
-    # design sizing: loops and balancing valves are laid out for each apartment's design
-    # heat loss (all neighbours heated), so exposed apartments get larger loops and flows
-    exposure = boundary.reshape(3, n, len(BOUNDARIES)).sum((0, 2))
-    if bool(cfg["design_sizing"]):
-        design = exposure / exposure[occupied].mean()
-    else:
-        design = torch.ones(n, dtype=torch.float64)
-    emitter_ua = (_positive("emitter_ua", cfg["emitter_ua"]) * jitter(float(cfg["emitter_spread"]))
-                  * float(scale["emitter"]) * design * occupied.to(torch.float64))
-    # hydraulic imbalance: lognormal balancing error, and the upper storeys get less
+
+def _design_share(cfg: Mapping[str, Any], layout: _Layout, boundary: torch.Tensor) -> torch.Tensor:
+    """Each apartment's design heat loss over the occupied mean (1 everywhere without design sizing).
+
+    Loops and balancing valves are laid out for each apartment's design heat loss (all
+    neighbours heated), so exposed apartments get larger loops and flows.
+    """
+    if not bool(cfg["design_sizing"]):
+        return torch.ones(layout.n, dtype=torch.float64)
+    exposure = boundary.reshape(3, layout.n, len(BOUNDARIES)).sum((0, 2))
+    return exposure / exposure[layout.occupied].mean()
+
+
+def _emitter_ua(cfg: Mapping[str, Any], layout: _Layout, design: torch.Tensor,
+                jitter: Callable[[float], torch.Tensor], scale: Mapping[str, float]) -> torch.Tensor:
+    """Water-to-screed conductance of each apartment's radiant floor, [n] W/K (0 when empty)."""
+    return (_positive("emitter_ua", cfg["emitter_ua"]) * jitter(float(cfg["emitter_spread"]))
+            * float(scale["emitter"]) * design * layout.occupied.to(torch.float64))
+
+
+def _flow_weights(cfg: Mapping[str, Any], layout: _Layout, design: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
+    """Share of the substation flow of each apartment, [n] (sum 1, 0 when empty).
+
+    Hydraulic imbalance: a lognormal balancing error, and the upper storeys get less.
+    """
     sigma = float(cfg["hydraulic_sigma"])
-    height = storey_of.to(torch.float64) / max(storeys - 1, 1)
-    raw = torch.exp(sigma * torch.randn(n, generator=gen, dtype=torch.float64)) * (1 - float(cfg["riser_loss"]) * height)
-    raw = raw * design * occupied.to(torch.float64)
-    flow_weights = raw / raw.sum()
+    height = layout.storey_of.to(torch.float64) / max(layout.storeys - 1, 1)
+    balancing_error = torch.exp(sigma * torch.randn(layout.n, generator=gen, dtype=torch.float64))
+    raw = balancing_error * (1 - float(cfg["riser_loss"]) * height) * design * layout.occupied.to(torch.float64)
+    return raw / raw.sum()
 
+
+def _internal_profile(cfg: Mapping[str, Any]) -> torch.Tensor:
     profile = torch.tensor([float(v) for v in cfg["internal_profile"]], dtype=torch.float64)
     if profile.numel() != 24:
         raise ValueError(f"building config: internal_profile needs 24 hourly values, got {profile.numel()}")
+    return profile
+
+
+def _mass_flow_range(cfg: Mapping[str, Any]) -> tuple[float, float]:
     lo, hi = (float(v) for v in cfg["mass_flow_range"])
     if not 0 < lo < hi:
         raise ValueError(f"building config: mass_flow_range must be 0 < min < max, got {[lo, hi]}")
+    return lo, hi
+
+
+def build_network(cfg: Mapping[str, Any]) -> BuildingNetwork:
+    """Assemble the RC network described by a ``conf/building/*.yaml`` config.
+
+    The seeded spread (``seed``, ``spread``, ``emitter_spread``, ``ventilation_spread``,
+    ``hydraulic_sigma``) is drawn here, so one config always gives one building.
+    """
+    cfg = to_plain(cfg)
+    layout = _layout(cfg)
+    gen = torch.Generator().manual_seed(int(_require(cfg, "seed")))
+    jitter = _jitter(layout.n, gen)
+    scale = {"envelope": 1.0, "emitter": 1.0, "capacity": 1.0, **dict(cfg.get("scale") or {})}
+    elements = _elements(cfg, layout, jitter, scale)
+    coupling = _node_coupling(layout, elements)
+    boundary = _boundary_conductances(layout, elements)
+    laplacian = torch.diag(coupling.sum(1) + boundary.sum(1)) - coupling
+    flux_gain = _flux_gains(cfg, layout, elements)
+    design = _design_share(cfg, layout, boundary)
+    emitter_ua = _emitter_ua(cfg, layout, design, jitter, scale)
+    flow_weights = _flow_weights(cfg, layout, design, gen)
+    profile = _internal_profile(cfg)
+    lo, hi = _mass_flow_range(cfg)
     return BuildingNetwork(
-        names=names,
-        occupied=occupied,
-        capacity=torch.cat([c_air, c_mass, c_floor]),
+        names=layout.names,
+        occupied=layout.occupied,
+        capacity=torch.cat([elements.c_air, elements.c_mass, elements.c_floor]),
         laplacian=laplacian,
         boundary=boundary,
         flux_gain=flux_gain,
