@@ -90,7 +90,9 @@ def _reference_rk4(model: BuildingModel, x0: torch.Tensor, u: torch.Tensor, flow
     x = x0
     for t in range(u.shape[1]):
         bu = (b @ u[:, t, :, None]).squeeze(-1)
-        f = lambda z: (a @ z[..., None]).squeeze(-1) + bu  # noqa: E731
+
+        def f(z: torch.Tensor, bu: torch.Tensor = bu) -> torch.Tensor:
+            return (a @ z[..., None]).squeeze(-1) + bu
         acc = torch.zeros_like(x)
         for _ in range(substeps):
             k1 = f(x)

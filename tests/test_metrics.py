@@ -66,6 +66,7 @@ def test_energy_kwh_and_gain():
     assert float(metrics.energy_kwh(roll, flow)) == pytest.approx(expected, rel=1e-9)
     # per-season flows broadcast over [B]
     roll2 = torch.cat([roll, roll], 0)
-    np.testing.assert_allclose(metrics.energy_kwh(roll2, torch.tensor([1.0, 2.0])).numpy(), [expected / 1.5, expected / 0.75])
+    per_season = metrics.energy_kwh(roll2, torch.tensor([1.0, 2.0]))
+    np.testing.assert_allclose(per_season.numpy(), [expected / 1.5, expected / 0.75])
     assert float(metrics.energy_gain_pct(97.81, 100.0)) == pytest.approx(2.19)
     assert float(metrics.energy_gain_pct(110.0, 100.0)) == pytest.approx(-10.0)

@@ -81,10 +81,6 @@ class BuildingNetwork:
         """Names of the occupied apartments, in output order."""
         return tuple(n for n, occ in zip(self.names, self.occupied.tolist()) if occ)
 
-    def node(self, kind: str, apartment: int) -> int:
-        """State index of node ``kind`` ("air", "mass", "floor") of ``apartment``."""
-        return NODE_KINDS.index(kind) * self.n_apartments + apartment
-
 
 def _require(cfg: Mapping[str, Any], key: str) -> Any:
     if key not in cfg:
