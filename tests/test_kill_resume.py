@@ -366,3 +366,22 @@ def test_train_killed_resumes_to_the_same_agent(run, fitted, tmp_path):
             assert_same_files(trained["run_dir"] / name, run_dir / name)
     print(f"train.py: resumed at frames {resumed_frames}")
     assert resumed_frames, "no kill interrupted the training after a checkpoint: nothing was resumed"
+
+
+@pytest.mark.xfail(strict=True, reason="torchdh/surrogate/train.py: a fit resumed from its last checkpoint does not "
+                   "write losses.csv again, so a kill between that checkpoint and the CSV leaves a finished surrogate "
+                   "without its last epoch's row (fix: rewrite the CSV from the checkpoint's history on resume)")
+def test_fit_surrogate_killed_between_its_last_checkpoint_and_log(run, simulated, fitted, tmp_path):
+    """The state a kill between the last epoch's checkpoint and its CSV row leaves; the resumed fit mends the CSV."""
+    writes = [Path(p) for _, p in fitted["reply"]["writes"]]
+    last_epoch_write = max(i for i, p in enumerate(writes) if p.parent.suffix == ".work")
+    cache, run_dir = tmp_path / "cache", tmp_path / "run"
+    _copy_cache(simulated["cache"], cache, ("datasets",))
+    reply = run("fit_surrogate.py", FIT, cache, run_dir, tmp_path / "killed.log", kill_after_write=last_epoch_write + 1,
+                kill_delay=0.0)  # after the last epoch's checkpoint and CSV, before the surrogate is in place
+    assert reply["killed"] and artifact_dir(cache, "surrogates") is None
+    work_csv = cache / "surrogates" / f"{artifact_dir(fitted['cache'], 'surrogates').name}.work" / "losses.csv"
+    rows = work_csv.read_text().splitlines()
+    work_csv.write_text("\n".join(rows[:-1]) + "\n")  # the CSV as the epoch before left it
+    run("fit_surrogate.py", FIT, cache, run_dir, tmp_path / "resume.log")
+    assert_same_files(artifact_dir(fitted["cache"], "surrogates"), artifact_dir(cache, "surrogates"))
