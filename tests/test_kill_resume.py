@@ -154,6 +154,7 @@ class Runner:
         request = {"script": script, "args": [*args, f"hydra.run.dir={run_dir}"], "env": {"TORCHDH_CACHE": str(cache)},
                    "folders": [f"{cache}/", f"{run_dir}/"], "log": str(log),
                    "kill_after_write": kill_after_write, "kill_delay": kill_delay}
+        log.parent.mkdir(parents=True, exist_ok=True)
         self.proc.stdin.write(json.dumps(request) + "\n")
         self.proc.stdin.flush()
         reply = json.loads(self.proc.stdout.readline())
