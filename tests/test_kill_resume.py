@@ -14,9 +14,9 @@ per second, peak memory) and the cache paths, which no two runs share.
 Every run is the app's command line (its script and Hydra overrides, in its own process, each
 with its own ``TORCHDH_CACHE`` and ``hydra.run.dir``). The processes are forked from one helper
 interpreter that has already imported torch, tensordict, torchrl, hydra, pvlib and scipy and
-calibrated the default synthetic weather (cached per process): those take about 11 s of a tiny
-train.py run's 14 s here, too much for the 21 runs of this file as plain ``python app.py``
-processes (test_train.py kills one such process). An audit hook in each run reports its
+calibrated the default synthetic weather (cached per process): a plain ``python train.py`` on
+the tiny config below takes 9-10 s of CPU here, 4 s forked, and this file makes 23 runs
+(test_train.py kills one plain process). An audit hook in each run reports its
 renames into place as they happen: the helper times the kills from them, and the test sees
 that a resumed dataset build does not simulate its finished chunks again.
 """
@@ -258,15 +258,15 @@ def _copy_cache(src: Path, dst: Path, kinds: tuple[str, ...]) -> Path:
     return dst
 
 
-# -- simulate.py ------------------------------------------------------------------------------
-
-
 def _reference(run: Runner, app: str, args: list[str], base: Path, seed: Path | None = None,
                kinds: tuple[str, ...] = ()) -> dict[str, Any]:
     """The uninterrupted run of ``app`` in ``base`` (cache: the ``kinds`` of cache ``seed``): folders and timeline."""
     cache = _copy_cache(seed, base / "cache", kinds) if seed is not None else base / "cache"
     reply = run(app, args, cache, base / "run", base / "run.log")
     return {"cache": cache, "run_dir": base / "run", "reply": reply}
+
+
+# -- simulate.py ------------------------------------------------------------------------------
 
 
 @pytest.fixture(scope="module")
@@ -336,6 +336,25 @@ def test_fit_surrogate_killed_resumes_to_the_same_checkpoint(run, simulated, fit
     assert resumed_epochs, "no kill interrupted the fit after a checkpoint: nothing was resumed"
 
 
+@pytest.mark.xfail(strict=True, reason="torchdh/surrogate/train.py: a fit resumed from its last checkpoint does not "
+                   "write losses.csv again, so a kill between that checkpoint and the CSV leaves a finished surrogate "
+                   "without its last epoch's row (fix: rewrite the CSV from the checkpoint's history on resume)")
+def test_fit_surrogate_killed_between_its_last_checkpoint_and_log(run, simulated, fitted, tmp_path):
+    """The state a kill between the last epoch's checkpoint and its CSV row leaves; the resumed fit mends the CSV."""
+    writes = [Path(p) for _, p in fitted["reply"]["writes"]]
+    last_epoch_write = max(i for i, p in enumerate(writes) if p.parent.suffix == ".work")
+    cache, run_dir = tmp_path / "cache", tmp_path / "run"
+    _copy_cache(simulated["cache"], cache, ("datasets",))
+    reply = run("fit_surrogate.py", FIT, cache, run_dir, tmp_path / "killed.log", kill_after_write=last_epoch_write + 1,
+                kill_delay=0.0)  # after the last epoch's checkpoint and CSV, before the surrogate is in place
+    assert reply["killed"] and artifact_dir(cache, "surrogates") is None
+    work_csv = cache / "surrogates" / f"{artifact_dir(fitted['cache'], 'surrogates').name}.work" / "losses.csv"
+    rows = work_csv.read_text().splitlines()
+    work_csv.write_text("\n".join(rows[:-1]) + "\n")  # the CSV as the epoch before left it
+    run("fit_surrogate.py", FIT, cache, run_dir, tmp_path / "resume.log")
+    assert_same_files(artifact_dir(fitted["cache"], "surrogates"), artifact_dir(cache, "surrogates"))
+
+
 # -- train.py ---------------------------------------------------------------------------------
 
 
@@ -368,21 +387,3 @@ def test_train_killed_resumes_to_the_same_agent(run, fitted, tmp_path):
     print(f"train.py: resumed at frames {resumed_frames}")
     assert resumed_frames, "no kill interrupted the training after a checkpoint: nothing was resumed"
 
-
-@pytest.mark.xfail(strict=True, reason="torchdh/surrogate/train.py: a fit resumed from its last checkpoint does not "
-                   "write losses.csv again, so a kill between that checkpoint and the CSV leaves a finished surrogate "
-                   "without its last epoch's row (fix: rewrite the CSV from the checkpoint's history on resume)")
-def test_fit_surrogate_killed_between_its_last_checkpoint_and_log(run, simulated, fitted, tmp_path):
-    """The state a kill between the last epoch's checkpoint and its CSV row leaves; the resumed fit mends the CSV."""
-    writes = [Path(p) for _, p in fitted["reply"]["writes"]]
-    last_epoch_write = max(i for i, p in enumerate(writes) if p.parent.suffix == ".work")
-    cache, run_dir = tmp_path / "cache", tmp_path / "run"
-    _copy_cache(simulated["cache"], cache, ("datasets",))
-    reply = run("fit_surrogate.py", FIT, cache, run_dir, tmp_path / "killed.log", kill_after_write=last_epoch_write + 1,
-                kill_delay=0.0)  # after the last epoch's checkpoint and CSV, before the surrogate is in place
-    assert reply["killed"] and artifact_dir(cache, "surrogates") is None
-    work_csv = cache / "surrogates" / f"{artifact_dir(fitted['cache'], 'surrogates').name}.work" / "losses.csv"
-    rows = work_csv.read_text().splitlines()
-    work_csv.write_text("\n".join(rows[:-1]) + "\n")  # the CSV as the epoch before left it
-    run("fit_surrogate.py", FIT, cache, run_dir, tmp_path / "resume.log")
-    assert_same_files(artifact_dir(fitted["cache"], "surrogates"), artifact_dir(cache, "surrogates"))
