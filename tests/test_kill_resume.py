@@ -128,15 +128,15 @@ for line in sys.stdin:
     print(json.dumps({"killed": killed, "rc": rc, "seconds": seconds, "writes": writes}), flush=True)
 """
 
-#: Wall-clock fields and cache paths: the only things two runs of one config may differ in.
+#: Wall-clock fields and paths (cache, run folder, log folder): the only things two runs of one config may differ in.
 UNCOMPARED = {"build_seconds", "seconds", "train_seconds", "eval_seconds", "fit_seconds", "wall_seconds",
-              "frames_per_second", "peak_rss_mb", "elapsed_s", "dataset_path", "checkpoint"}
+              "frames_per_second", "peak_rss_mb", "elapsed_s", "dataset_path", "checkpoint", "log_dir"}
 
 DATA = ["weather.n_hours=240", "dataset.n_series=6", "dataset.chunk_size=1"]
 SURROGATE = ["surrogate.fit.max_epochs=6", "surrogate.fit.steps_per_epoch=4", "surrogate.fit.seq_len=160",
-             "surrogate.fit.batch_size=8", "surrogate.fit.val_windows=32"]
+             "surrogate.fit.batch_size=8", "surrogate.fit.val_windows=32", "surrogate.eval.holdout.seasons=1"]
 SIMULATE = [*DATA, "progress=false"]
-FIT = [*DATA, *SURROGATE, "benchmark.enabled=false", "progress=false"]
+FIT = [*DATA, *SURROGATE, "progress=false"]
 TRAIN = [*(a for a in TINY_RUN if not a.startswith(("dataset.", "surrogate.", "weather."))), *DATA, *SURROGATE,
          "train.num_envs=2", "train.episodes=6", "agent.learning_starts=20", "agent.target_update_interval=20",
          "evaluate=false", "figures=false", "resume=true"]  # one command line for every run of train.py
@@ -179,8 +179,11 @@ def run() -> Runner:
 def assert_same(a: Any, b: Any, where: str = "") -> None:
     """``a == b`` recursively, tensors bit for bit, ignoring the keys in :data:`UNCOMPARED`."""
     if isinstance(a, Mapping):
-        assert isinstance(b, Mapping) and set(a) - UNCOMPARED == set(b) - UNCOMPARED, where
-        for key in set(a) - UNCOMPARED:
+        def kept(d):  # a logger's scalar is keyed by its path, e.g. "train/frames_per_second"
+            return {k for k in d if str(k).rsplit("/", 1)[-1] not in UNCOMPARED}
+
+        assert isinstance(b, Mapping) and kept(a) == kept(b), where
+        for key in kept(a):
             assert_same(a[key], b[key], f"{where}/{key}")
     elif isinstance(a, (list, tuple)):
         assert type(a) is type(b) and len(a) == len(b), where
@@ -336,9 +339,6 @@ def test_fit_surrogate_killed_resumes_to_the_same_checkpoint(run, simulated, fit
     assert resumed_epochs, "no kill interrupted the fit after a checkpoint: nothing was resumed"
 
 
-@pytest.mark.xfail(strict=True, reason="torchdh/surrogate/train.py: a fit resumed from its last checkpoint does not "
-                   "write losses.csv again, so a kill between that checkpoint and the CSV leaves a finished surrogate "
-                   "without its last epoch's row (fix: rewrite the CSV from the checkpoint's history on resume)")
 def test_fit_surrogate_killed_between_its_last_checkpoint_and_log(run, simulated, fitted, tmp_path):
     """The state a kill between the last epoch's checkpoint and its CSV row leaves; the resumed fit mends the CSV."""
     writes = [Path(p) for _, p in fitted["reply"]["writes"]]

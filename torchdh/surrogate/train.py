@@ -376,7 +376,11 @@ def fit(
     opt = _Optimization.create(model, cfg)
     loss_fn, hour_weight = _loss_fn(str(cfg["loss"])), _hour_weights(cfg)
     fingerprint = _fingerprint(cfg, data)
-    state = _load_checkpoint(ckpt_path, fingerprint, model, opt) if resume and ckpt_path.exists() else _fresh_state()
+    if resume and ckpt_path.exists():
+        state = _load_checkpoint(ckpt_path, fingerprint, model, opt)
+        _write_csv(csv_path, state["history"])  # the checkpoint's epochs: a kill may have come before their CSV row
+    else:
+        state = _fresh_state()
 
     # 3. epochs: train, validate, keep the best weights, checkpoint, until a stop rule fires
     steps_per_epoch = int(cfg["steps_per_epoch"])
