@@ -19,7 +19,7 @@ from omegaconf import DictConfig
 
 from torchdh.artifacts import prepare
 from torchdh.evaluation import evaluation_backends, evaluation_policies, run_evaluation
-from torchdh.tables import results_table
+from torchdh.reports.tables import results_table
 from torchdh.utils.io import atomic_write_json, atomic_write_text
 
 

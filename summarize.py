@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import argparse
 
-from torchdh.agents.summary import summarize_sweep
+from torchdh.reports.summary import summarize_sweep
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -23,7 +23,7 @@ import torch
 from omegaconf import DictConfig
 
 from torchdh.agents import load_policy, save_agent, saved_action_mode, train
-from torchdh.agents.report import agent_label, results_table, write_figures
+from torchdh.reports import agent_label, results_table, write_figures
 from torchdh.artifacts import prepare
 from torchdh.evaluation import AgentSpec, evaluation_backends, evaluation_policies, run_evaluation
 from torchdh.utils.io import atomic_write_json, atomic_write_text, to_plain

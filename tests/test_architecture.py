@@ -18,8 +18,11 @@ PACKAGE = "torchdh"
 ROOT = Path(torchdh.__file__).resolve().parent
 
 #: The data flow of docs/ARCHITECTURE.md, lowest first: a subpackage may import only those
-#: before it (and the leaf modules). Apps and reports sit above everything listed here.
-LAYERS = ("weather", "building", "data", "surrogate", "envs", "baselines", "agents")
+#: before it (and the leaf modules). The artifact stage, the evaluation and the apps sit above
+#: the layers they use; reports above everything.
+LAYERS = ("weather", "building", "data", "surrogate", "envs", "baselines", "agents", "reports")
+#: Top-level modules any layer may import: they import no layer themselves (checked below).
+LEAVES = ("constants", "utils", "supply", "config", "metrics", "fastpaths")
 
 
 def _modules() -> dict[str, Path]:
@@ -115,6 +118,14 @@ def test_subpackages_import_only_layers_below_them():
             other = _subpackage(target)
             if other is not None and LAYERS.index(other) > LAYERS.index(layer):
                 wrong.append(f"{module} imports {target} ({other} sits above {layer})")
-            elif other is None and target.split(".")[1] not in ("constants", "utils", "supply", "config", "metrics", "fastpaths"):
+            elif other is None and target.split(".")[1] not in LEAVES:
                 wrong.append(f"{module} imports {target}, which is not a layer below it nor a leaf module")
     assert not wrong, "\n".join(wrong)
+
+
+def test_leaf_modules_import_no_layer():
+    graph = import_graph()
+    for module, targets in graph.items():
+        if module.split(".")[1:2] and module.split(".")[1] in LEAVES:
+            layered = [t for t in targets if _subpackage(t) is not None]
+            assert not layered, f"{module} is a leaf module but imports {layered}"

@@ -15,7 +15,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchdh import evaluation
 from torchdh.artifacts import prepare
 from torchdh.config import compose_config
-from torchdh.tables import results_table
+from torchdh.reports.tables import results_table
 
 from tiny import METRICS, TINY_RUN
 

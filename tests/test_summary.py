@@ -6,9 +6,9 @@ import re
 
 import torch
 
-from torchdh.agents import report
-from torchdh.agents.summary import summarize_runs, summary_markdown
-from torchdh.tables import agent_label, results_table
+from torchdh.reports import figures as report
+from torchdh.reports.summary import summarize_runs, summary_markdown
+from torchdh.reports.tables import agent_label, results_table
 
 METRICS = ("mae", "std", "energy_gain_pct", "co2_saved_g_m2", "energy_kwh", "discomfort_kh")
 

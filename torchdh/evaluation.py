@@ -30,7 +30,7 @@ from torchdh import metrics
 from torchdh.artifacts import Artifacts
 from torchdh.baselines import BASELINES, make_baseline_policy
 from torchdh.envs import BACKENDS, make_env
-from torchdh.utils.io import to_plain
+from torchdh.utils.io import atomic_torch_save, to_plain
 
 __all__ = [
     "REFERENCE",
@@ -221,9 +221,7 @@ def run_evaluation(
             energy = metrics.energy_kwh(rollout, env.base_env.mass_flow)
             rollouts[name] = (rollout, energy, time.perf_counter() - start)
             if out_dir is not None:
-                path = Path(out_dir) / "rollouts" / f"{name}-{backend}.pt"
-                path.parent.mkdir(parents=True, exist_ok=True)
-                torch.save(_series(rollout), path)
+                atomic_torch_save(_series(rollout), Path(out_dir) / "rollouts" / f"{name}-{backend}.pt")
         reference = rollouts[REFERENCE][1]
         for name, (rollout, energy, seconds) in rollouts.items():
             row = _season_metrics(cfg, rollout, energy, reference)

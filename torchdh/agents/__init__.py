@@ -1,11 +1,11 @@
-"""DQN agents (paper: Agent 1 ``incremental``, Agent 2 ``residual``), training and reporting.
+"""DQN agents (paper: Agent 1 ``incremental``, Agent 2 ``residual``) and their training.
 
 - :class:`DQNAgent`: QValueActor over a 2 x 64 MLP, EGreedyModule, DQNLoss, HardUpdate, Adam.
 - :class:`FrameReplayBuffer`: single frames stored, 24-hour observations re-stacked at sample time.
 - :func:`train`: the collector loop with checkpoints / resume (``python train.py``);
   :func:`make_logger`: the ``logger`` config group's ``torchrl.record.loggers`` logger.
 - :func:`load_policy`: a saved ``agent.pt`` as a greedy TorchRL policy (evaluate.py's loader).
-- :mod:`torchdh.agents.report`: results.md, figures; :mod:`torchdh.agents.summary`: sweeps.
+- Reports of a run or a sweep (tables, figures, summaries) live in :mod:`torchdh.reports`.
 """
 
 from torchdh.agents.dqn import DQNAgent, make_q_network

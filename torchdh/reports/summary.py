@@ -16,11 +16,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from torchdh.tables import METRIC_COLUMNS, ordered_backends, policy_labels, table_header
+from torchdh.reports.tables import METRIC_COLUMNS, ordered_backends, policy_labels, table_header
 
 __all__ = ["collect_runs", "summarize_runs", "summary_markdown", "summarize_sweep", "t_quantile_975"]
 
-#: The metrics summarised, in column order (torchdh.tables.METRIC_COLUMNS).
+#: The metrics summarised, in column order (torchdh.reports.tables.METRIC_COLUMNS).
 METRICS = tuple(METRIC_COLUMNS)
 
 

@@ -10,7 +10,7 @@ season), its per-season results and the training log:
   band, one panel per policy (paper, Fig. 2/5 right);
 - ``fig_test_seasons.png``: MAE and energy gain per test season (``evaluation.num_seasons`` > 1).
 
-The tables (``results.md``) and the labels are :mod:`torchdh.tables`'.
+The tables (``results.md``) and the labels are :mod:`torchdh.reports.tables`'.
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ from typing import Any
 
 import torch
 
-from torchdh.tables import agent_label, policy_labels, results_table
+from torchdh.reports.tables import policy_labels
 
-__all__ = ["agent_label", "results_table", "write_figures"]
+__all__ = ["write_figures"]
 
 #: Policies drawn in the Ts-vs-To figure.
 _CONTROL_STRATEGY_POLICIES = ("agent", "water_curve")
@@ -146,7 +146,7 @@ def write_figures(run_dir: str | os.PathLike, log_rows: Sequence[Mapping[str, fl
 
     Args:
         log_rows: the training log's rows (``episode``, ``reward`` in K h); none: no reward figure.
-        labels: policy labels over :data:`torchdh.tables.POLICY_LABELS`.
+        labels: policy labels over :data:`torchdh.reports.tables.POLICY_LABELS`.
         comfort_band: K below and above the target, shaded in the Tin figure.
         results: the evaluation's results; with several test seasons (``per_season``),
             ``fig_test_seasons.png`` shows MAE and energy gain season by season on the first

@@ -2,7 +2,7 @@
 
 The one place for how results are named in reports: the policy labels, the agents' labels
 by action mode, the metric columns (heading, digits) and the order of the backends.
-``results_table`` (one run: evaluate.py, train.py) and :mod:`torchdh.agents.summary` (a sweep)
+``results_table`` (one run: evaluate.py, train.py) and :mod:`torchdh.reports.summary` (a sweep)
 both read them.
 """
 
