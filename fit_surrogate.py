@@ -31,14 +31,39 @@ log = logging.getLogger("fit_surrogate")
 
 #: Metrics copied from the checkpoint into surrogate.json when present (C, except where named).
 REPORT_KEYS = (
-    "test_mae", "test_std", "val_mae", "test_mae_stream", "test_std_stream", "val_mae_stream",
-    "per_output_mae", "per_output_mae_stream",
-    "holdout_city", "holdout_in_distribution", "holdout_n_seasons", "holdout_weather_seeds",
-    "holdout_mae", "holdout_std", "holdout_mae_stream", "holdout_std_stream", "holdout_per_output_mae",
-    "train_seconds", "init_test_mae", "init_test_mae_stream", "init_val_mae",
+    "test_mae",
+    "test_std",
+    "val_mae",
+    "test_mae_stream",
+    "test_std_stream",
+    "val_mae_stream",
+    "per_output_mae",
+    "per_output_mae_stream",
+    "holdout_city",
+    "holdout_in_distribution",
+    "holdout_n_seasons",
+    "holdout_weather_seeds",
+    "holdout_mae",
+    "holdout_std",
+    "holdout_mae_stream",
+    "holdout_std_stream",
+    "holdout_per_output_mae",
+    "train_seconds",
+    "init_test_mae",
+    "init_test_mae_stream",
+    "init_val_mae",
 )
-FIT_KEYS = ("stop_reason", "best_epoch", "epochs", "n_train_sequences", "n_train_hours", "num_threads", "eval_seconds",
-            "n_test_predictions", "test_window_stride")
+FIT_KEYS = (
+    "stop_reason",
+    "best_epoch",
+    "epochs",
+    "n_train_sequences",
+    "n_train_hours",
+    "num_threads",
+    "eval_seconds",
+    "n_test_predictions",
+    "test_window_stride",
+)
 
 
 @hydra.main(config_path="conf", config_name="fit_surrogate", version_base="1.3")
@@ -59,14 +84,24 @@ def main(cfg: DictConfig) -> dict:
     atomic_write_json(run_dir / "surrogate.json", report)
     log.info(
         "test MAE %.4f C (std %.4f) windowed, %.4f C streaming; val %.4f C; train %.0f s -> %s",
-        report["test_mae"], report["test_std"], report["test_mae_stream"], report["val_mae"], report["train_seconds"],
+        report["test_mae"],
+        report["test_std"],
+        report["test_mae_stream"],
+        report["val_mae"],
+        report["train_seconds"],
         path,
     )
     if "holdout_mae" in report:
         seen = report["holdout_in_distribution"]
         label = "in-distribution: the dataset draws from it" if seen else "a city never seen"
-        log.info("%d %s seasons (%s): MAE %.4f C windowed, %.4f C streaming", report["holdout_n_seasons"],
-                 report["holdout_city"], label, report["holdout_mae"], report["holdout_mae_stream"])
+        log.info(
+            "%d %s seasons (%s): MAE %.4f C windowed, %.4f C streaming",
+            report["holdout_n_seasons"],
+            report["holdout_city"],
+            label,
+            report["holdout_mae"],
+            report["holdout_mae_stream"],
+        )
     return report
 
 

@@ -1,7 +1,7 @@
 """Build (or reuse) the simulated dataset and write ``dataset_summary.json`` in the run folder.
 
-    python simulate.py                                  # the paper's 1,373 seasons
-    python simulate.py dataset.n_series=20 hydra.run.dir=outputs/small
+python simulate.py                                  # the paper's 1,373 seasons
+python simulate.py dataset.n_series=20 hydra.run.dir=outputs/small
 """
 
 from __future__ import annotations
@@ -29,9 +29,11 @@ def main(cfg: DictConfig) -> dict:
     summary["dataset_path"] = str(folder)
     out = Path(HydraConfig.get().runtime.output_dir) / "dataset_summary.json"
     atomic_write_json(out, summary)
-    print(f"dataset: {summary['n_series']} seasons x {summary['n_hours']} h, {summary['n_rooms']} rooms, "
-          f"split {summary['split']}, energy balance max rel error {summary['energy_balance_max_rel_error']:.1e}, "
-          f"{summary['seconds']} s -> {folder}\nsummary: {out}")
+    print(
+        f"dataset: {summary['n_series']} seasons x {summary['n_hours']} h, {summary['n_rooms']} rooms, "
+        f"split {summary['split']}, energy balance max rel error {summary['energy_balance_max_rel_error']:.1e}, "
+        f"{summary['seconds']} s -> {folder}\nsummary: {out}"
+    )
     return summary
 
 

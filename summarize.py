@@ -1,6 +1,6 @@
 """Summarise a sweep of ``train.py -m`` runs: one table, mean and 95 % interval across seeds.
 
-    python summarize.py outputs/sweeps/2026-01-01_12-00-00      # prints; writes summary.md/.json there
+python summarize.py outputs/sweeps/2026-01-01_12-00-00      # prints; writes summary.md/.json there
 """
 
 from __future__ import annotations

@@ -7,7 +7,8 @@
     python summarize.py outputs/sweeps/<date>                   # table with 95 % intervals
 
 Reads top to bottom: the artifact stage (dataset -> surrogate -> fitted baselines, each
-cached by the hash of what it is computed from), training, evaluation, reports. Writes into the run folder: ``checkpoint.pt`` (the whole training state),
+cached by the hash of what it is computed from), training, evaluation, reports. Writes into
+the run folder: ``checkpoint.pt`` (the whole training state),
 ``agent.pt`` (the greedy network), ``train_log.csv``, ``results.json`` (evaluation schema
 plus ``train_frames``, ``train_seconds``, ``frames_per_second``), ``results.md`` and PNG figures.
 """
@@ -23,9 +24,9 @@ import torch
 from omegaconf import DictConfig
 
 from torchdh.agents import load_policy, save_agent, saved_action_mode, train
-from torchdh.reports import agent_label, results_table, write_figures
 from torchdh.artifacts import prepare
 from torchdh.evaluation import AgentSpec, evaluation_backends, evaluation_policies, run_evaluation
+from torchdh.reports import agent_label, results_table, write_figures
 from torchdh.utils.io import atomic_write_json, atomic_write_text, to_plain
 
 
@@ -37,8 +38,9 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     evaluate = bool(cfg.evaluate) and cfg.train.get("max_rounds") is None
     backends = {str(cfg.train.backend), *(evaluation_backends(cfg) if evaluate else [])}
     artifacts = prepare(cfg, backends=sorted(backends), baselines=evaluation_policies(cfg) if evaluate else ())
-    result = train(cfg, run_dir, artifacts.env, resume=bool(cfg.resume), progress=progress,
-                   max_rounds=cfg.train.get("max_rounds"))
+    result = train(
+        cfg, run_dir, artifacts.env, resume=bool(cfg.resume), progress=progress, max_rounds=cfg.train.get("max_rounds")
+    )
     agent_path = run_dir / "agent.pt"
     save_agent(result.agent, agent_path, cfg.agent, result.obs_dim, result.n_actions)
     summary = {
@@ -59,20 +61,25 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         return summary
     results: dict = {}
     if evaluate:
-        spec = AgentSpec(action_mode=saved_action_mode(agent_path), make_policy=lambda env: load_policy(agent_path, env=env, cfg=cfg))
+        spec = AgentSpec(
+            action_mode=saved_action_mode(agent_path), make_policy=lambda env: load_policy(agent_path, env=env, cfg=cfg)
+        )
         results = run_evaluation(cfg, artifacts, extra={"agent": spec}, out_dir=run_dir)
     results.update(summary)
     results["wall_seconds"] = round(time.perf_counter() - wall_start, 2)
     atomic_write_json(run_dir / "results.json", results)
     labels = {"agent": agent_label(str(cfg.agent.action_mode))}
     if results.get("policies"):
-        title = (f"# {labels['agent']}, reward={cfg.reward.name}, seed={cfg.seed}\n\n"
-                 f"Trained {result.frames:,} frames in {result.seconds:.0f} s ({result.frames_per_second:.0f} frames/s).\n\n")
+        title = (
+            f"# {labels['agent']}, reward={cfg.reward.name}, seed={cfg.seed}\n\n"
+            f"Trained {result.frames:,} frames in {result.seconds:.0f} s ({result.frames_per_second:.0f} frames/s).\n\n"
+        )
         atomic_write_text(run_dir / "results.md", title + results_table(results, labels))
     if bool(cfg.figures):
         band = cfg.evaluation.comfort_band
-        write_figures(run_dir, result.log, labels=labels, comfort_band=(float(band.below), float(band.above)),
-                      results=results)
+        write_figures(
+            run_dir, result.log, labels=labels, comfort_band=(float(band.below), float(band.above)), results=results
+        )
     return results
 
 

@@ -25,8 +25,13 @@ import torch
 from tensordict.nn import TensorDictModuleBase
 
 TINY_SURROGATE = [
-    "dataset.n_series=6", "dataset.chunk_size=6", "surrogate.fit.max_epochs=1", "surrogate.fit.steps_per_epoch=5",
-    "surrogate.fit.seq_len=160", "surrogate.fit.batch_size=8", "surrogate.fit.val_windows=32",
+    "dataset.n_series=6",
+    "dataset.chunk_size=6",
+    "surrogate.fit.max_epochs=1",
+    "surrogate.fit.steps_per_epoch=5",
+    "surrogate.fit.seq_len=160",
+    "surrogate.fit.batch_size=8",
+    "surrogate.fit.val_windows=32",
 ]
 
 
@@ -101,29 +106,44 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=400, help="timed steps per case")
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 64])
     parser.add_argument("--surrogate", choices=["tiny", "cached"], default="tiny")
-    parser.add_argument("--pso", choices=["none", "short", "full"], default="short",
-                        help="short: 8 particles x 2 iterations on 48-h seasons; full: the default fit")
+    parser.add_argument(
+        "--pso",
+        choices=["none", "short", "full"],
+        default="short",
+        help="short: 8 particles x 2 iterations on 48-h seasons; full: the default fit",
+    )
     parser.add_argument("--json", default=None, help="also write the results here")
     args = parser.parse_args()
     torch.set_num_threads(1)
     os.environ.setdefault("TORCHDH_CACHE", tempfile.mkdtemp(prefix="torchdh-bench-"))
     from torchdh.config import compose_config
 
-    base_over = ["env.baseline_curve=[38.0,-0.6]", "env.seasons.seeds_per_city=1", f"env.control_hours={args.steps + 8}"]
+    base_over = [
+        "env.baseline_curve=[38.0,-0.6]",
+        "env.seasons.seeds_per_city=1",
+        f"env.control_hours={args.steps + 8}",
+    ]
     if not 1 <= args.steps <= 1800:
         parser.error("--steps must lie in 1..1800 (one season)")
     if args.surrogate == "tiny":
         base_over += TINY_SURROGATE
     cfg = compose_config(base_over)
-    results: dict[str, object] = {"torch_threads": torch.get_num_threads(), "steps": args.steps, "surrogate": args.surrogate}
+    results: dict[str, object] = {
+        "torch_threads": torch.get_num_threads(),
+        "steps": args.steps,
+        "surrogate": args.surrogate,
+    }
     for backend in ("surrogate", "physics"):
         for batch in args.batches:
             r = bench_env(cfg, backend, batch, args.steps)
             results[f"{backend}_B{batch}"] = r
-            print(f"{backend:9s} B={batch:3d}: bare {r['bare_steps_per_s']:7.0f} steps/s "
-                  f"({r['bare_env_steps_per_s']:8.0f} env-steps/s) | TorchRL + transforms "
-                  f"{r['torchrl_steps_per_s']:7.0f} steps/s ({r['torchrl_env_steps_per_s']:8.0f} env-steps/s), "
-                  f"overhead {r['torchrl_overhead_ms_per_step']:.2f} ms/step", flush=True)
+            print(
+                f"{backend:9s} B={batch:3d}: bare {r['bare_steps_per_s']:7.0f} steps/s "
+                f"({r['bare_env_steps_per_s']:8.0f} env-steps/s) | TorchRL + transforms "
+                f"{r['torchrl_steps_per_s']:7.0f} steps/s ({r['torchrl_env_steps_per_s']:8.0f} env-steps/s), "
+                f"overhead {r['torchrl_overhead_ms_per_step']:.2f} ms/step",
+                flush=True,
+            )
     for backend in ("surrogate", "physics"):
         sps = bench_gym([*base_over, f"env.backend={backend}"], args.steps)
         results[f"gym_{backend}_steps_per_s"] = sps
@@ -131,16 +151,30 @@ def main() -> None:
     if args.pso != "none":
         from torchdh.baselines import fit_water_curve
 
-        over = [] if args.pso == "full" else ["env.control_hours=48", "baselines.water_curve.pso.n_particles=8",
-                                              "baselines.water_curve.pso.n_iterations=2"]
+        over = (
+            []
+            if args.pso == "full"
+            else [
+                "env.control_hours=48",
+                "baselines.water_curve.pso.n_particles=8",
+                "baselines.water_curve.pso.n_iterations=2",
+            ]
+        )
         pcfg = compose_config([o for o in base_over if not o.startswith("env.control_hours")] + over)
         fit = fit_water_curve(pcfg, progress=False)
         n_eval = len(fit["cost_history"])
-        results["pso"] = {"mode": args.pso, "fit_seconds": fit["fit_seconds"], "evaluations": n_eval,
-                          "n_particles": int(pcfg.baselines.water_curve.pso.n_particles),
-                          "alpha": fit["alpha"], "beta": fit["beta"]}
-        print(f"PSO water curve ({args.pso}): {fit['fit_seconds']:.1f} s for {n_eval} swarm evaluations "
-              f"({fit['fit_seconds'] / n_eval:.2f} s each); alpha={fit['alpha']:.2f}, beta={fit['beta']:.3f}")
+        results["pso"] = {
+            "mode": args.pso,
+            "fit_seconds": fit["fit_seconds"],
+            "evaluations": n_eval,
+            "n_particles": int(pcfg.baselines.water_curve.pso.n_particles),
+            "alpha": fit["alpha"],
+            "beta": fit["beta"],
+        }
+        print(
+            f"PSO water curve ({args.pso}): {fit['fit_seconds']:.1f} s for {n_eval} swarm evaluations "
+            f"({fit['fit_seconds'] / n_eval:.2f} s each); alpha={fit['alpha']:.2f}, beta={fit['beta']:.3f}"
+        )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=2)

@@ -41,13 +41,21 @@ def batches(n: int, seed: int = 0) -> list[TensorDict]:
     out = []
     for _ in range(n):
         obs = torch.randn(BATCH, OBS, generator=g)
-        out.append(TensorDict({
-            "observation": obs,
-            "action": torch.nn.functional.one_hot(torch.randint(K, (BATCH,), generator=g), K),
-            "next": {"observation": torch.randn(BATCH, OBS, generator=g), "reward": -obs[:, :1].abs(),
-                     "done": torch.zeros(BATCH, 1, dtype=torch.bool),
-                     "terminated": torch.zeros(BATCH, 1, dtype=torch.bool)},
-        }, [BATCH]))
+        out.append(
+            TensorDict(
+                {
+                    "observation": obs,
+                    "action": torch.nn.functional.one_hot(torch.randint(K, (BATCH,), generator=g), K),
+                    "next": {
+                        "observation": torch.randn(BATCH, OBS, generator=g),
+                        "reward": -obs[:, :1].abs(),
+                        "done": torch.zeros(BATCH, 1, dtype=torch.bool),
+                        "terminated": torch.zeros(BATCH, 1, dtype=torch.bool),
+                    },
+                },
+                [BATCH],
+            )
+        )
     return out
 
 
@@ -94,8 +102,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--updates", type=int, default=1000, help="updates per timed block")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--variants", nargs="*", default=["lean", "torchrl", "torchrl+compile(loss)",
-                                                          "torchrl+compile(update)", "lean+compile(update)"])
+    parser.add_argument(
+        "--variants",
+        nargs="*",
+        default=["lean", "torchrl", "torchrl+compile(loss)", "torchrl+compile(update)", "lean+compile(update)"],
+    )
     parser.add_argument("--out", default=str(ROOT / "outputs" / "bench_loss.json"))
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -109,21 +120,31 @@ def main() -> None:
             ready[name] = (update, inputs)
             print(f"{name}: ready (first 3 updates {results[name]['first_3_updates_s']:.1f} s)", flush=True)
         except Exception as err:  # a failed compile is a result too
-            results[name] = {"error": f"{type(err).__name__}: {err}"[:2000],
-                             "traceback": traceback.format_exc()[-4000:]}
+            results[name] = {
+                "error": f"{type(err).__name__}: {err}"[:2000],
+                "traceback": traceback.format_exc()[-4000:],
+            }
             print(f"{name}: FAILED {type(err).__name__}: {str(err)[:300]}", flush=True)
     for _ in range(args.repeats):  # a busy machine slows every variant alike
         for name, (update, inputs) in ready.items():
             results[name]["blocks"].append(updates_per_second(update, inputs, args.updates))
     for name in ready:
         results[name]["updates_per_s"] = statistics.median(results[name]["blocks"])
-    report = {"machine": f"{platform.processor() or platform.machine()}, 1 torch thread, torch {torch.__version__}",
-              "batch": BATCH, "observation": OBS, "actions": K, "network": [64, 64], "results": results}
+    report = {
+        "machine": f"{platform.processor() or platform.machine()}, 1 torch thread, torch {torch.__version__}",
+        "batch": BATCH,
+        "observation": OBS,
+        "actions": K,
+        "network": [64, 64],
+        "results": results,
+    }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(report, indent=2) + "\n")
     lean = results.get("lean", {}).get("updates_per_s")
-    print(f"\n| update (batch {BATCH}, 2 x 64) | updates/s (median of {args.repeats} x {args.updates}) "
-          "| vs lean | first 3 updates |")
+    print(
+        f"\n| update (batch {BATCH}, 2 x 64) | updates/s (median of {args.repeats} x {args.updates}) "
+        "| vs lean | first 3 updates |"
+    )
     print("|---|---|---|---|")
     for name, r in results.items():
         if "error" in r:

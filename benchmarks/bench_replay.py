@@ -47,12 +47,22 @@ def episode_chunks(n_transitions: int, chunk: int = 100, seed: int = 0):
             obs = walk[:, window].reshape(B, T, -1)
             next_obs = walk[:, window + 1].reshape(B, T, -1)
             last = (steps == EPISODE - 1).expand(B, T).unsqueeze(-1)
-            data = TensorDict({
-                "observation": obs,
-                "action": torch.nn.functional.one_hot(torch.randint(K, (B, T), generator=g), K),
-                "next": TensorDict({"observation": next_obs, "reward": torch.randn(B, T, 1, generator=g),
-                                    "done": last, "terminated": torch.zeros_like(last)}, [B, T]),
-            }, [B, T])
+            data = TensorDict(
+                {
+                    "observation": obs,
+                    "action": torch.nn.functional.one_hot(torch.randint(K, (B, T), generator=g), K),
+                    "next": TensorDict(
+                        {
+                            "observation": next_obs,
+                            "reward": torch.randn(B, T, 1, generator=g),
+                            "done": last,
+                            "terminated": torch.zeros_like(last),
+                        },
+                        [B, T],
+                    ),
+                },
+                [B, T],
+            )
             yield data, steps.expand(B, T)
             written += B * T
 
@@ -116,8 +126,10 @@ def main() -> None:
     print(f"\n{capacity:,} transitions (B={B}, H={H}, F={F}, K={K})")
     print("| buffer | memory | per transition |\n|---|---|---|")
     print(f"| FrameReplayBuffer (torchdh) | {ours_bytes / mb:,.0f} MiB | {ours_bytes / capacity:.0f} B |")
-    print(f"| TensorDictReplayBuffer(LazyTensorStorage) | {theirs_bytes / mb:,.0f} MiB "
-          f"| {theirs_bytes / capacity:.0f} B |")
+    print(
+        f"| TensorDictReplayBuffer(LazyTensorStorage) | {theirs_bytes / mb:,.0f} MiB "
+        f"| {theirs_bytes / capacity:.0f} B |"
+    )
     print(f"\n| draw | time (us, median of {args.repeats} x {args.iters}) |\n|---|---|")
     for name, us in times.items():
         print(f"| {name} | {us:,.0f} |")

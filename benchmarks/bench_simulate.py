@@ -25,7 +25,11 @@ def seasons_per_second(model: BuildingModel, cfg, batch: int, repeats: int) -> t
     cities = [CITY_NAMES[i % len(CITY_NAMES)] for i in range(batch)]
     weather = load_weather(cfg.weather, cities, list(range(batch)))
     draws = draw_commands(
-        cfg.dataset.command, batch, weather.batch_size[1], torch.Generator().manual_seed(0), cfg.building.nominal_mass_flow
+        cfg.dataset.command,
+        batch,
+        weather.batch_size[1],
+        torch.Generator().manual_seed(0),
+        cfg.building.nominal_mass_flow,
     )
     supply = supply_commands(cfg.dataset.command, draws, weather["outdoor_temp"])
     model.simulate(weather[:, :48], supply[:, :48], draws.mass_flow)  # warm-up

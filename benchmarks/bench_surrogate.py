@@ -93,11 +93,16 @@ def _time_one_batch(
     def surrogate_sequence() -> None:
         surrogate.predict_sequence(inputs)
 
-    runs = {"detailed_simulate": detailed_simulate, "detailed_step": detailed_step,
-            "surrogate_step": surrogate_step, "surrogate_sequence": surrogate_sequence}
+    runs = {
+        "detailed_simulate": detailed_simulate,
+        "detailed_step": detailed_step,
+        "surrogate_step": surrogate_step,
+        "surrogate_sequence": surrogate_sequence,
+    }
     times = {name: _best(fn, repeats) for name, fn in runs.items()}
     return {
-        "batch": batch, "hours": hours,
+        "batch": batch,
+        "hours": hours,
         **{f"{k}_s": round(v, 4) for k, v in times.items()},
         "ratio_simulate_vs_surrogate_step": round(times["detailed_simulate"] / times["surrogate_step"], 3),
         "ratio_step_vs_surrogate_step": round(times["detailed_step"] / times["surrogate_step"], 3),
@@ -132,7 +137,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     cache = os.environ.get("TORCHDH_CACHE", str(Path.cwd() / ".cache" / "torchdh"))
-    cfg = compose_config(config_name="fit_surrogate", overrides=[f"paths.cache_dir={cache}", *args.overrides])  # no Hydra run to resolve the default
+    cfg = compose_config(
+        config_name="fit_surrogate", overrides=[f"paths.cache_dir={cache}", *args.overrides]
+    )  # no Hydra run to resolve the default
     path = args.checkpoint or load_or_fit_surrogate(cfg)
     result = {"checkpoint": str(path), **speed_comparison(load_surrogate(path), cfg, args.batch_sizes, args.repeats)}
     text = json.dumps(result, indent=2)

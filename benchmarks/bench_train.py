@@ -35,13 +35,25 @@ def ours(overrides: list[str], num_envs: int, learning_starts: int, loss_impl: s
     from torchdh.agents import train
     from torchdh.config import compose_config
 
-    cfg = compose_config([*overrides, f"train.num_envs={num_envs}", f"train.episodes={num_envs}",
-                          f"agent.learning_starts={learning_starts}", f"agent.loss_impl={loss_impl}", "progress=false"],
-                         config_name="train")
+    cfg = compose_config(
+        [
+            *overrides,
+            f"train.num_envs={num_envs}",
+            f"train.episodes={num_envs}",
+            f"agent.learning_starts={learning_starts}",
+            f"agent.loss_impl={loss_impl}",
+            "progress=false",
+        ],
+        config_name="train",
+    )
     with tempfile.TemporaryDirectory() as tmp:
         result = train(cfg, tmp, progress=False)
-    return {"frames": result.frames, "seconds": result.seconds, "fps": result.frames_per_second,
-            "updates": result.agent.updates}
+    return {
+        "frames": result.frames,
+        "seconds": result.seconds,
+        "fps": result.frames_per_second,
+        "updates": result.agent.updates,
+    }
 
 
 def sb3(overrides: list[str], frames: int, learning_starts: int, seed: int = 0) -> dict:
@@ -55,16 +67,30 @@ def sb3(overrides: list[str], frames: int, learning_starts: int, seed: int = 0) 
     mode = str(cfg.agent.action_mode)  # the one place the action mode is stated
     env = DistrictHeatingGymEnv(cfg=cfg)
     if env_action_mode(env.env) != mode:
-        raise ValueError(f"the Gymnasium env runs action_mode={env_action_mode(env.env)!r}, "
-                         f"agent.action_mode={mode!r}: it must derive its mode from agent.action_mode")
+        raise ValueError(
+            f"the Gymnasium env runs action_mode={env_action_mode(env.env)!r}, "
+            f"agent.action_mode={mode!r}: it must derive its mode from agent.action_mode"
+        )
     a = cfg.agent
     model = DQN(
-        "MlpPolicy", env, learning_rate=float(a.lr), buffer_size=frames + 1, batch_size=int(a.batch_size),
-        gamma=float(a.gamma), train_freq=1, gradient_steps=1, target_update_interval=int(a.target_update_interval),
-        exploration_fraction=float(a.exploration.fraction), exploration_initial_eps=float(a.exploration.eps_init),
-        exploration_final_eps=float(a.exploration.eps_end), learning_starts=learning_starts, max_grad_norm=10.0,
+        "MlpPolicy",
+        env,
+        learning_rate=float(a.lr),
+        buffer_size=frames + 1,
+        batch_size=int(a.batch_size),
+        gamma=float(a.gamma),
+        train_freq=1,
+        gradient_steps=1,
+        target_update_interval=int(a.target_update_interval),
+        exploration_fraction=float(a.exploration.fraction),
+        exploration_initial_eps=float(a.exploration.eps_init),
+        exploration_final_eps=float(a.exploration.eps_end),
+        learning_starts=learning_starts,
+        max_grad_norm=10.0,
         policy_kwargs={"net_arch": list(a.network.num_cells), "activation_fn": torch.nn.ReLU},
-        seed=seed, device="cpu", verbose=0,
+        seed=seed,
+        device="cpu",
+        verbose=0,
     )
     start = time.perf_counter()
     model.learn(total_timesteps=frames)
@@ -98,8 +124,10 @@ def main() -> None:
     med = {k: statistics.median(x["fps"] for x in v) for k, v in runs.items() if v}
     report = {
         "machine": f"{platform.processor() or platform.machine()}, {torch.get_num_threads()} torch thread(s)",
-        "num_envs": args.num_envs, "overrides": overrides,
-        "median_fps": med, "ratio_torchdh_over_sb3": med["torchdh"] / med["sb3"],
+        "num_envs": args.num_envs,
+        "overrides": overrides,
+        "median_fps": med,
+        "ratio_torchdh_over_sb3": med["torchdh"] / med["sb3"],
         "paper_schedule_minutes": {k: PAPER_FRAMES / v / 60 for k, v in med.items()},
         "runs": runs,
     }

@@ -35,9 +35,11 @@ def main(n_seasons: int = 1373, n_check: int = 200) -> None:
     print(f"{'city':13s} {'mean To':>15s} {'std To':>13s} {'mean max GHI':>13s} {'std max GHI':>13s}")
     for i, n in enumerate(CITY_NAMES):
         c = CITIES[n]
-        print(f"{n:13s} {c.mean_temp:6.2f} / {stats['mean_temp'][i]:6.2f} {c.std_temp:5.2f} / {stats['std_temp'][i]:5.2f}"
-              f" {c.mean_daily_max_ghi:5.0f} / {stats['mean_daily_max_ghi'][i]:5.0f}"
-              f" {c.std_daily_max_ghi:5.0f} / {stats['std_daily_max_ghi'][i]:5.0f}")
+        print(
+            f"{n:13s} {c.mean_temp:6.2f} / {stats['mean_temp'][i]:6.2f} {c.std_temp:5.2f} / {stats['std_temp'][i]:5.2f}"
+            f" {c.mean_daily_max_ghi:5.0f} / {stats['mean_daily_max_ghi'][i]:5.0f}"
+            f" {c.std_daily_max_ghi:5.0f} / {stats['std_daily_max_ghi'][i]:5.0f}"
+        )
 
 
 if __name__ == "__main__":

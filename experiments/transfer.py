@@ -39,7 +39,14 @@ log = logging.getLogger("transfer")
 
 #: Metrics of each fit copied into transfer.json.
 FIT_METRICS = (
-    "test_mae", "test_std", "test_mae_stream", "val_mae", "train_seconds", "epochs", "best_epoch", "n_train_hours",
+    "test_mae",
+    "test_std",
+    "test_mae_stream",
+    "val_mae",
+    "train_seconds",
+    "epochs",
+    "best_epoch",
+    "n_train_hours",
 )
 
 
@@ -88,7 +95,9 @@ def transfer_experiment(
         run = OmegaConf.create(copy.deepcopy(base))
         run.data.path = str(csv_path)
         run.data.site = {
-            "latitude": site.latitude, "longitude": site.longitude, "elevation": site.elevation,
+            "latitude": site.latitude,
+            "longitude": site.longitude,
+            "elevation": site.elevation,
             "utc_offset": site.utc_offset,
         }
         run.init_from = init
@@ -96,7 +105,8 @@ def transfer_experiment(
         results[name] = {k: m[k] for k in FIT_METRICS}
         if init:
             results["before"] = {
-                "test_mae": m["init_test_mae"], "test_mae_stream": m["init_test_mae_stream"],
+                "test_mae": m["init_test_mae"],
+                "test_mae_stream": m["init_test_mae_stream"],
                 "val_mae": m["init_val_mae"],
             }
     return results
@@ -108,15 +118,22 @@ def main(cfg: DictConfig) -> dict[str, Any]:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     t = cfg.transfer
     csv_path, site = export_simulated_building(
-        cfg, run_dir / "target_building.csv", n_seasons=int(t.n_seasons), scale=t.scale, city=str(t.city),
-        weather_seed_base=int(t.weather_seed_base), progress=bool(cfg.progress),
+        cfg,
+        run_dir / "target_building.csv",
+        n_seasons=int(t.n_seasons),
+        scale=t.scale,
+        city=str(t.city),
+        weather_seed_base=int(t.weather_seed_base),
+        progress=bool(cfg.progress),
     )
     comparison = transfer_experiment(cfg, cfg.init_from, csv_path, site, progress=bool(cfg.progress))
     results = {"transfer": to_plain(t), **comparison}
     atomic_write_json(run_dir / "transfer.json", results)
     log.info(
         "test MAE on the target building: %.4f C as is, %.4f C fine-tuned, %.4f C from scratch -> %s",
-        results["before"]["test_mae"], results["finetune"]["test_mae"], results["scratch"]["test_mae"],
+        results["before"]["test_mae"],
+        results["finetune"]["test_mae"],
+        results["scratch"]["test_mae"],
         run_dir / "transfer.json",
     )
     return results

@@ -39,9 +39,17 @@ def toy_dataset(n_seasons: int = 10, hours: int = 400, n_rooms: int = 3, seed: i
     split[-2], split[-1] = 1, 2
     return TensorDict(
         {
-            "hour_of_day": hour, "outdoor_temp": outdoor, "ghi": ghi, "solar_altitude": altitude,
-            "solar_azimuth": azimuth, "facade_irradiance": facade, "supply_temp": supply,
-            "mass_flow": mass_flow, "indoor_temp": indoor, "return_temp": ret, "split": split,
+            "hour_of_day": hour,
+            "outdoor_temp": outdoor,
+            "ghi": ghi,
+            "solar_altitude": altitude,
+            "solar_azimuth": azimuth,
+            "facade_irradiance": facade,
+            "supply_temp": supply,
+            "mass_flow": mass_flow,
+            "indoor_temp": indoor,
+            "return_temp": ret,
+            "split": split,
         },
         batch_size=[n_seasons],
     )

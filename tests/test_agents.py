@@ -14,6 +14,7 @@ from torchdh.envs import EnvArtifacts
 def compose(name, overrides):
     return compose_config(overrides, config_name=name)
 
+
 SMALL = [
     "train.backend=physics",
     "env.baseline_curve=[40.0,-1.0]",  # a fixed warm-up curve: no PSO fit in these tests
@@ -87,7 +88,7 @@ def test_replay_ring_never_samples_a_lost_history(rollout):
     out = buf.gather(g)
     torch.testing.assert_close(out["observation"], flat["observation"][g], rtol=0, atol=0)
     # the transitions whose 24-hour history was overwritten are never drawn
-    s = (flat["season_hour"][g, 0] - env.base_env.warmup_hours)
+    s = flat["season_hour"][g, 0] - env.base_env.warmup_hours
     assert ((g - s.clamp(max=24) * 3) >= buf.written - buf.capacity).all()
     # and state_dict round-trips
     other = _buffer(env, 100)
@@ -246,8 +247,9 @@ def test_replay_in_bfloat16_stores_the_rounded_frames(rollout):
 
     H, F = history_shape(env)
     K = env.full_action_spec["action"].shape[-1]
-    buf = FrameReplayBuffer(100, n_envs=3, frame_dim=F, history=H, n_actions=K, min_episode_steps=30,
-                            frame_dtype=torch.bfloat16)  # wraps: 180 transitions
+    buf = FrameReplayBuffer(
+        100, n_envs=3, frame_dim=F, history=H, n_actions=K, min_episode_steps=30, frame_dtype=torch.bfloat16
+    )  # wraps: 180 transitions
     _extend(buf, env, data)
     g = buf.sample_indices(500)
     obs, _, _, next_obs, _, _ = buf.gather_tensors(g)

@@ -7,7 +7,9 @@ import json
 import pytest
 import torch
 from tensordict import TensorDict
+from tiny import TINY_SURROGATE
 
+from torchdh.artifacts import baseline_cache_path, load_or_fit_baseline, prepare
 from torchdh.baselines import (
     PIDPolicy,
     WaterCurvePolicy,
@@ -16,11 +18,8 @@ from torchdh.baselines import (
     make_baseline_policy,
     particle_swarm,
 )
-from torchdh.artifacts import baseline_cache_path, load_or_fit_baseline, prepare
-from torchdh.envs import SETPOINT_KEY, EnvArtifacts, MissingArtifactError, make_env
 from torchdh.config import compose_config
-
-from tiny import TINY_SURROGATE
+from torchdh.envs import SETPOINT_KEY, EnvArtifacts, MissingArtifactError, make_env
 
 NONE = EnvArtifacts()  # no surrogate, no fitted curve: these tests run on the physics backend
 CONTROL = 48
@@ -119,7 +118,9 @@ def test_zero_gain_pid_is_the_water_curve(cfg):
     # with gains the integral accumulates the error of the mean room temperature
     kp_env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=2, history=False, sampling="cycle")
     kp_env.append_transform(PIDPolicy.primer())
-    roll = kp_env.rollout(CONTROL, PIDPolicy(1.0, 0.1, 0.0, low=20.0, high=50.0, curve=CURVE), break_when_any_done=False)
+    roll = kp_env.rollout(
+        CONTROL, PIDPolicy(1.0, 0.1, 0.0, low=20.0, high=50.0, curve=CURVE), break_when_any_done=False
+    )
     err = roll["target_temp"] - roll["indoor_temp"].mean(-1, keepdim=True)
     torch.testing.assert_close(roll["pid_integral"], err.cumsum(1), atol=1e-4, rtol=0)
     assert (roll["next", "supply_temp"] != curve_roll["next", "supply_temp"]).any()
@@ -135,9 +136,17 @@ def test_fit_water_curve_is_batched_cached_and_consistent(cfg):
     hist = fit["cost_history"]
     assert len(hist) == 5 and all(y <= x for x, y in zip(hist, hist[1:]))
     # the reported cost is the cost of the reported curve, re-evaluated on its own
-    env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=3, history=False,
-                   cities=["Beijing", "Harbin", "Chengdu"], seeds=[int(cfg.baselines.water_curve.seasons.seeds[0])],
-                   sampling="cycle", baseline_curve=(fit["alpha"], fit["beta"]))
+    env = make_env(
+        cfg,
+        backend="physics",
+        action_mode="absolute",
+        batch_size=3,
+        history=False,
+        cities=["Beijing", "Harbin", "Chengdu"],
+        seeds=[int(cfg.baselines.water_curve.seasons.seeds[0])],
+        sampling="cycle",
+        baseline_curve=(fit["alpha"], fit["beta"]),
+    )
     policy, _ = make_baseline_policy(cfg, "water_curve", fit)
     assert float(episode_cost(env, policy).mean()) == pytest.approx(fit["cost"], rel=1e-5)
     # a far worse curve costs more
@@ -174,8 +183,9 @@ def test_fitted_pid_is_not_worse_than_its_curve(cfg):
 
 
 def test_water_curve_can_be_fitted_on_the_surrogate():
-    cfg = compose_config([*SHORT, *TINY_SURROGATE, "baselines.water_curve.backend=surrogate",
-                          "baselines.water_curve.pso.n_iterations=1"])
+    cfg = compose_config(
+        [*SHORT, *TINY_SURROGATE, "baselines.water_curve.backend=surrogate", "baselines.water_curve.pso.n_iterations=1"]
+    )
     with pytest.raises(MissingArtifactError, match="surrogate"):
         load_or_fit_baseline(cfg, "water_curve", NONE, progress=False)  # the surrogate is not fitted here
     artifacts = prepare(cfg, backends=[], baselines=["water_curve"], progress=False)
@@ -185,8 +195,15 @@ def test_water_curve_can_be_fitted_on_the_surrogate():
     physics = compose_config([*SHORT, *TINY_SURROGATE, "baselines.water_curve.pso.n_iterations=1"])
     assert baseline_cache_path(cfg, "water_curve", NONE) != baseline_cache_path(physics, "water_curve", NONE)
     # regression: the key covers the dataset the surrogate was fitted on (not only cfg.surrogate)
-    other_data = compose_config([*SHORT, *TINY_SURROGATE, "baselines.water_curve.backend=surrogate",
-                                 "baselines.water_curve.pso.n_iterations=1", "dataset.seed=1"])
+    other_data = compose_config(
+        [
+            *SHORT,
+            *TINY_SURROGATE,
+            "baselines.water_curve.backend=surrogate",
+            "baselines.water_curve.pso.n_iterations=1",
+            "dataset.seed=1",
+        ]
+    )
     assert baseline_cache_path(cfg, "water_curve", NONE) != baseline_cache_path(other_data, "water_curve", NONE)
 
 
@@ -198,7 +215,8 @@ def test_pid_key_covers_the_warmup_curve_it_runs_under():
     # feedforward=water_curve: keyed on the fitted curve it trims
     c = compose_config(SHORT)
     assert baseline_cache_path(c, "pid", EnvArtifacts(water_curve=(40.0, -1.0))) != baseline_cache_path(
-        c, "pid", EnvArtifacts(water_curve=(41.0, -1.0)))
+        c, "pid", EnvArtifacts(water_curve=(41.0, -1.0))
+    )
 
 
 def test_pid_without_feedforward_fits_its_bias_and_runs():
@@ -223,8 +241,14 @@ def test_pid_without_feedforward_fits_its_bias_and_runs():
 def test_fit_progress_bar_follows_the_config(progress, capsys):
     """The PSO bar of a fit follows the root config's ``progress`` (train.py / evaluate.py flag)."""
     # progress is not part of the fit's cache key: each case gets its own swarm size, so both fit afresh
-    cfg = compose_config([*SHORT, "baselines.water_curve.pso.n_iterations=1",
-                          f"baselines.water_curve.pso.n_particles={3 + int(progress)}", f"progress={str(progress).lower()}"])
+    cfg = compose_config(
+        [
+            *SHORT,
+            "baselines.water_curve.pso.n_iterations=1",
+            f"baselines.water_curve.pso.n_particles={3 + int(progress)}",
+            f"progress={str(progress).lower()}",
+        ]
+    )
     assert not baseline_cache_path(cfg, "water_curve", NONE).exists()
     load_or_fit_baseline(cfg, "water_curve", NONE)
     assert ("PSO water curve" in capsys.readouterr().err) is progress

@@ -26,9 +26,7 @@ def simple_weather(batch: int, hours: int, mean_to: float = 0.0, seed: int = 0) 
     outdoor = mean_to + offset + 5 * torch.sin(2 * math.pi * t / 168) + 3 * torch.sin(2 * math.pi * (hour - 9) / 24)
     sun = torch.clamp(torch.sin(2 * math.pi * (hour - 6) / 24), min=0)
     # E in the morning, W in the afternoon, S around noon, N diffuse only
-    facade = torch.stack(
-        [300 * sun * (hour < 12), 450 * sun, 300 * sun * (hour >= 12), 60 * sun], dim=-1
-    )
+    facade = torch.stack([300 * sun * (hour < 12), 450 * sun, 300 * sun * (hour >= 12), 60 * sun], dim=-1)
     return TensorDict(
         {
             "hour_of_day": hour.expand(batch, hours).clone(),
@@ -93,6 +91,7 @@ def _reference_rk4(model: BuildingModel, x0: torch.Tensor, u: torch.Tensor, flow
 
         def f(z: torch.Tensor, bu: torch.Tensor = bu) -> torch.Tensor:
             return (a @ z[..., None]).squeeze(-1) + bu
+
         acc = torch.zeros_like(x)
         for _ in range(substeps):
             k1 = f(x)
@@ -156,8 +155,16 @@ def test_long_run_reaches_the_analytic_steady_state(model: BuildingModel) -> Non
 def test_single_apartment_steady_state_by_hand() -> None:
     """Independent check of the assembly: the textbook nodal equations of one apartment."""
     cfg = group_option("building", "single_apartment")
-    cfg = OmegaConf.merge(cfg, {"spread": 0.0, "emitter_spread": 0.0, "ventilation_spread": 0.0,
-                                "hydraulic_sigma": 0.0, "internal_gains": 0.0})
+    cfg = OmegaConf.merge(
+        cfg,
+        {
+            "spread": 0.0,
+            "emitter_spread": 0.0,
+            "ventilation_spread": 0.0,
+            "hydraulic_sigma": 0.0,
+            "internal_gains": 0.0,
+        },
+    )
     model = BuildingModel.from_config(cfg)
     assert model.n_rooms == 1 and model.n_states == 3
     to, tn, ts, m = -4.0, float(cfg.neighbour_temp), 38.0, 0.12
@@ -171,11 +178,13 @@ def test_single_apartment_steady_state_by_hand() -> None:
     ua = cfg.emitter_ua
     g_w = m * 4180 * (1 - math.exp(-ua / (m * 4180)))
     # unknowns Ta, Tm, Tf: sum of flows into each node = 0
-    mat = np.array([
-        [-(c.air_mass + c.floor_air + h_out_air + h_nbr_air), c.air_mass, c.floor_air],
-        [c.air_mass, -(c.air_mass + h_out_mass + h_nbr_mass), 0.0],
-        [c.floor_air, 0.0, -(c.floor_air + h_nbr_floor + g_w)],
-    ])
+    mat = np.array(
+        [
+            [-(c.air_mass + c.floor_air + h_out_air + h_nbr_air), c.air_mass, c.floor_air],
+            [c.air_mass, -(c.air_mass + h_out_mass + h_nbr_mass), 0.0],
+            [c.floor_air, 0.0, -(c.floor_air + h_nbr_floor + g_w)],
+        ]
+    )
     rhs = -np.array([h_out_air * to + h_nbr_air * tn, h_out_mass * to + h_nbr_mass * tn, h_nbr_floor * tn + g_w * ts])
     ta, tm, tf = np.linalg.solve(mat, rhs)
     u = torch.tensor([[to, cfg.ground_temp, tn, ts, 0, 0, 0, 0, 1.0]], dtype=torch.float64)

@@ -82,8 +82,12 @@ def test_default_dataset_leaves_the_test_city_out() -> None:
     assert TEST_CITY not in _cities_of(default) and _cities_of(default) == set(TRAIN_CITIES)
     assert TEST_CITY not in read_summary(dataset_dir(compose_config(config_name="simulate", overrides=small)))["cities"]
     # the eight cities stay an option (the same draw gives Yuncheng seasons), and so does a list of names
-    assert TEST_CITY in _cities_of(load_or_build(compose_config(config_name="simulate", overrides=[*small, "dataset.cities=all"]), progress=False))
-    two = load_or_build(compose_config(config_name="simulate", overrides=[*small, "dataset.cities=[Harbin,Yuncheng]"]), progress=False)
+    assert TEST_CITY in _cities_of(
+        load_or_build(compose_config(config_name="simulate", overrides=[*small, "dataset.cities=all"]), progress=False)
+    )
+    two = load_or_build(
+        compose_config(config_name="simulate", overrides=[*small, "dataset.cities=[Harbin,Yuncheng]"]), progress=False
+    )
     assert _cities_of(two) == {"Harbin", "Yuncheng"}
     assert dataset_module.dataset_cities({"cities": "Harbin"}) == ["Harbin"]
     assert dataset_module.dataset_cities({"cities": "test"}) == [TEST_CITY]

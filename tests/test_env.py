@@ -11,14 +11,13 @@ import math
 
 import pytest
 import torch
+from tiny import TINY_SURROGATE
 from torchrl.envs.utils import check_env_specs
 
-from torchdh.baselines import WaterCurvePolicy
 from torchdh.artifacts import prepare
-from torchdh.envs import SETPOINT_KEY, MissingArtifactError, make_env
+from torchdh.baselines import WaterCurvePolicy
 from torchdh.config import compose_config
-
-from tiny import TINY_SURROGATE
+from torchdh.envs import SETPOINT_KEY, MissingArtifactError, make_env
 
 CONTROL = 48
 WARMUP = 119
@@ -163,12 +162,16 @@ def test_history_holds_present_and_past_24_hours(cfg):
 
     def frame(d):
         ang = d["hour_of_day"] * 2 * math.pi / 24
-        return torch.cat([
-            (d["outdoor_temp"] - scaling.outdoor_temp.loc) / scaling.outdoor_temp.scale,
-            (d["supply_temp"] - scaling.supply_temp.loc) / scaling.supply_temp.scale,
-            torch.sin(ang), torch.cos(ang),
-            (d["indoor_temp"] - scaling.indoor_temp.loc) / scaling.indoor_temp.scale,
-        ], -1)
+        return torch.cat(
+            [
+                (d["outdoor_temp"] - scaling.outdoor_temp.loc) / scaling.outdoor_temp.scale,
+                (d["supply_temp"] - scaling.supply_temp.loc) / scaling.supply_temp.scale,
+                torch.sin(ang),
+                torch.cos(ang),
+                (d["indoor_temp"] - scaling.indoor_temp.loc) / scaling.indoor_temp.scale,
+            ],
+            -1,
+        )
 
     F = frame(td).shape[-1]
     obs = td["observation"].reshape(2, 25, F)
@@ -217,8 +220,15 @@ def test_weather_pool_cities_and_sampling(cfg):
     cyc = make_env(cfg, backend="physics", action_mode="absolute", batch_size=9, history=False, sampling="cycle")
     cyc.reset()
     assert cyc.base_env.season_index.tolist() == [b % 7 for b in range(9)]
-    test = make_env(cfg, backend="physics", action_mode="absolute", batch_size=1, history=False,
-                    cities="test", seeds=[2_000_000_000])
+    test = make_env(
+        cfg,
+        backend="physics",
+        action_mode="absolute",
+        batch_size=1,
+        history=False,
+        cities="test",
+        seeds=[2_000_000_000],
+    )
     assert test.base_env.weather_pool.batch_size[0] == 1
 
 
@@ -305,9 +315,13 @@ def test_history_takes_the_warmup_from_the_reset_data_not_from_its_parent():
     from torchdh.envs import History
 
     hist = History(["x"], hours=3)  # no parent, no frame transform
-    reset = TensorDict({"x": torch.tensor([[5.0], [6.0]]),
-                        "warmup": TensorDict({"x": torch.arange(8.0).reshape(2, 4, 1)}, batch_size=[2, 4])},
-                       batch_size=[2])
+    reset = TensorDict(
+        {
+            "x": torch.tensor([[5.0], [6.0]]),
+            "warmup": TensorDict({"x": torch.arange(8.0).reshape(2, 4, 1)}, batch_size=[2, 4]),
+        },
+        batch_size=[2],
+    )
     out = hist._reset(TensorDict({}, batch_size=[2]), reset)
     assert "warmup" not in out.keys()
     assert out["observation"].tolist() == [[1.0, 2.0, 3.0, 5.0], [5.0, 6.0, 7.0, 6.0]]

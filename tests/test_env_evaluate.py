@@ -11,13 +11,12 @@ from pathlib import Path
 import pytest
 import torch
 from tensordict.nn import TensorDictModuleBase
+from tiny import METRICS, TINY_RUN
 
 from torchdh import evaluation
 from torchdh.artifacts import prepare
 from torchdh.config import compose_config
 from torchdh.reports.tables import results_table
-
-from tiny import METRICS, TINY_RUN
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = TINY_RUN
@@ -43,9 +42,9 @@ def test_evaluate_cli_writes_results_for_both_backends(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     results = json.loads((out / "results.json").read_text())
     assert set(results["policies"]) == {"water_curve", "pid"}
-    for name, per in results["policies"].items():
+    for per in results["policies"].values():
         assert set(per) == {"surrogate", "physics"}
-        for backend, row in per.items():
+        for row in per.values():
             assert set(row) == METRICS and all(isinstance(v, float) for v in row.values())
             assert 0 < row["mae"] < 10 and row["energy_kwh"] > 0
     assert all(r["energy_gain_pct"] == 0.0 for r in results["policies"]["water_curve"].values())
@@ -56,7 +55,9 @@ def test_evaluate_cli_writes_results_for_both_backends(tmp_path):
 
 def _evaluate(cfg, extra=None):
     """The artifact stage, then the protocol, as evaluate.py runs them."""
-    artifacts = prepare(cfg, backends=evaluation.evaluation_backends(cfg), baselines=evaluation.evaluation_policies(cfg))
+    artifacts = prepare(
+        cfg, backends=evaluation.evaluation_backends(cfg), baselines=evaluation.evaluation_policies(cfg)
+    )
     return evaluation.run_evaluation(cfg, artifacts, extra=extra)
 
 
@@ -88,12 +89,15 @@ def test_several_test_seasons_batch_to_the_single_season_results():
     assert batched["evaluation"]["seeds"] == [seed, seed + 1, seed + 2]
     for i in (0, 2):
         single = _evaluate(
-            compose_config([*base, f"evaluation.seed={seed + i}", "evaluation.num_seasons=1"]), extra=hold)
+            compose_config([*base, f"evaluation.seed={seed + i}", "evaluation.num_seasons=1"]), extra=hold
+        )
         for name in ("water_curve", "pid", "hold"):
             per_season = batched["per_season"][name]["physics"]
             for metric in METRICS:
                 assert len(per_season[metric]) == 3
-                assert per_season[metric][i] == pytest.approx(single["policies"][name]["physics"][metric], rel=1e-6, abs=1e-6)
+                assert per_season[metric][i] == pytest.approx(
+                    single["policies"][name]["physics"][metric], rel=1e-6, abs=1e-6
+                )
     for name, per in batched["policies"].items():
         for metric, value in per["physics"].items():
             assert value == pytest.approx(sum(batched["per_season"][name]["physics"][metric]) / 3, rel=1e-9, abs=1e-9)

@@ -71,8 +71,9 @@ def test_lstm_cell_fast_path_equals_public_cell_and_nn_lstm():
 
 def test_missing_private_symbols_fall_back_to_the_public_calls(monkeypatch, fresh_guard):
     monkeypatch.delattr(torch, "_foreach_norm")
-    monkeypatch.setattr(torch._VF, "lstm_cell", lambda *a: (_ for _ in ()).throw(TypeError("new signature")),
-                        raising=False)
+    monkeypatch.setattr(
+        torch._VF, "lstm_cell", lambda *a: (_ for _ in ()).throw(TypeError("new signature")), raising=False
+    )
     with pytest.warns(RuntimeWarning, match="'clip' is unavailable"):
         assert not fastpaths.fast_path_enabled("clip")
     with pytest.warns(RuntimeWarning, match="'lstm_cell' is unavailable.*new signature"):

@@ -129,17 +129,44 @@ for line in sys.stdin:
 """
 
 #: Wall-clock fields and paths (cache, run folder, log folder): the only things two runs of one config may differ in.
-UNCOMPARED = {"build_seconds", "seconds", "train_seconds", "eval_seconds", "fit_seconds", "wall_seconds",
-              "frames_per_second", "peak_rss_mb", "elapsed_s", "dataset_path", "checkpoint", "log_dir"}
+UNCOMPARED = {
+    "build_seconds",
+    "seconds",
+    "train_seconds",
+    "eval_seconds",
+    "fit_seconds",
+    "wall_seconds",
+    "frames_per_second",
+    "peak_rss_mb",
+    "elapsed_s",
+    "dataset_path",
+    "checkpoint",
+    "log_dir",
+}
 
 DATA = ["weather.n_hours=240", "dataset.n_series=6", "dataset.chunk_size=1"]
-SURROGATE = ["surrogate.fit.max_epochs=6", "surrogate.fit.steps_per_epoch=4", "surrogate.fit.seq_len=160",
-             "surrogate.fit.batch_size=8", "surrogate.fit.val_windows=32", "surrogate.eval.holdout.seasons=1"]
+SURROGATE = [
+    "surrogate.fit.max_epochs=6",
+    "surrogate.fit.steps_per_epoch=4",
+    "surrogate.fit.seq_len=160",
+    "surrogate.fit.batch_size=8",
+    "surrogate.fit.val_windows=32",
+    "surrogate.eval.holdout.seasons=1",
+]
 SIMULATE = [*DATA, "progress=false"]
 FIT = [*DATA, *SURROGATE, "progress=false"]
-TRAIN = [*(a for a in TINY_RUN if not a.startswith(("dataset.", "surrogate.", "weather."))), *DATA, *SURROGATE,
-         "train.num_envs=2", "train.episodes=6", "agent.learning_starts=20", "agent.target_update_interval=20",
-         "evaluate=false", "figures=false", "resume=true"]  # one command line for every run of train.py
+TRAIN = [
+    *(a for a in TINY_RUN if not a.startswith(("dataset.", "surrogate.", "weather."))),
+    *DATA,
+    *SURROGATE,
+    "train.num_envs=2",
+    "train.episodes=6",
+    "agent.learning_starts=20",
+    "agent.target_update_interval=20",
+    "evaluate=false",
+    "figures=false",
+    "resume=true",
+]  # one command line for every run of train.py
 
 
 class Runner:
@@ -148,12 +175,26 @@ class Runner:
     def __init__(self, proc: subprocess.Popen):
         self.proc = proc
 
-    def __call__(self, script: str, args: list[str], cache: Path, run_dir: Path, log: Path,
-                 kill_after_write: int | None = None, kill_delay: float = 0.0) -> dict[str, Any]:
+    def __call__(
+        self,
+        script: str,
+        args: list[str],
+        cache: Path,
+        run_dir: Path,
+        log: Path,
+        kill_after_write: int | None = None,
+        kill_delay: float = 0.0,
+    ) -> dict[str, Any]:
         """Run ``script args`` with its own cache and run folder; the reply holds its writes and log."""
-        request = {"script": script, "args": [*args, f"hydra.run.dir={run_dir}"], "env": {"TORCHDH_CACHE": str(cache)},
-                   "folders": [f"{cache}/", f"{run_dir}/"], "log": str(log),
-                   "kill_after_write": kill_after_write, "kill_delay": kill_delay}
+        request = {
+            "script": script,
+            "args": [*args, f"hydra.run.dir={run_dir}"],
+            "env": {"TORCHDH_CACHE": str(cache)},
+            "folders": [f"{cache}/", f"{run_dir}/"],
+            "log": str(log),
+            "kill_after_write": kill_after_write,
+            "kill_delay": kill_delay,
+        }
         log.parent.mkdir(parents=True, exist_ok=True)
         self.proc.stdin.write(json.dumps(request) + "\n")
         self.proc.stdin.flush()
@@ -166,8 +207,14 @@ class Runner:
 
 @pytest.fixture(scope="module")
 def run() -> Runner:
-    proc = subprocess.Popen([sys.executable, "-c", _HELPER, str(ROOT)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True, cwd=ROOT)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _HELPER, str(ROOT)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        cwd=ROOT,
+    )
     ready = json.loads(proc.stdout.readline())
     assert ready["ready"]
     print(f"helper ready, weather calibration cached before the forks: {ready['calibration_cached']}")
@@ -179,6 +226,7 @@ def run() -> Runner:
 def assert_same(a: Any, b: Any, where: str = "") -> None:
     """``a == b`` recursively, tensors bit for bit, ignoring the keys in :data:`UNCOMPARED`."""
     if isinstance(a, Mapping):
+
         def kept(d):  # a logger's scalar is keyed by its path, e.g. "train/frames_per_second"
             return {k for k in d if str(k).rsplit("/", 1)[-1] not in UNCOMPARED}
 
@@ -242,16 +290,27 @@ def kill_point(app: str, k: int, reference: Mapping[str, Any]) -> tuple[int, flo
     return state, rng.random() * (times[state + 1] - times[state]), n_states
 
 
-def killed_run(run: Runner, app: str, k: int, args: list[str], cache: Path, run_dir: Path,
-               reference: Mapping[str, Any], seed: Path | None = None, kinds: tuple[str, ...] = ()) -> None:
+def killed_run(
+    run: Runner,
+    app: str,
+    k: int,
+    args: list[str],
+    cache: Path,
+    run_dir: Path,
+    reference: Mapping[str, Any],
+    seed: Path | None = None,
+    kinds: tuple[str, ...] = (),
+) -> None:
     """Run ``app`` with a fresh cache (the ``kinds`` of cache ``seed``) and kill it at :func:`kill_point` k."""
     if seed is not None:
         _copy_cache(seed, cache, kinds)
     state, delay, n_writes = kill_point(app, k, reference["reply"])
     reply = run(app, args, cache, run_dir, run_dir.with_suffix(".killed.log"), kill_after_write=state, kill_delay=delay)
-    print(f"{app}: kill {k}: {delay:.3f} s after write {state} of {n_writes} (reference run: "
-          f"{reference['reply']['seconds']:.2f} s), at {reply['seconds']:.2f} s: "
-          f"{'killed' if reply['killed'] else 'it had finished'}")
+    print(
+        f"{app}: kill {k}: {delay:.3f} s after write {state} of {n_writes} (reference run: "
+        f"{reference['reply']['seconds']:.2f} s), at {reply['seconds']:.2f} s: "
+        f"{'killed' if reply['killed'] else 'it had finished'}"
+    )
     assert reply["killed"], f"{app} finished before its kill point"
 
 
@@ -261,8 +320,9 @@ def _copy_cache(src: Path, dst: Path, kinds: tuple[str, ...]) -> Path:
     return dst
 
 
-def _reference(run: Runner, app: str, args: list[str], base: Path, seed: Path | None = None,
-               kinds: tuple[str, ...] = ()) -> dict[str, Any]:
+def _reference(
+    run: Runner, app: str, args: list[str], base: Path, seed: Path | None = None, kinds: tuple[str, ...] = ()
+) -> dict[str, Any]:
     """The uninterrupted run of ``app`` in ``base`` (cache: the ``kinds`` of cache ``seed``): folders and timeline."""
     cache = _copy_cache(seed, base / "cache", kinds) if seed is not None else base / "cache"
     reply = run(app, args, cache, base / "run", base / "run.log")
@@ -311,8 +371,9 @@ def test_simulate_killed_resumes_to_the_same_dataset(run, simulated, tmp_path):
 @pytest.fixture(scope="module")
 def fitted(run, simulated, tmp_path_factory) -> dict[str, Any]:
     """The uninterrupted fit_surrogate.py run on the simulated dataset (its cache holds both)."""
-    return _reference(run, "fit_surrogate.py", FIT, tmp_path_factory.mktemp("fit-reference"), simulated["cache"],
-                      ("datasets",))
+    return _reference(
+        run, "fit_surrogate.py", FIT, tmp_path_factory.mktemp("fit-reference"), simulated["cache"], ("datasets",)
+    )
 
 
 def test_fit_surrogate_killed_resumes_to_the_same_checkpoint(run, simulated, fitted, tmp_path):
@@ -345,8 +406,15 @@ def test_fit_surrogate_killed_between_its_last_checkpoint_and_log(run, simulated
     last_epoch_write = max(i for i, p in enumerate(writes) if p.parent.suffix == ".work")
     cache, run_dir = tmp_path / "cache", tmp_path / "run"
     _copy_cache(simulated["cache"], cache, ("datasets",))
-    reply = run("fit_surrogate.py", FIT, cache, run_dir, tmp_path / "killed.log", kill_after_write=last_epoch_write + 1,
-                kill_delay=0.0)  # after the last epoch's checkpoint and CSV, before the surrogate is in place
+    reply = run(
+        "fit_surrogate.py",
+        FIT,
+        cache,
+        run_dir,
+        tmp_path / "killed.log",
+        kill_after_write=last_epoch_write + 1,
+        kill_delay=0.0,
+    )  # after the last epoch's checkpoint and CSV, before the surrogate is in place
     assert reply["killed"] and artifact_dir(cache, "surrogates") is None
     work_csv = cache / "surrogates" / f"{artifact_dir(fitted['cache'], 'surrogates').name}.work" / "losses.csv"
     rows = work_csv.read_text().splitlines()
@@ -362,8 +430,9 @@ def test_train_killed_resumes_to_the_same_agent(run, fitted, tmp_path):
     kinds = ("datasets", "surrogates")
     trained = _reference(run, "train.py", TRAIN, tmp_path / "reference", fitted["cache"], kinds)
     made = sorted(p.name for p in (trained["cache"] / "surrogates").iterdir())
-    assert made == sorted(p.name for p in (fitted["cache"] / "surrogates").iterdir() if p.suffix != ".lock"), \
+    assert made == sorted(p.name for p in (fitted["cache"] / "surrogates").iterdir() if p.suffix != ".lock"), (
         "train.py fitted another surrogate: its config no longer matches fit_surrogate.py's"
+    )
     baseline = next((trained["cache"] / "baselines").rglob("*.json"))
     resumed_frames = []
     for k in range(3):
@@ -386,4 +455,3 @@ def test_train_killed_resumes_to_the_same_agent(run, fitted, tmp_path):
             assert_same_files(trained["run_dir"] / name, run_dir / name)
     print(f"train.py: resumed at frames {resumed_frames}")
     assert resumed_frames, "no kill interrupted the training after a checkpoint: nothing was resumed"
-

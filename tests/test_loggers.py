@@ -39,10 +39,11 @@ def test_training_logs_through_torchrl_csv_logger_and_keeps_train_log(tmp_path):
     rewards = _scalar_rows(tmp_path, "reward_mean")
     assert [step for step, _ in rewards] == [90.0, 180.0]  # one row per round, x = frames
     for k, (_, value) in enumerate(rewards):
-        per_episode = [r["reward"] for r in result.log[3 * k:3 * k + 3]]
+        per_episode = [r["reward"] for r in result.log[3 * k : 3 * k + 3]]
         assert value == pytest.approx(sum(per_episode) / 3, rel=1e-6)
-    assert [v for _, v in _scalar_rows(tmp_path, "epsilon")] == pytest.approx([result.log[2]["epsilon"],
-                                                                                 result.log[5]["epsilon"]])
+    assert [v for _, v in _scalar_rows(tmp_path, "epsilon")] == pytest.approx(
+        [result.log[2]["epsilon"], result.log[5]["epsilon"]]
+    )
 
 
 def test_resumed_csv_logger_drops_the_rows_after_the_checkpoint(tmp_path):

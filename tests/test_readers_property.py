@@ -47,8 +47,11 @@ LOADS_WHAT_IT_HOLDS = "load the rows the file still holds"
 #: Texts no parser reads as a number (pandas, numpy or Python).
 NOT_NUMBERS = st.one_of(
     st.sampled_from(["", "abc", "1.2.3", "--5", "N/A", "NaN", "nan", "null", "1e", "0x10", "?", "#", "12,5"]),
-    st.text(alphabet=st.characters(categories=["Lu", "Ll", "Po", "Sm"], exclude_characters="eE.+-_,\n\r\"'"),
-            min_size=1, max_size=6),
+    st.text(
+        alphabet=st.characters(categories=["Lu", "Ll", "Po", "Sm"], exclude_characters="eE.+-_,\n\r\"'"),
+        min_size=1,
+        max_size=6,
+    ),
 )
 #: Junk bytes that cannot turn one number into another (no digits, signs, dots, exponents).
 JUNK_BYTES = st.binary(min_size=1, max_size=8).filter(lambda b: not set(b) & set(b"0123456789.+-eE_ \t"))
@@ -95,16 +98,24 @@ EPW_HUGE = {
 EPW_HUGE["dni"] = EPW_HUGE["dhi"] = EPW_HUGE["ghi"]
 #: LOCATION header fields -> values no real station has: latitude, longitude, TZ (h), elevation (m).
 _NON_FINITE = ["1e400", "-1e400", "inf", "nan"]
-EPW_BAD_LOCATION = {6: ["91", "-90.5", "1e30", *_NON_FINITE], 7: ["181", "-180.5", "-1e30", *_NON_FINITE],
-                    8: ["30", "-13", "8.5", "1e30", *_NON_FINITE], 9: ["1e6", "-1e30", "20000", *_NON_FINITE]}
+EPW_BAD_LOCATION = {
+    6: ["91", "-90.5", "1e30", *_NON_FINITE],
+    7: ["181", "-180.5", "-1e30", *_NON_FINITE],
+    8: ["30", "-13", "8.5", "1e30", *_NON_FINITE],
+    9: ["1e6", "-1e30", "20000", *_NON_FINITE],
+}
 
 
 def _epw_lines() -> list[str]:
     """A valid 4-day EPW file (8 header lines + 35-field rows), Beijing, Feb 1-4 2019."""
     header = [
         "LOCATION,Beijing,N/A,CHN,torchdh-test,545110,39.80,116.47,8.0,32.0",
-        "DESIGN CONDITIONS,0", "TYPICAL/EXTREME PERIODS,0", "GROUND TEMPERATURES,0",
-        "HOLIDAYS/DAYLIGHT SAVINGS,No,0,0,0", "COMMENTS 1,tests/test_readers_property.py", "COMMENTS 2,",
+        "DESIGN CONDITIONS,0",
+        "TYPICAL/EXTREME PERIODS,0",
+        "GROUND TEMPERATURES,0",
+        "HOLIDAYS/DAYLIGHT SAVINGS,No,0,0,0",
+        "COMMENTS 1,tests/test_readers_property.py",
+        "COMMENTS 2,",
         "DATA PERIODS,1,1,Data,Friday,2/1,2/4",
     ]
     rows = []
@@ -113,9 +124,43 @@ def _epw_lines() -> list[str]:
         ghi, dni = round(450 * sun, 1), round(600 * sun, 1)
         dhi = round(0.3 * ghi, 1)
         temp = round(-6 + 6 * np.sin(np.pi * (t.hour - 9) / 12) + 0.05 * i, 1)
-        fields = [t.year, t.month, t.day, t.hour + 1, 60, "?9?9?9?9E0?9?9?9?9?9?9?9?9?9?9?9?9?9?9?9*9*9?9?9?9",
-                  temp, round(temp - 5, 1), 60, 101325, 9999, 9999, 9999, ghi, dni, dhi, 999999, 999999, 999999,
-                  9999, 180, 2.0, 5, 5, 9999, 99999, 9, 999999999, 999, 0.999, 999, 99, 999, 999, 99]
+        fields = [
+            t.year,
+            t.month,
+            t.day,
+            t.hour + 1,
+            60,
+            "?9?9?9?9E0?9?9?9?9?9?9?9?9?9?9?9?9?9?9?9*9*9?9?9?9",
+            temp,
+            round(temp - 5, 1),
+            60,
+            101325,
+            9999,
+            9999,
+            9999,
+            ghi,
+            dni,
+            dhi,
+            999999,
+            999999,
+            999999,
+            9999,
+            180,
+            2.0,
+            5,
+            5,
+            9999,
+            99999,
+            9,
+            999999999,
+            999,
+            0.999,
+            999,
+            99,
+            999,
+            999,
+            99,
+        ]
         rows.append(",".join(str(f) for f in fields))
     return header + rows
 
@@ -155,8 +200,11 @@ def epw_value_edits(draw):
     field = draw(st.sampled_from([*EPW_DATE_FIELDS, *EPW_VALUE_FIELDS, 4, 7, 8, 20, 34]))
     column = EPW_VALUE_FIELDS.get(field, "temp_air" if field not in EPW_DATE_FIELDS else "ghi")
     kind = draw(st.sampled_from(["text", "missing code", "huge"]))
-    value = draw(NOT_NUMBERS if kind == "text" else
-                 st.sampled_from(EPW_MISSING_CODES[column] if kind == "missing code" else EPW_HUGE[column]))
+    value = draw(
+        NOT_NUMBERS
+        if kind == "text"
+        else st.sampled_from(EPW_MISSING_CODES[column] if kind == "missing code" else EPW_HUGE[column])
+    )
     lines = _epw_lines()
     lines[8 + row] = _set_field(lines[8 + row], field, value)
     if field in EPW_DATE_FIELDS:
@@ -354,8 +402,9 @@ def csv_value_edits(draw):
     column = draw(st.sampled_from(CSV_HEADER))
     col = CSV_HEADER.index(column)
     kind = draw(st.sampled_from(["text", "missing code", "huge"]))
-    value = draw(NOT_NUMBERS if kind == "text" else st.sampled_from(CSV_MISSING_CODES if kind == "missing code"
-                                                                     else CSV_HUGE))
+    value = draw(
+        NOT_NUMBERS if kind == "text" else st.sampled_from(CSV_MISSING_CODES if kind == "missing code" else CSV_HUGE)
+    )
     rows[row][col] = value if "," not in value else f'"{value}"'
     expect = EITHER if column == "note" else FAIL
     return Edit((f"line {row + 1} {column} = {value!r}", _csv_text(rows), expect, None))
@@ -366,8 +415,21 @@ def csv_row_edits(draw):
     """Row structure and time axis: truncated rows, wrong field counts, duplicated / missing
     hours, DST-like jumps, unsorted rows."""
     rows = _csv_rows()
-    kind = draw(st.sampled_from(["truncate", "drop field", "extra field", "duplicate", "drop row", "spring forward",
-                                 "fall back", "dst with offsets", "swap"]))
+    kind = draw(
+        st.sampled_from(
+            [
+                "truncate",
+                "drop field",
+                "extra field",
+                "duplicate",
+                "drop row",
+                "spring forward",
+                "fall back",
+                "dst with offsets",
+                "swap",
+            ]
+        )
+    )
     row = draw(st.integers(1, CSV_ROWS))
     k = row - 1  # data row index
     times = list(CSV_TIMES)
@@ -430,7 +492,7 @@ def csv_file_edits(draw):
     line_ends = [i + 1 for i, byte in enumerate(data) if byte == ord("\n")]
     at = draw(st.one_of(st.integers(0, len(data)), st.sampled_from(line_ends)))  # in a row or between rows
     head = data[:at]
-    partial = head[head.rfind(b"\n") + 1:]  # the cut line, empty when the cut falls between lines
+    partial = head[head.rfind(b"\n") + 1 :]  # the cut line, empty when the cut falls between lines
     complete_rows = head.count(b"\n") - 1
     if complete_rows < 0 or (partial and partial.count(b",") < len(CSV_HEADER) - 1):
         return Edit((f"cut at byte {at}", head, FAIL, None))  # the header or a row lost fields

@@ -22,9 +22,15 @@ def _results(seeds: list[int]) -> dict:
     policies = ("agent", "water_curve", "pid")
     return {
         "policies": {p: {"surrogate": row(), "physics": row()} for p in policies},
-        "per_season": {p: {"physics": {"mae": torch.rand(len(seeds), generator=gen).tolist(),
-                                       "energy_gain_pct": torch.randn(len(seeds), generator=gen).tolist()}}
-                       for p in policies},
+        "per_season": {
+            p: {
+                "physics": {
+                    "mae": torch.rand(len(seeds), generator=gen).tolist(),
+                    "energy_gain_pct": torch.randn(len(seeds), generator=gen).tolist(),
+                }
+            }
+            for p in policies
+        },
         "evaluation": {"city": "Yuncheng", "seeds": seeds},
     }
 
@@ -34,9 +40,15 @@ def test_write_figures_writes_the_files_its_docstring_names(tmp_path):
     (tmp_path / "rollouts").mkdir()
     for policy in ("agent", "water_curve"):
         for backend in ("physics", "surrogate"):
-            torch.save({"outdoor_temp": torch.linspace(-10, 5, hours), "supply_temp": torch.linspace(45, 30, hours),
-                        "indoor_temp": 20 + torch.randn(hours, 3), "target_temp": torch.full((hours,), 20.0)},
-                       tmp_path / "rollouts" / f"{policy}-{backend}.pt")
+            torch.save(
+                {
+                    "outdoor_temp": torch.linspace(-10, 5, hours),
+                    "supply_temp": torch.linspace(45, 30, hours),
+                    "indoor_temp": 20 + torch.randn(hours, 3),
+                    "target_temp": torch.full((hours,), 20.0),
+                },
+                tmp_path / "rollouts" / f"{policy}-{backend}.pt",
+            )
     log = [{"episode": i + 1, "reward": -float(i % 5)} for i in range(40)]
     written = report.write_figures(tmp_path, log, results=_results([2_000_000_000, 2_000_000_001]))
     documented = set(re.findall(r"``(fig_[a-z_<>]+\.png)``", report.__doc__))
@@ -67,4 +79,3 @@ def test_one_run_summarised_gives_the_run_table_rows():
         assert theirs[-1] in ("n", "1")
         assert [c.split(" +- ")[0] for c in theirs[1:-1]] == ours[1:]
     assert "| Agent 2 (residual) |" in "\n".join(run_lines)
-

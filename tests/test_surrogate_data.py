@@ -41,7 +41,9 @@ TINY = [
 #: A tiny pre-training that learns enough for fine-tuning to help (measured: target test MAE 0.99 C as is,
 #: 0.58 C fine-tuned, 1.80 C from scratch).
 PRETRAIN = [
-    "surrogate.fit.max_epochs=8", "surrogate.fit.steps_per_epoch=30", "surrogate.fit.lr=1e-2",
+    "surrogate.fit.max_epochs=8",
+    "surrogate.fit.steps_per_epoch=30",
+    "surrogate.fit.lr=1e-2",
     "surrogate.eval.holdout.seasons=0",
 ]
 
@@ -126,7 +128,10 @@ def test_holdout_city_is_scored_on_unseen_seasons(tiny_cfg, tiny_surrogate):
 def test_holdout_config_is_checked_before_the_fit():
     with_test_city = holdout_plan(compose_config(config_name="fit_surrogate", overrides=[*TINY, "dataset.cities=all"]))
     assert with_test_city is not None and with_test_city.in_distribution  # still scored, labelled in-distribution
-    assert holdout_plan(compose_config(config_name="fit_surrogate", overrides=[*TINY, "surrogate.eval.holdout.seasons=0"])) is None
+    assert (
+        holdout_plan(compose_config(config_name="fit_surrogate", overrides=[*TINY, "surrogate.eval.holdout.seasons=0"]))
+        is None
+    )
     overlap = compose_config(config_name="fit_surrogate", overrides=[*TINY, "dataset.weather_seed_base=799999998"])
     with pytest.raises(ValueError, match="overlap the dataset"):
         fit_from_config(overlap, Path("unused"), progress=False)
@@ -134,7 +139,9 @@ def test_holdout_config_is_checked_before_the_fit():
         too_high = f"surrogate.eval.holdout.weather_seed_base={TRAINING_POOL_SEED_BASE - 4}"
         holdout_plan(compose_config(config_name="fit_surrogate", overrides=[*TINY, too_high]))
     with pytest.raises(ValueError, match="unknown"):
-        holdout_plan(compose_config(config_name="fit_surrogate", overrides=[*TINY, "surrogate.eval.holdout.city=Atlantis"]))
+        holdout_plan(
+            compose_config(config_name="fit_surrogate", overrides=[*TINY, "surrogate.eval.holdout.city=Atlantis"])
+        )
 
 
 def test_fit_surrogate_app_writes_report(tiny_surrogate, tmp_path):
@@ -144,8 +151,15 @@ def test_fit_surrogate_app_writes_report(tiny_surrogate, tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads((run_dir / "surrogate.json").read_text())
     assert report["checkpoint"] == str(tiny_surrogate)  # found the cached fit
-    numbers = ("test_mae", "test_std", "val_mae", "test_mae_stream", "train_seconds", "holdout_mae",
-               "holdout_mae_stream")
+    numbers = (
+        "test_mae",
+        "test_std",
+        "val_mae",
+        "test_mae_stream",
+        "train_seconds",
+        "holdout_mae",
+        "holdout_mae_stream",
+    )
     for key in numbers:
         assert isinstance(report[key], float)
     assert report["holdout_city"] == TEST_CITY and report["holdout_in_distribution"] is False
@@ -157,8 +171,18 @@ def test_fit_surrogate_app_writes_report(tiny_surrogate, tmp_path):
 def test_surrogate_speed_benchmark(tiny_surrogate, tmp_path):
     out = tmp_path / "bench.json"
     cmd = [
-        sys.executable, "benchmarks/bench_surrogate.py", "--checkpoint", str(tiny_surrogate), "--batch-sizes", "1", "4",
-        "--repeats", "1", "--out", str(out), "weather.n_hours=240",
+        sys.executable,
+        "benchmarks/bench_surrogate.py",
+        "--checkpoint",
+        str(tiny_surrogate),
+        "--batch-sizes",
+        "1",
+        "4",
+        "--repeats",
+        "1",
+        "--out",
+        str(out),
+        "weather.n_hours=240",
     ]
     proc = subprocess.run(cmd, cwd=REPO, env={**os.environ}, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -173,11 +197,19 @@ def test_surrogate_speed_benchmark(tiny_surrogate, tmp_path):
 
 def test_transfer_experiment_app_fine_tunes_to_another_building(tmp_path):
     # a pre-trained surrogate that has learnt something (240 steps; the 50-step tiny one has not)
-    pretrained = load_or_fit_surrogate(compose_config(config_name="fit_surrogate", overrides=[*TINY, *PRETRAIN]), progress=False)
+    pretrained = load_or_fit_surrogate(
+        compose_config(config_name="fit_surrogate", overrides=[*TINY, *PRETRAIN]), progress=False
+    )
     run_dir = tmp_path / "transfer"
     fit = ["surrogate.fit.max_epochs=3", "surrogate.fit.steps_per_epoch=15", "surrogate.fit.lr=2e-3"]
-    cmd = [sys.executable, "experiments/transfer.py", f"init_from={pretrained}",
-           *TINY, *fit, f"hydra.run.dir={run_dir}"]
+    cmd = [
+        sys.executable,
+        "experiments/transfer.py",
+        f"init_from={pretrained}",
+        *TINY,
+        *fit,
+        f"hydra.run.dir={run_dir}",
+    ]
     proc = subprocess.run(cmd, cwd=REPO, env={**os.environ}, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads((run_dir / "transfer.json").read_text())
@@ -192,9 +224,16 @@ def test_transfer_experiment_app_fine_tunes_to_another_building(tmp_path):
     site = Site(c.latitude, c.longitude, c.elevation, int(c.utc_offset))
     measured = load_measured_csv(run_dir / "target_building.csv", site, n_rooms=11)
     assert len(measured.segments) == 2 and measured.segments[0].batch_size[0] == 2002
-    plain = compose_config(config_name="fit_surrogate", overrides=[*TINY, "dataset.n_series=2", f"dataset.cities=[{transfer.city}]",
-                                      f"dataset.weather_seed_base={transfer.weather_seed_base}",
-                                      *(f"building.scale.{k}={v}" for k, v in transfer.scale.items())])
+    plain = compose_config(
+        config_name="fit_surrogate",
+        overrides=[
+            *TINY,
+            "dataset.n_series=2",
+            f"dataset.cities=[{transfer.city}]",
+            f"dataset.weather_seed_base={transfer.weather_seed_base}",
+            *(f"building.scale.{k}={v}" for k, v in transfer.scale.items()),
+        ],
+    )
     sim = load_or_build(plain, progress=False)
     first, second = measured.segments
     torch.testing.assert_close(first["solar_altitude"], sim["solar_altitude"][0].float(), atol=0.05, rtol=0)

@@ -131,8 +131,9 @@ def test_room_count_mismatch_and_night_offset(csv_path, caplog):
 def test_facade_columns_used_when_given(seasons, tmp_path):
     path = export_measured_csv(tmp_path / "f.csv", seasons[:1], ["2021-02-01"], SITE, include_facade=True)
     data = load_measured_csv(path, SITE)
-    np.testing.assert_allclose(data.segments[0]["facade_irradiance"].numpy(), seasons[0]["facade_irradiance"].numpy(),
-                               atol=1e-3)
+    np.testing.assert_allclose(
+        data.segments[0]["facade_irradiance"].numpy(), seasons[0]["facade_irradiance"].numpy(), atol=1e-3
+    )
     assert not any("computed from ghi" in n for n in data.notes)
 
 

@@ -46,8 +46,12 @@ def test_train_py_writes_results_table_and_figures(tmp_path):
     table = (out / "results.md").read_text()
     assert "Agent 2 (residual)" in table and "| PID |" in table and "Energy gain" in table
     figures = sorted(p.name for p in out.glob("*.png"))
-    assert {"fig_training_reward.png", "fig_supply_vs_outdoor_physics.png", "fig_indoor_physics.png",
-            "fig_test_seasons.png"} <= set(figures)
+    assert {
+        "fig_training_reward.png",
+        "fig_supply_vs_outdoor_physics.png",
+        "fig_indoor_physics.png",
+        "fig_test_seasons.png",
+    } <= set(figures)
     assert len(results["per_season"]["agent"]["physics"]["mae"]) == results["evaluation"]["num_seasons"] == 5
     for name in figures:
         assert (out / name).read_bytes()[:8] == PNG and (out / name).stat().st_size > 5000
@@ -55,16 +59,29 @@ def test_train_py_writes_results_table_and_figures(tmp_path):
     assert log[0].startswith("episode,round,frames,reward,loss,epsilon") and len(log) == 1 + 4
     # the saved agent is evaluated again through evaluate.py's loader hook
     ev = tmp_path / "eval"
-    cmd = [sys.executable, str(ROOT / "evaluate.py"), *TINY, "backend=physics", "policies=[water_curve]",
-           "+agents.agent.loader=torchdh.agents:load_policy",
-           f"+agents.agent.checkpoint={out / 'agent.pt'}", f"hydra.run.dir={ev}"]
+    cmd = [
+        sys.executable,
+        str(ROOT / "evaluate.py"),
+        *TINY,
+        "backend=physics",
+        "policies=[water_curve]",
+        "+agents.agent.loader=torchdh.agents:load_policy",
+        f"+agents.agent.checkpoint={out / 'agent.pt'}",
+        f"hydra.run.dir={ev}",
+    ]
     proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     again = json.loads((ev / "results.json").read_text())["policies"]["agent"]["physics"]
     assert again["mae"] == pytest.approx(results["policies"]["agent"]["physics"]["mae"], rel=1e-9)
     # a finished run re-evaluated with other evaluation settings: resume=true skips the training
-    proc = _train_py(*SMALL_TRAIN, "agent=residual", f"hydra.run.dir={out}", "resume=true",
-                     "evaluation.num_seasons=2", "backend=physics")
+    proc = _train_py(
+        *SMALL_TRAIN,
+        "agent=residual",
+        f"hydra.run.dir={out}",
+        "resume=true",
+        "evaluation.num_seasons=2",
+        "backend=physics",
+    )
     assert f"resuming {out} at frame {4 * 48:,}" in proc.stdout
     redone = json.loads((out / "results.json").read_text())
     assert redone["train_seconds"] == results["train_seconds"] and redone["evaluation"]["num_seasons"] == 2
@@ -73,8 +90,17 @@ def test_train_py_writes_results_table_and_figures(tmp_path):
 
 
 def _small_cfg(*extra: str):
-    return compose_config([*TINY, "train.num_envs=2", "train.episodes=6", "agent.learning_starts=20",
-                           "agent.target_update_interval=25", *extra], config_name="train")
+    return compose_config(
+        [
+            *TINY,
+            "train.num_envs=2",
+            "train.episodes=6",
+            "agent.learning_starts=20",
+            "agent.target_update_interval=25",
+            *extra,
+        ],
+        config_name="train",
+    )
 
 
 def test_resume_continues_the_same_computation(tmp_path):
@@ -93,8 +119,10 @@ def test_resume_continues_the_same_computation(tmp_path):
     assert resumed.agent.updates == full.agent.updates
     for a, b in zip(full.agent.loss.parameters(), resumed.agent.loss.parameters()):
         assert torch.equal(a, b)
-    for a, b in zip(full.agent.loss.target_value_network_params.values(True, True),
-                    resumed.agent.loss.target_value_network_params.values(True, True)):
+    for a, b in zip(
+        full.agent.loss.target_value_network_params.values(True, True),
+        resumed.agent.loss.target_value_network_params.values(True, True),
+    ):
         assert torch.equal(a, b)
     assert resumed.agent.epsilon == full.agent.epsilon
     assert [r["reward"] for r in resumed.log] == [r["reward"] for r in full.log]
@@ -102,10 +130,22 @@ def test_resume_continues_the_same_computation(tmp_path):
 
 def test_killed_run_resumes_from_its_checkpoint(tmp_path):
     out = tmp_path / "run"
-    args = [*TINY, "train.num_envs=2", "train.episodes=12", "agent.learning_starts=20", "evaluate=false",
-            "figures=false", f"hydra.run.dir={out}"]
-    proc = subprocess.Popen([sys.executable, str(ROOT / "train.py"), *args], cwd=ROOT, env=dict(os.environ),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    args = [
+        *TINY,
+        "train.num_envs=2",
+        "train.episodes=12",
+        "agent.learning_starts=20",
+        "evaluate=false",
+        "figures=false",
+        f"hydra.run.dir={out}",
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, str(ROOT / "train.py"), *args],
+        cwd=ROOT,
+        env=dict(os.environ),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     ckpt = out / "checkpoint.pt"
     deadline = time.time() + 300
     while not ckpt.exists() and proc.poll() is None and time.time() < deadline:
@@ -115,7 +155,7 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path):
     assert ckpt.exists(), "no checkpoint was written before the kill"
     saved = torch.load(ckpt, weights_only=False)["state"]["frames"]
     assert 0 < saved < 12 * 48, "the run finished before it could be killed: make it longer"
-    done = _train_py(*args[len(TINY):], "resume=true")
+    done = _train_py(*args[len(TINY) :], "resume=true")
     assert f"resuming {out} at frame {saved:,}" in done.stdout
     summary = json.loads((out / "results.json").read_text())
     assert summary["train_frames"] == 12 * 48
@@ -128,8 +168,9 @@ def test_sweep_with_joblib_then_summarize(tmp_path):
     _train_py("-m", *SMALL_TRAIN, "seed=0,1", f"hydra.sweep.dir={sweep}")
     runs = sorted(p.parent.name for p in sweep.rglob("results.json"))
     assert runs == ["incremental-constant-multi_apartment-seed0", "incremental-constant-multi_apartment-seed1"]
-    proc = subprocess.run([sys.executable, str(ROOT / "summarize.py"), str(sweep)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "summarize.py"), str(sweep)], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((sweep / "summary.json").read_text())
     group = summary["incremental, reward=constant, building=multi_apartment"]
@@ -144,8 +185,16 @@ def test_sweep_with_joblib_then_summarize(tmp_path):
 
 def test_submitit_local_launcher_runs_the_sweep(tmp_path):
     sweep = tmp_path / "sweep"
-    _train_py("-m", "hydra/launcher=slurm_local", *SMALL_TRAIN, "train.episodes=2", "evaluate=false", "figures=false",
-              "seed=3", f"hydra.sweep.dir={sweep}")
+    _train_py(
+        "-m",
+        "hydra/launcher=slurm_local",
+        *SMALL_TRAIN,
+        "train.episodes=2",
+        "evaluate=false",
+        "figures=false",
+        "seed=3",
+        f"hydra.sweep.dir={sweep}",
+    )
     summary = json.loads((sweep / "incremental-constant-multi_apartment-seed3" / "results.json").read_text())
     assert summary["train_frames"] == 2 * 48 and summary["seed"] == 3
     assert (sweep / "incremental-constant-multi_apartment-seed3" / "agent.pt").exists()

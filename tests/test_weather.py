@@ -76,9 +76,11 @@ def test_calibration_matches_table_over_50_seeds(calibration_batch) -> None:
     for i, name in enumerate(CITY_NAMES):
         c = CITIES[name]
         got = {k: float(v[i]) for k, v in stats.items()}
-        print(f"{name:13s} To {c.mean_temp:6.2f}/{got['mean_temp']:6.2f}  std {c.std_temp:5.2f}/{got['std_temp']:5.2f}"
-              f"  maxGHI {c.mean_daily_max_ghi:4.0f}/{got['mean_daily_max_ghi']:5.0f}"
-              f"  std {c.std_daily_max_ghi:4.0f}/{got['std_daily_max_ghi']:5.0f}")
+        print(
+            f"{name:13s} To {c.mean_temp:6.2f}/{got['mean_temp']:6.2f}  std {c.std_temp:5.2f}/{got['std_temp']:5.2f}"
+            f"  maxGHI {c.mean_daily_max_ghi:4.0f}/{got['mean_daily_max_ghi']:5.0f}"
+            f"  std {c.std_daily_max_ghi:4.0f}/{got['std_daily_max_ghi']:5.0f}"
+        )
         if abs(got["mean_temp"] - c.mean_temp) > 0.3:
             failures.append(f"{name} mean To {got['mean_temp']:.2f} vs {c.mean_temp}")
         if abs(got["std_temp"] / c.std_temp - 1) > 0.10:
@@ -188,8 +190,7 @@ def test_boundary_validation() -> None:
 
 
 # ------------------------------------------------------------------------------------ EPW
-def _write_epw(path: Path, city: str, weather, start: pd.Timestamp, *, year_of=None, order=None,
-               edit=None) -> None:
+def _write_epw(path: Path, city: str, weather, start: pd.Timestamp, *, year_of=None, order=None, edit=None) -> None:
     """Write a real-format EPW file (8 header lines + 35-field hourly rows) from synthetic
     weather: row for our hour [t, t+1) is EPW hour t.hour + 1 of that date. DNI/DHI come
     from pvlib's Erbs split of the GHI."""
@@ -204,17 +205,54 @@ def _write_epw(path: Path, city: str, weather, start: pd.Timestamp, *, year_of=N
     temp = weather["outdoor_temp"][0].double().numpy()
     header = [
         f"LOCATION,{city},N/A,CHN,torchdh-test,000000,{c.latitude},{c.longitude},{c.utc_offset},{c.elevation}",
-        "DESIGN CONDITIONS,0", "TYPICAL/EXTREME PERIODS,0", "GROUND TEMPERATURES,0",
-        "HOLIDAYS/DAYLIGHT SAVINGS,No,0,0,0", "COMMENTS 1,written by tests/test_weather.py", "COMMENTS 2,",
+        "DESIGN CONDITIONS,0",
+        "TYPICAL/EXTREME PERIODS,0",
+        "GROUND TEMPERATURES,0",
+        "HOLIDAYS/DAYLIGHT SAVINGS,No,0,0,0",
+        "COMMENTS 1,written by tests/test_weather.py",
+        "COMMENTS 2,",
         f"DATA PERIODS,1,1,Data,Sunday,{hours[0].month}/{hours[0].day},{hours[-1].month}/{hours[-1].day}",
     ]
     rows = []
     for i, h in enumerate(hours):
         yr = year_of(h) if year_of else h.year
-        fields = [yr, h.month, h.day, h.hour + 1, 60, "?9?9?9?9E0?9?9?9?9?9?9?9?9?9?9?9?9?9?9?9*9*9?9?9?9",
-                  f"{temp[i]:.1f}", f"{temp[i] - 5:.1f}", 60, 101325, 9999, 9999, 9999,
-                  f"{ghi[i]:.1f}", f"{dni[i]:.1f}", f"{dhi[i]:.1f}", 999999, 999999, 999999, 9999,
-                  180, 2.0, 5, 5, 9999, 99999, 9, 999999999, 999, 0.999, 999, 99, 999, 999, 99]
+        fields = [
+            yr,
+            h.month,
+            h.day,
+            h.hour + 1,
+            60,
+            "?9?9?9?9E0?9?9?9?9?9?9?9?9?9?9?9?9?9?9?9*9*9?9?9?9",
+            f"{temp[i]:.1f}",
+            f"{temp[i] - 5:.1f}",
+            60,
+            101325,
+            9999,
+            9999,
+            9999,
+            f"{ghi[i]:.1f}",
+            f"{dni[i]:.1f}",
+            f"{dhi[i]:.1f}",
+            999999,
+            999999,
+            999999,
+            9999,
+            180,
+            2.0,
+            5,
+            5,
+            9999,
+            99999,
+            9,
+            999999999,
+            999,
+            0.999,
+            999,
+            99,
+            999,
+            999,
+            99,
+        ]
         rows.append(",".join(str(f) for f in fields))
     if order is not None:
         rows = [rows[i] for i in order]
@@ -254,8 +292,14 @@ def test_epw_season_wraps_the_year_end(tmp_path) -> None:
         w = generate_seasons(["Harbin"], [2], start="12-30", year=2019, n_hours=24 * 4, calibration_seeds=32)
     path = tmp_path / "typical.epw"
     # a typical-year file: January rows first (labelled with another year), December last
-    _write_epw(path, "Harbin", w, pd.Timestamp("2019-12-30"), year_of=lambda h: 2007 if h.month == 1 else 2019,
-               order=list(range(48, 96)) + list(range(48)))
+    _write_epw(
+        path,
+        "Harbin",
+        w,
+        pd.Timestamp("2019-12-30"),
+        year_of=lambda h: 2007 if h.month == 1 else 2019,
+        order=list(range(48, 96)) + list(range(48)),
+    )
     r = read_epw_season(path, start="12-30", n_hours=24 * 4, year=2019)
     torch.testing.assert_close(r["outdoor_temp"], w["outdoor_temp"], atol=0.051, rtol=0)
     torch.testing.assert_close(r["solar_altitude"], w["solar_altitude"], atol=1e-3, rtol=0)
@@ -272,8 +316,14 @@ def test_typical_year_file_skips_feb_29_of_a_leap_calendar(tmp_path) -> None:
     path = tmp_path / "typical_leap_february.epw"
     labels = {12: 2003, 1: 2009, 2: 2004, 3: 2010}  # months from different years, February's a leap one
     n_december = 17 * 24
-    _write_epw(path, "Harbin", w, pd.Timestamp("2018-12-15"), year_of=lambda h: labels[h.month],
-               order=list(range(n_december, SEASON_HOURS)) + list(range(n_december)))
+    _write_epw(
+        path,
+        "Harbin",
+        w,
+        pd.Timestamp("2018-12-15"),
+        year_of=lambda h: labels[h.month],
+        order=list(range(n_december, SEASON_HOURS)) + list(range(n_december)),
+    )
     for year in (None, 2003):  # None: the start row's year, 2003: Feb 2004 is a leap February
         r = read_epw_season(path, start="12-15", n_hours=SEASON_HOURS, year=year)
         torch.testing.assert_close(r["outdoor_temp"], w["outdoor_temp"], atol=0.051, rtol=0)
@@ -283,8 +333,9 @@ def test_typical_year_file_skips_feb_29_of_a_leap_calendar(tmp_path) -> None:
         # and its sun is that of 2004-03-01 (one day of the calendar, not of the file, left out)
         mar1 = (31 - 15 + 1 + 31 + 28) * 24
         when = pd.DatetimeIndex([pd.Timestamp("2004-03-01 12:30", tz="Etc/GMT-8")])
-        ref = pvlib.solarposition.get_solarposition(when, CITIES["Harbin"].latitude, CITIES["Harbin"].longitude,
-                                                    altitude=CITIES["Harbin"].elevation)
+        ref = pvlib.solarposition.get_solarposition(
+            when, CITIES["Harbin"].latitude, CITIES["Harbin"].longitude, altitude=CITIES["Harbin"].elevation
+        )
         expected = float(ref["apparent_elevation"].iloc[0])
         assert float(r["solar_altitude"][0, mar1 + 12]) == pytest.approx(expected, abs=0.01)
 
@@ -293,8 +344,13 @@ def test_epw_multi_year_file_reads_calendar_dates(tmp_path) -> None:
     w = generate_seasons(["Beijing"], [7], n_hours=48)
     path = tmp_path / "two_years.epw"
     other = generate_seasons(["Beijing"], [8], n_hours=48)
-    _write_epw(path, "Beijing", other, pd.Timestamp("2018-02-01"),
-               edit=lambda rows: rows + [r.replace("2018,", "2019,", 1) for r in _rows_of(w)])
+    _write_epw(
+        path,
+        "Beijing",
+        other,
+        pd.Timestamp("2018-02-01"),
+        edit=lambda rows: rows + [r.replace("2018,", "2019,", 1) for r in _rows_of(w)],
+    )
     first = read_epw_season(path, n_hours=48)  # year=None: the first year holding the start
     torch.testing.assert_close(first["outdoor_temp"], other["outdoor_temp"], atol=0.051, rtol=0)
     second = read_epw_season(path, n_hours=48, year=2019)
@@ -341,14 +397,20 @@ def test_epw_errors(tmp_path, epw_file) -> None:
         read_epw_season(truncated, n_hours=24)
     # malformed rows: (file name, how the rows are broken, what the error must say)
     cases = [
-        ("short_row", lambda r: [*r[:5], ",".join(r[5].split(",")[:10]), *r[6:]],
-         "line 14 has 10 fields, an EPW data row has 35"),
+        (
+            "short_row",
+            lambda r: [*r[:5], ",".join(r[5].split(",")[:10]), *r[6:]],
+            "line 14 has 10 fields, an EPW data row has 35",
+        ),
         ("text", lambda r: _set_field(r, 30, 13, "bright"), "'ghi'.*not a number"),
         ("code_ghi", lambda r: _set_field(r, 12, 13, "9999"), "'ghi'.*missing-value code.*02-01 12:00"),
         ("code_temp", lambda r: _set_field(r, 40, 6, "99.9"), "'temp_air'.*missing-value code"),
         ("nan_dhi", lambda r: _set_field(r, 3, 15, "NaN"), "'dhi'"),
-        ("cold", lambda r: _set_field(r, 7, 6, "-1e30"),
-         r"'temp_air': -1e\+30 at 2019-02-01 07:00 is outside \[-70, 70\]"),
+        (
+            "cold",
+            lambda r: _set_field(r, 7, 6, "-1e30"),
+            r"'temp_air': -1e\+30 at 2019-02-01 07:00 is outside \[-70, 70\]",
+        ),
         ("bad_date", lambda r: _set_field(r, 9, 2, "30"), "line 18: 2019-02-30 is not a date"),
     ]
     for name, edit, message in cases:

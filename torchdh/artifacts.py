@@ -4,11 +4,13 @@ An app calls :func:`prepare` once, before it builds any environment, and passes
 ``artifacts.env`` to :func:`torchdh.envs.make_env`; nothing else in the package fits anything.
 Each artifact is cached under ``<cache>/`` keyed by the hash of everything it is computed from:
 
-| artifact | cache entry | key |
-|---|---|---|
-| dataset | ``datasets/<key>/`` | ``dataset``, ``building``, ``weather`` groups (:func:`torchdh.data.dataset_key`) |
-| surrogate | ``surrogates/<key>/surrogate.pt`` | the dataset's key (or the measured file's sha256), ``surrogate``, ``init_from``, the surrogate code version |
-| baseline fit | ``baselines/<name>/<key>.json`` | the baseline's config, the env settings it runs under, ``reward``, ``weather``, ``building``, the surrogate's key when it is fitted on the surrogate, the warm-up curve it runs under, the fit code version |
+- dataset, ``datasets/<key>/``: the ``dataset``, ``building`` and ``weather`` groups
+  (:func:`torchdh.data.dataset_key`);
+- surrogate, ``surrogates/<key>/surrogate.pt``: the dataset's key (or the measured file's
+  sha256), the ``surrogate`` group, ``init_from``, the surrogate code version;
+- baseline fit, ``baselines/<name>/<key>.json``: the baseline's config, the env settings it runs
+  under, ``reward``, ``weather``, ``building``, the surrogate's key when it is fitted on the
+  surrogate, the curve it trims or warms up under, the fit code version (:func:`baseline_key`).
 """
 
 from __future__ import annotations
@@ -129,7 +131,10 @@ def _surrogate(cfg: Any, progress: bool) -> Path:
     """The dataset (simulated data), then the surrogate fitted on it: the checkpoint's path."""
     from torchdh.surrogate.api import load_or_fit_surrogate, surrogate_dir
 
-    if not (surrogate_dir(cfg) / "surrogate.pt").exists() and str(cfg.get("data", {}).get("kind", "simulated")) == "simulated":
+    if (
+        not (surrogate_dir(cfg) / "surrogate.pt").exists()
+        and str(cfg.get("data", {}).get("kind", "simulated")) == "simulated"
+    ):
         from torchdh.data import load_or_build
 
         load_or_build(cfg, progress=progress)
@@ -164,10 +169,13 @@ def prepare(
     records: dict[str, dict[str, Any]] = {}
     if str(cfg.env.baseline_curve) == "fitted" or baselines:
         records["water_curve"] = load_or_fit_baseline(cfg, "water_curve", env, show)
-        env = EnvArtifacts(surrogate=surrogate_path,
-                           water_curve=(float(records["water_curve"]["alpha"]), float(records["water_curve"]["beta"])))
+        env = EnvArtifacts(
+            surrogate=surrogate_path,
+            water_curve=(float(records["water_curve"]["alpha"]), float(records["water_curve"]["beta"])),
+        )
     for name in baselines:
         if name not in records:
             records[name] = load_or_fit_baseline(cfg, name, env, show)
-    return Artifacts(env=env, surrogate_path=surrogate_path,
-                     baselines={n: records[n] for n in baselines if n in records} | records)
+    return Artifacts(
+        env=env, surrogate_path=surrogate_path, baselines={n: records[n] for n in baselines if n in records} | records
+    )

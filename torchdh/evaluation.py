@@ -161,8 +161,9 @@ def _series(rollout: Any) -> dict[str, torch.Tensor]:
     }
 
 
-def _policy_runs(cfg: Any, artifacts: Artifacts, backend: str, baselines: list[str],
-                 agents: Mapping[str, AgentSpec]) -> list[tuple[str, Any, Any]]:
+def _policy_runs(
+    cfg: Any, artifacts: Artifacts, backend: str, baselines: list[str], agents: Mapping[str, AgentSpec]
+) -> list[tuple[str, Any, Any]]:
     """``(name, env, policy)`` for every baseline and agent on ``backend``."""
     runs: list[tuple[str, Any, Any]] = []
     for name in baselines:
@@ -229,7 +230,8 @@ def run_evaluation(
             results["per_season"].setdefault(name, {})[backend] = {k: v.reshape(-1).tolist() for k, v in row.items()}
             if bool(cfg.get("progress", True)):
                 r = results["policies"][name][backend]
-                print(f"[{backend}] {name}: MAE {r['mae']:.3f} C, std {r['std']:.3f} C, "
-                      f"energy {r['energy_kwh']:.0f} kWh ({r['energy_gain_pct']:+.2f} %), {seconds:.1f} s")
+                print(
+                    f"[{backend}] {name}: MAE {r['mae']:.3f} C, std {r['std']:.3f} C, "
+                    f"energy {r['energy_kwh']:.0f} kWh ({r['energy_gain_pct']:+.2f} %), {seconds:.1f} s"
+                )
     return results
-

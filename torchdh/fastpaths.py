@@ -46,11 +46,21 @@ def _private_adam(optimizer: torch.optim.Adam, params: Sequence[torch.Tensor]) -
     state = optimizer.state
     max_exp_avg_sqs = [state[p]["max_exp_avg_sq"] for p in params] if group["amsgrad"] else []
     _adam_functional()(
-        list(params), [p.grad for p in params], [state[p]["exp_avg"] for p in params],
-        [state[p]["exp_avg_sq"] for p in params], max_exp_avg_sqs,
-        [state[p]["step"] for p in params], foreach=False, fused=bool(group.get("fused")), amsgrad=group["amsgrad"],
-        beta1=group["betas"][0], beta2=group["betas"][1], lr=group["lr"], weight_decay=group["weight_decay"],
-        eps=group["eps"], maximize=group["maximize"],
+        list(params),
+        [p.grad for p in params],
+        [state[p]["exp_avg"] for p in params],
+        [state[p]["exp_avg_sq"] for p in params],
+        max_exp_avg_sqs,
+        [state[p]["step"] for p in params],
+        foreach=False,
+        fused=bool(group.get("fused")),
+        amsgrad=group["amsgrad"],
+        beta1=group["betas"][0],
+        beta2=group["betas"][1],
+        lr=group["lr"],
+        weight_decay=group["weight_decay"],
+        eps=group["eps"],
+        maximize=group["maximize"],
     )
 
 
@@ -81,8 +91,7 @@ def adam_step(optimizer: torch.optim.Adam, params: Sequence[torch.Tensor]) -> No
     several parameter groups, or when the private call is unavailable.
     """
     state = optimizer.state
-    if (len(optimizer.param_groups) != 1 or not _fast("adam", _probe_adam)
-            or any(p not in state for p in params)):
+    if len(optimizer.param_groups) != 1 or not _fast("adam", _probe_adam) or any(p not in state for p in params):
         optimizer.step()
         return
     _private_adam(optimizer, params)
@@ -119,8 +128,14 @@ def clip_grad_norm_(params: Sequence[torch.Tensor], max_norm: float) -> None:
 
 
 # ----------------------------------------------------------------------------- LSTM cell
-def public_lstm_cell(x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor], w_ih: torch.Tensor,
-                     w_hh: torch.Tensor, b_ih: torch.Tensor, b_hh: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def public_lstm_cell(
+    x: torch.Tensor,
+    state: tuple[torch.Tensor, torch.Tensor],
+    w_ih: torch.Tensor,
+    w_hh: torch.Tensor,
+    b_ih: torch.Tensor,
+    b_hh: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """One LSTM cell step in public ops (PyTorch's gate order i, f, g, o); ``x`` [B, in], ``h``/``c`` [B, hidden]."""
     h, c = state
     gates = torch.nn.functional.linear(x, w_ih, b_ih) + torch.nn.functional.linear(h, w_hh, b_hh)
@@ -136,15 +151,25 @@ def _private_lstm_cell(x, state, w_ih, w_hh, b_ih, b_hh):
 def _probe_lstm_cell() -> bool:
     g = torch.Generator().manual_seed(0)
     x, h, c = (torch.randn(2, n, generator=g) for n in (3, 4, 4))
-    weights = (torch.randn(16, 3, generator=g), torch.randn(16, 4, generator=g), torch.randn(16, generator=g),
-               torch.randn(16, generator=g))
+    weights = (
+        torch.randn(16, 3, generator=g),
+        torch.randn(16, 4, generator=g),
+        torch.randn(16, generator=g),
+        torch.randn(16, generator=g),
+    )
     fast = _private_lstm_cell(x, (h, c), *weights)
     ref = public_lstm_cell(x, (h, c), *weights)
     return all(torch.allclose(a, b, rtol=1e-5, atol=1e-6) for a, b in zip(fast, ref))
 
 
-def lstm_cell(x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor], w_ih: torch.Tensor, w_hh: torch.Tensor,
-              b_ih: torch.Tensor, b_hh: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def lstm_cell(
+    x: torch.Tensor,
+    state: tuple[torch.Tensor, torch.Tensor],
+    w_ih: torch.Tensor,
+    w_hh: torch.Tensor,
+    b_ih: torch.Tensor,
+    b_hh: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """One LSTM cell step ``(h', c')``: the fused cell ``nn.LSTM`` runs, or :func:`public_lstm_cell`."""
     if _fast("lstm_cell", _probe_lstm_cell):
         return _private_lstm_cell(x, state, w_ih, w_hh, b_ih, b_hh)
@@ -168,8 +193,12 @@ def _fast(name: str, probe: Callable[[], bool]) -> bool:
     except (AttributeError, TypeError, RuntimeError, KeyError) as err:  # missing symbol / changed signature
         ok, reason = False, f"{type(err).__name__}: {err}"
     if not ok:
-        warnings.warn(f"torchdh.fastpaths: the private fast path {name!r} is unavailable ({reason}); "
-                      "using the public call (slower, same result)", RuntimeWarning, stacklevel=3)
+        warnings.warn(
+            f"torchdh.fastpaths: the private fast path {name!r} is unavailable ({reason}); "
+            "using the public call (slower, same result)",
+            RuntimeWarning,
+            stacklevel=3,
+        )
     return ok
 
 

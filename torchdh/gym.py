@@ -14,10 +14,11 @@ steps, the last one ``truncated``). Observation: the flattened 24-hour history
 The TorchRL environment underneath has batch size 1; the config is composed from
 ``conf/train.yaml`` with ``overrides``, and the artifacts it needs (the surrogate for
 ``env.backend=surrogate``, the fitted water curve) are prepared on construction, as an app
-would (:func:`torchdh.artifacts.prepare`), unless ``artifacts`` are given. For speed a step calls the same transform chain
-and base-env step that ``TransformedEnv.step`` calls (``transform.inv`` -> ``base_env._step``
--> ``transform._step``) without the generic TorchRL bookkeeping around them (spec checks,
-``step_mdp``); ``fast=False`` goes through ``env.step`` instead (a test checks both agree).
+would (:func:`torchdh.artifacts.prepare`), unless ``artifacts`` are given. For speed a step
+calls the same transform chain and base-env step that ``TransformedEnv.step`` calls
+(``transform.inv`` -> ``base_env._step`` -> ``transform._step``) without the generic TorchRL
+bookkeeping around them (spec checks, ``step_mdp``); ``fast=False`` goes through ``env.step``
+instead (a test checks both agree).
 """
 
 from __future__ import annotations
@@ -49,15 +50,18 @@ class DistrictHeatingGymEnv(gymnasium.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, overrides: Sequence[str] = (), cfg: Any = None, artifacts: EnvArtifacts | None = None,
-                 fast: bool = True):
+    def __init__(
+        self, overrides: Sequence[str] = (), cfg: Any = None, artifacts: EnvArtifacts | None = None, fast: bool = True
+    ):
         super().__init__()
         torch.set_num_threads(1)
         self.cfg = cfg if cfg is not None else compose_config(overrides, config_name="train")
         mode = resolve_action_mode(self.cfg)
         if mode == "absolute":
-            raise ValueError("the Gymnasium adapter exposes the discrete agent actions: compose an agent "
-                             "(agent=incremental or agent=residual)")
+            raise ValueError(
+                "the Gymnasium adapter exposes the discrete agent actions: compose an agent "
+                "(agent=incremental or agent=residual)"
+            )
         if artifacts is None:
             artifacts = prepare(self.cfg, backends=[str(self.cfg.env.backend)]).env
         self.env = make_env(self.cfg, artifacts, batch_size=1)

@@ -60,9 +60,7 @@ def energy_kwh(rollout: TensorDictBase, mass_flow: float | torch.Tensor) -> torc
     return watts_hours * (constants.STEP_SECONDS / 3600.0) / 1000.0
 
 
-def energy_gain_pct(
-    energy: float | torch.Tensor, baseline_energy: float | torch.Tensor
-) -> torch.Tensor:
+def energy_gain_pct(energy: float | torch.Tensor, baseline_energy: float | torch.Tensor) -> torch.Tensor:
     """Energy saved vs the baseline water curve, % of the baseline's energy (positive = saves)."""
     energy = torch.as_tensor(energy, dtype=torch.float64)
     baseline_energy = torch.as_tensor(baseline_energy, dtype=torch.float64)
@@ -85,9 +83,7 @@ def co2_saved_g_m2(gain_pct: float | torch.Tensor) -> torch.Tensor:
     )
 
 
-def thermal_discomfort_kh(
-    rollout: TensorDictBase, below: float = 1.0, above: float = 1.0
-) -> torch.Tensor:
+def thermal_discomfort_kh(rollout: TensorDictBase, below: float = 1.0, above: float = 1.0) -> torch.Tensor:
     """Thermal discomfort, K h per zone, shape [*B] (as BOPTEST's ``tdis_tot`` reports it).
 
     Each zone (occupied apartment) accumulates, hour by hour, how far its temperature lies

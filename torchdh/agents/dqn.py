@@ -44,13 +44,18 @@ _DISTANCES = {"l2": F.mse_loss, "l1": F.l1_loss, "smooth_l1": F.smooth_l1_loss}
 LOSS_IMPLS = ("lean", "torchrl")
 
 
-def make_q_network(obs_dim: int, n_actions: int, num_cells: tuple[int, ...] = (64, 64),
-                   activation: str = "relu") -> MLP:
+def make_q_network(
+    obs_dim: int, n_actions: int, num_cells: tuple[int, ...] = (64, 64), activation: str = "relu"
+) -> MLP:
     """MLP ``obs_dim -> num_cells -> n_actions`` (action values, one per discrete action)."""
     if activation not in ACTIVATIONS:
         raise ValueError(f"agent.network.activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
-    return MLP(in_features=int(obs_dim), out_features=int(n_actions), num_cells=[int(c) for c in num_cells],
-               activation_class=ACTIVATIONS[activation])
+    return MLP(
+        in_features=int(obs_dim),
+        out_features=int(n_actions),
+        num_cells=[int(c) for c in num_cells],
+        activation_class=ACTIVATIONS[activation],
+    )
 
 
 @dataclass
@@ -79,11 +84,16 @@ class DQNAgent:
         actor = QValueActor(mlp, in_keys=["observation"], spec=spec)
         expl_cfg = agent_cfg["exploration"]
         anneal = max(1, int(round(float(expl_cfg["fraction"]) * total_frames)))
-        exploration = EGreedyModule(spec, eps_init=float(expl_cfg["eps_init"]), eps_end=float(expl_cfg["eps_end"]),
-                                    annealing_num_steps=anneal)
+        exploration = EGreedyModule(
+            spec, eps_init=float(expl_cfg["eps_init"]), eps_end=float(expl_cfg["eps_end"]), annealing_num_steps=anneal
+        )
         policy = TensorDictSequential(actor, exploration)
-        loss = DQNLoss(actor, loss_function=str(agent_cfg["loss_function"]), delay_value=True,
-                       double_dqn=bool(agent_cfg["double_dqn"]))
+        loss = DQNLoss(
+            actor,
+            loss_function=str(agent_cfg["loss_function"]),
+            delay_value=True,
+            double_dqn=bool(agent_cfg["double_dqn"]),
+        )
         loss.make_value_estimator(ValueEstimators.TD0, gamma=float(agent_cfg["gamma"]))
         interval = int(agent_cfg["target_update_interval"])
         if interval < 1:
@@ -97,12 +107,23 @@ class DQNAgent:
         if impl not in LOSS_IMPLS:
             raise ValueError(f"agent.loss_impl must be one of {LOSS_IMPLS}, got {impl!r}")
         if str(agent_cfg["loss_function"]) not in _DISTANCES:
-            raise ValueError(f"agent.loss_function must be one of {sorted(_DISTANCES)}, "
-                             f"got {agent_cfg['loss_function']!r}")
+            raise ValueError(
+                f"agent.loss_function must be one of {sorted(_DISTANCES)}, got {agent_cfg['loss_function']!r}"
+            )
         grad_clip = None if clip in (None, 0) else float(clip)
-        agent = cls(actor, exploration, policy, loss, target_updater, optimizer, grad_clip,
-                    gamma=float(agent_cfg["gamma"]), loss_impl=impl, activation=str(net_cfg["activation"]),
-                    target_update_interval=interval)
+        agent = cls(
+            actor,
+            exploration,
+            policy,
+            loss,
+            target_updater,
+            optimizer,
+            grad_clip,
+            gamma=float(agent_cfg["gamma"]),
+            loss_impl=impl,
+            activation=str(net_cfg["activation"]),
+            target_update_interval=interval,
+        )
         agent._bind_parameters()
         return agent
 
@@ -124,8 +145,14 @@ class DQNAgent:
                 x = self._act(x)
         return x
 
-    def lean_loss(self, observation: torch.Tensor, action: torch.Tensor, reward: torch.Tensor,
-                  next_observation: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
+    def lean_loss(
+        self,
+        observation: torch.Tensor,
+        action: torch.Tensor,
+        reward: torch.Tensor,
+        next_observation: torch.Tensor,
+        terminated: torch.Tensor,
+    ) -> torch.Tensor:
         """DQNLoss's loss (TD(0) target from the target network) on plain tensors.
 
         ``observation``/``next_observation`` [n, obs_dim], ``action`` [n, 1] int64 index,
@@ -200,4 +227,3 @@ def _td_to_tensors(td: TensorDictBase) -> tuple[torch.Tensor, ...]:
     nxt = td["next"]
     index = td["action"].argmax(-1, keepdim=True)  # one-hot -> index
     return td["observation"], index, nxt["reward"], nxt["observation"], nxt["terminated"]
-

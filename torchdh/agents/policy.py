@@ -72,8 +72,9 @@ def load_policy(path: str | os.PathLike, env: Any = None, cfg: Any = None) -> QV
     ``ValueError`` otherwise. ``cfg`` is accepted for evaluate.py's loader protocol and unused.
     """
     blob = load_agent_file(path)
-    mlp = make_q_network(blob["obs_dim"], blob["n_actions"], tuple(blob["network"]["num_cells"]),
-                         str(blob["network"]["activation"]))
+    mlp = make_q_network(
+        blob["obs_dim"], blob["n_actions"], tuple(blob["network"]["num_cells"]), str(blob["network"]["activation"])
+    )
     actor = QValueActor(mlp, in_keys=["observation"], spec=OneHot(blob["n_actions"]))
     actor.load_state_dict(blob["actor"])
     actor.eval()

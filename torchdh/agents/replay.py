@@ -70,14 +70,14 @@ class FrameReplayBuffer:
         # one frame store, so that a sample is one gather: frame ring | next-frame ring | prefixes
         self._frames = torch.zeros(2 * C + self.n_slots * H, Fd, dtype=frame_dtype)
         self.frame = self._frames[:C]
-        self.next_frame = self._frames[C:2 * C]
+        self.next_frame = self._frames[C : 2 * C]
         self.action = torch.zeros(C, dtype=torch.uint8)
         self.reward = torch.zeros(C, dtype=torch.float32)
         self.done = torch.zeros(C, dtype=torch.bool)
         self.terminated = torch.zeros(C, dtype=torch.bool)
         self.step = torch.zeros(C, dtype=torch.int32)
         self.slot = torch.zeros(C, dtype=torch.int32)
-        self.prefix = self._frames[2 * C:].view(self.n_slots, H, Fd)
+        self.prefix = self._frames[2 * C :].view(self.n_slots, H, Fd)
         self.env_slot = torch.full((self.n_envs,), -1, dtype=torch.int64)  # slot of each env's episode
         self.written = 0  # transitions ever written (the ring's write head is written % capacity)
         self.episodes = 0  # episodes ever started (slot = episodes % n_slots)
@@ -122,8 +122,8 @@ class FrameReplayBuffer:
             if (self.env_slot < 0).any():
                 raise ValueError("the first transition of every environment must be an episode start (step 0)")
             pos = (self.written + torch.arange(B)) % self.capacity
-            self.frame[pos] = obs[:, t, W - Fd:].to(self.frame_dtype)
-            self.next_frame[pos] = data["next", "observation"][:, t, W - Fd:].to(self.frame_dtype)
+            self.frame[pos] = obs[:, t, W - Fd :].to(self.frame_dtype)
+            self.next_frame[pos] = data["next", "observation"][:, t, W - Fd :].to(self.frame_dtype)
             self.action[pos] = data["action"][:, t].argmax(-1).to(torch.uint8)
             self.reward[pos] = data["next", "reward"][:, t].reshape(B)
             self.done[pos] = data["next", "done"][:, t].reshape(B)
@@ -174,7 +174,7 @@ class FrameReplayBuffer:
         if frames.dtype != torch.float32:
             frames = frames.to(torch.float32)
         return (
-            frames[:, :H + 1].reshape(n, -1),
+            frames[:, : H + 1].reshape(n, -1),
             self.action[i].to(torch.int64).unsqueeze(-1),
             self.reward[i].unsqueeze(-1),
             frames[:, 1:].reshape(n, -1),
@@ -211,8 +211,14 @@ class FrameReplayBuffer:
         """The filled part of the storage, the counters and the sampling RNG."""
         n = len(self)
         return {
-            "config": {"capacity": self.capacity, "n_envs": self.n_envs, "frame_dim": self.frame_dim,
-                       "history": self.history, "n_actions": self.n_actions, "n_slots": self.n_slots},
+            "config": {
+                "capacity": self.capacity,
+                "n_envs": self.n_envs,
+                "frame_dim": self.frame_dim,
+                "history": self.history,
+                "n_actions": self.n_actions,
+                "n_slots": self.n_slots,
+            },
             "written": self.written,
             "episodes": self.episodes,
             "env_slot": self.env_slot.clone(),
@@ -222,8 +228,14 @@ class FrameReplayBuffer:
         }
 
     def load_state_dict(self, state: dict) -> None:
-        mine = {"capacity": self.capacity, "n_envs": self.n_envs, "frame_dim": self.frame_dim,
-                "history": self.history, "n_actions": self.n_actions, "n_slots": self.n_slots}
+        mine = {
+            "capacity": self.capacity,
+            "n_envs": self.n_envs,
+            "frame_dim": self.frame_dim,
+            "history": self.history,
+            "n_actions": self.n_actions,
+            "n_slots": self.n_slots,
+        }
         if state["config"] != mine:
             raise ValueError(f"replay buffer checkpoint is for {state['config']}, this buffer is {mine}")
         self.written = int(state["written"])

@@ -47,8 +47,17 @@ from torchdh.agents.replay import FrameReplayBuffer
 from torchdh.envs import EnvArtifacts
 from torchdh.utils.io import atomic_torch_save, atomic_write_text, to_plain
 
-__all__ = ["TrainResult", "train", "history_shape", "make_train_env", "make_logger", "CHECKPOINT", "AGENT_FILE",
-           "LOG_FILE", "LOG_COLUMNS"]
+__all__ = [
+    "TrainResult",
+    "train",
+    "history_shape",
+    "make_train_env",
+    "make_logger",
+    "CHECKPOINT",
+    "AGENT_FILE",
+    "LOG_FILE",
+    "LOG_COLUMNS",
+]
 
 CHECKPOINT = "checkpoint.pt"
 AGENT_FILE = "agent.pt"
@@ -119,8 +128,9 @@ def make_train_env(cfg: Any, artifacts: EnvArtifacts, seed: int | None = None) -
 
 
 # ----------------------------------------------------------------------------- logging
-def make_logger(logger_cfg: Mapping[str, Any] | None, run_dir: str | os.PathLike,
-                saved_state: Mapping[str, Any] | None = None) -> Any:
+def make_logger(
+    logger_cfg: Mapping[str, Any] | None, run_dir: str | os.PathLike, saved_state: Mapping[str, Any] | None = None
+) -> Any:
     """The ``torchrl.record.loggers`` logger that ``cfg.logger`` (conf/logger/*.yaml) selects, or
     None without a ``logger`` node. ``saved_state`` (a checkpoint's ``logger.state_dict()``)
     continues the same run: CSV files cut back to the checkpoint, the same W&B run."""
@@ -131,8 +141,10 @@ def make_logger(logger_cfg: Mapping[str, Any] | None, run_dir: str | os.PathLike
         raise ValueError(f"logger.backend must be one of {sorted(LOGGER_PACKAGES)}, got {backend!r}")
     package = LOGGER_PACKAGES[backend]
     if package is not None and importlib.util.find_spec(package) is None:
-        raise ModuleNotFoundError(f"logger={backend} needs the {package!r} package, which is not installed: "
-                                  f"pip install {package} (or train with the default logger=csv)")
+        raise ModuleNotFoundError(
+            f"logger={backend} needs the {package!r} package, which is not installed: "
+            f"pip install {package} (or train with the default logger=csv)"
+        )
     run_dir = Path(run_dir)
     exp_name = str(logger_cfg["exp_name"])
     log_dir = str(run_dir / str(logger_cfg["log_dir"]))
@@ -148,8 +160,13 @@ def make_logger(logger_cfg: Mapping[str, Any] | None, run_dir: str | os.PathLike
         from torchrl.record.loggers import WandbLogger
 
         resume = {} if saved_state is None else {"id": saved_state.get("local", {}).get("id"), "resume": "must"}
-        logger = WandbLogger(exp_name, save_dir=log_dir, project=logger_cfg.get("project"),
-                             offline=bool(logger_cfg.get("offline", False)), **resume)
+        logger = WandbLogger(
+            exp_name,
+            save_dir=log_dir,
+            project=logger_cfg.get("project"),
+            offline=bool(logger_cfg.get("offline", False)),
+            **resume,
+        )
     else:
         from torchrl.record.loggers import MLFlowLogger
 
@@ -193,9 +210,14 @@ class _TrainLog:
             return
         last = rows[-1]
         rewards = torch.tensor([r["reward"] for r in rows])
-        metrics = {"train/reward_mean": float(rewards.mean()), "train/reward_min": float(rewards.min()),
-                   "train/reward_max": float(rewards.max()), "train/epsilon": last["epsilon"],
-                   "train/frames_per_second": last["frames_per_second"], "train/episodes": last["episode"]}
+        metrics = {
+            "train/reward_mean": float(rewards.mean()),
+            "train/reward_min": float(rewards.min()),
+            "train/reward_max": float(rewards.max()),
+            "train/epsilon": last["epsilon"],
+            "train/frames_per_second": last["frames_per_second"],
+            "train/episodes": last["episode"],
+        }
         if math.isfinite(last["loss"]):
             metrics["train/loss"] = last["loss"]
         self.logger.log_metrics(metrics, step=int(last["frames"]))
@@ -225,8 +247,15 @@ class _Plan:
         if episode_steps % steps_per_batch:
             raise ValueError(f"train.steps_per_batch={steps_per_batch} must divide the episode's {episode_steps} steps")
         H, F = history_shape(env)
-        return cls(num_envs, steps_per_batch, episode_steps, math.ceil(int(cfg.train.episodes) / num_envs), H, F,
-                   int(env.full_action_spec["action"].shape[-1]))
+        return cls(
+            num_envs,
+            steps_per_batch,
+            episode_steps,
+            math.ceil(int(cfg.train.episodes) / num_envs),
+            H,
+            F,
+            int(env.full_action_spec["action"].shape[-1]),
+        )
 
     @property
     def total_frames(self) -> int:
@@ -242,8 +271,14 @@ def _build_learner(cfg: Any, plan: _Plan, seed: int) -> tuple[DQNAgent, FrameRep
     agent = DQNAgent.build(acfg, plan.obs_dim, plan.n_actions, plan.total_frames)
     capacity = min(int(acfg.buffer_size), plan.total_frames)  # never more than the run can fill
     replay = FrameReplayBuffer(
-        capacity, n_envs=plan.num_envs, frame_dim=plan.frame_dim, history=plan.history, n_actions=plan.n_actions,
-        min_episode_steps=plan.episode_steps, frame_dtype=getattr(torch, str(acfg["replay_dtype"])), seed=seed,
+        capacity,
+        n_envs=plan.num_envs,
+        frame_dim=plan.frame_dim,
+        history=plan.history,
+        n_actions=plan.n_actions,
+        min_episode_steps=plan.episode_steps,
+        frame_dtype=getattr(torch, str(acfg["replay_dtype"])),
+        seed=seed,
     )
     return agent, replay
 
@@ -252,8 +287,9 @@ def _env_rng(env: Any) -> torch.Generator | None:
     return getattr(env.base_env, "season_generator", None)
 
 
-def _restore(ckpt_path: Path, resume: bool, plan: _Plan, agent: DQNAgent, replay: FrameReplayBuffer,
-             env: Any) -> dict[str, Any]:
+def _restore(
+    ckpt_path: Path, resume: bool, plan: _Plan, agent: DQNAgent, replay: FrameReplayBuffer, env: Any
+) -> dict[str, Any]:
     """The training state: a fresh one, or the checkpoint's (agent, replay and env RNG restored in place)."""
     fresh = {"frames": 0, "round": 0, "seconds": 0.0, "log": [], "env_rng": None}
     if not resume:
@@ -263,15 +299,18 @@ def _restore(ckpt_path: Path, resume: bool, plan: _Plan, agent: DQNAgent, replay
         return fresh
     ckpt = torch.load(ckpt_path, weights_only=False)
     if ckpt["total_frames"] != plan.total_frames:
-        raise ValueError(f"{ckpt_path} is for a run of {ckpt['total_frames']} frames, this config has "
-                         f"{plan.total_frames}: resume with the same config")
+        raise ValueError(
+            f"{ckpt_path} is for a run of {ckpt['total_frames']} frames, this config has "
+            f"{plan.total_frames}: resume with the same config"
+        )
     agent.load_state_dict(ckpt["agent"])
     replay.load_state_dict(ckpt["replay"])
     state = ckpt["state"]
     if state["env_rng"] is not None and _env_rng(env) is not None:
         _env_rng(env).set_state(state["env_rng"])
-    print(f"resuming {ckpt_path.parent} at frame {state['frames']:,} (round {state['round']}/{plan.rounds})",
-          flush=True)
+    print(
+        f"resuming {ckpt_path.parent} at frame {state['frames']:,} (round {state['round']}/{plan.rounds})", flush=True
+    )
     return state
 
 
@@ -281,20 +320,38 @@ def _learn(agent: DQNAgent, replay: FrameReplayBuffer, n_updates: int, batch_siz
         parts = [t.split(batch_size) for t in replay.sample_tensors(n_updates * batch_size)[:5]]
         return [agent.update(tuple(p[u] for p in parts)) for u in range(n_updates)]
     sample = replay.sample(n_updates * batch_size)
-    return [agent.update(sample[u * batch_size:(u + 1) * batch_size]) for u in range(n_updates)]
+    return [agent.update(sample[u * batch_size : (u + 1) * batch_size]) for u in range(n_updates)]
 
 
-def _save_checkpoint(path: Path, cfg: Any, plan: _Plan, agent: DQNAgent, replay: FrameReplayBuffer,
-                     state: Mapping[str, Any]) -> None:
-    atomic_torch_save({"agent": agent.state_dict(), "replay": replay.state_dict(), "state": dict(state),
-                       "total_frames": plan.total_frames, "config": OmegaConf.to_container(cfg, resolve=False)}, path)
+def _save_checkpoint(
+    path: Path, cfg: Any, plan: _Plan, agent: DQNAgent, replay: FrameReplayBuffer, state: Mapping[str, Any]
+) -> None:
+    atomic_torch_save(
+        {
+            "agent": agent.state_dict(),
+            "replay": replay.state_dict(),
+            "state": dict(state),
+            "total_frames": plan.total_frames,
+            "config": OmegaConf.to_container(cfg, resolve=False),
+        },
+        path,
+    )
 
 
 class _Session:
     """One training session's loop body: store and learn from each batch, close each round."""
 
-    def __init__(self, cfg: Any, plan: _Plan, agent: DQNAgent, replay: FrameReplayBuffer, log: _TrainLog,
-                 state: dict[str, Any], ckpt_path: Path, max_rounds: int | None):
+    def __init__(
+        self,
+        cfg: Any,
+        plan: _Plan,
+        agent: DQNAgent,
+        replay: FrameReplayBuffer,
+        log: _TrainLog,
+        state: dict[str, Any],
+        ckpt_path: Path,
+        max_rounds: int | None,
+    ):
         self.cfg, self.plan, self.agent, self.replay, self.log = cfg, plan, agent, replay, log
         self.state, self.ckpt_path, self.max_rounds = state, ckpt_path, max_rounds
         self.batch_size, self.learning_starts = int(cfg.agent.batch_size), int(cfg.agent.learning_starts)
@@ -339,29 +396,55 @@ class _Session:
         elapsed = self.elapsed()
         fps = (self.frames - self.round_frames0) / max(now - self.round_start, 1e-9)
         first_episode = (state["round"] - 1) * plan.num_envs
-        self.log.add_round([
-            {"episode": first_episode + b + 1, "round": state["round"], "frames": self.frames, "reward": float(r),
-             "loss": loss, "epsilon": self.agent.epsilon, "frames_per_second": fps, "elapsed_s": elapsed}
-            for b, r in enumerate(returns.tolist())
-        ])
-        self.postfix = {"episode": first_episode + plan.num_envs, "reward": f"{returns.mean():.0f}",
-                        "eps": f"{self.agent.epsilon:.2f}", "loss": f"{loss:.3g}"}
+        self.log.add_round(
+            [
+                {
+                    "episode": first_episode + b + 1,
+                    "round": state["round"],
+                    "frames": self.frames,
+                    "reward": float(r),
+                    "loss": loss,
+                    "epsilon": self.agent.epsilon,
+                    "frames_per_second": fps,
+                    "elapsed_s": elapsed,
+                }
+                for b, r in enumerate(returns.tolist())
+            ]
+        )
+        self.postfix = {
+            "episode": first_episode + plan.num_envs,
+            "reward": f"{returns.mean():.0f}",
+            "eps": f"{self.agent.epsilon:.2f}",
+            "loss": f"{loss:.3g}",
+        }
         self.losses = []
         self.round_start, self.round_frames0 = now, self.frames
         last = self.frames >= plan.total_frames
         stop = self.max_rounds is not None and self.rounds >= self.max_rounds
         if last or stop or state["round"] % self.checkpoint_every == 0:
             logger = self.log.logger
-            state.update(frames=self.frames, seconds=elapsed, log=self.log.rows, env_rng=env_rng_state,
-                         torch_rng=torch.get_rng_state(),
-                         logger=None if logger is None else copy.deepcopy(logger.state_dict()))
+            state.update(
+                frames=self.frames,
+                seconds=elapsed,
+                log=self.log.rows,
+                env_rng=env_rng_state,
+                torch_rng=torch.get_rng_state(),
+                logger=None if logger is None else copy.deepcopy(logger.state_dict()),
+            )
             _save_checkpoint(self.ckpt_path, self.cfg, plan, self.agent, self.replay, state)
         return stop and not last
 
 
 # ----------------------------------------------------------------------------- the loop
-def train(cfg: Any, run_dir: str | os.PathLike, artifacts: EnvArtifacts, *, resume: bool = False,
-          progress: bool = True, max_rounds: int | None = None) -> TrainResult:
+def train(
+    cfg: Any,
+    run_dir: str | os.PathLike,
+    artifacts: EnvArtifacts,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    max_rounds: int | None = None,
+) -> TrainResult:
     """Train a DQN agent from the composed ``cfg`` (conf/train.yaml) in ``run_dir``.
 
     Args:
@@ -390,14 +473,26 @@ def train(cfg: Any, run_dir: str | os.PathLike, artifacts: EnvArtifacts, *, resu
     remaining = plan.total_frames - state["frames"]
     if remaining <= 0:
         return result(state["frames"], state["seconds"], True)
-    collector = Collector(env, agent.policy, frames_per_batch=plan.num_envs * plan.steps_per_batch,
-                          total_frames=remaining, device="cpu", storing_device="cpu",
-                          auto_register_policy_transforms=False)
+    collector = Collector(
+        env,
+        agent.policy,
+        frames_per_batch=plan.num_envs * plan.steps_per_batch,
+        total_frames=remaining,
+        device="cpu",
+        storing_device="cpu",
+        auto_register_policy_transforms=False,
+    )
     if "torch_rng" in state:  # after the collector's reset: the same draws as the uninterrupted run
         torch.set_rng_state(state["torch_rng"])
     session = _Session(cfg, plan, agent, replay, log, state, ckpt_path, max_rounds)
-    bar = tqdm(total=plan.total_frames, initial=session.frames, unit="frame", disable=not progress, desc="train",
-               smoothing=0.05)
+    bar = tqdm(
+        total=plan.total_frames,
+        initial=session.frames,
+        unit="frame",
+        disable=not progress,
+        desc="train",
+        smoothing=0.05,
+    )
     env_rng = _env_rng(env)
     rng_before = env_rng.get_state() if env_rng is not None else None  # the season RNG before each batch
     for data in collector:

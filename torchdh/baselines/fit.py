@@ -76,13 +76,13 @@ def _swarm_env(
 def episode_cost(env: TransformedEnv, policy: Any) -> torch.Tensor:
     """``sum_t -r_t`` over one episode of every row, [B] (K h summed over rooms)."""
     with torch.no_grad():
-        rollout = env.rollout(
-            env.base_env.control_hours, policy, break_when_any_done=False, auto_reset=True
-        )
+        rollout = env.rollout(env.base_env.control_hours, policy, break_when_any_done=False, auto_reset=True)
     return -rollout["next", "reward"].sum(dim=(-2, -1)).double()
 
 
-def _result(name: str, params: dict[str, float], pso: PSOResult, bcfg: Any, seconds: float, n_rooms: int, hours: int) -> dict[str, Any]:
+def _result(
+    name: str, params: dict[str, float], pso: PSOResult, bcfg: Any, seconds: float, n_rooms: int, hours: int
+) -> dict[str, Any]:
     return {
         "name": name,
         **params,
@@ -133,8 +133,15 @@ def fit_water_curve(cfg: Any, artifacts: EnvArtifacts, progress: bool = True) ->
 
     start = time.perf_counter()
     init = bcfg.get("initial", None)
-    pso = particle_swarm(cost_fn, lower, upper, initial=None if init is None else torch.tensor([to_plain(init)]),
-                         progress=progress, desc="PSO water curve", **kw)
+    pso = particle_swarm(
+        cost_fn,
+        lower,
+        upper,
+        initial=None if init is None else torch.tensor([to_plain(init)]),
+        progress=progress,
+        desc="PSO water curve",
+        **kw,
+    )
     seconds = time.perf_counter() - start
     params = dict(zip(names, (float(v) for v in pso.best_position)))
     return _result("water_curve", params, pso, bcfg, seconds, env.base_env.n_rooms, env.base_env.control_hours)
@@ -155,8 +162,10 @@ def fit_pid(cfg: Any, artifacts: EnvArtifacts, progress: bool = True) -> dict[st
     feedforward = str(bcfg.feedforward)
     if feedforward == "water_curve":
         if artifacts.water_curve is None:
-            raise ValueError("baselines.pid.feedforward=water_curve needs the fitted water curve: "
-                             "pass EnvArtifacts(water_curve=(alpha, beta)) (torchdh.artifacts.prepare does)")
+            raise ValueError(
+                "baselines.pid.feedforward=water_curve needs the fitted water curve: "
+                "pass EnvArtifacts(water_curve=(alpha, beta)) (torchdh.artifacts.prepare does)"
+            )
         curve = tuple(float(v) for v in artifacts.water_curve)
         names = ["kp", "ki", "kd"]
         initial = torch.zeros(1, 3)
@@ -179,8 +188,14 @@ def fit_pid(cfg: Any, artifacts: EnvArtifacts, progress: bool = True) -> dict[st
         rows = x.float().repeat_interleave(S, 0)
         gains = dict(zip(names, rows.unbind(-1)))
         policy = PIDPolicy(
-            gains["kp"], gains["ki"], gains["kd"], low=low, high=high, curve=curve,
-            bias=gains.get("bias"), measurement=str(bcfg.measurement),
+            gains["kp"],
+            gains["ki"],
+            gains["kd"],
+            low=low,
+            high=high,
+            curve=curve,
+            bias=gains.get("bias"),
+            measurement=str(bcfg.measurement),
         )
         return episode_cost(env, policy).reshape(P, S).mean(1)
 
@@ -216,8 +231,14 @@ def make_baseline_policy(cfg: Any, name: str, fit: dict[str, Any]):
     if name == "pid":
         curve = (fit["alpha"], fit["beta"]) if fit["feedforward"] == "water_curve" else None
         policy = PIDPolicy(
-            fit["kp"], fit["ki"], fit["kd"], low=low, high=high, curve=curve,
-            bias=fit.get("bias"), measurement=fit["measurement"],
+            fit["kp"],
+            fit["ki"],
+            fit["kd"],
+            low=low,
+            high=high,
+            curve=curve,
+            bias=fit.get("bias"),
+            measurement=fit["measurement"],
         )
         return policy, [PIDPolicy.primer()]
     raise ValueError(f"unknown baseline {name!r}; known: {BASELINES}")

@@ -106,7 +106,9 @@ def particle_swarm(
         best_cost[better] = cost[better]
         g = int(torch.argmin(best_cost))
         result.history.append(float(best_cost[g]))
-        result.mean_history.append(float(cost[torch.isfinite(cost)].mean()) if torch.isfinite(cost).any() else float("inf"))
+        result.mean_history.append(
+            float(cost[torch.isfinite(cost)].mean()) if torch.isfinite(cost).any() else float("inf")
+        )
         result.evaluations += 1
         bar.set_postfix(best=f"{best_cost[g]:.4g}")
     result.best_position = best_pos[g].clone()

@@ -130,7 +130,7 @@ class BuildingModel:
         b = torch.zeros(batch, n, len(INPUTS), dtype=torch.float64)
         b[:, :, : len(BOUNDARIES)] = net.boundary
         b[:, self._floor_idx, _SUPPLY] = g_water
-        b[:, :, _SUPPLY + 1:] = net.flux_gain
+        b[:, :, _SUPPLY + 1 :] = net.flux_gain
         inv_c = (1.0 / net.capacity)[None, :, None]
         return -lap * inv_c, b * inv_c, bypass
 
@@ -138,8 +138,11 @@ class BuildingModel:
         """Exact hourly operators for flows [B] (cached for the last flows seen)."""
         mass_flow = torch.as_tensor(mass_flow, dtype=torch.float64)
         cached = self._ops_cache
-        if (cached is not None and cached.mass_flow.shape == mass_flow.shape
-                and torch.equal(cached.mass_flow, mass_flow)):
+        if (
+            cached is not None
+            and cached.mass_flow.shape == mass_flow.shape
+            and torch.equal(cached.mass_flow, mass_flow)
+        ):
             return cached  # already validated
         mass_flow = self.check_mass_flow(mass_flow)
         # environments usually share one flow: build each distinct flow's operators once
@@ -231,8 +234,9 @@ class BuildingModel:
             floor_mean = (ops.mean_floor @ dx[..., None]).squeeze(-1) + (ops.mean_floor_u @ u[..., None]).squeeze(-1)
             bypass = ops.bypass
         else:
-            floor_mean = (torch.einsum("brn,btn->btr", ops.mean_floor, dx)
-                          + torch.einsum("brn,btn->btr", ops.mean_floor_u, u))
+            floor_mean = torch.einsum("brn,btn->btr", ops.mean_floor, dx) + torch.einsum(
+                "brn,btn->btr", ops.mean_floor_u, u
+            )
             bypass = ops.bypass[:, None, :]
         supply = u[..., _SUPPLY]
         loop_out = floor_mean + (supply[..., None] - floor_mean) * bypass
@@ -318,16 +322,15 @@ class BuildingModel:
                 balances.append(self._balance(ops, states, u, out["heat_delivered"]))
             bar.update(u.shape[0])
         bar.close()
-        result = TensorDict(
-            {k: torch.cat([o[k] for o in outs]) for k in outs[0]}, batch_size=[batch, hours]
-        )
+        result = TensorDict({k: torch.cat([o[k] for o in outs]) for k in outs[0]}, batch_size=[batch, hours])
         if not return_balance:
             return result
         balance = TensorDict({k: torch.cat([b[k] for b in balances]) for k in balances[0]}, batch_size=[batch])
         return result, balance
 
-    def _balance(self, ops: Operators, states: torch.Tensor, u: torch.Tensor,
-                 heat: torch.Tensor) -> dict[str, torch.Tensor]:
+    def _balance(
+        self, ops: Operators, states: torch.Tensor, u: torch.Tensor, heat: torch.Tensor
+    ) -> dict[str, torch.Tensor]:
         """Season energy balance (J) of every node of the network, float64."""
         h = STEP_SECONDS
         net = self.network
@@ -338,7 +341,7 @@ class BuildingModel:
         nb = len(BOUNDARIES)
         bnd_int = u_sum[:, :nb] * h  # [B, 3] K s
         lost = (net.boundary.sum(1) * x_int).sum(1) - (net.boundary @ bnd_int.T).sum(0)
-        gains = h * (u_sum[:, _SUPPLY + 1:] @ net.flux_gain.T).sum(1)
+        gains = h * (u_sum[:, _SUPPLY + 1 :] @ net.flux_gain.T).sum(1)
         stored = ((x_last - x_first) * net.capacity).sum(1)
         water = heat.sum(1) * h
         rel = (water + gains - stored - lost).abs() / water.abs().clamp_min(1e-9)

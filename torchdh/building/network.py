@@ -187,8 +187,9 @@ def _jitter(n: int, gen: torch.Generator) -> Callable[[float], torch.Tensor]:
     return jitter
 
 
-def _elements(cfg: Mapping[str, Any], layout: _Layout, jitter: Callable[[float], torch.Tensor],
-              scale: Mapping[str, float]) -> _Elements:
+def _elements(
+    cfg: Mapping[str, Any], layout: _Layout, jitter: Callable[[float], torch.Tensor], scale: Mapping[str, float]
+) -> _Elements:
     """The RC elements of every apartment; the draws' order is part of the seeded building."""
     spread = float(_require(cfg, "spread"))
     if not 0 <= spread < 1:
@@ -204,13 +205,18 @@ def _elements(cfg: Mapping[str, Any], layout: _Layout, jitter: Callable[[float],
     c_floor = _positive("capacity.floor", cap["floor"]) * jitter(spread) * scale["capacity"]
     h_air_mass = _positive("conductance.air_mass", cond["air_mass"]) * jitter(spread)
     h_floor_air = _positive("conductance.floor_air", cond["floor_air"]) * jitter(spread)
-    h_vent = (_positive("conductance.ventilation", cond["ventilation"])
-              * jitter(float(cfg["ventilation_spread"])) * env_scale)
+    h_vent = (
+        _positive("conductance.ventilation", cond["ventilation"]) * jitter(float(cfg["ventilation_spread"])) * env_scale
+    )
     windows_cfg = _require(cfg, "windows")
     facade_of = [layout.facades[k % layout.per_storey] for k in range(layout.n)]
-    window_area = torch.tensor(
-        [[float(windows_cfg[facade].get(f, 0.0)) for f in FACADES] for facade in facade_of], dtype=torch.float64,
-    ) * jitter(spread)[:, None]
+    window_area = (
+        torch.tensor(
+            [[float(windows_cfg[facade].get(f, 0.0)) for f in FACADES] for facade in facade_of],
+            dtype=torch.float64,
+        )
+        * jitter(spread)[:, None]
+    )
     h_window = window_area.sum(1) * _positive("u_value.window", uval["window"]) * env_scale
     wall_area = torch.full((layout.n,), float(cfg["opaque_wall_area"]), dtype=torch.float64)
     if layout.gable_ends:  # a single-facade storey has two gable walls
@@ -220,8 +226,21 @@ def _elements(cfg: Mapping[str, Any], layout: _Layout, jitter: Callable[[float],
     h_party = _positive("conductance.party_wall", cond["party_wall"])
     h_slab = _positive("conductance.slab", cond["slab"])
     h_ground = _positive("conductance.ground", cond["ground"]) * jitter(spread) * env_scale
-    return _Elements(c_air, c_mass, c_floor, h_air_mass, h_floor_air, h_vent, window_area, h_window, h_wall,
-                     h_roof, h_party, h_slab, h_ground)
+    return _Elements(
+        c_air,
+        c_mass,
+        c_floor,
+        h_air_mass,
+        h_floor_air,
+        h_vent,
+        window_area,
+        h_window,
+        h_wall,
+        h_roof,
+        h_party,
+        h_slab,
+        h_ground,
+    )
 
 
 def _node_indices(n: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -305,11 +324,21 @@ def _design_share(cfg: Mapping[str, Any], layout: _Layout, boundary: torch.Tenso
     return exposure / exposure[layout.occupied].mean()
 
 
-def _emitter_ua(cfg: Mapping[str, Any], layout: _Layout, design: torch.Tensor,
-                jitter: Callable[[float], torch.Tensor], scale: Mapping[str, float]) -> torch.Tensor:
+def _emitter_ua(
+    cfg: Mapping[str, Any],
+    layout: _Layout,
+    design: torch.Tensor,
+    jitter: Callable[[float], torch.Tensor],
+    scale: Mapping[str, float],
+) -> torch.Tensor:
     """Water-to-screed conductance of each apartment's radiant floor, [n] W/K (0 when empty)."""
-    return (_positive("emitter_ua", cfg["emitter_ua"]) * jitter(float(cfg["emitter_spread"]))
-            * float(scale["emitter"]) * design * layout.occupied.to(torch.float64))
+    return (
+        _positive("emitter_ua", cfg["emitter_ua"])
+        * jitter(float(cfg["emitter_spread"]))
+        * float(scale["emitter"])
+        * design
+        * layout.occupied.to(torch.float64)
+    )
 
 
 def _flow_weights(cfg: Mapping[str, Any], layout: _Layout, design: torch.Tensor, gen: torch.Generator) -> torch.Tensor:

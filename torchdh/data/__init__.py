@@ -13,6 +13,15 @@ from torchdh.data.dataset import (
 )
 
 __all__ = [
-    "CommandDraws", "SPLITS", "build_dataset", "dataset_dir", "dataset_key",
-    "draw_commands", "load_dataset", "load_or_build", "read_summary", "summarize", "supply_commands",
+    "CommandDraws",
+    "SPLITS",
+    "build_dataset",
+    "dataset_dir",
+    "dataset_key",
+    "draw_commands",
+    "load_dataset",
+    "load_or_build",
+    "read_summary",
+    "summarize",
+    "supply_commands",
 ]

@@ -23,8 +23,6 @@ The reward is left at 0 here: :class:`~torchdh.envs.transforms.TargetReward` sup
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Composite, Unbounded
@@ -249,7 +247,7 @@ class DistrictHeatingEnv(EnvBase):
         out.update({"done": zeros, "terminated": zeros.clone(), "truncated": zeros.clone()})
         if self.warmup_history:
             n = self.warmup_history
-            out.set(WARMUP_KEY, self.warmup_observations[:, -(n + 1):-1].clone())
+            out.set(WARMUP_KEY, self.warmup_observations[:, -(n + 1) : -1].clone())
         return out
 
     def _warm_up(self, rows: torch.Tensor) -> None:
@@ -257,8 +255,8 @@ class DistrictHeatingEnv(EnvBase):
         season = self._draw_seasons(rows)
         n = rows.numel()
         flow = self.mass_flow[rows]
-        first = self.weather_pool[season, : _INIT_HOURS]
-        planned = self._curve(rows, self._pool_to[season, : _INIT_HOURS])
+        first = self.weather_pool[season, :_INIT_HOURS]
+        planned = self._curve(rows, self._pool_to[season, :_INIT_HOURS])
         state = self.backend.initial_state(first, planned, flow)
         frames = []
         supply = None

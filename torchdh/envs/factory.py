@@ -267,9 +267,15 @@ def make_env(
     if history:
         hist_cfg = env_cfg["history"]
         # the frame features; History gets its own copy for the warm-up frames of the reset data
-        transforms += [*_frame_transforms(env_cfg), History(
-            list(hist_cfg["keys"]), hours=int(hist_cfg["hours"]), frame_transform=Compose(*_frame_transforms(env_cfg)),
-            warmup_key=WARMUP_KEY)]
+        transforms += [
+            *_frame_transforms(env_cfg),
+            History(
+                list(hist_cfg["keys"]),
+                hours=int(hist_cfg["hours"]),
+                frame_transform=Compose(*_frame_transforms(env_cfg)),
+                warmup_key=WARMUP_KEY,
+            ),
+        ]
     if action_mode != "absolute":
         curve = baseline_curve
         if isinstance(curve, torch.Tensor) and curve.ndim > 1:

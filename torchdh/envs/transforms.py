@@ -31,15 +31,12 @@ __all__ = [
     "target_schedule",
 ]
 
-def target_schedule(
-    day_target: float, night_target: float, day_start_hour: int, day_end_hour: int
-) -> torch.Tensor:
+
+def target_schedule(day_target: float, night_target: float, day_start_hour: int, day_end_hour: int) -> torch.Tensor:
     """Target indoor temperature by clock hour, [24] C: ``day_target`` for hours in
     ``[day_start_hour, day_end_hour)``, ``night_target`` otherwise."""
     if not (0 <= day_start_hour <= 24 and 0 <= day_end_hour <= 24):
-        raise ValueError(
-            f"day hours must lie in 0..24, got start={day_start_hour}, end={day_end_hour}"
-        )
+        raise ValueError(f"day hours must lie in 0..24, got start={day_start_hour}, end={day_end_hour}")
     hours = torch.arange(24)
     if day_start_hour <= day_end_hour:
         day = (hours >= day_start_hour) & (hours < day_end_hour)
@@ -57,9 +54,7 @@ class TargetReward(Transform):
     """
 
     def __init__(self, targets_by_hour: torch.Tensor | Sequence[float]):
-        super().__init__(
-            in_keys=["indoor_temp", "hour_of_day"], out_keys=["reward", "target_temp"]
-        )
+        super().__init__(in_keys=["indoor_temp", "hour_of_day"], out_keys=["reward", "target_temp"])
         targets = torch.as_tensor(targets_by_hour, dtype=torch.float32)
         if targets.shape != (24,):
             raise ValueError(f"targets_by_hour must have 24 values, got shape {tuple(targets.shape)}")
@@ -84,9 +79,7 @@ class TargetReward(Transform):
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         ref = observation_spec["hour_of_day"]
-        observation_spec["target_temp"] = Unbounded(
-            shape=ref.shape, dtype=torch.float32, device=ref.device
-        )
+        observation_spec["target_temp"] = Unbounded(shape=ref.shape, dtype=torch.float32, device=ref.device)
         return observation_spec
 
 
@@ -108,9 +101,7 @@ class HourEncoding(Transform):
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         ref = observation_spec[self.in_keys[0]]
         for key in self.out_keys:
-            observation_spec[key] = Bounded(
-                low=-1.0, high=1.0, shape=ref.shape, dtype=torch.float32, device=ref.device
-            )
+            observation_spec[key] = Bounded(low=-1.0, high=1.0, shape=ref.shape, dtype=torch.float32, device=ref.device)
         return observation_spec
 
 
@@ -128,8 +119,15 @@ class FixedScaling(Compose):
             loc, scale = float(values["loc"]), float(values["scale"])
             if scale <= 0:
                 raise ValueError(f"scaling.{key}.scale must be > 0, got {scale}")
-            norms.append(ObservationNorm(loc=torch.tensor(loc), scale=torch.tensor(scale), in_keys=[key],
-                                         out_keys=[key + suffix], standard_normal=True))
+            norms.append(
+                ObservationNorm(
+                    loc=torch.tensor(loc),
+                    scale=torch.tensor(scale),
+                    in_keys=[key],
+                    out_keys=[key + suffix],
+                    standard_normal=True,
+                )
+            )
         super().__init__(*norms)
 
 
@@ -180,7 +178,7 @@ class History(Transform):
                 "collectors do)."
             )
         frame = self._frame(next_tensordict)
-        next_tensordict.set(self.out_keys[0], torch.cat([prev[..., frame.shape[-1]:], frame], -1))
+        next_tensordict.set(self.out_keys[0], torch.cat([prev[..., frame.shape[-1] :], frame], -1))
         return next_tensordict
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
@@ -193,7 +191,7 @@ class History(Transform):
         """Past frames [n_rows, n, F] from the reset data's warm-up observations, or None."""
         if warmup is None or self.hours == 0 or warmup.batch_dims < 2 or warmup.shape[-1] == 0:
             return None
-        past = warmup[rows][:, -self.hours:].clone()
+        past = warmup[rows][:, -self.hours :].clone()
         if self.frame_transform is not None:  # its own child: _call is TorchRL's out-of-env entry
             past = self.frame_transform._call(past)
         return self._frame(past)

@@ -60,7 +60,7 @@ def _plot_training_reward(log_rows: Sequence[Mapping[str, float]]) -> Any:
     window = max(1, len(rewards) // 20)
     if window > 1:
         smooth = torch.tensor(rewards).unfold(0, window, 1).mean(-1)
-        ax.plot(episodes[window - 1:], smooth.tolist(), "-", lw=1.5, label=f"mean of {window}")
+        ax.plot(episodes[window - 1 :], smooth.tolist(), "-", lw=1.5, label=f"mean of {window}")
     ax.set_xlabel("training episode")
     ax.set_ylabel("episode reward (K h)")
     ax.set_title("Training reward")
@@ -69,8 +69,9 @@ def _plot_training_reward(log_rows: Sequence[Mapping[str, float]]) -> Any:
     return fig
 
 
-def _plot_supply_vs_outdoor(series: Mapping[str, Mapping[str, torch.Tensor]], backend: str,
-                            labels: Mapping[str, str]) -> Any:
+def _plot_supply_vs_outdoor(
+    series: Mapping[str, Mapping[str, torch.Tensor]], backend: str, labels: Mapping[str, str]
+) -> Any:
     """Ts vs To (C) of the agent and the water curve on one backend."""
     fig, ax = _pyplot().subplots(figsize=(5, 4))
     for p in _CONTROL_STRATEGY_POLICIES:
@@ -85,8 +86,9 @@ def _plot_supply_vs_outdoor(series: Mapping[str, Mapping[str, torch.Tensor]], ba
     return fig
 
 
-def _plot_indoor(series: Mapping[str, Mapping[str, torch.Tensor]], labels: Mapping[str, str],
-                 comfort_band: tuple[float, float]) -> Any:
+def _plot_indoor(
+    series: Mapping[str, Mapping[str, torch.Tensor]], labels: Mapping[str, str], comfort_band: tuple[float, float]
+) -> Any:
     """Tin (C) of every apartment hour by hour with the target and its comfort band, one panel per policy."""
     names = list(series)
     fig, axes = _pyplot().subplots(len(names), 1, figsize=(8, 2.6 * len(names)), sharex=True, squeeze=False)
@@ -113,8 +115,9 @@ def _season_backend(results: Mapping[str, Any] | None, backends: Sequence[str]) 
     return next((b for b in backends if any(b in per for per in per_season.values())), None)
 
 
-def _plot_test_seasons(results: Mapping[str, Any], policies: Sequence[str], backend: str,
-                       labels: Mapping[str, str]) -> Any:
+def _plot_test_seasons(
+    results: Mapping[str, Any], policies: Sequence[str], backend: str, labels: Mapping[str, str]
+) -> Any:
     """Bars of MAE (C) and energy gain (%) per policy, test season by test season."""
     per_season = results["per_season"]
     seeds = results["evaluation"]["seeds"]
@@ -137,11 +140,16 @@ def _plot_test_seasons(results: Mapping[str, Any], policies: Sequence[str], back
     return fig
 
 
-def write_figures(run_dir: str | os.PathLike, log_rows: Sequence[Mapping[str, float]], *,
-                  policies: Sequence[str] = ("agent", "water_curve", "pid"),
-                  backends: Sequence[str] = ("physics", "surrogate"),
-                  labels: Mapping[str, str] | None = None, comfort_band: tuple[float, float] = (1.0, 1.0),
-                  results: Mapping[str, Any] | None = None) -> list[Path]:
+def write_figures(
+    run_dir: str | os.PathLike,
+    log_rows: Sequence[Mapping[str, float]],
+    *,
+    policies: Sequence[str] = ("agent", "water_curve", "pid"),
+    backends: Sequence[str] = ("physics", "surrogate"),
+    labels: Mapping[str, str] | None = None,
+    comfort_band: tuple[float, float] = (1.0, 1.0),
+    results: Mapping[str, Any] | None = None,
+) -> list[Path]:
     """Write the PNG figures (module docstring) into the existing folder ``run_dir``; returns their paths.
 
     Args:
@@ -160,12 +168,21 @@ def write_figures(run_dir: str | os.PathLike, log_rows: Sequence[Mapping[str, fl
     for backend in backends:
         series = _load_rollouts(run_dir, policies, backend)
         if series:
-            written.append(_save(_plot_supply_vs_outdoor(series, backend, labels),
-                                 run_dir / f"fig_supply_vs_outdoor_{backend}.png", dpi=120))
-            written.append(_save(_plot_indoor(series, labels, comfort_band),
-                                 run_dir / f"fig_indoor_{backend}.png", dpi=110))
+            written.append(
+                _save(
+                    _plot_supply_vs_outdoor(series, backend, labels),
+                    run_dir / f"fig_supply_vs_outdoor_{backend}.png",
+                    dpi=120,
+                )
+            )
+            written.append(
+                _save(_plot_indoor(series, labels, comfort_band), run_dir / f"fig_indoor_{backend}.png", dpi=110)
+            )
     season_backend = _season_backend(results, backends)
     if season_backend is not None:
-        written.append(_save(_plot_test_seasons(results, policies, season_backend, labels),
-                             run_dir / "fig_test_seasons.png", dpi=120))
+        written.append(
+            _save(
+                _plot_test_seasons(results, policies, season_backend, labels), run_dir / "fig_test_seasons.png", dpi=120
+            )
+        )
     return written

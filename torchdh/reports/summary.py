@@ -57,7 +57,8 @@ def _group_name(run: Mapping[str, Any]) -> str:
 def summarize_runs(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """``{group: {"seeds": [...], "policies": {policy: {backend: {metric: {mean, ci95, n, values}}}}}}``."""
     values: dict[str, dict[str, dict[str, dict[str, list[float]]]]] = defaultdict(
-        lambda: defaultdict(lambda: defaultdict(lambda: defaultdict(list))))
+        lambda: defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
+    )
     seeds: dict[str, list[Any]] = defaultdict(list)
     for run in runs:
         group = _group_name(run)
@@ -81,7 +82,11 @@ def summarize_runs(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
                     else:
                         ci = 0.0
                     out[group]["policies"].setdefault(policy, {}).setdefault(backend, {})[metric] = {
-                        "mean": mean, "ci95": ci, "n": n, "values": xs}
+                        "mean": mean,
+                        "ci95": ci,
+                        "n": n,
+                        "values": xs,
+                    }
     return out
 
 

@@ -11,8 +11,17 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-__all__ = ["AGENT_LABELS", "BACKEND_ORDER", "METRIC_COLUMNS", "POLICY_LABELS", "agent_label", "ordered_backends",
-           "policy_labels", "results_table", "table_header"]
+__all__ = [
+    "AGENT_LABELS",
+    "BACKEND_ORDER",
+    "METRIC_COLUMNS",
+    "POLICY_LABELS",
+    "agent_label",
+    "ordered_backends",
+    "policy_labels",
+    "results_table",
+    "table_header",
+]
 
 #: Table label of each policy name of results.json.
 POLICY_LABELS = {"water_curve": "Baseline (water curve)", "pid": "PID", "agent": "Agent"}
@@ -69,4 +78,3 @@ def results_table(results: Mapping[str, Any], labels: Mapping[str, str] | None =
                 lines.append(f"| {labels.get(name, name)} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
-

@@ -94,8 +94,11 @@ def build_sequence_data(
     if not data.get("path"):
         raise ValueError("data=measured needs data.path=<csv file> (schema: docs/measured-data.md)")
     measured = load_measured_csv(
-        data["path"], Site.from_mapping(data["site"]), n_rooms=n_rooms,
-        on_gap=data["on_gap"], min_segment_hours=int(data["min_segment_hours"]),
+        data["path"],
+        Site.from_mapping(data["site"]),
+        n_rooms=n_rooms,
+        on_gap=data["on_gap"],
+        min_segment_hours=int(data["min_segment_hours"]),
     )
     pieces, labels = split_by_time(measured, data["split"])
     return SequenceData.from_segments(pieces, labels, input_keys), measured.room_names
@@ -124,10 +127,16 @@ def evaluation_metrics(model: Surrogate, data: SequenceData, stride: int = 1) ->
     val_w = evaluate_windowed(model, data, "val", stride=stride)
     val_s = evaluate_streaming(model, data, "val")
     return {
-        "test_mae": test_w.mae, "test_std": test_w.std, "test_mae_stream": test_s.mae, "test_std_stream": test_s.std,
-        "val_mae": val_w.mae, "val_mae_stream": val_s.mae,
-        "per_output_mae": test_w.per_output, "per_output_mae_stream": test_s.per_output,
-        "n_test_predictions": test_w.n_predictions, "test_window_stride": stride,
+        "test_mae": test_w.mae,
+        "test_std": test_w.std,
+        "test_mae_stream": test_s.mae,
+        "test_std_stream": test_s.std,
+        "val_mae": val_w.mae,
+        "val_mae_stream": val_s.mae,
+        "per_output_mae": test_w.per_output,
+        "per_output_mae_stream": test_s.per_output,
+        "n_test_predictions": test_w.n_predictions,
+        "test_window_stride": stride,
         "eval_seconds": round(time.perf_counter() - t0, 2),
     }
 
@@ -151,7 +160,8 @@ def fit_from_config(
         fit_cfg["fit_normalization"] = False  # keep the pre-trained normalisation
         pre = evaluation_metrics(model, data, stride)
         init_metrics = {
-            "init_test_mae": pre["test_mae"], "init_test_mae_stream": pre["test_mae_stream"],
+            "init_test_mae": pre["test_mae"],
+            "init_test_mae_stream": pre["test_mae_stream"],
             "init_val_mae": pre["val_mae"],
         }
         log.info("init_from %s: test MAE %.4f C before fine-tuning", init_from, pre["test_mae"])
@@ -167,12 +177,18 @@ def fit_from_config(
     metrics.update(init_metrics)
     if holdout is not None:
         metrics.update(holdout_metrics(model, cfg, holdout, stride=stride, progress=progress))
-    metrics.update({
-        "train_seconds": round(result.train_seconds, 2), "stop_reason": result.stop_reason,
-        "best_epoch": result.best_epoch, "epochs": len(result.history), "best_val_metric": result.best_metric,
-        "n_train_sequences": int((data.split == 0).sum()), "n_train_hours": int(data.lengths[data.split == 0].sum()),
-        "num_threads": torch.get_num_threads(),
-    })
+    metrics.update(
+        {
+            "train_seconds": round(result.train_seconds, 2),
+            "stop_reason": result.stop_reason,
+            "best_epoch": result.best_epoch,
+            "epochs": len(result.history),
+            "best_val_metric": result.best_metric,
+            "n_train_sequences": int((data.split == 0).sum()),
+            "n_train_hours": int(data.lengths[data.split == 0].sum()),
+            "num_threads": torch.get_num_threads(),
+        }
+    )
     model.metrics = metrics
     return model
 

@@ -103,7 +103,10 @@ def holdout_metrics(
         "holdout_in_distribution": plan.in_distribution,
         "holdout_n_seasons": plan.n_seasons,
         "holdout_weather_seeds": [plan.seed_start, plan.seed_start + plan.n_seasons],
-        "holdout_mae": windowed.mae, "holdout_std": windowed.std,
-        "holdout_mae_stream": streaming.mae, "holdout_std_stream": streaming.std,
-        "holdout_per_output_mae": windowed.per_output, "holdout_n_predictions": windowed.n_predictions,
+        "holdout_mae": windowed.mae,
+        "holdout_std": windowed.std,
+        "holdout_mae_stream": streaming.mae,
+        "holdout_std_stream": streaming.std,
+        "holdout_per_output_mae": windowed.per_output,
+        "holdout_n_predictions": windowed.n_predictions,
     }

@@ -91,8 +91,12 @@ class Site:
     @classmethod
     def from_mapping(cls, cfg: Mapping[str, Any]) -> Site:
         try:
-            return cls(float(cfg["latitude"]), float(cfg["longitude"]), float(cfg.get("elevation", 0.0)),
-                       float(cfg.get("utc_offset", 8)))
+            return cls(
+                float(cfg["latitude"]),
+                float(cfg["longitude"]),
+                float(cfg.get("elevation", 0.0)),
+                float(cfg.get("utc_offset", 8)),
+            )
         except KeyError as err:
             raise KeyError(f"data.site needs latitude and longitude (deg), got {dict(cfg)}") from err
 
@@ -155,8 +159,11 @@ def _read_table(path: Path) -> pd.DataFrame:
     wrong = np.flatnonzero(n_fields != len(header))
     if len(wrong):
         i = int(wrong[0])
-        raise _fail(path, f"line {lines[i + 1]}: {n_fields[i]} fields, the header has {len(header)} "
-                    f"({len(wrong)} such line(s)); a truncated row or a stray/missing separator?")
+        raise _fail(
+            path,
+            f"line {lines[i + 1]}: {n_fields[i]} fields, the header has {len(header)} "
+            f"({len(wrong)} such line(s)); a truncated row or a stray/missing separator?",
+        )
     return pd.DataFrame(rows[1:], columns=header, index=pd.Index(lines[1:], name="line"), dtype=str)
 
 
@@ -168,19 +175,26 @@ def _check_values(path: Path, df: pd.DataFrame, col: str, unit: str, lo: float, 
     bad_text = np.isnan(values) & ~empty
     if bad_text.any():
         i = int(np.flatnonzero(bad_text)[0])
-        raise _fail(path, f"column '{col}', line {_line(df, i)}: {raw.iloc[i]!r} is not a number "
-                    f"({bad_text.sum()} such cells)")
+        raise _fail(
+            path, f"column '{col}', line {_line(df, i)}: {raw.iloc[i]!r} is not a number ({bad_text.sum()} such cells)"
+        )
     nan = np.isnan(values)
     if nan.any():
         i = int(np.flatnonzero(nan)[0])
-        raise _fail(path, f"column '{col}', line {_line(df, i)}: empty/NaN value ({nan.sum()} in the column); "
-                    "fill or drop those hours yourself (rows removed make a gap, see on_gap)")
+        raise _fail(
+            path,
+            f"column '{col}', line {_line(df, i)}: empty/NaN value ({nan.sum()} in the column); "
+            "fill or drop those hours yourself (rows removed make a gap, see on_gap)",
+        )
     out = (values < lo) | (values > hi)
     if out.any():
         i = int(np.flatnonzero(out)[0])
         hint = " (kelvin? the schema wants C)" if unit == "C" and 200 < values[i] < 400 else ""
-        raise _fail(path, f"column '{col}', line {_line(df, i)}: {values[i]:g} {unit} is outside [{lo:g}, {hi:g}] "
-                    f"{unit}{hint} ({out.sum()} values out of range)")
+        raise _fail(
+            path,
+            f"column '{col}', line {_line(df, i)}: {values[i]:g} {unit} is outside [{lo:g}, {hi:g}] "
+            f"{unit}{hint} ({out.sum()} values out of range)",
+        )
     return values
 
 
@@ -189,34 +203,49 @@ def _parse_timestamps(path: Path, df: pd.DataFrame, site: Site) -> pd.DatetimeIn
     form = raw.str.fullmatch(_TIMESTAMP_RE).to_numpy(dtype=bool)
     if not form.all():
         i = int(np.argmin(form))
-        raise _fail(path, f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} is not an ISO 8601 date and time "
-                    "(e.g. 2021-02-01 00:00 or 2021-02-01T00:00+08:00)")
+        raise _fail(
+            path,
+            f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} is not an ISO 8601 date and time "
+            "(e.g. 2021-02-01 00:00 or 2021-02-01T00:00+08:00)",
+        )
     has_offset = raw.str.contains(_OFFSET_RE).to_numpy(dtype=bool)
     if has_offset.any() and not has_offset.all():
         i = int(np.argmax(has_offset != has_offset[0]))
-        raise _fail(path, f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} mixes timestamps with and "
-                    "without a UTC offset; give every row an offset or none")
+        raise _fail(
+            path,
+            f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} mixes timestamps with and "
+            "without a UTC offset; give every row an offset or none",
+        )
     try:
         ts = pd.to_datetime(raw, format="ISO8601", utc=bool(has_offset[0]))
     except (ValueError, OverflowError):
         bad = pd.to_datetime(raw, format="ISO8601", utc=bool(has_offset[0]), errors="coerce").isna().to_numpy()
         i = int(np.flatnonzero(bad)[0]) if bad.any() else 0
-        raise _fail(path, f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} is not a valid time "
-                    "(e.g. 2021-02-01 00:00 or 2021-02-01T00:00+08:00)") from None
+        raise _fail(
+            path,
+            f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} is not a valid time "
+            "(e.g. 2021-02-01 00:00 or 2021-02-01T00:00+08:00)",
+        ) from None
     idx = pd.DatetimeIndex(ts)
     idx = idx.tz_localize(site.tz) if idx.tz is None else idx.tz_convert(site.tz)
     off_hour = (idx.minute != 0) | (idx.second != 0)
     if off_hour.any():
         i = int(np.flatnonzero(off_hour)[0])
-        raise _fail(path, f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} is not on the hour; "
-                    "rows are hour starts (resample hour means first)")
+        raise _fail(
+            path,
+            f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} is not on the hour; "
+            "rows are hour starts (resample hour means first)",
+        )
     step = np.diff(_epoch_seconds(idx))
     back = step <= 0
     if back.any():
         i = int(np.flatnonzero(back)[0]) + 1
         kind = "repeats" if step[i - 1] == 0 else "goes back in time from"
-        raise _fail(path, f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} {kind} the previous row "
-                    f"{raw.iloc[i - 1]!r}; timestamps must increase by one hour")
+        raise _fail(
+            path,
+            f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} {kind} the previous row "
+            f"{raw.iloc[i - 1]!r}; timestamps must increase by one hour",
+        )
     return idx
 
 
@@ -273,8 +302,11 @@ def load_measured_csv(
         need = missing + ([] if indoor_cols else [f"{INDOOR_PREFIX}<room> (one or more)"])
         raise _fail(path, f"missing column(s) {need}; found {list(df.columns)}")
     if n_rooms is not None and len(indoor_cols) != n_rooms:
-        raise _fail(path, f"{len(indoor_cols)} indoor temperature columns {indoor_cols}, but the surrogate predicts "
-                    f"{n_rooms} rooms; give one '{INDOOR_PREFIX}<room>' column per modelled room")
+        raise _fail(
+            path,
+            f"{len(indoor_cols)} indoor temperature columns {indoor_cols}, but the surrogate predicts "
+            f"{n_rooms} rooms; give one '{INDOOR_PREFIX}<room>' column per modelled room",
+        )
     facade_present = [c for c in FACADE_COLUMNS if c in df.columns]
     if facade_present and len(facade_present) != len(FACADE_COLUMNS):
         raise _fail(path, f"facade columns must be all of {list(FACADE_COLUMNS)} or none; found {facade_present}")
@@ -308,36 +340,47 @@ def load_measured_csv(
     gaps = np.flatnonzero(step_h > 1)
     if len(gaps) and on_gap == "error":
         i = int(gaps[0]) + 1
-        raise _fail(path, f"column 'timestamp', line {_line(df, i)}: gap of {int(step_h[i - 1]) - 1} h after "
-                    f"{times[i - 1]} ({len(gaps)} gaps); use on_gap=split to cut the data there")
+        raise _fail(
+            path,
+            f"column 'timestamp', line {_line(df, i)}: gap of {int(step_h[i - 1]) - 1} h after "
+            f"{times[i - 1]} ({len(gaps)} gaps); use on_gap=split to cut the data there",
+        )
     bounds = [0, *(gaps + 1).tolist(), len(times)]
     for g in gaps:
-        msg = (f"gap: {int(step_h[g]) - 1} missing hour(s) between line {_line(df, g)} ({times[g]}) and "
-               f"line {_line(df, g + 1)} ({times[g + 1]}); new segment")
+        msg = (
+            f"gap: {int(step_h[g]) - 1} missing hour(s) between line {_line(df, g)} ({times[g]}) and "
+            f"line {_line(df, g + 1)} ({times[g + 1]}); new segment"
+        )
         notes.append(msg)
-    room_names = tuple(c[len(INDOOR_PREFIX):] for c in indoor_cols)
+    room_names = tuple(c[len(INDOOR_PREFIX) :] for c in indoor_cols)
     segments, stamps = [], []
     for a, b in zip(bounds[:-1], bounds[1:]):
         if b - a < min_segment_hours:
-            notes.append(f"segment lines {_line(df, a)}-{_line(df, b - 1)} ({b - a} h) dropped: "
-                         f"shorter than {min_segment_hours} h")
+            notes.append(
+                f"segment lines {_line(df, a)}-{_line(df, b - 1)} ({b - a} h) dropped: "
+                f"shorter than {min_segment_hours} h"
+            )
             continue
         sl = slice(a, b)
-        segments.append(TensorDict(
-            {
-                "hour_of_day": torch.tensor(times.hour[sl].to_numpy(np.float64), dtype=torch.float32),
-                "outdoor_temp": torch.tensor(values["outdoor_temp"][sl], dtype=torch.float32),
-                "ghi": torch.tensor(values["ghi"][sl], dtype=torch.float32),
-                "solar_altitude": torch.tensor(geo["apparent_elevation"].to_numpy(np.float64)[sl], dtype=torch.float32),
-                "solar_azimuth": torch.tensor(azi[sl], dtype=torch.float32),
-                "facade_irradiance": torch.tensor(facade[sl], dtype=torch.float32),
-                "supply_temp": torch.tensor(values["supply_temp"][sl], dtype=torch.float32),
-                "mass_flow": torch.tensor(values["mass_flow"][sl], dtype=torch.float32),
-                "indoor_temp": torch.tensor(indoor[sl], dtype=torch.float32),
-                "return_temp": torch.tensor(values["return_temp"][sl], dtype=torch.float32),
-            },
-            batch_size=[b - a],
-        ))
+        segments.append(
+            TensorDict(
+                {
+                    "hour_of_day": torch.tensor(times.hour[sl].to_numpy(np.float64), dtype=torch.float32),
+                    "outdoor_temp": torch.tensor(values["outdoor_temp"][sl], dtype=torch.float32),
+                    "ghi": torch.tensor(values["ghi"][sl], dtype=torch.float32),
+                    "solar_altitude": torch.tensor(
+                        geo["apparent_elevation"].to_numpy(np.float64)[sl], dtype=torch.float32
+                    ),
+                    "solar_azimuth": torch.tensor(azi[sl], dtype=torch.float32),
+                    "facade_irradiance": torch.tensor(facade[sl], dtype=torch.float32),
+                    "supply_temp": torch.tensor(values["supply_temp"][sl], dtype=torch.float32),
+                    "mass_flow": torch.tensor(values["mass_flow"][sl], dtype=torch.float32),
+                    "indoor_temp": torch.tensor(indoor[sl], dtype=torch.float32),
+                    "return_temp": torch.tensor(values["return_temp"][sl], dtype=torch.float32),
+                },
+                batch_size=[b - a],
+            )
+        )
         stamps.append(times[sl])
     for note in notes:
         log.warning("%s: %s", path, note)

@@ -31,7 +31,6 @@ from torch import nn
 
 from torchdh import fastpaths
 from torchdh.constants import SURROGATE_WINDOW
-from torchdh.utils.io import atomic_torch_save
 from torchdh.surrogate.features import (
     OUTPUT_KEYS,
     Normalizer,
@@ -40,6 +39,7 @@ from torchdh.surrogate.features import (
     input_keys_for,
     output_names_for,
 )
+from torchdh.utils.io import atomic_torch_save
 
 CHECKPOINT_FORMAT = "torchdh.surrogate"
 CHECKPOINT_VERSION = 1
@@ -166,9 +166,12 @@ class Surrogate(nn.Module):
         hs, cs = [], []
         for k in range(self.num_layers):
             hk, ck = fastpaths.lstm_cell(
-                layer_in, (h[k], c[k]),
-                getattr(self.lstm, f"weight_ih_l{k}"), getattr(self.lstm, f"weight_hh_l{k}"),
-                getattr(self.lstm, f"bias_ih_l{k}"), getattr(self.lstm, f"bias_hh_l{k}"),
+                layer_in,
+                (h[k], c[k]),
+                getattr(self.lstm, f"weight_ih_l{k}"),
+                getattr(self.lstm, f"weight_hh_l{k}"),
+                getattr(self.lstm, f"bias_ih_l{k}"),
+                getattr(self.lstm, f"bias_hh_l{k}"),
             )
             hs.append(hk)
             cs.append(ck)
@@ -193,7 +196,9 @@ class Surrogate(nn.Module):
                 out_keys=[*self.output_keys, "surrogate_h", "surrogate_c"],
             )
         if mode == "window":
-            return TensorDictModule(_WindowAdapter(self), in_keys=list(self.input_keys), out_keys=list(self.output_keys))
+            return TensorDictModule(
+                _WindowAdapter(self), in_keys=list(self.input_keys), out_keys=list(self.output_keys)
+            )
         raise ValueError(f"mode must be 'step' or 'window', got {mode!r}")
 
     # ----------------------------------------------------------------- checkpoint

@@ -56,7 +56,15 @@ def fit_defaults() -> dict[str, Any]:
 
 
 CSV_COLUMNS = (
-    "epoch", "steps", "lr", "train_loss", "val_mae_window", "val_mae_stream", "val_metric", "is_best", "seconds",
+    "epoch",
+    "steps",
+    "lr",
+    "train_loss",
+    "val_mae_window",
+    "val_mae_stream",
+    "val_metric",
+    "is_best",
+    "seconds",
 )
 
 
@@ -75,7 +83,9 @@ class ErrorStats:
 
     def as_dict(self, prefix: str = "") -> dict[str, Any]:
         return {
-            f"{prefix}mae": self.mae, f"{prefix}std": self.std, f"{prefix}per_output_mae": self.per_output,
+            f"{prefix}mae": self.mae,
+            f"{prefix}std": self.std,
+            f"{prefix}per_output_mae": self.per_output,
             f"{prefix}n_predictions": self.n_predictions,
         }
 
@@ -105,7 +115,11 @@ class _ErrorAccumulator:
 
 @torch.no_grad()
 def evaluate_windowed(
-    model: Surrogate, data: SequenceData, split: int | str, stride: int = 1, chunk: int = 4096,
+    model: Surrogate,
+    data: SequenceData,
+    split: int | str,
+    stride: int = 1,
+    chunk: int = 4096,
     ends: torch.Tensor | None = None,
 ) -> ErrorStats:
     """Paper's windowed error: every ``window``-hour window of ``split`` (or the rows ``ends``)."""
@@ -246,7 +260,12 @@ def _fingerprint(cfg: Mapping[str, Any], data: SequenceData) -> str:
 
 def _fresh_state() -> dict[str, Any]:
     return {
-        "epoch": 0, "history": [], "best_metric": math.inf, "best_epoch": 0, "best_state": None, "bad_epochs": 0,
+        "epoch": 0,
+        "history": [],
+        "best_metric": math.inf,
+        "best_epoch": 0,
+        "best_state": None,
+        "bad_epochs": 0,
         "elapsed": 0.0,
     }
 
@@ -254,9 +273,13 @@ def _fresh_state() -> dict[str, Any]:
 def _save_checkpoint(path: Path, fingerprint: str, model: Surrogate, opt: _Optimization, state: dict[str, Any]) -> None:
     atomic_torch_save(
         {
-            "fingerprint": fingerprint, "model": model.state_dict(), "optimizer": opt.optimizer.state_dict(),
-            "scheduler": opt.scheduler.state_dict(), "generator": opt.sampler.get_state(),
-            "torch_rng": torch.get_rng_state(), "state": state,
+            "fingerprint": fingerprint,
+            "model": model.state_dict(),
+            "optimizer": opt.optimizer.state_dict(),
+            "scheduler": opt.scheduler.state_dict(),
+            "generator": opt.sampler.get_state(),
+            "torch_rng": torch.get_rng_state(),
+            "state": state,
         },
         path,
     )
@@ -277,9 +300,15 @@ def _load_checkpoint(path: Path, fingerprint: str, model: Surrogate, opt: _Optim
 
 
 def _train_epoch(
-    model: Surrogate, opt: _Optimization, xn: torch.Tensor, yn: torch.Tensor, train_starts: torch.Tensor,
-    cfg: Mapping[str, Any], loss_fn: Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor],
-    hour_weight: torch.Tensor, bar: tqdm,
+    model: Surrogate,
+    opt: _Optimization,
+    xn: torch.Tensor,
+    yn: torch.Tensor,
+    train_starts: torch.Tensor,
+    cfg: Mapping[str, Any],
+    loss_fn: Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor],
+    hour_weight: torch.Tensor,
+    bar: tqdm,
 ) -> float:
     """``steps_per_epoch`` optimizer steps on random training sequences; returns the mean loss (normalised units)."""
     seq_len, burn_in, batch_size = int(cfg["seq_len"]), int(cfg["burn_in"]), int(cfg["batch_size"])
@@ -384,8 +413,13 @@ def fit(
 
     # 3. epochs: train, validate, keep the best weights, checkpoint, until a stop rule fires
     steps_per_epoch = int(cfg["steps_per_epoch"])
-    bar = tqdm(total=int(cfg["max_epochs"]) * steps_per_epoch, initial=state["epoch"] * steps_per_epoch,
-               desc="fit surrogate", disable=not progress, dynamic_ncols=True)
+    bar = tqdm(
+        total=int(cfg["max_epochs"]) * steps_per_epoch,
+        initial=state["epoch"] * steps_per_epoch,
+        desc="fit surrogate",
+        disable=not progress,
+        dynamic_ncols=True,
+    )
     epochs_this_call = 0
     try:
         while not state.get("done") and state["epoch"] < int(cfg["max_epochs"]):
@@ -394,12 +428,19 @@ def fit(
             val_w, val_s, metric = _validation_errors(model, data, val_ends, str(cfg["select_on"]))
             is_best = _record_epoch(state, model, metric)
             state["elapsed"] += time.perf_counter() - t0
-            state["history"].append({
-                "epoch": state["epoch"], "steps": state["epoch"] * steps_per_epoch,
-                "lr": opt.scheduler.get_last_lr()[0],
-                "train_loss": train_loss, "val_mae_window": val_w, "val_mae_stream": val_s,
-                "val_metric": metric, "is_best": int(is_best), "seconds": round(state["elapsed"], 2),
-            })
+            state["history"].append(
+                {
+                    "epoch": state["epoch"],
+                    "steps": state["epoch"] * steps_per_epoch,
+                    "lr": opt.scheduler.get_last_lr()[0],
+                    "train_loss": train_loss,
+                    "val_mae_window": val_w,
+                    "val_mae_stream": val_s,
+                    "val_metric": metric,
+                    "is_best": int(is_best),
+                    "seconds": round(state["elapsed"], 2),
+                }
+            )
             bar.set_postfix(loss=f"{train_loss:.4f}", val_w=f"{val_w:.4f}", val_s=f"{val_s:.4f}")
             _check_stop(state, cfg)
             _save_checkpoint(ckpt_path, fingerprint, model, opt, state)
@@ -415,6 +456,12 @@ def fit(
     if state["best_state"] is not None:
         model.load_state_dict(state["best_state"])
     model.eval()
-    log.info("surrogate fit: %s after %d epochs, best epoch %d (val %.4f C), %.0f s",
-             stop_reason, state["epoch"], state["best_epoch"], state["best_metric"], state["elapsed"])
+    log.info(
+        "surrogate fit: %s after %d epochs, best epoch %d (val %.4f C), %.0f s",
+        stop_reason,
+        state["epoch"],
+        state["best_epoch"],
+        state["best_metric"],
+        state["elapsed"],
+    )
     return FitResult(model, state["history"], state["best_epoch"], state["best_metric"], state["elapsed"], stop_reason)

@@ -96,16 +96,15 @@ def get_city(name: str) -> City:
     try:
         return CITIES[name]
     except (KeyError, TypeError):
-        raise KeyError(
-            f"unknown city {name!r}; valid names are: {', '.join(CITY_NAMES)}"
-        ) from None
+        raise KeyError(f"unknown city {name!r}; valid names are: {', '.join(CITY_NAMES)}") from None
 
 
 def validate_cities(cities: object) -> tuple[str, ...]:
     """Check a sequence of city names and return it as a tuple (errors list valid names)."""
     if isinstance(cities, str):
-        raise TypeError(f"cities must be a sequence of names, not the string {cities!r}; "
-                        f"wrap it in a list: [{cities!r}]")
+        raise TypeError(
+            f"cities must be a sequence of names, not the string {cities!r}; wrap it in a list: [{cities!r}]"
+        )
     names = tuple(cities)  # type: ignore[arg-type]
     for n in names:
         get_city(n)

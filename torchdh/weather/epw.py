@@ -50,17 +50,50 @@ EPW_MISSING = {"temp_air": 99.9, "ghi": 9999.0, "dni": 9999.0, "dhi": 9999.0}
 EPW_RANGE = {"temp_air": (-70.0, 70.0), "ghi": (0.0, 2000.0), "dni": (0.0, 2000.0), "dhi": (0.0, 2000.0)}
 #: The 35 fields of an EPW data row, named as pvlib.iotools.read_epw names them.
 EPW_FIELDS = (
-    "year", "month", "day", "hour", "minute", "data_source_unct", "temp_air", "temp_dew", "relative_humidity",
-    "atmospheric_pressure", "etr", "etrn", "ghi_infrared", "ghi", "dni", "dhi", "global_hor_illum",
-    "direct_normal_illum", "diffuse_horizontal_illum", "zenith_luminance", "wind_direction", "wind_speed",
-    "total_sky_cover", "opaque_sky_cover", "visibility", "ceiling_height", "present_weather_observation",
-    "present_weather_codes", "precipitable_water", "aerosol_optical_depth", "snow_depth",
-    "days_since_last_snowfall", "albedo", "liquid_precipitation_depth", "liquid_precipitation_quantity",
+    "year",
+    "month",
+    "day",
+    "hour",
+    "minute",
+    "data_source_unct",
+    "temp_air",
+    "temp_dew",
+    "relative_humidity",
+    "atmospheric_pressure",
+    "etr",
+    "etrn",
+    "ghi_infrared",
+    "ghi",
+    "dni",
+    "dhi",
+    "global_hor_illum",
+    "direct_normal_illum",
+    "diffuse_horizontal_illum",
+    "zenith_luminance",
+    "wind_direction",
+    "wind_speed",
+    "total_sky_cover",
+    "opaque_sky_cover",
+    "visibility",
+    "ceiling_height",
+    "present_weather_observation",
+    "present_weather_codes",
+    "precipitable_water",
+    "aerosol_optical_depth",
+    "snow_depth",
+    "days_since_last_snowfall",
+    "albedo",
+    "liquid_precipitation_depth",
+    "liquid_precipitation_quantity",
 )
 _HEADER_LINES = 8
 #: LOCATION header fields we use -> (field index, lowest, highest accepted value).
-_LOCATION = {"latitude": (6, -90.0, 90.0), "longitude": (7, -180.0, 180.0), "TZ": (8, -12.0, 14.0),
-             "altitude": (9, -1000.0, 9000.0)}
+_LOCATION = {
+    "latitude": (6, -90.0, 90.0),
+    "longitude": (7, -180.0, 180.0),
+    "TZ": (8, -12.0, 14.0),
+    "altitude": (9, -1000.0, 9000.0),
+}
 #: Years a row may carry (pandas' nanosecond timestamps).
 _YEARS = (pd.Timestamp.min.year + 1, pd.Timestamp.max.year - 1)
 
@@ -92,8 +125,11 @@ def _read(path: Path) -> tuple[pd.DataFrame, dict]:
     wrong = np.flatnonzero(n_fields != len(EPW_FIELDS))
     if len(wrong):
         i = int(wrong[0])
-        raise _fail(path, f"malformed: line {_HEADER_LINES + i + 1} has {n_fields[i]} fields, an EPW data row has "
-                          f"{len(EPW_FIELDS)} ({len(wrong)} such line(s)); is the file truncated or edited?")
+        raise _fail(
+            path,
+            f"malformed: line {_HEADER_LINES + i + 1} has {n_fields[i]} fields, an EPW data row has "
+            f"{len(EPW_FIELDS)} ({len(wrong)} such line(s)); is the file truncated or edited?",
+        )
     data = pd.DataFrame([row.split(",") for row in rows], columns=list(EPW_FIELDS))
     data.index = _row_timestamps(path, data)
     return data, meta
@@ -113,14 +149,18 @@ def _text_lines(path: Path) -> list[str]:
 def _location(path: Path, line: str) -> dict:
     fields = line.split(",")
     if len(fields) != 10:
-        raise _fail(path, f"malformed LOCATION header: {len(fields)} fields, expected 10 "
-                          "(LOCATION,city,state,country,source,WMO,latitude,longitude,TZ,elevation)")
+        raise _fail(
+            path,
+            f"malformed LOCATION header: {len(fields)} fields, expected 10 "
+            "(LOCATION,city,state,country,source,WMO,latitude,longitude,TZ,elevation)",
+        )
     meta = {"city": fields[1].strip()}
     for key, (i, lo, hi) in _LOCATION.items():
         value = pd.to_numeric(fields[i], errors="coerce")
         if not np.isfinite(value) or not lo <= value <= hi:
-            raise _fail(path, f"malformed LOCATION header: {key} is {fields[i]!r}, "
-                              f"expected a number in [{lo:g}, {hi:g}]")
+            raise _fail(
+                path, f"malformed LOCATION header: {key} is {fields[i]!r}, expected a number in [{lo:g}, {hi:g}]"
+            )
         meta[key] = float(value)
     if meta["TZ"] != round(meta["TZ"]):
         raise _fail(path, f"LOCATION header time zone TZ={meta['TZ']}: only whole-hour time zones are supported")
@@ -135,17 +175,26 @@ def _row_timestamps(path: Path, data: pd.DataFrame) -> pd.DatetimeIndex:
         bad = ~(np.isfinite(values) & (values == np.round(values)) & (values >= lo) & (values <= hi))
         if bad.any():
             i = int(np.argmax(bad))
-            raise _fail(path, f"malformed: line {_HEADER_LINES + i + 1}: {col} {data[col].iloc[i]!r} is not an integer "
-                              f"in {lo}..{hi} ({int(bad.sum())} such row(s))")
+            raise _fail(
+                path,
+                f"malformed: line {_HEADER_LINES + i + 1}: {col} {data[col].iloc[i]!r} is not an integer "
+                f"in {lo}..{hi} ({int(bad.sum())} such row(s))",
+            )
         ymdh[col] = values.astype(np.int64)
     month_days = pd.to_datetime(pd.DataFrame({"year": ymdh["year"], "month": ymdh["month"], "day": 1})).dt.days_in_month
     bad = ymdh["day"] > month_days.to_numpy()
     if bad.any():
         i = int(np.argmax(bad))
-        raise _fail(path, f"malformed: line {_HEADER_LINES + i + 1}: {ymdh['year'][i]}-{ymdh['month'][i]:02d}-"
-                          f"{ymdh['day'][i]:02d} is not a date")
-    return pd.DatetimeIndex(pd.to_datetime(pd.DataFrame(
-        {"year": ymdh["year"], "month": ymdh["month"], "day": ymdh["day"], "hour": ymdh["hour"] - 1})))
+        raise _fail(
+            path,
+            f"malformed: line {_HEADER_LINES + i + 1}: {ymdh['year'][i]}-{ymdh['month'][i]:02d}-"
+            f"{ymdh['day'][i]:02d} is not a date",
+        )
+    return pd.DatetimeIndex(
+        pd.to_datetime(
+            pd.DataFrame({"year": ymdh["year"], "month": ymdh["month"], "day": ymdh["day"], "hour": ymdh["hour"] - 1})
+        )
+    )
 
 
 def _check_columns(path: Path, rows: pd.DataFrame) -> dict[str, np.ndarray]:
@@ -156,20 +205,29 @@ def _check_columns(path: Path, rows: pd.DataFrame) -> dict[str, np.ndarray]:
         bad = values.isna()
         if bad.any():
             first = rows.index[np.argmax(bad.to_numpy())]
-            raise _fail(path, f"column {col!r} is missing or not a number in {int(bad.sum())} season row(s), "
-                              f"first at {first:%Y-%m-%d %H:00} (hour start)")
+            raise _fail(
+                path,
+                f"column {col!r} is missing or not a number in {int(bad.sum())} season row(s), "
+                f"first at {first:%Y-%m-%d %H:00} (hour start)",
+            )
         missing = values >= EPW_MISSING[col]
         if missing.any():
             first = rows.index[np.argmax(missing.to_numpy())]
-            raise _fail(path, f"column {col!r} holds the EPW missing-value code (>= {EPW_MISSING[col]}) in "
-                              f"{int(missing.sum())} season row(s), first at {first:%Y-%m-%d %H:00}; "
-                              f"fill the gaps or choose another season")
+            raise _fail(
+                path,
+                f"column {col!r} holds the EPW missing-value code (>= {EPW_MISSING[col]}) in "
+                f"{int(missing.sum())} season row(s), first at {first:%Y-%m-%d %H:00}; "
+                f"fill the gaps or choose another season",
+            )
         lo, hi = EPW_RANGE[col]
         outside = (values < lo) | (values > hi)
         if outside.any():
             i = int(np.argmax(outside.to_numpy()))
-            raise _fail(path, f"column {col!r}: {values.iloc[i]:g} at {rows.index[i]:%Y-%m-%d %H:00} is outside "
-                              f"[{lo:g}, {hi:g}] ({int(outside.sum())} season row(s))")
+            raise _fail(
+                path,
+                f"column {col!r}: {values.iloc[i]:g} at {rows.index[i]:%Y-%m-%d %H:00} is outside "
+                f"[{lo:g}, {hi:g}] ({int(outside.sum())} season row(s))",
+            )
         out[col] = values.to_numpy(dtype=np.float64)
     return out
 
@@ -247,8 +305,14 @@ def _season_hour_starts(start: str, n_hours: int, year: int, *, skip_feb_29: boo
     return span[~((span.month == 2) & (span.day == 29))][:n_hours]
 
 
-def _season_rows(path: Path, data: pd.DataFrame, calendar_keys: pd.MultiIndex, hour_starts: pd.DatetimeIndex,
-                 typical_year: bool, season: str) -> np.ndarray:
+def _season_rows(
+    path: Path,
+    data: pd.DataFrame,
+    calendar_keys: pd.MultiIndex,
+    hour_starts: pd.DatetimeIndex,
+    typical_year: bool,
+    season: str,
+) -> np.ndarray:
     """Row positions of the season's hours: by calendar position in a typical-year file, by
     timestamp in a multi-year one."""
     if typical_year:
@@ -257,29 +321,47 @@ def _season_rows(path: Path, data: pd.DataFrame, calendar_keys: pd.MultiIndex, h
     else:
         if not data.index.is_unique:
             first = data.index[data.index.duplicated()][0]
-            raise _fail(path, f"malformed: two rows for {first:%Y-%m-%d %H:00} (hour start) and the file is not a "
-                              "typical year (some (month, day, hour) repeats); a duplicated or shifted hour?")
+            raise _fail(
+                path,
+                f"malformed: two rows for {first:%Y-%m-%d %H:00} (hour start) and the file is not a "
+                "typical year (some (month, day, hour) repeats); a duplicated or shifted hour?",
+            )
         pos = data.index.get_indexer(hour_starts)
     if (pos < 0).any():
         first = hour_starts[int(np.argmax(pos < 0))]
-        raise _fail(path, f"season {season} is outside the file's dates: "
-                          f"no row for {first:%m-%d %H:00} ({_coverage(data)})")
+        raise _fail(
+            path, f"season {season} is outside the file's dates: no row for {first:%m-%d %H:00} ({_coverage(data)})"
+        )
     return pos
 
 
-def _weather_arrays(values: dict[str, np.ndarray], hour_starts: pd.DatetimeIndex, meta: dict,
-                    albedo: float) -> dict[str, np.ndarray]:
+def _weather_arrays(
+    values: dict[str, np.ndarray], hour_starts: pd.DatetimeIndex, meta: dict, albedo: float
+) -> dict[str, np.ndarray]:
     """Weather keys [1, T] from the season's temperature and GHI/DNI/DHI: solar angles at
     mid-hour (pvlib) and the facades' isotropic transposition of the file's own irradiance."""
     geo = solar_geometry(hour_starts, meta["latitude"], meta["longitude"], meta["altitude"])
     zen, azi = geo["apparent_zenith"].to_numpy(), geo["azimuth"].to_numpy()
-    facade = np.stack([
-        np.asarray(pvlib.irradiance.get_total_irradiance(
-            90.0, surface_azimuth, zen, azi, dni=values["dni"], ghi=values["ghi"], dhi=values["dhi"],
-            albedo=albedo, model="isotropic",
-        )["poa_global"], dtype=np.float64)
-        for surface_azimuth in FACADE_AZIMUTHS.values()
-    ], axis=-1)
+    facade = np.stack(
+        [
+            np.asarray(
+                pvlib.irradiance.get_total_irradiance(
+                    90.0,
+                    surface_azimuth,
+                    zen,
+                    azi,
+                    dni=values["dni"],
+                    ghi=values["ghi"],
+                    dhi=values["dhi"],
+                    albedo=albedo,
+                    model="isotropic",
+                )["poa_global"],
+                dtype=np.float64,
+            )
+            for surface_azimuth in FACADE_AZIMUTHS.values()
+        ],
+        axis=-1,
+    )
     return {
         "hour_of_day": np.asarray(hour_starts.hour, dtype=np.float64)[None],
         "outdoor_temp": values["temp_air"][None],

@@ -69,8 +69,7 @@ def check_n_hours(n_hours: object) -> int:
         raise TypeError(f"n_hours must be an integer number of hours, got {n_hours!r}")
     if not 1 <= int(n_hours) <= MAX_SEASON_HOURS:
         raise ValueError(
-            f"n_hours={n_hours} is out of range: a season has 1..{MAX_SEASON_HOURS} hours "
-            f"(the paper's season is 2002)"
+            f"n_hours={n_hours} is out of range: a season has 1..{MAX_SEASON_HOURS} hours (the paper's season is 2002)"
         )
     return int(n_hours)
 
@@ -81,9 +80,7 @@ def season_times(start: str, n_hours: int, year: int, tz: str) -> pd.DatetimeInd
     return pd.date_range(t0, periods=check_n_hours(n_hours), freq="h").tz_localize(tz)
 
 
-def solar_geometry(
-    hour_starts: pd.DatetimeIndex, latitude: float, longitude: float, elevation: float
-) -> pd.DataFrame:
+def solar_geometry(hour_starts: pd.DatetimeIndex, latitude: float, longitude: float, elevation: float) -> pd.DataFrame:
     """pvlib solar position at mid-hour: columns ``apparent_zenith``, ``apparent_elevation``,
     ``azimuth`` (deg), plus ``dni_extra`` (W/m2)."""
     mid = hour_starts + pd.Timedelta(minutes=30)
@@ -94,9 +91,7 @@ def solar_geometry(
     return out
 
 
-def facade_coefficients(
-    apparent_zenith: np.ndarray, azimuth: np.ndarray, albedo: float = DEFAULT_ALBEDO
-) -> np.ndarray:
+def facade_coefficients(apparent_zenith: np.ndarray, azimuth: np.ndarray, albedo: float = DEFAULT_ALBEDO) -> np.ndarray:
     """Isotropic-sky transposition coefficients, shape [T, 4 facades, 3 (beam, sky, ground)].
 
     ``facade = DNI*c[...,0] + DHI*c[...,1] + GHI*c[...,2]`` equals
@@ -110,8 +105,15 @@ def facade_coefficients(
     for f, surface_azimuth in enumerate(FACADE_AZIMUTHS.values()):
         for k, (dni, dhi, ghi) in enumerate(((one, zero, zero), (zero, one, zero), (zero, zero, one))):
             poa = pvlib.irradiance.get_total_irradiance(
-                90.0, surface_azimuth, zen, azi, dni=dni, ghi=ghi, dhi=dhi,
-                albedo=albedo, model="isotropic",
+                90.0,
+                surface_azimuth,
+                zen,
+                azi,
+                dni=dni,
+                ghi=ghi,
+                dhi=dhi,
+                albedo=albedo,
+                model="isotropic",
             )["poa_global"]
             coef[:, f, k] = np.asarray(poa, dtype=np.float64)
     return coef

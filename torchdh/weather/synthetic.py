@@ -137,8 +137,10 @@ class SyntheticWeatherConfig:
             raise TypeError(f"unknown synthetic weather option(s) {unknown}; valid: {sorted(fields)}")
         missing = [name for name in fields if name not in items]
         if missing:
-            raise TypeError(f"synthetic weather config lacks {missing}: a weather node needs every field of "
-                            f"{DEFAULTS_YAML} (compose it from conf/, or use SyntheticWeatherConfig.with_options)")
+            raise TypeError(
+                f"synthetic weather config lacks {missing}: a weather node needs every field of "
+                f"{DEFAULTS_YAML} (compose it from conf/, or use SyntheticWeatherConfig.with_options)"
+            )
         return cls(**items)
 
     @classmethod
@@ -159,8 +161,10 @@ class SyntheticWeatherConfig:
 @lru_cache(maxsize=1)
 def _yaml_defaults() -> MappingProxyType:
     if not DEFAULTS_YAML.is_file():
-        raise FileNotFoundError(f"the synthetic weather defaults {DEFAULTS_YAML} are missing: install torchdh "
-                                "editable from a clone of the repository (pip install -e .)")
+        raise FileNotFoundError(
+            f"the synthetic weather defaults {DEFAULTS_YAML} are missing: install torchdh "
+            "editable from a clone of the repository (pip install -e .)"
+        )
     return MappingProxyType(OmegaConf.to_container(OmegaConf.load(DEFAULTS_YAML), resolve=True))
 
 
@@ -343,9 +347,10 @@ def _calibrate(cfg: SyntheticWeatherConfig) -> dict[str, CityParams]:
     params: dict[str, CityParams] = {}
     for c, name in enumerate(names):
         city, geo = CITIES[name], geos[c]
-        mean_x = city.annual_temp_amplitude * _trend_shape(geo, cal).mean() + (
-            cal.diurnal_base + cal.diurnal_clear * k_mean[c]
-        ) * _diurnal_shape(geo.solar_hour_of_day).mean()
+        mean_x = (
+            city.annual_temp_amplitude * _trend_shape(geo, cal).mean()
+            + (cal.diurnal_base + cal.diurnal_clear * k_mean[c]) * _diurnal_shape(geo.solar_hour_of_day).mean()
+        )
         scale = city.std_temp / std_x[c]
         params[name] = dataclasses.replace(
             unit[name], temp_scale=float(scale), temp_offset=float(city.mean_temp - scale * mean_x)
@@ -355,8 +360,12 @@ def _calibrate(cfg: SyntheticWeatherConfig) -> dict[str, CityParams]:
 
 # ------------------------------------------------------------------------------- generation
 def _simulate(
-    names: Sequence[str], keys: np.ndarray, cfg: SyntheticWeatherConfig, params: Mapping[str, CityParams],
-    *, temperature_only: bool = False,
+    names: Sequence[str],
+    keys: np.ndarray,
+    cfg: SyntheticWeatherConfig,
+    params: Mapping[str, CityParams],
+    *,
+    temperature_only: bool = False,
 ) -> dict[str, np.ndarray]:
     """Core batched generator on numpy float64: every array is [B, T] (facades [B, T, 4]).
 
@@ -404,7 +413,11 @@ def _simulate(
             + ghi[rows, :, None] * coef[c, :, :, 2]
         )
     out.update(
-        ghi=ghi, dni=dni, dhi=dhi, facade_irradiance=facade, clearness=kc[:, day],
+        ghi=ghi,
+        dni=dni,
+        dhi=dhi,
+        facade_irradiance=facade,
+        clearness=kc[:, day],
         hour_of_day=per_hour([g.hour_of_day for g in geos]),
         solar_altitude=per_hour([g.solar_altitude for g in geos]),
         solar_azimuth=per_hour([g.solar_azimuth for g in geos]),
@@ -476,7 +489,9 @@ def season_statistics(weather: TensorDict) -> TensorDict:
         raise ValueError("season_statistics needs at least two full days")
     daily_max = ghi[:, : n_full * 24].reshape(ghi.shape[0], n_full, 24).amax(-1)
     return TensorDict(
-        mean_temp=temp.mean(1), std_temp=temp.std(1, correction=1),
-        mean_daily_max_ghi=daily_max.mean(1), std_daily_max_ghi=daily_max.std(1, correction=1),
+        mean_temp=temp.mean(1),
+        std_temp=temp.std(1, correction=1),
+        mean_daily_max_ghi=daily_max.mean(1),
+        std_daily_max_ghi=daily_max.std(1, correction=1),
         batch_size=[ghi.shape[0]],
     )
