@@ -5,7 +5,8 @@
     python fit_surrogate.py data=measured data.path=substation.csv init_from=/path/surrogate.pt
 
 The checkpoint is cached under ``<cache>/surrogates/<hash>/surrogate.pt`` (keyed by the data
-and the ``surrogate`` config), where ``torchdh.surrogate.load_or_fit_surrogate`` finds it; an
+and the ``surrogate`` config), where ``torchdh.surrogate.api.load_or_fit_surrogate`` (the
+artifact stage, ``torchdh.artifacts.prepare``) finds it; an
 interrupted fit resumes from its per-epoch checkpoint on the next run (``resume=true``).
 ``surrogate.json`` holds the test/val errors (C) and, on simulated data, the errors on the
 held-out city's seasons (``holdout_*``, ``surrogate.eval.holdout``: Yuncheng by default). The

@@ -23,7 +23,7 @@ import hydra
 import torch
 from omegaconf import DictConfig
 
-from torchdh.agents import load_policy, save_agent, saved_action_mode, train
+from torchdh.agents import AGENT_FILE, load_policy, save_agent, saved_action_mode, train
 from torchdh.artifacts import prepare
 from torchdh.evaluation import AgentSpec, evaluation_backends, evaluation_policies, run_evaluation
 from torchdh.reports import agent_label, results_table, write_figures
@@ -41,7 +41,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     result = train(
         cfg, run_dir, artifacts.env, resume=bool(cfg.resume), progress=progress, max_rounds=cfg.train.get("max_rounds")
     )
-    agent_path = run_dir / "agent.pt"
+    agent_path = run_dir / AGENT_FILE
     save_agent(result.agent, agent_path, cfg.agent, result.obs_dim, result.n_actions)
     summary = {
         "train_frames": result.frames,

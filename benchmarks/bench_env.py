@@ -53,10 +53,10 @@ class _ConstantAction(TensorDictModuleBase):
         return td.set("action", self.action)
 
 
-def bench_env(cfg, backend: str, batch: int, steps: int) -> dict[str, float]:
+def bench_env(cfg, artifacts, backend: str, batch: int, steps: int) -> dict[str, float]:
     from torchdh.envs import SETPOINT_KEY, make_env
 
-    env = make_env(cfg, backend=backend, action_mode="incremental", batch_size=batch)
+    env = make_env(cfg, artifacts, backend=backend, action_mode="incremental", batch_size=batch)
     base = env.base_env
     td = base.reset()
     td.set(SETPOINT_KEY, torch.full((batch, 1), 40.0))
@@ -133,9 +133,12 @@ def main() -> None:
         "steps": args.steps,
         "surrogate": args.surrogate,
     }
+    from torchdh.artifacts import prepare
+
+    artifacts = prepare(cfg, backends=["surrogate", "physics"], progress=False).env  # the tiny or cached surrogate
     for backend in ("surrogate", "physics"):
         for batch in args.batches:
-            r = bench_env(cfg, backend, batch, args.steps)
+            r = bench_env(cfg, artifacts, backend, batch, args.steps)
             results[f"{backend}_B{batch}"] = r
             print(
                 f"{backend:9s} B={batch:3d}: bare {r['bare_steps_per_s']:7.0f} steps/s "
@@ -150,6 +153,7 @@ def main() -> None:
         print(f"gymnasium adapter ({backend}): {sps:.0f} steps/s", flush=True)
     if args.pso != "none":
         from torchdh.baselines import fit_water_curve
+        from torchdh.envs import EnvArtifacts
 
         over = (
             []
@@ -161,7 +165,7 @@ def main() -> None:
             ]
         )
         pcfg = compose_config([o for o in base_over if not o.startswith("env.control_hours")] + over)
-        fit = fit_water_curve(pcfg, progress=False)
+        fit = fit_water_curve(pcfg, EnvArtifacts(), progress=False)  # on the physics backend
         n_eval = len(fit["cost_history"])
         results["pso"] = {
             "mode": args.pso,

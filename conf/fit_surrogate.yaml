@@ -11,7 +11,7 @@ defaults:
   - _self_
 
 progress: true
-num_threads: 1              # 2 threads: 1.5x faster on an idle machine, 10-30x slower when the 2 cores are shared (README)
+num_threads: 1              # 2 threads: 1.5x faster on an idle machine, 10-30x slower when the 2 cores are shared (docs/results.md)
 resume: true                # continue an interrupted fit of the same config from its checkpoint
 force: false                # refit even when the cached surrogate exists
 init_from: null             # a surrogate.pt to fine-tune (keeps its normalisation)

@@ -2,14 +2,12 @@
 
 The graph is read from the source with ``ast`` (every ``import`` statement, function-level
 ones included: a cycle held together by a late import is still a cycle), over every module
-that ``pkgutil`` finds in ``torchdh/``, so a new module is checked without listing it here.
+file under ``torchdh/``, so a new module is checked without listing it here.
 """
 
 from __future__ import annotations
 
 import ast
-import importlib.util
-import pkgutil
 from pathlib import Path
 
 import torchdh
@@ -26,12 +24,11 @@ LEAVES = ("constants", "utils", "supply", "config", "metrics", "fastpaths")
 
 
 def _modules() -> dict[str, Path]:
-    """Every module of the package: dotted name -> source file."""
-    found = {PACKAGE: ROOT / "__init__.py"}
-    for info in pkgutil.walk_packages([str(ROOT)], prefix=PACKAGE + "."):
-        spec = importlib.util.find_spec(info.name)
-        assert spec is not None and spec.origin is not None, info.name
-        found[info.name] = Path(spec.origin)
+    """Every module of the package, found on disk (nothing imported): dotted name -> source file."""
+    found = {}
+    for path in sorted(ROOT.rglob("*.py")):
+        parts = path.relative_to(ROOT.parent).with_suffix("").parts
+        found[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
     return found
 
 
@@ -123,9 +120,9 @@ def test_subpackages_import_only_layers_below_them():
     assert not wrong, "\n".join(wrong)
 
 
-def test_leaf_modules_import_no_layer():
+def test_leaf_modules_import_only_leaf_modules():
     graph = import_graph()
     for module, targets in graph.items():
         if module.split(".")[1:2] and module.split(".")[1] in LEAVES:
-            layered = [t for t in targets if _subpackage(t) is not None]
-            assert not layered, f"{module} is a leaf module but imports {layered}"
+            other = [t for t in targets if t.split(".")[1] not in LEAVES]
+            assert not other, f"{module} is a leaf module but imports {other}"

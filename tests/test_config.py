@@ -50,3 +50,18 @@ def test_default_launcher_is_installed_by_the_core_dependencies():
     launcher = next(d["override hydra/launcher"] for d in train_defaults if "override hydra/launcher" in d)
     plugin = OmegaConf.load(CONF_DIR / "hydra" / "launcher" / f"{launcher}.yaml").defaults[0]
     assert plugin == "joblib" and "hydra-joblib-launcher" in core
+
+
+def test_seed_ranges_in_the_yaml_are_the_constants():
+    """The seed bases live in torchdh.constants; the YAML values that start each range must equal them."""
+    from torchdh.constants import EVALUATION_SEED_BASE, TRAINING_POOL_SEED_BASE
+
+    cfg = compose_config(config_name="train")
+    assert cfg.env.seasons.seed_start == TRAINING_POOL_SEED_BASE
+    assert cfg.evaluation.seed == EVALUATION_SEED_BASE
+    assert (
+        list(cfg.baselines.water_curve.seasons.seeds)
+        == list(cfg.baselines.pid.seasons.seeds)
+        == [TRAINING_POOL_SEED_BASE]
+    )
+    assert cfg.dataset.weather_seed_base + cfg.dataset.n_series <= TRAINING_POOL_SEED_BASE

@@ -1,7 +1,9 @@
 """The artifact stage: dataset -> surrogate -> fitted baselines, built explicitly, cached by key.
 
 An app calls :func:`prepare` once, before it builds any environment, and passes
-``artifacts.env`` to :func:`torchdh.envs.make_env`; nothing else in the package fits anything.
+``artifacts.env`` to :func:`torchdh.envs.make_env`, which never fits anything. (The surrogate's
+own fit builds the datasets it reads, its holdout seasons included, through the same cached
+``load_or_build``; the Gymnasium adapter, an entry point itself, calls :func:`prepare`.)
 Each artifact is cached under ``<cache>/`` keyed by the hash of everything it is computed from:
 
 - dataset, ``datasets/<key>/``: the ``dataset``, ``building`` and ``weather`` groups
@@ -38,7 +40,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Bump when the PSO fit or the baseline policies change what a fit computes.
+#: Bump when the PSO fit, the baseline policies or the environment they run in (the detailed
+#: building, the env's warm-up and stepping) change what a fit computes. The dataset's key
+#: (torchdh.data.dataset_key) holds its config, not a version of the simulator's code.
 BASELINE_CODE_VERSION = 2
 
 

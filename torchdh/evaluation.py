@@ -27,6 +27,7 @@ from typing import Any
 import torch
 
 from torchdh import metrics
+from torchdh.agents import load_policy, saved_action_mode
 from torchdh.artifacts import Artifacts
 from torchdh.baselines import BASELINES, make_baseline_policy
 from torchdh.envs import BACKENDS, make_env
@@ -44,8 +45,6 @@ __all__ = [
 
 #: The policy every energy gain is relative to.
 REFERENCE = "water_curve"
-#: The loader of torchdh's own agent files, whose action mode is read from the file.
-TORCHDH_LOADER = "torchdh.agents:load_policy"
 
 
 @dataclass
@@ -80,9 +79,7 @@ def agents_from_config(cfg: Any) -> dict[str, AgentSpec]:
         loader = _load_callable(str(node.loader))
         checkpoint = str(node.checkpoint)
         stated = node.get("action_mode", None)
-        if str(node.loader).replace(".load_policy", ":load_policy") == TORCHDH_LOADER:
-            from torchdh.agents import saved_action_mode
-
+        if loader is load_policy:  # torchdh's own agent files record their mode
             saved = saved_action_mode(checkpoint)
             if stated is not None and str(stated) != saved:
                 raise ValueError(

@@ -10,8 +10,8 @@ supply_temp_min: ${substation.supply_temp_min}
 supply_temp_max: ${substation.supply_temp_max}
 action_offsets: [-3.0, -2.5, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
 mass_flow: ${building.nominal_mass_flow}   # constant substation flow (paper: flow kept constant)
-# Water curve of the warm-up hours and of the residual agent's Tb(To): "fitted" (the cached
-# PSO curve, torchdh.baselines.load_or_fit_baseline(cfg, "water_curve")) or [alpha, beta].
+# Water curve of the warm-up hours and of the residual agent's Tb(To): "fitted" (the PSO curve
+# the artifact stage fits and caches, torchdh.artifacts.prepare) or [alpha, beta].
 baseline_curve: fitted
 seasons:
   cities: train             # train (the 7 training cities) | test (Yuncheng) | a city | a list

@@ -3,7 +3,7 @@
 # weather node must hold every field below (SyntheticWeatherConfig has no defaults of its own).
 kind: synthetic
 start: "02-01"          # MM-DD, 00:00 local (UTC+8). Feb 1: the table's solar statistics need a
-                        # late-winter/spring sun (see README "Weather"); "12-15" is the paper's text.
+                        # late-winter/spring sun (see docs/results.md, "Weather"); "12-15" is the paper's text.
 n_hours: 2002           # paper: 83 days + 10 h
 year: 2019              # calendar year for solar geometry (non-leap)
 anomaly_std: 3.0        # K, daily temperature anomaly (before the per-city fitted scale)

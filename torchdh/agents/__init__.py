@@ -11,9 +11,10 @@
 from torchdh.agents.dqn import DQNAgent, make_q_network
 from torchdh.agents.policy import env_action_mode, load_agent_file, load_policy, save_agent, saved_action_mode
 from torchdh.agents.replay import FrameReplayBuffer
-from torchdh.agents.trainer import TrainResult, history_shape, make_logger, make_train_env, train
+from torchdh.agents.trainer import AGENT_FILE, TrainResult, history_shape, make_logger, make_train_env, train
 
 __all__ = [
+    "AGENT_FILE",
     "DQNAgent",
     "FrameReplayBuffer",
     "TrainResult",

@@ -142,7 +142,7 @@ def make_backend(cfg: Any, name: str, artifacts: EnvArtifacts = _NO_ARTIFACTS) -
         raise MissingArtifactError(
             "the surrogate backend needs a fitted surrogate and none was given: run the artifact stage "
             "first, artifacts = torchdh.artifacts.prepare(cfg, backends=['surrogate']), and pass "
-            "make_env(cfg, artifacts.env) (or fit it with `python fit_surrogate.py`)"
+            "make_env(cfg, artifacts.env)"
         )
     if isinstance(surrogate, (str, Path)):
         from torchdh.surrogate import load_surrogate

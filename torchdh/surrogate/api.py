@@ -1,6 +1,7 @@
 """Config-level entry points: the data a surrogate config trains on, and the cached checkpoint.
 
-``load_or_fit_surrogate(cfg)`` is what the environment and the agents' training call: it
+``load_or_fit_surrogate(cfg)`` is what the artifact stage (:func:`torchdh.artifacts.prepare`)
+and ``fit_surrogate.py`` call: it
 returns the path of the checkpoint for ``cfg`` (its ``building``/``weather``/``dataset`` or
 ``data`` groups and its ``surrogate`` group) from ``<cache>/surrogates/<hash>/surrogate.pt``,
 fitting it first when missing. The fit works in ``<cache>/surrogates/<hash>.work/``

@@ -81,14 +81,6 @@ class ErrorStats:
     per_output: dict[str, float]
     n_predictions: int
 
-    def as_dict(self, prefix: str = "") -> dict[str, Any]:
-        return {
-            f"{prefix}mae": self.mae,
-            f"{prefix}std": self.std,
-            f"{prefix}per_output_mae": self.per_output,
-            f"{prefix}n_predictions": self.n_predictions,
-        }
-
 
 class _ErrorAccumulator:
     def __init__(self, names: tuple[str, ...]) -> None:

@@ -88,7 +88,7 @@ class SyntheticWeatherConfig:
     builds from a (Hydra) ``weather`` node, :meth:`with_options` overrides some of the defaults.
 
     Attributes:
-        start: season start, ``"MM-DD"`` at 00:00 local time (the YAML's Feb 1: see README,
+        start: season start, ``"MM-DD"`` at 00:00 local time (the YAML's Feb 1: see docs/results.md,
             the paper's Table 2 is only reachable with a late-winter/spring sun).
         n_hours: season length, h (paper: 2002).
         year: calendar year used for solar geometry.

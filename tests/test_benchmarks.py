@@ -1,0 +1,32 @@
+"""The benchmark scripts run against the current API (their timings are not tested: scripts, not timed tests)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_bench_env_runs_on_both_backends_and_the_pso(tmp_path):
+    out = tmp_path / "bench.json"
+    cmd = [
+        sys.executable,
+        "benchmarks/bench_env.py",
+        "--steps",
+        "3",
+        "--batches",
+        "1",
+        "--pso",
+        "short",
+        "--json",
+        str(out),
+    ]
+    proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    results = json.loads(out.read_text())
+    assert {"surrogate_B1", "physics_B1", "gym_surrogate_steps_per_s", "pso"} <= set(results)
+    assert results["physics_B1"]["torchrl_steps_per_s"] > 0 and results["pso"]["evaluations"] == 3
