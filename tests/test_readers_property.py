@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
+from epw_rows import epw_row
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
@@ -124,44 +125,7 @@ def _epw_lines() -> list[str]:
         ghi, dni = round(450 * sun, 1), round(600 * sun, 1)
         dhi = round(0.3 * ghi, 1)
         temp = round(-6 + 6 * np.sin(np.pi * (t.hour - 9) / 12) + 0.05 * i, 1)
-        fields = [
-            t.year,
-            t.month,
-            t.day,
-            t.hour + 1,
-            60,
-            "?9?9?9?9E0?9?9?9?9?9?9?9?9?9?9?9?9?9?9?9*9*9?9?9?9",
-            temp,
-            round(temp - 5, 1),
-            60,
-            101325,
-            9999,
-            9999,
-            9999,
-            ghi,
-            dni,
-            dhi,
-            999999,
-            999999,
-            999999,
-            9999,
-            180,
-            2.0,
-            5,
-            5,
-            9999,
-            99999,
-            9,
-            999999999,
-            999,
-            0.999,
-            999,
-            99,
-            999,
-            999,
-            99,
-        ]
-        rows.append(",".join(str(f) for f in fields))
+        rows.append(epw_row(t.year, t.month, t.day, t.hour, temp, round(temp - 5, 1), ghi, dni, dhi))
     return header + rows
 
 

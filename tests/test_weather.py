@@ -11,6 +11,7 @@ import pandas as pd
 import pvlib
 import pytest
 import torch
+from epw_rows import epw_row
 from omegaconf import OmegaConf
 
 from torchdh.constants import FACADES, SEASON_HOURS
@@ -216,44 +217,19 @@ def _write_epw(path: Path, city: str, weather, start: pd.Timestamp, *, year_of=N
     rows = []
     for i, h in enumerate(hours):
         yr = year_of(h) if year_of else h.year
-        fields = [
-            yr,
-            h.month,
-            h.day,
-            h.hour + 1,
-            60,
-            "?9?9?9?9E0?9?9?9?9?9?9?9?9?9?9?9?9?9?9?9*9*9?9?9?9",
-            f"{temp[i]:.1f}",
-            f"{temp[i] - 5:.1f}",
-            60,
-            101325,
-            9999,
-            9999,
-            9999,
-            f"{ghi[i]:.1f}",
-            f"{dni[i]:.1f}",
-            f"{dhi[i]:.1f}",
-            999999,
-            999999,
-            999999,
-            9999,
-            180,
-            2.0,
-            5,
-            5,
-            9999,
-            99999,
-            9,
-            999999999,
-            999,
-            0.999,
-            999,
-            99,
-            999,
-            999,
-            99,
-        ]
-        rows.append(",".join(str(f) for f in fields))
+        rows.append(
+            epw_row(
+                yr,
+                h.month,
+                h.day,
+                h.hour,
+                f"{temp[i]:.1f}",
+                f"{temp[i] - 5:.1f}",
+                f"{ghi[i]:.1f}",
+                f"{dni[i]:.1f}",
+                f"{dhi[i]:.1f}",
+            )
+        )
     if order is not None:
         rows = [rows[i] for i in order]
     if edit is not None:
