@@ -198,8 +198,8 @@ def _check_values(path: Path, df: pd.DataFrame, col: str, unit: str, lo: float, 
     return values
 
 
-def _parse_timestamps(path: Path, df: pd.DataFrame, site: Site) -> pd.DatetimeIndex:
-    raw = df["timestamp"].str.strip()
+def _check_timestamp_text(path: Path, df: pd.DataFrame, raw: pd.Series) -> bool:
+    """Every cell an ISO 8601 date and time, with a UTC offset on every row or none; True if with."""
     form = raw.str.fullmatch(_TIMESTAMP_RE).to_numpy(dtype=bool)
     if not form.all():
         i = int(np.argmin(form))
@@ -216,10 +216,15 @@ def _parse_timestamps(path: Path, df: pd.DataFrame, site: Site) -> pd.DatetimeIn
             f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} mixes timestamps with and "
             "without a UTC offset; give every row an offset or none",
         )
+    return bool(has_offset[0])
+
+
+def _to_site_time(path: Path, df: pd.DataFrame, raw: pd.Series, with_offset: bool, site: Site) -> pd.DatetimeIndex:
+    """Parse the checked cells; times with an offset are converted to the site's zone, others are in it."""
     try:
-        ts = pd.to_datetime(raw, format="ISO8601", utc=bool(has_offset[0]))
+        ts = pd.to_datetime(raw, format="ISO8601", utc=with_offset)
     except (ValueError, OverflowError):
-        bad = pd.to_datetime(raw, format="ISO8601", utc=bool(has_offset[0]), errors="coerce").isna().to_numpy()
+        bad = pd.to_datetime(raw, format="ISO8601", utc=with_offset, errors="coerce").isna().to_numpy()
         i = int(np.flatnonzero(bad)[0]) if bad.any() else 0
         raise _fail(
             path,
@@ -227,7 +232,11 @@ def _parse_timestamps(path: Path, df: pd.DataFrame, site: Site) -> pd.DatetimeIn
             "(e.g. 2021-02-01 00:00 or 2021-02-01T00:00+08:00)",
         ) from None
     idx = pd.DatetimeIndex(ts)
-    idx = idx.tz_localize(site.tz) if idx.tz is None else idx.tz_convert(site.tz)
+    return idx.tz_localize(site.tz) if idx.tz is None else idx.tz_convert(site.tz)
+
+
+def _check_hour_starts_increase(path: Path, df: pd.DataFrame, raw: pd.Series, idx: pd.DatetimeIndex) -> None:
+    """Every time on the hour, each later than the one before (gaps are cut later, not here)."""
     off_hour = (idx.minute != 0) | (idx.second != 0)
     if off_hour.any():
         i = int(np.flatnonzero(off_hour)[0])
@@ -246,6 +255,14 @@ def _parse_timestamps(path: Path, df: pd.DataFrame, site: Site) -> pd.DatetimeIn
             f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} {kind} the previous row "
             f"{raw.iloc[i - 1]!r}; timestamps must increase by one hour",
         )
+
+
+def _parse_timestamps(path: Path, df: pd.DataFrame, site: Site) -> pd.DatetimeIndex:
+    """The 'timestamp' column as increasing hour starts in the site's fixed-offset zone."""
+    raw = df["timestamp"].str.strip()
+    with_offset = _check_timestamp_text(path, df, raw)
+    idx = _to_site_time(path, df, raw, with_offset, site)
+    _check_hour_starts_increase(path, df, raw, idx)
     return idx
 
 
@@ -263,6 +280,120 @@ def facade_from_ghi(
     dni, dhi = erbs_split(ghi, apparent_zenith, day_of_year)
     coef = facade_coefficients(apparent_zenith, azimuth)
     return dni[:, None] * coef[..., 0] + dhi[:, None] * coef[..., 1] + ghi[:, None] * coef[..., 2]
+
+
+def _select_columns(path: Path, df: pd.DataFrame, n_rooms: int | None) -> tuple[list[str], bool]:
+    """Check the header's columns; returns (indoor columns in file order, facade columns given)."""
+    indoor_cols = [c for c in df.columns if c.startswith(INDOOR_PREFIX)]
+    missing = [c for c in ("timestamp", *COLUMNS) if c not in df.columns]
+    if missing or not indoor_cols:
+        need = missing + ([] if indoor_cols else [f"{INDOOR_PREFIX}<room> (one or more)"])
+        raise _fail(path, f"missing column(s) {need}; found {list(df.columns)}")
+    if n_rooms is not None and len(indoor_cols) != n_rooms:
+        raise _fail(
+            path,
+            f"{len(indoor_cols)} indoor temperature columns {indoor_cols}, but the surrogate predicts "
+            f"{n_rooms} rooms; give one '{INDOOR_PREFIX}<room>' column per modelled room",
+        )
+    facade_present = [c for c in FACADE_COLUMNS if c in df.columns]
+    if facade_present and len(facade_present) != len(FACADE_COLUMNS):
+        raise _fail(path, f"facade columns must be all of {list(FACADE_COLUMNS)} or none; found {facade_present}")
+    if len(df) == 0:
+        raise _fail(path, "no data rows")
+    return indoor_cols, bool(facade_present)
+
+
+def _zero_ghi_night_offset(df: pd.DataFrame, notes: list[str]) -> None:
+    """Set GHI cells in [-GHI_NIGHT_TOLERANCE, 0) W/m2 to 0 in place (a sensor's night offset; noted)."""
+    ghi_raw = pd.to_numeric(df["ghi"].str.strip(), errors="coerce")
+    night = (ghi_raw < 0) & (ghi_raw >= -GHI_NIGHT_TOLERANCE)
+    if night.any():
+        df.loc[night, "ghi"] = "0"
+        notes.append(f"ghi: {int(night.sum())} values in [-{GHI_NIGHT_TOLERANCE:g}, 0) W/m2 set to 0 (night offset)")
+
+
+@dataclass
+class _Readings:
+    """The validated measurement columns as float64 arrays over the file's rows."""
+
+    values: dict[str, np.ndarray]  # COLUMNS key -> [T]
+    indoor: np.ndarray  # [T, n_rooms] C
+    facade: np.ndarray | None  # [T, 4] W/m2 (E, S, W, N), None when not in the file
+
+
+def _read_values(path: Path, df: pd.DataFrame, indoor_cols: Sequence[str], with_facade: bool) -> _Readings:
+    """Parse every measurement column as numbers inside its physical range (COLUMNS, INDOOR/FACADE_RANGE)."""
+    values = {col: _check_values(path, df, col, *spec) for col, spec in COLUMNS.items()}
+    indoor = np.stack([_check_values(path, df, c, *INDOOR_RANGE) for c in indoor_cols], -1)
+    facade = None
+    if with_facade:
+        facade = np.stack([_check_values(path, df, c, *FACADE_RANGE) for c in FACADE_COLUMNS], -1)
+    return _Readings(values, indoor, facade)
+
+
+@dataclass
+class _Solar:
+    """Solar inputs over the file's rows: altitude and azimuth (deg), facade irradiance [T, 4] (W/m2)."""
+
+    altitude: np.ndarray
+    azimuth: np.ndarray
+    facade: np.ndarray
+
+
+def _solar_inputs(times: pd.DatetimeIndex, site: Site, readings: _Readings, notes: list[str]) -> _Solar:
+    """Sun position from the timestamps and site; facade irradiance from the file, else from GHI (noted)."""
+    from torchdh.weather.geometry import solar_geometry
+
+    geo = solar_geometry(times, site.latitude, site.longitude, site.elevation)
+    zenith = geo["apparent_zenith"].to_numpy(np.float64)
+    azimuth = geo["azimuth"].to_numpy(np.float64)
+    facade = readings.facade
+    if facade is None:
+        mid = times + pd.Timedelta(minutes=30)
+        doy = (mid.day_of_year + (mid.hour + mid.minute / 60.0) / 24.0).to_numpy(np.float64)
+        facade = facade_from_ghi(readings.values["ghi"], zenith, azimuth, doy)
+        notes.append("facade_irradiance computed from ghi (Erbs split, isotropic sky)")
+    return _Solar(geo["apparent_elevation"].to_numpy(np.float64), azimuth, facade)
+
+
+def _contiguous_spans(
+    path: Path, df: pd.DataFrame, times: pd.DatetimeIndex, on_gap: str, notes: list[str]
+) -> list[tuple[int, int]]:
+    """Row ranges ``[a, b)`` between gaps in the hourly timestamps; each gap noted, or an error."""
+    step_h = np.diff(_epoch_seconds(times)) // 3600
+    gaps = np.flatnonzero(step_h > 1)
+    if len(gaps) and on_gap == "error":
+        i = int(gaps[0]) + 1
+        raise _fail(
+            path,
+            f"column 'timestamp', line {_line(df, i)}: gap of {int(step_h[i - 1]) - 1} h after "
+            f"{times[i - 1]} ({len(gaps)} gaps); use on_gap=split to cut the data there",
+        )
+    for g in gaps:
+        notes.append(
+            f"gap: {int(step_h[g]) - 1} missing hour(s) between line {_line(df, g)} ({times[g]}) and "
+            f"line {_line(df, g + 1)} ({times[g + 1]}); new segment"
+        )
+    bounds = [0, *(gaps + 1).tolist(), len(times)]
+    return list(zip(bounds[:-1], bounds[1:]))
+
+
+def _segment_tensordict(times: pd.DatetimeIndex, readings: _Readings, solar: _Solar, rows: slice) -> TensorDict:
+    """Dataset keys (docs/ARCHITECTURE.md) of the rows ``rows``, float32, batch ``[T_i]``."""
+    columns = {
+        "hour_of_day": times.hour[rows].to_numpy(np.float64),
+        "outdoor_temp": readings.values["outdoor_temp"][rows],
+        "ghi": readings.values["ghi"][rows],
+        "solar_altitude": solar.altitude[rows],
+        "solar_azimuth": solar.azimuth[rows],
+        "facade_irradiance": solar.facade[rows],
+        "supply_temp": readings.values["supply_temp"][rows],
+        "mass_flow": readings.values["mass_flow"][rows],
+        "indoor_temp": readings.indoor[rows],
+        "return_temp": readings.values["return_temp"][rows],
+    }
+    hours = rows.stop - rows.start
+    return TensorDict({k: torch.tensor(v, dtype=torch.float32) for k, v in columns.items()}, batch_size=[hours])
 
 
 def load_measured_csv(
@@ -287,8 +418,6 @@ def load_measured_csv(
             message names the file, and the column and line where one is at fault.
         ValueError: a bad ``on_gap`` or ``site``.
     """
-    from torchdh.weather.geometry import solar_geometry
-
     path = Path(path)
     site = site if isinstance(site, Site) else Site.from_mapping(site)
     if on_gap not in ("split", "error"):
@@ -296,96 +425,27 @@ def load_measured_csv(
     if not path.is_file():
         raise FileNotFoundError(f"measured data file {path} not found")
     df = _read_table(path)
-    indoor_cols = [c for c in df.columns if c.startswith(INDOOR_PREFIX)]
-    missing = [c for c in ("timestamp", *COLUMNS) if c not in df.columns]
-    if missing or not indoor_cols:
-        need = missing + ([] if indoor_cols else [f"{INDOOR_PREFIX}<room> (one or more)"])
-        raise _fail(path, f"missing column(s) {need}; found {list(df.columns)}")
-    if n_rooms is not None and len(indoor_cols) != n_rooms:
-        raise _fail(
-            path,
-            f"{len(indoor_cols)} indoor temperature columns {indoor_cols}, but the surrogate predicts "
-            f"{n_rooms} rooms; give one '{INDOOR_PREFIX}<room>' column per modelled room",
-        )
-    facade_present = [c for c in FACADE_COLUMNS if c in df.columns]
-    if facade_present and len(facade_present) != len(FACADE_COLUMNS):
-        raise _fail(path, f"facade columns must be all of {list(FACADE_COLUMNS)} or none; found {facade_present}")
-    if len(df) == 0:
-        raise _fail(path, "no data rows")
+    indoor_cols, with_facade = _select_columns(path, df, n_rooms)
     notes: list[str] = []
-
     times = _parse_timestamps(path, df, site)
-    ghi_raw = pd.to_numeric(df["ghi"].str.strip(), errors="coerce")
-    night = (ghi_raw < 0) & (ghi_raw >= -GHI_NIGHT_TOLERANCE)
-    if night.any():
-        df.loc[night, "ghi"] = "0"
-        notes.append(f"ghi: {int(night.sum())} values in [-{GHI_NIGHT_TOLERANCE:g}, 0) W/m2 set to 0 (night offset)")
-    values = {col: _check_values(path, df, col, *spec) for col, spec in COLUMNS.items()}
-    indoor = np.stack([_check_values(path, df, c, *INDOOR_RANGE) for c in indoor_cols], -1)
-    facade = None
-    if facade_present:
-        facade = np.stack([_check_values(path, df, c, *FACADE_RANGE) for c in FACADE_COLUMNS], -1)
-
-    geo = solar_geometry(times, site.latitude, site.longitude, site.elevation)
-    zen = geo["apparent_zenith"].to_numpy(np.float64)
-    azi = geo["azimuth"].to_numpy(np.float64)
-    if facade is None:
-        mid = times + pd.Timedelta(minutes=30)
-        doy = (mid.day_of_year + (mid.hour + mid.minute / 60.0) / 24.0).to_numpy(np.float64)
-        facade = facade_from_ghi(values["ghi"], zen, azi, doy)
-        notes.append("facade_irradiance computed from ghi (Erbs split, isotropic sky)")
-
-    # contiguous segments
-    step_h = np.diff(_epoch_seconds(times)) // 3600
-    gaps = np.flatnonzero(step_h > 1)
-    if len(gaps) and on_gap == "error":
-        i = int(gaps[0]) + 1
-        raise _fail(
-            path,
-            f"column 'timestamp', line {_line(df, i)}: gap of {int(step_h[i - 1]) - 1} h after "
-            f"{times[i - 1]} ({len(gaps)} gaps); use on_gap=split to cut the data there",
-        )
-    bounds = [0, *(gaps + 1).tolist(), len(times)]
-    for g in gaps:
-        msg = (
-            f"gap: {int(step_h[g]) - 1} missing hour(s) between line {_line(df, g)} ({times[g]}) and "
-            f"line {_line(df, g + 1)} ({times[g + 1]}); new segment"
-        )
-        notes.append(msg)
-    room_names = tuple(c[len(INDOOR_PREFIX) :] for c in indoor_cols)
+    _zero_ghi_night_offset(df, notes)
+    readings = _read_values(path, df, indoor_cols, with_facade)
+    solar = _solar_inputs(times, site, readings, notes)
     segments, stamps = [], []
-    for a, b in zip(bounds[:-1], bounds[1:]):
+    for a, b in _contiguous_spans(path, df, times, on_gap, notes):
         if b - a < min_segment_hours:
             notes.append(
                 f"segment lines {_line(df, a)}-{_line(df, b - 1)} ({b - a} h) dropped: "
                 f"shorter than {min_segment_hours} h"
             )
             continue
-        sl = slice(a, b)
-        segments.append(
-            TensorDict(
-                {
-                    "hour_of_day": torch.tensor(times.hour[sl].to_numpy(np.float64), dtype=torch.float32),
-                    "outdoor_temp": torch.tensor(values["outdoor_temp"][sl], dtype=torch.float32),
-                    "ghi": torch.tensor(values["ghi"][sl], dtype=torch.float32),
-                    "solar_altitude": torch.tensor(
-                        geo["apparent_elevation"].to_numpy(np.float64)[sl], dtype=torch.float32
-                    ),
-                    "solar_azimuth": torch.tensor(azi[sl], dtype=torch.float32),
-                    "facade_irradiance": torch.tensor(facade[sl], dtype=torch.float32),
-                    "supply_temp": torch.tensor(values["supply_temp"][sl], dtype=torch.float32),
-                    "mass_flow": torch.tensor(values["mass_flow"][sl], dtype=torch.float32),
-                    "indoor_temp": torch.tensor(indoor[sl], dtype=torch.float32),
-                    "return_temp": torch.tensor(values["return_temp"][sl], dtype=torch.float32),
-                },
-                batch_size=[b - a],
-            )
-        )
-        stamps.append(times[sl])
+        segments.append(_segment_tensordict(times, readings, solar, slice(a, b)))
+        stamps.append(times[a:b])
     for note in notes:
         log.warning("%s: %s", path, note)
     if not segments:
         raise _fail(path, f"no contiguous stretch of >= {min_segment_hours} hours")
+    room_names = tuple(c[len(INDOOR_PREFIX) :] for c in indoor_cols)
     return MeasuredData(path, segments, stamps, room_names, notes)
 
 
