@@ -48,8 +48,9 @@ BASELINE_CODE_VERSION = 2
 
 @dataclass(frozen=True)
 class Artifacts:
-    """What the artifact stage built: the surrogate checkpoint, the baseline fit records, and
-    the env's view of them (``env``, for :func:`torchdh.envs.make_env`)."""
+    """What the artifact stage built: the surrogate checkpoint, the baseline fit records (the
+    ones asked for, and the water curve whenever it was fitted), and the env's view of them
+    (``env``, for :func:`torchdh.envs.make_env`)."""
 
     env: EnvArtifacts
     surrogate_path: Path | None = None
@@ -180,6 +181,4 @@ def prepare(
     for name in baselines:
         if name not in records:
             records[name] = load_or_fit_baseline(cfg, name, env, show)
-    return Artifacts(
-        env=env, surrogate_path=surrogate_path, baselines={n: records[n] for n in baselines if n in records} | records
-    )
+    return Artifacts(env=env, surrogate_path=surrogate_path, baselines=records)
