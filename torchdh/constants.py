@@ -31,9 +31,11 @@ PRIMARY_HEAT_KWH_PER_M2 = 80.0
 CHP_POWER_PER_HEAT = abs((350.0 - 234.0) / (0.0 - 382.0))
 
 #: Weather-seed ranges (one season = city + seed), disjoint by construction: the surrogate's
-#: dataset uses seeds in [0, TRAINING_POOL_SEED_BASE); the environment's training pool and the
-#: baseline fits start at TRAINING_POOL_SEED_BASE (conf/env seasons.seed_start); evaluation
-#: seasons start at EVALUATION_SEED_BASE (conf/evaluate.yaml evaluation.seed).
+#: dataset uses seeds in [0, n_series) (below TRAINING_POOL_SEED_BASE, checked), its holdout
+#: seasons 8e8 + i (conf/surrogate surrogate.eval.holdout) and experiments/transfer.py 9e8 + i;
+#: the environment's training pool and the baseline fits start at TRAINING_POOL_SEED_BASE
+#: (conf/env seasons.seed_start); evaluation seasons start at EVALUATION_SEED_BASE
+#: (conf/evaluate.yaml evaluation.seed). tests/test_config.py ties the YAML to these values.
 TRAINING_POOL_SEED_BASE = 1_000_000_000
 EVALUATION_SEED_BASE = 2_000_000_000
 
