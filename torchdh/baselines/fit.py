@@ -109,6 +109,22 @@ def _pso_kwargs(bcfg: Any) -> dict[str, Any]:
     )
 
 
+def _pid_policy(
+    gains: dict[str, Any], low: float, high: float, curve: tuple[float, float] | None, measurement: str
+) -> PIDPolicy:
+    """A PID from its gains (``kp``, ``ki``, ``kd`` and, without a curve, ``bias``): scalars or one per row."""
+    return PIDPolicy(
+        gains["kp"],
+        gains["ki"],
+        gains["kd"],
+        low=low,
+        high=high,
+        curve=curve,
+        bias=gains.get("bias"),
+        measurement=measurement,
+    )
+
+
 def fit_water_curve(cfg: Any, artifacts: EnvArtifacts, progress: bool = True) -> dict[str, Any]:
     """PSO over (alpha, beta) of ``Ts = clip(alpha + beta To)``; returns the fit record.
 
@@ -186,17 +202,7 @@ def fit_pid(cfg: Any, artifacts: EnvArtifacts, progress: bool = True) -> dict[st
 
     def cost_fn(x: torch.Tensor) -> torch.Tensor:
         rows = x.float().repeat_interleave(S, 0)
-        gains = dict(zip(names, rows.unbind(-1)))
-        policy = PIDPolicy(
-            gains["kp"],
-            gains["ki"],
-            gains["kd"],
-            low=low,
-            high=high,
-            curve=curve,
-            bias=gains.get("bias"),
-            measurement=str(bcfg.measurement),
-        )
+        policy = _pid_policy(dict(zip(names, rows.unbind(-1))), low, high, curve, str(bcfg.measurement))
         return episode_cost(env, policy).reshape(P, S).mean(1)
 
     start = time.perf_counter()
@@ -230,15 +236,5 @@ def make_baseline_policy(cfg: Any, name: str, fit: dict[str, Any]):
         return WaterCurvePolicy(fit["alpha"], fit["beta"], low, high), []
     if name == "pid":
         curve = (fit["alpha"], fit["beta"]) if fit["feedforward"] == "water_curve" else None
-        policy = PIDPolicy(
-            fit["kp"],
-            fit["ki"],
-            fit["kd"],
-            low=low,
-            high=high,
-            curve=curve,
-            bias=fit.get("bias"),
-            measurement=fit["measurement"],
-        )
-        return policy, [PIDPolicy.primer()]
+        return _pid_policy(fit, low, high, curve, fit["measurement"]), [PIDPolicy.primer()]
     raise ValueError(f"unknown baseline {name!r}; known: {BASELINES}")
