@@ -207,18 +207,16 @@ class FrameReplayBuffer:
         return self.gather_tensors(self.sample_indices(n))
 
     # ------------------------------------------------------------------ checkpoint
+    def _config(self) -> dict[str, int]:
+        """The sizes a checkpoint must match to be loaded into this buffer."""
+        keys = ("capacity", "n_envs", "frame_dim", "history", "n_actions", "n_slots")
+        return {k: getattr(self, k) for k in keys}
+
     def state_dict(self) -> dict:
         """The filled part of the storage, the counters and the sampling RNG."""
         n = len(self)
         return {
-            "config": {
-                "capacity": self.capacity,
-                "n_envs": self.n_envs,
-                "frame_dim": self.frame_dim,
-                "history": self.history,
-                "n_actions": self.n_actions,
-                "n_slots": self.n_slots,
-            },
+            "config": self._config(),
             "written": self.written,
             "episodes": self.episodes,
             "env_slot": self.env_slot.clone(),
@@ -228,14 +226,7 @@ class FrameReplayBuffer:
         }
 
     def load_state_dict(self, state: dict) -> None:
-        mine = {
-            "capacity": self.capacity,
-            "n_envs": self.n_envs,
-            "frame_dim": self.frame_dim,
-            "history": self.history,
-            "n_actions": self.n_actions,
-            "n_slots": self.n_slots,
-        }
+        mine = self._config()
         if state["config"] != mine:
             raise ValueError(f"replay buffer checkpoint is for {state['config']}, this buffer is {mine}")
         self.written = int(state["written"])
