@@ -24,6 +24,7 @@ __all__ = [
     "SETPOINT",
     "Reading",
     "Measurements",
+    "IOUnavailable",
     "indoor_signals",
     "measurement_signals",
 ]
@@ -72,3 +73,7 @@ class Reading:
 
 #: One period's readings, signal name -> reading. A signal missing from the mapping was not delivered.
 Measurements = Mapping[str, Reading]
+
+
+class IOUnavailable(RuntimeError):
+    """The substation cannot be read or written this period (connection lost, timeout, Bad write)."""

@@ -1,12 +1,13 @@
 """The district-heating environment, its backends and transforms (see docs/ARCHITECTURE.md)."""
 
 from torchdh.envs.backends import BACKENDS, PhysicsBackend, SurrogateBackend
-from torchdh.envs.district_heating import RAW_OBSERVATION_KEYS, DistrictHeatingEnv
+from torchdh.envs.district_heating import RAW_OBSERVATION_KEYS, WARMUP_KEY, DistrictHeatingEnv, set_raw_specs
 from torchdh.envs.factory import (
     ACTION_MODES,
     EnvArtifacts,
     MissingArtifactError,
     action_offsets,
+    env_transforms,
     make_backend,
     make_env,
     make_weather_pool,
@@ -48,6 +49,9 @@ __all__ = [
     "BACKENDS",
     "GYM_ID",
     "RAW_OBSERVATION_KEYS",
+    "WARMUP_KEY",
+    "env_transforms",
+    "set_raw_specs",
     "SETPOINT_KEY",
     "DistrictHeatingEnv",
     "EnvArtifacts",

@@ -31,7 +31,7 @@ from torchrl.envs import EnvBase
 from torchdh.envs.backends import Backend
 from torchdh.supply import SETPOINT_KEY, water_curve
 
-__all__ = ["DistrictHeatingEnv", "RAW_OBSERVATION_KEYS", "SAMPLING", "WARMUP_KEY"]
+__all__ = ["DistrictHeatingEnv", "RAW_OBSERVATION_KEYS", "SAMPLING", "WARMUP_KEY", "set_raw_specs"]
 
 RAW_OBSERVATION_KEYS = ("outdoor_temp", "hour_of_day", "supply_temp", "indoor_temp", "return_temp", "season_hour")
 SAMPLING = ("random", "cycle")
@@ -39,6 +39,36 @@ SAMPLING = ("random", "cycle")
 WARMUP_KEY = "warmup"
 #: Hours of weather and planned supply temperature the backend's initial state averages.
 _INIT_HOURS = 24
+
+
+def set_raw_specs(env: EnvBase, n_rooms: int, supply_temp_min: float, supply_temp_max: float, n_hours: int) -> None:
+    """Give ``env`` the raw observation, setpoint, reward and done specs of the module docstring.
+
+    Shared by :class:`DistrictHeatingEnv` and every env that stands for a substation (the
+    supervisory controller's measured site, :mod:`torchdh.deploy`), so one transform chain fits both.
+    """
+    B = env.batch_size
+    f32 = torch.float32
+    env.observation_spec = Composite(
+        outdoor_temp=Unbounded(shape=(*B, 1), dtype=f32),
+        hour_of_day=Bounded(low=0.0, high=23.0, shape=(*B, 1), dtype=f32),
+        supply_temp=Bounded(low=supply_temp_min, high=supply_temp_max, shape=(*B, 1), dtype=f32),
+        indoor_temp=Unbounded(shape=(*B, n_rooms), dtype=f32),
+        return_temp=Unbounded(shape=(*B, 1), dtype=f32),
+        season_hour=Bounded(low=0, high=n_hours, shape=(*B, 1), dtype=torch.int64),
+        shape=B,
+    )
+    env.action_spec = Composite(
+        {SETPOINT_KEY: Bounded(low=supply_temp_min, high=supply_temp_max, shape=(*B, 1), dtype=f32)},
+        shape=B,
+    )
+    env.reward_spec = Unbounded(shape=(*B, 1), dtype=f32)
+    env.done_spec = Composite(
+        done=Bounded(low=0, high=1, shape=(*B, 1), dtype=torch.bool),
+        terminated=Bounded(low=0, high=1, shape=(*B, 1), dtype=torch.bool),
+        truncated=Bounded(low=0, high=1, shape=(*B, 1), dtype=torch.bool),
+        shape=B,
+    )
 
 
 class DistrictHeatingEnv(EnvBase):
@@ -151,28 +181,7 @@ class DistrictHeatingEnv(EnvBase):
         self._baseline_curve = curve.clone()
 
     def _make_specs(self) -> None:
-        B = self.batch_size
-        f32 = torch.float32
-        self.observation_spec = Composite(
-            outdoor_temp=Unbounded(shape=(*B, 1), dtype=f32),
-            hour_of_day=Bounded(low=0.0, high=23.0, shape=(*B, 1), dtype=f32),
-            supply_temp=Bounded(low=self.supply_temp_min, high=self.supply_temp_max, shape=(*B, 1), dtype=f32),
-            indoor_temp=Unbounded(shape=(*B, self.n_rooms), dtype=f32),
-            return_temp=Unbounded(shape=(*B, 1), dtype=f32),
-            season_hour=Bounded(low=0, high=self.n_hours, shape=(*B, 1), dtype=torch.int64),
-            shape=B,
-        )
-        self.action_spec = Composite(
-            {SETPOINT_KEY: Bounded(low=self.supply_temp_min, high=self.supply_temp_max, shape=(*B, 1), dtype=f32)},
-            shape=B,
-        )
-        self.reward_spec = Unbounded(shape=(*B, 1), dtype=f32)
-        self.done_spec = Composite(
-            done=Bounded(low=0, high=1, shape=(*B, 1), dtype=torch.bool),
-            terminated=Bounded(low=0, high=1, shape=(*B, 1), dtype=torch.bool),
-            truncated=Bounded(low=0, high=1, shape=(*B, 1), dtype=torch.bool),
-            shape=B,
-        )
+        set_raw_specs(self, self.n_rooms, self.supply_temp_min, self.supply_temp_max, self.n_hours)
 
     def _empty_obs(self) -> TensorDictBase:
         B = self.batch_size[0]

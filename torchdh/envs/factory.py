@@ -30,6 +30,7 @@ __all__ = [
     "MissingArtifactError",
     "resolve_action_mode",
     "make_env",
+    "env_transforms",
     "make_backend",
     "make_weather_pool",
     "resolve_cities",
@@ -263,6 +264,26 @@ def make_env(
         seed=int(seed if seed is not None else env_cfg["seed"]),
         warmup_history=min(int(env_cfg["history"]["hours"]), int(env_cfg["warmup_hours"]) - 1) if history else 0,
     )
+    chain = env_transforms(cfg, action_mode=action_mode, baseline_curve=baseline_curve, history=history)
+    return TransformedEnv(base, chain)
+
+
+def env_transforms(
+    cfg: Any,
+    *,
+    action_mode: str,
+    baseline_curve: tuple[float, float] | torch.Tensor,
+    history: bool = True,
+) -> Compose:
+    """The transform chain of :func:`make_env` on any base env with the raw observation keys.
+
+    ``TargetReward`` (``cfg.reward``), then with ``history`` ``HourEncoding``, ``FixedScaling``
+    and ``History`` (``env.history``, ``env.scaling``), then ``OffsetAction`` unless
+    ``action_mode="absolute"``. The supervisory controller (:mod:`torchdh.deploy`) puts the same
+    chain over its measured site, so a policy sees the observation it was trained on.
+    """
+    env_cfg = _get(cfg, "env")
+    low, high = supply_temp_bounds(env_cfg)
     transforms = [TargetReward(targets_by_hour(_get(cfg, "reward")))]
     if history:
         hist_cfg = env_cfg["history"]
@@ -284,4 +305,4 @@ def make_env(
             curve = curve[0]
         curve = tuple(float(v) for v in torch.as_tensor(curve).reshape(2))
         transforms.append(OffsetAction(action_mode, action_offsets(env_cfg), low, high, curve=curve))
-    return TransformedEnv(base, Compose(*transforms))
+    return Compose(*transforms)

@@ -1,0 +1,332 @@
+"""The supervisory control loop: read, observe, ask the policy, shield, write, record.
+
+Every period (``clock.period_seconds``, hourly by default) :meth:`Controller.decide`:
+
+1. reads the measurements through the interface (``opcua``, ``csv``, the simulated substation);
+2. checks them (:class:`~torchdh.deploy.shield.Shield`) into the raw observation of the
+   environment, and steps the site env (:class:`~torchdh.deploy.site.SiteEnv` under the
+   training env's transforms) so the policy gets the observation it was trained on, the
+   24-hour history rebuilt from the store after a (re)start;
+3. asks the policy for the supply temperature in a worker thread with a time budget
+   (``shield.policy_timeout_ms``); the agent's action transform turns its action into the setpoint;
+4. shields it (fallback to the water curve, comfort floor, deviation, bounds, ramp);
+5. records the measurements and the decision in the store in one transaction, and then, in
+   ``live`` mode, writes the setpoint and the heartbeat and marks the decision written.
+   ``shadow`` mode writes nothing.
+
+Restart safety: a period already in the store is never decided again; if the controller
+died between recording and writing, the recorded setpoint is written on restart (same row,
+same heartbeat). Nothing in the loop raises on a bad measurement, an unreachable substation
+or a failing policy: each becomes a recorded rule and a safe setpoint (or, without any
+outdoor temperature, no setpoint and no heartbeat, so the PLC returns to its own curve).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import statistics
+import time
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from typing import Any, Protocol
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs.utils import step_mdp
+
+from torchdh.deploy.clock import Clock, period_index, period_start
+from torchdh.deploy.shield import Shield
+from torchdh.deploy.signals import HEARTBEAT, SETPOINT, IOUnavailable, Measurements
+from torchdh.supply import SETPOINT_KEY, water_curve
+
+__all__ = ["SiteIO", "Controller", "summarize_decisions", "MODES"]
+
+log = logging.getLogger(__name__)
+
+MODES = ("shadow", "live")
+_UINT32 = 2**32
+
+
+class SiteIO(Protocol):
+    """What the controller needs from an interface to the substation."""
+
+    #: the measurement signals it delivers
+    signals: Sequence[str]
+
+    def read(self, signals: Sequence[str]) -> Measurements: ...
+
+    def write(self, values: dict[str, float | int]) -> None: ...
+
+
+@dataclass
+class _Step:
+    """The TensorDict of the last decision (with the policy's output) and its period."""
+
+    tensordict: TensorDictBase
+    period: int
+
+
+class Controller:
+    """One site's supervisory controller.
+
+    Args:
+        env: the site env with the training transforms (:func:`torchdh.deploy.make_site_env`).
+        policy: a TorchRL policy for ``env`` (an agent's greedy actor, a baseline module).
+        policy_name: its name in the records.
+        curve: the fallback water curve ``(alpha, beta)`` (C, K/K).
+        shield, io, store, clock: the parts of the loop (see the module docstring).
+        mode: ``shadow`` (record only) or ``live`` (write setpoint and heartbeat).
+        history_hours: past periods the observation holds (``env.history.hours``).
+        utc_offset_hours: the site's local standard time (the observation's hour of day).
+        season_start: the heating season's start (the observation's ``season_hour``).
+    """
+
+    def __init__(
+        self,
+        *,
+        env: Any,
+        policy: Any,
+        policy_name: str,
+        curve: tuple[float, float],
+        shield: Shield,
+        io: SiteIO,
+        store: Any,
+        clock: Clock,
+        mode: str,
+        history_hours: int,
+        utc_offset_hours: float,
+        season_start: datetime,
+    ):
+        if mode not in MODES:
+            raise ValueError(f"control.mode must be one of {MODES}, got {mode!r}")
+        self.env, self.policy, self.policy_name = env, policy, policy_name
+        self.curve = torch.tensor([[float(curve[0]), float(curve[1])]], dtype=torch.float32)
+        self.shield, self.io, self.store, self.clock = shield, io, store, clock
+        self.mode = mode
+        self.history_hours = int(history_hours)
+        self.utc_offset = timedelta(hours=float(utc_offset_hours))
+        self.season_start = season_start
+        self.low, self.high = shield.config.supply_temp_min, shield.config.supply_temp_max
+        self.signals = list(io.signals)
+        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="torchdh-policy")
+        self._last: _Step | None = None
+        self._frames = 0
+        last = store.last_decision()
+        self._heartbeat = int(last.heartbeat) if last is not None and last.heartbeat is not None else 0
+        self._primed = False
+        self.write_failures = 0
+
+    # ------------------------------------------------------------------ helpers
+    def _local_hour(self, start: datetime) -> float:
+        return float((start + self.utc_offset).hour)
+
+    def _season_hour(self, start: datetime) -> int:
+        return int((start - self.season_start).total_seconds() // 3600)
+
+    def _curve_value(self, outdoor_temp: float) -> float:
+        """The water curve at ``outdoor_temp``, computed as the env's warm-up does (float32)."""
+        to = torch.tensor([[outdoor_temp]], dtype=torch.float32)
+        return float(water_curve(to, self.curve[:, :1], self.curve[:, 1:], self.low, self.high).reshape(()))
+
+    def _prime(self, period: int) -> None:
+        """Rebuild the shield's state from the stored readings of the last periods (after a restart)."""
+        n = self.shield.memory_periods
+        history = []
+        for p in range(period - n, period):
+            readings = self.store.measurements(p)
+            if readings:
+                history.append((p, period_start(p, self.clock.period_seconds), readings))
+        self.shield.prime(history)
+        self._primed = True
+
+    def _observe(self, observation: dict[str, Any], period: int) -> TensorDictBase:
+        """Step (or, after a gap or a restart, reset) the site env with this period's observation."""
+        if self._last is not None and self._last.period == period - 1:
+            self.env.base_env.feed(observation)
+            self._frames = min(self._frames + 1, self.history_hours)
+            return step_mdp(self.env.step(self._last.tensordict))
+        past = self.store.observations_before(period, self.history_hours)
+        self.env.base_env.feed(observation, [o for _, o in past])
+        self._frames = len(past)
+        return self.env.reset()
+
+    def _policy_setpoint(self, tensordict: TensorDictBase) -> tuple[float, TensorDictBase]:
+        with torch.no_grad():
+            out = self.policy(tensordict)
+            setpoint = self.env.transform.inv(out)[SETPOINT_KEY]
+        return float(setpoint.reshape(-1)[0]), out
+
+    def _ask_policy(self, tensordict: TensorDictBase) -> tuple[float | None, TensorDictBase, str | None]:
+        """The policy's setpoint within the time budget, or (None, input, the failure)."""
+        budget = self.shield.config.policy_timeout_ms / 1000.0
+        future = self._executor.submit(self._policy_setpoint, tensordict.clone())
+        try:
+            value, out = future.result(timeout=budget)
+        except FutureTimeout:
+            log.warning("the policy gave no answer within %.0f ms: water curve", budget * 1000)
+            self._executor.shutdown(wait=False, cancel_futures=True)
+            self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="torchdh-policy")
+            return None, tensordict, f"policy_timeout: no answer within {budget * 1000:.0f} ms"
+        except Exception as err:  # a policy may fail in any way; the shield falls back and says why
+            log.warning("the policy raised %s: water curve", err)
+            return None, tensordict, f"policy_error: {type(err).__name__}: {err}"
+        return value, out, None
+
+    def _previous_setpoint(self, period: int, measured_supply: float) -> float | None:
+        previous = self.store.decision(period - 1)
+        if previous is not None and previous.setpoint is not None:
+            return float(previous.setpoint)
+        return measured_supply if math.isfinite(measured_supply) else None
+
+    def _write(self, period: int, setpoint: float, heartbeat: int, started: float) -> bool:
+        try:
+            self.io.write({SETPOINT: setpoint, HEARTBEAT: heartbeat})
+        except IOUnavailable as err:
+            self.write_failures += 1
+            log.warning("period %d: the setpoint %.2f C could not be written: %s", period, setpoint, err)
+            self.store.set_latency(period, (time.perf_counter() - started) * 1000)
+            return False
+        self.store.mark_written(
+            period, self.clock.now(), latency_ms=(time.perf_counter() - started) * 1000, heartbeat=heartbeat
+        )
+        return True
+
+    # ------------------------------------------------------------------ the loop
+    def decide(self) -> Any:
+        """Decide the current period (see the module docstring); returns its stored decision."""
+        from torchdh.deploy.store import Decision
+
+        started = time.perf_counter()
+        now = self.clock.now()
+        seconds = self.clock.period_seconds
+        period = period_index(now, seconds)
+        start = period_start(period, seconds)
+        if not self._primed:
+            self._prime(period)
+        existing = self.store.decision(period)
+        if existing is not None:  # restarted inside a period already decided: never decide twice
+            if self.mode == "live" and existing.setpoint is not None and not existing.written:
+                log.info("period %d was recorded but not written before the restart: writing it now", period)
+                self._write(period, float(existing.setpoint), int(existing.heartbeat), started)
+            self._last = None
+            return self.store.decision(period)
+        rules: list[dict[str, str]] = []
+        fallback = None
+        try:
+            readings = dict(self.io.read(self.signals))
+        except IOUnavailable as err:
+            readings = {}
+            fallback = f"io: {err}"
+        assessment = self.shield.assess(readings, now, period)
+        observation = {
+            **assessment.observation,
+            "hour_of_day": self._local_hour(start),
+            "season_hour": self._season_hour(start),
+        }
+        td = self._observe(observation, period)
+        if fallback is None and not assessment.policy_allowed:
+            blocking = [r for r in assessment.rules if r["rule"] in ("measurement", "indoor_sensors")]
+            fallback = "measurement: " + "; ".join(f"{r['rule']}: {r['reason']}" for r in blocking)
+        if fallback is None and self._frames < self.history_hours:
+            fallback = f"history: {self._frames} of {self.history_hours} past periods stored"
+        if fallback is None and "observation" in td.keys() and not torch.isfinite(td["observation"]).all():
+            fallback = "observation_nonfinite: the history holds a value never measured valid"
+        proposed, out = None, td
+        if fallback is None:
+            proposed, out, fallback = self._ask_policy(td)
+        curve = None if assessment.outdoor_temp is None else self._curve_value(assessment.outdoor_temp)
+        held = assessment.outdoor_temp is not None and assessment.outdoor_temp != assessment.observation["outdoor_temp"]
+        previous = self._previous_setpoint(period, float(assessment.observation["supply_temp"]))
+        setpoint, source, shield_rules = self.shield.decide(
+            proposed=proposed, curve=curve, previous=previous, fallback_reason=fallback, outdoor_held=held
+        )
+        rules = assessment.rules + shield_rules
+        live = self.mode == "live" and setpoint is not None
+        heartbeat = (self._heartbeat + 1) % _UINT32 if live else None
+        decision = Decision(
+            period=period,
+            period_start=start,
+            decided_at=now,
+            mode=self.mode,
+            policy=self.policy_name,
+            proposed=proposed,
+            curve=curve,
+            setpoint=setpoint,
+            source=source,
+            rules=rules,
+            observation=observation,
+            heartbeat=heartbeat,
+        )
+        self.store.record(decision, readings)
+        if live:
+            self._heartbeat = heartbeat
+            self._write(period, setpoint, heartbeat, started)
+        else:
+            self.store.set_latency(period, (time.perf_counter() - started) * 1000)
+        # the TensorDict the next period's step starts from
+        if "action" in self.env.full_action_spec.keys() and "action" not in out.keys():
+            out.set("action", self.env.full_action_spec["action"].zero())
+        applied = setpoint if setpoint is not None else self.low
+        out.set(SETPOINT_KEY, torch.full((1, 1), applied, dtype=torch.float32))
+        self._last = _Step(out, period)
+        return self.store.decision(period)
+
+    def run(self, periods: int) -> list[Any]:
+        """Decide ``periods`` periods, sleeping to each period start; returns the decisions."""
+        decisions = []
+        for i in range(int(periods)):
+            decisions.append(self.decide())
+            if i + 1 < periods:
+                nxt = period_start(
+                    period_index(self.clock.now(), self.clock.period_seconds) + 1, self.clock.period_seconds
+                )
+                self.clock.sleep_until(nxt)
+        return decisions
+
+    def close(self) -> None:
+        self._executor.shutdown(wait=False, cancel_futures=True)
+
+
+def summarize_decisions(decisions: Sequence[Any], supply_temp_min: float, supply_temp_max: float) -> dict[str, Any]:
+    """``control_summary.json``'s fields over consecutive decisions (ascending periods).
+
+    ``max_ramp_k_per_h``: the largest change between the setpoints of consecutive periods,
+    per hour; ``out_of_bounds``: setpoints outside the supply range; ``lost_rows``: periods in
+    the span without a decision; ``fallbacks``: how often each rule fired.
+    """
+    if not decisions:
+        return {"hours": 0}
+    periods = [d.period for d in decisions]
+    span = range(min(periods), max(periods) + 1)
+    fallbacks: dict[str, int] = {}
+    for d in decisions:
+        for rule in {r["rule"] for r in d.rules}:
+            fallbacks[rule] = fallbacks.get(rule, 0) + 1
+    ramps = []
+    by_period = {d.period: d for d in decisions}
+    for p in span[1:]:
+        a, b = by_period.get(p - 1), by_period.get(p)
+        if a is not None and b is not None and a.setpoint is not None and b.setpoint is not None:
+            ramps.append(abs(b.setpoint - a.setpoint))
+    latencies = [d.latency_ms for d in decisions if d.latency_ms is not None]
+    setpoints = [d.setpoint for d in decisions if d.setpoint is not None]
+    return {
+        "hours": len(span),
+        "decisions": len(set(periods)),
+        "setpoints_written": sum(bool(d.written) for d in decisions),
+        "fallbacks": dict(sorted(fallbacks.items())),
+        "sources": {s: sum(d.source == s for d in decisions) for s in sorted({d.source for d in decisions})},
+        "max_ramp_k_per_h": round(max(ramps), 4) if ramps else 0.0,
+        "out_of_bounds": sum(not supply_temp_min <= s <= supply_temp_max for s in setpoints),
+        "lost_rows": len(span) - len(set(periods)),
+        "duplicated_rows": len(periods) - len(set(periods)),
+        "decision_latency_ms": {
+            "median": round(statistics.median(latencies), 3) if latencies else None,
+            "max": round(max(latencies), 3) if latencies else None,
+        },
+    }
+

@@ -1,0 +1,295 @@
+"""A simulated substation: the detailed building and its weather behind a real OPC UA server.
+
+``SimulatedSubstation`` steps the detailed building (:class:`torchdh.envs.DistrictHeatingEnv`
+on the ``physics`` backend, B = 1, the evaluation's season) one hour per period of its clock
+and publishes, at every period start, what a substation's sensors would report then
+(``outdoor_temp``, ``ghi`` of the coming hour; ``supply_temp``, ``return_temp``, ``mass_flow``
+of the hour that ended; ``indoor_temp_<room>`` now) as OPC UA variables with Good status and
+the period start as source timestamp.
+
+It behaves as the PLC contract of the README says: it applies the supervisor's
+``supply_temp_setpoint`` while the supervisor's ``heartbeat`` keeps changing, and its own
+water curve (the fitted curve, as the env's warm-up hours) when the heartbeat has not changed
+for ``heartbeat_timeout_periods`` periods (or was never written). It runs from
+``start_hour`` of the season (the hours before it under its own curve, inside the reset),
+so a supervisor started then holds the 24 past hours the offline evaluation's first
+controlled hour sees.
+
+Faults (``plant.faults``, a list of ``{kind, signals, start, hours, value}``, hours of the
+season) corrupt what the server publishes, never the building: ``dropout`` (status
+BadNoCommunication, no value), ``bad`` (BadSensorFailure), ``nan`` (Good status, NaN),
+``stale`` (the source timestamp ``value`` hours old), ``spike`` (``value`` K added), ``stuck``
+(the value of the fault's first hour repeated), and ``server_down`` (the server stops for
+``hours`` periods and restarts on the same endpoint).
+
+``python -m torchdh.deploy.plant [hydra overrides]`` serves it on the wall clock
+(``plant.endpoint``, one simulated hour per ``plant.seconds_per_period`` seconds).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from typing import Any
+
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDict, TensorDictBase
+
+from torchdh.deploy.signals import HEARTBEAT, INDOOR_PREFIX, SETPOINT, indoor_signals, measurement_signals
+from torchdh.envs import EnvArtifacts, make_env, supply_temp_bounds
+from torchdh.supply import SETPOINT_KEY, water_curve
+
+__all__ = ["Fault", "FAULT_KINDS", "SimulatedSubstation", "season_start_time"]
+
+log = logging.getLogger(__name__)
+
+FAULT_KINDS = ("dropout", "bad", "nan", "stale", "spike", "stuck", "server_down")
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A scripted sensor or server fault over season hours ``[start, start + hours)``."""
+
+    kind: str
+    start: int
+    hours: int
+    signals: tuple[str, ...] = ()
+    value: float = 0.0
+
+    @classmethod
+    def from_mapping(cls, node: Mapping[str, Any]) -> Fault:
+        kind = str(node["kind"])
+        if kind not in FAULT_KINDS:
+            raise ValueError(f"plant.faults: kind must be one of {FAULT_KINDS}, got {kind!r}")
+        signals = node.get("signals", ())
+        signals = (signals,) if isinstance(signals, str) else tuple(str(s) for s in signals)
+        if kind != "server_down" and not signals:
+            raise ValueError(f"plant.faults: a {kind} fault needs signals (e.g. [outdoor_temp] or [indoor_temp_*])")
+        fault = cls(kind, int(node["start"]), int(node.get("hours", 1)), signals, float(node.get("value", 0.0)))
+        if fault.hours < 1:
+            raise ValueError(f"plant.faults: hours must be >= 1, got {fault.hours}")
+        return fault
+
+    def active(self, hour: int) -> bool:
+        return self.start <= hour < self.start + self.hours
+
+    def matches(self, signal: str) -> bool:
+        return any(signal == s or (s.endswith("*") and signal.startswith(s[:-1])) for s in self.signals)
+
+
+def season_start_time(weather_cfg: Mapping[str, Any], utc_offset_hours: float = 8.0) -> datetime:
+    """The first hour of the synthetic weather's season (``weather.year``, ``weather.start``), local time."""
+    from datetime import timezone
+
+    month, day = (int(v) for v in str(weather_cfg["start"]).split("-"))
+    return datetime(int(weather_cfg["year"]), month, day, tzinfo=timezone(timedelta(hours=utc_offset_hours)))
+
+
+class SimulatedSubstation:
+    """The detailed building of one evaluation season served over OPC UA (module docstring).
+
+    Args:
+        cfg: the composed root config (env, reward, building, weather).
+        artifacts: the env artifacts (the fitted water curve, the plant's own curve).
+        city, seed: the season (the evaluation's city and seed).
+        start_hour: the season hour the plant starts serving at.
+        server: the OPC UA server it publishes on (:class:`torchdh.deploy.opcua.SubstationServer`).
+        season_start: the time of season hour 0 (its clock's time).
+        heartbeat_timeout_periods: periods without a heartbeat change before the local curve.
+        faults: scripted faults.
+    """
+
+    def __init__(
+        self,
+        cfg: Any,
+        artifacts: EnvArtifacts,
+        *,
+        city: str,
+        seed: int,
+        start_hour: int,
+        server: Any,
+        season_start: datetime,
+        heartbeat_timeout_periods: int = 2,
+        faults: Sequence[Fault] = (),
+    ):
+        season_hours = int(cfg.env.warmup_hours) + int(cfg.env.control_hours)
+        if not 1 <= start_hour < season_hours:
+            raise ValueError(f"plant.start_hour must lie in [1, {season_hours}), got {start_hour}")
+        if heartbeat_timeout_periods < 1:
+            raise ValueError(f"plant.heartbeat_timeout_periods must be >= 1, got {heartbeat_timeout_periods}")
+        plant_cfg = OmegaConf.merge(
+            cfg, {"env": {"warmup_hours": int(start_hour), "control_hours": season_hours - int(start_hour)}}
+        )
+        self.env = make_env(
+            plant_cfg,
+            artifacts,
+            backend="physics",
+            action_mode="absolute",
+            batch_size=1,
+            cities=[city],
+            seeds=[int(seed)],
+            sampling="cycle",
+            history=False,
+        )
+        base = self.env.base_env
+        self.rooms = list(base.backend.model.room_names)
+        self.signals = measurement_signals(self.rooms)
+        self.low, self.high = supply_temp_bounds(cfg.env)
+        self.curve = base.baseline_curve[:1].clone()
+        self.mass_flow = float(base.mass_flow[0])
+        self._ghi = base.weather_pool["ghi"][0].float()
+        self.season_hours = season_hours
+        self.season_start = season_start
+        self.server = server
+        self.faults = list(faults)
+        self.heartbeat_timeout = int(heartbeat_timeout_periods)
+        self._td = self.env.reset()
+        self.hour = int(start_hour)
+        self._last_heartbeat: Any = None
+        self._heartbeat_hour: int | None = None
+        self._stuck: dict[tuple[int, str], float] = {}
+        self._server_up = True
+        #: the hours the plant ran: the applied supply temperature and what followed
+        self.log: list[TensorDictBase] = []
+        self.local_curve_hours = 0
+
+    # ------------------------------------------------------------------ time
+    def time_of(self, hour: int) -> datetime:
+        """The clock time of season hour ``hour``."""
+        return self.season_start + timedelta(hours=hour)
+
+    @property
+    def node_ids(self) -> dict[str, str]:
+        return self.server.node_ids()
+
+    # ------------------------------------------------------------------ PLC logic
+    def _command(self) -> tuple[float | None, bool]:
+        """The supervisor's setpoint and whether its heartbeat is alive, as the PLC sees them now."""
+        if self._server_up:
+            heartbeat, _ = self.server.command(HEARTBEAT)
+            setpoint, _ = self.server.command(SETPOINT)
+        else:
+            heartbeat, setpoint = self._last_heartbeat, self._last_setpoint
+        if heartbeat is not None and heartbeat != self._last_heartbeat:
+            self._last_heartbeat, self._heartbeat_hour = heartbeat, self.hour
+        self._last_setpoint = setpoint
+        alive = self._heartbeat_hour is not None and self.hour - self._heartbeat_hour < self.heartbeat_timeout
+        usable = setpoint is not None and math.isfinite(float(setpoint))
+        return (float(setpoint) if usable else None), alive and usable
+
+    _last_setpoint: float | None = None
+
+    def _local_curve(self) -> torch.Tensor:
+        outdoor = self._td["outdoor_temp"]
+        return water_curve(outdoor, self.curve[:, :1], self.curve[:, 1:], self.low, self.high)
+
+    def advance(self) -> None:
+        """Run the current hour with the PLC's choice of supply temperature, then publish the next period."""
+        if self.hour >= self.season_hours:
+            return  # the season is over: the values go stale
+        setpoint, alive = self._command()
+        if alive:
+            supply = torch.tensor([[setpoint]], dtype=torch.float32)
+        else:
+            supply = self._local_curve()
+            self.local_curve_hours += 1
+        self._td.set(SETPOINT_KEY, supply)
+        out = self.env.step(self._td)
+        nxt = out["next"]
+        self.log.append(
+            TensorDict(
+                {
+                    "season_hour": torch.tensor(self.hour),
+                    "outdoor_temp": self._td["outdoor_temp"][0].clone(),
+                    "supply_temp": nxt["supply_temp"][0].clone(),
+                    "return_temp": nxt["return_temp"][0].clone(),
+                    "indoor_temp": nxt["indoor_temp"][0].clone(),
+                    "target_temp": nxt["target_temp"][0].clone(),
+                    "local_curve": torch.tensor(not alive),
+                },
+                batch_size=[],
+            )
+        )
+        self._td = nxt.exclude("reward", "done", "terminated", "truncated")
+        self.hour += 1
+        self.publish()
+
+    def on_period(self, when: datetime) -> None:
+        """Clock listener: advance to the season hour of ``when`` (one hour per period)."""
+        target = int(round((when - self.season_start).total_seconds() / 3600.0))
+        while self.hour < min(target, self.season_hours):
+            self.advance()
+            self._server_faults()
+
+    # ------------------------------------------------------------------ publishing
+    def readings(self) -> dict[str, float]:
+        """What the sensors report at the current hour (before faults)."""
+        td, h = self._td, min(self.hour, self.season_hours - 1)
+        values = {
+            "outdoor_temp": float(td["outdoor_temp"].reshape(())),
+            "ghi": float(self._ghi[h]),
+            "supply_temp": float(td["supply_temp"].reshape(())),
+            "return_temp": float(td["return_temp"].reshape(())),
+            "mass_flow": self.mass_flow,
+        }
+        for signal, value in zip(indoor_signals(self.rooms), td["indoor_temp"].reshape(-1).tolist()):
+            values[signal] = float(value)
+        return values
+
+    def _server_faults(self) -> None:
+        for fault in self.faults:
+            if fault.kind != "server_down":
+                continue
+            if self.hour == fault.start and self._server_up:
+                log.warning("plant: the OPC UA server goes down at season hour %d for %d h", self.hour, fault.hours)
+                self.server.stop()
+                self._server_up = False
+            elif self.hour == fault.start + fault.hours and not self._server_up:
+                self.server.start()
+                self._server_up = True
+                self.publish()
+
+    def publish(self) -> None:
+        """Publish the current hour's readings with the active faults applied."""
+        if not self._server_up:
+            return
+        now = self.time_of(self.hour)
+        values = self.readings()
+        status: dict[str, str] = {}
+        times: dict[str, datetime] = {}
+        for fault in self.faults:
+            if fault.kind == "server_down" or not fault.active(self.hour):
+                continue
+            for signal in [s for s in values if fault.matches(s)]:
+                if fault.kind == "dropout":
+                    values[signal], status[signal] = math.nan, "BadNoCommunication"
+                elif fault.kind == "bad":
+                    status[signal] = "BadSensorFailure"
+                elif fault.kind == "nan":
+                    values[signal] = math.nan
+                elif fault.kind == "stale":
+                    times[signal] = now - timedelta(hours=fault.value or 3.0)
+                elif fault.kind == "spike":
+                    values[signal] += fault.value or 80.0
+                elif fault.kind == "stuck":
+                    values[signal] = self._stuck.setdefault((fault.start, signal), values[signal])
+        self.server.publish(values, now, status=status, source_times=times)
+
+    # ------------------------------------------------------------------ the record
+    def rollout(self, from_hour: int | None = None) -> TensorDictBase:
+        """The hours run since ``from_hour``, shaped as an env rollout [1, T] (``torchdh.metrics`` reads it)."""
+        rows = [r for r in self.log if from_hour is None or int(r["season_hour"]) >= from_hour]
+        if not rows:
+            raise ValueError(f"the plant has run no hour since {from_hour}")
+        stacked = torch.stack(rows).unsqueeze(0)
+        nxt = stacked.select("supply_temp", "return_temp", "indoor_temp", "target_temp")
+        out = stacked.select("season_hour", "outdoor_temp", "local_curve")
+        out.set("next", nxt)
+        return out
+
+
+_ = INDOOR_PREFIX
