@@ -1,0 +1,842 @@
+"""The controller's decision store: every period's measurements and decision, durable and replayable.
+
+**Period convention.** A period is an integer ``p = floor(unix_seconds(period_start) / period_seconds)``
+(``period_seconds`` = 3600 by default, kept in ``meta``). The decision of period ``p`` is taken at
+the start of hour ``p``; the measurements read then are ``outdoor_temp`` and ``ghi`` of the current
+hour ``p``, ``supply_temp``, ``return_temp`` and ``mass_flow`` as means of hour ``p - 1`` (the one
+that just ended), and ``indoor_temp_<room>`` at the decision time (the end of hour ``p - 1``).
+:meth:`SQLiteStore.export_measured_csv` re-aligns them into the hour rows of docs/measured-data.md.
+
+**Schema** (version :data:`SCHEMA_VERSION`; one DDL for both backends):
+
+- ``meta(key, value)``: ``schema_version``, ``period_seconds``, ``site``, ``created_at``;
+- ``decisions``: one row per period (primary key), the fields of :class:`Decision`; ``rules`` and
+  ``observation`` as JSON text (non-finite numbers as ``null``, read back as NaN);
+- ``measurements(period, signal, value, good, status, source_time)``: one row per signal and period
+  (primary key ``(period, signal)``, ``period`` referencing ``decisions``); NaN values as NULL, read
+  back as NaN.
+
+Times are ISO 8601 UTC text; booleans 0/1.
+
+**Durability.** :meth:`SQLiteStore.record` writes the period's measurement rows and its decision
+in ONE transaction: a crash or an exception part-way leaves nothing of it, and a second decision
+for a period already recorded is refused (:class:`DuplicateDecisionError`) with nothing written.
+SQLite runs in WAL mode with ``synchronous=FULL`` (a committed decision survives a power cut and
+is visible at once to other connections and processes). :class:`PostgresStore` keeps the same
+tables in PostgreSQL (psycopg 3), the measurements as a TimescaleDB hypertable when that extension
+is available. :func:`make_store` builds either from the ``control.store`` config node.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import logging
+import math
+import os
+import sqlite3
+import threading
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from datetime import UTC, datetime, timedelta, timezone
+from pathlib import Path
+from typing import Any
+
+from torchdh.deploy.signals import SCALAR_SIGNALS, Reading, indoor_signals
+from torchdh.utils.io import atomic_write_text, to_plain
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "DuplicateDecisionError",
+    "Decision",
+    "PostgresStore",
+    "SQLiteStore",
+    "StoreError",
+    "make_store",
+]
+
+log = logging.getLogger(__name__)
+
+SCHEMA_VERSION = 1
+MODES = ("shadow", "live")
+SOURCES = ("policy", "fallback", "hold", "none")
+#: Signals of the exported row taken from the period of the row's own hour ...
+_CURRENT_HOUR = ("outdoor_temp", "ghi")
+#: ... and from the next period (means of the hour that just ended).
+_PAST_HOUR = ("supply_temp", "return_temp", "mass_flow")
+
+# One DDL for SQLite and PostgreSQL: these type names have the intended affinity in both.
+_DDL = (
+    "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)",
+    f"""CREATE TABLE decisions (
+        period BIGINT PRIMARY KEY,
+        period_start TEXT NOT NULL,
+        decided_at TEXT NOT NULL,
+        mode TEXT NOT NULL CHECK (mode IN ({", ".join(f"'{m}'" for m in MODES)})),
+        policy TEXT NOT NULL,
+        proposed DOUBLE PRECISION,
+        curve DOUBLE PRECISION,
+        setpoint DOUBLE PRECISION,
+        source TEXT NOT NULL CHECK (source IN ({", ".join(f"'{s}'" for s in SOURCES)})),
+        rules TEXT NOT NULL,
+        observation TEXT NOT NULL,
+        latency_ms DOUBLE PRECISION,
+        heartbeat BIGINT,
+        written INTEGER NOT NULL CHECK (written IN (0, 1)),
+        written_at TEXT
+    )""",
+    """CREATE TABLE measurements (
+        period BIGINT NOT NULL REFERENCES decisions (period),
+        signal TEXT NOT NULL,
+        value DOUBLE PRECISION,
+        good INTEGER NOT NULL CHECK (good IN (0, 1)),
+        status TEXT NOT NULL,
+        source_time TEXT,
+        PRIMARY KEY (period, signal)
+    )""",
+)
+_OUR_TABLES = ("meta", "decisions", "measurements")
+_DECISION_COLUMNS = (
+    "period",
+    "period_start",
+    "decided_at",
+    "mode",
+    "policy",
+    "proposed",
+    "curve",
+    "setpoint",
+    "source",
+    "rules",
+    "observation",
+    "latency_ms",
+    "heartbeat",
+    "written",
+    "written_at",
+)
+_SELECT_DECISIONS = f"SELECT {', '.join(_DECISION_COLUMNS)} FROM decisions"
+_INSERT_DECISION = (
+    f"INSERT INTO decisions ({', '.join(_DECISION_COLUMNS)}) VALUES ({', '.join('?' * len(_DECISION_COLUMNS))})"
+)
+_INSERT_MEASUREMENT = (
+    "INSERT INTO measurements (period, signal, value, good, status, source_time) VALUES (?, ?, ?, ?, ?, ?)"
+)
+
+
+class StoreError(RuntimeError):
+    """The store cannot be used as asked; the message says what was wrong and what to do."""
+
+
+class DuplicateDecisionError(StoreError):
+    """A decision for this period is recorded already (nothing was written)."""
+
+
+@dataclass
+class Decision:
+    """One period's decision as the controller took it.
+
+    Attributes:
+        period: the period index (module docstring).
+        period_start: start of the period (UTC aware); ``period`` must be its period.
+        decided_at: when the decision was taken (UTC aware).
+        mode: ``"shadow"`` (recorded only) or ``"live"`` (written to the PLC).
+        policy: the policy's name.
+        proposed: the policy's supply temperature (C); None when it failed or was not asked.
+        curve: the water curve's supply temperature (C), the fallback.
+        setpoint: the shielded setpoint (C); None = nothing decided (heartbeat withheld).
+        source: where the setpoint came from: ``"policy"``, ``"fallback"``, ``"hold"``, ``"none"``.
+        rules: the shield rules that fired, in order: ``[{"rule": ..., "reason": ...}]``.
+        observation: the raw observation the policy saw (JSON-able; non-finite numbers read back NaN).
+        latency_ms: the decision's latency (ms), filled after the write (:meth:`SQLiteStore.mark_written`,
+            :meth:`SQLiteStore.set_latency` in shadow mode).
+        heartbeat: the heartbeat value written with the setpoint (live mode).
+        written: whether the setpoint was written to the PLC; ``written_at`` when (UTC aware).
+    """
+
+    period: int
+    period_start: datetime
+    decided_at: datetime
+    mode: str
+    policy: str
+    proposed: float | None
+    curve: float | None
+    setpoint: float | None
+    source: str
+    rules: list[dict[str, str]] = field(default_factory=list)
+    observation: dict[str, Any] = field(default_factory=dict)
+    latency_ms: float | None = None
+    heartbeat: int | None = None
+    written: bool = False
+    written_at: datetime | None = None
+
+
+# --------------------------------------------------------------------------- value conversions
+
+
+def _utc_text(when: datetime | None, what: str) -> str | None:
+    """ISO 8601 UTC text of a timezone-aware datetime (None passes through)."""
+    if when is None:
+        return None
+    if not isinstance(when, datetime) or when.tzinfo is None or when.utcoffset() is None:
+        raise ValueError(f"{what} must be a timezone-aware datetime (UTC), got {when!r}")
+    return when.astimezone(UTC).isoformat()
+
+
+def _from_utc_text(text: str | None) -> datetime | None:
+    return None if text is None else datetime.fromisoformat(text).astimezone(UTC)
+
+
+def _optional_float(value: float | None) -> float | None:
+    """A finite float, or None for None / NaN / inf."""
+    if value is None:
+        return None
+    number = float(value)
+    if not math.isfinite(number):
+        return None
+    return number
+
+
+def _measurement_value(value: Any, signal: str) -> float | None:
+    """A reading's value as stored: a float, NaN as NULL (TypeError / ValueError when not a number)."""
+    if isinstance(value, (str, bytes)):
+        raise ValueError(f"measurement {signal!r}: value {value!r} is not a number")
+    number = float(value)
+    return None if math.isnan(number) else number
+
+
+def _json_safe(obj: Any) -> Any:
+    """Non-finite floats -> None, tuples -> lists, recursively (strict JSON)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, Mapping):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if hasattr(obj, "tolist"):  # numpy arrays / scalars, torch tensors
+        return _json_safe(obj.tolist())
+    return obj
+
+
+def _nan_for_null(obj: Any) -> Any:
+    """Inverse of :func:`_json_safe` for the observation: None -> NaN, recursively."""
+    if obj is None:
+        return math.nan
+    if isinstance(obj, dict):
+        return {k: _nan_for_null(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_nan_for_null(v) for v in obj]
+    return obj
+
+
+def _format_offset(hours: float) -> tuple[timezone, str]:
+    """The fixed-offset zone of ``hours`` east of UTC and its ``+HH:MM`` text."""
+    minutes = round(float(hours) * 60)
+    if abs(minutes - float(hours) * 60) > 1e-6 or abs(minutes) >= 24 * 60:
+        raise ValueError(f"utc_offset_hours must be a whole number of minutes within +-24 h, got {hours!r}")
+    sign = "+" if minutes >= 0 else "-"
+    return timezone(timedelta(minutes=minutes)), f"{sign}{abs(minutes) // 60:02d}:{abs(minutes) % 60:02d}"
+
+
+# --------------------------------------------------------------------------- the shared store
+
+
+class _SQLStore:
+    """The store's logic over a DB-API connection; the backends supply connection and transactions.
+
+    SQL is written with ``?`` placeholders; a backend with another paramstyle sets ``_placeholder``.
+    """
+
+    _placeholder = "?"
+    _integrity_errors: tuple[type[BaseException], ...] = ()
+    _location: str = ""
+
+    def __init__(self, *, period_seconds: int, site: str) -> None:
+        if int(period_seconds) != period_seconds or period_seconds <= 0:
+            raise ValueError(f"period_seconds must be a positive whole number of seconds, got {period_seconds!r}")
+        self.period_seconds = int(period_seconds)
+        self.site = str(site)
+        self._lock = threading.RLock()
+
+    # backend hooks ---------------------------------------------------------
+    @contextmanager
+    def _transaction(self) -> Iterator[Any]:  # pragma: no cover - abstract
+        raise NotImplementedError
+        yield
+
+    def _fetchall(self, sql: str, params: Sequence[Any] = ()) -> list[tuple]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _table_names(self) -> set[str]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _after_create(self, cur: Any) -> None:
+        """Extra DDL of a backend, in the creating transaction."""
+
+    def close(self) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    # helpers ---------------------------------------------------------------
+    def _sql(self, sql: str) -> str:
+        return sql if self._placeholder == "?" else sql.replace("?", self._placeholder)
+
+    def _execute(self, cur: Any, sql: str, params: Sequence[Any] = ()) -> None:
+        cur.execute(self._sql(sql), tuple(params))
+
+    def _open_schema(self) -> None:
+        """Create the schema in an empty database, or check the one found (version, period, site)."""
+        tables = self._table_names()
+        ours = tables & set(_OUR_TABLES)
+        if not ours:
+            self._create_schema()
+            return
+        if "meta" not in tables:
+            raise StoreError(
+                f"{self._location} has tables {sorted(ours)} but no 'meta' table: it is not a torchdh decision "
+                "store (or a damaged one); point the store at a new file / database"
+            )
+        meta = dict(self._fetchall("SELECT key, value FROM meta"))
+        if "schema_version" not in meta or "period_seconds" not in meta:
+            raise StoreError(
+                f"{self._location}: the 'meta' table lacks schema_version / period_seconds ({sorted(meta)}): "
+                "not a torchdh decision store; point the store at a new file / database"
+            )
+        version = int(meta["schema_version"])
+        if version > SCHEMA_VERSION:
+            raise StoreError(
+                f"{self._location} has schema version {version}, newer than this torchdh's {SCHEMA_VERSION}: "
+                "upgrade torchdh to read it"
+            )
+        if version != SCHEMA_VERSION:
+            raise StoreError(
+                f"{self._location} has schema version {version}, this torchdh reads only {SCHEMA_VERSION} and "
+                "has no migration for it: export it with the torchdh that wrote it and start a new store"
+            )
+        missing = set(_OUR_TABLES) - tables
+        if missing:
+            raise StoreError(f"{self._location} lacks the tables {sorted(missing)}: a damaged store; start a new one")
+        stored_period = int(meta["period_seconds"])
+        if stored_period != self.period_seconds:
+            raise StoreError(
+                f"{self._location} was created with period_seconds={stored_period}, the controller runs "
+                f"period_seconds={self.period_seconds}: run with the store's period or use a new store"
+            )
+        stored_site = meta.get("site", "")
+        if self.site and stored_site and stored_site != self.site:
+            raise StoreError(
+                f"{self._location} belongs to site {stored_site!r}, not {self.site!r}: "
+                "point the store at this site's file / database"
+            )
+        self.site = self.site or stored_site
+        self.created_at = _from_utc_text(meta.get("created_at"))
+
+    def _create_schema(self) -> None:
+        now = datetime.now(UTC)
+        with self._transaction() as cur:
+            for statement in _DDL:
+                self._execute(cur, statement)
+            for key, value in (
+                ("schema_version", str(SCHEMA_VERSION)),
+                ("period_seconds", str(self.period_seconds)),
+                ("site", self.site),
+                ("created_at", _utc_text(now, "created_at")),
+            ):
+                self._execute(cur, "INSERT INTO meta (key, value) VALUES (?, ?)", (key, value))
+            self._after_create(cur)
+        self.created_at = now
+
+    def period_of(self, when: datetime) -> int:
+        """The period that contains ``when`` (timezone aware)."""
+        _utc_text(when, "when")
+        return math.floor(when.timestamp() / self.period_seconds)
+
+    def period_start(self, period: int) -> datetime:
+        """Start of ``period`` (UTC)."""
+        return datetime.fromtimestamp(int(period) * self.period_seconds, UTC)
+
+    def _decision_row(self, d: Decision) -> tuple:
+        if d.mode not in MODES:
+            raise ValueError(f"decision mode must be one of {MODES}, got {d.mode!r}")
+        if d.source not in SOURCES:
+            raise ValueError(f"decision source must be one of {SOURCES}, got {d.source!r}")
+        start = _utc_text(d.period_start, "period_start")
+        if d.period_start != self.period_start(d.period):
+            raise ValueError(
+                f"decision period {d.period} starts at {self.period_start(d.period).isoformat()}, "
+                f"its period_start is {start} (period_seconds={self.period_seconds}): "
+                "set period_start = store.period_start(period)"
+            )
+        rules = [{"rule": str(r["rule"]), "reason": str(r["reason"])} for r in d.rules]
+        return (
+            int(d.period),
+            start,
+            _utc_text(d.decided_at, "decided_at"),
+            d.mode,
+            str(d.policy),
+            _optional_float(d.proposed),
+            _optional_float(d.curve),
+            _optional_float(d.setpoint),
+            d.source,
+            json.dumps(rules),
+            json.dumps(_json_safe(dict(d.observation)), allow_nan=False),
+            _optional_float(d.latency_ms),
+            None if d.heartbeat is None else int(d.heartbeat),
+            int(bool(d.written)),
+            _utc_text(d.written_at, "written_at"),
+        )
+
+    @staticmethod
+    def _decision_from_row(row: Sequence[Any]) -> Decision:
+        r = dict(zip(_DECISION_COLUMNS, row))
+        return Decision(
+            period=int(r["period"]),
+            period_start=_from_utc_text(r["period_start"]),
+            decided_at=_from_utc_text(r["decided_at"]),
+            mode=r["mode"],
+            policy=r["policy"],
+            proposed=r["proposed"],
+            curve=r["curve"],
+            setpoint=r["setpoint"],
+            source=r["source"],
+            rules=json.loads(r["rules"]),
+            observation=_nan_for_null(json.loads(r["observation"])),
+            latency_ms=r["latency_ms"],
+            heartbeat=None if r["heartbeat"] is None else int(r["heartbeat"]),
+            written=bool(r["written"]),
+            written_at=_from_utc_text(r["written_at"]),
+        )
+
+    # writes ----------------------------------------------------------------
+    def record(self, decision: Decision, measurements: Mapping[str, Reading]) -> None:
+        """Store the period's measurements and its decision in one transaction.
+
+        Raises:
+            DuplicateDecisionError: the period has a decision already (nothing is written).
+            ValueError / TypeError: a field or a measurement value that cannot be stored (nothing is written).
+        """
+        row = self._decision_row(decision)
+        with self._lock:
+            try:
+                with self._transaction() as cur:
+                    self._execute(cur, "SELECT 1 FROM decisions WHERE period = ?", (decision.period,))
+                    if cur.fetchone() is not None:
+                        raise DuplicateDecisionError(self._duplicate_message(decision.period))
+                    self._execute(cur, _INSERT_DECISION, row)
+                    for signal, reading in measurements.items():
+                        self._execute(
+                            cur,
+                            _INSERT_MEASUREMENT,
+                            (
+                                decision.period,
+                                str(signal),
+                                _measurement_value(reading.value, str(signal)),
+                                int(bool(reading.good)),
+                                str(reading.status),
+                                _utc_text(reading.source_time, f"source_time of {signal!r}"),
+                            ),
+                        )
+            except self._integrity_errors as err:  # a second writer recorded the period meanwhile
+                if self.decision(decision.period) is not None:
+                    raise DuplicateDecisionError(self._duplicate_message(decision.period)) from err
+                raise
+
+    def _duplicate_message(self, period: int) -> str:
+        return (
+            f"{self._location}: period {period} ({_utc_text(self.period_start(period), 'start')}) has a decision "
+            "already; a restarted controller must resume at the next undecided period"
+        )
+
+    def _update_decision(self, period: int, assignments: Mapping[str, Any], *, require_unwritten: bool) -> None:
+        with self._lock, self._transaction() as cur:
+            self._execute(cur, "SELECT written, written_at FROM decisions WHERE period = ?", (int(period),))
+            found = cur.fetchone()
+            if found is None:
+                raise StoreError(f"{self._location}: period {period} has no decision; record it first")
+            if require_unwritten and found[0]:
+                raise StoreError(
+                    f"{self._location}: period {period} was marked written already (at {found[1]}); "
+                    "a setpoint is written at most once per period"
+                )
+            columns = ", ".join(f"{name} = ?" for name in assignments)
+            self._execute(cur, f"UPDATE decisions SET {columns} WHERE period = ?", (*assignments.values(), int(period)))
+
+    def mark_written(
+        self, period: int, written_at: datetime, latency_ms: float | None = None, heartbeat: int | None = None
+    ) -> None:
+        """Record that the period's setpoint was written at ``written_at`` (UTC aware), with latency (ms) and heartbeat.
+
+        Raises:
+            StoreError: the period has no decision, or was marked written already.
+        """
+        assignments: dict[str, Any] = {"written": 1, "written_at": _utc_text(written_at, "written_at")}
+        if latency_ms is not None:
+            assignments["latency_ms"] = _optional_float(latency_ms)
+        if heartbeat is not None:
+            assignments["heartbeat"] = int(heartbeat)
+        self._update_decision(period, assignments, require_unwritten=True)
+
+    def set_latency(self, period: int, latency_ms: float) -> None:
+        """Record the decision's latency (ms) without a write (shadow mode, or a withheld heartbeat).
+
+        Raises:
+            StoreError: the period has no decision.
+        """
+        self._update_decision(period, {"latency_ms": _optional_float(latency_ms)}, require_unwritten=False)
+
+    # reads -----------------------------------------------------------------
+    def decision(self, period: int) -> Decision | None:
+        """The decision of ``period``, or None."""
+        rows = self._fetchall(f"{_SELECT_DECISIONS} WHERE period = ?", (int(period),))
+        return self._decision_from_row(rows[0]) if rows else None
+
+    def last_decision(self) -> Decision | None:
+        """The decision of the latest recorded period, or None for an empty store."""
+        rows = self._fetchall(f"{_SELECT_DECISIONS} ORDER BY period DESC LIMIT 1")
+        return self._decision_from_row(rows[0]) if rows else None
+
+    def decisions(self, start: int | None = None, end: int | None = None) -> list[Decision]:
+        """The decisions of the periods ``start <= period < end`` (either bound optional), ascending."""
+        where, params = [], []
+        if start is not None:
+            where.append("period >= ?")
+            params.append(int(start))
+        if end is not None:
+            where.append("period < ?")
+            params.append(int(end))
+        clause = f" WHERE {' AND '.join(where)}" if where else ""
+        rows = self._fetchall(f"{_SELECT_DECISIONS}{clause} ORDER BY period", params)
+        return [self._decision_from_row(r) for r in rows]
+
+    def measurements(self, period: int) -> dict[str, Reading]:
+        """The readings stored for ``period``: the scalar signals first (in SCALAR_SIGNALS order), then by name."""
+        rows = self._fetchall(
+            "SELECT signal, value, good, status, source_time FROM measurements WHERE period = ?", (int(period),)
+        )
+        order = {name: i for i, name in enumerate(SCALAR_SIGNALS)}
+        rows.sort(key=lambda r: (order.get(r[0], len(order)), r[0]))
+        return {
+            signal: Reading(
+                value=math.nan if value is None else float(value),
+                good=bool(good),
+                source_time=_from_utc_text(source_time),
+                status=status,
+            )
+            for signal, value, good, status, source_time in rows
+        }
+
+    def observations_before(self, period: int, count: int) -> list[tuple[int, dict]]:
+        """The stored observations of up to ``count`` periods ending at ``period - 1``, oldest first.
+
+        Going back from ``period - 1`` it stops at the first period without a decision, so the result
+        is contiguous and ends at ``period - 1`` (empty when ``period - 1`` has none).
+        """
+        if count <= 0:
+            return []
+        rows = self._fetchall(
+            "SELECT period, observation FROM decisions WHERE period >= ? AND period < ? ORDER BY period DESC",
+            (int(period) - int(count), int(period)),
+        )
+        out: list[tuple[int, dict]] = []
+        expected = int(period) - 1
+        for p, text in rows:
+            if p != expected:
+                break
+            out.append((int(p), _nan_for_null(json.loads(text))))
+            expected -= 1
+        return out[::-1]
+
+    # export ----------------------------------------------------------------
+    def export_measured_csv(
+        self, path: str | os.PathLike, *, rooms: Sequence[str], utc_offset_hours: float = 8.0
+    ) -> Path:
+        """Write the stored measurements as a measured-data CSV (docs/measured-data.md), atomically.
+
+        The row of hour ``h`` (timestamp = start of hour h in local time, ``utc_offset_hours`` east of
+        UTC) takes ``outdoor_temp`` and ``ghi`` from period ``h`` and ``supply_temp``, ``return_temp``,
+        ``mass_flow`` and ``indoor_temp_<room>`` from period ``h + 1``. A row is written only when each
+        of these readings exists, is good, finite and inside the loader's accepted range; other hours
+        become gaps (the loader cuts the data there). Returns the path.
+
+        Raises:
+            StoreError: the store's periods are not hours, or no hour has a complete row.
+        """
+        from torchdh.surrogate.measured import COLUMNS, GHI_NIGHT_TOLERANCE, INDOOR_RANGE
+
+        if self.period_seconds != 3600:
+            raise StoreError(
+                f"{self._location}: the measured-data CSV is hourly, this store's periods are "
+                f"{self.period_seconds} s; export from an hourly store"
+            )
+        rooms = [str(r) for r in rooms]
+        if not rooms:
+            raise ValueError("export_measured_csv needs the rooms (the indoor_temp_<room> columns), got none")
+        indoor = indoor_signals(rooms)
+        wanted = (*_CURRENT_HOUR, *_PAST_HOUR, *indoor)
+        ranges = {name: (lo, hi) for name, (_, lo, hi) in COLUMNS.items()}
+        ranges["ghi"] = (-GHI_NIGHT_TOLERANCE, ranges["ghi"][1])
+        ranges.update({name: INDOOR_RANGE[1:] for name in indoor})
+        marks = ", ".join("?" * len(wanted))
+        rows = self._fetchall(
+            f"SELECT period, signal, value, good FROM measurements WHERE signal IN ({marks}) ORDER BY period", wanted
+        )
+        usable: dict[int, dict[str, float]] = {}
+        out_of_range = 0
+        for period, signal, value, good in rows:
+            if not good or value is None or not math.isfinite(value):
+                continue
+            lo, hi = ranges[signal]
+            if not lo <= value <= hi:
+                out_of_range += 1
+                continue
+            usable.setdefault(int(period), {})[signal] = float(value)
+        zone, offset_text = _format_offset(utc_offset_hours)
+        columns = ["timestamp", "outdoor_temp", "ghi", "supply_temp", "mass_flow", "return_temp", *indoor]
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        writer.writerow(columns)
+        written = skipped = 0
+        for hour in sorted(usable):
+            now, after = usable[hour], usable.get(hour + 1, {})
+            if not all(s in now for s in _CURRENT_HOUR) or not all(s in after for s in (*_PAST_HOUR, *indoor)):
+                skipped += 1
+                continue
+            values = {**{s: now[s] for s in _CURRENT_HOUR}, **{s: after[s] for s in (*_PAST_HOUR, *indoor)}}
+            local = datetime.fromtimestamp(hour * 3600, zone)
+            writer.writerow(
+                [local.strftime("%Y-%m-%dT%H:%M") + offset_text, *(f"{values[c]:.4f}" for c in columns[1:])]
+            )
+            written += 1
+        if written == 0:
+            raise StoreError(
+                f"{self._location}: no hour has every reading needed for a measured-data row "
+                f"({', '.join(wanted)}, good and finite, from two consecutive periods); nothing exported"
+            )
+        log.info(
+            "%s: exported %d hours to %s (%d hours incomplete, %d readings out of range skipped)",
+            self._location,
+            written,
+            path,
+            skipped,
+            out_of_range,
+        )
+        return atomic_write_text(path, buffer.getvalue())
+
+    def __enter__(self) -> _SQLStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self._location!r}, period_seconds={self.period_seconds}, site={self.site!r})"
+
+
+# --------------------------------------------------------------------------- SQLite
+
+
+class SQLiteStore(_SQLStore):
+    """The decision store in one SQLite file (WAL, ``synchronous=FULL``, foreign keys on).
+
+    Args:
+        path: the database file; created with the schema when absent or empty.
+        period_seconds: length of a control period (s); must match a file's stored value.
+        site: a name for the site; must match a file's stored name when both are given.
+
+    Raises:
+        StoreError: the file is not a torchdh store, has another schema version or period.
+    """
+
+    _integrity_errors = (sqlite3.IntegrityError,)
+
+    def __init__(self, path: str | os.PathLike, *, period_seconds: int = 3600, site: str = "") -> None:
+        super().__init__(period_seconds=period_seconds, site=site)
+        self.path = Path(path)
+        self._location = str(self.path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._conn: sqlite3.Connection | None = None
+        try:
+            # isolation_level=None: no implicit transactions; record() etc. BEGIN/COMMIT themselves.
+            self._conn = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False, timeout=30.0)
+            mode = self._conn.execute("PRAGMA journal_mode=WAL").fetchone()[0]
+            if str(mode).lower() != "wal":
+                raise StoreError(f"{self.path}: SQLite refused WAL journal mode (got {mode!r}); use a local disk")
+            self._conn.execute("PRAGMA synchronous=FULL")
+            self._conn.execute("PRAGMA foreign_keys=ON")
+            self._open_schema()
+        except sqlite3.DatabaseError as err:
+            self.close()
+            raise StoreError(
+                f"{self.path} is not a usable SQLite database ({err}); point the store at a new file"
+            ) from err
+        except BaseException:
+            self.close()
+            raise
+
+    @contextmanager
+    def _transaction(self) -> Iterator[sqlite3.Cursor]:
+        conn = self._connection()
+        with self._lock:
+            cur = conn.cursor()
+            cur.execute("BEGIN IMMEDIATE")
+            try:
+                yield cur
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+            conn.execute("COMMIT")
+
+    def _connection(self) -> sqlite3.Connection:
+        if self._conn is None:
+            raise StoreError(f"{self.path}: the store is closed")
+        return self._conn
+
+    def _fetchall(self, sql: str, params: Sequence[Any] = ()) -> list[tuple]:
+        with self._lock:
+            return self._connection().execute(sql, tuple(params)).fetchall()
+
+    def _table_names(self) -> set[str]:
+        return {r[0] for r in self._fetchall("SELECT name FROM sqlite_master WHERE type = 'table'")}
+
+    def _open_schema(self) -> None:
+        tables = self._table_names()
+        if tables and "meta" not in tables:
+            raise StoreError(
+                f"{self.path} is an SQLite database with tables {sorted(tables)} but no 'meta' table: "
+                "not a torchdh decision store; point the store at a new file"
+            )
+        super()._open_schema()
+
+    def close(self) -> None:
+        """Close the connection (idempotent)."""
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+
+
+# --------------------------------------------------------------------------- PostgreSQL
+
+
+class PostgresStore(_SQLStore):
+    """The decision store in a PostgreSQL database (psycopg 3), same tables and API as :class:`SQLiteStore`.
+
+    Each write is one transaction (PostgreSQL commits durably by default). When the TimescaleDB
+    extension is available, ``measurements`` becomes a hypertable on ``period`` at creation.
+
+    Args:
+        url: a libpq connection string or URL (with its password; take it from the environment).
+        period_seconds, site: as :class:`SQLiteStore`.
+
+    Raises:
+        StoreError: no connection, or the database holds a foreign / other-version store.
+    """
+
+    _placeholder = "%s"
+
+    def __init__(self, url: str, *, period_seconds: int = 3600, site: str = "") -> None:
+        import psycopg
+
+        super().__init__(period_seconds=period_seconds, site=site)
+        self._psycopg = psycopg
+        self._integrity_errors = (psycopg.errors.IntegrityError,)
+        self._conn = None
+        try:
+            self._conn = psycopg.connect(url, autocommit=True)
+        except psycopg.Error as err:
+            raise StoreError(
+                f"cannot connect to the PostgreSQL store ({type(err).__name__}: {err}); check the URL and the server"
+            ) from err
+        info = self._conn.info
+        self._location = f"postgresql://{info.user}@{info.host}:{info.port}/{info.dbname}"
+        try:
+            self._open_schema()
+        except BaseException:
+            self.close()
+            raise
+
+    @contextmanager
+    def _transaction(self) -> Iterator[Any]:
+        conn = self._connection()
+        with self._lock, conn.transaction(), conn.cursor() as cur:
+            yield cur
+
+    def _connection(self) -> Any:
+        if self._conn is None:
+            raise StoreError(f"{self._location}: the store is closed")
+        return self._conn
+
+    def _fetchall(self, sql: str, params: Sequence[Any] = ()) -> list[tuple]:
+        with self._lock, self._connection().cursor() as cur:
+            cur.execute(self._sql(sql), tuple(params))
+            return cur.fetchall()
+
+    def _table_names(self) -> set[str]:
+        rows = self._fetchall(
+            "SELECT table_name FROM information_schema.tables WHERE table_schema = current_schema() "
+            "AND table_name IN (?, ?, ?)",
+            _OUR_TABLES,
+        )
+        return {r[0] for r in rows}
+
+    def _after_create(self, cur: Any) -> None:
+        self._execute(cur, "SELECT 1 FROM pg_available_extensions WHERE name = 'timescaledb'")
+        if cur.fetchone() is None:
+            return
+        try:
+            with self._connection().transaction():  # a savepoint: a refusal leaves the plain tables
+                self._execute(cur, "CREATE EXTENSION IF NOT EXISTS timescaledb")
+                self._execute(
+                    cur, "SELECT create_hypertable('measurements', 'period', chunk_time_interval => 744)"
+                )  # 744 periods (a month of hours) per chunk
+            log.info("%s: measurements is a TimescaleDB hypertable", self._location)
+        except self._psycopg.Error as err:
+            log.warning("%s: TimescaleDB is available but the hypertable failed (%s); plain table", self._location, err)
+
+    def close(self) -> None:
+        """Close the connection (idempotent)."""
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+
+
+# --------------------------------------------------------------------------- factory
+
+
+def make_store(cfg: Mapping[str, Any]) -> SQLiteStore | PostgresStore:
+    """The store of a ``control.store`` config node.
+
+    ``{kind: sqlite, path: FILE}`` or ``{kind: postgres, url_env: TORCHDH_STORE_URL}`` (the URL, with
+    its password, is read from that environment variable, never from the config); both take optional
+    ``period_seconds`` (3600) and ``site`` ("").
+
+    Raises:
+        StoreError: an unknown kind or key, a URL in the config, or the URL variable unset.
+    """
+    cfg = dict(to_plain(cfg))
+    kind = str(cfg.pop("kind", "sqlite"))
+    common = {"period_seconds": int(cfg.pop("period_seconds", 3600)), "site": str(cfg.pop("site", "") or "")}
+    if kind == "sqlite":
+        allowed, path = {"path"}, cfg.pop("path", None)
+        if not path:
+            raise StoreError("control.store.path is required for kind=sqlite (the SQLite file)")
+        store_args: tuple[Any, ...] = (path,)
+    elif kind == "postgres":
+        allowed = {"url_env"}
+        if "url" in cfg:
+            raise StoreError(
+                "control.store.url is not read: the URL carries the password; put it in an environment "
+                "variable and name that in control.store.url_env (default TORCHDH_STORE_URL)"
+            )
+        env = str(cfg.pop("url_env", "TORCHDH_STORE_URL"))
+        url = os.environ.get(env)
+        if not url:
+            raise StoreError(f"control.store.kind=postgres: environment variable {env} (the database URL) is not set")
+        store_args = (url,)
+    else:
+        raise StoreError(f"control.store.kind must be 'sqlite' or 'postgres', got {kind!r}")
+    if cfg:
+        raise StoreError(
+            f"control.store: unknown key(s) {sorted(cfg)} for kind={kind}; allowed: "
+            f"{sorted(allowed | {'kind', 'period_seconds', 'site'})}"
+        )
+    cls = SQLiteStore if kind == "sqlite" else PostgresStore
+    return cls(*store_args, **common)
