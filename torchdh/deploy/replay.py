@@ -1,0 +1,116 @@
+"""``control.io=csv``: replay a measured substation file (docs/measured-data.md) through the controller.
+
+Row ``h`` of the file covers hour ``[h, h+1)``: ``outdoor_temp`` and ``ghi`` of that hour, the
+hour means of ``supply_temp``, ``return_temp``, ``mass_flow``, and the ``indoor_temp_<room>``
+values at its end. At the decision of period ``p`` (the start of hour ``p``) the controller
+would have read ``outdoor_temp`` and ``ghi`` of row ``p`` and the rest of row ``p - 1``; this
+interface delivers exactly that, with the row times as source timestamps. An empty cell, or
+an hour missing from the file, is delivered as a missing reading, for the shield to handle
+(nothing is filled in). Writes (live mode) go to ``setpoints.csv`` beside the run.
+
+The clock of a replay is a :class:`~torchdh.deploy.clock.SimulatedClock` from the file's second
+hour (the first with a previous row).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from torchdh.constants import fixed_offset_zone
+from torchdh.deploy.clock import Clock, period_index
+from torchdh.deploy.signals import INDOOR_PREFIX, SCALAR_SIGNALS, Reading
+
+__all__ = ["CsvReplayIO"]
+
+_NOW_SIGNALS = ("outdoor_temp", "ghi")
+
+
+class CsvReplayIO:
+    """Readings of a measured CSV, period by period, on ``clock``."""
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        clock: Clock | None = None,
+        *,
+        utc_offset_hours: float = 8.0,
+        setpoints_path: str | os.PathLike | None = None,
+    ):
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise FileNotFoundError(f"control.io.path: no measured-data CSV at {self.path} (docs/measured-data.md)")
+        table = pd.read_csv(self.path)
+        if "timestamp" not in table.columns:
+            raise ValueError(f"{self.path}: no 'timestamp' column (found {list(table.columns)}; docs/measured-data.md)")
+        stamps = pd.to_datetime(table["timestamp"], errors="coerce", utc=False)
+        bad = stamps.isna()
+        if bad.any():
+            line = int(bad.to_numpy().nonzero()[0][0]) + 2
+            text = table["timestamp"].iloc[line - 2]
+            raise ValueError(f"{self.path}, line {line}: the timestamp {text!r} does not parse (ISO 8601)")
+        if stamps.dt.tz is None:
+            stamps = stamps.dt.tz_localize(fixed_offset_zone(utc_offset_hours))
+        self.rooms = [c[len(INDOOR_PREFIX) :] for c in table.columns if c.startswith(INDOOR_PREFIX)]
+        if not self.rooms:
+            raise ValueError(f"{self.path}: no indoor_temp_<room> column (docs/measured-data.md)")
+        missing = [c for c in ("outdoor_temp", "supply_temp", "return_temp", "mass_flow") if c not in table.columns]
+        if missing:
+            raise ValueError(f"{self.path}: missing column(s) {missing} (found {list(table.columns)})")
+        self.signals = [s for s in SCALAR_SIGNALS if s in table.columns] + [INDOOR_PREFIX + r for r in self.rooms]
+        seconds = 3600
+        self._rows: dict[int, dict[str, float]] = {}
+        for i, when in enumerate(stamps.dt.tz_convert(UTC)):
+            period = period_index(when.to_pydatetime(), seconds)
+            row = {c: float(table[c].iloc[i]) for c in self.signals if c in table.columns}
+            self._rows[period] = row
+        self.first_period = min(self._rows)
+        self.last_period = max(self._rows)
+        self.clock = clock
+        self.setpoints_path = Path(setpoints_path) if setpoints_path is not None else None
+        self.written: list[dict[str, Any]] = []
+
+    def start_time(self) -> datetime:
+        """The first decision time the file supports (its second hour)."""
+        return datetime.fromtimestamp((self.first_period + 1) * 3600, tz=UTC)
+
+    @property
+    def hours(self) -> int:
+        """Decision periods the file covers."""
+        return self.last_period - self.first_period
+
+    def read(self, signals: Sequence[str]) -> dict[str, Reading]:
+        if self.clock is None:
+            raise RuntimeError("CsvReplayIO needs its clock to know the period")
+        period = period_index(self.clock.now(), 3600)
+        out: dict[str, Reading] = {}
+        for signal in signals:
+            source = period if signal in _NOW_SIGNALS else period - 1
+            row = self._rows.get(source)
+            if row is None or signal not in row:
+                continue  # not delivered: the hour is missing from the file
+            value = row[signal]
+            when = datetime.fromtimestamp((source if signal in _NOW_SIGNALS else period) * 3600, tz=UTC)
+            out[signal] = Reading(value, good=not math.isnan(value), source_time=when, status="Good")
+        return out
+
+    def write(self, values: Mapping[str, float | int]) -> None:
+        when = self.clock.now() if self.clock is not None else datetime.now(UTC)
+        row = {"timestamp": when.astimezone(UTC).isoformat(), **{k: values[k] for k in values}}
+        self.written.append(row)
+        if self.setpoints_path is not None:
+            new = not self.setpoints_path.exists()
+            with self.setpoints_path.open("a") as fh:
+                if new:
+                    fh.write(",".join(row) + "\n")
+                fh.write(",".join(str(v) for v in row.values()) + "\n")
+
+    def close(self) -> None:
+        """Nothing to release."""
+
