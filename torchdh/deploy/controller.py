@@ -275,16 +275,27 @@ class Controller:
         self._last = _Step(out, period)
         return self.store.decision(period)
 
-    def run(self, periods: int) -> list[Any]:
-        """Decide ``periods`` periods, sleeping to each period start; returns the decisions."""
+    def run(self, periods: int, progress: bool = False) -> list[Any]:
+        """Decide ``periods`` periods, sleeping to each period start; returns the decisions.
+
+        Ctrl-C stops the loop between decisions and returns those made (each is already stored).
+        """
+        from tqdm.auto import tqdm
+
         decisions = []
-        for i in range(int(periods)):
-            decisions.append(self.decide())
-            if i + 1 < periods:
-                nxt = period_start(
-                    period_index(self.clock.now(), self.clock.period_seconds) + 1, self.clock.period_seconds
-                )
-                self.clock.sleep_until(nxt)
+        seconds = self.clock.period_seconds
+        desc = f"control ({self.mode}, {self.policy_name})"
+        bar = tqdm(total=int(periods), desc=desc, unit="period", disable=not progress)
+        try:
+            for _ in range(int(periods)):
+                decisions.append(self.decide())
+                bar.update(1)
+                # to the next period start: the last decision holds over its whole period too
+                self.clock.sleep_until(period_start(period_index(self.clock.now(), seconds) + 1, seconds))
+        except KeyboardInterrupt:
+            log.warning("stopped after %d periods (every decision made is in the store)", len(decisions))
+        finally:
+            bar.close()
         return decisions
 
     def close(self) -> None:

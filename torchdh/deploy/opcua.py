@@ -48,7 +48,7 @@ from typing import Any, TypeVar
 
 from asyncua import Client, Server, ua
 
-from torchdh.deploy.signals import COMMANDS, HEARTBEAT, SETPOINT, Reading
+from torchdh.deploy.signals import COMMANDS, HEARTBEAT, SETPOINT, IOUnavailable, Reading
 
 __all__ = ["IOUnavailable", "LoopThread", "OpcUaIO", "SubstationServer", "free_port"]
 
@@ -108,6 +108,10 @@ def _quiet_asyncua() -> None:
         benign = _BenignAsyncuaFilter()
         for name in _NOISY_LOGGERS:
             logging.getLogger(name).addFilter(benign)
+        # asyncua logs every request at INFO; an app that logs INFO (Hydra does) would drown in it
+        asyncua_logger = logging.getLogger("asyncua")
+        if asyncua_logger.level == logging.NOTSET:
+            asyncua_logger.setLevel(logging.WARNING)
         _filter_installed = True
 
 
@@ -173,10 +177,6 @@ class LoopThread:
 
 
 # ----------------------------------------------------------------------------------------------- client
-class IOUnavailable(RuntimeError):
-    """The OPC UA server cannot be reached, or a read or write failed; the message names endpoint and cause."""
-
-
 _IO_ERRORS = (OSError, TimeoutError, asyncio.TimeoutError, ua.UaError, EOFError)
 
 
@@ -253,6 +253,11 @@ class OpcUaIO:
         _quiet_asyncua()
 
     # -- lifecycle
+    @property
+    def signals(self) -> list[str]:
+        """The measurement signals of the mapping (every mapped name but the commands), in mapping order."""
+        return [s for s in self._node_strings if s not in COMMANDS]
+
     @property
     def connected(self) -> bool:
         return self._client is not None

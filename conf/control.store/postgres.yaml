@@ -1,0 +1,5 @@
+# PostgreSQL / TimescaleDB decision store (torchdh.deploy.store.PostgresStore, pip install -e ".[deploy]").
+# The URL (with its password) comes from this environment variable, never from the YAML:
+#   export TORCHDH_STORE_URL=postgresql://torchdh@db.local/torchdh
+kind: postgres
+url_env: TORCHDH_STORE_URL

@@ -1,0 +1,4 @@
+# SQLite decision store (torchdh.deploy.store.SQLiteStore): WAL, one transaction per decision, schema-versioned.
+# Keep one file per site across restarts: the controller resumes from it (history, heartbeat, no decision twice).
+kind: sqlite
+path: outputs/control/${control.site.name}/decisions.sqlite

@@ -1,0 +1,272 @@
+"""Assemble a controller from the config: the policy, the site env, the interface, the shield, the store.
+
+``control.py`` reads top to bottom through these: :func:`resolve_policy` (which policy, which
+``agent.pt``), :func:`torchdh.artifacts.prepare` (the fitted water curve, and the PID when it
+is the policy), :func:`open_site` (the interface and its clock: ``opcua`` on the wall clock,
+``csv`` replay or the ``simulated`` substation on a simulated clock), :func:`make_site_env`
+(the env transforms of training over the site, and the policy on it), :func:`make_shield`.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from omegaconf import OmegaConf
+from torchrl.envs import TransformedEnv
+
+from torchdh.agents import load_policy, saved_action_mode
+from torchdh.artifacts import Artifacts
+from torchdh.baselines import make_baseline_policy
+from torchdh.deploy.clock import Clock, SimulatedClock, WallClock
+from torchdh.deploy.shield import Shield, ShieldConfig
+from torchdh.deploy.signals import COMMANDS, INDOOR_PREFIX
+from torchdh.deploy.site import SiteEnv
+from torchdh.envs import env_transforms, resolve_baseline_curve, supply_temp_bounds
+from torchdh.utils.io import to_plain
+
+__all__ = [
+    "POLICIES",
+    "PolicyChoice",
+    "Site",
+    "resolve_policy",
+    "open_site",
+    "make_site_env",
+    "make_shield",
+    "run_summary",
+    "open_simulated",
+]
+
+log = logging.getLogger(__name__)
+
+#: What ``control.policy.name`` may be: a trained agent or a fitted baseline.
+POLICIES = ("agent", "water_curve", "pid")
+
+
+@dataclass(frozen=True)
+class PolicyChoice:
+    """The policy to run: its name, the agent file (agents only) and why it was chosen."""
+
+    name: str
+    checkpoint: Path | None
+    note: str
+
+
+def _latest_agent(search: Path) -> Path | None:
+    found = sorted(search.glob("**/agent.pt"), key=lambda p: p.stat().st_mtime)
+    return found[-1] if found else None
+
+
+def resolve_policy(cfg: Any, root: Path | None = None) -> PolicyChoice:
+    """``control.policy``: ``name`` and, for ``agent``, ``checkpoint`` (a path, or ``latest``).
+
+    ``latest`` is the newest ``agent.pt`` under ``control.policy.search`` (relative to ``root``,
+    the project root): the default train.py run of the composed agent, reward, env and seed.
+    Without one, the water curve runs, and the note says so.
+    """
+    node = cfg.control.policy
+    name = str(node.name)
+    if name not in POLICIES:
+        raise ValueError(f"control.policy.name must be one of {POLICIES}, got {name!r}")
+    if name != "agent":
+        return PolicyChoice(name, None, f"control.policy.name={name}")
+    spec = str(node.checkpoint)
+    if spec != "latest":
+        path = Path(spec)
+        if not path.is_file():
+            raise FileNotFoundError(f"control.policy.checkpoint={spec}: no agent file (train.py writes RUN/agent.pt)")
+        return PolicyChoice("agent", path, f"agent {path}")
+    search = Path(str(node.search))
+    if root is not None and not search.is_absolute():
+        search = root / search
+    path = _latest_agent(search)
+    if path is None:
+        note = f"no agent.pt under {search} (run python train.py first): the water curve runs instead"
+        log.warning(note)
+        return PolicyChoice("water_curve", None, note)
+    return PolicyChoice("agent", path, f"the newest agent under {search}: {path}")
+
+
+def make_site_env(cfg: Any, artifacts: Artifacts, choice: PolicyChoice, rooms: list[str]) -> tuple[TransformedEnv, Any]:
+    """The site env with the training transforms for ``choice``, and the policy on it."""
+    low, high = supply_temp_bounds(cfg.env)
+    curve = resolve_baseline_curve(cfg, artifacts.env)
+    mode = saved_action_mode(choice.checkpoint) if choice.name == "agent" else "absolute"
+    env = TransformedEnv(
+        SiteEnv(len(rooms), low, high), env_transforms(cfg, action_mode=mode, baseline_curve=curve, history=True)
+    )
+    if choice.name == "agent":
+        return env, load_policy(choice.checkpoint, env=env, cfg=cfg)
+    policy, transforms = make_baseline_policy(cfg, choice.name, artifacts.baselines[choice.name])
+    for transform in transforms:
+        env.append_transform(transform)
+    return env, policy
+
+
+def make_shield(cfg: Any, rooms: list[str]) -> Shield:
+    """The shield of ``control.shield`` for a site with these rooms."""
+    return Shield(ShieldConfig.from_mapping(to_plain(cfg.control.shield)), rooms)
+
+
+@dataclass
+class Site:
+    """An opened interface: it, its clock, its rooms, the season start, and the plant when simulated."""
+
+    io: Any
+    clock: Clock
+    rooms: list[str]
+    season_start: datetime
+    plant: Any = None
+    server: Any = None
+
+    def periods(self, hours: int | None) -> int:
+        """Periods to run: ``hours``, or with None as long as the data last (a site: until stopped)."""
+        if hours is not None:
+            if int(hours) < 1:
+                raise ValueError(f"control.hours must be >= 1 (or null), got {hours}")
+            return int(hours)
+        if self.plant is not None:
+            return self.plant.season_hours - self.plant.hour
+        if hasattr(self.io, "hours"):
+            return int(self.io.hours)
+        return 10**9
+
+    def close(self) -> None:
+        if hasattr(self.io, "close"):
+            self.io.close()
+        if self.server is not None:
+            self.server.stop()
+
+
+def _nodes(io_cfg: Any) -> dict[str, str]:
+    if io_cfg.get("nodes_file"):
+        path = Path(str(io_cfg.nodes_file))
+        if not path.is_file():
+            raise FileNotFoundError(f"control.io.nodes_file={path}: no such file (a YAML mapping signal -> NodeId)")
+        nodes = to_plain(OmegaConf.load(path))
+        if not isinstance(nodes, dict) or not all(isinstance(v, str) for v in nodes.values()):
+            raise ValueError(f"{path}: expected a YAML mapping of signal name -> NodeId string (README, 'A real site')")
+        return {str(k): v for k, v in nodes.items()}
+    return {str(k): str(v) for k, v in to_plain(io_cfg.nodes).items()}
+
+
+def _rooms(signals: list[str]) -> list[str]:
+    return [s[len(INDOOR_PREFIX) :] for s in signals if s.startswith(INDOOR_PREFIX)]
+
+
+def _season_start(cfg: Any, default: datetime) -> datetime:
+    text = cfg.control.site.get("season_start")
+    if not text:
+        return default
+    when = datetime.fromisoformat(str(text))
+    if when.tzinfo is None:
+        raise ValueError(f"control.site.season_start={text}: give the UTC offset, e.g. 2024-11-15T00:00+08:00")
+    return when
+
+
+def open_site(cfg: Any, artifacts: Artifacts, out_dir: Path) -> Site:
+    """The interface of ``control.io`` (``opcua``, ``csv``, ``simulated``) with its clock."""
+    from torchdh.deploy.opcua import OpcUaIO
+
+    io_cfg = cfg.control.io
+    kind = str(io_cfg.kind)
+    period = int(cfg.control.period_seconds)
+    if kind == "opcua":
+        io = OpcUaIO(str(io_cfg.endpoint), _nodes(io_cfg), timeout_s=float(io_cfg.timeout_s))
+        missing = [c for c in COMMANDS if c not in _nodes(io_cfg)]
+        if missing and str(cfg.control.mode) == "live":
+            raise ValueError(f"control.mode=live needs the node ids of {missing} in control.io.nodes")
+        io.connect()
+        return Site(io, WallClock(period), _rooms(io.signals), _season_start(cfg, datetime.now(UTC)))
+    if kind == "csv":
+        from torchdh.deploy.replay import CsvReplayIO
+
+        io = CsvReplayIO(
+            str(io_cfg.path),
+            utc_offset_hours=float(cfg.control.site.utc_offset_hours),
+            setpoints_path=out_dir / "setpoints.csv",
+        )
+        clock = SimulatedClock(io.start_time(), period)
+        io.clock = clock
+        return Site(io, clock, list(io.rooms), _season_start(cfg, io.start_time()))
+    if kind == "simulated":
+        if period != 3600:
+            raise ValueError("control.io=simulated steps the building hourly: keep control.period_seconds=3600")
+        return open_simulated(cfg, artifacts)
+    raise ValueError(f"control.io.kind must be opcua, csv or simulated, got {kind!r}")
+
+
+def run_summary(cfg: Any, choice: PolicyChoice, decisions: list[Any], controller: Any, site: Site) -> dict[str, Any]:
+    """``control_summary.json``: the decisions' summary, the policy, and with the simulated plant its comfort."""
+    from torchdh import metrics
+    from torchdh.deploy.controller import summarize_decisions
+
+    low, high = supply_temp_bounds(cfg.env)
+    summary = {
+        **summarize_decisions(decisions, low, high),
+        "mode": str(cfg.control.mode),
+        "io": str(cfg.control.io.kind),
+        "policy": choice.name,
+        "policy_note": choice.note,
+        "write_failures": int(controller.write_failures),
+    }
+    if site.plant is not None and site.plant.log:
+        control_start = int(cfg.env.warmup_hours)
+        first = control_start if int(site.plant.log[-1]["season_hour"]) >= control_start else None
+        rollout = site.plant.rollout(first)
+        summary["plant"] = {
+            "hours": int(rollout.batch_size[1]),
+            "from_season_hour": int(rollout["season_hour"][0, 0]),
+            "mae": float(metrics.mae(rollout)[0]),
+            "energy_kwh": float(metrics.energy_kwh(rollout, site.plant.mass_flow)[0]),
+            "local_curve_hours": int(rollout["local_curve"].sum()),
+        }
+    return summary
+
+
+def open_simulated(cfg: Any, artifacts: Artifacts, faults: Sequence[Any] | None = None) -> Site:
+    """The simulated substation of ``control.io`` (``kind: simulated``) on a loopback OPC UA server.
+
+    Its clock starts at ``control.io.start_hour`` of the season; ``faults`` (default
+    ``control.io.faults``) are :class:`~torchdh.deploy.plant.Fault` s or their mappings.
+    """
+    from torchdh.deploy.opcua import OpcUaIO, SubstationServer, free_port
+    from torchdh.deploy.plant import Fault, SimulatedSubstation, season_start_time
+    from torchdh.deploy.signals import measurement_signals
+    from torchdh.envs import make_backend
+
+    io_cfg = cfg.control.io
+    start_hour = io_cfg.get("start_hour")
+    if start_hour is None:
+        start_hour = int(cfg.env.warmup_hours) - int(cfg.env.history.hours)
+    faults = to_plain(io_cfg.faults) if faults is None else faults
+    season_start = season_start_time(cfg.weather, float(cfg.control.site.utc_offset_hours))
+    endpoint = io_cfg.get("endpoint") or f"opc.tcp://127.0.0.1:{free_port()}/torchdh/"
+    rooms = list(make_backend(cfg, "physics").model.room_names)
+    server = SubstationServer(endpoint, measurement_signals(rooms))
+    server.start()
+    try:
+        plant = SimulatedSubstation(
+            cfg,
+            artifacts.env,
+            city=str(io_cfg.city),
+            seed=int(io_cfg.seed),
+            start_hour=int(start_hour),
+            server=server,
+            season_start=season_start,
+            heartbeat_timeout_periods=int(io_cfg.heartbeat_timeout_periods),
+            faults=[f if isinstance(f, Fault) else Fault.from_mapping(f) for f in faults],
+        )
+        clock = SimulatedClock(plant.time_of(int(start_hour)), 3600)
+        clock.on_period(plant.on_period)
+        plant.publish()
+        io = OpcUaIO(endpoint, server.node_ids(), timeout_s=float(io_cfg.timeout_s))
+        io.connect()
+    except BaseException:
+        server.stop()
+        raise
+    return Site(io, clock, rooms, season_start, plant=plant, server=server)

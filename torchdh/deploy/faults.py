@@ -1,0 +1,214 @@
+"""Scripted fault scenarios on the simulated substation, over real OPC UA (issue 13's fault bars).
+
+:func:`run_scenario` drives one season (or part of one) of the simulated substation
+(:mod:`torchdh.deploy.plant`) with the controller over a loopback OPC UA connection on a
+simulated clock, with
+
+- the plant-side faults of :class:`~torchdh.deploy.plant.Fault` (sensor dropouts, Bad status,
+  NaN, stale timestamps, spikes, stuck sensors, the server going down and coming back);
+- controller crashes at chosen season hours (``kills``): ``before_record`` (the process dies
+  before the period's transaction commits) or ``before_write`` (after the commit, before the
+  setpoint reaches the PLC). The crashed controller is dropped with its connection and a new
+  one starts from the same store in the same period, as a service manager would restart it;
+- policy failures at chosen season hours (``policy_errors``: the policy raises there).
+
+It returns the plant's record of the hours run and every decision, for the checks of
+:func:`check_decisions` (bounds, ramp, one row per period) and the comfort metrics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+
+from torchdh import metrics
+from torchdh.artifacts import Artifacts
+from torchdh.deploy.build import PolicyChoice, make_shield, make_site_env, open_simulated
+from torchdh.deploy.clock import SimulatedClock, period_index, period_start
+from torchdh.deploy.controller import Controller, summarize_decisions
+from torchdh.deploy.plant import Fault, SimulatedSubstation
+from torchdh.deploy.store import SQLiteStore
+from torchdh.envs import supply_temp_bounds
+
+__all__ = ["KILL_POINTS", "ControllerKilled", "FlakyPolicy", "ScenarioResult", "run_scenario", "check_decisions"]
+
+KILL_POINTS = ("before_record", "before_write")
+
+
+class ControllerKilled(BaseException):
+    """The simulated death of the controller process (not an Exception: nothing in the loop may catch it)."""
+
+
+class FlakyPolicy(TensorDictModuleBase):
+    """``policy``, raising ``RuntimeError`` at the season hours in ``fail_hours``."""
+
+    def __init__(self, policy: Any, fail_hours: Collection[int]):
+        super().__init__()
+        self.policy = policy
+        self.fail_hours = {int(h) for h in fail_hours}
+        self.in_keys = list(getattr(policy, "in_keys", ["observation"]))
+        self.out_keys = list(getattr(policy, "out_keys", ["action"]))
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        hour = int(tensordict["season_hour"].reshape(-1)[0])
+        if hour in self.fail_hours:
+            raise RuntimeError(f"injected policy failure at season hour {hour}")
+        return self.policy(tensordict)
+
+
+class _Crashing:
+    """Wraps a store (``before_record``) or an interface (``before_write``) to die at chosen periods."""
+
+    def __init__(self, inner: Any, periods: Collection[int], method: str, clock: SimulatedClock):
+        self._inner, self._periods, self._method, self._clock = inner, set(periods), method, clock
+
+    def __getattr__(self, name: str) -> Any:
+        attr = getattr(self._inner, name)
+        if name != self._method:
+            return attr
+
+        def dying(*args: Any, **kwargs: Any) -> Any:
+            period = period_index(self._clock.now(), self._clock.period_seconds)
+            if period in self._periods:
+                self._periods.discard(period)  # the restarted controller gets through
+                raise ControllerKilled(f"killed {self._method} of period {period}")
+            return attr(*args, **kwargs)
+
+        return dying
+
+
+@dataclass
+class ScenarioResult:
+    """What a scenario produced: the decisions, the plant's hours (a [1, T] rollout) and counts."""
+
+    decisions: list[Any]
+    rollout: TensorDictBase
+    restarts: int
+    plant: SimulatedSubstation
+    summary: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def mae(self) -> float:
+        """MAE of Tin vs the target over the plant's hours in the rollout, C."""
+        return float(metrics.mae(self.rollout)[0])
+
+
+def run_scenario(
+    cfg: Any,
+    artifacts: Artifacts,
+    choice: PolicyChoice,
+    store_path: str | Path,
+    *,
+    faults: Sequence[Fault] = (),
+    kills: Mapping[int, str] | None = None,
+    policy_errors: Collection[int] = (),
+    periods: int | None = None,
+    rollout_from: int | None = None,
+    progress: bool = False,
+) -> ScenarioResult:
+    """Run the controller on the simulated substation (module docstring); ``store_path`` must be new.
+
+    Args:
+        cfg: the composed control config (``conf/control.yaml``); its ``control.io`` node gives
+            city, seed, start hour, heartbeat timeout.
+        artifacts: from :func:`torchdh.artifacts.prepare` (the physics backend, the water curve).
+        choice: the policy (:func:`torchdh.deploy.resolve_policy` or a :class:`PolicyChoice`).
+        kills: season hour -> ``before_record`` | ``before_write``.
+        policy_errors: season hours at which the policy raises.
+        periods: control periods to run (default: to the season's end).
+        rollout_from: first season hour of the returned rollout (default ``env.warmup_hours``,
+            the offline evaluation's first controlled hour).
+    """
+    from torchdh.deploy.opcua import OpcUaIO
+
+    kills = dict(kills or {})
+    bad = {h: k for h, k in kills.items() if k not in KILL_POINTS}
+    if bad:
+        raise ValueError(f"kills: the kill points must be {KILL_POINTS}, got {bad}")
+    io_cfg = cfg.control.io
+    site = open_simulated(cfg, artifacts, faults=list(faults))
+    site.io.close()  # every (re)started controller opens its own connection
+    plant, clock, server, rooms = site.plant, site.clock, site.server, site.rooms
+    store = SQLiteStore(store_path)
+    try:
+        total = int(periods) if periods is not None else plant.season_hours - plant.hour
+        to_period = {h: period_index(plant.time_of(h), 3600) for h in range(plant.season_hours + 1)}
+        record_kills = [to_period[h] for h, k in kills.items() if k == "before_record"]
+        write_kills = [to_period[h] for h, k in kills.items() if k == "before_write"]
+        dying_store = _Crashing(store, record_kills, "record", clock)
+
+        def new_controller() -> Controller:
+            env, policy = make_site_env(cfg, artifacts, choice, rooms)
+            if policy_errors:
+                policy = FlakyPolicy(policy, policy_errors)
+            io = OpcUaIO(server.endpoint, server.node_ids(), timeout_s=float(io_cfg.timeout_s))
+            io.connect()
+            return Controller(
+                env=env,
+                policy=policy,
+                policy_name=choice.name,
+                curve=artifacts.env.water_curve,
+                shield=make_shield(cfg, rooms),
+                io=_Crashing(io, write_kills, "write", clock),
+                store=dying_store,
+                clock=clock,
+                mode="live",
+                history_hours=int(cfg.env.history.hours),
+                utc_offset_hours=float(cfg.control.site.utc_offset_hours),
+                season_start=site.season_start,
+            )
+
+        controller = new_controller()
+        restarts, done = 0, 0
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=total, desc="scenario", unit="period", disable=not progress)
+        while done < total:
+            try:
+                controller.decide()
+            except ControllerKilled:
+                controller.io._inner.close()
+                controller.close()
+                controller = new_controller()  # restarted in the same period
+                restarts += 1
+                continue
+            done += 1
+            bar.update(1)
+            clock.sleep_until(period_start(period_index(clock.now(), 3600) + 1, 3600))  # the plant runs the hour
+        bar.close()
+        controller.io._inner.close()
+        controller.close()
+        decisions = store.decisions()
+        first = int(cfg.env.warmup_hours) if rollout_from is None else int(rollout_from)
+        result = ScenarioResult(decisions, plant.rollout(first), restarts, plant)
+        low, high = supply_temp_bounds(cfg.env)
+        result.summary = summarize_decisions(decisions, low, high)
+        return result
+    finally:
+        store.close()
+        server.stop()
+
+
+def check_decisions(decisions: Sequence[Any], cfg: Any) -> dict[str, int]:
+    """Counts that must be zero: setpoints out of bounds, ramp violations, lost and duplicated periods."""
+    low, high = supply_temp_bounds(cfg.env)
+    ramp = cfg.control.shield.ramp_k_per_period
+    periods = [d.period for d in decisions]
+    by_period = {d.period: d for d in decisions}
+    violations = 0
+    if ramp is not None:
+        for d in decisions:
+            prev = by_period.get(d.period - 1)
+            if prev is not None and prev.setpoint is not None and d.setpoint is not None:
+                violations += abs(d.setpoint - prev.setpoint) > float(ramp) + 1e-9
+    return {
+        "out_of_bounds": sum(d.setpoint is not None and not low <= d.setpoint <= high for d in decisions),
+        "ramp_violations": int(violations),
+        "lost_rows": (max(periods) - min(periods) + 1 - len(set(periods))) if periods else 0,
+        "duplicated_rows": len(periods) - len(set(periods)),
+    }
