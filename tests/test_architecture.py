@@ -126,3 +126,23 @@ def test_leaf_modules_import_only_leaf_modules():
         if module.split(".")[1:2] and module.split(".")[1] in LEAVES:
             other = [t for t in targets if t.split(".")[1] not in LEAVES]
             assert not other, f"{module} is a leaf module but imports {other}"
+
+
+#: The deployment (torchdh.deploy) sits beside the reports, above the artifact stage: it may import
+#: the layers up to the agents, the artifact stage and the leaves; nothing outside it imports it.
+DEPLOY_MAY_IMPORT = (*LAYERS[:-1], "artifacts", *LEAVES, "deploy")
+
+
+def test_deploy_imports_the_layers_below_it_and_nothing_imports_it():
+    graph = import_graph()
+    assert any(m.startswith("torchdh.deploy.") for m in graph), "torchdh.deploy was not found"
+    wrong = []
+    for module, targets in graph.items():
+        inside = module.split(".")[1:2] == ["deploy"]
+        for target in targets:
+            part = target.split(".")[1]
+            if inside and part not in DEPLOY_MAY_IMPORT:
+                wrong.append(f"{module} imports {target}")
+            if not inside and part == "deploy":
+                wrong.append(f"{module} imports the deployment ({target})")
+    assert not wrong, "\n".join(wrong)

@@ -228,9 +228,9 @@ class Controller:
             "season_hour": self._season_hour(start),
         }
         td = self._observe(observation, period)
-        if fallback is None and not assessment.policy_allowed:
-            blocking = [r for r in assessment.rules if r["rule"] in ("measurement", "indoor_sensors")]
-            fallback = "measurement: " + "; ".join(f"{r['rule']}: {r['reason']}" for r in blocking)
+        recorded = fallback is None and not assessment.policy_allowed
+        if recorded:  # the measurement rules of the assessment say why
+            fallback = "measurement: an input of the policy is invalid"
         if fallback is None and self._frames < self.history_hours:
             fallback = f"history: {self._frames} of {self.history_hours} past periods stored"
         if fallback is None and "observation" in td.keys() and not torch.isfinite(td["observation"]).all():
@@ -239,10 +239,14 @@ class Controller:
         if fallback is None:
             proposed, out, fallback = self._ask_policy(td)
         curve = None if assessment.outdoor_temp is None else self._curve_value(assessment.outdoor_temp)
-        held = assessment.outdoor_temp is not None and assessment.outdoor_temp != assessment.observation["outdoor_temp"]
         previous = self._previous_setpoint(period, float(assessment.observation["supply_temp"]))
         setpoint, source, shield_rules = self.shield.decide(
-            proposed=proposed, curve=curve, previous=previous, fallback_reason=fallback, outdoor_held=held
+            proposed=proposed,
+            curve=curve,
+            previous=previous,
+            fallback_reason=fallback,
+            outdoor_held=assessment.outdoor_held,
+            reason_recorded=recorded,
         )
         rules = assessment.rules + shield_rules
         live = self.mode == "live" and setpoint is not None
@@ -340,4 +344,3 @@ def summarize_decisions(decisions: Sequence[Any], supply_temp_min: float, supply
             "max": round(max(latencies), 3) if latencies else None,
         },
     }
-

@@ -64,8 +64,9 @@ class FlakyPolicy(TensorDictModuleBase):
 class _Crashing:
     """Wraps a store (``before_record``) or an interface (``before_write``) to die at chosen periods."""
 
-    def __init__(self, inner: Any, periods: Collection[int], method: str, clock: SimulatedClock):
-        self._inner, self._periods, self._method, self._clock = inner, set(periods), method, clock
+    def __init__(self, inner: Any, periods: set[int], method: str, clock: SimulatedClock):
+        # ``periods`` is shared by the wrappers of successive controllers: each kill happens once
+        self._inner, self._periods, self._method, self._clock = inner, periods, method, clock
 
     def __getattr__(self, name: str) -> Any:
         attr = getattr(self._inner, name)
@@ -90,6 +91,7 @@ class ScenarioResult:
     rollout: TensorDictBase
     restarts: int
     plant: SimulatedSubstation
+    store_path: Path
     summary: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -138,8 +140,8 @@ def run_scenario(
     try:
         total = int(periods) if periods is not None else plant.season_hours - plant.hour
         to_period = {h: period_index(plant.time_of(h), 3600) for h in range(plant.season_hours + 1)}
-        record_kills = [to_period[h] for h, k in kills.items() if k == "before_record"]
-        write_kills = [to_period[h] for h, k in kills.items() if k == "before_write"]
+        record_kills = {to_period[h] for h, k in kills.items() if k == "before_record"}
+        write_kills = {to_period[h] for h, k in kills.items() if k == "before_write"}
         dying_store = _Crashing(store, record_kills, "record", clock)
 
         def new_controller() -> Controller:
@@ -185,7 +187,7 @@ def run_scenario(
         controller.close()
         decisions = store.decisions()
         first = int(cfg.env.warmup_hours) if rollout_from is None else int(rollout_from)
-        result = ScenarioResult(decisions, plant.rollout(first), restarts, plant)
+        result = ScenarioResult(decisions, plant.rollout(first), restarts, plant, Path(store_path))
         low, high = supply_temp_bounds(cfg.env)
         result.summary = summarize_decisions(decisions, low, high)
         return result

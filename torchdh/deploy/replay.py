@@ -113,4 +113,3 @@ class CsvReplayIO:
 
     def close(self) -> None:
         """Nothing to release."""
-

@@ -129,6 +129,7 @@ class Assessment:
         outdoor_temp: the outdoor temperature the water curve may use (valid or held), or None.
         policy_allowed: every required signal valid and enough indoor sensors.
         rules: the rules that fired.
+        outdoor_held: ``outdoor_temp`` is the last valid value, not this period's.
         valid_rooms: per room, whether its sensor was valid.
     """
 
@@ -137,6 +138,7 @@ class Assessment:
     policy_allowed: bool
     rules: list[dict[str, str]] = field(default_factory=list)
     valid_rooms: list[bool] = field(default_factory=list)
+    outdoor_held: bool = False
 
 
 class Shield:
@@ -284,14 +286,14 @@ class Shield:
         if c.comfort_floor_temp is not None:
             cold = any(ok and v < c.comfort_floor_temp for v, ok in zip(indoor_values, valid_rooms))
             self._cold_periods = self._cold_periods + 1 if cold else 0
-        outdoor = None
+        outdoor, held = None, False
         if "outdoor_temp" not in invalid:
             outdoor = observation["outdoor_temp"]
         elif "outdoor_temp" in self._last_valid:
             value, seen = self._last_valid["outdoor_temp"]
             if period - seen <= c.outdoor_hold_periods:
-                outdoor = value
-        return Assessment(observation, outdoor, allowed, rules, valid_rooms)
+                outdoor, held = value, True
+        return Assessment(observation, outdoor, allowed, rules, valid_rooms, held)
 
     # ------------------------------------------------------------------ step 2
     @property
@@ -307,6 +309,7 @@ class Shield:
         previous: float | None,
         fallback_reason: str | None,
         outdoor_held: bool = False,
+        reason_recorded: bool = False,
     ) -> tuple[float | None, str, list[dict[str, str]]]:
         """The setpoint (C, or None), its source and the rules that fired (step 2).
 
@@ -317,6 +320,8 @@ class Shield:
             fallback_reason: why the policy's value is not used (a rule name with its reason,
                 ``"history: 12 of 24 past hours"``), None when it is.
             outdoor_held: the curve used a held outdoor temperature.
+            reason_recorded: the reason is already among the rules (the measurement rules of
+                :meth:`assess`): do not record it twice.
         """
         c = self.config
         rules: list[dict[str, str]] = []
@@ -326,13 +331,15 @@ class Shield:
             setpoint, source = float(proposed), "policy"
         elif curve is not None:
             setpoint, source = float(curve), "fallback"
-            rule, _, reason = fallback_reason.partition(": ") if fallback_reason else ("fallback", "", "")
-            rules.append(fired(rule, reason or "no policy value"))
+            if not reason_recorded:
+                rule, _, reason = fallback_reason.partition(": ") if fallback_reason else ("fallback", "", "")
+                rules.append(fired(rule, reason or "no policy value"))
             if outdoor_held:
                 rules.append(fired("outdoor_held", "the curve uses the last valid outdoor temperature"))
         else:
-            rule, _, reason = fallback_reason.partition(": ") if fallback_reason else ("fallback", "", "")
-            rules.append(fired(rule, reason or "no policy value"))
+            if not reason_recorded:
+                rule, _, reason = fallback_reason.partition(": ") if fallback_reason else ("fallback", "", "")
+                rules.append(fired(rule, reason or "no policy value"))
             rules.append(
                 fired(
                     "no_outdoor_temp",

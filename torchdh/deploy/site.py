@@ -23,26 +23,25 @@ from torchdh.envs import WARMUP_KEY, set_raw_specs
 
 __all__ = ["SiteEnv", "raw_observation"]
 
+_SCALARS = ("outdoor_temp", "hour_of_day", "supply_temp", "return_temp")
 #: Bound of the ``season_hour`` spec at a site (hours since its season start).
 _SITE_SEASON_HOURS = 24 * 366
 
 
-def raw_observation(observation: Mapping[str, Any], batch: Sequence[int] = (1,)) -> TensorDictBase:
-    """A raw observation TensorDict (the env's keys and dtypes) from a stored observation dict.
+def raw_observation(observation: Mapping[str, Any]) -> TensorDictBase:
+    """One raw observation (the env's keys and dtypes, batch_size ``[]``) from a stored observation dict.
 
     ``observation``: ``outdoor_temp``, ``hour_of_day``, ``supply_temp``, ``return_temp`` (C / h),
     ``indoor_temp`` (list, C), ``season_hour`` (int).
     """
     f32 = torch.float32
-    scalar = {k: torch.tensor([[float(observation[k])]], dtype=f32) for k in ("outdoor_temp", "hour_of_day")}
     return TensorDict(
-        outdoor_temp=scalar["outdoor_temp"],
-        hour_of_day=scalar["hour_of_day"],
-        supply_temp=torch.tensor([[float(observation["supply_temp"])]], dtype=f32),
-        indoor_temp=torch.tensor([list(map(float, observation["indoor_temp"]))], dtype=f32),
-        return_temp=torch.tensor([[float(observation["return_temp"])]], dtype=f32),
-        season_hour=torch.tensor([[int(observation["season_hour"])]], dtype=torch.int64),
-        batch_size=list(batch),
+        {
+            **{k: torch.tensor([float(observation[k])], dtype=f32) for k in _SCALARS},
+            "indoor_temp": torch.tensor([float(v) for v in observation["indoor_temp"]], dtype=f32),
+            "season_hour": torch.tensor([int(observation["season_hour"])], dtype=torch.int64),
+        },
+        batch_size=[],
     )
 
 
@@ -60,11 +59,11 @@ class SiteEnv(EnvBase):
 
     def feed(self, observation: Mapping[str, Any], warmup: Sequence[Mapping[str, Any]] = ()) -> None:
         """The observation of the coming ``reset``/``step``; ``warmup``: past ones (oldest first, reset only)."""
-        td = raw_observation(observation)
+        td = raw_observation(observation).unsqueeze(0)
         if td["indoor_temp"].shape[-1] != self.n_rooms:
             raise ValueError(f"the observation has {td['indoor_temp'].shape[-1]} rooms, the site {self.n_rooms}")
         self._pending = td
-        self._warmup = torch.stack([raw_observation(o, ()) for o in warmup]).unsqueeze(0) if warmup else None
+        self._warmup = torch.stack([raw_observation(o) for o in warmup]).unsqueeze(0) if warmup else None
 
     def _take(self) -> TensorDictBase:
         if self._pending is None:

@@ -1,0 +1,204 @@
+"""The control loop on the simulated substation over real OPC UA (loopback TCP), on short seasons.
+
+The offline equivalence, the scripted faults (sensor, server, controller crash, policy),
+the app's summary, the store's export and a CSV replay. The agent is a DQN network with
+seeded random weights saved as ``agent.pt``: what matters here is that the loop gives it
+exactly the observations and applies exactly the setpoints of the offline evaluation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from tests.tiny import TINY_RUN
+from torchdh.agents import DQNAgent, load_policy, save_agent
+from torchdh.artifacts import prepare
+from torchdh.config import compose_config
+from torchdh.deploy import Controller, PolicyChoice, SimulatedClock, SQLiteStore, make_shield, make_site_env
+from torchdh.deploy.faults import check_decisions, run_scenario
+from torchdh.deploy.plant import Fault
+from torchdh.deploy.replay import CsvReplayIO
+from torchdh.evaluation import AgentSpec, run_evaluation
+from torchdh.surrogate.measured import load_measured_csv
+
+ROOT = Path(__file__).resolve().parents[1]
+LOOP = [*TINY_RUN, "control.io=simulated", "evaluation.num_seasons=1", "policies=[water_curve]"]
+#: the tiny fitted curve leaves apartments below 16 C; the floor would (rightly) override the agent
+NO_FLOOR = ["control.shield.comfort_floor.temp=null"]
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    cfg = compose_config([*LOOP, *NO_FLOOR], config_name="control")
+    artifacts = prepare(cfg, backends=["physics"], baselines=["water_curve"])
+    torch.manual_seed(0)
+    agent = DQNAgent.build(cfg.agent, 375, 13, 1000)
+    path = save_agent(agent, tmp_path_factory.mktemp("agent") / "agent.pt", cfg.agent, 375, 13)
+    return cfg, artifacts, PolicyChoice("agent", path, "test agent")
+
+
+@pytest.fixture(scope="module")
+def clean(setup, tmp_path_factory):
+    cfg, artifacts, choice = setup
+    return run_scenario(cfg, artifacts, choice, tmp_path_factory.mktemp("clean") / "store.sqlite")
+
+
+def test_the_opcua_loop_gives_the_offline_evaluation_bit_for_bit(setup, clean, tmp_path):
+    cfg, artifacts, choice = setup
+    spec = AgentSpec("incremental", lambda env: load_policy(choice.checkpoint, env=env))
+    offline = run_evaluation(cfg, artifacts, extra={"agent": spec}, out_dir=tmp_path)
+    series = torch.load(tmp_path / "rollouts" / "agent-physics.pt")
+    looped = clean.rollout["next"]
+    assert looped["supply_temp"].shape[1] == int(cfg.env.control_hours)
+    assert torch.equal(looped["supply_temp"][0, :, 0], series["supply_temp"])
+    assert torch.equal(looped["indoor_temp"][0], series["indoor_temp"])
+    assert clean.mae == offline["policies"]["agent"]["physics"]["mae"]
+    # the controller decided every period from the plant's start, the first 24 on the curve (no history yet)
+    assert clean.summary["fallbacks"] == {"history": 24} and clean.summary["sources"]["policy"] == 48
+    assert check_decisions(clean.decisions, cfg) == dict.fromkeys(
+        ("out_of_bounds", "ramp_violations", "lost_rows", "duplicated_rows"), 0
+    )
+
+
+FAULTS = [
+    Fault("dropout", 120, 2, ("outdoor_temp",)),
+    Fault("bad", 123, 1, ("supply_temp",)),
+    Fault("nan", 125, 2, ("indoor_temp_1S", "indoor_temp_2E")),
+    Fault("stale", 128, 1, ("return_temp",), 3.0),
+    Fault("spike", 130, 1, ("indoor_temp_3E",), 80.0),
+    Fault("stuck", 132, 6, ("outdoor_temp",)),
+    Fault("server_down", 140, 2),
+    Fault("dropout", 153, 1, ("indoor_temp_*",)),
+]
+KILLS = {145: "before_record", 147: "before_write"}
+POLICY_ERRORS = {150}
+
+
+@pytest.fixture(scope="module")
+def faulted(setup, tmp_path_factory):
+    cfg, artifacts, choice = setup
+    return run_scenario(
+        cfg,
+        artifacts,
+        choice,
+        tmp_path_factory.mktemp("faults") / "store.sqlite",
+        faults=FAULTS,
+        kills=KILLS,
+        policy_errors=POLICY_ERRORS,
+    )
+
+
+def _at(result, hour: int):
+    (decision,) = [d for d in result.decisions if d.observation["season_hour"] == hour]
+    return decision, " | ".join(f"{r['rule']}: {r['reason']}" for r in decision.rules)
+
+
+@pytest.mark.parametrize(
+    ("hour", "expect"),
+    [
+        (120, "measurement: outdoor_temp bad_status: BadNoCommunication"),
+        (121, "outdoor_held"),
+        (123, "measurement: supply_temp bad_status: BadSensorFailure"),
+        (125, "indoor_imputed: 1S nan"),
+        (128, "measurement: return_temp stale"),
+        (130, "indoor_imputed: 3E out_of_range"),
+        (135, "measurement: outdoor_temp frozen"),  # stuck from 132: found at the 4th equal value (frozen.periods)
+        (140, "io: OPC UA"),
+        (141, "io: OPC UA"),
+        (150, "policy_error: RuntimeError: injected policy failure"),
+        (153, "indoor_sensors: 0 of 11 valid"),
+    ],
+)
+def test_each_fault_gets_its_rule_in_its_period(faulted, hour, expect):
+    decision, rules = _at(faulted, hour)
+    assert expect in rules
+    assert decision.source == "fallback" or "indoor_imputed" in expect
+
+
+def test_faults_leave_no_setpoint_out_of_bounds_or_ramp_and_no_lost_or_doubled_row(setup, faulted, clean):
+    cfg = setup[0]
+    assert check_decisions(faulted.decisions, cfg) == dict.fromkeys(
+        ("out_of_bounds", "ramp_violations", "lost_rows", "duplicated_rows"), 0
+    )
+    assert faulted.restarts == 2 and len(faulted.decisions) == len(clean.decisions)
+    # after the recovery the policy is back at once: the restarted controller rebuilt its history from the store
+    for hour in (142, 145, 146, 147, 148):
+        decision, rules = _at(faulted, hour)
+        assert decision.source == "policy", (hour, rules)
+    # the crash after the commit: the restarted controller wrote the recorded setpoint (once, same heartbeat)
+    decision, _ = _at(faulted, 147)
+    assert decision.written and decision.heartbeat == _at(faulted, 146)[0].heartbeat + 1
+    # while the server was down nothing reached the PLC; its heartbeat timeout (2 periods) switched it to its curve
+    assert not _at(faulted, 140)[0].written and not _at(faulted, 141)[0].written
+    log = {int(r["season_hour"]): bool(r["local_curve"]) for r in faulted.plant.log}
+    assert log[141] and not log[140] and not log[142]
+    assert math.isfinite(faulted.mae) and faulted.mae != clean.mae
+
+
+def test_control_app_writes_its_summary(setup, tmp_path):
+    cfg, _, choice = setup
+    run_dir = tmp_path / "run"
+    overrides = [*LOOP, *NO_FLOOR, "control.hours=30", f"hydra.run.dir={run_dir}"]
+    overrides.append(f"control.policy.checkpoint={choice.checkpoint}")
+    done = subprocess.run(
+        [sys.executable, "control.py", *overrides], cwd=ROOT, capture_output=True, text=True, env=dict(os.environ)
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((run_dir / "control_summary.json").read_text())
+    assert summary["hours"] == 30 and summary["setpoints_written"] == 30 and summary["policy"] == "agent"
+    assert summary["out_of_bounds"] == 0 and summary["lost_rows"] == 0 and summary["fallbacks"] == {"history": 24}
+    assert summary["max_ramp_k_per_h"] <= float(cfg.control.shield.ramp_k_per_period)
+    assert summary["decision_latency_ms"]["median"] > 0
+    # the plant's comfort counts from the evaluation's first controlled hour (119): hours 95 + 30 reach 124
+    assert summary["plant"]["from_season_hour"] == 119 and summary["plant"]["hours"] == 6
+    assert (run_dir / "decisions.sqlite").exists()
+
+
+def test_the_store_exports_what_the_loader_reads_and_a_replay_in_shadow_writes_nothing(setup, clean, tmp_path):
+    cfg, artifacts, _ = setup
+    rooms = clean.plant.rooms
+    path = tmp_path / "measured.csv"
+    with SQLiteStore(clean.store_path) as store:
+        store.export_measured_csv(path, rooms=rooms)
+    data = load_measured_csv(path, {"latitude": 35.0, "longitude": 111.0}, n_rooms=len(rooms), min_segment_hours=24)
+    (segment,) = data.segments
+    log = {int(r["season_hour"]): r for r in clean.plant.log}
+    first = min(log)
+    assert segment.batch_size[0] == len(clean.decisions) - 1
+    # row h: the supply temperature applied over hour h, the indoor temperatures at its end
+    applied = torch.stack([log[first + i]["supply_temp"][0] for i in range(5)])
+    assert torch.allclose(segment["supply_temp"][:5].double(), applied.double(), atol=1e-3)
+    assert torch.allclose(segment["indoor_temp"][0].double(), log[first]["indoor_temp"].double(), atol=1e-3)
+    # replay the file in shadow mode with the water curve
+    clock_io = CsvReplayIO(path)
+    clock = SimulatedClock(clock_io.start_time())
+    clock_io.clock = clock
+    choice = PolicyChoice("water_curve", None, "replay")
+    env, policy = make_site_env(cfg, artifacts, choice, rooms)
+    with SQLiteStore(tmp_path / "replay.sqlite") as store:
+        controller = Controller(
+            env=env,
+            policy=policy,
+            policy_name="water_curve",
+            curve=artifacts.env.water_curve,
+            shield=make_shield(cfg, rooms),
+            io=clock_io,
+            store=store,
+            clock=clock,
+            mode="shadow",
+            history_hours=24,
+            utc_offset_hours=8,
+            season_start=clock_io.start_time(),
+        )
+        decisions = controller.run(clock_io.hours)
+        controller.close()
+    assert len(decisions) == clock_io.hours and not any(d.written for d in decisions) and clock_io.written == []
+    assert all(d.setpoint is not None for d in decisions)
