@@ -202,3 +202,63 @@ def test_the_store_exports_what_the_loader_reads_and_a_replay_in_shadow_writes_n
         controller.close()
     assert len(decisions) == clock_io.hours and not any(d.written for d in decisions) and clock_io.written == []
     assert all(d.setpoint is not None for d in decisions)
+
+
+def test_control_py_killed_and_restarted_against_the_plant_process(setup, tmp_path):
+    """Real processes over TCP: ``python -m torchdh.deploy.plant`` on a 1 s clock, control.py killed with SIGKILL."""
+    import signal
+    import time
+
+    from torchdh.deploy.opcua import free_port
+
+    endpoint = f"opc.tcp://127.0.0.1:{free_port()}/torchdh/"
+    common = [*TINY_RUN, f"control.io.endpoint={endpoint}", "control.shield.comfort_floor.temp=null"]
+    plant = subprocess.Popen(
+        [sys.executable, "-m", "torchdh.deploy.plant", *common, "control.io.seconds_per_period=1"],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    store = tmp_path / "decisions.sqlite"
+    control = [
+        sys.executable,
+        "control.py",
+        *common,
+        "control.period_seconds=1",
+        "control.mode=live",
+        "control.policy.name=water_curve",
+        f"control.store.path={store}",
+    ]
+    try:
+        deadline = time.time() + 60
+        while "serving" not in (line := plant.stderr.readline()):
+            assert plant.poll() is None and time.time() < deadline, f"the plant did not start: {line}"
+        first = subprocess.Popen([*control, "control.hours=30", f"hydra.run.dir={tmp_path / 'a'}"], cwd=ROOT)
+        while time.time() < deadline:
+            time.sleep(0.5)
+            if store.exists():
+                with SQLiteStore(store, period_seconds=1) as s:
+                    if len(s.decisions()) >= 4:
+                        break
+        first.send_signal(signal.SIGKILL)
+        first.wait()
+        with SQLiteStore(store, period_seconds=1) as s:
+            before = s.decisions()
+        again = subprocess.run(
+            [*control, "control.hours=4", f"hydra.run.dir={tmp_path / 'b'}"], cwd=ROOT, capture_output=True, text=True
+        )
+        assert again.returncode == 0, again.stderr[-3000:]
+    finally:
+        plant.send_signal(signal.SIGINT)
+        plant.wait(timeout=30)
+    with SQLiteStore(store, period_seconds=1) as s:
+        after = s.decisions()
+    periods = [d.period for d in after]
+    assert len(before) >= 4 and len(after) == len(before) + 4 and periods == sorted(set(periods))
+    assert [d.period for d in after[: len(before)]] == [d.period for d in before]  # nothing of the first run lost
+    beats = [d.heartbeat for d in after]
+    assert beats == sorted(beats) and len(set(beats)) == len(beats)  # the restarted controller counts on
+    assert all(d.written for d in after[len(before) :]) and all(d.setpoint is not None for d in after)
+    summary = json.loads((tmp_path / "b" / "control_summary.json").read_text())
+    assert summary["hours"] == 4 and summary["out_of_bounds"] == 0

@@ -9,7 +9,8 @@ io:
                               # controller has the 24 past hours when the evaluation's control starts
   heartbeat_timeout_periods: 2   # the PLC returns to its own curve when the heartbeat is this many periods old
   timeout_s: 2.0
-  endpoint: null              # null: a free loopback port
+  endpoint: null              # null: a free loopback port (python -m torchdh.deploy.plant: opc.tcp://0.0.0.0:4840/torchdh/)
+  seconds_per_period: 3600    # python -m torchdh.deploy.plant only: wall-clock seconds per simulated hour
   faults: []                  # [{kind: dropout|bad|nan|stale|spike|stuck|server_down, signals: [..], start: H, hours: N, value: X}]
 mode: live
 store:

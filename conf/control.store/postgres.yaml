@@ -3,3 +3,4 @@
 #   export TORCHDH_STORE_URL=postgresql://torchdh@db.local/torchdh
 kind: postgres
 url_env: TORCHDH_STORE_URL
+period_seconds: ${control.period_seconds}   # the store refuses a file kept with another period

@@ -81,7 +81,7 @@ class Controller:
         shield, io, store, clock: the parts of the loop (see the module docstring).
         mode: ``shadow`` (record only) or ``live`` (write setpoint and heartbeat).
         history_hours: past periods the observation holds (``env.history.hours``).
-        utc_offset_hours: the site's local standard time (the observation's hour of day).
+        utc_offset_hours: the site's local standard time, whole hours (the observation's hour of day).
         season_start: the heating season's start (the observation's ``season_hour``).
     """
 
@@ -121,11 +121,13 @@ class Controller:
         self.write_failures = 0
 
     # ------------------------------------------------------------------ helpers
-    def _local_hour(self, start: datetime) -> float:
-        return float((start + self.utc_offset).hour)
+    def _local_hour(self, period: int) -> float:
+        """The local clock hour of ``period``: a period is one hour of the model (hourly: the wall clock's)."""
+        return float((period + round(self.utc_offset.total_seconds() / 3600)) % 24)
 
-    def _season_hour(self, start: datetime) -> int:
-        return int((start - self.season_start).total_seconds() // 3600)
+    def _season_hour(self, period: int) -> int:
+        """Periods since the season start."""
+        return period - period_index(self.season_start, self.clock.period_seconds)
 
     def _curve_value(self, outdoor_temp: float) -> float:
         """The water curve at ``outdoor_temp``, computed as the env's warm-up does (float32)."""
@@ -224,8 +226,8 @@ class Controller:
         assessment = self.shield.assess(readings, now, period)
         observation = {
             **assessment.observation,
-            "hour_of_day": self._local_hour(start),
-            "season_hour": self._season_hour(start),
+            "hour_of_day": self._local_hour(period),
+            "season_hour": self._season_hour(period),
         }
         td = self._observe(observation, period)
         recorded = fallback is None and not assessment.policy_allowed

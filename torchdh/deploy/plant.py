@@ -39,7 +39,7 @@ import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDict, TensorDictBase
 
-from torchdh.deploy.signals import HEARTBEAT, INDOOR_PREFIX, SETPOINT, indoor_signals, measurement_signals
+from torchdh.deploy.signals import HEARTBEAT, SETPOINT, indoor_signals, measurement_signals
 from torchdh.envs import EnvArtifacts, make_env, supply_temp_bounds
 from torchdh.supply import SETPOINT_KEY, water_curve
 
@@ -101,6 +101,7 @@ class SimulatedSubstation:
         season_start: the time of season hour 0 (its clock's time).
         heartbeat_timeout_periods: periods without a heartbeat change before the local curve.
         faults: scripted faults.
+        period_seconds: clock seconds per simulated hour (3600; less runs the season faster on a wall clock).
     """
 
     def __init__(
@@ -115,6 +116,7 @@ class SimulatedSubstation:
         season_start: datetime,
         heartbeat_timeout_periods: int = 2,
         faults: Sequence[Fault] = (),
+        period_seconds: int = 3600,
     ):
         season_hours = int(cfg.env.warmup_hours) + int(cfg.env.control_hours)
         if not 1 <= start_hour < season_hours:
@@ -147,6 +149,7 @@ class SimulatedSubstation:
         self.server = server
         self.faults = list(faults)
         self.heartbeat_timeout = int(heartbeat_timeout_periods)
+        self.period_seconds = int(period_seconds)
         self._td = self.env.reset()
         self.hour = int(start_hour)
         self._last_heartbeat: Any = None
@@ -160,7 +163,7 @@ class SimulatedSubstation:
     # ------------------------------------------------------------------ time
     def time_of(self, hour: int) -> datetime:
         """The clock time of season hour ``hour``."""
-        return self.season_start + timedelta(hours=hour)
+        return self.season_start + timedelta(seconds=hour * self.period_seconds)
 
     @property
     def node_ids(self) -> dict[str, str]:
@@ -220,7 +223,7 @@ class SimulatedSubstation:
 
     def on_period(self, when: datetime) -> None:
         """Clock listener: advance to the season hour of ``when`` (one hour per period)."""
-        target = int(round((when - self.season_start).total_seconds() / 3600.0))
+        target = int(round((when - self.season_start).total_seconds() / self.period_seconds))
         while self.hour < min(target, self.season_hours):
             self.advance()
             self._server_faults()
@@ -292,4 +295,78 @@ class SimulatedSubstation:
         return out
 
 
-_ = INDOOR_PREFIX
+def serve(overrides: Sequence[str] = ()) -> None:
+    """``python -m torchdh.deploy.plant [overrides]``: serve the simulated substation on the wall clock.
+
+    Composes ``conf/control.yaml`` with ``control.io=simulated`` and the overrides. It listens on
+    ``control.io.endpoint`` (default ``opc.tcp://0.0.0.0:4840/torchdh/``, the address
+    ``conf/control.io/opcua.yaml`` points at), one simulated hour per
+    ``control.io.seconds_per_period`` seconds, with the season's hours aligned to the clock's
+    periods (hour 0 of the season at a local midnight). Ctrl-C stops it.
+    """
+    from datetime import UTC
+
+    from torchdh.artifacts import prepare
+    from torchdh.config import compose_config
+    from torchdh.deploy.clock import WallClock, period_index, period_start
+    from torchdh.deploy.opcua import SubstationServer
+    from torchdh.envs import make_backend
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
+    cfg = compose_config(["control.io=simulated", *overrides], config_name="control")
+    io_cfg = cfg.control.io
+    seconds = int(io_cfg.seconds_per_period)
+    start_hour = io_cfg.get("start_hour")
+    if start_hour is None:
+        start_hour = int(cfg.env.warmup_hours) - int(cfg.env.history.hours)
+    artifacts = prepare(cfg, backends=["physics"], baselines=["water_curve"])
+    # season hour h runs in period p0 + h, p0 a local midnight, so that the hour of day matches the clock's
+    offset = round(float(cfg.control.site.utc_offset_hours))
+    now_period = period_index(datetime.now(UTC), seconds)
+    first = now_period - int(start_hour)
+    first -= (first + offset) % 24
+    rooms = list(make_backend(cfg, "physics").model.room_names)
+    server = SubstationServer(str(io_cfg.endpoint or "opc.tcp://0.0.0.0:4840/torchdh/"), measurement_signals(rooms))
+    server.start()
+    try:
+        plant = SimulatedSubstation(
+            cfg,
+            artifacts.env,
+            city=str(io_cfg.city),
+            seed=int(io_cfg.seed),
+            start_hour=now_period - first,
+            server=server,
+            season_start=period_start(first, seconds),
+            heartbeat_timeout_periods=int(io_cfg.heartbeat_timeout_periods),
+            faults=[Fault.from_mapping(f) for f in io_cfg.faults],
+            period_seconds=seconds,
+        )
+        plant.publish()
+        log.info("serving %s at season hour %d, %d s per hour; node ids:", server.endpoint, plant.hour, seconds)
+        for signal, node in server.node_ids().items():
+            log.info("  %s: %s", signal, node)
+        clock = WallClock(seconds)
+        while plant.hour < plant.season_hours:
+            boundary = period_start(period_index(clock.now(), seconds) + 1, seconds)
+            clock.sleep_until(boundary)
+            plant.on_period(boundary)
+            if plant.log:
+                last = plant.log[-1]
+                log.info(
+                    "hour %d: supply %.2f C (%s), mean indoor %.2f C",
+                    int(last["season_hour"]),
+                    float(last["supply_temp"]),
+                    "local curve" if bool(last["local_curve"]) else "supervisor",
+                    float(last["indoor_temp"].mean()),
+                )
+        log.info("the season is over")
+    except KeyboardInterrupt:
+        log.info("stopped")
+    finally:
+        server.stop()
+
+
+if __name__ == "__main__":
+    import sys
+
+    serve(sys.argv[1:])
