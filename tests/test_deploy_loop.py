@@ -262,3 +262,45 @@ def test_control_py_killed_and_restarted_against_the_plant_process(setup, tmp_pa
     assert all(d.written for d in after[len(before) :]) and all(d.setpoint is not None for d in after)
     summary = json.loads((tmp_path / "b" / "control_summary.json").read_text())
     assert summary["hours"] == 4 and summary["out_of_bounds"] == 0
+
+
+class _SlowPolicy(torch.nn.Module):
+    """A policy that answers after ``seconds`` (a stalled optimiser, a hung model server)."""
+
+    def __init__(self, policy, seconds: float):
+        super().__init__()
+        self.policy, self.seconds = policy, seconds
+
+    def forward(self, tensordict):
+        import time
+
+        time.sleep(self.seconds)
+        return self.policy(tensordict)
+
+
+@pytest.mark.parametrize("name", ["pid", "water_curve"])
+def test_a_baseline_runs_in_the_loop_and_a_slow_policy_falls_back(setup, clean, tmp_path, name):
+    cfg, _, _ = setup
+    cfg = compose_config([*LOOP, *NO_FLOOR, "control.shield.policy_timeout_ms=50"], config_name="control")
+    artifacts = prepare(cfg, backends=["physics"], baselines=["water_curve", name])
+    path = tmp_path / "measured.csv"
+    with SQLiteStore(clean.store_path) as store:
+        store.export_measured_csv(path, rooms=clean.plant.rooms)
+    io = CsvReplayIO(path)
+    clock = SimulatedClock(io.start_time())
+    io.clock = clock
+    env, policy = make_site_env(cfg, artifacts, PolicyChoice(name, None, "test"), clean.plant.rooms)
+    with SQLiteStore(tmp_path / "s.sqlite") as store:
+        controller = Controller(
+            env=env, policy=policy, policy_name=name, curve=artifacts.env.water_curve,
+            shield=make_shield(cfg, clean.plant.rooms), io=io, store=store, clock=clock, mode="live",
+            history_hours=24, utc_offset_hours=8, season_start=io.start_time(),
+        )  # fmt: skip
+        fast = controller.run(30)
+        controller.policy = _SlowPolicy(policy, 0.2)
+        slow = controller.run(2)
+        controller.close()
+    assert [d.source for d in fast[24:]] == ["policy"] * 6 and all(d.written for d in fast)
+    assert [d.rules[0]["rule"] for d in slow] == ["policy_timeout"] * 2  # (then maybe the ramp, towards the curve)
+    assert all(d.source == "fallback" and d.proposed is None for d in slow)
+    assert len(io.written) == 32  # live mode: the replay interface received every setpoint

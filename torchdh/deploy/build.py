@@ -235,33 +235,22 @@ def open_simulated(cfg: Any, artifacts: Artifacts, faults: Sequence[Any] | None 
     ``control.io.faults``) are :class:`~torchdh.deploy.plant.Fault` s or their mappings.
     """
     from torchdh.deploy.opcua import OpcUaIO, SubstationServer, free_port
-    from torchdh.deploy.plant import Fault, SimulatedSubstation, season_start_time
+    from torchdh.deploy.plant import SimulatedSubstation, season_start_time, start_hour
     from torchdh.deploy.signals import measurement_signals
     from torchdh.envs import make_backend
 
     io_cfg = cfg.control.io
-    start_hour = io_cfg.get("start_hour")
-    if start_hour is None:
-        start_hour = int(cfg.env.warmup_hours) - int(cfg.env.history.hours)
-    faults = to_plain(io_cfg.faults) if faults is None else faults
+    first = start_hour(cfg)
     season_start = season_start_time(cfg.weather, float(cfg.control.site.utc_offset_hours))
     endpoint = io_cfg.get("endpoint") or f"opc.tcp://127.0.0.1:{free_port()}/torchdh/"
     rooms = list(make_backend(cfg, "physics").model.room_names)
     server = SubstationServer(endpoint, measurement_signals(rooms))
     server.start()
     try:
-        plant = SimulatedSubstation(
-            cfg,
-            artifacts.env,
-            city=str(io_cfg.city),
-            seed=int(io_cfg.seed),
-            start_hour=int(start_hour),
-            server=server,
-            season_start=season_start,
-            heartbeat_timeout_periods=int(io_cfg.heartbeat_timeout_periods),
-            faults=[f if isinstance(f, Fault) else Fault.from_mapping(f) for f in faults],
+        plant = SimulatedSubstation.from_config(
+            cfg, artifacts.env, server, start_hour=first, season_start=season_start, faults=faults
         )
-        clock = SimulatedClock(plant.time_of(int(start_hour)), 3600)
+        clock = SimulatedClock(plant.time_of(first), 3600)
         clock.on_period(plant.on_period)
         plant.publish()
         io = OpcUaIO(endpoint, server.node_ids(), timeout_s=float(io_cfg.timeout_s))

@@ -43,7 +43,7 @@ from torchdh.deploy.signals import HEARTBEAT, SETPOINT, indoor_signals, measurem
 from torchdh.envs import EnvArtifacts, make_env, supply_temp_bounds
 from torchdh.supply import SETPOINT_KEY, water_curve
 
-__all__ = ["Fault", "FAULT_KINDS", "SimulatedSubstation", "season_start_time"]
+__all__ = ["Fault", "FAULT_KINDS", "SimulatedSubstation", "season_start_time", "start_hour"]
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +87,13 @@ def season_start_time(weather_cfg: Mapping[str, Any], utc_offset_hours: float = 
 
     month, day = (int(v) for v in str(weather_cfg["start"]).split("-"))
     return datetime(int(weather_cfg["year"]), month, day, tzinfo=timezone(timedelta(hours=utc_offset_hours)))
+
+
+def start_hour(cfg: Any) -> int:
+    """``control.io.start_hour``, by default ``env.warmup_hours - env.history.hours``: the hour the plant
+    starts serving, so a controller started with it has the 24 past hours when the evaluation's control starts."""
+    hour = cfg.control.io.get("start_hour")
+    return int(cfg.env.warmup_hours) - int(cfg.env.history.hours) if hour is None else int(hour)
 
 
 class SimulatedSubstation:
@@ -159,6 +166,34 @@ class SimulatedSubstation:
         #: the hours the plant ran: the applied supply temperature and what followed
         self.log: list[TensorDictBase] = []
         self.local_curve_hours = 0
+
+    @classmethod
+    def from_config(
+        cls,
+        cfg: Any,
+        artifacts: EnvArtifacts,
+        server: Any,
+        *,
+        start_hour: int,
+        season_start: datetime,
+        faults: Sequence[Fault | Mapping[str, Any]] | None = None,
+        period_seconds: int = 3600,
+    ) -> SimulatedSubstation:
+        """The plant of ``control.io`` (``kind: simulated``: city, seed, heartbeat timeout, faults)."""
+        io_cfg = cfg.control.io
+        faults = list(io_cfg.faults) if faults is None else faults
+        return cls(
+            cfg,
+            artifacts,
+            city=str(io_cfg.city),
+            seed=int(io_cfg.seed),
+            start_hour=int(start_hour),
+            server=server,
+            season_start=season_start,
+            heartbeat_timeout_periods=int(io_cfg.heartbeat_timeout_periods),
+            faults=[f if isinstance(f, Fault) else Fault.from_mapping(f) for f in faults],
+            period_seconds=period_seconds,
+        )
 
     # ------------------------------------------------------------------ time
     def time_of(self, hour: int) -> datetime:
@@ -316,29 +351,22 @@ def serve(overrides: Sequence[str] = ()) -> None:
     cfg = compose_config(["control.io=simulated", *overrides], config_name="control")
     io_cfg = cfg.control.io
     seconds = int(io_cfg.seconds_per_period)
-    start_hour = io_cfg.get("start_hour")
-    if start_hour is None:
-        start_hour = int(cfg.env.warmup_hours) - int(cfg.env.history.hours)
     artifacts = prepare(cfg, backends=["physics"], baselines=["water_curve"])
     # season hour h runs in period p0 + h, p0 a local midnight, so that the hour of day matches the clock's
     offset = round(float(cfg.control.site.utc_offset_hours))
     now_period = period_index(datetime.now(UTC), seconds)
-    first = now_period - int(start_hour)
+    first = now_period - start_hour(cfg)
     first -= (first + offset) % 24
     rooms = list(make_backend(cfg, "physics").model.room_names)
     server = SubstationServer(str(io_cfg.endpoint or "opc.tcp://0.0.0.0:4840/torchdh/"), measurement_signals(rooms))
     server.start()
     try:
-        plant = SimulatedSubstation(
+        plant = SimulatedSubstation.from_config(
             cfg,
             artifacts.env,
-            city=str(io_cfg.city),
-            seed=int(io_cfg.seed),
+            server,
             start_hour=now_period - first,
-            server=server,
             season_start=period_start(first, seconds),
-            heartbeat_timeout_periods=int(io_cfg.heartbeat_timeout_periods),
-            faults=[Fault.from_mapping(f) for f in io_cfg.faults],
             period_seconds=seconds,
         )
         plant.publish()
