@@ -11,6 +11,7 @@ defaults:
   - substation: default
   - baseline@baselines.water_curve: water_curve
   - baseline@baselines.pid: pid
+  - optional evaluation.weather: null  # the test seasons' weather when not the fit weather: synthetic | epw
   - _self_
 
 backend: physics            # physics | surrogate | both

@@ -231,7 +231,7 @@ def test_control_py_killed_and_restarted_against_the_plant_process(setup, tmp_pa
         f"control.store.path={store}",
     ]
     try:
-        deadline = time.time() + 60
+        deadline = time.time() + 180  # generous: a loaded CI machine imports torch slowly
         while "serving" not in (line := plant.stderr.readline()):
             assert plant.poll() is None and time.time() < deadline, f"the plant did not start: {line}"
         first = subprocess.Popen([*control, "control.hours=30", f"hydra.run.dir={tmp_path / 'a'}"], cwd=ROOT)

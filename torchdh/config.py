@@ -6,13 +6,15 @@ composer of the package.
 
 from __future__ import annotations
 
+import copy
 import os
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf, open_dict
 
-__all__ = ["CONF_DIR", "compose_config", "group_option"]
+__all__ = ["CONF_DIR", "compose_config", "group_option", "with_evaluation_weather"]
 
 #: The repository's ``conf/`` folder (the package is installed editable from the repo;
 #: ``$TORCHDH_CONF_DIR`` overrides it).
@@ -45,3 +47,26 @@ def group_option(group: str, option: str) -> DictConfig:
     if group not in cfg:
         raise KeyError(f"config group '{group}' is not part of conf/simulate.yaml")
     return cfg[group]
+
+
+def with_evaluation_weather(cfg: Any) -> Any:
+    """``cfg`` with ``weather`` replaced by ``evaluation.weather`` when that is set (else ``cfg`` itself).
+
+    The artifacts are keyed by, and fitted on, ``cfg.weather``; the test seasons run on
+    ``evaluation.weather`` (``conf/evaluation.weather/``: a user's EPW file, another season
+    window), so evaluating on new weather refits nothing. An EPW file holds one season, so
+    ``evaluation.num_seasons`` must then be 1.
+    """
+    evaluation = cfg.get("evaluation", None) if hasattr(cfg, "get") else None
+    weather = None if evaluation is None else evaluation.get("weather", None)
+    if weather is None:
+        return cfg
+    if str(weather.get("kind", "")) == "epw" and int(evaluation.get("num_seasons", 1)) != 1:
+        raise ValueError(
+            f"evaluation.weather=epw holds one season per file, but evaluation.num_seasons="
+            f"{evaluation.num_seasons}: set evaluation.num_seasons=1"
+        )
+    out = copy.deepcopy(cfg)
+    with open_dict(out):
+        out.weather = OmegaConf.to_container(weather, resolve=True)
+    return out

@@ -1,7 +1,9 @@
 """The evaluation protocol (paper, Table 1): policies on the test city's seasons, on each backend.
 
 ``evaluation.num_seasons`` (default 5) test seasons (city ``evaluation.city``, weather seeds
-``evaluation.seed`` + 0, 1, ...) run as one batch; each metric is the mean over them and
+``evaluation.seed`` + 0, 1, ...) run as one batch, on ``evaluation.weather`` when it is set
+(``conf/evaluation.weather/``: e.g. a user's EPW file; the artifacts stay those fitted on
+``weather``, nothing is refitted), else on ``weather``; each metric is the mean over them and
 ``results["per_season"]`` keeps the values (``num_seasons=1``: the paper's protocol). The
 energy gain is relative to the water curve, season by season, on the same backend, whatever
 the order of ``policies``.
@@ -30,6 +32,7 @@ from torchdh import metrics
 from torchdh.agents import load_policy, saved_action_mode
 from torchdh.artifacts import Artifacts
 from torchdh.baselines import BASELINES, make_baseline_policy
+from torchdh.config import with_evaluation_weather
 from torchdh.envs import BACKENDS, make_env
 from torchdh.utils.io import atomic_torch_save, to_plain
 
@@ -127,7 +130,7 @@ def _test_env(cfg: Any, artifacts: Artifacts, backend: str, action_mode: str, hi
     """The test city's seasons stepping together, one per batch row (row b: seed + b)."""
     seeds = evaluation_seeds(cfg)
     return make_env(
-        cfg,
+        with_evaluation_weather(cfg),
         artifacts.env,
         backend=backend,
         action_mode=action_mode,

@@ -1,0 +1,91 @@
+"""Evaluating on other weather than the artifacts were fitted on (issue 11): ``evaluation.weather=``.
+
+A user's EPW file runs the cached curve, PID and agents without refitting anything.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import torch
+
+from tests.test_weather import _write_epw
+from tests.tiny import TINY_RUN
+from torchdh import baselines
+from torchdh.artifacts import prepare
+from torchdh.config import compose_config, with_evaluation_weather
+from torchdh.evaluation import run_evaluation
+from torchdh.weather import generate_seasons
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def beijing_epw(tmp_path_factory):
+    """A real-format EPW file of a Beijing season (240 h from Feb 1), and the weather written into it."""
+    weather = generate_seasons(["Beijing"], [123], n_hours=240)
+    path = tmp_path_factory.mktemp("epw") / "CHN_Beijing_test.epw"
+    _write_epw(path, "Beijing", weather, pd.Timestamp("2019-02-01"))
+    return path, weather
+
+
+def _eval_overrides(path: Path) -> list[str]:
+    return [
+        "evaluation.weather=epw",
+        f"evaluation.weather.files.Beijing={path}",
+        "evaluation.weather.n_hours=240",
+        "evaluation.city=Beijing",
+        "evaluation.num_seasons=1",
+    ]
+
+
+def test_the_evaluation_runs_on_the_file_and_fits_nothing(beijing_epw, tmp_path, monkeypatch):
+    path, weather = beijing_epw
+    fit_cfg = compose_config(TINY_RUN)
+    prepare(fit_cfg, backends=["physics"], baselines=["water_curve", "pid"])  # the cached fits
+    cfg = compose_config([*TINY_RUN, *_eval_overrides(path)])
+    assert cfg.weather.kind == "synthetic" and with_evaluation_weather(cfg).weather.kind == "epw"
+
+    def no_refit(*args, **kwargs):
+        raise AssertionError("a PSO ran: evaluation.weather must not change what the artifacts are fitted on")
+
+    monkeypatch.setattr(baselines.fit, "particle_swarm", no_refit)
+    artifacts = prepare(cfg, backends=["physics"], baselines=["water_curve", "pid"])
+    results = run_evaluation(cfg, artifacts, out_dir=tmp_path)
+    assert set(results["policies"]) == {"water_curve", "pid"} and results["evaluation"]["weather"]["kind"] == "epw"
+    series = torch.load(tmp_path / "rollouts" / "water_curve-physics.pt")
+    start = int(cfg.env.warmup_hours)
+    written = weather["outdoor_temp"][0, start : start + int(cfg.env.control_hours)]
+    torch.testing.assert_close(series["outdoor_temp"], written, atol=0.051, rtol=0)  # the file's 0.1 C rounding
+
+
+def test_an_epw_evaluation_with_several_seasons_is_refused(beijing_epw):
+    cfg = compose_config([*TINY_RUN, *_eval_overrides(beijing_epw[0]), "evaluation.num_seasons=3"])
+    with pytest.raises(ValueError, match="evaluation.num_seasons=1"):
+        with_evaluation_weather(cfg)
+
+
+def test_evaluate_py_on_a_weather_file_writes_results_and_no_new_fit(beijing_epw, tmp_path):
+    path, _ = beijing_epw
+    cache = Path(os.environ["TORCHDH_CACHE"])
+    prepare(compose_config(TINY_RUN), backends=["physics"], baselines=["water_curve", "pid"])
+    fits = sorted((cache / "baselines").rglob("*.json"))
+    run_dir = tmp_path / "run"
+    done = subprocess.run(
+        [sys.executable, "evaluate.py", *TINY_RUN, *_eval_overrides(path), f"hydra.run.dir={run_dir}"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "PSO" not in done.stderr and sorted((cache / "baselines").rglob("*.json")) == fits
+    results = json.loads((run_dir / "results.json").read_text())
+    assert results["evaluation"]["city"] == "Beijing" and results["evaluation"]["weather"]["files"]["Beijing"] == str(
+        path
+    )
