@@ -70,3 +70,21 @@ def test_energy_kwh_and_gain():
     np.testing.assert_allclose(per_season.numpy(), [expected / 1.5, expected / 0.75])
     assert float(metrics.energy_gain_pct(97.81, 100.0)) == pytest.approx(2.19)
     assert float(metrics.energy_gain_pct(110.0, 100.0)) == pytest.approx(-10.0)
+
+
+def test_signed_errors_and_hours_on_the_bounds():
+    indoor = torch.tensor([[[18.0, 19.0], [18.5, 21.0], [17.0, 18.0]]])  # [B=1, T=3, R=2]
+    supply = torch.tensor([[[20.0], [35.0], [50.0]]])
+    rollout = TensorDict(
+        {
+            "next": TensorDict(
+                {"indoor_temp": indoor, "target_temp": torch.full((1, 3, 1), 18.0), "supply_temp": supply}, [1, 3]
+            )
+        },
+        [1, 3],
+    )
+    errors = torch.tensor([0.0, 1.0, 0.5, 3.0, -1.0, 0.0], dtype=torch.float64)
+    assert metrics.mean_error(rollout).item() == pytest.approx(errors.mean().item())
+    assert metrics.median_error(rollout).item() == errors.median().item()  # the lower median, as torch
+    assert metrics.hours_at_bound(rollout, 20.0).item() == 1 and metrics.hours_at_bound(rollout, 50.0).item() == 1
+    assert metrics.hours_at_bound(rollout, 35.5).item() == 0

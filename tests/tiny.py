@@ -32,5 +32,8 @@ TINY_RUN = [
     "progress=false",
 ]
 
-#: The six metrics of every (policy, backend) entry of results.json.
-METRICS = {"mae", "std", "energy_kwh", "energy_gain_pct", "co2_saved_g_m2", "discomfort_kh"}
+#: The metrics of every (policy, backend) entry of results.json.
+METRICS = {
+    "mae", "std", "energy_kwh", "energy_gain_pct", "co2_saved_g_m2", "discomfort_kh",
+    "mean_error", "median_error", "floor_hours", "ceiling_hours",
+}  # fmt: skip

@@ -9,9 +9,9 @@ energy gain is relative to the water curve, season by season, on the same backen
 the order of ``policies``.
 
 Results schema: ``{"policies": {NAME: {BACKEND: {mae, std, energy_kwh, energy_gain_pct,
-co2_saved_g_m2, discomfort_kh}}}, "per_season": {same, lists}, "baselines": {NAME: fit record},
-"evaluation": {the evaluation config, "seeds": [...]}}``. Rollouts of the first season go to
-``OUT/rollouts/NAME-BACKEND.pt``.
+co2_saved_g_m2, discomfort_kh, mean_error, median_error, floor_hours, ceiling_hours}}},
+"per_season": {same, lists}, "baselines": {NAME: fit record}, "evaluation": {the evaluation config,
+"seeds": [...]}}``. Rollouts of the first season go to ``OUT/rollouts/NAME-BACKEND.pt``.
 
 Extra policies come as :class:`AgentSpec` (``run_evaluation(cfg, artifacts, extra={...})``) or
 from the config (``agents.NAME.{loader, checkpoint, action_mode}``, :func:`agents_from_config`).
@@ -33,7 +33,7 @@ from torchdh.agents import load_policy, saved_action_mode
 from torchdh.artifacts import Artifacts
 from torchdh.baselines import BASELINES, make_baseline_policy
 from torchdh.config import with_evaluation_weather
-from torchdh.envs import BACKENDS, make_env
+from torchdh.envs import BACKENDS, make_env, supply_temp_bounds
 from torchdh.utils.io import atomic_torch_save, to_plain
 
 __all__ = [
@@ -179,9 +179,10 @@ def _policy_runs(
 
 
 def _season_metrics(cfg: Any, rollout: Any, energy: torch.Tensor, reference: torch.Tensor) -> dict[str, torch.Tensor]:
-    """The six metrics of one policy, one value per test season."""
+    """The metrics of one policy, one value per test season (results.json's keys)."""
     band = cfg.evaluation.comfort_band
     gain = metrics.energy_gain_pct(energy, reference)
+    low, high = supply_temp_bounds(cfg.env)
     return {
         "mae": metrics.mae(rollout),
         "std": metrics.error_std(rollout),
@@ -189,6 +190,10 @@ def _season_metrics(cfg: Any, rollout: Any, energy: torch.Tensor, reference: tor
         "energy_gain_pct": gain,
         "co2_saved_g_m2": metrics.co2_saved_g_m2(gain),
         "discomfort_kh": metrics.thermal_discomfort_kh(rollout, float(band.below), float(band.above)),
+        "mean_error": metrics.mean_error(rollout),
+        "median_error": metrics.median_error(rollout),
+        "floor_hours": metrics.hours_at_bound(rollout, low),
+        "ceiling_hours": metrics.hours_at_bound(rollout, high),
     }
 
 

@@ -28,6 +28,9 @@ __all__ = [
     "energy_gain_pct",
     "co2_saved_g_m2",
     "thermal_discomfort_kh",
+    "mean_error",
+    "median_error",
+    "hours_at_bound",
 ]
 
 
@@ -96,3 +99,23 @@ def thermal_discomfort_kh(rollout: TensorDictBase, below: float = 1.0, above: fl
     outside = (-below - err).clamp(min=0.0) + (err - above).clamp(min=0.0)
     hours = constants.STEP_SECONDS / 3600.0
     return outside.sum(dim=-2).mean(dim=-1) * hours
+
+
+def mean_error(rollout: TensorDictBase) -> torch.Tensor:
+    """Signed mean of Tin - target over rooms and hours, K, shape [*B] (> 0: warmer than the target)."""
+    return indoor_error(rollout).mean(dim=(-2, -1))
+
+
+def median_error(rollout: TensorDictBase) -> torch.Tensor:
+    """Median of Tin - target over rooms and hours, K, shape [*B]: an absolute-error reward centres this one."""
+    return indoor_error(rollout).flatten(-2).median(dim=-1).values
+
+
+def hours_at_bound(rollout: TensorDictBase, bound: float, tol: float = 1e-3) -> torch.Tensor:
+    """Hours whose applied supply temperature sits on ``bound`` (C, within ``tol`` K), shape [*B].
+
+    On the lower bound (20 C) the building is overheated whatever the policy does: those hours
+    cannot be controlled and inflate every policy's error.
+    """
+    supply = rollout["next"]["supply_temp"].double().squeeze(-1)
+    return ((supply - bound).abs() <= tol).sum(-1).double() * (constants.STEP_SECONDS / 3600.0)
