@@ -304,3 +304,19 @@ def test_a_baseline_runs_in_the_loop_and_a_slow_policy_falls_back(setup, clean, 
     assert [d.rules[0]["rule"] for d in slow] == ["policy_timeout"] * 2  # (then maybe the ramp, towards the curve)
     assert all(d.source == "fallback" and d.proposed is None for d in slow)
     assert len(io.written) == 32  # live mode: the replay interface received every setpoint
+
+
+def custom_loader(checkpoint, env=None, cfg=None):
+    """A user's loader (evaluate.py's protocol): here torchdh's agent behind another name."""
+    return load_policy(checkpoint, env=env)
+
+
+def test_a_custom_loader_needs_its_action_mode_and_then_runs_as_the_agent(setup, clean, tmp_path):
+    _, artifacts, choice = setup
+    loader = ["control.policy.loader=tests.test_deploy_loop:custom_loader"]
+    cfg = compose_config([*LOOP, *NO_FLOOR, *loader], config_name="control")
+    with pytest.raises(ValueError, match="control.policy.action_mode"):
+        make_site_env(cfg, artifacts, choice, clean.plant.rooms)
+    cfg = compose_config([*LOOP, *NO_FLOOR, *loader, "control.policy.action_mode=incremental"], config_name="control")
+    result = run_scenario(cfg, artifacts, choice, tmp_path / "store.sqlite", periods=40)
+    assert [d.setpoint for d in result.decisions] == [d.setpoint for d in clean.decisions[:40]]

@@ -19,7 +19,6 @@ from the config (``agents.NAME.{loader, checkpoint, action_mode}``, :func:`agent
 
 from __future__ import annotations
 
-import importlib
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -34,6 +33,7 @@ from torchdh.artifacts import Artifacts
 from torchdh.baselines import BASELINES, make_baseline_policy
 from torchdh.config import with_evaluation_weather
 from torchdh.envs import BACKENDS, make_env, supply_temp_bounds
+from torchdh.utils.imports import load_callable
 from torchdh.utils.io import atomic_torch_save, to_plain
 
 __all__ = [
@@ -58,16 +58,6 @@ class AgentSpec:
     make_policy: Callable[[Any], Any]
 
 
-def _load_callable(path: str) -> Callable[..., Any]:
-    module, _, name = path.replace(":", ".").rpartition(".")
-    if not module:
-        raise ValueError(f"agent loader must be 'package.module:function', got {path!r}")
-    try:
-        return getattr(importlib.import_module(module), name)
-    except (ImportError, AttributeError) as err:
-        raise ValueError(f"cannot load the agent loader {path!r}: {err}") from err
-
-
 def agents_from_config(cfg: Any) -> dict[str, AgentSpec]:
     """``cfg.agents``: NAME -> {loader, checkpoint, action_mode} as :class:`AgentSpec`.
 
@@ -79,7 +69,7 @@ def agents_from_config(cfg: Any) -> dict[str, AgentSpec]:
         missing = [k for k in ("loader", "checkpoint") if k not in node]
         if missing:
             raise KeyError(f"agents.{name} needs {missing} (loader: 'pkg.module:function', checkpoint: PATH)")
-        loader = _load_callable(str(node.loader))
+        loader = load_callable(str(node.loader))
         checkpoint = str(node.checkpoint)
         stated = node.get("action_mode", None)
         if loader is load_policy:  # torchdh's own agent files record their mode

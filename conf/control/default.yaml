@@ -7,6 +7,8 @@ policy:
   name: agent                 # agent | water_curve | pid (the water curve is always loaded too: the fallback)
   checkpoint: latest          # an agent.pt path, or latest: the newest under `search`
   search: outputs/train/${agent.name}-${reward.name}-${env.name}-seed${seed}   # train.py's default run folders
+  loader: torchdh.agents:load_policy   # evaluate.py's loader protocol: loader(checkpoint, env=env, cfg=cfg)
+  action_mode: null           # a custom loader's action mode (torchdh's agent files record theirs)
 site:
   name: substation
   utc_offset_hours: 8         # local standard time of the site (the observation's hour of day)

@@ -27,6 +27,7 @@ from torchdh.deploy.shield import Shield, ShieldConfig
 from torchdh.deploy.signals import COMMANDS, INDOOR_PREFIX
 from torchdh.deploy.site import SiteEnv
 from torchdh.envs import env_transforms, resolve_baseline_curve, supply_temp_bounds
+from torchdh.utils.imports import load_callable
 from torchdh.utils.io import to_plain
 
 __all__ = [
@@ -92,15 +93,31 @@ def resolve_policy(cfg: Any, root: Path | None = None) -> PolicyChoice:
 
 
 def make_site_env(cfg: Any, artifacts: Artifacts, choice: PolicyChoice, rooms: list[str]) -> tuple[TransformedEnv, Any]:
-    """The site env with the training transforms for ``choice``, and the policy on it."""
+    """The site env with the training transforms for ``choice``, and the policy on it.
+
+    An agent comes through ``control.policy.loader`` (evaluate.py's protocol, ``loader(checkpoint,
+    env=env, cfg=cfg)``; torchdh's own reads the action mode from the file, a custom one needs
+    ``control.policy.action_mode``); a baseline from its fit record.
+    """
     low, high = supply_temp_bounds(cfg.env)
     curve = resolve_baseline_curve(cfg, artifacts.env)
-    mode = saved_action_mode(choice.checkpoint) if choice.name == "agent" else "absolute"
+    loader = load_callable(str(cfg.control.policy.loader)) if choice.name == "agent" else None
+    mode = "absolute"
+    if loader is load_policy:  # torchdh's agent files record their mode
+        mode = saved_action_mode(choice.checkpoint)
+    elif loader is not None:
+        stated = cfg.control.policy.get("action_mode")
+        if stated is None:
+            raise ValueError(
+                f"control.policy.loader={cfg.control.policy.loader} is a custom loader: state "
+                "control.policy.action_mode (incremental | residual | absolute)"
+            )
+        mode = str(stated)
     env = TransformedEnv(
         SiteEnv(len(rooms), low, high), env_transforms(cfg, action_mode=mode, baseline_curve=curve, history=True)
     )
-    if choice.name == "agent":
-        return env, load_policy(choice.checkpoint, env=env, cfg=cfg)
+    if loader is not None:  # evaluate.py's loader protocol: loader(checkpoint, env=env, cfg=cfg)
+        return env, loader(choice.checkpoint, env=env, cfg=cfg)
     policy, transforms = make_baseline_policy(cfg, choice.name, artifacts.baselines[choice.name])
     for transform in transforms:
         env.append_transform(transform)
