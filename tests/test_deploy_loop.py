@@ -213,12 +213,12 @@ def test_control_py_killed_and_restarted_against_the_plant_process(setup, tmp_pa
 
     endpoint = f"opc.tcp://127.0.0.1:{free_port()}/torchdh/"
     common = [*TINY_RUN, f"control.io.endpoint={endpoint}", "control.shield.comfort_floor.temp=null"]
+    plant_log = tmp_path / "plant.log"  # a file, not a pipe: a full pipe would stall the plant
     plant = subprocess.Popen(
         [sys.executable, "-m", "torchdh.deploy.plant", *common, "control.io.seconds_per_period=1"],
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
+        stderr=plant_log.open("w"),
     )
     store = tmp_path / "decisions.sqlite"
     control = [
@@ -232,8 +232,9 @@ def test_control_py_killed_and_restarted_against_the_plant_process(setup, tmp_pa
     ]
     try:
         deadline = time.time() + 180  # generous: a loaded CI machine imports torch slowly
-        while "serving" not in (line := plant.stderr.readline()):
-            assert plant.poll() is None and time.time() < deadline, f"the plant did not start: {line}"
+        while "serving" not in plant_log.read_text():
+            assert plant.poll() is None and time.time() < deadline, f"the plant did not start: {plant_log.read_text()}"
+            time.sleep(0.2)
         first = subprocess.Popen([*control, "control.hours=30", f"hydra.run.dir={tmp_path / 'a'}"], cwd=ROOT)
         while time.time() < deadline:
             time.sleep(0.5)
@@ -250,8 +251,12 @@ def test_control_py_killed_and_restarted_against_the_plant_process(setup, tmp_pa
         )
         assert again.returncode == 0, again.stderr[-3000:]
     finally:
-        plant.send_signal(signal.SIGINT)
-        plant.wait(timeout=30)
+        plant.send_signal(signal.SIGINT)  # Ctrl-C: the plant stops its server and exits
+        try:
+            plant.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            plant.kill()
+            raise AssertionError(f"the plant did not stop on Ctrl-C: {plant_log.read_text()[-2000:]}") from None
     with SQLiteStore(store, period_seconds=1) as s:
         after = s.decisions()
     periods = [d.period for d in after]
