@@ -36,4 +36,5 @@ TINY_RUN = [
 METRICS = {
     "mae", "std", "energy_kwh", "energy_gain_pct", "co2_saved_g_m2", "discomfort_kh",
     "mean_error", "median_error", "floor_hours", "ceiling_hours",
+    "final_energy_kwh", "cost", "co2_kg", "loss_kwh",  # the plant and tariff (conf/plant, conf/tariff)
 }  # fmt: skip

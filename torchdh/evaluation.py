@@ -22,6 +22,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from datetime import timedelta
 from pathlib import Path
 from typing import Any
 
@@ -168,7 +169,9 @@ def _policy_runs(
     return runs
 
 
-def _season_metrics(cfg: Any, rollout: Any, energy: torch.Tensor, reference: torch.Tensor) -> dict[str, torch.Tensor]:
+def _season_metrics(
+    cfg: Any, rollout: Any, energy: torch.Tensor, reference: torch.Tensor, mass_flow: Any
+) -> dict[str, torch.Tensor]:
     """The metrics of one policy, one value per test season (results.json's keys)."""
     band = cfg.evaluation.comfort_band
     gain = metrics.energy_gain_pct(energy, reference)
@@ -184,7 +187,22 @@ def _season_metrics(cfg: Any, rollout: Any, energy: torch.Tensor, reference: tor
         "median_error": metrics.median_error(rollout),
         "floor_hours": metrics.hours_at_bound(rollout, low),
         "ceiling_hours": metrics.hours_at_bound(rollout, high),
+        **_bills(cfg, rollout, mass_flow),
     }
+
+
+def _bills(cfg: Any, rollout: Any, mass_flow: Any) -> dict[str, torch.Tensor]:
+    """Final energy, cost, CO2 and network loss of each season under ``plant`` and ``tariff`` (when composed)."""
+    if cfg.get("plant") is None or cfg.get("tariff") is None:
+        return {}
+    from torchdh.plant import Plant, make_tariff
+    from torchdh.plant.accounting import season_bills
+    from torchdh.weather import season_start_time
+
+    weather = with_evaluation_weather(cfg).weather
+    start = season_start_time(weather) + timedelta(hours=int(cfg.env.warmup_hours))
+    plant = Plant.from_config(to_plain(cfg.plant))
+    return season_bills(rollout, mass_flow, plant, make_tariff(to_plain(cfg.tariff)), start)
 
 
 def run_evaluation(
@@ -210,17 +228,18 @@ def run_evaluation(
         "evaluation": {**to_plain(cfg.evaluation), "seeds": evaluation_seeds(cfg)},
     }
     for backend in evaluation_backends(cfg):
-        rollouts = {}
+        rollouts, flows = {}, {}
         for name, env, policy in _policy_runs(cfg, artifacts, backend, baselines, agents):
             start = time.perf_counter()
             rollout = _rollout(env, policy)
             energy = metrics.energy_kwh(rollout, env.base_env.mass_flow)
             rollouts[name] = (rollout, energy, time.perf_counter() - start)
+            flows[name] = env.base_env.mass_flow
             if out_dir is not None:
                 atomic_torch_save(_series(rollout), Path(out_dir) / "rollouts" / f"{name}-{backend}.pt")
         reference = rollouts[REFERENCE][1]
         for name, (rollout, energy, seconds) in rollouts.items():
-            row = _season_metrics(cfg, rollout, energy, reference)
+            row = _season_metrics(cfg, rollout, energy, reference, flows[name])
             results["policies"].setdefault(name, {})[backend] = {k: float(v.mean()) for k, v in row.items()}
             results["per_season"].setdefault(name, {})[backend] = {k: v.reshape(-1).tolist() for k, v in row.items()}
             if bool(cfg.get("progress", True)):

@@ -252,9 +252,10 @@ def open_simulated(cfg: Any, artifacts: Artifacts, faults: Sequence[Any] | None 
     ``control.io.faults``) are :class:`~torchdh.deploy.plant.Fault` s or their mappings.
     """
     from torchdh.deploy.opcua import OpcUaIO, SubstationServer, free_port
-    from torchdh.deploy.plant import SimulatedSubstation, season_start_time, start_hour
+    from torchdh.deploy.plant import SimulatedSubstation, start_hour
     from torchdh.deploy.signals import measurement_signals
     from torchdh.envs import make_backend
+    from torchdh.weather import season_start_time
 
     io_cfg = cfg.control.io
     first = start_hour(cfg)

@@ -43,7 +43,7 @@ from torchdh.deploy.signals import HEARTBEAT, SETPOINT, indoor_signals, measurem
 from torchdh.envs import EnvArtifacts, make_env, supply_temp_bounds
 from torchdh.supply import SETPOINT_KEY, water_curve
 
-__all__ = ["Fault", "FAULT_KINDS", "SimulatedSubstation", "season_start_time", "start_hour"]
+__all__ = ["Fault", "FAULT_KINDS", "SimulatedSubstation", "start_hour"]
 
 log = logging.getLogger(__name__)
 
@@ -79,14 +79,6 @@ class Fault:
 
     def matches(self, signal: str) -> bool:
         return any(signal == s or (s.endswith("*") and signal.startswith(s[:-1])) for s in self.signals)
-
-
-def season_start_time(weather_cfg: Mapping[str, Any], utc_offset_hours: float = 8.0) -> datetime:
-    """The first hour of the synthetic weather's season (``weather.year``, ``weather.start``), local time."""
-    from datetime import timezone
-
-    month, day = (int(v) for v in str(weather_cfg["start"]).split("-"))
-    return datetime(int(weather_cfg["year"]), month, day, tzinfo=timezone(timedelta(hours=utc_offset_hours)))
 
 
 def start_hour(cfg: Any) -> int:

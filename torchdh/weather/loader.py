@@ -9,6 +9,7 @@ that appears several times in ``cities`` gets the same season each time.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from datetime import datetime, timedelta, timezone
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,7 @@ from .cities import validate_cities
 from .epw import read_epw_season
 from .synthetic import SyntheticWeatherConfig, _generate
 
-__all__ = ["load_weather"]
+__all__ = ["load_weather", "season_start_time"]
 
 _EPW_KEYS = {"kind", "start", "n_hours", "year", "files", "albedo"}
 
@@ -69,3 +70,14 @@ def _load_epw(cfg: Mapping[str, Any], names: Sequence[str]) -> TensorDict:
             raise FileNotFoundError(f"EPW file for {name} not found: {str(path)!r} (set weather.files.{name})")
         seasons[name] = read_epw_season(path, **kwargs)
     return torch.cat([seasons[n] for n in names], dim=0)
+
+
+def season_start_time(weather_cfg: Mapping[str, Any], utc_offset_hours: float = 8.0) -> datetime:
+    """Local time of a season's first hour: ``weather.start`` (MM-DD, 00:00) of ``weather.year``.
+
+    EPW weather with ``year: null`` takes the synthetic weather's calendar year, 2019 (the hour of
+    day is exact either way; weekdays follow that year).
+    """
+    month, day = (int(v) for v in str(weather_cfg["start"]).split("-"))
+    year = weather_cfg.get("year")
+    return datetime(2019 if year is None else int(year), month, day, tzinfo=timezone(timedelta(hours=utc_offset_hours)))

@@ -1,0 +1,125 @@
+"""Heat sources, distribution pipes, tariffs and the season bill (torchdh.plant)."""
+
+from __future__ import annotations
+
+from datetime import datetime, timedelta, timezone
+
+import pytest
+import torch
+
+from tests.tiny import TINY_RUN
+from torchdh.artifacts import prepare
+from torchdh.config import compose_config, group_option
+from torchdh.evaluation import run_evaluation
+from torchdh.plant import DistributionPipe, GasBoiler, HeatPump, Plant, TariffError, interp, make_tariff
+from torchdh.utils.io import to_plain
+
+LOCAL = timezone(timedelta(hours=8))
+
+
+def _option(group: str, name: str) -> dict:
+    return to_plain(compose_config([f"{group}={name}"])[group])
+
+
+def test_interp_is_piecewise_linear_and_flat_outside():
+    x = torch.tensor([-10.0, 0.0, 1.0, 2.5, 9.0])
+    assert interp(x, [0.0, 2.0, 4.0], [1.0, 3.0, 2.0]).tolist() == [1.0, 1.0, 2.0, 2.75, 2.0]
+    with pytest.raises(ValueError, match="increasing"):
+        interp(x, [0.0, 0.0], [1.0, 2.0])
+
+
+def test_heat_pump_cop_matches_the_notes_table_and_falls_with_the_supply_temperature():
+    source = Plant.from_config(_option("plant", "heat_pump")).source
+    no_frost = HeatPump(carnot_fraction=0.5, condenser_approach=4.0, evaporator_approach=6.0)
+    # control-levers.md 1.1, eta_C 0.5, +4/-6 K, before frost: To 0 C -> 3.84 / 3.47 / 2.73 at Ts 30 / 35 / 50
+    cop = no_frost.cop(torch.tensor([30.0, 35.0, 50.0]), torch.tensor(0.0))
+    torch.testing.assert_close(cop, torch.tensor([3.84, 3.47, 2.73], dtype=torch.float64), atol=0.01, rtol=0)
+    slope = no_frost.cop(torch.tensor(36.0), torch.tensor(-5.0)) / no_frost.cop(torch.tensor(35.0), torch.tensor(-5.0))
+    assert -0.023 < float(slope) - 1 < -0.015  # the notes: -1.5 to -2.3 % per K
+    # NTA 8800 defrost: 0.75 at +2 C, none at -7 and +7 C
+    frost = source.cop(torch.tensor([35.0] * 3), torch.tensor([-7.0, 2.0, 7.0])) / no_frost.cop(
+        torch.tensor([35.0] * 3), torch.tensor([-7.0, 2.0, 7.0])
+    )
+    torch.testing.assert_close(frost, torch.tensor([1.0, 0.75, 1.0], dtype=torch.float64))
+
+
+def test_heat_pump_capacity_hands_the_rest_to_the_backup_heater():
+    hp = HeatPump(carnot_fraction=0.5, condenser_approach=4.0, evaporator_approach=6.0, capacity=5000.0)
+    cop = hp.cop(torch.tensor(40.0), torch.tensor(0.0))
+    final = hp.final_power(torch.tensor([3000.0, 8000.0]), torch.tensor(40.0), torch.tensor(30.0), torch.tensor(0.0))
+    torch.testing.assert_close(final, torch.stack([3000.0 / cop, 5000.0 / cop + 3000.0]))
+    with pytest.raises(ValueError, match="carnot_fraction"):
+        HeatPump(carnot_fraction=1.5, condenser_approach=4.0, evaporator_approach=6.0)
+
+
+def test_gas_boiler_efficiency_falls_with_the_return_temperature():
+    boiler = Plant.from_config(_option("plant", "gas_boiler")).source
+    assert isinstance(boiler, GasBoiler)
+    eff = boiler.efficiency(torch.tensor([21.0, 32.2, 40.0, 60.0, 90.0]))
+    assert eff[0] == pytest.approx(0.988) and eff[1] == pytest.approx(0.969) and eff[-1] == pytest.approx(0.877)
+    assert bool((eff[1:] <= eff[:-1]).all())
+    heat = torch.tensor(10_000.0)
+    assert float(boiler.final_power(heat, 40.0, 32.2, 0.0)) == pytest.approx(10_000.0 / 0.969)
+
+
+def test_the_pipes_close_the_energy_balance():
+    pipe = DistributionPipe(length=100.0, u=0.201, ground_temp=5.0)  # DN50 S2 (control-levers.md, section 3)
+    assert float(pipe.loss(torch.tensor(45.0), torch.tensor(5.0))) == pytest.approx(804.0)  # the notes' example
+    plant = Plant(HeatPump(carnot_fraction=0.5, condenser_approach=4.0, evaporator_approach=6.0), pipe)
+    supply, back, outdoor = torch.tensor([40.0, 35.0]), torch.tensor([30.0, 28.0]), torch.tensor([-5.0, 3.0])
+    delivered = torch.tensor([20_000.0, 12_000.0])
+    hourly = plant.hourly(delivered, supply, back, outdoor)
+    torch.testing.assert_close(hourly["produced"], delivered.double() + hourly["loss"])
+    torch.testing.assert_close(hourly["final"] * plant.source.cop(supply, outdoor), hourly["produced"])
+    assert bool((hourly["loss"] > 0).all())
+
+
+def test_tariffs_by_the_hour():
+    start = datetime(2019, 2, 1, 18, tzinfo=LOCAL)
+    tou = make_tariff(_option("tariff", "time_of_use"))
+    price, carbon = tou.series("electricity", start, 4)  # 18, 19, 20, 21 h
+    assert price.tolist() == [0.49, 0.49, 0.30, 0.30] and carbon.tolist() == [0.5568] * 4
+    assert tou.series("heat", start, 2)[0].tolist() == [0.16, 0.16]  # other carriers flat
+    synthetic = make_tariff(_option("tariff", "synthetic")).series("electricity", start, 24 * 7)[0]
+    assert synthetic.argmax() % 24 == 0 and synthetic.min() > 0  # the peak at 18:00 local = hour 0 here
+    with pytest.raises(TariffError, match="overlap at hour 0"):
+        make_tariff({**_option("tariff", "time_of_use"), "periods": [{"start": 0, "end": 5, "price": 0.1}] * 2})
+
+
+def test_hourly_tariff_csv_is_read_and_checked(tmp_path):
+    path = tmp_path / "prices.csv"
+    rows = [f"2019-02-01T{h:02d}:00+08:00,{0.2 + 0.01 * h:.2f},0.6" for h in range(24)]
+    path.write_text("timestamp,price,carbon_intensity\n" + "\n".join(rows) + "\n")
+    tariff = make_tariff({**_option("tariff", "hourly"), "path": str(path)})
+    price, carbon = tariff.series("electricity", datetime(2019, 2, 1, 5, tzinfo=LOCAL), 3)
+    assert price.tolist() == pytest.approx([0.25, 0.26, 0.27]) and carbon.tolist() == [0.6] * 3
+    with pytest.raises(TariffError, match="no row for 2 of the season's 4 hours"):
+        tariff.series("electricity", datetime(2019, 2, 1, 22, tzinfo=LOCAL), 4)
+    bad = tmp_path / "bad.csv"
+    for text, match in [
+        ("timestamp,price\n2019-02-01T00:00+08:00,0.2\n", "missing column"),
+        ("timestamp,price,carbon_intensity\n2019-02-01 00:00,0.2,0.5\n", "line 2, column timestamp.*no UTC offset"),
+        ("timestamp,price,carbon_intensity\n2019-02-01T00:30+08:00,0.2,0.5\n", "not on the hour"),
+        ("timestamp,price,carbon_intensity\n2019-02-01T01:00+08:00,0.2,0.5\n2019-02-01T00:00+08:00,0.2,0.5\n",
+         "line 3.*does not come after"),
+        ("timestamp,price,carbon_intensity\n2019-02-01T00:00+08:00,-1,0.5\n", "line 2, column price"),
+    ]:  # fmt: skip
+        bad.write_text(text)
+        with pytest.raises(TariffError, match=match):
+            make_tariff({**_option("tariff", "hourly"), "path": str(bad)})
+
+
+def test_the_evaluation_bills_each_policy_and_district_heat_leaves_table_1_unchanged():
+    cfg = compose_config([*TINY_RUN, "evaluation.num_seasons=2"])
+    artifacts = prepare(cfg, backends=["physics"], baselines=["water_curve", "pid"])
+    base = run_evaluation(cfg, artifacts)
+    for row in base["policies"].values():
+        assert row["physics"]["final_energy_kwh"] == pytest.approx(row["physics"]["energy_kwh"])
+        assert row["physics"]["cost"] == pytest.approx(0.16 * row["physics"]["energy_kwh"])
+    hp = compose_config([*TINY_RUN, "evaluation.num_seasons=2", "plant=heat_pump", "tariff=time_of_use"])
+    billed = run_evaluation(hp, artifacts)
+    for name, row in billed["policies"].items():
+        same = base["policies"][name]["physics"]
+        assert row["physics"]["mae"] == same["mae"] and row["physics"]["energy_kwh"] == same["energy_kwh"]
+        assert 2.0 < row["physics"]["energy_kwh"] / row["physics"]["final_energy_kwh"] < 5.0  # a seasonal COP
+    assert group_option("building", "multi_apartment") is not None

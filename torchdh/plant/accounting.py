@@ -1,0 +1,46 @@
+"""A rollout's bill: final energy, cost and CO2 of each season under a plant and a tariff.
+
+For every controlled hour t of season b: the heat delivered ``m cp (Ts - Tr)`` (W, the
+backend's return temperature), the plant's hourly balance (:meth:`Plant.hourly`: losses,
+heat produced, final energy bought), and the tariff's price and carbon of that local hour.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+
+from torchdh import constants
+from torchdh.plant.network import Plant
+from torchdh.plant.tariff import Tariff
+
+__all__ = ["season_bills"]
+
+
+def season_bills(
+    rollout: TensorDictBase, mass_flow: Any, plant: Plant, tariff: Tariff, start: datetime
+) -> dict[str, torch.Tensor]:
+    """Per season [B] (float64): ``final_energy_kwh``, ``cost`` (tariff currency), ``co2_kg``, ``loss_kwh``.
+
+    ``rollout``: ``env.rollout`` of the controlled hours ([B, T]; ``outdoor_temp`` at the root,
+    ``supply_temp`` and ``return_temp`` under ``next``); ``start``: local time of its first hour.
+    """
+    nxt = rollout["next"]
+    supply = nxt["supply_temp"].double().squeeze(-1)
+    back = nxt["return_temp"].double().squeeze(-1)
+    outdoor = rollout["outdoor_temp"].double().squeeze(-1)
+    flow = torch.as_tensor(mass_flow, dtype=torch.float64).reshape(-1, 1)
+    delivered = flow * constants.WATER_CP * (supply - back)
+    hourly = plant.hourly(delivered, supply, back, outdoor)
+    price, carbon = tariff.series(plant.carrier, start, supply.shape[-1])
+    kwh = constants.STEP_SECONDS / 3600.0 / 1000.0  # W over one step -> kWh
+    final = hourly["final"] * kwh
+    return {
+        "final_energy_kwh": final.sum(-1),
+        "cost": (final * price).sum(-1),
+        "co2_kg": (final * carbon).sum(-1),
+        "loss_kwh": (hourly["loss"] * kwh).sum(-1),
+    }
