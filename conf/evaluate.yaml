@@ -29,4 +29,9 @@ evaluation:
   num_seasons: 5            # test seasons seed, seed+1, ... run as one batch; metrics are their means
                             # (paper: one season, num_seasons=1; per-season values in results.json)
   comfort_band: {below: 1.0, above: 1.0}   # K around the target, for the discomfort metric
+  # The water curve's comfort-cost frontier: the fitted curve shifted in level by these K, every shift on every
+  # test season in one batch; each policy's saving at equal mean indoor temperature is read off it
+  # (saving_equal_comfort_*_pct in results.json). null: no frontier.
+  frontier:
+    shifts: [-3.0, -2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0, 3.0]
 progress: true

@@ -96,11 +96,12 @@ def test_several_test_seasons_batch_to_the_single_season_results():
             for metric in METRICS:
                 assert len(per_season[metric]) == 3
                 assert per_season[metric][i] == pytest.approx(
-                    single["policies"][name]["physics"][metric], rel=1e-6, abs=1e-6
+                    single["policies"][name]["physics"][metric], rel=1e-6, abs=1e-6, nan_ok=True
                 )
     for name, per in batched["policies"].items():
         for metric, value in per["physics"].items():
-            assert value == pytest.approx(sum(batched["per_season"][name]["physics"][metric]) / 3, rel=1e-9, abs=1e-9)
+            mean = sum(batched["per_season"][name]["physics"][metric]) / 3
+            assert value == pytest.approx(mean, rel=1e-9, abs=1e-9, nan_ok=True)
     maes = batched["per_season"]["water_curve"]["physics"]["mae"]
     assert len(set(maes)) == 3  # three different weather seasons did run
     assert "mean of 3 seasons" in results_table(batched)
@@ -116,8 +117,9 @@ def test_the_reference_does_not_depend_on_the_order_of_policies():
     base = [*TINY, "backend=physics", "evaluation.num_seasons=1"]
     listed_last = _evaluate(compose_config([*base, "policies=[pid,water_curve]"]))
     listed_first = _evaluate(compose_config([*base, "policies=[water_curve,pid]"]))
-    for name in ("pid", "water_curve"):
-        assert listed_last["policies"][name] == listed_first["policies"][name]
+    for name in ("pid", "water_curve"):  # (a saving outside the curve's frontier is NaN, in both)
+        first = listed_first["policies"][name]["physics"]
+        assert listed_last["policies"][name]["physics"] == pytest.approx(first, rel=0, abs=0, nan_ok=True)
     assert listed_last["policies"]["water_curve"]["physics"]["energy_gain_pct"] == 0.0
     assert listed_last["policies"]["pid"]["physics"]["energy_gain_pct"] != 0.0
     # the reference runs even when not listed

@@ -123,3 +123,26 @@ def test_the_evaluation_bills_each_policy_and_district_heat_leaves_table_1_uncha
         assert row["physics"]["mae"] == same["mae"] and row["physics"]["energy_kwh"] == same["energy_kwh"]
         assert 2.0 < row["physics"]["energy_kwh"] / row["physics"]["final_energy_kwh"] < 5.0  # a seasonal COP
     assert group_option("building", "multi_apartment") is not None
+
+
+def test_equal_comfort_saving_reads_the_frontier_season_by_season():
+    from torchdh.evaluation import equal_comfort_saving_pct
+
+    frontier_x = torch.tensor([[-1.0, -2.0], [0.0, -1.0], [1.0, 0.0]])  # [K=3 shifts, S=2 seasons]
+    frontier_y = torch.tensor([[90.0, 80.0], [100.0, 90.0], [110.0, 100.0]])
+    # season 0 at x=0.5: the frontier costs 105, the policy 100 -> 4.76 % saved; season 1 outside the frontier
+    saving = equal_comfort_saving_pct(torch.tensor([0.5, 0.5]), torch.tensor([100.0, 95.0]), frontier_x, frontier_y)
+    assert saving[0].item() == pytest.approx(100 * 5 / 105) and torch.isnan(saving[1])
+    on_it = equal_comfort_saving_pct(frontier_x[1], frontier_y[1], frontier_x, frontier_y)
+    assert on_it.tolist() == [0.0, 0.0]  # a point of the frontier saves nothing
+
+
+def test_the_curve_sits_on_its_own_frontier():
+    cfg = compose_config([*TINY_RUN, "evaluation.num_seasons=2", "plant=gas_boiler"])
+    results = run_evaluation(cfg, prepare(cfg, backends=["physics"], baselines=["water_curve", "pid"]))
+    frontier = results["frontier"]["physics"]
+    assert len(frontier["mean_error"]) == len(cfg.evaluation.frontier.shifts) and len(frontier["cost"][0]) == 2
+    mean_error = torch.tensor(frontier["mean_error"])
+    assert bool((mean_error[1:] > mean_error[:-1]).all())  # a warmer curve, a warmer building
+    curve = results["per_season"]["water_curve"]["physics"]
+    assert curve["saving_equal_comfort_pct"] == [0.0, 0.0] and curve["saving_equal_comfort_cost_pct"] == [0.0, 0.0]

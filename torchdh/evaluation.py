@@ -31,7 +31,7 @@ import torch
 from torchdh import metrics
 from torchdh.agents import load_policy, saved_action_mode
 from torchdh.artifacts import Artifacts
-from torchdh.baselines import BASELINES, make_baseline_policy
+from torchdh.baselines import BASELINES, WaterCurvePolicy, make_baseline_policy
 from torchdh.config import with_evaluation_weather
 from torchdh.envs import BACKENDS, make_env, supply_temp_bounds
 from torchdh.utils.imports import load_callable
@@ -44,6 +44,7 @@ __all__ = [
     "evaluation_backends",
     "evaluation_policies",
     "evaluation_seeds",
+    "equal_comfort_saving_pct",
     "run_evaluation",
 ]
 
@@ -205,6 +206,80 @@ def _bills(cfg: Any, rollout: Any, mass_flow: Any) -> dict[str, torch.Tensor]:
     return season_bills(rollout, mass_flow, plant, make_tariff(to_plain(cfg.tariff)), start)
 
 
+def _frontier(cfg: Any, artifacts: Artifacts, backend: str) -> dict[str, torch.Tensor] | None:
+    """The water curve shifted in level by ``evaluation.frontier.shifts`` (K), all shifts and seasons in one batch.
+
+    Returns ``shifts`` [K] and, per shift and season [K, S]: ``mean_error``, ``energy_kwh`` and, with a
+    plant and a tariff, ``final_energy_kwh``, ``cost``, ``co2_kg``. None when ``evaluation.frontier`` is null.
+    """
+    node = cfg.evaluation.get("frontier")
+    if node is None:
+        return None
+    shifts = torch.tensor([float(v) for v in node.shifts], dtype=torch.float32)
+    if shifts.numel() < 2 or not bool((shifts[1:] > shifts[:-1]).all()):
+        raise ValueError(f"evaluation.frontier.shifts must be >= 2 increasing values (K), got {shifts.tolist()}")
+    seeds = evaluation_seeds(cfg)
+    n_seasons, n_shifts = len(seeds), shifts.numel()
+    fit = artifacts.baselines[REFERENCE]
+    alpha = (float(fit["alpha"]) + shifts).repeat_interleave(n_seasons)  # row k * S + s: shift k, season s
+    curves = torch.stack([alpha, torch.full_like(alpha, float(fit["beta"]))], dim=1)
+    env = make_env(
+        with_evaluation_weather(cfg),
+        artifacts.env,
+        backend=backend,
+        action_mode="absolute",
+        batch_size=n_seasons * n_shifts,
+        cities=[str(cfg.evaluation.city)] * n_seasons,
+        seeds=seeds,
+        sampling="cycle",
+        baseline_curve=curves,
+        history=False,
+    )
+    low, high = supply_temp_bounds(cfg.env)
+    rollout = _rollout(env, WaterCurvePolicy(alpha, float(fit["beta"]), low, high))
+    out = {"shifts": shifts.double(), "mean_error": metrics.mean_error(rollout)}
+    out["energy_kwh"] = metrics.energy_kwh(rollout, env.base_env.mass_flow)
+    for key, value in _bills(cfg, rollout, env.base_env.mass_flow).items():
+        out[key] = value
+    return {k: (v if k == "shifts" else v.reshape(n_shifts, n_seasons)) for k, v in out.items()}
+
+
+def equal_comfort_saving_pct(
+    policy_x: torch.Tensor, policy_y: torch.Tensor, frontier_x: torch.Tensor, frontier_y: torch.Tensor
+) -> torch.Tensor:
+    """Per season, % of the frontier's ``y`` (energy, cost, CO2) the policy saves at its own ``x`` (mean error).
+
+    ``policy_x``, ``policy_y``: [S]; ``frontier_x``, ``frontier_y``: [K, S], the shifted curves. The
+    frontier is interpolated linearly in ``x`` season by season; a policy outside the frontier's
+    range of ``x`` gets NaN (no extrapolation: widen ``evaluation.frontier.shifts``).
+    """
+    fx, fy = frontier_x.double().T, frontier_y.double().T  # [S, K]
+    order = fx.argsort(dim=1)
+    fx, fy = fx.gather(1, order), fy.gather(1, order)
+    x = policy_x.double().reshape(-1, 1)
+    i = torch.searchsorted(fx.contiguous(), x.contiguous()).clamp(1, fx.shape[1] - 1)
+    x0, x1 = fx.gather(1, i - 1), fx.gather(1, i)
+    y0, y1 = fy.gather(1, i - 1), fy.gather(1, i)
+    at = (y0 + (y1 - y0) * (x - x0) / (x1 - x0)).squeeze(1)
+    inside = (x.squeeze(1) >= fx[:, 0]) & (x.squeeze(1) <= fx[:, -1])
+    saving = 100.0 * (at - policy_y.double()) / at
+    return torch.where(inside, saving, torch.full_like(saving, float("nan")))
+
+
+def _savings(cfg: Any, row: Mapping[str, torch.Tensor], frontier: Mapping[str, torch.Tensor]) -> dict[str, Any]:
+    """A policy's savings at equal mean indoor temperature, read off the frontier (energy, final energy, cost, CO2)."""
+    out = {}
+    for key in ("energy_kwh", "final_energy_kwh", "cost", "co2_kg"):
+        if key in frontier and key in row:
+            name = "saving_equal_comfort_" + key.removesuffix("_kwh").removesuffix("_kg") + "_pct"
+            out[name] = equal_comfort_saving_pct(row["mean_error"], row[key], frontier["mean_error"], frontier[key])
+    headline = "energy" if cfg.get("plant") is None or str(cfg.plant.source.kind) == "district_heat" else "cost"
+    key = f"saving_equal_comfort_{headline}_pct"
+    if key in out:
+        out["saving_equal_comfort_pct"] = out[key]
+    return out
+
+
 def run_evaluation(
     cfg: Any,
     artifacts: Artifacts,
@@ -238,8 +313,13 @@ def run_evaluation(
             if out_dir is not None:
                 atomic_torch_save(_series(rollout), Path(out_dir) / "rollouts" / f"{name}-{backend}.pt")
         reference = rollouts[REFERENCE][1]
+        frontier = _frontier(cfg, artifacts, backend)
+        if frontier is not None:
+            results.setdefault("frontier", {})[backend] = {k: v.tolist() for k, v in frontier.items()}
         for name, (rollout, energy, seconds) in rollouts.items():
             row = _season_metrics(cfg, rollout, energy, reference, flows[name])
+            if frontier is not None:
+                row.update(_savings(cfg, row, frontier))
             results["policies"].setdefault(name, {})[backend] = {k: float(v.mean()) for k, v in row.items()}
             results["per_season"].setdefault(name, {})[backend] = {k: v.reshape(-1).tolist() for k, v in row.items()}
             if bool(cfg.get("progress", True)):
