@@ -266,7 +266,8 @@ def test_control_py_killed_and_restarted_against_the_plant_process(setup, tmp_pa
     assert beats == sorted(beats) and len(set(beats)) == len(beats)  # the restarted controller counts on
     assert all(d.written for d in after[len(before) :]) and all(d.setpoint is not None for d in after)
     summary = json.loads((tmp_path / "b" / "control_summary.json").read_text())
-    assert summary["hours"] == 4 and summary["out_of_bounds"] == 0
+    # 4 decisions; on a 1 s clock a slow period start may skip a period (summary["hours"] counts the span)
+    assert summary["decisions"] == 4 and summary["out_of_bounds"] == 0 and summary["duplicated_rows"] == 0
 
 
 class _SlowPolicy(torch.nn.Module):
