@@ -21,7 +21,15 @@ from torchrl.envs import Compose, TransformedEnv
 
 from torchdh.envs.backends import BACKENDS, PhysicsBackend, SurrogateBackend
 from torchdh.envs.district_heating import WARMUP_KEY, DistrictHeatingEnv
-from torchdh.envs.transforms import FixedScaling, History, HourEncoding, OffsetAction, TargetReward, target_schedule
+from torchdh.envs.transforms import (
+    CostReward,
+    FixedScaling,
+    History,
+    HourEncoding,
+    OffsetAction,
+    TargetReward,
+    target_schedule,
+)
 from torchdh.utils.io import config_hash, to_plain
 
 __all__ = [
@@ -268,6 +276,31 @@ def make_env(
     return TransformedEnv(base, chain)
 
 
+def cost_reward(cfg: Any) -> CostReward:
+    """``reward=comfort_cost``'s cost term: ``cfg.plant`` and the price by clock hour of ``cfg.tariff``.
+
+    ``reward.cost`` chooses what is priced: ``cost`` (the tariff's price) or ``co2`` (its carbon
+    factor, kg per kWh). An hourly tariff (a file of dated prices) has no price by clock hour:
+    train with ``tariff=time_of_use`` or ``synthetic`` (evaluate on the file).
+    """
+    from datetime import datetime, timedelta, timezone
+
+    from torchdh.plant import Plant, make_tariff
+
+    reward = _get(cfg, "reward")
+    tariff = make_tariff(to_plain(_get(cfg, "tariff")))
+    if tariff.kind == "hourly":
+        raise ValueError("reward=comfort_cost needs a price by clock hour: use tariff=time_of_use or synthetic")
+    plant = Plant.from_config(to_plain(_get(cfg, "plant")))
+    what = str(reward.get("cost", "cost"))
+    if what not in ("cost", "co2"):
+        raise ValueError(f"reward.cost must be 'cost' or 'co2', got {what!r}")
+    monday = datetime(2019, 2, 4, tzinfo=timezone(timedelta(hours=8)))  # a weekday midnight: the daily shape
+    price, carbon = tariff.series(plant.carrier, monday, 24)
+    flow = float(_get(cfg, "env.mass_flow"))
+    return CostReward(plant, price if what == "cost" else carbon, flow, float(reward.cost_weight))
+
+
 def env_transforms(
     cfg: Any,
     *,
@@ -285,6 +318,8 @@ def env_transforms(
     env_cfg = _get(cfg, "env")
     low, high = supply_temp_bounds(env_cfg)
     transforms = [TargetReward(targets_by_hour(_get(cfg, "reward")))]
+    if _get(cfg, "reward").get("cost_weight") is not None:
+        transforms.append(cost_reward(cfg))
     if history:
         hist_cfg = env_cfg["history"]
         # the frame features; History gets its own copy for the warm-up frames of the reset data

@@ -3,7 +3,8 @@
 Each is a small :class:`torchrl.envs.Transform` with its spec; :func:`torchdh.envs.make_env`
 composes them from the config (``conf/env``, ``conf/reward``). Order in the Compose:
 
-1. :class:`TargetReward` - ``reward = -sum_j |Tin_j - target|`` and ``target_temp``.
+1. :class:`TargetReward` - ``reward = -sum_j |Tin_j - target|`` and ``target_temp``;
+   :class:`CostReward` (``reward=comfort_cost``) - minus ``weight`` x the hour's bill, and ``cost``.
 2. :class:`HourEncoding` - ``hour_sin``, ``hour_cos`` from ``hour_of_day``.
 3. :class:`FixedScaling` - ``<key>_scaled = (x - loc) / scale`` (fixed physical scaling).
 4. :class:`History` - ``observation`` = the present and the past ``hours`` frames, flattened.
@@ -28,6 +29,7 @@ __all__ = [
     "FixedScaling",
     "History",
     "OffsetAction",
+    "CostReward",
     "target_schedule",
 ]
 
@@ -299,3 +301,50 @@ class OffsetAction(Transform):
         )
         input_spec["full_action_spec"] = action_spec
         return input_spec
+
+
+class CostReward(Transform):
+    """``reward -= weight * cost_t``: the comfort reward plus the price of the hour just run.
+
+    ``cost_t = price(hour of day of t) * final_power(m cp (Ts - Tr), Ts, Tr, To) * 1 h`` (currency,
+    or kg CO2 with ``carbon`` prices), from the plant (:class:`torchdh.plant.Plant`: source and
+    pipes) and a price by clock hour [24] (the tariff). ``Ts``, ``Tr`` are the next observation's
+    (the hour's supply and mean return), ``To`` and the hour of day the current one's. Writes
+    ``cost`` [*B, 1]; append after :class:`TargetReward`.
+    """
+
+    def __init__(self, plant, price_by_hour: torch.Tensor | Sequence[float], mass_flow: float, weight: float):
+        super().__init__(in_keys=["supply_temp", "return_temp"], out_keys=["reward", "cost"])
+        price = torch.as_tensor(price_by_hour, dtype=torch.float64)
+        if price.shape != (24,) or bool((price < 0).any()):
+            raise ValueError(f"price_by_hour must be 24 values >= 0, got {price.tolist()}")
+        if weight < 0 or mass_flow <= 0:
+            raise ValueError(f"need reward.cost_weight >= 0 and a mass flow > 0, got {weight}, {mass_flow}")
+        self.plant, self.weight, self.mass_flow = plant, float(weight), float(mass_flow)
+        self.register_buffer("price_by_hour", price)
+
+    def cost(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> torch.Tensor:
+        """The bill of the hour from ``tensordict`` (time t) to ``next_tensordict``, [*B, 1] float32."""
+        from torchdh import constants
+
+        supply = next_tensordict["supply_temp"].double()
+        back = next_tensordict["return_temp"].double()
+        delivered = self.mass_flow * constants.WATER_CP * (supply - back)
+        final = self.plant.hourly(delivered, supply, back, tensordict["outdoor_temp"].double())["final"]
+        price = self.price_by_hour[tensordict["hour_of_day"].long().clamp(0, 23)]
+        return (final * price * (constants.STEP_SECONDS / 3600.0 / 1000.0)).float()
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        cost = self.cost(tensordict, next_tensordict)
+        next_tensordict.set("cost", cost)
+        next_tensordict.set("reward", next_tensordict["reward"] - self.weight * cost)
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        tensordict_reset.set("cost", torch.zeros(*tensordict_reset.batch_size, 1))
+        return tensordict_reset
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        ref = observation_spec["supply_temp"]
+        observation_spec["cost"] = Unbounded(shape=ref.shape, dtype=torch.float32, device=ref.device)
+        return observation_spec

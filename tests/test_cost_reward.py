@@ -1,0 +1,62 @@
+"""reward=comfort_cost: the comfort reward minus the weighted bill of each hour (the evaluation's bill)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from tests.tiny import TINY_RUN
+from torchdh.artifacts import prepare
+from torchdh.baselines import WaterCurvePolicy
+from torchdh.config import compose_config
+from torchdh.envs import make_env
+from torchdh.plant import Plant, make_tariff
+from torchdh.plant.accounting import season_bills
+from torchdh.utils.io import to_plain
+from torchdh.weather import season_start_time
+
+TOU = ["plant=heat_pump", "tariff=time_of_use"]
+
+
+def _env(overrides):
+    cfg = compose_config([*TINY_RUN, *overrides])
+    artifacts = prepare(cfg, backends=["physics"], baselines=["water_curve"])
+    env = make_env(
+        cfg, artifacts.env, backend="physics", batch_size=2, cities="test", seeds=[2_000_000_000], sampling="cycle"
+    )
+    return cfg, artifacts, env
+
+
+def test_the_cost_term_is_the_evaluations_bill_hour_by_hour():
+    cfg, artifacts, env = _env([*TOU, "reward=comfort_cost", "reward.cost_weight=2.0"])
+    check_env_specs(env)
+    _, _, comfort_env = _env(TOU)
+    alpha, beta = artifacts.env.water_curve
+    policy = WaterCurvePolicy(alpha, beta, 20.0, 50.0)
+    with torch.no_grad():
+        rollout = env.rollout(int(cfg.env.control_hours), policy, break_when_any_done=False)
+        comfort = comfort_env.rollout(int(cfg.env.control_hours), policy, break_when_any_done=False)
+    cost = rollout["next", "cost"]
+    torch.testing.assert_close(rollout["next", "reward"], comfort["next", "reward"] - 2.0 * cost)
+    start = season_start_time(cfg.weather).replace(hour=0) + __import__("datetime").timedelta(
+        hours=int(cfg.env.warmup_hours)
+    )
+    bill = season_bills(
+        rollout,
+        env.base_env.mass_flow,
+        Plant.from_config(to_plain(cfg.plant)),
+        make_tariff(to_plain(cfg.tariff)),
+        start,
+    )
+    torch.testing.assert_close(cost.double().sum((-2, -1)), bill["cost"], rtol=1e-5, atol=1e-4)
+    assert bool((cost > 0).all())
+
+
+def test_comfort_cost_refuses_an_hourly_tariff_and_a_bad_cost_key(tmp_path):
+    with pytest.raises(ValueError, match="price by clock hour"):
+        path = tmp_path / "p.csv"
+        path.write_text("timestamp,price,carbon_intensity\n2019-02-01T00:00+08:00,0.3,0.5\n")
+        _env(["plant=heat_pump", "tariff=hourly", f"tariff.path={path}", "reward=comfort_cost"])
+    with pytest.raises(ValueError, match="reward.cost must be"):
+        _env([*TOU, "reward=comfort_cost", "reward.cost=money"])
