@@ -9,7 +9,7 @@ import torch
 
 from tests.tiny import TINY_RUN
 from torchdh.artifacts import prepare
-from torchdh.config import compose_config, group_option
+from torchdh.config import compose_config
 from torchdh.evaluation import run_evaluation
 from torchdh.plant import DistributionPipe, GasBoiler, HeatPump, Plant, TariffError, interp, make_tariff
 from torchdh.utils.io import to_plain
@@ -122,7 +122,6 @@ def test_the_evaluation_bills_each_policy_and_district_heat_leaves_table_1_uncha
         same = base["policies"][name]["physics"]
         assert row["physics"]["mae"] == same["mae"] and row["physics"]["energy_kwh"] == same["energy_kwh"]
         assert 2.0 < row["physics"]["energy_kwh"] / row["physics"]["final_energy_kwh"] < 5.0  # a seasonal COP
-    assert group_option("building", "multi_apartment") is not None
 
 
 def test_equal_comfort_saving_reads_the_frontier_season_by_season():

@@ -41,6 +41,7 @@ from torchrl.envs.utils import step_mdp
 from torchdh.deploy.clock import Clock, period_index, period_start
 from torchdh.deploy.shield import Shield
 from torchdh.deploy.signals import HEARTBEAT, SETPOINT, IOUnavailable, Measurements
+from torchdh.deploy.store import Decision
 from torchdh.supply import SETPOINT_KEY, water_curve
 
 __all__ = ["SiteIO", "Controller", "summarize_decisions", "MODES"]
@@ -200,8 +201,6 @@ class Controller:
     # ------------------------------------------------------------------ the loop
     def decide(self) -> Any:
         """Decide the current period (see the module docstring); returns its stored decision."""
-        from torchdh.deploy.store import Decision
-
         started = time.perf_counter()
         now = self.clock.now()
         seconds = self.clock.period_seconds

@@ -152,6 +152,7 @@ class SimulatedSubstation:
         self._td = self.env.reset()
         self.hour = int(start_hour)
         self._last_heartbeat: Any = None
+        self._last_setpoint: float | None = None
         self._heartbeat_hour: int | None = None
         self._stuck: dict[tuple[int, str], float] = {}
         self._server_up = True
@@ -210,8 +211,6 @@ class SimulatedSubstation:
         alive = self._heartbeat_hour is not None and self.hour - self._heartbeat_hour < self.heartbeat_timeout
         usable = setpoint is not None and math.isfinite(float(setpoint))
         return (float(setpoint) if usable else None), alive and usable
-
-    _last_setpoint: float | None = None
 
     def _local_curve(self) -> torch.Tensor:
         outdoor = self._td["outdoor_temp"]

@@ -64,12 +64,13 @@ class CsvReplayIO:
         if missing:
             raise ValueError(f"{self.path}: missing column(s) {missing} (found {list(table.columns)})")
         self.signals = [s for s in SCALAR_SIGNALS if s in table.columns] + [INDOOR_PREFIX + r for r in self.rooms]
-        seconds = 3600
-        self._rows: dict[int, dict[str, float]] = {}
-        for i, when in enumerate(stamps.dt.tz_convert(UTC)):
-            period = period_index(when.to_pydatetime(), seconds)
-            row = {c: float(table[c].iloc[i]) for c in self.signals if c in table.columns}
-            self._rows[period] = row
+        # hours since the epoch (whatever resolution pandas parsed the times at)
+        periods = ((stamps.dt.tz_convert(UTC) - pd.Timestamp(0, tz="UTC")) // pd.Timedelta(hours=1)).to_numpy()
+        values = table[self.signals].to_numpy(dtype=float)
+        #: period -> the row's readings (one dict per file hour, built once)
+        self._rows: dict[int, dict[str, float]] = {
+            int(p): dict(zip(self.signals, row.tolist())) for p, row in zip(periods, values)
+        }
         self.first_period = min(self._rows)
         self.last_period = max(self._rows)
         self.clock = clock

@@ -17,9 +17,8 @@ Values and sources: ``conf/tariff/*.yaml`` (``../shared/notes/control-levers.md`
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Mapping, Sequence
-from datetime import datetime, timedelta
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -90,28 +89,27 @@ class Tariff:
         # synthetic: mean * (1 + a_d cos(2 pi (h - peak) / 24) + a_w (weekend ? -1 : +1 / 2.5))
         shape = self.cfg["shape"]
         daily = float(shape["daily_amplitude"]) * torch.cos(2 * math.pi * (hour - int(shape["peak_hour"])) / 24)
-        weekday = torch.tensor([(start + timedelta(hours=i)).weekday() >= 5 for i in range(hours)])
+        day = (start.weekday() * 24 + start.hour + torch.arange(hours)) // 24 % 7  # 0 = Monday
+        weekday = day >= 5
         weekly = torch.where(weekday, -float(shape["weekly_amplitude"]), 0.4 * float(shape["weekly_amplitude"]))
         return (self.price["electricity"] * (1 + daily + weekly)).clamp(min=0.0), carbon
 
     def _lookup(self, start: datetime, hours: int) -> tuple[torch.Tensor, torch.Tensor]:
-        times = [int((start + timedelta(hours=i)).timestamp()) for i in range(hours)]
-        missing = [t for t in times if t not in self._table]
-        if missing:
-            first = datetime.fromtimestamp(missing[0], tz=start.tzinfo).isoformat()
+        stamps, values = self._table
+        times = int(start.timestamp()) + 3600 * torch.arange(hours, dtype=torch.int64)
+        index = torch.searchsorted(stamps, times).clamp(max=stamps.numel() - 1)
+        missing = stamps[index] != times
+        if bool(missing.any()):
+            first = datetime.fromtimestamp(int(times[missing][0]), tz=start.tzinfo).isoformat()
             raise TariffError(
-                f"{self.path}: no row for {len(missing)} of the season's {hours} hours (first: {first}); "
+                f"{self.path}: no row for {int(missing.sum())} of the season's {hours} hours (first: {first}); "
                 "the file must cover the evaluated season hour by hour"
             )
-        rows = [self._table[t] for t in times]
-        return (
-            torch.tensor([r[0] for r in rows], dtype=torch.float64),
-            torch.tensor([r[1] for r in rows], dtype=torch.float64),
-        )
+        return values[index, 0], values[index, 1]
 
 
-def _read_hourly_csv(path: Path) -> dict[int, tuple[float, float]]:
-    """``unix seconds -> (price, carbon)`` of a tariff CSV, every row checked."""
+def _read_hourly_csv(path: Path) -> tuple[torch.Tensor, torch.Tensor]:
+    """A tariff CSV as ``(unix seconds [N] increasing, (price, carbon) [N, 2])``, every row checked."""
     import pandas as pd
 
     if not path.is_file():
@@ -145,9 +143,9 @@ def _read_hourly_csv(path: Path) -> dict[int, tuple[float, float]]:
         out[stamp] = (float(row.price), float(row.carbon_intensity))
     if not out:
         raise TariffError(f"{path}: no rows")
-    return out
+    return torch.tensor(list(out), dtype=torch.int64), torch.tensor(list(out.values()), dtype=torch.float64)
 
 
-def make_tariff(cfg: Mapping[str, Any] | str | os.PathLike) -> Tariff:
+def make_tariff(cfg: Mapping[str, Any]) -> Tariff:
     """The tariff of a ``tariff`` config node (``conf/tariff/*.yaml``)."""
-    return Tariff(cfg)  # type: ignore[arg-type]
+    return Tariff(cfg)
