@@ -100,14 +100,21 @@ def _time_one_batch(
         "surrogate_sequence": surrogate_sequence,
     }
     times = {name: _best(fn, repeats) for name, fn in runs.items()}
+    # Four significant figures, not fixed decimals: a 0.19 ratio of two millisecond timings
+    # rounded to 3 decimals would be off by 1 % from the seconds it is reported with.
     return {
         "batch": batch,
         "hours": hours,
-        **{f"{k}_s": round(v, 4) for k, v in times.items()},
-        "ratio_simulate_vs_surrogate_step": round(times["detailed_simulate"] / times["surrogate_step"], 3),
-        "ratio_step_vs_surrogate_step": round(times["detailed_step"] / times["surrogate_step"], 3),
-        "ratio_simulate_vs_surrogate_sequence": round(times["detailed_simulate"] / times["surrogate_sequence"], 3),
+        **{f"{k}_s": _significant(v) for k, v in times.items()},
+        "ratio_simulate_vs_surrogate_step": _significant(times["detailed_simulate"] / times["surrogate_step"]),
+        "ratio_step_vs_surrogate_step": _significant(times["detailed_step"] / times["surrogate_step"]),
+        "ratio_simulate_vs_surrogate_sequence": _significant(times["detailed_simulate"] / times["surrogate_sequence"]),
     }
+
+
+def _significant(value: float, digits: int = 4) -> float:
+    """``value`` rounded to ``digits`` significant figures."""
+    return float(f"{value:.{digits}g}")
 
 
 @torch.no_grad()

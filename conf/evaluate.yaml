@@ -26,7 +26,7 @@ agents: {}
 evaluation:
   city: Yuncheng            # the test city (never seen in training)
   seed: 2000000000          # its season's seed; seeds >= 2e9 are reserved for evaluation
-  num_seasons: 5            # test seasons seed, seed+1, ... run as one batch; metrics are their means
+  num_seasons: 20           # test seasons seed, seed+1, ... run as one batch; metrics are their means (tables: 20)
                             # (paper: one season, num_seasons=1; per-season values in results.json)
   comfort_band: {below: 1.0, above: 1.0}   # K around the target, for the discomfort metric
   # The water curve's comfort-cost frontier: the fitted curve shifted in level by these K, every shift on every

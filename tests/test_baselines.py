@@ -219,6 +219,20 @@ def test_pid_key_covers_the_warmup_curve_it_runs_under():
     )
 
 
+def test_a_cost_reward_keys_its_fits_on_plant_and_tariff():
+    """Regression: a fit under reward=comfort_cost was shared by every plant and tariff."""
+    cost = ["reward=comfort_cost"]
+    heat_pump = compose_config([*SHORT, *cost, "plant=heat_pump", "tariff=time_of_use"])
+    boiler = compose_config([*SHORT, *cost, "plant=gas_boiler", "tariff=time_of_use"])
+    flat = compose_config([*SHORT, *cost, "plant=heat_pump", "tariff=flat"])
+    paths = {str(baseline_cache_path(c, "water_curve", NONE)) for c in (heat_pump, boiler, flat)}
+    assert len(paths) == 3
+    # a comfort-only reward is priced by nothing: the plant does not change its fit
+    assert baseline_cache_path(compose_config([*SHORT, "plant=heat_pump"]), "water_curve", NONE) == baseline_cache_path(
+        compose_config([*SHORT, "plant=gas_boiler"]), "water_curve", NONE
+    )
+
+
 def test_pid_without_feedforward_fits_its_bias_and_runs():
     cfg = compose_config([*SHORT, "baselines.pid.feedforward=constant"])
     fit = prepare(cfg, backends=["physics"], baselines=["pid"], progress=False).baselines["pid"]

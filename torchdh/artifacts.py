@@ -93,6 +93,9 @@ def baseline_key(cfg: Any, name: str, artifacts: EnvArtifacts) -> dict[str, Any]
         "building": to_plain(cfg.building),
         "code_version": BASELINE_CODE_VERSION,
     }
+    if cfg.reward.get("cost_weight") is not None:  # the reward prices the bill: a fit is per plant and tariff
+        key["plant"] = to_plain(cfg.plant)
+        key["tariff"] = to_plain(cfg.tariff)
     if str(bcfg.backend) == "surrogate":
         from torchdh.surrogate.api import surrogate_key
 
