@@ -60,3 +60,44 @@ def test_comfort_cost_refuses_an_hourly_tariff_and_a_bad_cost_key(tmp_path):
         _env(["plant=heat_pump", "tariff=hourly", f"tariff.path={path}", "reward=comfort_cost"])
     with pytest.raises(ValueError, match="reward.cost must be"):
         _env([*TOU, "reward=comfort_cost", "reward.cost=money"])
+
+
+def test_squared_comfort_is_the_squared_error_of_the_same_hours():
+    cfg, artifacts, env = _env(["reward.comfort=squared"])
+    alpha, beta = artifacts.env.water_curve
+    policy = WaterCurvePolicy(alpha, beta, 20.0, 50.0)
+    with torch.no_grad():
+        rollout = env.rollout(int(cfg.env.control_hours), policy, break_when_any_done=False)
+    err = rollout["next", "indoor_temp"] - rollout["next", "target_temp"]
+    torch.testing.assert_close(rollout["next", "reward"], -err.square().sum(-1, keepdim=True))
+    with pytest.raises(ValueError, match="reward.comfort must be one of"):
+        _env(["reward.comfort=cubic"])
+
+
+def test_the_price_of_this_and_the_next_hours_joins_every_history_frame(tmp_path):
+    hours = 3
+    cfg, _, env = _env([*TOU, f"env.price_hours={hours}"])
+    check_env_specs(env)
+    _, _, plain = _env(TOU)
+    width, plain_width = env.observation_spec["observation"].shape[-1], plain.observation_spec["observation"].shape[-1]
+    frames = int(cfg.env.history.hours) + 1
+    assert width == plain_width + hours * frames
+    from torchdh.envs.factory import _price_by_hour
+
+    by_hour = _price_by_hour(cfg, "cost").float()
+    assert by_hour.max() > by_hour.min()  # a time-of-use tariff: the price moves
+    td = env.reset()
+    rollout = env.rollout(30, env.rand_action, tensordict=td, break_when_any_done=False, auto_reset=False)
+    hour = rollout["hour_of_day"].long()  # [B, T, 1]
+    expected = by_hour[(hour + torch.arange(hours)) % 24]
+    torch.testing.assert_close(rollout["price"], expected)
+    # the frame's last `hours` features are the price; the warm-up frames at reset carry their own hours' prices
+    obs = td["observation"].reshape(2, frames, -1)
+    warmup_hours = (td["hour_of_day"].long() - torch.arange(frames - 1, -1, -1)) % 24  # [B, frames]
+    torch.testing.assert_close(obs[..., -hours:], by_hour[(warmup_hours.unsqueeze(-1) + torch.arange(hours)) % 24])
+    path = tmp_path / "p.csv"
+    path.write_text("timestamp,price,carbon_intensity\n2019-02-01T00:00+08:00,0.3,0.5\n")
+    with pytest.raises(ValueError, match="price by clock hour"):
+        _env(["plant=heat_pump", "tariff=hourly", f"tariff.path={path}", "env.price_hours=2"])
+    with pytest.raises(ValueError, match="price_hours must lie in 1..24"):
+        _env([*TOU, "env.price_hours=25"])

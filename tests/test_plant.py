@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from datetime import datetime, timedelta, timezone
 
 import pytest
@@ -136,6 +137,17 @@ def test_equal_comfort_saving_reads_the_frontier_season_by_season():
     assert on_it.tolist() == [0.0, 0.0]  # a point of the frontier saves nothing
 
 
+def test_a_frontier_that_falls_then_rises_is_read_on_its_cold_cheap_side():
+    from torchdh.evaluation import frontier_value_at
+
+    # discomfort over 4 shifts, one season: falls to 0 (held at 0 over two shifts), then rises
+    discomfort = torch.tensor([[8.0], [2.0], [0.0], [0.0], [3.0]])
+    cost = torch.tensor([[80.0], [90.0], [100.0], [110.0], [120.0]])
+    at = frontier_value_at(torch.tensor([5.0, 2.0, 0.0, 9.0]).reshape(-1), discomfort.expand(5, 4), cost.expand(5, 4))
+    assert at[:3].tolist() == [85.0, 90.0, 100.0]  # the first crossing; at 0 the coldest curve reaching it
+    assert torch.isnan(at[3])  # more discomfort than the coldest shift: off the frontier
+
+
 def test_the_curve_sits_on_its_own_frontier():
     cfg = compose_config([*TINY_RUN, "evaluation.num_seasons=2", "plant=gas_boiler"])
     results = run_evaluation(cfg, prepare(cfg, backends=["physics"], baselines=["water_curve", "pid"]))
@@ -145,3 +157,9 @@ def test_the_curve_sits_on_its_own_frontier():
     assert bool((mean_error[1:] > mean_error[:-1]).all())  # a warmer curve, a warmer building
     curve = results["per_season"]["water_curve"]["physics"]
     assert curve["saving_equal_comfort_pct"] == [0.0, 0.0] and curve["saving_equal_comfort_cost_pct"] == [0.0, 0.0]
+    assert results["plant"] == "gas_boiler" and results["headline_metric"] == "cost"
+    # at equal discomfort: on its own frontier too, unless its discomfort sits on a flat stretch of it
+    discomfort = torch.tensor(frontier["discomfort_kh"])
+    assert discomfort[0].min() > discomfort[4].min()  # 3 K colder: more discomfort
+    for saving in curve["saving_equal_discomfort_pct"]:
+        assert saving <= 1e-9 or math.isnan(saving)

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
+import pytest
 import torch
 
 from torchdh.reports import figures as report
 from torchdh.reports.summary import summarize_runs, summary_markdown
 from torchdh.reports.tables import agent_label, results_table
 
-METRICS = ("mae", "std", "energy_gain_pct", "co2_saved_g_m2", "energy_kwh", "discomfort_kh")
+METRICS = ("mae", "std", "energy_gain_pct", "co2_saved_g_m2", "energy_kwh", "discomfort_kh", "mean_error")
 
 
 def _results(seeds: list[int]) -> dict:
@@ -32,6 +34,15 @@ def _results(seeds: list[int]) -> dict:
             for p in policies
         },
         "evaluation": {"city": "Yuncheng", "seeds": seeds},
+        "headline_metric": "energy_kwh",
+        "frontier": {
+            backend: {
+                "shifts": [-1.0, 0.0, 1.0],
+                "mean_error": [[-0.5] * len(seeds), [0.0] * len(seeds), [0.5] * len(seeds)],
+                "energy_kwh": [[90.0] * len(seeds), [100.0] * len(seeds), [110.0] * len(seeds)],
+            }
+            for backend in ("physics", "surrogate")
+        },
     }
 
 
@@ -52,7 +63,7 @@ def test_write_figures_writes_the_files_its_docstring_names(tmp_path):
     log = [{"episode": i + 1, "reward": -float(i % 5)} for i in range(40)]
     written = report.write_figures(tmp_path, log, results=_results([2_000_000_000, 2_000_000_001]))
     documented = set(re.findall(r"``(fig_[a-z_<>]+\.png)``", report.__doc__))
-    assert len(documented) == 4
+    assert len(documented) == 5
     expected = {name.replace("<backend>", b) for name in documented for b in ("physics", "surrogate")}
     assert {p.name for p in written} == expected
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in written)
@@ -62,6 +73,7 @@ def test_one_run_summarised_gives_the_run_table_rows():
     """A sweep of one seed: its table has the run table's labels, headings and digits (+- 0)."""
     results = _results([2_000_000_000])
     run = {**results, "agent": {"name": "residual"}, "reward": "constant", "seed": 0}
+    del run["per_season"]  # no paired tables: the Table-1 tables only
     labels = {"agent": agent_label("residual")}
     run_lines = [line for line in results_table(results, labels).splitlines() if line.startswith("|")]
     sweep_table = summary_markdown(summarize_runs([run]), labels)
@@ -79,3 +91,79 @@ def test_one_run_summarised_gives_the_run_table_rows():
         assert theirs[-1] in ("n", "1")
         assert [c.split(" +- ")[0] for c in theirs[1:-1]] == ours[1:]
     assert "| Agent 2 (residual) |" in "\n".join(run_lines)
+
+
+def test_the_crossed_interval_is_the_paired_t_interval_with_one_seed_or_identical_seeds():
+    from scipy import stats
+
+    from torchdh.reports.summary import crossed_interval
+
+    gen = torch.Generator().manual_seed(1)
+    seasons = torch.randn(20, generator=gen).double().numpy()
+    one = crossed_interval(seasons[None, :])
+    half = stats.t.ppf(0.975, 19) * seasons.std(ddof=1) / 20**0.5
+    assert one["mean"] == pytest.approx(seasons.mean()) and one["ci95"] == pytest.approx(half)
+    assert one["df"] == pytest.approx(19) and one["n_seeds"] == 1
+    same = crossed_interval(np.stack([seasons] * 3))  # a baseline: every seed's run the same
+    assert same["ci95"] == pytest.approx(half) and same["df"] == pytest.approx(19)
+    with_nan = seasons.copy()
+    with_nan[3] = float("nan")
+    assert crossed_interval(np.stack([seasons, with_nan]))["dropped_seasons"] == 1
+
+
+def test_the_crossed_interval_covers_when_seeds_and_seasons_both_vary():
+    """3 seeds x 20 seasons with a seed effect as large as the season effect: ~95 % coverage, where
+    an interval over the seasons alone (the seed variance left out) covers far less often."""
+    from torchdh.reports.summary import crossed_interval
+
+    rng = np.random.default_rng(0)
+    draws, covered, naive = 600, 0, 0
+    for _ in range(draws):
+        x = rng.normal(0, 1, (3, 1)) + rng.normal(0, 1, (1, 20)) + rng.normal(0, 0.5, (3, 20))
+        est = crossed_interval(x)
+        covered += abs(est["mean"]) <= est["ci95"]
+        season_means = x.mean(axis=0)
+        naive += abs(season_means.mean()) <= 2.093 * season_means.std(ddof=1) / 20**0.5
+    assert 0.90 <= covered / draws <= 0.995  # 0.928 here (Satterthwaite with 3 seeds is approximate)
+    assert naive / draws < 0.8
+
+
+def test_paired_statistics_pair_each_run_with_its_own_references():
+    from torchdh.reports.summary import paired_statistics, summarize_runs, summary_markdown
+
+    seeds = [2_000_000_000 + i for i in range(4)]
+
+    def run(seed: int, agent_cost: list[float]) -> dict:
+        curve = {"cost": [100.0, 120.0, 80.0, 90.0], "mean_error": [0.0] * 4, "saving_equal_comfort_pct": [0.0] * 4}
+        agent = {
+            "cost": agent_cost,
+            "mean_error": [0.1] * 4,
+            "saving_equal_comfort_pct": [5.0, 4.0, float("nan"), 6.0],
+        }
+        return {
+            "policies": {"agent": {"physics": {"mae": 0.5}}, "water_curve": {"physics": {"mae": 0.6}}},
+            "per_season": {"agent": {"physics": agent}, "water_curve": {"physics": curve}},
+            "evaluation": {"seeds": seeds},
+            "agent": {"name": "incremental"},
+            "reward": "comfort_cost",
+            "plant": "heat_pump",
+            "tariff": "time_of_use",
+            "seed": seed,
+        }
+
+    runs = [run(0, [95.0, 114.0, 76.0, 85.5]), run(1, [90.0, 108.0, 72.0, 81.0])]  # -5 % and -10 % every season
+    paired = paired_statistics(runs)["agent"]["physics"]
+    cost = paired["water_curve"]["cost"]
+    assert cost["mean"] == pytest.approx(-7.5) and cost["n_seeds"] == 2 and cost["n_seasons"] == 4
+    assert paired["water_curve"]["mean_error"]["mean"] == pytest.approx(0.1)
+    saving = paired["frontier"]["saving_equal_comfort_pct"]
+    assert saving["mean"] == pytest.approx(5.0) and saving["dropped_seasons"] == 1
+    summary = summarize_runs(runs)
+    (group,) = summary
+    assert "plant=heat_pump" in group and "tariff=time_of_use" in group
+    text = summary_markdown(summary)
+    assert "Paired, physics" in text and "-7.50 +-" in text and "+5.00 +-" in text
+    other = run(2, [1.0] * 4)
+    other["evaluation"] = {"seeds": seeds[:3]}
+    with pytest.raises(ValueError, match="different test seasons"):
+        paired_statistics([*runs, other])

@@ -52,7 +52,7 @@ def test_train_py_writes_results_table_and_figures(tmp_path):
         "fig_indoor_physics.png",
         "fig_test_seasons.png",
     } <= set(figures)
-    assert len(results["per_season"]["agent"]["physics"]["mae"]) == results["evaluation"]["num_seasons"] == 5
+    assert len(results["per_season"]["agent"]["physics"]["mae"]) == results["evaluation"]["num_seasons"] == 20
     for name in figures:
         assert (out / name).read_bytes()[:8] == PNG and (out / name).stat().st_size > 5000
     log = (out / "train_log.csv").read_text().splitlines()
@@ -164,23 +164,34 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path):
 
 
 def test_sweep_with_joblib_then_summarize(tmp_path):
+    """A cost-aware sweep (heat pump, time-of-use, the price observed, squared comfort) and its summary."""
     sweep = tmp_path / "sweep"
-    _train_py("-m", *SMALL_TRAIN, "seed=0,1", f"hydra.sweep.dir={sweep}")
+    levers = ["reward=comfort_cost", "reward.comfort=squared", "plant=heat_pump", "tariff=time_of_use"]
+    _train_py("-m", *SMALL_TRAIN, *levers, "env.price_hours=2", "seed=0,1", f"hydra.sweep.dir={sweep}")
     runs = sorted(p.parent.name for p in sweep.rglob("results.json"))
-    assert runs == ["incremental-constant-multi_apartment-seed0", "incremental-constant-multi_apartment-seed1"]
+    assert runs == ["incremental-comfort_cost-multi_apartment-seed0", "incremental-comfort_cost-multi_apartment-seed1"]
     proc = subprocess.run(
         [sys.executable, str(ROOT / "summarize.py"), str(sweep)], cwd=ROOT, capture_output=True, text=True, timeout=120
     )
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((sweep / "summary.json").read_text())
-    group = summary["incremental, reward=constant, building=multi_apartment"]
+    group = summary["incremental, reward=comfort_cost, building=multi_apartment, plant=heat_pump, tariff=time_of_use"]
     assert sorted(group["seeds"]) == [0, 1]
     mae = group["policies"]["agent"]["physics"]["mae"]
     assert mae["n"] == 2 and len(mae["values"]) == 2
     assert mae["mean"] == pytest.approx(sum(mae["values"]) / 2)
     assert mae["ci95"] == pytest.approx(12.706 * abs(mae["values"][0] - mae["values"][1]) / 2, rel=1e-3)
     assert group["policies"]["water_curve"]["physics"]["energy_gain_pct"]["mean"] == 0.0
-    assert "+-" in proc.stdout and "Baseline (water curve)" in (sweep / "summary.md").read_text()
+    # paired per season within each run: 2 seeds x the 20 test seasons
+    cost = group["paired"]["agent"]["physics"]["water_curve"]["cost"]
+    assert cost["n_seeds"] == 2 and cost["n_seasons"] == 20 and cost["ci95"] > 0
+    assert group["paired"]["pid"]["physics"]["water_curve"]["cost"]["n_seeds"] == 2
+    assert "saving_equal_comfort_pct" in group["paired"]["agent"]["physics"]["frontier"]
+    text = (sweep / "summary.md").read_text()
+    assert "+-" in proc.stdout and "Baseline (water curve)" in text and "Paired, physics" in text
+    assert (sweep / "frontier_0_physics.png").read_bytes()[:8] == PNG
+    run_dir = next(sweep.rglob("results.json")).parent
+    assert (run_dir / "fig_frontier_physics.png").read_bytes()[:8] == PNG
 
 
 def test_submitit_local_launcher_runs_the_sweep(tmp_path):

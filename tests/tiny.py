@@ -40,4 +40,6 @@ METRICS = {
     # read off the water curve's frontier (evaluation.frontier)
     "saving_equal_comfort_pct", "saving_equal_comfort_energy_pct", "saving_equal_comfort_final_energy_pct",
     "saving_equal_comfort_cost_pct", "saving_equal_comfort_co2_pct",
+    "saving_equal_discomfort_pct", "saving_equal_discomfort_energy_pct", "saving_equal_discomfort_final_energy_pct",
+    "saving_equal_discomfort_cost_pct", "saving_equal_discomfort_co2_pct",
 }  # fmt: skip

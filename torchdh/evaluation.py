@@ -1,6 +1,6 @@
 """The evaluation protocol (paper, Table 1): policies on the test city's seasons, on each backend.
 
-``evaluation.num_seasons`` (default 5) test seasons (city ``evaluation.city``, weather seeds
+``evaluation.num_seasons`` (default 20) test seasons (city ``evaluation.city``, weather seeds
 ``evaluation.seed`` + 0, 1, ...) run as one batch, on ``evaluation.weather`` when it is set
 (``conf/evaluation.weather/``: e.g. a user's EPW file; the artifacts stay those fitted on
 ``weather``, nothing is refitted), else on ``weather``; each metric is the mean over them and
@@ -11,7 +11,12 @@ the order of ``policies``.
 Results schema: ``{"policies": {NAME: {BACKEND: {mae, std, energy_kwh, energy_gain_pct,
 co2_saved_g_m2, discomfort_kh, mean_error, median_error, floor_hours, ceiling_hours}}},
 "per_season": {same, lists}, "baselines": {NAME: fit record}, "evaluation": {the evaluation config,
-"seeds": [...]}}``. Rollouts of the first season go to ``OUT/rollouts/NAME-BACKEND.pt``.
+"seeds": [...]}, "plant", "tariff", "headline_metric"}``; with a plant and a tariff each row also
+holds ``final_energy_kwh``, ``cost``, ``co2_kg``, ``loss_kwh``, and with ``evaluation.frontier``
+``results["frontier"][BACKEND]`` (the shifted curves) and the savings read off it,
+``saving_equal_{comfort,discomfort}_{energy,final_energy,cost,co2}_pct`` and the headline
+``saving_equal_comfort_pct`` / ``saving_equal_discomfort_pct`` (energy with district heat, cost
+otherwise). Rollouts of the first season go to ``OUT/rollouts/NAME-BACKEND.pt``.
 
 Extra policies come as :class:`AgentSpec` (``run_evaluation(cfg, artifacts, extra={...})``) or
 from the config (``agents.NAME.{loader, checkpoint, action_mode}``, :func:`agents_from_config`).
@@ -45,6 +50,8 @@ __all__ = [
     "evaluation_policies",
     "evaluation_seeds",
     "equal_comfort_saving_pct",
+    "frontier_value_at",
+    "headline_metric",
     "run_evaluation",
 ]
 
@@ -209,8 +216,9 @@ def _bills(cfg: Any, rollout: Any, mass_flow: Any) -> dict[str, torch.Tensor]:
 def _frontier(cfg: Any, artifacts: Artifacts, backend: str) -> dict[str, torch.Tensor] | None:
     """The water curve shifted in level by ``evaluation.frontier.shifts`` (K), all shifts and seasons in one batch.
 
-    Returns ``shifts`` [K] and, per shift and season [K, S]: ``mean_error``, ``energy_kwh`` and, with a
-    plant and a tariff, ``final_energy_kwh``, ``cost``, ``co2_kg``. None when ``evaluation.frontier`` is null.
+    Returns ``shifts`` [K] and, per shift and season [K, S]: ``mean_error``, ``mae``, ``discomfort_kh``,
+    ``energy_kwh`` and, with a plant and a tariff, ``final_energy_kwh``, ``cost``, ``co2_kg``. None when
+    ``evaluation.frontier`` is null.
     """
     node = cfg.evaluation.get("frontier")
     if node is None:
@@ -237,46 +245,73 @@ def _frontier(cfg: Any, artifacts: Artifacts, backend: str) -> dict[str, torch.T
     )
     low, high = supply_temp_bounds(cfg.env)
     rollout = _rollout(env, WaterCurvePolicy(alpha, float(fit["beta"]), low, high))
-    out = {"shifts": shifts.double(), "mean_error": metrics.mean_error(rollout)}
-    out["energy_kwh"] = metrics.energy_kwh(rollout, env.base_env.mass_flow)
+    band = cfg.evaluation.comfort_band
+    out = {
+        "shifts": shifts.double(),
+        "mean_error": metrics.mean_error(rollout),
+        "mae": metrics.mae(rollout),
+        "discomfort_kh": metrics.thermal_discomfort_kh(rollout, float(band.below), float(band.above)),
+        "energy_kwh": metrics.energy_kwh(rollout, env.base_env.mass_flow),
+    }
     for key, value in _bills(cfg, rollout, env.base_env.mass_flow).items():
         out[key] = value
     return {k: (v if k == "shifts" else v.reshape(n_shifts, n_seasons)) for k, v in out.items()}
 
 
+def frontier_value_at(x: torch.Tensor, frontier_x: torch.Tensor, frontier_y: torch.Tensor) -> torch.Tensor:
+    """Per season, the frontier's ``y`` where it first reaches ``x``, walking the shifts from the coldest.
+
+    ``x``: [S]; ``frontier_x``, ``frontier_y``: [K, S], rows in shift order. Linear between
+    neighbouring shifts; the first (coldest, so cheapest) segment that contains ``x`` is used, so a
+    frontier that is not monotone in ``x`` (discomfort: falling, then rising) is read on its cheap
+    side. NaN where the frontier never reaches ``x`` (no extrapolation: widen the shifts).
+    """
+    fx, fy = frontier_x.double().T, frontier_y.double().T  # [S, K]
+    x = x.double().reshape(-1, 1)
+    x0, x1, y0, y1 = fx[:, :-1], fx[:, 1:], fy[:, :-1], fy[:, 1:]
+    inside = (x >= torch.minimum(x0, x1)) & (x <= torch.maximum(x0, x1))
+    span = x1 - x0
+    t = torch.where(span != 0, (x - x0) / torch.where(span != 0, span, torch.ones_like(span)), torch.zeros_like(span))
+    value = y0 + t * (y1 - y0)
+    first = inside.double().argmax(dim=1, keepdim=True)  # the first segment that contains x
+    picked = value.gather(1, first).squeeze(1)
+    return torch.where(inside.any(dim=1), picked, torch.full_like(picked, float("nan")))
+
+
 def equal_comfort_saving_pct(
     policy_x: torch.Tensor, policy_y: torch.Tensor, frontier_x: torch.Tensor, frontier_y: torch.Tensor
 ) -> torch.Tensor:
-    """Per season, % of the frontier's ``y`` (energy, cost, CO2) the policy saves at its own ``x`` (mean error).
+    """Per season, % of the frontier's ``y`` (energy, cost, CO2) the policy saves at its own ``x``.
 
-    ``policy_x``, ``policy_y``: [S]; ``frontier_x``, ``frontier_y``: [K, S], the shifted curves. The
-    frontier is interpolated linearly in ``x`` season by season; a policy outside the frontier's
-    range of ``x`` gets NaN (no extrapolation: widen ``evaluation.frontier.shifts``).
+    ``x`` is the comfort measure (mean error: equal mean indoor temperature; discomfort: equal
+    discomfort), ``policy_x``, ``policy_y``: [S]; ``frontier_x``, ``frontier_y``: [K, S], the
+    shifted curves in shift order, read by :func:`frontier_value_at` (NaN off the frontier).
     """
-    fx, fy = frontier_x.double().T, frontier_y.double().T  # [S, K]
-    order = fx.argsort(dim=1)
-    fx, fy = fx.gather(1, order), fy.gather(1, order)
-    x = policy_x.double().reshape(-1, 1)
-    i = torch.searchsorted(fx.contiguous(), x.contiguous()).clamp(1, fx.shape[1] - 1)
-    x0, x1 = fx.gather(1, i - 1), fx.gather(1, i)
-    y0, y1 = fy.gather(1, i - 1), fy.gather(1, i)
-    at = (y0 + (y1 - y0) * (x - x0) / (x1 - x0)).squeeze(1)
-    inside = (x.squeeze(1) >= fx[:, 0]) & (x.squeeze(1) <= fx[:, -1])
-    saving = 100.0 * (at - policy_y.double()) / at
-    return torch.where(inside, saving, torch.full_like(saving, float("nan")))
+    at = frontier_value_at(policy_x, frontier_x, frontier_y)
+    return 100.0 * (at - policy_y.double()) / at
+
+
+#: Comfort measures a saving is read at: results key suffix -> the metric held equal.
+EQUAL = {"comfort": "mean_error", "discomfort": "discomfort_kh"}
+
+
+def headline_metric(cfg: Any) -> str:
+    """The resource of the headline saving: ``energy_kwh`` with bought heat (district heat), else ``cost``."""
+    return "energy_kwh" if cfg.get("plant") is None or str(cfg.plant.source.kind) == "district_heat" else "cost"
 
 
 def _savings(cfg: Any, row: Mapping[str, torch.Tensor], frontier: Mapping[str, torch.Tensor]) -> dict[str, Any]:
-    """A policy's savings at equal mean indoor temperature, read off the frontier (energy, final energy, cost, CO2)."""
+    """A policy's savings read off the frontier (energy, final energy, cost, CO2), at equal mean indoor
+    temperature (``saving_equal_comfort_*``) and at equal discomfort (``saving_equal_discomfort_*``)."""
     out = {}
-    for key in ("energy_kwh", "final_energy_kwh", "cost", "co2_kg"):
-        if key in frontier and key in row:
-            name = "saving_equal_comfort_" + key.removesuffix("_kwh").removesuffix("_kg") + "_pct"
-            out[name] = equal_comfort_saving_pct(row["mean_error"], row[key], frontier["mean_error"], frontier[key])
-    headline = "energy" if cfg.get("plant") is None or str(cfg.plant.source.kind) == "district_heat" else "cost"
-    key = f"saving_equal_comfort_{headline}_pct"
-    if key in out:
-        out["saving_equal_comfort_pct"] = out[key]
+    headline = headline_metric(cfg).removesuffix("_kwh")
+    for equal, x in EQUAL.items():
+        for key in ("energy_kwh", "final_energy_kwh", "cost", "co2_kg"):
+            if key in frontier and key in row:
+                name = f"saving_equal_{equal}_" + key.removesuffix("_kwh").removesuffix("_kg") + "_pct"
+                out[name] = equal_comfort_saving_pct(row[x], row[key], frontier[x], frontier[key])
+        if f"saving_equal_{equal}_{headline}_pct" in out:
+            out[f"saving_equal_{equal}_pct"] = out[f"saving_equal_{equal}_{headline}_pct"]
     return out
 
 
@@ -301,6 +336,9 @@ def run_evaluation(
         "baselines": {n: {k: v for k, v in artifacts.baselines[n].items() if k != "config"} for n in baselines},
         "per_season": {},
         "evaluation": {**to_plain(cfg.evaluation), "seeds": evaluation_seeds(cfg)},
+        "plant": str(cfg.plant.name) if cfg.get("plant") is not None else None,
+        "tariff": str(cfg.tariff.kind) if cfg.get("tariff") is not None else None,
+        "headline_metric": headline_metric(cfg),
     }
     for backend in evaluation_backends(cfg):
         rollouts, flows = {}, {}

@@ -24,6 +24,9 @@ seasons:
 history:
   hours: 24                 # the state holds the present and the past 24 hours (paper)
   keys: [outdoor_temp_scaled, supply_temp_scaled, hour_sin, hour_cos, indoor_temp_scaled]
+# 0: no price in the observation. N > 0: the composed tariff's price (per kWh of what the plant
+# buys) of this and the next N - 1 clock hours joins each History frame as "price" (PriceSignal).
+price_hours: 0
 # Fixed physical scaling for the network, (x - loc) / scale.
 scaling:
   outdoor_temp: {loc: 0.0, scale: 10.0}

@@ -1,5 +1,6 @@
 # r = -sum_j |Tin_j - target|, target constant at 18 C (paper, Table 1).
 name: constant
+comfort: absolute          # absolute: -sum_j |err| (paper, eq. 1; centres the median) | squared: -sum_j err^2 (the mean)
 day_target: 18.0
 night_target: 18.0
 day_start_hour: 0          # clock hours [day_start_hour, day_end_hour) use day_target

@@ -27,6 +27,7 @@ from torchdh.envs.transforms import (
     History,
     HourEncoding,
     OffsetAction,
+    PriceSignal,
     TargetReward,
     target_schedule,
 )
@@ -207,9 +208,21 @@ def _season_list(seasons_cfg: Mapping[str, Any], cities: str | Sequence[str] | N
     return [c for c in names for _ in range(per_city)], [start + i for _ in names for i in range(per_city)]
 
 
-def _frame_transforms(env_cfg: Mapping[str, Any]) -> list[Any]:
-    """The per-hour features the History frames are made of: hour encoding and fixed scaling."""
-    return [HourEncoding(), FixedScaling(to_plain(env_cfg["scaling"]))]
+def _price_hours(cfg: Any) -> int:
+    """``env.price_hours``: 0 (no price observation) or the hours of price the observation holds."""
+    hours = int(_get(cfg, "env").get("price_hours", None) or 0)
+    if hours < 0:
+        raise ValueError(f"env.price_hours must be >= 0 (0: no price observation), got {hours}")
+    return hours
+
+
+def _frame_transforms(cfg: Any) -> list[Any]:
+    """The per-hour features the History frames are made of: hour encoding, the price (``env.price_hours``), scaling."""
+    env_cfg = _get(cfg, "env")
+    features: list[Any] = [HourEncoding()]
+    if _price_hours(cfg):
+        features.append(PriceSignal(_price_by_hour(cfg, "cost"), _price_hours(cfg)))
+    return [*features, FixedScaling(to_plain(env_cfg["scaling"]))]
 
 
 def make_env(
@@ -283,22 +296,39 @@ def cost_reward(cfg: Any) -> CostReward:
     factor, kg per kWh). An hourly tariff (a file of dated prices) has no price by clock hour:
     train with ``tariff=time_of_use`` or ``synthetic`` (evaluate on the file).
     """
+    from torchdh.plant import Plant
+
+    reward = _get(cfg, "reward")
+    what = str(reward.get("cost", "cost"))
+    if what not in ("cost", "co2"):
+        raise ValueError(f"reward.cost must be 'cost' or 'co2', got {what!r}")
+    plant = Plant.from_config(to_plain(_get(cfg, "plant")))
+    flow = float(_get(cfg, "env.mass_flow"))
+    return CostReward(plant, _price_by_hour(cfg, what), flow, float(reward.cost_weight))
+
+
+def _price_by_hour(cfg: Any, what: str) -> torch.Tensor:
+    """The tariff's price (``what="cost"``) or carbon factor (``"co2"``) by clock hour [24], for the plant's carrier.
+
+    A weekday's shape (the reward and the price observation have no calendar). An hourly
+    tariff (a file of dated prices) has no price by clock hour: refused.
+    """
     from datetime import datetime, timedelta, timezone
 
     from torchdh.plant import Plant, make_tariff
 
-    reward = _get(cfg, "reward")
+    if cfg.get("tariff", None) is None or cfg.get("plant", None) is None:
+        raise ValueError("a price by clock hour needs a plant and a tariff in the config (conf/plant, conf/tariff)")
     tariff = make_tariff(to_plain(_get(cfg, "tariff")))
     if tariff.kind == "hourly":
-        raise ValueError("reward=comfort_cost needs a price by clock hour: use tariff=time_of_use or synthetic")
+        raise ValueError(
+            "reward=comfort_cost and env.price_hours need a price by clock hour: use tariff=time_of_use or "
+            "synthetic (evaluate on the file)"
+        )
     plant = Plant.from_config(to_plain(_get(cfg, "plant")))
-    what = str(reward.get("cost", "cost"))
-    if what not in ("cost", "co2"):
-        raise ValueError(f"reward.cost must be 'cost' or 'co2', got {what!r}")
     monday = datetime(2019, 2, 4, tzinfo=timezone(timedelta(hours=8)))  # a weekday midnight: the daily shape
     price, carbon = tariff.series(plant.carrier, monday, 24)
-    flow = float(_get(cfg, "env.mass_flow"))
-    return CostReward(plant, price if what == "cost" else carbon, flow, float(reward.cost_weight))
+    return torch.as_tensor(price if what == "cost" else carbon)
 
 
 def env_transforms(
@@ -317,18 +347,20 @@ def env_transforms(
     """
     env_cfg = _get(cfg, "env")
     low, high = supply_temp_bounds(env_cfg)
-    transforms = [TargetReward(targets_by_hour(_get(cfg, "reward")))]
+    reward = _get(cfg, "reward")
+    transforms = [TargetReward(targets_by_hour(reward), comfort=str(reward.get("comfort", "absolute")))]
     if _get(cfg, "reward").get("cost_weight") is not None:
         transforms.append(cost_reward(cfg))
     if history:
         hist_cfg = env_cfg["history"]
         # the frame features; History gets its own copy for the warm-up frames of the reset data
+        keys = list(hist_cfg["keys"]) + (["price"] if _price_hours(cfg) else [])
         transforms += [
-            *_frame_transforms(env_cfg),
+            *_frame_transforms(cfg),
             History(
-                list(hist_cfg["keys"]),
+                keys,
                 hours=int(hist_cfg["hours"]),
-                frame_transform=Compose(*_frame_transforms(env_cfg)),
+                frame_transform=Compose(*_frame_transforms(cfg)),
                 warmup_key=WARMUP_KEY,
             ),
         ]

@@ -3,9 +3,11 @@
 Each is a small :class:`torchrl.envs.Transform` with its spec; :func:`torchdh.envs.make_env`
 composes them from the config (``conf/env``, ``conf/reward``). Order in the Compose:
 
-1. :class:`TargetReward` - ``reward = -sum_j |Tin_j - target|`` and ``target_temp``;
-   :class:`CostReward` (``reward=comfort_cost``) - minus ``weight`` x the hour's bill, and ``cost``.
-2. :class:`HourEncoding` - ``hour_sin``, ``hour_cos`` from ``hour_of_day``.
+1. :class:`TargetReward` - ``reward = -sum_j |Tin_j - target|`` (or the squared error) and
+   ``target_temp``; :class:`CostReward` (``reward=comfort_cost``) - minus ``weight`` x the
+   hour's bill, and ``cost``.
+2. :class:`HourEncoding` - ``hour_sin``, ``hour_cos`` from ``hour_of_day``;
+   :class:`PriceSignal` (``env.price_hours`` > 0) - ``price`` of this and the next hours.
 3. :class:`FixedScaling` - ``<key>_scaled = (x - loc) / scale`` (fixed physical scaling).
 4. :class:`History` - ``observation`` = the present and the past ``hours`` frames, flattened.
 5. :class:`OffsetAction` - the agent's discrete action (one-hot) -> ``supply_temp_setpoint``.
@@ -30,6 +32,8 @@ __all__ = [
     "History",
     "OffsetAction",
     "CostReward",
+    "PriceSignal",
+    "COMFORT_TERMS",
     "target_schedule",
 ]
 
@@ -47,19 +51,30 @@ def target_schedule(day_target: float, night_target: float, day_start_hour: int,
     return torch.where(day, torch.tensor(float(day_target)), torch.tensor(float(night_target)))
 
 
+#: The comfort terms of :class:`TargetReward` (``reward.comfort``).
+COMFORT_TERMS = ("absolute", "squared")
+
+
 class TargetReward(Transform):
     """Reward ``r = -sum_j |Tin_j - target|`` (paper, eq. 1), target by clock hour.
+
+    ``comfort="squared"``: ``r = -sum_j (Tin_j - target)^2`` (K^2), whose optimum centres the
+    *mean* error on the target where the absolute error centres the median (the errors are
+    right-skewed, so an absolute-error agent sits a little warm on average).
 
     ``indoor_temp`` at step t is the value at the end of hour t, i.e. at the clock hour of
     the next observation's ``hour_of_day``; the target is looked up at that hour. The target
     is also written as the observation ``target_temp`` [*B, 1] (metrics and PID read it).
     """
 
-    def __init__(self, targets_by_hour: torch.Tensor | Sequence[float]):
+    def __init__(self, targets_by_hour: torch.Tensor | Sequence[float], comfort: str = "absolute"):
         super().__init__(in_keys=["indoor_temp", "hour_of_day"], out_keys=["reward", "target_temp"])
         targets = torch.as_tensor(targets_by_hour, dtype=torch.float32)
         if targets.shape != (24,):
             raise ValueError(f"targets_by_hour must have 24 values, got shape {tuple(targets.shape)}")
+        if comfort not in COMFORT_TERMS:
+            raise ValueError(f"reward.comfort must be one of {COMFORT_TERMS}, got {comfort!r}")
+        self.comfort = comfort
         self.register_buffer("targets_by_hour", targets)
 
     def _target(self, hour_of_day: torch.Tensor) -> torch.Tensor:
@@ -73,7 +88,8 @@ class TargetReward(Transform):
         target = self._target(next_tensordict["hour_of_day"])
         err = next_tensordict["indoor_temp"] - target
         next_tensordict.set("target_temp", target)
-        next_tensordict.set("reward", -err.abs().sum(-1, keepdim=True))
+        penalty = err.abs() if self.comfort == "absolute" else err.square()
+        next_tensordict.set("reward", -penalty.sum(-1, keepdim=True))
         return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
@@ -104,6 +120,45 @@ class HourEncoding(Transform):
         ref = observation_spec[self.in_keys[0]]
         for key in self.out_keys:
             observation_spec[key] = Bounded(low=-1.0, high=1.0, shape=ref.shape, dtype=torch.float32, device=ref.device)
+        return observation_spec
+
+
+class PriceSignal(Transform):
+    """``price`` [*B, hours]: the tariff's price of the clock hour of ``hour_of_day`` and the next ``hours - 1``.
+
+    ``price_by_hour`` [24] (currency per kWh of what the plant buys) is the daily shape of a
+    clock-hour tariff (:meth:`torchdh.plant.Tariff.series`); the observation is the hour about
+    to be controlled, so ``price[..., 0]`` is the price that hour is billed at.
+    """
+
+    def __init__(self, price_by_hour: torch.Tensor | Sequence[float], hours: int, out_key: str = "price"):
+        super().__init__(in_keys=["hour_of_day"], out_keys=[out_key])
+        price = torch.as_tensor(price_by_hour, dtype=torch.float32)
+        if price.shape != (24,) or not bool(torch.isfinite(price).all()):
+            raise ValueError(f"price_by_hour must be 24 finite values, got {price.tolist()}")
+        if not 1 <= hours <= 24:
+            raise ValueError(f"env.price_hours must lie in 1..24 (0 turns the price off), got {hours}")
+        self.hours = int(hours)
+        self.register_buffer("price_by_hour", price)
+        self.register_buffer("ahead", torch.arange(self.hours))
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        hour = next_tensordict[self.in_keys[0]].long()  # [*B, 1]
+        next_tensordict.set(self.out_keys[0], self.price_by_hour[(hour + self.ahead) % 24])
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        ref = observation_spec[self.in_keys[0]]
+        observation_spec[self.out_keys[0]] = Bounded(
+            low=float(self.price_by_hour.min()),
+            high=float(self.price_by_hour.max()),
+            shape=(*ref.shape[:-1], self.hours),
+            dtype=torch.float32,
+            device=ref.device,
+        )
         return observation_spec
 
 

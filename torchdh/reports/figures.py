@@ -8,7 +8,9 @@ season), its per-season results and the training log:
   (paper, Fig. 2/5 left), one file per backend with rollouts;
 - ``fig_indoor_<backend>.png``: Tin of every apartment over the test season with the target
   band, one panel per policy (paper, Fig. 2/5 right);
-- ``fig_test_seasons.png``: MAE and energy gain per test season (``evaluation.num_seasons`` > 1).
+- ``fig_test_seasons.png``: MAE and energy gain per test season (``evaluation.num_seasons`` > 1);
+- ``fig_frontier_<backend>.png``: each policy on the (mean Tin - target, energy or cost) plane
+  over the water curve's frontier (``evaluation.frontier``), means over the test seasons.
 
 The tables (``results.md``) and the labels are :mod:`torchdh.reports.tables`'.
 """
@@ -24,7 +26,7 @@ import torch
 
 from torchdh.reports.tables import policy_labels
 
-__all__ = ["write_figures"]
+__all__ = ["plot_frontier", "save_figure", "write_figures"]
 
 #: Policies drawn in the Ts-vs-To figure.
 _CONTROL_STRATEGY_POLICIES = ("agent", "water_curve")
@@ -39,7 +41,7 @@ def _pyplot() -> Any:
     return plt
 
 
-def _save(fig: Any, path: Path, dpi: int) -> Path:
+def save_figure(fig: Any, path: Path, dpi: int) -> Path:
     fig.savefig(path, dpi=dpi)
     _pyplot().close(fig)
     return path
@@ -140,6 +142,71 @@ def _plot_test_seasons(
     return fig
 
 
+#: Axis label of each resource a frontier figure can show.
+_RESOURCE_LABELS = {
+    "energy_kwh": "heat delivered (kWh per season)",
+    "final_energy_kwh": "final energy bought (kWh per season)",
+    "cost": "cost (currency per season)",
+    "co2_kg": "CO2 (kg per season)",
+}
+
+
+def plot_frontier(
+    frontier: Mapping[str, Sequence[Any]],
+    points: Mapping[str, tuple[float, float, float, float]],
+    resource: str,
+    title: str,
+) -> Any:
+    """The curve's frontier and the policies on the (mean Tin - target, ``resource``) plane.
+
+    ``frontier``: ``results["frontier"][backend]`` (``shifts``, per shift and season ``mean_error``
+    and ``resource``), drawn as the season mean per shift; ``points``: label -> (mean error K,
+    resource, half-width of each, 0 for none), drawn with error bars.
+    """
+    import numpy as np
+
+    fig, ax = _pyplot().subplots(figsize=(6.4, 4.4))
+    x = np.asarray(frontier["mean_error"], dtype=float).mean(axis=1)
+    y = np.asarray(frontier[resource], dtype=float).mean(axis=1)
+    ax.plot(x, y, "-", color="0.5", lw=1.2, zorder=1, label="water curve shifted in level")
+    for shift, xs, ys in zip(frontier["shifts"], x, y):
+        ax.plot(xs, ys, "o", color="0.5", ms=3, zorder=1)
+        ax.annotate(
+            f"{float(shift):+g} K", (xs, ys), textcoords="offset points", xytext=(4, -10), fontsize=7, color="0.4"
+        )
+    for label, (px, py, ex, ey) in points.items():
+        ax.errorbar(px, py, xerr=ex or None, yerr=ey or None, fmt="o", ms=6, capsize=3, label=label, zorder=3)
+    ax.axvline(0.0, color="k", lw=0.6, ls=":")
+    ax.set_xlabel("mean indoor temperature - target (K)")
+    ax.set_ylabel(_RESOURCE_LABELS.get(resource, resource))
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def _frontier_figures(
+    run_dir: Path, results: Mapping[str, Any] | None, policies: Sequence[str], labels: Mapping[str, str]
+) -> list[Path]:
+    """``fig_frontier_<backend>.png`` per backend with a frontier in ``results``."""
+    written = []
+    resource = (results or {}).get("headline_metric", "energy_kwh")
+    for backend, frontier in ((results or {}).get("frontier") or {}).items():
+        if resource not in frontier:
+            continue
+        points = {}
+        for name in policies:
+            row = results["policies"].get(name, {}).get(backend)
+            if row is not None and resource in row:
+                points[labels.get(name, name)] = (row["mean_error"], row[resource], 0.0, 0.0)
+        seasons = len(frontier["mean_error"][0])
+        plant, tariff = results.get("plant"), results.get("tariff")
+        title = f"{backend}: means over {seasons} test seasons, plant {plant}, tariff {tariff}"
+        figure = plot_frontier(frontier, points, resource, title)
+        written.append(save_figure(figure, run_dir / f"fig_frontier_{backend}.png", dpi=120))
+    return written
+
+
 def write_figures(
     run_dir: str | os.PathLike,
     log_rows: Sequence[Mapping[str, float]],
@@ -164,25 +231,26 @@ def write_figures(
     labels = policy_labels(labels)
     written: list[Path] = []
     if log_rows:
-        written.append(_save(_plot_training_reward(log_rows), run_dir / "fig_training_reward.png", dpi=120))
+        written.append(save_figure(_plot_training_reward(log_rows), run_dir / "fig_training_reward.png", dpi=120))
     for backend in backends:
         series = _load_rollouts(run_dir, policies, backend)
         if series:
             written.append(
-                _save(
+                save_figure(
                     _plot_supply_vs_outdoor(series, backend, labels),
                     run_dir / f"fig_supply_vs_outdoor_{backend}.png",
                     dpi=120,
                 )
             )
             written.append(
-                _save(_plot_indoor(series, labels, comfort_band), run_dir / f"fig_indoor_{backend}.png", dpi=110)
+                save_figure(_plot_indoor(series, labels, comfort_band), run_dir / f"fig_indoor_{backend}.png", dpi=110)
             )
     season_backend = _season_backend(results, backends)
     if season_backend is not None:
         written.append(
-            _save(
+            save_figure(
                 _plot_test_seasons(results, policies, season_backend, labels), run_dir / "fig_test_seasons.png", dpi=120
             )
         )
+    written += _frontier_figures(run_dir, results, policies, labels)
     return written

@@ -1,9 +1,15 @@
 """Summarise a sweep: mean and 95 % interval across seeds, per policy (``python summarize.py DIR``).
 
 Reads every ``results.json`` under the sweep folder (one per run, as ``train.py`` writes
-them), groups the runs by (agent, reward, building) and reports, for each policy and
-backend, the mean of each metric over the seeds and the half-width of its 95 % Student-t
-confidence interval (``t_{0.975, n-1} s / sqrt(n)``; 0 with a single seed).
+them), groups the runs by (agent, reward, building, plant, tariff) and reports, for each
+policy and backend:
+
+- the mean of each metric over the seeds and the half-width of its 95 % Student-t
+  confidence interval (``t_{0.975, n-1} s / sqrt(n)``; 0 with a single seed);
+- **paired** statistics over training seeds x test seasons (:func:`crossed_interval`): the
+  per-season difference to the water curve and to the PID of the same run (K for
+  temperatures, % for energy, cost, CO2) and the savings at equal comfort / discomfort, each
+  with a 95 % interval that holds both the training-seed and the test-season variance.
 """
 
 from __future__ import annotations
@@ -18,10 +24,35 @@ from typing import Any
 
 from torchdh.reports.tables import METRIC_COLUMNS, ordered_backends, policy_labels, table_header
 
-__all__ = ["collect_runs", "summarize_runs", "summary_markdown", "summarize_sweep", "t_quantile_975"]
+__all__ = [
+    "PAIRED_COLUMNS",
+    "collect_runs",
+    "crossed_interval",
+    "paired_statistics",
+    "summarize_runs",
+    "summary_markdown",
+    "summarize_sweep",
+    "t_quantile_975",
+    "write_frontier_figures",
+]
 
 #: The metrics summarised, in column order (torchdh.reports.tables.METRIC_COLUMNS).
 METRICS = tuple(METRIC_COLUMNS)
+#: The policies every other one is compared with, season by season.
+PAIRED_REFERENCES = ("water_curve", "pid")
+#: Paired columns: key -> (heading, digits, how a season's value is formed). "diff": policy minus
+#: reference (K); "pct": 100 (policy - reference) / reference; "value": the per-season value itself
+#: (the savings, already read against the curve's frontier).
+PAIRED_COLUMNS = {
+    "saving_equal_comfort_pct": ("saving at equal mean Tin (%)", 2, "value"),
+    "saving_equal_discomfort_pct": ("saving at equal discomfort (%)", 2, "value"),
+    "mean_error": ("d mean Tin (K)", 3, "diff"),
+    "mae": ("d MAE (K)", 3, "diff"),
+    "energy_kwh": ("d heat (%)", 2, "pct"),
+    "final_energy_kwh": ("d final energy (%)", 2, "pct"),
+    "cost": ("d cost (%)", 2, "pct"),
+    "co2_kg": ("d CO2 (%)", 2, "pct"),
+}
 
 
 def t_quantile_975(dof: int) -> float:
@@ -49,20 +80,118 @@ def _group_name(run: Mapping[str, Any]) -> str:
     agent = run.get("agent", {})
     name = agent.get("name", agent.get("action_mode", "agent")) if isinstance(agent, Mapping) else str(agent)
     parts = [str(name), f"reward={run.get('reward', '?')}"]
-    if run.get("building"):
-        parts.append(f"building={run['building']}")
+    for key in ("building", "plant", "tariff"):
+        if run.get(key):
+            parts.append(f"{key}={run[key]}")
     return ", ".join(parts)
 
 
+def crossed_interval(values: Any) -> dict[str, float]:
+    """Mean and 95 % interval of ``values`` [R training seeds, S test seasons] (a crossed design).
+
+    Model ``x_rs = mu + a_r + b_s + e_rs`` (seed effect, season effect, residual). The variance of
+    the grand mean, ``s_a^2 / R + s_b^2 / S + s_e^2 / (R S)``, is estimated without bias by
+    ``(MS_seeds + MS_seasons - MS_residual) / (R S)`` from the two-way ANOVA mean squares, its
+    degrees of freedom by Satterthwaite's rule; the half-width is ``t_{0.975, df} sqrt(var)``.
+    With one seed this is the paired t interval over seasons (the seed variance is then not in
+    it: ``n_seeds`` says so). Seasons with a NaN in any seed (a saving off the frontier) are
+    dropped and counted in ``dropped_seasons``.
+    """
+    import numpy as np
+
+    x = np.asarray(values, dtype=float)
+    if x.ndim != 2:
+        raise ValueError(f"crossed_interval needs [seeds, seasons] values, got shape {x.shape}")
+    keep = ~np.isnan(x).any(axis=0)
+    dropped = int((~keep).sum())
+    x = x[:, keep]
+    n_seeds, n_seasons = x.shape
+    out = {"n_seeds": n_seeds, "n_seasons": n_seasons, "dropped_seasons": dropped}
+    if n_seasons == 0:
+        return {**out, "mean": float("nan"), "ci95": float("nan"), "df": float("nan")}
+    mean = float(x.mean())
+    if n_seeds * n_seasons < 2:
+        return {**out, "mean": mean, "ci95": 0.0, "df": float("nan")}
+    seed_means, season_means = x.mean(axis=1), x.mean(axis=0)
+    terms = []  # (mean square, degrees of freedom)
+    if n_seeds > 1:
+        terms.append((n_seasons * ((seed_means - mean) ** 2).sum() / (n_seeds - 1), n_seeds - 1))
+    if n_seasons > 1:
+        terms.append((n_seeds * ((season_means - mean) ** 2).sum() / (n_seasons - 1), n_seasons - 1))
+    if n_seeds > 1 and n_seasons > 1:
+        resid = x - seed_means[:, None] - season_means[None, :] + mean
+        ms_e, df_e = (resid**2).sum() / ((n_seeds - 1) * (n_seasons - 1)), (n_seeds - 1) * (n_seasons - 1)
+        total = sum(ms for ms, _ in terms) - ms_e
+        total = max(total, ms_e)  # never below the residual's share (a negative variance estimate)
+        denom = sum(ms**2 / df for ms, df in terms) + ms_e**2 / df_e
+    else:  # one seed or one season: the plain t interval over the other
+        total = terms[0][0]
+        denom = terms[0][0] ** 2 / terms[0][1]
+    var = total / (n_seeds * n_seasons)
+    df = total**2 / denom if denom > 0 else float(max(n_seeds, n_seasons) - 1)
+    half = t_quantile_975(max(df, 1.0)) * math.sqrt(var) if var > 0 else 0.0
+    return {**out, "mean": mean, "ci95": float(half), "df": float(df)}
+
+
+def paired_statistics(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """``{policy: {backend: {reference | "frontier": {column: crossed_interval}}}}`` for one group's runs.
+
+    The runs must share their test seasons (``evaluation.seeds``); the per-season values of
+    ``results["per_season"]`` are paired within each run (the reference of the same run).
+    """
+    import numpy as np
+
+    seasons = {tuple(r.get("evaluation", {}).get("seeds") or ()) for r in runs}
+    if len(seasons) != 1:
+        raise ValueError(
+            f"the runs of one group were evaluated on different test seasons {sorted(seasons)}: "
+            "re-evaluate them with the same evaluation.seed and evaluation.num_seasons (resume=true)"
+        )
+    out: dict[str, Any] = {}
+    policies = sorted({p for r in runs for p in r.get("per_season", {})})
+    for policy in policies:
+        backends = sorted({b for r in runs for b in r["per_season"].get(policy, {})})
+        for backend in backends:
+            rows = [r["per_season"].get(policy, {}).get(backend) for r in runs]
+            if any(row is None for row in rows):
+                continue
+            entry: dict[str, Any] = {}
+            frontier = {}
+            for column, (_, _, kind) in PAIRED_COLUMNS.items():
+                if kind == "value" and all(column in row for row in rows):
+                    frontier[column] = crossed_interval([row[column] for row in rows])
+            if frontier:
+                entry["frontier"] = frontier
+            for ref in PAIRED_REFERENCES:
+                if ref == policy:
+                    continue
+                refs = [r["per_season"].get(ref, {}).get(backend) for r in runs]
+                if any(x is None for x in refs):
+                    continue
+                paired = {}
+                for column, (_, _, kind) in PAIRED_COLUMNS.items():
+                    if kind == "value" or not all(column in a and column in b for a, b in zip(rows, refs)):
+                        continue
+                    x = np.asarray([a[column] for a in rows], dtype=float)
+                    y = np.asarray([b[column] for b in refs], dtype=float)
+                    paired[column] = crossed_interval(x - y if kind == "diff" else 100.0 * (x - y) / y)
+                entry[ref] = paired
+            out.setdefault(policy, {})[backend] = entry
+    return out
+
+
 def summarize_runs(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """``{group: {"seeds": [...], "policies": {policy: {backend: {metric: {mean, ci95, n, values}}}}}}``."""
+    """``{group: {"seeds": [...], "policies": {policy: {backend: {metric: {mean, ci95, n, values}}}},
+    "paired": paired_statistics(...), "test_seasons": [...]}}``."""
     values: dict[str, dict[str, dict[str, dict[str, list[float]]]]] = defaultdict(
         lambda: defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
     )
     seeds: dict[str, list[Any]] = defaultdict(list)
+    members: dict[str, list[Mapping[str, Any]]] = defaultdict(list)
     for run in runs:
         group = _group_name(run)
         seeds[group].append(run.get("seed"))
+        members[group].append(run)
         for policy, per in run["policies"].items():
             for backend, row in per.items():
                 for metric in METRICS:
@@ -71,6 +200,9 @@ def summarize_runs(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for group, per_policy in values.items():
         out[group] = {"seeds": seeds[group], "policies": {}}
+        if all("per_season" in r for r in members[group]):
+            out[group]["paired"] = paired_statistics(members[group])
+            out[group]["test_seasons"] = list(members[group][0].get("evaluation", {}).get("seeds") or [])
         for policy, per_backend in per_policy.items():
             for backend, per_metric in per_backend.items():
                 for metric, xs in per_metric.items():
@@ -107,16 +239,78 @@ def summary_markdown(summary: Mapping[str, Any], labels: Mapping[str, str] | Non
                 n = max(s["n"] for s in per[backend].values())
                 lines.append(f"| {labels.get(policy, policy)} | " + " | ".join(cells) + f" | {n} |")
             lines.append("")
+            lines += _paired_markdown(data, backend, labels)
     return "\n".join(lines)
+
+
+def _paired_markdown(data: Mapping[str, Any], backend: str, labels: Mapping[str, str]) -> list[str]:
+    """The paired table of one group and backend: per policy, against the curve's frontier and each reference."""
+    paired = data.get("paired") or {}
+    rows = []
+    for policy, per in paired.items():
+        entry = per.get(backend) or {}
+        for against in ("frontier", *PAIRED_REFERENCES):
+            stats = entry.get(against)
+            if not stats:
+                continue
+            cells = []
+            for column, (_, digits, _) in PAIRED_COLUMNS.items():
+                s = stats.get(column)
+                blank = s is None or math.isnan(s["mean"])
+                cells.append("" if blank else f"{s['mean']:+.{digits}f} +- {s['ci95']:.{digits}f}")
+            n = max((s["n_seeds"] for s in stats.values()), default=0)
+            seasons = max((s["n_seasons"] for s in stats.values()), default=0)
+            vs = "the curve's frontier" if against == "frontier" else labels.get(against, against)
+            rows.append(f"| {labels.get(policy, policy)} | {vs} | " + " | ".join(cells) + f" | {n} x {seasons} |")
+    if not rows:
+        return []
+    heads = [head for head, _, _ in PAIRED_COLUMNS.values()]
+    return [
+        f"Paired, {backend}: mean over training seeds x test seasons, +- 95 % CI with both variances "
+        "(crossed two-way ANOVA, Satterthwaite df)",
+        "",
+        "| | vs | " + " | ".join(heads) + " | seeds x seasons |",
+        "|---|---|" + "---|" * len(heads) + "---|",
+        *rows,
+        "",
+    ]
 
 
 def summarize_sweep(sweep_dir: str | os.PathLike, write: bool = True) -> tuple[dict[str, Any], str]:
     """Summary and its markdown for ``sweep_dir``; writes ``summary.json`` / ``summary.md`` there."""
     from torchdh.utils.io import atomic_write_json, atomic_write_text
 
-    summary = summarize_runs(collect_runs(sweep_dir))
+    runs = collect_runs(sweep_dir)
+    summary = summarize_runs(runs)
     text = summary_markdown(summary)
     if write:
         atomic_write_json(Path(sweep_dir) / "summary.json", summary)
         atomic_write_text(Path(sweep_dir) / "summary.md", text)
+        write_frontier_figures(runs, summary, Path(sweep_dir))
     return summary, text
+
+
+def write_frontier_figures(runs: Sequence[Mapping[str, Any]], summary: Mapping[str, Any], out_dir: Path) -> list[Path]:
+    """``frontier_<k>_<backend>.png`` per group (k in summary order) with a frontier: the curve's frontier of
+    its first run, each policy at its mean over seeds with the seeds' 95 % half-widths as error bars."""
+    from torchdh.reports.figures import plot_frontier, save_figure
+    from torchdh.reports.tables import policy_labels
+
+    labels = policy_labels()
+    written = []
+    for k, (group, data) in enumerate(summary.items()):
+        first = next(r for r in runs if _group_name(r) == group)
+        resource = first.get("headline_metric", "energy_kwh")
+        for backend, frontier in (first.get("frontier") or {}).items():
+            if resource not in frontier:
+                continue
+            points = {}
+            for policy, per in data["policies"].items():
+                row = per.get(backend, {})
+                if "mean_error" in row and resource in row:
+                    x, y = row["mean_error"], row[resource]
+                    points[labels.get(policy, policy)] = (x["mean"], y["mean"], x["ci95"], y["ci95"])
+            title = f"{group}: {backend}, seeds {data['seeds']}"
+            path = out_dir / f"frontier_{k}_{backend}.png"
+            written.append(save_figure(plot_frontier(frontier, points, resource, title), path, dpi=120))
+    return written
