@@ -68,9 +68,19 @@ def calibration_batch():
     return names, generate_seasons(names, seeds)
 
 
-def test_calibration_matches_table_over_50_seeds(calibration_batch) -> None:
-    """Mean To within 0.3 K, std To within 10 %, mean daily max GHI within 5 %, its std within 20 %."""
-    _, weather = calibration_batch
+@pytest.fixture(scope="module")
+def coupled_batch():
+    coupled = OmegaConf.to_container(OmegaConf.load(CONF / "coupled.yaml"))
+    names = [n for n in CITY_NAMES for _ in range(N_CAL_SEEDS)]
+    seeds = [s for _ in CITY_NAMES for s in range(N_CAL_SEEDS)]
+    return names, generate_seasons(names, seeds, anomaly_clearness_corr=coupled["anomaly_clearness_corr"])
+
+
+@pytest.mark.parametrize("batch", ["calibration_batch", "coupled_batch"])
+def test_calibration_matches_table_over_50_seeds(batch, request) -> None:
+    """Mean To within 0.3 K, std To within 10 %, mean daily max GHI within 5 %, its std within 20 %
+    (today's independent weather and weather=coupled)."""
+    _, weather = request.getfixturevalue(batch)
     per_season = season_statistics(weather).reshape(len(CITY_NAMES), N_CAL_SEEDS)
     stats = {k: v.mean(1) for k, v in per_season.items()}
     failures = []
@@ -104,6 +114,36 @@ def test_shapes_dtypes_keys(calibration_batch) -> None:
     assert w["facade_irradiance"].shape == (B, SEASON_HOURS, len(FACADES))
     expected_hours = torch.arange(SEASON_HOURS) % 24
     assert torch.equal(w["hour_of_day"], expected_hours.float().expand(B, -1))
+
+
+def test_the_coupling_and_the_persistence_are_the_configured_ones() -> None:
+    """Over 2,000 seasons x 84 days: the latent anomaly-clearness correlation within 0.02 of the
+    configured value, each lag-1 autocorrelation within 0.02 of its AR coefficient, and the Beta
+    clearness keeps the copula's rank correlation (Spearman = 6/pi asin(corr / 2))."""
+    from scipy import stats
+
+    from torchdh.weather.synthetic import _daily_latents, _season_keys, _simulate, calibrate
+
+    corr = -0.5
+    cfg = SyntheticWeatherConfig.with_options(anomaly_clearness_corr=corr)
+    keys = _season_keys(["Beijing"] * 2000, list(range(2000)))
+    anomaly, latent = _daily_latents(keys, 84, cfg)
+    assert np.corrcoef(anomaly.ravel(), latent.ravel())[0, 1] == pytest.approx(corr, abs=0.02)
+    for series, phi in ((anomaly, cfg.anomaly_ar), (latent, cfg.clearness_ar)):
+        lag1 = (series[:, 1:] * series[:, :-1]).mean() / (series**2).mean()
+        assert lag1 == pytest.approx(phi, abs=0.02)
+    # the generated daily clearness (the value each day's hours carry) against the same anomaly
+    out = _simulate(["Beijing"] * 200, keys[:200], cfg, calibrate(cfg))
+    daily_clearness = out["clearness"][:, 12::24][:, :80]  # noon of days 0..79 = latent entries 1..80
+    rho = stats.spearmanr(anomaly[:200, 1:81].ravel(), daily_clearness.ravel())[0]
+    assert rho == pytest.approx(6 / np.pi * np.arcsin(corr / 2), abs=0.03)
+    # today's default stays independent, bit for bit the streams it always drew
+    independent, latent0 = _daily_latents(keys[:10], 84, SyntheticWeatherConfig.default())
+    from torchdh.weather.synthetic import _STREAM_CLEAR, _ar1, _standard_normals
+
+    assert np.array_equal(latent0, _ar1(_standard_normals(keys[:10], _STREAM_CLEAR, 84), 0.4))
+    with pytest.raises(ValueError, match="out of reach"):
+        SyntheticWeatherConfig.with_options(anomaly_clearness_corr=-0.99)
 
 
 # -------------------------------------------------------------------- seeding / batching

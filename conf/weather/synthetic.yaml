@@ -12,6 +12,8 @@ diurnal_base: 1.5       # K, diurnal half-range on an overcast day (before scale
 diurnal_clear: 4.5      # K per unit clear-sky index added to the diurnal half-range
 coldest_day: 20.0       # day of year of the annual temperature minimum
 clearness_ar: 0.4       # day-to-day autocorrelation of the clearness copula
+anomaly_clearness_corr: 0.0   # correlation of the daily anomaly and clearness processes; 0 = independent (Table 1's
+                        # weather). weather=coupled: -0.5, cold spells under clear skies (conf/weather/coupled.yaml)
 clearness_max: 1.15     # upper bound of the daily clear-sky index (GHI / Ineichen clear sky)
 albedo: 0.2             # ground reflectance seen by the vertical facades
 calibration_seeds: 256  # Monte Carlo seasons per city for the (cached) calibration

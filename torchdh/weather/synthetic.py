@@ -4,7 +4,9 @@ Model (per season; all seasons of a batch in one vectorised pass, cities may dif
 
 * Daily clearness ``k_d`` (the clear-sky index, GHI / clear-sky GHI): a Beta marginal on
   ``[0, clearness_max]`` through a Gaussian copula whose latent variable is a stationary
-  AR(1) over days (``clearness_ar``). ``clearness_max > 1`` lets the clearest days exceed
+  AR(1) over days (``clearness_ar``), correlated with the daily temperature anomaly
+  (``anomaly_clearness_corr``: the stationary correlation of the two latent daily
+  processes; negative couples cold spells with clear skies). ``clearness_max > 1`` lets the clearest days exceed
   pvlib's Ineichen clear sky, whose climatological Linke turbidity is a monthly average.
 * Hourly GHI = ``k_d`` x Ineichen clear-sky GHI at mid-hour (zero when the sun is down),
   split into DNI / DHI with pvlib's Erbs model, transposed onto the E, S, W, N facades with
@@ -98,6 +100,9 @@ class SyntheticWeatherConfig:
         diurnal_clear: added diurnal half-range per unit clearness, before scaling, K.
         coldest_day: day of year of the annual temperature minimum (northern China: ~Jan 20).
         clearness_ar: day-to-day autocorrelation of the clearness copula.
+        anomaly_clearness_corr: stationary correlation of the daily anomaly and the clearness
+            copula's latent process, in (-1, 1) and reachable with the two AR coefficients
+            (``|corr| <= sqrt((1 - a^2)(1 - b^2)) / (1 - a b)``); 0: independent.
         clearness_max: upper bound of the daily clear-sky index.
         albedo: ground reflectance for the facades' ground-reflected irradiance.
         calibration_seeds: Monte Carlo seasons per city used to calibrate.
@@ -112,6 +117,7 @@ class SyntheticWeatherConfig:
     diurnal_clear: float
     coldest_day: float
     clearness_ar: float
+    anomaly_clearness_corr: float
     clearness_max: float
     albedo: float
     calibration_seeds: int
@@ -123,6 +129,12 @@ class SyntheticWeatherConfig:
         for name in ("anomaly_ar", "clearness_ar"):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ValueError(f"{name} must be in [0, 1), got {getattr(self, name)}")
+        reach = innovation_reach(self.anomaly_ar, self.clearness_ar)
+        if not abs(self.anomaly_clearness_corr) <= reach:
+            raise ValueError(
+                f"anomaly_clearness_corr={self.anomaly_clearness_corr} is out of reach with anomaly_ar="
+                f"{self.anomaly_ar} and clearness_ar={self.clearness_ar}: |corr| <= {reach:.3f}"
+            )
         if self.clearness_max <= 0 or self.anomaly_std < 0 or self.calibration_seeds < 8:
             raise ValueError(f"invalid synthetic weather config: {self}")
 
@@ -212,6 +224,28 @@ def _standard_normals(keys: np.ndarray, stream: int, n: int) -> np.ndarray:
     return special.ndtri(u)
 
 
+def innovation_reach(anomaly_ar: float, clearness_ar: float) -> float:
+    """The largest stationary correlation two unit AR(1) processes reach with fully correlated innovations."""
+    return math.sqrt((1.0 - anomaly_ar**2) * (1.0 - clearness_ar**2)) / (1.0 - anomaly_ar * clearness_ar)
+
+
+def _daily_latents(keys: np.ndarray, n_days: int, cfg: SyntheticWeatherConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The daily anomaly and the clearness copula's latent process [B, n_days], correlated as configured.
+
+    The clearness innovations are ``r e_T + sqrt(1 - r^2) e_k`` (``e_T`` the anomaly's), still
+    i.i.d. N(0, 1), so each process keeps its own marginal and persistence; ``r`` is set so the
+    stationary correlation is ``anomaly_clearness_corr`` (the first day is drawn with that
+    correlation directly). ``r = 0`` gives exactly the independent streams.
+    """
+    temp_eps = _standard_normals(keys, _STREAM_TEMP, n_days)
+    clear_eps = _standard_normals(keys, _STREAM_CLEAR, n_days)
+    corr = float(cfg.anomaly_clearness_corr)
+    r = corr / innovation_reach(cfg.anomaly_ar, cfg.clearness_ar)
+    mixed = r * temp_eps + math.sqrt(1.0 - r * r) * clear_eps
+    mixed[:, 0] = corr * temp_eps[:, 0] + math.sqrt(1.0 - corr * corr) * clear_eps[:, 0]
+    return _ar1(temp_eps, cfg.anomaly_ar), _ar1(mixed, cfg.clearness_ar)
+
+
 def _ar1(eps: np.ndarray, phi: float) -> np.ndarray:
     """Stationary unit-variance AR(1) along the last axis (loop over days, not seasons)."""
     out = np.empty_like(eps)
@@ -228,16 +262,9 @@ def _beta_from_moments(mean: np.ndarray, std: np.ndarray, upper: float) -> tuple
     return m * nu, (1.0 - m) * nu
 
 
-def _daily_clearness(
-    keys: np.ndarray, n_days: int, a: np.ndarray, b: np.ndarray, cfg: SyntheticWeatherConfig
-) -> np.ndarray:
-    """Daily clear-sky index [B, n_days] (Beta marginal, AR(1) Gaussian copula)."""
-    z = _ar1(_standard_normals(keys, _STREAM_CLEAR, n_days), cfg.clearness_ar)
-    return cfg.clearness_max * special.betaincinv(a[:, None], b[:, None], special.ndtr(z))
-
-
-def _daily_anomaly(keys: np.ndarray, n_days: int, cfg: SyntheticWeatherConfig) -> np.ndarray:
-    return _ar1(_standard_normals(keys, _STREAM_TEMP, n_days), cfg.anomaly_ar)
+def _daily_clearness(latent: np.ndarray, a: np.ndarray, b: np.ndarray, cfg: SyntheticWeatherConfig) -> np.ndarray:
+    """Daily clear-sky index [B, n_days] (Beta marginal through the Gaussian copula of ``latent``)."""
+    return cfg.clearness_max * special.betaincinv(a[:, None], b[:, None], special.ndtr(latent))
 
 
 # ----------------------------------------------------------------------- deterministic shapes
@@ -325,9 +352,10 @@ def _calibrate(cfg: SyntheticWeatherConfig) -> dict[str, CityParams]:
     k_std = np.sqrt(np.clip(target_std**2 - k_mean**2 * var_cs, 1e-4, None) / (cs_daily_max**2).mean(1))
     k_std = np.minimum(np.maximum(k_std, 0.01), max_std(k_mean_hi))
     flat_keys = keys.reshape(-1)
+    _, latent = _daily_latents(flat_keys, n_days, cfg)
     for _ in range(10):  # fixed point on common random numbers; converges in a few steps
         a, b = _beta_from_moments(k_mean, k_std, cfg.clearness_max)
-        kc = _daily_clearness(flat_keys, n_days, np.repeat(a, n_seeds), np.repeat(b, n_seeds), cfg)
+        kc = _daily_clearness(latent, np.repeat(a, n_seeds), np.repeat(b, n_seeds), cfg)
         kc = kc.reshape(len(names), n_seeds, n_days)[:, :, 1 : n_full + 1]
         ratio = target_std / _daily_max_stats(kc * cs_daily_max[:, None, :])[1].mean(1)
         new_std = np.minimum(k_std * ratio, max_std(k_mean_hi))
@@ -385,8 +413,8 @@ def _simulate(
 
     beta_a = per_city(lambda n: params[n].beta_a)
     beta_b = per_city(lambda n: params[n].beta_b)
-    kc = _daily_clearness(keys, n_days, beta_a, beta_b, cfg)  # [B, n_days], entry j = day j-1
-    anomaly = _daily_anomaly(keys, n_days, cfg)
+    anomaly, latent = _daily_latents(keys, n_days, cfg)
+    kc = _daily_clearness(latent, beta_a, beta_b, cfg)  # [B, n_days], entry j = day j-1
     lo, hi, w = _noon_interpolation(T)
     anom_h = (1.0 - w) * anomaly[:, lo] + w * anomaly[:, hi]
     kc_h = (1.0 - w) * kc[:, lo] + w * kc[:, hi]
