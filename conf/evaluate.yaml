@@ -14,6 +14,7 @@ defaults:
   - baseline@baselines.water_curve: water_curve
   - baseline@baselines.pid: pid
   - optional evaluation.weather: null  # the test seasons' weather when not the fit weather: synthetic | epw
+  - optional randomize: null  # domain randomisation of the training pool's weather: weather
   - _self_
 
 backend: physics            # physics | surrogate | both

@@ -335,3 +335,20 @@ def test_reset_output_carries_no_warmup_entry(cfg):
     assert env.base_env.warmup_history == 24
     assert "warmup" not in env.reset().keys()
     assert make_env(cfg, backend="physics", batch_size=1, history=False).base_env.warmup_history == 0
+
+
+def test_randomize_weather_changes_the_training_pool_only():
+    from torchdh.envs.factory import make_weather_pool
+
+    plain, randomised = config(), config("randomize=weather")
+    train_pool = {"cities": None, "seeds": None}
+    envs = [make_env(c, backend="physics", action_mode="absolute", batch_size=7, sampling="cycle", **train_pool)
+            for c in (plain, randomised)]  # fmt: skip
+    temps = [e.base_env.weather_pool["outdoor_temp"] for e in envs]
+    assert temps[0].shape == temps[1].shape and not torch.equal(temps[0], temps[1])
+    # explicit seasons (the evaluation's, the baseline fits') are the calibrated generator's
+    test = [make_env(c, backend="physics", action_mode="absolute", batch_size=1, cities="test", seeds=[2_000_000_000])
+            for c in (plain, randomised)]  # fmt: skip
+    assert torch.equal(test[0].base_env.weather_pool["outdoor_temp"], test[1].base_env.weather_pool["outdoor_temp"])
+    with pytest.raises(ValueError, match="randomize.temp_scale must be > 0"):
+        make_weather_pool(plain, ["Harbin"], [0], {"temp_scale": [0.0, 1.0]})

@@ -469,3 +469,43 @@ def test_load_weather_epw(epw_file, tmp_path) -> None:
     cfg.files = {"Beijing": str(tmp_path / "gone.epw")}
     with pytest.raises(FileNotFoundError, match="gone.epw"):
         load_weather(cfg, ["Beijing"], [0])
+
+
+def test_domain_randomisation_draws_each_seasons_parameters_in_range() -> None:
+    from torchdh.weather.synthetic import RANDOMIZABLE, _season_keys, season_parameters
+
+    ranges = OmegaConf.to_container(OmegaConf.load(CONF.parent / "randomize" / "weather.yaml"))
+    assert set(ranges) == set(RANDOMIZABLE)
+    cfg = SyntheticWeatherConfig.default()
+    keys = _season_keys(["Harbin"] * 500, list(range(500)))
+    drawn = season_parameters(keys, cfg, ranges)
+    for name, (low, high) in ranges.items():
+        assert drawn[name].min() >= low and drawn[name].max() <= high, name
+        assert drawn[name].std() > 0.2 * (high - low), name  # spread over the range (uniform: 0.29)
+    # a season's draw is its own, whatever the batch
+    assert season_parameters(keys[3:4], cfg, ranges)["temp_shift"][0] == drawn["temp_shift"][3]
+    calm = season_parameters(keys, cfg, None)
+    assert (calm["anomaly_ar"] == cfg.anomaly_ar).all() and (calm["temp_shift"] == 0).all()
+    # the seasons' means move by their shift, their spreads by their factor (same streams otherwise)
+    n_hours = 24 * 30
+    plain = generate_seasons(["Harbin"] * 40, list(range(40)), n_hours=n_hours)["outdoor_temp"].double()
+    shifted = ["temp_shift", "temp_scale"]
+    only = {k: ranges[k] for k in shifted}
+    from torchdh.weather.synthetic import _generate
+
+    moved = _generate(["Harbin"] * 40, list(range(40)), cfg.with_options(n_hours=n_hours), only)["outdoor_temp"]
+    d = season_parameters(keys[:40], cfg, only)
+    torch.testing.assert_close(
+        moved.double().mean(1), plain.mean(1) + torch.from_numpy(d["temp_shift"]), atol=1e-3, rtol=0
+    )
+    torch.testing.assert_close(
+        moved.double().std(1), plain.std(1) * torch.from_numpy(d["temp_scale"]), atol=1e-3, rtol=1e-4
+    )
+    with pytest.raises(ValueError, match="unknown parameter"):
+        season_parameters(keys, cfg, {"humidity": [0, 1]})
+    with pytest.raises(ValueError, match="low <= high"):
+        season_parameters(keys, cfg, {"temp_shift": [1.0, -1.0]})
+    with pytest.raises(ValueError, match="out of reach"):
+        season_parameters(keys, cfg, {"anomaly_ar": [0.95, 0.99], "anomaly_clearness_corr": [-0.9, -0.8]})
+    with pytest.raises(ValueError, match="needs weather=synthetic"):
+        load_weather({"kind": "epw", "files": {}}, ["Harbin"], [0], randomize=ranges)

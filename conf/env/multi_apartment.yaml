@@ -21,6 +21,7 @@ seasons:
   seed_start: 1000000000
   seeds_per_city: 8
   sampling: random          # random: a pool season drawn per reset | cycle: row b runs season b % N
+  randomize: null           # domain randomisation of this pool's synthetic weather: randomize=weather (conf/randomize/)
 history:
   hours: 24                 # the state holds the present and the past 24 hours (paper)
   keys: [outdoor_temp_scaled, supply_temp_scaled, hour_sin, hour_cos, indoor_temp_scaled]

@@ -124,15 +124,19 @@ def resolve_cities(cities: str | Sequence[str]) -> list[str]:
     return names
 
 
-def make_weather_pool(cfg: Any, cities: Sequence[str], seeds: Sequence[int]) -> TensorDictBase:
-    """Seasons ``(cities[i], seeds[i])`` from the ``weather`` config group, TensorDict [N, T] (cached)."""
+def make_weather_pool(
+    cfg: Any, cities: Sequence[str], seeds: Sequence[int], randomize: Mapping[str, Any] | None = None
+) -> TensorDictBase:
+    """Seasons ``(cities[i], seeds[i])`` from the ``weather`` config group, TensorDict [N, T] (cached);
+    ``randomize``: per-season generator parameter ranges (domain randomisation, synthetic weather)."""
     from torchdh.weather import load_weather
 
     if len(cities) != len(seeds):
         raise ValueError(f"need one seed per city, got {len(cities)} cities and {len(seeds)} seeds")
-    key = config_hash(cfg.weather, list(cities), [int(s) for s in seeds])
+    randomize = to_plain(randomize) if randomize else None
+    key = config_hash(cfg.weather, list(cities), [int(s) for s in seeds], randomize)
     if key not in _WEATHER_CACHE:
-        _WEATHER_CACHE[key] = load_weather(cfg.weather, list(cities), [int(s) for s in seeds])
+        _WEATHER_CACHE[key] = load_weather(cfg.weather, list(cities), [int(s) for s in seeds], randomize=randomize)
     return _WEATHER_CACHE[key]
 
 
@@ -250,7 +254,8 @@ def make_env(
             (no action transform; baselines write ``supply_temp_setpoint``). Default: the
             composed agent's ``agent.action_mode``, ``absolute`` without an agent.
         batch_size: B (default ``env.batch_size``).
-        cities, seeds: the weather pool, default ``env.seasons`` (``cities`` may be
+        cities, seeds: the weather pool, default ``env.seasons`` (with its ``randomize``
+            ranges, the training pool's domain randomisation; ``cities`` may be
             ``"train"``, ``"test"``, a name or a list). With seeds of the same length as the
             city list, season i is ``(cities[i], seeds[i])``; otherwise every city gets every seed.
         sampling: ``random`` | ``cycle`` (default ``env.seasons.sampling``).
@@ -267,7 +272,10 @@ def make_env(
     batch = int(batch_size if batch_size is not None else env_cfg["batch_size"])
     seasons_cfg = env_cfg["seasons"]
     names, season_seeds = _season_list(seasons_cfg, cities, seeds)
-    pool = make_weather_pool(cfg, names, season_seeds)
+    # domain randomisation is a property of the training pool (env.seasons): explicit seasons
+    # (evaluation, baseline fits) get the calibrated generator
+    randomize = seasons_cfg.get("randomize") if cities is None and seeds is None else None
+    pool = make_weather_pool(cfg, names, season_seeds, randomize)
     if baseline_curve is None:
         baseline_curve = resolve_baseline_curve(cfg, artifacts)
     low, high = supply_temp_bounds(env_cfg)

@@ -27,13 +27,20 @@ __all__ = ["load_weather", "season_start_time"]
 _EPW_KEYS = {"kind", "start", "n_hours", "year", "files", "albedo"}
 
 
-def load_weather(weather_cfg: Mapping[str, Any], cities: Sequence[str], seeds: Sequence[int]) -> TensorDict:
+def load_weather(
+    weather_cfg: Mapping[str, Any],
+    cities: Sequence[str],
+    seeds: Sequence[int],
+    randomize: Mapping[str, Sequence[float]] | None = None,
+) -> TensorDict:
     """Weather TensorDict [B, T] for ``cities[b]`` (and ``seeds[b]``, synthetic only).
 
     Args:
         weather_cfg: the ``cfg.weather`` node (``kind: synthetic`` or ``kind: epw``).
         cities: one registry city name per season.
         seeds: one integer per season (ignored by ``kind: epw``, but must match in length).
+        randomize: synthetic only, per-season parameter ranges (domain randomisation,
+            :func:`torchdh.weather.synthetic.season_parameters`).
     """
     cfg = to_plain(weather_cfg)
     if not isinstance(cfg, Mapping) or "kind" not in cfg:
@@ -44,7 +51,9 @@ def load_weather(weather_cfg: Mapping[str, Any], cities: Sequence[str], seeds: S
         raise ValueError(f"need one seed per season: got {len(names)} cities and {len(seeds)} seeds")
     kind = cfg["kind"]
     if kind == "synthetic":
-        return _generate(names, seeds, SyntheticWeatherConfig.from_mapping(cfg))
+        return _generate(names, seeds, SyntheticWeatherConfig.from_mapping(cfg), randomize=to_plain(randomize))
+    if randomize:
+        raise ValueError(f"domain randomisation (env.seasons.randomize) needs weather=synthetic, not {kind!r}")
     if kind == "epw":
         return _load_epw(cfg, names)
     raise ValueError(f"unknown weather kind {kind!r}; choose 'synthetic' or 'epw' (conf/weather/)")

@@ -30,6 +30,12 @@ first use and cached per configuration (:func:`calibrate`). Seasons shorter than
 paper's 2002 hours are calibrated on the 2002-hour season from the same start, so a short
 season is exactly the prefix of the long one with the same seed.
 
+Domain randomisation (``randomize``: parameter -> ``[low, high]``, :data:`RANDOMIZABLE`): each
+season draws its own ``temp_shift`` (K added to the city's mean), ``temp_scale`` (factor on its
+spread), ``clearness_scale`` (factor on the daily clear-sky index, capped at ``clearness_max``),
+``anomaly_ar``, ``clearness_ar`` and ``anomaly_clearness_corr``, uniform in the ranges, from
+its own random stream; the calibration stays that of the configured generator.
+
 Randomness: counter-based (splitmix64 of (city, seed, stream, day)), so season ``b`` is a
 pure function of ``(cities[b], seeds[b], config)`` whatever else is in the batch, and two
 cities given the same seed get independent weather.
@@ -72,6 +78,8 @@ __all__ = [
     "generate_seasons",
     "calibrate",
     "season_statistics",
+    "season_parameters",
+    "RANDOMIZABLE",
     "WEATHER_KEYS",
 ]
 
@@ -196,7 +204,16 @@ class CityParams:
 # --------------------------------------------------------------------------- random streams
 _MASK64 = (1 << 64) - 1
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_STREAM_TEMP, _STREAM_CLEAR = 1, 2
+_STREAM_TEMP, _STREAM_CLEAR, _STREAM_RANDOMIZE = 1, 2, 3
+#: The parameters domain randomisation draws per season, and their value without it (None: the config's).
+RANDOMIZABLE = {
+    "temp_shift": 0.0,
+    "temp_scale": 1.0,
+    "clearness_scale": 1.0,
+    "anomaly_ar": None,
+    "clearness_ar": None,
+    "anomaly_clearness_corr": None,
+}
 _CALIBRATION_SEED0 = 1 << 62  # calibration seasons use seeds far from any user's
 
 
@@ -224,12 +241,52 @@ def _standard_normals(keys: np.ndarray, stream: int, n: int) -> np.ndarray:
     return special.ndtri(u)
 
 
-def innovation_reach(anomaly_ar: float, clearness_ar: float) -> float:
+def innovation_reach(anomaly_ar: Any, clearness_ar: Any) -> Any:
     """The largest stationary correlation two unit AR(1) processes reach with fully correlated innovations."""
-    return math.sqrt((1.0 - anomaly_ar**2) * (1.0 - clearness_ar**2)) / (1.0 - anomaly_ar * clearness_ar)
+    return np.sqrt((1.0 - np.square(anomaly_ar)) * (1.0 - np.square(clearness_ar))) / (1.0 - anomaly_ar * clearness_ar)
 
 
-def _daily_latents(keys: np.ndarray, n_days: int, cfg: SyntheticWeatherConfig) -> tuple[np.ndarray, np.ndarray]:
+def season_parameters(
+    keys: np.ndarray, cfg: SyntheticWeatherConfig, randomize: Mapping[str, Sequence[float]] | None = None
+) -> dict[str, np.ndarray]:
+    """Each season's generator parameters [B] (:data:`RANDOMIZABLE`): the config's, or drawn in ``randomize``'s ranges.
+
+    Raises ``ValueError`` naming the parameter for an unknown name, a range that is not
+    ``[low, high]`` with ``low <= high``, an AR coefficient outside [0, 1), a scale <= 0, or a
+    correlation range out of reach of the AR ranges.
+    """
+    randomize = dict(randomize or {})
+    unknown = sorted(set(randomize) - set(RANDOMIZABLE))
+    if unknown:
+        raise ValueError(f"randomize: unknown parameter(s) {unknown}; choose among {sorted(RANDOMIZABLE)}")
+    out: dict[str, np.ndarray] = {}
+    for index, (name, fixed) in enumerate(RANDOMIZABLE.items()):
+        value = getattr(cfg, name) if fixed is None else fixed
+        if name not in randomize:
+            out[name] = np.full(len(keys), float(value))
+            continue
+        bounds = [float(v) for v in randomize[name]]
+        if len(bounds) != 2 or not bounds[0] <= bounds[1]:
+            raise ValueError(f"randomize.{name} must be [low, high] with low <= high, got {randomize[name]}")
+        low, high = bounds
+        if name.endswith("_ar") and not (0.0 <= low and high < 1.0):
+            raise ValueError(f"randomize.{name} must lie in [0, 1), got {bounds}")
+        if name.endswith("_scale") and low <= 0:
+            raise ValueError(f"randomize.{name} must be > 0, got {bounds}")
+        uniform = special.ndtr(_standard_normals(keys, _STREAM_RANDOMIZE, len(RANDOMIZABLE))[:, index])
+        out[name] = low + (high - low) * uniform
+    reach = innovation_reach(out["anomaly_ar"], out["clearness_ar"])
+    if bool((np.abs(out["anomaly_clearness_corr"]) > reach).any()):
+        raise ValueError(
+            "randomize: some seasons' anomaly_clearness_corr is out of reach of their AR coefficients "
+            f"(|corr| <= sqrt((1 - a^2)(1 - b^2)) / (1 - a b), down to {reach.min():.3f} here): narrow the ranges"
+        )
+    return out
+
+
+def _daily_latents(
+    keys: np.ndarray, n_days: int, cfg: SyntheticWeatherConfig, params: Mapping[str, np.ndarray] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """The daily anomaly and the clearness copula's latent process [B, n_days], correlated as configured.
 
     The clearness innovations are ``r e_T + sqrt(1 - r^2) e_k`` (``e_T`` the anomaly's), still
@@ -239,18 +296,26 @@ def _daily_latents(keys: np.ndarray, n_days: int, cfg: SyntheticWeatherConfig) -
     """
     temp_eps = _standard_normals(keys, _STREAM_TEMP, n_days)
     clear_eps = _standard_normals(keys, _STREAM_CLEAR, n_days)
-    corr = float(cfg.anomaly_clearness_corr)
-    r = corr / innovation_reach(cfg.anomaly_ar, cfg.clearness_ar)
-    mixed = r * temp_eps + math.sqrt(1.0 - r * r) * clear_eps
-    mixed[:, 0] = corr * temp_eps[:, 0] + math.sqrt(1.0 - corr * corr) * clear_eps[:, 0]
-    return _ar1(temp_eps, cfg.anomaly_ar), _ar1(mixed, cfg.clearness_ar)
+    if params is None:
+        anomaly_ar, clearness_ar, corr = cfg.anomaly_ar, cfg.clearness_ar, float(cfg.anomaly_clearness_corr)
+    else:
+        anomaly_ar, clearness_ar = params["anomaly_ar"][:, None], params["clearness_ar"][:, None]
+        corr = params["anomaly_clearness_corr"][:, None]
+    r = corr / innovation_reach(anomaly_ar, clearness_ar)
+    mixed = r * temp_eps + np.sqrt(1.0 - r * r) * clear_eps
+    first = corr * temp_eps[:, :1] + np.sqrt(1.0 - np.square(corr)) * clear_eps[:, :1]
+    mixed[:, :1] = first
+    return _ar1(temp_eps, anomaly_ar), _ar1(mixed, clearness_ar)
 
 
-def _ar1(eps: np.ndarray, phi: float) -> np.ndarray:
-    """Stationary unit-variance AR(1) along the last axis (loop over days, not seasons)."""
+def _ar1(eps: np.ndarray, phi: Any) -> np.ndarray:
+    """Stationary unit-variance AR(1) along the last axis (loop over days, not seasons); ``phi`` a
+    float or one coefficient per row ([B, 1])."""
     out = np.empty_like(eps)
     out[..., 0] = eps[..., 0]
-    innov = math.sqrt(1.0 - phi * phi)
+    phi = np.asarray(phi, dtype=np.float64)
+    phi = phi[..., 0] if phi.ndim else phi
+    innov = np.sqrt(1.0 - phi * phi)
     for j in range(1, eps.shape[-1]):
         out[..., j] = phi * out[..., j - 1] + innov * eps[..., j]
     return out
@@ -394,8 +459,11 @@ def _simulate(
     params: Mapping[str, CityParams],
     *,
     temperature_only: bool = False,
+    randomize: Mapping[str, Sequence[float]] | None = None,
 ) -> dict[str, np.ndarray]:
     """Core batched generator on numpy float64: every array is [B, T] (facades [B, T, 4]).
+
+    ``randomize``: per-season parameter ranges (:func:`season_parameters`), None: the config's.
 
     Loops run over days and distinct cities only; per-season values are gathered from
     per-city arrays by the season's city index.
@@ -413,8 +481,11 @@ def _simulate(
 
     beta_a = per_city(lambda n: params[n].beta_a)
     beta_b = per_city(lambda n: params[n].beta_b)
-    anomaly, latent = _daily_latents(keys, n_days, cfg)
+    drawn = season_parameters(keys, cfg, randomize) if randomize else None
+    anomaly, latent = _daily_latents(keys, n_days, cfg, drawn)
     kc = _daily_clearness(latent, beta_a, beta_b, cfg)  # [B, n_days], entry j = day j-1
+    if drawn is not None:
+        kc = np.minimum(kc * drawn["clearness_scale"][:, None], cfg.clearness_max)
     lo, hi, w = _noon_interpolation(T)
     anom_h = (1.0 - w) * anomaly[:, lo] + w * anomaly[:, hi]
     kc_h = (1.0 - w) * kc[:, lo] + w * kc[:, hi]
@@ -423,7 +494,11 @@ def _simulate(
         + cfg.anomaly_std * anom_h
         + (cfg.diurnal_base + cfg.diurnal_clear * kc_h) * per_hour([_diurnal_shape(g.solar_hour_of_day) for g in geos])
     )
-    temp = per_city(lambda n: params[n].temp_offset)[:, None] + per_city(lambda n: params[n].temp_scale)[:, None] * x
+    offset, scale = per_city(lambda n: params[n].temp_offset), per_city(lambda n: params[n].temp_scale)
+    if drawn is not None:  # the city's mean moves by the shift, its spread about the mean by the factor
+        offset = offset + drawn["temp_shift"] + (1.0 - drawn["temp_scale"]) * scale * x.mean(axis=1)
+        scale = scale * drawn["temp_scale"]
+    temp = offset[:, None] + scale[:, None] * x
     out = {"outdoor_temp": temp}
     if temperature_only:
         return out
@@ -489,9 +564,14 @@ def _check_batch(cities: Sequence[str], seeds: Sequence[int]) -> tuple[tuple[str
     return names, seed_list
 
 
-def _generate(cities: Sequence[str], seeds: Sequence[int], cfg: SyntheticWeatherConfig) -> TensorDict:
+def _generate(
+    cities: Sequence[str],
+    seeds: Sequence[int],
+    cfg: SyntheticWeatherConfig,
+    randomize: Mapping[str, Sequence[float]] | None = None,
+) -> TensorDict:
     names, seed_list = _check_batch(cities, seeds)
-    arrays = _simulate(names, _season_keys(names, seed_list), cfg, calibrate(cfg))
+    arrays = _simulate(names, _season_keys(names, seed_list), cfg, calibrate(cfg), randomize=randomize)
     return _to_tensordict(arrays)
 
 
