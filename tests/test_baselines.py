@@ -227,6 +227,11 @@ def test_a_cost_reward_keys_its_fits_on_plant_and_tariff():
     flat = compose_config([*SHORT, *cost, "plant=heat_pump", "tariff=flat"])
     paths = {str(baseline_cache_path(c, "water_curve", NONE)) for c in (heat_pump, boiler, flat)}
     assert len(paths) == 3
+    # a season that ends by rule is fitted on its heated hours
+    ends = compose_config([*SHORT, "env.heating_end.rule=outdoor"])
+    assert baseline_cache_path(ends, "water_curve", NONE) != baseline_cache_path(
+        compose_config(SHORT), "water_curve", NONE
+    )
     # a comfort-only reward is priced by nothing: the plant does not change its fit
     assert baseline_cache_path(compose_config([*SHORT, "plant=heat_pump"]), "water_curve", NONE) == baseline_cache_path(
         compose_config([*SHORT, "plant=gas_boiler"]), "water_curve", NONE

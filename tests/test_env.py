@@ -352,3 +352,71 @@ def test_randomize_weather_changes_the_training_pool_only():
     assert torch.equal(test[0].base_env.weather_pool["outdoor_temp"], test[1].base_env.weather_pool["outdoor_temp"])
     with pytest.raises(ValueError, match="randomize.temp_scale must be > 0"):
         make_weather_pool(plain, ["Harbin"], [0], {"temp_scale": [0.0, 1.0]})
+
+
+def test_heating_end_rule_finds_the_first_warm_run_after_the_warm_up():
+    from tensordict import TensorDict
+
+    from torchdh.envs import heating_end_hours
+
+    days = 12
+    daily = torch.tensor(
+        [
+            [9, 9, 0, 0, 0, 0, 6, 6, 6, 0, 0, 0],  # warm during the warm-up (days 0-1), then days 6-8
+            [0] * days,  # never warm: heated all season
+            [0, 0, 0, 6, 6, 0, 6, 6, 6, 6, 0, 0],  # a 2-day spell, then days 6-8
+        ],
+        dtype=torch.float32,
+    )
+    pool = TensorDict(
+        outdoor_temp=daily.repeat_interleave(24, dim=1),
+        hour_of_day=(torch.arange(days * 24) % 24).float().expand(3, -1),
+        batch_size=[3, days * 24],
+    )
+    ends = heating_end_hours(pool, warmup_hours=30, threshold=5.0, days=3)
+    assert ends.tolist() == [24 * 9, days * 24, 24 * 9]
+    with pytest.raises(ValueError, match="start at midnight"):
+        heating_end_hours(pool[:, 1:], 30, 5.0, 3)
+
+
+def test_after_the_heating_end_no_reward_and_no_metric_counts_the_hours():
+    from torchdh import metrics
+    from torchdh.plant import Plant, make_tariff
+    from torchdh.plant.accounting import season_bills
+    from torchdh.utils.io import to_plain
+    from torchdh.weather import season_start_time
+
+    # a low threshold so that, in these short seasons, some of Yuncheng's end inside the controlled hours
+    over = ["env.heating_end.rule=outdoor", "env.heating_end.threshold=-3", "env.heating_end.days=2", "plant=heat_pump"]
+    cfg = config(*over)
+    seeds = list(range(2_000_000_000, 2_000_000_008))
+    env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=8, cities="test", seeds=seeds,
+                   sampling="cycle")  # fmt: skip
+    ends = env.base_env.heating_end_hours
+    heated_steps = (ends - WARMUP).clamp(max=CONTROL)
+    assert 0 < int(heated_steps.min()) < CONTROL  # some seasons end inside the window
+    policy = WaterCurvePolicy(*CURVE, 20.0, 50.0)
+    with torch.no_grad():
+        rollout = env.rollout(CONTROL, policy, break_when_any_done=False)
+    heated = rollout["next", "heated"].squeeze(-1)
+    assert heated.sum(-1).tolist() == heated_steps.tolist()
+    assert bool((rollout["next", "reward"][~heated] == 0).all()) and bool((rollout["next", "reward"][heated] < 0).all())
+    start = season_start_time(cfg.weather) + __import__("datetime").timedelta(hours=WARMUP)
+    plant, tariff = Plant.from_config(to_plain(cfg.plant)), make_tariff(to_plain(cfg.tariff))
+    bills = season_bills(rollout, env.base_env.mass_flow, plant, tariff, start)
+    flow = float(cfg.env.mass_flow)
+    for b, k in enumerate(heated_steps.tolist()):  # each season's metrics = those of its heated prefix
+        row = rollout[b : b + 1, :k].exclude(("next", "heated"))
+        for name in ("mae", "error_std", "mean_error", "median_error"):
+            want = getattr(metrics, name)(row)
+            torch.testing.assert_close(getattr(metrics, name)(rollout[b : b + 1]), want, msg=name)
+        torch.testing.assert_close(metrics.energy_kwh(rollout[b : b + 1], flow), metrics.energy_kwh(row, flow))
+        torch.testing.assert_close(
+            metrics.thermal_discomfort_kh(rollout[b : b + 1]), metrics.thermal_discomfort_kh(row)
+        )
+        torch.testing.assert_close(metrics.hours_at_bound(rollout[b : b + 1], 20.0), metrics.hours_at_bound(row, 20.0))
+        prefix = season_bills(row, flow, plant, tariff, start)
+        for key, value in prefix.items():
+            torch.testing.assert_close(bills[key][b : b + 1], value, msg=key)
+    with pytest.raises(ValueError, match="heating_end.rule must be one of"):
+        make_env(config("env.heating_end.rule=calendar"), backend="physics", batch_size=1)

@@ -93,6 +93,9 @@ def baseline_key(cfg: Any, name: str, artifacts: EnvArtifacts) -> dict[str, Any]
         "building": to_plain(cfg.building),
         "code_version": BASELINE_CODE_VERSION,
     }
+    heating_end = env.get("heating_end", None)
+    if heating_end is not None and str(heating_end.get("rule", "none")) != "none":  # fits cost the heated hours
+        key["env"]["heating_end"] = to_plain(heating_end)
     if cfg.reward.get("cost_weight") is not None:  # the reward prices the bill: a fit is per plant and tariff
         key["plant"] = to_plain(cfg.plant)
         key["tariff"] = to_plain(cfg.tariff)

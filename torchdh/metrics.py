@@ -11,6 +11,10 @@ A *rollout* is the TensorDict that ``env.rollout(...)`` returns for a
 
 Every function reduces the time (and room) dimensions and returns one value per season,
 a tensor of shape ``[*B]`` (float64), except the two scalar conversions at the end.
+
+With a season that ends by rule (``env.heating_end``) the rollout also holds ``next.heated``
+[*B, T, 1]; every metric then covers the heated hours only (:func:`heated_hours`): after the
+season's end the circulation is off, nothing is bought and comfort is not the plant's to keep.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from tensordict import TensorDictBase
 from torchdh import constants
 
 __all__ = [
+    "heated_hours",
     "indoor_error",
     "mae",
     "error_std",
@@ -34,6 +39,23 @@ __all__ = [
 ]
 
 
+def heated_hours(rollout: TensorDictBase) -> torch.Tensor | None:
+    """[*B, T] bool: the hours inside the heating season; None when every hour is (no season end)."""
+    heated = rollout["next"].get("heated", None)
+    if heated is None:
+        return None
+    heated = heated.reshape(heated.shape[:-1])
+    return None if bool(heated.all()) else heated
+
+
+def _room_mean(values: torch.Tensor, heated: torch.Tensor | None) -> torch.Tensor:
+    """Mean over hours and rooms of ``values`` [*B, T, R], over the heated hours only."""
+    if heated is None:
+        return values.mean(dim=(-2, -1))
+    weight = heated.unsqueeze(-1).double()
+    return (values * weight).sum(dim=(-2, -1)) / (weight.sum(dim=(-2, -1)) * values.shape[-1])
+
+
 def indoor_error(rollout: TensorDictBase) -> torch.Tensor:
     """Tin - target, [*B, T, n_rooms] in K (float64)."""
     nxt = rollout["next"]
@@ -42,13 +64,17 @@ def indoor_error(rollout: TensorDictBase) -> torch.Tensor:
 
 def mae(rollout: TensorDictBase) -> torch.Tensor:
     """Mean absolute error of Tin vs the target over rooms and hours, C, shape [*B]."""
-    return indoor_error(rollout).abs().mean(dim=(-2, -1))
+    return _room_mean(indoor_error(rollout).abs(), heated_hours(rollout))
 
 
 def error_std(rollout: TensorDictBase) -> torch.Tensor:
     """Standard deviation of Tin - target over rooms and hours (pooled), C, shape [*B]."""
     err = indoor_error(rollout)
-    return err.flatten(-2).std(dim=-1, correction=0)
+    heated = heated_hours(rollout)
+    if heated is None:
+        return err.flatten(-2).std(dim=-1, correction=0)
+    mean = _room_mean(err, heated)
+    return _room_mean((err - mean[..., None, None]).square(), heated).sqrt()
 
 
 def energy_kwh(rollout: TensorDictBase, mass_flow: float | torch.Tensor) -> torch.Tensor:
@@ -58,6 +84,9 @@ def energy_kwh(rollout: TensorDictBase, mass_flow: float | torch.Tensor) -> torc
     """
     nxt = rollout["next"]
     dt = (nxt["supply_temp"].double() - nxt["return_temp"].double()).squeeze(-1)  # [*B, T]
+    heated = heated_hours(rollout)
+    if heated is not None:
+        dt = dt * heated.double()
     flow = torch.as_tensor(mass_flow, dtype=torch.float64)
     watts_hours = (flow.unsqueeze(-1) * constants.WATER_CP * dt).sum(-1)  # W * h
     return watts_hours * (constants.STEP_SECONDS / 3600.0) / 1000.0
@@ -97,18 +126,26 @@ def thermal_discomfort_kh(rollout: TensorDictBase, below: float = 1.0, above: fl
         raise ValueError(f"comfort band widths must be >= 0 K, got below={below}, above={above}")
     err = indoor_error(rollout)  # [*B, T, R]
     outside = (-below - err).clamp(min=0.0) + (err - above).clamp(min=0.0)
+    heated = heated_hours(rollout)
+    if heated is not None:
+        outside = outside * heated.unsqueeze(-1).double()
     hours = constants.STEP_SECONDS / 3600.0
     return outside.sum(dim=-2).mean(dim=-1) * hours
 
 
 def mean_error(rollout: TensorDictBase) -> torch.Tensor:
     """Signed mean of Tin - target over rooms and hours, K, shape [*B] (> 0: warmer than the target)."""
-    return indoor_error(rollout).mean(dim=(-2, -1))
+    return _room_mean(indoor_error(rollout), heated_hours(rollout))
 
 
 def median_error(rollout: TensorDictBase) -> torch.Tensor:
     """Median of Tin - target over rooms and hours, K, shape [*B]: an absolute-error reward centres this one."""
-    return indoor_error(rollout).flatten(-2).median(dim=-1).values
+    err = indoor_error(rollout)
+    heated = heated_hours(rollout)
+    if heated is None:
+        return err.flatten(-2).median(dim=-1).values
+    err = torch.where(heated.unsqueeze(-1), err, torch.full_like(err, float("nan")))
+    return err.flatten(-2).nanmedian(dim=-1).values
 
 
 def hours_at_bound(rollout: TensorDictBase, bound: float, tol: float = 1e-3) -> torch.Tensor:
@@ -118,4 +155,8 @@ def hours_at_bound(rollout: TensorDictBase, bound: float, tol: float = 1e-3) -> 
     cannot be controlled and inflate every policy's error.
     """
     supply = rollout["next"]["supply_temp"].double().squeeze(-1)
-    return ((supply - bound).abs() <= tol).sum(-1).double() * (constants.STEP_SECONDS / 3600.0)
+    on_bound = (supply - bound).abs() <= tol
+    heated = heated_hours(rollout)
+    if heated is not None:
+        on_bound = on_bound & heated
+    return on_bound.sum(-1).double() * (constants.STEP_SECONDS / 3600.0)

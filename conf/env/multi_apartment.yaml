@@ -25,6 +25,16 @@ seasons:
 history:
   hours: 24                 # the state holds the present and the past 24 hours (paper)
   keys: [outdoor_temp_scaled, supply_temp_scaled, hour_sin, hour_cos, indoor_temp_scaled]
+# The end of the heating season (what a substation has when no heat is needed: circulation off).
+# rule none: every hour of the season is heated. rule outdoor: heating ends at the midnight after the
+# first `days` consecutive days whose mean outdoor temperature exceeds `threshold` C (the heating period
+# of GB 50736-2012 is the days whose mean is stably <= +5 C; "stably" as the usual 5-day run; the code's
+# clause is cited from memory, check it for your city, which may also end heating on a fixed date).
+# The hours after the end earn no reward and leave every metric and bill (torchdh.metrics.heated_hours).
+heating_end:
+  rule: none
+  threshold: 5.0
+  days: 5
 # 0: no price in the observation. N > 0: the composed tariff's price (per kWh of what the plant
 # buys) of this and the next N - 1 clock hours joins each History frame as "price" (PriceSignal).
 price_hours: 0

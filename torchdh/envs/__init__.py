@@ -4,10 +4,12 @@ from torchdh.envs.backends import BACKENDS, PhysicsBackend, SurrogateBackend
 from torchdh.envs.district_heating import RAW_OBSERVATION_KEYS, WARMUP_KEY, DistrictHeatingEnv, set_raw_specs
 from torchdh.envs.factory import (
     ACTION_MODES,
+    HEATING_END_RULES,
     EnvArtifacts,
     MissingArtifactError,
     action_offsets,
     env_transforms,
+    heating_end_hours,
     make_backend,
     make_env,
     make_weather_pool,
@@ -46,6 +48,8 @@ except ImportError:  # pragma: no cover
 
 __all__ = [
     "ACTION_MODES",
+    "HEATING_END_RULES",
+    "heating_end_hours",
     "BACKENDS",
     "GYM_ID",
     "RAW_OBSERVATION_KEYS",

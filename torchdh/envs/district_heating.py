@@ -11,11 +11,16 @@ observation at decision time t (start of hour t) is
 | ``indoor_temp`` | [B, n_rooms] | C | Tin at the end of hour t-1 (= now) |
 | ``return_temp`` | [B, 1] | C | Tr, mean of hour t-1 |
 | ``season_hour`` | [B, 1] | h | t, hour of the season (int64) |
+| ``heated`` | [B, 1] | bool | hour t-1 lay in the heating season (only with ``heating_end_hours``) |
 
 The action ``supply_temp_setpoint`` [B, 1] C is clipped to ``[supply_temp_min, supply_temp_max]``
 and held over hour t. An episode is one season: ``reset`` runs the first ``warmup_hours``
 under the baseline water curve (the surrogate's memory fills), then ``control_hours`` steps
-follow; the last one is flagged ``truncated`` (a time limit, never ``terminated``).
+follow; the last one is flagged ``truncated`` (a time limit, never ``terminated``). With
+``heating_end_hours`` (``env.heating_end``: the heating season ends by a rule on the outdoor
+temperature) the hours from a season's end on are flagged ``heated = False``: the reward
+transforms pay nothing for them and the metrics and bills leave them out (circulation off), while
+the episode keeps its length so B seasons stay in lock step.
 
 The reward is left at 0 here: :class:`~torchdh.envs.transforms.TargetReward` supplies it
 (compose with :func:`torchdh.envs.make_env`).
@@ -41,23 +46,28 @@ WARMUP_KEY = "warmup"
 _INIT_HOURS = 24
 
 
-def set_raw_specs(env: EnvBase, n_rooms: int, supply_temp_min: float, supply_temp_max: float, n_hours: int) -> None:
+def set_raw_specs(
+    env: EnvBase, n_rooms: int, supply_temp_min: float, supply_temp_max: float, n_hours: int, heated: bool = False
+) -> None:
     """Give ``env`` the raw observation, setpoint, reward and done specs of the module docstring.
 
     Shared by :class:`DistrictHeatingEnv` and every env that stands for a substation (the
     supervisory controller's measured site, :mod:`torchdh.deploy`), so one transform chain fits both.
+    ``heated``: the env also writes ``heated`` (its heating season may end, ``heating_end_hours``).
     """
     B = env.batch_size
     f32 = torch.float32
-    env.observation_spec = Composite(
+    keys = dict(
         outdoor_temp=Unbounded(shape=(*B, 1), dtype=f32),
         hour_of_day=Bounded(low=0.0, high=23.0, shape=(*B, 1), dtype=f32),
         supply_temp=Bounded(low=supply_temp_min, high=supply_temp_max, shape=(*B, 1), dtype=f32),
         indoor_temp=Unbounded(shape=(*B, n_rooms), dtype=f32),
         return_temp=Unbounded(shape=(*B, 1), dtype=f32),
         season_hour=Bounded(low=0, high=n_hours, shape=(*B, 1), dtype=torch.int64),
-        shape=B,
     )
+    if heated:
+        keys["heated"] = Bounded(low=0, high=1, shape=(*B, 1), dtype=torch.bool)
+    env.observation_spec = Composite(keys, shape=B)
     env.action_spec = Composite(
         {SETPOINT_KEY: Bounded(low=supply_temp_min, high=supply_temp_max, shape=(*B, 1), dtype=f32)},
         shape=B,
@@ -92,6 +102,9 @@ class DistrictHeatingEnv(EnvBase):
             travel in the reset TensorDict under :data:`WARMUP_KEY` ([B, n] raw observations,
             oldest first; rows not reset hold their previous values), for the ``History``
             transform to consume; 0 puts none there.
+        heating_end_hours: [N] season hour at which each pool season's heating ends (after the
+            warm-up; :func:`torchdh.envs.heating_end_hours` applies the outdoor rule), None: the
+            whole season is heated and no ``heated`` key is written.
     """
 
     batch_locked = True
@@ -111,6 +124,7 @@ class DistrictHeatingEnv(EnvBase):
         sampling: str = "random",
         seed: int | None = None,
         warmup_history: int = 0,
+        heating_end_hours: torch.Tensor | None = None,
     ):
         super().__init__(batch_size=torch.Size([int(batch_size)]), device=torch.device("cpu"))
         if weather_pool.batch_dims != 2:
@@ -151,6 +165,18 @@ class DistrictHeatingEnv(EnvBase):
         self.baseline_curve = baseline_curve
         self._rng = torch.Generator()
         self._rng.manual_seed(0 if seed is None else int(seed))
+        if heating_end_hours is not None:
+            heating_end_hours = torch.as_tensor(heating_end_hours, dtype=torch.long).reshape(-1)
+            if heating_end_hours.shape != (self.weather_pool.batch_size[0],):
+                raise ValueError(
+                    f"heating_end_hours needs one hour per pool season ({self.weather_pool.batch_size[0]}), "
+                    f"got shape {tuple(heating_end_hours.shape)}"
+                )
+            if bool((heating_end_hours <= self.warmup_hours).any()):
+                raise ValueError("heating_end_hours must lie after the warm-up (the first controlled hour is heated)")
+        #: Season hour at which each pool season's heating ends (None: never): the hours from it
+        #: on are not heated, and the env writes ``heated`` = False for them.
+        self.heating_end_hours = heating_end_hours
         # per-row episode state
         self._season = torch.zeros(B, dtype=torch.long)
         self._t = torch.full((B,), n_hours, dtype=torch.long)  # "ended": step before reset fails
@@ -181,11 +207,12 @@ class DistrictHeatingEnv(EnvBase):
         self._baseline_curve = curve.clone()
 
     def _make_specs(self) -> None:
-        set_raw_specs(self, self.n_rooms, self.supply_temp_min, self.supply_temp_max, self.n_hours)
+        heated = self.heating_end_hours is not None
+        set_raw_specs(self, self.n_rooms, self.supply_temp_min, self.supply_temp_max, self.n_hours, heated=heated)
 
     def _empty_obs(self) -> TensorDictBase:
         B = self.batch_size[0]
-        return TensorDict(
+        obs = TensorDict(
             outdoor_temp=torch.zeros(B, 1),
             hour_of_day=torch.zeros(B, 1),
             supply_temp=torch.full((B, 1), self.supply_temp_min),
@@ -195,6 +222,9 @@ class DistrictHeatingEnv(EnvBase):
             batch_size=[B],
             device=self.device,
         )
+        if self.heating_end_hours is not None:
+            obs.set("heated", torch.ones(B, 1, dtype=torch.bool))
+        return obs
 
     # ------------------------------------------------------------------ helpers
     def _weather_at(self, season: torch.Tensor, hour: torch.Tensor) -> TensorDictBase:
@@ -215,7 +245,7 @@ class DistrictHeatingEnv(EnvBase):
         """Raw observation at decision time ``hour`` [n] after an hour with ``supply`` [n]."""
         h = hour.clamp(max=self.n_hours - 1)  # after the last hour: repeat its weather ...
         clock = (self._pool_hour[season, h] + (hour - h)) % 24  # ... but let the clock run on
-        return TensorDict._new_unsafe(
+        obs = TensorDict._new_unsafe(
             outdoor_temp=self._pool_to[season, h].unsqueeze(-1),
             hour_of_day=clock.unsqueeze(-1),
             supply_temp=supply.to(torch.float32).unsqueeze(-1),
@@ -225,6 +255,9 @@ class DistrictHeatingEnv(EnvBase):
             batch_size=season.shape,
             device=self.device,
         )
+        if self.heating_end_hours is not None:  # the hour just run (hour - 1) was heated
+            obs.set("heated", (hour <= self.heating_end_hours[season]).unsqueeze(-1))
+        return obs
 
     def _curve(self, rows: torch.Tensor, outdoor_temp: torch.Tensor) -> torch.Tensor:
         curve = self._baseline_curve[rows]

@@ -42,6 +42,8 @@ __all__ = [
     "env_transforms",
     "make_backend",
     "make_weather_pool",
+    "HEATING_END_RULES",
+    "heating_end_hours",
     "resolve_cities",
     "resolve_baseline_curve",
     "action_offsets",
@@ -138,6 +140,46 @@ def make_weather_pool(
     if key not in _WEATHER_CACHE:
         _WEATHER_CACHE[key] = load_weather(cfg.weather, list(cities), [int(s) for s in seeds], randomize=randomize)
     return _WEATHER_CACHE[key]
+
+
+#: The rules ``env.heating_end.rule`` may name.
+HEATING_END_RULES = ("none", "outdoor")
+
+
+def heating_end_hours(weather_pool: TensorDictBase, warmup_hours: int, threshold: float, days: int) -> torch.Tensor:
+    """Season hour [N] at which each season's heating ends by the outdoor rule (the season's length: never).
+
+    Heating ends at the midnight after the first run of ``days`` consecutive calendar days whose
+    mean outdoor temperature exceeds ``threshold`` C, counting only runs that end after the
+    warm-up's last day. Days are the season's full days from its first hour, which must be
+    midnight (the weather's seasons start at 00:00 local time). All seasons in one pass.
+    """
+    if days < 1:
+        raise ValueError(f"env.heating_end.days must be >= 1, got {days}")
+    hour0 = weather_pool["hour_of_day"][:, 0]
+    if bool((hour0 != 0).any()):
+        raise ValueError("env.heating_end needs seasons that start at midnight (weather.start is 00:00 local)")
+    n_seasons, n_hours = weather_pool.batch_size
+    n_days = n_hours // 24
+    daily = weather_pool["outdoor_temp"][:, : n_days * 24].double().reshape(n_seasons, n_days, 24).mean(-1)
+    warm = (daily > float(threshold)).double()  # [N, D]
+    run = torch.nn.functional.conv1d(warm.unsqueeze(1), torch.ones(1, 1, days, dtype=torch.float64)).squeeze(1)
+    # run[:, j]: warm days among j .. j + days - 1; the run ends on day j + days - 1
+    last_day = torch.arange(run.shape[1]) + days - 1
+    eligible = (run >= days) & (24 * (last_day + 1) > int(warmup_hours) + 24)
+    first = torch.where(eligible, last_day, torch.full_like(last_day, n_days)).min(dim=1).values
+    return torch.where(first < n_days, 24 * (first + 1), torch.full_like(first, n_hours)).clamp(max=n_hours)
+
+
+def _heating_end(cfg: Any, pool: TensorDictBase, warmup_hours: int) -> torch.Tensor | None:
+    """``env.heating_end`` applied to ``pool``: None with ``rule: none``."""
+    node = _get(cfg, "env").get("heating_end", None)
+    rule = "none" if node is None else str(node.get("rule", "none"))
+    if rule not in HEATING_END_RULES:
+        raise ValueError(f"env.heating_end.rule must be one of {HEATING_END_RULES}, got {rule!r}")
+    if rule == "none":
+        return None
+    return heating_end_hours(pool, warmup_hours, float(node.threshold), int(node.days))
 
 
 def make_backend(cfg: Any, name: str, artifacts: EnvArtifacts = _NO_ARTIFACTS) -> PhysicsBackend | SurrogateBackend:
@@ -292,6 +334,7 @@ def make_env(
         sampling=str(sampling or seasons_cfg["sampling"]),
         seed=int(seed if seed is not None else env_cfg["seed"]),
         warmup_history=min(int(env_cfg["history"]["hours"]), int(env_cfg["warmup_hours"]) - 1) if history else 0,
+        heating_end_hours=_heating_end(cfg, pool, int(env_cfg["warmup_hours"])),
     )
     chain = env_transforms(cfg, action_mode=action_mode, baseline_curve=baseline_curve, history=history)
     return TransformedEnv(base, chain)

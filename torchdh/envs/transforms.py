@@ -56,7 +56,8 @@ COMFORT_TERMS = ("absolute", "squared")
 
 
 class TargetReward(Transform):
-    """Reward ``r = -sum_j |Tin_j - target|`` (paper, eq. 1), target by clock hour.
+    """Reward ``r = -sum_j |Tin_j - target|`` (paper, eq. 1), target by clock hour; 0 for an hour
+    the env flags ``heated = False`` (after the heating season's end, ``env.heating_end``).
 
     ``comfort="squared"``: ``r = -sum_j (Tin_j - target)^2`` (K^2), whose optimum centres the
     *mean* error on the target where the absolute error centres the median (the errors are
@@ -89,7 +90,11 @@ class TargetReward(Transform):
         err = next_tensordict["indoor_temp"] - target
         next_tensordict.set("target_temp", target)
         penalty = err.abs() if self.comfort == "absolute" else err.square()
-        next_tensordict.set("reward", -penalty.sum(-1, keepdim=True))
+        reward = -penalty.sum(-1, keepdim=True)
+        heated = next_tensordict.get("heated", None)
+        if heated is not None:  # after the heating season's end comfort is not the plant's to keep
+            reward = torch.where(heated, reward, torch.zeros_like(reward))
+        next_tensordict.set("reward", reward)
         return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
@@ -391,6 +396,9 @@ class CostReward(Transform):
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         cost = self.cost(tensordict, next_tensordict)
+        heated = next_tensordict.get("heated", None)
+        if heated is not None:  # circulation off after the heating season's end: nothing bought
+            cost = torch.where(heated, cost, torch.zeros_like(cost))
         next_tensordict.set("cost", cost)
         next_tensordict.set("reward", next_tensordict["reward"] - self.weight * cost)
         return next_tensordict

@@ -14,6 +14,7 @@ import torch
 from tensordict import TensorDictBase
 
 from torchdh import constants
+from torchdh.metrics import heated_hours
 from torchdh.plant.network import Plant
 from torchdh.plant.tariff import Tariff
 
@@ -37,10 +38,13 @@ def season_bills(
     hourly = plant.hourly(delivered, supply, back, outdoor)
     price, carbon = tariff.series(plant.carrier, start, supply.shape[-1])
     kwh = constants.STEP_SECONDS / 3600.0 / 1000.0  # W over one step -> kWh
-    final = hourly["final"] * kwh
+    final, loss = hourly["final"] * kwh, hourly["loss"] * kwh
+    heated = heated_hours(rollout)
+    if heated is not None:  # after the heating season's end the circulation is off: nothing bought, nothing lost
+        final, loss = final * heated.double(), loss * heated.double()
     return {
         "final_energy_kwh": final.sum(-1),
         "cost": (final * price).sum(-1),
         "co2_kg": (final * carbon).sum(-1),
-        "loss_kwh": (hourly["loss"] * kwh).sum(-1),
+        "loss_kwh": loss.sum(-1),
     }
