@@ -212,7 +212,14 @@ def test_control_py_killed_and_restarted_against_the_plant_process(setup, tmp_pa
     from torchdh.deploy.opcua import free_port
 
     endpoint = f"opc.tcp://127.0.0.1:{free_port()}/torchdh/"
-    common = [*TINY_RUN, f"control.io.endpoint={endpoint}", "control.shield.comfort_floor.temp=null"]
+    # the longest season the tiny weather holds (119 + 120 h): the plant serves >= 97 periods before
+    # its season ends, room for two control.py start-ups on a loaded machine
+    common = [
+        *TINY_RUN,
+        "env.control_hours=120",
+        f"control.io.endpoint={endpoint}",
+        "control.shield.comfort_floor.temp=null",
+    ]
     plant_log = tmp_path / "plant.log"  # a file, not a pipe: a full pipe would stall the plant
     plant = subprocess.Popen(
         [sys.executable, "-m", "torchdh.deploy.plant", *common, "control.io.seconds_per_period=1"],
