@@ -82,9 +82,9 @@ def test_the_price_of_this_and_the_next_hours_joins_every_history_frame(tmp_path
     width, plain_width = env.observation_spec["observation"].shape[-1], plain.observation_spec["observation"].shape[-1]
     frames = int(cfg.env.history.hours) + 1
     assert width == plain_width + hours * frames
-    from torchdh.envs.factory import _price_by_hour
+    from torchdh.envs.factory import price_by_clock_hour
 
-    by_hour = _price_by_hour(cfg, "cost").float()
+    by_hour = price_by_clock_hour(cfg, "cost").float()
     assert by_hour.max() > by_hour.min()  # a time-of-use tariff: the price moves
     td = env.reset()
     rollout = env.rollout(30, env.rand_action, tensordict=td, break_when_any_done=False, auto_reset=False)

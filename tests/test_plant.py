@@ -163,3 +163,34 @@ def test_the_curve_sits_on_its_own_frontier():
     assert discomfort[0].min() > discomfort[4].min()  # 3 K colder: more discomfort
     for saving in curve["saving_equal_discomfort_pct"]:
         assert saving <= 1e-9 or math.isnan(saving)
+
+
+def test_the_time_of_use_curve_experiment_shifts_heat_into_the_cheap_hours(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "tou"
+    cmd = [
+        sys.executable,
+        "experiments/tou_curve.py",
+        "--out",
+        str(out),
+        "--offsets",
+        "1",
+        *TINY_RUN,
+        "evaluation.num_seasons=2",
+        "plant=heat_pump",
+        "tariff=time_of_use",
+    ]
+    proc = subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    results = json.loads((out / "results.json").read_text())
+    assert results["tou_curve"]["signs"][2] == 1.0 and results["tou_curve"]["signs"][12] == -1.0  # valley at night
+    tou, curve = results["policies"]["tou_curve_1K"]["physics"], results["policies"]["water_curve"]["physics"]
+    assert "saving_equal_comfort_cost_pct" in tou and tou["cost"] != curve["cost"]
+    assert (out / "fig_frontier_physics.png").read_bytes()[:4] == b"\x89PNG"
+    flat = subprocess.run([*cmd[:4], *TINY_RUN, "tariff=flat"], cwd=root, capture_output=True, text=True, timeout=600)
+    assert flat.returncode != 0 and "one price all day" in flat.stderr

@@ -42,6 +42,7 @@ __all__ = [
     "env_transforms",
     "make_backend",
     "make_weather_pool",
+    "price_by_clock_hour",
     "HEATING_END_RULES",
     "heating_end_hours",
     "resolve_cities",
@@ -267,7 +268,7 @@ def _frame_transforms(cfg: Any) -> list[Any]:
     env_cfg = _get(cfg, "env")
     features: list[Any] = [HourEncoding()]
     if _price_hours(cfg):
-        features.append(PriceSignal(_price_by_hour(cfg, "cost"), _price_hours(cfg)))
+        features.append(PriceSignal(price_by_clock_hour(cfg, "cost"), _price_hours(cfg)))
     return [*features, FixedScaling(to_plain(env_cfg["scaling"]))]
 
 
@@ -355,10 +356,10 @@ def cost_reward(cfg: Any) -> CostReward:
         raise ValueError(f"reward.cost must be 'cost' or 'co2', got {what!r}")
     plant = Plant.from_config(to_plain(_get(cfg, "plant")))
     flow = float(_get(cfg, "env.mass_flow"))
-    return CostReward(plant, _price_by_hour(cfg, what), flow, float(reward.cost_weight))
+    return CostReward(plant, price_by_clock_hour(cfg, what), flow, float(reward.cost_weight))
 
 
-def _price_by_hour(cfg: Any, what: str) -> torch.Tensor:
+def price_by_clock_hour(cfg: Any, what: str) -> torch.Tensor:
     """The tariff's price (``what="cost"``) or carbon factor (``"co2"``) by clock hour [24], for the plant's carrier.
 
     A weekday's shape (the reward and the price observation have no calendar). An hourly
