@@ -53,7 +53,6 @@ import dataclasses
 import math
 import operator
 import warnings
-import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -68,6 +67,7 @@ from tensordict import TensorDict
 
 from torchdh.config import CONF_DIR
 from torchdh.constants import SEASON_HOURS
+from torchdh.utils.random import season_keys, splitmix64, standard_normals
 
 from .cities import CITIES, CITY_NAMES, validate_cities
 from .geometry import CityGeometry, check_n_hours, city_geometry, erbs_split, parse_start
@@ -202,8 +202,6 @@ class CityParams:
 
 
 # --------------------------------------------------------------------------- random streams
-_MASK64 = (1 << 64) - 1
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _STREAM_TEMP, _STREAM_CLEAR, _STREAM_RANDOMIZE = 1, 2, 3
 #: The parameters domain randomisation draws per season, and their value without it (None: the config's).
 RANDOMIZABLE = {
@@ -217,28 +215,8 @@ RANDOMIZABLE = {
 _CALIBRATION_SEED0 = 1 << 62  # calibration seasons use seeds far from any user's
 
 
-def _splitmix64(x: np.ndarray) -> np.ndarray:
-    """splitmix64 finaliser on uint64 arrays (wrapping arithmetic)."""
-    with np.errstate(over="ignore"):
-        z = x + _GOLDEN
-        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        return z ^ (z >> np.uint64(31))
-
-
-def _season_keys(cities: Sequence[str], seeds: Sequence[int]) -> np.ndarray:
-    """One 64-bit key per season from (city name, seed); uint64 [B]."""
-    seed_arr = np.array([int(s) & _MASK64 for s in seeds], dtype=np.uint64)
-    city_arr = np.array([zlib.crc32(c.encode()) for c in cities], dtype=np.uint64)
-    return _splitmix64(_splitmix64(seed_arr) ^ (city_arr << np.uint64(20)))
-
-
-def _standard_normals(keys: np.ndarray, stream: int, n: int) -> np.ndarray:
-    """Independent N(0, 1) draws [B, n], a pure function of (key, stream, index)."""
-    counters = (np.uint64(stream) << np.uint64(32)) | np.arange(n, dtype=np.uint64)
-    bits = _splitmix64(keys[:, None] ^ _splitmix64(counters)[None, :])
-    u = ((bits >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
-    return special.ndtri(u)
+# the counter-based streams (torchdh.utils.random), under the names this module has always used
+_splitmix64, _season_keys, _standard_normals = splitmix64, season_keys, standard_normals
 
 
 def innovation_reach(anomaly_ar: Any, clearness_ar: Any) -> Any:
