@@ -11,6 +11,7 @@ defaults:
   - substation: default
   - plant: district_heat      # the heat source behind the substation: district_heat | heat_pump | ground_heat_pump | gas_boiler
   - tariff: flat              # price and carbon of the final energy: flat | time_of_use | synthetic | hourly
+  - forecast: none            # weather forecasts in the observation: none | perfect | low | medium | high (BOPTEST)
   - baseline@baselines.water_curve: water_curve
   - baseline@baselines.pid: pid
   - optional evaluation.weather: null  # the test seasons' weather when not the fit weather: synthetic | epw

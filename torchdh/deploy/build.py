@@ -26,7 +26,7 @@ from torchdh.deploy.clock import Clock, SimulatedClock, WallClock
 from torchdh.deploy.shield import Shield, ShieldConfig
 from torchdh.deploy.signals import COMMANDS, INDOOR_PREFIX
 from torchdh.deploy.site import SiteEnv
-from torchdh.envs import env_transforms, resolve_baseline_curve, supply_temp_bounds
+from torchdh.envs import env_transforms, forecast_horizon, resolve_baseline_curve, supply_temp_bounds
 from torchdh.utils.imports import load_callable
 from torchdh.utils.io import to_plain
 
@@ -99,6 +99,11 @@ def make_site_env(cfg: Any, artifacts: Artifacts, choice: PolicyChoice, rooms: l
     env=env, cfg=cfg)``; torchdh's own reads the action mode from the file, a custom one needs
     ``control.policy.action_mode``); a baseline from its fit record.
     """
+    if forecast_horizon(cfg):
+        raise ValueError(
+            f"forecast={cfg.forecast.name}: the supervisory controller reads no weather forecast from the site yet; "
+            "run it with forecast=none"
+        )
     low, high = supply_temp_bounds(cfg.env)
     curve = resolve_baseline_curve(cfg, artifacts.env)
     loader = load_callable(str(cfg.control.policy.loader)) if choice.name == "agent" else None

@@ -9,6 +9,7 @@ from torchdh.envs.factory import (
     MissingArtifactError,
     action_offsets,
     env_transforms,
+    forecast_horizon,
     heating_end_hours,
     make_backend,
     make_env,
@@ -20,6 +21,7 @@ from torchdh.envs.factory import (
     supply_temp_bounds,
     targets_by_hour,
 )
+from torchdh.envs.forecast import Forecast
 from torchdh.envs.transforms import (
     FixedScaling,
     History,
@@ -51,6 +53,8 @@ __all__ = [
     "ACTION_MODES",
     "HEATING_END_RULES",
     "heating_end_hours",
+    "forecast_horizon",
+    "Forecast",
     "price_by_clock_hour",
     "BACKENDS",
     "GYM_ID",

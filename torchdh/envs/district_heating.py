@@ -12,6 +12,9 @@ observation at decision time t (start of hour t) is
 | ``return_temp`` | [B, 1] | C | Tr, mean of hour t-1 |
 | ``season_hour`` | [B, 1] | h | t, hour of the season (int64) |
 | ``heated`` | [B, 1] | bool | hour t-1 lay in the heating season (only with ``heating_end_hours``) |
+| ``outdoor_temp_ahead`` | [B, H] | C | true To of hours t+1 .. t+H (only with ``lookahead_hours`` = H > 0) |
+| ``ghi_ahead`` | [B, H] | W/m2 | true GHI of hours t+1 .. t+H (the same; ``Forecast`` turns both into forecasts) |
+| ``season_id`` | [B, 1] | int64 | the season's key (city, weather seed) that seeds forecast errors (the same) |
 
 The action ``supply_temp_setpoint`` [B, 1] C is clipped to ``[supply_temp_min, supply_temp_max]``
 and held over hour t. An episode is one season: ``reset`` runs the first ``warmup_hours``
@@ -47,13 +50,20 @@ _INIT_HOURS = 24
 
 
 def set_raw_specs(
-    env: EnvBase, n_rooms: int, supply_temp_min: float, supply_temp_max: float, n_hours: int, heated: bool = False
+    env: EnvBase,
+    n_rooms: int,
+    supply_temp_min: float,
+    supply_temp_max: float,
+    n_hours: int,
+    heated: bool = False,
+    lookahead_hours: int = 0,
 ) -> None:
     """Give ``env`` the raw observation, setpoint, reward and done specs of the module docstring.
 
     Shared by :class:`DistrictHeatingEnv` and every env that stands for a substation (the
     supervisory controller's measured site, :mod:`torchdh.deploy`), so one transform chain fits both.
-    ``heated``: the env also writes ``heated`` (its heating season may end, ``heating_end_hours``).
+    ``heated``: the env also writes ``heated`` (its heating season may end, ``heating_end_hours``);
+    ``lookahead_hours`` > 0: the true weather ahead and ``season_id`` (module docstring).
     """
     B = env.batch_size
     f32 = torch.float32
@@ -67,6 +77,10 @@ def set_raw_specs(
     )
     if heated:
         keys["heated"] = Bounded(low=0, high=1, shape=(*B, 1), dtype=torch.bool)
+    if lookahead_hours:
+        keys["outdoor_temp_ahead"] = Unbounded(shape=(*B, lookahead_hours), dtype=f32)
+        keys["ghi_ahead"] = Unbounded(shape=(*B, lookahead_hours), dtype=f32)
+        keys["season_id"] = Unbounded(shape=(*B, 1), dtype=torch.int64)
     env.observation_spec = Composite(keys, shape=B)
     env.action_spec = Composite(
         {SETPOINT_KEY: Bounded(low=supply_temp_min, high=supply_temp_max, shape=(*B, 1), dtype=f32)},
@@ -105,6 +119,10 @@ class DistrictHeatingEnv(EnvBase):
         heating_end_hours: [N] season hour at which each pool season's heating ends (after the
             warm-up; :func:`torchdh.envs.heating_end_hours` applies the outdoor rule), None: the
             whole season is heated and no ``heated`` key is written.
+        lookahead_hours: H > 0 writes the true To and GHI of the next H hours (the season's last
+            hour repeated past its end) and ``season_id`` with every observation, for a
+            ``Forecast`` transform; 0 writes none.
+        season_ids: [N] int64 key of each pool season (``season_id``; default the pool index).
     """
 
     batch_locked = True
@@ -125,6 +143,8 @@ class DistrictHeatingEnv(EnvBase):
         seed: int | None = None,
         warmup_history: int = 0,
         heating_end_hours: torch.Tensor | None = None,
+        lookahead_hours: int = 0,
+        season_ids: torch.Tensor | None = None,
     ):
         super().__init__(batch_size=torch.Size([int(batch_size)]), device=torch.device("cpu"))
         if weather_pool.batch_dims != 2:
@@ -174,6 +194,19 @@ class DistrictHeatingEnv(EnvBase):
                 )
             if bool((heating_end_hours <= self.warmup_hours).any()):
                 raise ValueError("heating_end_hours must lie after the warm-up (the first controlled hour is heated)")
+        if lookahead_hours < 0:
+            raise ValueError(f"lookahead_hours must be >= 0, got {lookahead_hours}")
+        self.lookahead_hours = int(lookahead_hours)
+        n_pool = self.weather_pool.batch_size[0]
+        ids = torch.arange(n_pool) if season_ids is None else torch.as_tensor(season_ids, dtype=torch.long).reshape(-1)
+        if ids.shape != (n_pool,):
+            raise ValueError(f"season_ids needs one id per pool season ({n_pool}), got shape {tuple(ids.shape)}")
+        self.season_ids = ids
+        if self.lookahead_hours:
+            if "ghi" not in self.weather_pool.keys():
+                raise KeyError("lookahead_hours needs the weather's 'ghi'")
+            self._pool_ghi = self.weather_pool["ghi"].float()
+            self._ahead = torch.arange(1, self.lookahead_hours + 1)
         #: Season hour at which each pool season's heating ends (None: never): the hours from it
         #: on are not heated, and the env writes ``heated`` = False for them.
         self.heating_end_hours = heating_end_hours
@@ -208,7 +241,15 @@ class DistrictHeatingEnv(EnvBase):
 
     def _make_specs(self) -> None:
         heated = self.heating_end_hours is not None
-        set_raw_specs(self, self.n_rooms, self.supply_temp_min, self.supply_temp_max, self.n_hours, heated=heated)
+        set_raw_specs(
+            self,
+            self.n_rooms,
+            self.supply_temp_min,
+            self.supply_temp_max,
+            self.n_hours,
+            heated=heated,
+            lookahead_hours=self.lookahead_hours,
+        )
 
     def _empty_obs(self) -> TensorDictBase:
         B = self.batch_size[0]
@@ -224,6 +265,10 @@ class DistrictHeatingEnv(EnvBase):
         )
         if self.heating_end_hours is not None:
             obs.set("heated", torch.ones(B, 1, dtype=torch.bool))
+        if self.lookahead_hours:
+            obs.set("outdoor_temp_ahead", torch.zeros(B, self.lookahead_hours))
+            obs.set("ghi_ahead", torch.zeros(B, self.lookahead_hours))
+            obs.set("season_id", torch.zeros(B, 1, dtype=torch.long))
         return obs
 
     # ------------------------------------------------------------------ helpers
@@ -257,6 +302,12 @@ class DistrictHeatingEnv(EnvBase):
         )
         if self.heating_end_hours is not None:  # the hour just run (hour - 1) was heated
             obs.set("heated", (hour <= self.heating_end_hours[season]).unsqueeze(-1))
+        if self.lookahead_hours:  # the truth of hours hour + 1 .. hour + H
+            ahead = (hour.unsqueeze(-1) + self._ahead).clamp(max=self.n_hours - 1)
+            rows = season.unsqueeze(-1)
+            obs.set("outdoor_temp_ahead", self._pool_to[rows, ahead])
+            obs.set("ghi_ahead", self._pool_ghi[rows, ahead])
+            obs.set("season_id", self.season_ids[season].unsqueeze(-1))
         return obs
 
     def _curve(self, rows: torch.Tensor, outdoor_temp: torch.Tensor) -> torch.Tensor:

@@ -15,12 +15,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.envs import Compose, TransformedEnv
 
 from torchdh.envs.backends import BACKENDS, PhysicsBackend, SurrogateBackend
 from torchdh.envs.district_heating import WARMUP_KEY, DistrictHeatingEnv
+from torchdh.envs.forecast import forecast_from_config
 from torchdh.envs.transforms import (
     CostReward,
     FixedScaling,
@@ -43,6 +45,7 @@ __all__ = [
     "make_backend",
     "make_weather_pool",
     "price_by_clock_hour",
+    "forecast_horizon",
     "HEATING_END_RULES",
     "heating_end_hours",
     "resolve_cities",
@@ -336,9 +339,24 @@ def make_env(
         seed=int(seed if seed is not None else env_cfg["seed"]),
         warmup_history=min(int(env_cfg["history"]["hours"]), int(env_cfg["warmup_hours"]) - 1) if history else 0,
         heating_end_hours=_heating_end(cfg, pool, int(env_cfg["warmup_hours"])),
+        lookahead_hours=forecast_horizon(cfg),
+        season_ids=_season_ids(names, season_seeds),
     )
     chain = env_transforms(cfg, action_mode=action_mode, baseline_curve=baseline_curve, history=history)
     return TransformedEnv(base, chain)
+
+
+def forecast_horizon(cfg: Any) -> int:
+    """``forecast.horizon`` (h) of the composed ``forecast`` group; 0 without one (no look-ahead)."""
+    node = cfg.get("forecast", None) if hasattr(cfg, "get") else None
+    return 0 if node is None else int(node.get("horizon", 0) or 0)
+
+
+def _season_ids(cities: Sequence[str], seeds: Sequence[int]) -> torch.Tensor:
+    """The int64 key of each season (city, weather seed): what its forecast errors are drawn from."""
+    from torchdh.utils.random import season_keys
+
+    return torch.from_numpy(season_keys(list(cities), [int(s) for s in seeds]).view(np.int64).copy())
 
 
 def cost_reward(cfg: Any) -> CostReward:
@@ -403,6 +421,9 @@ def env_transforms(
     transforms = [TargetReward(targets_by_hour(reward), comfort=str(reward.get("comfort", "absolute")))]
     if _get(cfg, "reward").get("cost_weight") is not None:
         transforms.append(cost_reward(cfg))
+    forecast = forecast_from_config(cfg.get("forecast", None) if hasattr(cfg, "get") else None)
+    if forecast is not None:
+        transforms.append(forecast)
     if history:
         hist_cfg = env_cfg["history"]
         # the frame features; History gets its own copy for the warm-up frames of the reset data

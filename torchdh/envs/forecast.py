@@ -1,0 +1,169 @@
+"""Weather forecasts with realistic error (``conf/forecast/``): the :class:`Forecast` transform.
+
+The base env, built with ``lookahead_hours = H`` (``forecast.horizon``), writes the true outdoor
+temperature and GHI of the next H hours (``outdoor_temp_ahead``, ``ghi_ahead`` [B, H]) and the
+season's key ``season_id``. :class:`Forecast` turns them into ``forecast_outdoor_temp`` and
+``forecast_ghi`` [B, H] and removes the truth, so a policy only ever sees the forecast.
+
+Error model (BOPTEST's forecast emulator, Zheng et al. 2025, doi:10.1080/19401493.2025.2453537;
+parameters in ``conf/forecast/{low,medium,high}.yaml``, ``../shared/notes/control-levers.md`` s. 4),
+with the lead time k = 0 .. H-1 the hours t+1 .. t+H:
+
+* outdoor temperature: ``e_0 ~ N(F0, K0)``, ``e_{k+1} ~ N(F e_k + mu, K)`` (K a standard deviation);
+* GHI: ``e_0 ~ Laplace(ag0, bg0)``, ``e_{k+1} ~ Laplace(phi e_k + ag, bg)`` (W/m2);
+* ``forecast = truth - e`` (BOPTEST's code). GHI is then clipped to ``[0.2, 2] x truth``, so the
+  night stays 0. BOPTEST first redraws up to 200 times until every point with truth > 50 W/m2
+  lies in that band and smooths with a 3-sample mean; here the clip alone is applied (one draw,
+  batched), which keeps the band and the night but not the redraws' slightly narrower spread.
+
+Every draw is a pure function of (``forecast.seed``, season, issue hour) through the
+counter-based streams of :mod:`torchdh.utils.random`: every policy evaluated on a season sees
+the same forecast at the same hour. ``perfect`` has no error.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Composite, Unbounded
+from torchrl.envs import Transform
+
+from torchdh.utils.random import mix_keys, uniforms
+
+__all__ = ["FORECAST_VARIABLES", "Forecast", "GhiError", "TemperatureError", "forecast_from_config"]
+
+#: The forecast variables: base-env truth key -> forecast key.
+FORECAST_VARIABLES = {"outdoor_temp_ahead": "forecast_outdoor_temp", "ghi_ahead": "forecast_ghi"}
+_STREAM_TEMP, _STREAM_GHI = 11, 12
+
+
+@dataclass(frozen=True)
+class TemperatureError:
+    """Gaussian AR(1) error of the outdoor temperature forecast, K: ``e_0 ~ N(F0, K0)``,
+    ``e_{k+1} ~ N(F e_k + mu, K)``."""
+
+    F0: float
+    K0: float
+    F: float
+    K: float
+    mu: float
+
+    def sample(self, uniform: np.ndarray) -> np.ndarray:
+        """Errors [B, H] from uniforms [B, H]."""
+        from scipy import special
+
+        z = special.ndtri(uniform)
+        e = np.empty_like(z)
+        e[:, 0] = self.F0 + self.K0 * z[:, 0]
+        for k in range(1, z.shape[1]):  # over lead times, all seasons at once
+            e[:, k] = self.F * e[:, k - 1] + self.mu + self.K * z[:, k]
+        return e
+
+
+@dataclass(frozen=True)
+class GhiError:
+    """Laplace AR(1) error of the GHI forecast, W/m2: ``e_0 ~ L(ag0, bg0)``, ``e_{k+1} ~ L(phi e_k + ag, bg)``."""
+
+    ag0: float
+    bg0: float
+    phi: float
+    ag: float
+    bg: float
+
+    def sample(self, uniform: np.ndarray) -> np.ndarray:
+        """Errors [B, H] from uniforms [B, H] (the Laplace inverse CDF)."""
+        centred = uniform - 0.5
+        unit = -np.sign(centred) * np.log1p(-2.0 * np.abs(centred))  # Laplace(0, 1)
+        e = np.empty_like(unit)
+        e[:, 0] = self.ag0 + self.bg0 * unit[:, 0]
+        for k in range(1, unit.shape[1]):
+            e[:, k] = self.phi * e[:, k - 1] + self.ag + self.bg * unit[:, k]
+        return e
+
+
+class Forecast(Transform):
+    """``forecast_outdoor_temp``, ``forecast_ghi`` [*B, H] from the base env's truth ahead (module docstring).
+
+    Args:
+        horizon: H, hours (the base env's ``lookahead_hours``).
+        temperature, ghi: the error models, None for a perfect forecast of that variable.
+        seed: mixed into every season's key (another seed, other errors).
+    """
+
+    def __init__(self, horizon: int, temperature: TemperatureError | None, ghi: GhiError | None, seed: int = 0) -> None:
+        if horizon < 1:
+            raise ValueError(f"forecast.horizon must be >= 1, got {horizon}")
+        if (temperature is not None or ghi is not None) and horizon > 48:
+            raise ValueError(
+                f"forecast.horizon must be <= 48 h with an error model (BOPTEST's calibration), got {horizon}"
+            )
+        super().__init__(
+            in_keys=[*FORECAST_VARIABLES, "season_id", "season_hour"], out_keys=list(FORECAST_VARIABLES.values())
+        )
+        self.horizon, self.temperature, self.ghi, self.seed = int(horizon), temperature, ghi, int(seed)
+
+    def _keys(self, tensordict: TensorDictBase) -> np.ndarray:
+        season = tensordict["season_id"].reshape(-1).numpy().astype(np.uint64)
+        hour = tensordict["season_hour"].reshape(-1).numpy()
+        return mix_keys(season ^ np.uint64(self.seed), hour)
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        truth_t = next_tensordict.pop("outdoor_temp_ahead")
+        truth_g = next_tensordict.pop("ghi_ahead")
+        shape = truth_t.shape
+        if shape[-1] != self.horizon:
+            raise ValueError(f"the env looks {shape[-1]} h ahead but forecast.horizon is {self.horizon}")
+        forecast_t, forecast_g = truth_t.clone(), truth_g.clone()
+        if self.temperature is not None or self.ghi is not None:
+            keys = self._keys(next_tensordict)
+            if self.temperature is not None:
+                error = self.temperature.sample(uniforms(keys, _STREAM_TEMP, self.horizon))
+                forecast_t = truth_t - torch.as_tensor(error, dtype=truth_t.dtype).reshape(shape)
+            if self.ghi is not None:
+                error = torch.as_tensor(self.ghi.sample(uniforms(keys, _STREAM_GHI, self.horizon)), dtype=truth_g.dtype)
+                raw = truth_g - error.reshape(shape)
+                forecast_g = torch.minimum(torch.maximum(raw, 0.2 * truth_g), 2.0 * truth_g)
+        next_tensordict.set("forecast_outdoor_temp", forecast_t)
+        next_tensordict.set("forecast_ghi", forecast_g)
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        for truth, forecast in FORECAST_VARIABLES.items():
+            ref = observation_spec[truth]
+            del observation_spec[truth]
+            observation_spec[forecast] = Unbounded(shape=ref.shape, dtype=ref.dtype, device=ref.device)
+        return observation_spec
+
+
+def forecast_from_config(node: Mapping[str, Any] | None) -> Forecast | None:
+    """The ``forecast`` group's transform: None for ``forecast=none`` (horizon 0)."""
+    if node is None or int(node.get("horizon", 0) or 0) == 0:
+        return None
+    errors = node.get("error") or {}
+    unknown = sorted(set(errors) - {"outdoor_temp", "ghi"})
+    if unknown:
+        raise ValueError(f"forecast.error: unknown variable(s) {unknown}; choose outdoor_temp, ghi")
+
+    def build(cls: type, key: str) -> Any:
+        params = errors.get(key)
+        if params is None:
+            return None
+        try:
+            return cls(**{k: float(v) for k, v in dict(params).items()})
+        except TypeError as exc:
+            raise ValueError(f"forecast.error.{key} needs {list(cls.__dataclass_fields__)}: {exc}") from None
+
+    return Forecast(
+        int(node["horizon"]),
+        build(TemperatureError, "outdoor_temp"),
+        build(GhiError, "ghi"),
+        int(node.get("seed", 0)),
+    )
