@@ -177,6 +177,16 @@ def plot_frontier(
     for label, (px, py, ex, ey) in points.items():
         ax.errorbar(px, py, xerr=ex or None, yerr=ey or None, fmt="o", ms=6, capsize=3, label=label, zorder=3)
     ax.axvline(0.0, color="k", lw=0.6, ls=":")
+    if points:  # zoom on the policies: the frontier's far shifts would crowd them into a dot
+        px = np.array([p[0] for p in points.values()])
+        py = np.array([p[1] for p in points.values()])
+        lo, hi = min(px.min(), 0.0) - 0.25, max(px.max(), 0.0) + 0.25
+        order = np.argsort(x)
+        ends = np.interp([lo, hi], x[order], y[order])
+        ys = np.concatenate([py, ends, y[(x >= lo) & (x <= hi)]])
+        pad = 0.05 * (ys.max() - ys.min() + 1e-9)
+        ax.set_xlim(lo, hi)
+        ax.set_ylim(ys.min() - pad, ys.max() + pad)
     ax.set_xlabel("mean indoor temperature - target (K)")
     ax.set_ylabel(_RESOURCE_LABELS.get(resource, resource))
     ax.set_title(title, fontsize=10)
