@@ -256,8 +256,13 @@ def _paired_markdown(data: Mapping[str, Any], backend: str, labels: Mapping[str,
             cells = []
             for column, (_, digits, _) in PAIRED_COLUMNS.items():
                 s = stats.get(column)
-                blank = s is None or math.isnan(s["mean"])
-                cells.append("" if blank else f"{s['mean']:+.{digits}f} +- {s['ci95']:.{digits}f}")
+                if s is None:
+                    cells.append("")
+                elif s["n_seasons"] == 0:  # every season's policy lies beyond the frontier's reach
+                    cells.append("off the frontier")
+                else:
+                    dropped = f" ({s['dropped_seasons']} seasons off the frontier)" if s["dropped_seasons"] else ""
+                    cells.append(f"{s['mean']:+.{digits}f} +- {s['ci95']:.{digits}f}{dropped}")
             n = max((s["n_seeds"] for s in stats.values()), default=0)
             seasons = max((s["n_seasons"] for s in stats.values()), default=0)
             vs = "the curve's frontier" if against == "frontier" else labels.get(against, against)
