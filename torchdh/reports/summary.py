@@ -45,6 +45,8 @@ PAIRED_REFERENCES = ("water_curve", "pid")
 #: (the savings, already read against the curve's frontier).
 PAIRED_COLUMNS = {
     "saving_equal_comfort_pct": ("saving at equal mean Tin (%)", 2, "value"),
+    "saving_equal_comfort_final_energy_pct": ("final energy saved at equal mean Tin (%)", 2, "value"),
+    "saving_equal_comfort_co2_pct": ("CO2 saved at equal mean Tin (%)", 2, "value"),
     "saving_equal_discomfort_pct": ("saving at equal discomfort (%)", 2, "value"),
     "mean_error": ("d mean Tin (K)", 3, "diff"),
     "mae": ("d MAE (K)", 3, "diff"),
@@ -194,9 +196,9 @@ def summarize_runs(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         members[group].append(run)
         for policy, per in run["policies"].items():
             for backend, row in per.items():
-                for metric in METRICS:
-                    if metric in row:
-                        values[group][policy][backend][metric].append(float(row[metric]))
+                for metric, value in row.items():  # every metric (the table shows METRICS)
+                    if isinstance(value, (int, float)):
+                        values[group][policy][backend][metric].append(float(value))
     out: dict[str, Any] = {}
     for group, per_policy in values.items():
         out[group] = {"seeds": seeds[group], "policies": {}}
