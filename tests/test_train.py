@@ -52,7 +52,7 @@ def test_train_py_writes_results_table_and_figures(tmp_path):
         "fig_indoor_physics.png",
         "fig_test_seasons.png",
     } <= set(figures)
-    assert len(results["per_season"]["agent"]["physics"]["mae"]) == results["evaluation"]["num_seasons"] == 20
+    assert len(results["per_season"]["agent"]["physics"]["mae"]) == results["evaluation"]["num_seasons"] == 5
     for name in figures:
         assert (out / name).read_bytes()[:8] == PNG and (out / name).stat().st_size > 5000
     log = (out / "train_log.csv").read_text().splitlines()
@@ -182,9 +182,9 @@ def test_sweep_with_joblib_then_summarize(tmp_path):
     assert mae["mean"] == pytest.approx(sum(mae["values"]) / 2)
     assert mae["ci95"] == pytest.approx(12.706 * abs(mae["values"][0] - mae["values"][1]) / 2, rel=1e-3)
     assert group["policies"]["water_curve"]["physics"]["energy_gain_pct"]["mean"] == 0.0
-    # paired per season within each run: 2 seeds x the 20 test seasons
+    # paired per season within each run: 2 seeds x the 5 test seasons
     cost = group["paired"]["agent"]["physics"]["water_curve"]["cost"]
-    assert cost["n_seeds"] == 2 and cost["n_seasons"] == 20 and cost["ci95"] > 0
+    assert cost["n_seeds"] == 2 and cost["n_seasons"] == 5 and cost["ci95"] > 0
     assert group["paired"]["pid"]["physics"]["water_curve"]["cost"]["n_seeds"] == 2
     assert "saving_equal_comfort_pct" in group["paired"]["agent"]["physics"]["frontier"]
     text = (sweep / "summary.md").read_text()

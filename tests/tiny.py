@@ -30,6 +30,7 @@ TINY_RUN = [
     "baselines.pid.pso.n_iterations=2",
     *TINY_SURROGATE,
     "progress=false",
+    "evaluation.num_seasons=5",  # the tables' 20 make the frontier batch 180 rows: the suite stays < 10 min
 ]
 
 #: The metrics of every (policy, backend) entry of results.json.
