@@ -478,3 +478,26 @@ def test_make_store_postgres_from_environment(monkeypatch, postgres_server):
         assert isinstance(store, PostgresStore)
         store.record(make_decision(P0), make_readings(P0))
         assert store.decision(P0).setpoint == make_decision(P0).setpoint
+
+
+def test_a_store_another_process_creates_meanwhile_is_opened_not_refused(tmp_path, monkeypatch):
+    """Two processes opening one new file: the one whose look found no tables and whose create then
+    failed (the other's transaction won) checks the other's schema instead of raising (control.py
+    and a reader, seen as ``table meta already exists`` in the kill-and-restart test under load)."""
+    path = tmp_path / "decisions.sqlite"
+    with SQLiteStore(path, period_seconds=3600, site="a") as first:
+        first_created = first.created_at
+    looks = {"n": 0}
+    real = SQLiteStore._table_names
+
+    def stale_first_looks(self):  # the looks (SQLite's own, then the common one) before the other's commit
+        looks["n"] += 1
+        return set() if looks["n"] <= 2 else real(self)
+
+    monkeypatch.setattr(SQLiteStore, "_table_names", stale_first_looks)
+    with SQLiteStore(path, period_seconds=3600) as second:
+        assert second.site == "a" and second.created_at == first_created
+    assert looks["n"] >= 3
+    monkeypatch.setattr(SQLiteStore, "_table_names", real)
+    with pytest.raises(StoreError, match="period_seconds=3600"):  # still checked like any existing store
+        SQLiteStore(path, period_seconds=60)

@@ -288,8 +288,16 @@ class _SQLStore:
         tables = self._table_names()
         ours = tables & set(_OUR_TABLES)
         if not ours:
-            self._create_schema()
-            return
+            try:
+                self._create_schema()
+                return
+            except Exception:
+                # another process created the schema between our look and our (rolled back) transaction:
+                # check theirs like any existing store; anything else is a real error
+                tables = self._table_names()
+                ours = tables & set(_OUR_TABLES)
+                if not ours:
+                    raise
         if "meta" not in tables:
             raise StoreError(
                 f"{self._location} has tables {sorted(ours)} but no 'meta' table: it is not a torchdh decision "
