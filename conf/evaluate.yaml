@@ -14,12 +14,14 @@ defaults:
   - forecast: none            # weather forecasts in the observation: none | perfect | low | medium | high (BOPTEST)
   - baseline@baselines.water_curve: water_curve
   - baseline@baselines.pid: pid
+  - baseline@baselines.mpc: mpc             # model-predictive control on the surrogate (needs a forecast)
+  - baseline@baselines.mpc_oracle: mpc_oracle  # ... on the detailed building with the true weather (upper bound)
   - optional evaluation.weather: null  # the test seasons' weather when not the fit weather: synthetic | epw
   - optional randomize: null  # domain randomisation of the training pool's weather: weather
   - _self_
 
 backend: physics            # physics | surrogate | both
-policies: [water_curve, pid]  # baselines to evaluate (the energy gain is relative to water_curve)
+policies: [water_curve, pid]  # baselines to evaluate: water_curve, pid, mpc, mpc_oracle (the energy gain is relative to water_curve)
 # Agents: NAME -> {loader: "package.module:function", checkpoint: PATH, action_mode: incremental|residual}.
 # The loader is called as loader(checkpoint, env=env, cfg=cfg) and returns a TorchRL policy
 # (a TensorDict module that writes "action" for the env it is given). Example:

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from torchdh.baselines import BASELINES, baseline_config, fit_baseline
+from torchdh.baselines import BASELINES, FITTED_BASELINES, baseline_config, fit_baseline
 from torchdh.envs import BACKENDS, EnvArtifacts, resolve_baseline_curve, supply_temp_bounds
 from torchdh.utils.io import atomic_write_json, cache_root, config_hash, to_plain
 
@@ -126,6 +126,8 @@ def load_or_fit_baseline(cfg: Any, name: str, artifacts: EnvArtifacts, progress:
     Returns the parameters (``alpha``, ``beta``; or ``kp``, ``ki``, ``kd`` and the feed-forward),
     ``cost`` and ``cost_history`` (K h per season), ``fit_seconds`` and ``config`` (its key).
     """
+    if name not in FITTED_BASELINES:  # an MPC: nothing to fit or cache
+        return {**fit_baseline(cfg, name, artifacts, False), "config": baseline_key(cfg, name, artifacts)}
     path = baseline_cache_path(cfg, name, artifacts)
     if path.exists():
         try:
@@ -163,7 +165,8 @@ def prepare(
 
     In order: the dataset and the surrogate (when an env runs on it, or a baseline is fitted
     on it), the water curve (when ``env.baseline_curve`` is ``fitted`` or a baseline needs it),
-    then the other ``baselines`` (``water_curve``, ``pid``).
+    then the other ``baselines`` (``water_curve``, ``pid``; ``mpc``, ``mpc_oracle`` fit nothing, their
+    planning model is the surrogate or the building).
 
     Args:
         cfg: the composed root config.

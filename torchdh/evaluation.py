@@ -167,7 +167,10 @@ def _policy_runs(
     runs: list[tuple[str, Any, Any]] = []
     for name in baselines:
         env = _test_env(cfg, artifacts, backend, "absolute", history=False)
-        policy, transforms = make_baseline_policy(cfg, name, artifacts.baselines[name])
+        seasons = ([str(cfg.evaluation.city)] * len(evaluation_seeds(cfg)), evaluation_seeds(cfg))
+        policy, transforms = make_baseline_policy(
+            with_evaluation_weather(cfg), name, artifacts.baselines[name], artifacts.env, seasons
+        )
         for transform in transforms:
             env.append_transform(transform)
         runs.append((name, env, policy))

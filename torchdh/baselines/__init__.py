@@ -1,7 +1,8 @@
-"""Baseline controllers: the PSO-fitted water curve and a PID, as TorchRL policies."""
+"""Baseline controllers as TorchRL policies: the PSO-fitted water curve and PID, and model-predictive control."""
 
 from torchdh.baselines.fit import (
     BASELINES,
+    FITTED_BASELINES,
     baseline_config,
     episode_cost,
     fit_baseline,
@@ -14,6 +15,7 @@ from torchdh.baselines.pso import PSOResult, particle_swarm
 
 __all__ = [
     "BASELINES",
+    "FITTED_BASELINES",
     "MEASUREMENTS",
     "PID_STATE_KEYS",
     "PIDPolicy",

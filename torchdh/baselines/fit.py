@@ -27,6 +27,7 @@ from torchdh.utils.io import to_plain
 
 __all__ = [
     "BASELINES",
+    "FITTED_BASELINES",
     "baseline_config",
     "fit_baseline",
     "fit_water_curve",
@@ -35,7 +36,9 @@ __all__ = [
     "episode_cost",
 ]
 
-BASELINES = ("water_curve", "pid")
+BASELINES = ("water_curve", "pid", "mpc", "mpc_oracle")
+#: The baselines with parameters to fit (PSO); the MPCs plan online and fit nothing.
+FITTED_BASELINES = ("water_curve", "pid")
 
 
 def baseline_config(cfg: Any, name: str) -> Any:
@@ -217,7 +220,11 @@ def fit_pid(cfg: Any, artifacts: EnvArtifacts, progress: bool = True) -> dict[st
 
 
 def fit_baseline(cfg: Any, name: str, artifacts: EnvArtifacts, progress: bool = True) -> dict[str, Any]:
-    """Fit the baseline ``name`` (``water_curve`` | ``pid``): :func:`fit_water_curve` or :func:`fit_pid`."""
+    """Fit the baseline ``name``: :func:`fit_water_curve`, :func:`fit_pid`; an MPC fits nothing (its record
+    holds its settings)."""
+    if name not in FITTED_BASELINES and name in BASELINES:
+        bcfg = baseline_config(cfg, name)
+        return {"name": name, "backend": str(bcfg.backend), "settings": to_plain(bcfg), "fit_seconds": 0.0}
     if name == "water_curve":
         return fit_water_curve(cfg, artifacts, progress)
     if name == "pid":
@@ -225,13 +232,34 @@ def fit_baseline(cfg: Any, name: str, artifacts: EnvArtifacts, progress: bool = 
     raise ValueError(f"unknown baseline {name!r}; known: {BASELINES}")
 
 
-def make_baseline_policy(cfg: Any, name: str, fit: dict[str, Any]):
+def make_baseline_policy(
+    cfg: Any,
+    name: str,
+    fit: dict[str, Any],
+    artifacts: EnvArtifacts | None = None,
+    seasons: tuple[list[str], list[int]] | None = None,
+):
     """The fitted baseline (its fit record) as a policy, and the transforms its environment needs.
 
     Returns ``(policy, transforms)``: run it on ``make_env(cfg, artifacts, action_mode="absolute")``
-    with every transform of the list appended (the PID's state primer).
+    with every transform of the list appended (the PID's and the MPC's state primers). The MPCs
+    also need the ``artifacts`` (the surrogate, the warm-up curve) and the ``seasons``
+    ``(cities, seeds)`` the env runs (their weather is the planner's).
     """
     low, high = supply_temp_bounds(cfg.env)
+    if name in ("mpc", "mpc_oracle"):
+        from torchdh.baselines.mpc import make_mpc_policy
+        from torchdh.envs import make_weather_pool, season_ids
+
+        if artifacts is None or seasons is None:
+            raise ValueError(f"the {name} policy needs the artifacts and the (cities, seeds) of the env it runs on")
+        cities, seeds = seasons
+        pool = make_weather_pool(cfg, cities, seeds)
+        curve = resolve_baseline_curve(cfg, artifacts)
+        policy = make_mpc_policy(
+            cfg, baseline_config(cfg, name), artifacts.surrogate, pool, season_ids(cities, seeds), curve
+        )
+        return policy, [policy.primer()]
     if name == "water_curve":
         return WaterCurvePolicy(fit["alpha"], fit["beta"], low, high), []
     if name == "pid":

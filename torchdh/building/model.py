@@ -269,6 +269,35 @@ class BuildingModel:
         out = self._outputs(ops, state, new, u)
         return new, TensorDict({k: v.to(torch.float32) for k, v in out.items()}, batch_size=state.shape[:1])
 
+    def predict(
+        self, state: torch.Tensor, weather: TensorDict, supply_temp: torch.Tensor, mass_flow: torch.Tensor
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Advance H hours from ``state`` [N, n_states] under ``weather`` [N, H] and ``supply_temp`` [N, H] C.
+
+        ``mass_flow``: [N] kg/s, or [1] for one flow shared by every row (the operators broadcast,
+        nothing is copied per row: what a planner's thousands of candidate rows need). Returns the
+        final state and float64 ``indoor_temp`` [N, H, n_rooms], ``return_temp`` [N, H]: the same
+        arithmetic as H :meth:`step` calls, differentiable in ``supply_temp``.
+        """
+        ops = self.operators(mass_flow)
+        u = self.inputs(weather, supply_temp)  # [N, H, nu]
+        shared = ops.phi.shape[0] == 1
+        if shared:  # one flow: plain matrix products over all rows (and the inputs' drive in one product)
+            phi_t = ops.phi[0].T
+            drive = u @ ops.gamma[0].T  # [N, H, n]
+        states = []
+        x = state
+        for k in range(u.shape[1]):
+            if shared:
+                x = x @ phi_t + drive[:, k]
+            else:
+                x = (ops.phi @ x[..., None] + ops.gamma @ u[:, k, :, None]).squeeze(-1)
+            states.append(x)
+        after = torch.stack(states, 1)  # [N, H, n]: the states at the hours' ends
+        before = torch.cat([state.unsqueeze(1), after[:, :-1]], 1)
+        out = self._outputs(ops, before, after, u)
+        return x, {"indoor_temp": out["indoor_temp"], "return_temp": out["return_temp"]}
+
     def simulate(
         self,
         weather: TensorDict,

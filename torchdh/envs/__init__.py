@@ -18,6 +18,8 @@ from torchdh.envs.factory import (
     resolve_action_mode,
     resolve_baseline_curve,
     resolve_cities,
+    reward_transforms,
+    season_ids,
     supply_temp_bounds,
     targets_by_hour,
 )
@@ -81,6 +83,8 @@ __all__ = [
     "resolve_action_mode",
     "resolve_baseline_curve",
     "resolve_cities",
+    "reward_transforms",
+    "season_ids",
     "supply_temp_bounds",
     "target_schedule",
     "targets_by_hour",

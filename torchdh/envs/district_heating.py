@@ -39,14 +39,21 @@ from torchrl.envs import EnvBase
 from torchdh.envs.backends import Backend
 from torchdh.supply import SETPOINT_KEY, water_curve
 
-__all__ = ["DistrictHeatingEnv", "RAW_OBSERVATION_KEYS", "SAMPLING", "WARMUP_KEY", "set_raw_specs"]
+__all__ = [
+    "DistrictHeatingEnv",
+    "INITIAL_STATE_HOURS",
+    "RAW_OBSERVATION_KEYS",
+    "SAMPLING",
+    "WARMUP_KEY",
+    "set_raw_specs",
+]
 
 RAW_OBSERVATION_KEYS = ("outdoor_temp", "hour_of_day", "supply_temp", "indoor_temp", "return_temp", "season_hour")
 SAMPLING = ("random", "cycle")
 #: Key of the warm-up observations in the reset TensorDict (see ``warmup_history``).
 WARMUP_KEY = "warmup"
 #: Hours of weather and planned supply temperature the backend's initial state averages.
-_INIT_HOURS = 24
+INITIAL_STATE_HOURS = 24
 
 
 def set_raw_specs(
@@ -348,8 +355,8 @@ class DistrictHeatingEnv(EnvBase):
         season = self._draw_seasons(rows)
         n = rows.numel()
         flow = self.mass_flow[rows]
-        first = self.weather_pool[season, :_INIT_HOURS]
-        planned = self._curve(rows, self._pool_to[season, :_INIT_HOURS])
+        first = self.weather_pool[season, :INITIAL_STATE_HOURS]
+        planned = self._curve(rows, self._pool_to[season, :INITIAL_STATE_HOURS])
         state = self.backend.initial_state(first, planned, flow)
         frames = []
         supply = None

@@ -45,6 +45,8 @@ __all__ = [
     "make_backend",
     "make_weather_pool",
     "price_by_clock_hour",
+    "reward_transforms",
+    "season_ids",
     "forecast_horizon",
     "HEATING_END_RULES",
     "heating_end_hours",
@@ -340,7 +342,7 @@ def make_env(
         warmup_history=min(int(env_cfg["history"]["hours"]), int(env_cfg["warmup_hours"]) - 1) if history else 0,
         heating_end_hours=_heating_end(cfg, pool, int(env_cfg["warmup_hours"])),
         lookahead_hours=forecast_horizon(cfg),
-        season_ids=_season_ids(names, season_seeds),
+        season_ids=season_ids(names, season_seeds),
     )
     chain = env_transforms(cfg, action_mode=action_mode, baseline_curve=baseline_curve, history=history)
     return TransformedEnv(base, chain)
@@ -352,7 +354,7 @@ def forecast_horizon(cfg: Any) -> int:
     return 0 if node is None else int(node.get("horizon", 0) or 0)
 
 
-def _season_ids(cities: Sequence[str], seeds: Sequence[int]) -> torch.Tensor:
+def season_ids(cities: Sequence[str], seeds: Sequence[int]) -> torch.Tensor:
     """The int64 key of each season (city, weather seed): what its forecast errors are drawn from."""
     from torchdh.utils.random import season_keys
 
@@ -375,6 +377,14 @@ def cost_reward(cfg: Any) -> CostReward:
     plant = Plant.from_config(to_plain(_get(cfg, "plant")))
     flow = float(_get(cfg, "env.mass_flow"))
     return CostReward(plant, price_by_clock_hour(cfg, what), flow, float(reward.cost_weight))
+
+
+def reward_transforms(cfg: Any) -> tuple[TargetReward, CostReward | None]:
+    """The reward terms of ``cfg.reward``: :class:`TargetReward`, and :class:`CostReward` when
+    ``reward.cost_weight`` is set (else None). The env's chain and an MPC's objective both use them."""
+    reward = _get(cfg, "reward")
+    comfort = TargetReward(targets_by_hour(reward), comfort=str(reward.get("comfort", "absolute")))
+    return comfort, (cost_reward(cfg) if reward.get("cost_weight") is not None else None)
 
 
 def price_by_clock_hour(cfg: Any, what: str) -> torch.Tensor:
@@ -417,10 +427,7 @@ def env_transforms(
     """
     env_cfg = _get(cfg, "env")
     low, high = supply_temp_bounds(env_cfg)
-    reward = _get(cfg, "reward")
-    transforms = [TargetReward(targets_by_hour(reward), comfort=str(reward.get("comfort", "absolute")))]
-    if _get(cfg, "reward").get("cost_weight") is not None:
-        transforms.append(cost_reward(cfg))
+    transforms: list[Any] = [t for t in reward_transforms(cfg) if t is not None]
     forecast = forecast_from_config(cfg.get("forecast", None) if hasattr(cfg, "get") else None)
     if forecast is not None:
         transforms.append(forecast)

@@ -85,12 +85,17 @@ class TargetReward(Transform):
         next_tensordict.set("target_temp", self._target(next_tensordict["hour_of_day"]))
         return next_tensordict
 
+    def comfort_reward(self, indoor_temp: torch.Tensor, hour_of_day: torch.Tensor) -> torch.Tensor:
+        """The comfort reward [..., 1] of hours that end with ``indoor_temp`` [..., n_rooms] C at clock
+        hour ``hour_of_day`` [..., 1] (the next observation's): the env's reward, and an MPC's objective."""
+        err = indoor_temp - self._target(hour_of_day)
+        penalty = err.abs() if self.comfort == "absolute" else err.square()
+        return -penalty.sum(-1, keepdim=True)
+
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         target = self._target(next_tensordict["hour_of_day"])
-        err = next_tensordict["indoor_temp"] - target
         next_tensordict.set("target_temp", target)
-        penalty = err.abs() if self.comfort == "absolute" else err.square()
-        reward = -penalty.sum(-1, keepdim=True)
+        reward = self.comfort_reward(next_tensordict["indoor_temp"], next_tensordict["hour_of_day"])
         heated = next_tensordict.get("heated", None)
         if heated is not None:  # after the heating season's end comfort is not the plant's to keep
             reward = torch.where(heated, reward, torch.zeros_like(reward))
@@ -385,14 +390,29 @@ class CostReward(Transform):
 
     def cost(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> torch.Tensor:
         """The bill of the hour from ``tensordict`` (time t) to ``next_tensordict``, [*B, 1] float32."""
+        return self.bill(
+            next_tensordict["supply_temp"],
+            next_tensordict["return_temp"],
+            tensordict["outdoor_temp"],
+            tensordict["hour_of_day"],
+        ).float()
+
+    def bill(
+        self,
+        supply_temp: torch.Tensor,
+        return_temp: torch.Tensor,
+        outdoor_temp: torch.Tensor,
+        hour_of_day: torch.Tensor,
+    ) -> torch.Tensor:
+        """The bill of hours run at ``supply_temp`` with mean ``return_temp`` under ``outdoor_temp`` (C) from
+        clock hour ``hour_of_day`` (same shapes), float64, differentiable in the temperatures (an MPC's objective)."""
         from torchdh import constants
 
-        supply = next_tensordict["supply_temp"].double()
-        back = next_tensordict["return_temp"].double()
+        supply, back = supply_temp.double(), return_temp.double()
         delivered = self.mass_flow * constants.WATER_CP * (supply - back)
-        final = self.plant.hourly(delivered, supply, back, tensordict["outdoor_temp"].double())["final"]
-        price = self.price_by_hour[tensordict["hour_of_day"].long().clamp(0, 23)]
-        return (final * price * (constants.STEP_SECONDS / 3600.0 / 1000.0)).float()
+        final = self.plant.hourly(delivered, supply, back, outdoor_temp.double())["final"]
+        price = self.price_by_hour[hour_of_day.long().clamp(0, 23)]
+        return final * price * (constants.STEP_SECONDS / 3600.0 / 1000.0)
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         cost = self.cost(tensordict, next_tensordict)

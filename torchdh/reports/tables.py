@@ -24,7 +24,13 @@ __all__ = [
 ]
 
 #: Table label of each policy name of results.json.
-POLICY_LABELS = {"water_curve": "Baseline (water curve)", "pid": "PID", "agent": "Agent"}
+POLICY_LABELS = {
+    "water_curve": "Baseline (water curve)",
+    "pid": "PID",
+    "mpc": "MPC (surrogate)",
+    "mpc_oracle": "MPC oracle (building, true weather)",
+    "agent": "Agent",
+}
 #: The paper's names of the two agents, by action mode.
 AGENT_LABELS = {"incremental": "Agent 1 (incremental)", "residual": "Agent 2 (residual)"}
 #: Metric key of results.json -> (column heading, digits shown), in column order.

@@ -1,0 +1,200 @@
+"""Model-predictive control (torchdh.baselines.mpc): feasible plans, models that track the env, solvers that
+find a known optimum, the oracle ahead of the curve, clear errors, and evaluate.py's mpc rows."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from tiny import TINY_RUN, TINY_SURROGATE
+
+from torchdh.artifacts import prepare
+from torchdh.baselines import make_baseline_policy
+from torchdh.baselines.mpc import GradientSolver, MPPISolver, SurrogatePredictor, project_plan
+from torchdh.building import BuildingModel
+from torchdh.config import compose_config
+from torchdh.envs import make_env, supply_temp_bounds
+from torchdh.surrogate import load_surrogate
+from torchdh.utils.io import to_plain
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = [
+    "weather.n_hours=240",
+    "env.control_hours=48",
+    "env.baseline_curve=[38.0,-0.6]",
+    *TINY_SURROGATE,
+    "progress=false",
+]
+SEEDS = [2_000_000_000, 2_000_000_001]
+#: Short plans and few steps: the plumbing and the invariants, not the tables' settings.
+FAST = [
+    f"baselines.{n}.{k}"
+    for n in ("mpc", "mpc_oracle")
+    for k in ("horizon=12", "gradient.iterations=5", "mppi.samples=16")
+]
+
+
+def _run(name: str, backend: str, overrides=(), seeds=SEEDS):
+    """The baseline ``name`` rolled out on ``backend`` over the test seasons ``seeds``: (cfg, policy, rollout)."""
+    cfg = compose_config([*SHORT, "forecast=perfect", *FAST, *overrides])
+    artifacts = prepare(cfg, backends=["surrogate"], progress=False)
+    env = make_env(cfg, artifacts.env, backend=backend, action_mode="absolute", batch_size=len(seeds),
+                   cities="test", seeds=seeds, sampling="cycle", history=False)  # fmt: skip
+    record = {"name": name, "alpha": 38.0, "beta": -0.6}  # the water curve: env.baseline_curve above
+    policy, transforms = make_baseline_policy(cfg, name, record, artifacts.env, (["Yuncheng"] * len(seeds), seeds))
+    for transform in transforms:
+        env.append_transform(transform)
+    with torch.no_grad():
+        rollout = env.rollout(env.base_env.control_hours, policy, break_when_any_done=False)
+    return cfg, policy, rollout
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    plan=st.lists(st.floats(-20.0, 90.0), min_size=1, max_size=30),
+    previous=st.floats(20.0, 50.0),
+    ramp=st.floats(0.5, 10.0),
+)
+def test_a_projected_plan_keeps_the_range_and_the_ramp_and_a_feasible_one_is_kept(plan, previous, ramp):
+    u = torch.tensor(plan, dtype=torch.float64)
+    prev = torch.tensor(previous, dtype=torch.float64)
+    out = project_plan(u, prev, 20.0, 50.0, ramp)
+    assert bool(((out >= 20.0) & (out <= 50.0)).all())
+    steps = torch.diff(out, prepend=prev.reshape(1)).abs()
+    assert float(steps.max()) <= ramp + 1e-9
+    assert torch.allclose(project_plan(out, prev, 20.0, 50.0, ramp), out, atol=1e-9)
+
+
+def test_the_buildings_h_hour_prediction_is_h_steps():
+    cfg = compose_config(SHORT)
+    model = BuildingModel.from_config(to_plain(cfg.building))
+    from torchdh.envs import make_weather_pool
+
+    pool = make_weather_pool(cfg, ["Yuncheng", "Harbin"], SEEDS)
+    flow = torch.full((2,), 1.32, dtype=torch.float64)
+    x0 = model.initial_state(pool[:, :24], torch.full((2, 24), 35.0), flow)
+    supply = 30.0 + 10.0 * torch.rand(2, 12, dtype=torch.float64)
+    final, out = model.predict(x0, pool[:, 24:36], supply, torch.tensor([1.32], dtype=torch.float64))
+    per_row = model.predict(x0, pool[:, 24:36], supply, flow)  # one flow per row: the general path
+    assert torch.allclose(per_row[0], final, atol=1e-9)
+    assert torch.allclose(per_row[1]["indoor_temp"], out["indoor_temp"], atol=1e-9)
+    x = x0
+    for k in range(12):
+        x, step = model.step(x, pool[:, 24 + k], supply[:, k], flow)
+        assert torch.allclose(out["indoor_temp"][:, k].float(), step["indoor_temp"], atol=1e-5)
+        assert torch.allclose(out["return_temp"][:, k].float(), step["return_temp"], atol=1e-5)
+    assert torch.allclose(final, x, atol=1e-9)
+
+
+def test_the_surrogate_planner_streams_like_the_surrogate():
+    cfg = compose_config(SHORT)
+    surrogate = load_surrogate(prepare(cfg, backends=["surrogate"], progress=False).surrogate_path)
+    from torchdh.envs import make_weather_pool
+
+    pool = make_weather_pool(cfg, ["Yuncheng"], SEEDS[:1])
+    predictor = SurrogatePredictor(surrogate, 1.32)
+    weather = {k: pool[k][:, :10] for k in pool.keys()}
+    supply = torch.linspace(30.0, 40.0, 10).reshape(1, 1, 10)
+    indoor, back, final = predictor.predict(predictor.initial(weather, supply[0]), predictor.context(weather), supply)
+    state = surrogate.initial_state(1)
+    for k in range(10):
+        inputs = {key: pool[key][:, k] for key in surrogate.input_keys if key in pool.keys()}
+        inputs.update(supply_temp=supply[0, :, k], mass_flow=torch.full((1,), 1.32))
+        out, state = surrogate.step(inputs, state)
+        assert torch.allclose(indoor[0, 0, k], out["indoor_temp"][0], atol=1e-4)
+        assert torch.allclose(back[0, 0, k], out["return_temp"][0], atol=1e-4)
+    h, c = state
+    assert torch.allclose(final[0, 0], torch.stack([h.transpose(0, 1), c.transpose(0, 1)], 1).reshape(-1), atol=1e-4)
+
+
+@pytest.mark.parametrize(("name", "backend"), [("mpc_oracle", "physics"), ("mpc", "surrogate")])
+def test_the_planners_model_tracks_the_env_it_runs_on_and_its_plans_are_feasible(name, backend):
+    """Planning on the very model the env steps (the oracle on the building, the MPC on the surrogate env), the
+    planner's one-hour prediction equals what the env measures; the applied supply keeps the range and the ramp."""
+    cfg, _, rollout = _run(name, backend)
+    mismatch = rollout["next", "mpc_bias"][:, :-1]  # written at every decision: measured - predicted, last hour
+    assert float(mismatch.abs().max()) < 1e-3
+    supply = torch.cat([rollout["supply_temp"][:, :1], rollout["next", "supply_temp"]], 1)[..., 0]
+    low, high = supply_temp_bounds(cfg.env)
+    assert float(supply.min()) >= low - 1e-5 and float(supply.max()) <= high + 1e-5
+    assert float(supply.diff(dim=1).abs().max()) <= float(cfg.substation.max_ramp) + 1e-4
+
+
+def test_the_solvers_find_a_known_optimum_within_the_ramp():
+    target = torch.tensor([[30.0, 32.0, 34.0, 36.0, 36.0, 35.0], [45.0, 41.0, 39.0, 38.0, 38.0, 38.0]])
+    previous = torch.tensor([29.0, 46.0])
+
+    def objective(plans):  # [B, S, H] -> [B, S]
+        return -(plans - target.unsqueeze(1)).square().sum(-1).double()
+
+    def project(p):
+        return project_plan(p, previous.to(p.dtype), 20.0, 50.0, 4.0)
+
+    initial = project(previous.unsqueeze(-1).expand(2, 6).clone())
+    start = objective(initial.unsqueeze(1))[:, 0]
+    gradient = GradientSolver(iterations=150, lr=0.5).plan(objective, initial, previous, project)
+    assert torch.allclose(gradient, target, atol=0.05)
+    mppi = MPPISolver(samples=256, iterations=12, noise=1.0, temperature=0.2, seed=0).plan(
+        objective, initial, previous, project
+    )
+    assert float((mppi - target).abs().max()) < 0.6
+    assert bool((objective(mppi.unsqueeze(1))[:, 0] > start).all())
+    again = MPPISolver(samples=256, iterations=12, noise=1.0, temperature=0.2, seed=0).plan(
+        objective, initial, previous, project
+    )
+    assert torch.equal(mppi, again)  # seeded
+
+
+def test_the_oracle_is_warmer_to_the_target_than_the_water_curve_it_starts_from():
+    """On the same test seasons the oracle (the building itself, the true weather) tracks 18 C better than the
+    curve its warm-up runs, with either solver."""
+    _, _, curve = _run("water_curve", "physics")
+    curve_mae = float((curve["next", "indoor_temp"] - 18.0).abs().mean())
+    for solver in ("gradient", "mppi"):
+        _, policy, oracle = _run("mpc_oracle", "physics", [f"baselines.mpc_oracle.solver={solver}"])
+        assert float((oracle["next", "indoor_temp"] - 18.0).abs().mean()) < curve_mae
+        assert policy.plans == 48 and policy.plan_seconds > 0
+
+
+def test_the_mpc_refuses_a_missing_or_short_forecast_and_bad_settings():
+    with pytest.raises(KeyError, match="compose a forecast"):
+        _run("mpc", "physics", ["forecast=none"])
+    with pytest.raises(ValueError, match="forecast.horizon >= 29"):
+        _run("mpc", "physics", ["baselines.mpc.horizon=30"])  # forecast.horizon: 24
+    with pytest.raises(ValueError, match="solver must be one of"):
+        _run("mpc", "physics", ["baselines.mpc.solver=newton"])
+
+
+def test_a_perfect_forecast_plans_on_the_truth_and_a_medium_one_does_not():
+    cfg, policy, rollout = _run("mpc", "physics")
+    td = rollout[:, 5]
+    rows = policy.weather.rows(td["season_id"].reshape(-1))
+    hour = td["season_hour"].reshape(-1)
+    planned = policy._horizon_weather(td, rows, hour)
+    truth = policy.weather.hours(rows, hour.unsqueeze(-1) + torch.arange(policy.horizon))
+    for key in truth:
+        assert torch.allclose(planned[key].float(), truth[key].float(), atol=1e-4), key
+    _, policy, rollout = _run("mpc", "physics", ["forecast=medium"])
+    td = rollout[:, 5]
+    planned = policy._horizon_weather(td, rows, hour)
+    error = (planned["outdoor_temp"] - truth["outdoor_temp"])[:, 1:]
+    assert float(error.abs().mean()) > 0.3  # BOPTEST medium: about 1.2-1.6 K sd
+    assert torch.equal(planned["solar_altitude"], truth["solar_altitude"])  # astronomy is exact
+
+
+def test_evaluate_py_writes_the_mpc_rows_with_a_medium_forecast(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "evaluate.py", *TINY_RUN, "evaluation.num_seasons=2", "policies=[water_curve,pid,mpc]",
+           "forecast=medium", "baselines.mpc.gradient.iterations=5", f"hydra.run.dir={out}"]  # fmt: skip
+    subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, text=True)
+    results = json.loads((out / "results.json").read_text())
+    row = results["policies"]["mpc"]["physics"]
+    assert set(row) >= {"mae", "energy_kwh", "cost", "saving_equal_comfort_pct"}
+    assert results["baselines"]["mpc"]["settings"]["solver"] == "gradient"
+    assert "MPC (surrogate)" in (out / "results.md").read_text()
