@@ -62,7 +62,9 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     results: dict = {}
     if evaluate:
         spec = AgentSpec(
-            action_mode=saved_action_mode(agent_path), make_policy=lambda env: load_policy(agent_path, env=env, cfg=cfg)
+            action_mode=saved_action_mode(agent_path),
+            make_policy=lambda env: load_policy(agent_path, env=env, cfg=cfg),
+            observe_forecast=bool(cfg.agent.get("observe_forecast", False)),
         )
         results = run_evaluation(cfg, artifacts, extra={"agent": spec}, out_dir=run_dir)
     results.update(summary)

@@ -87,3 +87,48 @@ def test_bad_forecast_configs_are_refused():
     ghi_only = {"horizon": 6, "error": {"ghi": dict(ag0=0, bg0=1, phi=0.5, ag=0, bg=1)}}
     assert isinstance(forecast_from_config(ghi_only).ghi, GhiError)
     assert TemperatureError(0, 1, 0.9, 1, 0) == TemperatureError(0.0, 1.0, 0.9, 1.0, 0.0)
+
+
+def test_an_agent_observing_the_forecast_holds_its_summary_in_every_frame_warm_up_included():
+    """``agent.observe_forecast``: the forecast outdoor temperature averaged over the leads (0, 6] and (6, 24] h
+    and the mean GHI join each History frame, the warm-up frames of the reset observation included."""
+    cfg = compose_config([*SHORT, "forecast=perfect", "agent.observe_forecast=true"], config_name="train")
+    env = make_env(cfg, backend="physics", batch_size=2, cities="test", seeds=SEEDS[:2], sampling="cycle")
+    check_env_specs(env)
+    td = env.reset()
+    for _ in range(3):
+        td = env.rand_step(td)["next"]
+    frames = td["observation"].reshape(2, 25, -1)  # 15 features of env.history.keys, then the 3 of the forecast
+    assert frames.shape[-1] == 18
+    pool = make_weather_pool(cfg, ["Yuncheng"] * 2, SEEDS[:2])
+    now = int(td["season_hour"][0, 0])
+    for k in range(25):  # frame k: decision hour now - 24 + k; the forecast covers the hours after it
+        hour = now - 24 + k
+        outdoor = pool["outdoor_temp"][0]
+        expected = torch.stack([outdoor[hour + 1 : hour + 7].mean(), outdoor[hour + 7 : hour + 25].mean()]) / 10.0
+        assert torch.allclose(frames[0, k, 15:17], expected, atol=1e-5), k
+        assert torch.allclose(frames[0, k, 17], pool["ghi"][0, hour + 1 : hour + 25].mean() / 300.0, atol=1e-5)
+    with pytest.raises(ValueError, match="compose a forecast"):
+        make_env(compose_config([*SHORT, "agent.observe_forecast=true"], config_name="train"), backend="physics",
+                 batch_size=1, cities="test", seeds=SEEDS[:1])  # fmt: skip
+
+
+def test_a_forecast_observing_agent_trains_and_evaluate_py_rebuilds_its_observation(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from tiny import TINY_RUN
+
+    root = Path(__file__).resolve().parents[1]
+    run, ev = tmp_path / "run", tmp_path / "eval"
+    common = [*TINY_RUN, "evaluation.num_seasons=2", "forecast=medium", "backend=physics"]
+    train = [sys.executable, "train.py", *common, "agent.observe_forecast=true", "train.num_envs=2", "train.episodes=2",
+             "agent.learning_starts=20", "evaluate=false", f"hydra.run.dir={run}"]  # fmt: skip
+    subprocess.run(train, cwd=root, check=True, capture_output=True)
+    evaluate = [sys.executable, "evaluate.py", *common, "policies=[water_curve]", f"hydra.run.dir={ev}",
+                "+agents.agent.loader=torchdh.agents:load_policy", f"+agents.agent.checkpoint={run / 'agent.pt'}"]  # fmt: skip
+    subprocess.run(evaluate, cwd=root, check=True, capture_output=True)  # the observation is rebuilt from the file
+    results = json.loads((ev / "results.json").read_text())
+    assert results["policies"]["agent"]["physics"]["mae"] > 0

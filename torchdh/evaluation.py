@@ -34,7 +34,7 @@ from typing import Any
 import torch
 
 from torchdh import metrics
-from torchdh.agents import load_policy, saved_action_mode
+from torchdh.agents import load_agent_file, load_policy, saved_action_mode
 from torchdh.artifacts import Artifacts
 from torchdh.baselines import BASELINES, WaterCurvePolicy, make_baseline_policy
 from torchdh.config import with_evaluation_weather
@@ -61,10 +61,12 @@ REFERENCE = "water_curve"
 
 @dataclass
 class AgentSpec:
-    """A policy to evaluate besides the baselines: its action mode and a factory ``env -> policy``."""
+    """A policy to evaluate besides the baselines: its action mode, a factory ``env -> policy``, and
+    whether its observation holds the forecast (``agent.observe_forecast`` when it was trained)."""
 
     action_mode: str
     make_policy: Callable[[Any], Any]
+    observe_forecast: bool = False
 
 
 def agents_from_config(cfg: Any) -> dict[str, AgentSpec]:
@@ -81,8 +83,10 @@ def agents_from_config(cfg: Any) -> dict[str, AgentSpec]:
         loader = load_callable(str(node.loader))
         checkpoint = str(node.checkpoint)
         stated = node.get("action_mode", None)
-        if loader is load_policy:  # torchdh's own agent files record their mode
+        forecast = bool(node.get("observe_forecast", False))
+        if loader is load_policy:  # torchdh's own agent files record their mode (and their observation)
             saved = saved_action_mode(checkpoint)
+            forecast = bool(load_agent_file(checkpoint)["agent"].get("observe_forecast", False))
             if stated is not None and str(stated) != saved:
                 raise ValueError(
                     f"agents.{name}.action_mode={stated} but {checkpoint} was trained as {saved!r}: "
@@ -93,7 +97,7 @@ def agents_from_config(cfg: Any) -> dict[str, AgentSpec]:
             raise KeyError(f"agents.{name} uses the custom loader {node.loader}: state agents.{name}.action_mode")
         else:
             mode = str(stated)
-        specs[str(name)] = AgentSpec(mode, lambda env, _l=loader, _c=checkpoint: _l(_c, env=env, cfg=cfg))
+        specs[str(name)] = AgentSpec(mode, lambda env, _l=loader, _c=checkpoint: _l(_c, env=env, cfg=cfg), forecast)
     return specs
 
 
@@ -125,7 +129,9 @@ def evaluation_policies(cfg: Any) -> list[str]:
     return names if REFERENCE in names else [REFERENCE, *names]
 
 
-def _test_env(cfg: Any, artifacts: Artifacts, backend: str, action_mode: str, history: bool):
+def _test_env(
+    cfg: Any, artifacts: Artifacts, backend: str, action_mode: str, history: bool, with_forecast: bool = False
+):
     """The test city's seasons stepping together, one per batch row (row b: seed + b)."""
     seeds = evaluation_seeds(cfg)
     return make_env(
@@ -138,6 +144,7 @@ def _test_env(cfg: Any, artifacts: Artifacts, backend: str, action_mode: str, hi
         seeds=seeds,
         sampling="cycle",
         history=history,
+        with_forecast=with_forecast,
     )
 
 
@@ -175,7 +182,7 @@ def _policy_runs(
             env.append_transform(transform)
         runs.append((name, env, policy))
     for name, spec in agents.items():
-        env = _test_env(cfg, artifacts, backend, spec.action_mode, history=True)
+        env = _test_env(cfg, artifacts, backend, spec.action_mode, history=True, with_forecast=spec.observe_forecast)
         runs.append((name, env, spec.make_policy(env)))
     return runs
 

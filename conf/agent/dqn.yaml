@@ -1,6 +1,7 @@
 # DQN hyperparameters (paper, appendix "DQN hyperparameters"); the agent=* options extend this.
 name: dqn
 action_mode: incremental    # incremental (Agent 1: Ts = Ts_prev + a) | residual (Agent 2: Ts = Tb(To) + a)
+observe_forecast: false     # true: the forecast's summary joins every History frame (env.forecast_observation; needs forecast=...)
 lr: 1.0e-3                  # Adam learning rate (paper)
 buffer_size: 1000000        # replay capacity, transitions (paper); capped at the run's frames
 batch_size: 32              # transitions per gradient update (paper)

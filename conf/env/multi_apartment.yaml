@@ -38,6 +38,13 @@ heating_end:
 # 0: no price in the observation. N > 0: the composed tariff's price (per kWh of what the plant
 # buys) of this and the next N - 1 clock hours joins each History frame as "price" (PriceSignal).
 price_hours: 0
+# agent.observe_forecast=true: every History frame also holds the forecast (conf/forecast) in a few numbers
+# (envs.ForecastSummary): its outdoor temperature averaged over the leads (0, 6] and (6, 24] h, and its mean GHI.
+forecast_observation:
+  windows: [6, 24]          # h, ends of the lead windows (<= forecast.horizon)
+  scaling:
+    forecast_outdoor_temp_mean: ${env.scaling.outdoor_temp}
+    forecast_ghi_mean: {loc: 0.0, scale: 300.0}   # W/m2
 # Fixed physical scaling for the network, (x - loc) / scale.
 scaling:
   outdoor_temp: {loc: 0.0, scale: 10.0}

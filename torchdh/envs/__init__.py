@@ -14,6 +14,7 @@ from torchdh.envs.factory import (
     make_backend,
     make_env,
     make_weather_pool,
+    observe_forecast,
     price_by_clock_hour,
     resolve_action_mode,
     resolve_baseline_curve,
@@ -23,7 +24,7 @@ from torchdh.envs.factory import (
     supply_temp_bounds,
     targets_by_hour,
 )
-from torchdh.envs.forecast import Forecast
+from torchdh.envs.forecast import Forecast, ForecastSummary
 from torchdh.envs.transforms import (
     FixedScaling,
     History,
@@ -57,6 +58,8 @@ __all__ = [
     "heating_end_hours",
     "forecast_horizon",
     "Forecast",
+    "ForecastSummary",
+    "observe_forecast",
     "price_by_clock_hour",
     "BACKENDS",
     "GYM_ID",

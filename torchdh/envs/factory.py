@@ -22,7 +22,7 @@ from torchrl.envs import Compose, TransformedEnv
 
 from torchdh.envs.backends import BACKENDS, PhysicsBackend, SurrogateBackend
 from torchdh.envs.district_heating import WARMUP_KEY, DistrictHeatingEnv
-from torchdh.envs.forecast import forecast_from_config
+from torchdh.envs.forecast import FORECAST_SUMMARY_KEYS, ForecastSummary, forecast_from_config
 from torchdh.envs.transforms import (
     CostReward,
     FixedScaling,
@@ -45,6 +45,7 @@ __all__ = [
     "make_backend",
     "make_weather_pool",
     "price_by_clock_hour",
+    "observe_forecast",
     "reward_transforms",
     "season_ids",
     "forecast_horizon",
@@ -268,13 +269,26 @@ def _price_hours(cfg: Any) -> int:
     return hours
 
 
-def _frame_transforms(cfg: Any) -> list[Any]:
-    """The per-hour features the History frames are made of: hour encoding, the price (``env.price_hours``), scaling."""
+def observe_forecast(cfg: Any) -> bool:
+    """``agent.observe_forecast`` of the composed agent (False without an agent or the key)."""
+    agent = cfg.get("agent", None) if hasattr(cfg, "get") else None
+    return bool(agent.get("observe_forecast", False)) if agent is not None else False
+
+
+def _forecast_features(cfg: Any) -> list[Any]:
+    """The forecast's frame features (``agent.observe_forecast``): :class:`ForecastSummary` and its scaling."""
+    node = _get(cfg, "env.forecast_observation")
+    return [ForecastSummary([int(v) for v in node.windows]), FixedScaling(to_plain(node.scaling))]
+
+
+def _frame_transforms(cfg: Any, with_forecast: bool = False) -> list[Any]:
+    """The per-hour features the History frames are made of: hour encoding, the price (``env.price_hours``),
+    scaling, and with ``with_forecast`` the forecast's summary (``env.forecast_observation``)."""
     env_cfg = _get(cfg, "env")
     features: list[Any] = [HourEncoding()]
     if _price_hours(cfg):
         features.append(PriceSignal(price_by_clock_hour(cfg, "cost"), _price_hours(cfg)))
-    return [*features, FixedScaling(to_plain(env_cfg["scaling"]))]
+    return [*features, FixedScaling(to_plain(env_cfg["scaling"])), *(_forecast_features(cfg) if with_forecast else [])]
 
 
 def make_env(
@@ -290,6 +304,7 @@ def make_env(
     baseline_curve: tuple[float, float] | torch.Tensor | None = None,
     history: bool = True,
     seed: int | None = None,
+    with_forecast: bool | None = None,
 ) -> TransformedEnv:
     """The environment with its transforms, from the config.
 
@@ -311,6 +326,8 @@ def make_env(
             a [B, 2] tensor gives each row its own warm-up curve.
         history: add the 24-hour ``observation`` (HourEncoding, FixedScaling, History).
         seed: seed of the season draws (default ``env.seed``).
+        with_forecast: the forecast's summary in every History frame (default ``agent.observe_forecast``;
+            evaluating a saved agent passes what it was trained with).
     """
     env_cfg = _get(cfg, "env")
     backend = backend or str(env_cfg["backend"])
@@ -344,7 +361,9 @@ def make_env(
         lookahead_hours=forecast_horizon(cfg),
         season_ids=season_ids(names, season_seeds),
     )
-    chain = env_transforms(cfg, action_mode=action_mode, baseline_curve=baseline_curve, history=history)
+    chain = env_transforms(
+        cfg, action_mode=action_mode, baseline_curve=baseline_curve, history=history, with_forecast=with_forecast
+    )
     return TransformedEnv(base, chain)
 
 
@@ -417,13 +436,16 @@ def env_transforms(
     action_mode: str,
     baseline_curve: tuple[float, float] | torch.Tensor,
     history: bool = True,
+    with_forecast: bool | None = None,
 ) -> Compose:
     """The transform chain of :func:`make_env` on any base env with the raw observation keys.
 
     ``TargetReward`` (``cfg.reward``), then with ``history`` ``HourEncoding``, ``FixedScaling``
     and ``History`` (``env.history``, ``env.scaling``), then ``OffsetAction`` unless
-    ``action_mode="absolute"``. The supervisory controller (:mod:`torchdh.deploy`) puts the same
-    chain over its measured site, so a policy sees the observation it was trained on.
+    ``action_mode="absolute"``. ``with_forecast`` (default ``agent.observe_forecast``): every History
+    frame also holds the forecast's summary (:class:`ForecastSummary`; needs a composed forecast).
+    The supervisory controller (:mod:`torchdh.deploy`) puts the same chain over its measured site,
+    so a policy sees the observation it was trained on.
     """
     env_cfg = _get(cfg, "env")
     low, high = supply_temp_bounds(env_cfg)
@@ -431,16 +453,29 @@ def env_transforms(
     forecast = forecast_from_config(cfg.get("forecast", None) if hasattr(cfg, "get") else None)
     if forecast is not None:
         transforms.append(forecast)
+    with_forecast = history and (observe_forecast(cfg) if with_forecast is None else bool(with_forecast))
+    if with_forecast and forecast is None:
+        raise ValueError(
+            "agent.observe_forecast=true puts the forecast in the agent's History frames: compose a forecast "
+            "(forecast=perfect|low|medium|high)"
+        )
     if history:
         hist_cfg = env_cfg["history"]
         # the frame features; History gets its own copy for the warm-up frames of the reset data
+        # (which first turns their truth ahead into the forecast issued at that hour)
         keys = list(hist_cfg["keys"]) + (["price"] if _price_hours(cfg) else [])
+        if with_forecast:
+            keys += [k + "_scaled" for k in FORECAST_SUMMARY_KEYS]
+        warmup_frames = [
+            *([forecast_from_config(cfg.forecast)] if with_forecast else []),
+            *_frame_transforms(cfg, with_forecast),
+        ]
         transforms += [
-            *_frame_transforms(cfg),
+            *_frame_transforms(cfg, with_forecast),
             History(
                 keys,
                 hours=int(hist_cfg["hours"]),
-                frame_transform=Compose(*_frame_transforms(cfg)),
+                frame_transform=Compose(*warmup_frames),
                 warmup_key=WARMUP_KEY,
             ),
         ]

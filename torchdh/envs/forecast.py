@@ -23,7 +23,7 @@ the same forecast at the same hour. ``perfect`` has no error.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,7 +35,15 @@ from torchrl.envs import Transform
 
 from torchdh.utils.random import mix_keys, uniforms
 
-__all__ = ["FORECAST_VARIABLES", "Forecast", "GhiError", "TemperatureError", "forecast_from_config"]
+__all__ = [
+    "FORECAST_SUMMARY_KEYS",
+    "FORECAST_VARIABLES",
+    "Forecast",
+    "ForecastSummary",
+    "GhiError",
+    "TemperatureError",
+    "forecast_from_config",
+]
 
 #: The forecast variables: base-env truth key -> forecast key.
 FORECAST_VARIABLES = {"outdoor_temp_ahead": "forecast_outdoor_temp", "ghi_ahead": "forecast_ghi"}
@@ -140,6 +148,52 @@ class Forecast(Transform):
             ref = observation_spec[truth]
             del observation_spec[truth]
             observation_spec[forecast] = Unbounded(shape=ref.shape, dtype=ref.dtype, device=ref.device)
+        return observation_spec
+
+
+#: The keys :class:`ForecastSummary` writes.
+FORECAST_SUMMARY_KEYS = ("forecast_outdoor_temp_mean", "forecast_ghi_mean")
+
+
+class ForecastSummary(Transform):
+    """The forecast in a few numbers a History frame can hold (``agent.observe_forecast``).
+
+    ``forecast_outdoor_temp_mean`` [*B, k]: the forecast outdoor temperature (C) averaged over the
+    leads ``(0, ends[0]]``, ``(ends[0], ends[1]]``, ... hours ahead; ``forecast_ghi_mean`` [*B, 1]: the
+    forecast GHI (W/m2) averaged over all ``ends[-1]`` hours. A DQN's state stacks 25 frames, so a
+    frame carries k + 1 numbers rather than the 2 H of the full forecast (the MPC reads that).
+    """
+
+    def __init__(self, ends: Sequence[int]):
+        ends = [int(e) for e in ends]
+        if not ends or ends[0] < 1 or any(b <= a for a, b in zip(ends, ends[1:], strict=False)):
+            raise ValueError(f"env.forecast_observation.windows must be increasing hours >= 1, got {ends}")
+        super().__init__(in_keys=list(FORECAST_VARIABLES.values()), out_keys=list(FORECAST_SUMMARY_KEYS))
+        self.ends = ends
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        outdoor, ghi = (next_tensordict[k] for k in self.in_keys)
+        if outdoor.shape[-1] < self.ends[-1]:
+            raise ValueError(
+                f"the forecast covers {outdoor.shape[-1]} h, env.forecast_observation.windows reach {self.ends[-1]} h: "
+                "shorten the windows or lengthen forecast.horizon"
+            )
+        starts = [0, *self.ends[:-1]]
+        means = [outdoor[..., a:b].mean(-1, keepdim=True) for a, b in zip(starts, self.ends, strict=True)]
+        next_tensordict.set(self.out_keys[0], torch.cat(means, -1))
+        next_tensordict.set(self.out_keys[1], ghi[..., : self.ends[-1]].mean(-1, keepdim=True))
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        ref = observation_spec[self.in_keys[0]]
+        batch = ref.shape[:-1]
+        observation_spec[self.out_keys[0]] = Unbounded(
+            shape=(*batch, len(self.ends)), dtype=ref.dtype, device=ref.device
+        )
+        observation_spec[self.out_keys[1]] = Unbounded(shape=(*batch, 1), dtype=ref.dtype, device=ref.device)
         return observation_spec
 
 
