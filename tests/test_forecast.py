@@ -127,8 +127,8 @@ def test_a_forecast_observing_agent_trains_and_evaluate_py_rebuilds_its_observat
     train = [sys.executable, "train.py", *common, "agent.observe_forecast=true", "train.num_envs=2", "train.episodes=2",
              "agent.learning_starts=20", "evaluate=false", f"hydra.run.dir={run}"]  # fmt: skip
     subprocess.run(train, cwd=root, check=True, capture_output=True)
-    evaluate = [sys.executable, "evaluate.py", *common, "policies=[water_curve]", f"hydra.run.dir={ev}",
-                "+agents.agent.loader=torchdh.agents:load_policy", f"+agents.agent.checkpoint={run / 'agent.pt'}"]  # fmt: skip
+    agent = ["+agents.agent.loader=torchdh.agents:load_policy", f"+agents.agent.checkpoint={run / 'agent.pt'}"]
+    evaluate = [sys.executable, "evaluate.py", *common, "policies=[water_curve]", f"hydra.run.dir={ev}", *agent]
     subprocess.run(evaluate, cwd=root, check=True, capture_output=True)  # the observation is rebuilt from the file
     results = json.loads((ev / "results.json").read_text())
     assert results["policies"]["agent"]["physics"]["mae"] > 0
