@@ -11,7 +11,7 @@ the order of ``policies``.
 Results schema: ``{"policies": {NAME: {BACKEND: {mae, std, energy_kwh, energy_gain_pct,
 co2_saved_g_m2, discomfort_kh, mean_error, median_error, floor_hours, ceiling_hours}}},
 "per_season": {same, lists}, "baselines": {NAME: fit record}, "evaluation": {the evaluation config,
-"seeds": [...]}, "plant", "tariff", "headline_metric"}``; with a plant and a tariff each row also
+"seeds": [...]}, "reward", "plant", "tariff", "headline_metric"}``; with a plant and a tariff each row also
 holds ``final_energy_kwh``, ``cost``, ``co2_kg``, ``loss_kwh``, and with ``evaluation.frontier``
 ``results["frontier"][BACKEND]`` (the shifted curves) and the savings read off it,
 ``saving_equal_{comfort,discomfort}_{energy,final_energy,cost,co2}_pct`` and the headline
@@ -346,6 +346,7 @@ def run_evaluation(
         "baselines": {n: {k: v for k, v in artifacts.baselines[n].items() if k != "config"} for n in baselines},
         "per_season": {},
         "evaluation": {**to_plain(cfg.evaluation), "seeds": evaluation_seeds(cfg)},
+        "reward": str(cfg.reward.name) if cfg.get("reward") is not None else None,
         "plant": str(cfg.plant.name) if cfg.get("plant") is not None else None,
         "tariff": str(cfg.tariff.kind) if cfg.get("tariff") is not None else None,
         "headline_metric": headline_metric(cfg),

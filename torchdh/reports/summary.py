@@ -80,7 +80,10 @@ def collect_runs(sweep_dir: str | os.PathLike) -> list[dict[str, Any]]:
 
 def _group_name(run: Mapping[str, Any]) -> str:
     agent = run.get("agent", {})
-    name = agent.get("name", agent.get("action_mode", "agent")) if isinstance(agent, Mapping) else str(agent)
+    if isinstance(agent, Mapping):  # an evaluate.py run has no agent: its baselines
+        name = agent.get("name", agent.get("action_mode", "agent")) if agent else "baselines"
+    else:
+        name = str(agent)
     parts = [str(name), f"reward={run.get('reward', '?')}"]
     for key in ("building", "plant", "tariff"):
         if run.get(key):
