@@ -6,7 +6,8 @@
 
 Reads top to bottom: compose the config (Hydra), prepare the artifacts (surrogate when a
 backend needs it, the fitted baselines), run the protocol (:mod:`torchdh.evaluation`), write
-``results.json``, ``results.md`` (Table 1's layout) and ``rollouts/`` into the run folder.
+``results.json``, ``results.md`` (Table 1's layout), ``rollouts/`` and the PNG figures
+(``figures=false``: none) into the run folder.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from omegaconf import DictConfig
 
 from torchdh.artifacts import prepare
 from torchdh.evaluation import evaluation_backends, evaluation_policies, run_evaluation
-from torchdh.reports.tables import results_table
+from torchdh.reports import results_table, write_figures
 from torchdh.utils.io import atomic_write_json, atomic_write_text
 
 
@@ -33,7 +34,11 @@ def main(cfg: DictConfig) -> None:
     results = run_evaluation(cfg, artifacts, out_dir=out_dir)
     atomic_write_json(out_dir / "results.json", results)
     atomic_write_text(out_dir / "results.md", results_table(results))
-    print(f"wrote {out_dir / 'results.json'} and {out_dir / 'results.md'}")
+    if bool(cfg.figures):
+        band = cfg.evaluation.comfort_band
+        write_figures(out_dir, [], policies=list(results["policies"]), backends=evaluation_backends(cfg),
+                      comfort_band=(float(band.below), float(band.above)), results=results)  # fmt: skip
+    print(f"wrote {out_dir / 'results.json'}, {out_dir / 'results.md'} and the figures")
 
 
 if __name__ == "__main__":

@@ -39,3 +39,4 @@ evaluation:
   frontier:
     shifts: [-3.0, -2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0, 3.0]
 progress: true
+figures: true               # PNG figures in the run folder (supply vs outdoor, indoor temperatures, test seasons, frontier)

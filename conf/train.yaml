@@ -15,7 +15,6 @@ defaults:
 seed: 0                     # seeds the network, the exploration, the replay and the season draws
 resume: false               # continue an interrupted run from DIR/checkpoint.pt
 backend: both               # evaluation backends: surrogate, physics (the detailed building) or both
-figures: true               # PNG figures in the run folder
 train:
   backend: surrogate        # the environment the agent learns in (paper: the LSTM surrogate)
   episodes: 300             # training seasons (paper); rounded up to whole rounds of num_envs

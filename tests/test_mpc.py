@@ -198,3 +198,5 @@ def test_evaluate_py_writes_the_mpc_rows_with_a_medium_forecast(tmp_path):
     assert set(row) >= {"mae", "energy_kwh", "cost", "saving_equal_comfort_pct"}
     assert results["baselines"]["mpc"]["settings"]["solver"] == "gradient"
     assert "MPC (surrogate)" in (out / "results.md").read_text()
+    for name in ("fig_supply_by_hour_physics.png", "fig_supply_vs_outdoor_physics.png", "fig_frontier_physics.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name

@@ -1,11 +1,13 @@
-"""Figures of a training run (matplotlib, Agg), written into the run folder by ``train.py``.
+"""Figures of a run (matplotlib, Agg), written into the run folder by ``train.py`` and ``evaluate.py``.
 
 They are read from the evaluation's ``rollouts/NAME-BACKEND.pt`` series (the first test
 season), its per-season results and the training log:
 
 - ``fig_training_reward.png``: the reward of every training episode (paper, Fig. 4);
-- ``fig_supply_vs_outdoor_<backend>.png``: Ts vs To of the agent and the water curve
-  (paper, Fig. 2/5 left), one file per backend with rollouts;
+- ``fig_supply_vs_outdoor_<backend>.png``: Ts vs To of every policy (paper, Fig. 2/5 left), one
+  file per backend with rollouts;
+- ``fig_supply_by_hour_<backend>.png``: each policy's mean Ts by clock hour (where in the day the
+  heat goes: time-of-use shifting);
 - ``fig_indoor_<backend>.png``: Tin of every apartment over the test season with the target
   band, one panel per policy (paper, Fig. 2/5 right);
 - ``fig_test_seasons.png``: MAE and energy gain per test season (``evaluation.num_seasons`` > 1);
@@ -29,7 +31,6 @@ from torchdh.reports.tables import policy_labels
 __all__ = ["plot_frontier", "save_figure", "write_figures"]
 
 #: Policies drawn in the Ts-vs-To figure.
-_CONTROL_STRATEGY_POLICIES = ("agent", "water_curve")
 
 
 def _pyplot() -> Any:
@@ -74,16 +75,34 @@ def _plot_training_reward(log_rows: Sequence[Mapping[str, float]]) -> Any:
 def _plot_supply_vs_outdoor(
     series: Mapping[str, Mapping[str, torch.Tensor]], backend: str, labels: Mapping[str, str]
 ) -> Any:
-    """Ts vs To (C) of the agent and the water curve on one backend."""
+    """Ts vs To (C) of every policy in ``series`` on one backend (the water curve drawn last, on top)."""
     fig, ax = _pyplot().subplots(figsize=(5, 4))
-    for p in _CONTROL_STRATEGY_POLICIES:
-        if p in series:
-            s = series[p]
-            ax.plot(s["outdoor_temp"], s["supply_temp"], ".", ms=2, alpha=0.5, label=labels.get(p, p))
+    for p in sorted(series, key=lambda name: name == "water_curve"):
+        s = series[p]
+        ax.plot(s["outdoor_temp"], s["supply_temp"], ".", ms=2, alpha=0.4, label=labels.get(p, p))
     ax.set_xlabel("outdoor temperature To (C)")
     ax.set_ylabel("supply temperature Ts (C)")
     ax.set_title(f"Control strategy ({backend})")
     ax.legend(markerscale=4)
+    fig.tight_layout()
+    return fig
+
+
+def _plot_supply_by_hour(
+    series: Mapping[str, Mapping[str, torch.Tensor]], backend: str, labels: Mapping[str, str]
+) -> Any:
+    """Mean supply temperature (C) by clock hour of every policy: where in the day each one puts its heat."""
+    fig, ax = _pyplot().subplots(figsize=(6, 3.6))
+    for p, s in series.items():
+        hour = s["hour_of_day"].long() % 24
+        total = torch.zeros(24, dtype=torch.float64).index_add_(0, hour, s["supply_temp"].double())
+        count = torch.bincount(hour, minlength=24).clamp(min=1)
+        ax.plot(range(24), (total / count).tolist(), marker=".", label=labels.get(p, p))
+    ax.set_xlabel("clock hour (start)")
+    ax.set_ylabel("mean supply temperature Ts (C)")
+    ax.set_xticks(range(0, 24, 3))
+    ax.set_title(f"Supply temperature by hour of day ({backend}, first test season)")
+    ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
 
@@ -254,6 +273,13 @@ def write_figures(
             )
             written.append(
                 save_figure(_plot_indoor(series, labels, comfort_band), run_dir / f"fig_indoor_{backend}.png", dpi=110)
+            )
+            written.append(
+                save_figure(
+                    _plot_supply_by_hour(series, backend, labels),
+                    run_dir / f"fig_supply_by_hour_{backend}.png",
+                    dpi=120,
+                )
             )
     season_backend = _season_backend(results, backends)
     if season_backend is not None:
