@@ -30,3 +30,19 @@ def test_bench_env_runs_on_both_backends_and_the_pso(tmp_path):
     results = json.loads(out.read_text())
     assert {"surrogate_B1", "physics_B1", "gym_surrogate_steps_per_s", "pso"} <= set(results)
     assert results["physics_B1"]["torchrl_steps_per_s"] > 0 and results["pso"]["evaluations"] == 3
+
+
+def test_bench_mpc_times_every_solver_and_the_torchrl_rollout(tmp_path):
+    from tiny import TINY_RUN
+
+    out = tmp_path / "mpc.json"
+    tiny = [o for o in TINY_RUN if not o.startswith(("progress", "evaluation."))]
+    cmd = [sys.executable, "benchmarks/bench_mpc.py", "--seasons", "2", "--hours", "3", "--json", str(out), *tiny,
+           *[f"baselines.{n}.horizon=6" for n in ("mpc", "mpc_oracle")], "baselines.mpc.mppi.samples=8"]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    report = json.loads(out.read_text())
+    assert set(report["policies"]) == {"mpc:gradient", "mpc:mppi", "mpc_oracle:gradient", "mpc_oracle:mppi"}
+    for row in report["policies"].values():
+        assert row["replans"] == 3 and row["seconds_per_replan"] > 0
+    assert report["rollout_seconds_per_planned_hour"]["rows"] == 16
