@@ -38,7 +38,8 @@ def main(cfg: DictConfig) -> None:
         band = cfg.evaluation.comfort_band
         write_figures(out_dir, [], policies=list(results["policies"]), backends=evaluation_backends(cfg),
                       comfort_band=(float(band.below), float(band.above)), results=results)  # fmt: skip
-    print(f"wrote {out_dir / 'results.json'}, {out_dir / 'results.md'} and the figures")
+    figures = " and the figures" if cfg.figures else ""
+    print(f"wrote {out_dir / 'results.json'} and {out_dir / 'results.md'}{figures}")
 
 
 if __name__ == "__main__":
