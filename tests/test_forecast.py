@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from tiny import TINY_SURROGATE
+from tiny import TINY_SEASONS
 from torchrl.envs.utils import check_env_specs
 
 from torchdh.baselines import WaterCurvePolicy
@@ -15,7 +15,7 @@ from torchdh.envs import make_env, make_weather_pool
 from torchdh.envs.forecast import GhiError, TemperatureError, forecast_from_config
 from torchdh.utils.random import uniforms
 
-SHORT = ["weather.n_hours=240", "env.control_hours=48", "env.baseline_curve=[38.0,-0.6]", *TINY_SURROGATE]
+SHORT = TINY_SEASONS
 SEEDS = [2_000_000_000, 2_000_000_001, 2_000_000_002]
 
 

@@ -12,7 +12,7 @@ import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from tiny import TINY_RUN, TINY_SURROGATE
+from tiny import TINY_RUN, TINY_SEASONS
 
 from torchdh.artifacts import prepare
 from torchdh.baselines import make_baseline_policy
@@ -24,13 +24,7 @@ from torchdh.surrogate import load_surrogate
 from torchdh.utils.io import to_plain
 
 ROOT = Path(__file__).resolve().parents[1]
-SHORT = [
-    "weather.n_hours=240",
-    "env.control_hours=48",
-    "env.baseline_curve=[38.0,-0.6]",
-    *TINY_SURROGATE,
-    "progress=false",
-]
+SHORT = [*TINY_SEASONS, "progress=false"]
 SEEDS = [2_000_000_000, 2_000_000_001]
 #: Short plans and few steps: the plumbing and the invariants, not the tables' settings.
 FAST = [

@@ -17,6 +17,9 @@ TINY_SURROGATE = [
     "surrogate.eval.holdout.seasons=1",  # the unseen-city score on one season (its plumbing, not its value)
 ]
 
+#: Short seasons under a fixed warm-up curve (no PSO fit): for envs built directly in a test.
+TINY_SEASONS = ["weather.n_hours=240", "env.control_hours=48", "env.baseline_curve=[38.0,-0.6]", *TINY_SURROGATE]
+
 #: Short seasons and small swarms for whole evaluation / training runs (evaluate.py, train.py).
 TINY_RUN = [
     "weather.n_hours=240",
