@@ -21,23 +21,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from torchdh.artifacts import prepare  # noqa: E402
-from torchdh.baselines import make_baseline_policy  # noqa: E402
-from torchdh.baselines.mpc import SurrogatePredictor  # noqa: E402
-from torchdh.config import compose_config  # noqa: E402
-from torchdh.envs import make_env, make_weather_pool  # noqa: E402
-from torchdh.supply import SETPOINT_KEY  # noqa: E402
-from torchdh.utils.io import atomic_write_text  # noqa: E402
+from torchdh.artifacts import prepare
+from torchdh.baselines import make_baseline_policy
+from torchdh.baselines.mpc import SurrogatePredictor
+from torchdh.config import compose_config
+from torchdh.envs import make_env, make_weather_pool
+from torchdh.supply import SETPOINT_KEY
+from torchdh.utils.io import atomic_write_text
 
 COMBINATIONS = ("mpc:gradient", "mpc:mppi", "mpc_oracle:gradient", "mpc_oracle:mppi")
 

@@ -132,20 +132,16 @@ def test_the_solvers_find_a_known_optimum_within_the_ramp():
 
     initial = project(previous.unsqueeze(-1).expand(2, 6).clone())
     start = objective(initial.unsqueeze(1))[:, 0]
-    gradient = GradientSolver(iterations=150, lr=0.5).plan(objective, initial, previous, project)
+    gradient = GradientSolver(iterations=150, lr=0.5).plan(objective, initial, project)
     assert torch.allclose(gradient, target, atol=0.05)
-    mppi = MPPISolver(samples=256, iterations=12, noise=1.0, temperature=0.2, seed=0).plan(
-        objective, initial, previous, project
-    )
+    mppi = MPPISolver(samples=256, iterations=12, noise=1.0, temperature=0.2, seed=0).plan(objective, initial, project)
     assert float((mppi - target).abs().max()) < 0.6
     assert bool((objective(mppi.unsqueeze(1))[:, 0] > start).all())
-    again = MPPISolver(samples=256, iterations=12, noise=1.0, temperature=0.2, seed=0).plan(
-        objective, initial, previous, project
-    )
+    again = MPPISolver(samples=256, iterations=12, noise=1.0, temperature=0.2, seed=0).plan(objective, initial, project)
     assert torch.equal(mppi, again)  # seeded
 
 
-def test_the_oracle_is_warmer_to_the_target_than_the_water_curve_it_starts_from():
+def test_the_oracle_tracks_the_target_better_than_the_water_curve_it_starts_from():
     """On the same test seasons the oracle (the building itself, the true weather) tracks 18 C better than the
     curve its warm-up runs, with either solver."""
     _, _, curve = _run("water_curve", "physics")

@@ -34,7 +34,7 @@ from typing import Any
 import torch
 
 from torchdh import metrics
-from torchdh.agents import load_agent_file, load_policy, saved_action_mode
+from torchdh.agents import load_agent_file, load_policy
 from torchdh.artifacts import Artifacts
 from torchdh.baselines import BASELINES, WaterCurvePolicy, make_baseline_policy
 from torchdh.config import with_evaluation_weather
@@ -85,8 +85,9 @@ def agents_from_config(cfg: Any) -> dict[str, AgentSpec]:
         stated = node.get("action_mode", None)
         forecast = bool(node.get("observe_forecast", False))
         if loader is load_policy:  # torchdh's own agent files record their mode (and their observation)
-            saved = saved_action_mode(checkpoint)
-            forecast = bool(load_agent_file(checkpoint)["agent"].get("observe_forecast", False))
+            blob = load_agent_file(checkpoint)
+            saved = str(blob["action_mode"])
+            forecast = bool(blob["agent"].get("observe_forecast", False))
             if stated is not None and str(stated) != saved:
                 raise ValueError(
                     f"agents.{name}.action_mode={stated} but {checkpoint} was trained as {saved!r}: "

@@ -247,7 +247,7 @@ def make_baseline_policy(
     ``(cities, seeds)`` the env runs (their weather is the planner's).
     """
     low, high = supply_temp_bounds(cfg.env)
-    if name in ("mpc", "mpc_oracle"):
+    if name in BASELINES and name not in FITTED_BASELINES:  # an MPC
         from torchdh.baselines.mpc import make_mpc_policy
         from torchdh.envs import make_weather_pool, season_ids
 

@@ -28,7 +28,7 @@ and the solar angles are astronomical (exact); the facade irradiances are the tr
 forecast / true GHI (the forecast keeps the truth's beam/diffuse split). ``truth``: the season's
 weather. The season's key ``season_id`` comes with a composed forecast, so both need one.
 
-Solvers (``solver``), one interface ``plan(objective, initial, previous) -> plan [B, H]``:
+Solvers (``solver``), one interface ``plan(objective, initial, project) -> plan [B, H]``:
 
 * ``gradient``: projected Adam on the supply-temperature sequence (gradients through the LSTM or
   the building's linear operators), the plan projected onto the feasible set after every step;
@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import copy
 import math
+import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -55,6 +56,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import TensorDictPrimer
 
+from torchdh.building.model import WEATHER_KEYS as BUILDING_WEATHER_KEYS
 from torchdh.envs.district_heating import INITIAL_STATE_HOURS
 from torchdh.supply import SETPOINT_KEY, water_curve
 
@@ -99,17 +101,14 @@ def project_plan(plan: torch.Tensor, previous: torch.Tensor, low: float, high: f
 class GradientSolver:
     """Projected Adam on the plan ``u`` [B, H] (C): ``iterations`` steps of ``lr`` K, warm-started."""
 
-    name = "gradient"
-
     def __init__(self, iterations: int, lr: float):
         if iterations < 1 or lr <= 0:
             raise ValueError(f"the gradient solver needs iterations >= 1 and lr > 0, got {iterations}, {lr}")
         self.iterations, self.lr = int(iterations), float(lr)
 
-    def plan(
-        self, objective: Objective, initial: torch.Tensor, previous: torch.Tensor, project: Callable
-    ) -> torch.Tensor:
-        """The best plan [B, H] found; ``objective(plans [B, S, H]) -> returns [B, S]`` (higher is better)."""
+    def plan(self, objective: Objective, initial: torch.Tensor, project: Callable) -> torch.Tensor:
+        """The best plan [B, H] found; ``objective(plans [B, S, H]) -> returns [B, S]`` (higher is better),
+        ``project(plans) -> feasible plans``."""
         best = initial.detach().clone()
         best_value = torch.full(best.shape[:1], -math.inf, dtype=torch.float64)
         with torch.enable_grad():
@@ -134,8 +133,6 @@ class GradientSolver:
 class MPPISolver:
     """Sampling around the mean plan: ``samples`` plans of N(0, ``noise``^2) K per hour, ``iterations`` rounds."""
 
-    name = "mppi"
-
     def __init__(self, samples: int, iterations: int, noise: float, temperature: float, seed: int = 0):
         if samples < 2 or iterations < 1 or noise <= 0 or temperature <= 0:
             raise ValueError(
@@ -146,9 +143,8 @@ class MPPISolver:
         self.noise, self.temperature = float(noise), float(temperature)
         self.generator = torch.Generator().manual_seed(int(seed))
 
-    def plan(
-        self, objective: Objective, initial: torch.Tensor, previous: torch.Tensor, project: Callable
-    ) -> torch.Tensor:
+    def plan(self, objective: Objective, initial: torch.Tensor, project: Callable) -> torch.Tensor:
+        """The mean plan [B, H] after ``iterations`` rounds (arguments as :meth:`GradientSolver.plan`)."""
         mean = initial.detach()
         with torch.no_grad():
             for _ in range(self.iterations):
@@ -196,7 +192,6 @@ class PlanningWeather:
 class SurrogatePredictor:
     """The LSTM surrogate as a planning model (a private copy, no parameter gradients); state ``(h, c)`` flattened."""
 
-    kind = "surrogate"
     dtype = torch.float32
 
     def __init__(self, surrogate: Any, mass_flow: float):
@@ -241,7 +236,6 @@ class SurrogatePredictor:
 class PhysicsPredictor:
     """The detailed building as a planning model (its own :class:`~torchdh.building.BuildingModel`); state ``x``."""
 
-    kind = "physics"
     dtype = torch.float64
 
     def __init__(self, model: Any, mass_flow: float):
@@ -255,7 +249,7 @@ class PhysicsPredictor:
         return self.model.initial_state(weather, supply_temp, self._flow)
 
     def context(self, weather: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        return {k: weather[k] for k in ("hour_of_day", "outdoor_temp", "facade_irradiance")}
+        return {k: weather[k] for k in BUILDING_WEATHER_KEYS}
 
     def predict(
         self, state: torch.Tensor, context: Mapping[str, torch.Tensor], supply_temp: torch.Tensor
@@ -408,8 +402,6 @@ class MPCPolicy(TensorDictModuleBase):
 
     # ----------------------------------------------------------------------------- policy
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        import time
-
         if "season_id" not in tensordict.keys() or (self.use_forecast and FORECAST_KEYS[0] not in tensordict.keys()):
             raise KeyError(
                 "the MPC reads the season's key and the weather forecast from the observation: compose a forecast "
@@ -452,7 +444,7 @@ class MPCPolicy(TensorDictModuleBase):
             state.to(self.predictor.dtype), weather, bias, tensordict["hour_of_day"].reshape(B, 1)
         )
         initial = self.project(plan.to(self.predictor.dtype), previous.to(self.predictor.dtype))
-        best = self.solver.plan(objective, initial, previous, lambda p: self.project(p, previous.to(p.dtype)))
+        best = self.solver.plan(objective, initial, lambda p: self.project(p, previous.to(p.dtype)))
         tensordict.set(SETPOINT_KEY, best[:, :1].float())
         tensordict.set("mpc_model_state", state)
         tensordict.set("mpc_plan", best.float())
