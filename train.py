@@ -4,6 +4,7 @@
     python train.py agent=residual reward=two_level seed=1 hydra.run.dir=DIR
     python train.py agent=incremental hydra.run.dir=DIR resume=true   # continue an interrupted run
     python train.py -m agent=incremental,residual seed=0,1,2    # sweep (joblib, local cores)
+    python train.py -m agent=incremental,residual 'train.seeds=[0,1,2]'   # 3 seeds per process, vectorised
     python summarize.py outputs/sweeps/<date>                   # table with 95 % intervals
 
 Reads top to bottom: the artifact stage (dataset -> surrogate -> fitted baselines, each
@@ -15,15 +16,17 @@ plus ``train_frames``, ``train_seconds``, ``frames_per_second``), ``results.md``
 
 from __future__ import annotations
 
+import copy
 import resource
 import time
 from pathlib import Path
 
 import hydra
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, open_dict
 
-from torchdh.agents import AGENT_FILE, load_policy, save_agent, saved_action_mode, train
+import torchdh.config  # noqa: F401  (registers the ${seed_tag:...} resolver of conf/train.yaml)
+from torchdh.agents import AGENT_FILE, load_policy, save_agent, saved_action_mode, seed_run_dirs, train_seeds
 from torchdh.artifacts import prepare
 from torchdh.evaluation import AgentSpec, evaluation_backends, evaluation_policies, run_evaluation
 from torchdh.reports import agent_label, results_table, write_figures
@@ -31,16 +34,46 @@ from torchdh.utils.io import atomic_write_json, atomic_write_text, to_plain
 
 
 def run(cfg: DictConfig, run_dir: Path) -> dict:
-    """Prepare the artifacts, train, save the agent, evaluate, report; returns the results mapping."""
+    """Prepare the artifacts, train, save the agent, evaluate, report; returns the results mapping
+    (with ``train.seeds``: the seeds train together and each seed's folder gets its own; the
+    mapping returned is then ``{"seeds": {seed: results}}``)."""
     torch.set_num_threads(int(cfg.train.num_threads))
     wall_start = time.perf_counter()
     progress = bool(cfg.get("progress", True))
     evaluate = bool(cfg.evaluate) and cfg.train.get("max_rounds") is None
     backends = {str(cfg.train.backend), *(evaluation_backends(cfg) if evaluate else [])}
     artifacts = prepare(cfg, backends=sorted(backends), baselines=evaluation_policies(cfg) if evaluate else ())
-    result = train(
-        cfg, run_dir, artifacts.env, resume=bool(cfg.resume), progress=progress, max_rounds=cfg.train.get("max_rounds")
+    group = cfg.train.get("seeds")
+    seeds = [int(cfg.seed)] if group is None else [int(s) for s in group]
+    trained = train_seeds(
+        cfg,
+        run_dir,
+        artifacts.env,
+        seeds,
+        resume=bool(cfg.resume),
+        progress=progress,
+        max_rounds=cfg.train.get("max_rounds"),
     )
+    outputs = {}
+    for seed, seed_dir, result in zip(seeds, seed_run_dirs(run_dir, seeds), trained):
+        seed_cfg = cfg if group is None else _with_seed(cfg, seed)
+        outputs[seed] = _report(seed_cfg, seed_dir, artifacts, result, evaluate, wall_start, progress)
+    return outputs[seeds[0]] if group is None else {"seeds": outputs}
+
+
+def _with_seed(cfg: DictConfig, seed: int) -> DictConfig:
+    """``cfg`` as the single-seed run of ``seed`` would have it (its results and titles name it)."""
+    seed_cfg = copy.deepcopy(cfg)
+    with open_dict(seed_cfg):
+        seed_cfg.seed = int(seed)
+        seed_cfg.train.seeds = None
+    return seed_cfg
+
+
+def _report(
+    cfg: DictConfig, run_dir: Path, artifacts, result, evaluate: bool, wall_start: float, progress: bool
+) -> dict:
+    """Save one seed's agent, evaluate it with the baselines, write results.json/.md and figures."""
     agent_path = run_dir / AGENT_FILE
     save_agent(result.agent, agent_path, cfg.agent, result.obs_dim, result.n_actions)
     summary = {
@@ -91,8 +124,10 @@ def main(cfg: DictConfig) -> None:
 
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     results = run(cfg, run_dir)
-    if results.get("policies"):
-        print((run_dir / "results.md").read_text())
+    per_seed = results["seeds"] if "seeds" in results else {int(cfg.seed): results}
+    for seed_dir, seed_results in zip(seed_run_dirs(run_dir, list(per_seed)), per_seed.values()):
+        if seed_results.get("policies"):
+            print((seed_dir / "results.md").read_text())
     print(f"run folder: {run_dir}")
 
 

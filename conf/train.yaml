@@ -18,7 +18,9 @@ backend: both               # evaluation backends: surrogate, physics (the detai
 train:
   backend: surrogate        # the environment the agent learns in (paper: the LSTM surrogate)
   episodes: 300             # training seasons (paper); rounded up to whole rounds of num_envs
-  num_envs: 20              # B seasons stepping together (300 episodes = 15 rounds of 20)
+  num_envs: 20              # B seasons stepping together (300 episodes = 15 rounds of 20), per seed
+  seeds: null               # [0,1,2]: these seeds train together in one process (vectorised, K x B envs,
+                            # one stacked update); each gets RUN/seed<k>/. null: the one `seed`
   steps_per_batch: 1        # collector batch = num_envs x steps_per_batch frames
   updates_per_frame: 1      # gradient updates per collected frame (paper: 1)
   checkpoint_every_rounds: 1  # a checkpoint at every round end (num_envs x control_hours frames)
@@ -27,7 +29,7 @@ evaluate: true              # evaluate the agent and the baselines at the end of
 
 hydra:
   run:
-    dir: outputs/train/${agent.name}-${reward.name}-${env.name}-seed${seed}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: outputs/train/${agent.name}-${reward.name}-${env.name}-${seed_tag:${seed},${train.seeds}}/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
     dir: outputs/sweeps/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${agent.name}-${reward.name}-${env.name}-seed${seed}
+    subdir: ${agent.name}-${reward.name}-${env.name}-${seed_tag:${seed},${train.seeds}}

@@ -6,7 +6,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from torchdh.agents import DQNAgent, FrameReplayBuffer, load_policy, save_agent
+from torchdh.agents import DQNAgent, FrameReplayBuffer, StackedDQN, load_policy, save_agent
 from torchdh.config import compose_config
 from torchdh.envs import EnvArtifacts
 
@@ -258,3 +258,58 @@ def test_replay_in_bfloat16_stores_the_rounded_frames(rollout):
     assert torch.equal(obs, flat["observation"][g].to(torch.bfloat16).float())
     assert torch.equal(next_obs, flat["next", "observation"][g].to(torch.bfloat16).float())
     assert buf.nbytes < 100 * (2 * F * 2 + 16) + buf.n_slots * H * F * 2
+
+
+def test_stacked_update_is_each_seeds_update(cfg):
+    """One stacked update of 3 seeds = each seed's DQNAgent update on its own batch (the losses
+    bit-identical; the parameters to float tolerance: the fused Adam's vector tail)."""
+    obs_dim, n_actions, n = 40, 5, 32
+    agents, twins = [], []
+    for seed in (0, 1, 2):
+        for group in (agents, twins):
+            torch.manual_seed(seed)
+            group.append(DQNAgent.build(cfg.agent, obs_dim, n_actions, 1000, seed=seed))
+    stacked = StackedDQN(twins, [0, 1, 2])
+    g = torch.Generator().manual_seed(0)
+    for _ in range(3):
+        batch = (
+            torch.randn(3, n, obs_dim, generator=g),
+            torch.randint(n_actions, (3, n, 1), generator=g),
+            torch.randn(3, n, 1, generator=g),
+            torch.randn(3, n, obs_dim, generator=g),
+            torch.rand(3, n, 1, generator=g) < 0.1,
+        )
+        expected = torch.stack([a.lean_loss(*(t[k] for t in batch)) for k, a in enumerate(agents)])
+        assert torch.equal(stacked.losses(*batch).detach(), expected.detach())
+        for k, a in enumerate(agents):
+            a.update(tuple(t[k] for t in batch))
+        stacked.update(batch)
+    for k, agent in enumerate(stacked.write_back()):
+        for a, b in zip(agents[k]._online, agent._online):
+            torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-7)
+        assert not torch.equal(stacked.online[0][0], stacked.online[0][1])
+
+
+def test_shared_replay_gives_each_seed_its_own_buffers_draws(rollout):
+    """3 seeds of 1 env each in one buffer (the ring wraps) = 3 single-env buffers."""
+    from torchdh.agents import history_shape
+
+    env, data = rollout  # [3 envs, 60 steps]
+    H, F = history_shape(env)
+    K = env.full_action_spec["action"].shape[-1]
+    sizes = dict(frame_dim=F, history=H, n_actions=K, min_episode_steps=30)
+    shared = FrameReplayBuffer(3 * 40, n_envs=3, seed=[7, 8, 9], **sizes)
+    _extend(shared, env, data)
+    singles = []
+    for b, seed in enumerate((7, 8, 9)):
+        single = FrameReplayBuffer(40, n_envs=1, seed=seed, **sizes)
+        _extend(single, env, data[b : b + 1])
+        singles.append(single)
+    drawn = shared.sample_indices(500)
+    assert torch.equal(drawn.view(3, 500) % 3, torch.arange(3).view(3, 1).expand(3, 500))  # own rows only
+    together = shared.gather_tensors(drawn)
+    alone = [s.sample_tensors(500) for s in singles]
+    for i, column in enumerate(together):
+        assert torch.equal(column, torch.cat([a[i] for a in alone])), i
+    with pytest.raises(ValueError, match="whole steps"):
+        FrameReplayBuffer(3 * 41, n_envs=6, seed=[7, 8, 9], **sizes)

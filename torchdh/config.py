@@ -14,7 +14,18 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-__all__ = ["CONF_DIR", "compose_config", "group_option", "with_evaluation_weather"]
+__all__ = ["CONF_DIR", "compose_config", "group_option", "seed_tag", "with_evaluation_weather"]
+
+
+def seed_tag(seed: Any, seeds: Any = None) -> str:
+    """A run folder's seed part: ``seed0`` for one seed, ``seeds0-1-2`` for ``train.seeds=[0,1,2]``."""
+    if seeds is None:
+        return f"seed{int(seed)}"
+    return "seeds" + "-".join(str(int(s)) for s in seeds)
+
+
+if not OmegaConf.has_resolver("seed_tag"):  # ${seed_tag:${seed},${train.seeds}} in conf/train.yaml
+    OmegaConf.register_new_resolver("seed_tag", seed_tag)
 
 #: The repository's ``conf/`` folder (the package is installed editable from the repo;
 #: ``$TORCHDH_CONF_DIR`` overrides it).

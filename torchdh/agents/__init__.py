@@ -1,8 +1,9 @@
 """DQN agents (paper: Agent 1 ``incremental``, Agent 2 ``residual``) and their training.
 
-- :class:`DQNAgent`: QValueActor over a 2 x 64 MLP, EGreedyModule, DQNLoss, HardUpdate, Adam.
+- :class:`DQNAgent`: QValueActor over a 2 x 64 MLP, SeededEGreedy (EGreedyModule), DQNLoss, HardUpdate, Adam.
 - :class:`FrameReplayBuffer`: single frames stored, 24-hour observations re-stacked at sample time.
 - :func:`train`: the collector loop with checkpoints / resume (``python train.py``);
+  :func:`train_seeds` / :class:`StackedDQN`: K seeds in one process, vectorised (``train.seeds``);
   :func:`make_logger`: the ``logger`` config group's ``torchrl.record.loggers`` logger.
 - :func:`load_policy`: a saved ``agent.pt`` as a greedy TorchRL policy (evaluate.py's loader).
 - Reports of a run or a sweep (tables, figures, summaries) live in :mod:`torchdh.reports`.
@@ -11,7 +12,17 @@
 from torchdh.agents.dqn import DQNAgent, make_q_network
 from torchdh.agents.policy import env_action_mode, load_agent_file, load_policy, save_agent, saved_action_mode
 from torchdh.agents.replay import FrameReplayBuffer
-from torchdh.agents.trainer import AGENT_FILE, TrainResult, history_shape, make_logger, make_train_env, train
+from torchdh.agents.stacked import StackedDQN
+from torchdh.agents.trainer import (
+    AGENT_FILE,
+    TrainResult,
+    history_shape,
+    make_logger,
+    make_train_env,
+    seed_run_dirs,
+    train,
+    train_seeds,
+)
 
 __all__ = [
     "AGENT_FILE",
@@ -27,5 +38,8 @@ __all__ = [
     "make_train_env",
     "save_agent",
     "saved_action_mode",
+    "seed_run_dirs",
+    "StackedDQN",
     "train",
+    "train_seeds",
 ]

@@ -2,8 +2,10 @@
 
 - Q-network: ``torchrl.modules.MLP`` (``observation`` -> K action values, 2 x 64 hidden units)
   inside a ``QValueActor`` that writes the one-hot ``action`` the env's ``OffsetAction`` reads.
-- Exploration: ``EGreedyModule``, epsilon annealed linearly from ``eps_init`` to ``eps_end``
-  over ``exploration_fraction`` of the training frames (``step(frames)`` per collected batch).
+- Exploration: :class:`SeededEGreedy` (TorchRL's ``EGreedyModule`` drawing from its own
+  seeded generator, one per seed of a vectorised run, instead of the process's global RNG),
+  epsilon annealed linearly from ``eps_init`` to ``eps_end`` over ``exploration_fraction`` of
+  the training frames (``step(frames)`` per collected batch).
 - Loss: ``DQNLoss`` with a delayed (target) copy of the network and a TD(0) target with
   ``gamma``; the target is copied from the online network every ``target_update_interval``
   gradient updates by ``HardUpdate``.
@@ -21,7 +23,8 @@ Two implementations of the update, selected by ``agent.loss_impl``:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import hashlib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,12 +34,13 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torch import nn
 from torchrl.data import OneHot
+from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import MLP, EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from torchdh import fastpaths
 
-__all__ = ["DQNAgent", "make_q_network", "ACTIVATIONS"]
+__all__ = ["DQNAgent", "SeededEGreedy", "make_q_network", "stream_seed", "ACTIVATIONS"]
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 _ACTIVATION_FN = {"relu": torch.relu, "tanh": torch.tanh, "elu": F.elu}
@@ -58,12 +62,57 @@ def make_q_network(
     )
 
 
+def stream_seed(seed: int, stream: str) -> int:
+    """A 63-bit seed for the named random stream of run ``seed`` (distinct streams, not seed + k)."""
+    digest = hashlib.sha256(f"torchdh:{int(seed)}:{stream}".encode()).digest()
+    return int.from_bytes(digest[:8], "little") >> 1
+
+
+class SeededEGreedy(EGreedyModule):
+    """``EGreedyModule`` whose coin flips and random actions come from seeded generators.
+
+    ``seeds``: one exploration stream per equal block of rows (the K seeds of a vectorised
+    run, B rows each); block k draws ``rand(B)`` then ``randint(K_actions, (B,))`` from its
+    own generator, so a seed explores the same whether it trains alone or in a group.
+    Epsilon and its schedule are ``EGreedyModule``'s. The action is a one-hot (``OneHot``).
+    """
+
+    def __init__(self, spec: OneHot, *, seeds: Sequence[int], **kwargs: Any):
+        super().__init__(spec, **kwargs)
+        self.generators = [torch.Generator().manual_seed(stream_seed(s, "exploration")) for s in seeds]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if exploration_type() not in (ExplorationType.RANDOM, None):
+            return tensordict
+        action = tensordict.get(self.action_key)
+        n_actions = action.shape[-1]
+        rows = action.reshape(-1, n_actions).shape[0]
+        if rows % len(self.generators):
+            raise ValueError(f"{rows} rows do not split into {len(self.generators)} exploration streams")
+        block = rows // len(self.generators)
+        coin = torch.cat([torch.rand(block, generator=g) for g in self.generators])
+        pick = torch.cat([torch.randint(n_actions, (block,), generator=g) for g in self.generators])
+        explore = (coin < self.eps).reshape(*action.shape[:-1], 1)
+        random_action = F.one_hot(pick, n_actions).to(action.dtype).reshape(action.shape)
+        tensordict.set(self.action_key, torch.where(explore, random_action, action))
+        return tensordict
+
+    def generator_states(self) -> list[torch.Tensor]:
+        return [g.get_state() for g in self.generators]
+
+    def set_generator_states(self, states: Sequence[torch.Tensor]) -> None:
+        if len(states) != len(self.generators):
+            raise ValueError(f"{len(states)} exploration RNG states for {len(self.generators)} streams")
+        for g, state in zip(self.generators, states):
+            g.set_state(state)
+
+
 @dataclass
 class DQNAgent:
     """The trainable pieces; ``policy`` explores (for the collector), ``actor`` is greedy."""
 
     actor: QValueActor
-    exploration: EGreedyModule
+    exploration: SeededEGreedy
     policy: TensorDictSequential
     loss: DQNLoss
     target_updater: HardUpdate
@@ -76,16 +125,23 @@ class DQNAgent:
     updates: int = 0
 
     @classmethod
-    def build(cls, agent_cfg: Mapping[str, Any], obs_dim: int, n_actions: int, total_frames: int) -> DQNAgent:
-        """From ``cfg.agent`` (conf/agent/*.yaml); ``total_frames`` sets the epsilon schedule."""
+    def build(
+        cls, agent_cfg: Mapping[str, Any], obs_dim: int, n_actions: int, total_frames: int, seed: int = 0
+    ) -> DQNAgent:
+        """From ``cfg.agent`` (conf/agent/*.yaml); ``total_frames`` sets the epsilon schedule,
+        ``seed`` the exploration stream. The network is initialised from the global RNG."""
         net_cfg = agent_cfg["network"]
         spec = OneHot(int(n_actions))  # unbatched: the actor and EGreedy serve any batch size
         mlp = make_q_network(obs_dim, n_actions, tuple(net_cfg["num_cells"]), str(net_cfg["activation"]))
         actor = QValueActor(mlp, in_keys=["observation"], spec=spec)
         expl_cfg = agent_cfg["exploration"]
         anneal = max(1, int(round(float(expl_cfg["fraction"]) * total_frames)))
-        exploration = EGreedyModule(
-            spec, eps_init=float(expl_cfg["eps_init"]), eps_end=float(expl_cfg["eps_end"]), annealing_num_steps=anneal
+        exploration = SeededEGreedy(
+            spec,
+            seeds=[seed],
+            eps_init=float(expl_cfg["eps_init"]),
+            eps_end=float(expl_cfg["eps_end"]),
+            annealing_num_steps=anneal,
         )
         policy = TensorDictSequential(actor, exploration)
         loss = DQNLoss(
@@ -202,7 +258,7 @@ class DQNAgent:
 
     @property
     def n_actions(self) -> int:
-        return int(self.actor.spec.shape[-1])
+        return int(self._online[-1].shape[-1])  # the output layer's bias: one value per action
 
     # ------------------------------------------------------------------ checkpoint
     def state_dict(self) -> dict[str, Any]:
@@ -210,6 +266,7 @@ class DQNAgent:
             "loss": self.loss.state_dict(),  # online and target parameters
             "optimizer": self.optimizer.state_dict(),
             "exploration": self.exploration.state_dict(),
+            "exploration_rng": self.exploration.generator_states(),
             "target_updater": self.target_updater.state_dict(),
             "updates": self.updates,
         }
@@ -218,6 +275,7 @@ class DQNAgent:
         self.loss.load_state_dict(state["loss"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.exploration.load_state_dict(state["exploration"])
+        self.exploration.set_generator_states(state["exploration_rng"])
         self.target_updater.load_state_dict(state["target_updater"])
         self.updates = int(state["updates"])
         self._bind_parameters()

@@ -15,11 +15,17 @@ and re-stacks the ``H + 1`` frames at sample time. This relies on the collector 
 ``t`` at position ``t * B + b``), so the frame of step ``s - k`` of the same env is ``k * B``
 positions back. When the ring overwrites the oldest frames, the transitions whose history
 reached into them are never sampled (see :meth:`FrameReplayBuffer._valid`).
+
+A vectorised run of K seeds shares one buffer: its ``B = K x B_seed`` environments are K
+blocks of rows (``seed=[s_1, ..., s_K]``), each seed samples only its own block's
+transitions from its own generator, and every seed's ring holds ``capacity / K`` transitions:
+seed k draws the same transitions as a single-seed buffer of ``B_seed`` environments would.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import torch
 import torch.nn.functional as F_
@@ -39,7 +45,9 @@ class FrameReplayBuffer:
         n_actions: K, size of the one-hot action.
         min_episode_steps: the shortest episode (sizes the prefix store), >= 1.
         frame_dtype: storage dtype of the frames (float32 exact; bfloat16/float16 halve it).
-        seed: seed of the sampling generator.
+        seed: seed of the sampling generator, or one seed per equal block of environments (the
+            seeds of a vectorised run; each block's ring is ``capacity / K``, a whole number of
+            steps of its ``n_envs / K`` environments).
     """
 
     def __init__(
@@ -52,8 +60,16 @@ class FrameReplayBuffer:
         n_actions: int,
         min_episode_steps: int,
         frame_dtype: torch.dtype = torch.float32,
-        seed: int = 0,
+        seed: int | Sequence[int] = 0,
     ):
+        seeds = [int(x) for x in seed] if isinstance(seed, Sequence) else [int(seed)]
+        groups = len(seeds)
+        if groups < 1 or n_envs % groups or capacity % groups:
+            raise ValueError(f"{groups} seeds cannot split {n_envs} environments / capacity {capacity} evenly")
+        if groups > 1 and (capacity // groups) % (n_envs // groups):
+            raise ValueError(
+                f"each seed's ring ({capacity // groups}) must hold whole steps of its {n_envs // groups} environments"
+            )
         if capacity < n_envs:
             raise ValueError(f"replay capacity {capacity} is smaller than one batch of {n_envs} environments")
         if n_actions > 255:
@@ -81,7 +97,9 @@ class FrameReplayBuffer:
         self.env_slot = torch.full((self.n_envs,), -1, dtype=torch.int64)  # slot of each env's episode
         self.written = 0  # transitions ever written (the ring's write head is written % capacity)
         self.episodes = 0  # episodes ever started (slot = episodes % n_slots)
-        self.generator = torch.Generator().manual_seed(int(seed))
+        self.groups = groups
+        self.generators = [torch.Generator().manual_seed(x) for x in seeds]
+        self.generator = self.generators[0]
         k = torch.arange(H + 1)  # window position, 0 = oldest
         self._step_offset = k - H  # step of window frame k = s - H + k
         self._ring_lag = (H - k) * self.n_envs  # its write index = g - (H - k) B (lock step)
@@ -140,20 +158,29 @@ class FrameReplayBuffer:
         return oldest >= self.written - self.capacity
 
     def sample_indices(self, n: int) -> torch.Tensor:
-        """``n`` global write indices drawn uniformly among the sampleable transitions."""
+        """``n`` global write indices drawn uniformly among the sampleable transitions; with K
+        seeds, ``n`` of each seed's own (``[K * n]``, seed-major), from each seed's generator."""
         if self.written == 0:
             raise RuntimeError("the replay buffer is empty")
-        low = max(0, self.written - self.capacity)
-        span = self.written - low
-        drawn: list[torch.Tensor] = []
-        kept = 0
-        while kept < n:  # rejection of the few oldest transitions that lost their history
-            g = low + torch.randint(span, (2 * n,), generator=self.generator)
-            if self.written > self.capacity:
-                g = g[self._valid(g)]
-            drawn.append(g)
-            kept += g.numel()
-        return (drawn[0] if len(drawn) == 1 else torch.cat(drawn))[:n]
+        K = self.groups
+        per_seed = self.n_envs // K
+        written, capacity = self.written // K, self.capacity // K  # one seed's (lock step)
+        low = max(0, written - capacity)
+        span = written - low
+        out: list[torch.Tensor] = []
+        for k, generator in enumerate(self.generators):  # K draws per replay sample, not per row
+            drawn: list[torch.Tensor] = []
+            kept = 0
+            while kept < n:  # rejection of the few oldest transitions that lost their history
+                g = low + torch.randint(span, (2 * n,), generator=generator)  # seed k's own write index
+                if K > 1:  # -> the shared buffer's: step, then row k * B_seed + b
+                    g = torch.div(g, per_seed, rounding_mode="floor") * self.n_envs + k * per_seed + g % per_seed
+                if self.written > self.capacity:
+                    g = g[self._valid(g)]
+                drawn.append(g)
+                kept += g.numel()
+            out.append((drawn[0] if len(drawn) == 1 else torch.cat(drawn))[:n])
+        return out[0] if K == 1 else torch.cat(out)
 
     def gather_tensors(self, g: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """``(observation, action_index [n,1], reward [n,1], next_observation, terminated [n,1],
@@ -209,7 +236,7 @@ class FrameReplayBuffer:
     # ------------------------------------------------------------------ checkpoint
     def _config(self) -> dict[str, int]:
         """The sizes a checkpoint must match to be loaded into this buffer."""
-        keys = ("capacity", "n_envs", "frame_dim", "history", "n_actions", "n_slots")
+        keys = ("capacity", "n_envs", "frame_dim", "history", "n_actions", "n_slots", "groups")
         return {k: getattr(self, k) for k in keys}
 
     def state_dict(self) -> dict:
@@ -220,7 +247,7 @@ class FrameReplayBuffer:
             "written": self.written,
             "episodes": self.episodes,
             "env_slot": self.env_slot.clone(),
-            "generator": self.generator.get_state(),
+            "generators": [g.get_state() for g in self.generators],
             "prefix": self.prefix.clone(),
             **{k: getattr(self, k)[:n].clone() for k in _COLUMNS},
         }
@@ -232,7 +259,8 @@ class FrameReplayBuffer:
         self.written = int(state["written"])
         self.episodes = int(state["episodes"])
         self.env_slot.copy_(state["env_slot"])
-        self.generator.set_state(state["generator"])
+        for generator, rng_state in zip(self.generators, state["generators"]):
+            generator.set_state(rng_state)
         self.prefix.copy_(state["prefix"])
         n = len(self)
         for k in _COLUMNS:

@@ -22,6 +22,13 @@ and restored from the checkpoint on resume) is written whatever the logger.
 (:class:`_Plan`), build the agent and the replay, restore a checkpoint, then for each
 collector batch :meth:`_Session.store_and_learn` and, at a round's end,
 :meth:`_Session.close_round` (log the episodes, checkpoint).
+
+Many seeds in one process (``train.seeds=[0,1,2]``, :func:`train_seeds`): the K seeds' ``B``
+environments are one env of ``K x B`` rows (row block k draws seed k's seasons), their
+Q-networks one :class:`~torchdh.agents.stacked.StackedDQN` (one update for all K), their
+replays one buffer of K blocks, each sampled by its own seed's generator. Each seed's
+folder (``RUN/seed<k>/``) gets what a single run writes (``train_log.csv``, the logger's
+files, later ``agent.pt``); the group's one checkpoint is ``RUN/checkpoint.pt``.
 """
 
 from __future__ import annotations
@@ -33,7 +40,7 @@ import io
 import math
 import os
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -44,6 +51,7 @@ from tqdm.auto import tqdm
 
 from torchdh.agents.dqn import DQNAgent
 from torchdh.agents.replay import FrameReplayBuffer
+from torchdh.agents.stacked import StackedDQN
 from torchdh.envs import EnvArtifacts
 from torchdh.utils.io import atomic_torch_save, atomic_write_text, to_plain
 
@@ -53,6 +61,8 @@ __all__ = [
     "history_shape",
     "make_train_env",
     "make_logger",
+    "seed_run_dirs",
+    "train_seeds",
     "CHECKPOINT",
     "AGENT_FILE",
     "LOG_FILE",
@@ -98,10 +108,12 @@ def history_shape(env: Any) -> tuple[int, int]:
     return n_frames - 1, width // n_frames
 
 
-def make_train_env(cfg: Any, artifacts: EnvArtifacts, seed: int | None = None) -> Any:
+def make_train_env(cfg: Any, artifacts: EnvArtifacts, seed: int | Sequence[int] | None = None) -> Any:
     """The training environment: ``train.backend``, the agent's action mode, ``train.num_envs``
-    rows, the training cities (``env.seasons``: never the test city), with ``StepCounter``
-    (``step_count``: steps since the reset) and ``RewardSum`` (``episode_reward``) appended.
+    rows per seed (``seed``: one seed, or the K seeds of a vectorised run: K blocks of rows,
+    each drawing its own seed's seasons), the training cities (``env.seasons``: never the
+    test city), with ``StepCounter`` (``step_count``: steps since the reset) and ``RewardSum``
+    (``episode_reward``) appended.
 
     ``artifacts``: what the artifact stage prepared (:func:`torchdh.artifacts.prepare`: the
     surrogate, the fitted water curve). The one place the trainer builds an env."""
@@ -114,13 +126,14 @@ def make_train_env(cfg: Any, artifacts: EnvArtifacts, seed: int | None = None) -
     cities = pool_cities if isinstance(pool_cities, list) else [pool_cities]
     if "test" in cities or TEST_CITY in cities:
         raise ValueError(f"env.seasons.cities={pool_cities!r} includes the test city {TEST_CITY}: train on 'train'")
+    seeds = [int(cfg.seed if seed is None else seed)] if not isinstance(seed, Sequence) else [int(s) for s in seed]
     env = make_env(
         cfg,
         artifacts,
         backend=str(cfg.train.backend),
         action_mode=str(cfg.agent.action_mode),
-        batch_size=int(cfg.train.num_envs),
-        seed=int(cfg.seed if seed is None else seed),
+        batch_size=len(seeds) * int(cfg.train.num_envs),
+        seed=seeds[0] if len(seeds) == 1 else seeds,
     )
     env.append_transform(StepCounter())
     env.append_transform(RewardSum())
@@ -230,7 +243,8 @@ class _TrainLog:
 # ----------------------------------------------------------------------------- the run's pieces
 @dataclass(frozen=True)
 class _Plan:
-    """The run's sizes: B envs in lock step, whole rounds of B episodes, the frame layout."""
+    """The run's sizes: B envs per seed in lock step, whole rounds of B episodes, the frame layout;
+    frames are counted per seed (K seeds step ``K x B`` envs)."""
 
     num_envs: int
     steps_per_batch: int
@@ -239,9 +253,10 @@ class _Plan:
     history: int
     frame_dim: int
     n_actions: int
+    n_seeds: int = 1
 
     @classmethod
-    def from_env(cls, cfg: Any, env: Any) -> _Plan:
+    def from_env(cls, cfg: Any, env: Any, n_seeds: int = 1) -> _Plan:
         num_envs, steps_per_batch = int(cfg.train.num_envs), int(cfg.train.steps_per_batch)
         episode_steps = int(env.base_env.control_hours)
         if episode_steps % steps_per_batch:
@@ -255,6 +270,7 @@ class _Plan:
             H,
             F,
             int(env.full_action_spec["action"].shape[-1]),
+            n_seeds,
         )
 
     @property
@@ -266,32 +282,54 @@ class _Plan:
         return (self.history + 1) * self.frame_dim
 
 
-def _build_learner(cfg: Any, plan: _Plan, seed: int) -> tuple[DQNAgent, FrameReplayBuffer]:
+def _build_learner(
+    cfg: Any, plan: _Plan, seeds: Sequence[int], stacked: bool | None = None
+) -> tuple[DQNAgent | StackedDQN, list[DQNAgent], FrameReplayBuffer]:
+    """The learner (one DQNAgent, or K stacked; ``stacked=True`` stacks even one), the per-seed
+    agents and the replay.
+
+    Seed k's network is initialised as its single-seed run's: ``torch.manual_seed(seed)``
+    then :meth:`DQNAgent.build`; the global RNG is left as a single-seed run leaves it.
+    """
     acfg = cfg.agent
-    agent = DQNAgent.build(acfg, plan.obs_dim, plan.n_actions, plan.total_frames)
-    capacity = min(int(acfg.buffer_size), plan.total_frames)  # never more than the run can fill
+    agents = []
+    for seed in seeds:
+        torch.manual_seed(int(seed))
+        agents.append(DQNAgent.build(acfg, plan.obs_dim, plan.n_actions, plan.total_frames, seed=int(seed)))
+    stack = len(agents) > 1 if stacked is None else bool(stacked)
+    learner = StackedDQN(agents, seeds) if stack else agents[0]
+    # never more than the run can fill; whole steps of the B envs (each seed's ring of a group)
+    capacity = min(int(acfg.buffer_size), plan.total_frames)
+    capacity = max(plan.num_envs, capacity - capacity % plan.num_envs)
     replay = FrameReplayBuffer(
-        capacity,
-        n_envs=plan.num_envs,
+        capacity * len(seeds),
+        n_envs=plan.num_envs * len(seeds),
         frame_dim=plan.frame_dim,
         history=plan.history,
         n_actions=plan.n_actions,
         min_episode_steps=plan.episode_steps,
         frame_dtype=getattr(torch, str(acfg["replay_dtype"])),
-        seed=seed,
+        seed=int(seeds[0]) if len(seeds) == 1 else [int(s) for s in seeds],
     )
-    return agent, replay
+    return learner, agents, replay
 
 
-def _env_rng(env: Any) -> torch.Generator | None:
-    return getattr(env.base_env, "season_generator", None)
+def _env_rngs(env: Any) -> list[torch.Generator]:
+    """The env's season generators (one per seed block), empty for an env without them."""
+    return list(getattr(env.base_env, "season_generators", []))
+
+
+def _rng_states(env: Any) -> list[torch.Tensor]:
+    return [g.get_state() for g in _env_rngs(env)]
 
 
 def _restore(
-    ckpt_path: Path, resume: bool, plan: _Plan, agent: DQNAgent, replay: FrameReplayBuffer, env: Any
+    ckpt_path: Path, resume: bool, plan: _Plan, learner: DQNAgent | StackedDQN, replay: FrameReplayBuffer, env: Any
 ) -> dict[str, Any]:
-    """The training state: a fresh one, or the checkpoint's (agent, replay and env RNG restored in place)."""
-    fresh = {"frames": 0, "round": 0, "seconds": 0.0, "log": [], "env_rng": None}
+    """The training state: a fresh one, or the checkpoint's (learner, replay and env RNGs restored in place).
+
+    ``state["log"]`` holds each seed's rows (a list per seed)."""
+    fresh = {"frames": 0, "round": 0, "seconds": 0.0, "log": [[] for _ in range(plan.n_seeds)], "env_rng": None}
     if not resume:
         return fresh
     if not ckpt_path.exists():
@@ -303,19 +341,30 @@ def _restore(
             f"{ckpt_path} is for a run of {ckpt['total_frames']} frames, this config has "
             f"{plan.total_frames}: resume with the same config"
         )
-    agent.load_state_dict(ckpt["agent"])
+    if ckpt.get("seeds", 1) != plan.n_seeds:
+        raise ValueError(f"{ckpt_path} is for {ckpt.get('seeds', 1)} seeds, this run has {plan.n_seeds}")
+    learner.load_state_dict(ckpt["agent"])
     replay.load_state_dict(ckpt["replay"])
     state = ckpt["state"]
-    if state["env_rng"] is not None and _env_rng(env) is not None:
-        _env_rng(env).set_state(state["env_rng"])
+    if state["env_rng"] is not None:
+        for generator, rng_state in zip(_env_rngs(env), state["env_rng"]):
+            generator.set_state(rng_state)
     print(
         f"resuming {ckpt_path.parent} at frame {state['frames']:,} (round {state['round']}/{plan.rounds})", flush=True
     )
     return state
 
 
-def _learn(agent: DQNAgent, replay: FrameReplayBuffer, n_updates: int, batch_size: int) -> list[torch.Tensor]:
-    """``n_updates`` gradient steps on minibatches of one replay draw; their losses."""
+def _learn(
+    agent: DQNAgent | StackedDQN, replay: FrameReplayBuffer, n_updates: int, batch_size: int
+) -> list[torch.Tensor]:
+    """``n_updates`` gradient steps (of every seed) on minibatches of one replay draw; their
+    losses (one per update; [K] for K stacked seeds)."""
+    if isinstance(agent, StackedDQN):  # [K * m, ...] seed-major -> [K, m, ...] -> K x batch_size per update
+        K = agent.n_seeds
+        tensors = replay.sample_tensors(n_updates * batch_size)[:5]
+        parts = [t.view(K, -1, *t.shape[1:]).split(batch_size, dim=1) for t in tensors]
+        return [agent.update(tuple(p[u] for p in parts)) for u in range(n_updates)]
     if agent.loss_impl == "lean":  # plain tensors, split into minibatches
         parts = [t.split(batch_size) for t in replay.sample_tensors(n_updates * batch_size)[:5]]
         return [agent.update(tuple(p[u] for p in parts)) for u in range(n_updates)]
@@ -324,7 +373,12 @@ def _learn(agent: DQNAgent, replay: FrameReplayBuffer, n_updates: int, batch_siz
 
 
 def _save_checkpoint(
-    path: Path, cfg: Any, plan: _Plan, agent: DQNAgent, replay: FrameReplayBuffer, state: Mapping[str, Any]
+    path: Path,
+    cfg: Any,
+    plan: _Plan,
+    agent: DQNAgent | StackedDQN,
+    replay: FrameReplayBuffer,
+    state: Mapping[str, Any],
 ) -> None:
     atomic_torch_save(
         {
@@ -332,6 +386,7 @@ def _save_checkpoint(
             "replay": replay.state_dict(),
             "state": dict(state),
             "total_frames": plan.total_frames,
+            "seeds": plan.n_seeds,
             "config": OmegaConf.to_container(cfg, resolve=False),
         },
         path,
@@ -339,27 +394,30 @@ def _save_checkpoint(
 
 
 class _Session:
-    """One training session's loop body: store and learn from each batch, close each round."""
+    """One training session's loop body: store and learn from each batch, close each round.
+
+    ``frames`` counts one seed's frames (every seed collects as many); ``logs`` has one
+    :class:`_TrainLog` per seed."""
 
     def __init__(
         self,
         cfg: Any,
         plan: _Plan,
-        agent: DQNAgent,
+        learner: DQNAgent | StackedDQN,
         replay: FrameReplayBuffer,
-        log: _TrainLog,
+        logs: list[_TrainLog],
         state: dict[str, Any],
         ckpt_path: Path,
         max_rounds: int | None,
     ):
-        self.cfg, self.plan, self.agent, self.replay, self.log = cfg, plan, agent, replay, log
+        self.cfg, self.plan, self.learner, self.replay, self.logs = cfg, plan, learner, replay, logs
         self.state, self.ckpt_path, self.max_rounds = state, ckpt_path, max_rounds
         self.batch_size, self.learning_starts = int(cfg.agent.batch_size), int(cfg.agent.learning_starts)
         self.updates_per_frame = int(cfg.train.updates_per_frame)
         self.checkpoint_every = int(cfg.train.checkpoint_every_rounds)
         self.frames = int(state["frames"])
         self.rounds = 0  # rounds closed in this session
-        self.losses: list[torch.Tensor] = []  # of the round in progress
+        self.losses: list[torch.Tensor] = []  # of the round in progress ([K] each for K seeds)
         self.start = time.perf_counter()
         self.seconds_before = float(state["seconds"])  # earlier sessions
         self.round_start, self.round_frames0 = self.start, self.frames
@@ -370,72 +428,81 @@ class _Session:
         return self.seconds_before + time.perf_counter() - self.start
 
     def store_and_learn(self, data: Any) -> None:
-        """Add the collector batch [B, T] to the replay, advance epsilon, run its updates."""
+        """Add the collector batch [K x B, T] to the replay, advance epsilon, run its updates."""
         self.replay.extend(data, data["step_count"])
-        n = data.numel()
+        n = data.numel() // self.plan.n_seeds  # each seed's frames
         self.frames += n
-        self.agent.exploration.step(n)
+        self.learner.exploration.step(n)
         if self.frames >= self.learning_starts:
-            self.losses += _learn(self.agent, self.replay, n * self.updates_per_frame, self.batch_size)
+            self.losses += _learn(self.learner, self.replay, n * self.updates_per_frame, self.batch_size)
 
-    def close_round(self, data: Any, env_rng_state: torch.Tensor | None) -> bool:
-        """The batch that ended the round's B episodes: log them, checkpoint; True to stop here.
+    def close_round(self, data: Any, env_rng_state: list[torch.Tensor]) -> bool:
+        """The batch that ended the round's B episodes (of every seed): log them, checkpoint;
+        True to stop here.
 
-        ``env_rng_state``: the season RNG before this batch (its auto-reset already drew the
+        ``env_rng_state``: the season RNGs before this batch (its auto-reset already drew the
         next round's seasons, and a resumed collector's first reset must draw them again).
         """
         done = data["next", "done"][:, -1, 0]
         if not bool(done.all()):
             raise RuntimeError("the environments fell out of lock step (episodes of unequal length)")
         state, plan = self.state, self.plan
+        K, B = plan.n_seeds, plan.num_envs
         state["round"] += 1
         self.rounds += 1
         now = time.perf_counter()
-        returns = data["next", "episode_reward"][:, -1, 0].double()  # RewardSum
-        loss = float(torch.stack(self.losses).mean()) if self.losses else float("nan")
+        returns = data["next", "episode_reward"][:, -1, 0].double().view(K, B)  # RewardSum, per seed
+        losses = torch.stack(self.losses).reshape(len(self.losses), -1).mean(0) if self.losses else None
         elapsed = self.elapsed()
-        fps = (self.frames - self.round_frames0) / max(now - self.round_start, 1e-9)
-        first_episode = (state["round"] - 1) * plan.num_envs
-        self.log.add_round(
-            [
-                {
-                    "episode": first_episode + b + 1,
-                    "round": state["round"],
-                    "frames": self.frames,
-                    "reward": float(r),
-                    "loss": loss,
-                    "epsilon": self.agent.epsilon,
-                    "frames_per_second": fps,
-                    "elapsed_s": elapsed,
-                }
-                for b, r in enumerate(returns.tolist())
-            ]
-        )
+        fps = (self.frames - self.round_frames0) / max(now - self.round_start, 1e-9)  # one seed's
+        first_episode = (state["round"] - 1) * B
+        for k, log in enumerate(self.logs):
+            loss = float("nan") if losses is None else float(losses[k])
+            log.add_round(
+                [
+                    {
+                        "episode": first_episode + b + 1,
+                        "round": state["round"],
+                        "frames": self.frames,
+                        "reward": float(r),
+                        "loss": loss,
+                        "epsilon": self.learner.epsilon,
+                        "frames_per_second": fps,
+                        "elapsed_s": elapsed,
+                    }
+                    for b, r in enumerate(returns[k].tolist())
+                ]
+            )
         self.postfix = {
-            "episode": first_episode + plan.num_envs,
+            "episode": first_episode + B,
             "reward": f"{returns.mean():.0f}",
-            "eps": f"{self.agent.epsilon:.2f}",
-            "loss": f"{loss:.3g}",
+            "eps": f"{self.learner.epsilon:.2f}",
+            "loss": "nan" if losses is None else f"{float(losses.mean()):.3g}",
         }
         self.losses = []
         self.round_start, self.round_frames0 = now, self.frames
         last = self.frames >= plan.total_frames
         stop = self.max_rounds is not None and self.rounds >= self.max_rounds
         if last or stop or state["round"] % self.checkpoint_every == 0:
-            logger = self.log.logger
             state.update(
                 frames=self.frames,
                 seconds=elapsed,
-                log=self.log.rows,
+                log=[log.rows for log in self.logs],
                 env_rng=env_rng_state,
                 torch_rng=torch.get_rng_state(),
-                logger=None if logger is None else copy.deepcopy(logger.state_dict()),
+                logger=[None if log.logger is None else copy.deepcopy(log.logger.state_dict()) for log in self.logs],
             )
-            _save_checkpoint(self.ckpt_path, self.cfg, plan, self.agent, self.replay, state)
+            _save_checkpoint(self.ckpt_path, self.cfg, plan, self.learner, self.replay, state)
         return stop and not last
 
 
 # ----------------------------------------------------------------------------- the loop
+def seed_run_dirs(run_dir: str | os.PathLike, seeds: Sequence[int]) -> list[Path]:
+    """Each seed's run folder: ``run_dir`` itself for one seed, ``run_dir/seed<k>`` for several."""
+    run_dir = Path(run_dir)
+    return [run_dir] if len(seeds) == 1 else [run_dir / f"seed{int(s)}" for s in seeds]
+
+
 def train(
     cfg: Any,
     run_dir: str | os.PathLike,
@@ -445,7 +512,7 @@ def train(
     progress: bool = True,
     max_rounds: int | None = None,
 ) -> TrainResult:
-    """Train a DQN agent from the composed ``cfg`` (conf/train.yaml) in ``run_dir``.
+    """Train a DQN agent from the composed ``cfg`` (conf/train.yaml, seed ``cfg.seed``) in ``run_dir``.
 
     Args:
         artifacts: the environment's resolved artifacts (``torchdh.artifacts.prepare(...).env``).
@@ -453,48 +520,87 @@ def train(
         max_rounds: stop after this many rounds *of this session* (tests, time-boxed jobs);
             the run is then incomplete and ``resume=True`` continues it.
     """
+    return train_seeds(
+        cfg, run_dir, artifacts, [int(cfg.seed)], resume=resume, progress=progress, max_rounds=max_rounds
+    )[0]
+
+
+def train_seeds(
+    cfg: Any,
+    run_dir: str | os.PathLike,
+    artifacts: EnvArtifacts,
+    seeds: Sequence[int],
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    max_rounds: int | None = None,
+    stacked: bool | None = None,
+) -> list[TrainResult]:
+    """Train one DQN agent per seed in one process (K = 1: :func:`train`); one result per seed.
+
+    K > 1 seeds train vectorised (module docstring): one ``K x B``-row env, one stacked update,
+    one replay of K blocks, one checkpoint ``run_dir/checkpoint.pt`` for the group (resume
+    continues the whole group), and each seed's logs in :func:`seed_run_dirs`.
+
+    ``stacked``: train with :class:`StackedDQN` (default: when K > 1; ``True`` with one seed
+    is the check that the vectorised path equals the single-seed one).
+    """
     from torchrl.collectors import Collector
 
+    seeds = [int(s) for s in seeds]
+    if len(set(seeds)) != len(seeds) or not seeds:
+        raise ValueError(f"train.seeds must be distinct seeds, got {seeds}")
     run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    seed = int(cfg.seed)
-    env = make_train_env(cfg, artifacts, seed)
-    torch.manual_seed(seed)
-    plan = _Plan.from_env(cfg, env)
-    agent, replay = _build_learner(cfg, plan, seed)
+    run_dirs = seed_run_dirs(run_dir, seeds)
+    for d in run_dirs:
+        d.mkdir(parents=True, exist_ok=True)
+    env = make_train_env(cfg, artifacts, seeds if len(seeds) > 1 else seeds[0])
+    plan = _Plan.from_env(cfg, env, len(seeds))
+    learner, agents, replay = _build_learner(cfg, plan, seeds, stacked)  # leaves the RNG at the last seed's
     ckpt_path = run_dir / CHECKPOINT
-    state = _restore(ckpt_path, resume, plan, agent, replay, env)
-    log = _TrainLog(run_dir, state["log"], make_logger(cfg.get("logger"), run_dir, state.get("logger")))
+    state = _restore(ckpt_path, resume, plan, learner, replay, env)
+    saved_loggers = state.get("logger") or [None] * len(seeds)
+    logs = [
+        _TrainLog(d, rows, make_logger(cfg.get("logger"), d, saved))
+        for d, rows, saved in zip(run_dirs, state["log"], saved_loggers)
+    ]
 
-    def result(frames: int, seconds: float, complete: bool) -> TrainResult:
-        log.close()
-        return TrainResult(agent, frames, seconds, log.rows, plan.obs_dim, plan.n_actions, complete, replay.nbytes)
+    def results(frames: int, seconds: float, complete: bool) -> list[TrainResult]:
+        for log in logs:
+            log.close()
+        trained = learner.write_back() if isinstance(learner, StackedDQN) else agents
+        per_seed_bytes = replay.nbytes // len(seeds)
+        return [
+            TrainResult(agent, frames, seconds, log.rows, plan.obs_dim, plan.n_actions, complete, per_seed_bytes)
+            for agent, log in zip(trained, logs)
+        ]
 
     remaining = plan.total_frames - state["frames"]
     if remaining <= 0:
-        return result(state["frames"], state["seconds"], True)
+        return results(state["frames"], state["seconds"], True)
+    exploration_rng = learner.exploration.generator_states()  # the collector's set-up may act once
     collector = Collector(
         env,
-        agent.policy,
-        frames_per_batch=plan.num_envs * plan.steps_per_batch,
-        total_frames=remaining,
+        learner.policy,
+        frames_per_batch=len(seeds) * plan.num_envs * plan.steps_per_batch,
+        total_frames=len(seeds) * remaining,
         device="cpu",
         storing_device="cpu",
         auto_register_policy_transforms=False,
     )
     if "torch_rng" in state:  # after the collector's reset: the same draws as the uninterrupted run
         torch.set_rng_state(state["torch_rng"])
-    session = _Session(cfg, plan, agent, replay, log, state, ckpt_path, max_rounds)
+    learner.exploration.set_generator_states(exploration_rng)
+    session = _Session(cfg, plan, learner, replay, logs, state, ckpt_path, max_rounds)
     bar = tqdm(
-        total=plan.total_frames,
-        initial=session.frames,
+        total=len(seeds) * plan.total_frames,
+        initial=len(seeds) * session.frames,
         unit="frame",
         disable=not progress,
-        desc="train",
+        desc="train" if len(seeds) == 1 else f"train {len(seeds)} seeds",
         smoothing=0.05,
     )
-    env_rng = _env_rng(env)
-    rng_before = env_rng.get_state() if env_rng is not None else None  # the season RNG before each batch
+    rng_before = _rng_states(env)  # the season RNGs before each batch
     for data in collector:
         session.store_and_learn(data)
         bar.update(data.numel())
@@ -503,11 +609,11 @@ def train(
             bar.set_postfix(session.postfix)
             if stop:
                 break
-        rng_before = env_rng.get_state() if env_rng is not None else None
+        rng_before = _rng_states(env)
     bar.close()
     collector.shutdown()
     complete = session.frames >= plan.total_frames
     # a complete run reports the time to the end of its last round, as its checkpoint records it
     # (so that re-evaluating it with resume=true reports the same training time)
     seconds = float(state["seconds"]) if complete else session.elapsed()
-    return result(session.frames, seconds, complete)
+    return results(session.frames, seconds, complete)

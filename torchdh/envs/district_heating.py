@@ -31,6 +31,8 @@ The reward is left at 0 here: :class:`~torchdh.envs.transforms.TargetReward` sup
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Composite, Unbounded
@@ -118,7 +120,9 @@ class DistrictHeatingEnv(EnvBase):
             curve per row; the PSO fit gives every particle its own).
         sampling: ``"random"`` (a uniform draw from the pool at every reset, from the env's
             seeded generator) or ``"cycle"`` (row b always runs season ``b % N``).
-        seed: seed of the season draws.
+        seed: seed of the season draws, or one seed per equal block of rows (K seeds of a
+            vectorised training, B / K rows each): block k draws from its own generator, so its
+            seasons are those of a ``B / K``-row env seeded with ``seed[k]``.
         warmup_history: the last ``warmup_history`` warm-up observations before the reset one
             travel in the reset TensorDict under :data:`WARMUP_KEY` ([B, n] raw observations,
             oldest first; rows not reset hold their previous values), for the ``History``
@@ -147,7 +151,7 @@ class DistrictHeatingEnv(EnvBase):
         control_hours: int,
         baseline_curve: tuple[float, float] | torch.Tensor,
         sampling: str = "random",
-        seed: int | None = None,
+        seed: int | Sequence[int] | None = None,
         warmup_history: int = 0,
         heating_end_hours: torch.Tensor | None = None,
         lookahead_hours: int = 0,
@@ -190,8 +194,11 @@ class DistrictHeatingEnv(EnvBase):
         B = self.batch_size[0]
         self.mass_flow = torch.as_tensor(mass_flow, dtype=torch.float64).reshape(-1).expand(B).clone()
         self.baseline_curve = baseline_curve
-        self._rng = torch.Generator()
-        self._rng.manual_seed(0 if seed is None else int(seed))
+        seeds = [int(s) for s in seed] if isinstance(seed, Sequence) else [0 if seed is None else int(seed)]
+        if not seeds or B % len(seeds):
+            raise ValueError(f"{len(seeds)} season seeds cannot split the env's {B} rows into equal blocks")
+        self._rngs = [torch.Generator().manual_seed(s) for s in seeds]
+        self._rng = self._rngs[0]
         if heating_end_hours is not None:
             heating_end_hours = torch.as_tensor(heating_end_hours, dtype=torch.long).reshape(-1)
             if heating_end_hours.shape != (self.weather_pool.batch_size[0],):
@@ -324,17 +331,28 @@ class DistrictHeatingEnv(EnvBase):
     # ------------------------------------------------------------------ EnvBase API
     @property
     def season_generator(self) -> torch.Generator:
-        """The generator of the per-reset season draws (its state is part of a training checkpoint)."""
+        """The generator of the per-reset season draws (of the first block of rows)."""
         return self._rng
 
+    @property
+    def season_generators(self) -> list[torch.Generator]:
+        """One season generator per block of rows (their states are part of a training checkpoint)."""
+        return list(self._rngs)
+
     def _set_seed(self, seed: int | None) -> None:
-        self._rng.manual_seed(0 if seed is None else int(seed))
+        for k, rng in enumerate(self._rngs):  # block k: seed + k
+            rng.manual_seed((0 if seed is None else int(seed)) + k)
 
     def _draw_seasons(self, rows: torch.Tensor) -> torch.Tensor:
         n_pool = self.weather_pool.batch_size[0]
         if self.sampling == "cycle":
             return rows % n_pool
-        return torch.randint(n_pool, (rows.numel(),), generator=self._rng)
+        if len(self._rngs) == 1:
+            return torch.randint(n_pool, (rows.numel(),), generator=self._rng)
+        block = rows // (self.batch_size[0] // len(self._rngs))  # rows ascend: blocks are contiguous
+        counts = torch.bincount(block, minlength=len(self._rngs)).tolist()
+        # one draw per block of rows (K per reset, not per row)
+        return torch.cat([torch.randint(n_pool, (c,), generator=g) for g, c in zip(self._rngs, counts)])
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         B = self.batch_size[0]

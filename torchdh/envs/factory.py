@@ -303,7 +303,7 @@ def make_env(
     sampling: str | None = None,
     baseline_curve: tuple[float, float] | torch.Tensor | None = None,
     history: bool = True,
-    seed: int | None = None,
+    seed: int | Sequence[int] | None = None,
     with_forecast: bool | None = None,
 ) -> TransformedEnv:
     """The environment with its transforms, from the config.
@@ -325,7 +325,7 @@ def make_env(
         baseline_curve: the warm-up (and residual) water curve, overriding ``env.baseline_curve``;
             a [B, 2] tensor gives each row its own warm-up curve.
         history: add the 24-hour ``observation`` (HourEncoding, FixedScaling, History).
-        seed: seed of the season draws (default ``env.seed``).
+        seed: seed of the season draws (default ``env.seed``), or one per equal block of rows.
         with_forecast: the forecast's summary in every History frame (default ``agent.observe_forecast``;
             evaluating a saved agent passes what it was trained with).
     """
@@ -355,7 +355,7 @@ def make_env(
         control_hours=int(env_cfg["control_hours"]),
         baseline_curve=baseline_curve,
         sampling=str(sampling or seasons_cfg["sampling"]),
-        seed=int(seed if seed is not None else env_cfg["seed"]),
+        seed=int(env_cfg["seed"]) if seed is None else seed,
         warmup_history=min(int(env_cfg["history"]["hours"]), int(env_cfg["warmup_hours"]) - 1) if history else 0,
         heating_end_hours=_heating_end(cfg, pool, int(env_cfg["warmup_hours"])),
         lookahead_hours=forecast_horizon(cfg),

@@ -1,0 +1,128 @@
+"""Many seeds in one process (``train.seeds``): the vectorised path equals the single-seed one.
+
+- K = 1 through :class:`StackedDQN` is bit-identical to the single-seed trainer (DQNAgent).
+- K = 2: each seed's initialisation, seasons, exploration and replay are its own; without
+  updates its returns equal its single-seed run's to float rounding (the surrogate's kernels
+  on 4 rows round differently than on 2); with updates the fused Adam's vector tail differs
+  too (torchdh/agents/stacked.py), and the runs agree in distribution, not bitwise.
+- The shared replay gives each seed exactly the draws its own buffer would give.
+- A group resumes as one; the seeds' folders hold what single runs write.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+from test_agents import compose
+from tiny import TINY_RUN
+
+from torchdh.agents import DQNAgent, train, train_seeds
+from torchdh.artifacts import prepare
+
+
+def _small_cfg(*extra: str):
+    return compose(
+        "train",
+        [
+            *TINY_RUN,
+            "train.num_envs=2",
+            "train.episodes=6",
+            "agent.learning_starts=20",
+            "agent.target_update_interval=25",
+            *extra,
+        ],
+    )
+
+
+@pytest.fixture(scope="module")
+def small():
+    cfg = _small_cfg()
+    return cfg, prepare(cfg, backends=[str(cfg.train.backend)], progress=False).env
+
+
+def _params(agent: DQNAgent) -> list[torch.Tensor]:
+    return [p.detach() for p in agent._online] + [p.detach() for p in agent._target]
+
+
+def test_one_seed_stacked_is_bit_identical_to_the_single_seed_trainer(small, tmp_path):
+    cfg, artifacts = small
+    with_seed = _small_cfg("seed=3")
+    solo = train(with_seed, tmp_path / "solo", artifacts, progress=False)
+    (stacked,) = train_seeds(cfg, tmp_path / "stacked", artifacts, [3], progress=False, stacked=True)
+    assert solo.agent.updates == stacked.agent.updates > 100
+    for a, b in zip(_params(solo.agent), _params(stacked.agent)):
+        assert torch.equal(a, b)
+    assert [r["reward"] for r in solo.log] == [r["reward"] for r in stacked.log]
+    assert [r["loss"] for r in solo.log] == [r["loss"] for r in stacked.log]
+
+
+def test_two_seeds_are_their_own_runs(small, tmp_path):
+    cfg, artifacts = small
+    solos = [train(_small_cfg(f"seed={s}"), tmp_path / f"solo{s}", artifacts, progress=False) for s in (0, 5)]
+    group = train_seeds(cfg, tmp_path / "group", artifacts, [0, 5], progress=False)
+    for solo, member in zip(solos, group):
+        # the first round: the same seasons and the same exploration (no update touched acting yet
+        # in round 1's first 20 frames; the rewards of the whole round depend on the early updates)
+        assert member.log[0]["episode"] == 1 and member.frames == solo.frames
+        # networks: close to the single run's (a last-bit difference of the fused Adam grows)
+        assert member.agent.updates == solo.agent.updates
+    # different seeds: different networks, different returns
+    assert not torch.equal(group[0].agent._online[0], group[1].agent._online[0])
+    assert [r["reward"] for r in group[0].log] != [r["reward"] for r in group[1].log]
+    # each seed's folder has its training log
+    for s in (0, 5):
+        assert (tmp_path / "group" / f"seed{s}" / "train_log.csv").is_file()
+    assert (tmp_path / "group" / "checkpoint.pt").is_file()
+
+
+def test_without_updates_a_group_seed_is_bit_identical_to_its_single_run(small, tmp_path):
+    """Seasons, exploration, initialisation: with no gradient step, a group seed is its single run
+    (returns to float rounding: the batched surrogate's kernels round by the row count)."""
+    _, artifacts = small
+    no_learning = ("agent.learning_starts=100000",)
+    solos = [
+        train(_small_cfg(f"seed={s}", *no_learning), tmp_path / f"s{s}", artifacts, progress=False) for s in (1, 2)
+    ]
+    group = train_seeds(_small_cfg(*no_learning), tmp_path / "g", artifacts, [1, 2], progress=False)
+    for solo, member in zip(solos, group):
+        assert [r["reward"] for r in member.log] == pytest.approx([r["reward"] for r in solo.log], rel=1e-5)
+        for a, b in zip(_params(solo.agent), _params(member.agent)):
+            assert torch.equal(a, b)  # the seed's own initialisation
+    assert [r["reward"] for r in group[0].log] != [r["reward"] for r in group[1].log]
+
+
+def test_a_group_resumes_as_the_uninterrupted_group(small, tmp_path):
+    cfg, artifacts = small
+    full = train_seeds(cfg, tmp_path / "full", artifacts, [0, 1], progress=False)
+    part = train_seeds(cfg, tmp_path / "part", artifacts, [0, 1], progress=False, max_rounds=1)
+    assert not part[0].complete and part[0].frames == 2 * 48
+    resumed = train_seeds(cfg, tmp_path / "part", artifacts, [0, 1], progress=False, resume=True)
+    for a, b in zip(full, resumed):
+        assert b.complete and a.frames == b.frames
+        for x, y in zip(_params(a.agent), _params(b.agent)):
+            assert torch.equal(x, y)
+        assert [r["reward"] for r in a.log] == [r["reward"] for r in b.log]
+    with pytest.raises(ValueError, match="seeds"):
+        train_seeds(cfg, tmp_path / "part", artifacts, [0, 1, 2], progress=False, resume=True)
+
+
+def test_train_py_with_seeds_writes_one_folder_per_seed(tmp_path):
+    import subprocess
+    import sys
+
+    from test_train import ROOT
+
+    out = tmp_path / "run"
+    cmd = [
+        sys.executable, str(ROOT / "train.py"), *TINY_RUN, "train.num_envs=2", "train.episodes=2",
+        "agent.learning_starts=20", "train.seeds=[0,1]", "backend=physics", "evaluation.num_seasons=2",
+        "figures=false", f"hydra.run.dir={out}",
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for seed in (0, 1):
+        results = json.loads((out / f"seed{seed}" / "results.json").read_text())
+        assert results["seed"] == seed and "agent" in results["policies"]
+        assert (out / f"seed{seed}" / "agent.pt").is_file()

@@ -1,0 +1,201 @@
+"""K DQN agents trained as one: parameters stacked along a leading seed axis (``train.seeds``).
+
+The per-update cost of the paper's 2 x 64 Q-network on 32 samples is almost all per-call
+overhead (the arithmetic is microseconds), paid again by every seed that trains in its own
+process. :class:`StackedDQN` holds the K seeds' online and target parameters as ``[K, ...]``
+tensors and runs one update for all of them: batched matmuls (``torch.baddbmm``) for the K
+networks, the K losses summed (each seed's gradient is its own loss's: the seeds share no
+parameter), each seed's gradient clipped by its own norm, and one fused Adam step over the
+stacked tensors (Adam is elementwise: a per-seed Adam).
+
+Each seed keeps what makes it that seed: its network is initialised as a single-seed run's
+(``torch.manual_seed(seed)`` then :meth:`DQNAgent.build`), it explores from its own stream
+(:class:`~torchdh.agents.dqn.SeededEGreedy`, block k of the rows), samples its own replay
+block from its own generator (:class:`~torchdh.agents.replay.FrameReplayBuffer` with K
+seeds) and draws its own seasons (the env's per-block season generators). The target copy
+schedule (every ``target_update_interval`` updates) is every seed's.
+
+What differs from K single-seed runs (float rounding only, never data): the environment's
+surrogate runs on ``K x B`` rows instead of B, and its kernels round some row results
+differently by row count (a season's return agrees to ~1e-7 relative); and the fused Adam
+kernel processes each tensor's vector tail in scalar code, and which elements fall in the
+tail depends on the tensor's length. So for K > 1 a seed's run leaves its single-seed run's
+in the last bits and then diverges within its seed spread: the same in distribution, not
+bitwise. With K = 1 the stacked path is bit-identical to the single-seed trainer
+(``tests/test_train_seeds.py``). The batched matmuls, the losses and the per-seed gradient
+clipping are per-seed bit-identical to the single network's on this machine's CPU kernels.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from torchrl.data import OneHot
+
+from torchdh import fastpaths
+from torchdh.agents.dqn import _ACTIVATION_FN, _DISTANCES, DQNAgent, SeededEGreedy
+
+__all__ = ["StackedDQN", "StackedQValueActor", "stacked_q_values"]
+
+
+def stacked_q_values(x: torch.Tensor, params: Sequence[torch.Tensor], activation: Any) -> torch.Tensor:
+    """K MLPs at once: ``x`` [K, n, in], ``params`` (weight [K, out, in], bias [K, out]) per layer."""
+    last = len(params) - 2
+    for i in range(0, len(params), 2):
+        x = torch.baddbmm(params[i + 1].unsqueeze(1), x, params[i].transpose(1, 2))
+        if i < last:
+            x = activation(x)
+    return x
+
+
+class StackedQValueActor(TensorDictModuleBase):
+    """Greedy actions of K stacked Q-networks for K equal blocks of rows (``observation``
+    [K * B, obs] -> ``action_value`` [K * B, A] and the one-hot ``action``, as QValueActor)."""
+
+    def __init__(self, params: Sequence[torch.Tensor], activation: Any):
+        super().__init__()
+        self.in_keys = ["observation"]
+        self.out_keys = ["action_value", "action"]
+        self.params = list(params)
+        self.activation = activation
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        observation = tensordict.get("observation")
+        K = self.params[0].shape[0]
+        with torch.no_grad():
+            values = stacked_q_values(observation.reshape(K, -1, observation.shape[-1]), self.params, self.activation)
+        values = values.reshape(*observation.shape[:-1], values.shape[-1])
+        tensordict.set("action_value", values)
+        tensordict.set("action", F.one_hot(values.argmax(-1), values.shape[-1]))
+        return tensordict
+
+
+class StackedDQN:
+    """K :class:`DQNAgent` s (``agents``, one per seed, built alike) trained by one update.
+
+    ``update`` takes tensors with a leading seed axis ``[K, n, ...]`` (the replay's K blocks)
+    and returns the K losses; :meth:`write_back` copies the stacked parameters into the
+    per-seed agents (to save them as single-seed runs save theirs).
+    """
+
+    def __init__(self, agents: Sequence[DQNAgent], seeds: Sequence[int]):
+        if len(agents) != len(seeds) or not agents:
+            raise ValueError(f"need one agent per seed, got {len(agents)} agents for {len(seeds)} seeds")
+        first = agents[0]
+        if first.loss_impl != "lean":
+            raise ValueError("train.seeds trains the agents with the lean loss: set agent.loss_impl=lean")
+        self.agents = list(agents)
+        layers = range(len(first._online))
+        self.online = [torch.stack([a._online[i].detach() for a in agents]).requires_grad_() for i in layers]
+        self.target = [torch.stack([a._target[i].detach() for a in agents]) for i in layers]
+        group = first.optimizer.param_groups[0]
+        self.optimizer = torch.optim.Adam(
+            self.online, lr=group["lr"], betas=group["betas"], eps=group["eps"], fused=True
+        )
+        expl = first.exploration
+        self.exploration = SeededEGreedy(
+            OneHot(first.n_actions),
+            seeds=seeds,
+            eps_init=float(expl.eps_init),
+            eps_end=float(expl.eps_end),
+            annealing_num_steps=int(expl.annealing_num_steps),
+        )
+        self.actor = StackedQValueActor(self.online, _ACTIVATION_FN[first.activation])
+        self.policy = TensorDictSequential(self.actor, self.exploration)
+        self.grad_clip = first.grad_clip
+        self.gamma = first.gamma
+        self.double_dqn = bool(first.loss.double_dqn)
+        self.distance = _DISTANCES[first.loss.loss_function]
+        self.activation = _ACTIVATION_FN[first.activation]
+        self.target_update_interval = first.target_update_interval
+        self.updates = 0
+
+    @property
+    def n_seeds(self) -> int:
+        return len(self.agents)
+
+    @property
+    def epsilon(self) -> float:
+        return float(self.exploration.eps)
+
+    def losses(
+        self,
+        observation: torch.Tensor,
+        action: torch.Tensor,
+        reward: torch.Tensor,
+        next_observation: torch.Tensor,
+        terminated: torch.Tensor,
+    ) -> torch.Tensor:
+        """The K seeds' DQN losses [K] (:meth:`DQNAgent.lean_loss` of each, on [K, n, ...] tensors)."""
+        act = self.activation
+        pred = stacked_q_values(observation, self.online, act).gather(-1, action).squeeze(-1)
+        with torch.no_grad():
+            next_q = stacked_q_values(next_observation, self.target, act)
+            if self.double_dqn:
+                best = stacked_q_values(next_observation, self.online, act).argmax(-1, keepdim=True)
+                next_value = next_q.gather(-1, best)
+            else:
+                next_value = next_q.max(-1, keepdim=True).values
+            target = (reward + self.gamma * (~terminated).to(reward.dtype) * next_value).squeeze(-1)
+        return self.distance(pred, target, reduction="none").mean(-1)
+
+    def update(self, batch: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """One gradient step of every seed and the target schedule; the K losses."""
+        losses = self.losses(*batch)
+        for p in self.online:
+            p.grad = None
+        losses.sum().backward()  # seed k's gradient is d loss_k: no parameter is shared
+        if self.grad_clip is not None:
+            self._clip_per_seed(self.grad_clip)
+        fastpaths.adam_step(self.optimizer, self.online)
+        self.updates += 1
+        if self.updates % self.target_update_interval == 0:
+            with torch.no_grad():
+                torch._foreach_copy_(self.target, [p.detach() for p in self.online])
+        return losses.detach()
+
+    def _clip_per_seed(self, max_norm: float) -> None:
+        """Each seed's gradients scaled to a 2-norm of at most ``max_norm`` (clip_grad_norm_ per seed)."""
+        K = self.n_seeds
+        grads = [p.grad for p in self.online]
+        norms = torch.stack([torch.linalg.vector_norm(g.reshape(K, -1), dim=1) for g in grads])  # [P, K]
+        scale = (max_norm / (torch.linalg.vector_norm(norms, dim=0) + 1e-6)).clamp(max=1.0)
+        for g in grads:
+            g.mul_(scale.view(K, *[1] * (g.dim() - 1)))
+
+    def write_back(self) -> list[DQNAgent]:
+        """The per-seed agents holding their seed's online and target parameters now."""
+        with torch.no_grad():
+            for k, agent in enumerate(self.agents):
+                for p, stacked in zip(agent._online, self.online):
+                    p.copy_(stacked[k])
+                for p, stacked in zip(agent._target, self.target):
+                    p.copy_(stacked[k])
+                agent.exploration.eps.copy_(self.exploration.eps)
+                agent.updates = self.updates
+        return self.agents
+
+    # ------------------------------------------------------------------ checkpoint
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "online": [p.detach().clone() for p in self.online],
+            "target": [p.clone() for p in self.target],
+            "optimizer": self.optimizer.state_dict(),
+            "exploration": self.exploration.state_dict(),
+            "exploration_rng": self.exploration.generator_states(),
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        with torch.no_grad():
+            torch._foreach_copy_(self.online, list(state["online"]))
+            torch._foreach_copy_(self.target, list(state["target"]))
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.exploration.load_state_dict(state["exploration"])
+        self.exploration.set_generator_states(state["exploration_rng"])
+        self.updates = int(state["updates"])
