@@ -44,13 +44,29 @@ __all__ = ["StackedDQN", "StackedQValueActor", "stacked_q_values"]
 
 
 def stacked_q_values(x: torch.Tensor, params: Sequence[torch.Tensor], activation: Any) -> torch.Tensor:
-    """K MLPs at once: ``x`` [K, n, in], ``params`` (weight [K, out, in], bias [K, out]) per layer."""
+    """K MLPs at once: ``x`` [K, n, in], ``params`` (transposed weight [K, in, out], bias [K, out])
+    per layer. The weights are stored transposed so that their gradients come out contiguous
+    (``AccumulateGrad`` then keeps them instead of copying)."""
     last = len(params) - 2
     for i in range(0, len(params), 2):
-        x = torch.baddbmm(params[i + 1].unsqueeze(1), x, params[i].transpose(1, 2))
+        x = torch.baddbmm(params[i + 1].unsqueeze(1), x, params[i])
         if i < last:
             x = activation(x)
     return x
+
+
+def _stack(per_seed: Sequence[Sequence[torch.Tensor]]) -> list[torch.Tensor]:
+    """Per-seed layer tensors (weight [out, in], bias [out], ...) -> stacked ``[K, in, out]`` / ``[K, out]``."""
+    stacked = []
+    for layer in zip(*per_seed):
+        t = torch.stack([p.detach() for p in layer])
+        stacked.append(t.transpose(1, 2).contiguous() if t.dim() == 3 else t.clone())
+    return stacked
+
+
+def _seed_view(t: torch.Tensor, k: int) -> torch.Tensor:
+    """Seed k's tensor in ``nn.Linear``'s layout (weight [out, in], bias [out])."""
+    return t[k].t() if t.dim() == 3 else t[k]
 
 
 class StackedQValueActor(TensorDictModuleBase):
@@ -68,7 +84,11 @@ class StackedQValueActor(TensorDictModuleBase):
         observation = tensordict.get("observation")
         K = self.params[0].shape[0]
         with torch.no_grad():
-            values = stacked_q_values(observation.reshape(K, -1, observation.shape[-1]), self.params, self.activation)
+            # acting runs a few rows per seed: MKL's small-row kernel rounds a contiguous [in, out]
+            # weight differently than nn.Linear's [out, in] one, so act on nn.Linear's layout
+            # (a copy of K small matrices per step) and stay bit-identical to the single-seed run
+            params = [p.transpose(1, 2).contiguous().transpose(1, 2) if p.dim() == 3 else p for p in self.params]
+            values = stacked_q_values(observation.reshape(K, -1, observation.shape[-1]), params, self.activation)
         values = values.reshape(*observation.shape[:-1], values.shape[-1])
         tensordict.set("action_value", values)
         tensordict.set("action", F.one_hot(values.argmax(-1), values.shape[-1]))
@@ -90,9 +110,8 @@ class StackedDQN:
         if first.loss_impl != "lean":
             raise ValueError("train.seeds trains the agents with the lean loss: set agent.loss_impl=lean")
         self.agents = list(agents)
-        layers = range(len(first._online))
-        self.online = [torch.stack([a._online[i].detach() for a in agents]).requires_grad_() for i in layers]
-        self.target = [torch.stack([a._target[i].detach() for a in agents]) for i in layers]
+        self.online = [t.requires_grad_() for t in _stack([a._online for a in agents])]
+        self.target = _stack([a._target for a in agents])
         group = first.optimizer.param_groups[0]
         self.optimizer = torch.optim.Adam(
             self.online, lr=group["lr"], betas=group["betas"], eps=group["eps"], fused=True
@@ -163,7 +182,9 @@ class StackedDQN:
         """Each seed's gradients scaled to a 2-norm of at most ``max_norm`` (clip_grad_norm_ per seed)."""
         K = self.n_seeds
         grads = [p.grad for p in self.online]
-        norms = torch.stack([torch.linalg.vector_norm(g.reshape(K, -1), dim=1) for g in grads])  # [P, K]
+        # each norm summed in nn.Linear's element order ([out, in]): the single-seed run's rounding
+        flat = [(g.transpose(1, 2) if g.dim() == 3 else g).reshape(K, -1) for g in grads]
+        norms = torch.stack([torch.linalg.vector_norm(f, dim=1) for f in flat])  # [P, K]
         scale = (max_norm / (torch.linalg.vector_norm(norms, dim=0) + 1e-6)).clamp(max=1.0)
         for g in grads:
             g.mul_(scale.view(K, *[1] * (g.dim() - 1)))
@@ -173,9 +194,9 @@ class StackedDQN:
         with torch.no_grad():
             for k, agent in enumerate(self.agents):
                 for p, stacked in zip(agent._online, self.online):
-                    p.copy_(stacked[k])
+                    p.copy_(_seed_view(stacked, k))
                 for p, stacked in zip(agent._target, self.target):
-                    p.copy_(stacked[k])
+                    p.copy_(_seed_view(stacked, k))
                 agent.exploration.eps.copy_(self.exploration.eps)
                 agent.updates = self.updates
         return self.agents

@@ -1,0 +1,119 @@
+"""Training throughput of K seeds in one process (``train.seeds``), side by side for several K.
+
+    python benchmarks/bench_seeds.py --seeds 1,2,4,8 --json outputs/bench_seeds.json
+    python benchmarks/bench_seeds.py --seeds 1,4 --rounds 1 env.control_hours=500   # shorter
+
+Each K trains seeds ``0..K-1`` together (:func:`torchdh.agents.train_seeds`: one env of
+``K x train.num_envs`` rows, one stacked update per frame for all K seeds) for ``--rounds``
+rounds of ``train.num_envs`` episodes each (default: one round of the paper's 1,883-hour
+seasons, 20 per seed), in a fresh worker process with ``torch.set_num_threads(1)``: one
+core. Reported per K: the aggregate training frames/s (all seeds' frames, one update per
+frame per seed, over the training loop: collector, env, replay and updates; set-up
+excluded), the ratio to K = 1 measured in the same run, the worker's peak RSS and the replay's
+bytes per seed (at this run's capacity and at the paper's 564,900-transition one). K = 1 is
+the single-seed trainer (DQNAgent), not the stacked path. Artifacts (surrogate, water curve)
+come from the cache (``$TORCHDH_CACHE``; the first run fits them). Writes
+``{"frames_per_second": {"1": ..., ...}, ...}`` to ``--json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_FRAMES = 300 * 1883
+
+
+def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
+    import torch
+
+    from torchdh.agents import FrameReplayBuffer, history_shape, make_train_env, train_seeds
+    from torchdh.artifacts import prepare
+    from torchdh.config import compose_config
+
+    torch.set_num_threads(1)
+    probe = compose_config(overrides, config_name="train")
+    num_envs = int(probe.train.num_envs)
+    cfg = compose_config([*overrides, f"train.episodes={rounds * num_envs}", "progress=false"], config_name="train")
+    artifacts = prepare(cfg, backends=[str(cfg.train.backend)], progress=False).env
+    rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    with tempfile.TemporaryDirectory() as tmp:
+        results = train_seeds(cfg, tmp, artifacts, list(range(n_seeds)), progress=False)
+    frames = sum(r.frames for r in results)
+    seconds = results[0].seconds
+    env = make_train_env(cfg, artifacts)
+    H, F = history_shape(env)
+    paper_replay = FrameReplayBuffer(
+        PAPER_FRAMES,
+        n_envs=num_envs,
+        frame_dim=F,
+        history=H,
+        n_actions=int(env.full_action_spec["action"].shape[-1]),
+        min_episode_steps=int(env.base_env.control_hours),
+    ).nbytes
+    return {
+        "seeds": n_seeds,
+        "frames": frames,
+        "seconds": round(seconds, 2),
+        "frames_per_second": round(frames / seconds, 1),
+        "updates_per_seed": results[0].agent.updates,
+        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "rss_after_setup_mb": round(rss_before, 1),
+        "replay_mb_per_seed": round(results[0].replay_bytes / 2**20, 1),
+        "paper_replay_mb_per_seed": round(paper_replay / 2**20, 1),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", default="1,2,4,8", help="the K values to run, comma-separated")
+    parser.add_argument("--rounds", type=int, default=1, help="rounds of train.num_envs episodes per seed")
+    parser.add_argument("--json", default=str(ROOT / "outputs" / "bench_seeds.json"))
+    parser.add_argument("--worker", type=int, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("overrides", nargs="*", help="Hydra overrides of conf/train.yaml")
+    args = parser.parse_args()
+    if args.worker is not None:
+        print(json.dumps(worker(args.worker, args.rounds, args.overrides)))
+        return
+    ks = [int(k) for k in args.seeds.split(",")]
+    if not ks or min(ks) < 1:
+        raise SystemExit(f"--seeds needs positive counts, got {args.seeds!r}")
+    rows = {}
+    for k in ks:
+        cmd = [sys.executable, __file__, "--worker", str(k), "--rounds", str(args.rounds), *args.overrides]
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=dict(os.environ))
+        if proc.returncode:
+            raise SystemExit(f"K={k} failed:\n{proc.stderr[-3000:]}")
+        rows[k] = json.loads(proc.stdout.strip().splitlines()[-1])
+        fps, base = rows[k]["frames_per_second"], rows[ks[0]]["frames_per_second"]
+        print(
+            f"K={k}: {fps:,.0f} frames/s aggregate ({fps / base:.2f}x K={ks[0]}), "
+            f"peak RSS {rows[k]['peak_rss_mb']:.0f} MB, replay {rows[k]['replay_mb_per_seed']:.0f} MB per seed",
+            flush=True,
+        )
+    out = {
+        "frames_per_second": {str(k): r["frames_per_second"] for k, r in rows.items()},
+        "speedup_vs_first": {
+            str(k): round(r["frames_per_second"] / rows[ks[0]]["frames_per_second"], 2) for k, r in rows.items()
+        },
+        "runs": {str(k): r for k, r in rows.items()},
+        "rounds": args.rounds,
+        "overrides": args.overrides,
+        "machine": {"python": platform.python_version(), "processor": platform.processor(), "threads": 1},
+    }
+    path = Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2))
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
