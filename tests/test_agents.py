@@ -261,8 +261,8 @@ def test_replay_in_bfloat16_stores_the_rounded_frames(rollout):
 
 
 def test_stacked_update_is_each_seeds_update(cfg):
-    """One stacked update of 3 seeds = each seed's DQNAgent update on its own batch (the losses
-    bit-identical; the parameters to float tolerance: the fused Adam's vector tail)."""
+    """One stacked update of 3 seeds = each seed's DQNAgent update on its own batch, to float
+    rounding (batched kernels and the fused Adam's vector tail round differently)."""
     obs_dim, n_actions, n = 40, 5, 32
     agents, twins = [], []
     for seed in (0, 1, 2):
@@ -280,7 +280,7 @@ def test_stacked_update_is_each_seeds_update(cfg):
             torch.rand(3, n, 1, generator=g) < 0.1,
         )
         expected = torch.stack([a.lean_loss(*(t[k] for t in batch)) for k, a in enumerate(agents)])
-        assert torch.equal(stacked.losses(*batch).detach(), expected.detach())
+        torch.testing.assert_close(stacked.losses(*batch).detach(), expected.detach(), rtol=1e-6, atol=1e-7)
         for k, a in enumerate(agents):
             a.update(tuple(t[k] for t in batch))
         stacked.update(batch)

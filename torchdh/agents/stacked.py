@@ -15,15 +15,16 @@ block from its own generator (:class:`~torchdh.agents.replay.FrameReplayBuffer` 
 seeds) and draws its own seasons (the env's per-block season generators). The target copy
 schedule (every ``target_update_interval`` updates) is every seed's.
 
-What differs from K single-seed runs (float rounding only, never data): the environment's
-surrogate runs on ``K x B`` rows instead of B, and its kernels round some row results
-differently by row count (a season's return agrees to ~1e-7 relative); and the fused Adam
-kernel processes each tensor's vector tail in scalar code, and which elements fall in the
-tail depends on the tensor's length. So for K > 1 a seed's run leaves its single-seed run's
-in the last bits and then diverges within its seed spread: the same in distribution, not
-bitwise. With K = 1 the stacked path is bit-identical to the single-seed trainer
-(``tests/test_train_seeds.py``). The batched matmuls, the losses and the per-seed gradient
-clipping are per-seed bit-identical to the single network's on this machine's CPU kernels.
+What differs from K single-seed runs (float rounding only, never data): the env's surrogate
+runs on ``K x B`` rows instead of B, the networks as batched matmuls, and the fused Adam
+processes each tensor's vector tail in scalar code (which elements fall in the tail depends
+on the tensor's length); the kernels for different shapes round some results differently
+(a season's return agrees to ~1e-7 relative). So for K > 1 a seed's run leaves its
+single-seed run's in the last bits and then diverges within its seed spread: the same in
+distribution, not bitwise. With K = 1 the stacked path is bit-identical to the single-seed
+trainer (``tests/test_train_seeds.py``): the weights are stored transposed (``[K, in, out]``,
+so that their gradients need no copy) but acting and the gradient norms use ``nn.Linear``'s
+layout, whose kernels round as the single network's do.
 """
 
 from __future__ import annotations
