@@ -33,6 +33,7 @@ def ours(overrides: list[str], num_envs: int, learning_starts: int, loss_impl: s
     import tempfile
 
     from torchdh.agents import train
+    from torchdh.artifacts import prepare
     from torchdh.config import compose_config
 
     cfg = compose_config(
@@ -46,8 +47,9 @@ def ours(overrides: list[str], num_envs: int, learning_starts: int, loss_impl: s
         ],
         config_name="train",
     )
+    artifacts = prepare(cfg, backends=[str(cfg.train.backend)], progress=False).env
     with tempfile.TemporaryDirectory() as tmp:
-        result = train(cfg, tmp, progress=False)
+        result = train(cfg, tmp, artifacts, progress=False)
     return {
         "frames": result.frames,
         "seconds": result.seconds,

@@ -46,3 +46,28 @@ def test_bench_mpc_times_every_solver_and_the_torchrl_rollout(tmp_path):
     for row in report["policies"].values():
         assert row["replans"] == 3 and row["seconds_per_replan"] > 0
     assert report["rollout_seconds_per_planned_hour"]["rows"] == 16
+
+
+def test_bench_seeds_reports_every_k(tmp_path):
+    from tiny import TINY_RUN
+
+    out = tmp_path / "seeds.json"
+    tiny = [o for o in TINY_RUN if not o.startswith(("progress", "evaluation."))]
+    cmd = [sys.executable, "benchmarks/bench_seeds.py", "--seeds", "1,2", "--json", str(out), *tiny,
+           "train.num_envs=2", "agent.learning_starts=20"]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    report = json.loads(out.read_text())
+    assert set(report["frames_per_second"]) == {"1", "2"}
+    assert report["runs"]["2"]["frames"] == 2 * report["runs"]["1"]["frames"] == 2 * 2 * 48
+    assert report["runs"]["2"]["updates_per_seed"] == report["runs"]["1"]["updates_per_seed"] > 0
+
+
+def test_bench_update_times_single_and_stacked(tmp_path):
+    out = tmp_path / "update.json"
+    cmd = [sys.executable, "benchmarks/bench_update.py", "--seeds", "1,2", "--iters", "3", "--repeats", "1",
+           "--json", str(out)]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = json.loads(out.read_text())["updates"]
+    assert set(rows) == {"1", "2"} and all(r["us_per_update"] > r["us_matmul_floor"] > 0 for r in rows.values())

@@ -1,0 +1,127 @@
+"""One DQN gradient update for K seeds: the single-seed DQNAgent vs StackedDQN, eager vs compiled.
+
+    python benchmarks/bench_update.py --seeds 1,2,4,8 --json outputs/bench_update.json
+    python benchmarks/bench_update.py --seeds 4 --compile     # also torch.compile of the stacked loss
+
+The paper's network (375 -> 64 -> 64 -> 13, ReLU), batch 32, Huber loss, clipping at 10, fused
+Adam: the update ``train.py`` runs once per frame. Timed on random batches (the replay is not
+part of it) with ``torch.set_num_threads(1)``, median of ``--repeats`` blocks of ``--iters``
+updates. Reported per K: microseconds per update (all K seeds), per seed-update, and the
+time of its matrix products alone (forward online and target, backward), which is the floor
+that stacking cannot remove. K = 1 runs ``DQNAgent.update``; K > 1 ``StackedDQN.update``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+OBS, ACTIONS, BATCH = 375, 13, 32
+
+
+def _learner(n_seeds: int, compiled: bool):
+    from torchdh.agents import DQNAgent, StackedDQN
+    from torchdh.config import compose_config
+
+    cfg = compose_config([], config_name="train")
+    agents = []
+    for seed in range(n_seeds):
+        torch.manual_seed(seed)
+        agents.append(DQNAgent.build(cfg.agent, OBS, ACTIONS, 10**6, seed=seed))
+    if n_seeds == 1 and not compiled:
+        return agents[0]
+    learner = StackedDQN(agents, list(range(n_seeds)))
+    if compiled:
+        learner.losses = torch.compile(learner.losses, dynamic=False)
+    return learner
+
+
+def _batch(n_seeds: int, stacked: bool) -> tuple[torch.Tensor, ...]:
+    g = torch.Generator().manual_seed(0)
+    shape = (n_seeds, BATCH) if stacked else (BATCH,)
+    return (
+        torch.randn(*shape, OBS, generator=g),
+        torch.randint(ACTIONS, (*shape, 1), generator=g),
+        torch.randn(*shape, 1, generator=g),
+        torch.randn(*shape, OBS, generator=g),
+        torch.rand(*shape, 1, generator=g) < 0.1,
+    )
+
+
+def _time_update(learner, batch, iters: int, repeats: int) -> float:
+    return _time(lambda: learner.update(batch), iters, repeats)
+
+
+def _time(fn, iters: int, repeats: int) -> float:
+    for _ in range(20):
+        fn()
+    blocks = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(iters):
+            fn()
+        blocks.append((time.perf_counter() - start) / iters)
+    return statistics.median(blocks) * 1e6
+
+
+def _matmul_floor(n_seeds: int, iters: int, repeats: int) -> float:
+    """The update's matrix products alone: 3 layers forward (online, target), backward of the online."""
+    from torchdh.agents.stacked import stacked_q_values
+
+    sizes = [(OBS, 64), (64, 64), (64, ACTIONS)]
+    online = [t for i, o in sizes for t in (torch.randn(n_seeds, i, o) * 0.05, torch.zeros(n_seeds, o))]
+    online = [t.requires_grad_() for t in online]
+    target = [t.detach().clone() for t in online]
+    x, _, _, x_next, _ = _batch(n_seeds, True)
+
+    def products() -> None:
+        with torch.no_grad():
+            stacked_q_values(x_next, target, torch.relu)
+        out = stacked_q_values(x, online, torch.relu)
+        torch.autograd.grad(out.sum(), online)
+
+    return _time(products, iters, repeats)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", default="1,2,4,8")
+    parser.add_argument("--iters", type=int, default=200)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--compile", action="store_true", help="also time torch.compile of the stacked loss")
+    parser.add_argument("--json", default=str(ROOT / "outputs" / "bench_update.json"))
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    rows = {}
+    for k in (int(x) for x in args.seeds.split(",")):
+        learner, batch = _learner(k, False), _batch(k, k > 1)
+        row = {"us_per_update": _time_update(learner, batch, args.iters, args.repeats)}
+        row["us_per_seed_update"] = row["us_per_update"] / k
+        row["us_matmul_floor"] = _matmul_floor(k, args.iters, args.repeats)
+        if args.compile:
+            compiled, stacked_batch = _learner(k, True), _batch(k, True)
+            start = time.perf_counter()
+            compiled.update(stacked_batch)
+            row["compile_seconds"] = time.perf_counter() - start
+            row["us_per_update_compiled"] = _time_update(compiled, stacked_batch, args.iters, args.repeats)
+        rows[str(k)] = {key: round(v, 1) for key, v in row.items()}
+        extra = f", compiled {rows[str(k)]['us_per_update_compiled']:.0f} us" if args.compile else ""
+        print(
+            f"K={k}: {row['us_per_update']:.0f} us per update ({row['us_per_seed_update']:.0f} per seed; "
+            f"matrix products alone {row['us_matmul_floor']:.0f}){extra}",
+            flush=True,
+        )
+    path = Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"updates": rows, "threads": 1}, indent=2))
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
