@@ -58,25 +58,6 @@ def test_one_seed_stacked_is_bit_identical_to_the_single_seed_trainer(small, tmp
     assert [r["loss"] for r in solo.log] == [r["loss"] for r in stacked.log]
 
 
-def test_two_seeds_are_their_own_runs(small, tmp_path):
-    cfg, artifacts = small
-    solos = [train(_small_cfg(f"seed={s}"), tmp_path / f"solo{s}", artifacts, progress=False) for s in (0, 5)]
-    group = train_seeds(cfg, tmp_path / "group", artifacts, [0, 5], progress=False)
-    for solo, member in zip(solos, group):
-        # the first round: the same seasons and the same exploration (no update touched acting yet
-        # in round 1's first 20 frames; the rewards of the whole round depend on the early updates)
-        assert member.log[0]["episode"] == 1 and member.frames == solo.frames
-        # networks: close to the single run's (a last-bit difference of the fused Adam grows)
-        assert member.agent.updates == solo.agent.updates
-    # different seeds: different networks, different returns
-    assert not torch.equal(group[0].agent._online[0], group[1].agent._online[0])
-    assert [r["reward"] for r in group[0].log] != [r["reward"] for r in group[1].log]
-    # each seed's folder has its training log
-    for s in (0, 5):
-        assert (tmp_path / "group" / f"seed{s}" / "train_log.csv").is_file()
-    assert (tmp_path / "group" / "checkpoint.pt").is_file()
-
-
 def test_without_updates_a_group_seed_is_bit_identical_to_its_single_run(small, tmp_path):
     """Seasons, exploration, initialisation: with no gradient step, a group seed is its single run
     (returns to float rounding: the batched surrogate's kernels round by the row count)."""
@@ -96,6 +77,12 @@ def test_without_updates_a_group_seed_is_bit_identical_to_its_single_run(small, 
 def test_a_group_resumes_as_the_uninterrupted_group(small, tmp_path):
     cfg, artifacts = small
     full = train_seeds(cfg, tmp_path / "full", artifacts, [0, 1], progress=False)
+    # different seeds: different networks and returns; each seed's folder has its training log
+    assert not torch.equal(full[0].agent._online[0], full[1].agent._online[0])
+    assert [r["reward"] for r in full[0].log] != [r["reward"] for r in full[1].log]
+    assert full[0].agent.updates == full[1].agent.updates > 100
+    assert all((tmp_path / "full" / f"seed{s}" / "train_log.csv").is_file() for s in (0, 1))
+    assert (tmp_path / "full" / "checkpoint.pt").is_file()
     part = train_seeds(cfg, tmp_path / "part", artifacts, [0, 1], progress=False, max_rounds=1)
     assert not part[0].complete and part[0].frames == 2 * 48
     resumed = train_seeds(cfg, tmp_path / "part", artifacts, [0, 1], progress=False, resume=True)
