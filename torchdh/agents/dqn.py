@@ -24,7 +24,7 @@ Two implementations of the update, selected by ``agent.loss_impl``:
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,7 +40,7 @@ from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from torchdh import fastpaths
 
-__all__ = ["DQNAgent", "SeededEGreedy", "make_q_network", "stream_seed", "ACTIVATIONS"]
+__all__ = ["DQNAgent", "SeededEGreedy", "make_q_network", "stream_seed", "td_prediction_and_target", "ACTIVATIONS"]
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 _ACTIVATION_FN = {"relu": torch.relu, "tanh": torch.tanh, "elu": F.elu}
@@ -105,6 +105,33 @@ class SeededEGreedy(EGreedyModule):
             raise ValueError(f"{len(states)} exploration RNG states for {len(self.generators)} streams")
         for g, state in zip(self.generators, states):
             g.set_state(state)
+
+
+def td_prediction_and_target(
+    q: Callable[[torch.Tensor, list[torch.Tensor]], torch.Tensor],
+    online: list[torch.Tensor],
+    target_params: list[torch.Tensor],
+    gamma: float,
+    double_dqn: bool,
+    observation: torch.Tensor,
+    action: torch.Tensor,
+    reward: torch.Tensor,
+    next_observation: torch.Tensor,
+    terminated: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """DQNLoss's TD(0) pair: Q(s, a) from the online parameters and (no gradient) r + gamma
+    (1 - terminated) max_a' Q_target(s', a') (double DQN: the online argmax), for any leading
+    batch shape; ``q(x, params)`` evaluates the network(s)."""
+    pred = q(observation, online).gather(-1, action).squeeze(-1)
+    with torch.no_grad():
+        next_q = q(next_observation, target_params)
+        if double_dqn:
+            best = q(next_observation, online).argmax(-1, keepdim=True)
+            next_value = next_q.gather(-1, best)
+        else:
+            next_value = next_q.max(-1, keepdim=True).values
+        target = (reward + gamma * (~terminated).to(reward.dtype) * next_value).squeeze(-1)
+    return pred, target
 
 
 @dataclass
@@ -214,15 +241,10 @@ class DQNAgent:
         ``observation``/``next_observation`` [n, obs_dim], ``action`` [n, 1] int64 index,
         ``reward`` [n, 1], ``terminated`` [n, 1] bool.
         """
-        pred = self._q(observation, self._online).gather(-1, action).squeeze(-1)
-        with torch.no_grad():
-            next_q = self._q(next_observation, self._target)
-            if self.loss.double_dqn:
-                best = self._q(next_observation, self._online).argmax(-1, keepdim=True)
-                next_value = next_q.gather(-1, best)
-            else:
-                next_value = next_q.max(-1, keepdim=True).values
-            target = (reward + self.gamma * (~terminated).to(reward.dtype) * next_value).squeeze(-1)
+        pred, target = td_prediction_and_target(
+            self._q, self._online, self._target, self.gamma, bool(self.loss.double_dqn),
+            observation, action, reward, next_observation, terminated,
+        )  # fmt: skip
         return self._distance(pred, target, reduction="mean")
 
     @property

@@ -39,7 +39,7 @@ from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.data import OneHot
 
 from torchdh import fastpaths
-from torchdh.agents.dqn import _ACTIVATION_FN, _DISTANCES, DQNAgent, SeededEGreedy
+from torchdh.agents.dqn import _ACTIVATION_FN, _DISTANCES, DQNAgent, SeededEGreedy, td_prediction_and_target
 
 __all__ = ["StackedDQN", "StackedQValueActor", "stacked_q_values"]
 
@@ -152,17 +152,14 @@ class StackedDQN:
         terminated: torch.Tensor,
     ) -> torch.Tensor:
         """The K seeds' DQN losses [K] (:meth:`DQNAgent.lean_loss` of each, on [K, n, ...] tensors)."""
-        act = self.activation
-        pred = stacked_q_values(observation, self.online, act).gather(-1, action).squeeze(-1)
-        with torch.no_grad():
-            next_q = stacked_q_values(next_observation, self.target, act)
-            if self.double_dqn:
-                best = stacked_q_values(next_observation, self.online, act).argmax(-1, keepdim=True)
-                next_value = next_q.gather(-1, best)
-            else:
-                next_value = next_q.max(-1, keepdim=True).values
-            target = (reward + self.gamma * (~terminated).to(reward.dtype) * next_value).squeeze(-1)
+        pred, target = td_prediction_and_target(
+            self._q, self.online, self.target, self.gamma, self.double_dqn,
+            observation, action, reward, next_observation, terminated,
+        )  # fmt: skip
         return self.distance(pred, target, reduction="none").mean(-1)
+
+    def _q(self, x: torch.Tensor, params: list[torch.Tensor]) -> torch.Tensor:
+        return stacked_q_values(x, params, self.activation)
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> torch.Tensor:
         """One gradient step of every seed and the target schedule; the K losses."""

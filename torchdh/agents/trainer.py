@@ -9,7 +9,7 @@ sample. All B episodes start and end together, so training runs in *rounds* of B
 Checkpoints (``<run>/checkpoint.pt``, atomic) are written at round ends, every
 ``train.checkpoint_every_rounds`` rounds, and hold the whole training state: network,
 target, optimiser, epsilon, target-update counter, replay buffer, RNG states (global,
-replay, the environment's season draws) and the logs. ``resume=true`` continues from it;
+exploration, replay, the environment's season draws) and the logs. ``resume=true`` continues from it;
 the continuation is the same computation as an uninterrupted run.
 
 Episode returns and steps come from TorchRL's ``RewardSum`` (``episode_reward``) and
