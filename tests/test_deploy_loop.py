@@ -226,6 +226,9 @@ def test_control_py_killed_and_restarted_against_the_plant_process(setup, tmp_pa
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
         stderr=plant_log.open("w"),
+        # a shell running the suite in the background (`... &`) ignores SIGINT for its children, and
+        # Python then installs no Ctrl-C handler: give the plant a terminal's default disposition
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     store = tmp_path / "decisions.sqlite"
     control = [
