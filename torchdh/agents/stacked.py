@@ -33,10 +33,10 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import torch
-import torch.nn.functional as F
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.data import OneHot
+from torchrl.modules import QValueModule
 
 from torchdh import fastpaths
 from torchdh.agents.dqn import _ACTIVATION_FN, _DISTANCES, DQNAgent, SeededEGreedy, td_prediction_and_target
@@ -71,13 +71,13 @@ def _seed_view(t: torch.Tensor, k: int) -> torch.Tensor:
 
 
 class StackedQValueActor(TensorDictModuleBase):
-    """Greedy actions of K stacked Q-networks for K equal blocks of rows (``observation``
-    [K * B, obs] -> ``action_value`` [K * B, A] and the one-hot ``action``, as QValueActor)."""
+    """Action values of K stacked Q-networks for K equal blocks of rows (``observation``
+    [K * B, obs] -> ``action_value`` [K * B, A]); TorchRL's ``QValueModule`` picks the action."""
 
     def __init__(self, params: Sequence[torch.Tensor], activation: Any):
         super().__init__()
         self.in_keys = ["observation"]
-        self.out_keys = ["action_value", "action"]
+        self.out_keys = ["action_value"]
         self.params = list(params)
         self.activation = activation
 
@@ -92,7 +92,6 @@ class StackedQValueActor(TensorDictModuleBase):
             values = stacked_q_values(observation.reshape(K, -1, observation.shape[-1]), params, self.activation)
         values = values.reshape(*observation.shape[:-1], values.shape[-1])
         tensordict.set("action_value", values)
-        tensordict.set("action", F.one_hot(values.argmax(-1), values.shape[-1]))
         return tensordict
 
 
@@ -126,7 +125,8 @@ class StackedDQN:
             annealing_num_steps=int(expl.annealing_num_steps),
         )
         self.actor = StackedQValueActor(self.online, _ACTIVATION_FN[first.activation])
-        self.policy = TensorDictSequential(self.actor, self.exploration)
+        greedy = QValueModule(spec=OneHot(first.n_actions), action_value_key="action_value")
+        self.policy = TensorDictSequential(self.actor, greedy, self.exploration)
         self.grad_clip = first.grad_clip
         self.gamma = first.gamma
         self.double_dqn = bool(first.loss.double_dqn)
