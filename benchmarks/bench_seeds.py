@@ -49,6 +49,7 @@ def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
         results = train_seeds(cfg, tmp, artifacts, list(range(n_seeds)), progress=False)
     frames = sum(r.frames for r in results)
     seconds = results[0].seconds
+    peak_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # before the paper-size buffer below
     env = make_train_env(cfg, artifacts)
     H, F = history_shape(env)
     paper_replay = FrameReplayBuffer(
@@ -65,7 +66,7 @@ def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
         "seconds": round(seconds, 2),
         "frames_per_second": round(frames / seconds, 1),
         "updates_per_seed": results[0].agent.updates,
-        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "peak_rss_mb": round(peak_rss, 1),
         "rss_after_setup_mb": round(rss_before, 1),
         "replay_mb_per_seed": round(results[0].replay_bytes / 2**20, 1),
         "paper_replay_mb_per_seed": round(paper_replay / 2**20, 1),
