@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 OBS, ACTIONS, BATCH = 375, 13, 32
 
 
-def _learner(n_seeds: int, compiled: bool):
+def _learner(n_seeds: int, compiled: bool, stacked: bool = False):
     from torchdh.agents import DQNAgent, StackedDQN
     from torchdh.config import compose_config
 
@@ -34,12 +34,9 @@ def _learner(n_seeds: int, compiled: bool):
     for seed in range(n_seeds):
         torch.manual_seed(seed)
         agents.append(DQNAgent.build(cfg.agent, OBS, ACTIONS, 10**6, seed=seed))
-    if n_seeds == 1 and not compiled:
+    if n_seeds == 1 and not (compiled or stacked):
         return agents[0]
-    learner = StackedDQN(agents, list(range(n_seeds)))
-    if compiled:
-        learner.losses = torch.compile(learner.losses, dynamic=False)
-    return learner
+    return StackedDQN(agents, list(range(n_seeds)), compile=compiled)
 
 
 def _batch(n_seeds: int, stacked: bool) -> tuple[torch.Tensor, ...]:
@@ -70,6 +67,21 @@ def _time(fn, iters: int, repeats: int) -> float:
     return statistics.median(blocks) * 1e6
 
 
+def _time_autograd_update(learner, batch, iters: int, repeats: int) -> float:
+    """The stacked update through autograd (losses().sum().backward()): before the written-out backward."""
+    from torchdh import fastpaths
+
+    def update() -> None:
+        losses = learner.losses(*batch)
+        for p in learner.online:
+            p.grad = None
+        losses.sum().backward()
+        learner._clip_per_seed(learner.grad_clip)
+        fastpaths.adam_step(learner.optimizer, learner.online)
+
+    return _time(update, iters, repeats)
+
+
 def _matmul_floor(n_seeds: int, iters: int, repeats: int) -> float:
     """The update's matrix products alone: 3 layers forward (online, target), backward of the online."""
     from torchdh.agents.stacked import stacked_q_values
@@ -94,7 +106,7 @@ def main() -> None:
     parser.add_argument("--seeds", default="1,2,4,8")
     parser.add_argument("--iters", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--compile", action="store_true", help="also time torch.compile of the stacked loss")
+    parser.add_argument("--compile", action="store_true", help="also time the compiled stacked update (train.compile)")
     parser.add_argument("--json", default=str(ROOT / "outputs" / "bench_update.json"))
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -103,9 +115,13 @@ def main() -> None:
         learner, batch = _learner(k, False), _batch(k, k > 1)
         row = {"us_per_update": _time_update(learner, batch, args.iters, args.repeats)}
         row["us_per_seed_update"] = row["us_per_update"] / k
+        stacked, stacked_batch = _learner(k, False, stacked=True), _batch(k, True)
+        if k == 1:  # train.py's K = 1 is DQNAgent.update; the stacked path is what train.compile builds on
+            row["us_per_update_stacked"] = _time_update(stacked, stacked_batch, args.iters, args.repeats)
+        row["us_per_update_autograd"] = _time_autograd_update(stacked, stacked_batch, args.iters, args.repeats)
         row["us_matmul_floor"] = _matmul_floor(k, args.iters, args.repeats)
         if args.compile:
-            compiled, stacked_batch = _learner(k, True), _batch(k, True)
+            compiled = _learner(k, True)
             start = time.perf_counter()
             compiled.update(stacked_batch)
             row["compile_seconds"] = time.perf_counter() - start
@@ -114,6 +130,7 @@ def main() -> None:
         extra = f", compiled {rows[str(k)]['us_per_update_compiled']:.0f} us" if args.compile else ""
         print(
             f"K={k}: {row['us_per_update']:.0f} us per update ({row['us_per_seed_update']:.0f} per seed; "
+            f"stacked through autograd {row['us_per_update_autograd']:.0f}; "
             f"matrix products alone {row['us_matmul_floor']:.0f}){extra}",
             flush=True,
         )

@@ -13,6 +13,8 @@ defaults:
   - _self_
 
 seed: 0                     # seeds the network, the exploration, the replay and the season draws
+device: cpu                 # where training runs (env, surrogate, collector, replay, loss): cpu | cuda | cuda:N | mps;
+                            # the evaluation runs on the CPU (the detailed building is CPU-only)
 resume: false               # continue an interrupted run from DIR/checkpoint.pt
 backend: both               # evaluation backends: surrogate, physics (the detailed building) or both
 train:
@@ -25,6 +27,8 @@ train:
   updates_per_frame: 1      # gradient updates per collected frame (paper: 1)
   checkpoint_every_rounds: 1  # a checkpoint at every round end (num_envs x control_hours frames)
   num_threads: 1
+  compile: false            # true: torch.compile (inductor) of the stacked update's gradients and clipping,
+                            # ~1.5x faster updates here after ~10 s of compiling; float rounding differs
 evaluate: true              # evaluate the agent and the baselines at the end of training
 
 hydra:

@@ -313,3 +313,84 @@ def test_shared_replay_gives_each_seed_its_own_buffers_draws(rollout):
         assert torch.equal(column, torch.cat([a[i] for a in alone])), i
     with pytest.raises(ValueError, match="whole steps"):
         FrameReplayBuffer(3 * 41, n_envs=6, seed=[7, 8, 9], **sizes)
+
+
+def _stacked_batch(K: int, n: int, obs_dim: int, n_actions: int, seed: int = 0) -> tuple[torch.Tensor, ...]:
+    g = torch.Generator().manual_seed(seed)
+    return (
+        torch.randn(K, n, obs_dim, generator=g),
+        torch.randint(n_actions, (K, n, 1), generator=g),
+        torch.randn(K, n, 1, generator=g),
+        torch.randn(K, n, obs_dim, generator=g),
+        torch.rand(K, n, 1, generator=g) < 0.2,
+    )
+
+
+@pytest.mark.parametrize(
+    "activation,loss_function,double",
+    [("relu", "smooth_l1", False), ("relu", "l2", True), ("tanh", "l1", False), ("elu", "smooth_l1", True)],
+)
+def test_written_out_backward_equals_autograd(cfg, activation, loss_function, double):
+    """stacked_dqn_gradients (no autograd graph) = autograd's backward of StackedDQN.losses; with
+    the paper's ReLU/Huber network bitwise, for the others to float rounding; clipping per seed."""
+    from torchdh.agents.stacked import stacked_dqn_gradients
+
+    K, n, obs_dim, n_actions = 3, 24, 8, 4  # _agent's sizes; n not a power of two: the 1/n of the mean
+    agents = []
+    for seed in range(K):
+        torch.manual_seed(seed)
+        agents.append(_agent(cfg, loss_function=loss_function, double_dqn=double,
+                             network={"num_cells": [16, 8], "activation": activation}))  # fmt: skip
+    stacked = StackedDQN(agents, list(range(K)))
+    with torch.no_grad():  # large targets for seed 2: its Huber loss in the linear part
+        stacked.target[-1][2].add_(3.0)
+    batch = _stacked_batch(K, n, obs_dim, n_actions)
+    losses = stacked.losses(*batch)
+    for p in stacked.online:
+        p.grad = None
+    losses.sum().backward()
+    with torch.no_grad():
+        written, grads = stacked_dqn_gradients(
+            [p.detach() for p in stacked.online], stacked.target, *batch, gamma=stacked.gamma,
+            double_dqn=double, activation=activation, loss_function=loss_function,
+        )  # fmt: skip
+    exact = activation == "relu" and loss_function == "smooth_l1"
+    for a, b in zip([p.grad for p in stacked.online], grads):
+        assert a.shape == b.shape
+        if exact:
+            assert torch.equal(a, b)
+        else:
+            torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-7)
+    assert torch.equal(written, losses.detach()) if exact else torch.allclose(written, losses.detach())
+    # clipped inside = StackedDQN's own per-seed clipping; max_norm between the seeds' norms
+    raw = torch.stack([g.reshape(K, -1).norm(dim=1) for g in grads]).norm(dim=0)
+    max_norm = float(raw.median())
+    _, clipped = stacked_dqn_gradients(
+        [p.detach() for p in stacked.online], stacked.target, *batch, gamma=stacked.gamma,
+        double_dqn=double, activation=activation, loss_function=loss_function, max_norm=max_norm,
+    )  # fmt: skip
+    stacked._clip_per_seed(max_norm)
+    for a, b in zip([p.grad for p in stacked.online], clipped):
+        torch.testing.assert_close(a, b, rtol=1e-6, atol=1e-8)
+    norms = torch.stack([g.reshape(K, -1).norm(dim=1) for g in clipped]).norm(dim=0)
+    expected = torch.minimum(raw, torch.tensor(max_norm))  # the larger norm clipped, the smaller kept
+    torch.testing.assert_close(norms, expected, rtol=1e-5, atol=0)
+    assert (raw > max_norm).any() and (raw < max_norm).any()
+
+
+def test_compiled_stacked_update_equals_eager(cfg):
+    """train.compile: the inductor-compiled gradients and clipping give the eager update to float rounding."""
+    K, n, obs_dim, n_actions = 2, 32, 8, 4
+    learners = []
+    for compiled in (False, True):
+        agents = []
+        for seed in range(K):
+            torch.manual_seed(seed)
+            agents.append(_agent(cfg, grad_clip=1.0))
+        learners.append(StackedDQN(agents, list(range(K)), compile=compiled))
+    eager, compiled = learners
+    for step in range(3):
+        batch = _stacked_batch(K, n, obs_dim, n_actions, seed=step)
+        torch.testing.assert_close(compiled.update(batch), eager.update(batch), rtol=1e-5, atol=1e-7)
+    for a, b in zip(compiled.online, eager.online):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)

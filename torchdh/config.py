@@ -14,7 +14,30 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-__all__ = ["CONF_DIR", "compose_config", "group_option", "seed_tag", "with_evaluation_weather"]
+__all__ = ["CONF_DIR", "compose_config", "group_option", "resolve_device", "seed_tag", "with_evaluation_weather"]
+
+DEVICE_TYPES = ("cpu", "cuda", "mps")
+
+
+def resolve_device(name: Any) -> Any:
+    """``device=cpu|cuda|cuda:N|mps`` as a ``torch.device``, refused when this machine lacks it."""
+    import torch
+
+    try:
+        device = torch.device(str(name))
+    except RuntimeError:
+        raise ValueError(f"device must be one of {DEVICE_TYPES} (cuda:N for a given GPU), got {name!r}") from None
+    if device.type not in DEVICE_TYPES:
+        raise ValueError(f"device must be one of {DEVICE_TYPES} (cuda:N for a given GPU), got {name!r}")
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(
+            f"device={name} but torch sees no CUDA GPU here (torch.cuda.is_available() is False): use device=cpu"
+        )
+    if device.type == "cuda" and device.index is not None and device.index >= torch.cuda.device_count():
+        raise ValueError(f"device={name} but this machine has {torch.cuda.device_count()} CUDA GPU(s)")
+    if device.type == "mps" and not torch.backends.mps.is_available():
+        raise ValueError(f"device={name} but MPS is not available here: use device=cpu")
+    return device
 
 
 def seed_tag(seed: Any, seeds: Any = None) -> str:

@@ -90,8 +90,9 @@ class SeededEGreedy(EGreedyModule):
         if rows % len(self.generators):
             raise ValueError(f"{rows} rows do not split into {len(self.generators)} exploration streams")
         block = rows // len(self.generators)
-        coin = torch.cat([torch.rand(block, generator=g) for g in self.generators])
-        pick = torch.cat([torch.randint(n_actions, (block,), generator=g) for g in self.generators])
+        # CPU generators (checkpointed states); the draws move to the action's device
+        coin = torch.cat([torch.rand(block, generator=g) for g in self.generators]).to(action.device)
+        pick = torch.cat([torch.randint(n_actions, (block,), generator=g) for g in self.generators]).to(action.device)
         explore = (coin < self.eps).reshape(*action.shape[:-1], 1)
         random_action = F.one_hot(pick, n_actions).to(action.dtype).reshape(action.shape)
         tensordict.set(self.action_key, torch.where(explore, random_action, action))
@@ -153,13 +154,20 @@ class DQNAgent:
 
     @classmethod
     def build(
-        cls, agent_cfg: Mapping[str, Any], obs_dim: int, n_actions: int, total_frames: int, seed: int = 0
+        cls,
+        agent_cfg: Mapping[str, Any],
+        obs_dim: int,
+        n_actions: int,
+        total_frames: int,
+        seed: int = 0,
+        device: torch.device | str = "cpu",
     ) -> DQNAgent:
         """From ``cfg.agent`` (conf/agent/*.yaml); ``total_frames`` sets the epsilon schedule,
-        ``seed`` the exploration stream. The network is initialised from the global RNG."""
+        ``seed`` the exploration stream, ``device`` where the networks and the optimiser live.
+        The network is initialised from the global (CPU) RNG, then moved: the same weights on any device."""
         net_cfg = agent_cfg["network"]
         spec = OneHot(int(n_actions))  # unbatched: the actor and EGreedy serve any batch size
-        mlp = make_q_network(obs_dim, n_actions, tuple(net_cfg["num_cells"]), str(net_cfg["activation"]))
+        mlp = make_q_network(obs_dim, n_actions, tuple(net_cfg["num_cells"]), str(net_cfg["activation"])).to(device)
         actor = QValueActor(mlp, in_keys=["observation"], spec=spec)
         expl_cfg = agent_cfg["exploration"]
         anneal = max(1, int(round(float(expl_cfg["fraction"]) * total_frames)))
@@ -169,7 +177,7 @@ class DQNAgent:
             eps_init=float(expl_cfg["eps_init"]),
             eps_end=float(expl_cfg["eps_end"]),
             annealing_num_steps=anneal,
-        )
+        ).to(device)
         policy = TensorDictSequential(actor, exploration)
         loss = DQNLoss(
             actor,

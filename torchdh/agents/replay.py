@@ -48,6 +48,7 @@ class FrameReplayBuffer:
         seed: seed of the sampling generator, or one seed per equal block of environments (the
             seeds of a vectorised run; each block's ring is ``capacity / K``, a whole number of
             steps of its ``n_envs / K`` environments).
+        device: where the storage lives (``train.device``); the sampling generators stay on the CPU.
     """
 
     def __init__(
@@ -61,6 +62,7 @@ class FrameReplayBuffer:
         min_episode_steps: int,
         frame_dtype: torch.dtype = torch.float32,
         seed: int | Sequence[int] = 0,
+        device: torch.device | str = "cpu",
     ):
         seeds = [int(x) for x in seed] if isinstance(seed, Sequence) else [int(seed)]
         groups = len(seeds)
@@ -80,27 +82,29 @@ class FrameReplayBuffer:
         self.history = int(history)
         self.n_actions = int(n_actions)
         self.frame_dtype = frame_dtype
+        self.device = dev = torch.device(device)
         # the episodes that can hold stored transitions, plus one in progress per env
         self.n_slots = math.ceil(self.capacity / max(1, int(min_episode_steps))) + 2 * self.n_envs + 1
         C, Fd, H = self.capacity, self.frame_dim, self.history
         # one frame store, so that a sample is one gather: frame ring | next-frame ring | prefixes
-        self._frames = torch.zeros(2 * C + self.n_slots * H, Fd, dtype=frame_dtype)
+        self._frames = torch.zeros(2 * C + self.n_slots * H, Fd, dtype=frame_dtype, device=dev)
         self.frame = self._frames[:C]
         self.next_frame = self._frames[C : 2 * C]
-        self.action = torch.zeros(C, dtype=torch.uint8)
-        self.reward = torch.zeros(C, dtype=torch.float32)
-        self.done = torch.zeros(C, dtype=torch.bool)
-        self.terminated = torch.zeros(C, dtype=torch.bool)
-        self.step = torch.zeros(C, dtype=torch.int32)
-        self.slot = torch.zeros(C, dtype=torch.int32)
+        self.action = torch.zeros(C, dtype=torch.uint8, device=dev)
+        self.reward = torch.zeros(C, dtype=torch.float32, device=dev)
+        self.done = torch.zeros(C, dtype=torch.bool, device=dev)
+        self.terminated = torch.zeros(C, dtype=torch.bool, device=dev)
+        self.step = torch.zeros(C, dtype=torch.int32, device=dev)
+        self.slot = torch.zeros(C, dtype=torch.int32, device=dev)
         self.prefix = self._frames[2 * C :].view(self.n_slots, H, Fd)
-        self.env_slot = torch.full((self.n_envs,), -1, dtype=torch.int64)  # slot of each env's episode
+        self.env_slot = torch.full((self.n_envs,), -1, dtype=torch.int64, device=dev)  # slot of each env's episode
         self.written = 0  # transitions ever written (the ring's write head is written % capacity)
         self.episodes = 0  # episodes ever started (slot = episodes % n_slots)
         self.groups = groups
+        # CPU generators (their states are checkpointed); the drawn indices move to the storage's device
         self.generators = [torch.Generator().manual_seed(x) for x in seeds]
         self.generator = self.generators[0]
-        k = torch.arange(H + 1)  # window position, 0 = oldest
+        k = torch.arange(H + 1, device=dev)  # window position, 0 = oldest
         self._step_offset = k - H  # step of window frame k = s - H + k
         self._ring_lag = (H - k) * self.n_envs  # its write index = g - (H - k) B (lock step)
 
@@ -132,14 +136,14 @@ class FrameReplayBuffer:
             s = step[:, t]
             starts = (s == 0).nonzero().squeeze(-1)
             if starts.numel():
-                slots = (self.episodes + torch.arange(starts.numel())) % self.n_slots
+                slots = (self.episodes + torch.arange(starts.numel(), device=self.device)) % self.n_slots
                 self.episodes += int(starts.numel())
                 self.env_slot[starts] = slots
                 past = obs[starts, t, : W - Fd].reshape(-1, self.history, Fd)
                 self.prefix[slots] = past.to(self.frame_dtype)
             if (self.env_slot < 0).any():
                 raise ValueError("the first transition of every environment must be an episode start (step 0)")
-            pos = (self.written + torch.arange(B)) % self.capacity
+            pos = (self.written + torch.arange(B, device=self.device)) % self.capacity
             self.frame[pos] = obs[:, t, W - Fd :].to(self.frame_dtype)
             self.next_frame[pos] = data["next", "observation"][:, t, W - Fd :].to(self.frame_dtype)
             self.action[pos] = data["action"][:, t].argmax(-1).to(torch.uint8)
@@ -172,7 +176,8 @@ class FrameReplayBuffer:
             drawn: list[torch.Tensor] = []
             kept = 0
             while kept < n:  # rejection of the few oldest transitions that lost their history
-                g = low + torch.randint(span, (2 * n,), generator=generator)  # seed k's own write index
+                # seed k's own write index
+                g = (low + torch.randint(span, (2 * n,), generator=generator)).to(self.device)
                 if K > 1:  # -> the shared buffer's: step, then row k * B_seed + b
                     g = torch.div(g, per_seed, rounding_mode="floor") * self.n_envs + k * per_seed + g % per_seed
                 if self.written > self.capacity:

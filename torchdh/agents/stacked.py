@@ -29,6 +29,7 @@ layout, whose kernels round as the single network's do.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -41,7 +42,7 @@ from torchrl.modules import QValueModule
 from torchdh import fastpaths
 from torchdh.agents.dqn import _ACTIVATION_FN, _DISTANCES, DQNAgent, SeededEGreedy, td_prediction_and_target
 
-__all__ = ["StackedDQN", "StackedQValueActor", "stacked_q_values"]
+__all__ = ["StackedDQN", "StackedQValueActor", "stacked_dqn_gradients", "stacked_q_values"]
 
 
 def stacked_q_values(x: torch.Tensor, params: Sequence[torch.Tensor], activation: Any) -> torch.Tensor:
@@ -54,6 +55,88 @@ def stacked_q_values(x: torch.Tensor, params: Sequence[torch.Tensor], activation
         if i < last:
             x = activation(x)
     return x
+
+
+# d activation / d pre-activation from (pre-activation z, activation a), as autograd's backward computes it
+_ACTIVATION_GRADS = {
+    "relu": lambda z, a: a > 0,
+    "tanh": lambda z, a: 1 - a * a,
+    "elu": lambda z, a: torch.where(z > 0, torch.ones_like(z), torch.exp(z)),
+}
+# d distance(pred, target) / d pred, elementwise, from diff = pred - target
+_DISTANCE_GRADS = {
+    "smooth_l1": lambda diff: diff.clamp(-1.0, 1.0),  # Huber with beta = 1 (DQNLoss's)
+    "l2": lambda diff: 2 * diff,
+    "l1": lambda diff: torch.sign(diff),
+}
+
+
+def stacked_dqn_gradients(
+    online: Sequence[torch.Tensor],
+    target_params: Sequence[torch.Tensor],
+    observation: torch.Tensor,
+    action: torch.Tensor,
+    reward: torch.Tensor,
+    next_observation: torch.Tensor,
+    terminated: torch.Tensor,
+    *,
+    gamma: float,
+    double_dqn: bool,
+    activation: str,
+    loss_function: str,
+    max_norm: float | None = None,
+) -> tuple[torch.Tensor, list[torch.Tensor]]:
+    """The K seeds' DQN losses [K] and their gradients w.r.t. ``online`` (each seed's loss's own),
+    with the backward of the K MLPs written out: no autograd graph.
+
+    The same loss as :meth:`StackedDQN.losses` (the TD(0) pair of :func:`td_prediction_and_target`,
+    ``distance(pred, target)`` averaged over the n samples) and the same gradients as its
+    ``backward()``, from the same kernels (``tests/test_agents.py`` checks them equal). Tensors are
+    ``[K, n, ...]``; ``online``/``target_params`` are :class:`StackedDQN`'s ``[K, in, out]`` weights
+    and ``[K, out]`` biases. ``max_norm``: each seed's gradients clipped to that 2-norm (in their
+    storage order). Pure tensor code, so ``torch.compile`` can fuse it (``train.compile``).
+    """
+    act = _ACTIVATION_FN[activation]
+    n_layers = len(online) // 2
+    inputs, pre = [observation], []  # each layer's input, and each hidden layer's pre-activation
+    x = observation
+    for i in range(n_layers):
+        x = torch.baddbmm(online[2 * i + 1].unsqueeze(1), x, online[2 * i])
+        if i < n_layers - 1:
+            pre.append(x)
+            x = act(x)
+            inputs.append(x)
+    q = x
+    pred = q.gather(-1, action).squeeze(-1)
+    next_q = stacked_q_values(next_observation, target_params, act)
+    if double_dqn:
+        best = stacked_q_values(next_observation, online, act).argmax(-1, keepdim=True)
+        next_value = next_q.gather(-1, best)
+    else:
+        next_value = next_q.max(-1, keepdim=True).values
+    target = (reward + gamma * (~terminated).to(reward.dtype) * next_value).squeeze(-1)
+    losses = _DISTANCES[loss_function](pred, target, reduction="none").mean(-1)
+    # backward: d(sum_k loss_k)/d pred = distance'(pred - target) / n (the mean over the n samples)
+    d_pred = _DISTANCE_GRADS[loss_function](pred - target) * (1.0 / pred.shape[-1])
+    d_out = torch.zeros_like(q).scatter_(-1, action, d_pred.unsqueeze(-1))
+    grads: list[torch.Tensor] = [torch.empty(0)] * len(online)
+    for i in range(n_layers - 1, -1, -1):
+        grads[2 * i] = torch.bmm(inputs[i].transpose(1, 2), d_out)
+        grads[2 * i + 1] = d_out.sum(1)
+        if i > 0:
+            d_in = torch.bmm(d_out, online[2 * i].transpose(1, 2))
+            d_out = d_in * _ACTIVATION_GRADS[activation](pre[i - 1], inputs[i])
+    if max_norm is not None:
+        scale = _clip_scale(grads, max_norm)
+        grads = [g * scale.view(-1, *[1] * (g.dim() - 1)) for g in grads]
+    return losses, grads
+
+
+def _clip_scale(grads: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """Per-seed factor [K] that brings each seed's gradients to a 2-norm of at most ``max_norm``."""
+    K = grads[0].shape[0]
+    norms = torch.stack([torch.linalg.vector_norm(g.reshape(K, -1), dim=1) for g in grads])  # [P, K]
+    return (max_norm / (torch.linalg.vector_norm(norms, dim=0) + 1e-6)).clamp(max=1.0)
 
 
 def _stack(per_seed: Sequence[Sequence[torch.Tensor]]) -> list[torch.Tensor]:
@@ -103,7 +186,7 @@ class StackedDQN:
     per-seed agents (to save them as single-seed runs save theirs).
     """
 
-    def __init__(self, agents: Sequence[DQNAgent], seeds: Sequence[int]):
+    def __init__(self, agents: Sequence[DQNAgent], seeds: Sequence[int], compile: bool = False):
         if len(agents) != len(seeds) or not agents:
             raise ValueError(f"need one agent per seed, got {len(agents)} agents for {len(seeds)} seeds")
         first = agents[0]
@@ -123,7 +206,7 @@ class StackedDQN:
             eps_init=float(expl.eps_init),
             eps_end=float(expl.eps_end),
             annealing_num_steps=int(expl.annealing_num_steps),
-        )
+        ).to(first.exploration.eps.device)
         self.actor = StackedQValueActor(self.online, _ACTIVATION_FN[first.activation])
         greedy = QValueModule(spec=OneHot(first.n_actions), action_value_key="action_value")
         self.policy = TensorDictSequential(self.actor, greedy, self.exploration)
@@ -134,6 +217,17 @@ class StackedDQN:
         self.activation = _ACTIVATION_FN[first.activation]
         self.target_update_interval = first.target_update_interval
         self.updates = 0
+        self.compiled = bool(compile)
+        gradients = functools.partial(
+            stacked_dqn_gradients,
+            gamma=self.gamma,
+            double_dqn=self.double_dqn,
+            activation=first.activation,
+            loss_function=str(first.loss.loss_function),
+            max_norm=self.grad_clip if self.compiled else None,
+        )
+        # compiled: inductor fuses the elementwise work and the clipping into few kernels
+        self._gradients = torch.compile(gradients, fullgraph=True, dynamic=False) if self.compiled else gradients
 
     @property
     def n_seeds(self) -> int:
@@ -162,28 +256,32 @@ class StackedDQN:
         return stacked_q_values(x, params, self.activation)
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> torch.Tensor:
-        """One gradient step of every seed and the target schedule; the K losses."""
-        losses = self.losses(*batch)
-        for p in self.online:
-            p.grad = None
-        losses.sum().backward()  # seed k's gradient is d loss_k: no parameter is shared
-        if self.grad_clip is not None:
-            self._clip_per_seed(self.grad_clip)
+        """One gradient step of every seed and the target schedule; the K losses.
+
+        The gradients come from :func:`stacked_dqn_gradients` (the backward written out, no
+        autograd graph), clipped per seed, then one fused Adam step."""
+        with torch.no_grad():
+            losses, grads = self._gradients(self.online, self.target, *batch)
+            for p, g in zip(self.online, grads):
+                p.grad = g
+            if self.grad_clip is not None and not self.compiled:
+                self._clip_per_seed(self.grad_clip)
         fastpaths.adam_step(self.optimizer, self.online)
         self.updates += 1
         if self.updates % self.target_update_interval == 0:
             with torch.no_grad():
                 torch._foreach_copy_(self.target, [p.detach() for p in self.online])
-        return losses.detach()
+        return losses
 
     def _clip_per_seed(self, max_norm: float) -> None:
         """Each seed's gradients scaled to a 2-norm of at most ``max_norm`` (clip_grad_norm_ per seed)."""
         K = self.n_seeds
         grads = [p.grad for p in self.online]
-        # each norm summed in nn.Linear's element order ([out, in]): the single-seed run's rounding
-        flat = [(g.transpose(1, 2) if g.dim() == 3 else g).reshape(K, -1) for g in grads]
-        norms = torch.stack([torch.linalg.vector_norm(f, dim=1) for f in flat])  # [P, K]
-        scale = (max_norm / (torch.linalg.vector_norm(norms, dim=0) + 1e-6)).clamp(max=1.0)
+        if K == 1:  # the norm summed in nn.Linear's element order ([out, in]): the single-seed run's rounding
+            grads_in_order = [g.transpose(1, 2) if g.dim() == 3 else g for g in grads]
+        else:  # float rounding only: no transposed copy
+            grads_in_order = grads
+        scale = _clip_scale(grads_in_order, max_norm)
         for g in grads:
             g.mul_(scale.view(K, *[1] * (g.dim() - 1)))
 

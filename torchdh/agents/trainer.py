@@ -52,6 +52,7 @@ from tqdm.auto import tqdm
 from torchdh.agents.dqn import DQNAgent
 from torchdh.agents.replay import FrameReplayBuffer
 from torchdh.agents.stacked import StackedDQN
+from torchdh.config import resolve_device
 from torchdh.envs import EnvArtifacts
 from torchdh.utils.io import atomic_torch_save, atomic_write_text, to_plain
 
@@ -137,7 +138,7 @@ def make_train_env(cfg: Any, artifacts: EnvArtifacts, seed: int | Sequence[int] 
     )
     env.append_transform(StepCounter())
     env.append_transform(RewardSum())
-    return env
+    return env.to(resolve_device(cfg.device))
 
 
 # ----------------------------------------------------------------------------- logging
@@ -285,19 +286,27 @@ class _Plan:
 def _build_learner(
     cfg: Any, plan: _Plan, seeds: Sequence[int], stacked: bool | None = None
 ) -> tuple[DQNAgent | StackedDQN, list[DQNAgent], FrameReplayBuffer]:
-    """The learner (one DQNAgent, or K stacked; ``stacked=True`` stacks even one), the per-seed
-    agents and the replay.
+    """The learner (one DQNAgent, or K stacked; ``stacked=True`` or ``train.compile`` stacks even
+    one), the per-seed agents and the replay.
 
     Seed k's network is initialised as its single-seed run's: ``torch.manual_seed(seed)``
     then :meth:`DQNAgent.build`; the global RNG is left as a single-seed run leaves it.
     """
     acfg = cfg.agent
+    device = resolve_device(cfg.device)
     agents = []
     for seed in seeds:
         torch.manual_seed(int(seed))
-        agents.append(DQNAgent.build(acfg, plan.obs_dim, plan.n_actions, plan.total_frames, seed=int(seed)))
-    stack = len(agents) > 1 if stacked is None else bool(stacked)
-    learner = StackedDQN(agents, seeds) if stack else agents[0]
+        agents.append(
+            DQNAgent.build(acfg, plan.obs_dim, plan.n_actions, plan.total_frames, seed=int(seed), device=device)
+        )
+    compiled = bool(cfg.train.compile)
+    if compiled and acfg.loss_impl != "lean":
+        raise ValueError(
+            "train.compile=true compiles the lean update: set agent.loss_impl=lean (or train.compile=false)"
+        )
+    stack = (len(agents) > 1 or compiled) if stacked is None else bool(stacked)
+    learner = StackedDQN(agents, seeds, compile=compiled) if stack else agents[0]
     # never more than the run can fill; whole steps of the B envs (each seed's ring of a group)
     capacity = min(int(acfg.buffer_size), plan.total_frames)
     capacity = max(plan.num_envs, capacity - capacity % plan.num_envs)
@@ -310,6 +319,7 @@ def _build_learner(
         min_episode_steps=plan.episode_steps,
         frame_dtype=getattr(torch, str(acfg["replay_dtype"])),
         seed=int(seeds[0]) if len(seeds) == 1 else [int(s) for s in seeds],
+        device=device,
     )
     return learner, agents, replay
 
@@ -584,8 +594,8 @@ def train_seeds(
         learner.policy,
         frames_per_batch=len(seeds) * plan.num_envs * plan.steps_per_batch,
         total_frames=len(seeds) * remaining,
-        device="cpu",
-        storing_device="cpu",
+        device=env.device,
+        storing_device=env.device,
         auto_register_policy_transforms=False,
     )
     if "torch_rng" in state:  # after the collector's reset: the same draws as the uninterrupted run

@@ -46,6 +46,8 @@ class Backend(Protocol):
         mass_flow: torch.Tensor,
     ) -> tuple[TensorDictBase, TensorDictBase]: ...
 
+    def to(self, device: torch.device | str) -> Backend: ...
+
 
 class PhysicsBackend:
     """The detailed RC building; state ``x`` [B, n_states] float64."""
@@ -58,6 +60,15 @@ class PhysicsBackend:
         self.model = model
         self.n_rooms = int(model.n_rooms)
         self.weather_keys = tuple(WEATHER_KEYS)
+
+    def to(self, device: torch.device | str) -> PhysicsBackend:
+        """The detailed building runs on the CPU only (float64 matrix exponentials and solves)."""
+        if torch.device(device).type != "cpu":
+            raise ValueError(
+                f"the physics backend (the detailed building) runs on the CPU, not {device}: "
+                "train on train.backend=surrogate for device=cuda|mps, or keep device=cpu"
+            )
+        return self
 
     def initial_state(
         self, weather: TensorDictBase, supply_temp: torch.Tensor, mass_flow: torch.Tensor
@@ -98,6 +109,11 @@ class SurrogateBackend:
         self.input_keys = tuple(surrogate.input_keys)
         self.weather_keys = tuple(k for k in self.input_keys if k not in ("supply_temp", "mass_flow"))
         surrogate.eval()
+
+    def to(self, device: torch.device | str) -> SurrogateBackend:
+        """The surrogate's weights and normalisers on ``device``."""
+        self.surrogate.to(device)
+        return self
 
     @staticmethod
     def _pack(state: Any, batch: int) -> TensorDictBase:

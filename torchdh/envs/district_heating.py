@@ -245,7 +245,7 @@ class DistrictHeatingEnv(EnvBase):
 
     @baseline_curve.setter
     def baseline_curve(self, curve: tuple[float, float] | torch.Tensor) -> None:
-        curve = torch.as_tensor(curve, dtype=torch.float32)
+        curve = torch.as_tensor(curve, dtype=torch.float32, device=self.device)
         B = self.batch_size[0]
         if curve.shape == (2,):
             curve = curve.expand(B, 2)
@@ -265,24 +265,47 @@ class DistrictHeatingEnv(EnvBase):
             lookahead_hours=self.lookahead_hours,
         )
 
+    def to(self, device: torch.device | str) -> DistrictHeatingEnv:
+        """The env on ``device`` (TorchRL's ``EnvBase.to``: specs and device), with its weather
+        pool, episode state and backend moved there. The season generators stay on the CPU
+        (their states are checkpointed); their draws are moved. ``TransformedEnv.to`` calls this."""
+        device = torch.device(device)
+        self.backend = self.backend.to(device)
+        super().to(device)
+        self.weather_pool = self.weather_pool.to(device)
+        self._pool_to, self._pool_hour = self._pool_to.to(device), self._pool_hour.to(device)
+        self._pool_keys = {k: v.to(device) for k, v in self._pool_keys.items()}
+        if self.lookahead_hours:
+            self._pool_ghi, self._ahead = self._pool_ghi.to(device), self._ahead.to(device)
+        if self.heating_end_hours is not None:
+            self.heating_end_hours = self.heating_end_hours.to(device)
+        self.season_ids = self.season_ids.to(device)
+        self.mass_flow = self.mass_flow.to(device)
+        self._baseline_curve = self._baseline_curve.to(device)
+        self._season, self._t = self._season.to(device), self._t.to(device)
+        self._state = None if self._state is None else self._state.to(device)
+        self._obs = self._obs.to(device)
+        self.warmup_observations = self.warmup_observations.to(device)
+        return self
+
     def _empty_obs(self) -> TensorDictBase:
-        B = self.batch_size[0]
+        B, dev = self.batch_size[0], self.device
         obs = TensorDict(
-            outdoor_temp=torch.zeros(B, 1),
-            hour_of_day=torch.zeros(B, 1),
-            supply_temp=torch.full((B, 1), self.supply_temp_min),
-            indoor_temp=torch.zeros(B, self.n_rooms),
-            return_temp=torch.zeros(B, 1),
-            season_hour=torch.zeros(B, 1, dtype=torch.long),
+            outdoor_temp=torch.zeros(B, 1, device=dev),
+            hour_of_day=torch.zeros(B, 1, device=dev),
+            supply_temp=torch.full((B, 1), self.supply_temp_min, device=dev),
+            indoor_temp=torch.zeros(B, self.n_rooms, device=dev),
+            return_temp=torch.zeros(B, 1, device=dev),
+            season_hour=torch.zeros(B, 1, dtype=torch.long, device=dev),
             batch_size=[B],
-            device=self.device,
+            device=dev,
         )
         if self.heating_end_hours is not None:
-            obs.set("heated", torch.ones(B, 1, dtype=torch.bool))
+            obs.set("heated", torch.ones(B, 1, dtype=torch.bool, device=dev))
         if self.lookahead_hours:
-            obs.set("outdoor_temp_ahead", torch.zeros(B, self.lookahead_hours))
-            obs.set("ghi_ahead", torch.zeros(B, self.lookahead_hours))
-            obs.set("season_id", torch.zeros(B, 1, dtype=torch.long))
+            obs.set("outdoor_temp_ahead", torch.zeros(B, self.lookahead_hours, device=dev))
+            obs.set("ghi_ahead", torch.zeros(B, self.lookahead_hours, device=dev))
+            obs.set("season_id", torch.zeros(B, 1, dtype=torch.long, device=dev))
         return obs
 
     # ------------------------------------------------------------------ helpers
@@ -347,21 +370,22 @@ class DistrictHeatingEnv(EnvBase):
         n_pool = self.weather_pool.batch_size[0]
         if self.sampling == "cycle":
             return rows % n_pool
+        # the generators live on the CPU (their states are checkpointed); the draws move to the env's device
         if len(self._rngs) == 1:
-            return torch.randint(n_pool, (rows.numel(),), generator=self._rng)
+            return torch.randint(n_pool, (rows.numel(),), generator=self._rng).to(self.device)
         block = rows // (self.batch_size[0] // len(self._rngs))  # rows ascend: blocks are contiguous
         counts = torch.bincount(block, minlength=len(self._rngs)).tolist()
         # one draw per block of rows (K per reset, not per row)
-        return torch.cat([torch.randint(n_pool, (c,), generator=g) for g, c in zip(self._rngs, counts)])
+        return torch.cat([torch.randint(n_pool, (c,), generator=g) for g, c in zip(self._rngs, counts)]).to(self.device)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         B = self.batch_size[0]
         reset = None if tensordict is None else tensordict.get("_reset", None)
-        rows = torch.arange(B) if reset is None else reset.reshape(B).nonzero().squeeze(-1)
+        rows = torch.arange(B, device=self.device) if reset is None else reset.reshape(B).nonzero().squeeze(-1)
         if rows.numel():
             self._warm_up(rows)
         out = self._obs.clone()
-        zeros = torch.zeros(B, 1, dtype=torch.bool)
+        zeros = torch.zeros(B, 1, dtype=torch.bool, device=self.device)
         out.update({"done": zeros, "terminated": zeros.clone(), "truncated": zeros.clone()})
         if self.warmup_history:
             n = self.warmup_history
@@ -381,7 +405,7 @@ class DistrictHeatingEnv(EnvBase):
         out = None
         for t in range(self.warmup_hours):
             supply = self._curve(rows, self._pool_to[season, t : t + 1]).squeeze(-1)
-            hour = torch.full((n,), t, dtype=torch.long)
+            hour = torch.full((n,), t, dtype=torch.long, device=self.device)
             state, out = self.backend.step(state, self._weather_at(season, hour), supply, flow)
             frames.append(self._observe(season, hour + 1, supply, out))
         self._season[rows] = season
@@ -410,9 +434,9 @@ class DistrictHeatingEnv(EnvBase):
         obs = obs.clone(recurse=False)
         obs.update(
             {
-                "reward": torch.zeros(B, 1),
+                "reward": torch.zeros(B, 1, device=self.device),
                 "done": truncated.clone(),
-                "terminated": torch.zeros(B, 1, dtype=torch.bool),
+                "terminated": torch.zeros(B, 1, dtype=torch.bool, device=self.device),
                 "truncated": truncated,
             }
         )

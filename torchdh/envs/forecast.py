@@ -117,7 +117,7 @@ class Forecast(Transform):
 
     def _keys(self, tensordict: TensorDictBase) -> np.ndarray:
         season = tensordict["season_id"].reshape(-1).numpy().astype(np.uint64)
-        hour = tensordict["season_hour"].reshape(-1).numpy()
+        hour = tensordict["season_hour"].reshape(-1).cpu().numpy()
         return mix_keys(season ^ np.uint64(self.seed), hour)
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
@@ -131,9 +131,10 @@ class Forecast(Transform):
             keys = self._keys(next_tensordict)
             if self.temperature is not None:
                 error = self.temperature.sample(uniforms(keys, _STREAM_TEMP, self.horizon))
-                forecast_t = truth_t - torch.as_tensor(error, dtype=truth_t.dtype).reshape(shape)
+                forecast_t = truth_t - torch.as_tensor(error, dtype=truth_t.dtype, device=truth_t.device).reshape(shape)
             if self.ghi is not None:
-                error = torch.as_tensor(self.ghi.sample(uniforms(keys, _STREAM_GHI, self.horizon)), dtype=truth_g.dtype)
+                drawn = self.ghi.sample(uniforms(keys, _STREAM_GHI, self.horizon))
+                error = torch.as_tensor(drawn, dtype=truth_g.dtype, device=truth_g.device)
                 raw = truth_g - error.reshape(shape)
                 forecast_g = torch.minimum(torch.maximum(raw, 0.2 * truth_g), 2.0 * truth_g)
         next_tensordict.set("forecast_outdoor_temp", forecast_t)

@@ -269,7 +269,7 @@ class History(Transform):
         obs = frame.repeat(*([1] * (frame.ndim - 1)), self.n_frames)
         reset = tensordict.get("_reset", None) if tensordict is not None else None
         if reset is None:
-            rows = torch.arange(frame.shape[0]) if frame.ndim > 1 else None
+            rows = torch.arange(frame.shape[0], device=frame.device) if frame.ndim > 1 else None
         else:
             rows = reset.reshape(frame.shape[:-1]).nonzero().squeeze(-1)
         if rows is not None and frame.ndim == 2:
@@ -424,7 +424,7 @@ class CostReward(Transform):
         return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        tensordict_reset.set("cost", torch.zeros(*tensordict_reset.batch_size, 1))
+        tensordict_reset.set("cost", torch.zeros(*tensordict_reset.batch_size, 1, device=tensordict_reset.device))
         return tensordict_reset
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:

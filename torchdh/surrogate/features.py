@@ -89,8 +89,9 @@ def build_features(td: TensorDictBase, input_keys: Sequence[str]) -> torch.Tenso
         values = {k: v.expand(*shape, 4) if k == "facade_irradiance" else v.expand(shape) for k, v in values.items()}
     columns: list[torch.Tensor] = []
     if trig:
-        scale = torch.tensor([_TRIG[k][0] for k in trig])
-        offset = torch.tensor([_TRIG[k][1] for k in trig])
+        device = values[trig[0]].device
+        scale = torch.tensor([_TRIG[k][0] for k in trig], device=device)
+        offset = torch.tensor([_TRIG[k][1] for k in trig], device=device)
         angle = torch.stack([values[k].to(torch.float32) for k in trig], -1) * scale + offset
         columns += [torch.sin(angle), torch.cos(angle)]
     if scalars:
