@@ -2,6 +2,8 @@
 
     python benchmarks/bench_seeds.py --seeds 1,2,4,8 --json outputs/bench_seeds.json
     python benchmarks/bench_seeds.py --seeds 1,4 --rounds 1 env.control_hours=500   # shorter
+    python benchmarks/bench_seeds.py --seeds 1,2,4,8 train.compile=true   # the compiled update (K = 1 stacked)
+    python benchmarks/bench_seeds.py --seeds 1,8,64 device=cuda --json outputs/bench_seeds_gpu.json  # on a GPU
 
 Each K trains seeds ``0..K-1`` together (:func:`torchdh.agents.train_seeds`: one env of
 ``K x train.num_envs`` rows, one stacked update per frame for all K seeds) for ``--rounds``
@@ -12,7 +14,10 @@ frame per seed, over the training loop: collector, env, replay and updates; set-
 excluded), the ratio to K = 1 measured in the same run, the worker's peak RSS and the replay's
 bytes per seed (at this run's capacity and at the paper's 564,900-transition one). K = 1 is
 the single-seed trainer (DQNAgent), not the stacked path. Artifacts (surrogate, water curve)
-come from the cache (``$TORCHDH_CACHE``; the first run fits them). Writes
+come from the cache (``$TORCHDH_CACHE``; the first run fits them). With ``device=cuda`` the
+training runs on the GPU (env, surrogate, replay, update; ``device`` of conf/train.yaml) and the
+GPU's peak allocated memory is reported too. With ``train.compile=true`` the compile time (the
+first update) is inside the timed loop: it is paid once per run. Writes
 ``{"frames_per_second": {"1": ..., ...}, ...}`` to ``--json``.
 """
 
@@ -50,6 +55,8 @@ def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
     frames = sum(r.frames for r in results)
     seconds = results[0].seconds
     peak_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # before the paper-size buffer below
+    device = torch.device(str(cfg.device))
+    gpu_peak = torch.cuda.max_memory_allocated(device) / 2**20 if device.type == "cuda" else None
     env = make_train_env(cfg, artifacts)
     H, F = history_shape(env)
     paper_replay = FrameReplayBuffer(
@@ -66,7 +73,9 @@ def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
         "seconds": round(seconds, 2),
         "frames_per_second": round(frames / seconds, 1),
         "updates_per_seed": results[0].agent.updates,
+        "device": str(device),
         "peak_rss_mb": round(peak_rss, 1),
+        **({"gpu_peak_allocated_mb": round(gpu_peak, 1)} if gpu_peak is not None else {}),
         "rss_after_setup_mb": round(rss_before, 1),
         "replay_mb_per_seed": round(results[0].replay_bytes / 2**20, 1),
         "paper_replay_mb_per_seed": round(paper_replay / 2**20, 1),
@@ -95,9 +104,11 @@ def main() -> None:
             raise SystemExit(f"K={k} failed:\n{proc.stderr[-3000:]}")
         rows[k] = json.loads(proc.stdout.strip().splitlines()[-1])
         fps, base = rows[k]["frames_per_second"], rows[ks[0]]["frames_per_second"]
+        gpu = rows[k].get("gpu_peak_allocated_mb")
         print(
-            f"K={k}: {fps:,.0f} frames/s aggregate ({fps / base:.2f}x K={ks[0]}), "
-            f"peak RSS {rows[k]['peak_rss_mb']:.0f} MB, replay {rows[k]['replay_mb_per_seed']:.0f} MB per seed",
+            f"K={k}: {fps:,.0f} frames/s aggregate ({fps / base:.2f}x K={ks[0]}) on {rows[k]['device']}, "
+            f"peak RSS {rows[k]['peak_rss_mb']:.0f} MB{'' if gpu is None else f', GPU peak {gpu:.0f} MB'}, "
+            f"replay {rows[k]['replay_mb_per_seed']:.0f} MB per seed",
             flush=True,
         )
     out = {
