@@ -113,3 +113,23 @@ def test_train_py_with_seeds_writes_one_folder_per_seed(tmp_path):
         results = json.loads((out / f"seed{seed}" / "results.json").read_text())
         assert results["seed"] == seed and "agent" in results["policies"]
         assert (out / f"seed{seed}" / "agent.pt").is_file()
+
+
+def test_compiled_single_seed_run_follows_the_eager_one(small, tmp_path):
+    """train.compile=true: the seed trains through the compiled stacked update (stacked even at
+    K = 1) and stays with the eager run to float rounding over a short run; it resumes."""
+    from torchdh.agents.trainer import _build_learner, _Plan, make_train_env
+
+    cfg, artifacts = small
+    compiled_cfg = _small_cfg("train.compile=true")
+    env = make_train_env(compiled_cfg, artifacts)
+    learner, _, _ = _build_learner(compiled_cfg, _Plan.from_env(compiled_cfg, env), [0])
+    assert learner.compiled and learner.n_seeds == 1
+    eager = train(cfg, tmp_path / "eager", artifacts, progress=False)
+    part = train(compiled_cfg, tmp_path / "compiled", artifacts, progress=False, max_rounds=1)
+    compiled = train(compiled_cfg, tmp_path / "compiled", artifacts, progress=False, resume=True)
+    assert not part.complete and compiled.complete
+    assert compiled.agent.updates == eager.agent.updates > 100
+    for a, b in zip(_params(compiled.agent), _params(eager.agent)):
+        torch.testing.assert_close(a, b, rtol=1e-3, atol=1e-4)
+    assert [r["reward"] for r in compiled.log] == pytest.approx([r["reward"] for r in eager.log], rel=1e-3)
