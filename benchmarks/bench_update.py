@@ -1,21 +1,23 @@
 """One DQN gradient update for K seeds: the single-seed DQNAgent vs StackedDQN, eager vs compiled.
 
     python benchmarks/bench_update.py --seeds 1,2,4,8 --json outputs/bench_update.json
-    python benchmarks/bench_update.py --seeds 4 --compile     # also torch.compile of the stacked loss
+    python benchmarks/bench_update.py --seeds 4 --compile     # also the compiled stacked update (train.compile)
 
 The paper's network (375 -> 64 -> 64 -> 13, ReLU), batch 32, Huber loss, clipping at 10, fused
 Adam: the update ``train.py`` runs once per frame. Timed on random batches (the replay is not
-part of it) with ``torch.set_num_threads(1)``, median of ``--repeats`` blocks of ``--iters``
-updates. Reported per K: microseconds per update (all K seeds), per seed-update, and the
-time of its matrix products alone (forward online and target, backward), which is the floor
-that stacking cannot remove. K = 1 runs ``DQNAgent.update``; K > 1 ``StackedDQN.update``.
+part of it) with ``torch.set_num_threads(1)``, the fastest of ``--repeats`` blocks of ``--iters``
+updates. Reported per K: microseconds per update (all K seeds), per seed-update, the stacked
+update through autograd (``losses().sum().backward()``, what ``StackedDQN.update`` ran before its
+backward was written out), and the time of its matrix products alone (forward online and
+target, backward), which is the floor that stacking cannot remove. K = 1 runs
+``DQNAgent.update`` (and, as ``us_per_update_stacked``, the K = 1 stacked update); K > 1
+``StackedDQN.update``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import time
 from pathlib import Path
 
@@ -64,7 +66,7 @@ def _time(fn, iters: int, repeats: int) -> float:
         for _ in range(iters):
             fn()
         blocks.append((time.perf_counter() - start) / iters)
-    return statistics.median(blocks) * 1e6
+    return min(blocks) * 1e6  # the fastest block: a busy machine only adds time
 
 
 def _time_autograd_update(learner, batch, iters: int, repeats: int) -> float:
