@@ -1,6 +1,7 @@
-"""Train a DQN agent (paper: Agent 1 / Agent 2) and evaluate it against the baselines.
+"""Train an agent (paper: DQN Agent 1 / Agent 2; or DDPG / TD3) and evaluate it against the baselines.
 
     python train.py                                             # Agent 1, constant target, seed 0
+    python train.py agent=td3 seed=0                            # continuous offsets in [-3, 3] K (agent=ddpg)
     python train.py agent=residual reward=two_level seed=1 hydra.run.dir=DIR
     python train.py agent=incremental hydra.run.dir=DIR resume=true   # continue an interrupted run
     python train.py -m agent=incremental,residual seed=0,1,2    # sweep (joblib, local cores)
@@ -26,7 +27,15 @@ import torch
 from omegaconf import DictConfig, open_dict
 
 import torchdh.config  # noqa: F401  (registers the ${seed_tag:...} resolver of conf/train.yaml)
-from torchdh.agents import AGENT_FILE, load_policy, save_agent, saved_action_mode, seed_run_dirs, train_seeds
+from torchdh.agents import (
+    AGENT_FILE,
+    load_policy,
+    save_agent,
+    saved_action_mode,
+    saved_action_space,
+    seed_run_dirs,
+    train_seeds,
+)
 from torchdh.artifacts import prepare
 from torchdh.evaluation import AgentSpec, evaluation_backends, evaluation_policies, run_evaluation
 from torchdh.reports import agent_label, results_table, write_figures
@@ -98,12 +107,13 @@ def _report(
             action_mode=saved_action_mode(agent_path),
             make_policy=lambda env: load_policy(agent_path, env=env, cfg=cfg),
             observe_forecast=bool(cfg.agent.get("observe_forecast", False)),
+            action_space=saved_action_space(agent_path),
         )
         results = run_evaluation(cfg, artifacts, extra={"agent": spec}, out_dir=run_dir)
     results.update(summary)
     results["wall_seconds"] = round(time.perf_counter() - wall_start, 2)
     atomic_write_json(run_dir / "results.json", results)
-    labels = {"agent": agent_label(str(cfg.agent.action_mode))}
+    labels = {"agent": agent_label(str(cfg.agent.action_mode), str(cfg.agent.algorithm))}
     if results.get("policies"):
         title = (
             f"# {labels['agent']}, reward={cfg.reward.name}, seed={cfg.seed}\n\n"

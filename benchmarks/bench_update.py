@@ -2,6 +2,7 @@
 
     python benchmarks/bench_update.py --seeds 1,2,4,8 --json outputs/bench_update.json
     python benchmarks/bench_update.py --seeds 4 --compile     # also the compiled stacked update (train.compile)
+    python benchmarks/bench_update.py --seeds 1 --actor-critic  # also DDPG / TD3: lean vs TorchRL's loss
 
 The paper's network (375 -> 64 -> 64 -> 13, ReLU), batch 32, Huber loss, clipping at 10, fused
 Adam: the update ``train.py`` runs once per frame. Timed on random batches (the replay is not
@@ -12,6 +13,11 @@ backward was written out), and the time of its matrix products alone (forward on
 target, backward), which is the floor that stacking cannot remove. K = 1 runs
 ``DQNAgent.update`` (and, as ``us_per_update_stacked``, the K = 1 stacked update); K > 1
 ``StackedDQN.update``.
+
+``--actor-critic``: one update of ``agent=ddpg`` and ``agent=td3`` (actor and critic 375 -> 64 ->
+64 -> 1, batch 64, the configs' defaults; TD3's actor every second update), through the lean
+path and through TorchRL's ``DDPGLoss`` / ``TD3Loss`` methods and ``SoftUpdate``
+(``agent.loss_impl=torchrl``).
 """
 
 from __future__ import annotations
@@ -103,12 +109,55 @@ def _matmul_floor(n_seeds: int, iters: int, repeats: int) -> float:
     return _time(products, iters, repeats)
 
 
+def _actor_critic_rows(iters: int, repeats: int) -> dict[str, dict[str, float]]:
+    from tensordict import TensorDict
+    from torchrl.data import Bounded
+
+    from torchdh.agents import ActorCriticAgent
+    from torchdh.config import compose_config
+
+    g = torch.Generator().manual_seed(0)
+    n = 64
+    batch = TensorDict(
+        {
+            "observation": torch.randn(n, OBS, generator=g),
+            "action": torch.rand(n, 1, generator=g) * 6 - 3,
+            "next": TensorDict(
+                {
+                    "observation": torch.randn(n, OBS, generator=g),
+                    "reward": -torch.rand(n, 1, generator=g) * 10,
+                    "done": torch.zeros(n, 1, dtype=torch.bool),
+                    "terminated": torch.zeros(n, 1, dtype=torch.bool),
+                },
+                [n],
+            ),
+        },
+        [n],
+    )
+    rows = {}
+    for algorithm in ("ddpg", "td3"):
+        row = {}
+        for impl in ("lean", "torchrl"):
+            agent_cfg = compose_config([f"agent={algorithm}", f"agent.loss_impl={impl}"], config_name="train").agent
+            torch.manual_seed(0)
+            agent = ActorCriticAgent.build(agent_cfg, OBS, Bounded(-3.0, 3.0, shape=(1,)), 10**6)
+            row[f"us_per_update_{impl}"] = _time(lambda a=agent: a.update(batch.clone()), iters, repeats)
+        rows[algorithm] = {key: round(v, 1) for key, v in row.items()}
+        print(
+            f"{algorithm}: {row['us_per_update_lean']:.0f} us per update (lean), "
+            f"{row['us_per_update_torchrl']:.0f} through TorchRL's loss methods",
+            flush=True,
+        )
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", default="1,2,4,8")
     parser.add_argument("--iters", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--compile", action="store_true", help="also time the compiled stacked update (train.compile)")
+    parser.add_argument("--actor-critic", action="store_true", help="also time the DDPG / TD3 updates")
     parser.add_argument("--json", default=str(ROOT / "outputs" / "bench_update.json"))
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -136,9 +185,12 @@ def main() -> None:
             f"matrix products alone {row['us_matmul_floor']:.0f}){extra}",
             flush=True,
         )
+    out = {"updates": rows, "threads": 1}
+    if args.actor_critic:
+        out["actor_critic"] = _actor_critic_rows(args.iters, args.repeats)
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"updates": rows, "threads": 1}, indent=2))
+    path.write_text(json.dumps(out, indent=2))
     print(f"wrote {path}")
 
 

@@ -66,8 +66,11 @@ def test_bench_seeds_reports_every_k(tmp_path):
 def test_bench_update_times_single_and_stacked(tmp_path):
     out = tmp_path / "update.json"
     cmd = [sys.executable, "benchmarks/bench_update.py", "--seeds", "1,2", "--iters", "3", "--repeats", "1",
-           "--json", str(out)]  # fmt: skip
+           "--actor-critic", "--json", str(out)]  # fmt: skip
     proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    rows = json.loads(out.read_text())["updates"]
+    report = json.loads(out.read_text())
+    rows = report["updates"]
     assert set(rows) == {"1", "2"} and all(r["us_per_update"] > r["us_matmul_floor"] > 0 for r in rows.values())
+    assert set(report["actor_critic"]) == {"ddpg", "td3"}
+    assert all(r["us_per_update_lean"] > 0 and r["us_per_update_torchrl"] > 0 for r in report["actor_critic"].values())

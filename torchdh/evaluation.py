@@ -34,7 +34,7 @@ from typing import Any
 import torch
 
 from torchdh import metrics
-from torchdh.agents import load_agent_file, load_policy
+from torchdh.agents import load_agent_file, load_policy, saved_action_space
 from torchdh.artifacts import Artifacts
 from torchdh.baselines import BASELINES, WaterCurvePolicy, make_baseline_policy
 from torchdh.config import with_evaluation_weather
@@ -61,12 +61,14 @@ REFERENCE = "water_curve"
 
 @dataclass
 class AgentSpec:
-    """A policy to evaluate besides the baselines: its action mode, a factory ``env -> policy``, and
-    whether its observation holds the forecast (``agent.observe_forecast`` when it was trained)."""
+    """A policy to evaluate besides the baselines: its action mode, a factory ``env -> policy``,
+    whether its observation holds the forecast (``agent.observe_forecast`` when it was trained),
+    and its action space (``discrete`` one-hot | ``continuous`` offset)."""
 
     action_mode: str
     make_policy: Callable[[Any], Any]
     observe_forecast: bool = False
+    action_space: str = "discrete"
 
 
 def agents_from_config(cfg: Any) -> dict[str, AgentSpec]:
@@ -84,10 +86,12 @@ def agents_from_config(cfg: Any) -> dict[str, AgentSpec]:
         checkpoint = str(node.checkpoint)
         stated = node.get("action_mode", None)
         forecast = bool(node.get("observe_forecast", False))
+        space = str(node.get("action_space", "discrete"))
         if loader is load_policy:  # torchdh's own agent files record their mode (and their observation)
             blob = load_agent_file(checkpoint)
             saved = str(blob["action_mode"])
             forecast = bool(blob["agent"].get("observe_forecast", False))
+            space = saved_action_space(checkpoint)
             if stated is not None and str(stated) != saved:
                 raise ValueError(
                     f"agents.{name}.action_mode={stated} but {checkpoint} was trained as {saved!r}: "
@@ -98,7 +102,9 @@ def agents_from_config(cfg: Any) -> dict[str, AgentSpec]:
             raise KeyError(f"agents.{name} uses the custom loader {node.loader}: state agents.{name}.action_mode")
         else:
             mode = str(stated)
-        specs[str(name)] = AgentSpec(mode, lambda env, _l=loader, _c=checkpoint: _l(_c, env=env, cfg=cfg), forecast)
+        specs[str(name)] = AgentSpec(
+            mode, lambda env, _l=loader, _c=checkpoint: _l(_c, env=env, cfg=cfg), forecast, space
+        )
     return specs
 
 
@@ -131,7 +137,13 @@ def evaluation_policies(cfg: Any) -> list[str]:
 
 
 def _test_env(
-    cfg: Any, artifacts: Artifacts, backend: str, action_mode: str, history: bool, with_forecast: bool = False
+    cfg: Any,
+    artifacts: Artifacts,
+    backend: str,
+    action_mode: str,
+    history: bool,
+    with_forecast: bool = False,
+    action_space: str = "discrete",
 ):
     """The test city's seasons stepping together, one per batch row (row b: seed + b)."""
     seeds = evaluation_seeds(cfg)
@@ -140,6 +152,7 @@ def _test_env(
         artifacts.env,
         backend=backend,
         action_mode=action_mode,
+        action_space=action_space,
         batch_size=len(seeds),
         cities=[str(cfg.evaluation.city)] * len(seeds),
         seeds=seeds,
@@ -183,7 +196,15 @@ def _policy_runs(
             env.append_transform(transform)
         runs.append((name, env, policy))
     for name, spec in agents.items():
-        env = _test_env(cfg, artifacts, backend, spec.action_mode, history=True, with_forecast=spec.observe_forecast)
+        env = _test_env(
+            cfg,
+            artifacts,
+            backend,
+            spec.action_mode,
+            history=True,
+            with_forecast=spec.observe_forecast,
+            action_space=spec.action_space,
+        )
         runs.append((name, env, spec.make_policy(env)))
     return runs
 

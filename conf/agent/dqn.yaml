@@ -1,5 +1,7 @@
 # DQN hyperparameters (paper, appendix "DQN hyperparameters"); the agent=* options extend this.
 name: dqn
+algorithm: dqn              # dqn (this file) | ddpg | td3 (conf/agent/ddpg.yaml, td3.yaml: continuous actions)
+action_space: discrete      # the action is a one-hot over env.action_offsets
 action_mode: incremental    # incremental (Agent 1: Ts = Ts_prev + a) | residual (Agent 2: Ts = Tb(To) + a)
 observe_forecast: false     # true: the forecast's summary joins every History frame (env.forecast_observation; needs forecast=...)
 lr: 1.0e-3                  # Adam learning rate (paper)

@@ -1,6 +1,8 @@
 """DQN agents (paper: Agent 1 ``incremental``, Agent 2 ``residual``) and their training.
 
 - :class:`DQNAgent`: QValueActor over a 2 x 64 MLP, SeededEGreedy (EGreedyModule), DQNLoss, HardUpdate, Adam.
+- :class:`ActorCriticAgent`: continuous offsets (``agent=ddpg|td3``): DDPGLoss / TD3Loss, SoftUpdate,
+  Gaussian exploration (AdditiveGaussianModule).
 - :class:`FrameReplayBuffer`: single frames stored, 24-hour observations re-stacked at sample time.
 - :func:`train`: the collector loop with checkpoints / resume (``python train.py``);
   :func:`train_seeds` / :class:`StackedDQN`: K seeds in one process, vectorised (``train.seeds``);
@@ -9,8 +11,16 @@
 - Reports of a run or a sweep (tables, figures, summaries) live in :mod:`torchdh.reports`.
 """
 
+from torchdh.agents.actor_critic import ActorCriticAgent
 from torchdh.agents.dqn import DQNAgent, make_q_network
-from torchdh.agents.policy import env_action_mode, load_agent_file, load_policy, save_agent, saved_action_mode
+from torchdh.agents.policy import (
+    env_action_mode,
+    load_agent_file,
+    load_policy,
+    save_agent,
+    saved_action_mode,
+    saved_action_space,
+)
 from torchdh.agents.replay import FrameReplayBuffer
 from torchdh.agents.stacked import StackedDQN
 from torchdh.agents.trainer import (
@@ -26,6 +36,7 @@ from torchdh.agents.trainer import (
 
 __all__ = [
     "AGENT_FILE",
+    "ActorCriticAgent",
     "DQNAgent",
     "FrameReplayBuffer",
     "TrainResult",
@@ -38,6 +49,7 @@ __all__ = [
     "make_train_env",
     "save_agent",
     "saved_action_mode",
+    "saved_action_space",
     "seed_run_dirs",
     "StackedDQN",
     "train",

@@ -1,4 +1,5 @@
-"""Saved agents: ``agent.pt`` (the greedy Q-network and what it needs) and its loader.
+"""Saved agents: ``agent.pt`` (the greedy Q-network, or a continuous agent's actor, and what it
+needs) and its loader.
 
 ``load_policy(path, env=..., cfg=...)`` is the loader ``evaluate.py`` calls
 (``+agents.agent.loader=torchdh.agents:load_policy +agents.agent.checkpoint=RUN/agent.pt``).
@@ -14,29 +15,50 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from torchrl.data import OneHot
+from torchrl.data import Bounded, OneHot
 from torchrl.modules import QValueActor
 
+from torchdh.agents.actor_critic import ActorCriticAgent, make_actor
 from torchdh.agents.dqn import DQNAgent, make_q_network
 from torchdh.utils.io import atomic_torch_save, to_plain
 
-__all__ = ["save_agent", "load_policy", "load_agent_file", "saved_action_mode", "env_action_mode"]
+__all__ = [
+    "save_agent",
+    "load_policy",
+    "load_agent_file",
+    "saved_action_mode",
+    "saved_action_space",
+    "env_action_mode",
+    "AGENT_FORMATS",
+]
+
+#: agent.pt formats: a DQN's Q-network, a continuous agent's (DDPG, TD3) deterministic actor
+AGENT_FORMATS = ("torchdh-dqn-1", "torchdh-actor-1")
 
 
-def save_agent(agent: DQNAgent, path: str | os.PathLike, agent_cfg: Any, obs_dim: int, n_actions: int) -> Path:
+def save_agent(
+    agent: DQNAgent | ActorCriticAgent, path: str | os.PathLike, agent_cfg: Any, obs_dim: int, n_actions: int
+) -> Path:
+    """Write the greedy policy of ``agent`` (its actor, the sizes, the config) to ``path``, atomically."""
     plain = to_plain(agent_cfg)
-    return atomic_torch_save(
-        {
-            "format": "torchdh-dqn-1",
-            "actor": agent.actor.state_dict(),
-            "obs_dim": int(obs_dim),
-            "n_actions": int(n_actions),
-            "action_mode": str(plain["action_mode"]),
-            "network": plain["network"],
-            "agent": plain,
-        },
-        path,
-    )
+    blob = {
+        "format": "torchdh-dqn-1",
+        "actor": agent.actor.state_dict(),
+        "obs_dim": int(obs_dim),
+        "n_actions": int(n_actions),
+        "action_mode": str(plain["action_mode"]),
+        "action_space": str(plain.get("action_space", "discrete")),
+        "network": plain["network"],
+        "agent": plain,
+    }
+    if isinstance(agent, ActorCriticAgent):
+        spec = agent.exploration.spec["action"]
+        blob.update(
+            format="torchdh-actor-1",
+            action_low=float(spec.space.low.min()),
+            action_high=float(spec.space.high.max()),
+        )
+    return atomic_torch_save(blob, path)
 
 
 def load_agent_file(path: str | os.PathLike) -> dict[str, Any]:
@@ -44,14 +66,25 @@ def load_agent_file(path: str | os.PathLike) -> dict[str, Any]:
     if not path.is_file():
         raise FileNotFoundError(f"no saved agent at {path} (train.py writes RUN_DIR/agent.pt)")
     blob = torch.load(path, weights_only=False, map_location="cpu")
-    if blob.get("format") != "torchdh-dqn-1":
-        raise ValueError(f"{path} is not a torchdh DQN agent file (format {blob.get('format')!r})")
+    if blob.get("format") not in AGENT_FORMATS:
+        raise ValueError(
+            f"{path} is not a torchdh agent file (format {blob.get('format')!r}, expected one of {AGENT_FORMATS})"
+        )
     return blob
 
 
 def saved_action_mode(path: str | os.PathLike) -> str:
     """The action mode (``incremental`` | ``residual``) the agent saved at ``path`` was trained with."""
     return str(load_agent_file(path)["action_mode"])
+
+
+def saved_action_space(path: str | os.PathLike) -> str:
+    """The action space (``discrete`` | ``continuous``) of the agent saved at ``path``."""
+    return _action_space(load_agent_file(path))
+
+
+def _action_space(blob: dict[str, Any]) -> str:
+    return "continuous" if blob["format"] == "torchdh-actor-1" else "discrete"
 
 
 def env_action_mode(env: Any) -> str:
@@ -64,18 +97,22 @@ def env_action_mode(env: Any) -> str:
     return modes[0] if modes else "absolute"
 
 
-def load_policy(path: str | os.PathLike, env: Any = None, cfg: Any = None) -> QValueActor:
-    """The greedy policy (``QValueActor``: ``observation`` -> one-hot ``action``) saved at ``path``.
+def load_policy(path: str | os.PathLike, env: Any = None, cfg: Any = None) -> Any:
+    """The greedy policy saved at ``path``: a DQN's ``QValueActor`` (``observation`` -> one-hot
+    ``action``) or a continuous agent's actor (``observation`` -> ``action`` [1] K).
 
-    With ``env``, checks that it runs the action mode the agent was trained with (the one saved
-    in the file) and that its observation and action sizes match the network's; raises
-    ``ValueError`` otherwise. ``cfg`` is accepted for evaluate.py's loader protocol and unused.
+    With ``env``, checks that it runs the action mode and space the agent was trained with (the
+    ones saved in the file) and that its observation and action sizes match the network's;
+    raises ``ValueError`` otherwise. ``cfg`` is accepted for evaluate.py's loader protocol and unused.
     """
     blob = load_agent_file(path)
-    mlp = make_q_network(
-        blob["obs_dim"], blob["n_actions"], tuple(blob["network"]["num_cells"]), str(blob["network"]["activation"])
-    )
-    actor = QValueActor(mlp, in_keys=["observation"], spec=OneHot(blob["n_actions"]))
+    cells, activation = tuple(blob["network"]["num_cells"]), str(blob["network"]["activation"])
+    if _action_space(blob) == "continuous":
+        spec = Bounded(blob["action_low"], blob["action_high"], shape=(blob["n_actions"],), dtype=torch.float32)
+        actor = make_actor(blob["obs_dim"], spec, cells, activation)
+    else:
+        mlp = make_q_network(blob["obs_dim"], blob["n_actions"], cells, activation)
+        actor = QValueActor(mlp, in_keys=["observation"], spec=OneHot(blob["n_actions"]))
     actor.load_state_dict(blob["actor"])
     actor.eval()
     if env is not None:
@@ -86,8 +123,15 @@ def load_policy(path: str | os.PathLike, env: Any = None, cfg: Any = None) -> QV
                 f"action_mode={given!r}: build the env with action_mode={saved!r} (evaluate.py: "
                 f"+agents.<name>.action_mode={saved}, or torchdh.agents.saved_action_mode(path))"
             )
+        action_spec = env.full_action_spec["action"]
+        space = "continuous" if action_spec.dtype.is_floating_point else "discrete"
+        if space != _action_space(blob):
+            raise ValueError(
+                f"agent {path} acts in a {_action_space(blob)} action space, the env's action is {space}: build "
+                f"the env with action_space={_action_space(blob)!r} (torchdh.agents.saved_action_space(path))"
+            )
         obs = int(env.observation_spec["observation"].shape[-1])
-        act = int(env.full_action_spec["action"].shape[-1])
+        act = int(action_spec.shape[-1])
         if (obs, act) != (blob["obs_dim"], blob["n_actions"]):
             raise ValueError(
                 f"agent {path} expects observation {blob['obs_dim']} / {blob['n_actions']} actions, the env has "

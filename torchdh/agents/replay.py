@@ -6,7 +6,8 @@ oldest first; paper: H = 24 past hours). Storing it per transition costs
 paper's 1e6-transition buffer. :class:`FrameReplayBuffer` stores instead, per transition,
 
 - the newest frame of ``observation`` and of ``("next", "observation")`` (``F`` floats each),
-- the action index (uint8), the reward (float32), ``done`` / ``terminated`` (bool),
+- the action index (uint8; a continuous action: its float32 values), the reward (float32),
+  ``done`` / ``terminated`` (bool),
 - the step of the episode ``s`` and the episode's slot in a small *prefix* store holding the
   ``H`` frames that precede step 0 (the warm-up hours, copied from the reset observation),
 
@@ -35,14 +36,15 @@ __all__ = ["FrameReplayBuffer"]
 
 
 class FrameReplayBuffer:
-    """Uniform replay of DQN transitions with history observations re-stacked at sample time.
+    """Uniform replay of transitions with history observations re-stacked at sample time.
 
     Args:
         capacity: transitions kept (paper: 1e6), FIFO.
         n_envs: B, the environments the collector steps together (rows of every extend).
         frame_dim: F, features per frame.
         history: H, past frames in an observation (``observation`` has ``(H + 1) * F`` features).
-        n_actions: K, size of the one-hot action.
+        n_actions: K, size of the one-hot action (discrete), or of the action vector (continuous).
+        continuous: the action is a float vector [n_actions] (DDPG, TD3), stored as is.
         min_episode_steps: the shortest episode (sizes the prefix store), >= 1.
         frame_dtype: storage dtype of the frames (float32 exact; bfloat16/float16 halve it).
         seed: seed of the sampling generator, or one seed per equal block of environments (the
@@ -63,6 +65,7 @@ class FrameReplayBuffer:
         frame_dtype: torch.dtype = torch.float32,
         seed: int | Sequence[int] = 0,
         device: torch.device | str = "cpu",
+        continuous: bool = False,
     ):
         seeds = [int(x) for x in seed] if isinstance(seed, Sequence) else [int(seed)]
         groups = len(seeds)
@@ -74,13 +77,14 @@ class FrameReplayBuffer:
             )
         if capacity < n_envs:
             raise ValueError(f"replay capacity {capacity} is smaller than one batch of {n_envs} environments")
-        if n_actions > 255:
+        if not continuous and n_actions > 255:
             raise ValueError(f"at most 255 actions fit the uint8 action store, got {n_actions}")
         self.capacity = int(capacity)
         self.n_envs = int(n_envs)
         self.frame_dim = int(frame_dim)
         self.history = int(history)
         self.n_actions = int(n_actions)
+        self.continuous = bool(continuous)
         self.frame_dtype = frame_dtype
         self.device = dev = torch.device(device)
         # the episodes that can hold stored transitions, plus one in progress per env
@@ -90,7 +94,10 @@ class FrameReplayBuffer:
         self._frames = torch.zeros(2 * C + self.n_slots * H, Fd, dtype=frame_dtype, device=dev)
         self.frame = self._frames[:C]
         self.next_frame = self._frames[C : 2 * C]
-        self.action = torch.zeros(C, dtype=torch.uint8, device=dev)
+        if self.continuous:
+            self.action = torch.zeros(C, self.n_actions, dtype=torch.float32, device=dev)
+        else:
+            self.action = torch.zeros(C, dtype=torch.uint8, device=dev)
         self.reward = torch.zeros(C, dtype=torch.float32, device=dev)
         self.done = torch.zeros(C, dtype=torch.bool, device=dev)
         self.terminated = torch.zeros(C, dtype=torch.bool, device=dev)
@@ -146,7 +153,8 @@ class FrameReplayBuffer:
             pos = (self.written + torch.arange(B, device=self.device)) % self.capacity
             self.frame[pos] = obs[:, t, W - Fd :].to(self.frame_dtype)
             self.next_frame[pos] = data["next", "observation"][:, t, W - Fd :].to(self.frame_dtype)
-            self.action[pos] = data["action"][:, t].argmax(-1).to(torch.uint8)
+            action = data["action"][:, t]
+            self.action[pos] = action.to(torch.float32) if self.continuous else action.argmax(-1).to(torch.uint8)
             self.reward[pos] = data["next", "reward"][:, t].reshape(B)
             self.done[pos] = data["next", "done"][:, t].reshape(B)
             self.terminated[pos] = data["next", "terminated"][:, t].reshape(B)
@@ -189,7 +197,8 @@ class FrameReplayBuffer:
 
     def gather_tensors(self, g: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """``(observation, action_index [n,1], reward [n,1], next_observation, terminated [n,1],
-        done [n,1])`` of the transitions at global indices ``g`` [n].
+        done [n,1])`` of the transitions at global indices ``g`` [n] (a continuous action:
+        ``action`` [n, n_actions] float32 in place of the index).
 
         One gather of ``H + 2`` frames per transition from the frame store: the window's frames
         from the ring (or, before step ``H``, from the episode's prefix) and the next frame;
@@ -207,7 +216,7 @@ class FrameReplayBuffer:
             frames = frames.to(torch.float32)
         return (
             frames[:, : H + 1].reshape(n, -1),
-            self.action[i].to(torch.int64).unsqueeze(-1),
+            self.action[i] if self.continuous else self.action[i].to(torch.int64).unsqueeze(-1),
             self.reward[i].unsqueeze(-1),
             frames[:, 1:].reshape(n, -1),
             self.terminated[i].unsqueeze(-1),
@@ -215,13 +224,14 @@ class FrameReplayBuffer:
         )
 
     def gather(self, g: torch.Tensor) -> TensorDict:
-        """The DQN transitions at global indices ``g`` [n] as a TensorDict with DQNLoss's keys."""
+        """The transitions at global indices ``g`` [n] as a TensorDict with TorchRL's loss keys
+        (``action`` one-hot for DQNLoss, the float action for DDPGLoss / TD3Loss)."""
         obs, action, reward, next_obs, terminated, done = self.gather_tensors(g)
         n = g.numel()
         return TensorDict(
             {
                 "observation": obs,
-                "action": F_.one_hot(action.squeeze(-1), self.n_actions),
+                "action": action if self.continuous else F_.one_hot(action.squeeze(-1), self.n_actions),
                 "next": TensorDict(
                     {"observation": next_obs, "reward": reward, "done": done, "terminated": terminated},
                     batch_size=[n],
@@ -241,7 +251,7 @@ class FrameReplayBuffer:
     # ------------------------------------------------------------------ checkpoint
     def _config(self) -> dict[str, int]:
         """The sizes a checkpoint must match to be loaded into this buffer."""
-        keys = ("capacity", "n_envs", "frame_dim", "history", "n_actions", "n_slots", "groups")
+        keys = ("capacity", "n_envs", "frame_dim", "history", "n_actions", "n_slots", "groups", "continuous")
         return {k: getattr(self, k) for k in keys}
 
     def state_dict(self) -> dict:
@@ -259,8 +269,9 @@ class FrameReplayBuffer:
 
     def load_state_dict(self, state: dict) -> None:
         mine = self._config()
-        if state["config"] != mine:
-            raise ValueError(f"replay buffer checkpoint is for {state['config']}, this buffer is {mine}")
+        saved = {"continuous": False, **state["config"]}  # checkpoints before continuous actions
+        if saved != mine:
+            raise ValueError(f"replay buffer checkpoint is for {saved}, this buffer is {mine}")
         self.written = int(state["written"])
         self.episodes = int(state["episodes"])
         self.env_slot.copy_(state["env_slot"])

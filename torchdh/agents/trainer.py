@@ -1,4 +1,9 @@
-"""The DQN training loop: collector -> frame replay -> one DQNLoss update per frame.
+"""The training loop: collector -> frame replay -> one loss update per frame.
+
+The learner is a DQN agent (``agent.algorithm: dqn``, :class:`~torchdh.agents.dqn.DQNAgent`;
+paper: Agents 1 and 2) or a continuous-action one (``ddpg``, ``td3``:
+:class:`~torchdh.agents.actor_critic.ActorCriticAgent`); the loop, the replay, the
+checkpoints and the logs are the same.
 
 ``B = train.num_envs`` seasons step together (one batched environment); every collector
 batch holds ``B x train.steps_per_batch`` frames and is followed by as many gradient
@@ -47,8 +52,10 @@ from typing import Any
 
 import torch
 from omegaconf import OmegaConf
+from torchrl.data import Bounded
 from tqdm.auto import tqdm
 
+from torchdh.agents.actor_critic import CONTINUOUS_ALGORITHMS, ActorCriticAgent
 from torchdh.agents.dqn import DQNAgent
 from torchdh.agents.replay import FrameReplayBuffer
 from torchdh.agents.stacked import StackedDQN
@@ -68,19 +75,22 @@ __all__ = [
     "AGENT_FILE",
     "LOG_FILE",
     "LOG_COLUMNS",
+    "ALGORITHMS",
 ]
 
 CHECKPOINT = "checkpoint.pt"
 AGENT_FILE = "agent.pt"
 LOG_FILE = "train_log.csv"
 LOG_COLUMNS = ("episode", "round", "frames", "reward", "loss", "epsilon", "frames_per_second", "elapsed_s")
+#: agent.algorithm values the trainer runs
+ALGORITHMS = ("dqn", *CONTINUOUS_ALGORITHMS)
 #: logger.backend -> the package it needs beyond torchrl (None: none)
 LOGGER_PACKAGES = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow": "mlflow"}
 
 
 @dataclass
 class TrainResult:
-    agent: DQNAgent
+    agent: DQNAgent | ActorCriticAgent
     frames: int
     seconds: float  # training wall time over all sessions (resumes included)
     log: list[dict[str, float]] = field(default_factory=list)
@@ -255,6 +265,7 @@ class _Plan:
     frame_dim: int
     n_actions: int
     n_seeds: int = 1
+    action_bounds: tuple[float, float] | None = None  # a continuous action's [low, high] (K)
 
     @classmethod
     def from_env(cls, cfg: Any, env: Any, n_seeds: int = 1) -> _Plan:
@@ -263,6 +274,10 @@ class _Plan:
         if episode_steps % steps_per_batch:
             raise ValueError(f"train.steps_per_batch={steps_per_batch} must divide the episode's {episode_steps} steps")
         H, F = history_shape(env)
+        action_spec = env.full_action_spec["action"]
+        bounds = None
+        if action_spec.dtype.is_floating_point:  # a Bounded continuous offset
+            bounds = (float(action_spec.space.low.min()), float(action_spec.space.high.max()))
         return cls(
             num_envs,
             steps_per_batch,
@@ -270,8 +285,9 @@ class _Plan:
             math.ceil(int(cfg.train.episodes) / num_envs),
             H,
             F,
-            int(env.full_action_spec["action"].shape[-1]),
+            int(action_spec.shape[-1]),
             n_seeds,
+            bounds,
         )
 
     @property
@@ -285,28 +301,50 @@ class _Plan:
 
 def _build_learner(
     cfg: Any, plan: _Plan, seeds: Sequence[int], stacked: bool | None = None
-) -> tuple[DQNAgent | StackedDQN, list[DQNAgent], FrameReplayBuffer]:
+) -> tuple[DQNAgent | StackedDQN | ActorCriticAgent, list[DQNAgent | ActorCriticAgent], FrameReplayBuffer]:
     """The learner (one DQNAgent, or K stacked; ``stacked=True`` or ``train.compile`` stacks even
-    one), the per-seed agents and the replay.
+    one; or one ActorCriticAgent), the per-seed agents and the replay.
 
     Seed k's network is initialised as its single-seed run's: ``torch.manual_seed(seed)``
-    then :meth:`DQNAgent.build`; the global RNG is left as a single-seed run leaves it.
+    then ``build``; the global RNG is left as a single-seed run leaves it.
     """
     acfg = cfg.agent
-    device = resolve_device(cfg.device)
-    agents = []
-    for seed in seeds:
-        torch.manual_seed(int(seed))
-        agents.append(
-            DQNAgent.build(acfg, plan.obs_dim, plan.n_actions, plan.total_frames, seed=int(seed), device=device)
+    algorithm = str(acfg["algorithm"])
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"agent.algorithm must be one of {ALGORITHMS}, got {algorithm!r}")
+    continuous = algorithm in CONTINUOUS_ALGORITHMS
+    if continuous != (plan.action_bounds is not None):
+        raise ValueError(
+            f"agent.algorithm={algorithm} needs a {'continuous' if continuous else 'discrete'} action: set "
+            f"agent.action_space={'continuous' if continuous else 'discrete'} (conf/agent/{acfg.name}.yaml states it)"
         )
     compiled = bool(cfg.train.compile)
-    if compiled and acfg.loss_impl != "lean":
-        raise ValueError(
-            "train.compile=true compiles the lean update: set agent.loss_impl=lean (or train.compile=false)"
-        )
-    stack = (len(agents) > 1 or compiled) if stacked is None else bool(stacked)
-    learner = StackedDQN(agents, seeds, compile=compiled) if stack else agents[0]
+    device = resolve_device(cfg.device)
+    if continuous:
+        if len(seeds) > 1 or compiled or stacked:
+            raise ValueError(
+                f"agent={acfg.name}: train.seeds (vectorised seeds) and train.compile stack the DQN update only; "
+                f"train a continuous agent one seed per process (python train.py -m agent={acfg.name} seed=0,1,2)"
+            )
+        torch.manual_seed(int(seeds[0]))
+        low, high = plan.action_bounds
+        spec = Bounded(low, high, shape=(plan.n_actions,), dtype=torch.float32, device=device)
+        seed = int(seeds[0])
+        agents = [ActorCriticAgent.build(acfg, plan.obs_dim, spec, plan.total_frames, seed=seed, device=device)]
+        learner = agents[0]
+    else:
+        agents = []
+        for seed in seeds:
+            torch.manual_seed(int(seed))
+            agents.append(
+                DQNAgent.build(acfg, plan.obs_dim, plan.n_actions, plan.total_frames, seed=int(seed), device=device)
+            )
+        if compiled and acfg.loss_impl != "lean":
+            raise ValueError(
+                "train.compile=true compiles the lean update: set agent.loss_impl=lean (or train.compile=false)"
+            )
+        stack = (len(agents) > 1 or compiled) if stacked is None else bool(stacked)
+        learner = StackedDQN(agents, seeds, compile=compiled) if stack else agents[0]
     # never more than the run can fill; whole steps of the B envs (each seed's ring of a group)
     capacity = min(int(acfg.buffer_size), plan.total_frames)
     capacity = max(plan.num_envs, capacity - capacity % plan.num_envs)
@@ -320,6 +358,7 @@ def _build_learner(
         frame_dtype=getattr(torch, str(acfg["replay_dtype"])),
         seed=int(seeds[0]) if len(seeds) == 1 else [int(s) for s in seeds],
         device=device,
+        continuous=continuous,
     )
     return learner, agents, replay
 
@@ -334,7 +373,7 @@ def _rng_states(env: Any) -> list[torch.Tensor]:
 
 
 def _restore(
-    ckpt_path: Path, resume: bool, plan: _Plan, learner: DQNAgent | StackedDQN, replay: FrameReplayBuffer, env: Any
+    ckpt_path: Path, resume: bool, plan: _Plan, learner: Any, replay: FrameReplayBuffer, env: Any
 ) -> dict[str, Any]:
     """The training state: a fresh one, or the checkpoint's (learner, replay and env RNGs restored in place).
 
@@ -366,7 +405,7 @@ def _restore(
 
 
 def _learn(
-    agent: DQNAgent | StackedDQN, replay: FrameReplayBuffer, n_updates: int, batch_size: int
+    agent: DQNAgent | StackedDQN | ActorCriticAgent, replay: FrameReplayBuffer, n_updates: int, batch_size: int
 ) -> list[torch.Tensor]:
     """``n_updates`` gradient steps (of every seed) on minibatches of one replay draw; their
     losses (one per update; [K] for K stacked seeds)."""
@@ -378,7 +417,7 @@ def _learn(
     if agent.loss_impl == "lean":  # plain tensors, split into minibatches
         parts = [t.split(batch_size) for t in replay.sample_tensors(n_updates * batch_size)[:5]]
         return [agent.update(tuple(p[u] for p in parts)) for u in range(n_updates)]
-    sample = replay.sample(n_updates * batch_size)
+    sample = replay.sample(n_updates * batch_size)  # TorchRL's loss on TensorDict minibatches
     return [agent.update(sample[u * batch_size : (u + 1) * batch_size]) for u in range(n_updates)]
 
 
@@ -386,7 +425,7 @@ def _save_checkpoint(
     path: Path,
     cfg: Any,
     plan: _Plan,
-    agent: DQNAgent | StackedDQN,
+    agent: DQNAgent | StackedDQN | ActorCriticAgent,
     replay: FrameReplayBuffer,
     state: Mapping[str, Any],
 ) -> None:
@@ -413,7 +452,7 @@ class _Session:
         self,
         cfg: Any,
         plan: _Plan,
-        learner: DQNAgent | StackedDQN,
+        learner: DQNAgent | StackedDQN | ActorCriticAgent,
         replay: FrameReplayBuffer,
         logs: list[_TrainLog],
         state: dict[str, Any],
@@ -522,7 +561,8 @@ def train(
     progress: bool = True,
     max_rounds: int | None = None,
 ) -> TrainResult:
-    """Train a DQN agent from the composed ``cfg`` (conf/train.yaml, seed ``cfg.seed``) in ``run_dir``.
+    """Train an agent (``cfg.agent``: DQN, DDPG or TD3) from the composed ``cfg`` (conf/train.yaml,
+    seed ``cfg.seed``) in ``run_dir``.
 
     Args:
         artifacts: the environment's resolved artifacts (``torchdh.artifacts.prepare(...).env``).
@@ -546,7 +586,7 @@ def train_seeds(
     max_rounds: int | None = None,
     stacked: bool | None = None,
 ) -> list[TrainResult]:
-    """Train one DQN agent per seed in one process (K = 1: :func:`train`); one result per seed.
+    """Train one agent per seed in one process (K = 1: :func:`train`); one result per seed.
 
     K > 1 seeds train vectorised (module docstring): one ``K x B``-row env, one stacked update,
     one replay of K blocks, one checkpoint ``run_dir/checkpoint.pt`` for the group (resume

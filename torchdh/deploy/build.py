@@ -19,7 +19,7 @@ from typing import Any
 from omegaconf import OmegaConf
 from torchrl.envs import TransformedEnv
 
-from torchdh.agents import load_policy, saved_action_mode
+from torchdh.agents import load_policy, saved_action_mode, saved_action_space
 from torchdh.artifacts import Artifacts
 from torchdh.baselines import make_baseline_policy
 from torchdh.deploy.clock import Clock, SimulatedClock, WallClock
@@ -107,9 +107,9 @@ def make_site_env(cfg: Any, artifacts: Artifacts, choice: PolicyChoice, rooms: l
     low, high = supply_temp_bounds(cfg.env)
     curve = resolve_baseline_curve(cfg, artifacts.env)
     loader = load_callable(str(cfg.control.policy.loader)) if choice.name == "agent" else None
-    mode = "absolute"
-    if loader is load_policy:  # torchdh's agent files record their mode
-        mode = saved_action_mode(choice.checkpoint)
+    mode, space = "absolute", "discrete"
+    if loader is load_policy:  # torchdh's agent files record their mode and action space
+        mode, space = saved_action_mode(choice.checkpoint), saved_action_space(choice.checkpoint)
     elif loader is not None:
         stated = cfg.control.policy.get("action_mode")
         if stated is None:
@@ -118,8 +118,10 @@ def make_site_env(cfg: Any, artifacts: Artifacts, choice: PolicyChoice, rooms: l
                 "control.policy.action_mode (incremental | residual | absolute)"
             )
         mode = str(stated)
+        space = str(cfg.control.policy.get("action_space", "discrete"))
     env = TransformedEnv(
-        SiteEnv(len(rooms), low, high), env_transforms(cfg, action_mode=mode, baseline_curve=curve, history=True)
+        SiteEnv(len(rooms), low, high),
+        env_transforms(cfg, action_mode=mode, action_space=space, baseline_curve=curve, history=True),
     )
     if loader is not None:  # evaluate.py's loader protocol: loader(checkpoint, env=env, cfg=cfg)
         return env, loader(choice.checkpoint, env=env, cfg=cfg)

@@ -4,6 +4,7 @@ from torchdh.envs.backends import BACKENDS, PhysicsBackend, SurrogateBackend
 from torchdh.envs.district_heating import RAW_OBSERVATION_KEYS, WARMUP_KEY, DistrictHeatingEnv, set_raw_specs
 from torchdh.envs.factory import (
     ACTION_MODES,
+    ACTION_SPACES,
     HEATING_END_RULES,
     EnvArtifacts,
     MissingArtifactError,
@@ -17,6 +18,7 @@ from torchdh.envs.factory import (
     observe_forecast,
     price_by_clock_hour,
     resolve_action_mode,
+    resolve_action_space,
     resolve_baseline_curve,
     resolve_cities,
     reward_transforms,
@@ -54,6 +56,7 @@ except ImportError:  # pragma: no cover
 
 __all__ = [
     "ACTION_MODES",
+    "ACTION_SPACES",
     "HEATING_END_RULES",
     "heating_end_hours",
     "forecast_horizon",
@@ -84,6 +87,7 @@ __all__ = [
     "make_weather_pool",
     "register_gym",
     "resolve_action_mode",
+    "resolve_action_space",
     "resolve_baseline_curve",
     "resolve_cities",
     "reward_transforms",

@@ -37,9 +37,11 @@ from torchdh.utils.io import config_hash, to_plain
 
 __all__ = [
     "ACTION_MODES",
+    "ACTION_SPACES",
     "EnvArtifacts",
     "MissingArtifactError",
     "resolve_action_mode",
+    "resolve_action_space",
     "make_env",
     "env_transforms",
     "make_backend",
@@ -60,6 +62,8 @@ __all__ = [
 
 #: ``absolute``: no action transform, the policy writes ``supply_temp_setpoint`` (baselines).
 ACTION_MODES = ("incremental", "residual", "absolute")
+#: ``discrete``: a one-hot over ``env.action_offsets`` (DQN); ``continuous``: the offset in K (DDPG, TD3).
+ACTION_SPACES = ("discrete", "continuous")
 
 _BACKEND_CACHE: dict[str, Any] = {}
 
@@ -248,6 +252,16 @@ def resolve_action_mode(cfg: Any) -> str:
     return mode
 
 
+def resolve_action_space(cfg: Any) -> str:
+    """The composed agent's ``agent.action_space`` (``discrete`` | ``continuous``), else ``discrete``
+    (without an agent there is no action transform to shape)."""
+    agent = cfg.get("agent", None) if hasattr(cfg, "get") else None
+    space = str(agent["action_space"]) if agent is not None and "action_space" in agent else "discrete"
+    if space not in ACTION_SPACES:
+        raise ValueError(f"agent.action_space must be one of {ACTION_SPACES}, got {space!r}")
+    return space
+
+
 def _season_list(seasons_cfg: Mapping[str, Any], cities: str | Sequence[str] | None, seeds: Sequence[int] | None):
     names = resolve_cities(cities if cities is not None else seasons_cfg["cities"])
     if seeds is not None:
@@ -297,6 +311,7 @@ def make_env(
     *,
     backend: str | None = None,
     action_mode: str | None = None,
+    action_space: str | None = None,
     batch_size: int | None = None,
     cities: str | Sequence[str] | None = None,
     seeds: Sequence[int] | None = None,
@@ -316,6 +331,8 @@ def make_env(
         action_mode: ``incremental`` (Agent 1) | ``residual`` (Agent 2) | ``absolute``
             (no action transform; baselines write ``supply_temp_setpoint``). Default: the
             composed agent's ``agent.action_mode``, ``absolute`` without an agent.
+        action_space: ``discrete`` (one-hot over ``env.action_offsets``) | ``continuous`` (the
+            offset in K within the grid's range); default the composed agent's ``agent.action_space``.
         batch_size: B (default ``env.batch_size``).
         cities, seeds: the weather pool, default ``env.seasons`` (with its ``randomize``
             ranges, the training pool's domain randomisation; ``cities`` may be
@@ -362,7 +379,12 @@ def make_env(
         season_ids=season_ids(names, season_seeds),
     )
     chain = env_transforms(
-        cfg, action_mode=action_mode, baseline_curve=baseline_curve, history=history, with_forecast=with_forecast
+        cfg,
+        action_mode=action_mode,
+        action_space=action_space or resolve_action_space(cfg),
+        baseline_curve=baseline_curve,
+        history=history,
+        with_forecast=with_forecast,
     )
     return TransformedEnv(base, chain)
 
@@ -437,12 +459,14 @@ def env_transforms(
     baseline_curve: tuple[float, float] | torch.Tensor,
     history: bool = True,
     with_forecast: bool | None = None,
+    action_space: str = "discrete",
 ) -> Compose:
     """The transform chain of :func:`make_env` on any base env with the raw observation keys.
 
     ``TargetReward`` (``cfg.reward``), then with ``history`` ``HourEncoding``, ``FixedScaling``
     and ``History`` (``env.history``, ``env.scaling``), then ``OffsetAction`` unless
-    ``action_mode="absolute"``. ``with_forecast`` (default ``agent.observe_forecast``): every History
+    ``action_mode="absolute"`` (``action_space``: one-hot or continuous offsets). ``with_forecast``
+    (default ``agent.observe_forecast``): every History
     frame also holds the forecast's summary (:class:`ForecastSummary`; needs a composed forecast).
     The supervisory controller (:mod:`torchdh.deploy`) puts the same chain over its measured site,
     so a policy sees the observation it was trained on.
@@ -486,5 +510,11 @@ def env_transforms(
                 raise ValueError("a residual agent needs one baseline curve for all rows")
             curve = curve[0]
         curve = tuple(float(v) for v in torch.as_tensor(curve).reshape(2))
-        transforms.append(OffsetAction(action_mode, action_offsets(env_cfg), low, high, curve=curve))
+        if action_space not in ACTION_SPACES:
+            raise ValueError(f"action_space must be one of {ACTION_SPACES}, got {action_space!r}")
+        transforms.append(
+            OffsetAction(
+                action_mode, action_offsets(env_cfg), low, high, curve=curve, continuous=action_space == "continuous"
+            )
+        )
     return Compose(*transforms)

@@ -10,7 +10,8 @@ composes them from the config (``conf/env``, ``conf/reward``). Order in the Comp
    :class:`PriceSignal` (``env.price_hours`` > 0) - ``price`` of this and the next hours.
 3. :class:`FixedScaling` - ``<key>_scaled = (x - loc) / scale`` (fixed physical scaling).
 4. :class:`History` - ``observation`` = the present and the past ``hours`` frames, flattened.
-5. :class:`OffsetAction` - the agent's discrete action (one-hot) -> ``supply_temp_setpoint``.
+5. :class:`OffsetAction` - the agent's action (one-hot over the grid, or a continuous offset)
+   -> ``supply_temp_setpoint``.
 """
 
 from __future__ import annotations
@@ -294,15 +295,19 @@ class History(Transform):
 
 
 class OffsetAction(Transform):
-    """The agent's discrete action: an offset ``a`` from a grid (paper: 0, +-0.5, ..., +-3 K).
+    """The agent's action: an offset ``a`` (K) from the supply temperature's base.
 
     - ``mode="incremental"`` (Agent 1): ``Ts_t = Ts_{t-1} + a`` (``supply_temp`` observation);
     - ``mode="residual"`` (Agent 2): ``Ts_t = Tb(To_t) + a``, ``Tb = alpha + beta * To``
       the baseline water curve (``outdoor_temp`` observation).
 
-    ``Ts`` is clipped to ``[low, high]`` and written to ``supply_temp_setpoint`` for the
-    base env. The agent writes ``action`` as a one-hot vector (int64, what TorchRL's
-    ``QValueActor``/``DQNLoss`` use by default); the stored rollout keeps it unchanged.
+    ``continuous=False`` (the DQN agents): ``a`` is one of ``offsets`` (paper: 0, +-0.5, ...,
+    +-3 K) and the agent writes ``action`` as a one-hot vector (int64, what TorchRL's
+    ``QValueActor``/``DQNLoss`` use by default). ``continuous=True`` (DDPG, TD3): ``action`` is
+    ``a`` itself, [*B, 1] float K, its spec ``Bounded`` to the grid's range
+    ``[min(offsets), max(offsets)]`` (the same actions' hull; a value outside it is clipped).
+    ``Ts`` is clipped to ``[low, high]`` and written to ``supply_temp_setpoint`` for the base
+    env; the stored rollout keeps ``action`` unchanged.
     """
 
     MODES = ("incremental", "residual")
@@ -315,6 +320,7 @@ class OffsetAction(Transform):
         high: float,
         curve: tuple[float, float] | None = None,
         action_key: str = "action",
+        continuous: bool = False,
     ):
         if mode not in self.MODES:
             raise ValueError(f"action mode must be one of {self.MODES}, got {mode!r}")
@@ -324,17 +330,22 @@ class OffsetAction(Transform):
             raise ValueError(f"need at least two action offsets, got {list(offsets)}")
         super().__init__(in_keys_inv=[SETPOINT_KEY], out_keys_inv=[action_key])
         self.mode = mode
+        self.continuous = bool(continuous)
         self.low, self.high = float(low), float(high)
         self.register_buffer("offsets", torch.as_tensor(list(offsets), dtype=torch.float32))
+        self.offset_min, self.offset_max = float(min(offsets)), float(max(offsets))
         alpha, beta = curve if curve is not None else (float("nan"), float("nan"))
         self.alpha, self.beta = float(alpha), float(beta)
 
     @property
     def n_actions(self) -> int:
-        return int(self.offsets.numel())
+        """Size of the action: the grid's length (one-hot), 1 for a continuous offset."""
+        return 1 if self.continuous else int(self.offsets.numel())
 
     def offset(self, action: torch.Tensor) -> torch.Tensor:
-        """Offsets [*B, 1] K of a one-hot action [*B, n]."""
+        """Offsets [*B, 1] K of an action (one-hot [*B, n], or continuous [*B, 1] K)."""
+        if self.continuous:
+            return action.to(self.offsets.dtype).clamp(self.offset_min, self.offset_max)
         return self.offsets[action.argmax(-1)].unsqueeze(-1)
 
     def setpoint(self, tensordict: TensorDictBase, action: torch.Tensor) -> torch.Tensor:
@@ -358,12 +369,12 @@ class OffsetAction(Transform):
         action_spec = input_spec["full_action_spec"]
         ref = action_spec[self.in_keys_inv[0]]
         del action_spec[self.in_keys_inv[0]]
-        action_spec[self.out_keys_inv[0]] = OneHot(
-            self.n_actions,
-            shape=(*ref.shape[:-1], self.n_actions),
-            dtype=torch.int64,
-            device=ref.device,
-        )
+        shape = (*ref.shape[:-1], self.n_actions)
+        if self.continuous:
+            spec = Bounded(self.offset_min, self.offset_max, shape=shape, dtype=torch.float32, device=ref.device)
+        else:
+            spec = OneHot(self.n_actions, shape=shape, dtype=torch.int64, device=ref.device)
+        action_spec[self.out_keys_inv[0]] = spec
         input_spec["full_action_spec"] = action_spec
         return input_spec
 

@@ -46,8 +46,11 @@ METRIC_COLUMNS = {
 BACKEND_ORDER = ("physics", "surrogate")
 
 
-def agent_label(action_mode: str) -> str:
-    """The paper's label of the agent of ``action_mode`` (e.g. "Agent 2 (residual)")."""
+def agent_label(action_mode: str, algorithm: str = "dqn") -> str:
+    """The paper's label of the DQN agent of ``action_mode`` (e.g. "Agent 2 (residual)"); a
+    continuous agent's is its algorithm's ("TD3 (residual)")."""
+    if algorithm != "dqn":
+        return f"{algorithm.upper()} ({action_mode})"
     return AGENT_LABELS.get(action_mode, f"Agent ({action_mode})")
 
 

@@ -1,0 +1,356 @@
+"""Continuous-action agents from TorchRL's objectives: DDPG (the paper's suggestion) and TD3.
+
+The action is the supply temperature's offset ``a`` in K, ``[*B, 1]`` within the action
+grid's range (``env.action_offsets``: [-3, 3] K), applied like the DQN agents' offsets by
+the env's ``OffsetAction(continuous=True)``: residual ``Ts = Tb(To) + a`` or incremental
+``Ts = Ts_prev + a``. The pieces, each TorchRL's own:
+
+- actor: ``torchrl.modules.MLP`` (``observation`` -> 1, ``agent.network``) then ``TanhModule``
+  onto the action spec's bounds (a deterministic policy);
+- critic: ``ValueOperator`` over an MLP of ``(observation, action)`` -> ``state_action_value``;
+- loss: ``DDPGLoss`` (one critic) or ``TD3Loss`` (two critics, the smaller target, target
+  policy smoothing ``policy_noise`` / ``noise_clip`` in K, the actor updated every
+  ``policy_delay`` critic updates), a TD(0) value estimator with ``gamma``;
+- targets: ``SoftUpdate`` (Polyak, ``tau``) after every actor update (the lean path: its
+  ``lerp_`` as one ``torch._foreach_lerp_`` over the same tensors, 0.69 ms -> ~0.02 ms);
+- exploration: :class:`SeededGaussianNoise` (``AdditiveGaussianModule`` drawing from its own
+  seeded generator), sigma in K annealed ``sigma_init -> sigma_end`` over ``fraction`` of
+  the training frames, the noisy action projected back into the bounds;
+- optimisers: Adam for the actor (``actor_lr``) and for the critic(s) (``critic_lr``).
+
+Two implementations of the update, selected by ``agent.loss_impl`` (as for the DQN):
+
+- ``torchrl``: the loss's own ``value_loss`` / ``actor_loss`` (DDPG: ``loss_value`` /
+  ``loss_actor``) on a TensorDict sample;
+- ``lean`` (default): the same losses written on the sample's tensors with the very
+  parameters the TorchRL loss owns (online and target, the two critics stacked as one
+  batched matmul), the same smoothing-noise draw; a test checks both give the same losses
+  and gradients. Measured (``benchmarks/bench_update.py --actor-critic``, one core, batch 64,
+  2 x 64 networks): TorchRL's path costs ~11 ms per TD3 update here, almost all of it
+  TensorDict and functional-call bookkeeping around a few kFLOP of matmuls; 564,900 updates
+  (one paper-length training) would be 1.7 h of updates alone.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.data import Bounded
+from torchrl.modules import MLP, AdditiveGaussianModule, TanhModule, ValueOperator
+from torchrl.objectives import DDPGLoss, SoftUpdate, TD3Loss, ValueEstimators
+from torchrl.objectives.utils import distance_loss
+
+from torchdh import fastpaths
+from torchdh.agents.dqn import _ACTIVATION_FN, ACTIVATIONS, LOSS_IMPLS, stream_seed
+
+__all__ = ["ActorCriticAgent", "SeededGaussianNoise", "make_actor", "CONTINUOUS_ALGORITHMS"]
+
+#: agent.algorithm values this module trains (conf/agent/ddpg.yaml, td3.yaml)
+CONTINUOUS_ALGORITHMS = ("ddpg", "td3")
+
+
+def _mlp(in_features: int, out_features: int, num_cells: Sequence[int], activation: str) -> MLP:
+    if activation not in ACTIVATIONS:
+        raise ValueError(f"agent.network.activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
+    return MLP(
+        in_features=int(in_features),
+        out_features=int(out_features),
+        num_cells=[int(c) for c in num_cells],
+        activation_class=ACTIVATIONS[activation],
+    )
+
+
+def make_actor(
+    obs_dim: int, spec: Bounded, num_cells: Sequence[int] = (64, 64), activation: str = "relu"
+) -> TensorDictSequential:
+    """The deterministic actor ``observation`` -> ``action`` in ``[spec.low, spec.high]`` (K)."""
+    mlp = _mlp(obs_dim, spec.shape[-1], num_cells, activation)
+    return TensorDictSequential(
+        TensorDictModule(mlp, in_keys=["observation"], out_keys=["action_param"]),
+        TanhModule(in_keys=["action_param"], out_keys=["action"], spec=spec),
+    )
+
+
+class SeededGaussianNoise(AdditiveGaussianModule):
+    """``AdditiveGaussianModule`` whose noise comes from a seeded generator (CPU, checkpointed).
+
+    ``action += sigma * N(0, 1)``, projected onto the spec's bounds; sigma (K) anneals linearly
+    from ``sigma_init`` to ``sigma_end`` over ``annealing_num_steps`` frames (``step(frames)``,
+    in closed form rather than the base class's loop over frames).
+    """
+
+    def __init__(self, spec: Bounded, *, seed: int, **kwargs: Any):
+        super().__init__(spec, **kwargs)
+        self.generator = torch.Generator().manual_seed(stream_seed(seed, "exploration"))
+
+    def step(self, frames: int = 1) -> None:
+        decay = (self.sigma_init - self.sigma_end) / self.annealing_num_steps
+        self.sigma.copy_(torch.maximum(self.sigma_end, self.sigma - decay * int(frames)))
+
+    def _add_noise(self, action: torch.Tensor) -> torch.Tensor:
+        noise = torch.randn(action.shape, generator=self.generator).to(device=action.device, dtype=action.dtype)
+        return self.spec[self.action_key].project(action + self.mean + self.std * self.sigma * noise)
+
+    def generator_states(self) -> list[torch.Tensor]:
+        return [self.generator.get_state()]
+
+    def set_generator_states(self, states: Sequence[torch.Tensor]) -> None:
+        if len(states) != 1:
+            raise ValueError(f"{len(states)} exploration RNG states for one stream")
+        self.generator.set_state(states[0])
+
+
+@dataclass
+class ActorCriticAgent:
+    """The trainable pieces; ``policy`` explores (for the collector), ``actor`` is deterministic."""
+
+    actor: TensorDictSequential
+    exploration: SeededGaussianNoise
+    policy: TensorDictSequential
+    loss: DDPGLoss | TD3Loss
+    target_updater: SoftUpdate
+    actor_optimizer: torch.optim.Optimizer
+    critic_optimizer: torch.optim.Optimizer
+    algorithm: str
+    grad_clip: float | None
+    gamma: float
+    policy_delay: int = 1
+    policy_noise: float = 0.0
+    noise_clip: float = 0.0
+    loss_impl: str = "lean"
+    activation: str = "relu"
+    updates: int = 0
+
+    @classmethod
+    def build(
+        cls,
+        agent_cfg: Mapping[str, Any],
+        obs_dim: int,
+        action_spec: Bounded,
+        total_frames: int,
+        seed: int = 0,
+        device: torch.device | str = "cpu",
+    ) -> ActorCriticAgent:
+        """From ``cfg.agent`` (conf/agent/ddpg.yaml, td3.yaml); ``action_spec`` the unbatched
+        ``Bounded`` action (K), ``total_frames`` sets the noise schedule, ``seed`` its stream.
+        The networks are initialised from the global (CPU) RNG, then moved to ``device``."""
+        algorithm = str(agent_cfg["algorithm"])
+        if algorithm not in CONTINUOUS_ALGORITHMS:
+            raise ValueError(f"agent.algorithm must be one of {CONTINUOUS_ALGORITHMS}, got {algorithm!r}")
+        net = agent_cfg["network"]
+        cells, activation = tuple(net["num_cells"]), str(net["activation"])
+        action_dim = int(action_spec.shape[-1])
+        actor = make_actor(obs_dim, action_spec, cells, activation).to(device)
+        critic = ValueOperator(_mlp(obs_dim + action_dim, 1, cells, activation), in_keys=["observation", "action"]).to(
+            device
+        )
+        gamma = float(agent_cfg["gamma"])
+        if not 0.0 < gamma < 1.0:
+            raise ValueError(f"agent.gamma must be in (0, 1), got {gamma}")
+        if algorithm == "ddpg":
+            loss = DDPGLoss(
+                actor, critic, loss_function=str(agent_cfg["loss_function"]), delay_actor=True, delay_value=True
+            )
+            critic_params = loss.value_network_params
+        else:
+            loss = TD3Loss(
+                actor,
+                critic,
+                action_spec=action_spec,
+                num_qvalue_nets=2,
+                policy_noise=float(agent_cfg["policy_noise"]),
+                noise_clip=float(agent_cfg["noise_clip"]),
+                loss_function=str(agent_cfg["loss_function"]),
+                delay_actor=True,
+                delay_qvalue=True,
+            )
+            critic_params = loss.qvalue_network_params
+        loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
+        tau = float(agent_cfg["tau"])
+        if not 0.0 < tau <= 1.0:
+            raise ValueError(f"agent.tau must be in (0, 1], got {tau}")
+        target_updater = SoftUpdate(loss, tau=tau)
+        expl = agent_cfg["exploration"]
+        exploration = SeededGaussianNoise(
+            action_spec,
+            seed=seed,
+            sigma_init=float(expl["sigma_init"]),
+            sigma_end=float(expl["sigma_end"]),
+            annealing_num_steps=max(1, int(round(float(expl["fraction"]) * total_frames))),
+            device=device,
+        )
+        delay = int(agent_cfg.get("policy_delay", 1))
+        if delay < 1:
+            raise ValueError(f"agent.policy_delay must be >= 1 critic update, got {delay}")
+        clip = agent_cfg.get("grad_clip")
+        impl = str(agent_cfg["loss_impl"])
+        if impl not in LOSS_IMPLS:
+            raise ValueError(f"agent.loss_impl must be one of {LOSS_IMPLS}, got {impl!r}")
+        agent = cls(
+            actor=actor,
+            exploration=exploration,
+            policy=TensorDictSequential(actor, exploration),
+            loss=loss,
+            target_updater=target_updater,
+            # fused: one kernel for all parameters (the default on CPU is a per-tensor loop)
+            actor_optimizer=torch.optim.Adam(
+                list(loss.actor_network_params.values(True, True)), lr=float(agent_cfg["actor_lr"]), fused=True
+            ),
+            critic_optimizer=torch.optim.Adam(
+                list(critic_params.values(True, True)), lr=float(agent_cfg["critic_lr"]), fused=True
+            ),
+            algorithm=algorithm,
+            grad_clip=None if clip in (None, 0) else float(clip),
+            gamma=gamma,
+            policy_delay=delay,
+            policy_noise=float(agent_cfg.get("policy_noise", 0.0)),
+            noise_clip=float(agent_cfg.get("noise_clip", 0.0)),
+            loss_impl=impl,
+            activation=activation,
+        )
+        agent._bind_parameters()
+        return agent
+
+    def _bind_parameters(self) -> None:
+        """The TorchRL loss's online and target tensors, in layer order, for the lean path."""
+        loss = self.loss
+        actor_names = [n for n, _ in self.actor.named_parameters()]
+        critic = loss.value_network if self.algorithm == "ddpg" else loss.qvalue_network
+        critic_names = [n for n, _ in critic.named_parameters()]
+        if self.algorithm == "ddpg":
+            critic_online, critic_target = loss.value_network_params, loss.target_value_network_params
+        else:
+            critic_online, critic_target = loss.qvalue_network_params, loss.target_qvalue_network_params
+        flat = [t.flatten_keys(".") for t in (loss.actor_network_params, loss.target_actor_network_params)]
+        self._actor, self._actor_target = ([td[n] for n in actor_names] for td in flat)
+        flat = [t.flatten_keys(".") for t in (critic_online, critic_target)]
+        self._critic, self._critic_target = ([td[n] for n in critic_names] for td in flat)
+        bounds = self.exploration.spec["action"].space
+        self._low, self._high = bounds.low, bounds.high
+        self._act = _ACTIVATION_FN[self.activation]
+
+    @property
+    def epsilon(self) -> float:
+        """The exploration level: the noise's sigma (K); the training log's ``epsilon`` column."""
+        return float(self.exploration.sigma)
+
+    def _mlp(self, x: torch.Tensor, params: list[torch.Tensor]) -> torch.Tensor:
+        """The MLP on ``x`` with ``params`` ([W, b] per layer); stacked critics' params [C, ...]
+        take ``x`` [C, n, in] as one batched matmul per layer."""
+        last = len(params) - 2
+        for i in range(0, len(params), 2):
+            weight, bias = params[i], params[i + 1]
+            if weight.dim() == 2:
+                x = F.linear(x, weight, bias)
+            else:
+                x = torch.baddbmm(bias.unsqueeze(-2), x, weight.transpose(-1, -2))
+            if i < last:
+                x = self._act(x)
+        return x
+
+    def _policy(self, observation: torch.Tensor, params: list[torch.Tensor]) -> torch.Tensor:
+        """The actor's action (TanhModule's map onto [low, high])."""
+        squashed = self._mlp(observation, params).tanh()
+        return self._low + (self._high - self._low) * (squashed + 1) / 2
+
+    def _q(self, observation: torch.Tensor, action: torch.Tensor, params: list[torch.Tensor]) -> torch.Tensor:
+        """Q(s, a) [n, 1] (DDPG), or [C, n, 1] of the C stacked critics (TD3)."""
+        x = torch.cat([observation, action], -1)
+        if params[0].dim() == 3:
+            x = x.expand(params[0].shape[0], *x.shape)
+        return self._mlp(x, params)
+
+    def lean_value_loss(self, observation, action, reward, next_observation, terminated) -> torch.Tensor:
+        """The TorchRL loss's critic loss on plain tensors: TD(0) target from the target actor
+        (TD3: plus the clipped smoothing noise, drawn first as TD3Loss does) and the target
+        critic(s) (TD3: the smaller), each critic's distance to it (TD3: summed over the two)."""
+        noise = None
+        if self.algorithm == "td3":
+            noise = (torch.randn_like(action) * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)
+        with torch.no_grad():
+            next_action = self._policy(next_observation, self._actor_target)
+            if noise is not None:
+                next_action = torch.maximum(torch.minimum(next_action + noise, self._high), self._low)
+            next_q = self._q(next_observation, next_action, self._critic_target)
+            if next_q.dim() == 3:
+                next_q = next_q.min(0).values
+            target = reward + self.gamma * (~terminated).to(reward.dtype) * next_q
+        pred = self._q(observation, action, self._critic).squeeze(-1)
+        target = target.squeeze(-1)
+        distance = distance_loss(pred, target.expand_as(pred), self.loss.loss_function)
+        return (distance.sum(0) if pred.dim() == 2 else distance).mean()
+
+    def lean_actor_loss(self, observation: torch.Tensor) -> torch.Tensor:
+        """``-Q(s, actor(s))`` averaged (TD3: the first critic), critic parameters detached."""
+        critic = [p.detach() for p in self._critic]
+        q = self._q(observation, self._policy(observation, self._actor), critic)
+        return -(q[0] if q.dim() == 3 else q).mean()
+
+    def _value_loss(self, batch: TensorDictBase | tuple[torch.Tensor, ...]) -> torch.Tensor:
+        if isinstance(batch, tuple):
+            return self.lean_value_loss(*batch)
+        fn = self.loss.loss_value if self.algorithm == "ddpg" else self.loss.value_loss
+        return fn(batch)[0]
+
+    def _actor_loss(self, batch: TensorDictBase | tuple[torch.Tensor, ...]) -> torch.Tensor:
+        if isinstance(batch, tuple):
+            return self.lean_actor_loss(batch[0])
+        fn = self.loss.loss_actor if self.algorithm == "ddpg" else self.loss.actor_loss
+        return fn(batch)[0]
+
+    def _step(self, optimizer: torch.optim.Optimizer, params: list[torch.Tensor], loss: torch.Tensor) -> None:
+        for p in params:
+            p.grad = None
+        loss.backward()
+        if self.grad_clip is not None:
+            fastpaths.clip_grad_norm_(params, self.grad_clip)
+        fastpaths.adam_step(optimizer, params)
+
+    def update(self, batch: TensorDictBase | tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """One critic step and, every ``policy_delay`` updates, one actor step and the soft
+        target update; returns the critic's loss. ``batch``: the replay's TensorDict sample
+        (``observation``, ``action`` [n, 1] K, ``next``: ``observation``, ``reward``, ``done``,
+        ``terminated``), or (lean path) the tuple ``(observation, action, reward,
+        next_observation, terminated)``; a TensorDict takes the lean path too unless
+        ``loss_impl=torchrl``."""
+        if not isinstance(batch, tuple) and self.loss_impl == "lean":
+            nxt = batch["next"]
+            batch = (batch["observation"], batch["action"], nxt["reward"], nxt["observation"], nxt["terminated"])
+        self.updates += 1
+        value_loss = self._value_loss(batch)
+        self._step(self.critic_optimizer, self._critic, value_loss)
+        if self.updates % self.policy_delay == 0:  # the actor on the critic just updated (TorchRL's TD3 example)
+            self._step(self.actor_optimizer, self._actor, self._actor_loss(batch))
+            if self.loss_impl == "lean":  # SoftUpdate's p_target.lerp_(p_source, 1 - eps), all tensors at once
+                with torch.no_grad():
+                    weight = 1 - self.target_updater.eps
+                    torch._foreach_lerp_(self._actor_target + self._critic_target, self._actor + self._critic, weight)
+            else:
+                self.target_updater.step()
+        return value_loss.detach()
+
+    # ------------------------------------------------------------------ checkpoint
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "loss": self.loss.state_dict(),  # actor, critic(s) and their targets
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "exploration": self.exploration.state_dict(),
+            "exploration_rng": self.exploration.generator_states(),
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.loss.load_state_dict(state["loss"])
+        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.exploration.load_state_dict(state["exploration"])
+        self.exploration.set_generator_states(state["exploration_rng"])
+        self.updates = int(state["updates"])
+        self._bind_parameters()
