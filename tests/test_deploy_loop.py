@@ -336,3 +336,23 @@ def test_a_custom_loader_needs_its_action_mode_and_then_runs_as_the_agent(setup,
     cfg = compose_config([*LOOP, *NO_FLOOR, *loader, "control.policy.action_mode=incremental"], config_name="control")
     result = run_scenario(cfg, artifacts, choice, tmp_path / "store.sqlite", periods=40)
     assert [d.setpoint for d in result.decisions] == [d.setpoint for d in clean.decisions[:40]]
+
+
+def test_a_continuous_agent_runs_in_the_loop(setup, clean, tmp_path):
+    """A TD3 actor (agent.pt of format torchdh-actor-1) drives the site env with continuous offsets."""
+    from torchrl.data import Bounded
+
+    from torchdh.agents import ActorCriticAgent
+
+    cfg, artifacts, _ = setup
+    td3 = compose_config([*LOOP, *NO_FLOOR, "agent=td3"], config_name="control")
+    torch.manual_seed(0)
+    agent = ActorCriticAgent.build(td3.agent, 375, Bounded(-3.0, 3.0, shape=(1,)), 1000)
+    path = save_agent(agent, tmp_path / "agent.pt", td3.agent, 375, 1)
+    choice = PolicyChoice("agent", path, "test td3")
+    env, policy = make_site_env(cfg, artifacts, choice, clean.plant.rooms)
+    assert isinstance(env.full_action_spec["action"], Bounded)
+    result = run_scenario(cfg, artifacts, choice, tmp_path / "store.sqlite", periods=30)
+    setpoints = [d.setpoint for d in result.decisions]
+    assert len(setpoints) == 30 and all(20.0 <= s <= 50.0 for s in setpoints)
+    assert setpoints != [d.setpoint for d in clean.decisions[:30]]  # not the DQN agent's decisions
