@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 from tiny import TINY_SURROGATE
@@ -254,16 +255,20 @@ def test_fixed_scaling_scales_values_and_bounds(cfg):
     torch.testing.assert_close(td["supply_temp_scaled"], (td["supply_temp"] - s.loc) / s.scale)
 
 
-def test_gymnasium_adapter_passes_env_checker():
+@pytest.mark.parametrize("agent", ["residual", "td3"])
+def test_gymnasium_adapter_passes_env_checker(agent):
     import gymnasium
     from gymnasium.utils.env_checker import check_env
 
     from torchdh.envs import GYM_ID
 
-    overrides = [*SHORT, "env.backend=physics", "agent=residual"]
+    overrides = [*SHORT, "env.backend=physics", f"agent={agent}"]
     env = gymnasium.make(GYM_ID, overrides=overrides)
     check_env(env.unwrapped, skip_render_check=True)
-    assert env.action_space == gymnasium.spaces.Discrete(13)
+    if agent == "td3":  # the continuous offset, K
+        assert env.action_space == gymnasium.spaces.Box(-3.0, 3.0, shape=(1,), dtype=np.float32)
+    else:
+        assert env.action_space == gymnasium.spaces.Discrete(13)
     obs, info = env.reset(seed=0)
     assert obs.shape == env.observation_space.shape == (25 * 15,) and obs.dtype.name == "float32"
     steps, truncated, total = 0, False, 0.0

@@ -8,7 +8,8 @@ One episode = one heating season (warm-up inside ``reset``, then ``env.control_h
 steps, the last one ``truncated``). Observation: the flattened 24-hour history
 ``observation`` of the TorchRL environment (float32, ``(25 * F,)``); action:
 ``Discrete(len(env.action_offsets))`` = 13, the index into ``env.action_offsets``
-(incremental or residual per ``agent.action_mode``). ``info`` carries the raw
+(incremental or residual per ``agent.action_mode``); with a continuous agent
+(``agent=ddpg|td3``) ``Box(min, max, (1,))`` of the grid's range, the offset in K. ``info`` carries the raw
 ``supply_temp``, ``indoor_temp``, ``outdoor_temp`` and ``return_temp`` of the new hour.
 
 The TorchRL environment underneath has batch size 1; the config is composed from
@@ -33,13 +34,14 @@ from gymnasium import spaces
 
 from torchdh.artifacts import prepare
 from torchdh.config import compose_config
-from torchdh.envs import EnvArtifacts, action_offsets, make_env, resolve_action_mode
+from torchdh.envs import EnvArtifacts, action_offsets, make_env, resolve_action_mode, resolve_action_space
 
 __all__ = ["DistrictHeatingGymEnv"]
 
 
 class DistrictHeatingGymEnv(gymnasium.Env):
-    """Gymnasium view of :class:`~torchdh.envs.DistrictHeatingEnv` (B = 1, discrete actions).
+    """Gymnasium view of :class:`~torchdh.envs.DistrictHeatingEnv` (B = 1; discrete actions, or the
+    continuous offset of ``agent=ddpg|td3``).
 
     Args:
         overrides: Hydra overrides of ``conf/train.yaml`` (e.g. ``["env.backend=physics", "agent=residual"]``).
@@ -65,9 +67,14 @@ class DistrictHeatingGymEnv(gymnasium.Env):
         if artifacts is None:
             artifacts = prepare(self.cfg, backends=[str(self.cfg.env.backend)]).env
         self.env = make_env(self.cfg, artifacts, batch_size=1)
-        self.n_actions = len(action_offsets(self.cfg.env))
+        offsets = action_offsets(self.cfg.env)
+        self.continuous = resolve_action_space(self.cfg) == "continuous"
+        self.n_actions = 1 if self.continuous else len(offsets)
         obs_dim = int(self.env.observation_spec["observation"].shape[-1])
-        self.action_space = spaces.Discrete(self.n_actions)
+        if self.continuous:
+            self.action_space = spaces.Box(min(offsets), max(offsets), shape=(1,), dtype=np.float32)
+        else:
+            self.action_space = spaces.Discrete(self.n_actions)
         # scaled features are O(1); the bound only keeps checkers happy (|x| = 100 is e.g. Tin = 218 C)
         self.observation_space = spaces.Box(-100.0, 100.0, shape=(obs_dim,), dtype=np.float32)
         self._eye = torch.eye(self.n_actions, dtype=torch.int64)
@@ -94,13 +101,19 @@ class DistrictHeatingGymEnv(gymnasium.Env):
         self._td = self.env.reset()
         return self._obs(self._td), self._info(self._td)
 
-    def step(self, action: int):
+    def step(self, action: int | np.ndarray):
         if self._td is None:
             raise RuntimeError("call reset() before step()")
-        index = int(action)
-        if not 0 <= index < self.n_actions:
-            raise ValueError(f"action must be in 0..{self.n_actions - 1}, got {action}")
-        self._td.set("action", self._eye[index].unsqueeze(0))
+        if self.continuous:
+            offset = np.asarray(action, dtype=np.float32).reshape(-1)
+            if offset.shape != (1,) or not np.isfinite(offset).all():
+                raise ValueError(f"action must be one finite offset in K, got {action!r}")
+            self._td.set("action", torch.from_numpy(offset).reshape(1, 1))
+        else:
+            index = int(action)
+            if not 0 <= index < self.n_actions:
+                raise ValueError(f"action must be in 0..{self.n_actions - 1}, got {action}")
+            self._td.set("action", self._eye[index].unsqueeze(0))
         if self.fast:
             td_in = self.env.transform.inv(self._td)
             nxt = self.env.base_env._step(td_in)
