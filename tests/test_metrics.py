@@ -88,3 +88,12 @@ def test_signed_errors_and_hours_on_the_bounds():
     assert metrics.median_error(rollout).item() == errors.median().item()  # the lower median, as torch
     assert metrics.hours_at_bound(rollout, 20.0).item() == 1 and metrics.hours_at_bound(rollout, 50.0).item() == 1
     assert metrics.hours_at_bound(rollout, 35.5).item() == 0
+
+
+def test_supply_change_is_the_mean_absolute_hourly_step_over_the_heated_hours():
+    applied = torch.tensor([[[36.0], [33.0], [34.0], [40.0]]])  # [B=1, T=4, 1]: the hour's supply
+    before = torch.tensor([[[35.0], [36.0], [33.0], [34.0]]])  # the previous hour's (the observation)
+    rollout = TensorDict({"supply_temp": before, "next": TensorDict({"supply_temp": applied}, [1, 4])}, [1, 4])
+    assert metrics.supply_change(rollout).item() == pytest.approx((1 + 3 + 1 + 6) / 4)
+    rollout["next", "heated"] = torch.tensor([[[True], [True], [True], [False]]])  # heating ended before hour 4
+    assert metrics.supply_change(rollout).item() == pytest.approx((1 + 3 + 1) / 3)

@@ -12,7 +12,9 @@ from torchdh.reports import figures as report
 from torchdh.reports.summary import summarize_runs, summary_markdown
 from torchdh.reports.tables import agent_label, results_table
 
-METRICS = ("mae", "std", "energy_gain_pct", "co2_saved_g_m2", "energy_kwh", "discomfort_kh", "mean_error")
+METRICS = (
+    "mae", "std", "energy_gain_pct", "co2_saved_g_m2", "energy_kwh", "discomfort_kh", "mean_error", "supply_change",
+)  # fmt: skip
 
 
 def _results(seeds: list[int]) -> dict:

@@ -9,7 +9,8 @@ energy gain is relative to the water curve, season by season, on the same backen
 the order of ``policies``.
 
 Results schema: ``{"policies": {NAME: {BACKEND: {mae, std, energy_kwh, energy_gain_pct,
-co2_saved_g_m2, discomfort_kh, mean_error, median_error, floor_hours, ceiling_hours}}},
+co2_saved_g_m2, discomfort_kh, mean_error, median_error, floor_hours, ceiling_hours,
+supply_change (mean |dTs| K/h)}}},
 "per_season": {same, lists}, "baselines": {NAME: fit record}, "evaluation": {the evaluation config,
 "seeds": [...]}, "reward", "plant", "tariff", "headline_metric"}``; with a plant and a tariff each row also
 holds ``final_energy_kwh``, ``cost``, ``co2_kg``, ``loss_kwh``, and with ``evaluation.frontier``
@@ -227,6 +228,7 @@ def _season_metrics(
         "median_error": metrics.median_error(rollout),
         "floor_hours": metrics.hours_at_bound(rollout, low),
         "ceiling_hours": metrics.hours_at_bound(rollout, high),
+        "supply_change": metrics.supply_change(rollout),
         **_bills(cfg, rollout, mass_flow),
     }
 

@@ -148,6 +148,17 @@ def median_error(rollout: TensorDictBase) -> torch.Tensor:
     return err.flatten(-2).nanmedian(dim=-1).values
 
 
+def supply_change(rollout: TensorDictBase) -> torch.Tensor:
+    """Mean absolute hourly change of the applied supply temperature, K/h, shape [*B] (over the
+    heated hours): how hard a policy works the substation (a bang-bang policy scores high at
+    any comfort; the ramp limit, ``substation.max_ramp``, bounds it in deployment)."""
+    change = (rollout["next"]["supply_temp"] - rollout["supply_temp"]).double().abs().squeeze(-1)
+    heated = heated_hours(rollout)
+    if heated is None:
+        return change.mean(-1)
+    return (change * heated).sum(-1) / heated.sum(-1).clamp(min=1)
+
+
 def hours_at_bound(rollout: TensorDictBase, bound: float, tol: float = 1e-3) -> torch.Tensor:
     """Hours whose applied supply temperature sits on ``bound`` (C, within ``tol`` K), shape [*B].
 

@@ -41,6 +41,7 @@ METRIC_COLUMNS = {
     "co2_saved_g_m2": ("CO2 saved (g/m2)", 0),
     "energy_kwh": ("Energy (kWh)", 0),
     "discomfort_kh": ("Discomfort (K h/zone)", 1),
+    "supply_change": ("mean abs dTs (K/h)", 2),
 }
 #: Backends in table order (the detailed building first); others follow.
 BACKEND_ORDER = ("physics", "surrogate")
@@ -83,7 +84,9 @@ def results_table(results: Mapping[str, Any], labels: Mapping[str, str] | None =
         lines += [f"### {ev.get('city', 'test city')}, {seasons}: evaluated on the {what}", "", *table_header()]
         for name, per in results["policies"].items():
             if backend in per:
-                cells = [f"{per[backend][key]:.{digits}f}" for key, (_, digits) in METRIC_COLUMNS.items()]
+                # a results.json written before a metric existed shows nan in its column
+                row = per[backend]
+                cells = [f"{row.get(key, float('nan')):.{digits}f}" for key, (_, digits) in METRIC_COLUMNS.items()]
                 lines.append(f"| {labels.get(name, name)} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
