@@ -148,6 +148,16 @@ def test_continuous_agent_trains_resumes_and_is_evaluated(tmp_path, algorithm):
     discrete = make_env(compose_config([*TINY_SEASONS, "agent=residual"], config_name="train"), backend="physics")
     with pytest.raises(ValueError, match="continuous action space"):
         load_policy(out / "agent.pt", env=discrete)
+    # evaluate.py's loader hook reads the action space from the file
+    from torchdh.evaluation import agents_from_config
+
+    hooked = compose_config(
+        [*TINY_RUN, "+agents.td3.loader=torchdh.agents:load_policy", f"+agents.td3.checkpoint={out / 'agent.pt'}"]
+    )
+    spec = agents_from_config(hooked)["td3"]
+    assert (spec.action_mode, spec.action_space) == ("residual", "continuous")
+    continuous = make_env(cfg, artifacts, backend="physics", action_mode="residual", action_space="continuous")
+    assert spec.make_policy(continuous) is not None
     actor = load_policy(out / "agent.pt")
     action = actor(TensorDict({"observation": torch.randn(7, full.obs_dim) * 5}, [7]))["action"]
     assert action.shape == (7, 1) and float(action.abs().max()) <= 3.0
