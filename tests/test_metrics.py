@@ -97,3 +97,6 @@ def test_supply_change_is_the_mean_absolute_hourly_step_over_the_heated_hours():
     assert metrics.supply_change(rollout).item() == pytest.approx((1 + 3 + 1 + 6) / 4)
     rollout["next", "heated"] = torch.tensor([[[True], [True], [True], [False]]])  # heating ended before hour 4
     assert metrics.supply_change(rollout).item() == pytest.approx((1 + 3 + 1) / 3)
+    assert metrics.hours_over_ramp(rollout, 2.0).item() == 1  # the 3 K step; the 6 K one is after the season
+    del rollout["next", "heated"]
+    assert metrics.hours_over_ramp(rollout, 2.0).item() == 2 and metrics.hours_over_ramp(rollout, 6.0).item() == 0

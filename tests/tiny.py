@@ -39,7 +39,7 @@ TINY_RUN = [
 #: The metrics of every (policy, backend) entry of results.json.
 METRICS = {
     "mae", "std", "energy_kwh", "energy_gain_pct", "co2_saved_g_m2", "discomfort_kh",
-    "mean_error", "median_error", "floor_hours", "ceiling_hours", "supply_change",
+    "mean_error", "median_error", "floor_hours", "ceiling_hours", "supply_change", "ramp_hours",
     "final_energy_kwh", "cost", "co2_kg", "loss_kwh",  # the plant and tariff (conf/plant, conf/tariff)
     # read off the water curve's frontier (evaluation.frontier)
     "saving_equal_comfort_pct", "saving_equal_comfort_energy_pct", "saving_equal_comfort_final_energy_pct",

@@ -10,7 +10,7 @@ the order of ``policies``.
 
 Results schema: ``{"policies": {NAME: {BACKEND: {mae, std, energy_kwh, energy_gain_pct,
 co2_saved_g_m2, discomfort_kh, mean_error, median_error, floor_hours, ceiling_hours,
-supply_change (mean |dTs| K/h)}}},
+supply_change (mean |dTs| K/h), ramp_hours (|dTs| > substation.max_ramp)}}},
 "per_season": {same, lists}, "baselines": {NAME: fit record}, "evaluation": {the evaluation config,
 "seeds": [...]}, "reward", "plant", "tariff", "headline_metric"}``; with a plant and a tariff each row also
 holds ``final_energy_kwh``, ``cost``, ``co2_kg``, ``loss_kwh``, and with ``evaluation.frontier``
@@ -229,6 +229,7 @@ def _season_metrics(
         "floor_hours": metrics.hours_at_bound(rollout, low),
         "ceiling_hours": metrics.hours_at_bound(rollout, high),
         "supply_change": metrics.supply_change(rollout),
+        "ramp_hours": metrics.hours_over_ramp(rollout, float(cfg.substation.max_ramp)),
         **_bills(cfg, rollout, mass_flow),
     }
 

@@ -148,15 +148,31 @@ def median_error(rollout: TensorDictBase) -> torch.Tensor:
     return err.flatten(-2).nanmedian(dim=-1).values
 
 
+def _supply_steps(rollout: TensorDictBase) -> torch.Tensor:
+    """|Ts_t - Ts_{t-1}| [*B, T], K: the applied supply temperature against the previous hour's."""
+    return (rollout["next"]["supply_temp"] - rollout["supply_temp"]).double().abs().squeeze(-1)
+
+
 def supply_change(rollout: TensorDictBase) -> torch.Tensor:
     """Mean absolute hourly change of the applied supply temperature, K/h, shape [*B] (over the
     heated hours): how hard a policy works the substation (a bang-bang policy scores high at
     any comfort; the ramp limit, ``substation.max_ramp``, bounds it in deployment)."""
-    change = (rollout["next"]["supply_temp"] - rollout["supply_temp"]).double().abs().squeeze(-1)
+    change = _supply_steps(rollout)
     heated = heated_hours(rollout)
     if heated is None:
         return change.mean(-1)
     return (change * heated).sum(-1) / heated.sum(-1).clamp(min=1)
+
+
+def hours_over_ramp(rollout: TensorDictBase, max_ramp: float, tol: float = 1e-3) -> torch.Tensor:
+    """Hours whose supply temperature moved by more than ``max_ramp`` K from the previous hour,
+    shape [*B]: what the deployed controller's ramp guard would have cut (the env does not
+    limit an agent's step; the MPC plans within the limit)."""
+    over = _supply_steps(rollout) > max_ramp + tol
+    heated = heated_hours(rollout)
+    if heated is not None:
+        over = over & heated
+    return over.sum(-1).double() * (constants.STEP_SECONDS / 3600.0)
 
 
 def hours_at_bound(rollout: TensorDictBase, bound: float, tol: float = 1e-3) -> torch.Tensor:
