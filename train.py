@@ -29,10 +29,10 @@ from omegaconf import DictConfig, open_dict
 import torchdh.config  # noqa: F401  (registers the ${seed_tag:...} resolver of conf/train.yaml)
 from torchdh.agents import (
     AGENT_FILE,
+    agent_action_space,
+    load_agent_file,
     load_policy,
     save_agent,
-    saved_action_mode,
-    saved_action_space,
     seed_run_dirs,
     train_seeds,
 )
@@ -103,11 +103,12 @@ def _report(
         return summary
     results: dict = {}
     if evaluate:
+        saved = load_agent_file(agent_path)  # the mode and action space the file records
         spec = AgentSpec(
-            action_mode=saved_action_mode(agent_path),
+            action_mode=str(saved["action_mode"]),
             make_policy=lambda env: load_policy(agent_path, env=env, cfg=cfg),
             observe_forecast=bool(cfg.agent.get("observe_forecast", False)),
-            action_space=saved_action_space(agent_path),
+            action_space=agent_action_space(saved),
         )
         results = run_evaluation(cfg, artifacts, extra={"agent": spec}, out_dir=run_dir)
     results.update(summary)

@@ -17,7 +17,8 @@ target, backward), which is the floor that stacking cannot remove. K = 1 runs
 ``--actor-critic``: one update of ``agent=ddpg`` and ``agent=td3`` (actor and critic 375 -> 64 ->
 64 -> 1, batch 64, the configs' defaults; TD3's actor every second update), through the lean
 path and through TorchRL's ``DDPGLoss`` / ``TD3Loss`` methods and ``SoftUpdate``
-(``agent.loss_impl=torchrl``).
+(``agent.loss_impl=torchrl``); and the target update alone, ``SoftUpdate.step()`` against the
+lean path's one ``torch._foreach_lerp_`` over the same tensors.
 """
 
 from __future__ import annotations
@@ -142,10 +143,20 @@ def _actor_critic_rows(iters: int, repeats: int) -> dict[str, dict[str, float]]:
             torch.manual_seed(0)
             agent = ActorCriticAgent.build(agent_cfg, OBS, Bounded(-3.0, 3.0, shape=(1,)), 10**6)
             row[f"us_per_update_{impl}"] = _time(lambda a=agent: a.update(batch.clone()), iters, repeats)
+        targets, sources = agent._actor_target + agent._critic_target, agent._actor + agent._critic
+        weight = 1 - agent.target_updater.eps
+
+        def lerp(targets=targets, sources=sources, weight=weight) -> None:
+            with torch.no_grad():
+                torch._foreach_lerp_(targets, sources, weight)
+
+        row["us_soft_update_torchrl"] = _time(agent.target_updater.step, iters, repeats)
+        row["us_soft_update_lean"] = _time(lerp, iters, repeats)
         rows[algorithm] = {key: round(v, 1) for key, v in row.items()}
         print(
             f"{algorithm}: {row['us_per_update_lean']:.0f} us per update (lean), "
-            f"{row['us_per_update_torchrl']:.0f} through TorchRL's loss methods",
+            f"{row['us_per_update_torchrl']:.0f} through TorchRL's loss methods; target update "
+            f"{row['us_soft_update_lean']:.0f} us (lean) vs {row['us_soft_update_torchrl']:.0f} (SoftUpdate.step)",
             flush=True,
         )
     return rows

@@ -73,4 +73,6 @@ def test_bench_update_times_single_and_stacked(tmp_path):
     rows = report["updates"]
     assert set(rows) == {"1", "2"} and all(r["us_per_update"] > r["us_matmul_floor"] > 0 for r in rows.values())
     assert set(report["actor_critic"]) == {"ddpg", "td3"}
-    assert all(r["us_per_update_lean"] > 0 and r["us_per_update_torchrl"] > 0 for r in report["actor_critic"].values())
+    for row in report["actor_critic"].values():
+        assert row["us_per_update_lean"] > 0 and row["us_per_update_torchrl"] > 0
+        assert row["us_soft_update_lean"] > 0 and row["us_soft_update_torchrl"] > 0

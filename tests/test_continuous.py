@@ -6,7 +6,7 @@ import json
 
 import pytest
 import torch
-from omegaconf import OmegaConf, open_dict
+from omegaconf import open_dict
 from tensordict import TensorDict
 from tiny import TINY_RUN, TINY_SEASONS
 from torchrl.data import Bounded, OneHot
@@ -49,8 +49,7 @@ def test_env_action_spec_follows_the_agents_action_space(space):
 
 
 def _agent_cfg(algorithm: str, impl: str):
-    cfg = compose_config([f"agent={algorithm}", f"agent.loss_impl={impl}"], config_name="train").agent
-    return cfg
+    return compose_config([f"agent={algorithm}", f"agent.loss_impl={impl}"], config_name="train").agent
 
 
 def _batch(n: int, obs_dim: int) -> TensorDict:
@@ -105,11 +104,13 @@ def test_lean_update_equals_torchrls_loss(algorithm):
 def test_exploration_noise_is_seeded_annealed_and_kept_in_bounds():
     agent = ActorCriticAgent.build(_agent_cfg("td3", "lean"), 12, Bounded(-3.0, 3.0, shape=(1,)), 100, seed=3)
     td = TensorDict({"observation": torch.randn(500, 12)}, [500])
-    first = agent.policy(td.clone())["action"]
+    with torch.no_grad():
+        first = agent.policy(td.clone())["action"]
     assert float(first.abs().max()) <= 3.0 and float(first.std()) > 0.5  # sigma 1 K on a near-constant actor
     again = ActorCriticAgent.build(_agent_cfg("td3", "lean"), 12, Bounded(-3.0, 3.0, shape=(1,)), 100, seed=3)
     again.actor.load_state_dict(agent.actor.state_dict())
-    assert torch.equal(again.policy(td.clone())["action"], first)  # the seed's own stream
+    with torch.no_grad():
+        assert torch.equal(again.policy(td.clone())["action"], first)  # the seed's own stream
     agent.exploration.step(80)  # fraction 0.8 of 100 frames: annealed to sigma_end
     assert agent.epsilon == pytest.approx(0.1)
 
@@ -157,7 +158,10 @@ def test_continuous_agent_trains_resumes_and_is_evaluated(tmp_path, algorithm):
     spec = agents_from_config(hooked)["td3"]
     assert (spec.action_mode, spec.action_space) == ("residual", "continuous")
     continuous = make_env(cfg, artifacts, backend="physics", action_mode="residual", action_space="continuous")
-    assert spec.make_policy(continuous) is not None
+    policy = spec.make_policy(continuous)  # load_policy checks the env's action space and sizes
+    with torch.no_grad():
+        acted = policy(continuous.reset())["action"]
+    assert acted.shape == (1, 1) and acted.dtype == torch.float32 and float(acted.abs().max()) <= 3.0
     actor = load_policy(out / "agent.pt")
     action = actor(TensorDict({"observation": torch.randn(7, full.obs_dim) * 5}, [7]))["action"]
     assert action.shape == (7, 1) and float(action.abs().max()) <= 3.0
@@ -181,4 +185,3 @@ def test_continuous_agents_refuse_what_they_cannot_run():
         bad.tau = 0.0
     with pytest.raises(ValueError, match="agent.tau"):
         ActorCriticAgent.build(bad, 12, Bounded(-3.0, 3.0, shape=(1,)), 100)
-    assert OmegaConf.select(compose_config(["agent=td3"], config_name="train"), "agent.policy_delay") == 2

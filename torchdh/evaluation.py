@@ -35,7 +35,7 @@ from typing import Any
 import torch
 
 from torchdh import metrics
-from torchdh.agents import load_agent_file, load_policy, saved_action_space
+from torchdh.agents import agent_action_space, load_agent_file, load_policy
 from torchdh.artifacts import Artifacts
 from torchdh.baselines import BASELINES, WaterCurvePolicy, make_baseline_policy
 from torchdh.config import with_evaluation_weather
@@ -92,7 +92,7 @@ def agents_from_config(cfg: Any) -> dict[str, AgentSpec]:
             blob = load_agent_file(checkpoint)
             saved = str(blob["action_mode"])
             forecast = bool(blob["agent"].get("observe_forecast", False))
-            space = saved_action_space(checkpoint)
+            space = agent_action_space(blob)
             if stated is not None and str(stated) != saved:
                 raise ValueError(
                     f"agents.{name}.action_mode={stated} but {checkpoint} was trained as {saved!r}: "

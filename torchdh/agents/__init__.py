@@ -14,6 +14,7 @@
 from torchdh.agents.actor_critic import ActorCriticAgent
 from torchdh.agents.dqn import DQNAgent, make_q_network
 from torchdh.agents.policy import (
+    agent_action_space,
     env_action_mode,
     load_agent_file,
     load_policy,
@@ -37,6 +38,7 @@ from torchdh.agents.trainer import (
 __all__ = [
     "AGENT_FILE",
     "ActorCriticAgent",
+    "agent_action_space",
     "DQNAgent",
     "FrameReplayBuffer",
     "TrainResult",

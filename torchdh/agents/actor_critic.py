@@ -12,7 +12,7 @@ the env's ``OffsetAction(continuous=True)``: residual ``Ts = Tb(To) + a`` or inc
   policy smoothing ``policy_noise`` / ``noise_clip`` in K, the actor updated every
   ``policy_delay`` critic updates), a TD(0) value estimator with ``gamma``;
 - targets: ``SoftUpdate`` (Polyak, ``tau``) after every actor update (the lean path: its
-  ``lerp_`` as one ``torch._foreach_lerp_`` over the same tensors, 0.69 ms -> ~0.02 ms);
+  ``lerp_`` as one ``torch._foreach_lerp_`` over the same tensors: ~20 us against 350-700 us);
 - exploration: :class:`SeededGaussianNoise` (``AdditiveGaussianModule`` drawing from its own
   seeded generator), sigma in K annealed ``sigma_init -> sigma_end`` over ``fraction`` of
   the training frames, the noisy action projected back into the bounds;
@@ -25,10 +25,10 @@ Two implementations of the update, selected by ``agent.loss_impl`` (as for the D
 - ``lean`` (default): the same losses written on the sample's tensors with the very
   parameters the TorchRL loss owns (online and target, the two critics stacked as one
   batched matmul), the same smoothing-noise draw; a test checks both give the same losses
-  and gradients. Measured (``benchmarks/bench_update.py --actor-critic``, one core, batch 64,
-  2 x 64 networks): TorchRL's path costs ~11 ms per TD3 update here, almost all of it
-  TensorDict and functional-call bookkeeping around a few kFLOP of matmuls; 564,900 updates
-  (one paper-length training) would be 1.7 h of updates alone.
+  and gradients. Measured (``benchmarks/bench_update.py --seeds 1 --actor-critic``, one core,
+  batch 64, 2 x 64 networks): 2.1x (DDPG) and 2.5-2.6x (TD3) less time per update than
+  through TorchRL's methods, whose difference is TensorDict and functional-call bookkeeping
+  around small matmuls (``docs/results.md``, issue 12).
 """
 
 from __future__ import annotations
@@ -38,16 +38,15 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
-import torch.nn.functional as F
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.data import Bounded
-from torchrl.modules import MLP, AdditiveGaussianModule, TanhModule, ValueOperator
+from torchrl.modules import AdditiveGaussianModule, TanhModule, ValueOperator
 from torchrl.objectives import DDPGLoss, SoftUpdate, TD3Loss, ValueEstimators
 from torchrl.objectives.utils import distance_loss
 
 from torchdh import fastpaths
-from torchdh.agents.dqn import _ACTIVATION_FN, ACTIVATIONS, LOSS_IMPLS, stream_seed
+from torchdh.agents.dqn import _ACTIVATION_FN, LOSS_IMPLS, make_mlp, mlp_forward, stream_seed
 
 __all__ = ["ActorCriticAgent", "SeededGaussianNoise", "make_actor", "CONTINUOUS_ALGORITHMS"]
 
@@ -55,22 +54,11 @@ __all__ = ["ActorCriticAgent", "SeededGaussianNoise", "make_actor", "CONTINUOUS_
 CONTINUOUS_ALGORITHMS = ("ddpg", "td3")
 
 
-def _mlp(in_features: int, out_features: int, num_cells: Sequence[int], activation: str) -> MLP:
-    if activation not in ACTIVATIONS:
-        raise ValueError(f"agent.network.activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
-    return MLP(
-        in_features=int(in_features),
-        out_features=int(out_features),
-        num_cells=[int(c) for c in num_cells],
-        activation_class=ACTIVATIONS[activation],
-    )
-
-
 def make_actor(
     obs_dim: int, spec: Bounded, num_cells: Sequence[int] = (64, 64), activation: str = "relu"
 ) -> TensorDictSequential:
     """The deterministic actor ``observation`` -> ``action`` in ``[spec.low, spec.high]`` (K)."""
-    mlp = _mlp(obs_dim, spec.shape[-1], num_cells, activation)
+    mlp = make_mlp(obs_dim, spec.shape[-1], num_cells, activation)
     return TensorDictSequential(
         TensorDictModule(mlp, in_keys=["observation"], out_keys=["action_param"]),
         TanhModule(in_keys=["action_param"], out_keys=["action"], spec=spec),
@@ -121,8 +109,6 @@ class ActorCriticAgent:
     grad_clip: float | None
     gamma: float
     policy_delay: int = 1
-    policy_noise: float = 0.0
-    noise_clip: float = 0.0
     loss_impl: str = "lean"
     activation: str = "relu"
     updates: int = 0
@@ -147,9 +133,9 @@ class ActorCriticAgent:
         cells, activation = tuple(net["num_cells"]), str(net["activation"])
         action_dim = int(action_spec.shape[-1])
         actor = make_actor(obs_dim, action_spec, cells, activation).to(device)
-        critic = ValueOperator(_mlp(obs_dim + action_dim, 1, cells, activation), in_keys=["observation", "action"]).to(
-            device
-        )
+        critic = ValueOperator(
+            make_mlp(obs_dim + action_dim, 1, cells, activation), in_keys=["observation", "action"]
+        ).to(device)
         gamma = float(agent_cfg["gamma"])
         if not 0.0 < gamma < 1.0:
             raise ValueError(f"agent.gamma must be in (0, 1), got {gamma}")
@@ -185,7 +171,7 @@ class ActorCriticAgent:
             annealing_num_steps=max(1, int(round(float(expl["fraction"]) * total_frames))),
             device=device,
         )
-        delay = int(agent_cfg.get("policy_delay", 1))
+        delay = int(agent_cfg["policy_delay"])
         if delay < 1:
             raise ValueError(f"agent.policy_delay must be >= 1 critic update, got {delay}")
         clip = agent_cfg.get("grad_clip")
@@ -209,8 +195,6 @@ class ActorCriticAgent:
             grad_clip=None if clip in (None, 0) else float(clip),
             gamma=gamma,
             policy_delay=delay,
-            policy_noise=float(agent_cfg.get("policy_noise", 0.0)),
-            noise_clip=float(agent_cfg.get("noise_clip", 0.0)),
             loss_impl=impl,
             activation=activation,
         )
@@ -240,23 +224,9 @@ class ActorCriticAgent:
         """The exploration level: the noise's sigma (K); the training log's ``epsilon`` column."""
         return float(self.exploration.sigma)
 
-    def _mlp(self, x: torch.Tensor, params: list[torch.Tensor]) -> torch.Tensor:
-        """The MLP on ``x`` with ``params`` ([W, b] per layer); stacked critics' params [C, ...]
-        take ``x`` [C, n, in] as one batched matmul per layer."""
-        last = len(params) - 2
-        for i in range(0, len(params), 2):
-            weight, bias = params[i], params[i + 1]
-            if weight.dim() == 2:
-                x = F.linear(x, weight, bias)
-            else:
-                x = torch.baddbmm(bias.unsqueeze(-2), x, weight.transpose(-1, -2))
-            if i < last:
-                x = self._act(x)
-        return x
-
     def _policy(self, observation: torch.Tensor, params: list[torch.Tensor]) -> torch.Tensor:
         """The actor's action (TanhModule's map onto [low, high])."""
-        squashed = self._mlp(observation, params).tanh()
+        squashed = mlp_forward(observation, params, self._act).tanh()
         return self._low + (self._high - self._low) * (squashed + 1) / 2
 
     def _q(self, observation: torch.Tensor, action: torch.Tensor, params: list[torch.Tensor]) -> torch.Tensor:
@@ -264,15 +234,16 @@ class ActorCriticAgent:
         x = torch.cat([observation, action], -1)
         if params[0].dim() == 3:
             x = x.expand(params[0].shape[0], *x.shape)
-        return self._mlp(x, params)
+        return mlp_forward(x, params, self._act)
 
     def lean_value_loss(self, observation, action, reward, next_observation, terminated) -> torch.Tensor:
         """The TorchRL loss's critic loss on plain tensors: TD(0) target from the target actor
         (TD3: plus the clipped smoothing noise, drawn first as TD3Loss does) and the target
         critic(s) (TD3: the smaller), each critic's distance to it (TD3: summed over the two)."""
         noise = None
-        if self.algorithm == "td3":
-            noise = (torch.randn_like(action) * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)
+        if self.algorithm == "td3":  # TD3Loss's own smoothing parameters (K)
+            clip = self.loss.noise_clip
+            noise = (torch.randn_like(action) * self.loss.policy_noise).clamp(-clip, clip)
         with torch.no_grad():
             next_action = self._policy(next_observation, self._actor_target)
             if noise is not None:

@@ -40,7 +40,16 @@ from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from torchdh import fastpaths
 
-__all__ = ["DQNAgent", "SeededEGreedy", "make_q_network", "stream_seed", "td_prediction_and_target", "ACTIVATIONS"]
+__all__ = [
+    "DQNAgent",
+    "SeededEGreedy",
+    "make_mlp",
+    "make_q_network",
+    "mlp_forward",
+    "stream_seed",
+    "td_prediction_and_target",
+    "ACTIVATIONS",
+]
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 _ACTIVATION_FN = {"relu": torch.relu, "tanh": torch.tanh, "elu": F.elu}
@@ -48,18 +57,39 @@ _DISTANCES = {"l2": F.mse_loss, "l1": F.l1_loss, "smooth_l1": F.smooth_l1_loss}
 LOSS_IMPLS = ("lean", "torchrl")
 
 
+def make_mlp(in_features: int, out_features: int, num_cells: Sequence[int] = (64, 64), activation: str = "relu") -> MLP:
+    """``torchrl.modules.MLP`` ``in_features -> num_cells -> out_features`` with ``agent.network.activation``."""
+    if activation not in ACTIVATIONS:
+        raise ValueError(f"agent.network.activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
+    return MLP(
+        in_features=int(in_features),
+        out_features=int(out_features),
+        num_cells=[int(c) for c in num_cells],
+        activation_class=ACTIVATIONS[activation],
+    )
+
+
 def make_q_network(
     obs_dim: int, n_actions: int, num_cells: tuple[int, ...] = (64, 64), activation: str = "relu"
 ) -> MLP:
     """MLP ``obs_dim -> num_cells -> n_actions`` (action values, one per discrete action)."""
-    if activation not in ACTIVATIONS:
-        raise ValueError(f"agent.network.activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
-    return MLP(
-        in_features=int(obs_dim),
-        out_features=int(n_actions),
-        num_cells=[int(c) for c in num_cells],
-        activation_class=ACTIVATIONS[activation],
-    )
+    return make_mlp(obs_dim, n_actions, num_cells, activation)
+
+
+def mlp_forward(x: torch.Tensor, params: Sequence[torch.Tensor], activation: Callable) -> torch.Tensor:
+    """An MLP's forward on its parameter tensors ``[W, b]`` per layer (``nn.Linear`` layout, the
+    activation between layers). Parameters with a leading axis ``[C, out, in]`` (C stacked
+    networks, as TD3Loss keeps its critics) take ``x`` [C, n, in] as one batched matmul per layer."""
+    last = len(params) - 2
+    for i in range(0, len(params), 2):
+        weight, bias = params[i], params[i + 1]
+        if weight.dim() == 2:
+            x = F.linear(x, weight, bias)
+        else:
+            x = torch.baddbmm(bias.unsqueeze(-2), x, weight.transpose(-1, -2))
+        if i < last:
+            x = activation(x)
+    return x
 
 
 def stream_seed(seed: int, stream: str) -> int:
@@ -229,12 +259,7 @@ class DQNAgent:
         self._distance = _DISTANCES[self.loss.loss_function]
 
     def _q(self, x: torch.Tensor, params: list[torch.Tensor]) -> torch.Tensor:
-        last = len(params) - 2
-        for i in range(0, len(params), 2):
-            x = F.linear(x, params[i], params[i + 1])
-            if i < last:
-                x = self._act(x)
-        return x
+        return mlp_forward(x, params, self._act)
 
     def lean_loss(
         self,

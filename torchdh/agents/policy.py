@@ -28,6 +28,7 @@ __all__ = [
     "load_agent_file",
     "saved_action_mode",
     "saved_action_space",
+    "agent_action_space",
     "env_action_mode",
     "AGENT_FORMATS",
 ]
@@ -47,7 +48,6 @@ def save_agent(
         "obs_dim": int(obs_dim),
         "n_actions": int(n_actions),
         "action_mode": str(plain["action_mode"]),
-        "action_space": str(plain.get("action_space", "discrete")),
         "network": plain["network"],
         "agent": plain,
     }
@@ -80,10 +80,11 @@ def saved_action_mode(path: str | os.PathLike) -> str:
 
 def saved_action_space(path: str | os.PathLike) -> str:
     """The action space (``discrete`` | ``continuous``) of the agent saved at ``path``."""
-    return _action_space(load_agent_file(path))
+    return agent_action_space(load_agent_file(path))
 
 
-def _action_space(blob: dict[str, Any]) -> str:
+def agent_action_space(blob: dict[str, Any]) -> str:
+    """The action space of a loaded agent file (:func:`load_agent_file`): its format says it."""
     return "continuous" if blob["format"] == "torchdh-actor-1" else "discrete"
 
 
@@ -107,7 +108,7 @@ def load_policy(path: str | os.PathLike, env: Any = None, cfg: Any = None) -> An
     """
     blob = load_agent_file(path)
     cells, activation = tuple(blob["network"]["num_cells"]), str(blob["network"]["activation"])
-    if _action_space(blob) == "continuous":
+    if agent_action_space(blob) == "continuous":
         spec = Bounded(blob["action_low"], blob["action_high"], shape=(blob["n_actions"],), dtype=torch.float32)
         actor = make_actor(blob["obs_dim"], spec, cells, activation)
     else:
@@ -125,10 +126,10 @@ def load_policy(path: str | os.PathLike, env: Any = None, cfg: Any = None) -> An
             )
         action_spec = env.full_action_spec["action"]
         space = "continuous" if action_spec.dtype.is_floating_point else "discrete"
-        if space != _action_space(blob):
+        if space != agent_action_space(blob):
             raise ValueError(
-                f"agent {path} acts in a {_action_space(blob)} action space, the env's action is {space}: build "
-                f"the env with action_space={_action_space(blob)!r} (torchdh.agents.saved_action_space(path))"
+                f"agent {path} acts in a {agent_action_space(blob)} action space, the env's action is {space}: build "
+                f"the env with action_space={agent_action_space(blob)!r} (torchdh.agents.saved_action_space(path))"
             )
         obs = int(env.observation_spec["observation"].shape[-1])
         act = int(action_spec.shape[-1])

@@ -326,10 +326,10 @@ def _build_learner(
                 f"agent={acfg.name}: train.seeds (vectorised seeds) and train.compile stack the DQN update only; "
                 f"train a continuous agent one seed per process (python train.py -m agent={acfg.name} seed=0,1,2)"
             )
-        torch.manual_seed(int(seeds[0]))
+        seed = int(seeds[0])
         low, high = plan.action_bounds
         spec = Bounded(low, high, shape=(plan.n_actions,), dtype=torch.float32, device=device)
-        seed = int(seeds[0])
+        torch.manual_seed(seed)
         agents = [ActorCriticAgent.build(acfg, plan.obs_dim, spec, plan.total_frames, seed=seed, device=device)]
         learner = agents[0]
     else:

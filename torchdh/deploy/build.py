@@ -19,7 +19,7 @@ from typing import Any
 from omegaconf import OmegaConf
 from torchrl.envs import TransformedEnv
 
-from torchdh.agents import load_policy, saved_action_mode, saved_action_space
+from torchdh.agents import agent_action_space, load_agent_file, load_policy
 from torchdh.artifacts import Artifacts
 from torchdh.baselines import make_baseline_policy
 from torchdh.deploy.clock import Clock, SimulatedClock, WallClock
@@ -109,7 +109,8 @@ def make_site_env(cfg: Any, artifacts: Artifacts, choice: PolicyChoice, rooms: l
     loader = load_callable(str(cfg.control.policy.loader)) if choice.name == "agent" else None
     mode, space = "absolute", "discrete"
     if loader is load_policy:  # torchdh's agent files record their mode and action space
-        mode, space = saved_action_mode(choice.checkpoint), saved_action_space(choice.checkpoint)
+        blob = load_agent_file(choice.checkpoint)
+        mode, space = str(blob["action_mode"]), agent_action_space(blob)
     elif loader is not None:
         stated = cfg.control.policy.get("action_mode")
         if stated is None:
