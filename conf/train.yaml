@@ -9,6 +9,7 @@ defaults:
   - evaluate
   - agent: incremental
   - logger: csv
+  - optional train.weather: null  # the training pool's weather when not the fit/test weather: coupled | synthetic
   - override hydra/launcher: local
   - _self_
 

@@ -16,7 +16,7 @@ import pytest
 import torch
 
 from tests.test_weather import _write_epw
-from tests.tiny import TINY_RUN
+from tests.tiny import TINY_RUN, TINY_SEASONS
 from torchdh import baselines
 from torchdh.artifacts import prepare
 from torchdh.config import compose_config, with_evaluation_weather
@@ -89,3 +89,23 @@ def test_evaluate_py_on_a_weather_file_writes_results_and_no_new_fit(beijing_epw
     assert results["evaluation"]["city"] == "Beijing" and results["evaluation"]["weather"]["files"]["Beijing"] == str(
         path
     )
+
+
+def test_train_weather_changes_the_training_pool_only():
+    """``train.weather=coupled``: the pool is the coupled generator's, the fit and test weather stay ``weather``."""
+    from torchdh.agents.trainer import make_train_env
+    from torchdh.config import with_training_weather
+    from torchdh.envs import EnvArtifacts
+
+    base = [*TINY_SEASONS, "train.backend=physics", "train.num_envs=4", "env.seasons.seeds_per_city=1"]
+    plain = compose_config(base, config_name="train")
+    coupled_pool = compose_config([*base, "train.weather=coupled"], config_name="train")
+    coupled_world = compose_config([*base, "weather=coupled"], config_name="train")
+    assert coupled_pool.weather == plain.weather and with_evaluation_weather(coupled_pool).weather == plain.weather
+    assert with_training_weather(coupled_pool).weather.anomaly_clearness_corr == -0.5
+    assert with_training_weather(plain) is plain
+    pools = [
+        make_train_env(c, EnvArtifacts(), seed=0).base_env.weather_pool["outdoor_temp"]
+        for c in (plain, coupled_pool, coupled_world)
+    ]
+    assert torch.equal(pools[1], pools[2]) and not torch.equal(pools[0], pools[1])

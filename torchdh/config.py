@@ -14,7 +14,15 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-__all__ = ["CONF_DIR", "compose_config", "group_option", "resolve_device", "seed_tag", "with_evaluation_weather"]
+__all__ = [
+    "CONF_DIR",
+    "compose_config",
+    "group_option",
+    "resolve_device",
+    "seed_tag",
+    "with_evaluation_weather",
+    "with_training_weather",
+]
 
 DEVICE_TYPES = ("cpu", "cuda", "mps")
 
@@ -100,6 +108,24 @@ def with_evaluation_weather(cfg: Any) -> Any:
             f"evaluation.weather=epw holds one season per file, but evaluation.num_seasons="
             f"{evaluation.num_seasons}: set evaluation.num_seasons=1"
         )
+    out = copy.deepcopy(cfg)
+    with open_dict(out):
+        out.weather = OmegaConf.to_container(weather, resolve=True)
+    return out
+
+
+def with_training_weather(cfg: Any) -> Any:
+    """``cfg`` with ``weather`` replaced by ``train.weather`` when that is set (else ``cfg`` itself).
+
+    The training pool's weather (``conf/train.weather/``: e.g. ``coupled``) apart from the weather
+    the artifacts are fitted on and the test seasons run on: the dataset, the surrogate, the
+    baseline fits and the evaluation keep ``weather``, so an agent trained on other weather is
+    compared on the same test case and nothing is refitted.
+    """
+    train = cfg.get("train", None) if hasattr(cfg, "get") else None
+    weather = None if train is None else train.get("weather", None)
+    if weather is None:
+        return cfg
     out = copy.deepcopy(cfg)
     with open_dict(out):
         out.weather = OmegaConf.to_container(weather, resolve=True)

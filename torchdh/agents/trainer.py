@@ -59,7 +59,7 @@ from torchdh.agents.actor_critic import CONTINUOUS_ALGORITHMS, ActorCriticAgent
 from torchdh.agents.dqn import DQNAgent
 from torchdh.agents.replay import FrameReplayBuffer
 from torchdh.agents.stacked import StackedDQN
-from torchdh.config import resolve_device
+from torchdh.config import resolve_device, with_training_weather
 from torchdh.envs import EnvArtifacts
 from torchdh.utils.io import atomic_torch_save, atomic_write_text, to_plain
 
@@ -124,7 +124,8 @@ def make_train_env(cfg: Any, artifacts: EnvArtifacts, seed: int | Sequence[int] 
     rows per seed (``seed``: one seed, or the K seeds of a vectorised run: K blocks of rows,
     each drawing its own seed's seasons), the training cities (``env.seasons``: never the
     test city), with ``StepCounter`` (``step_count``: steps since the reset) and ``RewardSum``
-    (``episode_reward``) appended.
+    (``episode_reward``) appended. The pool's weather is ``train.weather`` when set (e.g.
+    ``train.weather=coupled``), else ``weather``.
 
     ``artifacts``: what the artifact stage prepared (:func:`torchdh.artifacts.prepare`: the
     surrogate, the fitted water curve). The one place the trainer builds an env."""
@@ -139,7 +140,7 @@ def make_train_env(cfg: Any, artifacts: EnvArtifacts, seed: int | Sequence[int] 
         raise ValueError(f"env.seasons.cities={pool_cities!r} includes the test city {TEST_CITY}: train on 'train'")
     seeds = [int(cfg.seed if seed is None else seed)] if not isinstance(seed, Sequence) else [int(s) for s in seed]
     env = make_env(
-        cfg,
+        with_training_weather(cfg),
         artifacts,
         backend=str(cfg.train.backend),
         action_mode=str(cfg.agent.action_mode),
