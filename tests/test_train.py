@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import pandas as pd
 import pytest
 import torch
 from tiny import METRICS, TINY_RUN
@@ -87,6 +88,30 @@ def test_train_py_writes_results_table_and_figures(tmp_path):
     assert redone["train_seconds"] == results["train_seconds"] and redone["evaluation"]["num_seasons"] == 2
     first = results["per_season"]["agent"]["physics"]["mae"][0]
     assert redone["per_season"]["agent"]["physics"]["mae"][0] == pytest.approx(first, rel=1e-9)
+    # ... and on a user's weather file (issue 11): the finished run's agent and the cached fits, nothing refitted
+    from tests.test_weather import _write_epw
+    from torchdh.weather import generate_seasons
+
+    epw = tmp_path / "own.epw"
+    _write_epw(epw, "Beijing", generate_seasons(["Beijing"], [7], n_hours=240), pd.Timestamp("2019-02-01"))
+    fits = sorted((Path(os.environ["TORCHDH_CACHE"]) / "baselines").rglob("*.json"))
+    _train_py(
+        *SMALL_TRAIN,
+        "agent=residual",
+        f"hydra.run.dir={out}",
+        "resume=true",
+        "backend=physics",
+        "evaluation.weather=epw",
+        f"evaluation.weather.files.Beijing={epw}",
+        "evaluation.weather.n_hours=240",
+        "evaluation.city=Beijing",
+        "evaluation.num_seasons=1",
+    )
+    on_file = json.loads((out / "results.json").read_text())
+    assert on_file["evaluation"]["weather"]["kind"] == "epw" and on_file["evaluation"]["city"] == "Beijing"
+    assert set(on_file["policies"]) == {"agent", "water_curve", "pid"}
+    assert on_file["train_seconds"] == results["train_seconds"]
+    assert sorted((Path(os.environ["TORCHDH_CACHE"]) / "baselines").rglob("*.json")) == fits
 
 
 def _small_cfg(*extra: str):
