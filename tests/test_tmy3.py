@@ -10,26 +10,24 @@ from torchdh.weather.epw import read_epw_season
 from torchdh.weather.tmy3 import main, pvlib_tmy3_path, tmy3_to_epw
 
 
-@pytest.fixture(scope="module")
-def sand_point(tmp_path_factory):
-    path = tmp_path_factory.mktemp("tmy3") / "sand_point.epw"
-    main(["sand_point", str(path)])
-    return path
-
-
-def test_the_epw_season_holds_the_tmy3_file_s_values(sand_point):
-    """Read back through the env's EPW reader, the season equals pvlib's own reading of the TMY3 file."""
-    data, meta = pvlib.iotools.read_tmy3(pvlib_tmy3_path("sand_point"), map_variables=True)
-    season = read_epw_season(sand_point, start="02-01", n_hours=24 * 30)
-    first = 31 * 24  # pvlib's row of Feb 1 01:00 (hour-ending): our hour [00:00, 01:00)
+@pytest.mark.parametrize("name", ["sand_point", "greensboro"])
+def test_the_epw_season_holds_the_tmy3_file_s_values(name, tmp_path):
+    """Read back through the env's EPW reader, the season equals pvlib's reading of the TMY3 file, row for
+    row from Feb 1 (Greensboro's February is from 1996: its Feb 29 must stay a Feb 29 row)."""
+    path = tmp_path / f"{name}.epw"
+    main([name, str(path)])
+    data, meta = pvlib.iotools.read_tmy3(pvlib_tmy3_path(name), map_variables=True)
+    season = read_epw_season(path, start="02-01", n_hours=24 * 30)
+    first = 31 * 24  # the file's row of Feb 1, hour 01:00 (hour-ending): our hour [00:00, 01:00)
     expected = data.iloc[first : first + 24 * 30]
     torch.testing.assert_close(
         season["outdoor_temp"][0].double(), torch.tensor(expected["temp_air"].to_numpy()), atol=0.051, rtol=0
     )
     torch.testing.assert_close(season["ghi"][0].double(), torch.tensor(expected["ghi"].to_numpy(), dtype=torch.float64),
                                atol=0.51, rtol=0)  # fmt: skip
-    assert season["ghi"].max() > 300 and season["outdoor_temp"].mean() < 5  # a sunny-enough, cold season
-    assert meta["latitude"] == pytest.approx(55.317)
+    assert season["ghi"].max() > 300  # a winter with sun in it
+    head = path.read_text().splitlines()[0].split(",")
+    assert [float(v) for v in head[6:10]] == [meta["latitude"], meta["longitude"], meta["TZ"], meta["altitude"]]
 
 
 def test_a_malformed_tmy3_file_is_refused(tmp_path):

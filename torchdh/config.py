@@ -91,6 +91,19 @@ def group_option(group: str, option: str) -> DictConfig:
     return cfg[group]
 
 
+def _with_weather(cfg: Any, section: str) -> tuple[Any, Any]:
+    """(``cfg`` with ``weather`` replaced by ``cfg[section].weather``, that weather) when it is set,
+    else (``cfg``, None)."""
+    node = cfg.get(section, None) if hasattr(cfg, "get") else None
+    weather = None if node is None else node.get("weather", None)
+    if weather is None:
+        return cfg, None
+    out = copy.deepcopy(cfg)
+    with open_dict(out):
+        out.weather = OmegaConf.to_container(weather, resolve=True)
+    return out, weather
+
+
 def with_evaluation_weather(cfg: Any) -> Any:
     """``cfg`` with ``weather`` replaced by ``evaluation.weather`` when that is set (else ``cfg`` itself).
 
@@ -99,18 +112,12 @@ def with_evaluation_weather(cfg: Any) -> Any:
     window), so evaluating on new weather refits nothing. An EPW file holds one season, so
     ``evaluation.num_seasons`` must then be 1.
     """
-    evaluation = cfg.get("evaluation", None) if hasattr(cfg, "get") else None
-    weather = None if evaluation is None else evaluation.get("weather", None)
-    if weather is None:
-        return cfg
-    if str(weather.get("kind", "")) == "epw" and int(evaluation.get("num_seasons", 1)) != 1:
+    out, weather = _with_weather(cfg, "evaluation")
+    if weather is not None and str(weather.get("kind", "")) == "epw" and int(cfg.evaluation.get("num_seasons", 1)) != 1:
         raise ValueError(
             f"evaluation.weather=epw holds one season per file, but evaluation.num_seasons="
-            f"{evaluation.num_seasons}: set evaluation.num_seasons=1"
+            f"{cfg.evaluation.num_seasons}: set evaluation.num_seasons=1"
         )
-    out = copy.deepcopy(cfg)
-    with open_dict(out):
-        out.weather = OmegaConf.to_container(weather, resolve=True)
     return out
 
 
@@ -122,11 +129,4 @@ def with_training_weather(cfg: Any) -> Any:
     baseline fits and the evaluation keep ``weather``, so an agent trained on other weather is
     compared on the same test case and nothing is refitted.
     """
-    train = cfg.get("train", None) if hasattr(cfg, "get") else None
-    weather = None if train is None else train.get("weather", None)
-    if weather is None:
-        return cfg
-    out = copy.deepcopy(cfg)
-    with open_dict(out):
-        out.weather = OmegaConf.to_container(weather, resolve=True)
-    return out
+    return _with_weather(cfg, "train")[0]

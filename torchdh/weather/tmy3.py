@@ -1,11 +1,12 @@
 """Write a NREL TMY3 typical-year file as an EnergyPlus EPW file (real weather in the format the env reads).
 
 TMY3 rows are hour-ending (``Time`` 01:00 .. 24:00, local standard time), as EPW rows are (hour
-1 .. 24), so row ``k`` of a day keeps its hour number. Dry-bulb and dew-point temperature (C) and
-GHI / DNI / DHI (Wh/m2 over the hour) are copied; every other EPW field gets the format's
-missing-value code, which :func:`torchdh.weather.epw.read_epw_season` ignores. The months of a TMY3
-file come from different years; EPW typical-year files keep them, and the reader reads such a
-file by calendar position.
+1 .. 24), so row ``k`` of a day keeps its hour number. pvlib reads the file, this module writes
+it: dry-bulb and dew-point temperature (C) and GHI / DNI / DHI (Wh/m2 over the hour) are copied;
+every other EPW field gets the format's missing-value code, which
+:func:`torchdh.weather.epw.read_epw_season` ignores. The months of a TMY3 file come from
+different years; EPW typical-year files keep them, and the reader reads such a file by
+calendar position.
 
 pvlib ships two real TMY3 files (``pvlib/data/703165TY.csv``, Sand Point, Alaska, 55.3 N, a cold
 maritime winter; ``723170TYA.CSV``, Greensboro, North Carolina): real weather no one here wrote,
@@ -20,26 +21,57 @@ you ask::
 from __future__ import annotations
 
 import argparse
+import io
 import os
 from pathlib import Path
 
 import pandas as pd
 
 from torchdh.utils.io import atomic_write_text
+from torchdh.weather.epw import EPW_FIELDS
 
 __all__ = ["PVLIB_TMY3", "pvlib_tmy3_path", "tmy3_to_epw"]
 
 PVLIB_TMY3 = {"sand_point": "703165TY.csv", "greensboro": "723170TYA.CSV"}
 """The real TMY3 files in pvlib's ``data/`` folder, by name."""
 
-_COLUMNS = {
+#: The values copied (pvlib's names -> the TMY3 column they come from, for error messages).
+_COPIED = {
     "temp_air": "Dry-bulb (C)",
     "temp_dew": "Dew-point (C)",
     "ghi": "GHI (W/m^2)",
     "dni": "DNI (W/m^2)",
     "dhi": "DHI (W/m^2)",
 }
-_SOURCE_FLAGS = "?9?9?9?9E0?9?9?9?9?9?9?9?9?9?9?9?9?9?9?9*9*9?9?9?9"
+#: Every other EPW field: its missing-value code (EnergyPlus Auxiliary Programs, the weather format).
+_NOT_COPIED = {
+    "minute": 60,
+    "data_source_unct": "?9?9?9?9E0?9?9?9?9?9?9?9?9?9?9?9?9?9?9?9*9*9?9?9?9",
+    "relative_humidity": 999,
+    "atmospheric_pressure": 999999,
+    "etr": 9999,
+    "etrn": 9999,
+    "ghi_infrared": 9999,
+    "global_hor_illum": 999999,
+    "direct_normal_illum": 999999,
+    "diffuse_horizontal_illum": 999999,
+    "zenith_luminance": 9999,
+    "wind_direction": 999,
+    "wind_speed": 999.0,
+    "total_sky_cover": 99,
+    "opaque_sky_cover": 99,
+    "visibility": 9999,
+    "ceiling_height": 99999,
+    "present_weather_observation": 9,
+    "present_weather_codes": 999999999,
+    "precipitable_water": 999,
+    "aerosol_optical_depth": 0.999,
+    "snow_depth": 999,
+    "days_since_last_snowfall": 99,
+    "albedo": 999,
+    "liquid_precipitation_depth": 999,
+    "liquid_precipitation_quantity": 99,
+}
 
 
 def pvlib_tmy3_path(name: str) -> Path:
@@ -54,47 +86,51 @@ def pvlib_tmy3_path(name: str) -> Path:
     return path
 
 
-def _epw_row(when: tuple[int, int, int, int], values: dict[str, float]) -> str:
-    """One 35-field EPW row: hour-ending ``hour`` 1..24; unused fields hold their missing-value codes."""
-    year, month, day, hour = when
-    fields = [year, month, day, hour, 60, _SOURCE_FLAGS, f"{values['temp_air']:.1f}", f"{values['temp_dew']:.1f}"]
-    fields += [999, 999999, 9999, 9999, 9999]  # humidity, pressure, extraterrestrial and IR irradiance
-    fields += [f"{values['ghi']:.0f}", f"{values['dni']:.0f}", f"{values['dhi']:.0f}"]
-    fields += [999999] * 4 + [999, 999.0, 99, 99, 9999, 99999, 9, 999999999, 999, 0.999, 999, 99, 999, 0, 99]
-    assert len(fields) == 35
-    return ",".join(str(v) for v in fields)
-
-
 def tmy3_to_epw(tmy3: str | os.PathLike, epw: str | os.PathLike) -> Path:
-    """Write the TMY3 file ``tmy3`` (the format of NREL's TMY3 CSVs) as the EPW file ``epw``.
+    """Write the TMY3 file ``tmy3`` (read by ``pvlib.iotools.read_tmy3``) as the EPW file ``epw``.
 
     Raises:
         FileNotFoundError: no such TMY3 file.
         ValueError: a malformed TMY3 file (its first line must hold USAF, name, state, TZ,
             latitude, longitude, elevation; its table the columns this module copies; 8,760 rows).
     """
+    import pvlib
+
     tmy3 = Path(tmy3)
     if not tmy3.is_file():
         raise FileNotFoundError(f"TMY3 file not found: {str(tmy3)!r}")
-    head = tmy3.read_text(errors="replace").splitlines()[0].split(",")
     try:
-        usaf, name, state = head[0], head[1].strip('"'), head[2]
-        tz, lat, lon, elevation = (float(v) for v in head[3:7])
-    except (IndexError, ValueError) as err:
+        data, meta = pvlib.iotools.read_tmy3(tmy3, map_variables=True)
+    except (KeyError, IndexError, ValueError) as err:
         raise ValueError(
-            f"{tmy3}: the first line must be 'USAF,name,state,TZ,latitude,longitude,elevation', got {head!r}"
+            f"{tmy3}: not a TMY3 file ({type(err).__name__}: {err}); the first line must be "
+            "'USAF,name,state,TZ,latitude,longitude,elevation', the second the table's column names"
         ) from err
-    table = pd.read_csv(tmy3, skiprows=1)
-    needed = ["Date (MM/DD/YYYY)", "Time (HH:MM)", *_COLUMNS.values()]
-    missing = [c for c in needed if c not in table.columns]
+    missing = [column for key, column in _COPIED.items() if key not in data.columns]
     if missing:
         raise ValueError(f"{tmy3}: the TMY3 table lacks the column(s) {missing}")
-    if len(table) != 8760:
-        raise ValueError(f"{tmy3}: a TMY3 file holds 8,760 hourly rows, this one {len(table)}")
-    dates = pd.to_datetime(table["Date (MM/DD/YYYY)"], format="%m/%d/%Y")
-    hours = table["Time (HH:MM)"].str.split(":").str[0].astype(int)  # 1..24, hour-ending: EPW's numbering
+    if len(data) != 8760:
+        raise ValueError(f"{tmy3}: a TMY3 file holds 8,760 hourly rows, this one {len(data)}")
+    # EPW labels a row with its own date and the hour-ending number 1..24, which are the TMY3 file's
+    # Date and Time columns (pvlib keeps them). pvlib's index cannot carry them: it moves 24:00 to the
+    # next day and a leap day to Mar 1 (so a 1996 February, as in Greensboro's file, would lose Feb 29).
+    date = pd.to_datetime(data["Date (MM/DD/YYYY)"], format="%m/%d/%Y")
+    rows = pd.DataFrame(
+        {
+            "year": date.dt.year.to_numpy(),
+            "month": date.dt.month.to_numpy(),
+            "day": date.dt.day.to_numpy(),
+            "hour": data["Time (HH:MM)"].str.split(":").str[0].astype(int).to_numpy(),
+            **_NOT_COPIED,
+            "temp_air": data["temp_air"].round(1).to_numpy(),
+            "temp_dew": data["temp_dew"].round(1).to_numpy(),
+            **{key: data[key].round().astype(int).to_numpy() for key in ("ghi", "dni", "dhi")},
+        }
+    )[list(EPW_FIELDS)]
+    name = str(meta["Name"]).strip('"')
     header = [
-        f"LOCATION,{name},{state},USA,TMY3,{usaf},{lat},{lon},{tz},{elevation}",
+        f"LOCATION,{name},{meta['State']},USA,TMY3,{meta['USAF']},{meta['latitude']},{meta['longitude']},"
+        f"{meta['TZ']},{meta['altitude']}",
         "DESIGN CONDITIONS,0",
         "TYPICAL/EXTREME PERIODS,0",
         "GROUND TEMPERATURES,0",
@@ -103,16 +139,11 @@ def tmy3_to_epw(tmy3: str | os.PathLike, epw: str | os.PathLike) -> Path:
         "COMMENTS 2,",
         "DATA PERIODS,1,1,Data,Sunday,1/1,12/31",
     ]
-    rows = [
-        _epw_row(
-            (int(date.year), int(date.month), int(date.day), int(hour)),
-            {key: float(table[column].iat[i]) for key, column in _COLUMNS.items()},
-        )
-        for i, (date, hour) in enumerate(zip(dates, hours, strict=True))
-    ]
+    table = io.StringIO()
+    rows.to_csv(table, header=False, index=False, lineterminator="\n")
     out = Path(epw)
     out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out, "\n".join(header + rows) + "\n")
+    atomic_write_text(out, "\n".join(header) + "\n" + table.getvalue())
     return out
 
 
