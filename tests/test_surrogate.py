@@ -90,6 +90,30 @@ def test_streaming_equals_windowed_after_fresh_state(toy):
     assert (short["indoor_temp"][:, -1] - windowed["indoor_temp"]).abs().max() > 1e-4
 
 
+def test_precomputed_weather_columns_step_bit_for_bit_like_step(toy):
+    """What an env precomputes once per season (``normalized_weather`` of the whole [N, T] pool) and
+    completes every hour (``step_commands``) is exactly ``Surrogate.step`` on the hour's inputs."""
+    td, data = toy
+    torch.manual_seed(1)
+    model = fitted_normalisation(Surrogate(N_ROOMS), data).eval()
+    seasons = td[:4, :48]
+    weather = seasons.exclude("supply_temp", "mass_flow")
+    with torch.no_grad():
+        columns = model.normalized_weather(weather)  # [4, 48, F - 2], one batched computation
+        assert columns.shape == (4, 48, model.n_features - 2)
+        state = model.initial_state(4)
+        fast_state = tuple(x.transpose(0, 1) for x in model.initial_state(4))
+        for hour in range(48):
+            inputs = seasons[:, hour]
+            out, state = model.step(inputs, state)
+            y, fast_state = model.step_commands(
+                columns[:, hour], inputs["supply_temp"], inputs["mass_flow"].expand(4), fast_state
+            )
+            assert torch.equal(y[:, :N_ROOMS], out["indoor_temp"]) and torch.equal(y[:, N_ROOMS], out["return_temp"])
+            assert torch.equal(fast_state[0].transpose(0, 1), state[0])
+            assert torch.equal(fast_state[1].transpose(0, 1), state[1])
+
+
 def test_tensordict_modules_match_methods(toy):
     td, data = toy
     model = fitted_normalisation(Surrogate(N_ROOMS), data).eval()

@@ -638,6 +638,8 @@ def train_seeds(
         device=env.device,
         storing_device=env.device,
         auto_register_policy_transforms=False,
+        track_traj_ids=False,
+        return_same_td=True,
     )
     if "torch_rng" in state:  # after the collector's reset: the same draws as the uninterrupted run
         torch.set_rng_state(state["torch_rng"])

@@ -5,9 +5,14 @@ Both expose the same three-call contract, with the recurrent state held in a Ten
 
 - ``initial_state(weather [B, T0], supply_temp [B, T0], mass_flow [B]) -> state``
   (the first hours of the season and the supply temperature planned for them);
-- ``step(state, weather_t [B], supply_temp [B], mass_flow [B]) -> (state, outputs [B])``
-  with ``outputs["indoor_temp"]`` [B, n_rooms] C (end of hour) and
-  ``outputs["return_temp"]`` [B] C (hour mean), float32.
+- ``pool_inputs(weather_pool [N, T]) -> inputs`` (once per pool: the hourly weather in the
+  backend's own form, a tensor or TensorDict [N, T, ...] that the env indexes ``[season, hour]``);
+- ``step(state, inputs_t [B], supply_temp [B], mass_flow [B]) -> (state, indoor_temp, return_temp)``
+  with ``indoor_temp`` [B, n_rooms] C (end of hour) and ``return_temp`` [B] C (hour mean), float32.
+
+The surrogate's ``pool_inputs`` are its normalised weather feature columns, computed once for
+the whole pool (the same elementwise arithmetic as per hour, tested bit for bit), so an hour is
+an index, the two command columns and the LSTM cells.
 
 ``physics``: the detailed building (:class:`torchdh.building.BuildingModel`), the "true"
 building for evaluation. ``surrogate``: the LSTM surrogate (:mod:`torchdh.surrogate`), the
@@ -38,13 +43,15 @@ class Backend(Protocol):
         self, weather: TensorDictBase, supply_temp: torch.Tensor, mass_flow: torch.Tensor
     ) -> TensorDictBase: ...
 
+    def pool_inputs(self, weather_pool: TensorDictBase) -> torch.Tensor | TensorDictBase: ...
+
     def step(
         self,
         state: TensorDictBase,
-        weather_t: TensorDictBase,
+        inputs_t: torch.Tensor | TensorDictBase,
         supply_temp: torch.Tensor,
         mass_flow: torch.Tensor,
-    ) -> tuple[TensorDictBase, TensorDictBase]: ...
+    ) -> tuple[TensorDictBase, torch.Tensor, torch.Tensor]: ...
 
     def to(self, device: torch.device | str) -> Backend: ...
 
@@ -76,21 +83,19 @@ class PhysicsBackend:
         x = self.model.initial_state(weather, supply_temp, mass_flow)
         return TensorDict({"x": x}, batch_size=x.shape[:1])
 
+    def pool_inputs(self, weather_pool: TensorDictBase) -> TensorDictBase:
+        """The weather keys the building reads, [N, T]."""
+        return weather_pool.select(*self.weather_keys)
+
     def step(
         self,
         state: TensorDictBase,
-        weather_t: TensorDictBase,
+        inputs_t: TensorDictBase,
         supply_temp: torch.Tensor,
         mass_flow: torch.Tensor,
-    ) -> tuple[TensorDictBase, TensorDictBase]:
-        x, out = self.model.step(state["x"], weather_t, supply_temp, mass_flow)
-        return (
-            TensorDict({"x": x}, batch_size=x.shape[:1]),
-            TensorDict(
-                {"indoor_temp": out["indoor_temp"], "return_temp": out["return_temp"]},
-                batch_size=x.shape[:1],
-            ),
-        )
+    ) -> tuple[TensorDictBase, torch.Tensor, torch.Tensor]:
+        x, out = self.model.step(state["x"], inputs_t, supply_temp, mass_flow)
+        return TensorDict._new_unsafe({"x": x}, batch_size=x.shape[:1]), out["indoor_temp"], out["return_temp"]
 
 
 class SurrogateBackend:
@@ -115,51 +120,32 @@ class SurrogateBackend:
         self.surrogate.to(device)
         return self
 
-    @staticmethod
-    def _pack(state: Any, batch: int) -> TensorDictBase:
-        h, c = state
-        return TensorDict({"h": h.transpose(0, 1), "c": c.transpose(0, 1)}, batch_size=[batch])
-
-    @staticmethod
-    def _unpack(state: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
-        return state["h"].transpose(0, 1).contiguous(), state["c"].transpose(0, 1).contiguous()
-
     def initial_state(
         self, weather: TensorDictBase, supply_temp: torch.Tensor, mass_flow: torch.Tensor
     ) -> TensorDictBase:
         batch = int(weather.batch_size[0])
-        return self._pack(self.surrogate.initial_state(batch), batch)
+        h, c = self.surrogate.initial_state(batch)
+        return TensorDict({"h": h.transpose(0, 1), "c": c.transpose(0, 1)}, batch_size=[batch])
 
-    def _inputs(self, weather_t: TensorDictBase, supply_temp: torch.Tensor, mass_flow: torch.Tensor) -> TensorDictBase:
-        batch = weather_t.batch_size
-        data = {"supply_temp": supply_temp.to(torch.float32), "mass_flow": mass_flow.to(torch.float32)}
-        for key in self.input_keys:
-            if key not in data:
-                if key not in weather_t.keys():
-                    raise KeyError(
-                        f"the surrogate reads '{key}', which the weather does not provide "
-                        f"(weather keys: {sorted(weather_t.keys())})"
-                    )
-                data[key] = weather_t[key]
-        return TensorDict({k: data[k] for k in self.input_keys}, batch_size=batch)
+    def pool_inputs(self, weather_pool: TensorDictBase) -> torch.Tensor:
+        """The surrogate's normalised weather feature columns of every pool hour, [N, T, F - 2]."""
+        missing = [k for k in self.weather_keys if k not in weather_pool.keys()]
+        if missing:
+            raise KeyError(
+                f"the surrogate reads {missing}, which the weather does not provide "
+                f"(weather keys: {sorted(weather_pool.keys())})"
+            )
+        with torch.no_grad():
+            return self.surrogate.normalized_weather(weather_pool).contiguous()
 
     @torch.no_grad()
     def step(
         self,
         state: TensorDictBase,
-        weather_t: TensorDictBase,
+        inputs_t: torch.Tensor,
         supply_temp: torch.Tensor,
         mass_flow: torch.Tensor,
-    ) -> tuple[TensorDictBase, TensorDictBase]:
-        batch = int(weather_t.batch_size[0])
-        out, new = self.surrogate.step(self._inputs(weather_t, supply_temp, mass_flow), self._unpack(state))
-        return (
-            self._pack(new, batch),
-            TensorDict(
-                {
-                    "indoor_temp": out["indoor_temp"].to(torch.float32).reshape(batch, self.n_rooms),
-                    "return_temp": out["return_temp"].to(torch.float32).reshape(batch),
-                },
-                batch_size=[batch],
-            ),
-        )
+    ) -> tuple[TensorDictBase, torch.Tensor, torch.Tensor]:
+        y, (h, c) = self.surrogate.step_commands(inputs_t, supply_temp, mass_flow, (state["h"], state["c"]))
+        n = self.n_rooms
+        return TensorDict._new_unsafe({"h": h, "c": c}, batch_size=h.shape[:1]), y[:, :n], y[:, n]

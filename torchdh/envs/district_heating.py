@@ -183,8 +183,10 @@ class DistrictHeatingEnv(EnvBase):
         missing = [k for k in keys if k not in self.weather_pool.keys()]
         if missing:
             raise KeyError(f"the {backend.name} backend reads weather keys {missing} that the weather lacks")
-        #: dense [N, T, ...] tensors of the weather keys the backend reads
-        self._pool_keys = {k: self.weather_pool[k] for k in keys}
+        #: the backend's inputs of every pool hour ([N, T, ...], its own form), indexed [season, hour]
+        self._pool_inputs = backend.pool_inputs(self.weather_pool)
+        #: outdoor temperature and clock hour of every pool hour, [N, T, 2] (what an observation reads)
+        self._pool_clock = torch.stack([self._pool_to, self._pool_hour], -1)
         self.warmup_hours = int(warmup_hours)
         self.control_hours = int(control_hours)
         self.n_hours = n_hours
@@ -274,7 +276,7 @@ class DistrictHeatingEnv(EnvBase):
         super().to(device)
         self.weather_pool = self.weather_pool.to(device)
         self._pool_to, self._pool_hour = self._pool_to.to(device), self._pool_hour.to(device)
-        self._pool_keys = {k: v.to(device) for k, v in self._pool_keys.items()}
+        self._pool_inputs, self._pool_clock = self._pool_inputs.to(device), self._pool_clock.to(device)
         if self.lookahead_hours:
             self._pool_ghi, self._ahead = self._pool_ghi.to(device), self._ahead.to(device)
         if self.heating_end_hours is not None:
@@ -309,42 +311,33 @@ class DistrictHeatingEnv(EnvBase):
         return obs
 
     # ------------------------------------------------------------------ helpers
-    def _weather_at(self, season: torch.Tensor, hour: torch.Tensor) -> TensorDictBase:
-        """Weather of hour ``hour`` [n] of pool seasons ``season`` [n], TensorDict [n]."""
-        return TensorDict._new_unsafe(
-            {k: v[season, hour] for k, v in self._pool_keys.items()},
-            batch_size=season.shape,
-            device=self.device,
-        )
-
     def _observe(
         self,
         season: torch.Tensor,
         hour: torch.Tensor,
         supply: torch.Tensor,
-        out: TensorDictBase,
-    ) -> TensorDictBase:
-        """Raw observation at decision time ``hour`` [n] after an hour with ``supply`` [n]."""
+        indoor_temp: torch.Tensor,
+        return_temp: torch.Tensor,
+    ) -> dict[str, torch.Tensor]:
+        """Raw observation entries at decision time ``hour`` [n] after an hour with ``supply`` [n]."""
         h = hour.clamp(max=self.n_hours - 1)  # after the last hour: repeat its weather ...
-        clock = (self._pool_hour[season, h] + (hour - h)) % 24  # ... but let the clock run on
-        obs = TensorDict._new_unsafe(
-            outdoor_temp=self._pool_to[season, h].unsqueeze(-1),
-            hour_of_day=clock.unsqueeze(-1),
+        weather = self._pool_clock[season, h]  # [n, 2]: outdoor temperature, clock hour
+        obs = dict(
+            outdoor_temp=weather[:, :1],
+            hour_of_day=(weather[:, 1:] + (hour - h).unsqueeze(-1)) % 24,  # ... but let the clock run on
             supply_temp=supply.to(torch.float32).unsqueeze(-1),
-            indoor_temp=out["indoor_temp"].to(torch.float32),
-            return_temp=out["return_temp"].to(torch.float32).unsqueeze(-1),
+            indoor_temp=indoor_temp,
+            return_temp=return_temp.unsqueeze(-1),
             season_hour=hour.unsqueeze(-1),
-            batch_size=season.shape,
-            device=self.device,
         )
         if self.heating_end_hours is not None:  # the hour just run (hour - 1) was heated
-            obs.set("heated", (hour <= self.heating_end_hours[season]).unsqueeze(-1))
+            obs["heated"] = (hour <= self.heating_end_hours[season]).unsqueeze(-1)
         if self.lookahead_hours:  # the truth of hours hour + 1 .. hour + H
             ahead = (hour.unsqueeze(-1) + self._ahead).clamp(max=self.n_hours - 1)
             rows = season.unsqueeze(-1)
-            obs.set("outdoor_temp_ahead", self._pool_to[rows, ahead])
-            obs.set("ghi_ahead", self._pool_ghi[rows, ahead])
-            obs.set("season_id", self.season_ids[season].unsqueeze(-1))
+            obs["outdoor_temp_ahead"] = self._pool_to[rows, ahead]
+            obs["ghi_ahead"] = self._pool_ghi[rows, ahead]
+            obs["season_id"] = self.season_ids[season].unsqueeze(-1)
         return obs
 
     def _curve(self, rows: torch.Tensor, outdoor_temp: torch.Tensor) -> torch.Tensor:
@@ -406,10 +399,13 @@ class DistrictHeatingEnv(EnvBase):
         for t in range(self.warmup_hours):
             supply = self._curve(rows, self._pool_to[season, t : t + 1]).squeeze(-1)
             hour = torch.full((n,), t, dtype=torch.long, device=self.device)
-            state, out = self.backend.step(state, self._weather_at(season, hour), supply, flow)
-            frames.append(self._observe(season, hour + 1, supply, out))
+            state, indoor, back = self.backend.step(state, self._pool_inputs[season, hour], supply, flow)
+            obs = self._observe(season, hour + 1, supply, indoor, back)
+            frames.append(TensorDict._new_unsafe(obs, batch_size=[n], device=self.device))
         self._season[rows] = season
-        self._t[rows] = self.warmup_hours
+        hours = self._t.clone()  # out of place: the last step's season_hour is a view of it
+        hours[rows] = self.warmup_hours
+        self._t = hours
         if self._state is None:
             if n != self.batch_size[0]:
                 raise RuntimeError("the first reset must reset every row")
@@ -417,7 +413,9 @@ class DistrictHeatingEnv(EnvBase):
         else:
             self._state[rows] = state
         self.warmup_observations[rows] = torch.stack(frames, dim=1)
-        self._obs[rows] = frames[-1]
+        obs = self._obs.clone()  # out of place: the last step's returned observation shares its tensors
+        obs[rows] = frames[-1]
+        self._obs = obs
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         B = self.batch_size[0]
@@ -425,22 +423,20 @@ class DistrictHeatingEnv(EnvBase):
             ended = (self._t >= self.n_hours).nonzero().squeeze(-1).tolist()
             raise RuntimeError(f"rows {ended} have finished their season (or were never reset): reset them first")
         supply = tensordict[SETPOINT_KEY].reshape(B).clamp(self.supply_temp_min, self.supply_temp_max)
-        weather_t = self._weather_at(self._season, self._t)
-        self._state, out = self.backend.step(self._state, weather_t, supply, self.mass_flow)
+        inputs_t = self._pool_inputs[self._season, self._t]
+        self._state, indoor, back = self.backend.step(self._state, inputs_t, supply, self.mass_flow)
         self._t = self._t + 1
-        obs = self._observe(self._season, self._t, supply, out)
-        self._obs = obs
+        obs = self._observe(self._season, self._t, supply, indoor, back)
+        self._obs = TensorDict._new_unsafe(obs, batch_size=self.batch_size, device=self.device)
         truncated = (self._t >= self.n_hours).unsqueeze(-1)
-        obs = obs.clone(recurse=False)
-        obs.update(
-            {
-                "reward": torch.zeros(B, 1, device=self.device),
-                "done": truncated.clone(),
-                "terminated": torch.zeros(B, 1, dtype=torch.bool, device=self.device),
-                "truncated": truncated,
-            }
-        )
-        return obs
+        out = {
+            **obs,
+            "reward": torch.zeros(B, 1, device=self.device),
+            "done": truncated.clone(),
+            "terminated": torch.zeros(B, 1, dtype=torch.bool, device=self.device),
+            "truncated": truncated,
+        }
+        return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self.device)
 
     # ------------------------------------------------------------------ introspection
     @property

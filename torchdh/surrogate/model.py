@@ -159,15 +159,54 @@ class Surrogate(nn.Module):
         x = self.features(inputs_t)
         if x.dim() != 2:
             raise ValueError(f"step needs inputs of batch shape [B], got features of shape {list(x.shape)}")
+        h, c = state
+        y, (h, c) = self.step_normalized(self.input_norm.normalize(x), (h.transpose(0, 1), c.transpose(0, 1)))
+        return self._split_outputs(y, x.shape[:1]), (h.transpose(0, 1).contiguous(), c.transpose(0, 1).contiguous())
+
+    @property
+    def command_columns(self) -> slice:
+        """The feature columns of ``supply_temp`` and ``mass_flow`` (adjacent, in that order)."""
+        names = self.feature_names
+        first = names.index("supply_temp")
+        if names[first + 1] != "mass_flow":
+            raise ValueError(f"supply_temp and mass_flow must be adjacent feature columns, got {names}")
+        return slice(first, first + 2)
+
+    def normalized_weather(self, weather: TensorDictBase) -> torch.Tensor:
+        """The normalised feature columns that do not depend on the commands, ``[*batch, F - 2]``,
+        from ``weather`` (the input keys but ``supply_temp`` and ``mass_flow``): what an env
+        computes once per season and :meth:`step_commands` completes every hour."""
+        zeros = torch.zeros(weather.batch_size, dtype=torch.float32, device=weather.device)
+        inputs = {k: weather[k] for k in self.input_keys if k not in ("supply_temp", "mass_flow")}
+        z = self.input_norm.normalize(self.features({**inputs, "supply_temp": zeros, "mass_flow": zeros}))
+        cols = self.command_columns
+        return torch.cat([z[..., : cols.start], z[..., cols.stop :]], -1)
+
+    def step_commands(
+        self, weather_z: torch.Tensor, supply_temp: torch.Tensor, mass_flow: torch.Tensor, state: State
+    ) -> tuple[torch.Tensor, State]:
+        """One hour from precomputed weather columns: ``weather_z`` [B, F - 2] (:meth:`normalized_weather`
+        of hour t), ``supply_temp`` [B] C, ``mass_flow`` [B] kg/s and the state batch-first ``(h, c)``
+        [B, layers, hidden]. Returns the outputs [B, n_rooms + 1] (C: rooms, then the return) and the
+        new batch-first state. The same arithmetic as :meth:`step` (tested bit for bit)."""
+        cols = self.command_columns
+        commands = torch.stack([supply_temp.to(torch.float32), mass_flow.to(torch.float32)], -1)
+        commands = (commands - self.input_norm.mean[cols]) / self.input_norm.std[cols]
+        z = torch.cat([weather_z[:, : cols.start], commands, weather_z[:, cols.start :]], -1)
+        return self.step_normalized(z, state)
+
+    def step_normalized(self, z: torch.Tensor, state: State) -> tuple[torch.Tensor, State]:
+        """One hour on normalised features ``z`` [B, F] from the batch-first state ``(h, c)``
+        [B, layers, hidden]: outputs [B, n_rooms + 1] in C and the new batch-first state."""
         # One fused LSTM cell call per layer: the same arithmetic as nn.LSTM over one hour
         # (tested equal), without nn.LSTM's per-call overhead (torchdh.fastpaths: guarded private call).
         h, c = state
-        layer_in = self.input_norm.normalize(x)
+        layer_in = z
         hs, cs = [], []
         for k in range(self.num_layers):
             hk, ck = fastpaths.lstm_cell(
                 layer_in,
-                (h[k], c[k]),
+                (h[:, k], c[:, k]),
                 getattr(self.lstm, f"weight_ih_l{k}"),
                 getattr(self.lstm, f"weight_hh_l{k}"),
                 getattr(self.lstm, f"bias_ih_l{k}"),
@@ -176,8 +215,7 @@ class Surrogate(nn.Module):
             hs.append(hk)
             cs.append(ck)
             layer_in = hk
-        y = self.output_norm.denormalize(self.head(layer_in))
-        return self._split_outputs(y, x.shape[:1]), (torch.stack(hs), torch.stack(cs))
+        return self.output_norm.denormalize(self.head(layer_in)), (torch.stack(hs, 1), torch.stack(cs, 1))
 
     # ----------------------------------------------------------------- TensorDict modules
     def as_module(self, mode: str = "step") -> TensorDictModule:
