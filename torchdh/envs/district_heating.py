@@ -395,7 +395,6 @@ class DistrictHeatingEnv(EnvBase):
         state = self.backend.initial_state(first, planned, flow)
         frames = []
         supply = None
-        out = None
         for t in range(self.warmup_hours):
             supply = self._curve(rows, self._pool_to[season, t : t + 1]).squeeze(-1)
             hour = torch.full((n,), t, dtype=torch.long, device=self.device)
