@@ -8,8 +8,10 @@ Gymnasium adapter and the PSO water-curve fit time.
     python benchmarks/bench_env.py --pso full          # time the default PSO fit (16 x 7 seasons x 21 evals)
     python benchmarks/bench_env.py --json out.json
 
-"steps/s" counts batched steps (one call advances B seasons by one hour); "env-steps/s" =
-B x steps/s, the figure to compare with single-env loops. Speed does not depend on the
+"TorchRL + transforms" is ``env.rollout`` (it also stacks the whole trajectory at the end);
+"step loop" is what a collector runs per one-step batch (policy, ``step_and_maybe_reset``),
+nothing stacked. "steps/s" counts batched steps (one call advances B seasons by one hour);
+"env-steps/s" = B x steps/s, the figure to compare with single-env loops. Speed does not depend on the
 surrogate's weights, only on its architecture, so the tiny one measures the same thing.
 """
 
@@ -75,9 +77,19 @@ def bench_env(cfg, artifacts, backend: str, batch: int, steps: int) -> dict[str,
     full_sps = _timed(
         lambda: env.rollout(steps, policy, break_when_any_done=False, auto_reset=False, tensordict=start_td), steps
     )
+
+    loop_td = env.reset()  # the warm-up is not timed
+
+    def stepped():  # what a collector runs per batch of one step: policy, step, step_mdp (+ resets), no stacking
+        td = loop_td
+        for _ in range(steps):
+            _, td = env.step_and_maybe_reset(policy(td))
+
+    stepped_sps = _timed(stepped, steps)
     return {
         "bare_steps_per_s": bare_sps,
         "torchrl_steps_per_s": full_sps,
+        "step_loop_steps_per_s": stepped_sps,
         "bare_env_steps_per_s": bare_sps * batch,
         "torchrl_env_steps_per_s": full_sps * batch,
         "torchrl_overhead_ms_per_step": 1000 * (1 / full_sps - 1 / bare_sps),
@@ -144,7 +156,8 @@ def main() -> None:
                 f"{backend:9s} B={batch:3d}: bare {r['bare_steps_per_s']:7.0f} steps/s "
                 f"({r['bare_env_steps_per_s']:8.0f} env-steps/s) | TorchRL + transforms "
                 f"{r['torchrl_steps_per_s']:7.0f} steps/s ({r['torchrl_env_steps_per_s']:8.0f} env-steps/s), "
-                f"overhead {r['torchrl_overhead_ms_per_step']:.2f} ms/step",
+                f"overhead {r['torchrl_overhead_ms_per_step']:.2f} ms/step | step loop (no stacking) "
+                f"{r['step_loop_steps_per_s']:7.0f} steps/s",
                 flush=True,
             )
     for backend in ("surrogate", "physics"):

@@ -1,6 +1,7 @@
 """Training throughput of K seeds in one process (``train.seeds``), side by side for several K.
 
     python benchmarks/bench_seeds.py --seeds 1,2,4,8 --json outputs/bench_seeds.json
+    python benchmarks/bench_seeds.py --seeds 1,2,4,8 --repeats 2   # alternating passes, medians (a drifting machine)
     python benchmarks/bench_seeds.py --seeds 1,4 --rounds 1 env.control_hours=500   # shorter
     python benchmarks/bench_seeds.py --seeds 1,2,4,8 train.compile=true   # the compiled update (K = 1 stacked)
     python benchmarks/bench_seeds.py --seeds 1,8,64 device=cuda --json outputs/bench_seeds_gpu.json  # on a GPU
@@ -86,6 +87,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", default="1,2,4,8", help="the K values to run, comma-separated")
     parser.add_argument("--rounds", type=int, default=1, help="rounds of train.num_envs episodes per seed")
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="run the K list this many times, alternating (K1, K2, ..., K1, K2, ...); report the medians, "
+        "so that a machine whose speed drifts slows every K alike",
+    )
     parser.add_argument("--json", default=str(ROOT / "outputs" / "bench_seeds.json"))
     parser.add_argument("--worker", type=int, default=None, help=argparse.SUPPRESS)
     parser.add_argument("overrides", nargs="*", help="Hydra overrides of conf/train.yaml")
@@ -96,27 +104,39 @@ def main() -> None:
     ks = [int(k) for k in args.seeds.split(",")]
     if not ks or min(ks) < 1:
         raise SystemExit(f"--seeds needs positive counts, got {args.seeds!r}")
-    rows = {}
-    for k in ks:
-        cmd = [sys.executable, __file__, "--worker", str(k), "--rounds", str(args.rounds), *args.overrides]
-        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=dict(os.environ))
-        if proc.returncode:
-            raise SystemExit(f"K={k} failed:\n{proc.stderr[-3000:]}")
-        rows[k] = json.loads(proc.stdout.strip().splitlines()[-1])
-        fps, base = rows[k]["frames_per_second"], rows[ks[0]]["frames_per_second"]
-        gpu = rows[k].get("gpu_peak_allocated_mb")
-        print(
-            f"K={k}: {fps:,.0f} frames/s aggregate ({fps / base:.2f}x K={ks[0]}) on {rows[k]['device']}, "
-            f"peak RSS {rows[k]['peak_rss_mb']:.0f} MB{'' if gpu is None else f', GPU peak {gpu:.0f} MB'}, "
-            f"replay {rows[k]['replay_mb_per_seed']:.0f} MB per seed",
-            flush=True,
-        )
+    if args.repeats < 1:
+        raise SystemExit(f"--repeats must be >= 1, got {args.repeats}")
+    runs: dict[int, list[dict]] = {k: [] for k in ks}
+    for repeat in range(args.repeats):
+        for k in ks:
+            cmd = [sys.executable, __file__, "--worker", str(k), "--rounds", str(args.rounds), *args.overrides]
+            proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=dict(os.environ))
+            if proc.returncode:
+                raise SystemExit(f"K={k} failed:\n{proc.stderr[-3000:]}")
+            run = json.loads(proc.stdout.strip().splitlines()[-1])
+            runs[k].append(run)
+            fps, base = run["frames_per_second"], runs[ks[0]][repeat]["frames_per_second"]
+            gpu = run.get("gpu_peak_allocated_mb")
+            print(
+                f"[{repeat}] K={k}: {fps:,.0f} frames/s aggregate ({fps / base:.2f}x K={ks[0]}) on {run['device']}, "
+                f"peak RSS {run['peak_rss_mb']:.0f} MB{'' if gpu is None else f', GPU peak {gpu:.0f} MB'}, "
+                f"replay {run['replay_mb_per_seed']:.0f} MB per seed",
+                flush=True,
+            )
+    # the run of median speed stands for each K (all its fields: memory, replay)
+    rows = {k: sorted(r, key=lambda run: run["frames_per_second"])[(len(r) - 1) // 2] for k, r in runs.items()}
+    if args.repeats > 1:
+        for k in ks:
+            fps = rows[k]["frames_per_second"]
+            print(f"median K={k}: {fps:,.0f} frames/s ({fps / rows[ks[0]]['frames_per_second']:.2f}x K={ks[0]})")
     out = {
         "frames_per_second": {str(k): r["frames_per_second"] for k, r in rows.items()},
         "speedup_vs_first": {
             str(k): round(r["frames_per_second"] / rows[ks[0]]["frames_per_second"], 2) for k, r in rows.items()
         },
         "runs": {str(k): r for k, r in rows.items()},
+        "all_runs": {str(k): [r["frames_per_second"] for r in v] for k, v in runs.items()},
+        "repeats": args.repeats,
         "rounds": args.rounds,
         "overrides": args.overrides,
         "machine": {"python": platform.python_version(), "processor": platform.processor(), "threads": 1},

@@ -30,6 +30,7 @@ def test_bench_env_runs_on_both_backends_and_the_pso(tmp_path):
     results = json.loads(out.read_text())
     assert {"surrogate_B1", "physics_B1", "gym_surrogate_steps_per_s", "pso"} <= set(results)
     assert results["physics_B1"]["torchrl_steps_per_s"] > 0 and results["pso"]["evaluations"] == 3
+    assert results["surrogate_B1"]["step_loop_steps_per_s"] > 0
 
 
 def test_bench_mpc_times_every_solver_and_the_torchrl_rollout(tmp_path):
@@ -53,7 +54,7 @@ def test_bench_seeds_reports_every_k(tmp_path):
 
     out = tmp_path / "seeds.json"
     tiny = [o for o in TINY_RUN if not o.startswith(("progress", "evaluation."))]
-    cmd = [sys.executable, "benchmarks/bench_seeds.py", "--seeds", "1,2", "--json", str(out), *tiny,
+    cmd = [sys.executable, "benchmarks/bench_seeds.py", "--seeds", "1,2", "--repeats", "2", "--json", str(out), *tiny,
            "train.num_envs=2", "agent.learning_starts=20"]  # fmt: skip
     proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -61,6 +62,8 @@ def test_bench_seeds_reports_every_k(tmp_path):
     assert set(report["frames_per_second"]) == {"1", "2"}
     assert report["runs"]["2"]["frames"] == 2 * report["runs"]["1"]["frames"] == 2 * 2 * 48
     assert report["runs"]["2"]["updates_per_seed"] == report["runs"]["1"]["updates_per_seed"] > 0
+    assert report["repeats"] == 2 and all(len(v) == 2 for v in report["all_runs"].values())  # alternating passes
+    assert report["frames_per_second"]["1"] in report["all_runs"]["1"]  # the median of two: the slower run
 
 
 def test_bench_update_times_single_and_stacked(tmp_path):
