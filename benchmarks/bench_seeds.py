@@ -12,7 +12,8 @@ rounds of ``train.num_envs`` episodes each (default: one round of the paper's 1,
 seasons, 20 per seed), in a fresh worker process with ``torch.set_num_threads(1)``: one
 core. Reported per K: the aggregate training frames/s (all seeds' frames, one update per
 frame per seed, over the training loop: collector, env, replay and updates; set-up
-excluded), the ratio to K = 1 measured in the same run, the worker's peak RSS and the replay's
+excluded) and that of the last round alone (with ``--rounds`` >= 2: the steady state, without the
+first round's compiling), the ratio to K = 1 measured in the same run, the worker's peak RSS and the replay's
 bytes per seed (at this run's capacity and at the paper's 564,900-transition one). K = 1 is
 the single-seed trainer (DQNAgent), not the stacked path. Artifacts (surrogate, water curve)
 come from the cache (``$TORCHDH_CACHE``; the first run fits them). With ``device=cuda`` the
@@ -55,6 +56,9 @@ def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
         results = train_seeds(cfg, tmp, artifacts, list(range(n_seeds)), progress=False)
     frames = sum(r.frames for r in results)
     seconds = results[0].seconds
+    # the last round's speed (the trainer logs each round's frames/s of one seed): with --rounds >= 2 the
+    # steady state, without the first round's compile (train.compile) and warm-up
+    last_round = n_seeds * float(results[0].log[-1]["frames_per_second"]) if results[0].log else float("nan")
     peak_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # before the paper-size buffer below
     device = torch.device(str(cfg.device))
     gpu_peak = torch.cuda.max_memory_allocated(device) / 2**20 if device.type == "cuda" else None
@@ -73,6 +77,7 @@ def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
         "frames": frames,
         "seconds": round(seconds, 2),
         "frames_per_second": round(frames / seconds, 1),
+        "last_round_frames_per_second": round(last_round, 1),
         "updates_per_seed": results[0].agent.updates,
         "device": str(device),
         "peak_rss_mb": round(peak_rss, 1),
@@ -118,7 +123,8 @@ def main() -> None:
             fps, base = run["frames_per_second"], runs[ks[0]][repeat]["frames_per_second"]
             gpu = run.get("gpu_peak_allocated_mb")
             print(
-                f"[{repeat}] K={k}: {fps:,.0f} frames/s aggregate ({fps / base:.2f}x K={ks[0]}) on {run['device']}, "
+                f"[{repeat}] K={k}: {fps:,.0f} frames/s aggregate ({fps / base:.2f}x K={ks[0]}; last round "
+                f"{run['last_round_frames_per_second']:,.0f}) on {run['device']}, "
                 f"peak RSS {run['peak_rss_mb']:.0f} MB{'' if gpu is None else f', GPU peak {gpu:.0f} MB'}, "
                 f"replay {run['replay_mb_per_seed']:.0f} MB per seed",
                 flush=True,
@@ -131,6 +137,7 @@ def main() -> None:
             print(f"median K={k}: {fps:,.0f} frames/s ({fps / rows[ks[0]]['frames_per_second']:.2f}x K={ks[0]})")
     out = {
         "frames_per_second": {str(k): r["frames_per_second"] for k, r in rows.items()},
+        "last_round_frames_per_second": {str(k): r["last_round_frames_per_second"] for k, r in rows.items()},
         "speedup_vs_first": {
             str(k): round(r["frames_per_second"] / rows[ks[0]]["frames_per_second"], 2) for k, r in rows.items()
         },

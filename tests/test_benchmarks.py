@@ -63,6 +63,7 @@ def test_bench_seeds_reports_every_k(tmp_path):
     assert report["runs"]["2"]["frames"] == 2 * report["runs"]["1"]["frames"] == 2 * 2 * 48
     assert report["runs"]["2"]["updates_per_seed"] == report["runs"]["1"]["updates_per_seed"] > 0
     assert report["repeats"] == 2 and all(len(v) == 2 for v in report["all_runs"].values())  # alternating passes
+    assert report["last_round_frames_per_second"]["2"] > 0
     assert report["frames_per_second"]["1"] in report["all_runs"]["1"]  # the median of two: the slower run
 
 
