@@ -1,6 +1,6 @@
 """Backends of :class:`~torchdh.envs.DistrictHeatingEnv`: what predicts the building's response.
 
-Both expose the same three-call contract, with the recurrent state held in a TensorDict of
+Both expose the same contract, with the recurrent state held in a TensorDict of
 ``batch_size=[B]`` so that the environment can reset some rows and keep the others:
 
 - ``initial_state(weather [B, T0], supply_temp [B, T0], mass_flow [B]) -> state``
@@ -17,8 +17,8 @@ an index, the two command columns and the LSTM cells.
 ``physics``: the detailed building (:class:`torchdh.building.BuildingModel`), the "true"
 building for evaluation. ``surrogate``: the LSTM surrogate (:mod:`torchdh.surrogate`), the
 paper's training backend and the one a site's measured data can fine-tune. Measured here
-(benchmarks/bench_surrogate.py, docs/results.md), stepped hour by hour it is about as fast as
-our detailed model at B = 1 (0.9x) and 1.6x faster at B = 64: the paper's "30x" was against a
+(benchmarks/bench_env.py, docs/results.md, issue 14's third part), a bare env step on it is 1.3x
+as fast as on our detailed model at B = 1 and 1.8x at B = 64: the paper's "30x" was against a
 Dymola model, not this exactly discretised RC network.
 """
 
