@@ -69,7 +69,9 @@ def test_bench_seeds_reports_every_k(tmp_path):
 
 def test_bench_update_times_single_and_stacked(tmp_path):
     out = tmp_path / "update.json"
-    cmd = [sys.executable, "benchmarks/bench_update.py", "--seeds", "1,2", "--iters", "3", "--repeats", "1",
+    # the fastest of 3 blocks of 20 (one block of 3 let a hiccup of the other xdist worker invert
+    # the update / matrix-product order below in one CI run)
+    cmd = [sys.executable, "benchmarks/bench_update.py", "--seeds", "1,2", "--iters", "20", "--repeats", "3",
            "--actor-critic", "--json", str(out)]  # fmt: skip
     proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
