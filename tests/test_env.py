@@ -245,13 +245,7 @@ def test_config_errors_say_what_to_do(cfg):
 
 
 def test_fixed_scaling_scales_values_and_bounds(cfg):
-    """FixedScaling: (x - loc) / scale, bounds included, bit for bit what one torchrl
-    ObservationNorm per key gives (values and specs)."""
-    from torchrl.data import Bounded
-    from torchrl.envs import Compose, ObservationNorm, TransformedEnv
-
-    from torchdh.envs import FixedScaling
-
+    """FixedScaling (torchrl ObservationNorm per key): (x - loc) / scale, bounds included."""
     env = make_env(cfg, backend="physics", batch_size=1)
     s = cfg.env.scaling.supply_temp
     spec = env.observation_spec["supply_temp_scaled"]
@@ -259,32 +253,6 @@ def test_fixed_scaling_scales_values_and_bounds(cfg):
     assert spec.space.low.item() == pytest.approx(low) and spec.space.high.item() == pytest.approx(high)
     td = env.reset()
     torch.testing.assert_close(td["supply_temp_scaled"], (td["supply_temp"] - s.loc) / s.scale)
-
-    scaling = {k: dict(v) for k, v in cfg.env.scaling.items()}
-    norms = Compose(
-        *(
-            ObservationNorm(
-                loc=torch.tensor(float(v["loc"])),
-                scale=torch.tensor(float(v["scale"])),
-                in_keys=[k],
-                out_keys=[k + "_scaled"],
-                standard_normal=True,
-            )
-            for k, v in scaling.items()
-        )
-    )
-    ours = TransformedEnv(make_env(cfg, backend="physics", batch_size=2, history=False).base_env, FixedScaling(scaling))
-    theirs = TransformedEnv(make_env(cfg, backend="physics", batch_size=2, history=False).base_env, norms.clone())
-    for key in scaling:
-        a, b = ours.observation_spec[key + "_scaled"], theirs.observation_spec[key + "_scaled"]
-        assert type(a) is type(b) and a.shape == b.shape
-        if isinstance(a, Bounded):  # (ObservationNorm also scales an Unbounded spec's +-float-max box)
-            assert torch.equal(a.space.low, b.space.low) and torch.equal(a.space.high, b.space.high)
-    rollout = ours.rollout(5, break_when_any_done=False, tensordict=ours.reset())
-    for data in (rollout, rollout["next"]):
-        again = norms(data.exclude(*(k + "_scaled" for k in scaling)))
-        for key in scaling:
-            assert torch.equal(data[key + "_scaled"], again[key + "_scaled"])
 
 
 def test_a_reset_leaves_the_last_steps_observation_alone(cfg):

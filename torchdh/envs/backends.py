@@ -18,7 +18,7 @@ an index, the two command columns and the LSTM cells.
 building for evaluation. ``surrogate``: the LSTM surrogate (:mod:`torchdh.surrogate`), the
 paper's training backend and the one a site's measured data can fine-tune. Measured here
 (benchmarks/bench_env.py, docs/results.md, issue 14's third part), a bare env step on it is 1.3x
-as fast as on our detailed model at B = 1 and 1.8x at B = 64: the paper's "30x" was against a
+as fast as on our detailed model at B = 1 and 1.9x at B = 64: the paper's "30x" was against a
 Dymola model, not this exactly discretised RC network.
 """
 
@@ -128,13 +128,8 @@ class SurrogateBackend:
         return TensorDict({"h": h.transpose(0, 1), "c": c.transpose(0, 1)}, batch_size=[batch])
 
     def pool_inputs(self, weather_pool: TensorDictBase) -> torch.Tensor:
-        """The surrogate's normalised weather feature columns of every pool hour, [N, T, F - 2]."""
-        missing = [k for k in self.weather_keys if k not in weather_pool.keys()]
-        if missing:
-            raise KeyError(
-                f"the surrogate reads {missing}, which the weather does not provide "
-                f"(weather keys: {sorted(weather_pool.keys())})"
-            )
+        """The surrogate's normalised weather feature columns of every pool hour, [N, T, F - 2]
+        (``weather_pool`` holds ``weather_keys``: the env checks them first, naming what is missing)."""
         with torch.no_grad():
             return self.surrogate.normalized_weather(weather_pool).contiguous()
 

@@ -178,7 +178,6 @@ class DistrictHeatingEnv(EnvBase):
         self.n_rooms = backend.n_rooms
         self.weather_pool = weather_pool[:, :n_hours].clone()
         self._pool_to = self.weather_pool["outdoor_temp"].float()
-        self._pool_hour = self.weather_pool["hour_of_day"].float()
         keys = getattr(backend, "weather_keys", None) or tuple(self.weather_pool.keys())
         missing = [k for k in keys if k not in self.weather_pool.keys()]
         if missing:
@@ -186,7 +185,7 @@ class DistrictHeatingEnv(EnvBase):
         #: the backend's inputs of every pool hour ([N, T, ...], its own form), indexed [season, hour]
         self._pool_inputs = backend.pool_inputs(self.weather_pool)
         #: outdoor temperature and clock hour of every pool hour, [N, T, 2] (what an observation reads)
-        self._pool_clock = torch.stack([self._pool_to, self._pool_hour], -1)
+        self._pool_clock = torch.stack([self._pool_to, self.weather_pool["hour_of_day"].float()], -1)
         self.warmup_hours = int(warmup_hours)
         self.control_hours = int(control_hours)
         self.n_hours = n_hours
@@ -275,7 +274,7 @@ class DistrictHeatingEnv(EnvBase):
         self.backend = self.backend.to(device)
         super().to(device)
         self.weather_pool = self.weather_pool.to(device)
-        self._pool_to, self._pool_hour = self._pool_to.to(device), self._pool_hour.to(device)
+        self._pool_to = self._pool_to.to(device)
         self._pool_inputs, self._pool_clock = self._pool_inputs.to(device), self._pool_clock.to(device)
         if self.lookahead_hours:
             self._pool_ghi, self._ahead = self._pool_ghi.to(device), self._ahead.to(device)

@@ -22,7 +22,7 @@ from collections.abc import Mapping, Sequence
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite, OneHot, Unbounded
-from torchrl.envs import Transform
+from torchrl.envs import Compose, ObservationNorm, Transform
 
 from torchdh.supply import SETPOINT_KEY
 
@@ -176,56 +176,30 @@ class PriceSignal(Transform):
         return observation_spec
 
 
-class FixedScaling(Transform):
+class FixedScaling(Compose):
     """``<key>_scaled = (x - loc) / scale`` with fixed physical constants from the config.
 
-    The arithmetic and the spec are torchrl's :class:`~torchrl.envs.ObservationNorm`'s
-    (``standard_normal=True``: bounds of a ``Bounded`` spec are scaled too), for all the keys
-    in one transform: one call per step instead of one ``ObservationNorm`` per key in a
-    ``Compose`` (0.05 against 0.22 ms per step at B = 1 here, ``benchmarks/bench_env.py``;
-    the values are bit-identical, ``tests/test_env.py``). Reproducible (no statistics gathered)
+    One torchrl :class:`~torchrl.envs.ObservationNorm` (``standard_normal=True``) per key, so
+    specs (bounds included) are transformed by torchrl. Reproducible (no statistics gathered)
     and the same for every backend and city. ``scaling`` maps a key to ``{"loc": C, "scale": K}``.
     """
 
     def __init__(self, scaling: Mapping[str, Mapping[str, float]], suffix: str = "_scaled"):
-        keys = list(scaling)
+        norms = []
         for key, values in scaling.items():
-            if float(values["scale"]) <= 0:
-                raise ValueError(f"scaling.{key}.scale must be > 0, got {values['scale']}")
-        super().__init__(in_keys=keys, out_keys=[key + suffix for key in keys])
-        #: (loc, scale) of each key, in ``in_keys`` order: Python floats, so a step indexes nothing
-        #: (and they follow the data to any device); float32 arithmetic either way
-        self.affine = [(float(scaling[k]["loc"]), float(scaling[k]["scale"])) for k in keys]
-
-    def _scaled(self, index: int, value: torch.Tensor) -> torch.Tensor:
-        loc, scale = self.affine[index]
-        return (value - loc) / scale
-
-    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        for index, (in_key, out_key) in enumerate(zip(self.in_keys, self.out_keys)):
-            value = next_tensordict.get(in_key, None)
-            if value is not None:  # torchrl's transforms skip a key the data lacks
-                next_tensordict.set(out_key, self._scaled(index, value))
-        return next_tensordict
-
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._call(tensordict_reset)
-
-    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        for index, (in_key, out_key) in enumerate(zip(self.in_keys, self.out_keys)):
-            spec = observation_spec[in_key]
-            if isinstance(spec, Bounded):
-                scaled = Bounded(
-                    low=self._scaled(index, spec.space.low),
-                    high=self._scaled(index, spec.space.high),
-                    shape=spec.shape,
-                    dtype=spec.dtype,
-                    device=spec.device,
+            loc, scale = float(values["loc"]), float(values["scale"])
+            if scale <= 0:
+                raise ValueError(f"scaling.{key}.scale must be > 0, got {scale}")
+            norms.append(
+                ObservationNorm(
+                    loc=torch.tensor(loc),
+                    scale=torch.tensor(scale),
+                    in_keys=[key],
+                    out_keys=[key + suffix],
+                    standard_normal=True,
                 )
-            else:
-                scaled = Unbounded(shape=spec.shape, dtype=spec.dtype, device=spec.device)
-            observation_spec[out_key] = scaled
-        return observation_spec
+            )
+        super().__init__(*norms)
 
 
 class History(Transform):
