@@ -14,7 +14,10 @@ core. Reported per K: the aggregate training frames/s (all seeds' frames, one up
 frame per seed, over the training loop: collector, env, replay and updates; set-up
 excluded) and that of the last round alone (with ``--rounds`` >= 2: the steady state, without the
 first round's compiling), the ratio to K = 1 measured in the same run, the worker's peak RSS and the replay's
-bytes per seed (at this run's capacity and at the paper's 564,900-transition one). K = 1 is
+bytes per seed (at this run's capacity and at the paper's 564,900-transition one). Also the most
+stacking can give on this core (``speedup_bound``, with K = 1 in the list): each extra seed costs at
+least its update's matrix-product arithmetic (counted FLOPs at the core's measured 512^3 sgemm speed)
+even if its env rows, replay and acting were free, so K seeds reach at most K t1 / (t1 + (K - 1) a). K = 1 is
 the single-seed trainer (DQNAgent), not the stacked path. Artifacts (surrogate, water curve)
 come from the cache (``$TORCHDH_CACHE``; the first run fits them). With ``device=cuda`` the
 training runs on the GPU (env, surrogate, replay, update; ``device`` of conf/train.yaml) and the
@@ -37,6 +40,17 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_FRAMES = 300 * 1883
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_update import core_gflops, update_flops  # noqa: E402
+
+
+def speedup_bound(n_seeds: int, seconds_per_frame_one_seed: float, arithmetic_seconds_per_update: float) -> float:
+    """The most K stacked seeds can gain over one: K x t1 / (t1 + (K - 1) x a), where t1 is one
+    seed's measured time per frame (env, replay, acting, update: everything) and a one update's
+    matrix-product arithmetic at the core's peak. It assumes every extra seed costs only that
+    arithmetic (its env rows, replay, acting and the rest of its update free): an upper bound."""
+    t1, a = seconds_per_frame_one_seed, arithmetic_seconds_per_update
+    return n_seeds * t1 / (t1 + (n_seeds - 1) * a)
 
 
 def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
@@ -64,12 +78,14 @@ def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
     gpu_peak = torch.cuda.max_memory_allocated(device) / 2**20 if device.type == "cuda" else None
     env = make_train_env(cfg, artifacts)
     H, F = history_shape(env)
+    n_actions = int(env.full_action_spec["action"].shape[-1])
+    flops = update_flops(cfg.agent, int(env.observation_spec["observation"].shape[-1]), n_actions)
     paper_replay = FrameReplayBuffer(
         PAPER_FRAMES,
         n_envs=num_envs,
         frame_dim=F,
         history=H,
-        n_actions=int(env.full_action_spec["action"].shape[-1]),
+        n_actions=n_actions,
         min_episode_steps=int(env.base_env.control_hours),
     ).nbytes
     return {
@@ -85,6 +101,8 @@ def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
         "rss_after_setup_mb": round(rss_before, 1),
         "replay_mb_per_seed": round(results[0].replay_bytes / 2**20, 1),
         "paper_replay_mb_per_seed": round(paper_replay / 2**20, 1),
+        "flops_per_seed_update": flops,
+        "core_gflops": round(core_gflops(), 1),  # measured after the run, in the same process
     }
 
 
@@ -135,6 +153,20 @@ def main() -> None:
         for k in ks:
             fps = rows[k]["frames_per_second"]
             print(f"median K={k}: {fps:,.0f} frames/s ({fps / rows[ks[0]]['frames_per_second']:.2f}x K={ks[0]})")
+    # what stacking could give at best on this core (speedup_bound), from K = 1's time per frame and the
+    # median core speed of all runs
+    gflops = sorted(r["core_gflops"] for v in runs.values() for r in v)[(sum(map(len, runs.values())) - 1) // 2]
+    arithmetic = rows[ks[0]]["flops_per_seed_update"] / (gflops * 1e9)
+    bound = {}
+    if 1 in rows:
+        t1 = 1 / rows[1]["frames_per_second"]
+        bound = {str(k): round(speedup_bound(k, t1, arithmetic), 2) for k in ks}
+        print(
+            f"one seed-update is {rows[1]['flops_per_seed_update'] / 1e6:.2f} MFLOP = {arithmetic * 1e6:.0f} us at "
+            f"this core's {gflops:.0f} GFLOP/s: stacking gives at most "
+            + ", ".join(f"{b}x at K={k}" for k, b in bound.items()),
+            flush=True,
+        )
     out = {
         "frames_per_second": {str(k): r["frames_per_second"] for k, r in rows.items()},
         "last_round_frames_per_second": {str(k): r["last_round_frames_per_second"] for k, r in rows.items()},
@@ -142,6 +174,9 @@ def main() -> None:
             str(k): round(r["frames_per_second"] / rows[ks[0]]["frames_per_second"], 2) for k, r in rows.items()
         },
         "runs": {str(k): r for k, r in rows.items()},
+        "speedup_bound": bound,
+        "arithmetic_us_per_seed_update": round(arithmetic * 1e6, 1),
+        "core_gflops": gflops,
         "all_runs": {str(k): [r["frames_per_second"] for r in v] for k, v in runs.items()},
         "repeats": args.repeats,
         "rounds": args.rounds,

@@ -10,7 +10,9 @@ part of it) with ``torch.set_num_threads(1)``, the fastest of ``--repeats`` bloc
 updates. Reported per K: microseconds per update (all K seeds), per seed-update, the stacked
 update through autograd (``losses().sum().backward()``, what ``StackedDQN.update`` ran before its
 backward was written out), and the time of its matrix products alone (forward online and
-target, backward), which is the floor that stacking cannot remove. K = 1 runs
+target, backward), which is the floor that stacking cannot remove, and that arithmetic's time at
+this core's peak (the update's FLOPs, counted by ``torch.utils.flop_counter``, over a 512^3
+sgemm's GFLOP/s): no kernel does K seeds' products faster. K = 1 runs
 ``DQNAgent.update`` (and, as ``us_per_update_stacked``, the K = 1 stacked update); K > 1
 ``StackedDQN.update``.
 
@@ -74,6 +76,36 @@ def _time(fn, iters: int, repeats: int) -> float:
             fn()
         blocks.append((time.perf_counter() - start) / iters)
     return min(blocks) * 1e6  # the fastest block: a busy machine only adds time
+
+
+def update_flops(agent_cfg, obs_dim: int, n_actions: int) -> int:
+    """Floating-point operations of one seed's DQN update (matrix products: forward online and
+    target, the written-out backward), counted by ``torch.utils.flop_counter`` on the stacked
+    update with K = 1 of this agent config (network, batch size, double DQN)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    from torchdh.agents import DQNAgent, StackedDQN
+
+    learner = StackedDQN([DQNAgent.build(agent_cfg, obs_dim, n_actions, 10**3, seed=0)], [0])
+    n = int(agent_cfg.batch_size)
+    batch = (
+        torch.zeros(1, n, obs_dim),
+        torch.zeros(1, n, 1, dtype=torch.long),
+        torch.zeros(1, n, 1),
+        torch.zeros(1, n, obs_dim),
+        torch.zeros(1, n, 1, dtype=torch.bool),
+    )
+    with FlopCounterMode(display=False) as counter:
+        learner.update(batch)
+    return int(counter.get_total_flops())
+
+
+def core_gflops(size: int = 512, iters: int = 20, repeats: int = 5) -> float:
+    """This core's float32 matrix-product throughput (GFLOP/s): the fastest block of ``size``^3
+    products on the current thread count. A large product runs near the core's peak, so
+    ``flops / core_gflops`` is a lower bound on any kernel's time for that arithmetic."""
+    a, b = torch.randn(size, size), torch.randn(size, size)
+    return 2 * size**3 / _time(lambda: a @ b, iters, repeats) / 1e3
 
 
 def _time_autograd_update(learner, batch, iters: int, repeats: int) -> float:
@@ -173,6 +205,15 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     rows = {}
+    from torchdh.config import compose_config
+
+    flops = update_flops(compose_config([], config_name="train").agent, OBS, ACTIONS)
+    gflops = core_gflops()
+    print(
+        f"one seed's update: {flops / 1e6:.2f} MFLOP of matrix products; this core: {gflops:.1f} GFLOP/s "
+        f"(512^3 sgemm) -> at least {flops / gflops / 1e3:.0f} us of arithmetic per seed-update",
+        flush=True,
+    )
     for k in (int(x) for x in args.seeds.split(",")):
         learner, batch = _learner(k, False), _batch(k, k > 1)
         row = {"us_per_update": _time_update(learner, batch, args.iters, args.repeats)}
@@ -182,6 +223,7 @@ def main() -> None:
             row["us_per_update_stacked"] = _time_update(stacked, stacked_batch, args.iters, args.repeats)
         row["us_per_update_autograd"] = _time_autograd_update(stacked, stacked_batch, args.iters, args.repeats)
         row["us_matmul_floor"] = _matmul_floor(k, args.iters, args.repeats)
+        row["us_arithmetic"] = k * flops / gflops / 1e3  # the products at the core's peak: no kernel does better
         if args.compile:
             compiled = _learner(k, True)
             start = time.perf_counter()
@@ -193,10 +235,16 @@ def main() -> None:
         print(
             f"K={k}: {row['us_per_update']:.0f} us per update ({row['us_per_seed_update']:.0f} per seed; "
             f"stacked through autograd {row['us_per_update_autograd']:.0f}; "
-            f"matrix products alone {row['us_matmul_floor']:.0f}){extra}",
+            f"matrix products alone {row['us_matmul_floor']:.0f}, their arithmetic at the core's peak "
+            f"{row['us_arithmetic']:.0f}){extra}",
             flush=True,
         )
-    out = {"updates": rows, "threads": 1}
+    out = {
+        "updates": rows,
+        "threads": 1,
+        "flops_per_seed_update": flops,
+        "core_gflops": round(gflops, 1),
+    }
     if args.actor_critic:
         out["actor_critic"] = _actor_critic_rows(args.iters, args.repeats)
     path = Path(args.json)

@@ -65,6 +65,9 @@ def test_bench_seeds_reports_every_k(tmp_path):
     assert report["repeats"] == 2 and all(len(v) == 2 for v in report["all_runs"].values())  # alternating passes
     assert report["last_round_frames_per_second"]["2"] > 0
     assert report["frames_per_second"]["1"] in report["all_runs"]["1"]  # the median of two: the slower run
+    # the most stacking could give: 1 at K = 1, between 1 and K above (every extra seed costs its arithmetic)
+    assert report["speedup_bound"]["1"] == 1.0 and 1.0 < report["speedup_bound"]["2"] < 2.0
+    assert report["core_gflops"] > 0 and report["runs"]["1"]["flops_per_seed_update"] > 0
 
 
 def test_bench_update_times_single_and_stacked(tmp_path):
@@ -78,6 +81,12 @@ def test_bench_update_times_single_and_stacked(tmp_path):
     report = json.loads(out.read_text())
     rows = report["updates"]
     assert set(rows) == {"1", "2"} and all(r["us_per_update"] > r["us_matmul_floor"] > 0 for r in rows.values())
+    # the paper's 375 -> 64 -> 64 -> 13 net on 32 samples: forward online and target and the weight
+    # gradients (3 x 2n sum(in x out)), the input gradients of the two upper layers (2n (64x64 + 64x13))
+    n, layers = 32, [(375, 64), (64, 64), (64, 13)]
+    flops = 3 * 2 * n * sum(i * o for i, o in layers) + 2 * n * sum(i * o for i, o in layers[1:])
+    assert report["flops_per_seed_update"] == flops == 5_869_568
+    assert all(0 < r["us_arithmetic"] < r["us_per_update"] for r in rows.values())
     assert set(report["actor_critic"]) == {"ddpg", "td3"}
     for row in report["actor_critic"].values():
         assert row["us_per_update_lean"] > 0 and row["us_per_update_torchrl"] > 0
