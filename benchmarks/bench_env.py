@@ -10,7 +10,9 @@ Gymnasium adapter and the PSO water-curve fit time.
 
 "TorchRL + transforms" is ``env.rollout`` (it also stacks the whole trajectory at the end);
 "step loop" is what a collector runs per one-step batch (policy, ``step_and_maybe_reset``),
-nothing stacked. "steps/s" counts batched steps (one call advances B seasons by one hour);
+nothing stacked; "without the transforms" is that loop on the base env (the setpoint written
+directly, no policy): TorchRL's own ``EnvBase.step`` / ``step_mdp`` cost over the bare ``_step``,
+which no transform can take back. "steps/s" counts batched steps (one call advances B seasons by one hour);
 "env-steps/s" = B x steps/s, the figure to compare with single-env loops. Speed does not depend on the
 surrogate's weights, only on its architecture, so the tiny one measures the same thing.
 """
@@ -86,10 +88,21 @@ def bench_env(cfg, artifacts, backend: str, batch: int, steps: int) -> dict[str,
             _, td = env.step_and_maybe_reset(policy(td))
 
     stepped_sps = _timed(stepped, steps)
+    base_td = base.reset()
+    setpoint = torch.full((batch, 1), 40.0)
+
+    def base_stepped():  # the same loop on the base env, no transform: TorchRL's own per-step cost
+        td = base_td
+        for _ in range(steps):
+            td.set(SETPOINT_KEY, setpoint)
+            _, td = base.step_and_maybe_reset(td)
+
+    base_stepped_sps = _timed(base_stepped, steps)
     return {
         "bare_steps_per_s": bare_sps,
         "torchrl_steps_per_s": full_sps,
         "step_loop_steps_per_s": stepped_sps,
+        "base_step_loop_steps_per_s": base_stepped_sps,
         "bare_env_steps_per_s": bare_sps * batch,
         "torchrl_env_steps_per_s": full_sps * batch,
         "torchrl_overhead_ms_per_step": 1000 * (1 / full_sps - 1 / bare_sps),
@@ -157,7 +170,8 @@ def main() -> None:
                 f"({r['bare_env_steps_per_s']:8.0f} env-steps/s) | TorchRL + transforms "
                 f"{r['torchrl_steps_per_s']:7.0f} steps/s ({r['torchrl_env_steps_per_s']:8.0f} env-steps/s), "
                 f"overhead {r['torchrl_overhead_ms_per_step']:.2f} ms/step | step loop (no stacking) "
-                f"{r['step_loop_steps_per_s']:7.0f} steps/s",
+                f"{r['step_loop_steps_per_s']:7.0f} steps/s (without the transforms "
+                f"{r['base_step_loop_steps_per_s']:7.0f})",
                 flush=True,
             )
     for backend in ("surrogate", "physics"):

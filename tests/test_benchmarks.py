@@ -31,6 +31,7 @@ def test_bench_env_runs_on_both_backends_and_the_pso(tmp_path):
     assert {"surrogate_B1", "physics_B1", "gym_surrogate_steps_per_s", "pso"} <= set(results)
     assert results["physics_B1"]["torchrl_steps_per_s"] > 0 and results["pso"]["evaluations"] == 3
     assert results["surrogate_B1"]["step_loop_steps_per_s"] > 0
+    assert results["surrogate_B1"]["base_step_loop_steps_per_s"] > 0
 
 
 def test_bench_mpc_times_every_solver_and_the_torchrl_rollout(tmp_path):
