@@ -79,7 +79,8 @@ def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
     env = make_train_env(cfg, artifacts)
     H, F = history_shape(env)
     n_actions = int(env.full_action_spec["action"].shape[-1])
-    flops = update_flops(cfg.agent, int(env.observation_spec["observation"].shape[-1]), n_actions)
+    obs_dim = int(env.observation_spec["observation"].shape[-1])
+    flops = update_flops(cfg.agent, obs_dim, n_actions) if str(cfg.agent.algorithm) == "dqn" else None
     paper_replay = FrameReplayBuffer(
         PAPER_FRAMES,
         n_envs=num_envs,
@@ -102,7 +103,7 @@ def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
         "replay_mb_per_seed": round(results[0].replay_bytes / 2**20, 1),
         "paper_replay_mb_per_seed": round(paper_replay / 2**20, 1),
         "flops_per_seed_update": flops,
-        "core_gflops": round(core_gflops(), 1),  # measured after the run, in the same process
+        "core_gflops": round(core_gflops(), 1) if flops is not None else None,  # after the run, same process
     }
 
 
@@ -155,10 +156,11 @@ def main() -> None:
             print(f"median K={k}: {fps:,.0f} frames/s ({fps / rows[ks[0]]['frames_per_second']:.2f}x K={ks[0]})")
     # what stacking could give at best on this core (speedup_bound), from K = 1's time per frame and the
     # median core speed of all runs
-    gflops = sorted(r["core_gflops"] for v in runs.values() for r in v)[(sum(map(len, runs.values())) - 1) // 2]
-    arithmetic = rows[ks[0]]["flops_per_seed_update"] / (gflops * 1e9)
-    bound = {}
-    if 1 in rows:
+    speeds = sorted(r["core_gflops"] for v in runs.values() for r in v if r["core_gflops"] is not None)
+    gflops = speeds[(len(speeds) - 1) // 2] if speeds else None
+    arithmetic, bound = None, {}
+    if gflops is not None and 1 in rows:  # a DQN agent (the stacked path's)
+        arithmetic = rows[1]["flops_per_seed_update"] / (gflops * 1e9)
         t1 = 1 / rows[1]["frames_per_second"]
         bound = {str(k): round(speedup_bound(k, t1, arithmetic), 2) for k in ks}
         print(
@@ -175,7 +177,7 @@ def main() -> None:
         },
         "runs": {str(k): r for k, r in rows.items()},
         "speedup_bound": bound,
-        "arithmetic_us_per_seed_update": round(arithmetic * 1e6, 1),
+        "arithmetic_us_per_seed_update": None if arithmetic is None else round(arithmetic * 1e6, 1),
         "core_gflops": gflops,
         "all_runs": {str(k): [r["frames_per_second"] for r in v] for k, v in runs.items()},
         "repeats": args.repeats,

@@ -81,11 +81,14 @@ def _time(fn, iters: int, repeats: int) -> float:
 def update_flops(agent_cfg, obs_dim: int, n_actions: int) -> int:
     """Floating-point operations of one seed's DQN update (matrix products: forward online and
     target, the written-out backward), counted by ``torch.utils.flop_counter`` on the stacked
-    update with K = 1 of this agent config (network, batch size, double DQN)."""
+    update with K = 1 of this agent config (network, batch size, double DQN; ``agent.loss_impl``
+    does not change the products, so the count uses the lean loss the stacked path needs)."""
+    from omegaconf import OmegaConf
     from torch.utils.flop_counter import FlopCounterMode
 
     from torchdh.agents import DQNAgent, StackedDQN
 
+    agent_cfg = OmegaConf.merge(agent_cfg, {"loss_impl": "lean"})
     learner = StackedDQN([DQNAgent.build(agent_cfg, obs_dim, n_actions, 10**3, seed=0)], [0])
     n = int(agent_cfg.batch_size)
     batch = (
