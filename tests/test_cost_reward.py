@@ -95,6 +95,14 @@ def test_the_price_of_this_and_the_next_hours_joins_every_history_frame(tmp_path
     obs = td["observation"].reshape(2, frames, -1)
     warmup_hours = (td["hour_of_day"].long() - torch.arange(frames - 1, -1, -1)) % 24  # [B, frames]
     torch.testing.assert_close(obs[..., -hours:], by_hour[(warmup_hours.unsqueeze(-1) + torch.arange(hours)) % 24])
+    # billed on carbon (reward.cost=co2), the agent observes the carbon factor, not the money price
+    cfg_co2, _, env_co2 = _env([*TOU, "reward=comfort_cost", "reward.cost=co2", "env.price_hours=1"])
+    carbon = price_by_clock_hour(cfg_co2, "co2").float()
+    assert not torch.equal(carbon, price_by_clock_hour(cfg_co2, "cost").float())
+    td = env_co2.reset()
+    torch.testing.assert_close(td["price"], carbon[td["hour_of_day"].long()])
+    step = env_co2.rand_step(td)["next"]
+    torch.testing.assert_close(step["price"], carbon[step["hour_of_day"].long()])
     path = tmp_path / "p.csv"
     path.write_text("timestamp,price,carbon_intensity\n2019-02-01T00:00+08:00,0.3,0.5\n")
     with pytest.raises(ValueError, match="price by clock hour"):

@@ -90,3 +90,7 @@ def test_tiny_training_on_an_accelerator(device, tmp_path):
         progress=False,
     )
     assert all(r.agent.updates == on_cpu.agent.updates for r in group)
+    # a forecast's error draws (numpy, keyed by season and hour) from an env that lives on the device
+    forecast_cfg = compose("train", [*SMALL, "forecast=low", "agent.observe_forecast=true"])
+    forecast_env = make_env(forecast_cfg, artifacts, backend="surrogate", batch_size=2).to(device)
+    assert forecast_env.rollout(5, break_when_any_done=False)["observation"].device.type == device

@@ -65,6 +65,21 @@ def test_check_env_specs_every_combination(building, reward, mode, backend):
         assert env.action_spec.shape == (2, len(cfg.env.action_offsets)) == (2, 13)
 
 
+def test_an_incremental_agents_rows_may_warm_up_on_their_own_curves(cfg):
+    curves = torch.tensor([[38.0, -0.6], [42.0, -0.9]])
+    env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=2, baseline_curve=curves)
+    check_env_specs(env, seed=0)
+    with pytest.raises(ValueError, match="a residual agent needs one baseline curve"):
+        make_env(cfg, backend="physics", action_mode="residual", batch_size=2, baseline_curve=curves)
+
+
+def test_config_boundaries_name_the_key():
+    with pytest.raises(ValueError, match=r"env.history.hours must be >= 0"):
+        make_env(config("env.history.hours=-1"), backend="physics", batch_size=1)
+    with pytest.raises(ValueError, match=r"batch_size must be >= 1 .*train.num_envs"):
+        make_env(config(), backend="physics", batch_size=0)
+
+
 def test_physics_env_reproduces_building_simulation(cfg):
     """Stepping the env hour by hour equals BuildingModel.simulate on the applied Ts series."""
     env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=2, sampling="cycle")
@@ -394,6 +409,16 @@ def test_heating_end_rule_finds_the_first_warm_run_after_the_warm_up():
     )
     ends = heating_end_hours(pool, warmup_hours=30, threshold=5.0, days=3)
     assert ends.tolist() == [24 * 9, days * 24, 24 * 9]
+    # a warm day right after a warm-up of whole days counts (the warm-up's last day is (W - 1) // 24)
+    one_day = torch.zeros(1, days)
+    one_day[0, [2, 5]] = 6.0
+    single = TensorDict(
+        outdoor_temp=one_day.repeat_interleave(24, dim=1),
+        hour_of_day=(torch.arange(days * 24) % 24).float().expand(1, -1),
+        batch_size=[1, days * 24],
+    )
+    for warmup_hours, end in [(47, 72), (48, 72), (49, 144)]:
+        assert heating_end_hours(single, warmup_hours, 5.0, 1).tolist() == [end], warmup_hours
     with pytest.raises(ValueError, match="start at midnight"):
         heating_end_hours(pool[:, 1:], 30, 5.0, 3)
 

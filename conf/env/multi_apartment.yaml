@@ -36,7 +36,8 @@ heating_end:
   threshold: 5.0
   days: 5
 # 0: no price in the observation. N > 0: the composed tariff's price (per kWh of what the plant
-# buys) of this and the next N - 1 clock hours joins each History frame as "price" (PriceSignal).
+# buys; its carbon factor with reward.cost=co2) of this and the next N - 1 clock hours joins each
+# History frame as "price" (PriceSignal).
 price_hours: 0
 # agent.observe_forecast=true: every History frame also holds the forecast (conf/forecast) in a few numbers
 # (envs.ForecastSummary): its outdoor temperature averaged over the leads (0, 6] and (6, 24] h, and its mean GHI.

@@ -157,6 +157,8 @@ class DistrictHeatingEnv(EnvBase):
         lookahead_hours: int = 0,
         season_ids: torch.Tensor | None = None,
     ):
+        if int(batch_size) < 1:
+            raise ValueError(f"batch_size must be >= 1 seasons (env.batch_size, train.num_envs), got {batch_size}")
         super().__init__(batch_size=torch.Size([int(batch_size)]), device=torch.device("cpu"))
         if weather_pool.batch_dims != 2:
             raise ValueError(f"weather_pool must have batch_size [N, T], got {list(weather_pool.batch_size)}")

@@ -177,7 +177,7 @@ def heating_end_hours(weather_pool: TensorDictBase, warmup_hours: int, threshold
     run = torch.nn.functional.conv1d(warm.unsqueeze(1), torch.ones(1, 1, days, dtype=torch.float64)).squeeze(1)
     # run[:, j]: warm days among j .. j + days - 1; the run ends on day j + days - 1
     last_day = torch.arange(run.shape[1]) + days - 1
-    eligible = (run >= days) & (24 * (last_day + 1) > int(warmup_hours) + 24)
+    eligible = (run >= days) & (last_day > (int(warmup_hours) - 1) // 24)  # the warm-up's last day: (W - 1) // 24
     first = torch.where(eligible, last_day, torch.full_like(last_day, n_days)).min(dim=1).values
     return torch.where(first < n_days, 24 * (first + 1), torch.full_like(first, n_hours)).clamp(max=n_hours)
 
@@ -301,7 +301,7 @@ def _frame_transforms(cfg: Any, with_forecast: bool = False) -> list[Any]:
     env_cfg = _get(cfg, "env")
     features: list[Any] = [HourEncoding()]
     if _price_hours(cfg):
-        features.append(PriceSignal(price_by_clock_hour(cfg, "cost"), _price_hours(cfg)))
+        features.append(PriceSignal(price_by_clock_hour(cfg, priced_quantity(cfg)), _price_hours(cfg)))
     return [*features, FixedScaling(to_plain(env_cfg["scaling"])), *(_forecast_features(cfg) if with_forecast else [])]
 
 
@@ -361,6 +361,9 @@ def make_env(
     if baseline_curve is None:
         baseline_curve = resolve_baseline_curve(cfg, artifacts)
     low, high = supply_temp_bounds(env_cfg)
+    history_hours = int(env_cfg["history"]["hours"])
+    if history_hours < 0:
+        raise ValueError(f"env.history.hours must be >= 0 (past hours in the observation), got {history_hours}")
     base = DistrictHeatingEnv(
         make_backend(cfg, backend, artifacts),
         pool,
@@ -373,7 +376,7 @@ def make_env(
         baseline_curve=baseline_curve,
         sampling=str(sampling or seasons_cfg["sampling"]),
         seed=int(env_cfg["seed"]) if seed is None else seed,
-        warmup_history=min(int(env_cfg["history"]["hours"]), int(env_cfg["warmup_hours"]) - 1) if history else 0,
+        warmup_history=min(history_hours, int(env_cfg["warmup_hours"]) - 1) if history else 0,
         heating_end_hours=_heating_end(cfg, pool, int(env_cfg["warmup_hours"])),
         lookahead_hours=forecast_horizon(cfg),
         season_ids=season_ids(names, season_seeds),
@@ -412,12 +415,21 @@ def cost_reward(cfg: Any) -> CostReward:
     from torchdh.plant import Plant
 
     reward = _get(cfg, "reward")
-    what = str(reward.get("cost", "cost"))
-    if what not in ("cost", "co2"):
-        raise ValueError(f"reward.cost must be 'cost' or 'co2', got {what!r}")
+    what = priced_quantity(cfg)
     plant = Plant.from_config(to_plain(_get(cfg, "plant")))
     flow = float(_get(cfg, "env.mass_flow"))
     return CostReward(plant, price_by_clock_hour(cfg, what), flow, float(reward.cost_weight))
+
+
+def priced_quantity(cfg: Any) -> str:
+    """What the reward's cost term prices (``reward.cost``): ``cost`` (money, the default) or ``co2``.
+
+    ``env.price_hours`` observes the same quantity, so an agent billed on carbon sees the carbon factor."""
+    reward = cfg.get("reward", None) if hasattr(cfg, "get") else None
+    what = "cost" if reward is None else str(reward.get("cost", "cost"))
+    if what not in ("cost", "co2"):
+        raise ValueError(f"reward.cost must be 'cost' or 'co2', got {what!r}")
+    return what
 
 
 def reward_transforms(cfg: Any) -> tuple[TargetReward, CostReward | None]:
@@ -504,12 +516,14 @@ def env_transforms(
             ),
         ]
     if action_mode != "absolute":
-        curve = baseline_curve
-        if isinstance(curve, torch.Tensor) and curve.ndim > 1:
-            if not torch.equal(curve, curve[:1].expand_as(curve)):
-                raise ValueError("a residual agent needs one baseline curve for all rows")
-            curve = curve[0]
-        curve = tuple(float(v) for v in torch.as_tensor(curve).reshape(2))
+        curve = None  # an incremental agent's action needs no curve (its rows may warm up on their own)
+        if action_mode == "residual":
+            curve = baseline_curve
+            if isinstance(curve, torch.Tensor) and curve.ndim > 1:
+                if not torch.equal(curve, curve[:1].expand_as(curve)):
+                    raise ValueError("a residual agent needs one baseline curve for all rows")
+                curve = curve[0]
+            curve = tuple(float(v) for v in torch.as_tensor(curve).reshape(2))
         if action_space not in ACTION_SPACES:
             raise ValueError(f"action_space must be one of {ACTION_SPACES}, got {action_space!r}")
         transforms.append(

@@ -116,7 +116,7 @@ class Forecast(Transform):
         self.horizon, self.temperature, self.ghi, self.seed = int(horizon), temperature, ghi, int(seed)
 
     def _keys(self, tensordict: TensorDictBase) -> np.ndarray:
-        season = tensordict["season_id"].reshape(-1).numpy().astype(np.uint64)
+        season = tensordict["season_id"].reshape(-1).cpu().numpy().astype(np.uint64)
         hour = tensordict["season_hour"].reshape(-1).cpu().numpy()
         return mix_keys(season ^ np.uint64(self.seed), hour)
 

@@ -140,9 +140,10 @@ class HourEncoding(Transform):
 class PriceSignal(Transform):
     """``price`` [*B, hours]: the tariff's price of the clock hour of ``hour_of_day`` and the next ``hours - 1``.
 
-    ``price_by_hour`` [24] (currency per kWh of what the plant buys) is the daily shape of a
-    clock-hour tariff (:meth:`torchdh.plant.Tariff.series`); the observation is the hour about
-    to be controlled, so ``price[..., 0]`` is the price that hour is billed at.
+    ``price_by_hour`` [24] (currency, or kg CO2 with ``reward.cost=co2``, per kWh of what the plant
+    buys) is the daily shape of a clock-hour tariff (:meth:`torchdh.plant.Tariff.series`); the
+    observation is the hour about to be controlled, so ``price[..., 0]`` is the price that hour is
+    billed at.
     """
 
     def __init__(self, price_by_hour: torch.Tensor | Sequence[float], hours: int, out_key: str = "price"):
