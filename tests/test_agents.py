@@ -59,6 +59,14 @@ def _extend(buf, env, data):
         buf.extend(data[:, t : t + 1], step[:, t : t + 1])
 
 
+def test_a_replay_too_small_to_keep_a_history_refuses_to_wrap(rollout):
+    env, data = rollout
+    H = _buffer(env, 10_000).history
+    buf = _buffer(env, 3 * H)  # 3 envs: fewer than (H + 1) x 3 transitions
+    with pytest.raises(ValueError, match="cannot wrap around"):
+        _extend(buf, env, data)
+
+
 def test_replay_restacks_the_exact_observations(rollout):
     env, data = rollout
     buf = _buffer(env, 10_000)

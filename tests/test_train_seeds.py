@@ -93,6 +93,12 @@ def test_a_group_resumes_as_the_uninterrupted_group(small, tmp_path):
         assert [r["reward"] for r in a.log] == [r["reward"] for r in b.log]
     with pytest.raises(ValueError, match="seeds"):
         train_seeds(cfg, tmp_path / "part", artifacts, [0, 1, 2], progress=False, resume=True)
+    # the same number of other seeds would continue seeds 0 and 1's networks under new names: refused
+    with pytest.raises(ValueError, match=r"checkpoint of seeds \[0, 1\], this run trains seeds \[7, 8\]"):
+        train_seeds(cfg, tmp_path / "part", artifacts, [7, 8], progress=False, resume=True)
+    # a replay that wraps around must keep every stored transition's history (it hung before)
+    with pytest.raises(ValueError, match="agent.buffer_size=20 is too small"):
+        train_seeds(_small_cfg("agent.buffer_size=20"), tmp_path / "tiny_replay", artifacts, [0], progress=False)
 
 
 def test_train_py_with_seeds_writes_one_folder_per_seed(tmp_path):

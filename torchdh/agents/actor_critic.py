@@ -243,7 +243,9 @@ class ActorCriticAgent:
         noise = None
         if self.algorithm == "td3":  # TD3Loss's own smoothing parameters (K)
             clip = self.loss.noise_clip
-            noise = (torch.randn_like(action) * self.loss.policy_noise).clamp(-clip, clip)
+            # drawn from the CPU generator (checkpointed; on the CPU the same draws as randn_like)
+            noise = torch.randn(action.shape, dtype=action.dtype).to(action.device)
+            noise = (noise * self.loss.policy_noise).clamp(-clip, clip)
         with torch.no_grad():
             next_action = self._policy(next_observation, self._actor_target)
             if noise is not None:

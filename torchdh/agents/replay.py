@@ -139,6 +139,12 @@ class FrameReplayBuffer:
         if obs.shape[-1] != W:
             raise ValueError(f"observation has {obs.shape[-1]} features, expected (H+1) x F = {W}")
         step = step.reshape(B, T).to(torch.int64)
+        if self.written + B * T > self.capacity and self.capacity < (self.history + 1) * B:
+            raise ValueError(
+                f"a replay of {self.capacity} transitions cannot wrap around with {B} environments and {self.history} "
+                f"past frames: after it wraps, a transition's history is overwritten before it can be sampled; "
+                f"give it at least (history + 1) x n_envs = {(self.history + 1) * B}"
+            )
         for t in range(T):  # T is the steps per collector batch (1 by default): a short loop
             s = step[:, t]
             starts = (s == 0).nonzero().squeeze(-1)

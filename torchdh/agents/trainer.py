@@ -349,6 +349,12 @@ def _build_learner(
     # never more than the run can fill; whole steps of the B envs (each seed's ring of a group)
     capacity = min(int(acfg.buffer_size), plan.total_frames)
     capacity = max(plan.num_envs, capacity - capacity % plan.num_envs)
+    if capacity < plan.total_frames and capacity < (plan.history + 1) * plan.num_envs:
+        raise ValueError(
+            f"agent.buffer_size={acfg.buffer_size} is too small for train.num_envs={plan.num_envs} and "
+            f"{plan.history} past hours: a replay that wraps around must hold (history + 1) x num_envs = "
+            f"{(plan.history + 1) * plan.num_envs} transitions, or sampled transitions lose their history"
+        )
     replay = FrameReplayBuffer(
         capacity * len(seeds),
         n_envs=plan.num_envs * len(seeds),
@@ -364,6 +370,23 @@ def _build_learner(
     return learner, agents, replay
 
 
+def accelerator_rng_state(device: torch.device) -> torch.Tensor | None:
+    """The default generator's state of ``device`` (CUDA, MPS); None on the CPU (``torch.get_rng_state``)."""
+    if device.type == "cuda":
+        return torch.cuda.get_rng_state(device)
+    if device.type == "mps":
+        return torch.mps.get_rng_state()
+    return None
+
+
+def set_accelerator_rng_state(device: torch.device, state: torch.Tensor) -> None:
+    """Restore what :func:`accelerator_rng_state` returned for ``device``."""
+    if device.type == "cuda":
+        torch.cuda.set_rng_state(state, device)
+    elif device.type == "mps":
+        torch.mps.set_rng_state(state)
+
+
 def _env_rngs(env: Any) -> list[torch.Generator]:
     """The env's season generators (one per seed block), empty for an env without them."""
     return list(getattr(env.base_env, "season_generators", []))
@@ -374,12 +397,19 @@ def _rng_states(env: Any) -> list[torch.Tensor]:
 
 
 def _restore(
-    ckpt_path: Path, resume: bool, plan: _Plan, learner: Any, replay: FrameReplayBuffer, env: Any
+    ckpt_path: Path, resume: bool, plan: _Plan, learner: Any, replay: FrameReplayBuffer, env: Any, seeds: list[int]
 ) -> dict[str, Any]:
     """The training state: a fresh one, or the checkpoint's (learner, replay and env RNGs restored in place).
 
-    ``state["log"]`` holds each seed's rows (a list per seed)."""
-    fresh = {"frames": 0, "round": 0, "seconds": 0.0, "log": [[] for _ in range(plan.n_seeds)], "env_rng": None}
+    ``state["log"]`` holds each seed's rows (a list per seed); ``state["seeds"]`` the run's seeds."""
+    fresh = {
+        "frames": 0,
+        "round": 0,
+        "seconds": 0.0,
+        "log": [[] for _ in range(plan.n_seeds)],
+        "env_rng": None,
+        "seeds": list(seeds),
+    }
     if not resume:
         return fresh
     if not ckpt_path.exists():
@@ -393,6 +423,12 @@ def _restore(
         )
     if ckpt.get("seeds", 1) != plan.n_seeds:
         raise ValueError(f"{ckpt_path} is for {ckpt.get('seeds', 1)} seeds, this run has {plan.n_seeds}")
+    saved_seeds = ckpt["state"].get("seeds")  # absent from checkpoints written before it was recorded
+    if saved_seeds is not None and list(saved_seeds) != list(seeds):
+        raise ValueError(
+            f"{ckpt_path} is the checkpoint of seeds {list(saved_seeds)}, this run trains seeds {list(seeds)}: "
+            "resume with the same seed (or train.seeds), or start in another run folder"
+        )
     learner.load_state_dict(ckpt["agent"])
     replay.load_state_dict(ckpt["replay"])
     state = ckpt["state"]
@@ -540,6 +576,7 @@ class _Session:
                 log=[log.rows for log in self.logs],
                 env_rng=env_rng_state,
                 torch_rng=torch.get_rng_state(),
+                accelerator_rng=accelerator_rng_state(resolve_device(self.cfg.device)),
                 logger=[None if log.logger is None else copy.deepcopy(log.logger.state_dict()) for log in self.logs],
             )
             _save_checkpoint(self.ckpt_path, self.cfg, plan, self.learner, self.replay, state)
@@ -609,7 +646,7 @@ def train_seeds(
     plan = _Plan.from_env(cfg, env, len(seeds))
     learner, agents, replay = _build_learner(cfg, plan, seeds, stacked)  # leaves the RNG at the last seed's
     ckpt_path = run_dir / CHECKPOINT
-    state = _restore(ckpt_path, resume, plan, learner, replay, env)
+    state = _restore(ckpt_path, resume, plan, learner, replay, env, seeds)
     saved_loggers = state.get("logger") or [None] * len(seeds)
     logs = [
         _TrainLog(d, rows, make_logger(cfg.get("logger"), d, saved))
@@ -643,6 +680,8 @@ def train_seeds(
     )
     if "torch_rng" in state:  # after the collector's reset: the same draws as the uninterrupted run
         torch.set_rng_state(state["torch_rng"])
+    if state.get("accelerator_rng") is not None:  # what TorchRL's losses draw on the device
+        set_accelerator_rng_state(resolve_device(cfg.device), state["accelerator_rng"])
     learner.exploration.set_generator_states(exploration_rng)
     session = _Session(cfg, plan, learner, replay, logs, state, ckpt_path, max_rounds)
     bar = tqdm(
