@@ -98,6 +98,18 @@ def test_write_commands_reach_the_server_with_their_types(server: SubstationServ
     assert server.command(SETPOINT)[0] == 52.5
 
 
+def test_a_refused_setpoint_leaves_the_heartbeat_where_it_was(server: SubstationServer) -> None:
+    with _client(server) as io:
+        io.write({SETPOINT: 40.0, HEARTBEAT: 1})
+    # the setpoint mapped to a read-only measurement node: the server refuses it, and the heartbeat of the
+    # same write must not advance (a PLC would keep applying the old setpoint as long as it changes)
+    refusing = {**server.node_ids(), SETPOINT: server.node_ids()[SIGNALS[0]]}
+    with OpcUaIO(server.endpoint, refusing, timeout_s=TIMEOUT_S) as io:
+        with pytest.raises(IOUnavailable, match="refused"):
+            io.write({SETPOINT: 44.0, HEARTBEAT: 2})
+    assert server.command(HEARTBEAT)[0] == 1 and server.command(SETPOINT)[0] == 40.0
+
+
 def test_measurements_are_read_only_for_clients(server: SubstationServer) -> None:
     with _client(server) as io:
         with pytest.raises(IOUnavailable, match="outdoor_temp.*BadUserAccessDenied"):

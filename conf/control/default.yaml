@@ -19,7 +19,7 @@ shield:
   supply_temp_max: ${env.supply_temp_max}
   ramp_k_per_period: ${substation.max_ramp}  # K per period from the previous setpoint (null: off); no sourced value
   max_deviation: null         # K: keep the setpoint within the water curve +- this (operator acceptance; null: off)
-  max_age_s: 5400             # a reading sampled longer ago (by its source timestamp) is stale: 1.5 periods
+  max_age_s: 5400             # a reading sampled longer ago (by its source timestamp), or stamped this far ahead of the controller's clock, is stale: 1.5 periods
   require_source_time: true   # a reading without a source timestamp counts as stale
   ranges:                     # physical ranges (docs/measured-data.md); outside: the reading is invalid
     outdoor_temp: [-50.0, 50.0]

@@ -116,8 +116,8 @@ class Controller:
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="torchdh-policy")
         self._last: _Step | None = None
         self._frames = 0
-        last = store.last_decision()
-        self._heartbeat = int(last.heartbeat) if last is not None and last.heartbeat is not None else 0
+        # the last heartbeat sent, also across withheld or shadow periods (whose rows hold none)
+        self._heartbeat = store.last_heartbeat() or 0
         self._primed = False
         self.write_failures = 0
 
@@ -139,7 +139,9 @@ class Controller:
         """Rebuild the shield's state from the stored readings of the last periods (after a restart)."""
         n = self.shield.memory_periods
         history = []
-        for p in range(period - n, period):
+        # up to and including ``period``: restarted inside a decided period, its readings were assessed
+        # before the restart (an undecided period has none stored yet)
+        for p in range(period - n, period + 1):
             readings = self.store.measurements(p)
             if readings:
                 history.append((p, period_start(p, self.clock.period_seconds), readings))
@@ -180,8 +182,11 @@ class Controller:
         return value, out, None
 
     def _previous_setpoint(self, period: int, measured_supply: float) -> float | None:
+        """Where the ramp starts: the last period's setpoint if the plant got it (live: written; shadow: the
+        recorded path), else the measured supply temperature (a failed write left the plant elsewhere)."""
         previous = self.store.decision(period - 1)
-        if previous is not None and previous.setpoint is not None:
+        applied = previous is not None and (previous.written or (self.mode == "shadow" and previous.mode == "shadow"))
+        if applied and previous.setpoint is not None:
             return float(previous.setpoint)
         return measured_supply if math.isfinite(measured_supply) else None
 
@@ -210,7 +215,10 @@ class Controller:
             self._prime(period)
         existing = self.store.decision(period)
         if existing is not None:  # restarted inside a period already decided: never decide twice
-            if self.mode == "live" and existing.setpoint is not None and not existing.written:
+            if self.mode == "live" and existing.mode != "live":
+                log.info("period %d was decided in %s mode before the restart: nothing written until the next period",
+                         period, existing.mode)  # fmt: skip
+            elif self.mode == "live" and existing.setpoint is not None and not existing.written:
                 log.info("period %d was recorded but not written before the restart: writing it now", period)
                 self._write(period, float(existing.setpoint), int(existing.heartbeat), started)
             self._last = None

@@ -320,8 +320,10 @@ class OpcUaIO:
         return {name: to_reading(dv) for name, dv in zip(names, values)}
 
     def write(self, values: Mapping[str, float | int]) -> None:
-        """Write ``values`` in ONE Write request: ``supply_temp_setpoint`` as Double, ``heartbeat`` as UInt32
-        (taken modulo 2**32), any other signal as Double.
+        """Write ``values``: ``supply_temp_setpoint`` as Double, ``heartbeat`` as UInt32 (taken modulo 2**32),
+        any other signal as Double. The heartbeat goes last, in its own Write request, and only when the
+        server accepted every other value in the first one: a server handles the nodes of one request one by
+        one, and a PLC must never see the heartbeat advance for a setpoint it refused.
 
         Raises:
             ValueError: a signal has no NodeId in the mapping, or a value is not finite.
@@ -330,9 +332,14 @@ class OpcUaIO:
         """
         names = list(values)
         self._check_mapped(names, "write")
-        if not names:
-            return
-        variants = [self._variant(name, values[name]) for name in names]
+        variants = {name: self._variant(name, values[name]) for name in names}  # all checked before any write
+        first = [name for name in names if name != HEARTBEAT]
+        for group in [first, [HEARTBEAT]] if first and HEARTBEAT in values else [names]:
+            if group:
+                self._write_request(group, [variants[name] for name in group])
+
+    def _write_request(self, names: Sequence[str], variants: Sequence[ua.Variant]) -> None:
+        """One Write request of ``names``; IOUnavailable naming every refused node."""
 
         async def op(client: Client) -> list[ua.StatusCode]:
             stamp = datetime.now(UTC) if self.stamp_writes else None

@@ -5,7 +5,8 @@ recorded as ``{"rule": name, "reason": text}`` in the decision:
 
 1. :meth:`Shield.assess` the readings. A reading is *invalid* when it is ``missing`` (not
    delivered), ``bad_status`` (the source's quality is not Good), ``nan``, ``stale`` (its source
-   timestamp is older than ``max_age_s``, or absent), ``out_of_range`` (outside the physical
+   timestamp is older than ``max_age_s``, more than ``max_age_s`` ahead of the controller's clock, or
+   absent), ``out_of_range`` (outside the physical
    range of docs/measured-data.md), ``frozen`` (the same value ``frozen.periods`` periods in a
    row), or, for the return temperature, ``return_above_supply``. An invalid required signal
    blocks the policy (the water curve decides, ``measurement``); its last valid value is held in
@@ -198,6 +199,8 @@ class Shield:
             age = (now - reading.source_time).total_seconds()
             if age > c.max_age_s:
                 return f"stale: sampled {age:.0f} s ago (> {c.max_age_s:.0f} s)"
+            if -age > c.max_age_s:  # a source clock ahead (or ours stepped back): its age cannot be known
+                return f"stale: stamped {-age:.0f} s ahead of the controller's clock (> {c.max_age_s:.0f} s)"
         bounds = self._range(signal)
         if bounds is not None and not bounds[0] <= reading.value <= bounds[1]:
             return f"out_of_range: {reading.value:.2f} outside [{bounds[0]:g}, {bounds[1]:g}]"

@@ -502,6 +502,13 @@ class _SQLStore:
         rows = self._fetchall(f"{_SELECT_DECISIONS} ORDER BY period DESC LIMIT 1")
         return self._decision_from_row(rows[0]) if rows else None
 
+    def last_heartbeat(self) -> int | None:
+        """The heartbeat of the latest decision that carries one (a live decision), or None."""
+        rows = self._fetchall(
+            "SELECT heartbeat FROM decisions WHERE heartbeat IS NOT NULL ORDER BY period DESC LIMIT 1"
+        )
+        return int(rows[0][0]) if rows else None
+
     def decisions(self, start: int | None = None, end: int | None = None) -> list[Decision]:
         """The decisions of the periods ``start <= period < end`` (either bound optional), ascending."""
         where, params = [], []
