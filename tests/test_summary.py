@@ -170,3 +170,24 @@ def test_paired_statistics_pair_each_run_with_its_own_references():
     other["evaluation"] = {"seeds": seeds[:3]}
     with pytest.raises(ValueError, match="different test seasons"):
         paired_statistics([*runs, other])
+
+
+def test_runs_that_differ_in_an_override_are_separate_groups_and_a_doubled_seed_is_refused(tmp_path):
+    from torchdh.reports.summary import collect_runs, summarize_runs
+
+    def run(folder: str, seed: int, overrides: list[str], mae: float) -> None:
+        path = tmp_path / folder
+        (path / ".hydra").mkdir(parents=True)
+        (path / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in [f"seed={seed}", *overrides]))
+        result = {"policies": {"agent": {"physics": {"mae": mae}}}, "agent": {"name": "incremental"}, "seed": seed}
+        (path / "results.json").write_text(__import__("json").dumps({**result, "reward": "constant"}))
+
+    run("0", 0, ["agent.lr=0.001", "reward=constant"], 0.5)
+    run("1", 1, ["agent.lr=0.001", "reward=constant", "resume=true"], 0.6)  # resumed: still the same group
+    run("2", 0, ["agent.lr=0.0001", "reward=constant"], 0.9)
+    summary = summarize_runs(collect_runs(tmp_path))
+    group = "incremental, reward=constant, agent.lr="
+    assert sorted(summary) == [group + "0.0001", group + "0.001"] and summary[group + "0.001"]["seeds"] == [0, 1]
+    run("3", 1, ["agent.lr=0.001", "reward=constant"], 0.7)  # seed 1 twice, nothing tells the two apart
+    with pytest.raises(ValueError, match="both seed 1 of group"):
+        summarize_runs(collect_runs(tmp_path))

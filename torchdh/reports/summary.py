@@ -185,6 +185,60 @@ def paired_statistics(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     return out
 
 
+#: Overrides that make a run another seed of its group (the seed), or change nothing it computes (how it
+#: runs: resuming, progress bars, where files go): never a group of their own.
+SEED_OVERRIDES = ("seed", "train.seeds", "resume", "progress")
+OPERATIONAL_PREFIXES = ("hydra", "paths.", "logger")
+
+
+def _run_overrides(run: Mapping[str, Any]) -> dict[str, str]:
+    """The Hydra command-line overrides of ``run`` (``.hydra/overrides.yaml`` in its folder, or in the
+    parent of a ``train.seeds`` group's seed folder), less the seed and the operational ones; {} without one."""
+    from omegaconf import OmegaConf
+
+    if "run_dir" not in run:
+        return {}
+    folder = Path(run["run_dir"])
+    for path in (folder / ".hydra" / "overrides.yaml", folder.parent / ".hydra" / "overrides.yaml"):
+        if path.is_file():
+            out = {}
+            for item in OmegaConf.to_container(OmegaConf.load(path)) or []:
+                key, _, value = str(item).partition("=")
+                key = key.lstrip("+~")
+                if key not in SEED_OVERRIDES and not key.startswith(OPERATIONAL_PREFIXES):
+                    out[key] = value
+            return out
+    return {}
+
+
+def _group_names(runs: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Each run's group: :func:`_group_name`, plus every override that differs among the runs of that name
+    (a sweep over ``agent.lr`` or ``forecast`` gives a group per value, never one group of mixed runs).
+
+    Raises:
+        ValueError: two runs of one group have the same seed (they differ in a setting that neither the
+            group name nor their overrides show): the statistics over seeds would mix them.
+    """
+    base = [_group_name(r) for r in runs]
+    overrides = [_run_overrides(r) for r in runs]
+    names = []
+    for i, name in enumerate(base):
+        peers = [overrides[j] for j in range(len(runs)) if base[j] == name]
+        keys = sorted({k for o in peers for k in o})
+        varying = [k for k in keys if len({o.get(k) for o in peers}) > 1]
+        names.append(", ".join([name, *(f"{k}={overrides[i].get(k, '(default)')}" for k in varying)]))
+    seen: dict[tuple[str, Any], str] = {}
+    for run, name in zip(runs, names):
+        key = (name, run.get("seed"))
+        if key in seen:
+            raise ValueError(
+                f"{seen[key]} and {run.get('run_dir', '?')} are both seed {run.get('seed')} of group '{name}': they "
+                "differ in a setting the group does not show; summarize them apart (one folder each)"
+            )
+        seen[key] = str(run.get("run_dir", "?"))
+    return names
+
+
 def summarize_runs(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """``{group: {"seeds": [...], "policies": {policy: {backend: {metric: {mean, ci95, n, values}}}},
     "paired": paired_statistics(...), "test_seasons": [...]}}``."""
@@ -193,8 +247,7 @@ def summarize_runs(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     )
     seeds: dict[str, list[Any]] = defaultdict(list)
     members: dict[str, list[Mapping[str, Any]]] = defaultdict(list)
-    for run in runs:
-        group = _group_name(run)
+    for run, group in zip(runs, _group_names(runs)):
         seeds[group].append(run.get("seed"))
         members[group].append(run)
         for policy, per in run["policies"].items():
@@ -308,8 +361,9 @@ def write_frontier_figures(runs: Sequence[Mapping[str, Any]], summary: Mapping[s
 
     labels = policy_labels()
     written = []
+    names = _group_names(runs)
     for k, (group, data) in enumerate(summary.items()):
-        first = next(r for r in runs if _group_name(r) == group)
+        first = next(r for r, name in zip(runs, names) if name == group)
         resource = first.get("headline_metric", "energy_kwh")
         for backend, frontier in (first.get("frontier") or {}).items():
             if resource not in frontier:
