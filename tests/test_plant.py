@@ -94,8 +94,11 @@ def test_hourly_tariff_csv_is_read_and_checked(tmp_path):
     tariff = make_tariff({**_option("tariff", "hourly"), "path": str(path)})
     price, carbon = tariff.series("electricity", datetime(2019, 2, 1, 5, tzinfo=LOCAL), 3)
     assert price.tolist() == pytest.approx([0.25, 0.26, 0.27]) and carbon.tolist() == [0.6] * 3
-    with pytest.raises(TariffError, match="no row for 2 of the season's 4 hours"):
+    with pytest.raises(TariffError, match="no row for 2 of the season's 4 hours.*set weather.year"):
         tariff.series("electricity", datetime(2019, 2, 1, 22, tzinfo=LOCAL), 4)
+    tariff.check_prices("electricity")  # a heat pump's carrier: billed from the file
+    with pytest.raises(TariffError, match="prices electricity .* but the plant buys heat"):
+        tariff.check_prices("heat")  # district heat would be billed flat, the file never read
     bad = tmp_path / "bad.csv"
     for text, match in [
         ("timestamp,price\n2019-02-01T00:00+08:00,0.2\n", "missing column"),

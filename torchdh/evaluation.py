@@ -245,7 +245,9 @@ def _bills(cfg: Any, rollout: Any, mass_flow: Any) -> dict[str, torch.Tensor]:
     weather = with_evaluation_weather(cfg).weather
     start = season_start_time(weather) + timedelta(hours=int(cfg.env.warmup_hours))
     plant = Plant.from_config(to_plain(cfg.plant))
-    return season_bills(rollout, mass_flow, plant, make_tariff(to_plain(cfg.tariff)), start)
+    tariff = make_tariff(to_plain(cfg.tariff))
+    tariff.check_prices(plant.carrier)
+    return season_bills(rollout, mass_flow, plant, tariff, start)
 
 
 def _frontier(cfg: Any, artifacts: Artifacts, backend: str) -> dict[str, torch.Tensor] | None:

@@ -80,6 +80,9 @@ def error_std(rollout: TensorDictBase) -> torch.Tensor:
 def energy_kwh(rollout: TensorDictBase, mass_flow: float | torch.Tensor) -> torch.Tensor:
     """Heat delivered over the rollout, sum_t m_dot cp (Ts_t - Tr_t) * 1 h, in kWh, shape [*B].
 
+    Signed (the paper's metric): an hour whose return is warmer than its supply counts negative,
+    where the plant's bill (``torchdh.plant.Plant.hourly``) counts it as 0.
+
     ``mass_flow`` (kg/s) is a scalar or a tensor broadcastable to ``[*B]`` (constant flow).
     """
     nxt = rollout["next"]

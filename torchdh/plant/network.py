@@ -5,8 +5,10 @@
 loss coefficient of a pre-insulated pipe; ``../shared/notes/control-levers.md``, section 3):
 ``loss = length * u * ((Ts - Tg) + (Tr - Tg))`` W. The plant makes up the loss, so the water
 reaches the substation at the supply temperature the controller asked for, and the heat
-produced is the building's heat plus the loss: the energy balance closes by construction
-(``Plant.hourly`` returns all three).
+produced is the building's heat plus the loss: the energy balance closes by construction, hour by
+hour (``Plant.hourly`` returns all three), for the heat the building takes (an hour whose return is
+warmer than its supply delivers 0: no plant buys heat back; ``torchdh.metrics.energy_kwh`` is the
+signed sum of the delivered heat).
 """
 
 from __future__ import annotations

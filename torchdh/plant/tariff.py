@@ -9,7 +9,9 @@ A tariff gives, for a season (its local start time and length), an hourly price 
 - ``synthetic``: an electricity price with a daily and a weekly shape around a mean (for
   experiments), the other carriers flat;
 - ``hourly``: a CSV file ``timestamp,price,carbon_intensity`` (ISO 8601 with offset, one row per
-  hour) for the plant's carrier, checked like the other readers (file, column and line in errors).
+  hour) for the carrier ``tariff.carrier`` (default electricity), the others flat; checked like the
+  other readers (file, column and line in errors). Billing one plant whose carrier the file does not
+  price is refused (:meth:`Tariff.check_prices`): the file would never be read.
 
 Values and sources: ``conf/tariff/*.yaml`` (``../shared/notes/control-levers.md``, section 2).
 """
@@ -73,6 +75,16 @@ class Tariff:
         by_hour[torch.isnan(by_hour)] = self.price["electricity"]  # hours no period covers: the flat price
         return by_hour
 
+    def check_prices(self, carrier: str) -> None:
+        """Refuse to bill a plant buying ``carrier`` from an hourly file that prices another carrier."""
+        priced = str(self.cfg.get("carrier", "electricity"))
+        if self.kind == "hourly" and carrier != priced:
+            raise TariffError(
+                f"tariff=hourly prices {priced} from {self.path} (tariff.carrier) but the plant buys {carrier}: "
+                f"the file would never be used; set tariff.carrier={carrier} for a file of {carrier} prices, or "
+                f"compose a plant that buys {priced} (e.g. plant=heat_pump for electricity)"
+            )
+
     def series(self, carrier: str, start: datetime, hours: int) -> tuple[torch.Tensor, torch.Tensor]:
         """``(price [hours], carbon [hours])`` of ``carrier`` from the local time ``start``, float64."""
         if carrier not in CARRIERS:
@@ -103,7 +115,8 @@ class Tariff:
             first = datetime.fromtimestamp(int(times[missing][0]), tz=start.tzinfo).isoformat()
             raise TariffError(
                 f"{self.path}: no row for {int(missing.sum())} of the season's {hours} hours (first: {first}); "
-                "the file must cover the evaluated season hour by hour"
+                "the file must cover the evaluated season hour by hour (the season's calendar year is "
+                "weather.year; with year: null an EPW season is billed in 2019: set weather.year to the file's year)"
             )
         return values[index, 0], values[index, 1]
 
