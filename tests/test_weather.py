@@ -509,3 +509,15 @@ def test_domain_randomisation_draws_each_seasons_parameters_in_range() -> None:
         season_parameters(keys, cfg, {"anomaly_ar": [0.95, 0.99], "anomaly_clearness_corr": [-0.9, -0.8]})
     with pytest.raises(ValueError, match="needs weather=synthetic"):
         load_weather({"kind": "epw", "files": {}}, ["Harbin"], [0], randomize=ranges)
+
+
+def test_an_epw_seasons_clock_is_the_year_of_its_files_start_row(tmp_path):
+    """The bill's clock (season_start_time) and the reader agree on the year of an actual-year file."""
+    from torchdh.weather import season_start_time
+
+    path = tmp_path / "CHN_Beijing_2021.epw"
+    _write_epw(path, "Beijing", generate_seasons(["Beijing"], [123], n_hours=72), pd.Timestamp("2021-02-01"))
+    weather = {"kind": "epw", "start": "02-01", "year": None, "files": {"Beijing": str(path)}}
+    assert season_start_time(weather, city="Beijing").year == 2021  # an hourly 2021 tariff bills it
+    assert season_start_time(weather).year == 2019  # no city: the synthetic calendar, as before
+    assert season_start_time({**weather, "year": 2020}, city="Beijing").year == 2020

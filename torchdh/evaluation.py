@@ -243,7 +243,7 @@ def _bills(cfg: Any, rollout: Any, mass_flow: Any) -> dict[str, torch.Tensor]:
     from torchdh.weather import season_start_time
 
     weather = with_evaluation_weather(cfg).weather
-    start = season_start_time(weather) + timedelta(hours=int(cfg.env.warmup_hours))
+    start = season_start_time(weather, city=str(cfg.evaluation.city)) + timedelta(hours=int(cfg.env.warmup_hours))
     plant = Plant.from_config(to_plain(cfg.plant))
     tariff = make_tariff(to_plain(cfg.tariff))
     tariff.check_prices(plant.carrier)

@@ -286,6 +286,14 @@ def _has_feb_29(data: pd.DataFrame) -> bool:
     return bool(((data.index.month == 2) & (data.index.day == 29)).any())
 
 
+def epw_start_year(path: str | os.PathLike, start: str) -> int:
+    """The year written on the first row of ``start`` (``"MM-DD"``) in the EPW file ``path``: the
+    season's year when ``weather.year`` is null. Raises EPWError as :func:`read_epw_season` does."""
+    path = Path(path)
+    data, _ = _read(path)
+    return _start_row_year(path, data, start)
+
+
 def _start_row_year(path: Path, data: pd.DataFrame, start: str) -> int:
     """The year written on the first row of the start date ``"MM-DD"``."""
     month, day = (int(x) for x in start.strip().split("-"))

@@ -81,12 +81,22 @@ def _load_epw(cfg: Mapping[str, Any], names: Sequence[str]) -> TensorDict:
     return torch.cat([seasons[n] for n in names], dim=0)
 
 
-def season_start_time(weather_cfg: Mapping[str, Any], utc_offset_hours: float = 8.0) -> datetime:
+def season_start_time(
+    weather_cfg: Mapping[str, Any], utc_offset_hours: float = 8.0, city: str | None = None
+) -> datetime:
     """Local time of a season's first hour: ``weather.start`` (MM-DD, 00:00) of ``weather.year``.
 
-    EPW weather with ``year: null`` takes the synthetic weather's calendar year, 2019 (the hour of
-    day is exact either way; weekdays follow that year).
+    EPW weather with ``year: null`` and a ``city``: the year written on the start row of that city's
+    file, the year :func:`torchdh.weather.epw.read_epw_season` reads (so an hourly tariff of that
+    year bills it). Otherwise the synthetic weather's calendar year, 2019 (the hour of day is exact
+    either way; weekdays follow that year). Still 2019-based: a typical-year file without Feb 29
+    whose start row names a leap year skips Feb 29 in the weather, not in this clock.
     """
     month, day = (int(v) for v in str(weather_cfg["start"]).split("-"))
     year = weather_cfg.get("year")
+    files = weather_cfg.get("files") or {}
+    if year is None and str(weather_cfg.get("kind")) == "epw" and city is not None and city in files:
+        from torchdh.weather.epw import epw_start_year
+
+        year = epw_start_year(str(files[city]), str(weather_cfg["start"]))
     return datetime(2019 if year is None else int(year), month, day, tzinfo=timezone(timedelta(hours=utc_offset_hours)))
