@@ -15,6 +15,7 @@ from torchdh.config import compose_config
 from torchdh.constants import TRAINING_POOL_SEED_BASE
 from torchdh.data import dataset as dataset_module
 from torchdh.data import dataset_dir, draw_commands, load_or_build, read_summary, supply_commands
+from torchdh.data.dataset import dataset_key
 from torchdh.weather import CITY_NAMES, TEST_CITY, TRAIN_CITIES
 
 REPO = Path(__file__).resolve().parents[1]
@@ -138,3 +139,38 @@ def test_bad_dataset_config_fails_loudly(override: str, message: str) -> None:
     cfg = compose_config(config_name="simulate", overrides=["weather.n_hours=48", override])
     with pytest.raises(ValueError, match=message):
         dataset_module.build_dataset(cfg, progress=False)
+
+
+def test_an_edited_weather_file_is_a_new_dataset_and_surrogate(tmp_path: Path) -> None:
+    from torchdh.surrogate.api import surrogate_key
+
+    path = tmp_path / "CHN_Beijing.epw"
+    path.write_text("LOCATION,Beijing\n")  # the key hashes the bytes; reading is the build's job
+    cfg = compose_config(["weather=epw", f"weather.files.Beijing={path}"])
+    keys = (dataset_key(cfg), surrogate_key(cfg))
+    path.write_text("LOCATION,Beijing\n1\n")
+    assert dataset_key(cfg) != keys[0] and surrogate_key(cfg) != keys[1]
+    assert dataset_key(compose_config([])) == dataset_key(compose_config([]))  # synthetic weather: no files
+
+
+def test_one_builder_per_cache_entry(tmp_path: Path) -> None:
+    import threading
+    import time
+
+    from torchdh.utils.io import cache_lock
+
+    entry, order, held = tmp_path / "datasets" / "abc", [], threading.Event()
+
+    def first() -> None:
+        with cache_lock(entry, "dataset"):
+            held.set()
+            time.sleep(0.3)
+            order.append("first done")
+
+    thread = threading.Thread(target=first)
+    thread.start()
+    held.wait(5)
+    with cache_lock(entry, "dataset"):  # waits for the first builder
+        order.append("second in")
+    thread.join()
+    assert order == ["first done", "second in"]

@@ -26,7 +26,7 @@ from typing import Any
 
 from torchdh.baselines import BASELINES, FITTED_BASELINES, baseline_config, fit_baseline
 from torchdh.envs import BACKENDS, EnvArtifacts, resolve_baseline_curve, supply_temp_bounds
-from torchdh.utils.io import atomic_write_json, cache_root, config_hash, to_plain
+from torchdh.utils.io import atomic_write_json, cache_root, config_hash, to_plain, weather_identity
 
 __all__ = [
     "BASELINE_CODE_VERSION",
@@ -89,7 +89,7 @@ def baseline_key(cfg: Any, name: str, artifacts: EnvArtifacts) -> dict[str, Any]
             "mass_flow": float(env.mass_flow),
         },
         "reward": to_plain(cfg.reward),
-        "weather": to_plain(cfg.weather),
+        "weather": weather_identity(cfg.weather),
         "building": to_plain(cfg.building),
         "code_version": BASELINE_CODE_VERSION,
     }

@@ -24,15 +24,24 @@ from tqdm.auto import tqdm
 from torchdh.building import BuildingModel
 from torchdh.constants import SPLITS, TRAINING_POOL_SEED_BASE
 from torchdh.data.commands import draw_commands, supply_commands
-from torchdh.utils.io import atomic_dir, atomic_torch_save, atomic_write_json, cache_root, config_hash, to_plain
+from torchdh.utils.io import (
+    atomic_dir,
+    atomic_torch_save,
+    atomic_write_json,
+    cache_lock,
+    cache_root,
+    config_hash,
+    to_plain,
+    weather_identity,
+)
 from torchdh.weather import CITY_NAMES, TEST_CITY, TRAIN_CITIES, load_weather, season_statistics
 
 OUTPUT_KEYS = ("indoor_temp", "return_temp", "heat_delivered")
 
 
 def dataset_key(cfg: Mapping[str, Any]) -> str:
-    """Cache key of the dataset made by ``cfg`` (its building, weather and dataset groups)."""
-    return config_hash(cfg["building"], cfg["weather"], cfg["dataset"])
+    """Cache key of the dataset made by ``cfg`` (its building, weather (with its files' digests) and dataset groups)."""
+    return config_hash(cfg["building"], weather_identity(cfg["weather"]), cfg["dataset"])
 
 
 def dataset_dir(cfg: Mapping[str, Any]) -> Path:
@@ -174,10 +183,11 @@ def load_dataset(path: str | Path) -> TensorDict:
 def load_or_build(cfg: Mapping[str, Any], *, progress: bool = True, force: bool = False) -> TensorDict:
     """The dataset of ``cfg`` from the cache, built first when missing (or when ``force``)."""
     final = dataset_dir(cfg)
-    if force and final.exists():
-        shutil.rmtree(final)
-    if not (final / "summary.json").exists():
-        build_dataset(cfg, progress=progress)
+    with cache_lock(final, "dataset"):  # two runs of a sweep on a cold cache: one builds, the other waits
+        if force and final.exists():
+            shutil.rmtree(final)
+        if not (final / "summary.json").exists():
+            build_dataset(cfg, progress=progress)
     return load_dataset(final)
 
 

@@ -11,8 +11,6 @@ folder appears atomically once the fit and its evaluation are done.
 
 from __future__ import annotations
 
-import fcntl
-import hashlib
 import logging
 import shutil
 import time
@@ -28,7 +26,7 @@ from torchdh.surrogate.measured import Site, load_measured_csv, split_by_time
 from torchdh.surrogate.model import Surrogate, load_surrogate
 from torchdh.surrogate.sequences import SequenceData
 from torchdh.surrogate.train import evaluate_streaming, evaluate_windowed, fit, fit_defaults
-from torchdh.utils.io import atomic_dir, atomic_write_json, cache_root, config_hash, to_plain
+from torchdh.utils.io import atomic_dir, atomic_write_json, cache_lock, cache_root, config_hash, file_digest, to_plain
 
 log = logging.getLogger(__name__)
 
@@ -54,12 +52,7 @@ def _data_cfg(cfg: Mapping[str, Any]) -> dict[str, Any]:
     return data
 
 
-def _file_digest(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()[:16]
+_file_digest = file_digest
 
 
 def surrogate_key(cfg: Mapping[str, Any]) -> str:
@@ -209,13 +202,7 @@ def load_or_fit_surrogate(cfg: Mapping[str, Any], progress: bool = True, force: 
         return ckpt
     # One fitter per config: a second process asking for the same surrogate waits for the
     # first one (an exclusive lock beside the cache entry), then finds its checkpoint.
-    final.parent.mkdir(parents=True, exist_ok=True)
-    with open(final.with_name(final.name + ".lock"), "w") as lock:
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            log.warning("another process is fitting the surrogate %s; waiting for it", final.name)
-            fcntl.flock(lock, fcntl.LOCK_EX)
+    with cache_lock(final, "surrogate"):
         if ckpt.exists():
             return ckpt
         work = final.with_name(final.name + ".work")

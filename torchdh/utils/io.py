@@ -33,6 +33,46 @@ def config_hash(*parts: Any, length: int = 12) -> str:
     return hashlib.sha256(payload.encode()).hexdigest()[:length]
 
 
+def file_digest(path: str | os.PathLike) -> str:
+    """Short sha256 of a file's bytes: what a cache key holds for an input file (its path is not enough)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()[:16]
+
+
+def weather_identity(weather_cfg: Any) -> Any:
+    """The ``weather`` group as a cache key holds it: with weather files (``weather=epw|tmy3``) also the
+    digest of each file that exists, so an edited file makes a new dataset, surrogate and baseline fit.
+    Without files (synthetic weather) the group itself, unchanged."""
+    plain = to_plain(weather_cfg)
+    files = plain.get("files") if isinstance(plain, Mapping) else None
+    if not files:
+        return plain
+    digests = {city: file_digest(path) for city, path in files.items() if path and Path(str(path)).is_file()}
+    return {**plain, "file_sha256": digests}
+
+
+@contextmanager
+def cache_lock(final: Path, what: str) -> Iterator[None]:
+    """One builder per cache entry ``final``: an exclusive lock beside it (``<name>.lock``); a second
+    process asking for the same artifact waits for the first (saying so), then finds it built."""
+    import fcntl
+    import logging
+
+    final.parent.mkdir(parents=True, exist_ok=True)
+    with open(final.with_name(final.name + ".lock"), "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            logging.getLogger(__name__).warning(
+                "another process is building the %s %s; waiting for it", what, final.name
+            )
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        yield
+
+
 def cache_root(cfg_paths: Mapping[str, Any] | None = None) -> Path:
     """Folder that holds cached artifacts: ``$TORCHDH_CACHE`` or ``paths.cache_dir``."""
     env = os.environ.get("TORCHDH_CACHE")
