@@ -66,8 +66,8 @@ CONF_DIR = Path(os.environ.get("TORCHDH_CONF_DIR", Path(__file__).resolve().pare
 def compose_config(overrides: Sequence[str] = (), config_name: str = "evaluate") -> DictConfig:
     """The composed primary config ``conf/<config_name>.yaml`` with command-line style ``overrides``.
 
-    Outside a Hydra run ``${hydra:runtime.cwd}`` cannot resolve, so unless ``$TORCHDH_CACHE`` or a
-    ``paths.cache_dir=...`` override is given, the cache is ``./.cache/torchdh``.
+    Outside a Hydra run ``${hydra:runtime.cwd}`` cannot resolve, so unless a ``paths.cache_dir=...``
+    override is given, ``paths.cache_dir`` is set to ``$TORCHDH_CACHE`` or else ``./.cache/torchdh``.
     """
     from hydra import compose, initialize_config_dir
 
@@ -77,8 +77,8 @@ def compose_config(overrides: Sequence[str] = (), config_name: str = "evaluate")
             "(pip install -e .) or set $TORCHDH_CONF_DIR to the repository's conf/"
         )
     overrides = list(overrides)
-    if "TORCHDH_CACHE" not in os.environ and not any(o.lstrip("+").startswith("paths.cache_dir=") for o in overrides):
-        overrides.append(f"paths.cache_dir={Path.cwd() / '.cache' / 'torchdh'}")
+    if not any(o.lstrip("+").startswith("paths.cache_dir=") for o in overrides):  # resolvable outside Hydra
+        overrides.append(f"paths.cache_dir={os.environ.get('TORCHDH_CACHE') or Path.cwd() / '.cache' / 'torchdh'}")
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         return compose(config_name, overrides=overrides)
 

@@ -121,10 +121,17 @@ def evaluation_backends(cfg: Any) -> list[str]:
 
 def evaluation_seeds(cfg: Any) -> list[int]:
     """The test seasons' weather seeds: ``evaluation.seed`` + 0 .. ``evaluation.num_seasons`` - 1."""
+    from torchdh.constants import EVALUATION_SEED_BASE
+
     ev = cfg.evaluation
     count = int(ev.num_seasons)
     if count < 1:
         raise ValueError(f"evaluation.num_seasons must be >= 1, got {count}")
+    if int(ev.seed) < EVALUATION_SEED_BASE:
+        raise ValueError(
+            f"evaluation.seed={int(ev.seed)}: seeds below {EVALUATION_SEED_BASE} are the dataset's and the training "
+            "pool's (the baselines are fitted on them); test on seeds >= that"
+        )
     return [int(ev.seed) + i for i in range(count)]
 
 
@@ -258,7 +265,7 @@ def _frontier(cfg: Any, artifacts: Artifacts, backend: str) -> dict[str, torch.T
     ``evaluation.frontier`` is null.
     """
     node = cfg.evaluation.get("frontier")
-    if node is None:
+    if node is None or node.get("shifts") is None:  # either null: no frontier (conf/evaluate.yaml)
         return None
     shifts = torch.tensor([float(v) for v in node.shifts], dtype=torch.float32)
     if shifts.numel() < 2 or not bool((shifts[1:] > shifts[:-1]).all()):

@@ -200,7 +200,16 @@ class DQNAgent:
         mlp = make_q_network(obs_dim, n_actions, tuple(net_cfg["num_cells"]), str(net_cfg["activation"])).to(device)
         actor = QValueActor(mlp, in_keys=["observation"], spec=spec)
         expl_cfg = agent_cfg["exploration"]
-        anneal = max(1, int(round(float(expl_cfg["fraction"]) * total_frames)))
+        gamma, fraction = float(agent_cfg["gamma"]), float(expl_cfg["fraction"])
+        eps = {k: float(expl_cfg[k]) for k in ("eps_init", "eps_end")}
+        if not 0.0 < gamma < 1.0:
+            raise ValueError(f"agent.gamma must be in (0, 1), got {gamma}")
+        if not all(0.0 <= v <= 1.0 for v in eps.values()) or not 0.0 < fraction <= 1.0:
+            raise ValueError(
+                "agent.exploration: eps_init and eps_end must lie in [0, 1] and fraction in (0, 1], got "
+                f"{eps['eps_init']}, {eps['eps_end']}, {fraction}"
+            )
+        anneal = max(1, int(round(fraction * total_frames)))
         exploration = SeededEGreedy(
             spec,
             seeds=[seed],
@@ -215,7 +224,7 @@ class DQNAgent:
             delay_value=True,
             double_dqn=bool(agent_cfg["double_dqn"]),
         )
-        loss.make_value_estimator(ValueEstimators.TD0, gamma=float(agent_cfg["gamma"]))
+        loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         interval = int(agent_cfg["target_update_interval"])
         if interval < 1:
             raise ValueError(f"agent.target_update_interval must be >= 1 update, got {interval}")

@@ -271,6 +271,10 @@ class _Plan:
     @classmethod
     def from_env(cls, cfg: Any, env: Any, n_seeds: int = 1) -> _Plan:
         num_envs, steps_per_batch = int(cfg.train.num_envs), int(cfg.train.steps_per_batch)
+        if int(cfg.train.episodes) < 1 or steps_per_batch < 1:
+            raise ValueError(
+                f"train.episodes and train.steps_per_batch must be >= 1, got {cfg.train.episodes} and {steps_per_batch}"
+            )
         episode_steps = int(env.base_env.control_hours)
         if episode_steps % steps_per_batch:
             raise ValueError(f"train.steps_per_batch={steps_per_batch} must divide the episode's {episode_steps} steps")
