@@ -66,9 +66,11 @@ def test_bench_seeds_reports_every_k(tmp_path):
     assert report["repeats"] == 2 and all(len(v) == 2 for v in report["all_runs"].values())  # alternating passes
     assert report["last_round_frames_per_second"]["2"] > 0
     assert report["frames_per_second"]["1"] in report["all_runs"]["1"]  # the median of two: the slower run
-    # the most stacking could give: 1 at K = 1, between 1 and K above (every extra seed costs its arithmetic)
-    assert report["speedup_bound"]["1"] == 1.0 and 1.0 < report["speedup_bound"]["2"] < 2.0
-    assert report["core_gflops"] > 0 and report["runs"]["1"]["flops_per_seed_update"] > 0
+    # the most stacking could give: K t1 / (t1 + (K - 1) a), from the reported K = 1 speed, FLOPs and core speed
+    t1 = 1 / report["frames_per_second"]["1"]
+    arithmetic = report["runs"]["1"]["flops_per_seed_update"] / (report["core_gflops"] * 1e9)
+    assert report["arithmetic_us_per_seed_update"] == round(arithmetic * 1e6, 1) > 0
+    assert report["speedup_bound"] == {"1": 1.0, "2": round(2 * t1 / (t1 + arithmetic), 2)}
 
 
 def test_bench_update_times_single_and_stacked(tmp_path):

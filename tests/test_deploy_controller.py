@@ -147,11 +147,7 @@ def test_a_restart_inside_a_decided_period_keeps_the_shields_counts(tmp_path):
     def run(restart_in: int | None) -> list[str]:
         clock = SimulatedClock(T0)
         store = SQLiteStore(tmp_path / f"s{restart_in}.sqlite")
-        io = _IO(clock)
-        io.read = lambda signals: {  # outdoor and return temperatures stuck at one value
-            **_readings(clock.now()),
-            "outdoor_temp": Reading(-3.0, True, clock.now()),
-        }
+        io = _IO(clock)  # its outdoor and return temperatures never change: the frozen rule fires
         controller, sources = _controller(store, io, clock), []
         for period in range(6):
             sources.append(controller.decide().source)

@@ -39,6 +39,7 @@ from torchdh.agents import agent_action_space, load_agent_file, load_policy
 from torchdh.artifacts import Artifacts
 from torchdh.baselines import BASELINES, WaterCurvePolicy, make_baseline_policy
 from torchdh.config import with_evaluation_weather
+from torchdh.constants import EVALUATION_SEED_BASE
 from torchdh.envs import BACKENDS, make_env, supply_temp_bounds
 from torchdh.utils.imports import load_callable
 from torchdh.utils.io import atomic_torch_save, to_plain
@@ -121,8 +122,6 @@ def evaluation_backends(cfg: Any) -> list[str]:
 
 def evaluation_seeds(cfg: Any) -> list[int]:
     """The test seasons' weather seeds: ``evaluation.seed`` + 0 .. ``evaluation.num_seasons`` - 1."""
-    from torchdh.constants import EVALUATION_SEED_BASE
-
     ev = cfg.evaluation
     count = int(ev.num_seasons)
     if count < 1:

@@ -375,20 +375,13 @@ def _build_learner(
 
 
 def accelerator_rng_state(device: torch.device) -> torch.Tensor | None:
-    """The default generator's state of ``device`` (CUDA, MPS); None on the CPU (``torch.get_rng_state``)."""
-    if device.type == "cuda":
-        return torch.cuda.get_rng_state(device)
-    if device.type == "mps":
-        return torch.mps.get_rng_state()
-    return None
+    """The default generator's state of an accelerator ``device``; None on the CPU (``torch.get_rng_state``)."""
+    return None if device.type == "cpu" else torch.get_device_module(device).get_rng_state(device)
 
 
 def set_accelerator_rng_state(device: torch.device, state: torch.Tensor) -> None:
     """Restore what :func:`accelerator_rng_state` returned for ``device``."""
-    if device.type == "cuda":
-        torch.cuda.set_rng_state(state, device)
-    elif device.type == "mps":
-        torch.mps.set_rng_state(state)
+    torch.get_device_module(device).set_rng_state(state, device)
 
 
 def _env_rngs(env: Any) -> list[torch.Generator]:

@@ -221,12 +221,16 @@ def _group_names(runs: Sequence[Mapping[str, Any]]) -> list[str]:
     """
     base = [_group_name(r) for r in runs]
     overrides = [_run_overrides(r) for r in runs]
-    names = []
-    for i, name in enumerate(base):
-        peers = [overrides[j] for j in range(len(runs)) if base[j] == name]
-        keys = sorted({k for o in peers for k in o})
-        varying = [k for k in keys if len({o.get(k) for o in peers}) > 1]
-        names.append(", ".join([name, *(f"{k}={overrides[i].get(k, '(default)')}" for k in varying)]))
+    peers: dict[str, list[dict[str, str]]] = defaultdict(list)
+    for name, o in zip(base, overrides):
+        peers[name].append(o)
+    varying = {  # per base name, the overrides whose value differs among its runs
+        name: [k for k in sorted({k for o in group for k in o}) if len({o.get(k) for o in group}) > 1]
+        for name, group in peers.items()
+    }
+    names = [
+        ", ".join([name, *(f"{k}={o.get(k, '(default)')}" for k in varying[name])]) for name, o in zip(base, overrides)
+    ]
     seen: dict[tuple[str, Any], str] = {}
     for run, name in zip(runs, names):
         key = (name, run.get("seed"))

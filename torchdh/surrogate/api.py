@@ -52,9 +52,6 @@ def _data_cfg(cfg: Mapping[str, Any]) -> dict[str, Any]:
     return data
 
 
-_file_digest = file_digest
-
-
 def surrogate_key(cfg: Mapping[str, Any]) -> str:
     """Cache key of the surrogate made by ``cfg``: its data, ``surrogate`` group and ``init_from``."""
     data = _data_cfg(cfg)
@@ -63,9 +60,9 @@ def surrogate_key(cfg: Mapping[str, Any]) -> str:
 
         data_id: Any = {"dataset": dataset_key(cfg)}
     else:
-        data_id = {**data, "path": None, "file_sha256": _file_digest(data["path"])}
+        data_id = {**data, "path": None, "file_sha256": file_digest(data["path"])}
     init_from = _get(cfg, "init_from")
-    init_id = _file_digest(init_from) if init_from else None
+    init_id = file_digest(init_from) if init_from else None
     return config_hash(data_id, to_plain(cfg["surrogate"]), init_id, SURROGATE_CODE_VERSION)
 
 

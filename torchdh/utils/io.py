@@ -7,8 +7,10 @@ half-written artifact that a later run would mistake for a finished one.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
+import logging
 import os
 import shutil
 import tempfile
@@ -18,6 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
+
+log = logging.getLogger(__name__)
 
 
 def to_plain(cfg: Any) -> Any:
@@ -43,7 +47,7 @@ def file_digest(path: str | os.PathLike) -> str:
 
 
 def weather_identity(weather_cfg: Any) -> Any:
-    """The ``weather`` group as a cache key holds it: with weather files (``weather=epw|tmy3``) also the
+    """The ``weather`` group as a cache key holds it: with weather files (``weather=epw``) also the
     digest of each file that exists, so an edited file makes a new dataset, surrogate and baseline fit.
     Without files (synthetic weather) the group itself, unchanged."""
     plain = to_plain(weather_cfg)
@@ -58,17 +62,12 @@ def weather_identity(weather_cfg: Any) -> Any:
 def cache_lock(final: Path, what: str) -> Iterator[None]:
     """One builder per cache entry ``final``: an exclusive lock beside it (``<name>.lock``); a second
     process asking for the same artifact waits for the first (saying so), then finds it built."""
-    import fcntl
-    import logging
-
     final.parent.mkdir(parents=True, exist_ok=True)
     with open(final.with_name(final.name + ".lock"), "w") as lock:
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            logging.getLogger(__name__).warning(
-                "another process is building the %s %s; waiting for it", what, final.name
-            )
+            log.warning("another process is building the %s %s; waiting for it", what, final.name)
             fcntl.flock(lock, fcntl.LOCK_EX)
         yield
 

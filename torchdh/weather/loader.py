@@ -89,8 +89,8 @@ def season_start_time(
     EPW weather with ``year: null`` and a ``city``: the year written on the start row of that city's
     file, the year :func:`torchdh.weather.epw.read_epw_season` reads (so an hourly tariff of that
     year bills it). Otherwise the synthetic weather's calendar year, 2019 (the hour of day is exact
-    either way; weekdays follow that year). Still 2019-based: a typical-year file without Feb 29
-    whose start row names a leap year skips Feb 29 in the weather, not in this clock.
+    either way; weekdays follow that year). A clock, not a calendar: a typical-year file without
+    Feb 29 whose start row names a leap year skips Feb 29 in the weather, not here.
     """
     month, day = (int(v) for v in str(weather_cfg["start"]).split("-"))
     year = weather_cfg.get("year")
