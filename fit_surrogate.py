@@ -71,7 +71,7 @@ FIT_KEYS = (
 def main(cfg: DictConfig) -> dict:
     torch.set_num_threads(int(cfg.num_threads))
     run_dir = Path(HydraConfig.get().runtime.output_dir)
-    path = load_or_fit_surrogate(cfg, progress=bool(cfg.progress), force=bool(cfg.force))
+    path = load_or_fit_surrogate(cfg, progress=bool(cfg.progress), force=bool(cfg.force), resume=bool(cfg.resume))
     m = dict(load_surrogate(path).metrics)
     report = {
         **{k: m[k] for k in REPORT_KEYS if k in m},

@@ -115,8 +115,9 @@ def main() -> None:
         "--repeats",
         type=int,
         default=1,
-        help="run the K list this many times, alternating (K1, K2, ..., K1, K2, ...); report the medians, "
-        "so that a machine whose speed drifts slows every K alike",
+        help="run the K list this many times, alternating (K1, K2, ..., K1, K2, ...); report the medians "
+        "(the lower middle run for an even count: with --repeats 2 the slower run), so that a machine whose "
+        "speed drifts slows every K alike",
     )
     parser.add_argument("--json", default=str(ROOT / "outputs" / "bench_seeds.json"))
     parser.add_argument("--worker", type=int, default=None, help=argparse.SUPPRESS)
@@ -148,7 +149,8 @@ def main() -> None:
                 f"replay {run['replay_mb_per_seed']:.0f} MB per seed",
                 flush=True,
             )
-    # the run of median speed stands for each K (all its fields: memory, replay)
+    # the run of median speed stands for each K (all its fields: memory, replay); the lower middle one for an
+    # even count of runs (with --repeats 2: the slower)
     rows = {k: sorted(r, key=lambda run: run["frames_per_second"])[(len(r) - 1) // 2] for k, r in runs.items()}
     if args.repeats > 1:
         for k in ks:

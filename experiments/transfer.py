@@ -101,7 +101,7 @@ def transfer_experiment(
             "utc_offset": site.utc_offset,
         }
         run.init_from = init
-        m = load_surrogate(load_or_fit_surrogate(run, progress=progress)).metrics
+        m = load_surrogate(load_or_fit_surrogate(run, progress=progress, resume=bool(run.get("resume", True)))).metrics
         results[name] = {k: m[k] for k in FIT_METRICS}
         if init:
             results["before"] = {

@@ -91,18 +91,37 @@ def test_streaming_equals_windowed_on_dataset(tiny_cfg, tiny_surrogate):
     assert out["indoor_temp"].shape == (3, 11) and out["return_temp"].shape == (3,)
 
 
-def test_interrupted_fit_resumes_through_the_cache(tmp_path):
-    short = ["surrogate.fit.seed=7", "surrogate.fit.max_epochs=3", "surrogate.fit.steps_per_epoch=10"]
-    cfg = compose_config(config_name="fit_surrogate", overrides=[*TINY, *short])
+@pytest.mark.parametrize("app", ["fit_surrogate", "train"])
+def test_interrupted_fit_resumes_through_the_cache(tmp_path, caplog, app):
+    """The artifact stage resumes an interrupted fit whatever the app's own ``resume`` key says
+    (``train.py``'s, false by default, is the agent's: the fit restarted from epoch 0 under it)."""
+    seed = {"fit_surrogate": 7, "train": 9}[app]  # two cache entries (the apps share the surrogate's key)
+    short = [f"surrogate.fit.seed={seed}", "surrogate.fit.max_epochs=3", "surrogate.fit.steps_per_epoch=10"]
+    cfg = compose_config(config_name=app, overrides=[*TINY, *short])
     work = surrogate_dir(cfg).with_name(surrogate_dir(cfg).name + ".work")
     with pytest.raises(TrainingInterrupted):
         fit_from_config(cfg, work, progress=False, stop_after_epochs=1)
     first = (work / "losses.csv").read_text().splitlines()
     assert len(first) == 2
-    path = load_or_fit_surrogate(cfg, progress=False)  # picks the checkpoint up and finishes
+    with caplog.at_level("INFO", logger="torchdh.surrogate.train"):
+        path = load_or_fit_surrogate(cfg, progress=False)  # picks the checkpoint up and finishes
+    assert "resumed surrogate fit" in caplog.text
     lines = (path.parent / "losses.csv").read_text().splitlines()
     assert len(lines) == 4 and lines[1] == first[1]
     assert load_surrogate(path).metrics["epochs"] == 3
+
+
+def test_a_fit_started_over_ignores_the_interrupted_checkpoint(caplog):
+    """``fit_surrogate.py resume=false``: the fit starts from epoch 0 (and, seeded, repeats the same epochs)."""
+    short = ["surrogate.fit.seed=8", "surrogate.fit.max_epochs=2", "surrogate.fit.steps_per_epoch=10"]
+    cfg = compose_config(config_name="fit_surrogate", overrides=[*TINY, *short])
+    work = surrogate_dir(cfg).with_name(surrogate_dir(cfg).name + ".work")
+    with pytest.raises(TrainingInterrupted):
+        fit_from_config(cfg, work, progress=False, stop_after_epochs=1)
+    with caplog.at_level("INFO", logger="torchdh.surrogate.train"):
+        path = load_or_fit_surrogate(cfg, progress=False, resume=False)
+    assert "resumed surrogate fit" not in caplog.text
+    assert load_surrogate(path).metrics["epochs"] == 2
 
 
 def test_holdout_city_is_scored_on_unseen_seasons(tiny_cfg, tiny_surrogate):

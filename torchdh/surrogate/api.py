@@ -133,9 +133,14 @@ def evaluation_metrics(model: Surrogate, data: SequenceData, stride: int = 1) ->
 
 
 def fit_from_config(
-    cfg: Mapping[str, Any], work_dir: Path, progress: bool = True, stop_after_epochs: int | None = None
+    cfg: Mapping[str, Any],
+    work_dir: Path,
+    progress: bool = True,
+    stop_after_epochs: int | None = None,
+    resume: bool = True,
 ) -> Surrogate:
-    """Fit (or resume fitting) the surrogate of ``cfg`` in ``work_dir``; return it with metrics."""
+    """Fit the surrogate of ``cfg`` in ``work_dir``; return it with metrics. ``resume``: continue from the
+    per-epoch checkpoint an interrupted fit left there (when its fingerprint matches), else start over."""
     scfg = to_plain(cfg["surrogate"])
     fit_cfg = {**fit_defaults(), **scfg.get("fit", {})}
     init_from = _get(cfg, "init_from")
@@ -161,7 +166,6 @@ def fit_from_config(
         data, rooms = build_sequence_data(cfg, keys, progress=progress)
         torch.manual_seed(int(fit_cfg["seed"]))
         model = new_surrogate(scfg, n_rooms=data.n_outputs - 1, room_names=rooms, config=plain_cfg)
-    resume = bool(_get(cfg, "resume", True))
     result = fit(model, data, fit_cfg, work_dir, resume=resume, progress=progress, stop_after_epochs=stop_after_epochs)
     model = result.model
     metrics = evaluation_metrics(model, data, stride)
@@ -184,8 +188,14 @@ def fit_from_config(
     return model
 
 
-def load_or_fit_surrogate(cfg: Mapping[str, Any], progress: bool = True, force: bool = False) -> Path:
+def load_or_fit_surrogate(
+    cfg: Mapping[str, Any], progress: bool = True, force: bool = False, resume: bool = True
+) -> Path:
     """Path of the cached surrogate checkpoint for ``cfg``, fitting it first when missing.
+
+    ``resume``: an interrupted fit of this cache entry continues from its per-epoch checkpoint
+    (``False``: starts over). It is the fit's own switch, not an app's ``resume`` key (``train.py``'s
+    means the agent's checkpoint), so the artifact stage always resumes an interrupted fit.
 
     ``cfg`` needs the ``surrogate`` group and either the ``building``/``weather``/``dataset``
     groups (default, simulated data) or ``data`` (``kind: measured``, ``path``, ``site``), and
@@ -203,7 +213,7 @@ def load_or_fit_surrogate(cfg: Mapping[str, Any], progress: bool = True, force: 
         if ckpt.exists():
             return ckpt
         work = final.with_name(final.name + ".work")
-        model = fit_from_config(cfg, work, progress=progress)
+        model = fit_from_config(cfg, work, progress=progress, resume=resume)
         with atomic_dir(final) as tmp:
             model.save(tmp / "surrogate.pt")
             atomic_write_json(tmp / "metrics.json", model.metrics)
