@@ -22,7 +22,8 @@ defaults:
 
 backend: physics            # physics | surrogate | both
 policies: [water_curve, pid]  # baselines to evaluate: water_curve, pid, mpc, mpc_oracle (the energy gain is relative to water_curve)
-# Agents: NAME -> {loader: "package.module:function", checkpoint: PATH, action_mode: incremental|residual}.
+# Agents: NAME -> {loader: "package.module:function", checkpoint: PATH, action_mode: incremental|residual,
+# action_space: discrete|continuous (default discrete; a custom loader of a DDPG/TD3 policy states continuous)}.
 # The loader is called as loader(checkpoint, env=env, cfg=cfg) and returns a TorchRL policy
 # (a TensorDict module that writes "action" for the env it is given). Example:
 #   python evaluate.py +agents.agent.loader=torchdh.agents:load_policy +agents.agent.checkpoint=runs/x/agent.pt

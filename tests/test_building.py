@@ -237,6 +237,10 @@ def test_apartments_spread_over_a_few_kelvin_under_a_water_curve(model: Building
         ({"internal_profile": [1.0]}, "24"),
         ({"mass_flow_range": [2.0, 1.0]}, "mass_flow_range"),
         ({"floor_area": -1}, "floor_area"),
+        # unknown shares were dropped with their gains (review, 2026-12-22)
+        ({"internal_split": {"air": 0.4, "mass": 0.4, "floor": 0.2}}, r"internal_split has unknown keys \['floor'\]"),
+        ({"solar_split": {"air": 0.1, "mass": 0.5, "flor": 0.4}}, r"solar_split has unknown keys \['flor'\]"),
+        ({"scale": {"envelop": 1.2}}, r"building.scale has unknown keys \['envelop'\]"),
     ],
 )
 def test_bad_config_fails_loudly(change: dict, message: str) -> None:

@@ -149,6 +149,19 @@ def test_continuous_agent_trains_resumes_and_is_evaluated(tmp_path, algorithm):
     discrete = make_env(compose_config([*TINY_SEASONS, "agent=residual"], config_name="train"), backend="physics")
     with pytest.raises(ValueError, match="continuous action space"):
         load_policy(out / "agent.pt", env=discrete)
+    # a continuous policy run by a discrete env (a custom loader that did not state its action space) is refused:
+    # the argmax over its one column was offset index 0, -3 K every hour (review, 2026-12-22)
+    with pytest.raises(ValueError, match="one-hot over the 13 offsets"):
+        discrete.step(discrete.reset().set("action", torch.zeros(1, 1)))
+    # ... and so is an env whose action range is not the one the actor was trained on (it would clip the offsets)
+    narrow = make_env(
+        compose_config([*TINY_SEASONS, "agent=residual", "env.action_offsets=[-1.0,0.0,1.0]"], config_name="train"),
+        backend="physics",
+        action_mode="residual",
+        action_space="continuous",
+    )
+    with pytest.raises(ValueError, match=r"action range is \[-1.0, 1.0\] K"):
+        load_policy(out / "agent.pt", env=narrow)
     # evaluate.py's loader hook reads the action space from the file
     from torchdh.evaluation import agents_from_config
 

@@ -85,7 +85,7 @@ def test_signed_errors_and_hours_on_the_bounds():
     )
     errors = torch.tensor([0.0, 1.0, 0.5, 3.0, -1.0, 0.0], dtype=torch.float64)
     assert metrics.mean_error(rollout).item() == pytest.approx(errors.mean().item())
-    assert metrics.median_error(rollout).item() == errors.median().item()  # the lower median, as torch
+    assert metrics.median_error(rollout).item() == pytest.approx(0.25)  # the two middle values (0, 0.5) averaged
     assert metrics.hours_at_bound(rollout, 20.0).item() == 1 and metrics.hours_at_bound(rollout, 50.0).item() == 1
     assert metrics.hours_at_bound(rollout, 35.5).item() == 0
 

@@ -126,6 +126,8 @@ def test_the_evaluation_bills_each_policy_and_district_heat_leaves_table_1_uncha
         same = base["policies"][name]["physics"]
         assert row["physics"]["mae"] == same["mae"] and row["physics"]["energy_kwh"] == same["energy_kwh"]
         assert 2.0 < row["physics"]["energy_kwh"] / row["physics"]["final_energy_kwh"] < 5.0  # a seasonal COP
+        # the paper's CO2 column is coal-CHP district heat's formula: not the heat pump's (its co2_kg is)
+        assert math.isnan(row["physics"]["co2_saved_g_m2"]) and math.isfinite(same["co2_saved_g_m2"])
 
 
 def test_equal_comfort_saving_reads_the_frontier_season_by_season():

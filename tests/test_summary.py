@@ -191,3 +191,38 @@ def test_runs_that_differ_in_an_override_are_separate_groups_and_a_doubled_seed_
     run("3", 1, ["agent.lr=0.001", "reward=constant"], 0.7)  # seed 1 twice, nothing tells the two apart
     with pytest.raises(ValueError, match="both seed 1 of group"):
         summarize_runs(collect_runs(tmp_path))
+
+
+def test_overrides_that_change_nothing_computed_keep_the_seeds_together(tmp_path):
+    """An override equal to the default (re-evaluating in place with ``evaluation.num_seasons=20``), ``figures=false``
+    and ``train.num_threads`` split a group into one-seed groups of +- 0 (review, 2026-12-22); the settings are
+    compared as the runs resolved them (``.hydra/config.yaml``), so only a value that differs splits."""
+    import json
+
+    from torchdh.reports.summary import collect_runs, summarize_runs
+
+    def run(folder: str, seed: int, overrides: list[str], lr: float) -> None:
+        path = tmp_path / folder
+        (path / ".hydra").mkdir(parents=True)
+        (path / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in [f"seed={seed}", *overrides]))
+        config = {"seed": seed, "agent": {"lr": lr}, "evaluation": {"num_seasons": 20}, "figures": True}
+        (path / ".hydra" / "config.yaml").write_text(json.dumps(config))
+        result = {"policies": {"agent": {"physics": {"mae": 0.5 + seed}}}, "agent": {"name": "incremental"}}
+        (path / "results.json").write_text(json.dumps({**result, "seed": seed, "reward": "constant"}))
+
+    run("0", 0, [], 0.001)
+    run("1", 1, ["evaluation.num_seasons=20"], 0.001)
+    run("2", 2, ["figures=false", "train.num_threads=2"], 0.001)
+    run("3", 3, ["agent.lr=0.001"], 0.001)
+    summary = summarize_runs(collect_runs(tmp_path))
+    assert list(summary) == ["incremental, reward=constant"] and summary["incremental, reward=constant"]["seeds"] == [
+        0,
+        1,
+        2,
+        3,
+    ]
+    run("4", 0, ["agent.lr=0.01"], 0.01)  # a value that differs is its own group
+    assert sorted(summarize_runs(collect_runs(tmp_path))) == [
+        "incremental, reward=constant, agent.lr=0.001",  # the runs without the override resolved the same value
+        "incremental, reward=constant, agent.lr=0.01",
+    ]

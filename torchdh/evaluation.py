@@ -10,7 +10,8 @@ the order of ``policies``.
 
 Results schema: ``{"policies": {NAME: {BACKEND: {mae, std, energy_kwh, energy_gain_pct,
 co2_saved_g_m2, discomfort_kh, mean_error, median_error, floor_hours, ceiling_hours,
-supply_change (mean |dTs| K/h), ramp_hours (|dTs| > substation.max_ramp)}}},
+supply_change (mean |dTs| K/h), ramp_hours (|dTs| > substation.max_ramp)}}} (co2_saved_g_m2: the paper's coal-CHP
+formula, NaN under a plant other than district heat, whose co2_kg tells),
 "per_season": {same, lists}, "baselines": {NAME: fit record}, "evaluation": {the evaluation config,
 "seeds": [...]}, "reward", "plant", "tariff", "headline_metric"}``; with a plant and a tariff each row also
 holds ``final_energy_kwh``, ``cost``, ``co2_kg``, ``loss_kwh``, and with ``evaluation.frontier``
@@ -131,6 +132,12 @@ def evaluation_seeds(cfg: Any) -> list[int]:
             f"evaluation.seed={int(ev.seed)}: seeds below {EVALUATION_SEED_BASE} are the dataset's and the training "
             "pool's (the baselines are fitted on them); test on seeds >= that"
         )
+    weather = with_evaluation_weather(cfg).get("weather")
+    if count != 1 and weather is not None and str(weather.get("kind", "")) == "epw":
+        raise ValueError(
+            f"the test seasons run on weather=epw, one season per file: evaluation.num_seasons={count} would be "
+            "copies of one season (an interval of 0); set evaluation.num_seasons=1"
+        )
     return [int(ev.seed) + i for i in range(count)]
 
 
@@ -216,6 +223,12 @@ def _policy_runs(
     return runs
 
 
+def _buys_district_heat(cfg: Any) -> bool:
+    """Whether the substation buys heat from the network (the paper's case; also without a ``plant`` group)."""
+    plant = cfg.get("plant")
+    return plant is None or str(plant.source.kind) == "district_heat"
+
+
 def _season_metrics(
     cfg: Any, rollout: Any, energy: torch.Tensor, reference: torch.Tensor, mass_flow: Any
 ) -> dict[str, torch.Tensor]:
@@ -228,7 +241,10 @@ def _season_metrics(
         "std": metrics.error_std(rollout),
         "energy_kwh": energy,
         "energy_gain_pct": gain,
-        "co2_saved_g_m2": metrics.co2_saved_g_m2(gain),
+        # the paper's formula is coal-CHP district heat's: under another plant its co2_kg (the bill) tells
+        "co2_saved_g_m2": metrics.co2_saved_g_m2(gain)
+        if _buys_district_heat(cfg)
+        else torch.full_like(gain, float("nan")),
         "discomfort_kh": metrics.thermal_discomfort_kh(rollout, float(band.below), float(band.above)),
         "mean_error": metrics.mean_error(rollout),
         "median_error": metrics.median_error(rollout),
@@ -373,7 +389,11 @@ def run_evaluation(
     missing = [n for n in baselines if n not in artifacts.baselines]
     if missing:
         raise ValueError(f"the artifacts hold no fit of {missing}: prepare(cfg, baselines={baselines}) first")
-    agents = {**agents_from_config(cfg), **(extra or {})}
+    configured, extra = agents_from_config(cfg), dict(extra or {})
+    clash = sorted((set(configured) | set(extra)) & set(BASELINES)) + sorted(set(configured) & set(extra))
+    if clash:  # one rollout per name: an agent would replace a baseline (the energy gain's reference too)
+        raise ValueError(f"agent names {clash} are taken by a baseline or given twice: rename agents.<name>")
+    agents = {**configured, **extra}
     results: dict[str, Any] = {
         "policies": {},
         "baselines": {n: {k: v for k, v in artifacts.baselines[n].items() if k != "config"} for n in baselines},

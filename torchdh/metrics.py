@@ -142,13 +142,13 @@ def mean_error(rollout: TensorDictBase) -> torch.Tensor:
 
 
 def median_error(rollout: TensorDictBase) -> torch.Tensor:
-    """Median of Tin - target over rooms and hours, K, shape [*B]: an absolute-error reward centres this one."""
+    """Median of Tin - target over rooms and hours, K, shape [*B]: an absolute-error reward centres this one
+    (the mean of the two middle values for an even count; torch's ``median`` takes the lower one)."""
     err = indoor_error(rollout)
     heated = heated_hours(rollout)
-    if heated is None:
-        return err.flatten(-2).median(dim=-1).values
-    err = torch.where(heated.unsqueeze(-1), err, torch.full_like(err, float("nan")))
-    return err.flatten(-2).nanmedian(dim=-1).values
+    if heated is not None:
+        err = torch.where(heated.unsqueeze(-1), err, torch.full_like(err, float("nan")))
+    return err.flatten(-2).double().nanquantile(0.5, dim=-1).to(err.dtype)
 
 
 def _supply_steps(rollout: TensorDictBase) -> torch.Tensor:

@@ -176,6 +176,8 @@ class ActorCriticAgent:
             raise ValueError(f"agent.policy_delay must be >= 1 critic update, got {delay}")
         clip = agent_cfg.get("grad_clip")
         impl = str(agent_cfg["loss_impl"])
+        if clip is not None and float(clip) < 0:  # a negative norm would flip the gradients (ascent)
+            raise ValueError(f"agent.grad_clip must be >= 0 (0 or null: no clipping), got {clip}")
         if impl not in LOSS_IMPLS:
             raise ValueError(f"agent.loss_impl must be one of {LOSS_IMPLS}, got {impl!r}")
         agent = cls(

@@ -240,6 +240,8 @@ class DQNAgent:
             raise ValueError(
                 f"agent.loss_function must be one of {sorted(_DISTANCES)}, got {agent_cfg['loss_function']!r}"
             )
+        if clip is not None and float(clip) < 0:  # a negative norm would flip the gradients (ascent)
+            raise ValueError(f"agent.grad_clip must be >= 0 (0 or null: no clipping), got {clip}")
         grad_clip = None if clip in (None, 0) else float(clip)
         agent = cls(
             actor,

@@ -138,4 +138,12 @@ def load_policy(path: str | os.PathLike, env: Any = None, cfg: Any = None) -> An
                 f"agent {path} expects observation {blob['obs_dim']} / {blob['n_actions']} actions, the env has "
                 f"{obs} / {act}: evaluate with the env config the agent was trained with"
             )
+        if space == "continuous":
+            bounds = (float(action_spec.space.low.min()), float(action_spec.space.high.max()))
+            if bounds != (blob["action_low"], blob["action_high"]):  # the env would clip the actor's offsets
+                raise ValueError(
+                    f"agent {path} acts on offsets in [{blob['action_low']}, {blob['action_high']}] K, the env's "
+                    f"action range is [{bounds[0]}, {bounds[1]}] K: evaluate with the env.action_offsets it was "
+                    "trained with"
+                )
     return actor

@@ -275,6 +275,10 @@ class _Plan:
             raise ValueError(
                 f"train.episodes and train.steps_per_batch must be >= 1, got {cfg.train.episodes} and {steps_per_batch}"
             )
+        for key in ("train.updates_per_frame", "train.checkpoint_every_rounds", "agent.batch_size"):
+            value = OmegaConf.select(cfg, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{key} must be a whole number >= 1, got {value!r}")
         episode_steps = int(env.base_env.control_hours)
         if episode_steps % steps_per_batch:
             raise ValueError(f"train.steps_per_batch={steps_per_batch} must divide the episode's {episode_steps} steps")

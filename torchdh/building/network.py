@@ -299,6 +299,13 @@ def _flux_gains(cfg: Mapping[str, Any], layout: _Layout, el: _Elements) -> torch
     g_value = float(cfg["solar_transmittance"])
     solar_split = cfg["solar_split"]
     internal_split = cfg["internal_split"]
+    for name, split, known in (
+        ("solar_split", solar_split, NODE_KINDS),
+        ("internal_split", internal_split, ("air", "mass")),
+    ):
+        unknown = sorted(set(split) - set(known))
+        if unknown:  # a typo or an unsupported node would drop its share of the gains
+            raise ValueError(f"building config: {name} has unknown keys {unknown}; it takes shares of {list(known)}")
     if abs(sum(solar_split.values()) - 1) > 1e-9 or abs(sum(internal_split.values()) - 1) > 1e-9:
         raise ValueError("building config: solar_split and internal_split must each sum to 1")
     air, mass, floor = _node_indices(layout.n)
@@ -377,7 +384,11 @@ def build_network(cfg: Mapping[str, Any]) -> BuildingNetwork:
     layout = _layout(cfg)
     gen = torch.Generator().manual_seed(int(_require(cfg, "seed")))
     jitter = _jitter(layout.n, gen)
-    scale = {"envelope": 1.0, "emitter": 1.0, "capacity": 1.0, **dict(cfg.get("scale") or {})}
+    scale = {"envelope": 1.0, "emitter": 1.0, "capacity": 1.0}
+    unknown = sorted(set(cfg.get("scale") or {}) - set(scale))
+    if unknown:
+        raise ValueError(f"building.scale has unknown keys {unknown}; it scales {list(scale)}")
+    scale.update(dict(cfg.get("scale") or {}))
     elements = _elements(cfg, layout, jitter, scale)
     coupling = _node_coupling(layout, elements)
     boundary = _boundary_conductances(layout, elements)

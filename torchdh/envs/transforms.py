@@ -350,6 +350,12 @@ class OffsetAction(Transform):
         """Offsets [*B, 1] K of an action (one-hot [*B, n], or continuous [*B, 1] K)."""
         if self.continuous:
             return action.to(self.offsets.dtype).clamp(self.offset_min, self.offset_max)
+        if action.shape[-1] != self.offsets.numel() or action.dtype.is_floating_point:
+            raise ValueError(
+                f"a discrete action is one-hot over the {self.offsets.numel()} offsets, got {action.dtype} of "
+                f"shape {tuple(action.shape)}; a continuous policy (DDPG, TD3) needs the continuous action space "
+                "(its agent file says so; a custom loader passes action_space='continuous')"
+            )
         return self.offsets[action.argmax(-1)].unsqueeze(-1)
 
     def setpoint(self, tensordict: TensorDictBase, action: torch.Tensor) -> torch.Tensor:

@@ -187,28 +187,47 @@ def paired_statistics(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 
 #: Overrides that make a run another seed of its group (the seed), or change nothing it computes (how it
 #: runs: resuming, progress bars, where files go): never a group of their own.
-SEED_OVERRIDES = ("seed", "train.seeds", "resume", "progress")
+SEED_OVERRIDES = ("seed", "train.seeds", "resume", "progress", "figures", "evaluate", "train.num_threads")
 OPERATIONAL_PREFIXES = ("hydra", "paths.", "logger")
 
 
+def _hydra_file(run: Mapping[str, Any], name: str) -> Path | None:
+    """``.hydra/<name>`` of ``run``'s folder, or of its parent (a ``train.seeds`` group's seed folder); None."""
+    if "run_dir" not in run:
+        return None
+    folder = Path(run["run_dir"])
+    for path in (folder / ".hydra" / name, folder.parent / ".hydra" / name):
+        if path.is_file():
+            return path
+    return None
+
+
 def _run_overrides(run: Mapping[str, Any]) -> dict[str, str]:
-    """The Hydra command-line overrides of ``run`` (``.hydra/overrides.yaml`` in its folder, or in the
-    parent of a ``train.seeds`` group's seed folder), less the seed and the operational ones; {} without one."""
+    """The Hydra command-line overrides of ``run`` (``.hydra/overrides.yaml``), less the seed and the
+    operational ones; {} without one."""
     from omegaconf import OmegaConf
 
-    if "run_dir" not in run:
-        return {}
-    folder = Path(run["run_dir"])
-    for path in (folder / ".hydra" / "overrides.yaml", folder.parent / ".hydra" / "overrides.yaml"):
-        if path.is_file():
-            out = {}
-            for item in OmegaConf.to_container(OmegaConf.load(path)) or []:
-                key, _, value = str(item).partition("=")
-                key = key.lstrip("+~")
-                if key not in SEED_OVERRIDES and not key.startswith(OPERATIONAL_PREFIXES):
-                    out[key] = value
-            return out
-    return {}
+    path = _hydra_file(run, "overrides.yaml")
+    out: dict[str, str] = {}
+    for item in (OmegaConf.to_container(OmegaConf.load(path)) or []) if path is not None else []:
+        key, _, value = str(item).partition("=")
+        key = key.lstrip("+~")
+        if key not in SEED_OVERRIDES and not key.startswith(OPERATIONAL_PREFIXES):
+            out[key] = value
+    return out
+
+
+def _resolved(run: Mapping[str, Any], key: str, overrides: Mapping[str, str]) -> Any:
+    """The value ``key`` took in ``run`` (its ``.hydra/config.yaml``; a group override's whole node), else
+    the override's text (a run folder without its config)."""
+    from omegaconf import OmegaConf
+
+    path = _hydra_file(run, "config.yaml")
+    if path is not None:
+        node = OmegaConf.select(OmegaConf.load(path), key, default=None)
+        value = OmegaConf.to_container(node, resolve=False) if OmegaConf.is_config(node) else node
+        return repr(value)
+    return overrides.get(key)
 
 
 def _group_names(runs: Sequence[Mapping[str, Any]]) -> list[str]:
@@ -224,12 +243,20 @@ def _group_names(runs: Sequence[Mapping[str, Any]]) -> list[str]:
     peers: dict[str, list[dict[str, str]]] = defaultdict(list)
     for name, o in zip(base, overrides):
         peers[name].append(o)
-    varying = {  # per base name, the overrides whose value differs among its runs
-        name: [k for k in sorted({k for o in group for k in o}) if len({o.get(k) for o in group}) > 1]
-        for name, group in peers.items()
-    }
+    peer_runs: dict[str, list[Mapping[str, Any]]] = defaultdict(list)
+    for name, run in zip(base, runs):
+        peer_runs[name].append(run)
+    labels: dict[str, dict[str, dict[Any, str]]] = {}  # base name -> varying key -> resolved value -> its label
+    for name, group in peers.items():
+        labels[name] = {}
+        for k in sorted({k for o in group for k in o}):
+            values = [_resolved(r, k, o) for r, o in zip(peer_runs[name], group)]
+            if len(set(values)) > 1:  # the overridden settings whose resolved value differs among its runs
+                text = {v: o[k] for v, o in zip(values, group) if k in o}  # a value's override text, if any run has one
+                labels[name][k] = {v: text.get(v, "(default)") for v in values}
     names = [
-        ", ".join([name, *(f"{k}={o.get(k, '(default)')}" for k in varying[name])]) for name, o in zip(base, overrides)
+        ", ".join([name, *(f"{k}={by[_resolved(r, k, o)]}" for k, by in labels[name].items())])
+        for name, r, o in zip(base, runs, overrides)
     ]
     seen: dict[tuple[str, Any], str] = {}
     for run, name in zip(runs, names):
