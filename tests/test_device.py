@@ -65,6 +65,31 @@ def test_env_to_cpu_keeps_every_tensor_where_it_was(tmp_path):
     assert torch.equal(*rollouts)
 
 
+def test_env_to_moves_every_tensor_and_leaves_the_shared_surrogate_where_it_was(monkeypatch):
+    """On the ``meta`` device (no GPU needed): ``DistrictHeatingEnv.to`` moves every tensor of the base env and
+    its backend (a forgotten one is a CPU tensor here: the CPU test above cannot see it), and the surrogate that
+    every env built from the same checkpoint shares stays on the CPU (moving it in place crashed the next CPU
+    env, e.g. train.py's evaluation after ``device=cuda`` training; review, 2026-12-22). TorchRL's own
+    ``EnvBase.to`` (the specs) cannot go to meta (its bounds call ``.item()``), so it is left out here."""
+    from tensordict import TensorDictBase
+    from torchrl.envs import EnvBase
+
+    monkeypatch.setattr(EnvBase, "to", lambda self, device: self)
+
+    cfg = compose("train", SMALL)
+    artifacts = prepare(cfg, backends=["surrogate"], progress=False).env
+    env = make_env(cfg, artifacts, backend="surrogate", action_mode="incremental", batch_size=2)
+    base, shared = env.base_env, env.base_env.backend.surrogate
+    base.to("meta")
+    held = {n: v for n, v in vars(base).items() if isinstance(v, (torch.Tensor, TensorDictBase))}
+    assert len(held) >= 10, sorted(held)
+    assert {n: v.device.type for n, v in held.items() if v.device.type != "meta"} == {}
+    assert all(p.device.type == "meta" for p in base.backend.surrogate.parameters())
+    assert all(p.device.type == "cpu" for p in shared.parameters())
+    rollout = make_env(cfg, artifacts, backend="surrogate", action_mode="incremental", batch_size=2).rollout(3)
+    assert rollout["next", "indoor_temp"].device.type == "cpu" and bool(rollout["next", "indoor_temp"].isfinite().all())
+
+
 @pytest.mark.parametrize("device", ACCELERATORS)
 def test_tiny_training_on_an_accelerator(device, tmp_path):
     cfg = compose("train", [*SMALL, f"device={device}"])

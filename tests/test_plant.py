@@ -29,6 +29,20 @@ def test_interp_is_piecewise_linear_and_flat_outside():
         interp(x, [0.0, 0.0], [1.0, 2.0])
 
 
+@pytest.mark.parametrize("plant", ["heat_pump", "gas_boiler", "ground_heat_pump"])
+def test_a_plants_hourly_bill_stays_on_the_temperatures_device(plant):
+    """The interpolation tables were built on the CPU: a cost reward on a GPU crashed at its first step
+    (review, 2026-12-22). The ``meta`` device shows it without a GPU."""
+    from omegaconf import OmegaConf
+
+    from torchdh.config import compose_config
+    from torchdh.plant import Plant
+
+    source = Plant.from_config(OmegaConf.to_container(compose_config([f"plant={plant}"]).plant, resolve=True))
+    temps = [torch.full((3, 1), t, dtype=torch.float64, device="meta") for t in (4000.0, 45.0, 35.0, -5.0)]
+    assert source.hourly(*temps)["final"].device.type == "meta"
+
+
 def test_heat_pump_cop_matches_the_notes_table_and_falls_with_the_supply_temperature():
     source = Plant.from_config(_option("plant", "heat_pump")).source
     no_frost = HeatPump(carnot_fraction=0.5, condenser_approach=4.0, evaporator_approach=6.0)

@@ -234,3 +234,35 @@ def test_submitit_local_launcher_runs_the_sweep(tmp_path):
     summary = json.loads((sweep / "incremental-constant-multi_apartment-seed3" / "results.json").read_text())
     assert summary["train_frames"] == 2 * 48 and summary["seed"] == 3
     assert (sweep / "incremental-constant-multi_apartment-seed3" / "agent.pt").exists()
+
+
+def test_a_resume_refuses_other_settings_and_restarts_the_logs_of_a_fresh_run(tmp_path):
+    """Review, 2026-12-22: ``resume=true`` with ``agent.lr=0.05`` continued silently with the saved optimizer's
+    rate and the new gamma; a run into a used folder appended to the logger's files (and a metric first logged
+    after the checkpoint got its rows twice); a checkpoint from a GPU did not resume on the CPU."""
+    from omegaconf import open_dict
+
+    from torchdh.agents import train
+    from torchdh.artifacts import prepare
+
+    cfg = _small_cfg()
+    artifacts = prepare(cfg, backends=[str(cfg.train.backend)], progress=False).env
+    part = tmp_path / "part"
+    train(cfg, part, artifacts, progress=False, max_rounds=1)
+    with pytest.raises(ValueError, match=r"other settings \(agent.lr: 0.001 -> 0.05\)"):
+        train(_small_cfg("agent.lr=0.05"), part, artifacts, progress=False, resume=True)
+    # a checkpoint written on an accelerator (its device RNG state kept) resumes on the CPU
+    ckpt = torch.load(part / "checkpoint.pt", weights_only=False)
+    ckpt["state"].update(accelerator_rng=torch.get_rng_state(), accelerator_type="cuda")
+    torch.save(ckpt, part / "checkpoint.pt")
+    evaluated_otherwise = _small_cfg()
+    with open_dict(evaluated_otherwise):
+        evaluated_otherwise.evaluation.num_seasons = 2  # what happens after training may change
+    resumed = train(evaluated_otherwise, part, artifacts, progress=False, resume=True)
+    assert resumed.complete
+    again = train(cfg, part, artifacts, progress=False)  # a fresh run into the same folder
+    scalars = part / "logs" / "train" / "scalars"
+    for path in scalars.rglob("*.csv"):
+        steps = [line.split(",")[0] for line in path.read_text().splitlines()]
+        assert steps == sorted(set(steps), key=float), (path.name, steps)  # one row per round, no run's twice
+    assert len((scalars / "train" / "reward_mean.csv").read_text().splitlines()) == len(again.log) // 2

@@ -44,6 +44,7 @@ import importlib.util
 import io
 import math
 import os
+import shutil
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -158,7 +159,7 @@ def make_logger(
 ) -> Any:
     """The ``torchrl.record.loggers`` logger that ``cfg.logger`` (conf/logger/*.yaml) selects, or
     None without a ``logger`` node. ``saved_state`` (a checkpoint's ``logger.state_dict()``)
-    continues the same run: CSV files cut back to the checkpoint, the same W&B run."""
+    continues the same run: CSV files hold the checkpoint's rows (a fresh run's start empty), the same W&B run."""
     if logger_cfg is None:
         return None
     backend = str(logger_cfg["backend"])
@@ -177,6 +178,11 @@ def make_logger(
         from torchrl.record.loggers import CSVLogger
 
         logger = CSVLogger(exp_name, log_dir=log_dir)
+        # its files are appended to: clear what an earlier run (or the part after the checkpoint) wrote; a
+        # resumed run's rows are written back from the checkpoint below
+        scalars = Path(logger.experiment.log_dir) / "scalars"
+        shutil.rmtree(scalars, ignore_errors=True)
+        scalars.mkdir(parents=True)
     elif backend == "tensorboard":
         from torchrl.record.loggers import TensorboardLogger
 
@@ -205,7 +211,8 @@ def make_logger(
 
 
 def _rewrite_csv_scalars(logger: Any) -> None:
-    """Cut CSVLogger's per-scalar files (appended to) back to its restored in-memory rows."""
+    """Write CSVLogger's per-scalar files from its restored in-memory rows (the files were cleared: a metric
+    first logged after the checkpoint is not in them)."""
     experiment = logger.experiment
     for name, rows in experiment.scalars.items():
         text = "".join(f"{step},{value}\n" for step, value in rows)
@@ -397,12 +404,71 @@ def _rng_states(env: Any) -> list[torch.Tensor]:
     return [g.get_state() for g in _env_rngs(env)]
 
 
+#: Settings a resumed run may change: how it runs, and what happens after training (the evaluation); every
+#: other setting must be the checkpoint's (a new learning rate or gamma mixed with the saved optimizer and
+#: exploration states silently).
+RESUMABLE_SETTINGS = (
+    "resume",
+    "progress",
+    "evaluate",
+    "figures",
+    "backend",
+    "policies",
+    "agents",
+    "evaluation",
+    "logger",
+    "paths",
+    "hydra",
+    "device",
+    "train.num_threads",
+    "train.compile",
+)
+
+
+def _settings(node: Any, prefix: str = "") -> dict[str, Any]:
+    """The dotted leaves of a plain config mapping, less :data:`RESUMABLE_SETTINGS`."""
+    out: dict[str, Any] = {}
+    for key, value in node.items():
+        name = f"{prefix}{key}"
+        if name in RESUMABLE_SETTINGS:
+            continue
+        if isinstance(value, Mapping):
+            out.update(_settings(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def _check_resumed_config(ckpt_path: Path, saved: Mapping[str, Any] | None, cfg: Any) -> None:
+    """Refuse to resume under settings that differ from the checkpoint's (listing them)."""
+    if saved is None or cfg is None:
+        return
+    old, new = _settings(saved), _settings(OmegaConf.to_container(cfg, resolve=False))
+    changed = sorted(k for k in old.keys() | new.keys() if old.get(k, "(unset)") != new.get(k, "(unset)"))
+    if changed:
+        shown = ", ".join(f"{k}: {old.get(k, '(unset)')!r} -> {new.get(k, '(unset)')!r}" for k in changed[:8])
+        more = f" and {len(changed) - 8} more" if len(changed) > 8 else ""
+        raise ValueError(
+            f"{ckpt_path} was trained with other settings ({shown}{more}): resume with the checkpoint's config "
+            "(only how it runs and the evaluation may change), or start in another run folder"
+        )
+
+
 def _restore(
-    ckpt_path: Path, resume: bool, plan: _Plan, learner: Any, replay: FrameReplayBuffer, env: Any, seeds: list[int]
+    ckpt_path: Path,
+    resume: bool,
+    plan: _Plan,
+    learner: Any,
+    replay: FrameReplayBuffer,
+    env: Any,
+    seeds: list[int],
+    cfg: Any = None,
 ) -> dict[str, Any]:
     """The training state: a fresh one, or the checkpoint's (learner, replay and env RNGs restored in place).
 
-    ``state["log"]`` holds each seed's rows (a list per seed); ``state["seeds"]`` the run's seeds."""
+    ``state["log"]`` holds each seed's rows (a list per seed); ``state["seeds"]`` the run's seeds. The
+    checkpoint is read onto the CPU and copied into the learner and replay wherever they live (a run
+    checkpointed on a GPU resumes on the CPU, or on another machine, and the other way round)."""
     fresh = {
         "frames": 0,
         "round": 0,
@@ -416,7 +482,7 @@ def _restore(
     if not ckpt_path.exists():
         print(f"resume=true but no {ckpt_path}: starting afresh")
         return fresh
-    ckpt = torch.load(ckpt_path, weights_only=False)
+    ckpt = torch.load(ckpt_path, weights_only=False, map_location="cpu")
     if ckpt["total_frames"] != plan.total_frames:
         raise ValueError(
             f"{ckpt_path} is for a run of {ckpt['total_frames']} frames, this config has "
@@ -430,6 +496,7 @@ def _restore(
             f"{ckpt_path} is the checkpoint of seeds {list(saved_seeds)}, this run trains seeds {list(seeds)}: "
             "resume with the same seed (or train.seeds), or start in another run folder"
         )
+    _check_resumed_config(ckpt_path, ckpt.get("config"), cfg)
     learner.load_state_dict(ckpt["agent"])
     replay.load_state_dict(ckpt["replay"])
     state = ckpt["state"]
@@ -578,6 +645,7 @@ class _Session:
                 env_rng=env_rng_state,
                 torch_rng=torch.get_rng_state(),
                 accelerator_rng=accelerator_rng_state(resolve_device(self.cfg.device)),
+                accelerator_type=resolve_device(self.cfg.device).type,
                 logger=[None if log.logger is None else copy.deepcopy(log.logger.state_dict()) for log in self.logs],
             )
             _save_checkpoint(self.ckpt_path, self.cfg, plan, self.learner, self.replay, state)
@@ -647,7 +715,7 @@ def train_seeds(
     plan = _Plan.from_env(cfg, env, len(seeds))
     learner, agents, replay = _build_learner(cfg, plan, seeds, stacked)  # leaves the RNG at the last seed's
     ckpt_path = run_dir / CHECKPOINT
-    state = _restore(ckpt_path, resume, plan, learner, replay, env, seeds)
+    state = _restore(ckpt_path, resume, plan, learner, replay, env, seeds, cfg)
     saved_loggers = state.get("logger") or [None] * len(seeds)
     logs = [
         _TrainLog(d, rows, make_logger(cfg.get("logger"), d, saved))
@@ -681,8 +749,13 @@ def train_seeds(
     )
     if "torch_rng" in state:  # after the collector's reset: the same draws as the uninterrupted run
         torch.set_rng_state(state["torch_rng"])
+    device = resolve_device(cfg.device)
     if state.get("accelerator_rng") is not None:  # what TorchRL's losses draw on the device
-        set_accelerator_rng_state(resolve_device(cfg.device), state["accelerator_rng"])
+        saved_type = state.get("accelerator_type")  # absent from checkpoints written before it was recorded
+        if device.type != "cpu" and saved_type in (None, device.type):
+            set_accelerator_rng_state(device, state["accelerator_rng"])
+        else:  # resumed on another kind of device: its generator starts from the seed (float kernels differ anyway)
+            print(f"resumed a {saved_type or 'GPU'} run on {device}: its device RNG state is not restored")
     learner.exploration.set_generator_states(exploration_rng)
     session = _Session(cfg, plan, learner, replay, logs, state, ckpt_path, max_rounds)
     bar = tqdm(

@@ -24,6 +24,7 @@ Dymola model, not this exactly discretised RC network.
 
 from __future__ import annotations
 
+import copy
 from typing import Any, Protocol
 
 import torch
@@ -116,9 +117,13 @@ class SurrogateBackend:
         surrogate.eval()
 
     def to(self, device: torch.device | str) -> SurrogateBackend:
-        """The surrogate's weights and normalisers on ``device``."""
-        self.surrogate.to(device)
-        return self
+        """The backend with the surrogate's weights and normalisers on ``device``: itself when they are there,
+        else a new backend over a copy (the loaded surrogate is shared by every env built from its checkpoint in
+        this process: moving it in place left the next CPU env with a GPU model)."""
+        device, there = torch.device(device), next(self.surrogate.parameters()).device
+        if there.type == device.type and device.index in (None, there.index):  # "cuda" is where "cuda:0" is
+            return self
+        return SurrogateBackend(copy.deepcopy(self.surrogate).to(device))
 
     def initial_state(
         self, weather: TensorDictBase, supply_temp: torch.Tensor, mass_flow: torch.Tensor

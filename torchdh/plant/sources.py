@@ -36,6 +36,7 @@ def interp(x: torch.Tensor, xp: Sequence[float], fp: Sequence[float]) -> torch.T
     if xs.numel() != fs.numel() or xs.numel() < 2 or not bool((xs[1:] > xs[:-1]).all()):
         raise ValueError(f"need >= 2 points with increasing x, got x={list(xp)}, f={list(fp)}")
     x = torch.as_tensor(x, dtype=torch.float64).clamp(float(xs[0]), float(xs[-1]))
+    xs, fs = xs.to(x.device), fs.to(x.device)  # the table where the temperatures are (a cost reward on a GPU)
     i = torch.searchsorted(xs, x.contiguous(), right=True).clamp(1, xs.numel() - 1)
     x0, x1, f0, f1 = xs[i - 1], xs[i], fs[i - 1], fs[i]
     return f0 + (f1 - f0) * (x - x0) / (x1 - x0)
