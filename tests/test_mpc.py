@@ -141,6 +141,45 @@ def test_the_solvers_find_a_known_optimum_within_the_ramp():
     assert torch.equal(mppi, again)  # seeded
 
 
+def test_the_planners_objective_is_the_envs_reward_over_the_hours_the_env_rewards():
+    """The objective of the applied supply over the next H hours equals the env's summed reward across the
+    heating season's end (the env counts those hours 0; the planner summed them: it kept heating for hours no
+    metric counts; review, 2026-12-22), and the planner stops where the episode does."""
+    over = ["env.heating_end.rule=outdoor", "env.heating_end.threshold=-40", "env.heating_end.days=1"]
+    cfg, policy, rollout = _run("mpc_oracle", "physics", over)
+    t, H, B = 20, policy.horizon, rollout.batch_size[0]
+    td = rollout[:, t]
+    rows, hour = policy.weather.rows(td["season_id"].reshape(-1)), td["season_hour"].reshape(-1)
+    scored = hour.unsqueeze(-1) + torch.arange(H) < policy.weather.end_hours[rows].unsqueeze(-1)
+    assert scored[:, 0].all() and not bool(scored.all())  # the heating ends inside this horizon
+    objective = policy._objective(
+        rollout["next", "mpc_model_state"][:, t].to(policy.predictor.dtype),
+        policy._horizon_weather(td, rows, hour),
+        torch.zeros(B, policy.predictor.n_rooms + 1),
+        td["hour_of_day"].reshape(B, 1),
+        scored,
+    )
+    applied = rollout["next", "supply_temp"][:, t : t + H, 0].to(policy.predictor.dtype)
+    env_reward = rollout["next", "reward"][:, t : t + H, 0].double().sum(-1)
+    torch.testing.assert_close(objective(applied.unsqueeze(1))[:, 0], env_reward, rtol=1e-6, atol=1e-3)
+    from torchdh.envs import make_weather_pool, scored_hours_end
+
+    plain = compose_config([*SHORT, "forecast=perfect"])  # no heating end: the episode's end
+    pool = make_weather_pool(plain, ["Yuncheng"] * len(SEEDS), SEEDS)
+    episode_end = int(plain.env.warmup_hours) + int(plain.env.control_hours)
+    assert scored_hours_end(plain, pool).tolist() == [episode_end] * len(SEEDS)
+    assert bool((policy.weather.end_hours < episode_end).all())  # with it: the heating's end, earlier
+
+
+def test_mppi_plans_a_season_alike_whatever_else_is_in_the_batch():
+    """MPPI's perturbations were one generator's block over the batch: season 0's supply moved by up to 4.3 K
+    with the number of test seasons (review, 2026-12-22); they are now counter-based per season and hour."""
+    mppi = ["baselines.mpc_oracle.solver=mppi"]
+    alone = _run("mpc_oracle", "physics", mppi, seeds=SEEDS[:1])[2]
+    together = _run("mpc_oracle", "physics", mppi, seeds=SEEDS)[2]
+    assert torch.equal(alone["next", "supply_temp"][0], together["next", "supply_temp"][0])
+
+
 def test_the_oracle_tracks_the_target_better_than_the_water_curve_it_starts_from():
     """On the same test seasons the oracle (the building itself, the true weather) tracks 18 C better than the
     curve its warm-up runs, with either solver."""

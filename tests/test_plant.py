@@ -74,7 +74,11 @@ def test_gas_boiler_efficiency_falls_with_the_return_temperature():
     assert eff[0] == pytest.approx(0.988) and eff[1] == pytest.approx(0.969) and eff[-1] == pytest.approx(0.877)
     assert bool((eff[1:] <= eff[:-1]).all())
     heat = torch.tensor(10_000.0)
-    assert float(boiler.final_power(heat, 40.0, 32.2, 0.0)) == pytest.approx(10_000.0 / 0.969)
+    # gas on the lower heating value, the basis of the tariff's price and carbon (review, 2026-12-22: 11 % high)
+    assert float(boiler.final_power(heat, 40.0, 32.2, 0.0)) == pytest.approx(10_000.0 / 0.969 / 1.11)
+    carbon = _option("tariff", "flat")["carbon"]["gas"]
+    per_heat_kwh = float(boiler.final_power(torch.tensor(1.0), 40.0, 30.0, 0.0)) * carbon
+    assert 0.18 < per_heat_kwh < 0.20  # the notes: 0.19-0.20 kg CO2 per kWh of heat at eta_LHV 1.0-1.05
 
 
 def test_the_pipes_close_the_energy_balance():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
+from datetime import timedelta
 from pathlib import Path
 
 import numpy as np
@@ -521,3 +522,12 @@ def test_an_epw_seasons_clock_is_the_year_of_its_files_start_row(tmp_path):
     assert season_start_time(weather, city="Beijing").year == 2021  # an hourly 2021 tariff bills it
     assert season_start_time(weather).year == 2019  # no city: the synthetic calendar, as before
     assert season_start_time({**weather, "year": 2020}, city="Beijing").year == 2020
+    assert season_start_time(weather, city="Beijing").utcoffset() == timedelta(hours=8)  # the file's TZ
+    # the rows are the file's standard time: a file of another zone is billed on its own clock, not China's
+    # (review, 2026-12-22: 17 h off for the Sand Point TMY3 file, TZ -9)
+    lines = path.read_text().splitlines(keepends=True)
+    fields = lines[0].split(",")
+    fields[8] = "-9"
+    path.write_text(",".join(fields) + "".join(lines[1:]))
+    assert season_start_time(weather, city="Beijing").utcoffset() == timedelta(hours=-9)
+    assert season_start_time(weather, 8.0, city="Beijing").utcoffset() == timedelta(hours=8)  # a given one wins

@@ -50,6 +50,7 @@ import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
@@ -59,6 +60,7 @@ from torchrl.envs import TensorDictPrimer
 from torchdh.building.model import WEATHER_KEYS as BUILDING_WEATHER_KEYS
 from torchdh.envs.district_heating import INITIAL_STATE_HOURS
 from torchdh.supply import SETPOINT_KEY, water_curve
+from torchdh.utils.random import mix_keys, standard_normals
 
 __all__ = [
     "MPC_MODELS",
@@ -83,6 +85,8 @@ FORECAST_KEYS = ("forecast_outdoor_temp", "forecast_ghi")
 _WEATHER_KEYS = ("hour_of_day", "outdoor_temp", "ghi", "solar_altitude", "solar_azimuth", "facade_irradiance")
 
 Objective = Callable[[torch.Tensor], torch.Tensor]
+#: The counter-based stream of MPPI's perturbations (torchdh.utils.random).
+_MPPI_STREAM = 0x4D505049
 
 
 def project_plan(plan: torch.Tensor, previous: torch.Tensor, low: float, high: float, max_ramp: float) -> torch.Tensor:
@@ -106,9 +110,11 @@ class GradientSolver:
             raise ValueError(f"the gradient solver needs iterations >= 1 and lr > 0, got {iterations}, {lr}")
         self.iterations, self.lr = int(iterations), float(lr)
 
-    def plan(self, objective: Objective, initial: torch.Tensor, project: Callable) -> torch.Tensor:
+    def plan(
+        self, objective: Objective, initial: torch.Tensor, project: Callable, keys: np.ndarray | None = None
+    ) -> torch.Tensor:
         """The best plan [B, H] found; ``objective(plans [B, S, H]) -> returns [B, S]`` (higher is better),
-        ``project(plans) -> feasible plans``."""
+        ``project(plans) -> feasible plans`` (``keys``: unused, no draws)."""
         best = initial.detach().clone()
         best_value = torch.full(best.shape[:1], -math.inf, dtype=torch.float64)
         with torch.enable_grad():
@@ -131,7 +137,12 @@ class GradientSolver:
 
 
 class MPPISolver:
-    """Sampling around the mean plan: ``samples`` plans of N(0, ``noise``^2) K per hour, ``iterations`` rounds."""
+    """Sampling around the mean plan: ``samples`` plans of N(0, ``noise``^2) K per hour, ``iterations`` rounds.
+
+    With ``keys`` (one uint64 per row: the policy passes its season and hour) the perturbations are
+    counter-based draws (:mod:`torchdh.utils.random`), so a season's plans do not depend on which other
+    seasons share the batch; without them, one generator of ``seed`` draws the whole batch.
+    """
 
     def __init__(self, samples: int, iterations: int, noise: float, temperature: float, seed: int = 0):
         if samples < 2 or iterations < 1 or noise <= 0 or temperature <= 0:
@@ -141,14 +152,23 @@ class MPPISolver:
             )
         self.samples, self.iterations = int(samples), int(iterations)
         self.noise, self.temperature = float(noise), float(temperature)
-        self.generator = torch.Generator().manual_seed(int(seed))
+        self.seed = int(seed)
+        self.generator = torch.Generator().manual_seed(self.seed)
 
-    def plan(self, objective: Objective, initial: torch.Tensor, project: Callable) -> torch.Tensor:
+    def plan(
+        self, objective: Objective, initial: torch.Tensor, project: Callable, keys: np.ndarray | None = None
+    ) -> torch.Tensor:
         """The mean plan [B, H] after ``iterations`` rounds (arguments as :meth:`GradientSolver.plan`)."""
         mean = initial.detach()
+        shape = (*mean.shape[:1], self.samples, mean.shape[-1])
         with torch.no_grad():
-            for _ in range(self.iterations):
-                noise = torch.randn((*mean.shape[:1], self.samples, mean.shape[-1]), generator=self.generator)
+            for i in range(self.iterations):
+                if keys is None:
+                    noise = torch.randn(shape, generator=self.generator)
+                else:
+                    round_keys = mix_keys(keys ^ np.uint64(self.seed), np.full(shape[0], i))
+                    draws = standard_normals(round_keys, _MPPI_STREAM, shape[1] * shape[2])
+                    noise = torch.from_numpy(draws).reshape(shape).to(mean.device)
                 noise[:, 0] = 0.0  # the mean itself is a candidate
                 candidates = project(mean.unsqueeze(1) + self.noise * noise.to(mean.dtype))
                 value = objective(candidates).double()  # [B, S]
@@ -159,12 +179,18 @@ class MPPISolver:
 
 class PlanningWeather:
     """The weather a planner knows of each season: ``pool`` [N, T] (``torchdh.weather`` keys), keyed by
-    ``season_ids`` [N] (the env's ``season_id``)."""
+    ``season_ids`` [N] (the env's ``season_id``); ``end_hours`` [N]: the first season hour the env does not
+    reward (:func:`torchdh.envs.scored_hours_end`; default T, the pool's end)."""
 
-    def __init__(self, pool: TensorDictBase, season_ids: torch.Tensor):
+    def __init__(self, pool: TensorDictBase, season_ids: torch.Tensor, end_hours: torch.Tensor | None = None):
         ids = torch.as_tensor(season_ids, dtype=torch.long).reshape(-1)
         if ids.shape[0] != pool.batch_size[0]:
             raise ValueError(f"need one season id per pool season ({pool.batch_size[0]}), got {ids.shape[0]}")
+        if end_hours is None:
+            end_hours = torch.full(ids.shape, int(pool.batch_size[1]), dtype=torch.long)
+        self.end_hours = torch.as_tensor(end_hours, dtype=torch.long).reshape(-1)
+        if self.end_hours.shape != ids.shape:
+            raise ValueError(f"need one end hour per pool season ({ids.shape[0]}), got {tuple(self.end_hours.shape)}")
         missing = [k for k in _WEATHER_KEYS if k not in pool.keys()]
         if missing:
             raise KeyError(f"the planner's weather lacks {missing}")
@@ -380,10 +406,17 @@ class MPCPolicy(TensorDictModuleBase):
         return planned
 
     def _objective(
-        self, state: torch.Tensor, weather: Mapping[str, torch.Tensor], bias: torch.Tensor, hour_of_day: torch.Tensor
+        self,
+        state: torch.Tensor,
+        weather: Mapping[str, torch.Tensor],
+        bias: torch.Tensor,
+        hour_of_day: torch.Tensor,
+        scored: torch.Tensor,
     ) -> Objective:
-        """``plans [B, S, H] -> returns [B, S]``: the env's reward summed over the horizon."""
+        """``plans [B, S, H] -> returns [B, S]``: the env's reward summed over the horizon's hours it rewards
+        (``scored`` [B, H]: not past the episode's or the heating season's end, whose hours the env counts 0)."""
         context = self.predictor.context(weather)
+        counted = scored.unsqueeze(1)  # [B, 1, H]
         clock = (hour_of_day.long() + torch.arange(self.horizon)) % 24  # [B, H]: the hour each plan hour starts
         after = ((clock + 1) % 24).unsqueeze(1).unsqueeze(-1)  # [B, 1, H, 1]: the hour its indoor temp is read at
         bias_indoor, bias_return = bias[:, None, None, :-1], bias[:, None, None, -1]
@@ -396,7 +429,7 @@ class MPCPolicy(TensorDictModuleBase):
             reward = self.comfort.comfort_reward(indoor, after).squeeze(-1).double()
             if self.cost is not None:
                 reward = reward - self.cost.weight * self.cost.bill(plans, back, outdoor, clock.unsqueeze(1))
-            return reward.sum(-1)
+            return torch.where(counted, reward, torch.zeros_like(reward)).sum(-1)
 
         return objective
 
@@ -440,11 +473,13 @@ class MPCPolicy(TensorDictModuleBase):
         weather = self._horizon_weather(tensordict, rows, hour)
         if new.numel():  # the first plan: the water curve on the planning weather
             plan[new] = self._curve(weather["outdoor_temp"][new]).float()
+        scored = hour.unsqueeze(-1) + torch.arange(self.horizon) < self.weather.end_hours[rows].unsqueeze(-1)
         objective = self._objective(
-            state.to(self.predictor.dtype), weather, bias, tensordict["hour_of_day"].reshape(B, 1)
+            state.to(self.predictor.dtype), weather, bias, tensordict["hour_of_day"].reshape(B, 1), scored
         )
         initial = self.project(plan.to(self.predictor.dtype), previous.to(self.predictor.dtype))
-        best = self.solver.plan(objective, initial, lambda p: self.project(p, previous.to(p.dtype)))
+        keys = mix_keys(tensordict["season_id"].reshape(B).cpu().numpy().astype(np.uint64), hour.cpu().numpy())
+        best = self.solver.plan(objective, initial, lambda p: self.project(p, previous.to(p.dtype)), keys)
         tensordict.set(SETPOINT_KEY, best[:, :1].float())
         tensordict.set("mpc_model_state", state)
         tensordict.set("mpc_plan", best.float())
@@ -467,7 +502,7 @@ def make_mpc_policy(
 
     ``surrogate``: a :class:`~torchdh.surrogate.Surrogate` or a checkpoint path (``backend: surrogate``).
     """
-    from torchdh.envs import reward_transforms, supply_temp_bounds
+    from torchdh.envs import reward_transforms, scored_hours_end, supply_temp_bounds
 
     model, weather, solver = str(bcfg.backend), str(bcfg.weather), str(bcfg.solver)
     for value, known, key in (
@@ -500,7 +535,7 @@ def make_mpc_policy(
     low, high = supply_temp_bounds(cfg.env)
     return MPCPolicy(
         predictor,
-        PlanningWeather(pool, season_ids),
+        PlanningWeather(pool, season_ids, scored_hours_end(cfg, pool)),
         comfort,
         cost,
         planner,

@@ -53,6 +53,7 @@ __all__ = [
     "forecast_horizon",
     "HEATING_END_RULES",
     "heating_end_hours",
+    "scored_hours_end",
     "resolve_cities",
     "resolve_baseline_curve",
     "action_offsets",
@@ -191,6 +192,16 @@ def _heating_end(cfg: Any, pool: TensorDictBase, warmup_hours: int) -> torch.Ten
     if rule == "none":
         return None
     return heating_end_hours(pool, warmup_hours, float(node.threshold), int(node.days))
+
+
+def scored_hours_end(cfg: Any, pool: TensorDictBase) -> torch.Tensor:
+    """Per pool season [N], the first season hour whose step the env does not reward: its episode's end
+    (``env.warmup_hours`` + ``env.control_hours``) or, with ``env.heating_end``, the heating's end if
+    earlier. A planner scores only the hours before it (it is the env's reward it maximises)."""
+    warmup = int(_get(cfg, "env").warmup_hours)
+    end = torch.full((pool.batch_size[0],), warmup + int(_get(cfg, "env").control_hours), dtype=torch.long)
+    heating = _heating_end(cfg, pool, warmup)
+    return end if heating is None else torch.minimum(end, heating.long())
 
 
 def make_backend(cfg: Any, name: str, artifacts: EnvArtifacts = _NO_ARTIFACTS) -> PhysicsBackend | SurrogateBackend:

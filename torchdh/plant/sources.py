@@ -136,22 +136,40 @@ class HeatPump:
 
 
 class GasBoiler:
-    """A condensing gas boiler: efficiency (on the gas's higher heating value) by return temperature."""
+    """A condensing gas boiler: efficiency (on the gas's higher heating value) by return temperature.
+
+    Its final energy is gas on the **lower** heating value, the basis of the tariff's gas price and carbon
+    factor (IPCC's 0.202 kg CO2/kWh_LHV): ``heat / eta_HHV / hhv_per_lhv`` (natural gas: about 1.11,
+    control-levers.md 1.3). Billing the HHV kWh at per-LHV factors overstated gas cost and CO2 by 11 %.
+    """
 
     carrier = "gas"
 
-    def __init__(self, *, return_temp: Sequence[float], efficiency: Sequence[float], name: str = "gas_boiler"):
+    def __init__(
+        self,
+        *,
+        return_temp: Sequence[float],
+        efficiency: Sequence[float],
+        hhv_per_lhv: float,
+        name: str = "gas_boiler",
+    ):
         if any(not 0 < e <= 1.1 for e in efficiency):
             raise ValueError(f"plant.efficiency values must lie in (0, 1.1], got {list(efficiency)}")
+        if not 1.0 <= float(hhv_per_lhv) <= 1.2:
+            raise ValueError(f"plant.source.hhv_per_lhv must lie in [1, 1.2] (natural gas ~1.11), got {hhv_per_lhv}")
         interp(torch.zeros(1), return_temp, efficiency)  # checks the table
         self.name = name
         self.return_temps, self.efficiencies = list(map(float, return_temp)), list(map(float, efficiency))
+        self.hhv_per_lhv = float(hhv_per_lhv)
 
     def efficiency(self, return_temp: torch.Tensor) -> torch.Tensor:
+        """Efficiency on the higher heating value, by return temperature (C)."""
         return interp(return_temp, self.return_temps, self.efficiencies)
 
     def final_power(self, heat, supply_temp, return_temp, outdoor_temp) -> torch.Tensor:
-        return torch.as_tensor(heat, dtype=torch.float64).clamp(min=0.0) / self.efficiency(return_temp)
+        """Gas bought, W on the lower heating value (the tariff's basis)."""
+        hhv = torch.as_tensor(heat, dtype=torch.float64).clamp(min=0.0) / self.efficiency(return_temp)
+        return hhv / self.hhv_per_lhv
 
 
 def make_source(cfg: Mapping[str, Any]) -> HeatSource:

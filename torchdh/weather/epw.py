@@ -294,6 +294,13 @@ def epw_start_year(path: str | os.PathLike, start: str) -> int:
     return _start_row_year(path, data, start)
 
 
+def epw_utc_offset(path: str | os.PathLike) -> float:
+    """The file's time zone (LOCATION's TZ), hours from UTC: its rows are that zone's standard time."""
+    path = Path(path)
+    _, meta = _read(path)
+    return float(meta["TZ"])
+
+
 def _start_row_year(path: Path, data: pd.DataFrame, start: str) -> int:
     """The year written on the first row of the start date ``"MM-DD"``."""
     month, day = (int(x) for x in start.strip().split("-"))

@@ -81,22 +81,32 @@ def _load_epw(cfg: Mapping[str, Any], names: Sequence[str]) -> TensorDict:
     return torch.cat([seasons[n] for n in names], dim=0)
 
 
+#: The synthetic weather's clock: China Standard Time.
+CHINA_UTC_OFFSET_HOURS = 8.0
+
+
 def season_start_time(
-    weather_cfg: Mapping[str, Any], utc_offset_hours: float = 8.0, city: str | None = None
+    weather_cfg: Mapping[str, Any], utc_offset_hours: float | None = None, city: str | None = None
 ) -> datetime:
     """Local time of a season's first hour: ``weather.start`` (MM-DD, 00:00) of ``weather.year``.
 
-    EPW weather with ``year: null`` and a ``city``: the year written on the start row of that city's
-    file, the year :func:`torchdh.weather.epw.read_epw_season` reads (so an hourly tariff of that
-    year bills it). Otherwise the synthetic weather's calendar year, 2019 (the hour of day is exact
-    either way; weekdays follow that year). A clock, not a calendar: a typical-year file without
-    Feb 29 whose start row names a leap year skips Feb 29 in the weather, not here.
+    EPW weather and a ``city``: the time zone of that city's file (its rows are that zone's standard
+    time, so a dated hourly tariff bills the hours the weather ran), and with ``year: null`` the year
+    written on its start row, the year :func:`torchdh.weather.epw.read_epw_season` reads. Otherwise
+    ``utc_offset_hours`` (default China's, +8) and the synthetic weather's calendar year, 2019 (the
+    hour of day is exact either way; weekdays follow that year). A given ``utc_offset_hours`` wins.
+    A clock, not a calendar: a typical-year file without Feb 29 whose start row names a leap year
+    skips Feb 29 in the weather, not here.
     """
     month, day = (int(v) for v in str(weather_cfg["start"]).split("-"))
     year = weather_cfg.get("year")
     files = weather_cfg.get("files") or {}
-    if year is None and str(weather_cfg.get("kind")) == "epw" and city is not None and city in files:
-        from torchdh.weather.epw import epw_start_year
+    if str(weather_cfg.get("kind")) == "epw" and city is not None and city in files:
+        from torchdh.weather.epw import epw_start_year, epw_utc_offset
 
-        year = epw_start_year(str(files[city]), str(weather_cfg["start"]))
-    return datetime(2019 if year is None else int(year), month, day, tzinfo=timezone(timedelta(hours=utc_offset_hours)))
+        if year is None:
+            year = epw_start_year(str(files[city]), str(weather_cfg["start"]))
+        if utc_offset_hours is None:
+            utc_offset_hours = epw_utc_offset(str(files[city]))
+    offset = CHINA_UTC_OFFSET_HOURS if utc_offset_hours is None else float(utc_offset_hours)
+    return datetime(2019 if year is None else int(year), month, day, tzinfo=timezone(timedelta(hours=offset)))
