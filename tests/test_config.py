@@ -2,16 +2,48 @@
 
 from __future__ import annotations
 
+import functools
+
 import pytest
 
 from torchdh.config import CONF_DIR, compose_config
 
-APPS = ["simulate", "fit_surrogate", "evaluate", "train"]
-GROUPS = {
-    # agent/dqn.yaml is the shared base the agent options include, not an option itself
-    group: sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml") if (group, p.stem) != ("agent", "dqn"))
-    for group in ("building", "weather", "env", "reward", "agent")
-}
+APPS = sorted(p.stem for p in CONF_DIR.glob("*.yaml"))  # every app's primary config
+
+
+@functools.cache
+def _choices(app: str) -> dict[str, str | None]:
+    """The config groups an app composes (``group`` or ``group@package``) and their default options."""
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(app, overrides=["paths.cache_dir=unused"], return_hydra_config=True)
+    return {k: v for k, v in cfg.hydra.runtime.choices.items() if not k.startswith("hydra/")}
+
+
+def _group_options() -> list[tuple[str, str, str]]:
+    """(app, group key, option) for every option file of every group some app composes: each group with the
+    first app that has it (review, 2026-12-22: only 5 of the groups were composed, a broken plant option passed)."""
+    cases, seen = [], set()
+    for app in sorted(APPS, key=lambda a: (a != "train", a)):  # train's groups first, then the others' own
+        for key in _choices(app):
+            folder = key.split("@")[0]
+            if folder in seen:
+                continue
+            seen.add(folder)
+            for path in sorted((CONF_DIR / folder).glob("*.yaml")):
+                if (folder, path.stem) != ("agent", "dqn"):  # the shared base the DQN agents include
+                    cases.append((app, key, path.stem))
+    return cases
+
+
+GROUP_OPTIONS = _group_options()
+
+
+def test_every_config_folder_is_a_group_some_app_composes():
+    folders = {p.parent.relative_to(CONF_DIR).as_posix() for p in CONF_DIR.rglob("*.yaml") if p.parent != CONF_DIR}
+    covered = {key.split("@")[0] for _, key, _ in GROUP_OPTIONS}
+    assert {f for f in folders if not f.startswith("hydra")} == covered
 
 
 @pytest.mark.parametrize("app", APPS)
@@ -21,10 +53,20 @@ def test_app_configs_compose(app: str) -> None:
     assert cfg.weather.kind == "synthetic"
 
 
-@pytest.mark.parametrize("group, option", [(g, o) for g, opts in GROUPS.items() for o in opts])
-def test_every_group_option_composes_into_train(group: str, option: str) -> None:
-    cfg = compose_config(config_name="train", overrides=[f"{group}={option}"])
-    assert group in cfg
+@pytest.mark.parametrize("app, group, option", GROUP_OPTIONS)
+def test_every_group_option_composes(app: str, group: str, option: str) -> None:
+    """Each option composes, and one other than the app's default changes the config (it is read)."""
+    from omegaconf import OmegaConf
+
+    composed = OmegaConf.to_container(compose_config(config_name=app, overrides=[f"{group}={option}"]), resolve=False)
+    assert (composed == _default(app)) == (_choices(app)[group] == option)
+
+
+@functools.cache
+def _default(app: str) -> dict:
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(compose_config(config_name=app), resolve=False)
 
 
 def test_env_single_apartment_selects_the_single_apartment_building() -> None:
