@@ -123,8 +123,17 @@ def _report(
         atomic_write_text(run_dir / "results.md", title + results_table(results, labels))
     if bool(cfg.figures):
         band = cfg.evaluation.comfort_band
+        unit = "K^2 h" if str(cfg.reward.get("comfort", "absolute")) == "squared" else "K h"
+        if cfg.reward.get("cost_weight") is not None:
+            unit += f" - {cfg.reward.cost_weight} x the bill"
         write_figures(
-            run_dir, result.log, labels=labels, comfort_band=(float(band.below), float(band.above)), results=results
+            run_dir,
+            result.log,
+            policies=list(results.get("policies") or ("agent", "water_curve", "pid")),  # an evaluated MPC too
+            labels=labels,
+            comfort_band=(float(band.below), float(band.above)),
+            results=results,
+            reward_unit=unit,
         )
     return results
 

@@ -54,8 +54,8 @@ def _load_rollouts(run_dir: Path, policies: Sequence[str], backend: str) -> dict
     return {p: torch.load(path, weights_only=False) for p, path in paths.items() if path.exists()}
 
 
-def _plot_training_reward(log_rows: Sequence[Mapping[str, float]]) -> Any:
-    """Reward per training episode (K h), with its running mean over 1/20 of the episodes."""
+def _plot_training_reward(log_rows: Sequence[Mapping[str, float]], unit: str = "K h") -> Any:
+    """Reward per training episode (``unit``), with its running mean over 1/20 of the episodes."""
     fig, ax = _pyplot().subplots(figsize=(6, 3.5))
     episodes = [r["episode"] for r in log_rows]
     rewards = [r["reward"] for r in log_rows]
@@ -65,7 +65,7 @@ def _plot_training_reward(log_rows: Sequence[Mapping[str, float]]) -> Any:
         smooth = torch.tensor(rewards).unfold(0, window, 1).mean(-1)
         ax.plot(episodes[window - 1 :], smooth.tolist(), "-", lw=1.5, label=f"mean of {window}")
     ax.set_xlabel("training episode")
-    ax.set_ylabel("episode reward (K h)")
+    ax.set_ylabel(f"episode reward ({unit})")
     ax.set_title("Training reward")
     ax.legend()
     fig.tight_layout()
@@ -128,12 +128,14 @@ def _plot_indoor(
 
 
 def _season_backend(results: Mapping[str, Any] | None, backends: Sequence[str]) -> str | None:
-    """The first of ``backends`` with per-season results, when ``results`` holds several test seasons."""
+    """The detailed building, else the first of ``backends``, with per-season results, when ``results``
+    holds several test seasons (``evaluate.py backend=both`` lists the surrogate first)."""
     per_season = (results or {}).get("per_season") or {}
     seeds = ((results or {}).get("evaluation") or {}).get("seeds") or []
     if len(seeds) < 2:
         return None
-    return next((b for b in backends if any(b in per for per in per_season.values())), None)
+    ordered = sorted(backends, key=lambda b: b != "physics")
+    return next((b for b in ordered if any(b in per for per in per_season.values())), None)
 
 
 def _plot_test_seasons(
@@ -245,11 +247,13 @@ def write_figures(
     labels: Mapping[str, str] | None = None,
     comfort_band: tuple[float, float] = (1.0, 1.0),
     results: Mapping[str, Any] | None = None,
+    reward_unit: str = "K h",
 ) -> list[Path]:
     """Write the PNG figures (module docstring) into the existing folder ``run_dir``; returns their paths.
 
     Args:
-        log_rows: the training log's rows (``episode``, ``reward`` in K h); none: no reward figure.
+        log_rows: the training log's rows (``episode``, ``reward`` in ``reward_unit``: K h, K^2 h for a squared
+            comfort term, with a cost reward its weighted bill too); none: no reward figure.
         labels: policy labels over :data:`torchdh.reports.tables.POLICY_LABELS`.
         comfort_band: K below and above the target, shaded in the Tin figure.
         results: the evaluation's results; with several test seasons (``per_season``),
@@ -260,7 +264,9 @@ def write_figures(
     labels = policy_labels(labels)
     written: list[Path] = []
     if log_rows:
-        written.append(save_figure(_plot_training_reward(log_rows), run_dir / "fig_training_reward.png", dpi=120))
+        written.append(
+            save_figure(_plot_training_reward(log_rows, reward_unit), run_dir / "fig_training_reward.png", dpi=120)
+        )
     for backend in backends:
         series = _load_rollouts(run_dir, policies, backend)
         if series:
