@@ -132,12 +132,19 @@ def test_epsilon_schedule_is_linear_over_80_percent(cfg):
     torch.manual_seed(0)
     agent = _agent(cfg, total_frames=1000)
     assert agent.epsilon == pytest.approx(1.0)
-    agent.exploration.step(400)  # half of the 800 annealing frames
-    assert agent.epsilon == pytest.approx(0.55, abs=1e-5)
-    agent.exploration.step(400)
-    assert agent.epsilon == pytest.approx(0.1, abs=1e-5)
-    agent.exploration.step(200)
-    assert agent.epsilon == pytest.approx(0.1, abs=1e-6)
+    agent.exploration.anneal(400)  # half of the 800 annealing frames
+    assert agent.epsilon == pytest.approx(0.55, abs=1e-7)
+    agent.exploration.anneal(800)
+    assert agent.epsilon == pytest.approx(0.1, abs=1e-7)
+    agent.exploration.anneal(1000)
+    assert agent.epsilon == pytest.approx(0.1, abs=1e-7)
+    # at the paper's scale too: TorchRL's per-frame float32 decrements reached 0.1 at 80.5 % of the frames
+    # (0.5556 at the half-way frame; review, 2026-12-22)
+    paper = _agent(cfg, total_frames=564_900)
+    paper.exploration.anneal(225_960)
+    assert paper.epsilon == pytest.approx(0.55, abs=1e-6)
+    paper.exploration.anneal(451_919)
+    assert 0.1 < paper.epsilon < 0.1 + 1e-5
 
 
 def test_target_network_is_copied_every_interval(cfg):
@@ -402,3 +409,28 @@ def test_compiled_stacked_update_equals_eager(cfg):
         torch.testing.assert_close(compiled.update(batch), eager.update(batch), rtol=1e-5, atol=1e-7)
     for a, b in zip(compiled.online, eager.online):
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+
+
+def test_a_runs_random_streams_are_independent():
+    """The season draws, the replay's sampling, the exploration and the network's initialisation each have
+    their own stream (review, 2026-12-22: the first two and the global generator were all seeded with the
+    raw seed, so the replay's first draws were the season draws' numbers)."""
+    import itertools
+
+    from torchdh.agents import make_train_env
+    from torchdh.agents.trainer import _build_learner, _Plan
+    from torchdh.envs import EnvArtifacts
+
+    cfg = compose("train", SMALL)
+    env = make_train_env(cfg, EnvArtifacts())
+    plan = _Plan.from_env(cfg, env)
+    learner, _, replay = _build_learner(cfg, plan, [0])
+    torch.manual_seed(0)
+    states = {
+        "seasons": env.base_env.season_generators[0].get_state(),
+        "replay": replay.generators[0].get_state(),
+        "exploration": learner.exploration.generators[0].get_state(),
+        "network": torch.get_rng_state(),
+    }
+    for (a, x), (b, y) in itertools.combinations(states.items(), 2):
+        assert not torch.equal(x, y), (a, b)

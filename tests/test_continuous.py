@@ -111,7 +111,7 @@ def test_exploration_noise_is_seeded_annealed_and_kept_in_bounds():
     again.actor.load_state_dict(agent.actor.state_dict())
     with torch.no_grad():
         assert torch.equal(again.policy(td.clone())["action"], first)  # the seed's own stream
-    agent.exploration.step(80)  # fraction 0.8 of 100 frames: annealed to sigma_end
+    agent.exploration.anneal(80)  # fraction 0.8 of 100 frames: annealed to sigma_end
     assert agent.epsilon == pytest.approx(0.1)
 
 

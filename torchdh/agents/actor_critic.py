@@ -46,7 +46,7 @@ from torchrl.objectives import DDPGLoss, SoftUpdate, TD3Loss, ValueEstimators
 from torchrl.objectives.utils import distance_loss
 
 from torchdh import fastpaths
-from torchdh.agents.dqn import _ACTIVATION_FN, LOSS_IMPLS, make_mlp, mlp_forward, stream_seed
+from torchdh.agents.dqn import _ACTIVATION_FN, LOSS_IMPLS, annealed, make_mlp, mlp_forward, stream_seed
 
 __all__ = ["ActorCriticAgent", "SeededGaussianNoise", "make_actor", "CONTINUOUS_ALGORITHMS"]
 
@@ -69,17 +69,17 @@ class SeededGaussianNoise(AdditiveGaussianModule):
     """``AdditiveGaussianModule`` whose noise comes from a seeded generator (CPU, checkpointed).
 
     ``action += sigma * N(0, 1)``, projected onto the spec's bounds; sigma (K) anneals linearly
-    from ``sigma_init`` to ``sigma_end`` over ``annealing_num_steps`` frames (``step(frames)``,
-    in closed form rather than the base class's loop over frames).
+    from ``sigma_init`` to ``sigma_end`` over ``annealing_num_steps`` frames (:meth:`anneal`, from the
+    frame count in closed form rather than the base class's loop of float32 decrements).
     """
 
     def __init__(self, spec: Bounded, *, seed: int, **kwargs: Any):
         super().__init__(spec, **kwargs)
         self.generator = torch.Generator().manual_seed(stream_seed(seed, "exploration"))
 
-    def step(self, frames: int = 1) -> None:
-        decay = (self.sigma_init - self.sigma_end) / self.annealing_num_steps
-        self.sigma.copy_(torch.maximum(self.sigma_end, self.sigma - decay * int(frames)))
+    def anneal(self, frames: int) -> None:
+        """Sigma (K) after ``frames`` frames."""
+        self.sigma.copy_(annealed(self.sigma_init, self.sigma_end, self.annealing_num_steps, frames))
 
     def _add_noise(self, action: torch.Tensor) -> torch.Tensor:
         noise = torch.randn(action.shape, generator=self.generator).to(device=action.device, dtype=action.dtype)

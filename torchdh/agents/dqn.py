@@ -104,7 +104,9 @@ class SeededEGreedy(EGreedyModule):
     ``seeds``: one exploration stream per equal block of rows (the K seeds of a vectorised
     run, B rows each); block k draws ``rand(B)`` then ``randint(K_actions, (B,))`` from its
     own generator, so a seed explores the same whether it trains alone or in a group.
-    Epsilon and its schedule are ``EGreedyModule``'s. The action is a one-hot (``OneHot``).
+    Epsilon is ``EGreedyModule``'s, annealed by :meth:`anneal` from the frame count in closed form (the base
+    class's ``step`` subtracts one float32 decrement per frame: at the paper's 564,900 frames epsilon reached
+    its end at 80.5 % of the frames, not 80 %). The action is a one-hot (``OneHot``).
     """
 
     def __init__(self, spec: OneHot, *, seeds: Sequence[int], **kwargs: Any):
@@ -128,6 +130,11 @@ class SeededEGreedy(EGreedyModule):
         tensordict.set(self.action_key, torch.where(explore, random_action, action))
         return tensordict
 
+    def anneal(self, frames: int) -> None:
+        """Epsilon after ``frames`` frames (per seed): linear from ``eps_init`` to ``eps_end`` over
+        ``annealing_num_steps`` frames, then ``eps_end``."""
+        self.eps.copy_(annealed(self.eps_init, self.eps_end, self.annealing_num_steps, frames))
+
     def generator_states(self) -> list[torch.Tensor]:
         return [g.get_state() for g in self.generators]
 
@@ -136,6 +143,14 @@ class SeededEGreedy(EGreedyModule):
             raise ValueError(f"{len(states)} exploration RNG states for {len(self.generators)} streams")
         for g, state in zip(self.generators, states):
             g.set_state(state)
+
+
+def annealed(start: torch.Tensor, end: torch.Tensor, frames_to_end: int, frames: int) -> torch.Tensor:
+    """``start + (end - start) * frames / frames_to_end``, held at ``end`` after (float64 arithmetic, the
+    result in ``start``'s dtype): an exploration schedule's value after ``frames`` frames."""
+    share = min(1.0, int(frames) / int(frames_to_end))
+    value = start.double() + (end.double() - start.double()) * share
+    return value.to(start.dtype)
 
 
 def td_prediction_and_target(

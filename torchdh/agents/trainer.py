@@ -57,7 +57,7 @@ from torchrl.data import Bounded
 from tqdm.auto import tqdm
 
 from torchdh.agents.actor_critic import CONTINUOUS_ALGORITHMS, ActorCriticAgent
-from torchdh.agents.dqn import DQNAgent
+from torchdh.agents.dqn import DQNAgent, stream_seed
 from torchdh.agents.replay import FrameReplayBuffer
 from torchdh.agents.stacked import StackedDQN
 from torchdh.config import resolve_device, with_training_weather
@@ -120,6 +120,13 @@ def history_shape(env: Any) -> tuple[int, int]:
     return n_frames - 1, width // n_frames
 
 
+def season_stream_seeds(seeds: Sequence[int]) -> list[int]:
+    """The season draws' generator seed of each run seed: its own named stream (``stream_seed(seed,
+    "seasons")``), so the draws share nothing with the replay's sampling (``"replay"``), the exploration
+    (``"exploration"``) or the network's initialisation (``torch.manual_seed(seed)``)."""
+    return [stream_seed(int(s), "seasons") for s in seeds]
+
+
 def make_train_env(cfg: Any, artifacts: EnvArtifacts, seed: int | Sequence[int] | None = None) -> Any:
     """The training environment: ``train.backend``, the agent's action mode, ``train.num_envs``
     rows per seed (``seed``: one seed, or the K seeds of a vectorised run: K blocks of rows,
@@ -146,7 +153,8 @@ def make_train_env(cfg: Any, artifacts: EnvArtifacts, seed: int | Sequence[int] 
         backend=str(cfg.train.backend),
         action_mode=str(cfg.agent.action_mode),
         batch_size=len(seeds) * int(cfg.train.num_envs),
-        seed=seeds[0] if len(seeds) == 1 else seeds,
+        # each seed's season draws from its own named stream, apart from its replay's and its network's
+        seed=season_stream_seeds(seeds) if len(seeds) > 1 else season_stream_seeds(seeds)[0],
     )
     env.append_transform(StepCounter())
     env.append_transform(RewardSum())
@@ -378,7 +386,7 @@ def _build_learner(
         n_actions=plan.n_actions,
         min_episode_steps=plan.episode_steps,
         frame_dtype=getattr(torch, str(acfg["replay_dtype"])),
-        seed=int(seeds[0]) if len(seeds) == 1 else [int(s) for s in seeds],
+        seed=[stream_seed(int(s), "replay") for s in seeds] if len(seeds) > 1 else stream_seed(int(seeds[0]), "replay"),
         device=device,
         continuous=continuous,
     )
@@ -586,7 +594,7 @@ class _Session:
         self.replay.extend(data, data["step_count"])
         n = data.numel() // self.plan.n_seeds  # each seed's frames
         self.frames += n
-        self.learner.exploration.step(n)
+        self.learner.exploration.anneal(self.frames)
         if self.frames >= self.learning_starts:
             self.losses += _learn(self.learner, self.replay, n * self.updates_per_frame, self.batch_size)
 
