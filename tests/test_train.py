@@ -258,6 +258,7 @@ def test_a_resume_refuses_other_settings_and_restarts_the_logs_of_a_fresh_run(tm
     evaluated_otherwise = _small_cfg()
     with open_dict(evaluated_otherwise):
         evaluated_otherwise.evaluation.num_seasons = 2  # what happens after training may change
+        evaluated_otherwise.train.max_rounds = 5  # and a time box (train.py's +train.max_rounds)
     resumed = train(evaluated_otherwise, part, artifacts, progress=False, resume=True)
     assert resumed.complete
     again = train(cfg, part, artifacts, progress=False)  # a fresh run into the same folder

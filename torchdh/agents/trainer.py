@@ -430,6 +430,7 @@ RESUMABLE_SETTINGS = (
     "device",
     "train.num_threads",
     "train.compile",
+    "train.max_rounds",  # a time-boxed session (+train.max_rounds=N) resumed without the box
 )
 
 
