@@ -43,7 +43,7 @@ def main(cfg: DictConfig) -> None:
         controller = Controller(
             env=env,
             policy=policy,
-            policy_name=choice.name,
+            policy_name=choice.record_name,
             curve=artifacts.env.water_curve,
             shield=make_shield(cfg, site.rooms),
             io=site.io,

@@ -3,8 +3,10 @@ on (reward, hour encoding, scaling, 24-h history, incremental action), against a
 ``env._step`` loop on the same base env (the difference is TorchRL's bookkeeping), plus the
 Gymnasium adapter and the PSO water-curve fit time.
 
-    python benchmarks/bench_env.py                     # tiny surrogate (same 2x32 LSTM, little training)
-    python benchmarks/bench_env.py --surrogate cached  # the default config's (fitted) surrogate
+    python benchmarks/bench_env.py                     # tiny surrogate (same 2x32 LSTM, little training; in a
+                                                       # temporary cache unless $TORCHDH_CACHE is set)
+    python benchmarks/bench_env.py --surrogate cached  # the default config's surrogate, from the project's cache
+                                                       # ($TORCHDH_CACHE or ./.cache/torchdh; fitted there if missing)
     python benchmarks/bench_env.py --pso full          # time the default PSO fit (16 x 7 seasons x 21 evals)
     python benchmarks/bench_env.py --json out.json
 
@@ -140,7 +142,11 @@ def main() -> None:
     parser.add_argument("--json", default=None, help="also write the results here")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    os.environ.setdefault("TORCHDH_CACHE", tempfile.mkdtemp(prefix="torchdh-bench-"))
+    scratch = None
+    if args.surrogate == "tiny" and "TORCHDH_CACHE" not in os.environ:  # the tiny artifacts: built, then dropped
+        scratch = tempfile.TemporaryDirectory(prefix="torchdh-bench-")
+        os.environ["TORCHDH_CACHE"] = scratch.name
+    # --surrogate cached: the project's cache ($TORCHDH_CACHE or ./.cache/torchdh), fitted there on first use
     from torchdh.config import compose_config
 
     base_over = [

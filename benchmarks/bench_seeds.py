@@ -164,7 +164,9 @@ def main() -> None:
     if gflops is not None and 1 in rows:  # a DQN agent (the stacked path's)
         arithmetic = rows[1]["flops_per_seed_update"] / (gflops * 1e9)
         t1 = 1 / rows[1]["frames_per_second"]
-        bound = {str(k): round(speedup_bound(k, t1, arithmetic), 2) for k in ks}
+        # per frame: the updates a frame gets (train.updates_per_frame, none before agent.learning_starts)
+        per_frame = arithmetic * rows[1]["updates_per_seed"] / rows[1]["frames"]
+        bound = {str(k): round(speedup_bound(k, t1, per_frame), 2) for k in ks}
         print(
             f"one seed-update is {rows[1]['flops_per_seed_update'] / 1e6:.2f} MFLOP = {arithmetic * 1e6:.0f} us at "
             f"this core's {gflops:.0f} GFLOP/s: stacking gives at most "
@@ -180,6 +182,7 @@ def main() -> None:
         "runs": {str(k): r for k, r in rows.items()},
         "speedup_bound": bound,
         "arithmetic_us_per_seed_update": None if arithmetic is None else round(arithmetic * 1e6, 1),
+        "updates_per_frame": round(rows[ks[0]]["updates_per_seed"] / (rows[ks[0]]["frames"] / ks[0]), 4),
         "core_gflops": gflops,
         "all_runs": {str(k): [r["frames_per_second"] for r in v] for k, v in runs.items()},
         "repeats": args.repeats,

@@ -2,13 +2,18 @@
 
     pip install --no-deps stable-baselines3      # the `bench` extra, without replacing torch
     python benchmarks/bench_train.py             # default config (surrogate backend, cached artifacts)
-    python benchmarks/bench_train.py --sb3-frames 6000 --repeats 2 env.backend=surrogate
+    python benchmarks/bench_train.py --num-envs 1 --repeats 3   # the paper's protocol: one environment
 
-Both run one gradient update per collected frame (SB3: ``train_freq=1, gradient_steps=1``)
-with the paper's hyperparameters (lr 1e-3, batch 32, gamma 0.9, target copy every 200
+Both sides collect the same frames (ours: one round of ``--num-envs`` seasons, ``--num-envs`` x
+``env.control_hours`` frames; SB3 as many, unless ``--sb3-frames`` says otherwise) and run one
+gradient update per frame after the same ``--learning-starts`` frames (SB3: ``train_freq=1,
+gradient_steps=1``), so they do the same number of updates (reported: ``updates`` and
+``updates_per_frame`` per side), with the paper's hyperparameters (lr 1e-3, batch 32, gamma 0.9, target copy every 200
 updates, epsilon 1 -> 0.1 over 80 %, 2 x 64 ReLU MLP) and SB3's loss (Huber) and gradient
-clipping (10), on the surrogate-backed environment: ours with ``train.num_envs`` seasons
-stepping together (one round of episodes), SB3 through the Gymnasium adapter (one season).
+clipping (10), on the same environment (``train.backend``, default the surrogate, and the training
+pool's weather): ours with ``--num-envs`` seasons stepping together, SB3 through the Gymnasium adapter
+(one season at a time). ``train.num_envs``, ``train.episodes``, ``agent.learning_starts`` and
+``agent.loss_impl`` are this script's flags, not overrides.
 Runs alternate (ours, SB3, ours, SB3, ...) so that a busy machine slows both alike; the
 medians are reported with the ratio and the implied time of the paper's 564,900 frames.
 Writes ``outputs/bench_train.json``.
@@ -58,14 +63,22 @@ def ours(overrides: list[str], num_envs: int, learning_starts: int, loss_impl: s
     }
 
 
+#: Settings the flags set on both sides (an override of them would reach one side only).
+FLAG_SETTINGS = ("train.num_envs", "train.episodes", "agent.learning_starts", "agent.loss_impl")
+
+
 def sb3(overrides: list[str], frames: int, learning_starts: int, seed: int = 0) -> dict:
     from stable_baselines3 import DQN
 
     from torchdh.agents import env_action_mode
-    from torchdh.config import compose_config
+    from torchdh.config import compose_config, with_training_weather
     from torchdh.gym import DistrictHeatingGymEnv
 
     cfg = compose_config([*overrides, "progress=false"], config_name="train")
+    # the env ours trains in: train.backend (the adapter reads env.backend) and the training pool's weather
+    cfg = with_training_weather(
+        compose_config([*overrides, "progress=false", f"env.backend={cfg.train.backend}"], "train")
+    )
     mode = str(cfg.agent.action_mode)  # the one place the action mode is stated
     env = DistrictHeatingGymEnv(cfg=cfg)
     if env_action_mode(env.env) != mode:
@@ -97,14 +110,17 @@ def sb3(overrides: list[str], frames: int, learning_starts: int, seed: int = 0) 
     start = time.perf_counter()
     model.learn(total_timesteps=frames)
     seconds = time.perf_counter() - start
-    return {"frames": frames, "seconds": seconds, "fps": frames / seconds}
+    updates = int(model._n_updates)
+    return {"frames": frames, "seconds": seconds, "fps": frames / seconds, "updates": updates}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("overrides", nargs="*", help="Hydra overrides of conf/train.yaml")
     parser.add_argument("--num-envs", type=int, default=10, help="ours: seasons stepping together (one round)")
-    parser.add_argument("--sb3-frames", type=int, default=6000)
+    parser.add_argument(
+        "--sb3-frames", type=int, default=None, help="SB3's frames (default: as many as ours, the same updates)"
+    )
     parser.add_argument("--learning-starts", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--torchrl-loss", action="store_true", help="also time agent.loss_impl=torchrl")
@@ -112,23 +128,34 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     overrides = list(args.overrides)
+    flagged = [o for o in overrides if o.lstrip("+~").split("=")[0] in FLAG_SETTINGS]
+    if flagged:
+        parser.error(f"{flagged}: set these with --num-envs / --learning-starts (both sides), not as overrides")
+    from torchdh.config import compose_config
+
+    hours = int(compose_config(overrides, config_name="train").env.control_hours)
+    sb3_frames = args.num_envs * hours if args.sb3_frames is None else args.sb3_frames
     ours(overrides, 2, 10, "lean")  # warm the caches (surrogate, baselines, weather) outside the timings
     runs: dict[str, list[dict]] = {"torchdh": [], "sb3": [], "torchdh_torchrl_loss": []}
     for r in range(args.repeats):
         runs["torchdh"].append(ours(overrides, args.num_envs, args.learning_starts, "lean"))
         print(f"[{r}] torchdh: {runs['torchdh'][-1]['fps']:.0f} frames/s", flush=True)
-        runs["sb3"].append(sb3(overrides, args.sb3_frames, args.learning_starts))
+        runs["sb3"].append(sb3(overrides, sb3_frames, args.learning_starts))
         print(f"[{r}] sb3:     {runs['sb3'][-1]['fps']:.0f} frames/s", flush=True)
         if args.torchrl_loss:
             runs["torchdh_torchrl_loss"].append(ours(overrides, args.num_envs, args.learning_starts, "torchrl"))
             fps = runs["torchdh_torchrl_loss"][-1]["fps"]
             print(f"[{r}] torchdh (DQNLoss.forward): {fps:.0f} frames/s", flush=True)
+    for v in runs.values():
+        for run in v:
+            run["updates_per_frame"] = run["updates"] / run["frames"]
     med = {k: statistics.median(x["fps"] for x in v) for k, v in runs.items() if v}
     report = {
         "machine": f"{platform.processor() or platform.machine()}, {torch.get_num_threads()} torch thread(s)",
         "num_envs": args.num_envs,
         "overrides": overrides,
         "median_fps": med,
+        "updates_per_frame": {k: v[0]["updates_per_frame"] for k, v in runs.items() if v},
         "ratio_torchdh_over_sb3": med["torchdh"] / med["sb3"],
         "paper_schedule_minutes": {k: PAPER_FRAMES / v / 60 for k, v in med.items()},
         "runs": runs,
@@ -138,7 +165,9 @@ def main() -> None:
     print(f"\n| | frames/s (median of {args.repeats}) | paper schedule (564,900 frames) |\n|---|---|---|")
     for k, v in med.items():
         print(f"| {k} | {v:.0f} | {PAPER_FRAMES / v / 60:.1f} min |")
-    print(f"\nratio torchdh / sb3: {report['ratio_torchdh_over_sb3']:.2f}x   (written to {args.out})")
+    density = ", ".join(f"{k} {v:.3f}" for k, v in report["updates_per_frame"].items())
+    print(f"\nratio torchdh / sb3: {report['ratio_torchdh_over_sb3']:.2f}x at updates per frame {density}")
+    print(f"(written to {args.out})")
 
 
 if __name__ == "__main__":

@@ -113,7 +113,9 @@ def main(argv: list[str] | None = None) -> dict:
         "mae": mae.tolist(),
         "std": metrics.error_std(rollout).tolist(),
         "energy_kwh": metrics.energy_kwh(rollout, env.base_env.mass_flow).tolist(),
-        "discomfort_kh": metrics.thermal_discomfort_kh(rollout, 1.0, 1.0).tolist(),
+        "discomfort_kh": metrics.thermal_discomfort_kh(
+            rollout, float(cfg.evaluation.comfort_band.below), float(cfg.evaluation.comfort_band.above)
+        ).tolist(),
         "cost_kh": cost.tolist(),
     }
 

@@ -65,12 +65,16 @@ def test_bench_seeds_reports_every_k(tmp_path):
     assert report["runs"]["2"]["updates_per_seed"] == report["runs"]["1"]["updates_per_seed"] > 0
     assert report["repeats"] == 2 and all(len(v) == 2 for v in report["all_runs"].values())  # alternating passes
     assert report["last_round_frames_per_second"]["2"] > 0
-    assert report["frames_per_second"]["1"] in report["all_runs"]["1"]  # the median of two: the slower run
-    # the most stacking could give: K t1 / (t1 + (K - 1) a), from the reported K = 1 speed, FLOPs and core speed
+    assert report["frames_per_second"]["1"] == min(report["all_runs"]["1"])  # the median of two: the slower run
+    # the most stacking could give: K t1 / (t1 + (K - 1) a), a the arithmetic of a frame's updates (none before
+    # learning_starts), from the reported K = 1 speed, FLOPs, updates and core speed
     t1 = 1 / report["frames_per_second"]["1"]
     arithmetic = report["runs"]["1"]["flops_per_seed_update"] / (report["core_gflops"] * 1e9)
     assert report["arithmetic_us_per_seed_update"] == round(arithmetic * 1e6, 1) > 0
-    assert report["speedup_bound"] == {"1": 1.0, "2": round(2 * t1 / (t1 + arithmetic), 2)}
+    updates_per_frame = report["runs"]["1"]["updates_per_seed"] / report["runs"]["1"]["frames"]
+    assert report["updates_per_frame"] == round(updates_per_frame, 4) < 1  # 20 learning-start frames of 96
+    a = arithmetic * updates_per_frame
+    assert report["speedup_bound"] == {"1": 1.0, "2": round(2 * t1 / (t1 + a), 2)}
 
 
 def test_bench_update_times_single_and_stacked(tmp_path):

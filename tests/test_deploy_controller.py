@@ -171,3 +171,74 @@ def test_a_reading_stamped_ahead_of_the_clock_is_stale():
         readings["supply_temp"] = Reading(36.0, True, now + ahead)
         rules = [r for r in shield.assess(readings, now, 5).rules if r["reason"].startswith("supply_temp")]
         assert bool(rules) == stale and (not stale or "ahead of the controller's clock" in rules[0]["reason"])
+
+
+class _Crash(BaseException):
+    """The process dies between recording a decision and writing it."""
+
+
+def test_a_setpoint_recorded_before_a_crash_meets_the_restarted_limits(tmp_path):
+    """Review, 2026-12-22: the restart wrote the recorded 44 C although the operator had lowered
+    ``supply_temp_max`` to 42 C for the restart; it is checked against the new limits now and not written."""
+    clock = SimulatedClock(T0)
+    store = SQLiteStore(tmp_path / "s.sqlite")
+    io = _IO(clock)
+    first = _controller(store, io, clock, setpoints=[40.0, 44.0])
+    first.decide()  # period 0: 40 C written
+    _next_period(clock)
+
+    def crash(values):
+        raise _Crash
+
+    io.write = crash
+    try:
+        first.decide()  # period 1: 44 C recorded, then the process dies before the write
+    except _Crash:
+        pass
+    assert store.decision(P0 + 1).setpoint == 44.0 and not store.decision(P0 + 1).written
+    io.write = _IO.write.__get__(io)
+    restarted = _controller(store, io, clock, setpoints=[41.0] * 3, supply_temp_max=42.0)
+    restarted.decide()  # the same period: 44 C breaks the new bound, nothing written
+    _next_period(clock)
+    restarted.decide()
+    ramp = float(SHIELD["ramp_k_per_period"])  # from the measured 36 C: period 1 never reached the plant
+    assert [v[SETPOINT] for _, v in io.written] == [40.0, min(41.0, 36.0 + ramp)]
+    # within the limits it is written on the restart, as before
+    again = _controller(SQLiteStore(tmp_path / "t.sqlite"), _IO(clock), clock, setpoints=[40.0])
+    assert again.decide().written
+
+
+def test_shield_and_site_settings_that_would_fail_unsafe_are_refused(tmp_path):
+    """A misspelt frozen signal switched its stuck-sensor check off; a half-hour UTC offset was rounded to
+    even; a CSV replay at another period read the wrong hour of day (review, 2026-12-22)."""
+    import pytest
+
+    with pytest.raises(ValueError, match=r"frozen.signals names unknown signals \['outdoor'\]"):
+        _shield(frozen={"signals": ["outdoor", "return_temp"], "periods": 4})
+    with pytest.raises(ValueError, match=r"ranges names unknown signals \['outdoor'\]"):
+        _shield(ranges={**SHIELD["ranges"], "outdoor": [-50.0, 50.0]})
+    clock = SimulatedClock(T0)
+    with pytest.raises(ValueError, match="utc_offset_hours must be whole hours"):
+        Controller(
+            env=_SiteEnv(), policy=_Policy([]), policy_name="test", curve=(38.0, -0.6), shield=_shield(), io=_IO(clock),
+            store=SQLiteStore(tmp_path / "s.sqlite"), clock=clock, mode="live", history_hours=0, utc_offset_hours=5.5,
+            season_start=T0,
+        )  # fmt: skip
+    from torchdh.deploy.build import open_site
+
+    cfg = compose_config(["control.io=csv", "control.io.path=unused.csv", "control.period_seconds=1800"], "control")
+    with pytest.raises(ValueError, match="keep control.period_seconds=3600"):
+        open_site(cfg, None, tmp_path)
+
+
+def test_the_store_names_the_agent_file_that_decided(tmp_path):
+    """``control.policy.checkpoint=latest`` is resolved at every start: a newer agent.pt went live after a restart
+    and every row still said ``agent``; the record holds the file and its digest now (review, 2026-12-22)."""
+    from torchdh.deploy.build import PolicyChoice
+
+    a, b = tmp_path / "a.pt", tmp_path / "b.pt"
+    a.write_bytes(b"one agent")
+    b.write_bytes(b"another agent")
+    names = [PolicyChoice("agent", path, "").record_name for path in (a, b)]
+    assert names[0] != names[1] and names[0].startswith(f"agent:{a}@")
+    assert PolicyChoice("water_curve", None, "").record_name == "water_curve"

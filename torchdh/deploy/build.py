@@ -56,6 +56,16 @@ class PolicyChoice:
     checkpoint: Path | None
     note: str
 
+    @property
+    def record_name(self) -> str:
+        """The policy as the decision store records it: an agent with its file and the file's digest
+        (``agent:runs/a/agent.pt@1a2b3c4d``), so a restart onto another agent file shows in the records."""
+        if self.checkpoint is None:
+            return self.name
+        from torchdh.utils.io import file_digest
+
+        return f"{self.name}:{self.checkpoint}@{file_digest(self.checkpoint)[:8]}"
+
 
 def _latest_agent(search: Path) -> Path | None:
     found = sorted(search.glob("**/agent.pt"), key=lambda p: p.stat().st_mtime)
@@ -209,6 +219,9 @@ def open_site(cfg: Any, artifacts: Artifacts, out_dir: Path) -> Site:
         return Site(io, WallClock(period), _rooms(io.signals), _season_start(cfg, datetime.now(UTC)))
     if kind == "csv":
         from torchdh.deploy.replay import CsvReplayIO
+
+        if period != 3600:  # the file's rows are hours and a period is one hour of the model
+            raise ValueError(f"control.io=csv replays hourly rows: keep control.period_seconds=3600, got {period}")
 
         io = CsvReplayIO(
             str(io_cfg.path),

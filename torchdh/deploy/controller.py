@@ -104,6 +104,11 @@ class Controller:
     ):
         if mode not in MODES:
             raise ValueError(f"control.mode must be one of {MODES}, got {mode!r}")
+        if float(utc_offset_hours) != round(float(utc_offset_hours)):  # the model's hour of day is a whole hour
+            raise ValueError(
+                "control.site.utc_offset_hours must be whole hours (the observation's clock hour), "
+                f"got {utc_offset_hours}"
+            )
         self.env, self.policy, self.policy_name = env, policy, policy_name
         self.curve = torch.tensor([[float(curve[0]), float(curve[1])]], dtype=torch.float32)
         self.shield, self.io, self.store, self.clock = shield, io, store, clock
@@ -219,8 +224,14 @@ class Controller:
                 log.info("period %d was decided in %s mode before the restart: nothing written until the next period",
                          period, existing.mode)  # fmt: skip
             elif self.mode == "live" and existing.setpoint is not None and not existing.written:
-                log.info("period %d was recorded but not written before the restart: writing it now", period)
-                self._write(period, float(existing.setpoint), int(existing.heartbeat), started)
+                # checked against this controller's limits: they may have been tightened for the restart
+                broken = self.shield.violation(float(existing.setpoint), self._previous_setpoint(period, math.nan))
+                if broken is not None:
+                    log.warning("period %d: recorded but not written before the restart, its setpoint %s under "
+                                "the limits now: not written, the next period decides", period, broken)  # fmt: skip
+                else:
+                    log.info("period %d was recorded but not written before the restart: writing it now", period)
+                    self._write(period, float(existing.setpoint), int(existing.heartbeat), started)
             self._last = None
             return self.store.decision(period)
         rules: list[dict[str, str]] = []

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any
 
-from torchdh.deploy.signals import INDOOR_PREFIX, Measurements, Reading
+from torchdh.deploy.signals import INDOOR_PREFIX, SCALAR_SIGNALS, Measurements, Reading
 
 __all__ = ["ShieldConfig", "Assessment", "Shield", "fired"]
 
@@ -110,6 +110,15 @@ class ShieldConfig:
             comfort_floor_margin=float(floor["margin"]),
             policy_timeout_ms=float(cfg["policy_timeout_ms"]),
         )
+        known = (*SCALAR_SIGNALS, "indoor_temp")
+        for key, names in (
+            ("ranges", tuple(out.ranges)),
+            ("required", out.required),
+            ("frozen.signals", out.frozen_signals),
+        ):
+            unknown = sorted(set(names) - set(known))
+            if unknown:  # a misspelt frozen signal would switch its stuck-sensor check off unseen
+                raise ValueError(f"control.shield.{key} names unknown signals {unknown}; the signals are {list(known)}")
         if out.max_age_s <= 0 or out.frozen_periods < 2 or out.min_valid_indoor < 1 or out.policy_timeout_ms <= 0:
             raise ValueError(
                 "control.shield: need max_age_s > 0, frozen.periods >= 2, min_valid_indoor >= 1 and "
@@ -273,9 +282,10 @@ class Shield:
                 rules.append(fired("indoor_imputed", imputed))
             else:
                 allowed = False
-                rules.append(
-                    fired("indoor_sensors", f"{n_valid} of {len(self.rooms)} valid (< {c.min_valid_indoor}): {details}")
+                why = (
+                    f"< {c.min_valid_indoor}" if n_valid < c.min_valid_indoor else "imputation off: impute_indoor=false"
                 )
+                rules.append(fired("indoor_sensors", f"{n_valid} of {len(self.rooms)} valid ({why}): {details}"))
         indoor = []
         for room, value, ok in zip(self.rooms, indoor_values, valid_rooms):
             if ok:
@@ -303,6 +313,18 @@ class Shield:
     def comfort_floor_active(self) -> bool:
         c = self.config
         return c.comfort_floor_temp is not None and self._cold_periods >= c.comfort_floor_hours
+
+    def violation(self, setpoint: float, previous: float | None) -> str | None:
+        """Why ``setpoint`` (C) breaks the bounds or the ramp from ``previous`` (C, or None), else None: a
+        setpoint decided before a restart is checked against the restarted controller's limits."""
+        c = self.config
+        if not c.supply_temp_min <= setpoint <= c.supply_temp_max:
+            return f"{setpoint:.2f} outside [{c.supply_temp_min:g}, {c.supply_temp_max:g}] C"
+        if c.ramp_k_per_period is not None and previous is not None and math.isfinite(previous):
+            if abs(setpoint - previous) > c.ramp_k_per_period + 1e-9:
+                step = setpoint - previous
+                return f"{setpoint:.2f} is {step:+.2f} K from {previous:.2f} (ramp {c.ramp_k_per_period:g} K)"
+        return None
 
     def decide(
         self,
