@@ -431,6 +431,8 @@ RESUMABLE_SETTINGS = (
     "train.num_threads",
     "train.compile",
     "train.max_rounds",  # a time-boxed session (+train.max_rounds=N) resumed without the box
+    "seed",  # the seeds are checked on their own (the checkpoint's state["seeds"])
+    "train.seeds",
 )
 
 
