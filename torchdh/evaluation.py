@@ -356,7 +356,7 @@ EQUAL = {"comfort": "mean_error", "discomfort": "discomfort_kh"}
 
 def headline_metric(cfg: Any) -> str:
     """The resource of the headline saving: ``energy_kwh`` with bought heat (district heat), else ``cost``."""
-    return "energy_kwh" if cfg.get("plant") is None or str(cfg.plant.source.kind) == "district_heat" else "cost"
+    return "energy_kwh" if _buys_district_heat(cfg) else "cost"
 
 
 def _savings(cfg: Any, row: Mapping[str, torch.Tensor], frontier: Mapping[str, torch.Tensor]) -> dict[str, Any]:

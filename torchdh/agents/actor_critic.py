@@ -46,7 +46,15 @@ from torchrl.objectives import DDPGLoss, SoftUpdate, TD3Loss, ValueEstimators
 from torchrl.objectives.utils import distance_loss
 
 from torchdh import fastpaths
-from torchdh.agents.dqn import _ACTIVATION_FN, LOSS_IMPLS, annealed, make_mlp, mlp_forward, stream_seed
+from torchdh.agents.dqn import (
+    _ACTIVATION_FN,
+    LOSS_IMPLS,
+    annealed,
+    grad_clip_norm,
+    make_mlp,
+    mlp_forward,
+    stream_seed,
+)
 
 __all__ = ["ActorCriticAgent", "SeededGaussianNoise", "make_actor", "CONTINUOUS_ALGORITHMS"]
 
@@ -176,8 +184,6 @@ class ActorCriticAgent:
             raise ValueError(f"agent.policy_delay must be >= 1 critic update, got {delay}")
         clip = agent_cfg.get("grad_clip")
         impl = str(agent_cfg["loss_impl"])
-        if clip is not None and float(clip) < 0:  # a negative norm would flip the gradients (ascent)
-            raise ValueError(f"agent.grad_clip must be >= 0 (0 or null: no clipping), got {clip}")
         if impl not in LOSS_IMPLS:
             raise ValueError(f"agent.loss_impl must be one of {LOSS_IMPLS}, got {impl!r}")
         agent = cls(
@@ -194,7 +200,7 @@ class ActorCriticAgent:
                 list(critic_params.values(True, True)), lr=float(agent_cfg["critic_lr"]), fused=True
             ),
             algorithm=algorithm,
-            grad_clip=None if clip in (None, 0) else float(clip),
+            grad_clip=grad_clip_norm(clip),
             gamma=gamma,
             policy_delay=delay,
             loss_impl=impl,

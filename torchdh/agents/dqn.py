@@ -145,6 +145,14 @@ class SeededEGreedy(EGreedyModule):
             g.set_state(state)
 
 
+def grad_clip_norm(clip: float | None) -> float | None:
+    """``agent.grad_clip``: the max gradient norm, None for none (``null`` or 0); a negative one is refused
+    (it would flip the gradients: ascent)."""
+    if clip is not None and float(clip) < 0:
+        raise ValueError(f"agent.grad_clip must be >= 0 (0 or null: no clipping), got {clip}")
+    return None if clip in (None, 0) else float(clip)
+
+
 def annealed(start: torch.Tensor, end: torch.Tensor, frames_to_end: int, frames: int) -> torch.Tensor:
     """``start + (end - start) * frames / frames_to_end``, held at ``end`` after (float64 arithmetic, the
     result in ``start``'s dtype): an exploration schedule's value after ``frames`` frames."""
@@ -255,9 +263,7 @@ class DQNAgent:
             raise ValueError(
                 f"agent.loss_function must be one of {sorted(_DISTANCES)}, got {agent_cfg['loss_function']!r}"
             )
-        if clip is not None and float(clip) < 0:  # a negative norm would flip the gradients (ascent)
-            raise ValueError(f"agent.grad_clip must be >= 0 (0 or null: no clipping), got {clip}")
-        grad_clip = None if clip in (None, 0) else float(clip)
+        grad_clip = grad_clip_norm(clip)
         agent = cls(
             actor,
             exploration,

@@ -147,6 +147,7 @@ def make_train_env(cfg: Any, artifacts: EnvArtifacts, seed: int | Sequence[int] 
     if "test" in cities or TEST_CITY in cities:
         raise ValueError(f"env.seasons.cities={pool_cities!r} includes the test city {TEST_CITY}: train on 'train'")
     seeds = [int(cfg.seed if seed is None else seed)] if not isinstance(seed, Sequence) else [int(s) for s in seed]
+    streams = season_stream_seeds(seeds)
     env = make_env(
         with_training_weather(cfg),
         artifacts,
@@ -154,7 +155,7 @@ def make_train_env(cfg: Any, artifacts: EnvArtifacts, seed: int | Sequence[int] 
         action_mode=str(cfg.agent.action_mode),
         batch_size=len(seeds) * int(cfg.train.num_envs),
         # each seed's season draws from its own named stream, apart from its replay's and its network's
-        seed=season_stream_seeds(seeds) if len(seeds) > 1 else season_stream_seeds(seeds)[0],
+        seed=streams if len(streams) > 1 else streams[0],
     )
     env.append_transform(StepCounter())
     env.append_transform(RewardSum())
@@ -378,6 +379,7 @@ def _build_learner(
             f"{plan.history} past hours: a replay that wraps around must hold (history + 1) x num_envs = "
             f"{(plan.history + 1) * plan.num_envs} transitions, or sampled transitions lose their history"
         )
+    replay_seeds = [stream_seed(int(s), "replay") for s in seeds]  # apart from the season draws and the network
     replay = FrameReplayBuffer(
         capacity * len(seeds),
         n_envs=plan.num_envs * len(seeds),
@@ -386,7 +388,7 @@ def _build_learner(
         n_actions=plan.n_actions,
         min_episode_steps=plan.episode_steps,
         frame_dtype=getattr(torch, str(acfg["replay_dtype"])),
-        seed=[stream_seed(int(s), "replay") for s in seeds] if len(seeds) > 1 else stream_seed(int(seeds[0]), "replay"),
+        seed=replay_seeds if len(replay_seeds) > 1 else replay_seeds[0],
         device=device,
         continuous=continuous,
     )

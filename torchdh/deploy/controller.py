@@ -224,11 +224,16 @@ class Controller:
                 log.info("period %d was decided in %s mode before the restart: nothing written until the next period",
                          period, existing.mode)  # fmt: skip
             elif self.mode == "live" and existing.setpoint is not None and not existing.written:
-                # checked against this controller's limits: they may have been tightened for the restart
-                broken = self.shield.violation(float(existing.setpoint), self._previous_setpoint(period, math.nan))
-                if broken is not None:
-                    log.warning("period %d: recorded but not written before the restart, its setpoint %s under "
-                                "the limits now: not written, the next period decides", period, broken)  # fmt: skip
+                # through this controller's shield: its limits may have been tightened for the restart
+                recorded = float(existing.setpoint)
+                limited, _, rules = self.shield.decide(
+                    proposed=recorded, curve=None, previous=self._previous_setpoint(period, math.nan),
+                    fallback_reason=None,
+                )  # fmt: skip
+                if abs(limited - recorded) > 1e-9:
+                    log.warning("period %d: recorded but not written before the restart, and the limits now refuse "
+                                "its setpoint (%s): not written, the next period decides", period,
+                                "; ".join(r["reason"] for r in rules))  # fmt: skip
                 else:
                     log.info("period %d was recorded but not written before the restart: writing it now", period)
                     self._write(period, float(existing.setpoint), int(existing.heartbeat), started)

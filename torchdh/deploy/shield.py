@@ -314,18 +314,6 @@ class Shield:
         c = self.config
         return c.comfort_floor_temp is not None and self._cold_periods >= c.comfort_floor_hours
 
-    def violation(self, setpoint: float, previous: float | None) -> str | None:
-        """Why ``setpoint`` (C) breaks the bounds or the ramp from ``previous`` (C, or None), else None: a
-        setpoint decided before a restart is checked against the restarted controller's limits."""
-        c = self.config
-        if not c.supply_temp_min <= setpoint <= c.supply_temp_max:
-            return f"{setpoint:.2f} outside [{c.supply_temp_min:g}, {c.supply_temp_max:g}] C"
-        if c.ramp_k_per_period is not None and previous is not None and math.isfinite(previous):
-            if abs(setpoint - previous) > c.ramp_k_per_period + 1e-9:
-                step = setpoint - previous
-                return f"{setpoint:.2f} is {step:+.2f} K from {previous:.2f} (ramp {c.ramp_k_per_period:g} K)"
-        return None
-
     def decide(
         self,
         *,

@@ -26,7 +26,7 @@ from typing import Any
 
 import torch
 
-from torchdh.reports.tables import policy_labels
+from torchdh.reports.tables import policy_labels, sort_backends
 
 __all__ = ["plot_frontier", "save_figure", "write_figures"]
 
@@ -134,8 +134,7 @@ def _season_backend(results: Mapping[str, Any] | None, backends: Sequence[str]) 
     seeds = ((results or {}).get("evaluation") or {}).get("seeds") or []
     if len(seeds) < 2:
         return None
-    ordered = sorted(backends, key=lambda b: b != "physics")
-    return next((b for b in ordered if any(b in per for per in per_season.values())), None)
+    return next((b for b in sort_backends(backends) if any(b in per for per in per_season.values())), None)
 
 
 def _plot_test_seasons(

@@ -240,19 +240,16 @@ def _group_names(runs: Sequence[Mapping[str, Any]]) -> list[str]:
     """
     base = [_group_name(r) for r in runs]
     overrides = [_run_overrides(r) for r in runs]
-    peers: dict[str, list[dict[str, str]]] = defaultdict(list)
-    for name, o in zip(base, overrides):
-        peers[name].append(o)
-    peer_runs: dict[str, list[Mapping[str, Any]]] = defaultdict(list)
-    for name, run in zip(base, runs):
-        peer_runs[name].append(run)
+    peers: dict[str, list[tuple[Mapping[str, Any], dict[str, str]]]] = defaultdict(list)
+    for name, run, o in zip(base, runs, overrides):
+        peers[name].append((run, o))
     labels: dict[str, dict[str, dict[Any, str]]] = {}  # base name -> varying key -> resolved value -> its label
     for name, group in peers.items():
         labels[name] = {}
-        for k in sorted({k for o in group for k in o}):
-            values = [_resolved(r, k, o) for r, o in zip(peer_runs[name], group)]
+        for k in sorted({k for _, o in group for k in o}):
+            values = [_resolved(r, k, o) for r, o in group]
             if len(set(values)) > 1:  # the overridden settings whose resolved value differs among its runs
-                text = {v: o[k] for v, o in zip(values, group) if k in o}  # a value's override text, if any run has one
+                text = {v: o[k] for v, (_, o) in zip(values, group) if k in o}  # a value's override text, if any
                 labels[name][k] = {v: text.get(v, "(default)") for v in values}
     names = [
         ", ".join([name, *(f"{k}={by[_resolved(r, k, o)]}" for k, by in labels[name].items())])

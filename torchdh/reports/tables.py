@@ -60,10 +60,14 @@ def policy_labels(overrides: Mapping[str, str] | None = None) -> dict[str, str]:
     return {**POLICY_LABELS, **(overrides or {})}
 
 
+def sort_backends(names: Iterable[str]) -> list[str]:
+    """``names`` in :data:`BACKEND_ORDER` (the detailed building first), unknown ones after."""
+    return sorted(names, key=lambda b: BACKEND_ORDER.index(b) if b in BACKEND_ORDER else len(BACKEND_ORDER))
+
+
 def ordered_backends(per_policy: Iterable[Mapping[str, Any]]) -> list[str]:
     """The backends named in ``{backend: ...}`` mappings, in :data:`BACKEND_ORDER`."""
-    names = {b for per in per_policy for b in per}
-    return sorted(names, key=lambda b: BACKEND_ORDER.index(b) if b in BACKEND_ORDER else len(BACKEND_ORDER))
+    return sort_backends({b for per in per_policy for b in per})
 
 
 def table_header(extra: tuple[str, ...] = ()) -> list[str]:

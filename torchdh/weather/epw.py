@@ -286,19 +286,14 @@ def _has_feb_29(data: pd.DataFrame) -> bool:
     return bool(((data.index.month == 2) & (data.index.day == 29)).any())
 
 
-def epw_start_year(path: str | os.PathLike, start: str) -> int:
-    """The year written on the first row of ``start`` (``"MM-DD"``) in the EPW file ``path``: the
-    season's year when ``weather.year`` is null. Raises EPWError as :func:`read_epw_season` does."""
+def epw_season_clock(path: str | os.PathLike, start: str) -> tuple[int, float]:
+    """``(year, utc_offset_hours)`` of a season from ``start`` (``"MM-DD"``) in the EPW file ``path``: the
+    year written on the start date's first row (the season's year when ``weather.year`` is null) and the
+    file's time zone (LOCATION's TZ: its rows are that zone's standard time). Raises EPWError as
+    :func:`read_epw_season` does."""
     path = Path(path)
-    data, _ = _read(path)
-    return _start_row_year(path, data, start)
-
-
-def epw_utc_offset(path: str | os.PathLike) -> float:
-    """The file's time zone (LOCATION's TZ), hours from UTC: its rows are that zone's standard time."""
-    path = Path(path)
-    _, meta = _read(path)
-    return float(meta["TZ"])
+    data, meta = _read(path)
+    return _start_row_year(path, data, start), float(meta["TZ"])
 
 
 def _start_row_year(path: Path, data: pd.DataFrame, start: str) -> int:

@@ -102,11 +102,10 @@ def season_start_time(
     year = weather_cfg.get("year")
     files = weather_cfg.get("files") or {}
     if str(weather_cfg.get("kind")) == "epw" and city is not None and city in files:
-        from torchdh.weather.epw import epw_start_year, epw_utc_offset
+        from torchdh.weather.epw import epw_season_clock
 
-        if year is None:
-            year = epw_start_year(str(files[city]), str(weather_cfg["start"]))
-        if utc_offset_hours is None:
-            utc_offset_hours = epw_utc_offset(str(files[city]))
+        file_year, file_offset = epw_season_clock(str(files[city]), str(weather_cfg["start"]))
+        year = file_year if year is None else year
+        utc_offset_hours = file_offset if utc_offset_hours is None else utc_offset_hours
     offset = CHINA_UTC_OFFSET_HOURS if utc_offset_hours is None else float(utc_offset_hours)
     return datetime(2019 if year is None else int(year), month, day, tzinfo=timezone(timedelta(hours=offset)))
