@@ -22,25 +22,37 @@ from hydra.utils import get_original_cwd
 from omegaconf import DictConfig
 
 from torchdh.artifacts import prepare
-from torchdh.deploy import Controller, make_shield, make_site_env, make_store, open_site, resolve_policy, run_summary
+from torchdh.config import check_config
+from torchdh.deploy import (
+    SupervisoryController,
+    make_shield,
+    make_site_env,
+    make_store,
+    open_site,
+    resolve_policy,
+    run_summary,
+)
 from torchdh.utils.io import atomic_write_json
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="control")
 def main(cfg: DictConfig) -> None:
+    check_config(cfg)  # a misspelt key or a wrong type is refused before any work
     from hydra.core.hydra_config import HydraConfig
 
     torch.set_num_threads(1)
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     choice = resolve_policy(cfg, root=Path(get_original_cwd()))
     simulated = str(cfg.control.io.kind) == "simulated"
-    baselines = ["water_curve"] + (["pid"] if choice.name == "pid" else [])
+    # the water curve is always prepared (the fallback); a controller other than the agent is prepared too
+    baselines = ["water_curve"] + ([choice.name] if choice.name not in ("agent", "water_curve") else [])
     artifacts = prepare(cfg, backends=["physics"] if simulated else [], baselines=baselines)
     site = open_site(cfg, artifacts, out_dir)
     store = make_store(cfg.control.store)
+    store.take_lease()  # one controller per store: a second is refused here, before it builds anything
     try:
         env, policy = make_site_env(cfg, artifacts, choice, site.rooms)
-        controller = Controller(
+        controller = SupervisoryController(
             env=env,
             policy=policy,
             policy_name=choice.record_name,

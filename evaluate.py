@@ -1,7 +1,7 @@
 """Evaluate control policies on the test city's seasons (paper, Table 1): a thin Hydra app.
 
     python evaluate.py                                  # baselines on the detailed building
-    python evaluate.py backend=both hydra.run.dir=DIR   # ... on the surrogate and the building
+    python evaluate.py evaluation.models=both hydra.run.dir=DIR   # ... on the surrogate and the building
     python evaluate.py +agents.agent.loader=torchdh.agents:load_policy +agents.agent.checkpoint=RUN/agent.pt
 
 Reads top to bottom: compose the config (Hydra), prepare the artifacts (surrogate when a
@@ -19,6 +19,7 @@ import torch
 from omegaconf import DictConfig
 
 from torchdh.artifacts import prepare
+from torchdh.config import check_config
 from torchdh.evaluation import evaluation_backends, evaluation_policies, run_evaluation
 from torchdh.reports import results_table, write_figures
 from torchdh.utils.io import atomic_write_json, atomic_write_text
@@ -26,6 +27,7 @@ from torchdh.utils.io import atomic_write_json, atomic_write_text
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="evaluate")
 def main(cfg: DictConfig) -> None:
+    check_config(cfg)  # a misspelt key or a wrong type is refused before any work
     from hydra.core.hydra_config import HydraConfig
 
     torch.set_num_threads(1)

@@ -24,6 +24,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
+from torchdh.config import check_config
 from torchdh.surrogate import load_surrogate
 from torchdh.surrogate.api import load_or_fit_surrogate
 from torchdh.utils.io import atomic_write_json
@@ -69,6 +70,7 @@ FIT_KEYS = (
 
 @hydra.main(config_path="conf", config_name="fit_surrogate", version_base="1.3")
 def main(cfg: DictConfig) -> dict:
+    check_config(cfg)  # a misspelt key or a wrong type is refused before any work
     torch.set_num_threads(int(cfg.num_threads))
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     path = load_or_fit_surrogate(cfg, progress=bool(cfg.progress), force=bool(cfg.force), resume=bool(cfg.resume))

@@ -14,12 +14,14 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
+from torchdh.config import check_config
 from torchdh.data import dataset_dir, load_or_build, read_summary
 from torchdh.utils.io import atomic_write_json
 
 
 @hydra.main(config_path="conf", config_name="simulate", version_base="1.3")
 def main(cfg: DictConfig) -> dict:
+    check_config(cfg)  # a misspelt key or a wrong type is refused before any work
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     load_or_build(cfg, progress=bool(cfg.progress), force=bool(cfg.force))

@@ -37,6 +37,7 @@ from torchdh.agents import (
     train_seeds,
 )
 from torchdh.artifacts import prepare
+from torchdh.config import check_config
 from torchdh.evaluation import AgentSpec, evaluation_backends, evaluation_policies, run_evaluation
 from torchdh.reports import agent_label, results_table, write_figures
 from torchdh.utils.io import atomic_write_json, atomic_write_text, to_plain
@@ -50,7 +51,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     wall_start = time.perf_counter()
     progress = bool(cfg.get("progress", True))
     evaluate = bool(cfg.evaluate) and cfg.train.get("max_rounds") is None
-    backends = {str(cfg.train.backend), *(evaluation_backends(cfg) if evaluate else [])}
+    backends = {str(cfg.train.model), *(evaluation_backends(cfg) if evaluate else [])}
     artifacts = prepare(cfg, backends=sorted(backends), baselines=evaluation_policies(cfg) if evaluate else ())
     group = cfg.train.get("seeds")
     seeds = [int(cfg.seed)] if group is None else [int(s) for s in group]
@@ -140,6 +141,7 @@ def _report(
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="train")
 def main(cfg: DictConfig) -> None:
+    check_config(cfg)  # a misspelt key or a wrong type is refused before any work
     from hydra.core.hydra_config import HydraConfig
 
     run_dir = Path(HydraConfig.get().runtime.output_dir)

@@ -181,11 +181,11 @@ def main() -> None:
                 flush=True,
             )
     for backend in ("surrogate", "physics"):
-        sps = bench_gym([*base_over, f"env.backend={backend}"], args.steps)
+        sps = bench_gym([*base_over, f"env.model={backend}"], args.steps)
         results[f"gym_{backend}_steps_per_s"] = sps
         print(f"gymnasium adapter ({backend}): {sps:.0f} steps/s", flush=True)
     if args.pso != "none":
-        from torchdh.baselines import fit_water_curve
+        from torchdh.baselines import make_controller
         from torchdh.envs import EnvArtifacts
 
         over = (
@@ -198,7 +198,7 @@ def main() -> None:
             ]
         )
         pcfg = compose_config([o for o in base_over if not o.startswith("env.control_hours")] + over)
-        fit = fit_water_curve(pcfg, EnvArtifacts(), progress=False)  # on the physics backend
+        fit = make_controller(pcfg, "water_curve").fit(pcfg, EnvArtifacts(), progress=False)  # on the physics backend
         n_eval = len(fit["cost_history"])
         results["pso"] = {
             "mode": args.pso,

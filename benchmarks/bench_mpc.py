@@ -28,7 +28,7 @@ from typing import Any
 import torch
 
 from torchdh.artifacts import prepare
-from torchdh.baselines import make_baseline_policy
+from torchdh.baselines import make_controller
 from torchdh.baselines.mpc import SurrogatePredictor
 from torchdh.config import compose_config
 from torchdh.envs import make_env, make_weather_pool
@@ -50,9 +50,9 @@ def time_policy(
     cities, seeds = _seasons(cfg, seasons)
     env = make_env(cfg, artifacts.env, backend="physics", action_mode="absolute", batch_size=seasons,
                    cities=cities, seeds=seeds, sampling="cycle", history=False)  # fmt: skip
-    policy, transforms = make_baseline_policy(cfg, name, {"name": name}, artifacts.env, (cities, seeds))
-    for transform in transforms:
-        env.append_transform(transform)
+    policy = make_controller(cfg, name).policy(
+        env, {"name": name}, cfg=cfg, artifacts=artifacts.env, seasons=(cities, seeds)
+    )
     start = time.perf_counter()
     with torch.no_grad():
         rollout = env.rollout(hours, policy, break_when_any_done=False)

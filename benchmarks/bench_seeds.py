@@ -64,7 +64,7 @@ def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
     probe = compose_config(overrides, config_name="train")
     num_envs = int(probe.train.num_envs)
     cfg = compose_config([*overrides, f"train.episodes={rounds * num_envs}", "progress=false"], config_name="train")
-    artifacts = prepare(cfg, backends=[str(cfg.train.backend)], progress=False).env
+    artifacts = prepare(cfg, backends=[str(cfg.train.model)], progress=False).env
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     with tempfile.TemporaryDirectory() as tmp:
         results = train_seeds(cfg, tmp, artifacts, list(range(n_seeds)), progress=False)

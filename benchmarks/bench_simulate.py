@@ -15,13 +15,13 @@ import time
 
 import torch
 
-from torchdh.building import BuildingModel
+from torchdh.building import PhysicsModel, make_physics_model
 from torchdh.config import compose_config
 from torchdh.data import build_dataset, draw_commands, supply_commands
 from torchdh.weather import CITY_NAMES, load_weather
 
 
-def seasons_per_second(model: BuildingModel, cfg, batch: int, repeats: int) -> tuple[float, float]:
+def seasons_per_second(model: PhysicsModel, cfg, batch: int, repeats: int) -> tuple[float, float]:
     cities = [CITY_NAMES[i % len(CITY_NAMES)] for i in range(batch)]
     weather = load_weather(cfg.weather, cities, list(range(batch)))
     draws = draw_commands(
@@ -48,7 +48,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     cfg = compose_config(config_name="simulate")
-    model = BuildingModel.from_config(cfg.building)
+    model = make_physics_model(cfg.building)
     print(f"detailed model: {model.n_states} states, {model.n_rooms} rooms, {cfg.weather.n_hours} h per season")
     print(f"{'batch':>6} {'s/call':>8} {'seasons/s':>10} {'x batch 1':>10}")
     base = None

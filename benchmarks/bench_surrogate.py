@@ -32,7 +32,7 @@ from typing import Any
 
 import torch
 
-from torchdh.building import BuildingModel
+from torchdh.building import PhysicsModel, make_physics_model
 from torchdh.config import compose_config
 from torchdh.constants import TRAINING_POOL_SEED_BASE
 from torchdh.data import draw_commands, supply_commands
@@ -65,7 +65,7 @@ def benchmark_inputs(cfg: Mapping[str, Any], batch: int, seed: int = 0) -> tuple
 
 
 def _time_one_batch(
-    building: BuildingModel, surrogate: Surrogate, cfg: Mapping[str, Any], batch: int, repeats: int
+    building: PhysicsModel, surrogate: Surrogate, cfg: Mapping[str, Any], batch: int, repeats: int
 ) -> dict[str, Any]:
     """Best-of-``repeats`` seconds of the four ways to run one season of ``batch`` series, and their ratios."""
     weather, supply, mass_flow = benchmark_inputs(cfg, batch)
@@ -125,7 +125,7 @@ def speed_comparison(
 
     ``cfg`` holds the ``building``, ``weather`` and ``dataset`` groups.
     """
-    building = BuildingModel.from_config(cfg["building"])
+    building = make_physics_model(cfg["building"])
     surrogate = surrogate.eval()
     out: dict[str, Any] = {"num_threads": torch.get_num_threads(), "repeats": repeats}
     for batch in batch_sizes:

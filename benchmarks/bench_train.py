@@ -10,7 +10,7 @@ gradient update per frame after the same ``--learning-starts`` frames (SB3: ``tr
 gradient_steps=1``), so they do the same number of updates (reported: ``updates`` and
 ``updates_per_frame`` per side), with the paper's hyperparameters (lr 1e-3, batch 32, gamma 0.9, target copy every 200
 updates, epsilon 1 -> 0.1 over 80 %, 2 x 64 ReLU MLP) and SB3's loss (Huber) and gradient
-clipping (10), on the same environment (``train.backend``, default the surrogate, and the training
+clipping (10), on the same environment (``train.model``, default the surrogate, and the training
 pool's weather): ours with ``--num-envs`` seasons stepping together, SB3 through the Gymnasium adapter
 (one season at a time). ``train.num_envs``, ``train.episodes``, ``agent.learning_starts`` and
 ``agent.loss_impl`` are this script's flags, not overrides.
@@ -52,7 +52,7 @@ def ours(overrides: list[str], num_envs: int, learning_starts: int, loss_impl: s
         ],
         config_name="train",
     )
-    artifacts = prepare(cfg, backends=[str(cfg.train.backend)], progress=False).env
+    artifacts = prepare(cfg, backends=[str(cfg.train.model)], progress=False).env
     with tempfile.TemporaryDirectory() as tmp:
         result = train(cfg, tmp, artifacts, progress=False)
     return {
@@ -75,10 +75,8 @@ def sb3(overrides: list[str], frames: int, learning_starts: int, seed: int = 0) 
     from torchdh.gym import DistrictHeatingGymEnv
 
     cfg = compose_config([*overrides, "progress=false"], config_name="train")
-    # the env ours trains in: train.backend (the adapter reads env.backend) and the training pool's weather
-    cfg = with_training_weather(
-        compose_config([*overrides, "progress=false", f"env.backend={cfg.train.backend}"], "train")
-    )
+    # the env ours trains in: train.model (the adapter reads env.model) and the training pool's weather
+    cfg = with_training_weather(compose_config([*overrides, "progress=false", f"env.model={cfg.train.model}"], "train"))
     mode = str(cfg.agent.action_mode)  # the one place the action mode is stated
     env = DistrictHeatingGymEnv(cfg=cfg)
     if env_action_mode(env.env) != mode:

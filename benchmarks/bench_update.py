@@ -3,14 +3,14 @@
     python benchmarks/bench_update.py --seeds 1,2,4,8 --json outputs/bench_update.json
     python benchmarks/bench_update.py --seeds 4 --compile     # also the compiled stacked update (train.compile)
     python benchmarks/bench_update.py --seeds 1 --actor-critic  # also DDPG / TD3: lean vs TorchRL's loss
+    python benchmarks/bench_update.py --run --repeats 3 env.control_hours=500   # whole training runs, K = 1
 
 The paper's network (375 -> 64 -> 64 -> 13, ReLU), batch 32, Huber loss, clipping at 10, fused
 Adam: the update ``train.py`` runs once per frame. Timed on random batches (the replay is not
 part of it) with ``torch.set_num_threads(1)``, the fastest of ``--repeats`` blocks of ``--iters``
-updates. Reported per K: microseconds per update (all K seeds), per seed-update, the stacked
-update through autograd (``losses().sum().backward()``, what ``StackedDQN.update`` ran before its
-backward was written out), and the time of its matrix products alone (forward online and
-target, backward), which is the floor that stacking cannot remove, and that arithmetic's time at
+updates. Reported per K: microseconds per update (all K seeds), per seed-update, and the time of
+its matrix products alone (forward online and target, backward), which is the floor that stacking
+cannot remove, and that arithmetic's time at
 this core's peak (the update's FLOPs, counted by ``torch.utils.flop_counter``, over a 512^3
 sgemm's GFLOP/s): no kernel does K seeds' products faster. K = 1 runs
 ``DQNAgent.update`` (and, as ``us_per_update_stacked``, the K = 1 stacked update); K > 1
@@ -20,13 +20,25 @@ sgemm's GFLOP/s): no kernel does K seeds' products faster. K = 1 runs
 64 -> 1, batch 64, the configs' defaults; TD3's actor every second update), through the lean
 path and through TorchRL's ``DDPGLoss`` / ``TD3Loss`` methods and ``SoftUpdate``
 (``agent.loss_impl=torchrl``); and the target update alone, ``SoftUpdate.step()`` against the
-lean path's one ``torch._foreach_lerp_`` over the same tensors.
+lean path's one ``torchdh.fastpaths.lerp_`` (``torch._foreach_lerp_``) over the same tensors.
+
+``--run``: whole short training runs of one seed (``python train.py``'s loop: collector, env, replay,
+updates; set-up excluded, a compile included) with each update path: ``eager`` (``DQNAgent.update``,
+autograd: the default), ``stacked`` (``StackedDQN`` at K = 1, autograd: what ``train.seeds`` runs) and
+``compiled`` (``train.compile=true``). Each run in a fresh process on one thread, the three
+alternating ``--repeats`` times; reported: the median frames/s of each (whole run, and the last round:
+with two rounds or more, the steady state without the compile) and its ratio to ``eager``. Trailing
+arguments are Hydra overrides of ``conf/train.yaml`` (default: two rounds of ``train.num_envs`` seasons).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -80,7 +92,7 @@ def _time(fn, iters: int, repeats: int) -> float:
 
 def update_flops(agent_cfg, obs_dim: int, n_actions: int) -> int:
     """Floating-point operations of one seed's DQN update (matrix products: forward online and
-    target, the written-out backward), counted by ``torch.utils.flop_counter`` on the stacked
+    target, the backward), counted by ``torch.utils.flop_counter`` on the stacked
     update with K = 1 of this agent config (network, batch size, double DQN; ``agent.loss_impl``
     does not change the products, so the count uses the lean loss the stacked path needs)."""
     from omegaconf import OmegaConf
@@ -111,21 +123,6 @@ def core_gflops(size: int = 512, iters: int = 20, repeats: int = 5) -> float:
     return 2 * size**3 / _time(lambda: a @ b, iters, repeats) / 1e3
 
 
-def _time_autograd_update(learner, batch, iters: int, repeats: int) -> float:
-    """The stacked update through autograd (losses().sum().backward()): before the written-out backward."""
-    from torchdh import fastpaths
-
-    def update() -> None:
-        losses = learner.losses(*batch)
-        for p in learner.online:
-            p.grad = None
-        losses.sum().backward()
-        learner._clip_per_seed(learner.grad_clip)
-        fastpaths.adam_step(learner.optimizer, learner.online)
-
-    return _time(update, iters, repeats)
-
-
 def _matmul_floor(n_seeds: int, iters: int, repeats: int) -> float:
     """The update's matrix products alone: 3 layers forward (online, target), backward of the online."""
     from torchdh.agents.stacked import stacked_q_values
@@ -149,6 +146,7 @@ def _actor_critic_rows(iters: int, repeats: int) -> dict[str, dict[str, float]]:
     from tensordict import TensorDict
     from torchrl.data import Bounded
 
+    from torchdh import fastpaths
     from torchdh.agents import ActorCriticAgent
     from torchdh.config import compose_config
 
@@ -182,8 +180,7 @@ def _actor_critic_rows(iters: int, repeats: int) -> dict[str, dict[str, float]]:
         weight = 1 - agent.target_updater.eps
 
         def lerp(targets=targets, sources=sources, weight=weight) -> None:
-            with torch.no_grad():
-                torch._foreach_lerp_(targets, sources, weight)
+            fastpaths.lerp_(targets, sources, weight)
 
         row["us_soft_update_torchrl"] = _time(agent.target_updater.step, iters, repeats)
         row["us_soft_update_lean"] = _time(lerp, iters, repeats)
@@ -197,6 +194,60 @@ def _actor_critic_rows(iters: int, repeats: int) -> dict[str, dict[str, float]]:
     return rows
 
 
+RUN_VARIANTS = ("eager", "stacked", "compiled")
+
+
+def run_worker(variant: str, overrides: list[str]) -> dict:
+    """One seed's training run with the ``variant`` update (``RUN_VARIANTS``): frames/s and updates."""
+    import tempfile
+
+    from torchdh.agents import train_seeds
+    from torchdh.artifacts import prepare
+    from torchdh.config import compose_config
+
+    torch.set_num_threads(1)
+    probe = compose_config(overrides, config_name="train")
+    extra = ["train.compile=true"] if variant == "compiled" else []
+    episodes = (
+        []
+        if any(o.startswith("train.episodes=") for o in overrides)
+        else [f"train.episodes={2 * probe.train.num_envs}"]
+    )
+    cfg = compose_config([*episodes, *overrides, *extra, "progress=false"], config_name="train")
+    artifacts = prepare(cfg, backends=[str(cfg.train.model)], progress=False).env
+    with tempfile.TemporaryDirectory() as tmp:
+        (result,) = train_seeds(cfg, tmp, artifacts, [int(cfg.seed)], progress=False, stacked=variant != "eager")
+    return {
+        "frames_per_second": round(result.frames / result.seconds, 1),
+        "last_round_frames_per_second": round(float(result.log[-1]["frames_per_second"]), 1),
+        "frames": result.frames,
+        "updates": result.agent.updates,
+        "seconds": round(result.seconds, 2),
+    }
+
+
+def compare_runs(repeats: int, overrides: list[str]) -> dict:
+    """``RUN_VARIANTS`` alternating ``repeats`` times, each run a fresh process; the medians and ratios."""
+    runs: dict[str, list[dict]] = {v: [] for v in RUN_VARIANTS}
+    for repeat in range(repeats):
+        for variant in RUN_VARIANTS:
+            cmd = [sys.executable, __file__, "--run-worker", variant, *overrides]
+            proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=dict(os.environ))
+            if proc.returncode:
+                raise SystemExit(f"{variant} failed:\n{proc.stderr[-3000:]}")
+            run = json.loads(proc.stdout.strip().splitlines()[-1])
+            runs[variant].append(run)
+            print(f"[{repeat}] {variant}: {run['frames_per_second']:,.0f} frames/s (last round "
+                  f"{run['last_round_frames_per_second']:,.0f}), {run['updates']} updates", flush=True)  # fmt: skip
+    out: dict = {"runs": runs, "repeats": repeats, "overrides": overrides}
+    for key in ("frames_per_second", "last_round_frames_per_second"):
+        median = {v: statistics.median(r[key] for r in rs) for v, rs in runs.items()}
+        out[key] = median
+        out[f"{key}_vs_eager"] = {v: round(m / median["eager"], 3) for v, m in median.items()}
+        print(f"median {key}: " + ", ".join(f"{v} {m:,.0f} ({m / median['eager']:.2f}x)" for v, m in median.items()))
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", default="1,2,4,8")
@@ -204,8 +255,21 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--compile", action="store_true", help="also time the compiled stacked update (train.compile)")
     parser.add_argument("--actor-critic", action="store_true", help="also time the DDPG / TD3 updates")
+    parser.add_argument("--run", action="store_true", help="whole training runs of one seed per update path")
+    parser.add_argument("--run-worker", choices=RUN_VARIANTS, help=argparse.SUPPRESS)
     parser.add_argument("--json", default=str(ROOT / "outputs" / "bench_update.json"))
+    parser.add_argument("overrides", nargs="*", help="with --run: Hydra overrides of conf/train.yaml")
     args = parser.parse_args()
+    if args.run_worker:
+        print(json.dumps(run_worker(args.run_worker, args.overrides)))
+        return
+    if args.run:
+        out = compare_runs(args.repeats, args.overrides)
+        path = Path(args.json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(out, indent=2))
+        print(f"wrote {path}")
+        return
     torch.set_num_threads(1)
     rows = {}
     from torchdh.config import compose_config
@@ -224,7 +288,6 @@ def main() -> None:
         stacked, stacked_batch = _learner(k, False, stacked=True), _batch(k, True)
         if k == 1:  # train.py's K = 1 is DQNAgent.update; the stacked path is what train.compile builds on
             row["us_per_update_stacked"] = _time_update(stacked, stacked_batch, args.iters, args.repeats)
-        row["us_per_update_autograd"] = _time_autograd_update(stacked, stacked_batch, args.iters, args.repeats)
         row["us_matmul_floor"] = _matmul_floor(k, args.iters, args.repeats)
         row["us_arithmetic"] = k * flops / gflops / 1e3  # the products at the core's peak: no kernel does better
         if args.compile:
@@ -237,7 +300,6 @@ def main() -> None:
         extra = f", compiled {rows[str(k)]['us_per_update_compiled']:.0f} us" if args.compile else ""
         print(
             f"K={k}: {row['us_per_update']:.0f} us per update ({row['us_per_seed_update']:.0f} per seed; "
-            f"stacked through autograd {row['us_per_update_autograd']:.0f}; "
             f"matrix products alone {row['us_matmul_floor']:.0f}, their arithmetic at the core's peak "
             f"{row['us_arithmetic']:.0f}){extra}",
             flush=True,

@@ -20,7 +20,6 @@ defaults:
   - optional randomize: null  # domain randomisation of the training pool's weather: weather
   - _self_
 
-backend: physics            # physics | surrogate | both
 policies: [water_curve, pid]  # baselines to evaluate: water_curve, pid, mpc, mpc_oracle (the energy gain is relative to water_curve)
 # Agents: NAME -> {loader: "package.module:function", checkpoint: PATH, action_mode: incremental|residual,
 # action_space: discrete|continuous (default discrete; a custom loader of a DDPG/TD3 policy states continuous)}.
@@ -29,6 +28,7 @@ policies: [water_curve, pid]  # baselines to evaluate: water_curve, pid, mpc, mp
 #   python evaluate.py +agents.agent.loader=torchdh.agents:load_policy +agents.agent.checkpoint=runs/x/agent.pt
 agents: {}
 evaluation:
+  models: physics           # the models the policies are evaluated on: physics (the detailed building) | surrogate | both
   city: Yuncheng            # the test city (never seen in training)
   seed: 2000000000          # its season's seed; seeds >= 2e9 are reserved for evaluation
   num_seasons: 20           # test seasons seed, seed+1, ... run as one batch; metrics are their means (tables: 20)

@@ -1,7 +1,8 @@
-# python train.py: train a DQN agent on the surrogate, then evaluate it with the baselines on
+# python train.py: train an agent (DQN Agent 1 / 2, DDPG, TD3) on the surrogate, then evaluate it with the baselines on
 # the test city (surrogate and detailed building) -> results.json, results.md, figures.
 #   python train.py agent=incremental|residual reward=constant|two_level seed=N hydra.run.dir=DIR
 #   python train.py -m agent=incremental,residual seed=0,1,2        (joblib, in parallel here)
+#   python train.py -m experiment=table1                             (a sweep declared in conf/experiment/)
 #   python train.py -m hydra/launcher=slurm agent=... seed=...      (SLURM via submitit)
 # Everything evaluate.py composes (env, reward, building, weather, surrogate, dataset,
 # paths, baselines, evaluation) comes from conf/evaluate.yaml.
@@ -10,16 +11,16 @@ defaults:
   - agent: incremental
   - logger: csv
   - optional train.weather: null  # the training pool's weather when not the fit/test weather: coupled | synthetic
-  - override hydra/launcher: local
   - _self_
+  - optional experiment: null  # a named sweep, conf/experiment/<name>.yaml: python train.py -m experiment=table1
+  - override hydra/launcher: local
 
 seed: 0                     # seeds the network, the exploration, the replay and the season draws
 device: cpu                 # where training runs (env, surrogate, collector, replay, loss): cpu | cuda | cuda:N | mps;
                             # the evaluation runs on the CPU (the detailed building is CPU-only)
 resume: false               # continue an interrupted run from DIR/checkpoint.pt
-backend: both               # evaluation backends: surrogate, physics (the detailed building) or both
 train:
-  backend: surrogate        # the environment the agent learns in (paper: the LSTM surrogate)
+  model: surrogate          # the model the agent learns in: surrogate (paper: the LSTM) | physics (the building)
   episodes: 300             # training seasons (paper); rounded up to whole rounds of num_envs
   num_envs: 20              # B seasons stepping together (300 episodes = 15 rounds of 20), per seed
   seeds: null               # [0,1,2]: these seeds train together in one process (vectorised, K x B envs,
@@ -30,6 +31,8 @@ train:
   num_threads: 1
   compile: false            # true: torch.compile (inductor) of the stacked update's gradients and clipping,
                             # ~1.5x faster updates here after ~10 s of compiling; float rounding differs
+evaluation:
+  models: both              # evaluated on the surrogate and the detailed building (evaluate.py: physics)
 evaluate: true              # evaluate the agent and the baselines at the end of training
 
 hydra:

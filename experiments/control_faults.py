@@ -26,9 +26,10 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchdh.agents import load_policy, saved_action_mode
 from torchdh.artifacts import prepare
+from torchdh.config import check_config
 from torchdh.deploy import resolve_policy
 from torchdh.deploy.faults import check_decisions, run_scenario
-from torchdh.deploy.plant import Fault
+from torchdh.deploy.substation import Fault
 from torchdh.evaluation import AgentSpec, run_evaluation
 from torchdh.utils.io import atomic_write_json, atomic_write_text
 
@@ -68,6 +69,7 @@ def scripted_faults(start: int) -> tuple[list[Fault], dict[int, str], set[int], 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="control")
 def main(cfg: DictConfig) -> None:
+    check_config(cfg)  # a misspelt key or a wrong type is refused before any work
     from hydra.core.hydra_config import HydraConfig
     from hydra.utils import get_original_cwd
 

@@ -26,10 +26,11 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from torchdh.building import BuildingModel
+from torchdh.building import make_physics_model
+from torchdh.config import check_config
 from torchdh.data import load_or_build
 from torchdh.surrogate.api import load_or_fit_surrogate
-from torchdh.surrogate.measured import Site, export_measured_csv
+from torchdh.surrogate.measured import SiteLocation, export_measured_csv
 from torchdh.surrogate.model import load_surrogate
 from torchdh.surrogate.sequences import hourly_view
 from torchdh.utils.io import atomic_write_json, to_plain
@@ -58,7 +59,7 @@ def export_simulated_building(
     city: str,
     weather_seed_base: int,
     progress: bool = False,
-) -> tuple[Path, Site]:
+) -> tuple[Path, SiteLocation]:
     """Simulate ``n_seasons`` at ``city`` with ``building.scale`` = ``scale`` and write the CSV at ``path``.
 
     ``cfg`` holds the ``building``, ``weather`` and ``dataset`` groups (and optionally ``paths``).
@@ -74,15 +75,15 @@ def export_simulated_building(
         plain["paths"] = cfg["paths"]  # resolved only when used (it may read the Hydra run)
     data = load_or_build(plain, progress=progress)
     c = get_city(city)
-    site = Site(c.latitude, c.longitude, c.elevation, int(c.utc_offset))
+    site = SiteLocation(c.latitude, c.longitude, c.elevation, int(c.utc_offset))
     start, year = str(plain["weather"]["start"]), int(plain["weather"]["year"])
     starts = [pd.Timestamp(f"{year + i}-{start} 00:00") for i in range(n_seasons)]
-    rooms = BuildingModel.from_config(plain["building"]).room_names
+    rooms = make_physics_model(plain["building"]).room_names
     return export_measured_csv(path, hourly_view(data), starts, site, room_names=rooms), site
 
 
 def transfer_experiment(
-    cfg: DictConfig, init_from: str | Path, csv_path: str | Path, site: Site, progress: bool = False
+    cfg: DictConfig, init_from: str | Path, csv_path: str | Path, site: SiteLocation, progress: bool = False
 ) -> dict[str, Any]:
     """Test MAE (C) on the exported building: pre-trained (before), fine-tuned (after), from scratch.
 
@@ -114,6 +115,7 @@ def transfer_experiment(
 
 @hydra.main(config_path="../conf", config_name="transfer", version_base="1.3")
 def main(cfg: DictConfig) -> dict[str, Any]:
+    check_config(cfg)  # a misspelt key or a wrong type is refused before any work
     torch.set_num_threads(int(cfg.num_threads))
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     t = cfg.transfer

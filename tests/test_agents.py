@@ -16,7 +16,7 @@ def compose(name, overrides):
 
 
 SMALL = [
-    "train.backend=physics",
+    "train.model=physics",
     "env.baseline_curve=[40.0,-1.0]",  # a fixed warm-up curve: no PSO fit in these tests
     "env.control_hours=30",
     "env.warmup_hours=30",
@@ -256,25 +256,6 @@ def test_train_env_counts_steps_and_sums_rewards_with_torchrl_transforms(rollout
     torch.testing.assert_close(returns[:, 59].double(), reward[:, 30:].sum(1), rtol=1e-6, atol=1e-4)
 
 
-def test_replay_in_bfloat16_stores_the_rounded_frames(rollout):
-    env, data = rollout
-    from torchdh.agents import history_shape
-
-    H, F = history_shape(env)
-    K = env.full_action_spec["action"].shape[-1]
-    buf = FrameReplayBuffer(
-        100, n_envs=3, frame_dim=F, history=H, n_actions=K, min_episode_steps=30, frame_dtype=torch.bfloat16
-    )  # wraps: 180 transitions
-    _extend(buf, env, data)
-    g = buf.sample_indices(500)
-    obs, _, _, next_obs, _, _ = buf.gather_tensors(g)
-    flat = data.transpose(0, 1).reshape(-1)
-    assert obs.dtype == torch.float32
-    assert torch.equal(obs, flat["observation"][g].to(torch.bfloat16).float())
-    assert torch.equal(next_obs, flat["next", "observation"][g].to(torch.bfloat16).float())
-    assert buf.nbytes < 100 * (2 * F * 2 + 16) + buf.n_slots * H * F * 2
-
-
 def test_stacked_update_is_each_seeds_update(cfg):
     """One stacked update of 3 seeds = each seed's DQNAgent update on its own batch, to float
     rounding (batched kernels and the fused Adam's vector tail round differently)."""
@@ -341,74 +322,48 @@ def _stacked_batch(K: int, n: int, obs_dim: int, n_actions: int, seed: int = 0) 
     )
 
 
-@pytest.mark.parametrize(
-    "activation,loss_function,double",
-    [("relu", "smooth_l1", False), ("relu", "l2", True), ("tanh", "l1", False), ("elu", "smooth_l1", True)],
-)
-def test_written_out_backward_equals_autograd(cfg, activation, loss_function, double):
-    """stacked_dqn_gradients (no autograd graph) = autograd's backward of StackedDQN.losses; with
-    the paper's ReLU/Huber network bitwise, for the others to float rounding; clipping per seed."""
-    from torchdh.agents.stacked import stacked_dqn_gradients
+def test_per_seed_clipping_is_each_seeds_clip_grad_norm():
+    """StackedDQN clips each seed's gradients by that seed's own norm, as clip_grad_norm_ would alone."""
+    from torchdh.agents.stacked import _clip_per_seed
 
-    K, n, obs_dim, n_actions = 3, 24, 8, 4  # _agent's sizes; n not a power of two: the 1/n of the mean
-    agents = []
-    for seed in range(K):
-        torch.manual_seed(seed)
-        agents.append(_agent(cfg, loss_function=loss_function, double_dqn=double,
-                             network={"num_cells": [16, 8], "activation": activation}))  # fmt: skip
-    stacked = StackedDQN(agents, list(range(K)))
-    with torch.no_grad():  # large targets for seed 2: its Huber loss in the linear part
-        stacked.target[-1][2].add_(3.0)
-    batch = _stacked_batch(K, n, obs_dim, n_actions)
-    losses = stacked.losses(*batch)
-    for p in stacked.online:
-        p.grad = None
-    losses.sum().backward()
-    with torch.no_grad():
-        written, grads = stacked_dqn_gradients(
-            [p.detach() for p in stacked.online], stacked.target, *batch, gamma=stacked.gamma,
-            double_dqn=double, activation=activation, loss_function=loss_function,
-        )  # fmt: skip
-    exact = activation == "relu" and loss_function == "smooth_l1"
-    for a, b in zip([p.grad for p in stacked.online], grads):
-        assert a.shape == b.shape
-        if exact:
-            assert torch.equal(a, b)
-        else:
-            torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-7)
-    assert torch.equal(written, losses.detach()) if exact else torch.allclose(written, losses.detach())
-    # clipped inside = StackedDQN's own per-seed clipping; max_norm between the seeds' norms
-    raw = torch.stack([g.reshape(K, -1).norm(dim=1) for g in grads]).norm(dim=0)
-    max_norm = float(raw.median())
-    _, clipped = stacked_dqn_gradients(
-        [p.detach() for p in stacked.online], stacked.target, *batch, gamma=stacked.gamma,
-        double_dqn=double, activation=activation, loss_function=loss_function, max_norm=max_norm,
-    )  # fmt: skip
-    stacked._clip_per_seed(max_norm)
-    for a, b in zip([p.grad for p in stacked.online], clipped):
-        torch.testing.assert_close(a, b, rtol=1e-6, atol=1e-8)
-    norms = torch.stack([g.reshape(K, -1).norm(dim=1) for g in clipped]).norm(dim=0)
-    expected = torch.minimum(raw, torch.tensor(max_norm))  # the larger norm clipped, the smaller kept
-    torch.testing.assert_close(norms, expected, rtol=1e-5, atol=0)
-    assert (raw > max_norm).any() and (raw < max_norm).any()
+    K, max_norm = 3, 1.0
+    g = torch.Generator().manual_seed(0)
+    grads = [torch.randn(K, 8, 16, generator=g), torch.randn(K, 16, generator=g)]
+    for k, scale in enumerate((0.01, 1.0, 10.0)):  # below, near and above the max norm
+        for t in grads:
+            t[k] *= scale
+    clipped = _clip_per_seed(grads, max_norm)
+    for k in range(K):
+        params = [torch.zeros_like(t[k], requires_grad=True) for t in grads]
+        for p, t in zip(params, grads):
+            p.grad = t[k].clone()
+        torch.nn.utils.clip_grad_norm_(params, max_norm)
+        for p, c in zip(params, clipped):
+            torch.testing.assert_close(c[k], p.grad, rtol=1e-6, atol=0)
 
 
-def test_compiled_stacked_update_equals_eager(cfg):
-    """train.compile: the inductor-compiled gradients and clipping give the eager update to float rounding."""
-    K, n, obs_dim, n_actions = 2, 32, 8, 4
+@pytest.mark.parametrize("activation,loss_function,double", [("relu", "smooth_l1", False), ("elu", "l2", True)])
+def test_compiled_stacked_update_equals_eager(cfg, activation, loss_function, double):
+    """train.compile: the compiled loss, gradients (torch.func.grad) and clipping give the eager
+    (autograd) update to float rounding."""
+    K, n, obs_dim, n_actions = 2, 24, 8, 4  # n not a power of two: the 1/n of the mean
     learners = []
     for compiled in (False, True):
         agents = []
         for seed in range(K):
             torch.manual_seed(seed)
-            agents.append(_agent(cfg, grad_clip=1.0))
+            agents.append(_agent(cfg, grad_clip=1.0, loss_function=loss_function, double_dqn=double,
+                                 network={"num_cells": [16, 8], "activation": activation}))  # fmt: skip
         learners.append(StackedDQN(agents, list(range(K)), compile=compiled))
+        with torch.no_grad():  # large targets for seed 1: its Huber loss in the linear part
+            learners[-1].target[-1][1].add_(3.0)
     eager, compiled = learners
     for step in range(3):
         batch = _stacked_batch(K, n, obs_dim, n_actions, seed=step)
         torch.testing.assert_close(compiled.update(batch), eager.update(batch), rtol=1e-5, atol=1e-7)
-    for a, b in zip(compiled.online, eager.online):
+    for a, b, start in zip(compiled.online, eager.online, compiled.target):
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+        assert not torch.equal(a, start)  # the updates moved the weights (no target copy yet)
 
 
 def test_a_runs_random_streams_are_independent():
@@ -418,13 +373,15 @@ def test_a_runs_random_streams_are_independent():
     import itertools
 
     from torchdh.agents import make_train_env
-    from torchdh.agents.trainer import _build_learner, _Plan
+    from torchdh.agents.plan import RunPlan
+    from torchdh.agents.seeds import build_learner, make_replay
     from torchdh.envs import EnvArtifacts
 
     cfg = compose("train", SMALL)
     env = make_train_env(cfg, EnvArtifacts())
-    plan = _Plan.from_env(cfg, env)
-    learner, _, replay = _build_learner(cfg, plan, [0])
+    plan = RunPlan.from_env(cfg, env)
+    learner, _ = build_learner(cfg, plan, [0])
+    replay = make_replay(cfg, plan, [0])
     torch.manual_seed(0)
     states = {
         "seasons": env.base_env.season_generators[0].get_state(),

@@ -14,8 +14,7 @@ from torchdh.baselines import (
     PIDPolicy,
     WaterCurvePolicy,
     episode_cost,
-    fit_water_curve,
-    make_baseline_policy,
+    make_controller,
     particle_swarm,
 )
 from torchdh.config import compose_config
@@ -147,7 +146,7 @@ def test_fit_water_curve_is_batched_cached_and_consistent(cfg):
         sampling="cycle",
         baseline_curve=(fit["alpha"], fit["beta"]),
     )
-    policy, _ = make_baseline_policy(cfg, "water_curve", fit)
+    policy = make_controller(cfg, "water_curve").policy(env, fit, cfg=cfg)
     assert float(episode_cost(env, policy).mean()) == pytest.approx(fit["cost"], rel=1e-5)
     # a far worse curve costs more
     bad = WaterCurvePolicy(50.0, 0.0, 20.0, 50.0)
@@ -167,8 +166,9 @@ def test_fit_water_curve_is_batched_cached_and_consistent(cfg):
 
 
 def test_fit_water_curve_is_seeded(cfg):
-    a = fit_water_curve(compose_config([*SHORT, "baselines.water_curve.pso.n_iterations=1"]), NONE, progress=False)
-    b = fit_water_curve(compose_config([*SHORT, "baselines.water_curve.pso.n_iterations=1"]), NONE, progress=False)
+    one = compose_config([*SHORT, "baselines.water_curve.pso.n_iterations=1"])
+    a = make_controller(one, "water_curve").fit(one, NONE, progress=False)
+    b = make_controller(one, "water_curve").fit(one, NONE, progress=False)
     assert (a["alpha"], a["beta"], a["cost"]) == (b["alpha"], b["beta"], b["cost"])
 
 
@@ -178,20 +178,22 @@ def test_fitted_pid_is_not_worse_than_its_curve(cfg):
     assert (pid["alpha"], pid["beta"]) == (curve["alpha"], curve["beta"])
     assert pid["cost"] <= curve["cost"] + 1e-6  # the zero-gain particle is the curve itself
     assert pid["measurement"] == "mean"
-    policy, transforms = make_baseline_policy(cfg, "pid", pid)
-    assert isinstance(policy, PIDPolicy) and len(transforms) == 1
+    env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=1)
+    n_transforms = len(env.transform)
+    policy = make_controller(cfg, "pid").policy(env, pid, cfg=cfg)
+    assert isinstance(policy, PIDPolicy) and len(env.transform) == n_transforms + 1  # its state primer
 
 
 def test_water_curve_can_be_fitted_on_the_surrogate():
     cfg = compose_config(
-        [*SHORT, *TINY_SURROGATE, "baselines.water_curve.backend=surrogate", "baselines.water_curve.pso.n_iterations=1"]
+        [*SHORT, *TINY_SURROGATE, "baselines.water_curve.model=surrogate", "baselines.water_curve.pso.n_iterations=1"]
     )
     with pytest.raises(MissingArtifactError, match="surrogate"):
         load_or_fit_baseline(cfg, "water_curve", NONE, progress=False)  # the surrogate is not fitted here
     artifacts = prepare(cfg, backends=[], baselines=["water_curve"], progress=False)
     assert artifacts.surrogate_path is not None and artifacts.surrogate_path.is_file()
     fit = artifacts.baselines["water_curve"]
-    assert fit["backend"] == "surrogate" and len(fit["cost_history"]) == 2
+    assert fit["model"] == "surrogate" and len(fit["cost_history"]) == 2
     physics = compose_config([*SHORT, *TINY_SURROGATE, "baselines.water_curve.pso.n_iterations=1"])
     assert baseline_cache_path(cfg, "water_curve", NONE) != baseline_cache_path(physics, "water_curve", NONE)
     # regression: the key covers the dataset the surrogate was fitted on (not only cfg.surrogate)
@@ -199,7 +201,7 @@ def test_water_curve_can_be_fitted_on_the_surrogate():
         [
             *SHORT,
             *TINY_SURROGATE,
-            "baselines.water_curve.backend=surrogate",
+            "baselines.water_curve.model=surrogate",
             "baselines.water_curve.pso.n_iterations=1",
             "dataset.seed=1",
         ]
@@ -244,10 +246,8 @@ def test_pid_without_feedforward_fits_its_bias_and_runs():
     assert fit["feedforward"] == "constant" and "bias" in fit and "alpha" not in fit
     lo, hi = cfg.baselines.pid.bounds.bias
     assert lo <= fit["bias"] <= hi
-    policy, transforms = make_baseline_policy(cfg, "pid", fit)
     env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=2)  # SHORT's fixed warm-up curve
-    for t in transforms:
-        env.append_transform(t)
+    policy = make_controller(cfg, "pid").policy(env, fit, cfg=cfg)
     rollout = env.rollout(CONTROL, policy, break_when_any_done=False)
     supply = rollout["next", "supply_temp"]
     assert torch.isfinite(rollout["next", "reward"]).all()
@@ -270,4 +270,4 @@ def test_fit_progress_bar_follows_the_config(progress, capsys):
     )
     assert not baseline_cache_path(cfg, "water_curve", NONE).exists()
     load_or_fit_baseline(cfg, "water_curve", NONE)
-    assert ("PSO water curve" in capsys.readouterr().err) is progress
+    assert ("PSO water_curve" in capsys.readouterr().err) is progress

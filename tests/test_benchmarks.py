@@ -98,3 +98,26 @@ def test_bench_update_times_single_and_stacked(tmp_path):
     for row in report["actor_critic"].values():
         assert row["us_per_update_lean"] > 0 and row["us_per_update_torchrl"] > 0
         assert row["us_soft_update_lean"] > 0 and row["us_soft_update_torchrl"] > 0
+
+
+def test_bench_replay_matches_torchrl_catframes_and_measures_both(tmp_path):
+    out = tmp_path / "replay.json"
+    # 2 rounds of 4 envs x 30 steps: episodes shorter than History's 24 + 1 frames stack across the warm-up rows
+    cmd = [sys.executable, "benchmarks/bench_replay.py", "--episodes", "8", "--num-envs", "4", "--episode-steps", "30",
+           "--calls", "3", "--cycle-every", "10", "--check", "200", "--json", str(out)]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    report = json.loads(out.read_text())
+    run = report["run"]
+    assert run["transitions"] == 2 * 4 * 30 and run["torchrl_rows"] == 2 * 4 * (24 + 30)  # + the warm-up rows
+    # the same transitions from both TorchRL variants and ours, steps in the warm-up window included
+    assert report["check"]["transitions"] == 2 * 200 and report["check"]["within_warmup"] > 0
+    by_key = report["bytes_by_key"]
+    assert report["bytes"] == {k: sum(v.values()) for k, v in by_key.items()}
+    assert by_key["torchrl"]["frame"] == by_key["torchrl"]["next/frame"] == run["torchrl_rows"] * 15 * 4
+    assert by_key["torchdh"]["frame"] == by_key["torchdh"]["next_frame"] == run["transitions"] * 15 * 4
+    assert {"torchrl.sample(32)", "torchrl_tuned.sample(32)", "torchdh.sample(32)", "torchdh.sample(128)"} <= set(
+        report["sample_us"]
+    )
+    assert all(row["median"] > 0 for row in report["sample_us"].values())
+    assert report["extend_us"]["torchdh.extend"]["n"] == report["extend_us"]["torchrl.extend"]["n"] == 30

@@ -32,7 +32,7 @@ def _group_options() -> list[tuple[str, str, str]]:
                 continue
             seen.add(folder)
             for path in sorted((CONF_DIR / folder).glob("*.yaml")):
-                if (folder, path.stem) != ("agent", "dqn"):  # the shared base the DQN agents include
+                if not path.stem.startswith("_"):  # a shared base the options include (conf/agent/_dqn_base.yaml)
                     cases.append((app, key, path.stem))
     return cases
 
@@ -107,3 +107,53 @@ def test_seed_ranges_in_the_yaml_are_the_constants():
         == [TRAINING_POOL_SEED_BASE]
     )
     assert cfg.dataset.weather_seed_base + cfg.dataset.n_series <= TRAINING_POOL_SEED_BASE
+
+
+@pytest.mark.parametrize(
+    ("override", "named"),
+    [
+        ("+env.warmup_hourz=3", "env.warmup_hourz"),  # appended with +: what Hydra suggests for a misspelt key
+        ("env.warmup_hours=abc", "env.warmup_hours"),
+        ("+evaluation.num_season=3", "evaluation.num_season"),
+        ("+forecast.horizn=6", "forecast.horizn"),
+        ("tariff.price.heat=cheap", "tariff.price.heat"),
+        ("+plant.source.cop=3", "plant.source.cop"),
+        ("+reward.costweight=1", "reward.costweight"),
+        ("reward.day_target=warm", "reward.day_target"),
+        ("+agent.lrr=1", "agent.lrr"),  # against the agent class's own schema (DQNAgent.config_schema)
+        ("agent.gamma=high", "agent.gamma"),
+        ("+agent.exploration.sigma_init=1", "agent.exploration.sigma_init"),  # a TD3 key on a DQN agent
+        ("+train.episode=3", "train.episode"),
+        ("train.compile=maybe", "train.compile"),
+    ],
+)
+def test_a_misspelt_key_or_a_wrong_type_is_refused_naming_it(override: str, named: str) -> None:
+    from torchdh.config import ConfigError
+
+    with pytest.raises(ConfigError, match=f"config key {named}:"):
+        compose_config([override], config_name="train")
+
+
+def test_the_schemas_admit_every_option_of_their_groups() -> None:
+    """Every shipped option of a schema-checked group composes (the schemas are not stricter than the YAMLs)."""
+    from torchdh.config import SCHEMAS
+
+    for group in SCHEMAS:
+        folder = CONF_DIR / group
+        for option in sorted(p.stem for p in folder.glob("*.yaml")) if folder.is_dir() else []:
+            overrides = [f"{group}={option}"] + (["tariff.path=prices.csv"] if option == "hourly" else [])
+            compose_config(overrides)
+
+
+def test_an_app_refuses_a_misspelt_key_before_any_work(tmp_path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    run = tmp_path / "run"
+    done = subprocess.run(
+        [sys.executable, "evaluate.py", "+env.warmup_hourz=3", f"hydra.run.dir={run}"],
+        cwd=CONF_DIR.parent, capture_output=True, text=True, env={**os.environ, "TORCHDH_CACHE": str(tmp_path / "c")},
+    )  # fmt: skip
+    assert done.returncode != 0 and "config key env.warmup_hourz" in done.stderr
+    assert not (tmp_path / "c").exists() and not (run / "results.json").exists()  # nothing fitted, nothing written

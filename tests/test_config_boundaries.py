@@ -37,12 +37,12 @@ def test_a_run_of_no_episodes_is_refused():
     from test_agents import SMALL, compose
 
     from torchdh.agents import make_train_env
-    from torchdh.agents.trainer import _Plan
+    from torchdh.agents.plan import RunPlan
     from torchdh.envs import EnvArtifacts
 
     cfg = compose("train", [*SMALL, "train.episodes=0"])
     with pytest.raises(ValueError, match="train.episodes and train.steps_per_batch must be >= 1"):
-        _Plan.from_env(cfg, make_train_env(cfg, EnvArtifacts()))
+        RunPlan.from_env(cfg, make_train_env(cfg, EnvArtifacts()))
 
 
 @pytest.mark.parametrize("agent", ["incremental", "td3"])
@@ -75,12 +75,13 @@ def test_training_counts_must_be_whole_numbers_of_at_least_one(override):
     from test_agents import SMALL, compose
 
     from torchdh.agents import make_train_env
-    from torchdh.agents.trainer import _Plan
+    from torchdh.agents.plan import RunPlan
     from torchdh.envs import EnvArtifacts
 
-    cfg = compose("train", [*SMALL, override])
-    with pytest.raises(ValueError, match=f"{override.split('=')[0]} must be a whole number >= 1"):
-        _Plan.from_env(cfg, make_train_env(cfg, EnvArtifacts()))
+    key = override.split("=")[0]
+    with pytest.raises(ValueError, match=f"{key}(: Value '0.5'| must be a whole number >= 1)"):  # 0.5: at compose
+        cfg = compose("train", [*SMALL, override])
+        RunPlan.from_env(cfg, make_train_env(cfg, EnvArtifacts()))
 
 
 def test_an_agent_named_like_a_baseline_and_epw_copies_of_one_season_are_refused(tmp_path):

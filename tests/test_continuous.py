@@ -112,7 +112,7 @@ def test_exploration_noise_is_seeded_annealed_and_kept_in_bounds():
     with torch.no_grad():
         assert torch.equal(again.policy(td.clone())["action"], first)  # the seed's own stream
     agent.exploration.anneal(80)  # fraction 0.8 of 100 frames: annealed to sigma_end
-    assert agent.epsilon == pytest.approx(0.1)
+    assert agent.exploration.value == pytest.approx(0.1)
 
 
 @pytest.mark.parametrize("algorithm", ["td3"])
@@ -133,7 +133,7 @@ def test_continuous_agent_trains_resumes_and_is_evaluated(tmp_path, algorithm):
     assert [r["reward"] for r in resumed.log] == [r["reward"] for r in full.log]
     # train.py end to end on the detailed building: results.json holds the agent's row, labelled by algorithm
     with open_dict(cfg):
-        cfg.backend = "physics"
+        cfg.evaluation.models = "physics"
         cfg.policies = ["water_curve"]
         cfg.evaluation.num_seasons = 2
         cfg.figures = False
@@ -181,18 +181,19 @@ def test_continuous_agent_trains_resumes_and_is_evaluated(tmp_path, algorithm):
 
 
 def test_continuous_agents_refuse_what_they_cannot_run():
-    from torchdh.agents.trainer import _build_learner, _Plan
+    from torchdh.agents.plan import RunPlan
+    from torchdh.agents.seeds import build_learner
 
-    plan = _Plan(2, 1, 48, 3, 24, 5, 1, 1, (-3.0, 3.0))
+    plan = RunPlan(2, 1, 48, 3, 24, 5, 1, 1, (-3.0, 3.0))
     cfg = compose_config(["agent=td3", "train.seeds=[0,1]"], config_name="train")
     with pytest.raises(ValueError, match="one seed per process"):
-        _build_learner(cfg, plan, [0, 1])
+        build_learner(cfg, plan, [0, 1])
     cfg = compose_config(["agent=td3", "train.compile=true"], config_name="train")
     with pytest.raises(ValueError, match="one seed per process"):
-        _build_learner(cfg, plan, [0])
-    discrete_plan = _Plan(2, 1, 48, 3, 24, 5, 13, 1, None)
+        build_learner(cfg, plan, [0])
+    discrete_plan = RunPlan(2, 1, 48, 3, 24, 5, 13, 1, None)
     with pytest.raises(ValueError, match="agent.action_space=continuous"):
-        _build_learner(cfg, discrete_plan, [0])
+        build_learner(cfg, discrete_plan, [0])
     bad = compose_config(["agent=ddpg"], config_name="train").agent
     with open_dict(bad):
         bad.tau = 0.0

@@ -1,7 +1,7 @@
 """The controller's decisions across failed writes, restarts and mode switches, and the shield's clock checks.
 
 A stand-in site env and policy (the loop's plumbing with the real :class:`Shield`,
-:class:`Controller` and :class:`SQLiteStore`), so each case runs in milliseconds; the loop on
+:class:`SupervisoryController` and :class:`SQLiteStore`), so each case runs in milliseconds; the loop on
 the simulated substation over OPC UA is ``tests/test_deploy_loop.py``.
 """
 
@@ -14,7 +14,7 @@ from tensordict import TensorDict
 
 from torchdh.config import compose_config
 from torchdh.deploy.clock import SimulatedClock, period_index, period_start
-from torchdh.deploy.controller import Controller
+from torchdh.deploy.controller import SupervisoryController
 from torchdh.deploy.shield import Shield, ShieldConfig
 from torchdh.deploy.signals import HEARTBEAT, SETPOINT, IOUnavailable, Reading, indoor_signals
 from torchdh.deploy.store import SQLiteStore
@@ -97,8 +97,8 @@ class _IO:
         self.written.append((self._period(), dict(values)))
 
 
-def _controller(store, io, clock, mode="live", setpoints=(40.0,) * 9, **shield) -> Controller:
-    return Controller(
+def _controller(store, io, clock, mode="live", setpoints=(40.0,) * 9, **shield) -> SupervisoryController:
+    return SupervisoryController(
         env=_SiteEnv(), policy=_Policy(setpoints), policy_name="test", curve=(38.0, -0.6), shield=_shield(**shield),
         io=io, store=store, clock=clock, mode=mode, history_hours=0, utc_offset_hours=8, season_start=T0,
     )  # fmt: skip
@@ -219,7 +219,7 @@ def test_shield_and_site_settings_that_would_fail_unsafe_are_refused(tmp_path):
         _shield(ranges={**SHIELD["ranges"], "outdoor": [-50.0, 50.0]})
     clock = SimulatedClock(T0)
     with pytest.raises(ValueError, match="utc_offset_hours must be whole hours"):
-        Controller(
+        SupervisoryController(
             env=_SiteEnv(), policy=_Policy([]), policy_name="test", curve=(38.0, -0.6), shield=_shield(), io=_IO(clock),
             store=SQLiteStore(tmp_path / "s.sqlite"), clock=clock, mode="live", history_hours=0, utc_offset_hours=5.5,
             season_start=T0,

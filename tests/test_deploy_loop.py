@@ -22,10 +22,10 @@ from tests.tiny import TINY_RUN
 from torchdh.agents import DQNAgent, load_policy, save_agent
 from torchdh.artifacts import prepare
 from torchdh.config import compose_config
-from torchdh.deploy import Controller, PolicyChoice, SimulatedClock, SQLiteStore, make_shield, make_site_env
+from torchdh.deploy import PolicyChoice, SimulatedClock, SQLiteStore, SupervisoryController, make_shield, make_site_env
 from torchdh.deploy.faults import check_decisions, run_scenario
-from torchdh.deploy.plant import Fault
 from torchdh.deploy.replay import CsvReplayIO
+from torchdh.deploy.substation import Fault
 from torchdh.evaluation import AgentSpec, run_evaluation
 from torchdh.surrogate.measured import load_measured_csv
 
@@ -184,7 +184,7 @@ def test_the_store_exports_what_the_loader_reads_and_a_replay_in_shadow_writes_n
     choice = PolicyChoice("water_curve", None, "replay")
     env, policy = make_site_env(cfg, artifacts, choice, rooms)
     with SQLiteStore(tmp_path / "replay.sqlite") as store:
-        controller = Controller(
+        controller = SupervisoryController(
             env=env,
             policy=policy,
             policy_name="water_curve",
@@ -204,8 +204,8 @@ def test_the_store_exports_what_the_loader_reads_and_a_replay_in_shadow_writes_n
     assert all(d.setpoint is not None for d in decisions)
 
 
-def test_control_py_killed_and_restarted_against_the_plant_process(setup, tmp_path):
-    """Real processes over TCP: ``python -m torchdh.deploy.plant`` on a 1 s clock, control.py killed with SIGKILL."""
+def test_control_py_killed_and_restarted_against_the_substation_process(setup, tmp_path):
+    """Real processes over TCP: ``python -m torchdh.deploy.substation`` on a 1 s clock, control.py killed (SIGKILL)."""
     import signal
     import time
 
@@ -222,7 +222,7 @@ def test_control_py_killed_and_restarted_against_the_plant_process(setup, tmp_pa
     ]
     plant_log = tmp_path / "plant.log"  # a file, not a pipe: a full pipe would stall the plant
     plant = subprocess.Popen(
-        [sys.executable, "-m", "torchdh.deploy.plant", *common, "control.io.seconds_per_period=1"],
+        [sys.executable, "-m", "torchdh.deploy.substation", *common, "control.io.seconds_per_period=1"],
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
         stderr=plant_log.open("w"),
@@ -307,7 +307,7 @@ def test_a_baseline_runs_in_the_loop_and_a_slow_policy_falls_back(setup, clean, 
     io.clock = clock
     env, policy = make_site_env(cfg, artifacts, PolicyChoice(name, None, "test"), clean.plant.rooms)
     with SQLiteStore(tmp_path / "s.sqlite") as store:
-        controller = Controller(
+        controller = SupervisoryController(
             env=env, policy=policy, policy_name=name, curve=artifacts.env.water_curve,
             shield=make_shield(cfg, clean.plant.rooms), io=io, store=store, clock=clock, mode="live",
             history_hours=24, utc_offset_hours=8, season_start=io.start_time(),

@@ -348,7 +348,7 @@ def readings_at_decision(p: int) -> dict[str, Reading]:
 
 
 def test_export_measured_csv_loads_back_with_values_and_gap(location, tmp_path):
-    from torchdh.surrogate.measured import Site, load_measured_csv
+    from torchdh.surrogate.measured import SiteLocation, load_measured_csv
 
     with open_store(location) as store:
         for p in range(P0, P0 + 31):
@@ -367,7 +367,7 @@ def test_export_measured_csv_loads_back_with_values_and_gap(location, tmp_path):
     # rows: hours P0..P0+29 (hour P0+30 lacks its next period), without 11, 12, 19 and 24
     rows = [h for h in range(P0, P0 + 30) if h - P0 not in (11, 12, 19, 24)]
     assert len(lines) == 1 + len(rows)
-    site = Site(latitude=39.8, longitude=116.47, elevation=32.0, utc_offset=8)
+    site = SiteLocation(latitude=39.8, longitude=116.47, elevation=32.0, utc_offset=8)
     data = load_measured_csv(path, site, n_rooms=2, min_segment_hours=4)
     assert data.room_names == ("1S", "2N")
     assert [len(s) for s in data.timestamps] == [11, 6, 4, 5]  # 0-10, 13-18, 20-23, 25-29

@@ -46,7 +46,7 @@ def test_device_names_are_checked():
 def test_physics_backend_refuses_an_accelerator_with_what_to_do():
     cfg = compose("train", ["env.control_hours=30", "env.baseline_curve=[40.0,-1.0]", "weather.n_hours=240"])
     env = make_env(cfg, EnvArtifacts(), backend="physics", action_mode="incremental", batch_size=2)
-    with pytest.raises(ValueError, match="train.backend=surrogate"):
+    with pytest.raises(ValueError, match="train.model=surrogate"):
         env.to("cuda")
     assert env.to("cpu") is env  # the CPU is a no-op
 

@@ -291,7 +291,7 @@ def test_gymnasium_adapter_passes_env_checker(agent):
 
     from torchdh.envs import GYM_ID
 
-    overrides = [*SHORT, "env.backend=physics", f"agent={agent}"]
+    overrides = [*SHORT, "env.model=physics", f"agent={agent}"]
     env = gymnasium.make(GYM_ID, overrides=overrides)
     check_env(env.unwrapped, skip_render_check=True)
     if agent == "td3":  # the continuous offset, K
@@ -312,7 +312,7 @@ def test_gymnasium_adapter_passes_env_checker(agent):
 def test_gymnasium_fast_path_equals_torchrl_step():
     from torchdh.gym import DistrictHeatingGymEnv
 
-    overrides = [*SHORT, "env.backend=physics", "agent=incremental"]
+    overrides = [*SHORT, "env.model=physics", "agent=incremental"]
     fast, slow = DistrictHeatingGymEnv(overrides, fast=True), DistrictHeatingGymEnv(overrides, fast=False)
     a, _ = fast.reset(seed=5)
     b, _ = slow.reset(seed=5)

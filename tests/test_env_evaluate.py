@@ -37,7 +37,7 @@ class HoldSupply(TensorDictModuleBase):
 
 def test_evaluate_cli_writes_results_for_both_backends(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, str(ROOT / "evaluate.py"), "backend=both", f"hydra.run.dir={out}", *TINY]
+    cmd = [sys.executable, str(ROOT / "evaluate.py"), "evaluation.models=both", f"hydra.run.dir={out}", *TINY]
     proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     results = json.loads((out / "results.json").read_text())
@@ -62,7 +62,7 @@ def _evaluate(cfg, extra=None):
 
 
 def test_agent_hook_in_process():
-    cfg = compose_config([*TINY, "backend=physics", "policies=[water_curve]"])
+    cfg = compose_config([*TINY, "evaluation.models=physics", "policies=[water_curve]"])
     offsets = list(cfg.env.action_offsets)
     agent = evaluation.AgentSpec("incremental", lambda env: HoldSupply(len(offsets), offsets.index(0.0)))
     results = _evaluate(cfg, extra={"hold": agent})
@@ -80,7 +80,7 @@ def test_agent_hook_in_process():
 
 def test_several_test_seasons_batch_to_the_single_season_results():
     """num_seasons=3 runs seeds s, s+1, s+2 as one batch: each row equals its own one-season run."""
-    base = [*TINY, "backend=physics", "policies=[water_curve,pid]"]
+    base = [*TINY, "evaluation.models=physics", "policies=[water_curve,pid]"]
     cfg = compose_config([*base, "evaluation.num_seasons=3"])
     offsets = list(cfg.env.action_offsets)
     hold = {"hold": evaluation.AgentSpec("incremental", lambda env: HoldSupply(len(offsets), offsets.index(0.0)))}
@@ -114,7 +114,7 @@ def test_num_seasons_must_be_positive():
 
 def test_the_reference_does_not_depend_on_the_order_of_policies():
     """Regression: policies=[pid,water_curve] crashed (energy_gain_pct(x, None)); the gain is always vs the curve."""
-    base = [*TINY, "backend=physics", "evaluation.num_seasons=1"]
+    base = [*TINY, "evaluation.models=physics", "evaluation.num_seasons=1"]
     listed_last = _evaluate(compose_config([*base, "policies=[pid,water_curve]"]))
     listed_first = _evaluate(compose_config([*base, "policies=[water_curve,pid]"]))
     for name in ("pid", "water_curve"):  # (a saving outside the curve's frontier is NaN, in both)
@@ -127,6 +127,6 @@ def test_the_reference_does_not_depend_on_the_order_of_policies():
 
 
 def test_run_evaluation_refuses_artifacts_without_the_baselines_fits():
-    cfg = compose_config([*TINY, "backend=physics", "env.baseline_curve=[40.0,-1.0]"])
+    cfg = compose_config([*TINY, "evaluation.models=physics", "env.baseline_curve=[40.0,-1.0]"])
     with pytest.raises(ValueError, match="prepare"):
         evaluation.run_evaluation(cfg, prepare(cfg, backends=["physics"]))

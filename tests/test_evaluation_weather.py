@@ -1,4 +1,4 @@
-"""Evaluating on other weather than the artifacts were fitted on (issue 11): ``evaluation.weather=``.
+"""Evaluating on other weather than the artifacts were fitted on: ``evaluation.weather=``.
 
 A user's EPW file runs the cached curve, PID and agents without refitting anything.
 """
@@ -93,11 +93,11 @@ def test_evaluate_py_on_a_weather_file_writes_results_and_no_new_fit(beijing_epw
 
 def test_train_weather_changes_the_training_pool_only():
     """``train.weather=coupled``: the pool is the coupled generator's, the fit and test weather stay ``weather``."""
-    from torchdh.agents.trainer import make_train_env
+    from torchdh.agents import make_train_env
     from torchdh.config import with_training_weather
     from torchdh.envs import EnvArtifacts
 
-    base = [*TINY_SEASONS, "train.backend=physics", "train.num_envs=4", "env.seasons.seeds_per_city=1"]
+    base = [*TINY_SEASONS, "train.model=physics", "train.num_envs=4", "env.seasons.seeds_per_city=1"]
     plain = compose_config(base, config_name="train")
     coupled_pool = compose_config([*base, "train.weather=coupled"], config_name="train")
     coupled_world = compose_config([*base, "weather=coupled"], config_name="train")

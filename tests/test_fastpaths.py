@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+from tensordict import TensorDict
 
 from torchdh import fastpaths
 
@@ -69,8 +70,51 @@ def test_lstm_cell_fast_path_equals_public_cell_and_nn_lstm():
     torch.testing.assert_close(fast[1], c_ref[0], rtol=1e-5, atol=1e-6)
 
 
+def _lerped(lerp, weight: float = 0.005) -> list[torch.Tensor]:
+    targets, sources = _params(4), _params(5)  # parameters (requires_grad), as the target networks' are
+    lerp(targets, sources, weight)
+    return targets
+
+
+def _each_lerp(targets, sources, weight):
+    with torch.no_grad():
+        for t, s in zip(targets, sources):
+            t.lerp_(s, weight)
+
+
+def test_lerp_fast_path_is_bitwise_each_tensors_lerp():
+    assert fastpaths.fast_path_enabled("lerp")
+    for a, b in zip(_lerped(fastpaths.lerp_), _lerped(_each_lerp)):
+        assert torch.equal(a, b)
+
+
+def test_tensordict_fast_path_is_the_constructors_tensordict():
+    assert fastpaths.fast_path_enabled("tensordict")
+    source = {"x": torch.randn(4, 3), "done": torch.zeros(4, 1, dtype=torch.bool)}
+    fast = fastpaths.tensordict(source, [4], torch.device("cpu"))
+    public = TensorDict(source, batch_size=[4], device="cpu")
+    assert fast.batch_size == public.batch_size and fast.device == public.device
+    assert set(fast.keys()) == set(public.keys()) and all(fast[k] is source[k] for k in source)  # no copies
+    assert (fast == public).all()
+
+
+def test_disabled_fast_paths_run_the_public_calls(monkeypatch, fresh_guard):
+    """TORCHDH_FAST_PATHS=0: every call takes its public fallback, with the same results."""
+    source = {"x": torch.randn(4, 3)}
+    fast_lerp, fast_td = _lerped(fastpaths.lerp_), fastpaths.tensordict(source, [4])
+    monkeypatch.setattr(fastpaths, "_DISABLED", True)
+    fastpaths._fast.cache_clear()
+    monkeypatch.setattr(torch, "_foreach_lerp_", lambda *a: (_ for _ in ()).throw(AssertionError("private call")))
+    assert not any(fastpaths.fast_path_enabled(name) for name in fastpaths._PROBES)
+    for a, b in zip(fast_lerp, _lerped(fastpaths.lerp_)):
+        assert torch.equal(a, b)
+    public_td = fastpaths.tensordict(source, [4])
+    assert public_td.batch_size == fast_td.batch_size and public_td["x"] is fast_td["x"]
+
+
 def test_missing_private_symbols_fall_back_to_the_public_calls(monkeypatch, fresh_guard):
     monkeypatch.delattr(torch, "_foreach_norm")
+    monkeypatch.delattr(torch, "_foreach_lerp_")
     monkeypatch.setattr(
         torch._VF, "lstm_cell", lambda *a: (_ for _ in ()).throw(TypeError("new signature")), raising=False
     )
@@ -78,6 +122,8 @@ def test_missing_private_symbols_fall_back_to_the_public_calls(monkeypatch, fres
         assert not fastpaths.fast_path_enabled("clip")
     with pytest.warns(RuntimeWarning, match="'lstm_cell' is unavailable.*new signature"):
         assert not fastpaths.fast_path_enabled("lstm_cell")
+    with pytest.warns(RuntimeWarning, match="'lerp' is unavailable"):
+        assert not fastpaths.fast_path_enabled("lerp")
     # the public fallbacks still give the right result
     a, b = _params(3), _params(3)
     for params in (a, b):
@@ -90,6 +136,8 @@ def test_missing_private_symbols_fall_back_to_the_public_calls(monkeypatch, fres
     w = (torch.randn(16, 3), torch.randn(16, 4), torch.zeros(16), torch.zeros(16))
     h1, c1 = fastpaths.lstm_cell(x, (h, c), *w)
     torch.testing.assert_close(h1, fastpaths.public_lstm_cell(x, (h, c), *w)[0])
+    for a, b in zip(_lerped(fastpaths.lerp_), _lerped(_each_lerp)):
+        assert torch.equal(a, b)
 
 
 def test_changed_adam_signature_falls_back_to_optimizer_step(monkeypatch, fresh_guard):

@@ -123,7 +123,7 @@ def test_a_forecast_observing_agent_trains_and_evaluate_py_rebuilds_its_observat
 
     root = Path(__file__).resolve().parents[1]
     run, ev = tmp_path / "run", tmp_path / "eval"
-    common = [*TINY_RUN, "evaluation.num_seasons=2", "forecast=medium", "backend=physics"]
+    common = [*TINY_RUN, "evaluation.num_seasons=2", "forecast=medium", "evaluation.models=physics"]
     train = [sys.executable, "train.py", *common, "agent.observe_forecast=true", "train.num_envs=2", "train.episodes=2",
              "agent.learning_starts=20", "evaluate=false", f"hydra.run.dir={run}"]  # fmt: skip
     subprocess.run(train, cwd=root, check=True, capture_output=True)

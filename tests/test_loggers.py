@@ -12,7 +12,7 @@ from torchdh.config import compose_config
 from torchdh.envs import EnvArtifacts
 
 PHYSICS_SMALL = [  # no surrogate, no PSO: a 2-round run in seconds
-    "train.backend=physics",
+    "train.model=physics",
     "env.baseline_curve=[40.0,-1.0]",
     "env.control_hours=30",
     "env.warmup_hours=30",
@@ -75,3 +75,23 @@ def test_no_logger_node_means_no_logger_and_a_wrong_backend_is_refused(tmp_path)
     assert make_logger(None, tmp_path) is None
     with pytest.raises(ValueError, match="logger.backend must be one of"):
         make_logger({"backend": "csvv", "exp_name": "train", "log_dir": "logs"}, tmp_path)
+
+
+def test_training_logs_to_tensorboard_and_the_event_file_reads_back(tmp_path):
+    """logger=tensorboard for real: the round's scalars land in an event file TensorBoard's own reader parses."""
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from torchdh.agents import train
+
+    cfg = compose_config([*PHYSICS_SMALL, "logger=tensorboard"], config_name="train")
+    result = train(cfg, tmp_path, EnvArtifacts(), progress=False)
+    events = sorted((tmp_path / "tensorboard").rglob("events.out.tfevents.*"))
+    assert events, f"no event file under {tmp_path / 'tensorboard'}"
+    reader = EventAccumulator(str(events[0].parent))
+    reader.Reload()
+    rewards = reader.Scalars("train/reward_mean")
+    assert [e.step for e in rewards] == [90, 180]  # one point per round, x = frames
+    for k, event in enumerate(rewards):
+        per_episode = [r["reward"] for r in result.log[3 * k : 3 * k + 3]]
+        assert event.value == pytest.approx(sum(per_episode) / 3, rel=1e-5)

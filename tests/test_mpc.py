@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from tiny import TINY_RUN, TINY_SEASONS
 
 from torchdh.artifacts import prepare
-from torchdh.baselines import make_baseline_policy
+from torchdh.baselines import make_controller
 from torchdh.baselines.mpc import GradientSolver, MPPISolver, SurrogatePredictor, project_plan
 from torchdh.building import BuildingModel
 from torchdh.config import compose_config
@@ -41,9 +41,8 @@ def _run(name: str, backend: str, overrides=(), seeds=SEEDS):
     env = make_env(cfg, artifacts.env, backend=backend, action_mode="absolute", batch_size=len(seeds),
                    cities="test", seeds=seeds, sampling="cycle", history=False)  # fmt: skip
     record = {"name": name, "alpha": 38.0, "beta": -0.6}  # the water curve: env.baseline_curve above
-    policy, transforms = make_baseline_policy(cfg, name, record, artifacts.env, (["Yuncheng"] * len(seeds), seeds))
-    for transform in transforms:
-        env.append_transform(transform)
+    seasons = (["Yuncheng"] * len(seeds), seeds)
+    policy = make_controller(cfg, name).policy(env, record, cfg=cfg, artifacts=artifacts.env, seasons=seasons)
     with torch.no_grad():
         rollout = env.rollout(env.base_env.control_hours, policy, break_when_any_done=False)
     return cfg, policy, rollout

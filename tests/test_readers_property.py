@@ -27,7 +27,7 @@ from epw_rows import epw_row
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from torchdh.surrogate.measured import MeasuredDataError, Site, load_measured_csv
+from torchdh.surrogate.measured import MeasuredDataError, SiteLocation, load_measured_csv
 from torchdh.weather import read_epw_season
 from torchdh.weather.epw import EPWError
 
@@ -274,7 +274,7 @@ def test_epw_reader_on_broken_files(epw_reference, edit) -> None:
 
 
 # ----------------------------------------------------------------------- measured-data CSV
-SITE = Site(latitude=39.80, longitude=116.47, elevation=32.0, utc_offset=8)
+SITE = SiteLocation(latitude=39.80, longitude=116.47, elevation=32.0, utc_offset=8)
 CSV_ROWS, MIN_SEGMENT = 24, 4
 CSV_VALUE_COLUMNS = ("outdoor_temp", "ghi", "supply_temp", "mass_flow", "return_temp", "indoor_temp_a", "indoor_temp_b")
 CSV_HEADER = ("timestamp", *CSV_VALUE_COLUMNS, "note")  # "note": an extra column the loader ignores

@@ -229,8 +229,8 @@ def test_overrides_that_change_nothing_computed_keep_the_seeds_together(tmp_path
 
 
 def test_the_season_figure_is_the_detailed_buildings_whatever_the_backend_order():
-    """``evaluate.py backend=both`` lists the surrogate first: fig_test_seasons.png showed the surrogate's seasons
-    while the README says the detailed building's (review, 2026-12-22)."""
+    """``evaluate.py evaluation.models=both`` lists the surrogate first: fig_test_seasons.png showed the surrogate's
+    seasons while the README says the detailed building's (review, 2026-12-22)."""
     from torchdh.reports.figures import _season_backend
 
     results = {"per_season": {"agent": {"surrogate": {}, "physics": {}}}, "evaluation": {"seeds": [1, 2]}}

@@ -21,7 +21,7 @@ from torchdh.data import load_or_build
 from torchdh.surrogate import load_surrogate
 from torchdh.surrogate.api import fit_from_config, load_or_fit_surrogate, surrogate_dir
 from torchdh.surrogate.holdout import holdout_plan
-from torchdh.surrogate.measured import Site, load_measured_csv
+from torchdh.surrogate.measured import SiteLocation, load_measured_csv
 from torchdh.surrogate.sequences import hourly_view
 from torchdh.surrogate.train import TrainingInterrupted
 from torchdh.weather import CITY_NAMES, TEST_CITY, get_city
@@ -240,7 +240,7 @@ def test_transfer_experiment_app_fine_tunes_to_another_building(tmp_path):
     # the exported CSV is the simulated target building: angles recomputed from its timestamps match
     transfer = compose_config(config_name="transfer", overrides=["init_from=x"]).transfer
     c = get_city(transfer.city)
-    site = Site(c.latitude, c.longitude, c.elevation, int(c.utc_offset))
+    site = SiteLocation(c.latitude, c.longitude, c.elevation, int(c.utc_offset))
     measured = load_measured_csv(run_dir / "target_building.csv", site, n_rooms=11)
     assert len(measured.segments) == 2 and measured.segments[0].batch_size[0] == 2002
     plain = compose_config(

@@ -10,10 +10,16 @@ import pytest
 import torch
 from surrogate_toy import toy_dataset
 
-from torchdh.surrogate.measured import MeasuredDataError, Site, export_measured_csv, load_measured_csv, split_by_time
+from torchdh.surrogate.measured import (
+    MeasuredDataError,
+    SiteLocation,
+    export_measured_csv,
+    load_measured_csv,
+    split_by_time,
+)
 from torchdh.surrogate.sequences import hourly_view
 
-SITE = Site(latitude=39.80, longitude=116.47, elevation=32.0, utc_offset=8)
+SITE = SiteLocation(latitude=39.80, longitude=116.47, elevation=32.0, utc_offset=8)
 
 
 @pytest.fixture(scope="module")

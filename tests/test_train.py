@@ -13,6 +13,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import torch
+from tensordict import TensorDict
 from tiny import METRICS, TINY_RUN
 
 from torchdh.config import compose_config
@@ -64,7 +65,7 @@ def test_train_py_writes_results_table_and_figures(tmp_path):
         sys.executable,
         str(ROOT / "evaluate.py"),
         *TINY,
-        "backend=physics",
+        "evaluation.models=physics",
         "policies=[water_curve]",
         "+agents.agent.loader=torchdh.agents:load_policy",
         f"+agents.agent.checkpoint={out / 'agent.pt'}",
@@ -81,14 +82,14 @@ def test_train_py_writes_results_table_and_figures(tmp_path):
         f"hydra.run.dir={out}",
         "resume=true",
         "evaluation.num_seasons=2",
-        "backend=physics",
+        "evaluation.models=physics",
     )
     assert f"resuming {out} at frame {4 * 48:,}" in proc.stdout
     redone = json.loads((out / "results.json").read_text())
     assert redone["train_seconds"] == results["train_seconds"] and redone["evaluation"]["num_seasons"] == 2
     first = results["per_season"]["agent"]["physics"]["mae"][0]
     assert redone["per_season"]["agent"]["physics"]["mae"][0] == pytest.approx(first, rel=1e-9)
-    # ... and on a user's weather file (issue 11): the finished run's agent and the cached fits, nothing refitted
+    # ... and on a user's weather file: the finished run's agent and the cached fits, nothing refitted
     from tests.test_weather import _write_epw
     from torchdh.weather import generate_seasons
 
@@ -100,7 +101,7 @@ def test_train_py_writes_results_table_and_figures(tmp_path):
         "agent=residual",
         f"hydra.run.dir={out}",
         "resume=true",
-        "backend=physics",
+        "evaluation.models=physics",
         "evaluation.weather=epw",
         f"evaluation.weather.files.Beijing={epw}",
         "evaluation.weather.n_hours=240",
@@ -133,7 +134,7 @@ def test_resume_continues_the_same_computation(tmp_path):
     from torchdh.artifacts import prepare
 
     cfg = _small_cfg()
-    artifacts = prepare(cfg, backends=[str(cfg.train.backend)], progress=False).env
+    artifacts = prepare(cfg, backends=[str(cfg.train.model)], progress=False).env
     full = train(cfg, tmp_path / "full", artifacts, progress=False)
     part = train(cfg, tmp_path / "part", artifacts, progress=False, max_rounds=1)
     assert part.frames == 2 * 48 and not part.complete
@@ -246,7 +247,7 @@ def test_a_resume_refuses_other_settings_and_restarts_the_logs_of_a_fresh_run(tm
     from torchdh.artifacts import prepare
 
     cfg = _small_cfg()
-    artifacts = prepare(cfg, backends=[str(cfg.train.backend)], progress=False).env
+    artifacts = prepare(cfg, backends=[str(cfg.train.model)], progress=False).env
     part = tmp_path / "part"
     train(cfg, part, artifacts, progress=False, max_rounds=1)
     with pytest.raises(ValueError, match=r"other settings \(agent.lr: 0.001 -> 0.05\)"):
@@ -267,3 +268,29 @@ def test_a_resume_refuses_other_settings_and_restarts_the_logs_of_a_fresh_run(tm
         steps = [line.split(",")[0] for line in path.read_text().splitlines()]
         assert steps == sorted(set(steps), key=float), (path.name, steps)  # one row per round, no run's twice
     assert len((scalars / "train" / "reward_mean.csv").read_text().splitlines()) == len(again.log) // 2
+
+
+def test_a_new_agent_from_one_file_and_one_yaml_trains_and_is_saved(tmp_path, monkeypatch):
+    """docs/extending.md's worked agent: HalfLifeDQN (tests/extensions/half_life_dqn.py and conf/agent/half_life.yaml)
+    is built from ``agent._target_``: its epsilon halves every half-life; its agent.pt loads back through the target."""
+    from torchdh.agents import load_agent_file, load_policy
+
+    extensions = ROOT / "tests" / "extensions"
+    out = tmp_path / "run"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(extensions), os.environ.get("PYTHONPATH", "")])}
+    cmd = [
+        sys.executable, str(ROOT / "train.py"), f"hydra.searchpath=[file://{extensions / 'conf'}]", *TINY, *SMALL_TRAIN,
+        "agent=half_life", "evaluate=false", "figures=false", f"hydra.run.dir={out}",
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    log = pd.read_csv(out / "train_log.csv")
+    half_life = round(0.1 * 4 * 48)  # agent.exploration.half_life of the run's frames
+    expected = 0.1 + 0.9 * 0.5 ** (log["frames"] / half_life)  # eps_end + (eps_init - eps_end) / 2^(frames / h)
+    assert log["epsilon"].tolist() == pytest.approx(expected.tolist(), rel=1e-6)
+    monkeypatch.syspath_prepend(str(extensions))
+    saved = load_agent_file(out / "agent.pt")
+    assert saved["agent"]["_target_"] == "half_life_dqn.HalfLifeDQN"
+    observation = torch.randn(3, saved["obs_dim"])
+    action = load_policy(out / "agent.pt")(TensorDict({"observation": observation}, [3]))["action"]
+    assert action.shape[0] == 3 and torch.all(action.sum(-1) == 1)  # greedy one-hot actions

@@ -39,7 +39,7 @@ def _small_cfg(*extra: str):
 @pytest.fixture(scope="module")
 def small():
     cfg = _small_cfg()
-    return cfg, prepare(cfg, backends=[str(cfg.train.backend)], progress=False).env
+    return cfg, prepare(cfg, backends=[str(cfg.train.model)], progress=False).env
 
 
 def _params(agent: DQNAgent) -> list[torch.Tensor]:
@@ -110,7 +110,7 @@ def test_train_py_with_seeds_writes_one_folder_per_seed(tmp_path):
     out = tmp_path / "run"
     cmd = [
         sys.executable, str(ROOT / "train.py"), *TINY_RUN, "train.num_envs=2", "train.episodes=2",
-        "agent.learning_starts=20", "train.seeds=[0,1]", "backend=physics", "evaluation.num_seasons=2",
+        "agent.learning_starts=20", "train.seeds=[0,1]", "evaluation.models=physics", "evaluation.num_seasons=2",
         "figures=false", f"hydra.run.dir={out}",
     ]  # fmt: skip
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
@@ -124,12 +124,14 @@ def test_train_py_with_seeds_writes_one_folder_per_seed(tmp_path):
 def test_compiled_single_seed_run_follows_the_eager_one(small, tmp_path):
     """train.compile=true: the seed trains through the compiled stacked update (stacked even at
     K = 1) and stays with the eager run to float rounding over a short run; it resumes."""
-    from torchdh.agents.trainer import _build_learner, _Plan, make_train_env
+    from torchdh.agents import make_train_env
+    from torchdh.agents.plan import RunPlan
+    from torchdh.agents.seeds import build_learner
 
     cfg, artifacts = small
     compiled_cfg = _small_cfg("train.compile=true")
     env = make_train_env(compiled_cfg, artifacts)
-    learner, _, _ = _build_learner(compiled_cfg, _Plan.from_env(compiled_cfg, env), [0])
+    learner, _ = build_learner(compiled_cfg, RunPlan.from_env(compiled_cfg, env), [0])
     assert learner.compiled and learner.n_seeds == 1
     eager = train(cfg, tmp_path / "eager", artifacts, progress=False)
     part = train(compiled_cfg, tmp_path / "compiled", artifacts, progress=False, max_rounds=1)

@@ -1,7 +1,11 @@
-"""Compose the project's Hydra config from Python (tests, notebooks, the Gymnasium adapter).
+"""Compose the project's Hydra config from Python (tests, notebooks, the Gymnasium adapter), and check it.
 
 The apps use ``@hydra.main``; everything else composes through :func:`compose_config`, the one
-composer of the package.
+composer of the package. The groups users edit most have a schema (a dataclass in Hydra's
+``ConfigStore``, group ``schema``, one per config key): :func:`check_config` refuses a misspelt or
+appended key (``+env.warmup_hourz=3``) and a value of the wrong type, naming it, before any work.
+It runs in :func:`compose_config`, and every app calls it first (Hydra only warns about an error
+raised in a job callback, so the apps call it themselves).
 """
 
 from __future__ import annotations
@@ -9,13 +13,18 @@ from __future__ import annotations
 import copy
 import os
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig, OmegaConf, open_dict
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig, OmegaConf, open_dict
+from omegaconf.errors import OmegaConfBaseException
 
 __all__ = [
     "CONF_DIR",
+    "ConfigError",
+    "check_config",
     "compose_config",
     "group_option",
     "resolve_device",
@@ -80,7 +89,255 @@ def compose_config(overrides: Sequence[str] = (), config_name: str = "evaluate")
     if not any(o.lstrip("+").startswith("paths.cache_dir=") for o in overrides):  # resolvable outside Hydra
         overrides.append(f"paths.cache_dir={os.environ.get('TORCHDH_CACHE') or Path.cwd() / '.cache' / 'torchdh'}")
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(config_name, overrides=overrides)
+        cfg = compose(config_name, overrides=overrides)
+    check_config(cfg)
+    return cfg
+
+
+# ---------------------------------------------------------------- schemas of the groups users edit most
+# A field without a default may be absent from a group's option (absent keys are not checked); a key the
+# schema lacks, or a value of another type, is refused. Units as in the YAMLs.
+
+
+@dataclass
+class LocScale:
+    loc: float = MISSING
+    scale: float = MISSING
+
+
+@dataclass
+class SeasonPool:
+    cities: Any = MISSING  # train | test | a city | a list of cities
+    seed_start: int = MISSING
+    seeds_per_city: int = MISSING
+    sampling: str = MISSING
+    randomize: Any = None
+
+
+@dataclass
+class HistoryWindow:
+    hours: int = MISSING
+    keys: list[str] = MISSING
+
+
+@dataclass
+class HeatingEnd:
+    rule: str = MISSING
+    threshold: float = MISSING
+    days: int = MISSING
+
+
+@dataclass
+class ForecastObservation:
+    windows: list[int] = MISSING
+    scaling: dict[str, LocScale] = MISSING
+
+
+@dataclass
+class EnvSchema:
+    """``env`` (conf/env/)."""
+
+    name: str = MISSING
+    model: str = MISSING  # surrogate | physics
+    batch_size: int = MISSING
+    seed: int = MISSING
+    warmup_hours: int = MISSING
+    control_hours: int = MISSING
+    supply_temp_min: float = MISSING
+    supply_temp_max: float = MISSING
+    action_offsets: list[float] = MISSING
+    mass_flow: float = MISSING
+    baseline_curve: Any = MISSING  # fitted | [alpha C, beta K/K]
+    seasons: SeasonPool = MISSING
+    history: HistoryWindow = MISSING
+    heating_end: HeatingEnd = MISSING
+    price_hours: int = MISSING
+    forecast_observation: ForecastObservation = MISSING
+    scaling: dict[str, LocScale] = MISSING
+
+
+@dataclass
+class ComfortBand:
+    below: float = MISSING
+    above: float = MISSING
+
+
+@dataclass
+class Frontier:
+    shifts: list[float] | None = None
+
+
+@dataclass
+class EvaluationSchema:
+    """``evaluation`` (conf/evaluate.yaml; ``evaluation.weather`` from conf/evaluation.weather/)."""
+
+    models: str = MISSING  # physics | surrogate | both
+    city: str = MISSING
+    seed: int = MISSING
+    num_seasons: int = MISSING
+    comfort_band: ComfortBand = MISSING
+    frontier: Frontier | None = None
+    weather: Any = None
+
+
+@dataclass
+class ForecastSchema:
+    """``forecast`` (conf/forecast/)."""
+
+    name: str = MISSING
+    horizon: int = MISSING
+    seed: int = MISSING
+    error: dict[str, dict[str, float]] = field(default_factory=dict)
+
+
+@dataclass
+class TouPeriod:
+    start: int = MISSING
+    end: int = MISSING
+    price: float = MISSING
+
+
+@dataclass
+class TariffSchema:
+    """``tariff`` (conf/tariff/): every kind's keys (the kind reads its own)."""
+
+    kind: str = MISSING
+    currency: str = MISSING
+    price: dict[str, float] = MISSING
+    carbon: dict[str, float] = MISSING
+    carrier: str | None = None  # hourly
+    path: str | None = None  # hourly
+    shape: dict[str, float] | None = None  # synthetic
+    periods: list[TouPeriod] | None = None  # time_of_use
+
+
+@dataclass
+class SourceSchema:
+    """``plant.source``: every kind's parameters (the kind reads its own)."""
+
+    kind: str = MISSING
+    return_temp: list[float] | None = None  # gas_boiler: C
+    efficiency: list[float] | None = None  # gas_boiler: on the HHV
+    hhv_per_lhv: float | None = None
+    source: str | None = None  # heat_pump: air | fixed
+    source_temp: float | None = None  # C
+    carnot_fraction: float | None = None
+    condenser_approach: float | None = None  # K
+    evaporator_approach: float | None = None  # K
+    defrost: list[list[float]] | None = None  # [[outdoor C, factor], ...]
+    capacity: float | None = None  # W
+    backup_cop: float | None = None
+    min_lift: float | None = None  # K
+
+
+@dataclass
+class PipeSchema:
+    length: float = MISSING  # m
+    u: float = MISSING  # W/(m K)
+    ground_temp: float = MISSING  # C
+
+
+@dataclass
+class PlantSchema:
+    """``plant`` (conf/plant/)."""
+
+    name: str = MISSING
+    source: SourceSchema = MISSING
+    pipe: PipeSchema | None = None
+
+
+@dataclass
+class RewardSchema:
+    """``reward`` (conf/reward/): the target schedule and the terms (``_target_`` nodes, each checked when built)."""
+
+    name: str = MISSING
+    comfort: str = MISSING  # absolute | squared
+    day_target: float = MISSING  # C
+    night_target: float = MISSING  # C
+    day_start_hour: int = MISSING
+    day_end_hour: int = MISSING
+    cost_weight: float | None = None  # reward units per currency unit (or kg CO2) of the bill: comfort_cost
+    cost: str | None = None  # cost | co2: comfort_cost
+    terms: dict[str, Any] = MISSING
+
+
+@dataclass
+class TrainSchema:
+    """``train`` (conf/train.yaml; ``train.weather`` from conf/train.weather/)."""
+
+    model: str = MISSING  # surrogate | physics: the model the agent learns in
+    episodes: int = MISSING
+    num_envs: int = MISSING
+    seeds: list[int] | None = None
+    steps_per_batch: int = MISSING
+    updates_per_frame: int = MISSING
+    checkpoint_every_rounds: int = MISSING
+    num_threads: int = MISSING
+    compile: bool = MISSING
+    max_rounds: int | None = None  # a time-boxed session: +train.max_rounds=N
+    weather: Any = None
+
+
+#: Root key -> its schema, stored in Hydra's ConfigStore as ``schema/<key>``.
+SCHEMAS: dict[str, type] = {
+    "env": EnvSchema,
+    "evaluation": EvaluationSchema,
+    "forecast": ForecastSchema,
+    "tariff": TariffSchema,
+    "plant": PlantSchema,
+    "reward": RewardSchema,
+    "train": TrainSchema,
+}
+for _key, _schema in SCHEMAS.items():
+    ConfigStore.instance().store(group="schema", name=_key, node=_schema)
+
+
+class ConfigError(ValueError):
+    """A composed config that its schema refuses (the message names the key)."""
+
+
+def check_config(cfg: Any) -> None:
+    """Refuse a key that no schema declares, or a value of the wrong type, in the schema-checked groups.
+
+    Raises :class:`ConfigError` naming the full key and what to do. The config itself is not changed.
+    """
+    for key in (*SCHEMAS, "agent"):
+        node = cfg.get(key) if isinstance(cfg, DictConfig) else None
+        if node is None:
+            continue
+        schema = _agent_schema(node) if key == "agent" else ConfigStore.instance().load(f"schema/{key}.yaml").node
+        if schema is None:
+            continue
+        try:
+            plain = OmegaConf.to_container(node, resolve=True)
+            OmegaConf.merge(OmegaConf.create({key: schema}), {key: plain})
+        except OmegaConfBaseException as err:
+            where = getattr(err, "full_key", None) or key
+            what = str(err).splitlines()[0]
+            raise ConfigError(
+                f"config key {where}: {what}. Check its spelling and type against the group's YAML "
+                f"(conf/{key}/ or conf/*.yaml) or its schema ({_schema_name(key, node)})"
+            ) from None
+
+
+def _agent_schema(node: Any) -> Any:
+    """The structured config of ``agent._target_``'s ``config_schema`` (None: a class without one, or no target)."""
+    from hydra.utils import get_class
+
+    target = node.get("_target_")
+    if target is None:
+        return None
+    try:
+        schema = getattr(get_class(str(target)), "config_schema", None)
+    except Exception as err:  # hydra wraps the import error
+        raise ConfigError(f"agent._target_={target}: cannot import it ({err})") from None
+    return None if schema is None else OmegaConf.structured(schema)
+
+
+def _schema_name(key: str, node: Any) -> str:
+    if key == "agent":
+        return f"the config_schema of {node.get('_target_')}"
+    return f"torchdh.config.{SCHEMAS[key].__name__}"
 
 
 def group_option(group: str, option: str) -> DictConfig:

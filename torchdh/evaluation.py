@@ -38,7 +38,7 @@ import torch
 from torchdh import metrics
 from torchdh.agents import agent_action_space, load_agent_file, load_policy
 from torchdh.artifacts import Artifacts
-from torchdh.baselines import BASELINES, WaterCurvePolicy, make_baseline_policy
+from torchdh.baselines import WaterCurvePolicy, controller_names, make_controller
 from torchdh.config import with_evaluation_weather
 from torchdh.constants import EVALUATION_SEED_BASE
 from torchdh.envs import BACKENDS, make_env, supply_temp_bounds
@@ -112,12 +112,12 @@ def agents_from_config(cfg: Any) -> dict[str, AgentSpec]:
 
 
 def evaluation_backends(cfg: Any) -> list[str]:
-    """``backend``: ``physics`` | ``surrogate`` | ``both`` as a list of backends."""
-    choice = str(cfg.backend)
+    """``evaluation.models``: ``physics`` | ``surrogate`` | ``both`` as a list of env backends."""
+    choice = str(cfg.evaluation.models)
     if choice == "both":
         return list(BACKENDS)
     if choice not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS} or 'both', got {choice!r}")
+        raise ValueError(f"evaluation.models must be one of {BACKENDS} or 'both', got {choice!r}")
     return [choice]
 
 
@@ -142,11 +142,15 @@ def evaluation_seeds(cfg: Any) -> list[int]:
 
 
 def evaluation_policies(cfg: Any) -> list[str]:
-    """The baselines to evaluate (``policies``), the reference among them whether listed or not."""
+    """The controllers to evaluate (``policies``: names under ``baselines``), the reference among them
+    whether listed or not."""
     names = [str(n) for n in cfg.policies]
-    unknown = [n for n in names if n not in BASELINES]
+    unknown = [n for n in names if n not in controller_names(cfg)]
     if unknown:
-        raise ValueError(f"policies {unknown} are not baselines ({BASELINES}); agents go in agents.NAME")
+        raise ValueError(
+            f"policies {unknown} are not composed controllers ({controller_names(cfg)}): compose one with "
+            "+baseline@baselines.NAME=NAME; agents go in agents.NAME"
+        )
     return names if REFERENCE in names else [REFERENCE, *names]
 
 
@@ -200,14 +204,13 @@ def _policy_runs(
 ) -> list[tuple[str, Any, Any]]:
     """``(name, env, policy)`` for every baseline and agent on ``backend``."""
     runs: list[tuple[str, Any, Any]] = []
+    seasons = ([str(cfg.evaluation.city)] * len(evaluation_seeds(cfg)), evaluation_seeds(cfg))
+    test_cfg = with_evaluation_weather(cfg)
     for name in baselines:
         env = _test_env(cfg, artifacts, backend, "absolute", history=False)
-        seasons = ([str(cfg.evaluation.city)] * len(evaluation_seeds(cfg)), evaluation_seeds(cfg))
-        policy, transforms = make_baseline_policy(
-            with_evaluation_weather(cfg), name, artifacts.baselines[name], artifacts.env, seasons
+        policy = make_controller(cfg, name).policy(
+            env, artifacts.baselines[name], cfg=test_cfg, artifacts=artifacts.env, seasons=seasons
         )
-        for transform in transforms:
-            env.append_transform(transform)
         runs.append((name, env, policy))
     for name, spec in agents.items():
         env = _test_env(
@@ -390,7 +393,7 @@ def run_evaluation(
     if missing:
         raise ValueError(f"the artifacts hold no fit of {missing}: prepare(cfg, baselines={baselines}) first")
     configured, extra = agents_from_config(cfg), dict(extra or {})
-    clash = sorted((set(configured) | set(extra)) & set(BASELINES)) + sorted(set(configured) & set(extra))
+    clash = sorted((set(configured) | set(extra)) & set(controller_names(cfg))) + sorted(set(configured) & set(extra))
     if clash:  # one rollout per name: an agent would replace a baseline (the energy gain's reference too)
         raise ValueError(f"agent names {clash} are taken by a baseline or given twice: rename agents.<name>")
     agents = {**configured, **extra}

@@ -1,22 +1,29 @@
 """Private-API fast paths, each with a guarded fallback to the public call (one place).
 
-Three hot calls of the training and the surrogate's streaming step go through private
-PyTorch symbols because the public call costs a large share of the time for these small
-tensors (a 2 x 64 DQN and a one-hour LSTM step):
+Five hot calls of the training and the env's step go through private PyTorch / tensordict
+symbols because the public call costs a large share of the time for these small tensors
+(a 2 x 64 network, a one-hour LSTM step, an env step of a few ``[B, 1]`` entries):
 
 - :func:`adam_step`: ``torch.optim.adam.adam`` (Adam's functional form, the same fused
   kernel) instead of ``Optimizer.step()`` and its per-call hooks and state lookups;
 - :func:`clip_grad_norm_`: ``torch._foreach_norm`` / ``torch._foreach_mul_`` instead of
   ``torch.nn.utils.clip_grad_norm_`` and its device/dtype grouping;
 - :func:`lstm_cell`: ``torch._VF.lstm_cell`` (the fused cell ``nn.LSTM`` runs) instead of
-  the cell's gate arithmetic written out in public ops.
+  the cell's gate arithmetic written out in public ops;
+- :func:`lerp_`: ``torch._foreach_lerp_`` (one call over all tensors) instead of each tensor's
+  ``lerp_`` (``SoftUpdate``'s own loop): the soft target update of DDPG / TD3 (its 12 tensors:
+  41-50 us against 73-85 us, one core);
+- :func:`tensordict`: ``TensorDict._new_unsafe`` (no per-entry checks) instead of the
+  ``TensorDict`` constructor: the env's step and the backends' state (the surrogate env's bare
+  ``_step`` 1.13x faster at B = 20, 1.18x at B = 1; fast path and constructor interleaved in one
+  process, one core).
 
 Each fast path is checked once per process, on first use, against its public fallback on
 small tensors: if the private symbol is missing, its signature changed (the call raises) or
 its result differs, the public call is used from then on and a warning says so. Set
 ``TORCHDH_FAST_PATHS=0`` to always use the public calls. ``tests/test_fastpaths.py`` checks
-fast path and fallback give equal results (bitwise for Adam and clipping, float tolerance
-for the LSTM cell).
+fast path and fallback give equal results (bitwise for Adam, clipping and lerp, float
+tolerance for the LSTM cell, the same entries for the TensorDict).
 """
 
 from __future__ import annotations
@@ -27,8 +34,9 @@ import warnings
 from collections.abc import Callable, Sequence
 
 import torch
+from tensordict import TensorDict
 
-__all__ = ["adam_step", "clip_grad_norm_", "lstm_cell", "fast_path_enabled", "public_lstm_cell"]
+__all__ = ["adam_step", "clip_grad_norm_", "lstm_cell", "lerp_", "tensordict", "fast_path_enabled", "public_lstm_cell"]
 
 _DISABLED = os.environ.get("TORCHDH_FAST_PATHS", "1") == "0"
 
@@ -176,9 +184,56 @@ def lstm_cell(
     return public_lstm_cell(x, state, w_ih, w_hh, b_ih, b_hh)
 
 
+# ----------------------------------------------------------------------------- lerp
+def _probe_lerp() -> bool:
+    g = torch.Generator().manual_seed(0)
+    targets = [torch.randn(5, 3, generator=g), torch.randn(3, generator=g)]
+    sources = [torch.randn_like(t) for t in targets]
+    fast, ref = [t.clone() for t in targets], [t.clone() for t in targets]
+    torch._foreach_lerp_(fast, sources, 0.005)
+    for t, s in zip(ref, sources):
+        t.lerp_(s, 0.005)
+    return all(torch.equal(a, b) for a, b in zip(fast, ref))
+
+
+@torch.no_grad()
+def lerp_(targets: Sequence[torch.Tensor], sources: Sequence[torch.Tensor], weight: float) -> None:
+    """``target.lerp_(source, weight)`` for every pair, in place (no gradient)."""
+    if _fast("lerp", _probe_lerp):
+        torch._foreach_lerp_(list(targets), list(sources), weight)
+        return
+    for t, s in zip(targets, sources):
+        t.lerp_(s, weight)
+
+
+# ----------------------------------------------------------------------------- TensorDict
+def _probe_tensordict() -> bool:
+    source = {"a": torch.zeros(2, 3), "b": torch.ones(2, 1, dtype=torch.bool)}
+    fast = TensorDict._new_unsafe(source, batch_size=torch.Size([2]), device=torch.device("cpu"))
+    ref = TensorDict(source, batch_size=[2], device=torch.device("cpu"))
+    return (
+        fast.batch_size == ref.batch_size
+        and fast.device == ref.device
+        and set(fast.keys()) == set(ref.keys())
+        and all(fast[k] is source[k] for k in source)
+    )
+
+
+def tensordict(
+    source: dict[str, torch.Tensor], batch_size: Sequence[int], device: torch.device | None = None
+) -> TensorDict:
+    """``TensorDict(source, batch_size=batch_size, device=device)`` for entries already of that batch
+    size and on that device (the caller's guarantee: the fast path does not check them)."""
+    if _fast("tensordict", _probe_tensordict):
+        # torch.Size: _new_unsafe keeps the batch size as given, a list as a list
+        return TensorDict._new_unsafe(source, batch_size=torch.Size(batch_size), device=device)
+    return TensorDict(source, batch_size=batch_size, device=device)
+
+
 # ----------------------------------------------------------------------------- the guard
 def fast_path_enabled(name: str) -> bool:
-    """Whether the fast path ``name`` (``adam``, ``clip`` or ``lstm_cell``) is in use in this process."""
+    """Whether the fast path ``name`` (``adam``, ``clip``, ``lstm_cell``, ``lerp`` or ``tensordict``) is in use
+    in this process."""
     return _fast(name, _PROBES[name])
 
 
@@ -202,4 +257,10 @@ def _fast(name: str, probe: Callable[[], bool]) -> bool:
     return ok
 
 
-_PROBES: dict[str, Callable[[], bool]] = {"adam": _probe_adam, "clip": _probe_clip, "lstm_cell": _probe_lstm_cell}
+_PROBES: dict[str, Callable[[], bool]] = {
+    "adam": _probe_adam,
+    "clip": _probe_clip,
+    "lstm_cell": _probe_lstm_cell,
+    "lerp": _probe_lerp,
+    "tensordict": _probe_tensordict,
+}

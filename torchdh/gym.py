@@ -14,7 +14,7 @@ steps, the last one ``truncated``). Observation: the flattened 24-hour history
 
 The TorchRL environment underneath has batch size 1; the config is composed from
 ``conf/train.yaml`` with ``overrides``, and the artifacts it needs (the surrogate for
-``env.backend=surrogate``, the fitted water curve) are prepared on construction, as an app
+``env.model=surrogate``, the fitted water curve) are prepared on construction, as an app
 would (:func:`torchdh.artifacts.prepare`), unless ``artifacts`` are given. For speed a step
 calls the same transform chain and base-env step that ``TransformedEnv.step`` calls
 (``transform.inv`` -> ``base_env._step`` -> ``transform._step``) without the generic TorchRL
@@ -44,7 +44,7 @@ class DistrictHeatingGymEnv(gymnasium.Env):
     continuous offset of ``agent=ddpg|td3``).
 
     Args:
-        overrides: Hydra overrides of ``conf/train.yaml`` (e.g. ``["env.backend=physics", "agent=residual"]``).
+        overrides: Hydra overrides of ``conf/train.yaml`` (e.g. ``["env.model=physics", "agent=residual"]``).
         cfg: a composed config instead of ``overrides``.
         artifacts: the resolved artifacts (default: prepared from the config).
         fast: step the transforms and the base env directly (default) or via ``env.step``.
@@ -65,7 +65,7 @@ class DistrictHeatingGymEnv(gymnasium.Env):
                 "(agent=incremental or agent=residual)"
             )
         if artifacts is None:
-            artifacts = prepare(self.cfg, backends=[str(self.cfg.env.backend)]).env
+            artifacts = prepare(self.cfg, backends=[str(self.cfg.env.model)]).env
         self.env = make_env(self.cfg, artifacts, batch_size=1)
         offsets = action_offsets(self.cfg.env)
         self.continuous = resolve_action_space(self.cfg) == "continuous"

@@ -3,7 +3,8 @@
 # [min, max] of env.action_offsets ([-3, 3] K), the same loop, replay and evaluation as the DQNs.
 # Values without a source are common DDPG/TD3 defaults (Fujimoto et al. 2018), not tuned here.
 name: ddpg
-algorithm: ddpg
+_target_: torchdh.agents.actor_critic.ActorCriticAgent
+algorithm: ddpg             # ddpg | td3: the loss (DDPGLoss, TD3Loss)
 action_space: continuous
 action_mode: residual       # residual (Ts = Tb(To) + a, like Agent 2) | incremental (Ts = Ts_prev + a, like Agent 1)
 observe_forecast: false     # true: the forecast's summary joins every History frame (needs forecast=...)
@@ -17,7 +18,6 @@ learning_starts: 1000       # frames collected before the first update
 loss_function: l2           # the critic's TD loss: l2 | l1 | smooth_l1
 policy_delay: 1             # critic updates per actor update (DDPG: 1)
 grad_clip: 10.0             # max gradient norm of each network, null = none
-replay_dtype: float32       # frames in the replay storage: float32 (exact) | bfloat16 | float16
 exploration:                # Gaussian noise on the offset: sigma_init -> sigma_end K, linear over `fraction` of the frames
   sigma_init: 1.0
   sigma_end: 0.1

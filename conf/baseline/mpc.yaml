@@ -3,8 +3,9 @@
 # supply range and the ramp limit; apply the first hour; replan. Needs a forecast: compose forecast=perfect|low|medium|high.
 # Compose as
 #   - baseline@baselines.mpc: mpc
+_target_: torchdh.baselines.MPC
 name: mpc
-backend: surrogate          # the planning model: surrogate (the LSTM: what a site can run) | physics (the detailed building)
+model: surrogate            # the planning model: surrogate (the LSTM: what a site can run) | physics (the detailed building)
 weather: forecast           # forecast: the observation's forecast (conf/forecast) | truth: the season's weather (oracle)
 horizon: 24                 # h planned at every hour (BOPTEST's default forecast length); needs forecast.horizon >= horizon - 1
 solver: gradient            # gradient: projected Adam on the plan | mppi: sampling (model-predictive path integral)

@@ -6,6 +6,6 @@ defaults:
   - mpc
   - _self_
 name: mpc_oracle
-backend: physics
+model: physics
 weather: truth
 bias_correction: false      # its state is the building's own

@@ -5,8 +5,9 @@ defaults:
   - pso: default
   - _self_
 
+_target_: torchdh.baselines.PID
 name: pid
-backend: physics            # physics | surrogate
+model: physics              # the model it is fitted on: physics | surrogate
 measurement: mean           # mean | min | median over the rooms of indoor_temp
 feedforward: water_curve    # water_curve: Ts = fitted curve + PID trim | constant: Ts = bias + PID
 seasons:

@@ -5,8 +5,9 @@ defaults:
   - pso: default
   - _self_
 
+_target_: torchdh.baselines.WaterCurve
 name: water_curve
-backend: physics            # physics (the strongest curve the true building allows) | surrogate
+model: physics              # the model it is fitted on: physics (the strongest curve the true building allows) | surrogate
 seasons:
   cities: train
   seeds: ["${env.seasons.seed_start}"]  # the training pool's first seed; every city with every seed (or one per city if as many)

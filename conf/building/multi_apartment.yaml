@@ -3,6 +3,7 @@
 # weather) holds the 11 apartments at 18 C with MAE ~0.79 C, std ~0.97 C (paper's curve: 0.60 /
 # 0.755); season-mean apartment temperatures spread over ~2 K: the variety the paper asks for.
 # Units: areas m2, U values W/(m2 K), conductances W/K, capacities J/K, flows kg/s, temps C.
+_target_: torchdh.building.BuildingModel   # the physics model (torchdh.building.PhysicsModel)
 name: multi_apartment
 storeys: 6
 facades: [E, S, W]          # apartments of one storey along the corridor; neighbours share a party wall

@@ -2,7 +2,7 @@
 # environment, never from here: TORCHDH_OPCUA_SECURITY ("Basic256Sha256,SignAndEncrypt,cert.der,key.pem"),
 # TORCHDH_OPCUA_USER, TORCHDH_OPCUA_PASSWORD.
 kind: opcua
-endpoint: opc.tcp://127.0.0.1:4840/torchdh/   # python -m torchdh.deploy.plant serves the simulated substation here
+endpoint: opc.tcp://127.0.0.1:4840/torchdh/   # python -m torchdh.deploy.substation serves the simulated substation here
 timeout_s: 2.0                # bound on each request and reconnect
 nodes_file: null              # a YAML file mapping signal -> NodeId for a real site (replaces `nodes`)
 # signal -> NodeId ("ns=2;s=..." or "nsu=<namespace uri>;s=..."): the simulated substation's layout. One

@@ -1,5 +1,5 @@
 # @package control
-# The simulated substation (torchdh.deploy.plant): the detailed building on the evaluation's season behind a
+# The simulated substation (torchdh.deploy.substation): the detailed building on the evaluation's season behind a
 # real OPC UA server on loopback, on a simulated clock (a season in minutes). Live by default: no real plant.
 io:
   kind: simulated
@@ -9,8 +9,9 @@ io:
                               # controller has the 24 past hours when the evaluation's control starts
   heartbeat_timeout_periods: 2   # the PLC returns to its own curve when the heartbeat is this many periods old
   timeout_s: 2.0
-  endpoint: null              # null: a free loopback port (python -m torchdh.deploy.plant: opc.tcp://0.0.0.0:4840/torchdh/)
-  seconds_per_period: 3600    # python -m torchdh.deploy.plant only: wall-clock seconds per simulated hour
+  endpoint: null              # null: a free loopback port; python -m torchdh.deploy.substation: opc.tcp://127.0.0.1:4840/torchdh/
+                              # (an address beyond loopback is served with a warning: the simulated PLC has no security)
+  seconds_per_period: 3600    # python -m torchdh.deploy.substation only: wall-clock seconds per simulated hour
   faults: []                  # [{kind: dropout|bad|nan|stale|spike|stuck|server_down, signals: [..], start: H, hours: N, value: X}]
 mode: live
 store:

@@ -3,3 +3,5 @@
 kind: sqlite
 path: outputs/control/${control.site.name}/decisions.sqlite
 period_seconds: ${control.period_seconds}   # the store refuses a file kept with another period
+lease_seconds: null         # s a controller's lease stays fresh after its last write (null: two periods);
+                            # a second controller is refused while it is fresh (torchdh.deploy.store)

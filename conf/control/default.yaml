@@ -4,7 +4,7 @@ hours: 24                     # control periods to run (a site's service would r
 period_seconds: 3600          # one decision per period
 progress: ${progress}
 policy:
-  name: agent                 # agent | water_curve | pid (the water curve is always loaded too: the fallback)
+  name: agent                 # agent | a controller under baselines (water_curve, pid; the water curve is always loaded: the fallback)
   checkpoint: latest          # an agent.pt path, or latest: the newest under `search`
   search: outputs/train/${agent.name}-${reward.name}-${env.name}-seed${seed}   # train.py's default run folders
   loader: torchdh.agents:load_policy   # evaluate.py's loader protocol: loader(checkpoint, env=env, cfg=cfg)

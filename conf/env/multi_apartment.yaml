@@ -1,6 +1,6 @@
 # The district-heating environment over the 18-apartment building (torchdh.envs.make_env). Units: C, K, kg/s, hours.
 name: multi_apartment
-backend: surrogate          # surrogate (fast, for training) | physics (the detailed building)
+model: surrogate            # the model the env steps: surrogate (fast, for training) | physics (the detailed building)
 batch_size: 1               # B seasons stepping together
 seed: 0                     # seed of the per-episode season draws
 warmup_hours: 119           # reset runs these under the baseline curve (the surrogate's window fills)

@@ -1,4 +1,4 @@
-# Synthetic seasons whose cold spells come with clear skies (torchdh.weather.synthetic, issue 11):
+# Synthetic seasons whose cold spells come with clear skies (torchdh.weather.synthetic):
 # in northern China's winter, outbreaks of the Siberian high bring cold, dry, clear air for several
 # days, and mild spells come with cloud. The coupling is the correlation of the two latent daily
 # processes (the anomaly and the clearness copula), each keeping its own persistence. -0.5 is a

@@ -12,7 +12,7 @@ the env's ``OffsetAction(continuous=True)``: residual ``Ts = Tb(To) + a`` or inc
   policy smoothing ``policy_noise`` / ``noise_clip`` in K, the actor updated every
   ``policy_delay`` critic updates), a TD(0) value estimator with ``gamma``;
 - targets: ``SoftUpdate`` (Polyak, ``tau``) after every actor update (the lean path: its
-  ``lerp_`` as one ``torch._foreach_lerp_`` over the same tensors: ~20 us against 350-700 us);
+  ``lerp_`` as one :func:`torchdh.fastpaths.lerp_` over the same tensors: ~20 us against 350-700 us);
 - exploration: :class:`SeededGaussianNoise` (``AdditiveGaussianModule`` drawing from its own
   seeded generator), sigma in K annealed ``sigma_init -> sigma_end`` over ``fraction`` of
   the training frames, the noisy action projected back into the bounds;
@@ -28,16 +28,17 @@ Two implementations of the update, selected by ``agent.loss_impl`` (as for the D
   and gradients. Measured (``benchmarks/bench_update.py --seeds 1 --actor-critic``, one core,
   batch 64, 2 x 64 networks): 2.1x (DDPG) and 2.5-2.6x (TD3) less time per update than
   through TorchRL's methods, whose difference is TensorDict and functional-call bookkeeping
-  around small matmuls (``docs/results.md``, issue 12).
+  around small matmuls (``docs/results.md``, "Training speed").
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import torch
+from omegaconf import MISSING
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.data import Bounded
@@ -55,6 +56,7 @@ from torchdh.agents.dqn import (
     mlp_forward,
     stream_seed,
 )
+from torchdh.agents.interface import Agent, AgentConfig
 
 __all__ = ["ActorCriticAgent", "SeededGaussianNoise", "make_actor", "CONTINUOUS_ALGORITHMS"]
 
@@ -85,6 +87,11 @@ class SeededGaussianNoise(AdditiveGaussianModule):
         super().__init__(spec, **kwargs)
         self.generator = torch.Generator().manual_seed(stream_seed(seed, "exploration"))
 
+    @property
+    def value(self) -> float:
+        """Sigma now (K, the noise's standard deviation)."""
+        return float(self.sigma)
+
     def anneal(self, frames: int) -> None:
         """Sigma (K) after ``frames`` frames."""
         self.sigma.copy_(annealed(self.sigma_init, self.sigma_end, self.annealing_num_steps, frames))
@@ -103,8 +110,31 @@ class SeededGaussianNoise(AdditiveGaussianModule):
 
 
 @dataclass
-class ActorCriticAgent:
+class SigmaSchedule:
+    sigma_init: float = MISSING  # K
+    sigma_end: float = MISSING  # K
+    fraction: float = MISSING  # of the run's frames
+
+
+@dataclass
+class ActorCriticConfig(AgentConfig):
+    """``conf/agent/ddpg.yaml`` and ``td3.yaml``."""
+
+    actor_lr: float = MISSING
+    critic_lr: float = MISSING
+    tau: float = MISSING  # soft target update
+    policy_delay: int = MISSING  # critic updates per actor update
+    policy_noise: float | None = None  # K, TD3's target smoothing
+    noise_clip: float | None = None  # K
+    exploration: SigmaSchedule = field(default_factory=SigmaSchedule)
+
+
+@dataclass
+class ActorCriticAgent(Agent):
     """The trainable pieces; ``policy`` explores (for the collector), ``actor`` is deterministic."""
+
+    action_space: ClassVar[str] = "continuous"
+    config_schema: ClassVar[type] = ActorCriticConfig
 
     actor: TensorDictSequential
     exploration: SeededGaussianNoise
@@ -227,10 +257,22 @@ class ActorCriticAgent:
         self._low, self._high = bounds.low, bounds.high
         self._act = _ACTIVATION_FN[self.activation]
 
-    @property
-    def epsilon(self) -> float:
-        """The exploration level: the noise's sigma (K); the training log's ``epsilon`` column."""
-        return float(self.exploration.sigma)
+    def saved(self) -> dict[str, Any]:
+        """The actor's weights and its action range (K)."""
+        space = self.exploration.spec["action"].space
+        return {
+            "actor": self.actor.state_dict(),
+            "action_low": float(space.low.min()),
+            "action_high": float(space.high.max()),
+        }
+
+    @classmethod
+    def load_actor(cls, saved: Mapping[str, Any]) -> TensorDictSequential:
+        spec = Bounded(saved["action_low"], saved["action_high"], shape=(saved["n_actions"],), dtype=torch.float32)
+        net = saved["network"]
+        actor = make_actor(saved["obs_dim"], spec, tuple(net["num_cells"]), str(net["activation"]))
+        actor.load_state_dict(saved["actor"])
+        return actor
 
     def _policy(self, observation: torch.Tensor, params: list[torch.Tensor]) -> torch.Tensor:
         """The actor's action (TanhModule's map onto [low, high])."""
@@ -309,9 +351,8 @@ class ActorCriticAgent:
         if self.updates % self.policy_delay == 0:  # the actor on the critic just updated (TorchRL's TD3 example)
             self._step(self.actor_optimizer, self._actor, self._actor_loss(batch))
             if self.loss_impl == "lean":  # SoftUpdate's p_target.lerp_(p_source, 1 - eps), all tensors at once
-                with torch.no_grad():
-                    weight = 1 - self.target_updater.eps
-                    torch._foreach_lerp_(self._actor_target + self._critic_target, self._actor + self._critic, weight)
+                weight = 1 - self.target_updater.eps
+                fastpaths.lerp_(self._actor_target + self._critic_target, self._actor + self._critic, weight)
             else:
                 self.target_updater.step()
         return value_loss.detach()

@@ -4,8 +4,8 @@
   inside a ``QValueActor`` that writes the one-hot ``action`` the env's ``OffsetAction`` reads.
 - Exploration: :class:`SeededEGreedy` (TorchRL's ``EGreedyModule`` drawing from its own
   seeded generator, one per seed of a vectorised run, instead of the process's global RNG),
-  epsilon annealed linearly from ``eps_init`` to ``eps_end`` over ``exploration_fraction`` of
-  the training frames (``step(frames)`` per collected batch).
+  epsilon annealed linearly from ``eps_init`` to ``eps_end`` over ``exploration.fraction`` of
+  the training frames (``anneal(frames)`` per collected batch).
 - Loss: ``DQNLoss`` with a delayed (target) copy of the network and a TD(0) target with
   ``gamma``; the target is copied from the online network every ``target_update_interval``
   gradient updates by ``HardUpdate``.
@@ -25,11 +25,12 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import torch
 import torch.nn.functional as F
+from omegaconf import MISSING
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torch import nn
@@ -39,6 +40,7 @@ from torchrl.modules import MLP, EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from torchdh import fastpaths
+from torchdh.agents.interface import Agent, AgentConfig
 
 __all__ = [
     "DQNAgent",
@@ -130,6 +132,11 @@ class SeededEGreedy(EGreedyModule):
         tensordict.set(self.action_key, torch.where(explore, random_action, action))
         return tensordict
 
+    @property
+    def value(self) -> float:
+        """Epsilon now (the probability of a random action)."""
+        return float(self.eps)
+
     def anneal(self, frames: int) -> None:
         """Epsilon after ``frames`` frames (per seed): linear from ``eps_init`` to ``eps_end`` over
         ``annealing_num_steps`` frames, then ``eps_end``."""
@@ -189,8 +196,29 @@ def td_prediction_and_target(
 
 
 @dataclass
-class DQNAgent:
+class EpsilonSchedule:
+    eps_init: float = MISSING
+    eps_end: float = MISSING
+    fraction: float = MISSING  # of the run's frames
+
+
+@dataclass
+class DQNConfig(AgentConfig):
+    """``conf/agent/_dqn_base.yaml`` and the options on it (``incremental``, ``residual``)."""
+
+    lr: float = MISSING  # Adam
+    target_update_interval: int = MISSING  # updates between hard target copies
+    double_dqn: bool = False
+    exploration: EpsilonSchedule = field(default_factory=EpsilonSchedule)
+
+
+@dataclass
+class DQNAgent(Agent):
     """The trainable pieces; ``policy`` explores (for the collector), ``actor`` is greedy."""
+
+    action_space: ClassVar[str] = "discrete"
+    config_schema: ClassVar[type] = DQNConfig
+    stacked_learner: ClassVar[str | None] = "torchdh.agents.stacked.StackedDQN"
 
     actor: QValueActor
     exploration: SeededEGreedy
@@ -210,14 +238,17 @@ class DQNAgent:
         cls,
         agent_cfg: Mapping[str, Any],
         obs_dim: int,
-        n_actions: int,
+        n_actions: int | OneHot,
         total_frames: int,
         seed: int = 0,
         device: torch.device | str = "cpu",
     ) -> DQNAgent:
-        """From ``cfg.agent`` (conf/agent/*.yaml); ``total_frames`` sets the epsilon schedule,
-        ``seed`` the exploration stream, ``device`` where the networks and the optimiser live.
-        The network is initialised from the global (CPU) RNG, then moved: the same weights on any device."""
+        """From ``cfg.agent`` (conf/agent/*.yaml); ``n_actions`` the env's one-hot action spec or its size,
+        ``total_frames`` sets the epsilon schedule, ``seed`` the exploration stream, ``device`` where the
+        networks and the optimiser live. The network is initialised from the global (CPU) RNG, then moved:
+        the same weights on any device."""
+        if isinstance(n_actions, OneHot):
+            n_actions = int(n_actions.space.n)
         net_cfg = agent_cfg["network"]
         spec = OneHot(int(n_actions))  # unbatched: the actor and EGreedy serve any batch size
         mlp = make_q_network(obs_dim, n_actions, tuple(net_cfg["num_cells"]), str(net_cfg["activation"])).to(device)
@@ -346,6 +377,14 @@ class DQNAgent:
     @property
     def n_actions(self) -> int:
         return int(self._online[-1].shape[-1])  # the output layer's bias: one value per action
+
+    @classmethod
+    def load_actor(cls, saved: Mapping[str, Any]) -> QValueActor:
+        net = saved["network"]
+        mlp = make_q_network(saved["obs_dim"], saved["n_actions"], tuple(net["num_cells"]), str(net["activation"]))
+        actor = QValueActor(mlp, in_keys=["observation"], spec=OneHot(saved["n_actions"]))
+        actor.load_state_dict(saved["actor"])
+        return actor
 
     # ------------------------------------------------------------------ checkpoint
     def state_dict(self) -> dict[str, Any]:

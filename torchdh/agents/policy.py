@@ -1,6 +1,10 @@
 """Saved agents: ``agent.pt`` (the greedy Q-network, or a continuous agent's actor, and what it
 needs) and its loader.
 
+The file holds :meth:`Agent.saved <torchdh.agents.interface.Agent.saved>`, the sizes and the
+agent's config, whose ``_target_`` names the class that rebuilds the greedy policy
+(:meth:`Agent.load_actor <torchdh.agents.interface.Agent.load_actor>`).
+
 ``load_policy(path, env=..., cfg=...)`` is the loader ``evaluate.py`` calls
 (``+agents.agent.loader=torchdh.agents:load_policy +agents.agent.checkpoint=RUN/agent.pt``).
 The file records the agent's action mode (:func:`saved_action_mode`); ``load_policy`` refuses
@@ -14,15 +18,13 @@ import os
 from pathlib import Path
 from typing import Any
 
-import torch
-from torchrl.data import Bounded, OneHot
-from torchrl.modules import QValueActor
+from hydra.utils import get_class
 
-from torchdh.agents.actor_critic import ActorCriticAgent, make_actor
-from torchdh.agents.dqn import DQNAgent, make_q_network
-from torchdh.utils.io import atomic_torch_save, to_plain
+from torchdh.agents.interface import Agent
+from torchdh.utils.io import atomic_torch_save, load_torch_file, to_plain
 
 __all__ = [
+    "AGENT_FILE",
     "save_agent",
     "load_policy",
     "load_agent_file",
@@ -33,31 +35,28 @@ __all__ = [
     "AGENT_FORMATS",
 ]
 
-#: agent.pt formats: a DQN's Q-network, a continuous agent's (DDPG, TD3) deterministic actor
-AGENT_FORMATS = ("torchdh-dqn-1", "torchdh-actor-1")
+AGENT_FILE = "agent.pt"
+#: agent.pt's format by the agent's action space: a Q-network (one-hot actions), a deterministic actor (offsets)
+AGENT_FORMATS = {"discrete": "torchdh-dqn-1", "continuous": "torchdh-actor-1"}
+#: the agent class of a file written before the config recorded its ``_target_``
+_LEGACY_TARGETS = {
+    "torchdh-dqn-1": "torchdh.agents.dqn.DQNAgent",
+    "torchdh-actor-1": "torchdh.agents.actor_critic.ActorCriticAgent",
+}
 
 
-def save_agent(
-    agent: DQNAgent | ActorCriticAgent, path: str | os.PathLike, agent_cfg: Any, obs_dim: int, n_actions: int
-) -> Path:
+def save_agent(agent: Agent, path: str | os.PathLike, agent_cfg: Any, obs_dim: int, n_actions: int) -> Path:
     """Write the greedy policy of ``agent`` (its actor, the sizes, the config) to ``path``, atomically."""
     plain = to_plain(agent_cfg)
     blob = {
-        "format": "torchdh-dqn-1",
-        "actor": agent.actor.state_dict(),
+        "format": AGENT_FORMATS[type(agent).action_space],
+        **agent.saved(),
         "obs_dim": int(obs_dim),
         "n_actions": int(n_actions),
         "action_mode": str(plain["action_mode"]),
         "network": plain["network"],
         "agent": plain,
     }
-    if isinstance(agent, ActorCriticAgent):
-        spec = agent.exploration.spec["action"]
-        blob.update(
-            format="torchdh-actor-1",
-            action_low=float(spec.space.low.min()),
-            action_high=float(spec.space.high.max()),
-        )
     return atomic_torch_save(blob, path)
 
 
@@ -65,10 +64,13 @@ def load_agent_file(path: str | os.PathLike) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no saved agent at {path} (train.py writes RUN_DIR/agent.pt)")
-    blob = torch.load(path, weights_only=False, map_location="cpu")
-    if blob.get("format") not in AGENT_FORMATS:
+    blob = load_torch_file(
+        path, "agent file", "point to another agent.pt, or train again (train.py writes RUN_DIR/agent.pt)"
+    )
+    if blob.get("format") not in AGENT_FORMATS.values():
         raise ValueError(
-            f"{path} is not a torchdh agent file (format {blob.get('format')!r}, expected one of {AGENT_FORMATS})"
+            f"{path} is not a torchdh agent file (format {blob.get('format')!r}, "
+            f"expected one of {tuple(AGENT_FORMATS.values())})"
         )
     return blob
 
@@ -85,7 +87,7 @@ def saved_action_space(path: str | os.PathLike) -> str:
 
 def agent_action_space(blob: dict[str, Any]) -> str:
     """The action space of a loaded agent file (:func:`load_agent_file`): its format says it."""
-    return "continuous" if blob["format"] == "torchdh-actor-1" else "discrete"
+    return next(space for space, name in AGENT_FORMATS.items() if name == blob["format"])
 
 
 def env_action_mode(env: Any) -> str:
@@ -107,14 +109,8 @@ def load_policy(path: str | os.PathLike, env: Any = None, cfg: Any = None) -> An
     raises ``ValueError`` otherwise. ``cfg`` is accepted for evaluate.py's loader protocol and unused.
     """
     blob = load_agent_file(path)
-    cells, activation = tuple(blob["network"]["num_cells"]), str(blob["network"]["activation"])
-    if agent_action_space(blob) == "continuous":
-        spec = Bounded(blob["action_low"], blob["action_high"], shape=(blob["n_actions"],), dtype=torch.float32)
-        actor = make_actor(blob["obs_dim"], spec, cells, activation)
-    else:
-        mlp = make_q_network(blob["obs_dim"], blob["n_actions"], cells, activation)
-        actor = QValueActor(mlp, in_keys=["observation"], spec=OneHot(blob["n_actions"]))
-    actor.load_state_dict(blob["actor"])
+    target = blob["agent"].get("_target_") or _LEGACY_TARGETS[blob["format"]]
+    actor = get_class(target).load_actor(blob)
     actor.eval()
     if env is not None:
         saved, given = str(blob["action_mode"]), env_action_mode(env)

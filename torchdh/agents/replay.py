@@ -46,7 +46,6 @@ class FrameReplayBuffer:
         n_actions: K, size of the one-hot action (discrete), or of the action vector (continuous).
         continuous: the action is a float vector [n_actions] (DDPG, TD3), stored as is.
         min_episode_steps: the shortest episode (sizes the prefix store), >= 1.
-        frame_dtype: storage dtype of the frames (float32 exact; bfloat16/float16 halve it).
         seed: seed of the sampling generator, or one seed per equal block of environments (the
             seeds of a vectorised run; each block's ring is ``capacity / K``, a whole number of
             steps of its ``n_envs / K`` environments).
@@ -62,7 +61,6 @@ class FrameReplayBuffer:
         history: int,
         n_actions: int,
         min_episode_steps: int,
-        frame_dtype: torch.dtype = torch.float32,
         seed: int | Sequence[int] = 0,
         device: torch.device | str = "cpu",
         continuous: bool = False,
@@ -85,13 +83,12 @@ class FrameReplayBuffer:
         self.history = int(history)
         self.n_actions = int(n_actions)
         self.continuous = bool(continuous)
-        self.frame_dtype = frame_dtype
         self.device = dev = torch.device(device)
         # the episodes that can hold stored transitions, plus one in progress per env
         self.n_slots = math.ceil(self.capacity / max(1, int(min_episode_steps))) + 2 * self.n_envs + 1
         C, Fd, H = self.capacity, self.frame_dim, self.history
         # one frame store, so that a sample is one gather: frame ring | next-frame ring | prefixes
-        self._frames = torch.zeros(2 * C + self.n_slots * H, Fd, dtype=frame_dtype, device=dev)
+        self._frames = torch.zeros(2 * C + self.n_slots * H, Fd, device=dev)
         self.frame = self._frames[:C]
         self.next_frame = self._frames[C : 2 * C]
         if self.continuous:
@@ -153,12 +150,12 @@ class FrameReplayBuffer:
                 self.episodes += int(starts.numel())
                 self.env_slot[starts] = slots
                 past = obs[starts, t, : W - Fd].reshape(-1, self.history, Fd)
-                self.prefix[slots] = past.to(self.frame_dtype)
+                self.prefix[slots] = past
             if (self.env_slot < 0).any():
                 raise ValueError("the first transition of every environment must be an episode start (step 0)")
             pos = (self.written + torch.arange(B, device=self.device)) % self.capacity
-            self.frame[pos] = obs[:, t, W - Fd :].to(self.frame_dtype)
-            self.next_frame[pos] = data["next", "observation"][:, t, W - Fd :].to(self.frame_dtype)
+            self.frame[pos] = obs[:, t, W - Fd :]
+            self.next_frame[pos] = data["next", "observation"][:, t, W - Fd :]
             action = data["action"][:, t]
             self.action[pos] = action.to(torch.float32) if self.continuous else action.argmax(-1).to(torch.uint8)
             self.reward[pos] = data["next", "reward"][:, t].reshape(B)
@@ -218,8 +215,6 @@ class FrameReplayBuffer:
         index = torch.cat([torch.where(v >= 0, ring, prefix), (C + i).unsqueeze(1)], 1)  # [n, H+2]
         n = g.numel()
         frames = self._frames.index_select(0, index.view(-1)).view(n, H + 2, self.frame_dim)
-        if frames.dtype != torch.float32:
-            frames = frames.to(torch.float32)
         return (
             frames[:, : H + 1].reshape(n, -1),
             self.action[i] if self.continuous else self.action[i].to(torch.int64).unsqueeze(-1),

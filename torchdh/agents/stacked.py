@@ -25,11 +25,15 @@ distribution, not bitwise. With K = 1 the stacked path is bit-identical to the s
 trainer (``tests/test_train_seeds.py``): the weights are stored transposed (``[K, in, out]``,
 so that their gradients need no copy) but acting and the gradient norms use ``nn.Linear``'s
 layout, whose kernels round as the single network's do.
+
+The update differentiates the K losses' sum by autograd; ``train.compile=true`` hands the loss,
+its gradients (``torch.func.grad``) and the per-seed clipping to ``torch.compile`` (inductor) as
+one graph, which rounds differently than the eager update (``tests/test_agents.py`` holds them equal
+to float tolerance).
 """
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -41,8 +45,9 @@ from torchrl.modules import QValueModule
 
 from torchdh import fastpaths
 from torchdh.agents.dqn import _ACTIVATION_FN, _DISTANCES, DQNAgent, SeededEGreedy, td_prediction_and_target
+from torchdh.agents.replay import FrameReplayBuffer
 
-__all__ = ["StackedDQN", "StackedQValueActor", "stacked_dqn_gradients", "stacked_q_values"]
+__all__ = ["StackedDQN", "StackedQValueActor", "stacked_q_values"]
 
 
 def stacked_q_values(x: torch.Tensor, params: Sequence[torch.Tensor], activation: Any) -> torch.Tensor:
@@ -57,86 +62,22 @@ def stacked_q_values(x: torch.Tensor, params: Sequence[torch.Tensor], activation
     return x
 
 
-# d activation / d pre-activation from (pre-activation z, activation a), as autograd's backward computes it
-_ACTIVATION_GRADS = {
-    "relu": lambda z, a: a > 0,
-    "tanh": lambda z, a: 1 - a * a,
-    "elu": lambda z, a: torch.where(z > 0, torch.ones_like(z), torch.exp(z)),
-}
-# d distance(pred, target) / d pred, elementwise, from diff = pred - target
-_DISTANCE_GRADS = {
-    "smooth_l1": lambda diff: diff.clamp(-1.0, 1.0),  # Huber with beta = 1 (DQNLoss's)
-    "l2": lambda diff: 2 * diff,
-    "l1": lambda diff: torch.sign(diff),
-}
-
-
-def stacked_dqn_gradients(
-    online: Sequence[torch.Tensor],
-    target_params: Sequence[torch.Tensor],
-    observation: torch.Tensor,
-    action: torch.Tensor,
-    reward: torch.Tensor,
-    next_observation: torch.Tensor,
-    terminated: torch.Tensor,
-    *,
-    gamma: float,
-    double_dqn: bool,
-    activation: str,
-    loss_function: str,
-    max_norm: float | None = None,
-) -> tuple[torch.Tensor, list[torch.Tensor]]:
-    """The K seeds' DQN losses [K] and their gradients w.r.t. ``online`` (each seed's loss's own),
-    with the backward of the K MLPs written out: no autograd graph.
-
-    The same loss as :meth:`StackedDQN.losses` (the TD(0) pair of :func:`td_prediction_and_target`,
-    ``distance(pred, target)`` averaged over the n samples) and the same gradients as its
-    ``backward()``, from the same kernels (``tests/test_agents.py`` checks them equal). Tensors are
-    ``[K, n, ...]``; ``online``/``target_params`` are :class:`StackedDQN`'s ``[K, in, out]`` weights
-    and ``[K, out]`` biases. ``max_norm``: each seed's gradients clipped to that 2-norm (in their
-    storage order). Pure tensor code, so ``torch.compile`` can fuse it (``train.compile``).
-    """
-    act = _ACTIVATION_FN[activation]
-    n_layers = len(online) // 2
-    inputs, pre = [observation], []  # each layer's input, and each hidden layer's pre-activation
-    x = observation
-    for i in range(n_layers):
-        x = torch.baddbmm(online[2 * i + 1].unsqueeze(1), x, online[2 * i])
-        if i < n_layers - 1:
-            pre.append(x)
-            x = act(x)
-            inputs.append(x)
-    q = x
-    pred = q.gather(-1, action).squeeze(-1)
-    next_q = stacked_q_values(next_observation, target_params, act)
-    if double_dqn:
-        best = stacked_q_values(next_observation, online, act).argmax(-1, keepdim=True)
-        next_value = next_q.gather(-1, best)
-    else:
-        next_value = next_q.max(-1, keepdim=True).values
-    target = (reward + gamma * (~terminated).to(reward.dtype) * next_value).squeeze(-1)
-    losses = _DISTANCES[loss_function](pred, target, reduction="none").mean(-1)
-    # backward: d(sum_k loss_k)/d pred = distance'(pred - target) / n (the mean over the n samples)
-    d_pred = _DISTANCE_GRADS[loss_function](pred - target) * (1.0 / pred.shape[-1])
-    d_out = torch.zeros_like(q).scatter_(-1, action, d_pred.unsqueeze(-1))
-    grads: list[torch.Tensor] = [torch.empty(0)] * len(online)
-    for i in range(n_layers - 1, -1, -1):
-        grads[2 * i] = torch.bmm(inputs[i].transpose(1, 2), d_out)
-        grads[2 * i + 1] = d_out.sum(1)
-        if i > 0:
-            d_in = torch.bmm(d_out, online[2 * i].transpose(1, 2))
-            d_out = d_in * _ACTIVATION_GRADS[activation](pre[i - 1], inputs[i])
-    if max_norm is not None:
-        scale = _clip_scale(grads, max_norm)
-        grads = [g * scale.view(-1, *[1] * (g.dim() - 1)) for g in grads]
-    return losses, grads
-
-
-def _clip_scale(grads: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
-    """Per-seed factor [K] that brings each seed's gradients to a 2-norm of at most ``max_norm``."""
+def _clip_per_seed(grads: Sequence[torch.Tensor], max_norm: float) -> list[torch.Tensor]:
+    """Each seed's gradients scaled to a 2-norm of at most ``max_norm`` (``clip_grad_norm_`` per seed)."""
     K = grads[0].shape[0]
-    norms = torch.stack([torch.linalg.vector_norm(g.reshape(K, -1), dim=1) for g in grads])  # [P, K]
-    return (max_norm / (torch.linalg.vector_norm(norms, dim=0) + 1e-6)).clamp(max=1.0)
+    if K == 1:  # the norm summed in nn.Linear's element order ([out, in]): the single-seed run's rounding
+        in_order = [g.transpose(1, 2) if g.dim() == 3 else g for g in grads]
+    else:  # float rounding only: no transposed copy
+        in_order = grads
+    norms = torch.stack([torch.linalg.vector_norm(g.reshape(K, -1), dim=1) for g in in_order])  # [P, K]
+    scale = (max_norm / (torch.linalg.vector_norm(norms, dim=0) + 1e-6)).clamp(max=1.0)
+    return [g * scale.view(K, *[1] * (g.dim() - 1)) for g in grads]
+
+
+@torch.no_grad()
+def _copy(dst: Sequence[torch.Tensor], src: Sequence[torch.Tensor]) -> None:
+    for d, t in zip(dst, src):
+        d.copy_(t)
 
 
 def _stack(per_seed: Sequence[Sequence[torch.Tensor]]) -> list[torch.Tensor]:
@@ -191,7 +132,10 @@ class StackedDQN:
             raise ValueError(f"need one agent per seed, got {len(agents)} agents for {len(seeds)} seeds")
         first = agents[0]
         if first.loss_impl != "lean":
-            raise ValueError("train.seeds trains the agents with the lean loss: set agent.loss_impl=lean")
+            raise ValueError(
+                "train.seeds and train.compile train the stacked lean update: set agent.loss_impl=lean "
+                "(or train one seed per process with train.compile=false)"
+            )
         self.agents = list(agents)
         self.online = [t.requires_grad_() for t in _stack([a._online for a in agents])]
         self.target = _stack([a._target for a in agents])
@@ -218,16 +162,8 @@ class StackedDQN:
         self.target_update_interval = first.target_update_interval
         self.updates = 0
         self.compiled = bool(compile)
-        gradients = functools.partial(
-            stacked_dqn_gradients,
-            gamma=self.gamma,
-            double_dqn=self.double_dqn,
-            activation=first.activation,
-            loss_function=str(first.loss.loss_function),
-            max_norm=self.grad_clip if self.compiled else None,
-        )
-        # compiled: inductor fuses the elementwise work and the clipping into few kernels
-        self._gradients = torch.compile(gradients, fullgraph=True, dynamic=False) if self.compiled else gradients
+        # compiled: the loss, its gradients and the clipping in one inductor graph
+        self._compiled_gradients = torch.compile(self._gradients, fullgraph=True, dynamic=False) if compile else None
 
     @property
     def n_seeds(self) -> int:
@@ -244,46 +180,62 @@ class StackedDQN:
         reward: torch.Tensor,
         next_observation: torch.Tensor,
         terminated: torch.Tensor,
+        online: Sequence[torch.Tensor] | None = None,
     ) -> torch.Tensor:
-        """The K seeds' DQN losses [K] (:meth:`DQNAgent.lean_loss` of each, on [K, n, ...] tensors)."""
+        """The K seeds' DQN losses [K] (:meth:`DQNAgent.lean_loss` of each, on [K, n, ...] tensors) of the
+        ``online`` parameters (default: :attr:`online`)."""
         pred, target = td_prediction_and_target(
-            self._q, self.online, self.target, self.gamma, self.double_dqn,
+            self._q, list(self.online if online is None else online), self.target, self.gamma, self.double_dqn,
             observation, action, reward, next_observation, terminated,
         )  # fmt: skip
         return self.distance(pred, target, reduction="none").mean(-1)
 
+    def _gradients(self, online: Sequence[torch.Tensor], *batch: torch.Tensor) -> tuple[torch.Tensor, list]:
+        """The K losses and each seed's (clipped) gradients w.r.t. ``online``, as a pure function
+        (``torch.func.grad``): what ``train.compile`` hands to ``torch.compile``."""
+
+        def total(params: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, torch.Tensor]:
+            losses = self.losses(*batch, online=params)
+            return losses.sum(), losses  # the seeds share no parameter: each gradient is its own loss's
+
+        grads, losses = torch.func.grad(total, has_aux=True)(tuple(online))
+        grads = list(grads)
+        return losses, grads if self.grad_clip is None else _clip_per_seed(grads, self.grad_clip)
+
     def _q(self, x: torch.Tensor, params: list[torch.Tensor]) -> torch.Tensor:
         return stacked_q_values(x, params, self.activation)
+
+    def minibatches(self, replay: FrameReplayBuffer, n_updates: int, batch_size: int) -> list[tuple[torch.Tensor, ...]]:
+        """``n_updates`` minibatches of ``[K, batch_size, ...]`` tensors from one draw of the replay's K blocks."""
+        tensors = replay.sample_tensors(n_updates * batch_size)[:5]  # [K * m, ...] seed-major
+        parts = [t.view(self.n_seeds, -1, *t.shape[1:]).split(batch_size, dim=1) for t in tensors]
+        return [tuple(p[u] for p in parts) for u in range(n_updates)]
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> torch.Tensor:
         """One gradient step of every seed and the target schedule; the K losses.
 
-        The gradients come from :func:`stacked_dqn_gradients` (the backward written out, no
-        autograd graph), clipped per seed, then one fused Adam step."""
-        with torch.no_grad():
-            losses, grads = self._gradients(self.online, self.target, *batch)
-            for p, g in zip(self.online, grads):
-                p.grad = g
-            if self.grad_clip is not None and not self.compiled:
-                self._clip_per_seed(self.grad_clip)
+        The K losses summed and differentiated by autograd (eager) or by the compiled
+        :meth:`_gradients` (``train.compile``), each seed's gradients clipped by its own norm, then
+        one fused Adam step."""
+        if self.compiled:
+            with torch.no_grad():
+                losses, grads = self._compiled_gradients([p.detach() for p in self.online], *batch)
+        else:
+            losses = self.losses(*batch)
+            for p in self.online:
+                p.grad = None
+            losses.sum().backward()
+            losses, grads = losses.detach(), [p.grad for p in self.online]
+            if self.grad_clip is not None:
+                with torch.no_grad():
+                    grads = _clip_per_seed(grads, self.grad_clip)
+        for p, g in zip(self.online, grads):
+            p.grad = g
         fastpaths.adam_step(self.optimizer, self.online)
         self.updates += 1
         if self.updates % self.target_update_interval == 0:
-            with torch.no_grad():
-                torch._foreach_copy_(self.target, [p.detach() for p in self.online])
+            _copy(self.target, self.online)
         return losses
-
-    def _clip_per_seed(self, max_norm: float) -> None:
-        """Each seed's gradients scaled to a 2-norm of at most ``max_norm`` (clip_grad_norm_ per seed)."""
-        K = self.n_seeds
-        grads = [p.grad for p in self.online]
-        if K == 1:  # the norm summed in nn.Linear's element order ([out, in]): the single-seed run's rounding
-            grads_in_order = [g.transpose(1, 2) if g.dim() == 3 else g for g in grads]
-        else:  # float rounding only: no transposed copy
-            grads_in_order = grads
-        scale = _clip_scale(grads_in_order, max_norm)
-        for g in grads:
-            g.mul_(scale.view(K, *[1] * (g.dim() - 1)))
 
     def write_back(self) -> list[DQNAgent]:
         """The per-seed agents holding their seed's online and target parameters now."""
@@ -309,9 +261,8 @@ class StackedDQN:
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        with torch.no_grad():
-            torch._foreach_copy_(self.online, list(state["online"]))
-            torch._foreach_copy_(self.target, list(state["target"]))
+        _copy(self.online, state["online"])
+        _copy(self.target, state["target"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.exploration.load_state_dict(state["exploration"])
         self.exploration.set_generator_states(state["exploration_rng"])

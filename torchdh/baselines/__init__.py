@@ -1,31 +1,26 @@
-"""Baseline controllers as TorchRL policies: the PSO-fitted water curve and PID, and model-predictive control."""
+"""Baseline controllers as TorchRL policies: the PSO-fitted water curve and PID, and model-predictive control.
 
-from torchdh.baselines.fit import (
-    BASELINES,
-    FITTED_BASELINES,
-    baseline_config,
-    episode_cost,
-    fit_baseline,
-    fit_pid,
-    fit_water_curve,
-    make_baseline_policy,
-)
+Each is a :class:`Controller` chosen by the ``_target_`` of its config node ``baselines.<name>``.
+"""
+
+from torchdh.baselines.controller import Controller, controller_names, make_controller
+from torchdh.baselines.fit import PID, WaterCurve, episode_cost
+from torchdh.baselines.mpc import MPC
 from torchdh.baselines.policies import MEASUREMENTS, PID_STATE_KEYS, PIDPolicy, WaterCurvePolicy
 from torchdh.baselines.pso import PSOResult, particle_swarm
 
 __all__ = [
-    "BASELINES",
-    "FITTED_BASELINES",
     "MEASUREMENTS",
+    "MPC",
+    "PID",
     "PID_STATE_KEYS",
+    "Controller",
     "PIDPolicy",
     "PSOResult",
+    "WaterCurve",
     "WaterCurvePolicy",
-    "baseline_config",
+    "controller_names",
     "episode_cost",
-    "fit_baseline",
-    "fit_pid",
-    "fit_water_curve",
-    "make_baseline_policy",
+    "make_controller",
     "particle_swarm",
 ]

@@ -1,15 +1,15 @@
 """Model-predictive control of the supply temperature: a receding horizon over the surrogate or the building.
 
 At every hour t the planner picks the supply temperatures ``u_t .. u_{t+H-1}`` (C) that maximise
-the env's own reward summed over the horizon (:class:`~torchdh.envs.TargetReward`'s comfort, minus
-``reward.cost_weight`` x :class:`~torchdh.envs.CostReward`'s bill with ``reward=comfort_cost``: the
-transforms' own methods, so planner and env score an hour alike), within ``[supply_temp_min,
+the env's own reward summed over the horizon (the env's :class:`~torchdh.envs.TargetReward` and its terms,
+``reward.terms``: comfort, the bill with ``reward=comfort_cost``, any a user adds; the same objects, so planner
+and env score an hour alike), within ``[supply_temp_min,
 supply_temp_max]`` and the substation's ramp limit ``|u_k - u_{k-1}| <= max_ramp`` (K/h, from the
 supply temperature applied last). It applies ``u_t`` and plans again an hour later, warm-started
 from the previous plan shifted by one hour. Every row of the batch (the test seasons) is planned
 in the same tensors.
 
-Prediction model (``baselines.<name>.backend``):
+Prediction model (``baselines.<name>.model``):
 
 * ``surrogate``: the LSTM surrogate, the MPC a site can run (its model is fitted on data). Its
   state is streamed hour by hour on what was applied: the past hour's weather (measured) and the
@@ -57,12 +57,15 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import TensorDictPrimer
 
-from torchdh.building.model import WEATHER_KEYS as BUILDING_WEATHER_KEYS
+from torchdh.baselines.controller import SEASONS_TYPE, Controller
+from torchdh.building import PhysicsModel
+from torchdh.envs import EnvArtifacts
 from torchdh.envs.district_heating import INITIAL_STATE_HOURS
 from torchdh.supply import SETPOINT_KEY, water_curve
 from torchdh.utils.random import mix_keys, standard_normals
 
 __all__ = [
+    "MPC",
     "MPC_MODELS",
     "MPC_SOLVERS",
     "MPC_WEATHER",
@@ -260,11 +263,11 @@ class SurrogatePredictor:
 
 
 class PhysicsPredictor:
-    """The detailed building as a planning model (its own :class:`~torchdh.building.BuildingModel`); state ``x``."""
+    """The physics model as a planning model (its own :class:`~torchdh.building.PhysicsModel`); state ``x``."""
 
     dtype = torch.float64
 
-    def __init__(self, model: Any, mass_flow: float):
+    def __init__(self, model: PhysicsModel, mass_flow: float):
         self.model = model
         self.n_rooms = int(model.n_rooms)
         self.state_size = int(model.n_states)
@@ -275,7 +278,7 @@ class PhysicsPredictor:
         return self.model.initial_state(weather, supply_temp, self._flow)
 
     def context(self, weather: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        return {k: weather[k] for k in BUILDING_WEATHER_KEYS}
+        return {k: weather[k] for k in self.model.weather_keys}
 
     def predict(
         self, state: torch.Tensor, context: Mapping[str, torch.Tensor], supply_temp: torch.Tensor
@@ -299,7 +302,7 @@ class MPCPolicy(TensorDictModuleBase):
     Args:
         predictor: :class:`SurrogatePredictor` or :class:`PhysicsPredictor`.
         weather: the seasons the env runs (:class:`PlanningWeather`).
-        comfort, cost: the env's reward terms (``torchdh.envs.reward_transforms``); cost may be None.
+        reward: the env's reward transform and its terms (``torchdh.envs.reward_transforms``).
         solver: :class:`GradientSolver` or :class:`MPPISolver`.
         horizon: H, hours planned (>= 1).
         low, high, max_ramp: the supply range (C) and the ramp limit (K/h).
@@ -312,8 +315,7 @@ class MPCPolicy(TensorDictModuleBase):
         self,
         predictor: SurrogatePredictor | PhysicsPredictor,
         weather: PlanningWeather,
-        comfort: Any,
-        cost: Any,
+        reward: Any,
         solver: GradientSolver | MPPISolver,
         *,
         horizon: int,
@@ -331,7 +333,7 @@ class MPCPolicy(TensorDictModuleBase):
         if max_ramp <= 0:
             raise ValueError(f"max_ramp must be > 0 K/h, got {max_ramp}")
         self.predictor, self.weather, self.solver = predictor, weather, solver
-        self.comfort, self.cost = comfort, cost
+        self.reward = reward
         self.horizon = int(horizon)
         self.low, self.high, self.max_ramp = float(low), float(high), float(max_ramp)
         self.warmup_hours = int(warmup_hours)
@@ -418,17 +420,17 @@ class MPCPolicy(TensorDictModuleBase):
         context = self.predictor.context(weather)
         counted = scored.unsqueeze(1)  # [B, 1, H]
         clock = (hour_of_day.long() + torch.arange(self.horizon)) % 24  # [B, H]: the hour each plan hour starts
-        after = ((clock + 1) % 24).unsqueeze(1).unsqueeze(-1)  # [B, 1, H, 1]: the hour its indoor temp is read at
+        start = clock.unsqueeze(1).unsqueeze(-1)  # [B, 1, H, 1]
+        after = (start + 1) % 24  # the hour its indoor temp is read at
         bias_indoor, bias_return = bias[:, None, None, :-1], bias[:, None, None, -1]
-        outdoor = weather["outdoor_temp"].unsqueeze(1)
+        outdoor = weather["outdoor_temp"].unsqueeze(1).unsqueeze(-1)
 
         def objective(plans: torch.Tensor) -> torch.Tensor:
             indoor, back, _ = self.predictor.predict(state, context, plans)
             indoor = indoor + bias_indoor.to(indoor.dtype)
             back = back + bias_return.to(back.dtype)
-            reward = self.comfort.comfort_reward(indoor, after).squeeze(-1).double()
-            if self.cost is not None:
-                reward = reward - self.cost.weight * self.cost.bill(plans, back, outdoor, clock.unsqueeze(1))
+            hour = self.reward.hour(indoor, plans.unsqueeze(-1), back.unsqueeze(-1), outdoor, start, after)
+            reward = self.reward.reward(hour, torch.float64)[0].squeeze(-1)
             return torch.where(counted, reward, torch.zeros_like(reward)).sum(-1)
 
         return objective
@@ -500,13 +502,13 @@ def make_mpc_policy(
 ) -> MPCPolicy:
     """The MPC of config node ``bcfg`` (``conf/baseline/mpc.yaml``) for the seasons of ``pool``.
 
-    ``surrogate``: a :class:`~torchdh.surrogate.Surrogate` or a checkpoint path (``backend: surrogate``).
+    ``surrogate``: a :class:`~torchdh.surrogate.Surrogate` or a checkpoint path (``model: surrogate``).
     """
     from torchdh.envs import reward_transforms, scored_hours_end, supply_temp_bounds
 
-    model, weather, solver = str(bcfg.backend), str(bcfg.weather), str(bcfg.solver)
+    model, weather, solver = str(bcfg.model), str(bcfg.weather), str(bcfg.solver)
     for value, known, key in (
-        (model, MPC_MODELS, "backend"),
+        (model, MPC_MODELS, "model"),
         (weather, MPC_WEATHER, "weather"),
         (solver, MPC_SOLVERS, "solver"),
     ):
@@ -522,22 +524,20 @@ def make_mpc_policy(
             surrogate = load_surrogate(surrogate)
         predictor: SurrogatePredictor | PhysicsPredictor = SurrogatePredictor(surrogate, flow)
     else:
-        from torchdh.building import BuildingModel
+        from torchdh.building import make_physics_model
         from torchdh.utils.io import to_plain
 
-        predictor = PhysicsPredictor(BuildingModel.from_config(to_plain(cfg.building)), flow)
+        predictor = PhysicsPredictor(make_physics_model(to_plain(cfg.building)), flow)
     if solver == "gradient":
         planner: GradientSolver | MPPISolver = GradientSolver(int(bcfg.gradient.iterations), float(bcfg.gradient.lr))
     else:
         m = bcfg.mppi
         planner = MPPISolver(int(m.samples), int(m.iterations), float(m.noise), float(m.temperature), int(m.seed))
-    comfort, cost = reward_transforms(cfg)
     low, high = supply_temp_bounds(cfg.env)
     return MPCPolicy(
         predictor,
         PlanningWeather(pool, season_ids, scored_hours_end(cfg, pool)),
-        comfort,
-        cost,
+        reward_transforms(cfg),
         planner,
         horizon=int(bcfg.horizon),
         low=low,
@@ -548,3 +548,35 @@ def make_mpc_policy(
         bias_correction=bool(bcfg.bias_correction),
         use_forecast=weather == "forecast",
     )
+
+
+class MPC(Controller):
+    """Receding-horizon MPC (``conf/baseline/mpc.yaml``, ``mpc_oracle.yaml``): it plans online and fits nothing.
+
+    Its policy reads the weather of the seasons the env runs (``seasons``), so it needs them: a site,
+    which has no season to read ahead, cannot run it.
+    """
+
+    def policy(
+        self,
+        env: Any,
+        record: Mapping[str, Any],
+        *,
+        cfg: Any,
+        artifacts: EnvArtifacts | None = None,
+        seasons: SEASONS_TYPE | None = None,
+    ) -> MPCPolicy:
+        from torchdh.envs import make_weather_pool, resolve_baseline_curve, season_ids
+
+        if artifacts is None or seasons is None:
+            raise ValueError(
+                f"the {self.name} controller needs the artifacts and the (cities, seeds) of the seasons it runs: "
+                "it reads their weather ahead (a supervisory controller on a site cannot run it)"
+            )
+        cities, seeds = seasons
+        pool = make_weather_pool(cfg, cities, seeds)
+        policy = make_mpc_policy(
+            cfg, self.node, artifacts.surrogate, pool, season_ids(cities, seeds), resolve_baseline_curve(cfg, artifacts)
+        )
+        env.append_transform(policy.primer())
+        return policy

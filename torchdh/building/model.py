@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import torch
 from tensordict import TensorDict
@@ -40,6 +40,69 @@ INPUTS = BOUNDARIES + ("supply",) + FLUXES
 _SUPPLY = INPUTS.index("supply")
 #: Weather keys the building reads (see docs/ARCHITECTURE.md).
 WEATHER_KEYS = ("hour_of_day", "outdoor_temp", "facade_irradiance")
+
+
+@runtime_checkable
+class PhysicsModel(Protocol):
+    """What the ``physics`` env backend, the dataset, the MPC's physics predictor and the surrogate's data build on.
+
+    A model of whatever the substation supplies (one building here, a network of buildings and pipes
+    beside it), chosen by the ``_target_`` of the ``building`` config node and built by
+    :func:`make_physics_model`. B = batch rows, T or H = hours; temperatures C, flows kg/s, heat W; the
+    state is float64 [B, n_states]. Inputs are held over the hour; indoor temperatures are the values at
+    the hour's end, ``return_temp`` and ``heat_delivered`` hour means.
+    """
+
+    name: str
+    #: The weather keys it reads, each [B, T, ...] (``torchdh.weather``'s names).
+    weather_keys: tuple[str, ...]
+
+    @property
+    def n_rooms(self) -> int:
+        """Number of indoor temperatures it reports (the controlled rooms)."""
+
+    @property
+    def n_states(self) -> int:
+        """Width of its state vector."""
+
+    @property
+    def room_names(self) -> tuple[str, ...]:
+        """One name per indoor temperature, in order."""
+
+    def initial_state(self, weather: TensorDict, supply_temp: torch.Tensor, mass_flow: torch.Tensor) -> torch.Tensor:
+        """The steady state [B, n_states] under the mean of these hours' inputs (weather [B, T0])."""
+
+    def step(
+        self, state: torch.Tensor, weather: TensorDict, supply_temp: torch.Tensor, mass_flow: torch.Tensor
+    ) -> tuple[torch.Tensor, TensorDict]:
+        """One hour: the new state and a TensorDict [B] with ``indoor_temp`` [B, n_rooms], ``return_temp``,
+        ``heat_delivered``."""
+
+    def predict(
+        self, state: torch.Tensor, weather: TensorDict, supply_temp: torch.Tensor, mass_flow: torch.Tensor
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """H hours from ``state`` (weather and supply [N, H]), differentiable in ``supply_temp``: the final
+        state, ``indoor_temp`` [N, H, n_rooms] and ``return_temp`` [N, H]."""
+
+    def simulate(self, weather: TensorDict, supply_temp: torch.Tensor, mass_flow: torch.Tensor, **kwargs: Any) -> Any:
+        """A whole season (weather and supply [B, T]): a TensorDict [B, T] of ``step``'s outputs
+        (``return_balance=True``: and the energy balance's relative error [B])."""
+
+
+def make_physics_model(node: Mapping[str, Any]) -> PhysicsModel:
+    """The physics model of config node ``node`` (``conf/building/*.yaml``): ``node._target_``'s class, built by
+    its ``from_config(node)`` (default :class:`BuildingModel`)."""
+    from hydra.utils import get_class
+
+    target = str(node.get("_target_", "torchdh.building.BuildingModel"))
+    try:
+        cls = get_class(target)
+    except Exception as err:  # hydra wraps the import error
+        raise ValueError(f"building._target_={target}: cannot import it ({err})") from err
+    model = cls.from_config(node)
+    if not isinstance(model, PhysicsModel):
+        raise TypeError(f"building._target_={target} does not implement torchdh.building.PhysicsModel")
+    return model
 
 
 @dataclass(frozen=True)
@@ -63,12 +126,14 @@ class Operators:
 
 
 class BuildingModel:
-    """Batched detailed building model; see the module docstring for the physics.
+    """Batched detailed building model (a :class:`PhysicsModel`); see the module docstring for the physics.
 
     Args:
         network: the assembled RC network (``build_network``).
         name: the config name (``multi_apartment``, ``single_apartment``, ...).
     """
+
+    weather_keys = WEATHER_KEYS
 
     def __init__(self, network: BuildingNetwork, name: str = "building") -> None:
         self.network = network

@@ -4,7 +4,9 @@
 ``building`` + ``weather`` + ``dataset`` configs from the cache, building it when missing.
 Building is chunked (``dataset.chunk_size`` seasons at a time); each finished chunk is saved
 under ``<hash>.partial/``, so an interrupted build resumes where it stopped, and the final
-folder appears (atomic rename) only when every season is done.
+folder appears (atomic rename) only when every season is done, with its manifest
+(:func:`torchdh.utils.io.verified_artifact`): a cached dataset that does not match it is set
+aside and built again, and the one returned is opened read-only.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import torch
 from tensordict import TensorDict
 from tqdm.auto import tqdm
 
-from torchdh.building import BuildingModel
+from torchdh.building import PhysicsModel, make_physics_model
 from torchdh.constants import SPLITS, TRAINING_POOL_SEED_BASE
 from torchdh.data.commands import draw_commands, supply_commands
 from torchdh.utils.io import (
@@ -32,6 +34,7 @@ from torchdh.utils.io import (
     cache_root,
     config_hash,
     to_plain,
+    verified_artifact,
     weather_identity,
 )
 from torchdh.weather import CITY_NAMES, TEST_CITY, TRAIN_CITIES, load_weather, season_statistics
@@ -113,7 +116,7 @@ def _plan(cfg: Mapping[str, Any]) -> dict[str, Any]:
     return {"city_index": city_index, "seed": seeds, "split": split, "draws": draws, "n": n, "hours": hours}
 
 
-def _simulate_chunk(cfg: Mapping[str, Any], model: BuildingModel, plan: dict[str, Any], sl: slice) -> TensorDict:
+def _simulate_chunk(cfg: Mapping[str, Any], model: PhysicsModel, plan: dict[str, Any], sl: slice) -> TensorDict:
     cities = [CITY_NAMES[i] for i in plan["city_index"][sl].tolist()]
     weather = load_weather(cfg["weather"], cities, plan["seed"][sl].tolist())
     if weather.batch_size[1] != plan["hours"]:
@@ -144,7 +147,7 @@ def build_dataset(cfg: Mapping[str, Any], *, progress: bool = True) -> Path:
     plain = {k: to_plain(cfg[k]) for k in ("building", "weather", "dataset")}
     atomic_write_json(partial / "config.json", plain)
     plan = _plan(cfg)
-    model = BuildingModel.from_config(cfg["building"])
+    model = make_physics_model(cfg["building"])
     chunk = int(cfg["dataset"]["chunk_size"])
     starts = list(range(0, plan["n"], chunk))
     done = {p.name for p in partial.glob("chunk_*.pt")}
@@ -162,7 +165,7 @@ def build_dataset(cfg: Mapping[str, Any], *, progress: bool = True) -> Path:
     data["city_index"] = plan["city_index"]
     data["seed"] = plan["seed"]
     data["split"] = plan["split"]
-    with atomic_dir(final) as tmp:
+    with atomic_dir(final, manifest=True) as tmp:
         data.memmap_(tmp / "data")
         atomic_write_json(tmp / "config.json", plain)
         atomic_write_json(tmp / "summary.json", summarize(data, model.n_rooms, build_seconds=time.perf_counter() - t0))
@@ -173,11 +176,33 @@ def build_dataset(cfg: Mapping[str, Any], *, progress: bool = True) -> Path:
 
 
 def load_dataset(path: str | Path) -> TensorDict:
-    """Open a built dataset folder (memory-mapped, read-only)."""
+    """Open a built dataset folder, memory-mapped from its files opened read-only (a private mapping:
+    nothing written to a tensor reaches a file, and a file shorter than its tensor is refused, never extended).
+
+    Raises:
+        FileNotFoundError: ``path`` has no ``data/meta.json``.
+        ValueError: its metadata or a tensor file is damaged (the message names the path).
+    """
     path = Path(path)
-    if not (path / "data").is_dir():
-        raise FileNotFoundError(f"{path} is not a torchdh dataset (no data/ folder); build it with simulate.py")
-    return TensorDict.load_memmap(path / "data")
+    meta_file = path / "data" / "meta.json"
+    if not meta_file.is_file():
+        raise FileNotFoundError(f"{path} is not a torchdh dataset (no data/meta.json); build it with simulate.py")
+    try:
+        meta = json.loads(meta_file.read_text())
+        tensors = {}
+        for key, entry in meta.items():
+            if isinstance(entry, dict):  # a tensor's entry (the others are the tensordict's own fields)
+                shape, dtype = torch.Size(entry["shape"]), getattr(torch, str(entry["dtype"]).removeprefix("torch."))
+                if not isinstance(dtype, torch.dtype):
+                    raise TypeError(f"{key}: dtype {entry['dtype']!r} is not a torch dtype")
+                file = str(path / "data" / f"{key}.memmap")
+                tensors[key] = torch.from_file(file, shared=False, size=shape.numel(), dtype=dtype).view(shape)
+        return TensorDict(tensors, batch_size=meta["shape"])
+    except (ValueError, KeyError, TypeError, AttributeError, RuntimeError) as err:
+        raise ValueError(
+            f"the dataset {path} is damaged ({type(err).__name__}: {err}); delete the folder and build it again "
+            "(simulate.py with the config that made it, or any run that needs it)"
+        ) from err
 
 
 def load_or_build(cfg: Mapping[str, Any], *, progress: bool = True, force: bool = False) -> TensorDict:
@@ -186,7 +211,7 @@ def load_or_build(cfg: Mapping[str, Any], *, progress: bool = True, force: bool 
     with cache_lock(final, "dataset"):  # two runs of a sweep on a cold cache: one builds, the other waits
         if force and final.exists():
             shutil.rmtree(final)
-        if not (final / "summary.json").exists():
+        if not verified_artifact(final, "dataset"):
             build_dataset(cfg, progress=progress)
     return load_dataset(final)
 

@@ -21,7 +21,7 @@ from torchrl.envs import TransformedEnv
 
 from torchdh.agents import agent_action_space, load_agent_file, load_policy
 from torchdh.artifacts import Artifacts
-from torchdh.baselines import make_baseline_policy
+from torchdh.baselines import controller_names, make_controller
 from torchdh.deploy.clock import Clock, SimulatedClock, WallClock
 from torchdh.deploy.shield import Shield, ShieldConfig
 from torchdh.deploy.signals import COMMANDS, INDOOR_PREFIX
@@ -31,9 +31,8 @@ from torchdh.utils.imports import load_callable
 from torchdh.utils.io import to_plain
 
 __all__ = [
-    "POLICIES",
     "PolicyChoice",
-    "Site",
+    "SiteConnection",
     "resolve_policy",
     "open_site",
     "make_site_env",
@@ -43,9 +42,6 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-
-#: What ``control.policy.name`` may be: a trained agent or a fitted baseline.
-POLICIES = ("agent", "water_curve", "pid")
 
 
 @dataclass(frozen=True)
@@ -73,7 +69,8 @@ def _latest_agent(search: Path) -> Path | None:
 
 
 def resolve_policy(cfg: Any, root: Path | None = None) -> PolicyChoice:
-    """``control.policy``: ``name`` and, for ``agent``, ``checkpoint`` (a path, or ``latest``).
+    """``control.policy``: ``name`` (``agent`` or a controller under ``baselines``) and, for ``agent``,
+    ``checkpoint`` (a path, or ``latest``).
 
     ``latest`` is the newest ``agent.pt`` under ``control.policy.search`` (relative to ``root``,
     the project root): the default train.py run of the composed agent, reward, env and seed.
@@ -81,8 +78,10 @@ def resolve_policy(cfg: Any, root: Path | None = None) -> PolicyChoice:
     """
     node = cfg.control.policy
     name = str(node.name)
-    if name not in POLICIES:
-        raise ValueError(f"control.policy.name must be one of {POLICIES}, got {name!r}")
+    if name != "agent" and name not in controller_names(cfg):
+        raise ValueError(
+            f"control.policy.name must be 'agent' or a composed controller {controller_names(cfg)}, got {name!r}"
+        )
     if name != "agent":
         return PolicyChoice(name, None, f"control.policy.name={name}")
     spec = str(node.checkpoint)
@@ -136,9 +135,7 @@ def make_site_env(cfg: Any, artifacts: Artifacts, choice: PolicyChoice, rooms: l
     )
     if loader is not None:  # evaluate.py's loader protocol: loader(checkpoint, env=env, cfg=cfg)
         return env, loader(choice.checkpoint, env=env, cfg=cfg)
-    policy, transforms = make_baseline_policy(cfg, choice.name, artifacts.baselines[choice.name])
-    for transform in transforms:
-        env.append_transform(transform)
+    policy = make_controller(cfg, choice.name).policy(env, artifacts.baselines[choice.name], cfg=cfg)
     return env, policy
 
 
@@ -148,7 +145,7 @@ def make_shield(cfg: Any, rooms: list[str]) -> Shield:
 
 
 @dataclass
-class Site:
+class SiteConnection:
     """An opened interface: it, its clock, its rooms, the season start, and the plant when simulated."""
 
     io: Any
@@ -203,7 +200,7 @@ def _season_start(cfg: Any, default: datetime) -> datetime:
     return when
 
 
-def open_site(cfg: Any, artifacts: Artifacts, out_dir: Path) -> Site:
+def open_site(cfg: Any, artifacts: Artifacts, out_dir: Path) -> SiteConnection:
     """The interface of ``control.io`` (``opcua``, ``csv``, ``simulated``) with its clock."""
     from torchdh.deploy.opcua import OpcUaIO
 
@@ -216,7 +213,7 @@ def open_site(cfg: Any, artifacts: Artifacts, out_dir: Path) -> Site:
         if missing and str(cfg.control.mode) == "live":
             raise ValueError(f"control.mode=live needs the node ids of {missing} in control.io.nodes")
         io.connect()
-        return Site(io, WallClock(period), _rooms(io.signals), _season_start(cfg, datetime.now(UTC)))
+        return SiteConnection(io, WallClock(period), _rooms(io.signals), _season_start(cfg, datetime.now(UTC)))
     if kind == "csv":
         from torchdh.deploy.replay import CsvReplayIO
 
@@ -230,7 +227,7 @@ def open_site(cfg: Any, artifacts: Artifacts, out_dir: Path) -> Site:
         )
         clock = SimulatedClock(io.start_time(), period)
         io.clock = clock
-        return Site(io, clock, list(io.rooms), _season_start(cfg, io.start_time()))
+        return SiteConnection(io, clock, list(io.rooms), _season_start(cfg, io.start_time()))
     if kind == "simulated":
         if period != 3600:
             raise ValueError("control.io=simulated steps the building hourly: keep control.period_seconds=3600")
@@ -238,7 +235,9 @@ def open_site(cfg: Any, artifacts: Artifacts, out_dir: Path) -> Site:
     raise ValueError(f"control.io.kind must be opcua, csv or simulated, got {kind!r}")
 
 
-def run_summary(cfg: Any, choice: PolicyChoice, decisions: list[Any], controller: Any, site: Site) -> dict[str, Any]:
+def run_summary(
+    cfg: Any, choice: PolicyChoice, decisions: list[Any], controller: Any, site: SiteConnection
+) -> dict[str, Any]:
     """``control_summary.json``: the decisions' summary, the policy, and with the simulated plant its comfort."""
     from torchdh import metrics
     from torchdh.deploy.controller import summarize_decisions
@@ -266,15 +265,15 @@ def run_summary(cfg: Any, choice: PolicyChoice, decisions: list[Any], controller
     return summary
 
 
-def open_simulated(cfg: Any, artifacts: Artifacts, faults: Sequence[Any] | None = None) -> Site:
+def open_simulated(cfg: Any, artifacts: Artifacts, faults: Sequence[Any] | None = None) -> SiteConnection:
     """The simulated substation of ``control.io`` (``kind: simulated``) on a loopback OPC UA server.
 
     Its clock starts at ``control.io.start_hour`` of the season; ``faults`` (default
-    ``control.io.faults``) are :class:`~torchdh.deploy.plant.Fault` s or their mappings.
+    ``control.io.faults``) are :class:`~torchdh.deploy.substation.Fault` s or their mappings.
     """
     from torchdh.deploy.opcua import OpcUaIO, SubstationServer, free_port
-    from torchdh.deploy.plant import SimulatedSubstation, start_hour
     from torchdh.deploy.signals import measurement_signals
+    from torchdh.deploy.substation import SimulatedSubstation, start_hour
     from torchdh.envs import make_backend
     from torchdh.weather import season_start_time
 
@@ -297,4 +296,4 @@ def open_simulated(cfg: Any, artifacts: Artifacts, faults: Sequence[Any] | None 
     except BaseException:
         server.stop()
         raise
-    return Site(io, clock, rooms, season_start, plant=plant, server=server)
+    return SiteConnection(io, clock, rooms, season_start, plant=plant, server=server)

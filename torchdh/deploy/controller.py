@@ -1,6 +1,6 @@
 """The supervisory control loop: read, observe, ask the policy, shield, write, record.
 
-Every period (``clock.period_seconds``, hourly by default) :meth:`Controller.decide`:
+Every period (``clock.period_seconds``, hourly by default) :meth:`SupervisoryController.decide`:
 
 1. reads the measurements through the interface (``opcua``, ``csv``, the simulated substation);
 2. checks them (:class:`~torchdh.deploy.shield.Shield`) into the raw observation of the
@@ -44,7 +44,7 @@ from torchdh.deploy.signals import HEARTBEAT, SETPOINT, IOUnavailable, Measureme
 from torchdh.deploy.store import Decision
 from torchdh.supply import SETPOINT_KEY, water_curve
 
-__all__ = ["SiteIO", "Controller", "summarize_decisions", "MODES"]
+__all__ = ["SiteIO", "SupervisoryController", "summarize_decisions", "MODES"]
 
 log = logging.getLogger(__name__)
 
@@ -71,7 +71,7 @@ class _Step:
     period: int
 
 
-class Controller:
+class SupervisoryController:
     """One site's supervisory controller.
 
     Args:

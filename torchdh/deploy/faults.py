@@ -1,10 +1,10 @@
-"""Scripted fault scenarios on the simulated substation, over real OPC UA (issue 13's fault bars).
+"""Scripted fault scenarios on the simulated substation, over real OPC UA (docs/results.md, "The controller").
 
 :func:`run_scenario` drives one season (or part of one) of the simulated substation
-(:mod:`torchdh.deploy.plant`) with the controller over a loopback OPC UA connection on a
+(:mod:`torchdh.deploy.substation`) with the controller over a loopback OPC UA connection on a
 simulated clock, with
 
-- the plant-side faults of :class:`~torchdh.deploy.plant.Fault` (sensor dropouts, Bad status,
+- the plant-side faults of :class:`~torchdh.deploy.substation.Fault` (sensor dropouts, Bad status,
   NaN, stale timestamps, spikes, stuck sensors, the server going down and coming back);
 - controller crashes at chosen season hours (``kills``): ``before_record`` (the process dies
   before the period's transaction commits) or ``before_write`` (after the commit, before the
@@ -30,9 +30,9 @@ from torchdh import metrics
 from torchdh.artifacts import Artifacts
 from torchdh.deploy.build import PolicyChoice, make_shield, make_site_env, open_simulated
 from torchdh.deploy.clock import SimulatedClock, period_index, period_start
-from torchdh.deploy.controller import Controller, summarize_decisions
-from torchdh.deploy.plant import Fault, SimulatedSubstation
+from torchdh.deploy.controller import SupervisoryController, summarize_decisions
 from torchdh.deploy.store import SQLiteStore
+from torchdh.deploy.substation import Fault, SimulatedSubstation
 from torchdh.envs import supply_temp_bounds
 
 __all__ = ["KILL_POINTS", "ControllerKilled", "FlakyPolicy", "ScenarioResult", "run_scenario", "check_decisions"]
@@ -144,13 +144,13 @@ def run_scenario(
         write_kills = {to_period[h] for h, k in kills.items() if k == "before_write"}
         dying_store = _Crashing(store, record_kills, "record", clock)
 
-        def new_controller() -> Controller:
+        def new_controller() -> SupervisoryController:
             env, policy = make_site_env(cfg, artifacts, choice, rooms)
             if policy_errors:
                 policy = FlakyPolicy(policy, policy_errors)
             io = OpcUaIO(server.endpoint, server.node_ids(), timeout_s=float(io_cfg.timeout_s))
             io.connect()
-            return Controller(
+            return SupervisoryController(
                 env=env,
                 policy=policy,
                 policy_name=choice.name,

@@ -7,7 +7,8 @@ What it holds:
 - :class:`OpcUaIO`: the controller's client. ``read`` fetches every requested signal in ONE Read request and turns
   each DataValue into a :class:`~torchdh.deploy.signals.Reading`; ``write`` sends the commands in ONE Write request.
 - :class:`SubstationServer`: an OPC UA server exposing a substation's signals; the simulated substation wraps it
-  and tests use it to stand in for a PLC.
+  and tests use it to stand in for a PLC. It has no security (anonymous, unencrypted, setpoint writable), so it
+  warns when told to listen on an address other than loopback.
 - :func:`free_port`: a free TCP port on loopback.
 
 Node layout (:class:`SubstationServer`; a real PLC may use any layout, the controller gets a signal -> NodeId map):
@@ -36,6 +37,7 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import ipaddress
 import logging
 import math
 import os
@@ -45,6 +47,7 @@ from collections.abc import Awaitable, Callable, Coroutine, Mapping, Sequence
 from datetime import UTC, datetime
 from types import TracebackType
 from typing import Any, TypeVar
+from urllib.parse import urlsplit
 
 from asyncua import Client, Server, ua
 
@@ -533,6 +536,17 @@ def _status(name: str) -> ua.StatusCode:
     return ua.StatusCode(code)
 
 
+def is_loopback(endpoint: str) -> bool:
+    """Whether the host of the ``opc.tcp://host:port/...`` URL ``endpoint`` is a loopback address."""
+    host = urlsplit(endpoint).hostname or ""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:  # a host name: it may resolve to any interface
+        return False
+
+
 def _aware(stamp: datetime, what: str) -> datetime:
     if stamp.tzinfo is None:
         raise ValueError(f"{what} must be timezone-aware (UTC), got naive {stamp.isoformat()}")
@@ -572,6 +586,13 @@ class SubstationServer:
         self._ids: dict[str, ua.NodeId] = {}
         self._index: int | None = None
         _quiet_asyncua()
+        if not is_loopback(endpoint):
+            _log.warning(
+                "SubstationServer %s listens beyond loopback WITHOUT security: anyone who reaches it reads the "
+                "substation and writes its setpoint, anonymously and unencrypted. Listen on 127.0.0.1 unless "
+                "another machine must connect, and then only on a trusted network",
+                endpoint,
+            )
 
     @property
     def endpoint(self) -> str:

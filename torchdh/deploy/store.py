@@ -14,7 +14,9 @@ that just ended), and ``indoor_temp_<room>`` at the decision time (the end of ho
   ``observation`` as JSON text (non-finite numbers as ``null``, read back as NaN);
 - ``measurements(period, signal, value, good, status, source_time)``: one row per signal and period
   (primary key ``(period, signal)``, ``period`` referencing ``decisions``); NaN values as NULL, read
-  back as NaN.
+  back as NaN;
+- ``lease(id, token, owner, host, pid, taken_at, heartbeat_at, taken_over)``: the one controller
+  that writes (created by the first write, so a store of an older torchdh gains it).
 
 Times are ISO 8601 UTC text; booleans 0/1.
 
@@ -25,18 +27,30 @@ SQLite runs in WAL mode with ``synchronous=FULL`` (a committed decision survives
 is visible at once to other connections and processes). :class:`PostgresStore` keeps the same
 tables in PostgreSQL (psycopg 3), the measurements as a TimescaleDB hypertable when that extension
 is available. :func:`make_store` builds either from the ``control.store`` config node.
+
+**One controller per store.** The first write of a store object takes the store's lease (a row
+naming its owner, host and process) and each write renews its heartbeat, in the write's own
+transaction. A second controller's first write is refused while the lease is fresh, naming the
+holder; a lease is stale ``lease_seconds`` (default two periods) after its last heartbeat, or at
+once when its process on this host has ended (a restart after a crash), and a stale one is taken
+over, with a warning and the old holder recorded in ``taken_over``. A controller whose lease was
+taken over writes nothing more. :meth:`close` releases the lease. Reading takes no lease.
 """
 
 from __future__ import annotations
 
 import csv
+import getpass
 import io
 import json
 import logging
 import math
 import os
+import socket
 import sqlite3
+import sys
 import threading
+import uuid
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -97,6 +111,16 @@ _DDL = (
         PRIMARY KEY (period, signal)
     )""",
 )
+_LEASE_DDL = """CREATE TABLE IF NOT EXISTS lease (
+    id INTEGER PRIMARY KEY CHECK (id = 1),
+    token TEXT NOT NULL,
+    owner TEXT NOT NULL,
+    host TEXT NOT NULL,
+    pid BIGINT NOT NULL,
+    taken_at TEXT NOT NULL,
+    heartbeat_at TEXT NOT NULL,
+    taken_over TEXT
+)"""
 _OUR_TABLES = ("meta", "decisions", "measurements")
 _DECISION_COLUMNS = (
     "period",
@@ -229,6 +253,25 @@ def _nan_for_null(obj: Any) -> Any:
     return obj
 
 
+def _process_ended(pid: int) -> bool:
+    """Whether no process ``pid`` runs on this host."""
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:  # someone else's process
+        return False
+    return False
+
+
+def _lease_owner() -> str:
+    try:
+        user = getpass.getuser()
+    except (KeyError, OSError):  # no name for this uid (a container)
+        user = f"uid {os.getuid()}"
+    return f"{user}: {Path(sys.argv[0]).name or 'python'}"
+
+
 def _format_offset(hours: float) -> tuple[timezone, str]:
     """The fixed-offset zone of ``hours`` east of UTC and its ``+HH:MM`` text."""
     minutes = round(float(hours) * 60)
@@ -251,12 +294,17 @@ class _SQLStore:
     _integrity_errors: tuple[type[BaseException], ...] = ()
     _location: str = ""
 
-    def __init__(self, *, period_seconds: int, site: str) -> None:
+    def __init__(self, *, period_seconds: int, site: str, lease_seconds: float | None = None) -> None:
         if int(period_seconds) != period_seconds or period_seconds <= 0:
             raise ValueError(f"period_seconds must be a positive whole number of seconds, got {period_seconds!r}")
         self.period_seconds = int(period_seconds)
         self.site = str(site)
+        self.lease_seconds = 2.0 * self.period_seconds if lease_seconds is None else float(lease_seconds)
+        if not self.lease_seconds > 0:
+            raise ValueError(f"lease_seconds must be > 0 (s), got {lease_seconds!r}")
         self._lock = threading.RLock()
+        self._token = uuid.uuid4().hex
+        self._leased = False
 
     # backend hooks ---------------------------------------------------------
     @contextmanager
@@ -414,18 +462,118 @@ class _SQLStore:
             written_at=_from_utc_text(r["written_at"]),
         )
 
+    # the lease -------------------------------------------------------------
+    def _lease(self, cur: Any, now: datetime) -> tuple[str | None, str, str | None]:
+        """The lease as read in ``cur``: (its token, its holder in words, why it is stale or None while
+        fresh); (None, "nobody", None) when free."""
+        self._execute(cur, "SELECT token, owner, host, pid, taken_at, heartbeat_at FROM lease WHERE id = 1")
+        row = cur.fetchone()
+        if row is None:
+            return None, "nobody", None
+        token, owner, host, pid, taken_at, heartbeat_at = row
+        age = (now - _from_utc_text(heartbeat_at)).total_seconds()
+        holder = f"{owner} on host {host}, process {pid}, since {taken_at}, last heartbeat {age:.0f} s ago"
+        stale = None
+        if age > self.lease_seconds:
+            stale = f"no heartbeat for {age:.0f} s (stale after {self.lease_seconds:g} s)"
+        elif host == socket.gethostname() and int(pid) != os.getpid() and _process_ended(int(pid)):
+            stale = f"its process {pid} on this host has ended"
+        return token, holder, stale
+
+    def take_lease(self) -> None:
+        """Take the store's controller lease (module docstring); the first write takes it when not held.
+
+        Raises:
+            StoreError: another controller holds a fresh lease (the message names it).
+        """
+        now = datetime.now(UTC)
+        stamp = _utc_text(now, "now")
+        me = (self._token, _lease_owner(), socket.gethostname(), os.getpid(), stamp, stamp)
+        with self._lock, self._transaction() as cur:
+            self._execute(cur, _LEASE_DDL)
+            token, holder, stale = self._lease(cur, now)
+            if token == self._token:
+                self._leased = True
+                return
+            if token is None:
+                self._execute(
+                    cur,
+                    "INSERT INTO lease (id, token, owner, host, pid, taken_at, heartbeat_at) "
+                    "VALUES (1, ?, ?, ?, ?, ?, ?) ON CONFLICT (id) DO NOTHING",
+                    me,
+                )
+                taken_over = None
+            else:
+                if stale is None:
+                    raise StoreError(
+                        f"{self._location} is held by another controller: {holder}. One controller per store: "
+                        f"stop that one first (its lease goes stale {self.lease_seconds:g} s after its last "
+                        "heartbeat, at once when its process on this host ends), or point control.store at "
+                        "another store"
+                    )
+                taken_over = f"{holder}: {stale}"
+                self._execute(
+                    cur,
+                    "UPDATE lease SET token = ?, owner = ?, host = ?, pid = ?, taken_at = ?, heartbeat_at = ?, "
+                    "taken_over = ? WHERE id = 1 AND token = ?",
+                    (*me, taken_over, token),
+                )
+            if cur.rowcount != 1:  # another controller took it between our read and our write
+                raise StoreError(
+                    f"{self._location}: another controller took the store's lease at the same moment "
+                    f"({self._lease(cur, now)[1]}); stop one of them"
+                )
+        self._leased = True
+        if taken_over is not None:
+            log.warning("%s: took over the controller lease of %s", self._location, taken_over)
+
+    @contextmanager
+    def _write(self) -> Iterator[Any]:
+        """A write transaction under this store's lease: taken first when not held, its heartbeat renewed
+        (and checked: a lease taken over refuses the write) inside the transaction."""
+        with self._lock:
+            if not self._leased:
+                self.take_lease()
+            with self._transaction() as cur:
+                now = datetime.now(UTC)
+                self._execute(
+                    cur,
+                    "UPDATE lease SET heartbeat_at = ? WHERE id = 1 AND token = ?",
+                    (_utc_text(now, "now"), self._token),
+                )
+                if cur.rowcount != 1:
+                    self._leased = False
+                    raise StoreError(
+                        f"{self._location}: this controller's lease was taken over (the holder now: "
+                        f"{self._lease(cur, now)[1]}); nothing was written. Stop this controller: another one "
+                        "runs the site"
+                    )
+                yield cur
+
+    def _release_lease(self) -> None:
+        """Give the lease back (at :meth:`close`); one that cannot be released goes stale by itself."""
+        if not self._leased:
+            return
+        self._leased = False
+        try:
+            with self._transaction() as cur:
+                self._execute(cur, "DELETE FROM lease WHERE id = 1 AND token = ?", (self._token,))
+        except Exception as err:  # closing must not fail: the lease goes stale instead
+            log.warning("%s: the controller lease was not released (%s); it goes stale by itself", self._location, err)
+
     # writes ----------------------------------------------------------------
     def record(self, decision: Decision, measurements: Mapping[str, Reading]) -> None:
         """Store the period's measurements and its decision in one transaction.
 
         Raises:
             DuplicateDecisionError: the period has a decision already (nothing is written).
+            StoreError: another controller holds the store's lease (nothing is written).
             ValueError / TypeError: a field or a measurement value that cannot be stored (nothing is written).
         """
         row = self._decision_row(decision)
         with self._lock:
             try:
-                with self._transaction() as cur:
+                with self._write() as cur:
                     self._execute(cur, "SELECT 1 FROM decisions WHERE period = ?", (decision.period,))
                     if cur.fetchone() is not None:
                         raise DuplicateDecisionError(self._duplicate_message(decision.period))
@@ -455,7 +603,7 @@ class _SQLStore:
         )
 
     def _update_decision(self, period: int, assignments: Mapping[str, Any], *, require_unwritten: bool) -> None:
-        with self._lock, self._transaction() as cur:
+        with self._lock, self._write() as cur:
             self._execute(cur, "SELECT written, written_at FROM decisions WHERE period = ?", (int(period),))
             found = cur.fetchone()
             if found is None:
@@ -656,15 +804,19 @@ class SQLiteStore(_SQLStore):
         path: the database file; created with the schema when absent or empty.
         period_seconds: length of a control period (s); must match a file's stored value.
         site: a name for the site; must match a file's stored name when both are given.
+        lease_seconds: how long (s) the controller lease stays fresh after its last heartbeat (a write);
+            default two periods (module docstring).
 
     Raises:
-        StoreError: the file is not a torchdh store, has another schema version or period.
+        StoreError: the file is damaged or not a torchdh store, or has another schema version or period.
     """
 
     _integrity_errors = (sqlite3.IntegrityError,)
 
-    def __init__(self, path: str | os.PathLike, *, period_seconds: int = 3600, site: str = "") -> None:
-        super().__init__(period_seconds=period_seconds, site=site)
+    def __init__(
+        self, path: str | os.PathLike, *, period_seconds: int = 3600, site: str = "", lease_seconds: float | None = None
+    ) -> None:
+        super().__init__(period_seconds=period_seconds, site=site, lease_seconds=lease_seconds)
         self.path = Path(path)
         self._location = str(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -677,20 +829,38 @@ class SQLiteStore(_SQLStore):
                 raise StoreError(f"{self.path}: SQLite refused WAL journal mode (got {mode!r}); use a local disk")
             self._conn.execute("PRAGMA synchronous=FULL")
             self._conn.execute("PRAGMA foreign_keys=ON")
+            problems = [r[0] for r in self._conn.execute("PRAGMA quick_check").fetchall()]
+            if problems != ["ok"]:
+                raise StoreError(self._damaged("; ".join(problems[:3])))
             self._open_schema()
         except sqlite3.DatabaseError as err:
             self.close()
-            raise StoreError(
-                f"{self.path} is not a usable SQLite database ({err}); point the store at a new file"
-            ) from err
+            raise StoreError(self._damaged(err)) from err
         except BaseException:
             self.close()
             raise
 
+    def _damaged(self, err: object) -> str:
+        return (
+            f"{self.path} is not a usable SQLite database ({err}): damaged, or not a store. Restore it from a "
+            f"backup, or point control.store.path at a new file (`sqlite3 {self.path} .recover` salvages what "
+            "is readable)"
+        )
+
+    @contextmanager
+    def _refuse_damage(self) -> Iterator[None]:
+        """A damaged page met after the open (SQLITE_CORRUPT, SQLITE_NOTADB) as a :class:`StoreError`."""
+        try:
+            yield
+        except sqlite3.DatabaseError as err:
+            if not str(getattr(err, "sqlite_errorname", "")).startswith(("SQLITE_CORRUPT", "SQLITE_NOTADB")):
+                raise
+            raise StoreError(self._damaged(err)) from err
+
     @contextmanager
     def _transaction(self) -> Iterator[sqlite3.Cursor]:
         conn = self._connection()
-        with self._lock:
+        with self._lock, self._refuse_damage():
             cur = conn.cursor()
             cur.execute("BEGIN IMMEDIATE")
             try:
@@ -706,7 +876,7 @@ class SQLiteStore(_SQLStore):
         return self._conn
 
     def _fetchall(self, sql: str, params: Sequence[Any] = ()) -> list[tuple]:
-        with self._lock:
+        with self._lock, self._refuse_damage():
             return self._connection().execute(sql, tuple(params)).fetchall()
 
     def _table_names(self) -> set[str]:
@@ -722,8 +892,9 @@ class SQLiteStore(_SQLStore):
         super()._open_schema()
 
     def close(self) -> None:
-        """Close the connection (idempotent)."""
+        """Release the lease and close the connection (idempotent)."""
         if self._conn is not None:
+            self._release_lease()
             self._conn.close()
             self._conn = None
 
@@ -739,7 +910,7 @@ class PostgresStore(_SQLStore):
 
     Args:
         url: a libpq connection string or URL (with its password; take it from the environment).
-        period_seconds, site: as :class:`SQLiteStore`.
+        period_seconds, site, lease_seconds: as :class:`SQLiteStore`.
 
     Raises:
         StoreError: no connection, or the database holds a foreign / other-version store.
@@ -747,10 +918,12 @@ class PostgresStore(_SQLStore):
 
     _placeholder = "%s"
 
-    def __init__(self, url: str, *, period_seconds: int = 3600, site: str = "") -> None:
+    def __init__(
+        self, url: str, *, period_seconds: int = 3600, site: str = "", lease_seconds: float | None = None
+    ) -> None:
         import psycopg
 
-        super().__init__(period_seconds=period_seconds, site=site)
+        super().__init__(period_seconds=period_seconds, site=site, lease_seconds=lease_seconds)
         self._psycopg = psycopg
         self._integrity_errors = (psycopg.errors.IntegrityError,)
         self._conn = None
@@ -807,8 +980,9 @@ class PostgresStore(_SQLStore):
             log.warning("%s: TimescaleDB is available but the hypertable failed (%s); plain table", self._location, err)
 
     def close(self) -> None:
-        """Close the connection (idempotent)."""
+        """Release the lease and close the connection (idempotent)."""
         if self._conn is not None:
+            self._release_lease()
             self._conn.close()
             self._conn = None
 
@@ -821,14 +995,19 @@ def make_store(cfg: Mapping[str, Any]) -> SQLiteStore | PostgresStore:
 
     ``{kind: sqlite, path: FILE}`` or ``{kind: postgres, url_env: TORCHDH_STORE_URL}`` (the URL, with
     its password, is read from that environment variable, never from the config); both take optional
-    ``period_seconds`` (3600) and ``site`` ("").
+    ``period_seconds`` (3600), ``site`` ("") and ``lease_seconds`` (null: two periods).
 
     Raises:
         StoreError: an unknown kind or key, a URL in the config, or the URL variable unset.
     """
     cfg = dict(to_plain(cfg))
     kind = str(cfg.pop("kind", "sqlite"))
-    common = {"period_seconds": int(cfg.pop("period_seconds", 3600)), "site": str(cfg.pop("site", "") or "")}
+    lease = cfg.pop("lease_seconds", None)
+    common = {
+        "period_seconds": int(cfg.pop("period_seconds", 3600)),
+        "site": str(cfg.pop("site", "") or ""),
+        "lease_seconds": None if lease is None else float(lease),
+    }
     if kind == "sqlite":
         allowed, path = {"path"}, cfg.pop("path", None)
         if not path:
@@ -851,7 +1030,7 @@ def make_store(cfg: Mapping[str, Any]) -> SQLiteStore | PostgresStore:
     if cfg:
         raise StoreError(
             f"control.store: unknown key(s) {sorted(cfg)} for kind={kind}; allowed: "
-            f"{sorted(allowed | {'kind', 'period_seconds', 'site'})}"
+            f"{sorted(allowed | {'kind', 'period_seconds', 'site', 'lease_seconds'})}"
         )
     cls = SQLiteStore if kind == "sqlite" else PostgresStore
     return cls(*store_args, **common)

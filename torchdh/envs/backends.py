@@ -17,7 +17,7 @@ an index, the two command columns and the LSTM cells.
 ``physics``: the detailed building (:class:`torchdh.building.BuildingModel`), the "true"
 building for evaluation. ``surrogate``: the LSTM surrogate (:mod:`torchdh.surrogate`), the
 paper's training backend and the one a site's measured data can fine-tune. Measured here
-(benchmarks/bench_env.py, docs/results.md, issue 14's third part), a bare env step on it is 1.3x
+(benchmarks/bench_env.py, docs/results.md), a bare env step on it is 1.3x
 as fast as on our detailed model at B = 1 and 1.9x at B = 64: the paper's "30x" was against a
 Dymola model, not this exactly discretised RC network.
 """
@@ -29,6 +29,9 @@ from typing import Any, Protocol
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+
+from torchdh import fastpaths
+from torchdh.building import PhysicsModel
 
 __all__ = ["Backend", "PhysicsBackend", "SurrogateBackend", "BACKENDS"]
 
@@ -62,19 +65,17 @@ class PhysicsBackend:
 
     name = "physics"
 
-    def __init__(self, model: Any):
-        from torchdh.building.model import WEATHER_KEYS
-
+    def __init__(self, model: PhysicsModel):
         self.model = model
         self.n_rooms = int(model.n_rooms)
-        self.weather_keys = tuple(WEATHER_KEYS)
+        self.weather_keys = tuple(model.weather_keys)
 
     def to(self, device: torch.device | str) -> PhysicsBackend:
         """The detailed building runs on the CPU only (float64 matrix exponentials and solves)."""
         if torch.device(device).type != "cpu":
             raise ValueError(
                 f"the physics backend (the detailed building) runs on the CPU, not {device}: "
-                "train on train.backend=surrogate for device=cuda|mps, or keep device=cpu"
+                "train on train.model=surrogate for device=cuda|mps, or keep device=cpu"
             )
         return self
 
@@ -96,7 +97,7 @@ class PhysicsBackend:
         mass_flow: torch.Tensor,
     ) -> tuple[TensorDictBase, torch.Tensor, torch.Tensor]:
         x, out = self.model.step(state["x"], inputs_t, supply_temp, mass_flow)
-        return TensorDict._new_unsafe({"x": x}, batch_size=x.shape[:1]), out["indoor_temp"], out["return_temp"]
+        return fastpaths.tensordict({"x": x}, x.shape[:1]), out["indoor_temp"], out["return_temp"]
 
 
 class SurrogateBackend:
@@ -148,4 +149,4 @@ class SurrogateBackend:
     ) -> tuple[TensorDictBase, torch.Tensor, torch.Tensor]:
         y, (h, c) = self.surrogate.step_commands(inputs_t, supply_temp, mass_flow, (state["h"], state["c"]))
         n = self.n_rooms
-        return TensorDict._new_unsafe({"h": h, "c": c}, batch_size=h.shape[:1]), y[:, :n], y[:, n]
+        return fastpaths.tensordict({"h": h, "c": c}, h.shape[:1]), y[:, :n], y[:, n]

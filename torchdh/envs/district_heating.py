@@ -38,6 +38,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from torchdh import fastpaths
 from torchdh.envs.backends import Backend
 from torchdh.supply import SETPOINT_KEY, water_curve
 
@@ -401,7 +402,7 @@ class DistrictHeatingEnv(EnvBase):
             hour = torch.full((n,), t, dtype=torch.long, device=self.device)
             state, indoor, back = self.backend.step(state, self._pool_inputs[season, hour], supply, flow)
             obs = self._observe(season, hour + 1, supply, indoor, back)
-            frames.append(TensorDict._new_unsafe(obs, batch_size=[n], device=self.device))
+            frames.append(fastpaths.tensordict(obs, [n], self.device))
         self._season[rows] = season
         hours = self._t.clone()  # out of place: the last step's season_hour is a view of it
         hours[rows] = self.warmup_hours
@@ -427,7 +428,7 @@ class DistrictHeatingEnv(EnvBase):
         self._state, indoor, back = self.backend.step(self._state, inputs_t, supply, self.mass_flow)
         self._t = self._t + 1
         obs = self._observe(self._season, self._t, supply, indoor, back)
-        self._obs = TensorDict._new_unsafe(obs, batch_size=self.batch_size, device=self.device)
+        self._obs = fastpaths.tensordict(obs, self.batch_size, self.device)
         truncated = (self._t >= self.n_hours).unsqueeze(-1)
         out = {
             **obs,
@@ -436,7 +437,7 @@ class DistrictHeatingEnv(EnvBase):
             "terminated": torch.zeros(B, 1, dtype=torch.bool, device=self.device),
             "truncated": truncated,
         }
-        return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self.device)
+        return fastpaths.tensordict(out, self.batch_size, self.device)
 
     # ------------------------------------------------------------------ introspection
     @property

@@ -24,12 +24,13 @@ from torchdh.envs.backends import BACKENDS, PhysicsBackend, SurrogateBackend
 from torchdh.envs.district_heating import WARMUP_KEY, DistrictHeatingEnv
 from torchdh.envs.forecast import FORECAST_SUMMARY_KEYS, ForecastSummary, forecast_from_config
 from torchdh.envs.transforms import (
-    CostReward,
+    CostTerm,
     FixedScaling,
     History,
     HourEncoding,
     OffsetAction,
     PriceSignal,
+    RewardTerm,
     TargetReward,
     target_schedule,
 )
@@ -48,7 +49,9 @@ __all__ = [
     "make_weather_pool",
     "price_by_clock_hour",
     "observe_forecast",
+    "reward_terms",
     "reward_transforms",
+    "cost_term",
     "season_ids",
     "forecast_horizon",
     "HEATING_END_RULES",
@@ -211,9 +214,9 @@ def make_backend(cfg: Any, name: str, artifacts: EnvArtifacts = _NO_ARTIFACTS) -
     if name == "physics":
         key = "physics-" + config_hash(cfg.building)
         if key not in _BACKEND_CACHE:
-            from torchdh.building import BuildingModel
+            from torchdh.building import make_physics_model
 
-            _BACKEND_CACHE[key] = PhysicsBackend(BuildingModel.from_config(to_plain(cfg.building)))
+            _BACKEND_CACHE[key] = PhysicsBackend(make_physics_model(to_plain(cfg.building)))
         return _BACKEND_CACHE[key]
     surrogate = artifacts.surrogate
     if surrogate is None:
@@ -338,7 +341,7 @@ def make_env(
         cfg: the composed root config (see the module docstring).
         artifacts: the resolved artifacts (:func:`torchdh.artifacts.prepare` returns them as
             ``.env``); needed for the surrogate backend and ``env.baseline_curve: fitted``.
-        backend: ``surrogate`` | ``physics`` (default ``env.backend``).
+        backend: ``surrogate`` | ``physics`` (default ``env.model``).
         action_mode: ``incremental`` (Agent 1) | ``residual`` (Agent 2) | ``absolute``
             (no action transform; baselines write ``supply_temp_setpoint``). Default: the
             composed agent's ``agent.action_mode``, ``absolute`` without an agent.
@@ -358,7 +361,7 @@ def make_env(
             evaluating a saved agent passes what it was trained with).
     """
     env_cfg = _get(cfg, "env")
-    backend = backend or str(env_cfg["backend"])
+    backend = backend or str(env_cfg["model"])
     action_mode = action_mode or resolve_action_mode(cfg)
     if action_mode not in ACTION_MODES:
         raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
@@ -416,20 +419,15 @@ def season_ids(cities: Sequence[str], seeds: Sequence[int]) -> torch.Tensor:
     return torch.from_numpy(season_keys(list(cities), [int(s) for s in seeds]).view(np.int64).copy())
 
 
-def cost_reward(cfg: Any) -> CostReward:
-    """``reward=comfort_cost``'s cost term: ``cfg.plant`` and the price by clock hour of ``cfg.tariff``.
-
-    ``reward.cost`` chooses what is priced: ``cost`` (the tariff's price) or ``co2`` (its carbon
-    factor, kg per kWh). An hourly tariff (a file of dated prices) has no price by clock hour:
-    train with ``tariff=time_of_use`` or ``synthetic`` (evaluate on the file).
-    """
+def cost_term(weight: float, plant: Mapping[str, Any], tariff: Mapping[str, Any], priced: str = "cost") -> CostTerm:
+    """The bill's reward term (``conf/reward/comfort_cost.yaml``): ``weight`` (reward units per currency unit, or
+    per kg CO2) x the hour's bill under ``plant`` (a ``conf/plant`` node) at ``tariff``'s (``conf/tariff``) price by
+    clock hour, ``priced="cost"``, or its carbon factor, ``"co2"``. An hourly tariff (a file of dated prices) has no
+    price by clock hour: train with ``tariff=time_of_use`` or ``synthetic`` (evaluate on the file)."""
     from torchdh.plant import Plant
 
-    reward = _get(cfg, "reward")
-    what = priced_quantity(cfg)
-    plant = Plant.from_config(to_plain(_get(cfg, "plant")))
-    flow = float(_get(cfg, "env.mass_flow"))
-    return CostReward(plant, price_by_clock_hour(cfg, what), flow, float(reward.cost_weight))
+    price = price_by_clock_hour({"plant": plant, "tariff": tariff}, str(priced))
+    return CostTerm(Plant.from_config(to_plain(plant)), price, float(weight))
 
 
 def priced_quantity(cfg: Any) -> str:
@@ -437,18 +435,36 @@ def priced_quantity(cfg: Any) -> str:
 
     ``env.price_hours`` observes the same quantity, so an agent billed on carbon sees the carbon factor."""
     reward = cfg.get("reward", None) if hasattr(cfg, "get") else None
-    what = "cost" if reward is None else str(reward.get("cost", "cost"))
-    if what not in ("cost", "co2"):
-        raise ValueError(f"reward.cost must be 'cost' or 'co2', got {what!r}")
-    return what
+    return "cost" if reward is None else str(reward.get("cost", "cost"))
 
 
-def reward_transforms(cfg: Any) -> tuple[TargetReward, CostReward | None]:
-    """The reward terms of ``cfg.reward``: :class:`TargetReward`, and :class:`CostReward` when
-    ``reward.cost_weight`` is set (else None). The env's chain and an MPC's objective both use them."""
-    reward = _get(cfg, "reward")
-    comfort = TargetReward(targets_by_hour(reward), comfort=str(reward.get("comfort", "absolute")))
-    return comfort, (cost_reward(cfg) if reward.get("cost_weight") is not None else None)
+def reward_terms(cfg: Any) -> list[RewardTerm]:
+    """The terms of ``cfg.reward.terms`` (name -> a node with ``_target_``), in order: each built by Hydra's
+    ``instantiate`` (its other keys are its arguments, passed as config values), the one place they are built."""
+    from hydra.errors import InstantiationException
+    from hydra.utils import instantiate
+
+    terms = []
+    for name, node in (_get(cfg, "reward").get("terms", None) or {}).items():
+        try:
+            term = instantiate(node, _recursive_=False)
+        except InstantiationException as error:
+            if isinstance(error.__cause__, ValueError):  # the term's own check of its arguments says what to set
+                raise error.__cause__ from None
+            raise
+        if not isinstance(term, RewardTerm):
+            raise TypeError(
+                f"reward.terms.{name}: _target_ {node.get('_target_')!r} built a {type(term).__name__}, not a "
+                "torchdh.envs.transforms.RewardTerm: subclass it (docs/extending.md, 'A reward term')"
+            )
+        terms.append(term)
+    return terms
+
+
+def reward_transforms(cfg: Any) -> TargetReward:
+    """The reward transform of ``cfg.reward``: its terms (:func:`reward_terms`), summed, and the target by clock
+    hour. The env's chain and an MPC's objective both use it."""
+    return TargetReward(targets_by_hour(_get(cfg, "reward")), reward_terms(cfg), float(_get(cfg, "env.mass_flow")))
 
 
 def price_by_clock_hour(cfg: Any, what: str) -> torch.Tensor:
@@ -461,6 +477,8 @@ def price_by_clock_hour(cfg: Any, what: str) -> torch.Tensor:
 
     from torchdh.plant import Plant, make_tariff
 
+    if what not in ("cost", "co2"):
+        raise ValueError(f"reward.cost must be 'cost' or 'co2', got {what!r}")
     if cfg.get("tariff", None) is None or cfg.get("plant", None) is None:
         raise ValueError("a price by clock hour needs a plant and a tariff in the config (conf/plant, conf/tariff)")
     tariff = make_tariff(to_plain(_get(cfg, "tariff")))
@@ -496,7 +514,7 @@ def env_transforms(
     """
     env_cfg = _get(cfg, "env")
     low, high = supply_temp_bounds(env_cfg)
-    transforms: list[Any] = [t for t in reward_transforms(cfg) if t is not None]
+    transforms: list[Any] = [reward_transforms(cfg)]
     forecast = forecast_from_config(cfg.get("forecast", None) if hasattr(cfg, "get") else None)
     if forecast is not None:
         transforms.append(forecast)

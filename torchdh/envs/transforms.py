@@ -3,9 +3,9 @@
 Each is a small :class:`torchrl.envs.Transform` with its spec; :func:`torchdh.envs.make_env`
 composes them from the config (``conf/env``, ``conf/reward``). Order in the Compose:
 
-1. :class:`TargetReward` - ``reward = -sum_j |Tin_j - target|`` (or the squared error) and
-   ``target_temp``; :class:`CostReward` (``reward=comfort_cost``) - minus ``weight`` x the
-   hour's bill, and ``cost``.
+1. :class:`TargetReward` - ``reward = -sum_k weight_k x penalty_k`` over the reward's terms
+   (:class:`RewardTerm`: :class:`ComfortTerm`, :class:`CostTerm`, any a user adds; ``reward.terms``)
+   and ``target_temp``.
 2. :class:`HourEncoding` - ``hour_sin``, ``hour_cos`` from ``hour_of_day``;
    :class:`PriceSignal` (``env.price_hours`` > 0) - ``price`` of this and the next hours.
 3. :class:`FixedScaling` - ``<key>_scaled = (x - loc) / scale`` (fixed physical scaling).
@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 from tensordict import TensorDictBase
@@ -26,15 +28,21 @@ from torchrl.envs import Compose, ObservationNorm, Transform
 
 from torchdh.supply import SETPOINT_KEY
 
+if TYPE_CHECKING:
+    from torchdh.plant import Plant
+
 __all__ = [
+    "Hour",
+    "RewardTerm",
+    "ComfortTerm",
+    "CostTerm",
     "TargetReward",
     "HourEncoding",
     "FixedScaling",
     "History",
     "OffsetAction",
-    "CostReward",
     "PriceSignal",
-    "COMFORT_TERMS",
+    "COMFORT_KINDS",
     "target_schedule",
 ]
 
@@ -52,66 +60,191 @@ def target_schedule(day_target: float, night_target: float, day_start_hour: int,
     return torch.where(day, torch.tensor(float(day_target)), torch.tensor(float(night_target)))
 
 
-#: The comfort terms of :class:`TargetReward` (``reward.comfort``).
-COMFORT_TERMS = ("absolute", "squared")
+@dataclass(frozen=True)
+class Hour:
+    """One controlled hour as the env and an MPC's plan both know it; the tensors broadcast together.
+
+    Attributes:
+        indoor_temp: [..., n_rooms] C, at the hour's end.
+        target_temp: [..., 1] C, the target at the hour's end (``reward.day_target`` ...).
+        supply_temp: [..., 1] C, the hour's supply.
+        return_temp: [..., 1] C, the hour's mean return.
+        outdoor_temp: [..., 1] C, at the hour's start.
+        hour_of_day: [..., 1] clock hour at the hour's start, 0..23.
+        mass_flow: kg/s, the circulation's (``env.mass_flow``).
+    """
+
+    indoor_temp: torch.Tensor
+    target_temp: torch.Tensor
+    supply_temp: torch.Tensor
+    return_temp: torch.Tensor
+    outdoor_temp: torch.Tensor
+    hour_of_day: torch.Tensor
+    mass_flow: float
+
+
+class RewardTerm(torch.nn.Module):
+    """One term of the reward: an hour pays ``-weight * penalty(hour)`` (reward units; higher is better).
+
+    Subclass it, implement :meth:`penalty` and name it in ``reward.terms`` by Hydra ``_target_``. The env
+    (:class:`TargetReward`) and an MPC's objective sum the terms that one function builds from the config
+    (:func:`torchdh.envs.factory.reward_terms`), so they cannot disagree. ``weight``: reward units per unit
+    of penalty. ``key``: the env also writes the hour's penalty [*B, 1] under this key (0 at reset).
+    """
+
+    key: str | None = None
+
+    def __init__(self, weight: float = 1.0):
+        super().__init__()
+        self.weight = float(weight)
+
+    def penalty(self, hour: Hour) -> torch.Tensor:
+        """The hour's penalty [..., 1] in the term's own unit (K, currency, kg CO2 ...); differentiable in the
+        temperatures (an MPC's gradient solver descends it)."""
+        raise NotImplementedError(f"{type(self).__name__} must implement penalty(hour)")
+
+
+#: The comfort penalties of :class:`ComfortTerm` (``reward.comfort``).
+COMFORT_KINDS = ("absolute", "squared")
+
+
+class ComfortTerm(RewardTerm):
+    """``sum_j |Tin_j - target|`` K (paper, eq. 1), or with ``kind="squared"`` ``sum_j (Tin_j - target)^2`` K^2,
+    whose optimum centres the *mean* error on the target where the absolute error centres the median (the
+    errors are right-skewed, so an absolute-error agent sits a little warm on average)."""
+
+    def __init__(self, kind: str = "absolute", weight: float = 1.0):
+        if kind not in COMFORT_KINDS:
+            raise ValueError(f"reward.comfort must be one of {COMFORT_KINDS}, got {kind!r}")
+        super().__init__(weight)
+        self.kind = kind
+
+    def penalty(self, hour: Hour) -> torch.Tensor:
+        err = hour.indoor_temp - hour.target_temp
+        return (err.abs() if self.kind == "absolute" else err.square()).sum(-1, keepdim=True)
+
+
+class CostTerm(RewardTerm):
+    """The hour's bill, written as ``cost``: ``price(clock hour) * final_power(m cp (Ts - Tr), Ts, Tr, To) * 1 h``
+    (currency, or kg CO2 with carbon prices), float64.
+
+    ``plant``: the source and pipes (:class:`torchdh.plant.Plant`); ``price_by_hour`` [24]: the tariff's price
+    (or carbon factor) per kWh of final energy by clock hour; ``weight``: reward units per currency unit (kg).
+    :func:`torchdh.envs.factory.cost_term` builds it from the config (``conf/reward/comfort_cost.yaml``).
+    """
+
+    key = "cost"
+
+    def __init__(self, plant: Plant, price_by_hour: torch.Tensor | Sequence[float], weight: float):
+        price = torch.as_tensor(price_by_hour, dtype=torch.float64)
+        if price.shape != (24,) or bool((price < 0).any()):
+            raise ValueError(f"price_by_hour must be 24 values >= 0, got {price.tolist()}")
+        if weight < 0:
+            raise ValueError(f"need reward.cost_weight >= 0, got {weight}")
+        super().__init__(weight)
+        self.plant = plant
+        self.register_buffer("price_by_hour", price)
+
+    def penalty(self, hour: Hour) -> torch.Tensor:
+        from torchdh import constants
+
+        supply, back = hour.supply_temp.double(), hour.return_temp.double()
+        delivered = hour.mass_flow * constants.WATER_CP * (supply - back)
+        final = self.plant.hourly(delivered, supply, back, hour.outdoor_temp.double())["final"]
+        price = self.price_by_hour[hour.hour_of_day.long().clamp(0, 23)]
+        return final * price * (constants.STEP_SECONDS / 3600.0 / 1000.0)
 
 
 class TargetReward(Transform):
-    """Reward ``r = -sum_j |Tin_j - target|`` (paper, eq. 1), target by clock hour; 0 for an hour
-    the env flags ``heated = False`` (after the heating season's end, ``env.heating_end``).
+    """The reward ``r = -sum_k weight_k * penalty_k`` of the hour just run over ``terms`` (:class:`RewardTerm`),
+    0 for an hour the env flags ``heated = False`` (after the heating season's end, ``env.heating_end``).
 
-    ``comfort="squared"``: ``r = -sum_j (Tin_j - target)^2`` (K^2), whose optimum centres the
-    *mean* error on the target where the absolute error centres the median (the errors are
-    right-skewed, so an absolute-error agent sits a little warm on average).
-
-    ``indoor_temp`` at step t is the value at the end of hour t, i.e. at the clock hour of
-    the next observation's ``hour_of_day``; the target is looked up at that hour. The target
-    is also written as the observation ``target_temp`` [*B, 1] (metrics and PID read it).
+    ``indoor_temp`` at step t is the value at the end of hour t, i.e. at the clock hour of the next
+    observation's ``hour_of_day``; the target is looked up at that hour and also written as the observation
+    ``target_temp`` [*B, 1] (metrics and PID read it). ``supply_temp`` and ``return_temp`` are the next
+    observation's (the hour's), ``outdoor_temp`` and the clock hour the current one's. A term with a ``key``
+    writes its penalty there. An MPC's objective calls :meth:`hour` and :meth:`reward` on its plan.
     """
 
-    def __init__(self, targets_by_hour: torch.Tensor | Sequence[float], comfort: str = "absolute"):
-        super().__init__(in_keys=["indoor_temp", "hour_of_day"], out_keys=["reward", "target_temp"])
+    def __init__(self, targets_by_hour: torch.Tensor | Sequence[float], terms: Sequence[RewardTerm], mass_flow: float):
+        keys = [term.key for term in terms if term.key is not None]
+        super().__init__(
+            in_keys=["indoor_temp", "hour_of_day", "supply_temp", "return_temp", "outdoor_temp"],
+            out_keys=["reward", "target_temp", *keys],
+        )
         targets = torch.as_tensor(targets_by_hour, dtype=torch.float32)
         if targets.shape != (24,):
             raise ValueError(f"targets_by_hour must have 24 values, got shape {tuple(targets.shape)}")
-        if comfort not in COMFORT_TERMS:
-            raise ValueError(f"reward.comfort must be one of {COMFORT_TERMS}, got {comfort!r}")
-        self.comfort = comfort
+        if not terms:
+            raise ValueError("the reward has no terms: give reward.terms at least one (see conf/reward/constant.yaml)")
+        if len(set(keys)) != len(keys):
+            raise ValueError(f"two reward terms write the same key: {keys}")
+        if mass_flow <= 0:
+            raise ValueError(f"need a mass flow > 0 kg/s (env.mass_flow), got {mass_flow}")
+        self.terms = torch.nn.ModuleList(terms)
+        self.term_keys, self.mass_flow = keys, float(mass_flow)
         self.register_buffer("targets_by_hour", targets)
 
     def _target(self, hour_of_day: torch.Tensor) -> torch.Tensor:
         return self.targets_by_hour[hour_of_day.long().clamp(0, 23)]
 
+    def hour(
+        self,
+        indoor_temp: torch.Tensor,
+        supply_temp: torch.Tensor,
+        return_temp: torch.Tensor,
+        outdoor_temp: torch.Tensor,
+        hour_of_day: torch.Tensor,
+        end_hour_of_day: torch.Tensor,
+    ) -> Hour:
+        """The :class:`Hour` of these quantities (C; clock hours at the hour's start and end, [..., 1])."""
+        target = self._target(end_hour_of_day)
+        return Hour(indoor_temp, target, supply_temp, return_temp, outdoor_temp, hour_of_day, self.mass_flow)
+
+    def reward(self, hour: Hour, dtype: torch.dtype = torch.float32) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """The hour's reward [..., 1] = ``-sum_k weight_k * penalty_k`` (each penalty cast to ``dtype`` first),
+        and the penalties of the terms with a ``key``."""
+        reward, recorded = None, {}
+        for term in self.terms:
+            penalty = term.penalty(hour).to(dtype)
+            if term.key is not None:
+                recorded[term.key] = penalty
+            value = -term.weight * penalty
+            reward = value if reward is None else reward + value
+        return reward, recorded
+
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         next_tensordict.set("target_temp", self._target(next_tensordict["hour_of_day"]))
         return next_tensordict
 
-    def comfort_reward(self, indoor_temp: torch.Tensor, hour_of_day: torch.Tensor) -> torch.Tensor:
-        """The comfort reward [..., 1] of hours that end with ``indoor_temp`` [..., n_rooms] C at clock
-        hour ``hour_of_day`` [..., 1] (the next observation's): the env's reward, and an MPC's objective."""
-        return self._comfort(indoor_temp, self._target(hour_of_day))
-
-    def _comfort(self, indoor_temp: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        err = indoor_temp - target
-        penalty = err.abs() if self.comfort == "absolute" else err.square()
-        return -penalty.sum(-1, keepdim=True)
-
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        target = self._target(next_tensordict["hour_of_day"])
-        next_tensordict.set("target_temp", target)
-        reward = self._comfort(next_tensordict["indoor_temp"], target)
+        hour = self.hour(
+            next_tensordict["indoor_temp"],
+            next_tensordict["supply_temp"],
+            next_tensordict["return_temp"],
+            tensordict["outdoor_temp"],
+            tensordict["hour_of_day"],
+            next_tensordict["hour_of_day"],
+        )
+        next_tensordict.set("target_temp", hour.target_temp)
+        reward, recorded = self.reward(hour)
         heated = next_tensordict.get("heated", None)
-        if heated is not None:  # after the heating season's end comfort is not the plant's to keep
-            reward = torch.where(heated, reward, torch.zeros_like(reward))
-        next_tensordict.set("reward", reward)
+        for key, value in {"reward": reward, **recorded}.items():
+            if heated is not None:  # after the heating season's end: no comfort to keep, nothing bought
+                value = torch.where(heated, value, torch.zeros_like(value))
+            next_tensordict.set(key, value)
         return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._call(tensordict_reset)
+        tensordict_reset = self._call(tensordict_reset)
+        for key in self.term_keys:
+            tensordict_reset.set(key, torch.zeros(*tensordict_reset.batch_size, 1, device=tensordict_reset.device))
+        return tensordict_reset
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         ref = observation_spec["hour_of_day"]
-        observation_spec["target_temp"] = Unbounded(shape=ref.shape, dtype=torch.float32, device=ref.device)
+        for key in ["target_temp", *self.term_keys]:
+            observation_spec[key] = Unbounded(shape=ref.shape, dtype=torch.float32, device=ref.device)
         return observation_spec
 
 
@@ -387,68 +520,3 @@ class OffsetAction(Transform):
         action_spec[self.out_keys_inv[0]] = spec
         input_spec["full_action_spec"] = action_spec
         return input_spec
-
-
-class CostReward(Transform):
-    """``reward -= weight * cost_t``: the comfort reward plus the price of the hour just run.
-
-    ``cost_t = price(hour of day of t) * final_power(m cp (Ts - Tr), Ts, Tr, To) * 1 h`` (currency,
-    or kg CO2 with ``carbon`` prices), from the plant (:class:`torchdh.plant.Plant`: source and
-    pipes) and a price by clock hour [24] (the tariff). ``Ts``, ``Tr`` are the next observation's
-    (the hour's supply and mean return), ``To`` and the hour of day the current one's. Writes
-    ``cost`` [*B, 1]; append after :class:`TargetReward`.
-    """
-
-    def __init__(self, plant, price_by_hour: torch.Tensor | Sequence[float], mass_flow: float, weight: float):
-        super().__init__(in_keys=["supply_temp", "return_temp"], out_keys=["reward", "cost"])
-        price = torch.as_tensor(price_by_hour, dtype=torch.float64)
-        if price.shape != (24,) or bool((price < 0).any()):
-            raise ValueError(f"price_by_hour must be 24 values >= 0, got {price.tolist()}")
-        if weight < 0 or mass_flow <= 0:
-            raise ValueError(f"need reward.cost_weight >= 0 and a mass flow > 0, got {weight}, {mass_flow}")
-        self.plant, self.weight, self.mass_flow = plant, float(weight), float(mass_flow)
-        self.register_buffer("price_by_hour", price)
-
-    def cost(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> torch.Tensor:
-        """The bill of the hour from ``tensordict`` (time t) to ``next_tensordict``, [*B, 1] float32."""
-        return self.bill(
-            next_tensordict["supply_temp"],
-            next_tensordict["return_temp"],
-            tensordict["outdoor_temp"],
-            tensordict["hour_of_day"],
-        ).float()
-
-    def bill(
-        self,
-        supply_temp: torch.Tensor,
-        return_temp: torch.Tensor,
-        outdoor_temp: torch.Tensor,
-        hour_of_day: torch.Tensor,
-    ) -> torch.Tensor:
-        """The bill of hours run at ``supply_temp`` with mean ``return_temp`` under ``outdoor_temp`` (C) from
-        clock hour ``hour_of_day`` (same shapes), float64, differentiable in the temperatures (an MPC's objective)."""
-        from torchdh import constants
-
-        supply, back = supply_temp.double(), return_temp.double()
-        delivered = self.mass_flow * constants.WATER_CP * (supply - back)
-        final = self.plant.hourly(delivered, supply, back, outdoor_temp.double())["final"]
-        price = self.price_by_hour[hour_of_day.long().clamp(0, 23)]
-        return final * price * (constants.STEP_SECONDS / 3600.0 / 1000.0)
-
-    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        cost = self.cost(tensordict, next_tensordict)
-        heated = next_tensordict.get("heated", None)
-        if heated is not None:  # circulation off after the heating season's end: nothing bought
-            cost = torch.where(heated, cost, torch.zeros_like(cost))
-        next_tensordict.set("cost", cost)
-        next_tensordict.set("reward", next_tensordict["reward"] - self.weight * cost)
-        return next_tensordict
-
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        tensordict_reset.set("cost", torch.zeros(*tensordict_reset.batch_size, 1, device=tensordict_reset.device))
-        return tensordict_reset
-
-    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        ref = observation_spec["supply_temp"]
-        observation_spec["cost"] = Unbounded(shape=ref.shape, dtype=torch.float32, device=ref.device)
-        return observation_spec

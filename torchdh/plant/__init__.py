@@ -1,4 +1,4 @@
-"""The plant behind the substation: heat source, distribution pipes, tariff (issue 10; docs/ARCHITECTURE.md).
+"""The plant behind the substation: heat source, distribution pipes, tariff (docs/ARCHITECTURE.md).
 
 Heat delivered to the building (W, from the building or the surrogate) -> heat produced (plus
 the pipes' losses) -> final energy bought (heat, electricity or gas) -> its cost and CO2 by

@@ -129,7 +129,7 @@ def _plot_indoor(
 
 def _season_backend(results: Mapping[str, Any] | None, backends: Sequence[str]) -> str | None:
     """The detailed building, else the first of ``backends``, with per-season results, when ``results``
-    holds several test seasons (``evaluate.py backend=both`` lists the surrogate first)."""
+    holds several test seasons (``evaluate.py evaluation.models=both`` lists the surrogate first)."""
     per_season = (results or {}).get("per_season") or {}
     seeds = ((results or {}).get("evaluation") or {}).get("seeds") or []
     if len(seeds) < 2:

@@ -6,7 +6,8 @@ returns the path of the checkpoint for ``cfg`` (its ``building``/``weather``/``d
 ``data`` groups and its ``surrogate`` group) from ``<cache>/surrogates/<hash>/surrogate.pt``,
 fitting it first when missing. The fit works in ``<cache>/surrogates/<hash>.work/``
 (resumable checkpoint, CSV log), so an interrupted fit resumes on the next call; the final
-folder appears atomically once the fit and its evaluation are done.
+folder appears atomically once the fit and its evaluation are done, with its manifest: a cached
+surrogate that does not match it is set aside and fitted again (:func:`torchdh.utils.io.verified_artifact`).
 """
 
 from __future__ import annotations
@@ -22,11 +23,20 @@ import torch
 
 from torchdh.surrogate.features import input_keys_for
 from torchdh.surrogate.holdout import holdout_metrics, holdout_plan
-from torchdh.surrogate.measured import Site, load_measured_csv, split_by_time
+from torchdh.surrogate.measured import SiteLocation, load_measured_csv, split_by_time
 from torchdh.surrogate.model import Surrogate, load_surrogate
 from torchdh.surrogate.sequences import SequenceData
 from torchdh.surrogate.train import evaluate_streaming, evaluate_windowed, fit, fit_defaults
-from torchdh.utils.io import atomic_dir, atomic_write_json, cache_lock, cache_root, config_hash, file_digest, to_plain
+from torchdh.utils.io import (
+    atomic_dir,
+    atomic_write_json,
+    cache_lock,
+    cache_root,
+    config_hash,
+    file_digest,
+    to_plain,
+    verified_artifact,
+)
 
 log = logging.getLogger(__name__)
 
@@ -76,17 +86,17 @@ def build_sequence_data(
     """The training/val/test sequences of ``cfg`` and the room names (when known)."""
     data = _data_cfg(cfg)
     if data["kind"] == "simulated":
-        from torchdh.building import BuildingModel
+        from torchdh.building import make_physics_model
         from torchdh.data import load_or_build
 
         dataset = load_or_build(cfg, progress=progress)
-        rooms = tuple(BuildingModel.from_config(cfg["building"]).room_names)
+        rooms = tuple(make_physics_model(cfg["building"]).room_names)
         return SequenceData.from_tensordict(dataset, input_keys), rooms
     if not data.get("path"):
         raise ValueError("data=measured needs data.path=<csv file> (schema: docs/measured-data.md)")
     measured = load_measured_csv(
         data["path"],
-        Site.from_mapping(data["site"]),
+        SiteLocation.from_mapping(data["site"]),
         n_rooms=n_rooms,
         on_gap=data["on_gap"],
         min_segment_hours=int(data["min_segment_hours"]),
@@ -205,16 +215,16 @@ def load_or_fit_surrogate(
     ckpt = final / "surrogate.pt"
     if force and final.exists():
         shutil.rmtree(final)
-    if ckpt.exists():
+    if verified_artifact(final, "surrogate"):
         return ckpt
     # One fitter per config: a second process asking for the same surrogate waits for the
     # first one (an exclusive lock beside the cache entry), then finds its checkpoint.
     with cache_lock(final, "surrogate"):
-        if ckpt.exists():
+        if verified_artifact(final, "surrogate"):
             return ckpt
         work = final.with_name(final.name + ".work")
         model = fit_from_config(cfg, work, progress=progress, resume=resume)
-        with atomic_dir(final) as tmp:
+        with atomic_dir(final, manifest=True) as tmp:
             model.save(tmp / "surrogate.pt")
             atomic_write_json(tmp / "metrics.json", model.metrics)
             if (work / "losses.csv").exists():

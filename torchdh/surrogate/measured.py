@@ -71,7 +71,7 @@ class MeasuredDataError(ValueError):
 
 
 @dataclass(frozen=True)
-class Site:
+class SiteLocation:
     """Where the building stands: degrees North/East, metres, hours east of UTC (whole)."""
 
     latitude: float
@@ -89,7 +89,7 @@ class Site:
         return fixed_offset_zone(self.utc_offset)
 
     @classmethod
-    def from_mapping(cls, cfg: Mapping[str, Any]) -> Site:
+    def from_mapping(cls, cfg: Mapping[str, Any]) -> SiteLocation:
         try:
             return cls(
                 float(cfg["latitude"]),
@@ -219,7 +219,9 @@ def _check_timestamp_text(path: Path, df: pd.DataFrame, raw: pd.Series) -> bool:
     return bool(has_offset[0])
 
 
-def _to_site_time(path: Path, df: pd.DataFrame, raw: pd.Series, with_offset: bool, site: Site) -> pd.DatetimeIndex:
+def _to_site_time(
+    path: Path, df: pd.DataFrame, raw: pd.Series, with_offset: bool, site: SiteLocation
+) -> pd.DatetimeIndex:
     """Parse the checked cells; times with an offset are converted to the site's zone, others are in it."""
     try:
         ts = pd.to_datetime(raw, format="ISO8601", utc=with_offset)
@@ -257,7 +259,7 @@ def _check_hour_starts_increase(path: Path, df: pd.DataFrame, raw: pd.Series, id
         )
 
 
-def _parse_timestamps(path: Path, df: pd.DataFrame, site: Site) -> pd.DatetimeIndex:
+def _parse_timestamps(path: Path, df: pd.DataFrame, site: SiteLocation) -> pd.DatetimeIndex:
     """The 'timestamp' column as increasing hour starts in the site's fixed-offset zone."""
     raw = df["timestamp"].str.strip()
     with_offset = _check_timestamp_text(path, df, raw)
@@ -340,7 +342,7 @@ class _Solar:
     facade: np.ndarray
 
 
-def _solar_inputs(times: pd.DatetimeIndex, site: Site, readings: _Readings, notes: list[str]) -> _Solar:
+def _solar_inputs(times: pd.DatetimeIndex, site: SiteLocation, readings: _Readings, notes: list[str]) -> _Solar:
     """Sun position from the timestamps and site; facade irradiance from the file, else from GHI (noted)."""
     from torchdh.weather.geometry import solar_geometry
 
@@ -398,7 +400,7 @@ def _segment_tensordict(times: pd.DatetimeIndex, readings: _Readings, solar: _So
 
 def load_measured_csv(
     path: str | os.PathLike,
-    site: Site | Mapping[str, Any],
+    site: SiteLocation | Mapping[str, Any],
     n_rooms: int | None = None,
     on_gap: str = "split",
     min_segment_hours: int = SURROGATE_WINDOW,
@@ -419,7 +421,7 @@ def load_measured_csv(
         ValueError: a bad ``on_gap`` or ``site``.
     """
     path = Path(path)
-    site = site if isinstance(site, Site) else Site.from_mapping(site)
+    site = site if isinstance(site, SiteLocation) else SiteLocation.from_mapping(site)
     if on_gap not in ("split", "error"):
         raise ValueError(f"on_gap must be 'split' or 'error', got {on_gap!r}")
     if not path.is_file():
@@ -476,7 +478,7 @@ def export_measured_csv(
     path: str | os.PathLike,
     seasons: TensorDictBase,
     start_times: Sequence[pd.Timestamp | str],
-    site: Site | Mapping[str, Any],
+    site: SiteLocation | Mapping[str, Any],
     room_names: Sequence[str] | None = None,
     include_facade: bool = False,
 ) -> Path:
@@ -486,7 +488,7 @@ def export_measured_csv(
     each other hour by hour leave a gap (the loader cuts there). Facade columns are written
     only with ``include_facade`` (a real substation rarely measures them).
     """
-    site = site if isinstance(site, Site) else Site.from_mapping(site)
+    site = site if isinstance(site, SiteLocation) else SiteLocation.from_mapping(site)
     n, hours = seasons.batch_size[:2]
     n_rooms = seasons["indoor_temp"].shape[-1]
     room_names = list(room_names) if room_names is not None else [f"{i + 1:02d}" for i in range(n_rooms)]

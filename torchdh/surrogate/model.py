@@ -309,5 +309,11 @@ def load_surrogate(path: str | os.PathLike, map_location: str | torch.device = "
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no surrogate checkpoint at {path}; fit one with `python fit_surrogate.py`")
-    ckpt = torch.load(path, map_location=map_location, weights_only=True)
-    return Surrogate.from_checkpoint(ckpt)
+    try:
+        return Surrogate.from_checkpoint(torch.load(path, map_location=map_location, weights_only=True))
+    except Exception as err:
+        raise ValueError(
+            f"cannot load the surrogate checkpoint {path} ({type(err).__name__}: {str(err)[:300]}): it is damaged or "
+            "not a torchdh surrogate; use another, or delete it and fit it again (`python fit_surrogate.py` with the "
+            "config that made it; a cached one is refitted by any run that needs it)"
+        ) from err

@@ -67,7 +67,7 @@ from tensordict import TensorDict
 
 from torchdh.config import CONF_DIR
 from torchdh.constants import SEASON_HOURS
-from torchdh.utils.random import season_keys, splitmix64, standard_normals
+from torchdh.utils.random import season_keys, standard_normals
 
 from .cities import CITIES, CITY_NAMES, validate_cities
 from .geometry import CityGeometry, check_n_hours, city_geometry, erbs_split, parse_start
@@ -216,7 +216,7 @@ _CALIBRATION_SEED0 = 1 << 62  # calibration seasons use seeds far from any user'
 
 
 # the counter-based streams (torchdh.utils.random), under the names this module has always used
-_splitmix64, _season_keys, _standard_normals = splitmix64, season_keys, standard_normals
+_season_keys, _standard_normals = season_keys, standard_normals
 
 
 def innovation_reach(anomaly_ar: Any, clearness_ar: Any) -> Any:

@@ -22,7 +22,7 @@ BadNoCommunication, no value), ``bad`` (BadSensorFailure), ``nan`` (Good status,
 (the value of the fault's first hour repeated), and ``server_down`` (the server stops for
 ``hours`` periods and restarts on the same endpoint).
 
-``python -m torchdh.deploy.plant [hydra overrides]`` serves it on the wall clock
+``python -m torchdh.deploy.substation [hydra overrides]`` serves it on the wall clock
 (``plant.endpoint``, one simulated hour per ``plant.seconds_per_period`` seconds).
 """
 
@@ -48,6 +48,8 @@ __all__ = ["Fault", "FAULT_KINDS", "SimulatedSubstation", "start_hour"]
 log = logging.getLogger(__name__)
 
 FAULT_KINDS = ("dropout", "bad", "nan", "stale", "spike", "stuck", "server_down")
+#: Where ``python -m torchdh.deploy.substation`` listens unless ``control.io.endpoint`` says otherwise: loopback.
+DEFAULT_ENDPOINT = "opc.tcp://127.0.0.1:4840/torchdh/"
 
 
 @dataclass(frozen=True)
@@ -322,11 +324,12 @@ class SimulatedSubstation:
 
 
 def serve(overrides: Sequence[str] = ()) -> None:
-    """``python -m torchdh.deploy.plant [overrides]``: serve the simulated substation on the wall clock.
+    """``python -m torchdh.deploy.substation [overrides]``: serve the simulated substation on the wall clock.
 
     Composes ``conf/control.yaml`` with ``control.io=simulated`` and the overrides. It listens on
-    ``control.io.endpoint`` (default ``opc.tcp://0.0.0.0:4840/torchdh/``, the address
-    ``conf/control.io/opcua.yaml`` points at), one simulated hour per
+    ``control.io.endpoint`` (default :data:`DEFAULT_ENDPOINT`, loopback, the address
+    ``conf/control.io/opcua.yaml`` points at; another address is served with a warning: the server
+    has no security), one simulated hour per
     ``control.io.seconds_per_period`` seconds, with the season's hours aligned to the clock's
     periods (hour 0 of the season at a local midnight). Ctrl-C stops it.
     """
@@ -349,7 +352,7 @@ def serve(overrides: Sequence[str] = ()) -> None:
     first = now_period - start_hour(cfg)
     first -= (first + offset) % 24
     rooms = list(make_backend(cfg, "physics").model.room_names)
-    server = SubstationServer(str(io_cfg.endpoint or "opc.tcp://0.0.0.0:4840/torchdh/"), measurement_signals(rooms))
+    server = SubstationServer(str(io_cfg.endpoint or DEFAULT_ENDPOINT), measurement_signals(rooms))
     server.start()
     try:
         plant = SimulatedSubstation.from_config(

@@ -1,6 +1,8 @@
-# DQN hyperparameters (paper, appendix "DQN hyperparameters"); the agent=* options extend this.
+# DQN hyperparameters (paper, appendix "DQN hyperparameters"), shared by agent=incremental and
+# agent=residual (their defaults list it); a base, not an option: its name starts with "_".
 name: dqn
-algorithm: dqn              # dqn (this file) | ddpg | td3 (conf/agent/ddpg.yaml, td3.yaml: continuous actions)
+_target_: torchdh.agents.dqn.DQNAgent  # the agent class the trainer builds (torchdh.agents.interface.Agent)
+algorithm: dqn              # its name in tables and figures: dqn (this file) | ddpg | td3 (continuous actions)
 action_space: discrete      # the action is a one-hot over env.action_offsets
 action_mode: incremental    # incremental (Agent 1: Ts = Ts_prev + a) | residual (Agent 2: Ts = Tb(To) + a)
 observe_forecast: false     # true: the forecast's summary joins every History frame (env.forecast_observation; needs forecast=...)
@@ -14,7 +16,6 @@ learning_starts: 1000       # frames collected before the first update (stable-b
 loss_function: smooth_l1    # Huber (stable-baselines DQN, whose parameter names the paper uses) | l2 | l1
 double_dqn: false
 grad_clip: 10.0              # max gradient norm (stable-baselines default), null = none
-replay_dtype: float32       # frames in the replay storage: float32 (exact) | bfloat16 | float16
 exploration:                # epsilon-greedy: eps_init -> eps_end, linear over `fraction` of the frames
   eps_init: 1.0
   eps_end: 0.1

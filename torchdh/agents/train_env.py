@@ -1,0 +1,70 @@
+"""The training environment: B seasons per seed in lock step, with episode returns and step counts."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from torchdh.agents.dqn import stream_seed
+from torchdh.config import resolve_device, with_training_weather
+from torchdh.envs import EnvArtifacts
+from torchdh.utils.io import to_plain
+
+__all__ = ["history_shape", "make_train_env", "season_stream_seeds"]
+
+
+def history_shape(env: Any) -> tuple[int, int]:
+    """``(H, F)`` of the env's History transform: past frames and features per frame."""
+    from torchdh.envs.transforms import History
+
+    transforms = getattr(env.transform, "transforms", [env.transform])
+    hist = [t for t in transforms if isinstance(t, History)]
+    if not hist:
+        raise ValueError("the training environment has no History transform (make_env(..., history=True))")
+    width = int(env.observation_spec["observation"].shape[-1])
+    n_frames = hist[0].n_frames
+    if width % n_frames:
+        raise ValueError(f"observation width {width} is not a multiple of {n_frames} frames")
+    return n_frames - 1, width // n_frames
+
+
+def season_stream_seeds(seeds: Sequence[int]) -> list[int]:
+    """The season draws' generator seed of each run seed: its own named stream (``stream_seed(seed,
+    "seasons")``), so the draws share nothing with the replay's sampling (``"replay"``), the exploration
+    (``"exploration"``) or the network's initialisation (``torch.manual_seed(seed)``)."""
+    return [stream_seed(int(s), "seasons") for s in seeds]
+
+
+def make_train_env(cfg: Any, artifacts: EnvArtifacts, seed: int | Sequence[int] | None = None) -> Any:
+    """The training environment: ``train.model``, the agent's action mode, ``train.num_envs``
+    rows per seed (``seed``: one seed, or the K seeds of a vectorised run: K blocks of rows,
+    each drawing its own seed's seasons), the training cities (``env.seasons``: never the
+    test city), with ``StepCounter`` (``step_count``: steps since the reset) and ``RewardSum``
+    (``episode_reward``) appended. The pool's weather is ``train.weather`` when set (e.g.
+    ``train.weather=coupled``), else ``weather``.
+
+    ``artifacts``: what the artifact stage prepared (:func:`torchdh.artifacts.prepare`: the
+    surrogate, the fitted water curve). The one place the trainer builds an env."""
+    from torchrl.envs import RewardSum, StepCounter
+
+    from torchdh.envs import make_env
+    from torchdh.weather import TEST_CITY
+
+    pool_cities = to_plain(cfg.env.seasons.cities)
+    cities = pool_cities if isinstance(pool_cities, list) else [pool_cities]
+    if "test" in cities or TEST_CITY in cities:
+        raise ValueError(f"env.seasons.cities={pool_cities!r} includes the test city {TEST_CITY}: train on 'train'")
+    seeds = [int(cfg.seed if seed is None else seed)] if not isinstance(seed, Sequence) else [int(s) for s in seed]
+    streams = season_stream_seeds(seeds)
+    env = make_env(
+        with_training_weather(cfg),
+        artifacts,
+        backend=str(cfg.train.model),
+        action_mode=str(cfg.agent.action_mode),
+        batch_size=len(seeds) * int(cfg.train.num_envs),
+        # each seed's season draws from its own named stream, apart from its replay's and its network's
+        seed=streams if len(streams) > 1 else streams[0],
+    )
+    env.append_transform(StepCounter())
+    env.append_transform(RewardSum())
+    return env.to(resolve_device(cfg.device))
