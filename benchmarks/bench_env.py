@@ -150,7 +150,7 @@ def main() -> None:
     from torchdh.config import compose_config
 
     base_over = [
-        "env.baseline_curve=[38.0,-0.6]",
+        "env.water_curve=[38.0,-0.6]",
         "env.seasons.seeds_per_city=1",
         f"env.control_hours={args.steps + 8}",
     ]

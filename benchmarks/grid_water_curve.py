@@ -73,7 +73,7 @@ def grid(low: float, high: float, n: float) -> torch.Tensor:
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     torch.set_num_threads(1)
-    cfg = compose_config(["env.baseline_curve=[30.0,-1.0]", *args.overrides])
+    cfg = compose_config(["env.water_curve=[30.0,-1.0]", *args.overrides])
     artifacts = EnvArtifacts()  # the physics backend needs none
     if args.backend == "surrogate":
         from torchdh.artifacts import prepare
@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> dict:
         cities=[args.city] * n,
         seeds=[args.seed] * n,
         sampling="cycle",
-        baseline_curve=curves,
+        water_curve=curves,
         history=False,
     )
     policy = WaterCurvePolicy(curves[:, 0], curves[:, 1], low, high)

@@ -17,7 +17,7 @@ def compose(name, overrides):
 
 SMALL = [
     "train.model=physics",
-    "env.baseline_curve=[40.0,-1.0]",  # a fixed warm-up curve: no PSO fit in these tests
+    "env.water_curve=[40.0,-1.0]",  # a fixed warm-up curve: no PSO fit in these tests
     "env.control_hours=30",
     "env.warmup_hours=30",
     "train.num_envs=3",

@@ -26,7 +26,7 @@ CURVE = (38.0, -0.6)
 SHORT = [
     "weather.n_hours=240",
     f"env.control_hours={CONTROL}",
-    f"env.baseline_curve=[{CURVE[0]},{CURVE[1]}]",
+    f"env.water_curve=[{CURVE[0]},{CURVE[1]}]",
     "env.seasons.seeds_per_city=1",
     "baselines.water_curve.seasons.cities=[Beijing,Harbin,Chengdu]",
     "baselines.water_curve.pso.n_particles=6",
@@ -144,7 +144,7 @@ def test_fit_water_curve_is_batched_cached_and_consistent(cfg):
         cities=["Beijing", "Harbin", "Chengdu"],
         seeds=[int(cfg.baselines.water_curve.seasons.seeds[0])],
         sampling="cycle",
-        baseline_curve=(fit["alpha"], fit["beta"]),
+        water_curve=(fit["alpha"], fit["beta"]),
     )
     policy = make_controller(cfg, "water_curve").policy(env, fit, cfg=cfg)
     assert float(episode_cost(env, policy).mean()) == pytest.approx(fit["cost"], rel=1e-5)
@@ -155,14 +155,14 @@ def test_fit_water_curve_is_batched_cached_and_consistent(cfg):
     mtime = path.stat().st_mtime_ns
     assert load_or_fit_baseline(cfg, "water_curve", NONE) == json.loads(path.read_text())
     assert path.stat().st_mtime_ns == mtime
-    # the fitted curve is what env.baseline_curve=fitted resolves to, once the artifact stage gave it
-    fitted_cfg = compose_config([*SHORT, "env.baseline_curve=fitted"])
+    # the fitted curve is what env.water_curve=fitted resolves to, once the artifact stage gave it
+    fitted_cfg = compose_config([*SHORT, "env.water_curve=fitted"])
     with pytest.raises(MissingArtifactError, match="torchdh.artifacts.prepare"):
         make_env(fitted_cfg, backend="physics", batch_size=1)  # never fits on its own
     artifacts = prepare(fitted_cfg, backends=["physics"], progress=False)
     assert artifacts.env.water_curve == (fit["alpha"], fit["beta"])
     fitted_env = make_env(fitted_cfg, artifacts.env, backend="physics", batch_size=1)
-    assert fitted_env.base_env.baseline_curve[0].tolist() == pytest.approx([fit["alpha"], fit["beta"]], rel=1e-6)
+    assert fitted_env.base_env.water_curve[0].tolist() == pytest.approx([fit["alpha"], fit["beta"]], rel=1e-6)
 
 
 def test_fit_water_curve_is_seeded(cfg):
@@ -212,7 +212,7 @@ def test_water_curve_can_be_fitted_on_the_surrogate():
 def test_pid_key_covers_the_warmup_curve_it_runs_under():
     """Regression: a PID with feedforward=constant was not keyed on the warm-up curve of its seasons."""
     a = compose_config([*SHORT, "baselines.pid.feedforward=constant"])
-    b = compose_config([*SHORT, "baselines.pid.feedforward=constant", "env.baseline_curve=[42.0,-0.8]"])
+    b = compose_config([*SHORT, "baselines.pid.feedforward=constant", "env.water_curve=[42.0,-0.8]"])
     assert baseline_cache_path(a, "pid", NONE) != baseline_cache_path(b, "pid", NONE)
     # feedforward=water_curve: keyed on the fitted curve it trims
     c = compose_config(SHORT)

@@ -44,7 +44,7 @@ def test_device_names_are_checked():
 
 
 def test_physics_backend_refuses_an_accelerator_with_what_to_do():
-    cfg = compose("train", ["env.control_hours=30", "env.baseline_curve=[40.0,-1.0]", "weather.n_hours=240"])
+    cfg = compose("train", ["env.control_hours=30", "env.water_curve=[40.0,-1.0]", "weather.n_hours=240"])
     env = make_env(cfg, EnvArtifacts(), backend="physics", action_mode="incremental", batch_size=2)
     with pytest.raises(ValueError, match="train.model=surrogate"):
         env.to("cuda")
@@ -53,7 +53,7 @@ def test_physics_backend_refuses_an_accelerator_with_what_to_do():
 
 def test_env_to_cpu_keeps_every_tensor_where_it_was(tmp_path):
     """DistrictHeatingEnv.to moves its pool, state and backend: after .to('cpu') a rollout is unchanged."""
-    cfg = compose("train", ["env.control_hours=30", "env.baseline_curve=[40.0,-1.0]", "weather.n_hours=240"])
+    cfg = compose("train", ["env.control_hours=30", "env.water_curve=[40.0,-1.0]", "weather.n_hours=240"])
     rollouts = []
     for move in (False, True):
         env = make_env(cfg, EnvArtifacts(), backend="physics", action_mode="incremental", batch_size=2, seed=0)

@@ -27,7 +27,7 @@ SHORT = [
     "weather.n_hours=240",
     f"env.control_hours={CONTROL}",
     f"env.warmup_hours={WARMUP}",
-    f"env.baseline_curve=[{CURVE[0]},{CURVE[1]}]",
+    f"env.water_curve=[{CURVE[0]},{CURVE[1]}]",
     "env.seasons.seeds_per_city=1",
 ]
 
@@ -67,10 +67,10 @@ def test_check_env_specs_every_combination(building, reward, mode, backend):
 
 def test_an_incremental_agents_rows_may_warm_up_on_their_own_curves(cfg):
     curves = torch.tensor([[38.0, -0.6], [42.0, -0.9]])
-    env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=2, baseline_curve=curves)
+    env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=2, water_curve=curves)
     check_env_specs(env, seed=0)
-    with pytest.raises(ValueError, match="a residual agent needs one baseline curve"):
-        make_env(cfg, backend="physics", action_mode="residual", batch_size=2, baseline_curve=curves)
+    with pytest.raises(ValueError, match="a residual agent needs one water curve"):
+        make_env(cfg, backend="physics", action_mode="residual", batch_size=2, water_curve=curves)
 
 
 def test_config_boundaries_name_the_key():
@@ -330,7 +330,7 @@ def test_make_env_never_fits_an_artifact(cfg):
     with pytest.raises(MissingArtifactError, match=r"torchdh\.artifacts\.prepare"):
         make_env(cfg, backend="surrogate", action_mode="absolute", batch_size=1)
     with pytest.raises(MissingArtifactError, match="water curve"):
-        make_env(config("env.baseline_curve=fitted"), backend="physics", batch_size=1)
+        make_env(config("env.water_curve=fitted"), backend="physics", batch_size=1)
 
 
 def test_action_mode_comes_from_the_composed_agent():

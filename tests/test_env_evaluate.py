@@ -127,6 +127,6 @@ def test_the_reference_does_not_depend_on_the_order_of_policies():
 
 
 def test_run_evaluation_refuses_artifacts_without_the_baselines_fits():
-    cfg = compose_config([*TINY, "evaluation.models=physics", "env.baseline_curve=[40.0,-1.0]"])
+    cfg = compose_config([*TINY, "evaluation.models=physics", "env.water_curve=[40.0,-1.0]"])
     with pytest.raises(ValueError, match="prepare"):
         evaluation.run_evaluation(cfg, prepare(cfg, backends=["physics"]))

@@ -13,7 +13,7 @@ from torchdh.envs import EnvArtifacts
 
 PHYSICS_SMALL = [  # no surrogate, no PSO: a 2-round run in seconds
     "train.model=physics",
-    "env.baseline_curve=[40.0,-1.0]",
+    "env.water_curve=[40.0,-1.0]",
     "env.control_hours=30",
     "env.warmup_hours=30",
     "train.num_envs=3",

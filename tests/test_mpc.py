@@ -40,7 +40,7 @@ def _run(name: str, backend: str, overrides=(), seeds=SEEDS):
     artifacts = prepare(cfg, backends=["surrogate"], progress=False)
     env = make_env(cfg, artifacts.env, backend=backend, action_mode="absolute", batch_size=len(seeds),
                    cities="test", seeds=seeds, sampling="cycle", history=False)  # fmt: skip
-    record = {"name": name, "alpha": 38.0, "beta": -0.6}  # the water curve: env.baseline_curve above
+    record = {"name": name, "alpha": 38.0, "beta": -0.6}  # the water curve: env.water_curve above
     seasons = (["Yuncheng"] * len(seeds), seeds)
     policy = make_controller(cfg, name).policy(env, record, cfg=cfg, artifacts=artifacts.env, seasons=seasons)
     with torch.no_grad():

@@ -52,7 +52,7 @@ def _env(cfg):
 def _oracle(cfg, env):
     """The MPC oracle of ``cfg`` (its reward read from ``cfg``) on ``env`` (which gets its primer)."""
     artifacts = prepare(cfg, backends=["physics"], progress=False)
-    record = {"name": "mpc_oracle", "alpha": 38.0, "beta": -0.6}  # the water curve: env.baseline_curve
+    record = {"name": "mpc_oracle", "alpha": 38.0, "beta": -0.6}  # the water curve: env.water_curve
     seasons = (["Yuncheng"] * len(SEEDS), SEEDS)
     return make_controller(cfg, "mpc_oracle").policy(env, record, cfg=cfg, artifacts=artifacts.env, seasons=seasons)
 

@@ -18,7 +18,7 @@ TINY_SURROGATE = [
 ]
 
 #: Short seasons under a fixed warm-up curve (no PSO fit): for envs built directly in a test.
-TINY_SEASONS = ["weather.n_hours=240", "env.control_hours=48", "env.baseline_curve=[38.0,-0.6]", *TINY_SURROGATE]
+TINY_SEASONS = ["weather.n_hours=240", "env.control_hours=48", "env.water_curve=[38.0,-0.6]", *TINY_SURROGATE]
 
 #: Short seasons and small swarms for whole evaluation / training runs (evaluate.py, train.py).
 TINY_RUN = [

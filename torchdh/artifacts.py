@@ -120,7 +120,7 @@ def prepare(
     """Build (or read from the cache) what the environments on ``backends`` and the policies need.
 
     In order: the dataset and the surrogate (when an env runs on it, or a baseline is fitted
-    on it), the water curve (when ``env.baseline_curve`` is ``fitted`` or a baseline needs it),
+    on it), the water curve (when ``env.water_curve`` is ``fitted`` or a baseline needs it),
     then the other ``baselines`` (controller names under ``baselines``; ``mpc``, ``mpc_oracle`` fit
     nothing, their planning model is the surrogate or the building).
 
@@ -136,7 +136,7 @@ def prepare(
     surrogate_path = _surrogate(cfg, show) if needs_surrogate(cfg, backends, baselines) else None
     env = EnvArtifacts(surrogate=surrogate_path)
     records: dict[str, dict[str, Any]] = {}
-    if str(cfg.env.baseline_curve) == "fitted" or baselines:
+    if str(cfg.env.water_curve) == "fitted" or baselines:
         records["water_curve"] = load_or_fit_baseline(cfg, "water_curve", env, show)
         env = EnvArtifacts(
             surrogate=surrogate_path,

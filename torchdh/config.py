@@ -11,6 +11,7 @@ raised in a job callback, so the apps call it themselves).
 from __future__ import annotations
 
 import copy
+import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -147,7 +148,7 @@ class EnvSchema:
     supply_temp_max: float = MISSING
     action_offsets: list[float] = MISSING
     mass_flow: float = MISSING
-    baseline_curve: Any = MISSING  # fitted | [alpha C, beta K/K]
+    water_curve: Any = MISSING  # fitted | [alpha C, beta K/K]
     seasons: SeasonPool = MISSING
     history: HistoryWindow = MISSING
     heating_end: HeatingEnd = MISSING
@@ -297,7 +298,8 @@ class ConfigError(ValueError):
 
 
 def check_config(cfg: Any) -> None:
-    """Refuse a key that no schema declares, or a value of the wrong type, in the schema-checked groups.
+    """Refuse a key that no schema declares, or a value of the wrong type, in the schema-checked groups, and a
+    value outside the range the code assumes (:data:`RANGES`: finite weights >= 0, a ramp > 0, ordered bounds).
 
     Raises :class:`ConfigError` naming the full key and what to do. The config itself is not changed.
     """
@@ -318,6 +320,57 @@ def check_config(cfg: Any) -> None:
                 f"config key {where}: {what}. Check its spelling and type against the group's YAML "
                 f"(conf/{key}/ or conf/*.yaml) or its schema ({_schema_name(key, node)})"
             ) from None
+    if isinstance(cfg, DictConfig):
+        _check_ranges(cfg)
+
+
+def _finite(x: Any) -> bool:
+    return isinstance(x, int | float) and math.isfinite(float(x))
+
+
+#: Ranges the code assumes, checked after the schemas: (dotted key, test, what it must be). A key that is absent
+#: (or null) is not checked; ``*`` stands for every key of a mapping.
+RANGES: tuple[tuple[str, Any, str], ...] = (
+    ("substation.max_ramp", lambda v: _finite(v) and v > 0, "a finite ramp > 0 K/h"),
+    ("substation.supply_temp_min", _finite, "finite (C)"),
+    ("substation.supply_temp_max", _finite, "finite (C)"),
+    ("reward.cost_weight", lambda v: _finite(v) and v >= 0, "finite and >= 0"),
+    ("reward.terms.*.weight", lambda v: _finite(v) and v >= 0, "finite and >= 0"),
+    ("reward.day_target", _finite, "finite (C)"),
+    ("reward.night_target", _finite, "finite (C)"),
+    ("agent.lr", lambda v: _finite(v) and v > 0, "finite and > 0"),
+    ("agent.actor_lr", lambda v: _finite(v) and v > 0, "finite and > 0"),
+    ("agent.critic_lr", lambda v: _finite(v) and v > 0, "finite and > 0"),
+    ("evaluation.comfort_band.below", lambda v: _finite(v) and v >= 0, "finite and >= 0 K"),
+    ("evaluation.comfort_band.above", lambda v: _finite(v) and v >= 0, "finite and >= 0 K"),
+)
+
+
+def _values(node: Any, path: list[str], prefix: str) -> list[tuple[str, Any]]:
+    """``(full key, value)`` of ``path`` under ``node``, ``*`` expanded; absent keys give nothing."""
+    if not path:
+        return [(prefix, node)]
+    if not isinstance(node, dict):
+        return []
+    head, rest = path[0], path[1:]
+    keys = list(node) if head == "*" else [head] if head in node else []
+    return [kv for k in keys for kv in _values(node[k], rest, f"{prefix}.{k}")]
+
+
+def _check_ranges(cfg: DictConfig) -> None:
+    roots = {path.split(".")[0] for path, _, _ in RANGES}
+    plain = {k: OmegaConf.to_container(cfg[k], resolve=True) for k in roots if k in cfg}
+    for path, ok, what in RANGES:
+        root, *rest = path.split(".")
+        for key, value in _values(plain.get(root), rest, root):
+            if value is not None and not ok(value):
+                raise ConfigError(f"config key {key}={value!r}: it must be {what}")
+    low, high = (
+        (plain.get("substation") or {}).get("supply_temp_min"),
+        (plain.get("substation") or {}).get("supply_temp_max"),
+    )
+    if _finite(low) and _finite(high) and not low < high:
+        raise ConfigError(f"substation.supply_temp_min={low} must lie below substation.supply_temp_max={high} (C)")
 
 
 def _agent_schema(node: Any) -> Any:

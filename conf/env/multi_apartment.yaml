@@ -3,7 +3,7 @@ name: multi_apartment
 model: surrogate            # the model the env steps: surrogate (fast, for training) | physics (the detailed building)
 batch_size: 1               # B seasons stepping together
 seed: 0                     # seed of the per-episode season draws
-warmup_hours: 119           # reset runs these under the baseline curve (the surrogate's window fills)
+warmup_hours: 119           # reset runs these under the water curve (the surrogate's window fills)
 control_hours: 1883         # controlled steps per episode (paper: 2002 - 119); the last is `truncated`
 # The supply-temperature range (from conf/substation) and the agent's action grid (the ONE place it is defined).
 supply_temp_min: ${substation.supply_temp_min}
@@ -12,7 +12,7 @@ action_offsets: [-3.0, -2.5, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.
 mass_flow: ${building.nominal_mass_flow}   # constant substation flow (paper: flow kept constant)
 # Water curve of the warm-up hours and of the residual agent's Tb(To): "fitted" (the PSO curve
 # the artifact stage fits and caches, torchdh.artifacts.prepare) or [alpha, beta].
-baseline_curve: fitted
+water_curve: fitted
 seasons:
   cities: train             # train (the 7 training cities) | test (Yuncheng) | a city | a list
   # Seed ranges (one season = city + seed; torchdh.constants): the dataset uses seeds < 1e9;

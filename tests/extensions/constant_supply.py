@@ -13,7 +13,7 @@ from tensordict.nn import TensorDictModule
 
 from torchdh.baselines import Controller, episode_cost
 from torchdh.baselines.fit import swarm_env
-from torchdh.envs import SETPOINT_KEY, resolve_baseline_curve
+from torchdh.envs import SETPOINT_KEY, resolve_water_curve
 
 
 class ConstantSupply(Controller):
@@ -23,7 +23,7 @@ class ConstantSupply(Controller):
 
     def fit(self, cfg: Any, artifacts: Any, progress: bool = True) -> dict[str, Any]:
         grid = torch.arange(float(self.node.low), float(self.node.high) + 1e-6, float(self.node.step))
-        env = swarm_env(cfg, artifacts, self.node, rows=len(grid), curve=resolve_baseline_curve(cfg, artifacts))
+        env = swarm_env(cfg, artifacts, self.node, rows=len(grid), curve=resolve_water_curve(cfg, artifacts))
         seasons = env.batch_size[0] // len(grid)
         rows = grid.repeat_interleave(seasons)  # row k * S + s: candidate k on fit season s
         cost = episode_cost(env, _constant(rows)).reshape(len(grid), seasons).mean(1)

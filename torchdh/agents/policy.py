@@ -21,7 +21,7 @@ from typing import Any
 from hydra.utils import get_class
 
 from torchdh.agents.interface import Agent
-from torchdh.utils.io import atomic_torch_save, load_torch_file, to_plain
+from torchdh.utils.io import atomic_torch_save, load_torch_file, nonfinite_tensors, to_plain
 
 __all__ = [
     "AGENT_FILE",
@@ -46,7 +46,14 @@ _LEGACY_TARGETS = {
 
 
 def save_agent(agent: Agent, path: str | os.PathLike, agent_cfg: Any, obs_dim: int, n_actions: int) -> Path:
-    """Write the greedy policy of ``agent`` (its actor, the sizes, the config) to ``path``, atomically."""
+    """Write the greedy policy of ``agent`` (its actor, the sizes, the config) to ``path``, atomically; an actor
+    with a non-finite weight is refused (nothing is written)."""
+    bad = nonfinite_tensors(agent.saved())
+    if bad:
+        raise ValueError(
+            f"the agent's weights {bad[:4]} are not finite (training diverged): {path} is not written; check the "
+            "reward's scale and weights (reward.cost_weight, reward.terms.*.weight), agent.lr and agent.grad_clip"
+        )
     plain = to_plain(agent_cfg)
     blob = {
         "format": AGENT_FORMATS[type(agent).action_space],
@@ -109,6 +116,9 @@ def load_policy(path: str | os.PathLike, env: Any = None, cfg: Any = None) -> An
     raises ``ValueError`` otherwise. ``cfg`` is accepted for evaluate.py's loader protocol and unused.
     """
     blob = load_agent_file(path)
+    bad = nonfinite_tensors({k: v for k, v in blob.items() if k != "agent"})
+    if bad:
+        raise ValueError(f"agent {path} has non-finite weights {bad[:4]}: it cannot act; train it again")
     target = blob["agent"].get("_target_") or _LEGACY_TARGETS[blob["format"]]
     actor = get_class(target).load_actor(blob)
     actor.eval()

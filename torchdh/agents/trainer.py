@@ -178,6 +178,7 @@ def _loop(
             state["round"], rounds = state["round"] + 1, rounds + 1
             elapsed, fps = clock.end_round(frames)
             returns = data["next", "episode_reward"][:, -1, 0].double().view(K, plan.num_envs)  # RewardSum
+            _check_finite(losses, state["round"], frames, state["seeds"])
             loss = torch.stack(losses).reshape(len(losses), -1).mean(0) if losses else torch.full((K,), float("nan"))
             row = dict(frames=frames, epsilon=learner.exploration.value, frames_per_second=fps, elapsed_s=elapsed)
             for k, log in enumerate(logs):
@@ -195,6 +196,23 @@ def _loop(
         env_rng = rng_states(env)
     bar.close()
     return frames, float(state["seconds"]) if frames >= plan.total_frames else clock.elapsed()
+
+
+def _check_finite(losses: list[torch.Tensor], round_: int, frames: int, seeds: list[int]) -> None:
+    """Stop at the end of the round whose updates gave a non-finite loss, naming the first (no checkpoint of the
+    round is written: ``resume=true`` restarts from the last good one)."""
+    if not losses:
+        return
+    stacked = torch.stack(losses).reshape(len(losses), -1)  # [updates, K]
+    bad = ~torch.isfinite(stacked)
+    if bool(bad.any()):
+        update, k = (int(i) for i in bad.nonzero()[0])
+        raise FloatingPointError(
+            f"training diverged in round {round_} (frames <= {frames} per seed): update {update} of the round gave a "
+            f"{float(stacked[update, k])} loss (seed {seeds[k]}); check the reward's scale and weights "
+            "(reward.cost_weight, reward.terms.*.weight), agent.lr and agent.grad_clip. The round's checkpoint is "
+            "not written and no agent.pt: resume=true restarts from the last good round"
+        )
 
 
 class _Clock:

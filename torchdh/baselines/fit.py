@@ -24,7 +24,7 @@ from torchrl.envs import TransformedEnv
 from torchdh.baselines.controller import SEASONS_TYPE, Controller
 from torchdh.baselines.policies import PIDPolicy, WaterCurvePolicy
 from torchdh.baselines.pso import PSOResult, particle_swarm
-from torchdh.envs import EnvArtifacts, make_env, resolve_baseline_curve, resolve_cities, supply_temp_bounds
+from torchdh.envs import EnvArtifacts, make_env, resolve_cities, resolve_water_curve, supply_temp_bounds
 from torchdh.utils.io import to_plain
 
 __all__ = ["PID", "WaterCurve", "episode_cost", "swarm_env", "swarm_fit"]
@@ -49,7 +49,7 @@ def swarm_env(
         cities=cities,
         seeds=seeds,
         sampling="cycle",
-        baseline_curve=curve,
+        water_curve=curve,
         history=False,
     )
 
@@ -127,7 +127,7 @@ class WaterCurve(Controller):
         env = swarm_env(cfg, artifacts, self.node, n_particles, torch.zeros(n_particles, 2))
 
         def policy_of(rows: dict[str, torch.Tensor]) -> WaterCurvePolicy:
-            env.base_env.baseline_curve = torch.stack([rows["alpha"], rows["beta"]], dim=1)
+            env.base_env.water_curve = torch.stack([rows["alpha"], rows["beta"]], dim=1)
             return WaterCurvePolicy(rows["alpha"], rows["beta"], low, high)
 
         init = self.node.get("initial", None)
@@ -170,7 +170,7 @@ class PID(Controller):
     With ``feedforward: water_curve`` the PID trims the fitted water curve (``artifacts.water_curve``)
     and the swarm starts with the all-zero gains (the curve itself) as one particle, so on the fit
     seasons the tuned PID is never worse than the curve. With ``feedforward: constant`` the seasons
-    still warm up under ``env.baseline_curve``.
+    still warm up under ``env.water_curve``.
     """
 
     fitted = True
@@ -196,14 +196,14 @@ class PID(Controller):
         if curve is not None:
             key["water_curve"] = list(curve)
         else:
-            key["warmup_curve"] = list(resolve_baseline_curve(cfg, artifacts))
+            key["warmup_curve"] = list(resolve_water_curve(cfg, artifacts))
         return key
 
     def fit(self, cfg: Any, artifacts: EnvArtifacts, progress: bool = True) -> dict[str, Any]:
         low, high = supply_temp_bounds(cfg.env)
         curve = self._curve(artifacts)
         names = ["kp", "ki", "kd"] if curve is not None else ["kp", "ki", "kd", "bias"]
-        warm = curve if curve is not None else resolve_baseline_curve(cfg, artifacts)
+        warm = curve if curve is not None else resolve_water_curve(cfg, artifacts)
         env = swarm_env(cfg, artifacts, self.node, int(self.node.pso.n_particles), warm)
         env.append_transform(PIDPolicy.primer())
         measurement = str(self.node.measurement)

@@ -566,7 +566,7 @@ class MPC(Controller):
         artifacts: EnvArtifacts | None = None,
         seasons: SEASONS_TYPE | None = None,
     ) -> MPCPolicy:
-        from torchdh.envs import make_weather_pool, resolve_baseline_curve, season_ids
+        from torchdh.envs import make_weather_pool, resolve_water_curve, season_ids
 
         if artifacts is None or seasons is None:
             raise ValueError(
@@ -576,7 +576,7 @@ class MPC(Controller):
         cities, seeds = seasons
         pool = make_weather_pool(cfg, cities, seeds)
         policy = make_mpc_policy(
-            cfg, self.node, artifacts.surrogate, pool, season_ids(cities, seeds), resolve_baseline_curve(cfg, artifacts)
+            cfg, self.node, artifacts.surrogate, pool, season_ids(cities, seeds), resolve_water_curve(cfg, artifacts)
         )
         env.append_transform(policy.primer())
         return policy

@@ -26,7 +26,7 @@ from torchdh.deploy.clock import Clock, SimulatedClock, WallClock
 from torchdh.deploy.shield import Shield, ShieldConfig
 from torchdh.deploy.signals import COMMANDS, INDOOR_PREFIX
 from torchdh.deploy.site import SiteEnv
-from torchdh.envs import env_transforms, forecast_horizon, resolve_baseline_curve, supply_temp_bounds
+from torchdh.envs import env_transforms, forecast_horizon, resolve_water_curve, supply_temp_bounds
 from torchdh.utils.imports import load_callable
 from torchdh.utils.io import to_plain
 
@@ -114,7 +114,7 @@ def make_site_env(cfg: Any, artifacts: Artifacts, choice: PolicyChoice, rooms: l
             "run it with forecast=none"
         )
     low, high = supply_temp_bounds(cfg.env)
-    curve = resolve_baseline_curve(cfg, artifacts.env)
+    curve = resolve_water_curve(cfg, artifacts.env)
     loader = load_callable(str(cfg.control.policy.loader)) if choice.name == "agent" else None
     mode, space = "absolute", "discrete"
     if loader is load_policy:  # torchdh's agent files record their mode and action space
@@ -131,7 +131,7 @@ def make_site_env(cfg: Any, artifacts: Artifacts, choice: PolicyChoice, rooms: l
         space = str(cfg.control.policy.get("action_space", "discrete"))
     env = TransformedEnv(
         SiteEnv(len(rooms), low, high),
-        env_transforms(cfg, action_mode=mode, action_space=space, baseline_curve=curve, history=True),
+        env_transforms(cfg, action_mode=mode, action_space=space, water_curve=curve, history=True),
     )
     if loader is not None:  # evaluate.py's loader protocol: loader(checkpoint, env=env, cfg=cfg)
         return env, loader(choice.checkpoint, env=env, cfg=cfg)

@@ -142,7 +142,7 @@ class SimulatedSubstation:
         self.rooms = list(base.backend.model.room_names)
         self.signals = measurement_signals(self.rooms)
         self.low, self.high = supply_temp_bounds(cfg.env)
-        self.curve = base.baseline_curve[:1].clone()
+        self.curve = base.water_curve[:1].clone()
         self.mass_flow = float(base.mass_flow[0])
         self._ghi = base.weather_pool["ghi"][0].float()
         self.season_hours = season_hours

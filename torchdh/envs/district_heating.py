@@ -115,9 +115,9 @@ class DistrictHeatingEnv(EnvBase):
         batch_size: B, the seasons stepping together.
         mass_flow: substation flow, kg/s, constant (scalar or [B]).
         supply_temp_min, supply_temp_max: bounds of the supply temperature, C.
-        warmup_hours: hours under the baseline curve inside ``reset`` (>= 1).
+        warmup_hours: hours under the water curve inside ``reset`` (>= 1).
         control_hours: controlled steps per episode.
-        baseline_curve: (alpha, beta) of the warm-up water curve, or a [B, 2] tensor (one
+        water_curve: (alpha, beta) of the warm-up water curve, or a [B, 2] tensor (one
             curve per row; the PSO fit gives every particle its own).
         sampling: ``"random"`` (a uniform draw from the pool at every reset, from the env's
             seeded generator) or ``"cycle"`` (row b always runs season ``b % N``).
@@ -150,7 +150,7 @@ class DistrictHeatingEnv(EnvBase):
         supply_temp_max: float,
         warmup_hours: int,
         control_hours: int,
-        baseline_curve: tuple[float, float] | torch.Tensor,
+        water_curve: tuple[float, float] | torch.Tensor,
         sampling: str = "random",
         seed: int | Sequence[int] | None = None,
         warmup_history: int = 0,
@@ -197,7 +197,7 @@ class DistrictHeatingEnv(EnvBase):
         self.sampling = sampling
         B = self.batch_size[0]
         self.mass_flow = torch.as_tensor(mass_flow, dtype=torch.float64).reshape(-1).expand(B).clone()
-        self.baseline_curve = baseline_curve
+        self.water_curve = water_curve
         seeds = [int(s) for s in seed] if isinstance(seed, Sequence) else [0 if seed is None else int(seed)]
         if not seeds or B % len(seeds):
             raise ValueError(f"{len(seeds)} season seeds cannot split the env's {B} rows into equal blocks")
@@ -243,19 +243,19 @@ class DistrictHeatingEnv(EnvBase):
 
     # ------------------------------------------------------------------ configuration
     @property
-    def baseline_curve(self) -> torch.Tensor:
+    def water_curve(self) -> torch.Tensor:
         """The warm-up water curves, [B, 2] (alpha C, beta K/K)."""
-        return self._baseline_curve
+        return self._water_curve
 
-    @baseline_curve.setter
-    def baseline_curve(self, curve: tuple[float, float] | torch.Tensor) -> None:
+    @water_curve.setter
+    def water_curve(self, curve: tuple[float, float] | torch.Tensor) -> None:
         curve = torch.as_tensor(curve, dtype=torch.float32, device=self.device)
         B = self.batch_size[0]
         if curve.shape == (2,):
             curve = curve.expand(B, 2)
         if curve.shape != (B, 2):
-            raise ValueError(f"baseline_curve must be (alpha, beta) or [B={B}, 2], got shape {tuple(curve.shape)}")
-        self._baseline_curve = curve.clone()
+            raise ValueError(f"water_curve must be (alpha, beta) or [B={B}, 2], got shape {tuple(curve.shape)}")
+        self._water_curve = curve.clone()
 
     def _make_specs(self) -> None:
         heated = self.heating_end_hours is not None
@@ -285,7 +285,7 @@ class DistrictHeatingEnv(EnvBase):
             self.heating_end_hours = self.heating_end_hours.to(device)
         self.season_ids = self.season_ids.to(device)
         self.mass_flow = self.mass_flow.to(device)
-        self._baseline_curve = self._baseline_curve.to(device)
+        self._water_curve = self._water_curve.to(device)
         self._season, self._t = self._season.to(device), self._t.to(device)
         self._state = None if self._state is None else self._state.to(device)
         self._obs = self._obs.to(device)
@@ -343,7 +343,7 @@ class DistrictHeatingEnv(EnvBase):
         return obs
 
     def _curve(self, rows: torch.Tensor, outdoor_temp: torch.Tensor) -> torch.Tensor:
-        curve = self._baseline_curve[rows]
+        curve = self._water_curve[rows]
         return water_curve(outdoor_temp, curve[:, :1], curve[:, 1:], self.supply_temp_min, self.supply_temp_max)
 
     # ------------------------------------------------------------------ EnvBase API
@@ -388,7 +388,7 @@ class DistrictHeatingEnv(EnvBase):
         return out
 
     def _warm_up(self, rows: torch.Tensor) -> None:
-        """Start new seasons in ``rows`` and run their warm-up hours under the baseline curve."""
+        """Start new seasons in ``rows`` and run their warm-up hours under the water curve."""
         season = self._draw_seasons(rows)
         n = rows.numel()
         flow = self.mass_flow[rows]

@@ -58,7 +58,7 @@ __all__ = [
     "heating_end_hours",
     "scored_hours_end",
     "resolve_cities",
-    "resolve_baseline_curve",
+    "resolve_water_curve",
     "action_offsets",
     "supply_temp_bounds",
     "targets_by_hour",
@@ -84,7 +84,7 @@ class EnvArtifacts:
         surrogate: the fitted surrogate for ``backend="surrogate"``: a checkpoint path or a
             :class:`torchdh.surrogate.Surrogate`; None when only the physics backend is used.
         water_curve: the fitted water curve ``(alpha, beta)`` (C, K/K) for
-            ``env.baseline_curve: fitted``; None when the config gives ``[alpha, beta]``.
+            ``env.water_curve: fitted``; None when the config gives ``[alpha, beta]``.
     """
 
     surrogate: Any = None
@@ -235,17 +235,17 @@ def make_backend(cfg: Any, name: str, artifacts: EnvArtifacts = _NO_ARTIFACTS) -
     return SurrogateBackend(surrogate)
 
 
-def resolve_baseline_curve(cfg: Any, artifacts: EnvArtifacts = _NO_ARTIFACTS) -> tuple[float, float]:
-    """``env.baseline_curve``: ``fitted`` (``artifacts.water_curve``) or ``[alpha, beta]``, (C, K/K)."""
-    spec = _get(cfg, "env.baseline_curve")
+def resolve_water_curve(cfg: Any, artifacts: EnvArtifacts = _NO_ARTIFACTS) -> tuple[float, float]:
+    """``env.water_curve``: ``fitted`` (``artifacts.water_curve``) or ``[alpha, beta]``, (C, K/K)."""
+    spec = _get(cfg, "env.water_curve")
     if isinstance(spec, str):
         if spec != "fitted":
-            raise ValueError(f"env.baseline_curve must be 'fitted' or [alpha, beta], got {spec!r}")
+            raise ValueError(f"env.water_curve must be 'fitted' or [alpha, beta], got {spec!r}")
         if artifacts.water_curve is None:
             raise MissingArtifactError(
-                "env.baseline_curve=fitted needs the fitted water curve and none was given: run the artifact "
+                "env.water_curve=fitted needs the fitted water curve and none was given: run the artifact "
                 "stage first, artifacts = torchdh.artifacts.prepare(cfg), and pass make_env(cfg, artifacts.env) "
-                "(or set env.baseline_curve=[alpha,beta])"
+                "(or set env.water_curve=[alpha,beta])"
             )
         alpha, beta = artifacts.water_curve
         return float(alpha), float(beta)
@@ -330,7 +330,7 @@ def make_env(
     cities: str | Sequence[str] | None = None,
     seeds: Sequence[int] | None = None,
     sampling: str | None = None,
-    baseline_curve: tuple[float, float] | torch.Tensor | None = None,
+    water_curve: tuple[float, float] | torch.Tensor | None = None,
     history: bool = True,
     seed: int | Sequence[int] | None = None,
     with_forecast: bool | None = None,
@@ -340,7 +340,7 @@ def make_env(
     Args:
         cfg: the composed root config (see the module docstring).
         artifacts: the resolved artifacts (:func:`torchdh.artifacts.prepare` returns them as
-            ``.env``); needed for the surrogate backend and ``env.baseline_curve: fitted``.
+            ``.env``); needed for the surrogate backend and ``env.water_curve: fitted``.
         backend: ``surrogate`` | ``physics`` (default ``env.model``).
         action_mode: ``incremental`` (Agent 1) | ``residual`` (Agent 2) | ``absolute``
             (no action transform; baselines write ``supply_temp_setpoint``). Default: the
@@ -353,7 +353,7 @@ def make_env(
             ``"train"``, ``"test"``, a name or a list). With seeds of the same length as the
             city list, season i is ``(cities[i], seeds[i])``; otherwise every city gets every seed.
         sampling: ``random`` | ``cycle`` (default ``env.seasons.sampling``).
-        baseline_curve: the warm-up (and residual) water curve, overriding ``env.baseline_curve``;
+        water_curve: the warm-up (and residual) water curve, overriding ``env.water_curve``;
             a [B, 2] tensor gives each row its own warm-up curve.
         history: add the 24-hour ``observation`` (HourEncoding, FixedScaling, History).
         seed: seed of the season draws (default ``env.seed``), or one per equal block of rows.
@@ -372,8 +372,8 @@ def make_env(
     # (evaluation, baseline fits) get the calibrated generator
     randomize = seasons_cfg.get("randomize") if cities is None and seeds is None else None
     pool = make_weather_pool(cfg, names, season_seeds, randomize)
-    if baseline_curve is None:
-        baseline_curve = resolve_baseline_curve(cfg, artifacts)
+    if water_curve is None:
+        water_curve = resolve_water_curve(cfg, artifacts)
     low, high = supply_temp_bounds(env_cfg)
     history_hours = int(env_cfg["history"]["hours"])
     if history_hours < 0:
@@ -387,7 +387,7 @@ def make_env(
         supply_temp_max=high,
         warmup_hours=int(env_cfg["warmup_hours"]),
         control_hours=int(env_cfg["control_hours"]),
-        baseline_curve=baseline_curve,
+        water_curve=water_curve,
         sampling=str(sampling or seasons_cfg["sampling"]),
         seed=int(env_cfg["seed"]) if seed is None else seed,
         warmup_history=min(history_hours, int(env_cfg["warmup_hours"]) - 1) if history else 0,
@@ -399,7 +399,7 @@ def make_env(
         cfg,
         action_mode=action_mode,
         action_space=action_space or resolve_action_space(cfg),
-        baseline_curve=baseline_curve,
+        water_curve=water_curve,
         history=history,
         with_forecast=with_forecast,
     )
@@ -497,7 +497,7 @@ def env_transforms(
     cfg: Any,
     *,
     action_mode: str,
-    baseline_curve: tuple[float, float] | torch.Tensor,
+    water_curve: tuple[float, float] | torch.Tensor,
     history: bool = True,
     with_forecast: bool | None = None,
     action_space: str = "discrete",
@@ -547,10 +547,10 @@ def env_transforms(
     if action_mode != "absolute":
         curve = None  # an incremental agent's action needs no curve (its rows may warm up on their own)
         if action_mode == "residual":
-            curve = baseline_curve
+            curve = water_curve
             if isinstance(curve, torch.Tensor) and curve.ndim > 1:
                 if not torch.equal(curve, curve[:1].expand_as(curve)):
-                    raise ValueError("a residual agent needs one baseline curve for all rows")
+                    raise ValueError("a residual agent needs one water curve for all rows")
                 curve = curve[0]
             curve = tuple(float(v) for v in torch.as_tensor(curve).reshape(2))
         if action_space not in ACTION_SPACES:

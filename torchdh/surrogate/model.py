@@ -39,7 +39,7 @@ from torchdh.surrogate.features import (
     input_keys_for,
     output_names_for,
 )
-from torchdh.utils.io import atomic_torch_save
+from torchdh.utils.io import atomic_torch_save, nonfinite_tensors
 
 CHECKPOINT_FORMAT = "torchdh.surrogate"
 CHECKPOINT_VERSION = 1
@@ -261,8 +261,16 @@ class Surrogate(nn.Module):
         }
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write the checkpoint to ``path`` atomically (temporary file, then rename)."""
-        return atomic_torch_save(self.checkpoint(), path)
+        """Write the checkpoint to ``path`` atomically (temporary file, then rename); a surrogate with a
+        non-finite weight or normalisation is refused (nothing is written)."""
+        checkpoint = self.checkpoint()
+        bad = nonfinite_tensors(checkpoint)
+        if bad:
+            raise FloatingPointError(
+                f"the surrogate's {bad[:4]} are not finite (the fit diverged, or its data holds NaN): {path} is not "
+                "written; check the dataset (python simulate.py) or the measured file, and surrogate.fit.lr"
+            )
+        return atomic_torch_save(checkpoint, path)
 
     @classmethod
     def from_checkpoint(cls, ckpt: Mapping[str, Any]) -> Surrogate:

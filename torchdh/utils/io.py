@@ -241,3 +241,15 @@ def load_torch_file(path: str | os.PathLike, what: str, remedy: str, *, weights_
     if not isinstance(obj, dict):
         raise ValueError(f"the {what} {path} holds a {type(obj).__name__}, not a torchdh file's mapping; {remedy}")
     return obj
+
+
+def nonfinite_tensors(tree: Any, prefix: str = "") -> list[str]:
+    """The names (dotted paths) of the floating-point tensors in a nested mapping (a state dict) that hold a NaN
+    or an infinity; empty when every one is finite."""
+    import torch
+
+    if isinstance(tree, torch.Tensor):
+        return [prefix or "tensor"] if tree.is_floating_point() and not bool(torch.isfinite(tree).all()) else []
+    if isinstance(tree, Mapping):
+        return [name for k, v in tree.items() for name in nonfinite_tensors(v, f"{prefix}.{k}" if prefix else str(k))]
+    return []
