@@ -131,20 +131,20 @@ def _fixed_batch(n=32, obs_dim=8, n_actions=4, seed=0):
 def test_epsilon_schedule_is_linear_over_80_percent(cfg):
     torch.manual_seed(0)
     agent = _agent(cfg, total_frames=1000)
-    assert agent.epsilon == pytest.approx(1.0)
+    assert agent.exploration.value == pytest.approx(1.0)
     agent.exploration.anneal(400)  # half of the 800 annealing frames
-    assert agent.epsilon == pytest.approx(0.55, abs=1e-7)
+    assert agent.exploration.value == pytest.approx(0.55, abs=1e-7)
     agent.exploration.anneal(800)
-    assert agent.epsilon == pytest.approx(0.1, abs=1e-7)
+    assert agent.exploration.value == pytest.approx(0.1, abs=1e-7)
     agent.exploration.anneal(1000)
-    assert agent.epsilon == pytest.approx(0.1, abs=1e-7)
+    assert agent.exploration.value == pytest.approx(0.1, abs=1e-7)
     # at the paper's scale too: TorchRL's per-frame float32 decrements reached 0.1 at 80.5 % of the frames
     # (0.5556 at the half-way frame; review, 2026-12-22)
     paper = _agent(cfg, total_frames=564_900)
     paper.exploration.anneal(225_960)
-    assert paper.epsilon == pytest.approx(0.55, abs=1e-6)
+    assert paper.exploration.value == pytest.approx(0.55, abs=1e-6)
     paper.exploration.anneal(451_919)
-    assert 0.1 < paper.epsilon < 0.1 + 1e-5
+    assert 0.1 < paper.exploration.value < 0.1 + 1e-5
 
 
 def test_target_network_is_copied_every_interval(cfg):

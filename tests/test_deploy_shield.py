@@ -188,3 +188,18 @@ def test_property_every_setpoint_is_in_bounds_and_ramp_limited(shield_cfg, propo
     assert abs(setpoint - previous) <= 4.0 + 1e-9
     if source == "policy":
         assert not fail and proposed is not None and math.isfinite(proposed)
+
+
+@pytest.mark.parametrize(
+    ("proposed", "curve", "previous", "deviation", "expect", "rule"),
+    [
+        (52.0, 35.0, 49.0, None, 50.0, "bounds"),  # just above the top, within the ramp: clipped all the same
+        (18.5, 22.0, 21.0, None, 20.0, "bounds"),  # just below the bottom
+        (29.0, 35.0, 33.0, 3.0, 32.0, "max_deviation"),  # below the curve by more than the deviation
+    ],
+)
+def test_a_setpoint_just_past_a_limit_is_held_at_it(shield_cfg, proposed, curve, previous, deviation, expect, rule):
+    """The limits hold at their edges (a bound off by a few K, or a one-sided deviation, passed every test before)."""
+    shield = _shield(shield_cfg, max_deviation=deviation)
+    setpoint, source, rules = shield.decide(proposed=proposed, curve=curve, previous=previous, fallback_reason=None)
+    assert setpoint == expect and source == "policy" and [r["rule"] for r in rules] == [rule]

@@ -151,3 +151,16 @@ def test_changed_adam_signature_falls_back_to_optimizer_step(monkeypatch, fresh_
     public = _run_adam(lambda opt, params: opt.step(), amsgrad=False)
     for a, b in zip(fast, public):
         assert torch.equal(a, b)
+
+
+def test_no_probe_draws_from_the_global_random_generator():
+    """A probe runs at a fast path's first use, mid-training: a draw from the global RNG there changed every later
+    draw of the run (TD3's networks differed from the same run without the probe)."""
+    import torchdh.fastpaths as fp
+
+    probes = [getattr(fp, name) for name in dir(fp) if name.startswith("_probe")]
+    assert len(probes) >= 4
+    for probe in probes:
+        before = torch.get_rng_state()
+        probe()
+        assert torch.equal(torch.get_rng_state(), before), probe.__name__

@@ -11,6 +11,7 @@ import torch
 from tests.tiny import TINY_RUN
 from torchdh.artifacts import prepare
 from torchdh.config import compose_config
+from torchdh.constants import WATER_CP
 from torchdh.evaluation import run_evaluation
 from torchdh.plant import DistributionPipe, GasBoiler, HeatPump, Plant, TariffError, interp, make_tariff
 from torchdh.utils.io import to_plain
@@ -56,6 +57,11 @@ def test_heat_pump_cop_matches_the_notes_table_and_falls_with_the_supply_tempera
         torch.tensor([35.0] * 3), torch.tensor([-7.0, 2.0, 7.0])
     )
     torch.testing.assert_close(frost, torch.tensor([1.0, 0.75, 1.0], dtype=torch.float64))
+    # a lift below min_lift (a warm source): the COP is Carnot's at the 5 K floor, finite
+    warm = HeatPump(
+        carnot_fraction=0.5, condenser_approach=0.0, evaporator_approach=0.0, source="fixed", source_temp=40.0
+    )
+    assert float(warm.cop(torch.tensor(42.0), torch.tensor(0.0))) == pytest.approx(0.5 * (42.0 + 273.15) / 5.0)
 
 
 def test_heat_pump_capacity_hands_the_rest_to_the_backup_heater():
@@ -217,3 +223,48 @@ def test_the_time_of_use_curve_experiment_shifts_heat_into_the_cheap_hours(tmp_p
     assert (out / "fig_frontier_physics.png").read_bytes()[:4] == b"\x89PNG"
     flat = subprocess.run([*cmd[:4], *TINY_RUN, "tariff=flat"], cwd=root, capture_output=True, text=True, timeout=600)
     assert flat.returncode != 0 and "one price all day" in flat.stderr
+
+
+#: One day at To = 7 C, Ts = 40 C, Tr = 32.2 C (a gas boiler table point); heat per hour m cp (Ts - Tr), kWh
+#: (the rollout holds float32 temperatures: compared to 1e-6).
+DAY = {"outdoor": 7.0, "supply": 40.0, "return": 32.2, "flow": 0.5}
+HEAT_KWH = DAY["flow"] * WATER_CP * (DAY["supply"] - DAY["return"]) / 1000.0  # per hour
+#: Per plant: final energy per kWh of heat from the published figures (conf/plant), computed here by hand.
+FINAL_PER_HEAT = {
+    "district_heat": 1.0,  # heat bought as heat
+    "gas_boiler": 1.0 / 0.969 / 1.11,  # eta_HHV(32.2 C) = 0.969, billed on the LHV (HHV/LHV = 1.11)
+    "heat_pump": 1.0 / (0.5 * (44.0 + 273.15) / (44.0 - 1.0)),  # Carnot 0.5, +4 / -6 K approaches, defrost 1 at 7 C
+    "ground_heat_pump": 1.0 / (0.55 * (44.0 + 273.15) / (44.0 - 0.0)),  # brine 5 C - 5 K
+}
+CARRIER = {"district_heat": "heat", "gas_boiler": "gas", "heat_pump": "electricity", "ground_heat_pump": "electricity"}
+#: The flat tariff's published price (CNY/kWh) and carbon factor (kg/kWh) per carrier (conf/tariff/flat.yaml).
+PRICE = {"heat": 0.16, "electricity": 0.4883, "gas": 0.24}
+CARBON = {"heat": 0.44, "electricity": 0.5568, "gas": 0.202}
+
+
+@pytest.mark.parametrize("plant_name", sorted(FINAL_PER_HEAT))
+@pytest.mark.parametrize("tariff_name", ["flat", "time_of_use"])
+def test_each_plants_bill_is_its_efficiency_times_the_tariffs_price_and_carbon(plant_name, tariff_name):
+    """The bill of one known day, against the sourced efficiencies, prices and carbon factors written out here."""
+    from tensordict import TensorDict
+
+    from torchdh.plant.accounting import season_bills
+
+    hours = 24
+    full = lambda v: torch.full((1, hours, 1), v)  # noqa: E731
+    temps = {"supply_temp": full(DAY["supply"]), "return_temp": full(DAY["return"])}
+    rollout = TensorDict({"outdoor_temp": full(DAY["outdoor"]), "next": temps}, batch_size=[1, hours])
+    plant = Plant.from_config(_option("plant", plant_name))
+    bill = season_bills(
+        rollout, DAY["flow"], plant, make_tariff(_option("tariff", tariff_name)), datetime(2024, 1, 15, tzinfo=LOCAL)
+    )
+    final = hours * HEAT_KWH * FINAL_PER_HEAT[plant_name]
+    carrier = CARRIER[plant_name]
+    # time of use prices electricity 0.30 from 20:00 to 08:00 and 0.49 from 08:00 to 20:00 (12 h each over the day)
+    price = (
+        (12 * 0.30 + 12 * 0.49) / 24 if tariff_name == "time_of_use" and carrier == "electricity" else PRICE[carrier]
+    )
+    assert float(bill["final_energy_kwh"]) == pytest.approx(final, rel=1e-6)
+    assert float(bill["cost"]) == pytest.approx(final * price, rel=1e-6)
+    assert float(bill["co2_kg"]) == pytest.approx(final * CARBON[carrier], rel=1e-6)
+    assert float(bill["loss_kwh"]) == 0.0  # pipe: null

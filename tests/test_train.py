@@ -150,7 +150,7 @@ def test_resume_continues_the_same_computation(tmp_path):
         resumed.agent.loss.target_value_network_params.values(True, True),
     ):
         assert torch.equal(a, b)
-    assert resumed.agent.epsilon == full.agent.epsilon
+    assert resumed.agent.exploration.value == full.agent.exploration.value
     assert [r["reward"] for r in resumed.log] == [r["reward"] for r in full.log]
 
 

@@ -188,7 +188,7 @@ def lstm_cell(
 def _probe_lerp() -> bool:
     g = torch.Generator().manual_seed(0)
     targets = [torch.randn(5, 3, generator=g), torch.randn(3, generator=g)]
-    sources = [torch.randn_like(t) for t in targets]
+    sources = [torch.randn(t.shape, generator=g) for t in targets]  # never the global RNG: training draws from it
     fast, ref = [t.clone() for t in targets], [t.clone() for t in targets]
     torch._foreach_lerp_(fast, sources, 0.005)
     for t, s in zip(ref, sources):

@@ -343,10 +343,6 @@ class DQNAgent(Agent):
         )  # fmt: skip
         return self._distance(pred, target, reduction="mean")
 
-    @property
-    def epsilon(self) -> float:
-        return float(self.exploration.eps)
-
     def update(self, batch: TensorDictBase | tuple[torch.Tensor, ...]) -> torch.Tensor:
         """One gradient step and the target-network schedule; returns the loss.
 

@@ -169,10 +169,6 @@ class StackedDQN:
     def n_seeds(self) -> int:
         return len(self.agents)
 
-    @property
-    def epsilon(self) -> float:
-        return float(self.exploration.eps)
-
     def losses(
         self,
         observation: torch.Tensor,
