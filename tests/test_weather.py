@@ -426,7 +426,7 @@ def test_epw_errors(tmp_path, epw_file) -> None:
         (
             "cold",
             lambda r: _set_field(r, 7, 6, "-1e30"),
-            r"'temp_air': -1e\+30 at 2019-02-01 07:00 is outside \[-70, 70\]",
+            r"'temp_air': -1e\+30 at 2019-02-01 07:00 is outside \[-70, 57\]",
         ),
         ("bad_date", lambda r: _set_field(r, 9, 2, "30"), "line 18: 2019-02-30 is not a date"),
     ]
@@ -531,3 +531,30 @@ def test_an_epw_seasons_clock_is_the_year_of_its_files_start_row(tmp_path):
     path.write_text(",".join(fields) + "".join(lines[1:]))
     assert season_start_time(weather, city="Beijing").utcoffset() == timedelta(hours=-9)
     assert season_start_time(weather, 8.0, city="Beijing").utcoffset() == timedelta(hours=8)  # a given one wins
+
+
+@pytest.mark.parametrize(
+    ("name", "edit", "message"),
+    [
+        ("fahrenheit", "fahrenheit", r"averages .* C outdoors, no heating season: is the file written in Fahrenheit"),
+        ("night_sun", "night_sun", r"irradiance .* W/m2 at 2019-02-0\d 0[0-3]:00, with the sun .* below the horizon"),
+        ("west", "west", r"time zone TZ=8 h contradicts longitude -116"),
+    ],
+)
+def test_implausible_weather_is_refused_naming_the_unit_or_field_to_check(tmp_path, name, edit, message):
+    """Accepted before: a Fahrenheit file (a water-curve energy of -865 kWh), 1999 W/m2 at night, a west longitude
+    under +8 h."""
+    w = generate_seasons(["Beijing"], [7], n_hours=24 * 10)
+    if edit == "fahrenheit":
+        w["outdoor_temp"] = w["outdoor_temp"] * 9 / 5 + 32
+    if edit == "night_sun":
+        w["ghi"][0, 2] = 600.0  # 02:00 local
+    path = tmp_path / f"{name}.epw"
+    _write_epw(path, "Beijing", w, pd.Timestamp("2019-02-01"))
+    if edit == "west":  # the LOCATION header's longitude with its sign lost to the west
+        lines = path.read_text().splitlines()
+        fields = lines[0].split(",")
+        fields[7] = "-" + fields[7].lstrip("-")
+        path.write_text("\n".join([",".join(fields), *lines[1:]]) + "\n")
+    with pytest.raises(EPWError, match=message):
+        read_epw_season(path, start="02-01", n_hours=24 * 10)

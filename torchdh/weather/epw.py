@@ -47,7 +47,13 @@ __all__ = ["read_epw_season", "EPWError", "EPW_MISSING", "EPW_RANGE", "EPW_FIELD
 EPW_MISSING = {"temp_air": 99.9, "ghi": 9999.0, "dni": 9999.0, "dhi": 9999.0}
 #: Accepted values of those columns (the format's dry-bulb range, C; irradiance, W/m2, up to
 #: what no hour on Earth reaches).
-EPW_RANGE = {"temp_air": (-70.0, 70.0), "ghi": (0.0, 2000.0), "dni": (0.0, 2000.0), "dhi": (0.0, 2000.0)}
+EPW_RANGE = {"temp_air": (-70.0, 57.0), "ghi": (0.0, 1500.0), "dni": (0.0, 1500.0), "dhi": (0.0, 1000.0)}
+#: Plausibility of a heating season's weather (C, W/m2, degrees, hours): a season mean outdoor temperature above
+#: this is no heating season (a file written in Fahrenheit reads so); irradiance above NIGHT_GHI with the sun more
+#: than NIGHT_ELEVATION below the horizon at mid-hour is a shifted clock; a time zone this far from longitude / 15.
+MAX_SEASON_MEAN_TEMP = 20.0
+NIGHT_GHI, NIGHT_ELEVATION = 10.0, -8.0
+MAX_TZ_OFFSET_FROM_LONGITUDE = 3.5
 #: The 35 fields of an EPW data row, named as pvlib.iotools.read_epw names them.
 EPW_FIELDS = (
     "year",
@@ -274,7 +280,38 @@ def read_epw_season(
     season = f"{start} + {n_hours} h (year {year})"
     rows = data.iloc[_season_rows(path, data, calendar_keys, hour_starts, typical_year, season)]
     values = _check_columns(path, rows)
-    return _to_tensordict(_weather_arrays(values, hour_starts.tz_localize(fixed_offset_zone(meta["TZ"])), meta, albedo))
+    arrays = _weather_arrays(values, hour_starts.tz_localize(fixed_offset_zone(meta["TZ"])), meta, albedo)
+    _check_plausible(path, meta, arrays, hour_starts, season)
+    return _to_tensordict(arrays)
+
+
+def _check_plausible(
+    path: Path, meta: dict, arrays: dict[str, np.ndarray], hour_starts: pd.DatetimeIndex, season: str
+) -> None:
+    """Refuse weather that cannot be a heating season's as read: Fahrenheit temperatures, irradiance at night
+    (a clock or time zone off by hours), or a time zone that contradicts the longitude."""
+    if abs(meta["TZ"] - meta["longitude"] / 15.0) > MAX_TZ_OFFSET_FROM_LONGITUDE:
+        raise _fail(
+            path,
+            f"LOCATION header: time zone TZ={meta['TZ']:g} h contradicts longitude {meta['longitude']:g} deg "
+            f"(about {meta['longitude'] / 15.0:+.1f} h; east is positive): check the longitude's sign and TZ",
+        )
+    mean = float(arrays["outdoor_temp"].mean())
+    if mean > MAX_SEASON_MEAN_TEMP:
+        raise _fail(
+            path,
+            f"the season {season} averages {mean:.1f} C outdoors, no heating season: is the file written in "
+            "Fahrenheit? EPW's dry-bulb temperature (field 7) is in C",
+        )
+    night = (arrays["solar_altitude"][0] < NIGHT_ELEVATION) & (arrays["ghi"][0] > NIGHT_GHI)
+    if night.any():
+        i = int(np.argmax(night))
+        raise _fail(
+            path,
+            f"global horizontal irradiance {arrays['ghi'][0, i]:g} W/m2 at {hour_starts[i]:%Y-%m-%d %H:00}, with the "
+            f"sun {-arrays['solar_altitude'][0, i]:.0f} deg below the horizon ({int(night.sum())} such hours): check "
+            "the file's time zone (LOCATION TZ) and the irradiance columns (fields 14-16, W/m2)",
+        )
 
 
 def _calendar_keys(data: pd.DataFrame) -> pd.MultiIndex:
