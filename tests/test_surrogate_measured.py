@@ -165,3 +165,20 @@ def test_summer_time_offsets_load_and_broken_files_name_themselves(seasons, csv_
         path.write_bytes(content)
         with pytest.raises(MeasuredDataError, match=name):
             load_measured_csv(path, SITE)
+
+
+def test_pieces_shorter_than_the_window_name_the_split_their_hours_and_what_to_set(csv_path):
+    """Before: 'ValueError: no predictions to score', naming neither the short pieces nor data.split."""
+    from torchdh.config import compose_config
+    from torchdh.surrogate.api import build_sequence_data, input_keys_for
+    from torchdh.utils.io import to_plain
+
+    site = {"latitude": SITE.latitude, "longitude": SITE.longitude, "elevation": SITE.elevation, "utc_offset": 8}
+    overrides = ["data=measured", f"data.path={csv_path}", "data.split=[0.8,0.1,0.1]"]
+    overrides += [f"data.site.{k}={v}" for k, v in site.items()]
+    cfg = to_plain(compose_config(overrides, config_name="fit_surrogate"))
+    with pytest.raises(
+        ValueError,
+        match=r"the val split's pieces are \[\d+(, \d+)*\] h long, none as long as the .*120 h window.*data\.split",
+    ):
+        build_sequence_data(cfg, input_keys_for(False), n_rooms=3, progress=False)

@@ -102,6 +102,15 @@ def build_sequence_data(
         min_segment_hours=int(data["min_segment_hours"]),
     )
     pieces, labels = split_by_time(measured, data["split"])
+    window = int(cfg["surrogate"]["window"])
+    for label, split in enumerate(("train", "val", "test")):
+        hours = [int(p.batch_size[0]) for p, k in zip(pieces, labels) if k == label]
+        if not any(h >= window for h in hours):
+            raise ValueError(
+                f"data=measured {data['path']}: the {split} split's pieces are {hours or 'none'} h long, none as long "
+                f"as the surrogate's {window} h window, so nothing could be scored: give it more hours with data.split "
+                f"(now {list(data['split'])}), keep gaps inside pieces (data.on_gap), or measure a longer file"
+            )
     return SequenceData.from_segments(pieces, labels, input_keys), measured.room_names
 
 
