@@ -6,21 +6,11 @@ import importlib.util
 
 import pytest
 import torch
+from tiny import TINY_PHYSICS_TRAIN
 
 from torchdh.agents import make_logger
 from torchdh.config import compose_config
 from torchdh.envs import EnvArtifacts
-
-PHYSICS_SMALL = [  # no surrogate, no PSO: a 2-round run in seconds
-    "train.model=physics",
-    "env.water_curve=[40.0,-1.0]",
-    "env.control_hours=30",
-    "env.warmup_hours=30",
-    "train.num_envs=3",
-    "train.episodes=6",
-    "agent.learning_starts=20",
-    "progress=false",
-]
 
 
 def _scalar_rows(run_dir, name):
@@ -31,7 +21,7 @@ def _scalar_rows(run_dir, name):
 def test_training_logs_through_torchrl_csv_logger_and_keeps_train_log(tmp_path):
     from torchdh.agents import train
 
-    cfg = compose_config(PHYSICS_SMALL, config_name="train")
+    cfg = compose_config(TINY_PHYSICS_TRAIN, config_name="train")
     assert cfg.logger.backend == "csv"
     result = train(cfg, tmp_path, EnvArtifacts(), progress=False)  # physics backend, fixed warm-up curve
     table = (tmp_path / "train_log.csv").read_text().splitlines()
@@ -84,7 +74,7 @@ def test_training_logs_to_tensorboard_and_the_event_file_reads_back(tmp_path):
 
     from torchdh.agents import train
 
-    cfg = compose_config([*PHYSICS_SMALL, "logger=tensorboard"], config_name="train")
+    cfg = compose_config([*TINY_PHYSICS_TRAIN, "logger=tensorboard"], config_name="train")
     result = train(cfg, tmp_path, EnvArtifacts(), progress=False)
     events = sorted((tmp_path / "tensorboard").rglob("events.out.tfevents.*"))
     assert events, f"no event file under {tmp_path / 'tensorboard'}"

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 import torch
 from tensordict.nn import TensorDictModuleBase
-from tiny import TINY_RUN
+from tiny import TINY_PHYSICS_TRAIN, TINY_RUN
 
 from torchdh.agents import DQNAgent, load_policy, save_agent, train
 from torchdh.artifacts import prepare
@@ -14,21 +14,10 @@ from torchdh.config import ConfigError, compose_config
 from torchdh.envs import EnvArtifacts
 from torchdh.evaluation import AgentSpec, evaluation_backends, evaluation_policies, run_evaluation
 
-PHYSICS_SMALL = [  # no surrogate, no PSO: a 2-round run in seconds
-    "train.model=physics",
-    "env.water_curve=[40.0,-1.0]",
-    "env.control_hours=30",
-    "env.warmup_hours=30",
-    "train.num_envs=3",
-    "train.episodes=6",
-    "agent.learning_starts=20",
-    "progress=false",
-]
-
 
 def test_a_diverging_training_stops_naming_the_round_and_writes_no_checkpoint(tmp_path):
     """A huge learning rate: the loss turns NaN in the first round (before, it trained on and saved NaN weights)."""
-    cfg = compose_config([*PHYSICS_SMALL, "agent.lr=1e30", "agent.grad_clip=null"], config_name="train")
+    cfg = compose_config([*TINY_PHYSICS_TRAIN, "agent.lr=1e30", "agent.grad_clip=null"], config_name="train")
     with pytest.raises(FloatingPointError, match=r"training diverged in round 1 .*agent\.lr"):
         train(cfg, tmp_path, EnvArtifacts(), progress=False)
     assert not (tmp_path / "checkpoint.pt").exists() and not (tmp_path / "agent.pt").exists()

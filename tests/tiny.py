@@ -47,3 +47,15 @@ METRICS = {
     "saving_equal_discomfort_pct", "saving_equal_discomfort_energy_pct", "saving_equal_discomfort_final_energy_pct",
     "saving_equal_discomfort_cost_pct", "saving_equal_discomfort_co2_pct",
 }  # fmt: skip
+
+#: A 2-round training on the physics backend under a fixed warm-up curve: no surrogate, no PSO (seconds).
+TINY_PHYSICS_TRAIN = [
+    "train.model=physics",
+    "env.water_curve=[40.0,-1.0]",
+    "env.control_hours=30",
+    "env.warmup_hours=30",
+    "train.num_envs=3",
+    "train.episodes=6",
+    "agent.learning_starts=20",
+    "progress=false",
+]
