@@ -129,6 +129,42 @@ class ActorCriticConfig(AgentConfig):
     exploration: SigmaSchedule = field(default_factory=SigmaSchedule)
 
 
+def _check_settings(agent_cfg: Mapping[str, Any]) -> None:
+    """Refuse DDPG / TD3 settings outside the ranges the update assumes, naming the key (before anything is built)."""
+    algorithm, gamma, tau = str(agent_cfg["algorithm"]), float(agent_cfg["gamma"]), float(agent_cfg["tau"])
+    if algorithm not in CONTINUOUS_ALGORITHMS:
+        raise ValueError(f"agent.algorithm must be one of {CONTINUOUS_ALGORITHMS}, got {algorithm!r}")
+    if not 0.0 < gamma < 1.0:
+        raise ValueError(f"agent.gamma must be in (0, 1), got {gamma}")
+    if not 0.0 < tau <= 1.0:
+        raise ValueError(f"agent.tau must be in (0, 1], got {tau}")
+    if int(agent_cfg["policy_delay"]) < 1:
+        raise ValueError(f"agent.policy_delay must be >= 1 critic update, got {agent_cfg['policy_delay']}")
+    if str(agent_cfg["loss_impl"]) not in LOSS_IMPLS:
+        raise ValueError(f"agent.loss_impl must be one of {LOSS_IMPLS}, got {agent_cfg['loss_impl']!r}")
+
+
+def _make_loss(agent_cfg: Mapping[str, Any], actor: Any, critic: Any, action_spec: Bounded) -> tuple[Any, Any]:
+    """TorchRL's DDPG or TD3 loss over ``actor`` and ``critic`` (with their delayed targets), and its critic
+    parameters (one Q network for DDPG, two for TD3)."""
+    loss_function = str(agent_cfg["loss_function"])
+    if str(agent_cfg["algorithm"]) == "ddpg":
+        loss = DDPGLoss(actor, critic, loss_function=loss_function, delay_actor=True, delay_value=True)
+        return loss, loss.value_network_params
+    loss = TD3Loss(
+        actor,
+        critic,
+        action_spec=action_spec,
+        num_qvalue_nets=2,
+        policy_noise=float(agent_cfg["policy_noise"]),
+        noise_clip=float(agent_cfg["noise_clip"]),
+        loss_function=loss_function,
+        delay_actor=True,
+        delay_qvalue=True,
+    )
+    return loss, loss.qvalue_network_params
+
+
 @dataclass
 class ActorCriticAgent(Agent):
     """The trainable pieces; ``policy`` explores (for the collector), ``actor`` is deterministic."""
@@ -164,9 +200,8 @@ class ActorCriticAgent(Agent):
         """From ``cfg.agent`` (conf/agent/ddpg.yaml, td3.yaml); ``action_spec`` the unbatched
         ``Bounded`` action (K), ``total_frames`` sets the noise schedule, ``seed`` its stream.
         The networks are initialised from the global (CPU) RNG, then moved to ``device``."""
+        _check_settings(agent_cfg)
         algorithm = str(agent_cfg["algorithm"])
-        if algorithm not in CONTINUOUS_ALGORITHMS:
-            raise ValueError(f"agent.algorithm must be one of {CONTINUOUS_ALGORITHMS}, got {algorithm!r}")
         net = agent_cfg["network"]
         cells, activation = tuple(net["num_cells"]), str(net["activation"])
         action_dim = int(action_spec.shape[-1])
@@ -175,31 +210,9 @@ class ActorCriticAgent(Agent):
             make_mlp(obs_dim + action_dim, 1, cells, activation), in_keys=["observation", "action"]
         ).to(device)
         gamma = float(agent_cfg["gamma"])
-        if not 0.0 < gamma < 1.0:
-            raise ValueError(f"agent.gamma must be in (0, 1), got {gamma}")
-        if algorithm == "ddpg":
-            loss = DDPGLoss(
-                actor, critic, loss_function=str(agent_cfg["loss_function"]), delay_actor=True, delay_value=True
-            )
-            critic_params = loss.value_network_params
-        else:
-            loss = TD3Loss(
-                actor,
-                critic,
-                action_spec=action_spec,
-                num_qvalue_nets=2,
-                policy_noise=float(agent_cfg["policy_noise"]),
-                noise_clip=float(agent_cfg["noise_clip"]),
-                loss_function=str(agent_cfg["loss_function"]),
-                delay_actor=True,
-                delay_qvalue=True,
-            )
-            critic_params = loss.qvalue_network_params
+        loss, critic_params = _make_loss(agent_cfg, actor, critic, action_spec)
         loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
-        tau = float(agent_cfg["tau"])
-        if not 0.0 < tau <= 1.0:
-            raise ValueError(f"agent.tau must be in (0, 1], got {tau}")
-        target_updater = SoftUpdate(loss, tau=tau)
+        target_updater = SoftUpdate(loss, tau=float(agent_cfg["tau"]))
         expl = agent_cfg["exploration"]
         exploration = SeededGaussianNoise(
             action_spec,
@@ -209,13 +222,7 @@ class ActorCriticAgent(Agent):
             annealing_num_steps=max(1, int(round(float(expl["fraction"]) * total_frames))),
             device=device,
         )
-        delay = int(agent_cfg["policy_delay"])
-        if delay < 1:
-            raise ValueError(f"agent.policy_delay must be >= 1 critic update, got {delay}")
-        clip = agent_cfg.get("grad_clip")
-        impl = str(agent_cfg["loss_impl"])
-        if impl not in LOSS_IMPLS:
-            raise ValueError(f"agent.loss_impl must be one of {LOSS_IMPLS}, got {impl!r}")
+        delay, clip, impl = int(agent_cfg["policy_delay"]), agent_cfg.get("grad_clip"), str(agent_cfg["loss_impl"])
         agent = cls(
             actor=actor,
             exploration=exploration,

@@ -212,6 +212,25 @@ class DQNConfig(AgentConfig):
     exploration: EpsilonSchedule = field(default_factory=EpsilonSchedule)
 
 
+def _check_settings(agent_cfg: Mapping[str, Any]) -> None:
+    """Refuse DQN settings outside the ranges the update assumes, naming the key (before anything is built)."""
+    gamma, expl = float(agent_cfg["gamma"]), agent_cfg["exploration"]
+    eps, fraction = {k: float(expl[k]) for k in ("eps_init", "eps_end")}, float(expl["fraction"])
+    if not 0.0 < gamma < 1.0:
+        raise ValueError(f"agent.gamma must be in (0, 1), got {gamma}")
+    if not all(0.0 <= v <= 1.0 for v in eps.values()) or not 0.0 < fraction <= 1.0:
+        raise ValueError(
+            "agent.exploration: eps_init and eps_end must lie in [0, 1] and fraction in (0, 1], got "
+            f"{eps['eps_init']}, {eps['eps_end']}, {fraction}"
+        )
+    if int(agent_cfg["target_update_interval"]) < 1:
+        raise ValueError(f"agent.target_update_interval must be >= 1 update, got {agent_cfg['target_update_interval']}")
+    if str(agent_cfg["loss_impl"]) not in LOSS_IMPLS:
+        raise ValueError(f"agent.loss_impl must be one of {LOSS_IMPLS}, got {agent_cfg['loss_impl']!r}")
+    if str(agent_cfg["loss_function"]) not in _DISTANCES:
+        raise ValueError(f"agent.loss_function must be one of {sorted(_DISTANCES)}, got {agent_cfg['loss_function']!r}")
+
+
 @dataclass
 class DQNAgent(Agent):
     """The trainable pieces; ``policy`` explores (for the collector), ``actor`` is greedy."""
@@ -247,6 +266,7 @@ class DQNAgent(Agent):
         ``total_frames`` sets the epsilon schedule, ``seed`` the exploration stream, ``device`` where the
         networks and the optimiser live. The network is initialised from the global (CPU) RNG, then moved:
         the same weights on any device."""
+        _check_settings(agent_cfg)
         if isinstance(n_actions, OneHot):
             n_actions = int(n_actions.space.n)
         net_cfg = agent_cfg["network"]
@@ -255,14 +275,6 @@ class DQNAgent(Agent):
         actor = QValueActor(mlp, in_keys=["observation"], spec=spec)
         expl_cfg = agent_cfg["exploration"]
         gamma, fraction = float(agent_cfg["gamma"]), float(expl_cfg["fraction"])
-        eps = {k: float(expl_cfg[k]) for k in ("eps_init", "eps_end")}
-        if not 0.0 < gamma < 1.0:
-            raise ValueError(f"agent.gamma must be in (0, 1), got {gamma}")
-        if not all(0.0 <= v <= 1.0 for v in eps.values()) or not 0.0 < fraction <= 1.0:
-            raise ValueError(
-                "agent.exploration: eps_init and eps_end must lie in [0, 1] and fraction in (0, 1], got "
-                f"{eps['eps_init']}, {eps['eps_end']}, {fraction}"
-            )
         anneal = max(1, int(round(fraction * total_frames)))
         exploration = SeededEGreedy(
             spec,
@@ -280,21 +292,12 @@ class DQNAgent(Agent):
         )
         loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         interval = int(agent_cfg["target_update_interval"])
-        if interval < 1:
-            raise ValueError(f"agent.target_update_interval must be >= 1 update, got {interval}")
         # interval 0: every step() copies; the agent calls it every `interval` updates
         target_updater = HardUpdate(loss, value_network_update_interval=0)
         # fused: one kernel for all parameters (the default on CPU is a per-tensor Python loop)
         optimizer = torch.optim.Adam(loss.parameters(), lr=float(agent_cfg["lr"]), fused=True)
-        clip = agent_cfg.get("grad_clip")
         impl = str(agent_cfg["loss_impl"])
-        if impl not in LOSS_IMPLS:
-            raise ValueError(f"agent.loss_impl must be one of {LOSS_IMPLS}, got {impl!r}")
-        if str(agent_cfg["loss_function"]) not in _DISTANCES:
-            raise ValueError(
-                f"agent.loss_function must be one of {sorted(_DISTANCES)}, got {agent_cfg['loss_function']!r}"
-            )
-        grad_clip = grad_clip_norm(clip)
+        grad_clip = grad_clip_norm(agent_cfg.get("grad_clip"))
         agent = cls(
             actor,
             exploration,
