@@ -1,0 +1,25 @@
+# The default district-heating network: one heat station and 30 residential blocks, a northern
+# Chinese secondary network generated from a fixed seed (torchdh.district.layout.generate_radial).
+# Mains are stretched so the supply delay to the farthest block is 0.6-0.9 h at design flow
+# (1.7-2.6 h at 35 % of it). Units: m, kg/s, h, degrees.
+_target_: torchdh.district.DistrictNetwork
+layout:
+  source: generated
+  name: default
+  seed: 2026                  # one seed, one network (topology, lengths, buildings)
+  n_substations: 30           # residential blocks, one substation each
+  trunks: 1                   # mains leaving the heat station (east, west, then parallel streets)
+  branch_size: [1, 4]         # blocks per branch line off the main (uniform, inclusive)
+  building: multi_apartment   # conf/building/<name>.yaml of every block (~1,000 m2 heated per copy)
+  scale: [3.0, 12.0]          # copies of that building per block (3,000-12,000 m2), uniform
+  envelope: [0.8, 1.6]        # envelope conductance multiplier, uniform with age (older leakier)
+  side_facing: 0.2            # share of blocks with facades turned 90 or 270 degrees (else 0, south-facing)
+  floor_heating: 0.0          # share on floor heating: 0, the network runs radiator temperatures and no
+                              # substation mixing loop is modelled (a floor fed 75 C water overheats)
+  radiator_exponent: [1.25, 1.35]  # EN 442 exponent n (-), uniform
+  oversize: [1.0, 1.6]        # emitter size / design need (-), uniform
+  design_delay_h: [0.6, 0.9]  # h, plug-flow delay to the farthest block at design flow, uniform
+  # kg/s of design flow per building copy, used only when the caller passes no design_flow
+  # (the network model sizes the pipes from the buildings' design loads): ~40 W/m2 x 1,000 m2 / (4180 x 20 K).
+  design_flow_per_scale: 0.5
+# (model settings: the lead adds below)
