@@ -83,15 +83,19 @@ def energy_kwh(rollout: TensorDictBase, mass_flow: float | torch.Tensor) -> torc
     Signed (the paper's metric): an hour whose return is warmer than its supply counts negative,
     where the plant's bill (``torchdh.plant.Plant.hourly``) counts it as 0.
 
-    ``mass_flow`` (kg/s) is a scalar or a tensor broadcastable to ``[*B]`` (constant flow).
+    ``mass_flow`` (kg/s) is a scalar or a tensor broadcastable to ``[*B]`` (constant flow); a rollout that
+    records each hour's ``plant_flow`` (a network's, whose valves vary it) uses that instead.
     """
     nxt = rollout["next"]
     dt = (nxt["supply_temp"].double() - nxt["return_temp"].double()).squeeze(-1)  # [*B, T]
     heated = heated_hours(rollout)
     if heated is not None:
         dt = dt * heated.double()
-    flow = torch.as_tensor(mass_flow, dtype=torch.float64)
-    watts_hours = (flow.unsqueeze(-1) * constants.WATER_CP * dt).sum(-1)  # W * h
+    if "plant_flow" in nxt.keys():
+        flow = nxt["plant_flow"].double().squeeze(-1)  # [*B, T]
+    else:
+        flow = torch.as_tensor(mass_flow, dtype=torch.float64).unsqueeze(-1)
+    watts_hours = (flow * constants.WATER_CP * dt).sum(-1)  # W * h
     return watts_hours * (constants.STEP_SECONDS / 3600.0) / 1000.0
 
 

@@ -288,6 +288,8 @@ class DistrictNetwork:
     """
 
     weather_keys = WEATHER_KEYS
+    #: What the env observes of each hour beyond the indoor and return temperatures (each [B]).
+    extra_outputs = ("plant_flow", "pipe_loss", "pump_power")
 
     def __init__(
         self,

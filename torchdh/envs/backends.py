@@ -7,8 +7,10 @@ Both expose the same contract, with the recurrent state held in a TensorDict of
   (the first hours of the season and the supply temperature planned for them);
 - ``pool_inputs(weather_pool [N, T]) -> inputs`` (once per pool: the hourly weather in the
   backend's own form, a tensor or TensorDict [N, T, ...] that the env indexes ``[season, hour]``);
-- ``step(state, inputs_t [B], supply_temp [B], mass_flow [B]) -> (state, indoor_temp, return_temp)``
-  with ``indoor_temp`` [B, n_rooms] C (end of hour) and ``return_temp`` [B] C (hour mean), float32.
+- ``step(state, inputs_t [B], supply_temp [B], mass_flow [B]) -> (state, outputs)`` with ``outputs``
+  a dict of ``indoor_temp`` [B, n_rooms] C (end of hour), ``return_temp`` [B] C (hour mean) and one [B]
+  tensor per name in ``extra_keys`` (what else the model reports each hour and the env observes: a
+  network's ``plant_flow`` kg/s, ``pipe_loss`` W, ``pump_power`` W), float32.
 
 The surrogate's ``pool_inputs`` are its normalised weather feature columns, computed once for
 the whole pool (the same elementwise arithmetic as per hour, tested bit for bit), so an hour is
@@ -42,6 +44,7 @@ class Backend(Protocol):
     name: str
     n_rooms: int
     weather_keys: tuple[str, ...]  # weather keys ``step`` reads
+    extra_keys: tuple[str, ...]  # outputs beyond indoor_temp and return_temp, each [B]
 
     def initial_state(
         self, weather: TensorDictBase, supply_temp: torch.Tensor, mass_flow: torch.Tensor
@@ -55,7 +58,7 @@ class Backend(Protocol):
         inputs_t: torch.Tensor | TensorDictBase,
         supply_temp: torch.Tensor,
         mass_flow: torch.Tensor,
-    ) -> tuple[TensorDictBase, torch.Tensor, torch.Tensor]: ...
+    ) -> tuple[TensorDictBase, dict[str, torch.Tensor]]: ...
 
     def to(self, device: torch.device | str) -> Backend: ...
 
@@ -69,6 +72,8 @@ class PhysicsBackend:
         self.model = model
         self.n_rooms = int(model.n_rooms)
         self.weather_keys = tuple(model.weather_keys)
+        self.extra_keys = tuple(getattr(model, "extra_outputs", ()))
+        self._keys = ("indoor_temp", "return_temp", *self.extra_keys)
 
     def to(self, device: torch.device | str) -> PhysicsBackend:
         """The detailed building runs on the CPU only (float64 matrix exponentials and solves)."""
@@ -95,9 +100,9 @@ class PhysicsBackend:
         inputs_t: TensorDictBase,
         supply_temp: torch.Tensor,
         mass_flow: torch.Tensor,
-    ) -> tuple[TensorDictBase, torch.Tensor, torch.Tensor]:
+    ) -> tuple[TensorDictBase, dict[str, torch.Tensor]]:
         x, out = self.model.step(state["x"], inputs_t, supply_temp, mass_flow)
-        return fastpaths.tensordict({"x": x}, x.shape[:1]), out["indoor_temp"], out["return_temp"]
+        return fastpaths.tensordict({"x": x}, x.shape[:1]), {k: out[k] for k in self._keys}
 
 
 class SurrogateBackend:
@@ -109,6 +114,7 @@ class SurrogateBackend:
     """
 
     name = "surrogate"
+    extra_keys: tuple[str, ...] = ()
 
     def __init__(self, surrogate: Any):
         self.surrogate = surrogate
@@ -146,7 +152,7 @@ class SurrogateBackend:
         inputs_t: torch.Tensor,
         supply_temp: torch.Tensor,
         mass_flow: torch.Tensor,
-    ) -> tuple[TensorDictBase, torch.Tensor, torch.Tensor]:
+    ) -> tuple[TensorDictBase, dict[str, torch.Tensor]]:
         y, (h, c) = self.surrogate.step_commands(inputs_t, supply_temp, mass_flow, (state["h"], state["c"]))
         n = self.n_rooms
-        return fastpaths.tensordict({"h": h, "c": c}, h.shape[:1]), y[:, :n], y[:, n]
+        return fastpaths.tensordict({"h": h, "c": c}, h.shape[:1]), {"indoor_temp": y[:, :n], "return_temp": y[:, n]}

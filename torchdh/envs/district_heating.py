@@ -15,6 +15,8 @@ observation at decision time t (start of hour t) is
 | ``outdoor_temp_ahead`` | [B, H] | C | true To of hours t+1 .. t+H (only with ``lookahead_hours`` = H > 0) |
 | ``ghi_ahead`` | [B, H] | W/m2 | true GHI of hours t+1 .. t+H (the same; ``Forecast`` turns both into forecasts) |
 | ``season_id`` | [B, 1] | int64 | the season's key (city, weather seed) that seeds forecast errors (the same) |
+| ``sentinel_temp`` | [B, k] | C | ``indoor_temp`` of the k measured rooms (only with ``sentinels``) |
+| ``extra_keys`` | [B, 1] each | | what else the backend reports of hour t-1 (a network: ``plant_flow``, ...) |
 
 The action ``supply_temp_setpoint`` [B, 1] C is clipped to ``[supply_temp_min, supply_temp_max]``
 and held over hour t. An episode is one season: ``reset`` runs the first ``warmup_hours``
@@ -67,13 +69,16 @@ def set_raw_specs(
     n_hours: int,
     heated: bool = False,
     lookahead_hours: int = 0,
+    extra_keys: Sequence[str] = (),
+    sentinels: int = 0,
 ) -> None:
     """Give ``env`` the raw observation, setpoint, reward and done specs of the module docstring.
 
     Shared by :class:`DistrictHeatingEnv` and every env that stands for a substation (the
     supervisory controller's measured site, :mod:`torchdh.deploy`), so one transform chain fits both.
     ``heated``: the env also writes ``heated`` (its heating season may end, ``heating_end_hours``);
-    ``lookahead_hours`` > 0: the true weather ahead and ``season_id`` (module docstring).
+    ``lookahead_hours`` > 0: the true weather ahead and ``season_id`` (module docstring); ``extra_keys``:
+    one [B, 1] float entry each (what else the backend reports); ``sentinels`` k > 0: ``sentinel_temp`` [B, k].
     """
     B = env.batch_size
     f32 = torch.float32
@@ -91,6 +96,10 @@ def set_raw_specs(
         keys["outdoor_temp_ahead"] = Unbounded(shape=(*B, lookahead_hours), dtype=f32)
         keys["ghi_ahead"] = Unbounded(shape=(*B, lookahead_hours), dtype=f32)
         keys["season_id"] = Unbounded(shape=(*B, 1), dtype=torch.int64)
+    for key in extra_keys:
+        keys[key] = Unbounded(shape=(*B, 1), dtype=f32)
+    if sentinels:
+        keys["sentinel_temp"] = Unbounded(shape=(*B, sentinels), dtype=f32)
     env.observation_spec = Composite(keys, shape=B)
     env.action_spec = Composite(
         {SETPOINT_KEY: Bounded(low=supply_temp_min, high=supply_temp_max, shape=(*B, 1), dtype=f32)},
@@ -135,6 +144,8 @@ class DistrictHeatingEnv(EnvBase):
             hour repeated past its end) and ``season_id`` with every observation, for a
             ``Forecast`` transform; 0 writes none.
         season_ids: [N] int64 key of each pool season (``season_id``; default the pool index).
+        sentinels: indices of the rooms whose temperatures are measured (``sentinel_temp``: what a network's
+            controller may observe of its buildings); empty: no such key.
     """
 
     batch_locked = True
@@ -157,6 +168,7 @@ class DistrictHeatingEnv(EnvBase):
         heating_end_hours: torch.Tensor | None = None,
         lookahead_hours: int = 0,
         season_ids: torch.Tensor | None = None,
+        sentinels: Sequence[int] = (),
     ):
         if int(batch_size) < 1:
             raise ValueError(f"batch_size must be >= 1 seasons (env.batch_size, train.num_envs), got {batch_size}")
@@ -179,6 +191,9 @@ class DistrictHeatingEnv(EnvBase):
             raise ValueError(f"need supply_temp_min < supply_temp_max, got {supply_temp_min}, {supply_temp_max}")
         self.backend = backend
         self.n_rooms = backend.n_rooms
+        self.sentinels = torch.as_tensor(list(sentinels), dtype=torch.long)
+        if self.sentinels.numel() and not bool(((self.sentinels >= 0) & (self.sentinels < self.n_rooms)).all()):
+            raise ValueError(f"sentinels must index the backend's {self.n_rooms} rooms, got {self.sentinels.tolist()}")
         self.weather_pool = weather_pool[:, :n_hours].clone()
         self._pool_to = self.weather_pool["outdoor_temp"].float()
         keys = getattr(backend, "weather_keys", None) or tuple(self.weather_pool.keys())
@@ -267,6 +282,8 @@ class DistrictHeatingEnv(EnvBase):
             self.n_hours,
             heated=heated,
             lookahead_hours=self.lookahead_hours,
+            extra_keys=self.backend.extra_keys,
+            sentinels=self.sentinels.numel(),
         )
 
     def to(self, device: torch.device | str) -> DistrictHeatingEnv:
@@ -284,6 +301,7 @@ class DistrictHeatingEnv(EnvBase):
         if self.heating_end_hours is not None:
             self.heating_end_hours = self.heating_end_hours.to(device)
         self.season_ids = self.season_ids.to(device)
+        self.sentinels = self.sentinels.to(device)
         self.mass_flow = self.mass_flow.to(device)
         self._water_curve = self._water_curve.to(device)
         self._season, self._t = self._season.to(device), self._t.to(device)
@@ -310,6 +328,10 @@ class DistrictHeatingEnv(EnvBase):
             obs.set("outdoor_temp_ahead", torch.zeros(B, self.lookahead_hours, device=dev))
             obs.set("ghi_ahead", torch.zeros(B, self.lookahead_hours, device=dev))
             obs.set("season_id", torch.zeros(B, 1, dtype=torch.long, device=dev))
+        for key in self.backend.extra_keys:
+            obs.set(key, torch.zeros(B, 1, device=dev))
+        if self.sentinels.numel():
+            obs.set("sentinel_temp", torch.zeros(B, self.sentinels.numel(), device=dev))
         return obs
 
     # ------------------------------------------------------------------ helpers
@@ -318,20 +340,24 @@ class DistrictHeatingEnv(EnvBase):
         season: torch.Tensor,
         hour: torch.Tensor,
         supply: torch.Tensor,
-        indoor_temp: torch.Tensor,
-        return_temp: torch.Tensor,
+        outputs: dict[str, torch.Tensor],
     ) -> dict[str, torch.Tensor]:
-        """Raw observation entries at decision time ``hour`` [n] after an hour with ``supply`` [n]."""
+        """Raw observation entries at decision time ``hour`` [n] after an hour with ``supply`` [n] and the backend's
+        ``outputs`` of it."""
         h = hour.clamp(max=self.n_hours - 1)  # after the last hour: repeat its weather ...
         weather = self._pool_clock[season, h]  # [n, 2]: outdoor temperature, clock hour
         obs = dict(
             outdoor_temp=weather[:, :1],
             hour_of_day=(weather[:, 1:] + (hour - h).unsqueeze(-1)) % 24,  # ... but let the clock run on
             supply_temp=supply.to(torch.float32).unsqueeze(-1),
-            indoor_temp=indoor_temp,
-            return_temp=return_temp.unsqueeze(-1),
+            indoor_temp=outputs["indoor_temp"],
+            return_temp=outputs["return_temp"].unsqueeze(-1),
             season_hour=hour.unsqueeze(-1),
         )
+        for key in self.backend.extra_keys:
+            obs[key] = outputs[key].unsqueeze(-1)
+        if self.sentinels.numel():
+            obs["sentinel_temp"] = outputs["indoor_temp"][:, self.sentinels]
         if self.heating_end_hours is not None:  # the hour just run (hour - 1) was heated
             obs["heated"] = (hour <= self.heating_end_hours[season]).unsqueeze(-1)
         if self.lookahead_hours:  # the truth of hours hour + 1 .. hour + H
@@ -400,8 +426,8 @@ class DistrictHeatingEnv(EnvBase):
         for t in range(self.warmup_hours):
             supply = self._curve(rows, self._pool_to[season, t : t + 1]).squeeze(-1)
             hour = torch.full((n,), t, dtype=torch.long, device=self.device)
-            state, indoor, back = self.backend.step(state, self._pool_inputs[season, hour], supply, flow)
-            obs = self._observe(season, hour + 1, supply, indoor, back)
+            state, outputs = self.backend.step(state, self._pool_inputs[season, hour], supply, flow)
+            obs = self._observe(season, hour + 1, supply, outputs)
             frames.append(fastpaths.tensordict(obs, [n], self.device))
         self._season[rows] = season
         hours = self._t.clone()  # out of place: the last step's season_hour is a view of it
@@ -425,9 +451,9 @@ class DistrictHeatingEnv(EnvBase):
             raise RuntimeError(f"rows {ended} have finished their season (or were never reset): reset them first")
         supply = tensordict[SETPOINT_KEY].reshape(B).clamp(self.supply_temp_min, self.supply_temp_max)
         inputs_t = self._pool_inputs[self._season, self._t]
-        self._state, indoor, back = self.backend.step(self._state, inputs_t, supply, self.mass_flow)
+        self._state, outputs = self.backend.step(self._state, inputs_t, supply, self.mass_flow)
         self._t = self._t + 1
-        obs = self._observe(self._season, self._t, supply, indoor, back)
+        obs = self._observe(self._season, self._t, supply, outputs)
         self._obs = fastpaths.tensordict(obs, self.batch_size, self.device)
         truncated = (self._t >= self.n_hours).unsqueeze(-1)
         out = {
