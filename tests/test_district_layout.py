@@ -325,15 +325,21 @@ def test_a_generated_network_is_radial_with_the_designed_delays(seed: int, n: in
 
 
 def test_the_shipped_networks_load() -> None:
+    from torchdh.district.model import Design, design_flows
+
     shipped = {p.stem: OmegaConf.load(p) for p in sorted((CONF_DIR / "network").glob("*.yaml"))}
     assert set(shipped) == {"default", "large", "small"}
-    for cfg in shipped.values():
-        assert cfg["_target_"] == "torchdh.district.DistrictNetwork"
-    default, large = (layout_from_config(shipped[k]["layout"]) for k in ("default", "large"))
+    sized = {}
+    for key in ("default", "large"):
+        design = Design(**shipped[key]["design"])
+        sized[key] = layout_from_config(shipped[key]["layout"], design_flow=lambda s, d=design: design_flows(s, d))
+    default, large = sized["default"], sized["large"]
     assert default.n_substations == 30 and large.n_substations == 120
-    q = flow_per_scale(default.substations)  # design_flow_per_scale: 0.5 in the YAML, the same sizing
+    design = Design(**shipped["default"]["design"])
+    q = design_flows(default.substations, design)  # the buildings' design loads size the pipes
     assert 0.6 <= supply_delay_hours(default, q).max().item() <= 0.9
     assert layout_from_config(shipped["small"]["layout"]).n_substations == 3
-    # a caller's design flow sizes the pipes instead of design_flow_per_scale
-    doubled = layout_from_config(shipped["default"]["layout"], design_flow=lambda s: 2 * flow_per_scale(s))
+    with pytest.raises(ValueError, match="pass design_flow"):
+        layout_from_config(shipped["default"]["layout"])
+    doubled = layout_from_config(shipped["default"]["layout"], design_flow=lambda s: 2 * design_flows(s, design))
     assert bool((doubled.diameter >= default.diameter).all()) and bool((doubled.diameter > default.diameter).any())

@@ -14,9 +14,11 @@ from torchdh.district.layout import supply_delay_hours
 from torchdh.weather import load_weather
 
 
-def _network(name: str, **node) -> DistrictNetwork:
-    cfg = OmegaConf.load(CONF_DIR / "network" / f"{name}.yaml")
-    return DistrictNetwork.from_config(OmegaConf.merge(cfg, node))
+def _network(name: str, valves: str = "constant", **node) -> DistrictNetwork:
+    network = OmegaConf.merge(OmegaConf.load(CONF_DIR / "network" / f"{name}.yaml"), node)
+    return DistrictNetwork.from_config(
+        {"network": network, "valves": OmegaConf.load(CONF_DIR / "valves" / f"{valves}.yaml")}
+    )
 
 
 def _constant_weather(batch: int, hours: int, outdoor: float = 0.0) -> TensorDict:
@@ -68,7 +70,7 @@ def test_a_supply_step_reaches_each_substation_after_its_water_volume_over_the_f
 
 @pytest.mark.parametrize("valves", ["constant", "thermostatic"])
 def test_heat_produced_is_delivered_lost_or_stored_over_a_season(season, valves):
-    net = _network("small", valves={"mode": valves})
+    net = _network("small", valves)
     supply = (55.0 - 1.2 * season["outdoor_temp"]).clamp(40.0, 75.0)
     out, balance = net.simulate(season, supply, return_balance=True)
     assert float(balance["rel_error"].max()) < 1e-6  # the bar is 1e-3; the bookkeeping closes to rounding
@@ -111,7 +113,9 @@ def test_one_substation_on_a_zero_length_pipe_gives_the_single_building(season):
 
 def test_valves_and_flows_are_checked():
     with pytest.raises(ValueError, match="valves must be one of"):
-        _network("small", valves={"mode": "balanced"})
+        DistrictNetwork.from_config(
+            {"network": OmegaConf.load(CONF_DIR / "network" / "small.yaml"), "valves": {"mode": "x"}}
+        )
     net = _network("small")
     weather = _constant_weather(1, 1)
     with pytest.raises(ValueError, match="plant flow"):

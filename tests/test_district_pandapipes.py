@@ -40,8 +40,7 @@ def torchdh_steady(name: str) -> tuple[DistrictNetwork, dict[str, torch.Tensor]]
     """Network ``conf/network/<name>.yaml`` in torchdh after ``HOURS`` constant hours: its last hour's outputs [1]."""
     node = OmegaConf.load(CONF_DIR / "network" / f"{name}.yaml")
     node.ground = {"damping": 0.0, "mean": GROUND}
-    node.valves = {"mode": "constant"}
-    net = DistrictNetwork.from_config(node)
+    net = DistrictNetwork.from_config({"network": node, "valves": {"mode": "constant"}})
     weather = TensorDict(
         {
             "hour_of_day": torch.full((1, HOURS), 12, dtype=torch.long),

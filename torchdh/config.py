@@ -16,7 +16,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf, open_dict
@@ -147,7 +147,7 @@ class EnvSchema:
     supply_temp_min: float = MISSING
     supply_temp_max: float = MISSING
     action_offsets: list[float] = MISSING
-    mass_flow: float = MISSING
+    mass_flow: Optional[float] = MISSING  # noqa: UP045 (OmegaConf reads Optional) kg/s; null: the model's nominal
     water_curve: Any = MISSING  # fitted | [alpha C, beta K/K]
     seasons: SeasonPool = MISSING
     history: HistoryWindow = MISSING
@@ -155,6 +155,45 @@ class EnvSchema:
     price_hours: int = MISSING
     forecast_observation: ForecastObservation = MISSING
     scaling: dict[str, LocScale] = MISSING
+    sentinels: int = 0  # a network: buildings whose indoor temperature is observed (the farthest from the plant)
+
+
+@dataclass
+class NetworkDesign:
+    supply_temp: float = MISSING
+    return_temp: float = MISSING
+    indoor_temp: float = MISSING
+    outdoor_temp: float = MISSING
+
+
+@dataclass
+class GroundSchema:
+    mean: float = MISSING
+    damping: float = MISSING
+    days: float = MISSING
+
+
+@dataclass
+class NetworkSchema:
+    """``network`` (conf/network/; its ``layout`` is checked by torchdh.district.layout, naming the row)."""
+
+    layout: Any = MISSING
+    design: NetworkDesign = MISSING
+    ground: GroundSchema = MISSING
+    substeps: int = MISSING
+    buffer_hours: float = MISSING
+    radiator_convective_share: float = MISSING
+    substation_pressure: float = MISSING
+    pump_efficiency: float = MISSING
+
+
+@dataclass
+class ValvesSchema:
+    """``valves`` (conf/valves/)."""
+
+    mode: str = MISSING  # constant | thermostatic
+    setpoint: float = 18.5
+    band: float = 2.0
 
 
 @dataclass
@@ -288,6 +327,8 @@ SCHEMAS: dict[str, type] = {
     "plant": PlantSchema,
     "reward": RewardSchema,
     "train": TrainSchema,
+    "network": NetworkSchema,
+    "valves": ValvesSchema,
 }
 for _key, _schema in SCHEMAS.items():
     ConfigStore.instance().store(group="schema", name=_key, node=_schema)

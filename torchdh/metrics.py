@@ -36,6 +36,8 @@ __all__ = [
     "mean_error",
     "median_error",
     "hours_at_bound",
+    "room_comfort",
+    "network_metrics",
 ]
 
 
@@ -194,3 +196,37 @@ def hours_at_bound(rollout: TensorDictBase, bound: float, tol: float = 1e-3) -> 
     if heated is not None:
         on_bound = on_bound & heated
     return on_bound.sum(-1).double() * (constants.STEP_SECONDS / 3600.0)
+
+
+def room_comfort(rollout: TensorDictBase, below: float = 1.0, above: float = 1.0) -> dict[str, torch.Tensor]:
+    """Per room (a network's building) over the heated hours, each [*B, R]: ``mae`` (K), ``underheating_kh``
+    (K h below ``target - below``), ``overheating_kh`` (K h above ``target + above``)."""
+    err = indoor_error(rollout)  # [*B, T, R]
+    heated = heated_hours(rollout)
+    weight = torch.ones_like(err[..., :1]) if heated is None else heated.unsqueeze(-1).double()
+    hours = constants.STEP_SECONDS / 3600.0
+    return {
+        "mae": (err.abs() * weight).sum(-2) / weight.sum(-2).clamp_min(1.0),
+        "underheating_kh": ((-below - err).clamp(min=0.0) * weight).sum(-2) * hours,
+        "overheating_kh": ((err - above).clamp(min=0.0) * weight).sum(-2) * hours,
+    }
+
+
+def network_metrics(rollout: TensorDictBase, below: float = 1.0, above: float = 1.0) -> dict[str, torch.Tensor]:
+    """A network's season, each [*B]: comfort over its buildings (``underheating_kh`` and ``overheating_kh``
+    their means, ``worst_mae`` the largest building MAE, K) and, from the plant's records, ``loss_pct`` (pipe
+    losses, % of the heat produced) and ``pumping_kwh``."""
+    rooms = room_comfort(rollout, below, above)
+    nxt = rollout["next"]
+    heated = heated_hours(rollout)
+    weight = torch.ones_like(nxt["pipe_loss"].double().squeeze(-1)) if heated is None else heated.double()
+    hours = constants.STEP_SECONDS / 3600.0
+    produced = nxt["plant_flow"].double() * constants.WATER_CP * (nxt["supply_temp"] - nxt["return_temp"]).double()
+    lost = (nxt["pipe_loss"].double().squeeze(-1) * weight).sum(-1)
+    return {
+        "underheating_kh": rooms["underheating_kh"].mean(-1),
+        "overheating_kh": rooms["overheating_kh"].mean(-1),
+        "worst_mae": rooms["mae"].amax(-1),
+        "loss_pct": 100.0 * lost / (produced.squeeze(-1) * weight).sum(-1).clamp_min(1e-9),
+        "pumping_kwh": (nxt["pump_power"].double().squeeze(-1) * weight).sum(-1) * hours / 1000.0,
+    }

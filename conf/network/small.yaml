@@ -2,7 +2,6 @@
 # inline. Units: m (lengths, coordinates, inner diameters), W/(m K) (U of one pipe), degrees.
 # A pipe's dn: <DN> takes the inner diameter and U-value of that EN 253 series-1 size
 # (torchdh.district.layout.PIPE_SERIES); diameter / u_value given beside it win.
-_target_: torchdh.district.DistrictNetwork
 layout:
   source: inline
   name: small
@@ -22,4 +21,19 @@ layout:
     - {from: J1, to: S1, length: 25.0, dn: 32}
     - {from: J1, to: S2, length: 40.0, diameter: 0.0419, u_value: 0.20}
     - {from: J1, to: S3, length: 30.0, dn: 32}
-# (model settings: the lead adds below)
+# The model around the layout (torchdh.district.DistrictNetwork). Units: C, Pa, h.
+design:                       # the design point: sizes the radiators and the design flows
+  supply_temp: 75.0           # C, Chinese radiator design 75/50 C (GB 50736-2012)
+  return_temp: 50.0
+  indoor_temp: 18.0           # C, design indoor temperature (GB 50736-2012 residential)
+  outdoor_temp: -7.0          # C, design outdoor temperature (an assumption for the synthetic cities; GB 50736
+                              # lists each city's value)
+ground:                       # the pipes' ground: mean + damping * (running mean of To over `days` - mean)
+  mean: 10.0                  # C, about the annual mean air temperature of northern China's cities
+  damping: 0.6                # the annual wave damped to 0.6 at ~1 m burial depth (Kusuda, soil 0.05 m2/day)
+  days: 30.0                  # d, memory of the running mean (the wave's lag at that depth)
+substeps: 6                   # per hour: pipes and emitters step every 10 min
+buffer_hours: 24.0            # h of inlet history each pipe keeps (above the longest residence time in one pipe)
+radiator_convective_share: 0.7  # share of a radiator's heat to the room air (the rest to the walls)
+substation_pressure: 50000.0  # Pa, what a building's internal system needs across its connection
+pump_efficiency: 0.6          # wire-to-water efficiency of the circulation pump (an assumption)

@@ -965,7 +965,7 @@ def layout_from_config(
     """The layout of a ``conf/network/*.yaml`` ``layout`` node (``layout.source``: generated, csv or inline).
 
     generated: :func:`generate_radial`'s arguments; ``design_flow`` sizes the pipes (else
-    ``design_flow_per_scale`` kg/s per building copy from the node). csv: ``pipes`` and
+    an error). csv: ``pipes`` and
     optional ``nodes`` paths (relative ones against the project root), ``plant`` and
     ``substation`` as in :func:`read_destest_csv`. inline: ``plant``, ``substation``
     defaults, ``nodes`` (name, x, y, substation: true or fields) and ``pipes`` (from, to,
@@ -975,22 +975,16 @@ def layout_from_config(
     source = cfg.pop("source", None)
     name = str(cfg.pop("name", None) or source)
     if source == "generated":
-        per_scale = cfg.pop("design_flow_per_scale", None)
         unknown = sorted(set(cfg) - _GENERATOR_KEYS)
         if unknown:
             raise ValueError(
                 f"network {name} layout: unknown key(s) {unknown}; generated takes {sorted(_GENERATOR_KEYS)}"
             )
         if design_flow is None:
-            if per_scale is None:
-                raise ValueError(
-                    f"network {name} layout: a generated layout needs design_flow (pass it) or design_flow_per_scale"
-                )
-            kg_s = float(per_scale)
-
-            def design_flow(subs: tuple[Substation, ...]) -> torch.Tensor:
-                return torch.tensor([s.scale * kg_s for s in subs], dtype=torch.float64)
-
+            raise ValueError(
+                f"network {name} layout: a generated layout sizes its pipes from the substations' design flows: "
+                "pass design_flow (torchdh.district.model.design_flows does it from the buildings' design loads)"
+            )
         missing = [k for k in ("seed", "n_substations") if k not in cfg]
         if missing:
             raise ValueError(f"network {name} layout: a generated layout needs {missing}")

@@ -42,7 +42,7 @@ from tqdm.auto import tqdm
 
 from torchdh.building.network import BOUNDARIES, FLUXES, BuildingNetwork, build_network
 from torchdh.constants import FACADES, STEP_SECONDS, WATER_CP
-from torchdh.district.layout import NetworkLayout, Substation, layout_from_config
+from torchdh.district.layout import NetworkLayout, Substation, layout_from_config, supply_delay_hours
 from torchdh.district.pipes import PipeNetwork
 from torchdh.utils.io import to_plain
 
@@ -289,7 +289,7 @@ class DistrictNetwork:
 
     weather_keys = WEATHER_KEYS
     #: What the env observes of each hour beyond the indoor and return temperatures (each [B]).
-    extra_outputs = ("plant_flow", "pipe_loss", "pump_power")
+    extra_outputs = ("plant_flow", "pipe_loss", "pump_power", "farthest_supply_temp")
 
     def __init__(
         self,
@@ -320,6 +320,9 @@ class DistrictNetwork:
         )  # fmt: skip
         self.path = layout.path.to(torch.float64)  # [S, P]
         self.substation_node = layout.substation_node
+        #: the substation farthest from the plant in supply delay at design flow (the critical one)
+        self.delay_hours = supply_delay_hours(layout, self.buildings.design_flow)  # [S] h at design flow
+        self.farthest = int(self.delay_hours.argmax())
         ground = {"mean": 10.0, "damping": 0.6, "days": 30.0, **dict(ground or {})}
         self.ground_mean, self.ground_damping = float(ground["mean"]), float(ground["damping"])
         self.ground_memory = math.exp(-1.0 / (24.0 * float(ground["days"])))
@@ -330,13 +333,17 @@ class DistrictNetwork:
 
     @classmethod
     def from_config(cls, node: Mapping[str, Any]) -> DistrictNetwork:
-        """Build from a ``conf/network/*.yaml`` node."""
-        node = to_plain(node)
-        valves = dict(node.get("valves") or {"mode": "constant"})
+        """Build from the ``building`` node of ``conf/building/network.yaml``: ``network`` (a ``conf/network/*.yaml``
+        node) and ``valves`` (a ``conf/valves/*.yaml`` node)."""
+        plain = to_plain(node)
+        missing = [k for k in ("network", "valves") if k not in plain]
+        if missing:
+            raise ValueError(f"the network model's node needs {missing} (see conf/building/network.yaml)")
+        node, valves = plain["network"], dict(plain["valves"])
         design = Design(**dict(node.get("design") or {}))
         return cls(
             layout_from_config(node["layout"], design_flow=lambda subs: design_flows(subs, design)),
-            name=str(node.get("name", "network")),
+            name=str(plain.get("name", "network")),
             valves=str(valves.get("mode", "constant")),
             setpoint=float(valves.get("setpoint", 18.0)),
             band=float(valves.get("band", 2.0)),
@@ -362,6 +369,12 @@ class DistrictNetwork:
     @property
     def room_names(self) -> tuple[str, ...]:
         return tuple(sub.node for sub in self.layout.substations)
+
+    def sentinel_rooms(self, count: int) -> list[int]:
+        """The ``count`` buildings farthest from the plant in supply delay at design flow (the measured ones)."""
+        if not 0 <= count <= self.n_rooms:
+            raise ValueError(f"env.sentinels must lie in [0, {self.n_rooms}] (the network's buildings), got {count}")
+        return self.delay_hours.argsort(descending=True)[:count].tolist()
 
     @property
     def nominal_mass_flow(self) -> float:
@@ -520,6 +533,7 @@ class DistrictNetwork:
             "pipe_loss": (sup_hour.lost.sum((1, 2)) + ret_hour.lost.sum((1, 2))) / STEP_SECONDS,
             "pump_power": plant_flow / 983.0 * head / self.pump_efficiency,
             "substation_supply": sub_supply.mean(-1),
+            "farthest_supply_temp": sub_supply[:, self.farthest].mean(-1),
             "substation_flow": sub_flow,
             "substation_return": sub_return.mean(-1),
             "ground_temp": ground,

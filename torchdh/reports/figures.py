@@ -12,7 +12,10 @@ season), its per-season results and the training log:
   band, one panel per policy (paper, Fig. 2/5 right);
 - ``fig_test_seasons.png``: MAE and energy gain per test season (``evaluation.num_seasons`` > 1);
 - ``fig_frontier_<backend>.png``: each policy on the (mean Tin - target, energy or cost) plane
-  over the water curve's frontier (``evaluation.frontier``), means over the test seasons.
+  over the water curve's frontier (``evaluation.frontier``), means over the test seasons;
+- ``fig_network_<backend>.png`` (a district network, ``network`` given): the network drawn with each
+  building coloured by its mean indoor error over the first test season, one panel per policy, and the
+  supply temperature at the plant and at the farthest substation over the season's first week.
 
 The tables (``results.md``) and the labels are :mod:`torchdh.reports.tables`'.
 """
@@ -28,7 +31,7 @@ import torch
 
 from torchdh.reports.tables import policy_labels, sort_backends
 
-__all__ = ["plot_frontier", "save_figure", "write_figures"]
+__all__ = ["plot_frontier", "plot_network", "save_figure", "write_figures"]
 
 #: Policies drawn in the Ts-vs-To figure.
 
@@ -124,6 +127,43 @@ def _plot_indoor(
         ax.set_title(labels.get(p, p), fontsize=9)
     axes[-1, 0].set_xlabel("hour of the test season")
     fig.tight_layout()
+    return fig
+
+
+def plot_network(layout: Any, series: Mapping[str, Mapping[str, torch.Tensor]], labels: Mapping[str, str]) -> Any:
+    """The network (pipes as lines, width by diameter; the plant a square) with each building coloured by its
+    mean indoor error (K) under each policy, and a week of supply temperatures at the plant and the farthest
+    substation (``farthest_supply_temp``)."""
+    plt = _pyplot()
+    names = list(series)
+    fig, axes = plt.subplots(1, len(names) + 1, figsize=(4.2 * (len(names) + 1), 4.2), squeeze=False)
+    errors = {p: (s["indoor_temp"] - s["target_temp"][:, None]).mean(0) for p, s in series.items()}
+    span = max(0.5, max(float(e.abs().max()) for e in errors.values()))
+    x, y = layout.x.numpy(), layout.y.numpy()
+    width = (layout.diameter / layout.diameter.max()).numpy() * 4.0 + 0.5
+    nodes = layout.substation_node.numpy()
+    for ax, p in zip(axes[0, :-1], names):
+        for k, (a, b) in enumerate(zip(layout.pipe_from.tolist(), layout.pipe_to.tolist())):
+            ax.plot([x[a], x[b]], [y[a], y[b]], color="0.55", lw=width[k], zorder=1)
+        dots = ax.scatter(x[nodes], y[nodes], c=errors[p].numpy(), cmap="coolwarm", vmin=-span, vmax=span, s=45,
+                          edgecolors="k", linewidths=0.4, zorder=2)  # fmt: skip
+        ax.scatter(x[:1], y[:1], marker="s", s=80, color="k", zorder=3)
+        ax.set_title(f"{labels.get(p, p)}: mean Tin - target", fontsize=9)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.colorbar(dots, ax=axes[0, :-1].tolist(), shrink=0.8, label="K")
+    ax = axes[0, -1]
+    week = slice(0, 168)
+    for p, s in series.items():
+        line = ax.plot(s["supply_temp"][week], lw=1.0, label=f"{labels.get(p, p)}: plant")[0]
+        if "farthest_supply_temp" in s:
+            ax.plot(
+                s["farthest_supply_temp"][week], lw=1.0, ls="--", color=line.get_color(), label="farthest substation"
+            )
+    ax.set_xlabel("hour of the test season")
+    ax.set_ylabel("supply temperature (C)")
+    ax.legend(fontsize=7)
     return fig
 
 
@@ -247,6 +287,7 @@ def write_figures(
     comfort_band: tuple[float, float] = (1.0, 1.0),
     results: Mapping[str, Any] | None = None,
     reward_unit: str = "K h",
+    network: Any = None,
 ) -> list[Path]:
     """Write the PNG figures (module docstring) into the existing folder ``run_dir``; returns their paths.
 
@@ -258,6 +299,8 @@ def write_figures(
         results: the evaluation's results; with several test seasons (``per_season``),
             ``fig_test_seasons.png`` shows MAE and energy gain season by season on the first
             of ``backends`` that has them.
+        network: the district network's layout (:class:`torchdh.district.NetworkLayout`) the run was on, for
+            ``fig_network_<backend>.png``; None: not a network.
     """
     run_dir = Path(run_dir)
     labels = policy_labels(labels)
@@ -286,6 +329,9 @@ def write_figures(
                     dpi=120,
                 )
             )
+            if network is not None:
+                figure = plot_network(network, series, labels)
+                written.append(save_figure(figure, run_dir / f"fig_network_{backend}.png", dpi=110))
     season_backend = _season_backend(results, backends)
     if season_backend is not None:
         written.append(

@@ -1,0 +1,6 @@
+# The heat station of a secondary network (env=network): the supply temperature it can deliver into the network.
+# Radiator networks are designed at 75/50 C and run at most 85 C (GB 50736-2012); the lower bound keeps the
+# circulation warm enough for domestic needs at the end of the season.
+supply_temp_min: 35.0       # C
+supply_temp_max: 85.0       # C
+max_ramp: 6.0               # K/h, supply-temperature ramp limit of the station (an assumption: pipe stress)
