@@ -120,3 +120,15 @@ def test_valves_and_flows_are_checked():
     weather = _constant_weather(1, 1)
     with pytest.raises(ValueError, match="plant flow"):
         net.initial_state(weather, torch.full((1, 1), 60.0), torch.tensor([0.0]))
+
+
+def test_the_network_runs_on_another_device():
+    """``device=``: every tensor of an hour is made on the network's device (the meta device: shapes only)."""
+    net = _network("small").to("meta")
+    weather = _constant_weather(2, 24).to("meta")
+    flow = torch.full((2,), net.nominal_mass_flow, dtype=torch.float64, device="meta")
+    state = net.initial_state(weather, torch.full((2, 24), 60.0, device="meta"), flow)
+    assert state.device.type == "meta" and state.shape == (2, net.n_states)
+    state, out = net.step(state, weather[:, 0], torch.full((2,), 60.0, device="meta"), flow)
+    assert out["indoor_temp"].device.type == "meta" and out["indoor_temp"].shape == (2, 3)
+    assert out["plant_flow"].shape == (2,)

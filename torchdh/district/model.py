@@ -320,6 +320,7 @@ class DistrictNetwork:
         )  # fmt: skip
         self.path = layout.path.to(torch.float64)  # [S, P]
         self.substation_node = layout.substation_node
+        self._nominal_mass_flow = float(self.buildings.design_flow.sum())
         #: the substation farthest from the plant in supply delay at design flow (the critical one)
         self.delay_hours = supply_delay_hours(layout, self.buildings.design_flow)  # [S] h at design flow
         self.farthest = int(self.delay_hours.argmax())
@@ -370,6 +371,14 @@ class DistrictNetwork:
     def room_names(self) -> tuple[str, ...]:
         return tuple(sub.node for sub in self.layout.substations)
 
+    def to(self, device: torch.device | str) -> DistrictNetwork:
+        """The network's constants on ``device`` (in place; returns self). Every hour then runs there."""
+        self.buildings = Buildings(**{k: v.to(device) for k, v in vars(self.buildings).items()})
+        self.pipes.to(device)
+        self.path, self.substation_node = self.path.to(device), self.substation_node.to(device)
+        self.delay_hours = self.delay_hours.to(device)
+        return self
+
     def sentinel_rooms(self, count: int) -> list[int]:
         """The ``count`` buildings farthest from the plant in supply delay at design flow (the measured ones)."""
         if not 0 <= count <= self.n_rooms:
@@ -379,7 +388,7 @@ class DistrictNetwork:
     @property
     def nominal_mass_flow(self) -> float:
         """The plant's flow with every valve open at its design flow, kg/s."""
-        return float(self.buildings.design_flow.sum())
+        return self._nominal_mass_flow
 
     # ------------------------------------------------------------------ state
     def _unpack(self, state: torch.Tensor):
@@ -476,7 +485,7 @@ class DistrictNetwork:
 
     def _flow_scale(self, mass_flow: torch.Tensor, batch: int) -> torch.Tensor:
         flow = torch.as_tensor(mass_flow, dtype=torch.float64).reshape(-1).expand(batch)
-        if not torch.isfinite(flow).all() or (flow <= 0).any():
+        if flow.device.type != "meta" and (not torch.isfinite(flow).all() or (flow <= 0).any()):
             raise ValueError(f"the network's plant flow (mass_flow) must be finite and > 0 kg/s, got {flow.tolist()}")
         return flow / self.nominal_mass_flow
 
@@ -489,7 +498,7 @@ class DistrictNetwork:
         b, pipes = self.buildings, self.pipes
         x, s, f, ema = self._unpack(state)
         supply = torch.as_tensor(supply_temp, dtype=torch.float64).reshape(-1)
-        if not torch.isfinite(supply).all():
+        if supply.device.type != "meta" and not torch.isfinite(supply).all():
             raise ValueError("supply_temp contains NaN or inf")
         batch, n_sub, half = supply.shape[0], pipes.substeps, pipes.n_pipes
         flow_scale = self._flow_scale(mass_flow, batch)
@@ -514,9 +523,9 @@ class DistrictNetwork:
             returns.append((back * loop_flow).sum(1) / copy_flow)
             heat.append(q.sum(1) * b.scale[:, None])
         sub_return = torch.stack(returns, -1).permute(1, 0, 2)  # [B, S, n]
-        node_inflow = torch.zeros(batch, pipes.n_nodes, dtype=torch.float64)
+        node_inflow = torch.zeros(batch, pipes.n_nodes, dtype=torch.float64, device=supply.device)
         node_inflow.index_add_(1, self.substation_node, sub_flow)
-        node_heat = torch.zeros(batch, pipes.n_nodes, n_sub, dtype=torch.float64).index_add_(
+        node_heat = torch.zeros(batch, pipes.n_nodes, n_sub, dtype=torch.float64, device=supply.device).index_add_(
             1, self.substation_node, sub_return * sub_flow[..., None]
         )
         s_ret, f_ret = s[:, half:].contiguous(), f[:, half:].contiguous()
@@ -595,7 +604,9 @@ class DistrictNetwork:
         if weather.batch_dims != 2:
             raise ValueError(f"simulate needs weather with batch_size [B, T]; got {list(weather.batch_size)}")
         batch, hours = weather.batch_size
-        flow = torch.full((batch,), self.nominal_mass_flow, dtype=torch.float64) if mass_flow is None else mass_flow
+        if mass_flow is None:
+            mass_flow = torch.full((batch,), self.nominal_mass_flow, dtype=torch.float64, device=weather.device)
+        flow = mass_flow
         supply_temp = torch.as_tensor(supply_temp, dtype=torch.float64)
         state = (
             self.initial_state(weather[:, :24], supply_temp[:, :24], flow) if initial_state is None else initial_state

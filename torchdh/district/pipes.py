@@ -94,6 +94,8 @@ class PipeNetwork:
         self.area = area
         self.water_mass = WATER_DENSITY * area * self.length  # [P] kg
         self.decay = u_value.double() / (WATER_DENSITY * WATER_CP * area)  # [P] 1/s
+        #: kg, the narrowest mass window averaged (a still pipe's outflow: the parcel at its outlet)
+        self.min_window = 1e-9 * float(self.water_mass.max()) + 1e-9
         self.relative_roughness = roughness / self.diameter
         self.substeps = int(substeps)
         self.dt = STEP_SECONDS / self.substeps
@@ -102,11 +104,19 @@ class PipeNetwork:
         deepest = int(self.pipe_depth.max())
         self.levels = [torch.nonzero(self.pipe_depth == d).squeeze(-1) for d in range(1, deepest + 1)]
 
+    def to(self, device: torch.device | str) -> PipeNetwork:
+        """The pipes' constants on ``device`` (in place; returns self)."""
+        for key in ("pipe_from", "pipe_to", "length", "diameter", "area", "water_mass", "decay", "relative_roughness"):
+            setattr(self, key, getattr(self, key).to(device))
+        self.pipe_depth = self.pipe_depth.to(device)
+        self.levels = [level.to(device) for level in self.levels]
+        return self
+
     # ------------------------------------------------------------------ state
     def initial_history(self, batch: int, supply_temp: torch.Tensor, return_temp: torch.Tensor, flow: torch.Tensor):
         """History [B, 2P, slots] (s, F) of pipes that carried ``flow`` [B, P] kg/s at constant temperatures
         (supply [B, P] C in the supply pipes, return [B, P] C in the return pipes) for ``buffer_hours``."""
-        steps = torch.arange(self.slots, dtype=torch.float64)
+        steps = torch.arange(self.slots, dtype=torch.float64, device=flow.device)
         mass = (torch.cat([flow, flow], 1).double() * self.dt)[..., None] * steps  # [B, 2P, K]
         temp = torch.cat([supply_temp, return_temp], 1).double()[..., None]
         return mass, mass * temp
@@ -138,7 +148,7 @@ class PipeNetwork:
         and the pipes' hour; ``s``, ``f`` the supply half of the history, advanced in place."""
         batch, n = plant_temp.shape[0], self.substeps
         node = plant_temp.double()[:, None, None].expand(batch, self.n_nodes, n).clone()
-        inlet = torch.empty(batch, self.n_pipes, n, dtype=torch.float64)
+        inlet = torch.empty(batch, self.n_pipes, n, dtype=torch.float64, device=node.device)
         outlet, lost = torch.empty_like(inlet), torch.empty_like(inlet)
         for level in self.levels:
             inlet[:, level] = node[:, self.pipe_from[level]]
@@ -166,7 +176,7 @@ class PipeNetwork:
         batch, n = node_heat.shape[0], self.substeps
         mass = node_inflow.double().clone()
         heat = node_heat.double().clone()
-        inlet = torch.empty(batch, self.n_pipes, n, dtype=torch.float64)
+        inlet = torch.empty(batch, self.n_pipes, n, dtype=torch.float64, device=heat.device)
         outlet, lost = torch.empty_like(inlet), torch.empty_like(inlet)
         for level in reversed(self.levels):
             at = self.pipe_to[level]
@@ -196,16 +206,17 @@ class PipeNetwork:
         n, dt, k = self.substeps, self.dt, self.slots
         hist_s, hist_f = s[:, pipes], f[:, pipes]
         step_mass = (flow.double() * dt)[..., None]  # [B, p, 1] kg per sub-step
-        new_s = hist_s[..., -1:] + step_mass * torch.arange(1, n + 1, dtype=torch.float64)
+        steps = torch.arange(k + n, dtype=torch.float64, device=s.device)
+        new_s = hist_s[..., -1:] + step_mass * steps[1 : n + 1]
         new_f = hist_f[..., -1:] + torch.cumsum(inlet * step_mass, -1)
         table_s, table_f = torch.cat([hist_s, new_s], -1), torch.cat([hist_f, new_f], -1)
         start = new_s - step_mass - self.water_mass[pipes][:, None]  # [B, p, n]: the leaving window's start
-        width = step_mass.clamp_min(1e-9 * self.water_mass[pipes].max().item() + 1e-9).expand_as(start)
+        width = step_mass.clamp_min(self.min_window).expand_as(start)
         lo = start.clamp(min=table_s[..., :1])
         hi = (start + width).clamp(min=table_s[..., :1] + width)
         mean = (_interp(hi, table_s, table_f) - _interp(lo, table_s, table_f)) / (hi - lo)
-        slot = _interp(lo + width / 2, table_s, torch.arange(k + n, dtype=torch.float64).expand_as(table_s))
-        age = ((k - 1 + torch.arange(n, dtype=torch.float64) + 0.5) - slot) * dt  # s, the middle parcel's
+        slot = _interp(lo + width / 2, table_s, steps.expand_as(table_s))
+        age = ((k - 0.5 + steps[:n]) - slot) * dt  # s, the middle parcel's
         out = ground[:, None, None] + (mean - ground[:, None, None]) * torch.exp(-self.decay[pipes][:, None] * age)
         lost = step_mass * WATER_CP * (mean - out)
         keep_s, keep_f = table_s[..., n:], table_f[..., n:]

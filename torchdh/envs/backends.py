@@ -76,13 +76,17 @@ class PhysicsBackend:
         self._keys = ("indoor_temp", "return_temp", *self.extra_keys)
 
     def to(self, device: torch.device | str) -> PhysicsBackend:
-        """The detailed building runs on the CPU only (float64 matrix exponentials and solves)."""
-        if torch.device(device).type != "cpu":
+        """The backend on ``device``: itself on the CPU; else over a copy of a model that moves (``model.to``, as the
+        district network's); the detailed building runs on the CPU only (float64 matrix exponentials and solves)."""
+        device = torch.device(device)
+        if device.type == "cpu":
+            return self
+        if not hasattr(self.model, "to"):
             raise ValueError(
-                f"the physics backend (the detailed building) runs on the CPU, not {device}: "
+                f"the physics backend ({self.model.name}) runs on the CPU, not {device}: "
                 "train on train.model=surrogate for device=cuda|mps, or keep device=cpu"
             )
-        return self
+        return PhysicsBackend(copy.deepcopy(self.model).to(device))
 
     def initial_state(
         self, weather: TensorDictBase, supply_temp: torch.Tensor, mass_flow: torch.Tensor
