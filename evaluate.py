@@ -20,7 +20,7 @@ from omegaconf import DictConfig
 
 from torchdh.artifacts import prepare
 from torchdh.config import check_config
-from torchdh.evaluation import evaluation_backends, evaluation_policies, run_evaluation
+from torchdh.evaluation import EvaluationSettings, run_evaluation
 from torchdh.reports import results_table, write_figures
 from torchdh.utils.io import atomic_write_json, atomic_write_text
 
@@ -32,14 +32,14 @@ def main(cfg: DictConfig) -> None:
 
     torch.set_num_threads(1)
     out_dir = Path(HydraConfig.get().runtime.output_dir)
-    artifacts = prepare(cfg, backends=evaluation_backends(cfg), baselines=evaluation_policies(cfg))
-    results = run_evaluation(cfg, artifacts, out_dir=out_dir)
+    settings = EvaluationSettings.from_config(cfg)
+    artifacts = prepare(cfg, backends=list(settings.backends), baselines=list(settings.baselines))
+    results = run_evaluation(settings, artifacts, out_dir=out_dir)
     atomic_write_json(out_dir / "results.json", results)
     atomic_write_text(out_dir / "results.md", results_table(results))
     if bool(cfg.figures):
-        band = cfg.evaluation.comfort_band
-        write_figures(out_dir, [], policies=list(results["policies"]), backends=evaluation_backends(cfg),
-                      comfort_band=(float(band.below), float(band.above)), results=results)  # fmt: skip
+        write_figures(out_dir, [], policies=list(results["policies"]), backends=list(settings.backends),
+                      comfort_band=settings.comfort_band, results=results)  # fmt: skip
     figures = " and the figures" if cfg.figures else ""
     print(f"wrote {out_dir / 'results.json'} and {out_dir / 'results.md'}{figures}")
 

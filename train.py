@@ -29,6 +29,7 @@ from omegaconf import DictConfig, open_dict
 import torchdh.config  # noqa: F401  (registers the ${seed_tag:...} resolver of conf/train.yaml)
 from torchdh.agents import (
     AGENT_FILE,
+    TrainSettings,
     agent_action_space,
     load_agent_file,
     load_policy,
@@ -38,7 +39,7 @@ from torchdh.agents import (
 )
 from torchdh.artifacts import prepare
 from torchdh.config import check_config
-from torchdh.evaluation import AgentSpec, evaluation_backends, evaluation_policies, run_evaluation
+from torchdh.evaluation import AgentSpec, EvaluationSettings, evaluation_backends, evaluation_policies, run_evaluation
 from torchdh.reports import agent_label, results_table, write_figures
 from torchdh.utils.io import atomic_write_json, atomic_write_text, to_plain
 
@@ -56,7 +57,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     group = cfg.train.get("seeds")
     seeds = [int(cfg.seed)] if group is None else [int(s) for s in group]
     trained = train_seeds(
-        cfg,
+        TrainSettings.from_config(cfg),
         run_dir,
         artifacts.env,
         seeds,
@@ -111,7 +112,7 @@ def _report(
             observe_forecast=bool(cfg.agent.get("observe_forecast", False)),
             action_space=agent_action_space(saved),
         )
-        results = run_evaluation(cfg, artifacts, extra={"agent": spec}, out_dir=run_dir)
+        results = run_evaluation(EvaluationSettings.from_config(cfg), artifacts, extra={"agent": spec}, out_dir=run_dir)
     results.update(summary)
     results["wall_seconds"] = round(time.perf_counter() - wall_start, 2)
     atomic_write_json(run_dir / "results.json", results)

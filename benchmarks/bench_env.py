@@ -60,9 +60,11 @@ class _ConstantAction(TensorDictModuleBase):
 
 
 def bench_env(cfg, artifacts, backend: str, batch: int, steps: int) -> dict[str, float]:
-    from torchdh.envs import SETPOINT_KEY, make_env
+    from torchdh.envs import SETPOINT_KEY, EnvSettings, make_env
 
-    env = make_env(cfg, artifacts, backend=backend, action_mode="incremental", batch_size=batch)
+    env = make_env(
+        EnvSettings.from_config(cfg), artifacts, backend=backend, action_mode="incremental", batch_size=batch
+    )
     base = env.base_env
     td = base.reset()
     td.set(SETPOINT_KEY, torch.full((batch, 1), 40.0))

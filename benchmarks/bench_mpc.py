@@ -31,7 +31,7 @@ from torchdh.artifacts import prepare
 from torchdh.baselines import make_controller
 from torchdh.baselines.mpc import SurrogatePredictor
 from torchdh.config import compose_config
-from torchdh.envs import make_env, make_weather_pool
+from torchdh.envs import EnvSettings, make_env, make_weather_pool
 from torchdh.supply import SETPOINT_KEY
 from torchdh.utils.io import atomic_write_text
 
@@ -48,8 +48,17 @@ def time_policy(
     """``hours`` re-plans of baseline ``name`` with ``solver`` on ``seasons`` test seasons (physics backend)."""
     cfg = compose_config([*overrides, f"baselines.{name}.solver={solver}", f"env.control_hours={hours}"])
     cities, seeds = _seasons(cfg, seasons)
-    env = make_env(cfg, artifacts.env, backend="physics", action_mode="absolute", batch_size=seasons,
-                   cities=cities, seeds=seeds, sampling="cycle", history=False)  # fmt: skip
+    env = make_env(
+        EnvSettings.from_config(cfg),
+        artifacts.env,
+        backend="physics",
+        action_mode="absolute",
+        batch_size=seasons,
+        cities=cities,
+        seeds=seeds,
+        sampling="cycle",
+        history=False,
+    )
     policy = make_controller(cfg, name).policy(
         env, {"name": name}, cfg=cfg, artifacts=artifacts.env, seasons=(cities, seeds)
     )
@@ -74,8 +83,17 @@ def time_rollouts(
 
     rows = seasons * samples
     cities, seeds = _seasons(cfg, seasons)
-    env = make_env(cfg, artifacts.env, backend="surrogate", action_mode="absolute", batch_size=rows,
-                   cities=cities, seeds=seeds, sampling="cycle", history=False)  # fmt: skip
+    env = make_env(
+        EnvSettings.from_config(cfg),
+        artifacts.env,
+        backend="surrogate",
+        action_mode="absolute",
+        batch_size=rows,
+        cities=cities,
+        seeds=seeds,
+        sampling="cycle",
+        history=False,
+    )
     actions = torch.full((rows, 1), 35.0)
 
     def policy(tensordict):
@@ -89,7 +107,7 @@ def time_rollouts(
             env.rollout(horizon, policy, auto_reset=False, tensordict=td, break_when_any_done=False)
         best_env = min(best_env, (time.perf_counter() - start) / horizon)
     predictor = SurrogatePredictor(load_surrogate(artifacts.surrogate_path), float(cfg.env.mass_flow))
-    pool = make_weather_pool(cfg, cities, seeds)
+    pool = make_weather_pool(cfg.weather, cities, seeds)
     weather = {k: pool[k][:, 200 : 200 + horizon] for k in pool.keys()}
     context = predictor.context(weather)
     state = torch.zeros(seasons, predictor.state_size)

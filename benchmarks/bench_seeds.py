@@ -56,7 +56,7 @@ def speedup_bound(n_seeds: int, seconds_per_frame_one_seed: float, arithmetic_se
 def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
     import torch
 
-    from torchdh.agents import FrameReplayBuffer, history_shape, make_train_env, train_seeds
+    from torchdh.agents import FrameReplayBuffer, TrainSettings, history_shape, make_train_env, train_seeds
     from torchdh.artifacts import prepare
     from torchdh.config import compose_config
 
@@ -67,7 +67,7 @@ def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
     artifacts = prepare(cfg, backends=[str(cfg.train.model)], progress=False).env
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     with tempfile.TemporaryDirectory() as tmp:
-        results = train_seeds(cfg, tmp, artifacts, list(range(n_seeds)), progress=False)
+        results = train_seeds(TrainSettings.from_config(cfg), tmp, artifacts, list(range(n_seeds)), progress=False)
     frames = sum(r.frames for r in results)
     seconds = results[0].seconds
     # the last round's speed (the trainer logs each round's frames/s of one seed): with --rounds >= 2 the
@@ -76,7 +76,7 @@ def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
     peak_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # before the paper-size buffer below
     device = torch.device(str(cfg.device))
     gpu_peak = torch.cuda.max_memory_allocated(device) / 2**20 if device.type == "cuda" else None
-    env = make_train_env(cfg, artifacts)
+    env = make_train_env(TrainSettings.from_config(cfg), artifacts)
     H, F = history_shape(env)
     n_actions = int(env.full_action_spec["action"].shape[-1])
     obs_dim = int(env.observation_spec["observation"].shape[-1])

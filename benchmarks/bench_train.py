@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def ours(overrides: list[str], num_envs: int, learning_starts: int, loss_impl: str) -> dict:
     import tempfile
 
-    from torchdh.agents import train
+    from torchdh.agents import TrainSettings, train
     from torchdh.artifacts import prepare
     from torchdh.config import compose_config
 
@@ -54,7 +54,7 @@ def ours(overrides: list[str], num_envs: int, learning_starts: int, loss_impl: s
     )
     artifacts = prepare(cfg, backends=[str(cfg.train.model)], progress=False).env
     with tempfile.TemporaryDirectory() as tmp:
-        result = train(cfg, tmp, artifacts, progress=False)
+        result = train(TrainSettings.from_config(cfg), tmp, artifacts, progress=False)
     return {
         "frames": result.frames,
         "seconds": result.seconds,

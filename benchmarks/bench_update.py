@@ -201,7 +201,7 @@ def run_worker(variant: str, overrides: list[str]) -> dict:
     """One seed's training run with the ``variant`` update (``RUN_VARIANTS``): frames/s and updates."""
     import tempfile
 
-    from torchdh.agents import train_seeds
+    from torchdh.agents import TrainSettings, train_seeds
     from torchdh.artifacts import prepare
     from torchdh.config import compose_config
 
@@ -216,7 +216,9 @@ def run_worker(variant: str, overrides: list[str]) -> dict:
     cfg = compose_config([*episodes, *overrides, *extra, "progress=false"], config_name="train")
     artifacts = prepare(cfg, backends=[str(cfg.train.model)], progress=False).env
     with tempfile.TemporaryDirectory() as tmp:
-        (result,) = train_seeds(cfg, tmp, artifacts, [int(cfg.seed)], progress=False, stacked=variant != "eager")
+        (result,) = train_seeds(
+            TrainSettings.from_config(cfg), tmp, artifacts, [int(cfg.seed)], progress=False, stacked=variant != "eager"
+        )
     return {
         "frames_per_second": round(result.frames / result.seconds, 1),
         "last_round_frames_per_second": round(float(result.log[-1]["frames_per_second"]), 1),

@@ -25,7 +25,7 @@ from torchdh import metrics
 from torchdh.baselines import WaterCurvePolicy
 from torchdh.config import compose_config
 from torchdh.constants import EVALUATION_SEED_BASE
-from torchdh.envs import EnvArtifacts, make_env, supply_temp_bounds
+from torchdh.envs import EnvArtifacts, EnvSettings, make_env, supply_temp_bounds
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> dict:
     n = curves.shape[0]
     low, high = supply_temp_bounds(cfg.env)
     env = make_env(
-        cfg,
+        EnvSettings.from_config(cfg),
         artifacts,
         backend=args.backend,
         action_mode="absolute",

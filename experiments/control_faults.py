@@ -30,7 +30,7 @@ from torchdh.config import check_config
 from torchdh.deploy import resolve_policy
 from torchdh.deploy.faults import check_decisions, run_scenario
 from torchdh.deploy.substation import Fault
-from torchdh.evaluation import AgentSpec, run_evaluation
+from torchdh.evaluation import AgentSpec, EvaluationSettings, run_evaluation
 from torchdh.utils.io import atomic_write_json, atomic_write_text
 
 
@@ -84,7 +84,9 @@ def main(cfg: DictConfig) -> None:
     artifacts = prepare(cfg, backends=["physics"], baselines=["water_curve"])
     spec = AgentSpec(saved_action_mode(choice.checkpoint), lambda env: load_policy(choice.checkpoint, env=env))
     t0 = time.perf_counter()
-    offline = run_evaluation(cfg, artifacts, extra={"agent": spec}, out_dir=out / "offline")
+    offline = run_evaluation(
+        EvaluationSettings.from_config(cfg), artifacts, extra={"agent": spec}, out_dir=out / "offline"
+    )
     offline_seconds = time.perf_counter() - t0
     series = torch.load(out / "offline" / "rollouts" / "agent-physics.pt")
     t0 = time.perf_counter()

@@ -25,7 +25,14 @@ from tensordict.nn import TensorDictModuleBase
 from torchdh.artifacts import prepare
 from torchdh.config import compose_config
 from torchdh.envs import price_by_clock_hour, supply_temp_bounds
-from torchdh.evaluation import REFERENCE, AgentSpec, evaluation_backends, evaluation_policies, run_evaluation
+from torchdh.evaluation import (
+    REFERENCE,
+    AgentSpec,
+    EvaluationSettings,
+    evaluation_backends,
+    evaluation_policies,
+    run_evaluation,
+)
 from torchdh.reports.figures import write_figures
 from torchdh.reports.tables import results_table
 from torchdh.supply import SETPOINT_KEY
@@ -72,7 +79,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     artifacts = prepare(cfg, backends=evaluation_backends(cfg), baselines=evaluation_policies(cfg))
     alpha, beta = (float(artifacts.baselines[REFERENCE][k]) for k in ("alpha", "beta"))
-    signs = price_signs(price_by_clock_hour(cfg, "cost"))
+    signs = price_signs(price_by_clock_hour(cfg.plant, cfg.tariff, "cost"))
     if not bool(signs.abs().sum()):
         raise ValueError(f"tariff={cfg.tariff.kind} has one price all day: a time-of-use curve is the plain curve")
     low, high = supply_temp_bounds(cfg.env)
@@ -80,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         f"tou_curve_{d:g}K": AgentSpec("absolute", lambda env, d=d: TimeOfUseCurve(alpha, beta, d * signs, low, high))
         for d in args.offsets
     }
-    results = run_evaluation(cfg, artifacts, extra=extra, out_dir=out)
+    results = run_evaluation(EvaluationSettings.from_config(cfg), artifacts, extra=extra, out_dir=out)
     results["tou_curve"] = {"alpha": alpha, "beta": beta, "offsets": list(args.offsets), "signs": signs.tolist()}
     atomic_write_json(out / "results.json", results)
     labels = {name: f"TOU curve +-{name.split('_')[-1]}" for name in extra}

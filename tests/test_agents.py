@@ -6,7 +6,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from torchdh.agents import DQNAgent, FrameReplayBuffer, StackedDQN, load_policy, save_agent
+from torchdh.agents import DQNAgent, FrameReplayBuffer, StackedDQN, TrainSettings, load_policy, save_agent
 from torchdh.config import compose_config
 from torchdh.envs import EnvArtifacts
 
@@ -37,7 +37,7 @@ def rollout(cfg):
 
     from torchdh.agents import make_train_env
 
-    env = make_train_env(cfg, EnvArtifacts())
+    env = make_train_env(TrainSettings.from_config(cfg), EnvArtifacts())
     n = 2 * 30 * 3
     collector = Collector(env, None, frames_per_batch=3, total_frames=n, auto_register_policy_transforms=False)
     batches = [b.clone() for b in collector]
@@ -186,7 +186,7 @@ def test_greedy_policy_file_round_trip(cfg, tmp_path, rollout):
         small = compose("train", SMALL + ["env.history.hours=4"])
         from torchdh.agents import make_train_env
 
-        load_policy(path, env=make_train_env(small, EnvArtifacts()))
+        load_policy(path, env=make_train_env(TrainSettings.from_config(small), EnvArtifacts()))
 
 
 @pytest.mark.parametrize("loss_function,double", [("smooth_l1", False), ("l2", True)])
@@ -237,7 +237,7 @@ def test_load_policy_refuses_an_env_of_another_action_mode(cfg, tmp_path, rollou
     assert saved_action_mode(path) == "residual"
     with pytest.raises(ValueError, match="action_mode='residual'.*action_mode='incremental'"):
         load_policy(path, env=env)
-    residual_env = make_train_env(residual, EnvArtifacts())
+    residual_env = make_train_env(TrainSettings.from_config(residual), EnvArtifacts())
     assert env_action_mode(residual_env) == "residual"
     policy = load_policy(path, env=residual_env)
     obs = residual_env.reset().select("observation")
@@ -378,10 +378,10 @@ def test_a_runs_random_streams_are_independent():
     from torchdh.envs import EnvArtifacts
 
     cfg = compose("train", SMALL)
-    env = make_train_env(cfg, EnvArtifacts())
-    plan = RunPlan.from_env(cfg, env)
-    learner, _ = build_learner(cfg, plan, [0])
-    replay = make_replay(cfg, plan, [0])
+    env = make_train_env(TrainSettings.from_config(cfg), EnvArtifacts())
+    plan = RunPlan.from_env(TrainSettings.from_config(cfg), env)
+    learner, _ = build_learner(TrainSettings.from_config(cfg), plan, [0])
+    replay = make_replay(TrainSettings.from_config(cfg), plan, [0])
     torch.manual_seed(0)
     states = {
         "seasons": env.base_env.season_generators[0].get_state(),

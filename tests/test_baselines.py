@@ -18,7 +18,7 @@ from torchdh.baselines import (
     particle_swarm,
 )
 from torchdh.config import compose_config
-from torchdh.envs import SETPOINT_KEY, EnvArtifacts, MissingArtifactError, make_env
+from torchdh.envs import SETPOINT_KEY, EnvArtifacts, EnvSettings, MissingArtifactError, make_env
 
 NONE = EnvArtifacts()  # no surrogate, no fitted curve: these tests run on the physics backend
 CONTROL = 48
@@ -103,9 +103,23 @@ def test_pid_anti_windup_and_derivative():
 
 def test_zero_gain_pid_is_the_water_curve(cfg):
     """The PID state travels through the env (primer, partial resets) and zero gains = the curve."""
-    curve_env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=2, history=False, sampling="cycle")
+    curve_env = make_env(
+        EnvSettings.from_config(cfg),
+        backend="physics",
+        action_mode="absolute",
+        batch_size=2,
+        history=False,
+        sampling="cycle",
+    )
     curve_roll = curve_env.rollout(CONTROL, WaterCurvePolicy(*CURVE, 20.0, 50.0), break_when_any_done=False)
-    pid_env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=2, history=False, sampling="cycle")
+    pid_env = make_env(
+        EnvSettings.from_config(cfg),
+        backend="physics",
+        action_mode="absolute",
+        batch_size=2,
+        history=False,
+        sampling="cycle",
+    )
     pid_env.append_transform(PIDPolicy.primer())
     zero = PIDPolicy(0.0, 0.0, 0.0, low=20.0, high=50.0, curve=CURVE)
     pid_roll = pid_env.rollout(CONTROL, zero, break_when_any_done=False)
@@ -115,7 +129,14 @@ def test_zero_gain_pid_is_the_water_curve(cfg):
     err0 = pid_roll["target_temp"][:, 0] - pid_roll["indoor_temp"][:, 0].mean(-1, keepdim=True)
     torch.testing.assert_close(pid_roll["pid_integral"][:, 0], err0)
     # with gains the integral accumulates the error of the mean room temperature
-    kp_env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=2, history=False, sampling="cycle")
+    kp_env = make_env(
+        EnvSettings.from_config(cfg),
+        backend="physics",
+        action_mode="absolute",
+        batch_size=2,
+        history=False,
+        sampling="cycle",
+    )
     kp_env.append_transform(PIDPolicy.primer())
     roll = kp_env.rollout(
         CONTROL, PIDPolicy(1.0, 0.1, 0.0, low=20.0, high=50.0, curve=CURVE), break_when_any_done=False
@@ -136,7 +157,7 @@ def test_fit_water_curve_is_batched_cached_and_consistent(cfg):
     assert len(hist) == 5 and all(y <= x for x, y in zip(hist, hist[1:]))
     # the reported cost is the cost of the reported curve, re-evaluated on its own
     env = make_env(
-        cfg,
+        EnvSettings.from_config(cfg),
         backend="physics",
         action_mode="absolute",
         batch_size=3,
@@ -158,10 +179,10 @@ def test_fit_water_curve_is_batched_cached_and_consistent(cfg):
     # the fitted curve is what env.water_curve=fitted resolves to, once the artifact stage gave it
     fitted_cfg = compose_config([*SHORT, "env.water_curve=fitted"])
     with pytest.raises(MissingArtifactError, match="torchdh.artifacts.prepare"):
-        make_env(fitted_cfg, backend="physics", batch_size=1)  # never fits on its own
+        make_env(EnvSettings.from_config(fitted_cfg), backend="physics", batch_size=1)  # never fits on its own
     artifacts = prepare(fitted_cfg, backends=["physics"], progress=False)
     assert artifacts.env.water_curve == (fit["alpha"], fit["beta"])
-    fitted_env = make_env(fitted_cfg, artifacts.env, backend="physics", batch_size=1)
+    fitted_env = make_env(EnvSettings.from_config(fitted_cfg), artifacts.env, backend="physics", batch_size=1)
     assert fitted_env.base_env.water_curve[0].tolist() == pytest.approx([fit["alpha"], fit["beta"]], rel=1e-6)
 
 
@@ -178,7 +199,7 @@ def test_fitted_pid_is_not_worse_than_its_curve(cfg):
     assert (pid["alpha"], pid["beta"]) == (curve["alpha"], curve["beta"])
     assert pid["cost"] <= curve["cost"] + 1e-6  # the zero-gain particle is the curve itself
     assert pid["measurement"] == "mean"
-    env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=1)
+    env = make_env(EnvSettings.from_config(cfg), backend="physics", action_mode="absolute", batch_size=1)
     n_transforms = len(env.transform)
     policy = make_controller(cfg, "pid").policy(env, pid, cfg=cfg)
     assert isinstance(policy, PIDPolicy) and len(env.transform) == n_transforms + 1  # its state primer
@@ -246,7 +267,9 @@ def test_pid_without_feedforward_fits_its_bias_and_runs():
     assert fit["feedforward"] == "constant" and "bias" in fit and "alpha" not in fit
     lo, hi = cfg.baselines.pid.bounds.bias
     assert lo <= fit["bias"] <= hi
-    env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=2)  # SHORT's fixed warm-up curve
+    env = make_env(
+        EnvSettings.from_config(cfg), backend="physics", action_mode="absolute", batch_size=2
+    )  # SHORT's fixed warm-up curve
     policy = make_controller(cfg, "pid").policy(env, fit, cfg=cfg)
     rollout = env.rollout(CONTROL, policy, break_when_any_done=False)
     supply = rollout["next", "supply_temp"]

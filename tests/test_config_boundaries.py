@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from torchdh.agents import TrainSettings
 from torchdh.config import compose_config
 
 
@@ -24,11 +25,12 @@ def test_dqn_hyperparameters_out_of_range_are_refused(override, message):
 
 
 def test_evaluation_seeds_below_the_reserved_range_and_a_null_frontier(monkeypatch, tmp_path):
-    from torchdh.evaluation import _frontier, evaluation_seeds
+    from torchdh.evaluation import EvaluationSettings, _frontier, evaluation_seeds
 
     with pytest.raises(ValueError, match="evaluation.seed=1000000000: seeds below 2000000000"):
         evaluation_seeds(compose_config(["evaluation.seed=1000000000"]))
-    assert _frontier(compose_config(["evaluation.frontier.shifts=null"]), None, "physics") is None
+    no_frontier = EvaluationSettings.from_config(compose_config(["evaluation.frontier.shifts=null"]))
+    assert _frontier(no_frontier, None, "physics") is None
     monkeypatch.setenv("TORCHDH_CACHE", str(tmp_path))
     assert compose_config([]).paths.cache_dir == str(tmp_path)  # resolvable outside a Hydra run
 
@@ -42,7 +44,7 @@ def test_a_run_of_no_episodes_is_refused():
 
     cfg = compose("train", [*SMALL, "train.episodes=0"])
     with pytest.raises(ValueError, match="train.episodes and train.steps_per_batch must be >= 1"):
-        RunPlan.from_env(cfg, make_train_env(cfg, EnvArtifacts()))
+        RunPlan.from_env(TrainSettings.from_config(cfg), make_train_env(TrainSettings.from_config(cfg), EnvArtifacts()))
 
 
 @pytest.mark.parametrize("agent", ["incremental", "td3"])
@@ -81,7 +83,7 @@ def test_training_counts_must_be_whole_numbers_of_at_least_one(override):
     key = override.split("=")[0]
     with pytest.raises(ValueError, match=f"{key}(: Value '0.5'| must be a whole number >= 1)"):  # 0.5: at compose
         cfg = compose("train", [*SMALL, override])
-        RunPlan.from_env(cfg, make_train_env(cfg, EnvArtifacts()))
+        RunPlan.from_env(TrainSettings.from_config(cfg), make_train_env(TrainSettings.from_config(cfg), EnvArtifacts()))
 
 
 def test_an_agent_named_like_a_baseline_and_epw_copies_of_one_season_are_refused(tmp_path):
@@ -89,12 +91,16 @@ def test_an_agent_named_like_a_baseline_and_epw_copies_of_one_season_are_refused
     ``weather=epw`` the 20 test seasons were copies of one, with an interval of 0 (review, 2026-12-22)."""
     from torchdh.artifacts import Artifacts
     from torchdh.envs import EnvArtifacts
-    from torchdh.evaluation import evaluation_seeds, run_evaluation
+    from torchdh.evaluation import EvaluationSettings, evaluation_seeds, run_evaluation
 
     cfg = compose_config(["policies=[water_curve]"])
     fit = {"water_curve": {"alpha": 40.0, "beta": -1.0}}
     with pytest.raises(ValueError, match=r"agent names \['water_curve'\] are taken by a baseline"):
-        run_evaluation(cfg, Artifacts(EnvArtifacts(), baselines=fit), extra={"water_curve": object()})
+        run_evaluation(
+            EvaluationSettings.from_config(cfg),
+            Artifacts(EnvArtifacts(), baselines=fit),
+            extra={"water_curve": object()},
+        )
     epw = compose_config(["weather=epw"])  # the files are read later; the seeds are refused first
     with pytest.raises(ValueError, match="copies of one season"):
         evaluation_seeds(epw)

@@ -11,9 +11,9 @@ from tensordict import TensorDict
 from tiny import TINY_RUN, TINY_SEASONS
 from torchrl.data import Bounded, OneHot
 
-from torchdh.agents import ActorCriticAgent, load_policy, saved_action_space, train
+from torchdh.agents import ActorCriticAgent, TrainSettings, load_policy, saved_action_space, train
 from torchdh.config import compose_config
-from torchdh.envs import OffsetAction, make_env
+from torchdh.envs import EnvSettings, OffsetAction, make_env
 
 OFFSETS = [-3.0, -1.5, 0.0, 1.5, 3.0]
 SMALL = ["train.num_envs=2", "train.episodes=6", "agent.learning_starts=20"]
@@ -37,7 +37,7 @@ def test_continuous_offset_is_clipped_to_the_grid_range_and_the_supply_bounds():
 def test_env_action_spec_follows_the_agents_action_space(space):
     agent = "agent=td3" if space == "continuous" else "agent=residual"
     cfg = compose_config([*TINY_SEASONS, agent], config_name="train")
-    env = make_env(cfg, backend="physics", batch_size=3)
+    env = make_env(EnvSettings.from_config(cfg), backend="physics", batch_size=3)
     spec = env.full_action_spec["action"]
     if space == "continuous":
         assert isinstance(spec, Bounded) and spec.shape == (3, 1) and spec.dtype == torch.float32
@@ -122,10 +122,10 @@ def test_continuous_agent_trains_resumes_and_is_evaluated(tmp_path, algorithm):
 
     cfg = compose_config([*TINY_RUN, f"agent={algorithm}", *SMALL], config_name="train")
     artifacts = prepare(cfg, backends=["surrogate"], progress=False).env
-    full = train(cfg, tmp_path / "full", artifacts, progress=False)
-    part = train(cfg, tmp_path / "part", artifacts, progress=False, max_rounds=1)
+    full = train(TrainSettings.from_config(cfg), tmp_path / "full", artifacts, progress=False)
+    part = train(TrainSettings.from_config(cfg), tmp_path / "part", artifacts, progress=False, max_rounds=1)
     assert not part.complete
-    resumed = train(cfg, tmp_path / "part", artifacts, progress=False, resume=True)
+    resumed = train(TrainSettings.from_config(cfg), tmp_path / "part", artifacts, progress=False, resume=True)
     assert resumed.complete and resumed.frames == full.frames == 3 * 2 * 48
     assert resumed.agent.updates == full.agent.updates > 0
     for a, b in zip(full.agent.loss.parameters(), resumed.agent.loss.parameters()):
@@ -146,7 +146,10 @@ def test_continuous_agent_trains_resumes_and_is_evaluated(tmp_path, algorithm):
     assert saved_action_space(out / "agent.pt") == "continuous"
     assert json.loads((out / "results.json").read_text())["policies"]["agent"]["physics"]["mae"] == row["mae"]
     # the saved actor refuses a discrete env, and acts within [-3, 3] K on its own
-    discrete = make_env(compose_config([*TINY_SEASONS, "agent=residual"], config_name="train"), backend="physics")
+    discrete = make_env(
+        EnvSettings.from_config(compose_config([*TINY_SEASONS, "agent=residual"], config_name="train")),
+        backend="physics",
+    )
     with pytest.raises(ValueError, match="continuous action space"):
         load_policy(out / "agent.pt", env=discrete)
     # a continuous policy run by a discrete env (a custom loader that did not state its action space) is refused:
@@ -155,7 +158,9 @@ def test_continuous_agent_trains_resumes_and_is_evaluated(tmp_path, algorithm):
         discrete.step(discrete.reset().set("action", torch.zeros(1, 1)))
     # ... and so is an env whose action range is not the one the actor was trained on (it would clip the offsets)
     narrow = make_env(
-        compose_config([*TINY_SEASONS, "agent=residual", "env.action_offsets=[-1.0,0.0,1.0]"], config_name="train"),
+        EnvSettings.from_config(
+            compose_config([*TINY_SEASONS, "agent=residual", "env.action_offsets=[-1.0,0.0,1.0]"], config_name="train")
+        ),
         backend="physics",
         action_mode="residual",
         action_space="continuous",
@@ -170,7 +175,9 @@ def test_continuous_agent_trains_resumes_and_is_evaluated(tmp_path, algorithm):
     )
     spec = agents_from_config(hooked)["td3"]
     assert (spec.action_mode, spec.action_space) == ("residual", "continuous")
-    continuous = make_env(cfg, artifacts, backend="physics", action_mode="residual", action_space="continuous")
+    continuous = make_env(
+        EnvSettings.from_config(cfg), artifacts, backend="physics", action_mode="residual", action_space="continuous"
+    )
     policy = spec.make_policy(continuous)  # load_policy checks the env's action space and sizes
     with torch.no_grad():
         acted = policy(continuous.reset())["action"]
@@ -187,13 +194,13 @@ def test_continuous_agents_refuse_what_they_cannot_run():
     plan = RunPlan(2, 1, 48, 3, 24, 5, 1, 1, (-3.0, 3.0))
     cfg = compose_config(["agent=td3", "train.seeds=[0,1]"], config_name="train")
     with pytest.raises(ValueError, match="one seed per process"):
-        build_learner(cfg, plan, [0, 1])
+        build_learner(TrainSettings.from_config(cfg), plan, [0, 1])
     cfg = compose_config(["agent=td3", "train.compile=true"], config_name="train")
     with pytest.raises(ValueError, match="one seed per process"):
-        build_learner(cfg, plan, [0])
+        build_learner(TrainSettings.from_config(cfg), plan, [0])
     discrete_plan = RunPlan(2, 1, 48, 3, 24, 5, 13, 1, None)
     with pytest.raises(ValueError, match="agent.action_space=continuous"):
-        build_learner(cfg, discrete_plan, [0])
+        build_learner(TrainSettings.from_config(cfg), discrete_plan, [0])
     bad = compose_config(["agent=ddpg"], config_name="train").agent
     with open_dict(bad):
         bad.tau = 0.0

@@ -10,7 +10,7 @@ from tests.tiny import TINY_RUN
 from torchdh.artifacts import prepare
 from torchdh.baselines import WaterCurvePolicy
 from torchdh.config import compose_config
-from torchdh.envs import make_env
+from torchdh.envs import EnvSettings, make_env
 from torchdh.plant import Plant, make_tariff
 from torchdh.plant.accounting import season_bills
 from torchdh.utils.io import to_plain
@@ -23,7 +23,13 @@ def _env(overrides):
     cfg = compose_config([*TINY_RUN, *overrides])
     artifacts = prepare(cfg, backends=["physics"], baselines=["water_curve"])
     env = make_env(
-        cfg, artifacts.env, backend="physics", batch_size=2, cities="test", seeds=[2_000_000_000], sampling="cycle"
+        EnvSettings.from_config(cfg),
+        artifacts.env,
+        backend="physics",
+        batch_size=2,
+        cities="test",
+        seeds=[2_000_000_000],
+        sampling="cycle",
     )
     return cfg, artifacts, env
 
@@ -84,7 +90,7 @@ def test_the_price_of_this_and_the_next_hours_joins_every_history_frame(tmp_path
     assert width == plain_width + hours * frames
     from torchdh.envs.factory import price_by_clock_hour
 
-    by_hour = price_by_clock_hour(cfg, "cost").float()
+    by_hour = price_by_clock_hour(cfg.plant, cfg.tariff, "cost").float()
     assert by_hour.max() > by_hour.min()  # a time-of-use tariff: the price moves
     td = env.reset()
     rollout = env.rollout(30, env.rand_action, tensordict=td, break_when_any_done=False, auto_reset=False)
@@ -97,8 +103,8 @@ def test_the_price_of_this_and_the_next_hours_joins_every_history_frame(tmp_path
     torch.testing.assert_close(obs[..., -hours:], by_hour[(warmup_hours.unsqueeze(-1) + torch.arange(hours)) % 24])
     # billed on carbon (reward.cost=co2), the agent observes the carbon factor, not the money price
     cfg_co2, _, env_co2 = _env([*TOU, "reward=comfort_cost", "reward.cost=co2", "env.price_hours=1"])
-    carbon = price_by_clock_hour(cfg_co2, "co2").float()
-    assert not torch.equal(carbon, price_by_clock_hour(cfg_co2, "cost").float())
+    carbon = price_by_clock_hour(cfg_co2.plant, cfg_co2.tariff, "co2").float()
+    assert not torch.equal(carbon, price_by_clock_hour(cfg_co2.plant, cfg_co2.tariff, "cost").float())
     td = env_co2.reset()
     torch.testing.assert_close(td["price"], carbon[td["hour_of_day"].long()])
     step = env_co2.rand_step(td)["next"]

@@ -26,7 +26,7 @@ from torchdh.deploy import PolicyChoice, SimulatedClock, SQLiteStore, Supervisor
 from torchdh.deploy.faults import check_decisions, run_scenario
 from torchdh.deploy.replay import CsvReplayIO
 from torchdh.deploy.substation import Fault
-from torchdh.evaluation import AgentSpec, run_evaluation
+from torchdh.evaluation import AgentSpec, EvaluationSettings, run_evaluation
 from torchdh.surrogate.measured import load_measured_csv
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,7 +54,7 @@ def clean(setup, tmp_path_factory):
 def test_the_opcua_loop_gives_the_offline_evaluation_bit_for_bit(setup, clean, tmp_path):
     cfg, artifacts, choice = setup
     spec = AgentSpec("incremental", lambda env: load_policy(choice.checkpoint, env=env))
-    offline = run_evaluation(cfg, artifacts, extra={"agent": spec}, out_dir=tmp_path)
+    offline = run_evaluation(EvaluationSettings.from_config(cfg), artifacts, extra={"agent": spec}, out_dir=tmp_path)
     series = torch.load(tmp_path / "rollouts" / "agent-physics.pt")
     looped = clean.rollout["next"]
     assert looped["supply_temp"].shape[1] == int(cfg.env.control_hours)

@@ -18,7 +18,7 @@ from torchrl.envs.utils import check_env_specs
 from torchdh.artifacts import prepare
 from torchdh.baselines import WaterCurvePolicy
 from torchdh.config import compose_config
-from torchdh.envs import SETPOINT_KEY, MissingArtifactError, make_env
+from torchdh.envs import SETPOINT_KEY, EnvSettings, MissingArtifactError, make_env
 
 CONTROL = 48
 WARMUP = 119
@@ -53,7 +53,9 @@ def cfg():
 def test_check_env_specs_every_combination(building, reward, mode, backend):
     extra: list[str] = []
     cfg = config(f"building={building}", f"reward={reward}", *extra)
-    env = make_env(cfg, artifacts(cfg, backend), backend=backend, action_mode=mode, batch_size=2)
+    env = make_env(
+        EnvSettings.from_config(cfg), artifacts(cfg, backend), backend=backend, action_mode=mode, batch_size=2
+    )
     check_env_specs(env, seed=0)
     n_rooms = 11 if building == "multi_apartment" else 1
     assert env.observation_spec["indoor_temp"].shape == (2, n_rooms)
@@ -67,22 +69,28 @@ def test_check_env_specs_every_combination(building, reward, mode, backend):
 
 def test_an_incremental_agents_rows_may_warm_up_on_their_own_curves(cfg):
     curves = torch.tensor([[38.0, -0.6], [42.0, -0.9]])
-    env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=2, water_curve=curves)
+    env = make_env(
+        EnvSettings.from_config(cfg), backend="physics", action_mode="incremental", batch_size=2, water_curve=curves
+    )
     check_env_specs(env, seed=0)
     with pytest.raises(ValueError, match="a residual agent needs one water curve"):
-        make_env(cfg, backend="physics", action_mode="residual", batch_size=2, water_curve=curves)
+        make_env(
+            EnvSettings.from_config(cfg), backend="physics", action_mode="residual", batch_size=2, water_curve=curves
+        )
 
 
 def test_config_boundaries_name_the_key():
     with pytest.raises(ValueError, match=r"env.history.hours must be >= 0"):
-        make_env(config("env.history.hours=-1"), backend="physics", batch_size=1)
+        make_env(EnvSettings.from_config(config("env.history.hours=-1")), backend="physics", batch_size=1)
     with pytest.raises(ValueError, match=r"batch_size must be >= 1 .*train.num_envs"):
-        make_env(config(), backend="physics", batch_size=0)
+        make_env(EnvSettings.from_config(config()), backend="physics", batch_size=0)
 
 
 def test_physics_env_reproduces_building_simulation(cfg):
     """Stepping the env hour by hour equals BuildingModel.simulate on the applied Ts series."""
-    env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=2, sampling="cycle")
+    env = make_env(
+        EnvSettings.from_config(cfg), backend="physics", action_mode="incremental", batch_size=2, sampling="cycle"
+    )
     roll = env.rollout(CONTROL, break_when_any_done=False)  # random offsets
     base = env.base_env
     weather = base.weather_pool[base.season_index]  # [2, T]
@@ -99,7 +107,14 @@ def test_physics_env_reproduces_building_simulation(cfg):
 
 @pytest.mark.parametrize("backend", ["physics", "surrogate"])
 def test_episode_is_one_season_and_ends_truncated(cfg, backend):
-    env = make_env(cfg, artifacts(cfg, backend), backend=backend, action_mode="absolute", batch_size=2, history=False)
+    env = make_env(
+        EnvSettings.from_config(cfg),
+        artifacts(cfg, backend),
+        backend=backend,
+        action_mode="absolute",
+        batch_size=2,
+        history=False,
+    )
     policy = WaterCurvePolicy(*CURVE, 20.0, 50.0)
     roll = env.rollout(2 * CONTROL, policy, break_when_any_done=False)
     truncated = roll["next", "truncated"][..., 0]
@@ -122,7 +137,7 @@ def test_episode_is_one_season_and_ends_truncated(cfg, backend):
 
 
 def test_partial_reset_keeps_other_rows(cfg):
-    env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=3, seed=3)
+    env = make_env(EnvSettings.from_config(cfg), backend="physics", action_mode="incremental", batch_size=3, seed=3)
     td = env.reset()
     for _ in range(5):
         td = env.step_mdp(env.step(env.rand_action(td)))
@@ -146,7 +161,7 @@ def test_partial_reset_keeps_other_rows(cfg):
 def test_incremental_and_residual_actions(cfg):
     offsets = torch.tensor(list(cfg.env.action_offsets))
     eye = torch.eye(13, dtype=torch.int64)
-    env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=2)
+    env = make_env(EnvSettings.from_config(cfg), backend="physics", action_mode="incremental", batch_size=2)
     td = env.reset()
     for k in [12, 0, 6, 9]:
         prev = td["supply_temp"].clone()
@@ -161,7 +176,7 @@ def test_incremental_and_residual_actions(cfg):
         td = env.step_mdp(env.step(td))
     assert torch.equal(td["supply_temp"], torch.full((2, 1), 50.0))
 
-    env = make_env(cfg, backend="physics", action_mode="residual", batch_size=2)
+    env = make_env(EnvSettings.from_config(cfg), backend="physics", action_mode="residual", batch_size=2)
     td = env.reset()
     for k in [0, 12, 5]:
         td.set("action", eye[[k, k]])
@@ -172,7 +187,7 @@ def test_incremental_and_residual_actions(cfg):
 
 
 def test_history_holds_present_and_past_24_hours(cfg):
-    env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=2)
+    env = make_env(EnvSettings.from_config(cfg), backend="physics", action_mode="incremental", batch_size=2)
     td = env.reset()
     scaling = cfg.env.scaling
 
@@ -205,7 +220,9 @@ def test_history_holds_present_and_past_24_hours(cfg):
 
 def test_two_level_reward(cfg):
     cfg2 = config("reward=two_level")
-    env = make_env(cfg2, backend="physics", action_mode="absolute", batch_size=1, history=False)
+    env = make_env(
+        EnvSettings.from_config(cfg2), backend="physics", action_mode="absolute", batch_size=1, history=False
+    )
     roll = env.rollout(CONTROL, WaterCurvePolicy(*CURVE, 20.0, 50.0), break_when_any_done=False)
     nxt = roll["next"]
     hour = nxt["hour_of_day"][..., 0]
@@ -220,24 +237,35 @@ def test_two_level_reward(cfg):
 def test_weather_pool_cities_and_sampling(cfg):
     from torchdh.weather import TRAIN_CITIES
 
-    env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=4, history=False, seed=7)
+    env = make_env(
+        EnvSettings.from_config(cfg), backend="physics", action_mode="absolute", batch_size=4, history=False, seed=7
+    )
     assert env.base_env.weather_pool.batch_size[0] == len(TRAIN_CITIES)  # one seed per city here
     draws = []
     for _ in range(3):
         env.reset()
         draws.append(env.base_env.season_index)
-    env2 = make_env(cfg, backend="physics", action_mode="absolute", batch_size=4, history=False, seed=7)
+    env2 = make_env(
+        EnvSettings.from_config(cfg), backend="physics", action_mode="absolute", batch_size=4, history=False, seed=7
+    )
     draws2 = []
     for _ in range(3):
         env2.reset()
         draws2.append(env2.base_env.season_index)
     assert all(torch.equal(a, b) for a, b in zip(draws, draws2))  # seeded
     assert len({tuple(d.tolist()) for d in draws}) > 1  # redrawn per episode
-    cyc = make_env(cfg, backend="physics", action_mode="absolute", batch_size=9, history=False, sampling="cycle")
+    cyc = make_env(
+        EnvSettings.from_config(cfg),
+        backend="physics",
+        action_mode="absolute",
+        batch_size=9,
+        history=False,
+        sampling="cycle",
+    )
     cyc.reset()
     assert cyc.base_env.season_index.tolist() == [b % 7 for b in range(9)]
     test = make_env(
-        cfg,
+        EnvSettings.from_config(cfg),
         backend="physics",
         action_mode="absolute",
         batch_size=1,
@@ -250,18 +278,18 @@ def test_weather_pool_cities_and_sampling(cfg):
 
 def test_config_errors_say_what_to_do(cfg):
     with pytest.raises(ValueError, match="control_hours"):
-        make_env(config("env.control_hours=500"), backend="physics")
+        make_env(EnvSettings.from_config(config("env.control_hours=500")), backend="physics")
     with pytest.raises(ValueError, match="action_mode"):
-        make_env(cfg, backend="physics", action_mode="sideways")
+        make_env(EnvSettings.from_config(cfg), backend="physics", action_mode="sideways")
     with pytest.raises(ValueError, match="unknown cities"):
-        make_env(cfg, backend="physics", cities=["Atlantis"])
+        make_env(EnvSettings.from_config(cfg), backend="physics", cities=["Atlantis"])
     with pytest.raises(ValueError, match="scaling.supply_temp.scale must be > 0"):
-        make_env(config("env.scaling.supply_temp.scale=0"), backend="physics")
+        make_env(EnvSettings.from_config(config("env.scaling.supply_temp.scale=0")), backend="physics")
 
 
 def test_fixed_scaling_scales_values_and_bounds(cfg):
     """FixedScaling (torchrl ObservationNorm per key): (x - loc) / scale, bounds included."""
-    env = make_env(cfg, backend="physics", batch_size=1)
+    env = make_env(EnvSettings.from_config(cfg), backend="physics", batch_size=1)
     s = cfg.env.scaling.supply_temp
     spec = env.observation_spec["supply_temp_scaled"]
     low, high = (cfg.env.supply_temp_min - s.loc) / s.scale, (cfg.env.supply_temp_max - s.loc) / s.scale
@@ -273,7 +301,7 @@ def test_fixed_scaling_scales_values_and_bounds(cfg):
 def test_a_reset_leaves_the_last_steps_observation_alone(cfg):
     """The env's reset writes the new season's observation into fresh tensors: the final step's
     returned observation (which a collector or a rollout keeps) is not overwritten."""
-    env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=2, seed=1)
+    env = make_env(EnvSettings.from_config(cfg), backend="physics", action_mode="incremental", batch_size=2, seed=1)
     td = env.reset()
     for _ in range(3):
         td = env.step_mdp(env.step(env.rand_action(td)))
@@ -328,18 +356,39 @@ def test_gymnasium_fast_path_equals_torchrl_step():
 def test_make_env_never_fits_an_artifact(cfg):
     """An unresolved artifact raises an error naming the stage to call, instead of fitting."""
     with pytest.raises(MissingArtifactError, match=r"torchdh\.artifacts\.prepare"):
-        make_env(cfg, backend="surrogate", action_mode="absolute", batch_size=1)
+        make_env(EnvSettings.from_config(cfg), backend="surrogate", action_mode="absolute", batch_size=1)
     with pytest.raises(MissingArtifactError, match="water curve"):
-        make_env(config("env.water_curve=fitted"), backend="physics", batch_size=1)
+        make_env(EnvSettings.from_config(config("env.water_curve=fitted")), backend="physics", batch_size=1)
 
 
 def test_action_mode_comes_from_the_composed_agent():
     """One place for the action mode: agent.action_mode (conf/agent); no agent -> absolute."""
     train_cfg = compose_config([*SHORT, "agent=residual"], config_name="train")
     assert "action_mode" not in train_cfg.env
-    env = make_env(train_cfg, backend="physics", batch_size=1)
+    env = make_env(EnvSettings.from_config(train_cfg), backend="physics", batch_size=1)
     assert env.transform[-1].mode == "residual"
-    assert make_env(config(), backend="physics", batch_size=1).action_key == SETPOINT_KEY
+    assert make_env(EnvSettings.from_config(config()), backend="physics", batch_size=1).action_key == SETPOINT_KEY
+
+
+def test_env_settings_are_the_one_reader_of_the_config():
+    """EnvSettings.from_config reads the env node, the groups and the agent; make_env converts a composed config
+    itself, and a replaced setting is what the env runs."""
+    from dataclasses import replace
+
+    cfg = compose_config([*SHORT, "agent=td3", "forecast=low"], config_name="train")
+    settings = EnvSettings.from_config(cfg)
+    assert (settings.action_mode, settings.action_space, settings.observe_forecast) == ("residual", "continuous", False)
+    assert settings.water_curve == CURVE and settings.warmup_hours == WARMUP and settings.forecast_horizon > 0
+    assert settings.reward["terms"]["comfort"]["_target_"] == "torchdh.envs.transforms.ComfortTerm"
+    typed, converted = (make_env(s, backend="physics", batch_size=2, seed=1) for s in (settings, cfg))
+    rollouts = []
+    for env in (typed, converted):
+        torch.manual_seed(0)  # the same random actions
+        rollouts.append(env.rollout(5, break_when_any_done=False))
+    a, b = rollouts
+    assert all(torch.equal(a[k], b[k]) for k in a.keys(True, True))
+    shorter = make_env(replace(settings, control_hours=12), backend="physics", batch_size=1)
+    assert shorter.base_env.control_hours == 12
 
 
 def test_history_takes_the_warmup_from_the_reset_data_not_from_its_parent():
@@ -365,10 +414,13 @@ def test_history_takes_the_warmup_from_the_reset_data_not_from_its_parent():
 
 
 def test_reset_output_carries_no_warmup_entry(cfg):
-    env = make_env(cfg, backend="physics", action_mode="incremental", batch_size=2)
+    env = make_env(EnvSettings.from_config(cfg), backend="physics", action_mode="incremental", batch_size=2)
     assert env.base_env.warmup_history == 24
     assert "warmup" not in env.reset().keys()
-    assert make_env(cfg, backend="physics", batch_size=1, history=False).base_env.warmup_history == 0
+    assert (
+        make_env(EnvSettings.from_config(cfg), backend="physics", batch_size=1, history=False).base_env.warmup_history
+        == 0
+    )
 
 
 def test_randomize_weather_changes_the_training_pool_only():
@@ -376,16 +428,34 @@ def test_randomize_weather_changes_the_training_pool_only():
 
     plain, randomised = config(), config("randomize=weather")
     train_pool = {"cities": None, "seeds": None}
-    envs = [make_env(c, backend="physics", action_mode="absolute", batch_size=7, sampling="cycle", **train_pool)
-            for c in (plain, randomised)]  # fmt: skip
+    envs = [
+        make_env(
+            EnvSettings.from_config(c),
+            backend="physics",
+            action_mode="absolute",
+            batch_size=7,
+            sampling="cycle",
+            **train_pool,
+        )
+        for c in (plain, randomised)
+    ]
     temps = [e.base_env.weather_pool["outdoor_temp"] for e in envs]
     assert temps[0].shape == temps[1].shape and not torch.equal(temps[0], temps[1])
     # explicit seasons (the evaluation's, the baseline fits') are the calibrated generator's
-    test = [make_env(c, backend="physics", action_mode="absolute", batch_size=1, cities="test", seeds=[2_000_000_000])
-            for c in (plain, randomised)]  # fmt: skip
+    test = [
+        make_env(
+            EnvSettings.from_config(c),
+            backend="physics",
+            action_mode="absolute",
+            batch_size=1,
+            cities="test",
+            seeds=[2_000_000_000],
+        )
+        for c in (plain, randomised)
+    ]
     assert torch.equal(test[0].base_env.weather_pool["outdoor_temp"], test[1].base_env.weather_pool["outdoor_temp"])
     with pytest.raises(ValueError, match="randomize.temp_scale must be > 0"):
-        make_weather_pool(plain, ["Harbin"], [0], {"temp_scale": [0.0, 1.0]})
+        make_weather_pool(plain.weather, ["Harbin"], [0], {"temp_scale": [0.0, 1.0]})
 
 
 def test_heating_end_rule_finds_the_first_warm_run_after_the_warm_up():
@@ -434,8 +504,15 @@ def test_after_the_heating_end_no_reward_and_no_metric_counts_the_hours():
     over = ["env.heating_end.rule=outdoor", "env.heating_end.threshold=-3", "env.heating_end.days=2", "plant=heat_pump"]
     cfg = config(*over)
     seeds = list(range(2_000_000_000, 2_000_000_008))
-    env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=8, cities="test", seeds=seeds,
-                   sampling="cycle")  # fmt: skip
+    env = make_env(
+        EnvSettings.from_config(cfg),
+        backend="physics",
+        action_mode="absolute",
+        batch_size=8,
+        cities="test",
+        seeds=seeds,
+        sampling="cycle",
+    )
     ends = env.base_env.heating_end_hours
     heated_steps = (ends - WARMUP).clamp(max=CONTROL)
     assert 0 < int(heated_steps.min()) < CONTROL  # some seasons end inside the window
@@ -463,4 +540,4 @@ def test_after_the_heating_end_no_reward_and_no_metric_counts_the_hours():
         for key, value in prefix.items():
             torch.testing.assert_close(bills[key][b : b + 1], value, msg=key)
     with pytest.raises(ValueError, match="heating_end.rule must be one of"):
-        make_env(config("env.heating_end.rule=calendar"), backend="physics", batch_size=1)
+        make_env(EnvSettings.from_config(config("env.heating_end.rule=calendar")), backend="physics", batch_size=1)

@@ -58,7 +58,7 @@ def _evaluate(cfg, extra=None):
     artifacts = prepare(
         cfg, backends=evaluation.evaluation_backends(cfg), baselines=evaluation.evaluation_policies(cfg)
     )
-    return evaluation.run_evaluation(cfg, artifacts, extra=extra)
+    return evaluation.run_evaluation(evaluation.EvaluationSettings.from_config(cfg), artifacts, extra=extra)
 
 
 def test_agent_hook_in_process():
@@ -129,4 +129,4 @@ def test_the_reference_does_not_depend_on_the_order_of_policies():
 def test_run_evaluation_refuses_artifacts_without_the_baselines_fits():
     cfg = compose_config([*TINY, "evaluation.models=physics", "env.water_curve=[40.0,-1.0]"])
     with pytest.raises(ValueError, match="prepare"):
-        evaluation.run_evaluation(cfg, prepare(cfg, backends=["physics"]))
+        evaluation.run_evaluation(evaluation.EvaluationSettings.from_config(cfg), prepare(cfg, backends=["physics"]))

@@ -18,9 +18,10 @@ import torch
 from tests.test_weather import _write_epw
 from tests.tiny import TINY_RUN, TINY_SEASONS
 from torchdh import baselines
+from torchdh.agents import TrainSettings
 from torchdh.artifacts import prepare
 from torchdh.config import compose_config, with_evaluation_weather
-from torchdh.evaluation import run_evaluation
+from torchdh.evaluation import EvaluationSettings, run_evaluation
 from torchdh.weather import generate_seasons
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,7 +58,7 @@ def test_the_evaluation_runs_on_the_file_and_fits_nothing(beijing_epw, tmp_path,
 
     monkeypatch.setattr(baselines.fit, "particle_swarm", no_refit)
     artifacts = prepare(cfg, backends=["physics"], baselines=["water_curve", "pid"])
-    results = run_evaluation(cfg, artifacts, out_dir=tmp_path)
+    results = run_evaluation(EvaluationSettings.from_config(cfg), artifacts, out_dir=tmp_path)
     assert set(results["policies"]) == {"water_curve", "pid"} and results["evaluation"]["weather"]["kind"] == "epw"
     series = torch.load(tmp_path / "rollouts" / "water_curve-physics.pt")
     start = int(cfg.env.warmup_hours)
@@ -105,7 +106,7 @@ def test_train_weather_changes_the_training_pool_only():
     assert with_training_weather(coupled_pool).weather.anomaly_clearness_corr == -0.5
     assert with_training_weather(plain) is plain
     pools = [
-        make_train_env(c, EnvArtifacts(), seed=0).base_env.weather_pool["outdoor_temp"]
+        make_train_env(TrainSettings.from_config(c), EnvArtifacts(), seed=0).base_env.weather_pool["outdoor_temp"]
         for c in (plain, coupled_pool, coupled_world)
     ]
     assert torch.equal(pools[1], pools[2]) and not torch.equal(pools[0], pools[1])

@@ -11,7 +11,7 @@ from torchrl.envs.utils import check_env_specs
 
 from torchdh.baselines import WaterCurvePolicy
 from torchdh.config import compose_config
-from torchdh.envs import make_env, make_weather_pool
+from torchdh.envs import EnvSettings, make_env, make_weather_pool
 from torchdh.envs.forecast import GhiError, TemperatureError, forecast_from_config
 from torchdh.utils.random import uniforms
 
@@ -21,8 +21,15 @@ SEEDS = [2_000_000_000, 2_000_000_001, 2_000_000_002]
 
 def _env(level: str):
     cfg = compose_config([*SHORT, f"forecast={level}"])
-    env = make_env(cfg, backend="physics", action_mode="absolute", batch_size=3, cities="test", seeds=SEEDS,
-                   sampling="cycle")  # fmt: skip
+    env = make_env(
+        EnvSettings.from_config(cfg),
+        backend="physics",
+        action_mode="absolute",
+        batch_size=3,
+        cities="test",
+        seeds=SEEDS,
+        sampling="cycle",
+    )
     return cfg, env
 
 
@@ -32,7 +39,7 @@ def test_a_perfect_forecast_is_the_next_hours_truth():
     assert "outdoor_temp_ahead" not in env.observation_spec.keys()  # the truth never reaches a policy
     with torch.no_grad():
         rollout = env.rollout(10, WaterCurvePolicy(38.0, -0.6, 20.0, 50.0), break_when_any_done=False)
-    pool = make_weather_pool(cfg, ["Yuncheng"] * 3, SEEDS)
+    pool = make_weather_pool(cfg.weather, ["Yuncheng"] * 3, SEEDS)
     hour = rollout["season_hour"][:, :, 0]  # [B, T], the decision hour t
     ahead = hour.unsqueeze(-1) + torch.arange(1, 25)  # t+1 .. t+24
     want_t = torch.stack([pool["outdoor_temp"][b][ahead[b]] for b in range(3)])
@@ -93,14 +100,16 @@ def test_an_agent_observing_the_forecast_holds_its_summary_in_every_frame_warm_u
     """``agent.observe_forecast``: the forecast outdoor temperature averaged over the leads (0, 6] and (6, 24] h
     and the mean GHI join each History frame, the warm-up frames of the reset observation included."""
     cfg = compose_config([*SHORT, "forecast=perfect", "agent.observe_forecast=true"], config_name="train")
-    env = make_env(cfg, backend="physics", batch_size=2, cities="test", seeds=SEEDS[:2], sampling="cycle")
+    env = make_env(
+        EnvSettings.from_config(cfg), backend="physics", batch_size=2, cities="test", seeds=SEEDS[:2], sampling="cycle"
+    )
     check_env_specs(env)
     td = env.reset()
     for _ in range(3):
         td = env.rand_step(td)["next"]
     frames = td["observation"].reshape(2, 25, -1)  # 15 features of env.history.keys, then the 3 of the forecast
     assert frames.shape[-1] == 18
-    pool = make_weather_pool(cfg, ["Yuncheng"] * 2, SEEDS[:2])
+    pool = make_weather_pool(cfg.weather, ["Yuncheng"] * 2, SEEDS[:2])
     now = int(td["season_hour"][0, 0])
     for k in range(25):  # frame k: decision hour now - 24 + k; the forecast covers the hours after it
         hour = now - 24 + k
@@ -109,8 +118,13 @@ def test_an_agent_observing_the_forecast_holds_its_summary_in_every_frame_warm_u
         assert torch.allclose(frames[0, k, 15:17], expected, atol=1e-5), k
         assert torch.allclose(frames[0, k, 17], pool["ghi"][0, hour + 1 : hour + 25].mean() / 300.0, atol=1e-5)
     with pytest.raises(ValueError, match="compose a forecast"):
-        make_env(compose_config([*SHORT, "agent.observe_forecast=true"], config_name="train"), backend="physics",
-                 batch_size=1, cities="test", seeds=SEEDS[:1])  # fmt: skip
+        make_env(
+            EnvSettings.from_config(compose_config([*SHORT, "agent.observe_forecast=true"], config_name="train")),
+            backend="physics",
+            batch_size=1,
+            cities="test",
+            seeds=SEEDS[:1],
+        )
 
 
 def test_a_forecast_observing_agent_trains_and_evaluate_py_rebuilds_its_observation(tmp_path):

@@ -8,7 +8,7 @@ import pytest
 import torch
 from tiny import TINY_PHYSICS_TRAIN
 
-from torchdh.agents import make_logger
+from torchdh.agents import TrainSettings, make_logger
 from torchdh.config import compose_config
 from torchdh.envs import EnvArtifacts
 
@@ -23,7 +23,9 @@ def test_training_logs_through_torchrl_csv_logger_and_keeps_train_log(tmp_path):
 
     cfg = compose_config(TINY_PHYSICS_TRAIN, config_name="train")
     assert cfg.logger.backend == "csv"
-    result = train(cfg, tmp_path, EnvArtifacts(), progress=False)  # physics backend, fixed warm-up curve
+    result = train(
+        TrainSettings.from_config(cfg), tmp_path, EnvArtifacts(), progress=False
+    )  # physics backend, fixed warm-up curve
     table = (tmp_path / "train_log.csv").read_text().splitlines()
     assert table[0] == "episode,round,frames,reward,loss,epsilon,frames_per_second,elapsed_s" and len(table) == 1 + 6
     rewards = _scalar_rows(tmp_path, "reward_mean")
@@ -75,7 +77,7 @@ def test_training_logs_to_tensorboard_and_the_event_file_reads_back(tmp_path):
     from torchdh.agents import train
 
     cfg = compose_config([*TINY_PHYSICS_TRAIN, "logger=tensorboard"], config_name="train")
-    result = train(cfg, tmp_path, EnvArtifacts(), progress=False)
+    result = train(TrainSettings.from_config(cfg), tmp_path, EnvArtifacts(), progress=False)
     events = sorted((tmp_path / "tensorboard").rglob("events.out.tfevents.*"))
     assert events, f"no event file under {tmp_path / 'tensorboard'}"
     reader = EventAccumulator(str(events[0].parent))

@@ -19,7 +19,7 @@ from torchdh.baselines import make_controller
 from torchdh.baselines.mpc import GradientSolver, MPPISolver, SurrogatePredictor, project_plan
 from torchdh.building import BuildingModel
 from torchdh.config import compose_config
-from torchdh.envs import make_env, supply_temp_bounds
+from torchdh.envs import EnvSettings, make_env, supply_temp_bounds
 from torchdh.surrogate import load_surrogate
 from torchdh.utils.io import to_plain
 
@@ -38,8 +38,17 @@ def _run(name: str, backend: str, overrides=(), seeds=SEEDS):
     """The baseline ``name`` rolled out on ``backend`` over the test seasons ``seeds``: (cfg, policy, rollout)."""
     cfg = compose_config([*SHORT, "forecast=perfect", *FAST, *overrides])
     artifacts = prepare(cfg, backends=["surrogate"], progress=False)
-    env = make_env(cfg, artifacts.env, backend=backend, action_mode="absolute", batch_size=len(seeds),
-                   cities="test", seeds=seeds, sampling="cycle", history=False)  # fmt: skip
+    env = make_env(
+        EnvSettings.from_config(cfg),
+        artifacts.env,
+        backend=backend,
+        action_mode="absolute",
+        batch_size=len(seeds),
+        cities="test",
+        seeds=seeds,
+        sampling="cycle",
+        history=False,
+    )
     record = {"name": name, "alpha": 38.0, "beta": -0.6}  # the water curve: env.water_curve above
     seasons = (["Yuncheng"] * len(seeds), seeds)
     policy = make_controller(cfg, name).policy(env, record, cfg=cfg, artifacts=artifacts.env, seasons=seasons)
@@ -69,7 +78,7 @@ def test_the_buildings_h_hour_prediction_is_h_steps():
     model = BuildingModel.from_config(to_plain(cfg.building))
     from torchdh.envs import make_weather_pool
 
-    pool = make_weather_pool(cfg, ["Yuncheng", "Harbin"], SEEDS)
+    pool = make_weather_pool(cfg.weather, ["Yuncheng", "Harbin"], SEEDS)
     flow = torch.full((2,), 1.32, dtype=torch.float64)
     x0 = model.initial_state(pool[:, :24], torch.full((2, 24), 35.0), flow)
     supply = 30.0 + 10.0 * torch.rand(2, 12, dtype=torch.float64)
@@ -90,7 +99,7 @@ def test_the_surrogate_planner_streams_like_the_surrogate():
     surrogate = load_surrogate(prepare(cfg, backends=["surrogate"], progress=False).surrogate_path)
     from torchdh.envs import make_weather_pool
 
-    pool = make_weather_pool(cfg, ["Yuncheng"], SEEDS[:1])
+    pool = make_weather_pool(cfg.weather, ["Yuncheng"], SEEDS[:1])
     predictor = SurrogatePredictor(surrogate, 1.32)
     weather = {k: pool[k][:, :10] for k in pool.keys()}
     supply = torch.linspace(30.0, 40.0, 10).reshape(1, 1, 10)
@@ -164,9 +173,9 @@ def test_the_planners_objective_is_the_envs_reward_over_the_hours_the_env_reward
     from torchdh.envs import make_weather_pool, scored_hours_end
 
     plain = compose_config([*SHORT, "forecast=perfect"])  # no heating end: the episode's end
-    pool = make_weather_pool(plain, ["Yuncheng"] * len(SEEDS), SEEDS)
+    pool = make_weather_pool(plain.weather, ["Yuncheng"] * len(SEEDS), SEEDS)
     episode_end = int(plain.env.warmup_hours) + int(plain.env.control_hours)
-    assert scored_hours_end(plain, pool).tolist() == [episode_end] * len(SEEDS)
+    assert scored_hours_end(EnvSettings.from_config(plain), pool).tolist() == [episode_end] * len(SEEDS)
     assert bool((policy.weather.end_hours < episode_end).all())  # with it: the heating's end, earlier
 
 

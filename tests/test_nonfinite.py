@@ -8,18 +8,18 @@ import torch
 from tensordict.nn import TensorDictModuleBase
 from tiny import TINY_PHYSICS_TRAIN, TINY_RUN
 
-from torchdh.agents import DQNAgent, load_policy, save_agent, train
+from torchdh.agents import DQNAgent, TrainSettings, load_policy, save_agent, train
 from torchdh.artifacts import prepare
 from torchdh.config import ConfigError, compose_config
 from torchdh.envs import EnvArtifacts
-from torchdh.evaluation import AgentSpec, evaluation_backends, evaluation_policies, run_evaluation
+from torchdh.evaluation import AgentSpec, EvaluationSettings, evaluation_backends, evaluation_policies, run_evaluation
 
 
 def test_a_diverging_training_stops_naming_the_round_and_writes_no_checkpoint(tmp_path):
     """A huge learning rate: the loss turns NaN in the first round (before, it trained on and saved NaN weights)."""
     cfg = compose_config([*TINY_PHYSICS_TRAIN, "agent.lr=1e30", "agent.grad_clip=null"], config_name="train")
     with pytest.raises(FloatingPointError, match=r"training diverged in round 1 .*agent\.lr"):
-        train(cfg, tmp_path, EnvArtifacts(), progress=False)
+        train(TrainSettings.from_config(cfg), tmp_path, EnvArtifacts(), progress=False)
     assert not (tmp_path / "checkpoint.pt").exists() and not (tmp_path / "agent.pt").exists()
 
 
@@ -57,7 +57,7 @@ def test_a_nan_rollout_is_refused_not_reported():
     artifacts = prepare(cfg, backends=evaluation_backends(cfg), baselines=evaluation_policies(cfg))
     nan_agent = AgentSpec("residual", lambda env: NaNOffset(), action_space="continuous")
     with pytest.raises(FloatingPointError, match="nan_agent on the surrogate model gave a non-finite mae"):
-        run_evaluation(cfg, artifacts, extra={"nan_agent": nan_agent})
+        run_evaluation(EvaluationSettings.from_config(cfg), artifacts, extra={"nan_agent": nan_agent})
 
 
 @pytest.mark.parametrize(

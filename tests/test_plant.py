@@ -12,7 +12,7 @@ from tests.tiny import TINY_RUN
 from torchdh.artifacts import prepare
 from torchdh.config import compose_config
 from torchdh.constants import WATER_CP
-from torchdh.evaluation import run_evaluation
+from torchdh.evaluation import EvaluationSettings, run_evaluation
 from torchdh.plant import DistributionPipe, GasBoiler, HeatPump, Plant, TariffError, interp, make_tariff
 from torchdh.utils.io import to_plain
 
@@ -140,12 +140,12 @@ def test_hourly_tariff_csv_is_read_and_checked(tmp_path):
 def test_the_evaluation_bills_each_policy_and_district_heat_leaves_table_1_unchanged():
     cfg = compose_config([*TINY_RUN, "evaluation.num_seasons=2"])
     artifacts = prepare(cfg, backends=["physics"], baselines=["water_curve", "pid"])
-    base = run_evaluation(cfg, artifacts)
+    base = run_evaluation(EvaluationSettings.from_config(cfg), artifacts)
     for row in base["policies"].values():
         assert row["physics"]["final_energy_kwh"] == pytest.approx(row["physics"]["energy_kwh"])
         assert row["physics"]["cost"] == pytest.approx(0.16 * row["physics"]["energy_kwh"])
     hp = compose_config([*TINY_RUN, "evaluation.num_seasons=2", "plant=heat_pump", "tariff=time_of_use"])
-    billed = run_evaluation(hp, artifacts)
+    billed = run_evaluation(EvaluationSettings.from_config(hp), artifacts)
     for name, row in billed["policies"].items():
         same = base["policies"][name]["physics"]
         assert row["physics"]["mae"] == same["mae"] and row["physics"]["energy_kwh"] == same["energy_kwh"]
@@ -179,7 +179,9 @@ def test_a_frontier_that_falls_then_rises_is_read_on_its_cold_cheap_side():
 
 def test_the_curve_sits_on_its_own_frontier():
     cfg = compose_config([*TINY_RUN, "evaluation.num_seasons=2", "plant=gas_boiler"])
-    results = run_evaluation(cfg, prepare(cfg, backends=["physics"], baselines=["water_curve", "pid"]))
+    results = run_evaluation(
+        EvaluationSettings.from_config(cfg), prepare(cfg, backends=["physics"], baselines=["water_curve", "pid"])
+    )
     frontier = results["frontier"]["physics"]
     assert len(frontier["mean_error"]) == len(cfg.evaluation.frontier.shifts) and len(frontier["cost"][0]) == 2
     mean_error = torch.tensor(frontier["mean_error"])

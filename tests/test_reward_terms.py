@@ -19,7 +19,7 @@ from torchrl.envs.utils import check_env_specs
 from torchdh.artifacts import prepare
 from torchdh.baselines import make_controller
 from torchdh.config import compose_config
-from torchdh.envs import make_env
+from torchdh.envs import EnvSettings, make_env
 from torchdh.envs.transforms import Hour, RewardTerm
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,8 +45,16 @@ TERM = [f"+reward.terms.warm_return._target_={__name__}.WarmReturn", "+reward.te
 
 
 def _env(cfg):
-    return make_env(cfg, backend="physics", action_mode="absolute", batch_size=len(SEEDS), cities="test",
-                    seeds=SEEDS, sampling="cycle", history=False)  # fmt: skip
+    return make_env(
+        EnvSettings.from_config(cfg),
+        backend="physics",
+        action_mode="absolute",
+        batch_size=len(SEEDS),
+        cities="test",
+        seeds=SEEDS,
+        sampling="cycle",
+        history=False,
+    )
 
 
 def _oracle(cfg, env):

@@ -16,6 +16,7 @@ import torch
 from tensordict import TensorDict
 from tiny import METRICS, TINY_RUN
 
+from torchdh.agents import TrainSettings
 from torchdh.config import compose_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -135,12 +136,12 @@ def test_resume_continues_the_same_computation(tmp_path):
 
     cfg = _small_cfg()
     artifacts = prepare(cfg, backends=[str(cfg.train.model)], progress=False).env
-    full = train(cfg, tmp_path / "full", artifacts, progress=False)
-    part = train(cfg, tmp_path / "part", artifacts, progress=False, max_rounds=1)
+    full = train(TrainSettings.from_config(cfg), tmp_path / "full", artifacts, progress=False)
+    part = train(TrainSettings.from_config(cfg), tmp_path / "part", artifacts, progress=False, max_rounds=1)
     assert part.frames == 2 * 48 and not part.complete
     ckpt = torch.load(tmp_path / "part" / "checkpoint.pt", weights_only=False)
     assert ckpt["state"]["frames"] == 2 * 48
-    resumed = train(cfg, tmp_path / "part", artifacts, progress=False, resume=True)
+    resumed = train(TrainSettings.from_config(cfg), tmp_path / "part", artifacts, progress=False, resume=True)
     assert resumed.complete and resumed.frames == full.frames == 3 * 2 * 48
     assert resumed.agent.updates == full.agent.updates
     for a, b in zip(full.agent.loss.parameters(), resumed.agent.loss.parameters()):
@@ -249,9 +250,9 @@ def test_a_resume_refuses_other_settings_and_restarts_the_logs_of_a_fresh_run(tm
     cfg = _small_cfg()
     artifacts = prepare(cfg, backends=[str(cfg.train.model)], progress=False).env
     part = tmp_path / "part"
-    train(cfg, part, artifacts, progress=False, max_rounds=1)
+    train(TrainSettings.from_config(cfg), part, artifacts, progress=False, max_rounds=1)
     with pytest.raises(ValueError, match=r"other settings \(agent.lr: 0.001 -> 0.05\)"):
-        train(_small_cfg("agent.lr=0.05"), part, artifacts, progress=False, resume=True)
+        train(TrainSettings.from_config(_small_cfg("agent.lr=0.05")), part, artifacts, progress=False, resume=True)
     # a checkpoint written on an accelerator (its device RNG state kept) resumes on the CPU
     ckpt = torch.load(part / "checkpoint.pt", weights_only=False)
     ckpt["state"].update(accelerator_rng=torch.get_rng_state(), accelerator_type="cuda")
@@ -260,9 +261,9 @@ def test_a_resume_refuses_other_settings_and_restarts_the_logs_of_a_fresh_run(tm
     with open_dict(evaluated_otherwise):
         evaluated_otherwise.evaluation.num_seasons = 2  # what happens after training may change
         evaluated_otherwise.train.max_rounds = 5  # and a time box (train.py's +train.max_rounds)
-    resumed = train(evaluated_otherwise, part, artifacts, progress=False, resume=True)
+    resumed = train(TrainSettings.from_config(evaluated_otherwise), part, artifacts, progress=False, resume=True)
     assert resumed.complete
-    again = train(cfg, part, artifacts, progress=False)  # a fresh run into the same folder
+    again = train(TrainSettings.from_config(cfg), part, artifacts, progress=False)  # a fresh run into the same folder
     scalars = part / "logs" / "train" / "scalars"
     for path in scalars.rglob("*.csv"):
         steps = [line.split(",")[0] for line in path.read_text().splitlines()]

@@ -18,7 +18,7 @@ import torch
 from test_agents import compose
 from tiny import TINY_RUN
 
-from torchdh.agents import DQNAgent, train, train_seeds
+from torchdh.agents import DQNAgent, TrainSettings, train, train_seeds
 from torchdh.artifacts import prepare
 
 
@@ -49,8 +49,10 @@ def _params(agent: DQNAgent) -> list[torch.Tensor]:
 def test_one_seed_stacked_is_bit_identical_to_the_single_seed_trainer(small, tmp_path):
     cfg, artifacts = small
     with_seed = _small_cfg("seed=3")
-    solo = train(with_seed, tmp_path / "solo", artifacts, progress=False)
-    (stacked,) = train_seeds(cfg, tmp_path / "stacked", artifacts, [3], progress=False, stacked=True)
+    solo = train(TrainSettings.from_config(with_seed), tmp_path / "solo", artifacts, progress=False)
+    (stacked,) = train_seeds(
+        TrainSettings.from_config(cfg), tmp_path / "stacked", artifacts, [3], progress=False, stacked=True
+    )
     assert solo.agent.updates == stacked.agent.updates > 100
     for a, b in zip(_params(solo.agent), _params(stacked.agent)):
         assert torch.equal(a, b)
@@ -64,9 +66,17 @@ def test_without_updates_a_group_seed_is_bit_identical_to_its_single_run(small, 
     _, artifacts = small
     no_learning = ("agent.learning_starts=100000",)
     solos = [
-        train(_small_cfg(f"seed={s}", *no_learning), tmp_path / f"s{s}", artifacts, progress=False) for s in (1, 2)
+        train(
+            TrainSettings.from_config(_small_cfg(f"seed={s}", *no_learning)),
+            tmp_path / f"s{s}",
+            artifacts,
+            progress=False,
+        )
+        for s in (1, 2)
     ]
-    group = train_seeds(_small_cfg(*no_learning), tmp_path / "g", artifacts, [1, 2], progress=False)
+    group = train_seeds(
+        TrainSettings.from_config(_small_cfg(*no_learning)), tmp_path / "g", artifacts, [1, 2], progress=False
+    )
     for solo, member in zip(solos, group):
         assert [r["reward"] for r in member.log] == pytest.approx([r["reward"] for r in solo.log], rel=1e-5)
         for a, b in zip(_params(solo.agent), _params(member.agent)):
@@ -76,29 +86,41 @@ def test_without_updates_a_group_seed_is_bit_identical_to_its_single_run(small, 
 
 def test_a_group_resumes_as_the_uninterrupted_group(small, tmp_path):
     cfg, artifacts = small
-    full = train_seeds(cfg, tmp_path / "full", artifacts, [0, 1], progress=False)
+    full = train_seeds(TrainSettings.from_config(cfg), tmp_path / "full", artifacts, [0, 1], progress=False)
     # different seeds: different networks and returns; each seed's folder has its training log
     assert not torch.equal(full[0].agent._online[0], full[1].agent._online[0])
     assert [r["reward"] for r in full[0].log] != [r["reward"] for r in full[1].log]
     assert full[0].agent.updates == full[1].agent.updates > 100
     assert all((tmp_path / "full" / f"seed{s}" / "train_log.csv").is_file() for s in (0, 1))
     assert (tmp_path / "full" / "checkpoint.pt").is_file()
-    part = train_seeds(cfg, tmp_path / "part", artifacts, [0, 1], progress=False, max_rounds=1)
+    part = train_seeds(
+        TrainSettings.from_config(cfg), tmp_path / "part", artifacts, [0, 1], progress=False, max_rounds=1
+    )
     assert not part[0].complete and part[0].frames == 2 * 48
-    resumed = train_seeds(cfg, tmp_path / "part", artifacts, [0, 1], progress=False, resume=True)
+    resumed = train_seeds(
+        TrainSettings.from_config(cfg), tmp_path / "part", artifacts, [0, 1], progress=False, resume=True
+    )
     for a, b in zip(full, resumed):
         assert b.complete and a.frames == b.frames
         for x, y in zip(_params(a.agent), _params(b.agent)):
             assert torch.equal(x, y)
         assert [r["reward"] for r in a.log] == [r["reward"] for r in b.log]
     with pytest.raises(ValueError, match="seeds"):
-        train_seeds(cfg, tmp_path / "part", artifacts, [0, 1, 2], progress=False, resume=True)
+        train_seeds(
+            TrainSettings.from_config(cfg), tmp_path / "part", artifacts, [0, 1, 2], progress=False, resume=True
+        )
     # the same number of other seeds would continue seeds 0 and 1's networks under new names: refused
     with pytest.raises(ValueError, match=r"checkpoint of seeds \[0, 1\], this run trains seeds \[7, 8\]"):
-        train_seeds(cfg, tmp_path / "part", artifacts, [7, 8], progress=False, resume=True)
+        train_seeds(TrainSettings.from_config(cfg), tmp_path / "part", artifacts, [7, 8], progress=False, resume=True)
     # a replay that wraps around must keep every stored transition's history (it hung before)
     with pytest.raises(ValueError, match="agent.buffer_size=20 is too small"):
-        train_seeds(_small_cfg("agent.buffer_size=20"), tmp_path / "tiny_replay", artifacts, [0], progress=False)
+        train_seeds(
+            TrainSettings.from_config(_small_cfg("agent.buffer_size=20")),
+            tmp_path / "tiny_replay",
+            artifacts,
+            [0],
+            progress=False,
+        )
 
 
 def test_train_py_with_seeds_writes_one_folder_per_seed(tmp_path):
@@ -130,12 +152,18 @@ def test_compiled_single_seed_run_follows_the_eager_one(small, tmp_path):
 
     cfg, artifacts = small
     compiled_cfg = _small_cfg("train.compile=true")
-    env = make_train_env(compiled_cfg, artifacts)
-    learner, _ = build_learner(compiled_cfg, RunPlan.from_env(compiled_cfg, env), [0])
+    env = make_train_env(TrainSettings.from_config(compiled_cfg), artifacts)
+    learner, _ = build_learner(
+        TrainSettings.from_config(compiled_cfg), RunPlan.from_env(TrainSettings.from_config(compiled_cfg), env), [0]
+    )
     assert learner.compiled and learner.n_seeds == 1
-    eager = train(cfg, tmp_path / "eager", artifacts, progress=False)
-    part = train(compiled_cfg, tmp_path / "compiled", artifacts, progress=False, max_rounds=1)
-    compiled = train(compiled_cfg, tmp_path / "compiled", artifacts, progress=False, resume=True)
+    eager = train(TrainSettings.from_config(cfg), tmp_path / "eager", artifacts, progress=False)
+    part = train(
+        TrainSettings.from_config(compiled_cfg), tmp_path / "compiled", artifacts, progress=False, max_rounds=1
+    )
+    compiled = train(
+        TrainSettings.from_config(compiled_cfg), tmp_path / "compiled", artifacts, progress=False, resume=True
+    )
     assert not part.complete and compiled.complete
     assert compiled.agent.updates == eager.agent.updates > 100
     for a, b in zip(_params(compiled.agent), _params(eager.agent)):

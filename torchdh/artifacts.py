@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from omegaconf import DictConfig
+
 from torchdh.baselines import make_controller
 from torchdh.envs import BACKENDS, EnvArtifacts
 from torchdh.utils.io import atomic_write_json, cache_root, config_hash, verified_artifact
@@ -59,25 +61,27 @@ def _check_backends(backends: Sequence[str]) -> list[str]:
     return names
 
 
-def needs_surrogate(cfg: Any, backends: Sequence[str], baselines: Sequence[str] = ()) -> bool:
+def needs_surrogate(cfg: DictConfig, backends: Sequence[str], baselines: Sequence[str] = ()) -> bool:
     """Whether the surrogate is needed: an env on it, or a baseline fitted on it or planning with it."""
     return "surrogate" in _check_backends(backends) or any(
         make_controller(cfg, name).model == "surrogate" for name in baselines
     )
 
 
-def _progress(cfg: Any, progress: bool | None) -> bool:
+def _progress(cfg: DictConfig, progress: bool | None) -> bool:
     return bool(cfg.get("progress", True)) if progress is None else bool(progress)
 
 
-def baseline_cache_path(cfg: Any, name: str, artifacts: EnvArtifacts) -> Path:
+def baseline_cache_path(cfg: DictConfig, name: str, artifacts: EnvArtifacts) -> Path:
     """Where the fit of controller ``baselines.<name>`` for this config (and these artifacts) is cached."""
     controller = make_controller(cfg, name)
     key = config_hash(controller.fit_key(cfg, artifacts))
     return cache_root(cfg.get("paths", None)) / "baselines" / controller.name / f"{key}.json"
 
 
-def load_or_fit_baseline(cfg: Any, name: str, artifacts: EnvArtifacts, progress: bool | None = None) -> dict[str, Any]:
+def load_or_fit_baseline(
+    cfg: DictConfig, name: str, artifacts: EnvArtifacts, progress: bool | None = None
+) -> dict[str, Any]:
     """The fit record of controller ``baselines.<name>``: read from the cache, or fitted and cached.
 
     A fitted controller's record holds its parameters (``alpha``, ``beta``; or ``kp``, ``ki``, ``kd``
@@ -96,7 +100,7 @@ def load_or_fit_baseline(cfg: Any, name: str, artifacts: EnvArtifacts, progress:
     return record
 
 
-def _surrogate(cfg: Any, progress: bool) -> Path:
+def _surrogate(cfg: DictConfig, progress: bool) -> Path:
     """The dataset (simulated data), then the surrogate fitted on it: the checkpoint's path."""
     from torchdh.surrogate.api import load_or_fit_surrogate, surrogate_dir
 
@@ -111,7 +115,7 @@ def _surrogate(cfg: Any, progress: bool) -> Path:
 
 
 def prepare(
-    cfg: Any,
+    cfg: DictConfig,
     *,
     backends: Sequence[str],
     baselines: Sequence[str] = (),
@@ -125,7 +129,10 @@ def prepare(
     nothing, their planning model is the surrogate or the building).
 
     Args:
-        cfg: the composed root config.
+        cfg: the composed root config, whole because it is the input of every artifact's cache key and fit
+            (the dataset's and the surrogate's groups, each controller's ``fit_key`` and ``fit``: the
+            :class:`~torchdh.baselines.Controller` interface takes it); ``env.water_curve`` and ``progress``
+            are read here.
         backends: the backends environments will be built on (``surrogate``, ``physics``).
         baselines: the fitted baselines to prepare (their records land in ``.baselines``).
         progress: progress bars (default: the config's ``progress``).

@@ -20,8 +20,9 @@ holds ``final_energy_kwh``, ``cost``, ``co2_kg``, ``loss_kwh``, and with ``evalu
 ``saving_equal_comfort_pct`` / ``saving_equal_discomfort_pct`` (energy with district heat, cost
 otherwise). Rollouts of the first season go to ``OUT/rollouts/NAME-BACKEND.pt``.
 
-Extra policies come as :class:`AgentSpec` (``run_evaluation(cfg, artifacts, extra={...})``) or
+Extra policies come as :class:`AgentSpec` (``run_evaluation(settings, artifacts, extra={...})``) or
 from the config (``agents.NAME.{loader, checkpoint, action_mode}``, :func:`agents_from_config`).
+:meth:`EvaluationSettings.from_config` is the one reader of the composed config for :func:`run_evaluation`.
 """
 
 from __future__ import annotations
@@ -38,16 +39,17 @@ import torch
 from torchdh import metrics
 from torchdh.agents import agent_action_space, load_agent_file, load_policy
 from torchdh.artifacts import Artifacts
-from torchdh.baselines import WaterCurvePolicy, controller_names, make_controller
+from torchdh.baselines import Controller, WaterCurvePolicy, controller_names, make_controller
 from torchdh.config import with_evaluation_weather
 from torchdh.constants import EVALUATION_SEED_BASE
-from torchdh.envs import BACKENDS, make_env, supply_temp_bounds
+from torchdh.envs import BACKENDS, EnvSettings, make_env
 from torchdh.utils.imports import load_callable
 from torchdh.utils.io import atomic_torch_save, to_plain
 
 __all__ = [
     "REFERENCE",
     "AgentSpec",
+    "EvaluationSettings",
     "agents_from_config",
     "evaluation_backends",
     "evaluation_policies",
@@ -154,8 +156,59 @@ def evaluation_policies(cfg: Any) -> list[str]:
     return names if REFERENCE in names else [REFERENCE, *names]
 
 
+@dataclass(frozen=True)
+class EvaluationSettings:
+    """What :func:`run_evaluation` reads, typed; :meth:`from_config` is the one place that reads a composed config."""
+
+    env: EnvSettings  # the test seasons' env settings (``evaluation.weather`` applied)
+    city: str  # evaluation.city: the test city
+    seeds: tuple[int, ...]  # the test seasons' weather seeds (:func:`evaluation_seeds`)
+    backends: tuple[str, ...]  # the env backends the policies run on (:func:`evaluation_backends`)
+    baselines: tuple[str, ...]  # the controllers evaluated, the reference among them (:func:`evaluation_policies`)
+    controllers: Mapping[str, Controller]  # the evaluated baselines' controllers, by name
+    composed: tuple[str, ...]  # every composed controller's name (``baselines``: no agent may take one)
+    agents: Mapping[str, AgentSpec]  # the config's agents (:func:`agents_from_config`)
+    comfort_band: tuple[float, float]  # K below and above the target: evaluation.comfort_band
+    frontier_shifts: tuple[float, ...] | None  # K, evaluation.frontier.shifts; None: no frontier
+    max_ramp: float  # K/h, substation.max_ramp
+    record: Mapping[str, Any]  # results["evaluation"]: the evaluation node and the seeds
+    names: Mapping[str, str | None]  # results' "reward", "plant" (their names) and "tariff" (its kind)
+    progress: bool  # print a line per policy
+    #: the composed config (``evaluation.weather`` applied) a controller's ``policy(cfg=...)`` reads
+    controller_config: Any = None
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> EvaluationSettings:
+        """The settings of a composed root config (conf/evaluate.yaml, conf/train.yaml)."""
+        baselines, agents, seeds = evaluation_policies(cfg), agents_from_config(cfg), evaluation_seeds(cfg)
+        test_cfg = with_evaluation_weather(cfg)
+        node, band = cfg.evaluation.get("frontier"), cfg.evaluation.comfort_band
+        shifts = None if node is None or node.get("shifts") is None else tuple(float(v) for v in node.shifts)
+        return cls(
+            env=EnvSettings.from_config(test_cfg),
+            city=str(cfg.evaluation.city),
+            seeds=tuple(seeds),
+            backends=tuple(evaluation_backends(cfg)),
+            baselines=tuple(baselines),
+            controllers={name: make_controller(cfg, name) for name in baselines},
+            composed=tuple(controller_names(cfg)),
+            agents=agents,
+            comfort_band=(float(band.below), float(band.above)),
+            frontier_shifts=shifts,
+            max_ramp=float(cfg.substation.max_ramp),
+            record={**to_plain(cfg.evaluation), "seeds": list(seeds)},
+            names={
+                "reward": str(cfg.reward.name) if cfg.get("reward") is not None else None,
+                "plant": str(cfg.plant.name) if cfg.get("plant") is not None else None,
+                "tariff": str(cfg.tariff.kind) if cfg.get("tariff") is not None else None,
+            },
+            progress=bool(cfg.get("progress", True)),
+            controller_config=test_cfg,
+        )
+
+
 def _test_env(
-    cfg: Any,
+    settings: EvaluationSettings,
     artifacts: Artifacts,
     backend: str,
     action_mode: str,
@@ -164,15 +217,15 @@ def _test_env(
     action_space: str = "discrete",
 ):
     """The test city's seasons stepping together, one per batch row (row b: seed + b)."""
-    seeds = evaluation_seeds(cfg)
+    seeds = list(settings.seeds)
     return make_env(
-        with_evaluation_weather(cfg),
+        settings.env,
         artifacts.env,
         backend=backend,
         action_mode=action_mode,
         action_space=action_space,
         batch_size=len(seeds),
-        cities=[str(cfg.evaluation.city)] * len(seeds),
+        cities=[settings.city] * len(seeds),
         seeds=seeds,
         sampling="cycle",
         history=history,
@@ -200,21 +253,20 @@ def _series(rollout: Any) -> dict[str, torch.Tensor]:
 
 
 def _policy_runs(
-    cfg: Any, artifacts: Artifacts, backend: str, baselines: list[str], agents: Mapping[str, AgentSpec]
+    settings: EvaluationSettings, artifacts: Artifacts, backend: str, agents: Mapping[str, AgentSpec]
 ) -> list[tuple[str, Any, Any]]:
     """``(name, env, policy)`` for every baseline and agent on ``backend``."""
     runs: list[tuple[str, Any, Any]] = []
-    seasons = ([str(cfg.evaluation.city)] * len(evaluation_seeds(cfg)), evaluation_seeds(cfg))
-    test_cfg = with_evaluation_weather(cfg)
-    for name in baselines:
-        env = _test_env(cfg, artifacts, backend, "absolute", history=False)
-        policy = make_controller(cfg, name).policy(
-            env, artifacts.baselines[name], cfg=test_cfg, artifacts=artifacts.env, seasons=seasons
+    seasons = ([settings.city] * len(settings.seeds), list(settings.seeds))
+    for name in settings.baselines:
+        env = _test_env(settings, artifacts, backend, "absolute", history=False)
+        policy = settings.controllers[name].policy(
+            env, artifacts.baselines[name], cfg=settings.controller_config, artifacts=artifacts.env, seasons=seasons
         )
         runs.append((name, env, policy))
     for name, spec in agents.items():
         env = _test_env(
-            cfg,
+            settings,
             artifacts,
             backend,
             spec.action_mode,
@@ -241,19 +293,19 @@ def _check_finite_metrics(name: str, backend: str, row: Mapping[str, torch.Tenso
             )
 
 
-def _buys_district_heat(cfg: Any) -> bool:
+def _buys_district_heat(settings: EvaluationSettings) -> bool:
     """Whether the substation buys heat from the network (the paper's case; also without a ``plant`` group)."""
-    plant = cfg.get("plant")
-    return plant is None or str(plant.source.kind) == "district_heat"
+    plant = settings.env.plant
+    return plant is None or str(plant["source"]["kind"]) == "district_heat"
 
 
 def _season_metrics(
-    cfg: Any, rollout: Any, energy: torch.Tensor, reference: torch.Tensor, mass_flow: Any
+    settings: EvaluationSettings, rollout: Any, energy: torch.Tensor, reference: torch.Tensor, mass_flow: Any
 ) -> dict[str, torch.Tensor]:
     """The metrics of one policy, one value per test season (results.json's keys)."""
-    band = cfg.evaluation.comfort_band
+    below, above = settings.comfort_band
     gain = metrics.energy_gain_pct(energy, reference)
-    low, high = supply_temp_bounds(cfg.env)
+    low, high = settings.env.supply_temp_min, settings.env.supply_temp_max
     return {
         "mae": metrics.mae(rollout),
         "std": metrics.error_std(rollout),
@@ -261,76 +313,74 @@ def _season_metrics(
         "energy_gain_pct": gain,
         # the paper's formula is coal-CHP district heat's: under another plant its co2_kg (the bill) tells
         "co2_saved_g_m2": metrics.co2_saved_g_m2(gain)
-        if _buys_district_heat(cfg)
+        if _buys_district_heat(settings)
         else torch.full_like(gain, float("nan")),
-        "discomfort_kh": metrics.thermal_discomfort_kh(rollout, float(band.below), float(band.above)),
+        "discomfort_kh": metrics.thermal_discomfort_kh(rollout, below, above),
         "mean_error": metrics.mean_error(rollout),
         "median_error": metrics.median_error(rollout),
         "floor_hours": metrics.hours_at_bound(rollout, low),
         "ceiling_hours": metrics.hours_at_bound(rollout, high),
         "supply_change": metrics.supply_change(rollout),
-        "ramp_hours": metrics.hours_over_ramp(rollout, float(cfg.substation.max_ramp)),
-        **_bills(cfg, rollout, mass_flow),
+        "ramp_hours": metrics.hours_over_ramp(rollout, settings.max_ramp),
+        **_bills(settings, rollout, mass_flow),
     }
 
 
-def _bills(cfg: Any, rollout: Any, mass_flow: Any) -> dict[str, torch.Tensor]:
+def _bills(settings: EvaluationSettings, rollout: Any, mass_flow: Any) -> dict[str, torch.Tensor]:
     """Final energy, cost, CO2 and network loss of each season under ``plant`` and ``tariff`` (when composed)."""
-    if cfg.get("plant") is None or cfg.get("tariff") is None:
+    env = settings.env
+    if env.plant is None or env.tariff is None:
         return {}
     from torchdh.plant import Plant, make_tariff
     from torchdh.plant.accounting import season_bills
     from torchdh.weather import season_start_time
 
-    weather = with_evaluation_weather(cfg).weather
-    start = season_start_time(weather, city=str(cfg.evaluation.city)) + timedelta(hours=int(cfg.env.warmup_hours))
-    plant = Plant.from_config(to_plain(cfg.plant))
-    tariff = make_tariff(to_plain(cfg.tariff))
+    start = season_start_time(env.weather, city=settings.city) + timedelta(hours=env.warmup_hours)
+    plant = Plant.from_config(to_plain(env.plant))
+    tariff = make_tariff(to_plain(env.tariff))
     tariff.check_prices(plant.carrier)
     return season_bills(rollout, mass_flow, plant, tariff, start)
 
 
-def _frontier(cfg: Any, artifacts: Artifacts, backend: str) -> dict[str, torch.Tensor] | None:
+def _frontier(settings: EvaluationSettings, artifacts: Artifacts, backend: str) -> dict[str, torch.Tensor] | None:
     """The water curve shifted in level by ``evaluation.frontier.shifts`` (K), all shifts and seasons in one batch.
 
     Returns ``shifts`` [K] and, per shift and season [K, S]: ``mean_error``, ``mae``, ``discomfort_kh``,
     ``energy_kwh`` and, with a plant and a tariff, ``final_energy_kwh``, ``cost``, ``co2_kg``. None when
     ``evaluation.frontier`` is null.
     """
-    node = cfg.evaluation.get("frontier")
-    if node is None or node.get("shifts") is None:  # either null: no frontier (conf/evaluate.yaml)
+    if settings.frontier_shifts is None:  # either null: no frontier (conf/evaluate.yaml)
         return None
-    shifts = torch.tensor([float(v) for v in node.shifts], dtype=torch.float32)
+    shifts = torch.tensor(settings.frontier_shifts, dtype=torch.float32)
     if shifts.numel() < 2 or not bool((shifts[1:] > shifts[:-1]).all()):
         raise ValueError(f"evaluation.frontier.shifts must be >= 2 increasing values (K), got {shifts.tolist()}")
-    seeds = evaluation_seeds(cfg)
+    seeds = list(settings.seeds)
     n_seasons, n_shifts = len(seeds), shifts.numel()
     fit = artifacts.baselines[REFERENCE]
     alpha = (float(fit["alpha"]) + shifts).repeat_interleave(n_seasons)  # row k * S + s: shift k, season s
     curves = torch.stack([alpha, torch.full_like(alpha, float(fit["beta"]))], dim=1)
     env = make_env(
-        with_evaluation_weather(cfg),
+        settings.env,
         artifacts.env,
         backend=backend,
         action_mode="absolute",
         batch_size=n_seasons * n_shifts,
-        cities=[str(cfg.evaluation.city)] * n_seasons,
+        cities=[settings.city] * n_seasons,
         seeds=seeds,
         sampling="cycle",
         water_curve=curves,
         history=False,
     )
-    low, high = supply_temp_bounds(cfg.env)
+    low, high = settings.env.supply_temp_min, settings.env.supply_temp_max
     rollout = _rollout(env, WaterCurvePolicy(alpha, float(fit["beta"]), low, high))
-    band = cfg.evaluation.comfort_band
     out = {
         "shifts": shifts.double(),
         "mean_error": metrics.mean_error(rollout),
         "mae": metrics.mae(rollout),
-        "discomfort_kh": metrics.thermal_discomfort_kh(rollout, float(band.below), float(band.above)),
+        "discomfort_kh": metrics.thermal_discomfort_kh(rollout, *settings.comfort_band),
         "energy_kwh": metrics.energy_kwh(rollout, env.base_env.mass_flow),
     }
-    for key, value in _bills(cfg, rollout, env.base_env.mass_flow).items():
+    for key, value in _bills(settings, rollout, env.base_env.mass_flow).items():
         out[key] = value
     return {k: (v if k == "shifts" else v.reshape(n_shifts, n_seasons)) for k, v in out.items()}
 
@@ -372,16 +422,18 @@ def equal_comfort_saving_pct(
 EQUAL = {"comfort": "mean_error", "discomfort": "discomfort_kh"}
 
 
-def headline_metric(cfg: Any) -> str:
+def headline_metric(settings: EvaluationSettings) -> str:
     """The resource of the headline saving: ``energy_kwh`` with bought heat (district heat), else ``cost``."""
-    return "energy_kwh" if _buys_district_heat(cfg) else "cost"
+    return "energy_kwh" if _buys_district_heat(settings) else "cost"
 
 
-def _savings(cfg: Any, row: Mapping[str, torch.Tensor], frontier: Mapping[str, torch.Tensor]) -> dict[str, Any]:
+def _savings(
+    settings: EvaluationSettings, row: Mapping[str, torch.Tensor], frontier: Mapping[str, torch.Tensor]
+) -> dict[str, Any]:
     """A policy's savings read off the frontier (energy, final energy, cost, CO2), at equal mean indoor
     temperature (``saving_equal_comfort_*``) and at equal discomfort (``saving_equal_discomfort_*``)."""
     out = {}
-    headline = headline_metric(cfg).removesuffix("_kwh")
+    headline = headline_metric(settings).removesuffix("_kwh")
     for equal, x in EQUAL.items():
         for key in ("energy_kwh", "final_energy_kwh", "cost", "co2_kg"):
             if key in frontier and key in row:
@@ -392,39 +444,45 @@ def _savings(cfg: Any, row: Mapping[str, torch.Tensor], frontier: Mapping[str, t
     return out
 
 
+def _agents(settings: EvaluationSettings, artifacts: Artifacts, extra: Mapping[str, AgentSpec] | None):
+    """The agents to evaluate (the config's and ``extra``), after checking the fits and the names."""
+    missing = [n for n in settings.baselines if n not in artifacts.baselines]
+    if missing:
+        raise ValueError(
+            f"the artifacts hold no fit of {missing}: prepare(cfg, baselines={list(settings.baselines)}) first"
+        )
+    configured, extra = settings.agents, dict(extra or {})
+    clash = sorted((set(configured) | set(extra)) & set(settings.composed)) + sorted(set(configured) & set(extra))
+    if clash:  # one rollout per name: an agent would replace a baseline (the energy gain's reference too)
+        raise ValueError(f"agent names {clash} are taken by a baseline or given twice: rename agents.<name>")
+    return {**configured, **extra}
+
+
 def run_evaluation(
-    cfg: Any,
+    settings: EvaluationSettings,
     artifacts: Artifacts,
     extra: Mapping[str, AgentSpec] | None = None,
     out_dir: str | Path | None = None,
 ) -> dict[str, Any]:
     """Roll out the baselines and agents on the test seasons; returns the results mapping.
 
-    ``artifacts`` come from :func:`torchdh.artifacts.prepare` with the evaluation backends and
-    the baselines of :func:`evaluation_policies`.
+    ``settings``: :meth:`EvaluationSettings.from_config` of the composed config. ``artifacts`` come from
+    :func:`torchdh.artifacts.prepare` with the evaluation backends and the baselines of :func:`evaluation_policies`.
     """
-    baselines = evaluation_policies(cfg)
-    missing = [n for n in baselines if n not in artifacts.baselines]
-    if missing:
-        raise ValueError(f"the artifacts hold no fit of {missing}: prepare(cfg, baselines={baselines}) first")
-    configured, extra = agents_from_config(cfg), dict(extra or {})
-    clash = sorted((set(configured) | set(extra)) & set(controller_names(cfg))) + sorted(set(configured) & set(extra))
-    if clash:  # one rollout per name: an agent would replace a baseline (the energy gain's reference too)
-        raise ValueError(f"agent names {clash} are taken by a baseline or given twice: rename agents.<name>")
-    agents = {**configured, **extra}
+    agents = _agents(settings, artifacts, extra)
     results: dict[str, Any] = {
         "policies": {},
-        "baselines": {n: {k: v for k, v in artifacts.baselines[n].items() if k != "config"} for n in baselines},
+        "baselines": {
+            n: {k: v for k, v in artifacts.baselines[n].items() if k != "config"} for n in settings.baselines
+        },
         "per_season": {},
-        "evaluation": {**to_plain(cfg.evaluation), "seeds": evaluation_seeds(cfg)},
-        "reward": str(cfg.reward.name) if cfg.get("reward") is not None else None,
-        "plant": str(cfg.plant.name) if cfg.get("plant") is not None else None,
-        "tariff": str(cfg.tariff.kind) if cfg.get("tariff") is not None else None,
-        "headline_metric": headline_metric(cfg),
+        "evaluation": dict(settings.record),
+        **settings.names,
+        "headline_metric": headline_metric(settings),
     }
-    for backend in evaluation_backends(cfg):
+    for backend in settings.backends:
         rollouts, flows = {}, {}
-        for name, env, policy in _policy_runs(cfg, artifacts, backend, baselines, agents):
+        for name, env, policy in _policy_runs(settings, artifacts, backend, agents):
             start = time.perf_counter()
             rollout = _rollout(env, policy)
             energy = metrics.energy_kwh(rollout, env.base_env.mass_flow)
@@ -433,17 +491,17 @@ def run_evaluation(
             if out_dir is not None:
                 atomic_torch_save(_series(rollout), Path(out_dir) / "rollouts" / f"{name}-{backend}.pt")
         reference = rollouts[REFERENCE][1]
-        frontier = _frontier(cfg, artifacts, backend)
+        frontier = _frontier(settings, artifacts, backend)
         if frontier is not None:
             results.setdefault("frontier", {})[backend] = {k: v.tolist() for k, v in frontier.items()}
         for name, (rollout, energy, seconds) in rollouts.items():
-            row = _season_metrics(cfg, rollout, energy, reference, flows[name])
+            row = _season_metrics(settings, rollout, energy, reference, flows[name])
             _check_finite_metrics(name, backend, row)
             if frontier is not None:
-                row.update(_savings(cfg, row, frontier))
+                row.update(_savings(settings, row, frontier))
             results["policies"].setdefault(name, {})[backend] = {k: float(v.mean()) for k, v in row.items()}
             results["per_season"].setdefault(name, {})[backend] = {k: v.reshape(-1).tolist() for k, v in row.items()}
-            if bool(cfg.get("progress", True)):
+            if settings.progress:
                 r = results["policies"][name][backend]
                 print(
                     f"[{backend}] {name}: MAE {r['mae']:.3f} C, std {r['std']:.3f} C, "

@@ -34,7 +34,7 @@ from gymnasium import spaces
 
 from torchdh.artifacts import prepare
 from torchdh.config import compose_config
-from torchdh.envs import EnvArtifacts, action_offsets, make_env, resolve_action_mode, resolve_action_space
+from torchdh.envs import EnvArtifacts, EnvSettings, action_offsets, make_env
 
 __all__ = ["DistrictHeatingGymEnv"]
 
@@ -58,17 +58,17 @@ class DistrictHeatingGymEnv(gymnasium.Env):
         super().__init__()
         torch.set_num_threads(1)
         self.cfg = cfg if cfg is not None else compose_config(overrides, config_name="train")
-        mode = resolve_action_mode(self.cfg)
-        if mode == "absolute":
+        settings = EnvSettings.from_config(self.cfg)
+        if settings.action_mode == "absolute":
             raise ValueError(
                 "the Gymnasium adapter exposes the discrete agent actions: compose an agent "
                 "(agent=incremental or agent=residual)"
             )
         if artifacts is None:
             artifacts = prepare(self.cfg, backends=[str(self.cfg.env.model)]).env
-        self.env = make_env(self.cfg, artifacts, batch_size=1)
+        self.env = make_env(settings, artifacts, batch_size=1)
         offsets = action_offsets(self.cfg.env)
-        self.continuous = resolve_action_space(self.cfg) == "continuous"
+        self.continuous = settings.action_space == "continuous"
         self.n_actions = 1 if self.continuous else len(offsets)
         obs_dim = int(self.env.observation_spec["observation"].shape[-1])
         if self.continuous:

@@ -23,7 +23,9 @@ class ConstantSupply(Controller):
 
     def fit(self, cfg: Any, artifacts: Any, progress: bool = True) -> dict[str, Any]:
         grid = torch.arange(float(self.node.low), float(self.node.high) + 1e-6, float(self.node.step))
-        env = swarm_env(cfg, artifacts, self.node, rows=len(grid), curve=resolve_water_curve(cfg, artifacts))
+        env = swarm_env(
+            cfg, artifacts, self.node, rows=len(grid), curve=resolve_water_curve(cfg.env.water_curve, artifacts)
+        )
         seasons = env.batch_size[0] // len(grid)
         rows = grid.repeat_interleave(seasons)  # row k * S + s: candidate k on fit season s
         cost = episode_cost(env, _constant(rows)).reshape(len(grid), seasons).mean(1)

@@ -6,7 +6,8 @@
 - :class:`ActorCriticAgent`: continuous offsets (``agent=ddpg|td3``): DDPGLoss / TD3Loss, SoftUpdate,
   Gaussian exploration (AdditiveGaussianModule).
 - :class:`FrameReplayBuffer`: single frames stored, 24-hour observations re-stacked at sample time.
-- :func:`train`: the collector loop (``python train.py``; :mod:`torchdh.agents.trainer`), its checkpoints
+- :func:`train`: the collector loop (``python train.py``; :mod:`torchdh.agents.trainer`) on
+  :class:`TrainSettings` (``TrainSettings.from_config(cfg)``), its checkpoints
   (:mod:`torchdh.agents.checkpoint`) and logs (:func:`make_logger`, :mod:`torchdh.agents.train_log`);
   :func:`train_seeds` / :class:`StackedDQN`: K seeds in one process, vectorised (``train.seeds``,
   :mod:`torchdh.agents.seeds`).
@@ -29,6 +30,7 @@ from torchdh.agents.policy import (
 )
 from torchdh.agents.replay import FrameReplayBuffer
 from torchdh.agents.seeds import seed_run_dirs
+from torchdh.agents.settings import TrainSettings
 from torchdh.agents.stacked import StackedDQN
 from torchdh.agents.train_env import history_shape, make_train_env
 from torchdh.agents.train_log import make_logger
@@ -42,6 +44,7 @@ __all__ = [
     "DQNAgent",
     "FrameReplayBuffer",
     "TrainResult",
+    "TrainSettings",
     "env_action_mode",
     "history_shape",
     "load_agent_file",

@@ -19,16 +19,18 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
-from omegaconf import OmegaConf
 
 from torchdh.agents.interface import Learner
 from torchdh.agents.plan import RunPlan
 from torchdh.agents.replay import FrameReplayBuffer
 from torchdh.config import resolve_device
 from torchdh.utils.io import atomic_torch_save, load_torch_file
+
+if TYPE_CHECKING:
+    from torchdh.agents.settings import TrainSettings
 
 __all__ = ["CHECKPOINT", "RESUMABLE_SETTINGS", "restore", "restore_global_rngs", "rng_states", "save_checkpoint"]
 
@@ -73,11 +75,16 @@ def rng_states(env: Any) -> list[torch.Tensor]:
 
 
 def save_checkpoint(
-    path: Path, cfg: Any, plan: RunPlan, learner: Learner, replay: FrameReplayBuffer, state: dict[str, Any]
+    path: Path,
+    settings: TrainSettings,
+    plan: RunPlan,
+    learner: Learner,
+    replay: FrameReplayBuffer,
+    state: dict[str, Any],
 ) -> None:
     """Add the global RNGs' states to ``state`` (the loop's progress: frames, seconds, log, env_rng, logger),
-    then write the checkpoint atomically."""
-    device = resolve_device(cfg.device)
+    then write the checkpoint atomically, with ``settings.checkpoint_config`` (what a resume is checked against)."""
+    device = resolve_device(settings.device)
     state.update(
         torch_rng=torch.get_rng_state(),
         accelerator_rng=accelerator_rng_state(device),
@@ -89,7 +96,7 @@ def save_checkpoint(
         "state": dict(state),
         "total_frames": plan.total_frames,
         "seeds": plan.n_seeds,
-        "config": OmegaConf.to_container(cfg, resolve=False),
+        "config": settings.checkpoint_config,
     }
     atomic_torch_save(blob, path)
 
@@ -102,9 +109,12 @@ def restore(
     replay: FrameReplayBuffer,
     env: Any,
     seeds: list[int],
-    cfg: Any = None,
+    config: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The training state: a fresh one, or the checkpoint's (learner, replay and env RNGs restored in place).
+
+    ``config``: this run's composed config, unresolved (``TrainSettings.checkpoint_config``); a checkpoint of
+    other settings is refused (None: not checked).
 
     ``state["log"]`` holds each seed's rows (a list per seed); ``state["seeds"]`` the run's seeds. The
     checkpoint is read onto the CPU and copied into the learner and replay wherever they live (a run
@@ -118,7 +128,7 @@ def restore(
     ckpt = load_torch_file(
         path, "training checkpoint", "restore a good copy, or start afresh with resume=false (or another run folder)"
     )
-    _check_resumable(path, ckpt, plan, seeds, cfg)
+    _check_resumable(path, ckpt, plan, seeds, config)
     learner.load_state_dict(ckpt["agent"])
     replay.load_state_dict(ckpt["replay"])
     state = ckpt["state"]
@@ -142,7 +152,9 @@ def restore_global_rngs(state: Mapping[str, Any], device: torch.device) -> None:
             print(f"resumed a {saved_type or 'GPU'} run on {device}: its device RNG state is not restored")
 
 
-def _check_resumable(path: Path, ckpt: Mapping[str, Any], plan: RunPlan, seeds: Sequence[int], cfg: Any) -> None:
+def _check_resumable(
+    path: Path, ckpt: Mapping[str, Any], plan: RunPlan, seeds: Sequence[int], config: Mapping[str, Any] | None
+) -> None:
     """Refuse a checkpoint of another run size, other seeds or other settings."""
     if ckpt["total_frames"] != plan.total_frames:
         raise ValueError(
@@ -158,9 +170,9 @@ def _check_resumable(path: Path, ckpt: Mapping[str, Any], plan: RunPlan, seeds: 
             "resume with the same seed (or train.seeds), or start in another run folder"
         )
     saved = ckpt.get("config")
-    if saved is None or cfg is None:
+    if saved is None or config is None:
         return
-    old, new = _settings(saved), _settings(OmegaConf.to_container(cfg, resolve=False))
+    old, new = _settings(saved), _settings(config)
     changed = sorted(k for k in old.keys() | new.keys() if old.get(k, "(unset)") != new.get(k, "(unset)"))
     if changed:
         shown = ", ".join(f"{k}: {old.get(k, '(unset)')!r} -> {new.get(k, '(unset)')!r}" for k in changed[:8])

@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from omegaconf import OmegaConf
 from torchrl.data import Bounded, OneHot, TensorSpec
 
 from torchdh.agents.train_env import history_shape
+
+if TYPE_CHECKING:
+    from torchdh.agents.settings import TrainSettings
 
 __all__ = ["RunPlan"]
 
@@ -32,14 +35,18 @@ class RunPlan:
     action_bounds: tuple[float, float] | None = None  # a continuous action's [low, high] (K)
 
     @classmethod
-    def from_env(cls, cfg: Any, env: Any, n_seeds: int = 1) -> RunPlan:
-        num_envs, steps_per_batch = int(cfg.train.num_envs), int(cfg.train.steps_per_batch)
-        if int(cfg.train.episodes) < 1 or steps_per_batch < 1:
+    def from_env(cls, settings: TrainSettings, env: Any, n_seeds: int = 1) -> RunPlan:
+        """The sizes of a run of ``n_seeds`` seeds on the training env ``env``."""
+        num_envs, steps_per_batch = settings.num_envs, settings.steps_per_batch
+        if settings.episodes < 1 or steps_per_batch < 1:
             raise ValueError(
-                f"train.episodes and train.steps_per_batch must be >= 1, got {cfg.train.episodes} and {steps_per_batch}"
+                f"train.episodes and train.steps_per_batch must be >= 1, got {settings.episodes} and {steps_per_batch}"
             )
-        for key in ("train.updates_per_frame", "train.checkpoint_every_rounds", "agent.batch_size"):
-            value = OmegaConf.select(cfg, key)
+        for key, value in (
+            ("train.updates_per_frame", settings.updates_per_frame),
+            ("train.checkpoint_every_rounds", settings.checkpoint_every_rounds),
+            ("agent.batch_size", OmegaConf.select(settings.agent, "batch_size")),
+        ):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{key} must be a whole number >= 1, got {value!r}")
         episode_steps = int(env.base_env.control_hours)
@@ -50,7 +57,7 @@ class RunPlan:
         bounds = None
         if action_spec.dtype.is_floating_point:  # a Bounded continuous offset
             bounds = (float(action_spec.space.low.min()), float(action_spec.space.high.max()))
-        rounds = math.ceil(int(cfg.train.episodes) / num_envs)
+        rounds = math.ceil(settings.episodes / num_envs)
         return cls(num_envs, steps_per_batch, episode_steps, rounds, H, F, int(action_spec.shape[-1]), n_seeds, bounds)
 
     @property

@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import torch
 from hydra.utils import get_class
@@ -24,6 +24,9 @@ from torchdh.agents.interface import Agent, Learner
 from torchdh.agents.plan import RunPlan
 from torchdh.agents.replay import FrameReplayBuffer
 from torchdh.config import resolve_device
+
+if TYPE_CHECKING:
+    from torchdh.agents.settings import TrainSettings
 
 __all__ = ["build_learner", "make_replay", "seed_run_dirs"]
 
@@ -35,26 +38,26 @@ def seed_run_dirs(run_dir: str | os.PathLike, seeds: Sequence[int]) -> list[Path
 
 
 def build_learner(
-    cfg: Any, plan: RunPlan, seeds: Sequence[int], stacked: bool | None = None
+    settings: TrainSettings, plan: RunPlan, seeds: Sequence[int], stacked: bool | None = None
 ) -> tuple[Learner, list[Agent]]:
     """The learner and the per-seed agents (class ``agent._target_``): one agent, or the K seeds'
     stacked (``stacked=True`` or ``train.compile`` stacks even one).
 
     Seed k's network is initialised as its single-seed run's: ``torch.manual_seed(seed)`` then
     ``build``; the global RNG is left as the last seed's single-seed run leaves it."""
-    acfg = cfg.agent
+    acfg = settings.agent
     cls: type[Agent] = get_class(str(acfg._target_))
     if cls.action_space != plan.action_space:
         raise ValueError(
             f"agent={acfg.name} ({cls.__name__}) needs a {cls.action_space} action: "
             f"set agent.action_space={cls.action_space} (conf/agent/{acfg.name}.yaml states it)"
         )
-    device = resolve_device(cfg.device)
+    device = resolve_device(settings.device)
     agents = []
     for seed in seeds:
         torch.manual_seed(int(seed))
         agents.append(cls.build(acfg, plan.obs_dim, plan.action_spec(device), plan.total_frames, int(seed), device))
-    compiled = bool(cfg.train.compile)
+    compiled = settings.compile
     stack = (len(agents) > 1 or compiled) if stacked is None else bool(stacked)
     if not stack:
         return agents[0], agents
@@ -67,10 +70,10 @@ def build_learner(
     return get_class(target)(agents, seeds, compile=compiled), agents
 
 
-def make_replay(cfg: Any, plan: RunPlan, seeds: Sequence[int]) -> FrameReplayBuffer:
+def make_replay(settings: TrainSettings, plan: RunPlan, seeds: Sequence[int]) -> FrameReplayBuffer:
     """The replay of the K seeds' blocks: ``agent.buffer_size`` transitions per seed, never more than
     the run fills, whole steps of the B envs; seed k samples its block from ``stream_seed(k, "replay")``."""
-    acfg = cfg.agent
+    acfg = settings.agent
     capacity = min(int(acfg.buffer_size), plan.total_frames)
     capacity = max(plan.num_envs, capacity - capacity % plan.num_envs)
     if capacity < plan.total_frames and capacity < (plan.history + 1) * plan.num_envs:
@@ -88,6 +91,6 @@ def make_replay(cfg: Any, plan: RunPlan, seeds: Sequence[int]) -> FrameReplayBuf
         n_actions=plan.n_actions,
         min_episode_steps=plan.episode_steps,
         seed=replay_seeds if len(replay_seeds) > 1 else replay_seeds[0],
-        device=resolve_device(cfg.device),
+        device=resolve_device(settings.device),
         continuous=plan.action_space == "continuous",
     )

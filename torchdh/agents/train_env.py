@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from torchdh.agents.dqn import stream_seed
-from torchdh.config import resolve_device, with_training_weather
+from torchdh.config import resolve_device
 from torchdh.envs import EnvArtifacts
-from torchdh.utils.io import to_plain
+
+if TYPE_CHECKING:
+    from torchdh.agents.settings import TrainSettings
 
 __all__ = ["history_shape", "make_train_env", "season_stream_seeds"]
 
@@ -35,7 +37,7 @@ def season_stream_seeds(seeds: Sequence[int]) -> list[int]:
     return [stream_seed(int(s), "seasons") for s in seeds]
 
 
-def make_train_env(cfg: Any, artifacts: EnvArtifacts, seed: int | Sequence[int] | None = None) -> Any:
+def make_train_env(settings: TrainSettings, artifacts: EnvArtifacts, seed: int | Sequence[int] | None = None) -> Any:
     """The training environment: ``train.model``, the agent's action mode, ``train.num_envs``
     rows per seed (``seed``: one seed, or the K seeds of a vectorised run: K blocks of rows,
     each drawing its own seed's seasons), the training cities (``env.seasons``: never the
@@ -50,21 +52,21 @@ def make_train_env(cfg: Any, artifacts: EnvArtifacts, seed: int | Sequence[int] 
     from torchdh.envs import make_env
     from torchdh.weather import TEST_CITY
 
-    pool_cities = to_plain(cfg.env.seasons.cities)
+    pool_cities = settings.env.seasons["cities"]
     cities = pool_cities if isinstance(pool_cities, list) else [pool_cities]
     if "test" in cities or TEST_CITY in cities:
         raise ValueError(f"env.seasons.cities={pool_cities!r} includes the test city {TEST_CITY}: train on 'train'")
-    seeds = [int(cfg.seed if seed is None else seed)] if not isinstance(seed, Sequence) else [int(s) for s in seed]
+    seeds = [int(settings.seed if seed is None else seed)] if not isinstance(seed, Sequence) else [int(s) for s in seed]
     streams = season_stream_seeds(seeds)
     env = make_env(
-        with_training_weather(cfg),
+        settings.env,
         artifacts,
-        backend=str(cfg.train.model),
-        action_mode=str(cfg.agent.action_mode),
-        batch_size=len(seeds) * int(cfg.train.num_envs),
+        backend=settings.model,
+        action_mode=str(settings.agent.action_mode),
+        batch_size=len(seeds) * settings.num_envs,
         # each seed's season draws from its own named stream, apart from its replay's and its network's
         seed=streams if len(streams) > 1 else streams[0],
     )
     env.append_transform(StepCounter())
     env.append_transform(RewardSum())
-    return env.to(resolve_device(cfg.device))
+    return env.to(resolve_device(settings.device))

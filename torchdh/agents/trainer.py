@@ -33,12 +33,13 @@ from torchdh.agents.interface import Agent, Learner
 from torchdh.agents.plan import RunPlan
 from torchdh.agents.replay import FrameReplayBuffer
 from torchdh.agents.seeds import build_learner, make_replay, seed_run_dirs
+from torchdh.agents.settings import TrainSettings
 from torchdh.agents.train_env import make_train_env
 from torchdh.agents.train_log import TrainLog, make_logger
 from torchdh.config import resolve_device
 from torchdh.envs import EnvArtifacts
 
-__all__ = ["TrainResult", "train", "train_seeds"]
+__all__ = ["TrainResult", "TrainSettings", "train", "train_seeds"]
 
 
 @dataclass
@@ -58,7 +59,7 @@ class TrainResult:
 
 
 def train(
-    cfg: Any,
+    settings: TrainSettings,
     run_dir: str | os.PathLike,
     artifacts: EnvArtifacts,
     *,
@@ -66,21 +67,22 @@ def train(
     progress: bool = True,
     max_rounds: int | None = None,
 ) -> TrainResult:
-    """Train the agent ``cfg.agent`` from the composed ``cfg`` (conf/train.yaml, seed ``cfg.seed``) in ``run_dir``.
+    """Train the agent ``settings.agent`` (seed ``settings.seed``) in ``run_dir``.
 
     Args:
+        settings: :meth:`TrainSettings.from_config` of the composed config (conf/train.yaml).
         artifacts: the environment's resolved artifacts (``torchdh.artifacts.prepare(...).env``).
         resume: continue from ``run_dir/checkpoint.pt`` when it exists (else start afresh).
         max_rounds: stop after this many rounds *of this session* (tests, time-boxed jobs);
             the run is then incomplete and ``resume=True`` continues it.
     """
     return train_seeds(
-        cfg, run_dir, artifacts, [int(cfg.seed)], resume=resume, progress=progress, max_rounds=max_rounds
+        settings, run_dir, artifacts, [settings.seed], resume=resume, progress=progress, max_rounds=max_rounds
     )[0]
 
 
 def train_seeds(
-    cfg: Any,
+    settings: TrainSettings,
     run_dir: str | os.PathLike,
     artifacts: EnvArtifacts,
     seeds: Sequence[int],
@@ -90,27 +92,25 @@ def train_seeds(
     max_rounds: int | None = None,
     stacked: bool | None = None,
 ) -> list[TrainResult]:
-    """Train one agent per seed in one process (K = 1: :func:`train`); one result per seed.
-
-    K > 1 seeds train vectorised (:mod:`torchdh.agents.seeds`): one checkpoint ``run_dir/checkpoint.pt``
-    for the group (resume continues the whole group), each seed's logs in :func:`seed_run_dirs`.
-    ``stacked``: stack even one seed (default: when K > 1 or ``train.compile``; ``True`` with one seed
-    is the check that the vectorised path equals the single-seed one)."""
+    """Train one agent per seed (``settings``: :meth:`TrainSettings.from_config`) in one process; one result each.
+    K > 1 seeds train vectorised (:mod:`torchdh.agents.seeds`): one checkpoint ``run_dir/checkpoint.pt`` for the
+    group (resume continues it), each seed's logs in :func:`seed_run_dirs`. ``stacked``: stack even one seed (default:
+    K > 1 or ``train.compile``; True with one seed checks the vectorised path against the single-seed one)."""
     from torchrl.collectors import Collector
 
     seeds = [int(s) for s in seeds]
     if len(set(seeds)) != len(seeds) or not seeds:
         raise ValueError(f"train.seeds must be distinct seeds, got {seeds}")
-    run_dir, device = Path(run_dir), resolve_device(cfg.device)
-    env = make_train_env(cfg, artifacts, seeds if len(seeds) > 1 else seeds[0])
-    plan = RunPlan.from_env(cfg, env, len(seeds))
-    learner, _ = build_learner(cfg, plan, seeds, stacked)  # leaves the RNG at the last seed's
-    replay = make_replay(cfg, plan, seeds)
-    state = restore(run_dir / CHECKPOINT, resume, plan, learner, replay, env, seeds, cfg)
+    run_dir, device = Path(run_dir), resolve_device(settings.device)
+    env = make_train_env(settings, artifacts, seeds if len(seeds) > 1 else seeds[0])
+    plan = RunPlan.from_env(settings, env, len(seeds))
+    learner, _ = build_learner(settings, plan, seeds, stacked)  # leaves the RNG at the last seed's
+    replay = make_replay(settings, plan, seeds)
+    state = restore(run_dir / CHECKPOINT, resume, plan, learner, replay, env, seeds, settings.checkpoint_config)
     logs = []
     for d, rows, saved in zip(seed_run_dirs(run_dir, seeds), state["log"], state.get("logger") or [None] * len(seeds)):
         d.mkdir(parents=True, exist_ok=True)
-        logs.append(TrainLog(d, rows, make_logger(cfg.get("logger"), d, saved)))
+        logs.append(TrainLog(d, rows, make_logger(settings.logger, d, saved)))
     frames, seconds = int(state["frames"]), float(state["seconds"])
     if frames < plan.total_frames:
         exploration_rng = learner.exploration.generator_states()  # the collector's set-up may act once
@@ -127,7 +127,9 @@ def train_seeds(
         )
         restore_global_rngs(state, device)  # after the collector's reset: the same draws as the uninterrupted run
         learner.exploration.set_generator_states(exploration_rng)
-        frames, seconds = _loop(cfg, plan, env, collector, learner, replay, logs, state, run_dir, progress, max_rounds)
+        frames, seconds = _loop(
+            settings, plan, env, collector, learner, replay, logs, state, run_dir, progress, max_rounds
+        )
         collector.shutdown()
     for log in logs:
         log.close()
@@ -141,7 +143,7 @@ def train_seeds(
 
 
 def _loop(
-    cfg: Any,
+    settings: TrainSettings,
     plan: RunPlan,
     env: Any,
     collector: Any,
@@ -156,8 +158,8 @@ def _loop(
     """Collect, store, learn; at a round's end log its episodes and checkpoint. Returns the frames (per seed)
     and the training seconds (a complete run's as its last checkpoint records them, so that re-evaluating it
     with resume=true reports the same time)."""
-    K, batch_size, learning_starts = plan.n_seeds, int(cfg.agent.batch_size), int(cfg.agent.learning_starts)
-    updates_per_frame, checkpoint_every = int(cfg.train.updates_per_frame), int(cfg.train.checkpoint_every_rounds)
+    K, batch_size, learning_starts = plan.n_seeds, int(settings.agent.batch_size), int(settings.agent.learning_starts)
+    updates_per_frame, checkpoint_every = int(settings.updates_per_frame), int(settings.checkpoint_every_rounds)
     frames, rounds, losses = int(state["frames"]), 0, []  # rounds of this session; losses of the round ([K] each)
     clock = _Clock(float(state["seconds"]), frames)
     bar = tqdm(total=K * plan.total_frames, initial=K * frames, unit="frame", disable=not progress, smoothing=0.05)
@@ -190,7 +192,7 @@ def _loop(
                 loggers = [None if log.logger is None else copy.deepcopy(log.logger.state_dict()) for log in logs]
                 state.update(frames=frames, seconds=elapsed, log=[x.rows for x in logs], env_rng=env_rng)
                 state["logger"] = loggers
-                save_checkpoint(run_dir / CHECKPOINT, cfg, plan, learner, replay, state)
+                save_checkpoint(run_dir / CHECKPOINT, settings, plan, learner, replay, state)
             if stop and not last:
                 break
         env_rng = rng_states(env)

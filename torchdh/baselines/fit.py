@@ -24,7 +24,7 @@ from torchrl.envs import TransformedEnv
 from torchdh.baselines.controller import SEASONS_TYPE, Controller
 from torchdh.baselines.policies import PIDPolicy, WaterCurvePolicy
 from torchdh.baselines.pso import PSOResult, particle_swarm
-from torchdh.envs import EnvArtifacts, make_env, resolve_cities, resolve_water_curve, supply_temp_bounds
+from torchdh.envs import EnvArtifacts, EnvSettings, make_env, resolve_cities, resolve_water_curve, supply_temp_bounds
 from torchdh.utils.io import to_plain
 
 __all__ = ["PID", "WaterCurve", "episode_cost", "swarm_env", "swarm_fit"]
@@ -41,7 +41,7 @@ def swarm_env(
     if isinstance(curve, torch.Tensor) and curve.ndim == 2:
         curve = curve.repeat_interleave(n_seasons, 0)
     return make_env(
-        cfg,
+        EnvSettings.from_config(cfg),
         artifacts,
         backend=str(node.model),
         action_mode="absolute",
@@ -196,14 +196,14 @@ class PID(Controller):
         if curve is not None:
             key["water_curve"] = list(curve)
         else:
-            key["warmup_curve"] = list(resolve_water_curve(cfg, artifacts))
+            key["warmup_curve"] = list(resolve_water_curve(cfg.env.water_curve, artifacts))
         return key
 
     def fit(self, cfg: Any, artifacts: EnvArtifacts, progress: bool = True) -> dict[str, Any]:
         low, high = supply_temp_bounds(cfg.env)
         curve = self._curve(artifacts)
         names = ["kp", "ki", "kd"] if curve is not None else ["kp", "ki", "kd", "bias"]
-        warm = curve if curve is not None else resolve_water_curve(cfg, artifacts)
+        warm = curve if curve is not None else resolve_water_curve(cfg.env.water_curve, artifacts)
         env = swarm_env(cfg, artifacts, self.node, int(self.node.pso.n_particles), warm)
         env.append_transform(PIDPolicy.primer())
         measurement = str(self.node.measurement)

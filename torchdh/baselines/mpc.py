@@ -296,7 +296,7 @@ class PhysicsPredictor:
 class MPCPolicy(TensorDictModuleBase):
     """Receding-horizon MPC as a TorchRL policy: writes ``supply_temp_setpoint`` [B, 1] C.
 
-    Run it on ``make_env(cfg, ..., action_mode="absolute")`` with :meth:`primer` appended (it
+    Run it on ``make_env(settings, ..., action_mode="absolute")`` with :meth:`primer` appended (it
     carries the planner's model state, plan and bias from hour to hour, and zeroes them at reset).
 
     Args:
@@ -504,7 +504,7 @@ def make_mpc_policy(
 
     ``surrogate``: a :class:`~torchdh.surrogate.Surrogate` or a checkpoint path (``model: surrogate``).
     """
-    from torchdh.envs import reward_transforms, scored_hours_end, supply_temp_bounds
+    from torchdh.envs import EnvSettings, reward_transforms, scored_hours_end, supply_temp_bounds
 
     model, weather, solver = str(bcfg.model), str(bcfg.weather), str(bcfg.solver)
     for value, known, key in (
@@ -534,10 +534,11 @@ def make_mpc_policy(
         m = bcfg.mppi
         planner = MPPISolver(int(m.samples), int(m.iterations), float(m.noise), float(m.temperature), int(m.seed))
     low, high = supply_temp_bounds(cfg.env)
+    settings = EnvSettings.from_config(cfg)
     return MPCPolicy(
         predictor,
-        PlanningWeather(pool, season_ids, scored_hours_end(cfg, pool)),
-        reward_transforms(cfg),
+        PlanningWeather(pool, season_ids, scored_hours_end(settings, pool)),
+        reward_transforms(settings),
         planner,
         horizon=int(bcfg.horizon),
         low=low,
@@ -574,9 +575,14 @@ class MPC(Controller):
                 "it reads their weather ahead (a supervisory controller on a site cannot run it)"
             )
         cities, seeds = seasons
-        pool = make_weather_pool(cfg, cities, seeds)
+        pool = make_weather_pool(cfg.weather, cities, seeds)
         policy = make_mpc_policy(
-            cfg, self.node, artifacts.surrogate, pool, season_ids(cities, seeds), resolve_water_curve(cfg, artifacts)
+            cfg,
+            self.node,
+            artifacts.surrogate,
+            pool,
+            season_ids(cities, seeds),
+            resolve_water_curve(cfg.env.water_curve, artifacts),
         )
         env.append_transform(policy.primer())
         return policy

@@ -26,7 +26,7 @@ from torchdh.deploy.clock import Clock, SimulatedClock, WallClock
 from torchdh.deploy.shield import Shield, ShieldConfig
 from torchdh.deploy.signals import COMMANDS, INDOOR_PREFIX
 from torchdh.deploy.site import SiteEnv
-from torchdh.envs import env_transforms, forecast_horizon, resolve_water_curve, supply_temp_bounds
+from torchdh.envs import EnvSettings, env_transforms, resolve_water_curve, supply_temp_bounds
 from torchdh.utils.imports import load_callable
 from torchdh.utils.io import to_plain
 
@@ -108,13 +108,14 @@ def make_site_env(cfg: Any, artifacts: Artifacts, choice: PolicyChoice, rooms: l
     env=env, cfg=cfg)``; torchdh's own reads the action mode from the file, a custom one needs
     ``control.policy.action_mode``); a baseline from its fit record.
     """
-    if forecast_horizon(cfg):
+    settings = EnvSettings.from_config(cfg)
+    if settings.forecast_horizon:
         raise ValueError(
             f"forecast={cfg.forecast.name}: the supervisory controller reads no weather forecast from the site yet; "
             "run it with forecast=none"
         )
     low, high = supply_temp_bounds(cfg.env)
-    curve = resolve_water_curve(cfg, artifacts.env)
+    curve = resolve_water_curve(settings.water_curve, artifacts.env)
     loader = load_callable(str(cfg.control.policy.loader)) if choice.name == "agent" else None
     mode, space = "absolute", "discrete"
     if loader is load_policy:  # torchdh's agent files record their mode and action space
@@ -131,7 +132,7 @@ def make_site_env(cfg: Any, artifacts: Artifacts, choice: PolicyChoice, rooms: l
         space = str(cfg.control.policy.get("action_space", "discrete"))
     env = TransformedEnv(
         SiteEnv(len(rooms), low, high),
-        env_transforms(cfg, action_mode=mode, action_space=space, water_curve=curve, history=True),
+        env_transforms(settings, action_mode=mode, action_space=space, water_curve=curve, history=True),
     )
     if loader is not None:  # evaluate.py's loader protocol: loader(checkpoint, env=env, cfg=cfg)
         return env, loader(choice.checkpoint, env=env, cfg=cfg)
@@ -281,7 +282,7 @@ def open_simulated(cfg: Any, artifacts: Artifacts, faults: Sequence[Any] | None 
     first = start_hour(cfg)
     season_start = season_start_time(cfg.weather, float(cfg.control.site.utc_offset_hours))
     endpoint = io_cfg.get("endpoint") or f"opc.tcp://127.0.0.1:{free_port()}/torchdh/"
-    rooms = list(make_backend(cfg, "physics").model.room_names)
+    rooms = list(make_backend(cfg.building, "physics").model.room_names)
     server = SubstationServer(endpoint, measurement_signals(rooms))
     server.start()
     try:

@@ -31,16 +31,15 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime, timedelta
 from typing import Any
 
 import torch
-from omegaconf import OmegaConf
 from tensordict import TensorDict, TensorDictBase
 
 from torchdh.deploy.signals import HEARTBEAT, SETPOINT, indoor_signals, measurement_signals
-from torchdh.envs import EnvArtifacts, make_env, supply_temp_bounds
+from torchdh.envs import EnvArtifacts, EnvSettings, make_env, supply_temp_bounds
 from torchdh.supply import SETPOINT_KEY, water_curve
 
 __all__ = ["Fault", "FAULT_KINDS", "SimulatedSubstation", "start_hour"]
@@ -124,11 +123,11 @@ class SimulatedSubstation:
             raise ValueError(f"plant.start_hour must lie in [1, {season_hours}), got {start_hour}")
         if heartbeat_timeout_periods < 1:
             raise ValueError(f"plant.heartbeat_timeout_periods must be >= 1, got {heartbeat_timeout_periods}")
-        plant_cfg = OmegaConf.merge(
-            cfg, {"env": {"warmup_hours": int(start_hour), "control_hours": season_hours - int(start_hour)}}
+        settings = replace(
+            EnvSettings.from_config(cfg), warmup_hours=int(start_hour), control_hours=season_hours - int(start_hour)
         )
         self.env = make_env(
-            plant_cfg,
+            settings,
             artifacts,
             backend="physics",
             action_mode="absolute",
@@ -351,7 +350,7 @@ def serve(overrides: Sequence[str] = ()) -> None:
     now_period = period_index(datetime.now(UTC), seconds)
     first = now_period - start_hour(cfg)
     first -= (first + offset) % 24
-    rooms = list(make_backend(cfg, "physics").model.room_names)
+    rooms = list(make_backend(cfg.building, "physics").model.room_names)
     server = SubstationServer(str(io_cfg.endpoint or DEFAULT_ENDPOINT), measurement_signals(rooms))
     server.start()
     try:

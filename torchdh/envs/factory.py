@@ -1,11 +1,12 @@
-"""Build the environment from the config and the resolved artifacts: backend, weather pool, transforms.
+"""Build the environment from typed settings and the resolved artifacts: backend, weather pool, transforms.
 
-``make_env(cfg, artifacts)`` is pure: it reads the composed root config (``cfg.env``,
-``cfg.reward``, ``cfg.building``, ``cfg.weather``, and ``cfg.agent.action_mode`` when an agent
-is composed) and the artifacts it is given (:class:`EnvArtifacts`: the fitted surrogate, the
-fitted water curve). It never fits anything: an artifact it needs and was not given raises
+``make_env(settings, artifacts)`` is pure: it reads :class:`EnvSettings` (the ``env`` node's values,
+the ``reward``, ``building``, ``weather``, ``forecast``, ``plant`` and ``tariff`` groups as plain
+data, the composed agent's action settings; :meth:`EnvSettings.from_config` is the one reader of
+the composed config) and the artifacts it is given (:class:`EnvArtifacts`: the fitted surrogate,
+the fitted water curve). It never fits anything: an artifact it needs and was not given raises
 :class:`MissingArtifactError` naming the stage to call (:func:`torchdh.artifacts.prepare`).
-Keyword arguments override single config values (the PSO fit and the evaluation use them).
+Keyword arguments override single settings (the PSO fit and the evaluation use them).
 """
 
 from __future__ import annotations
@@ -40,20 +41,17 @@ __all__ = [
     "ACTION_MODES",
     "ACTION_SPACES",
     "EnvArtifacts",
+    "EnvSettings",
     "MissingArtifactError",
-    "resolve_action_mode",
-    "resolve_action_space",
     "make_env",
     "env_transforms",
     "make_backend",
     "make_weather_pool",
     "price_by_clock_hour",
-    "observe_forecast",
     "reward_terms",
     "reward_transforms",
     "cost_term",
     "season_ids",
-    "forecast_horizon",
     "HEATING_END_RULES",
     "heating_end_hours",
     "scored_hours_end",
@@ -95,21 +93,115 @@ _NO_ARTIFACTS = EnvArtifacts()
 _WEATHER_CACHE: dict[str, TensorDictBase] = {}
 
 
-def _get(cfg: Any, path: str) -> Any:
-    node = cfg
-    for part in path.split("."):
-        if node is None or part not in node:
-            raise KeyError(f"the config has no '{path}'; add it (see conf/env/multi_apartment.yaml)")
-        node = node[part]
-    return node
+def _plain_node(cfg: Mapping[str, Any], key: str, required: bool = False) -> Any:
+    """The composed root config's ``key`` group as plain data (None when absent; KeyError when ``required``)."""
+    node = cfg.get(key, None)
+    if node is None and required:
+        raise KeyError(f"the config has no '{key}'; add it (see conf/env/multi_apartment.yaml)")
+    return to_plain(node)
+
+
+def _agent_choice(agent: Any, key: str, default: str, known: tuple[str, ...]) -> str:
+    """``agent.<key>`` of the composed agent (``default`` without an agent or the key), one of ``known``."""
+    value = str(agent[key]) if agent is not None and key in agent else default
+    if value not in known:
+        raise ValueError(f"agent.{key} must be one of {known}, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class EnvSettings:
+    """What :func:`make_env` reads, typed: the ``env`` node's values, the groups it builds from as plain data, and
+    the composed agent's action settings. :meth:`from_config` is the one place that reads a composed config;
+    ``dataclasses.replace`` changes a value (e.g. the warm-up of a plant that starts mid-season)."""
+
+    model: str  # env.model: surrogate | physics
+    batch_size: int  # B seasons stepping together
+    seed: int  # seed of the season draws
+    warmup_hours: int  # h, run under the water curve at reset
+    control_hours: int  # h, controlled steps per episode
+    supply_temp_min: float  # C
+    supply_temp_max: float  # C
+    action_offsets: tuple[float, ...]  # K, the agent's action grid
+    mass_flow: float  # kg/s
+    water_curve: str | tuple[float, ...]  # "fitted" or (alpha C, beta K/K)
+    seasons: Mapping[str, Any]  # env.seasons: cities, seed_start, seeds_per_city, sampling, randomize
+    history_hours: int  # h, past hours in the observation
+    history_keys: tuple[str, ...]  # the features of each History frame
+    scaling: Mapping[str, Any]  # feature -> {loc, scale}
+    reward: Mapping[str, Any]  # conf/reward: the target schedule (C, clock hours) and its terms
+    weather: Mapping[str, Any] | None = None  # conf/weather: the pool's weather
+    building: Mapping[str, Any] | None = None  # conf/building: the physics backend's
+    heating_end: Mapping[str, Any] | None = None  # env.heating_end: rule, threshold C, days
+    price_hours: int = 0  # hours of price in each History frame (0: none)
+    forecast_observation: Mapping[str, Any] | None = None  # env.forecast_observation: windows h, scaling
+    forecast: Mapping[str, Any] | None = None  # conf/forecast (None: no forecast)
+    plant: Mapping[str, Any] | None = None  # conf/plant
+    tariff: Mapping[str, Any] | None = None  # conf/tariff
+    action_mode: str = "absolute"  # agent.action_mode: absolute without an agent (baselines)
+    action_space: str = "discrete"  # agent.action_space
+    observe_forecast: bool = False  # agent.observe_forecast
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any]) -> EnvSettings:
+        """The settings of a composed root config: ``env`` and ``reward``, the ``weather``, ``building``,
+        ``forecast``, ``plant`` and ``tariff`` groups when composed, and the composed ``agent``'s action mode,
+        action space and ``observe_forecast``. The pool's weather is ``cfg.weather``: apply
+        :func:`torchdh.config.with_training_weather` (or ``with_evaluation_weather``) first."""
+        env, agent = _plain_node(cfg, "env", required=True), cfg.get("agent", None)
+        spec = env["water_curve"]
+        return cls(
+            model=str(env["model"]),
+            batch_size=int(env["batch_size"]),
+            seed=int(env["seed"]),
+            warmup_hours=int(env["warmup_hours"]),
+            control_hours=int(env["control_hours"]),
+            supply_temp_min=float(env["supply_temp_min"]),
+            supply_temp_max=float(env["supply_temp_max"]),
+            action_offsets=tuple(float(a) for a in env["action_offsets"]),
+            mass_flow=float(env["mass_flow"]),
+            water_curve=spec if isinstance(spec, str) else tuple(float(v) for v in spec),
+            seasons=env["seasons"],
+            history_hours=int(env["history"]["hours"]),
+            history_keys=tuple(str(k) for k in env["history"]["keys"]),
+            scaling=env["scaling"],
+            reward=_plain_node(cfg, "reward", required=True),
+            weather=_plain_node(cfg, "weather"),
+            building=_plain_node(cfg, "building"),
+            heating_end=env.get("heating_end", None),
+            price_hours=int(env.get("price_hours", None) or 0),
+            forecast_observation=env.get("forecast_observation", None),
+            forecast=_plain_node(cfg, "forecast"),
+            plant=_plain_node(cfg, "plant"),
+            tariff=_plain_node(cfg, "tariff"),
+            action_mode=_agent_choice(agent, "action_mode", "absolute", ACTION_MODES),
+            action_space=_agent_choice(agent, "action_space", "discrete", ACTION_SPACES),
+            observe_forecast=bool(agent.get("observe_forecast", False)) if agent is not None else False,
+        )
+
+    @property
+    def forecast_horizon(self) -> int:
+        """``forecast.horizon`` (h) of the composed forecast; 0 without one (no look-ahead)."""
+        return 0 if self.forecast is None else int(self.forecast.get("horizon", 0) or 0)
+
+    @property
+    def priced_quantity(self) -> str:
+        """What the reward's cost term prices (``reward.cost``): ``cost`` (money, the default) or ``co2``.
+
+        ``env.price_hours`` observes the same quantity, so an agent billed on carbon sees the carbon factor."""
+        return str(self.reward.get("cost", "cost"))
+
+
+def _unique_offsets(offsets: Sequence[float]) -> list[float]:
+    offsets = [float(a) for a in offsets]
+    if len(set(offsets)) != len(offsets):
+        raise ValueError(f"env.action_offsets has duplicates: {offsets}")
+    return offsets
 
 
 def action_offsets(env_cfg: Mapping[str, Any]) -> list[float]:
     """The agent's action grid (K), from ``env.action_offsets`` (the one place it lives)."""
-    offsets = [float(a) for a in env_cfg["action_offsets"]]
-    if len(set(offsets)) != len(offsets):
-        raise ValueError(f"env.action_offsets has duplicates: {offsets}")
-    return offsets
+    return _unique_offsets(env_cfg["action_offsets"])
 
 
 def supply_temp_bounds(env_cfg: Mapping[str, Any]) -> tuple[float, float]:
@@ -142,18 +234,21 @@ def resolve_cities(cities: str | Sequence[str]) -> list[str]:
 
 
 def make_weather_pool(
-    cfg: Any, cities: Sequence[str], seeds: Sequence[int], randomize: Mapping[str, Any] | None = None
+    weather: Mapping[str, Any],
+    cities: Sequence[str],
+    seeds: Sequence[int],
+    randomize: Mapping[str, Any] | None = None,
 ) -> TensorDictBase:
-    """Seasons ``(cities[i], seeds[i])`` from the ``weather`` config group, TensorDict [N, T] (cached);
+    """Seasons ``(cities[i], seeds[i])`` of the ``weather`` group (``cfg.weather``), TensorDict [N, T] (cached);
     ``randomize``: per-season generator parameter ranges (domain randomisation, synthetic weather)."""
     from torchdh.weather import load_weather
 
     if len(cities) != len(seeds):
         raise ValueError(f"need one seed per city, got {len(cities)} cities and {len(seeds)} seeds")
     randomize = to_plain(randomize) if randomize else None
-    key = config_hash(cfg.weather, list(cities), [int(s) for s in seeds], randomize)
+    key = config_hash(weather, list(cities), [int(s) for s in seeds], randomize)
     if key not in _WEATHER_CACHE:
-        _WEATHER_CACHE[key] = load_weather(cfg.weather, list(cities), [int(s) for s in seeds], randomize=randomize)
+        _WEATHER_CACHE[key] = load_weather(weather, list(cities), [int(s) for s in seeds], randomize=randomize)
     return _WEATHER_CACHE[key]
 
 
@@ -186,44 +281,47 @@ def heating_end_hours(weather_pool: TensorDictBase, warmup_hours: int, threshold
     return torch.where(first < n_days, 24 * (first + 1), torch.full_like(first, n_hours)).clamp(max=n_hours)
 
 
-def _heating_end(cfg: Any, pool: TensorDictBase, warmup_hours: int) -> torch.Tensor | None:
-    """``env.heating_end`` applied to ``pool``: None with ``rule: none``."""
-    node = _get(cfg, "env").get("heating_end", None)
+def _heating_end(node: Mapping[str, Any] | None, pool: TensorDictBase, warmup_hours: int) -> torch.Tensor | None:
+    """``env.heating_end`` (``node``) applied to ``pool``: None with ``rule: none``."""
     rule = "none" if node is None else str(node.get("rule", "none"))
     if rule not in HEATING_END_RULES:
         raise ValueError(f"env.heating_end.rule must be one of {HEATING_END_RULES}, got {rule!r}")
     if rule == "none":
         return None
-    return heating_end_hours(pool, warmup_hours, float(node.threshold), int(node.days))
+    return heating_end_hours(pool, warmup_hours, float(node["threshold"]), int(node["days"]))
 
 
-def scored_hours_end(cfg: Any, pool: TensorDictBase) -> torch.Tensor:
+def scored_hours_end(settings: EnvSettings, pool: TensorDictBase) -> torch.Tensor:
     """Per pool season [N], the first season hour whose step the env does not reward: its episode's end
     (``env.warmup_hours`` + ``env.control_hours``) or, with ``env.heating_end``, the heating's end if
     earlier. A planner scores only the hours before it (it is the env's reward it maximises)."""
-    warmup = int(_get(cfg, "env").warmup_hours)
-    end = torch.full((pool.batch_size[0],), warmup + int(_get(cfg, "env").control_hours), dtype=torch.long)
-    heating = _heating_end(cfg, pool, warmup)
+    warmup = settings.warmup_hours
+    end = torch.full((pool.batch_size[0],), warmup + settings.control_hours, dtype=torch.long)
+    heating = _heating_end(settings.heating_end, pool, warmup)
     return end if heating is None else torch.minimum(end, heating.long())
 
 
-def make_backend(cfg: Any, name: str, artifacts: EnvArtifacts = _NO_ARTIFACTS) -> PhysicsBackend | SurrogateBackend:
-    """The ``physics`` (from cfg.building) or ``surrogate`` (``artifacts.surrogate``) backend, cached."""
+def make_backend(
+    building: Mapping[str, Any] | None, name: str, artifacts: EnvArtifacts = _NO_ARTIFACTS
+) -> PhysicsBackend | SurrogateBackend:
+    """The ``physics`` (of the ``building`` group) or ``surrogate`` (``artifacts.surrogate``) backend, cached."""
     if name not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {name!r}")
     if name == "physics":
-        key = "physics-" + config_hash(cfg.building)
+        if building is None:
+            raise KeyError("the physics backend needs the building: compose a building (conf/building)")
+        key = "physics-" + config_hash(building)
         if key not in _BACKEND_CACHE:
             from torchdh.building import make_physics_model
 
-            _BACKEND_CACHE[key] = PhysicsBackend(make_physics_model(to_plain(cfg.building)))
+            _BACKEND_CACHE[key] = PhysicsBackend(make_physics_model(to_plain(building)))
         return _BACKEND_CACHE[key]
     surrogate = artifacts.surrogate
     if surrogate is None:
         raise MissingArtifactError(
             "the surrogate backend needs a fitted surrogate and none was given: run the artifact stage "
             "first, artifacts = torchdh.artifacts.prepare(cfg, backends=['surrogate']), and pass "
-            "make_env(cfg, artifacts.env)"
+            "make_env(settings, artifacts.env)"
         )
     if isinstance(surrogate, (str, Path)):
         from torchdh.surrogate import load_surrogate
@@ -235,45 +333,21 @@ def make_backend(cfg: Any, name: str, artifacts: EnvArtifacts = _NO_ARTIFACTS) -
     return SurrogateBackend(surrogate)
 
 
-def resolve_water_curve(cfg: Any, artifacts: EnvArtifacts = _NO_ARTIFACTS) -> tuple[float, float]:
-    """``env.water_curve``: ``fitted`` (``artifacts.water_curve``) or ``[alpha, beta]``, (C, K/K)."""
-    spec = _get(cfg, "env.water_curve")
+def resolve_water_curve(spec: str | Sequence[float], artifacts: EnvArtifacts = _NO_ARTIFACTS) -> tuple[float, float]:
+    """``env.water_curve`` (``spec``): ``fitted`` (``artifacts.water_curve``) or ``[alpha, beta]``, (C, K/K)."""
     if isinstance(spec, str):
         if spec != "fitted":
             raise ValueError(f"env.water_curve must be 'fitted' or [alpha, beta], got {spec!r}")
         if artifacts.water_curve is None:
             raise MissingArtifactError(
                 "env.water_curve=fitted needs the fitted water curve and none was given: run the artifact "
-                "stage first, artifacts = torchdh.artifacts.prepare(cfg), and pass make_env(cfg, artifacts.env) "
+                "stage first, artifacts = torchdh.artifacts.prepare(cfg), and pass make_env(settings, artifacts.env) "
                 "(or set env.water_curve=[alpha,beta])"
             )
         alpha, beta = artifacts.water_curve
         return float(alpha), float(beta)
     alpha, beta = (float(v) for v in to_plain(spec))
     return alpha, beta
-
-
-def resolve_action_mode(cfg: Any) -> str:
-    """The composed agent's ``agent.action_mode`` (the one place it is stated), else ``absolute``.
-
-    Without an agent in the config the policies are baselines that write the supply
-    temperature themselves (no action transform).
-    """
-    agent = cfg.get("agent", None) if hasattr(cfg, "get") else None
-    mode = str(agent["action_mode"]) if agent is not None and "action_mode" in agent else "absolute"
-    if mode not in ACTION_MODES:
-        raise ValueError(f"agent.action_mode must be one of {ACTION_MODES}, got {mode!r}")
-    return mode
-
-
-def resolve_action_space(cfg: Any) -> str:
-    """The composed agent's ``agent.action_space`` (``discrete`` | ``continuous``), else ``discrete``
-    (without an agent there is no action transform to shape)."""
-    agent = cfg.get("agent", None) if hasattr(cfg, "get") else None
-    space = str(agent["action_space"]) if agent is not None and "action_space" in agent else "discrete"
-    if space not in ACTION_SPACES:
-        raise ValueError(f"agent.action_space must be one of {ACTION_SPACES}, got {space!r}")
-    return space
 
 
 def _season_list(seasons_cfg: Mapping[str, Any], cities: str | Sequence[str] | None, seeds: Sequence[int] | None):
@@ -289,38 +363,46 @@ def _season_list(seasons_cfg: Mapping[str, Any], cities: str | Sequence[str] | N
     return [c for c in names for _ in range(per_city)], [start + i for _ in names for i in range(per_city)]
 
 
-def _price_hours(cfg: Any) -> int:
+def _season_pool(
+    settings: EnvSettings, cities: str | Sequence[str] | None, seeds: Sequence[int] | None
+) -> tuple[list[str], list[int], TensorDictBase]:
+    """The pool's cities, weather seeds and weather: ``env.seasons``, or the given ``cities`` and ``seeds``."""
+    names, season_seeds = _season_list(settings.seasons, cities, seeds)
+    # domain randomisation is a property of the training pool (env.seasons): explicit seasons
+    # (evaluation, baseline fits) get the calibrated generator
+    randomize = settings.seasons.get("randomize") if cities is None and seeds is None else None
+    return names, season_seeds, make_weather_pool(settings.weather, names, season_seeds, randomize)
+
+
+def _price_hours(settings: EnvSettings) -> int:
     """``env.price_hours``: 0 (no price observation) or the hours of price the observation holds."""
-    hours = int(_get(cfg, "env").get("price_hours", None) or 0)
+    hours = settings.price_hours
     if hours < 0:
         raise ValueError(f"env.price_hours must be >= 0 (0: no price observation), got {hours}")
     return hours
 
 
-def observe_forecast(cfg: Any) -> bool:
-    """``agent.observe_forecast`` of the composed agent (False without an agent or the key)."""
-    agent = cfg.get("agent", None) if hasattr(cfg, "get") else None
-    return bool(agent.get("observe_forecast", False)) if agent is not None else False
-
-
-def _forecast_features(cfg: Any) -> list[Any]:
+def _forecast_features(settings: EnvSettings) -> list[Any]:
     """The forecast's frame features (``agent.observe_forecast``): :class:`ForecastSummary` and its scaling."""
-    node = _get(cfg, "env.forecast_observation")
-    return [ForecastSummary([int(v) for v in node.windows]), FixedScaling(to_plain(node.scaling))]
+    node = settings.forecast_observation
+    if node is None:
+        raise KeyError("the config has no 'env.forecast_observation'; add it (see conf/env/multi_apartment.yaml)")
+    return [ForecastSummary([int(v) for v in node["windows"]]), FixedScaling(to_plain(node["scaling"]))]
 
 
-def _frame_transforms(cfg: Any, with_forecast: bool = False) -> list[Any]:
+def _frame_transforms(settings: EnvSettings, with_forecast: bool = False) -> list[Any]:
     """The per-hour features the History frames are made of: hour encoding, the price (``env.price_hours``),
     scaling, and with ``with_forecast`` the forecast's summary (``env.forecast_observation``)."""
-    env_cfg = _get(cfg, "env")
     features: list[Any] = [HourEncoding()]
-    if _price_hours(cfg):
-        features.append(PriceSignal(price_by_clock_hour(cfg, priced_quantity(cfg)), _price_hours(cfg)))
-    return [*features, FixedScaling(to_plain(env_cfg["scaling"])), *(_forecast_features(cfg) if with_forecast else [])]
+    if _price_hours(settings):
+        price = price_by_clock_hour(settings.plant, settings.tariff, settings.priced_quantity)
+        features.append(PriceSignal(price, _price_hours(settings)))
+    forecast = _forecast_features(settings) if with_forecast else []
+    return [*features, FixedScaling(to_plain(settings.scaling)), *forecast]
 
 
 def make_env(
-    cfg: Any,
+    settings: EnvSettings,
     artifacts: EnvArtifacts = _NO_ARTIFACTS,
     *,
     backend: str | None = None,
@@ -335,70 +417,44 @@ def make_env(
     seed: int | Sequence[int] | None = None,
     with_forecast: bool | None = None,
 ) -> TransformedEnv:
-    """The environment with its transforms, from the config.
+    """The environment with its transforms, from typed settings; a keyword argument overrides one setting.
 
     Args:
-        cfg: the composed root config (see the module docstring).
-        artifacts: the resolved artifacts (:func:`torchdh.artifacts.prepare` returns them as
-            ``.env``); needed for the surrogate backend and ``env.water_curve: fitted``.
+        settings: ``EnvSettings.from_config(cfg)``; a composed config is converted here (notebooks).
+        artifacts: :func:`torchdh.artifacts.prepare`'s ``.env`` (the surrogate, the fitted water curve).
         backend: ``surrogate`` | ``physics`` (default ``env.model``).
-        action_mode: ``incremental`` (Agent 1) | ``residual`` (Agent 2) | ``absolute``
-            (no action transform; baselines write ``supply_temp_setpoint``). Default: the
-            composed agent's ``agent.action_mode``, ``absolute`` without an agent.
-        action_space: ``discrete`` (one-hot over ``env.action_offsets``) | ``continuous`` (the
-            offset in K within the grid's range); default the composed agent's ``agent.action_space``.
-        batch_size: B (default ``env.batch_size``).
-        cities, seeds: the weather pool, default ``env.seasons`` (with its ``randomize``
-            ranges, the training pool's domain randomisation; ``cities`` may be
-            ``"train"``, ``"test"``, a name or a list). With seeds of the same length as the
-            city list, season i is ``(cities[i], seeds[i])``; otherwise every city gets every seed.
-        sampling: ``random`` | ``cycle`` (default ``env.seasons.sampling``).
-        water_curve: the warm-up (and residual) water curve, overriding ``env.water_curve``;
-            a [B, 2] tensor gives each row its own warm-up curve.
-        history: add the 24-hour ``observation`` (HourEncoding, FixedScaling, History).
-        seed: seed of the season draws (default ``env.seed``), or one per equal block of rows.
-        with_forecast: the forecast's summary in every History frame (default ``agent.observe_forecast``;
-            evaluating a saved agent passes what it was trained with).
+        action_mode: ``incremental`` | ``residual`` | ``absolute`` (no action transform: baselines write
+            ``supply_temp_setpoint``); default the composed agent's. action_space: ``discrete`` (one-hot over
+            ``env.action_offsets``) | ``continuous`` (the offset, K); default the composed agent's.
+        batch_size: B. sampling: ``random`` | ``cycle``. seed: of the season draws, or one per block of rows.
+        cities, seeds: the pool (default ``env.seasons``, with its ``randomize`` ranges; ``cities``: ``"train"``,
+            ``"test"``, a name or a list): season i is ``(cities[i], seeds[i])`` for lists of one length, else
+            every city gets every seed.
+        water_curve: the warm-up (and residual) curve (C, K/K), default ``env.water_curve``; [B, 2]: one per row.
+        history: add the 24-hour ``observation``. with_forecast: the forecast's summary in it (default
+            ``agent.observe_forecast``; evaluating a saved agent passes what it was trained with).
     """
-    env_cfg = _get(cfg, "env")
-    backend = backend or str(env_cfg["model"])
-    action_mode = action_mode or resolve_action_mode(cfg)
+    if not isinstance(settings, EnvSettings):  # a composed root config: the one documented conversion
+        settings = EnvSettings.from_config(settings)
+    action_mode = action_mode or settings.action_mode
     if action_mode not in ACTION_MODES:
         raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
-    batch = int(batch_size if batch_size is not None else env_cfg["batch_size"])
-    seasons_cfg = env_cfg["seasons"]
-    names, season_seeds = _season_list(seasons_cfg, cities, seeds)
-    # domain randomisation is a property of the training pool (env.seasons): explicit seasons
-    # (evaluation, baseline fits) get the calibrated generator
-    randomize = seasons_cfg.get("randomize") if cities is None and seeds is None else None
-    pool = make_weather_pool(cfg, names, season_seeds, randomize)
-    if water_curve is None:
-        water_curve = resolve_water_curve(cfg, artifacts)
-    low, high = supply_temp_bounds(env_cfg)
-    history_hours = int(env_cfg["history"]["hours"])
-    if history_hours < 0:
-        raise ValueError(f"env.history.hours must be >= 0 (past hours in the observation), got {history_hours}")
+    names, season_seeds, pool = _season_pool(settings, cities, seeds)
+    water_curve = resolve_water_curve(settings.water_curve, artifacts) if water_curve is None else water_curve
+    if (hours := settings.history_hours) < 0:
+        raise ValueError(f"env.history.hours must be >= 0 (past hours in the observation), got {hours}")
     base = DistrictHeatingEnv(
-        make_backend(cfg, backend, artifacts),
+        make_backend(settings.building, backend or settings.model, artifacts),
         pool,
-        batch_size=batch,
-        mass_flow=float(env_cfg["mass_flow"]),
-        supply_temp_min=low,
-        supply_temp_max=high,
-        warmup_hours=int(env_cfg["warmup_hours"]),
-        control_hours=int(env_cfg["control_hours"]),
         water_curve=water_curve,
-        sampling=str(sampling or seasons_cfg["sampling"]),
-        seed=int(env_cfg["seed"]) if seed is None else seed,
-        warmup_history=min(history_hours, int(env_cfg["warmup_hours"]) - 1) if history else 0,
-        heating_end_hours=_heating_end(cfg, pool, int(env_cfg["warmup_hours"])),
-        lookahead_hours=forecast_horizon(cfg),
+        seed=settings.seed if seed is None else seed,
         season_ids=season_ids(names, season_seeds),
+        **_base_env_settings(settings, pool, batch_size, sampling, history),
     )
     chain = env_transforms(
-        cfg,
+        settings,
         action_mode=action_mode,
-        action_space=action_space or resolve_action_space(cfg),
+        action_space=action_space or settings.action_space,
         water_curve=water_curve,
         history=history,
         with_forecast=with_forecast,
@@ -406,10 +462,23 @@ def make_env(
     return TransformedEnv(base, chain)
 
 
-def forecast_horizon(cfg: Any) -> int:
-    """``forecast.horizon`` (h) of the composed ``forecast`` group; 0 without one (no look-ahead)."""
-    node = cfg.get("forecast", None) if hasattr(cfg, "get") else None
-    return 0 if node is None else int(node.get("horizon", 0) or 0)
+def _base_env_settings(
+    settings: EnvSettings, pool: TensorDictBase, batch_size: int | None, sampling: str | None, history: bool
+) -> dict[str, Any]:
+    """The :class:`DistrictHeatingEnv` arguments that come from the settings (``batch_size``, ``sampling``:
+    overrides; ``history``: keep the warm-up's last hours for the observation)."""
+    return {
+        "batch_size": int(batch_size if batch_size is not None else settings.batch_size),
+        "mass_flow": settings.mass_flow,
+        "supply_temp_min": settings.supply_temp_min,
+        "supply_temp_max": settings.supply_temp_max,
+        "warmup_hours": settings.warmup_hours,
+        "control_hours": settings.control_hours,
+        "sampling": str(sampling or settings.seasons["sampling"]),
+        "warmup_history": min(settings.history_hours, settings.warmup_hours - 1) if history else 0,
+        "heating_end_hours": _heating_end(settings.heating_end, pool, settings.warmup_hours),
+        "lookahead_hours": settings.forecast_horizon,
+    }
 
 
 def season_ids(cities: Sequence[str], seeds: Sequence[int]) -> torch.Tensor:
@@ -426,26 +495,19 @@ def cost_term(weight: float, plant: Mapping[str, Any], tariff: Mapping[str, Any]
     price by clock hour: train with ``tariff=time_of_use`` or ``synthetic`` (evaluate on the file)."""
     from torchdh.plant import Plant
 
-    price = price_by_clock_hour({"plant": plant, "tariff": tariff}, str(priced))
+    price = price_by_clock_hour(plant, tariff, str(priced))
     return CostTerm(Plant.from_config(to_plain(plant)), price, float(weight))
 
 
-def priced_quantity(cfg: Any) -> str:
-    """What the reward's cost term prices (``reward.cost``): ``cost`` (money, the default) or ``co2``.
-
-    ``env.price_hours`` observes the same quantity, so an agent billed on carbon sees the carbon factor."""
-    reward = cfg.get("reward", None) if hasattr(cfg, "get") else None
-    return "cost" if reward is None else str(reward.get("cost", "cost"))
-
-
-def reward_terms(cfg: Any) -> list[RewardTerm]:
-    """The terms of ``cfg.reward.terms`` (name -> a node with ``_target_``), in order: each built by Hydra's
-    ``instantiate`` (its other keys are its arguments, passed as config values), the one place they are built."""
+def reward_terms(reward: Mapping[str, Any]) -> list[RewardTerm]:
+    """The terms of the ``reward`` group's ``terms`` (name -> a node with ``_target_``), in order: each built by
+    Hydra's ``instantiate`` (its other keys are its arguments, passed as config values), the one place they are
+    built."""
     from hydra.errors import InstantiationException
     from hydra.utils import instantiate
 
     terms = []
-    for name, node in (_get(cfg, "reward").get("terms", None) or {}).items():
+    for name, node in (reward.get("terms", None) or {}).items():
         try:
             term = instantiate(node, _recursive_=False)
         except InstantiationException as error:
@@ -461,14 +523,15 @@ def reward_terms(cfg: Any) -> list[RewardTerm]:
     return terms
 
 
-def reward_transforms(cfg: Any) -> TargetReward:
-    """The reward transform of ``cfg.reward``: its terms (:func:`reward_terms`), summed, and the target by clock
-    hour. The env's chain and an MPC's objective both use it."""
-    return TargetReward(targets_by_hour(_get(cfg, "reward")), reward_terms(cfg), float(_get(cfg, "env.mass_flow")))
+def reward_transforms(settings: EnvSettings) -> TargetReward:
+    """The reward transform of ``settings.reward``: its terms (:func:`reward_terms`), summed, and the target by
+    clock hour, at the env's mass flow (kg/s). The env's chain and an MPC's objective both use it."""
+    return TargetReward(targets_by_hour(settings.reward), reward_terms(settings.reward), settings.mass_flow)
 
 
-def price_by_clock_hour(cfg: Any, what: str) -> torch.Tensor:
-    """The tariff's price (``what="cost"``) or carbon factor (``"co2"``) by clock hour [24], for the plant's carrier.
+def price_by_clock_hour(plant: Mapping[str, Any] | None, tariff: Mapping[str, Any] | None, what: str) -> torch.Tensor:
+    """The ``tariff``'s price (``what="cost"``, per kWh) or carbon factor (``"co2"``, kg/kWh) by clock hour [24],
+    for the carrier of ``plant`` (``conf/tariff``, ``conf/plant`` nodes).
 
     A weekday's shape (the reward and the price observation have no calendar). An hourly
     tariff (a file of dated prices) has no price by clock hour: refused.
@@ -479,22 +542,22 @@ def price_by_clock_hour(cfg: Any, what: str) -> torch.Tensor:
 
     if what not in ("cost", "co2"):
         raise ValueError(f"reward.cost must be 'cost' or 'co2', got {what!r}")
-    if cfg.get("tariff", None) is None or cfg.get("plant", None) is None:
+    if tariff is None or plant is None:
         raise ValueError("a price by clock hour needs a plant and a tariff in the config (conf/plant, conf/tariff)")
-    tariff = make_tariff(to_plain(_get(cfg, "tariff")))
-    if tariff.kind == "hourly":
+    made = make_tariff(to_plain(tariff))
+    if made.kind == "hourly":
         raise ValueError(
             "reward=comfort_cost and env.price_hours need a price by clock hour: use tariff=time_of_use or "
             "synthetic (evaluate on the file)"
         )
-    plant = Plant.from_config(to_plain(_get(cfg, "plant")))
+    source = Plant.from_config(to_plain(plant))
     monday = datetime(2019, 2, 4, tzinfo=timezone(timedelta(hours=8)))  # a weekday midnight: the daily shape
-    price, carbon = tariff.series(plant.carrier, monday, 24)
+    price, carbon = made.series(source.carrier, monday, 24)
     return torch.as_tensor(price if what == "cost" else carbon)
 
 
 def env_transforms(
-    cfg: Any,
+    settings: EnvSettings,
     *,
     action_mode: str,
     water_curve: tuple[float, float] | torch.Tensor,
@@ -504,60 +567,66 @@ def env_transforms(
 ) -> Compose:
     """The transform chain of :func:`make_env` on any base env with the raw observation keys.
 
-    ``TargetReward`` (``cfg.reward``), then with ``history`` ``HourEncoding``, ``FixedScaling``
-    and ``History`` (``env.history``, ``env.scaling``), then ``OffsetAction`` unless
-    ``action_mode="absolute"`` (``action_space``: one-hot or continuous offsets). ``with_forecast``
-    (default ``agent.observe_forecast``): every History
-    frame also holds the forecast's summary (:class:`ForecastSummary`; needs a composed forecast).
-    The supervisory controller (:mod:`torchdh.deploy`) puts the same chain over its measured site,
-    so a policy sees the observation it was trained on.
+    ``TargetReward`` (``settings.reward``), the forecast (with a composed one), then with ``history``
+    ``HourEncoding``, ``FixedScaling`` and ``History`` (``env.history``, ``env.scaling``), then ``OffsetAction``
+    unless ``action_mode="absolute"`` (``action_space``: one-hot or continuous offsets). ``with_forecast``
+    (default ``settings.observe_forecast``): every History frame also holds the forecast's summary
+    (:class:`ForecastSummary`; needs a composed forecast). The supervisory controller (:mod:`torchdh.deploy`)
+    puts the same chain over its measured site, so a policy sees the observation it was trained on.
     """
-    env_cfg = _get(cfg, "env")
-    low, high = supply_temp_bounds(env_cfg)
-    transforms: list[Any] = [reward_transforms(cfg)]
-    forecast = forecast_from_config(cfg.get("forecast", None) if hasattr(cfg, "get") else None)
+    transforms: list[Any] = [reward_transforms(settings)]
+    forecast = forecast_from_config(settings.forecast)
     if forecast is not None:
         transforms.append(forecast)
-    with_forecast = history and (observe_forecast(cfg) if with_forecast is None else bool(with_forecast))
+    with_forecast = history and (settings.observe_forecast if with_forecast is None else bool(with_forecast))
     if with_forecast and forecast is None:
         raise ValueError(
             "agent.observe_forecast=true puts the forecast in the agent's History frames: compose a forecast "
             "(forecast=perfect|low|medium|high)"
         )
     if history:
-        hist_cfg = env_cfg["history"]
-        # the frame features; History gets its own copy for the warm-up frames of the reset data
-        # (which first turns their truth ahead into the forecast issued at that hour)
-        keys = list(hist_cfg["keys"]) + (["price"] if _price_hours(cfg) else [])
-        if with_forecast:
-            keys += [k + "_scaled" for k in FORECAST_SUMMARY_KEYS]
-        warmup_frames = [
-            *([forecast_from_config(cfg.forecast)] if with_forecast else []),
-            *_frame_transforms(cfg, with_forecast),
-        ]
-        transforms += [
-            *_frame_transforms(cfg, with_forecast),
-            History(
-                keys,
-                hours=int(hist_cfg["hours"]),
-                frame_transform=Compose(*warmup_frames),
-                warmup_key=WARMUP_KEY,
-            ),
-        ]
+        transforms += _history_transforms(settings, with_forecast)
     if action_mode != "absolute":
-        curve = None  # an incremental agent's action needs no curve (its rows may warm up on their own)
-        if action_mode == "residual":
-            curve = water_curve
-            if isinstance(curve, torch.Tensor) and curve.ndim > 1:
-                if not torch.equal(curve, curve[:1].expand_as(curve)):
-                    raise ValueError("a residual agent needs one water curve for all rows")
-                curve = curve[0]
-            curve = tuple(float(v) for v in torch.as_tensor(curve).reshape(2))
-        if action_space not in ACTION_SPACES:
-            raise ValueError(f"action_space must be one of {ACTION_SPACES}, got {action_space!r}")
-        transforms.append(
-            OffsetAction(
-                action_mode, action_offsets(env_cfg), low, high, curve=curve, continuous=action_space == "continuous"
-            )
-        )
+        transforms.append(_offset_action(settings, action_mode, action_space, water_curve))
     return Compose(*transforms)
+
+
+def _history_transforms(settings: EnvSettings, with_forecast: bool) -> list[Any]:
+    """The frame features and the ``History`` over them (``env.history``)."""
+    # the frame features; History gets its own copy for the warm-up frames of the reset data
+    # (which first turns their truth ahead into the forecast issued at that hour)
+    keys = list(settings.history_keys) + (["price"] if _price_hours(settings) else [])
+    if with_forecast:
+        keys += [k + "_scaled" for k in FORECAST_SUMMARY_KEYS]
+    warmup_frames = [
+        *([forecast_from_config(settings.forecast)] if with_forecast else []),
+        *_frame_transforms(settings, with_forecast),
+    ]
+    return [
+        *_frame_transforms(settings, with_forecast),
+        History(keys, hours=settings.history_hours, frame_transform=Compose(*warmup_frames), warmup_key=WARMUP_KEY),
+    ]
+
+
+def _offset_action(
+    settings: EnvSettings, action_mode: str, action_space: str, water_curve: tuple[float, float] | torch.Tensor
+) -> OffsetAction:
+    """The agent's action (K offsets over ``env.action_offsets``) as the supply setpoint (C)."""
+    curve = None  # an incremental agent's action needs no curve (its rows may warm up on their own)
+    if action_mode == "residual":
+        curve = water_curve
+        if isinstance(curve, torch.Tensor) and curve.ndim > 1:
+            if not torch.equal(curve, curve[:1].expand_as(curve)):
+                raise ValueError("a residual agent needs one water curve for all rows")
+            curve = curve[0]
+        curve = tuple(float(v) for v in torch.as_tensor(curve).reshape(2))
+    if action_space not in ACTION_SPACES:
+        raise ValueError(f"action_space must be one of {ACTION_SPACES}, got {action_space!r}")
+    return OffsetAction(
+        action_mode,
+        _unique_offsets(settings.action_offsets),
+        settings.supply_temp_min,
+        settings.supply_temp_max,
+        curve=curve,
+        continuous=action_space == "continuous",
+    )
