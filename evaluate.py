@@ -21,7 +21,7 @@ from omegaconf import DictConfig
 from torchdh.artifacts import prepare
 from torchdh.config import check_config
 from torchdh.evaluation import EvaluationSettings, run_evaluation
-from torchdh.reports import results_table, write_figures
+from torchdh.reports import network_layout, results_table, write_figures
 from torchdh.utils.io import atomic_write_json, atomic_write_text
 
 
@@ -38,8 +38,15 @@ def main(cfg: DictConfig) -> None:
     atomic_write_json(out_dir / "results.json", results)
     atomic_write_text(out_dir / "results.md", results_table(results))
     if bool(cfg.figures):
-        write_figures(out_dir, [], policies=list(results["policies"]), backends=list(settings.backends),
-                      comfort_band=settings.comfort_band, results=results)  # fmt: skip
+        write_figures(
+            out_dir,
+            [],
+            policies=list(results["policies"]),
+            backends=list(settings.backends),
+            comfort_band=settings.comfort_band,
+            results=results,
+            network=network_layout(cfg.building),
+        )
     figures = " and the figures" if cfg.figures else ""
     print(f"wrote {out_dir / 'results.json'} and {out_dir / 'results.md'}{figures}")
 

@@ -40,7 +40,7 @@ from torchdh.agents import (
 from torchdh.artifacts import prepare
 from torchdh.config import check_config
 from torchdh.evaluation import AgentSpec, EvaluationSettings, evaluation_backends, evaluation_policies, run_evaluation
-from torchdh.reports import agent_label, results_table, write_figures
+from torchdh.reports import agent_label, network_layout, results_table, write_figures
 from torchdh.utils.io import atomic_write_json, atomic_write_text, to_plain
 
 
@@ -136,6 +136,7 @@ def _report(
             comfort_band=(float(band.below), float(band.above)),
             results=results,
             reward_unit=unit,
+            network=network_layout(cfg.building),
         )
     return results
 

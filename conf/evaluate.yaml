@@ -2,13 +2,15 @@
 # on either backend, and write results.json and results.md (Table 1's layout).
 defaults:
   - building: multi_apartment  # before env: env=single_apartment overrides it
+  - network: default          # the district network building=network runs (env=network selects it)
+  - valves: constant          # its substations' valves: constant | thermostatic
+  - substation: default       # before env: env=network overrides it (the heat station)
   - env: multi_apartment
   - reward: constant
   - weather: synthetic
   - surrogate: lstm
   - dataset: default
   - paths: default
-  - substation: default
   - plant: district_heat      # the heat source behind the substation: district_heat | heat_pump | ground_heat_pump | gas_boiler
   - tariff: flat              # price and carbon of the final energy: flat | time_of_use | synthetic | hourly
   - forecast: none            # weather forecasts in the observation: none | perfect | low | medium | high (BOPTEST)

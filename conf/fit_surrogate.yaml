@@ -2,6 +2,8 @@
 # Speed vs the detailed model: python benchmarks/bench_surrogate.py.
 defaults:
   - building: multi_apartment
+  - network: default          # the district network building=network runs (env=network selects it)
+  - valves: constant          # its substations' valves: constant | thermostatic
   - weather: synthetic
   - dataset: default
   - paths: default

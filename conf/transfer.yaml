@@ -5,6 +5,8 @@
 # and trained from scratch on the same hours; writes transfer.json in the run folder.
 defaults:
   - building: multi_apartment
+  - network: default          # the district network building=network runs (env=network selects it)
+  - valves: constant          # its substations' valves: constant | thermostatic
   - weather: synthetic
   - dataset: default          # its command settings make the exported seasons' commands
   - paths: default

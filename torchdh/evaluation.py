@@ -249,6 +249,7 @@ def _series(rollout: Any) -> dict[str, torch.Tensor]:
         "target_temp": nxt["target_temp"][0, :, 0],
         "hour_of_day": rollout["hour_of_day"][0, :, 0],
         "reward": nxt["reward"][0, :, 0],
+        **{k: nxt[k][0, :, 0] for k in ("farthest_supply_temp", "plant_flow") if k in nxt.keys()},
     }
 
 
@@ -323,6 +324,7 @@ def _season_metrics(
         "supply_change": metrics.supply_change(rollout),
         "ramp_hours": metrics.hours_over_ramp(rollout, settings.max_ramp),
         **_bills(settings, rollout, mass_flow),
+        **(metrics.network_metrics(rollout, below, above) if "plant_flow" in rollout["next"].keys() else {}),
     }
 
 

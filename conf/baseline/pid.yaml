@@ -8,7 +8,8 @@ defaults:
 _target_: torchdh.baselines.PID
 name: pid
 model: physics              # the model it is fitted on: physics | surrogate
-measurement: mean           # mean | min | median over the rooms of indoor_temp
+measurement: mean           # mean | min | median over the rooms of the signal
+signal: indoor_temp         # what it measures: indoor_temp (every room) | sentinel_temp (a network's measured buildings)
 feedforward: water_curve    # water_curve: Ts = fitted curve + PID trim | constant: Ts = bias + PID
 seasons:
   cities: train

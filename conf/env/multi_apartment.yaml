@@ -9,7 +9,7 @@ control_hours: 1883         # controlled steps per episode (paper: 2002 - 119); 
 supply_temp_min: ${substation.supply_temp_min}
 supply_temp_max: ${substation.supply_temp_max}
 action_offsets: [-3.0, -2.5, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
-mass_flow: ${building.nominal_mass_flow}   # constant substation flow (paper: flow kept constant)
+mass_flow: ${oc.select:building.nominal_mass_flow,null}  # kg/s, constant (paper); null: the model's nominal flow
 # Water curve of the warm-up hours and of the residual agent's Tb(To): "fitted" (the PSO curve
 # the artifact stage fits and caches, torchdh.artifacts.prepare) or [alpha, beta].
 water_curve: fitted

@@ -7,8 +7,6 @@ defaults:
   - multi_apartment@env
   - override /building: network
   - override /substation: heat_station
-  - /network: default
-  - /valves: constant
 
 env:
   name: network

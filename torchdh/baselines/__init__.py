@@ -4,7 +4,7 @@ Each is a :class:`Controller` chosen by the ``_target_`` of its config node ``ba
 """
 
 from torchdh.baselines.controller import Controller, controller_names, make_controller
-from torchdh.baselines.fit import PID, WaterCurve, episode_cost
+from torchdh.baselines.fit import PID, DesignCurve, WaterCurve, episode_cost
 from torchdh.baselines.mpc import MPC
 from torchdh.baselines.policies import MEASUREMENTS, PID_STATE_KEYS, PIDPolicy, WaterCurvePolicy
 from torchdh.baselines.pso import PSOResult, particle_swarm
@@ -17,6 +17,7 @@ __all__ = [
     "Controller",
     "PIDPolicy",
     "PSOResult",
+    "DesignCurve",
     "WaterCurve",
     "WaterCurvePolicy",
     "controller_names",

@@ -62,7 +62,7 @@ class Controller:
                 "warmup_hours": int(env.warmup_hours),
                 "control_hours": int(env.control_hours),
                 "supply_temp_bounds": supply_temp_bounds(env),
-                "mass_flow": float(env.mass_flow),
+                "mass_flow": None if env.mass_flow is None else float(env.mass_flow),
             },
             "reward": to_plain(cfg.reward),
             "weather": weather_identity(cfg.weather),

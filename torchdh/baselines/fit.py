@@ -148,8 +148,24 @@ class WaterCurve(Controller):
         return WaterCurvePolicy(record["alpha"], record["beta"], low, high)
 
 
+class DesignCurve(WaterCurve):
+    """The operators' design curve ``Ts = clip(alpha + beta To)`` through two points of ``conf/baseline/
+    design_curve.yaml`` (the design point and a mild-weather point, each [To C, Ts C]); fitted on nothing."""
+
+    fitted = False
+
+    def fit(self, cfg: Any, artifacts: EnvArtifacts, progress: bool = True) -> dict[str, Any]:
+        (cold, hot), (mild, warm) = (tuple(float(v) for v in self.node[k]) for k in ("design_point", "mild_point"))
+        if not mild > cold:
+            raise ValueError(
+                f"baselines.{self.name}: mild_point's To ({mild} C) must lie above design_point's ({cold} C)"
+            )
+        beta = (warm - hot) / (mild - cold)
+        return {**super(WaterCurve, self).fit(cfg, artifacts, progress), "alpha": hot - beta * cold, "beta": beta}
+
+
 def _pid_policy(
-    gains: Mapping[str, Any], low: float, high: float, curve: tuple[float, float] | None, measurement: str
+    gains: Mapping[str, Any], low: float, high: float, curve: tuple[float, float] | None, measurement: str, signal: str
 ) -> PIDPolicy:
     """A PID from its gains (``kp``, ``ki``, ``kd`` and, without a curve, ``bias``): scalars or one per row."""
     return PIDPolicy(
@@ -161,6 +177,7 @@ def _pid_policy(
         curve=curve,
         bias=gains.get("bias"),
         measurement=measurement,
+        signal=signal,
     )
 
 
@@ -206,15 +223,21 @@ class PID(Controller):
         warm = curve if curve is not None else resolve_water_curve(cfg.env.water_curve, artifacts)
         env = swarm_env(cfg, artifacts, self.node, int(self.node.pso.n_particles), warm)
         env.append_transform(PIDPolicy.primer())
-        measurement = str(self.node.measurement)
+        measurement, signal = str(self.node.measurement), str(self.node.get("signal", "indoor_temp"))
         lower = torch.tensor([float(self.node.bounds[n][0]) for n in names])
         initial = torch.maximum(torch.zeros(1, 3), lower) if curve is not None else None  # the curve itself
         params, record = swarm_fit(
-            self, env, names, lambda rows: _pid_policy(rows, low, high, curve, measurement), progress, initial
+            self, env, names, lambda rows: _pid_policy(rows, low, high, curve, measurement, signal), progress, initial
         )
         if curve is not None:
             params.update(alpha=curve[0], beta=curve[1])
-        return {**record, **params, "measurement": measurement, "feedforward": str(self.node.feedforward)}
+        return {
+            **record,
+            **params,
+            "measurement": measurement,
+            "signal": signal,
+            "feedforward": str(self.node.feedforward),
+        }
 
     def policy(
         self,
@@ -228,4 +251,4 @@ class PID(Controller):
         low, high = supply_temp_bounds(cfg.env)
         curve = (record["alpha"], record["beta"]) if record["feedforward"] == "water_curve" else None
         env.append_transform(PIDPolicy.primer())
-        return _pid_policy(record, low, high, curve, record["measurement"])
+        return _pid_policy(record, low, high, curve, record["measurement"], record.get("signal", "indoor_temp"))

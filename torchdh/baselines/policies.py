@@ -47,9 +47,10 @@ class WaterCurvePolicy(TensorDictModuleBase):
 class PIDPolicy(TensorDictModuleBase):
     """PID on the indoor-temperature error, output the supply temperature.
 
-    Measurement: ``measurement`` over the rooms of ``indoor_temp`` (default the *mean* of
-    the 11 occupied apartments, the substation-level signal a district controller sees);
-    error ``e_t = target_t - y_t`` with ``target_temp`` from the reward transform.
+    Measurement: ``measurement`` over the rooms of ``signal`` (``indoor_temp``: default the *mean* of
+    the 11 occupied apartments, the substation-level signal a district controller sees; on a network
+    ``sentinel_temp``, the few buildings it measures); error ``e_t = target_t - y_t`` with ``target_temp``
+    from the reward transform.
 
     ``Ts_t = clip(ff_t + kp e_t + ki I_t + kd (e_t - e_{t-1}), low, high)``, with the
     feed-forward ``ff_t`` the water curve ``alpha + beta To_t`` (``curve``) or a constant
@@ -73,6 +74,7 @@ class PIDPolicy(TensorDictModuleBase):
         curve: tuple[float, float] | None = None,
         bias: float | torch.Tensor | None = None,
         measurement: str = "mean",
+        signal: str = "indoor_temp",
     ):
         super().__init__()
         if (curve is None) == (bias is None):
@@ -84,7 +86,8 @@ class PIDPolicy(TensorDictModuleBase):
         self.bias = None if bias is None else _column(bias)
         self.low, self.high = float(low), float(high)
         self.measurement = measurement
-        self.in_keys = ["indoor_temp", "target_temp", "outdoor_temp", *PID_STATE_KEYS]
+        self.signal = signal
+        self.in_keys = [signal, "target_temp", "outdoor_temp", *PID_STATE_KEYS]
         self.out_keys = [SETPOINT_KEY, *PID_STATE_KEYS]
 
     @staticmethod
@@ -101,7 +104,7 @@ class PIDPolicy(TensorDictModuleBase):
         return indoor.median(-1, keepdim=True).values
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        error = tensordict["target_temp"] - self._measure(tensordict["indoor_temp"])
+        error = tensordict["target_temp"] - self._measure(tensordict[self.signal])
         integral = tensordict["pid_integral"]
         started = tensordict["pid_started"]
         derivative = (error - tensordict["pid_prev_error"]) * started

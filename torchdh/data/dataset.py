@@ -112,6 +112,12 @@ def _plan(cfg: Mapping[str, Any]) -> dict[str, Any]:
     city_index = torch.tensor(pool)[torch.randint(len(pool), (n,), generator=gen)]
     seeds = int(dcfg["weather_seed_base"]) + torch.arange(n)
     split = split_assignment(n, dcfg["split"], gen)
+    if "nominal_mass_flow" not in cfg["building"]:
+        raise ValueError(
+            f"the surrogate's dataset draws flows around building.nominal_mass_flow, which "
+            f"{cfg['building'].get('name')} lacks (the district network has no surrogate yet): run on the physics "
+            "model: python train.py experiment=network train.model=physics"
+        )
     draws = draw_commands(dcfg["command"], n, hours, gen, float(cfg["building"]["nominal_mass_flow"]))
     return {"city_index": city_index, "seed": seeds, "split": split, "draws": draws, "n": n, "hours": hours}
 

@@ -123,7 +123,7 @@ class EnvSettings:
     supply_temp_min: float  # C
     supply_temp_max: float  # C
     action_offsets: tuple[float, ...]  # K, the agent's action grid
-    mass_flow: float  # kg/s
+    mass_flow: float | None  # kg/s; None: the physics model's nominal flow (a network's design flow)
     water_curve: str | tuple[float, ...]  # "fitted" or (alpha C, beta K/K)
     seasons: Mapping[str, Any]  # env.seasons: cities, seed_start, seeds_per_city, sampling, randomize
     history_hours: int  # h, past hours in the observation
@@ -141,6 +141,7 @@ class EnvSettings:
     action_mode: str = "absolute"  # agent.action_mode: absolute without an agent (baselines)
     action_space: str = "discrete"  # agent.action_space
     observe_forecast: bool = False  # agent.observe_forecast
+    sentinels: int = 0  # env.sentinels: a network's measured buildings in the observation (sentinel_temp)
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]) -> EnvSettings:
@@ -159,7 +160,7 @@ class EnvSettings:
             supply_temp_min=float(env["supply_temp_min"]),
             supply_temp_max=float(env["supply_temp_max"]),
             action_offsets=tuple(float(a) for a in env["action_offsets"]),
-            mass_flow=float(env["mass_flow"]),
+            mass_flow=None if env["mass_flow"] is None else float(env["mass_flow"]),
             water_curve=spec if isinstance(spec, str) else tuple(float(v) for v in spec),
             seasons=env["seasons"],
             history_hours=int(env["history"]["hours"]),
@@ -177,6 +178,7 @@ class EnvSettings:
             action_mode=_agent_choice(agent, "action_mode", "absolute", ACTION_MODES),
             action_space=_agent_choice(agent, "action_space", "discrete", ACTION_SPACES),
             observe_forecast=bool(agent.get("observe_forecast", False)) if agent is not None else False,
+            sentinels=int(env.get("sentinels", 0) or 0),
         )
 
     @property
@@ -449,6 +451,7 @@ def make_env(
         water_curve=water_curve,
         seed=settings.seed if seed is None else seed,
         season_ids=season_ids(names, season_seeds),
+        sentinels=_sentinels(settings),
         **_base_env_settings(settings, pool, batch_size, sampling, history),
     )
     chain = env_transforms(
@@ -469,7 +472,7 @@ def _base_env_settings(
     overrides; ``history``: keep the warm-up's last hours for the observation)."""
     return {
         "batch_size": int(batch_size if batch_size is not None else settings.batch_size),
-        "mass_flow": settings.mass_flow,
+        "mass_flow": resolve_mass_flow(settings),
         "supply_temp_min": settings.supply_temp_min,
         "supply_temp_max": settings.supply_temp_max,
         "warmup_hours": settings.warmup_hours,
@@ -479,6 +482,27 @@ def _base_env_settings(
         "heating_end_hours": _heating_end(settings.heating_end, pool, settings.warmup_hours),
         "lookahead_hours": settings.forecast_horizon,
     }
+
+
+def resolve_mass_flow(settings: EnvSettings) -> float:
+    """``env.mass_flow`` (kg/s), or with ``null`` the physics model's ``nominal_mass_flow`` (a network: its plant's
+    flow with every valve open)."""
+    if settings.mass_flow is not None:
+        return settings.mass_flow
+    model = make_backend(settings.building, "physics").model
+    if not hasattr(model, "nominal_mass_flow"):
+        raise ValueError(f"env.mass_flow=null needs a physics model with a nominal_mass_flow; {model.name} has none")
+    return float(model.nominal_mass_flow)
+
+
+def _sentinels(settings: EnvSettings) -> list[int]:
+    """The rooms of ``env.sentinels`` (a count: the physics model's ``sentinel_rooms``, a network's farthest)."""
+    if not settings.sentinels:
+        return []
+    model = make_backend(settings.building, "physics").model
+    if not hasattr(model, "sentinel_rooms"):
+        raise ValueError(f"env.sentinels={settings.sentinels} needs a model with measured buildings (env=network)")
+    return model.sentinel_rooms(settings.sentinels)
 
 
 def season_ids(cities: Sequence[str], seeds: Sequence[int]) -> torch.Tensor:
@@ -526,7 +550,7 @@ def reward_terms(reward: Mapping[str, Any]) -> list[RewardTerm]:
 def reward_transforms(settings: EnvSettings) -> TargetReward:
     """The reward transform of ``settings.reward``: its terms (:func:`reward_terms`), summed, and the target by
     clock hour, at the env's mass flow (kg/s). The env's chain and an MPC's objective both use it."""
-    return TargetReward(targets_by_hour(settings.reward), reward_terms(settings.reward), settings.mass_flow)
+    return TargetReward(targets_by_hour(settings.reward), reward_terms(settings.reward), resolve_mass_flow(settings))
 
 
 def price_by_clock_hour(plant: Mapping[str, Any] | None, tariff: Mapping[str, Any] | None, what: str) -> torch.Tensor:

@@ -71,7 +71,7 @@ class Hour:
         return_temp: [..., 1] C, the hour's mean return.
         outdoor_temp: [..., 1] C, at the hour's start.
         hour_of_day: [..., 1] clock hour at the hour's start, 0..23.
-        mass_flow: kg/s, the circulation's (``env.mass_flow``).
+        mass_flow: kg/s, the circulation's: ``env.mass_flow``, or [..., 1] the hour's (a network's ``plant_flow``).
     """
 
     indoor_temp: torch.Tensor
@@ -80,7 +80,7 @@ class Hour:
     return_temp: torch.Tensor
     outdoor_temp: torch.Tensor
     hour_of_day: torch.Tensor
-    mass_flow: float
+    mass_flow: float | torch.Tensor
 
 
 class RewardTerm(torch.nn.Module):
@@ -196,10 +196,13 @@ class TargetReward(Transform):
         outdoor_temp: torch.Tensor,
         hour_of_day: torch.Tensor,
         end_hour_of_day: torch.Tensor,
+        mass_flow: torch.Tensor | None = None,
     ) -> Hour:
-        """The :class:`Hour` of these quantities (C; clock hours at the hour's start and end, [..., 1])."""
+        """The :class:`Hour` of these quantities (C; clock hours at the hour's start and end, [..., 1]; the hour's
+        flow [..., 1] kg/s where it varies, else the transform's ``mass_flow``)."""
         target = self._target(end_hour_of_day)
-        return Hour(indoor_temp, target, supply_temp, return_temp, outdoor_temp, hour_of_day, self.mass_flow)
+        flow = self.mass_flow if mass_flow is None else mass_flow
+        return Hour(indoor_temp, target, supply_temp, return_temp, outdoor_temp, hour_of_day, flow)
 
     def reward(self, hour: Hour, dtype: torch.dtype = torch.float32) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """The hour's reward [..., 1] = ``-sum_k weight_k * penalty_k`` (each penalty cast to ``dtype`` first),
@@ -225,6 +228,7 @@ class TargetReward(Transform):
             tensordict["outdoor_temp"],
             tensordict["hour_of_day"],
             next_tensordict["hour_of_day"],
+            next_tensordict.get("plant_flow", None),  # a network's valves vary its flow
         )
         next_tensordict.set("target_temp", hour.target_temp)
         reward, recorded = self.reward(hour)

@@ -28,23 +28,37 @@ def season_bills(
 
     ``rollout``: ``env.rollout`` of the controlled hours ([B, T]; ``outdoor_temp`` at the root,
     ``supply_temp`` and ``return_temp`` under ``next``); ``start``: local time of its first hour.
+    A network's rollout (``plant_flow``, ``pipe_loss``, ``pump_power`` under ``next``) is billed for the heat
+    its plant puts into the network at that hour's flow (its pipes' losses inside it: ``loss_kwh``) and for
+    the pump's electricity (``pumping_kwh``, in the cost and CO2 at the electricity tariff).
     """
     nxt = rollout["next"]
     supply = nxt["supply_temp"].double().squeeze(-1)
     back = nxt["return_temp"].double().squeeze(-1)
     outdoor = rollout["outdoor_temp"].double().squeeze(-1)
-    flow = torch.as_tensor(mass_flow, dtype=torch.float64).reshape(-1, 1)
+    network = "plant_flow" in nxt.keys()
+    if network and plant.pipe is not None:
+        raise ValueError("a network has its own pipes: compose a plant with pipe: null (conf/plant)")
+    flow = nxt["plant_flow"].double().squeeze(-1) if network else torch.as_tensor(mass_flow).double().reshape(-1, 1)
     delivered = flow * constants.WATER_CP * (supply - back)
     hourly = plant.hourly(delivered, supply, back, outdoor)
     price, carbon = tariff.series(plant.carrier, start, supply.shape[-1])
     kwh = constants.STEP_SECONDS / 3600.0 / 1000.0  # W over one step -> kWh
-    final, loss = hourly["final"] * kwh, hourly["loss"] * kwh
+    final = hourly["final"] * kwh
+    loss = (nxt["pipe_loss"].double().squeeze(-1) if network else hourly["loss"]) * kwh
+    pump = nxt["pump_power"].double().squeeze(-1) * kwh if network else torch.zeros_like(final)
     heated = heated_hours(rollout)
     if heated is not None:  # after the heating season's end the circulation is off: nothing bought, nothing lost
-        final, loss = final * heated.double(), loss * heated.double()
-    return {
+        final, loss, pump = final * heated.double(), loss * heated.double(), pump * heated.double()
+    bills = {
         "final_energy_kwh": final.sum(-1),
         "cost": (final * price).sum(-1),
         "co2_kg": (final * carbon).sum(-1),
         "loss_kwh": loss.sum(-1),
     }
+    if network:
+        pump_price, pump_carbon = tariff.series("electricity", start, supply.shape[-1])
+        bills["pumping_kwh"] = pump.sum(-1)
+        bills["cost"] = bills["cost"] + (pump * pump_price).sum(-1)
+        bills["co2_kg"] = bills["co2_kg"] + (pump * pump_carbon).sum(-1)
+    return bills

@@ -6,7 +6,7 @@
 - :mod:`torchdh.reports.summary`: a sweep's table over seeds with 95 % intervals (``summarize.py``).
 """
 
-from torchdh.reports.figures import write_figures
+from torchdh.reports.figures import network_layout, write_figures
 from torchdh.reports.summary import summarize_runs, summarize_sweep, summary_markdown
 from torchdh.reports.tables import POLICY_LABELS, agent_label, policy_labels, results_table
 
@@ -18,5 +18,6 @@ __all__ = [
     "summarize_runs",
     "summarize_sweep",
     "summary_markdown",
+    "network_layout",
     "write_figures",
 ]

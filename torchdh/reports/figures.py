@@ -31,7 +31,7 @@ import torch
 
 from torchdh.reports.tables import policy_labels, sort_backends
 
-__all__ = ["plot_frontier", "plot_network", "save_figure", "write_figures"]
+__all__ = ["network_layout", "plot_frontier", "plot_network", "save_figure", "write_figures"]
 
 #: Policies drawn in the Ts-vs-To figure.
 
@@ -128,6 +128,15 @@ def _plot_indoor(
     axes[-1, 0].set_xlabel("hour of the test season")
     fig.tight_layout()
     return fig
+
+
+def network_layout(building: Mapping[str, Any]) -> Any:
+    """The district network's layout when the physics model of ``building`` (the config node) is a network, else
+    None (what :func:`write_figures` draws ``fig_network`` from)."""
+    from torchdh.envs import make_backend
+    from torchdh.utils.io import to_plain
+
+    return getattr(make_backend(to_plain(building), "physics").model, "layout", None)
 
 
 def plot_network(layout: Any, series: Mapping[str, Mapping[str, torch.Tensor]], labels: Mapping[str, str]) -> Any:

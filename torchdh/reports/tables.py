@@ -27,6 +27,7 @@ __all__ = [
 POLICY_LABELS = {
     "water_curve": "Baseline (water curve)",
     "pid": "PID",
+    "design_curve": "Design curve (operators)",
     "mpc": "MPC (surrogate)",
     "mpc_oracle": "MPC oracle (building, true weather)",
     "agent": "Agent",

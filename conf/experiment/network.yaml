@@ -1,0 +1,26 @@
+# @package _global_
+# The district network's baselines: the design curve, the PSO-fitted water curve and the PID on the measured
+# buildings, on 20 test seasons (docs/results.md, "The district network"):
+#   python evaluate.py +experiment=network                         # valves=constant (manually balanced)
+#   python evaluate.py +experiment=network valves=thermostatic
+#   python train.py experiment=network train.model=physics          # an agent on the network, the same baselines
+# The fits run on the network itself (0.3-0.4 seasons/s on one core), so the swarms are smaller than the
+# single building's (16 particles x 20 iterations x 7 cities): 8 particles x 8 iterations on 3 cities.
+defaults:
+  - /baseline@baselines.design_curve: design_curve
+  - override /env: network
+  - _self_
+
+policies: [design_curve, water_curve, pid]
+baselines:
+  water_curve:
+    seasons: {cities: [Beijing, Shenyang, Xian]}
+    pso: {n_particles: 8, n_iterations: 8}
+  pid:
+    signal: sentinel_temp   # the measured buildings (env.sentinels), not the true temperatures of all
+    seasons: {cities: [Beijing, Shenyang, Xian]}
+    pso: {n_particles: 8, n_iterations: 8}
+evaluation:
+  models: physics           # no network surrogate yet: the policies run on the physics network
+  frontier:                 # the design curve runs ~5 K warmer than the fitted one: a wider span of shifts
+    shifts: [-4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0, 6.0, 8.0]

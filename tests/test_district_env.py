@@ -1,0 +1,69 @@
+"""The district network through the apps: env=network's observation, evaluate.py and train.py end to end."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import torch
+from tiny import TINY_RUN
+from torchrl.envs.utils import check_env_specs
+
+from torchdh.config import compose_config
+from torchdh.envs import EnvSettings, make_env
+
+ROOT = Path(__file__).resolve().parents[1]
+#: The small inline network (3 buildings, 155 m of pipe) and short seasons (evaluate.py appends the experiment,
+#: +experiment=network; train.yaml lists the group, experiment=network).
+NETWORK = ["network=small", *TINY_RUN, "evaluation.num_seasons=2"]
+NETWORK_KEYS = {"pumping_kwh", "underheating_kh", "overheating_kh", "worst_mae", "loss_pct"}
+
+
+def test_the_network_env_observes_the_plant_and_the_measured_buildings():
+    cfg = compose_config(["env=network", "network=small", "env.sentinels=2", *TINY_RUN[:2], "env.water_curve=[60,-1]"])
+    env = make_env(EnvSettings.from_config(cfg), backend="physics", batch_size=2, action_mode="incremental")
+    check_env_specs(env)
+    rollout = env.rollout(5, break_when_any_done=False)
+    nxt = rollout["next"]
+    assert nxt["indoor_temp"].shape == (2, 5, 3) and nxt["sentinel_temp"].shape == (2, 5, 2)
+    model = env.base_env.backend.model
+    farthest = model.sentinel_rooms(2)
+    assert torch.equal(nxt["sentinel_temp"], nxt["indoor_temp"][..., farthest])
+    assert float(nxt["plant_flow"].min()) > 0 and float(nxt["pipe_loss"].min()) > 0
+    assert env.base_env.mass_flow[0].item() == model.nominal_mass_flow  # env.mass_flow: null -> the design flow
+    features = 6 + 2  # outdoor, supply, hour sin/cos, return, plant flow + 2 sentinels
+    assert rollout["observation"].shape[-1] == 25 * features
+
+
+def test_evaluate_runs_the_network_baselines(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, str(ROOT / "evaluate.py"), f"hydra.run.dir={out}", "+experiment=network", *NETWORK]
+    proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    results = json.loads((out / "results.json").read_text())
+    assert set(results["policies"]) == {"design_curve", "water_curve", "pid"}
+    for name, row in results["policies"].items():
+        physics = row["physics"]
+        assert NETWORK_KEYS <= set(physics), name
+        assert 0 < physics["loss_pct"] < 20 and physics["pumping_kwh"] > 0 and physics["worst_mae"] >= physics["mae"]
+    design, fitted = (results["policies"][k]["physics"] for k in ("design_curve", "water_curve"))
+    assert design["mean_error"] > fitted["mean_error"]  # the design point's curve runs warm (radiators oversized)
+    assert (out / "fig_network_physics.png").stat().st_size > 10_000
+
+
+def test_train_runs_an_agent_on_the_physics_network(tmp_path):
+    out = tmp_path / "run"
+    cmd = [
+        sys.executable, str(ROOT / "train.py"), f"hydra.run.dir={out}", "experiment=network", *NETWORK,
+        "train.model=physics", "train.num_envs=2", "train.episodes=2", "agent.learning_starts=20", "figures=false",
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    results = json.loads((out / "results.json").read_text())
+    assert {"agent", "design_curve", "water_curve", "pid"} <= set(results["policies"])
+    assert NETWORK_KEYS <= set(results["policies"]["agent"]["physics"])
+    assert len(pd.read_csv(out / "train_log.csv")) >= 1
