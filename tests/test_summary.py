@@ -60,13 +60,20 @@ def test_write_figures_writes_the_files_its_docstring_names(tmp_path):
                     "indoor_temp": 20 + torch.randn(hours, 3),
                     "target_temp": torch.full((hours,), 20.0),
                     "hour_of_day": torch.arange(hours, dtype=torch.float32) % 24,
+                    "farthest_supply_temp": torch.linspace(44, 29, hours),
                 },
                 tmp_path / "rollouts" / f"{policy}-{backend}.pt",
             )
     log = [{"episode": i + 1, "reward": -float(i % 5)} for i in range(40)]
-    written = report.write_figures(tmp_path, log, results=_results([2_000_000_000, 2_000_000_001]))
+    from omegaconf import OmegaConf
+
+    from torchdh.config import CONF_DIR
+    from torchdh.district import layout_from_config
+
+    network = layout_from_config(OmegaConf.load(CONF_DIR / "network" / "small.yaml").layout)  # 3 buildings
+    written = report.write_figures(tmp_path, log, results=_results([2_000_000_000, 2_000_000_001]), network=network)
     documented = set(re.findall(r"``(fig_[a-z_<>]+\.png)``", report.__doc__))
-    assert len(documented) == 6
+    assert len(documented) == 7
     expected = {name.replace("<backend>", b) for name in documented for b in ("physics", "surrogate")}
     assert {p.name for p in written} == expected
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in written)
