@@ -18,7 +18,7 @@ ROOT = Path(torchdh.__file__).resolve().parent
 #: The data flow of docs/ARCHITECTURE.md, lowest first: a subpackage may import only those
 #: before it (and the leaf modules). The artifact stage, the evaluation and the apps sit above
 #: the layers they use; reports above everything.
-LAYERS = ("weather", "building", "plant", "data", "surrogate", "envs", "baselines", "agents", "reports")
+LAYERS = ("weather", "building", "district", "plant", "data", "surrogate", "envs", "baselines", "agents", "reports")
 #: Top-level modules any layer may import: they import no layer themselves (checked below).
 LEAVES = ("constants", "utils", "supply", "config", "metrics", "fastpaths")
 
