@@ -73,7 +73,9 @@ def test_heat_produced_is_delivered_lost_or_stored_over_a_season(season, valves)
     net = _network("small", valves)
     supply = (55.0 - 1.2 * season["outdoor_temp"]).clamp(40.0, 75.0)
     out, balance = net.simulate(season, supply, return_balance=True)
-    assert float(balance["rel_error"].max()) < 1e-6  # the bar is 1e-3; the bookkeeping closes to rounding
+    # the bar is 1e-3; the bookkeeping closes to rounding but for water older than network.buffer_hours (taken as
+    # the oldest kept): 1e-5 with 8 h when thermostatic valves shut, 1e-9 with 24 h
+    assert float(balance["rel_error"].max()) < 1e-4
     assert float(balance["lost"].min()) > 0.0 and float(balance["delivered"].min()) > 0.0
     assert torch.isfinite(out["indoor_temp"]).all()
     if valves == "thermostatic":  # the valves throttle: less flow than the design flow in mild hours

@@ -33,7 +33,7 @@ ground:                       # the pipes' ground: mean + damping * (running mea
   damping: 0.6                # the annual wave damped to 0.6 at ~1 m burial depth (Kusuda, soil 0.05 m2/day)
   days: 30.0                  # d, memory of the running mean (the wave's lag at that depth)
 substeps: 6                   # per hour: pipes and emitters step every 10 min
-buffer_hours: 8.0             # h of inlet history each pipe keeps (above the longest residence time in one pipe)
+buffer_hours: 8.0             # h of inlet history each pipe keeps; older water (a shut valve's) is taken as the oldest kept
 radiator_convective_share: 0.7  # share of a radiator's heat to the room air (the rest to the walls)
 substation_pressure: 50000.0  # Pa, what a building's internal system needs across its connection
 pump_efficiency: 0.6          # wire-to-water efficiency of the circulation pump (an assumption)
