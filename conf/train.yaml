@@ -32,7 +32,8 @@ train:
   compile: false            # true: torch.compile (inductor) of the stacked update's gradients and clipping,
                             # ~1.5x faster updates here after ~10 s of compiling; float rounding differs
 evaluation:
-  models: both              # evaluated on the surrogate and the detailed building (evaluate.py: physics)
+  models: ${oc.select:env.evaluation_models,both}  # both: the surrogate and the detailed building (evaluate.py:
+                            # physics); an env without a surrogate says physics (env=network)
 evaluate: true              # evaluate the agent and the baselines at the end of training
 
 hydra:

@@ -156,6 +156,7 @@ class EnvSchema:
     forecast_observation: ForecastObservation = MISSING
     scaling: dict[str, LocScale] = MISSING
     sentinels: int = 0  # a network: buildings whose indoor temperature is observed (the farthest from the plant)
+    evaluation_models: Optional[str] = None  # noqa: UP045 what train.py evaluates on by default (None: both)
 
 
 @dataclass

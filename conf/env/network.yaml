@@ -11,6 +11,7 @@ defaults:
 env:
   name: network
   model: physics            # the env steps the physics network (a network surrogate: see docs/results.md)
+  evaluation_models: physics  # train.py evaluates on the physics network only (no network surrogate yet)
   mass_flow: null           # the plant's flow with every valve open: the network's design flow (kg/s)
   sentinels: 3              # buildings whose indoor temperature is measured and observed: the 3 farthest from
                             # the plant (the critical ones an operator watches)
