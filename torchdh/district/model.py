@@ -43,7 +43,7 @@ from tqdm.auto import tqdm
 from torchdh.building.network import BOUNDARIES, FLUXES, BuildingNetwork, build_network
 from torchdh.constants import FACADES, STEP_SECONDS, WATER_CP
 from torchdh.district.layout import NetworkLayout, Substation, layout_from_config, supply_delay_hours
-from torchdh.district.pipes import PipeNetwork
+from torchdh.district.pipes import WATER_DENSITY, PipeNetwork
 from torchdh.utils.io import to_plain
 
 __all__ = ["DistrictNetwork", "building_config", "VALVES", "EN442_DELTA_T"]
@@ -511,18 +511,7 @@ class DistrictNetwork:
         s_sup, f_sup = s[:, :half].contiguous(), f[:, :half].contiguous()
         nodes, sup_hour = pipes.supply_hour(s_sup, f_sup, supply, pipe_flow, ground)
         sub_supply = nodes[:, self.substation_node]  # [B, S, n]
-        drive = b.gamma_weather @ self._weather_inputs(weather)  # [S, n, B]
-        loop_flow = b.flow_share[..., None] * (sub_flow.T / b.scale[:, None])[:, None]  # [S, r, B]
-        copy_flow = loop_flow.sum(1).clamp_min(1e-12)
-        returns, heat = [], []
-        for j in range(n_sub):
-            ts = sub_supply[:, :, j].T  # [S, B]
-            sensed = x.gather(1, b.sensed[..., None].expand(-1, -1, batch))
-            q, back = emitter_heat(b, ts, loop_flow, sensed)
-            x = b.phi @ x + drive + b.gamma_heat @ q
-            returns.append((back * loop_flow).sum(1) / copy_flow)
-            heat.append(q.sum(1) * b.scale[:, None])
-        sub_return = torch.stack(returns, -1).permute(1, 0, 2)  # [B, S, n]
+        x, sub_return, heat = self._buildings_hour(x, weather, sub_supply, sub_flow)
         node_inflow = torch.zeros(batch, pipes.n_nodes, dtype=torch.float64, device=supply.device)
         node_inflow.index_add_(1, self.substation_node, sub_flow)
         node_heat = torch.zeros(batch, pipes.n_nodes, n_sub, dtype=torch.float64, device=supply.device).index_add_(
@@ -538,9 +527,9 @@ class DistrictNetwork:
             "return_temp": return_temp,
             "heat_delivered": plant_flow * WATER_CP * (supply - return_temp),
             "plant_flow": plant_flow,
-            "building_heat": torch.stack(heat, -1).mean(-1).sum(0),
+            "building_heat": heat,
             "pipe_loss": (sup_hour.lost.sum((1, 2)) + ret_hour.lost.sum((1, 2))) / STEP_SECONDS,
-            "pump_power": plant_flow / 983.0 * head / self.pump_efficiency,
+            "pump_power": plant_flow / WATER_DENSITY * head / self.pump_efficiency,
             "substation_supply": sub_supply.mean(-1),
             "farthest_supply_temp": sub_supply[:, self.farthest].mean(-1),
             "substation_flow": sub_flow,
@@ -552,6 +541,24 @@ class DistrictNetwork:
         }
         new = self._pack(x, torch.cat([s_sup, s_ret], 1), torch.cat([f_sup, f_ret], 1), ema)
         return new, out
+
+    def _buildings_hour(
+        self, x: torch.Tensor, weather: TensorDict, sub_supply: torch.Tensor, sub_flow: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The buildings over the hour's sub-steps from states ``x`` [S, n, B], the substations' supply [B, S, n]
+        C and flows [B, S] kg/s: the new states, the substations' returns [B, S, n] C and their heat [B] W."""
+        b, batch = self.buildings, x.shape[2]
+        drive = b.gamma_weather @ self._weather_inputs(weather)  # [S, n, B]
+        loop_flow = b.flow_share[..., None] * (sub_flow.T / b.scale[:, None])[:, None]  # [S, r, B]
+        copy_flow = loop_flow.sum(1).clamp_min(1e-12)
+        returns, heat = [], 0.0
+        for j in range(self.pipes.substeps):
+            sensed = x.gather(1, b.sensed[..., None].expand(-1, -1, batch))
+            q, back = emitter_heat(b, sub_supply[:, :, j].T, loop_flow, sensed)
+            x = b.phi @ x + drive + b.gamma_heat @ q
+            returns.append((back * loop_flow).sum(1) / copy_flow)
+            heat = heat + (q.sum(1) * b.scale[:, None]).sum(0)
+        return x, torch.stack(returns, -1).permute(1, 0, 2), heat / self.pipes.substeps
 
     def _node_return(self, pipe_inlet: torch.Tensor, plant_return: torch.Tensor) -> torch.Tensor:
         """Mixed return temperature at every node [B, n_nodes] from each return pipe's inlet [B, P] (C)."""
