@@ -23,8 +23,7 @@ from omegaconf import OmegaConf
 from tensordict import TensorDict
 
 from torchdh.config import CONF_DIR
-from torchdh.constants import WATER_CP
-from torchdh.district.layout import WATER_DENSITY
+from torchdh.constants import WATER_CP, WATER_DENSITY
 from torchdh.district.model import DistrictNetwork
 
 KELVIN = 273.15

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 #: Specific heat of water, J/(kg K) (paper, appendix "Metrics computation").
 WATER_CP = 4180.0
+#: kg/m3, water at about 60 C (a district network's pipes: their water mass and velocity).
+WATER_DENSITY = 983.0
 
 #: Seconds in the control step (the paper's hourly step), s.
 STEP_SECONDS = 3600.0

@@ -41,9 +41,9 @@ from tensordict import TensorDict
 from tqdm.auto import tqdm
 
 from torchdh.building.network import BOUNDARIES, FLUXES, BuildingNetwork, build_network
-from torchdh.constants import FACADES, STEP_SECONDS, WATER_CP
+from torchdh.constants import FACADES, STEP_SECONDS, WATER_CP, WATER_DENSITY
 from torchdh.district.layout import NetworkLayout, Substation, layout_from_config, supply_delay_hours
-from torchdh.district.pipes import WATER_DENSITY, PipeNetwork
+from torchdh.district.pipes import PipeNetwork
 from torchdh.utils.io import to_plain
 
 __all__ = ["DistrictNetwork", "building_config", "VALVES", "EN442_DELTA_T"]

@@ -27,12 +27,10 @@ from dataclasses import dataclass
 
 import torch
 
-from torchdh.constants import STEP_SECONDS, WATER_CP
+from torchdh.constants import STEP_SECONDS, WATER_CP, WATER_DENSITY
 
-__all__ = ["WATER_DENSITY", "WATER_VISCOSITY", "PipeNetwork", "friction_factor"]
+__all__ = ["WATER_VISCOSITY", "PipeNetwork", "friction_factor"]
 
-#: kg/m3, water at about 60 C.
-WATER_DENSITY = 983.0
 #: Pa s, dynamic viscosity of water at about 60 C.
 WATER_VISCOSITY = 4.67e-4
 
