@@ -20,20 +20,21 @@ inline). Units: m, W/(m K), kg/s, degrees, hours.
 from __future__ import annotations
 
 import csv
+import inspect
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from torchdh.constants import WATER_DENSITY
 from torchdh.utils.io import to_plain
 
 __all__ = [
     "EMITTERS",
     "PIPE_SERIES",
-    "WATER_DENSITY",
     "NetworkLayout",
     "PipeSize",
     "Substation",
@@ -43,8 +44,6 @@ __all__ = [
     "supply_delay_hours",
 ]
 
-#: Density of water at about 60 C, kg/m3 (torchdh/constants.py has none).
-WATER_DENSITY = 983.0
 #: Emitter kinds of a substation's building.
 EMITTERS = ("radiator", "floor")
 #: Facade turns a building accepts, degrees clockwise.
@@ -133,10 +132,16 @@ def pipe_size(dn: int) -> PipeSize:
     raise ValueError(f"no DN {dn} in the pipe series; sizes are {[s.dn for s in PIPE_SERIES]}")
 
 
-def _building_config_dir() -> Path:
-    from torchdh.config import CONF_DIR  # lazy: hydra is a heavy import
-
-    return CONF_DIR / "building"
+def _number(value: Any, what: str, where: str | None = None) -> float:
+    """``value`` as a finite float, else an error naming ``what`` (after ``where``: when given)."""
+    at = f"{where}: " if where else ""
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{at}{what} must be a number, got {value!r}") from None
+    if not math.isfinite(out):
+        raise ValueError(f"{at}{what} must be finite, got {out}")
+    return out
 
 
 @dataclass(frozen=True)
@@ -170,7 +175,9 @@ class Substation:
             raise ValueError(
                 f"substation on {self.node}: no building; give building: <name> of a conf/building/<name>.yaml"
             )
-        folder = _building_config_dir()
+        from torchdh.config import CONF_DIR  # lazy: hydra is a heavy import
+
+        folder = CONF_DIR / "building"
         if not (folder / f"{self.building}.yaml").is_file():
             known = sorted(p.stem for p in folder.glob("*.yaml"))
             raise ValueError(
@@ -178,13 +185,7 @@ class Substation:
                 f"use one of {known} or add that file"
             )
         for key in ("scale", "envelope", "orientation", "radiator_exponent", "oversize"):
-            try:
-                value = float(getattr(self, key))
-            except (TypeError, ValueError):
-                raise ValueError(f"{key} must be a number, got {getattr(self, key)!r}") from None
-            if not math.isfinite(value):
-                raise ValueError(f"{key} must be finite, got {value}")
-            object.__setattr__(self, key, value)
+            object.__setattr__(self, key, _number(getattr(self, key), key))
         if not self.scale > 0:
             raise ValueError(f"scale must be > 0 (copies of the building), got {self.scale}")
         if not self.envelope > 0:
@@ -242,19 +243,12 @@ class NetworkLayout:
     path: torch.Tensor = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        n, p = len(self.nodes), int(self.pipe_from.numel())
         where = f"network {self.name}"
+        n, p = len(self.nodes), int(self.pipe_from.numel())
         if len(set(self.nodes)) != n:
             raise ValueError(f"{where}: node names must be unique")
-        for key, size, dtype in (
-            ("x", n, torch.float64),
-            ("y", n, torch.float64),
-            ("pipe_from", p, torch.long),
-            ("pipe_to", p, torch.long),
-            ("length", p, torch.float64),
-            ("diameter", p, torch.float64),
-            ("u_value", p, torch.float64),
-        ):
+        for key in ("x", "y", "pipe_from", "pipe_to", "length", "diameter", "u_value"):
+            size, dtype = (n if key in ("x", "y") else p), (torch.long if key.startswith("pipe_") else torch.float64)
             value = getattr(self, key)
             if value.shape != (size,) or value.dtype != dtype:
                 raise ValueError(f"{where}: {key} must be {dtype} [{size}], got {value.dtype} {list(value.shape)}")
@@ -262,11 +256,19 @@ class NetworkLayout:
             raise ValueError(f"{where}: a radial network has n_nodes - 1 = {n - 1} pipes, got {p}")
         if not (bool((self.length > 0).all()) and bool((self.diameter > 0).all()) and bool((self.u_value >= 0).all())):
             raise ValueError(f"{where}: lengths and diameters must be > 0 and U-values >= 0")
-        frm, to = self.pipe_from.tolist(), self.pipe_to.tolist()
-        feed = [-1] * n
-        depth = [0] * p
+        feed, depth, node_path = self._walk(where)
+        sub = torch.tensor(self._substation_indices(where), dtype=torch.long)
+        object.__setattr__(self, "substation_node", sub)
+        object.__setattr__(self, "depth", torch.tensor(depth, dtype=torch.long))
+        object.__setattr__(self, "feed_pipe", torch.tensor(feed, dtype=torch.long))
+        object.__setattr__(self, "path", node_path[sub])
+
+    def _walk(self, where: str) -> tuple[list[int], list[int], torch.Tensor]:
+        """Feed pipe of each node, depth of each pipe, [n_nodes, P] path to each node; refuses a bad pipe order."""
+        n, p = len(self.nodes), int(self.pipe_from.numel())
+        feed, depth = [-1] * n, [0] * p
         node_path = torch.zeros(n, p, dtype=torch.bool)
-        for k, (a, b) in enumerate(zip(frm, to)):
+        for k, (a, b) in enumerate(zip(self.pipe_from.tolist(), self.pipe_to.tolist())):
             if not (0 <= a < n and 0 < b < n):
                 raise ValueError(
                     f"{where}: pipe {k} joins node indices {a} -> {b}, outside 0..{n - 1} (or into the plant)"
@@ -284,6 +286,10 @@ class NetworkLayout:
             node_path[b, k] = True
         if any(d1 > d2 for d1, d2 in zip(depth, depth[1:])):
             raise ValueError(f"{where}: pipes must be sorted by depth, got depths {depth}")
+        return feed, depth, node_path
+
+    def _substation_indices(self, where: str) -> list[int]:
+        """The node index of each substation; refuses unknown nodes, the plant and shared nodes."""
         index = {name: i for i, name in enumerate(self.nodes)}
         sub_nodes = []
         for s in self.substations:
@@ -294,11 +300,7 @@ class NetworkLayout:
             sub_nodes.append(index[s.node])
         if len(set(sub_nodes)) != len(sub_nodes):
             raise ValueError(f"{where}: a node carries two substations; give each its own node")
-        sub = torch.tensor(sub_nodes, dtype=torch.long)
-        object.__setattr__(self, "substation_node", sub)
-        object.__setattr__(self, "depth", torch.tensor(depth, dtype=torch.long))
-        object.__setattr__(self, "feed_pipe", torch.tensor(feed, dtype=torch.long))
-        object.__setattr__(self, "path", node_path[sub])
+        return sub_nodes
 
     @property
     def n_nodes(self) -> int:
@@ -389,18 +391,35 @@ def _orient(
     ``nodes``: the declared node names (then every pipe end must be one), or None to take
     them from the pipes in order of appearance; ``node_where``: where each was declared.
     """
-    if nodes is None:
-        nodes = list(dict.fromkeys(n for p in pipes for n in (p.a, p.b)))
-    else:
-        known = set(nodes)
-        for p in pipes:
-            for end in (p.a, p.b):
-                if end not in known:
-                    raise ValueError(
-                        f"{p.where}: node {end!r} is not in {nodes_label}: add it there or correct the name"
-                    )
+    nodes = list(dict.fromkeys(n for p in pipes for n in (p.a, p.b))) if nodes is None else nodes
+    known = set(nodes)
+    for p in pipes:
+        for end in (p.a, p.b):
+            if end not in known:
+                raise ValueError(f"{p.where}: node {end!r} is not in {nodes_label}: add it there or correct the name")
     if plant not in nodes:
         raise ValueError(f"{where}: plant node {plant!r} is not a node of the network (nodes: {nodes[:12]})")
+    fed_by, oriented = _breadth_first(nodes, pipes, plant)
+    islands = [n for n in nodes if n not in fed_by]
+    if islands:
+        first = islands[0]
+        mention = (node_where or {}).get(first) or next((p.where for p in pipes if first in (p.a, p.b)), where)
+        raise ValueError(
+            f"{mention}: node {first!r} is not connected to the plant {plant} ({len(islands)} node(s) are not: "
+            f"{islands[:8]}): add a pipe towards the plant or remove them"
+        )
+    oriented.sort(key=lambda t: (t[0], t[1]))
+    order = [plant] + [n for n in nodes if n != plant]
+    children: dict[str, list[str]] = {n: [] for n in order}
+    for _, _, p in oriented:
+        children[p.a].append(p.b)
+    return _Tree(order, [p for _, _, p in oriented], children)
+
+
+def _breadth_first(
+    nodes: list[str], pipes: list[_Pipe], plant: str
+) -> tuple[dict[str, int | None], list[tuple[int, int, _Pipe]]]:
+    """Walk from ``plant`` depth by depth: each reached node's feed pipe, the pipes (depth, source order, pipe)."""
     adjacent: dict[str, list[int]] = {n: [] for n in nodes}
     for k, p in enumerate(pipes):
         if p.a == p.b:
@@ -408,10 +427,9 @@ def _orient(
         adjacent[p.a].append(k)
         adjacent[p.b].append(k)
     fed_by: dict[str, int | None] = {plant: None}
-    oriented: list[tuple[int, int, _Pipe]] = []  # (depth, source order, pipe)
-    depth = {plant: 0}
-    frontier = [plant]
-    while frontier:  # breadth first: depth by depth
+    oriented: list[tuple[int, int, _Pipe]] = []
+    depth, frontier = {plant: 0}, [plant]
+    while frontier:
         nxt = []
         for u in frontier:
             for k in adjacent[u]:
@@ -431,20 +449,7 @@ def _orient(
                 oriented.append((depth[v], k, _Pipe(u, v, p.length, p.diameter, p.u_value, p.where, p.peak_kw)))
                 nxt.append(v)
         frontier = nxt
-    islands = [n for n in nodes if n not in fed_by]
-    if islands:
-        first = islands[0]
-        mention = (node_where or {}).get(first) or next((p.where for p in pipes if first in (p.a, p.b)), where)
-        raise ValueError(
-            f"{mention}: node {first!r} is not connected to the plant {plant} ({len(islands)} node(s) are not: "
-            f"{islands[:8]}): add a pipe towards the plant or remove them"
-        )
-    oriented.sort(key=lambda t: (t[0], t[1]))
-    order = [plant] + [n for n in nodes if n != plant]
-    children: dict[str, list[str]] = {n: [] for n in order}
-    for _, _, p in oriented:
-        children[p.a].append(p.b)
-    return _Tree(order, [p for _, _, p in oriented], children)
+    return fed_by, oriented
 
 
 def _tree_coordinates(tree: _Tree) -> dict[str, tuple[float, float]]:
@@ -471,7 +476,6 @@ def _make_layout(
 ) -> NetworkLayout:
     index = {n: i for i, n in enumerate(tree.nodes)}
     f64 = torch.float64
-    order = sorted(substations, key=lambda s: index[s.node])
     return NetworkLayout(
         name=name,
         nodes=tuple(tree.nodes),
@@ -482,29 +486,35 @@ def _make_layout(
         length=torch.tensor([p.length for p in tree.pipes], dtype=f64),
         diameter=torch.tensor([p.diameter for p in tree.pipes], dtype=f64),
         u_value=torch.tensor([p.u_value for p in tree.pipes], dtype=f64),
-        substations=tuple(order),
+        substations=tuple(sorted(substations, key=lambda s: index[s.node])),
     )
 
 
-def _number(value: Any, what: str, where: str) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: {what} must be a number, got {value!r}") from None
-    if not math.isfinite(out):
-        raise ValueError(f"{where}: {what} must be finite, got {out}")
-    return out
+def _read_pipe(a: str, b: str, cells: Sequence[Any], names: Sequence[str], where: str, peak: Any = None) -> _Pipe:
+    """Pipe ``a -> b`` from length, inner diameter, U-value (named ``names``) and peak load cells; refuses bad ones."""
+    length, diameter, u_value = (_number(cell, what, where) for cell, what in zip(cells, names))
+    p = _Pipe(a, b, length, diameter, u_value, where, _number(peak, _PIPE_OPTIONAL["peak"], where) if peak else None)
+    for value, what in zip((length, diameter), names):
+        if not value > 0:
+            raise ValueError(f"{where}: {what} must be > 0, got {value}")
+    if not u_value >= 0:
+        raise ValueError(f"{where}: {names[2]} must be >= 0, got {u_value}")
+    return p
 
 
-def _check_pipe(p: _Pipe, names: tuple[str, str, str]) -> None:
-    """Refuse a non-positive length or diameter and a negative U-value, naming the column ``names``."""
-    for value, what, ok, rule in (
-        (p.length, names[0], p.length > 0, "> 0"),
-        (p.diameter, names[1], p.diameter > 0, "> 0"),
-        (p.u_value, names[2], p.u_value >= 0, ">= 0"),
-    ):
-        if not ok:
-            raise ValueError(f"{p.where}: {what} must be {rule}, got {value}")
+@dataclass
+class _Nodes:
+    """Declared nodes in order: coordinates, where each was declared, its first mention for duplicates."""
+
+    xy: dict[str, tuple[float, float]] = field(default_factory=dict)
+    where: dict[str, str] = field(default_factory=dict)
+    first: dict[str, str] = field(default_factory=dict)
+
+    def add(self, node: str, x: Any, y: Any, names: tuple[str, str], where: str, first: str) -> None:
+        if node in self.first:
+            raise ValueError(f"{where}: duplicated node (first {self.first[node]}): give each node once")
+        self.first[node], self.where[node] = first, where
+        self.xy[node] = (_number(x, names[0], where), _number(y, names[1], where))
 
 
 def _substation(node: str, spec: Mapping[str, Any], where: str, peak_kw: float | None = None) -> Substation:
@@ -611,26 +621,7 @@ def read_destest_csv(
             f"{label}: substation must give at least building: <name> (a conf/building/<name>.yaml), "
             f"got {dict(substation or {})}"
         )
-    pipes = []
-    for line, row in _read_csv(pipes_path, _PIPE_COLUMNS, _PIPE_OPTIONAL):
-        where = f"{label} line {line}: pipe {row['from']} -> {row['to']}"
-        if not row["from"] or not row["to"]:
-            raise ValueError(f"{where}: Beginning Node and Ending Node must both be given")
-        peak = row.get("peak")
-        p = _Pipe(
-            row["from"],
-            row["to"],
-            _number(row["length"], _PIPE_COLUMNS["length"], where),
-            _number(row["diameter"], _PIPE_COLUMNS["diameter"], where),
-            _number(row["u_value"], _PIPE_COLUMNS["u_value"], where),
-            where,
-            _number(peak, _PIPE_OPTIONAL["peak"], where) if peak else None,
-        )
-        _check_pipe(p, (_PIPE_COLUMNS["length"], _PIPE_COLUMNS["diameter"], _PIPE_COLUMNS["u_value"]))
-        pipes.append(p)
-    if not pipes:
-        raise ValueError(f"{label}: no pipes")
-
+    pipes = _csv_pipes(pipes_path)
     if nodes_csv is None:
         tree = _orient(None, pipes, plant_node, label, "the pipes")
         xy = _tree_coordinates(tree)
@@ -640,55 +631,55 @@ def read_destest_csv(
         ]
     else:
         nodes_path = Path(nodes_csv)
-        nlabel = f"network {nodes_path.name}"
-        names: list[str] = []
-        xy, peaks, rows_of = {}, {}, {}
-        for line, row in _read_csv(nodes_path, _NODE_COLUMNS, {}):
-            where = f"{nlabel} line {line}: node {row['node']}"
-            node = row["node"]
-            if not node:
-                raise ValueError(f"{nlabel} line {line}: the Node cell is empty")
-            if node in rows_of:
-                raise ValueError(f"{where}: duplicated node (first on line {rows_of[node]}): give each node once")
-            rows_of[node] = line
-            names.append(node)
-            xy[node] = (
-                _number(row["x"], _NODE_COLUMNS["x"], where),
-                _number(row["y"], _NODE_COLUMNS["y"], where),
-            )
-            peaks[node] = _number(row["peak"] or 0.0, _NODE_COLUMNS["peak"], where)
-            if peaks[node] < 0:
-                raise ValueError(f"{where}: Peak power [kW] must be >= 0, got {peaks[node]}")
-        node_where = {n: f"{nlabel} line {line}: node {n}" for n, line in rows_of.items()}
-        tree = _orient(names, pipes, plant_node, nlabel, nodes_path.name, node_where)
-        subs = [  # DESTEST gives the plant node the total peak: the plant is never a substation
-            _substation(n, substation, f"{nlabel} line {rows_of[n]}: node {n}", peaks[n])
-            for n in tree.nodes[1:]
-            if peaks[n] > 0
-        ]
+        nodes, peaks = _csv_nodes(nodes_path)
+        tree = _orient(list(nodes.xy), pipes, plant_node, f"network {nodes_path.name}", nodes_path.name, nodes.where)
+        xy = nodes.xy
+        # DESTEST gives the plant node the total peak: the plant is never a substation
+        subs = [_substation(n, substation, nodes.where[n], peaks[n]) for n in tree.nodes[1:] if peaks[n] > 0]
     if not subs:
         raise ValueError(f"{label}: no substations (no node with Peak power [kW] > 0, or no leaf)")
     return _make_layout(name or pipes_path.stem, tree, xy, subs)
 
 
+def _csv_pipes(path: Path) -> list[_Pipe]:
+    """The pipes of a DESTEST pipes CSV, as listed."""
+    label = f"network {path.name}"
+    names = (_PIPE_COLUMNS["length"], _PIPE_COLUMNS["diameter"], _PIPE_COLUMNS["u_value"])
+    pipes = []
+    for line, row in _read_csv(path, _PIPE_COLUMNS, _PIPE_OPTIONAL):
+        where = f"{label} line {line}: pipe {row['from']} -> {row['to']}"
+        if not row["from"] or not row["to"]:
+            raise ValueError(f"{where}: Beginning Node and Ending Node must both be given")
+        cells = (row["length"], row["diameter"], row["u_value"])
+        pipes.append(_read_pipe(row["from"], row["to"], cells, names, where, row.get("peak")))
+    if not pipes:
+        raise ValueError(f"{label}: no pipes")
+    return pipes
+
+
+def _csv_nodes(path: Path) -> tuple[_Nodes, dict[str, float]]:
+    """The nodes of a DESTEST nodes CSV and their peak power, kW."""
+    label = f"network {path.name}"
+    nodes, peaks = _Nodes(), {}
+    for line, row in _read_csv(path, _NODE_COLUMNS, {}):
+        node = row["node"]
+        where = f"{label} line {line}: node {node}"
+        if not node:
+            raise ValueError(f"{label} line {line}: the Node cell is empty")
+        nodes.add(node, row["x"], row["y"], (_NODE_COLUMNS["x"], _NODE_COLUMNS["y"]), where, f"on line {line}")
+        peaks[node] = _number(row["peak"] or 0.0, _NODE_COLUMNS["peak"], where)
+        if peaks[node] < 0:
+            raise ValueError(f"{where}: Peak power [kW] must be >= 0, got {peaks[node]}")
+    return nodes, peaks
+
+
 # ---------------------------------------------------------------- generator
 
 
-def _size_pipes(flow: torch.Tensor, where: Sequence[str]) -> list[PipeSize]:
-    """The smallest series size whose velocity at design flow [P] kg/s stays within its limit."""
-    out = []
-    for m, label in zip(flow.tolist(), where):
-        for size in PIPE_SERIES:
-            if m / (WATER_DENSITY * math.pi / 4.0 * size.inner_diameter**2) <= size.velocity_limit:
-                out.append(size)
-                break
-        else:
-            big = PIPE_SERIES[-1]
-            raise ValueError(
-                f"{label}: design flow {m:.1f} kg/s exceeds DN {big.dn} at {big.velocity_limit} m/s: "
-                "use more trunks or fewer substations"
-            )
-    return out
+def _uniform(gen: torch.Generator, lo: float, hi: float, n: int | None = None) -> Any:
+    """Uniform in [lo, hi): a float, or [n] float64 when ``n`` is given."""
+    u = lo + (hi - lo) * torch.rand(1 if n is None else n, generator=gen, dtype=torch.float64)
+    return float(u) if n is None else u
 
 
 def generate_radial(
@@ -727,10 +718,34 @@ def generate_radial(
     branch (15-30 m, then 30-70 m steps) and service pipes (10-25 m) keep their drawn lengths.
     Node names: ``plant``, ``T<trunk>.<junction>``, ``B<trunk>.<junction>.<i>``, ``S<nnn>``.
     """
+    _check_generator(n_substations, trunks, branch_size, side_facing, floor_heating, design_delay_h)
+    gen = torch.Generator().manual_seed(int(seed))
+    subs = _draw_buildings(
+        gen, n_substations, building, scale, envelope, side_facing, floor_heating, radiator_exponent, oversize
+    )
+    place, pipes = _draw_topology(gen, n_substations, trunks, int(branch_size[0]), int(branch_size[1]))
+    label = name or f"radial{n_substations}_seed{seed}"
+    records = [_Pipe(a, b, length, 1.0, 0.0, f"network {label}: pipe {a} -> {b}") for a, b, length in pipes]
+    tree = _orient(list(place), records, "plant", f"network {label}", "the generated nodes")
+    draft = _make_layout(label, tree, {n: (v[0] + v[2], v[1] + v[3]) for n, v in place.items()}, subs)
+    flow = torch.as_tensor(design_flow(draft.substations), dtype=torch.float64).cpu()
+    if flow.shape != (n_substations,) or not bool(torch.isfinite(flow).all()) or not bool((flow > 0).all()):
+        raise ValueError(f"generate_radial: design_flow must return [{n_substations}] finite kg/s > 0, got {flow}")
+    return _size_and_stretch(draft, place, flow, _uniform(gen, *design_delay_h))
+
+
+def _check_generator(
+    n_substations: int,
+    trunks: int,
+    branch_size: tuple[int, int],
+    side_facing: float,
+    floor_heating: float,
+    design_delay_h: tuple[float, float],
+) -> None:
+    """Refuse :func:`generate_radial` arguments out of range, before anything is drawn."""
     if n_substations < 1 or trunks < 1:
         raise ValueError(f"generate_radial: need n_substations >= 1 and trunks >= 1, got {n_substations}, {trunks}")
-    lo_b, hi_b = int(branch_size[0]), int(branch_size[1])
-    if not 1 <= lo_b <= hi_b:
+    if not 1 <= int(branch_size[0]) <= int(branch_size[1]):
         raise ValueError(f"generate_radial: branch_size must be 1 <= min <= max, got {list(branch_size)}")
     if not (0.0 <= side_facing <= 1.0 and 0.0 <= floor_heating <= 0.4):
         raise ValueError(
@@ -739,69 +754,31 @@ def generate_radial(
         )
     if not 0 < design_delay_h[0] <= design_delay_h[1]:
         raise ValueError(f"generate_radial: design_delay_h must be 0 < min <= max h, got {list(design_delay_h)}")
-    gen = torch.Generator().manual_seed(int(seed))
 
-    def uniform(lo: float, hi: float, n: int | None = None) -> Any:
-        u = lo + (hi - lo) * torch.rand(1 if n is None else n, generator=gen, dtype=torch.float64)
-        return float(u) if n is None else u
 
-    # Buildings.
-    s = n_substations
-    scales = uniform(*scale, s)
+def _draw_buildings(
+    gen: torch.Generator,
+    s: int,
+    building: str,
+    scale: tuple[float, float],
+    envelope: tuple[float, float],
+    side_facing: float,
+    floor_heating: float,
+    radiator_exponent: tuple[float, float],
+    oversize: tuple[float, float],
+) -> tuple[Substation, ...]:
+    """The substations ``S001``.. in the draw order :func:`generate_radial` gives."""
+    scales = _uniform(gen, *scale, s)
     age = torch.rand(s, generator=gen, dtype=torch.float64)  # 0 newest .. 1 oldest
     envelopes = envelope[0] + (envelope[1] - envelope[0]) * age
     floor = (age < 0.4) & (torch.rand(s, generator=gen, dtype=torch.float64) < floor_heating / 0.4)
     turned = torch.rand(s, generator=gen, dtype=torch.float64) < side_facing
     turn = torch.where(torch.rand(s, generator=gen, dtype=torch.float64) < 0.5, 90.0, 270.0)
-    exponents = uniform(*radiator_exponent, s)
-    oversizes = uniform(*oversize, s)
-
-    # Topology and nominal geometry: branches of lo_b..hi_b buildings dealt to the trunks in turn.
-    groups: list[int] = []
-    while sum(groups) < s:
-        groups.append(min(int(torch.randint(lo_b, hi_b + 1, (1,), generator=gen)), s - sum(groups)))
-    # place[node] = (ax, ay, bx, by): drawn at x = ax f + bx, y = ay f + by for a stretch f of the mains.
-    place: dict[str, tuple[float, float, float, float]] = {"plant": (0.0, 0.0, 0.0, 0.0)}
-    pipes: list[tuple[str, str, float, bool]] = []  # (from, to, nominal length, is a main)
-    sub_nodes: list[str] = []
-    trunk_end: list[tuple[str, float]] = []  # (last node, along-street position) per trunk
-    for k in range(min(trunks, len(groups))):
-        sign, street = (1.0 if k % 2 == 0 else -1.0), 600.0 * (k // 2)
-        first = f"T{k + 1}.0"
-        offset = uniform(30.0, 100.0)
-        place[first] = (sign * offset, street, 0.0, 0.0)
-        pipes.append(("plant", first, offset + street, True))
-        trunk_end.append((first, offset))
-    branch_no = [0] * len(trunk_end)
-    for g, size in enumerate(groups):
-        k = g % len(trunk_end)
-        sign, street = (1.0 if k % 2 == 0 else -1.0), 600.0 * (k // 2)
-        prev, along = trunk_end[k]
-        spacing = uniform(60.0, 120.0)
-        along += spacing
-        branch_no[k] += 1
-        junction = f"T{k + 1}.{branch_no[k]}"
-        place[junction] = (sign * along, street, 0.0, 0.0)
-        pipes.append((prev, junction, spacing, True))
-        trunk_end[k] = (junction, along)
-        side = 1.0 if torch.rand(1, generator=gen) < 0.5 else -1.0
-        up, reach = junction, 0.0
-        for i in range(size):
-            step = uniform(15.0, 30.0) if i == 0 else uniform(30.0, 70.0)
-            reach += step
-            node = f"B{k + 1}.{branch_no[k]}.{i + 1}"
-            place[node] = (sign * along, street, 0.0, side * reach)
-            pipes.append((up, node, step, False))
-            service = uniform(10.0, 25.0)
-            sub = f"S{len(sub_nodes) + 1:03d}"
-            place[sub] = (sign * along, street, service, side * reach)
-            pipes.append((node, sub, service, False))
-            sub_nodes.append(sub)
-            up = node
-
-    subs = tuple(
+    exponents = _uniform(gen, *radiator_exponent, s)
+    oversizes = _uniform(gen, *oversize, s)
+    return tuple(
         Substation(
-            node=n,
+            node=f"S{i + 1:03d}",
             building=building,
             scale=round(float(scales[i]), 3),
             envelope=round(float(envelopes[i]), 3),
@@ -810,28 +787,76 @@ def generate_radial(
             radiator_exponent=round(float(exponents[i]), 3),
             oversize=round(float(oversizes[i]), 3),
         )
-        for i, n in enumerate(sub_nodes)
+        for i in range(s)
     )
-    label = name or f"radial{s}_seed{seed}"
-    tree = _orient(
-        list(place),
-        [_Pipe(a, b, length, 1.0, 0.0, f"network {label}: pipe {a} -> {b}") for a, b, length, _ in pipes],
-        "plant",
-        f"network {label}",
-        "the generated nodes",
-    )
-    main = {(a, b) for a, b, _, is_main in pipes if is_main}
-    draft = _make_layout(label, tree, {n: (v[0] + v[2], v[1] + v[3]) for n, v in place.items()}, subs)
 
-    flow = torch.as_tensor(design_flow(draft.substations), dtype=torch.float64).cpu()
-    if flow.shape != (s,) or not bool(torch.isfinite(flow).all()) or not bool((flow > 0).all()):
-        raise ValueError(f"generate_radial: design_flow must return [{s}] finite kg/s > 0, got {flow}")
-    sizes = _size_pipes(draft.pipe_flow(flow), [p.where for p in tree.pipes])
+
+#: A drawn node's place (ax, ay, bx, by): at x = ax f + bx, y = ay f + by for a stretch f of the mains.
+_Place = tuple[float, float, float, float]
+
+
+def _draw_topology(
+    gen: torch.Generator, s: int, trunks: int, lo_b: int, hi_b: int
+) -> tuple[dict[str, _Place], list[tuple[str, str, float]]]:
+    """Branches of lo_b..hi_b buildings dealt to the trunks in turn: the places and pipes (from, to, length)."""
+    groups: list[int] = []
+    while sum(groups) < s:
+        groups.append(min(int(torch.randint(lo_b, hi_b + 1, (1,), generator=gen)), s - sum(groups)))
+    place: dict[str, _Place] = {"plant": (0.0, 0.0, 0.0, 0.0)}
+    pipes: list[tuple[str, str, float]] = []
+    # per trunk: (last node, along-street position, sign, street, branches so far)
+    trunk_end: list[tuple[str, float, float, float, int]] = []
+    for k in range(min(trunks, len(groups))):
+        sign, street = (1.0 if k % 2 == 0 else -1.0), 600.0 * (k // 2)
+        first = f"T{k + 1}.0"
+        offset = _uniform(gen, 30.0, 100.0)
+        place[first] = (sign * offset, street, 0.0, 0.0)
+        pipes.append(("plant", first, offset + street))
+        trunk_end.append((first, offset, sign, street, 0))
+    for g, size in enumerate(groups):
+        k = g % len(trunk_end)
+        prev, along, sign, street, branch = trunk_end[k]
+        spacing = _uniform(gen, 60.0, 120.0)
+        along += spacing
+        branch += 1
+        junction = f"T{k + 1}.{branch}"
+        place[junction] = (sign * along, street, 0.0, 0.0)
+        pipes.append((prev, junction, spacing))
+        trunk_end[k] = (junction, along, sign, street, branch)
+        side = 1.0 if torch.rand(1, generator=gen) < 0.5 else -1.0
+        up, reach = junction, 0.0
+        for i in range(size):
+            step = _uniform(gen, 15.0, 30.0) if i == 0 else _uniform(gen, 30.0, 70.0)
+            reach += step
+            node = f"B{k + 1}.{branch}.{i + 1}"
+            place[node] = (sign * along, street, 0.0, side * reach)
+            pipes.append((up, node, step))
+            service = _uniform(gen, 10.0, 25.0)
+            sub = f"S{sum(groups[:g]) + i + 1:03d}"
+            place[sub] = (sign * along, street, service, side * reach)
+            pipes.append((node, sub, service))
+            up = node
+    return place, pipes
+
+
+def _size_and_stretch(
+    draft: NetworkLayout, place: Mapping[str, _Place], flow: torch.Tensor, target: float
+) -> NetworkLayout:
+    """Size the pipes for design flow [S] kg/s; stretch the mains to a ``target`` h delay to the farthest substation."""
+    ends = [(draft.nodes[a], draft.nodes[b]) for a, b in zip(draft.pipe_from.tolist(), draft.pipe_to.tolist())]
+    is_main = torch.tensor([b.startswith("T") for _, b in ends])  # the mains are the pipes into trunk nodes
+    sizes = []
+    for m, (a, b) in zip(draft.pipe_flow(flow).tolist(), ends):  # the smallest size within its velocity limit
+        fits = [z for z in PIPE_SERIES if m / (WATER_DENSITY * math.pi / 4.0 * z.inner_diameter**2) <= z.velocity_limit]
+        if not fits:
+            big = PIPE_SERIES[-1]
+            raise ValueError(
+                f"network {draft.name}: pipe {a} -> {b}: design flow {m:.1f} kg/s exceeds DN {big.dn} at "
+                f"{big.velocity_limit} m/s: use more trunks or fewer substations"
+            )
+        sizes.append(fits[0])
     diameter = torch.tensor([z.inner_diameter for z in sizes], dtype=torch.float64)
-    is_main = torch.tensor([(p.a, p.b) in main for p in tree.pipes])
-
-    # Stretch the mains: delay_s(f) = f a_s + b_s; the largest equals the target at f = min_s (target - b_s) / a_s.
-    target = uniform(*design_delay_h)
+    # delay_s(f) = f a_s + b_s; the largest equals the target at f = min_s (target - b_s) / a_s.
     seconds = WATER_DENSITY * math.pi / 4.0 * diameter**2 * draft.length / draft.pipe_flow(flow)
     path = draft.path.to(torch.float64)
     a = torch.where(is_main, seconds, 0.0) @ path.T / 3600.0
@@ -839,36 +864,25 @@ def generate_radial(
     stretch = float(((target - b) / a).min())
     if not stretch > 0:
         raise ValueError(f"generate_radial: the branches alone exceed the {target:.2f} h delay target; lower it")
-    length = torch.where(is_main, draft.length * stretch, draft.length)
-    # Drawing: the positions along the mains stretch the same way, the branch offsets stay as drawn.
-    x = torch.tensor([place[n][0] * stretch + place[n][2] for n in draft.nodes], dtype=torch.float64)
-    y = torch.tensor([place[n][1] * stretch + place[n][3] for n in draft.nodes], dtype=torch.float64)
-    return NetworkLayout(
-        name=label,
-        nodes=draft.nodes,
-        x=x,
-        y=y,
-        pipe_from=draft.pipe_from,
-        pipe_to=draft.pipe_to,
-        length=length,
+    return replace(  # drawing: positions along the mains stretch the same way, branch offsets stay as drawn
+        draft,
+        x=torch.tensor([place[n][0] * stretch + place[n][2] for n in draft.nodes], dtype=torch.float64),
+        y=torch.tensor([place[n][1] * stretch + place[n][3] for n in draft.nodes], dtype=torch.float64),
+        length=torch.where(is_main, draft.length * stretch, draft.length),
         diameter=diameter,
         u_value=torch.tensor([z.u_value for z in sizes], dtype=torch.float64),
-        substations=draft.substations,
     )
 
 
 # ---------------------------------------------------------------- conf/network/*.yaml
 
 
-def _project_root() -> Path:
+def _resolve(path: Any) -> Path:
+    """``path``, a relative one against the project root."""
     from torchdh.config import CONF_DIR
 
-    return CONF_DIR.parent
-
-
-def _resolve(path: Any) -> Path:
     p = Path(str(path))
-    return p if p.is_absolute() else _project_root() / p
+    return p if p.is_absolute() else CONF_DIR.parent / p
 
 
 _INLINE_PIPE_KEYS = {"from", "to", "length", "diameter", "u_value", "dn"}
@@ -881,10 +895,21 @@ def _inline(layout: Mapping[str, Any], name: str) -> NetworkLayout:
     node_list, pipe_list = layout.get("nodes"), layout.get("pipes")
     if not node_list or not pipe_list:
         raise ValueError(f"{label}: an inline layout needs nodes: [...] and pipes: [...]")
-    names: list[str] = []
-    xy: dict[str, tuple[float, float]] = {}
-    specs: dict[str, tuple[dict, str]] = {}
-    entry_of: dict[str, int] = {}
+    nodes, specs = _inline_nodes(node_list, label, defaults)
+    pipes = [_inline_pipe(pipe, f"{label}.pipes[{i}]") for i, pipe in enumerate(pipe_list)]
+    plant = str(layout.get("plant", next(iter(nodes.xy))))
+    tree = _orient(list(nodes.xy), pipes, plant, label, "layout.nodes", nodes.where)
+    if plant in specs:
+        raise ValueError(f"{nodes.where[plant]}: the plant node cannot carry a substation")
+    subs = [_substation(n, spec, nodes.where[n]) for n, spec in specs.items()]
+    if not subs:
+        raise ValueError(f"{label}: no substations; mark nodes with substation: true or {{building: ..., scale: ...}}")
+    return _make_layout(name, tree, nodes.xy, subs)
+
+
+def _inline_nodes(node_list: Sequence[Any], label: str, defaults: Mapping[str, Any]) -> tuple[_Nodes, dict[str, dict]]:
+    """An inline layout's nodes and the substation fields (over ``defaults``) of those that carry one."""
+    nodes, specs = _Nodes(), {}
     for i, node in enumerate(node_list):
         where = f"{label}.nodes[{i}]"
         if not isinstance(node, Mapping) or "name" not in node:
@@ -894,69 +919,39 @@ def _inline(layout: Mapping[str, Any], name: str) -> NetworkLayout:
             raise ValueError(f"{where}: unknown key(s) {unknown}; a node has {sorted(_INLINE_NODE_KEYS)}")
         n = str(node["name"])
         where = f"{where}: node {n}"
-        if n in entry_of:
-            raise ValueError(f"{where}: duplicated node (first at nodes[{entry_of[n]}]): give each node once")
-        entry_of[n] = i
-        names.append(n)
-        xy[n] = (_number(node.get("x", 0.0), "x", where), _number(node.get("y", 0.0), "y", where))
+        nodes.add(n, node.get("x", 0.0), node.get("y", 0.0), ("x", "y"), where, f"at nodes[{i}]")
         sub = node.get("substation")
         if sub is True or isinstance(sub, Mapping):
-            specs[n] = ({**defaults, **(sub if isinstance(sub, Mapping) else {})}, where)
+            specs[n] = {**defaults, **(sub if isinstance(sub, Mapping) else {})}
         elif sub not in (None, False):
             raise ValueError(f"{where}: substation must be true or a mapping of its fields, got {sub!r}")
-    pipes = []
-    for i, pipe in enumerate(pipe_list):
-        where = f"{label}.pipes[{i}]"
-        if not isinstance(pipe, Mapping) or "from" not in pipe or "to" not in pipe:
-            raise ValueError(f"{where}: each pipe is a mapping with from, to, length and diameter/u_value or dn")
-        unknown = sorted(set(pipe) - _INLINE_PIPE_KEYS)
-        if unknown:
-            raise ValueError(f"{where}: unknown key(s) {unknown}; a pipe has {sorted(_INLINE_PIPE_KEYS)}")
-        where = f"{where}: pipe {pipe['from']} -> {pipe['to']}"
-        size = None
-        if "dn" in pipe:
-            try:
-                size = pipe_size(pipe["dn"])
-            except ValueError as err:
-                raise ValueError(f"{where}: {err}") from None
-        missing = [k for k in ("length", "diameter", "u_value") if k not in pipe and (size is None or k == "length")]
-        if missing:
-            raise ValueError(f"{where}: missing {missing} (diameter and u_value may come from dn: <DN>)")
-        p = _Pipe(
-            str(pipe["from"]),
-            str(pipe["to"]),
-            _number(pipe["length"], "length", where),
-            _number(pipe.get("diameter", size.inner_diameter if size else None), "diameter", where),
-            _number(pipe.get("u_value", size.u_value if size else None), "u_value", where),
-            where,
-        )
-        _check_pipe(p, ("length", "diameter", "u_value"))
-        pipes.append(p)
-    plant = str(layout.get("plant", names[0]))
-    node_where = {n: f"{label}.nodes[{i}]: node {n}" for n, i in entry_of.items()}
-    tree = _orient(names, pipes, plant, label, "layout.nodes", node_where)
-    if plant in specs:
-        raise ValueError(f"{specs[plant][1]}: the plant node cannot carry a substation")
-    subs = [_substation(n, spec, where) for n, (spec, where) in specs.items()]
-    if not subs:
-        raise ValueError(f"{label}: no substations; mark nodes with substation: true or {{building: ..., scale: ...}}")
-    return _make_layout(name, tree, xy, subs)
+    return nodes, specs
 
 
-_GENERATOR_KEYS = {
-    "seed",
-    "n_substations",
-    "building",
-    "trunks",
-    "branch_size",
-    "scale",
-    "envelope",
-    "side_facing",
-    "floor_heating",
-    "radiator_exponent",
-    "oversize",
-    "design_delay_h",
-}
+def _inline_pipe(pipe: Any, where: str) -> _Pipe:
+    """One ``pipes:`` entry of an inline layout; ``dn:`` gives the diameter and U-value not given."""
+    if not isinstance(pipe, Mapping) or "from" not in pipe or "to" not in pipe:
+        raise ValueError(f"{where}: each pipe is a mapping with from, to, length and diameter/u_value or dn")
+    unknown = sorted(set(pipe) - _INLINE_PIPE_KEYS)
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {unknown}; a pipe has {sorted(_INLINE_PIPE_KEYS)}")
+    where = f"{where}: pipe {pipe['from']} -> {pipe['to']}"
+    size = None
+    if "dn" in pipe:
+        try:
+            size = pipe_size(pipe["dn"])
+        except ValueError as err:
+            raise ValueError(f"{where}: {err}") from None
+    missing = [k for k in ("length", "diameter", "u_value") if k not in pipe and (size is None or k == "length")]
+    if missing:
+        raise ValueError(f"{where}: missing {missing} (diameter and u_value may come from dn: <DN>)")
+    diameter, u_value = (size.inner_diameter, size.u_value) if size else (None, None)
+    cells = (pipe["length"], pipe.get("diameter", diameter), pipe.get("u_value", u_value))
+    return _read_pipe(str(pipe["from"]), str(pipe["to"]), cells, ("length", "diameter", "u_value"), where)
+
+
+#: The keys of a generated layout: generate_radial's arguments but the ones layout_from_config gives.
+_GENERATOR_KEYS = set(inspect.signature(generate_radial).parameters) - {"design_flow", "name"}
 
 
 def layout_from_config(
