@@ -176,6 +176,27 @@ def plot_network(layout: Any, series: Mapping[str, Mapping[str, torch.Tensor]], 
     return fig
 
 
+def _backend_figures(
+    run_dir: Path,
+    series: Mapping[str, Mapping[str, torch.Tensor]],
+    backend: str,
+    labels: Mapping[str, str],
+    comfort_band: tuple[float, float],
+    network: Any,
+) -> list[Path]:
+    """The figures of one backend's rollouts (none without rollouts)."""
+    if not series:
+        return []
+    figures = {
+        f"fig_supply_vs_outdoor_{backend}.png": (_plot_supply_vs_outdoor(series, backend, labels), 120),
+        f"fig_indoor_{backend}.png": (_plot_indoor(series, labels, comfort_band), 110),
+        f"fig_supply_by_hour_{backend}.png": (_plot_supply_by_hour(series, backend, labels), 120),
+    }
+    if network is not None:
+        figures[f"fig_network_{backend}.png"] = (plot_network(network, series, labels), 110)
+    return [save_figure(fig, run_dir / name, dpi=dpi) for name, (fig, dpi) in figures.items()]
+
+
 def _season_backend(results: Mapping[str, Any] | None, backends: Sequence[str]) -> str | None:
     """The detailed building, else the first of ``backends``, with per-season results, when ``results``
     holds several test seasons (``evaluate.py evaluation.models=both`` lists the surrogate first)."""
@@ -319,28 +340,9 @@ def write_figures(
             save_figure(_plot_training_reward(log_rows, reward_unit), run_dir / "fig_training_reward.png", dpi=120)
         )
     for backend in backends:
-        series = _load_rollouts(run_dir, policies, backend)
-        if series:
-            written.append(
-                save_figure(
-                    _plot_supply_vs_outdoor(series, backend, labels),
-                    run_dir / f"fig_supply_vs_outdoor_{backend}.png",
-                    dpi=120,
-                )
-            )
-            written.append(
-                save_figure(_plot_indoor(series, labels, comfort_band), run_dir / f"fig_indoor_{backend}.png", dpi=110)
-            )
-            written.append(
-                save_figure(
-                    _plot_supply_by_hour(series, backend, labels),
-                    run_dir / f"fig_supply_by_hour_{backend}.png",
-                    dpi=120,
-                )
-            )
-            if network is not None:
-                figure = plot_network(network, series, labels)
-                written.append(save_figure(figure, run_dir / f"fig_network_{backend}.png", dpi=110))
+        written += _backend_figures(
+            run_dir, _load_rollouts(run_dir, policies, backend), backend, labels, comfort_band, network
+        )
     season_backend = _season_backend(results, backends)
     if season_backend is not None:
         written.append(
