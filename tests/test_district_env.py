@@ -50,6 +50,8 @@ def test_evaluate_runs_the_network_baselines(tmp_path):
         physics = row["physics"]
         assert NETWORK_KEYS <= set(physics), name
         assert 0 < physics["loss_pct"] < 20 and physics["pumping_kwh"] > 0 and physics["worst_mae"] >= physics["mae"]
+    buildings = results["buildings"]["pid"]["physics"]
+    assert len(buildings["mae"]) == 3 and max(buildings["mae"]) <= results["policies"]["pid"]["physics"]["worst_mae"]
     design, fitted = (results["policies"][k]["physics"] for k in ("design_curve", "water_curve"))
     assert design["mean_error"] > fitted["mean_error"]  # the design point's curve runs warm (radiators oversized)
     assert (out / "fig_network_physics.png").stat().st_size > 10_000

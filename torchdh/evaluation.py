@@ -18,7 +18,10 @@ holds ``final_energy_kwh``, ``cost``, ``co2_kg``, ``loss_kwh``, and with ``evalu
 ``results["frontier"][BACKEND]`` (the shifted curves) and the savings read off it,
 ``saving_equal_{comfort,discomfort}_{energy,final_energy,cost,co2}_pct`` and the headline
 ``saving_equal_comfort_pct`` / ``saving_equal_discomfort_pct`` (energy with district heat, cost
-otherwise). Rollouts of the first season go to ``OUT/rollouts/NAME-BACKEND.pt``.
+otherwise). A district network's rows also hold ``pumping_kwh``, ``underheating_kh``, ``overheating_kh``
+(building means), ``worst_mae`` and ``loss_pct``, and ``results["buildings"][NAME][BACKEND]`` its buildings'
+``mae``, ``underheating_kh`` and ``overheating_kh`` (lists in ``room_names`` order, season means).
+Rollouts of the first season go to ``OUT/rollouts/NAME-BACKEND.pt``.
 
 Extra policies come as :class:`AgentSpec` (``run_evaluation(settings, artifacts, extra={...})``) or
 from the config (``agents.NAME.{loader, checkpoint, action_mode}``, :func:`agents_from_config`).
@@ -328,6 +331,13 @@ def _season_metrics(
     }
 
 
+def _building_rows(settings: EvaluationSettings, rollout: Any) -> dict[str, list[float]]:
+    """A network's comfort per building (``room_names`` order), means over the test seasons: ``mae`` (K),
+    ``underheating_kh``, ``overheating_kh`` (outside ``evaluation.comfort_band``)."""
+    per_room = metrics.room_comfort(rollout, *settings.comfort_band)
+    return {k: v.mean(0).tolist() for k, v in per_room.items()}
+
+
 def _bills(settings: EvaluationSettings, rollout: Any, mass_flow: Any) -> dict[str, torch.Tensor]:
     """Final energy, cost, CO2 and network loss of each season under ``plant`` and ``tariff`` (when composed)."""
     env = settings.env
@@ -503,6 +513,8 @@ def run_evaluation(
                 row.update(_savings(settings, row, frontier))
             results["policies"].setdefault(name, {})[backend] = {k: float(v.mean()) for k, v in row.items()}
             results["per_season"].setdefault(name, {})[backend] = {k: v.reshape(-1).tolist() for k, v in row.items()}
+            if "plant_flow" in rollout["next"].keys():  # a network: each building's comfort too
+                results.setdefault("buildings", {}).setdefault(name, {})[backend] = _building_rows(settings, rollout)
             if settings.progress:
                 r = results["policies"][name][backend]
                 print(
