@@ -163,3 +163,20 @@ def test_a_damaged_checkpoint_or_agent_file_is_refused_with_its_path_and_what_to
         restore(tmp_path / "checkpoint.pt", True, None, None, None, None, [0])
     with pytest.raises(ValueError, match=r"agent file .*agent\.pt.*train again"):
         load_agent_file(tmp_path / "agent.pt")
+
+
+@pytest.mark.parametrize("damage", ["truncate", "empty", "garbage"])
+def test_a_damaged_surrogate_fit_checkpoint_or_dataset_chunk_is_refused_naming_it(tmp_path, damage):
+    """The surrogate fit's resume point and a dataset build's finished chunks gave the library's raw error."""
+    from torchdh.data.dataset import _read_chunk
+    from torchdh.surrogate.train import _load_checkpoint
+
+    for name in ("checkpoint.pt", "chunk_0000000.pt"):
+        path = tmp_path / name
+        torch.save({"fingerprint": "x", "model": torch.zeros(1000)}, path)
+        data = path.read_bytes()
+        path.write_bytes({"truncate": data[: len(data) // 2], "empty": b"", "garbage": b"\x00not torch" * 50}[damage])
+    with pytest.raises(ValueError, match=r"surrogate fit checkpoint .*checkpoint\.pt.*resume=false"):
+        _load_checkpoint(tmp_path / "checkpoint.pt", "x", None, None)
+    with pytest.raises(ValueError, match=r"dataset chunk .*chunk_0000000\.pt.*delete it"):
+        _read_chunk(tmp_path / "chunk_0000000.pt")

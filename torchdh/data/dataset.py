@@ -102,6 +102,17 @@ def split_assignment(n: int, fractions: Mapping[str, float], generator: torch.Ge
     return labels
 
 
+def _read_chunk(path: Path) -> TensorDict:
+    """One simulated chunk of a dataset being built; a damaged one is refused naming it and what to do."""
+    try:
+        return torch.load(path, weights_only=False)
+    except Exception as err:
+        raise ValueError(
+            f"cannot read the dataset chunk {path} ({type(err).__name__}: {str(err)[:200]}): delete it and run "
+            "again (that chunk is simulated again, the others are kept)"
+        ) from err
+
+
 def _plan(cfg: Mapping[str, Any]) -> dict[str, Any]:
     """Everything random about the dataset, drawn once from ``dataset.seed``."""
     dcfg = cfg["dataset"]
@@ -166,7 +177,7 @@ def build_dataset(cfg: Mapping[str, Any], *, progress: bool = True) -> Path:
             atomic_torch_save(_simulate_chunk(cfg, model, plan, slice(start, stop)), partial / name)
         bar.update(stop - start)
     bar.close()
-    pieces = [torch.load(partial / f"chunk_{s:07d}.pt", weights_only=False) for s in starts]
+    pieces = [_read_chunk(partial / f"chunk_{s:07d}.pt") for s in starts]
     data = torch.cat(pieces)
     data["city_index"] = plan["city_index"]
     data["seed"] = plan["seed"]

@@ -36,7 +36,7 @@ from tqdm.auto import tqdm
 
 from torchdh.surrogate.model import Surrogate
 from torchdh.surrogate.sequences import SequenceData
-from torchdh.utils.io import atomic_torch_save, atomic_write_text, config_hash, to_plain
+from torchdh.utils.io import atomic_torch_save, atomic_write_text, config_hash, load_torch_file, to_plain
 
 log = logging.getLogger(__name__)
 
@@ -279,8 +279,10 @@ def _save_checkpoint(path: Path, fingerprint: str, model: Surrogate, opt: _Optim
 
 def _load_checkpoint(path: Path, fingerprint: str, model: Surrogate, opt: _Optimization) -> dict[str, Any]:
     """Restore model, optimizer, schedule and RNGs from ``path``; return the fit state."""
-    ck = torch.load(path, weights_only=True)
-    if ck["fingerprint"] != fingerprint:
+    ck = load_torch_file(
+        path, "surrogate fit checkpoint", "delete it (the fit starts again) or set resume=false", weights_only=True
+    )
+    if ck.get("fingerprint") != fingerprint:
         raise ValueError(f"{path} was written by another fit config or dataset; delete it or set resume=false")
     model.load_state_dict(ck["model"])
     opt.optimizer.load_state_dict(ck["optimizer"])
