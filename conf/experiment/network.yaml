@@ -16,11 +16,14 @@ baselines:
   water_curve:
     seasons: {cities: [Beijing, Shenyang, Xian]}
     pso: {n_particles: 8, n_iterations: 8}
+    bounds:                 # a radiator network's curves: steeper and hotter than the radiant floor's box
+      alpha: [30.0, 90.0]   # C, Ts at To = 0 C
+      beta: [-4.0, 0.0]     # K of Ts per K of To
   pid:
     signal: sentinel_temp   # the measured buildings (env.sentinels), not the true temperatures of all
     seasons: {cities: [Beijing, Shenyang, Xian]}
     pso: {n_particles: 8, n_iterations: 8}
 evaluation:
   models: physics           # no network surrogate yet: the policies run on the physics network
-  frontier:                 # the design curve runs ~5 K warmer than the fitted one: a wider span of shifts
-    shifts: [-4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0, 6.0, 8.0]
+  frontier:                 # the design curve runs up to ~6 K warmer indoors: a wider span of shifts
+    shifts: [-4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0, 8.0, 12.0]
