@@ -140,29 +140,30 @@ def network_layout(building: Mapping[str, Any]) -> Any:
 
 
 def plot_network(layout: Any, series: Mapping[str, Mapping[str, torch.Tensor]], labels: Mapping[str, str]) -> Any:
-    """The network (pipes as lines, width by diameter; the plant a square) with each building coloured by its
-    mean indoor error (K) under each policy, and a week of supply temperatures at the plant and the farthest
-    substation (``farthest_supply_temp``)."""
+    """The network (pipes as lines, width by diameter; the plant a black square) with each building coloured by
+    its mean indoor error (K) under each policy, one row each, and a week of supply temperatures at the plant and
+    at the farthest substation (``farthest_supply_temp``) below."""
     plt = _pyplot()
     names = list(series)
-    fig, axes = plt.subplots(1, len(names) + 1, figsize=(4.2 * (len(names) + 1), 4.2), squeeze=False)
+    fig, axes = plt.subplots(
+        len(names) + 1, 1, figsize=(10, 1.8 * len(names) + 3), gridspec_kw={"height_ratios": [1] * len(names) + [1.8]}
+    )
     errors = {p: (s["indoor_temp"] - s["target_temp"][:, None]).mean(0) for p, s in series.items()}
     span = max(0.5, max(float(e.abs().max()) for e in errors.values()))
     x, y = layout.x.numpy(), layout.y.numpy()
     width = (layout.diameter / layout.diameter.max()).numpy() * 4.0 + 0.5
     nodes = layout.substation_node.numpy()
-    for ax, p in zip(axes[0, :-1], names):
+    for ax, p in zip(axes[:-1], names):
         for k, (a, b) in enumerate(zip(layout.pipe_from.tolist(), layout.pipe_to.tolist())):
-            ax.plot([x[a], x[b]], [y[a], y[b]], color="0.55", lw=width[k], zorder=1)
-        dots = ax.scatter(x[nodes], y[nodes], c=errors[p].numpy(), cmap="coolwarm", vmin=-span, vmax=span, s=45,
+            ax.plot([x[a], x[b]], [y[a], y[b]], color="0.6", lw=width[k], zorder=1)
+        dots = ax.scatter(x[nodes], y[nodes], c=errors[p].numpy(), cmap="coolwarm", vmin=-span, vmax=span, s=40,
                           edgecolors="k", linewidths=0.4, zorder=2)  # fmt: skip
-        ax.scatter(x[:1], y[:1], marker="s", s=80, color="k", zorder=3)
-        ax.set_title(f"{labels.get(p, p)}: mean Tin - target", fontsize=9)
-        ax.set_aspect("equal")
+        ax.scatter(x[:1], y[:1], marker="s", s=70, color="k", zorder=3)
+        ax.set_title(f"{labels.get(p, p)}: each building's mean Tin - target", fontsize=9)
         ax.set_xticks([])
         ax.set_yticks([])
-    fig.colorbar(dots, ax=axes[0, :-1].tolist(), shrink=0.8, label="K")
-    ax = axes[0, -1]
+        fig.colorbar(dots, ax=ax, label="K", pad=0.01)
+    ax = axes[-1]
     week = slice(0, 168)
     for p, s in series.items():
         line = ax.plot(s["supply_temp"][week], lw=1.0, label=f"{labels.get(p, p)}: plant")[0]
@@ -172,7 +173,8 @@ def plot_network(layout: Any, series: Mapping[str, Mapping[str, torch.Tensor]], 
             )
     ax.set_xlabel("hour of the test season")
     ax.set_ylabel("supply temperature (C)")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
     return fig
 
 
