@@ -11,8 +11,6 @@ model: physics              # the model it is fitted on: physics (the strongest 
 seasons:
   cities: train
   seeds: ["${env.seasons.seed_start}"]  # the training pool's first seed; every city with every seed (or one per city if as many)
-bounds:                     # PSO search box
-  alpha: [20.0, 60.0]       # C, Ts at To = 0 C
-  beta: [-2.0, 0.5]         # K of Ts per K of To
+bounds: ${substation.curve_box}  # PSO search box: alpha C (Ts at To = 0 C), beta K/K (conf/substation)
 pso:
   seed: 0

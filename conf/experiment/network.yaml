@@ -16,9 +16,6 @@ baselines:
   water_curve:
     seasons: {cities: [Beijing, Shenyang, Xian]}
     pso: {n_particles: 8, n_iterations: 8}
-    bounds:                 # a radiator network's curves: steeper and hotter than the radiant floor's box
-      alpha: [30.0, 90.0]   # C, Ts at To = 0 C
-      beta: [-4.0, 0.0]     # K of Ts per K of To
   pid:
     signal: sentinel_temp   # the measured buildings (env.sentinels), not the true temperatures of all
     seasons: {cities: [Beijing, Shenyang, Xian]}
