@@ -148,17 +148,24 @@ def test_a_damaged_dataset_folder_is_refused_with_its_path_and_never_changed(ref
         load_dataset(folder)
 
 
+def _damaged_torch_files(folder: Path, names: tuple[str, ...], content: dict, damage: str) -> None:
+    """Write ``content`` with torch.save under each name in ``folder``, then damage the file: ``truncate`` (half
+    of it), ``empty`` or ``garbage``."""
+    for name in names:
+        path = folder / name
+        torch.save(content, path)
+        data = path.read_bytes()
+        path.write_bytes({"truncate": data[: len(data) // 2], "empty": b"", "garbage": b"\x00not torch" * 50}[damage])
+
+
 @pytest.mark.parametrize("damage", ["truncate", "empty", "garbage"])
 def test_a_damaged_checkpoint_or_agent_file_is_refused_with_its_path_and_what_to_do(tmp_path, damage):
     """A truncated checkpoint gave PytorchStreamReader's error, an empty one EOFError: neither named the file."""
     from torchdh.agents.checkpoint import restore
     from torchdh.agents.policy import load_agent_file
 
-    for name in ("checkpoint.pt", "agent.pt"):
-        path = tmp_path / name
-        torch.save({"format": "torchdh-dqn-1", "weights": torch.zeros(1000)}, path)
-        data = path.read_bytes()
-        path.write_bytes({"truncate": data[: len(data) // 2], "empty": b"", "garbage": b"\x00not torch" * 50}[damage])
+    content = {"format": "torchdh-dqn-1", "weights": torch.zeros(1000)}
+    _damaged_torch_files(tmp_path, ("checkpoint.pt", "agent.pt"), content, damage)
     with pytest.raises(ValueError, match=r"training checkpoint .*checkpoint\.pt.*resume=false"):
         restore(tmp_path / "checkpoint.pt", True, None, None, None, None, [0])
     with pytest.raises(ValueError, match=r"agent file .*agent\.pt.*train again"):
@@ -171,11 +178,8 @@ def test_a_damaged_surrogate_fit_checkpoint_or_dataset_chunk_is_refused_naming_i
     from torchdh.data.dataset import _read_chunk
     from torchdh.surrogate.train import _load_checkpoint
 
-    for name in ("checkpoint.pt", "chunk_0000000.pt"):
-        path = tmp_path / name
-        torch.save({"fingerprint": "x", "model": torch.zeros(1000)}, path)
-        data = path.read_bytes()
-        path.write_bytes({"truncate": data[: len(data) // 2], "empty": b"", "garbage": b"\x00not torch" * 50}[damage])
+    content = {"fingerprint": "x", "model": torch.zeros(1000)}
+    _damaged_torch_files(tmp_path, ("checkpoint.pt", "chunk_0000000.pt"), content, damage)
     with pytest.raises(ValueError, match=r"surrogate fit checkpoint .*checkpoint\.pt.*resume=false"):
         _load_checkpoint(tmp_path / "checkpoint.pt", "x", None, None)
     with pytest.raises(ValueError, match=r"dataset chunk .*chunk_0000000\.pt.*delete it"):
