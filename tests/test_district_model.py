@@ -84,8 +84,9 @@ def test_heat_produced_is_delivered_lost_or_stored_over_a_season(season, valves)
 
 def test_one_substation_on_a_zero_length_pipe_gives_the_single_building(season):
     """Continuity: the building of conf/building/multi_apartment.yaml on a 1 mm pipe without losses, at its
-    constant nominal flow, against the single-building model: the network couples its emitters explicitly per
-    10-min sub-step (the building model exactly per hour), so they agree to 0.005 K and 1e-4 of the heat."""
+    constant nominal flow, against the single-building model: the network couples its emitters per 10-min
+    sub-step (Heun's second-order predictor-corrector; the building model exactly per hour): they agree to float
+    tolerance in the heat and to about 10 float32 steps (2e-5 K) in the indoor temperature."""
     cfg = building_config("multi_apartment")
     building = BuildingModel.from_config(cfg)
     t = torch.tensor
@@ -107,10 +108,10 @@ def test_one_substation_on_a_zero_length_pipe_gives_the_single_building(season):
     reference = building.simulate(season, supply, flow)
     out = net.simulate(season, supply, flow)
     indoor = reference["indoor_temp"].mean(-1)  # the apartments have equal floor areas
-    assert float((out["indoor_temp"][..., 0] - indoor).abs().max()) < 5e-3
+    assert float((out["indoor_temp"][..., 0] - indoor).abs().max()) < 1e-4  # first-order coupling: 0.0017 K
     heat = out["building_heat"].sum(1) / reference["heat_delivered"].sum(1)
-    assert float((heat - 1).abs().max()) < 1e-4
-    assert float((out["return_temp"] - reference["return_temp"]).abs()[:, 24:].max()) < 0.05
+    assert float((heat - 1).abs().max()) < 1e-6
+    assert float((out["return_temp"] - reference["return_temp"]).abs()[:, 24:].max()) < 5e-4
 
 
 def test_valves_and_flows_are_checked():

@@ -26,7 +26,7 @@ SEASONS_TYPE = tuple[list[str], list[int]]
 
 #: Bump when a fit's code, the baseline policies or the environment they run in (the detailed
 #: building, the env's warm-up and stepping) change what a fit computes.
-FIT_CODE_VERSION = 2
+FIT_CODE_VERSION = 3
 
 
 class Controller:

@@ -11,12 +11,12 @@ a Chinese secondary network) through its emitter:
 
 A building of ``scale`` s is s parallel copies of its config: its flow and heat are s times one copy's,
 its temperatures one copy's. The envelope's RC network (air, mass, floor of every apartment) is
-discretised exactly over a sub-step (flow-independent); the emitters act on it as held heat inputs,
-evaluated from the sub-step's start (explicit coupling, stable while a sub-step is small against the
-air node's time constant: 10 min against ~9 min x C/G margins; see docs/results.md for the sub-step
-study). The substation's flow is set each hour by its valve (``valves``): ``constant`` (manually
-balanced design flows) or ``thermostatic`` (a proportional valve on the building's mean indoor
-temperature, open at ``setpoint - band / 2``, closed at ``setpoint + band / 2``).
+discretised exactly over a sub-step (flow-independent); the emitters act on it as heat inputs held over
+the sub-step, the mean of their heat at its start and at its predicted end (Heun's predictor-corrector:
+second order; against the single-building model's exact hourly coupling 2e-5 K at 6 sub-steps, the
+first-order start value gave 0.0017 K). The substation's flow is set each hour by its valve
+(``valves``): ``constant`` (manually balanced design flows) or ``thermostatic`` (a proportional valve on
+the building's mean indoor temperature, open at ``setpoint - band / 2``, closed at ``setpoint + band / 2``).
 
 Pipes: :class:`torchdh.district.pipes.PipeNetwork` (plug flow, losses to a ground whose temperature
 follows the outdoor temperature's running mean, damped: ``ground``). The plant's flow is the sum of
@@ -552,10 +552,15 @@ class DistrictNetwork:
         loop_flow = b.flow_share[..., None] * (sub_flow.T / b.scale[:, None])[:, None]  # [S, r, B]
         copy_flow = loop_flow.sum(1).clamp_min(1e-12)
         returns, heat = [], 0.0
+        index = b.sensed[..., None].expand(-1, -1, batch)
         for j in range(self.pipes.substeps):
-            sensed = x.gather(1, b.sensed[..., None].expand(-1, -1, batch))
-            q, back = emitter_heat(b, sub_supply[:, :, j].T, loop_flow, sensed)
-            x = b.phi @ x + drive + b.gamma_heat @ q
+            supply = sub_supply[:, :, j].T
+            free = b.phi @ x + drive  # the sub-step without the emitters
+            q, back = emitter_heat(b, supply, loop_flow, x.gather(1, index))
+            ahead = free + b.gamma_heat @ q  # Heun: the emitters again at the predicted end, and their mean
+            q_end, back_end = emitter_heat(b, supply, loop_flow, ahead.gather(1, index))
+            q, back = 0.5 * (q + q_end), 0.5 * (back + back_end)
+            x = free + b.gamma_heat @ q
             returns.append((back * loop_flow).sum(1) / copy_flow)
             heat = heat + (q.sum(1) * b.scale[:, None]).sum(0)
         return x, torch.stack(returns, -1).permute(1, 0, 2), heat / self.pipes.substeps
