@@ -15,3 +15,5 @@ torch.set_num_threads(1)
 
 if "TORCHDH_TEST_KEEP_CACHE" not in os.environ:
     os.environ["TORCHDH_CACHE"] = tempfile.mkdtemp(prefix="torchdh-test-cache-")
+
+from tests.test_deploy_store import postgres_server  # noqa: E402, F401  (a PostgreSQL server for any test module)

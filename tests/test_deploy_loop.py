@@ -356,3 +356,34 @@ def test_a_continuous_agent_runs_in_the_loop(setup, clean, tmp_path):
     setpoints = [d.setpoint for d in result.decisions]
     assert len(setpoints) == 30 and all(20.0 <= s <= 50.0 for s in setpoints)
     assert setpoints != [d.setpoint for d in clean.decisions[:30]]  # not the DQN agent's decisions
+
+
+def test_control_py_on_a_postgres_store_end_to_end(setup, tmp_path, postgres_server):
+    """``control.store=postgres``: control.py records every period in the database named by the URL variable, and a
+    reader of that database sees the decisions its summary counts."""
+    import psycopg
+
+    from torchdh.deploy.store import PostgresStore
+
+    cfg, _, choice = setup
+    with psycopg.connect(f"host={postgres_server} port=5432 user=postgres dbname=postgres", autocommit=True) as conn:
+        conn.execute("CREATE DATABASE control_end_to_end")
+    url = f"host={postgres_server} port=5432 user=postgres dbname=control_end_to_end"
+    run_dir = tmp_path / "run"
+    overrides = [*LOOP, *NO_FLOOR, "control.hours=30", "control.store=postgres", f"hydra.run.dir={run_dir}"]
+    overrides.append(f"control.policy.checkpoint={choice.checkpoint}")
+    done = subprocess.run(
+        [sys.executable, "control.py", *overrides],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "TORCHDH_STORE_URL": url},
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((run_dir / "control_summary.json").read_text())
+    assert summary["hours"] == 30 and summary["setpoints_written"] == 30 and summary["lost_rows"] == 0
+    assert summary["out_of_bounds"] == 0 and not (run_dir / "decisions.sqlite").exists()
+    with PostgresStore(url, period_seconds=int(cfg.control.period_seconds)) as store:
+        decisions = store.decisions()
+    assert len(decisions) == 30 and all(d.written for d in decisions)
+    assert [d.period for d in decisions] == list(range(decisions[0].period, decisions[0].period + 30))

@@ -541,3 +541,35 @@ def test_after_the_heating_end_no_reward_and_no_metric_counts_the_hours():
             torch.testing.assert_close(bills[key][b : b + 1], value, msg=key)
     with pytest.raises(ValueError, match="heating_end.rule must be one of"):
         make_env(EnvSettings.from_config(config("env.heating_end.rule=calendar")), backend="physics", batch_size=1)
+
+
+@pytest.mark.parametrize("limit_ramp", [True, False])
+def test_the_env_holds_every_policys_setpoint_to_the_substations_ramp(limit_ramp):
+    """``substation.limit_ramp`` (on by default): an absolute policy jumping between the bounds moves the applied
+    supply temperature by ``substation.max_ramp`` K an hour at most, as the deployed shield would; off: it jumps."""
+    cfg = config(f"substation.limit_ramp={str(limit_ramp).lower()}")
+    settings = EnvSettings.from_config(cfg)
+    assert settings.max_ramp == (4.0 if limit_ramp else None)
+    env = make_env(settings, backend="physics", action_mode="absolute", batch_size=2, sampling="cycle")
+    td = env.reset()
+    applied = [td["supply_temp"][:, 0]]
+    for k in range(12):
+        td[SETPOINT_KEY] = torch.full((2, 1), 50.0 if k % 6 < 3 else 20.0)
+        td = env.step(td)["next"]
+        applied.append(td["supply_temp"][:, 0])
+    steps = torch.diff(torch.stack(applied, 1), dim=1).abs()
+    if limit_ramp:
+        assert float(steps.max()) == pytest.approx(4.0, abs=1e-5)
+    else:
+        assert float(steps.max()) == pytest.approx(30.0, abs=1e-5)  # 50 -> 20 C in one hour
+
+
+def test_the_ramp_is_checked_where_the_env_is_built():
+    with pytest.raises(ValueError, match="max_ramp must be > 0"):
+        from tensordict import TensorDict
+
+        from torchdh.envs import DistrictHeatingEnv
+
+        limits = {"supply_temp_min": 20.0, "supply_temp_max": 50.0, "warmup_hours": 1, "control_hours": 1}
+        pool = TensorDict(batch_size=[1, 10])
+        DistrictHeatingEnv(None, pool, batch_size=1, mass_flow=1.0, water_curve=CURVE, max_ramp=-4.0, **limits)

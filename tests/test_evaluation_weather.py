@@ -110,3 +110,35 @@ def test_train_weather_changes_the_training_pool_only():
         for c in (plain, coupled_pool, coupled_world)
     ]
     assert torch.equal(pools[1], pools[2]) and not torch.equal(pools[0], pools[1])
+
+
+def test_evaluate_py_runs_the_papers_dec_15_window_of_a_typical_year_file(tmp_path):
+    """The paper's window (Dec 15 on) read from a typical-year file (January's rows first, from another year, December
+    last): evaluate.py reads the season across the year end and the rollout's outdoor temperature is the file's."""
+    import warnings
+
+    with warnings.catch_warnings():  # December sun can hardly meet the calibration's table
+        warnings.simplefilter("ignore", UserWarning)
+        weather = generate_seasons(["Beijing"], [5], start="12-15", year=2019, n_hours=24 * 24, calibration_seeds=32)
+    path = tmp_path / "CHN_Beijing_typical.epw"
+    n_december = 17 * 24  # Dec 15 .. Dec 31
+    _write_epw(path, "Beijing", weather, pd.Timestamp("2019-12-15"), year_of=lambda h: 2007 if h.month == 1 else 2019,
+               order=list(range(n_december, 24 * 24)) + list(range(n_december)))  # fmt: skip
+    prepare(compose_config(TINY_RUN), backends=["physics"], baselines=["water_curve", "pid"])
+    run_dir = tmp_path / "run"
+    overrides = [*_eval_overrides(path), "evaluation.weather.start=12-15", "evaluation.weather.n_hours=576"]
+    done = subprocess.run(
+        [sys.executable, "evaluate.py", *TINY_RUN, *overrides, f"hydra.run.dir={run_dir}"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    results = json.loads((run_dir / "results.json").read_text())
+    assert results["evaluation"]["weather"]["start"] == "12-15"
+    cfg = compose_config(TINY_RUN)
+    start, hours = int(cfg.env.warmup_hours), int(cfg.env.control_hours)
+    assert start + hours < n_december < 576  # the season read crosses the year end; the controlled hours are December's
+    series = torch.load(run_dir / "rollouts" / "water_curve-physics.pt")
+    written = weather["outdoor_temp"][0, start : start + hours]
+    torch.testing.assert_close(series["outdoor_temp"], written, atol=0.051, rtol=0)

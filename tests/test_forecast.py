@@ -146,3 +146,29 @@ def test_a_forecast_observing_agent_trains_and_evaluate_py_rebuilds_its_observat
     subprocess.run(evaluate, cwd=root, check=True, capture_output=True)  # the observation is rebuilt from the file
     results = json.loads((ev / "results.json").read_text())
     assert results["policies"]["agent"]["physics"]["mae"] > 0
+    # What evaluate.py read from the file: the agent observes the forecast, and the env it builds for it holds the
+    # forecast's summary (not the truth's) after the 15 History features of each frame, in the file's order.
+    from torchdh.agents import load_policy
+    from torchdh.config import compose_config as compose
+    from torchdh.evaluation import agents_from_config
+
+    cfg = compose([*common, *agent], config_name="evaluate")
+    spec = agents_from_config(cfg)["agent"]
+    assert spec.observe_forecast
+    one = {"backend": "physics", "action_mode": spec.action_mode, "batch_size": 1, "cities": "test",
+           "seeds": SEEDS[:1], "sampling": "cycle", "water_curve": (38.0, -0.6)}  # fmt: skip
+    env = make_env(EnvSettings.from_config(cfg), with_forecast=True, **one)
+    td = env.reset()
+    frame = td["observation"].reshape(25, -1)[-1]
+    assert frame.shape == (18,)
+    summary = torch.cat([td["forecast_outdoor_temp_mean"][0] / 10.0, td["forecast_ghi_mean"][0] / 300.0])
+    assert torch.allclose(frame[15:], summary, atol=1e-6)
+    pool = make_weather_pool(cfg.weather, ["Yuncheng"], SEEDS[:1])
+    hour = int(td["season_hour"][0, 0])
+    truth = pool["outdoor_temp"][0, hour + 1 : hour + 7].mean() / 10.0
+    assert abs(float(frame[15]) - float(truth)) > 1e-4  # forecast=medium: its error, not the truth
+    plain = make_env(EnvSettings.from_config(cfg), with_forecast=False, **one)
+    assert torch.allclose(plain.reset()["observation"].reshape(25, -1)[-1], frame[:15], atol=1e-6)
+    assert load_policy(str(run / "agent.pt"), env=env, cfg=cfg) is not None
+    with pytest.raises(ValueError, match="expects observation"):  # the same file refuses an env without it
+        load_policy(str(run / "agent.pt"), env=plain, cfg=cfg)

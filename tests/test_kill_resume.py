@@ -257,8 +257,10 @@ def _read(path: Path) -> Any:
     return path.read_bytes()
 
 
-def assert_same_files(ref: Path, got: Path) -> None:
+def assert_same_files(ref: Path | None, got: Path | None) -> None:
     """The files under folder (or file) ``ref`` and ``got``: the same names, the same content."""
+    assert ref is not None and ref.exists(), f"reference {ref} is missing: nothing to compare {got} with"
+    assert got is not None and got.exists(), f"{got} is missing"
     if ref.is_file():
         assert_same(_read(ref), _read(got), str(got))
         return
@@ -266,6 +268,18 @@ def assert_same_files(ref: Path, got: Path) -> None:
     assert names == sorted(p.relative_to(got) for p in got.rglob("*") if p.is_file()), got
     for name in names:
         assert_same(_read(ref / name), _read(got / name), str(got / name))
+
+
+def test_assert_same_files_fails_on_a_missing_file(tmp_path):
+    (tmp_path / "ref").mkdir()
+    (tmp_path / "ref" / "a.json").write_text("{}")
+    (tmp_path / "got").mkdir()
+    with pytest.raises(AssertionError):
+        assert_same_files(tmp_path / "missing", tmp_path / "got")  # no reference: nothing was compared
+    with pytest.raises(AssertionError):
+        assert_same_files(tmp_path / "ref", tmp_path / "got")  # the reference's file is absent from got
+    (tmp_path / "got" / "a.json").write_text("{}")
+    assert_same_files(tmp_path / "ref", tmp_path / "got")
 
 
 def artifact_dir(cache: Path, kind: str) -> Path | None:

@@ -14,5 +14,4 @@ io:
   seconds_per_period: 3600    # python -m torchdh.deploy.substation only: wall-clock seconds per simulated hour
   faults: []                  # [{kind: dropout|bad|nan|stale|spike|stuck|server_down, signals: [..], start: H, hours: N, value: X}]
 mode: live
-store:
-  path: ${hydra:runtime.output_dir}/decisions.sqlite   # a fresh store per simulated run
+site_dir: ${hydra:runtime.output_dir}   # a fresh store per simulated run (control.store=sqlite)

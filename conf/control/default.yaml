@@ -2,6 +2,7 @@
 mode: shadow                  # shadow: compute and record, write nothing (a new site starts here) | live: write setpoint + heartbeat
 hours: 24                     # control periods to run (a site's service would run it with a large number)
 period_seconds: 3600          # one decision per period
+site_dir: outputs/control/${control.site.name}   # the site's files across restarts (control.store=sqlite: its store)
 progress: ${progress}
 policy:
   name: agent                 # agent | a controller under baselines (water_curve, pid; the water curve is always loaded: the fallback)

@@ -4,6 +4,7 @@
 supply_temp_min: 35.0       # C
 supply_temp_max: 85.0       # C
 max_ramp: 6.0               # K/h, supply-temperature ramp limit of the station (an assumption: pipe stress)
+limit_ramp: true            # the env holds every policy to max_ramp, as the deployed shield does; false: no ramp (the paper)
 curve_box:                  # the water curves this station's range suits (the PSO's search box): steeper and
   alpha: [30.0, 90.0]       # hotter than a radiant floor's; C, Ts at To = 0 C
   beta: [-4.0, 0.0]         # K of Ts per K of To

@@ -16,7 +16,7 @@ from hydra.utils import get_class
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import TransformedEnv
 
-from torchdh.envs import EnvArtifacts, supply_temp_bounds
+from torchdh.envs import EnvArtifacts, EnvSettings, supply_temp_bounds
 from torchdh.utils.io import to_plain, weather_identity
 
 __all__ = ["Controller", "SEASONS_TYPE", "controller_names", "make_controller"]
@@ -63,6 +63,7 @@ class Controller:
                 "control_hours": int(env.control_hours),
                 "supply_temp_bounds": supply_temp_bounds(env),
                 "mass_flow": None if env.mass_flow is None else float(env.mass_flow),
+                "max_ramp": EnvSettings.from_config(cfg).max_ramp,  # K/h the env holds every policy to (or None)
             },
             "reward": to_plain(cfg.reward),
             "weather": weather_identity(cfg.weather),

@@ -18,10 +18,11 @@ observation at decision time t (start of hour t) is
 | ``sentinel_temp`` | [B, k] | C | ``indoor_temp`` of the k measured rooms (only with ``sentinels``) |
 | ``extra_keys`` | [B, 1] each | | what else the backend reports of hour t-1 (a network: ``plant_flow``, ...) |
 
-The action ``supply_temp_setpoint`` [B, 1] C is clipped to ``[supply_temp_min, supply_temp_max]``
-and held over hour t. An episode is one season: ``reset`` runs the first ``warmup_hours``
-under the baseline water curve (the surrogate's memory fills), then ``control_hours`` steps
-follow; the last one is flagged ``truncated`` (a time limit, never ``terminated``). With
+The action ``supply_temp_setpoint`` [B, 1] C is limited to ``max_ramp`` K from the last hour's
+supply temperature and clipped to ``[supply_temp_min, supply_temp_max]``, and held over hour t.
+An episode is one season: ``reset`` runs the first ``warmup_hours`` under the baseline water curve
+(the surrogate's memory fills), then ``control_hours`` steps follow; the last one is flagged
+``truncated`` (a time limit, never ``terminated``). With
 ``heating_end_hours`` (``env.heating_end``: the heating season ends by a rule on the outdoor
 temperature) the hours from a season's end on are flagged ``heated = False``: the reward
 transforms pay nothing for them and the metrics and bills leave them out (circulation off), while
@@ -42,7 +43,7 @@ from torchrl.envs import EnvBase
 
 from torchdh import fastpaths
 from torchdh.envs.backends import Backend
-from torchdh.supply import SETPOINT_KEY, water_curve
+from torchdh.supply import SETPOINT_KEY, limit_setpoint, water_curve
 
 __all__ = [
     "DistrictHeatingEnv",
@@ -114,6 +115,33 @@ def set_raw_specs(
     )
 
 
+def _check_arguments(
+    weather_pool: TensorDictBase,
+    warmup_hours: int,
+    control_hours: int,
+    sampling: str,
+    supply_temp_min: float,
+    supply_temp_max: float,
+) -> None:
+    """Refuse a pool, a season length, a sampling or a supply range the env cannot run."""
+    if weather_pool.batch_dims != 2:
+        raise ValueError(f"weather_pool must have batch_size [N, T], got {list(weather_pool.batch_size)}")
+    if warmup_hours < 1:
+        raise ValueError(f"warmup_hours must be >= 1 (the first observation needs an hour), got {warmup_hours}")
+    if control_hours < 1:
+        raise ValueError(f"control_hours must be >= 1, got {control_hours}")
+    n_hours = warmup_hours + control_hours
+    if weather_pool.batch_size[1] < n_hours:
+        raise ValueError(
+            f"the weather seasons have {weather_pool.batch_size[1]} hours, fewer than "
+            f"warmup_hours + control_hours = {n_hours}; lengthen the season or shorten env.control_hours"
+        )
+    if sampling not in SAMPLING:
+        raise ValueError(f"sampling must be one of {SAMPLING}, got {sampling!r}")
+    if not supply_temp_min < supply_temp_max:
+        raise ValueError(f"need supply_temp_min < supply_temp_max, got {supply_temp_min}, {supply_temp_max}")
+
+
 class DistrictHeatingEnv(EnvBase):
     """Batched hourly district-heating environment (see the module docstring for keys).
 
@@ -146,6 +174,9 @@ class DistrictHeatingEnv(EnvBase):
         season_ids: [N] int64 key of each pool season (``season_id``; default the pool index).
         sentinels: indices of the rooms whose temperatures are measured (``sentinel_temp``: what a network's
             controller may observe of its buildings); empty: no such key.
+        max_ramp: K/h, the largest change of the applied supply temperature from one hour to the next
+            (the substation's ramp, applied to every policy's setpoint as the deployed shield applies
+            it: :func:`~torchdh.supply.limit_setpoint`); None applies none.
     """
 
     batch_locked = True
@@ -169,83 +200,33 @@ class DistrictHeatingEnv(EnvBase):
         lookahead_hours: int = 0,
         season_ids: torch.Tensor | None = None,
         sentinels: Sequence[int] = (),
+        max_ramp: float | None = None,
     ):
         if int(batch_size) < 1:
             raise ValueError(f"batch_size must be >= 1 seasons (env.batch_size, train.num_envs), got {batch_size}")
         super().__init__(batch_size=torch.Size([int(batch_size)]), device=torch.device("cpu"))
-        if weather_pool.batch_dims != 2:
-            raise ValueError(f"weather_pool must have batch_size [N, T], got {list(weather_pool.batch_size)}")
-        if warmup_hours < 1:
-            raise ValueError(f"warmup_hours must be >= 1 (the first observation needs an hour), got {warmup_hours}")
-        if control_hours < 1:
-            raise ValueError(f"control_hours must be >= 1, got {control_hours}")
-        n_hours = warmup_hours + control_hours
-        if weather_pool.batch_size[1] < n_hours:
-            raise ValueError(
-                f"the weather seasons have {weather_pool.batch_size[1]} hours, fewer than "
-                f"warmup_hours + control_hours = {n_hours}; lengthen the season or shorten env.control_hours"
-            )
-        if sampling not in SAMPLING:
-            raise ValueError(f"sampling must be one of {SAMPLING}, got {sampling!r}")
-        if not supply_temp_min < supply_temp_max:
-            raise ValueError(f"need supply_temp_min < supply_temp_max, got {supply_temp_min}, {supply_temp_max}")
+        _check_arguments(weather_pool, warmup_hours, control_hours, sampling, supply_temp_min, supply_temp_max)
+        if max_ramp is not None and not max_ramp > 0:
+            raise ValueError(f"max_ramp must be > 0 K/h or None (no ramp limit), got {max_ramp}")
         self.backend = backend
         self.n_rooms = backend.n_rooms
-        self.sentinels = torch.as_tensor(list(sentinels), dtype=torch.long)
-        if self.sentinels.numel() and not bool(((self.sentinels >= 0) & (self.sentinels < self.n_rooms)).all()):
-            raise ValueError(f"sentinels must index the backend's {self.n_rooms} rooms, got {self.sentinels.tolist()}")
-        self.weather_pool = weather_pool[:, :n_hours].clone()
-        self._pool_to = self.weather_pool["outdoor_temp"].float()
-        keys = getattr(backend, "weather_keys", None) or tuple(self.weather_pool.keys())
-        missing = [k for k in keys if k not in self.weather_pool.keys()]
-        if missing:
-            raise KeyError(f"the {backend.name} backend reads weather keys {missing} that the weather lacks")
-        #: the backend's inputs of every pool hour ([N, T, ...], its own form), indexed [season, hour]
-        self._pool_inputs = backend.pool_inputs(self.weather_pool)
-        #: outdoor temperature and clock hour of every pool hour, [N, T, 2] (what an observation reads)
-        self._pool_clock = torch.stack([self._pool_to, self.weather_pool["hour_of_day"].float()], -1)
         self.warmup_hours = int(warmup_hours)
         self.control_hours = int(control_hours)
-        self.n_hours = n_hours
+        self.n_hours = self.warmup_hours + self.control_hours
         self.supply_temp_min = float(supply_temp_min)
         self.supply_temp_max = float(supply_temp_max)
+        #: K/h the supply temperature may move from one hour to the next (the substation's ramp), None: any.
+        self.max_ramp = None if max_ramp is None else float(max_ramp)
         self.sampling = sampling
+        self._set_sentinels(sentinels)
+        self._set_weather(weather_pool, lookahead_hours)
+        self._set_seasons(seed, heating_end_hours, season_ids)
         B = self.batch_size[0]
         self.mass_flow = torch.as_tensor(mass_flow, dtype=torch.float64).reshape(-1).expand(B).clone()
         self.water_curve = water_curve
-        seeds = [int(s) for s in seed] if isinstance(seed, Sequence) else [0 if seed is None else int(seed)]
-        if not seeds or B % len(seeds):
-            raise ValueError(f"{len(seeds)} season seeds cannot split the env's {B} rows into equal blocks")
-        self._rngs = [torch.Generator().manual_seed(s) for s in seeds]
-        self._rng = self._rngs[0]
-        if heating_end_hours is not None:
-            heating_end_hours = torch.as_tensor(heating_end_hours, dtype=torch.long).reshape(-1)
-            if heating_end_hours.shape != (self.weather_pool.batch_size[0],):
-                raise ValueError(
-                    f"heating_end_hours needs one hour per pool season ({self.weather_pool.batch_size[0]}), "
-                    f"got shape {tuple(heating_end_hours.shape)}"
-                )
-            if bool((heating_end_hours <= self.warmup_hours).any()):
-                raise ValueError("heating_end_hours must lie after the warm-up (the first controlled hour is heated)")
-        if lookahead_hours < 0:
-            raise ValueError(f"lookahead_hours must be >= 0, got {lookahead_hours}")
-        self.lookahead_hours = int(lookahead_hours)
-        n_pool = self.weather_pool.batch_size[0]
-        ids = torch.arange(n_pool) if season_ids is None else torch.as_tensor(season_ids, dtype=torch.long).reshape(-1)
-        if ids.shape != (n_pool,):
-            raise ValueError(f"season_ids needs one id per pool season ({n_pool}), got shape {tuple(ids.shape)}")
-        self.season_ids = ids
-        if self.lookahead_hours:
-            if "ghi" not in self.weather_pool.keys():
-                raise KeyError("lookahead_hours needs the weather's 'ghi'")
-            self._pool_ghi = self.weather_pool["ghi"].float()
-            self._ahead = torch.arange(1, self.lookahead_hours + 1)
-        #: Season hour at which each pool season's heating ends (None: never): the hours from it
-        #: on are not heated, and the env writes ``heated`` = False for them.
-        self.heating_end_hours = heating_end_hours
         # per-row episode state
         self._season = torch.zeros(B, dtype=torch.long)
-        self._t = torch.full((B,), n_hours, dtype=torch.long)  # "ended": step before reset fails
+        self._t = torch.full((B,), self.n_hours, dtype=torch.long)  # "ended": step before reset fails
         self._state: TensorDictBase | None = None
         self._obs = self._empty_obs()
         if not 0 <= int(warmup_history) < self.warmup_hours:
@@ -255,6 +236,62 @@ class DistrictHeatingEnv(EnvBase):
         #: observation), [B, warmup_hours]: the env's own record of each row's warm-up.
         self.warmup_observations = self._empty_obs().unsqueeze(1).expand(B, self.warmup_hours).clone()
         self._make_specs()
+
+    def _set_sentinels(self, sentinels: Sequence[int]) -> None:
+        self.sentinels = torch.as_tensor(list(sentinels), dtype=torch.long)
+        if self.sentinels.numel() and not bool(((self.sentinels >= 0) & (self.sentinels < self.n_rooms)).all()):
+            raise ValueError(f"sentinels must index the backend's {self.n_rooms} rooms, got {self.sentinels.tolist()}")
+
+    def _set_weather(self, weather_pool: TensorDictBase, lookahead_hours: int) -> None:
+        """The pool's first ``n_hours``, the backend's inputs of them, and the look-ahead's tables."""
+        self.weather_pool = weather_pool[:, : self.n_hours].clone()
+        self._pool_to = self.weather_pool["outdoor_temp"].float()
+        keys = getattr(self.backend, "weather_keys", None) or tuple(self.weather_pool.keys())
+        missing = [k for k in keys if k not in self.weather_pool.keys()]
+        if missing:
+            raise KeyError(f"the {self.backend.name} backend reads weather keys {missing} that the weather lacks")
+        #: the backend's inputs of every pool hour ([N, T, ...], its own form), indexed [season, hour]
+        self._pool_inputs = self.backend.pool_inputs(self.weather_pool)
+        #: outdoor temperature and clock hour of every pool hour, [N, T, 2] (what an observation reads)
+        self._pool_clock = torch.stack([self._pool_to, self.weather_pool["hour_of_day"].float()], -1)
+        if lookahead_hours < 0:
+            raise ValueError(f"lookahead_hours must be >= 0, got {lookahead_hours}")
+        self.lookahead_hours = int(lookahead_hours)
+        if self.lookahead_hours:
+            if "ghi" not in self.weather_pool.keys():
+                raise KeyError("lookahead_hours needs the weather's 'ghi'")
+            self._pool_ghi = self.weather_pool["ghi"].float()
+            self._ahead = torch.arange(1, self.lookahead_hours + 1)
+
+    def _set_seasons(
+        self,
+        seed: int | Sequence[int] | None,
+        heating_end_hours: torch.Tensor | None,
+        season_ids: torch.Tensor | None,
+    ) -> None:
+        """The season draws' generators, each pool season's heating end and id."""
+        B, n_pool = self.batch_size[0], self.weather_pool.batch_size[0]
+        seeds = [int(s) for s in seed] if isinstance(seed, Sequence) else [0 if seed is None else int(seed)]
+        if not seeds or B % len(seeds):
+            raise ValueError(f"{len(seeds)} season seeds cannot split the env's {B} rows into equal blocks")
+        self._rngs = [torch.Generator().manual_seed(s) for s in seeds]
+        self._rng = self._rngs[0]
+        if heating_end_hours is not None:
+            heating_end_hours = torch.as_tensor(heating_end_hours, dtype=torch.long).reshape(-1)
+            if heating_end_hours.shape != (n_pool,):
+                raise ValueError(
+                    f"heating_end_hours needs one hour per pool season ({n_pool}), "
+                    f"got shape {tuple(heating_end_hours.shape)}"
+                )
+            if bool((heating_end_hours <= self.warmup_hours).any()):
+                raise ValueError("heating_end_hours must lie after the warm-up (the first controlled hour is heated)")
+        #: Season hour at which each pool season's heating ends (None: never): the hours from it
+        #: on are not heated, and the env writes ``heated`` = False for them.
+        self.heating_end_hours = heating_end_hours
+        ids = torch.arange(n_pool) if season_ids is None else torch.as_tensor(season_ids, dtype=torch.long).reshape(-1)
+        if ids.shape != (n_pool,):
+            raise ValueError(f"season_ids needs one id per pool season ({n_pool}), got shape {tuple(ids.shape)}")
+        self.season_ids = ids
 
     # ------------------------------------------------------------------ configuration
     @property
@@ -449,7 +486,10 @@ class DistrictHeatingEnv(EnvBase):
         if (self._t >= self.n_hours).any():
             ended = (self._t >= self.n_hours).nonzero().squeeze(-1).tolist()
             raise RuntimeError(f"rows {ended} have finished their season (or were never reset): reset them first")
-        supply = tensordict[SETPOINT_KEY].reshape(B).clamp(self.supply_temp_min, self.supply_temp_max)
+        previous = self._obs["supply_temp"].reshape(B)
+        supply = limit_setpoint(
+            tensordict[SETPOINT_KEY].reshape(B), previous, self.supply_temp_min, self.supply_temp_max, self.max_ramp
+        )
         inputs_t = self._pool_inputs[self._season, self._t]
         self._state, outputs = self.backend.step(self._state, inputs_t, supply, self.mass_flow)
         self._t = self._t + 1

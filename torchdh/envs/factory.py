@@ -142,6 +142,7 @@ class EnvSettings:
     action_space: str = "discrete"  # agent.action_space
     observe_forecast: bool = False  # agent.observe_forecast
     sentinels: int = 0  # env.sentinels: a network's measured buildings in the observation (sentinel_temp)
+    max_ramp: float | None = None  # K/h, substation.max_ramp held for every policy (None: substation.limit_ramp off)
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]) -> EnvSettings:
@@ -179,6 +180,7 @@ class EnvSettings:
             action_space=_agent_choice(agent, "action_space", "discrete", ACTION_SPACES),
             observe_forecast=bool(agent.get("observe_forecast", False)) if agent is not None else False,
             sentinels=int(env.get("sentinels", 0) or 0),
+            max_ramp=_ramp_limit(_plain_node(cfg, "substation")),
         )
 
     @property
@@ -192,6 +194,13 @@ class EnvSettings:
 
         ``env.price_hours`` observes the same quantity, so an agent billed on carbon sees the carbon factor."""
         return str(self.reward.get("cost", "cost"))
+
+
+def _ramp_limit(substation: Mapping[str, Any] | None) -> float | None:
+    """``substation.max_ramp`` (K/h) when ``substation.limit_ramp`` holds every policy to it, else None."""
+    if substation is None or not substation.get("limit_ramp", False):
+        return None
+    return float(substation["max_ramp"])
 
 
 def _unique_offsets(offsets: Sequence[float]) -> list[float]:
@@ -481,6 +490,7 @@ def _base_env_settings(
         "warmup_history": min(settings.history_hours, settings.warmup_hours - 1) if history else 0,
         "heating_end_hours": _heating_end(settings.heating_end, pool, settings.warmup_hours),
         "lookahead_hours": settings.forecast_horizon,
+        "max_ramp": settings.max_ramp,
     }
 
 
