@@ -490,14 +490,14 @@ def test_a_store_another_process_creates_meanwhile_is_opened_not_refused(tmp_pat
     looks = {"n": 0}
     real = SQLiteStore._table_names
 
-    def stale_first_looks(self):  # the looks (SQLite's own, then the common one) before the other's commit
+    def stale_first_looks(self):  # the look before the other's commit
         looks["n"] += 1
-        return set() if looks["n"] <= 2 else real(self)
+        return set() if looks["n"] <= 1 else real(self)
 
     monkeypatch.setattr(SQLiteStore, "_table_names", stale_first_looks)
     with SQLiteStore(path, period_seconds=3600) as second:
         assert second.site == "a" and second.created_at == first_created
-    assert looks["n"] >= 3
+    assert looks["n"] >= 2
     monkeypatch.setattr(SQLiteStore, "_table_names", real)
     with pytest.raises(StoreError, match="period_seconds=3600"):  # still checked like any existing store
         SQLiteStore(path, period_seconds=60)

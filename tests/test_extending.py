@@ -45,7 +45,8 @@ def test_a_new_controller_is_fitted_evaluated_and_deployed(tmp_path):
     row = results["policies"]["constant_supply"]["physics"]
     assert 0 < row["mae"] < 10
     supply = torch.load(run / "rollouts" / "constant_supply-physics.pt")["supply_temp"]
-    assert torch.all(supply == fit["supply_temp"])  # the fitted temperature, every hour
+    steps = torch.diff(supply, dim=-1).abs()  # the env ramps to it from the warm-up's curve at substation.max_ramp
+    assert float(steps.max()) <= 4.0 + 1e-5 and torch.all(supply[..., -24:] == fit["supply_temp"])  # then holds it
     cached = list(Path(os.environ["TORCHDH_CACHE"]).glob("baselines/constant_supply/*.json"))
     assert len(cached) == 1 and json.loads(cached[0].read_text())["supply_temp"] == fit["supply_temp"]
     # the same controller on the simulated substation, through the shield and the store

@@ -27,23 +27,7 @@ from torchdh.deploy.site import SiteEnv
 from torchdh.deploy.store import Decision, SQLiteStore, make_store
 
 __all__ = [
-    "SupervisoryController",
-    "Decision",
-    "IOUnavailable",
-    "PolicyChoice",
-    "Reading",
-    "SQLiteStore",
-    "Shield",
-    "ShieldConfig",
-    "SimulatedClock",
-    "SiteConnection",
-    "SiteEnv",
-    "WallClock",
-    "make_shield",
-    "make_site_env",
-    "make_store",
-    "open_site",
-    "resolve_policy",
-    "run_summary",
-    "summarize_decisions",
-]
+    "SupervisoryController", "Decision", "IOUnavailable", "PolicyChoice", "Reading", "SQLiteStore", "Shield",
+    "ShieldConfig", "SimulatedClock", "SiteConnection", "SiteEnv", "WallClock", "make_shield", "make_site_env",
+    "make_store", "open_site", "resolve_policy", "run_summary", "summarize_decisions",
+]  # fmt: skip

@@ -1,10 +1,7 @@
-"""Assemble a controller from the config: the policy, the site env, the interface, the shield, the store.
-
-``control.py`` reads top to bottom through these: :func:`resolve_policy` (which policy, which
-``agent.pt``), :func:`torchdh.artifacts.prepare` (the fitted water curve, and the PID when it
-is the policy), :func:`open_site` (the interface and its clock: ``opcua`` on the wall clock,
-``csv`` replay or the ``simulated`` substation on a simulated clock), :func:`make_site_env`
-(the env transforms of training over the site, and the policy on it), :func:`make_shield`.
+"""Assemble a controller from the config, as ``control.py`` reads top to bottom: :func:`resolve_policy`,
+:func:`open_site` (the interface and its clock: ``opcua`` on the wall clock, ``csv`` replay or the
+``simulated`` substation on a simulated clock), :func:`make_site_env` (the training transforms over the
+site, and the policy on it), :func:`make_shield`, :func:`run_summary`.
 """
 
 from __future__ import annotations
@@ -31,15 +28,9 @@ from torchdh.utils.imports import load_callable
 from torchdh.utils.io import to_plain
 
 __all__ = [
-    "PolicyChoice",
-    "SiteConnection",
-    "resolve_policy",
-    "open_site",
-    "make_site_env",
-    "make_shield",
-    "run_summary",
+    "PolicyChoice", "SiteConnection", "resolve_policy", "open_site", "make_site_env", "make_shield", "run_summary",
     "open_simulated",
-]
+]  # fmt: skip
 
 log = logging.getLogger(__name__)
 
@@ -61,11 +52,6 @@ class PolicyChoice:
         from torchdh.utils.io import file_digest
 
         return f"{self.name}:{self.checkpoint}@{file_digest(self.checkpoint)[:8]}"
-
-
-def _latest_agent(search: Path) -> Path | None:
-    found = sorted(search.glob("**/agent.pt"), key=lambda p: p.stat().st_mtime)
-    return found[-1] if found else None
 
 
 def resolve_policy(cfg: Any, root: Path | None = None) -> PolicyChoice:
@@ -93,12 +79,12 @@ def resolve_policy(cfg: Any, root: Path | None = None) -> PolicyChoice:
     search = Path(str(node.search))
     if root is not None and not search.is_absolute():
         search = root / search
-    path = _latest_agent(search)
-    if path is None:
+    found = sorted(search.glob("**/agent.pt"), key=lambda p: p.stat().st_mtime)
+    if not found:
         note = f"no agent.pt under {search} (run python train.py first): the water curve runs instead"
         log.warning(note)
         return PolicyChoice("water_curve", None, note)
-    return PolicyChoice("agent", path, f"the newest agent under {search}: {path}")
+    return PolicyChoice("agent", found[-1], f"the newest agent under {search}: {found[-1]}")
 
 
 def make_site_env(cfg: Any, artifacts: Artifacts, choice: PolicyChoice, rooms: list[str]) -> tuple[TransformedEnv, Any]:
@@ -187,10 +173,6 @@ def _nodes(io_cfg: Any) -> dict[str, str]:
     return {str(k): str(v) for k, v in to_plain(io_cfg.nodes).items()}
 
 
-def _rooms(signals: list[str]) -> list[str]:
-    return [s[len(INDOOR_PREFIX) :] for s in signals if s.startswith(INDOOR_PREFIX)]
-
-
 def _season_start(cfg: Any, default: datetime) -> datetime:
     text = cfg.control.site.get("season_start")
     if not text:
@@ -209,18 +191,19 @@ def open_site(cfg: Any, artifacts: Artifacts, out_dir: Path) -> SiteConnection:
     kind = str(io_cfg.kind)
     period = int(cfg.control.period_seconds)
     if kind == "opcua":
-        io = OpcUaIO(str(io_cfg.endpoint), _nodes(io_cfg), timeout_s=float(io_cfg.timeout_s))
-        missing = [c for c in COMMANDS if c not in _nodes(io_cfg)]
+        nodes = _nodes(io_cfg)
+        io = OpcUaIO(str(io_cfg.endpoint), nodes, timeout_s=float(io_cfg.timeout_s))
+        missing = [c for c in COMMANDS if c not in nodes]
         if missing and str(cfg.control.mode) == "live":
             raise ValueError(f"control.mode=live needs the node ids of {missing} in control.io.nodes")
         io.connect()
-        return SiteConnection(io, WallClock(period), _rooms(io.signals), _season_start(cfg, datetime.now(UTC)))
+        rooms = [s[len(INDOOR_PREFIX) :] for s in io.signals if s.startswith(INDOOR_PREFIX)]
+        return SiteConnection(io, WallClock(period), rooms, _season_start(cfg, datetime.now(UTC)))
     if kind == "csv":
         from torchdh.deploy.replay import CsvReplayIO
 
         if period != 3600:  # the file's rows are hours and a period is one hour of the model
             raise ValueError(f"control.io=csv replays hourly rows: keep control.period_seconds=3600, got {period}")
-
         io = CsvReplayIO(
             str(io_cfg.path),
             utc_offset_hours=float(cfg.control.site.utc_offset_hours),
@@ -286,7 +269,7 @@ def open_simulated(cfg: Any, artifacts: Artifacts, faults: Sequence[Any] | None 
     server = SubstationServer(endpoint, measurement_signals(rooms))
     server.start()
     try:
-        plant = SimulatedSubstation.from_config(
+        plant = SimulatedSubstation(
             cfg, artifacts.env, server, start_hour=first, season_start=season_start, faults=faults
         )
         clock = SimulatedClock(plant.time_of(first), 3600)

@@ -1,24 +1,20 @@
-"""The supervisory control loop: read, observe, ask the policy, shield, write, record.
+"""The supervisory control loop: read, observe, ask the policy, shield, record, write.
 
 Every period (``clock.period_seconds``, hourly by default) :meth:`SupervisoryController.decide`:
 
 1. reads the measurements through the interface (``opcua``, ``csv``, the simulated substation);
-2. checks them (:class:`~torchdh.deploy.shield.Shield`) into the raw observation of the
-   environment, and steps the site env (:class:`~torchdh.deploy.site.SiteEnv` under the
-   training env's transforms) so the policy gets the observation it was trained on, the
-   24-hour history rebuilt from the store after a (re)start;
-3. asks the policy for the supply temperature in a worker thread with a time budget
-   (``shield.policy_timeout_ms``); the agent's action transform turns its action into the setpoint;
+2. checks them (:class:`~torchdh.deploy.shield.Shield`) into the raw observation and steps the site env
+   (:class:`~torchdh.deploy.site.SiteEnv` under the training transforms), the 24-hour history rebuilt
+   from the store after a (re)start;
+3. asks the policy for the supply temperature in a worker thread within ``shield.policy_timeout_ms``;
 4. shields it (fallback to the water curve, comfort floor, deviation, bounds, ramp);
-5. records the measurements and the decision in the store in one transaction, and then, in
-   ``live`` mode, writes the setpoint and the heartbeat and marks the decision written.
-   ``shadow`` mode writes nothing.
+5. records the measurements and the decision in one transaction, then in ``live`` mode writes the
+   setpoint and the heartbeat and marks the decision written (``shadow`` mode writes nothing).
 
-Restart safety: a period already in the store is never decided again; if the controller
-died between recording and writing, the recorded setpoint is written on restart (same row,
-same heartbeat). Nothing in the loop raises on a bad measurement, an unreachable substation
-or a failing policy: each becomes a recorded rule and a safe setpoint (or, without any
-outdoor temperature, no setpoint and no heartbeat, so the PLC returns to its own curve).
+Restart safety: a period in the store is never decided again; a setpoint recorded but not written
+before a crash is written on restart (same row, same heartbeat). A bad measurement, an unreachable
+substation or a failing policy never raises: each becomes a recorded rule and a safe setpoint (without
+any outdoor temperature: no setpoint and no heartbeat, so the PLC returns to its own curve).
 """
 
 from __future__ import annotations
@@ -27,10 +23,10 @@ import logging
 import math
 import statistics
 import time
+from collections import Counter
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
-from dataclasses import dataclass
 from datetime import datetime, timedelta
 from typing import Any, Protocol
 
@@ -41,14 +37,13 @@ from torchrl.envs.utils import step_mdp
 from torchdh.deploy.clock import Clock, period_index, period_start
 from torchdh.deploy.shield import Shield
 from torchdh.deploy.signals import HEARTBEAT, SETPOINT, IOUnavailable, Measurements
-from torchdh.deploy.store import Decision
+from torchdh.deploy.store import MODES, Decision
 from torchdh.supply import SETPOINT_KEY, water_curve
 
 __all__ = ["SiteIO", "SupervisoryController", "summarize_decisions", "MODES"]
 
 log = logging.getLogger(__name__)
 
-MODES = ("shadow", "live")
 _UINT32 = 2**32
 
 
@@ -61,14 +56,6 @@ class SiteIO(Protocol):
     def read(self, signals: Sequence[str]) -> Measurements: ...
 
     def write(self, values: dict[str, float | int]) -> None: ...
-
-
-@dataclass
-class _Step:
-    """The TensorDict of the last decision (with the policy's output) and its period."""
-
-    tensordict: TensorDictBase
-    period: int
 
 
 class SupervisoryController:
@@ -87,21 +74,9 @@ class SupervisoryController:
     """
 
     def __init__(
-        self,
-        *,
-        env: Any,
-        policy: Any,
-        policy_name: str,
-        curve: tuple[float, float],
-        shield: Shield,
-        io: SiteIO,
-        store: Any,
-        clock: Clock,
-        mode: str,
-        history_hours: int,
-        utc_offset_hours: float,
-        season_start: datetime,
-    ):
+        self, *, env: Any, policy: Any, policy_name: str, curve: tuple[float, float], shield: Shield, io: SiteIO,
+        store: Any, clock: Clock, mode: str, history_hours: int, utc_offset_hours: float, season_start: datetime,
+    ):  # fmt: skip
         if mode not in MODES:
             raise ValueError(f"control.mode must be one of {MODES}, got {mode!r}")
         if float(utc_offset_hours) != round(float(utc_offset_hours)):  # the model's hour of day is a whole hour
@@ -119,7 +94,8 @@ class SupervisoryController:
         self.low, self.high = shield.config.supply_temp_min, shield.config.supply_temp_max
         self.signals = list(io.signals)
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="torchdh-policy")
-        self._last: _Step | None = None
+        #: the TensorDict of the last decision (with the policy's output) and its period
+        self._last: tuple[TensorDictBase, int] | None = None
         self._frames = 0
         # the last heartbeat sent, also across withheld or shadow periods (whose rows hold none)
         self._heartbeat = store.last_heartbeat() or 0
@@ -155,10 +131,10 @@ class SupervisoryController:
 
     def _observe(self, observation: dict[str, Any], period: int) -> TensorDictBase:
         """Step (or, after a gap or a restart, reset) the site env with this period's observation."""
-        if self._last is not None and self._last.period == period - 1:
+        if self._last is not None and self._last[1] == period - 1:
             self.env.base_env.feed(observation)
             self._frames = min(self._frames + 1, self.history_hours)
-            return step_mdp(self.env.step(self._last.tensordict))
+            return step_mdp(self.env.step(self._last[0]))
         past = self.store.observations_before(period, self.history_hours)
         self.env.base_env.feed(observation, [o for _, o in past])
         self._frames = len(past)
@@ -195,113 +171,111 @@ class SupervisoryController:
             return float(previous.setpoint)
         return measured_supply if math.isfinite(measured_supply) else None
 
-    def _write(self, period: int, setpoint: float, heartbeat: int, started: float) -> bool:
+    def _write(self, period: int, setpoint: float, heartbeat: int, started: float) -> None:
+        """Write the setpoint and heartbeat to the plant and record the outcome."""
         try:
             self.io.write({SETPOINT: setpoint, HEARTBEAT: heartbeat})
         except IOUnavailable as err:
             self.write_failures += 1
             log.warning("period %d: the setpoint %.2f C could not be written: %s", period, setpoint, err)
             self.store.set_latency(period, (time.perf_counter() - started) * 1000)
-            return False
-        self.store.mark_written(
-            period, self.clock.now(), latency_ms=(time.perf_counter() - started) * 1000, heartbeat=heartbeat
-        )
-        return True
+            return
+        latency_ms = (time.perf_counter() - started) * 1000
+        self.store.mark_written(period, self.clock.now(), latency_ms=latency_ms, heartbeat=heartbeat)
 
-    # ------------------------------------------------------------------ the loop
-    def decide(self) -> Any:
-        """Decide the current period (see the module docstring); returns its stored decision."""
-        started = time.perf_counter()
-        now = self.clock.now()
-        seconds = self.clock.period_seconds
-        period = period_index(now, seconds)
-        start = period_start(period, seconds)
-        if not self._primed:
-            self._prime(period)
-        existing = self.store.decision(period)
-        if existing is not None:  # restarted inside a period already decided: never decide twice
-            if self.mode == "live" and existing.mode != "live":
-                log.info("period %d was decided in %s mode before the restart: nothing written until the next period",
-                         period, existing.mode)  # fmt: skip
-            elif self.mode == "live" and existing.setpoint is not None and not existing.written:
-                # through this controller's shield: its limits may have been tightened for the restart
-                recorded = float(existing.setpoint)
-                limited, _, rules = self.shield.decide(
-                    proposed=recorded, curve=None, previous=self._previous_setpoint(period, math.nan),
-                    fallback_reason=None,
-                )  # fmt: skip
-                if abs(limited - recorded) > 1e-9:
-                    log.warning("period %d: recorded but not written before the restart, and the limits now refuse "
-                                "its setpoint (%s): not written, the next period decides", period,
-                                "; ".join(r["reason"] for r in rules))  # fmt: skip
-                else:
-                    log.info("period %d was recorded but not written before the restart: writing it now", period)
-                    self._write(period, float(existing.setpoint), int(existing.heartbeat), started)
-            self._last = None
-            return self.store.decision(period)
-        rules: list[dict[str, str]] = []
-        fallback = None
-        try:
-            readings = dict(self.io.read(self.signals))
-        except IOUnavailable as err:
-            readings = {}
-            fallback = f"io: {err}"
-        assessment = self.shield.assess(readings, now, period)
-        observation = {
-            **assessment.observation,
-            "hour_of_day": self._local_hour(period),
-            "season_hour": self._season_hour(period),
-        }
-        td = self._observe(observation, period)
-        recorded = fallback is None and not assessment.policy_allowed
+    def _resume(self, period: int, existing: Decision, started: float) -> None:
+        """Restarted inside a decided period: write its recorded setpoint if it was not (live mode, and only
+        when this controller's shield, whose limits may have been tightened for the restart, lets it through)."""
+        if self.mode == "live" and existing.mode != "live":
+            message = "period %d was decided in %s mode before the restart: nothing written until the next period"
+            log.info(message, period, existing.mode)
+        elif self.mode == "live" and existing.setpoint is not None and not existing.written:
+            recorded = float(existing.setpoint)
+            previous = self._previous_setpoint(period, math.nan)
+            limited, _, rules = self.shield.decide(
+                proposed=recorded, curve=None, previous=previous, fallback_reason=None
+            )
+            if abs(limited - recorded) > 1e-9:
+                message = "period %d: recorded but not written before the restart, and the limits now refuse its "
+                message += "setpoint (%s): not written, the next period decides"
+                log.warning(message, period, "; ".join(r["reason"] for r in rules))
+            else:
+                log.info("period %d was recorded but not written before the restart: writing it now", period)
+                self._write(period, recorded, int(existing.heartbeat), started)
+
+    def _propose(
+        self, td: TensorDictBase, fallback: str | None, recorded: bool
+    ) -> tuple[float | None, TensorDictBase, str | None]:
+        """The policy's setpoint and output, or (None, ``td``, why the policy was not asked or failed)."""
         if recorded:  # the measurement rules of the assessment say why
             fallback = "measurement: an input of the policy is invalid"
         if fallback is None and self._frames < self.history_hours:
             fallback = f"history: {self._frames} of {self.history_hours} past periods stored"
         if fallback is None and "observation" in td.keys() and not torch.isfinite(td["observation"]).all():
             fallback = "observation_nonfinite: the history holds a value never measured valid"
-        proposed, out = None, td
-        if fallback is None:
-            proposed, out, fallback = self._ask_policy(td)
-        curve = None if assessment.outdoor_temp is None else self._curve_value(assessment.outdoor_temp)
-        previous = self._previous_setpoint(period, float(assessment.observation["supply_temp"]))
-        setpoint, source, shield_rules = self.shield.decide(
-            proposed=proposed,
-            curve=curve,
-            previous=previous,
-            fallback_reason=fallback,
-            outdoor_held=assessment.outdoor_held,
-            reason_recorded=recorded,
-        )
-        rules = assessment.rules + shield_rules
-        live = self.mode == "live" and setpoint is not None
-        heartbeat = (self._heartbeat + 1) % _UINT32 if live else None
-        decision = Decision(
-            period=period,
-            period_start=start,
-            decided_at=now,
-            mode=self.mode,
-            policy=self.policy_name,
-            proposed=proposed,
-            curve=curve,
-            setpoint=setpoint,
-            source=source,
-            rules=rules,
-            observation=observation,
-            heartbeat=heartbeat,
-        )
+        if fallback is not None:
+            return None, td, fallback
+        return self._ask_policy(td)
+
+    def _commit(self, decision: Decision, readings: Measurements, started: float) -> None:
+        """Record the decision with its readings, then (live, with a setpoint) write it to the plant."""
         self.store.record(decision, readings)
-        if live:
-            self._heartbeat = heartbeat
-            self._write(period, setpoint, heartbeat, started)
+        if decision.heartbeat is not None:
+            self._heartbeat = decision.heartbeat
+            self._write(decision.period, decision.setpoint, decision.heartbeat, started)
         else:
-            self.store.set_latency(period, (time.perf_counter() - started) * 1000)
-        # the TensorDict the next period's step starts from
+            self.store.set_latency(decision.period, (time.perf_counter() - started) * 1000)
+
+    def _keep_step(self, out: TensorDictBase, setpoint: float | None, period: int) -> None:
+        """Keep the TensorDict the next period's step starts from, with the setpoint applied."""
         if "action" in self.env.full_action_spec.keys() and "action" not in out.keys():
             out.set("action", self.env.full_action_spec["action"].zero())
         applied = setpoint if setpoint is not None else self.low
         out.set(SETPOINT_KEY, torch.full((1, 1), applied, dtype=torch.float32))
-        self._last = _Step(out, period)
+        self._last = (out, period)
+
+    # ------------------------------------------------------------------ the loop
+    def decide(self) -> Any:
+        """Decide the current period (see the module docstring); returns its stored decision."""
+        started = time.perf_counter()
+        now = self.clock.now()
+        period = period_index(now, self.clock.period_seconds)
+        if not self._primed:
+            self._prime(period)
+        existing = self.store.decision(period)
+        if existing is not None:  # restarted inside a period already decided: never decide twice
+            self._resume(period, existing, started)
+            self._last = None
+            return self.store.decision(period)
+        fallback = None
+        try:
+            readings = dict(self.io.read(self.signals))
+        except IOUnavailable as err:
+            readings, fallback = {}, f"io: {err}"
+        assessment = self.shield.assess(readings, now, period)
+        observation = {**assessment.observation, "hour_of_day": self._local_hour(period)}
+        observation["season_hour"] = self._season_hour(period)
+        td = self._observe(observation, period)
+        recorded = fallback is None and not assessment.policy_allowed
+        proposed, out, fallback = self._propose(td, fallback, recorded)
+        curve = None if assessment.outdoor_temp is None else self._curve_value(assessment.outdoor_temp)
+        setpoint, source, shield_rules = self.shield.decide(
+            proposed=proposed,
+            curve=curve,
+            previous=self._previous_setpoint(period, float(assessment.observation["supply_temp"])),
+            fallback_reason=fallback,
+            outdoor_held=assessment.outdoor_held,
+            reason_recorded=recorded,
+        )
+        live = self.mode == "live" and setpoint is not None
+        decision = Decision(
+            period=period, period_start=period_start(period, self.clock.period_seconds), decided_at=now,
+            mode=self.mode, policy=self.policy_name, proposed=proposed, curve=curve, setpoint=setpoint,
+            source=source, rules=assessment.rules + shield_rules, observation=observation,
+            heartbeat=(self._heartbeat + 1) % _UINT32 if live else None,
+        )  # fmt: skip
+        self._commit(decision, readings, started)
+        self._keep_step(out, setpoint, period)
         return self.store.decision(period)
 
     def run(self, periods: int, progress: bool = False) -> list[Any]:
@@ -342,10 +316,7 @@ def summarize_decisions(decisions: Sequence[Any], supply_temp_min: float, supply
         return {"hours": 0}
     periods = [d.period for d in decisions]
     span = range(min(periods), max(periods) + 1)
-    fallbacks: dict[str, int] = {}
-    for d in decisions:
-        for rule in {r["rule"] for r in d.rules}:
-            fallbacks[rule] = fallbacks.get(rule, 0) + 1
+    fallbacks = Counter(rule for d in decisions for rule in {r["rule"] for r in d.rules})
     ramps = []
     by_period = {d.period: d for d in decisions}
     for p in span[1:]:

@@ -1,24 +1,16 @@
-"""Scripted fault scenarios on the simulated substation, over real OPC UA (docs/results.md, "The controller").
+"""Scripted fault scenarios on the simulated substation over real OPC UA (docs/results.md, "The controller").
 
-:func:`run_scenario` drives one season (or part of one) of the simulated substation
-(:mod:`torchdh.deploy.substation`) with the controller over a loopback OPC UA connection on a
-simulated clock, with
-
-- the plant-side faults of :class:`~torchdh.deploy.substation.Fault` (sensor dropouts, Bad status,
-  NaN, stale timestamps, spikes, stuck sensors, the server going down and coming back);
-- controller crashes at chosen season hours (``kills``): ``before_record`` (the process dies
-  before the period's transaction commits) or ``before_write`` (after the commit, before the
-  setpoint reaches the PLC). The crashed controller is dropped with its connection and a new
-  one starts from the same store in the same period, as a service manager would restart it;
-- policy failures at chosen season hours (``policy_errors``: the policy raises there).
-
-It returns the plant's record of the hours run and every decision, for the checks of
-:func:`check_decisions` (bounds, ramp, one row per period) and the comfort metrics.
+:func:`run_scenario` runs the controller live on the simulated substation over loopback OPC UA on a
+simulated clock, with the plant-side faults of :class:`~torchdh.deploy.substation.Fault`, controller
+crashes at chosen season hours (``kills``: ``before_record``, before the period's transaction commits,
+or ``before_write``, after it and before the setpoint reaches the PLC; a new controller then starts from
+the same store in the same period) and policy failures (``policy_errors``). It returns the decisions and
+the plant's record for :func:`check_decisions` and the comfort metrics.
 """
 
 from __future__ import annotations
 
-from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,7 +20,7 @@ from tensordict.nn import TensorDictModuleBase
 
 from torchdh import metrics
 from torchdh.artifacts import Artifacts
-from torchdh.deploy.build import PolicyChoice, make_shield, make_site_env, open_simulated
+from torchdh.deploy.build import PolicyChoice, SiteConnection, make_shield, make_site_env, open_simulated
 from torchdh.deploy.clock import SimulatedClock, period_index, period_start
 from torchdh.deploy.controller import SupervisoryController, summarize_decisions
 from torchdh.deploy.store import SQLiteStore
@@ -100,6 +92,66 @@ class ScenarioResult:
         return float(metrics.mae(self.rollout)[0])
 
 
+def _controller_factory(
+    cfg: Any, artifacts: Artifacts, choice: PolicyChoice, site: SiteConnection, store: SQLiteStore,
+    kills: Mapping[int, str], policy_errors: Collection[int],
+) -> Callable[[], SupervisoryController]:  # fmt: skip
+    """A function starting a live controller on the plant's server, with its own connection, the store
+    and interface wrapped to die at the kills, and the policy failing at ``policy_errors``."""
+    from torchdh.deploy.opcua import OpcUaIO
+
+    plant, clock, server = site.plant, site.clock, site.server
+    to_period = {h: period_index(plant.time_of(h), 3600) for h in range(plant.season_hours + 1)}
+    record_kills = {to_period[h] for h, k in kills.items() if k == "before_record"}
+    write_kills = {to_period[h] for h, k in kills.items() if k == "before_write"}
+    dying_store = _Crashing(store, record_kills, "record", clock)
+
+    def new_controller() -> SupervisoryController:
+        env, policy = make_site_env(cfg, artifacts, choice, site.rooms)
+        if policy_errors:
+            policy = FlakyPolicy(policy, policy_errors)
+        io = OpcUaIO(server.endpoint, server.node_ids(), timeout_s=float(cfg.control.io.timeout_s))
+        io.connect()
+        return SupervisoryController(
+            env=env, policy=policy, policy_name=choice.name, curve=artifacts.env.water_curve,
+            shield=make_shield(cfg, site.rooms), io=_Crashing(io, write_kills, "write", clock), store=dying_store,
+            clock=clock, mode="live", history_hours=int(cfg.env.history.hours),
+            utc_offset_hours=float(cfg.control.site.utc_offset_hours), season_start=site.season_start,
+        )  # fmt: skip
+
+    return new_controller
+
+
+def _stop(controller: SupervisoryController) -> None:
+    controller.io._inner.close()
+    controller.close()
+
+
+def _drive(
+    new_controller: Callable[[], SupervisoryController], clock: SimulatedClock, total: int, progress: bool
+) -> int:
+    """Decide ``total`` periods, restarting a killed controller in its period; returns the restarts."""
+    from tqdm.auto import tqdm
+
+    controller = new_controller()
+    restarts, done = 0, 0
+    bar = tqdm(total=total, desc="scenario", unit="period", disable=not progress)
+    while done < total:
+        try:
+            controller.decide()
+        except ControllerKilled:
+            _stop(controller)
+            controller = new_controller()  # restarted in the same period
+            restarts += 1
+            continue
+        done += 1
+        bar.update(1)
+        clock.sleep_until(period_start(period_index(clock.now(), 3600) + 1, 3600))  # the plant runs the hour
+    bar.close()
+    _stop(controller)
+    return restarts
+
+
 def run_scenario(
     cfg: Any,
     artifacts: Artifacts,
@@ -126,65 +178,18 @@ def run_scenario(
         rollout_from: first season hour of the returned rollout (default ``env.warmup_hours``,
             the offline evaluation's first controlled hour).
     """
-    from torchdh.deploy.opcua import OpcUaIO
-
     kills = dict(kills or {})
     bad = {h: k for h, k in kills.items() if k not in KILL_POINTS}
     if bad:
         raise ValueError(f"kills: the kill points must be {KILL_POINTS}, got {bad}")
-    io_cfg = cfg.control.io
     site = open_simulated(cfg, artifacts, faults=list(faults))
     site.io.close()  # every (re)started controller opens its own connection
-    plant, clock, server, rooms = site.plant, site.clock, site.server, site.rooms
+    plant = site.plant
     store = SQLiteStore(store_path)
     try:
         total = int(periods) if periods is not None else plant.season_hours - plant.hour
-        to_period = {h: period_index(plant.time_of(h), 3600) for h in range(plant.season_hours + 1)}
-        record_kills = {to_period[h] for h, k in kills.items() if k == "before_record"}
-        write_kills = {to_period[h] for h, k in kills.items() if k == "before_write"}
-        dying_store = _Crashing(store, record_kills, "record", clock)
-
-        def new_controller() -> SupervisoryController:
-            env, policy = make_site_env(cfg, artifacts, choice, rooms)
-            if policy_errors:
-                policy = FlakyPolicy(policy, policy_errors)
-            io = OpcUaIO(server.endpoint, server.node_ids(), timeout_s=float(io_cfg.timeout_s))
-            io.connect()
-            return SupervisoryController(
-                env=env,
-                policy=policy,
-                policy_name=choice.name,
-                curve=artifacts.env.water_curve,
-                shield=make_shield(cfg, rooms),
-                io=_Crashing(io, write_kills, "write", clock),
-                store=dying_store,
-                clock=clock,
-                mode="live",
-                history_hours=int(cfg.env.history.hours),
-                utc_offset_hours=float(cfg.control.site.utc_offset_hours),
-                season_start=site.season_start,
-            )
-
-        controller = new_controller()
-        restarts, done = 0, 0
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=total, desc="scenario", unit="period", disable=not progress)
-        while done < total:
-            try:
-                controller.decide()
-            except ControllerKilled:
-                controller.io._inner.close()
-                controller.close()
-                controller = new_controller()  # restarted in the same period
-                restarts += 1
-                continue
-            done += 1
-            bar.update(1)
-            clock.sleep_until(period_start(period_index(clock.now(), 3600) + 1, 3600))  # the plant runs the hour
-        bar.close()
-        controller.io._inner.close()
-        controller.close()
+        new_controller = _controller_factory(cfg, artifacts, choice, site, store, kills, policy_errors)
+        restarts = _drive(new_controller, site.clock, total, progress)
         decisions = store.decisions()
         first = int(cfg.env.warmup_hours) if rollout_from is None else int(rollout_from)
         result = ScenarioResult(decisions, plant.rollout(first), restarts, plant, Path(store_path))
@@ -193,14 +198,13 @@ def run_scenario(
         return result
     finally:
         store.close()
-        server.stop()
+        site.server.stop()
 
 
 def check_decisions(decisions: Sequence[Any], cfg: Any) -> dict[str, int]:
     """Counts that must be zero: setpoints out of bounds, ramp violations, lost and duplicated periods."""
     low, high = supply_temp_bounds(cfg.env)
     ramp = cfg.control.shield.ramp_k_per_period
-    periods = [d.period for d in decisions]
     by_period = {d.period: d for d in decisions}
     violations = 0
     if ramp is not None:
@@ -208,9 +212,10 @@ def check_decisions(decisions: Sequence[Any], cfg: Any) -> dict[str, int]:
             prev = by_period.get(d.period - 1)
             if prev is not None and prev.setpoint is not None and d.setpoint is not None:
                 violations += abs(d.setpoint - prev.setpoint) > float(ramp) + 1e-9
+    summary = summarize_decisions(decisions, low, high)  # {"hours": 0} without decisions
     return {
-        "out_of_bounds": sum(d.setpoint is not None and not low <= d.setpoint <= high for d in decisions),
+        "out_of_bounds": summary.get("out_of_bounds", 0),
         "ramp_violations": int(violations),
-        "lost_rows": (max(periods) - min(periods) + 1 - len(set(periods))) if periods else 0,
-        "duplicated_rows": len(periods) - len(set(periods)),
+        "lost_rows": summary.get("lost_rows", 0),
+        "duplicated_rows": summary.get("duplicated_rows", 0),
     }

@@ -1,42 +1,34 @@
-"""OPC UA link of the supervisory controller: a synchronous client and a substation server (asyncua 2.1.0).
+"""OPC UA link of the supervisory controller (asyncua 2.1.0): a synchronous client and a substation server.
 
-What it holds:
+- :class:`LoopThread`: an asyncio loop in a daemon thread, so the synchronous controller can run asyncua
+  coroutines with a wall-clock bound.
+- :class:`OpcUaIO`: the controller's client; ``read`` fetches every signal in ONE Read request, ``write``
+  sends the commands in ONE Write request (the heartbeat in a second one, see :meth:`OpcUaIO.write`).
+- :class:`SubstationServer`: an OPC UA server exposing a substation's signals (the simulated substation,
+  the tests' stand-in PLC). It has no security, so it warns when it listens beyond loopback.
 
-- :class:`LoopThread`: an asyncio event loop in a daemon thread, so the synchronous controller (which calls
-  TorchRL policies) can run asyncua coroutines with a wall-clock bound.
-- :class:`OpcUaIO`: the controller's client. ``read`` fetches every requested signal in ONE Read request and turns
-  each DataValue into a :class:`~torchdh.deploy.signals.Reading`; ``write`` sends the commands in ONE Write request.
-- :class:`SubstationServer`: an OPC UA server exposing a substation's signals; the simulated substation wraps it
-  and tests use it to stand in for a PLC. It has no security (anonymous, unencrypted, setpoint writable), so it
-  warns when told to listen on an address other than loopback.
-- :func:`free_port`: a free TCP port on loopback.
+Node layout of :class:`SubstationServer` (a real PLC may use any: the controller gets a signal -> NodeId map):
+``Objects/Substation`` in the namespace ``urn:torchdh:substation`` holds one variable per signal, NodeId
+``ns=<idx>;s=Substation.<signal>``. Measurements are read-only Doubles; the commands ``supply_temp_setpoint``
+(Double, C) and ``heartbeat`` (UInt32, wraps at 2**32) are writable. Until first published or written a
+variable reads ``BadWaitingForInitialData``. A NodeId may name its namespace by URI (``nsu=<uri>;s=...``),
+resolved at every (re)connect.
 
-Node layout (:class:`SubstationServer`; a real PLC may use any layout, the controller gets a signal -> NodeId map):
-``Objects/<object_name>`` (default ``Substation``) in the namespace ``urn:torchdh:substation`` holds one variable
-per signal, NodeId string ``ns=<idx>;s=<object_name>.<signal>``, browse name ``<idx>:<signal>``. Measurements are
-Double and read-only for clients; the commands ``supply_temp_setpoint`` (Double, C) and ``heartbeat`` (UInt32, a
-counter that wraps at 2**32) are writable. Until first published (or written) a variable reads
-``BadWaitingForInitialData`` with no value. NodeIds may name the namespace by URI (``nsu=<uri>;s=...``); the client
-resolves the URI through the server's namespace array at every (re)connect.
+Security: the security string (``Policy,Mode,certificate,private_key[,server_certificate]``), the user name
+and the password come ONLY from environment variables (``TORCHDH_OPCUA_SECURITY``, ``TORCHDH_OPCUA_USER``,
+``TORCHDH_OPCUA_PASSWORD`` by default), never from configuration; none set means an unencrypted anonymous
+session, with one warning per endpoint and process.
 
-Security rule: the security string (asyncua ``Client.set_security_string`` format
-``Policy,Mode,certificate,private_key[,server_certificate]``), the user name and the password come ONLY from
-environment variables (by default ``TORCHDH_OPCUA_SECURITY``, ``TORCHDH_OPCUA_USER``, ``TORCHDH_OPCUA_PASSWORD``),
-never from configuration files, so no secret lands in a run directory. None of them set means no security: an
-unencrypted, anonymous session, with one warning per endpoint and process.
-
-Reconnect rule: every ``read``/``write`` call makes at most ONE reconnect attempt. When the request fails
-(connection lost, timeout, a service fault) the client drops the session, reconnects once (re-resolving the
-namespaces and re-validating the nodes) and repeats the request once; if any of that fails the call raises
-:class:`IOUnavailable`, and the next call starts over with one attempt. Each step is bounded by ``timeout_s``, so a
-call returns or raises within about 3 x ``timeout_s`` (milliseconds when the port refuses connections). asyncua's
-own background reconnection (``auto_reconnect``) is off: the controller decides what a missing reading means.
+Reconnects: a failed ``read``/``write`` request drops the session, reconnects ONCE and repeats the request
+once; if that fails too the call raises :class:`IOUnavailable`. Each step is bounded by ``timeout_s`` (a call
+ends within about 3 x ``timeout_s``). asyncua's own ``auto_reconnect`` is off.
 """
 
 from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import functools
 import ipaddress
 import logging
 import math
@@ -45,7 +37,6 @@ import socket
 import threading
 from collections.abc import Awaitable, Callable, Coroutine, Mapping, Sequence
 from datetime import UTC, datetime
-from types import TracebackType
 from typing import Any, TypeVar
 from urllib.parse import urlsplit
 
@@ -58,7 +49,7 @@ __all__ = ["IOUnavailable", "LoopThread", "OpcUaIO", "SubstationServer", "free_p
 _log = logging.getLogger(__name__)
 _T = TypeVar("_T")
 
-#: Default namespace URI and object name of :class:`SubstationServer`.
+#: Namespace URI and object name of :class:`SubstationServer`.
 DEFAULT_NAMESPACE = "urn:torchdh:substation"
 DEFAULT_OBJECT = "Substation"
 #: Variant type of each command on the wire; every other signal is Double.
@@ -66,82 +57,72 @@ COMMAND_TYPES: dict[str, ua.VariantType] = {SETPOINT: ua.VariantType.Double, HEA
 _UINT32 = 2**32
 #: Margin (s) the loop thread waits beyond the coroutine's own bounds before it gives up on it.
 _LOOP_MARGIN_S = 1.0
-
-
-# ----------------------------------------------------------------------------------------------- logging noise
-class _BenignAsyncuaFilter(logging.Filter):
-    """Drops asyncua warnings that describe an expected situation, never errors.
-
-    - the server revising the requested session timeout (every connect to a server with a lower limit);
-    - "... was called but connection is closed" / "transport is None": the teardown of a session whose
-      connection is already known to be lost (the failure itself is reported by :class:`IOUnavailable`).
-    """
-
-    _BENIGN = (
-        "Requested session timeout to be",
-        "close_session was called but connection is closed",
-        "close_secure_channel was called but connection is closed",
-        "disconnect_socket was called but transport is None",
-    )
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        if record.levelno >= logging.ERROR:
-            return True
-        message = str(record.msg)
-        return not any(message.startswith(prefix) for prefix in self._BENIGN)
-
-
-_NOISY_LOGGERS = (
-    "asyncua.client.client",
-    "asyncua.client.ua_session.UaSession",
-    "asyncua.client.ua_client.UaClient",
-    "asyncua.client.ua_client.UASocketProtocol",
+_IO_ERRORS = (OSError, TimeoutError, asyncio.TimeoutError, ua.UaError, EOFError)
+#: asyncua warnings of expected situations: a revised session timeout, the teardown of a lost connection.
+_BENIGN = (
+    "Requested session timeout to be",
+    "close_session was called but connection is closed",
+    "close_secure_channel was called but connection is closed",
+    "disconnect_socket was called but transport is None",
 )
-_filter_lock = threading.Lock()
-_filter_installed = False
+_NOISY_LOGGERS = (
+    "asyncua.client.client", "asyncua.client.ua_session.UaSession",
+    "asyncua.client.ua_client.UaClient", "asyncua.client.ua_client.UASocketProtocol",
+)  # fmt: skip
 _warned_insecure: set[str] = set()
 
 
+def _benign_filter(record: logging.LogRecord) -> bool:
+    return record.levelno >= logging.ERROR or not str(record.msg).startswith(_BENIGN)
+
+
+@functools.cache
 def _quiet_asyncua() -> None:
-    """Install :class:`_BenignAsyncuaFilter` on asyncua's client loggers (once per process)."""
-    global _filter_installed
-    with _filter_lock:
-        if _filter_installed:
-            return
-        benign = _BenignAsyncuaFilter()
-        for name in _NOISY_LOGGERS:
-            logging.getLogger(name).addFilter(benign)
-        # asyncua logs every request at INFO; an app that logs INFO (Hydra does) would drown in it
-        asyncua_logger = logging.getLogger("asyncua")
-        if asyncua_logger.level == logging.NOTSET:
-            asyncua_logger.setLevel(logging.WARNING)
-        _filter_installed = True
+    """Drop asyncua's benign client warnings and its per-request INFO logs (once per process)."""
+    for name in _NOISY_LOGGERS:
+        logging.getLogger(name).addFilter(_benign_filter)
+    asyncua_logger = logging.getLogger("asyncua")
+    if asyncua_logger.level == logging.NOTSET:
+        asyncua_logger.setLevel(logging.WARNING)
 
 
-# ----------------------------------------------------------------------------------------------- loop thread
+def _utc(stamp: datetime | None) -> datetime | None:
+    if stamp is None:
+        return None
+    return stamp.replace(tzinfo=UTC) if stamp.tzinfo is None else stamp.astimezone(UTC)
+
+
+def _aware(stamp: datetime, what: str) -> datetime:
+    if stamp.tzinfo is None:
+        raise ValueError(f"{what} must be timezone-aware (UTC), got naive {stamp.isoformat()}")
+    return stamp.astimezone(UTC)
+
+
+def _describe(exc: BaseException) -> str:
+    text = str(exc)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
 class LoopThread:
     """An asyncio event loop running in a daemon thread; :meth:`run` executes a coroutine on it and waits."""
 
     def __init__(self, name: str = "torchdh-opcua") -> None:
         self._loop = asyncio.new_event_loop()
         self._thread = threading.Thread(target=self._serve, name=name, daemon=True)
-        self._closed = False
+        self.closed = False
         self._thread.start()
 
     def _serve(self) -> None:
         asyncio.set_event_loop(self._loop)
         self._loop.run_forever()
 
-    @property
-    def closed(self) -> bool:
-        return self._closed
-
     def run(self, coro: Coroutine[Any, Any, _T], timeout: float) -> _T:
-        """Run ``coro`` on the loop and return its result; raises TimeoutError after ``timeout`` seconds.
+        """Run ``coro`` on the loop and return its result (its exceptions propagate unchanged).
 
-        On timeout the coroutine is cancelled. Exceptions of the coroutine propagate unchanged.
+        Raises:
+            TimeoutError: after ``timeout`` seconds (the coroutine is cancelled).
         """
-        if self._closed:
+        if self.closed:
             coro.close()
             raise RuntimeError("LoopThread is closed; create a new one")
         if threading.current_thread() is self._thread:
@@ -158,9 +139,9 @@ class LoopThread:
 
     def close(self) -> None:
         """Cancel the loop's remaining tasks, stop the loop and join the thread (idempotent)."""
-        if self._closed:
+        if self.closed:
             return
-        self._closed = True
+        self.closed = True
 
         async def _cancel_all() -> None:
             tasks = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
@@ -180,26 +161,11 @@ class LoopThread:
 
 
 # ----------------------------------------------------------------------------------------------- client
-_IO_ERRORS = (OSError, TimeoutError, asyncio.TimeoutError, ua.UaError, EOFError)
-
-
-def _utc(stamp: datetime | None) -> datetime | None:
-    if stamp is None:
-        return None
-    return stamp.replace(tzinfo=UTC) if stamp.tzinfo is None else stamp.astimezone(UTC)
-
-
-def _describe(exc: BaseException) -> str:
-    text = str(exc)
-    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
-
-
 def to_reading(dv: ua.DataValue) -> Reading:
     """One OPC UA DataValue as a :class:`Reading` (value NaN when absent or non-numeric)."""
     status = dv.StatusCode if dv.StatusCode is not None else ua.StatusCode()
     raw = dv.Value.Value if dv.Value is not None else None
-    good = status.is_good()
-    name = status.name
+    good, name = status.is_good(), status.name
     if raw is None:
         value = math.nan
     elif isinstance(raw, int | float):
@@ -217,30 +183,21 @@ class OpcUaIO:
         nodes: signal name -> NodeId string (``ns=2;s=Substation.outdoor_temp`` or
             ``nsu=urn:torchdh:substation;s=Substation.outdoor_temp``).
         timeout_s: bound (s) on each request and on each (re)connect.
-        stamp_writes: send a SourceTimestamp (now, UTC) with each write; some PLCs reject timestamped writes
-            (BadWriteNotSupported), set False for those.
         security_env, user_env, password_env: names of the environment variables that hold the security string,
-            the user name and the password (see the module docstring).
+            the user name and the password (module docstring).
     """
 
     def __init__(
-        self,
-        endpoint: str,
-        nodes: Mapping[str, str],
-        *,
-        timeout_s: float = 2.0,
-        stamp_writes: bool = True,
-        security_env: str = "TORCHDH_OPCUA_SECURITY",
-        user_env: str = "TORCHDH_OPCUA_USER",
+        self, endpoint: str, nodes: Mapping[str, str], *, timeout_s: float = 2.0,
+        security_env: str = "TORCHDH_OPCUA_SECURITY", user_env: str = "TORCHDH_OPCUA_USER",
         password_env: str = "TORCHDH_OPCUA_PASSWORD",
-    ) -> None:
+    ) -> None:  # fmt: skip
         if not nodes:
             raise ValueError("OpcUaIO needs at least one signal -> NodeId entry in nodes")
         if timeout_s <= 0:
             raise ValueError(f"timeout_s must be > 0 s, got {timeout_s}")
         self.endpoint = endpoint
         self.timeout_s = float(timeout_s)
-        self.stamp_writes = stamp_writes
         self._node_strings = dict(nodes)
         self._parsed: dict[str, ua.NodeId] = {}
         for signal, text in self._node_strings.items():
@@ -255,7 +212,6 @@ class OpcUaIO:
         self._resolved: dict[str, ua.NodeId] = {}
         _quiet_asyncua()
 
-    # -- lifecycle
     @property
     def signals(self) -> list[str]:
         """The measurement signals of the mapping (every mapped name but the commands), in mapping order."""
@@ -273,21 +229,15 @@ class OpcUaIO:
             ValueError: the security environment is malformed, or a NodeId does not name a variable on the server.
         """
         with self._lock:
-            if self._client is not None:
-                return
-            self._open(strict=True)
+            if self._client is None:
+                self._open(strict=True)
 
     def close(self) -> None:
         """Close the session and stop the loop thread (idempotent)."""
         with self._lock:
             if self._loop is None:
                 return
-            if self._client is not None:
-                client, self._client = self._client, None
-                try:
-                    self._loop.run(self._drop(client), self.timeout_s * 2 + _LOOP_MARGIN_S)
-                except (TimeoutError, RuntimeError) as exc:
-                    _log.warning("OPC UA %s: closing the session failed (%s)", self.endpoint, _describe(exc))
+            self._discard_client(warn=True)
             self._loop.close()
             self._loop = None
 
@@ -295,18 +245,15 @@ class OpcUaIO:
         self.connect()
         return self
 
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
-    # -- I/O
     def read(self, signals: Sequence[str]) -> dict[str, Reading]:
         """Read ``signals`` in ONE Read request; signal -> :class:`Reading`.
 
         Raises:
             ValueError: a signal has no NodeId in the mapping.
-            IOUnavailable: the read failed, also after one reconnect (see the module docstring).
+            IOUnavailable: the read failed, also after one reconnect.
         """
         names = list(dict.fromkeys(signals))
         self._check_mapped(names, "read")
@@ -323,10 +270,10 @@ class OpcUaIO:
         return {name: to_reading(dv) for name, dv in zip(names, values)}
 
     def write(self, values: Mapping[str, float | int]) -> None:
-        """Write ``values``: ``supply_temp_setpoint`` as Double, ``heartbeat`` as UInt32 (taken modulo 2**32),
-        any other signal as Double. The heartbeat goes last, in its own Write request, and only when the
-        server accepted every other value in the first one: a server handles the nodes of one request one by
-        one, and a PLC must never see the heartbeat advance for a setpoint it refused.
+        """Write ``values`` (``heartbeat`` as UInt32 modulo 2**32, anything else as Double), stamped now.
+
+        The heartbeat goes last, in its own Write request, and only when the server accepted every other
+        value: a PLC must never see the heartbeat advance for a setpoint it refused.
 
         Raises:
             ValueError: a signal has no NodeId in the mapping, or a value is not finite.
@@ -345,21 +292,18 @@ class OpcUaIO:
         """One Write request of ``names``; IOUnavailable naming every refused node."""
 
         async def op(client: Client) -> list[ua.StatusCode]:
-            stamp = datetime.now(UTC) if self.stamp_writes else None
+            stamp = datetime.now(UTC)
             dvs = [ua.DataValue(variant, SourceTimestamp=stamp) for variant in variants]
             nodes = [client.get_node(self._resolved[name]) for name in names]
             return await client.write_values(nodes, dvs, raise_on_partial_error=False)
 
         results = self._call(op, "write")
         refused = [
-            f"{name} ({self._node_strings[name]}): {code.name}"
-            for name, code in zip(names, results)
-            if not code.is_good()
+            f"{n} ({self._node_strings[n]}): {code.name}" for n, code in zip(names, results) if not code.is_good()
         ]
         if refused:
             raise IOUnavailable(f"OPC UA {self.endpoint}: the server refused the write of " + "; ".join(refused))
 
-    # -- internals
     def _check_mapped(self, names: Sequence[str], what: str) -> None:
         unknown = [name for name in names if name not in self._node_strings]
         if unknown:
@@ -407,14 +351,16 @@ class OpcUaIO:
             self._discard_client()
             raise IOUnavailable(f"OPC UA {self.endpoint}: {what} failed after reconnecting ({_describe(exc)})") from exc
 
-    def _discard_client(self) -> None:
+    def _discard_client(self, *, warn: bool = False) -> None:
+        """Drop the session (``warn``: log a failure to close it)."""
         if self._client is None or self._loop is None:
             return
         client, self._client = self._client, None
         try:
             self._loop.run(self._drop(client), self.timeout_s * 2 + _LOOP_MARGIN_S)
-        except (TimeoutError, RuntimeError):
-            pass
+        except (TimeoutError, RuntimeError) as exc:
+            if warn:
+                _log.warning("OPC UA %s: closing the session failed (%s)", self.endpoint, _describe(exc))
 
     def _open(self, *, strict: bool, after: BaseException | None = None) -> None:
         """Connect; on failure raise IOUnavailable (strict: mapping and environment errors as ValueError)."""
@@ -436,19 +382,13 @@ class OpcUaIO:
 
     def _security_from_env(self) -> tuple[str | None, str | None, str | None]:
         security_env, user_env, password_env = self._env
-        security = os.environ.get(security_env) or None
-        user = os.environ.get(user_env) or None
-        password = os.environ.get(password_env) or None
+        security, user, password = (os.environ.get(name) or None for name in self._env)
         if password is not None and user is None:
             raise ValueError(f"{password_env} is set but {user_env} is not; set both or neither")
         if security is None and user is None and self.endpoint not in _warned_insecure:
             _warned_insecure.add(self.endpoint)
-            _log.warning(
-                "OPC UA %s: no security (%s, %s unset): unencrypted anonymous session",
-                self.endpoint,
-                security_env,
-                user_env,
-            )
+            message = "OPC UA %s: no security (%s, %s unset): unencrypted anonymous session"
+            _log.warning(message, self.endpoint, security_env, user_env)
         return security, user, password
 
     async def _connect(self) -> tuple[Client, dict[str, ua.NodeId]]:
@@ -497,11 +437,13 @@ class OpcUaIO:
         classes = await client.uaclient.read_attributes([resolved[s] for s in signals], ua.AttributeIds.NodeClass)
         problems = []
         for signal, dv in zip(signals, classes):
+            where = f"{signal!r} -> {self._node_strings[signal]!r}"
             if dv.StatusCode is not None and not dv.StatusCode.is_good():
-                problems.append(f"{signal!r} -> {self._node_strings[signal]!r}: {dv.StatusCode.name}")
+                problems.append(f"{where}: {dv.StatusCode.name}")
             elif dv.Value is None or dv.Value.Value != ua.NodeClass.Variable:
-                found = dv.Value.Value if dv.Value is not None else None
-                problems.append(f"{signal!r} -> {self._node_strings[signal]!r}: not a Variable (NodeClass {found})")
+                problems.append(
+                    f"{where}: not a Variable (NodeClass {dv.Value.Value if dv.Value is not None else None})"
+                )
         if problems:
             raise ValueError(f"OPC UA {self.endpoint}: node mapping does not match the server: " + "; ".join(problems))
         return resolved
@@ -547,36 +489,18 @@ def is_loopback(endpoint: str) -> bool:
         return False
 
 
-def _aware(stamp: datetime, what: str) -> datetime:
-    if stamp.tzinfo is None:
-        raise ValueError(f"{what} must be timezone-aware (UTC), got naive {stamp.isoformat()}")
-    return stamp.astimezone(UTC)
-
-
 class SubstationServer:
     """An OPC UA server exposing a substation's signals (node layout in the module docstring).
 
     Args:
         endpoint: URL to listen on, e.g. ``opc.tcp://127.0.0.1:4840/torchdh/``.
         signals: the measurement signals; the commands ``supply_temp_setpoint`` and ``heartbeat`` are always added.
-        namespace: namespace URI of the nodes.
-        object_name: name of the object under Objects that holds the variables.
         initial: measurement -> value published (Good, source time = start) at every start.
     """
 
-    def __init__(
-        self,
-        endpoint: str,
-        signals: Sequence[str],
-        *,
-        namespace: str = DEFAULT_NAMESPACE,
-        object_name: str = DEFAULT_OBJECT,
-        initial: Mapping[str, float] | None = None,
-    ) -> None:
-        self._endpoint = endpoint
+    def __init__(self, endpoint: str, signals: Sequence[str], *, initial: Mapping[str, float] | None = None) -> None:
+        self.endpoint = endpoint
         self._measurements = [s for s in dict.fromkeys(signals) if s not in COMMANDS]
-        self._namespace = namespace
-        self._object_name = object_name
         self._initial = dict(initial or {})
         bad = sorted(set(self._initial) - set(self._measurements))
         if bad:
@@ -584,7 +508,6 @@ class SubstationServer:
         self._loop: LoopThread | None = None
         self._server: Server | None = None
         self._ids: dict[str, ua.NodeId] = {}
-        self._index: int | None = None
         _quiet_asyncua()
         if not is_loopback(endpoint):
             _log.warning(
@@ -594,20 +517,12 @@ class SubstationServer:
                 endpoint,
             )
 
-    @property
-    def endpoint(self) -> str:
-        return self._endpoint
-
-    @property
-    def running(self) -> bool:
-        return self._server is not None
-
     def start(self) -> None:
         """Build the address space and listen (about 1.5 s: asyncua loads the standard nodes)."""
         if self._server is not None:
             return
         if self._loop is None or self._loop.closed:
-            self._loop = LoopThread(name=f"torchdh-opcua-server-{self._endpoint}")
+            self._loop = LoopThread(name=f"torchdh-opcua-server-{self.endpoint}")
         self._loop.run(self._start(), 30.0)
 
     def stop(self) -> None:
@@ -629,27 +544,21 @@ class SubstationServer:
         self.start()
         return self
 
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.stop()
 
     def node_ids(self) -> dict[str, str]:
         """Signal -> NodeId string (``ns=<idx>;s=<object>.<signal>``), measurements then commands."""
-        if self._index is None:
+        if not self._ids:
             raise RuntimeError(
                 "SubstationServer.node_ids: start() the server first (the namespace index is known then)"
             )
         return {signal: node.to_string() for signal, node in self._ids.items()}
 
     def publish(
-        self,
-        values: Mapping[str, float | None],
-        source_time: datetime,
-        *,
-        status: Mapping[str, str] | None = None,
-        source_times: Mapping[str, datetime] | None = None,
-    ) -> None:
+        self, values: Mapping[str, float | None], source_time: datetime, *,
+        status: Mapping[str, str] | None = None, source_times: Mapping[str, datetime] | None = None,
+    ) -> None:  # fmt: skip
         """Write measurements server-side in one batch (one Write service call inside the server).
 
         Args:
@@ -659,15 +568,26 @@ class SubstationServer:
             source_times: measurement -> SourceTimestamp overriding ``source_time``.
         """
         server, loop = self._require_running("publish")
-        status = dict(status or {})
-        source_times = dict(source_times or {})
+        status, source_times = dict(status or {}), dict(source_times or {})
         unknown = sorted((set(values) | set(status) | set(source_times)) - set(self._measurements))
         if unknown:
             raise ValueError(f"publish: {unknown} are not measurement signals of this server {self._measurements}")
         extra = sorted((set(status) | set(source_times)) - set(values))
         if extra:
             raise ValueError(f"publish: status or source time given for {extra} without a value")
-        default_time = _aware(source_time, "source_time")
+        writes = self._value_writes(values, _aware(source_time, "source_time"), status, source_times)
+        if not writes:
+            return
+        results = loop.run(self._write(server, writes), 10.0)
+        refused = [f"{w.NodeId.to_string()}: {r.name}" for w, r in zip(writes, results) if not r.is_good()]
+        if refused:
+            raise RuntimeError("publish: the server refused " + "; ".join(refused))
+
+    def _value_writes(
+        self, values: Mapping[str, float | None], default_time: datetime, status: Mapping[str, str],
+        source_times: Mapping[str, datetime],
+    ) -> list[ua.WriteValue]:  # fmt: skip
+        """The server-side writes of ``values`` (``status`` and ``source_times`` as :meth:`publish`)."""
         now = datetime.now(UTC)
         writes = []
         for signal, value in values.items():
@@ -678,17 +598,12 @@ class SubstationServer:
                 variant = ua.Variant(None, ua.VariantType.Null)
             else:
                 variant = ua.Variant(float(value), ua.VariantType.Double)
-            stamp = (
-                _aware(source_times[signal], f"source_times[{signal!r}]") if signal in source_times else default_time
-            )
+            stamp = default_time
+            if signal in source_times:
+                stamp = _aware(source_times[signal], f"source_times[{signal!r}]")
             dv = ua.DataValue(variant, StatusCode=code, SourceTimestamp=stamp, ServerTimestamp=now)
             writes.append(ua.WriteValue(NodeId=self._ids[signal], AttributeId=ua.AttributeIds.Value, Value=dv))
-        if not writes:
-            return
-        results = loop.run(self._write(server, writes), 10.0)
-        refused = [f"{w.NodeId.to_string()}: {r.name}" for w, r in zip(writes, results) if not r.is_good()]
-        if refused:
-            raise RuntimeError("publish: the server refused " + "; ".join(refused))
+        return writes
 
     def command(self, name: str) -> tuple[float | int | None, datetime | None]:
         """The last value a client wrote to a command and its SourceTimestamp; (None, None) before any write."""
@@ -706,10 +621,8 @@ class SubstationServer:
         raw = dv.Value.Value if dv.Value is not None else None
         if raw is None:
             return None, _utc(dv.SourceTimestamp)
-        value: float | int = int(raw) if name == HEARTBEAT else float(raw)
-        return value, _utc(dv.SourceTimestamp)
+        return (int(raw) if name == HEARTBEAT else float(raw)), _utc(dv.SourceTimestamp)
 
-    # -- internals
     def _require_running(self, what: str) -> tuple[Server, LoopThread]:
         if self._server is None or self._loop is None:
             raise RuntimeError(f"SubstationServer.{what}: the server is not running; call start()")
@@ -722,21 +635,21 @@ class SubstationServer:
     async def _start(self) -> None:
         server = Server()
         await server.init()
-        server.set_endpoint(self._endpoint)
-        server.set_server_name(f"torchdh {self._object_name}")
+        server.set_endpoint(self.endpoint)
+        server.set_server_name(f"torchdh {DEFAULT_OBJECT}")
         # No certificate: offer only the open endpoint and anonymous logins, so asyncua has nothing to warn about.
         server.set_security_policy([ua.SecurityPolicyType.NoSecurity])
         server.set_identity_tokens([ua.AnonymousIdentityToken])
         server.disable_clock()  # no 1 s CurrentTime task: stop() returns at once
-        index = await server.register_namespace(self._namespace)
+        index = await server.register_namespace(DEFAULT_NAMESPACE)
         obj = await server.nodes.objects.add_object(
-            ua.NodeId(self._object_name, index), ua.QualifiedName(self._object_name, index)
+            ua.NodeId(DEFAULT_OBJECT, index), ua.QualifiedName(DEFAULT_OBJECT, index)
         )
         ids: dict[str, ua.NodeId] = {}
         waiting = ua.StatusCode(ua.StatusCodes.BadWaitingForInitialData)
         for signal in [*self._measurements, *COMMANDS]:
             vtype = COMMAND_TYPES.get(signal, ua.VariantType.Double)
-            node_id = ua.NodeId(f"{self._object_name}.{signal}", index)
+            node_id = ua.NodeId(f"{DEFAULT_OBJECT}.{signal}", index)
             var = await obj.add_variable(
                 node_id, ua.QualifiedName(signal, index), ua.Variant(0 if signal == HEARTBEAT else 0.0, vtype)
             )
@@ -748,22 +661,11 @@ class SubstationServer:
             await server.start()
         except OSError as exc:
             raise OSError(
-                f"SubstationServer cannot listen on {self._endpoint} ({_describe(exc)}); is the port in use?"
+                f"SubstationServer cannot listen on {self.endpoint} ({_describe(exc)}); is the port in use?"
             ) from exc
-        self._server, self._ids, self._index = server, ids, index
+        self._server, self._ids = server, ids
         if self._initial:
-            now = datetime.now(UTC)
-            writes = [
-                ua.WriteValue(
-                    NodeId=ids[s],
-                    AttributeId=ua.AttributeIds.Value,
-                    Value=ua.DataValue(
-                        ua.Variant(float(v), ua.VariantType.Double), SourceTimestamp=now, ServerTimestamp=now
-                    ),
-                )
-                for s, v in self._initial.items()
-            ]
-            await self._write(server, writes)
+            await self._write(server, self._value_writes(self._initial, datetime.now(UTC), {}, {}))
 
     async def _stop(self) -> None:
         server, self._server = self._server, None

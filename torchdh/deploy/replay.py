@@ -33,15 +33,10 @@ _NOW_SIGNALS = ("outdoor_temp", "ghi")
 
 
 class CsvReplayIO:
-    """Readings of a measured CSV, period by period, on ``clock``."""
+    """Readings of a measured CSV, period by period, on its ``clock``."""
 
     def __init__(
-        self,
-        path: str | os.PathLike,
-        clock: Clock | None = None,
-        *,
-        utc_offset_hours: float = 8.0,
-        setpoints_path: str | os.PathLike | None = None,
+        self, path: str | os.PathLike, *, utc_offset_hours: float = 8.0, setpoints_path: str | os.PathLike | None = None
     ):
         self.path = Path(path)
         if not self.path.is_file():
@@ -73,7 +68,8 @@ class CsvReplayIO:
         }
         self.first_period = min(self._rows)
         self.last_period = max(self._rows)
-        self.clock = clock
+        #: the clock that tells the period (set before the first read)
+        self.clock: Clock | None = None
         self.setpoints_path = Path(setpoints_path) if setpoints_path is not None else None
         self.written: list[dict[str, Any]] = []
 
@@ -90,20 +86,18 @@ class CsvReplayIO:
         if self.clock is None:
             raise RuntimeError("CsvReplayIO needs its clock to know the period")
         period = period_index(self.clock.now(), 3600)
+        when = datetime.fromtimestamp(period * 3600, tz=UTC)  # the decision time: the end of the past row
         out: dict[str, Reading] = {}
         for signal in signals:
-            source = period if signal in _NOW_SIGNALS else period - 1
-            row = self._rows.get(source)
+            row = self._rows.get(period if signal in _NOW_SIGNALS else period - 1)
             if row is None or signal not in row:
                 continue  # not delivered: the hour is missing from the file
-            value = row[signal]
-            when = datetime.fromtimestamp((source if signal in _NOW_SIGNALS else period) * 3600, tz=UTC)
-            out[signal] = Reading(value, good=not math.isnan(value), source_time=when, status="Good")
+            out[signal] = Reading(row[signal], good=not math.isnan(row[signal]), source_time=when, status="Good")
         return out
 
     def write(self, values: Mapping[str, float | int]) -> None:
         when = self.clock.now() if self.clock is not None else datetime.now(UTC)
-        row = {"timestamp": when.astimezone(UTC).isoformat(), **{k: values[k] for k in values}}
+        row = {"timestamp": when.astimezone(UTC).isoformat(), **values}
         self.written.append(row)
         if self.setpoints_path is not None:
             new = not self.setpoints_path.exists()
@@ -111,6 +105,3 @@ class CsvReplayIO:
                 if new:
                     fh.write(",".join(row) + "\n")
                 fh.write(",".join(str(v) for v in row.values()) + "\n")
-
-    def close(self) -> None:
-        """Nothing to release."""

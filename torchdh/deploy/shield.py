@@ -1,27 +1,22 @@
 """The safety shield between a policy and the substation: measurement checks and setpoint rules.
 
-Two steps per control period, each rule configurable (``control.shield``) and each firing
-recorded as ``{"rule": name, "reason": text}`` in the decision:
+Each period, each rule configurable (``control.shield``) and each firing recorded in the decision
+as ``{"rule": name, "reason": text}``:
 
-1. :meth:`Shield.assess` the readings. A reading is *invalid* when it is ``missing`` (not
-   delivered), ``bad_status`` (the source's quality is not Good), ``nan``, ``stale`` (its source
-   timestamp is older than ``max_age_s``, more than ``max_age_s`` ahead of the controller's clock, or
-   absent), ``out_of_range`` (outside the physical
-   range of docs/measured-data.md), ``frozen`` (the same value ``frozen.periods`` periods in a
-   row), or, for the return temperature, ``return_above_supply``. An invalid required signal
-   blocks the policy (the water curve decides, ``measurement``); its last valid value is held in
-   the observation (``held``). Invalid indoor sensors are replaced by the valid ones' mean
-   (``indoor_imputed``) while at least ``min_valid_indoor`` are valid; fewer block the policy
-   (``indoor_sensors``).
-2. :meth:`Shield.decide` the setpoint: the policy's proposal when it is allowed and gave a
-   finite value, else the water curve (``fallback`` with the reason: ``measurement``,
-   ``history``, ``policy_error``, ``policy_timeout``, ``policy_nonfinite``, ``io``); the curve
-   uses the last valid outdoor temperature for ``outdoor_hold_periods`` periods
-   (``outdoor_held``), after that nothing is decided (``no_outdoor_temp``: the heartbeat is
-   withheld and the PLC returns to its own curve). Then, in order: the ``comfort_floor`` (an
-   apartment below ``temp`` for ``hours`` periods: at least the curve plus ``margin``), the
-   ``max_deviation`` from the curve, the ``bounds`` [``supply_temp_min``, ``supply_temp_max``] C
-   and the ``ramp`` limit (K per period from the previous setpoint).
+1. :meth:`Shield.assess` the readings. A reading is invalid when ``missing``, ``bad_status``
+   (quality not Good), ``nan``, ``stale`` (source timestamp absent, or more than ``max_age_s``
+   old or ahead of the controller's clock) or when it breaks a rule of :mod:`torchdh.readings`,
+   which the measured-data loader applies to whole files: ``out_of_range``, ``frozen``,
+   ``return_above_supply``. An invalid required signal blocks the policy (``measurement``) and
+   its last valid value is held. Invalid indoor sensors read as the valid ones' mean
+   (``indoor_imputed``) while ``min_valid_indoor`` are valid; fewer block (``indoor_sensors``).
+2. :meth:`Shield.decide` the setpoint: the policy's finite proposal when allowed, else the water
+   curve (the reason: ``measurement``, ``history``, ``policy_error``, ``policy_timeout``,
+   ``policy_nonfinite``, ``io``), on the last valid outdoor temperature for
+   ``outdoor_hold_periods`` (``outdoor_held``), then nothing (``no_outdoor_temp``: no heartbeat,
+   the PLC returns to its own curve). Then, in order: ``comfort_floor`` (an apartment below
+   ``temp`` for ``hours``: at least the curve + ``margin``), ``max_deviation`` from the curve,
+   ``bounds`` and ``ramp`` (both by :func:`torchdh.supply.limit_setpoint`).
 
 Units: C, K, seconds, periods.
 """
@@ -34,7 +29,11 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any
 
+import torch
+
 from torchdh.deploy.signals import INDOOR_PREFIX, SCALAR_SIGNALS, Measurements, Reading
+from torchdh.readings import ReadingRules, same_value_runs
+from torchdh.supply import limit_setpoint
 
 __all__ = ["ShieldConfig", "Assessment", "Shield", "fired"]
 
@@ -49,7 +48,11 @@ def fired(rule: str, reason: str) -> dict[str, str]:
 
 @dataclass(frozen=True)
 class ShieldConfig:
-    """``control.shield`` (conf/control/default.yaml documents every field)."""
+    """``control.shield`` (conf/control/default.yaml documents every field).
+
+    ``readings`` holds the reading rules' thresholds (``ranges``, ``frozen``,
+    ``return_above_supply_k``), shared with the measured-data loader.
+    """
 
     supply_temp_min: float
     supply_temp_max: float
@@ -57,13 +60,10 @@ class ShieldConfig:
     max_deviation: float | None
     max_age_s: float
     require_source_time: bool
-    ranges: Mapping[str, tuple[float, float]]
+    readings: ReadingRules
     required: tuple[str, ...]
     min_valid_indoor: int
     impute_indoor: bool
-    frozen_signals: tuple[str, ...]
-    frozen_periods: int
-    return_above_supply_k: float | None
     outdoor_hold_periods: int
     comfort_floor_temp: float | None
     comfort_floor_hours: int
@@ -82,12 +82,7 @@ class ShieldConfig:
         deviation = cfg.get("max_deviation")
         if deviation is not None and float(deviation) < 0:
             raise ValueError(f"control.shield.max_deviation must be >= 0 K or null, got {deviation}")
-        ranges = {str(k): (float(v[0]), float(v[1])) for k, v in cfg["ranges"].items()}
-        for key, (lo, hi) in ranges.items():
-            if not lo < hi:
-                raise ValueError(f"control.shield.ranges.{key}: need low < high, got [{lo}, {hi}]")
         floor = cfg["comfort_floor"]
-        frozen = cfg["frozen"]
         out = cls(
             supply_temp_min=low,
             supply_temp_max=high,
@@ -95,15 +90,10 @@ class ShieldConfig:
             max_deviation=None if deviation is None else float(deviation),
             max_age_s=float(cfg["max_age_s"]),
             require_source_time=bool(cfg["require_source_time"]),
-            ranges=ranges,
+            readings=ReadingRules.from_mapping(cfg, "control.shield"),
             required=tuple(str(s) for s in cfg["required"]),
             min_valid_indoor=int(cfg["min_valid_indoor"]),
             impute_indoor=bool(cfg["impute_indoor"]),
-            frozen_signals=tuple(str(s) for s in frozen["signals"]),
-            frozen_periods=int(frozen["periods"]),
-            return_above_supply_k=None
-            if cfg.get("return_above_supply_k") is None
-            else float(cfg["return_above_supply_k"]),  # noqa: E501
             outdoor_hold_periods=int(cfg["outdoor_hold_periods"]),
             comfort_floor_temp=None if floor.get("temp") is None else float(floor["temp"]),
             comfort_floor_hours=int(floor["hours"]),
@@ -112,18 +102,17 @@ class ShieldConfig:
         )
         known = (*SCALAR_SIGNALS, "indoor_temp")
         for key, names in (
-            ("ranges", tuple(out.ranges)),
+            ("ranges", tuple(out.readings.ranges)),
             ("required", out.required),
-            ("frozen.signals", out.frozen_signals),
+            ("frozen.signals", out.readings.frozen_signals),
         ):
             unknown = sorted(set(names) - set(known))
             if unknown:  # a misspelt frozen signal would switch its stuck-sensor check off unseen
                 raise ValueError(f"control.shield.{key} names unknown signals {unknown}; the signals are {list(known)}")
-        if out.max_age_s <= 0 or out.frozen_periods < 2 or out.min_valid_indoor < 1 or out.policy_timeout_ms <= 0:
+        if out.max_age_s <= 0 or out.min_valid_indoor < 1 or out.policy_timeout_ms <= 0:
             raise ValueError(
-                "control.shield: need max_age_s > 0, frozen.periods >= 2, min_valid_indoor >= 1 and "
-                f"policy_timeout_ms > 0; got {out.max_age_s}, {out.frozen_periods}, {out.min_valid_indoor}, "
-                f"{out.policy_timeout_ms}"
+                "control.shield: need max_age_s > 0, min_valid_indoor >= 1 and policy_timeout_ms > 0; "
+                f"got {out.max_age_s}, {out.min_valid_indoor}, {out.policy_timeout_ms}"
             )
         return out
 
@@ -154,7 +143,7 @@ class Assessment:
 class Shield:
     """Checks readings and shields setpoints; keeps the little state the rules need.
 
-    The state (last valid values, frozen counters, the comfort-floor count) is rebuilt after a
+    The state (last valid values, frozen runs, the comfort-floor count) is rebuilt after a
     restart by assessing the stored readings of the last periods again (:meth:`prime`).
     """
 
@@ -181,138 +170,182 @@ class Shield:
     def memory_periods(self) -> int:
         """How many past periods :meth:`prime` needs to rebuild the state."""
         c = self.config
-        return max(c.frozen_periods, c.comfort_floor_hours, c.outdoor_hold_periods) + 1
+        return max(c.readings.frozen_periods, c.comfort_floor_hours, c.outdoor_hold_periods) + 1
 
     # ------------------------------------------------------------------ step 1
-    def _range(self, signal: str) -> tuple[float, float] | None:
-        key = "indoor_temp" if signal.startswith(INDOOR_PREFIX) else signal
-        return self.config.ranges.get(key)
+    def _stale(self, reading: Reading, now: datetime) -> str | None:
+        """Why the source timestamp of ``reading`` makes it stale, or None."""
+        c = self.config
+        if reading.source_time is None:
+            return "stale: no source timestamp" if c.require_source_time else None
+        age = (now - reading.source_time).total_seconds()
+        if age > c.max_age_s:
+            return f"stale: sampled {age:.0f} s ago (> {c.max_age_s:.0f} s)"
+        if -age > c.max_age_s:  # a source clock ahead (or ours stepped back): its age cannot be known
+            return f"stale: stamped {-age:.0f} s ahead of the controller's clock (> {c.max_age_s:.0f} s)"
+        return None
 
-    def _frozen_watch(self, signal: str) -> bool:
-        key = "indoor_temp" if signal.startswith(INDOOR_PREFIX) else signal
-        return key in self.config.frozen_signals
+    def _frozen(self, signal: str, value: float) -> str | None:
+        """The ``frozen`` rule on this period's value (carrying on the signal's run), or None."""
+        rules = self.config.readings
+        if not rules.watches_frozen(signal):
+            return None
+        runs = same_value_runs(value, self._last_raw.get(signal, math.nan), self._same_count.get(signal, 0))
+        self._same_count[signal], self._last_raw[signal] = int(runs[0]), value
+        if rules.frozen(signal, runs)[0]:
+            return f"frozen: {value:.3f} for {self._same_count[signal]} periods"
+        return None
 
     def _check(self, signal: str, reading: Reading | None, now: datetime) -> str | None:
-        """Why ``reading`` is invalid, or None when it is valid (updates the frozen counter)."""
-        c = self.config
+        """Why ``reading`` is invalid, or None when it is valid (carries on the frozen run)."""
         if reading is None:
             return "missing: not delivered"
         if not reading.good:
             return f"bad_status: {reading.status}"
         if reading.value is None or not math.isfinite(reading.value):
             return f"nan: value {reading.value}"
-        if reading.source_time is None:
-            if c.require_source_time:
-                return "stale: no source timestamp"
-        else:
-            age = (now - reading.source_time).total_seconds()
-            if age > c.max_age_s:
-                return f"stale: sampled {age:.0f} s ago (> {c.max_age_s:.0f} s)"
-            if -age > c.max_age_s:  # a source clock ahead (or ours stepped back): its age cannot be known
-                return f"stale: stamped {-age:.0f} s ahead of the controller's clock (> {c.max_age_s:.0f} s)"
-        bounds = self._range(signal)
-        if bounds is not None and not bounds[0] <= reading.value <= bounds[1]:
-            return f"out_of_range: {reading.value:.2f} outside [{bounds[0]:g}, {bounds[1]:g}]"
-        if self._frozen_watch(signal):
-            same = self._last_raw.get(signal) == reading.value
-            self._same_count[signal] = self._same_count.get(signal, 1) + 1 if same else 1
-            self._last_raw[signal] = reading.value
-            if self._same_count[signal] >= c.frozen_periods:
-                return f"frozen: {reading.value:.3f} for {self._same_count[signal]} periods"
-        return None
+        stale = self._stale(reading, now)
+        if stale is not None:
+            return stale
+        rules = self.config.readings
+        if rules.out_of_range(signal, reading.value)[0]:
+            lo, hi = rules.range_of(signal)
+            return f"out_of_range: {reading.value:.2f} outside [{lo:g}, {hi:g}]"
+        return self._frozen(signal, reading.value)
 
     def _held(self, signal: str, period: int) -> float:
         value, _ = self._last_valid.get(signal, (math.nan, period))
         return value
 
-    def assess(self, readings: Measurements, now: datetime, period: int) -> Assessment:
-        """Check one period's readings (step 1 of the module docstring)."""
-        c = self.config
-        rules: list[dict[str, str]] = []
+    def _check_all(self, signals: Sequence[str], readings: Measurements, now: datetime, period: int) -> dict[str, str]:
+        """Check each signal (a valid one becomes its last valid value); the invalid ones with why."""
         invalid: dict[str, str] = {}
-        scalars = dict.fromkeys([*OBSERVED, *c.required, *(s for s in readings if not s.startswith(INDOOR_PREFIX))])
-        for signal in scalars:
+        for signal in signals:
             why = self._check(signal, readings.get(signal), now)
             if why is None:
                 self._last_valid[signal] = (float(readings[signal].value), period)
             else:
                 invalid[signal] = why
-        if (
-            c.return_above_supply_k is not None
-            and "return_temp" not in invalid
-            and "supply_temp" not in invalid
-            and readings["return_temp"].value > readings["supply_temp"].value + c.return_above_supply_k
-        ):
-            invalid["return_temp"] = (
-                f"return_above_supply: {readings['return_temp'].value:.2f} > supply "
-                f"{readings['supply_temp'].value:.2f} + {c.return_above_supply_k:g} K"
-            )
+        return invalid
+
+    def _return_above_supply(self, readings: Measurements, invalid: dict[str, str]) -> None:
+        """The ``return_above_supply`` rule, when both temperatures are valid otherwise."""
+        tolerance = self.config.readings.return_above_supply_k
+        if tolerance is None or "return_temp" in invalid or "supply_temp" in invalid:
+            return
+        ret, supply = readings["return_temp"].value, readings["supply_temp"].value
+        if self.config.readings.return_above_supply(ret, supply)[0]:
+            invalid["return_temp"] = f"return_above_supply: {ret:.2f} > supply {supply:.2f} + {tolerance:g} K"
             self._last_valid.pop("return_temp", None)
-        allowed = True
-        observation: dict[str, Any] = {}
-        for signal in OBSERVED:
-            if signal in invalid:
-                observation[signal] = self._held(signal, period)
-            else:
-                observation[signal] = float(readings[signal].value)
+
+    def _scalar_rules(self, readings: Measurements, invalid: dict[str, str], period: int) -> tuple[dict, bool, list]:
+        """The observation's scalars (valid or held), whether the policy may run, the rules fired."""
+        observation = {s: self._held(s, period) if s in invalid else float(readings[s].value) for s in OBSERVED}
+        allowed, rules = True, []
         for signal, why in invalid.items():
-            required = signal in c.required
+            required = signal in self.config.required
             allowed &= not required
             held = f"; held at {self._held(signal, period):.2f}" if signal in OBSERVED else ""
             rules.append(fired("measurement" if required else "measurement_unused", f"{signal} {why}{held}"))
-        # the indoor sensors
-        indoor_values: list[float] = []
-        valid_rooms: list[bool] = []
-        for room in self.rooms:
-            signal = f"{INDOOR_PREFIX}{room}"
-            why = self._check(signal, readings.get(signal), now)
-            valid_rooms.append(why is None)
-            indoor_values.append(float(readings[signal].value) if why is None else math.nan)
-            if why is None:
-                self._last_valid[signal] = (float(readings[signal].value), period)
-            else:
-                invalid[signal] = why
+        return observation, allowed, rules
+
+    def _indoor(
+        self, readings: Measurements, now: datetime, period: int, rules: list
+    ) -> tuple[list[float], list[bool], bool]:
+        """The indoor temperatures for the observation, per room whether valid, and whether enough are."""
+        c = self.config
+        signals = [f"{INDOOR_PREFIX}{room}" for room in self.rooms]
+        invalid = self._check_all(signals, readings, now, period)
+        valid_rooms = [s not in invalid for s in signals]
+        values = [float(readings[s].value) if ok else math.nan for s, ok in zip(signals, valid_rooms)]
         n_valid = sum(valid_rooms)
-        valid_mean = sum(v for v, ok in zip(indoor_values, valid_rooms) if ok) / n_valid if n_valid else math.nan
-        bad_rooms = [r for r, ok in zip(self.rooms, valid_rooms) if not ok]
-        if bad_rooms:
-            details = "; ".join(f"{r} {invalid[INDOOR_PREFIX + r]}" for r in bad_rooms)
+        mean = sum(v for v, ok in zip(values, valid_rooms) if ok) / n_valid if n_valid else math.nan
+        if c.comfort_floor_temp is not None:  # periods in a row with a valid apartment below the floor
+            cold = any(ok and v < c.comfort_floor_temp for v, ok in zip(values, valid_rooms))
+            self._cold_periods = self._cold_periods + 1 if cold else 0
+        enough = True
+        if invalid:
+            details = "; ".join(f"{s[len(INDOOR_PREFIX) :]} {why}" for s, why in invalid.items())
             if n_valid >= c.min_valid_indoor and c.impute_indoor:
-                imputed = f"{details}; replaced by the mean {valid_mean:.2f} of {n_valid} valid"
-                rules.append(fired("indoor_imputed", imputed))
+                rules.append(fired("indoor_imputed", f"{details}; replaced by the mean {mean:.2f} of {n_valid} valid"))
             else:
-                allowed = False
+                enough = False
                 why = (
                     f"< {c.min_valid_indoor}" if n_valid < c.min_valid_indoor else "imputation off: impute_indoor=false"
                 )
                 rules.append(fired("indoor_sensors", f"{n_valid} of {len(self.rooms)} valid ({why}): {details}"))
-        indoor = []
-        for room, value, ok in zip(self.rooms, indoor_values, valid_rooms):
-            if ok:
-                indoor.append(value)
-            elif n_valid:
-                indoor.append(valid_mean)
-            else:
-                indoor.append(self._held(f"{INDOOR_PREFIX}{room}", period))
-        observation["indoor_temp"] = indoor
-        # the comfort floor counts periods with a valid apartment below the floor
-        if c.comfort_floor_temp is not None:
-            cold = any(ok and v < c.comfort_floor_temp for v, ok in zip(indoor_values, valid_rooms))
-            self._cold_periods = self._cold_periods + 1 if cold else 0
-        outdoor, held = None, False
+        indoor = [
+            v if ok else mean if n_valid else self._held(s, period) for s, v, ok in zip(signals, values, valid_rooms)
+        ]
+        return indoor, valid_rooms, enough
+
+    def _usable_outdoor(self, observation: dict, invalid: dict[str, str], period: int) -> tuple[float | None, bool]:
+        """The outdoor temperature the curve may use (this period's or held), and whether held."""
         if "outdoor_temp" not in invalid:
-            outdoor = observation["outdoor_temp"]
-        elif "outdoor_temp" in self._last_valid:
+            return observation["outdoor_temp"], False
+        if "outdoor_temp" in self._last_valid:
             value, seen = self._last_valid["outdoor_temp"]
-            if period - seen <= c.outdoor_hold_periods:
-                outdoor, held = value, True
-        return Assessment(observation, outdoor, allowed, rules, valid_rooms, held)
+            if period - seen <= self.config.outdoor_hold_periods:
+                return value, True
+        return None, False
+
+    def assess(self, readings: Measurements, now: datetime, period: int) -> Assessment:
+        """Check one period's readings (step 1 of the module docstring)."""
+        others = (s for s in readings if not s.startswith(INDOOR_PREFIX))
+        scalars = dict.fromkeys([*OBSERVED, *self.config.required, *others])
+        invalid = self._check_all(list(scalars), readings, now, period)
+        self._return_above_supply(readings, invalid)
+        observation, allowed, rules = self._scalar_rules(readings, invalid, period)
+        observation["indoor_temp"], valid_rooms, enough = self._indoor(readings, now, period, rules)
+        outdoor, held = self._usable_outdoor(observation, invalid, period)
+        return Assessment(observation, outdoor, allowed and enough, rules, valid_rooms, held)
 
     # ------------------------------------------------------------------ step 2
     @property
     def comfort_floor_active(self) -> bool:
         c = self.config
         return c.comfort_floor_temp is not None and self._cold_periods >= c.comfort_floor_hours
+
+    @staticmethod
+    def _fallback_rule(fallback_reason: str | None) -> dict[str, str]:
+        rule, _, reason = fallback_reason.partition(": ") if fallback_reason else ("fallback", "", "")
+        return fired(rule, reason or "no policy value")
+
+    def _comfort_and_deviation(self, setpoint: float, curve: float | None, rules: list) -> float:
+        """The comfort floor, then the deviation from the curve (both need the curve)."""
+        c = self.config
+        if curve is None:
+            return setpoint
+        if self.comfort_floor_active and setpoint < curve + c.comfort_floor_margin:
+            reason = (
+                f"an apartment below {c.comfort_floor_temp:g} C for {self._cold_periods} periods: "
+                f"{setpoint:.2f} raised to the curve + {c.comfort_floor_margin:g} K"
+            )
+            rules.append(fired("comfort_floor", reason))
+            setpoint = curve + c.comfort_floor_margin
+        if c.max_deviation is not None and abs(setpoint - curve) > c.max_deviation:
+            limited = min(max(setpoint, curve - c.max_deviation), curve + c.max_deviation)
+            reason = f"{setpoint:.2f} is more than {c.max_deviation:g} K from the curve {curve:.2f}"
+            rules.append(fired("max_deviation", reason))
+            setpoint = limited
+        return setpoint
+
+    def _bounds_and_ramp(self, setpoint: float, previous: float | None, rules: list) -> float:
+        """The bounds, then the ramp from ``previous``: the rules that fired, the value of :func:`limit_setpoint`."""
+        c = self.config
+        low, high = c.supply_temp_min, c.supply_temp_max
+        proposed = torch.tensor(setpoint, dtype=torch.float64)
+        before = torch.tensor(math.nan if previous is None else previous, dtype=torch.float64)
+        if not low <= setpoint <= high:
+            rules.append(fired("bounds", f"{setpoint:.2f} outside [{low:g}, {high:g}] C"))
+        bounded = float(limit_setpoint(proposed, before, low, high, None))
+        ramp = c.ramp_k_per_period
+        if ramp is None or previous is None or not math.isfinite(previous) or abs(bounded - previous) <= ramp:
+            return bounded
+        limited = float(limit_setpoint(proposed, before, low, high, ramp))
+        reason = f"{bounded:.2f} is {bounded - previous:+.2f} K from {previous:.2f}: limited to {limited:.2f}"
+        rules.append(fired("ramp", reason))
+        return limited
 
     def decide(
         self,
@@ -336,56 +369,23 @@ class Shield:
             reason_recorded: the reason is already among the rules (the measurement rules of
                 :meth:`assess`): do not record it twice.
         """
-        c = self.config
         rules: list[dict[str, str]] = []
         if fallback_reason is None and proposed is not None and not math.isfinite(proposed):
             fallback_reason = f"policy_nonfinite: the policy returned {proposed}"
         if fallback_reason is None and proposed is not None:
             setpoint, source = float(proposed), "policy"
-        elif curve is not None:
-            setpoint, source = float(curve), "fallback"
-            if not reason_recorded:
-                rule, _, reason = fallback_reason.partition(": ") if fallback_reason else ("fallback", "", "")
-                rules.append(fired(rule, reason or "no policy value"))
-            if outdoor_held:
-                rules.append(fired("outdoor_held", "the curve uses the last valid outdoor temperature"))
         else:
             if not reason_recorded:
-                rule, _, reason = fallback_reason.partition(": ") if fallback_reason else ("fallback", "", "")
-                rules.append(fired(rule, reason or "no policy value"))
-            rules.append(
-                fired(
-                    "no_outdoor_temp",
-                    f"no valid outdoor temperature for {c.outdoor_hold_periods} periods: nothing written, "
-                    "heartbeat withheld (the PLC returns to its own curve)",
+                rules.append(self._fallback_rule(fallback_reason))
+            if curve is None:
+                hold = self.config.outdoor_hold_periods
+                reason = (
+                    f"no valid outdoor temperature for {hold} periods: nothing written, "
+                    "heartbeat withheld (the PLC returns to its own curve)"
                 )
-            )
-            return None, "none", rules
-        if self.comfort_floor_active and curve is not None and setpoint < curve + c.comfort_floor_margin:
-            rules.append(
-                fired(
-                    "comfort_floor",
-                    f"an apartment below {c.comfort_floor_temp:g} C for {self._cold_periods} periods: "
-                    f"{setpoint:.2f} raised to the curve + {c.comfort_floor_margin:g} K",
-                )
-            )
-            setpoint = curve + c.comfort_floor_margin
-        if c.max_deviation is not None and curve is not None and abs(setpoint - curve) > c.max_deviation:
-            limited = min(max(setpoint, curve - c.max_deviation), curve + c.max_deviation)
-            rules.append(
-                fired("max_deviation", f"{setpoint:.2f} is more than {c.max_deviation:g} K from the curve {curve:.2f}")
-            )
-            setpoint = limited
-        if not c.supply_temp_min <= setpoint <= c.supply_temp_max:
-            rules.append(fired("bounds", f"{setpoint:.2f} outside [{c.supply_temp_min:g}, {c.supply_temp_max:g}] C"))
-            setpoint = min(max(setpoint, c.supply_temp_min), c.supply_temp_max)
-        if c.ramp_k_per_period is not None and previous is not None and math.isfinite(previous):
-            step = setpoint - previous
-            if abs(step) > c.ramp_k_per_period:
-                limited = previous + math.copysign(c.ramp_k_per_period, step)
-                limited = min(max(limited, c.supply_temp_min), c.supply_temp_max)
-                rules.append(
-                    fired("ramp", f"{setpoint:.2f} is {step:+.2f} K from {previous:.2f}: limited to {limited:.2f}")
-                )
-                setpoint = limited
-        return setpoint, source, rules
+                return None, "none", [*rules, fired("no_outdoor_temp", reason)]
+            setpoint, source = float(curve), "fallback"
+            if outdoor_held:
+                rules.append(fired("outdoor_held", "the curve uses the last valid outdoor temperature"))
+        setpoint = self._comfort_and_deviation(setpoint, curve, rules)
+        return self._bounds_and_ramp(setpoint, previous, rules), source, rules

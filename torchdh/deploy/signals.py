@@ -17,17 +17,9 @@ from dataclasses import dataclass
 from datetime import datetime
 
 __all__ = [
-    "COMMANDS",
-    "HEARTBEAT",
-    "INDOOR_PREFIX",
-    "SCALAR_SIGNALS",
-    "SETPOINT",
-    "Reading",
-    "Measurements",
-    "IOUnavailable",
-    "indoor_signals",
-    "measurement_signals",
-]
+    "COMMANDS", "HEARTBEAT", "INDOOR_PREFIX", "SCALAR_SIGNALS", "SETPOINT", "Reading", "Measurements",
+    "IOUnavailable", "indoor_signals", "measurement_signals",
+]  # fmt: skip
 
 #: Prefix of the indoor sensors, one per room: ``indoor_temp_<room>`` (as docs/measured-data.md).
 INDOOR_PREFIX = "indoor_temp_"

@@ -1,40 +1,25 @@
 """The controller's decision store: every period's measurements and decision, durable and replayable.
 
-**Period convention.** A period is an integer ``p = floor(unix_seconds(period_start) / period_seconds)``
-(``period_seconds`` = 3600 by default, kept in ``meta``). The decision of period ``p`` is taken at
-the start of hour ``p``; the measurements read then are ``outdoor_temp`` and ``ghi`` of the current
-hour ``p``, ``supply_temp``, ``return_temp`` and ``mass_flow`` as means of hour ``p - 1`` (the one
-that just ended), and ``indoor_temp_<room>`` at the decision time (the end of hour ``p - 1``).
-:meth:`SQLiteStore.export_measured_csv` re-aligns them into the hour rows of docs/measured-data.md.
+**Periods.** ``p = floor(unix_seconds(period_start) / period_seconds)`` (3600 s by default, kept in
+``meta``). The decision of period ``p`` sees ``outdoor_temp`` and ``ghi`` of hour ``p``, the means of
+``supply_temp``, ``return_temp``, ``mass_flow`` over hour ``p - 1`` and ``indoor_temp_<room>`` at its end;
+:meth:`~_SQLStore.export_measured_csv` re-aligns them into hour rows.
 
-**Schema** (version :data:`SCHEMA_VERSION`; one DDL for both backends):
+**Schema** (version :data:`SCHEMA_VERSION`, one DDL for both backends): ``meta(key, value)``
+(``schema_version``, ``period_seconds``, ``site``, ``created_at``); ``decisions``, one row per period with
+the fields of :class:`Decision` (``rules``, ``observation`` as JSON, non-finite numbers as null, read back
+NaN); ``measurements``, one row per ``(period, signal)``, NaN as NULL; ``lease``, created by the first
+write. Times are ISO 8601 UTC text, booleans 0/1.
 
-- ``meta(key, value)``: ``schema_version``, ``period_seconds``, ``site``, ``created_at``;
-- ``decisions``: one row per period (primary key), the fields of :class:`Decision`; ``rules`` and
-  ``observation`` as JSON text (non-finite numbers as ``null``, read back as NaN);
-- ``measurements(period, signal, value, good, status, source_time)``: one row per signal and period
-  (primary key ``(period, signal)``, ``period`` referencing ``decisions``); NaN values as NULL, read
-  back as NaN;
-- ``lease(id, token, owner, host, pid, taken_at, heartbeat_at, taken_over)``: the one controller
-  that writes (created by the first write, so a store of an older torchdh gains it).
+**Durability.** :meth:`~_SQLStore.record` writes a period's measurements and decision in ONE transaction;
+a second decision for a period is refused (:class:`DuplicateDecisionError`), nothing written. SQLite runs
+in WAL mode with ``synchronous=FULL``; :class:`PostgresStore` keeps the same tables in PostgreSQL.
 
-Times are ISO 8601 UTC text; booleans 0/1.
-
-**Durability.** :meth:`SQLiteStore.record` writes the period's measurement rows and its decision
-in ONE transaction: a crash or an exception part-way leaves nothing of it, and a second decision
-for a period already recorded is refused (:class:`DuplicateDecisionError`) with nothing written.
-SQLite runs in WAL mode with ``synchronous=FULL`` (a committed decision survives a power cut and
-is visible at once to other connections and processes). :class:`PostgresStore` keeps the same
-tables in PostgreSQL (psycopg 3), the measurements as a TimescaleDB hypertable when that extension
-is available. :func:`make_store` builds either from the ``control.store`` config node.
-
-**One controller per store.** The first write of a store object takes the store's lease (a row
-naming its owner, host and process) and each write renews its heartbeat, in the write's own
-transaction. A second controller's first write is refused while the lease is fresh, naming the
-holder; a lease is stale ``lease_seconds`` (default two periods) after its last heartbeat, or at
-once when its process on this host has ended (a restart after a crash), and a stale one is taken
-over, with a warning and the old holder recorded in ``taken_over``. A controller whose lease was
-taken over writes nothing more. :meth:`close` releases the lease. Reading takes no lease.
+**One controller per store.** The first write takes the store's lease, each write renews its heartbeat in
+its transaction. Another controller is refused while the lease is fresh; it is stale ``lease_seconds``
+(default two periods) after its last heartbeat, or at once when its process on this host has ended, and
+is then taken over (with a warning; ``taken_over`` names the old holder, who writes nothing more).
+:meth:`~_SQLStore.close` releases it; reads take none.
 """
 
 from __future__ import annotations
@@ -52,8 +37,8 @@ import sys
 import threading
 import uuid
 from collections.abc import Iterator, Mapping, Sequence
-from contextlib import contextmanager
-from dataclasses import dataclass, field
+from contextlib import closing, contextmanager, nullcontext
+from dataclasses import dataclass, field, fields
 from datetime import UTC, datetime, timedelta, timezone
 from pathlib import Path
 from typing import Any
@@ -62,90 +47,43 @@ from torchdh.deploy.signals import SCALAR_SIGNALS, Reading, indoor_signals
 from torchdh.utils.io import atomic_write_text, to_plain
 
 __all__ = [
-    "SCHEMA_VERSION",
-    "DuplicateDecisionError",
-    "Decision",
-    "PostgresStore",
-    "SQLiteStore",
-    "StoreError",
+    "SCHEMA_VERSION", "DuplicateDecisionError", "Decision", "PostgresStore", "SQLiteStore", "StoreError",
     "make_store",
-]
+]  # fmt: skip
 
 log = logging.getLogger(__name__)
 
 SCHEMA_VERSION = 1
 MODES = ("shadow", "live")
 SOURCES = ("policy", "fallback", "hold", "none")
-#: Signals of the exported row taken from the period of the row's own hour ...
+#: Signals of an exported hour row taken from the row's own period, and from the next one.
 _CURRENT_HOUR = ("outdoor_temp", "ghi")
-#: ... and from the next period (means of the hour that just ended).
 _PAST_HOUR = ("supply_temp", "return_temp", "mass_flow")
+
 
 # One DDL for SQLite and PostgreSQL: these type names have the intended affinity in both.
 _DDL = (
     "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)",
     f"""CREATE TABLE decisions (
-        period BIGINT PRIMARY KEY,
-        period_start TEXT NOT NULL,
-        decided_at TEXT NOT NULL,
+        period BIGINT PRIMARY KEY, period_start TEXT NOT NULL, decided_at TEXT NOT NULL,
         mode TEXT NOT NULL CHECK (mode IN ({", ".join(f"'{m}'" for m in MODES)})),
-        policy TEXT NOT NULL,
-        proposed DOUBLE PRECISION,
-        curve DOUBLE PRECISION,
-        setpoint DOUBLE PRECISION,
+        policy TEXT NOT NULL, proposed DOUBLE PRECISION, curve DOUBLE PRECISION, setpoint DOUBLE PRECISION,
         source TEXT NOT NULL CHECK (source IN ({", ".join(f"'{s}'" for s in SOURCES)})),
-        rules TEXT NOT NULL,
-        observation TEXT NOT NULL,
-        latency_ms DOUBLE PRECISION,
-        heartbeat BIGINT,
-        written INTEGER NOT NULL CHECK (written IN (0, 1)),
-        written_at TEXT
+        rules TEXT NOT NULL, observation TEXT NOT NULL, latency_ms DOUBLE PRECISION, heartbeat BIGINT,
+        written INTEGER NOT NULL CHECK (written IN (0, 1)), written_at TEXT
     )""",
     """CREATE TABLE measurements (
-        period BIGINT NOT NULL REFERENCES decisions (period),
-        signal TEXT NOT NULL,
-        value DOUBLE PRECISION,
-        good INTEGER NOT NULL CHECK (good IN (0, 1)),
-        status TEXT NOT NULL,
-        source_time TEXT,
+        period BIGINT NOT NULL REFERENCES decisions (period), signal TEXT NOT NULL, value DOUBLE PRECISION,
+        good INTEGER NOT NULL CHECK (good IN (0, 1)), status TEXT NOT NULL, source_time TEXT,
         PRIMARY KEY (period, signal)
     )""",
 )
 _LEASE_DDL = """CREATE TABLE IF NOT EXISTS lease (
-    id INTEGER PRIMARY KEY CHECK (id = 1),
-    token TEXT NOT NULL,
-    owner TEXT NOT NULL,
-    host TEXT NOT NULL,
-    pid BIGINT NOT NULL,
-    taken_at TEXT NOT NULL,
-    heartbeat_at TEXT NOT NULL,
-    taken_over TEXT
+    id INTEGER PRIMARY KEY CHECK (id = 1), token TEXT NOT NULL, owner TEXT NOT NULL, host TEXT NOT NULL,
+    pid BIGINT NOT NULL, taken_at TEXT NOT NULL, heartbeat_at TEXT NOT NULL, taken_over TEXT
 )"""
 _OUR_TABLES = ("meta", "decisions", "measurements")
-_DECISION_COLUMNS = (
-    "period",
-    "period_start",
-    "decided_at",
-    "mode",
-    "policy",
-    "proposed",
-    "curve",
-    "setpoint",
-    "source",
-    "rules",
-    "observation",
-    "latency_ms",
-    "heartbeat",
-    "written",
-    "written_at",
-)
-_SELECT_DECISIONS = f"SELECT {', '.join(_DECISION_COLUMNS)} FROM decisions"
-_INSERT_DECISION = (
-    f"INSERT INTO decisions ({', '.join(_DECISION_COLUMNS)}) VALUES ({', '.join('?' * len(_DECISION_COLUMNS))})"
-)
-_INSERT_MEASUREMENT = (
-    "INSERT INTO measurements (period, signal, value, good, status, source_time) VALUES (?, ?, ?, ?, ?, ?)"
-)
+_NOT_OURS = "not a torchdh decision store; point the store at a new file / database"
 
 
 class StoreError(RuntimeError):
@@ -158,24 +96,14 @@ class DuplicateDecisionError(StoreError):
 
 @dataclass
 class Decision:
-    """One period's decision as the controller took it.
+    """One period's decision as the controller took it (times UTC aware, temperatures C).
 
-    Attributes:
-        period: the period index (module docstring).
-        period_start: start of the period (UTC aware); ``period`` must be its period.
-        decided_at: when the decision was taken (UTC aware).
-        mode: ``"shadow"`` (recorded only) or ``"live"`` (written to the PLC).
-        policy: the policy's name.
-        proposed: the policy's supply temperature (C); None when it failed or was not asked.
-        curve: the water curve's supply temperature (C), the fallback.
-        setpoint: the shielded setpoint (C); None = nothing decided (heartbeat withheld).
-        source: where the setpoint came from: ``"policy"``, ``"fallback"``, ``"hold"``, ``"none"``.
-        rules: the shield rules that fired, in order: ``[{"rule": ..., "reason": ...}]``.
-        observation: the raw observation the policy saw (JSON-able; non-finite numbers read back NaN).
-        latency_ms: the decision's latency (ms), filled after the write (:meth:`SQLiteStore.mark_written`,
-            :meth:`SQLiteStore.set_latency` in shadow mode).
-        heartbeat: the heartbeat value written with the setpoint (live mode).
-        written: whether the setpoint was written to the PLC; ``written_at`` when (UTC aware).
+    ``proposed`` is the policy's supply temperature (None when it failed or was not asked), ``curve`` the
+    water curve's (the fallback), ``setpoint`` the shielded one (None: nothing decided, heartbeat withheld);
+    ``source`` one of :data:`SOURCES`; ``rules`` the shield rules that fired, ``[{"rule", "reason"}]``;
+    ``observation`` the raw observation the policy saw (JSON-able); ``latency_ms`` filled after the write;
+    ``heartbeat`` the value written with the setpoint (live mode); ``written``/``written_at``: whether and
+    when the setpoint reached the PLC.
     """
 
     period: int
@@ -193,6 +121,16 @@ class Decision:
     heartbeat: int | None = None
     written: bool = False
     written_at: datetime | None = None
+
+
+_DECISION_COLUMNS = tuple(f.name for f in fields(Decision))
+_SELECT_DECISIONS = f"SELECT {', '.join(_DECISION_COLUMNS)} FROM decisions"
+_INSERT_DECISION = (
+    f"INSERT INTO decisions ({', '.join(_DECISION_COLUMNS)}) VALUES ({', '.join('?' * len(_DECISION_COLUMNS))})"
+)
+_INSERT_MEASUREMENT = (
+    "INSERT INTO measurements (period, signal, value, good, status, source_time) VALUES (?, ?, ?, ?, ?, ?)"
+)
 
 
 # --------------------------------------------------------------------------- value conversions
@@ -216,9 +154,7 @@ def _optional_float(value: float | None) -> float | None:
     if value is None:
         return None
     number = float(value)
-    if not math.isfinite(number):
-        return None
-    return number
+    return number if math.isfinite(number) else None
 
 
 def _measurement_value(value: Any, signal: str) -> float | None:
@@ -272,22 +208,54 @@ def _lease_owner() -> str:
     return f"{user}: {Path(sys.argv[0]).name or 'python'}"
 
 
-def _format_offset(hours: float) -> tuple[timezone, str]:
-    """The fixed-offset zone of ``hours`` east of UTC and its ``+HH:MM`` text."""
+def _offset_zone(hours: float) -> timezone:
+    """The fixed-offset zone ``hours`` east of UTC (a whole number of minutes)."""
     minutes = round(float(hours) * 60)
     if abs(minutes - float(hours) * 60) > 1e-6 or abs(minutes) >= 24 * 60:
         raise ValueError(f"utc_offset_hours must be a whole number of minutes within +-24 h, got {hours!r}")
-    sign = "+" if minutes >= 0 else "-"
-    return timezone(timedelta(minutes=minutes)), f"{sign}{abs(minutes) // 60:02d}:{abs(minutes) % 60:02d}"
+    return timezone(timedelta(minutes=minutes))
+
+
+def _export_ranges(indoor: Sequence[str]) -> dict[str, tuple[float, float]]:
+    """The measured-data loader's accepted range of each exported signal."""
+    from torchdh.surrogate.measured import COLUMNS, GHI_NIGHT_TOLERANCE, INDOOR_RANGE
+
+    ranges = {name: (lo, hi) for name, (_, lo, hi) in COLUMNS.items()}
+    ranges["ghi"] = (-GHI_NIGHT_TOLERANCE, ranges["ghi"][1])
+    ranges.update({name: INDOOR_RANGE[1:] for name in indoor})
+    return ranges
+
+
+def _measured_csv(
+    usable: Mapping[int, Mapping[str, float]], indoor: Sequence[str], zone: timezone
+) -> tuple[str, int, int]:
+    """(CSV text, hours written, hours skipped) of the complete hour rows of ``usable`` (period -> readings)."""
+    later = (*_PAST_HOUR, *indoor)
+    columns = ["timestamp", "outdoor_temp", "ghi", "supply_temp", "mass_flow", "return_temp", *indoor]
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(columns)
+    written = skipped = 0
+    for hour in sorted(usable):
+        now, after = usable[hour], usable.get(hour + 1, {})
+        if not all(s in now for s in _CURRENT_HOUR) or not all(s in after for s in later):
+            skipped += 1
+            continue
+        values = {**{s: now[s] for s in _CURRENT_HOUR}, **{s: after[s] for s in later}}
+        stamp = datetime.fromtimestamp(hour * 3600, zone).isoformat(timespec="minutes")
+        writer.writerow([stamp, *(f"{values[c]:.4f}" for c in columns[1:])])
+        written += 1
+    return buffer.getvalue(), written, skipped
 
 
 # --------------------------------------------------------------------------- the shared store
 
 
 class _SQLStore:
-    """The store's logic over a DB-API connection; the backends supply connection and transactions.
+    """The store's logic over a DB-API connection ``_conn``.
 
-    SQL is written with ``?`` placeholders; a backend with another paramstyle sets ``_placeholder``.
+    A backend supplies ``_transaction()`` (a cursor in one transaction) and ``_table_names()``, and may
+    wrap every statement in ``_guard()``. SQL is written with ``?``; ``_placeholder`` is the backend's.
     """
 
     _placeholder = "?"
@@ -305,37 +273,40 @@ class _SQLStore:
         self._lock = threading.RLock()
         self._token = uuid.uuid4().hex
         self._leased = False
+        self._conn: Any = None
 
-    # backend hooks ---------------------------------------------------------
-    @contextmanager
-    def _transaction(self) -> Iterator[Any]:  # pragma: no cover - abstract
-        raise NotImplementedError
-        yield
-
-    def _fetchall(self, sql: str, params: Sequence[Any] = ()) -> list[tuple]:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-    def _table_names(self) -> set[str]:  # pragma: no cover - abstract
-        raise NotImplementedError
+    # plumbing --------------------------------------------------------------
+    def _guard(self) -> Any:
+        return nullcontext()
 
     def _after_create(self, cur: Any) -> None:
         """Extra DDL of a backend, in the creating transaction."""
 
-    def close(self) -> None:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-    # helpers ---------------------------------------------------------------
-    def _sql(self, sql: str) -> str:
-        return sql if self._placeholder == "?" else sql.replace("?", self._placeholder)
+    def _connection(self) -> Any:
+        if self._conn is None:
+            raise StoreError(f"{self._location}: the store is closed")
+        return self._conn
 
     def _execute(self, cur: Any, sql: str, params: Sequence[Any] = ()) -> None:
-        cur.execute(self._sql(sql), tuple(params))
+        cur.execute(sql if self._placeholder == "?" else sql.replace("?", self._placeholder), tuple(params))
 
+    def _fetchall(self, sql: str, params: Sequence[Any] = ()) -> list[tuple]:
+        with self._lock, self._guard(), closing(self._connection().cursor()) as cur:
+            self._execute(cur, sql, params)
+            return cur.fetchall()
+
+    def close(self) -> None:
+        """Release the lease and close the connection (idempotent)."""
+        if self._conn is not None:
+            self._release_lease()
+            self._conn.close()
+            self._conn = None
+
+    # schema ----------------------------------------------------------------
     def _open_schema(self) -> None:
         """Create the schema in an empty database, or check the one found (version, period, site)."""
         tables = self._table_names()
-        ours = tables & set(_OUR_TABLES)
-        if not ours:
+        if not tables:
             try:
                 self._create_schema()
                 return
@@ -343,20 +314,13 @@ class _SQLStore:
                 # another process created the schema between our look and our (rolled back) transaction:
                 # check theirs like any existing store; anything else is a real error
                 tables = self._table_names()
-                ours = tables & set(_OUR_TABLES)
-                if not ours:
+                if not tables:
                     raise
         if "meta" not in tables:
-            raise StoreError(
-                f"{self._location} has tables {sorted(ours)} but no 'meta' table: it is not a torchdh decision "
-                "store (or a damaged one); point the store at a new file / database"
-            )
+            raise StoreError(f"{self._location} has tables {sorted(tables)} but no 'meta' table: {_NOT_OURS}")
         meta = dict(self._fetchall("SELECT key, value FROM meta"))
         if "schema_version" not in meta or "period_seconds" not in meta:
-            raise StoreError(
-                f"{self._location}: the 'meta' table lacks schema_version / period_seconds ({sorted(meta)}): "
-                "not a torchdh decision store; point the store at a new file / database"
-            )
+            raise StoreError(f"{self._location}: the 'meta' table lacks schema_version / period_seconds: {_NOT_OURS}")
         version = int(meta["schema_version"])
         if version > SCHEMA_VERSION:
             raise StoreError(
@@ -388,23 +352,19 @@ class _SQLStore:
 
     def _create_schema(self) -> None:
         now = datetime.now(UTC)
+        meta = {
+            "schema_version": str(SCHEMA_VERSION),
+            "period_seconds": str(self.period_seconds),
+            "site": self.site,
+            "created_at": _utc_text(now, "created_at"),
+        }
         with self._transaction() as cur:
             for statement in _DDL:
                 self._execute(cur, statement)
-            for key, value in (
-                ("schema_version", str(SCHEMA_VERSION)),
-                ("period_seconds", str(self.period_seconds)),
-                ("site", self.site),
-                ("created_at", _utc_text(now, "created_at")),
-            ):
-                self._execute(cur, "INSERT INTO meta (key, value) VALUES (?, ?)", (key, value))
+            for item in meta.items():
+                self._execute(cur, "INSERT INTO meta (key, value) VALUES (?, ?)", item)
             self._after_create(cur)
         self.created_at = now
-
-    def period_of(self, when: datetime) -> int:
-        """The period that contains ``when`` (timezone aware)."""
-        _utc_text(when, "when")
-        return math.floor(when.timestamp() / self.period_seconds)
 
     def period_start(self, period: int) -> datetime:
         """Start of ``period`` (UTC)."""
@@ -423,49 +383,27 @@ class _SQLStore:
                 "set period_start = store.period_start(period)"
             )
         rules = [{"rule": str(r["rule"]), "reason": str(r["reason"])} for r in d.rules]
-        return (
-            int(d.period),
-            start,
-            _utc_text(d.decided_at, "decided_at"),
-            d.mode,
-            str(d.policy),
-            _optional_float(d.proposed),
-            _optional_float(d.curve),
-            _optional_float(d.setpoint),
-            d.source,
-            json.dumps(rules),
-            json.dumps(_json_safe(dict(d.observation)), allow_nan=False),
-            _optional_float(d.latency_ms),
-            None if d.heartbeat is None else int(d.heartbeat),
-            int(bool(d.written)),
-            _utc_text(d.written_at, "written_at"),
-        )
+        return (  # in _DECISION_COLUMNS order
+            int(d.period), start, _utc_text(d.decided_at, "decided_at"), d.mode, str(d.policy),
+            _optional_float(d.proposed), _optional_float(d.curve), _optional_float(d.setpoint), d.source,
+            json.dumps(rules), json.dumps(_json_safe(dict(d.observation)), allow_nan=False),
+            _optional_float(d.latency_ms), None if d.heartbeat is None else int(d.heartbeat),
+            int(bool(d.written)), _utc_text(d.written_at, "written_at"),
+        )  # fmt: skip
 
     @staticmethod
     def _decision_from_row(row: Sequence[Any]) -> Decision:
         r = dict(zip(_DECISION_COLUMNS, row))
-        return Decision(
-            period=int(r["period"]),
-            period_start=_from_utc_text(r["period_start"]),
-            decided_at=_from_utc_text(r["decided_at"]),
-            mode=r["mode"],
-            policy=r["policy"],
-            proposed=r["proposed"],
-            curve=r["curve"],
-            setpoint=r["setpoint"],
-            source=r["source"],
-            rules=json.loads(r["rules"]),
-            observation=_nan_for_null(json.loads(r["observation"])),
-            latency_ms=r["latency_ms"],
-            heartbeat=None if r["heartbeat"] is None else int(r["heartbeat"]),
-            written=bool(r["written"]),
-            written_at=_from_utc_text(r["written_at"]),
-        )
+        for key in ("period_start", "decided_at", "written_at"):
+            r[key] = _from_utc_text(r[key])
+        r["period"], r["written"] = int(r["period"]), bool(r["written"])
+        r["rules"], r["observation"] = json.loads(r["rules"]), _nan_for_null(json.loads(r["observation"]))
+        r["heartbeat"] = None if r["heartbeat"] is None else int(r["heartbeat"])
+        return Decision(**r)
 
     # the lease -------------------------------------------------------------
     def _lease(self, cur: Any, now: datetime) -> tuple[str | None, str, str | None]:
-        """The lease as read in ``cur``: (its token, its holder in words, why it is stale or None while
-        fresh); (None, "nobody", None) when free."""
+        """(token, holder in words, why it is stale or None while fresh); (None, "nobody", None) when free."""
         self._execute(cur, "SELECT token, owner, host, pid, taken_at, heartbeat_at FROM lease WHERE id = 1")
         row = cur.fetchone()
         if row is None:
@@ -495,6 +433,7 @@ class _SQLStore:
             if token == self._token:
                 self._leased = True
                 return
+            taken_over = None if token is None else f"{holder}: {stale}"
             if token is None:
                 self._execute(
                     cur,
@@ -502,16 +441,14 @@ class _SQLStore:
                     "VALUES (1, ?, ?, ?, ?, ?, ?) ON CONFLICT (id) DO NOTHING",
                     me,
                 )
-                taken_over = None
+            elif stale is None:
+                raise StoreError(
+                    f"{self._location} is held by another controller: {holder}. One controller per store: "
+                    f"stop that one first (its lease goes stale {self.lease_seconds:g} s after its last "
+                    "heartbeat, at once when its process on this host ends), or point control.store at "
+                    "another store"
+                )
             else:
-                if stale is None:
-                    raise StoreError(
-                        f"{self._location} is held by another controller: {holder}. One controller per store: "
-                        f"stop that one first (its lease goes stale {self.lease_seconds:g} s after its last "
-                        "heartbeat, at once when its process on this host ends), or point control.store at "
-                        "another store"
-                    )
-                taken_over = f"{holder}: {stale}"
                 self._execute(
                     cur,
                     "UPDATE lease SET token = ?, owner = ?, host = ?, pid = ?, taken_at = ?, heartbeat_at = ?, "
@@ -579,18 +516,10 @@ class _SQLStore:
                         raise DuplicateDecisionError(self._duplicate_message(decision.period))
                     self._execute(cur, _INSERT_DECISION, row)
                     for signal, reading in measurements.items():
-                        self._execute(
-                            cur,
-                            _INSERT_MEASUREMENT,
-                            (
-                                decision.period,
-                                str(signal),
-                                _measurement_value(reading.value, str(signal)),
-                                int(bool(reading.good)),
-                                str(reading.status),
-                                _utc_text(reading.source_time, f"source_time of {signal!r}"),
-                            ),
-                        )
+                        value = _measurement_value(reading.value, str(signal))
+                        stamp = _utc_text(reading.source_time, f"source_time of {signal!r}")
+                        measured = (decision.period, str(signal), value, int(bool(reading.good)), str(reading.status))
+                        self._execute(cur, _INSERT_MEASUREMENT, (*measured, stamp))
             except self._integrity_errors as err:  # a second writer recorded the period meanwhile
                 if self.decision(decision.period) is not None:
                     raise DuplicateDecisionError(self._duplicate_message(decision.period)) from err
@@ -652,22 +581,16 @@ class _SQLStore:
 
     def last_heartbeat(self) -> int | None:
         """The heartbeat of the latest decision that carries one (a live decision), or None."""
-        rows = self._fetchall(
-            "SELECT heartbeat FROM decisions WHERE heartbeat IS NOT NULL ORDER BY period DESC LIMIT 1"
-        )
+        sql = "SELECT heartbeat FROM decisions WHERE heartbeat IS NOT NULL ORDER BY period DESC LIMIT 1"
+        rows = self._fetchall(sql)
         return int(rows[0][0]) if rows else None
 
     def decisions(self, start: int | None = None, end: int | None = None) -> list[Decision]:
         """The decisions of the periods ``start <= period < end`` (either bound optional), ascending."""
-        where, params = [], []
-        if start is not None:
-            where.append("period >= ?")
-            params.append(int(start))
-        if end is not None:
-            where.append("period < ?")
-            params.append(int(end))
-        clause = f" WHERE {' AND '.join(where)}" if where else ""
-        rows = self._fetchall(f"{_SELECT_DECISIONS}{clause} ORDER BY period", params)
+        bounds = {"period >= ?": start, "period < ?": end}
+        bounds = {test: int(value) for test, value in bounds.items() if value is not None}
+        clause = f" WHERE {' AND '.join(bounds)}" if bounds else ""
+        rows = self._fetchall(f"{_SELECT_DECISIONS}{clause} ORDER BY period", list(bounds.values()))
         return [self._decision_from_row(r) for r in rows]
 
     def measurements(self, period: int) -> dict[str, Reading]:
@@ -678,13 +601,8 @@ class _SQLStore:
         order = {name: i for i, name in enumerate(SCALAR_SIGNALS)}
         rows.sort(key=lambda r: (order.get(r[0], len(order)), r[0]))
         return {
-            signal: Reading(
-                value=math.nan if value is None else float(value),
-                good=bool(good),
-                source_time=_from_utc_text(source_time),
-                status=status,
-            )
-            for signal, value, good, status, source_time in rows
+            signal: Reading(math.nan if value is None else float(value), bool(good), _from_utc_text(when), status)
+            for signal, value, good, status, when in rows
         }
 
     def observations_before(self, period: int, count: int) -> list[tuple[int, dict]]:
@@ -723,8 +641,6 @@ class _SQLStore:
         Raises:
             StoreError: the store's periods are not hours, or no hour has a complete row.
         """
-        from torchdh.surrogate.measured import COLUMNS, GHI_NIGHT_TOLERANCE, INDOOR_RANGE
-
         if self.period_seconds != 3600:
             raise StoreError(
                 f"{self._location}: the measured-data CSV is hourly, this store's periods are "
@@ -735,9 +651,24 @@ class _SQLStore:
             raise ValueError("export_measured_csv needs the rooms (the indoor_temp_<room> columns), got none")
         indoor = indoor_signals(rooms)
         wanted = (*_CURRENT_HOUR, *_PAST_HOUR, *indoor)
-        ranges = {name: (lo, hi) for name, (_, lo, hi) in COLUMNS.items()}
-        ranges["ghi"] = (-GHI_NIGHT_TOLERANCE, ranges["ghi"][1])
-        ranges.update({name: INDOOR_RANGE[1:] for name in indoor})
+        usable, out_of_range = self._usable_readings(wanted, _export_ranges(indoor))
+        text, written, skipped = _measured_csv(usable, indoor, _offset_zone(utc_offset_hours))
+        if written == 0:
+            raise StoreError(
+                f"{self._location}: no hour has every reading needed for a measured-data row "
+                f"({', '.join(wanted)}, good and finite, from two consecutive periods); nothing exported"
+            )
+        log.info(
+            "%s: exported %d hours to %s (%d hours incomplete, %d readings out of range skipped)",
+            *(self._location, written, path, skipped, out_of_range),
+        )
+        return atomic_write_text(path, text)
+
+    def _usable_readings(
+        self, wanted: Sequence[str], ranges: Mapping[str, tuple[float, float]]
+    ) -> tuple[dict[int, dict[str, float]], int]:
+        """Period -> signal -> value of the good, finite, in-range readings of ``wanted``; and how many
+        were out of range."""
         marks = ", ".join("?" * len(wanted))
         rows = self._fetchall(
             f"SELECT period, signal, value, good FROM measurements WHERE signal IN ({marks}) ORDER BY period", wanted
@@ -752,37 +683,7 @@ class _SQLStore:
                 out_of_range += 1
                 continue
             usable.setdefault(int(period), {})[signal] = float(value)
-        zone, offset_text = _format_offset(utc_offset_hours)
-        columns = ["timestamp", "outdoor_temp", "ghi", "supply_temp", "mass_flow", "return_temp", *indoor]
-        buffer = io.StringIO()
-        writer = csv.writer(buffer, lineterminator="\n")
-        writer.writerow(columns)
-        written = skipped = 0
-        for hour in sorted(usable):
-            now, after = usable[hour], usable.get(hour + 1, {})
-            if not all(s in now for s in _CURRENT_HOUR) or not all(s in after for s in (*_PAST_HOUR, *indoor)):
-                skipped += 1
-                continue
-            values = {**{s: now[s] for s in _CURRENT_HOUR}, **{s: after[s] for s in (*_PAST_HOUR, *indoor)}}
-            local = datetime.fromtimestamp(hour * 3600, zone)
-            writer.writerow(
-                [local.strftime("%Y-%m-%dT%H:%M") + offset_text, *(f"{values[c]:.4f}" for c in columns[1:])]
-            )
-            written += 1
-        if written == 0:
-            raise StoreError(
-                f"{self._location}: no hour has every reading needed for a measured-data row "
-                f"({', '.join(wanted)}, good and finite, from two consecutive periods); nothing exported"
-            )
-        log.info(
-            "%s: exported %d hours to %s (%d hours incomplete, %d readings out of range skipped)",
-            self._location,
-            written,
-            path,
-            skipped,
-            out_of_range,
-        )
-        return atomic_write_text(path, buffer.getvalue())
+        return usable, out_of_range
 
     def __enter__(self) -> _SQLStore:
         return self
@@ -790,22 +691,16 @@ class _SQLStore:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def __repr__(self) -> str:
-        return f"{type(self).__name__}({self._location!r}, period_seconds={self.period_seconds}, site={self.site!r})"
 
-
-# --------------------------------------------------------------------------- SQLite
+# --------------------------------------------------------------------------- backends
 
 
 class SQLiteStore(_SQLStore):
-    """The decision store in one SQLite file (WAL, ``synchronous=FULL``, foreign keys on).
+    """The decision store in one SQLite file ``path`` (WAL, ``synchronous=FULL``, foreign keys on), created
+    with the schema when absent or empty.
 
-    Args:
-        path: the database file; created with the schema when absent or empty.
-        period_seconds: length of a control period (s); must match a file's stored value.
-        site: a name for the site; must match a file's stored name when both are given.
-        lease_seconds: how long (s) the controller lease stays fresh after its last heartbeat (a write);
-            default two periods (module docstring).
+    ``period_seconds`` (s) must match a file's stored value, ``site`` its stored name when both are given;
+    ``lease_seconds``: how long (s) the controller lease stays fresh after its last write (default two periods).
 
     Raises:
         StoreError: the file is damaged or not a torchdh store, or has another schema version or period.
@@ -820,9 +715,8 @@ class SQLiteStore(_SQLStore):
         self.path = Path(path)
         self._location = str(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._conn: sqlite3.Connection | None = None
         try:
-            # isolation_level=None: no implicit transactions; record() etc. BEGIN/COMMIT themselves.
+            # isolation_level=None: no implicit transactions; _transaction() BEGINs and COMMITs
             self._conn = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False, timeout=30.0)
             mode = self._conn.execute("PRAGMA journal_mode=WAL").fetchone()[0]
             if str(mode).lower() != "wal":
@@ -848,7 +742,7 @@ class SQLiteStore(_SQLStore):
         )
 
     @contextmanager
-    def _refuse_damage(self) -> Iterator[None]:
+    def _guard(self) -> Iterator[None]:
         """A damaged page met after the open (SQLITE_CORRUPT, SQLITE_NOTADB) as a :class:`StoreError`."""
         try:
             yield
@@ -860,7 +754,7 @@ class SQLiteStore(_SQLStore):
     @contextmanager
     def _transaction(self) -> Iterator[sqlite3.Cursor]:
         conn = self._connection()
-        with self._lock, self._refuse_damage():
+        with self._lock, self._guard():
             cur = conn.cursor()
             cur.execute("BEGIN IMMEDIATE")
             try:
@@ -870,47 +764,15 @@ class SQLiteStore(_SQLStore):
                 raise
             conn.execute("COMMIT")
 
-    def _connection(self) -> sqlite3.Connection:
-        if self._conn is None:
-            raise StoreError(f"{self.path}: the store is closed")
-        return self._conn
-
-    def _fetchall(self, sql: str, params: Sequence[Any] = ()) -> list[tuple]:
-        with self._lock, self._refuse_damage():
-            return self._connection().execute(sql, tuple(params)).fetchall()
-
     def _table_names(self) -> set[str]:
+        """Every table of the file (a foreign one makes it no store of ours)."""
         return {r[0] for r in self._fetchall("SELECT name FROM sqlite_master WHERE type = 'table'")}
-
-    def _open_schema(self) -> None:
-        tables = self._table_names()
-        if tables and "meta" not in tables:
-            raise StoreError(
-                f"{self.path} is an SQLite database with tables {sorted(tables)} but no 'meta' table: "
-                "not a torchdh decision store; point the store at a new file"
-            )
-        super()._open_schema()
-
-    def close(self) -> None:
-        """Release the lease and close the connection (idempotent)."""
-        if self._conn is not None:
-            self._release_lease()
-            self._conn.close()
-            self._conn = None
-
-
-# --------------------------------------------------------------------------- PostgreSQL
 
 
 class PostgresStore(_SQLStore):
-    """The decision store in a PostgreSQL database (psycopg 3), same tables and API as :class:`SQLiteStore`.
-
-    Each write is one transaction (PostgreSQL commits durably by default). When the TimescaleDB
-    extension is available, ``measurements`` becomes a hypertable on ``period`` at creation.
-
-    Args:
-        url: a libpq connection string or URL (with its password; take it from the environment).
-        period_seconds, site, lease_seconds: as :class:`SQLiteStore`.
+    """The decision store in the PostgreSQL database of ``url`` (a libpq connection string or URL, with its
+    password: take it from the environment), via psycopg 3; tables, arguments and API as :class:`SQLiteStore`.
+    With TimescaleDB available, ``measurements`` becomes a hypertable on ``period`` at creation.
 
     Raises:
         StoreError: no connection, or the database holds a foreign / other-version store.
@@ -926,7 +788,6 @@ class PostgresStore(_SQLStore):
         super().__init__(period_seconds=period_seconds, site=site, lease_seconds=lease_seconds)
         self._psycopg = psycopg
         self._integrity_errors = (psycopg.errors.IntegrityError,)
-        self._conn = None
         try:
             self._conn = psycopg.connect(url, autocommit=True)
         except psycopg.Error as err:
@@ -947,17 +808,8 @@ class PostgresStore(_SQLStore):
         with self._lock, conn.transaction(), conn.cursor() as cur:
             yield cur
 
-    def _connection(self) -> Any:
-        if self._conn is None:
-            raise StoreError(f"{self._location}: the store is closed")
-        return self._conn
-
-    def _fetchall(self, sql: str, params: Sequence[Any] = ()) -> list[tuple]:
-        with self._lock, self._connection().cursor() as cur:
-            cur.execute(self._sql(sql), tuple(params))
-            return cur.fetchall()
-
     def _table_names(self) -> set[str]:
+        """The store's own tables in the current schema (the database may hold others)."""
         rows = self._fetchall(
             "SELECT table_name FROM information_schema.tables WHERE table_schema = current_schema() "
             "AND table_name IN (?, ?, ?)",
@@ -972,22 +824,11 @@ class PostgresStore(_SQLStore):
         try:
             with self._connection().transaction():  # a savepoint: a refusal leaves the plain tables
                 self._execute(cur, "CREATE EXTENSION IF NOT EXISTS timescaledb")
-                self._execute(
-                    cur, "SELECT create_hypertable('measurements', 'period', chunk_time_interval => 744)"
-                )  # 744 periods (a month of hours) per chunk
+                # 744 periods (a month of hours) per chunk
+                self._execute(cur, "SELECT create_hypertable('measurements', 'period', chunk_time_interval => 744)")
             log.info("%s: measurements is a TimescaleDB hypertable", self._location)
         except self._psycopg.Error as err:
             log.warning("%s: TimescaleDB is available but the hypertable failed (%s); plain table", self._location, err)
-
-    def close(self) -> None:
-        """Release the lease and close the connection (idempotent)."""
-        if self._conn is not None:
-            self._release_lease()
-            self._conn.close()
-            self._conn = None
-
-
-# --------------------------------------------------------------------------- factory
 
 
 def make_store(cfg: Mapping[str, Any]) -> SQLiteStore | PostgresStore:
@@ -1009,28 +850,24 @@ def make_store(cfg: Mapping[str, Any]) -> SQLiteStore | PostgresStore:
         "lease_seconds": None if lease is None else float(lease),
     }
     if kind == "sqlite":
-        allowed, path = {"path"}, cfg.pop("path", None)
-        if not path:
+        allowed, where = "path", cfg.pop("path", None)
+        if not where:
             raise StoreError("control.store.path is required for kind=sqlite (the SQLite file)")
-        store_args: tuple[Any, ...] = (path,)
     elif kind == "postgres":
-        allowed = {"url_env"}
         if "url" in cfg:
             raise StoreError(
                 "control.store.url is not read: the URL carries the password; put it in an environment "
                 "variable and name that in control.store.url_env (default TORCHDH_STORE_URL)"
             )
-        env = str(cfg.pop("url_env", "TORCHDH_STORE_URL"))
-        url = os.environ.get(env)
-        if not url:
+        allowed, env = "url_env", str(cfg.pop("url_env", "TORCHDH_STORE_URL"))
+        where = os.environ.get(env)
+        if not where:
             raise StoreError(f"control.store.kind=postgres: environment variable {env} (the database URL) is not set")
-        store_args = (url,)
     else:
         raise StoreError(f"control.store.kind must be 'sqlite' or 'postgres', got {kind!r}")
     if cfg:
         raise StoreError(
             f"control.store: unknown key(s) {sorted(cfg)} for kind={kind}; allowed: "
-            f"{sorted(allowed | {'kind', 'period_seconds', 'site', 'lease_seconds'})}"
+            f"{sorted({allowed, 'kind', 'period_seconds', 'site', 'lease_seconds'})}"
         )
-    cls = SQLiteStore if kind == "sqlite" else PostgresStore
-    return cls(*store_args, **common)
+    return (SQLiteStore if kind == "sqlite" else PostgresStore)(where, **common)

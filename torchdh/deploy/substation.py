@@ -1,29 +1,21 @@
 """A simulated substation: the detailed building and its weather behind a real OPC UA server.
 
-``SimulatedSubstation`` steps the detailed building (:class:`torchdh.envs.DistrictHeatingEnv`
-on the ``physics`` backend, B = 1, the evaluation's season) one hour per period of its clock
-and publishes, at every period start, what a substation's sensors would report then
-(``outdoor_temp``, ``ghi`` of the coming hour; ``supply_temp``, ``return_temp``, ``mass_flow``
-of the hour that ended; ``indoor_temp_<room>`` now) as OPC UA variables with Good status and
-the period start as source timestamp.
+:class:`SimulatedSubstation` steps the detailed building (the ``physics`` backend, B = 1, the evaluation's
+season) one hour per period of its clock and publishes at every period start what a substation's sensors
+report then (``outdoor_temp``, ``ghi`` of the coming hour; ``supply_temp``, ``return_temp``, ``mass_flow``
+of the hour that ended; ``indoor_temp_<room>`` now), Good, stamped with the period start.
 
-It behaves as the PLC contract of the README says: it applies the supervisor's
-``supply_temp_setpoint`` while the supervisor's ``heartbeat`` keeps changing, and its own
-water curve (the fitted curve, as the env's warm-up hours) when the heartbeat has not changed
-for ``heartbeat_timeout_periods`` periods (or was never written). It runs from
-``start_hour`` of the season (the hours before it under its own curve, inside the reset),
-so a supervisor started then holds the 24 past hours the offline evaluation's first
-controlled hour sees.
+As the README's PLC contract says, it applies the supervisor's ``supply_temp_setpoint`` while the
+``heartbeat`` keeps changing, and its own water curve (the fitted one) when the heartbeat has not changed
+for ``heartbeat_timeout_periods`` periods (or was never written). It starts serving at ``start_hour`` of
+the season (the hours before under its own curve), so a supervisor started then holds the 24 past hours.
 
-Faults (``plant.faults``, a list of ``{kind, signals, start, hours, value}``, hours of the
-season) corrupt what the server publishes, never the building: ``dropout`` (status
-BadNoCommunication, no value), ``bad`` (BadSensorFailure), ``nan`` (Good status, NaN),
-``stale`` (the source timestamp ``value`` hours old), ``spike`` (``value`` K added), ``stuck``
-(the value of the fault's first hour repeated), and ``server_down`` (the server stops for
-``hours`` periods and restarts on the same endpoint).
+Faults (``control.io.faults``: ``{kind, signals, start, hours, value}`` in season hours) corrupt what the
+server publishes, never the building: ``dropout`` (BadNoCommunication, no value), ``bad``
+(BadSensorFailure), ``nan`` (Good, NaN), ``stale`` (source time ``value`` hours old), ``spike`` (``value``
+K added), ``stuck`` (the first hour's value repeated), ``server_down`` (the server stops for ``hours``).
 
-``python -m torchdh.deploy.substation [hydra overrides]`` serves it on the wall clock
-(``plant.endpoint``, one simulated hour per ``plant.seconds_per_period`` seconds).
+``python -m torchdh.deploy.substation [hydra overrides]`` serves it on the wall clock (:func:`serve`).
 """
 
 from __future__ import annotations
@@ -32,12 +24,13 @@ import logging
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from datetime import datetime, timedelta
+from datetime import UTC, datetime, timedelta
 from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
 
+from torchdh.deploy.clock import WallClock, period_index, period_start
 from torchdh.deploy.signals import HEARTBEAT, SETPOINT, indoor_signals, measurement_signals
 from torchdh.envs import EnvArtifacts, EnvSettings, make_env, supply_temp_bounds
 from torchdh.supply import SETPOINT_KEY, water_curve
@@ -93,77 +86,18 @@ class SimulatedSubstation:
     """The detailed building of one evaluation season served over OPC UA (module docstring).
 
     Args:
-        cfg: the composed root config (env, reward, building, weather).
-        artifacts: the env artifacts (the fitted water curve, the plant's own curve).
-        city, seed: the season (the evaluation's city and seed).
-        start_hour: the season hour the plant starts serving at.
+        cfg: the composed root config (env, building, weather; ``control.io``: city, seed,
+            ``heartbeat_timeout_periods``, faults).
+        artifacts: the env artifacts (the fitted water curve: the plant's own curve).
         server: the OPC UA server it publishes on (:class:`torchdh.deploy.opcua.SubstationServer`).
+        start_hour: the season hour the plant starts serving at.
         season_start: the time of season hour 0 (its clock's time).
-        heartbeat_timeout_periods: periods without a heartbeat change before the local curve.
-        faults: scripted faults.
-        period_seconds: clock seconds per simulated hour (3600; less runs the season faster on a wall clock).
+        faults: :class:`Fault` s or their mappings (default ``control.io.faults``).
+        period_seconds: clock seconds per simulated hour (less runs the season faster on a wall clock).
     """
 
     def __init__(
         self,
-        cfg: Any,
-        artifacts: EnvArtifacts,
-        *,
-        city: str,
-        seed: int,
-        start_hour: int,
-        server: Any,
-        season_start: datetime,
-        heartbeat_timeout_periods: int = 2,
-        faults: Sequence[Fault] = (),
-        period_seconds: int = 3600,
-    ):
-        season_hours = int(cfg.env.warmup_hours) + int(cfg.env.control_hours)
-        if not 1 <= start_hour < season_hours:
-            raise ValueError(f"plant.start_hour must lie in [1, {season_hours}), got {start_hour}")
-        if heartbeat_timeout_periods < 1:
-            raise ValueError(f"plant.heartbeat_timeout_periods must be >= 1, got {heartbeat_timeout_periods}")
-        settings = replace(
-            EnvSettings.from_config(cfg), warmup_hours=int(start_hour), control_hours=season_hours - int(start_hour)
-        )
-        self.env = make_env(
-            settings,
-            artifacts,
-            backend="physics",
-            action_mode="absolute",
-            batch_size=1,
-            cities=[city],
-            seeds=[int(seed)],
-            sampling="cycle",
-            history=False,
-        )
-        base = self.env.base_env
-        self.rooms = list(base.backend.model.room_names)
-        self.signals = measurement_signals(self.rooms)
-        self.low, self.high = supply_temp_bounds(cfg.env)
-        self.curve = base.water_curve[:1].clone()
-        self.mass_flow = float(base.mass_flow[0])
-        self._ghi = base.weather_pool["ghi"][0].float()
-        self.season_hours = season_hours
-        self.season_start = season_start
-        self.server = server
-        self.faults = list(faults)
-        self.heartbeat_timeout = int(heartbeat_timeout_periods)
-        self.period_seconds = int(period_seconds)
-        self._td = self.env.reset()
-        self.hour = int(start_hour)
-        self._last_heartbeat: Any = None
-        self._last_setpoint: float | None = None
-        self._heartbeat_hour: int | None = None
-        self._stuck: dict[tuple[int, str], float] = {}
-        self._server_up = True
-        #: the hours the plant ran: the applied supply temperature and what followed
-        self.log: list[TensorDictBase] = []
-        self.local_curve_hours = 0
-
-    @classmethod
-    def from_config(
-        cls,
         cfg: Any,
         artifacts: EnvArtifacts,
         server: Any,
@@ -172,31 +106,47 @@ class SimulatedSubstation:
         season_start: datetime,
         faults: Sequence[Fault | Mapping[str, Any]] | None = None,
         period_seconds: int = 3600,
-    ) -> SimulatedSubstation:
-        """The plant of ``control.io`` (``kind: simulated``: city, seed, heartbeat timeout, faults)."""
+    ):
         io_cfg = cfg.control.io
         faults = list(io_cfg.faults) if faults is None else faults
-        return cls(
-            cfg,
-            artifacts,
-            city=str(io_cfg.city),
-            seed=int(io_cfg.seed),
-            start_hour=int(start_hour),
-            server=server,
-            season_start=season_start,
-            heartbeat_timeout_periods=int(io_cfg.heartbeat_timeout_periods),
-            faults=[f if isinstance(f, Fault) else Fault.from_mapping(f) for f in faults],
-            period_seconds=period_seconds,
+        self.faults = [f if isinstance(f, Fault) else Fault.from_mapping(f) for f in faults]
+        start_hour, heartbeat_timeout = int(start_hour), int(io_cfg.heartbeat_timeout_periods)
+        season_hours = int(cfg.env.warmup_hours) + int(cfg.env.control_hours)
+        if not 1 <= start_hour < season_hours:
+            raise ValueError(f"plant.start_hour must lie in [1, {season_hours}), got {start_hour}")
+        if heartbeat_timeout < 1:
+            raise ValueError(f"plant.heartbeat_timeout_periods must be >= 1, got {heartbeat_timeout}")
+        settings = replace(
+            EnvSettings.from_config(cfg), warmup_hours=start_hour, control_hours=season_hours - start_hour
         )
+        self.env = make_env(
+            settings, artifacts, backend="physics", action_mode="absolute", batch_size=1,
+            cities=[str(io_cfg.city)], seeds=[int(io_cfg.seed)], sampling="cycle", history=False,
+        )  # fmt: skip
+        base = self.env.base_env
+        self.rooms = list(base.backend.model.room_names)
+        self.low, self.high = supply_temp_bounds(cfg.env)
+        self.curve = base.water_curve[:1].clone()
+        self.mass_flow = float(base.mass_flow[0])
+        self._ghi = base.weather_pool["ghi"][0].float()
+        self.season_hours = season_hours
+        self.season_start = season_start
+        self.server = server
+        self.heartbeat_timeout = heartbeat_timeout
+        self.period_seconds = int(period_seconds)
+        self._td = self.env.reset()
+        self.hour = start_hour
+        self._last_heartbeat: Any = None
+        self._last_setpoint: float | None = None
+        self._heartbeat_hour: int | None = None
+        self._stuck: dict[tuple[int, str], float] = {}
+        self._server_up = True
+        #: the hours the plant ran: the applied supply temperature and what followed
+        self.log: list[TensorDictBase] = []
 
-    # ------------------------------------------------------------------ time
     def time_of(self, hour: int) -> datetime:
         """The clock time of season hour ``hour``."""
         return self.season_start + timedelta(seconds=hour * self.period_seconds)
-
-    @property
-    def node_ids(self) -> dict[str, str]:
-        return self.server.node_ids()
 
     # ------------------------------------------------------------------ PLC logic
     def _command(self) -> tuple[float | None, bool]:
@@ -222,28 +172,13 @@ class SimulatedSubstation:
         if self.hour >= self.season_hours:
             return  # the season is over: the values go stale
         setpoint, alive = self._command()
-        if alive:
-            supply = torch.tensor([[setpoint]], dtype=torch.float32)
-        else:
-            supply = self._local_curve()
-            self.local_curve_hours += 1
+        supply = torch.tensor([[setpoint]], dtype=torch.float32) if alive else self._local_curve()
         self._td.set(SETPOINT_KEY, supply)
-        out = self.env.step(self._td)
-        nxt = out["next"]
-        self.log.append(
-            TensorDict(
-                {
-                    "season_hour": torch.tensor(self.hour),
-                    "outdoor_temp": self._td["outdoor_temp"][0].clone(),
-                    "supply_temp": nxt["supply_temp"][0].clone(),
-                    "return_temp": nxt["return_temp"][0].clone(),
-                    "indoor_temp": nxt["indoor_temp"][0].clone(),
-                    "target_temp": nxt["target_temp"][0].clone(),
-                    "local_curve": torch.tensor(not alive),
-                },
-                batch_size=[],
-            )
-        )
+        nxt = self.env.step(self._td)["next"]
+        row = {"season_hour": torch.tensor(self.hour), "outdoor_temp": self._td["outdoor_temp"][0].clone()}
+        row |= {key: nxt[key][0].clone() for key in ("supply_temp", "return_temp", "indoor_temp", "target_temp")}
+        row["local_curve"] = torch.tensor(not alive)
+        self.log.append(TensorDict(row, batch_size=[]))
         self._td = nxt.exclude("reward", "done", "terminated", "truncated")
         self.hour += 1
         self.publish()
@@ -259,15 +194,10 @@ class SimulatedSubstation:
     def readings(self) -> dict[str, float]:
         """What the sensors report at the current hour (before faults)."""
         td, h = self._td, min(self.hour, self.season_hours - 1)
-        values = {
-            "outdoor_temp": float(td["outdoor_temp"].reshape(())),
-            "ghi": float(self._ghi[h]),
-            "supply_temp": float(td["supply_temp"].reshape(())),
-            "return_temp": float(td["return_temp"].reshape(())),
-            "mass_flow": self.mass_flow,
-        }
-        for signal, value in zip(indoor_signals(self.rooms), td["indoor_temp"].reshape(-1).tolist()):
-            values[signal] = float(value)
+        values = {"outdoor_temp": float(td["outdoor_temp"].reshape(())), "ghi": float(self._ghi[h])}
+        values |= {key: float(td[key].reshape(())) for key in ("supply_temp", "return_temp")}
+        values["mass_flow"] = self.mass_flow
+        values |= {s: float(v) for s, v in zip(indoor_signals(self.rooms), td["indoor_temp"].reshape(-1).tolist())}
         return values
 
     def _server_faults(self) -> None:
@@ -322,21 +252,44 @@ class SimulatedSubstation:
         return out
 
 
+def _first_period(cfg: Any, seconds: int) -> tuple[int, int]:
+    """(the current period, the period of season hour 0): season hour h runs in period p0 + h, p0 a local
+    midnight, so that the hour of day matches the clock's."""
+    offset = round(float(cfg.control.site.utc_offset_hours))
+    now_period = period_index(datetime.now(UTC), seconds)
+    first = now_period - start_hour(cfg)
+    return now_period, first - (first + offset) % 24
+
+
+def _serve_season(plant: SimulatedSubstation, seconds: int) -> None:
+    """Advance the plant one hour per ``seconds`` on the wall clock to the season's end, logging each hour."""
+    clock = WallClock(seconds)
+    while plant.hour < plant.season_hours:
+        boundary = period_start(period_index(clock.now(), seconds) + 1, seconds)
+        clock.sleep_until(boundary)
+        plant.on_period(boundary)
+        if plant.log:
+            last = plant.log[-1]
+            log.info(
+                "hour %d: supply %.2f C (%s), mean indoor %.2f C",
+                int(last["season_hour"]),
+                float(last["supply_temp"]),
+                "local curve" if bool(last["local_curve"]) else "supervisor",
+                float(last["indoor_temp"].mean()),
+            )
+    log.info("the season is over")
+
+
 def serve(overrides: Sequence[str] = ()) -> None:
     """``python -m torchdh.deploy.substation [overrides]``: serve the simulated substation on the wall clock.
 
     Composes ``conf/control.yaml`` with ``control.io=simulated`` and the overrides. It listens on
-    ``control.io.endpoint`` (default :data:`DEFAULT_ENDPOINT`, loopback, the address
-    ``conf/control.io/opcua.yaml`` points at; another address is served with a warning: the server
-    has no security), one simulated hour per
-    ``control.io.seconds_per_period`` seconds, with the season's hours aligned to the clock's
-    periods (hour 0 of the season at a local midnight). Ctrl-C stops it.
+    ``control.io.endpoint`` (default :data:`DEFAULT_ENDPOINT`, loopback; another address is served with a
+    warning: the server has no security), one simulated hour per ``control.io.seconds_per_period`` seconds,
+    season hour 0 at a local midnight. Ctrl-C stops it.
     """
-    from datetime import UTC
-
     from torchdh.artifacts import prepare
     from torchdh.config import compose_config
-    from torchdh.deploy.clock import WallClock, period_index, period_start
     from torchdh.deploy.opcua import SubstationServer
     from torchdh.envs import make_backend
 
@@ -345,42 +298,20 @@ def serve(overrides: Sequence[str] = ()) -> None:
     io_cfg = cfg.control.io
     seconds = int(io_cfg.seconds_per_period)
     artifacts = prepare(cfg, backends=["physics"], baselines=["water_curve"])
-    # season hour h runs in period p0 + h, p0 a local midnight, so that the hour of day matches the clock's
-    offset = round(float(cfg.control.site.utc_offset_hours))
-    now_period = period_index(datetime.now(UTC), seconds)
-    first = now_period - start_hour(cfg)
-    first -= (first + offset) % 24
+    now_period, first = _first_period(cfg, seconds)
     rooms = list(make_backend(cfg.building, "physics").model.room_names)
     server = SubstationServer(str(io_cfg.endpoint or DEFAULT_ENDPOINT), measurement_signals(rooms))
     server.start()
     try:
-        plant = SimulatedSubstation.from_config(
-            cfg,
-            artifacts.env,
-            server,
-            start_hour=now_period - first,
-            season_start=period_start(first, seconds),
-            period_seconds=seconds,
+        start, season_start = now_period - first, period_start(first, seconds)
+        plant = SimulatedSubstation(
+            cfg, artifacts.env, server, start_hour=start, season_start=season_start, period_seconds=seconds
         )
         plant.publish()
         log.info("serving %s at season hour %d, %d s per hour; node ids:", server.endpoint, plant.hour, seconds)
         for signal, node in server.node_ids().items():
             log.info("  %s: %s", signal, node)
-        clock = WallClock(seconds)
-        while plant.hour < plant.season_hours:
-            boundary = period_start(period_index(clock.now(), seconds) + 1, seconds)
-            clock.sleep_until(boundary)
-            plant.on_period(boundary)
-            if plant.log:
-                last = plant.log[-1]
-                log.info(
-                    "hour %d: supply %.2f C (%s), mean indoor %.2f C",
-                    int(last["season_hour"]),
-                    float(last["supply_temp"]),
-                    "local curve" if bool(last["local_curve"]) else "supervisor",
-                    float(last["indoor_temp"].mean()),
-                )
-        log.info("the season is over")
+        _serve_season(plant, seconds)
     except KeyboardInterrupt:
         log.info("stopped")
     finally:
