@@ -20,7 +20,7 @@ ROOT = Path(torchdh.__file__).resolve().parent
 #: the layers they use; reports above everything.
 LAYERS = ("weather", "building", "district", "plant", "data", "surrogate", "envs", "baselines", "agents", "reports")
 #: Top-level modules any layer may import: they import no layer themselves (checked below).
-LEAVES = ("constants", "utils", "supply", "config", "metrics", "fastpaths")
+LEAVES = ("constants", "utils", "supply", "readings", "config", "metrics", "fastpaths")
 
 
 def _modules() -> dict[str, Path]:

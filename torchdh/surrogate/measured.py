@@ -8,8 +8,13 @@ file, the column and the CSV line, or an explicit, logged rule:
   truncated row, a stray or missing separator; a blank line inside the data counts),
   repeated column names, missing columns, unparsable, offset-mixing or non-hourly
   timestamps (an ISO 8601 date *and* time; with a UTC offset on every row or on none),
-  duplicates or time going backwards, NaN / empty cells, values outside the physical ranges
-  below: errors (never a silent fill), all :class:`MeasuredDataError`;
+  duplicates or time going backwards, NaN / empty cells: errors (never a silent fill), all
+  :class:`MeasuredDataError`;
+- readings the deployed controller's shield refuses, by the same rules (:mod:`torchdh.readings`,
+  thresholds of ``control.shield``): a value outside its quantity's range (``out_of_range``;
+  a zero mass flow as well, the surrogate needs a flow), a return temperature above the supply
+  (``return_above_supply``: columns swapped?), a sensor frozen at one value (``frozen``): errors
+  naming the rule, the line and timestamp and what to check;
 - a gap in the hourly timestamps (a jump of more than one hour): with ``on_gap="split"``
   (default) the data are cut into contiguous segments there, each gap logged; with
   ``on_gap="error"`` it is an error. Segments shorter than ``min_segment_hours`` are dropped
@@ -40,21 +45,30 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 
 from torchdh.constants import FACADES, SURROGATE_WINDOW, fixed_offset_zone
+from torchdh.readings import DEFAULT_RULES, HINTS, INDOOR_PREFIX, ReadingRules, outside, quantity, same_value_runs
 from torchdh.utils.io import atomic_write_text
 
 log = logging.getLogger(__name__)
 
-#: Required columns -> (unit, lowest, highest accepted value). Indoor columns are all
-#: columns named ``indoor_temp_<room>`` (at least one).
-COLUMNS: dict[str, tuple[str, float, float]] = {
-    "outdoor_temp": ("C", -50.0, 50.0),
-    "ghi": ("W/m2", 0.0, 1400.0),
-    "supply_temp": ("C", 5.0, 100.0),
-    "mass_flow": ("kg/s", 1e-6, 500.0),
-    "return_temp": ("C", 5.0, 100.0),
-}
-INDOOR_PREFIX = "indoor_temp_"
-INDOOR_RANGE = ("C", 0.0, 40.0)
+#: Required columns and their units. Indoor columns are all columns named
+#: ``indoor_temp_<room>`` (at least one).
+UNITS = {"outdoor_temp": "C", "ghi": "W/m2", "supply_temp": "C", "mass_flow": "kg/s", "return_temp": "C"}
+#: The lowest mass flow accepted, kg/s: the controller takes a stopped pump, the surrogate needs a flow.
+MIN_MASS_FLOW = 1e-6
+
+
+def column_ranges(rules: ReadingRules = DEFAULT_RULES) -> dict[str, tuple[str, float, float]]:
+    """Required column -> (unit, lowest, highest accepted value): the rules' ranges, a flow > 0."""
+    out = {}
+    for col, unit in UNITS.items():
+        lo, hi = rules.range_of(col) or DEFAULT_RULES.range_of(col)
+        out[col] = (unit, max(lo, MIN_MASS_FLOW) if col == "mass_flow" else lo, hi)
+    return out
+
+
+#: The accepted ranges with the default rules (``control.shield.ranges``).
+COLUMNS: dict[str, tuple[str, float, float]] = column_ranges()
+INDOOR_RANGE = ("C", *DEFAULT_RULES.ranges["indoor_temp"])
 #: Optional facade irradiance columns (W/m2), all four or none.
 FACADE_COLUMNS = tuple(f"facade_irradiance_{f}" for f in FACADES)
 FACADE_RANGE = ("W/m2", 0.0, 1400.0)
@@ -186,16 +200,21 @@ def _check_values(path: Path, df: pd.DataFrame, col: str, unit: str, lo: float, 
             f"column '{col}', line {_line(df, i)}: empty/NaN value ({nan.sum()} in the column); "
             "fill or drop those hours yourself (rows removed make a gap, see on_gap)",
         )
-    out = (values < lo) | (values > hi)
+    out = outside(values, lo, hi)
     if out.any():
         i = int(np.flatnonzero(out)[0])
         hint = " (kelvin? the schema wants C)" if unit == "C" and 200 < values[i] < 400 else ""
         raise _fail(
             path,
             f"column '{col}', line {_line(df, i)}: {values[i]:g} {unit} is outside [{lo:g}, {hi:g}] "
-            f"{unit}{hint} ({out.sum()} values out of range)",
+            f"{unit}{hint} ({out.sum()} values out of range; rule out_of_range at {_stamp(df, i)})",
         )
     return values
+
+
+def _stamp(df: pd.DataFrame, i: int) -> str:
+    """The timestamp of data row ``i`` as the file gives it."""
+    return str(df["timestamp"].iloc[int(i)]).strip()
 
 
 def _check_timestamp_text(path: Path, df: pd.DataFrame, raw: pd.Series) -> bool:
@@ -323,14 +342,65 @@ class _Readings:
     facade: np.ndarray | None  # [T, 4] W/m2 (E, S, W, N), None when not in the file
 
 
-def _read_values(path: Path, df: pd.DataFrame, indoor_cols: Sequence[str], with_facade: bool) -> _Readings:
-    """Parse every measurement column as numbers inside its physical range (COLUMNS, INDOOR/FACADE_RANGE)."""
-    values = {col: _check_values(path, df, col, *spec) for col, spec in COLUMNS.items()}
-    indoor = np.stack([_check_values(path, df, c, *INDOOR_RANGE) for c in indoor_cols], -1)
+def _read_values(
+    path: Path, df: pd.DataFrame, indoor_cols: Sequence[str], with_facade: bool, rules: ReadingRules
+) -> _Readings:
+    """Parse every measurement column as numbers inside its range (:func:`column_ranges`, FACADE_RANGE)."""
+    values = {col: _check_values(path, df, col, *spec) for col, spec in column_ranges(rules).items()}
+    indoor_range = rules.range_of(INDOOR_PREFIX) or INDOOR_RANGE[1:]
+    indoor = np.stack([_check_values(path, df, c, "C", *indoor_range) for c in indoor_cols], -1)
     facade = None
     if with_facade:
         facade = np.stack([_check_values(path, df, c, *FACADE_RANGE) for c in FACADE_COLUMNS], -1)
     return _Readings(values, indoor, facade)
+
+
+_CONTROLLER = "the controller's shield refuses these readings too"
+
+
+def _check_return_above_supply(path: Path, df: pd.DataFrame, readings: _Readings, rules: ReadingRules) -> None:
+    """The ``return_above_supply`` rule over the file's rows."""
+    ret, supply = readings.values["return_temp"], readings.values["supply_temp"]
+    bad = rules.return_above_supply(ret, supply)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise _fail(
+            path,
+            f"column 'return_temp', line {_line(df, i)}: rule return_above_supply at {_stamp(df, i)}: return "
+            f"{ret[i]:g} C > supply_temp {supply[i]:g} C + {rules.return_above_supply_k:g} K ({bad.sum()} of "
+            f"{len(bad)} rows); {HINTS['return_above_supply']} ({_CONTROLLER}: control.shield.return_above_supply_k)",
+        )
+
+
+def _check_frozen(path: Path, df: pd.DataFrame, col: str, values: np.ndarray, rules: ReadingRules) -> None:
+    """The ``frozen`` rule over one column: its first run of ``frozen_periods`` or more equal values."""
+    runs = same_value_runs(values)
+    bad = rules.frozen(col, runs)
+    if not bad.any():
+        return
+    end = int(np.flatnonzero(bad)[0])
+    while end + 1 < len(runs) and runs[end + 1] > runs[end]:
+        end += 1
+    first = end - int(runs[end]) + 1
+    sensor = quantity(col).removesuffix("_temp") + " sensor"
+    raise _fail(
+        path,
+        f"column '{col}', line {_line(df, first)}: rule frozen: {sensor} frozen at {values[first]:g} from "
+        f"{_stamp(df, first)} to {_stamp(df, end)} (lines {_line(df, first)}-{_line(df, end)}, {end - first + 1} "
+        f"equal readings in a row, >= {rules.frozen_periods}); {HINTS['frozen']} ({_CONTROLLER}: "
+        "control.shield.frozen)",
+    )
+
+
+def _check_reading_rules(
+    path: Path, df: pd.DataFrame, readings: _Readings, indoor_cols: Sequence[str], rules: ReadingRules
+) -> None:
+    """The shield's rules beyond the ranges (:mod:`torchdh.readings`) over the whole file."""
+    _check_return_above_supply(path, df, readings, rules)
+    for col, values in readings.values.items():
+        _check_frozen(path, df, col, values, rules)
+    for r, col in enumerate(indoor_cols):
+        _check_frozen(path, df, col, readings.indoor[:, r], rules)
 
 
 @dataclass
@@ -404,6 +474,7 @@ def load_measured_csv(
     n_rooms: int | None = None,
     on_gap: str = "split",
     min_segment_hours: int = SURROGATE_WINDOW,
+    rules: ReadingRules = DEFAULT_RULES,
 ) -> MeasuredData:
     """Read and validate a measured-data CSV (docs/measured-data.md).
 
@@ -413,6 +484,7 @@ def load_measured_csv(
         n_rooms: expected number of ``indoor_temp_*`` columns (the surrogate's ``n_rooms``).
         on_gap: ``"split"`` (cut into contiguous segments at gaps, logged) or ``"error"``.
         min_segment_hours: shorter segments are dropped (logged).
+        rules: the reading rules' thresholds; the defaults are ``control.shield``'s.
 
     Raises:
         FileNotFoundError: no such file.
@@ -431,7 +503,8 @@ def load_measured_csv(
     notes: list[str] = []
     times = _parse_timestamps(path, df, site)
     _zero_ghi_night_offset(df, notes)
-    readings = _read_values(path, df, indoor_cols, with_facade)
+    readings = _read_values(path, df, indoor_cols, with_facade, rules)
+    _check_reading_rules(path, df, readings, indoor_cols, rules)
     solar = _solar_inputs(times, site, readings, notes)
     segments, stamps = [], []
     for a, b in _contiguous_spans(path, df, times, on_gap, notes):
