@@ -19,6 +19,7 @@ from torchdh.artifacts import prepare
 from torchdh.baselines import WaterCurvePolicy
 from torchdh.config import compose_config
 from torchdh.envs import SETPOINT_KEY, EnvSettings, MissingArtifactError, make_env
+from torchdh.supply import limit_setpoint
 
 CONTROL = 48
 WARMUP = 119
@@ -178,10 +179,11 @@ def test_incremental_and_residual_actions(cfg):
 
     env = make_env(EnvSettings.from_config(cfg), backend="physics", action_mode="residual", batch_size=2)
     td = env.reset()
-    for k in [0, 12, 5]:
+    for k in [0, 12, 5]:  # -3 K then +3 K off the curve: the substation's 4 K/h ramp holds the jump
         td.set("action", eye[[k, k]])
         out = env.step(td)
-        expected = (CURVE[0] + CURVE[1] * td["outdoor_temp"] + offsets[k]).clamp(20, 50)
+        wanted = CURVE[0] + CURVE[1] * td["outdoor_temp"] + offsets[k]
+        expected = limit_setpoint(wanted, td["supply_temp"], 20.0, 50.0, float(cfg.substation.max_ramp))
         torch.testing.assert_close(out["next", "supply_temp"], expected)
         td = env.step_mdp(out)
 

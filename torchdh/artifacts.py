@@ -1,19 +1,10 @@
 """The artifact stage: dataset -> surrogate -> fitted baselines, built explicitly, cached by key.
 
-An app calls :func:`prepare` once, before it builds any environment, and passes
-``artifacts.env`` to :func:`torchdh.envs.make_env`, which never fits anything. (The surrogate's
-own fit builds the datasets it reads, its holdout seasons included, through the same cached
-``load_or_build``; the Gymnasium adapter, an entry point itself, calls :func:`prepare`.)
-Each artifact is cached under ``<cache>/`` keyed by the hash of everything it is computed from:
-
-- dataset, ``datasets/<key>/``: the ``dataset``, ``building`` and ``weather`` groups
-  (:func:`torchdh.data.dataset_key`);
-- surrogate, ``surrogates/<key>/surrogate.pt``: the dataset's key (or the measured file's
-  sha256), the ``surrogate`` group, ``init_from``, the surrogate code version;
-- baseline fit, ``baselines/<name>/<key>.json``: what the controller's
-  :meth:`~torchdh.baselines.Controller.fit_key` says the fit is computed from (its own config
-  node, the env settings it runs under, ``reward``, ``weather``, ``building``, the surrogate's
-  key when fitted on it, the curve the PID trims or warms up under, the fit code version).
+An app calls :func:`prepare` once, before it builds any environment, and passes ``artifacts.env`` to
+:func:`torchdh.envs.make_env`, which never fits anything. Each artifact is cached under ``<cache>/`` keyed by
+the hash of what it is computed from: ``datasets/<key>/`` (:func:`torchdh.data.dataset_key`),
+``surrogates/<key>/surrogate.pt`` and ``baselines/<name>/<key>.json`` (the controller's
+:meth:`~torchdh.baselines.Controller.fit_key`).
 """
 
 from __future__ import annotations
@@ -82,12 +73,8 @@ def baseline_cache_path(cfg: DictConfig, name: str, artifacts: EnvArtifacts) -> 
 def load_or_fit_baseline(
     cfg: DictConfig, name: str, artifacts: EnvArtifacts, progress: bool | None = None
 ) -> dict[str, Any]:
-    """The fit record of controller ``baselines.<name>``: read from the cache, or fitted and cached.
-
-    A fitted controller's record holds its parameters (``alpha``, ``beta``; or ``kp``, ``ki``, ``kd``
-    and the feed-forward), ``cost`` and ``cost_history`` (K h per season), ``fit_seconds`` and
-    ``config`` (its key); one that fits nothing (an MPC) holds its settings and is not cached.
-    """
+    """The fit record of controller ``baselines.<name>``: read from the cache, or fitted and cached (with its
+    ``config``, the key); one that fits nothing (an MPC) holds its settings and is not cached."""
     controller = make_controller(cfg, name)
     if not controller.fitted:
         return {**controller.fit(cfg, artifacts, False), "config": controller.fit_key(cfg, artifacts)}
@@ -104,10 +91,8 @@ def _surrogate(cfg: DictConfig, progress: bool) -> Path:
     """The dataset (simulated data), then the surrogate fitted on it: the checkpoint's path."""
     from torchdh.surrogate.api import load_or_fit_surrogate, surrogate_dir
 
-    if (
-        not (surrogate_dir(cfg) / "surrogate.pt").exists()
-        and str(cfg.get("data", {}).get("kind", "simulated")) == "simulated"
-    ):
+    simulated = str(cfg.get("data", {}).get("kind", "simulated")) == "simulated"
+    if not (surrogate_dir(cfg) / "surrogate.pt").exists() and simulated:
         from torchdh.data import load_or_build
 
         load_or_build(cfg, progress=progress)
@@ -121,22 +106,10 @@ def prepare(
     baselines: Sequence[str] = (),
     progress: bool | None = None,
 ) -> Artifacts:
-    """Build (or read from the cache) what the environments on ``backends`` and the policies need.
-
-    In order: the dataset and the surrogate (when an env runs on it, or a baseline is fitted
-    on it), the water curve (when ``env.water_curve`` is ``fitted`` or a baseline needs it),
-    then the other ``baselines`` (controller names under ``baselines``; ``mpc``, ``mpc_oracle`` fit
-    nothing, their planning model is the surrogate or the building).
-
-    Args:
-        cfg: the composed root config, whole because it is the input of every artifact's cache key and fit
-            (the dataset's and the surrogate's groups, each controller's ``fit_key`` and ``fit``: the
-            :class:`~torchdh.baselines.Controller` interface takes it); ``env.water_curve`` and ``progress``
-            are read here.
-        backends: the backends environments will be built on (``surrogate``, ``physics``).
-        baselines: the fitted baselines to prepare (their records land in ``.baselines``).
-        progress: progress bars (default: the config's ``progress``).
-    """
+    """Build (or read from the cache) what the environments on ``backends`` and the ``baselines`` need: the
+    dataset and the surrogate (an env or a baseline on it), the water curve (``env.water_curve=fitted`` or any
+    baseline), then the other baselines. ``cfg``: the whole composed config (every cache key's input);
+    ``progress``: progress bars (default: the config's)."""
     show = _progress(cfg, progress)
     for name in baselines:  # every name has a controller node (a clear error before any work)
         make_controller(cfg, name)

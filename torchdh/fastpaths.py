@@ -1,29 +1,12 @@
 """Private-API fast paths, each with a guarded fallback to the public call (one place).
 
-Five hot calls of the training and the env's step go through private PyTorch / tensordict
-symbols because the public call costs a large share of the time for these small tensors
-(a 2 x 64 network, a one-hour LSTM step, an env step of a few ``[B, 1]`` entries):
-
-- :func:`adam_step`: ``torch.optim.adam.adam`` (Adam's functional form, the same fused
-  kernel) instead of ``Optimizer.step()`` and its per-call hooks and state lookups;
-- :func:`clip_grad_norm_`: ``torch._foreach_norm`` / ``torch._foreach_mul_`` instead of
-  ``torch.nn.utils.clip_grad_norm_`` and its device/dtype grouping;
-- :func:`lstm_cell`: ``torch._VF.lstm_cell`` (the fused cell ``nn.LSTM`` runs) instead of
-  the cell's gate arithmetic written out in public ops;
-- :func:`lerp_`: ``torch._foreach_lerp_`` (one call over all tensors) instead of each tensor's
-  ``lerp_`` (``SoftUpdate``'s own loop): the soft target update of DDPG / TD3 (its 12 tensors:
-  41-50 us against 73-85 us, one core);
-- :func:`tensordict`: ``TensorDict._new_unsafe`` (no per-entry checks) instead of the
-  ``TensorDict`` constructor: the env's step and the backends' state (the surrogate env's bare
-  ``_step`` 1.13x faster at B = 20, 1.18x at B = 1; fast path and constructor interleaved in one
-  process, one core).
-
-Each fast path is checked once per process, on first use, against its public fallback on
-small tensors: if the private symbol is missing, its signature changed (the call raises) or
-its result differs, the public call is used from then on and a warning says so. Set
-``TORCHDH_FAST_PATHS=0`` to always use the public calls. ``tests/test_fastpaths.py`` checks
-fast path and fallback give equal results (bitwise for Adam, clipping and lerp, float
-tolerance for the LSTM cell, the same entries for the TensorDict).
+Hot calls of the training and the env's step on small tensors, where the public call's overhead dominates:
+:func:`adam_step` (``torch.optim.adam.adam``, Adam's functional form, instead of ``Optimizer.step()``),
+:func:`clip_grad_norm_` (``torch._foreach_norm`` / ``_foreach_mul_``), :func:`lstm_cell`
+(``torch._VF.lstm_cell``), :func:`lerp_` (``torch._foreach_lerp_``) and :func:`tensordict`
+(``TensorDict._new_unsafe``). Each is checked once per process, on first use, against its public fallback;
+if the private symbol is missing, its signature changed or its result differs, the public call is used from
+then on with a warning. ``TORCHDH_FAST_PATHS=0`` always uses the public calls.
 """
 
 from __future__ import annotations
@@ -50,8 +33,7 @@ def _adam_functional() -> Callable[..., None]:
 
 
 def _private_adam(optimizer: torch.optim.Adam, params: Sequence[torch.Tensor]) -> None:
-    group = optimizer.param_groups[0]
-    state = optimizer.state
+    group, state = optimizer.param_groups[0], optimizer.state
     max_exp_avg_sqs = [state[p]["max_exp_avg_sq"] for p in params] if group["amsgrad"] else []
     _adam_functional()(
         list(params),
@@ -92,12 +74,8 @@ def _probe_adam() -> bool:
 
 
 def adam_step(optimizer: torch.optim.Adam, params: Sequence[torch.Tensor]) -> None:
-    """``optimizer.step()`` for an Adam over exactly ``params`` (one parameter group).
-
-    Fast path: Adam's functional form on the optimiser's own state (bitwise the same step).
-    Falls back to ``optimizer.step()`` on the first step (Adam creates its state there), with
-    several parameter groups, or when the private call is unavailable.
-    """
+    """``optimizer.step()`` for an Adam over exactly ``params`` (one parameter group): Adam's functional form on
+    its own state (bitwise the same step), else (the first step, several groups, no fast path) ``step()``."""
     state = optimizer.state
     if len(optimizer.param_groups) != 1 or not _fast("adam", _probe_adam) or any(p not in state for p in params):
         optimizer.step()
@@ -159,12 +137,7 @@ def _private_lstm_cell(x, state, w_ih, w_hh, b_ih, b_hh):
 def _probe_lstm_cell() -> bool:
     g = torch.Generator().manual_seed(0)
     x, h, c = (torch.randn(2, n, generator=g) for n in (3, 4, 4))
-    weights = (
-        torch.randn(16, 3, generator=g),
-        torch.randn(16, 4, generator=g),
-        torch.randn(16, generator=g),
-        torch.randn(16, generator=g),
-    )
+    weights = tuple(torch.randn(*shape, generator=g) for shape in ((16, 3), (16, 4), (16,), (16,)))
     fast = _private_lstm_cell(x, (h, c), *weights)
     ref = public_lstm_cell(x, (h, c), *weights)
     return all(torch.allclose(a, b, rtol=1e-5, atol=1e-6) for a, b in zip(fast, ref))

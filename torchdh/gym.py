@@ -4,22 +4,11 @@
     import torchdh.envs  # registers the id
     env = gym.make("torchdh/DistrictHeating-v0", overrides=["agent=residual"])
 
-One episode = one heating season (warm-up inside ``reset``, then ``env.control_hours``
-steps, the last one ``truncated``). Observation: the flattened 24-hour history
-``observation`` of the TorchRL environment (float32, ``(25 * F,)``); action:
-``Discrete(len(env.action_offsets))`` = 13, the index into ``env.action_offsets``
-(incremental or residual per ``agent.action_mode``); with a continuous agent
-(``agent=ddpg|td3``) ``Box(min, max, (1,))`` of the grid's range, the offset in K. ``info`` carries the raw
-``supply_temp``, ``indoor_temp``, ``outdoor_temp`` and ``return_temp`` of the new hour.
-
-The TorchRL environment underneath has batch size 1; the config is composed from
-``conf/train.yaml`` with ``overrides``, and the artifacts it needs (the surrogate for
-``env.model=surrogate``, the fitted water curve) are prepared on construction, as an app
-would (:func:`torchdh.artifacts.prepare`), unless ``artifacts`` are given. For speed a step
-calls the same transform chain and base-env step that ``TransformedEnv.step`` calls
-(``transform.inv`` -> ``base_env._step`` -> ``transform._step``) without the generic TorchRL
-bookkeeping around them (spec checks, ``step_mdp``); ``fast=False`` goes through ``env.step``
-instead (a test checks both agree).
+One episode = one heating season (``env.control_hours`` steps, the last ``truncated``). Observation: the
+TorchRL env's flattened history ``observation`` (float32); action: ``Discrete(len(env.action_offsets))``, or
+with a continuous agent ``Box(min, max, (1,))`` K. ``info`` holds the new hour's raw temperatures. The
+TorchRL env underneath has batch size 1, its config ``conf/train.yaml`` with ``overrides``, its artifacts
+prepared on construction unless given; ``fast=True`` steps the transforms and the base env directly.
 """
 
 from __future__ import annotations
@@ -40,15 +29,8 @@ __all__ = ["DistrictHeatingGymEnv"]
 
 
 class DistrictHeatingGymEnv(gymnasium.Env):
-    """Gymnasium view of :class:`~torchdh.envs.DistrictHeatingEnv` (B = 1; discrete actions, or the
-    continuous offset of ``agent=ddpg|td3``).
-
-    Args:
-        overrides: Hydra overrides of ``conf/train.yaml`` (e.g. ``["env.model=physics", "agent=residual"]``).
-        cfg: a composed config instead of ``overrides``.
-        artifacts: the resolved artifacts (default: prepared from the config).
-        fast: step the transforms and the base env directly (default) or via ``env.step``.
-    """
+    """Gymnasium view of :class:`~torchdh.envs.DistrictHeatingEnv` (B = 1) from Hydra ``overrides`` of
+    ``conf/train.yaml`` or a composed ``cfg``; ``artifacts`` default: prepared from the config."""
 
     metadata = {"render_modes": []}
 

@@ -1,23 +1,14 @@
 """Evaluation metrics of a control policy, over a rollout (paper, Table 1 and appendix).
 
-A *rollout* is the TensorDict that ``env.rollout(...)`` returns for a
-:class:`torchdh.envs.DistrictHeatingEnv` with its reward transform: ``batch_size=[*B, T]``
-(T controlled hours, the warm-up is not part of it) holding under ``"next"``:
-
-- ``indoor_temp`` [*B, T, n_rooms] C, the indoor temperatures at the end of each hour;
-- ``target_temp`` [*B, T, 1] C, the reward's target for them;
-- ``supply_temp`` [*B, T, 1] C, the supply temperature applied during the hour;
-- ``return_temp`` [*B, T, 1] C, the (hour-mean) return temperature from the backend that ran.
-
-Every function reduces the time (and room) dimensions and returns one value per season,
-a tensor of shape ``[*B]`` (float64), except the two scalar conversions at the end.
-
-With a season that ends by rule (``env.heating_end``) the rollout also holds ``next.heated``
-[*B, T, 1]; every metric then covers the heated hours only (:func:`heated_hours`): after the
-season's end the circulation is off, nothing is bought and comfort is not the plant's to keep.
+A *rollout* is what ``env.rollout(...)`` returns (``batch_size=[*B, T]``, T controlled hours) with under
+``"next"``: ``indoor_temp`` [*B, T, n_rooms] C at each hour's end, ``target_temp``, ``supply_temp`` and the
+hour-mean ``return_temp`` [*B, T, 1] C. Each metric reduces time (and rooms) to one float64 value per season,
+[*B]; with ``next.heated`` (a season ending by rule, ``env.heating_end``) over the heated hours only.
 """
 
 from __future__ import annotations
+
+from collections.abc import Mapping
 
 import torch
 from tensordict import TensorDictBase
@@ -38,6 +29,9 @@ __all__ = [
     "hours_at_bound",
     "room_comfort",
     "network_metrics",
+    "frontier_value_at",
+    "equal_comfort_saving_pct",
+    "frontier_savings",
 ]
 
 
@@ -80,13 +74,10 @@ def error_std(rollout: TensorDictBase) -> torch.Tensor:
 
 
 def energy_kwh(rollout: TensorDictBase, mass_flow: float | torch.Tensor) -> torch.Tensor:
-    """Heat delivered over the rollout, sum_t m_dot cp (Ts_t - Tr_t) * 1 h, in kWh, shape [*B].
+    """Heat delivered, sum_t m_dot cp (Ts_t - Tr_t) * 1 h, kWh [*B]; signed (the paper's metric).
 
-    Signed (the paper's metric): an hour whose return is warmer than its supply counts negative,
-    where the plant's bill (``torchdh.plant.Plant.hourly``) counts it as 0.
-
-    ``mass_flow`` (kg/s) is a scalar or a tensor broadcastable to ``[*B]`` (constant flow); a rollout that
-    records each hour's ``plant_flow`` (a network's, whose valves vary it) uses that instead.
+    ``mass_flow`` (kg/s): a scalar or broadcastable to ``[*B]``; a rollout's hourly ``plant_flow`` (a network's)
+    is used instead when recorded.
     """
     nxt = rollout["next"]
     dt = (nxt["supply_temp"].double() - nxt["return_temp"].double()).squeeze(-1)  # [*B, T]
@@ -109,28 +100,16 @@ def energy_gain_pct(energy: float | torch.Tensor, baseline_energy: float | torch
 
 
 def co2_saved_g_m2(gain_pct: float | torch.Tensor) -> torch.Tensor:
-    """CO2 saved per m2 of heated floor and season, g/m2 (paper, appendix).
-
-    ``930 x |(350-234)/(0-382)| x 80 x p`` with p the energy gain as a fraction
-    (``gain_pct / 100``): saved primary heat (80 kWh/m2 x p) lets a coal-fired CHP plant
-    make ``Delta`` kWh more electricity per kWh of heat, each saving 930 g CO2.
-    """
+    """CO2 saved per m2 of heated floor and season, g/m2 (paper, appendix): ``930 x |(350-234)/(0-382)| x 80 x p``
+    with p = ``gain_pct / 100`` (saved heat lets a coal-fired CHP plant make more electricity)."""
     fraction = torch.as_tensor(gain_pct, dtype=torch.float64) / 100.0
-    return (
-        constants.CO2_G_PER_KWH_ELECTRICITY
-        * constants.CHP_POWER_PER_HEAT
-        * constants.PRIMARY_HEAT_KWH_PER_M2
-        * fraction
-    )
+    co2 = constants.CO2_G_PER_KWH_ELECTRICITY * constants.CHP_POWER_PER_HEAT * constants.PRIMARY_HEAT_KWH_PER_M2
+    return co2 * fraction
 
 
 def thermal_discomfort_kh(rollout: TensorDictBase, below: float = 1.0, above: float = 1.0) -> torch.Tensor:
-    """Thermal discomfort, K h per zone, shape [*B] (as BOPTEST's ``tdis_tot`` reports it).
-
-    Each zone (occupied apartment) accumulates, hour by hour, how far its temperature lies
-    outside the comfort band ``[target - below, target + above]`` (K x 1 h); the result is
-    the sum over zones divided by the number of zones.
-    """
+    """Thermal discomfort, K h per zone [*B] (BOPTEST's ``tdis_tot``): how far each zone's temperature lies
+    outside ``[target - below, target + above]``, summed over hours, averaged over zones."""
     if below < 0 or above < 0:
         raise ValueError(f"comfort band widths must be >= 0 K, got below={below}, above={above}")
     err = indoor_error(rollout)  # [*B, T, R]
@@ -148,8 +127,7 @@ def mean_error(rollout: TensorDictBase) -> torch.Tensor:
 
 
 def median_error(rollout: TensorDictBase) -> torch.Tensor:
-    """Median of Tin - target over rooms and hours, K, shape [*B]: an absolute-error reward centres this one
-    (the mean of the two middle values for an even count; torch's ``median`` takes the lower one)."""
+    """Median of Tin - target over rooms and hours, K [*B] (the mean of the two middle values)."""
     err = indoor_error(rollout)
     heated = heated_hours(rollout)
     if heated is not None:
@@ -163,9 +141,7 @@ def _supply_steps(rollout: TensorDictBase) -> torch.Tensor:
 
 
 def supply_change(rollout: TensorDictBase) -> torch.Tensor:
-    """Mean absolute hourly change of the applied supply temperature, K/h, shape [*B] (over the
-    heated hours): how hard a policy works the substation (a bang-bang policy scores high at
-    any comfort; the ramp limit, ``substation.max_ramp``, bounds it in deployment)."""
+    """Mean absolute hourly change of the applied supply temperature, K/h [*B] (over the heated hours)."""
     change = _supply_steps(rollout)
     heated = heated_hours(rollout)
     if heated is None:
@@ -174,28 +150,22 @@ def supply_change(rollout: TensorDictBase) -> torch.Tensor:
 
 
 def hours_over_ramp(rollout: TensorDictBase, max_ramp: float, tol: float = 1e-3) -> torch.Tensor:
-    """Hours whose supply temperature moved by more than ``max_ramp`` K from the previous hour,
-    shape [*B]: what the deployed controller's ramp guard would have cut (the env does not
-    limit an agent's step; the MPC plans within the limit)."""
-    over = _supply_steps(rollout) > max_ramp + tol
+    """Hours whose supply temperature moved by more than ``max_ramp`` K from the previous hour, [*B]."""
+    return _heated_hours_where(rollout, _supply_steps(rollout) > max_ramp + tol)
+
+
+def _heated_hours_where(rollout: TensorDictBase, mask: torch.Tensor) -> torch.Tensor:
+    """Hours [*B] of the heated hours where ``mask`` [*B, T] holds."""
     heated = heated_hours(rollout)
     if heated is not None:
-        over = over & heated
-    return over.sum(-1).double() * (constants.STEP_SECONDS / 3600.0)
+        mask = mask & heated
+    return mask.sum(-1).double() * (constants.STEP_SECONDS / 3600.0)
 
 
 def hours_at_bound(rollout: TensorDictBase, bound: float, tol: float = 1e-3) -> torch.Tensor:
-    """Hours whose applied supply temperature sits on ``bound`` (C, within ``tol`` K), shape [*B].
-
-    On the lower bound (20 C) the building is overheated whatever the policy does: those hours
-    cannot be controlled and inflate every policy's error.
-    """
+    """Hours whose applied supply temperature sits on ``bound`` (C, within ``tol`` K), [*B]."""
     supply = rollout["next"]["supply_temp"].double().squeeze(-1)
-    on_bound = (supply - bound).abs() <= tol
-    heated = heated_hours(rollout)
-    if heated is not None:
-        on_bound = on_bound & heated
-    return on_bound.sum(-1).double() * (constants.STEP_SECONDS / 3600.0)
+    return _heated_hours_where(rollout, (supply - bound).abs() <= tol)
 
 
 def room_comfort(rollout: TensorDictBase, below: float = 1.0, above: float = 1.0) -> dict[str, torch.Tensor]:
@@ -213,9 +183,8 @@ def room_comfort(rollout: TensorDictBase, below: float = 1.0, above: float = 1.0
 
 
 def network_metrics(rollout: TensorDictBase, below: float = 1.0, above: float = 1.0) -> dict[str, torch.Tensor]:
-    """A network's season, each [*B]: comfort over its buildings (``underheating_kh`` and ``overheating_kh``
-    their means, ``worst_mae`` the largest building MAE, K) and, from the plant's records, ``loss_pct`` (pipe
-    losses, % of the heat produced) and ``pumping_kwh``."""
+    """A network's season, each [*B]: the buildings' mean ``underheating_kh`` and ``overheating_kh``, the largest
+    building MAE ``worst_mae`` (K), pipe losses ``loss_pct`` (% of the heat produced) and ``pumping_kwh``."""
     rooms = room_comfort(rollout, below, above)
     nxt = rollout["next"]
     heated = heated_hours(rollout)
@@ -230,3 +199,48 @@ def network_metrics(rollout: TensorDictBase, below: float = 1.0, above: float = 
         "loss_pct": 100.0 * lost / (produced.squeeze(-1) * weight).sum(-1).clamp_min(1e-9),
         "pumping_kwh": (nxt["pump_power"].double().squeeze(-1) * weight).sum(-1) * hours / 1000.0,
     }
+
+
+def frontier_value_at(x: torch.Tensor, frontier_x: torch.Tensor, frontier_y: torch.Tensor) -> torch.Tensor:
+    """Per season, the frontier's ``y`` where it first reaches ``x`` (the coldest, so cheapest, segment that
+    contains it), linear between shifts; NaN where it never does. ``x`` [S]; ``frontier_x``, ``frontier_y``
+    [K, S] in shift order."""
+    fx, fy = frontier_x.double().T, frontier_y.double().T  # [S, K]
+    x = x.double().reshape(-1, 1)
+    x0, x1, y0, y1 = fx[:, :-1], fx[:, 1:], fy[:, :-1], fy[:, 1:]
+    inside = (x >= torch.minimum(x0, x1)) & (x <= torch.maximum(x0, x1))
+    span = x1 - x0
+    t = torch.where(span != 0, (x - x0) / torch.where(span != 0, span, torch.ones_like(span)), torch.zeros_like(span))
+    value = y0 + t * (y1 - y0)
+    first = inside.double().argmax(dim=1, keepdim=True)  # the first segment that contains x
+    picked = value.gather(1, first).squeeze(1)
+    return torch.where(inside.any(dim=1), picked, torch.full_like(picked, float("nan")))
+
+
+def equal_comfort_saving_pct(
+    policy_x: torch.Tensor, policy_y: torch.Tensor, frontier_x: torch.Tensor, frontier_y: torch.Tensor
+) -> torch.Tensor:
+    """Per season, % of the frontier's ``y`` (energy, cost, CO2) the policy saves at its own comfort ``x``
+    (read by :func:`frontier_value_at`); ``policy_x``, ``policy_y`` [S]."""
+    at = frontier_value_at(policy_x, frontier_x, frontier_y)
+    return 100.0 * (at - policy_y.double()) / at
+
+
+#: Comfort measures a saving is read at: results key suffix -> the metric held equal.
+EQUAL = {"comfort": "mean_error", "discomfort": "discomfort_kh"}
+
+
+def frontier_savings(row: Mapping[str, torch.Tensor], frontier: Mapping[str, torch.Tensor], headline: str) -> dict:
+    """A policy's savings (%) read off the frontier (energy, final energy, cost, CO2) at equal mean indoor
+    temperature (``saving_equal_comfort_*``) and equal discomfort (``saving_equal_discomfort_*``); ``headline``
+    (``energy_kwh`` | ``cost``): the resource of ``saving_equal_{comfort,discomfort}_pct``."""
+    out = {}
+    headline = headline.removesuffix("_kwh")
+    for equal, x in EQUAL.items():
+        for key in ("energy_kwh", "final_energy_kwh", "cost", "co2_kg"):
+            if key in frontier and key in row:
+                name = f"saving_equal_{equal}_" + key.removesuffix("_kwh").removesuffix("_kg") + "_pct"
+                out[name] = equal_comfort_saving_pct(row[x], row[key], frontier[x], frontier[key])
+        if f"saving_equal_{equal}_{headline}_pct" in out:
+            out[f"saving_equal_{equal}_pct"] = out[f"saving_equal_{equal}_{headline}_pct"]
+    return out

@@ -1,18 +1,9 @@
 """The agents (paper: DQN Agent 1 ``incremental``, Agent 2 ``residual``; DDPG, TD3) and their training.
 
-- :class:`Agent`: what the trainer needs from an agent (:mod:`torchdh.agents.interface`); the class
-  ``agent._target_`` names is the one trained.
-- :class:`DQNAgent`: QValueActor over a 2 x 64 MLP, SeededEGreedy (EGreedyModule), DQNLoss, HardUpdate, Adam.
-- :class:`ActorCriticAgent`: continuous offsets (``agent=ddpg|td3``): DDPGLoss / TD3Loss, SoftUpdate,
-  Gaussian exploration (AdditiveGaussianModule).
-- :class:`FrameReplayBuffer`: single frames stored, 24-hour observations re-stacked at sample time.
-- :func:`train`: the collector loop (``python train.py``; :mod:`torchdh.agents.trainer`) on
-  :class:`TrainSettings` (``TrainSettings.from_config(cfg)``), its checkpoints
-  (:mod:`torchdh.agents.checkpoint`) and logs (:func:`make_logger`, :mod:`torchdh.agents.train_log`);
-  :func:`train_seeds` / :class:`StackedDQN`: K seeds in one process, vectorised (``train.seeds``,
-  :mod:`torchdh.agents.seeds`).
-- :func:`load_policy`: a saved ``agent.pt`` as a greedy TorchRL policy (evaluate.py's loader).
-- Reports of a run or a sweep (tables, figures, summaries) live in :mod:`torchdh.reports`.
+:class:`Agent` is what the trainer needs (the class ``agent._target_`` names is trained); :class:`DQNAgent`
+and :class:`ActorCriticAgent` implement it; :class:`FrameReplayBuffer` re-stacks history observations at
+sample time; :func:`train` / :func:`train_seeds` run the collector loop (``python train.py``), K seeds
+vectorised by :class:`StackedDQN`; :func:`load_policy` loads a saved ``agent.pt`` (evaluate.py's loader).
 """
 
 from torchdh.agents.actor_critic import ActorCriticAgent

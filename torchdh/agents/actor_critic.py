@@ -1,34 +1,14 @@
 """Continuous-action agents from TorchRL's objectives: DDPG (the paper's suggestion) and TD3.
 
-The action is the supply temperature's offset ``a`` in K, ``[*B, 1]`` within the action
-grid's range (``env.action_offsets``: [-3, 3] K), applied like the DQN agents' offsets by
-the env's ``OffsetAction(continuous=True)``: residual ``Ts = Tb(To) + a`` or incremental
-``Ts = Ts_prev + a``. The pieces, each TorchRL's own:
+The action is the supply temperature's offset ``a`` [*B, 1] K within the action grid's range, applied by the
+env's ``OffsetAction(continuous=True)``. Actor: an MLP then ``TanhModule`` onto the spec's bounds; critic:
+``ValueOperator`` over an MLP of ``(observation, action)``; loss: ``DDPGLoss`` or ``TD3Loss`` (two critics,
+target smoothing ``policy_noise`` / ``noise_clip`` K, the actor every ``policy_delay`` critic updates) with a
+TD(0) estimator; targets: ``SoftUpdate`` (``tau``); exploration: :class:`SeededGaussianNoise`, sigma (K)
+annealed over ``fraction`` of the frames; Adam for the actor and the critic(s).
 
-- actor: ``torchrl.modules.MLP`` (``observation`` -> 1, ``agent.network``) then ``TanhModule``
-  onto the action spec's bounds (a deterministic policy);
-- critic: ``ValueOperator`` over an MLP of ``(observation, action)`` -> ``state_action_value``;
-- loss: ``DDPGLoss`` (one critic) or ``TD3Loss`` (two critics, the smaller target, target
-  policy smoothing ``policy_noise`` / ``noise_clip`` in K, the actor updated every
-  ``policy_delay`` critic updates), a TD(0) value estimator with ``gamma``;
-- targets: ``SoftUpdate`` (Polyak, ``tau``) after every actor update (the lean path: its
-  ``lerp_`` as one :func:`torchdh.fastpaths.lerp_` over the same tensors: ~20 us against 350-700 us);
-- exploration: :class:`SeededGaussianNoise` (``AdditiveGaussianModule`` drawing from its own
-  seeded generator), sigma in K annealed ``sigma_init -> sigma_end`` over ``fraction`` of
-  the training frames, the noisy action projected back into the bounds;
-- optimisers: Adam for the actor (``actor_lr``) and for the critic(s) (``critic_lr``).
-
-Two implementations of the update, selected by ``agent.loss_impl`` (as for the DQN):
-
-- ``torchrl``: the loss's own ``value_loss`` / ``actor_loss`` (DDPG: ``loss_value`` /
-  ``loss_actor``) on a TensorDict sample;
-- ``lean`` (default): the same losses written on the sample's tensors with the very
-  parameters the TorchRL loss owns (online and target, the two critics stacked as one
-  batched matmul), the same smoothing-noise draw; a test checks both give the same losses
-  and gradients. Measured (``benchmarks/bench_update.py --seeds 1 --actor-critic``, one core,
-  batch 64, 2 x 64 networks): 2.1x (DDPG) and 2.5-2.6x (TD3) less time per update than
-  through TorchRL's methods, whose difference is TensorDict and functional-call bookkeeping
-  around small matmuls (``docs/results.md``, "Training speed").
+``agent.loss_impl`` as for the DQN: ``torchrl`` calls the loss's own methods on a TensorDict sample; ``lean``
+(default) computes the same losses on the sample's tensors with the parameters the TorchRL loss owns.
 """
 
 from __future__ import annotations
@@ -76,11 +56,9 @@ def make_actor(
 
 
 class SeededGaussianNoise(AdditiveGaussianModule):
-    """``AdditiveGaussianModule`` whose noise comes from a seeded generator (CPU, checkpointed).
+    """``AdditiveGaussianModule`` whose noise comes from a seeded (CPU, checkpointed) generator.
 
-    ``action += sigma * N(0, 1)``, projected onto the spec's bounds; sigma (K) anneals linearly
-    from ``sigma_init`` to ``sigma_end`` over ``annealing_num_steps`` frames (:meth:`anneal`, from the
-    frame count in closed form rather than the base class's loop of float32 decrements).
+    ``action += sigma * N(0, 1)``, projected onto the spec's bounds; sigma (K) annealed by :meth:`anneal`.
     """
 
     def __init__(self, spec: Bounded, *, seed: int, **kwargs: Any):
@@ -197,9 +175,8 @@ class ActorCriticAgent(Agent):
         seed: int = 0,
         device: torch.device | str = "cpu",
     ) -> ActorCriticAgent:
-        """From ``cfg.agent`` (conf/agent/ddpg.yaml, td3.yaml); ``action_spec`` the unbatched
-        ``Bounded`` action (K), ``total_frames`` sets the noise schedule, ``seed`` its stream.
-        The networks are initialised from the global (CPU) RNG, then moved to ``device``."""
+        """From ``cfg.agent``; ``action_spec`` the unbatched ``Bounded`` action (K). The networks are
+        initialised from the global (CPU) RNG, then moved to ``device``."""
         _check_settings(agent_cfg)
         algorithm = str(agent_cfg["algorithm"])
         net = agent_cfg["network"]
@@ -222,27 +199,16 @@ class ActorCriticAgent(Agent):
             annealing_num_steps=max(1, int(round(float(expl["fraction"]) * total_frames))),
             device=device,
         )
-        delay, clip, impl = int(agent_cfg["policy_delay"]), agent_cfg.get("grad_clip"), str(agent_cfg["loss_impl"])
+        # fused: one kernel for all parameters (the default on CPU is a per-tensor loop)
+        actor_params = list(loss.actor_network_params.values(True, True))
+        actor_optimizer = torch.optim.Adam(actor_params, lr=float(agent_cfg["actor_lr"]), fused=True)
+        critic_lr = float(agent_cfg["critic_lr"])
+        critic_optimizer = torch.optim.Adam(list(critic_params.values(True, True)), lr=critic_lr, fused=True)
         agent = cls(
-            actor=actor,
-            exploration=exploration,
-            policy=TensorDictSequential(actor, exploration),
-            loss=loss,
-            target_updater=target_updater,
-            # fused: one kernel for all parameters (the default on CPU is a per-tensor loop)
-            actor_optimizer=torch.optim.Adam(
-                list(loss.actor_network_params.values(True, True)), lr=float(agent_cfg["actor_lr"]), fused=True
-            ),
-            critic_optimizer=torch.optim.Adam(
-                list(critic_params.values(True, True)), lr=float(agent_cfg["critic_lr"]), fused=True
-            ),
-            algorithm=algorithm,
-            grad_clip=grad_clip_norm(clip),
-            gamma=gamma,
-            policy_delay=delay,
-            loss_impl=impl,
-            activation=activation,
-        )
+            actor, exploration, TensorDictSequential(actor, exploration), loss, target_updater, actor_optimizer,
+            critic_optimizer, algorithm, grad_clip_norm(agent_cfg.get("grad_clip")), gamma,
+            policy_delay=int(agent_cfg["policy_delay"]), loss_impl=str(agent_cfg["loss_impl"]), activation=activation,
+        )  # fmt: skip
         agent._bind_parameters()
         return agent
 
@@ -343,12 +309,9 @@ class ActorCriticAgent(Agent):
         fastpaths.adam_step(optimizer, params)
 
     def update(self, batch: TensorDictBase | tuple[torch.Tensor, ...]) -> torch.Tensor:
-        """One critic step and, every ``policy_delay`` updates, one actor step and the soft
-        target update; returns the critic's loss. ``batch``: the replay's TensorDict sample
-        (``observation``, ``action`` [n, 1] K, ``next``: ``observation``, ``reward``, ``done``,
-        ``terminated``), or (lean path) the tuple ``(observation, action, reward,
-        next_observation, terminated)``; a TensorDict takes the lean path too unless
-        ``loss_impl=torchrl``."""
+        """One critic step and, every ``policy_delay`` updates, one actor step and the soft target update;
+        the critic's loss. ``batch``: the replay's TensorDict sample (the lean path too unless
+        ``loss_impl=torchrl``), or the tuple ``(observation, action, reward, next_observation, terminated)``."""
         if not isinstance(batch, tuple) and self.loss_impl == "lean":
             nxt = batch["next"]
             batch = (batch["observation"], batch["action"], nxt["reward"], nxt["observation"], nxt["terminated"])

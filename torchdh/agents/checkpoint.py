@@ -1,18 +1,10 @@
 """The training checkpoint (``RUN/checkpoint.pt``): the whole training state, and the resume policy.
 
-Written atomically (one file renamed into place) at round ends, every ``train.checkpoint_every_rounds``
-rounds: the learner's ``state_dict`` (networks, targets, optimisers, exploration and its RNGs,
-counters), the replay buffer's, and ``state``: frames, rounds, training seconds, each seed's log
-rows and logger state, and the RNG states the continuation draws from (the env's season draws,
-the global CPU generator and the accelerator's). ``resume=true`` continues from it: the same
-computation as an uninterrupted run, refused under other settings (:data:`RESUMABLE_SETTINGS`).
-
-Why not ``torchrl.checkpoint.Checkpoint`` (torchrl 0.14): it replaces a checkpoint by two renames
-(the old one aside, then the new one in), so a kill between them leaves none; its
-``GlobalRNGState`` refuses a GPU run's state on a CPU-only machine, and the global generator is
-restored here only after the collector's first reset; its manifest (a fresh id and time) makes two
-equal runs' checkpoints differ; at the paper's replay (564,900 transitions) it saved in 0.52 s
-(archive) against 0.26 s and loaded in 0.23 s against 0.11 s here.
+Written atomically at round ends, every ``train.checkpoint_every_rounds`` rounds: the learner's and the
+replay's ``state_dict`` and ``state`` (frames, rounds, seconds, each seed's log rows and logger state, the
+env's season RNGs, the global CPU and accelerator RNGs). ``resume=true`` continues from it (the same
+computation as an uninterrupted run), refused under other settings (:data:`RESUMABLE_SETTINGS`). Not
+``torchrl.checkpoint.Checkpoint``: its replacement by two renames can leave no checkpoint after a kill.
 """
 
 from __future__ import annotations
@@ -85,11 +77,8 @@ def save_checkpoint(
     """Add the global RNGs' states to ``state`` (the loop's progress: frames, seconds, log, env_rng, logger),
     then write the checkpoint atomically, with ``settings.checkpoint_config`` (what a resume is checked against)."""
     device = resolve_device(settings.device)
-    state.update(
-        torch_rng=torch.get_rng_state(),
-        accelerator_rng=accelerator_rng_state(device),
-        accelerator_type=device.type,
-    )
+    state.update(torch_rng=torch.get_rng_state(), accelerator_rng=accelerator_rng_state(device))
+    state.update(accelerator_type=device.type)
     blob = {
         "agent": learner.state_dict(),
         "replay": replay.state_dict(),
@@ -111,14 +100,9 @@ def restore(
     seeds: list[int],
     config: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The training state: a fresh one, or the checkpoint's (learner, replay and env RNGs restored in place).
-
-    ``config``: this run's composed config, unresolved (``TrainSettings.checkpoint_config``); a checkpoint of
-    other settings is refused (None: not checked).
-
-    ``state["log"]`` holds each seed's rows (a list per seed); ``state["seeds"]`` the run's seeds. The
-    checkpoint is read onto the CPU and copied into the learner and replay wherever they live (a run
-    checkpointed on a GPU resumes on the CPU, or on another machine, and the other way round)."""
+    """The training state: a fresh one, or the checkpoint's (learner, replay and env RNGs restored in place,
+    read onto the CPU and copied wherever they live). ``config``: this run's unresolved config
+    (``TrainSettings.checkpoint_config``), a checkpoint of other settings is refused (None: not checked)."""
     fresh = {"frames": 0, "round": 0, "seconds": 0.0, "log": [[] for _ in seeds], "env_rng": None, "seeds": list(seeds)}
     if not resume:
         return fresh

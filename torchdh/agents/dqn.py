@@ -1,24 +1,12 @@
 """The DQN agent from TorchRL's pieces (paper, appendix "DQN hyperparameters").
 
-- Q-network: ``torchrl.modules.MLP`` (``observation`` -> K action values, 2 x 64 hidden units)
-  inside a ``QValueActor`` that writes the one-hot ``action`` the env's ``OffsetAction`` reads.
-- Exploration: :class:`SeededEGreedy` (TorchRL's ``EGreedyModule`` drawing from its own
-  seeded generator, one per seed of a vectorised run, instead of the process's global RNG),
-  epsilon annealed linearly from ``eps_init`` to ``eps_end`` over ``exploration.fraction`` of
-  the training frames (``anneal(frames)`` per collected batch).
-- Loss: ``DQNLoss`` with a delayed (target) copy of the network and a TD(0) target with
-  ``gamma``; the target is copied from the online network every ``target_update_interval``
-  gradient updates by ``HardUpdate``.
-- Optimiser: Adam (``lr``), optional gradient-norm clipping.
+``QValueActor`` over a ``torchrl.modules.MLP`` (``observation`` -> K action values) writing the one-hot
+``action`` the env's ``OffsetAction`` reads; :class:`SeededEGreedy` exploration (epsilon annealed linearly
+over ``exploration.fraction`` of the frames); ``DQNLoss`` with a TD(0) target from a target network copied
+every ``target_update_interval`` updates by ``HardUpdate``; Adam, optional gradient-norm clipping.
 
-Two implementations of the update, selected by ``agent.loss_impl``:
-
-- ``torchrl``: ``DQNLoss.forward`` on a TensorDict sample and ``HardUpdate``, as is.
-- ``lean`` (default): the same loss, computed directly on the tensors of the sample with the
-  very parameters ``DQNLoss`` owns (online ``value_network_params`` and the target
-  ``target_value_network_params``): no TensorDict bookkeeping and no parameter swapping per
-  update, which are ~2/3 of the torchrl path's time for this small network. A test checks
-  that both give the same loss and gradients. The target copy is ``HardUpdate``'s.
+``agent.loss_impl``: ``torchrl`` runs ``DQNLoss.forward`` on a TensorDict sample; ``lean`` (default) computes
+the same loss on the sample's tensors with the parameters ``DQNLoss`` owns (a test checks both agree).
 """
 
 from __future__ import annotations
@@ -103,12 +91,8 @@ def stream_seed(seed: int, stream: str) -> int:
 class SeededEGreedy(EGreedyModule):
     """``EGreedyModule`` whose coin flips and random actions come from seeded generators.
 
-    ``seeds``: one exploration stream per equal block of rows (the K seeds of a vectorised
-    run, B rows each); block k draws ``rand(B)`` then ``randint(K_actions, (B,))`` from its
-    own generator, so a seed explores the same whether it trains alone or in a group.
-    Epsilon is ``EGreedyModule``'s, annealed by :meth:`anneal` from the frame count in closed form (the base
-    class's ``step`` subtracts one float32 decrement per frame: at the paper's 564,900 frames epsilon reached
-    its end at 80.5 % of the frames, not 80 %). The action is a one-hot (``OneHot``).
+    ``seeds``: one stream per equal block of rows (the K seeds of a vectorised run), so a seed explores the
+    same alone or in a group. Epsilon is annealed by :meth:`anneal` from the frame count in closed form.
     """
 
     def __init__(self, spec: OneHot, *, seeds: Sequence[int], **kwargs: Any):
@@ -138,8 +122,7 @@ class SeededEGreedy(EGreedyModule):
         return float(self.eps)
 
     def anneal(self, frames: int) -> None:
-        """Epsilon after ``frames`` frames (per seed): linear from ``eps_init`` to ``eps_end`` over
-        ``annealing_num_steps`` frames, then ``eps_end``."""
+        """Epsilon after ``frames`` frames (per seed), linear over ``annealing_num_steps`` frames."""
         self.eps.copy_(annealed(self.eps_init, self.eps_end, self.annealing_num_steps, frames))
 
     def generator_states(self) -> list[torch.Tensor]:
@@ -153,16 +136,14 @@ class SeededEGreedy(EGreedyModule):
 
 
 def grad_clip_norm(clip: float | None) -> float | None:
-    """``agent.grad_clip``: the max gradient norm, None for none (``null`` or 0); a negative one is refused
-    (it would flip the gradients: ascent)."""
+    """``agent.grad_clip``: the max gradient norm, None for none (``null`` or 0); negative is refused."""
     if clip is not None and float(clip) < 0:
         raise ValueError(f"agent.grad_clip must be >= 0 (0 or null: no clipping), got {clip}")
     return None if clip in (None, 0) else float(clip)
 
 
 def annealed(start: torch.Tensor, end: torch.Tensor, frames_to_end: int, frames: int) -> torch.Tensor:
-    """``start + (end - start) * frames / frames_to_end``, held at ``end`` after (float64 arithmetic, the
-    result in ``start``'s dtype): an exploration schedule's value after ``frames`` frames."""
+    """An exploration schedule after ``frames`` frames: linear ``start -> end``, then ``end`` (float64 math)."""
     share = min(1.0, int(frames) / int(frames_to_end))
     value = start.double() + (end.double() - start.double()) * share
     return value.to(start.dtype)
@@ -180,9 +161,8 @@ def td_prediction_and_target(
     next_observation: torch.Tensor,
     terminated: torch.Tensor,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """DQNLoss's TD(0) pair: Q(s, a) from the online parameters and (no gradient) r + gamma
-    (1 - terminated) max_a' Q_target(s', a') (double DQN: the online argmax), for any leading
-    batch shape; ``q(x, params)`` evaluates the network(s)."""
+    """DQNLoss's TD(0) pair: Q(s, a) and (no gradient) r + gamma (1 - terminated) max_a' Q_target(s', a')
+    (double DQN: the online argmax), any leading batch shape; ``q(x, params)`` evaluates the network(s)."""
     pred = q(observation, online).gather(-1, action).squeeze(-1)
     with torch.no_grad():
         next_q = q(next_observation, target_params)
@@ -262,10 +242,8 @@ class DQNAgent(Agent):
         seed: int = 0,
         device: torch.device | str = "cpu",
     ) -> DQNAgent:
-        """From ``cfg.agent`` (conf/agent/*.yaml); ``n_actions`` the env's one-hot action spec or its size,
-        ``total_frames`` sets the epsilon schedule, ``seed`` the exploration stream, ``device`` where the
-        networks and the optimiser live. The network is initialised from the global (CPU) RNG, then moved:
-        the same weights on any device."""
+        """From ``cfg.agent``; ``n_actions`` the one-hot action spec or its size. The network is initialised
+        from the global (CPU) RNG, then moved to ``device``: the same weights on any device."""
         _check_settings(agent_cfg)
         if isinstance(n_actions, OneHot):
             n_actions = int(n_actions.space.n)
@@ -273,44 +251,23 @@ class DQNAgent(Agent):
         spec = OneHot(int(n_actions))  # unbatched: the actor and EGreedy serve any batch size
         mlp = make_q_network(obs_dim, n_actions, tuple(net_cfg["num_cells"]), str(net_cfg["activation"])).to(device)
         actor = QValueActor(mlp, in_keys=["observation"], spec=spec)
-        expl_cfg = agent_cfg["exploration"]
-        gamma, fraction = float(agent_cfg["gamma"]), float(expl_cfg["fraction"])
-        anneal = max(1, int(round(fraction * total_frames)))
-        exploration = SeededEGreedy(
-            spec,
-            seeds=[seed],
-            eps_init=float(expl_cfg["eps_init"]),
-            eps_end=float(expl_cfg["eps_end"]),
-            annealing_num_steps=anneal,
-        ).to(device)
-        policy = TensorDictSequential(actor, exploration)
-        loss = DQNLoss(
-            actor,
-            loss_function=str(agent_cfg["loss_function"]),
-            delay_value=True,
-            double_dqn=bool(agent_cfg["double_dqn"]),
-        )
+        expl = agent_cfg["exploration"]
+        gamma, anneal = float(agent_cfg["gamma"]), max(1, int(round(float(expl["fraction"]) * total_frames)))
+        eps = {"eps_init": float(expl["eps_init"]), "eps_end": float(expl["eps_end"])}
+        exploration = SeededEGreedy(spec, seeds=[seed], **eps, annealing_num_steps=anneal).to(device)
+        double = bool(agent_cfg["double_dqn"])
+        loss = DQNLoss(actor, loss_function=str(agent_cfg["loss_function"]), delay_value=True, double_dqn=double)
         loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
-        interval = int(agent_cfg["target_update_interval"])
-        # interval 0: every step() copies; the agent calls it every `interval` updates
+        # interval 0: every step() copies; the agent calls it every `target_update_interval` updates
         target_updater = HardUpdate(loss, value_network_update_interval=0)
         # fused: one kernel for all parameters (the default on CPU is a per-tensor Python loop)
         optimizer = torch.optim.Adam(loss.parameters(), lr=float(agent_cfg["lr"]), fused=True)
-        impl = str(agent_cfg["loss_impl"])
-        grad_clip = grad_clip_norm(agent_cfg.get("grad_clip"))
+        policy, grad_clip = TensorDictSequential(actor, exploration), grad_clip_norm(agent_cfg.get("grad_clip"))
         agent = cls(
-            actor,
-            exploration,
-            policy,
-            loss,
-            target_updater,
-            optimizer,
-            grad_clip,
-            gamma=float(agent_cfg["gamma"]),
-            loss_impl=impl,
-            activation=str(net_cfg["activation"]),
-            target_update_interval=interval,
-        )
+            actor, exploration, policy, loss, target_updater, optimizer, grad_clip, gamma=gamma,
+            loss_impl=str(agent_cfg["loss_impl"]), activation=str(net_cfg["activation"]),
+            target_update_interval=int(agent_cfg["target_update_interval"]),
+        )  # fmt: skip
         agent._bind_parameters()
         return agent
 
@@ -335,11 +292,8 @@ class DQNAgent(Agent):
         next_observation: torch.Tensor,
         terminated: torch.Tensor,
     ) -> torch.Tensor:
-        """DQNLoss's loss (TD(0) target from the target network) on plain tensors.
-
-        ``observation``/``next_observation`` [n, obs_dim], ``action`` [n, 1] int64 index,
-        ``reward`` [n, 1], ``terminated`` [n, 1] bool.
-        """
+        """DQNLoss's loss on plain tensors: observations [n, obs_dim], ``action`` [n, 1] int64 index,
+        ``reward`` [n, 1], ``terminated`` [n, 1] bool."""
         pred, target = td_prediction_and_target(
             self._q, self._online, self._target, self.gamma, bool(self.loss.double_dqn),
             observation, action, reward, next_observation, terminated,
@@ -347,11 +301,8 @@ class DQNAgent(Agent):
         return self._distance(pred, target, reduction="mean")
 
     def update(self, batch: TensorDictBase | tuple[torch.Tensor, ...]) -> torch.Tensor:
-        """One gradient step and the target-network schedule; returns the loss.
-
-        ``batch``: a TensorDict with DQNLoss's keys, or (lean path) the tuple
-        ``(observation, action_index [n,1], reward, next_observation, terminated)``.
-        """
+        """One gradient step and the target schedule; the loss. ``batch``: a TensorDict with DQNLoss's keys,
+        or the tuple ``(observation, action_index [n,1], reward, next_observation, terminated)``."""
         if isinstance(batch, tuple):
             loss = self.lean_loss(*batch)
         elif self.loss_impl == "lean":
@@ -370,7 +321,7 @@ class DQNAgent(Agent):
         return loss.detach()
 
     def _adam_step(self) -> None:
-        """``optimizer.step()``, through :func:`torchdh.fastpaths.adam_step` (~1/3 of an update faster)."""
+        """``optimizer.step()``, through :func:`torchdh.fastpaths.adam_step`."""
         fastpaths.adam_step(self.optimizer, self._online)
 
     @property

@@ -1,16 +1,9 @@
 """What the trainer needs from an agent: :class:`Agent` (built from ``agent._target_``) and :class:`Learner`.
 
-The trainer (:func:`torchdh.agents.trainer.train_seeds`) builds one agent per seed with
-``get_class(cfg.agent._target_).build(...)``, runs ``policy`` in the collector, anneals
-``exploration`` by the frame count, draws ``minibatches`` from the replay for ``update`` and
-checkpoints ``state_dict``. :func:`~torchdh.agents.policy.save_agent` writes ``saved()`` to
-``agent.pt`` with the agent's config (its ``_target_`` included); :func:`~torchdh.agents.policy.load_policy`
-rebuilds the greedy policy with that class's :meth:`Agent.load_actor`. docs/extending.md ("An agent")
-adds one from a Python file and a YAML.
-
-The loop is off-policy (collect, store, learn from replay draws). An on-policy agent (PPO, A2C)
-would learn from the collector batch itself: ``minibatches`` would split that batch (after its
-advantages) instead of drawing from the replay, and the replay would not be built.
+The trainer builds one agent per seed with ``get_class(cfg.agent._target_).build(...)``, runs ``policy`` in
+the collector, anneals ``exploration`` by the frame count, draws ``minibatches`` from the replay for
+``update`` and checkpoints ``state_dict``; ``agent.pt`` holds ``saved()``, and :meth:`Agent.load_actor`
+rebuilds the greedy policy from it (docs/extending.md, "An agent").
 """
 
 from __future__ import annotations
@@ -40,10 +33,8 @@ class NetworkConfig:
 
 @dataclass
 class AgentConfig:
-    """The keys every agent's ``agent`` node has (``conf/agent/``); an agent's own schema extends it.
-
-    ``torchdh.config.check_config`` refuses a key of ``cfg.agent`` that the ``_target_`` class's
-    :attr:`Agent.config_schema` lacks, and a value of the wrong type, naming it."""
+    """The keys every agent's ``agent`` node has (``conf/agent/``); an agent's own schema extends it
+    (``torchdh.config.check_config`` refuses other keys and wrong types)."""
 
     _target_: str = MISSING
     name: str = MISSING
@@ -105,20 +96,17 @@ class Learner(Protocol):
 
 
 class Agent(abc.ABC):
-    """An off-policy agent the trainer builds from ``agent._target_`` (a subclass's import path).
+    """An off-policy agent the trainer builds from ``agent._target_``: a :class:`Learner` of one seed.
 
-    Subclasses set ``actor`` (greedy: ``observation`` -> ``action``, saved in ``agent.pt``),
-    ``policy`` (``actor`` then ``exploration``), ``exploration`` (:class:`Exploration`) and
-    ``loss_impl`` (``lean`` | ``torchrl``: the form of the minibatches, :data:`Batch`), and
-    implement the abstract methods; an agent is a :class:`Learner` of one seed.
+    Subclasses set ``actor`` (greedy, saved in ``agent.pt``), ``policy`` (``actor`` then ``exploration``),
+    ``exploration`` and ``loss_impl`` (``lean`` | ``torchrl``: the form of :data:`Batch`).
     """
 
     action_space: ClassVar[str]  # "discrete" (a one-hot action) | "continuous" (offsets in K)
     #: The dataclass of its ``agent`` node (an :class:`AgentConfig`): a subclass with keys of its own extends it.
     config_schema: ClassVar[type] = AgentConfig
-    #: The import path of the :class:`Learner` that trains K seeds of this class as one (``train.seeds``,
-    #: ``train.compile``), built as ``Learner(agents, seeds, compile=...)``. It holds for the class that
-    #: declares it, not for a subclass (whose update or exploration it would not run); None: one seed a process.
+    #: The import path of the :class:`Learner` that trains K seeds of this class as one, built as
+    #: ``Learner(agents, seeds, compile=...)``; for the declaring class only (not a subclass). None: one seed a process.
     stacked_learner: ClassVar[str | None] = None
     actor: TensorDictModuleBase
     policy: TensorDictModuleBase

@@ -20,9 +20,8 @@ __all__ = ["RunPlan"]
 
 @dataclass(frozen=True)
 class RunPlan:
-    """The run's sizes; frames are counted per seed (K seeds step ``K x B`` envs).
-
-    ``train.episodes`` is rounded up to whole rounds of ``num_envs`` episodes (all B start and end together)."""
+    """The run's sizes; frames are counted per seed (K seeds step ``K x B`` envs), ``train.episodes`` rounded
+    up to whole rounds of ``num_envs`` episodes."""
 
     num_envs: int
     steps_per_batch: int

@@ -1,15 +1,8 @@
-"""Saved agents: ``agent.pt`` (the greedy Q-network, or a continuous agent's actor, and what it
-needs) and its loader.
+"""Saved agents: ``agent.pt`` (the greedy Q-network or a continuous agent's actor, the sizes, the agent's
+config, whose ``_target_`` names the class that rebuilds the policy) and its loader.
 
-The file holds :meth:`Agent.saved <torchdh.agents.interface.Agent.saved>`, the sizes and the
-agent's config, whose ``_target_`` names the class that rebuilds the greedy policy
-(:meth:`Agent.load_actor <torchdh.agents.interface.Agent.load_actor>`).
-
-``load_policy(path, env=..., cfg=...)`` is the loader ``evaluate.py`` calls
-(``+agents.agent.loader=torchdh.agents:load_policy +agents.agent.checkpoint=RUN/agent.pt``).
-The file records the agent's action mode (:func:`saved_action_mode`); ``load_policy`` refuses
-an environment built for another mode (a residual network's actions read as increments would
-silently control something else).
+``load_policy(path, env=..., cfg=...)`` is evaluate.py's loader; it refuses an env built for another action
+mode or space than the file records.
 """
 
 from __future__ import annotations
@@ -108,12 +101,10 @@ def env_action_mode(env: Any) -> str:
 
 
 def load_policy(path: str | os.PathLike, env: Any = None, cfg: Any = None) -> Any:
-    """The greedy policy saved at ``path``: a DQN's ``QValueActor`` (``observation`` -> one-hot
-    ``action``) or a continuous agent's actor (``observation`` -> ``action`` [1] K).
+    """The greedy policy saved at ``path`` (a DQN's ``QValueActor``, or a continuous agent's actor).
 
-    With ``env``, checks that it runs the action mode and space the agent was trained with (the
-    ones saved in the file) and that its observation and action sizes match the network's;
-    raises ``ValueError`` otherwise. ``cfg`` is accepted for evaluate.py's loader protocol and unused.
+    With ``env``, a ``ValueError`` unless it runs the saved action mode and space and the network's sizes;
+    ``cfg`` is evaluate.py's loader protocol's, unused.
     """
     blob = load_agent_file(path)
     bad = nonfinite_tensors({k: v for k, v in blob.items() if k != "agent"})

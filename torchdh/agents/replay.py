@@ -1,26 +1,15 @@
-"""A compact replay buffer for history observations: single frames in, 24-hour stacks out.
+"""A compact replay buffer for history observations: single frames in, ``H + 1``-frame stacks out.
 
-The environment's ``observation`` is ``H + 1`` frames of ``F`` features (History transform,
-oldest first; paper: H = 24 past hours). Storing it per transition costs
-``2 (H + 1) F`` floats (375 x 2 x 4 B = 3 kB for the multi-apartment state), 3 GB for the
-paper's 1e6-transition buffer. :class:`FrameReplayBuffer` stores instead, per transition,
+The env's ``observation`` is ``H + 1`` frames of ``F`` features (History transform, oldest first).
+:class:`FrameReplayBuffer` stores per transition the newest frame of ``observation`` and of the next one,
+the action (uint8 index, or float32 values), reward, ``done`` / ``terminated``, the episode step and the
+episode's slot in a *prefix* store of the ``H`` warm-up frames before step 0, and re-stacks the frames at
+sample time. The collector writes the ``B`` envs in lock step (env ``b`` at step ``t`` at position
+``t * B + b``), so step ``s - k`` of an env is ``k * B`` positions back; transitions whose history the ring
+overwrote are never sampled (:meth:`FrameReplayBuffer._valid`).
 
-- the newest frame of ``observation`` and of ``("next", "observation")`` (``F`` floats each),
-- the action index (uint8; a continuous action: its float32 values), the reward (float32),
-  ``done`` / ``terminated`` (bool),
-- the step of the episode ``s`` and the episode's slot in a small *prefix* store holding the
-  ``H`` frames that precede step 0 (the warm-up hours, copied from the reset observation),
-
-and re-stacks the ``H + 1`` frames at sample time. This relies on the collector writing the
-``B`` environments in lock step: transitions are laid out time-major (env ``b`` at step
-``t`` at position ``t * B + b``), so the frame of step ``s - k`` of the same env is ``k * B``
-positions back. When the ring overwrites the oldest frames, the transitions whose history
-reached into them are never sampled (see :meth:`FrameReplayBuffer._valid`).
-
-A vectorised run of K seeds shares one buffer: its ``B = K x B_seed`` environments are K
-blocks of rows (``seed=[s_1, ..., s_K]``), each seed samples only its own block's
-transitions from its own generator, and every seed's ring holds ``capacity / K`` transitions:
-seed k draws the same transitions as a single-seed buffer of ``B_seed`` environments would.
+K seeds share one buffer as K blocks of rows, each sampled from its own generator with a ring of
+``capacity / K``: seed k draws what a single-seed buffer would.
 """
 
 from __future__ import annotations
@@ -77,12 +66,8 @@ class FrameReplayBuffer:
             raise ValueError(f"replay capacity {capacity} is smaller than one batch of {n_envs} environments")
         if not continuous and n_actions > 255:
             raise ValueError(f"at most 255 actions fit the uint8 action store, got {n_actions}")
-        self.capacity = int(capacity)
-        self.n_envs = int(n_envs)
-        self.frame_dim = int(frame_dim)
-        self.history = int(history)
-        self.n_actions = int(n_actions)
-        self.continuous = bool(continuous)
+        self.capacity, self.n_envs, self.frame_dim = int(capacity), int(n_envs), int(frame_dim)
+        self.history, self.n_actions, self.continuous = int(history), int(n_actions), bool(continuous)
         self.device = dev = torch.device(device)
         # the episodes that can hold stored transitions, plus one in progress per env
         self.n_slots = math.ceil(self.capacity / max(1, int(min_episode_steps))) + 2 * self.n_envs + 1
@@ -107,7 +92,6 @@ class FrameReplayBuffer:
         self.groups = groups
         # CPU generators (their states are checkpointed); the drawn indices move to the storage's device
         self.generators = [torch.Generator().manual_seed(x) for x in seeds]
-        self.generator = self.generators[0]
         k = torch.arange(H + 1, device=dev)  # window position, 0 = oldest
         self._step_offset = k - H  # step of window frame k = s - H + k
         self._ring_lag = (H - k) * self.n_envs  # its write index = g - (H - k) B (lock step)
@@ -199,13 +183,9 @@ class FrameReplayBuffer:
         return out[0] if K == 1 else torch.cat(out)
 
     def gather_tensors(self, g: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """``(observation, action_index [n,1], reward [n,1], next_observation, terminated [n,1],
-        done [n,1])`` of the transitions at global indices ``g`` [n] (a continuous action:
-        ``action`` [n, n_actions] float32 in place of the index).
-
-        One gather of ``H + 2`` frames per transition from the frame store: the window's frames
-        from the ring (or, before step ``H``, from the episode's prefix) and the next frame;
-        ``observation`` is frames ``0..H``, ``next_observation`` frames ``1..H+1``.
+        """``(observation, action_index [n,1], reward [n,1], next_observation, terminated [n,1], done [n,1])``
+        of the transitions at global indices ``g`` [n] (a continuous action: its [n, n_actions] float32 values),
+        one gather of ``H + 2`` frames each (ring, or before step ``H`` the episode's prefix, and the next frame).
         """
         H, C = self.history, self.capacity
         i = g % C
@@ -273,8 +253,7 @@ class FrameReplayBuffer:
         saved = {"continuous": False, **state["config"]}  # checkpoints before continuous actions
         if saved != mine:
             raise ValueError(f"replay buffer checkpoint is for {saved}, this buffer is {mine}")
-        self.written = int(state["written"])
-        self.episodes = int(state["episodes"])
+        self.written, self.episodes = int(state["written"]), int(state["episodes"])
         self.env_slot.copy_(state["env_slot"])
         for generator, rng_state in zip(self.generators, state["generators"]):
             generator.set_state(rng_state)

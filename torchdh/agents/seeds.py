@@ -1,12 +1,8 @@
 """K seeds in one process (``train.seeds=[0,1,2]``): the seeds' agents, replay and folders.
 
-The K seeds' ``B`` environments are one env of ``K x B`` rows (row block k draws seed k's
-seasons, :func:`~torchdh.agents.train_env.make_train_env`); their agents are stacked into one
-learner (:meth:`Agent.stack <torchdh.agents.interface.Agent.stack>`: the DQN's
-:class:`~torchdh.agents.stacked.StackedDQN`, one update for all K); their replays are one buffer
-of K blocks, each sampled by its own seed's generator. Each seed's folder (``RUN/seed<k>/``) gets
-what a single run writes (``train_log.csv``, the logger's files, later ``agent.pt``); the group's
-one checkpoint is ``RUN/checkpoint.pt``. One seed is the case K = 1 (not stacked, the run folder itself).
+The K seeds' envs are one env of ``K x B`` rows, their agents one stacked learner, their replays one buffer
+of K blocks; each seed's folder is ``RUN/seed<k>/`` (one seed: the run folder), the one checkpoint
+``RUN/checkpoint.pt``.
 """
 
 from __future__ import annotations
@@ -40,11 +36,9 @@ def seed_run_dirs(run_dir: str | os.PathLike, seeds: Sequence[int]) -> list[Path
 def build_learner(
     settings: TrainSettings, plan: RunPlan, seeds: Sequence[int], stacked: bool | None = None
 ) -> tuple[Learner, list[Agent]]:
-    """The learner and the per-seed agents (class ``agent._target_``): one agent, or the K seeds'
-    stacked (``stacked=True`` or ``train.compile`` stacks even one).
-
-    Seed k's network is initialised as its single-seed run's: ``torch.manual_seed(seed)`` then
-    ``build``; the global RNG is left as the last seed's single-seed run leaves it."""
+    """The learner and the per-seed agents (class ``agent._target_``): one agent, or the K seeds' stacked
+    (``stacked=True`` or ``train.compile`` stacks even one). Seed k's network is initialised as its single-seed
+    run's (``torch.manual_seed(seed)`` then ``build``)."""
     acfg = settings.agent
     cls: type[Agent] = get_class(str(acfg._target_))
     if cls.action_space != plan.action_space:

@@ -1,35 +1,13 @@
 """K DQN agents trained as one: parameters stacked along a leading seed axis (``train.seeds``).
 
-The per-update cost of the paper's 2 x 64 Q-network on 32 samples is almost all per-call
-overhead (the arithmetic is microseconds), paid again by every seed that trains in its own
-process. :class:`StackedDQN` holds the K seeds' online and target parameters as ``[K, ...]``
-tensors and runs one update for all of them: batched matmuls (``torch.baddbmm``) for the K
-networks, the K losses summed (each seed's gradient is its own loss's: the seeds share no
-parameter), each seed's gradient clipped by its own norm, and one fused Adam step over the
-stacked tensors (Adam is elementwise: a per-seed Adam).
-
-Each seed keeps what makes it that seed: its network is initialised as a single-seed run's
-(``torch.manual_seed(seed)`` then :meth:`DQNAgent.build`), it explores from its own stream
-(:class:`~torchdh.agents.dqn.SeededEGreedy`, block k of the rows), samples its own replay
-block from its own generator (:class:`~torchdh.agents.replay.FrameReplayBuffer` with K
-seeds) and draws its own seasons (the env's per-block season generators). The target copy
-schedule (every ``target_update_interval`` updates) is every seed's.
-
-What differs from K single-seed runs (float rounding only, never data): the env's surrogate
-runs on ``K x B`` rows instead of B, the networks as batched matmuls, and the fused Adam
-processes each tensor's vector tail in scalar code (which elements fall in the tail depends
-on the tensor's length); the kernels for different shapes round some results differently
-(a season's return agrees to ~1e-7 relative). So for K > 1 a seed's run leaves its
-single-seed run's in the last bits and then diverges within its seed spread: the same in
-distribution, not bitwise. With K = 1 the stacked path is bit-identical to the single-seed
-trainer (``tests/test_train_seeds.py``): the weights are stored transposed (``[K, in, out]``,
-so that their gradients need no copy) but acting and the gradient norms use ``nn.Linear``'s
-layout, whose kernels round as the single network's do.
-
-The update differentiates the K losses' sum by autograd; ``train.compile=true`` hands the loss,
-its gradients (``torch.func.grad``) and the per-seed clipping to ``torch.compile`` (inductor) as
-one graph, which rounds differently than the eager update (``tests/test_agents.py`` holds them equal
-to float tolerance).
+:class:`StackedDQN` holds the K seeds' online and target parameters as ``[K, ...]`` tensors and runs one
+update for all: batched matmuls, the K losses summed (the seeds share no parameter), each seed's gradient
+clipped by its own norm, one fused Adam step. Each seed keeps its own initialisation, exploration stream,
+replay block and season draws. For K > 1 the kernels round differently than K single-seed runs (the same
+in distribution, not bitwise); with K = 1 it is bit-identical to the single-seed trainer: the weights are
+stored transposed (``[K, in, out]``) but acting and the gradient norms use ``nn.Linear``'s layout.
+``train.compile=true`` hands the loss, its gradients (``torch.func.grad``) and the clipping to
+``torch.compile`` as one graph.
 """
 
 from __future__ import annotations
@@ -120,12 +98,8 @@ class StackedQValueActor(TensorDictModuleBase):
 
 
 class StackedDQN:
-    """K :class:`DQNAgent` s (``agents``, one per seed, built alike) trained by one update.
-
-    ``update`` takes tensors with a leading seed axis ``[K, n, ...]`` (the replay's K blocks)
-    and returns the K losses; :meth:`write_back` copies the stacked parameters into the
-    per-seed agents (to save them as single-seed runs save theirs).
-    """
+    """K :class:`DQNAgent` s (one per seed, built alike) trained by one update of ``[K, n, ...]`` tensors (the
+    replay's K blocks); :meth:`write_back` copies the stacked parameters into the per-seed agents."""
 
     def __init__(self, agents: Sequence[DQNAgent], seeds: Sequence[int], compile: bool = False):
         if len(agents) != len(seeds) or not agents:
@@ -144,24 +118,16 @@ class StackedDQN:
             self.online, lr=group["lr"], betas=group["betas"], eps=group["eps"], fused=True
         )
         expl = first.exploration
-        self.exploration = SeededEGreedy(
-            OneHot(first.n_actions),
-            seeds=seeds,
-            eps_init=float(expl.eps_init),
-            eps_end=float(expl.eps_end),
-            annealing_num_steps=int(expl.annealing_num_steps),
-        ).to(first.exploration.eps.device)
+        schedule = {"eps_init": float(expl.eps_init), "eps_end": float(expl.eps_end)}
+        steps = int(expl.annealing_num_steps)
+        self.exploration = SeededEGreedy(OneHot(first.n_actions), seeds=seeds, **schedule, annealing_num_steps=steps)
+        self.exploration.to(expl.eps.device)
         self.actor = StackedQValueActor(self.online, _ACTIVATION_FN[first.activation])
         greedy = QValueModule(spec=OneHot(first.n_actions), action_value_key="action_value")
         self.policy = TensorDictSequential(self.actor, greedy, self.exploration)
-        self.grad_clip = first.grad_clip
-        self.gamma = first.gamma
-        self.double_dqn = bool(first.loss.double_dqn)
-        self.distance = _DISTANCES[first.loss.loss_function]
-        self.activation = _ACTIVATION_FN[first.activation]
-        self.target_update_interval = first.target_update_interval
-        self.updates = 0
-        self.compiled = bool(compile)
+        self.grad_clip, self.gamma, self.double_dqn = first.grad_clip, first.gamma, bool(first.loss.double_dqn)
+        self.distance, self.activation = _DISTANCES[first.loss.loss_function], _ACTIVATION_FN[first.activation]
+        self.target_update_interval, self.updates, self.compiled = first.target_update_interval, 0, bool(compile)
         # compiled: the loss, its gradients and the clipping in one inductor graph
         self._compiled_gradients = torch.compile(self._gradients, fullgraph=True, dynamic=False) if compile else None
 
@@ -208,11 +174,8 @@ class StackedDQN:
         return [tuple(p[u] for p in parts) for u in range(n_updates)]
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> torch.Tensor:
-        """One gradient step of every seed and the target schedule; the K losses.
-
-        The K losses summed and differentiated by autograd (eager) or by the compiled
-        :meth:`_gradients` (``train.compile``), each seed's gradients clipped by its own norm, then
-        one fused Adam step."""
+        """One gradient step of every seed (autograd, or the compiled :meth:`_gradients`) and the target
+        schedule; the K losses."""
         if self.compiled:
             with torch.no_grad():
                 losses, grads = self._compiled_gradients([p.detach() for p in self.online], *batch)

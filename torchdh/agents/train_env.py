@@ -31,22 +31,14 @@ def history_shape(env: Any) -> tuple[int, int]:
 
 
 def season_stream_seeds(seeds: Sequence[int]) -> list[int]:
-    """The season draws' generator seed of each run seed: its own named stream (``stream_seed(seed,
-    "seasons")``), so the draws share nothing with the replay's sampling (``"replay"``), the exploration
-    (``"exploration"``) or the network's initialisation (``torch.manual_seed(seed)``)."""
+    """The season draws' generator seed of each run seed: its own named stream, ``stream_seed(seed, "seasons")``."""
     return [stream_seed(int(s), "seasons") for s in seeds]
 
 
 def make_train_env(settings: TrainSettings, artifacts: EnvArtifacts, seed: int | Sequence[int] | None = None) -> Any:
-    """The training environment: ``train.model``, the agent's action mode, ``train.num_envs``
-    rows per seed (``seed``: one seed, or the K seeds of a vectorised run: K blocks of rows,
-    each drawing its own seed's seasons), the training cities (``env.seasons``: never the
-    test city), with ``StepCounter`` (``step_count``: steps since the reset) and ``RewardSum``
-    (``episode_reward``) appended. The pool's weather is ``train.weather`` when set (e.g.
-    ``train.weather=coupled``), else ``weather``.
-
-    ``artifacts``: what the artifact stage prepared (:func:`torchdh.artifacts.prepare`: the
-    surrogate, the fitted water curve). The one place the trainer builds an env."""
+    """The training env: ``train.model``, the agent's action mode, ``train.num_envs`` rows per seed (``seed``:
+    one, or the K seeds of a vectorised run, each row block drawing its seed's seasons), the training cities,
+    with ``StepCounter`` (``step_count``) and ``RewardSum`` (``episode_reward``) appended."""
     from torchrl.envs import RewardSum, StepCounter
 
     from torchdh.envs import make_env

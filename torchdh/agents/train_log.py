@@ -33,9 +33,8 @@ LOGGER_PACKAGES = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", 
 def make_logger(
     logger_cfg: Mapping[str, Any] | None, run_dir: str | os.PathLike, saved_state: Mapping[str, Any] | None = None
 ) -> Any:
-    """The ``torchrl.record.loggers`` logger that ``cfg.logger`` (conf/logger/*.yaml) selects, or
-    None without a ``logger`` node. ``saved_state`` (a checkpoint's ``logger.state_dict()``)
-    continues the same run: CSV files hold the checkpoint's rows (a fresh run's start empty), the same W&B run."""
+    """The ``torchrl.record.loggers`` logger ``cfg.logger`` selects (None without one); ``saved_state`` (a
+    checkpoint's ``logger.state_dict()``) continues the same run (the CSV files' rows, the same W&B run)."""
     if logger_cfg is None:
         return None
     backend = str(logger_cfg["backend"])
@@ -54,8 +53,7 @@ def make_logger(
         from torchrl.record.loggers import CSVLogger
 
         logger = CSVLogger(exp_name, log_dir=log_dir)
-        # its files are appended to: clear what an earlier run (or the part after the checkpoint) wrote; a
-        # resumed run's rows are written back from the checkpoint below
+        # its files are appended to: clear them (a resumed run's rows are written back from the checkpoint below)
         scalars = Path(logger.experiment.log_dir) / "scalars"
         shutil.rmtree(scalars, ignore_errors=True)
         scalars.mkdir(parents=True)
@@ -67,13 +65,8 @@ def make_logger(
         from torchrl.record.loggers import WandbLogger
 
         resume = {} if saved_state is None else {"id": saved_state.get("local", {}).get("id"), "resume": "must"}
-        logger = WandbLogger(
-            exp_name,
-            save_dir=log_dir,
-            project=logger_cfg.get("project"),
-            offline=bool(logger_cfg.get("offline", False)),
-            **resume,
-        )
+        project, offline = logger_cfg.get("project"), bool(logger_cfg.get("offline", False))
+        logger = WandbLogger(exp_name, save_dir=log_dir, project=project, offline=offline, **resume)
     else:
         from torchrl.record.loggers import MLFlowLogger
 

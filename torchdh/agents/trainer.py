@@ -1,18 +1,9 @@
 """The training loop: collector -> frame replay -> ``train.updates_per_frame`` loss updates per frame.
 
-``B = train.num_envs`` seasons step together (one batched environment); every collector batch
-holds ``B x train.steps_per_batch`` frames and is followed by as many gradient updates
-(``train.updates_per_frame`` = 1: the paper's schedule), drawn from one replay sample. All B
-episodes start and end together, so training runs in *rounds* of B episodes; at a round's end the
-episodes are logged and, every ``train.checkpoint_every_rounds`` rounds, the whole training state
-is checkpointed (``resume=true`` continues it: the same computation as an uninterrupted run).
-
-The pieces, each in its own module: the agent is the class ``agent._target_`` names
-(:class:`~torchdh.agents.interface.Agent`: DQN, DDPG, TD3), the env
-:func:`~torchdh.agents.train_env.make_train_env`, the sizes :class:`~torchdh.agents.plan.RunPlan`,
-the K seeds' agents, replay and folders :mod:`torchdh.agents.seeds` (``train.seeds=[0,1,2]``: one
-env of ``K x B`` rows, one stacked update), the checkpoint and resume :mod:`torchdh.agents.checkpoint`,
-the logs :mod:`torchdh.agents.train_log`.
+``B = train.num_envs`` seasons step together; every collector batch of ``B x train.steps_per_batch`` frames
+is followed by as many updates, drawn from one replay sample. All B episodes start and end together, so
+training runs in *rounds* of B episodes; at a round's end the episodes are logged and, every
+``train.checkpoint_every_rounds`` rounds, the training state is checkpointed (``resume=true`` continues it).
 """
 
 from __future__ import annotations
@@ -67,15 +58,9 @@ def train(
     progress: bool = True,
     max_rounds: int | None = None,
 ) -> TrainResult:
-    """Train the agent ``settings.agent`` (seed ``settings.seed``) in ``run_dir``.
-
-    Args:
-        settings: :meth:`TrainSettings.from_config` of the composed config (conf/train.yaml).
-        artifacts: the environment's resolved artifacts (``torchdh.artifacts.prepare(...).env``).
-        resume: continue from ``run_dir/checkpoint.pt`` when it exists (else start afresh).
-        max_rounds: stop after this many rounds *of this session* (tests, time-boxed jobs);
-            the run is then incomplete and ``resume=True`` continues it.
-    """
+    """Train the agent ``settings.agent`` (seed ``settings.seed``) in ``run_dir``; ``resume``: continue from
+    ``run_dir/checkpoint.pt`` when it exists; ``max_rounds``: stop after this many rounds of this session (the
+    run is then incomplete, ``resume=True`` continues it)."""
     return train_seeds(
         settings, run_dir, artifacts, [settings.seed], resume=resume, progress=progress, max_rounds=max_rounds
     )[0]
@@ -92,10 +77,9 @@ def train_seeds(
     max_rounds: int | None = None,
     stacked: bool | None = None,
 ) -> list[TrainResult]:
-    """Train one agent per seed (``settings``: :meth:`TrainSettings.from_config`) in one process; one result each.
-    K > 1 seeds train vectorised (:mod:`torchdh.agents.seeds`): one checkpoint ``run_dir/checkpoint.pt`` for the
-    group (resume continues it), each seed's logs in :func:`seed_run_dirs`. ``stacked``: stack even one seed (default:
-    K > 1 or ``train.compile``; True with one seed checks the vectorised path against the single-seed one)."""
+    """Train one agent per seed in one process; one result each. K > 1 seeds train vectorised
+    (:mod:`torchdh.agents.seeds`) with one checkpoint, each seed's logs in :func:`seed_run_dirs`. ``stacked``:
+    stack even one seed (default: K > 1 or ``train.compile``)."""
     from torchrl.collectors import Collector
 
     seeds = [int(s) for s in seeds]
@@ -155,9 +139,8 @@ def _loop(
     progress: bool,
     max_rounds: int | None,
 ) -> tuple[int, float]:
-    """Collect, store, learn; at a round's end log its episodes and checkpoint. Returns the frames (per seed)
-    and the training seconds (a complete run's as its last checkpoint records them, so that re-evaluating it
-    with resume=true reports the same time)."""
+    """Collect, store, learn; at a round's end log its episodes and checkpoint. The frames (per seed) and the
+    training seconds (a complete run's as its last checkpoint records them)."""
     K, batch_size, learning_starts = plan.n_seeds, int(settings.agent.batch_size), int(settings.agent.learning_starts)
     updates_per_frame, checkpoint_every = int(settings.updates_per_frame), int(settings.checkpoint_every_rounds)
     frames, rounds, losses = int(state["frames"]), 0, []  # rounds of this session; losses of the round ([K] each)

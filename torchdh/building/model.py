@@ -1,25 +1,17 @@
-"""The detailed building model: a batched, exactly discretised RC network.
+"""The detailed building model: a batched, exactly discretised RC network (the paper's Dymola building, s. 2.2).
 
-This plays the role of the paper's calibrated Dymola building (section 2.2): a six-storey,
-18-apartment block heated by a radiant floor system from one substation. Each apartment has
-three thermal nodes (air, envelope/internal mass, floor screed; ``network.py``); the water
-loop of each occupied apartment is an effectiveness emitter (as the Modelica Buildings
-library's radiant slab):
+A six-storey, 18-apartment block heated by a radiant floor from one substation; three thermal nodes per
+apartment (``network.py``); each occupied apartment's water loop is an effectiveness emitter:
 
     G_w(m_i) = m_i cp (1 - exp(-UA_i / (m_i cp)))      heat to the screed: G_w (Ts - Tf_i)
     T_out,i  = Tf_i + (Ts - Tf_i) exp(-UA_i / (m_i cp))
     Tr       = sum_i m_i T_out,i / m,    Q = m cp (Ts - Tr)
 
-with m_i = w_i m the substation flow split by hydraulic weights. For a given flow the
-network is linear time-invariant, so with inputs held over the hour (zero-order hold) the
-hourly step is exact: ``[x_{t+1}] = Phi x_t + Gamma u_t`` from the matrix exponential of the
-augmented system, in float64. Stable for any step and any flow in range (the network is a
-passive, strictly dissipative RC circuit), with no sub-stepping error. The hour-mean screed
-temperatures, hence Tr and Q, follow exactly from ``int x dt = A^-1 (x_{t+1} - x_t - h B u)``,
-which makes the energy balance close to rounding error.
-
-Input vector per hour (``INPUTS``): outdoor, ground and neighbour temperatures, supply
-temperature, irradiance on the E, S, W, N facades, and the internal-gain profile value.
+with m_i = w_i m. For a given flow the network is linear time-invariant, so with inputs held over the hour
+the hourly step ``x_{t+1} = Phi x_t + Gamma u_t`` is exact (the matrix exponential of the augmented system,
+float64), and the hour-mean screed temperatures follow from ``int x dt = A^-1 (x_{t+1} - x_t - h B u)``.
+Inputs per hour (``INPUTS``): outdoor, ground and neighbour temperatures, supply temperature, irradiance on
+the E, S, W, N facades, the internal-gain profile value.
 """
 
 from __future__ import annotations
@@ -30,7 +22,6 @@ from typing import Any, Protocol, runtime_checkable
 
 import torch
 from tensordict import TensorDict
-from tqdm.auto import tqdm
 
 from torchdh.building.network import BOUNDARIES, FLUXES, BuildingNetwork, build_network
 from torchdh.constants import STEP_SECONDS, WATER_CP
@@ -44,13 +35,10 @@ WEATHER_KEYS = ("hour_of_day", "outdoor_temp", "facade_irradiance")
 
 @runtime_checkable
 class PhysicsModel(Protocol):
-    """What the ``physics`` env backend, the dataset, the MPC's physics predictor and the surrogate's data build on.
-
-    A model of whatever the substation supplies (one building here, a network of buildings and pipes
-    beside it), chosen by the ``_target_`` of the ``building`` config node and built by
-    :func:`make_physics_model`. B = batch rows, T or H = hours; temperatures C, flows kg/s, heat W; the
-    state is float64 [B, n_states]. Inputs are held over the hour; indoor temperatures are the values at
-    the hour's end, ``return_temp`` and ``heat_delivered`` hour means.
+    """A model of whatever the substation supplies (a building, a district network), built by
+    :func:`make_physics_model` from the ``building`` node's ``_target_``. B = rows, T or H = hours;
+    C, kg/s, W; the state float64 [B, n_states]; inputs held over the hour; indoor temperatures at the
+    hour's end, ``return_temp`` and ``heat_delivered`` hour means.
     """
 
     name: str
@@ -107,12 +95,9 @@ def make_physics_model(node: Mapping[str, Any]) -> PhysicsModel:
 
 @dataclass(frozen=True)
 class Operators:
-    """Discrete-time operators for one batch of mass flows (float64).
-
-    ``phi`` [B, n, n], ``gamma`` [B, n, nu]: x_{t+1} = phi x_t + gamma u_t.
-    ``mean_floor`` [B, r, n] and ``mean_floor_u`` [B, r, nu]: hour-mean screed temperature
-    of the r occupied apartments, ``mean_floor @ (x_{t+1} - x_t) + mean_floor_u @ u_t``.
-    ``bypass`` [B, r] = exp(-NTU_i); ``a_inv`` [B, n, n]; ``b`` [B, n, nu] (continuous B).
+    """Discrete-time operators for one batch of mass flows (float64): x_{t+1} = phi x_t + gamma u_t; the r
+    occupied apartments' hour-mean screed temperature ``mean_floor @ (x_{t+1} - x_t) + mean_floor_u @ u_t``;
+    ``bypass`` [B, r] = exp(-NTU_i); ``a_inv`` and ``b`` the continuous A^-1 and B.
     """
 
     mass_flow: torch.Tensor
@@ -126,12 +111,7 @@ class Operators:
 
 
 class BuildingModel:
-    """Batched detailed building model (a :class:`PhysicsModel`); see the module docstring for the physics.
-
-    Args:
-        network: the assembled RC network (``build_network``).
-        name: the config name (``multi_apartment``, ``single_apartment``, ...).
-    """
+    """Batched detailed building model (a :class:`PhysicsModel`) over the RC ``network``; ``name``: the config's."""
 
     weather_keys = WEATHER_KEYS
 
@@ -232,17 +212,9 @@ class BuildingModel:
         phi, gamma = expm[:, :n, :n], expm[:, :n, n:]
         a_inv = torch.linalg.inv(a)
         rows = a_inv[:, self._floor_idx, :] / h  # [B, r, n]
-        ops = Operators(
-            mass_flow=mass_flow.clone(),
-            phi=phi.contiguous(),
-            gamma=gamma.contiguous(),
-            mean_floor=rows,
-            mean_floor_u=-(rows @ b) * h,
-            bypass=bypass,
-            a_inv=a_inv,
-            b=b,
+        return Operators(
+            mass_flow.clone(), phi.contiguous(), gamma.contiguous(), rows, -(rows @ b) * h, bypass, a_inv, b
         )
-        return ops
 
     # ------------------------------------------------------------------ inputs
     def inputs(self, weather: TensorDict, supply_temp: torch.Tensor) -> torch.Tensor:
@@ -259,18 +231,10 @@ class BuildingModel:
         irradiance = weather["facade_irradiance"].to(torch.float64)
         hour = weather["hour_of_day"].to(torch.long) % 24
         profile = self.network.internal_profile[hour]
-        net = self.network
-        return torch.cat(
-            [
-                outdoor[..., None],
-                torch.full_like(outdoor, net.ground_temp)[..., None],
-                torch.full_like(outdoor, net.neighbour_temp)[..., None],
-                supply_temp[..., None],
-                irradiance,
-                profile[..., None],
-            ],
-            dim=-1,
-        )
+        fixed = [
+            torch.full_like(outdoor, t)[..., None] for t in (self.network.ground_temp, self.network.neighbour_temp)
+        ]
+        return torch.cat([outdoor[..., None], *fixed, supply_temp[..., None], irradiance, profile[..., None]], dim=-1)
 
     # ------------------------------------------------------------------ states and steps
     def steady_state(self, u: torch.Tensor, mass_flow: torch.Tensor) -> torch.Tensor:
@@ -279,14 +243,7 @@ class BuildingModel:
         return -(ops.a_inv @ (ops.b @ u.to(torch.float64)[..., None])).squeeze(-1)
 
     def initial_state(self, weather: TensorDict, supply_temp: torch.Tensor, mass_flow: torch.Tensor) -> torch.Tensor:
-        """Start of a season: the steady state under the mean of the given hours' inputs.
-
-        Args:
-            weather: TensorDict [B, T0] (e.g. the first 24 hours) or [B].
-            supply_temp: [B, T0] or [B] C.
-            mass_flow: [B] kg/s.
-        Returns: state [B, n_states] float64.
-        """
+        """The steady state [B, n_states] under the mean inputs of weather [B, T0] (or [B]) and supply_temp C."""
         u = self.inputs(weather, supply_temp)
         if u.dim() == 3:
             u = u.mean(1)
@@ -318,16 +275,8 @@ class BuildingModel:
     def step(
         self, state: torch.Tensor, weather: TensorDict, supply_temp: torch.Tensor, mass_flow: torch.Tensor
     ) -> tuple[torch.Tensor, TensorDict]:
-        """Advance one hour.
-
-        Args:
-            state: [B, n_states] float64.
-            weather: TensorDict [B] of this hour (keys ``WEATHER_KEYS``).
-            supply_temp: [B] C, held over the hour.
-            mass_flow: [B] kg/s, held over the hour.
-        Returns: (new state, TensorDict [B] with ``indoor_temp`` [B, n_rooms] at the end of the
-        hour, ``return_temp`` and ``heat_delivered`` (W) as hour means, ``empty_temp``).
-        """
+        """One hour from ``state`` [B, n_states] under weather [B], supply_temp and mass_flow [B]: the new state
+        and a TensorDict [B] of ``indoor_temp`` [B, n_rooms], ``return_temp``, ``heat_delivered`` W, ``empty_temp``."""
         ops = self.operators(mass_flow)
         u = self.inputs(weather, supply_temp)
         new = (ops.phi @ state[..., None] + ops.gamma @ u[..., None]).squeeze(-1)
@@ -337,12 +286,9 @@ class BuildingModel:
     def predict(
         self, state: torch.Tensor, weather: TensorDict, supply_temp: torch.Tensor, mass_flow: torch.Tensor
     ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """Advance H hours from ``state`` [N, n_states] under ``weather`` [N, H] and ``supply_temp`` [N, H] C.
-
-        ``mass_flow``: [N] kg/s, or [1] for one flow shared by every row (the operators broadcast,
-        nothing is copied per row: what a planner's thousands of candidate rows need). Returns the
-        final state and float64 ``indoor_temp`` [N, H, n_rooms], ``return_temp`` [N, H]: the same
-        arithmetic as H :meth:`step` calls, differentiable in ``supply_temp``.
+        """H hours from ``state`` [N, n_states] under ``weather`` and ``supply_temp`` [N, H] C; ``mass_flow`` [N]
+        kg/s, or [1] shared by every row. The final state and float64 ``indoor_temp`` [N, H, n_rooms],
+        ``return_temp`` [N, H]: H :meth:`step` s' arithmetic, differentiable in ``supply_temp``.
         """
         ops = self.operators(mass_flow)
         u = self.inputs(weather, supply_temp)  # [N, H, nu]
@@ -371,21 +317,12 @@ class BuildingModel:
         *,
         initial_state: torch.Tensor | None = None,
         chunk_size: int = 128,
-        progress: bool = False,
         return_balance: bool = False,
     ) -> TensorDict | tuple[TensorDict, TensorDict]:
-        """Simulate whole seasons.
-
-        Args:
-            weather: TensorDict [B, T].
-            supply_temp: [B, T] C.
-            mass_flow: [B] kg/s, constant over each season.
-            initial_state: [B, n_states]; default: steady state under the first day's inputs.
-            chunk_size: seasons per operator batch (memory vs speed).
-            progress: show a tqdm bar over the seasons.
-            return_balance: also return the per-season energy balance (J): ``water_heat``,
-                ``gains``, ``stored``, ``lost``, ``rel_error`` = |water + gains - stored - lost| / water.
-        Returns: TensorDict [B, T] of the outputs (float32), as in ``step``.
+        """Whole seasons (weather, supply_temp [B, T]; mass_flow [B] kg/s): a TensorDict [B, T] of ``step``'s
+        outputs (float32). ``initial_state`` default: the steady state under the first day's inputs;
+        ``chunk_size`` seasons per operator batch; ``return_balance``: also the energy balance (J) per season,
+        ``water_heat``, ``gains``, ``stored``, ``lost``, ``rel_error`` = |water + gains - stored - lost| / water.
         """
         if weather.batch_dims != 2:
             raise ValueError(f"simulate needs weather with batch_size [B, T]; got {list(weather.batch_size)}")
@@ -394,7 +331,6 @@ class BuildingModel:
         u_all = self.inputs(weather, supply_temp)
         outs: list[dict[str, torch.Tensor]] = []
         balances: list[dict[str, torch.Tensor]] = []
-        bar = tqdm(total=batch, desc=f"simulate {self.name}", unit="season", disable=not progress)
         for start in range(0, batch, chunk_size):
             sl = slice(start, min(start + chunk_size, batch))
             ops = self.operators(mass_flow[sl])
@@ -414,8 +350,6 @@ class BuildingModel:
             outs.append({k: v.to(torch.float32) for k, v in out.items()})
             if return_balance:
                 balances.append(self._balance(ops, states, u, out["heat_delivered"]))
-            bar.update(u.shape[0])
-        bar.close()
         result = TensorDict({k: torch.cat([o[k] for o in outs]) for k in outs[0]}, batch_size=[batch, hours])
         if not return_balance:
             return result

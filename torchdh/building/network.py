@@ -1,19 +1,11 @@
 """Assembly of the building's lumped RC network from its config.
 
-Each apartment has three nodes (see ``docs``/the module docstring of ``model``):
-
-- air ``a``: air and furniture,
-- mass ``m``: envelope, internal walls and the ceiling slab,
-- floor ``f``: the screed holding the radiant floor's water pipes.
-
-State vector layout: ``[Ta(0..n-1), Tm(0..n-1), Tf(0..n-1)]`` for ``n`` apartments, apartment
-``k = storey * len(facades) + position``. The network is written as
-
-    C dx/dt = -L x + K_b T_b + K_s(m) (Ts - ...) + S q
-
-with ``L`` the symmetric node-node Laplacian plus the diagonal of every conductance to a
-boundary temperature ``T_b = (To, T_ground, T_neighbour)``, and ``S q`` the solar and internal
-gains. The water coupling ``G_w(m)`` depends on the mass flow and is added in ``model``.
+Each apartment has three nodes: air ``a`` (air and furniture), mass ``m`` (envelope, internal walls, the
+ceiling slab) and floor ``f`` (the screed holding the radiant floor's pipes). State layout: ``[Ta(0..n-1),
+Tm(0..n-1), Tf(0..n-1)]``, apartment ``k = storey * len(facades) + position``. The network is
+``C dx/dt = -L x + K_b T_b + K_s(m) (Ts - ...) + S q`` with ``L`` the node-node Laplacian plus the diagonal of
+the conductances to ``T_b = (To, T_ground, T_neighbour)``, ``S q`` the solar and internal gains; the
+flow-dependent water coupling is added in ``model``.
 """
 
 from __future__ import annotations
@@ -200,9 +192,7 @@ def _elements(
     uval = _require(cfg, "u_value")
     env_scale = float(scale["envelope"])
 
-    c_air = _positive("capacity.air", cap["air"]) * jitter(spread) * scale["capacity"]
-    c_mass = _positive("capacity.mass", cap["mass"]) * jitter(spread) * scale["capacity"]
-    c_floor = _positive("capacity.floor", cap["floor"]) * jitter(spread) * scale["capacity"]
+    capacities = [_positive(f"capacity.{k}", cap[k]) * jitter(spread) * scale["capacity"] for k in NODE_KINDS]
     h_air_mass = _positive("conductance.air_mass", cond["air_mass"]) * jitter(spread)
     h_floor_air = _positive("conductance.floor_air", cond["floor_air"]) * jitter(spread)
     h_vent = (
@@ -210,13 +200,8 @@ def _elements(
     )
     windows_cfg = _require(cfg, "windows")
     facade_of = [layout.facades[k % layout.per_storey] for k in range(layout.n)]
-    window_area = (
-        torch.tensor(
-            [[float(windows_cfg[facade].get(f, 0.0)) for f in FACADES] for facade in facade_of],
-            dtype=torch.float64,
-        )
-        * jitter(spread)[:, None]
-    )
+    windows = [[float(windows_cfg[facade].get(f, 0.0)) for f in FACADES] for facade in facade_of]
+    window_area = torch.tensor(windows, dtype=torch.float64) * jitter(spread)[:, None]
     h_window = window_area.sum(1) * _positive("u_value.window", uval["window"]) * env_scale
     wall_area = torch.full((layout.n,), float(cfg["opaque_wall_area"]), dtype=torch.float64)
     if layout.gable_ends:  # a single-facade storey has two gable walls
@@ -227,19 +212,7 @@ def _elements(
     h_slab = _positive("conductance.slab", cond["slab"])
     h_ground = _positive("conductance.ground", cond["ground"]) * jitter(spread) * env_scale
     return _Elements(
-        c_air,
-        c_mass,
-        c_floor,
-        h_air_mass,
-        h_floor_air,
-        h_vent,
-        window_area,
-        h_window,
-        h_wall,
-        h_roof,
-        h_party,
-        h_slab,
-        h_ground,
+        *capacities, h_air_mass, h_floor_air, h_vent, window_area, h_window, h_wall, h_roof, h_party, h_slab, h_ground
     )
 
 
@@ -320,11 +293,8 @@ def _flux_gains(cfg: Mapping[str, Any], layout: _Layout, el: _Elements) -> torch
 
 
 def _design_share(cfg: Mapping[str, Any], layout: _Layout, boundary: torch.Tensor) -> torch.Tensor:
-    """Each apartment's design heat loss over the occupied mean (1 everywhere without design sizing).
-
-    Loops and balancing valves are laid out for each apartment's design heat loss (all
-    neighbours heated), so exposed apartments get larger loops and flows.
-    """
+    """Each apartment's design heat loss over the occupied mean (1 everywhere without design sizing): the
+    loops and valves are sized by it, so exposed apartments get larger loops and flows."""
     if not bool(cfg["design_sizing"]):
         return torch.ones(layout.n, dtype=torch.float64)
     exposure = boundary.reshape(3, layout.n, len(BOUNDARIES)).sum((0, 2))
@@ -332,27 +302,16 @@ def _design_share(cfg: Mapping[str, Any], layout: _Layout, boundary: torch.Tenso
 
 
 def _emitter_ua(
-    cfg: Mapping[str, Any],
-    layout: _Layout,
-    design: torch.Tensor,
-    jitter: Callable[[float], torch.Tensor],
-    scale: Mapping[str, float],
+    cfg: Mapping[str, Any], layout: _Layout, design: torch.Tensor, jitter: Callable[[float], torch.Tensor], scale: Any
 ) -> torch.Tensor:
     """Water-to-screed conductance of each apartment's radiant floor, [n] W/K (0 when empty)."""
-    return (
-        _positive("emitter_ua", cfg["emitter_ua"])
-        * jitter(float(cfg["emitter_spread"]))
-        * float(scale["emitter"])
-        * design
-        * layout.occupied.to(torch.float64)
-    )
+    ua = _positive("emitter_ua", cfg["emitter_ua"]) * jitter(float(cfg["emitter_spread"])) * float(scale["emitter"])
+    return ua * design * layout.occupied.to(torch.float64)
 
 
 def _flow_weights(cfg: Mapping[str, Any], layout: _Layout, design: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
-    """Share of the substation flow of each apartment, [n] (sum 1, 0 when empty).
-
-    Hydraulic imbalance: a lognormal balancing error, and the upper storeys get less.
-    """
+    """Share of the substation flow of each apartment, [n] (sum 1, 0 when empty): a lognormal balancing
+    error, and the upper storeys get less."""
     sigma = float(cfg["hydraulic_sigma"])
     height = layout.storey_of.to(torch.float64) / max(layout.storeys - 1, 1)
     balancing_error = torch.exp(sigma * torch.randn(layout.n, generator=gen, dtype=torch.float64))
@@ -375,11 +334,8 @@ def _mass_flow_range(cfg: Mapping[str, Any]) -> tuple[float, float]:
 
 
 def build_network(cfg: Mapping[str, Any]) -> BuildingNetwork:
-    """Assemble the RC network described by a ``conf/building/*.yaml`` config.
-
-    The seeded spread (``seed``, ``spread``, ``emitter_spread``, ``ventilation_spread``,
-    ``hydraulic_sigma``) is drawn here, so one config always gives one building.
-    """
+    """Assemble the RC network of a ``conf/building/*.yaml`` config; its seeded spread is drawn here, so one
+    config always gives one building."""
     cfg = to_plain(cfg)
     layout = _layout(cfg)
     gen = torch.Generator().manual_seed(int(_require(cfg, "seed")))

@@ -43,11 +43,8 @@ def _range(cfg: Mapping[str, Any], key: str) -> tuple[float, float]:
 def draw_commands(
     cfg: Mapping[str, Any], n_series: int, n_hours: int, generator: torch.Generator, nominal_mass_flow: float
 ) -> CommandDraws:
-    """Draw the random parts of ``n_series`` commands from ``dataset.command`` config.
-
-    The season flows are ``dataset.command.mass_flow_factor`` times the building's nominal
-    flow (kg/s), so one dataset config serves every building.
-    """
+    """Draw the random parts of ``n_series`` commands from ``dataset.command``; the season flows are
+    ``mass_flow_factor`` times the building's nominal flow (kg/s)."""
     cfg = to_plain(cfg)
     lo, hi = _range(cfg, "curve_level")
     slo, shi = _range(cfg, "curve_slope")

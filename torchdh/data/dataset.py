@@ -1,12 +1,9 @@
 """The simulated dataset: seasons of random commands through the detailed building.
 
-``load_or_build(cfg)`` is the one entry point: it returns the memory-mapped dataset of the
-``building`` + ``weather`` + ``dataset`` configs from the cache, building it when missing.
-Building is chunked (``dataset.chunk_size`` seasons at a time); each finished chunk is saved
-under ``<hash>.partial/``, so an interrupted build resumes where it stopped, and the final
-folder appears (atomic rename) only when every season is done, with its manifest
-(:func:`torchdh.utils.io.verified_artifact`): a cached dataset that does not match it is set
-aside and built again, and the one returned is opened read-only.
+``load_or_build(cfg)`` returns the memory-mapped dataset of the ``building`` + ``weather`` + ``dataset``
+configs from the cache, building it when missing: ``dataset.chunk_size`` seasons at a time, each chunk saved
+under ``<hash>.partial/`` (an interrupted build resumes), the final folder renamed into place with its
+manifest (:func:`torchdh.utils.io.verified_artifact`) when every season is done.
 """
 
 from __future__ import annotations
@@ -179,9 +176,8 @@ def build_dataset(cfg: Mapping[str, Any], *, progress: bool = True) -> Path:
     bar.close()
     pieces = [_read_chunk(partial / f"chunk_{s:07d}.pt") for s in starts]
     data = torch.cat(pieces)
-    data["city_index"] = plan["city_index"]
-    data["seed"] = plan["seed"]
-    data["split"] = plan["split"]
+    for key in ("city_index", "seed", "split"):
+        data[key] = plan[key]
     with atomic_dir(final, manifest=True) as tmp:
         data.memmap_(tmp / "data")
         atomic_write_json(tmp / "config.json", plain)
@@ -193,13 +189,8 @@ def build_dataset(cfg: Mapping[str, Any], *, progress: bool = True) -> Path:
 
 
 def load_dataset(path: str | Path) -> TensorDict:
-    """Open a built dataset folder, memory-mapped from its files opened read-only (a private mapping:
-    nothing written to a tensor reaches a file, and a file shorter than its tensor is refused, never extended).
-
-    Raises:
-        FileNotFoundError: ``path`` has no ``data/meta.json``.
-        ValueError: its metadata or a tensor file is damaged (the message names the path).
-    """
+    """Open a built dataset folder, memory-mapped from its files read-only (a private mapping: nothing written
+    reaches a file; a file shorter than its tensor is refused). A ``ValueError`` names a damaged one."""
     path = Path(path)
     meta_file = path / "data" / "meta.json"
     if not meta_file.is_file():

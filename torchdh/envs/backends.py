@@ -1,27 +1,12 @@
 """Backends of :class:`~torchdh.envs.DistrictHeatingEnv`: what predicts the building's response.
 
-Both expose the same contract, with the recurrent state held in a TensorDict of
-``batch_size=[B]`` so that the environment can reset some rows and keep the others:
-
-- ``initial_state(weather [B, T0], supply_temp [B, T0], mass_flow [B]) -> state``
-  (the first hours of the season and the supply temperature planned for them);
-- ``pool_inputs(weather_pool [N, T]) -> inputs`` (once per pool: the hourly weather in the
-  backend's own form, a tensor or TensorDict [N, T, ...] that the env indexes ``[season, hour]``);
-- ``step(state, inputs_t [B], supply_temp [B], mass_flow [B]) -> (state, outputs)`` with ``outputs``
-  a dict of ``indoor_temp`` [B, n_rooms] C (end of hour), ``return_temp`` [B] C (hour mean) and one [B]
-  tensor per name in ``extra_keys`` (what else the model reports each hour and the env observes: a
-  network's ``plant_flow`` kg/s, ``pipe_loss`` W, ``pump_power`` W), float32.
-
-The surrogate's ``pool_inputs`` are its normalised weather feature columns, computed once for
-the whole pool (the same elementwise arithmetic as per hour, tested bit for bit), so an hour is
-an index, the two command columns and the LSTM cells.
-
-``physics``: the detailed building (:class:`torchdh.building.BuildingModel`), the "true"
-building for evaluation. ``surrogate``: the LSTM surrogate (:mod:`torchdh.surrogate`), the
-paper's training backend and the one a site's measured data can fine-tune. Measured here
-(benchmarks/bench_env.py, docs/results.md), a bare env step on it is 1.3x
-as fast as on our detailed model at B = 1 and 1.9x at B = 64: the paper's "30x" was against a
-Dymola model, not this exactly discretised RC network.
+Both hold the recurrent state in a TensorDict ``[B]`` (the env resets some rows, keeps the others) and
+expose ``initial_state(weather [B, T0], supply_temp [B, T0], mass_flow [B]) -> state``,
+``pool_inputs(weather_pool [N, T]) -> inputs`` (once per pool, indexed ``[season, hour]`` by the env) and
+``step(state, inputs_t [B], supply_temp [B], mass_flow [B]) -> (state, outputs)``: ``indoor_temp``
+[B, n_rooms] C (end of hour), ``return_temp`` [B] C (hour mean) and one [B] tensor per ``extra_keys`` name
+(a network's ``plant_flow`` kg/s, ``pipe_loss`` W, ``pump_power`` W), float32. ``physics``: the detailed
+building, the "true" building for evaluation; ``surrogate``: the LSTM surrogate, the paper's training backend.
 """
 
 from __future__ import annotations
@@ -110,12 +95,8 @@ class PhysicsBackend:
 
 
 class SurrogateBackend:
-    """The LSTM surrogate in streaming mode (``Surrogate.step``), one hour per call.
-
-    Its recurrent state ``(h, c)`` ([layers, B, hidden], PyTorch's layout) is stored
-    batch-first as ``state["h"]``, ``state["c"]`` [B, layers, hidden]. Its inputs are the
-    weather of the hour plus ``supply_temp`` and ``mass_flow``; it reads ``input_keys``.
-    """
+    """The LSTM surrogate in streaming mode, one hour per call; its state ``(h, c)`` is stored batch-first,
+    ``state["h"]``, ``state["c"]`` [B, layers, hidden]."""
 
     name = "surrogate"
     extra_keys: tuple[str, ...] = ()
@@ -128,9 +109,8 @@ class SurrogateBackend:
         surrogate.eval()
 
     def to(self, device: torch.device | str) -> SurrogateBackend:
-        """The backend with the surrogate's weights and normalisers on ``device``: itself when they are there,
-        else a new backend over a copy (the loaded surrogate is shared by every env built from its checkpoint in
-        this process: moving it in place left the next CPU env with a GPU model)."""
+        """The backend with the surrogate on ``device``: itself when it is there, else over a copy (the loaded
+        surrogate is shared by every env built from its checkpoint in this process)."""
         device, there = torch.device(device), next(self.surrogate.parameters()).device
         if there.type == device.type and device.index in (None, there.index):  # "cuda" is where "cuda:0" is
             return self
@@ -144,8 +124,7 @@ class SurrogateBackend:
         return TensorDict({"h": h.transpose(0, 1), "c": c.transpose(0, 1)}, batch_size=[batch])
 
     def pool_inputs(self, weather_pool: TensorDictBase) -> torch.Tensor:
-        """The surrogate's normalised weather feature columns of every pool hour, [N, T, F - 2]
-        (``weather_pool`` holds ``weather_keys``: the env checks them first, naming what is missing)."""
+        """The surrogate's normalised weather feature columns of every pool hour, [N, T, F - 2]."""
         with torch.no_grad():
             return self.surrogate.normalized_weather(weather_pool).contiguous()
 

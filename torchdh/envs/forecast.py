@@ -1,24 +1,14 @@
 """Weather forecasts with realistic error (``conf/forecast/``): the :class:`Forecast` transform.
 
-The base env, built with ``lookahead_hours = H`` (``forecast.horizon``), writes the true outdoor
-temperature and GHI of the next H hours (``outdoor_temp_ahead``, ``ghi_ahead`` [B, H]) and the
-season's key ``season_id``. :class:`Forecast` turns them into ``forecast_outdoor_temp`` and
-``forecast_ghi`` [B, H] and removes the truth, so a policy only ever sees the forecast.
+The base env (``lookahead_hours = H``) writes the true outdoor temperature and GHI of the next H hours
+(``outdoor_temp_ahead``, ``ghi_ahead`` [B, H]) and ``season_id``; :class:`Forecast` turns them into
+``forecast_outdoor_temp`` and ``forecast_ghi`` [B, H] and removes the truth.
 
-Error model (BOPTEST's forecast emulator, Zheng et al. 2025, doi:10.1080/19401493.2025.2453537;
-parameters in ``conf/forecast/{low,medium,high}.yaml``, ``../shared/notes/control-levers.md`` s. 4),
-with the lead time k = 0 .. H-1 the hours t+1 .. t+H:
-
-* outdoor temperature: ``e_0 ~ N(F0, K0)``, ``e_{k+1} ~ N(F e_k + mu, K)`` (K a standard deviation);
-* GHI: ``e_0 ~ Laplace(ag0, bg0)``, ``e_{k+1} ~ Laplace(phi e_k + ag, bg)`` (W/m2);
-* ``forecast = truth - e`` (BOPTEST's code). GHI is then clipped to ``[0.2, 2] x truth``, so the
-  night stays 0. BOPTEST first redraws up to 200 times until every point with truth > 50 W/m2
-  lies in that band and smooths with a 3-sample mean; here the clip alone is applied (one draw,
-  batched), which keeps the band and the night but not the redraws' slightly narrower spread.
-
-Every draw is a pure function of (``forecast.seed``, season, issue hour) through the
-counter-based streams of :mod:`torchdh.utils.random`: every policy evaluated on a season sees
-the same forecast at the same hour. ``perfect`` has no error.
+Error model (BOPTEST's forecast emulator, Zheng et al. 2025, doi:10.1080/19401493.2025.2453537), lead
+k = 0 .. H-1: outdoor temperature ``e_0 ~ N(F0, K0)``, ``e_{k+1} ~ N(F e_k + mu, K)``; GHI ``e_0 ~ Laplace(ag0,
+bg0)``, ``e_{k+1} ~ Laplace(phi e_k + ag, bg)`` W/m2; ``forecast = truth - e``, GHI clipped to
+``[0.2, 2] x truth`` (one draw, without BOPTEST's redraws). Every draw is a pure function of
+(``forecast.seed``, season, issue hour) (:mod:`torchdh.utils.random`): every policy sees the same forecast.
 """
 
 from __future__ import annotations
@@ -31,8 +21,8 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
-from torchrl.envs import Transform
 
+from torchdh.envs.transforms import CallOnReset
 from torchdh.utils.random import mix_keys, uniforms
 
 __all__ = [
@@ -94,14 +84,10 @@ class GhiError:
         return e
 
 
-class Forecast(Transform):
-    """``forecast_outdoor_temp``, ``forecast_ghi`` [*B, H] from the base env's truth ahead (module docstring).
-
-    Args:
-        horizon: H, hours (the base env's ``lookahead_hours``).
-        temperature, ghi: the error models, None for a perfect forecast of that variable.
-        seed: mixed into every season's key (another seed, other errors).
-    """
+class Forecast(CallOnReset):
+    """``forecast_outdoor_temp``, ``forecast_ghi`` [*B, H] from the base env's truth ahead (module docstring):
+    ``horizon`` H hours, the error models ``temperature`` and ``ghi`` (None: perfect), ``seed`` mixed into
+    every season's key."""
 
     def __init__(self, horizon: int, temperature: TemperatureError | None, ghi: GhiError | None, seed: int = 0) -> None:
         if horizon < 1:
@@ -141,9 +127,6 @@ class Forecast(Transform):
         next_tensordict.set("forecast_ghi", forecast_g)
         return next_tensordict
 
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._call(tensordict_reset)
-
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         for truth, forecast in FORECAST_VARIABLES.items():
             ref = observation_spec[truth]
@@ -156,14 +139,10 @@ class Forecast(Transform):
 FORECAST_SUMMARY_KEYS = ("forecast_outdoor_temp_mean", "forecast_ghi_mean")
 
 
-class ForecastSummary(Transform):
-    """The forecast in a few numbers a History frame can hold (``agent.observe_forecast``).
-
-    ``forecast_outdoor_temp_mean`` [*B, k]: the forecast outdoor temperature (C) averaged over the
-    leads ``(0, ends[0]]``, ``(ends[0], ends[1]]``, ... hours ahead; ``forecast_ghi_mean`` [*B, 1]: the
-    forecast GHI (W/m2) averaged over all ``ends[-1]`` hours. A DQN's state stacks 25 frames, so a
-    frame carries k + 1 numbers rather than the 2 H of the full forecast (the MPC reads that).
-    """
+class ForecastSummary(CallOnReset):
+    """The forecast in a few numbers a History frame can hold (``agent.observe_forecast``):
+    ``forecast_outdoor_temp_mean`` [*B, k] (C) averaged over the leads ``(0, ends[0]]``, ``(ends[0], ends[1]]``,
+    ... hours ahead, ``forecast_ghi_mean`` [*B, 1] (W/m2) over all ``ends[-1]`` hours."""
 
     def __init__(self, ends: Sequence[int]):
         ends = [int(e) for e in ends]
@@ -184,9 +163,6 @@ class ForecastSummary(Transform):
         next_tensordict.set(self.out_keys[0], torch.cat(means, -1))
         next_tensordict.set(self.out_keys[1], ghi[..., : self.ends[-1]].mean(-1, keepdim=True))
         return next_tensordict
-
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._call(tensordict_reset)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         ref = observation_spec[self.in_keys[0]]

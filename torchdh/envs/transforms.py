@@ -1,17 +1,11 @@
-"""The environment's transforms: reward target, hour encoding, fixed scaling, history, actions.
+"""The environment's transforms, in the order :func:`torchdh.envs.make_env` composes them.
 
-Each is a small :class:`torchrl.envs.Transform` with its spec; :func:`torchdh.envs.make_env`
-composes them from the config (``conf/env``, ``conf/reward``). Order in the Compose:
-
-1. :class:`TargetReward` - ``reward = -sum_k weight_k x penalty_k`` over the reward's terms
-   (:class:`RewardTerm`: :class:`ComfortTerm`, :class:`CostTerm`, any a user adds; ``reward.terms``)
-   and ``target_temp``.
-2. :class:`HourEncoding` - ``hour_sin``, ``hour_cos`` from ``hour_of_day``;
-   :class:`PriceSignal` (``env.price_hours`` > 0) - ``price`` of this and the next hours.
-3. :class:`FixedScaling` - ``<key>_scaled = (x - loc) / scale`` (fixed physical scaling).
-4. :class:`History` - ``observation`` = the present and the past ``hours`` frames, flattened.
-5. :class:`OffsetAction` - the agent's action (one-hot over the grid, or a continuous offset)
-   -> ``supply_temp_setpoint``.
+1. :class:`TargetReward`: ``reward = -sum_k weight_k x penalty_k`` over the :class:`RewardTerm` s, and
+   ``target_temp``.
+2. :class:`HourEncoding` (``hour_sin``, ``hour_cos``); :class:`PriceSignal` (``price`` of the next hours).
+3. :class:`FixedScaling`: ``<key>_scaled = (x - loc) / scale``.
+4. :class:`History`: ``observation`` = the present and the past ``hours`` frames, flattened.
+5. :class:`OffsetAction`: the agent's action -> ``supply_temp_setpoint``.
 """
 
 from __future__ import annotations
@@ -26,6 +20,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite, OneHot, Unbounded
 from torchrl.envs import Compose, ObservationNorm, Transform
 
+from torchdh import constants
 from torchdh.supply import SETPOINT_KEY
 
 if TYPE_CHECKING:
@@ -60,36 +55,31 @@ def target_schedule(day_target: float, night_target: float, day_start_hour: int,
     return torch.where(day, torch.tensor(float(day_target)), torch.tensor(float(night_target)))
 
 
+class CallOnReset(Transform):
+    """A transform of the observation that also writes the reset's (``_reset`` runs ``_call``)."""
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+
 @dataclass(frozen=True)
 class Hour:
-    """One controlled hour as the env and an MPC's plan both know it; the tensors broadcast together.
+    """One controlled hour as the env and an MPC's plan both know it; the tensors broadcast together."""
 
-    Attributes:
-        indoor_temp: [..., n_rooms] C, at the hour's end.
-        target_temp: [..., 1] C, the target at the hour's end (``reward.day_target`` ...).
-        supply_temp: [..., 1] C, the hour's supply.
-        return_temp: [..., 1] C, the hour's mean return.
-        outdoor_temp: [..., 1] C, at the hour's start.
-        hour_of_day: [..., 1] clock hour at the hour's start, 0..23.
-        mass_flow: kg/s, the circulation's: ``env.mass_flow``, or [..., 1] the hour's (a network's ``plant_flow``).
-    """
-
-    indoor_temp: torch.Tensor
-    target_temp: torch.Tensor
-    supply_temp: torch.Tensor
-    return_temp: torch.Tensor
-    outdoor_temp: torch.Tensor
-    hour_of_day: torch.Tensor
-    mass_flow: float | torch.Tensor
+    indoor_temp: torch.Tensor  # [..., n_rooms] C, at the hour's end
+    target_temp: torch.Tensor  # [..., 1] C, the target at the hour's end
+    supply_temp: torch.Tensor  # [..., 1] C, the hour's supply
+    return_temp: torch.Tensor  # [..., 1] C, the hour's mean return
+    outdoor_temp: torch.Tensor  # [..., 1] C, at the hour's start
+    hour_of_day: torch.Tensor  # [..., 1] clock hour at the hour's start, 0..23
+    mass_flow: float | torch.Tensor  # kg/s: ``env.mass_flow``, or [..., 1] the hour's (a network's ``plant_flow``)
 
 
 class RewardTerm(torch.nn.Module):
-    """One term of the reward: an hour pays ``-weight * penalty(hour)`` (reward units; higher is better).
+    """One term of the reward: an hour pays ``-weight * penalty(hour)`` (reward units per unit of penalty).
 
-    Subclass it, implement :meth:`penalty` and name it in ``reward.terms`` by Hydra ``_target_``. The env
-    (:class:`TargetReward`) and an MPC's objective sum the terms that one function builds from the config
-    (:func:`torchdh.envs.factory.reward_terms`), so they cannot disagree. ``weight``: reward units per unit
-    of penalty. ``key``: the env also writes the hour's penalty [*B, 1] under this key (0 at reset).
+    Subclass it, implement :meth:`penalty` and name it in ``reward.terms`` by Hydra ``_target_``; the env and
+    an MPC's objective sum the same terms. ``key``: the env also writes the hour's penalty [*B, 1] there.
     """
 
     key: str | None = None
@@ -99,8 +89,7 @@ class RewardTerm(torch.nn.Module):
         self.weight = float(weight)
 
     def penalty(self, hour: Hour) -> torch.Tensor:
-        """The hour's penalty [..., 1] in the term's own unit (K, currency, kg CO2 ...); differentiable in the
-        temperatures (an MPC's gradient solver descends it)."""
+        """The hour's penalty [..., 1] in the term's own unit, differentiable in the temperatures."""
         raise NotImplementedError(f"{type(self).__name__} must implement penalty(hour)")
 
 
@@ -109,9 +98,7 @@ COMFORT_KINDS = ("absolute", "squared")
 
 
 class ComfortTerm(RewardTerm):
-    """``sum_j |Tin_j - target|`` K (paper, eq. 1), or with ``kind="squared"`` ``sum_j (Tin_j - target)^2`` K^2,
-    whose optimum centres the *mean* error on the target where the absolute error centres the median (the
-    errors are right-skewed, so an absolute-error agent sits a little warm on average)."""
+    """``sum_j |Tin_j - target|`` K (paper, eq. 1), or with ``kind="squared"`` ``sum_j (Tin_j - target)^2`` K^2."""
 
     def __init__(self, kind: str = "absolute", weight: float = 1.0):
         if kind not in COMFORT_KINDS:
@@ -126,12 +113,7 @@ class ComfortTerm(RewardTerm):
 
 class CostTerm(RewardTerm):
     """The hour's bill, written as ``cost``: ``price(clock hour) * final_power(m cp (Ts - Tr), Ts, Tr, To) * 1 h``
-    (currency, or kg CO2 with carbon prices), float64.
-
-    ``plant``: the source and pipes (:class:`torchdh.plant.Plant`); ``price_by_hour`` [24]: the tariff's price
-    (or carbon factor) per kWh of final energy by clock hour; ``weight``: reward units per currency unit (kg).
-    :func:`torchdh.envs.factory.cost_term` builds it from the config (``conf/reward/comfort_cost.yaml``).
-    """
+    (currency, or kg CO2 with carbon prices), float64. ``price_by_hour`` [24] per kWh of final energy."""
 
     key = "cost"
 
@@ -146,8 +128,6 @@ class CostTerm(RewardTerm):
         self.register_buffer("price_by_hour", price)
 
     def penalty(self, hour: Hour) -> torch.Tensor:
-        from torchdh import constants
-
         supply, back = hour.supply_temp.double(), hour.return_temp.double()
         delivered = hour.mass_flow * constants.WATER_CP * (supply - back)
         final = self.plant.hourly(delivered, supply, back, hour.outdoor_temp.double())["final"]
@@ -156,14 +136,11 @@ class CostTerm(RewardTerm):
 
 
 class TargetReward(Transform):
-    """The reward ``r = -sum_k weight_k * penalty_k`` of the hour just run over ``terms`` (:class:`RewardTerm`),
-    0 for an hour the env flags ``heated = False`` (after the heating season's end, ``env.heating_end``).
+    """The reward ``r = -sum_k weight_k * penalty_k`` of the hour just run, 0 for an hour flagged
+    ``heated = False`` (after ``env.heating_end``).
 
-    ``indoor_temp`` at step t is the value at the end of hour t, i.e. at the clock hour of the next
-    observation's ``hour_of_day``; the target is looked up at that hour and also written as the observation
-    ``target_temp`` [*B, 1] (metrics and PID read it). ``supply_temp`` and ``return_temp`` are the next
-    observation's (the hour's), ``outdoor_temp`` and the clock hour the current one's. A term with a ``key``
-    writes its penalty there. An MPC's objective calls :meth:`hour` and :meth:`reward` on its plan.
+    The target is looked up at the next observation's clock hour (``indoor_temp`` is the hour's end) and
+    written as ``target_temp`` [*B, 1]. An MPC's objective calls :meth:`hour` and :meth:`reward` on its plan.
     """
 
     def __init__(self, targets_by_hour: torch.Tensor | Sequence[float], terms: Sequence[RewardTerm], mass_flow: float):
@@ -198,15 +175,14 @@ class TargetReward(Transform):
         end_hour_of_day: torch.Tensor,
         mass_flow: torch.Tensor | None = None,
     ) -> Hour:
-        """The :class:`Hour` of these quantities (C; clock hours at the hour's start and end, [..., 1]; the hour's
-        flow [..., 1] kg/s where it varies, else the transform's ``mass_flow``)."""
+        """The :class:`Hour` of these quantities (C; clock hours at the hour's start and end; the hour's flow
+        [..., 1] kg/s where it varies, else ``mass_flow``)."""
         target = self._target(end_hour_of_day)
         flow = self.mass_flow if mass_flow is None else mass_flow
         return Hour(indoor_temp, target, supply_temp, return_temp, outdoor_temp, hour_of_day, flow)
 
     def reward(self, hour: Hour, dtype: torch.dtype = torch.float32) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """The hour's reward [..., 1] = ``-sum_k weight_k * penalty_k`` (each penalty cast to ``dtype`` first),
-        and the penalties of the terms with a ``key``."""
+        """The hour's reward [..., 1] (each penalty cast to ``dtype``) and the penalties of terms with a ``key``."""
         reward, recorded = None, {}
         for term in self.terms:
             penalty = term.penalty(hour).to(dtype)
@@ -221,15 +197,9 @@ class TargetReward(Transform):
         return next_tensordict
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        hour = self.hour(
-            next_tensordict["indoor_temp"],
-            next_tensordict["supply_temp"],
-            next_tensordict["return_temp"],
-            tensordict["outdoor_temp"],
-            tensordict["hour_of_day"],
-            next_tensordict["hour_of_day"],
-            next_tensordict.get("plant_flow", None),  # a network's valves vary its flow
-        )
+        temps = [next_tensordict[k] for k in ("indoor_temp", "supply_temp", "return_temp")]
+        clock = (tensordict["outdoor_temp"], tensordict["hour_of_day"], next_tensordict["hour_of_day"])
+        hour = self.hour(*temps, *clock, next_tensordict.get("plant_flow", None))  # a network's valves vary its flow
         next_tensordict.set("target_temp", hour.target_temp)
         reward, recorded = self.reward(hour)
         heated = next_tensordict.get("heated", None)
@@ -252,20 +222,17 @@ class TargetReward(Transform):
         return observation_spec
 
 
-class HourEncoding(Transform):
+class HourEncoding(CallOnReset):
     """``hour_sin``, ``hour_cos`` = sin/cos(2 pi h / 24) of ``hour_of_day`` (no jump at midnight)."""
 
-    def __init__(self, in_key: str = "hour_of_day", out_keys: Sequence[str] = ("hour_sin", "hour_cos")):
-        super().__init__(in_keys=[in_key], out_keys=list(out_keys))
+    def __init__(self):
+        super().__init__(in_keys=["hour_of_day"], out_keys=["hour_sin", "hour_cos"])
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         angle = next_tensordict[self.in_keys[0]] * (2.0 * math.pi / 24.0)
         next_tensordict.set(self.out_keys[0], torch.sin(angle))
         next_tensordict.set(self.out_keys[1], torch.cos(angle))
         return next_tensordict
-
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._call(tensordict_reset)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         ref = observation_spec[self.in_keys[0]]
@@ -274,17 +241,12 @@ class HourEncoding(Transform):
         return observation_spec
 
 
-class PriceSignal(Transform):
-    """``price`` [*B, hours]: the tariff's price of the clock hour of ``hour_of_day`` and the next ``hours - 1``.
+class PriceSignal(CallOnReset):
+    """``price`` [*B, hours]: ``price_by_hour`` [24] (per kWh bought) of the clock hour of ``hour_of_day``, the
+    hour about to be controlled, and the next ``hours - 1``."""
 
-    ``price_by_hour`` [24] (currency, or kg CO2 with ``reward.cost=co2``, per kWh of what the plant
-    buys) is the daily shape of a clock-hour tariff (:meth:`torchdh.plant.Tariff.series`); the
-    observation is the hour about to be controlled, so ``price[..., 0]`` is the price that hour is
-    billed at.
-    """
-
-    def __init__(self, price_by_hour: torch.Tensor | Sequence[float], hours: int, out_key: str = "price"):
-        super().__init__(in_keys=["hour_of_day"], out_keys=[out_key])
+    def __init__(self, price_by_hour: torch.Tensor | Sequence[float], hours: int):
+        super().__init__(in_keys=["hour_of_day"], out_keys=["price"])
         price = torch.as_tensor(price_by_hour, dtype=torch.float32)
         if price.shape != (24,) or not bool(torch.isfinite(price).all()):
             raise ValueError(f"price_by_hour must be 24 finite values, got {price.tolist()}")
@@ -299,74 +261,48 @@ class PriceSignal(Transform):
         next_tensordict.set(self.out_keys[0], self.price_by_hour[(hour + self.ahead) % 24])
         return next_tensordict
 
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._call(tensordict_reset)
-
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        ref = observation_spec[self.in_keys[0]]
-        observation_spec[self.out_keys[0]] = Bounded(
-            low=float(self.price_by_hour.min()),
-            high=float(self.price_by_hour.max()),
-            shape=(*ref.shape[:-1], self.hours),
-            dtype=torch.float32,
-            device=ref.device,
-        )
+        ref, low, high = observation_spec[self.in_keys[0]], self.price_by_hour.min(), self.price_by_hour.max()
+        shape = (*ref.shape[:-1], self.hours)
+        spec = Bounded(float(low), float(high), shape=shape, dtype=torch.float32, device=ref.device)
+        observation_spec[self.out_keys[0]] = spec
         return observation_spec
 
 
 class FixedScaling(Compose):
-    """``<key>_scaled = (x - loc) / scale`` with fixed physical constants from the config.
+    """``<key>_scaled = (x - loc) / scale``, one ``ObservationNorm`` per key of ``scaling`` (key ->
+    ``{"loc": C, "scale": K}``): fixed constants, no statistics gathered."""
 
-    One torchrl :class:`~torchrl.envs.ObservationNorm` (``standard_normal=True``) per key, so
-    specs (bounds included) are transformed by torchrl. Reproducible (no statistics gathered)
-    and the same for every backend and city. ``scaling`` maps a key to ``{"loc": C, "scale": K}``.
-    """
-
-    def __init__(self, scaling: Mapping[str, Mapping[str, float]], suffix: str = "_scaled"):
+    def __init__(self, scaling: Mapping[str, Mapping[str, float]]):
         norms = []
         for key, values in scaling.items():
             loc, scale = float(values["loc"]), float(values["scale"])
             if scale <= 0:
                 raise ValueError(f"scaling.{key}.scale must be > 0, got {scale}")
-            norms.append(
-                ObservationNorm(
-                    loc=torch.tensor(loc),
-                    scale=torch.tensor(scale),
-                    in_keys=[key],
-                    out_keys=[key + suffix],
-                    standard_normal=True,
-                )
-            )
+            loc, scale = torch.tensor(loc), torch.tensor(scale)
+            norms.append(ObservationNorm(loc, scale, in_keys=[key], out_keys=[f"{key}_scaled"], standard_normal=True))
         super().__init__(*norms)
 
 
 class History(Transform):
-    """``observation`` [*B, (hours + 1) * F]: the present and the past ``hours`` frames.
+    """``observation`` [*B, (hours + 1) * F]: the present and the past ``hours`` frames, oldest first; a frame
+    is the concatenation of ``in_keys`` in the given order.
 
-    A frame is the concatenation of ``in_keys`` (each [*B, k], in the given order, no
-    sorting); frames are stacked oldest first, the present in the last F features.
-
-    At reset the past frames are the real warm-up hours when the reset TensorDict carries
-    them (``warmup_key``: [*B, n] raw observations, which the base env puts there with
-    ``warmup_history=hours``); this transform consumes that entry (it never reaches the
-    caller) and turns it into frames with its own ``frame_transform`` (the same feature
-    transforms as the chain before it, e.g. HourEncoding + FixedScaling, built by
-    :func:`torchdh.envs.make_env` from the same config). Without it the reset frame is
-    repeated. On a step the history is shifted from the ``observation`` of time t in the
-    input TensorDict (stateless: partial resets, collectors and replay need no hidden buffer).
+    At reset the past frames are the warm-up hours when the reset TensorDict carries them (``warmup_key``
+    [*B, n], raw: consumed here and made frames by ``frame_transform``, the feature transforms before it);
+    else the reset frame is repeated. A step shifts the history of the input's ``observation`` (stateless).
     """
 
     def __init__(
         self,
         in_keys: Sequence[str],
         hours: int = 24,
-        out_key: str = "observation",
         frame_transform: Transform | None = None,
         warmup_key: str = "warmup",
     ):
         if hours < 0:
             raise ValueError(f"history hours must be >= 0, got {hours}")
-        super().__init__(in_keys=list(in_keys), out_keys=[out_key])
+        super().__init__(in_keys=list(in_keys), out_keys=["observation"])
         self.hours = int(hours)
         self.warmup_key = warmup_key
         self.frame_transform = frame_transform
@@ -382,9 +318,8 @@ class History(Transform):
         prev = tensordict.get(self.out_keys[0], None)
         if prev is None:
             raise KeyError(
-                f"History needs the current '{self.out_keys[0]}' in the TensorDict passed to "
-                "step(); pass the TensorDict returned by reset()/step_mdp (env.rollout and "
-                "collectors do)."
+                f"History needs the current '{self.out_keys[0]}' in the TensorDict passed to step(); pass the "
+                "TensorDict returned by reset()/step_mdp (env.rollout and collectors do)."
             )
         frame = self._frame(next_tensordict)
         next_tensordict.set(self.out_keys[0], torch.cat([prev[..., frame.shape[-1] :], frame], -1))
@@ -429,26 +364,18 @@ class History(Transform):
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         width = sum(observation_spec[key].shape[-1] for key in self.in_keys)
         ref = observation_spec[self.in_keys[0]]
-        observation_spec[self.out_keys[0]] = Unbounded(
-            shape=(*ref.shape[:-1], width * self.n_frames), dtype=torch.float32, device=ref.device
-        )
+        shape = (*ref.shape[:-1], width * self.n_frames)
+        observation_spec[self.out_keys[0]] = Unbounded(shape=shape, dtype=torch.float32, device=ref.device)
         return observation_spec
 
 
 class OffsetAction(Transform):
-    """The agent's action: an offset ``a`` (K) from the supply temperature's base.
+    """The agent's action: an offset ``a`` (K) from the supply temperature's base, ``Ts_{t-1}``
+    (``mode="incremental"``, Agent 1) or the water curve ``alpha + beta * To_t`` (``"residual"``, Agent 2).
 
-    - ``mode="incremental"`` (Agent 1): ``Ts_t = Ts_{t-1} + a`` (``supply_temp`` observation);
-    - ``mode="residual"`` (Agent 2): ``Ts_t = Tb(To_t) + a``, ``Tb = alpha + beta * To``
-      the baseline water curve (``outdoor_temp`` observation).
-
-    ``continuous=False`` (the DQN agents): ``a`` is one of ``offsets`` (paper: 0, +-0.5, ...,
-    +-3 K) and the agent writes ``action`` as a one-hot vector (int64, what TorchRL's
-    ``QValueActor``/``DQNLoss`` use by default). ``continuous=True`` (DDPG, TD3): ``action`` is
-    ``a`` itself, [*B, 1] float K, its spec ``Bounded`` to the grid's range
-    ``[min(offsets), max(offsets)]`` (the same actions' hull; a value outside it is clipped).
-    ``Ts`` is clipped to ``[low, high]`` and written to ``supply_temp_setpoint`` for the base
-    env; the stored rollout keeps ``action`` unchanged.
+    ``continuous=False``: ``action`` is one-hot (int64) over ``offsets``; ``continuous=True`` (DDPG, TD3): it
+    is ``a`` [*B, 1] K, ``Bounded`` to ``[min(offsets), max(offsets)]``. ``Ts`` is clipped to ``[low, high]``
+    and written to ``supply_temp_setpoint``; the rollout keeps ``action`` unchanged.
     """
 
     MODES = ("incremental", "residual")
@@ -460,7 +387,6 @@ class OffsetAction(Transform):
         low: float,
         high: float,
         curve: tuple[float, float] | None = None,
-        action_key: str = "action",
         continuous: bool = False,
     ):
         if mode not in self.MODES:
@@ -469,7 +395,7 @@ class OffsetAction(Transform):
             raise ValueError("mode='residual' needs the baseline water curve (alpha, beta)")
         if len(offsets) < 2:
             raise ValueError(f"need at least two action offsets, got {list(offsets)}")
-        super().__init__(in_keys_inv=[SETPOINT_KEY], out_keys_inv=[action_key])
+        super().__init__(in_keys_inv=[SETPOINT_KEY], out_keys_inv=["action"])
         self.mode = mode
         self.continuous = bool(continuous)
         self.low, self.high = float(low), float(high)

@@ -1,23 +1,10 @@
 """Figures of a run (matplotlib, Agg), written into the run folder by ``train.py`` and ``evaluate.py``.
 
-They are read from the evaluation's ``rollouts/NAME-BACKEND.pt`` series (the first test
-season), its per-season results and the training log:
-
-- ``fig_training_reward.png``: the reward of every training episode (paper, Fig. 4);
-- ``fig_supply_vs_outdoor_<backend>.png``: Ts vs To of every policy (paper, Fig. 2/5 left), one
-  file per backend with rollouts;
-- ``fig_supply_by_hour_<backend>.png``: each policy's mean Ts by clock hour (where in the day the
-  heat goes: time-of-use shifting);
-- ``fig_indoor_<backend>.png``: Tin of every apartment over the test season with the target
-  band, one panel per policy (paper, Fig. 2/5 right);
-- ``fig_test_seasons.png``: MAE and energy gain per test season (``evaluation.num_seasons`` > 1);
-- ``fig_frontier_<backend>.png``: each policy on the (mean Tin - target, energy or cost) plane
-  over the water curve's frontier (``evaluation.frontier``), means over the test seasons;
-- ``fig_network_<backend>.png`` (a district network, ``network`` given): the network drawn with each
-  building coloured by its mean indoor error over the first test season, one panel per policy, and the
-  supply temperature at the plant and at the farthest substation over the season's first week.
-
-The tables (``results.md``) and the labels are :mod:`torchdh.reports.tables`'.
+From the evaluation's ``rollouts/NAME-BACKEND.pt`` (the first test season), its results and the training
+log: ``fig_training_reward.png`` (paper, Fig. 4); per backend ``fig_supply_vs_outdoor_<backend>.png`` (Fig.
+2/5 left), ``fig_supply_by_hour_<backend>.png``, ``fig_indoor_<backend>.png`` (Fig. 2/5 right),
+``fig_frontier_<backend>.png`` (the policies over the water curve's frontier) and, on a district network,
+``fig_network_<backend>.png``; ``fig_test_seasons.png`` with several test seasons.
 """
 
 from __future__ import annotations
@@ -32,8 +19,6 @@ import torch
 from torchdh.reports.tables import policy_labels, sort_backends
 
 __all__ = ["network_layout", "plot_frontier", "plot_network", "save_figure", "write_figures"]
-
-#: Policies drawn in the Ts-vs-To figure.
 
 
 def _pyplot() -> Any:
@@ -140,9 +125,8 @@ def network_layout(building: Mapping[str, Any]) -> Any:
 
 
 def plot_network(layout: Any, series: Mapping[str, Mapping[str, torch.Tensor]], labels: Mapping[str, str]) -> Any:
-    """The network (pipes as lines, width by diameter; the plant a black square) with each building coloured by
-    its mean indoor error (K) under each policy, one row each, and a week of supply temperatures at the plant and
-    at the farthest substation (``farthest_supply_temp``) below."""
+    """The network (pipe width by diameter, the plant a black square), each building coloured by its mean indoor
+    error (K), one row per policy, and a week of supply temperatures at the plant and the farthest substation."""
     plt = _pyplot()
     names = list(series)
     fig, axes = plt.subplots(
@@ -200,8 +184,8 @@ def _backend_figures(
 
 
 def _season_backend(results: Mapping[str, Any] | None, backends: Sequence[str]) -> str | None:
-    """The detailed building, else the first of ``backends``, with per-season results, when ``results``
-    holds several test seasons (``evaluate.py evaluation.models=both`` lists the surrogate first)."""
+    """The first of ``backends`` in table order with per-season results, when ``results`` holds several
+    test seasons."""
     per_season = (results or {}).get("per_season") or {}
     seeds = ((results or {}).get("evaluation") or {}).get("seeds") or []
     if len(seeds) < 2:
@@ -249,12 +233,9 @@ def plot_frontier(
     resource: str,
     title: str,
 ) -> Any:
-    """The curve's frontier and the policies on the (mean Tin - target, ``resource``) plane.
-
-    ``frontier``: ``results["frontier"][backend]`` (``shifts``, per shift and season ``mean_error``
-    and ``resource``), drawn as the season mean per shift; ``points``: label -> (mean error K,
-    resource, half-width of each, 0 for none), drawn with error bars.
-    """
+    """The curve's frontier (``results["frontier"][backend]``, season means per shift) and the policies
+    (``points``: label -> (mean error K, resource, half-width of each, 0 for none)) on the (mean Tin - target,
+    ``resource``) plane."""
     import numpy as np
 
     fig, ax = _pyplot().subplots(figsize=(6.4, 4.4))
@@ -321,36 +302,24 @@ def write_figures(
     reward_unit: str = "K h",
     network: Any = None,
 ) -> list[Path]:
-    """Write the PNG figures (module docstring) into the existing folder ``run_dir``; returns their paths.
+    """Write the PNG figures (module docstring) into the existing folder ``run_dir``; their paths.
 
-    Args:
-        log_rows: the training log's rows (``episode``, ``reward`` in ``reward_unit``: K h, K^2 h for a squared
-            comfort term, with a cost reward its weighted bill too); none: no reward figure.
-        labels: policy labels over :data:`torchdh.reports.tables.POLICY_LABELS`.
-        comfort_band: K below and above the target, shaded in the Tin figure.
-        results: the evaluation's results; with several test seasons (``per_season``),
-            ``fig_test_seasons.png`` shows MAE and energy gain season by season on the first
-            of ``backends`` that has them.
-        network: the district network's layout (:class:`torchdh.district.NetworkLayout`) the run was on, for
-            ``fig_network_<backend>.png``; None: not a network.
+    ``log_rows``: the training log's rows (``episode``, ``reward`` in ``reward_unit``), none: no reward figure;
+    ``comfort_band``: K below and above the target; ``results``: the evaluation's; ``network``: the district
+    network's layout, None: not a network.
     """
     run_dir = Path(run_dir)
     labels = policy_labels(labels)
     written: list[Path] = []
     if log_rows:
-        written.append(
-            save_figure(_plot_training_reward(log_rows, reward_unit), run_dir / "fig_training_reward.png", dpi=120)
-        )
+        figure = _plot_training_reward(log_rows, reward_unit)
+        written.append(save_figure(figure, run_dir / "fig_training_reward.png", dpi=120))
     for backend in backends:
-        written += _backend_figures(
-            run_dir, _load_rollouts(run_dir, policies, backend), backend, labels, comfort_band, network
-        )
+        series = _load_rollouts(run_dir, policies, backend)
+        written += _backend_figures(run_dir, series, backend, labels, comfort_band, network)
     season_backend = _season_backend(results, backends)
     if season_backend is not None:
-        written.append(
-            save_figure(
-                _plot_test_seasons(results, policies, season_backend, labels), run_dir / "fig_test_seasons.png", dpi=120
-            )
-        )
+        figure = _plot_test_seasons(results, policies, season_backend, labels)
+        written.append(save_figure(figure, run_dir / "fig_test_seasons.png", dpi=120))
     written += _frontier_figures(run_dir, results, policies, labels)
     return written

@@ -1,15 +1,10 @@
 """Summarise a sweep: mean and 95 % interval across seeds, per policy (``python summarize.py DIR``).
 
-Reads every ``results.json`` under the sweep folder (one per run, as ``train.py`` writes
-them), groups the runs by (agent, reward, building, plant, tariff) and reports, for each
-policy and backend:
-
-- the mean of each metric over the seeds and the half-width of its 95 % Student-t
-  confidence interval (``t_{0.975, n-1} s / sqrt(n)``; 0 with a single seed);
-- **paired** statistics over training seeds x test seasons (:func:`crossed_interval`): the
-  per-season difference to the water curve and to the PID of the same run (K for
-  temperatures, % for energy, cost, CO2) and the savings at equal comfort / discomfort, each
-  with a 95 % interval that holds both the training-seed and the test-season variance.
+Reads every ``results.json`` under the sweep folder, groups the runs (agent, reward, building, plant, tariff
+and the overrides that differ) and reports per policy and backend each metric's mean over the seeds with
+its 95 % Student-t half-width, and paired statistics over training seeds x test seasons
+(:func:`crossed_interval`): the per-season difference to the water curve and the PID of the same run, and
+the savings at equal comfort / discomfort.
 """
 
 from __future__ import annotations
@@ -22,7 +17,16 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from torchdh.reports.tables import METRIC_COLUMNS, agent_label, ordered_backends, policy_labels, table_header
+from torchdh.reports.tables import (  # README_TABLE_MARKERS, headline_table, write_readme_table: re-exported
+    METRIC_COLUMNS,
+    README_TABLE_MARKERS,
+    agent_label,
+    headline_table,
+    ordered_backends,
+    policy_labels,
+    table_header,
+    write_readme_table,
+)
 
 __all__ = [
     "PAIRED_COLUMNS",
@@ -39,13 +43,10 @@ __all__ = [
     "write_readme_table",
 ]
 
-#: The metrics summarised, in column order (torchdh.reports.tables.METRIC_COLUMNS).
-METRICS = tuple(METRIC_COLUMNS)
 #: The policies every other one is compared with, season by season.
 PAIRED_REFERENCES = ("water_curve", "pid")
-#: Paired columns: key -> (heading, digits, how a season's value is formed). "diff": policy minus
-#: reference (K); "pct": 100 (policy - reference) / reference; "value": the per-season value itself
-#: (the savings, already read against the curve's frontier).
+#: Paired columns: key -> (heading, digits, how a season's value is formed): "diff" policy minus reference (K),
+#: "pct" 100 (policy - reference) / reference, "value" the per-season value itself (a saving on the frontier).
 PAIRED_COLUMNS = {
     "saving_equal_comfort_pct": ("saving at equal mean Tin (%)", 2, "value"),
     "saving_equal_comfort_final_energy_pct": ("final energy saved at equal mean Tin (%)", 2, "value"),
@@ -88,22 +89,16 @@ def _group_name(run: Mapping[str, Any]) -> str:
     else:
         name = str(agent)
     parts = [str(name), f"reward={run.get('reward', '?')}"]
-    for key in ("building", "plant", "tariff"):
-        if run.get(key):
-            parts.append(f"{key}={run[key]}")
+    parts += [f"{key}={run[key]}" for key in ("building", "plant", "tariff") if run.get(key)]
     return ", ".join(parts)
 
 
 def crossed_interval(values: Any) -> dict[str, float]:
     """Mean and 95 % interval of ``values`` [R training seeds, S test seasons] (a crossed design).
 
-    Model ``x_rs = mu + a_r + b_s + e_rs`` (seed effect, season effect, residual). The variance of
-    the grand mean, ``s_a^2 / R + s_b^2 / S + s_e^2 / (R S)``, is estimated without bias by
-    ``(MS_seeds + MS_seasons - MS_residual) / (R S)`` from the two-way ANOVA mean squares, its
-    degrees of freedom by Satterthwaite's rule; the half-width is ``t_{0.975, df} sqrt(var)``.
-    With one seed this is the paired t interval over seasons (the seed variance is then not in
-    it: ``n_seeds`` says so). Seasons with a NaN in any seed (a saving off the frontier) are
-    dropped and counted in ``dropped_seasons``.
+    ``x_rs = mu + a_r + b_s + e_rs``: the grand mean's variance is ``(MS_seeds + MS_seasons - MS_residual) /
+    (R S)`` from the two-way ANOVA mean squares, its degrees of freedom Satterthwaite's. Seasons with a NaN
+    in any seed are dropped (``dropped_seasons``).
     """
     import numpy as np
 
@@ -142,11 +137,8 @@ def crossed_interval(values: Any) -> dict[str, float]:
 
 
 def paired_statistics(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """``{policy: {backend: {reference | "frontier": {column: crossed_interval}}}}`` for one group's runs.
-
-    The runs must share their test seasons (``evaluation.seeds``); the per-season values of
-    ``results["per_season"]`` are paired within each run (the reference of the same run).
-    """
+    """``{policy: {backend: {reference | "frontier": {column: crossed_interval}}}}`` for one group's runs, which
+    share their test seasons; ``results["per_season"]`` are paired within each run."""
     import numpy as np
 
     seasons = {tuple(r.get("evaluation", {}).get("seeds") or ()) for r in runs}
@@ -234,13 +226,8 @@ def _resolved(run: Mapping[str, Any], key: str, overrides: Mapping[str, str]) ->
 
 
 def _group_names(runs: Sequence[Mapping[str, Any]]) -> list[str]:
-    """Each run's group: :func:`_group_name`, plus every override that differs among the runs of that name
-    (a sweep over ``agent.lr`` or ``forecast`` gives a group per value, never one group of mixed runs).
-
-    Raises:
-        ValueError: two runs of one group have the same seed (they differ in a setting that neither the
-            group name nor their overrides show): the statistics over seeds would mix them.
-    """
+    """Each run's group: :func:`_group_name`, plus every override that differs among the runs of that name;
+    a ``ValueError`` when two runs of one group have the same seed (they differ in a setting not shown)."""
     base = [_group_name(r) for r in runs]
     overrides = [_run_overrides(r) for r in runs]
     peers: dict[str, list[tuple[Mapping[str, Any], dict[str, str]]]] = defaultdict(list)
@@ -283,7 +270,7 @@ def summarize_runs(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         members[group].append(run)
         for policy, per in run["policies"].items():
             for backend, row in per.items():
-                for metric, value in row.items():  # every metric (the table shows METRICS)
+                for metric, value in row.items():  # every metric (the table shows METRIC_COLUMNS)
                     if isinstance(value, (int, float)):
                         values[group][policy][backend][metric].append(float(value))
     out: dict[str, Any] = {}
@@ -298,21 +285,17 @@ def summarize_runs(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             out[group]["test_seasons"] = list(members[group][0].get("evaluation", {}).get("seeds") or [])
         for policy, per_backend in per_policy.items():
             for backend, per_metric in per_backend.items():
-                for metric, xs in per_metric.items():
-                    n = len(xs)
-                    mean = sum(xs) / n
-                    if n > 1:
-                        sd = math.sqrt(sum((x - mean) ** 2 for x in xs) / (n - 1))
-                        ci = t_quantile_975(n - 1) * sd / math.sqrt(n)
-                    else:
-                        ci = 0.0
-                    out[group]["policies"].setdefault(policy, {}).setdefault(backend, {})[metric] = {
-                        "mean": mean,
-                        "ci95": ci,
-                        "n": n,
-                        "values": xs,
-                    }
+                stats = {metric: _over_seeds(xs) for metric, xs in per_metric.items()}
+                out[group]["policies"].setdefault(policy, {})[backend] = stats
     return out
+
+
+def _over_seeds(xs: list[float]) -> dict[str, Any]:
+    """Mean and 95 % Student-t half-width of ``xs`` (0 with one value)."""
+    n, mean = len(xs), sum(xs) / len(xs)
+    sd = math.sqrt(sum((x - mean) ** 2 for x in xs) / (n - 1)) if n > 1 else 0.0
+    ci = t_quantile_975(n - 1) * sd / math.sqrt(n) if n > 1 else 0.0
+    return {"mean": mean, "ci95": ci, "n": n, "values": xs}
 
 
 def summary_markdown(summary: Mapping[str, Any], labels: Mapping[str, str] | None = None) -> str:
@@ -392,7 +375,6 @@ def write_frontier_figures(runs: Sequence[Mapping[str, Any]], summary: Mapping[s
     """``frontier_<k>_<backend>.png`` per group (k in summary order) with a frontier: the curve's frontier of
     its first run, each policy at its mean over seeds with the seeds' 95 % half-widths as error bars."""
     from torchdh.reports.figures import plot_frontier, save_figure
-    from torchdh.reports.tables import policy_labels
 
     labels = policy_labels()
     written = []
@@ -413,93 +395,3 @@ def write_frontier_figures(runs: Sequence[Mapping[str, Any]], summary: Mapping[s
             path = out_dir / f"frontier_{k}_{backend}.png"
             written.append(save_figure(plot_frontier(frontier, points, resource, title), path, dpi=120))
     return written
-
-
-#: The lines around the README's headline table; ``python summarize.py DIR --readme README.md`` rewrites the rest.
-README_TABLE_MARKERS = ("<!-- headline-table:begin -->", "<!-- headline-table:end -->")
-#: The baselines the headline table shows, in row order, when a group evaluated them.
-HEADLINE_BASELINES = ("water_curve", "pid", "mpc", "mpc_oracle")
-#: Headline columns: heading -> (where the value is: a metric over seeds, or a paired entry, key, digits).
-HEADLINE_COLUMNS = {
-    "MAE Tin (C)": ("metric", "mae", 3),
-    "std Tin (C)": ("metric", "std", 3),
-    "discomfort (K h/zone)": ("metric", "discomfort_kh", 1),
-    "saved at equal mean Tin (%)": ("frontier", "saving_equal_comfort_pct", 2),
-    "d MAE vs PID (K)": ("pid", "mae", 3),
-    "heat (kWh)": ("metric", "energy_kwh", 0),
-    "cost (CNY)": ("metric", "cost", 0),
-}
-
-
-def _headline_cell(stat: Mapping[str, Any] | None, digits: int, signed: bool) -> str:
-    """``mean +- ci95`` (the mean alone when the interval is 0: a deterministic baseline); "" when missing."""
-    if stat is None:
-        return ""
-    if stat.get("n_seasons", 1) == 0:
-        return "off the frontier"
-    mean = f"{stat['mean']:+,.{digits}f}" if signed else f"{stat['mean']:,.{digits}f}"
-    return mean if not stat["ci95"] else f"{mean} +- {stat['ci95']:,.{digits}f}"
-
-
-def headline_table(summary: Mapping[str, Any], backend: str = "physics") -> str:
-    """The README's headline table (Table 1 extended) from a sweep summary (:func:`summarize_runs`).
-
-    One table per setting (reward, plant, tariff), in the order district heat first: the baselines of its first
-    group (:data:`HEADLINE_BASELINES`, the same in every group of a setting), then each group's agent, on
-    ``backend``. Metrics: mean +- 95 % over seeds; the saving at equal mean Tin (heat with district heat, cost
-    otherwise) and the MAE against the PID: paired over seeds x test seasons.
-    """
-    settings: dict[tuple, list[tuple[str, Mapping[str, Any]]]] = defaultdict(list)
-    for group, data in summary.items():
-        s = data.get("setting") or {}
-        settings[(s.get("reward"), s.get("plant"), s.get("tariff"), s.get("headline_metric"))].append((group, data))
-    labels = policy_labels()
-    heads = list(HEADLINE_COLUMNS)
-    lines: list[str] = []
-    for (reward, plant, tariff, headline), groups in sorted(
-        settings.items(), key=lambda item: (item[0][1] != "district_heat", str(item[0][1]), str(item[0][0]))
-    ):
-        first = groups[0][1]
-        seasons = len(first.get("test_seasons") or [])
-        saved = "heat" if headline == "energy_kwh" else "cost"
-        lines += [
-            f"**{plant}, {tariff} tariff, reward={reward}** ({backend}, {seasons} test seasons; saved: {saved})",
-            "",
-            "| | " + " | ".join(heads) + " | seeds |",
-            "|---|" + "---|" * (len(heads) + 1),
-        ]
-        rows = [(labels.get(p, p), first, p) for p in HEADLINE_BASELINES if backend in first["policies"].get(p, {})]
-        rows += [((data.get("setting") or {}).get("agent") or group, data, "agent") for group, data in groups]
-        for label, data, policy in rows:
-            if backend not in data["policies"].get(policy, {}):
-                continue
-            stats = data["policies"][policy][backend]
-            paired = (data.get("paired") or {}).get(policy, {}).get(backend, {})
-            cells = []
-            for kind, key, digits in HEADLINE_COLUMNS.values():
-                stat = stats.get(key) if kind == "metric" else (paired.get(kind) or {}).get(key)
-                cells.append(_headline_cell(stat, digits, signed=kind != "metric"))
-            lines.append(f"| {label} | " + " | ".join(cells) + f" | {stats['mae']['n'] if 'mae' in stats else ''} |")
-        lines.append("")
-    return "\n".join(lines).rstrip() + "\n"
-
-
-def write_readme_table(summary: Mapping[str, Any], readme: str | os.PathLike, note: str = "") -> str:
-    """Replace what lies between :data:`README_TABLE_MARKERS` in ``readme`` by :func:`headline_table` (and
-    ``note`` under it); the rest of the file is left as it is. Returns the new block.
-
-    Raises:
-        ValueError: ``readme`` does not hold each marker once, begin before end (nothing is written).
-    """
-    from torchdh.utils.io import atomic_write_text
-
-    path = Path(readme)
-    text = path.read_text()
-    begin, end = README_TABLE_MARKERS
-    if text.count(begin) != 1 or text.count(end) != 1 or text.index(begin) > text.index(end):
-        raise ValueError(f"{path} must hold the lines {begin} and {end} once each, in that order: add them")
-    block = headline_table(summary) + (f"\n{note}\n" if note else "")
-    head, rest = text.split(begin, 1)
-    _, tail = rest.split(end, 1)
-    atomic_write_text(path, f"{head}{begin}\n{block}{end}{tail}")
-    return block

@@ -1,26 +1,33 @@
 """Labels and Markdown tables of evaluation results in the paper's Table 1 layout.
 
-The one place for how results are named in reports: the policy labels, the agents' labels
-by action mode, the metric columns (heading, digits) and the order of the backends.
-``results_table`` (one run: evaluate.py, train.py) and :mod:`torchdh.reports.summary` (a sweep)
-both read them.
+The one place for how results are named in reports: the policy labels, the agents' labels by action mode,
+the metric columns (heading, digits) and the order of the backends; ``results_table`` (one run: evaluate.py,
+train.py), the README's headline table of a sweep summary (:mod:`torchdh.reports.summary`).
 """
 
 from __future__ import annotations
 
+import os
+from collections import defaultdict
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 from typing import Any
+
+from torchdh.utils.io import atomic_write_text
 
 __all__ = [
     "AGENT_LABELS",
     "BACKEND_ORDER",
     "METRIC_COLUMNS",
     "POLICY_LABELS",
+    "README_TABLE_MARKERS",
     "agent_label",
+    "headline_table",
     "ordered_backends",
     "policy_labels",
     "results_table",
     "table_header",
+    "write_readme_table",
 ]
 
 #: Table label of each policy name of results.json.
@@ -95,3 +102,83 @@ def results_table(results: Mapping[str, Any], labels: Mapping[str, str] | None =
                 lines.append(f"| {labels.get(name, name)} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
+
+
+#: The lines around the README's headline table; ``python summarize.py DIR --readme README.md`` rewrites the rest.
+README_TABLE_MARKERS = ("<!-- headline-table:begin -->", "<!-- headline-table:end -->")
+#: The baselines the headline table shows, in row order, when a group evaluated them.
+HEADLINE_BASELINES = ("water_curve", "pid", "mpc", "mpc_oracle")
+#: Headline columns: heading -> (where the value is: a metric over seeds, or a paired entry, key, digits).
+HEADLINE_COLUMNS = {
+    "MAE Tin (C)": ("metric", "mae", 3),
+    "std Tin (C)": ("metric", "std", 3),
+    "discomfort (K h/zone)": ("metric", "discomfort_kh", 1),
+    "saved at equal mean Tin (%)": ("frontier", "saving_equal_comfort_pct", 2),
+    "d MAE vs PID (K)": ("pid", "mae", 3),
+    "heat (kWh)": ("metric", "energy_kwh", 0),
+    "cost (CNY)": ("metric", "cost", 0),
+}
+
+
+def _headline_cell(stat: Mapping[str, Any] | None, digits: int, signed: bool) -> str:
+    """``mean +- ci95`` (the mean alone when the interval is 0: a deterministic baseline); "" when missing."""
+    if stat is None:
+        return ""
+    if stat.get("n_seasons", 1) == 0:
+        return "off the frontier"
+    mean = f"{stat['mean']:+,.{digits}f}" if signed else f"{stat['mean']:,.{digits}f}"
+    return mean if not stat["ci95"] else f"{mean} +- {stat['ci95']:,.{digits}f}"
+
+
+def headline_table(summary: Mapping[str, Any], backend: str = "physics") -> str:
+    """The README's headline table (Table 1 extended) from a sweep summary (:func:`summarize_runs`): one table
+    per setting (reward, plant, tariff), district heat first, the baselines of its first group then each
+    group's agent on ``backend``; mean +- 95 % over seeds, the paired columns over seeds x test seasons."""
+    settings: dict[tuple, list[tuple[str, Mapping[str, Any]]]] = defaultdict(list)
+    for group, data in summary.items():
+        s = data.get("setting") or {}
+        settings[(s.get("reward"), s.get("plant"), s.get("tariff"), s.get("headline_metric"))].append((group, data))
+    labels = policy_labels()
+    heads = list(HEADLINE_COLUMNS)
+    lines: list[str] = []
+    for (reward, plant, tariff, headline), groups in sorted(
+        settings.items(), key=lambda item: (item[0][1] != "district_heat", str(item[0][1]), str(item[0][0]))
+    ):
+        first = groups[0][1]
+        seasons = len(first.get("test_seasons") or [])
+        saved = "heat" if headline == "energy_kwh" else "cost"
+        lines += [
+            f"**{plant}, {tariff} tariff, reward={reward}** ({backend}, {seasons} test seasons; saved: {saved})",
+            "",
+            "| | " + " | ".join(heads) + " | seeds |",
+            "|---|" + "---|" * (len(heads) + 1),
+        ]
+        rows = [(labels.get(p, p), first, p) for p in HEADLINE_BASELINES if backend in first["policies"].get(p, {})]
+        rows += [((data.get("setting") or {}).get("agent") or group, data, "agent") for group, data in groups]
+        for label, data, policy in rows:
+            if backend not in data["policies"].get(policy, {}):
+                continue
+            stats = data["policies"][policy][backend]
+            paired = (data.get("paired") or {}).get(policy, {}).get(backend, {})
+            cells = []
+            for kind, key, digits in HEADLINE_COLUMNS.values():
+                stat = stats.get(key) if kind == "metric" else (paired.get(kind) or {}).get(key)
+                cells.append(_headline_cell(stat, digits, signed=kind != "metric"))
+            lines.append(f"| {label} | " + " | ".join(cells) + f" | {stats['mae']['n'] if 'mae' in stats else ''} |")
+        lines.append("")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def write_readme_table(summary: Mapping[str, Any], readme: str | os.PathLike, note: str = "") -> str:
+    """Replace what lies between :data:`README_TABLE_MARKERS` in ``readme`` by :func:`headline_table` (and
+    ``note``); the new block. A ``ValueError`` unless each marker is there once, begin before end."""
+    path = Path(readme)
+    text = path.read_text()
+    begin, end = README_TABLE_MARKERS
+    if text.count(begin) != 1 or text.count(end) != 1 or text.index(begin) > text.index(end):
+        raise ValueError(f"{path} must hold the lines {begin} and {end} once each, in that order: add them")
+    block = headline_table(summary) + (f"\n{note}\n" if note else "")
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    atomic_write_text(path, f"{head}{begin}\n{block}{end}{tail}")
+    return block

@@ -1,14 +1,8 @@
 """Artifact helpers: config hashing, cache folders, atomic writes, manifests.
 
-Every artifact (dataset, surrogate, fitted baselines, agents) is written under a temporary
-name and renamed into place only when complete, so an interrupted job never leaves a
-half-written artifact that a later run would mistake for a finished one.
-
-A cached artifact (a folder or a file) is also written with a manifest beside it,
-``<name>.manifest``: the size and sha256 of each of its files, recorded from the complete
-temporary copy just before the rename. :func:`verified_artifact` checks it on every read; an
-artifact that does not match (truncated, extended, edited, damaged, no manifest) is set aside
-as ``<name>.damaged-<time>`` with a warning naming the file, and the caller builds it again.
+Every artifact is written under a temporary name and renamed into place only when complete. A cached one
+also gets ``<name>.manifest`` (the size and sha256 of each file); :func:`verified_artifact` checks it on
+every read and sets a mismatching artifact aside as ``<name>.damaged-<time>``, so the caller builds it again.
 """
 
 from __future__ import annotations
@@ -89,21 +83,29 @@ def cache_root(cfg_paths: Mapping[str, Any] | None = None) -> Path:
     return root
 
 
-def atomic_write_text(path: str | os.PathLike, text: str, *, manifest: bool = False) -> Path:
-    """Write ``text`` to ``path`` through a temporary file and an atomic rename (``manifest``: with
-    its manifest, written just before the rename)."""
-    path = Path(path)
+@contextmanager
+def _atomic_file(path: Path) -> Iterator[Path]:
+    """Yield a temporary file beside ``path``, renamed to ``path`` when the block succeeds, removed otherwise."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
     try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        if manifest:
-            _write_manifest(Path(tmp), path)
+        yield Path(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def atomic_write_text(path: str | os.PathLike, text: str, *, manifest: bool = False) -> Path:
+    """Write ``text`` to ``path`` through a temporary file and an atomic rename (``manifest``: with
+    its manifest, written just before the rename)."""
+    path = Path(path)
+    with _atomic_file(path) as tmp:
+        with open(tmp, "w") as fh:
+            fh.write(text)
+        if manifest:
+            _write_manifest(tmp, path)
     return path
 
 
@@ -114,11 +116,8 @@ def atomic_write_json(path: str | os.PathLike, obj: Any, *, manifest: bool = Fal
 
 @contextmanager
 def atomic_dir(final: str | os.PathLike, *, manifest: bool = False) -> Iterator[Path]:
-    """Yield a temporary sibling folder; rename it to ``final`` when the block succeeds (``manifest``:
-    with the manifest of its files, written just before the rename).
-
-    On an exception the temporary folder is removed and ``final`` is untouched.
-    """
+    """Yield a temporary sibling folder, renamed to ``final`` when the block succeeds (``manifest``: with its
+    manifest), removed on an exception."""
     final = Path(final)
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.", suffix=".tmp"))
@@ -162,9 +161,7 @@ def _write_manifest(built: Path, final: Path) -> None:
 
 def manifest_problem(artifact: str | os.PathLike) -> str | None:
     """What is wrong with the cached folder or file ``artifact`` against its manifest, or None when its
-    files are exactly those recorded, with their sizes and sha256 (sizes first: a truncated file costs
-    no read). Measured with the files in the page cache: 0.85 ms per MB, 220 ms for the paper's 1,373-season
-    dataset (264 MB; read once per surrogate fit), 0.5 ms for a surrogate, 0.1 ms for a baseline fit."""
+    files are exactly those recorded, with their sizes and sha256 (sizes first: a truncated file costs no read)."""
     artifact = Path(artifact)
     manifest = manifest_path(artifact)
     try:
@@ -189,9 +186,8 @@ def manifest_problem(artifact: str | os.PathLike) -> str | None:
 
 
 def verified_artifact(artifact: str | os.PathLike, what: str) -> bool:
-    """Whether the cached folder or file ``artifact`` (a ``what``: "dataset", "surrogate", ...) is there and
-    matches its manifest. One that does not is set aside as ``<name>.damaged-<time>`` (with its manifest)
-    and a warning names the file and what was wrong; False then tells the caller to build it again."""
+    """Whether the cached folder or file ``artifact`` (a ``what``: "dataset", ...) is there and matches its
+    manifest; one that does not is set aside as ``<name>.damaged-<time>`` with a warning (False: build it again)."""
     artifact = Path(artifact)
     if not artifact.exists():
         return False
@@ -214,15 +210,8 @@ def atomic_torch_save(obj: Any, path: str | os.PathLike) -> Path:
     import torch
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    with _atomic_file(path) as tmp:
         torch.save(obj, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 
