@@ -140,7 +140,7 @@ def test_the_coupling_and_the_persistence_are_the_configured_ones() -> None:
     assert rho == pytest.approx(6 / np.pi * np.arcsin(corr / 2), abs=0.03)
     # today's default stays independent, bit for bit the streams it always drew
     independent, latent0 = _daily_latents(keys[:10], 84, SyntheticWeatherConfig.default())
-    from torchdh.weather.synthetic import _STREAM_CLEAR, _ar1, _standard_normals
+    from torchdh.weather.generator import _STREAM_CLEAR, _ar1, _standard_normals
 
     assert np.array_equal(latent0, _ar1(_standard_normals(keys[:10], _STREAM_CLEAR, 84), 0.4))
     with pytest.raises(ValueError, match="out of reach"):

@@ -1,10 +1,9 @@
 """The controller extension point: a baseline controller is a class named by its config node's ``_target_``.
 
-A controller is composed as ``baselines.<name>`` (``- baseline@baselines.<name>: <name>`` in a
-primary config's defaults, or ``+baseline@baselines.<name>=<name>`` on the command line) from a
-YAML whose ``_target_`` names a :class:`Controller` subclass. ``policies=[...]``, the artifact
-stage's fit and cache, the evaluation and ``control.py`` all find it through that node: adding
-one takes its Python file and its YAML (``docs/extending.md``).
+A controller is composed as ``baselines.<name>`` (``- baseline@baselines.<name>: <name>`` in a primary config's
+defaults, or ``+baseline@baselines.<name>=<name>`` on the command line) from a YAML whose ``_target_`` names a
+:class:`Controller` subclass. ``policies=[...]``, the artifact stage's fit and cache, the evaluation and ``control.py``
+all find it through that node: adding one takes its Python file and its YAML (``docs/extending.md``).
 """
 
 from __future__ import annotations
@@ -32,8 +31,8 @@ FIT_CODE_VERSION = 3
 class Controller:
     """A baseline controller: an optional fit, cached by the artifact stage, and a policy.
 
-    Subclasses set :attr:`fitted` when :meth:`fit` computes something worth caching, extend
-    :meth:`fit_key` with anything else the fit reads, and implement :meth:`policy`.
+    Subclasses set :attr:`fitted` when :meth:`fit` computes something worth caching, extend :meth:`fit_key` with
+    anything else the fit reads, and implement :meth:`policy`.
 
     Args:
         name: its key under ``baselines`` (the name in ``policies=[...]`` and the tables).
@@ -53,8 +52,8 @@ class Controller:
         return str(self.node.get("model", "physics"))
 
     def fit_key(self, cfg: Any, artifacts: EnvArtifacts) -> dict[str, Any]:
-        """Everything the fit is computed from: its own node, the env it runs under, the reward, the weather,
-        the building (and plant and tariff when the reward prices the bill, the surrogate when fitted on it)."""
+        """Everything the fit is computed from: its own node, the env it runs under, the reward, the weather, the
+        building (and plant and tariff when the reward prices the bill, the surrogate when fitted on it)."""
         env = cfg.env
         key: dict[str, Any] = {
             "baseline": to_plain(self.node),
@@ -95,11 +94,11 @@ class Controller:
         artifacts: EnvArtifacts | None = None,
         seasons: SEASONS_TYPE | None = None,
     ) -> TensorDictModuleBase:
-        """The controller as a TorchRL policy writing ``supply_temp_setpoint`` (C) on ``env``, an env built
-        with ``action_mode="absolute"``; it appends to ``env`` the transforms it needs (its state primers).
+        """The controller as a TorchRL policy writing ``supply_temp_setpoint`` (C) on ``env``, an env built with
+        ``action_mode="absolute"``; it appends to ``env`` the transforms it needs (its state primers).
 
-        ``record`` is its fit record; ``seasons`` the ``(cities, seeds)`` the env runs, for a controller
-        that reads the seasons' weather ahead (None on a site, which has no season to read ahead).
+        ``record`` is its fit record; ``seasons`` the ``(cities, seeds)`` the env runs, for a controller that reads the
+        seasons' weather ahead (None on a site, which has no season to read ahead).
         """
         raise NotImplementedError(f"{type(self).__name__} must implement policy(env, record, cfg=...)")
 

@@ -1,14 +1,14 @@
 """The PSO-fitted baselines: the water curve and the PID as :class:`~torchdh.baselines.Controller` s.
 
-Cost of a candidate (paper, section 2.3): ``sum_t -r_t`` over the controlled hours of the
-training-city seasons (mean over seasons), ``r_t = -sum_j |Tin_j - target|``, K h.
-The swarm is one batched environment: B = n_particles x n_seasons, row ``p * S + s`` runs
-particle p on season s (``sampling="cycle"``), and every row warms up under its own curve.
+Cost of a candidate (paper, section 2.3): ``sum_t -r_t`` over the controlled hours of the training-city seasons (mean
+over seasons), ``r_t = -sum_j |Tin_j - target|``, K h. The swarm is one batched environment: B = n_particles x
+n_seasons, row ``p * S + s`` runs particle p on season s (``sampling="cycle"``), and every row warms up under its own
+curve.
 
-Configs: ``conf/baseline/water_curve.yaml``, ``conf/baseline/pid.yaml``, composed as
-``baselines.water_curve`` and ``baselines.pid``. The fits are pure functions of the config and
-the resolved artifacts they run on (:class:`torchdh.envs.EnvArtifacts`); caching them is the
-artifact stage's job (:func:`torchdh.artifacts.load_or_fit_baseline`).
+Configs: ``conf/baseline/water_curve.yaml``, ``conf/baseline/pid.yaml``, composed as ``baselines.water_curve`` and
+``baselines.pid``. The fits are pure functions of the config and the resolved artifacts they run on
+(:class:`torchdh.envs.EnvArtifacts`); caching them is the artifact stage's job
+(:func:`torchdh.artifacts.load_or_fit_baseline`).
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ __all__ = ["PID", "WaterCurve", "episode_cost", "swarm_env", "swarm_fit"]
 def swarm_env(
     cfg: Any, artifacts: EnvArtifacts, node: Any, rows: int, curve: torch.Tensor | tuple[float, float]
 ) -> TransformedEnv:
-    """An absolute-action env of ``rows`` candidates x the fit seasons of ``node.seasons`` (row ``p * S + s``)
-    on ``node.model``; every row warms up under ``curve`` (one, or one per candidate [rows, 2])."""
+    """An absolute-action env of ``rows`` candidates x the fit seasons of ``node.seasons`` (row ``p * S + s``) on
+    ``node.model``; every row warms up under ``curve`` (one, or one per candidate [rows, 2])."""
     cities = resolve_cities(node.seasons.cities)
     seeds = [int(s) for s in node.seasons.seeds]
     n_seasons = len(cities) * len(seeds) if len(seeds) != len(cities) else len(cities)
@@ -69,8 +69,8 @@ def swarm_fit(
     progress: bool,
     initial: torch.Tensor | None = None,
 ) -> tuple[dict[str, float], dict[str, Any]]:
-    """PSO over the parameters ``names`` in the box ``node.bounds``, each candidate run by ``policy_of``
-    (parameter -> [rows] tensor) on ``env`` (:func:`swarm_env`); returns the best parameters and the record."""
+    """PSO over the parameters ``names`` in the box ``node.bounds``, each candidate run by ``policy_of`` (parameter
+    -> [rows] tensor) on ``env`` (:func:`swarm_env`); returns the best parameters and the record."""
     node, p = controller.node, controller.node.pso
     lower = [float(node.bounds[n][0]) for n in names]
     upper = [float(node.bounds[n][1]) for n in names]
@@ -115,8 +115,8 @@ def swarm_fit(
 class WaterCurve(Controller):
     """``Ts = clip(alpha + beta To)``, (alpha, beta) fitted by PSO (``conf/baseline/water_curve.yaml``).
 
-    Every particle warms up under its own curve, so it needs no fitted curve; on
-    ``model: surrogate`` it needs ``artifacts.surrogate``.
+    Every particle warms up under its own curve, so it needs no fitted curve; on ``model: surrogate`` it needs
+    ``artifacts.surrogate``.
     """
 
     fitted = True
@@ -149,8 +149,9 @@ class WaterCurve(Controller):
 
 
 class DesignCurve(WaterCurve):
-    """The operators' design curve ``Ts = clip(alpha + beta To)`` through two points of ``conf/baseline/
-    design_curve.yaml`` (the design point and a mild-weather point, each [To C, Ts C]); fitted on nothing."""
+    """The operators' design curve ``Ts = clip(alpha + beta To)`` through two points of
+    ``conf/baseline/design_curve.yaml`` (the design point and a mild-weather point, each [To C, Ts C]); fitted on
+    nothing."""
 
     fitted = False
 
@@ -184,10 +185,9 @@ def _pid_policy(
 class PID(Controller):
     """PID on the indoor-temperature error, gains (and the bias without feed-forward) fitted by PSO.
 
-    With ``feedforward: water_curve`` the PID trims the fitted water curve (``artifacts.water_curve``)
-    and the swarm starts with the all-zero gains (the curve itself) as one particle, so on the fit
-    seasons the tuned PID is never worse than the curve. With ``feedforward: constant`` the seasons
-    still warm up under ``env.water_curve``.
+    With ``feedforward: water_curve`` the PID trims the fitted water curve (``artifacts.water_curve``) and the swarm
+    starts with the all-zero gains (the curve itself) as one particle, so on the fit seasons the tuned PID is never
+    worse than the curve. With ``feedforward: constant`` the seasons still warm up under ``env.water_curve``.
     """
 
     fitted = True

@@ -1,9 +1,9 @@
 """Baseline controllers as TorchRL policies (TensorDict modules).
 
-Both write the absolute supply temperature ``supply_temp_setpoint`` [*B, 1] C, so they run
-on an environment built with ``action_mode="absolute"`` (no action transform), in the same
-``env.rollout(policy=...)`` / collector code as the agents. Parameters may be scalars or
-one value per environment row ([B]), which is how the PSO evaluates a whole swarm at once.
+Both write the absolute supply temperature ``supply_temp_setpoint`` [*B, 1] C, so they run on an environment built with
+``action_mode="absolute"`` (no action transform), in the same ``env.rollout(policy=...)`` / collector code as the
+agents. Parameters may be scalars or one value per environment row ([B]), which is how the PSO evaluates a whole swarm
+at once.
 """
 
 from __future__ import annotations
@@ -47,20 +47,18 @@ class WaterCurvePolicy(TensorDictModuleBase):
 class PIDPolicy(TensorDictModuleBase):
     """PID on the indoor-temperature error, output the supply temperature.
 
-    Measurement: ``measurement`` over the rooms of ``signal`` (``indoor_temp``: default the *mean* of
-    the 11 occupied apartments, the substation-level signal a district controller sees; on a network
-    ``sentinel_temp``, the few buildings it measures); error ``e_t = target_t - y_t`` with ``target_temp``
-    from the reward transform.
+    Measurement: ``measurement`` over the rooms of ``signal`` (``indoor_temp``: default the *mean* of the 11 occupied
+    apartments, the substation-level signal a district controller sees; on a network ``sentinel_temp``, the few
+    buildings it measures); error ``e_t = target_t - y_t`` with ``target_temp`` from the reward transform.
 
-    ``Ts_t = clip(ff_t + kp e_t + ki I_t + kd (e_t - e_{t-1}), low, high)``, with the
-    feed-forward ``ff_t`` the water curve ``alpha + beta To_t`` (``curve``) or a constant
-    ``bias``; ``I_t = I_{t-1} + e_t`` (K h). Anti-windup by conditional integration: the
-    integral is frozen in an hour where the output saturates and the error pushes further
+    ``Ts_t = clip(ff_t + kp e_t + ki I_t + kd (e_t - e_{t-1}), low, high)``, with the feed-forward ``ff_t`` the water
+    curve ``alpha + beta To_t`` (``curve``) or a constant ``bias``; ``I_t = I_{t-1} + e_t`` (K h). Anti-windup by
+    conditional integration: the integral is frozen in an hour where the output saturates and the error pushes further
     into the saturation. The derivative is 0 on the first step of an episode.
 
-    The controller state (``pid_integral``, ``pid_prev_error``, ``pid_started``) travels in
-    the TensorDict; append :meth:`primer` to the environment so that it is zeroed at reset
-    (partial resets included) and carried from step to step.
+    The controller state (``pid_integral``, ``pid_prev_error``, ``pid_started``) travels in the TensorDict; append
+    :meth:`primer` to the environment so that it is zeroed at reset (partial resets included) and carried from step to
+    step.
     """
 
     def __init__(

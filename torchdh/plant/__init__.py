@@ -1,8 +1,8 @@
 """The plant behind the substation: heat source, distribution pipes, tariff (docs/ARCHITECTURE.md).
 
-Heat delivered to the building (W, from the building or the surrogate) -> heat produced (plus
-the pipes' losses) -> final energy bought (heat, electricity or gas) -> its cost and CO2 by
-the hour's tariff. Config groups ``plant`` and ``tariff``.
+Heat delivered to the building (W, from the building or the surrogate) -> heat produced (plus the pipes' losses) ->
+final energy bought (heat, electricity or gas) -> its cost and CO2 by the hour's tariff. Config groups ``plant`` and
+``tariff``.
 """
 
 from torchdh.plant.network import DistributionPipe, Plant

@@ -1,8 +1,8 @@
 """A rollout's bill: final energy, cost and CO2 of each season under a plant and a tariff.
 
-For every controlled hour t of season b: the heat delivered ``m cp (Ts - Tr)`` (W, the
-backend's return temperature), the plant's hourly balance (:meth:`Plant.hourly`: losses,
-heat produced, final energy bought), and the tariff's price and carbon of that local hour.
+For every controlled hour t of season b: the heat delivered ``m cp (Ts - Tr)`` (W, the backend's return temperature),
+the plant's hourly balance (:meth:`Plant.hourly`: losses, heat produced, final energy bought), and the tariff's price
+and carbon of that local hour.
 """
 
 from __future__ import annotations
@@ -26,11 +26,11 @@ def season_bills(
 ) -> dict[str, torch.Tensor]:
     """Per season [B] (float64): ``final_energy_kwh``, ``cost`` (tariff currency), ``co2_kg``, ``loss_kwh``.
 
-    ``rollout``: ``env.rollout`` of the controlled hours ([B, T]; ``outdoor_temp`` at the root,
-    ``supply_temp`` and ``return_temp`` under ``next``); ``start``: local time of its first hour.
-    A network's rollout (``plant_flow``, ``pipe_loss``, ``pump_power`` under ``next``) is billed for the heat
-    its plant puts into the network at that hour's flow (its pipes' losses inside it: ``loss_kwh``) and for
-    the pump's electricity (``pumping_kwh``, in the cost and CO2 at the electricity tariff).
+    ``rollout``: ``env.rollout`` of the controlled hours ([B, T]; ``outdoor_temp`` at the root, ``supply_temp`` and
+    ``return_temp`` under ``next``); ``start``: local time of its first hour. A network's rollout (``plant_flow``,
+    ``pipe_loss``, ``pump_power`` under ``next``) is billed for the heat its plant puts into the network at that hour's
+    flow (its pipes' losses inside it: ``loss_kwh``) and for the pump's electricity (``pumping_kwh``, in the cost and
+    CO2 at the electricity tariff).
     """
     nxt = rollout["next"]
     supply = nxt["supply_temp"].double().squeeze(-1)

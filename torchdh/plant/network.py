@@ -1,14 +1,10 @@
 """The distribution pipes between the plant and the substation, and the plant they make with a source.
 
-``DistributionPipe``: a supply and a return pipe of ``length`` m each, buried in ground at
-``ground_temp`` C, each losing ``u`` W per metre and kelvin above the ground (the linear heat
-loss coefficient of a pre-insulated pipe; ``../shared/notes/control-levers.md``, section 3):
-``loss = length * u * ((Ts - Tg) + (Tr - Tg))`` W. The plant makes up the loss, so the water
-reaches the substation at the supply temperature the controller asked for, and the heat
-produced is the building's heat plus the loss: the energy balance closes by construction, hour by
-hour (``Plant.hourly`` returns all three), for the heat the building takes (an hour whose return is
-warmer than its supply delivers 0: no plant buys heat back; ``torchdh.metrics.energy_kwh`` is the
-signed sum of the delivered heat).
+``DistributionPipe``: a supply and a return pipe of ``length`` m each, buried in ground at ``ground_temp`` C, each
+losing ``u`` W per metre and kelvin above the ground (the linear heat loss coefficient of a pre-insulated pipe;
+``../shared/notes/control-levers.md``, section 3): ``loss = length * u * ((Ts - Tg) + (Tr - Tg))`` W. The plant makes up
+the loss, so the water reaches the substation at the supply temperature asked for, and the heat produced is the
+building's heat (never negative: no plant buys heat back) plus the loss, hour by hour (``Plant.hourly``).
 """
 
 from __future__ import annotations

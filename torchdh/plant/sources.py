@@ -1,16 +1,15 @@
 """Heat sources: what a substation's heat costs in final energy, hour by hour.
 
-Each source turns the heat the plant must produce (W, the building's heat plus the network's
-losses) into the final energy it buys (W of heat, electricity or gas), given the water
-temperatures and the outdoor temperature of the hour. The values and their sources are in
-``conf/plant/*.yaml`` (``../shared/notes/control-levers.md``, section 1).
+Each source turns the heat the plant must produce (W, the building's heat plus the network's losses) into the final
+energy it buys (W of heat, electricity or gas), given the water temperatures and the outdoor temperature of the hour.
+The values and their sources are in ``conf/plant/*.yaml`` (``../shared/notes/control-levers.md``, section 1).
 
 - :class:`BoughtHeat`: district heat bought at the substation, final = heat (the paper's case).
 - :class:`HeatPump`: ``COP = eta_C * T_h / (T_h - T_l)``, ``T_h = Ts + condenser approach``,
-  ``T_l = source - evaporator approach`` (K), the source the outdoor air (with a defrost factor)
-  or a fixed temperature (ground, sewage); a capacity limit with an electric backup heater.
-- :class:`GasBoiler`: a condensing boiler whose efficiency (HHV) falls with the return
-  temperature, interpolated in a table.
+  ``T_l = source - evaporator approach`` (K), the source the outdoor air (with a defrost factor) or a fixed temperature
+  (ground, sewage); a capacity limit with an electric backup heater.
+- :class:`GasBoiler`: a condensing boiler whose efficiency (HHV) falls with the return temperature, interpolated in a
+  table.
 
 Units: W, C, K; tensors of any shape, broadcast together, float64.
 """
@@ -72,10 +71,10 @@ class HeatPump:
         evaporator_approach: K below the source temperature it evaporates at.
         source: ``air`` (the outdoor temperature, with defrost) or ``fixed`` (``source_temp``).
         source_temp: C, the source of a ``fixed`` heat pump (ground brine, sewage).
-        defrost: ``[[To, factor], ...]``: the COP factor of frosting by outdoor temperature
-            (piecewise linear, flat outside); None or empty for none.
-        capacity: W, the most heat the heat pump gives (None: unlimited); the rest comes from
-            an electric backup heater of COP ``backup_cop``.
+        defrost: ``[[To, factor], ...]``: the COP factor of frosting by outdoor temperature (piecewise linear, flat
+            outside); None or empty for none.
+        capacity: W, the most heat the heat pump gives (None: unlimited); the rest comes from an electric backup heater
+            of COP ``backup_cop``.
         min_lift: K, the smallest condensing - evaporating difference (keeps the COP finite).
     """
 
@@ -138,9 +137,8 @@ class HeatPump:
 class GasBoiler:
     """A condensing gas boiler: efficiency (on the gas's higher heating value) by return temperature.
 
-    Its final energy is gas on the **lower** heating value, the basis of the tariff's gas price and carbon
-    factor (IPCC's 0.202 kg CO2/kWh_LHV): ``heat / eta_HHV / hhv_per_lhv`` (natural gas: about 1.11,
-    control-levers.md 1.3). Billing the HHV kWh at per-LHV factors overstated gas cost and CO2 by 11 %.
+    Its final energy is gas on the **lower** heating value, the basis of the tariff's gas price and carbon factor
+    (IPCC's 0.202 kg CO2/kWh_LHV): ``heat / eta_HHV / hhv_per_lhv`` (natural gas: about 1.11, control-levers.md 1.3).
     """
 
     carrier = "gas"

@@ -1,17 +1,16 @@
 """Tariffs and carbon: the price and the CO2 of each hour's final energy, by carrier.
 
-A tariff gives, for a season (its local start time and length), an hourly price [T]
-(currency per kWh of the carrier the plant buys) and carbon intensity [T] (kg CO2 per kWh):
+A tariff gives, for a season (its local start time and length), an hourly price [T] (currency per kWh of the carrier the
+plant buys) and carbon intensity [T] (kg CO2 per kWh):
 
 - ``flat``: one price and one carbon factor per carrier (``heat``, ``electricity``, ``gas``);
-- ``time_of_use``: the electricity price by clock hour (e.g. a valley 20:00-08:00), the other
+- ``time_of_use``: the electricity price by clock hour (e.g. a valley 20:00-08:00), the other carriers flat;
+- ``synthetic``: an electricity price with a daily and a weekly shape around a mean (for experiments), the other
   carriers flat;
-- ``synthetic``: an electricity price with a daily and a weekly shape around a mean (for
-  experiments), the other carriers flat;
-- ``hourly``: a CSV file ``timestamp,price,carbon_intensity`` (ISO 8601 with offset, one row per
-  hour) for the carrier ``tariff.carrier`` (default electricity), the others flat; checked like the
-  other readers (file, column and line in errors). Billing one plant whose carrier the file does not
-  price is refused (:meth:`Tariff.check_prices`): the file would never be read.
+- ``hourly``: a CSV file ``timestamp,price,carbon_intensity`` (ISO 8601 with offset, one row per hour) for the carrier
+  ``tariff.carrier`` (default electricity), the others flat; checked like the other readers (file, column and line in
+  errors). Billing one plant whose carrier the file does not price is refused (:meth:`Tariff.check_prices`): the file
+  would never be read.
 
 Values and sources: ``conf/tariff/*.yaml`` (``../shared/notes/control-levers.md``, section 2).
 """

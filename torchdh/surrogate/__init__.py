@@ -1,8 +1,8 @@
 """LSTM surrogate of the building (paper, section 2.2); see docs/ARCHITECTURE.md.
 
-- :class:`Surrogate` / :func:`load_surrogate`: the model and its one-file checkpoint;
-  windowed (:meth:`Surrogate.predict_window`) and streaming (:meth:`Surrogate.step`) modes,
-  :meth:`Surrogate.as_module` for a ``tensordict.nn.TensorDictModule``.
+- :class:`Surrogate` / :func:`load_surrogate`: the model and its one-file checkpoint; windowed
+  (:meth:`Surrogate.predict_window`) and streaming (:meth:`Surrogate.step`) modes, :meth:`Surrogate.as_module` for a
+  ``tensordict.nn.TensorDictModule``.
 - :func:`fit` / :func:`evaluate_windowed` / :func:`evaluate_streaming`: training and scoring.
 - :func:`torchdh.surrogate.api.load_or_fit_surrogate`: the cached checkpoint for a config (fits it when missing).
 - :mod:`torchdh.surrogate.holdout`: the fit's error on simulated seasons of a held-out city (Yuncheng).
@@ -11,15 +11,9 @@
 
 from torchdh.surrogate.features import OUTPUT_KEYS, Normalizer, build_features, feature_names_for, input_keys_for
 from torchdh.surrogate.model import Surrogate, load_surrogate
+from torchdh.surrogate.scoring import ErrorStats, evaluate_streaming, evaluate_windowed
 from torchdh.surrogate.sequences import SequenceData
-from torchdh.surrogate.train import (
-    ErrorStats,
-    FitResult,
-    TrainingInterrupted,
-    evaluate_streaming,
-    evaluate_windowed,
-    fit,
-)
+from torchdh.surrogate.train import FitResult, TrainingInterrupted, fit
 
 __all__ = [
     "OUTPUT_KEYS",

@@ -1,13 +1,9 @@
 """Config-level entry points: the data a surrogate config trains on, and the cached checkpoint.
 
-``load_or_fit_surrogate(cfg)`` is what the artifact stage (:func:`torchdh.artifacts.prepare`)
-and ``fit_surrogate.py`` call: it
-returns the path of the checkpoint for ``cfg`` (its ``building``/``weather``/``dataset`` or
-``data`` groups and its ``surrogate`` group) from ``<cache>/surrogates/<hash>/surrogate.pt``,
-fitting it first when missing. The fit works in ``<cache>/surrogates/<hash>.work/``
-(resumable checkpoint, CSV log), so an interrupted fit resumes on the next call; the final
-folder appears atomically once the fit and its evaluation are done, with its manifest: a cached
-surrogate that does not match it is set aside and fitted again (:func:`torchdh.utils.io.verified_artifact`).
+:func:`load_or_fit_surrogate` (called by :func:`torchdh.artifacts.prepare` and ``fit_surrogate.py``) returns
+``<cache>/surrogates/<hash>/surrogate.pt`` for a config, fitting it first when missing in ``<hash>.work/`` (resumable:
+an interrupted fit resumes on the next call). The final folder appears atomically with its manifest; a cached surrogate
+that does not match it is fitted again (:func:`torchdh.utils.io.verified_artifact`).
 """
 
 from __future__ import annotations
@@ -25,8 +21,9 @@ from torchdh.surrogate.features import input_keys_for
 from torchdh.surrogate.holdout import holdout_metrics, holdout_plan
 from torchdh.surrogate.measured import SiteLocation, load_measured_csv, split_by_time
 from torchdh.surrogate.model import Surrogate, load_surrogate
+from torchdh.surrogate.scoring import evaluate_streaming, evaluate_windowed
 from torchdh.surrogate.sequences import SequenceData
-from torchdh.surrogate.train import evaluate_streaming, evaluate_windowed, fit, fit_defaults
+from torchdh.surrogate.train import fit, fit_defaults
 from torchdh.utils.io import (
     atomic_dir,
     atomic_write_json,
@@ -158,8 +155,8 @@ def fit_from_config(
     stop_after_epochs: int | None = None,
     resume: bool = True,
 ) -> Surrogate:
-    """Fit the surrogate of ``cfg`` in ``work_dir``; return it with metrics. ``resume``: continue from the
-    per-epoch checkpoint an interrupted fit left there (when its fingerprint matches), else start over."""
+    """Fit the surrogate of ``cfg`` in ``work_dir``; return it with metrics. ``resume``: continue from the per-epoch
+    checkpoint an interrupted fit left there (when its fingerprint matches), else start over."""
     scfg = to_plain(cfg["surrogate"])
     fit_cfg = {**fit_defaults(), **scfg.get("fit", {})}
     init_from = _get(cfg, "init_from")
@@ -174,11 +171,7 @@ def fit_from_config(
         data, rooms = build_sequence_data(cfg, model.input_keys, n_rooms=model.n_rooms, progress=progress)
         fit_cfg["fit_normalization"] = False  # keep the pre-trained normalisation
         pre = evaluation_metrics(model, data, stride)
-        init_metrics = {
-            "init_test_mae": pre["test_mae"],
-            "init_test_mae_stream": pre["test_mae_stream"],
-            "init_val_mae": pre["val_mae"],
-        }
+        init_metrics = {f"init_{k}": pre[k] for k in ("test_mae", "test_mae_stream", "val_mae")}
         log.info("init_from %s: test MAE %.4f C before fine-tuning", init_from, pre["test_mae"])
     else:
         keys = input_keys_for(bool(scfg["use_facade_irradiance"]))
@@ -192,16 +185,14 @@ def fit_from_config(
     if holdout is not None:
         metrics.update(holdout_metrics(model, cfg, holdout, stride=stride, progress=progress))
     metrics.update(
-        {
-            "train_seconds": round(result.train_seconds, 2),
-            "stop_reason": result.stop_reason,
-            "best_epoch": result.best_epoch,
-            "epochs": len(result.history),
-            "best_val_metric": result.best_metric,
-            "n_train_sequences": int((data.split == 0).sum()),
-            "n_train_hours": int(data.lengths[data.split == 0].sum()),
-            "num_threads": torch.get_num_threads(),
-        }
+        train_seconds=round(result.train_seconds, 2),
+        stop_reason=result.stop_reason,
+        best_epoch=result.best_epoch,
+        epochs=len(result.history),
+        best_val_metric=result.best_metric,
+        n_train_sequences=int((data.split == 0).sum()),
+        n_train_hours=int(data.lengths[data.split == 0].sum()),
+        num_threads=torch.get_num_threads(),
     )
     model.metrics = metrics
     return model
@@ -212,13 +203,13 @@ def load_or_fit_surrogate(
 ) -> Path:
     """Path of the cached surrogate checkpoint for ``cfg``, fitting it first when missing.
 
-    ``resume``: an interrupted fit of this cache entry continues from its per-epoch checkpoint
-    (``False``: starts over). It is the fit's own switch, not an app's ``resume`` key (``train.py``'s
-    means the agent's checkpoint), so the artifact stage always resumes an interrupted fit.
+    ``resume``: an interrupted fit of this cache entry continues from its per-epoch checkpoint (``False``: starts over).
+    It is the fit's own switch, not an app's ``resume`` key (``train.py``'s means the agent's checkpoint), so the
+    artifact stage always resumes an interrupted fit.
 
-    ``cfg`` needs the ``surrogate`` group and either the ``building``/``weather``/``dataset``
-    groups (default, simulated data) or ``data`` (``kind: measured``, ``path``, ``site``), and
-    optionally ``init_from`` (a checkpoint to fine-tune) and ``paths`` (the cache root).
+    ``cfg`` needs the ``surrogate`` group and either the ``building``/``weather``/``dataset`` groups (default, simulated
+    data) or ``data`` (``kind: measured``, ``path``, ``site``), and optionally ``init_from`` (a checkpoint to fine-tune)
+    and ``paths`` (the cache root).
     """
     final = surrogate_dir(cfg)
     ckpt = final / "surrogate.pt"

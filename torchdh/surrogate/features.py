@@ -1,8 +1,8 @@
 """Input features of the LSTM surrogate, built from the dataset's keys (docs/ARCHITECTURE.md).
 
-The surrogate reads the same inputs as the detailed building model (paper, section 2.2):
-hour of day, outdoor temperature, solar flux and angles, supply temperature and mass flow.
-Encodings (chosen so that every feature is continuous in time):
+The surrogate reads the same inputs as the detailed building model (paper, section 2.2): hour of day, outdoor
+temperature, solar flux and angles, supply temperature and mass flow. Encodings (chosen so that every feature is
+continuous in time):
 
 | feature | from key | encoding |
 |---|---|---|
@@ -15,8 +15,8 @@ Encodings (chosen so that every feature is continuous in time):
 | `supply_temp` | `supply_temp` (C) | as is |
 | `mass_flow` | `mass_flow` (kg/s) | as is |
 
-Column order: see :func:`feature_names_for`. All features are then standardised with a mean/std fitted on the
-training split (:class:`Normalizer`), stored inside the surrogate's checkpoint.
+Column order: see :func:`feature_names_for`. All features are then standardised with a mean/std fitted on the training
+split (:class:`Normalizer`), stored inside the surrogate's checkpoint.
 """
 
 from __future__ import annotations
@@ -50,8 +50,8 @@ _TRIG = {"hour_of_day": (2.0 * math.pi / 24.0, math.pi / 24.0), "solar_azimuth":
 def feature_names_for(input_keys: Sequence[str]) -> tuple[str, ...]:
     """Names of the feature columns built from ``input_keys``, in column order.
 
-    Order: the sines then the cosines of the periodic keys, the scalar keys in input order,
-    then the four facade irradiances (the order makes :func:`build_features` a few fused ops).
+    Order: the sines then the cosines of the periodic keys, the scalar keys in input order, then the four facade
+    irradiances (the order makes :func:`build_features` a few fused ops).
     """
     trig = [TRIG_KEYS[k] for k in input_keys if k in TRIG_KEYS]
     scalars = [k for k in input_keys if k not in TRIG_KEYS and k != "facade_irradiance"]
@@ -71,8 +71,8 @@ def output_names_for(n_rooms: int, room_names: Sequence[str] | None = None) -> t
 def build_features(td: TensorDictBase, input_keys: Sequence[str]) -> torch.Tensor:
     """Feature tensor ``[*batch, F]`` (float32, physical units) from a TensorDict of inputs.
 
-    ``td`` holds the keys in ``input_keys`` with the TensorDict's batch shape (e.g. [B, T] or
-    [B]); ``facade_irradiance`` carries one more trailing dim of 4.
+    ``td`` holds the keys in ``input_keys`` with the TensorDict's batch shape (e.g. [B, T] or [B]);
+    ``facade_irradiance`` carries one more trailing dim of 4.
     """
     try:
         values = {key: td[key] for key in input_keys}

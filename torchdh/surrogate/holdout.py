@@ -1,16 +1,14 @@
 """The surrogate's error on simulated seasons of a held-out city (default: the paper's test city, Yuncheng).
 
-After a fit on the simulated dataset, ``surrogate.eval.holdout`` asks for ``seasons`` extra
-seasons of ``city``, simulated like the dataset's (same building, weather model and command
-draws) with weather seeds ``weather_seed_base + i``, and scores the surrogate on every one of
-them, windowed and streaming (:func:`holdout_metrics`). With the default dataset
-(``dataset.cities: train``) the city is one the surrogate has never seen; when the dataset
-draws from it too (``dataset.cities: all``) the result is labelled in-distribution.
+After a fit on the simulated dataset, ``surrogate.eval.holdout`` asks for ``seasons`` extra seasons of ``city``,
+simulated like the dataset's (same building, weather model and command draws) with weather seeds
+``weather_seed_base + i``, and scores the surrogate on every one of them, windowed and streaming
+(:func:`holdout_metrics`). With the default dataset (``dataset.cities: train``) the city is one the surrogate has never
+seen; when the dataset draws from it too (``dataset.cities: all``) the result is labelled in-distribution.
 
-The holdout seasons are a dataset of their own (``torchdh.data.load_or_build``: cached,
-chunked, resumable, with a progress bar). Their seeds must not overlap the dataset's
-``[weather_seed_base, weather_seed_base + n_series)`` and stay below
-``torchdh.constants.TRAINING_POOL_SEED_BASE`` (checked before the fit starts).
+The holdout seasons are a dataset of their own (``torchdh.data.load_or_build``: cached, chunked, resumable, with a
+progress bar). Their seeds must not overlap the dataset's ``[weather_seed_base, weather_seed_base + n_series)`` and stay
+below ``torchdh.constants.TRAINING_POOL_SEED_BASE`` (checked before the fit starts).
 """
 
 from __future__ import annotations
@@ -24,8 +22,8 @@ import torch
 
 from torchdh.constants import SPLITS, TRAINING_POOL_SEED_BASE
 from torchdh.surrogate.model import Surrogate
+from torchdh.surrogate.scoring import evaluate_streaming, evaluate_windowed
 from torchdh.surrogate.sequences import SequenceData
-from torchdh.surrogate.train import evaluate_streaming, evaluate_windowed
 from torchdh.utils.io import to_plain
 
 
@@ -50,8 +48,8 @@ class HoldoutPlan:
 def holdout_plan(cfg: Mapping[str, Any]) -> HoldoutPlan | None:
     """The checked ``surrogate.eval.holdout`` of a simulated-data config; ``None`` when ``seasons`` is 0 or unset.
 
-    Raises ``ValueError`` for an unknown city, a seed range that overlaps the dataset's or
-    reaches the environment's seeds, or EPW weather without a file for the city.
+    Raises ``ValueError`` for an unknown city, a seed range that overlaps the dataset's or reaches the environment's
+    seeds, or EPW weather without a file for the city.
     """
     from torchdh.data.dataset import dataset_cities
     from torchdh.weather import CITY_NAMES
@@ -88,8 +86,8 @@ def holdout_metrics(
 ) -> dict[str, Any]:
     """Windowed and streaming error (C) of ``model`` on the seasons of ``plan`` (keys ``holdout_*``).
 
-    Every season is scored whole, as a test sequence: windowed on every ``stride``-th
-    ``window``-hour window, streaming from a fresh state on the same hours.
+    Every season is scored whole, as a test sequence: windowed on every ``stride``-th ``window``-hour window, streaming
+    from a fresh state on the same hours.
     """
     from torchdh.data import load_or_build
 

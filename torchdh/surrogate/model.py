@@ -1,20 +1,17 @@
 """The LSTM surrogate of the building (paper, section 2.2): two LSTM layers of 32 units.
 
-Inputs are the detailed model's inputs (see :mod:`torchdh.surrogate.features`); outputs are
-the ``n_rooms`` indoor temperatures (C, end of hour t) and the mixed return temperature (C,
-mean over hour t). Two ways to run it:
+Inputs are the detailed model's inputs (see :mod:`torchdh.surrogate.features`); outputs are the ``n_rooms`` indoor
+temperatures (C, end of hour t) and the mixed return temperature (C, mean over hour t). Two ways to run it:
 
-- windowed (the paper's): :meth:`Surrogate.predict_window` reads hours t-119..t from a fresh
-  (zero) LSTM state and predicts hour t;
-- streaming (what an environment wants): :meth:`Surrogate.initial_state` then
-  :meth:`Surrogate.step` once per hour, carrying the LSTM state. Started from a fresh state
-  at hour t-119, the streaming prediction at hour t equals the windowed one (tested);
-  carried further it keeps all past hours, not only the last 120.
+- windowed (the paper's): :meth:`Surrogate.predict_window` reads hours t-119..t from a fresh (zero) LSTM state and
+  predicts hour t;
+- streaming (what an environment wants): :meth:`Surrogate.initial_state` then :meth:`Surrogate.step` once per hour,
+  carrying the LSTM state. Started from a fresh state at hour t-119, the streaming prediction at hour t equals the
+  windowed one (tested); carried further it keeps all past hours, not only the last 120.
 
-The normalisation of inputs and outputs (fitted on the training split) lives inside the
-module as buffers, so one checkpoint file (:meth:`Surrogate.save`, :func:`load_surrogate`)
-holds everything needed to use the model: weights, normalisation, input/output names and
-the config that trained it.
+The normalisation of inputs and outputs (fitted on the training split) lives inside the module as buffers, so one
+checkpoint file (:meth:`Surrogate.save`, :func:`load_surrogate`) holds everything needed to use the model: weights,
+normalisation, input/output names and the config that trained it.
 """
 
 from __future__ import annotations
@@ -52,8 +49,8 @@ class Surrogate(nn.Module):
 
     Args:
         n_rooms: number of indoor temperatures predicted (11 for the default building).
-        input_keys: dataset keys read, in order (default: all weather keys incl. facade
-            irradiance, then ``supply_temp``, ``mass_flow``).
+        input_keys: dataset keys read, in order (default: all weather keys incl. facade irradiance, then
+            ``supply_temp``, ``mass_flow``).
         hidden_size, num_layers: LSTM size (paper: 32 units, 2 layers).
         window: input window of the windowed mode, hours (paper: 120, t-119..t).
         room_names: optional names of the rooms (for per-output metrics).
@@ -121,8 +118,8 @@ class Surrogate(nn.Module):
     def predict_window(self, inputs: TensorDictBase) -> TensorDict:
         """Paper's windowed prediction: ``inputs`` [B, window] (hours t-119..t) -> TensorDict [B].
 
-        Starts from a fresh state; returns ``indoor_temp`` [B, n_rooms] and ``return_temp``
-        [B] (C) at the window's last hour.
+        Starts from a fresh state; returns ``indoor_temp`` [B, n_rooms] and ``return_temp`` [B] (C) at the window's last
+        hour.
         """
         if inputs.batch_dims != 2 or inputs.batch_size[1] != self.window:
             raise ValueError(
@@ -153,8 +150,7 @@ class Surrogate(nn.Module):
     def step(self, inputs_t: TensorDictBase | Mapping[str, torch.Tensor], state: State) -> tuple[TensorDict, State]:
         """One hour: ``inputs_t`` [B] (the input keys at hour t) and the state after hour t-1.
 
-        Returns (TensorDict [B] with ``indoor_temp`` [B, n_rooms] and ``return_temp`` [B] in C,
-        the state after hour t).
+        Returns (TensorDict [B] with ``indoor_temp`` [B, n_rooms] and ``return_temp`` [B] in C, the state after hour t).
         """
         x = self.features(inputs_t)
         if x.dim() != 2:
@@ -173,9 +169,9 @@ class Surrogate(nn.Module):
         return slice(first, first + 2)
 
     def normalized_weather(self, weather: TensorDictBase) -> torch.Tensor:
-        """The normalised feature columns that do not depend on the commands, ``[*batch, F - 2]``,
-        from ``weather`` (the input keys but ``supply_temp`` and ``mass_flow``): what an env
-        computes once per season and :meth:`step_commands` completes every hour."""
+        """The normalised feature columns that do not depend on the commands, ``[*batch, F - 2]``, from ``weather``
+        (the input keys but ``supply_temp`` and ``mass_flow``): what an env computes once per season and
+        :meth:`step_commands` completes every hour."""
         zeros = torch.zeros(weather.batch_size, dtype=torch.float32, device=weather.device)
         inputs = {k: weather[k] for k in self.input_keys if k not in ("supply_temp", "mass_flow")}
         z = self.input_norm.normalize(self.features({**inputs, "supply_temp": zeros, "mass_flow": zeros}))
@@ -185,10 +181,10 @@ class Surrogate(nn.Module):
     def step_commands(
         self, weather_z: torch.Tensor, supply_temp: torch.Tensor, mass_flow: torch.Tensor, state: State
     ) -> tuple[torch.Tensor, State]:
-        """One hour from precomputed weather columns: ``weather_z`` [B, F - 2] (:meth:`normalized_weather`
-        of hour t), ``supply_temp`` [B] C, ``mass_flow`` [B] kg/s and the state batch-first ``(h, c)``
-        [B, layers, hidden]. Returns the outputs [B, n_rooms + 1] (C: rooms, then the return) and the
-        new batch-first state. The same arithmetic as :meth:`step` (tested bit for bit)."""
+        """One hour from precomputed weather columns: ``weather_z`` [B, F - 2] (:meth:`normalized_weather` of hour
+        t), ``supply_temp`` [B] C, ``mass_flow`` [B] kg/s and the state batch-first ``(h, c)`` [B, layers, hidden].
+        Returns the outputs [B, n_rooms + 1] (C: rooms, then the return) and the new batch-first state. The same
+        arithmetic as :meth:`step` (tested bit for bit)."""
         cols = self.command_columns
         commands = torch.stack([supply_temp.to(torch.float32), mass_flow.to(torch.float32)], -1)
         commands = (commands - self.input_norm.mean[cols]) / self.input_norm.std[cols]
@@ -196,22 +192,16 @@ class Surrogate(nn.Module):
         return self.step_normalized(z, state)
 
     def step_normalized(self, z: torch.Tensor, state: State) -> tuple[torch.Tensor, State]:
-        """One hour on normalised features ``z`` [B, F] from the batch-first state ``(h, c)``
-        [B, layers, hidden]: outputs [B, n_rooms + 1] in C and the new batch-first state."""
+        """One hour on normalised features ``z`` [B, F] from the batch-first state ``(h, c)`` [B, layers, hidden]:
+        outputs [B, n_rooms + 1] in C and the new batch-first state."""
         # One fused LSTM cell call per layer: the same arithmetic as nn.LSTM over one hour
         # (tested equal), without nn.LSTM's per-call overhead (torchdh.fastpaths: guarded private call).
         h, c = state
         layer_in = z
         hs, cs = [], []
         for k in range(self.num_layers):
-            hk, ck = fastpaths.lstm_cell(
-                layer_in,
-                (h[:, k], c[:, k]),
-                getattr(self.lstm, f"weight_ih_l{k}"),
-                getattr(self.lstm, f"weight_hh_l{k}"),
-                getattr(self.lstm, f"bias_ih_l{k}"),
-                getattr(self.lstm, f"bias_hh_l{k}"),
-            )
+            weights = [getattr(self.lstm, f"{name}_l{k}") for name in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")]
+            hk, ck = fastpaths.lstm_cell(layer_in, (h[:, k], c[:, k]), *weights)
             hs.append(hk)
             cs.append(ck)
             layer_in = hk
@@ -221,11 +211,11 @@ class Surrogate(nn.Module):
     def as_module(self, mode: str = "step") -> TensorDictModule:
         """A :class:`tensordict.nn.TensorDictModule` around this surrogate.
 
-        - ``mode="step"``: reads the input keys [B] and ``surrogate_h``/``surrogate_c``
-          [B, num_layers, hidden] (zeros for a fresh state) and writes ``indoor_temp``,
-          ``return_temp`` and the updated ``surrogate_h``/``surrogate_c``.
-        - ``mode="window"``: reads the input keys as windows [B, window, ...] from a
-          TensorDict of batch size [B] and writes ``indoor_temp`` [B, n_rooms], ``return_temp`` [B].
+        - ``mode="step"``: reads the input keys [B] and ``surrogate_h``/``surrogate_c`` [B, num_layers, hidden] (zeros
+          for a fresh state) and writes ``indoor_temp``, ``return_temp`` and the updated
+          ``surrogate_h``/``surrogate_c``.
+        - ``mode="window"``: reads the input keys as windows [B, window, ...] from a TensorDict of batch size [B] and
+          writes ``indoor_temp`` [B, n_rooms], ``return_temp`` [B].
         """
         if mode == "step":
             return TensorDictModule(
@@ -261,8 +251,8 @@ class Surrogate(nn.Module):
         }
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write the checkpoint to ``path`` atomically (temporary file, then rename); a surrogate with a
-        non-finite weight or normalisation is refused (nothing is written)."""
+        """Write the checkpoint to ``path`` atomically (temporary file, then rename); a surrogate with a non-finite
+        weight or normalisation is refused (nothing is written)."""
         checkpoint = self.checkpoint()
         bad = nonfinite_tensors(checkpoint)
         if bad:

@@ -1,9 +1,8 @@
 """Hourly sequences (simulated seasons or measured segments) as the surrogate trains on them.
 
-All sequences are concatenated along time into one feature tensor ``x`` [R, F] and one target
-tensor ``y`` [R, n_rooms+1] (physical units), with ``starts``/``lengths`` per sequence and a
-``split`` label (0 train, 1 val, 2 test). Training windows and evaluation windows are row
-indices into the concatenation that never cross a sequence boundary.
+All sequences are concatenated along time into one feature tensor ``x`` [R, F] and one target tensor ``y`` [R,
+n_rooms+1] (physical units), with ``starts``/``lengths`` per sequence and a ``split`` label (0 train, 1 val, 2 test).
+Training windows and evaluation windows are row indices into the concatenation that never cross a sequence boundary.
 """
 
 from __future__ import annotations
@@ -44,8 +43,8 @@ class SequenceData:
     ) -> SequenceData:
         """From a dataset TensorDict ``[N]`` whose entries are ``[N, T, ...]`` (docs/ARCHITECTURE.md).
 
-        ``split`` defaults to ``td["split"]``. Features are built ``chunk`` seasons at a time
-        (the dataset may be memory-mapped).
+        ``split`` defaults to ``td["split"]``. Features are built ``chunk`` seasons at a time (the dataset may be
+        memory-mapped).
         """
         n = td.batch_size[0]
         split = td["split"] if split is None else split
@@ -108,8 +107,8 @@ class SequenceData:
 def hourly_view(td: TensorDictBase, keys: Sequence[str] | None = None) -> TensorDictBase:
     """The hourly entries of a dataset TensorDict ``[N]`` as a TensorDict of batch size ``[N, T]``.
 
-    ``keys`` default to every entry whose second dim is the season's hours (per-season entries
-    such as ``split`` or ``seed`` are dropped).
+    ``keys`` default to every entry whose second dim is the season's hours (per-season entries such as ``split`` or
+    ``seed`` are dropped).
     """
     hours = int(td["supply_temp"].shape[1]) if "supply_temp" in td.keys() else int(td["outdoor_temp"].shape[1])
     if keys is None:

@@ -1,20 +1,11 @@
-"""Training and evaluation of the LSTM surrogate.
+"""Training of the LSTM surrogate (its scoring: :mod:`torchdh.surrogate.scoring`).
 
-Training design (budget: the full 1,373-season fit in < 20 min on 2 CPU cores):
-
-- each batch holds ``batch_size`` sequences of ``seq_len`` hours drawn uniformly at random
-  from the training sequences (any start hour), each from a fresh LSTM state;
-- the loss (MSE on normalised outputs) covers every hour after a ``burn_in`` of 119 h, so
-  the first scored hour is exactly the paper's windowed case (hours t-119..t from a fresh
-  state) and the later ones train the carried state that streaming uses; hour k after the
-  burn-in is weighted ``1 + early_weight * exp(-k / early_hours)`` (weights normalised to mean
-  1): with ``early_weight > 0`` the short-context hours, i.e. the windowed case, count more;
-- Adam with a cosine learning-rate decay, gradient clipping; an "epoch" is
-  ``steps_per_epoch`` batches, after which the validation split is scored in both modes
-  (windowed on a fixed sample of windows, streaming over whole validation sequences) for
-  early stopping and model selection (``select_on``);
-- every epoch writes a resumable checkpoint (model, optimizer, scheduler, epoch, sampler
-  and torch RNG, best weights, history) and the CSV log; ``resume`` continues identically.
+- a batch: ``batch_size`` random ``seq_len``-hour training sequences, each from a fresh LSTM state;
+- the loss (on normalised outputs) covers the hours after ``burn_in``, hour k after it weighted
+  ``1 + early_weight * exp(-k / early_hours)`` (mean 1);
+- Adam with a cosine learning-rate decay and gradient clipping; after each epoch of ``steps_per_epoch`` batches the val
+  split is scored windowed and streaming for early stopping and selection (``select_on``);
+- every epoch writes a resumable checkpoint and the CSV log; ``resume`` continues identically.
 """
 
 from __future__ import annotations
@@ -26,7 +17,7 @@ import logging
 import math
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +26,7 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from torchdh.surrogate.model import Surrogate
+from torchdh.surrogate.scoring import evaluate_streaming, evaluate_windowed
 from torchdh.surrogate.sequences import SequenceData
 from torchdh.utils.io import atomic_torch_save, atomic_write_text, config_hash, load_torch_file, to_plain
 
@@ -55,96 +47,12 @@ def fit_defaults() -> dict[str, Any]:
     return dict(_fit_defaults())
 
 
-CSV_COLUMNS = (
-    "epoch",
-    "steps",
-    "lr",
-    "train_loss",
-    "val_mae_window",
-    "val_mae_stream",
-    "val_metric",
-    "is_best",
-    "seconds",
-)
+#: The columns of ``losses.csv``, one row per epoch.
+CSV_COLUMNS = tuple("epoch steps lr train_loss val_mae_window val_mae_stream val_metric is_best seconds".split())
 
 
 class TrainingInterrupted(RuntimeError):
     """Raised by :func:`fit` when ``stop_after_epochs`` is reached (tests of ``resume``)."""
-
-
-@dataclass
-class ErrorStats:
-    """Absolute-error statistics over (hour, output) pairs, in C."""
-
-    mae: float
-    std: float
-    per_output: dict[str, float]
-    n_predictions: int
-
-
-class _ErrorAccumulator:
-    def __init__(self, names: tuple[str, ...]) -> None:
-        self.names = names
-        self.sum = torch.zeros(len(names), dtype=torch.float64)
-        self.sq = torch.zeros((), dtype=torch.float64)
-        self.n = 0
-
-    def add(self, abs_err: torch.Tensor) -> None:
-        flat = abs_err.reshape(-1, len(self.names)).to(torch.float64)
-        self.sum += flat.sum(0)
-        self.sq += (flat**2).sum()
-        self.n += flat.shape[0]
-
-    def result(self) -> ErrorStats:
-        if self.n == 0:
-            raise ValueError("no predictions to score (split empty or sequences shorter than the window)")
-        count = self.n * len(self.names)
-        mae = float(self.sum.sum() / count)
-        var = max(float(self.sq / count) - mae**2, 0.0) * count / max(count - 1, 1)
-        per = {name: float(s / self.n) for name, s in zip(self.names, self.sum)}
-        return ErrorStats(mae=mae, std=math.sqrt(var), per_output=per, n_predictions=self.n)
-
-
-@torch.no_grad()
-def evaluate_windowed(
-    model: Surrogate,
-    data: SequenceData,
-    split: int | str,
-    stride: int = 1,
-    chunk: int = 4096,
-    ends: torch.Tensor | None = None,
-) -> ErrorStats:
-    """Paper's windowed error: every ``window``-hour window of ``split`` (or the rows ``ends``)."""
-    model.eval()
-    w = model.window
-    ends = data.window_ends(split, w, stride) if ends is None else ends
-    offsets = torch.arange(-w + 1, 1)
-    acc = _ErrorAccumulator(model.output_names)
-    for i in range(0, len(ends), chunk):
-        e = ends[i : i + chunk]
-        y, _ = model(data.x[e[:, None] + offsets])
-        acc.add((y[:, -1] - data.y[e]).abs())
-    return acc.result()
-
-
-@torch.no_grad()
-def evaluate_streaming(
-    model: Surrogate, data: SequenceData, split: int | str, burn_in: int | None = None, chunk: int = 256
-) -> ErrorStats:
-    """Streaming error: each sequence of ``split`` run from a fresh state at its first hour,
-    scored on hours ``>= burn_in`` (default ``window - 1`` = 119, the same hours as windowed)."""
-    model.eval()
-    burn_in = model.window - 1 if burn_in is None else burn_in
-    acc = _ErrorAccumulator(model.output_names)
-    ids = data.sequence_ids(split)
-    ids = ids[data.lengths[ids] > burn_in]
-    for length in torch.unique(data.lengths[ids]).tolist():
-        same = ids[data.lengths[ids] == length]
-        for j in range(0, len(same), chunk):
-            rows = data.starts[same[j : j + chunk], None] + torch.arange(length)
-            y, _ = model(data.x[rows])
-            acc.add((y[:, burn_in:] - data.y[rows[:, burn_in:]]).abs())
-    return acc.result()
 
 
 @dataclass
@@ -155,7 +63,6 @@ class FitResult:
     best_metric: float
     train_seconds: float
     stop_reason: str
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 def _loss_fn(name: str) -> Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]:
@@ -251,15 +158,7 @@ def _fingerprint(cfg: Mapping[str, Any], data: SequenceData) -> str:
 
 
 def _fresh_state() -> dict[str, Any]:
-    return {
-        "epoch": 0,
-        "history": [],
-        "best_metric": math.inf,
-        "best_epoch": 0,
-        "best_state": None,
-        "bad_epochs": 0,
-        "elapsed": 0.0,
-    }
+    return dict(epoch=0, history=[], best_metric=math.inf, best_epoch=0, best_state=None, bad_epochs=0, elapsed=0.0)
 
 
 def _save_checkpoint(path: Path, fingerprint: str, model: Surrogate, opt: _Optimization, state: dict[str, Any]) -> None:
@@ -293,17 +192,21 @@ def _load_checkpoint(path: Path, fingerprint: str, model: Surrogate, opt: _Optim
     return ck["state"]
 
 
-def _train_epoch(
-    model: Surrogate,
-    opt: _Optimization,
-    xn: torch.Tensor,
-    yn: torch.Tensor,
-    train_starts: torch.Tensor,
-    cfg: Mapping[str, Any],
-    loss_fn: Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor],
-    hour_weight: torch.Tensor,
-    bar: tqdm,
-) -> float:
+@dataclass
+class _FitData:
+    """What an epoch reads: the data, its normalised features and targets, the training sequence starts, the
+    hour-weighted loss and the fixed validation window ends."""
+
+    data: SequenceData
+    xn: torch.Tensor
+    yn: torch.Tensor
+    starts: torch.Tensor
+    val_ends: torch.Tensor
+    loss_fn: Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+    hour_weight: torch.Tensor
+
+
+def _train_epoch(model: Surrogate, opt: _Optimization, train: _FitData, cfg: Mapping[str, Any], bar: tqdm) -> float:
     """``steps_per_epoch`` optimizer steps on random training sequences; returns the mean loss (normalised units)."""
     seq_len, burn_in, batch_size = int(cfg["seq_len"]), int(cfg["burn_in"]), int(cfg["batch_size"])
     steps = int(cfg["steps_per_epoch"])
@@ -311,10 +214,10 @@ def _train_epoch(
     model.train()
     running = 0.0
     for _ in range(steps):
-        pick = torch.randint(len(train_starts), (batch_size,), generator=opt.sampler)
-        rows = train_starts[pick][:, None] + offsets
-        pred, _ = model.forward_normalized(xn[rows])
-        loss = loss_fn(pred[:, burn_in:], yn[rows[:, burn_in:]], hour_weight)
+        pick = torch.randint(len(train.starts), (batch_size,), generator=opt.sampler)
+        rows = train.starts[pick][:, None] + offsets
+        pred, _ = model.forward_normalized(train.xn[rows])
+        loss = train.loss_fn(pred[:, burn_in:], train.yn[rows[:, burn_in:]], train.hour_weight)
         opt.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if cfg["grad_clip"]:
@@ -326,12 +229,10 @@ def _train_epoch(
     return running / steps
 
 
-def _validation_errors(
-    model: Surrogate, data: SequenceData, val_ends: torch.Tensor, select_on: str
-) -> tuple[float, float, float]:
+def _validation_errors(model: Surrogate, fd: _FitData, select_on: str) -> tuple[float, float, float]:
     """(windowed val MAE, streaming val MAE, the selection metric ``select_on`` of the two), C."""
-    val_w = evaluate_windowed(model, data, "val", ends=val_ends).mae
-    val_s = evaluate_streaming(model, data, "val").mae
+    val_w = evaluate_windowed(model, fd.data, "val", ends=fd.val_ends).mae
+    val_s = evaluate_streaming(model, fd.data, "val").mae
     metrics = {"window": val_w, "stream": val_s, "mean": 0.5 * (val_w + val_s), "max": max(val_w, val_s)}
     if select_on not in metrics:
         raise ValueError(f"surrogate.fit.select_on must be one of {list(metrics)}, got {select_on!r}")
@@ -361,6 +262,33 @@ def _check_stop(state: dict[str, Any], cfg: Mapping[str, Any]) -> None:
         state.update(done=True, stop_reason="max_epochs")
 
 
+def _run_epoch(
+    model: Surrogate, opt: _Optimization, fd: _FitData, cfg: Mapping[str, Any], state: dict[str, Any], bar: tqdm
+) -> None:
+    """Train one epoch, validate, and record it in ``state`` (history, best weights, stop rule)."""
+    t0 = time.perf_counter()
+    train_loss = _train_epoch(model, opt, fd, cfg, bar)
+    val_w, val_s, metric = _validation_errors(model, fd, str(cfg["select_on"]))
+    is_best = _record_epoch(state, model, metric)
+    state["elapsed"] += time.perf_counter() - t0
+    steps, lr = state["epoch"] * int(cfg["steps_per_epoch"]), opt.scheduler.get_last_lr()[0]
+    row = (state["epoch"], steps, lr, train_loss, val_w, val_s, metric, int(is_best), round(state["elapsed"], 2))
+    state["history"].append(dict(zip(CSV_COLUMNS, row)))
+    bar.set_postfix(loss=f"{train_loss:.4f}", val_w=f"{val_w:.4f}", val_s=f"{val_s:.4f}")
+    _check_stop(state, cfg)
+
+
+def _best_result(model: Surrogate, state: dict[str, Any]) -> FitResult:
+    """The fit's result, ``model`` loaded with its best validation weights."""
+    stop_reason = state.get("stop_reason", "max_epochs")
+    if state["best_state"] is not None:
+        model.load_state_dict(state["best_state"])
+    model.eval()
+    msg = "surrogate fit: %s after %d epochs, best epoch %d (val %.4f C), %.0f s"
+    log.info(msg, stop_reason, state["epoch"], state["best_epoch"], state["best_metric"], state["elapsed"])
+    return FitResult(model, state["history"], state["best_epoch"], state["best_metric"], state["elapsed"], stop_reason)
+
+
 def fit(
     model: Surrogate,
     data: SequenceData,
@@ -373,14 +301,14 @@ def fit(
     """Train ``model`` on ``data`` (train split), selecting on the val split.
 
     Args:
-        model: a fresh or pre-trained surrogate (fine-tuning: pass ``fit_normalization=False``
-            to keep its normalisation).
+        model: a fresh or pre-trained surrogate (fine-tuning: pass ``fit_normalization=False`` to keep its
+            normalisation).
         fit_cfg: the ``surrogate.fit`` config (missing keys: :func:`fit_defaults`).
         work_dir: holds ``checkpoint.pt`` (resumable state, every epoch) and ``losses.csv``.
-        resume: continue from ``work_dir/checkpoint.pt`` when it exists (it must come from
-            the same fit config and data, else an error says so).
-        stop_after_epochs: raise :class:`TrainingInterrupted` after this many epochs in this
-            call (simulates an interruption; the checkpoint is already written).
+        resume: continue from ``work_dir/checkpoint.pt`` when it exists (it must come from the same fit config and data,
+            else an error says so).
+        stop_after_epochs: raise :class:`TrainingInterrupted` after this many epochs in this call (simulates an
+            interruption; the checkpoint is already written).
 
     Returns the model loaded with the best validation weights, and the history.
     """
@@ -388,55 +316,25 @@ def fit(
     work_dir = Path(work_dir)
     work_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path, csv_path = work_dir / "checkpoint.pt", work_dir / "losses.csv"
-
-    # 1. the data: training sequence starts, normalised tensors, a fixed validation sample
     train_starts = _training_window_starts(data, int(cfg["seq_len"]))
     xn, yn = _normalized_data(model, data, bool(cfg["fit_normalization"]))
     val_ends = _validation_window_ends(data, model.window, int(cfg["val_windows"]), int(cfg["seed"]) + 1)
-
-    # 2. the optimisation, fresh or restored from the last epoch's checkpoint
     torch.manual_seed(int(cfg["seed"]))
     opt = _Optimization.create(model, cfg)
-    loss_fn, hour_weight = _loss_fn(str(cfg["loss"])), _hour_weights(cfg)
+    fd = _FitData(data, xn, yn, train_starts, val_ends, _loss_fn(str(cfg["loss"])), _hour_weights(cfg))
     fingerprint = _fingerprint(cfg, data)
     if resume and ckpt_path.exists():
         state = _load_checkpoint(ckpt_path, fingerprint, model, opt)
         _write_csv(csv_path, state["history"])  # the checkpoint's epochs: a kill may have come before their CSV row
     else:
         state = _fresh_state()
-
-    # 3. epochs: train, validate, keep the best weights, checkpoint, until a stop rule fires
-    steps_per_epoch = int(cfg["steps_per_epoch"])
-    bar = tqdm(
-        total=int(cfg["max_epochs"]) * steps_per_epoch,
-        initial=state["epoch"] * steps_per_epoch,
-        desc="fit surrogate",
-        disable=not progress,
-        dynamic_ncols=True,
-    )
+    steps_per_epoch, max_epochs = int(cfg["steps_per_epoch"]), int(cfg["max_epochs"])
+    bar_args = dict(desc="fit surrogate", disable=not progress, dynamic_ncols=True)
+    bar = tqdm(total=max_epochs * steps_per_epoch, initial=state["epoch"] * steps_per_epoch, **bar_args)
     epochs_this_call = 0
     try:
-        while not state.get("done") and state["epoch"] < int(cfg["max_epochs"]):
-            t0 = time.perf_counter()
-            train_loss = _train_epoch(model, opt, xn, yn, train_starts, cfg, loss_fn, hour_weight, bar)
-            val_w, val_s, metric = _validation_errors(model, data, val_ends, str(cfg["select_on"]))
-            is_best = _record_epoch(state, model, metric)
-            state["elapsed"] += time.perf_counter() - t0
-            state["history"].append(
-                {
-                    "epoch": state["epoch"],
-                    "steps": state["epoch"] * steps_per_epoch,
-                    "lr": opt.scheduler.get_last_lr()[0],
-                    "train_loss": train_loss,
-                    "val_mae_window": val_w,
-                    "val_mae_stream": val_s,
-                    "val_metric": metric,
-                    "is_best": int(is_best),
-                    "seconds": round(state["elapsed"], 2),
-                }
-            )
-            bar.set_postfix(loss=f"{train_loss:.4f}", val_w=f"{val_w:.4f}", val_s=f"{val_s:.4f}")
-            _check_stop(state, cfg)
+        while not state.get("done") and state["epoch"] < max_epochs:
+            _run_epoch(model, opt, fd, cfg, state, bar)
             _save_checkpoint(ckpt_path, fingerprint, model, opt, state)
             _write_csv(csv_path, state["history"])
             epochs_this_call += 1
@@ -444,18 +342,4 @@ def fit(
                 raise TrainingInterrupted(f"stopped after {epochs_this_call} epoch(s) as asked; resume continues")
     finally:
         bar.close()
-
-    # 4. the result: the best validation weights
-    stop_reason = state.get("stop_reason", "max_epochs")
-    if state["best_state"] is not None:
-        model.load_state_dict(state["best_state"])
-    model.eval()
-    log.info(
-        "surrogate fit: %s after %d epochs, best epoch %d (val %.4f C), %.0f s",
-        stop_reason,
-        state["epoch"],
-        state["best_epoch"],
-        state["best_metric"],
-        state["elapsed"],
-    )
-    return FitResult(model, state["history"], state["best_epoch"], state["best_metric"], state["elapsed"], stop_reason)
+    return _best_result(model, state)

@@ -1,13 +1,6 @@
-"""Weather for torchdh: the city registry, calibrated synthetic seasons, an EPW reader.
-
-Public API (contracts in docs/ARCHITECTURE.md):
-
-* :data:`CITIES` (name -> :class:`City`), :data:`CITY_NAMES`, :data:`TRAIN_CITIES`, :data:`TEST_CITY`
-* :func:`generate_seasons` -- batched, seeded synthetic seasons calibrated to the paper's Table 2
-* :func:`read_epw_season` -- one season from an EnergyPlus EPW file (a broken file: :class:`EPWError`)
-* :func:`load_weather` -- dispatch on the ``weather`` Hydra config group (``synthetic`` / ``epw``);
-  :func:`season_start_time` -- the local time of a season's first hour
-* :func:`season_statistics` -- the Table 2 statistics of seasons; :func:`calibrate` -- fitted parameters
+"""Weather for torchdh (contracts in docs/ARCHITECTURE.md): the city registry (:data:`CITIES`), batched seeded synthetic
+seasons calibrated to the paper's Table 2 (:func:`generate_seasons`), an EnergyPlus EPW reader (:func:`read_epw_season`)
+and :func:`load_weather`, which dispatches on the ``weather`` config group.
 """
 
 from .cities import CITIES, CITY_NAMES, TEST_CITY, TRAIN_CITIES, City, get_city

@@ -1,17 +1,12 @@
 """Registry of the paper's eight cities (appendix, Table 2).
 
-Each :class:`City` holds the WMO station's location and the paper's season statistics,
-which are the *targets* the synthetic generator is calibrated to
-(:mod:`torchdh.weather.synthetic` fits its per-city parameters from these fields, nowhere
-else). One climatological prior per city (``annual_temp_amplitude``) fixes the *shape* of the
-seasonal warming trend; its overall scale is fitted to the table's std.
+Each :class:`City` holds the WMO station's location and the paper's season statistics, which are the *targets* the
+synthetic generator is calibrated to (:mod:`torchdh.weather.synthetic`). One climatological prior per city
+(``annual_temp_amplitude``) fixes the *shape* of the seasonal warming trend; its overall scale is fitted to the table's
+std.
 
-Shenyang: the paper prints ``std To = 1.87``, the same digits as its mean, while its
-neighbours are 7.58 (Beijing, 2 deg further south) to 10.01 (Harbin, 4 deg further north);
-a Feb-Apr season in Shenyang warms from about -8 C to +10 C, which alone gives a std of ~5 K
-before the diurnal cycle and the weather. We read 1.87 as a typo and calibrate to
-``std_temp = 7.9`` K (between Beijing and Harbin, nearer Beijing as Shenyang's latitude and
-continentality are), keeping the printed value in ``std_temp_paper``.
+Shenyang's printed ``std To = 1.87`` (its mean's digits) is read as a typo: it is calibrated to 7.9 K, the printed value
+kept in ``std_temp_paper`` (docs/results.md).
 """
 
 from __future__ import annotations
@@ -39,9 +34,8 @@ class City:
         std_temp_paper: the value printed in the paper's table, K (differs only for Shenyang).
         mean_daily_max_ghi: mean over days of the daily maximum hourly GHI, Wh/m2.
         std_daily_max_ghi: std over the days of a season of that daily maximum, Wh/m2.
-        annual_temp_amplitude: half the difference of July and January normal monthly mean
-            temperatures, K (approximate 1991-2020 station normals); a prior for the shape
-            of the seasonal trend only.
+        annual_temp_amplitude: half the difference of July and January normal monthly mean temperatures, K (approximate
+            1991-2020 station normals); a prior for the shape of the seasonal trend only.
         test_only: True for the held-out test city (Yuncheng).
     """
 

@@ -1,28 +1,21 @@
 """Read one heating season from an EnergyPlus EPW weather file.
 
-EPW rows are hour-ending: the row labelled hour ``k`` (1..24) of a day covers
-``[k-1, k)`` local standard time, and its irradiances are sums over that hour (Wh/m2, i.e.
-the hour-mean W/m2). We label that row with the hour *start* (``k-1``:00, as
-``pvlib.iotools.read_epw`` does), which is exactly our row convention (row ``t`` covers
-``[t, t+1)``). The
-dry-bulb temperature of an EPW row is the value at the end of the hour; we use it as the
-hour's value (no interpolation). Solar angles are computed with pvlib at mid-hour from the
-file's location; the facade irradiance is pvlib's isotropic transposition of the file's own
-GHI / DNI / DHI (same model and albedo as the synthetic generator).
+EPW rows are hour-ending: the row labelled hour ``k`` (1..24) of a day covers ``[k-1, k)`` local standard time, its
+irradiances sums over that hour (Wh/m2, i.e. the hour-mean W/m2). We label it with the hour *start* (``k-1``:00, as
+``pvlib.iotools.read_epw`` does): our row ``t`` covers ``[t, t+1)``. Its dry-bulb temperature (the value at the hour's
+end) is the hour's value. Solar angles are pvlib's at mid-hour at the file's location; the facade irradiance is pvlib's
+isotropic transposition of the file's own GHI / DNI / DHI (as in the synthetic generator).
 
-The file is parsed here, not by pvlib, so that every break is an :class:`EPWError` naming the
-file and the problem: the LOCATION header must hold a latitude, longitude, whole-hour TZ and
-elevation in range; every data row must have the format's 35 fields and a valid date (any
-row); the temperature and irradiance of the season's rows must be numbers, not the format's
-missing-value codes, and in range (:data:`EPW_RANGE`). Rows are found by their date labels,
-so their order in the file does not matter. Nothing is filled or interpolated.
+The file is parsed here, not by pvlib, so that every break is an :class:`EPWError` naming the file and the problem: the
+LOCATION header must hold a latitude, longitude, whole-hour TZ and elevation in range; every data row must have the
+format's 35 fields and a valid date (any row); the temperature and irradiance of the season's rows must be numbers, not
+the format's missing-value codes, and in range (:data:`EPW_RANGE`). Rows are found by their date labels, so their order
+in the file does not matter. Nothing is filled or interpolated.
 
-Typical-year files (each (month, day, hour) at most once, e.g. TMY/IWEC/CSWD files, whose
-months come from different years) are read by calendar position, so a season may wrap the
-year end (``start="12-15"`` continues with the file's January); a typical year has no Feb 29,
-so a season whose calendar crosses one skips it (the hour after Feb 28 23:00 is Mar 1 00:00,
-whatever the years written on the rows). Files holding several years are read by their
-actual timestamps.
+Typical-year files (each (month, day, hour) at most once, e.g. TMY/IWEC/CSWD files, whose months come from different
+years) are read by calendar position, so a season may wrap the year end (``start="12-15"`` continues with the file's
+January); a typical year has no Feb 29, so a season whose calendar crosses one skips it (the hour after Feb 28 23:00 is
+Mar 1 00:00, whatever the years written on the rows). Files holding several years are read by their actual timestamps.
 """
 
 from __future__ import annotations
@@ -55,42 +48,12 @@ MAX_SEASON_MEAN_TEMP = 20.0
 NIGHT_GHI, NIGHT_ELEVATION = 10.0, -8.0
 MAX_TZ_OFFSET_FROM_LONGITUDE = 3.5
 #: The 35 fields of an EPW data row, named as pvlib.iotools.read_epw names them.
-EPW_FIELDS = (
-    "year",
-    "month",
-    "day",
-    "hour",
-    "minute",
-    "data_source_unct",
-    "temp_air",
-    "temp_dew",
-    "relative_humidity",
-    "atmospheric_pressure",
-    "etr",
-    "etrn",
-    "ghi_infrared",
-    "ghi",
-    "dni",
-    "dhi",
-    "global_hor_illum",
-    "direct_normal_illum",
-    "diffuse_horizontal_illum",
-    "zenith_luminance",
-    "wind_direction",
-    "wind_speed",
-    "total_sky_cover",
-    "opaque_sky_cover",
-    "visibility",
-    "ceiling_height",
-    "present_weather_observation",
-    "present_weather_codes",
-    "precipitable_water",
-    "aerosol_optical_depth",
-    "snow_depth",
-    "days_since_last_snowfall",
-    "albedo",
-    "liquid_precipitation_depth",
-    "liquid_precipitation_quantity",
+EPW_FIELDS = tuple(
+    """year month day hour minute data_source_unct temp_air temp_dew relative_humidity atmospheric_pressure etr etrn
+    ghi_infrared ghi dni dhi global_hor_illum direct_normal_illum diffuse_horizontal_illum zenith_luminance
+    wind_direction wind_speed total_sky_cover opaque_sky_cover visibility ceiling_height present_weather_observation
+    present_weather_codes precipitable_water aerosol_optical_depth snow_depth days_since_last_snowfall albedo
+    liquid_precipitation_depth liquid_precipitation_quantity""".split()
 )
 _HEADER_LINES = 8
 #: LOCATION header fields we use -> (field index, lowest, highest accepted value).
@@ -105,8 +68,8 @@ _YEARS = (pd.Timestamp.min.year + 1, pd.Timestamp.max.year - 1)
 
 
 class EPWError(ValueError):
-    """An EPW file that cannot give the requested season; the message names the file and the
-    problem (with the line, where one line is at fault)."""
+    """An EPW file that cannot give the requested season; the message names the file and the problem (with the line,
+    where one line is at fault)."""
 
 
 def _fail(path: Path, problem: str) -> EPWError:
@@ -114,8 +77,8 @@ def _fail(path: Path, problem: str) -> EPWError:
 
 
 def _read(path: Path) -> tuple[pd.DataFrame, dict]:
-    """Parse and check the file's structure: the LOCATION header and 35 fields per data row
-    with valid dates. Values are checked later, for the season's rows only."""
+    """Parse and check the file's structure: the LOCATION header and 35 fields per data row with valid dates. Values
+    are checked later, for the season's rows only."""
     if not path.is_file():
         raise FileNotFoundError(f"EPW file {str(path)!r} does not exist (check the weather config's path)")
     lines = _text_lines(path)
@@ -196,11 +159,8 @@ def _row_timestamps(path: Path, data: pd.DataFrame) -> pd.DatetimeIndex:
             f"malformed: line {_HEADER_LINES + i + 1}: {ymdh['year'][i]}-{ymdh['month'][i]:02d}-"
             f"{ymdh['day'][i]:02d} is not a date",
         )
-    return pd.DatetimeIndex(
-        pd.to_datetime(
-            pd.DataFrame({"year": ymdh["year"], "month": ymdh["month"], "day": ymdh["day"], "hour": ymdh["hour"] - 1})
-        )
-    )
+    stamps = pd.DataFrame({"year": ymdh["year"], "month": ymdh["month"], "day": ymdh["day"], "hour": ymdh["hour"] - 1})
+    return pd.DatetimeIndex(pd.to_datetime(stamps))
 
 
 def _check_columns(path: Path, rows: pd.DataFrame) -> dict[str, np.ndarray]:
@@ -252,19 +212,18 @@ def read_epw_season(
         path: the ``.epw`` file.
         start: ``"MM-DD"`` season start, 00:00 local standard time.
         n_hours: season length, h.
-        year: calendar year of the season start. ``None``: the year written on the file's
-            first row of the start date (for a typical-year file only solar geometry uses it).
+        year: calendar year of the season start. ``None``: the year written on the file's first row of the start date
+            (for a typical-year file only solar geometry uses it).
         albedo: ground reflectance for the facades.
 
-    A typical-year file is read by calendar position; its season skips Feb 29 when the file
-    holds no Feb 29 (the hour after Feb 28 23:00 is Mar 1 00:00).
+    A typical-year file is read by calendar position; its season skips Feb 29 when the file holds no Feb 29 (the hour
+    after Feb 28 23:00 is Mar 1 00:00).
 
     Raises:
         FileNotFoundError: no such file.
-        EPWError: (a ValueError, the message names the file and the problem) a malformed
-            file (not text, a bad LOCATION header, a row without 35 fields or a valid date,
-            a repeated hour in a file that is not a typical year), a season value that is not
-            a number, holds a missing-value code or is out of :data:`EPW_RANGE`, or a season
+        EPWError: (a ValueError, the message names the file and the problem) a malformed file (not text, a bad LOCATION
+            header, a row without 35 fields or a valid date, a repeated hour in a file that is not a typical year), a
+            season value that is not a number, holds a missing-value code or is out of :data:`EPW_RANGE`, or a season
             the file does not cover.
         ValueError / TypeError: bad ``start`` / ``n_hours`` arguments.
     """
@@ -288,8 +247,8 @@ def read_epw_season(
 def _check_plausible(
     path: Path, meta: dict, arrays: dict[str, np.ndarray], hour_starts: pd.DatetimeIndex, season: str
 ) -> None:
-    """Refuse weather that cannot be a heating season's as read: Fahrenheit temperatures, irradiance at night
-    (a clock or time zone off by hours), or a time zone that contradicts the longitude."""
+    """Refuse weather that cannot be a heating season's as read: Fahrenheit temperatures, irradiance at night (a
+    clock or time zone off by hours), or a time zone that contradicts the longitude."""
     if abs(meta["TZ"] - meta["longitude"] / 15.0) > MAX_TZ_OFFSET_FROM_LONGITUDE:
         raise _fail(
             path,
@@ -324,10 +283,9 @@ def _has_feb_29(data: pd.DataFrame) -> bool:
 
 
 def epw_season_clock(path: str | os.PathLike, start: str) -> tuple[int, float]:
-    """``(year, utc_offset_hours)`` of a season from ``start`` (``"MM-DD"``) in the EPW file ``path``: the
-    year written on the start date's first row (the season's year when ``weather.year`` is null) and the
-    file's time zone (LOCATION's TZ: its rows are that zone's standard time). Raises EPWError as
-    :func:`read_epw_season` does."""
+    """``(year, utc_offset_hours)`` of a season from ``start`` (``"MM-DD"``) in the EPW file ``path``: the year
+    written on the start date's first row (the season's year when ``weather.year`` is null) and the file's time zone
+    (LOCATION's TZ: its rows are that zone's standard time). Raises EPWError as :func:`read_epw_season` does."""
     path = Path(path)
     data, meta = _read(path)
     return _start_row_year(path, data, start), float(meta["TZ"])
@@ -343,8 +301,8 @@ def _start_row_year(path: Path, data: pd.DataFrame, start: str) -> int:
 
 
 def _season_hour_starts(start: str, n_hours: int, year: int, *, skip_feb_29: bool) -> pd.DatetimeIndex:
-    """Naive local hour starts of the season; with ``skip_feb_29`` a Feb 29 is left out
-    (the season then runs one day further, so it still has ``n_hours`` hours)."""
+    """Naive local hour starts of the season; with ``skip_feb_29`` a Feb 29 is left out (the season then runs one day
+    further, so it still has ``n_hours`` hours)."""
     first = parse_start(start, year)
     if not skip_feb_29:
         return pd.date_range(first, periods=n_hours, freq="h")
@@ -360,8 +318,8 @@ def _season_rows(
     typical_year: bool,
     season: str,
 ) -> np.ndarray:
-    """Row positions of the season's hours: by calendar position in a typical-year file, by
-    timestamp in a multi-year one."""
+    """Row positions of the season's hours: by calendar position in a typical-year file, by timestamp in a multi-year
+    one."""
     if typical_year:
         wanted = pd.MultiIndex.from_arrays([hour_starts.month, hour_starts.day, hour_starts.hour])
         pos = calendar_keys.get_indexer(wanted)
@@ -385,27 +343,15 @@ def _season_rows(
 def _weather_arrays(
     values: dict[str, np.ndarray], hour_starts: pd.DatetimeIndex, meta: dict, albedo: float
 ) -> dict[str, np.ndarray]:
-    """Weather keys [1, T] from the season's temperature and GHI/DNI/DHI: solar angles at
-    mid-hour (pvlib) and the facades' isotropic transposition of the file's own irradiance."""
+    """Weather keys [1, T] from the season's temperature and GHI/DNI/DHI: solar angles at mid-hour (pvlib) and the
+    facades' isotropic transposition of the file's own irradiance."""
     geo = solar_geometry(hour_starts, meta["latitude"], meta["longitude"], meta["altitude"])
     zen, azi = geo["apparent_zenith"].to_numpy(), geo["azimuth"].to_numpy()
+    sky = dict(dni=values["dni"], ghi=values["ghi"], dhi=values["dhi"], albedo=albedo, model="isotropic")
     facade = np.stack(
         [
-            np.asarray(
-                pvlib.irradiance.get_total_irradiance(
-                    90.0,
-                    surface_azimuth,
-                    zen,
-                    azi,
-                    dni=values["dni"],
-                    ghi=values["ghi"],
-                    dhi=values["dhi"],
-                    albedo=albedo,
-                    model="isotropic",
-                )["poa_global"],
-                dtype=np.float64,
-            )
-            for surface_azimuth in FACADE_AZIMUTHS.values()
+            np.asarray(pvlib.irradiance.get_total_irradiance(90.0, az, zen, azi, **sky)["poa_global"], dtype=np.float64)
+            for az in FACADE_AZIMUTHS.values()
         ],
         axis=-1,
     )

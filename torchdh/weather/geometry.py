@@ -1,16 +1,14 @@
 """Season calendar, solar geometry, clear sky and facade transposition (pvlib, cached).
 
-Everything here is deterministic per (city, season calendar) and computed once with pvlib,
-then cached: the batched generator only gathers these arrays. Conventions
-(docs/ARCHITECTURE.md): row ``t`` covers ``[t, t+1)`` local standard time; solar angles and
-clear-sky irradiance are evaluated at mid-hour (``t + 30 min``), which is also what the
-hour mean is approximated by.
+Everything here is deterministic per (city, season calendar) and computed once with pvlib, then cached: the batched
+generator only gathers these arrays. Conventions (docs/ARCHITECTURE.md): row ``t`` covers ``[t, t+1)`` local standard
+time; solar angles and clear-sky irradiance are evaluated at mid-hour (``t + 30 min``), which is also what the hour mean
+is approximated by.
 
-Facade transposition: pvlib's isotropic sky model (``get_total_irradiance``, surface tilt 90,
-azimuths E 90 / S 180 / W 270 / N 0). It is linear in (DNI, DHI, GHI), so for a fixed sun
-position the plane-of-array irradiance is ``DNI*c_beam + DHI*c_sky + GHI*c_ground``; we get
-the three coefficients per hour and facade from pvlib once per city, and the batched
-generator combines them in torch.
+Facade transposition: pvlib's isotropic sky model (``get_total_irradiance``, surface tilt 90, azimuths E 90 / S 180 / W
+270 / N 0). It is linear in (DNI, DHI, GHI), so for a fixed sun position the plane-of-array irradiance is
+``DNI*c_beam + DHI*c_sky + GHI*c_ground``; we get the three coefficients per hour and facade from pvlib once per city,
+and the batched generator combines them in torch.
 """
 
 from __future__ import annotations
@@ -81,8 +79,8 @@ def season_times(start: str, n_hours: int, year: int, tz: str) -> pd.DatetimeInd
 
 
 def solar_geometry(hour_starts: pd.DatetimeIndex, latitude: float, longitude: float, elevation: float) -> pd.DataFrame:
-    """pvlib solar position at mid-hour: columns ``apparent_zenith``, ``apparent_elevation``,
-    ``azimuth`` (deg), plus ``dni_extra`` (W/m2)."""
+    """pvlib solar position at mid-hour: columns ``apparent_zenith``, ``apparent_elevation``, ``azimuth`` (deg), plus
+    ``dni_extra`` (W/m2)."""
     mid = hour_starts + pd.Timedelta(minutes=30)
     loc = pvlib.location.Location(latitude, longitude, tz=str(hour_starts.tz), altitude=elevation)
     pos = loc.get_solarposition(mid)
@@ -94,9 +92,8 @@ def solar_geometry(hour_starts: pd.DatetimeIndex, latitude: float, longitude: fl
 def facade_coefficients(apparent_zenith: np.ndarray, azimuth: np.ndarray, albedo: float = DEFAULT_ALBEDO) -> np.ndarray:
     """Isotropic-sky transposition coefficients, shape [T, 4 facades, 3 (beam, sky, ground)].
 
-    ``facade = DNI*c[...,0] + DHI*c[...,1] + GHI*c[...,2]`` equals
-    ``pvlib.irradiance.get_total_irradiance(90, az, zen, azi, dni, ghi, dhi, albedo=albedo,
-    model="isotropic")["poa_global"]`` (the model is linear in the three irradiances).
+    ``facade = DNI*c[...,0] + DHI*c[...,1] + GHI*c[...,2]`` equals pvlib's isotropic ``poa_global`` of a vertical
+    surface (``get_total_irradiance``: the model is linear in the three irradiances).
     """
     zen = np.asarray(apparent_zenith, dtype=np.float64)
     azi = np.asarray(azimuth, dtype=np.float64)
@@ -104,17 +101,8 @@ def facade_coefficients(apparent_zenith: np.ndarray, azimuth: np.ndarray, albedo
     coef = np.empty((zen.shape[0], len(FACADES), 3))
     for f, surface_azimuth in enumerate(FACADE_AZIMUTHS.values()):
         for k, (dni, dhi, ghi) in enumerate(((one, zero, zero), (zero, one, zero), (zero, zero, one))):
-            poa = pvlib.irradiance.get_total_irradiance(
-                90.0,
-                surface_azimuth,
-                zen,
-                azi,
-                dni=dni,
-                ghi=ghi,
-                dhi=dhi,
-                albedo=albedo,
-                model="isotropic",
-            )["poa_global"]
+            sky = dict(dni=dni, ghi=ghi, dhi=dhi, albedo=albedo, model="isotropic")
+            poa = pvlib.irradiance.get_total_irradiance(90.0, surface_azimuth, zen, azi, **sky)["poa_global"]
             coef[:, f, k] = np.asarray(poa, dtype=np.float64)
     return coef
 

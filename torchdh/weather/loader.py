@@ -1,9 +1,9 @@
 """``load_weather``: build the weather of a batch of seasons from the ``weather`` config group.
 
-``conf/weather/synthetic.yaml`` (default) -> :func:`generate_seasons` (one season per
-(city, seed) pair). ``conf/weather/epw.yaml`` -> :func:`read_epw_season` on the file mapped
-to each city; a file holds one season, so **seeds are ignored** for EPW weather and a city
-that appears several times in ``cities`` gets the same season each time.
+``conf/weather/synthetic.yaml`` (default) -> :func:`generate_seasons` (one season per (city, seed) pair).
+``conf/weather/epw.yaml`` -> :func:`read_epw_season` on the file mapped to each city; a file holds one season, so
+**seeds are ignored** for EPW weather and a city that appears several times in ``cities`` gets the same season each
+time.
 """
 
 from __future__ import annotations
@@ -90,13 +90,10 @@ def season_start_time(
 ) -> datetime:
     """Local time of a season's first hour: ``weather.start`` (MM-DD, 00:00) of ``weather.year``.
 
-    EPW weather and a ``city``: the time zone of that city's file (its rows are that zone's standard
-    time, so a dated hourly tariff bills the hours the weather ran), and with ``year: null`` the year
-    written on its start row, the year :func:`torchdh.weather.epw.read_epw_season` reads. Otherwise
-    ``utc_offset_hours`` (default China's, +8) and the synthetic weather's calendar year, 2019 (the
-    hour of day is exact either way; weekdays follow that year). A given ``utc_offset_hours`` wins.
-    A clock, not a calendar: a typical-year file without Feb 29 whose start row names a leap year
-    skips Feb 29 in the weather, not here.
+    EPW weather and a ``city``: the time zone of that city's file, and with ``year: null`` the year written on its start
+    row (as :func:`torchdh.weather.epw.read_epw_season` reads it). Otherwise ``utc_offset_hours`` (default China's, +8)
+    and the year 2019. A given ``utc_offset_hours`` wins. A clock, not a calendar: a typical-year season that skips Feb
+    29 skips it in the weather, not here.
     """
     month, day = (int(v) for v in str(weather_cfg["start"]).split("-"))
     year = weather_cfg.get("year")

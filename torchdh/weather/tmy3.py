@@ -1,12 +1,10 @@
 """Write a NREL TMY3 typical-year file as an EnergyPlus EPW file (real weather in the format the env reads).
 
-TMY3 rows are hour-ending (``Time`` 01:00 .. 24:00, local standard time), as EPW rows are (hour
-1 .. 24), so row ``k`` of a day keeps its hour number. pvlib reads the file, this module writes
-it: dry-bulb and dew-point temperature (C) and GHI / DNI / DHI (Wh/m2 over the hour) are copied;
-every other EPW field gets the format's missing-value code, which
-:func:`torchdh.weather.epw.read_epw_season` ignores. The months of a TMY3 file come from
-different years; EPW typical-year files keep them, and the reader reads such a file by
-calendar position.
+TMY3 rows are hour-ending (``Time`` 01:00 .. 24:00, local standard time), as EPW rows are (hour 1 .. 24), so row ``k``
+of a day keeps its hour number. pvlib reads the file, this module writes it: dry-bulb and dew-point temperature (C) and
+GHI / DNI / DHI (Wh/m2 over the hour) are copied; every other EPW field gets the format's missing-value code, which
+:func:`torchdh.weather.epw.read_epw_season` ignores. The months of a TMY3 file come from different years; EPW
+typical-year files keep them, and the reader reads such a file by calendar position.
 
 pvlib ships two real TMY3 files (``pvlib/data/703165TY.csv``, Sand Point, Alaska, 55.3 N, a cold
 maritime winter; ``723170TYA.CSV``, Greensboro, North Carolina): real weather no one here wrote,
@@ -91,8 +89,8 @@ def tmy3_to_epw(tmy3: str | os.PathLike, epw: str | os.PathLike) -> Path:
 
     Raises:
         FileNotFoundError: no such TMY3 file.
-        ValueError: a malformed TMY3 file (its first line must hold USAF, name, state, TZ,
-            latitude, longitude, elevation; its table the columns this module copies; 8,760 rows).
+        ValueError: a malformed TMY3 file (its first line must hold USAF, name, state, TZ, latitude, longitude,
+            elevation; its table the columns this module copies; 8,760 rows).
     """
     import pvlib
 
