@@ -7,8 +7,10 @@ The behavioural tests run against SQLite and against a real temporary PostgreSQL
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
+import re
 import shutil
 import sqlite3
 import subprocess
@@ -501,3 +503,108 @@ def test_a_store_another_process_creates_meanwhile_is_opened_not_refused(tmp_pat
     monkeypatch.setattr(SQLiteStore, "_table_names", real)
     with pytest.raises(StoreError, match="period_seconds=3600"):  # still checked like any existing store
         SQLiteStore(path, period_seconds=60)
+
+
+# --------------------------------------------------------------------------- export: the loader's reading rules
+
+_EXPORT_SITE = {"latitude": 39.8, "longitude": 116.47, "elevation": 32.0, "utc_offset": 8}
+
+
+def _export_counts(caplog) -> dict[str, int]:
+    """The counts of the export's log line: hours written, incomplete, out of range, swapped, frozen."""
+    pattern = (
+        r"exported (?P<written>\d+) hours to .* \((?P<incomplete>\d+) hours incomplete, (?P<out_of_range>\d+) "
+        r"readings out of range skipped, (?P<return_above_supply>\d+) hours return above supply skipped, "
+        r"(?P<frozen>\d+) frozen readings skipped in (?P<frozen_hours>\d+) hours\)"
+    )
+    (match,) = [m for r in caplog.records if (m := re.search(pattern, r.getMessage()))]
+    return {k: int(v) for k, v in match.groupdict().items()}
+
+
+def _export_and_load(store, path, caplog, rules=None):
+    from torchdh.surrogate.measured import load_measured_csv
+
+    given = {} if rules is None else {"rules": rules}
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="torchdh.deploy.store"):
+        store.export_measured_csv(path, rooms=ROOMS, **given)
+    return load_measured_csv(path, _EXPORT_SITE, n_rooms=2, min_segment_hours=1, **given), _export_counts(caplog)
+
+
+def test_export_leaves_out_a_frozen_indoor_run_and_a_swapped_return(location, tmp_path, caplog):
+    """A store where the 1S sensor stuck for 7 periods and supply/return were swapped for one (the loader
+    refuses a whole file with either): the export leaves out the run from its 4th reading on and the
+    swapped hour, and the loader accepts what it wrote."""
+    stuck = 21.5  # never a synthetic 1S value (20 .. 20.6)
+    with open_store(location) as store:
+        for p in range(P0, P0 + 31):
+            readings = readings_at_decision(p)
+            if P0 + 5 <= p <= P0 + 11:  # the 1S sensor stuck: the indoor cells of rows 4 .. 10
+                readings["indoor_temp_1S"] = Reading(stuck, source_time=start_of(p))
+            if p == P0 + 20:  # supply and return swapped: row 19
+                readings["supply_temp"], readings["return_temp"] = readings["return_temp"], readings["supply_temp"]
+            store.record(make_decision(p), readings)
+        data, counts = _export_and_load(store, tmp_path / "measured.csv", caplog)
+    # rows 0 .. 29 (hour 30 lacks its next period): the run keeps rows 4 .. 6 (3 < 4 in a row), not 7 .. 10
+    assert counts == {
+        "written": 25, "incomplete": 1, "out_of_range": 0, "return_above_supply": 1, "frozen": 4, "frozen_hours": 4,
+    }  # fmt: skip
+    assert [len(s) for s in data.timestamps] == [7, 8, 10]  # 0-6, 11-18, 20-29
+    for segment, stamps, first in zip(data.segments, data.timestamps, [P0, P0 + 11, P0 + 20]):
+        assert stamps[0] == start_of(first)
+        for i in range(len(stamps)):
+            truth = synthetic_hour(first + i)
+            want_1s = stuck if 4 <= first + i - P0 <= 6 else truth["indoor_temp_1S"]
+            assert abs(float(segment["indoor_temp"][i, 0]) - want_1s) < 1e-3, first + i - P0
+            for key in ("supply_temp", "return_temp", "outdoor_temp"):
+                assert abs(float(segment[key][i]) - truth[key]) < 1e-3, (key, first + i - P0)
+    lines = (tmp_path / "measured.csv").read_text().splitlines()
+    assert sum(f",{stuck:.4f}," in line for line in lines) == 3
+
+
+def test_export_counts_frozen_runs_as_the_loader_does_across_gaps_and_with_passed_rules(tmp_path, caplog):
+    """The loader counts runs over the file's rows (a gap does not end one) on the values as written
+    (4 decimals); an export with other thresholds leaves out what a loader with those refuses."""
+    from torchdh.readings import ReadingRules
+    from torchdh.surrogate.measured import MeasuredDataError, load_measured_csv
+
+    with SQLiteStore(tmp_path / "s.sqlite") as store:
+        for p in range(P0, P0 + 16):
+            if p == P0 + 8:  # no decision: rows 7 and 8 go, rows 6 and 9 become neighbours in the file
+                continue
+            readings = readings_at_decision(p)
+            if p in (P0 + 5, P0 + 6, P0 + 7, P0 + 10):  # equal as written: 20.3 and 20.30000004
+                readings["indoor_temp_2N"] = Reading(20.3 + 4e-8 * (p % 2), source_time=start_of(p))
+            store.record(make_decision(p), readings)
+        data, counts = _export_and_load(store, tmp_path / "a.csv", caplog)
+        # 13 complete rows (0-6, 9-14; hours 7 and 15 lack their next period); rows 4, 5, 6 and, after the
+        # gap, 9 carry 20.3000: the fourth in a row, row 9, goes
+        assert (counts["written"], counts["incomplete"], counts["frozen"], counts["frozen_hours"]) == (12, 2, 1, 1)
+        assert [len(s) for s in data.timestamps] == [7, 5]  # rows 0-6, 10-14
+        # frozen after 3 in a row, exported and loaded with those rules: rows 6 and 9 (3rd and 4th) go
+        three = ReadingRules(frozen_periods=3)
+        data, counts = _export_and_load(store, tmp_path / "b.csv", caplog, rules=three)
+        assert (counts["written"], counts["frozen"], counts["frozen_hours"]) == (11, 2, 2)
+        assert [len(s) for s in data.timestamps] == [6, 5]  # rows 0-5, 10-14
+    # the default loader takes that file too; one refusing 2 equal readings in a row does not
+    assert load_measured_csv(tmp_path / "b.csv", _EXPORT_SITE, n_rooms=2, min_segment_hours=1).hours == 11
+    with pytest.raises(MeasuredDataError, match="rule frozen"):
+        load_measured_csv(
+            tmp_path / "b.csv", _EXPORT_SITE, n_rooms=2, min_segment_hours=1, rules=ReadingRules(frozen_periods=2)
+        )
+
+
+def test_export_repeats_the_frozen_rule_when_a_dropped_row_joins_two_runs(tmp_path, caplog):
+    """Row 7 goes for the stuck 2N sensor; the outdoor readings of rows 5, 6 and 8, 9 are then 4 equal in a
+    row in the file, so row 9 goes as well."""
+    with SQLiteStore(tmp_path / "s.sqlite") as store:
+        for p in range(P0, P0 + 14):
+            readings = readings_at_decision(p)
+            if p in (P0 + 5, P0 + 6, P0 + 8, P0 + 9):
+                readings["outdoor_temp"] = Reading(-3.0, source_time=start_of(p))
+            if P0 + 5 <= p <= P0 + 8:  # the indoor cells of rows 4 .. 7
+                readings["indoor_temp_2N"] = Reading(18.0, source_time=start_of(p))
+            store.record(make_decision(p), readings)
+        data, counts = _export_and_load(store, tmp_path / "m.csv", caplog)
+    assert (counts["written"], counts["frozen"], counts["frozen_hours"]) == (13 - 2, 2, 2)
+    assert [len(s) for s in data.timestamps] == [7, 1, 3]  # rows 0-6, 8, 10-12

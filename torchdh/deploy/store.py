@@ -43,7 +43,10 @@ from datetime import UTC, datetime, timedelta, timezone
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from torchdh.deploy.signals import SCALAR_SIGNALS, Reading, indoor_signals
+from torchdh.readings import DEFAULT_RULES, INDOOR_PREFIX, ReadingRules, same_value_runs
 from torchdh.utils.io import atomic_write_text, to_plain
 
 __all__ = [
@@ -59,6 +62,8 @@ SOURCES = ("policy", "fallback", "hold", "none")
 #: Signals of an exported hour row taken from the row's own period, and from the next one.
 _CURRENT_HOUR = ("outdoor_temp", "ghi")
 _PAST_HOUR = ("supply_temp", "return_temp", "mass_flow")
+#: How an exported CSV cell writes a reading (the rules are checked on the value as written).
+_CSV_FORMAT = ".4f"
 
 
 # One DDL for SQLite and PostgreSQL: these type names have the intended affinity in both.
@@ -216,36 +221,101 @@ def _offset_zone(hours: float) -> timezone:
     return timezone(timedelta(minutes=minutes))
 
 
-def _export_ranges(indoor: Sequence[str]) -> dict[str, tuple[float, float]]:
-    """The measured-data loader's accepted range of each exported signal."""
-    from torchdh.surrogate.measured import COLUMNS, GHI_NIGHT_TOLERANCE, INDOOR_RANGE
+def _export_ranges(indoor: Sequence[str], rules: ReadingRules) -> dict[str, tuple[float, float]]:
+    """The measured-data loader's accepted range of each exported signal, with ``rules``' thresholds."""
+    from torchdh.surrogate.measured import GHI_NIGHT_TOLERANCE, INDOOR_RANGE, column_ranges
 
-    ranges = {name: (lo, hi) for name, (_, lo, hi) in COLUMNS.items()}
-    ranges["ghi"] = (-GHI_NIGHT_TOLERANCE, ranges["ghi"][1])
-    ranges.update({name: INDOOR_RANGE[1:] for name in indoor})
+    ranges = {name: (lo, hi) for name, (_, lo, hi) in column_ranges(rules).items()}
+    lo, hi = ranges["ghi"]
+    if lo <= 0.0:  # the loader sets a night offset [-tolerance, 0) to 0 before it checks the range
+        ranges["ghi"] = (min(lo, -GHI_NIGHT_TOLERANCE), hi)
+    indoor_range = rules.range_of(INDOOR_PREFIX) or INDOOR_RANGE[1:]
+    ranges.update({name: indoor_range for name in indoor})
     return ranges
 
 
-def _measured_csv(
-    usable: Mapping[int, Mapping[str, float]], indoor: Sequence[str], zone: timezone
-) -> tuple[str, int, int]:
-    """(CSV text, hours written, hours skipped) of the complete hour rows of ``usable`` (period -> readings)."""
+def _as_written(value: float) -> float:
+    """The value the loader reads back from the CSV cell written for ``value`` (rounded to its decimals)."""
+    return float(f"{value:{_CSV_FORMAT}}")
+
+
+@dataclass
+class _ExportCounts:
+    """What an export left out: hours without a complete row, readings / hours dropped by the reading rules."""
+
+    incomplete: int = 0  # hours with a missing, bad or out-of-range reading of their row
+    return_above_supply: int = 0  # hours (rows) whose return exceeds the supply by more than the tolerance
+    frozen: int = 0  # readings of a frozen run, from the reading where the run reaches the frozen length
+    frozen_hours: int = 0  # the rows those readings took with them
+
+
+def _hour_rows(
+    usable: Mapping[int, Mapping[str, float]], indoor: Sequence[str], counts: _ExportCounts
+) -> dict[int, dict[str, float]]:
+    """Hour -> the values of its row, for the hours of ``usable`` with every reading (the rest counted)."""
     later = (*_PAST_HOUR, *indoor)
-    columns = ["timestamp", "outdoor_temp", "ghi", "supply_temp", "mass_flow", "return_temp", *indoor]
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(columns)
-    written = skipped = 0
+    rows: dict[int, dict[str, float]] = {}
     for hour in sorted(usable):
         now, after = usable[hour], usable.get(hour + 1, {})
         if not all(s in now for s in _CURRENT_HOUR) or not all(s in after for s in later):
-            skipped += 1
+            counts.incomplete += 1
             continue
-        values = {**{s: now[s] for s in _CURRENT_HOUR}, **{s: after[s] for s in later}}
+        rows[hour] = {**{s: now[s] for s in _CURRENT_HOUR}, **{s: after[s] for s in later}}
+    return rows
+
+
+def _loader_view(signal: str, values: np.ndarray) -> np.ndarray:
+    """A column as the loader checks it: a GHI night offset (negative) read as 0."""
+    return np.maximum(values, 0.0) if signal == "ghi" else values
+
+
+def _apply_reading_rules(
+    rows: dict[int, dict[str, float]], rules: ReadingRules, counts: _ExportCounts
+) -> dict[int, dict[str, float]]:
+    """The rows the loader accepts under the rules beyond the ranges (:mod:`torchdh.readings`); the rest counted.
+
+    ``return_above_supply`` drops its hours. ``frozen`` is counted as the loader counts it, over the file's
+    rows in order (across gaps, on the written values): each reading whose run of equal values reaches
+    ``frozen_periods`` drops its row, which can join other runs, so it repeats until no run reaches it.
+    """
+    hours = np.array(sorted(rows), dtype=np.int64)
+    if not len(hours):
+        return {}
+    signals = list(rows[int(hours[0])])
+    table = {s: _loader_view(s, np.array([rows[int(h)][s] for h in hours], dtype=np.float64)) for s in signals}
+    swapped = rules.return_above_supply(table["return_temp"], table["supply_temp"])
+    counts.return_above_supply += int(swapped.sum())
+    keep = ~swapped
+    watched = [s for s in signals if rules.watches_frozen(s)]
+    while True:
+        kept = np.flatnonzero(keep)
+        hit = np.zeros(len(kept), dtype=bool)
+        for signal in watched:
+            frozen = rules.frozen(signal, same_value_runs(table[signal][kept]))
+            counts.frozen += int(frozen.sum())
+            hit |= frozen
+        if not hit.any():
+            break
+        counts.frozen_hours += int(hit.sum())
+        keep[kept[hit]] = False
+    return {int(h): rows[int(h)] for h in hours[keep]}
+
+
+def _measured_csv(
+    usable: Mapping[int, Mapping[str, float]], indoor: Sequence[str], zone: timezone, rules: ReadingRules
+) -> tuple[str, int, _ExportCounts]:
+    """(CSV text, hours written, what was left out) of the complete hour rows of ``usable`` (period -> readings)
+    that the loader accepts under ``rules``."""
+    columns = ["timestamp", "outdoor_temp", "ghi", "supply_temp", "mass_flow", "return_temp", *indoor]
+    counts = _ExportCounts()
+    rows = _apply_reading_rules(_hour_rows(usable, indoor, counts), rules, counts)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(columns)
+    for hour, values in rows.items():
         stamp = datetime.fromtimestamp(hour * 3600, zone).isoformat(timespec="minutes")
-        writer.writerow([stamp, *(f"{values[c]:.4f}" for c in columns[1:])])
-        written += 1
-    return buffer.getvalue(), written, skipped
+        writer.writerow([stamp, *(f"{values[c]:{_CSV_FORMAT}}" for c in columns[1:])])
+    return buffer.getvalue(), len(rows), counts
 
 
 # --------------------------------------------------------------------------- the shared store
@@ -628,15 +698,25 @@ class _SQLStore:
 
     # export ----------------------------------------------------------------
     def export_measured_csv(
-        self, path: str | os.PathLike, *, rooms: Sequence[str], utc_offset_hours: float = 8.0
+        self,
+        path: str | os.PathLike,
+        *,
+        rooms: Sequence[str],
+        utc_offset_hours: float = 8.0,
+        rules: ReadingRules = DEFAULT_RULES,
     ) -> Path:
         """Write the stored measurements as a measured-data CSV (docs/measured-data.md), atomically.
 
         The row of hour ``h`` (timestamp = start of hour h in local time, ``utc_offset_hours`` east of
         UTC) takes ``outdoor_temp`` and ``ghi`` from period ``h`` and ``supply_temp``, ``return_temp``,
         ``mass_flow`` and ``indoor_temp_<room>`` from period ``h + 1``. A row is written only when each
-        of these readings exists, is good, finite and inside the loader's accepted range; other hours
-        become gaps (the loader cuts the data there). Returns the path.
+        of these readings exists, is good, finite and inside the loader's accepted range, and when the
+        loader's other reading rules (:mod:`torchdh.readings`, thresholds of ``rules``: pass the ones the
+        file will be loaded with, by default those of ``load_measured_csv``) accept it: an hour whose
+        return exceeds the supply by more than ``return_above_supply_k`` is left out, and so is each hour
+        with a reading of a frozen run (from the reading where the run of equal values reaches
+        ``frozen_periods``, counted over the file's rows as the loader counts). Other hours become gaps
+        (the loader cuts the data there); the counts of what was left out are logged. Returns the path.
 
         Raises:
             StoreError: the store's periods are not hours, or no hour has a complete row.
@@ -651,24 +731,28 @@ class _SQLStore:
             raise ValueError("export_measured_csv needs the rooms (the indoor_temp_<room> columns), got none")
         indoor = indoor_signals(rooms)
         wanted = (*_CURRENT_HOUR, *_PAST_HOUR, *indoor)
-        usable, out_of_range = self._usable_readings(wanted, _export_ranges(indoor))
-        text, written, skipped = _measured_csv(usable, indoor, _offset_zone(utc_offset_hours))
+        usable, out_of_range = self._usable_readings(wanted, _export_ranges(indoor, rules))
+        text, written, left_out = _measured_csv(usable, indoor, _offset_zone(utc_offset_hours), rules)
         if written == 0:
             raise StoreError(
                 f"{self._location}: no hour has every reading needed for a measured-data row "
-                f"({', '.join(wanted)}, good and finite, from two consecutive periods); nothing exported"
+                f"({', '.join(wanted)}, good and finite, from two consecutive periods) that the loader's "
+                f"reading rules accept ({left_out.return_above_supply} hours with the return above the supply, "
+                f"{left_out.frozen} frozen readings left out); nothing exported"
             )
         log.info(
-            "%s: exported %d hours to %s (%d hours incomplete, %d readings out of range skipped)",
-            *(self._location, written, path, skipped, out_of_range),
+            "%s: exported %d hours to %s (%d hours incomplete, %d readings out of range skipped, "
+            "%d hours return above supply skipped, %d frozen readings skipped in %d hours)",
+            *(self._location, written, path, left_out.incomplete, out_of_range),
+            *(left_out.return_above_supply, left_out.frozen, left_out.frozen_hours),
         )
         return atomic_write_text(path, text)
 
     def _usable_readings(
         self, wanted: Sequence[str], ranges: Mapping[str, tuple[float, float]]
     ) -> tuple[dict[int, dict[str, float]], int]:
-        """Period -> signal -> value of the good, finite, in-range readings of ``wanted``; and how many
-        were out of range."""
+        """Period -> signal -> value as written (:func:`_as_written`) of the good, finite, in-range readings
+        of ``wanted``; and how many were out of range."""
         marks = ", ".join("?" * len(wanted))
         rows = self._fetchall(
             f"SELECT period, signal, value, good FROM measurements WHERE signal IN ({marks}) ORDER BY period", wanted
@@ -678,11 +762,12 @@ class _SQLStore:
         for period, signal, value, good in rows:
             if not good or value is None or not math.isfinite(value):
                 continue
+            written = _as_written(value)
             lo, hi = ranges[signal]
-            if not lo <= value <= hi:
+            if not lo <= written <= hi:  # as written: a flow of 1e-5 kg/s is a cell 0.0000, below the lowest
                 out_of_range += 1
                 continue
-            usable.setdefault(int(period), {})[signal] = float(value)
+            usable.setdefault(int(period), {})[signal] = written
         return usable, out_of_range
 
     def __enter__(self) -> _SQLStore:
