@@ -1,11 +1,8 @@
-"""Compose the project's Hydra config from Python (tests, notebooks, the Gymnasium adapter), and check it.
+"""Compose the project's Hydra config from Python (:func:`compose_config`; the apps use ``@hydra.main``) and check it.
 
-The apps use ``@hydra.main``; everything else composes through :func:`compose_config`, the one
-composer of the package. The groups users edit most have a schema (a dataclass in Hydra's
-``ConfigStore``, group ``schema``, one per config key): :func:`check_config` refuses a misspelt or
-appended key (``+env.warmup_hourz=3``) and a value of the wrong type, naming it, before any work.
-It runs in :func:`compose_config`, and every app calls it first (Hydra only warns about an error
-raised in a job callback, so the apps call it themselves).
+The groups users edit most have a schema (a dataclass in Hydra's ``ConfigStore``, group ``schema``):
+:func:`check_config` refuses a misspelt or appended key (``+env.warmup_hourz=3``) and a value of the wrong type,
+naming it. :func:`compose_config` and every app call it first.
 """
 
 from __future__ import annotations
@@ -23,16 +20,9 @@ from omegaconf import MISSING, DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
 __all__ = [
-    "CONF_DIR",
-    "ConfigError",
-    "check_config",
-    "compose_config",
-    "group_option",
-    "resolve_device",
-    "seed_tag",
-    "with_evaluation_weather",
-    "with_training_weather",
-]
+    "CONF_DIR", "ConfigError", "check_config", "compose_config", "group_option", "resolve_device", "seed_tag",
+    "with_evaluation_weather", "with_training_weather",
+]  # fmt: skip
 
 DEVICE_TYPES = ("cpu", "cuda", "mps")
 
@@ -44,8 +34,8 @@ def resolve_device(name: Any) -> Any:
     try:
         device = torch.device(str(name))
     except RuntimeError:
-        raise ValueError(f"device must be one of {DEVICE_TYPES} (cuda:N for a given GPU), got {name!r}") from None
-    if device.type not in DEVICE_TYPES:
+        device = None
+    if device is None or device.type not in DEVICE_TYPES:
         raise ValueError(f"device must be one of {DEVICE_TYPES} (cuda:N for a given GPU), got {name!r}")
     if device.type == "cuda" and not torch.cuda.is_available():
         raise ValueError(
@@ -60,25 +50,19 @@ def resolve_device(name: Any) -> Any:
 
 def seed_tag(seed: Any, seeds: Any = None) -> str:
     """A run folder's seed part: ``seed0`` for one seed, ``seeds0-1-2`` for ``train.seeds=[0,1,2]``."""
-    if seeds is None:
-        return f"seed{int(seed)}"
-    return "seeds" + "-".join(str(int(s)) for s in seeds)
+    return f"seed{int(seed)}" if seeds is None else "seeds" + "-".join(str(int(s)) for s in seeds)
 
 
 if not OmegaConf.has_resolver("seed_tag"):  # ${seed_tag:${seed},${train.seeds}} in conf/train.yaml
     OmegaConf.register_new_resolver("seed_tag", seed_tag)
 
-#: The repository's ``conf/`` folder (the package is installed editable from the repo;
-#: ``$TORCHDH_CONF_DIR`` overrides it).
+#: The repository's ``conf/`` folder (an editable install; ``$TORCHDH_CONF_DIR`` overrides it).
 CONF_DIR = Path(os.environ.get("TORCHDH_CONF_DIR", Path(__file__).resolve().parents[1] / "conf"))
 
 
 def compose_config(overrides: Sequence[str] = (), config_name: str = "evaluate") -> DictConfig:
-    """The composed primary config ``conf/<config_name>.yaml`` with command-line style ``overrides``.
-
-    Outside a Hydra run ``${hydra:runtime.cwd}`` cannot resolve, so unless a ``paths.cache_dir=...``
-    override is given, ``paths.cache_dir`` is set to ``$TORCHDH_CACHE`` or else ``./.cache/torchdh``.
-    """
+    """The composed ``conf/<config_name>.yaml`` with command-line style ``overrides``; ``paths.cache_dir``, unless
+    overridden, is ``$TORCHDH_CACHE`` or else ``./.cache/torchdh`` (``${hydra:runtime.cwd}`` needs a Hydra run)."""
     from hydra import compose, initialize_config_dir
 
     if not (CONF_DIR / f"{config_name}.yaml").is_file():
@@ -95,9 +79,8 @@ def compose_config(overrides: Sequence[str] = (), config_name: str = "evaluate")
     return cfg
 
 
-# ---------------------------------------------------------------- schemas of the groups users edit most
-# A field without a default may be absent from a group's option (absent keys are not checked); a key the
-# schema lacks, or a value of another type, is refused. Units as in the YAMLs.
+# -------------------------------------------- schemas of the groups users edit most (units as in the YAMLs)
+# A field without a default may be absent (not checked); a key the schema lacks, or a value of another type, is refused.
 
 
 @dataclass
@@ -135,9 +118,7 @@ class ForecastObservation:
 
 
 @dataclass
-class EnvSchema:
-    """``env`` (conf/env/)."""
-
+class EnvSchema:  # conf/env/
     name: str = MISSING
     model: str = MISSING  # surrogate | physics
     batch_size: int = MISSING
@@ -175,9 +156,7 @@ class GroundSchema:
 
 
 @dataclass
-class NetworkSchema:
-    """``network`` (conf/network/; its ``layout`` is checked by torchdh.district.layout, naming the row)."""
-
+class NetworkSchema:  # conf/network/ (torchdh.district.layout checks the layout)
     layout: Any = MISSING
     design: NetworkDesign = MISSING
     ground: GroundSchema = MISSING
@@ -189,9 +168,7 @@ class NetworkSchema:
 
 
 @dataclass
-class ValvesSchema:
-    """``valves`` (conf/valves/)."""
-
+class ValvesSchema:  # conf/valves/
     mode: str = MISSING  # constant | thermostatic
     setpoint: float = 18.5
     band: float = 2.0
@@ -209,9 +186,7 @@ class Frontier:
 
 
 @dataclass
-class EvaluationSchema:
-    """``evaluation`` (conf/evaluate.yaml; ``evaluation.weather`` from conf/evaluation.weather/)."""
-
+class EvaluationSchema:  # conf/evaluate.yaml, conf/evaluation.weather/
     models: str = MISSING  # physics | surrogate | both
     city: str = MISSING
     seed: int = MISSING
@@ -222,9 +197,7 @@ class EvaluationSchema:
 
 
 @dataclass
-class ForecastSchema:
-    """``forecast`` (conf/forecast/)."""
-
+class ForecastSchema:  # conf/forecast/
     name: str = MISSING
     horizon: int = MISSING
     seed: int = MISSING
@@ -239,9 +212,7 @@ class TouPeriod:
 
 
 @dataclass
-class TariffSchema:
-    """``tariff`` (conf/tariff/): every kind's keys (the kind reads its own)."""
-
+class TariffSchema:  # conf/tariff/: every kind's keys
     kind: str = MISSING
     currency: str = MISSING
     price: dict[str, float] = MISSING
@@ -253,9 +224,7 @@ class TariffSchema:
 
 
 @dataclass
-class SourceSchema:
-    """``plant.source``: every kind's parameters (the kind reads its own)."""
-
+class SourceSchema:  # plant.source: every kind's parameters
     kind: str = MISSING
     return_temp: list[float] | None = None  # gas_boiler: C
     efficiency: list[float] | None = None  # gas_boiler: on the HHV
@@ -279,18 +248,14 @@ class PipeSchema:
 
 
 @dataclass
-class PlantSchema:
-    """``plant`` (conf/plant/)."""
-
+class PlantSchema:  # conf/plant/
     name: str = MISSING
     source: SourceSchema = MISSING
     pipe: PipeSchema | None = None
 
 
 @dataclass
-class RewardSchema:
-    """``reward`` (conf/reward/): the target schedule and the terms (``_target_`` nodes, each checked when built)."""
-
+class RewardSchema:  # conf/reward/ (each term is checked when built)
     name: str = MISSING
     comfort: str = MISSING  # absolute | squared
     day_target: float = MISSING  # C
@@ -303,9 +268,7 @@ class RewardSchema:
 
 
 @dataclass
-class TrainSchema:
-    """``train`` (conf/train.yaml; ``train.weather`` from conf/train.weather/)."""
-
+class TrainSchema:  # conf/train.yaml, conf/train.weather/
     model: str = MISSING  # surrogate | physics: the model the agent learns in
     episodes: int = MISSING
     num_envs: int = MISSING
@@ -321,16 +284,10 @@ class TrainSchema:
 
 #: Root key -> its schema, stored in Hydra's ConfigStore as ``schema/<key>``.
 SCHEMAS: dict[str, type] = {
-    "env": EnvSchema,
-    "evaluation": EvaluationSchema,
-    "forecast": ForecastSchema,
-    "tariff": TariffSchema,
-    "plant": PlantSchema,
-    "reward": RewardSchema,
-    "train": TrainSchema,
-    "network": NetworkSchema,
+    "env": EnvSchema, "evaluation": EvaluationSchema, "forecast": ForecastSchema, "tariff": TariffSchema,
+    "plant": PlantSchema, "reward": RewardSchema, "train": TrainSchema, "network": NetworkSchema,
     "valves": ValvesSchema,
-}
+}  # fmt: skip
 for _key, _schema in SCHEMAS.items():
     ConfigStore.instance().store(group="schema", name=_key, node=_schema)
 
@@ -340,11 +297,8 @@ class ConfigError(ValueError):
 
 
 def check_config(cfg: Any) -> None:
-    """Refuse a key that no schema declares, or a value of the wrong type, in the schema-checked groups, and a
-    value outside the range the code assumes (:data:`RANGES`: finite weights >= 0, a ramp > 0, ordered bounds).
-
-    Raises :class:`ConfigError` naming the full key and what to do. The config itself is not changed.
-    """
+    """Raise :class:`ConfigError`, naming the full key, for a key no schema declares, a value of the wrong type or
+    one outside the range the code assumes (:data:`RANGES`). The config is not changed."""
     for key in (*SCHEMAS, "agent"):
         node = cfg.get(key) if isinstance(cfg, DictConfig) else None
         if node is None:
@@ -358,9 +312,11 @@ def check_config(cfg: Any) -> None:
         except OmegaConfBaseException as err:
             where = getattr(err, "full_key", None) or key
             what = str(err).splitlines()[0]
+            target = node.get("_target_") if key == "agent" else None
+            name = f"the config_schema of {target}" if key == "agent" else f"torchdh.config.{SCHEMAS[key].__name__}"
             raise ConfigError(
                 f"config key {where}: {what}. Check its spelling and type against the group's YAML "
-                f"(conf/{key}/ or conf/*.yaml) or its schema ({_schema_name(key, node)})"
+                f"(conf/{key}/ or conf/*.yaml) or its schema ({name})"
             ) from None
     if isinstance(cfg, DictConfig):
         _check_ranges(cfg)
@@ -370,8 +326,8 @@ def _finite(x: Any) -> bool:
     return isinstance(x, int | float) and math.isfinite(float(x))
 
 
-#: Ranges the code assumes, checked after the schemas: (dotted key, test, what it must be). A key that is absent
-#: (or null) is not checked; ``*`` stands for every key of a mapping.
+#: Ranges the code assumes, checked after the schemas: (dotted key, test, what it must be); an absent or null key
+#: is not checked, ``*`` stands for every key of a mapping.
 RANGES: tuple[tuple[str, Any, str], ...] = (
     ("substation.max_ramp", lambda v: _finite(v) and v > 0, "a finite ramp > 0 K/h"),
     ("substation.supply_temp_min", _finite, "finite (C)"),
@@ -407,10 +363,8 @@ def _check_ranges(cfg: DictConfig) -> None:
         for key, value in _values(plain.get(root), rest, root):
             if value is not None and not ok(value):
                 raise ConfigError(f"config key {key}={value!r}: it must be {what}")
-    low, high = (
-        (plain.get("substation") or {}).get("supply_temp_min"),
-        (plain.get("substation") or {}).get("supply_temp_max"),
-    )
+    substation = plain.get("substation") or {}
+    low, high = substation.get("supply_temp_min"), substation.get("supply_temp_max")
     if _finite(low) and _finite(high) and not low < high:
         raise ConfigError(f"substation.supply_temp_min={low} must lie below substation.supply_temp_max={high} (C)")
 
@@ -429,12 +383,6 @@ def _agent_schema(node: Any) -> Any:
     return None if schema is None else OmegaConf.structured(schema)
 
 
-def _schema_name(key: str, node: Any) -> str:
-    if key == "agent":
-        return f"the config_schema of {node.get('_target_')}"
-    return f"torchdh.config.{SCHEMAS[key].__name__}"
-
-
 def group_option(group: str, option: str) -> DictConfig:
     """One option of a config group, e.g. ``group_option("building", "single_apartment")``."""
     cfg = compose_config([f"{group}={option}"], config_name="simulate")
@@ -444,8 +392,7 @@ def group_option(group: str, option: str) -> DictConfig:
 
 
 def _with_weather(cfg: Any, section: str) -> tuple[Any, Any]:
-    """(``cfg`` with ``weather`` replaced by ``cfg[section].weather``, that weather) when it is set,
-    else (``cfg``, None)."""
+    """(``cfg`` with ``weather`` replaced by ``cfg[section].weather``, that weather), or (``cfg``, None)."""
     node = cfg.get(section, None) if hasattr(cfg, "get") else None
     weather = None if node is None else node.get("weather", None)
     if weather is None:
@@ -457,13 +404,8 @@ def _with_weather(cfg: Any, section: str) -> tuple[Any, Any]:
 
 
 def with_evaluation_weather(cfg: Any) -> Any:
-    """``cfg`` with ``weather`` replaced by ``evaluation.weather`` when that is set (else ``cfg`` itself).
-
-    The artifacts are keyed by, and fitted on, ``cfg.weather``; the test seasons run on
-    ``evaluation.weather`` (``conf/evaluation.weather/``: a user's EPW file, another season
-    window), so evaluating on new weather refits nothing. An EPW file holds one season, so
-    ``evaluation.num_seasons`` must then be 1.
-    """
+    """``cfg`` with ``weather`` replaced by ``evaluation.weather`` when that is set (else ``cfg`` itself): the test
+    seasons run on it while the artifacts stay fitted on ``cfg.weather``. An EPW file holds one season."""
     out, weather = _with_weather(cfg, "evaluation")
     if weather is not None and str(weather.get("kind", "")) == "epw" and int(cfg.evaluation.get("num_seasons", 1)) != 1:
         raise ValueError(
@@ -474,11 +416,6 @@ def with_evaluation_weather(cfg: Any) -> Any:
 
 
 def with_training_weather(cfg: Any) -> Any:
-    """``cfg`` with ``weather`` replaced by ``train.weather`` when that is set (else ``cfg`` itself).
-
-    The training pool's weather (``conf/train.weather/``: e.g. ``coupled``) apart from the weather
-    the artifacts are fitted on and the test seasons run on: the dataset, the surrogate, the
-    baseline fits and the evaluation keep ``weather``, so an agent trained on other weather is
-    compared on the same test case and nothing is refitted.
-    """
+    """``cfg`` with ``weather`` replaced by ``train.weather`` when that is set (else ``cfg`` itself): the training
+    pool's weather; the artifacts and the evaluation keep ``weather``."""
     return _with_weather(cfg, "train")[0]

@@ -1,20 +1,15 @@
 """The supervisory control loop: read, observe, ask the policy, shield, record, write.
 
-Every period (``clock.period_seconds``, hourly by default) :meth:`SupervisoryController.decide`:
+Every period (``clock.period_seconds``, hourly by default) :meth:`SupervisoryController.decide` reads the
+measurements, checks them (:class:`~torchdh.deploy.shield.Shield`) into the raw observation and steps the site
+env (the history rebuilt from the store after a (re)start), asks the policy within ``shield.policy_timeout_ms``,
+shields its setpoint (fallback to the water curve, comfort floor, deviation, bounds, ramp), records readings and
+decision in one transaction, and in ``live`` mode writes setpoint and heartbeat (``shadow`` writes nothing).
 
-1. reads the measurements through the interface (``opcua``, ``csv``, the simulated substation);
-2. checks them (:class:`~torchdh.deploy.shield.Shield`) into the raw observation and steps the site env
-   (:class:`~torchdh.deploy.site.SiteEnv` under the training transforms), the 24-hour history rebuilt
-   from the store after a (re)start;
-3. asks the policy for the supply temperature in a worker thread within ``shield.policy_timeout_ms``;
-4. shields it (fallback to the water curve, comfort floor, deviation, bounds, ramp);
-5. records the measurements and the decision in one transaction, then in ``live`` mode writes the
-   setpoint and the heartbeat and marks the decision written (``shadow`` mode writes nothing).
-
-Restart safety: a period in the store is never decided again; a setpoint recorded but not written
-before a crash is written on restart (same row, same heartbeat). A bad measurement, an unreachable
-substation or a failing policy never raises: each becomes a recorded rule and a safe setpoint (without
-any outdoor temperature: no setpoint and no heartbeat, so the PLC returns to its own curve).
+Restart safety: a stored period is never decided again; a setpoint recorded but not written before a crash is
+written on restart (same row, same heartbeat). A bad measurement, an unreachable substation or a failing policy
+never raises: each becomes a recorded rule and a safe setpoint (without any outdoor temperature: no setpoint and
+no heartbeat, so the PLC returns to its own curve).
 """
 
 from __future__ import annotations
@@ -120,9 +115,7 @@ class SupervisoryController:
         """Rebuild the shield's state from the stored readings of the last periods (after a restart)."""
         n = self.shield.memory_periods
         history = []
-        # up to and including ``period``: restarted inside a decided period, its readings were assessed
-        # before the restart (an undecided period has none stored yet)
-        for p in range(period - n, period + 1):
+        for p in range(period - n, period + 1):  # a decided period's own readings were assessed before the restart
             readings = self.store.measurements(p)
             if readings:
                 history.append((p, period_start(p, self.clock.period_seconds), readings))

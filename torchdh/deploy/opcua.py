@@ -1,27 +1,23 @@
 """OPC UA link of the supervisory controller (asyncua 2.1.0): a synchronous client and a substation server.
 
-- :class:`LoopThread`: an asyncio loop in a daemon thread, so the synchronous controller can run asyncua
-  coroutines with a wall-clock bound.
-- :class:`OpcUaIO`: the controller's client; ``read`` fetches every signal in ONE Read request, ``write``
-  sends the commands in ONE Write request (the heartbeat in a second one, see :meth:`OpcUaIO.write`).
-- :class:`SubstationServer`: an OPC UA server exposing a substation's signals (the simulated substation,
-  the tests' stand-in PLC). It has no security, so it warns when it listens beyond loopback.
+- :class:`LoopThread`: an asyncio loop in a daemon thread, so synchronous code runs coroutines with a bound.
+- :class:`OpcUaIO`: the controller's client; ``read`` fetches every signal in ONE Read request, ``write`` sends
+  the commands in ONE Write request (the heartbeat in a second one).
+- :class:`SubstationServer`: an OPC UA server exposing a substation's signals (the simulated substation, the
+  tests' stand-in PLC); it has no security, so it warns when it listens beyond loopback.
 
-Node layout of :class:`SubstationServer` (a real PLC may use any: the controller gets a signal -> NodeId map):
-``Objects/Substation`` in the namespace ``urn:torchdh:substation`` holds one variable per signal, NodeId
-``ns=<idx>;s=Substation.<signal>``. Measurements are read-only Doubles; the commands ``supply_temp_setpoint``
-(Double, C) and ``heartbeat`` (UInt32, wraps at 2**32) are writable. Until first published or written a
-variable reads ``BadWaitingForInitialData``. A NodeId may name its namespace by URI (``nsu=<uri>;s=...``),
-resolved at every (re)connect.
+:class:`SubstationServer`'s nodes (a real PLC may use any: the controller gets a signal -> NodeId map):
+``ns=<idx>;s=Substation.<signal>`` under ``Objects/Substation`` in the namespace ``urn:torchdh:substation``.
+Measurements are read-only Doubles; the commands ``supply_temp_setpoint`` (Double, C) and ``heartbeat`` (UInt32,
+wraps at 2**32) are writable; a variable reads ``BadWaitingForInitialData`` until first written. A NodeId may name
+its namespace by URI (``nsu=<uri>;s=...``), resolved at every (re)connect.
 
-Security: the security string (``Policy,Mode,certificate,private_key[,server_certificate]``), the user name
-and the password come ONLY from environment variables (``TORCHDH_OPCUA_SECURITY``, ``TORCHDH_OPCUA_USER``,
-``TORCHDH_OPCUA_PASSWORD`` by default), never from configuration; none set means an unencrypted anonymous
-session, with one warning per endpoint and process.
+Security: the security string (``Policy,Mode,certificate,private_key[,server_certificate]``), the user name and the
+password come ONLY from environment variables (``TORCHDH_OPCUA_SECURITY``, ``TORCHDH_OPCUA_USER``,
+``TORCHDH_OPCUA_PASSWORD``); none set: an unencrypted anonymous session, with one warning per endpoint.
 
-Reconnects: a failed ``read``/``write`` request drops the session, reconnects ONCE and repeats the request
-once; if that fails too the call raises :class:`IOUnavailable`. Each step is bounded by ``timeout_s`` (a call
-ends within about 3 x ``timeout_s``). asyncua's own ``auto_reconnect`` is off.
+Reconnects: a failed request drops the session, reconnects ONCE and repeats the request once, else raises
+:class:`IOUnavailable`; each step is bounded by ``timeout_s``. asyncua's own ``auto_reconnect`` is off.
 """
 
 from __future__ import annotations
@@ -117,11 +113,8 @@ class LoopThread:
         self._loop.run_forever()
 
     def run(self, coro: Coroutine[Any, Any, _T], timeout: float) -> _T:
-        """Run ``coro`` on the loop and return its result (its exceptions propagate unchanged).
-
-        Raises:
-            TimeoutError: after ``timeout`` seconds (the coroutine is cancelled).
-        """
+        """Run ``coro`` on the loop and return its result (its exceptions propagate); TimeoutError (the coroutine
+        cancelled) after ``timeout`` s."""
         if self.closed:
             coro.close()
             raise RuntimeError("LoopThread is closed; create a new one")
@@ -180,11 +173,9 @@ class OpcUaIO:
 
     Args:
         endpoint: server URL, e.g. ``opc.tcp://plc.local:4840``.
-        nodes: signal name -> NodeId string (``ns=2;s=Substation.outdoor_temp`` or
-            ``nsu=urn:torchdh:substation;s=Substation.outdoor_temp``).
+        nodes: signal name -> NodeId string (``ns=2;s=Substation.outdoor_temp`` or ``nsu=<uri>;s=...``).
         timeout_s: bound (s) on each request and on each (re)connect.
-        security_env, user_env, password_env: names of the environment variables that hold the security string,
-            the user name and the password (module docstring).
+        security_env, user_env, password_env: the environment variables of the security string, user, password.
     """
 
     def __init__(
@@ -222,12 +213,8 @@ class OpcUaIO:
         return self._client is not None
 
     def connect(self) -> None:
-        """Open the session, resolve ``nsu=`` namespaces and check every node exists and is a Variable.
-
-        Raises:
-            IOUnavailable: the server cannot be reached.
-            ValueError: the security environment is malformed, or a NodeId does not name a variable on the server.
-        """
+        """Open the session, resolve ``nsu=`` namespaces and check every node is a Variable: IOUnavailable when the
+        server cannot be reached, ValueError for a malformed security environment or a node that is no variable."""
         with self._lock:
             if self._client is None:
                 self._open(strict=True)
@@ -249,12 +236,8 @@ class OpcUaIO:
         self.close()
 
     def read(self, signals: Sequence[str]) -> dict[str, Reading]:
-        """Read ``signals`` in ONE Read request; signal -> :class:`Reading`.
-
-        Raises:
-            ValueError: a signal has no NodeId in the mapping.
-            IOUnavailable: the read failed, also after one reconnect.
-        """
+        """Read ``signals`` in ONE Read request: signal -> :class:`Reading` (ValueError: a signal is not mapped;
+        IOUnavailable: the read failed, also after one reconnect)."""
         names = list(dict.fromkeys(signals))
         self._check_mapped(names, "read")
         if not names:
@@ -270,16 +253,9 @@ class OpcUaIO:
         return {name: to_reading(dv) for name, dv in zip(names, values)}
 
     def write(self, values: Mapping[str, float | int]) -> None:
-        """Write ``values`` (``heartbeat`` as UInt32 modulo 2**32, anything else as Double), stamped now.
-
-        The heartbeat goes last, in its own Write request, and only when the server accepted every other
-        value: a PLC must never see the heartbeat advance for a setpoint it refused.
-
-        Raises:
-            ValueError: a signal has no NodeId in the mapping, or a value is not finite.
-            IOUnavailable: the server refused a value (names node and status) or the write failed after one
-                reconnect.
-        """
+        """Write ``values`` (``heartbeat`` as UInt32 modulo 2**32, anything else as Double), stamped now; the
+        heartbeat last, in its own request, once every other value was accepted (ValueError: a signal not mapped
+        or a value not finite; IOUnavailable: a value refused, or the write failed after one reconnect)."""
         names = list(values)
         self._check_mapped(names, "write")
         variants = {name: self._variant(name, values[name]) for name in names}  # all checked before any write

@@ -5,10 +5,9 @@ season) one hour per period of its clock and publishes at every period start wha
 report then (``outdoor_temp``, ``ghi`` of the coming hour; ``supply_temp``, ``return_temp``, ``mass_flow``
 of the hour that ended; ``indoor_temp_<room>`` now), Good, stamped with the period start.
 
-As the README's PLC contract says, it applies the supervisor's ``supply_temp_setpoint`` while the
-``heartbeat`` keeps changing, and its own water curve (the fitted one) when the heartbeat has not changed
-for ``heartbeat_timeout_periods`` periods (or was never written). It starts serving at ``start_hour`` of
-the season (the hours before under its own curve), so a supervisor started then holds the 24 past hours.
+As the README's PLC contract says, it applies the supervisor's ``supply_temp_setpoint`` while the ``heartbeat``
+keeps changing, else (``heartbeat_timeout_periods``) its own (fitted) water curve. It starts serving at
+``start_hour`` of the season (the hours before under its own curve).
 
 Faults (``control.io.faults``: ``{kind, signals, start, hours, value}`` in season hours) corrupt what the
 server publishes, never the building: ``dropout`` (BadNoCommunication, no value), ``bad``
@@ -76,8 +75,8 @@ class Fault:
 
 
 def start_hour(cfg: Any) -> int:
-    """``control.io.start_hour``, by default ``env.warmup_hours - env.history.hours``: the hour the plant
-    starts serving, so a controller started with it has the 24 past hours when the evaluation's control starts."""
+    """``control.io.start_hour`` (the season hour the plant starts serving), by default ``env.warmup_hours -
+    env.history.hours``, so a controller started with it has its history when the control starts."""
     hour = cfg.control.io.get("start_hour")
     return int(cfg.env.warmup_hours) - int(cfg.env.history.hours) if hour is None else int(hour)
 

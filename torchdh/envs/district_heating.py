@@ -18,18 +18,12 @@ observation at decision time t (start of hour t) is
 | ``sentinel_temp`` | [B, k] | C | ``indoor_temp`` of the k measured rooms (only with ``sentinels``) |
 | ``extra_keys`` | [B, 1] each | | what else the backend reports of hour t-1 (a network: ``plant_flow``, ...) |
 
-The action ``supply_temp_setpoint`` [B, 1] C is limited to ``max_ramp`` K from the last hour's
-supply temperature and clipped to ``[supply_temp_min, supply_temp_max]``, and held over hour t.
-An episode is one season: ``reset`` runs the first ``warmup_hours`` under the baseline water curve
-(the surrogate's memory fills), then ``control_hours`` steps follow; the last one is flagged
-``truncated`` (a time limit, never ``terminated``). With
-``heating_end_hours`` (``env.heating_end``: the heating season ends by a rule on the outdoor
-temperature) the hours from a season's end on are flagged ``heated = False``: the reward
-transforms pay nothing for them and the metrics and bills leave them out (circulation off), while
-the episode keeps its length so B seasons stay in lock step.
-
-The reward is left at 0 here: :class:`~torchdh.envs.transforms.TargetReward` supplies it
-(compose with :func:`torchdh.envs.make_env`).
+The action ``supply_temp_setpoint`` [B, 1] C, limited to ``max_ramp`` K from the last hour's supply
+temperature and clipped to ``[supply_temp_min, supply_temp_max]``, is held over hour t. An episode is one
+season: ``reset`` runs the first ``warmup_hours`` under the water curve, then ``control_hours`` steps follow,
+the last one ``truncated`` (never ``terminated``). With ``heating_end_hours`` the hours from a season's heating
+end on are flagged ``heated = False`` (no reward, left out of metrics and bills) and the episode keeps its length.
+The reward is left at 0: :class:`~torchdh.envs.transforms.TargetReward` supplies it (:func:`torchdh.envs.make_env`).
 """
 
 from __future__ import annotations
@@ -37,7 +31,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
@@ -46,13 +40,8 @@ from torchdh.envs.backends import Backend
 from torchdh.supply import SETPOINT_KEY, limit_setpoint, water_curve
 
 __all__ = [
-    "DistrictHeatingEnv",
-    "INITIAL_STATE_HOURS",
-    "RAW_OBSERVATION_KEYS",
-    "SAMPLING",
-    "WARMUP_KEY",
-    "set_raw_specs",
-]
+    "DistrictHeatingEnv", "INITIAL_STATE_HOURS", "RAW_OBSERVATION_KEYS", "SAMPLING", "WARMUP_KEY", "set_raw_specs",
+]  # fmt: skip
 
 RAW_OBSERVATION_KEYS = ("outdoor_temp", "hour_of_day", "supply_temp", "indoor_temp", "return_temp", "season_hour")
 SAMPLING = ("random", "cycle")
@@ -60,6 +49,11 @@ SAMPLING = ("random", "cycle")
 WARMUP_KEY = "warmup"
 #: Hours of weather and planned supply temperature the backend's initial state averages.
 INITIAL_STATE_HOURS = 24
+#: The env's tensors that :meth:`DistrictHeatingEnv.to` moves: its pool tables and episode state.
+_DEVICE_STATE = (
+    "weather_pool", "_pool_to", "_pool_inputs", "_pool_clock", "_pool_ghi", "_ahead", "heating_end_hours",
+    "season_ids", "sentinels", "mass_flow", "_water_curve", "_season", "_t", "_state", "_obs", "warmup_observations",
+)  # fmt: skip
 
 
 def set_raw_specs(
@@ -73,20 +67,15 @@ def set_raw_specs(
     extra_keys: Sequence[str] = (),
     sentinels: int = 0,
 ) -> None:
-    """Give ``env`` the raw observation, setpoint, reward and done specs of the module docstring.
-
-    Shared by :class:`DistrictHeatingEnv` and every env that stands for a substation (the
-    supervisory controller's measured site, :mod:`torchdh.deploy`), so one transform chain fits both.
-    ``heated``: the env also writes ``heated`` (its heating season may end, ``heating_end_hours``);
-    ``lookahead_hours`` > 0: the true weather ahead and ``season_id`` (module docstring); ``extra_keys``:
-    one [B, 1] float entry each (what else the backend reports); ``sentinels`` k > 0: ``sentinel_temp`` [B, k].
-    """
-    B = env.batch_size
-    f32 = torch.float32
+    """Give ``env`` the raw observation, setpoint, reward and done specs of the module docstring (shared with the
+    deployed site env, so one transform chain fits both). ``heated``, ``lookahead_hours`` > 0, ``extra_keys``
+    and ``sentinels`` > 0 add the optional keys."""
+    B, f32 = env.batch_size, torch.float32
+    supply = Bounded(low=supply_temp_min, high=supply_temp_max, shape=(*B, 1), dtype=f32)
     keys = dict(
         outdoor_temp=Unbounded(shape=(*B, 1), dtype=f32),
         hour_of_day=Bounded(low=0.0, high=23.0, shape=(*B, 1), dtype=f32),
-        supply_temp=Bounded(low=supply_temp_min, high=supply_temp_max, shape=(*B, 1), dtype=f32),
+        supply_temp=supply,
         indoor_temp=Unbounded(shape=(*B, n_rooms), dtype=f32),
         return_temp=Unbounded(shape=(*B, 1), dtype=f32),
         season_hour=Bounded(low=0, high=n_hours, shape=(*B, 1), dtype=torch.int64),
@@ -102,44 +91,29 @@ def set_raw_specs(
     if sentinels:
         keys["sentinel_temp"] = Unbounded(shape=(*B, sentinels), dtype=f32)
     env.observation_spec = Composite(keys, shape=B)
-    env.action_spec = Composite(
-        {SETPOINT_KEY: Bounded(low=supply_temp_min, high=supply_temp_max, shape=(*B, 1), dtype=f32)},
-        shape=B,
-    )
+    env.action_spec = Composite({SETPOINT_KEY: supply.clone()}, shape=B)
     env.reward_spec = Unbounded(shape=(*B, 1), dtype=f32)
-    env.done_spec = Composite(
-        done=Bounded(low=0, high=1, shape=(*B, 1), dtype=torch.bool),
-        terminated=Bounded(low=0, high=1, shape=(*B, 1), dtype=torch.bool),
-        truncated=Bounded(low=0, high=1, shape=(*B, 1), dtype=torch.bool),
-        shape=B,
-    )
+    flag = Bounded(low=0, high=1, shape=(*B, 1), dtype=torch.bool)
+    env.done_spec = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=B)
 
 
-def _check_arguments(
-    weather_pool: TensorDictBase,
-    warmup_hours: int,
-    control_hours: int,
-    sampling: str,
-    supply_temp_min: float,
-    supply_temp_max: float,
-) -> None:
-    """Refuse a pool, a season length, a sampling or a supply range the env cannot run."""
-    if weather_pool.batch_dims != 2:
-        raise ValueError(f"weather_pool must have batch_size [N, T], got {list(weather_pool.batch_size)}")
-    if warmup_hours < 1:
-        raise ValueError(f"warmup_hours must be >= 1 (the first observation needs an hour), got {warmup_hours}")
-    if control_hours < 1:
-        raise ValueError(f"control_hours must be >= 1, got {control_hours}")
-    n_hours = warmup_hours + control_hours
-    if weather_pool.batch_size[1] < n_hours:
+def _check_arguments(pool: TensorDictBase, warmup: int, control: int, sampling: str, low: float, high: float) -> None:
+    """Refuse a pool, a season length, a sampling or a supply range (C) the env cannot run."""
+    if pool.batch_dims != 2:
+        raise ValueError(f"weather_pool must have batch_size [N, T], got {list(pool.batch_size)}")
+    if warmup < 1:
+        raise ValueError(f"warmup_hours must be >= 1 (the first observation needs an hour), got {warmup}")
+    if control < 1:
+        raise ValueError(f"control_hours must be >= 1, got {control}")
+    if pool.batch_size[1] < warmup + control:
         raise ValueError(
-            f"the weather seasons have {weather_pool.batch_size[1]} hours, fewer than "
-            f"warmup_hours + control_hours = {n_hours}; lengthen the season or shorten env.control_hours"
+            f"the weather seasons have {pool.batch_size[1]} hours, fewer than "
+            f"warmup_hours + control_hours = {warmup + control}; lengthen the season or shorten env.control_hours"
         )
     if sampling not in SAMPLING:
         raise ValueError(f"sampling must be one of {SAMPLING}, got {sampling!r}")
-    if not supply_temp_min < supply_temp_max:
-        raise ValueError(f"need supply_temp_min < supply_temp_max, got {supply_temp_min}, {supply_temp_max}")
+    if not low < high:
+        raise ValueError(f"need supply_temp_min < supply_temp_max, got {low}, {high}")
 
 
 class DistrictHeatingEnv(EnvBase):
@@ -147,36 +121,26 @@ class DistrictHeatingEnv(EnvBase):
 
     Args:
         backend: a :class:`~torchdh.envs.backends.Backend` (``physics`` or ``surrogate``).
-        weather_pool: TensorDict [N, T] of N seasons (``torchdh.weather`` keys), T >=
-            ``warmup_hours + control_hours``; each reset draws one per reset row.
-        batch_size: B, the seasons stepping together.
-        mass_flow: substation flow, kg/s, constant (scalar or [B]).
+        weather_pool: TensorDict [N, T] of N seasons (``torchdh.weather`` keys), T >= ``warmup_hours +
+            control_hours``; each reset draws one per reset row.
+        batch_size: B, the seasons stepping together. mass_flow: kg/s, constant (scalar or [B]).
         supply_temp_min, supply_temp_max: bounds of the supply temperature, C.
-        warmup_hours: hours under the water curve inside ``reset`` (>= 1).
-        control_hours: controlled steps per episode.
-        water_curve: (alpha, beta) of the warm-up water curve, or a [B, 2] tensor (one
-            curve per row; the PSO fit gives every particle its own).
-        sampling: ``"random"`` (a uniform draw from the pool at every reset, from the env's
-            seeded generator) or ``"cycle"`` (row b always runs season ``b % N``).
-        seed: seed of the season draws, or one seed per equal block of rows (K seeds of a
-            vectorised training, B / K rows each): block k draws from its own generator, so its
-            seasons are those of a ``B / K``-row env seeded with ``seed[k]``.
-        warmup_history: the last ``warmup_history`` warm-up observations before the reset one
-            travel in the reset TensorDict under :data:`WARMUP_KEY` ([B, n] raw observations,
-            oldest first; rows not reset hold their previous values), for the ``History``
-            transform to consume; 0 puts none there.
-        heating_end_hours: [N] season hour at which each pool season's heating ends (after the
-            warm-up; :func:`torchdh.envs.heating_end_hours` applies the outdoor rule), None: the
-            whole season is heated and no ``heated`` key is written.
-        lookahead_hours: H > 0 writes the true To and GHI of the next H hours (the season's last
-            hour repeated past its end) and ``season_id`` with every observation, for a
-            ``Forecast`` transform; 0 writes none.
+        warmup_hours: hours under the water curve inside ``reset`` (>= 1). control_hours: steps per episode.
+        water_curve: (alpha C, beta K/K) of the warm-up, or [B, 2] (one curve per row).
+        sampling: ``"random"`` (a uniform draw from the pool at every reset) or ``"cycle"`` (row b always runs
+            season ``b % N``).
+        seed: seed of the season draws, or one seed per equal block of rows (block k draws as a ``B / K``-row
+            env seeded with ``seed[k]``).
+        warmup_history: the last ``warmup_history`` warm-up observations before the reset one travel in the
+            reset TensorDict under :data:`WARMUP_KEY` ([B, n] raw, oldest first) for ``History``; 0: none.
+        heating_end_hours: [N] season hour at which each pool season's heating ends (after the warm-up;
+            :func:`torchdh.envs.heating_end_hours`); None: all heated, no ``heated`` key.
+        lookahead_hours: H > 0 writes the true To and GHI of the next H hours (the last hour repeated past the
+            season's end) and ``season_id``, for a ``Forecast`` transform.
         season_ids: [N] int64 key of each pool season (``season_id``; default the pool index).
-        sentinels: indices of the rooms whose temperatures are measured (``sentinel_temp``: what a network's
-            controller may observe of its buildings); empty: no such key.
+        sentinels: indices of the measured rooms (``sentinel_temp``); empty: no such key.
         max_ramp: K/h, the largest change of the applied supply temperature from one hour to the next
-            (the substation's ramp, applied to every policy's setpoint as the deployed shield applies
-            it: :func:`~torchdh.supply.limit_setpoint`); None applies none.
+            (:func:`~torchdh.supply.limit_setpoint`, as the deployed shield applies it); None: no limit.
     """
 
     batch_locked = True
@@ -210,12 +174,9 @@ class DistrictHeatingEnv(EnvBase):
             raise ValueError(f"max_ramp must be > 0 K/h or None (no ramp limit), got {max_ramp}")
         self.backend = backend
         self.n_rooms = backend.n_rooms
-        self.warmup_hours = int(warmup_hours)
-        self.control_hours = int(control_hours)
+        self.warmup_hours, self.control_hours = int(warmup_hours), int(control_hours)
         self.n_hours = self.warmup_hours + self.control_hours
-        self.supply_temp_min = float(supply_temp_min)
-        self.supply_temp_max = float(supply_temp_max)
-        #: K/h the supply temperature may move from one hour to the next (the substation's ramp), None: any.
+        self.supply_temp_min, self.supply_temp_max = float(supply_temp_min), float(supply_temp_max)
         self.max_ramp = None if max_ramp is None else float(max_ramp)
         self.sampling = sampling
         self._set_sentinels(sentinels)
@@ -224,18 +185,16 @@ class DistrictHeatingEnv(EnvBase):
         B = self.batch_size[0]
         self.mass_flow = torch.as_tensor(mass_flow, dtype=torch.float64).reshape(-1).expand(B).clone()
         self.water_curve = water_curve
-        # per-row episode state
         self._season = torch.zeros(B, dtype=torch.long)
         self._t = torch.full((B,), self.n_hours, dtype=torch.long)  # "ended": step before reset fails
         self._state: TensorDictBase | None = None
-        self._obs = self._empty_obs()
         if not 0 <= int(warmup_history) < self.warmup_hours:
             raise ValueError(f"warmup_history must lie in [0, warmup_hours={self.warmup_hours}), got {warmup_history}")
         self.warmup_history = int(warmup_history)
-        #: Raw observations of the warm-up hours 1..warmup_hours (the last one is the reset
-        #: observation), [B, warmup_hours]: the env's own record of each row's warm-up.
-        self.warmup_observations = self._empty_obs().unsqueeze(1).expand(B, self.warmup_hours).clone()
         self._make_specs()
+        self._obs = self.observation_spec.zero()  # placeholders: the first reset resets every row
+        #: Raw observations of the warm-up hours 1..warmup_hours (the last: the reset observation), [B, warmup_hours].
+        self.warmup_observations = self.observation_spec.zero().unsqueeze(1).expand(B, self.warmup_hours).clone()
 
     def _set_sentinels(self, sentinels: Sequence[int]) -> None:
         self.sentinels = torch.as_tensor(list(sentinels), dtype=torch.long)
@@ -264,10 +223,7 @@ class DistrictHeatingEnv(EnvBase):
             self._ahead = torch.arange(1, self.lookahead_hours + 1)
 
     def _set_seasons(
-        self,
-        seed: int | Sequence[int] | None,
-        heating_end_hours: torch.Tensor | None,
-        season_ids: torch.Tensor | None,
+        self, seed: int | Sequence[int] | None, heating_end_hours: torch.Tensor | None, season_ids: torch.Tensor | None
     ) -> None:
         """The season draws' generators, each pool season's heating end and id."""
         B, n_pool = self.batch_size[0], self.weather_pool.batch_size[0]
@@ -275,7 +231,6 @@ class DistrictHeatingEnv(EnvBase):
         if not seeds or B % len(seeds):
             raise ValueError(f"{len(seeds)} season seeds cannot split the env's {B} rows into equal blocks")
         self._rngs = [torch.Generator().manual_seed(s) for s in seeds]
-        self._rng = self._rngs[0]
         if heating_end_hours is not None:
             heating_end_hours = torch.as_tensor(heating_end_hours, dtype=torch.long).reshape(-1)
             if heating_end_hours.shape != (n_pool,):
@@ -285,15 +240,13 @@ class DistrictHeatingEnv(EnvBase):
                 )
             if bool((heating_end_hours <= self.warmup_hours).any()):
                 raise ValueError("heating_end_hours must lie after the warm-up (the first controlled hour is heated)")
-        #: Season hour at which each pool season's heating ends (None: never): the hours from it
-        #: on are not heated, and the env writes ``heated`` = False for them.
+        #: Season hour [N] at which each pool season's heating ends (``heated`` = False from it on); None: never.
         self.heating_end_hours = heating_end_hours
         ids = torch.arange(n_pool) if season_ids is None else torch.as_tensor(season_ids, dtype=torch.long).reshape(-1)
         if ids.shape != (n_pool,):
             raise ValueError(f"season_ids needs one id per pool season ({n_pool}), got shape {tuple(ids.shape)}")
         self.season_ids = ids
 
-    # ------------------------------------------------------------------ configuration
     @property
     def water_curve(self) -> torch.Tensor:
         """The warm-up water curves, [B, 2] (alpha C, beta K/K)."""
@@ -310,74 +263,23 @@ class DistrictHeatingEnv(EnvBase):
         self._water_curve = curve.clone()
 
     def _make_specs(self) -> None:
-        heated = self.heating_end_hours is not None
-        set_raw_specs(
-            self,
-            self.n_rooms,
-            self.supply_temp_min,
-            self.supply_temp_max,
-            self.n_hours,
-            heated=heated,
-            lookahead_hours=self.lookahead_hours,
-            extra_keys=self.backend.extra_keys,
-            sentinels=self.sentinels.numel(),
-        )
+        heated, sentinels = self.heating_end_hours is not None, self.sentinels.numel()
+        args = (self.n_rooms, self.supply_temp_min, self.supply_temp_max, self.n_hours, heated, self.lookahead_hours)
+        set_raw_specs(self, *args, extra_keys=self.backend.extra_keys, sentinels=sentinels)
 
     def to(self, device: torch.device | str) -> DistrictHeatingEnv:
-        """The env on ``device`` (TorchRL's ``EnvBase.to``: specs and device), with its weather
-        pool, episode state and backend moved there. The season generators stay on the CPU
-        (their states are checkpointed); their draws are moved. ``TransformedEnv.to`` calls this."""
+        """The env, its weather pool, episode state and backend on ``device`` (``TransformedEnv.to`` calls this);
+        the season generators stay on the CPU (their states are checkpointed), their draws are moved."""
         device = torch.device(device)
         self.backend = self.backend.to(device)
         super().to(device)
-        self.weather_pool = self.weather_pool.to(device)
-        self._pool_to = self._pool_to.to(device)
-        self._pool_inputs, self._pool_clock = self._pool_inputs.to(device), self._pool_clock.to(device)
-        if self.lookahead_hours:
-            self._pool_ghi, self._ahead = self._pool_ghi.to(device), self._ahead.to(device)
-        if self.heating_end_hours is not None:
-            self.heating_end_hours = self.heating_end_hours.to(device)
-        self.season_ids = self.season_ids.to(device)
-        self.sentinels = self.sentinels.to(device)
-        self.mass_flow = self.mass_flow.to(device)
-        self._water_curve = self._water_curve.to(device)
-        self._season, self._t = self._season.to(device), self._t.to(device)
-        self._state = None if self._state is None else self._state.to(device)
-        self._obs = self._obs.to(device)
-        self.warmup_observations = self.warmup_observations.to(device)
+        for name in _DEVICE_STATE:
+            if getattr(self, name, None) is not None:  # _pool_ghi, _ahead: with a look-ahead
+                setattr(self, name, getattr(self, name).to(device))
         return self
 
-    def _empty_obs(self) -> TensorDictBase:
-        B, dev = self.batch_size[0], self.device
-        obs = TensorDict(
-            outdoor_temp=torch.zeros(B, 1, device=dev),
-            hour_of_day=torch.zeros(B, 1, device=dev),
-            supply_temp=torch.full((B, 1), self.supply_temp_min, device=dev),
-            indoor_temp=torch.zeros(B, self.n_rooms, device=dev),
-            return_temp=torch.zeros(B, 1, device=dev),
-            season_hour=torch.zeros(B, 1, dtype=torch.long, device=dev),
-            batch_size=[B],
-            device=dev,
-        )
-        if self.heating_end_hours is not None:
-            obs.set("heated", torch.ones(B, 1, dtype=torch.bool, device=dev))
-        if self.lookahead_hours:
-            obs.set("outdoor_temp_ahead", torch.zeros(B, self.lookahead_hours, device=dev))
-            obs.set("ghi_ahead", torch.zeros(B, self.lookahead_hours, device=dev))
-            obs.set("season_id", torch.zeros(B, 1, dtype=torch.long, device=dev))
-        for key in self.backend.extra_keys:
-            obs.set(key, torch.zeros(B, 1, device=dev))
-        if self.sentinels.numel():
-            obs.set("sentinel_temp", torch.zeros(B, self.sentinels.numel(), device=dev))
-        return obs
-
-    # ------------------------------------------------------------------ helpers
     def _observe(
-        self,
-        season: torch.Tensor,
-        hour: torch.Tensor,
-        supply: torch.Tensor,
-        outputs: dict[str, torch.Tensor],
+        self, season: torch.Tensor, hour: torch.Tensor, supply: torch.Tensor, outputs: dict[str, torch.Tensor]
     ) -> dict[str, torch.Tensor]:
         """Raw observation entries at decision time ``hour`` [n] after an hour with ``supply`` [n] and the backend's
         ``outputs`` of it."""
@@ -409,12 +311,6 @@ class DistrictHeatingEnv(EnvBase):
         curve = self._water_curve[rows]
         return water_curve(outdoor_temp, curve[:, :1], curve[:, 1:], self.supply_temp_min, self.supply_temp_max)
 
-    # ------------------------------------------------------------------ EnvBase API
-    @property
-    def season_generator(self) -> torch.Generator:
-        """The generator of the per-reset season draws (of the first block of rows)."""
-        return self._rng
-
     @property
     def season_generators(self) -> list[torch.Generator]:
         """One season generator per block of rows (their states are part of a training checkpoint)."""
@@ -430,7 +326,7 @@ class DistrictHeatingEnv(EnvBase):
             return rows % n_pool
         # the generators live on the CPU (their states are checkpointed); the draws move to the env's device
         if len(self._rngs) == 1:
-            return torch.randint(n_pool, (rows.numel(),), generator=self._rng).to(self.device)
+            return torch.randint(n_pool, (rows.numel(),), generator=self._rngs[0]).to(self.device)
         block = rows // (self.batch_size[0] // len(self._rngs))  # rows ascend: blocks are contiguous
         counts = torch.bincount(block, minlength=len(self._rngs)).tolist()
         # one draw per block of rows (K per reset, not per row)
@@ -445,21 +341,18 @@ class DistrictHeatingEnv(EnvBase):
         out = self._obs.clone()
         zeros = torch.zeros(B, 1, dtype=torch.bool, device=self.device)
         out.update({"done": zeros, "terminated": zeros.clone(), "truncated": zeros.clone()})
-        if self.warmup_history:
-            n = self.warmup_history
+        if n := self.warmup_history:
             out.set(WARMUP_KEY, self.warmup_observations[:, -(n + 1) : -1].clone())
         return out
 
     def _warm_up(self, rows: torch.Tensor) -> None:
         """Start new seasons in ``rows`` and run their warm-up hours under the water curve."""
         season = self._draw_seasons(rows)
-        n = rows.numel()
-        flow = self.mass_flow[rows]
+        n, flow = rows.numel(), self.mass_flow[rows]
         first = self.weather_pool[season, :INITIAL_STATE_HOURS]
         planned = self._curve(rows, self._pool_to[season, :INITIAL_STATE_HOURS])
         state = self.backend.initial_state(first, planned, flow)
         frames = []
-        supply = None
         for t in range(self.warmup_hours):
             supply = self._curve(rows, self._pool_to[season, t : t + 1]).squeeze(-1)
             hour = torch.full((n,), t, dtype=torch.long, device=self.device)
@@ -496,16 +389,10 @@ class DistrictHeatingEnv(EnvBase):
         obs = self._observe(self._season, self._t, supply, outputs)
         self._obs = fastpaths.tensordict(obs, self.batch_size, self.device)
         truncated = (self._t >= self.n_hours).unsqueeze(-1)
-        out = {
-            **obs,
-            "reward": torch.zeros(B, 1, device=self.device),
-            "done": truncated.clone(),
-            "terminated": torch.zeros(B, 1, dtype=torch.bool, device=self.device),
-            "truncated": truncated,
-        }
+        out = {**obs, "reward": torch.zeros(B, 1, device=self.device), "done": truncated.clone()}
+        out.update(terminated=torch.zeros(B, 1, dtype=torch.bool, device=self.device), truncated=truncated)
         return fastpaths.tensordict(out, self.batch_size, self.device)
 
-    # ------------------------------------------------------------------ introspection
     @property
     def season_index(self) -> torch.Tensor:
         """Pool index of the season each row runs, [B]."""

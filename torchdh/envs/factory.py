@@ -1,12 +1,8 @@
 """Build the environment from typed settings and the resolved artifacts: backend, weather pool, transforms.
 
-``make_env(settings, artifacts)`` is pure: it reads :class:`EnvSettings` (the ``env`` node's values,
-the ``reward``, ``building``, ``weather``, ``forecast``, ``plant`` and ``tariff`` groups as plain
-data, the composed agent's action settings; :meth:`EnvSettings.from_config` is the one reader of
-the composed config) and the artifacts it is given (:class:`EnvArtifacts`: the fitted surrogate,
-the fitted water curve). It never fits anything: an artifact it needs and was not given raises
-:class:`MissingArtifactError` naming the stage to call (:func:`torchdh.artifacts.prepare`).
-Keyword arguments override single settings (the PSO fit and the evaluation use them).
+``make_env(settings, artifacts)`` reads :class:`EnvSettings` (:meth:`EnvSettings.from_config` is the one reader of
+the composed config) and the artifacts it is given (:class:`EnvArtifacts`). It never fits anything: a missing
+artifact raises :class:`MissingArtifactError` naming the stage to call. Keyword arguments override single settings.
 """
 
 from __future__ import annotations
@@ -22,7 +18,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import Compose, TransformedEnv
 
 from torchdh.envs.backends import BACKENDS, PhysicsBackend, SurrogateBackend
-from torchdh.envs.district_heating import WARMUP_KEY, DistrictHeatingEnv
+from torchdh.envs.district_heating import DistrictHeatingEnv
 from torchdh.envs.forecast import FORECAST_SUMMARY_KEYS, ForecastSummary, forecast_from_config
 from torchdh.envs.transforms import (
     CostTerm,
@@ -38,29 +34,11 @@ from torchdh.envs.transforms import (
 from torchdh.utils.io import config_hash, to_plain
 
 __all__ = [
-    "ACTION_MODES",
-    "ACTION_SPACES",
-    "EnvArtifacts",
-    "EnvSettings",
-    "MissingArtifactError",
-    "make_env",
-    "env_transforms",
-    "make_backend",
-    "make_weather_pool",
-    "price_by_clock_hour",
-    "reward_terms",
-    "reward_transforms",
-    "cost_term",
-    "season_ids",
-    "HEATING_END_RULES",
-    "heating_end_hours",
-    "scored_hours_end",
-    "resolve_cities",
-    "resolve_water_curve",
-    "action_offsets",
-    "supply_temp_bounds",
-    "targets_by_hour",
-]
+    "ACTION_MODES", "ACTION_SPACES", "EnvArtifacts", "EnvSettings", "MissingArtifactError", "make_env",
+    "env_transforms", "make_backend", "make_weather_pool", "price_by_clock_hour", "reward_terms", "reward_transforms",
+    "cost_term", "season_ids", "HEATING_END_RULES", "heating_end_hours", "scored_hours_end", "resolve_cities",
+    "resolve_water_curve", "action_offsets", "supply_temp_bounds", "targets_by_hour",
+]  # fmt: skip
 
 #: ``absolute``: no action transform, the policy writes ``supply_temp_setpoint`` (baselines).
 ACTION_MODES = ("incremental", "residual", "absolute")
@@ -76,17 +54,10 @@ class MissingArtifactError(RuntimeError):
 
 @dataclass(frozen=True)
 class EnvArtifacts:
-    """What :func:`make_env` needs already built (the artifact stage, :mod:`torchdh.artifacts`).
+    """What :func:`make_env` needs already built (the artifact stage, :mod:`torchdh.artifacts`)."""
 
-    Attributes:
-        surrogate: the fitted surrogate for ``backend="surrogate"``: a checkpoint path or a
-            :class:`torchdh.surrogate.Surrogate`; None when only the physics backend is used.
-        water_curve: the fitted water curve ``(alpha, beta)`` (C, K/K) for
-            ``env.water_curve: fitted``; None when the config gives ``[alpha, beta]``.
-    """
-
-    surrogate: Any = None
-    water_curve: tuple[float, float] | None = None
+    surrogate: Any = None  # for backend="surrogate": a checkpoint path or a torchdh.surrogate.Surrogate
+    water_curve: tuple[float, float] | None = None  # (alpha C, beta K/K) for env.water_curve: fitted
 
 
 _NO_ARTIFACTS = EnvArtifacts()
@@ -190,9 +161,7 @@ class EnvSettings:
 
     @property
     def priced_quantity(self) -> str:
-        """What the reward's cost term prices (``reward.cost``): ``cost`` (money, the default) or ``co2``.
-
-        ``env.price_hours`` observes the same quantity, so an agent billed on carbon sees the carbon factor."""
+        """What the cost term prices and ``env.price_hours`` observes (``reward.cost``): ``cost`` or ``co2``."""
         return str(self.reward.get("cost", "cost"))
 
 
@@ -245,10 +214,7 @@ def resolve_cities(cities: str | Sequence[str]) -> list[str]:
 
 
 def make_weather_pool(
-    weather: Mapping[str, Any],
-    cities: Sequence[str],
-    seeds: Sequence[int],
-    randomize: Mapping[str, Any] | None = None,
+    weather: Mapping[str, Any], cities: Sequence[str], seeds: Sequence[int], randomize: Mapping[str, Any] | None = None
 ) -> TensorDictBase:
     """Seasons ``(cities[i], seeds[i])`` of the ``weather`` group (``cfg.weather``), TensorDict [N, T] (cached);
     ``randomize``: per-season generator parameter ranges (domain randomisation, synthetic weather)."""
@@ -268,17 +234,12 @@ HEATING_END_RULES = ("none", "outdoor")
 
 
 def heating_end_hours(weather_pool: TensorDictBase, warmup_hours: int, threshold: float, days: int) -> torch.Tensor:
-    """Season hour [N] at which each season's heating ends by the outdoor rule (the season's length: never).
-
-    Heating ends at the midnight after the first run of ``days`` consecutive calendar days whose
-    mean outdoor temperature exceeds ``threshold`` C, counting only runs that end after the
-    warm-up's last day. Days are the season's full days from its first hour, which must be
-    midnight (the weather's seasons start at 00:00 local time). All seasons in one pass.
-    """
+    """Season hour [N] at which each season's heating ends (the season's length: never): the midnight after the
+    first run of ``days`` calendar days whose mean outdoor temperature exceeds ``threshold`` C and that ends after
+    the warm-up's last day. The seasons must start at midnight."""
     if days < 1:
         raise ValueError(f"env.heating_end.days must be >= 1, got {days}")
-    hour0 = weather_pool["hour_of_day"][:, 0]
-    if bool((hour0 != 0).any()):
+    if bool((weather_pool["hour_of_day"][:, 0] != 0).any()):
         raise ValueError("env.heating_end needs seasons that start at midnight (weather.start is 00:00 local)")
     n_seasons, n_hours = weather_pool.batch_size
     n_days = n_hours // 24
@@ -303,9 +264,8 @@ def _heating_end(node: Mapping[str, Any] | None, pool: TensorDictBase, warmup_ho
 
 
 def scored_hours_end(settings: EnvSettings, pool: TensorDictBase) -> torch.Tensor:
-    """Per pool season [N], the first season hour whose step the env does not reward: its episode's end
-    (``env.warmup_hours`` + ``env.control_hours``) or, with ``env.heating_end``, the heating's end if
-    earlier. A planner scores only the hours before it (it is the env's reward it maximises)."""
+    """Per pool season [N], the first season hour the env does not reward: the episode's end or, with
+    ``env.heating_end``, the heating's end if earlier (a planner scores only the hours before it)."""
     warmup = settings.warmup_hours
     end = torch.full((pool.batch_size[0],), warmup + settings.control_hours, dtype=torch.long)
     heating = _heating_end(settings.heating_end, pool, warmup)
@@ -433,17 +393,14 @@ def make_env(
     Args:
         settings: ``EnvSettings.from_config(cfg)``; a composed config is converted here (notebooks).
         artifacts: :func:`torchdh.artifacts.prepare`'s ``.env`` (the surrogate, the fitted water curve).
-        backend: ``surrogate`` | ``physics`` (default ``env.model``).
-        action_mode: ``incremental`` | ``residual`` | ``absolute`` (no action transform: baselines write
-            ``supply_temp_setpoint``); default the composed agent's. action_space: ``discrete`` (one-hot over
-            ``env.action_offsets``) | ``continuous`` (the offset, K); default the composed agent's.
+        backend: ``surrogate`` | ``physics``. action_mode: ``incremental`` | ``residual`` | ``absolute`` (no action
+            transform: baselines write ``supply_temp_setpoint``). action_space: ``discrete`` | ``continuous``.
         batch_size: B. sampling: ``random`` | ``cycle``. seed: of the season draws, or one per block of rows.
-        cities, seeds: the pool (default ``env.seasons``, with its ``randomize`` ranges; ``cities``: ``"train"``,
-            ``"test"``, a name or a list): season i is ``(cities[i], seeds[i])`` for lists of one length, else
-            every city gets every seed.
+        cities, seeds: the pool (default ``env.seasons``, with its ``randomize``): season i is ``(cities[i],
+            seeds[i])`` for lists of one length, else every city gets every seed.
         water_curve: the warm-up (and residual) curve (C, K/K), default ``env.water_curve``; [B, 2]: one per row.
         history: add the 24-hour ``observation``. with_forecast: the forecast's summary in it (default
-            ``agent.observe_forecast``; evaluating a saved agent passes what it was trained with).
+            ``agent.observe_forecast``).
     """
     if not isinstance(settings, EnvSettings):  # a composed root config: the one documented conversion
         settings = EnvSettings.from_config(settings)
@@ -478,7 +435,7 @@ def _base_env_settings(
     settings: EnvSettings, pool: TensorDictBase, batch_size: int | None, sampling: str | None, history: bool
 ) -> dict[str, Any]:
     """The :class:`DistrictHeatingEnv` arguments that come from the settings (``batch_size``, ``sampling``:
-    overrides; ``history``: keep the warm-up's last hours for the observation)."""
+    overrides)."""
     return {
         "batch_size": int(batch_size if batch_size is not None else settings.batch_size),
         "mass_flow": resolve_mass_flow(settings),
@@ -495,8 +452,7 @@ def _base_env_settings(
 
 
 def resolve_mass_flow(settings: EnvSettings) -> float:
-    """``env.mass_flow`` (kg/s), or with ``null`` the physics model's ``nominal_mass_flow`` (a network: its plant's
-    flow with every valve open)."""
+    """``env.mass_flow`` (kg/s), or with ``null`` the physics model's ``nominal_mass_flow``."""
     if settings.mass_flow is not None:
         return settings.mass_flow
     model = make_backend(settings.building, "physics").model
@@ -523,10 +479,8 @@ def season_ids(cities: Sequence[str], seeds: Sequence[int]) -> torch.Tensor:
 
 
 def cost_term(weight: float, plant: Mapping[str, Any], tariff: Mapping[str, Any], priced: str = "cost") -> CostTerm:
-    """The bill's reward term (``conf/reward/comfort_cost.yaml``): ``weight`` (reward units per currency unit, or
-    per kg CO2) x the hour's bill under ``plant`` (a ``conf/plant`` node) at ``tariff``'s (``conf/tariff``) price by
-    clock hour, ``priced="cost"``, or its carbon factor, ``"co2"``. An hourly tariff (a file of dated prices) has no
-    price by clock hour: train with ``tariff=time_of_use`` or ``synthetic`` (evaluate on the file)."""
+    """The bill's reward term (``conf/reward/comfort_cost.yaml``): ``weight`` (reward units per currency unit or kg
+    CO2) x the hour's bill under ``plant`` at ``tariff``'s price (``priced="cost"``) or carbon factor (``"co2"``)."""
     from torchdh.plant import Plant
 
     price = price_by_clock_hour(plant, tariff, str(priced))
@@ -534,9 +488,8 @@ def cost_term(weight: float, plant: Mapping[str, Any], tariff: Mapping[str, Any]
 
 
 def reward_terms(reward: Mapping[str, Any]) -> list[RewardTerm]:
-    """The terms of the ``reward`` group's ``terms`` (name -> a node with ``_target_``), in order: each built by
-    Hydra's ``instantiate`` (its other keys are its arguments, passed as config values), the one place they are
-    built."""
+    """The terms of ``reward.terms`` (name -> a node with ``_target_``), in order, built by Hydra's ``instantiate``
+    (the node's other keys are the arguments)."""
     from hydra.errors import InstantiationException
     from hydra.utils import instantiate
 
@@ -558,18 +511,13 @@ def reward_terms(reward: Mapping[str, Any]) -> list[RewardTerm]:
 
 
 def reward_transforms(settings: EnvSettings) -> TargetReward:
-    """The reward transform of ``settings.reward``: its terms (:func:`reward_terms`), summed, and the target by
-    clock hour, at the env's mass flow (kg/s). The env's chain and an MPC's objective both use it."""
+    """The reward transform of ``settings.reward`` at the env's mass flow (the env's chain and an MPC use it)."""
     return TargetReward(targets_by_hour(settings.reward), reward_terms(settings.reward), resolve_mass_flow(settings))
 
 
 def price_by_clock_hour(plant: Mapping[str, Any] | None, tariff: Mapping[str, Any] | None, what: str) -> torch.Tensor:
     """The ``tariff``'s price (``what="cost"``, per kWh) or carbon factor (``"co2"``, kg/kWh) by clock hour [24],
-    for the carrier of ``plant`` (``conf/tariff``, ``conf/plant`` nodes).
-
-    A weekday's shape (the reward and the price observation have no calendar). An hourly
-    tariff (a file of dated prices) has no price by clock hour: refused.
-    """
+    for the carrier of ``plant``: a weekday's shape (an hourly tariff, a file of dated prices, is refused)."""
     from datetime import datetime, timedelta, timezone
 
     from torchdh.plant import Plant, make_tariff
@@ -599,15 +547,10 @@ def env_transforms(
     with_forecast: bool | None = None,
     action_space: str = "discrete",
 ) -> Compose:
-    """The transform chain of :func:`make_env` on any base env with the raw observation keys.
-
-    ``TargetReward`` (``settings.reward``), the forecast (with a composed one), then with ``history``
-    ``HourEncoding``, ``FixedScaling`` and ``History`` (``env.history``, ``env.scaling``), then ``OffsetAction``
-    unless ``action_mode="absolute"`` (``action_space``: one-hot or continuous offsets). ``with_forecast``
-    (default ``settings.observe_forecast``): every History frame also holds the forecast's summary
-    (:class:`ForecastSummary`; needs a composed forecast). The supervisory controller (:mod:`torchdh.deploy`)
-    puts the same chain over its measured site, so a policy sees the observation it was trained on.
-    """
+    """The transform chain of :func:`make_env` on any base env with the raw observation keys (the deployed site
+    env's too): ``TargetReward``, the forecast (if composed), with ``history`` the frame features and ``History``,
+    then ``OffsetAction`` unless ``action_mode="absolute"``. ``with_forecast`` (default
+    ``settings.observe_forecast``): every History frame also holds the forecast's summary."""
     transforms: list[Any] = [reward_transforms(settings)]
     forecast = forecast_from_config(settings.forecast)
     if forecast is not None:
@@ -626,9 +569,8 @@ def env_transforms(
 
 
 def _history_transforms(settings: EnvSettings, with_forecast: bool) -> list[Any]:
-    """The frame features and the ``History`` over them (``env.history``)."""
-    # the frame features; History gets its own copy for the warm-up frames of the reset data
-    # (which first turns their truth ahead into the forecast issued at that hour)
+    """The frame features and the ``History`` over them (``env.history``); History gets its own copy of the
+    features for the reset data's warm-up frames (first turning their truth ahead into the forecast)."""
     keys = list(settings.history_keys) + (["price"] if _price_hours(settings) else [])
     if with_forecast:
         keys += [k + "_scaled" for k in FORECAST_SUMMARY_KEYS]
@@ -638,7 +580,7 @@ def _history_transforms(settings: EnvSettings, with_forecast: bool) -> list[Any]
     ]
     return [
         *_frame_transforms(settings, with_forecast),
-        History(keys, hours=settings.history_hours, frame_transform=Compose(*warmup_frames), warmup_key=WARMUP_KEY),
+        History(keys, hours=settings.history_hours, frame_transform=Compose(*warmup_frames)),
     ]
 
 
@@ -656,11 +598,6 @@ def _offset_action(
         curve = tuple(float(v) for v in torch.as_tensor(curve).reshape(2))
     if action_space not in ACTION_SPACES:
         raise ValueError(f"action_space must be one of {ACTION_SPACES}, got {action_space!r}")
-    return OffsetAction(
-        action_mode,
-        _unique_offsets(settings.action_offsets),
-        settings.supply_temp_min,
-        settings.supply_temp_max,
-        curve=curve,
-        continuous=action_space == "continuous",
-    )
+    low, high = settings.supply_temp_min, settings.supply_temp_max
+    offsets = _unique_offsets(settings.action_offsets)
+    return OffsetAction(action_mode, offsets, low, high, curve=curve, continuous=action_space == "continuous")

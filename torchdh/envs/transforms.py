@@ -1,7 +1,6 @@
 """The environment's transforms, in the order :func:`torchdh.envs.make_env` composes them.
 
-1. :class:`TargetReward`: ``reward = -sum_k weight_k x penalty_k`` over the :class:`RewardTerm` s, and
-   ``target_temp``.
+1. :class:`TargetReward`: ``reward = -sum_k weight_k x penalty_k`` over the :class:`RewardTerm` s; ``target_temp``.
 2. :class:`HourEncoding` (``hour_sin``, ``hour_cos``); :class:`PriceSignal` (``price`` of the next hours).
 3. :class:`FixedScaling`: ``<key>_scaled = (x - loc) / scale``.
 4. :class:`History`: ``observation`` = the present and the past ``hours`` frames, flattened.
@@ -21,25 +20,16 @@ from torchrl.data import Bounded, Composite, OneHot, Unbounded
 from torchrl.envs import Compose, ObservationNorm, Transform
 
 from torchdh import constants
+from torchdh.envs.district_heating import WARMUP_KEY
 from torchdh.supply import SETPOINT_KEY
 
 if TYPE_CHECKING:
     from torchdh.plant import Plant
 
 __all__ = [
-    "Hour",
-    "RewardTerm",
-    "ComfortTerm",
-    "CostTerm",
-    "TargetReward",
-    "HourEncoding",
-    "FixedScaling",
-    "History",
-    "OffsetAction",
-    "PriceSignal",
-    "COMFORT_KINDS",
-    "target_schedule",
-]
+    "Hour", "RewardTerm", "ComfortTerm", "CostTerm", "TargetReward", "HourEncoding", "FixedScaling", "History",
+    "OffsetAction", "PriceSignal", "COMFORT_KINDS", "target_schedule",
+]  # fmt: skip
 
 
 def target_schedule(day_target: float, night_target: float, day_start_hour: int, day_end_hour: int) -> torch.Tensor:
@@ -76,11 +66,9 @@ class Hour:
 
 
 class RewardTerm(torch.nn.Module):
-    """One term of the reward: an hour pays ``-weight * penalty(hour)`` (reward units per unit of penalty).
-
-    Subclass it, implement :meth:`penalty` and name it in ``reward.terms`` by Hydra ``_target_``; the env and
-    an MPC's objective sum the same terms. ``key``: the env also writes the hour's penalty [*B, 1] there.
-    """
+    """One term of the reward: an hour pays ``-weight * penalty(hour)``. Subclass it, implement :meth:`penalty`
+    and name it in ``reward.terms`` by ``_target_`` (the env and an MPC sum the same terms). ``key``: the env
+    also writes the hour's penalty [*B, 1] there."""
 
     key: str | None = None
 
@@ -136,19 +124,14 @@ class CostTerm(RewardTerm):
 
 
 class TargetReward(Transform):
-    """The reward ``r = -sum_k weight_k * penalty_k`` of the hour just run, 0 for an hour flagged
-    ``heated = False`` (after ``env.heating_end``).
-
-    The target is looked up at the next observation's clock hour (``indoor_temp`` is the hour's end) and
-    written as ``target_temp`` [*B, 1]. An MPC's objective calls :meth:`hour` and :meth:`reward` on its plan.
-    """
+    """The reward ``r = -sum_k weight_k * penalty_k`` of the hour just run, 0 for an hour flagged ``heated =
+    False``; ``target_temp`` [*B, 1], the target at the next observation's clock hour (the hour's end). An MPC's
+    objective calls :meth:`hour` and :meth:`reward` on its plan."""
 
     def __init__(self, targets_by_hour: torch.Tensor | Sequence[float], terms: Sequence[RewardTerm], mass_flow: float):
         keys = [term.key for term in terms if term.key is not None]
-        super().__init__(
-            in_keys=["indoor_temp", "hour_of_day", "supply_temp", "return_temp", "outdoor_temp"],
-            out_keys=["reward", "target_temp", *keys],
-        )
+        inputs = ["indoor_temp", "hour_of_day", "supply_temp", "return_temp", "outdoor_temp"]
+        super().__init__(in_keys=inputs, out_keys=["reward", "target_temp", *keys])
         targets = torch.as_tensor(targets_by_hour, dtype=torch.float32)
         if targets.shape != (24,):
             raise ValueError(f"targets_by_hour must have 24 values, got shape {tuple(targets.shape)}")
@@ -166,15 +149,10 @@ class TargetReward(Transform):
         return self.targets_by_hour[hour_of_day.long().clamp(0, 23)]
 
     def hour(
-        self,
-        indoor_temp: torch.Tensor,
-        supply_temp: torch.Tensor,
-        return_temp: torch.Tensor,
-        outdoor_temp: torch.Tensor,
-        hour_of_day: torch.Tensor,
-        end_hour_of_day: torch.Tensor,
+        self, indoor_temp: torch.Tensor, supply_temp: torch.Tensor, return_temp: torch.Tensor,
+        outdoor_temp: torch.Tensor, hour_of_day: torch.Tensor, end_hour_of_day: torch.Tensor,
         mass_flow: torch.Tensor | None = None,
-    ) -> Hour:
+    ) -> Hour:  # fmt: skip
         """The :class:`Hour` of these quantities (C; clock hours at the hour's start and end; the hour's flow
         [..., 1] kg/s where it varies, else ``mass_flow``)."""
         target = self._target(end_hour_of_day)
@@ -285,31 +263,17 @@ class FixedScaling(Compose):
 
 
 class History(Transform):
-    """``observation`` [*B, (hours + 1) * F]: the present and the past ``hours`` frames, oldest first; a frame
-    is the concatenation of ``in_keys`` in the given order.
+    """``observation`` [*B, (hours + 1) * F]: the present and the past ``hours`` frames (each the ``in_keys``
+    concatenated), oldest first. At reset the past frames are the reset TensorDict's warm-up hours (``WARMUP_KEY``
+    [*B, n], raw: consumed here and made frames by ``frame_transform``) if it has them, else the reset frame
+    repeated. A step shifts the history of the input's ``observation`` (stateless)."""
 
-    At reset the past frames are the warm-up hours when the reset TensorDict carries them (``warmup_key``
-    [*B, n], raw: consumed here and made frames by ``frame_transform``, the feature transforms before it);
-    else the reset frame is repeated. A step shifts the history of the input's ``observation`` (stateless).
-    """
-
-    def __init__(
-        self,
-        in_keys: Sequence[str],
-        hours: int = 24,
-        frame_transform: Transform | None = None,
-        warmup_key: str = "warmup",
-    ):
+    def __init__(self, in_keys: Sequence[str], hours: int = 24, frame_transform: Transform | None = None):
         if hours < 0:
             raise ValueError(f"history hours must be >= 0, got {hours}")
         super().__init__(in_keys=list(in_keys), out_keys=["observation"])
-        self.hours = int(hours)
-        self.warmup_key = warmup_key
+        self.hours, self.n_frames = int(hours), int(hours) + 1
         self.frame_transform = frame_transform
-
-    @property
-    def n_frames(self) -> int:
-        return self.hours + 1
 
     def _frame(self, td: TensorDictBase) -> torch.Tensor:
         return torch.cat([td[k] for k in self.in_keys], dim=-1)
@@ -331,33 +295,25 @@ class History(Transform):
         next_tensordict.set(self.out_keys[0], frame.repeat(*([1] * (frame.ndim - 1)), self.n_frames))
         return next_tensordict
 
-    def _past_frames(self, warmup: TensorDictBase | None, rows: torch.Tensor) -> torch.Tensor | None:
-        """Past frames [n_rows, n, F] from the reset data's warm-up observations, or None."""
-        if warmup is None or self.hours == 0 or warmup.batch_dims < 2 or warmup.shape[-1] == 0:
-            return None
-        past = warmup[rows][:, -self.hours :].clone()
-        if self.frame_transform is not None:  # its own child: _call is TorchRL's out-of-env entry
-            past = self.frame_transform._call(past)
-        return self._frame(past)
-
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        warmup = tensordict_reset.pop(self.warmup_key, None)
+        warmup = tensordict_reset.pop(WARMUP_KEY, None)
         frame = self._frame(tensordict_reset)  # [*B, F]
         obs = frame.repeat(*([1] * (frame.ndim - 1)), self.n_frames)
-        reset = tensordict.get("_reset", None) if tensordict is not None else None
-        if reset is None:
-            rows = torch.arange(frame.shape[0], device=frame.device) if frame.ndim > 1 else None
-        else:
-            rows = reset.reshape(frame.shape[:-1]).nonzero().squeeze(-1)
-        if rows is not None and frame.ndim == 2:
-            past = self._past_frames(warmup, rows)
-            if past is not None:
-                n_past = past.shape[1]
-                if n_past < self.hours:  # pad with the oldest available frame
-                    past = torch.cat([past[:, :1].expand(-1, self.hours - n_past, -1), past], 1)
-                full = torch.cat([past, frame[rows].unsqueeze(1)], 1).flatten(1)
-                obs = obs.clone()
-                obs[rows] = full.to(obs.dtype)
+        has_past = warmup is not None and self.hours > 0 and warmup.batch_dims >= 2 and warmup.shape[-1] > 0
+        if frame.ndim == 2 and has_past:
+            reset = tensordict.get("_reset", None) if tensordict is not None else None
+            if reset is None:
+                rows = torch.arange(len(frame), device=frame.device)
+            else:
+                rows = reset.reshape(len(frame)).nonzero().squeeze(-1)
+            past = warmup[rows][:, -self.hours :].clone()
+            if self.frame_transform is not None:  # its own child: _call is TorchRL's out-of-env entry
+                past = self.frame_transform._call(past)
+            past = self._frame(past)  # [n_rows, n, F]
+            if past.shape[1] < self.hours:  # pad with the oldest available frame
+                past = torch.cat([past[:, :1].expand(-1, self.hours - past.shape[1], -1), past], 1)
+            obs = obs.clone()
+            obs[rows] = torch.cat([past, frame[rows].unsqueeze(1)], 1).flatten(1).to(obs.dtype)
         tensordict_reset.set(self.out_keys[0], obs)
         return tensordict_reset
 
@@ -370,25 +326,17 @@ class History(Transform):
 
 
 class OffsetAction(Transform):
-    """The agent's action: an offset ``a`` (K) from the supply temperature's base, ``Ts_{t-1}``
-    (``mode="incremental"``, Agent 1) or the water curve ``alpha + beta * To_t`` (``"residual"``, Agent 2).
-
-    ``continuous=False``: ``action`` is one-hot (int64) over ``offsets``; ``continuous=True`` (DDPG, TD3): it
-    is ``a`` [*B, 1] K, ``Bounded`` to ``[min(offsets), max(offsets)]``. ``Ts`` is clipped to ``[low, high]``
-    and written to ``supply_temp_setpoint``; the rollout keeps ``action`` unchanged.
-    """
+    """The agent's action: an offset ``a`` (K) from ``Ts_{t-1}`` (``mode="incremental"``) or from the water curve
+    ``alpha + beta * To_t`` (``"residual"``); ``action`` is one-hot (int64) over ``offsets``, or with ``continuous``
+    (DDPG, TD3) ``a`` [*B, 1] K in ``[min(offsets), max(offsets)]``. ``Ts``, clipped to ``[low, high]``, is written
+    to ``supply_temp_setpoint``; the rollout keeps ``action`` unchanged."""
 
     MODES = ("incremental", "residual")
 
     def __init__(
-        self,
-        mode: str,
-        offsets: Sequence[float],
-        low: float,
-        high: float,
-        curve: tuple[float, float] | None = None,
-        continuous: bool = False,
-    ):
+        self, mode: str, offsets: Sequence[float], low: float, high: float,
+        curve: tuple[float, float] | None = None, continuous: bool = False,
+    ):  # fmt: skip
         if mode not in self.MODES:
             raise ValueError(f"action mode must be one of {self.MODES}, got {mode!r}")
         if mode == "residual" and curve is None:
@@ -396,13 +344,11 @@ class OffsetAction(Transform):
         if len(offsets) < 2:
             raise ValueError(f"need at least two action offsets, got {list(offsets)}")
         super().__init__(in_keys_inv=[SETPOINT_KEY], out_keys_inv=["action"])
-        self.mode = mode
-        self.continuous = bool(continuous)
+        self.mode, self.continuous = mode, bool(continuous)
         self.low, self.high = float(low), float(high)
         self.register_buffer("offsets", torch.as_tensor(list(offsets), dtype=torch.float32))
         self.offset_min, self.offset_max = float(min(offsets)), float(max(offsets))
-        alpha, beta = curve if curve is not None else (float("nan"), float("nan"))
-        self.alpha, self.beta = float(alpha), float(beta)
+        self.alpha, self.beta = (float(v) for v in curve) if curve is not None else (math.nan, math.nan)
 
     @property
     def n_actions(self) -> int:
@@ -423,10 +369,8 @@ class OffsetAction(Transform):
 
     def setpoint(self, tensordict: TensorDictBase, action: torch.Tensor) -> torch.Tensor:
         """Supply temperature [*B, 1] C that ``action`` asks for in the state ``tensordict``."""
-        if self.mode == "incremental":
-            base = tensordict["supply_temp"]
-        else:
-            base = self.alpha + self.beta * tensordict["outdoor_temp"]
+        incremental = self.mode == "incremental"
+        base = tensordict["supply_temp"] if incremental else self.alpha + self.beta * tensordict["outdoor_temp"]
         return (base + self.offset(action)).clamp(self.low, self.high)
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
