@@ -1,19 +1,11 @@
-"""The plausibility rules for substation readings, one set for the controller and the loader (a leaf module).
+"""The plausibility rules for substation readings, shared by the controller's shield and the loader (a leaf).
 
-The deployed controller's shield (:mod:`torchdh.deploy.shield`) applies them to each period's
-readings, the measured-data loader (:mod:`torchdh.surrogate.measured`) to every column of a file,
-so a surrogate is never fine-tuned on readings the controller refuses. Each rule takes a signal
-name and arrays (one reading, or a file's column ``[T]``) and returns a boolean mask of the
-readings it refuses:
-
-- ``out_of_range``: outside the plausible range of its quantity (:data:`RANGES`);
-- ``return_above_supply``: the return temperature above the supply by more than
-  ``return_above_supply_k`` K;
-- ``frozen``: the same value ``frozen_periods`` readings in a row, for the watched quantities
-  (a stuck sensor; :func:`same_value_runs` counts the runs).
-
-The defaults are those of ``control.shield`` in conf/control/default.yaml (a test keeps them
-equal); the shield reads its own values from there with :meth:`ReadingRules.from_mapping`.
+The shield (:mod:`torchdh.deploy.shield`) applies them to each period's readings, the measured-data loader
+(:mod:`torchdh.surrogate.measured`) to every column of a file, so a surrogate is never fine-tuned on readings
+the controller refuses. Each rule takes a signal name and arrays (one reading, or a column ``[T]``) and returns
+the mask of the readings it refuses: ``out_of_range`` (outside :data:`RANGES`), ``return_above_supply`` (by more
+than ``return_above_supply_k`` K), ``frozen`` (the same value ``frozen_periods`` readings in a row, for the
+watched quantities). The defaults are those of ``control.shield`` in conf/control/default.yaml.
 
 Units: C, W/m2, kg/s, K; runs in readings (periods, or rows of an hourly file).
 """
@@ -28,18 +20,9 @@ from typing import Any
 import numpy as np
 
 __all__ = [
-    "DEFAULT_RULES",
-    "FROZEN_PERIODS",
-    "FROZEN_SIGNALS",
-    "HINTS",
-    "INDOOR_PREFIX",
-    "RANGES",
-    "RETURN_ABOVE_SUPPLY_K",
-    "ReadingRules",
-    "outside",
-    "quantity",
-    "same_value_runs",
-]
+    "DEFAULT_RULES", "FROZEN_PERIODS", "FROZEN_SIGNALS", "HINTS", "INDOOR_PREFIX", "RANGES", "RETURN_ABOVE_SUPPLY_K",
+    "ReadingRules", "outside", "quantity", "same_value_runs",
+]  # fmt: skip
 
 #: Prefix of the indoor sensors, one per room: ``indoor_temp_<room>``.
 INDOOR_PREFIX = "indoor_temp_"

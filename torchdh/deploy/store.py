@@ -1,25 +1,25 @@
 """The controller's decision store: every period's measurements and decision, durable and replayable.
 
-**Periods.** ``p = floor(unix_seconds(period_start) / period_seconds)`` (3600 s by default, kept in
-``meta``). The decision of period ``p`` sees ``outdoor_temp`` and ``ghi`` of hour ``p``, the means of
-``supply_temp``, ``return_temp``, ``mass_flow`` over hour ``p - 1`` and ``indoor_temp_<room>`` at its end;
-:meth:`~_SQLStore.export_measured_csv` re-aligns them into hour rows.
+**Periods.** ``p = floor(unix_seconds(period_start) / period_seconds)`` (3600 s by default, kept in ``meta``).
+Decision ``p`` sees ``outdoor_temp`` and ``ghi`` of hour ``p``, the means of ``supply_temp``, ``return_temp``,
+``mass_flow`` over hour ``p - 1`` and ``indoor_temp_<room>`` at its end; :meth:`~_SQLStore.export_measured_csv`
+re-aligns them into hour rows.
 
-**Schema** (version :data:`SCHEMA_VERSION`, one DDL for both backends): ``meta(key, value)``
-(``schema_version``, ``period_seconds``, ``site``, ``created_at``); ``decisions``, one row per period with
-the fields of :class:`Decision` (``rules``, ``observation`` as JSON, non-finite numbers as null, read back
-NaN); ``measurements``, one row per ``(period, signal)``, NaN as NULL; ``lease``, created by the first
-write. Times are ISO 8601 UTC text, booleans 0/1.
+**Schema** (version :data:`SCHEMA_VERSION`, one DDL for both backends): ``meta(key, value)`` (``schema_version``,
+``period_seconds``, ``site``, ``created_at``); ``decisions``, one row per period with the fields of
+:class:`Decision` (``rules``, ``observation`` as JSON, non-finite numbers null, read back NaN);
+``measurements``, one row per ``(period, signal)``, NaN as NULL; ``lease``, created by the first write. Times
+are ISO 8601 UTC text, booleans 0/1.
 
-**Durability.** :meth:`~_SQLStore.record` writes a period's measurements and decision in ONE transaction;
-a second decision for a period is refused (:class:`DuplicateDecisionError`), nothing written. SQLite runs
-in WAL mode with ``synchronous=FULL``; :class:`PostgresStore` keeps the same tables in PostgreSQL.
+**Durability.** :meth:`~_SQLStore.record` writes a period's measurements and decision in ONE transaction; a
+second decision for a period is refused (:class:`DuplicateDecisionError`), nothing written. SQLite runs in WAL
+mode with ``synchronous=FULL``; :class:`PostgresStore` keeps the same tables in PostgreSQL.
 
-**One controller per store.** The first write takes the store's lease, each write renews its heartbeat in
-its transaction. Another controller is refused while the lease is fresh; it is stale ``lease_seconds``
-(default two periods) after its last heartbeat, or at once when its process on this host has ended, and
-is then taken over (with a warning; ``taken_over`` names the old holder, who writes nothing more).
-:meth:`~_SQLStore.close` releases it; reads take none.
+**One controller per store.** The first write takes the lease, each write renews its heartbeat in its
+transaction. Another controller is refused while the lease is fresh; it is stale ``lease_seconds`` (default two
+periods) after its last heartbeat, or at once when its process on this host has ended, and is then taken over
+(with a warning; ``taken_over`` names the old holder, who writes nothing more). :meth:`~_SQLStore.close`
+releases it; reads take none.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from torchdh.deploy.signals import SCALAR_SIGNALS, Reading, indoor_signals
-from torchdh.readings import DEFAULT_RULES, INDOOR_PREFIX, ReadingRules, same_value_runs
+from torchdh.readings import DEFAULT_RULES, ReadingRules, same_value_runs
 from torchdh.utils.io import atomic_write_text, to_plain
 
 __all__ = [
@@ -138,9 +138,6 @@ _INSERT_MEASUREMENT = (
 )
 
 
-# --------------------------------------------------------------------------- value conversions
-
-
 def _utc_text(when: datetime | None, what: str) -> str | None:
     """ISO 8601 UTC text of a timezone-aware datetime (None passes through)."""
     if when is None:
@@ -223,14 +220,12 @@ def _offset_zone(hours: float) -> timezone:
 
 def _export_ranges(indoor: Sequence[str], rules: ReadingRules) -> dict[str, tuple[float, float]]:
     """The measured-data loader's accepted range of each exported signal, with ``rules``' thresholds."""
-    from torchdh.surrogate.measured import GHI_NIGHT_TOLERANCE, INDOOR_RANGE, column_ranges
+    from torchdh.surrogate.measured import GHI_NIGHT_TOLERANCE, column_ranges
 
-    ranges = {name: (lo, hi) for name, (_, lo, hi) in column_ranges(rules).items()}
+    ranges = {name: (lo, hi) for name, (_, lo, hi) in column_ranges(rules, indoor).items()}
     lo, hi = ranges["ghi"]
     if lo <= 0.0:  # the loader sets a night offset [-tolerance, 0) to 0 before it checks the range
         ranges["ghi"] = (min(lo, -GHI_NIGHT_TOLERANCE), hi)
-    indoor_range = rules.range_of(INDOOR_PREFIX) or INDOOR_RANGE[1:]
-    ranges.update({name: indoor_range for name in indoor})
     return ranges
 
 
@@ -264,11 +259,6 @@ def _hour_rows(
     return rows
 
 
-def _loader_view(signal: str, values: np.ndarray) -> np.ndarray:
-    """A column as the loader checks it: a GHI night offset (negative) read as 0."""
-    return np.maximum(values, 0.0) if signal == "ghi" else values
-
-
 def _apply_reading_rules(
     rows: dict[int, dict[str, float]], rules: ReadingRules, counts: _ExportCounts
 ) -> dict[int, dict[str, float]]:
@@ -282,7 +272,8 @@ def _apply_reading_rules(
     if not len(hours):
         return {}
     signals = list(rows[int(hours[0])])
-    table = {s: _loader_view(s, np.array([rows[int(h)][s] for h in hours], dtype=np.float64)) for s in signals}
+    table = {s: np.array([rows[int(h)][s] for h in hours], dtype=np.float64) for s in signals}
+    table["ghi"] = np.maximum(table["ghi"], 0.0)  # the loader reads a GHI night offset (negative) as 0
     swapped = rules.return_above_supply(table["return_temp"], table["supply_temp"])
     counts.return_above_supply += int(swapped.sum())
     keep = ~swapped
@@ -318,9 +309,6 @@ def _measured_csv(
     return buffer.getvalue(), len(rows), counts
 
 
-# --------------------------------------------------------------------------- the shared store
-
-
 class _SQLStore:
     """The store's logic over a DB-API connection ``_conn``.
 
@@ -345,7 +333,6 @@ class _SQLStore:
         self._leased = False
         self._conn: Any = None
 
-    # plumbing --------------------------------------------------------------
     def _guard(self) -> Any:
         return nullcontext()
 
@@ -372,7 +359,6 @@ class _SQLStore:
             self._conn.close()
             self._conn = None
 
-    # schema ----------------------------------------------------------------
     def _open_schema(self) -> None:
         """Create the schema in an empty database, or check the one found (version, period, site)."""
         tables = self._table_names()
@@ -471,7 +457,6 @@ class _SQLStore:
         r["heartbeat"] = None if r["heartbeat"] is None else int(r["heartbeat"])
         return Decision(**r)
 
-    # the lease -------------------------------------------------------------
     def _lease(self, cur: Any, now: datetime) -> tuple[str | None, str, str | None]:
         """(token, holder in words, why it is stale or None while fresh); (None, "nobody", None) when free."""
         self._execute(cur, "SELECT token, owner, host, pid, taken_at, heartbeat_at FROM lease WHERE id = 1")
@@ -568,7 +553,6 @@ class _SQLStore:
         except Exception as err:  # closing must not fail: the lease goes stale instead
             log.warning("%s: the controller lease was not released (%s); it goes stale by itself", self._location, err)
 
-    # writes ----------------------------------------------------------------
     def record(self, decision: Decision, measurements: Mapping[str, Reading]) -> None:
         """Store the period's measurements and its decision in one transaction.
 
@@ -638,7 +622,6 @@ class _SQLStore:
         """
         self._update_decision(period, {"latency_ms": _optional_float(latency_ms)}, require_unwritten=False)
 
-    # reads -----------------------------------------------------------------
     def decision(self, period: int) -> Decision | None:
         """The decision of ``period``, or None."""
         rows = self._fetchall(f"{_SELECT_DECISIONS} WHERE period = ?", (int(period),))
@@ -696,7 +679,6 @@ class _SQLStore:
             expected -= 1
         return out[::-1]
 
-    # export ----------------------------------------------------------------
     def export_measured_csv(
         self,
         path: str | os.PathLike,
@@ -705,18 +687,14 @@ class _SQLStore:
         utc_offset_hours: float = 8.0,
         rules: ReadingRules = DEFAULT_RULES,
     ) -> Path:
-        """Write the stored measurements as a measured-data CSV (docs/measured-data.md), atomically.
+        """Write the stored measurements as a measured-data CSV (docs/measured-data.md), atomically; the path.
 
-        The row of hour ``h`` (timestamp = start of hour h in local time, ``utc_offset_hours`` east of
-        UTC) takes ``outdoor_temp`` and ``ghi`` from period ``h`` and ``supply_temp``, ``return_temp``,
-        ``mass_flow`` and ``indoor_temp_<room>`` from period ``h + 1``. A row is written only when each
-        of these readings exists, is good, finite and inside the loader's accepted range, and when the
-        loader's other reading rules (:mod:`torchdh.readings`, thresholds of ``rules``: pass the ones the
-        file will be loaded with, by default those of ``load_measured_csv``) accept it: an hour whose
-        return exceeds the supply by more than ``return_above_supply_k`` is left out, and so is each hour
-        with a reading of a frozen run (from the reading where the run of equal values reaches
-        ``frozen_periods``, counted over the file's rows as the loader counts). Other hours become gaps
-        (the loader cuts the data there); the counts of what was left out are logged. Returns the path.
+        Hour ``h``'s row (local start of hour h, ``utc_offset_hours`` east of UTC) takes ``outdoor_temp``, ``ghi``
+        from period ``h`` and ``supply_temp``, ``return_temp``, ``mass_flow``, ``indoor_temp_<room>`` from
+        ``h + 1``. It is written only when each reading exists, is good, finite, inside the loader's range, and
+        the loader's reading rules (thresholds of ``rules``: those the file will be loaded with) accept it:
+        hours with the return above the supply, and each hour with a reading of a frozen run, are left out
+        (as the loader counts them). Other hours become gaps; the counts left out are logged.
 
         Raises:
             StoreError: the store's periods are not hours, or no hour has a complete row.
@@ -775,9 +753,6 @@ class _SQLStore:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-# --------------------------------------------------------------------------- backends
 
 
 class SQLiteStore(_SQLStore):

@@ -1,30 +1,20 @@
 """Measured substation data: the CSV schema (docs/measured-data.md), its loader and an exporter.
 
-The loader turns one hourly CSV into the dataset keys of docs/ARCHITECTURE.md, so a trained
-surrogate can be fine-tuned on a real building. Every problem is either an error naming the
-file, the column and the CSV line, or an explicit, logged rule:
+The loader turns one hourly CSV into the dataset keys of docs/ARCHITECTURE.md (to fine-tune a surrogate on
+a real building). Every problem is a :class:`MeasuredDataError` naming the file, column and CSV line, or an
+explicit, logged rule:
 
-- a file that is not UTF-8 text, a row whose field count differs from the header's (a
-  truncated row, a stray or missing separator; a blank line inside the data counts),
-  repeated column names, missing columns, unparsable, offset-mixing or non-hourly
-  timestamps (an ISO 8601 date *and* time; with a UTC offset on every row or on none),
-  duplicates or time going backwards, NaN / empty cells: errors (never a silent fill), all
-  :class:`MeasuredDataError`;
-- readings the deployed controller's shield refuses, by the same rules (:mod:`torchdh.readings`,
-  thresholds of ``control.shield``): a value outside its quantity's range (``out_of_range``;
-  a zero mass flow as well, the surrogate needs a flow), a return temperature above the supply
-  (``return_above_supply``: columns swapped?), a sensor frozen at one value (``frozen``): errors
-  naming the rule, the line and timestamp and what to check;
-- a gap in the hourly timestamps (a jump of more than one hour): with ``on_gap="split"``
-  (default) the data are cut into contiguous segments there, each gap logged; with
-  ``on_gap="error"`` it is an error. Segments shorter than ``min_segment_hours`` are dropped
-  (logged), since the surrogate needs 120 h of history;
-- small negative GHI values (down to ``-GHI_NIGHT_TOLERANCE`` W/m2, a pyranometer's night
-  offset) are set to 0, and the count logged; anything lower is an error.
+- errors: not UTF-8 text, a row with another field count than the header, repeated or missing columns,
+  timestamps that are not ISO 8601 date and time (a UTC offset on every row or none), not hourly,
+  repeated or going back, NaN / empty cells (never a silent fill); readings the controller's shield
+  refuses (:mod:`torchdh.readings`, ``control.shield``): ``out_of_range`` (a zero flow too),
+  ``return_above_supply``, ``frozen``, naming the rule, line, timestamp and what to check;
+- a gap (a jump of more than one hour): ``on_gap="split"`` cuts the data into segments there (logged),
+  ``"error"`` raises; segments shorter than ``min_segment_hours`` are dropped (logged);
+- GHI down to ``-GHI_NIGHT_TOLERANCE`` W/m2 (a pyranometer's night offset) is set to 0 (logged).
 
-Solar angles are computed from the timestamps and the site location with pvlib (the same
-calls as :mod:`torchdh.weather.geometry`); facade irradiance, unless given as columns, from
-GHI with the Erbs split and isotropic transposition (as the synthetic weather does).
+Solar angles come from the timestamps and site with pvlib (as :mod:`torchdh.weather.geometry`); facade
+irradiance, unless given as columns, from GHI (Erbs split, isotropic transposition).
 """
 
 from __future__ import annotations
@@ -55,20 +45,24 @@ log = logging.getLogger(__name__)
 UNITS = {"outdoor_temp": "C", "ghi": "W/m2", "supply_temp": "C", "mass_flow": "kg/s", "return_temp": "C"}
 #: The lowest mass flow accepted, kg/s: the controller takes a stopped pump, the surrogate needs a flow.
 MIN_MASS_FLOW = 1e-6
+INDOOR_RANGE = ("C", *DEFAULT_RULES.ranges["indoor_temp"])
 
 
-def column_ranges(rules: ReadingRules = DEFAULT_RULES) -> dict[str, tuple[str, float, float]]:
-    """Required column -> (unit, lowest, highest accepted value): the rules' ranges, a flow > 0."""
+def column_ranges(
+    rules: ReadingRules = DEFAULT_RULES, indoor: Sequence[str] = ()
+) -> dict[str, tuple[str, float, float]]:
+    """Column -> (unit, lowest, highest accepted value): the rules' ranges, a flow > 0; the required
+    columns, then the ``indoor`` ones."""
     out = {}
     for col, unit in UNITS.items():
         lo, hi = rules.range_of(col) or DEFAULT_RULES.range_of(col)
         out[col] = (unit, max(lo, MIN_MASS_FLOW) if col == "mass_flow" else lo, hi)
-    return out
+    indoor_range = rules.range_of(INDOOR_PREFIX) or INDOOR_RANGE[1:]
+    return out | {col: ("C", *indoor_range) for col in indoor}
 
 
 #: The accepted ranges with the default rules (``control.shield.ranges``).
 COLUMNS: dict[str, tuple[str, float, float]] = column_ranges()
-INDOOR_RANGE = ("C", *DEFAULT_RULES.ranges["indoor_temp"])
 #: Optional facade irradiance columns (W/m2), all four or none.
 FACADE_COLUMNS = tuple(f"facade_irradiance_{f}" for f in FACADES)
 FACADE_RANGE = ("W/m2", 0.0, 1400.0)
@@ -346,9 +340,9 @@ def _read_values(
     path: Path, df: pd.DataFrame, indoor_cols: Sequence[str], with_facade: bool, rules: ReadingRules
 ) -> _Readings:
     """Parse every measurement column as numbers inside its range (:func:`column_ranges`, FACADE_RANGE)."""
-    values = {col: _check_values(path, df, col, *spec) for col, spec in column_ranges(rules).items()}
-    indoor_range = rules.range_of(INDOOR_PREFIX) or INDOOR_RANGE[1:]
-    indoor = np.stack([_check_values(path, df, c, "C", *indoor_range) for c in indoor_cols], -1)
+    ranges = column_ranges(rules, indoor_cols)
+    values = {col: _check_values(path, df, col, *ranges[col]) for col in UNITS}
+    indoor = np.stack([_check_values(path, df, c, *ranges[c]) for c in indoor_cols], -1)
     facade = None
     if with_facade:
         facade = np.stack([_check_values(path, df, c, *FACADE_RANGE) for c in FACADE_COLUMNS], -1)
@@ -356,20 +350,6 @@ def _read_values(
 
 
 _CONTROLLER = "the controller's shield refuses these readings too"
-
-
-def _check_return_above_supply(path: Path, df: pd.DataFrame, readings: _Readings, rules: ReadingRules) -> None:
-    """The ``return_above_supply`` rule over the file's rows."""
-    ret, supply = readings.values["return_temp"], readings.values["supply_temp"]
-    bad = rules.return_above_supply(ret, supply)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise _fail(
-            path,
-            f"column 'return_temp', line {_line(df, i)}: rule return_above_supply at {_stamp(df, i)}: return "
-            f"{ret[i]:g} C > supply_temp {supply[i]:g} C + {rules.return_above_supply_k:g} K ({bad.sum()} of "
-            f"{len(bad)} rows); {HINTS['return_above_supply']} ({_CONTROLLER}: control.shield.return_above_supply_k)",
-        )
 
 
 def _check_frozen(path: Path, df: pd.DataFrame, col: str, values: np.ndarray, rules: ReadingRules) -> None:
@@ -396,7 +376,16 @@ def _check_reading_rules(
     path: Path, df: pd.DataFrame, readings: _Readings, indoor_cols: Sequence[str], rules: ReadingRules
 ) -> None:
     """The shield's rules beyond the ranges (:mod:`torchdh.readings`) over the whole file."""
-    _check_return_above_supply(path, df, readings, rules)
+    ret, supply = readings.values["return_temp"], readings.values["supply_temp"]
+    bad = rules.return_above_supply(ret, supply)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise _fail(
+            path,
+            f"column 'return_temp', line {_line(df, i)}: rule return_above_supply at {_stamp(df, i)}: return "
+            f"{ret[i]:g} C > supply_temp {supply[i]:g} C + {rules.return_above_supply_k:g} K ({bad.sum()} of "
+            f"{len(bad)} rows); {HINTS['return_above_supply']} ({_CONTROLLER}: control.shield.return_above_supply_k)",
+        )
     for col, values in readings.values.items():
         _check_frozen(path, df, col, values, rules)
     for r, col in enumerate(indoor_cols):
