@@ -117,9 +117,9 @@ def test_evaluate_py_runs_the_papers_dec_15_window_of_a_typical_year_file(tmp_pa
     last): evaluate.py reads the season across the year end and the rollout's outdoor temperature is the file's."""
     import warnings
 
-    with warnings.catch_warnings():  # December sun can hardly meet the calibration's table
-        warnings.simplefilter("ignore", UserWarning)
-        weather = generate_seasons(["Beijing"], [5], start="12-15", year=2019, n_hours=24 * 24, calibration_seeds=32)
+    with warnings.catch_warnings():  # December sun can hardly meet the calibration's table; calibration_seeds=16:
+        warnings.simplefilter("ignore", UserWarning)  # not the cached fit test_weather's warning test needs
+        weather = generate_seasons(["Beijing"], [5], start="12-15", year=2019, n_hours=24 * 24, calibration_seeds=16)
     path = tmp_path / "CHN_Beijing_typical.epw"
     n_december = 17 * 24  # Dec 15 .. Dec 31
     _write_epw(path, "Beijing", weather, pd.Timestamp("2019-12-15"), year_of=lambda h: 2007 if h.month == 1 else 2019,
