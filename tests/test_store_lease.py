@@ -22,7 +22,7 @@ from test_deploy_store import P0, ROOT, make_decision, make_readings, open_store
 from torchdh.deploy.store import SQLiteStore, StoreError
 
 HOST = socket.gethostname()
-location, postgres_server = test_deploy_store.location, test_deploy_store.postgres_server  # the fixtures
+location = test_deploy_store.location  # the fixture (postgres_server: conftest)
 
 
 def _lease_row(store) -> tuple:
