@@ -21,11 +21,11 @@ from torchdh.artifacts import Artifacts
 from torchdh.baselines import controller_names, make_controller
 from torchdh.deploy.clock import Clock, SimulatedClock, WallClock
 from torchdh.deploy.shield import Shield, ShieldConfig
-from torchdh.deploy.signals import COMMANDS, INDOOR_PREFIX
+from torchdh.deploy.signals import COMMANDS, INDOOR_PREFIX, measurement_signals
 from torchdh.deploy.site import SiteEnv
 from torchdh.envs import EnvSettings, env_transforms, resolve_water_curve, supply_temp_bounds
 from torchdh.utils.imports import load_callable
-from torchdh.utils.io import to_plain
+from torchdh.utils.io import file_digest, to_plain
 
 __all__ = [
     "PolicyChoice", "SiteConnection", "resolve_policy", "open_site", "make_site_env", "make_shield", "run_summary",
@@ -49,8 +49,6 @@ class PolicyChoice:
         (``agent:runs/a/agent.pt@1a2b3c4d``), so a restart onto another agent file shows in the records."""
         if self.checkpoint is None:
             return self.name
-        from torchdh.utils.io import file_digest
-
         return f"{self.name}:{self.checkpoint}@{file_digest(self.checkpoint)[:8]}"
 
 
@@ -114,16 +112,14 @@ def make_site_env(cfg: Any, artifacts: Artifacts, choice: PolicyChoice, rooms: l
                 f"control.policy.loader={cfg.control.policy.loader} is a custom loader: state "
                 "control.policy.action_mode (incremental | residual | absolute)"
             )
-        mode = str(stated)
-        space = str(cfg.control.policy.get("action_space", "discrete"))
+        mode, space = str(stated), str(cfg.control.policy.get("action_space", "discrete"))
     env = TransformedEnv(
         SiteEnv(len(rooms), low, high),
         env_transforms(settings, action_mode=mode, action_space=space, water_curve=curve, history=True),
     )
-    if loader is not None:  # evaluate.py's loader protocol: loader(checkpoint, env=env, cfg=cfg)
+    if loader is not None:
         return env, loader(choice.checkpoint, env=env, cfg=cfg)
-    policy = make_controller(cfg, choice.name).policy(env, artifacts.baselines[choice.name], cfg=cfg)
-    return env, policy
+    return env, make_controller(cfg, choice.name).policy(env, artifacts.baselines[choice.name], cfg=cfg)
 
 
 def make_shield(cfg: Any, rooms: list[str]) -> Shield:
@@ -204,11 +200,8 @@ def open_site(cfg: Any, artifacts: Artifacts, out_dir: Path) -> SiteConnection:
 
         if period != 3600:  # the file's rows are hours and a period is one hour of the model
             raise ValueError(f"control.io=csv replays hourly rows: keep control.period_seconds=3600, got {period}")
-        io = CsvReplayIO(
-            str(io_cfg.path),
-            utc_offset_hours=float(cfg.control.site.utc_offset_hours),
-            setpoints_path=out_dir / "setpoints.csv",
-        )
+        offset = float(cfg.control.site.utc_offset_hours)
+        io = CsvReplayIO(str(io_cfg.path), utc_offset_hours=offset, setpoints_path=out_dir / "setpoints.csv")
         clock = SimulatedClock(io.start_time(), period)
         io.clock = clock
         return SiteConnection(io, clock, list(io.rooms), _season_start(cfg, io.start_time()))
@@ -226,9 +219,8 @@ def run_summary(
     from torchdh import metrics
     from torchdh.deploy.controller import summarize_decisions
 
-    low, high = supply_temp_bounds(cfg.env)
     summary = {
-        **summarize_decisions(decisions, low, high),
+        **summarize_decisions(decisions, *supply_temp_bounds(cfg.env)),
         "mode": str(cfg.control.mode),
         "io": str(cfg.control.io.kind),
         "policy": choice.name,
@@ -256,7 +248,6 @@ def open_simulated(cfg: Any, artifacts: Artifacts, faults: Sequence[Any] | None 
     ``control.io.faults``) are :class:`~torchdh.deploy.substation.Fault` s or their mappings.
     """
     from torchdh.deploy.opcua import OpcUaIO, SubstationServer, free_port
-    from torchdh.deploy.signals import measurement_signals
     from torchdh.deploy.substation import SimulatedSubstation, start_hour
     from torchdh.envs import make_backend
     from torchdh.weather import season_start_time

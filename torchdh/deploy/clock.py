@@ -1,9 +1,8 @@
 """Clocks of the supervisory controller: the wall clock, and a simulated one for tests and replays.
 
-The controller decides at every period start (hourly by default). It asks its clock for
-``now()`` and ``sleep_until(t)``; nothing else reads the time, so a season runs in seconds
-on a :class:`SimulatedClock`. Times are timezone-aware UTC datetimes; a period is
-``floor(unix seconds / period_seconds)`` (the store's period index).
+The controller decides at every period start (hourly by default). It asks its clock for ``now()`` and
+``sleep_until(t)``; nothing else reads the time, so a season runs in seconds on a :class:`SimulatedClock`. Times are
+timezone-aware UTC datetimes; a period is ``floor(unix seconds / period_seconds)`` (the store's period index).
 """
 
 from __future__ import annotations
@@ -13,14 +12,19 @@ from collections.abc import Callable
 from datetime import UTC, datetime, timedelta
 from typing import Protocol
 
-__all__ = ["Clock", "WallClock", "SimulatedClock", "period_index", "period_start"]
+__all__ = ["Clock", "WallClock", "SimulatedClock", "as_utc", "period_index", "period_start"]
+
+
+def as_utc(when: datetime, what: str) -> datetime:
+    """``when`` in UTC; ValueError naming ``what`` when it is not a timezone-aware datetime."""
+    if not isinstance(when, datetime) or when.tzinfo is None or when.utcoffset() is None:
+        raise ValueError(f"{what} must be a timezone-aware datetime (UTC), got {when!r}")
+    return when.astimezone(UTC)
 
 
 def period_index(when: datetime, period_seconds: int) -> int:
     """The period ``when`` falls in: ``floor(unix seconds / period_seconds)``."""
-    if when.tzinfo is None:
-        raise ValueError(f"times must be timezone-aware, got the naive {when.isoformat()}")
-    return int(when.timestamp() // period_seconds)
+    return int(as_utc(when, "times").timestamp() // period_seconds)
 
 
 def period_start(period: int, period_seconds: int) -> datetime:
@@ -62,10 +66,8 @@ class SimulatedClock:
     """
 
     def __init__(self, start: datetime, period_seconds: int = 3600):
-        if start.tzinfo is None:
-            raise ValueError("SimulatedClock needs a timezone-aware start time")
         self.period_seconds = int(period_seconds)
-        self._now = start.astimezone(UTC)
+        self._now = as_utc(start, "the SimulatedClock's start")
         self._listeners: list[Callable[[datetime], None]] = []
 
     def on_period(self, callback: Callable[[datetime], None]) -> None:

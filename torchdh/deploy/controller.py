@@ -97,15 +97,6 @@ class SupervisoryController:
         self._primed = False
         self.write_failures = 0
 
-    # ------------------------------------------------------------------ helpers
-    def _local_hour(self, period: int) -> float:
-        """The local clock hour of ``period``: a period is one hour of the model (hourly: the wall clock's)."""
-        return float((period + round(self.utc_offset.total_seconds() / 3600)) % 24)
-
-    def _season_hour(self, period: int) -> int:
-        """Periods since the season start."""
-        return period - period_index(self.season_start, self.clock.period_seconds)
-
     def _curve_value(self, outdoor_temp: float) -> float:
         """The water curve at ``outdoor_temp``, computed as the env's warm-up does (float32)."""
         to = torch.tensor([[outdoor_temp]], dtype=torch.float32)
@@ -113,13 +104,9 @@ class SupervisoryController:
 
     def _prime(self, period: int) -> None:
         """Rebuild the shield's state from the stored readings of the last periods (after a restart)."""
-        n = self.shield.memory_periods
-        history = []
-        for p in range(period - n, period + 1):  # a decided period's own readings were assessed before the restart
-            readings = self.store.measurements(p)
-            if readings:
-                history.append((p, period_start(p, self.clock.period_seconds), readings))
-        self.shield.prime(history)
+        # up to ``period`` itself: a decided period's own readings were assessed before the restart
+        stored = ((p, self.store.measurements(p)) for p in range(period - self.shield.memory_periods, period + 1))
+        self.shield.prime([(p, period_start(p, self.clock.period_seconds), r) for p, r in stored if r])
         self._primed = True
 
     def _observe(self, observation: dict[str, Any], period: int) -> TensorDictBase:
@@ -227,7 +214,6 @@ class SupervisoryController:
         out.set(SETPOINT_KEY, torch.full((1, 1), applied, dtype=torch.float32))
         self._last = (out, period)
 
-    # ------------------------------------------------------------------ the loop
     def decide(self) -> Any:
         """Decide the current period (see the module docstring); returns its stored decision."""
         started = time.perf_counter()
@@ -246,20 +232,19 @@ class SupervisoryController:
         except IOUnavailable as err:
             readings, fallback = {}, f"io: {err}"
         assessment = self.shield.assess(readings, now, period)
-        observation = {**assessment.observation, "hour_of_day": self._local_hour(period)}
-        observation["season_hour"] = self._season_hour(period)
+        # a period is one hour of the model (hourly: the wall clock's); season_hour: periods since the season start
+        hour_of_day = float((period + round(self.utc_offset.total_seconds() / 3600)) % 24)
+        season_hour = period - period_index(self.season_start, self.clock.period_seconds)
+        observation = {**assessment.observation, "hour_of_day": hour_of_day, "season_hour": season_hour}
         td = self._observe(observation, period)
         recorded = fallback is None and not assessment.policy_allowed
         proposed, out, fallback = self._propose(td, fallback, recorded)
         curve = None if assessment.outdoor_temp is None else self._curve_value(assessment.outdoor_temp)
         setpoint, source, shield_rules = self.shield.decide(
-            proposed=proposed,
-            curve=curve,
+            proposed=proposed, curve=curve, fallback_reason=fallback, outdoor_held=assessment.outdoor_held,
             previous=self._previous_setpoint(period, float(assessment.observation["supply_temp"])),
-            fallback_reason=fallback,
-            outdoor_held=assessment.outdoor_held,
             reason_recorded=recorded,
-        )
+        )  # fmt: skip
         live = self.mode == "live" and setpoint is not None
         decision = Decision(
             period=period, period_start=period_start(period, self.clock.period_seconds), decided_at=now,
@@ -310,12 +295,8 @@ def summarize_decisions(decisions: Sequence[Any], supply_temp_min: float, supply
     periods = [d.period for d in decisions]
     span = range(min(periods), max(periods) + 1)
     fallbacks = Counter(rule for d in decisions for rule in {r["rule"] for r in d.rules})
-    ramps = []
-    by_period = {d.period: d for d in decisions}
-    for p in span[1:]:
-        a, b = by_period.get(p - 1), by_period.get(p)
-        if a is not None and b is not None and a.setpoint is not None and b.setpoint is not None:
-            ramps.append(abs(b.setpoint - a.setpoint))
+    setpoint = {d.period: d.setpoint for d in decisions}  # the last decision of a period counts
+    ramps = [abs(s - setpoint[p - 1]) for p, s in setpoint.items() if None not in (s, setpoint.get(p - 1))]
     latencies = [d.latency_ms for d in decisions if d.latency_ms is not None]
     setpoints = [d.setpoint for d in decisions if d.setpoint is not None]
     return {

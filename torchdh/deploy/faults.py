@@ -102,8 +102,7 @@ def _controller_factory(
 
     plant, clock, server = site.plant, site.clock, site.server
     to_period = {h: period_index(plant.time_of(h), 3600) for h in range(plant.season_hours + 1)}
-    record_kills = {to_period[h] for h, k in kills.items() if k == "before_record"}
-    write_kills = {to_period[h] for h, k in kills.items() if k == "before_write"}
+    record_kills, write_kills = ({to_period[h] for h, k in kills.items() if k == point} for point in KILL_POINTS)
     dying_store = _Crashing(store, record_kills, "record", clock)
 
     def new_controller() -> SupervisoryController:
@@ -153,18 +152,10 @@ def _drive(
 
 
 def run_scenario(
-    cfg: Any,
-    artifacts: Artifacts,
-    choice: PolicyChoice,
-    store_path: str | Path,
-    *,
-    faults: Sequence[Fault] = (),
-    kills: Mapping[int, str] | None = None,
-    policy_errors: Collection[int] = (),
-    periods: int | None = None,
-    rollout_from: int | None = None,
-    progress: bool = False,
-) -> ScenarioResult:
+    cfg: Any, artifacts: Artifacts, choice: PolicyChoice, store_path: str | Path, *, faults: Sequence[Fault] = (),
+    kills: Mapping[int, str] | None = None, policy_errors: Collection[int] = (), periods: int | None = None,
+    rollout_from: int | None = None, progress: bool = False,
+) -> ScenarioResult:  # fmt: skip
     """Run the controller on the simulated substation (module docstring); ``store_path`` must be new.
 
     Args:
@@ -192,10 +183,8 @@ def run_scenario(
         restarts = _drive(new_controller, site.clock, total, progress)
         decisions = store.decisions()
         first = int(cfg.env.warmup_hours) if rollout_from is None else int(rollout_from)
-        result = ScenarioResult(decisions, plant.rollout(first), restarts, plant, Path(store_path))
-        low, high = supply_temp_bounds(cfg.env)
-        result.summary = summarize_decisions(decisions, low, high)
-        return result
+        summary = summarize_decisions(decisions, *supply_temp_bounds(cfg.env))
+        return ScenarioResult(decisions, plant.rollout(first), restarts, plant, Path(store_path), summary)
     finally:
         store.close()
         site.server.stop()
@@ -203,16 +192,11 @@ def run_scenario(
 
 def check_decisions(decisions: Sequence[Any], cfg: Any) -> dict[str, int]:
     """Counts that must be zero: setpoints out of bounds, ramp violations, lost and duplicated periods."""
-    low, high = supply_temp_bounds(cfg.env)
     ramp = cfg.control.shield.ramp_k_per_period
-    by_period = {d.period: d for d in decisions}
-    violations = 0
-    if ramp is not None:
-        for d in decisions:
-            prev = by_period.get(d.period - 1)
-            if prev is not None and prev.setpoint is not None and d.setpoint is not None:
-                violations += abs(d.setpoint - prev.setpoint) > float(ramp) + 1e-9
-    summary = summarize_decisions(decisions, low, high)  # {"hours": 0} without decisions
+    before = {d.period + 1: d.setpoint for d in decisions}  # period -> the setpoint of the period before
+    steps = [abs(d.setpoint - before[d.period]) for d in decisions if None not in (d.setpoint, before.get(d.period))]
+    violations = 0 if ramp is None else sum(step > float(ramp) + 1e-9 for step in steps)
+    summary = summarize_decisions(decisions, *supply_temp_bounds(cfg.env))  # {"hours": 0} without decisions
     return {
         "out_of_bounds": summary.get("out_of_bounds", 0),
         "ramp_violations": int(violations),

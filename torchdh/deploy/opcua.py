@@ -1,10 +1,5 @@
-"""OPC UA link of the supervisory controller (asyncua 2.1.0): a synchronous client and a substation server.
-
-- :class:`LoopThread`: an asyncio loop in a daemon thread, so synchronous code runs coroutines with a bound.
-- :class:`OpcUaIO`: the controller's client; ``read`` fetches every signal in ONE Read request, ``write`` sends
-  the commands in ONE Write request (the heartbeat in a second one).
-- :class:`SubstationServer`: an OPC UA server exposing a substation's signals (the simulated substation, the
-  tests' stand-in PLC); it has no security, so it warns when it listens beyond loopback.
+"""OPC UA link of the supervisory controller (asyncua 2.1.0): the controller's client :class:`OpcUaIO` and the
+:class:`SubstationServer` (the simulated substation, the tests' stand-in PLC), each on a :class:`LoopThread`.
 
 :class:`SubstationServer`'s nodes (a real PLC may use any: the controller gets a signal -> NodeId map):
 ``ns=<idx>;s=Substation.<signal>`` under ``Objects/Substation`` in the namespace ``urn:torchdh:substation``.
@@ -24,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import contextlib
 import functools
 import ipaddress
 import logging
@@ -38,6 +34,7 @@ from urllib.parse import urlsplit
 
 from asyncua import Client, Server, ua
 
+from torchdh.deploy.clock import as_utc
 from torchdh.deploy.signals import COMMANDS, HEARTBEAT, SETPOINT, IOUnavailable, Reading
 
 __all__ = ["IOUnavailable", "LoopThread", "OpcUaIO", "SubstationServer", "free_port"]
@@ -86,12 +83,6 @@ def _utc(stamp: datetime | None) -> datetime | None:
     if stamp is None:
         return None
     return stamp.replace(tzinfo=UTC) if stamp.tzinfo is None else stamp.astimezone(UTC)
-
-
-def _aware(stamp: datetime, what: str) -> datetime:
-    if stamp.tzinfo is None:
-        raise ValueError(f"{what} must be timezone-aware (UTC), got naive {stamp.isoformat()}")
-    return stamp.astimezone(UTC)
 
 
 def _describe(exc: BaseException) -> str:
@@ -153,7 +144,6 @@ class LoopThread:
             self._loop.close()
 
 
-# ----------------------------------------------------------------------------------------------- client
 def to_reading(dv: ua.DataValue) -> Reading:
     """One OPC UA DataValue as a :class:`Reading` (value NaN when absent or non-numeric)."""
     status = dv.StatusCode if dv.StatusCode is not None else ua.StatusCode()
@@ -259,8 +249,7 @@ class OpcUaIO:
         names = list(values)
         self._check_mapped(names, "write")
         variants = {name: self._variant(name, values[name]) for name in names}  # all checked before any write
-        first = [name for name in names if name != HEARTBEAT]
-        for group in [first, [HEARTBEAT]] if first and HEARTBEAT in values else [names]:
+        for group in ([n for n in names if n != HEARTBEAT], [n for n in names if n == HEARTBEAT]):
             if group:
                 self._write_request(group, [variants[name] for name in group])
 
@@ -296,7 +285,7 @@ class OpcUaIO:
         number = float(value)
         if not math.isfinite(number):
             raise ValueError(f"refusing to write a non-finite {name} = {value!r}")
-        return ua.Variant(number, COMMAND_TYPES.get(name, ua.VariantType.Double))
+        return ua.Variant(number, ua.VariantType.Double)
 
     def _call(self, op: Callable[[Client], Awaitable[_T]], what: str) -> _T:
         """Run ``op`` on the session with the reconnect-once rule (module docstring)."""
@@ -394,32 +383,26 @@ class OpcUaIO:
 
     async def _resolve(self, client: Client) -> dict[str, ua.NodeId]:
         """NodeIds with ``nsu=`` turned into indices; checks every node is a Variable (one Read request)."""
+        uris = {signal: getattr(parsed, "NamespaceUri", None) for signal, parsed in self._parsed.items()}
+        namespaces = await client.get_namespace_array() if any(uris.values()) else []
         resolved: dict[str, ua.NodeId] = {}
-        namespaces: list[str] | None = None
         for signal, parsed in self._parsed.items():
-            uri = getattr(parsed, "NamespaceUri", None)
-            if not uri:
-                resolved[signal] = ua.NodeId(parsed.Identifier, parsed.NamespaceIndex, parsed.NodeIdType)
-                continue
-            if namespaces is None:
-                namespaces = await client.get_namespace_array()
-            if uri not in namespaces:
+            uri = uris[signal]
+            if uri and uri not in namespaces:
                 raise ValueError(
                     f"signal {signal!r}: namespace {uri!r} of NodeId {self._node_strings[signal]!r} is not on the "
                     f"server (its namespaces: {namespaces})"
                 )
-            resolved[signal] = ua.NodeId(parsed.Identifier, namespaces.index(uri), parsed.NodeIdType)
-        signals = list(resolved)
-        classes = await client.uaclient.read_attributes([resolved[s] for s in signals], ua.AttributeIds.NodeClass)
+            index = namespaces.index(uri) if uri else parsed.NamespaceIndex
+            resolved[signal] = ua.NodeId(parsed.Identifier, index, parsed.NodeIdType)
+        classes = await client.uaclient.read_attributes(list(resolved.values()), ua.AttributeIds.NodeClass)
         problems = []
-        for signal, dv in zip(signals, classes):
+        for signal, dv in zip(resolved, classes):
             where = f"{signal!r} -> {self._node_strings[signal]!r}"
             if dv.StatusCode is not None and not dv.StatusCode.is_good():
                 problems.append(f"{where}: {dv.StatusCode.name}")
-            elif dv.Value is None or dv.Value.Value != ua.NodeClass.Variable:
-                problems.append(
-                    f"{where}: not a Variable (NodeClass {dv.Value.Value if dv.Value is not None else None})"
-                )
+            elif (node_class := dv.Value.Value if dv.Value is not None else None) != ua.NodeClass.Variable:
+                problems.append(f"{where}: not a Variable (NodeClass {node_class})")
         if problems:
             raise ValueError(f"OPC UA {self.endpoint}: node mapping does not match the server: " + "; ".join(problems))
         return resolved
@@ -427,17 +410,12 @@ class OpcUaIO:
     async def _drop(self, client: Client) -> None:
         """Close a session whether or not its connection still lives (no error logs for a dead one)."""
         for step in (client.close_session, client.close_secure_channel):
-            try:
+            with contextlib.suppress(Exception, asyncio.CancelledError):  # the connection may be gone already
                 await asyncio.wait_for(step(), self.timeout_s)
-            except (Exception, asyncio.CancelledError):  # the connection may be gone already
-                pass
-        try:
+        with contextlib.suppress(Exception):
             client.disconnect_socket()
-        except Exception:
-            pass
 
 
-# ----------------------------------------------------------------------------------------------- server
 def free_port(host: str = "127.0.0.1") -> int:
     """A TCP port that was free on ``host`` a moment ago (the OS picks it)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
@@ -551,7 +529,7 @@ class SubstationServer:
         extra = sorted((set(status) | set(source_times)) - set(values))
         if extra:
             raise ValueError(f"publish: status or source time given for {extra} without a value")
-        writes = self._value_writes(values, _aware(source_time, "source_time"), status, source_times)
+        writes = self._value_writes(values, as_utc(source_time, "source_time"), status, source_times)
         if not writes:
             return
         results = loop.run(self._write(server, writes), 10.0)
@@ -576,7 +554,7 @@ class SubstationServer:
                 variant = ua.Variant(float(value), ua.VariantType.Double)
             stamp = default_time
             if signal in source_times:
-                stamp = _aware(source_times[signal], f"source_times[{signal!r}]")
+                stamp = as_utc(source_times[signal], f"source_times[{signal!r}]")
             dv = ua.DataValue(variant, StatusCode=code, SourceTimestamp=stamp, ServerTimestamp=now)
             writes.append(ua.WriteValue(NodeId=self._ids[signal], AttributeId=ua.AttributeIds.Value, Value=dv))
         return writes

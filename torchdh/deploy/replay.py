@@ -1,12 +1,11 @@
 """``control.io=csv``: replay a measured substation file (docs/measured-data.md) through the controller.
 
-Row ``h`` of the file covers hour ``[h, h+1)``: ``outdoor_temp`` and ``ghi`` of that hour, the
-hour means of ``supply_temp``, ``return_temp``, ``mass_flow``, and the ``indoor_temp_<room>``
-values at its end. At the decision of period ``p`` (the start of hour ``p``) the controller
-would have read ``outdoor_temp`` and ``ghi`` of row ``p`` and the rest of row ``p - 1``; this
-interface delivers exactly that, with the row times as source timestamps. An empty cell, or
-an hour missing from the file, is delivered as a missing reading, for the shield to handle
-(nothing is filled in). Writes (live mode) go to ``setpoints.csv`` beside the run.
+Row ``h`` of the file covers hour ``[h, h+1)``: ``outdoor_temp`` and ``ghi`` of that hour, the hour means of
+``supply_temp``, ``return_temp``, ``mass_flow``, and the ``indoor_temp_<room>`` values at its end. At the decision of
+period ``p`` (the start of hour ``p``) the controller would have read ``outdoor_temp`` and ``ghi`` of row ``p`` and the
+rest of row ``p - 1``; this interface delivers exactly that, with the row times as source timestamps. An empty cell, or
+an hour missing from the file, is delivered as a missing reading, for the shield to handle (nothing is filled in).
+Writes (live mode) go to ``setpoints.csv`` beside the run.
 
 The clock of a replay is a :class:`~torchdh.deploy.clock.SimulatedClock` from the file's second
 hour (the first with a previous row).
@@ -24,7 +23,7 @@ from typing import Any
 import pandas as pd
 
 from torchdh.constants import fixed_offset_zone
-from torchdh.deploy.clock import Clock, period_index
+from torchdh.deploy.clock import Clock, period_index, period_start
 from torchdh.deploy.signals import INDOOR_PREFIX, SCALAR_SIGNALS, Reading
 
 __all__ = ["CsvReplayIO"]
@@ -45,11 +44,10 @@ class CsvReplayIO:
         if "timestamp" not in table.columns:
             raise ValueError(f"{self.path}: no 'timestamp' column (found {list(table.columns)}; docs/measured-data.md)")
         stamps = pd.to_datetime(table["timestamp"], errors="coerce", utc=False)
-        bad = stamps.isna()
-        if bad.any():
-            line = int(bad.to_numpy().nonzero()[0][0]) + 2
-            text = table["timestamp"].iloc[line - 2]
-            raise ValueError(f"{self.path}, line {line}: the timestamp {text!r} does not parse (ISO 8601)")
+        if stamps.isna().any():
+            row = int(stamps.isna().to_numpy().argmax())
+            text = table["timestamp"].iloc[row]
+            raise ValueError(f"{self.path}, line {row + 2}: the timestamp {text!r} does not parse (ISO 8601)")
         if stamps.dt.tz is None:
             stamps = stamps.dt.tz_localize(fixed_offset_zone(utc_offset_hours))
         self.rooms = [c[len(INDOOR_PREFIX) :] for c in table.columns if c.startswith(INDOOR_PREFIX)]
@@ -66,8 +64,7 @@ class CsvReplayIO:
         self._rows: dict[int, dict[str, float]] = {
             int(p): dict(zip(self.signals, row.tolist())) for p, row in zip(periods, values)
         }
-        self.first_period = min(self._rows)
-        self.last_period = max(self._rows)
+        self.first_period, self.last_period = min(self._rows), max(self._rows)
         #: the clock that tells the period (set before the first read)
         self.clock: Clock | None = None
         self.setpoints_path = Path(setpoints_path) if setpoints_path is not None else None
@@ -75,7 +72,7 @@ class CsvReplayIO:
 
     def start_time(self) -> datetime:
         """The first decision time the file supports (its second hour)."""
-        return datetime.fromtimestamp((self.first_period + 1) * 3600, tz=UTC)
+        return period_start(self.first_period + 1, 3600)
 
     @property
     def hours(self) -> int:
@@ -86,7 +83,7 @@ class CsvReplayIO:
         if self.clock is None:
             raise RuntimeError("CsvReplayIO needs its clock to know the period")
         period = period_index(self.clock.now(), 3600)
-        when = datetime.fromtimestamp(period * 3600, tz=UTC)  # the decision time: the end of the past row
+        when = period_start(period, 3600)  # the decision time: the end of the past row
         out: dict[str, Reading] = {}
         for signal in signals:
             row = self._rows.get(period if signal in _NOW_SIGNALS else period - 1)

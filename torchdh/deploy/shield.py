@@ -3,20 +3,18 @@
 Each period, each rule configurable (``control.shield``) and each firing recorded in the decision
 as ``{"rule": name, "reason": text}``:
 
-1. :meth:`Shield.assess` the readings. A reading is invalid when ``missing``, ``bad_status``
-   (quality not Good), ``nan``, ``stale`` (source timestamp absent, or more than ``max_age_s``
-   old or ahead of the controller's clock) or when it breaks a rule of :mod:`torchdh.readings`,
-   which the measured-data loader applies to whole files: ``out_of_range``, ``frozen``,
-   ``return_above_supply``. An invalid required signal blocks the policy (``measurement``) and
-   its last valid value is held. Invalid indoor sensors read as the valid ones' mean
-   (``indoor_imputed``) while ``min_valid_indoor`` are valid; fewer block (``indoor_sensors``).
-2. :meth:`Shield.decide` the setpoint: the policy's finite proposal when allowed, else the water
-   curve (the reason: ``measurement``, ``history``, ``policy_error``, ``policy_timeout``,
-   ``policy_nonfinite``, ``io``), on the last valid outdoor temperature for
-   ``outdoor_hold_periods`` (``outdoor_held``), then nothing (``no_outdoor_temp``: no heartbeat,
-   the PLC returns to its own curve). Then, in order: ``comfort_floor`` (an apartment below
-   ``temp`` for ``hours``: at least the curve + ``margin``), ``max_deviation`` from the curve,
-   ``bounds`` and ``ramp`` (both by :func:`torchdh.supply.limit_setpoint`).
+1. :meth:`Shield.assess` the readings. A reading is invalid when ``missing``, ``bad_status`` (quality not Good),
+   ``nan``, ``stale`` (source timestamp absent, or more than ``max_age_s`` old or ahead of the controller's clock) or
+   when it breaks a rule of :mod:`torchdh.readings`, which the measured-data loader applies to whole files:
+   ``out_of_range``, ``frozen``, ``return_above_supply``. An invalid required signal blocks the policy (``measurement``)
+   and its last valid value is held. Invalid indoor sensors read as the valid ones' mean (``indoor_imputed``) while
+   ``min_valid_indoor`` are valid; fewer block (``indoor_sensors``).
+2. :meth:`Shield.decide` the setpoint: the policy's finite proposal when allowed, else the water curve (the reason:
+   ``measurement``, ``history``, ``policy_error``, ``policy_timeout``, ``policy_nonfinite``, ``io``), on the last valid
+   outdoor temperature for ``outdoor_hold_periods`` (``outdoor_held``), then nothing (``no_outdoor_temp``: no heartbeat,
+   the PLC returns to its own curve). Then, in order: ``comfort_floor`` (an apartment below ``temp`` for ``hours``: at
+   least the curve + ``margin``), ``max_deviation`` from the curve, ``bounds`` and ``ramp`` (both by
+   :func:`torchdh.supply.limit_setpoint`).
 
 Units: C, K, seconds, periods.
 """
@@ -31,7 +29,7 @@ from typing import Any
 
 import torch
 
-from torchdh.deploy.signals import INDOOR_PREFIX, SCALAR_SIGNALS, Measurements, Reading
+from torchdh.deploy.signals import INDOOR_PREFIX, SCALAR_SIGNALS, Measurements, Reading, indoor_signals
 from torchdh.readings import ReadingRules, same_value_runs
 from torchdh.supply import limit_setpoint
 
@@ -84,22 +82,16 @@ class ShieldConfig:
             raise ValueError(f"control.shield.max_deviation must be >= 0 K or null, got {deviation}")
         floor = cfg["comfort_floor"]
         out = cls(
-            supply_temp_min=low,
-            supply_temp_max=high,
-            ramp_k_per_period=None if ramp is None else float(ramp),
-            max_deviation=None if deviation is None else float(deviation),
-            max_age_s=float(cfg["max_age_s"]),
+            supply_temp_min=low, supply_temp_max=high, ramp_k_per_period=None if ramp is None else float(ramp),
+            max_deviation=None if deviation is None else float(deviation), max_age_s=float(cfg["max_age_s"]),
             require_source_time=bool(cfg["require_source_time"]),
-            readings=ReadingRules.from_mapping(cfg, "control.shield"),
-            required=tuple(str(s) for s in cfg["required"]),
-            min_valid_indoor=int(cfg["min_valid_indoor"]),
-            impute_indoor=bool(cfg["impute_indoor"]),
+            readings=ReadingRules.from_mapping(cfg, "control.shield"), required=tuple(str(s) for s in cfg["required"]),
+            min_valid_indoor=int(cfg["min_valid_indoor"]), impute_indoor=bool(cfg["impute_indoor"]),
             outdoor_hold_periods=int(cfg["outdoor_hold_periods"]),
             comfort_floor_temp=None if floor.get("temp") is None else float(floor["temp"]),
-            comfort_floor_hours=int(floor["hours"]),
-            comfort_floor_margin=float(floor["margin"]),
+            comfort_floor_hours=int(floor["hours"]), comfort_floor_margin=float(floor["margin"]),
             policy_timeout_ms=float(cfg["policy_timeout_ms"]),
-        )
+        )  # fmt: skip
         known = (*SCALAR_SIGNALS, "indoor_temp")
         for key, names in (
             ("ranges", tuple(out.readings.ranges)),
@@ -160,7 +152,6 @@ class Shield:
         self._same_count: dict[str, int] = {}
         self._cold_periods = 0
 
-    # ------------------------------------------------------------------ state
     def prime(self, history: Sequence[tuple[int, datetime, Measurements]]) -> None:
         """Rebuild the state from stored ``(period, period_start, readings)``, oldest first."""
         for period, when, readings in history:
@@ -172,7 +163,6 @@ class Shield:
         c = self.config
         return max(c.readings.frozen_periods, c.comfort_floor_hours, c.outdoor_hold_periods) + 1
 
-    # ------------------------------------------------------------------ step 1
     def _stale(self, reading: Reading, now: datetime) -> str | None:
         """Why the source timestamp of ``reading`` makes it stale, or None."""
         c = self.config
@@ -213,9 +203,9 @@ class Shield:
             return f"out_of_range: {reading.value:.2f} outside [{lo:g}, {hi:g}]"
         return self._frozen(signal, reading.value)
 
-    def _held(self, signal: str, period: int) -> float:
-        value, _ = self._last_valid.get(signal, (math.nan, period))
-        return value
+    def _held(self, signal: str) -> float:
+        """The last valid value of ``signal`` (NaN when never valid)."""
+        return self._last_valid.get(signal, (math.nan, 0))[0]
 
     def _check_all(self, signals: Sequence[str], readings: Measurements, now: datetime, period: int) -> dict[str, str]:
         """Check each signal (a valid one becomes its last valid value); the invalid ones with why."""
@@ -238,14 +228,14 @@ class Shield:
             invalid["return_temp"] = f"return_above_supply: {ret:.2f} > supply {supply:.2f} + {tolerance:g} K"
             self._last_valid.pop("return_temp", None)
 
-    def _scalar_rules(self, readings: Measurements, invalid: dict[str, str], period: int) -> tuple[dict, bool, list]:
+    def _scalar_rules(self, readings: Measurements, invalid: dict[str, str]) -> tuple[dict, bool, list]:
         """The observation's scalars (valid or held), whether the policy may run, the rules fired."""
-        observation = {s: self._held(s, period) if s in invalid else float(readings[s].value) for s in OBSERVED}
+        observation = {s: self._held(s) if s in invalid else float(readings[s].value) for s in OBSERVED}
         allowed, rules = True, []
         for signal, why in invalid.items():
             required = signal in self.config.required
             allowed &= not required
-            held = f"; held at {self._held(signal, period):.2f}" if signal in OBSERVED else ""
+            held = f"; held at {self._held(signal):.2f}" if signal in OBSERVED else ""
             rules.append(fired("measurement" if required else "measurement_unused", f"{signal} {why}{held}"))
         return observation, allowed, rules
 
@@ -254,15 +244,13 @@ class Shield:
     ) -> tuple[list[float], list[bool], bool]:
         """The indoor temperatures for the observation, per room whether valid, and whether enough are."""
         c = self.config
-        signals = [f"{INDOOR_PREFIX}{room}" for room in self.rooms]
+        signals = indoor_signals(self.rooms)
         invalid = self._check_all(signals, readings, now, period)
-        valid_rooms = [s not in invalid for s in signals]
-        values = [float(readings[s].value) if ok else math.nan for s, ok in zip(signals, valid_rooms)]
-        n_valid = sum(valid_rooms)
-        mean = sum(v for v, ok in zip(values, valid_rooms) if ok) / n_valid if n_valid else math.nan
+        valid = [float(readings[s].value) for s in signals if s not in invalid]
+        n_valid = len(valid)
+        mean = sum(valid) / n_valid if n_valid else math.nan
         if c.comfort_floor_temp is not None:  # periods in a row with a valid apartment below the floor
-            cold = any(ok and v < c.comfort_floor_temp for v, ok in zip(values, valid_rooms))
-            self._cold_periods = self._cold_periods + 1 if cold else 0
+            self._cold_periods = self._cold_periods + 1 if any(v < c.comfort_floor_temp for v in valid) else 0
         enough = True
         if invalid:
             details = "; ".join(f"{s[len(INDOOR_PREFIX) :]} {why}" for s, why in invalid.items())
@@ -274,19 +262,16 @@ class Shield:
                     f"< {c.min_valid_indoor}" if n_valid < c.min_valid_indoor else "imputation off: impute_indoor=false"
                 )
                 rules.append(fired("indoor_sensors", f"{n_valid} of {len(self.rooms)} valid ({why}): {details}"))
-        indoor = [
-            v if ok else mean if n_valid else self._held(s, period) for s, v, ok in zip(signals, values, valid_rooms)
-        ]
-        return indoor, valid_rooms, enough
+        indoor = [float(readings[s].value) if s not in invalid else mean if n_valid else self._held(s) for s in signals]
+        return indoor, [s not in invalid for s in signals], enough
 
     def _usable_outdoor(self, observation: dict, invalid: dict[str, str], period: int) -> tuple[float | None, bool]:
         """The outdoor temperature the curve may use (this period's or held), and whether held."""
         if "outdoor_temp" not in invalid:
             return observation["outdoor_temp"], False
-        if "outdoor_temp" in self._last_valid:
-            value, seen = self._last_valid["outdoor_temp"]
-            if period - seen <= self.config.outdoor_hold_periods:
-                return value, True
+        value, seen = self._last_valid.get("outdoor_temp", (None, period))
+        if value is not None and period - seen <= self.config.outdoor_hold_periods:
+            return value, True
         return None, False
 
     def assess(self, readings: Measurements, now: datetime, period: int) -> Assessment:
@@ -295,28 +280,18 @@ class Shield:
         scalars = dict.fromkeys([*OBSERVED, *self.config.required, *others])
         invalid = self._check_all(list(scalars), readings, now, period)
         self._return_above_supply(readings, invalid)
-        observation, allowed, rules = self._scalar_rules(readings, invalid, period)
+        observation, allowed, rules = self._scalar_rules(readings, invalid)
         observation["indoor_temp"], valid_rooms, enough = self._indoor(readings, now, period, rules)
         outdoor, held = self._usable_outdoor(observation, invalid, period)
         return Assessment(observation, outdoor, allowed and enough, rules, valid_rooms, held)
-
-    # ------------------------------------------------------------------ step 2
-    @property
-    def comfort_floor_active(self) -> bool:
-        c = self.config
-        return c.comfort_floor_temp is not None and self._cold_periods >= c.comfort_floor_hours
-
-    @staticmethod
-    def _fallback_rule(fallback_reason: str | None) -> dict[str, str]:
-        rule, _, reason = fallback_reason.partition(": ") if fallback_reason else ("fallback", "", "")
-        return fired(rule, reason or "no policy value")
 
     def _comfort_and_deviation(self, setpoint: float, curve: float | None, rules: list) -> float:
         """The comfort floor, then the deviation from the curve (both need the curve)."""
         c = self.config
         if curve is None:
             return setpoint
-        if self.comfort_floor_active and setpoint < curve + c.comfort_floor_margin:
+        floor_active = c.comfort_floor_temp is not None and self._cold_periods >= c.comfort_floor_hours
+        if floor_active and setpoint < curve + c.comfort_floor_margin:
             reason = (
                 f"an apartment below {c.comfort_floor_temp:g} C for {self._cold_periods} periods: "
                 f"{setpoint:.2f} raised to the curve + {c.comfort_floor_margin:g} K"
@@ -348,15 +323,9 @@ class Shield:
         return limited
 
     def decide(
-        self,
-        *,
-        proposed: float | None,
-        curve: float | None,
-        previous: float | None,
-        fallback_reason: str | None,
-        outdoor_held: bool = False,
-        reason_recorded: bool = False,
-    ) -> tuple[float | None, str, list[dict[str, str]]]:
+        self, *, proposed: float | None, curve: float | None, previous: float | None, fallback_reason: str | None,
+        outdoor_held: bool = False, reason_recorded: bool = False,
+    ) -> tuple[float | None, str, list[dict[str, str]]]:  # fmt: skip
         """The setpoint (C, or None), its source and the rules that fired (step 2).
 
         Args:
@@ -376,7 +345,8 @@ class Shield:
             setpoint, source = float(proposed), "policy"
         else:
             if not reason_recorded:
-                rules.append(self._fallback_rule(fallback_reason))
+                rule, _, reason = fallback_reason.partition(": ") if fallback_reason else ("fallback", "", "")
+                rules.append(fired(rule, reason or "no policy value"))
             if curve is None:
                 hold = self.config.outdoor_hold_periods
                 reason = (

@@ -1,10 +1,9 @@
 """The substation's signals as the supervisory controller sees them, and one reading of each.
 
-A *signal* is a named measurement (``outdoor_temp``, ``indoor_temp_<room>``, ...) or a command
-(``supply_temp_setpoint``, ``heartbeat``). Every interface (``opcua``, ``csv``, the simulated
-substation) returns, per control period, a :class:`Reading` for every measurement signal it
-maps: the value, whether its source marked it good, and the source timestamp. Validation
-(staleness, physical range, frozen values) is the shield's job, not the interface's.
+A *signal* is a measurement (``outdoor_temp``, ``indoor_temp_<room>``, ...) or a command (``supply_temp_setpoint``,
+``heartbeat``). Every interface (``opcua``, ``csv``, the simulated substation) returns, per control period, a
+:class:`Reading` for every measurement signal it maps; validating them (staleness, range, frozen values) is the
+shield's job, not the interface's.
 
 Units: temperatures C, ``ghi`` W/m2, ``mass_flow`` kg/s, times timezone-aware UTC datetimes.
 """
@@ -16,13 +15,13 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 
+from torchdh.readings import INDOOR_PREFIX
+
 __all__ = [
     "COMMANDS", "HEARTBEAT", "INDOOR_PREFIX", "SCALAR_SIGNALS", "SETPOINT", "Reading", "Measurements",
     "IOUnavailable", "indoor_signals", "measurement_signals",
 ]  # fmt: skip
 
-#: Prefix of the indoor sensors, one per room: ``indoor_temp_<room>`` (as docs/measured-data.md).
-INDOOR_PREFIX = "indoor_temp_"
 #: The scalar measurements, in the order the store and the exports list them.
 SCALAR_SIGNALS = ("outdoor_temp", "ghi", "supply_temp", "return_temp", "mass_flow")
 #: The commands the controller writes (live mode only).

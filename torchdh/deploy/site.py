@@ -1,13 +1,11 @@
 """A measured substation as a TorchRL environment, so a policy sees what it was trained on.
 
-:class:`SiteEnv` (B = 1) has the raw observation and setpoint specs of
-:class:`torchdh.envs.DistrictHeatingEnv`, so the transform chain of
-:func:`torchdh.envs.env_transforms` (target, hour encoding, scaling, 24-hour history, the
-agent's action transform) fits on it unchanged. It does not simulate anything: the controller
-``feed``s it each period's checked observation and then calls ``reset`` (at start, with the
-stored past periods as the History's warm-up frames) or ``step`` (every following period);
-the environment returns what was fed. The setpoint itself reaches the substation through the
-controller's interface, after the shield.
+:class:`SiteEnv` (B = 1) has the raw observation and setpoint specs of :class:`torchdh.envs.DistrictHeatingEnv`, so the
+transform chain of :func:`torchdh.envs.env_transforms` (target, hour encoding, scaling, 24-hour history, the agent's
+action transform) fits on it unchanged. It does not simulate anything: the controller ``feed``s it each period's checked
+observation and then calls ``reset`` (at start, with the stored past periods as the History's warm-up frames) or
+``step`` (every following period); the environment returns what was fed. The setpoint itself reaches the substation
+through the controller's interface, after the shield.
 """
 
 from __future__ import annotations
@@ -34,15 +32,10 @@ def raw_observation(observation: Mapping[str, Any]) -> TensorDictBase:
     ``observation``: ``outdoor_temp``, ``hour_of_day``, ``supply_temp``, ``return_temp`` (C / h),
     ``indoor_temp`` (list, C), ``season_hour`` (int).
     """
-    f32 = torch.float32
-    return TensorDict(
-        {
-            **{k: torch.tensor([float(observation[k])], dtype=f32) for k in _SCALARS},
-            "indoor_temp": torch.tensor([float(v) for v in observation["indoor_temp"]], dtype=f32),
-            "season_hour": torch.tensor([int(observation["season_hour"])], dtype=torch.int64),
-        },
-        batch_size=[],
-    )
+    out = {k: torch.tensor([float(observation[k])], dtype=torch.float32) for k in _SCALARS}
+    out["indoor_temp"] = torch.tensor([float(v) for v in observation["indoor_temp"]], dtype=torch.float32)
+    out["season_hour"] = torch.tensor([int(observation["season_hour"])], dtype=torch.int64)
+    return TensorDict(out, batch_size=[])
 
 
 class SiteEnv(EnvBase):

@@ -6,20 +6,18 @@ Decision ``p`` sees ``outdoor_temp`` and ``ghi`` of hour ``p``, the means of ``s
 re-aligns them into hour rows.
 
 **Schema** (version :data:`SCHEMA_VERSION`, one DDL for both backends): ``meta(key, value)`` (``schema_version``,
-``period_seconds``, ``site``, ``created_at``); ``decisions``, one row per period with the fields of
-:class:`Decision` (``rules``, ``observation`` as JSON, non-finite numbers null, read back NaN);
-``measurements``, one row per ``(period, signal)``, NaN as NULL; ``lease``, created by the first write. Times
-are ISO 8601 UTC text, booleans 0/1.
+``period_seconds``, ``site``, ``created_at``); ``decisions``, one row per period with the fields of :class:`Decision`
+(``rules``, ``observation`` as JSON, non-finite numbers null, read back NaN); ``measurements``, one row per
+``(period, signal)``, NaN as NULL; ``lease``, created by the first write. Times are ISO 8601 UTC text, booleans 0/1.
 
 **Durability.** :meth:`~_SQLStore.record` writes a period's measurements and decision in ONE transaction; a
 second decision for a period is refused (:class:`DuplicateDecisionError`), nothing written. SQLite runs in WAL
 mode with ``synchronous=FULL``; :class:`PostgresStore` keeps the same tables in PostgreSQL.
 
-**One controller per store.** The first write takes the lease, each write renews its heartbeat in its
-transaction. Another controller is refused while the lease is fresh; it is stale ``lease_seconds`` (default two
-periods) after its last heartbeat, or at once when its process on this host has ended, and is then taken over
-(with a warning; ``taken_over`` names the old holder, who writes nothing more). :meth:`~_SQLStore.close`
-releases it; reads take none.
+**One controller per store.** The first write takes the lease, each write renews its heartbeat in its transaction.
+Another controller is refused while the lease is fresh; it is stale ``lease_seconds`` (default two periods) after its
+last heartbeat, or at once when its process on this host has ended, and is then taken over (with a warning;
+``taken_over`` names the old holder, who writes nothing more). :meth:`~_SQLStore.close` releases it; reads take none.
 """
 
 from __future__ import annotations
@@ -45,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from torchdh.deploy.clock import as_utc, period_start
 from torchdh.deploy.signals import SCALAR_SIGNALS, Reading, indoor_signals
 from torchdh.readings import DEFAULT_RULES, ReadingRules, same_value_runs
 from torchdh.utils.io import atomic_write_text, to_plain
@@ -103,12 +102,11 @@ class DuplicateDecisionError(StoreError):
 class Decision:
     """One period's decision as the controller took it (times UTC aware, temperatures C).
 
-    ``proposed`` is the policy's supply temperature (None when it failed or was not asked), ``curve`` the
-    water curve's (the fallback), ``setpoint`` the shielded one (None: nothing decided, heartbeat withheld);
-    ``source`` one of :data:`SOURCES`; ``rules`` the shield rules that fired, ``[{"rule", "reason"}]``;
-    ``observation`` the raw observation the policy saw (JSON-able); ``latency_ms`` filled after the write;
-    ``heartbeat`` the value written with the setpoint (live mode); ``written``/``written_at``: whether and
-    when the setpoint reached the PLC.
+    ``proposed`` is the policy's supply temperature (None when it failed or was not asked), ``curve`` the water curve's
+    (the fallback), ``setpoint`` the shielded one (None: nothing decided, heartbeat withheld); ``source`` one of
+    :data:`SOURCES`; ``rules`` the shield rules that fired, ``[{"rule", "reason"}]``; ``observation`` the raw
+    observation the policy saw (JSON-able); ``latency_ms`` filled after the write; ``heartbeat`` the value written with
+    the setpoint (live mode); ``written``/``written_at``: whether and when the setpoint reached the PLC.
     """
 
     period: int
@@ -140,11 +138,7 @@ _INSERT_MEASUREMENT = (
 
 def _utc_text(when: datetime | None, what: str) -> str | None:
     """ISO 8601 UTC text of a timezone-aware datetime (None passes through)."""
-    if when is None:
-        return None
-    if not isinstance(when, datetime) or when.tzinfo is None or when.utcoffset() is None:
-        raise ValueError(f"{what} must be a timezone-aware datetime (UTC), got {when!r}")
-    return when.astimezone(UTC).isoformat()
+    return None if when is None else as_utc(when, what).isoformat()
 
 
 def _from_utc_text(text: str | None) -> datetime | None:
@@ -153,10 +147,7 @@ def _from_utc_text(text: str | None) -> datetime | None:
 
 def _optional_float(value: float | None) -> float | None:
     """A finite float, or None for None / NaN / inf."""
-    if value is None:
-        return None
-    number = float(value)
-    return number if math.isfinite(number) else None
+    return None if value is None or not math.isfinite(float(value)) else float(value)
 
 
 def _measurement_value(value: Any, signal: str) -> float | None:
@@ -229,11 +220,6 @@ def _export_ranges(indoor: Sequence[str], rules: ReadingRules) -> dict[str, tupl
     return ranges
 
 
-def _as_written(value: float) -> float:
-    """The value the loader reads back from the CSV cell written for ``value`` (rounded to its decimals)."""
-    return float(f"{value:{_CSV_FORMAT}}")
-
-
 @dataclass
 class _ExportCounts:
     """What an export left out: hours without a complete row, readings / hours dropped by the reading rules."""
@@ -242,21 +228,6 @@ class _ExportCounts:
     return_above_supply: int = 0  # hours (rows) whose return exceeds the supply by more than the tolerance
     frozen: int = 0  # readings of a frozen run, from the reading where the run reaches the frozen length
     frozen_hours: int = 0  # the rows those readings took with them
-
-
-def _hour_rows(
-    usable: Mapping[int, Mapping[str, float]], indoor: Sequence[str], counts: _ExportCounts
-) -> dict[int, dict[str, float]]:
-    """Hour -> the values of its row, for the hours of ``usable`` with every reading (the rest counted)."""
-    later = (*_PAST_HOUR, *indoor)
-    rows: dict[int, dict[str, float]] = {}
-    for hour in sorted(usable):
-        now, after = usable[hour], usable.get(hour + 1, {})
-        if not all(s in now for s in _CURRENT_HOUR) or not all(s in after for s in later):
-            counts.incomplete += 1
-            continue
-        rows[hour] = {**{s: now[s] for s in _CURRENT_HOUR}, **{s: after[s] for s in later}}
-    return rows
 
 
 def _apply_reading_rules(
@@ -298,8 +269,14 @@ def _measured_csv(
     """(CSV text, hours written, what was left out) of the complete hour rows of ``usable`` (period -> readings)
     that the loader accepts under ``rules``."""
     columns = ["timestamp", "outdoor_temp", "ghi", "supply_temp", "mass_flow", "return_temp", *indoor]
-    counts = _ExportCounts()
-    rows = _apply_reading_rules(_hour_rows(usable, indoor, counts), rules, counts)
+    later = (*_PAST_HOUR, *indoor)
+    complete: dict[int, dict[str, float]] = {}  # hour -> its row, for the hours with every reading
+    for hour in sorted(usable):
+        now, after = usable[hour], usable.get(hour + 1, {})
+        if all(s in now for s in _CURRENT_HOUR) and all(s in after for s in later):
+            complete[hour] = {**{s: now[s] for s in _CURRENT_HOUR}, **{s: after[s] for s in later}}
+    counts = _ExportCounts(incomplete=len(usable) - len(complete))
+    rows = _apply_reading_rules(complete, rules, counts)
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(columns)
@@ -424,7 +401,7 @@ class _SQLStore:
 
     def period_start(self, period: int) -> datetime:
         """Start of ``period`` (UTC)."""
-        return datetime.fromtimestamp(int(period) * self.period_seconds, UTC)
+        return period_start(int(period), self.period_seconds)
 
     def _decision_row(self, d: Decision) -> tuple:
         if d.mode not in MODES:
@@ -475,10 +452,7 @@ class _SQLStore:
 
     def take_lease(self) -> None:
         """Take the store's controller lease (module docstring); the first write takes it when not held.
-
-        Raises:
-            StoreError: another controller holds a fresh lease (the message names it).
-        """
+        StoreError when another controller holds a fresh lease (the message names it)."""
         now = datetime.now(UTC)
         stamp = _utc_text(now, "now")
         me = (self._token, _lease_owner(), socket.gethostname(), os.getpid(), stamp, stamp)
@@ -528,11 +502,8 @@ class _SQLStore:
                 self.take_lease()
             with self._transaction() as cur:
                 now = datetime.now(UTC)
-                self._execute(
-                    cur,
-                    "UPDATE lease SET heartbeat_at = ? WHERE id = 1 AND token = ?",
-                    (_utc_text(now, "now"), self._token),
-                )
+                beat = (now.isoformat(), self._token)
+                self._execute(cur, "UPDATE lease SET heartbeat_at = ? WHERE id = 1 AND token = ?", beat)
                 if cur.rowcount != 1:
                     self._leased = False
                     raise StoreError(
@@ -562,22 +533,21 @@ class _SQLStore:
             ValueError / TypeError: a field or a measurement value that cannot be stored (nothing is written).
         """
         row = self._decision_row(decision)
-        with self._lock:
-            try:
-                with self._write() as cur:
-                    self._execute(cur, "SELECT 1 FROM decisions WHERE period = ?", (decision.period,))
-                    if cur.fetchone() is not None:
-                        raise DuplicateDecisionError(self._duplicate_message(decision.period))
-                    self._execute(cur, _INSERT_DECISION, row)
-                    for signal, reading in measurements.items():
-                        value = _measurement_value(reading.value, str(signal))
-                        stamp = _utc_text(reading.source_time, f"source_time of {signal!r}")
-                        measured = (decision.period, str(signal), value, int(bool(reading.good)), str(reading.status))
-                        self._execute(cur, _INSERT_MEASUREMENT, (*measured, stamp))
-            except self._integrity_errors as err:  # a second writer recorded the period meanwhile
-                if self.decision(decision.period) is not None:
-                    raise DuplicateDecisionError(self._duplicate_message(decision.period)) from err
-                raise
+        try:
+            with self._write() as cur:
+                self._execute(cur, "SELECT 1 FROM decisions WHERE period = ?", (decision.period,))
+                if cur.fetchone() is not None:
+                    raise DuplicateDecisionError(self._duplicate_message(decision.period))
+                self._execute(cur, _INSERT_DECISION, row)
+                for signal, reading in measurements.items():
+                    value = _measurement_value(reading.value, str(signal))
+                    stamp = _utc_text(reading.source_time, f"source_time of {signal!r}")
+                    measured = (decision.period, str(signal), value, int(bool(reading.good)), str(reading.status))
+                    self._execute(cur, _INSERT_MEASUREMENT, (*measured, stamp))
+        except self._integrity_errors as err:  # a second writer recorded the period meanwhile
+            if self.decision(decision.period) is not None:
+                raise DuplicateDecisionError(self._duplicate_message(decision.period)) from err
+            raise
 
     def _duplicate_message(self, period: int) -> str:
         return (
@@ -586,7 +556,7 @@ class _SQLStore:
         )
 
     def _update_decision(self, period: int, assignments: Mapping[str, Any], *, require_unwritten: bool) -> None:
-        with self._lock, self._write() as cur:
+        with self._write() as cur:
             self._execute(cur, "SELECT written, written_at FROM decisions WHERE period = ?", (int(period),))
             found = cur.fetchone()
             if found is None:
@@ -603,10 +573,7 @@ class _SQLStore:
         self, period: int, written_at: datetime, latency_ms: float | None = None, heartbeat: int | None = None
     ) -> None:
         """Record that the period's setpoint was written at ``written_at`` (UTC aware), with latency (ms) and heartbeat.
-
-        Raises:
-            StoreError: the period has no decision, or was marked written already.
-        """
+        StoreError when the period has no decision, or was marked written already."""
         assignments: dict[str, Any] = {"written": 1, "written_at": _utc_text(written_at, "written_at")}
         if latency_ms is not None:
             assignments["latency_ms"] = _optional_float(latency_ms)
@@ -615,17 +582,13 @@ class _SQLStore:
         self._update_decision(period, assignments, require_unwritten=True)
 
     def set_latency(self, period: int, latency_ms: float) -> None:
-        """Record the decision's latency (ms) without a write (shadow mode, or a withheld heartbeat).
-
-        Raises:
-            StoreError: the period has no decision.
-        """
+        """Record the decision's latency (ms) without a write (shadow mode, or a withheld heartbeat); StoreError when
+        the period has no decision."""
         self._update_decision(period, {"latency_ms": _optional_float(latency_ms)}, require_unwritten=False)
 
     def decision(self, period: int) -> Decision | None:
         """The decision of ``period``, or None."""
-        rows = self._fetchall(f"{_SELECT_DECISIONS} WHERE period = ?", (int(period),))
-        return self._decision_from_row(rows[0]) if rows else None
+        return next(iter(self.decisions(period, int(period) + 1)), None)
 
     def last_decision(self) -> Decision | None:
         """The decision of the latest recorded period, or None for an empty store."""
@@ -634,14 +597,14 @@ class _SQLStore:
 
     def last_heartbeat(self) -> int | None:
         """The heartbeat of the latest decision that carries one (a live decision), or None."""
-        sql = "SELECT heartbeat FROM decisions WHERE heartbeat IS NOT NULL ORDER BY period DESC LIMIT 1"
-        rows = self._fetchall(sql)
+        rows = self._fetchall(
+            "SELECT heartbeat FROM decisions WHERE heartbeat IS NOT NULL ORDER BY period DESC LIMIT 1"
+        )
         return int(rows[0][0]) if rows else None
 
     def decisions(self, start: int | None = None, end: int | None = None) -> list[Decision]:
         """The decisions of the periods ``start <= period < end`` (either bound optional), ascending."""
-        bounds = {"period >= ?": start, "period < ?": end}
-        bounds = {test: int(value) for test, value in bounds.items() if value is not None}
+        bounds = {test: int(v) for test, v in {"period >= ?": start, "period < ?": end}.items() if v is not None}
         clause = f" WHERE {' AND '.join(bounds)}" if bounds else ""
         rows = self._fetchall(f"{_SELECT_DECISIONS}{clause} ORDER BY period", list(bounds.values()))
         return [self._decision_from_row(r) for r in rows]
@@ -671,22 +634,16 @@ class _SQLStore:
             (int(period) - int(count), int(period)),
         )
         out: list[tuple[int, dict]] = []
-        expected = int(period) - 1
-        for p, text in rows:
-            if p != expected:
+        for p, text in rows:  # newest first: stop at the first gap
+            if p != int(period) - 1 - len(out):
                 break
             out.append((int(p), _nan_for_null(json.loads(text))))
-            expected -= 1
         return out[::-1]
 
     def export_measured_csv(
-        self,
-        path: str | os.PathLike,
-        *,
-        rooms: Sequence[str],
-        utc_offset_hours: float = 8.0,
+        self, path: str | os.PathLike, *, rooms: Sequence[str], utc_offset_hours: float = 8.0,
         rules: ReadingRules = DEFAULT_RULES,
-    ) -> Path:
+    ) -> Path:  # fmt: skip
         """Write the stored measurements as a measured-data CSV (docs/measured-data.md), atomically; the path.
 
         Hour ``h``'s row (local start of hour h, ``utc_offset_hours`` east of UTC) takes ``outdoor_temp``, ``ghi``
@@ -729,8 +686,8 @@ class _SQLStore:
     def _usable_readings(
         self, wanted: Sequence[str], ranges: Mapping[str, tuple[float, float]]
     ) -> tuple[dict[int, dict[str, float]], int]:
-        """Period -> signal -> value as written (:func:`_as_written`) of the good, finite, in-range readings
-        of ``wanted``; and how many were out of range."""
+        """Period -> signal -> value as written (what the loader reads back from the CSV cell) of the good,
+        finite, in-range readings of ``wanted``; and how many were out of range."""
         marks = ", ".join("?" * len(wanted))
         rows = self._fetchall(
             f"SELECT period, signal, value, good FROM measurements WHERE signal IN ({marks}) ORDER BY period", wanted
@@ -740,7 +697,7 @@ class _SQLStore:
         for period, signal, value, good in rows:
             if not good or value is None or not math.isfinite(value):
                 continue
-            written = _as_written(value)
+            written = float(f"{value:{_CSV_FORMAT}}")
             lo, hi = ranges[signal]
             if not lo <= written <= hi:  # as written: a flow of 1e-5 kg/s is a cell 0.0000, below the lowest
                 out_of_range += 1
@@ -903,11 +860,10 @@ def make_store(cfg: Mapping[str, Any]) -> SQLiteStore | PostgresStore:
     """
     cfg = dict(to_plain(cfg))
     kind = str(cfg.pop("kind", "sqlite"))
-    lease = cfg.pop("lease_seconds", None)
     common = {
         "period_seconds": int(cfg.pop("period_seconds", 3600)),
         "site": str(cfg.pop("site", "") or ""),
-        "lease_seconds": None if lease is None else float(lease),
+        "lease_seconds": cfg.pop("lease_seconds", None),  # checked by the store
     }
     if kind == "sqlite":
         allowed, where = "path", cfg.pop("path", None)

@@ -96,16 +96,9 @@ class SimulatedSubstation:
     """
 
     def __init__(
-        self,
-        cfg: Any,
-        artifacts: EnvArtifacts,
-        server: Any,
-        *,
-        start_hour: int,
-        season_start: datetime,
-        faults: Sequence[Fault | Mapping[str, Any]] | None = None,
-        period_seconds: int = 3600,
-    ):
+        self, cfg: Any, artifacts: EnvArtifacts, server: Any, *, start_hour: int, season_start: datetime,
+        faults: Sequence[Fault | Mapping[str, Any]] | None = None, period_seconds: int = 3600,
+    ):  # fmt: skip
         io_cfg = cfg.control.io
         faults = list(io_cfg.faults) if faults is None else faults
         self.faults = [f if isinstance(f, Fault) else Fault.from_mapping(f) for f in faults]
@@ -147,7 +140,6 @@ class SimulatedSubstation:
         """The clock time of season hour ``hour``."""
         return self.season_start + timedelta(seconds=hour * self.period_seconds)
 
-    # ------------------------------------------------------------------ PLC logic
     def _command(self) -> tuple[float | None, bool]:
         """The supervisor's setpoint and whether its heartbeat is alive, as the PLC sees them now."""
         if self._server_up:
@@ -162,16 +154,13 @@ class SimulatedSubstation:
         usable = setpoint is not None and math.isfinite(float(setpoint))
         return (float(setpoint) if usable else None), alive and usable
 
-    def _local_curve(self) -> torch.Tensor:
-        outdoor = self._td["outdoor_temp"]
-        return water_curve(outdoor, self.curve[:, :1], self.curve[:, 1:], self.low, self.high)
-
     def advance(self) -> None:
         """Run the current hour with the PLC's choice of supply temperature, then publish the next period."""
         if self.hour >= self.season_hours:
             return  # the season is over: the values go stale
         setpoint, alive = self._command()
-        supply = torch.tensor([[setpoint]], dtype=torch.float32) if alive else self._local_curve()
+        local_curve = water_curve(self._td["outdoor_temp"], self.curve[:, :1], self.curve[:, 1:], self.low, self.high)
+        supply = torch.tensor([[setpoint]], dtype=torch.float32) if alive else local_curve
         self._td.set(SETPOINT_KEY, supply)
         nxt = self.env.step(self._td)["next"]
         row = {"season_hour": torch.tensor(self.hour), "outdoor_temp": self._td["outdoor_temp"][0].clone()}
@@ -189,7 +178,6 @@ class SimulatedSubstation:
             self.advance()
             self._server_faults()
 
-    # ------------------------------------------------------------------ publishing
     def readings(self) -> dict[str, float]:
         """What the sensors report at the current hour (before faults)."""
         td, h = self._td, min(self.hour, self.season_hours - 1)
@@ -200,9 +188,7 @@ class SimulatedSubstation:
         return values
 
     def _server_faults(self) -> None:
-        for fault in self.faults:
-            if fault.kind != "server_down":
-                continue
+        for fault in (f for f in self.faults if f.kind == "server_down"):
             if self.hour == fault.start and self._server_up:
                 log.warning("plant: the OPC UA server goes down at season hour %d for %d h", self.hour, fault.hours)
                 self.server.stop()
@@ -238,7 +224,6 @@ class SimulatedSubstation:
                     values[signal] = self._stuck.setdefault((fault.start, signal), values[signal])
         self.server.publish(values, now, status=status, source_times=times)
 
-    # ------------------------------------------------------------------ the record
     def rollout(self, from_hour: int | None = None) -> TensorDictBase:
         """The hours run since ``from_hour``, shaped as an env rollout [1, T] (``torchdh.metrics`` reads it)."""
         rows = [r for r in self.log if from_hour is None or int(r["season_hour"]) >= from_hour]
@@ -269,12 +254,10 @@ def _serve_season(plant: SimulatedSubstation, seconds: int) -> None:
         plant.on_period(boundary)
         if plant.log:
             last = plant.log[-1]
+            source = "local curve" if bool(last["local_curve"]) else "supervisor"
             log.info(
                 "hour %d: supply %.2f C (%s), mean indoor %.2f C",
-                int(last["season_hour"]),
-                float(last["supply_temp"]),
-                "local curve" if bool(last["local_curve"]) else "supervisor",
-                float(last["indoor_temp"].mean()),
+                *(int(last["season_hour"]), float(last["supply_temp"]), source, float(last["indoor_temp"].mean())),
             )
     log.info("the season is over")
 

@@ -10,17 +10,6 @@ from torchdh.plant.sources import CARRIERS, BoughtHeat, GasBoiler, HeatPump, Hea
 from torchdh.plant.tariff import TARIFF_KINDS, Tariff, TariffError, make_tariff
 
 __all__ = [
-    "CARRIERS",
-    "TARIFF_KINDS",
-    "BoughtHeat",
-    "DistributionPipe",
-    "GasBoiler",
-    "HeatPump",
-    "HeatSource",
-    "Plant",
-    "Tariff",
-    "TariffError",
-    "interp",
-    "make_source",
-    "make_tariff",
-]
+    "CARRIERS", "TARIFF_KINDS", "BoughtHeat", "DistributionPipe", "GasBoiler", "HeatPump", "HeatSource", "Plant",
+    "Tariff", "TariffError", "interp", "make_source", "make_tariff",
+]  # fmt: skip

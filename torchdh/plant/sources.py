@@ -81,19 +81,10 @@ class HeatPump:
     carrier = "electricity"
 
     def __init__(
-        self,
-        *,
-        carnot_fraction: float,
-        condenser_approach: float,
-        evaporator_approach: float,
-        source: str = "air",
-        source_temp: float | None = None,
-        defrost: Sequence[Sequence[float]] | None = None,
-        capacity: float | None = None,
-        backup_cop: float = 1.0,
-        min_lift: float = 5.0,
-        name: str = "heat_pump",
-    ):
+        self, *, carnot_fraction: float, condenser_approach: float, evaporator_approach: float, source: str = "air",
+        source_temp: float | None = None, defrost: Sequence[Sequence[float]] | None = None,
+        capacity: float | None = None, backup_cop: float = 1.0, min_lift: float = 5.0, name: str = "heat_pump",
+    ):  # fmt: skip
         if not 0 < carnot_fraction <= 1:
             raise ValueError(f"plant.carnot_fraction must lie in (0, 1], got {carnot_fraction}")
         if source not in ("air", "fixed"):
@@ -104,8 +95,7 @@ class HeatPump:
             raise ValueError(f"plant.capacity must be > 0 W or null, got {capacity}")
         if backup_cop <= 0 or min_lift <= 0:
             raise ValueError(f"plant.backup_cop and plant.min_lift must be > 0, got {backup_cop}, {min_lift}")
-        self.name = name
-        self.carnot_fraction = float(carnot_fraction)
+        self.name, self.carnot_fraction = name, float(carnot_fraction)
         self.condenser_approach, self.evaporator_approach = float(condenser_approach), float(evaporator_approach)
         self.source, self.source_temp = source, None if source_temp is None else float(source_temp)
         self.defrost = [tuple(map(float, p)) for p in (defrost or [])]
@@ -144,21 +134,15 @@ class GasBoiler:
     carrier = "gas"
 
     def __init__(
-        self,
-        *,
-        return_temp: Sequence[float],
-        efficiency: Sequence[float],
-        hhv_per_lhv: float,
-        name: str = "gas_boiler",
+        self, *, return_temp: Sequence[float], efficiency: Sequence[float], hhv_per_lhv: float, name: str = "gas_boiler"
     ):
         if any(not 0 < e <= 1.1 for e in efficiency):
             raise ValueError(f"plant.efficiency values must lie in (0, 1.1], got {list(efficiency)}")
         if not 1.0 <= float(hhv_per_lhv) <= 1.2:
             raise ValueError(f"plant.source.hhv_per_lhv must lie in [1, 1.2] (natural gas ~1.11), got {hhv_per_lhv}")
         interp(torch.zeros(1), return_temp, efficiency)  # checks the table
-        self.name = name
         self.return_temps, self.efficiencies = list(map(float, return_temp)), list(map(float, efficiency))
-        self.hhv_per_lhv = float(hhv_per_lhv)
+        self.name, self.hhv_per_lhv = name, float(hhv_per_lhv)
 
     def efficiency(self, return_temp: torch.Tensor) -> torch.Tensor:
         """Efficiency on the higher heating value, by return temperature (C)."""

@@ -36,10 +36,6 @@ class TariffError(ValueError):
     """A tariff config or file is malformed; the message says where and what to do."""
 
 
-def _hours_of_day(start: datetime, hours: int) -> torch.Tensor:
-    return (torch.arange(hours, dtype=torch.int64) + start.hour) % 24
-
-
 class Tariff:
     """Hourly price and carbon of a carrier over a season (see the module docstring)."""
 
@@ -94,15 +90,14 @@ class Tariff:
             return self._lookup(start, hours)
         if carrier != "electricity" or self.kind in ("flat", "hourly"):
             return flat_price, carbon
-        hour = _hours_of_day(start, hours)
+        hour = (torch.arange(hours, dtype=torch.int64) + start.hour) % 24
         if self.kind == "time_of_use":
             return self._by_hour[hour], carbon
         # synthetic: mean * (1 + a_d cos(2 pi (h - peak) / 24) + a_w (weekend ? -1 : +1 / 2.5))
         shape = self.cfg["shape"]
         daily = float(shape["daily_amplitude"]) * torch.cos(2 * math.pi * (hour - int(shape["peak_hour"])) / 24)
         day = (start.weekday() * 24 + start.hour + torch.arange(hours)) // 24 % 7  # 0 = Monday
-        weekday = day >= 5
-        weekly = torch.where(weekday, -float(shape["weekly_amplitude"]), 0.4 * float(shape["weekly_amplitude"]))
+        weekly = torch.where(day >= 5, -float(shape["weekly_amplitude"]), 0.4 * float(shape["weekly_amplitude"]))
         return (self.price["electricity"] * (1 + daily + weekly)).clamp(min=0.0), carbon
 
     def _lookup(self, start: datetime, hours: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -134,7 +129,6 @@ def _read_hourly_csv(path: Path) -> tuple[torch.Tensor, torch.Tensor]:
     if missing:
         raise TariffError(f"{path}: missing column(s) {missing}; found {list(table.columns)}")
     out: dict[int, tuple[float, float]] = {}
-    previous = None
     for i, row in enumerate(table.itertuples(index=False), start=2):
         try:
             when = datetime.fromisoformat(str(row.timestamp))
@@ -149,9 +143,8 @@ def _read_hourly_csv(path: Path) -> tuple[torch.Tensor, torch.Tensor]:
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise TariffError(f"{path}, line {i}, column {column}: {value!r} is not a number >= 0")
         stamp = int(when.timestamp())
-        if previous is not None and stamp <= previous:
+        if out and stamp <= next(reversed(out)):
             raise TariffError(f"{path}, line {i}: {row.timestamp} does not come after the previous row")
-        previous = stamp
         out[stamp] = (float(row.price), float(row.carbon_intensity))
     if not out:
         raise TariffError(f"{path}: no rows")
