@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 from test_summary import _results
 
-from torchdh.reports.summary import README_TABLE_MARKERS, collect_runs, summarize_runs
+from torchdh.reports.summary import collect_runs, summarize_runs
+from torchdh.reports.tables import README_TABLE_MARKERS
 
 ROOT = Path(__file__).parents[1]
 _spec = importlib.util.spec_from_file_location("summarize", ROOT / "summarize.py")

@@ -123,11 +123,12 @@ def test_the_coupling_and_the_persistence_are_the_configured_ones() -> None:
     clearness keeps the copula's rank correlation (Spearman = 6/pi asin(corr / 2))."""
     from scipy import stats
 
-    from torchdh.weather.synthetic import _daily_latents, _season_keys, _simulate, calibrate
+    from torchdh.utils.random import season_keys
+    from torchdh.weather.synthetic import _daily_latents, _simulate, calibrate
 
     corr = -0.5
     cfg = SyntheticWeatherConfig.with_options(anomaly_clearness_corr=corr)
-    keys = _season_keys(["Beijing"] * 2000, list(range(2000)))
+    keys = season_keys(["Beijing"] * 2000, list(range(2000)))
     anomaly, latent = _daily_latents(keys, 84, cfg)
     assert np.corrcoef(anomaly.ravel(), latent.ravel())[0, 1] == pytest.approx(corr, abs=0.02)
     for series, phi in ((anomaly, cfg.anomaly_ar), (latent, cfg.clearness_ar)):
@@ -140,9 +141,10 @@ def test_the_coupling_and_the_persistence_are_the_configured_ones() -> None:
     assert rho == pytest.approx(6 / np.pi * np.arcsin(corr / 2), abs=0.03)
     # today's default stays independent, bit for bit the streams it always drew
     independent, latent0 = _daily_latents(keys[:10], 84, SyntheticWeatherConfig.default())
-    from torchdh.weather.generator import _STREAM_CLEAR, _ar1, _standard_normals
+    from torchdh.utils.random import standard_normals
+    from torchdh.weather.generator import _STREAM_CLEAR, _ar1
 
-    assert np.array_equal(latent0, _ar1(_standard_normals(keys[:10], _STREAM_CLEAR, 84), 0.4))
+    assert np.array_equal(latent0, _ar1(standard_normals(keys[:10], _STREAM_CLEAR, 84), 0.4))
     with pytest.raises(ValueError, match="out of reach"):
         SyntheticWeatherConfig.with_options(anomaly_clearness_corr=-0.99)
 
@@ -473,12 +475,13 @@ def test_load_weather_epw(epw_file, tmp_path) -> None:
 
 
 def test_domain_randomisation_draws_each_seasons_parameters_in_range() -> None:
-    from torchdh.weather.synthetic import RANDOMIZABLE, _season_keys, season_parameters
+    from torchdh.utils.random import season_keys
+    from torchdh.weather.synthetic import RANDOMIZABLE, season_parameters
 
     ranges = OmegaConf.to_container(OmegaConf.load(CONF.parent / "randomize" / "weather.yaml"))
     assert set(ranges) == set(RANDOMIZABLE)
     cfg = SyntheticWeatherConfig.default()
-    keys = _season_keys(["Harbin"] * 500, list(range(500)))
+    keys = season_keys(["Harbin"] * 500, list(range(500)))
     drawn = season_parameters(keys, cfg, ranges)
     for name, (low, high) in ranges.items():
         assert drawn[name].min() >= low and drawn[name].max() <= high, name

@@ -7,7 +7,7 @@ vectorised by :class:`StackedDQN`; :func:`load_policy` loads a saved ``agent.pt`
 """
 
 from torchdh.agents.actor_critic import ActorCriticAgent
-from torchdh.agents.dqn import DQNAgent, make_q_network
+from torchdh.agents.dqn import DQNAgent
 from torchdh.agents.interface import Agent
 from torchdh.agents.policy import (
     AGENT_FILE,
@@ -28,26 +28,8 @@ from torchdh.agents.train_log import make_logger
 from torchdh.agents.trainer import TrainResult, train, train_seeds
 
 __all__ = [
-    "AGENT_FILE",
-    "ActorCriticAgent",
-    "Agent",
-    "agent_action_space",
-    "DQNAgent",
-    "FrameReplayBuffer",
-    "TrainResult",
-    "TrainSettings",
-    "env_action_mode",
-    "history_shape",
-    "load_agent_file",
-    "load_policy",
-    "make_logger",
-    "make_q_network",
-    "make_train_env",
-    "save_agent",
-    "saved_action_mode",
-    "saved_action_space",
-    "seed_run_dirs",
-    "StackedDQN",
-    "train",
+    "AGENT_FILE", "ActorCriticAgent", "Agent", "agent_action_space", "DQNAgent", "FrameReplayBuffer", "TrainResult",
+    "TrainSettings", "env_action_mode", "history_shape", "load_agent_file", "load_policy", "make_logger",
+    "make_train_env", "save_agent", "saved_action_mode", "saved_action_space", "seed_run_dirs", "StackedDQN", "train",
     "train_seeds",
-]
+]  # fmt: skip

@@ -5,10 +5,8 @@ env's ``OffsetAction(continuous=True)``. Actor: an MLP then ``TanhModule`` onto 
 ``ValueOperator`` over an MLP of ``(observation, action)``; loss: ``DDPGLoss`` or ``TD3Loss`` (two critics,
 target smoothing ``policy_noise`` / ``noise_clip`` K, the actor every ``policy_delay`` critic updates) with a
 TD(0) estimator; targets: ``SoftUpdate`` (``tau``); exploration: :class:`SeededGaussianNoise`, sigma (K)
-annealed over ``fraction`` of the frames; Adam for the actor and the critic(s).
-
-``agent.loss_impl`` as for the DQN: ``torchrl`` calls the loss's own methods on a TensorDict sample; ``lean``
-(default) computes the same losses on the sample's tensors with the parameters the TorchRL loss owns.
+annealed over ``fraction`` of the frames; Adam for the actor and the critic(s). ``agent.loss_impl``: as for the DQN
+(``lean``, the default, computes the TorchRL loss's losses on the sample's tensors with the parameters it owns).
 """
 
 from __future__ import annotations
@@ -30,13 +28,14 @@ from torchdh import fastpaths
 from torchdh.agents.dqn import (
     _ACTIVATION_FN,
     LOSS_IMPLS,
+    SeededStreams,
     annealed,
     grad_clip_norm,
     make_mlp,
     mlp_forward,
     stream_seed,
 )
-from torchdh.agents.interface import Agent, AgentConfig
+from torchdh.agents.interface import Agent, AgentConfig, action_bounds
 
 __all__ = ["ActorCriticAgent", "SeededGaussianNoise", "make_actor", "CONTINUOUS_ALGORITHMS"]
 
@@ -55,7 +54,7 @@ def make_actor(
     )
 
 
-class SeededGaussianNoise(AdditiveGaussianModule):
+class SeededGaussianNoise(SeededStreams, AdditiveGaussianModule):
     """``AdditiveGaussianModule`` whose noise comes from a seeded (CPU, checkpointed) generator.
 
     ``action += sigma * N(0, 1)``, projected onto the spec's bounds; sigma (K) annealed by :meth:`anneal`.
@@ -63,7 +62,7 @@ class SeededGaussianNoise(AdditiveGaussianModule):
 
     def __init__(self, spec: Bounded, *, seed: int, **kwargs: Any):
         super().__init__(spec, **kwargs)
-        self.generator = torch.Generator().manual_seed(stream_seed(seed, "exploration"))
+        self.generators = [torch.Generator().manual_seed(stream_seed(seed, "exploration"))]
 
     @property
     def value(self) -> float:
@@ -75,16 +74,8 @@ class SeededGaussianNoise(AdditiveGaussianModule):
         self.sigma.copy_(annealed(self.sigma_init, self.sigma_end, self.annealing_num_steps, frames))
 
     def _add_noise(self, action: torch.Tensor) -> torch.Tensor:
-        noise = torch.randn(action.shape, generator=self.generator).to(device=action.device, dtype=action.dtype)
+        noise = torch.randn(action.shape, generator=self.generators[0]).to(device=action.device, dtype=action.dtype)
         return self.spec[self.action_key].project(action + self.mean + self.std * self.sigma * noise)
-
-    def generator_states(self) -> list[torch.Tensor]:
-        return [self.generator.get_state()]
-
-    def set_generator_states(self, states: Sequence[torch.Tensor]) -> None:
-        if len(states) != 1:
-            raise ValueError(f"{len(states)} exploration RNG states for one stream")
-        self.generator.set_state(states[0])
 
 
 @dataclass
@@ -232,12 +223,8 @@ class ActorCriticAgent(Agent):
 
     def saved(self) -> dict[str, Any]:
         """The actor's weights and its action range (K)."""
-        space = self.exploration.spec["action"].space
-        return {
-            "actor": self.actor.state_dict(),
-            "action_low": float(space.low.min()),
-            "action_high": float(space.high.max()),
-        }
+        low, high = action_bounds(self.exploration.spec["action"])
+        return {"actor": self.actor.state_dict(), "action_low": low, "action_high": high}
 
     @classmethod
     def load_actor(cls, saved: Mapping[str, Any]) -> TensorDictSequential:
@@ -327,7 +314,6 @@ class ActorCriticAgent(Agent):
                 self.target_updater.step()
         return value_loss.detach()
 
-    # ------------------------------------------------------------------ checkpoint
     def state_dict(self) -> dict[str, Any]:
         return {
             "loss": self.loss.state_dict(),  # actor, critic(s) and their targets

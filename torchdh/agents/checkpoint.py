@@ -32,28 +32,11 @@ CHECKPOINT = "checkpoint.pt"
 #: other setting must be the checkpoint's (a new learning rate or gamma mixed with the saved optimizer and
 #: exploration states silently).
 RESUMABLE_SETTINGS = (
-    "resume",
-    "progress",
-    "evaluate",
-    "figures",
-    "policies",
-    "agents",
-    "evaluation",
-    "logger",
-    "paths",
-    "hydra",
-    "device",
-    "train.num_threads",
-    "train.compile",
+    "resume", "progress", "evaluate", "figures", "policies", "agents", "evaluation", "logger", "paths", "hydra",
+    "device", "train.num_threads", "train.compile",
     "train.max_rounds",  # a time-boxed session (+train.max_rounds=N) resumed without the box
-    "seed",  # the seeds are checked on their own (the checkpoint's state["seeds"])
-    "train.seeds",
-)
-
-
-def accelerator_rng_state(device: torch.device) -> torch.Tensor | None:
-    """The default generator's state of an accelerator ``device``; None on the CPU (``torch.get_rng_state``)."""
-    return None if device.type == "cpu" else torch.get_device_module(device).get_rng_state(device)
+    "seed", "train.seeds",  # the seeds are checked on their own (the checkpoint's state["seeds"])
+)  # fmt: skip
 
 
 def env_rngs(env: Any) -> list[torch.Generator]:
@@ -77,8 +60,8 @@ def save_checkpoint(
     """Add the global RNGs' states to ``state`` (the loop's progress: frames, seconds, log, env_rng, logger),
     then write the checkpoint atomically, with ``settings.checkpoint_config`` (what a resume is checked against)."""
     device = resolve_device(settings.device)
-    state.update(torch_rng=torch.get_rng_state(), accelerator_rng=accelerator_rng_state(device))
-    state.update(accelerator_type=device.type)
+    accelerator = None if device.type == "cpu" else torch.get_device_module(device).get_rng_state(device)
+    state.update(torch_rng=torch.get_rng_state(), accelerator_rng=accelerator, accelerator_type=device.type)
     blob = {
         "agent": learner.state_dict(),
         "replay": replay.state_dict(),

@@ -31,15 +31,9 @@ from torchdh import fastpaths
 from torchdh.agents.interface import Agent, AgentConfig
 
 __all__ = [
-    "DQNAgent",
-    "SeededEGreedy",
-    "make_mlp",
-    "make_q_network",
-    "mlp_forward",
-    "stream_seed",
-    "td_prediction_and_target",
+    "DQNAgent", "SeededEGreedy", "SeededStreams", "make_mlp", "mlp_forward", "stream_seed", "td_prediction_and_target",
     "ACTIVATIONS",
-]
+]  # fmt: skip
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 _ACTIVATION_FN = {"relu": torch.relu, "tanh": torch.tanh, "elu": F.elu}
@@ -57,13 +51,6 @@ def make_mlp(in_features: int, out_features: int, num_cells: Sequence[int] = (64
         num_cells=[int(c) for c in num_cells],
         activation_class=ACTIVATIONS[activation],
     )
-
-
-def make_q_network(
-    obs_dim: int, n_actions: int, num_cells: tuple[int, ...] = (64, 64), activation: str = "relu"
-) -> MLP:
-    """MLP ``obs_dim -> num_cells -> n_actions`` (action values, one per discrete action)."""
-    return make_mlp(obs_dim, n_actions, num_cells, activation)
 
 
 def mlp_forward(x: torch.Tensor, params: Sequence[torch.Tensor], activation: Callable) -> torch.Tensor:
@@ -88,7 +75,22 @@ def stream_seed(seed: int, stream: str) -> int:
     return int.from_bytes(digest[:8], "little") >> 1
 
 
-class SeededEGreedy(EGreedyModule):
+class SeededStreams:
+    """The checkpointed states of an exploration module's seeded CPU ``generators`` (one per seed stream)."""
+
+    generators: list[torch.Generator]
+
+    def generator_states(self) -> list[torch.Tensor]:
+        return [g.get_state() for g in self.generators]
+
+    def set_generator_states(self, states: Sequence[torch.Tensor]) -> None:
+        if len(states) != len(self.generators):
+            raise ValueError(f"{len(states)} exploration RNG states for {len(self.generators)} streams")
+        for g, state in zip(self.generators, states):
+            g.set_state(state)
+
+
+class SeededEGreedy(SeededStreams, EGreedyModule):
     """``EGreedyModule`` whose coin flips and random actions come from seeded generators.
 
     ``seeds``: one stream per equal block of rows (the K seeds of a vectorised run), so a seed explores the
@@ -124,15 +126,6 @@ class SeededEGreedy(EGreedyModule):
     def anneal(self, frames: int) -> None:
         """Epsilon after ``frames`` frames (per seed), linear over ``annealing_num_steps`` frames."""
         self.eps.copy_(annealed(self.eps_init, self.eps_end, self.annealing_num_steps, frames))
-
-    def generator_states(self) -> list[torch.Tensor]:
-        return [g.get_state() for g in self.generators]
-
-    def set_generator_states(self, states: Sequence[torch.Tensor]) -> None:
-        if len(states) != len(self.generators):
-            raise ValueError(f"{len(states)} exploration RNG states for {len(self.generators)} streams")
-        for g, state in zip(self.generators, states):
-            g.set_state(state)
 
 
 def grad_clip_norm(clip: float | None) -> float | None:
@@ -249,7 +242,7 @@ class DQNAgent(Agent):
             n_actions = int(n_actions.space.n)
         net_cfg = agent_cfg["network"]
         spec = OneHot(int(n_actions))  # unbatched: the actor and EGreedy serve any batch size
-        mlp = make_q_network(obs_dim, n_actions, tuple(net_cfg["num_cells"]), str(net_cfg["activation"])).to(device)
+        mlp = make_mlp(obs_dim, n_actions, tuple(net_cfg["num_cells"]), str(net_cfg["activation"])).to(device)
         actor = QValueActor(mlp, in_keys=["observation"], spec=spec)
         expl = agent_cfg["exploration"]
         gamma, anneal = float(agent_cfg["gamma"]), max(1, int(round(float(expl["fraction"]) * total_frames)))
@@ -331,12 +324,11 @@ class DQNAgent(Agent):
     @classmethod
     def load_actor(cls, saved: Mapping[str, Any]) -> QValueActor:
         net = saved["network"]
-        mlp = make_q_network(saved["obs_dim"], saved["n_actions"], tuple(net["num_cells"]), str(net["activation"]))
+        mlp = make_mlp(saved["obs_dim"], saved["n_actions"], tuple(net["num_cells"]), str(net["activation"]))
         actor = QValueActor(mlp, in_keys=["observation"], spec=OneHot(saved["n_actions"]))
         actor.load_state_dict(saved["actor"])
         return actor
 
-    # ------------------------------------------------------------------ checkpoint
     def state_dict(self) -> dict[str, Any]:
         return {
             "loss": self.loss.state_dict(),  # online and target parameters

@@ -22,7 +22,12 @@ from torchrl.data import TensorSpec
 if TYPE_CHECKING:
     from torchdh.agents.replay import FrameReplayBuffer
 
-__all__ = ["Agent", "AgentConfig", "Batch", "Exploration", "Learner", "NetworkConfig"]
+__all__ = ["Agent", "AgentConfig", "Batch", "Exploration", "Learner", "NetworkConfig", "action_bounds"]
+
+
+def action_bounds(spec: TensorSpec) -> tuple[float, float]:
+    """``(low, high)`` of a ``Bounded`` continuous action spec over its entries, K."""
+    return float(spec.space.low.min()), float(spec.space.high.max())
 
 
 @dataclass

@@ -10,6 +10,7 @@ import torch
 from omegaconf import OmegaConf
 from torchrl.data import Bounded, OneHot, TensorSpec
 
+from torchdh.agents.interface import action_bounds
 from torchdh.agents.train_env import history_shape
 
 if TYPE_CHECKING:
@@ -53,9 +54,7 @@ class RunPlan:
             raise ValueError(f"train.steps_per_batch={steps_per_batch} must divide the episode's {episode_steps} steps")
         H, F = history_shape(env)
         action_spec = env.full_action_spec["action"]
-        bounds = None
-        if action_spec.dtype.is_floating_point:  # a Bounded continuous offset
-            bounds = (float(action_spec.space.low.min()), float(action_spec.space.high.max()))
+        bounds = action_bounds(action_spec) if action_spec.dtype.is_floating_point else None  # a continuous offset
         rounds = math.ceil(settings.episodes / num_envs)
         return cls(num_envs, steps_per_batch, episode_steps, rounds, H, F, int(action_spec.shape[-1]), n_seeds, bounds)
 

@@ -13,20 +13,13 @@ from typing import Any
 
 from hydra.utils import get_class
 
-from torchdh.agents.interface import Agent
+from torchdh.agents.interface import Agent, action_bounds
 from torchdh.utils.io import atomic_torch_save, load_torch_file, nonfinite_tensors, to_plain
 
 __all__ = [
-    "AGENT_FILE",
-    "save_agent",
-    "load_policy",
-    "load_agent_file",
-    "saved_action_mode",
-    "saved_action_space",
-    "agent_action_space",
-    "env_action_mode",
-    "AGENT_FORMATS",
-]
+    "AGENT_FILE", "save_agent", "load_policy", "load_agent_file", "saved_action_mode", "saved_action_space",
+    "agent_action_space", "env_action_mode", "AGENT_FORMATS",
+]  # fmt: skip
 
 AGENT_FILE = "agent.pt"
 #: agent.pt's format by the agent's action space: a Q-network (one-hot actions), a deterministic actor (offsets)
@@ -136,7 +129,7 @@ def load_policy(path: str | os.PathLike, env: Any = None, cfg: Any = None) -> An
                 f"{obs} / {act}: evaluate with the env config the agent was trained with"
             )
         if space == "continuous":
-            bounds = (float(action_spec.space.low.min()), float(action_spec.space.high.max()))
+            bounds = action_bounds(action_spec)
             if bounds != (blob["action_low"], blob["action_high"]):  # the env would clip the actor's offsets
                 raise ValueError(
                     f"agent {path} acts on offsets in [{blob['action_low']}, {blob['action_high']}] K, the env's "

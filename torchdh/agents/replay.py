@@ -7,9 +7,6 @@ episode's slot in a *prefix* store of the ``H`` warm-up frames before step 0, an
 sample time. The collector writes the ``B`` envs in lock step (env ``b`` at step ``t`` at position
 ``t * B + b``), so step ``s - k`` of an env is ``k * B`` positions back; transitions whose history the ring
 overwrote are never sampled (:meth:`FrameReplayBuffer._valid`).
-
-K seeds share one buffer as K blocks of rows, each sampled from its own generator with a ring of
-``capacity / K``: seed k draws what a single-seed buffer would.
 """
 
 from __future__ import annotations
@@ -35,9 +32,9 @@ class FrameReplayBuffer:
         n_actions: K, size of the one-hot action (discrete), or of the action vector (continuous).
         continuous: the action is a float vector [n_actions] (DDPG, TD3), stored as is.
         min_episode_steps: the shortest episode (sizes the prefix store), >= 1.
-        seed: seed of the sampling generator, or one seed per equal block of environments (the
-            seeds of a vectorised run; each block's ring is ``capacity / K``, a whole number of
-            steps of its ``n_envs / K`` environments).
+        seed: seed of the sampling generator, or one per equal block of environments (the K seeds of a vectorised
+            run: each block's ring is ``capacity / K``, whole steps of its ``n_envs / K`` environments, so seed k
+            draws what a single-seed buffer would).
         device: where the storage lives (``train.device``); the sampling generators stay on the CPU.
     """
 
@@ -96,7 +93,6 @@ class FrameReplayBuffer:
         self._step_offset = k - H  # step of window frame k = s - H + k
         self._ring_lag = (H - k) * self.n_envs  # its write index = g - (H - k) B (lock step)
 
-    # ------------------------------------------------------------------ size
     def __len__(self) -> int:
         return min(self.written, self.capacity)
 
@@ -106,7 +102,6 @@ class FrameReplayBuffer:
         tensors = (self._frames, self.action, self.reward, self.done, self.terminated, self.step, self.slot)
         return sum(t.numel() * t.element_size() for t in tensors)
 
-    # ------------------------------------------------------------------ write
     def extend(self, data: TensorDictBase, step: torch.Tensor) -> None:
         """Add a collector batch ``data`` [B, T] (or [B]); ``step`` [B, T] is each row's step
         in its episode (0 at the reset observation)."""
@@ -149,7 +144,6 @@ class FrameReplayBuffer:
             self.slot[pos] = self.env_slot.to(torch.int32)
             self.written += B
 
-    # ------------------------------------------------------------------ read
     def _valid(self, g: torch.Tensor) -> torch.Tensor:
         """Transitions (global write indices ``g``) whose whole history is still stored."""
         s = self.step[g % self.capacity].to(torch.int64)
@@ -229,7 +223,6 @@ class FrameReplayBuffer:
         """``n`` transitions drawn uniformly (with replacement), as :meth:`gather_tensors`."""
         return self.gather_tensors(self.sample_indices(n))
 
-    # ------------------------------------------------------------------ checkpoint
     def _config(self) -> dict[str, int]:
         """The sizes a checkpoint must match to be loaded into this buffer."""
         keys = ("capacity", "n_envs", "frame_dim", "history", "n_actions", "n_slots", "groups", "continuous")

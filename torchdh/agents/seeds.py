@@ -76,7 +76,6 @@ def make_replay(settings: TrainSettings, plan: RunPlan, seeds: Sequence[int]) ->
             f"{plan.history} past hours: a replay that wraps around must hold (history + 1) x num_envs = "
             f"{(plan.history + 1) * plan.num_envs} transitions, or sampled transitions lose their history"
         )
-    replay_seeds = [stream_seed(int(s), "replay") for s in seeds]  # apart from the season draws and the network
     return FrameReplayBuffer(
         capacity * len(seeds),
         n_envs=plan.num_envs * len(seeds),
@@ -84,7 +83,7 @@ def make_replay(settings: TrainSettings, plan: RunPlan, seeds: Sequence[int]) ->
         history=plan.history,
         n_actions=plan.n_actions,
         min_episode_steps=plan.episode_steps,
-        seed=replay_seeds if len(replay_seeds) > 1 else replay_seeds[0],
+        seed=[stream_seed(int(s), "replay") for s in seeds],  # apart from the season draws and the network
         device=resolve_device(settings.device),
         continuous=plan.action_space == "continuous",
     )

@@ -208,7 +208,6 @@ class StackedDQN:
                 agent.updates = self.updates
         return self.agents
 
-    # ------------------------------------------------------------------ checkpoint
     def state_dict(self) -> dict[str, Any]:
         return {
             "online": [p.detach().clone() for p in self.online],

@@ -12,7 +12,7 @@ from torchdh.envs import EnvArtifacts
 if TYPE_CHECKING:
     from torchdh.agents.settings import TrainSettings
 
-__all__ = ["history_shape", "make_train_env", "season_stream_seeds"]
+__all__ = ["history_shape", "make_train_env"]
 
 
 def history_shape(env: Any) -> tuple[int, int]:
@@ -30,11 +30,6 @@ def history_shape(env: Any) -> tuple[int, int]:
     return n_frames - 1, width // n_frames
 
 
-def season_stream_seeds(seeds: Sequence[int]) -> list[int]:
-    """The season draws' generator seed of each run seed: its own named stream, ``stream_seed(seed, "seasons")``."""
-    return [stream_seed(int(s), "seasons") for s in seeds]
-
-
 def make_train_env(settings: TrainSettings, artifacts: EnvArtifacts, seed: int | Sequence[int] | None = None) -> Any:
     """The training env: ``train.model``, the agent's action mode, ``train.num_envs`` rows per seed (``seed``:
     one, or the K seeds of a vectorised run, each row block drawing its seed's seasons), the training cities,
@@ -49,7 +44,7 @@ def make_train_env(settings: TrainSettings, artifacts: EnvArtifacts, seed: int |
     if "test" in cities or TEST_CITY in cities:
         raise ValueError(f"env.seasons.cities={pool_cities!r} includes the test city {TEST_CITY}: train on 'train'")
     seeds = [int(settings.seed if seed is None else seed)] if not isinstance(seed, Sequence) else [int(s) for s in seed]
-    streams = season_stream_seeds(seeds)
+    streams = [stream_seed(s, "seasons") for s in seeds]
     env = make_env(
         settings.env,
         artifacts,

@@ -46,30 +46,24 @@ def make_logger(
             f"logger={backend} needs the {package!r} package, which is not installed: "
             f"pip install {package} (or train with the default logger=csv)"
         )
+    from torchrl.record.loggers import CSVLogger, MLFlowLogger, TensorboardLogger, WandbLogger
+
     run_dir = Path(run_dir)
     exp_name = str(logger_cfg["exp_name"])
     log_dir = str(run_dir / str(logger_cfg["log_dir"]))
     if backend == "csv":
-        from torchrl.record.loggers import CSVLogger
-
         logger = CSVLogger(exp_name, log_dir=log_dir)
         # its files are appended to: clear them (a resumed run's rows are written back from the checkpoint below)
         scalars = Path(logger.experiment.log_dir) / "scalars"
         shutil.rmtree(scalars, ignore_errors=True)
         scalars.mkdir(parents=True)
     elif backend == "tensorboard":
-        from torchrl.record.loggers import TensorboardLogger
-
         logger = TensorboardLogger(exp_name, log_dir=log_dir)
     elif backend == "wandb":
-        from torchrl.record.loggers import WandbLogger
-
         resume = {} if saved_state is None else {"id": saved_state.get("local", {}).get("id"), "resume": "must"}
         project, offline = logger_cfg.get("project"), bool(logger_cfg.get("offline", False))
         logger = WandbLogger(exp_name, save_dir=log_dir, project=project, offline=offline, **resume)
     else:
-        from torchrl.record.loggers import MLFlowLogger
-
         uri = logger_cfg.get("tracking_uri") or f"sqlite:///{(run_dir / 'mlflow.db').resolve()}"
         logger = MLFlowLogger(exp_name, tracking_uri=str(uri))
     if saved_state is not None and backend in ("csv", "wandb"):

@@ -7,12 +7,6 @@ from torchdh.building.model import INPUTS, WEATHER_KEYS, BuildingModel, Operator
 from torchdh.building.network import BuildingNetwork, build_network
 
 __all__ = [
-    "BuildingModel",
-    "BuildingNetwork",
-    "INPUTS",
-    "Operators",
-    "PhysicsModel",
-    "WEATHER_KEYS",
-    "build_network",
+    "BuildingModel", "BuildingNetwork", "INPUTS", "Operators", "PhysicsModel", "WEATHER_KEYS", "build_network",
     "make_physics_model",
-]
+]  # fmt: skip

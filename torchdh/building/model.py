@@ -129,7 +129,6 @@ class BuildingModel:
         """Build from a ``conf/building/*.yaml`` node."""
         return cls(build_network(cfg), name=str(cfg.get("name", "building")))
 
-    # ------------------------------------------------------------------ sizes and names
     @property
     def n_rooms(self) -> int:
         """Number of occupied apartments (the indoor temperatures to control)."""
@@ -143,7 +142,6 @@ class BuildingModel:
     def room_names(self) -> tuple[str, ...]:
         return self.network.room_names
 
-    # ------------------------------------------------------------------ operators
     def check_mass_flow(self, mass_flow: torch.Tensor) -> torch.Tensor:
         """Validate a substation flow [B] (kg/s) against the config's accepted range."""
         mass_flow = torch.as_tensor(mass_flow, dtype=torch.float64)
@@ -182,13 +180,8 @@ class BuildingModel:
     def operators(self, mass_flow: torch.Tensor) -> Operators:
         """Exact hourly operators for flows [B] (cached for the last flows seen)."""
         mass_flow = torch.as_tensor(mass_flow, dtype=torch.float64)
-        cached = self._ops_cache
-        if (
-            cached is not None
-            and cached.mass_flow.shape == mass_flow.shape
-            and torch.equal(cached.mass_flow, mass_flow)
-        ):
-            return cached  # already validated
+        if self._ops_cache is not None and torch.equal(self._ops_cache.mass_flow, mass_flow):
+            return self._ops_cache  # already validated
         mass_flow = self.check_mass_flow(mass_flow)
         # environments usually share one flow: build each distinct flow's operators once
         unique, inverse = torch.unique(mass_flow, return_inverse=True)
@@ -216,7 +209,6 @@ class BuildingModel:
             mass_flow.clone(), phi.contiguous(), gamma.contiguous(), rows, -(rows @ b) * h, bypass, a_inv, b
         )
 
-    # ------------------------------------------------------------------ inputs
     def inputs(self, weather: TensorDict, supply_temp: torch.Tensor) -> torch.Tensor:
         """Input vectors u [..., nu] (float64) from weather [...] and supply temperature [...] C."""
         missing = [k for k in WEATHER_KEYS if k not in weather.keys()]
@@ -236,7 +228,6 @@ class BuildingModel:
         ]
         return torch.cat([outdoor[..., None], *fixed, supply_temp[..., None], irradiance, profile[..., None]], dim=-1)
 
-    # ------------------------------------------------------------------ states and steps
     def steady_state(self, u: torch.Tensor, mass_flow: torch.Tensor) -> torch.Tensor:
         """Steady state x = -A^-1 B u [B, n] for constant inputs u [B, nu]."""
         ops = self.operators(mass_flow)

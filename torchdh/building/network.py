@@ -28,37 +28,22 @@ NODE_KINDS = ("air", "mass", "floor")
 
 @dataclass(frozen=True)
 class BuildingNetwork:
-    """The assembled (unbatched, float64) RC network of one building.
+    """The assembled (unbatched, float64) RC network of one building."""
 
-    Attributes:
-        names: apartment names ``"<storey><facade>"`` (storey 1 = ground floor), all apartments.
-        occupied: bool [n_apartments], heated apartments (their air temperature is an output).
-        capacity: [n_states] J/K.
-        laplacian: [n_states, n_states] W/K, node-node conductances and boundary diagonal.
-        boundary: [n_states, 3] W/K to (outdoor, ground, neighbour).
-        flux_gain: [n_states, 5] W per W/m2 of facade irradiance (E, S, W, N) and W per unit
-            of the internal-gain profile.
-        emitter_ua: [n_apartments] W/K water-to-screed (0 for empty apartments).
-        flow_weights: [n_apartments] share of the substation flow (sum 1, 0 if empty).
-        ground_temp, neighbour_temp: C.
-        internal_profile: [24] dimensionless daily profile of internal gains (local hour).
-        mass_flow_range: (min, max) accepted substation flow, kg/s.
-        nominal_mass_flow: kg/s.
-    """
-
-    names: tuple[str, ...]
-    occupied: torch.Tensor
-    capacity: torch.Tensor
-    laplacian: torch.Tensor
-    boundary: torch.Tensor
+    names: tuple[str, ...]  # apartment names "<storey><facade>" (storey 1 = ground floor), all apartments
+    occupied: torch.Tensor  # bool [n_apartments]: heated apartments (their air temperature is an output)
+    capacity: torch.Tensor  # [n_states] J/K
+    laplacian: torch.Tensor  # [n_states, n_states] W/K: node-node conductances and the boundary diagonal
+    boundary: torch.Tensor  # [n_states, 3] W/K to (outdoor, ground, neighbour)
+    #: [n_states, 5] W per W/m2 of facade irradiance (E, S, W, N) and W per unit of the internal-gain profile
     flux_gain: torch.Tensor
-    emitter_ua: torch.Tensor
-    flow_weights: torch.Tensor
-    ground_temp: float
-    neighbour_temp: float
-    internal_profile: torch.Tensor
-    mass_flow_range: tuple[float, float]
-    nominal_mass_flow: float
+    emitter_ua: torch.Tensor  # [n_apartments] W/K water-to-screed (0 for empty apartments)
+    flow_weights: torch.Tensor  # [n_apartments] share of the substation flow (sum 1, 0 if empty)
+    ground_temp: float  # C
+    neighbour_temp: float  # C
+    internal_profile: torch.Tensor  # [24] dimensionless daily profile of internal gains (local hour)
+    mass_flow_range: tuple[float, float]  # (min, max) accepted substation flow, kg/s
+    nominal_mass_flow: float  # kg/s
 
     @property
     def n_apartments(self) -> int:
@@ -111,15 +96,11 @@ class _Layout:
     def storey_of(self) -> torch.Tensor:
         return torch.arange(self.n) // self.per_storey
 
-    @property
-    def is_end(self) -> torch.Tensor:
-        """Apartments at either end of their storey (bool [n])."""
-        position = torch.arange(self.n) % self.per_storey
-        return (position == 0) | (position == self.per_storey - 1)
-
     def n_side_walls(self) -> torch.Tensor:
         """Side walls of each apartment to outside its storey's row: 2 on a one-facade storey, else 1 at the ends."""
-        return torch.where(torch.tensor(self.per_storey == 1), 2, self.is_end.to(torch.int64))
+        position = torch.arange(self.n) % self.per_storey
+        is_end = (position == 0) | (position == self.per_storey - 1)
+        return torch.where(torch.tensor(self.per_storey == 1), 2, is_end.to(torch.int64))
 
 
 @dataclass(frozen=True)
@@ -301,14 +282,6 @@ def _design_share(cfg: Mapping[str, Any], layout: _Layout, boundary: torch.Tenso
     return exposure / exposure[layout.occupied].mean()
 
 
-def _emitter_ua(
-    cfg: Mapping[str, Any], layout: _Layout, design: torch.Tensor, jitter: Callable[[float], torch.Tensor], scale: Any
-) -> torch.Tensor:
-    """Water-to-screed conductance of each apartment's radiant floor, [n] W/K (0 when empty)."""
-    ua = _positive("emitter_ua", cfg["emitter_ua"]) * jitter(float(cfg["emitter_spread"])) * float(scale["emitter"])
-    return ua * design * layout.occupied.to(torch.float64)
-
-
 def _flow_weights(cfg: Mapping[str, Any], layout: _Layout, design: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
     """Share of the substation flow of each apartment, [n] (sum 1, 0 when empty): a lognormal balancing
     error, and the upper storeys get less."""
@@ -317,20 +290,6 @@ def _flow_weights(cfg: Mapping[str, Any], layout: _Layout, design: torch.Tensor,
     balancing_error = torch.exp(sigma * torch.randn(layout.n, generator=gen, dtype=torch.float64))
     raw = balancing_error * (1 - float(cfg["riser_loss"]) * height) * design * layout.occupied.to(torch.float64)
     return raw / raw.sum()
-
-
-def _internal_profile(cfg: Mapping[str, Any]) -> torch.Tensor:
-    profile = torch.tensor([float(v) for v in cfg["internal_profile"]], dtype=torch.float64)
-    if profile.numel() != 24:
-        raise ValueError(f"building config: internal_profile needs 24 hourly values, got {profile.numel()}")
-    return profile
-
-
-def _mass_flow_range(cfg: Mapping[str, Any]) -> tuple[float, float]:
-    lo, hi = (float(v) for v in cfg["mass_flow_range"])
-    if not 0 < lo < hi:
-        raise ValueError(f"building config: mass_flow_range must be 0 < min < max, got {[lo, hi]}")
-    return lo, hi
 
 
 def build_network(cfg: Mapping[str, Any]) -> BuildingNetwork:
@@ -351,10 +310,15 @@ def build_network(cfg: Mapping[str, Any]) -> BuildingNetwork:
     laplacian = torch.diag(coupling.sum(1) + boundary.sum(1)) - coupling
     flux_gain = _flux_gains(cfg, layout, elements)
     design = _design_share(cfg, layout, boundary)
-    emitter_ua = _emitter_ua(cfg, layout, design, jitter, scale)
+    ua = _positive("emitter_ua", cfg["emitter_ua"]) * jitter(float(cfg["emitter_spread"])) * float(scale["emitter"])
+    emitter_ua = ua * design * layout.occupied.to(torch.float64)
     flow_weights = _flow_weights(cfg, layout, design, gen)
-    profile = _internal_profile(cfg)
-    lo, hi = _mass_flow_range(cfg)
+    profile = torch.tensor([float(v) for v in cfg["internal_profile"]], dtype=torch.float64)
+    if profile.numel() != 24:
+        raise ValueError(f"building config: internal_profile needs 24 hourly values, got {profile.numel()}")
+    lo, hi = (float(v) for v in cfg["mass_flow_range"])
+    if not 0 < lo < hi:
+        raise ValueError(f"building config: mass_flow_range must be 0 < min < max, got {[lo, hi]}")
     return BuildingNetwork(
         names=layout.names,
         occupied=layout.occupied,

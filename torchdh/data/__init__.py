@@ -2,7 +2,6 @@
 
 from torchdh.data.commands import CommandDraws, draw_commands, supply_commands
 from torchdh.data.dataset import (
-    SPLITS,
     build_dataset,
     dataset_dir,
     dataset_key,
@@ -13,15 +12,6 @@ from torchdh.data.dataset import (
 )
 
 __all__ = [
-    "CommandDraws",
-    "SPLITS",
-    "build_dataset",
-    "dataset_dir",
-    "dataset_key",
-    "draw_commands",
-    "load_dataset",
-    "load_or_build",
-    "read_summary",
-    "summarize",
-    "supply_commands",
-]
+    "CommandDraws", "build_dataset", "dataset_dir", "dataset_key", "draw_commands", "load_dataset", "load_or_build",
+    "read_summary", "summarize", "supply_commands",
+]  # fmt: skip

@@ -11,13 +11,6 @@ from torchdh.reports.summary import summarize_runs, summarize_sweep, summary_mar
 from torchdh.reports.tables import POLICY_LABELS, agent_label, policy_labels, results_table
 
 __all__ = [
-    "POLICY_LABELS",
-    "agent_label",
-    "policy_labels",
-    "results_table",
-    "summarize_runs",
-    "summarize_sweep",
-    "summary_markdown",
-    "network_layout",
-    "write_figures",
-]
+    "POLICY_LABELS", "agent_label", "policy_labels", "results_table", "summarize_runs", "summarize_sweep",
+    "summary_markdown", "network_layout", "write_figures",
+]  # fmt: skip

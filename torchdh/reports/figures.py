@@ -31,6 +31,8 @@ def _pyplot() -> Any:
 
 
 def save_figure(fig: Any, path: Path, dpi: int) -> Path:
+    """Lay ``fig`` out, write it to ``path`` and close it."""
+    fig.tight_layout()
     fig.savefig(path, dpi=dpi)
     _pyplot().close(fig)
     return path
@@ -56,7 +58,6 @@ def _plot_training_reward(log_rows: Sequence[Mapping[str, float]], unit: str = "
     ax.set_ylabel(f"episode reward ({unit})")
     ax.set_title("Training reward")
     ax.legend()
-    fig.tight_layout()
     return fig
 
 
@@ -72,7 +73,6 @@ def _plot_supply_vs_outdoor(
     ax.set_ylabel("supply temperature Ts (C)")
     ax.set_title(f"Control strategy ({backend})")
     ax.legend(markerscale=4)
-    fig.tight_layout()
     return fig
 
 
@@ -91,7 +91,6 @@ def _plot_supply_by_hour(
     ax.set_xticks(range(0, 24, 3))
     ax.set_title(f"Supply temperature by hour of day ({backend}, first test season)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
     return fig
 
 
@@ -111,7 +110,6 @@ def _plot_indoor(
         ax.set_ylabel("Tin (C)")
         ax.set_title(labels.get(p, p), fontsize=9)
     axes[-1, 0].set_xlabel("hour of the test season")
-    fig.tight_layout()
     return fig
 
 
@@ -158,7 +156,6 @@ def plot_network(layout: Any, series: Mapping[str, Mapping[str, torch.Tensor]], 
     ax.set_xlabel("hour of the test season")
     ax.set_ylabel("supply temperature (C)")
     ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
     return fig
 
 
@@ -214,7 +211,6 @@ def _plot_test_seasons(
     axes[1].axhline(0.0, color="k", lw=0.8)
     axes[0].legend(fontsize=8)
     fig.suptitle(f"Test seasons, {backend}", fontsize=10)
-    fig.tight_layout()
     return fig
 
 
@@ -264,7 +260,6 @@ def plot_frontier(
     ax.set_ylabel(_RESOURCE_LABELS.get(resource, resource))
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=8)
-    fig.tight_layout()
     return fig
 
 

@@ -17,11 +17,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from torchdh.reports.tables import (  # README_TABLE_MARKERS, headline_table, write_readme_table: re-exported
+from torchdh.reports.tables import (  # write_readme_table: re-exported for summarize.py
     METRIC_COLUMNS,
-    README_TABLE_MARKERS,
     agent_label,
-    headline_table,
     ordered_backends,
     policy_labels,
     table_header,
@@ -29,19 +27,9 @@ from torchdh.reports.tables import (  # README_TABLE_MARKERS, headline_table, wr
 )
 
 __all__ = [
-    "PAIRED_COLUMNS",
-    "README_TABLE_MARKERS",
-    "collect_runs",
-    "crossed_interval",
-    "headline_table",
-    "paired_statistics",
-    "summarize_runs",
-    "summary_markdown",
-    "summarize_sweep",
-    "t_quantile_975",
-    "write_frontier_figures",
-    "write_readme_table",
-]
+    "PAIRED_COLUMNS", "collect_runs", "crossed_interval", "paired_statistics", "summarize_runs", "summary_markdown",
+    "summarize_sweep", "t_quantile_975", "write_frontier_figures", "write_readme_table",
+]  # fmt: skip
 
 #: The policies every other one is compared with, season by season.
 PAIRED_REFERENCES = ("water_curve", "pid")
@@ -70,13 +58,10 @@ def t_quantile_975(dof: int) -> float:
 
 def collect_runs(sweep_dir: str | os.PathLike) -> list[dict[str, Any]]:
     """Every run's ``results.json`` under ``sweep_dir`` (with ``run_dir`` added), sorted by path."""
-    runs = []
-    for path in sorted(Path(sweep_dir).rglob("results.json")):
-        data = json.loads(path.read_text())
-        if "policies" not in data:
-            continue
-        data["run_dir"] = str(path.parent)
-        runs.append(data)
+    found = [
+        {**json.loads(p.read_text()), "run_dir": str(p.parent)} for p in sorted(Path(sweep_dir).rglob("results.json"))
+    ]
+    runs = [run for run in found if "policies" in run]
     if not runs:
         raise FileNotFoundError(f"no results.json with evaluated policies under {sweep_dir}")
     return runs
@@ -148,10 +133,8 @@ def paired_statistics(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             "re-evaluate them with the same evaluation.seed and evaluation.num_seasons (resume=true)"
         )
     out: dict[str, Any] = {}
-    policies = sorted({p for r in runs for p in r.get("per_season", {})})
-    for policy in policies:
-        backends = sorted({b for r in runs for b in r["per_season"].get(policy, {})})
-        for backend in backends:
+    for policy in sorted({p for r in runs for p in r.get("per_season", {})}):
+        for backend in sorted({b for r in runs for b in r["per_season"].get(policy, {})}):
             rows = [r["per_season"].get(policy, {}).get(backend) for r in runs]
             if any(row is None for row in rows):
                 continue
@@ -263,10 +246,8 @@ def summarize_runs(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     values: dict[str, dict[str, dict[str, dict[str, list[float]]]]] = defaultdict(
         lambda: defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
     )
-    seeds: dict[str, list[Any]] = defaultdict(list)
     members: dict[str, list[Mapping[str, Any]]] = defaultdict(list)
     for run, group in zip(runs, _group_names(runs)):
-        seeds[group].append(run.get("seed"))
         members[group].append(run)
         for policy, per in run["policies"].items():
             for backend, row in per.items():
@@ -279,10 +260,11 @@ def summarize_runs(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         agent = first.get("agent") if isinstance(first.get("agent"), Mapping) else {}
         setting = {k: first.get(k) for k in ("reward", "plant", "tariff", "headline_metric")}
         label = agent_label(str(agent.get("action_mode", "")), str(agent.get("algorithm", "dqn"))) if agent else None
-        out[group] = {"seeds": seeds[group], "setting": {"agent": label, **setting}, "policies": {}}
+        seeds = [r.get("seed") for r in members[group]]
+        out[group] = {"seeds": seeds, "setting": {"agent": label, **setting}, "policies": {}}
         if all("per_season" in r for r in members[group]):
             out[group]["paired"] = paired_statistics(members[group])
-            out[group]["test_seasons"] = list(members[group][0].get("evaluation", {}).get("seeds") or [])
+            out[group]["test_seasons"] = list(first.get("evaluation", {}).get("seeds") or [])
         for policy, per_backend in per_policy.items():
             for backend, per_metric in per_backend.items():
                 stats = {metric: _over_seeds(xs) for metric, xs in per_metric.items()}

@@ -16,19 +16,9 @@ from typing import Any
 from torchdh.utils.io import atomic_write_text
 
 __all__ = [
-    "AGENT_LABELS",
-    "BACKEND_ORDER",
-    "METRIC_COLUMNS",
-    "POLICY_LABELS",
-    "README_TABLE_MARKERS",
-    "agent_label",
-    "headline_table",
-    "ordered_backends",
-    "policy_labels",
-    "results_table",
-    "table_header",
-    "write_readme_table",
-]
+    "AGENT_LABELS", "BACKEND_ORDER", "METRIC_COLUMNS", "POLICY_LABELS", "README_TABLE_MARKERS", "agent_label",
+    "headline_table", "ordered_backends", "policy_labels", "results_table", "table_header", "write_readme_table",
+]  # fmt: skip
 
 #: Table label of each policy name of results.json.
 POLICY_LABELS = {

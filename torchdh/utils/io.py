@@ -71,14 +71,8 @@ def cache_lock(final: Path, what: str) -> Iterator[None]:
 
 def cache_root(cfg_paths: Mapping[str, Any] | None = None) -> Path:
     """Folder that holds cached artifacts: ``$TORCHDH_CACHE`` or ``paths.cache_dir``."""
-    env = os.environ.get("TORCHDH_CACHE")
-    if env:
-        root = Path(env)
-    elif cfg_paths is not None and cfg_paths.get("cache_dir"):
-        root = Path(str(cfg_paths["cache_dir"]))
-    else:
-        root = Path(".cache") / "torchdh"
-    root = root.expanduser().resolve()
+    configured = os.environ.get("TORCHDH_CACHE") or (cfg_paths or {}).get("cache_dir") or ".cache/torchdh"
+    root = Path(str(configured)).expanduser().resolve()
     root.mkdir(parents=True, exist_ok=True)
     return root
 
@@ -102,8 +96,7 @@ def atomic_write_text(path: str | os.PathLike, text: str, *, manifest: bool = Fa
     its manifest, written just before the rename)."""
     path = Path(path)
     with _atomic_file(path) as tmp:
-        with open(tmp, "w") as fh:
-            fh.write(text)
+        tmp.write_text(text)
         if manifest:
             _write_manifest(tmp, path)
     return path

@@ -9,20 +9,7 @@ from .loader import load_weather, season_start_time
 from .synthetic import WEATHER_KEYS, CityParams, SyntheticWeatherConfig, calibrate, generate_seasons, season_statistics
 
 __all__ = [
-    "CITIES",
-    "CITY_NAMES",
-    "TEST_CITY",
-    "TRAIN_CITIES",
-    "City",
-    "EPWError",
-    "CityParams",
-    "SyntheticWeatherConfig",
-    "WEATHER_KEYS",
-    "calibrate",
-    "generate_seasons",
-    "get_city",
-    "load_weather",
-    "read_epw_season",
-    "season_start_time",
+    "CITIES", "CITY_NAMES", "TEST_CITY", "TRAIN_CITIES", "City", "EPWError", "CityParams", "SyntheticWeatherConfig",
+    "WEATHER_KEYS", "calibrate", "generate_seasons", "get_city", "load_weather", "read_epw_season", "season_start_time",
     "season_statistics",
-]
+]  # fmt: skip

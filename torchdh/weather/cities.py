@@ -22,35 +22,22 @@ __all__ = ["City", "CITIES", "CITY_NAMES", "TRAIN_CITIES", "TEST_CITY", "get_cit
 
 @dataclass(frozen=True)
 class City:
-    """One weather station and the season statistics it is calibrated to.
+    """One weather station and the season statistics it is calibrated to (the paper's Table 2)."""
 
-    Attributes:
-        name: registry key, as spelled in the paper's Table 2 ("Xian" without apostrophe).
-        latitude, longitude: degrees North / East (WMO station).
-        elevation: station elevation, m.
-        utc_offset: local standard time zone, hours east of UTC (all China: +8).
-        mean_temp: season mean outdoor temperature target, C.
-        std_temp: season std of hourly outdoor temperature target, K (calibration target).
-        std_temp_paper: the value printed in the paper's table, K (differs only for Shenyang).
-        mean_daily_max_ghi: mean over days of the daily maximum hourly GHI, Wh/m2.
-        std_daily_max_ghi: std over the days of a season of that daily maximum, Wh/m2.
-        annual_temp_amplitude: half the difference of July and January normal monthly mean temperatures, K (approximate
-            1991-2020 station normals); a prior for the shape of the seasonal trend only.
-        test_only: True for the held-out test city (Yuncheng).
-    """
-
-    name: str
-    latitude: float
-    longitude: float
-    elevation: float
-    mean_temp: float
-    std_temp: float
-    mean_daily_max_ghi: float
-    std_daily_max_ghi: float
+    name: str  # registry key, as spelled in Table 2 ("Xian" without apostrophe)
+    latitude: float  # degrees North (WMO station)
+    longitude: float  # degrees East
+    elevation: float  # m
+    mean_temp: float  # season mean outdoor temperature target, C
+    std_temp: float  # season std of the hourly outdoor temperature, K (the calibration target)
+    mean_daily_max_ghi: float  # mean over days of the daily maximum hourly GHI, Wh/m2
+    std_daily_max_ghi: float  # std over a season's days of that daily maximum, Wh/m2
+    #: half the difference of the July and January normal monthly mean temperatures, K (approximate 1991-2020 station
+    #: normals): a prior for the shape of the seasonal trend only
     annual_temp_amplitude: float
-    std_temp_paper: float | None = None
-    utc_offset: float = 8.0
-    test_only: bool = False
+    std_temp_paper: float | None = None  # the std printed in Table 2, K (differs only for Shenyang)
+    utc_offset: float = 8.0  # local standard time zone, hours east of UTC (all China: +8)
+    test_only: bool = False  # True for the held-out test city (Yuncheng)
 
     def __post_init__(self) -> None:
         if self.std_temp_paper is None:

@@ -216,26 +216,22 @@ def read_epw_season(
             (for a typical-year file only solar geometry uses it).
         albedo: ground reflectance for the facades.
 
-    A typical-year file is read by calendar position; its season skips Feb 29 when the file holds no Feb 29 (the hour
-    after Feb 28 23:00 is Mar 1 00:00).
-
     Raises:
         FileNotFoundError: no such file.
-        EPWError: (a ValueError, the message names the file and the problem) a malformed file (not text, a bad LOCATION
-            header, a row without 35 fields or a valid date, a repeated hour in a file that is not a typical year), a
-            season value that is not a number, holds a missing-value code or is out of :data:`EPW_RANGE`, or a season
-            the file does not cover.
+        EPWError: (a ValueError naming the file and the problem) a malformed file, a season value that is not a
+            number, missing or out of :data:`EPW_RANGE`, implausible weather, or a season the file does not cover.
         ValueError / TypeError: bad ``start`` / ``n_hours`` arguments.
     """
     path = Path(path)
     n_hours = check_n_hours(n_hours)
     data, meta = _read(path)
-    calendar_keys = _calendar_keys(data)
+    calendar_keys = _calendar_keys(data.index)
     typical_year = calendar_keys.is_unique
     parse_start(start, 2000)  # validates the format (2000 is leap: allows 02-29)
     if year is None:
         year = _start_row_year(path, data, start)
-    hour_starts = _season_hour_starts(start, n_hours, year, skip_feb_29=typical_year and not _has_feb_29(data))
+    has_feb_29 = ((data.index.month == 2) & (data.index.day == 29)).any()
+    hour_starts = _season_hour_starts(start, n_hours, year, skip_feb_29=typical_year and not has_feb_29)
     season = f"{start} + {n_hours} h (year {year})"
     rows = data.iloc[_season_rows(path, data, calendar_keys, hour_starts, typical_year, season)]
     values = _check_columns(path, rows)
@@ -273,13 +269,9 @@ def _check_plausible(
         )
 
 
-def _calendar_keys(data: pd.DataFrame) -> pd.MultiIndex:
-    """(month, day, hour start 0..23) of every row: a typical-year file holds each at most once."""
-    return pd.MultiIndex.from_arrays([data.index.month, data.index.day, data.index.hour])
-
-
-def _has_feb_29(data: pd.DataFrame) -> bool:
-    return bool(((data.index.month == 2) & (data.index.day == 29)).any())
+def _calendar_keys(hours: pd.DatetimeIndex) -> pd.MultiIndex:
+    """(month, day, hour start 0..23) of every hour: a typical-year file holds each at most once."""
+    return pd.MultiIndex.from_arrays([hours.month, hours.day, hours.hour])
 
 
 def epw_season_clock(path: str | os.PathLike, start: str) -> tuple[int, float]:
@@ -321,8 +313,7 @@ def _season_rows(
     """Row positions of the season's hours: by calendar position in a typical-year file, by timestamp in a multi-year
     one."""
     if typical_year:
-        wanted = pd.MultiIndex.from_arrays([hour_starts.month, hour_starts.day, hour_starts.hour])
-        pos = calendar_keys.get_indexer(wanted)
+        pos = calendar_keys.get_indexer(_calendar_keys(hour_starts))
     else:
         if not data.index.is_unique:
             first = data.index[data.index.duplicated()][0]

@@ -42,7 +42,7 @@ from scipy import special
 
 from torchdh.config import CONF_DIR
 from torchdh.constants import SEASON_HOURS
-from torchdh.utils.random import season_keys, standard_normals
+from torchdh.utils.random import standard_normals
 
 from .cities import CITIES
 from .geometry import CityGeometry, check_n_hours, city_geometry, erbs_split, parse_start
@@ -55,38 +55,23 @@ DEFAULTS_YAML = CONF_DIR / "weather" / "synthetic.yaml"
 class SyntheticWeatherConfig:
     """Knobs of the synthetic generator; every field is required. The defaults live in ``conf/weather/synthetic.yaml``
     only: :meth:`default` reads them, :meth:`from_mapping` builds from a (Hydra) ``weather`` node, :meth:`with_options`
-    overrides some of the defaults.
+    overrides some of the defaults."""
 
-    Attributes:
-        start: season start, ``"MM-DD"`` at 00:00 local time.
-        n_hours: season length, h (paper: 2002).
-        year: calendar year used for solar geometry.
-        anomaly_std: std of the daily temperature anomaly before the per-city scale, K.
-        anomaly_ar: day-to-day autocorrelation of that anomaly.
-        diurnal_base: diurnal half-range on a fully overcast day, before scaling, K.
-        diurnal_clear: added diurnal half-range per unit clearness, before scaling, K.
-        coldest_day: day of year of the annual temperature minimum (northern China: ~Jan 20).
-        clearness_ar: day-to-day autocorrelation of the clearness copula.
-        anomaly_clearness_corr: stationary correlation of the daily anomaly and the clearness copula's latent process,
-            reachable with the two AR coefficients (:func:`innovation_reach`); 0: independent.
-        clearness_max: upper bound of the daily clear-sky index.
-        albedo: ground reflectance for the facades' ground-reflected irradiance.
-        calibration_seeds: Monte Carlo seasons per city used to calibrate.
-    """
-
-    start: str
-    n_hours: int
-    year: int
-    anomaly_std: float
-    anomaly_ar: float
-    diurnal_base: float
-    diurnal_clear: float
-    coldest_day: float
-    clearness_ar: float
+    start: str  # season start, "MM-DD" at 00:00 local time
+    n_hours: int  # season length, h (paper: 2002)
+    year: int  # calendar year of the solar geometry
+    anomaly_std: float  # std of the daily temperature anomaly before the per-city scale, K
+    anomaly_ar: float  # day-to-day autocorrelation of that anomaly
+    diurnal_base: float  # diurnal half-range on a fully overcast day, before scaling, K
+    diurnal_clear: float  # added diurnal half-range per unit clearness, before scaling, K
+    coldest_day: float  # day of year of the annual temperature minimum (northern China: ~Jan 20)
+    clearness_ar: float  # day-to-day autocorrelation of the clearness copula
+    #: stationary correlation of the daily anomaly and the clearness copula's latent process, within reach of the two
+    #: AR coefficients (:func:`innovation_reach`); 0: independent
     anomaly_clearness_corr: float
-    clearness_max: float
-    albedo: float
-    calibration_seeds: int
+    clearness_max: float  # upper bound of the daily clear-sky index
+    albedo: float  # ground reflectance for the facades' ground-reflected irradiance
+    calibration_seeds: int  # Monte Carlo seasons per city used to calibrate
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "n_hours", check_n_hours(self.n_hours))
@@ -106,8 +91,7 @@ class SyntheticWeatherConfig:
 
     @classmethod
     def from_mapping(cls, cfg: Mapping[str, Any]) -> SyntheticWeatherConfig:
-        """Build from a (Hydra) mapping holding every field; ``kind`` is ignored, unknown or missing keys are an
-        error."""
+        """Build from a (Hydra) mapping of every field (``kind`` ignored); unknown or missing keys are an error."""
         fields = [f.name for f in dataclasses.fields(cls)]
         items = {k: v for k, v in dict(cfg).items() if k != "kind"}
         unknown = sorted(set(items) - set(fields))
@@ -159,7 +143,6 @@ class CityParams:
     clearness_clipped: bool  # True when the table's mean GHI is not reachable for this season
 
 
-# --------------------------------------------------------------------------- random streams
 _STREAM_TEMP, _STREAM_CLEAR, _STREAM_RANDOMIZE = 1, 2, 3
 #: The parameters domain randomisation draws per season, and their value without it (None: the config's).
 RANDOMIZABLE = {
@@ -170,10 +153,6 @@ RANDOMIZABLE = {
     "clearness_ar": None,
     "anomaly_clearness_corr": None,
 }
-
-
-# the counter-based streams (torchdh.utils.random)
-_season_keys, _standard_normals = season_keys, standard_normals
 
 
 def innovation_reach(anomaly_ar: Any, clearness_ar: Any) -> Any:
@@ -208,7 +187,7 @@ def season_parameters(
             raise ValueError(f"randomize.{name} must lie in [0, 1), got {bounds}")
         if name.endswith("_scale") and low <= 0:
             raise ValueError(f"randomize.{name} must be > 0, got {bounds}")
-        uniform = special.ndtr(_standard_normals(keys, _STREAM_RANDOMIZE, len(RANDOMIZABLE))[:, index])
+        uniform = special.ndtr(standard_normals(keys, _STREAM_RANDOMIZE, len(RANDOMIZABLE))[:, index])
         out[name] = low + (high - low) * uniform
     reach = innovation_reach(out["anomaly_ar"], out["clearness_ar"])
     if bool((np.abs(out["anomaly_clearness_corr"]) > reach).any()):
@@ -229,8 +208,8 @@ def _daily_latents(
     ``anomaly_clearness_corr`` (the first day is drawn with that correlation directly). ``r = 0`` gives exactly the
     independent streams.
     """
-    temp_eps = _standard_normals(keys, _STREAM_TEMP, n_days)
-    clear_eps = _standard_normals(keys, _STREAM_CLEAR, n_days)
+    temp_eps = standard_normals(keys, _STREAM_TEMP, n_days)
+    clear_eps = standard_normals(keys, _STREAM_CLEAR, n_days)
     if params is None:
         anomaly_ar, clearness_ar, corr = cfg.anomaly_ar, cfg.clearness_ar, float(cfg.anomaly_clearness_corr)
     else:
@@ -238,8 +217,7 @@ def _daily_latents(
         corr = params["anomaly_clearness_corr"][:, None]
     r = corr / innovation_reach(anomaly_ar, clearness_ar)
     mixed = r * temp_eps + np.sqrt(1.0 - r * r) * clear_eps
-    first = corr * temp_eps[:, :1] + np.sqrt(1.0 - np.square(corr)) * clear_eps[:, :1]
-    mixed[:, :1] = first
+    mixed[:, :1] = corr * temp_eps[:, :1] + np.sqrt(1.0 - np.square(corr)) * clear_eps[:, :1]
     return _ar1(temp_eps, anomaly_ar), _ar1(mixed, clearness_ar)
 
 
@@ -261,7 +239,6 @@ def _daily_clearness(latent: np.ndarray, a: np.ndarray, b: np.ndarray, cfg: Synt
     return cfg.clearness_max * special.betaincinv(a[:, None], b[:, None], special.ndtr(latent))
 
 
-# ----------------------------------------------------------------------- deterministic shapes
 def _diurnal_shape(solar_hour: np.ndarray, t_min: float = 6.0, t_max: float = 14.5) -> np.ndarray:
     """Zero-mean diurnal temperature shape in [-1, 1]: -1 at ``t_min``, +1 at ``t_max`` (solar h)."""
     h = np.mod(solar_hour - t_min, 24.0)  # hours since the minimum
@@ -286,7 +263,6 @@ def _n_daily(n_hours: int) -> int:
     return math.ceil(n_hours / 24) + 2
 
 
-# ------------------------------------------------------------------------------- generation
 def _simulate(
     names: Sequence[str],
     keys: np.ndarray,

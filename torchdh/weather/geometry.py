@@ -5,10 +5,8 @@ generator only gathers these arrays. Conventions (docs/ARCHITECTURE.md): row ``t
 time; solar angles and clear-sky irradiance are evaluated at mid-hour (``t + 30 min``), which is also what the hour mean
 is approximated by.
 
-Facade transposition: pvlib's isotropic sky model (``get_total_irradiance``, surface tilt 90, azimuths E 90 / S 180 / W
-270 / N 0). It is linear in (DNI, DHI, GHI), so for a fixed sun position the plane-of-array irradiance is
-``DNI*c_beam + DHI*c_sky + GHI*c_ground``; we get the three coefficients per hour and facade from pvlib once per city,
-and the batched generator combines them in torch.
+Facades: pvlib's isotropic sky model (``get_total_irradiance``, tilt 90, azimuths E 90 / S 180 / W 270 / N 0), linear
+in (DNI, DHI, GHI): its coefficients per hour and facade come from pvlib once per city (:func:`facade_coefficients`).
 """
 
 from __future__ import annotations
@@ -27,17 +25,9 @@ from torchdh.constants import FACADES
 from .cities import City, get_city
 
 __all__ = [
-    "FACADE_AZIMUTHS",
-    "DEFAULT_ALBEDO",
-    "parse_start",
-    "season_times",
-    "solar_geometry",
-    "facade_coefficients",
-    "erbs_split",
-    "CityGeometry",
-    "city_geometry",
-    "MAX_SEASON_HOURS",
-]
+    "FACADE_AZIMUTHS", "DEFAULT_ALBEDO", "parse_start", "solar_geometry", "facade_coefficients", "erbs_split",
+    "CityGeometry", "city_geometry", "MAX_SEASON_HOURS",
+]  # fmt: skip
 
 #: Surface azimuths (deg clockwise from North) of the vertical facades, in FACADES order.
 FACADE_AZIMUTHS: dict[str, float] = {"E": 90.0, "S": 180.0, "W": 270.0, "N": 0.0}
@@ -70,12 +60,6 @@ def check_n_hours(n_hours: object) -> int:
             f"n_hours={n_hours} is out of range: a season has 1..{MAX_SEASON_HOURS} hours (the paper's season is 2002)"
         )
     return int(n_hours)
-
-
-def season_times(start: str, n_hours: int, year: int, tz: str) -> pd.DatetimeIndex:
-    """Hour-start timestamps of a season, tz-aware (local standard time)."""
-    t0 = parse_start(start, year)
-    return pd.date_range(t0, periods=check_n_hours(n_hours), freq="h").tz_localize(tz)
 
 
 def solar_geometry(hour_starts: pd.DatetimeIndex, latitude: float, longitude: float, elevation: float) -> pd.DataFrame:
@@ -115,13 +99,11 @@ def erbs_split(ghi: np.ndarray, apparent_zenith: np.ndarray, day_of_year: np.nda
     ghi = np.asarray(ghi, dtype=np.float64)
     zen = np.broadcast_to(apparent_zenith, ghi.shape)
     doy = np.broadcast_to(day_of_year, ghi.shape)
-    dni = np.zeros_like(ghi)
-    dhi = np.zeros_like(ghi)
+    dni, dhi = np.zeros_like(ghi), np.zeros_like(ghi)
     day = ghi > 0
     if day.any():
         res = pvlib.irradiance.erbs(ghi[day], zen[day], doy[day])
-        dni[day] = res["dni"]
-        dhi[day] = res["dhi"]
+        dni[day], dhi[day] = res["dni"], res["dhi"]
     return dni, dhi
 
 
@@ -145,7 +127,7 @@ class CityGeometry:
 def city_geometry(name: str, start: str, n_hours: int, year: int, albedo: float = DEFAULT_ALBEDO) -> CityGeometry:
     """Solar geometry, clear sky and facade coefficients of one city's season (cached)."""
     city: City = get_city(name)
-    times = season_times(start, n_hours, year, city.tz)
+    times = pd.date_range(parse_start(start, year), periods=check_n_hours(n_hours), freq="h").tz_localize(city.tz)
     geo = solar_geometry(times, city.latitude, city.longitude, city.elevation)
     loc = pvlib.location.Location(city.latitude, city.longitude, tz=city.tz, altitude=city.elevation)
     mid = times + pd.Timedelta(minutes=30)

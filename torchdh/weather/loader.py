@@ -19,8 +19,8 @@ from tensordict import TensorDict
 from torchdh.utils.io import to_plain
 
 from .cities import validate_cities
-from .epw import read_epw_season
-from .synthetic import SyntheticWeatherConfig, _generate
+from .epw import epw_season_clock, read_epw_season
+from .synthetic import SyntheticWeatherConfig, _check_batch, _generate
 
 __all__ = ["load_weather", "season_start_time"]
 
@@ -45,10 +45,7 @@ def load_weather(
     cfg = to_plain(weather_cfg)
     if not isinstance(cfg, Mapping) or "kind" not in cfg:
         raise ValueError(f"weather config needs a 'kind' (synthetic or epw), got {cfg!r}")
-    names = validate_cities(cities)
-    seeds = list(seeds)
-    if len(seeds) != len(names):
-        raise ValueError(f"need one seed per season: got {len(names)} cities and {len(seeds)} seeds")
+    names, seeds = _check_batch(cities, seeds)
     kind = cfg["kind"]
     if kind == "synthetic":
         return _generate(names, seeds, SyntheticWeatherConfig.from_mapping(cfg), randomize=to_plain(randomize))
@@ -99,8 +96,6 @@ def season_start_time(
     year = weather_cfg.get("year")
     files = weather_cfg.get("files") or {}
     if str(weather_cfg.get("kind")) == "epw" and city is not None and city in files:
-        from torchdh.weather.epw import epw_season_clock
-
         file_year, file_offset = epw_season_clock(str(files[city]), str(weather_cfg["start"]))
         year = file_year if year is None else year
         utc_offset_hours = file_offset if utc_offset_hours is None else utc_offset_hours

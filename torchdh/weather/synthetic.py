@@ -27,6 +27,8 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from torchdh.utils.random import season_keys
+
 from .cities import CITIES, CITY_NAMES, validate_cities
 from .generator import (
     RANDOMIZABLE,
@@ -36,7 +38,6 @@ from .generator import (
     _daily_latents,
     _diurnal_shape,
     _n_daily,
-    _season_keys,
     _simulate,
     _trend_shape,
     season_parameters,
@@ -44,15 +45,9 @@ from .generator import (
 from .geometry import CityGeometry, city_geometry
 
 __all__ = [
-    "SyntheticWeatherConfig",
-    "CityParams",
-    "generate_seasons",
-    "calibrate",
-    "season_statistics",
-    "season_parameters",
-    "RANDOMIZABLE",
-    "WEATHER_KEYS",
-]
+    "SyntheticWeatherConfig", "CityParams", "generate_seasons", "calibrate", "season_statistics", "season_parameters",
+    "RANDOMIZABLE", "WEATHER_KEYS",
+]  # fmt: skip
 
 #: Keys of a weather TensorDict (docs/ARCHITECTURE.md).
 WEATHER_KEYS = ("hour_of_day", "outdoor_temp", "ghi", "solar_altitude", "solar_azimuth", "facade_irradiance")
@@ -79,7 +74,7 @@ def _calibrate(cfg: SyntheticWeatherConfig) -> dict[str, CityParams]:
     geos = [city_geometry(n, cfg.start, cfg.n_hours, cfg.year, cfg.albedo) for n in names]
     n_seeds = cfg.calibration_seeds
     seeds = [_CALIBRATION_SEED0 + i for i in range(n_seeds)]
-    keys = np.stack([_season_keys([n] * n_seeds, seeds) for n in names]).reshape(-1)  # [C * S]
+    keys = np.stack([season_keys([n] * n_seeds, seeds) for n in names]).reshape(-1)  # [C * S]
     n_full = cfg.n_hours // 24
     cs_daily_max = np.stack([g.clearsky_ghi[: n_full * 24].reshape(n_full, 24).max(1) for g in geos])  # [C, D]
     k_mean, clipped = _clearness_mean(cfg, names, cs_daily_max)
@@ -174,29 +169,21 @@ def _fit_temperature(
     return params
 
 
-def generate_seasons(
-    cities: Sequence[str],
-    seeds: Sequence[int],
-    **options: Any,
-) -> TensorDict:
-    """Generate one synthetic hourly season per (city, seed) pair, batched.
+def generate_seasons(cities: Sequence[str], seeds: Sequence[int], **options: Any) -> TensorDict:
+    """One synthetic hourly season per (city, seed) pair, batched: ``TensorDict(batch_size=[B, n_hours])``, float32,
+    keys ``hour_of_day`` (h), ``outdoor_temp`` (C), ``ghi`` (W/m2), ``solar_altitude`` (deg), ``solar_azimuth`` (deg
+    from North, clockwise), ``facade_irradiance`` ([B, T, 4] W/m2, E S W N).
 
-    Args:
-        cities: city names (registry keys, may repeat and differ across the batch).
-        seeds: one integer seed per season; season b depends only on (cities[b], seeds[b], config).
-        **options: :class:`SyntheticWeatherConfig` fields replacing the defaults of ``conf/weather/synthetic.yaml``,
-            e.g. ``start="12-15"`` (``"MM-DD"``, 00:00 local), ``n_hours`` (h), ``year`` (calendar year of the solar
-            geometry).
-
-    Returns:
-        ``TensorDict(batch_size=[B, n_hours])``, float32, keys ``hour_of_day`` (h),
-        ``outdoor_temp`` (C), ``ghi`` (W/m2), ``solar_altitude`` (deg), ``solar_azimuth``
-        (deg from North, clockwise), ``facade_irradiance`` ([B, T, 4] W/m2, E S W N).
+    ``cities``: registry names (may repeat); ``seeds``: one integer per season, season b depends only on (cities[b],
+    seeds[b], config); ``options``: :class:`SyntheticWeatherConfig` fields replacing the defaults of
+    ``conf/weather/synthetic.yaml``, e.g. ``start="12-15"`` (``"MM-DD"``, 00:00 local), ``n_hours``, ``year``.
     """
-    return _generate(cities, seeds, SyntheticWeatherConfig.with_options(**options))
+    cfg = SyntheticWeatherConfig.with_options(**options)
+    return _generate(*_check_batch(cities, seeds), cfg)
 
 
 def _check_batch(cities: Sequence[str], seeds: Sequence[int]) -> tuple[tuple[str, ...], list[int]]:
+    """The batch's registry city names and integer seeds, one seed per city, at least one season."""
     names = validate_cities(cities)
     try:
         seed_list = [operator.index(s) for s in seeds]
@@ -210,13 +197,13 @@ def _check_batch(cities: Sequence[str], seeds: Sequence[int]) -> tuple[tuple[str
 
 
 def _generate(
-    cities: Sequence[str],
+    names: Sequence[str],
     seeds: Sequence[int],
     cfg: SyntheticWeatherConfig,
     randomize: Mapping[str, Sequence[float]] | None = None,
 ) -> TensorDict:
-    names, seed_list = _check_batch(cities, seeds)
-    arrays = _simulate(names, _season_keys(names, seed_list), cfg, calibrate(cfg), randomize=randomize)
+    """The seasons of a checked batch (:func:`_check_batch`)."""
+    arrays = _simulate(names, season_keys(names, seeds), cfg, calibrate(cfg), randomize=randomize)
     return _to_tensordict(arrays)
 
 

@@ -43,33 +43,14 @@ _COPIED = {
 }
 #: Every other EPW field: its missing-value code (EnergyPlus Auxiliary Programs, the weather format).
 _NOT_COPIED = {
-    "minute": 60,
-    "data_source_unct": "?9?9?9?9E0?9?9?9?9?9?9?9?9?9?9?9?9?9?9?9*9*9?9?9?9",
-    "relative_humidity": 999,
-    "atmospheric_pressure": 999999,
-    "etr": 9999,
-    "etrn": 9999,
-    "ghi_infrared": 9999,
-    "global_hor_illum": 999999,
-    "direct_normal_illum": 999999,
-    "diffuse_horizontal_illum": 999999,
-    "zenith_luminance": 9999,
-    "wind_direction": 999,
-    "wind_speed": 999.0,
-    "total_sky_cover": 99,
-    "opaque_sky_cover": 99,
-    "visibility": 9999,
-    "ceiling_height": 99999,
-    "present_weather_observation": 9,
-    "present_weather_codes": 999999999,
-    "precipitable_water": 999,
-    "aerosol_optical_depth": 0.999,
-    "snow_depth": 999,
-    "days_since_last_snowfall": 99,
-    "albedo": 999,
-    "liquid_precipitation_depth": 999,
-    "liquid_precipitation_quantity": 99,
-}
+    "minute": 60, "data_source_unct": "?9?9?9?9E0?9?9?9?9?9?9?9?9?9?9?9?9?9?9?9*9*9?9?9?9", "relative_humidity": 999,
+    "atmospheric_pressure": 999999, "etr": 9999, "etrn": 9999, "ghi_infrared": 9999, "global_hor_illum": 999999,
+    "direct_normal_illum": 999999, "diffuse_horizontal_illum": 999999, "zenith_luminance": 9999, "wind_direction": 999,
+    "wind_speed": 999.0, "total_sky_cover": 99, "opaque_sky_cover": 99, "visibility": 9999, "ceiling_height": 99999,
+    "present_weather_observation": 9, "present_weather_codes": 999999999, "precipitable_water": 999,
+    "aerosol_optical_depth": 0.999, "snow_depth": 999, "days_since_last_snowfall": 99, "albedo": 999,
+    "liquid_precipitation_depth": 999, "liquid_precipitation_quantity": 99,
+}  # fmt: skip
 
 
 def pvlib_tmy3_path(name: str) -> Path:
