@@ -5,11 +5,11 @@ defaults:
   - network: default          # the district network building=network runs (env=network selects it)
   - valves: constant          # its substations' valves: constant | thermostatic
   - substation: default       # before env: env=network overrides it (the heat station)
+  - dataset: default          # before env: env=network overrides it (the network's dataset)
   - env: multi_apartment
   - reward: constant
   - weather: synthetic
   - surrogate: lstm
-  - dataset: default
   - paths: default
   - plant: district_heat      # the heat source behind the substation: district_heat | heat_pump | ground_heat_pump | gas_boiler
   - tariff: flat              # price and carbon of the final energy: flat | time_of_use | synthetic | hourly

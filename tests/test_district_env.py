@@ -10,11 +10,14 @@ from pathlib import Path
 
 import pandas as pd
 import torch
-from tiny import TINY_RUN
+from tiny import TINY_RUN, TINY_SEASONS
 from torchrl.envs.utils import check_env_specs
 
+from torchdh.artifacts import prepare
 from torchdh.config import compose_config
+from torchdh.data import load_or_build
 from torchdh.envs import EnvSettings, make_env
+from torchdh.surrogate import load_surrogate
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The small inline network (3 buildings, 155 m of pipe) and short seasons (evaluate.py appends the experiment,
@@ -69,3 +72,23 @@ def test_train_runs_an_agent_on_the_physics_network(tmp_path):
     assert {"agent", "design_curve", "water_curve", "pid"} <= set(results["policies"])
     assert NETWORK_KEYS <= set(results["policies"]["agent"]["physics"])
     assert len(pd.read_csv(out / "train_log.csv")) >= 1
+
+
+def test_a_network_surrogate_learns_the_plants_flow_and_steps_the_env():
+    """On the network behind thermostatic valves the dataset records the plant's flow the valves set, the
+    surrogate predicts it after the buildings and the return, and the surrogate env reports it (the reward bills
+    the heat at it); the physics network's own losses and pumping it does not claim."""
+    over = ["env=network", "network=small", "valves=thermostatic", *TINY_SEASONS, "env.water_curve=[75.0,-1.0]"]
+    cfg = compose_config([*over, "progress=false"])
+    dataset = load_or_build(cfg, progress=False)
+    flow = dataset["plant_flow"].double()
+    assert float((flow / dataset["mass_flow"].double() - 1).abs().max()) > 0.05  # the valves throttle
+    artifacts = prepare(cfg, backends=["surrogate"], progress=False)
+    surrogate = load_surrogate(artifacts.surrogate_path)
+    assert surrogate.extra_outputs == ("plant_flow",) and surrogate.output_names[-2:] == ("return_temp", "plant_flow")
+    env = make_env(EnvSettings.from_config(cfg), artifacts.env, backend="surrogate", batch_size=2)
+    check_env_specs(env)
+    nxt = env.rollout(4, break_when_any_done=False)["next"]
+    assert nxt["plant_flow"].shape == (2, 4, 1) and bool(torch.isfinite(nxt["plant_flow"]).all())
+    assert nxt["sentinel_temp"].shape == (2, 4, 3)
+    assert "pipe_loss" not in nxt.keys() and "pump_power" not in nxt.keys()

@@ -37,7 +37,9 @@ FAST = [
 def _run(name: str, backend: str, overrides=(), seeds=SEEDS):
     """The baseline ``name`` rolled out on ``backend`` over the test seasons ``seeds``: (cfg, policy, rollout)."""
     cfg = compose_config([*SHORT, "forecast=perfect", *FAST, *overrides])
-    artifacts = prepare(cfg, backends=["surrogate"], progress=False)
+    planned_on = str(cfg.baselines[name].model) if name in cfg.baselines and "model" in cfg.baselines[name] else ""
+    surrogate = backend == "surrogate" or planned_on == "surrogate"
+    artifacts = prepare(cfg, backends=["surrogate"] if surrogate else [], progress=False)
     env = make_env(
         EnvSettings.from_config(cfg),
         artifacts.env,
@@ -103,7 +105,9 @@ def test_the_surrogate_planner_streams_like_the_surrogate():
     predictor = SurrogatePredictor(surrogate, 1.32)
     weather = {k: pool[k][:, :10] for k in pool.keys()}
     supply = torch.linspace(30.0, 40.0, 10).reshape(1, 1, 10)
-    indoor, back, final = predictor.predict(predictor.initial(weather, supply[0]), predictor.context(weather), supply)
+    indoor, back, final, _ = predictor.predict(
+        predictor.initial(weather, supply[0]), predictor.context(weather), supply
+    )
     state = surrogate.initial_state(1)
     for k in range(10):
         inputs = {key: pool[key][:, k] for key in surrogate.input_keys if key in pool.keys()}
@@ -177,6 +181,36 @@ def test_the_planners_objective_is_the_envs_reward_over_the_hours_the_env_reward
     episode_end = int(plain.env.warmup_hours) + int(plain.env.control_hours)
     assert scored_hours_end(EnvSettings.from_config(plain), pool).tolist() == [episode_end] * len(SEEDS)
     assert bool((policy.weather.end_hours < episode_end).all())  # with it: the heating's end, earlier
+
+
+def test_the_oracle_plans_the_district_network_with_its_valves_flow_in_the_bill():
+    """On the network behind thermostatic valves, billed on a heat pump at time-of-use prices, the oracle's
+    one-hour prediction is what the env measures, and its objective of the applied supply is the env's reward:
+    the bill is read at the plant's flow the valves set (at the design flow it differs by several %)."""
+    network = ["env=network", "network=small", "valves=thermostatic", "reward=comfort_cost", "plant=heat_pump"]
+    network += [
+        "tariff=time_of_use",
+        "env.control_hours=8",
+        "baselines.mpc_oracle.horizon=4",
+        "env.water_curve=[75.0,-1.0]",
+    ]
+    cfg, policy, rollout = _run("mpc_oracle", "physics", network)
+    assert float(rollout["next", "mpc_bias"][:, :-1].abs().max()) < 1e-3
+    flow = rollout["next", "plant_flow"][..., 0]
+    assert float((flow / flow[:, :1] - 1).abs().max()) > 1e-3  # the valves move the plant's flow
+    t, H, B = 2, policy.horizon, rollout.batch_size[0]
+    td = rollout[:, t]
+    rows, hour = policy.weather.rows(td["season_id"].reshape(-1)), td["season_hour"].reshape(-1)
+    objective = policy._objective(
+        rollout["next", "mpc_model_state"][:, t].to(policy.predictor.dtype),
+        policy._horizon_weather(td, rows, hour),
+        torch.zeros(B, policy.predictor.n_rooms + 1),
+        td["hour_of_day"].reshape(B, 1),
+        torch.ones(B, H, dtype=torch.bool),
+    )
+    applied = rollout["next", "supply_temp"][:, t : t + H, 0].to(policy.predictor.dtype)
+    env_reward = rollout["next", "reward"][:, t : t + H, 0].double().sum(-1)
+    torch.testing.assert_close(objective(applied.unsqueeze(1))[:, 0], env_reward, rtol=1e-5, atol=1e-3)
 
 
 def test_mppi_plans_a_season_alike_whatever_else_is_in_the_batch():

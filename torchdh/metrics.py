@@ -184,18 +184,24 @@ def room_comfort(rollout: TensorDictBase, below: float = 1.0, above: float = 1.0
 
 def network_metrics(rollout: TensorDictBase, below: float = 1.0, above: float = 1.0) -> dict[str, torch.Tensor]:
     """A network's season, each [*B]: the buildings' mean ``underheating_kh`` and ``overheating_kh``, the largest
-    building MAE ``worst_mae`` (K), pipe losses ``loss_pct`` (% of the heat produced) and ``pumping_kwh``."""
+    building MAE ``worst_mae`` (K); on the physics network also pipe losses ``loss_pct`` (% of the heat produced) and
+    ``pumping_kwh`` (a network surrogate predicts neither)."""
     rooms = room_comfort(rollout, below, above)
+    comfort = {
+        "underheating_kh": rooms["underheating_kh"].mean(-1),
+        "overheating_kh": rooms["overheating_kh"].mean(-1),
+        "worst_mae": rooms["mae"].amax(-1),
+    }
     nxt = rollout["next"]
+    if "pipe_loss" not in nxt.keys():
+        return comfort
     heated = heated_hours(rollout)
     weight = torch.ones_like(nxt["pipe_loss"].double().squeeze(-1)) if heated is None else heated.double()
     hours = constants.STEP_SECONDS / 3600.0
     produced = nxt["plant_flow"].double() * constants.WATER_CP * (nxt["supply_temp"] - nxt["return_temp"]).double()
     lost = (nxt["pipe_loss"].double().squeeze(-1) * weight).sum(-1)
     return {
-        "underheating_kh": rooms["underheating_kh"].mean(-1),
-        "overheating_kh": rooms["overheating_kh"].mean(-1),
-        "worst_mae": rooms["mae"].amax(-1),
+        **comfort,
         "loss_pct": 100.0 * lost / (produced.squeeze(-1) * weight).sum(-1).clamp_min(1e-9),
         "pumping_kwh": (nxt["pump_power"].double().squeeze(-1) * weight).sum(-1) * hours / 1000.0,
     }

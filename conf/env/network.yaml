@@ -7,11 +7,12 @@ defaults:
   - multi_apartment@env
   - override /building: network
   - override /substation: heat_station
+  - override /dataset: network
 
 env:
   name: network
-  model: physics            # the env steps the physics network (a network surrogate: see docs/results.md)
-  evaluation_models: physics  # train.py evaluates on the physics network only (no network surrogate yet)
+  model: physics            # the env steps the physics network (env.model=surrogate: the network surrogate)
+  evaluation_models: physics  # train.py evaluates on the physics network (the losses and pumping are its own)
   mass_flow: null           # the plant's flow with every valve open: the network's design flow (kg/s)
   sentinels: 3              # buildings whose indoor temperature is measured and observed: the 3 farthest from
                             # the plant (the critical ones an operator watches)

@@ -148,7 +148,7 @@ class MPCPolicy(TensorDictModuleBase):
         hours = torch.arange(self.warmup_hours).expand(rows.numel(), self.warmup_hours)
         state = self.predictor.initial(first, self._curve(first["outdoor_temp"]))
         warm = self.weather.hours(rows, hours)
-        indoor, back, final = self.predictor.predict(
+        indoor, back, final, _ = self.predictor.predict(
             state, self.predictor.context(warm), self._curve(warm["outdoor_temp"]).unsqueeze(1)
         )
         return final[:, 0], indoor[:, 0, -1], back[:, 0, -1]
@@ -194,10 +194,11 @@ class MPCPolicy(TensorDictModuleBase):
         outdoor = weather["outdoor_temp"].unsqueeze(1).unsqueeze(-1)
 
         def objective(plans: torch.Tensor) -> torch.Tensor:
-            indoor, back, _ = self.predictor.predict(state, context, plans)
+            indoor, back, _, flow = self.predictor.predict(state, context, plans)
             indoor = indoor + bias_indoor.to(indoor.dtype)
             back = back + bias_return.to(back.dtype)
-            hour = self.reward.hour(indoor, plans.unsqueeze(-1), back.unsqueeze(-1), outdoor, start, after)
+            flow = None if flow is None else flow.unsqueeze(-1)
+            hour = self.reward.hour(indoor, plans.unsqueeze(-1), back.unsqueeze(-1), outdoor, start, after, flow)
             reward = self.reward.reward(hour, torch.float64)[0].squeeze(-1)
             return torch.where(counted, reward, torch.zeros_like(reward)).sum(-1)
 
@@ -231,7 +232,7 @@ class MPCPolicy(TensorDictModuleBase):
             predicted[new] = torch.cat([indoor, back.unsqueeze(-1)], -1).float()
         if old.numel():  # advance the model over the hour just run, on what was applied
             past = self.weather.hours(rows[old], (hour[old] - 1).unsqueeze(-1))
-            indoor, back, s = self.predictor.predict(
+            indoor, back, s, _ = self.predictor.predict(
                 state[old].to(self.predictor.dtype), self.predictor.context(past), previous[old].reshape(-1, 1, 1)
             )
             state[old] = s[:, 0].to(state.dtype)
@@ -273,6 +274,7 @@ def make_mpc_policy(
     ``surrogate``: a :class:`~torchdh.surrogate.Surrogate` or a checkpoint path (``model: surrogate``).
     """
     from torchdh.envs import EnvSettings, reward_transforms, scored_hours_end, supply_temp_bounds
+    from torchdh.envs.factory import resolve_mass_flow
 
     model, weather, solver = str(bcfg.model), str(bcfg.weather), str(bcfg.solver)
     for value, known, key in (
@@ -282,7 +284,8 @@ def make_mpc_policy(
     ):
         if value not in known:
             raise ValueError(f"baselines.{bcfg.name}.{key} must be one of {known}, got {value!r}")
-    flow = float(cfg.env.mass_flow)
+    settings = EnvSettings.from_config(cfg)
+    flow = resolve_mass_flow(settings)  # env.mass_flow, or a network's design flow
     if model == "surrogate":
         if surrogate is None:
             raise ValueError(f"baselines.{bcfg.name} plans on the surrogate: prepare the artifacts with it first")
@@ -302,7 +305,6 @@ def make_mpc_policy(
         m = bcfg.mppi
         planner = MPPISolver(int(m.samples), int(m.iterations), float(m.noise), float(m.temperature), int(m.seed))
     low, high = supply_temp_bounds(cfg.env)
-    settings = EnvSettings.from_config(cfg)
     return MPCPolicy(
         predictor,
         PlanningWeather(pool, season_ids, scored_hours_end(settings, pool)),

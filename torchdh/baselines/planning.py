@@ -3,7 +3,10 @@
 Prediction models, ``initial / context / predict`` on batches of plans [B, S, H]:
 
 * :class:`SurrogatePredictor`: the LSTM surrogate, its state ``(h, c)`` flattened;
-* :class:`PhysicsPredictor`: the detailed building, its state ``x``.
+* :class:`PhysicsPredictor`: the physics model (the detailed building or the district network), its state ``x``.
+
+Each returns the plant's flow over the plan where it varies (a network's thermostatic valves), so the objective
+bills the heat at the flow the valves set.
 
 Solvers, one interface ``plan(objective, initial, project, keys) -> plan [B, H]``:
 
@@ -24,7 +27,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 
 from torchdh.building import PhysicsModel
 from torchdh.utils.random import mix_keys, standard_normals
@@ -190,7 +193,8 @@ class SurrogatePredictor:
         self, state: torch.Tensor, context: torch.Tensor, supply_temp: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """From ``state`` [B, n], ``context`` [B, H, F], plans ``supply_temp`` [B, S, H]: ``indoor_temp`` [B, S, H,
-        n_rooms], ``return_temp`` [B, S, H] (C) and the final states [B, S, n]."""
+        n_rooms], ``return_temp`` [B, S, H] (C), the final states [B, S, n] and the plant's flow [B, S, H] kg/s
+        (``None``: the constant ``mass_flow``)."""
         B, S, H = supply_temp.shape
         layers, hidden = self._shape
         mean, std = self.model.input_norm.mean[self._supply], self.model.input_norm.std[self._supply]
@@ -202,7 +206,8 @@ class SurrogatePredictor:
         y, (h, c) = self.model.forward_normalized(z, (h0, c0))
         y = self.model.output_norm.denormalize(y).reshape(B, S, H, -1)
         final = torch.stack([h.transpose(0, 1), c.transpose(0, 1)], 1).reshape(B, S, -1)
-        return y[..., : self.n_rooms], y[..., self.n_rooms], final
+        out = self.model.split_outputs(y)
+        return out["indoor_temp"], out["return_temp"], final, out.get("plant_flow")
 
 
 class PhysicsPredictor:
@@ -218,19 +223,21 @@ class PhysicsPredictor:
 
     def initial(self, weather: Mapping[str, torch.Tensor], supply_temp: torch.Tensor) -> torch.Tensor:
         """The building env's start of season: the steady state under the mean of these hours' inputs."""
-        return self.model.initial_state(weather, supply_temp, self._flow)
+        return self.model.initial_state(self.context(weather), supply_temp, self._flow)
 
-    def context(self, weather: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        return {k: weather[k] for k in self.model.weather_keys}
+    def context(self, weather: Mapping[str, torch.Tensor]) -> TensorDict:
+        """The model's weather keys of ``weather`` [B, H] as a TensorDict (what a PhysicsModel reads)."""
+        tensors = {k: weather[k] for k in self.model.weather_keys}
+        return TensorDict(tensors, batch_size=tensors["outdoor_temp"].shape[:2])
 
     def predict(
-        self, state: torch.Tensor, context: Mapping[str, torch.Tensor], supply_temp: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        self, state: torch.Tensor, context: TensorDict, supply_temp: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
         B, S, H = supply_temp.shape
-        weather = {
-            k: v.unsqueeze(1).expand(B, S, *v.shape[1:]).reshape(B * S, *v.shape[1:]) for k, v in context.items()
-        }
+        weather = context.unsqueeze(1).expand(B, S, H).reshape(B * S, H)
         x = state.unsqueeze(1).expand(B, S, state.shape[-1]).reshape(B * S, -1)
         final, out = self.model.predict(x, weather, supply_temp.reshape(B * S, H), self._flow)
         indoor = out["indoor_temp"].reshape(B, S, H, self.n_rooms)
-        return indoor, out["return_temp"].reshape(B, S, H), final.reshape(B, S, -1)
+        flow = out.get("plant_flow")  # a network's valves vary it; a building's is the constant one
+        flow = None if flow is None else flow.reshape(B, S, H)
+        return indoor, out["return_temp"].reshape(B, S, H), final.reshape(B, S, -1), flow

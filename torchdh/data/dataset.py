@@ -110,7 +110,7 @@ def _read_chunk(path: Path) -> TensorDict:
         ) from err
 
 
-def _plan(cfg: Mapping[str, Any]) -> dict[str, Any]:
+def _plan(cfg: Mapping[str, Any], model: PhysicsModel) -> dict[str, Any]:
     """Everything random about the dataset, drawn once from ``dataset.seed``."""
     dcfg = cfg["dataset"]
     n = int(dcfg["n_series"])
@@ -120,13 +120,13 @@ def _plan(cfg: Mapping[str, Any]) -> dict[str, Any]:
     city_index = torch.tensor(pool)[torch.randint(len(pool), (n,), generator=gen)]
     seeds = int(dcfg["weather_seed_base"]) + torch.arange(n)
     split = split_assignment(n, dcfg["split"], gen)
-    if "nominal_mass_flow" not in cfg["building"]:
+    nominal = getattr(model, "nominal_mass_flow", None) or cfg["building"].get("nominal_mass_flow")
+    if nominal is None:
         raise ValueError(
-            f"the surrogate's dataset draws flows around building.nominal_mass_flow, which "
-            f"{cfg['building'].get('name')} lacks (the district network has no surrogate yet): run on the physics "
-            "model: python train.py experiment=network train.model=physics"
+            f"the surrogate's dataset draws flows around the building's nominal mass flow: give "
+            f"{cfg['building'].get('name')} a nominal_mass_flow (kg/s, conf/building)"
         )
-    draws = draw_commands(dcfg["command"], n, hours, gen, float(cfg["building"]["nominal_mass_flow"]))
+    draws = draw_commands(dcfg["command"], n, hours, gen, float(nominal))
     return {"city_index": city_index, "seed": seeds, "split": split, "draws": draws, "n": n, "hours": hours}
 
 
@@ -141,8 +141,8 @@ def _simulate_chunk(cfg: Mapping[str, Any], model: PhysicsModel, plan: dict[str,
     td = weather.clone()
     td["supply_temp"] = supply
     td["mass_flow"] = draws.mass_flow[:, None].expand_as(supply).clone()
-    for key in OUTPUT_KEYS:
-        td[key] = out[key]
+    for key in (*OUTPUT_KEYS, *(k for k in getattr(model, "extra_outputs", ()) if k == "plant_flow")):
+        td[key] = out[key]  # a network's plant flow too (its thermostatic valves vary it)
     bad = [k for k, v in td.items() if not torch.isfinite(v).all()]
     if bad:
         raise FloatingPointError(f"simulation produced NaN/inf in {bad} for seasons {sl.start}..{sl.stop - 1}")
@@ -160,22 +160,19 @@ def build_dataset(cfg: Mapping[str, Any], *, progress: bool = True) -> Path:
     partial.mkdir(parents=True, exist_ok=True)
     plain = {k: to_plain(cfg[k]) for k in ("building", "weather", "dataset")}
     atomic_write_json(partial / "config.json", plain)
-    plan = _plan(cfg)
     model = make_physics_model(cfg["building"])
+    plan = _plan(cfg, model)
     chunk = int(cfg["dataset"]["chunk_size"])
-    starts = list(range(0, plan["n"], chunk))
-    done = {p.name for p in partial.glob("chunk_*.pt")}
+    chunks = {start: partial / f"chunk_{start:07d}.pt" for start in range(0, plan["n"], chunk)}
     bar = tqdm(total=plan["n"], desc="simulate seasons", unit="season", disable=not progress)
     t0 = time.perf_counter()
-    for start in starts:
-        name = f"chunk_{start:07d}.pt"
+    for start, path in chunks.items():
         stop = min(start + chunk, plan["n"])
-        if name not in done:
-            atomic_torch_save(_simulate_chunk(cfg, model, plan, slice(start, stop)), partial / name)
+        if not path.exists():
+            atomic_torch_save(_simulate_chunk(cfg, model, plan, slice(start, stop)), path)
         bar.update(stop - start)
     bar.close()
-    pieces = [_read_chunk(partial / f"chunk_{s:07d}.pt") for s in starts]
-    data = torch.cat(pieces)
+    data = torch.cat([_read_chunk(path) for path in chunks.values()])
     for key in ("city_index", "seed", "split"):
         data[key] = plan[key]
     with atomic_dir(final, manifest=True) as tmp:

@@ -583,13 +583,14 @@ class DistrictNetwork:
         self, state: torch.Tensor, weather: TensorDict, supply_temp: torch.Tensor, mass_flow: torch.Tensor
     ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """H hours from ``state`` [N, n_states] (weather and supply [N, H]), differentiable in ``supply_temp``:
-        the final state, ``indoor_temp`` [N, H, n_rooms] and ``return_temp`` [N, H] (float64)."""
-        indoor, back = [], []
+        the final state, ``indoor_temp`` [N, H, n_rooms], ``return_temp`` and ``plant_flow`` [N, H] (float64)."""
+        keys = ("indoor_temp", "return_temp", "plant_flow")
+        hours: dict[str, list[torch.Tensor]] = {k: [] for k in keys}
         for k in range(supply_temp.shape[1]):
             state, out = self.hour(state, weather[:, k], supply_temp[:, k], mass_flow)
-            indoor.append(out["indoor_temp"])
-            back.append(out["return_temp"])
-        return state, {"indoor_temp": torch.stack(indoor, 1), "return_temp": torch.stack(back, 1)}
+            for key in keys:
+                hours[key].append(out[key])
+        return state, {k: torch.stack(v, 1) for k, v in hours.items()}
 
     def stored_heat(self, state: torch.Tensor) -> torch.Tensor:
         """Heat held by the pipes' water, J [B] (at its inlet temperatures, relative to 0 C)."""

@@ -99,11 +99,11 @@ class SurrogateBackend:
     ``state["h"]``, ``state["c"]`` [B, layers, hidden]."""
 
     name = "surrogate"
-    extra_keys: tuple[str, ...] = ()
 
     def __init__(self, surrogate: Any):
         self.surrogate = surrogate
         self.n_rooms = int(surrogate.n_rooms)
+        self.extra_keys = tuple(getattr(surrogate, "extra_outputs", ()))  # a network's: its plant_flow
         self.input_keys = tuple(surrogate.input_keys)
         self.weather_keys = tuple(k for k in self.input_keys if k not in ("supply_temp", "mass_flow"))
         surrogate.eval()
@@ -137,5 +137,4 @@ class SurrogateBackend:
         mass_flow: torch.Tensor,
     ) -> tuple[TensorDictBase, dict[str, torch.Tensor]]:
         y, (h, c) = self.surrogate.step_commands(inputs_t, supply_temp, mass_flow, (state["h"], state["c"]))
-        n = self.n_rooms
-        return fastpaths.tensordict({"h": h, "c": c}, h.shape[:1]), {"indoor_temp": y[:, :n], "return_temp": y[:, n]}
+        return fastpaths.tensordict({"h": h, "c": c}, h.shape[:1]), self.surrogate.split_outputs(y)

@@ -36,10 +36,11 @@ def season_bills(
     supply = nxt["supply_temp"].double().squeeze(-1)
     back = nxt["return_temp"].double().squeeze(-1)
     outdoor = rollout["outdoor_temp"].double().squeeze(-1)
-    network = "plant_flow" in nxt.keys()
+    network = "pipe_loss" in nxt.keys()  # the physics network: its own pipes and pump (a network surrogate: neither)
     if network and plant.pipe is not None:
         raise ValueError("a network has its own pipes: compose a plant with pipe: null (conf/plant)")
-    flow = nxt["plant_flow"].double().squeeze(-1) if network else torch.as_tensor(mass_flow).double().reshape(-1, 1)
+    varying = "plant_flow" in nxt.keys()  # a network's valves set its flow
+    flow = nxt["plant_flow"].double().squeeze(-1) if varying else torch.as_tensor(mass_flow).double().reshape(-1, 1)
     delivered = flow * constants.WATER_CP * (supply - back)
     hourly = plant.hourly(delivered, supply, back, outdoor)
     price, carbon = tariff.series(plant.carrier, start, supply.shape[-1])

@@ -112,9 +112,14 @@ def build_sequence_data(
 
 
 def new_surrogate(
-    scfg: Mapping[str, Any], n_rooms: int, room_names: tuple[str, ...] | None, config: Mapping[str, Any]
+    scfg: Mapping[str, Any],
+    n_rooms: int,
+    room_names: tuple[str, ...] | None,
+    config: Mapping[str, Any],
+    extra_outputs: tuple[str, ...] = (),
 ) -> Surrogate:
-    """A fresh surrogate from the ``surrogate`` config group (conf/surrogate/*.yaml)."""
+    """A fresh surrogate from the ``surrogate`` config group (conf/surrogate/*.yaml); ``extra_outputs``: what it
+    predicts after the return (a network's ``plant_flow``)."""
     return Surrogate(
         n_rooms=n_rooms,
         input_keys=input_keys_for(bool(scfg["use_facade_irradiance"])),
@@ -122,6 +127,7 @@ def new_surrogate(
         num_layers=int(scfg["num_layers"]),
         window=int(scfg["window"]),
         room_names=room_names,
+        extra_outputs=extra_outputs,
         config=config,
     )
 
@@ -177,7 +183,8 @@ def fit_from_config(
         keys = input_keys_for(bool(scfg["use_facade_irradiance"]))
         data, rooms = build_sequence_data(cfg, keys, progress=progress)
         torch.manual_seed(int(fit_cfg["seed"]))
-        model = new_surrogate(scfg, n_rooms=data.n_outputs - 1, room_names=rooms, config=plain_cfg)
+        n_rooms = data.n_outputs - 1 - len(data.extra)
+        model = new_surrogate(scfg, n_rooms, rooms, plain_cfg, extra_outputs=data.extra)
     result = fit(model, data, fit_cfg, work_dir, resume=resume, progress=progress, stop_after_epochs=stop_after_epochs)
     model = result.model
     metrics = evaluation_metrics(model, data, stride)

@@ -34,6 +34,9 @@ from torchdh.constants import FACADES
 BASE_INPUT_KEYS = ("hour_of_day", "outdoor_temp", "ghi", "solar_altitude", "solar_azimuth")
 COMMAND_KEYS = ("supply_temp", "mass_flow")
 OUTPUT_KEYS = ("indoor_temp", "return_temp")
+#: Outputs a dataset may add, predicted after the return when present: a network's plant flow (kg/s), which its
+#: thermostatic valves vary.
+EXTRA_OUTPUT_KEYS = ("plant_flow",)
 
 
 def input_keys_for(use_facade_irradiance: bool) -> tuple[str, ...]:
@@ -59,13 +62,15 @@ def feature_names_for(input_keys: Sequence[str]) -> tuple[str, ...]:
     return tuple([f"{t}_sin" for t in trig] + [f"{t}_cos" for t in trig] + scalars + facade)
 
 
-def output_names_for(n_rooms: int, room_names: Sequence[str] | None = None) -> tuple[str, ...]:
-    """Names of the output columns: one per occupied room, then ``return_temp``."""
+def output_names_for(
+    n_rooms: int, room_names: Sequence[str] | None = None, extra: Sequence[str] = ()
+) -> tuple[str, ...]:
+    """Names of the output columns: one per occupied room, then ``return_temp``, then the ``extra`` outputs."""
     if room_names is None:
         room_names = [f"room_{i + 1:02d}" for i in range(n_rooms)]
     if len(room_names) != n_rooms:
         raise ValueError(f"{len(room_names)} room names given for {n_rooms} rooms")
-    return tuple(f"indoor_temp[{name}]" for name in room_names) + ("return_temp",)
+    return tuple(f"indoor_temp[{name}]" for name in room_names) + ("return_temp", *extra)
 
 
 def build_features(td: TensorDictBase, input_keys: Sequence[str]) -> torch.Tensor:
@@ -101,9 +106,11 @@ def build_features(td: TensorDictBase, input_keys: Sequence[str]) -> torch.Tenso
     return torch.cat(columns, dim=-1)
 
 
-def build_targets(td: TensorDictBase) -> torch.Tensor:
-    """Target tensor ``[*batch, n_rooms + 1]``: indoor temperatures (C) then return temp (C)."""
-    return torch.cat([td["indoor_temp"].to(torch.float32), td["return_temp"].to(torch.float32)[..., None]], -1)
+def build_targets(td: TensorDictBase, extra: Sequence[str] = ()) -> torch.Tensor:
+    """Target tensor ``[*batch, n_rooms + 1 + len(extra)]``: indoor temperatures (C), the return temp (C), then
+    the ``extra`` outputs."""
+    scalars = [td[k].to(torch.float32)[..., None] for k in ("return_temp", *extra)]
+    return torch.cat([td["indoor_temp"].to(torch.float32), *scalars], -1)
 
 
 class Normalizer(nn.Module):

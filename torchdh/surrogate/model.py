@@ -29,6 +29,7 @@ from torch import nn
 from torchdh import fastpaths
 from torchdh.constants import SURROGATE_WINDOW
 from torchdh.surrogate.features import (
+    EXTRA_OUTPUT_KEYS,
     OUTPUT_KEYS,
     Normalizer,
     build_features,
@@ -54,10 +55,9 @@ class Surrogate(nn.Module):
         hidden_size, num_layers: LSTM size (paper: 32 units, 2 layers).
         window: input window of the windowed mode, hours (paper: 120, t-119..t).
         room_names: optional names of the rooms (for per-output metrics).
+        extra_outputs: outputs predicted after the return (``EXTRA_OUTPUT_KEYS``: a network's ``plant_flow``).
         config: the resolved config that built it (stored in the checkpoint).
     """
-
-    output_keys: tuple[str, str] = OUTPUT_KEYS
 
     def __init__(
         self,
@@ -67,6 +67,7 @@ class Surrogate(nn.Module):
         num_layers: int = 2,
         window: int = SURROGATE_WINDOW,
         room_names: Sequence[str] | None = None,
+        extra_outputs: Sequence[str] = (),
         config: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
@@ -74,13 +75,18 @@ class Surrogate(nn.Module):
         self.input_keys = tuple(input_keys) if input_keys is not None else input_keys_for(True)
         self.feature_names = feature_names_for(self.input_keys)
         self.room_names = tuple(room_names) if room_names is not None else None
-        self.output_names = output_names_for(self.n_rooms, self.room_names)
+        unknown = [k for k in extra_outputs if k not in EXTRA_OUTPUT_KEYS]
+        if unknown:
+            raise ValueError(f"unknown surrogate outputs {unknown}; known: {list(EXTRA_OUTPUT_KEYS)}")
+        self.extra_outputs = tuple(extra_outputs)
+        self.output_keys = (*OUTPUT_KEYS, *self.extra_outputs)
+        self.output_names = output_names_for(self.n_rooms, self.room_names, self.extra_outputs)
         self.hidden_size = int(hidden_size)
         self.num_layers = int(num_layers)
         self.window = int(window)
         self.config: dict[str, Any] = dict(config or {})
         self.metrics: dict[str, Any] = {}
-        n_features, n_outputs = len(self.feature_names), self.n_rooms + 1
+        n_features, n_outputs = len(self.feature_names), self.n_rooms + 1 + len(self.extra_outputs)
         self.input_norm = Normalizer(n_features)
         self.output_norm = Normalizer(n_outputs)
         self.lstm = nn.LSTM(n_features, self.hidden_size, self.num_layers, batch_first=True)
@@ -108,11 +114,14 @@ class Surrogate(nn.Module):
         y, state = self.forward_normalized(self.input_norm.normalize(features), state)
         return self.output_norm.denormalize(y), state
 
+    def split_outputs(self, y: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Output columns ``[..., n_rooms + 1 + extras]`` -> ``indoor_temp`` [..., n_rooms], ``return_temp`` and
+        each extra output [...]."""
+        n = self.n_rooms
+        return {"indoor_temp": y[..., :n], **{k: y[..., n + i] for i, k in enumerate(self.output_keys[1:])}}
+
     def _split_outputs(self, y: torch.Tensor, batch_size: Sequence[int]) -> TensorDict:
-        return TensorDict(
-            {"indoor_temp": y[..., : self.n_rooms], "return_temp": y[..., self.n_rooms]},
-            batch_size=list(batch_size),
-        )
+        return TensorDict(self.split_outputs(y), batch_size=list(batch_size))
 
     # ----------------------------------------------------------------- windowed mode
     def predict_window(self, inputs: TensorDictBase) -> TensorDict:
@@ -242,6 +251,7 @@ class Surrogate(nn.Module):
                 "num_layers": self.num_layers,
                 "window": self.window,
                 "room_names": list(self.room_names) if self.room_names is not None else None,
+                "extra_outputs": list(self.extra_outputs),
             },
             "feature_names": list(self.feature_names),
             "output_names": list(self.output_names),
@@ -286,7 +296,7 @@ class _StepAdapter(nn.Module):
         s = self.surrogate
         state = (h.transpose(0, 1).contiguous(), c.transpose(0, 1).contiguous())
         out, (h, c) = s.step(dict(zip(s.input_keys, inputs)), state)
-        return out["indoor_temp"], out["return_temp"], h.transpose(0, 1), c.transpose(0, 1)
+        return *(out[k] for k in s.output_keys), h.transpose(0, 1), c.transpose(0, 1)
 
 
 class _WindowAdapter(nn.Module):
@@ -296,10 +306,10 @@ class _WindowAdapter(nn.Module):
         super().__init__()
         self.surrogate = surrogate
 
-    def forward(self, *tensors: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, *tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
         s = self.surrogate
         y, _ = s(s.features(dict(zip(s.input_keys, tensors))))
-        return y[:, -1, : s.n_rooms], y[:, -1, s.n_rooms]
+        return tuple(s.split_outputs(y[:, -1]).values())
 
 
 def load_surrogate(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> Surrogate:

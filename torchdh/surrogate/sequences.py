@@ -14,7 +14,7 @@ import torch
 from tensordict import TensorDictBase
 
 from torchdh.constants import SPLITS
-from torchdh.surrogate.features import build_features, build_targets, feature_names_for
+from torchdh.surrogate.features import EXTRA_OUTPUT_KEYS, build_features, build_targets, feature_names_for
 
 #: Split name -> the ``split`` label of its sequences (torchdh.constants.SPLITS).
 SPLIT_LABELS = {name: label for label, name in enumerate(SPLITS)}
@@ -26,7 +26,8 @@ class SequenceData:
 
     Attributes:
         x: features [R, F], float32, physical units (see :mod:`torchdh.surrogate.features`).
-        y: targets [R, n_rooms+1], float32, C (indoor temperatures, then return temperature).
+        y: targets [R, n_rooms + 1 + len(extra)], float32 (indoor temperatures and the return temperature, C; then
+            the ``extra`` outputs, e.g. a network's plant flow, kg/s).
         starts, lengths: [S] int64, row of each sequence's first hour and its number of hours.
         split: [S] int64, 0 train / 1 val / 2 test.
     """
@@ -36,6 +37,7 @@ class SequenceData:
     starts: torch.Tensor
     lengths: torch.Tensor
     split: torch.Tensor
+    extra: tuple[str, ...] = ()
 
     @classmethod
     def from_tensordict(
@@ -48,12 +50,13 @@ class SequenceData:
         """
         n = td.batch_size[0]
         split = td["split"] if split is None else split
+        extra = [k for k in EXTRA_OUTPUT_KEYS if k in td.keys()]
         xs, ys = [], []
         for i in range(0, n, chunk):
             part = td[i : i + chunk]
-            tdt = hourly_view(part, [*input_keys, "indoor_temp", "return_temp"])
+            tdt = hourly_view(part, [*input_keys, "indoor_temp", "return_temp", *extra])
             xs.append(build_features(tdt, input_keys).reshape(-1, len(feature_names_for(input_keys))))
-            ys.append(build_targets(tdt).reshape(-1, tdt["indoor_temp"].shape[-1] + 1))
+            ys.append(build_targets(tdt, extra).reshape(-1, tdt["indoor_temp"].shape[-1] + 1 + len(extra)))
         t = int(td["return_temp"].shape[1])
         return cls(
             x=torch.cat(xs),
@@ -61,6 +64,7 @@ class SequenceData:
             starts=torch.arange(n, dtype=torch.int64) * t,
             lengths=torch.full((n,), t, dtype=torch.int64),
             split=torch.as_tensor(split, dtype=torch.int64).reshape(n).clone(),
+            extra=tuple(extra),
         )
 
     @classmethod
