@@ -387,3 +387,34 @@ def test_control_py_on_a_postgres_store_end_to_end(setup, tmp_path, postgres_ser
         decisions = store.decisions()
     assert len(decisions) == 30 and all(d.written for d in decisions)
     assert [d.period for d in decisions] == list(range(decisions[0].period, decisions[0].period + 30))
+
+
+def test_control_py_runs_the_network_pid_over_opcua_on_the_sentinels_and_the_plants_flow(tmp_path):
+    """``env=network``: the simulated heat station publishes its sentinel buildings' indoor temperatures and the
+    plant's flow (its thermostatic valves move it); the PID on the sentinels runs after the history fills, with
+    every setpoint in bounds and no row lost, and the store records what it observed."""
+    from torchdh.deploy.store import SQLiteStore
+
+    run_dir = tmp_path / "run"
+    network = [
+        "env=network",
+        "network=small",
+        "valves=thermostatic",
+        "env.sentinels=2",
+        "baselines.pid.signal=sentinel_temp",
+    ]
+    overrides = [*LOOP, *NO_FLOOR, "control.hours=30", "control.policy.name=pid", f"hydra.run.dir={run_dir}", *network]
+    done = subprocess.run(
+        [sys.executable, "control.py", *overrides], cwd=ROOT, capture_output=True, text=True, env=dict(os.environ)
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((run_dir / "control_summary.json").read_text())
+    assert summary["hours"] == 30 and summary["setpoints_written"] == 30 and summary["policy"] == "pid"
+    assert summary["out_of_bounds"] == 0 and summary["lost_rows"] == 0 and summary["fallbacks"]["history"] == 24
+    assert set(summary["fallbacks"]) <= {"history", "ramp"}  # the PID's first step from the curve may be ramped
+    with SQLiteStore(run_dir / "decisions.sqlite", period_seconds=3600) as store:
+        decisions = store.decisions()
+    assert {len(d.observation["indoor_temp"]) for d in decisions} == {2}  # the sentinels, not the 3 buildings
+    flows = [d.observation["mass_flow"] for d in decisions]
+    assert max(flows) - min(flows) > 1e-3  # the plant's flow meter, moved by the valves
+    assert all(d.proposed is not None for d in decisions[24:])  # the PID decided once the history was full

@@ -30,7 +30,8 @@ shield:
     mass_flow: [0.0, 500.0]
     indoor_temp: [0.0, 40.0]
   required: [outdoor_temp, supply_temp, return_temp, mass_flow]   # an invalid one blocks the policy (water curve)
-  min_valid_indoor: 6         # fewer valid indoor sensors block the policy; with at least this many ...
+  min_valid_indoor: null      # fewer valid indoor sensors block the policy (null: 6, or all but one on a site with
+                              # fewer, a network's sentinel buildings); with at least this many ...
   impute_indoor: true         # ... the invalid ones read as the valid ones' mean (recorded as indoor_imputed)
   frozen:
     signals: [outdoor_temp, return_temp, indoor_temp]   # the same value this many periods in a row: a stuck sensor

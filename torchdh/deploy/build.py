@@ -113,8 +113,13 @@ def make_site_env(cfg: Any, artifacts: Artifacts, choice: PolicyChoice, rooms: l
                 "control.policy.action_mode (incremental | residual | absolute)"
             )
         mode, space = str(stated), str(cfg.control.policy.get("action_space", "discrete"))
+    if settings.sentinels and len(rooms) != settings.sentinels:
+        raise ValueError(
+            f"env.sentinels={settings.sentinels}: the network's policy observes that many measured buildings, but "
+            f"the site has {len(rooms)} indoor sensors ({rooms}); map one per sentinel building"
+        )
     env = TransformedEnv(
-        SiteEnv(len(rooms), low, high),
+        SiteEnv(len(rooms), low, high, network=bool(settings.sentinels)),
         env_transforms(settings, action_mode=mode, action_space=space, water_curve=curve, history=True),
     )
     if loader is not None:
@@ -256,7 +261,9 @@ def open_simulated(cfg: Any, artifacts: Artifacts, faults: Sequence[Any] | None 
     first = start_hour(cfg)
     season_start = season_start_time(cfg.weather, float(cfg.control.site.utc_offset_hours))
     endpoint = io_cfg.get("endpoint") or f"opc.tcp://127.0.0.1:{free_port()}/torchdh/"
-    rooms = list(make_backend(cfg.building, "physics").model.room_names)
+    model = make_backend(cfg.building, "physics").model
+    sentinels = int(cfg.env.get("sentinels") or 0)  # a network measures its sentinel buildings only
+    rooms = [model.room_names[i] for i in model.sentinel_rooms(sentinels)] if sentinels else list(model.room_names)
     server = SubstationServer(endpoint, measurement_signals(rooms))
     server.start()
     try:

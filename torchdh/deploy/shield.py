@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime
 from typing import Any
 
@@ -35,8 +35,8 @@ from torchdh.supply import limit_setpoint
 
 __all__ = ["ShieldConfig", "Assessment", "Shield", "fired"]
 
-#: Signals the policies' observation reads besides the indoor sensors.
-OBSERVED = ("outdoor_temp", "supply_temp", "return_temp")
+#: Signals the policies' observation reads besides the indoor sensors (a network's policy: the plant's flow too).
+OBSERVED = ("outdoor_temp", "supply_temp", "return_temp", "mass_flow")
 
 
 def fired(rule: str, reason: str) -> dict[str, str]:
@@ -60,7 +60,7 @@ class ShieldConfig:
     require_source_time: bool
     readings: ReadingRules
     required: tuple[str, ...]
-    min_valid_indoor: int
+    min_valid_indoor: int | None
     impute_indoor: bool
     outdoor_hold_periods: int
     comfort_floor_temp: float | None
@@ -86,7 +86,8 @@ class ShieldConfig:
             max_deviation=None if deviation is None else float(deviation), max_age_s=float(cfg["max_age_s"]),
             require_source_time=bool(cfg["require_source_time"]),
             readings=ReadingRules.from_mapping(cfg, "control.shield"), required=tuple(str(s) for s in cfg["required"]),
-            min_valid_indoor=int(cfg["min_valid_indoor"]), impute_indoor=bool(cfg["impute_indoor"]),
+            min_valid_indoor=None if cfg["min_valid_indoor"] is None else int(cfg["min_valid_indoor"]),
+            impute_indoor=bool(cfg["impute_indoor"]),
             outdoor_hold_periods=int(cfg["outdoor_hold_periods"]),
             comfort_floor_temp=None if floor.get("temp") is None else float(floor["temp"]),
             comfort_floor_hours=int(floor["hours"]), comfort_floor_margin=float(floor["margin"]),
@@ -101,7 +102,7 @@ class ShieldConfig:
             unknown = sorted(set(names) - set(known))
             if unknown:  # a misspelt frozen signal would switch its stuck-sensor check off unseen
                 raise ValueError(f"control.shield.{key} names unknown signals {unknown}; the signals are {list(known)}")
-        if out.max_age_s <= 0 or out.min_valid_indoor < 1 or out.policy_timeout_ms <= 0:
+        if out.max_age_s <= 0 or (out.min_valid_indoor or 1) < 1 or out.policy_timeout_ms <= 0:
             raise ValueError(
                 "control.shield: need max_age_s > 0, min_valid_indoor >= 1 and policy_timeout_ms > 0; "
                 f"got {out.max_age_s}, {out.min_valid_indoor}, {out.policy_timeout_ms}"
@@ -140,8 +141,10 @@ class Shield:
     """
 
     def __init__(self, config: ShieldConfig, rooms: Sequence[str]):
-        self.config = config
         self.rooms = list(rooms)
+        if config.min_valid_indoor is None:  # 6, or on a site with fewer sensors (a network's sentinels) all but one
+            config = replace(config, min_valid_indoor=min(6, max(1, len(self.rooms) - 1)))
+        self.config = config
         if config.min_valid_indoor > len(self.rooms):
             raise ValueError(
                 f"control.shield.min_valid_indoor={config.min_valid_indoor} but the site has "

@@ -26,37 +26,47 @@ _SCALARS = ("outdoor_temp", "hour_of_day", "supply_temp", "return_temp")
 _SITE_SEASON_HOURS = 24 * 366
 
 
-def raw_observation(observation: Mapping[str, Any]) -> TensorDictBase:
+def raw_observation(observation: Mapping[str, Any], network: bool = False) -> TensorDictBase:
     """One raw observation (the env's keys and dtypes, batch_size ``[]``) from a stored observation dict.
 
     ``observation``: ``outdoor_temp``, ``hour_of_day``, ``supply_temp``, ``return_temp`` (C / h),
-    ``indoor_temp`` (list, C), ``season_hour`` (int).
+    ``indoor_temp`` (list, C), ``season_hour`` (int); ``network``: also ``plant_flow`` (kg/s, the ``mass_flow``
+    reading) and ``sentinel_temp`` (the measured buildings: every ``indoor_temp``).
     """
     out = {k: torch.tensor([float(observation[k])], dtype=torch.float32) for k in _SCALARS}
     out["indoor_temp"] = torch.tensor([float(v) for v in observation["indoor_temp"]], dtype=torch.float32)
     out["season_hour"] = torch.tensor([int(observation["season_hour"])], dtype=torch.int64)
+    if network:
+        out["plant_flow"] = torch.tensor([float(observation["mass_flow"])], dtype=torch.float32)
+        out["sentinel_temp"] = out["indoor_temp"].clone()
     return TensorDict(out, batch_size=[])
 
 
 class SiteEnv(EnvBase):
-    """The site, one row: ``reset``/``step`` return the observation last given to :meth:`feed`."""
+    """The site, one row: ``reset``/``step`` return the observation last given to :meth:`feed`. ``network``: a
+    network's heat station, whose indoor sensors are its sentinel buildings and whose flow meter gives the
+    ``plant_flow`` its policy observes (the env's ``env=network`` keys)."""
 
     batch_locked = True
 
-    def __init__(self, n_rooms: int, supply_temp_min: float, supply_temp_max: float):
+    def __init__(self, n_rooms: int, supply_temp_min: float, supply_temp_max: float, network: bool = False):
         super().__init__(batch_size=torch.Size([1]), device=torch.device("cpu"))
-        self.n_rooms = int(n_rooms)
-        set_raw_specs(self, self.n_rooms, float(supply_temp_min), float(supply_temp_max), _SITE_SEASON_HOURS)
+        self.n_rooms, self.network = int(n_rooms), bool(network)
+        set_raw_specs(
+            self, self.n_rooms, float(supply_temp_min), float(supply_temp_max), _SITE_SEASON_HOURS,
+            extra_keys=("plant_flow",) if network else (), sentinels=self.n_rooms if network else 0,
+        )  # fmt: skip
         self._pending: TensorDictBase | None = None
         self._warmup: TensorDictBase | None = None
 
     def feed(self, observation: Mapping[str, Any], warmup: Sequence[Mapping[str, Any]] = ()) -> None:
         """The observation of the coming ``reset``/``step``; ``warmup``: past ones (oldest first, reset only)."""
-        td = raw_observation(observation).unsqueeze(0)
+        td = raw_observation(observation, self.network).unsqueeze(0)
         if td["indoor_temp"].shape[-1] != self.n_rooms:
             raise ValueError(f"the observation has {td['indoor_temp'].shape[-1]} rooms, the site {self.n_rooms}")
         self._pending = td
-        self._warmup = torch.stack([raw_observation(o) for o in warmup]).unsqueeze(0) if warmup else None
+        past = [raw_observation(o, self.network) for o in warmup]
+        self._warmup = torch.stack(past).unsqueeze(0) if warmup else None
 
     def _take(self) -> TensorDictBase:
         if self._pending is None:

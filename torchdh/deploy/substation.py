@@ -116,7 +116,10 @@ class SimulatedSubstation:
             cities=[str(io_cfg.city)], seeds=[int(io_cfg.seed)], sampling="cycle", history=False,
         )  # fmt: skip
         base = self.env.base_env
-        self.rooms = list(base.backend.model.room_names)
+        model = base.backend.model
+        measured = base.sentinels.tolist() or list(range(model.n_rooms))  # a network: its sentinel buildings
+        self.rooms = [model.room_names[i] for i in measured]
+        self._measured = torch.as_tensor(measured)
         self.low, self.high = supply_temp_bounds(cfg.env)
         self.curve = base.water_curve[:1].clone()
         self.mass_flow = float(base.mass_flow[0])
@@ -183,8 +186,10 @@ class SimulatedSubstation:
         td, h = self._td, min(self.hour, self.season_hours - 1)
         values = {"outdoor_temp": float(td["outdoor_temp"].reshape(())), "ghi": float(self._ghi[h])}
         values |= {key: float(td[key].reshape(())) for key in ("supply_temp", "return_temp")}
-        values["mass_flow"] = self.mass_flow
-        values |= {s: float(v) for s, v in zip(indoor_signals(self.rooms), td["indoor_temp"].reshape(-1).tolist())}
+        # the flow meter: a network's plant flow of the hour just run (its valves set it), else the constant flow
+        values["mass_flow"] = float(td["plant_flow"].reshape(())) if "plant_flow" in td.keys() else self.mass_flow
+        indoor = td["indoor_temp"].reshape(-1)[self._measured].tolist()
+        values |= {s: float(v) for s, v in zip(indoor_signals(self.rooms), indoor)}
         return values
 
     def _server_faults(self) -> None:
