@@ -155,7 +155,7 @@ def test_the_evaluation_bills_each_policy_and_district_heat_leaves_table_1_uncha
 
 
 def test_equal_comfort_saving_reads_the_frontier_season_by_season():
-    from torchdh.evaluation import equal_comfort_saving_pct
+    from torchdh.metrics import equal_comfort_saving_pct
 
     frontier_x = torch.tensor([[-1.0, -2.0], [0.0, -1.0], [1.0, 0.0]])  # [K=3 shifts, S=2 seasons]
     frontier_y = torch.tensor([[90.0, 80.0], [100.0, 90.0], [110.0, 100.0]])
@@ -167,7 +167,7 @@ def test_equal_comfort_saving_reads_the_frontier_season_by_season():
 
 
 def test_a_frontier_that_falls_then_rises_is_read_on_its_cold_cheap_side():
-    from torchdh.evaluation import frontier_value_at
+    from torchdh.metrics import frontier_value_at
 
     # discomfort over 4 shifts, one season: falls to 0 (held at 0 over two shifts), then rises
     discomfort = torch.tensor([[8.0], [2.0], [0.0], [0.0], [3.0]])

@@ -22,13 +22,7 @@ from torchdh.baselines import make_controller
 from torchdh.envs import BACKENDS, EnvArtifacts
 from torchdh.utils.io import atomic_write_json, cache_root, config_hash, verified_artifact
 
-__all__ = [
-    "Artifacts",
-    "baseline_cache_path",
-    "load_or_fit_baseline",
-    "needs_surrogate",
-    "prepare",
-]
+__all__ = ["Artifacts", "baseline_cache_path", "load_or_fit_baseline", "needs_surrogate", "prepare"]
 
 log = logging.getLogger(__name__)
 
@@ -44,19 +38,12 @@ class Artifacts:
     baselines: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
-def _check_backends(backends: Sequence[str]) -> list[str]:
-    names = [str(b) for b in backends]
-    unknown = [b for b in names if b not in BACKENDS]
-    if unknown:
-        raise ValueError(f"unknown backends {unknown}; known: {BACKENDS}")
-    return names
-
-
 def needs_surrogate(cfg: DictConfig, backends: Sequence[str], baselines: Sequence[str] = ()) -> bool:
     """Whether the surrogate is needed: an env on it, or a baseline fitted on it or planning with it."""
-    return "surrogate" in _check_backends(backends) or any(
-        make_controller(cfg, name).model == "surrogate" for name in baselines
-    )
+    names = [str(b) for b in backends]
+    if unknown := [b for b in names if b not in BACKENDS]:
+        raise ValueError(f"unknown backends {unknown}; known: {BACKENDS}")
+    return "surrogate" in names or any(make_controller(cfg, name).model == "surrogate" for name in baselines)
 
 
 def _progress(cfg: DictConfig, progress: bool | None) -> bool:
@@ -100,11 +87,7 @@ def _surrogate(cfg: DictConfig, progress: bool) -> Path:
 
 
 def prepare(
-    cfg: DictConfig,
-    *,
-    backends: Sequence[str],
-    baselines: Sequence[str] = (),
-    progress: bool | None = None,
+    cfg: DictConfig, *, backends: Sequence[str], baselines: Sequence[str] = (), progress: bool | None = None
 ) -> Artifacts:
     """Build (or read from the cache) what the environments on ``backends`` and the ``baselines`` need: the
     dataset and the surrogate (an env or a baseline on it), the water curve (``env.water_curve=fitted`` or any
@@ -117,11 +100,8 @@ def prepare(
     env = EnvArtifacts(surrogate=surrogate_path)
     records: dict[str, dict[str, Any]] = {}
     if str(cfg.env.water_curve) == "fitted" or baselines:
-        records["water_curve"] = load_or_fit_baseline(cfg, "water_curve", env, show)
-        env = EnvArtifacts(
-            surrogate=surrogate_path,
-            water_curve=(float(records["water_curve"]["alpha"]), float(records["water_curve"]["beta"])),
-        )
+        curve = records["water_curve"] = load_or_fit_baseline(cfg, "water_curve", env, show)
+        env = EnvArtifacts(surrogate=surrogate_path, water_curve=(float(curve["alpha"]), float(curve["beta"])))
     for name in baselines:
         if name not in records:
             records[name] = load_or_fit_baseline(cfg, name, env, show)

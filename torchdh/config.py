@@ -312,8 +312,8 @@ def check_config(cfg: Any) -> None:
         except OmegaConfBaseException as err:
             where = getattr(err, "full_key", None) or key
             what = str(err).splitlines()[0]
-            target = node.get("_target_") if key == "agent" else None
-            name = f"the config_schema of {target}" if key == "agent" else f"torchdh.config.{SCHEMAS[key].__name__}"
+            agent = f"the config_schema of {node.get('_target_')}"
+            name = agent if key == "agent" else f"torchdh.config.{SCHEMAS[key].__name__}"
             raise ConfigError(
                 f"config key {where}: {what}. Check its spelling and type against the group's YAML "
                 f"(conf/{key}/ or conf/*.yaml) or its schema ({name})"

@@ -26,7 +26,6 @@ from torchdh.baselines import Controller, WaterCurvePolicy, controller_names, ma
 from torchdh.config import with_evaluation_weather
 from torchdh.constants import EVALUATION_SEED_BASE
 from torchdh.envs import BACKENDS, EnvSettings, make_env
-from torchdh.metrics import equal_comfort_saving_pct, frontier_value_at
 from torchdh.utils.imports import load_callable
 from torchdh.utils.io import atomic_torch_save, to_plain
 
@@ -38,8 +37,6 @@ __all__ = [
     "evaluation_backends",
     "evaluation_policies",
     "evaluation_seeds",
-    "equal_comfort_saving_pct",
-    "frontier_value_at",
     "headline_metric",
     "run_evaluation",
 ]

@@ -130,15 +130,11 @@ def public_lstm_cell(
     return torch.sigmoid(o) * torch.tanh(c_next), c_next
 
 
-def _private_lstm_cell(x, state, w_ih, w_hh, b_ih, b_hh):
-    return torch._VF.lstm_cell(x, state, w_ih, w_hh, b_ih, b_hh)
-
-
 def _probe_lstm_cell() -> bool:
     g = torch.Generator().manual_seed(0)
     x, h, c = (torch.randn(2, n, generator=g) for n in (3, 4, 4))
     weights = tuple(torch.randn(*shape, generator=g) for shape in ((16, 3), (16, 4), (16,), (16,)))
-    fast = _private_lstm_cell(x, (h, c), *weights)
+    fast = torch._VF.lstm_cell(x, (h, c), *weights)
     ref = public_lstm_cell(x, (h, c), *weights)
     return all(torch.allclose(a, b, rtol=1e-5, atol=1e-6) for a, b in zip(fast, ref))
 
@@ -153,7 +149,7 @@ def lstm_cell(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """One LSTM cell step ``(h', c')``: the fused cell ``nn.LSTM`` runs, or :func:`public_lstm_cell`."""
     if _fast("lstm_cell", _probe_lstm_cell):
-        return _private_lstm_cell(x, state, w_ih, w_hh, b_ih, b_hh)
+        return torch._VF.lstm_cell(x, state, w_ih, w_hh, b_ih, b_hh)
     return public_lstm_cell(x, state, w_ih, w_hh, b_ih, b_hh)
 
 

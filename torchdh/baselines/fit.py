@@ -23,7 +23,7 @@ from torchrl.envs import TransformedEnv
 
 from torchdh.baselines.controller import SEASONS_TYPE, Controller
 from torchdh.baselines.policies import PIDPolicy, WaterCurvePolicy
-from torchdh.baselines.pso import PSOResult, particle_swarm
+from torchdh.baselines.pso import particle_swarm
 from torchdh.envs import EnvArtifacts, EnvSettings, make_env, resolve_cities, resolve_water_curve, supply_temp_bounds
 from torchdh.utils.io import to_plain
 
@@ -82,21 +82,9 @@ def swarm_fit(
         return episode_cost(env, policy_of(dict(zip(names, rows.unbind(-1))))).reshape(n_particles, seasons).mean(1)
 
     start = time.perf_counter()
-    pso: PSOResult = particle_swarm(
-        cost_fn,
-        lower,
-        upper,
-        n_particles=n_particles,
-        n_iterations=int(p.n_iterations),
-        inertia=float(p.inertia),
-        cognitive=float(p.cognitive),
-        social=float(p.social),
-        max_velocity=float(p.max_velocity),
-        seed=int(p.seed),
-        initial=initial,
-        progress=progress,
-        desc=f"PSO {controller.name}",
-    )
+    options = {k: float(p[k]) for k in ("inertia", "cognitive", "social", "max_velocity")}
+    options.update(n_iterations=int(p.n_iterations), seed=int(p.seed), initial=initial, progress=progress)
+    pso = particle_swarm(cost_fn, lower, upper, n_particles=n_particles, desc=f"PSO {controller.name}", **options)
     params = dict(zip(names, (float(v) for v in pso.best_position)))
     rooms, hours = env.base_env.n_rooms, env.base_env.control_hours
     record = {
@@ -169,17 +157,8 @@ def _pid_policy(
     gains: Mapping[str, Any], low: float, high: float, curve: tuple[float, float] | None, measurement: str, signal: str
 ) -> PIDPolicy:
     """A PID from its gains (``kp``, ``ki``, ``kd`` and, without a curve, ``bias``): scalars or one per row."""
-    return PIDPolicy(
-        gains["kp"],
-        gains["ki"],
-        gains["kd"],
-        low=low,
-        high=high,
-        curve=curve,
-        bias=gains.get("bias"),
-        measurement=measurement,
-        signal=signal,
-    )
+    options = dict(low=low, high=high, curve=curve, bias=gains.get("bias"), measurement=measurement, signal=signal)
+    return PIDPolicy(gains["kp"], gains["ki"], gains["kd"], **options)
 
 
 class PID(Controller):

@@ -50,19 +50,7 @@ from torchdh.envs.district_heating import INITIAL_STATE_HOURS
 from torchdh.supply import SETPOINT_KEY, water_curve
 from torchdh.utils.random import mix_keys
 
-__all__ = [
-    "MPC",
-    "MPC_MODELS",
-    "MPC_SOLVERS",
-    "MPC_WEATHER",
-    "MPCPolicy",
-    "GradientSolver",
-    "MPPISolver",
-    "PhysicsPredictor",
-    "PlanningWeather",
-    "SurrogatePredictor",
-    "project_plan",
-]
+__all__ = ["MPC", "MPC_MODELS", "MPC_SOLVERS", "MPC_WEATHER", "MPCPolicy"]
 
 MPC_MODELS = ("surrogate", "physics")
 MPC_SOLVERS = ("gradient", "mppi")
@@ -136,11 +124,11 @@ class MPCPolicy(TensorDictModuleBase):
         return TensorDictPrimer(spec, default_value=0.0, expand_specs=True)
 
     # ----------------------------------------------------------------------------- pieces
-    def _curve(self, outdoor_temp: torch.Tensor) -> torch.Tensor:
-        return water_curve(outdoor_temp, self.warmup_curve[0], self.warmup_curve[1], self.low, self.high)
-
     def project(self, plan: torch.Tensor, previous: torch.Tensor) -> torch.Tensor:
         return project_plan(plan, previous, self.low, self.high, self.max_ramp)
+
+    def _curve(self, outdoor_temp: torch.Tensor) -> torch.Tensor:
+        return water_curve(outdoor_temp, self.warmup_curve[0], self.warmup_curve[1], self.low, self.high)
 
     def _warm_up(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The env's warm-up of pool ``rows`` replayed in the model: state, last indoor and return temperatures."""
@@ -277,11 +265,8 @@ def make_mpc_policy(
     from torchdh.envs.factory import resolve_mass_flow
 
     model, weather, solver = str(bcfg.model), str(bcfg.weather), str(bcfg.solver)
-    for value, known, key in (
-        (model, MPC_MODELS, "model"),
-        (weather, MPC_WEATHER, "weather"),
-        (solver, MPC_SOLVERS, "solver"),
-    ):
+    choices = ((model, MPC_MODELS, "model"), (weather, MPC_WEATHER, "weather"), (solver, MPC_SOLVERS, "solver"))
+    for value, known, key in choices:
         if value not in known:
             raise ValueError(f"baselines.{bcfg.name}.{key} must be one of {known}, got {value!r}")
     settings = EnvSettings.from_config(cfg)
@@ -345,14 +330,7 @@ class MPC(Controller):
                 "it reads their weather ahead (a supervisory controller on a site cannot run it)"
             )
         cities, seeds = seasons
-        pool = make_weather_pool(cfg.weather, cities, seeds)
-        policy = make_mpc_policy(
-            cfg,
-            self.node,
-            artifacts.surrogate,
-            pool,
-            season_ids(cities, seeds),
-            resolve_water_curve(cfg.env.water_curve, artifacts),
-        )
+        pool, curve = make_weather_pool(cfg.weather, cities, seeds), resolve_water_curve(cfg.env.water_curve, artifacts)
+        policy = make_mpc_policy(cfg, self.node, artifacts.surrogate, pool, season_ids(cities, seeds), curve)
         env.append_transform(policy.primer())
         return policy

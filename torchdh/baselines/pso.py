@@ -17,18 +17,13 @@ __all__ = ["PSOResult", "particle_swarm"]
 
 @dataclass
 class PSOResult:
-    """Outcome of :func:`particle_swarm`.
+    """Outcome of :func:`particle_swarm`."""
 
-    ``best_position`` [D], ``best_cost`` (the cost's unit), ``history``: best cost after each iteration (iteration 0 =
-    the initial swarm), ``mean_history``: the swarm's mean cost per iteration, ``evaluations``: cost-function calls
-    (each one batch of P).
-    """
-
-    best_position: torch.Tensor
-    best_cost: float
-    history: list[float] = field(default_factory=list)
-    mean_history: list[float] = field(default_factory=list)
-    evaluations: int = 0
+    best_position: torch.Tensor  # [D]
+    best_cost: float  # in the cost's unit
+    history: list[float] = field(default_factory=list)  # best cost after each iteration (0: the initial swarm)
+    mean_history: list[float] = field(default_factory=list)  # the swarm's mean cost per iteration
+    evaluations: int = 0  # cost-function calls (each one batch of P)
 
 
 def particle_swarm(
@@ -47,19 +42,16 @@ def particle_swarm(
     progress: bool = True,
     desc: str = "PSO",
 ) -> PSOResult:
-    """Minimise ``cost_fn`` over the box ``[lower, upper]``.
-
-    Args:
-        cost_fn: ``[P, D] -> [P]`` (float64 positions in the box).
-        lower, upper: bounds [D].
-        n_particles, n_iterations: swarm size P and the number of velocity updates.
-        inertia, cognitive, social: the usual w, c1, c2 (Clerc's constriction values by default).
-        max_velocity: speed limit per iteration as a fraction of the box width.
-        seed: seeds the initial swarm and the random coefficients (reproducible).
-        initial: optional [k, D] positions (k <= P) the swarm starts from (e.g. a known good point); the other particles
-            are uniform in the box.
-    """
-    lower, upper = _check_box(lower, upper)
+    """Minimise ``cost_fn`` (``[P, D] -> [P]``, float64 positions) over the box ``[lower, upper]`` [D] with a swarm
+    of P = ``n_particles`` and ``n_iterations`` velocity updates. ``inertia``, ``cognitive``, ``social``: the usual
+    w, c1, c2 (Clerc's constriction values by default); ``max_velocity``: speed limit per iteration, a fraction of
+    the box width; ``seed``: of the initial swarm and the random coefficients; ``initial``: optional [k, D] positions
+    (k <= P) the swarm starts from (e.g. a known good point), the other particles uniform in the box."""
+    lower, upper = torch.as_tensor(lower, dtype=torch.float64), torch.as_tensor(upper, dtype=torch.float64)
+    if lower.shape != upper.shape or lower.ndim != 1:
+        raise ValueError(f"lower and upper must be [D] vectors, got {tuple(lower.shape)}, {tuple(upper.shape)}")
+    if not (upper > lower).all():
+        raise ValueError(f"need upper > lower, got lower={lower.tolist()}, upper={upper.tolist()}")
     if n_particles < 1 or n_iterations < 0:
         raise ValueError(f"need n_particles >= 1 and n_iterations >= 0, got {n_particles}, {n_iterations}")
     gen = torch.Generator().manual_seed(int(seed))
@@ -81,25 +73,13 @@ def particle_swarm(
         best_cost[better] = cost[better]
         g = int(torch.argmin(best_cost))
         result.history.append(float(best_cost[g]))
-        result.mean_history.append(_finite_mean(cost))
+        finite = torch.isfinite(cost)
+        result.mean_history.append(float(cost[finite].mean()) if finite.any() else float("inf"))
         result.evaluations += 1
         bar.set_postfix(best=f"{best_cost[g]:.4g}")
     result.best_position = best_pos[g].clone()
     result.best_cost = float(best_cost[g])
     return result
-
-
-def _check_box(
-    lower: Sequence[float] | torch.Tensor, upper: Sequence[float] | torch.Tensor
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """The bounds as float64 [D] vectors with ``upper > lower``."""
-    lower = torch.as_tensor(lower, dtype=torch.float64)
-    upper = torch.as_tensor(upper, dtype=torch.float64)
-    if lower.shape != upper.shape or lower.ndim != 1:
-        raise ValueError(f"lower and upper must be [D] vectors, got {tuple(lower.shape)}, {tuple(upper.shape)}")
-    if not (upper > lower).all():
-        raise ValueError(f"need upper > lower, got lower={lower.tolist()}, upper={upper.tolist()}")
-    return lower, upper
 
 
 def _initial_swarm(
@@ -139,8 +119,3 @@ def _evaluate(cost_fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, 
     if cost.shape != (n_particles,):
         raise ValueError(f"cost_fn must return [P={n_particles}] costs, got shape {tuple(cost.shape)}")
     return torch.where(torch.isfinite(cost), cost, torch.full_like(cost, float("inf")))
-
-
-def _finite_mean(cost: torch.Tensor) -> float:
-    finite = torch.isfinite(cost)
-    return float(cost[finite].mean()) if finite.any() else float("inf")

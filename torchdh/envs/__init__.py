@@ -1,11 +1,8 @@
 """The district-heating environment, its backends and transforms (see docs/ARCHITECTURE.md)."""
 
 from torchdh.envs.backends import BACKENDS, PhysicsBackend, SurrogateBackend
-from torchdh.envs.district_heating import RAW_OBSERVATION_KEYS, WARMUP_KEY, DistrictHeatingEnv, set_raw_specs
+from torchdh.envs.district_heating import WARMUP_KEY, DistrictHeatingEnv, set_raw_specs
 from torchdh.envs.factory import (
-    ACTION_MODES,
-    ACTION_SPACES,
-    HEATING_END_RULES,
     EnvArtifacts,
     EnvSettings,
     MissingArtifactError,
@@ -22,7 +19,6 @@ from torchdh.envs.factory import (
     scored_hours_end,
     season_ids,
     supply_temp_bounds,
-    targets_by_hour,
 )
 from torchdh.envs.forecast import Forecast, ForecastSummary
 from torchdh.envs.transforms import (
@@ -33,7 +29,7 @@ from torchdh.envs.transforms import (
     TargetReward,
     target_schedule,
 )
-from torchdh.supply import SETPOINT_KEY, water_curve
+from torchdh.supply import SETPOINT_KEY
 
 #: Gymnasium id of the adapter (:class:`torchdh.gym.DistrictHeatingGymEnv`).
 GYM_ID = "torchdh/DistrictHeating-v0"
@@ -53,9 +49,6 @@ except ImportError:  # pragma: no cover
     pass
 
 __all__ = [
-    "ACTION_MODES",
-    "ACTION_SPACES",
-    "HEATING_END_RULES",
     "heating_end_hours",
     "scored_hours_end",
     "Forecast",
@@ -63,7 +56,6 @@ __all__ = [
     "price_by_clock_hour",
     "BACKENDS",
     "GYM_ID",
-    "RAW_OBSERVATION_KEYS",
     "WARMUP_KEY",
     "env_transforms",
     "set_raw_specs",
@@ -90,6 +82,4 @@ __all__ = [
     "season_ids",
     "supply_temp_bounds",
     "target_schedule",
-    "targets_by_hour",
-    "water_curve",
 ]

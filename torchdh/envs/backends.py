@@ -84,11 +84,7 @@ class PhysicsBackend:
         return weather_pool.select(*self.weather_keys)
 
     def step(
-        self,
-        state: TensorDictBase,
-        inputs_t: TensorDictBase,
-        supply_temp: torch.Tensor,
-        mass_flow: torch.Tensor,
+        self, state: TensorDictBase, inputs_t: TensorDictBase, supply_temp: torch.Tensor, mass_flow: torch.Tensor
     ) -> tuple[TensorDictBase, dict[str, torch.Tensor]]:
         x, out = self.model.step(state["x"], inputs_t, supply_temp, mass_flow)
         return fastpaths.tensordict({"x": x}, x.shape[:1]), {k: out[k] for k in self._keys}
@@ -130,11 +126,7 @@ class SurrogateBackend:
 
     @torch.no_grad()
     def step(
-        self,
-        state: TensorDictBase,
-        inputs_t: torch.Tensor,
-        supply_temp: torch.Tensor,
-        mass_flow: torch.Tensor,
+        self, state: TensorDictBase, inputs_t: torch.Tensor, supply_temp: torch.Tensor, mass_flow: torch.Tensor
     ) -> tuple[TensorDictBase, dict[str, torch.Tensor]]:
         y, (h, c) = self.surrogate.step_commands(inputs_t, supply_temp, mass_flow, (state["h"], state["c"]))
         return fastpaths.tensordict({"h": h, "c": c}, h.shape[:1]), self.surrogate.split_outputs(y)

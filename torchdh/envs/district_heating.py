@@ -39,11 +39,8 @@ from torchdh import fastpaths
 from torchdh.envs.backends import Backend
 from torchdh.supply import SETPOINT_KEY, limit_setpoint, water_curve
 
-__all__ = [
-    "DistrictHeatingEnv", "INITIAL_STATE_HOURS", "RAW_OBSERVATION_KEYS", "SAMPLING", "WARMUP_KEY", "set_raw_specs",
-]  # fmt: skip
+__all__ = ["DistrictHeatingEnv", "INITIAL_STATE_HOURS", "SAMPLING", "WARMUP_KEY", "set_raw_specs"]
 
-RAW_OBSERVATION_KEYS = ("outdoor_temp", "hour_of_day", "supply_temp", "indoor_temp", "return_temp", "season_hour")
 SAMPLING = ("random", "cycle")
 #: Key of the warm-up observations in the reset TensorDict (see ``warmup_history``).
 WARMUP_KEY = "warmup"
@@ -179,7 +176,9 @@ class DistrictHeatingEnv(EnvBase):
         self.supply_temp_min, self.supply_temp_max = float(supply_temp_min), float(supply_temp_max)
         self.max_ramp = None if max_ramp is None else float(max_ramp)
         self.sampling = sampling
-        self._set_sentinels(sentinels)
+        self.sentinels = torch.as_tensor(list(sentinels), dtype=torch.long)
+        if self.sentinels.numel() and not bool(((self.sentinels >= 0) & (self.sentinels < self.n_rooms)).all()):
+            raise ValueError(f"sentinels must index the backend's {self.n_rooms} rooms, got {self.sentinels.tolist()}")
         self._set_weather(weather_pool, lookahead_hours)
         self._set_seasons(seed, heating_end_hours, season_ids)
         B = self.batch_size[0]
@@ -191,15 +190,11 @@ class DistrictHeatingEnv(EnvBase):
         if not 0 <= int(warmup_history) < self.warmup_hours:
             raise ValueError(f"warmup_history must lie in [0, warmup_hours={self.warmup_hours}), got {warmup_history}")
         self.warmup_history = int(warmup_history)
-        self._make_specs()
+        args = (self.n_rooms, self.supply_temp_min, self.supply_temp_max, self.n_hours, heating_end_hours is not None)
+        set_raw_specs(self, *args, self.lookahead_hours, backend.extra_keys, self.sentinels.numel())
         self._obs = self.observation_spec.zero()  # placeholders: the first reset resets every row
         #: Raw observations of the warm-up hours 1..warmup_hours (the last: the reset observation), [B, warmup_hours].
         self.warmup_observations = self.observation_spec.zero().unsqueeze(1).expand(B, self.warmup_hours).clone()
-
-    def _set_sentinels(self, sentinels: Sequence[int]) -> None:
-        self.sentinels = torch.as_tensor(list(sentinels), dtype=torch.long)
-        if self.sentinels.numel() and not bool(((self.sentinels >= 0) & (self.sentinels < self.n_rooms)).all()):
-            raise ValueError(f"sentinels must index the backend's {self.n_rooms} rooms, got {self.sentinels.tolist()}")
 
     def _set_weather(self, weather_pool: TensorDictBase, lookahead_hours: int) -> None:
         """The pool's first ``n_hours``, the backend's inputs of them, and the look-ahead's tables."""
@@ -261,11 +256,6 @@ class DistrictHeatingEnv(EnvBase):
         if curve.shape != (B, 2):
             raise ValueError(f"water_curve must be (alpha, beta) or [B={B}, 2], got shape {tuple(curve.shape)}")
         self._water_curve = curve.clone()
-
-    def _make_specs(self) -> None:
-        heated, sentinels = self.heating_end_hours is not None, self.sentinels.numel()
-        args = (self.n_rooms, self.supply_temp_min, self.supply_temp_max, self.n_hours, heated, self.lookahead_hours)
-        set_raw_specs(self, *args, extra_keys=self.backend.extra_keys, sentinels=sentinels)
 
     def to(self, device: torch.device | str) -> DistrictHeatingEnv:
         """The env, its weather pool, episode state and backend on ``device`` (``TransformedEnv.to`` calls this);

@@ -37,7 +37,7 @@ __all__ = [
     "ACTION_MODES", "ACTION_SPACES", "EnvArtifacts", "EnvSettings", "MissingArtifactError", "make_env",
     "env_transforms", "make_backend", "make_weather_pool", "price_by_clock_hour", "reward_terms", "reward_transforms",
     "cost_term", "season_ids", "HEATING_END_RULES", "heating_end_hours", "scored_hours_end", "resolve_cities",
-    "resolve_water_curve", "action_offsets", "supply_temp_bounds", "targets_by_hour",
+    "resolve_water_curve", "action_offsets", "supply_temp_bounds",
 ]  # fmt: skip
 
 #: ``absolute``: no action transform, the policy writes ``supply_temp_setpoint`` (baselines).
@@ -122,7 +122,7 @@ class EnvSettings:
         action space and ``observe_forecast``. The pool's weather is ``cfg.weather``: apply
         :func:`torchdh.config.with_training_weather` (or ``with_evaluation_weather``) first."""
         env, agent = _plain_node(cfg, "env", required=True), cfg.get("agent", None)
-        spec = env["water_curve"]
+        spec, substation = env["water_curve"], _plain_node(cfg, "substation") or {}
         return cls(
             model=str(env["model"]),
             batch_size=int(env["batch_size"]),
@@ -151,7 +151,8 @@ class EnvSettings:
             action_space=_agent_choice(agent, "action_space", "discrete", ACTION_SPACES),
             observe_forecast=bool(agent.get("observe_forecast", False)) if agent is not None else False,
             sentinels=int(env.get("sentinels", 0) or 0),
-            max_ramp=_ramp_limit(_plain_node(cfg, "substation")),
+            # K/h, held for every policy with substation.limit_ramp
+            max_ramp=float(substation["max_ramp"]) if substation.get("limit_ramp", False) else None,
         )
 
     @property
@@ -163,13 +164,6 @@ class EnvSettings:
     def priced_quantity(self) -> str:
         """What the cost term prices and ``env.price_hours`` observes (``reward.cost``): ``cost`` or ``co2``."""
         return str(self.reward.get("cost", "cost"))
-
-
-def _ramp_limit(substation: Mapping[str, Any] | None) -> float | None:
-    """``substation.max_ramp`` (K/h) when ``substation.limit_ramp`` holds every policy to it, else None."""
-    if substation is None or not substation.get("limit_ramp", False):
-        return None
-    return float(substation["max_ramp"])
 
 
 def _unique_offsets(offsets: Sequence[float]) -> list[float]:
@@ -187,16 +181,6 @@ def action_offsets(env_cfg: Mapping[str, Any]) -> list[float]:
 def supply_temp_bounds(env_cfg: Mapping[str, Any]) -> tuple[float, float]:
     """``(supply_temp_min, supply_temp_max)``, C, from ``env``."""
     return float(env_cfg["supply_temp_min"]), float(env_cfg["supply_temp_max"])
-
-
-def targets_by_hour(reward_cfg: Mapping[str, Any]) -> torch.Tensor:
-    """The reward target by clock hour [24] C, from a ``conf/reward`` node."""
-    return target_schedule(
-        float(reward_cfg["day_target"]),
-        float(reward_cfg["night_target"]),
-        int(reward_cfg["day_start_hour"]),
-        int(reward_cfg["day_end_hour"]),
-    )
 
 
 def resolve_cities(cities: str | Sequence[str]) -> list[str]:
@@ -321,28 +305,23 @@ def resolve_water_curve(spec: str | Sequence[float], artifacts: EnvArtifacts = _
     return alpha, beta
 
 
-def _season_list(seasons_cfg: Mapping[str, Any], cities: str | Sequence[str] | None, seeds: Sequence[int] | None):
-    names = resolve_cities(cities if cities is not None else seasons_cfg["cities"])
-    if seeds is not None:
-        seeds = [int(s) for s in seeds]
-        if len(seeds) == len(names):
-            return names, seeds
-        # every city with every given seed
-        return [c for c in names for _ in seeds], [s for _ in names for s in seeds]
-    per_city = int(seasons_cfg["seeds_per_city"])
-    start = int(seasons_cfg["seed_start"])
-    return [c for c in names for _ in range(per_city)], [start + i for _ in names for i in range(per_city)]
-
-
 def _season_pool(
     settings: EnvSettings, cities: str | Sequence[str] | None, seeds: Sequence[int] | None
 ) -> tuple[list[str], list[int], TensorDictBase]:
-    """The pool's cities, weather seeds and weather: ``env.seasons``, or the given ``cities`` and ``seeds``."""
-    names, season_seeds = _season_list(settings.seasons, cities, seeds)
+    """The pool's cities, weather seeds and weather: ``env.seasons``, or the given ``cities`` and ``seeds`` (one
+    seed per city, or every city with every seed)."""
+    node, explicit = settings.seasons, cities is not None or seeds is not None
+    names = resolve_cities(cities if cities is not None else node["cities"])
+    if seeds is None:
+        per_city, start = int(node["seeds_per_city"]), int(node["seed_start"])
+        names, seeds = [c for c in names for _ in range(per_city)], [start + i for _ in names for i in range(per_city)]
+    elif len(seeds) != len(names):
+        names, seeds = [c for c in names for _ in seeds], [int(s) for _ in names for s in seeds]
+    seeds = [int(s) for s in seeds]
     # domain randomisation is a property of the training pool (env.seasons): explicit seasons
     # (evaluation, baseline fits) get the calibrated generator
-    randomize = settings.seasons.get("randomize") if cities is None and seeds is None else None
-    return names, season_seeds, make_weather_pool(settings.weather, names, season_seeds, randomize)
+    randomize = None if explicit else node.get("randomize")
+    return names, seeds, make_weather_pool(settings.weather, names, seeds, randomize)
 
 
 def _price_hours(settings: EnvSettings) -> int:
@@ -353,23 +332,19 @@ def _price_hours(settings: EnvSettings) -> int:
     return hours
 
 
-def _forecast_features(settings: EnvSettings) -> list[Any]:
-    """The forecast's frame features (``agent.observe_forecast``): :class:`ForecastSummary` and its scaling."""
-    node = settings.forecast_observation
-    if node is None:
-        raise KeyError("the config has no 'env.forecast_observation'; add it (see conf/env/multi_apartment.yaml)")
-    return [ForecastSummary([int(v) for v in node["windows"]]), FixedScaling(to_plain(node["scaling"]))]
-
-
 def _frame_transforms(settings: EnvSettings, with_forecast: bool = False) -> list[Any]:
     """The per-hour features the History frames are made of: hour encoding, the price (``env.price_hours``),
-    scaling, and with ``with_forecast`` the forecast's summary (``env.forecast_observation``)."""
+    scaling, and with ``with_forecast`` the forecast's summary and its scaling (``env.forecast_observation``)."""
     features: list[Any] = [HourEncoding()]
     if _price_hours(settings):
         price = price_by_clock_hour(settings.plant, settings.tariff, settings.priced_quantity)
         features.append(PriceSignal(price, _price_hours(settings)))
-    forecast = _forecast_features(settings) if with_forecast else []
-    return [*features, FixedScaling(to_plain(settings.scaling)), *forecast]
+    features.append(FixedScaling(to_plain(settings.scaling)))
+    if with_forecast:
+        if (node := settings.forecast_observation) is None:
+            raise KeyError("the config has no 'env.forecast_observation'; add it (see conf/env/multi_apartment.yaml)")
+        features += [ForecastSummary([int(v) for v in node["windows"]]), FixedScaling(to_plain(node["scaling"]))]
+    return features
 
 
 def make_env(
@@ -511,8 +486,13 @@ def reward_terms(reward: Mapping[str, Any]) -> list[RewardTerm]:
 
 
 def reward_transforms(settings: EnvSettings) -> TargetReward:
-    """The reward transform of ``settings.reward`` at the env's mass flow (the env's chain and an MPC use it)."""
-    return TargetReward(targets_by_hour(settings.reward), reward_terms(settings.reward), resolve_mass_flow(settings))
+    """The reward transform of ``settings.reward`` (its target by clock hour, C) at the env's mass flow (the env's
+    chain and an MPC use it)."""
+    node = settings.reward
+    targets = target_schedule(
+        float(node["day_target"]), float(node["night_target"]), int(node["day_start_hour"]), int(node["day_end_hour"])
+    )
+    return TargetReward(targets, reward_terms(node), resolve_mass_flow(settings))
 
 
 def price_by_clock_hour(plant: Mapping[str, Any] | None, tariff: Mapping[str, Any] | None, what: str) -> torch.Tensor:
@@ -561,27 +541,21 @@ def env_transforms(
             "agent.observe_forecast=true puts the forecast in the agent's History frames: compose a forecast "
             "(forecast=perfect|low|medium|high)"
         )
-    if history:
-        transforms += _history_transforms(settings, with_forecast)
+    if history:  # the frame features and the History over them (env.history)
+        keys = [*settings.history_keys, *(["price"] if _price_hours(settings) else [])]
+        if with_forecast:
+            keys += [k + "_scaled" for k in FORECAST_SUMMARY_KEYS]
+        # History's own copy of the features makes the reset data's warm-up frames (their truth ahead first
+        # turned into the forecast)
+        warmup_frames = [
+            *([forecast_from_config(settings.forecast)] if with_forecast else []),
+            *_frame_transforms(settings, with_forecast),
+        ]
+        transforms += _frame_transforms(settings, with_forecast)
+        transforms.append(History(keys, hours=settings.history_hours, frame_transform=Compose(*warmup_frames)))
     if action_mode != "absolute":
         transforms.append(_offset_action(settings, action_mode, action_space, water_curve))
     return Compose(*transforms)
-
-
-def _history_transforms(settings: EnvSettings, with_forecast: bool) -> list[Any]:
-    """The frame features and the ``History`` over them (``env.history``); History gets its own copy of the
-    features for the reset data's warm-up frames (first turning their truth ahead into the forecast)."""
-    keys = list(settings.history_keys) + (["price"] if _price_hours(settings) else [])
-    if with_forecast:
-        keys += [k + "_scaled" for k in FORECAST_SUMMARY_KEYS]
-    warmup_frames = [
-        *([forecast_from_config(settings.forecast)] if with_forecast else []),
-        *_frame_transforms(settings, with_forecast),
-    ]
-    return [
-        *_frame_transforms(settings, with_forecast),
-        History(keys, hours=settings.history_hours, frame_transform=Compose(*warmup_frames)),
-    ]
 
 
 def _offset_action(

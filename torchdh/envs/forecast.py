@@ -101,11 +101,6 @@ class Forecast(CallOnReset):
         )
         self.horizon, self.temperature, self.ghi, self.seed = int(horizon), temperature, ghi, int(seed)
 
-    def _keys(self, tensordict: TensorDictBase) -> np.ndarray:
-        season = tensordict["season_id"].reshape(-1).cpu().numpy().astype(np.uint64)
-        hour = tensordict["season_hour"].reshape(-1).cpu().numpy()
-        return mix_keys(season ^ np.uint64(self.seed), hour)
-
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         truth_t = next_tensordict.pop("outdoor_temp_ahead")
         truth_g = next_tensordict.pop("ghi_ahead")
@@ -114,7 +109,8 @@ class Forecast(CallOnReset):
             raise ValueError(f"the env looks {shape[-1]} h ahead but forecast.horizon is {self.horizon}")
         forecast_t, forecast_g = truth_t.clone(), truth_g.clone()
         if self.temperature is not None or self.ghi is not None:
-            keys = self._keys(next_tensordict)
+            season = next_tensordict["season_id"].reshape(-1).cpu().numpy().astype(np.uint64)
+            keys = mix_keys(season ^ np.uint64(self.seed), next_tensordict["season_hour"].reshape(-1).cpu().numpy())
             if self.temperature is not None:
                 error = self.temperature.sample(uniforms(keys, _STREAM_TEMP, self.horizon))
                 forecast_t = truth_t - torch.as_tensor(error, dtype=truth_t.dtype, device=truth_t.device).reshape(shape)
@@ -166,11 +162,8 @@ class ForecastSummary(CallOnReset):
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         ref = observation_spec[self.in_keys[0]]
-        batch = ref.shape[:-1]
-        observation_spec[self.out_keys[0]] = Unbounded(
-            shape=(*batch, len(self.ends)), dtype=ref.dtype, device=ref.device
-        )
-        observation_spec[self.out_keys[1]] = Unbounded(shape=(*batch, 1), dtype=ref.dtype, device=ref.device)
+        for key, width in zip(self.out_keys, (len(self.ends), 1), strict=True):
+            observation_spec[key] = Unbounded(shape=(*ref.shape[:-1], width), dtype=ref.dtype, device=ref.device)
         return observation_spec
 
 

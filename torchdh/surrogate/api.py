@@ -111,27 +111,6 @@ def build_sequence_data(
     return SequenceData.from_segments(pieces, labels, input_keys), measured.room_names
 
 
-def new_surrogate(
-    scfg: Mapping[str, Any],
-    n_rooms: int,
-    room_names: tuple[str, ...] | None,
-    config: Mapping[str, Any],
-    extra_outputs: tuple[str, ...] = (),
-) -> Surrogate:
-    """A fresh surrogate from the ``surrogate`` config group (conf/surrogate/*.yaml); ``extra_outputs``: what it
-    predicts after the return (a network's ``plant_flow``)."""
-    return Surrogate(
-        n_rooms=n_rooms,
-        input_keys=input_keys_for(bool(scfg["use_facade_irradiance"])),
-        hidden_size=int(scfg["hidden_size"]),
-        num_layers=int(scfg["num_layers"]),
-        window=int(scfg["window"]),
-        room_names=room_names,
-        extra_outputs=extra_outputs,
-        config=config,
-    )
-
-
 def evaluation_metrics(model: Surrogate, data: SequenceData, stride: int = 1) -> dict[str, Any]:
     """Test and validation errors (C) of ``model``, windowed and streaming."""
     t0 = time.perf_counter()
@@ -183,8 +162,16 @@ def fit_from_config(
         keys = input_keys_for(bool(scfg["use_facade_irradiance"]))
         data, rooms = build_sequence_data(cfg, keys, progress=progress)
         torch.manual_seed(int(fit_cfg["seed"]))
-        n_rooms = data.n_outputs - 1 - len(data.extra)
-        model = new_surrogate(scfg, n_rooms, rooms, plain_cfg, extra_outputs=data.extra)
+        model = Surrogate(  # a fresh one of conf/surrogate/*.yaml, predicting data.extra after the return
+            n_rooms=data.n_outputs - 1 - len(data.extra),
+            input_keys=keys,
+            hidden_size=int(scfg["hidden_size"]),
+            num_layers=int(scfg["num_layers"]),
+            window=int(scfg["window"]),
+            room_names=rooms,
+            extra_outputs=data.extra,
+            config=plain_cfg,
+        )
     result = fit(model, data, fit_cfg, work_dir, resume=resume, progress=progress, stop_after_epochs=stop_after_epochs)
     model = result.model
     metrics = evaluation_metrics(model, data, stride)
@@ -208,11 +195,9 @@ def fit_from_config(
 def load_or_fit_surrogate(
     cfg: Mapping[str, Any], progress: bool = True, force: bool = False, resume: bool = True
 ) -> Path:
-    """Path of the cached surrogate checkpoint for ``cfg``, fitting it first when missing.
-
-    ``resume``: an interrupted fit of this cache entry continues from its per-epoch checkpoint (``False``: starts over).
-    It is the fit's own switch, not an app's ``resume`` key (``train.py``'s means the agent's checkpoint), so the
-    artifact stage always resumes an interrupted fit.
+    """Path of the cached surrogate checkpoint for ``cfg``, fitting it first when missing. ``resume``: an interrupted
+    fit of this cache entry continues from its per-epoch checkpoint (``False``: starts over); the fit's own switch,
+    not an app's ``resume`` key (``train.py``'s means the agent's), so the artifact stage always resumes a fit.
 
     ``cfg`` needs the ``surrogate`` group and either the ``building``/``weather``/``dataset`` groups (default, simulated
     data) or ``data`` (``kind: measured``, ``path``, ``site``), and optionally ``init_from`` (a checkpoint to fine-tune)

@@ -51,11 +51,8 @@ _TRIG = {"hour_of_day": (2.0 * math.pi / 24.0, math.pi / 24.0), "solar_azimuth":
 
 
 def feature_names_for(input_keys: Sequence[str]) -> tuple[str, ...]:
-    """Names of the feature columns built from ``input_keys``, in column order.
-
-    Order: the sines then the cosines of the periodic keys, the scalar keys in input order, then the four facade
-    irradiances (the order makes :func:`build_features` a few fused ops).
-    """
+    """Names of the feature columns built from ``input_keys``, in column order: the sines then the cosines of the
+    periodic keys, the scalar keys in input order, then the four facade irradiances (a few fused ops to build)."""
     trig = [TRIG_KEYS[k] for k in input_keys if k in TRIG_KEYS]
     scalars = [k for k in input_keys if k not in TRIG_KEYS and k != "facade_irradiance"]
     facade = [f"facade_{f}" for f in FACADES] if "facade_irradiance" in input_keys else []
@@ -74,11 +71,8 @@ def output_names_for(
 
 
 def build_features(td: TensorDictBase, input_keys: Sequence[str]) -> torch.Tensor:
-    """Feature tensor ``[*batch, F]`` (float32, physical units) from a TensorDict of inputs.
-
-    ``td`` holds the keys in ``input_keys`` with the TensorDict's batch shape (e.g. [B, T] or [B]);
-    ``facade_irradiance`` carries one more trailing dim of 4.
-    """
+    """Feature tensor ``[*batch, F]`` (float32, physical units) from ``td``'s ``input_keys`` of its batch shape (e.g.
+    [B, T] or [B]; ``facade_irradiance`` with one more trailing dim of 4)."""
     try:
         values = {key: td[key] for key in input_keys}
     except KeyError:
@@ -125,8 +119,7 @@ class Normalizer(nn.Module):
     def fit(self, x: torch.Tensor, min_std: float = 1e-3) -> Normalizer:
         """Fit on ``x`` [..., n_columns] (float64 accumulation); constant columns get std 1."""
         flat = x.reshape(-1, x.shape[-1]).to(torch.float64)
-        mean = flat.mean(0)
-        std = flat.std(0)
+        mean, std = flat.mean(0), flat.std(0)
         std = torch.where(std < min_std, torch.ones_like(std), std)
         self.mean.copy_(mean.to(self.mean.dtype))
         self.std.copy_(std.to(self.std.dtype))

@@ -46,11 +46,8 @@ class HoldoutPlan:
 
 
 def holdout_plan(cfg: Mapping[str, Any]) -> HoldoutPlan | None:
-    """The checked ``surrogate.eval.holdout`` of a simulated-data config; ``None`` when ``seasons`` is 0 or unset.
-
-    Raises ``ValueError`` for an unknown city, a seed range that overlaps the dataset's or reaches the environment's
-    seeds, or EPW weather without a file for the city.
-    """
+    """The checked ``surrogate.eval.holdout`` of a simulated-data config (None when ``seasons`` is 0 or unset);
+    ValueError for an unknown city, seeds overlapping the dataset's or the env's, or EPW weather without the city."""
     from torchdh.data.dataset import dataset_cities
     from torchdh.weather import CITY_NAMES
 
@@ -84,11 +81,8 @@ def holdout_plan(cfg: Mapping[str, Any]) -> HoldoutPlan | None:
 def holdout_metrics(
     model: Surrogate, cfg: Mapping[str, Any], plan: HoldoutPlan, stride: int = 1, progress: bool = True
 ) -> dict[str, Any]:
-    """Windowed and streaming error (C) of ``model`` on the seasons of ``plan`` (keys ``holdout_*``).
-
-    Every season is scored whole, as a test sequence: windowed on every ``stride``-th ``window``-hour window, streaming
-    from a fresh state on the same hours.
-    """
+    """Windowed and streaming error (C) of ``model`` on the seasons of ``plan`` (keys ``holdout_*``), each scored whole
+    as a test sequence: on every ``stride``-th ``window``-hour window, and streaming from a fresh state."""
     from torchdh.data import load_or_build
 
     seasons = load_or_build(plan.dataset_config(cfg), progress=progress)

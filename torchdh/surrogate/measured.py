@@ -232,10 +232,11 @@ def _check_timestamp_text(path: Path, df: pd.DataFrame, raw: pd.Series) -> bool:
     return bool(has_offset[0])
 
 
-def _to_site_time(
-    path: Path, df: pd.DataFrame, raw: pd.Series, with_offset: bool, site: SiteLocation
-) -> pd.DatetimeIndex:
-    """Parse the checked cells; times with an offset are converted to the site's zone, others are in it."""
+def _parse_timestamps(path: Path, df: pd.DataFrame, site: SiteLocation) -> pd.DatetimeIndex:
+    """The 'timestamp' column as increasing hour starts in the site's fixed-offset zone (times with an offset are
+    converted to it, others are in it)."""
+    raw = df["timestamp"].str.strip()
+    with_offset = _check_timestamp_text(path, df, raw)
     try:
         ts = pd.to_datetime(raw, format="ISO8601", utc=with_offset)
     except (ValueError, OverflowError):
@@ -247,7 +248,9 @@ def _to_site_time(
             "(e.g. 2021-02-01 00:00 or 2021-02-01T00:00+08:00)",
         ) from None
     idx = pd.DatetimeIndex(ts)
-    return idx.tz_localize(site.tz) if idx.tz is None else idx.tz_convert(site.tz)
+    idx = idx.tz_localize(site.tz) if idx.tz is None else idx.tz_convert(site.tz)
+    _check_hour_starts_increase(path, df, raw, idx)
+    return idx
 
 
 def _check_hour_starts_increase(path: Path, df: pd.DataFrame, raw: pd.Series, idx: pd.DatetimeIndex) -> None:
@@ -270,15 +273,6 @@ def _check_hour_starts_increase(path: Path, df: pd.DataFrame, raw: pd.Series, id
             f"column 'timestamp', line {_line(df, i)}: {raw.iloc[i]!r} {kind} the previous row "
             f"{raw.iloc[i - 1]!r}; timestamps must increase by one hour",
         )
-
-
-def _parse_timestamps(path: Path, df: pd.DataFrame, site: SiteLocation) -> pd.DatetimeIndex:
-    """The 'timestamp' column as increasing hour starts in the site's fixed-offset zone."""
-    raw = df["timestamp"].str.strip()
-    with_offset = _check_timestamp_text(path, df, raw)
-    idx = _to_site_time(path, df, raw, with_offset, site)
-    _check_hour_starts_increase(path, df, raw, idx)
-    return idx
 
 
 def _epoch_seconds(idx: pd.DatetimeIndex) -> np.ndarray:
@@ -316,15 +310,6 @@ def _select_columns(path: Path, df: pd.DataFrame, n_rooms: int | None) -> tuple[
     if len(df) == 0:
         raise _fail(path, "no data rows")
     return indoor_cols, bool(facade_present)
-
-
-def _zero_ghi_night_offset(df: pd.DataFrame, notes: list[str]) -> None:
-    """Set GHI cells in [-GHI_NIGHT_TOLERANCE, 0) W/m2 to 0 in place (a sensor's night offset; noted)."""
-    ghi_raw = pd.to_numeric(df["ghi"].str.strip(), errors="coerce")
-    night = (ghi_raw < 0) & (ghi_raw >= -GHI_NIGHT_TOLERANCE)
-    if night.any():
-        df.loc[night, "ghi"] = "0"
-        notes.append(f"ghi: {int(night.sum())} values in [-{GHI_NIGHT_TOLERANCE:g}, 0) W/m2 set to 0 (night offset)")
 
 
 @dataclass
@@ -392,17 +377,11 @@ def _check_reading_rules(
         _check_frozen(path, df, col, readings.indoor[:, r], rules)
 
 
-@dataclass
-class _Solar:
-    """Solar inputs over the file's rows: altitude and azimuth (deg), facade irradiance [T, 4] (W/m2)."""
-
-    altitude: np.ndarray
-    azimuth: np.ndarray
-    facade: np.ndarray
-
-
-def _solar_inputs(times: pd.DatetimeIndex, site: SiteLocation, readings: _Readings, notes: list[str]) -> _Solar:
-    """Sun position from the timestamps and site; facade irradiance from the file, else from GHI (noted)."""
+def _solar_inputs(
+    times: pd.DatetimeIndex, site: SiteLocation, readings: _Readings, notes: list[str]
+) -> dict[str, np.ndarray]:
+    """``solar_altitude``, ``solar_azimuth`` (deg) from the timestamps and site; ``facade_irradiance`` [T, 4] (W/m2)
+    from the file, else from GHI (noted)."""
     from torchdh.weather.geometry import solar_geometry
 
     geo = solar_geometry(times, site.latitude, site.longitude, site.elevation)
@@ -414,7 +393,8 @@ def _solar_inputs(times: pd.DatetimeIndex, site: SiteLocation, readings: _Readin
         doy = (mid.day_of_year + (mid.hour + mid.minute / 60.0) / 24.0).to_numpy(np.float64)
         facade = facade_from_ghi(readings.values["ghi"], zenith, azimuth, doy)
         notes.append("facade_irradiance computed from ghi (Erbs split, isotropic sky)")
-    return _Solar(geo["apparent_elevation"].to_numpy(np.float64), azimuth, facade)
+    altitude = geo["apparent_elevation"].to_numpy(np.float64)
+    return {"solar_altitude": altitude, "solar_azimuth": azimuth, "facade_irradiance": facade}
 
 
 def _contiguous_spans(
@@ -439,15 +419,15 @@ def _contiguous_spans(
     return list(zip(bounds[:-1], bounds[1:]))
 
 
-def _segment_tensordict(times: pd.DatetimeIndex, readings: _Readings, solar: _Solar, rows: slice) -> TensorDict:
+def _segment_tensordict(
+    times: pd.DatetimeIndex, readings: _Readings, solar: dict[str, np.ndarray], rows: slice
+) -> TensorDict:
     """Dataset keys (docs/ARCHITECTURE.md) of the rows ``rows``, float32, batch ``[T_i]``."""
     columns = {
         "hour_of_day": times.hour[rows].to_numpy(np.float64),
         "outdoor_temp": readings.values["outdoor_temp"][rows],
         "ghi": readings.values["ghi"][rows],
-        "solar_altitude": solar.altitude[rows],
-        "solar_azimuth": solar.azimuth[rows],
-        "facade_irradiance": solar.facade[rows],
+        **{k: v[rows] for k, v in solar.items()},
         "supply_temp": readings.values["supply_temp"][rows],
         "mass_flow": readings.values["mass_flow"][rows],
         "indoor_temp": readings.indoor[rows],
@@ -465,21 +445,14 @@ def load_measured_csv(
     min_segment_hours: int = SURROGATE_WINDOW,
     rules: ReadingRules = DEFAULT_RULES,
 ) -> MeasuredData:
-    """Read and validate a measured-data CSV (docs/measured-data.md).
+    """Read and validate the measured-data CSV ``path`` (docs/measured-data.md) of the building at ``site`` (solar
+    angles are computed from it): ``n_rooms`` ``indoor_temp_*`` columns expected (the surrogate's); gaps cut into
+    segments (``on_gap="split"``, logged) or refused (``"error"``); segments shorter than ``min_segment_hours``
+    dropped (logged); ``rules``: the reading rules' thresholds (default ``control.shield``'s).
 
-    Args:
-        path: the CSV file.
-        site: the building's location (solar angles are computed from it).
-        n_rooms: expected number of ``indoor_temp_*`` columns (the surrogate's ``n_rooms``).
-        on_gap: ``"split"`` (cut into contiguous segments at gaps, logged) or ``"error"``.
-        min_segment_hours: shorter segments are dropped (logged).
-        rules: the reading rules' thresholds; the defaults are ``control.shield``'s.
-
-    Raises:
-        FileNotFoundError: no such file.
-        MeasuredDataError: (a ValueError) the file breaks the schema (module docstring); the
-            message names the file, and the column and line where one is at fault.
-        ValueError: a bad ``on_gap`` or ``site``.
+    Raises FileNotFoundError (no such file), :class:`MeasuredDataError` (a ValueError: the file breaks the schema of
+    the module docstring; the message names the file, and the column and line at fault) or ValueError (a bad
+    ``on_gap`` or ``site``).
     """
     path = Path(path)
     site = site if isinstance(site, SiteLocation) else SiteLocation.from_mapping(site)
@@ -491,7 +464,11 @@ def load_measured_csv(
     indoor_cols, with_facade = _select_columns(path, df, n_rooms)
     notes: list[str] = []
     times = _parse_timestamps(path, df, site)
-    _zero_ghi_night_offset(df, notes)
+    ghi_raw = pd.to_numeric(df["ghi"].str.strip(), errors="coerce")
+    night = (ghi_raw < 0) & (ghi_raw >= -GHI_NIGHT_TOLERANCE)  # a sensor's night offset: set to 0
+    if night.any():
+        df.loc[night, "ghi"] = "0"
+        notes.append(f"ghi: {int(night.sum())} values in [-{GHI_NIGHT_TOLERANCE:g}, 0) W/m2 set to 0 (night offset)")
     readings = _read_values(path, df, indoor_cols, with_facade, rules)
     _check_reading_rules(path, df, readings, indoor_cols, rules)
     solar = _solar_inputs(times, site, readings, notes)

@@ -107,10 +107,8 @@ class Surrogate(nn.Module):
         return self.head(hidden), state
 
     def forward(self, features: torch.Tensor, state: State | None = None) -> tuple[torch.Tensor, State]:
-        """Raw features ``[B, T, F]`` -> (outputs ``[B, T, n_rooms+1]`` in C, final state).
-
-        ``state=None`` starts from a fresh (zero) state.
-        """
+        """Raw features ``[B, T, F]`` -> (outputs ``[B, T, n_rooms+1]`` in C, final state); ``state=None``: a fresh
+        (zero) state."""
         y, state = self.forward_normalized(self.input_norm.normalize(features), state)
         return self.output_norm.denormalize(y), state
 
@@ -125,11 +123,8 @@ class Surrogate(nn.Module):
 
     # ----------------------------------------------------------------- windowed mode
     def predict_window(self, inputs: TensorDictBase) -> TensorDict:
-        """Paper's windowed prediction: ``inputs`` [B, window] (hours t-119..t) -> TensorDict [B].
-
-        Starts from a fresh state; returns ``indoor_temp`` [B, n_rooms] and ``return_temp`` [B] (C) at the window's last
-        hour.
-        """
+        """Paper's windowed prediction from a fresh state: ``inputs`` [B, window] (hours t-119..t) -> TensorDict [B]
+        of ``indoor_temp`` [B, n_rooms] and ``return_temp`` [B] (C) at the window's last hour."""
         if inputs.batch_dims != 2 or inputs.batch_size[1] != self.window:
             raise ValueError(
                 f"predict_window needs a TensorDict of batch_size [B, {self.window}] "
@@ -140,10 +135,8 @@ class Surrogate(nn.Module):
         return self._split_outputs(y[:, -1], inputs.batch_size[:1])
 
     def predict_sequence(self, inputs: TensorDictBase, state: State | None = None) -> tuple[TensorDict, State]:
-        """Streaming over a known input sequence ``[B, T]`` in one call (same as T :meth:`step` s).
-
-        Returns outputs [B, T] and the state after the last hour.
-        """
+        """Streaming over a known input sequence ``[B, T]`` in one call (same as T :meth:`step` s): outputs [B, T]
+        and the state after the last hour."""
         if inputs.batch_dims != 2:
             raise ValueError(f"predict_sequence needs batch_size [B, T], got {list(inputs.batch_size)}")
         y, state = self(self.features(inputs), state)
@@ -157,10 +150,8 @@ class Surrogate(nn.Module):
         return zeros, zeros.clone()
 
     def step(self, inputs_t: TensorDictBase | Mapping[str, torch.Tensor], state: State) -> tuple[TensorDict, State]:
-        """One hour: ``inputs_t`` [B] (the input keys at hour t) and the state after hour t-1.
-
-        Returns (TensorDict [B] with ``indoor_temp`` [B, n_rooms] and ``return_temp`` [B] in C, the state after hour t).
-        """
+        """One hour from ``inputs_t`` [B] (the input keys at hour t) and the state after hour t-1: (TensorDict [B] of
+        ``indoor_temp`` [B, n_rooms] and ``return_temp`` [B] in C, the state after hour t)."""
         x = self.features(inputs_t)
         if x.dim() != 2:
             raise ValueError(f"step needs inputs of batch shape [B], got features of shape {list(x.shape)}")
@@ -218,25 +209,16 @@ class Surrogate(nn.Module):
 
     # ----------------------------------------------------------------- TensorDict modules
     def as_module(self, mode: str = "step") -> TensorDictModule:
-        """A :class:`tensordict.nn.TensorDictModule` around this surrogate.
-
-        - ``mode="step"``: reads the input keys [B] and ``surrogate_h``/``surrogate_c`` [B, num_layers, hidden] (zeros
-          for a fresh state) and writes ``indoor_temp``, ``return_temp`` and the updated
-          ``surrogate_h``/``surrogate_c``.
-        - ``mode="window"``: reads the input keys as windows [B, window, ...] from a TensorDict of batch size [B] and
-          writes ``indoor_temp`` [B, n_rooms], ``return_temp`` [B].
-        """
-        if mode == "step":
-            return TensorDictModule(
-                _StepAdapter(self),
-                in_keys=[*self.input_keys, "surrogate_h", "surrogate_c"],
-                out_keys=[*self.output_keys, "surrogate_h", "surrogate_c"],
-            )
-        if mode == "window":
-            return TensorDictModule(
-                _WindowAdapter(self), in_keys=list(self.input_keys), out_keys=list(self.output_keys)
-            )
-        raise ValueError(f"mode must be 'step' or 'window', got {mode!r}")
+        """A :class:`tensordict.nn.TensorDictModule` around this surrogate. ``mode="step"``: reads the input keys [B]
+        and ``surrogate_h``/``surrogate_c`` [B, num_layers, hidden] (zeros: a fresh state), writes the outputs and the
+        updated state; ``"window"``: reads the input keys as windows [B, window, ...] of a TensorDict [B], writes
+        ``indoor_temp`` [B, n_rooms], ``return_temp`` [B]."""
+        if mode not in ("step", "window"):
+            raise ValueError(f"mode must be 'step' or 'window', got {mode!r}")
+        state = ["surrogate_h", "surrogate_c"] if mode == "step" else []
+        return TensorDictModule(
+            _Adapter(self, mode), in_keys=[*self.input_keys, *state], out_keys=[*self.output_keys, *state]
+        )
 
     # ----------------------------------------------------------------- checkpoint
     def checkpoint(self) -> dict[str, Any]:
@@ -284,32 +266,23 @@ class Surrogate(nn.Module):
         return model.eval()
 
 
-class _StepAdapter(nn.Module):
-    """Tensor-in/tensor-out view of :meth:`Surrogate.step` for a TensorDictModule."""
+class _Adapter(nn.Module):
+    """Tensor-in/tensor-out view of :meth:`Surrogate.step` (``mode="step"``) or :meth:`Surrogate.predict_window`
+    (``"window"``) for a TensorDictModule."""
 
-    def __init__(self, surrogate: Surrogate) -> None:
+    def __init__(self, surrogate: Surrogate, mode: str) -> None:
         super().__init__()
-        self.surrogate = surrogate
+        self.surrogate, self.mode = surrogate, mode
 
     def forward(self, *tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        *inputs, h, c = tensors
         s = self.surrogate
+        if self.mode == "window":
+            y, _ = s(s.features(dict(zip(s.input_keys, tensors))))
+            return tuple(s.split_outputs(y[:, -1]).values())
+        *inputs, h, c = tensors
         state = (h.transpose(0, 1).contiguous(), c.transpose(0, 1).contiguous())
         out, (h, c) = s.step(dict(zip(s.input_keys, inputs)), state)
         return *(out[k] for k in s.output_keys), h.transpose(0, 1), c.transpose(0, 1)
-
-
-class _WindowAdapter(nn.Module):
-    """Tensor-in/tensor-out view of :meth:`Surrogate.predict_window` for a TensorDictModule."""
-
-    def __init__(self, surrogate: Surrogate) -> None:
-        super().__init__()
-        self.surrogate = surrogate
-
-    def forward(self, *tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        s = self.surrogate
-        y, _ = s(s.features(dict(zip(s.input_keys, tensors))))
-        return tuple(s.split_outputs(y[:, -1]).values())
 
 
 def load_surrogate(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> Surrogate:

@@ -22,32 +22,22 @@ SPLIT_LABELS = {name: label for label, name in enumerate(SPLITS)}
 
 @dataclass
 class SequenceData:
-    """Concatenated hourly sequences with split labels.
+    """Concatenated hourly sequences with split labels."""
 
-    Attributes:
-        x: features [R, F], float32, physical units (see :mod:`torchdh.surrogate.features`).
-        y: targets [R, n_rooms + 1 + len(extra)], float32 (indoor temperatures and the return temperature, C; then
-            the ``extra`` outputs, e.g. a network's plant flow, kg/s).
-        starts, lengths: [S] int64, row of each sequence's first hour and its number of hours.
-        split: [S] int64, 0 train / 1 val / 2 test.
-    """
-
-    x: torch.Tensor
+    x: torch.Tensor  # features [R, F], float32, physical units (see torchdh.surrogate.features)
+    # targets [R, n_rooms + 1 + len(extra)], float32: indoor and return temperatures (C), then the extra outputs
     y: torch.Tensor
-    starts: torch.Tensor
-    lengths: torch.Tensor
-    split: torch.Tensor
-    extra: tuple[str, ...] = ()
+    starts: torch.Tensor  # [S] int64, the row of each sequence's first hour
+    lengths: torch.Tensor  # [S] int64, its number of hours
+    split: torch.Tensor  # [S] int64, 0 train / 1 val / 2 test
+    extra: tuple[str, ...] = ()  # the extra outputs' names (a network's plant_flow, kg/s)
 
     @classmethod
     def from_tensordict(
         cls, td: TensorDictBase, input_keys: Sequence[str], split: torch.Tensor | None = None, chunk: int = 128
     ) -> SequenceData:
-        """From a dataset TensorDict ``[N]`` whose entries are ``[N, T, ...]`` (docs/ARCHITECTURE.md).
-
-        ``split`` defaults to ``td["split"]``. Features are built ``chunk`` seasons at a time (the dataset may be
-        memory-mapped).
-        """
+        """From a dataset TensorDict ``[N]`` whose entries are ``[N, T, ...]`` (docs/ARCHITECTURE.md); ``split``
+        defaults to ``td["split"]``; features are built ``chunk`` seasons at a time (the dataset may be mmapped)."""
         n = td.batch_size[0]
         split = td["split"] if split is None else split
         extra = [k for k in EXTRA_OUTPUT_KEYS if k in td.keys()]
@@ -109,11 +99,8 @@ class SequenceData:
 
 
 def hourly_view(td: TensorDictBase, keys: Sequence[str] | None = None) -> TensorDictBase:
-    """The hourly entries of a dataset TensorDict ``[N]`` as a TensorDict of batch size ``[N, T]``.
-
-    ``keys`` default to every entry whose second dim is the season's hours (per-season entries such as ``split`` or
-    ``seed`` are dropped).
-    """
+    """The hourly entries of a dataset TensorDict ``[N]`` as a TensorDict of batch size ``[N, T]``: ``keys``, default
+    every entry whose second dim is the season's hours (per-season entries such as ``split``, ``seed`` are dropped)."""
     hours = int(td["supply_temp"].shape[1]) if "supply_temp" in td.keys() else int(td["outdoor_temp"].shape[1])
     if keys is None:
         keys = [k for k, v in td.items() if v.dim() >= 2 and v.shape[1] == hours]

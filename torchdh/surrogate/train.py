@@ -11,7 +11,6 @@
 from __future__ import annotations
 
 import csv
-import functools
 import io
 import logging
 import math
@@ -33,18 +32,13 @@ from torchdh.utils.io import atomic_torch_save, atomic_write_text, config_hash, 
 log = logging.getLogger(__name__)
 
 
-@functools.lru_cache(maxsize=1)
-def _fit_defaults() -> dict[str, Any]:
+def fit_defaults() -> dict[str, Any]:
+    """Defaults of every ``surrogate.fit`` key: the ``fit`` block of conf/surrogate/lstm.yaml."""
     from omegaconf import OmegaConf
 
     from torchdh.config import CONF_DIR
 
     return OmegaConf.to_container(OmegaConf.load(CONF_DIR / "surrogate" / "lstm.yaml").fit)
-
-
-def fit_defaults() -> dict[str, Any]:
-    """Defaults of every ``surrogate.fit`` key: the ``fit`` block of conf/surrogate/lstm.yaml."""
-    return dict(_fit_defaults())
 
 
 #: The columns of ``losses.csv``, one row per epoch.
@@ -82,15 +76,6 @@ def _write_csv(path: Path, history: list[dict[str, Any]]) -> None:
     writer.writeheader()
     writer.writerows(history)
     atomic_write_text(path, buf.getvalue())
-
-
-def _fit_config(fit_cfg: Mapping[str, Any]) -> dict[str, Any]:
-    """The complete ``surrogate.fit`` config (defaults filled in), checked."""
-    cfg = {**fit_defaults(), **to_plain(dict(fit_cfg))}
-    seq_len, burn_in = int(cfg["seq_len"]), int(cfg["burn_in"])
-    if not 0 <= burn_in < seq_len:
-        raise ValueError(f"surrogate.fit.burn_in ({burn_in}) must be in [0, seq_len={seq_len})")
-    return cfg
 
 
 def _training_window_starts(data: SequenceData, seq_len: int) -> torch.Tensor:
@@ -155,10 +140,6 @@ def _fingerprint(cfg: Mapping[str, Any], data: SequenceData) -> str:
     """Identity of a fit (its config, except the time budget, and its data) that a checkpoint must match to resume."""
     fit_settings = {k: v for k, v in cfg.items() if k != "max_train_seconds"}
     return config_hash(fit_settings, int(data.x.shape[0]), float(data.y[:1000].sum()))
-
-
-def _fresh_state() -> dict[str, Any]:
-    return dict(epoch=0, history=[], best_metric=math.inf, best_epoch=0, best_state=None, bad_epochs=0, elapsed=0.0)
 
 
 def _save_checkpoint(path: Path, fingerprint: str, model: Surrogate, opt: _Optimization, state: dict[str, Any]) -> None:
@@ -229,18 +210,19 @@ def _train_epoch(model: Surrogate, opt: _Optimization, train: _FitData, cfg: Map
     return running / steps
 
 
-def _validation_errors(model: Surrogate, fd: _FitData, select_on: str) -> tuple[float, float, float]:
-    """(windowed val MAE, streaming val MAE, the selection metric ``select_on`` of the two), C."""
-    val_w = evaluate_windowed(model, fd.data, "val", ends=fd.val_ends).mae
+def _run_epoch(
+    model: Surrogate, opt: _Optimization, fd: _FitData, cfg: Mapping[str, Any], state: dict[str, Any], bar: tqdm
+) -> None:
+    """Train one epoch, validate, and record it in ``state``: history, best weights, and ``done`` with the
+    ``stop_reason`` on early stopping, the time budget or the last epoch."""
+    t0 = time.perf_counter()
+    train_loss = _train_epoch(model, opt, fd, cfg, bar)
+    val_w = evaluate_windowed(model, fd.data, "val", ends=fd.val_ends).mae  # C
     val_s = evaluate_streaming(model, fd.data, "val").mae
     metrics = {"window": val_w, "stream": val_s, "mean": 0.5 * (val_w + val_s), "max": max(val_w, val_s)}
-    if select_on not in metrics:
+    if (select_on := str(cfg["select_on"])) not in metrics:
         raise ValueError(f"surrogate.fit.select_on must be one of {list(metrics)}, got {select_on!r}")
-    return val_w, val_s, metrics[select_on]
-
-
-def _record_epoch(state: dict[str, Any], model: Surrogate, metric: float) -> bool:
-    """Count the finished epoch and keep the model's weights when ``metric`` is the best so far; True if it is."""
+    metric = metrics[select_on]
     state["epoch"] += 1
     is_best = metric < state["best_metric"]
     if is_best:
@@ -248,11 +230,11 @@ def _record_epoch(state: dict[str, Any], model: Surrogate, metric: float) -> boo
         state["best_state"] = {k: v.detach().clone() for k, v in model.state_dict().items()}
     else:
         state["bad_epochs"] += 1
-    return is_best
-
-
-def _check_stop(state: dict[str, Any], cfg: Mapping[str, Any]) -> None:
-    """Mark the fit done (with its reason) on early stopping, the time budget or the last epoch."""
+    state["elapsed"] += time.perf_counter() - t0
+    steps, lr = state["epoch"] * int(cfg["steps_per_epoch"]), opt.scheduler.get_last_lr()[0]
+    row = (state["epoch"], steps, lr, train_loss, val_w, val_s, metric, int(is_best), round(state["elapsed"], 2))
+    state["history"].append(dict(zip(CSV_COLUMNS, row)))
+    bar.set_postfix(loss=f"{train_loss:.4f}", val_w=f"{val_w:.4f}", val_s=f"{val_s:.4f}")
     max_seconds = cfg["max_train_seconds"]
     if state["bad_epochs"] >= int(cfg["patience"]):
         state.update(done=True, stop_reason="early_stopping")
@@ -260,22 +242,6 @@ def _check_stop(state: dict[str, Any], cfg: Mapping[str, Any]) -> None:
         state.update(done=True, stop_reason="max_train_seconds")
     elif state["epoch"] >= int(cfg["max_epochs"]):
         state.update(done=True, stop_reason="max_epochs")
-
-
-def _run_epoch(
-    model: Surrogate, opt: _Optimization, fd: _FitData, cfg: Mapping[str, Any], state: dict[str, Any], bar: tqdm
-) -> None:
-    """Train one epoch, validate, and record it in ``state`` (history, best weights, stop rule)."""
-    t0 = time.perf_counter()
-    train_loss = _train_epoch(model, opt, fd, cfg, bar)
-    val_w, val_s, metric = _validation_errors(model, fd, str(cfg["select_on"]))
-    is_best = _record_epoch(state, model, metric)
-    state["elapsed"] += time.perf_counter() - t0
-    steps, lr = state["epoch"] * int(cfg["steps_per_epoch"]), opt.scheduler.get_last_lr()[0]
-    row = (state["epoch"], steps, lr, train_loss, val_w, val_s, metric, int(is_best), round(state["elapsed"], 2))
-    state["history"].append(dict(zip(CSV_COLUMNS, row)))
-    bar.set_postfix(loss=f"{train_loss:.4f}", val_w=f"{val_w:.4f}", val_s=f"{val_s:.4f}")
-    _check_stop(state, cfg)
 
 
 def _best_result(model: Surrogate, state: dict[str, Any]) -> FitResult:
@@ -312,22 +278,24 @@ def fit(
 
     Returns the model loaded with the best validation weights, and the history.
     """
-    cfg = _fit_config(fit_cfg)
+    cfg = {**fit_defaults(), **to_plain(dict(fit_cfg))}  # the complete surrogate.fit config
+    seq_len, burn_in = int(cfg["seq_len"]), int(cfg["burn_in"])
+    if not 0 <= burn_in < seq_len:
+        raise ValueError(f"surrogate.fit.burn_in ({burn_in}) must be in [0, seq_len={seq_len})")
     work_dir = Path(work_dir)
     work_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path, csv_path = work_dir / "checkpoint.pt", work_dir / "losses.csv"
-    train_starts = _training_window_starts(data, int(cfg["seq_len"]))
+    train_starts = _training_window_starts(data, seq_len)
     xn, yn = _normalized_data(model, data, bool(cfg["fit_normalization"]))
     val_ends = _validation_window_ends(data, model.window, int(cfg["val_windows"]), int(cfg["seed"]) + 1)
     torch.manual_seed(int(cfg["seed"]))
     opt = _Optimization.create(model, cfg)
     fd = _FitData(data, xn, yn, train_starts, val_ends, _loss_fn(str(cfg["loss"])), _hour_weights(cfg))
     fingerprint = _fingerprint(cfg, data)
+    state = dict(epoch=0, history=[], best_metric=math.inf, best_epoch=0, best_state=None, bad_epochs=0, elapsed=0.0)
     if resume and ckpt_path.exists():
         state = _load_checkpoint(ckpt_path, fingerprint, model, opt)
         _write_csv(csv_path, state["history"])  # the checkpoint's epochs: a kill may have come before their CSV row
-    else:
-        state = _fresh_state()
     steps_per_epoch, max_epochs = int(cfg["steps_per_epoch"]), int(cfg["max_epochs"])
     bar_args = dict(desc="fit surrogate", disable=not progress, dynamic_ncols=True)
     bar = tqdm(total=max_epochs * steps_per_epoch, initial=state["epoch"] * steps_per_epoch, **bar_args)
