@@ -66,9 +66,10 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         max_rounds=cfg.train.get("max_rounds"),
     )
     outputs = {}
+    baseline_runs: dict = {}  # the baselines' rollouts, shared by the seeds' evaluations (they do not depend on them)
     for seed, seed_dir, result in zip(seeds, seed_run_dirs(run_dir, seeds), trained):
         seed_cfg = cfg if group is None else _with_seed(cfg, seed)
-        outputs[seed] = _report(seed_cfg, seed_dir, artifacts, result, evaluate, wall_start, progress)
+        outputs[seed] = _report(seed_cfg, seed_dir, artifacts, result, evaluate, wall_start, progress, baseline_runs)
     return outputs[seeds[0]] if group is None else {"seeds": outputs}
 
 
@@ -82,7 +83,14 @@ def _with_seed(cfg: DictConfig, seed: int) -> DictConfig:
 
 
 def _report(
-    cfg: DictConfig, run_dir: Path, artifacts, result, evaluate: bool, wall_start: float, progress: bool
+    cfg: DictConfig,
+    run_dir: Path,
+    artifacts,
+    result,
+    evaluate: bool,
+    wall_start: float,
+    progress: bool,
+    baseline_runs: dict,
 ) -> dict:
     """Save one seed's agent, evaluate it with the baselines, write results.json/.md and figures."""
     agent_path = run_dir / AGENT_FILE
@@ -112,7 +120,10 @@ def _report(
             observe_forecast=bool(cfg.agent.get("observe_forecast", False)),
             action_space=agent_action_space(saved),
         )
-        results = run_evaluation(EvaluationSettings.from_config(cfg), artifacts, extra={"agent": spec}, out_dir=run_dir)
+        settings = EvaluationSettings.from_config(cfg)
+        results = run_evaluation(
+            settings, artifacts, extra={"agent": spec}, out_dir=run_dir, baseline_runs=baseline_runs
+        )
     results.update(summary)
     results["wall_seconds"] = round(time.perf_counter() - wall_start, 2)
     atomic_write_json(run_dir / "results.json", results)

@@ -130,3 +130,23 @@ def test_run_evaluation_refuses_artifacts_without_the_baselines_fits():
     cfg = compose_config([*TINY, "evaluation.models=physics", "env.water_curve=[40.0,-1.0]"])
     with pytest.raises(ValueError, match="prepare"):
         evaluation.run_evaluation(evaluation.EvaluationSettings.from_config(cfg), prepare(cfg, backends=["physics"]))
+
+
+def test_evaluations_sharing_baseline_runs_roll_the_baselines_out_once(monkeypatch):
+    """train.py's seeds share one ``baseline_runs``: the second agent's evaluation reuses the baselines' rollouts
+    and the frontier (the same numbers as a fresh evaluation) and rolls out only its agent."""
+    cfg = compose_config([*TINY, "evaluation.models=physics", "policies=[water_curve,pid]"])
+    artifacts = prepare(cfg, backends=["physics"], baselines=evaluation.evaluation_policies(cfg))
+    settings = evaluation.EvaluationSettings.from_config(cfg)
+    offsets = list(cfg.env.action_offsets)
+    agent = evaluation.AgentSpec("incremental", lambda env: HoldSupply(len(offsets), offsets.index(0.0)))
+    rolled, rollout = [], evaluation._rollout
+    monkeypatch.setattr(evaluation, "_rollout", lambda env, policy: rolled.append(policy) or rollout(env, policy))
+    shared: dict = {}
+    first = evaluation.run_evaluation(settings, artifacts, extra={"agent": agent}, baseline_runs=shared)
+    calls = len(rolled)  # water curve, PID, agent, the frontier
+    second = evaluation.run_evaluation(settings, artifacts, extra={"agent": agent}, baseline_runs=shared)
+    assert calls == 4 and len(rolled) == calls + 1  # the agent alone
+    fresh = evaluation.run_evaluation(settings, artifacts, extra={"agent": agent})
+    same = [json.dumps({k: r[k] for k in ("policies", "frontier")}, sort_keys=True) for r in (first, second, fresh)]
+    assert same[0] == same[1] == same[2]  # NaN-aware (a saving the frontier does not reach is NaN)

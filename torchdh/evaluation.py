@@ -336,14 +336,26 @@ def _agents(settings: EvaluationSettings, artifacts: Artifacts, extra: Mapping[s
 
 
 def _rollouts(
-    settings: EvaluationSettings, artifacts: Artifacts, backend: str, agents: Mapping[str, AgentSpec], out_dir: Any
+    settings: EvaluationSettings,
+    artifacts: Artifacts,
+    backend: str,
+    agents: Mapping[str, AgentSpec],
+    out_dir: Any,
+    baseline_runs: dict[Any, Any],
 ) -> dict[str, tuple[Any, torch.Tensor, float, Any]]:
-    """Every policy's rollout on ``backend``: ``(rollout, energy kWh [S], seconds, mass flow)``."""
+    """Every policy's rollout on ``backend``: ``(rollout, energy kWh [S], seconds, mass flow)``; a baseline's is
+    taken from ``baseline_runs`` when there, else kept there."""
     out = {}
     for name, env, policy in _policy_runs(settings, artifacts, backend, agents):
-        start, flow = time.perf_counter(), env.base_env.mass_flow
-        rollout = _rollout(env, policy)
-        out[name] = (rollout, metrics.energy_kwh(rollout, flow), time.perf_counter() - start, flow)
+        if (backend, name) in baseline_runs:
+            out[name] = baseline_runs[(backend, name)]
+        else:
+            start, flow = time.perf_counter(), env.base_env.mass_flow
+            rollout = _rollout(env, policy)
+            out[name] = (rollout, metrics.energy_kwh(rollout, flow), time.perf_counter() - start, flow)
+            if name in settings.baselines:
+                baseline_runs[(backend, name)] = out[name]
+        rollout = out[name][0]
         if out_dir is not None:
             atomic_torch_save(_series(rollout), Path(out_dir) / "rollouts" / f"{name}-{backend}.pt")
     return out
@@ -354,9 +366,13 @@ def run_evaluation(
     artifacts: Artifacts,
     extra: Mapping[str, AgentSpec] | None = None,
     out_dir: str | Path | None = None,
+    baseline_runs: dict[Any, Any] | None = None,
 ) -> dict[str, Any]:
     """Roll out the baselines and agents on the test seasons; the results mapping. ``artifacts``: prepared
-    with the evaluation backends and the baselines of :func:`evaluation_policies`."""
+    with the evaluation backends and the baselines of :func:`evaluation_policies`. ``baseline_runs``: a dict the
+    caller keeps across evaluations of the same settings (train.py's seeds), so each baseline and the frontier
+    is rolled out once (they do not depend on the agent)."""
+    baseline_runs = {} if baseline_runs is None else baseline_runs
     agents = _agents(settings, artifacts, extra)
     fits = {n: {k: v for k, v in artifacts.baselines[n].items() if k != "config"} for n in settings.baselines}
     results: dict[str, Any] = {
@@ -368,9 +384,11 @@ def run_evaluation(
         "headline_metric": headline_metric(settings),
     }
     for backend in settings.backends:
-        rollouts = _rollouts(settings, artifacts, backend, agents, out_dir)
+        rollouts = _rollouts(settings, artifacts, backend, agents, out_dir, baseline_runs)
         reference = rollouts[REFERENCE][1]
-        frontier = _frontier(settings, artifacts, backend)
+        if (backend, "frontier") not in baseline_runs:
+            baseline_runs[(backend, "frontier")] = _frontier(settings, artifacts, backend)
+        frontier = baseline_runs[(backend, "frontier")]
         if frontier is not None:
             results.setdefault("frontier", {})[backend] = {k: v.tolist() for k, v in frontier.items()}
         for name, (rollout, energy, seconds, flow) in rollouts.items():
