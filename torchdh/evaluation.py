@@ -225,21 +225,6 @@ def _policy_runs(
     return runs
 
 
-#: Metrics every policy's row must hold finite (the others are NaN by definition where they do not apply).
-FINITE_METRICS = ("mae", "std", "energy_kwh", "discomfort_kh", "final_energy_kwh", "cost", "co2_kg")
-
-
-def _check_finite_metrics(name: str, backend: str, row: Mapping[str, torch.Tensor]) -> None:
-    """Refuse to report a policy whose rollout gave a non-finite comfort or energy (a NaN network or model)."""
-    for key in FINITE_METRICS:
-        if key in row and not bool(torch.isfinite(row[key]).all()):
-            seasons = (~torch.isfinite(row[key])).nonzero().reshape(-1).tolist()
-            raise FloatingPointError(
-                f"{name} on the {backend} model gave a non-finite {key} in test seasons {seasons[:5]}: its policy or "
-                "the model is not finite (a diverged agent, a damaged surrogate); nothing is reported"
-            )
-
-
 def _buys_district_heat(settings: EvaluationSettings) -> bool:
     """Whether the substation buys heat from the network (the paper's case; also without a ``plant`` group)."""
     plant = settings.env.plant
@@ -393,7 +378,7 @@ def run_evaluation(
             results.setdefault("frontier", {})[backend] = {k: v.tolist() for k, v in frontier.items()}
         for name, (rollout, energy, seconds, flow) in rollouts.items():
             row = _season_metrics(settings, rollout, energy, reference, flow)
-            _check_finite_metrics(name, backend, row)
+            metrics.check_finite(name, backend, row)
             if frontier is not None:
                 row.update(metrics.frontier_savings(row, frontier, headline_metric(settings)))
             results["policies"].setdefault(name, {})[backend] = {k: float(v.mean()) for k, v in row.items()}

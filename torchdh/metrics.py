@@ -32,6 +32,7 @@ __all__ = [
     "frontier_value_at",
     "equal_comfort_saving_pct",
     "frontier_savings",
+    "check_finite",
 ]
 
 
@@ -250,3 +251,19 @@ def frontier_savings(row: Mapping[str, torch.Tensor], frontier: Mapping[str, tor
         if f"saving_equal_{equal}_{headline}_pct" in out:
             out[f"saving_equal_{equal}_pct"] = out[f"saving_equal_{equal}_{headline}_pct"]
     return out
+
+
+#: Metrics every policy's row must hold finite (the others are NaN by definition where they do not apply).
+FINITE_METRICS = ("mae", "std", "energy_kwh", "discomfort_kh", "final_energy_kwh", "cost", "co2_kg")
+
+
+def check_finite(name: str, backend: str, row: Mapping[str, torch.Tensor]) -> None:
+    """Refuse to report policy ``name`` whose rollout on ``backend`` gave a non-finite comfort or energy in its
+    season metrics ``row`` (a NaN network or model)."""
+    for key in FINITE_METRICS:
+        if key in row and not bool(torch.isfinite(row[key]).all()):
+            seasons = (~torch.isfinite(row[key])).nonzero().reshape(-1).tolist()
+            raise FloatingPointError(
+                f"{name} on the {backend} model gave a non-finite {key} in test seasons {seasons[:5]}: its policy or "
+                "the model is not finite (a diverged agent, a damaged surrogate); nothing is reported"
+            )
