@@ -162,6 +162,11 @@ def test_bad_config_values_are_refused_with_the_key(shield_cfg):
         ShieldConfig.from_mapping({**shield_cfg, "supply_temp_min": 60})
     with pytest.raises(ValueError, match="min_valid_indoor=12"):
         Shield(ShieldConfig.from_mapping({**shield_cfg, "min_valid_indoor": 12}), ROOMS)
+    with pytest.raises(ValueError, match="min_valid_indoor >= 1"):
+        ShieldConfig.from_mapping({**shield_cfg, "min_valid_indoor": 0})
+    unset = ShieldConfig.from_mapping({**shield_cfg, "min_valid_indoor": None})  # 6, or all but one of fewer
+    assert Shield(unset, ROOMS).config.min_valid_indoor == min(6, len(ROOMS) - 1)
+    assert Shield(unset, ["a", "b", "c"]).config.min_valid_indoor == 2
 
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)

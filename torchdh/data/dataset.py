@@ -141,8 +141,9 @@ def _simulate_chunk(cfg: Mapping[str, Any], model: PhysicsModel, plan: dict[str,
     td = weather.clone()
     td["supply_temp"] = supply
     td["mass_flow"] = draws.mass_flow[:, None].expand_as(supply).clone()
-    for key in (*OUTPUT_KEYS, *(k for k in getattr(model, "extra_outputs", ()) if k == "plant_flow")):
-        td[key] = out[key]  # a network's plant flow too (its thermostatic valves vary it)
+    network = "plant_flow" in getattr(model, "extra_outputs", ())  # a network: its valves vary the plant's flow
+    for key in (*OUTPUT_KEYS, *(("plant_flow",) if network else ())):
+        td[key] = out[key]
     bad = [k for k, v in td.items() if not torch.isfinite(v).all()]
     if bad:
         raise FloatingPointError(f"simulation produced NaN/inf in {bad} for seasons {sl.start}..{sl.stop - 1}")

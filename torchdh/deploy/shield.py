@@ -102,7 +102,8 @@ class ShieldConfig:
             unknown = sorted(set(names) - set(known))
             if unknown:  # a misspelt frozen signal would switch its stuck-sensor check off unseen
                 raise ValueError(f"control.shield.{key} names unknown signals {unknown}; the signals are {list(known)}")
-        if out.max_age_s <= 0 or (out.min_valid_indoor or 1) < 1 or out.policy_timeout_ms <= 0:
+        too_few = out.min_valid_indoor is not None and out.min_valid_indoor < 1  # null: chosen by the site's sensors
+        if out.max_age_s <= 0 or too_few or out.policy_timeout_ms <= 0:
             raise ValueError(
                 "control.shield: need max_age_s > 0, min_valid_indoor >= 1 and policy_timeout_ms > 0; "
                 f"got {out.max_age_s}, {out.min_valid_indoor}, {out.policy_timeout_ms}"
