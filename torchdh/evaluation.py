@@ -371,9 +371,9 @@ def run_evaluation(
     for backend in settings.backends:
         rollouts = _rollouts(settings, artifacts, backend, agents, out_dir, baseline_runs)
         reference = rollouts[REFERENCE][1]
-        if (backend, "frontier") not in baseline_runs:
-            baseline_runs[(backend, "frontier")] = _frontier(settings, artifacts, backend)
-        frontier = baseline_runs[(backend, "frontier")]
+        if ("frontier", backend) not in baseline_runs:
+            baseline_runs[("frontier", backend)] = _frontier(settings, artifacts, backend)
+        frontier = baseline_runs[("frontier", backend)]
         if frontier is not None:
             results.setdefault("frontier", {})[backend] = {k: v.tolist() for k, v in frontier.items()}
         for name, (rollout, energy, seconds, flow) in rollouts.items():
