@@ -53,6 +53,12 @@ def speedup_bound(n_seeds: int, seconds_per_frame_one_seed: float, arithmetic_se
     return n_seeds * t1 / (t1 + (n_seeds - 1) * a)
 
 
+def median_runs(runs: dict[int, list[dict]]) -> dict[int, dict]:
+    """The run of median ``frames_per_second`` for each K (all its fields: memory, replay); the lower middle one
+    for an even count of runs (with ``--repeats 2``: the slower)."""
+    return {k: sorted(r, key=lambda run: run["frames_per_second"])[(len(r) - 1) // 2] for k, r in runs.items()}
+
+
 def worker(n_seeds: int, rounds: int, overrides: list[str]) -> dict:
     import torch
 
@@ -149,9 +155,7 @@ def main() -> None:
                 f"replay {run['replay_mb_per_seed']:.0f} MB per seed",
                 flush=True,
             )
-    # the run of median speed stands for each K (all its fields: memory, replay); the lower middle one for an
-    # even count of runs (with --repeats 2: the slower)
-    rows = {k: sorted(r, key=lambda run: run["frames_per_second"])[(len(r) - 1) // 2] for k, r in runs.items()}
+    rows = median_runs(runs)
     if args.repeats > 1:
         for k in ks:
             fps = rows[k]["frames_per_second"]

@@ -75,13 +75,13 @@ def main(argv: Sequence[str] | None = None) -> None:
         parser.error(f"--offsets must be > 0 K, got {args.offsets}")
     torch.set_num_threads(1)
     cfg = compose_config(overrides)
+    signs = price_signs(price_by_clock_hour(cfg.plant, cfg.tariff, "cost"))
+    if not bool(signs.abs().sum()):  # refused before any fit or folder
+        raise ValueError(f"tariff={cfg.tariff.kind} has one price all day: a time-of-use curve is the plain curve")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     artifacts = prepare(cfg, backends=evaluation_backends(cfg), baselines=evaluation_policies(cfg))
     alpha, beta = (float(artifacts.baselines[REFERENCE][k]) for k in ("alpha", "beta"))
-    signs = price_signs(price_by_clock_hour(cfg.plant, cfg.tariff, "cost"))
-    if not bool(signs.abs().sum()):
-        raise ValueError(f"tariff={cfg.tariff.kind} has one price all day: a time-of-use curve is the plain curve")
     low, high = supply_temp_bounds(cfg.env)
     extra = {
         f"tou_curve_{d:g}K": AgentSpec("absolute", lambda env, d=d: TimeOfUseCurve(alpha, beta, d * signs, low, high))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import runpy
 import subprocess
 import sys
 from pathlib import Path
@@ -55,7 +56,7 @@ def test_bench_seeds_reports_every_k(tmp_path):
 
     out = tmp_path / "seeds.json"
     tiny = [o for o in TINY_RUN if not o.startswith(("progress", "evaluation."))]
-    cmd = [sys.executable, "benchmarks/bench_seeds.py", "--seeds", "1,2", "--repeats", "2", "--json", str(out), *tiny,
+    cmd = [sys.executable, "benchmarks/bench_seeds.py", "--seeds", "1,2", "--repeats", "1", "--json", str(out), *tiny,
            "train.num_envs=2", "agent.learning_starts=20"]  # fmt: skip
     proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -63,9 +64,8 @@ def test_bench_seeds_reports_every_k(tmp_path):
     assert set(report["frames_per_second"]) == {"1", "2"}
     assert report["runs"]["2"]["frames"] == 2 * report["runs"]["1"]["frames"] == 2 * 2 * 48
     assert report["runs"]["2"]["updates_per_seed"] == report["runs"]["1"]["updates_per_seed"] > 0
-    assert report["repeats"] == 2 and all(len(v) == 2 for v in report["all_runs"].values())  # alternating passes
+    assert report["repeats"] == 1 and report["all_runs"] == {k: [v] for k, v in report["frames_per_second"].items()}
     assert report["last_round_frames_per_second"]["2"] > 0
-    assert report["frames_per_second"]["1"] == min(report["all_runs"]["1"])  # the median of two: the slower run
     # the most stacking could give: K t1 / (t1 + (K - 1) a), a the arithmetic of a frame's updates (none before
     # learning_starts), from the reported K = 1 speed, FLOPs, updates and core speed
     t1 = 1 / report["frames_per_second"]["1"]
@@ -75,6 +75,21 @@ def test_bench_seeds_reports_every_k(tmp_path):
     assert report["updates_per_frame"] == round(updates_per_frame, 4) < 1  # 20 learning-start frames of 96
     a = arithmetic * updates_per_frame
     assert report["speedup_bound"] == {"1": 1.0, "2": round(2 * t1 / (t1 + a), 2)}
+
+
+def test_bench_seeds_stands_each_k_by_its_median_run():
+    """--repeats: the run of median speed stands for each K, the slower of two (a drifting machine's fast pass
+    does not flatter one K)."""
+    median_runs = runpy.run_path(str(ROOT / "benchmarks" / "bench_seeds.py"))["median_runs"]
+    runs = {
+        1: [{"frames_per_second": 90.0, "id": "a"}, {"frames_per_second": 80.0, "id": "b"}],
+        2: [
+            {"frames_per_second": 5.0, "id": "c"},
+            {"frames_per_second": 7.0, "id": "d"},
+            {"frames_per_second": 6.0, "id": "e"},
+        ],
+    }
+    assert {k: r["id"] for k, r in median_runs(runs).items()} == {1: "b", 2: "e"}
 
 
 def test_bench_update_times_single_and_stacked(tmp_path):

@@ -42,13 +42,19 @@ def test_the_network_env_observes_the_plant_and_the_measured_buildings():
     assert rollout["observation"].shape[-1] == 25 * features
 
 
-def test_evaluate_runs_the_network_baselines(tmp_path):
+def test_train_runs_an_agent_on_the_physics_network_and_evaluates_it_beside_the_network_baselines(tmp_path):
+    """train.py experiment=network: an agent trained on the physics network, then evaluated with the design curve,
+    the fitted curve and the PID (evaluate.py +experiment=network composes the same policies and network)."""
     out = tmp_path / "run"
-    cmd = [sys.executable, str(ROOT / "evaluate.py"), f"hydra.run.dir={out}", "+experiment=network", *NETWORK]
+    cmd = [
+        sys.executable, str(ROOT / "train.py"), f"hydra.run.dir={out}", "experiment=network", *NETWORK,
+        "train.model=physics", "train.num_envs=2", "train.episodes=2", "agent.learning_starts=20",
+    ]  # fmt: skip
     proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     results = json.loads((out / "results.json").read_text())
-    assert set(results["policies"]) == {"design_curve", "water_curve", "pid"}
+    assert set(results["policies"]) == {"agent", "design_curve", "water_curve", "pid"}
+    assert len(pd.read_csv(out / "train_log.csv")) >= 1
     for name, row in results["policies"].items():
         physics = row["physics"]
         assert NETWORK_KEYS <= set(physics), name
@@ -58,20 +64,9 @@ def test_evaluate_runs_the_network_baselines(tmp_path):
     design, fitted = (results["policies"][k]["physics"] for k in ("design_curve", "water_curve"))
     assert design["mean_error"] > fitted["mean_error"]  # the design point's curve runs warm (radiators oversized)
     assert (out / "fig_network_physics.png").stat().st_size > 10_000
-
-
-def test_train_runs_an_agent_on_the_physics_network(tmp_path):
-    out = tmp_path / "run"
-    cmd = [
-        sys.executable, str(ROOT / "train.py"), f"hydra.run.dir={out}", "experiment=network", *NETWORK,
-        "train.model=physics", "train.num_envs=2", "train.episodes=2", "agent.learning_starts=20", "figures=false",
-    ]  # fmt: skip
-    proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    results = json.loads((out / "results.json").read_text())
-    assert {"agent", "design_curve", "water_curve", "pid"} <= set(results["policies"])
-    assert NETWORK_KEYS <= set(results["policies"]["agent"]["physics"])
-    assert len(pd.read_csv(out / "train_log.csv")) >= 1
+    evaluate = compose_config(["+experiment=network", *NETWORK], config_name="evaluate")
+    assert list(evaluate.policies) == ["design_curve", "water_curve", "pid"] and evaluate.evaluation.models == "physics"
+    assert evaluate.building._target_ == "torchdh.district.DistrictNetwork" and evaluate.building.name == "small"
 
 
 def test_a_network_surrogate_learns_the_plants_flow_and_steps_the_env():

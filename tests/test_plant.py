@@ -223,8 +223,10 @@ def test_the_time_of_use_curve_experiment_shifts_heat_into_the_cheap_hours(tmp_p
     tou, curve = results["policies"]["tou_curve_1K"]["physics"], results["policies"]["water_curve"]["physics"]
     assert "saving_equal_comfort_cost_pct" in tou and tou["cost"] != curve["cost"]
     assert (out / "fig_frontier_physics.png").read_bytes()[:4] == b"\x89PNG"
-    flat = subprocess.run([*cmd[:4], *TINY_RUN, "tariff=flat"], cwd=root, capture_output=True, text=True, timeout=600)
+    flat = [*cmd[:3], str(tmp_path / "flat"), *TINY_RUN, "tariff=flat"]
+    flat = subprocess.run(flat, cwd=root, capture_output=True, text=True, timeout=600)
     assert flat.returncode != 0 and "one price all day" in flat.stderr
+    assert not (tmp_path / "flat").exists()  # refused before any fit or folder
 
 
 #: One day at To = 7 C, Ts = 40 C, Tr = 32.2 C (a gas boiler table point); heat per hour m cp (Ts - Tr), kWh

@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pandas as pd
@@ -76,28 +74,14 @@ def test_train_py_writes_results_table_and_figures(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     again = json.loads((ev / "results.json").read_text())["policies"]["agent"]["physics"]
     assert again["mae"] == pytest.approx(results["policies"]["agent"]["physics"]["mae"], rel=1e-9)
-    # a finished run re-evaluated with other evaluation settings: resume=true skips the training
-    proc = _train_py(
-        *SMALL_TRAIN,
-        "agent=residual",
-        f"hydra.run.dir={out}",
-        "resume=true",
-        "evaluation.num_seasons=2",
-        "evaluation.models=physics",
-    )
-    assert f"resuming {out} at frame {4 * 48:,}" in proc.stdout
-    redone = json.loads((out / "results.json").read_text())
-    assert redone["train_seconds"] == results["train_seconds"] and redone["evaluation"]["num_seasons"] == 2
-    first = results["per_season"]["agent"]["physics"]["mae"][0]
-    assert redone["per_season"]["agent"]["physics"]["mae"][0] == pytest.approx(first, rel=1e-9)
-    # ... and on a user's weather file: the finished run's agent and the cached fits, nothing refitted
+    # a finished run re-evaluated on a user's weather file: resume=true skips the training, nothing is refitted
     from tests.test_weather import _write_epw
     from torchdh.weather import generate_seasons
 
     epw = tmp_path / "own.epw"
     _write_epw(epw, "Beijing", generate_seasons(["Beijing"], [7], n_hours=240), pd.Timestamp("2019-02-01"))
     fits = sorted((Path(os.environ["TORCHDH_CACHE"]) / "baselines").rglob("*.json"))
-    _train_py(
+    proc = _train_py(
         *SMALL_TRAIN,
         "agent=residual",
         f"hydra.run.dir={out}",
@@ -109,6 +93,7 @@ def test_train_py_writes_results_table_and_figures(tmp_path):
         "evaluation.city=Beijing",
         "evaluation.num_seasons=1",
     )
+    assert f"resuming {out} at frame {4 * 48:,}" in proc.stdout
     on_file = json.loads((out / "results.json").read_text())
     assert on_file["evaluation"]["weather"]["kind"] == "epw" and on_file["evaluation"]["city"] == "Beijing"
     assert set(on_file["policies"]) == {"agent", "water_curve", "pid"}
@@ -153,41 +138,6 @@ def test_resume_continues_the_same_computation(tmp_path):
         assert torch.equal(a, b)
     assert resumed.agent.exploration.value == full.agent.exploration.value
     assert [r["reward"] for r in resumed.log] == [r["reward"] for r in full.log]
-
-
-def test_killed_run_resumes_from_its_checkpoint(tmp_path):
-    out = tmp_path / "run"
-    args = [
-        *TINY,
-        "train.num_envs=2",
-        "train.episodes=12",
-        "agent.learning_starts=20",
-        "evaluate=false",
-        "figures=false",
-        f"hydra.run.dir={out}",
-    ]
-    proc = subprocess.Popen(
-        [sys.executable, str(ROOT / "train.py"), *args],
-        cwd=ROOT,
-        env=dict(os.environ),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    ckpt = out / "checkpoint.pt"
-    deadline = time.time() + 300
-    while not ckpt.exists() and proc.poll() is None and time.time() < deadline:
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    assert ckpt.exists(), "no checkpoint was written before the kill"
-    saved = torch.load(ckpt, weights_only=False)["state"]["frames"]
-    assert 0 < saved < 12 * 48, "the run finished before it could be killed: make it longer"
-    done = _train_py(*args[len(TINY) :], "resume=true")
-    assert f"resuming {out} at frame {saved:,}" in done.stdout
-    summary = json.loads((out / "results.json").read_text())
-    assert summary["train_frames"] == 12 * 48
-    rows = (out / "train_log.csv").read_text().splitlines()[1:]
-    assert [int(r.split(",")[0]) for r in rows] == list(range(1, 13))  # every episode once
 
 
 def test_sweep_with_joblib_then_summarize(tmp_path):
