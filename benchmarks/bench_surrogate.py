@@ -1,4 +1,4 @@
-"""Speed of the LSTM surrogate vs the detailed building model on the same seasons (CPU), one run.
+"""Speed of the LSTM surrogate vs the physics model it learnt (a building or a network), same seasons, CPU.
 
     python benchmarks/bench_surrogate.py                                  # the default config's cached surrogate
     python benchmarks/bench_surrogate.py --checkpoint <surrogate.pt> --batch-sizes 1 64 --repeats 3 --out bench.json
@@ -36,6 +36,7 @@ from torchdh.building import PhysicsModel, make_physics_model
 from torchdh.config import compose_config
 from torchdh.constants import TRAINING_POOL_SEED_BASE
 from torchdh.data import draw_commands, supply_commands
+from torchdh.data.dataset import nominal_mass_flow
 from torchdh.surrogate import Surrogate, load_surrogate
 from torchdh.surrogate.api import load_or_fit_surrogate
 from torchdh.utils.io import atomic_write_text
@@ -54,13 +55,16 @@ def _best(fn: Callable[[], Any], repeats: int) -> float:
     return best
 
 
-def benchmark_inputs(cfg: Mapping[str, Any], batch: int, seed: int = 0) -> tuple[Any, torch.Tensor, torch.Tensor]:
+def benchmark_inputs(
+    cfg: Mapping[str, Any], model: PhysicsModel, batch: int, seed: int = 0
+) -> tuple[Any, torch.Tensor, torch.Tensor]:
     """(weather [B, T], supply_temp [B, T] in C, mass_flow [B] in kg/s) drawn like the dataset's seasons."""
     cities = [TRAIN_CITIES[i % len(TRAIN_CITIES)] for i in range(batch)]
     weather = load_weather(cfg["weather"], cities, [BENCH_SEED_BASE + seed + i for i in range(batch)])
     gen = torch.Generator().manual_seed(seed)
     command = cfg["dataset"]["command"]
-    draws = draw_commands(command, batch, int(weather.batch_size[1]), gen, float(cfg["building"]["nominal_mass_flow"]))
+    nominal = nominal_mass_flow(model, cfg["building"])
+    draws = draw_commands(command, batch, int(weather.batch_size[1]), gen, nominal)
     return weather, supply_commands(command, draws, weather["outdoor_temp"]), draws.mass_flow
 
 
@@ -68,7 +72,7 @@ def _time_one_batch(
     building: PhysicsModel, surrogate: Surrogate, cfg: Mapping[str, Any], batch: int, repeats: int
 ) -> dict[str, Any]:
     """Best-of-``repeats`` seconds of the four ways to run one season of ``batch`` series, and their ratios."""
-    weather, supply, mass_flow = benchmark_inputs(cfg, batch)
+    weather, supply, mass_flow = benchmark_inputs(cfg, building, batch)
     hours = int(weather.batch_size[1])
     inputs = weather.clone()
     inputs["supply_temp"] = supply.to(torch.float32)

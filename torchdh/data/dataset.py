@@ -110,6 +110,18 @@ def _read_chunk(path: Path) -> TensorDict:
         ) from err
 
 
+def nominal_mass_flow(model: PhysicsModel, building: Mapping[str, Any]) -> float:
+    """The flow (kg/s) the dataset's commands are drawn around: the model's own (a network's design flow), else
+    the building config's ``nominal_mass_flow``."""
+    nominal = getattr(model, "nominal_mass_flow", None) or building.get("nominal_mass_flow")
+    if nominal is None:
+        raise ValueError(
+            f"the surrogate's dataset draws flows around the building's nominal mass flow: give "
+            f"{building.get('name')} a nominal_mass_flow (kg/s, conf/building)"
+        )
+    return float(nominal)
+
+
 def _plan(cfg: Mapping[str, Any], model: PhysicsModel) -> dict[str, Any]:
     """Everything random about the dataset, drawn once from ``dataset.seed``."""
     dcfg = cfg["dataset"]
@@ -120,13 +132,7 @@ def _plan(cfg: Mapping[str, Any], model: PhysicsModel) -> dict[str, Any]:
     city_index = torch.tensor(pool)[torch.randint(len(pool), (n,), generator=gen)]
     seeds = int(dcfg["weather_seed_base"]) + torch.arange(n)
     split = split_assignment(n, dcfg["split"], gen)
-    nominal = getattr(model, "nominal_mass_flow", None) or cfg["building"].get("nominal_mass_flow")
-    if nominal is None:
-        raise ValueError(
-            f"the surrogate's dataset draws flows around the building's nominal mass flow: give "
-            f"{cfg['building'].get('name')} a nominal_mass_flow (kg/s, conf/building)"
-        )
-    draws = draw_commands(dcfg["command"], n, hours, gen, float(nominal))
+    draws = draw_commands(dcfg["command"], n, hours, gen, nominal_mass_flow(model, cfg["building"]))
     return {"city_index": city_index, "seed": seeds, "split": split, "draws": draws, "n": n, "hours": hours}
 
 
