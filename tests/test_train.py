@@ -165,10 +165,12 @@ def test_sweep_with_joblib_then_summarize(tmp_path):
     assert group["paired"]["pid"]["physics"]["water_curve"]["cost"]["n_seeds"] == 2
     assert "saving_equal_comfort_pct" in group["paired"]["agent"]["physics"]["frontier"]
     text = (sweep / "summary.md").read_text()
+    assert "nan" not in text and "| n/a |" in text  # a heat pump's CO2 saved (a district-heat metric) does not apply
     assert "+-" in proc.stdout and "Baseline (water curve)" in text and "Paired, physics" in text
     assert (sweep / "frontier_0_physics.png").read_bytes()[:8] == PNG
     run_dir = next(sweep.rglob("results.json")).parent
     assert (run_dir / "fig_frontier_physics.png").read_bytes()[:8] == PNG
+    assert "nan" not in (run_dir / "results.md").read_text()
 
 
 def test_submitit_local_launcher_runs_the_sweep(tmp_path):

@@ -293,7 +293,10 @@ def summary_markdown(summary: Mapping[str, Any], labels: Mapping[str, str] | Non
                 cells = []
                 for m, (_, d) in METRIC_COLUMNS.items():
                     s = per[backend].get(m)
-                    cells.append("" if s is None else f"{s['mean']:.{d}f} +- {s['ci95']:.{d}f}")
+                    if s is None:
+                        cells.append("")
+                    else:
+                        cells.append("n/a" if math.isnan(s["mean"]) else f"{s['mean']:.{d}f} +- {s['ci95']:.{d}f}")
                 n = max(s["n"] for s in per[backend].values())
                 lines.append(f"| {labels.get(policy, policy)} | " + " | ".join(cells) + f" | {n} |")
             lines.append("")

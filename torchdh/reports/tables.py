@@ -7,6 +7,7 @@ train.py), the README's headline table of a sweep summary (:mod:`torchdh.reports
 
 from __future__ import annotations
 
+import math
 import os
 from collections import defaultdict
 from collections.abc import Iterable, Mapping
@@ -74,6 +75,11 @@ def table_header(extra: tuple[str, ...] = ()) -> list[str]:
     return ["| | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads)]
 
 
+def number(value: float, digits: int) -> str:
+    """``value`` with ``digits`` decimals, or ``n/a`` for a metric that does not apply (NaN)."""
+    return "n/a" if math.isnan(value) else f"{value:.{digits}f}"
+
+
 def results_table(results: Mapping[str, Any], labels: Mapping[str, str] | None = None) -> str:
     """Markdown tables in Table 1's layout (one per backend), physics first."""
     labels = policy_labels(labels)
@@ -86,9 +92,9 @@ def results_table(results: Mapping[str, Any], labels: Mapping[str, str] | None =
         lines += [f"### {ev.get('city', 'test city')}, {seasons}: evaluated on the {what}", "", *table_header()]
         for name, per in results["policies"].items():
             if backend in per:
-                # a results.json written before a metric existed shows nan in its column
+                # n/a: a metric that does not apply (CO2 saved off district heat) or that a results.json predates
                 row = per[backend]
-                cells = [f"{row.get(key, float('nan')):.{digits}f}" for key, (_, digits) in METRIC_COLUMNS.items()]
+                cells = [number(row.get(key, float("nan")), digits) for key, (_, digits) in METRIC_COLUMNS.items()]
                 lines.append(f"| {labels.get(name, name)} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
