@@ -3,7 +3,9 @@
 # buildings, on 20 test seasons (docs/results.md, "The district network"):
 #   python evaluate.py +experiment=network                         # valves=constant (manually balanced)
 #   python evaluate.py +experiment=network valves=thermostatic
-#   python train.py experiment=network train.model=physics          # an agent on the network, the same baselines
+#   python train.py experiment=network valves=thermostatic 'train.seeds=[0,1,2]' train.compile=true  # Agent 1 on
+#       the network surrogate (fit_surrogate.py building=network substation=heat_station dataset=network ...)
+#   python train.py experiment=network train.model=physics          # an agent trained on the physics network
 # The fits run on the network itself (0.3-0.4 seasons/s on one core), so the swarms are smaller than the
 # single building's (16 particles x 20 iterations x 7 cities): 8 particles x 8 iterations on 3 cities.
 defaults:
@@ -21,6 +23,6 @@ baselines:
     seasons: {cities: [Beijing, Shenyang, Xian]}
     pso: {n_particles: 8, n_iterations: 8}
 evaluation:
-  models: physics           # no network surrogate yet: the policies run on the physics network
+  models: physics           # the policies run on the physics network (the surrogate is what agents train on)
   frontier:                 # the design curve runs up to ~6 K warmer indoors: a wider span of shifts
     shifts: [-4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0, 8.0, 12.0]
