@@ -35,8 +35,7 @@ import torch
 from torchdh.building import PhysicsModel, make_physics_model
 from torchdh.config import compose_config
 from torchdh.constants import TRAINING_POOL_SEED_BASE
-from torchdh.data import draw_commands, supply_commands
-from torchdh.data.dataset import nominal_mass_flow
+from torchdh.data import draw_commands, nominal_mass_flow, supply_commands
 from torchdh.surrogate import Surrogate, load_surrogate
 from torchdh.surrogate.api import load_or_fit_surrogate
 from torchdh.utils.io import atomic_write_text

@@ -7,11 +7,12 @@ from torchdh.data.dataset import (
     dataset_key,
     load_dataset,
     load_or_build,
+    nominal_mass_flow,
     read_summary,
     summarize,
 )
 
 __all__ = [
     "CommandDraws", "build_dataset", "dataset_dir", "dataset_key", "draw_commands", "load_dataset", "load_or_build",
-    "read_summary", "summarize", "supply_commands",
+    "nominal_mass_flow", "read_summary", "summarize", "supply_commands",
 ]  # fmt: skip
