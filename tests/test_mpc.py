@@ -233,6 +233,23 @@ def test_the_oracle_tracks_the_target_better_than_the_water_curve_it_starts_from
         assert policy.plans == 48 and policy.plan_seconds > 0
 
 
+def test_a_replan_interval_applies_the_plans_next_hours_between_plans():
+    """With ``replan_every=4`` the oracle plans at hours 0, 4, 8, ... and applies the plan's next hours in between
+    (its model is the building, so a feasible plan stays feasible); planned every hour it departs from them."""
+    plan_key, setpoint = "mpc_plan", "supply_temp_setpoint"
+    _, every_hour, hourly = _run("mpc_oracle", "physics", seeds=SEEDS[:1])
+    _, policy, sparse = _run("mpc_oracle", "physics", ["baselines.mpc_oracle.replan_every=4"], seeds=SEEDS[:1])
+    assert policy.replan_every == 4 and policy.plans == every_hour.plans == 48
+    torch.testing.assert_close(sparse[setpoint][:, 0], hourly[setpoint][:, 0])  # the same first plan
+    for start in (0, 4, 40):
+        made = sparse[plan_key][0, start, :4]
+        torch.testing.assert_close(sparse[setpoint][0, start : start + 4, 0], made)
+    replanned = hourly[plan_key][0, 0, 1:4] - hourly[setpoint][0, 1:4, 0]
+    assert float(replanned.abs().max()) > 1e-3
+    with pytest.raises(ValueError, match=r"replan_every must lie in \[1, horizon = 12\]"):
+        _run("mpc_oracle", "physics", ["baselines.mpc_oracle.replan_every=13"], seeds=SEEDS[:1])
+
+
 def test_the_mpc_refuses_a_missing_or_short_forecast_and_bad_settings():
     with pytest.raises(KeyError, match="compose a forecast"):
         _run("mpc", "physics", ["forecast=none"])

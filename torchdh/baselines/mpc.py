@@ -1,11 +1,14 @@
 """Model-predictive control of the supply temperature: a receding horizon over the surrogate or the building.
 
-At every hour t the planner picks the supply temperatures ``u_t .. u_{t+H-1}`` (C) that maximise the env's own reward
-summed over the horizon (the env's :class:`~torchdh.envs.TargetReward` and its ``reward.terms``, the same objects, so
-planner and env score an hour alike), within ``[supply_temp_min, supply_temp_max]`` and the substation's ramp limit
-``|u_k - u_{k-1}| <= max_ramp`` (K/h, from the supply temperature applied last). It applies ``u_t`` and plans again an
-hour later, warm-started from the previous plan shifted by one hour. Every row of the batch (the test seasons) is
-planned in the same tensors. Models and solvers: :mod:`torchdh.baselines.planning`.
+At every hour t (or every ``replan_every`` hours) the planner picks the supply temperatures ``u_t .. u_{t+H-1}``
+(C) that maximise the env's own reward summed over the horizon (the env's :class:`~torchdh.envs.TargetReward` and
+its ``reward.terms``, the same objects, so planner and env score an hour alike), within ``[supply_temp_min,
+supply_temp_max]`` and the substation's ramp limit ``|u_k - u_{k-1}| <= max_ramp`` (K/h, from the supply temperature
+applied last). It applies ``u_t`` and plans again an hour later, warm-started from the previous plan shifted by one
+hour; with ``replan_every`` = k > 1 it applies the plan's next hours between plans (held to the range and the ramp
+from what was applied), which divides the planning cost by k (the oracle on a network, whose physics plan costs
+about a minute). Every row of the batch (the test seasons) is planned in the same tensors. Models and solvers:
+:mod:`torchdh.baselines.planning`.
 
 Prediction model (``baselines.<name>.model``):
 
@@ -76,6 +79,7 @@ class MPCPolicy(TensorDictModuleBase):
         warmup_hours, warmup_curve: the env's warm-up (hours, and the water curve (alpha, beta) run in it).
         bias_correction: add the last hour's measured - predicted temperatures over the horizon.
         use_forecast: plan on the observation's forecast (else on the season's true weather: the oracle).
+        replan_every: hours between plans (1: every hour; at most ``horizon``).
     """
 
     def __init__(
@@ -93,10 +97,13 @@ class MPCPolicy(TensorDictModuleBase):
         warmup_curve: tuple[float, float],
         bias_correction: bool = True,
         use_forecast: bool = True,
+        replan_every: int = 1,
     ):
         super().__init__()
         if horizon < 1:
             raise ValueError(f"the MPC horizon must be >= 1 h, got {horizon}")
+        if not 1 <= replan_every <= horizon:
+            raise ValueError(f"replan_every must lie in [1, horizon = {horizon}] h, got {replan_every}")
         if max_ramp <= 0:
             raise ValueError(f"max_ramp must be > 0 K/h, got {max_ramp}")
         self.predictor, self.weather, self.solver = predictor, weather, solver
@@ -106,10 +113,11 @@ class MPCPolicy(TensorDictModuleBase):
         self.warmup_hours = int(warmup_hours)
         self.warmup_curve = (float(warmup_curve[0]), float(warmup_curve[1]))
         self.bias_correction, self.use_forecast = bool(bias_correction), bool(use_forecast)
+        self.replan_every = int(replan_every)
         observed = ["outdoor_temp", "hour_of_day", "supply_temp", "indoor_temp", "return_temp", "season_hour"]
         self.in_keys = [*observed, "season_id", *(FORECAST_KEYS if use_forecast else ()), *STATE_KEYS]
         self.out_keys = [SETPOINT_KEY, *STATE_KEYS]
-        #: seconds spent planning, and plans made (the benchmark reads them)
+        #: seconds spent in the policy, and the hours it decided (one plan each at replan_every = 1)
         self.plan_seconds, self.plans = 0.0, 0
 
     def primer(self) -> TensorDictPrimer:
@@ -232,13 +240,17 @@ class MPCPolicy(TensorDictModuleBase):
         weather = self._horizon_weather(tensordict, rows, hour)
         if new.numel():  # the first plan: the water curve on the planning weather
             plan[new] = self._curve(weather["outdoor_temp"][new]).float()
-        scored = hour.unsqueeze(-1) + torch.arange(self.horizon) < self.weather.end_hours[rows].unsqueeze(-1)
-        objective = self._objective(
-            state.to(self.predictor.dtype), weather, bias, tensordict["hour_of_day"].reshape(B, 1), scored
-        )
         initial = self.project(plan.to(self.predictor.dtype), previous.to(self.predictor.dtype))
-        keys = mix_keys(tensordict["season_id"].reshape(B).cpu().numpy().astype(np.uint64), hour.cpu().numpy())
-        best = self.solver.plan(objective, initial, lambda p: self.project(p, previous.to(p.dtype)), keys)
+        due = (hour - self.warmup_hours) % self.replan_every == 0  # [B]: rows whose plan is made this hour
+        best = initial
+        if bool(due.any()):
+            scored = hour.unsqueeze(-1) + torch.arange(self.horizon) < self.weather.end_hours[rows].unsqueeze(-1)
+            objective = self._objective(
+                state.to(self.predictor.dtype), weather, bias, tensordict["hour_of_day"].reshape(B, 1), scored
+            )
+            keys = mix_keys(tensordict["season_id"].reshape(B).cpu().numpy().astype(np.uint64), hour.cpu().numpy())
+            solved = self.solver.plan(objective, initial, lambda p: self.project(p, previous.to(p.dtype)), keys)
+            best = torch.where(due.unsqueeze(-1), solved, initial)
         tensordict.set(SETPOINT_KEY, best[:, :1].float())
         tensordict.set("mpc_model_state", state)
         tensordict.set("mpc_plan", best.float())
@@ -303,6 +315,7 @@ def make_mpc_policy(
         warmup_curve=warmup_curve,
         bias_correction=bool(bcfg.bias_correction),
         use_forecast=weather == "forecast",
+        replan_every=int(bcfg.replan_every),
     )
 
 
