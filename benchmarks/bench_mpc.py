@@ -79,6 +79,7 @@ def time_rollouts(
     cfg: Any, artifacts: Any, seasons: int, samples: int, horizon: int, repeats: int = 3
 ) -> dict[str, float]:
     """Seconds per planned hour of B x samples rows: TorchRL ``env.rollout`` vs the planner's tensor rollout."""
+    from torchdh.envs.factory import resolve_mass_flow
     from torchdh.surrogate import load_surrogate
 
     rows = seasons * samples
@@ -106,7 +107,8 @@ def time_rollouts(
         with torch.no_grad():
             env.rollout(horizon, policy, auto_reset=False, tensordict=td, break_when_any_done=False)
         best_env = min(best_env, (time.perf_counter() - start) / horizon)
-    predictor = SurrogatePredictor(load_surrogate(artifacts.surrogate_path), float(cfg.env.mass_flow))
+    flow = resolve_mass_flow(EnvSettings.from_config(cfg))  # env.mass_flow, or a network's design flow
+    predictor = SurrogatePredictor(load_surrogate(artifacts.surrogate_path), flow)
     pool = make_weather_pool(cfg.weather, cities, seeds)
     weather = {k: pool[k][:, 200 : 200 + horizon] for k in pool.keys()}
     context = predictor.context(weather)
