@@ -6,7 +6,6 @@ defaults:
   - valves: constant          # its substations' valves: constant | thermostatic
   - substation: default       # before env: env=network overrides it (the heat station)
   - dataset: default          # before env: env=network overrides it (the network's dataset)
-  - env: multi_apartment
   - reward: constant
   - weather: synthetic
   - surrogate: lstm
@@ -18,6 +17,7 @@ defaults:
   - baseline@baselines.pid: pid
   - baseline@baselines.mpc: mpc             # model-predictive control on the surrogate (needs a forecast)
   - baseline@baselines.mpc_oracle: mpc_oracle  # ... on the detailed building with the true weather (upper bound)
+  - env: multi_apartment      # after the baselines: an env may set what their fits cost on it (env=network)
   - optional evaluation.weather: null  # the test seasons' weather when not the fit weather: synthetic | epw
   - optional randomize: null  # domain randomisation of the training pool's weather: weather
   - _self_

@@ -401,7 +401,6 @@ def test_control_py_runs_the_network_pid_over_opcua_on_the_sentinels_and_the_pla
         "network=small",
         "valves=thermostatic",
         "env.sentinels=2",
-        "baselines.pid.signal=sentinel_temp",
         *(f"baselines.{name}.seasons.cities=[Beijing]" for name in ("water_curve", "pid")),  # one city: fast
     ]
     overrides = [*LOOP, *NO_FLOOR, "control.hours=30", "control.policy.name=pid", f"hydra.run.dir={run_dir}", *network]

@@ -24,3 +24,14 @@ env:
     return_temp: {loc: 40.0, scale: 5.0}
     plant_flow: {loc: 0.0, scale: 100.0}   # kg/s, about the default network's design flow
     sentinel_temp: ${env.scaling.indoor_temp}
+
+# The fits cost a season of the network each (0.3-0.4 seasons/s on one core): smaller swarms than the single
+# building's 16 particles x 20 iterations x 7 cities, and the PID measures the sentinels, the buildings a plant sees.
+baselines:
+  water_curve:
+    seasons: {cities: [Beijing, Shenyang, Xian]}
+    pso: {n_particles: 8, n_iterations: 8}
+  pid:
+    signal: sentinel_temp   # the measured buildings (env.sentinels), not the true temperatures of all
+    seasons: {cities: [Beijing, Shenyang, Xian]}
+    pso: {n_particles: 8, n_iterations: 8}

@@ -6,22 +6,13 @@
 #   python train.py experiment=network valves=thermostatic 'train.seeds=[0,1,2]' train.compile=true  # Agent 1 on
 #       the network surrogate (fit_surrogate.py building=network substation=heat_station dataset=network ...)
 #   python train.py experiment=network train.model=physics          # an agent trained on the physics network
-# The fits run on the network itself (0.3-0.4 seasons/s on one core), so the swarms are smaller than the
-# single building's (16 particles x 20 iterations x 7 cities): 8 particles x 8 iterations on 3 cities.
+# The fits' swarm sizes and the PID's measured buildings come with env=network (conf/env/network.yaml).
 defaults:
   - /baseline@baselines.design_curve: design_curve
   - override /env: network
   - _self_
 
 policies: [design_curve, water_curve, pid]
-baselines:
-  water_curve:
-    seasons: {cities: [Beijing, Shenyang, Xian]}
-    pso: {n_particles: 8, n_iterations: 8}
-  pid:
-    signal: sentinel_temp   # the measured buildings (env.sentinels), not the true temperatures of all
-    seasons: {cities: [Beijing, Shenyang, Xian]}
-    pso: {n_particles: 8, n_iterations: 8}
 evaluation:
   models: physics           # the policies run on the physics network (the surrogate is what agents train on)
   frontier:                 # the design curve runs up to ~6 K warmer indoors: a wider span of shifts
