@@ -28,6 +28,7 @@ policies: [water_curve, pid]  # baselines to evaluate: water_curve, pid, mpc, mp
 # The loader is called as loader(checkpoint, env=env, cfg=cfg) and returns a TorchRL policy
 # (a TensorDict module that writes "action" for the env it is given). Example:
 #   python evaluate.py +agents.agent.loader=torchdh.agents:load_policy +agents.agent.checkpoint=runs/x/agent.pt
+# Name an agent NAME_seedK (agent1_seed0, agent1_seed1, ...) and summarize.py reports its seeds as seeds of NAME.
 agents: {}
 evaluation:
   models: physics           # the models the policies are evaluated on: physics (the detailed building) | surrogate | both

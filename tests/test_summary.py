@@ -246,3 +246,44 @@ def test_the_season_figure_is_the_detailed_buildings_whatever_the_backend_order(
         _season_backend({**results, "per_season": {"agent": {"surrogate": {}}}}, ["surrogate", "physics"])
         == "surrogate"
     )
+
+
+def test_seeded_policies_of_one_evaluation_are_summarised_as_seeds_of_their_agent(tmp_path):
+    import json
+
+    from torchdh.reports.summary import collect_runs, split_seed_policies
+
+    seasons = [2_000_000_000, 2_000_000_001, 2_000_000_002]
+    curve = {"cost": [100.0, 120.0, 80.0], "mae": [0.7, 0.8, 0.6]}
+    # agent1 saves 5 % (seed 0) and 10 % (seed 1) every season; its MAE 0.5 and 0.3 K
+    seed0 = {"cost": [95.0, 114.0, 76.0], "mae": [0.5] * 3}
+    seed1 = {"cost": [90.0, 108.0, 72.0], "mae": [0.3] * 3}
+    run = {
+        "policies": {
+            "water_curve": {"physics": {"mae": 0.7}},
+            "agent1_seed0": {"physics": {"mae": 0.5}},
+            "agent1_seed1": {"physics": {"mae": 0.3}},
+        },
+        "per_season": {
+            "water_curve": {"physics": curve},
+            "agent1_seed0": {"physics": seed0},
+            "agent1_seed1": {"physics": seed1},
+        },
+        "evaluation": {"seeds": seasons},
+        "reward": "comfort_cost",
+    }
+    (tmp_path / "results.json").write_text(json.dumps(run))
+    runs = collect_runs(tmp_path)
+    assert [r["seed"] for r in runs] == [0, 1]
+    assert all(set(r["policies"]) == {"water_curve", "agent1"} for r in runs)
+    (group,) = summarize_runs(runs).values()
+    assert group["seeds"] == [0, 1]
+    mae = group["policies"]["agent1"]["physics"]["mae"]
+    assert mae["mean"] == pytest.approx(0.4) and mae["n"] == 2
+    assert group["policies"]["water_curve"]["physics"]["mae"]["mean"] == pytest.approx(0.7)
+    cost = group["paired"]["agent1"]["physics"]["water_curve"]["cost"]
+    assert cost["mean"] == pytest.approx(-7.5) and cost["n_seeds"] == 2 and cost["n_seasons"] == 3
+    assert split_seed_policies({"policies": {"pid": {}}}) == [{"policies": {"pid": {}}}]  # no seeded policy: as is
+    run["policies"]["td3_seed0"] = run["policies"]["agent1_seed0"]
+    with pytest.raises(ValueError, match="different seeds"):
+        split_seed_policies(run)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -27,8 +28,9 @@ from torchdh.reports.tables import (  # write_readme_table: re-exported for summ
 )
 
 __all__ = [
-    "PAIRED_COLUMNS", "collect_runs", "crossed_interval", "paired_statistics", "summarize_runs", "summary_markdown",
-    "summarize_sweep", "t_quantile_975", "write_frontier_figures", "write_readme_table",
+    "PAIRED_COLUMNS", "SEED_POLICY", "collect_runs", "crossed_interval", "paired_statistics", "split_seed_policies",
+    "summarize_runs", "summary_markdown", "summarize_sweep", "t_quantile_975", "write_frontier_figures",
+    "write_readme_table",
 ]  # fmt: skip
 
 #: The policies every other one is compared with, season by season.
@@ -61,10 +63,45 @@ def collect_runs(sweep_dir: str | os.PathLike) -> list[dict[str, Any]]:
     found = [
         {**json.loads(p.read_text()), "run_dir": str(p.parent)} for p in sorted(Path(sweep_dir).rglob("results.json"))
     ]
-    runs = [run for run in found if "policies" in run]
+    runs = [seed_run for run in found if "policies" in run for seed_run in split_seed_policies(run)]
     if not runs:
         raise FileNotFoundError(f"no results.json with evaluated policies under {sweep_dir}")
     return runs
+
+
+#: A policy named ``NAME_seedK`` (evaluate.py's ``+agents.NAME_seedK.loader=...``) is seed K of ``NAME``.
+SEED_POLICY = re.compile(r"^(?P<name>.+)_seed(?P<seed>\d+)$")
+
+
+def split_seed_policies(run: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """``run`` as one run per training seed when its policies include ``NAME_seedK`` (agents evaluated
+    together by evaluate.py's loaders): run K holds each ``NAME`` at seed K and the run's other policies (its
+    baselines, the same in every seed); ``[run]`` otherwise. Every ``NAME`` must have the same seeds."""
+    seeds_of: dict[str, set[int]] = defaultdict(set)
+    for policy in run["policies"]:
+        if match := SEED_POLICY.match(policy):
+            seeds_of[match["name"]].add(int(match["seed"]))
+    if not seeds_of:
+        return [dict(run)]
+    seed_sets = {name: sorted(seeds) for name, seeds in seeds_of.items()}
+    if len({tuple(seeds) for seeds in seed_sets.values()}) > 1:
+        raise ValueError(
+            f"{run.get('run_dir', 'a run')}: its seeded policies have different seeds {seed_sets}: evaluate every "
+            "agent at the same seeds (or summarize them from separate runs)"
+        )
+    split = []
+    for seed in next(iter(seed_sets.values())):
+        per_seed = dict(run, seed=seed)
+        for key in ("policies", "per_season"):
+            if key not in run:
+                continue
+            table = {p: v for p, v in run[key].items() if not SEED_POLICY.match(p)}
+            table.update(
+                {name: run[key][f"{name}_seed{seed}"] for name in seed_sets if f"{name}_seed{seed}" in run[key]}
+            )
+            per_seed[key] = table
+        split.append(per_seed)
+    return split
 
 
 def _group_name(run: Mapping[str, Any]) -> str:
