@@ -136,3 +136,34 @@ def test_bench_replay_matches_torchrl_catframes_and_measures_both(tmp_path):
     )
     assert all(row["median"] > 0 for row in report["sample_us"].values())
     assert report["extend_us"]["torchdh.extend"]["n"] == report["extend_us"]["torchrl.extend"]["n"] == 30
+
+
+def test_bench_cache_check_times_every_artifact_with_a_manifest_and_refuses_a_damaged_one(tmp_path):
+    from torchdh.utils.io import atomic_dir, atomic_write_json
+
+    cache = tmp_path / "cache"
+    with atomic_dir(cache / "datasets" / "k1", manifest=True) as tmp:
+        (tmp / "chunk0.bin").write_bytes(b"\x01" * 300_000)
+        (tmp / "meta.json").write_text("{}")
+    atomic_write_json(cache / "baselines" / "pid" / "k2.json", {"kp": 1.0}, manifest=True)
+    (cache / "unmanaged.bin").write_bytes(b"\x00" * 10)  # no manifest: not an artifact
+    out = tmp_path / "cache.json"
+    cmd = [
+        sys.executable,
+        "benchmarks/bench_cache_check.py",
+        "--cache",
+        str(cache),
+        "--repeats",
+        "1",
+        "--json",
+        str(out),
+    ]
+    proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = {Path(r["artifact"]).relative_to(cache).as_posix(): r for r in json.loads(out.read_text())}
+    assert set(rows) == {"datasets/k1", "baselines/pid/k2.json"}
+    assert rows["datasets/k1"]["size_mb"] == (300_000 + 2) / 1e6
+    assert all(r["check_ms"] > 0 and r["read_ms"] > 0 for r in rows.values())
+    (cache / "datasets" / "k1" / "chunk0.bin").write_bytes(b"\x01" * 10)  # truncated
+    proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0 and "datasets/k1" in proc.stderr and "intact" in proc.stderr
