@@ -100,3 +100,29 @@ def test_supply_change_is_the_mean_absolute_hourly_step_over_the_heated_hours():
     assert metrics.hours_over_ramp(rollout, 2.0).item() == 1  # the 3 K step; the 6 K one is after the season
     del rollout["next", "heated"]
     assert metrics.hours_over_ramp(rollout, 2.0).item() == 2 and metrics.hours_over_ramp(rollout, 6.0).item() == 0
+
+
+def test_network_metrics_by_hand_per_building_and_for_the_plant():
+    rng = np.random.default_rng(1)
+    B, T, R = 2, 12, 3
+    indoor = 18 + rng.normal(0, 1.5, size=(B, T, R))
+    supply, ret = 60 + rng.normal(0, 2, size=(B, T)), 40 + rng.normal(0, 2, size=(B, T))
+    roll = make_rollout(indoor, np.full((B, T), 18.0), supply, ret)
+    err = indoor.astype(np.float32).astype(np.float64) - 18.0
+    below, above = 0.5, 1.0
+    rooms = metrics.room_comfort(roll, below, above)
+    np.testing.assert_allclose(rooms["mae"].numpy(), np.abs(err).mean(axis=1), rtol=1e-6)
+    np.testing.assert_allclose(rooms["underheating_kh"].numpy(), np.clip(-below - err, 0, None).sum(1), rtol=1e-6)
+    np.testing.assert_allclose(rooms["overheating_kh"].numpy(), np.clip(err - above, 0, None).sum(1), rtol=1e-6)
+    flow, loss, pump = rng.uniform(50, 100, (B, T)), rng.uniform(1e4, 3e4, (B, T)), rng.uniform(1e3, 2e3, (B, T))
+    for key, value in (("plant_flow", flow), ("pipe_loss", loss), ("pump_power", pump)):
+        roll["next", key] = torch.as_tensor(value, dtype=torch.float32).reshape(B, T, 1)
+    net = metrics.network_metrics(roll, below, above)
+    np.testing.assert_allclose(net["worst_mae"].numpy(), np.abs(err).mean(axis=1).max(-1), rtol=1e-6)
+    np.testing.assert_allclose(
+        net["underheating_kh"].numpy(), np.clip(-below - err, 0, None).sum(1).mean(-1), rtol=1e-6
+    )
+    f32 = lambda x: x.astype(np.float32).astype(np.float64)  # noqa: E731 (the rollout holds float32)
+    produced = f32(flow) * constants.WATER_CP * (f32(supply) - f32(ret))
+    np.testing.assert_allclose(net["loss_pct"].numpy(), 100 * f32(loss).sum(1) / produced.sum(1), rtol=1e-5)
+    np.testing.assert_allclose(net["pumping_kwh"].numpy(), f32(pump).sum(1) / 1000.0, rtol=1e-6)

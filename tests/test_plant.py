@@ -272,3 +272,36 @@ def test_each_plants_bill_is_its_efficiency_times_the_tariffs_price_and_carbon(p
     assert float(bill["cost"]) == pytest.approx(final * price, rel=1e-6)
     assert float(bill["co2_kg"]) == pytest.approx(final * CARBON[carrier], rel=1e-6)
     assert float(bill["loss_kwh"]) == 0.0  # pipe: null
+
+
+def test_a_networks_bill_is_its_plants_heat_at_the_hours_flow_plus_the_pumps_electricity():
+    """A physics network's day: heat at each hour's plant flow, the pipes' losses inside it, and the pump's
+    electricity at the electricity tariff (time of use: 0.30 from 20:00 to 08:00, 0.49 from 08:00 to 20:00)."""
+    from tensordict import TensorDict
+
+    from torchdh.plant.accounting import season_bills
+
+    hours = 24
+    full = lambda v: torch.full((1, hours, 1), v)  # noqa: E731
+    flow = torch.linspace(40.0, 80.0, hours).reshape(1, hours, 1)  # kg/s, the valves' flow
+    pump_w = torch.linspace(2000.0, 6000.0, hours).reshape(1, hours, 1)
+    nxt = {
+        "supply_temp": full(DAY["supply"]), "return_temp": full(DAY["return"]), "plant_flow": flow,
+        "pipe_loss": full(15_000.0), "pump_power": pump_w,
+    }  # fmt: skip
+    rollout = TensorDict({"outdoor_temp": full(DAY["outdoor"]), "next": nxt}, batch_size=[1, hours])
+    plant = Plant.from_config(_option("plant", "district_heat"))
+    bill = season_bills(
+        rollout, None, plant, make_tariff(_option("tariff", "time_of_use")), datetime(2024, 1, 15, tzinfo=LOCAL)
+    )
+    heat = flow.squeeze().double() * WATER_CP * (DAY["supply"] - torch.tensor(DAY["return"]).float().double()) / 1000.0
+    pump = pump_w.squeeze().double() / 1000.0  # kWh per hour
+    clock = torch.arange(hours)
+    electricity = torch.where((clock >= 8) & (clock < 20), 0.49, 0.30).double()
+    assert float(bill["final_energy_kwh"]) == pytest.approx(float(heat.sum()), rel=1e-5)
+    assert float(bill["loss_kwh"]) == pytest.approx(24 * 15.0, rel=1e-6)
+    assert float(bill["pumping_kwh"]) == pytest.approx(float(pump.sum()), rel=1e-6)
+    cost = PRICE["heat"] * heat.sum() + (pump * electricity).sum()
+    assert float(bill["cost"]) == pytest.approx(float(cost), rel=1e-5)
+    co2 = CARBON["heat"] * heat.sum() + CARBON["electricity"] * pump.sum()
+    assert float(bill["co2_kg"]) == pytest.approx(float(co2), rel=1e-5)
