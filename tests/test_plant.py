@@ -109,6 +109,9 @@ def test_tariffs_by_the_hour():
     assert synthetic.argmax() % 24 == 0 and synthetic.min() > 0  # the peak at 18:00 local = hour 0 here
     with pytest.raises(TariffError, match="overlap at hour 0"):
         make_tariff({**_option("tariff", "time_of_use"), "periods": [{"start": 0, "end": 5, "price": 0.1}] * 2})
+    # hours no period covers are billed at the flat electricity price (0.4883)
+    valley_only = make_tariff({**_option("tariff", "time_of_use"), "periods": [{"start": 20, "end": 8, "price": 0.3}]})
+    assert valley_only.series("electricity", start, 4)[0].tolist() == [0.4883, 0.4883, 0.30, 0.30]
 
 
 def test_hourly_tariff_csv_is_read_and_checked(tmp_path):
