@@ -87,3 +87,23 @@ def test_training_logs_to_tensorboard_and_the_event_file_reads_back(tmp_path):
     for k, event in enumerate(rewards):
         per_episode = [r["reward"] for r in result.log[3 * k : 3 * k + 3]]
         assert event.value == pytest.approx(sum(per_episode) / 3, rel=1e-5)
+
+
+def test_training_logs_to_mlflow_and_the_run_reads_back(tmp_path):
+    """logger=mlflow for real: the round's scalars land in the run folder's SQLite store (tracking_uri null),
+    read back through MLflow's own client."""
+    pytest.importorskip("mlflow")
+    from mlflow.tracking import MlflowClient
+
+    from torchdh.agents import train
+
+    cfg = compose_config([*TINY_PHYSICS_TRAIN, "logger=mlflow"], config_name="train")
+    result = train(TrainSettings.from_config(cfg), tmp_path, EnvArtifacts(), progress=False)
+    client = MlflowClient(tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}")
+    (experiment,) = [e for e in client.search_experiments() if e.name == cfg.logger.exp_name]
+    (run,) = client.search_runs([experiment.experiment_id])
+    history = client.get_metric_history(run.info.run_id, "train/reward_mean")
+    assert [m.step for m in history] == [90, 180]  # one point per round, x = frames
+    for k, metric in enumerate(history):
+        per_episode = [r["reward"] for r in result.log[3 * k : 3 * k + 3]]
+        assert metric.value == pytest.approx(sum(per_episode) / 3, rel=1e-5)
