@@ -173,6 +173,7 @@ def test_paired_statistics_pair_each_run_with_its_own_references():
     assert "plant=heat_pump" in group and "tariff=time_of_use" in group
     text = summary_markdown(summary)
     assert "Paired, physics" in text and "-7.50 +-" in text and "+5.00 +-" in text
+    assert "worst building" not in text and "d heat" not in text  # columns no run holds are left out
     other = run(2, [1.0] * 4)
     other["evaluation"] = {"seeds": seeds[:3]}
     with pytest.raises(ValueError, match="different test seasons"):
@@ -254,10 +255,10 @@ def test_seeded_policies_of_one_evaluation_are_summarised_as_seeds_of_their_agen
     from torchdh.reports.summary import collect_runs, split_seed_policies
 
     seasons = [2_000_000_000, 2_000_000_001, 2_000_000_002]
-    curve = {"cost": [100.0, 120.0, 80.0], "mae": [0.7, 0.8, 0.6]}
-    # agent1 saves 5 % (seed 0) and 10 % (seed 1) every season; its MAE 0.5 and 0.3 K
-    seed0 = {"cost": [95.0, 114.0, 76.0], "mae": [0.5] * 3}
-    seed1 = {"cost": [90.0, 108.0, 72.0], "mae": [0.3] * 3}
+    curve = {"cost": [100.0, 120.0, 80.0], "mae": [0.7, 0.8, 0.6], "worst_mae": [1.0] * 3}
+    # agent1 saves 5 % (seed 0) and 10 % (seed 1) every season; its MAE 0.5 and 0.3 K, worst building 0.9, 0.7 K
+    seed0 = {"cost": [95.0, 114.0, 76.0], "mae": [0.5] * 3, "worst_mae": [0.9] * 3}
+    seed1 = {"cost": [90.0, 108.0, 72.0], "mae": [0.3] * 3, "worst_mae": [0.7] * 3}
     run = {
         "policies": {
             "water_curve": {"physics": {"mae": 0.7}},
@@ -283,6 +284,9 @@ def test_seeded_policies_of_one_evaluation_are_summarised_as_seeds_of_their_agen
     assert group["policies"]["water_curve"]["physics"]["mae"]["mean"] == pytest.approx(0.7)
     cost = group["paired"]["agent1"]["physics"]["water_curve"]["cost"]
     assert cost["mean"] == pytest.approx(-7.5) and cost["n_seeds"] == 2 and cost["n_seasons"] == 3
+    worst = group["paired"]["agent1"]["physics"]["water_curve"]["worst_mae"]
+    assert worst["mean"] == pytest.approx(-0.2)
+    assert "| d worst building MAE (K) |" in summary_markdown(summarize_runs(runs))  # a network's column, shown
     assert split_seed_policies({"policies": {"pid": {}}}) == [{"policies": {"pid": {}}}]  # no seeded policy: as is
     run["policies"]["td3_seed0"] = run["policies"]["agent1_seed0"]
     with pytest.raises(ValueError, match="different seeds"):

@@ -48,6 +48,12 @@ PAIRED_COLUMNS = {
     "final_energy_kwh": ("d final energy (%)", 2, "pct"),
     "cost": ("d cost (%)", 2, "pct"),
     "co2_kg": ("d CO2 (%)", 2, "pct"),
+    # a network's (torchdh.metrics.network_metrics): shown where the runs hold them
+    "worst_mae": ("d worst building MAE (K)", 3, "diff"),
+    "underheating_kh": ("d underheating (K h)", 1, "diff"),
+    "overheating_kh": ("d overheating (K h)", 1, "diff"),
+    "loss_pct": ("d losses (points)", 2, "diff"),
+    "pumping_kwh": ("d pumping (%)", 2, "pct"),
 }
 
 
@@ -342,7 +348,8 @@ def summary_markdown(summary: Mapping[str, Any], labels: Mapping[str, str] | Non
 
 
 def _paired_markdown(data: Mapping[str, Any], backend: str, labels: Mapping[str, str]) -> list[str]:
-    """The paired table of one group and backend: per policy, against the curve's frontier and each reference."""
+    """The paired table of one group and backend: per policy, against the curve's frontier and each reference
+    (the columns no row fills left out)."""
     paired = data.get("paired") or {}
     rows = []
     for policy, per in paired.items():
@@ -364,17 +371,18 @@ def _paired_markdown(data: Mapping[str, Any], backend: str, labels: Mapping[str,
             n = max((s["n_seeds"] for s in stats.values()), default=0)
             seasons = max((s["n_seasons"] for s in stats.values()), default=0)
             vs = "the curve's frontier" if against == "frontier" else labels.get(against, against)
-            rows.append(f"| {labels.get(policy, policy)} | {vs} | " + " | ".join(cells) + f" | {n} x {seasons} |")
+            rows.append((labels.get(policy, policy), vs, cells, f"{n} x {seasons}"))
     if not rows:
         return []
+    shown = [k for k in range(len(PAIRED_COLUMNS)) if any(cells[k] for _, _, cells, _ in rows)]
     heads = [head for head, _, _ in PAIRED_COLUMNS.values()]
     return [
         f"Paired, {backend}: mean over training seeds x test seasons, +- 95 % CI with both variances "
         "(crossed two-way ANOVA, Satterthwaite df)",
         "",
-        "| | vs | " + " | ".join(heads) + " | seeds x seasons |",
-        "|---|---|" + "---|" * len(heads) + "---|",
-        *rows,
+        "| | vs | " + " | ".join(heads[k] for k in shown) + " | seeds x seasons |",
+        "|---|---|" + "---|" * len(shown) + "---|",
+        *(f"| {p} | {vs} | " + " | ".join(cells[k] for k in shown) + f" | {n} |" for p, vs, cells, n in rows),
         "",
     ]
 
