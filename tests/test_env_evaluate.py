@@ -37,7 +37,8 @@ class HoldSupply(TensorDictModuleBase):
 
 def test_evaluate_cli_writes_results_for_both_backends(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, str(ROOT / "evaluate.py"), "evaluation.models=both", f"hydra.run.dir={out}", *TINY]
+    cmd = [sys.executable, str(ROOT / "evaluate.py"), "evaluation.models=both", f"hydra.run.dir={out}", *TINY,
+           "progress=true"]  # fmt: skip
     proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     results = json.loads((out / "results.json").read_text())
@@ -51,6 +52,7 @@ def test_evaluate_cli_writes_results_for_both_backends(tmp_path):
     table = (out / "results.md").read_text()
     assert "| PID |" in table and "MAE Tin" in table and "CO2 saved" in table
     assert (out / "rollouts" / "pid-physics.pt").exists()
+    assert "physics pid:" in proc.stderr and "/48" in proc.stderr  # a bar of the controlled hours per rollout
 
 
 def _evaluate(cfg, extra=None):

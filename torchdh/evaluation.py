@@ -185,9 +185,24 @@ def _test_env(settings: EvaluationSettings, artifacts: Artifacts, backend: str, 
     return make_env(settings.env, artifacts.env, backend=backend, batch_size=copies * len(seeds), **where, **options)
 
 
-def _rollout(env: Any, policy: Any):
-    with torch.no_grad():
-        return env.rollout(env.base_env.control_hours, policy, break_when_any_done=False, auto_reset=True)
+def _rollout(env: Any, policy: Any, progress: str | None = None):
+    """The policy over the env's controlled hours; ``progress``: a bar of hours with this label (a slow policy,
+    the MPC on a network, runs for hours)."""
+    hours = env.base_env.control_hours
+    bar = None
+    if progress is not None:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=hours, desc=progress, unit="h", leave=False, mininterval=5.0)
+    try:
+        with torch.no_grad():
+            return env.rollout(
+                hours, policy, break_when_any_done=False, auto_reset=True,
+                callback=None if bar is None else (lambda *_: bar.update()),
+            )  # fmt: skip
+    finally:
+        if bar is not None:
+            bar.close()
 
 
 def _series(rollout: Any) -> dict[str, torch.Tensor]:
@@ -336,7 +351,7 @@ def _rollouts(
             out[name] = baseline_runs[(backend, name)]
         else:
             start, flow = time.perf_counter(), env.base_env.mass_flow
-            rollout = _rollout(env, policy)
+            rollout = _rollout(env, policy, f"{backend} {name}" if settings.progress else None)
             out[name] = (rollout, metrics.energy_kwh(rollout, flow), time.perf_counter() - start, flow)
             if name in settings.baselines:
                 baseline_runs[(backend, name)] = out[name]
