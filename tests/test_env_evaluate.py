@@ -143,7 +143,9 @@ def test_evaluations_sharing_baseline_runs_roll_the_baselines_out_once(monkeypat
     offsets = list(cfg.env.action_offsets)
     agent = evaluation.AgentSpec("incremental", lambda env: HoldSupply(len(offsets), offsets.index(0.0)))
     rolled, rollout = [], evaluation._rollout
-    monkeypatch.setattr(evaluation, "_rollout", lambda env, policy: rolled.append(policy) or rollout(env, policy))
+    monkeypatch.setattr(
+        evaluation, "_rollout", lambda env, policy, *a: rolled.append(policy) or rollout(env, policy, *a)
+    )
     shared: dict = {}
     first = evaluation.run_evaluation(settings, artifacts, extra={"agent": agent}, baseline_runs=shared)
     calls = len(rolled)  # water curve, PID, agent, the frontier
