@@ -148,16 +148,8 @@ def test_bench_cache_check_times_every_artifact_with_a_manifest_and_refuses_a_da
     atomic_write_json(cache / "baselines" / "pid" / "k2.json", {"kp": 1.0}, manifest=True)
     (cache / "unmanaged.bin").write_bytes(b"\x00" * 10)  # no manifest: not an artifact
     out = tmp_path / "cache.json"
-    cmd = [
-        sys.executable,
-        "benchmarks/bench_cache_check.py",
-        "--cache",
-        str(cache),
-        "--repeats",
-        "1",
-        "--json",
-        str(out),
-    ]
+    cmd = [sys.executable, "benchmarks/bench_cache_check.py", "--cache", str(cache), "--repeats", "1",
+           "--json", str(out)]  # fmt: skip
     proc = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     rows = {Path(r["artifact"]).relative_to(cache).as_posix(): r for r in json.loads(out.read_text())}
