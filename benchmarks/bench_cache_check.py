@@ -16,7 +16,7 @@ import statistics
 import time
 from pathlib import Path
 
-from torchdh.utils.io import cache_root, manifest_path, manifest_problem
+from torchdh.utils.io import cache_root, manifest_problem
 
 
 def cached_artifacts(root: Path) -> list[Path]:
@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, float | str]]:
     artifacts = cached_artifacts(root)
     if not artifacts:
         raise SystemExit(f"no cached artifact with a manifest under {root}: build one first (python simulate.py)")
-    rows = [measure(a, args.repeats) for a in artifacts if manifest_path(a).is_file() and a.exists()]
+    rows = [measure(a, args.repeats) for a in artifacts if a.exists()]  # (a manifest beside a set-aside entry: skipped)
     print(f"{'artifact':60s} {'MB':>9s} {'check ms':>9s} {'read ms':>9s} {'check/read':>10s}")
     for row in rows:
         name = str(Path(row["artifact"]).relative_to(root))

@@ -239,7 +239,7 @@ def test_a_replan_interval_applies_the_plans_next_hours_between_plans():
     plan_key, setpoint = "mpc_plan", "supply_temp_setpoint"
     _, every_hour, hourly = _run("mpc_oracle", "physics", seeds=SEEDS[:1])
     _, policy, sparse = _run("mpc_oracle", "physics", ["baselines.mpc_oracle.replan_every=4"], seeds=SEEDS[:1])
-    assert policy.replan_every == 4 and policy.plans == every_hour.plans == 48
+    assert policy.replan_every == 4 and (policy.plans, every_hour.plans) == (12, 48)  # 48 decisions, 12 plans
     torch.testing.assert_close(sparse[setpoint][:, 0], hourly[setpoint][:, 0])  # the same first plan
     for start in (0, 4, 40):
         made = sparse[plan_key][0, start, :4]

@@ -117,7 +117,7 @@ class MPCPolicy(TensorDictModuleBase):
         observed = ["outdoor_temp", "hour_of_day", "supply_temp", "indoor_temp", "return_temp", "season_hour"]
         self.in_keys = [*observed, "season_id", *(FORECAST_KEYS if use_forecast else ()), *STATE_KEYS]
         self.out_keys = [SETPOINT_KEY, *STATE_KEYS]
-        #: seconds spent in the policy, and the hours it decided (one plan each at replan_every = 1)
+        #: seconds spent in the policy (planning, and advancing its model between plans), and the plans made
         self.plan_seconds, self.plans = 0.0, 0
 
     def primer(self) -> TensorDictPrimer:
@@ -251,13 +251,13 @@ class MPCPolicy(TensorDictModuleBase):
             keys = mix_keys(tensordict["season_id"].reshape(B).cpu().numpy().astype(np.uint64), hour.cpu().numpy())
             solved = self.solver.plan(objective, initial, lambda p: self.project(p, previous.to(p.dtype)), keys)
             best = torch.where(due.unsqueeze(-1), solved, initial)
+            self.plans += 1
         tensordict.set(SETPOINT_KEY, best[:, :1].float())
         tensordict.set("mpc_model_state", state)
         tensordict.set("mpc_plan", best.float())
         tensordict.set("mpc_bias", mismatch)
         tensordict.set("mpc_started", torch.ones(B, 1))
         self.plan_seconds += time.perf_counter() - start
-        self.plans += 1
         return tensordict
 
 
