@@ -250,6 +250,22 @@ def test_a_replan_interval_applies_the_plans_next_hours_between_plans():
         _run("mpc_oracle", "physics", ["baselines.mpc_oracle.replan_every=13"], seeds=SEEDS[:1])
 
 
+def test_a_plan_made_after_a_replan_interval_starts_the_hours_past_the_last_plan_from_the_curve():
+    """With ``replan_every=4`` each plan is warm-started from the previous one shifted by 4 h; its last 4 h, which
+    no plan covered, start from the water curve on the planning weather (they were the previous plan's last hour
+    repeated, which walked a 24-h plan every 24 h down to the plan's low end). With a negligible Adam step every
+    plan stays at its start: the curve over the whole horizon, held to the ramp from what was applied."""
+    steps = ["baselines.mpc_oracle.replan_every=4", "baselines.mpc_oracle.gradient.lr=1e-7"]
+    _, policy, rollout = _run("mpc_oracle", "physics", steps, seeds=SEEDS[:1])
+    H = policy.horizon
+    for t in (4, 8, 40):
+        td = rollout[:, t]
+        rows, hour = policy.weather.rows(td["season_id"].reshape(-1)), td["season_hour"].reshape(-1).long()
+        curve = policy._curve(policy.weather.hours(rows, hour.unsqueeze(-1) + torch.arange(H))["outdoor_temp"])
+        expected = policy.project(curve.double(), td["supply_temp"].reshape(-1).double()).float()
+        torch.testing.assert_close(td["mpc_plan"], expected, atol=1e-4, rtol=0)
+
+
 def test_the_mpc_refuses_a_missing_or_short_forecast_and_bad_settings():
     with pytest.raises(KeyError, match="compose a forecast"):
         _run("mpc", "physics", ["forecast=none"])

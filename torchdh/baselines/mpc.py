@@ -7,8 +7,10 @@ supply_temp_max]`` and the substation's ramp limit ``|u_k - u_{k-1}| <= max_ramp
 applied last). It applies ``u_t`` and plans again an hour later, warm-started from the previous plan shifted by one
 hour; with ``replan_every`` = k > 1 it applies the plan's next hours between plans (held to the range and the ramp
 from what was applied), which divides the planning cost by k (the oracle on a network, whose physics plan costs
-about a minute). Every row of the batch (the test seasons) is planned in the same tensors. Models and solvers:
-:mod:`torchdh.baselines.planning`.
+about a minute), and starts the k hours past the previous plan's end from the water curve, as the first plan. A
+plan's last hours are free to fall (the delays and the rooms' mass carry the cost past the horizon): apply only
+its start (``horizon`` >= 2 ``replan_every``). Every row of the batch (the test seasons) is planned in the same
+tensors. Models and solvers: :mod:`torchdh.baselines.planning`.
 
 Prediction model (``baselines.<name>.model``):
 
@@ -238,10 +240,14 @@ class MPCPolicy(TensorDictModuleBase):
         mismatch = measured - predicted  # the model's error on the hour just run (recorded either way)
         bias = mismatch if self.bias_correction else torch.zeros_like(mismatch)
         weather = self._horizon_weather(tensordict, rows, hour)
-        if new.numel():  # the first plan: the water curve on the planning weather
-            plan[new] = self._curve(weather["outdoor_temp"][new]).float()
-        initial = self.project(plan.to(self.predictor.dtype), previous.to(self.predictor.dtype))
+        curve = self._curve(weather["outdoor_temp"]).float()  # [B, H]: the water curve on the planning weather
         due = (hour - self.warmup_hours) % self.replan_every == 0  # [B]: rows whose plan is made this hour
+        if new.numel():  # the first plan: the curve
+            plan[new] = curve[new]
+        if self.replan_every > 1:  # the hours past the previous plan's end start from the curve, not its last hour
+            tail = slice(self.horizon - self.replan_every, None)
+            plan[:, tail] = torch.where((started & due).unsqueeze(-1), curve[:, tail], plan[:, tail])
+        initial = self.project(plan.to(self.predictor.dtype), previous.to(self.predictor.dtype))
         best = initial
         if bool(due.any()):
             scored = hour.unsqueeze(-1) + torch.arange(self.horizon) < self.weather.end_hours[rows].unsqueeze(-1)
