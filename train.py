@@ -35,6 +35,7 @@ from torchdh.agents import (
     load_policy,
     save_agent,
     seed_run_dirs,
+    stacked_learner_of,
     train_seeds,
 )
 from torchdh.artifacts import prepare
@@ -52,10 +53,11 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     wall_start = time.perf_counter()
     progress = bool(cfg.get("progress", True))
     evaluate = bool(cfg.evaluate) and cfg.train.get("max_rounds") is None
-    backends = {str(cfg.train.model), *(evaluation_backends(cfg) if evaluate else [])}
-    artifacts = prepare(cfg, backends=sorted(backends), baselines=evaluation_policies(cfg) if evaluate else ())
     group = cfg.train.get("seeds")
     seeds = [int(cfg.seed)] if group is None else [int(s) for s in group]
+    stacked_learner_of(str(cfg.agent._target_), len(seeds) > 1 or bool(cfg.train.compile))  # refused before the fits
+    backends = {str(cfg.train.model), *(evaluation_backends(cfg) if evaluate else [])}
+    artifacts = prepare(cfg, backends=sorted(backends), baselines=evaluation_policies(cfg) if evaluate else ())
     trained = train_seeds(
         TrainSettings.from_config(cfg),
         run_dir,

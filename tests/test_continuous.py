@@ -187,6 +187,17 @@ def test_continuous_agent_trains_resumes_and_is_evaluated(tmp_path, algorithm):
     assert action.shape == (7, 1) and float(action.abs().max()) <= 3.0
 
 
+def test_train_py_refuses_seeds_an_agent_cannot_train_together_before_its_fits(tmp_path, monkeypatch):
+    """TD3 has no stacked learner: ``train.seeds=[0,1,2]`` was refused after the curve's and the PID's fits (16 min
+    on the network); it is now refused before them."""
+    import train as train_app
+
+    monkeypatch.setattr(train_app, "prepare", lambda *a, **k: pytest.fail("the fits started before the check"))
+    cfg = compose_config(["agent=td3", "train.seeds=[0,1]"], config_name="train")
+    with pytest.raises(ValueError, match="one seed per process"):
+        train_app.run(cfg, tmp_path)
+
+
 def test_continuous_agents_refuse_what_they_cannot_run():
     from torchdh.agents.plan import RunPlan
     from torchdh.agents.seeds import build_learner

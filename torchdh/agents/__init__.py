@@ -20,7 +20,7 @@ from torchdh.agents.policy import (
     saved_action_space,
 )
 from torchdh.agents.replay import FrameReplayBuffer
-from torchdh.agents.seeds import seed_run_dirs
+from torchdh.agents.seeds import seed_run_dirs, stacked_learner_of
 from torchdh.agents.settings import TrainSettings
 from torchdh.agents.stacked import StackedDQN
 from torchdh.agents.train_env import history_shape, make_train_env
@@ -30,6 +30,7 @@ from torchdh.agents.trainer import TrainResult, train, train_seeds
 __all__ = [
     "AGENT_FILE", "ActorCriticAgent", "Agent", "agent_action_space", "DQNAgent", "FrameReplayBuffer", "TrainResult",
     "TrainSettings", "env_action_mode", "history_shape", "load_agent_file", "load_policy", "make_logger",
-    "make_train_env", "save_agent", "saved_action_mode", "saved_action_space", "seed_run_dirs", "StackedDQN", "train",
+    "make_train_env", "save_agent", "saved_action_mode", "saved_action_space", "seed_run_dirs", "stacked_learner_of",
+    "StackedDQN", "train",
     "train_seeds",
 ]  # fmt: skip

@@ -24,7 +24,7 @@ from torchdh.config import resolve_device
 if TYPE_CHECKING:
     from torchdh.agents.settings import TrainSettings
 
-__all__ = ["build_learner", "make_replay", "seed_run_dirs"]
+__all__ = ["build_learner", "make_replay", "seed_run_dirs", "stacked_learner_of"]
 
 
 def seed_run_dirs(run_dir: str | os.PathLike, seeds: Sequence[int]) -> list[Path]:
@@ -53,15 +53,26 @@ def build_learner(
         agents.append(cls.build(acfg, plan.obs_dim, plan.action_spec(device), plan.total_frames, int(seed), device))
     compiled = settings.compile
     stack = (len(agents) > 1 or compiled) if stacked is None else bool(stacked)
-    if not stack:
+    target = stacked_learner_of(str(acfg._target_), stack)
+    if target is None:
         return agents[0], agents
+    return get_class(target)(agents, seeds, compile=compiled), agents
+
+
+def stacked_learner_of(agent_target: str, stack: bool) -> str | None:
+    """The learner class (``package.Class``) that trains the seeds of agent class ``agent_target`` together when
+    ``stack`` (several ``train.seeds``, or ``train.compile``), else None; refuses a class that declares none.
+    train.py asks before its fits, so a wrong choice fails in seconds, not after them."""
+    if not stack:
+        return None
+    cls: type[Agent] = get_class(agent_target)
     target = cls.__dict__.get("stacked_learner")  # declared by this class itself, not inherited
     if target is None:
         raise ValueError(
             f"{cls.__name__} declares no stacked_learner: train.seeds (vectorised seeds) and train.compile need one; "
             "train this agent one seed per process (python train.py -m agent=NAME seed=0,1,2)"
         )
-    return get_class(target)(agents, seeds, compile=compiled), agents
+    return target
 
 
 def make_replay(settings: TrainSettings, plan: RunPlan, seeds: Sequence[int]) -> FrameReplayBuffer:
