@@ -8,7 +8,8 @@ name: mpc
 model: surrogate            # the planning model: surrogate (the LSTM: what a site can run) | physics (the detailed building)
 weather: forecast           # forecast: the observation's forecast (conf/forecast) | truth: the season's weather (oracle)
 horizon: 24                 # h planned at every hour (BOPTEST's default forecast length); needs forecast.horizon >= horizon - 1
-replan_every: 1             # h between plans, 1..horizon; between them the plan's next hours are applied (held to the ramp)
+replan_every: 1             # h between plans, 1..horizon; between them the plan's next hours are applied (held to the ramp);
+                            # apply only a plan's start (horizon >= 2 x replan_every): its last hours are free to fall
 solver: gradient            # gradient: projected Adam on the plan | mppi: sampling (model-predictive path integral)
 max_ramp: ${substation.max_ramp}  # K/h between consecutive hours (the substation's limit)
 bias_correction: true       # add the last hour's measured - predicted indoor and return temperatures over the horizon
