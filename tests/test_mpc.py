@@ -213,6 +213,30 @@ def test_the_oracle_plans_the_district_network_with_its_valves_flow_in_the_bill(
     torch.testing.assert_close(objective(applied.unsqueeze(1))[:, 0], env_reward, rtol=1e-5, atol=1e-3)
 
 
+def test_a_terminal_value_counts_the_plans_last_hour_held_past_the_horizon():
+    """With ``terminal_hours=N`` the objective of the applied supply is the env's summed reward over the horizon plus
+    N times its last hour's: a plan that drains the rooms in its last hours pays for the hours past its end."""
+    cfg, policy, rollout = _run("mpc_oracle", "physics", ["baselines.mpc_oracle.terminal_hours=6"], seeds=SEEDS[:1])
+    assert policy.terminal_hours == 6.0
+    t, H = 20, policy.horizon
+    td = rollout[:, t]
+    rows, hour = policy.weather.rows(td["season_id"].reshape(-1)), td["season_hour"].reshape(-1)
+    objective = policy._objective(
+        rollout["next", "mpc_model_state"][:, t].to(policy.predictor.dtype),
+        policy._horizon_weather(td, rows, hour),
+        torch.zeros(1, policy.predictor.n_rooms + 1),
+        td["hour_of_day"].reshape(1, 1),
+        torch.ones(1, H, dtype=torch.bool),
+    )
+    applied = rollout["next", "supply_temp"][:, t : t + H, 0].to(policy.predictor.dtype)
+    env_reward = rollout["next", "reward"][:, t : t + H, 0].double()
+    expected = env_reward.sum(-1) + 6.0 * env_reward[:, -1]
+    assert float(env_reward[:, -1].abs().min()) > 1e-2  # the last hour's reward is not 0: the weight shows
+    torch.testing.assert_close(objective(applied.unsqueeze(1))[:, 0], expected, rtol=1e-6, atol=1e-3)
+    with pytest.raises(ValueError, match="terminal_hours must be >= 0"):
+        _run("mpc_oracle", "physics", ["baselines.mpc_oracle.terminal_hours=-1"], seeds=SEEDS[:1])
+
+
 def test_mppi_plans_a_season_alike_whatever_else_is_in_the_batch():
     """MPPI's perturbations were one generator's block over the batch: season 0's supply moved by up to 4.3 K
     with the number of test seasons (review, 2026-12-22); they are now counter-based per season and hour."""

@@ -9,8 +9,10 @@ hour; with ``replan_every`` = k > 1 it applies the plan's next hours between pla
 from what was applied), which divides the planning cost by k (the oracle on a network, whose physics plan costs
 about a minute), and starts the k hours past the previous plan's end from the water curve, as the first plan. A
 plan's last hours are free to fall (the delays and the rooms' mass carry the cost past the horizon): apply only
-its start (``horizon`` >= 2 ``replan_every``). Every row of the batch (the test seasons) is planned in the same
-tensors. Models and solvers: :mod:`torchdh.baselines.planning`.
+its start (``horizon`` >= 2 ``replan_every``), or give the plan a terminal value: with ``terminal_hours`` = N the
+reward of its last hour is counted N times more, as if that hour were held N hours past the horizon, so a plan
+cannot buy its own hours by leaving the next one colder rooms. Every row of the batch (the test seasons) is planned
+in the same tensors. Models and solvers: :mod:`torchdh.baselines.planning`.
 
 Prediction model (``baselines.<name>.model``):
 
@@ -82,6 +84,7 @@ class MPCPolicy(TensorDictModuleBase):
         bias_correction: add the last hour's measured - predicted temperatures over the horizon.
         use_forecast: plan on the observation's forecast (else on the season's true weather: the oracle).
         replan_every: hours between plans (1: every hour; at most ``horizon``).
+        terminal_hours: h, the plan's last hour's reward counted this many times more (0: no terminal value).
     """
 
     def __init__(
@@ -100,6 +103,7 @@ class MPCPolicy(TensorDictModuleBase):
         bias_correction: bool = True,
         use_forecast: bool = True,
         replan_every: int = 1,
+        terminal_hours: float = 0.0,
     ):
         super().__init__()
         if horizon < 1:
@@ -108,6 +112,8 @@ class MPCPolicy(TensorDictModuleBase):
             raise ValueError(f"replan_every must lie in [1, horizon = {horizon}] h, got {replan_every}")
         if max_ramp <= 0:
             raise ValueError(f"max_ramp must be > 0 K/h, got {max_ramp}")
+        if terminal_hours < 0:
+            raise ValueError(f"terminal_hours must be >= 0 h (0: no terminal value), got {terminal_hours}")
         self.predictor, self.weather, self.solver = predictor, weather, solver
         self.reward = reward
         self.horizon = int(horizon)
@@ -115,7 +121,7 @@ class MPCPolicy(TensorDictModuleBase):
         self.warmup_hours = int(warmup_hours)
         self.warmup_curve = (float(warmup_curve[0]), float(warmup_curve[1]))
         self.bias_correction, self.use_forecast = bool(bias_correction), bool(use_forecast)
-        self.replan_every = int(replan_every)
+        self.replan_every, self.terminal_hours = int(replan_every), float(terminal_hours)
         observed = ["outdoor_temp", "hour_of_day", "supply_temp", "indoor_temp", "return_temp", "season_hour"]
         self.in_keys = [*observed, "season_id", *(FORECAST_KEYS if use_forecast else ()), *STATE_KEYS]
         self.out_keys = [SETPOINT_KEY, *STATE_KEYS]
@@ -182,9 +188,13 @@ class MPCPolicy(TensorDictModuleBase):
         scored: torch.Tensor,
     ) -> Objective:
         """``plans [B, S, H] -> returns [B, S]``: the env's reward summed over the horizon's hours it rewards
-        (``scored`` [B, H]: not past the episode's or the heating season's end, whose hours the env counts 0)."""
+        (``scored`` [B, H]: not past the episode's or the heating season's end, whose hours the env counts 0), the
+        last hour's counted ``1 + terminal_hours`` times (a season that ends inside the horizon has no last hour
+        to value: its terminal hour is not scored)."""
         context = self.predictor.context(weather)
-        counted = scored.unsqueeze(1)  # [B, 1, H]
+        weights = torch.ones(self.horizon, dtype=torch.float64)
+        weights[-1] += self.terminal_hours
+        counted = scored.unsqueeze(1) * weights  # [B, 1, H]: 0 on the hours the env does not reward
         clock = (hour_of_day.long() + torch.arange(self.horizon)) % 24  # [B, H]: the hour each plan hour starts
         start = clock.unsqueeze(1).unsqueeze(-1)  # [B, 1, H, 1]
         after = (start + 1) % 24  # the hour its indoor temp is read at
@@ -198,7 +208,8 @@ class MPCPolicy(TensorDictModuleBase):
             flow = None if flow is None else flow.unsqueeze(-1)
             hour = self.reward.hour(indoor, plans.unsqueeze(-1), back.unsqueeze(-1), outdoor, start, after, flow)
             reward = self.reward.reward(hour, torch.float64)[0].squeeze(-1)
-            return torch.where(counted, reward, torch.zeros_like(reward)).sum(-1)
+            weighted = reward * counted.to(reward.dtype)
+            return torch.where(counted > 0, weighted, torch.zeros_like(weighted)).sum(-1)
 
         return objective
 
@@ -322,6 +333,7 @@ def make_mpc_policy(
         bias_correction=bool(bcfg.bias_correction),
         use_forecast=weather == "forecast",
         replan_every=int(bcfg.replan_every),
+        terminal_hours=float(bcfg.terminal_hours),
     )
 
 
