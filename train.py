@@ -55,7 +55,8 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     evaluate = bool(cfg.evaluate) and cfg.train.get("max_rounds") is None
     group = cfg.train.get("seeds")
     seeds = [int(cfg.seed)] if group is None else [int(s) for s in group]
-    stacked_learner_of(str(cfg.agent._target_), len(seeds) > 1 or bool(cfg.train.compile))  # refused before the fits
+    compiled = bool(cfg.train.compile)
+    stacked_learner_of(str(cfg.agent._target_), len(seeds) > 1 or compiled, compiled)  # refused before the fits
     backends = {str(cfg.train.model), *(evaluation_backends(cfg) if evaluate else [])}
     artifacts = prepare(cfg, backends=sorted(backends), baselines=evaluation_policies(cfg) if evaluate else ())
     trained = train_seeds(

@@ -11,7 +11,7 @@ from tensordict import TensorDict
 from tiny import TINY_RUN, TINY_SEASONS
 from torchrl.data import Bounded, OneHot
 
-from torchdh.agents import ActorCriticAgent, TrainSettings, load_policy, saved_action_space, train
+from torchdh.agents import ActorCriticAgent, DQNAgent, TrainSettings, load_policy, saved_action_space, train
 from torchdh.config import compose_config
 from torchdh.envs import EnvSettings, OffsetAction, make_env
 
@@ -101,6 +101,51 @@ def test_lean_update_equals_torchrls_loss(algorithm):
             assert not torch.equal(lean_targets[key], online[key])
 
 
+@pytest.mark.parametrize("algorithm", ["ddpg", "td3"])
+def test_stacked_seeds_update_as_each_seeds_own_agent(algorithm):
+    """``train.seeds`` for DDPG / TD3 (:class:`StackedActorCritic`): K = 2 seeds' stacked update equals each seed's
+    own agent's update on its block of the minibatch (critics, actors, targets, losses, to float rounding: batched
+    matmuls), gradients clipped per seed, the actor every ``policy_delay`` updates; each seed explores on its own
+    stream; write_back hands each agent its seed's networks."""
+    from torchdh.agents.stacked import StackedActorCritic
+
+    spec, seeds, n, obs_dim = Bounded(-3.0, 3.0, shape=(1,)), [4, 9], 32, 12
+    cfg = _agent_cfg(algorithm, "lean")
+    with open_dict(cfg):
+        cfg.grad_clip = 0.5  # binding on these batches: the per-seed clip shows
+
+    def build(seed):
+        torch.manual_seed(seed)
+        return ActorCriticAgent.build(cfg, obs_dim, spec, 1000, seed=seed)
+
+    solo, group = [build(s) for s in seeds], [build(s) for s in seeds]
+    stacked = StackedActorCritic(group, seeds)
+    torch.manual_seed(1)
+    batches = [[_batch(n, obs_dim) for _ in seeds] for _ in range(4)]
+    for u, per_seed in enumerate(batches):
+        tensors = []
+        for b in per_seed:
+            nxt = b["next"]
+            tensors.append((b["observation"], b["action"], nxt["reward"], nxt["observation"], nxt["terminated"]))
+        torch.manual_seed(100 + u)  # TD3's smoothing noise: [K, n, 1] is seed 0's then seed 1's n draws
+        losses = stacked.update(tuple(torch.stack(t) for t in zip(*tensors)))
+        torch.manual_seed(100 + u)
+        own = torch.stack([agent.update(t) for agent, t in zip(solo, tensors)])
+        torch.testing.assert_close(losses, own, rtol=1e-5, atol=1e-6)
+    assert stacked.updates == 4 and solo[0].updates == 4
+    for agent, trained in zip(solo, stacked.write_back()):
+        for a, b in zip(agent.loss.parameters(), trained.loss.parameters()):
+            torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+        for a, b in zip(agent._actor_target + agent._critic_target, trained._actor_target + trained._critic_target):
+            torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    assert not torch.allclose(solo[0]._actor[0], solo[1]._actor[0])  # the seeds' own networks
+    observation = torch.randn(2 * 5, obs_dim)
+    with torch.no_grad():
+        together = stacked.policy(TensorDict({"observation": observation}, [10]))["action"]
+        alone = [a.policy(TensorDict({"observation": o}, [5]))["action"] for a, o in zip(solo, observation.split(5))]
+    torch.testing.assert_close(together, torch.cat(alone), rtol=1e-5, atol=1e-5)  # each seed's own noise stream
+
+
 def test_exploration_noise_is_seeded_annealed_and_kept_in_bounds():
     agent = ActorCriticAgent.build(_agent_cfg("td3", "lean"), 12, Bounded(-3.0, 3.0, shape=(1,)), 100, seed=3)
     td = TensorDict({"observation": torch.randn(500, 12)}, [500])
@@ -187,13 +232,20 @@ def test_continuous_agent_trains_resumes_and_is_evaluated(tmp_path, algorithm):
     assert action.shape == (7, 1) and float(action.abs().max()) <= 3.0
 
 
+class DQNWithoutStacking(DQNAgent):
+    """A user's agent that inherits the DQN's update but declares no stacked learner of its own."""
+
+
 def test_train_py_refuses_seeds_an_agent_cannot_train_together_before_its_fits(tmp_path, monkeypatch):
-    """TD3 has no stacked learner: ``train.seeds=[0,1,2]`` was refused after the curve's and the PID's fits (16 min
-    on the network); it is now refused before them."""
+    """``train.seeds`` for an agent without a stacked learner, or ``train.compile`` for TD3, whose stacked learner
+    does not compile, was refused after the curve's and the PID's fits (16 min on the network); now before them."""
     import train as train_app
 
     monkeypatch.setattr(train_app, "prepare", lambda *a, **k: pytest.fail("the fits started before the check"))
-    cfg = compose_config(["agent=td3", "train.seeds=[0,1]"], config_name="train")
+    cfg = compose_config(["agent=td3", "train.compile=true"], config_name="train")
+    with pytest.raises(ValueError, match="does not compile its update"):
+        train_app.run(cfg, tmp_path)
+    cfg = compose_config([f"agent._target_={__name__}.DQNWithoutStacking", "train.seeds=[0,1]"], config_name="train")
     with pytest.raises(ValueError, match="one seed per process"):
         train_app.run(cfg, tmp_path)
 
@@ -204,10 +256,10 @@ def test_continuous_agents_refuse_what_they_cannot_run():
 
     plan = RunPlan(2, 1, 48, 3, 24, 5, 1, 1, (-3.0, 3.0))
     cfg = compose_config(["agent=td3", "train.seeds=[0,1]"], config_name="train")
-    with pytest.raises(ValueError, match="one seed per process"):
-        build_learner(TrainSettings.from_config(cfg), plan, [0, 1])
+    learner, agents = build_learner(TrainSettings.from_config(cfg), plan, [0, 1])
+    assert type(learner).__name__ == "StackedActorCritic" and len(agents) == learner.n_seeds == 2
     cfg = compose_config(["agent=td3", "train.compile=true"], config_name="train")
-    with pytest.raises(ValueError, match="one seed per process"):
+    with pytest.raises(ValueError, match="does not compile its update"):
         build_learner(TrainSettings.from_config(cfg), plan, [0])
     discrete_plan = RunPlan(2, 1, 48, 3, 24, 5, 13, 1, None)
     with pytest.raises(ValueError, match="agent.action_space=continuous"):

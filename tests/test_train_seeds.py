@@ -123,6 +123,42 @@ def test_a_group_resumes_as_the_uninterrupted_group(small, tmp_path):
         )
 
 
+def test_td3_seeds_train_together_as_their_single_runs_and_resume(small, tmp_path):
+    """TD3's seeds in one process (:class:`StackedActorCritic`): without updates each seed is its single run
+    (returns to float rounding, the same initialisation); a group resumes as the uninterrupted group."""
+    _, artifacts = small
+
+    def cfg(*extra: str):
+        return compose("train", [*TINY_RUN, "agent=td3", "train.num_envs=2", "train.episodes=6", *extra])
+
+    def networks(result) -> list[torch.Tensor]:
+        return [p.detach() for p in result.agent.loss.parameters()]
+
+    quiet = ("agent.learning_starts=100000",)
+    solos = [
+        train(TrainSettings.from_config(cfg(f"seed={s}", *quiet)), tmp_path / f"s{s}", artifacts, progress=False)
+        for s in (1, 2)
+    ]
+    group = train_seeds(TrainSettings.from_config(cfg(*quiet)), tmp_path / "g", artifacts, [1, 2], progress=False)
+    for solo, member in zip(solos, group):
+        assert [r["reward"] for r in member.log] == pytest.approx([r["reward"] for r in solo.log], rel=1e-5)
+        for a, b in zip(networks(solo), networks(member)):
+            assert torch.equal(a, b)
+    assert [r["reward"] for r in group[0].log] != [r["reward"] for r in group[1].log]
+    learning = cfg("agent.learning_starts=20")
+    full = train_seeds(TrainSettings.from_config(learning), tmp_path / "full", artifacts, [0, 1], progress=False)
+    assert full[0].agent.updates == full[1].agent.updates > 100
+    settings = TrainSettings.from_config(learning)
+    part = train_seeds(settings, tmp_path / "part", artifacts, [0, 1], progress=False, max_rounds=1)
+    assert not part[0].complete
+    resumed = train_seeds(settings, tmp_path / "part", artifacts, [0, 1], progress=False, resume=True)
+    for a, b in zip(full, resumed):
+        assert b.complete and a.frames == b.frames
+        for x, y in zip(networks(a), networks(b)):
+            assert torch.equal(x, y)
+        assert [r["reward"] for r in a.log] == [r["reward"] for r in b.log]
+
+
 def test_train_py_with_seeds_writes_one_folder_per_seed(tmp_path):
     import subprocess
     import sys

@@ -58,11 +58,13 @@ class SeededGaussianNoise(SeededStreams, AdditiveGaussianModule):
     """``AdditiveGaussianModule`` whose noise comes from a seeded (CPU, checkpointed) generator.
 
     ``action += sigma * N(0, 1)``, projected onto the spec's bounds; sigma (K) annealed by :meth:`anneal`.
+    ``seeds``: one stream per equal block of rows (the K seeds of a vectorised run), so a seed explores the same
+    alone or in a group.
     """
 
-    def __init__(self, spec: Bounded, *, seed: int, **kwargs: Any):
+    def __init__(self, spec: Bounded, *, seeds: Sequence[int], **kwargs: Any):
         super().__init__(spec, **kwargs)
-        self.generators = [torch.Generator().manual_seed(stream_seed(seed, "exploration"))]
+        self.generators = [torch.Generator().manual_seed(stream_seed(s, "exploration")) for s in seeds]
 
     @property
     def value(self) -> float:
@@ -74,7 +76,12 @@ class SeededGaussianNoise(SeededStreams, AdditiveGaussianModule):
         self.sigma.copy_(annealed(self.sigma_init, self.sigma_end, self.annealing_num_steps, frames))
 
     def _add_noise(self, action: torch.Tensor) -> torch.Tensor:
-        noise = torch.randn(action.shape, generator=self.generators[0]).to(device=action.device, dtype=action.dtype)
+        rows = action.reshape(-1, action.shape[-1]).shape[0]
+        if rows % len(self.generators):
+            raise ValueError(f"{rows} rows do not split into {len(self.generators)} exploration streams")
+        block = (rows // len(self.generators), action.shape[-1])
+        noise = torch.cat([torch.randn(block, generator=g) for g in self.generators]).reshape(action.shape)
+        noise = noise.to(device=action.device, dtype=action.dtype)
         return self.spec[self.action_key].project(action + self.mean + self.std * self.sigma * noise)
 
 
@@ -140,6 +147,7 @@ class ActorCriticAgent(Agent):
 
     action_space: ClassVar[str] = "continuous"
     config_schema: ClassVar[type] = ActorCriticConfig
+    stacked_learner: ClassVar[str | None] = "torchdh.agents.stacked.StackedActorCritic"
 
     actor: TensorDictSequential
     exploration: SeededGaussianNoise
@@ -184,7 +192,7 @@ class ActorCriticAgent(Agent):
         expl = agent_cfg["exploration"]
         exploration = SeededGaussianNoise(
             action_spec,
-            seed=seed,
+            seeds=[seed],
             sigma_init=float(expl["sigma_init"]),
             sigma_end=float(expl["sigma_end"]),
             annealing_num_steps=max(1, int(round(float(expl["fraction"]) * total_frames))),

@@ -53,16 +53,17 @@ def build_learner(
         agents.append(cls.build(acfg, plan.obs_dim, plan.action_spec(device), plan.total_frames, int(seed), device))
     compiled = settings.compile
     stack = (len(agents) > 1 or compiled) if stacked is None else bool(stacked)
-    target = stacked_learner_of(str(acfg._target_), stack)
+    target = stacked_learner_of(str(acfg._target_), stack, compiled)
     if target is None:
         return agents[0], agents
     return get_class(target)(agents, seeds, compile=compiled), agents
 
 
-def stacked_learner_of(agent_target: str, stack: bool) -> str | None:
+def stacked_learner_of(agent_target: str, stack: bool, compile: bool = False) -> str | None:
     """The learner class (``package.Class``) that trains the seeds of agent class ``agent_target`` together when
-    ``stack`` (several ``train.seeds``, or ``train.compile``), else None; refuses a class that declares none.
-    train.py asks before its fits, so a wrong choice fails in seconds, not after them."""
+    ``stack`` (several ``train.seeds``, or ``train.compile``), else None; refuses a class that declares none, and
+    ``compile`` for a learner that cannot compile its update (its ``compiles``). train.py asks before its fits, so a
+    wrong choice fails in seconds, not after them."""
     if not stack:
         return None
     cls: type[Agent] = get_class(agent_target)
@@ -71,6 +72,11 @@ def stacked_learner_of(agent_target: str, stack: bool) -> str | None:
         raise ValueError(
             f"{cls.__name__} declares no stacked_learner: train.seeds (vectorised seeds) and train.compile need one; "
             "train this agent one seed per process (python train.py -m agent=NAME seed=0,1,2)"
+        )
+    if compile and not getattr(get_class(target), "compiles", False):
+        raise ValueError(
+            f"train.compile: {cls.__name__}'s stacked learner {target} does not compile its update; "
+            "set train.compile=false (train.seeds trains its seeds together eagerly)"
         )
     return target
 

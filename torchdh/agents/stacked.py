@@ -1,4 +1,4 @@
-"""K DQN agents trained as one: parameters stacked along a leading seed axis (``train.seeds``).
+"""K agents trained as one: parameters stacked along a leading seed axis (``train.seeds``).
 
 :class:`StackedDQN` holds the K seeds' online and target parameters as ``[K, ...]`` tensors and runs one
 update for all: batched matmuls, the K losses summed (the seeds share no parameter), each seed's gradient
@@ -8,6 +8,10 @@ in distribution, not bitwise); with K = 1 it is bit-identical to the single-seed
 stored transposed (``[K, in, out]``) but acting and the gradient norms use ``nn.Linear``'s layout.
 ``train.compile=true`` hands the loss, its gradients (``torch.func.grad``) and the clipping to
 ``torch.compile`` as one graph.
+
+:class:`StackedActorCritic` does the same for DDPG and TD3 (:mod:`torchdh.agents.actor_critic`): the actors
+``[K, out, in]``, the critics ``[K x C, out, in]`` (C = 2 twin critics for TD3), one critic and one actor
+Adam step for all seeds; the same update as K single-seed agents to float rounding (batched matmuls).
 """
 
 from __future__ import annotations
@@ -20,12 +24,21 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.data import OneHot
 from torchrl.modules import QValueModule
+from torchrl.objectives.utils import distance_loss
 
 from torchdh import fastpaths
-from torchdh.agents.dqn import _ACTIVATION_FN, _DISTANCES, DQNAgent, SeededEGreedy, td_prediction_and_target
+from torchdh.agents.actor_critic import ActorCriticAgent, SeededGaussianNoise
+from torchdh.agents.dqn import (
+    _ACTIVATION_FN,
+    _DISTANCES,
+    DQNAgent,
+    SeededEGreedy,
+    mlp_forward,
+    td_prediction_and_target,
+)
 from torchdh.agents.replay import FrameReplayBuffer
 
-__all__ = ["StackedDQN", "StackedQValueActor", "stacked_q_values"]
+__all__ = ["StackedActorCritic", "StackedDQN", "StackedQValueActor", "stacked_q_values"]
 
 
 def stacked_q_values(x: torch.Tensor, params: Sequence[torch.Tensor], activation: Any) -> torch.Tensor:
@@ -40,16 +53,29 @@ def stacked_q_values(x: torch.Tensor, params: Sequence[torch.Tensor], activation
     return x
 
 
-def _clip_per_seed(grads: Sequence[torch.Tensor], max_norm: float) -> list[torch.Tensor]:
-    """Each seed's gradients scaled to a 2-norm of at most ``max_norm`` (``clip_grad_norm_`` per seed)."""
-    K = grads[0].shape[0]
-    if K == 1:  # the norm summed in nn.Linear's element order ([out, in]): the single-seed run's rounding
+def _clip_per_seed(
+    grads: Sequence[torch.Tensor], max_norm: float, n_seeds: int | None = None, transposed: bool = True
+) -> list[torch.Tensor]:
+    """Each seed's gradients scaled to a 2-norm of at most ``max_norm`` (``clip_grad_norm_`` per seed); a
+    gradient's leading axis holds ``n_seeds`` equal seed-major blocks (default: one row per seed). ``transposed``:
+    the weights are stored ``[K, in, out]`` (:class:`StackedDQN`)."""
+    K = grads[0].shape[0] if n_seeds is None else int(n_seeds)
+    if K == 1 and transposed:  # the norm summed in nn.Linear's element order ([out, in]): the single run's rounding
         in_order = [g.transpose(1, 2) if g.dim() == 3 else g for g in grads]
     else:  # float rounding only: no transposed copy
         in_order = grads
     norms = torch.stack([torch.linalg.vector_norm(g.reshape(K, -1), dim=1) for g in in_order])  # [P, K]
     scale = (max_norm / (torch.linalg.vector_norm(norms, dim=0) + 1e-6)).clamp(max=1.0)
-    return [g * scale.view(K, *[1] * (g.dim() - 1)) for g in grads]
+    return [g * scale.repeat_interleave(g.shape[0] // K).view(-1, *[1] * (g.dim() - 1)) for g in grads]
+
+
+def _seed_minibatches(
+    replay: FrameReplayBuffer, n_seeds: int, n_updates: int, batch_size: int
+) -> list[tuple[torch.Tensor, ...]]:
+    """``n_updates`` minibatches of ``[K, batch_size, ...]`` tensors from one draw of the replay's K blocks."""
+    tensors = replay.sample_tensors(n_updates * batch_size)[:5]  # [K * m, ...] seed-major
+    parts = [t.view(n_seeds, -1, *t.shape[1:]).split(batch_size, dim=1) for t in tensors]
+    return [tuple(p[u] for p in parts) for u in range(n_updates)]
 
 
 @torch.no_grad()
@@ -100,6 +126,8 @@ class StackedQValueActor(TensorDictModuleBase):
 class StackedDQN:
     """K :class:`DQNAgent` s (one per seed, built alike) trained by one update of ``[K, n, ...]`` tensors (the
     replay's K blocks); :meth:`write_back` copies the stacked parameters into the per-seed agents."""
+
+    compiles = True  # train.compile: the loss, its gradients and the clipping in one inductor graph
 
     def __init__(self, agents: Sequence[DQNAgent], seeds: Sequence[int], compile: bool = False):
         if len(agents) != len(seeds) or not agents:
@@ -169,9 +197,7 @@ class StackedDQN:
 
     def minibatches(self, replay: FrameReplayBuffer, n_updates: int, batch_size: int) -> list[tuple[torch.Tensor, ...]]:
         """``n_updates`` minibatches of ``[K, batch_size, ...]`` tensors from one draw of the replay's K blocks."""
-        tensors = replay.sample_tensors(n_updates * batch_size)[:5]  # [K * m, ...] seed-major
-        parts = [t.view(self.n_seeds, -1, *t.shape[1:]).split(batch_size, dim=1) for t in tensors]
-        return [tuple(p[u] for p in parts) for u in range(n_updates)]
+        return _seed_minibatches(replay, self.n_seeds, n_updates, batch_size)
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> torch.Tensor:
         """One gradient step of every seed (autograd, or the compiled :meth:`_gradients`) and the target
@@ -222,6 +248,182 @@ class StackedDQN:
         _copy(self.online, state["online"])
         _copy(self.target, state["target"])
         self.optimizer.load_state_dict(state["optimizer"])
+        self.exploration.load_state_dict(state["exploration"])
+        self.exploration.set_generator_states(state["exploration_rng"])
+        self.updates = int(state["updates"])
+
+
+class StackedActor(TensorDictModuleBase):
+    """K stacked deterministic actors for K equal blocks of rows (``observation`` [K * B, obs] -> ``action``
+    [K * B, 1] K); :class:`~torchdh.agents.actor_critic.SeededGaussianNoise` after it explores."""
+
+    def __init__(self, learner: StackedActorCritic):
+        super().__init__()
+        self.in_keys, self.out_keys = ["observation"], ["action"]
+        self.learner = learner
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        observation = tensordict.get("observation")
+        K = self.learner.n_seeds
+        with torch.no_grad():
+            action = self.learner.act(observation.reshape(K, -1, observation.shape[-1]), self.learner.actor)
+        tensordict.set("action", action.reshape(*observation.shape[:-1], action.shape[-1]))
+        return tensordict
+
+
+class StackedActorCritic:
+    """K :class:`~torchdh.agents.actor_critic.ActorCriticAgent` s (DDPG or TD3, one per seed, built alike) trained
+    by one update of ``[K, n, ...]`` tensors (the replay's K blocks): each seed's critic loss and, every
+    ``policy_delay`` updates, its actor loss and soft target update, as :meth:`ActorCriticAgent.update` computes
+    them; :meth:`write_back` copies the stacked parameters into the per-seed agents."""
+
+    compiles = False  # train.compile is refused (stacked_learner_of), not ignored
+
+    def __init__(self, agents: Sequence[ActorCriticAgent], seeds: Sequence[int], compile: bool = False):
+        if len(agents) != len(seeds) or not agents:
+            raise ValueError(f"need one agent per seed, got {len(agents)} agents for {len(seeds)} seeds")
+        if compile:
+            raise ValueError(f"{type(self).__name__} does not compile its update: set train.compile=false")
+        first = agents[0]
+        if first.loss_impl != "lean":
+            raise ValueError("train.seeds trains the stacked lean update: set agent.loss_impl=lean")
+        self.agents = list(agents)
+        self.algorithm, self.gamma, self.grad_clip = first.algorithm, first.gamma, first.grad_clip
+        self.policy_delay, self.updates = first.policy_delay, 0
+        self.n_critics = 2 if first.algorithm == "td3" else 1
+        self.low, self.high, self.activation = first._low, first._high, _ACTIVATION_FN[first.activation]
+        self.loss_function = first.loss.loss_function
+        self.policy_noise = float(first.loss.policy_noise) if self.algorithm == "td3" else 0.0
+        self.noise_clip = float(first.loss.noise_clip) if self.algorithm == "td3" else 0.0
+        self.actor = [t.requires_grad_() for t in self._stack([a._actor for a in agents], 1)]
+        self.actor_target = self._stack([a._actor_target for a in agents], 1)
+        self.critic = [t.requires_grad_() for t in self._stack([a._critic for a in agents], self.n_critics)]
+        self.critic_target = self._stack([a._critic_target for a in agents], self.n_critics)
+        lr = [opt.param_groups[0]["lr"] for opt in (first.actor_optimizer, first.critic_optimizer)]
+        self.actor_optimizer = torch.optim.Adam(self.actor, lr=lr[0], fused=True)
+        self.critic_optimizer = torch.optim.Adam(self.critic, lr=lr[1], fused=True)
+        expl = first.exploration
+        self.exploration = SeededGaussianNoise(
+            expl.spec["action"],
+            seeds=seeds,
+            sigma_init=float(expl.sigma_init),
+            sigma_end=float(expl.sigma_end),
+            annealing_num_steps=int(expl.annealing_num_steps),
+            device=expl.sigma.device,
+        )
+        self.exploration.sigma.copy_(expl.sigma)
+        self.soft_weight = 1 - first.target_updater.eps  # SoftUpdate's lerp weight, 1 - eps = tau
+        self.policy = TensorDictSequential(StackedActor(self), self.exploration)
+
+    @staticmethod
+    def _stack(per_seed: Sequence[Sequence[torch.Tensor]], per_seed_nets: int) -> list[torch.Tensor]:
+        """Per-seed layer tensors (``[C, out, in]`` / ``[C, out]`` for C stacked critics, else ``[out, in]`` /
+        ``[out]``) -> ``[K x C, out, in]`` / ``[K x C, out]``, seed-major."""
+
+        def rows(p: torch.Tensor) -> torch.Tensor:
+            p = p.detach()
+            return p if per_seed_nets > 1 else p.unsqueeze(0)
+
+        return [torch.cat([rows(p) for p in layer]).clone() for layer in zip(*per_seed)]
+
+    @property
+    def n_seeds(self) -> int:
+        return len(self.agents)
+
+    def act(self, observation: torch.Tensor, params: Sequence[torch.Tensor]) -> torch.Tensor:
+        """The K actors' actions [K, n, 1] (K) for ``observation`` [K, n, obs] (TanhModule's map onto the range)."""
+        squashed = mlp_forward(observation, params, self.activation).tanh()
+        return self.low + (self.high - self.low) * (squashed + 1) / 2
+
+    def q_values(self, observation: torch.Tensor, action: torch.Tensor, params: Sequence[torch.Tensor]) -> torch.Tensor:
+        """Q(s, a) [K, C, n, 1] of each seed's C critics."""
+        x = torch.cat([observation, action], -1)  # [K, n, obs + 1]
+        K, n, width = x.shape
+        x = x.unsqueeze(1).expand(K, self.n_critics, n, width).reshape(K * self.n_critics, n, width)
+        return mlp_forward(x, params, self.activation).view(K, self.n_critics, n, 1)
+
+    def value_losses(self, observation, action, reward, next_observation, terminated) -> torch.Tensor:
+        """The K seeds' critic losses [K] (:meth:`ActorCriticAgent.lean_value_loss` of each)."""
+        noise = None
+        if self.algorithm == "td3":  # TD3's target smoothing, drawn as the single-seed agent draws it
+            noise = torch.randn(action.shape, dtype=action.dtype).to(action.device)
+            noise = (noise * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)
+        with torch.no_grad():
+            next_action = self.act(next_observation, self.actor_target)
+            if noise is not None:
+                next_action = torch.maximum(torch.minimum(next_action + noise, self.high), self.low)
+            next_q = self.q_values(next_observation, next_action, self.critic_target).min(1).values  # [K, n, 1]
+            target = reward + self.gamma * (~terminated).to(reward.dtype) * next_q
+        pred = self.q_values(observation, action, self.critic).squeeze(-1)  # [K, C, n]
+        distance = distance_loss(pred, target.squeeze(-1).unsqueeze(1).expand_as(pred), self.loss_function)
+        return distance.sum(1).mean(-1)
+
+    def actor_losses(self, observation: torch.Tensor) -> torch.Tensor:
+        """The K seeds' actor losses [K]: ``-Q(s, actor(s))`` of the first critic, the critics detached."""
+        critic = [p.detach() for p in self.critic]
+        q = self.q_values(observation, self.act(observation, self.actor), critic)
+        return -q[:, 0].mean((-2, -1))
+
+    def _step(self, optimizer: torch.optim.Optimizer, params: list[torch.Tensor], losses: torch.Tensor) -> None:
+        for p in params:
+            p.grad = None
+        losses.sum().backward()  # the seeds share no parameter: each gradient is its own loss's
+        if self.grad_clip is not None:
+            with torch.no_grad():
+                grads = _clip_per_seed([p.grad for p in params], self.grad_clip, self.n_seeds, transposed=False)
+            for p, g in zip(params, grads):
+                p.grad = g
+        fastpaths.adam_step(optimizer, params)
+
+    def minibatches(self, replay: FrameReplayBuffer, n_updates: int, batch_size: int) -> list[tuple[torch.Tensor, ...]]:
+        """``n_updates`` minibatches of ``[K, batch_size, ...]`` tensors from one draw of the replay's K blocks."""
+        return _seed_minibatches(replay, self.n_seeds, n_updates, batch_size)
+
+    def update(self, batch: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """One critic step of every seed and, every ``policy_delay`` updates, one actor step and the soft target
+        update; the K critic losses."""
+        self.updates += 1
+        value = self.value_losses(*batch)
+        self._step(self.critic_optimizer, self.critic, value)
+        if self.updates % self.policy_delay == 0:
+            self._step(self.actor_optimizer, self.actor, self.actor_losses(batch[0]))
+            sources, targets = self.actor + self.critic, self.actor_target + self.critic_target
+            fastpaths.lerp_(targets, sources, self.soft_weight)
+        return value.detach()
+
+    def write_back(self) -> list[ActorCriticAgent]:
+        """The per-seed agents holding their seed's actor, critics and targets now."""
+        C = self.n_critics
+        with torch.no_grad():
+            for k, agent in enumerate(self.agents):
+                for mine, stacked in ((agent._actor, self.actor), (agent._actor_target, self.actor_target)):
+                    for p, s in zip(mine, stacked):
+                        p.copy_(s[k].reshape(p.shape))
+                for mine, stacked in ((agent._critic, self.critic), (agent._critic_target, self.critic_target)):
+                    for p, s in zip(mine, stacked):
+                        p.copy_(s[k * C : (k + 1) * C].reshape(p.shape))
+                agent.exploration.sigma.copy_(self.exploration.sigma)
+                agent.updates = self.updates
+        return self.agents
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "actor": [p.detach().clone() for p in self.actor],
+            "actor_target": [p.clone() for p in self.actor_target],
+            "critic": [p.detach().clone() for p in self.critic],
+            "critic_target": [p.clone() for p in self.critic_target],
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "exploration": self.exploration.state_dict(),
+            "exploration_rng": self.exploration.generator_states(),
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        for key in ("actor", "actor_target", "critic", "critic_target"):
+            _copy(getattr(self, key), state[key])
+        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
         self.exploration.load_state_dict(state["exploration"])
         self.exploration.set_generator_states(state["exploration_rng"])
         self.updates = int(state["updates"])
