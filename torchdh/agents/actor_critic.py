@@ -37,7 +37,7 @@ from torchdh.agents.dqn import (
 )
 from torchdh.agents.interface import Agent, AgentConfig, action_bounds
 
-__all__ = ["ActorCriticAgent", "SeededGaussianNoise", "make_actor", "CONTINUOUS_ALGORITHMS"]
+__all__ = ["ActorCriticAgent", "LeanActorCriticLosses", "SeededGaussianNoise", "make_actor", "CONTINUOUS_ALGORITHMS"]
 
 #: agent.algorithm values this module trains (conf/agent/ddpg.yaml, td3.yaml)
 CONTINUOUS_ALGORITHMS = ("ddpg", "td3")
@@ -141,8 +141,51 @@ def _make_loss(agent_cfg: Mapping[str, Any], actor: Any, critic: Any, action_spe
     return loss, loss.qvalue_network_params
 
 
+class LeanActorCriticLosses:
+    """DDPG's and TD3's losses on plain tensors (``loss_impl=lean``), of one agent or of K stacked seeds (a leading
+    seed axis gives one loss per seed). The class gives ``_policy(observation, params)``, ``_q(observation, action,
+    params) -> [..., C, n, 1]`` (C critics) and the parameter lists ``_actor``, ``_actor_target``, ``_critic``,
+    ``_critic_target``; ``_smoothing`` is TD3's ``(policy_noise, noise_clip)`` (K), None for DDPG."""
+
+    gamma: float
+    loss_function: str
+    _smoothing: tuple[float, float] | None
+    _low: torch.Tensor
+    _high: torch.Tensor
+    _actor: list[torch.Tensor]
+    _actor_target: list[torch.Tensor]
+    _critic: list[torch.Tensor]
+    _critic_target: list[torch.Tensor]
+
+    def lean_value_loss(self, observation, action, reward, next_observation, terminated) -> torch.Tensor:
+        """The TorchRL loss's critic loss: TD(0) target from the target actor (TD3: plus the clipped smoothing noise,
+        drawn first as TD3Loss does) and the target critic(s) (TD3: the smaller), each critic's distance to it
+        (TD3: summed over the two), averaged over the batch."""
+        noise = None
+        if self._smoothing is not None:
+            std, clip = self._smoothing
+            # drawn from the CPU generator (checkpointed; on the CPU the same draws as randn_like)
+            noise = torch.randn(action.shape, dtype=action.dtype).to(action.device)
+            noise = (noise * std).clamp(-clip, clip)
+        with torch.no_grad():
+            next_action = self._policy(next_observation, self._actor_target)
+            if noise is not None:
+                next_action = torch.maximum(torch.minimum(next_action + noise, self._high), self._low)
+            next_q = self._q(next_observation, next_action, self._critic_target).min(-3).values  # [..., n, 1]
+            target = reward + self.gamma * (~terminated).to(reward.dtype) * next_q
+        pred = self._q(observation, action, self._critic).squeeze(-1)  # [..., C, n]
+        distance = distance_loss(pred, target.squeeze(-1).unsqueeze(-2).expand_as(pred), self.loss_function)
+        return distance.sum(-2).mean(-1)
+
+    def lean_actor_loss(self, observation: torch.Tensor) -> torch.Tensor:
+        """``-Q(s, actor(s))`` averaged over the batch (TD3: the first critic), critic parameters detached."""
+        critic = [p.detach() for p in self._critic]
+        q = self._q(observation, self._policy(observation, self._actor), critic)
+        return -q[..., 0, :, :].mean((-2, -1))
+
+
 @dataclass
-class ActorCriticAgent(Agent):
+class ActorCriticAgent(LeanActorCriticLosses, Agent):
     """The trainable pieces; ``policy`` explores (for the collector), ``actor`` is deterministic."""
 
     action_space: ClassVar[str] = "continuous"
@@ -228,6 +271,9 @@ class ActorCriticAgent(Agent):
         bounds = self.exploration.spec["action"].space
         self._low, self._high = bounds.low, bounds.high
         self._act = _ACTIVATION_FN[self.activation]
+        self.loss_function = loss.loss_function
+        td3 = self.algorithm == "td3"
+        self._smoothing = (float(loss.policy_noise), float(loss.noise_clip)) if td3 else None
 
     def saved(self) -> dict[str, Any]:
         """The actor's weights and its action range (K)."""
@@ -248,40 +294,12 @@ class ActorCriticAgent(Agent):
         return self._low + (self._high - self._low) * (squashed + 1) / 2
 
     def _q(self, observation: torch.Tensor, action: torch.Tensor, params: list[torch.Tensor]) -> torch.Tensor:
-        """Q(s, a) [n, 1] (DDPG), or [C, n, 1] of the C stacked critics (TD3)."""
+        """Q(s, a) [C, n, 1]: DDPG's one critic, TD3's C = 2 stacked critics."""
         x = torch.cat([observation, action], -1)
         if params[0].dim() == 3:
             x = x.expand(params[0].shape[0], *x.shape)
-        return mlp_forward(x, params, self._act)
-
-    def lean_value_loss(self, observation, action, reward, next_observation, terminated) -> torch.Tensor:
-        """The TorchRL loss's critic loss on plain tensors: TD(0) target from the target actor
-        (TD3: plus the clipped smoothing noise, drawn first as TD3Loss does) and the target
-        critic(s) (TD3: the smaller), each critic's distance to it (TD3: summed over the two)."""
-        noise = None
-        if self.algorithm == "td3":  # TD3Loss's own smoothing parameters (K)
-            clip = self.loss.noise_clip
-            # drawn from the CPU generator (checkpointed; on the CPU the same draws as randn_like)
-            noise = torch.randn(action.shape, dtype=action.dtype).to(action.device)
-            noise = (noise * self.loss.policy_noise).clamp(-clip, clip)
-        with torch.no_grad():
-            next_action = self._policy(next_observation, self._actor_target)
-            if noise is not None:
-                next_action = torch.maximum(torch.minimum(next_action + noise, self._high), self._low)
-            next_q = self._q(next_observation, next_action, self._critic_target)
-            if next_q.dim() == 3:
-                next_q = next_q.min(0).values
-            target = reward + self.gamma * (~terminated).to(reward.dtype) * next_q
-        pred = self._q(observation, action, self._critic).squeeze(-1)
-        target = target.squeeze(-1)
-        distance = distance_loss(pred, target.expand_as(pred), self.loss.loss_function)
-        return (distance.sum(0) if pred.dim() == 2 else distance).mean()
-
-    def lean_actor_loss(self, observation: torch.Tensor) -> torch.Tensor:
-        """``-Q(s, actor(s))`` averaged (TD3: the first critic), critic parameters detached."""
-        critic = [p.detach() for p in self._critic]
-        q = self._q(observation, self._policy(observation, self._actor), critic)
-        return -(q[0] if q.dim() == 3 else q).mean()
+        q = mlp_forward(x, params, self._act)
+        return q if q.dim() == 3 else q.unsqueeze(0)
 
     def _value_loss(self, batch: TensorDictBase | tuple[torch.Tensor, ...]) -> torch.Tensor:
         if isinstance(batch, tuple):

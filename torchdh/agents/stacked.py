@@ -24,10 +24,9 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.data import OneHot
 from torchrl.modules import QValueModule
-from torchrl.objectives.utils import distance_loss
 
 from torchdh import fastpaths
-from torchdh.agents.actor_critic import ActorCriticAgent, SeededGaussianNoise
+from torchdh.agents.actor_critic import ActorCriticAgent, LeanActorCriticLosses, SeededGaussianNoise
 from torchdh.agents.dqn import (
     _ACTIVATION_FN,
     _DISTANCES,
@@ -266,12 +265,12 @@ class StackedActor(TensorDictModuleBase):
         observation = tensordict.get("observation")
         K = self.learner.n_seeds
         with torch.no_grad():
-            action = self.learner.act(observation.reshape(K, -1, observation.shape[-1]), self.learner.actor)
+            action = self.learner._policy(observation.reshape(K, -1, observation.shape[-1]), self.learner._actor)
         tensordict.set("action", action.reshape(*observation.shape[:-1], action.shape[-1]))
         return tensordict
 
 
-class StackedActorCritic:
+class StackedActorCritic(LeanActorCriticLosses):
     """K :class:`~torchdh.agents.actor_critic.ActorCriticAgent` s (DDPG or TD3, one per seed, built alike) trained
     by one update of ``[K, n, ...]`` tensors (the replay's K blocks): each seed's critic loss and, every
     ``policy_delay`` updates, its actor loss and soft target update, as :meth:`ActorCriticAgent.update` computes
@@ -291,17 +290,15 @@ class StackedActorCritic:
         self.algorithm, self.gamma, self.grad_clip = first.algorithm, first.gamma, first.grad_clip
         self.policy_delay, self.updates = first.policy_delay, 0
         self.n_critics = 2 if first.algorithm == "td3" else 1
-        self.low, self.high, self.activation = first._low, first._high, _ACTIVATION_FN[first.activation]
-        self.loss_function = first.loss.loss_function
-        self.policy_noise = float(first.loss.policy_noise) if self.algorithm == "td3" else 0.0
-        self.noise_clip = float(first.loss.noise_clip) if self.algorithm == "td3" else 0.0
-        self.actor = [t.requires_grad_() for t in self._stack([a._actor for a in agents], 1)]
-        self.actor_target = self._stack([a._actor_target for a in agents], 1)
-        self.critic = [t.requires_grad_() for t in self._stack([a._critic for a in agents], self.n_critics)]
-        self.critic_target = self._stack([a._critic_target for a in agents], self.n_critics)
+        self._low, self._high, self.activation = first._low, first._high, _ACTIVATION_FN[first.activation]
+        self.loss_function, self._smoothing = first.loss_function, first._smoothing
+        self._actor = [t.requires_grad_() for t in self._stack([a._actor for a in agents], 1)]
+        self._actor_target = self._stack([a._actor_target for a in agents], 1)
+        self._critic = [t.requires_grad_() for t in self._stack([a._critic for a in agents], self.n_critics)]
+        self._critic_target = self._stack([a._critic_target for a in agents], self.n_critics)
         lr = [opt.param_groups[0]["lr"] for opt in (first.actor_optimizer, first.critic_optimizer)]
-        self.actor_optimizer = torch.optim.Adam(self.actor, lr=lr[0], fused=True)
-        self.critic_optimizer = torch.optim.Adam(self.critic, lr=lr[1], fused=True)
+        self.actor_optimizer = torch.optim.Adam(self._actor, lr=lr[0], fused=True)
+        self.critic_optimizer = torch.optim.Adam(self._critic, lr=lr[1], fused=True)
         expl = first.exploration
         self.exploration = SeededGaussianNoise(
             expl.spec["action"],
@@ -330,39 +327,17 @@ class StackedActorCritic:
     def n_seeds(self) -> int:
         return len(self.agents)
 
-    def act(self, observation: torch.Tensor, params: Sequence[torch.Tensor]) -> torch.Tensor:
+    def _policy(self, observation: torch.Tensor, params: Sequence[torch.Tensor]) -> torch.Tensor:
         """The K actors' actions [K, n, 1] (K) for ``observation`` [K, n, obs] (TanhModule's map onto the range)."""
         squashed = mlp_forward(observation, params, self.activation).tanh()
-        return self.low + (self.high - self.low) * (squashed + 1) / 2
+        return self._low + (self._high - self._low) * (squashed + 1) / 2
 
-    def q_values(self, observation: torch.Tensor, action: torch.Tensor, params: Sequence[torch.Tensor]) -> torch.Tensor:
+    def _q(self, observation: torch.Tensor, action: torch.Tensor, params: Sequence[torch.Tensor]) -> torch.Tensor:
         """Q(s, a) [K, C, n, 1] of each seed's C critics."""
         x = torch.cat([observation, action], -1)  # [K, n, obs + 1]
         K, n, width = x.shape
         x = x.unsqueeze(1).expand(K, self.n_critics, n, width).reshape(K * self.n_critics, n, width)
         return mlp_forward(x, params, self.activation).view(K, self.n_critics, n, 1)
-
-    def value_losses(self, observation, action, reward, next_observation, terminated) -> torch.Tensor:
-        """The K seeds' critic losses [K] (:meth:`ActorCriticAgent.lean_value_loss` of each)."""
-        noise = None
-        if self.algorithm == "td3":  # TD3's target smoothing, drawn as the single-seed agent draws it
-            noise = torch.randn(action.shape, dtype=action.dtype).to(action.device)
-            noise = (noise * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)
-        with torch.no_grad():
-            next_action = self.act(next_observation, self.actor_target)
-            if noise is not None:
-                next_action = torch.maximum(torch.minimum(next_action + noise, self.high), self.low)
-            next_q = self.q_values(next_observation, next_action, self.critic_target).min(1).values  # [K, n, 1]
-            target = reward + self.gamma * (~terminated).to(reward.dtype) * next_q
-        pred = self.q_values(observation, action, self.critic).squeeze(-1)  # [K, C, n]
-        distance = distance_loss(pred, target.squeeze(-1).unsqueeze(1).expand_as(pred), self.loss_function)
-        return distance.sum(1).mean(-1)
-
-    def actor_losses(self, observation: torch.Tensor) -> torch.Tensor:
-        """The K seeds' actor losses [K]: ``-Q(s, actor(s))`` of the first critic, the critics detached."""
-        critic = [p.detach() for p in self.critic]
-        q = self.q_values(observation, self.act(observation, self.actor), critic)
-        return -q[:, 0].mean((-2, -1))
 
     def _step(self, optimizer: torch.optim.Optimizer, params: list[torch.Tensor], losses: torch.Tensor) -> None:
         for p in params:
@@ -383,11 +358,11 @@ class StackedActorCritic:
         """One critic step of every seed and, every ``policy_delay`` updates, one actor step and the soft target
         update; the K critic losses."""
         self.updates += 1
-        value = self.value_losses(*batch)
-        self._step(self.critic_optimizer, self.critic, value)
+        value = self.lean_value_loss(*batch)  # [K]
+        self._step(self.critic_optimizer, self._critic, value)
         if self.updates % self.policy_delay == 0:
-            self._step(self.actor_optimizer, self.actor, self.actor_losses(batch[0]))
-            sources, targets = self.actor + self.critic, self.actor_target + self.critic_target
+            self._step(self.actor_optimizer, self._actor, self.lean_actor_loss(batch[0]))
+            sources, targets = self._actor + self._critic, self._actor_target + self._critic_target
             fastpaths.lerp_(targets, sources, self.soft_weight)
         return value.detach()
 
@@ -396,10 +371,10 @@ class StackedActorCritic:
         C = self.n_critics
         with torch.no_grad():
             for k, agent in enumerate(self.agents):
-                for mine, stacked in ((agent._actor, self.actor), (agent._actor_target, self.actor_target)):
+                for mine, stacked in ((agent._actor, self._actor), (agent._actor_target, self._actor_target)):
                     for p, s in zip(mine, stacked):
                         p.copy_(s[k].reshape(p.shape))
-                for mine, stacked in ((agent._critic, self.critic), (agent._critic_target, self.critic_target)):
+                for mine, stacked in ((agent._critic, self._critic), (agent._critic_target, self._critic_target)):
                     for p, s in zip(mine, stacked):
                         p.copy_(s[k * C : (k + 1) * C].reshape(p.shape))
                 agent.exploration.sigma.copy_(self.exploration.sigma)
@@ -408,10 +383,10 @@ class StackedActorCritic:
 
     def state_dict(self) -> dict[str, Any]:
         return {
-            "actor": [p.detach().clone() for p in self.actor],
-            "actor_target": [p.clone() for p in self.actor_target],
-            "critic": [p.detach().clone() for p in self.critic],
-            "critic_target": [p.clone() for p in self.critic_target],
+            "actor": [p.detach().clone() for p in self._actor],
+            "actor_target": [p.clone() for p in self._actor_target],
+            "critic": [p.detach().clone() for p in self._critic],
+            "critic_target": [p.clone() for p in self._critic_target],
             "actor_optimizer": self.actor_optimizer.state_dict(),
             "critic_optimizer": self.critic_optimizer.state_dict(),
             "exploration": self.exploration.state_dict(),
@@ -421,7 +396,7 @@ class StackedActorCritic:
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         for key in ("actor", "actor_target", "critic", "critic_target"):
-            _copy(getattr(self, key), state[key])
+            _copy(getattr(self, f"_{key}"), state[key])
         self.actor_optimizer.load_state_dict(state["actor_optimizer"])
         self.critic_optimizer.load_state_dict(state["critic_optimizer"])
         self.exploration.load_state_dict(state["exploration"])
