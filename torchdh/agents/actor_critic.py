@@ -156,6 +156,10 @@ class LeanActorCriticLosses:
     _actor_target: list[torch.Tensor]
     _critic: list[torch.Tensor]
     _critic_target: list[torch.Tensor]
+    actor_optimizer: torch.optim.Optimizer
+    critic_optimizer: torch.optim.Optimizer
+    exploration: SeededGaussianNoise
+    updates: int
 
     def lean_value_loss(self, observation, action, reward, next_observation, terminated) -> torch.Tensor:
         """The TorchRL loss's critic loss: TD(0) target from the target actor (TD3: plus the clipped smoothing noise,
@@ -182,6 +186,23 @@ class LeanActorCriticLosses:
         critic = [p.detach() for p in self._critic]
         q = self._q(observation, self._policy(observation, self._actor), critic)
         return -q[..., 0, :, :].mean((-2, -1))
+
+    def _schedule_state(self) -> dict[str, Any]:
+        """The optimisers', the exploration's and the update counter's part of a checkpoint."""
+        return {
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "exploration": self.exploration.state_dict(),
+            "exploration_rng": self.exploration.generator_states(),
+            "updates": self.updates,
+        }
+
+    def _load_schedule_state(self, state: Mapping[str, Any]) -> None:
+        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.exploration.load_state_dict(state["exploration"])
+        self.exploration.set_generator_states(state["exploration_rng"])
+        self.updates = int(state["updates"])
 
 
 @dataclass
@@ -341,20 +362,9 @@ class ActorCriticAgent(LeanActorCriticLosses, Agent):
         return value_loss.detach()
 
     def state_dict(self) -> dict[str, Any]:
-        return {
-            "loss": self.loss.state_dict(),  # actor, critic(s) and their targets
-            "actor_optimizer": self.actor_optimizer.state_dict(),
-            "critic_optimizer": self.critic_optimizer.state_dict(),
-            "exploration": self.exploration.state_dict(),
-            "exploration_rng": self.exploration.generator_states(),
-            "updates": self.updates,
-        }
+        return {"loss": self.loss.state_dict(), **self._schedule_state()}  # the loss: actor, critic(s), targets
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self.loss.load_state_dict(state["loss"])
-        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
-        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
-        self.exploration.load_state_dict(state["exploration"])
-        self.exploration.set_generator_states(state["exploration_rng"])
-        self.updates = int(state["updates"])
+        self._load_schedule_state(state)
         self._bind_parameters()

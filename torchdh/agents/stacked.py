@@ -387,18 +387,10 @@ class StackedActorCritic(LeanActorCriticLosses):
             "actor_target": [p.clone() for p in self._actor_target],
             "critic": [p.detach().clone() for p in self._critic],
             "critic_target": [p.clone() for p in self._critic_target],
-            "actor_optimizer": self.actor_optimizer.state_dict(),
-            "critic_optimizer": self.critic_optimizer.state_dict(),
-            "exploration": self.exploration.state_dict(),
-            "exploration_rng": self.exploration.generator_states(),
-            "updates": self.updates,
+            **self._schedule_state(),
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         for key in ("actor", "actor_target", "critic", "critic_target"):
             _copy(getattr(self, f"_{key}"), state[key])
-        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
-        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
-        self.exploration.load_state_dict(state["exploration"])
-        self.exploration.set_generator_states(state["exploration_rng"])
-        self.updates = int(state["updates"])
+        self._load_schedule_state(state)
