@@ -213,26 +213,34 @@ def test_the_oracle_plans_the_district_network_with_its_valves_flow_in_the_bill(
     torch.testing.assert_close(objective(applied.unsqueeze(1))[:, 0], env_reward, rtol=1e-5, atol=1e-3)
 
 
-def test_a_terminal_value_counts_the_plans_last_hour_held_past_the_horizon():
-    """With ``terminal_hours=N`` the objective of the applied supply is the env's summed reward over the horizon plus
-    N times its last hour's: a plan that drains the rooms in its last hours pays for the hours past its end."""
-    cfg, policy, rollout = _run("mpc_oracle", "physics", ["baselines.mpc_oracle.terminal_hours=6"], seeds=SEEDS[:1])
-    assert policy.terminal_hours == 6.0
-    t, H = 20, policy.horizon
+def test_a_terminal_value_holds_the_plans_last_hour_past_the_horizon():
+    """With ``terminal_hours=N`` the oracle's objective of an H-hour plan is its objective over H + N hours of the
+    plan with its last hour held (on the true weather): a plan that drains the rooms in its last hours pays for the
+    hours after its end. The forecast MPC holds it on the horizon's last hours repeated (it knows no further)."""
+    _, held, rollout = _run("mpc_oracle", "physics", ["baselines.mpc_oracle.terminal_hours=6"], seeds=SEEDS[:1])
+    _, longer, _ = _run("mpc_oracle", "physics", ["baselines.mpc_oracle.horizon=18"], seeds=SEEDS[:1])
+    assert held.terminal_hours == 6 and held.horizon == 12 and longer.horizon == 18
+    t, H = 20, held.horizon
     td = rollout[:, t]
-    rows, hour = policy.weather.rows(td["season_id"].reshape(-1)), td["season_hour"].reshape(-1)
-    objective = policy._objective(
-        rollout["next", "mpc_model_state"][:, t].to(policy.predictor.dtype),
-        policy._horizon_weather(td, rows, hour),
-        torch.zeros(1, policy.predictor.n_rooms + 1),
-        td["hour_of_day"].reshape(1, 1),
-        torch.ones(1, H, dtype=torch.bool),
-    )
-    applied = rollout["next", "supply_temp"][:, t : t + H, 0].to(policy.predictor.dtype)
-    env_reward = rollout["next", "reward"][:, t : t + H, 0].double()
-    expected = env_reward.sum(-1) + 6.0 * env_reward[:, -1]
-    assert float(env_reward[:, -1].abs().min()) > 1e-2  # the last hour's reward is not 0: the weight shows
-    torch.testing.assert_close(objective(applied.unsqueeze(1))[:, 0], expected, rtol=1e-6, atol=1e-3)
+    rows, hour = held.weather.rows(td["season_id"].reshape(-1)), td["season_hour"].reshape(-1)
+    state = rollout["next", "mpc_model_state"][:, t].to(held.predictor.dtype)
+    args = (torch.zeros(1, held.predictor.n_rooms + 1), td["hour_of_day"].reshape(1, 1), torch.ones(1, H + 6).bool())
+    objective = held._objective(state, held._with_held_hours(held._horizon_weather(td, rows, hour), rows, hour), *args)
+    reference = longer._objective(state, longer._horizon_weather(td, rows, hour), *args)
+    plan = rollout["next", "supply_temp"][:, t : t + H, 0].to(held.predictor.dtype)
+    plan = plan - torch.linspace(0.0, 8.0, H, dtype=plan.dtype)  # a plan that lets its last hours fall
+    plan_held = torch.cat([plan, plan[:, -1:].expand(1, 6)], -1)
+    torch.testing.assert_close(objective(plan.unsqueeze(1)), reference(plan_held.unsqueeze(1)), rtol=1e-9, atol=1e-9)
+    horizon_only = torch.cat([torch.ones(1, H), torch.zeros(1, 6)], -1).bool()
+    plain = longer._objective(state, longer._horizon_weather(td, rows, hour), *args[:2], horizon_only)
+    assert float(objective(plan.unsqueeze(1)) - plain(plan_held.unsqueeze(1))) < -1.0  # the held hours cost comfort
+    _, mpc, forecast_rollout = _run("mpc", "physics", ["baselines.mpc.terminal_hours=30"], seeds=SEEDS[:1])
+    td = forecast_rollout[:, t]
+    rows, hour = mpc.weather.rows(td["season_id"].reshape(-1)), td["season_hour"].reshape(-1)
+    horizon = mpc._horizon_weather(td, rows, hour)
+    extended = mpc._with_held_hours(horizon, rows, hour)["outdoor_temp"]
+    assert extended.shape == (1, H + 30)
+    torch.testing.assert_close(extended[:, H:], horizon["outdoor_temp"][:, torch.arange(30) % H])
     with pytest.raises(ValueError, match="terminal_hours must be >= 0"):
         _run("mpc_oracle", "physics", ["baselines.mpc_oracle.terminal_hours=-1"], seeds=SEEDS[:1])
 

@@ -10,8 +10,8 @@ weather: forecast           # forecast: the observation's forecast (conf/forecas
 horizon: 24                 # h planned at every hour (BOPTEST's default forecast length); needs forecast.horizon >= horizon - 1
 replan_every: 1             # h between plans, 1..horizon; between them the plan's next hours are applied (held to the ramp);
                             # apply only a plan's start (horizon >= 2 x replan_every): its last hours are free to fall
-terminal_hours: 0           # h: the plan's last hour's reward counted this many times more (a terminal value for the
-                            # heat left in the rooms and pipes); 0: none
+terminal_hours: 0           # h the plan's last supply is held past the horizon in the model, those hours scored too
+                            # (a terminal value for the heat left in the rooms and pipes); 0: none
 solver: gradient            # gradient: projected Adam on the plan | mppi: sampling (model-predictive path integral)
 max_ramp: ${substation.max_ramp}  # K/h between consecutive hours (the substation's limit)
 bias_correction: true       # add the last hour's measured - predicted indoor and return temperatures over the horizon

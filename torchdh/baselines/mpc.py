@@ -9,9 +9,10 @@ hour; with ``replan_every`` = k > 1 it applies the plan's next hours between pla
 from what was applied), which divides the planning cost by k (the oracle on a network, whose physics plan costs
 about a minute), and starts the k hours past the previous plan's end from the water curve, as the first plan. A
 plan's last hours are free to fall (the delays and the rooms' mass carry the cost past the horizon): apply only
-its start (``horizon`` >= 2 ``replan_every``), or give the plan a terminal value: with ``terminal_hours`` = N the
-reward of its last hour is counted N times more, as if that hour were held N hours past the horizon, so a plan
-cannot buy its own hours by leaving the next one colder rooms. Every row of the batch (the test seasons) is planned
+its start (``horizon`` >= 2 ``replan_every``), or give the plan a terminal value: with ``terminal_hours`` = N its
+last supply temperature is held N hours past the horizon in the model and those hours are scored too (on the true
+weather for the oracle, else on the horizon's last 24 h repeated), so a plan cannot buy its own hours by leaving
+the next one colder rooms. Every row of the batch (the test seasons) is planned
 in the same tensors. Models and solvers: :mod:`torchdh.baselines.planning`.
 
 Prediction model (``baselines.<name>.model``):
@@ -84,7 +85,7 @@ class MPCPolicy(TensorDictModuleBase):
         bias_correction: add the last hour's measured - predicted temperatures over the horizon.
         use_forecast: plan on the observation's forecast (else on the season's true weather: the oracle).
         replan_every: hours between plans (1: every hour; at most ``horizon``).
-        terminal_hours: h, the plan's last hour's reward counted this many times more (0: no terminal value).
+        terminal_hours: h the plan's last hour is held past the horizon and scored (0: no terminal value).
     """
 
     def __init__(
@@ -103,7 +104,7 @@ class MPCPolicy(TensorDictModuleBase):
         bias_correction: bool = True,
         use_forecast: bool = True,
         replan_every: int = 1,
-        terminal_hours: float = 0.0,
+        terminal_hours: int = 0,
     ):
         super().__init__()
         if horizon < 1:
@@ -121,7 +122,7 @@ class MPCPolicy(TensorDictModuleBase):
         self.warmup_hours = int(warmup_hours)
         self.warmup_curve = (float(warmup_curve[0]), float(warmup_curve[1]))
         self.bias_correction, self.use_forecast = bool(bias_correction), bool(use_forecast)
-        self.replan_every, self.terminal_hours = int(replan_every), float(terminal_hours)
+        self.replan_every, self.terminal_hours = int(replan_every), int(terminal_hours)
         observed = ["outdoor_temp", "hour_of_day", "supply_temp", "indoor_temp", "return_temp", "season_hour"]
         self.in_keys = [*observed, "season_id", *(FORECAST_KEYS if use_forecast else ()), *STATE_KEYS]
         self.out_keys = [SETPOINT_KEY, *STATE_KEYS]
@@ -179,6 +180,22 @@ class MPCPolicy(TensorDictModuleBase):
         planned.update(ghi=forecast_ghi, facade_irradiance=facade * ratio.unsqueeze(-1).to(facade.dtype))
         return planned
 
+    def _with_held_hours(
+        self, weather: Mapping[str, torch.Tensor], rows: torch.Tensor, hour: torch.Tensor
+    ) -> dict[str, torch.Tensor]:
+        """The horizon's weather [B, H] and that of the ``terminal_hours`` N after it, [B, H + N]: the truth for the
+        oracle, else the horizon's last 24 h (all of it if shorter) repeated."""
+        held = self.terminal_hours
+        if not held:
+            return dict(weather)
+        if not self.use_forecast:
+            after = self.weather.hours(rows, hour.unsqueeze(-1) + torch.arange(self.horizon, self.horizon + held))
+        else:
+            day = min(24, self.horizon)
+            repeated = self.horizon - day + torch.arange(held) % day
+            after = {k: v[:, repeated] for k, v in weather.items()}
+        return {k: torch.cat([v, after[k].to(v.dtype)], 1) for k, v in weather.items()}
+
     def _objective(
         self,
         state: torch.Tensor,
@@ -187,29 +204,28 @@ class MPCPolicy(TensorDictModuleBase):
         hour_of_day: torch.Tensor,
         scored: torch.Tensor,
     ) -> Objective:
-        """``plans [B, S, H] -> returns [B, S]``: the env's reward summed over the horizon's hours it rewards
-        (``scored`` [B, H]: not past the episode's or the heating season's end, whose hours the env counts 0), the
-        last hour's counted ``1 + terminal_hours`` times (a season that ends inside the horizon has no last hour
-        to value: its terminal hour is not scored)."""
+        """``plans [B, S, H] -> returns [B, S]``: the env's reward summed over the horizon's hours it rewards and,
+        the plan's last hour held, the ``terminal_hours`` after them (``weather`` and ``scored`` [B, H + N]: not
+        past the episode's or the heating season's end, whose hours the env counts 0)."""
         context = self.predictor.context(weather)
-        weights = torch.ones(self.horizon, dtype=torch.float64)
-        weights[-1] += self.terminal_hours
-        counted = scored.unsqueeze(1) * weights  # [B, 1, H]: 0 on the hours the env does not reward
-        clock = (hour_of_day.long() + torch.arange(self.horizon)) % 24  # [B, H]: the hour each plan hour starts
+        held = self.terminal_hours
+        counted = scored.unsqueeze(1)  # [B, 1, H + N]
+        clock = (hour_of_day.long() + torch.arange(self.horizon + held)) % 24  # [B, H + N]: each hour's start
         start = clock.unsqueeze(1).unsqueeze(-1)  # [B, 1, H, 1]
         after = (start + 1) % 24  # the hour its indoor temp is read at
         bias_indoor, bias_return = bias[:, None, None, :-1], bias[:, None, None, -1]
         outdoor = weather["outdoor_temp"].unsqueeze(1).unsqueeze(-1)
 
         def objective(plans: torch.Tensor) -> torch.Tensor:
+            if held:
+                plans = torch.cat([plans, plans[..., -1:].expand(*plans.shape[:-1], held)], -1)
             indoor, back, _, flow = self.predictor.predict(state, context, plans)
             indoor = indoor + bias_indoor.to(indoor.dtype)
             back = back + bias_return.to(back.dtype)
             flow = None if flow is None else flow.unsqueeze(-1)
             hour = self.reward.hour(indoor, plans.unsqueeze(-1), back.unsqueeze(-1), outdoor, start, after, flow)
             reward = self.reward.reward(hour, torch.float64)[0].squeeze(-1)
-            weighted = reward * counted.to(reward.dtype)
-            return torch.where(counted > 0, weighted, torch.zeros_like(weighted)).sum(-1)
+            return torch.where(counted, reward, torch.zeros_like(reward)).sum(-1)
 
         return objective
 
@@ -261,9 +277,14 @@ class MPCPolicy(TensorDictModuleBase):
         initial = self.project(plan.to(self.predictor.dtype), previous.to(self.predictor.dtype))
         best = initial
         if bool(due.any()):
-            scored = hour.unsqueeze(-1) + torch.arange(self.horizon) < self.weather.end_hours[rows].unsqueeze(-1)
+            ahead = hour.unsqueeze(-1) + torch.arange(self.horizon + self.terminal_hours)
+            scored = ahead < self.weather.end_hours[rows].unsqueeze(-1)
             objective = self._objective(
-                state.to(self.predictor.dtype), weather, bias, tensordict["hour_of_day"].reshape(B, 1), scored
+                state.to(self.predictor.dtype),
+                self._with_held_hours(weather, rows, hour),
+                bias,
+                tensordict["hour_of_day"].reshape(B, 1),
+                scored,
             )
             keys = mix_keys(tensordict["season_id"].reshape(B).cpu().numpy().astype(np.uint64), hour.cpu().numpy())
             solved = self.solver.plan(objective, initial, lambda p: self.project(p, previous.to(p.dtype)), keys)
@@ -333,7 +354,7 @@ def make_mpc_policy(
         bias_correction=bool(bcfg.bias_correction),
         use_forecast=weather == "forecast",
         replan_every=int(bcfg.replan_every),
-        terminal_hours=float(bcfg.terminal_hours),
+        terminal_hours=int(bcfg.terminal_hours),
     )
 
 
