@@ -16,7 +16,9 @@ from torchdh.deploy.signals import HEARTBEAT, SETPOINT, measurement_signals
 
 ROOMS = [f"r{i:02d}" for i in range(11)]
 SIGNALS = measurement_signals(ROOMS)  # 5 scalars + 11 rooms = 16 measurements
-TIMEOUT_S = 1.0
+#: s per OPC UA request: 1 s timed out a loopback connect on a 2-core machine running the suite beside two
+#: evaluations (2026-12-25); the fail-fast bounds below are multiples of it
+TIMEOUT_S = 3.0
 
 
 def _endpoint() -> str:
