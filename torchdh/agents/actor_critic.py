@@ -142,14 +142,16 @@ def _make_loss(agent_cfg: Mapping[str, Any], actor: Any, critic: Any, action_spe
 
 
 class LeanActorCriticLosses:
-    """DDPG's and TD3's losses on plain tensors (``loss_impl=lean``), of one agent or of K stacked seeds (a leading
-    seed axis gives one loss per seed). The class gives ``_policy(observation, params)``, ``_q(observation, action,
-    params) -> [..., C, n, 1]`` (C critics) and the parameter lists ``_actor``, ``_actor_target``, ``_critic``,
-    ``_critic_target``; ``_smoothing`` is TD3's ``(policy_noise, noise_clip)`` (K), None for DDPG."""
+    """DDPG's and TD3's actor and losses on plain tensors (``loss_impl=lean``), of one agent or of K stacked seeds (a
+    leading seed axis gives one loss per seed). The class gives ``_q(observation, action, params) -> [..., C, n, 1]``
+    (C critics), the activation ``_act``, the action range ``_low``, ``_high`` and the parameter lists ``_actor``,
+    ``_actor_target``, ``_critic``, ``_critic_target``; ``_smoothing`` is TD3's ``(policy_noise, noise_clip)`` (K),
+    None for DDPG."""
 
     gamma: float
     loss_function: str
     _smoothing: tuple[float, float] | None
+    _act: Any
     _low: torch.Tensor
     _high: torch.Tensor
     _actor: list[torch.Tensor]
@@ -160,6 +162,12 @@ class LeanActorCriticLosses:
     critic_optimizer: torch.optim.Optimizer
     exploration: SeededGaussianNoise
     updates: int
+
+    def _policy(self, observation: torch.Tensor, params: Sequence[torch.Tensor]) -> torch.Tensor:
+        """The actor's action [..., n, 1] (K), TanhModule's map onto [low, high]; ``params`` in ``nn.Linear``'s
+        layout, with a leading seed axis for K stacked actors (:func:`mlp_forward`)."""
+        squashed = mlp_forward(observation, params, self._act).tanh()
+        return self._low + (self._high - self._low) * (squashed + 1) / 2
 
     def lean_value_loss(self, observation, action, reward, next_observation, terminated) -> torch.Tensor:
         """The TorchRL loss's critic loss: TD(0) target from the target actor (TD3: plus the clipped smoothing noise,
@@ -308,11 +316,6 @@ class ActorCriticAgent(LeanActorCriticLosses, Agent):
         actor = make_actor(saved["obs_dim"], spec, tuple(net["num_cells"]), str(net["activation"]))
         actor.load_state_dict(saved["actor"])
         return actor
-
-    def _policy(self, observation: torch.Tensor, params: list[torch.Tensor]) -> torch.Tensor:
-        """The actor's action (TanhModule's map onto [low, high])."""
-        squashed = mlp_forward(observation, params, self._act).tanh()
-        return self._low + (self._high - self._low) * (squashed + 1) / 2
 
     def _q(self, observation: torch.Tensor, action: torch.Tensor, params: list[torch.Tensor]) -> torch.Tensor:
         """Q(s, a) [C, n, 1]: DDPG's one critic, TD3's C = 2 stacked critics."""

@@ -290,7 +290,7 @@ class StackedActorCritic(LeanActorCriticLosses):
         self.algorithm, self.gamma, self.grad_clip = first.algorithm, first.gamma, first.grad_clip
         self.policy_delay, self.updates = first.policy_delay, 0
         self.n_critics = 2 if first.algorithm == "td3" else 1
-        self._low, self._high, self.activation = first._low, first._high, _ACTIVATION_FN[first.activation]
+        self._low, self._high, self._act = first._low, first._high, first._act
         self.loss_function, self._smoothing = first.loss_function, first._smoothing
         self._actor = [t.requires_grad_() for t in self._stack([a._actor for a in agents], 1)]
         self._actor_target = self._stack([a._actor_target for a in agents], 1)
@@ -327,17 +327,12 @@ class StackedActorCritic(LeanActorCriticLosses):
     def n_seeds(self) -> int:
         return len(self.agents)
 
-    def _policy(self, observation: torch.Tensor, params: Sequence[torch.Tensor]) -> torch.Tensor:
-        """The K actors' actions [K, n, 1] (K) for ``observation`` [K, n, obs] (TanhModule's map onto the range)."""
-        squashed = mlp_forward(observation, params, self.activation).tanh()
-        return self._low + (self._high - self._low) * (squashed + 1) / 2
-
     def _q(self, observation: torch.Tensor, action: torch.Tensor, params: Sequence[torch.Tensor]) -> torch.Tensor:
         """Q(s, a) [K, C, n, 1] of each seed's C critics."""
         x = torch.cat([observation, action], -1)  # [K, n, obs + 1]
         K, n, width = x.shape
         x = x.unsqueeze(1).expand(K, self.n_critics, n, width).reshape(K * self.n_critics, n, width)
-        return mlp_forward(x, params, self.activation).view(K, self.n_critics, n, 1)
+        return mlp_forward(x, params, self._act).view(K, self.n_critics, n, 1)
 
     def _step(self, optimizer: torch.optim.Optimizer, params: list[torch.Tensor], losses: torch.Tensor) -> None:
         for p in params:

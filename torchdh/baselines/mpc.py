@@ -12,8 +12,8 @@ plan's last hours are free to fall (the delays and the rooms' mass carry the cos
 its start (``horizon`` >= 2 ``replan_every``), or give the plan a terminal value: with ``terminal_hours`` = N its
 last supply temperature is held N hours past the horizon in the model and those hours are scored too (on the true
 weather for the oracle, else on the horizon's last 24 h repeated), so a plan cannot buy its own hours by leaving
-the next one colder rooms. Every row of the batch (the test seasons) is planned
-in the same tensors. Models and solvers: :mod:`torchdh.baselines.planning`.
+the next one colder rooms. Every row of the batch (the test seasons) is planned in the same tensors. Models and
+solvers: :mod:`torchdh.baselines.planning`.
 
 Prediction model (``baselines.<name>.model``):
 
@@ -211,7 +211,7 @@ class MPCPolicy(TensorDictModuleBase):
         held = self.terminal_hours
         counted = scored.unsqueeze(1)  # [B, 1, H + N]
         clock = (hour_of_day.long() + torch.arange(self.horizon + held)) % 24  # [B, H + N]: each hour's start
-        start = clock.unsqueeze(1).unsqueeze(-1)  # [B, 1, H, 1]
+        start = clock.unsqueeze(1).unsqueeze(-1)  # [B, 1, H + N, 1]
         after = (start + 1) % 24  # the hour its indoor temp is read at
         bias_indoor, bias_return = bias[:, None, None, :-1], bias[:, None, None, -1]
         outdoor = weather["outdoor_temp"].unsqueeze(1).unsqueeze(-1)
