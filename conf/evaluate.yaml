@@ -37,6 +37,8 @@ evaluation:
   num_seasons: 20           # test seasons seed, seed+1, ... run as one batch; metrics are their means (tables: 20)
                             # (paper: one season, num_seasons=1; per-season values in results.json)
   comfort_band: {below: 1.0, above: 1.0}   # K around the target, for the discomfort metric
+  checkpoint_minutes: 10    # a baseline's rollout (the MPC on a network runs for hours) is saved this often in
+                            # OUT/rollouts/NAME-BACKEND.partial.pt; rerun in the same folder to resume it. 0: never
   # The water curve's comfort-cost frontier: the fitted curve shifted in level by these K, every shift on every
   # test season in one batch; each policy's saving at equal mean indoor temperature is read off it
   # (saving_equal_comfort_*_pct in results.json). null: no frontier.

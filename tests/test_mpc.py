@@ -34,8 +34,8 @@ FAST = [
 ]
 
 
-def _run(name: str, backend: str, overrides=(), seeds=SEEDS):
-    """The baseline ``name`` rolled out on ``backend`` over the test seasons ``seeds``: (cfg, policy, rollout)."""
+def _built(name: str, backend: str, overrides=(), seeds=SEEDS):
+    """The baseline ``name`` on ``backend`` over the test seasons ``seeds``: (cfg, env, policy)."""
     cfg = compose_config([*SHORT, "forecast=perfect", *FAST, *overrides])
     planned_on = str(cfg.baselines[name].model) if name in cfg.baselines and "model" in cfg.baselines[name] else ""
     surrogate = backend == "surrogate" or planned_on == "surrogate"
@@ -54,6 +54,12 @@ def _run(name: str, backend: str, overrides=(), seeds=SEEDS):
     record = {"name": name, "alpha": 38.0, "beta": -0.6}  # the water curve: env.water_curve above
     seasons = (["Yuncheng"] * len(seeds), seeds)
     policy = make_controller(cfg, name).policy(env, record, cfg=cfg, artifacts=artifacts.env, seasons=seasons)
+    return cfg, env, policy
+
+
+def _run(name: str, backend: str, overrides=(), seeds=SEEDS):
+    """The baseline ``name`` rolled out on ``backend`` over the test seasons ``seeds``: (cfg, policy, rollout)."""
+    cfg, env, policy = _built(name, backend, overrides, seeds)
     with torch.no_grad():
         rollout = env.rollout(env.base_env.control_hours, policy, break_when_any_done=False)
     return cfg, policy, rollout
@@ -336,3 +342,45 @@ def test_evaluate_py_writes_the_mpc_rows_with_a_medium_forecast(tmp_path):
     assert "MPC (surrogate)" in (out / "results.md").read_text()
     for name in ("fig_supply_by_hour_physics.png", "fig_supply_vs_outdoor_physics.png", "fig_frontier_physics.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+
+
+def test_an_interrupted_mpc_rollout_resumes_from_its_checkpoint_to_the_same_rollout(tmp_path, monkeypatch, capsys):
+    from torchdh import evaluation
+
+    monkeypatch.setattr(evaluation, "CHUNK_HOURS", 10)  # 48 h: chunks of 10, a checkpoint after each
+    _, env, policy = _built("mpc", "physics")  # the surrogate MPC: model state, plan and bias carried hour to hour
+    memory = evaluation._memory_keys(env)
+    assert "mpc_model_state" in memory and ("next", "mpc_plan") in memory
+    with torch.no_grad():
+        straight = env.rollout(env.base_env.control_hours, policy, break_when_any_done=False).exclude(*memory)
+    saved = evaluation.RolloutCheckpoint(tmp_path / "mpc-physics.partial.pt", "these settings", minutes=0.0)
+
+    class Interrupted(Exception):
+        pass
+
+    _, env, policy = _built("mpc", "physics")
+    calls = []
+
+    def interrupted_at_hour_25(td):
+        calls.append(1)
+        if len(calls) > 25:
+            raise Interrupted
+        return policy(td)
+
+    with pytest.raises(Interrupted):
+        evaluation._rollout(env, interrupted_at_hour_25, None, saved)
+    assert saved.path.exists()
+    _, env, policy = _built("mpc", "physics")  # a new process: a fresh env and planner
+    resumed = evaluation._rollout(env, policy, None, saved)
+    assert "resuming at hour 20 of 48" in capsys.readouterr().out
+    assert not saved.path.exists()  # removed once the rollout is complete
+    assert set(resumed.keys(True, True)) == set(straight.keys(True, True))
+    for key in straight.keys(True, True):
+        torch.testing.assert_close(resumed[key], straight[key], msg=f"{key} differs after the resume")
+
+    # one saved under other settings is not resumed: the policy starts afresh, to the same rollout
+    torch.save({"key": "other settings", "hours": 20}, saved.path)
+    _, env, policy = _built("mpc", "physics")
+    afresh = evaluation._rollout(env, policy, None, saved)
+    assert "resuming" not in capsys.readouterr().out
+    torch.testing.assert_close(afresh["next", "supply_temp"], straight["next", "supply_temp"])

@@ -10,6 +10,7 @@ the first season go to ``OUT/rollouts/NAME-BACKEND.pt``. Extra policies come as 
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -18,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from torchrl.envs import TensorDictPrimer
 
 from torchdh import metrics
 from torchdh.agents import agent_action_space, load_agent_file, load_policy
@@ -27,7 +29,7 @@ from torchdh.config import with_evaluation_weather
 from torchdh.constants import EVALUATION_SEED_BASE
 from torchdh.envs import BACKENDS, EnvSettings, make_env
 from torchdh.utils.imports import load_callable
-from torchdh.utils.io import atomic_torch_save, to_plain
+from torchdh.utils.io import atomic_torch_save, config_hash, load_torch_file, to_plain
 
 __all__ = [
     "REFERENCE",
@@ -40,6 +42,8 @@ __all__ = [
     "headline_metric",
     "run_evaluation",
 ]
+
+log = logging.getLogger(__name__)
 
 #: The policy every energy gain is relative to.
 REFERENCE = "water_curve"
@@ -130,6 +134,18 @@ def evaluation_policies(cfg: Any) -> list[str]:
     return names if REFERENCE in names else [REFERENCE, *names]
 
 
+#: Top-level settings that do not change a baseline's rollout (a partial one made under others is resumed).
+ROLLOUT_VOLATILE = ("progress", "figures", "policies", "agents", "resume", "logger", "evaluate", "paths")
+
+
+def _rollout_key(cfg: Any) -> str:
+    """The hash of what a baseline's rollout depends on: the composed config without :data:`ROLLOUT_VOLATILE`
+    and ``evaluation.checkpoint_minutes``."""
+    plain = {k: v for k, v in to_plain(cfg).items() if k not in ROLLOUT_VOLATILE}
+    plain["evaluation"] = {k: v for k, v in plain.get("evaluation", {}).items() if k != "checkpoint_minutes"}
+    return config_hash(plain)
+
+
 @dataclass(frozen=True)
 class EvaluationSettings:
     """What :func:`run_evaluation` reads, typed; :meth:`from_config` is the one place that reads a composed config."""
@@ -150,6 +166,8 @@ class EvaluationSettings:
     progress: bool  # print a line per policy
     #: the composed config (``evaluation.weather`` applied) a controller's ``policy(cfg=...)`` reads
     controller_config: Any = None
+    checkpoint_minutes: float = 0.0  # evaluation.checkpoint_minutes: a baseline's rollout saved this often; 0: never
+    rollout_key: str = ""  # the hash of the settings a saved partial rollout must match (:data:`ROLLOUT_VOLATILE`)
 
     @classmethod
     def from_config(cls, cfg: Any) -> EvaluationSettings:
@@ -175,6 +193,8 @@ class EvaluationSettings:
             names={k: None if cfg.get(k) is None else str(cfg[k][attr]) for k, attr in named.items()},
             progress=bool(cfg.get("progress", True)),
             controller_config=test_cfg,
+            checkpoint_minutes=float(cfg.evaluation.get("checkpoint_minutes", 0.0)),
+            rollout_key=_rollout_key(test_cfg),
         )
 
 
@@ -185,24 +205,86 @@ def _test_env(settings: EvaluationSettings, artifacts: Artifacts, backend: str, 
     return make_env(settings.env, artifacts.env, backend=backend, batch_size=copies * len(seeds), **where, **options)
 
 
-def _rollout(env: Any, policy: Any, progress: str | None = None):
-    """The policy over the env's controlled hours; ``progress``: a bar of hours with this label (a slow policy,
-    the MPC on a network, runs for hours)."""
-    hours = env.base_env.control_hours
+#: Controlled hours per ``env.rollout`` call of :func:`_rollout` (a checkpoint is written between calls).
+CHUNK_HOURS = 24
+
+
+@dataclass(frozen=True)
+class RolloutCheckpoint:
+    """Where a slow rollout saves its progress (``path``), at most every ``minutes`` of wall time, and what a
+    saved one must have been made under to be resumed (``key``: the hash of the settings it depends on)."""
+
+    path: Path
+    key: str
+    minutes: float
+
+
+def _memory_keys(env: Any) -> list[Any]:
+    """The keys a stateful policy carries from hour to hour (a ``TensorDictPrimer``'s: the MPC's model state and
+    plan), at the root and under ``next``: the rollout does not keep them, only the hour it goes on from does."""
+    transforms = getattr(env, "transform", None)
+    keys = [k for t in (transforms or []) if isinstance(t, TensorDictPrimer) for k in t.primers.keys(True, True)]
+    return [*keys, *(("next", *((k,) if isinstance(k, str) else k)) for k in keys)]
+
+
+def _resume(env: Any, checkpoint: RolloutCheckpoint | None, label: str) -> tuple[int, list[Any], Any]:
+    """``(hours done, rollout parts, TensorDict to go on from)`` of a saved partial rollout, the env put back
+    where it was; ``(0, [], None)`` when there is none or it was made under other settings."""
+    if checkpoint is None or not checkpoint.path.exists():
+        return 0, [], None
+    remedy = "the policy starts afresh (the file is replaced)"
+    try:
+        saved = load_torch_file(checkpoint.path, "partial rollout", remedy)
+    except ValueError as error:
+        log.warning("%s", error)
+        return 0, [], None
+    if saved.get("key") != checkpoint.key:
+        log.warning("%s was rolled out under other settings: %s starts afresh", checkpoint.path, label)
+        return 0, [], None
+    env.base_env.load_episode_state(saved["env"])
+    print(f"{label}: resuming at hour {saved['hours']} of {env.base_env.control_hours} from {checkpoint.path}")
+    return int(saved["hours"]), [saved["rollout"]], saved["next"]
+
+
+def _rollout(env: Any, policy: Any, progress: str | None = None, checkpoint: RolloutCheckpoint | None = None):
+    """The policy over the env's controlled hours, ``CHUNK_HOURS`` per ``env.rollout`` call, without the policy's
+    memory (:func:`_memory_keys`). ``progress``: a bar of hours with this label (a slow policy, the MPC on a network,
+    runs for hours); ``checkpoint``: save the rollout so far every ``checkpoint.minutes`` and resume from it (the
+    file is removed when the rollout is complete)."""
+    hours, label = env.base_env.control_hours, progress or "rollout"
+    done, parts, tensordict = _resume(env, checkpoint, label)
+    drop, saved_at = _memory_keys(env), time.monotonic()
     bar = None
     if progress is not None:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=hours, desc=progress, unit="h", leave=False, mininterval=5.0)
+        bar = tqdm(total=hours, initial=done, desc=progress, unit="h", leave=False, mininterval=5.0)
     try:
         with torch.no_grad():
-            return env.rollout(
-                hours, policy, break_when_any_done=False, auto_reset=True,
-                callback=None if bar is None else (lambda *_: bar.update()),
-            )  # fmt: skip
+            tensordict = env.reset() if tensordict is None else tensordict
+            while done < hours:
+                n = min(CHUNK_HOURS, hours - done)
+                part = env.rollout(
+                    n, policy, break_when_any_done=False, auto_reset=False, tensordict=tensordict,
+                    callback=None if bar is None else (lambda *_: bar.update()),
+                )  # fmt: skip
+                tensordict = env.maybe_reset(env.step_mdp(part[..., -1]))  # where the next call goes on from
+                parts.append(part.exclude(*drop).contiguous())
+                done += n
+                if bar is not None:
+                    bar.update(done - bar.n)
+                due = checkpoint is not None and time.monotonic() - saved_at >= 60.0 * checkpoint.minutes
+                if due and done < hours:
+                    parts = [torch.cat(parts, dim=1)]
+                    blob = {"key": checkpoint.key, "hours": done, "rollout": parts[0], "next": tensordict}
+                    atomic_torch_save({**blob, "env": env.base_env.episode_state()}, checkpoint.path)
+                    saved_at = time.monotonic()
     finally:
         if bar is not None:
             bar.close()
+    if checkpoint is not None:
+        checkpoint.path.unlink(missing_ok=True)
+    return torch.cat(parts, dim=1)
 
 
 def _series(rollout: Any) -> dict[str, torch.Tensor]:
@@ -351,7 +433,12 @@ def _rollouts(
             out[name] = baseline_runs[(backend, name)]
         else:
             start, flow = time.perf_counter(), env.base_env.mass_flow
-            rollout = _rollout(env, policy, f"{backend} {name}" if settings.progress else None)
+            saved = None
+            if out_dir is not None and settings.checkpoint_minutes > 0 and name in settings.baselines:
+                key = config_hash(settings.rollout_key, name, backend)
+                path = Path(out_dir) / "rollouts" / f"{name}-{backend}.partial.pt"
+                saved = RolloutCheckpoint(path, key, settings.checkpoint_minutes)
+            rollout = _rollout(env, policy, f"{backend} {name}" if settings.progress else None, saved)
             out[name] = (rollout, metrics.energy_kwh(rollout, flow), time.perf_counter() - start, flow)
             if name in settings.baselines:
                 baseline_runs[(backend, name)] = out[name]

@@ -28,7 +28,8 @@ The reward is left at 0: :class:`~torchdh.envs.transforms.TargetReward` supplies
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import torch
 from tensordict import TensorDictBase
@@ -305,6 +306,32 @@ class DistrictHeatingEnv(EnvBase):
     def season_generators(self) -> list[torch.Generator]:
         """One season generator per block of rows (their states are part of a training checkpoint)."""
         return list(self._rngs)
+
+    def episode_state(self) -> dict[str, Any]:
+        """What a rollout paused between hours needs to go on (:meth:`load_episode_state`): each row's season,
+        hour, backend state and last observation, the warm-up frames and the season generators' states."""
+        return {
+            "season": self._season.clone(),
+            "hour": self._t.clone(),
+            "state": None if self._state is None else self._state.clone(),
+            "observation": self._obs.clone(),
+            "warmup_observations": self.warmup_observations.clone(),
+            "generators": [g.get_state() for g in self._rngs],
+        }
+
+    def load_episode_state(self, saved: Mapping[str, Any]) -> None:
+        """Go on from :meth:`episode_state` (an env built with the same settings)."""
+        if saved["season"].shape != self._season.shape or len(saved["generators"]) != len(self._rngs):
+            raise ValueError(
+                f"the saved episode has {saved['season'].shape[0]} rows and {len(saved['generators'])} season "
+                f"generators, this env {self.batch_size[0]} and {len(self._rngs)}: build the env as it was saved"
+            )
+        self._season, self._t = saved["season"].to(self.device), saved["hour"].to(self.device)
+        self._state = None if saved["state"] is None else saved["state"].to(self.device)
+        self._obs = saved["observation"].to(self.device)
+        self.warmup_observations = saved["warmup_observations"].to(self.device)
+        for generator, state in zip(self._rngs, saved["generators"]):
+            generator.set_state(state)
 
     def _set_seed(self, seed: int | None) -> None:
         for k, rng in enumerate(self._rngs):  # block k: seed + k
