@@ -135,13 +135,13 @@ def evaluation_policies(cfg: Any) -> list[str]:
 
 
 #: Top-level settings that do not change a baseline's rollout (a partial one made under others is resumed).
-ROLLOUT_VOLATILE = ("progress", "figures", "policies", "agents", "resume", "logger", "evaluate", "paths")
+ROLLOUT_VOLATILE = ("progress", "figures", "policies", "agents", "resume", "logger", "evaluate", "paths", "control")
 
 
 def _rollout_key(cfg: Any) -> str:
     """The hash of what a baseline's rollout depends on: the composed config without :data:`ROLLOUT_VOLATILE`
     and ``evaluation.checkpoint_minutes``."""
-    plain = {k: v for k, v in to_plain(cfg).items() if k not in ROLLOUT_VOLATILE}
+    plain = {k: to_plain(cfg[k]) for k in cfg.keys() if k not in ROLLOUT_VOLATILE}  # resolved after the selection
     plain["evaluation"] = {k: v for k, v in plain.get("evaluation", {}).items() if k != "checkpoint_minutes"}
     return config_hash(plain)
 
