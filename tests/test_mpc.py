@@ -370,6 +370,8 @@ def test_an_interrupted_mpc_rollout_resumes_from_its_checkpoint_to_the_same_roll
     with pytest.raises(Interrupted):
         evaluation._rollout(env, interrupted_at_hour_25, None, saved)
     assert saved.path.exists()
+    carried = torch.load(saved.path, weights_only=False)["next"]  # its own tensors, not views of a whole chunk
+    assert all(v.untyped_storage().nbytes() == v.numel() * v.element_size() for v in carried.values(True, True))
     _, env, policy = _built("mpc", "physics")  # a new process: a fresh env and planner
     resumed = evaluation._rollout(env, policy, None, saved)
     assert "resuming at hour 20 of 48" in capsys.readouterr().out

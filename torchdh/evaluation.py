@@ -268,7 +268,8 @@ def _rollout(env: Any, policy: Any, progress: str | None = None, checkpoint: Rol
                     n, policy, break_when_any_done=False, auto_reset=False, tensordict=tensordict,
                     callback=None if bar is None else (lambda *_: bar.update()),
                 )  # fmt: skip
-                tensordict = env.maybe_reset(env.step_mdp(part[..., -1]))  # where the next call goes on from
+                # where the next call goes on from: a copy, not views of the whole chunk (its memory keys too)
+                tensordict = env.maybe_reset(env.step_mdp(part[..., -1])).clone()
                 parts.append(part.exclude(*drop).contiguous())
                 done += n
                 if bar is not None:
