@@ -193,7 +193,7 @@ class EvaluationSchema:  # conf/evaluate.yaml, conf/evaluation.weather/
     num_seasons: int = MISSING
     comfort_band: ComfortBand = MISSING
     frontier: Frontier | None = None
-    checkpoint_minutes: float = 10.0
+    checkpoint_minutes: float = MISSING
     weather: Any = None
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from tensordict import unravel_key
 from torchrl.envs import TensorDictPrimer
 
 from torchdh import metrics
@@ -193,7 +194,7 @@ class EvaluationSettings:
             names={k: None if cfg.get(k) is None else str(cfg[k][attr]) for k, attr in named.items()},
             progress=bool(cfg.get("progress", True)),
             controller_config=test_cfg,
-            checkpoint_minutes=float(cfg.evaluation.get("checkpoint_minutes", 0.0)),
+            checkpoint_minutes=float(cfg.evaluation.checkpoint_minutes),
             rollout_key=_rollout_key(test_cfg),
         )
 
@@ -224,7 +225,7 @@ def _memory_keys(env: Any) -> list[Any]:
     plan), at the root and under ``next``: the rollout does not keep them, only the hour it goes on from does."""
     transforms = getattr(env, "transform", None)
     keys = [k for t in (transforms or []) if isinstance(t, TensorDictPrimer) for k in t.primers.keys(True, True)]
-    return [*keys, *(("next", *((k,) if isinstance(k, str) else k)) for k in keys)]
+    return [*keys, *(unravel_key(("next", k)) for k in keys)]
 
 
 def _resume(env: Any, checkpoint: RolloutCheckpoint | None, label: str) -> tuple[int, list[Any], Any]:
